@@ -1,0 +1,140 @@
+"""Model parameters of the dimensionless gear equation, eqs. (9)-(11) of the paper.
+
+All quantities are dimensionless as in the paper: time is measured in periods of the
+eccentricity forcing (forcing period 1), Θ is the relative angular displacement, Φ = dΘ/dt.
+
+    dΘ = Φ dt
+    dΦ = [4πδ − δΦ − 2κ B(Θ) + ε cos 2πt] dt + λ dW          (11)
+
+with the backlash (dead-zone) function B of eq. (3) and half-backlash β.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+__all__ = ["GearParams", "ParamError", "PRESETS", "PARAM_NAMES", "preset", "apply_sets", "parse_sets"]
+
+
+class ParamError(ValueError):
+    """Bad user input. The message names the parameter and its allowed range."""
+
+
+# name -> (human description, allowed-range text, predicate)
+_RULES = {
+    "beta": ("half backlash β", "beta > 0", lambda v: v > 0),
+    "delta": ("damping δ", "delta >= 0", lambda v: v >= 0),
+    "eps": ("eccentricity forcing ε", "eps >= 0", lambda v: v >= 0),
+    "kappa": ("mesh stiffness κ", "kappa > 0", lambda v: v > 0),
+    "lam": ("noise strength λ", "lam >= 0", lambda v: v >= 0),
+}
+PARAM_NAMES = tuple(_RULES)
+
+
+@dataclass(frozen=True, kw_only=True)
+class GearParams:
+    """Dimensionless gear-pair parameters (Table 1 defaults; β = 6e-4 as in Fig. 2).
+
+    Parameters
+    ----------
+    beta : float
+        Half backlash β > 0: free play is |Θ| <= β, eq. (3).
+    delta : float
+        Linear damping δ >= 0; also sets the mean driving torque 4πδ, eq. (5).
+    eps : float
+        Amplitude ε >= 0 of the eccentricity forcing ε cos 2πt, eq. (8).
+    kappa : float
+        Mesh stiffness κ > 0; the contact restoring force is 2κ B(Θ).
+    lam : float
+        Noise strength λ >= 0 of the white noise on Φ, eq. (11).
+    """
+
+    beta: float = 6e-4
+    delta: float = 3e-4
+    eps: float = 1e-4
+    kappa: float = 110.0
+    lam: float = 1e-5
+
+    def __post_init__(self):
+        for name, (desc, rng, ok) in _RULES.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ParamError(f"parameter {name} ({desc}) must be a number, got {v!r}; allowed: {rng}")
+            v = float(v)
+            if not math.isfinite(v) or not ok(v):
+                raise ParamError(f"parameter {name} ({desc}) = {v!r} is out of range; allowed: {rng}, finite")
+            object.__setattr__(self, name, v)
+
+    # ---- derived scales -------------------------------------------------------------
+    @property
+    def omega(self) -> float:
+        """Undamped contact frequency sqrt(2κ) (rad per unit time)."""
+        return math.sqrt(2.0 * self.kappa)
+
+    @property
+    def sigma_phi(self) -> float:
+        """Std of Φ of the exact ε = 0 stationary PDF, λ/sqrt(2δ) (inf for δ = 0)."""
+        return self.lam / math.sqrt(2.0 * self.delta) if self.delta > 0 else math.inf
+
+    @property
+    def sigma_theta(self) -> float:
+        """Std of Θ of the contact part of the exact ε = 0 stationary PDF, σΦ/sqrt(2κ)."""
+        return self.sigma_phi / self.omega
+
+    @property
+    def contact_offset(self) -> float:
+        """Static penetration 4πδ/(2κ) of the upper contact equilibrium Θ* = β + 4πδ/(2κ)."""
+        return 4.0 * math.pi * self.delta / (2.0 * self.kappa)
+
+    def replace(self, **changes) -> "GearParams":
+        """A copy with some fields changed (validated again)."""
+        bad = [k for k in changes if k not in PARAM_NAMES]
+        if bad:
+            raise ParamError(f"unknown parameter {bad[0]!r}; valid names: {', '.join(PARAM_NAMES)}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+PRESETS = {
+    # Table 1 of the paper, β = 6e-4 as in Fig. 2, λ = 1e-5 as in Sect. 6.2.
+    "table1": GearParams(),
+    # Fig. 4: δ lowered from 3e-4 to 0.5e-4.
+    "low-damping": GearParams(delta=0.5e-4),
+    # ε = 0: the stationary PDF is exact (Boltzmann), used for verification.
+    "unforced": GearParams(eps=0.0),
+    # ε = 0 with 100x damping and 100x noise: relaxes in ~33 periods; used by tests.
+    "fast-relax": GearParams(eps=0.0, delta=3e-2, lam=1e-3),
+}
+
+
+def preset(name: str) -> GearParams:
+    """The named preset; an unknown name lists the valid ones."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ParamError(f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)}") from None
+
+
+def parse_sets(items) -> dict:
+    """Parse repeatable ``NAME=VALUE`` strings (CLI ``--set``) into a dict of floats."""
+    out = {}
+    for item in items or ():
+        if "=" not in item:
+            raise ParamError(f"--set expects NAME=VALUE, got {item!r}; valid names: {', '.join(PARAM_NAMES)}")
+        name, val = item.split("=", 1)
+        name = name.strip()
+        if name not in PARAM_NAMES:
+            raise ParamError(f"unknown parameter {name!r} in --set; valid names: {', '.join(PARAM_NAMES)}")
+        try:
+            out[name] = float(val)
+        except ValueError:
+            raise ParamError(f"parameter {name} must be a number, got {val!r}; allowed: {_RULES[name][1]}") from None
+    return out
+
+
+def apply_sets(base: GearParams, items) -> GearParams:
+    """``base`` with the ``NAME=VALUE`` overrides applied and validated."""
+    return base.replace(**parse_sets(items)) if items else base
