@@ -1,0 +1,29 @@
+"""Assemble the PDF evolution of a result directory into GIF and MP4 (Fig. 6 style)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..params import ParamError
+
+USES_PARAMS = False
+
+
+def add_arguments(p):
+    p.add_argument("result_dir", help="a directory written by `taichi-gear pi` or `taichi-gear mc`")
+    p.add_argument("--log", action="store_true", help="logarithmic colour scale (4 decades)")
+    p.add_argument("--fixed-scale", action="store_true", help="one colour scale for all frames")
+    p.add_argument("--fps", type=float, default=8.0)
+    p.add_argument("--format", action="append", choices=("gif", "mp4"), help="default: both")
+
+
+def run(args) -> int:
+    from ..animation import animate_result
+    if not (Path(args.result_dir) / "result.npz").exists():
+        raise ParamError(f"result_dir {args.result_dir!r} has no result.npz")
+    if not args.fps > 0:
+        raise ParamError(f"--fps {args.fps} must be > 0")
+    paths = animate_result(args.result_dir, log=args.log, fixed_scale=args.fixed_scale, fps=args.fps,
+                           formats=tuple(args.format or ("gif", "mp4")))
+    for p in paths:
+        print(p)
+    return 0

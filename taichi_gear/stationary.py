@@ -1,0 +1,156 @@
+"""The asymptotic periodic PDF directly: the fixed point p = P p of the one-period PI operator (issue 5).
+
+P = S_K ⋯ S_1 is the product of the K path-integration step operators of one forcing period (eqs. (12)-(18)
+with Δt = 1/K). Time stepping converges to its dominant eigenvector only at the rate of the slowest transient,
+the energy relaxation ~exp(−δ t): ~1/δ ≈ 3300 periods per e-fold for Table 1. Here the dominant eigenvector is
+found with implicitly restarted Arnoldi (ARPACK via ``scipy.sparse.linalg.eigs``) on P as a matrix-free operator:
+Krylov methods need of the order of sqrt(1/gap) rather than 1/gap applications.
+
+Why the DOMINANT eigenvector (largest |μ|) and not the one nearest 1: no interpolating PI operator conserves
+mass exactly (about δΔt per step, NUMERICS.md), so μ₁ ≠ 1 by a small amount that is reported (``mu - 1``), and
+the eigenvalue nearest 1 can belong to a spurious vector. For ε = 0 the step operator S is time-independent and
+P = S^K; Arnoldi on S itself is cheaper (the gap per application is δΔt, the Krylov cost ∝ sqrt(K) fewer P-units).
+
+The second eigenvalue μ₂ gives the slowest transient: it decays by 1/e in −1/ln|μ₂/μ₁| periods.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["StationaryResult", "dominant_eigenpair", "power_iterate", "residual_l1", "ARPACK_NCV", "N_EIG"]
+
+ARPACK_NCV = 40     # Krylov subspace size of the restarted Arnoldi
+N_EIG = 3           # eigenvalues asked of ARPACK (dominant + the slow transients)
+MAX_RESTARTS = 400  # ARPACK restart cap
+
+
+@dataclass(frozen=True)
+class StationaryResult:
+    """Fixed point of a Markov-type operator A (one period, or one step for ε = 0).
+
+    Attributes
+    ----------
+    p : (n,) array, the dominant eigenvector, positive orientation, normalised to Σ p w = 1
+    mu : complex, dominant eigenvalue (≈ 1; ``mu - 1`` is the operator's mass defect per application)
+    mu2 : complex or None, next eigenvalue by modulus
+    relaxation : float, −1/ln|μ₂/μ₁| in applications of A (inf if unknown)
+    residual : float, ‖A p − μ p‖₁ / ‖p‖₁ (eigen-residual)
+    residual_fixed : float, ‖A p/Σ(A p) − p‖₁ / ‖p‖₁ after renormalising (what stepping with renormalisation sees)
+    applications : int, applications of A spent
+    wall : float, seconds
+    status, message : 'ok' or 'not-converged' and a sentence
+    eigenvalues : all returned eigenvalues, by decreasing modulus
+    """
+
+    p: np.ndarray
+    mu: complex
+    mu2: complex | None
+    relaxation: float
+    residual: float
+    residual_fixed: float
+    applications: int
+    wall: float
+    status: str = "ok"
+    message: str = ""
+    eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class _Counted:
+    def __init__(self, apply):
+        self.apply = apply
+        self.n = 0
+
+    def __call__(self, x):
+        self.n += 1
+        return self.apply(x)
+
+
+def residual_l1(apply, p, mu=1.0):
+    """‖A p − μ p‖₁ / ‖p‖₁."""
+    ap = apply(p)
+    return float(np.abs(ap - mu * p).sum() / np.abs(p).sum()), ap
+
+
+def _orient(v, w):
+    v = np.real_if_close(v, tol=1e6)
+    v = np.real(v)
+    s = float(np.sum(v * w))
+    if s == 0:
+        s = float(v[np.argmax(np.abs(v))])
+    return v / s
+
+
+def dominant_eigenpair(apply, n, *, p0=None, weights=1.0, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV,
+                       maxiter=MAX_RESTARTS) -> StationaryResult:
+    """Dominant eigenvector of the linear operator ``apply`` (R^n -> R^n) by restarted Arnoldi.
+
+    Parameters
+    ----------
+    apply : callable, x (n,) -> A x (n,), linear
+    p0 : start vector (e.g. a time-stepped PDF); a good one saves restarts
+    weights : cell area (scalar or (n,)) used for the normalisation Σ p w = 1
+    tol : ARPACK relative accuracy of the Ritz values; the returned ``residual`` is measured independently
+    """
+    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
+
+    t0 = time.perf_counter()
+    counted = _Counted(lambda x: np.asarray(apply(np.asarray(x, dtype=np.float64)), dtype=np.float64))
+    op = LinearOperator((n, n), matvec=counted, dtype=np.float64)
+    k = max(1, min(k, n - 2))
+    ncv = max(min(ncv, n - 1), 2 * k + 1)
+    v0 = None if p0 is None else np.asarray(p0, dtype=np.float64).ravel()
+    status, message = "ok", "converged"
+    try:
+        vals, vecs = eigs(op, k=k, which="LM", v0=v0, tol=tol, ncv=ncv, maxiter=maxiter)
+    except ArpackNoConvergence as e:
+        vals, vecs = e.eigenvalues, e.eigenvectors
+        status, message = "not-converged", f"ARPACK did not converge ({len(vals)} of {k} eigenvalues)"
+        warnings.warn(message)
+        if len(vals) == 0:
+            raise
+    order = np.argsort(-np.abs(vals))
+    vals, vecs = vals[order], vecs[:, order]
+    w = np.broadcast_to(np.asarray(weights, dtype=float).ravel() if np.ndim(weights) else weights, (n,))
+    p = _orient(vecs[:, 0], w)
+    mu = complex(vals[0])
+    applications = counted.n
+    res, ap = residual_l1(apply, p, mu.real)
+    res_fixed = float(np.abs(ap / np.sum(ap * w) - p).sum() / np.abs(p).sum())
+    mu2 = complex(vals[1]) if len(vals) > 1 else None
+    relax = (-1.0 / np.log(abs(mu2) / abs(mu))) if mu2 is not None and 0 < abs(mu2) < abs(mu) else float("inf")
+    if abs(mu.imag) > 1e-8 * abs(mu):
+        status, message = "suspect", f"dominant eigenvalue {mu} is not real"
+        warnings.warn(message)
+    return StationaryResult(p=p, mu=mu, mu2=mu2, relaxation=float(relax), residual=res, residual_fixed=res_fixed,
+                            applications=applications, wall=time.perf_counter() - t0, status=status,
+                            message=message, eigenvalues=vals)
+
+
+def power_iterate(apply, p0, *, weights=1.0, tol=1e-10, max_applications=10**6, check_every=1, callback=None):
+    """Plain time stepping with renormalisation (power iteration) until ‖A p/Σ(A p)w − p‖₁/‖p‖₁ < tol.
+
+    The baseline the Arnoldi solver is measured against. Returns (p, applications, residual, wall).
+    """
+    t0 = time.perf_counter()
+    p = np.asarray(p0, dtype=np.float64).copy()
+    w = weights
+    p /= np.sum(p * w)
+    res = np.inf
+    n = 0
+    while n < max_applications:
+        q = apply(p)
+        n += 1
+        q = q / np.sum(q * w)
+        if n % check_every == 0:
+            res = float(np.abs(q - p).sum() / np.abs(p).sum())
+            if callback is not None:
+                callback(n, res)
+            if res < tol:
+                p = q
+                break
+        p = q
+    return p, n, res, time.perf_counter() - t0

@@ -1,0 +1,50 @@
+"""The Arnoldi stationary solver on operators whose fixed point is known exactly."""
+import numpy as np
+import pytest
+
+from taichi_gear.stationary import dominant_eigenpair, power_iterate
+
+
+def _slow_chain(n, gap, rng):
+    """A column-stochastic matrix with a known stationary vector and a slow mode: A = (1-gap) I + gap M,
+    M = Metropolis chain reversible w.r.t. pi. Its second eigenvalue is 1 - gap(1 - m2)."""
+    pi = rng.random(n) + 0.5
+    pi /= pi.sum()
+    M = np.zeros((n, n))
+    for i in range(n):
+        for j in (i - 1, i + 1):
+            if 0 <= j < n:
+                M[j, i] = 0.5 * min(1.0, pi[j] / pi[i])
+        M[i, i] = 1.0 - M[:, i].sum()
+    A = (1 - gap) * np.eye(n) + gap * M
+    return A, pi
+
+
+def test_arnoldi_finds_known_stationary_vector_and_gap(rng):
+    A, pi = _slow_chain(200, 0.05, rng)
+    r = dominant_eigenpair(lambda x: A @ x, 200, tol=1e-12)
+    assert r.status == "ok"
+    assert abs(r.mu - 1) < 1e-12
+    np.testing.assert_allclose(r.p / r.p.sum(), pi, rtol=1e-9)
+    ev = np.sort(np.abs(np.linalg.eigvals(A)))[::-1]
+    assert r.relaxation == pytest.approx(-1 / np.log(ev[1]), rel=1e-6)
+    assert r.residual < 1e-11
+
+
+def test_arnoldi_beats_power_iteration_on_a_slow_operator(rng):
+    A, pi = _slow_chain(40, 0.2, rng)
+    r = dominant_eigenpair(lambda x: A @ x, 40, tol=1e-10)
+    p, n, res, _ = power_iterate(lambda x: A @ x, np.ones(40), tol=1e-12, max_applications=400000)
+    assert res < 1e-10
+    np.testing.assert_allclose(p / p.sum(), pi, rtol=1e-6)
+    np.testing.assert_allclose(r.p / r.p.sum(), pi, rtol=1e-8)
+    assert n > 5 * r.applications  # the whole point of the solver
+
+
+def test_mass_defect_reported():
+    """An operator that loses mass: the dominant eigenvalue is < 1 and is reported, p still found."""
+    rng = np.random.default_rng(3)
+    A, pi = _slow_chain(80, 0.3, rng)
+    r = dominant_eigenpair(lambda x: 0.999 * (A @ x), 80, tol=1e-12)
+    assert r.mu.real == pytest.approx(0.999, abs=1e-12)
+    np.testing.assert_allclose(r.p / r.p.sum(), pi, rtol=1e-9)
