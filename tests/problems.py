@@ -1,0 +1,142 @@
+"""Analytic and independent reference cases for the tests (scipy's fun_X / sol_X style).
+
+Flow-map cases (this file is shared: other areas append their cases below, in their own section):
+
+* ``sol_expm``: exact solution of one region's linear ODE *without* crossing, from the matrix
+  exponential of the augmented 5x5 system z = (Θ, Φ, 1, cos 2πt, sin 2πt), z' = M z
+  (scipy.linalg.expm; independent of the closed forms in taichi_gear.reference.flow).
+* ``sol_free_unforced``: free flight for ε = 0 in elementary form.
+* ``sol_ivp``: scipy solve_ivp (DOP853) of eq. (11) without noise, restarted at every crossing of
+  Θ = ±β found by its event location; returns the end state and the crossing times.
+* ``FLOW_STARTS``: start states in free play, in contact, on the boundaries, with several crossings.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+# ---------------------------------------------------------------------------------------------
+# flow map
+# ---------------------------------------------------------------------------------------------
+TWO_PI = 2.0 * math.pi
+
+# (name, Θ0, Φ0): Table-1 scales, β = 6e-4, contact speeds ~ 1e-3
+FLOW_STARTS = [
+    ("free_centre_slow", 0.0, 1e-3),
+    ("free_to_upper", 5e-4, 2e-3),
+    ("upper_to_free", 7e-4, -2e-3),
+    ("lower_to_free", -7e-4, 1e-3),
+    ("free_to_lower", -5e-4, -3e-3),
+    ("upper_at_rest", 6.5e-4, 0.0),
+    ("on_upper_boundary_in", 6e-4, 1e-3),
+    ("on_lower_boundary_in", -6e-4, -1e-3),
+    ("origin_at_rest", 0.0, 0.0),
+    ("deep_upper", 1e-3, 0.0),
+    ("fast_free", 0.0, 8e-3),
+]
+
+
+def region_matrix(region: int, p):
+    """5x5 generator M of z = (Θ, Φ, 1, cos 2πt, sin 2πt) in one region (UPPER 1, FREE 0, LOWER −1)."""
+    k = 2.0 * p.kappa if region != 0 else 0.0
+    f = 4.0 * math.pi * p.delta + (2.0 * p.kappa * p.beta * region if region != 0 else 0.0)
+    M = np.zeros((5, 5))
+    M[0, 1] = 1.0
+    M[1, 0] = -k
+    M[1, 1] = -p.delta
+    M[1, 2] = f
+    M[1, 3] = p.eps
+    M[3, 4] = -TWO_PI
+    M[4, 3] = TWO_PI
+    return M
+
+
+def sol_expm(theta, phi, t0, dt, region: int, p):
+    """End state of the region's linear ODE over dt (no switching), by expm of the augmented system."""
+    z0 = np.array([theta, phi, 1.0, math.cos(TWO_PI * t0), math.sin(TWO_PI * t0)])
+    z = expm(region_matrix(region, p) * dt) @ z0
+    return z[0], z[1]
+
+
+def sol_free_unforced(theta, phi, dt, p):
+    """Free flight for ε = 0: Φ → 4π at rate δ; Θ integrates Φ (elementary form, δ = 0 allowed).
+
+    Evaluated with mpmath at 40 digits: in double precision 4πt − 4π(1 − e^{−δt})/δ cancels.
+    """
+    import mpmath as mp
+
+    with mp.workdps(40):
+        d, t = mp.mpf(p.delta), mp.mpf(dt)
+        g = -mp.expm1(-d * t) / d if p.delta > 0 else t      # (1 − e^{−δt})/δ
+        ph = 4 * mp.pi + (mp.mpf(phi) - 4 * mp.pi) * mp.exp(-d * t)
+        th = mp.mpf(theta) + 4 * mp.pi * t + (mp.mpf(phi) - 4 * mp.pi) * g
+        return float(th), float(ph)
+
+
+def _rhs_region(region, p):
+    b = p.beta
+
+    def f(t, y):
+        B = (y[0] - b) if region == 1 else ((y[0] + b) if region == -1 else 0.0)
+        return [y[1], 4 * math.pi * p.delta - p.delta * y[1] - 2 * p.kappa * B + p.eps * math.cos(TWO_PI * t)]
+    return f
+
+
+def sol_ivp(theta, phi, t0, dt, p, rtol=1e-12, atol=1e-15, dense=False):
+    """scipy DOP853 with terminal events at Θ = ±β, restarted at each crossing (eq. 11, no noise).
+
+    The start region on a boundary follows the direction of motion (as the package's rule).
+    Returns (theta, phi, crossing_times, pieces): ``pieces`` is a list of (t_a, t_b, region,
+    dense OdeSolution or None) covering the step in integration order.
+    """
+    b = p.beta
+    sgn = 1.0 if dt > 0 else -1.0
+
+    def reg_of(th, ph):
+        if th > b or (th == b and ph * sgn > 0):
+            return 1
+        if th < -b or (th == -b and ph * sgn < 0):
+            return -1
+        return 0
+
+    t, t1 = float(t0), float(t0) + float(dt)
+    y = np.array([theta, phi], dtype=float)
+    r = reg_of(theta, phi)
+    times, pieces = [], []
+    while (t1 - t) * sgn > 0:
+        evs, bnds = [], []
+        # event directions refer to the integration order (scipy), not to t
+        if r in (0, 1):
+            e1 = lambda tt, yy: yy[0] - b  # noqa: E731
+            e1.terminal = True
+            e1.direction = -1.0 if r == 1 else 1.0
+            evs.append(e1)
+            bnds.append(b)
+        if r in (0, -1):
+            e2 = lambda tt, yy: yy[0] + b  # noqa: E731
+            e2.terminal = True
+            e2.direction = 1.0 if r == -1 else -1.0
+            evs.append(e2)
+            bnds.append(-b)
+        sol = solve_ivp(_rhs_region(r, p), (t, t1), y, method="DOP853", rtol=rtol, atol=atol, events=evs,
+                        dense_output=dense)
+        if sol.status == 1:
+            hits = [(te[0], ye[0], k) for k, (te, ye) in enumerate(zip(sol.t_events, sol.y_events)) if len(te)]
+            te, ye, k = min(hits, key=lambda h: (h[0] - t) * sgn)
+            if abs(te - t) <= 1e-15:
+                raise RuntimeError("sol_ivp: event at the start of a segment")
+            bnd = bnds[k]
+            pieces.append((t, te, r, sol.sol))
+            y = np.array([bnd, ye[1]])
+            times.append(te)
+            r = 0 if r != 0 else (1 if bnd > 0 else -1)
+            t = te
+        elif sol.status == 0:
+            pieces.append((t, t1, r, sol.sol))
+            t, y = t1, sol.y[:, -1]
+        else:
+            raise RuntimeError(f"sol_ivp failed: {sol.message}")
+    return y[0], y[1], times, pieces
