@@ -1,0 +1,79 @@
+"""Parameter sweep: run a job (exact ε = 0 PDF, ...) at every point of a Cartesian parameter grid; DIR/sweep.nc.
+
+Example::
+
+    taichi-gear sweep --preset unforced --vary delta=3e-5,1.5e-4,3e-4 --vary lam=1e-5,3e-5 --grid 128x64 \\
+        --out outputs/sweep-exact --map mass_upper
+
+Finished points are kept in DIR/points/; a rerun with the same settings computes only the missing ones.
+Exit code 0 when every point succeeded, 1 when some failed (see the status column), 2 for bad input.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..params import ParamError
+
+JOB_OPTION_PREFIX = "opt_"   # argparse dests with this prefix are passed to the job as options[<rest>]
+
+
+def add_job_arguments(p):
+    """Options passed through to the job. Each is an argument with ``dest='opt_<key>'`` and default None;
+    a given one arrives as ``options[<key>]`` (an option not given is not passed, so jobs that do not know
+    it are not bothered). Add the PI solver's options here."""
+    from ..grid import parse_grid
+
+    g = p.add_argument_group("job options (passed to the job)")
+    g.add_argument("--grid", type=parse_grid, default=None, dest=JOB_OPTION_PREFIX + "grid", metavar="NTHxNPHI",
+                   help="grid size per point (the job's default when not given; 'exact': 256x128)")
+    return g
+
+
+def job_options(args) -> dict:
+    """The ``options`` dict of the job: every given ``opt_<key>`` argument, plus ``arch`` when --arch is given."""
+    opts = {k[len(JOB_OPTION_PREFIX):]: v for k, v in vars(args).items()
+            if k.startswith(JOB_OPTION_PREFIX) and v is not None}
+    if getattr(args, "arch", None):
+        opts["arch"] = args.arch
+    return opts
+
+
+def add_arguments(p):
+    from ..sweep import JOBS
+
+    p.add_argument("--vary", action="append", default=[], required=True, metavar="NAME=V1,V2,...",
+                   help="a varied parameter (beta, delta, eps, kappa, lam) and its values; repeatable, "
+                        "one dataset dimension each")
+    p.add_argument("--job", default="exact", help=f"job per point ({', '.join(JOBS)}); default exact")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: one per core; 0: in this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask distributed scheduler address (e.g. tcp://10.0.0.5:8786) instead of local processes")
+    p.add_argument("--out", required=True, metavar="DIR", help="results directory (points/, sweep.nc)")
+    p.add_argument("--map", action="append", default=[], metavar="METRIC",
+                   help="also write DIR/map_<METRIC>.png over the first two varied parameters; repeatable")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_job_arguments(p)
+
+
+def run(args) -> int:
+    from ..sweep import parse_vary, plot_map, run_sweep, metrics_table, DATASET_FILE
+
+    vary = parse_vary(args.vary)
+    if args.map:
+        if len(vary) < 2:
+            raise ParamError("--map needs two --vary parameters (the map's x and y)")
+        extra = [n for n in list(vary)[2:] if len(vary[n]) > 1]
+        if extra:
+            raise ParamError(f"--map draws the first two --vary parameters; {extra[0]} must then have one value")
+    ds = run_sweep(args.params, vary, job=args.job, options=job_options(args), out_dir=args.out,
+                   workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+    print(metrics_table(ds))
+    print(f"dataset: {Path(args.out) / DATASET_FILE}")
+    x, y = list(vary)[:2] if len(vary) >= 2 else (None, None)
+    for metric in args.map:
+        path = Path(args.out) / f"map_{metric}.png"
+        plot_map(ds, x=x, y=y, metric=metric, path=path,
+                 overlay="regime" if "regime" in ds and ds["regime"].dtype.kind == "O" else None)
+        print(f"map: {path}")
+    return 1 if ds.attrs["n_failed"] else 0
