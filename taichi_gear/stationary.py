@@ -154,3 +154,70 @@ def power_iterate(apply, p0, *, weights=1.0, tol=1e-10, max_applications=10**6, 
                 break
         p = q
     return p, n, res, time.perf_counter() - t0
+
+
+# ---- the PI operator ----------------------------------------------------------------------------
+def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, autonomous=None) -> dict:
+    """Asymptotic periodic PDF of a ``pathint.PIOperator``: fixed point at phase 0, every phase, period mean.
+
+    Parameters
+    ----------
+    op : PIOperator (linear: ``clip_negative=False``)
+    p0 : (Nθ, NΦ) start vector, e.g. a time-stepped PDF (default: the Fig. 6 initial PDF)
+    tol : ARPACK tolerance (the residuals returned are measured independently)
+    autonomous : bool or None
+        Use Arnoldi on ONE step operator (valid only for ε = 0, where all steps are equal); None: when ε = 0.
+
+    Returns
+    -------
+    dict with
+      pdf (Nθ, NΦ)       the stationary PDF at phase 0, normalised on the grid
+      phases (K, Nθ, NΦ) the PDF after steps 1..K of the period (phase k/K; phases[-1] is phase 1 ≡ 0)
+      pdf_mean           mean over those K phases (the period average of Sect. 6.2, as ``run_pi``)
+      residual           ‖P p − p‖₁/‖p‖₁ after renormalisation (P = one period)
+      eig_residual       ‖A p − μ p‖₁/‖p‖₁ of the operator A that Arnoldi used
+      mu, mu2            dominant and next eigenvalue of A; ``mass_defect`` = |μ| − 1 per period
+      relaxation_periods −1/ln|μ₂/μ₁| converted to periods: the slowest transient decays by 1/e in this many
+      applications      applications of A, and ``periods_applied`` the same in units of one period
+      wall_s, status, message, method
+    """
+    from .pathint import PIOperator  # noqa: F401  (type only)
+
+    g = op.grid
+    shape = g.shape
+    n = shape[0] * shape[1]
+    K = op.K
+    if autonomous is None:
+        autonomous = op.params.eps == 0.0
+    if autonomous and op.params.eps != 0.0:
+        raise ValueError("autonomous=True needs eps = 0 (otherwise the step operators differ by phase)")
+    if p0 is None:
+        from .initial import default_init
+        p0 = default_init(op.params).pdf(g)
+    p0 = np.asarray(p0, dtype=np.float64)
+    if autonomous:
+        def apply(x):
+            return op.step(x.reshape(shape), 0).ravel()
+        per = 1.0 / K
+        method = "arnoldi-step"
+    else:
+        def apply(x):
+            return op.period(x.reshape(shape)).ravel()
+        per = 1.0
+        method = "arnoldi-period"
+    r = dominant_eigenpair(apply, n, p0=p0.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv)
+    p = r.p.reshape(shape)
+    # every phase of the period, renormalised (the operator's small mass defect is not physics)
+    phases = np.empty((K,) + shape)
+    q = p.copy()
+    for j in range(K):
+        q = op.step(q, j)
+        q = q / g.mass(q)
+        phases[j] = q
+    residual = float(np.abs(phases[-1] - p).sum() / np.abs(p).sum())
+    mu = r.mu
+    relax = r.relaxation * per
+    return dict(pdf=p, phases=phases, pdf_mean=phases.mean(axis=0), residual=residual, eig_residual=r.residual,
+                mu=mu, mu2=r.mu2, mass_defect=float(abs(mu) ** (1.0 / per) - 1.0), relaxation_periods=float(relax),
+                applications=r.applications, periods_applied=r.applications * per, wall_s=r.wall, status=r.status,
+                message=r.message, method=method, eigenvalues=r.eigenvalues)
