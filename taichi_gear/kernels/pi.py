@@ -1,0 +1,274 @@
+"""Taichi kernels of one path-integration step (eqs. 12-18); plain-numpy twin: ``taichi_gear.reference.pi``.
+
+One step from phase t to t + Δt on the cell-centred grid (node (i, j) at Θ = θ0 + (i + ½)hθ,
+Φ = φ0 + (j + ½)hΦ):
+
+1. ``bspline_prefilter`` (cubic B-spline only): coefficients c of p_old, zero padded, by one Thomas
+   solve of (c[i−1] + 4c[i] + c[i+1])/6 = p[i] per grid line (one thread per line, Θ then Φ).
+2. ``flow_nodes``: the pre-image F⁻¹(y) of every node from ``kernels.flow.flow_step`` over −Δt from
+   phase t + Δt, and a flag for the nodes whose forward image F(y) leaves the box (mass that leaves
+   the grid). Then ``transport_points`` (no cache: every step), or once per phase ``build_stencil``
+   and every step ``transport_cached`` (periodic cache): q = exp(δΔt)·p_old(F⁻¹(y)) by a separable
+   stencil of S = 2 (bilinear) or 4 (cubic B-spline) points per axis; zero padding, and 0 for a
+   pre-image outside the grid box.
+3. ``convolve_phi``: p_new[i, j] = Σ_k g[k + K] q[i, j − k] (the Gaussian of eq. 18), zero padded.
+4. ``row_stats``: per Θ-row sums for the bookkeeping (one thread per row: deterministic sums),
+   optional clipping of negative values.
+
+All arrays are f64 ``ti.types.ndarray``; parameters are scalar kernel arguments; the stencil size S is
+a compile-time template (2 or 4), so each kernel exists in at most two compiled versions.
+"""
+
+import taichi as ti
+
+from .flow import flow_step
+
+__all__ = ["INVALID", "NSTAT", "STAT_COLUMNS", "bspline_prefilter", "flow_nodes", "build_stencil",
+           "transport_cached", "transport_points", "convolve_phi", "row_stats", "interp_points", "scale"]
+
+INVALID = -(1 << 30)      # base index of a pre-image outside the grid box (same as reference.pi.INVALID)
+BIG = 1e300               # start value of a running minimum
+# columns of the per-row statistics written by ``row_stats``
+STAT_COLUMNS = ("mass", "out_transport", "out_noise", "min_value", "neg_mass")
+NSTAT = len(STAT_COLUMNS)
+
+f64a1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
+f64a2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
+f64a4 = ti.types.ndarray(dtype=ti.f64, ndim=4)
+i32a3 = ti.types.ndarray(dtype=ti.i32, ndim=3)
+i8a3 = ti.types.ndarray(dtype=ti.i8, ndim=3)
+
+
+@ti.func
+def _axis_stencil(u, n, S: ti.template()):
+    """Base index and weights of the S-point stencil at fractional index u (twin: reference.pi.stencil)."""
+    base = INVALID
+    w = ti.Vector([0.0] * S, dt=ti.f64)
+    if u >= -0.5 and u <= ti.cast(n, ti.f64) - 0.5:
+        f = ti.floor(u)
+        t = u - f
+        if ti.static(S == 2):
+            base = ti.cast(f, ti.i32)
+            w = ti.Vector([1.0 - t, t], dt=ti.f64)
+        else:
+            base = ti.cast(f, ti.i32) - 1
+            s = 1.0 - t
+            w = ti.Vector([s * s * s / 6.0,
+                           ((3.0 * t - 6.0) * t * t + 4.0) / 6.0,
+                           (((-3.0 * t + 3.0) * t + 3.0) * t + 1.0) / 6.0,
+                           t * t * t / 6.0], dt=ti.f64)
+    return base, w
+
+
+@ti.func
+def _evaluate(src: ti.template(), bt, wt, bp, wp, nth, nph, S: ti.template()):
+    """Σ_a wt[a] Σ_b wp[b] src[bt + a, bp + b] with zero padding; 0 when either base is INVALID."""
+    val = 0.0
+    if bt != INVALID and bp != INVALID:
+        if bt >= 0 and bt + S <= nth and bp >= 0 and bp + S <= nph:
+            for a in ti.static(range(S)):
+                row = 0.0
+                for b in ti.static(range(S)):
+                    row += wp[b] * src[bt + a, bp + b]
+                val += wt[a] * row
+        else:
+            for a in ti.static(range(S)):
+                ia = bt + a
+                if ia >= 0 and ia < nth:
+                    row = 0.0
+                    for b in ti.static(range(S)):
+                        jb = bp + b
+                        if jb >= 0 and jb < nph:
+                            row += wp[b] * src[ia, jb]
+                    val += wt[a] * row
+    return val
+
+
+@ti.func
+def _outside(th, ph, th0, hth, nth, ph0, hph, nph):
+    ut = (th - th0) / hth - 0.5
+    up = (ph - ph0) / hph - 0.5
+    out = 0
+    if not (ut >= -0.5 and ut <= ti.cast(nth, ti.f64) - 0.5 and up >= -0.5 and up <= ti.cast(nph, ti.f64) - 0.5):
+        out = 1
+    return out
+
+
+@ti.kernel
+def bspline_prefilter(p: f64a2, c: f64a2, m_th: f64a1, m_ph: f64a1):
+    """Zero-padded cubic B-spline coefficients c (Nθ, NΦ) of node values p (Nθ, NΦ).
+
+    Thomas algorithm for tridiag(1, 4, 1)·c = 6p along Θ (one thread per column), then along Φ
+    (one thread per row, in place). ``m_th`` (Nθ,), ``m_ph`` (NΦ,) are the pivots
+    m[0] = 1/4, m[i] = 1/(4 − m[i−1]) (the same for every line).
+    """
+    nth = p.shape[0]
+    nph = p.shape[1]
+    for j in range(nph):
+        c[0, j] = 6.0 * p[0, j] * m_th[0]
+        for i in range(1, nth):
+            c[i, j] = (6.0 * p[i, j] - c[i - 1, j]) * m_th[i]
+        for ii in range(1, nth):
+            i = nth - 1 - ii
+            c[i, j] -= m_th[i] * c[i + 1, j]
+    for i in range(nth):
+        c[i, 0] = 6.0 * c[i, 0] * m_ph[0]
+        for j in range(1, nph):
+            c[i, j] = (6.0 * c[i, j] - c[i, j - 1]) * m_ph[j]
+        for jj in range(1, nph):
+            j = nph - 1 - jj
+            c[i, j] -= m_ph[j] * c[i, j + 1]
+
+
+@ti.kernel
+def flow_nodes(k: ti.i32, scheme: ti.template(), t0: ti.f64, dt: ti.f64,
+               th0: ti.f64, hth: ti.f64, ph0: ti.f64, hph: ti.f64,
+               beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64,
+               pre_th: f64a2, pre_ph: f64a2, outflag: i8a3, fw_th: f64a2, fw_ph: f64a2, store_fw: ti.i32):
+    """Pre-images F⁻¹(y) of all nodes (flow from t0 + Δt over −Δt) into pre_th, pre_ph (Nθ, NΦ), and
+    outflag[k] (K', Nθ, NΦ) int8 = 1 where the forward image F(y) over [t0, t0 + Δt] leaves the box;
+    with store_fw ≠ 0 also the forward images into fw_th, fw_ph (Nθ, NΦ) (for the diagnostics).
+
+    The only kernel that inlines ``flow_step``, once (a runtime loop over the two directions), for the
+    one scheme (template argument: SCHEME_EXACT or SCHEME_RK4): the flow map is large and compiling it
+    dominates the first call.
+    """
+    nth = pre_th.shape[0]
+    nph = pre_th.shape[1]
+    for i, j in ti.ndrange(nth, nph):
+        th = th0 + (ti.cast(i, ti.f64) + 0.5) * hth
+        ph = ph0 + (ti.cast(j, ti.f64) + 0.5) * hph
+        for d in range(2):
+            tt = t0 + dt
+            h = -dt
+            if d == 1:
+                tt = t0
+                h = dt
+            r = flow_step(scheme, th, ph, tt, h, beta, delta, eps, kappa)
+            if d == 0:
+                pre_th[i, j] = r[0]
+                pre_ph[i, j] = r[1]
+            else:
+                outflag[k, i, j] = ti.cast(_outside(r[0], r[1], th0, hth, nth, ph0, hph, nph), ti.i8)
+                if store_fw != 0:
+                    fw_th[i, j] = r[0]
+                    fw_ph[i, j] = r[1]
+
+
+@ti.kernel
+def build_stencil(k: ti.i32, pre_th: f64a2, pre_ph: f64a2, th0: ti.f64, hth: ti.f64, ph0: ti.f64, hph: ti.f64,
+                  base_t: i32a3, base_p: i32a3, wt: f64a4, wp: f64a4, S: ti.template()):
+    """Periodic cache of phase slot k from the pre-images (``flow_nodes``).
+
+    base_t, base_p : (K, Nθ, NΦ) int32 stencil base indices (INVALID: pre-image outside the box);
+    wt, wp : (K, Nθ, NΦ, S) weights.
+    """
+    nth = pre_th.shape[0]
+    nph = pre_th.shape[1]
+    for i, j in ti.ndrange(nth, nph):
+        bt, at = _axis_stencil((pre_th[i, j] - th0) / hth - 0.5, nth, S)
+        bp, ap = _axis_stencil((pre_ph[i, j] - ph0) / hph - 0.5, nph, S)
+        base_t[k, i, j] = bt
+        base_p[k, i, j] = bp
+        for a in ti.static(range(S)):
+            wt[k, i, j, a] = at[a]
+            wp[k, i, j, a] = ap[a]
+
+
+@ti.kernel
+def transport_cached(src: f64a2, q: f64a2, base_t: i32a3, base_p: i32a3, wt: f64a4, wp: f64a4,
+                     k: ti.i32, growth: ti.f64, S: ti.template()):
+    """q = growth · (interpolant of src at the cached pre-images of phase slot k); shapes (Nθ, NΦ).
+
+    src : node values (bilinear) or B-spline coefficients; growth = exp(δΔt).
+    """
+    nth = q.shape[0]
+    nph = q.shape[1]
+    for i, j in ti.ndrange(nth, nph):
+        at = ti.Vector([0.0] * S, dt=ti.f64)
+        ap = ti.Vector([0.0] * S, dt=ti.f64)
+        for a in ti.static(range(S)):
+            at[a] = wt[k, i, j, a]
+            ap[a] = wp[k, i, j, a]
+        q[i, j] = growth * _evaluate(src, base_t[k, i, j], at, base_p[k, i, j], ap, nth, nph, S)
+
+
+@ti.kernel
+def transport_points(src: f64a2, q: f64a2, pre_th: f64a2, pre_ph: f64a2,
+                     th0: ti.f64, hth: ti.f64, ph0: ti.f64, hph: ti.f64, growth: ti.f64, S: ti.template()):
+    """q = growth · (interpolant of src at the pre-images pre_th, pre_ph); the path without the cache."""
+    nth = q.shape[0]
+    nph = q.shape[1]
+    for i, j in ti.ndrange(nth, nph):
+        bt, at = _axis_stencil((pre_th[i, j] - th0) / hth - 0.5, nth, S)
+        bp, ap = _axis_stencil((pre_ph[i, j] - ph0) / hph - 0.5, nph, S)
+        q[i, j] = growth * _evaluate(src, bt, at, bp, ap, nth, nph, S)
+
+
+@ti.kernel
+def convolve_phi(q: f64a2, out: f64a2, g: f64a1):
+    """out[i, j] = Σ_k g[k + K] q[i, j − k], k = −K..K, zero padded in Φ; g has 2K + 1 weights."""
+    nth = q.shape[0]
+    nph = q.shape[1]
+    K = (g.shape[0] - 1) // 2
+    for i, j in ti.ndrange(nth, nph):
+        s = 0.0
+        for m in range(2 * K + 1):
+            jj = j - (m - K)
+            if jj >= 0 and jj < nph:
+                s += g[m] * q[i, jj]
+        out[i, j] = s
+
+
+@ti.kernel
+def row_stats(p_new: f64a2, q: f64a2, p_old: f64a2, outflag: i8a3, k: ti.i32, leak: f64a1,
+              rows: f64a2, clip: ti.i32):
+    """Per-row bookkeeping sums (one thread per Θ row, serial over Φ: reproducible to the bit).
+
+    rows (Nθ, NSTAT): Σ p_new, Σ p_old·[forward image leaves the box], Σ q·leak, min p_new,
+    −Σ min(p_new, 0) (all node sums, times the cell area by the caller). With clip ≠ 0 the
+    negative values of p_new are set to 0 (after they were counted).
+    """
+    nth = p_new.shape[0]
+    nph = p_new.shape[1]
+    for i in range(nth):
+        mass = 0.0
+        out_t = 0.0
+        out_n = 0.0
+        mn = BIG
+        neg = 0.0
+        for j in range(nph):
+            v = p_new[i, j]
+            mn = ti.min(mn, v)
+            if v < 0.0:
+                neg -= v
+                if clip != 0:
+                    v = 0.0
+                    p_new[i, j] = 0.0
+            mass += v
+            out_n += q[i, j] * leak[j]
+            if outflag[k, i, j] != 0:
+                out_t += p_old[i, j]
+        rows[i, 0] = mass
+        rows[i, 1] = out_t
+        rows[i, 2] = out_n
+        rows[i, 3] = mn
+        rows[i, 4] = neg
+
+
+@ti.kernel
+def interp_points(src: f64a2, ut: f64a1, up: f64a1, out: f64a1, S: ti.template()):
+    """Interpolant of src (node values or B-spline coefficients) at fractional indices (ut, up), (M,)."""
+    nth = src.shape[0]
+    nph = src.shape[1]
+    for m in range(ut.shape[0]):
+        bt, at = _axis_stencil(ut[m], nth, S)
+        bp, ap = _axis_stencil(up[m], nph, S)
+        out[m] = _evaluate(src, bt, at, bp, ap, nth, nph, S)
+
+
+@ti.kernel
+def scale(a: f64a2, f: ti.f64):
+    """a *= f in place."""
+    for i, j in ti.ndrange(a.shape[0], a.shape[1]):
+        a[i, j] *= f

@@ -1,0 +1,79 @@
+"""`taichi-gear pi`: bad input is one line on stderr and exit code 2 before any kernel runs; a tiny run
+writes a loadable result; --resume continues a run."""
+import numpy as np
+import pytest
+
+from taichi_gear import backend
+from taichi_gear.cli import main
+from taichi_gear.io import load_result
+
+TINY = ["--grid", "16x12", "--dt", "0.25", "--quiet", "--set", "lam=1e-4", "--snapshot-every", "1"]
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["--dt", "0.03"], "--dt"),
+    (["--dt", "-0.1"], "--dt"),
+    (["--dt", "0"], "--dt"),
+    (["--periods", "-2"], "--periods"),
+    (["--periods", "0"], "--periods"),
+    (["--periods", "two"], "--periods"),
+    (["--grid", "4x4"], "--grid"),
+    (["--grid", "abc"], "--grid"),
+    (["--theta-range", "1e-3,-1e-3"], "--theta-range"),
+    (["--phi-range", "0,0"], "--phi-range"),
+    (["--phi-range", "1"], "--phi-range"),
+    (["--init", "gauss:0.5,0,1e-4,1e-4"], "--init"),
+    (["--init", "nonsense"], "--init"),
+    (["--interp", "cubic"], "--interp"),
+    (["--flow", "euler"], "--flow"),
+    (["--snapshots-per-period", "-1"], "--snapshots-per-period"),
+    (["--snapshot-every", "0"], "--snapshot-every"),
+    (["--dt", "0.25", "--snapshots-per-period", "5"], "--snapshots-per-period"),
+    (["--set", "lam=-1"], "lam"),
+    (["--preset", "nope"], "preset"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, word):
+    before = dict(backend.info())
+    rc = main(["pi", "--out", str(tmp_path / "o")] + argv)
+    err = capsys.readouterr().err
+    assert rc == 2
+    lines = [s for s in err.splitlines() if s.strip()]
+    assert len(lines) == 1 and word in lines[0], err
+    assert backend.info() == before                 # no kernel ran (Taichi not even initialised anew)
+    assert not (tmp_path / "o").exists()
+
+
+def test_missing_out_is_an_error(capsys):
+    assert main(["pi"] + TINY) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+def test_tiny_run_writes_a_result_and_resumes(tmp_path, capsys, ti_cpu):
+    out = tmp_path / "run"
+    assert main(["pi", "--out", str(out), "--periods", "2", "--checkpoint-every", "1"] + TINY) == 0
+    text = capsys.readouterr().out
+    assert "wrote" in text
+    arrays, meta = load_result(out)
+    for k in ("theta", "phi", "pdf", "pdf_mean", "mass", "snapshots", "snapshot_times", "marg_theta", "marg_phi"):
+        assert k in arrays, k
+    assert arrays["pdf"].shape == (16, 12) and arrays["mass"].shape == (8,)
+    assert arrays["snapshots"].shape == (5, 16, 12) and np.allclose(arrays["snapshot_times"], [0, .5, 1, 1.5, 2])
+    assert meta["params"]["lam"] == 1e-4 and meta["dt"] == 0.25 and meta["periods"] == 2
+    assert meta["interp"] == "bspline" and meta["flow"] == "exact" and meta["arch"]["arch"]
+    assert (out / "checkpoint.npz").exists()
+    # continue to 3 periods: same as a straight 3-period run
+    assert main(["pi", "--out", str(out), "--periods", "3", "--resume"] + TINY) == 0
+    straight = tmp_path / "straight"
+    assert main(["pi", "--out", str(straight), "--periods", "3"] + TINY) == 0
+    a, _ = load_result(out)
+    b, _ = load_result(straight)
+    assert np.array_equal(a["pdf"], b["pdf"]) and np.array_equal(a["pdf_mean"], b["pdf_mean"])
+    assert np.array_equal(a["mass"], b["mass"])
+
+
+def test_resume_with_other_settings_is_refused(tmp_path, capsys, ti_cpu):
+    out = tmp_path / "run"
+    assert main(["pi", "--out", str(out), "--periods", "1", "--checkpoint-every", "1"] + TINY) == 0
+    capsys.readouterr()
+    rc = main(["pi", "--out", str(out), "--periods", "2", "--resume", "--interp", "linear"] + TINY)
+    assert rc == 2 and "--resume" in capsys.readouterr().err
