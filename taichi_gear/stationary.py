@@ -157,7 +157,7 @@ def power_iterate(apply, p0, *, weights=1.0, tol=1e-10, max_applications=10**6, 
 
 
 # ---- the PI operator ----------------------------------------------------------------------------
-def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, autonomous=None) -> dict:
+def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, autonomous=False) -> dict:
     """Asymptotic periodic PDF of a ``pathint.PIOperator``: fixed point at phase 0, every phase, period mean.
 
     Parameters
@@ -165,8 +165,10 @@ def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, auto
     op : PIOperator (linear: ``clip_negative=False``)
     p0 : (Nθ, NΦ) start vector, e.g. a time-stepped PDF (default: the Fig. 6 initial PDF)
     tol : ARPACK tolerance (the residuals returned are measured independently)
-    autonomous : bool or None
-        Use Arnoldi on ONE step operator (valid only for ε = 0, where all steps are equal); None: when ε = 0.
+    autonomous : bool
+        Use Arnoldi on ONE step operator (valid only for ε = 0, where all steps are equal). Off by default:
+        at δ = 3e-4 the gap per step is tiny and ARPACK on the step operator was measured to stall (64², ε = 0),
+        while Arnoldi on the period operator converged in every case tried.
 
     Returns
     -------
@@ -187,8 +189,6 @@ def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, auto
     shape = g.shape
     n = shape[0] * shape[1]
     K = op.K
-    if autonomous is None:
-        autonomous = op.params.eps == 0.0
     if autonomous and op.params.eps != 0.0:
         raise ValueError("autonomous=True needs eps = 0 (otherwise the step operators differ by phase)")
     if p0 is None:
@@ -221,3 +221,56 @@ def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, auto
                 mu=mu, mu2=r.mu2, mass_defect=float(abs(mu) ** (1.0 / per) - 1.0), relaxation_periods=float(relax),
                 applications=r.applications, periods_applied=r.applications * per, wall_s=r.wall, status=r.status,
                 message=r.message, method=method, eigenvalues=r.eigenvalues)
+
+
+def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=1e-10, out_dir=None,
+                   arch=None, cache="auto", warm_periods=0) -> dict:
+    """Stationary periodic PDF on ``grid`` (``taichi-gear pi --stationary``), saved in the ``run_pi`` layout.
+
+    Arrays: theta, phi, pdf (phase 0), pdf_mean (period average), phases (K, Nθ, NΦ), marginals of both,
+    residual, relaxation_periods; meta: params, grid, scheme, arch, applications, timings, landscape metrics,
+    the numerical-diffusion diagnostic of the stationary PDF.
+    """
+    from . import diagnostics as diag_mod
+    from .analysis import landscape_metrics, marginals
+    from .initial import GaussInit, default_init
+    from .pathint import PIOperator, steps_per_period
+
+    steps_per_period(dt)
+    if init is None:
+        init = default_init(params)
+    if isinstance(init, GaussInit):
+        init.check_on(grid)
+        p0 = init.pdf(grid)
+        init_spec = init.spec
+    else:
+        p0, init_spec = np.asarray(init, dtype=np.float64), "array"
+    t0 = time.perf_counter()
+    op = PIOperator(params, grid, dt, interp, flow, cache=cache, arch=arch)
+    for _ in range(int(warm_periods)):
+        p0 = op.period(p0)
+    r = solve_pi_stationary(op, p0=p0, tol=tol)
+    wall = time.perf_counter() - t0
+    th, ph = grid.theta, grid.phi
+    mt, mp = marginals(r["pdf"], th, ph)
+    mtm, mpm = marginals(r["pdf_mean"], th, ph)
+    diag = diag_mod.numerical_diffusion(op, r["pdf"], 0, warn=True)
+    metrics = landscape_metrics(r["pdf_mean"], th, ph, params.beta, params.kappa)
+    arrays = dict(theta=th, phi=ph, pdf=r["pdf"], pdf_mean=r["pdf_mean"], phases=r["phases"],
+                  marg_theta=mt, marg_phi=mp, marg_theta_mean=mtm, marg_phi_mean=mpm,
+                  residual=np.array(r["residual"]), relaxation_periods=np.array(r["relaxation_periods"]),
+                  eigenvalues=np.asarray(r["eigenvalues"]))
+    meta = dict(kind="stationary", params=params.to_dict(), grid=grid.to_dict(), dt=op.dt, steps_per_period=op.K,
+                interp=interp, flow=flow, init=init_spec, arch=op.backend_info, dtype="f64",
+                method=r["method"], tol=tol, residual=r["residual"], eig_residual=r["eig_residual"],
+                mu=[r["mu"].real, r["mu"].imag],
+                mu2=None if r["mu2"] is None else [r["mu2"].real, r["mu2"].imag],
+                mass_defect_per_period=r["mass_defect"], relaxation_periods=r["relaxation_periods"],
+                applications=r["applications"], periods_applied=r["periods_applied"], warm_periods=int(warm_periods),
+                status=r["status"], message=r["message"], operator=op.describe(),
+                timings=dict(wall_s=wall, arnoldi_s=r["wall_s"]), diagnostics=diag, metrics=metrics,
+                negative_mass=float(-np.minimum(r["pdf"], 0).sum() * grid.cell_area))
+    if out_dir is not None:
+        from .io import save_result
+        save_result(out_dir, arrays, meta)
+    return dict(arrays=arrays, meta=meta)

@@ -48,3 +48,47 @@ def test_mass_defect_reported():
     r = dominant_eigenpair(lambda x: 0.999 * (A @ x), 80, tol=1e-12)
     assert r.mu.real == pytest.approx(0.999, abs=1e-12)
     np.testing.assert_allclose(r.p / r.p.sum(), pi, rtol=1e-9)
+
+
+# ---- on the PI operator -------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def fast_op(ti_cpu):
+    from taichi_gear.grid import default_grid
+    from taichi_gear.params import preset
+    from taichi_gear.pathint import PIOperator
+    p = preset("fast-relax")
+    return PIOperator(p, default_grid(p, (48, 48)), 0.1, "bspline", "exact")
+
+
+def test_pi_stationary_equals_long_stepping_and_exact(fast_op):
+    """Same operator, two routes: Arnoldi and plain (renormalised) time stepping agree; both near the exact PDF."""
+    from taichi_gear.analysis import l1_distance
+    from taichi_gear.model import exact_stationary_pdf
+    from taichi_gear.stationary import solve_pi_stationary
+    g = fast_op.grid
+    r = solve_pi_stationary(fast_op, tol=1e-12)
+    assert r["status"] == "ok" and r["residual"] < 1e-10
+    shape = g.shape
+    p_step, n, res, _ = power_iterate(lambda x: fast_op.period(x.reshape(shape)).ravel(),
+                                      np.ones(shape).ravel(), weights=g.cell_area, tol=1e-13, max_applications=3000)
+    assert res < 1e-13
+    d = l1_distance(r["pdf"], p_step.reshape(shape), g.theta, g.phi)["joint"]
+    assert d < 1e-8
+    assert n > 5 * r["periods_applied"]
+    exact = exact_stationary_pdf(g.theta, g.phi, fast_op.params)
+    assert l1_distance(r["pdf"], exact, g.theta, g.phi)["joint"] < 0.15  # 48² grid, measured 0.09
+    # the slowest transient of a lightly damped oscillator decays at δ/2: 2/δ = 67 periods (contact only here)
+    assert r["relaxation_periods"] == pytest.approx(2 / fast_op.params.delta, rel=0.2)
+
+
+def test_pi_stationary_cli(ti_cpu, tmp_path, capsys):
+    from taichi_gear import cli
+    from taichi_gear.io import load_result
+    out = tmp_path / "st"
+    assert cli.main(["pi", "--preset", "fast-relax", "--grid", "32x32", "--dt", "0.1", "--stationary",
+                     "--out", str(out)]) == 0
+    a, m = load_result(out)
+    assert m["kind"] == "stationary" and m["residual"] < 1e-9
+    assert a["pdf"].shape == (32, 32) and a["phases"].shape == (10, 32, 32)
+    assert "slowest transient decays" in capsys.readouterr().out
+    assert cli.main(["pi", "--stationary", "--tol", "2", "--out", str(out)]) == 2

@@ -44,6 +44,9 @@ def add_arguments(p):
     p.add_argument("--no-cache", action="store_true", help="compute the flow in every step (no periodic cache)")
     p.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--stationary", action="store_true",
+                   help="solve for the asymptotic periodic PDF (fixed point of the one-period operator) instead of stepping")
+    p.add_argument("--tol", type=float, default=1e-10, help="--stationary: Arnoldi tolerance (default 1e-10)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 
 
@@ -61,6 +64,8 @@ def run(args) -> int:
         raise ParamError(f"--checkpoint-every {args.checkpoint_every}; allowed: integer >= 1")
     init = parse_init(args.init, params)
     init.check_on(grid)
+    if args.stationary:
+        return _run_stationary(args, params, grid, init)
     res = run_pi(params, grid, dt=args.dt, periods=args.periods, interp=args.interp, flow=args.flow, init=init,
                  snapshots_per_period=args.snapshots_per_period, snapshot_every=args.snapshot_every, out_dir=args.out,
                  checkpoint_every=args.checkpoint_every, resume=args.resume, renormalise=args.renormalise,
@@ -71,6 +76,27 @@ def run(args) -> int:
     print(f"pi: wrote {res.out_dir}/result.npz ({t['wall_s']:.1f} s, {t['ns_per_node_update']:.0f} ns per node update, "
           f"cache {'on' if res.meta['cache_used'] else 'off'})")
     return 0 if res.status in ("ok", "warning") else 1
+
+
+def _run_stationary(args, params, grid, init) -> int:
+    from ..stationary import run_stationary
+    if not 0 < args.tol < 1:
+        raise ParamError(f"--tol {args.tol}; allowed: 0 < tol < 1")
+    r = run_stationary(params, grid, dt=args.dt, interp=args.interp, flow=args.flow, init=init, tol=args.tol,
+                       out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto")
+    m = r["meta"]
+    mt = m["metrics"]
+    print(f"stationary: {m['status']}: residual |Pp - p|/|p| = {m['residual']:.2e} after {m['periods_applied']:.0f} "
+          f"periods of the operator ({m['timings']['wall_s']:.1f} s)")
+    print(f"stationary: slowest transient decays by 1/e in {m['relaxation_periods']:.0f} periods; "
+          f"mass defect of the operator {m['mass_defect_per_period']:.2e} per period")
+    print(f"stationary: P(theta > beta) = {mt['mass_upper']:.4f}, P(theta < -beta) = {mt['mass_lower']:.4f}, "
+          f"free play {mt['mass_free']:.4f}; impacts per period upper {mt['impacts_upper']:.3f}, "
+          f"lower {mt['impacts_lower']:.3f}; {mt['regime']}")
+    print(f"stationary: numerical diffusion r = {m['diagnostics'].get('r', float('nan')):.3g} "
+          f"(interpolation excess energy / physical noise energy per step)")
+    print(f"stationary: wrote {args.out}/result.npz")
+    return 0 if m["status"] == "ok" else 1
 
 
 if __name__ == "__main__":  # pragma: no cover
