@@ -1,0 +1,41 @@
+"""Compare two results (PI or MC): L1 distances of the joint PDF and both marginals, and the MC noise level.
+
+For a Monte Carlo result the sampling-noise level of each distance is simulated from the result's own
+independent path batches (``taichi_gear.compare``), and the verdict says "difference significant" or
+"within MC noise". ``--plot`` overlays the marginals (Fig. 7/8 style).
+
+Example: ``taichi-gear compare outputs/pi_demo outputs/mc_demo --field pdf_mean --plot marg.png``
+"""
+from __future__ import annotations
+
+import sys
+
+from ..params import ParamError
+
+USES_PARAMS = False
+
+
+def add_arguments(p):
+    from ..compare import FIELDS
+    p.add_argument("dir_a", help="first result directory (taichi-gear pi or mc)")
+    p.add_argument("dir_b", help="second result directory")
+    p.add_argument("--field", default="pdf_mean", choices=FIELDS, help="which PDF to compare (default pdf_mean)")
+    p.add_argument("--plot", default=None, metavar="PATH", help="save a marginal overlay figure here")
+    p.add_argument("--boot", type=int, default=None, metavar="R", help="bootstrap replicas of the noise model (default 200)")
+
+
+def run(args) -> int:
+    from ..compare import N_BOOT, compare_dirs, format_comparison, plot_comparison
+    n_boot = N_BOOT if args.boot is None else args.boot
+    if n_boot < 10:
+        raise ParamError(f"--boot {n_boot}; allowed: integer >= 10")
+    c = compare_dirs(args.dir_a, args.dir_b, args.field, n_boot=n_boot)
+    print(format_comparison(c))
+    if args.plot:
+        print(f"compare: wrote {plot_comparison(c, args.plot)}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from ..cli import main
+    sys.exit(main(["compare"] + sys.argv[1:]))
