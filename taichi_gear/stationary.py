@@ -26,6 +26,7 @@ __all__ = ["StationaryResult", "dominant_eigenpair", "power_iterate", "residual_
 ARPACK_NCV = 40     # Krylov subspace size of the restarted Arnoldi
 N_EIG = 3           # eigenvalues asked of ARPACK (dominant + the slow transients)
 MAX_RESTARTS = 400  # ARPACK restart cap
+SUSPECT_NEGATIVE = 0.05  # a fixed point with more negative mass (fraction of Σ|p|) than this is flagged 'suspect'
 
 
 @dataclass(frozen=True)
@@ -215,12 +216,19 @@ def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, auto
         q = q / g.mass(q)
         phases[j] = q
     residual = float(np.abs(phases[-1] - p).sum() / np.abs(p).sum())
+    neg = float(-np.minimum(p, 0).sum() / np.abs(p).sum())
+    status, message = r.status, r.message
+    if neg > SUSPECT_NEGATIVE and status == "ok":
+        status = "suspect"
+        message = (f"the fixed point has {neg:.1%} negative mass: the grid under-resolves the PDF (interpolation "
+                   f"error dominates); refine the grid or the box")
+        warnings.warn(message, RuntimeWarning)
     mu = r.mu
     relax = r.relaxation * per
     return dict(pdf=p, phases=phases, pdf_mean=phases.mean(axis=0), residual=residual, eig_residual=r.residual,
                 mu=mu, mu2=r.mu2, mass_defect=float(abs(mu) ** (1.0 / per) - 1.0), relaxation_periods=float(relax),
-                applications=r.applications, periods_applied=r.applications * per, wall_s=r.wall, status=r.status,
-                message=r.message, method=method, eigenvalues=r.eigenvalues)
+                applications=r.applications, periods_applied=r.applications * per, wall_s=r.wall, status=status,
+                message=message, method=method, negative_fraction=neg, eigenvalues=r.eigenvalues)
 
 
 def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=1e-10, out_dir=None,

@@ -92,3 +92,17 @@ def test_pi_stationary_cli(ti_cpu, tmp_path, capsys):
     assert a["pdf"].shape == (32, 32) and a["phases"].shape == (10, 32, 32)
     assert "slowest transient decays" in capsys.readouterr().out
     assert cli.main(["pi", "--stationary", "--tol", "2", "--out", str(out)]) == 2
+
+
+def test_under_resolved_fixed_point_is_flagged(ti_cpu):
+    """λ = 1e-5 at 2.7 cells per σΘ: the dominant eigenvector is dominated by interpolation error; it must be
+    reported as 'suspect', not passed off as a PDF."""
+    from taichi_gear.grid import Grid
+    from taichi_gear.params import preset
+    from taichi_gear.pathint import PIOperator
+    from taichi_gear.stationary import solve_pi_stationary
+    p = preset("unforced")
+    g = Grid(theta_min=3e-4, theta_max=8e-4, n_theta=48, phi_min=-2.5e-3, phi_max=2.5e-3, n_phi=48)
+    with pytest.warns(RuntimeWarning, match="negative mass"):
+        r = solve_pi_stationary(PIOperator(p, g, 0.5, "bspline", "exact"))
+    assert r["status"] == "suspect" and r["negative_fraction"] > 0.05

@@ -95,6 +95,8 @@ def _run_stationary(args, params, grid, init) -> int:
           f"lower {mt['impacts_lower']:.3f}; {mt['regime']}")
     print(f"stationary: numerical diffusion r = {m['diagnostics'].get('r', float('nan')):.3g} "
           f"(interpolation excess energy / physical noise energy per step)")
+    if m["status"] != "ok":
+        print(f"stationary: WARNING: {m['message']}")
     print(f"stationary: wrote {args.out}/result.npz")
     return 0 if m["status"] == "ok" else 1
 
