@@ -22,6 +22,7 @@ COMMANDS = {
     "compare": "compare",
     "animate": "animate",
     "figures": "figures",
+    "demo": "demo",
     "sweep": "sweep",
 }
 

@@ -23,6 +23,12 @@ def _mpl():
     return plt
 
 
+def _sci_axes(ax):
+    from matplotlib.ticker import MaxNLocator
+    ax.xaxis.set_major_locator(MaxNLocator(5))
+    ax.ticklabel_format(axis="both", style="sci", scilimits=(-2, 3))
+
+
 def draw_pdf(ax, theta, phi, pdf, beta, *, log=False, vmax=None, title=None, colorbar=True):
     """Heat map of pdf(Θ, Φ) on ``ax`` with Θ = ±β marked; colour bar with values (the paper omitted them)."""
     from matplotlib.colors import LogNorm, Normalize
@@ -42,6 +48,7 @@ def draw_pdf(ax, theta, phi, pdf, beta, *, log=False, vmax=None, title=None, col
         ax.axvline(s, color="w", lw=0.8, ls="--")
     ax.set_xlabel("Θ")
     ax.set_ylabel("dΘ/dt")
+    _sci_axes(ax)
     if title:
         ax.set_title(title, fontsize=9)
     if colorbar:
@@ -78,6 +85,8 @@ def marginals_figure(theta, phi, curves, beta, *, title=None, figsize=(9, 3.6)):
         a1.axvline(s, color="k", lw=0.6, ls=":")
     a1.set_xlabel("Θ"); a1.set_ylabel("p(Θ)")
     a2.set_xlabel("dΘ/dt"); a2.set_ylabel("p(dΘ/dt)")
+    _sci_axes(a1)
+    _sci_axes(a2)
     a2.legend(fontsize=7)
     if title:
         fig.suptitle(title, fontsize=10)
