@@ -1,13 +1,32 @@
 """taichi_gear: stochastic spur-gear dynamics with backlash by path integration and Monte Carlo.
 
-The public API (see the README):
+The public API (this list *is* the API; see the README). Importing it does not import or initialise Taichi:
+``backend.init`` does, on first use.
 
-* ``GearParams``, ``preset`` — the dimensionless model of eqs. (9)-(11), Table 1 presets.
-* ``backend.init`` — the one Taichi initialisation (arch, precision, seed).
-* ``Grid``, ``default_grid``, ``GaussInit`` — grids and initial PDFs shared by PI and Monte Carlo.
+* ``GearParams``, ``preset``, ``PRESETS``, ``ParamError`` — the dimensionless model of eqs. (9)-(11), Table 1.
+* ``Grid``, ``default_grid``, ``GaussInit``, ``parse_init`` — grids and initial PDFs shared by PI and Monte Carlo.
+* ``flow`` — the switching flow map (exact or the paper's RK4 with switch location, Sect. 5.2).
+* ``PIOperator``, ``run_pi`` — path integration, eqs. (12)-(18); ``run_stationary``, ``solve_pi_stationary`` — the
+  asymptotic periodic PDF as the fixed point of the one-period operator.
+* ``run_mc`` — Monte Carlo ensembles; ``compare_dirs`` — PI/MC distances with the MC noise level.
+* ``find_orbits`` — periodic orbits P(m, n+, n−); ``landscape_metrics`` — contact masses, impact rates.
+* ``run_sweep`` — parameter sweeps (local processes or Dask); ``load_result``/``save_result`` — result files.
 """
 __version__ = "0.1.0"
 
-from .params import GearParams, ParamError, PRESETS, preset  # noqa: E402,F401
-from .grid import Grid, default_grid  # noqa: E402,F401
-from .initial import GaussInit, parse_init  # noqa: E402,F401
+from .params import GearParams, ParamError, PRESETS, preset  # noqa: E402
+from .grid import Grid, default_grid  # noqa: E402
+from .initial import GaussInit, parse_init  # noqa: E402
+from .flowmap import flow  # noqa: E402
+from .pathint import PIOperator, run_pi  # noqa: E402
+from .stationary import run_stationary, solve_pi_stationary  # noqa: E402
+from .montecarlo import run_mc  # noqa: E402
+from .compare import compare_dirs  # noqa: E402
+from .orbits import find_orbits  # noqa: E402
+from .analysis import landscape_metrics  # noqa: E402
+from .sweep import run_sweep  # noqa: E402
+from .io import load_result, save_result  # noqa: E402
+
+__all__ = ["GearParams", "ParamError", "PRESETS", "preset", "Grid", "default_grid", "GaussInit", "parse_init",
+           "flow", "PIOperator", "run_pi", "run_stationary", "solve_pi_stationary", "run_mc", "compare_dirs",
+           "find_orbits", "landscape_metrics", "run_sweep", "load_result", "save_result", "__version__"]

@@ -184,8 +184,6 @@ def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, auto
       applications      applications of A, and ``periods_applied`` the same in units of one period
       wall_s, status, message, method
     """
-    from .pathint import PIOperator  # noqa: F401  (type only)
-
     g = op.grid
     shape = g.shape
     n = shape[0] * shape[1]

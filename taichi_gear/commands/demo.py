@@ -29,8 +29,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    import numpy as np
-
     from ..analysis import landscape_metrics
     from ..animation import animate_result
     from ..initial import default_init
@@ -69,5 +67,4 @@ def run(args) -> int:
     print(f"demo: wrote {out / 'summary.png'}")
     lm = landscape_metrics(res.arrays["pdf_mean"], grid.theta, grid.phi, p.beta, p.kappa)
     print(f"demo: after {args.periods} periods P(theta > beta) = {lm['mass_upper']:.3f} (period average)")
-    _ = np
     return 0

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 
-from ..grid import default_grid, parse_grid, parse_range
+from ..grid import add_grid_arguments, grid_from_args
 from ..params import ParamError
 
 USES_PARAMS = True
@@ -31,9 +31,7 @@ def _times(text):
 
 def add_arguments(p):
     from ..montecarlo import DEFAULT_BATCHES, FLOWS
-    p.add_argument("--grid", default=DEFAULT_GRID, metavar="NTHxNPHI", help=f"histogram cells (default {DEFAULT_GRID})")
-    p.add_argument("--theta-range", default=None, metavar="A,B", help="theta box (default: from the model scales)")
-    p.add_argument("--phi-range", default=None, metavar="A,B", help="phi box (default: from the model scales)")
+    add_grid_arguments(p, DEFAULT_GRID, "histogram cells")
     p.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"time step 1/K (default {DEFAULT_DT})")
     p.add_argument("--periods", type=int, default=DEFAULT_PERIODS, help=f"forcing periods (default {DEFAULT_PERIODS})")
     p.add_argument("--paths", type=int, default=DEFAULT_PATHS, help=f"number of paths (default {DEFAULT_PATHS})")
@@ -55,10 +53,7 @@ def add_arguments(p):
 def run(args) -> int:
     from ..montecarlo import run_mc
     params = args.params
-    shape = parse_grid(args.grid)
-    tr = parse_range(args.theta_range, "--theta-range") if args.theta_range else None
-    pr = parse_range(args.phi_range, "--phi-range") if args.phi_range else None
-    grid = default_grid(params, shape, tr, pr)
+    grid = grid_from_args(args, params)
     snaps = _times(args.snapshots) if args.snapshots else None
     res = run_mc(params, grid, dt=args.dt, periods=args.periods, paths=args.paths, seed=args.seed, init=args.init,
                  flow=args.flow, snapshot_times=snaps, mean_periods=args.mean_periods, mean_phases=args.mean_phases,

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 
-from ..grid import default_grid, parse_grid, parse_range
+from ..grid import add_grid_arguments, grid_from_args
 from ..initial import parse_init
 from ..params import ParamError
 
@@ -24,10 +24,7 @@ DEFAULT_SNAPSHOT_EVERY = 10
 
 
 def add_arguments(p):
-    p.add_argument("--grid", default=DEFAULT_GRID, metavar="NTHxNPHI",
-                   help=f"cells in theta x phi (default {DEFAULT_GRID})")
-    p.add_argument("--theta-range", default=None, metavar="A,B", help="theta box (default: from the model scales)")
-    p.add_argument("--phi-range", default=None, metavar="A,B", help="phi box (default: from the model scales)")
+    add_grid_arguments(p, DEFAULT_GRID)
     p.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"time step 1/K (default {DEFAULT_DT})")
     p.add_argument("--periods", type=int, default=DEFAULT_PERIODS, help=f"forcing periods (default {DEFAULT_PERIODS})")
     p.add_argument("--interp", default="bspline", choices=("linear", "bspline"),
@@ -53,10 +50,7 @@ def add_arguments(p):
 def run(args) -> int:
     from ..pathint import run_pi, steps_per_period
     params = args.params
-    shape = parse_grid(args.grid)
-    tr = parse_range(args.theta_range, "--theta-range") if args.theta_range else None
-    pr = parse_range(args.phi_range, "--phi-range") if args.phi_range else None
-    grid = default_grid(params, shape, tr, pr)
+    grid = grid_from_args(args, params)
     steps_per_period(args.dt)
     if args.periods < 1:
         raise ParamError(f"--periods {args.periods}; allowed: integer >= 1")
