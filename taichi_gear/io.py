@@ -9,11 +9,24 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["save_result", "load_result", "atomic_save_npz", "version"]
+__all__ = ["save_result", "load_result", "atomic_save_npz", "version", "RunResult"]
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Outcome of a run (``run_pi``, ``run_mc``): status 'ok' or 'warning', a one-line message, the saved
+    arrays and metadata, and the directory written (None when nothing was saved)."""
+
+    status: str
+    message: str
+    arrays: dict = field(repr=False)
+    meta: dict = field(repr=False)
+    out_dir: str | None = None
 
 
 def version() -> str:

@@ -31,7 +31,6 @@ import os
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +38,7 @@ import numpy as np
 from . import backend
 from .grid import Grid
 from .initial import GaussInit, parse_init
-from .io import atomic_save_npz, save_result
+from .io import RunResult, atomic_save_npz, save_result
 from .params import GearParams, ParamError
 
 __all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS",
@@ -61,14 +60,7 @@ CHECKPOINT_NAME = "checkpoint.npz"
 _SCHEME_CODES = {"exact": 0, "rk4": 1, "em": 2}   # kernels.flow SCHEME_EXACT / SCHEME_RK4, kernels.mc SCHEME_EM
 
 
-@dataclass(frozen=True)
-class MCResult:
-    """Result of ``run_mc``: ``status`` 'ok' or 'warning', a one-line ``message``, the saved ``arrays`` and ``meta``."""
-
-    status: str
-    message: str
-    arrays: dict = field(repr=False)
-    meta: dict = field(repr=False)
+MCResult = RunResult  # the shared result type (status, message, arrays, meta, out_dir)
 
 
 # ---- checks ----------------------------------------------------------------------------------------
@@ -468,4 +460,5 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     )
     if out is not None:
         save_result(out, arrays, meta)
-    return MCResult(status=status, message=message, arrays=arrays, meta=meta)
+    return MCResult(status=status, message=message, arrays=arrays, meta=meta,
+                    out_dir=str(out_dir) if out_dir is not None else None)

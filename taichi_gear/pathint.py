@@ -34,7 +34,7 @@ import os
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -479,15 +479,7 @@ class PIOperator:
 
 
 # ---- runs --------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class PIResult:
-    """Outcome of ``run_pi``: status 'ok' or 'warning', a one-line message, arrays and metadata."""
-
-    status: str
-    message: str
-    arrays: dict = field(repr=False)
-    meta: dict = field(repr=False)
-    out_dir: str | None = None
+PIResult = io.RunResult  # the shared result type (status, message, arrays, meta, out_dir)
 
 
 def _fingerprint(params, grid, K, interp, flow, init_spec, renormalise, clip, snaps, snap_every):
