@@ -124,7 +124,7 @@ def _step_of_time(t, dt, n_total, name="--snapshots"):
 
 def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times, mean_periods, mean_phases,
               out_dir, checkpoint_every, resume, batches):
-    from .kernels.rng import SEED_MAX
+    from .kernels.rng_constants import SEED_MAX
     if not isinstance(params, GearParams):
         raise ParamError(f"params must be a GearParams, got {type(params).__name__}")
     if not isinstance(grid, Grid):

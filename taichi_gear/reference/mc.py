@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ..kernels.rng import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E, AS241_F,
+from ..kernels.rng_constants import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E, AS241_F,
                            AS241_SPLIT1, AS241_SPLIT2, COUNTER_SALT, DRAW_INIT, DRAW_NOISE, DRAWS_PER_COUNTER,
                            GOLDEN, MIX_M1, MIX_M2, SEED_SALT)
 from ..params import GearParams
