@@ -37,11 +37,11 @@ from taichi_gear.pathint import PIOperator
 from taichi_gear.stationary import solve_pi_stationary
 
 RECORD_EVERY = 250          # periods between records of the stepping/MC histories
-PERIODS_FIG10 = 12000       # time stepping length for the Fig. 10 question
+PERIODS_FIG10 = 10000       # time stepping length for the Fig. 10 question
 PERIODS_EPS0 = 20000        # time stepping length for the eps = 0 same-operator check
-FIG10_GRID = (384, 160)     # Table 1 grid (default box)
+FIG10_GRID = (448, 192)     # Table 1 grid (default box): 6.4 cells per σΘ, 7.4 per σΦ of the ε = 0 blob
 FIG10_DT = 0.25
-MC_PATHS = 10000
+MC_PATHS = 4000
 MC_DT = 0.05
 
 

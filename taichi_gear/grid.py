@@ -23,7 +23,7 @@ from .params import GearParams, ParamError
 
 __all__ = ["Grid", "default_grid", "parse_grid", "parse_range", "add_grid_arguments", "grid_from_args", "MIN_CELLS"]
 
-PHI_ORBIT_FACTOR = 1.25   # margin on the orbit speed scale
+PHI_ORBIT_FACTOR = 1.75   # margin on the orbit speed scale: the stable P(1,1,1) orbit of Table 1 reaches 1.55 v_orbit
 PHI_SIGMAS = 6.0          # noise standard deviations kept in Φ
 THETA_SIGMAS = 6.0        # contact standard deviations kept beyond ±β
 MIN_CELLS = 8             # fewest cells per axis (the cubic stencil needs 4)

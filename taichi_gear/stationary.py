@@ -103,7 +103,8 @@ def dominant_eigenpair(apply, n, *, p0=None, weights=1.0, tol=1e-10, k=N_EIG, nc
     op = LinearOperator((n, n), matvec=counted, dtype=np.float64)
     k = max(1, min(k, n - 2))
     ncv = max(min(ncv, n - 1), 2 * k + 1)
-    v0 = None if p0 is None else np.asarray(p0, dtype=np.float64).ravel()
+    # a deterministic start (ARPACK's default is random): the same call gives the same answer
+    v0 = np.ones(n) if p0 is None else np.asarray(p0, dtype=np.float64).ravel()
     status, message = "ok", "converged"
     try:
         vals, vecs = eigs(op, k=k, which="LM", v0=v0, tol=tol, ncv=ncv, maxiter=maxiter)

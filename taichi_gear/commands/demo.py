@@ -15,9 +15,8 @@ USES_PARAMS = True
 
 DEMO_PERIODS = 40          # periods of time stepping (Fig. 6 shows the first few)
 DEMO_DT = 0.05             # PI step of the time-stepped run (20 phases per period for the animation)
-DEMO_GRID = "256x128"
+DEMO_GRID = "320x160"
 STATIONARY_DT = 0.25       # fewer, longer steps are more accurate for the fixed point (README, accuracy table)
-STATIONARY_GRID = "256x128"
 
 
 def add_arguments(p):
