@@ -48,7 +48,8 @@ def _pad(frames, block=MP4_BLOCK):
     return out
 
 
-def animate_result(result_dir, *, log=False, fixed_scale=False, fps=FPS, formats=("gif", "mp4"), max_frames=400):
+def animate_result(result_dir, *, log=False, fixed_scale=False, fps=FPS, formats=("gif", "mp4"), max_frames=400,
+                   dpi=90, stem=None):
     """Write ``pdf.gif``/``pdf.mp4`` (``pdf_log.*`` for a log scale) into ``result_dir``; returns the paths."""
     import imageio.v2 as imageio
 
@@ -60,9 +61,10 @@ def animate_result(result_dir, *, log=False, fixed_scale=False, fps=FPS, formats
         idx = np.linspace(0, len(snaps) - 1, max_frames).round().astype(int)
         snaps, times = snaps[idx], times[idx]
     beta = float(meta.get("params", {}).get("beta", 0.0))
-    frames = render_frames(arrays["theta"], arrays["phi"], snaps, times, beta, log=log, fixed_scale=fixed_scale)
+    frames = render_frames(arrays["theta"], arrays["phi"], snaps, times, beta, log=log, fixed_scale=fixed_scale,
+                           dpi=dpi)
     out = Path(result_dir)
-    stem = "pdf_log" if log else "pdf"
+    stem = stem or ("pdf_log" if log else "pdf")
     paths = []
     if "gif" in formats:
         p = out / f"{stem}.gif"

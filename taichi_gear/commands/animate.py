@@ -14,6 +14,8 @@ def add_arguments(p):
     p.add_argument("--fixed-scale", action="store_true", help="one colour scale for all frames")
     p.add_argument("--fps", type=float, default=8.0)
     p.add_argument("--format", action="append", choices=("gif", "mp4"), help="default: both")
+    p.add_argument("--max-frames", type=int, default=400, help="at most this many frames, evenly spaced (default 400)")
+    p.add_argument("--dpi", type=int, default=90, help="resolution of the frames (default 90)")
 
 
 def run(args) -> int:
@@ -22,8 +24,10 @@ def run(args) -> int:
         raise ParamError(f"result_dir {args.result_dir!r} has no result.npz")
     if not args.fps > 0:
         raise ParamError(f"--fps {args.fps} must be > 0")
+    if args.max_frames < 1 or args.dpi < 20:
+        raise ParamError(f"--max-frames {args.max_frames} / --dpi {args.dpi}; allowed: max-frames >= 1, dpi >= 20")
     paths = animate_result(args.result_dir, log=args.log, fixed_scale=args.fixed_scale, fps=args.fps,
-                           formats=tuple(args.format or ("gif", "mp4")))
+                           formats=tuple(args.format or ("gif", "mp4")), max_frames=args.max_frames, dpi=args.dpi)
     for p in paths:
         print(p)
     return 0
