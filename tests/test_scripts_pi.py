@@ -29,3 +29,18 @@ def test_accuracy_eps0_quick(ti_cpu, capsys, tmp_path):
     assert by["bspline"]["status"] == "ok" and by["linear"]["status"] == "ok"
     assert by["bspline"]["L1"] < 0.3 * by["linear"]["L1"]    # 64² at λ = 1e-4: measured 0.167 vs 1.15
     assert "L1" in capsys.readouterr().out
+
+
+
+def test_lambda_check_script_quick():
+    """Smoke run of scripts/lambda_check.py --quick: six r values printed, bilinear above B-spline for each λ."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+    out = subprocess.run([sys.executable, str(Path(__file__).parents[1] / "scripts" / "lambda_check.py"), "--quick"],
+                         capture_output=True, text=True, timeout=600, check=True).stdout
+    r = {(m[0], m[1]): float(m[2]) for m in re.findall(r"lam=(\S+) (\w+)\s+box.*? r=(\S+)", out)}
+    assert len(r) == 6
+    for lam in ("0.0001", "1e-05", "1e-06"):
+        assert r[(lam, "linear")] > r[(lam, "bspline")]
