@@ -24,6 +24,7 @@ COMMANDS = {
     "figures": "figures",
     "demo": "demo",
     "sweep": "sweep",
+    "paper": "paper",
 }
 
 

@@ -1,9 +1,11 @@
-"""Parameter sweep: run a job (exact ε = 0 PDF, ...) at every point of a Cartesian parameter grid; DIR/sweep.nc.
+"""Parameter sweep: run a job (exact ε = 0 PDF, stationary PI PDF) at every point of a Cartesian parameter grid; DIR/sweep.nc.
 
 Example::
 
     taichi-gear sweep --preset unforced --vary delta=3e-5,1.5e-4,3e-4 --vary lam=1e-5,3e-5 --grid 128x64 \\
         --out outputs/sweep-exact --map mass_upper
+    taichi-gear sweep --vary delta=3e-5,3e-4,3e-3 --vary eps=1e-5,1e-4,1e-3 --job stationary --grid 192x96 \\
+        --dt 0.25 --out outputs/sweep-pi --map mass_upper --map impacts_lower
 
 Finished points are kept in DIR/points/; a rerun with the same settings computes only the missing ones.
 Exit code 0 when every point succeeded, 1 when some failed (see the status column), 2 for bad input.
@@ -25,7 +27,13 @@ def add_job_arguments(p):
 
     g = p.add_argument_group("job options (passed to the job)")
     g.add_argument("--grid", type=parse_grid, default=None, dest=JOB_OPTION_PREFIX + "grid", metavar="NTHxNPHI",
-                   help="grid size per point (the job's default when not given; 'exact': 256x128)")
+                   help="grid size per point (the job's default when not given; 'exact': 256x128, 'stationary': 256x128)")
+    g.add_argument("--dt", type=float, default=None, dest=JOB_OPTION_PREFIX + "dt",
+                   help="'stationary': PI time step 1/K (default 0.25)")
+    g.add_argument("--interp", default=None, choices=("bspline", "linear"), dest=JOB_OPTION_PREFIX + "interp",
+                   help="'stationary': interpolation at the pre-images (default bspline)")
+    g.add_argument("--tol", type=float, default=None, dest=JOB_OPTION_PREFIX + "tol",
+                   help="'stationary': Arnoldi tolerance (default 1e-7)")
     return g
 
 
