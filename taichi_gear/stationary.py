@@ -281,3 +281,20 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
         from .io import save_result
         save_result(out_dir, arrays, meta)
     return dict(arrays=arrays, meta=meta)
+
+
+def summary_lines(meta: dict) -> list:
+    """Human-readable summary of a ``run_stationary`` result's metadata (printed by ``pi --stationary`` and ``demo``)."""
+    mt = meta["metrics"]
+    lines = [f"{meta['status']}: residual |Pp - p|/|p| = {meta['residual']:.2e} after {meta['periods_applied']:.0f} "
+             f"periods of the operator ({meta['timings']['wall_s']:.1f} s)",
+             f"slowest transient decays by 1/e in {meta['relaxation_periods']:.0f} periods; "
+             f"mass defect of the operator {meta['mass_defect_per_period']:.2e} per period",
+             f"P(theta > beta) = {mt['mass_upper']:.4f}, P(theta < -beta) = {mt['mass_lower']:.4f}, "
+             f"free play {mt['mass_free']:.4f}; impacts per period upper {mt['impacts_upper']:.3f}, "
+             f"lower {mt['impacts_lower']:.3f}; {mt['regime']}",
+             f"numerical diffusion r = {meta['diagnostics'].get('r', float('nan')):.3g} "
+             f"(interpolation excess energy / physical noise energy per step)"]
+    if meta["status"] != "ok":
+        lines.append(f"WARNING: {meta['message']}")
+    return lines

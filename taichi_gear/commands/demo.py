@@ -33,7 +33,7 @@ def run(args) -> int:
     from ..initial import default_init
     from ..pathint import run_pi
     from ..plotting import _mpl, draw_pdf
-    from ..stationary import run_stationary
+    from ..stationary import run_stationary, summary_lines
 
     p = args.params
     if args.periods < 1:
@@ -50,12 +50,8 @@ def run(args) -> int:
     figs = [("PDF after %d periods" % args.periods, res.arrays["pdf"])]
     if not args.no_stationary:
         st = run_stationary(p, grid, dt=STATIONARY_DT, init=init, out_dir=out / "stationary", arch=args.arch)
-        m = st["meta"]
-        met = m["metrics"]
-        print(f"demo: stationary PDF: {m['status']}, residual {m['residual']:.1e}, {m['periods_applied']:.0f} periods of "
-              f"the operator in {m['timings']['wall_s']:.0f} s; slowest transient {m['relaxation_periods']:.0f} periods")
-        print(f"demo: stationary P(theta > beta) = {met['mass_upper']:.3f}, free play {met['mass_free']:.3f}, "
-              f"impacts/period {met['impacts_upper']:.3f} (upper) {met['impacts_lower']:.3f} (lower): {met['regime']}")
+        for line in summary_lines(st["meta"]):
+            print(f"demo: stationary {line}")
         figs.append(("stationary periodic PDF (period average)", st["arrays"]["pdf_mean"]))
     plt = _mpl()
     fig, axs = plt.subplots(1, len(figs), figsize=(6 * len(figs), 4.5), layout="constrained", squeeze=False)

@@ -73,24 +73,14 @@ def run(args) -> int:
 
 
 def _run_stationary(args, params, grid, init) -> int:
-    from ..stationary import run_stationary
+    from ..stationary import run_stationary, summary_lines
     if not 0 < args.tol < 1:
         raise ParamError(f"--tol {args.tol}; allowed: 0 < tol < 1")
     r = run_stationary(params, grid, dt=args.dt, interp=args.interp, flow=args.flow, init=init, tol=args.tol,
                        out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto")
     m = r["meta"]
-    mt = m["metrics"]
-    print(f"stationary: {m['status']}: residual |Pp - p|/|p| = {m['residual']:.2e} after {m['periods_applied']:.0f} "
-          f"periods of the operator ({m['timings']['wall_s']:.1f} s)")
-    print(f"stationary: slowest transient decays by 1/e in {m['relaxation_periods']:.0f} periods; "
-          f"mass defect of the operator {m['mass_defect_per_period']:.2e} per period")
-    print(f"stationary: P(theta > beta) = {mt['mass_upper']:.4f}, P(theta < -beta) = {mt['mass_lower']:.4f}, "
-          f"free play {mt['mass_free']:.4f}; impacts per period upper {mt['impacts_upper']:.3f}, "
-          f"lower {mt['impacts_lower']:.3f}; {mt['regime']}")
-    print(f"stationary: numerical diffusion r = {m['diagnostics'].get('r', float('nan')):.3g} "
-          f"(interpolation excess energy / physical noise energy per step)")
-    if m["status"] != "ok":
-        print(f"stationary: WARNING: {m['message']}")
+    for line in summary_lines(m):
+        print(f"stationary: {line}")
     print(f"stationary: wrote {args.out}/result.npz")
     return 0 if m["status"] == "ok" else 1
 
