@@ -1,7 +1,7 @@
 """Accuracy of the PI operator against the exact stationary PDF for ε = 0 (Table 1 otherwise).
 
 For ε = 0 every PI step (eqs. 12-18) is the same linear operator S, and the stationary PDF of the
-discrete scheme is its DOMINANT eigenvector (NUMERICS.md). It is found by inverse iteration with one
+discrete scheme is its DOMINANT eigenvector (docs/numerics.md). It is found by inverse iteration with one
 sparse LU of the step (``PIOperator.sparse_factors``; restarted Arnoldi on the step stalls, see
 ``stationary``), started from the exact PDF, normalised on the grid, and compared with the exact PDF
 p ∝ exp(−(2δ/λ²)(Φ²/2 + V(Θ))) (``model.exact_stationary_pdf``):
@@ -32,11 +32,11 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear import backend
-from taichi_gear.diagnostics import numerical_diffusion
+from taichi_gear.density.diagnostics import numerical_diffusion
 from taichi_gear.grid import Grid
 from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import GearParams
-from taichi_gear.pathint import PIOperator
+from taichi_gear.density.pathint import PIOperator
 
 BETA = 6e-4
 CASES = {

@@ -112,7 +112,7 @@ def main(argv=None):
           f"max |dΘ| {dth:.2e}, max |dΦ| {dph:.2e})")
 
     if a.full:
-        from taichi_gear.montecarlo import run_mc
+        from taichi_gear.ensemble.montecarlo import run_mc
         t0 = time.perf_counter()
         res = run_mc(p, g, dt=0.01, periods=100, paths=100_000, seed=seed, flow=a.flow, progress=True, arch=a.arch)
         wall = time.perf_counter() - t0

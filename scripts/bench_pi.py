@@ -23,7 +23,7 @@ from taichi_gear import backend
 from taichi_gear.grid import default_grid, parse_grid
 from taichi_gear.initial import default_init
 from taichi_gear.params import preset
-from taichi_gear.pathint import PIOperator
+from taichi_gear.density.pathint import PIOperator
 from taichi_gear.reference import pi as rpi
 
 MIN_SECONDS = 1.0    # time each Taichi variant for at least this long

@@ -13,8 +13,8 @@ from taichi_gear import backend
 from taichi_gear.params import preset
 from taichi_gear.grid import default_grid
 from taichi_gear.initial import default_init
-from taichi_gear.pathint import PIOperator
-from taichi_gear.diagnostics import numerical_diffusion
+from taichi_gear.density.pathint import PIOperator
+from taichi_gear.density.diagnostics import numerical_diffusion
 QUICK = '--quick' in sys.argv   # smoke run: 48x24, 2 periods
 SHAPE, PERIODS = ((48, 24), 2) if QUICK else ((256, 128), 20)
 backend.init(None)

@@ -1,4 +1,4 @@
-"""Issue 5 study: the stationary periodic PDF directly vs thousands of periods of time stepping.
+"""Stationary study: the stationary periodic PDF directly vs thousands of periods of time stepping.
 
 What it computes (each part saved to OUT/<part>.npz as soon as it finishes; a rerun skips finished parts):
   eps0   ε = 0 (Table 1 otherwise), λ = 1e-4 and 1e-5: L1 error against the exact stationary PDF of (a) the
@@ -28,13 +28,13 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear import backend
-from taichi_gear.analysis import l1_distance, region_masses
+from taichi_gear.analysis.metrics import l1_distance, region_masses
 from taichi_gear.grid import Grid, default_grid
 from taichi_gear.initial import GaussInit, default_init, fig9_init
 from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import preset
-from taichi_gear.pathint import PIOperator
-from taichi_gear.stationary import solve_pi_stationary
+from taichi_gear.density.pathint import PIOperator
+from taichi_gear.density.stationary import solve_pi_stationary
 
 RECORD_EVERY = 250          # periods between records of the stepping/MC histories
 PERIODS_FIG10 = 10000       # time stepping length for the Fig. 10 question
@@ -168,7 +168,7 @@ def part_speed(out, quick):
 
 
 def part_mc(out, quick):
-    from taichi_gear.montecarlo import run_mc
+    from taichi_gear.ensemble.montecarlo import run_mc
     p, g, _ = _fig10_setup(quick)
     periods = 200 if quick else PERIODS_FIG10
     every = 100 if quick else 500
@@ -185,7 +185,7 @@ def plot(out):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from taichi_gear.plotting import draw_pdf
+    from taichi_gear.viz.pdf import draw_pdf
     if not _done(out, "fig10"):
         return
     f = np.load(out / "fig10.npz")

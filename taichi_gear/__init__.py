@@ -12,20 +12,20 @@ The public API (this list *is* the API; see the README). Importing it does not i
 * ``find_orbits`` — periodic orbits P(m, n+, n−); ``landscape_metrics`` — contact masses, impact rates.
 * ``run_sweep`` — parameter sweeps (local processes or Dask); ``load_result``/``save_result`` — result files.
 """
-__version__ = "0.1.0"
+from taichi_gear._version import __version__  # noqa: E402
 
-from .params import GearParams, ParamError, PRESETS, preset  # noqa: E402
-from .grid import Grid, default_grid  # noqa: E402
-from .initial import GaussInit, parse_init  # noqa: E402
-from .flowmap import flow  # noqa: E402
-from .pathint import PIOperator, run_pi  # noqa: E402
-from .stationary import run_stationary, solve_pi_stationary  # noqa: E402
-from .montecarlo import run_mc  # noqa: E402
-from .compare import compare_dirs  # noqa: E402
-from .orbits import find_orbits  # noqa: E402
-from .analysis import landscape_metrics  # noqa: E402
-from .sweep import run_sweep  # noqa: E402
-from .io import load_result, save_result  # noqa: E402
+from taichi_gear.params import GearParams, ParamError, PRESETS, preset  # noqa: E402
+from taichi_gear.grid import Grid, default_grid  # noqa: E402
+from taichi_gear.initial import GaussInit, parse_init  # noqa: E402
+from taichi_gear.dynamics.flowmap import flow  # noqa: E402
+from taichi_gear.density.pathint import PIOperator, run_pi  # noqa: E402
+from taichi_gear.density.stationary import run_stationary, solve_pi_stationary  # noqa: E402
+from taichi_gear.ensemble.montecarlo import run_mc  # noqa: E402
+from taichi_gear.analysis.compare import compare_dirs  # noqa: E402
+from taichi_gear.dynamics.orbits import find_orbits  # noqa: E402
+from taichi_gear.analysis.metrics import landscape_metrics  # noqa: E402
+from taichi_gear.sweep import run_sweep  # noqa: E402
+from taichi_gear.io import load_result, save_result  # noqa: E402
 
 __all__ = ["GearParams", "ParamError", "PRESETS", "preset", "Grid", "default_grid", "GaussInit", "parse_init",
            "flow", "PIOperator", "run_pi", "run_stationary", "solve_pi_stationary", "run_mc", "compare_dirs",

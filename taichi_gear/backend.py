@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 
-from .params import ParamError
+from taichi_gear.params import ParamError
 
 __all__ = ["ARCHES", "init", "ensure", "info", "ENV_ARCH"]
 

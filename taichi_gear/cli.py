@@ -9,8 +9,8 @@ import argparse
 import importlib
 import sys
 
-from .params import GearParams, ParamError, PRESETS, apply_sets, preset
-from .backend import ARCHES
+from taichi_gear.params import GearParams, ParamError, PRESETS, apply_sets, preset
+from taichi_gear.backend import ARCHES
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 

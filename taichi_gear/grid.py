@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import GearParams, ParamError
+from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["Grid", "default_grid", "parse_grid", "parse_range", "add_grid_arguments", "grid_from_args", "MIN_CELLS"]
 

@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import Grid
-from .params import GearParams, ParamError
+from taichi_gear.grid import Grid
+from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["GaussInit", "parse_init", "default_init", "fig9_init", "MIN_MASS_ON_GRID"]
 
-FIG6_PHI_STD = 1e-3       # Φ spread of the Fig. 6 start (the NUMERICS.md Monte Carlo start)
+FIG6_PHI_STD = 1e-3       # Φ spread of the Fig. 6 start (the Monte Carlo start of docs/numerics.md)
 MIN_MASS_ON_GRID = 0.5    # an initial PDF with less mass than this on the grid is refused
 
 

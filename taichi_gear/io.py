@@ -7,6 +7,7 @@ Writes are atomic (temporary file + rename): a crash never leaves a half-written
 """
 from __future__ import annotations
 
+import enum
 import json
 import os
 from dataclasses import dataclass, field
@@ -14,23 +15,79 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["save_result", "load_result", "atomic_save_npz", "version", "RunResult"]
+__all__ = ["save_result", "load_result", "atomic_save_npz", "version", "RunResult", "Status", "EXIT_CODES"]
+
+
+class Status(str, enum.Enum):
+    """How far a result can be trusted (a ``str``: ``Status.OK == "ok"``, and it serialises as its value).
+
+    * ``OK``: every check passed;
+    * ``WARNING``: the result is usable, but a diagnostic is near its limit (the message says which);
+    * ``UNRELIABLE``: a check failed (mass off the grid, negative mass, numerical diffusion, an error estimate
+      over the tolerance, a suspect eigenpair): the numbers must not be used as they are;
+    * ``FAILED``: nothing usable was computed.
+    """
+
+    OK = "ok"
+    WARNING = "warning"
+    UNRELIABLE = "unreliable"
+    FAILED = "failed"
+
+    def __str__(self) -> str:
+        return self.value
+
+    @classmethod
+    def parse(cls, value) -> "Status":
+        """A Status from itself or its value; the legacy words 'suspect'/'not-converged' are unreliable."""
+        if isinstance(value, cls):
+            return value
+        legacy = {"suspect": cls.UNRELIABLE, "not-converged": cls.UNRELIABLE}
+        try:
+            return legacy.get(str(value)) or cls(str(value))
+        except ValueError:
+            raise ValueError(f"status {value!r}; allowed: {', '.join(s.value for s in cls)}") from None
+
+    @classmethod
+    def worst(cls, *statuses) -> "Status":
+        """The least trustworthy of the given statuses (OK when none is given)."""
+        order = list(cls)
+        return max((cls.parse(s) for s in statuses), key=order.index, default=cls.OK)
+
+    @property
+    def exit_code(self) -> int:
+        """Process exit code of a command whose result has this status (``EXIT_CODES``)."""
+        return EXIT_CODES[self]
+
+
+EXIT_CODES = {Status.OK: 0, Status.WARNING: 0, Status.UNRELIABLE: 3, Status.FAILED: 1}
 
 
 @dataclass(frozen=True)
 class RunResult:
-    """Outcome of a run (``run_pi``, ``run_mc``): status 'ok' or 'warning', a one-line message, the saved
-    arrays and metadata, and the directory written (None when nothing was saved)."""
+    """Outcome of a run (PI time stepping, the stationary solver, Monte Carlo, a sweep point).
 
-    status: str
+    ``status`` (a ``Status``) and a one-line ``message`` that gives the reason; the saved ``arrays`` and
+    ``meta`` (meta.json carries ``status`` and ``message`` at its top level too); ``out_dir``, the directory
+    written (None when nothing was saved).
+    """
+
+    status: Status
     message: str
     arrays: dict = field(repr=False)
     meta: dict = field(repr=False)
     out_dir: str | None = None
 
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status.parse(self.status))
+
+    @property
+    def ok(self) -> bool:
+        """True for OK and WARNING (the numbers may be used)."""
+        return self.status in (Status.OK, Status.WARNING)
+
 
 def version() -> str:
-    from . import __version__
+    from taichi_gear._version import __version__
     return __version__
 
 
@@ -39,6 +96,8 @@ def _jsonable(o):
         return {str(k): _jsonable(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
         return [_jsonable(v) for v in o]
+    if isinstance(o, Status):
+        return o.value
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import GearParams
+from taichi_gear.params import GearParams
 
 __all__ = ["backlash", "drift", "region", "potential", "exact_stationary_pdf", "FREE", "UPPER", "LOWER"]
 
-FREE, UPPER, LOWER = 0, 1, -1
+from taichi_gear.numerics import FREE, LOWER, UPPER  # noqa: F401  (region codes)
 
 
 def backlash(y, beta):

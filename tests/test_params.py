@@ -63,7 +63,7 @@ def test_exact_pdf_is_boltzmann_and_contact_probability():
     pdf = exact_stationary_pdf(th, ph, p)
     assert pdf.sum() * (th[1] - th[0]) * (ph[1] - ph[0]) == pytest.approx(1.0, rel=1e-12)
     m = pdf.sum(1) * (ph[1] - ph[0])
-    # P(Θ > β) of the exact ε = 0 PDF: 0.58 (brief / NUMERICS.md)
+    # P(Θ > β) of the exact ε = 0 PDF: 0.58 (docs/numerics.md)
     assert m[th > p.beta].sum() * (th[1] - th[0]) == pytest.approx(0.58, abs=0.005)
     # log-density ratio between two nodes is −(2δ/λ²) ΔH
     a = 2 * p.delta / p.lam**2

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..params import ParamError
+from taichi_gear.params import ParamError
 
 USES_PARAMS = False
 
@@ -19,7 +19,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ..animation import animate_result
+    from taichi_gear.viz.animation import animate_result
     if not (Path(args.result_dir) / "result.npz").exists():
         raise ParamError(f"result_dir {args.result_dir!r} has no result.npz")
     if not args.fps > 0:

@@ -1,7 +1,7 @@
 """Compare two results (PI or MC): L1 distances of the joint PDF and both marginals, and the MC noise level.
 
 For a Monte Carlo result the sampling-noise level of each distance is simulated from the result's own
-independent path batches (``taichi_gear.compare``), and the verdict says "difference significant" or
+independent path batches (``taichi_gear.analysis.compare``), and the verdict says "difference significant" or
 "within MC noise". ``--plot`` overlays the marginals (Fig. 7/8 style).
 
 Example: ``taichi-gear compare outputs/pi_demo outputs/mc_demo --field pdf_mean --plot marg.png``
@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import sys
 
-from ..params import ParamError
+from taichi_gear.params import ParamError
 
 USES_PARAMS = False
 
 
 def add_arguments(p):
-    from ..compare import FIELDS
+    from taichi_gear.analysis.compare import FIELDS
     p.add_argument("dir_a", help="first result directory (taichi-gear pi or mc)")
     p.add_argument("dir_b", help="second result directory")
     p.add_argument("--field", default="pdf_mean", choices=FIELDS, help="which PDF to compare (default pdf_mean)")
@@ -25,7 +25,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ..compare import N_BOOT, compare_dirs, format_comparison, plot_comparison
+    from taichi_gear.analysis.compare import N_BOOT, compare_dirs, format_comparison, plot_comparison
     n_boot = N_BOOT if args.boot is None else args.boot
     if n_boot < 10:
         raise ParamError(f"--boot {n_boot}; allowed: integer >= 10")
@@ -37,5 +37,5 @@ def run(args) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from ..cli import main
+    from taichi_gear.cli import main
     sys.exit(main(["compare"] + sys.argv[1:]))

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..grid import default_grid, parse_grid
-from ..params import ParamError
+from taichi_gear.grid import default_grid, parse_grid
+from taichi_gear.params import ParamError
 
 USES_PARAMS = True
 
@@ -28,12 +28,12 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ..analysis import landscape_metrics
-    from ..animation import animate_result
-    from ..initial import default_init
-    from ..pathint import run_pi
-    from ..plotting import _mpl, draw_pdf
-    from ..stationary import run_stationary, summary_lines
+    from taichi_gear.analysis.metrics import landscape_metrics
+    from taichi_gear.viz.animation import animate_result
+    from taichi_gear.initial import default_init
+    from taichi_gear.density.pathint import run_pi
+    from taichi_gear.viz.pdf import _mpl, draw_pdf
+    from taichi_gear.density.stationary import run_stationary, summary_lines
 
     p = args.params
     if args.periods < 1:

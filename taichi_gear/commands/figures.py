@@ -1,7 +1,7 @@
 """Deterministic figures: backlash (Fig. 2), periodic orbits (Figs. 3, 4), stroboscopic plots, basin maps.
 
 Computes the orbit searches (JSON), stroboscopic clouds and basin maps (result.npz + meta.json) under DIR,
-then plots them from the saved files (``taichi_gear.plotting_det``). ``--quick`` is a smoke run (< 1 min on
+then plots them from the saved files (``taichi_gear.viz.dynamics``). ``--quick`` is a smoke run (< 1 min on
 2 cores: small grids, m <= 2, short transients); the full run takes about 6.5 minutes on 2 CPU cores.
 
 Example: ``taichi-gear figures --out outputs/deterministic``.
@@ -28,15 +28,16 @@ def add_arguments(p):
 def run(args) -> int:
     from pathlib import Path
 
-    from .. import backend
-    from ..params import ParamError
-    from ..plotting_det import compute_deterministic, plot_deterministic
+    from taichi_gear import backend
+    from taichi_gear.params import ParamError
+    from taichi_gear.dynamics.study import compute_deterministic
+    from taichi_gear.viz.dynamics import plot_deterministic
     out = Path(args.out)
     if args.basin_periods is not None and args.basin_periods < 1:
         raise ParamError(f"--basin-periods {args.basin_periods} is out of range; allowed: integer >= 1")
     grid = None
     if args.basin_grid:
-        from .orbits import _shape
+        from taichi_gear.commands.orbits import _shape
         grid = _shape(args.basin_grid, "--basin-grid")
     if args.plot_only and not (out / "orbits_table1.json").exists():
         raise ParamError(f"--plot-only: {out} holds no earlier run (orbits_table1.json missing)")
@@ -51,5 +52,5 @@ def run(args) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from ..cli import main
+    from taichi_gear.cli import main
     sys.exit(main(["figures"] + sys.argv[1:]))

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import sys
 
-from ..grid import add_grid_arguments, grid_from_args
-from ..params import ParamError
+from taichi_gear.grid import add_grid_arguments, grid_from_args
+from taichi_gear.params import ParamError
 
 USES_PARAMS = True
 
@@ -30,7 +30,7 @@ def _times(text):
 
 
 def add_arguments(p):
-    from ..montecarlo import DEFAULT_BATCHES, FLOWS
+    from taichi_gear.ensemble.montecarlo import DEFAULT_BATCHES, FLOWS
     add_grid_arguments(p, DEFAULT_GRID, "histogram cells")
     p.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"time step 1/K (default {DEFAULT_DT})")
     p.add_argument("--periods", type=int, default=DEFAULT_PERIODS, help=f"forcing periods (default {DEFAULT_PERIODS})")
@@ -51,7 +51,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ..montecarlo import run_mc
+    from taichi_gear.ensemble.montecarlo import run_mc
     params = args.params
     grid = grid_from_args(args, params)
     snaps = _times(args.snapshots) if args.snapshots else None
@@ -68,5 +68,5 @@ def run(args) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from ..cli import main
+    from taichi_gear.cli import main
     sys.exit(main(["mc"] + sys.argv[1:]))

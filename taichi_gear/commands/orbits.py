@@ -1,6 +1,6 @@
 """Periodic orbits P(m, n+, n-) of the deterministic model (eq. 10): table, Floquet multipliers, JSON.
 
-Newton shooting on the m-period stroboscopic map from grids of phase-0 starts (``taichi_gear.orbits``).
+Newton shooting on the m-period stroboscopic map from grids of phase-0 starts (``taichi_gear.dynamics.orbits``).
 n+ / n- count the entries into Theta > beta / Theta < -beta during one orbit period (m forcing periods);
 |floquet| are the moduli of the eigenvalues of D S^m; stable = all below 1.
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 import time
 
-from ..params import ParamError
+from taichi_gear.params import ParamError
 
 USES_PARAMS = True
 DEFAULT_MAX_PERIOD = 4
@@ -28,7 +28,7 @@ def _shape(text, name):
 
 
 def add_arguments(p):
-    from ..orbits import MAX_PERIOD_LIMIT, SEARCH_SHAPE
+    from taichi_gear.dynamics.orbits import MAX_PERIOD_LIMIT, SEARCH_SHAPE
     p.add_argument("--max-period", type=int, default=DEFAULT_MAX_PERIOD, metavar="M",
                    help=f"largest period m searched, 1..{MAX_PERIOD_LIMIT} (default {DEFAULT_MAX_PERIOD})")
     p.add_argument("--json", default=None, metavar="PATH", help="write the orbits as a JSON list to PATH")
@@ -38,8 +38,8 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from .. import backend
-    from ..orbits import MAX_PERIOD_LIMIT, SEARCH_SHAPE, find_orbits, format_table, orbits_to_json
+    from taichi_gear import backend
+    from taichi_gear.dynamics.orbits import MAX_PERIOD_LIMIT, SEARCH_SHAPE, find_orbits, format_table, orbits_to_json
     if not 1 <= args.max_period <= MAX_PERIOD_LIMIT:
         raise ParamError(f"--max-period {args.max_period} is out of range; allowed: 1..{MAX_PERIOD_LIMIT}")
     shape = _shape(args.search_grid, "--search-grid") if args.search_grid else SEARCH_SHAPE
@@ -56,5 +56,5 @@ def run(args) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from ..cli import main
+    from taichi_gear.cli import main
     sys.exit(main(["orbits"] + sys.argv[1:]))

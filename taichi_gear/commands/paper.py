@@ -1,4 +1,4 @@
-"""The paper end to end: Figs. 2-12, the noise check, the (δ, ε) landscape map and REPORT.md (issue 6).
+"""The paper end to end: Figs. 2-12, the noise check, the (δ, ε) landscape map and REPORT.md.
 
 Computes every result under DIR (default outputs/paper/), reusing the finished ones, then draws the figures and
 animations from the saved results and writes DIR/REPORT.md. The sweeps (map, Figs. 11-12, λ check) run on a local
@@ -19,7 +19,7 @@ USES_PARAMS = False
 
 
 def add_arguments(p):
-    from ..paper import DEFAULT_OUT
+    from taichi_gear.paper import DEFAULT_OUT
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_const", const="quick", dest="mode",
@@ -42,7 +42,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ..paper import CURATED_DIR, curate, make_paper
+    from taichi_gear.paper import CURATED_DIR, curate, make_paper
     say = (lambda s: None) if args.quiet else (lambda s: print(f"paper: {s}", file=sys.stderr, flush=True))
     t = time.perf_counter()
     res = make_paper(args.out, args.mode, arch=args.arch, progress=say, plot_only=args.plot_only,
@@ -60,5 +60,5 @@ def run(args) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from ..cli import main
+    from taichi_gear.cli import main
     sys.exit(main(["paper"] + sys.argv[1:]))

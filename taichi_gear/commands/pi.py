@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import sys
 
-from ..grid import add_grid_arguments, grid_from_args
-from ..initial import parse_init
-from ..params import ParamError
+from taichi_gear.grid import add_grid_arguments, grid_from_args
+from taichi_gear.initial import parse_init
+from taichi_gear.params import ParamError
 
 USES_PARAMS = True
 
@@ -48,7 +48,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ..pathint import run_pi, steps_per_period
+    from taichi_gear.density.pathint import run_pi, steps_per_period
     params = args.params
     grid = grid_from_args(args, params)
     steps_per_period(args.dt)
@@ -73,7 +73,7 @@ def run(args) -> int:
 
 
 def _run_stationary(args, params, grid, init) -> int:
-    from ..stationary import run_stationary, summary_lines
+    from taichi_gear.density.stationary import run_stationary, summary_lines
     if not 0 < args.tol < 1:
         raise ParamError(f"--tol {args.tol}; allowed: 0 < tol < 1")
     r = run_stationary(params, grid, dt=args.dt, interp=args.interp, flow=args.flow, init=init, tol=args.tol,
@@ -86,5 +86,5 @@ def _run_stationary(args, params, grid, init) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from ..cli import main
+    from taichi_gear.cli import main
     sys.exit(main(["pi"] + sys.argv[1:]))

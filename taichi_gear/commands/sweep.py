@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..params import ParamError
+from taichi_gear.params import ParamError
 
 JOB_OPTION_PREFIX = "opt_"   # argparse dests with this prefix are passed to the job as options[<rest>]
 
@@ -23,7 +23,7 @@ def add_job_arguments(p):
     """Options passed through to the job. Each is an argument with ``dest='opt_<key>'`` and default None;
     a given one arrives as ``options[<key>]`` (an option not given is not passed, so jobs that do not know
     it are not bothered). Add the PI solver's options here."""
-    from ..grid import parse_grid
+    from taichi_gear.grid import parse_grid
 
     g = p.add_argument_group("job options (passed to the job)")
     g.add_argument("--grid", type=parse_grid, default=None, dest=JOB_OPTION_PREFIX + "grid", metavar="NTHxNPHI",
@@ -47,7 +47,7 @@ def job_options(args) -> dict:
 
 
 def add_arguments(p):
-    from ..sweep import JOBS
+    from taichi_gear.sweep import JOBS
 
     p.add_argument("--vary", action="append", default=[], required=True, metavar="NAME=V1,V2,...",
                    help="a varied parameter (beta, delta, eps, kappa, lam) and its values; repeatable, "
@@ -65,7 +65,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ..sweep import parse_vary, plot_map, run_sweep, metrics_table, DATASET_FILE
+    from taichi_gear.sweep import parse_vary, plot_map, run_sweep, metrics_table, DATASET_FILE
 
     vary = parse_vary(args.vary)
     if args.map:

@@ -13,7 +13,7 @@ Time of step ``s`` of period ``k``: ``t0 + k + s/steps`` (the same arithmetic as
 
 import taichi as ti
 
-from .flow import flow_exact, flow_exact_events
+from taichi_gear.kernels.flow import flow_exact, flow_exact_events
 
 __all__ = ["ensemble_kernel", "basin_kernel"]
 

@@ -1,6 +1,6 @@
 """Taichi flow maps of the deterministic gear equation: ``@ti.func`` twins of ``reference.flow``.
 
-Same algorithms, same tuning constants (imported from ``taichi_gear.reference.flow``), same
+Same algorithms, same tuning constants (both import ``taichi_gear.numerics``), same
 conventions; see that module's docstring for the closed forms of eq. (11) in the three regions of
 eq. (3), the crossing search, the start-on-boundary rule and the forward-time counting of entries.
 All arguments are plain f64 scalars, so the funcs can be called from any ``@ti.kernel``:
@@ -12,7 +12,7 @@ All arguments are plain f64 scalars, so the funcs can be called from any ``@ti.k
 
 Differences from the numpy twin: no exceptions inside a kernel. A step needing more than
 ``MAX_SEGMENTS`` segments returns NaN; a resonant forcing (2κ = 4π², δ = 0, ε > 0) gives inf/NaN:
-``taichi_gear.flowmap.flow`` checks the parameters (ParamError) before launching the kernel.
+``taichi_gear.dynamics.flowmap.flow`` checks the parameters (ParamError) before launching the kernel.
 The vector types are f64 whatever ``default_fp`` is (``ti.math.vec2`` is fixed at import to f32).
 """
 
@@ -20,8 +20,8 @@ import math
 
 import taichi as ti
 
-from ..reference.flow import (CERT_MARGIN, H_CONTACT, H_FREE, MAX_SEGMENTS, PHI_SERIES, PHI_TERMS,
-                              RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES)
+from taichi_gear.numerics import (CERT_MARGIN, FREE, H_CONTACT, H_FREE, LOWER, MAX_SEGMENTS, PHI_SERIES, PHI_TERMS,
+                                  RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, UPPER)
 
 __all__ = ["flow_exact", "flow_exact_events", "flow_rk4", "flow_step", "flow_kernel", "flow_events_kernel",
            "SCHEME_EXACT", "SCHEME_RK4", "vec2f64", "vec3f64", "vec4f64"]
@@ -32,7 +32,6 @@ SCHEME_RK4 = 1
 TWO_PI = 2.0 * math.pi
 FOUR_PI = 4.0 * math.pi
 PI = math.pi
-FREE, UPPER, LOWER = 0, 1, -1
 # root-finding modes of _fdf
 _MODE_GAP, _MODE_PHI, _MODE_RK4 = 0, 1, 2
 # coefficients 1/k! of the phi2 series, k = 2 .. PHI_TERMS + 1

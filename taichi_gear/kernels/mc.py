@@ -22,8 +22,8 @@ import math
 
 import taichi as ti
 
-from . import rng
-from .flow import SCHEME_EXACT, SCHEME_RK4, flow_step
+from taichi_gear.kernels import rng
+from taichi_gear.kernels.flow import SCHEME_EXACT, SCHEME_RK4, flow_step
 
 __all__ = ["init_paths", "advance", "histogram", "SCHEME_EXACT", "SCHEME_RK4", "SCHEME_EM"]
 

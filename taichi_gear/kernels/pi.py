@@ -21,12 +21,12 @@ a compile-time template (2 or 4), so each kernel exists in at most two compiled 
 
 import taichi as ti
 
-from .flow import flow_step
+from taichi_gear.kernels.flow import flow_step
+from taichi_gear.numerics import INVALID
 
 __all__ = ["INVALID", "NSTAT", "STAT_COLUMNS", "bspline_prefilter", "flow_nodes", "build_stencil",
            "transport_cached", "transport_points", "convolve_phi", "row_stats", "interp_points", "scale"]
 
-INVALID = -(1 << 30)      # base index of a pre-image outside the grid box (same as reference.pi.INVALID)
 BIG = 1e300               # start value of a running minimum
 # columns of the per-row statistics written by ``row_stats``
 STAT_COLUMNS = ("mass", "out_transport", "out_noise", "min_value", "neg_mass")

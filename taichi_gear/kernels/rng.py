@@ -34,7 +34,7 @@ __all__ = ["mix64", "path_key", "bits64", "uniform", "normal", "inv_normal_cdf",
            "fill_normals",
            "GOLDEN", "SEED_SALT", "COUNTER_SALT", "DRAWS_PER_COUNTER", "DRAW_NOISE", "DRAW_INIT", "SEED_MAX"]
 
-from .rng_constants import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E,  # noqa: F401
+from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E,  # noqa: F401
                             AS241_F, AS241_SPLIT1, AS241_SPLIT2, COUNTER_SALT, DRAW_INIT, DRAW_NOISE,
                             DRAWS_PER_COUNTER, GOLDEN, INV_2_52, MIX_M1, MIX_M2, SEED_MAX, SEED_SALT)
 

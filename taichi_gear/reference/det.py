@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..params import GearParams
+from taichi_gear.params import GearParams
 
 __all__ = ["ensemble", "basin"]
 
@@ -41,7 +41,7 @@ def ensemble(theta0, phi0, t0: float, n_periods: int, n_record: int, steps_per_p
     """
     th = np.array(theta0, dtype=float).ravel().copy()
     ph = np.array(phi0, dtype=float).ravel().copy()
-    from .flow import flow_exact_events
+    from taichi_gear.reference.flow import flow_exact_events
 
     n = th.size
     R = int(n_record)
@@ -92,7 +92,7 @@ def basin(theta0, phi0, t0: float, n_periods: int, att_theta, att_phi, att_id, a
     theta, phi : (N,) arrays
         Final states.
     """
-    from .flow import flow_exact
+    from taichi_gear.reference.flow import flow_exact
 
     th = np.array(theta0, dtype=float).ravel().copy()
     ph = np.array(phi0, dtype=float).ravel().copy()

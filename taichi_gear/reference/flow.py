@@ -49,7 +49,10 @@ import warnings
 
 import numpy as np
 
-from ..params import GearParams, ParamError
+from taichi_gear.numerics import (CERT_MARGIN, FREE, H_CONTACT, H_FREE, LOWER, MAX_SEGMENTS, PHI_SERIES,  # noqa: F401
+                                  PHI_TERMS, RESONANCE_RTOL, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL,
+                                  SINH_SERIES, UPPER)
+from taichi_gear.params import GearParams, ParamError
 
 __all__ = [
     "flow_exact", "flow_exact_events", "flow_rk4", "crossings", "check_params",
@@ -58,23 +61,8 @@ __all__ = [
     "PHI_SERIES", "PHI_TERMS", "SINH_SERIES", "CERT_MARGIN", "RK4_MAXITER", "RK4_XTOL",
 ]
 
-# ---- tuning constants (the kernels use the same values) ------------------------------------
-H_CONTACT = 0.1        # sampling interval in contact <= H_CONTACT / ω  (≈ 1/63 of the contact period)
-H_FREE = 0.05          # sampling interval in free play <= H_FREE (forcing period 1) and <= H_FREE / δ
-MAX_SEGMENTS = 256     # most region segments (crossings + 1) in one step; beyond: NaN
-ROOT_MAXITER = 60      # safeguarded-Newton iterations for a crossing / turning point
-ROOT_XTOL = 1e-13      # stop when the Newton step < ROOT_XTOL · sampling interval (quadratic: error ~ step²)
-RESONANCE_RTOL = 1e-12 # (ω²−Ω²)² + (δΩ)² below this · (ω²+Ω²)² : forcing resonant with the contact oscillator
-PHI_SERIES = 0.5       # |z| below this: (e^z − 1)/z and (e^z − 1 − z)/z² by Taylor series
-PHI_TERMS = 19         # series of phi2 = Σ_{j=0}^{PHI_TERMS-1} z^j/(j+2)!  (next term 0.5^19/21! < 1e-25)
-SINH_SERIES = 1e-2     # |y| below this: sinh y by its Taylor series (overdamped contact only)
-CERT_MARGIN = 1e-9     # relative safety margin of the no-crossing certificates
-RK4_MAXITER = 60       # Newton iterations for the RK4 switch time
-RK4_XTOL = 1e-14       # relative (to the step) tolerance of the RK4 switch time
-
 TWO_PI = 2.0 * math.pi
 FOUR_PI = 4.0 * math.pi
-FREE, UPPER, LOWER = 0, 1, -1
 
 
 # ---- derived constants ---------------------------------------------------------------------

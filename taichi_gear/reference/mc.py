@@ -10,10 +10,10 @@ import math
 
 import numpy as np
 
-from ..kernels.rng_constants import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E, AS241_F,
+from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E, AS241_F,
                            AS241_SPLIT1, AS241_SPLIT2, COUNTER_SALT, DRAW_INIT, DRAW_NOISE, DRAWS_PER_COUNTER,
                            GOLDEN, MIX_M1, MIX_M2, SEED_SALT)
-from ..params import GearParams
+from taichi_gear.params import GearParams
 
 __all__ = ["mix64", "path_key", "bits64", "uniform", "normal", "inv_normal_cdf", "init_paths", "step_em", "advance",
            "histogram", "SCHEMES"]
@@ -89,7 +89,7 @@ def init_paths(n, seed, init, path0=0):
 
 def step_em(theta, phi, t, dt, p: GearParams):
     """Deterministic part of the Euler–Maruyama step, eq. (15): y + g(y, t)·Δt."""
-    from ..model import backlash
+    from taichi_gear.model import backlash
     g = 4 * math.pi * p.delta - p.delta * phi - 2 * p.kappa * backlash(theta, p.beta) + p.eps * math.cos(2 * math.pi * t)
     return theta + phi * dt, phi + g * dt
 
@@ -97,7 +97,7 @@ def step_em(theta, phi, t, dt, p: GearParams):
 def _det_step(scheme, theta, phi, t, dt, p):
     if scheme == "em":
         return step_em(theta, phi, t, dt, p)
-    from . import flow
+    from taichi_gear.reference import flow
     f = {"exact": flow.flow_exact, "rk4": flow.flow_rk4}[scheme]
     return f(theta, phi, t, dt, p)
 

@@ -24,9 +24,9 @@ __all__ = ["INTERPS", "STENCIL_SIZE", "INVALID", "index_coord", "stencil", "bspl
            "interpolate", "preimages", "forward_outside", "transport", "convolve_phi", "noise_leak",
            "pi_step"]
 
-INTERPS = ("linear", "bspline")
-STENCIL_SIZE = {"linear": 2, "bspline": 4}   # points per axis of the interpolation stencil
-INVALID = -(1 << 30)                           # base index marking a pre-image outside the grid box
+from taichi_gear.numerics import INTERPS, STENCIL_SIZE  # noqa: E402
+from taichi_gear.density.noise import noise_leak  # noqa: E402
+from taichi_gear.numerics import INVALID  # noqa: E402  (base index of a pre-image outside the box)
 
 
 def index_coord(x, lo, h):
@@ -138,7 +138,7 @@ def interpolate(src, ut, up, interp):
 
 
 def _flow_fn(flow):
-    from . import flow as rflow
+    from taichi_gear.reference import flow as rflow
     try:
         return {"exact": rflow.flow_exact, "rk4": rflow.flow_rk4}[flow]
     except KeyError:
@@ -194,16 +194,6 @@ def convolve_phi(q, g):
     return out
 
 
-def noise_leak(n_phi, g):
-    """Fraction of the mass at each Φ column that the noise kernel g carries off the grid, shape (NΦ,)."""
-    K = (len(g) - 1) // 2
-    j = np.arange(n_phi)
-    leak = np.zeros(n_phi)
-    for k in range(-K, K + 1):
-        leak += np.where((j + k < 0) | (j + k >= n_phi), g[k + K], 0.0)
-    return leak
-
-
 def pi_step(p_old, grid, params, t0, dt, g, interp="bspline", flow="exact", clip_negative=False):
     """One PI step (eqs. 12-18) and its bookkeeping.
 
@@ -213,7 +203,7 @@ def pi_step(p_old, grid, params, t0, dt, g, interp="bspline", flow="exact", clip
     grid : Grid
     params : GearParams
     t0, dt : float, phase and step (Δt > 0)
-    g : (2K + 1,) noise weights (``taichi_gear.pathint.noise_weights``)
+    g : (2K + 1,) noise weights (``taichi_gear.density.pathint.noise_weights``)
     interp, flow : str
     clip_negative : bool
         Zero the negative values of the result (the mass this adds is reported).

@@ -1,0 +1,135 @@
+"""Check the package layout: no import cycle between modules, no module over MAX_LINES lines, and no import
+between ``kernels/`` and ``reference/`` (a twin that imports its kernel is no independent check).
+
+Computes: the static import graph of ``taichi_gear`` (every ``import``/``from ... import`` in every module,
+including the ones inside functions) and its strongly connected components (Tarjan).
+Run time: about a second.  Command: ``python scripts/check_layout.py [--max-lines 800]``; exit 1 on a violation.
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PKG = "taichi_gear"
+MAX_LINES = 800
+SEPARATED = ("taichi_gear.kernels", "taichi_gear.reference")   # neither may import the other
+
+
+def modules(root: Path = ROOT) -> dict:
+    """{dotted module name: path} of every module of the package."""
+    out = {}
+    for p in sorted((root / PKG).rglob("*.py")):
+        parts = list(p.relative_to(root).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = p
+    return out
+
+
+def _resolve(mod: str, is_pkg: bool, level: int, name: str | None) -> str:
+    base = mod.split(".") if is_pkg else mod.split(".")[:-1]
+    if level > 1:
+        base = base[: len(base) - (level - 1)]
+    return ".".join(base + ([name] if name else []))
+
+
+def imports_of(mod: str, path: Path, known: dict) -> set:
+    """Package modules imported by ``mod`` (an imported name that is a submodule counts as that module)."""
+    tree = ast.parse(path.read_text())
+    is_pkg = path.name == "__init__.py"
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith(PKG):
+                    out.add(a.name)
+        elif isinstance(node, ast.ImportFrom):
+            target = _resolve(mod, is_pkg, node.level, node.module) if node.level else (node.module or "")
+            if not target.startswith(PKG):
+                continue
+            for a in node.names:
+                sub = f"{target}.{a.name}"
+                out.add(sub if sub in known else target)
+    return {m for m in out if m in known and m != mod}
+
+
+def graph(root: Path = ROOT) -> dict:
+    known = modules(root)
+    return {m: imports_of(m, p, known) for m, p in known.items()}
+
+
+def cycles(g: dict) -> list:
+    """Strongly connected components with more than one module (Tarjan's algorithm, iterative)."""
+    index, low, on, stack, out, counter = {}, {}, set(), [], [], [0]
+
+    def visit(v):
+        work = [(v, iter(sorted(g[v])))]
+        index[v] = low[v] = counter[0]; counter[0] += 1
+        stack.append(v); on.add(v)
+        while work:
+            node, it = work[-1]
+            for w in it:
+                if w not in index:
+                    index[w] = low[w] = counter[0]; counter[0] += 1
+                    stack.append(w); on.add(w)
+                    work.append((w, iter(sorted(g[w]))))
+                    break
+                if w in on:
+                    low[node] = min(low[node], index[w])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[node])
+                if low[node] == index[node]:
+                    comp = []
+                    while True:
+                        w = stack.pop(); on.discard(w); comp.append(w)
+                        if w == node:
+                            break
+                    if len(comp) > 1:
+                        out.append(sorted(comp))
+
+    for v in sorted(g):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def _in(mod: str, pkg: str) -> bool:
+    return mod == pkg or mod.startswith(pkg + ".")
+
+
+def violations(root: Path = ROOT, max_lines: int = MAX_LINES) -> list:
+    """One line per violation of the layout rules (empty: the layout is clean)."""
+    g = graph(root)
+    bad = [f"import cycle: {' -> '.join(c)}" for c in cycles(g)]
+    for m, p in modules(root).items():
+        n = len(p.read_text().splitlines())
+        if n > max_lines:
+            bad.append(f"{m}: {n} lines (> {max_lines})")
+    a, b = SEPARATED
+    for m, deps in g.items():
+        for d in deps:
+            if (_in(m, a) and _in(d, b)) or (_in(m, b) and _in(d, a)):
+                bad.append(f"{m} imports {d}: kernels/ and reference/ must not import each other")
+    return bad
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--max-lines", type=int, default=MAX_LINES)
+    args = ap.parse_args(argv)
+    g = graph()
+    bad = violations(max_lines=args.max_lines)
+    print(f"{len(g)} modules, {sum(len(v) for v in g.values())} internal imports")
+    for line in bad:
+        print("VIOLATION:", line)
+    print("layout ok" if not bad else f"{len(bad)} violation(s)")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,480 @@
+"""Distance between two results (PI vs MC, MC vs MC, PI vs PI) and whether it exceeds the Monte Carlo noise.
+
+Distances (``l1_distances``): both PDFs are normalised to unit mass on the grid, then
+
+    L1_joint = Σ_ij |p_a − p_b| hθ hΦ,   L1_θ = Σ_i |m_a − m_b| hθ,   L1_Φ = Σ_j |n_a − n_b| hΦ
+
+with the marginals m = Σ_j p hΦ, n = Σ_i p hθ (Figs. 7, 8, 11, 12).
+
+Sampling noise: the distribution of the distances under H0, "both results estimate the same density".
+
+* MC vs MC (``permutation_null``). ``run_mc`` stores B independent path batches (``pdf_batches``). When all
+  batches of both results hold the same number of samples they are exchangeable under H0, and every
+  relabelling of the Ba + Bb batches into groups of Ba and Bb is a pair of independent runs of the actual
+  sizes. The distances over random relabellings give the H0 distribution without any model: paths stay
+  whole (the K·M correlated samples of a path in the period average stay together) and sparse tails are
+  handled exactly.
+
+* MC vs PI, or MC results with unequal batches (``noise_model``, parametric bootstrap). The counts are
+  modelled as over-dispersed Poisson, X_c = φ_c·Poisson(μ_c/φ_c), Var X_c = φ_c μ_c, with μ_c = S q_c
+  (S samples on the grid). φ_c comes from the batches: with batch counts x_bc and batch shares w_b the
+  statistic D_c = Σ_b (x_bc − w_b X_c)²/w_b has expectation (B − 1) φ_c μ_c, so
+  φ_c = smooth(D)_c / ((B − 1) smooth(X)_c) (box average over DISP_SMOOTH cells, clipped at >= 1; φ = 1 for
+  independent samples such as the final histogram). Each distance is simulated at its own aggregation level
+  (cells, Θ-bins, Φ-bins, φ estimated at that level: one path's samples are correlated across neighbouring
+  cells, so a marginal bin is more over-dispersed than a cell). q is the PI result (H0: MC samples PI); for
+  two MC results the pooled counts smoothed where sparse (``adaptive_smooth``), an approximation that can
+  overstate the noise of thin structures by ~10 % (the permutation null avoids it).
+
+Accuracy, measured on synthetic ensembles with a known truth (tests/test_compare.py): mean observed/predicted
+distance 0.97-1.03 for dense, sparse (0.2 samples per cell) and over-dispersed (20 correlated samples per path)
+ensembles, for both nulls. On 150 independent pairs of real ``run_mc`` ensembles (Table 1, 6000 paths, 3
+periods, 48x32 cells, permutation null): mean ratio 1.00-1.01, z = (L1 − mean)/sd has mean 0.07 and sd
+1.0-1.17 (joint, Θ, Φ; pdf and pdf_mean), max z 3.7, P(z > 3) 0.7-2 % (slightly heavier than Gaussian tails).
+Hence Z_CRIT = 5.
+
+Calibration check (``calibration``, parametric case): the MC batches are split into two halves in all ways;
+the mean observed half-vs-half distance over the model's prediction for two half-size runs from q. Near 1
+when the noise model fits (it checks φ and the spread of q, not the location of q).
+
+Verdict: "difference significant" when L1 > mean_H0 + max(Z_CRIT·sd_H0, NOISE_RTOL·mean_H0), else "within MC
+noise" (NOISE_RTOL covers the model error measured in tests/test_compare.py).
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from taichi_gear.grid import Grid
+from taichi_gear.io import load_result
+from taichi_gear.params import ParamError
+
+__all__ = ["FieldData", "Comparison", "load_field", "l1_distances", "overdispersion", "dispersion_field",
+           "adaptive_smooth", "noise_model", "permutation_null", "exchangeable", "calibration", "match_grids",
+           "compare_results", "compare_dirs", "format_comparison", "plot_comparison", "FIELDS", "LEVELS",
+           "Z_CRIT", "NOISE_RTOL", "N_BOOT", "N_PERM"]
+
+FIELDS = ("pdf", "pdf_mean")
+_BATCH_KEYS = {"pdf": ("pdf_batches", "samples_batches"), "pdf_mean": ("pdf_mean_batches", "samples_mean_batches")}
+Z_CRIT = 5.0            # significance: standard deviations of the H0 distance above its mean ...
+NOISE_RTOL = 0.25       # ... and at least this relative excess (model error of the noise level)
+N_BOOT = 200            # bootstrap replicas (fewer on huge grids: at most BOOT_CELL_BUDGET cell draws)
+BOOT_CELL_BUDGET = 4e7
+MIN_BOOT = 40
+GRID_RTOL = 1e-9        # grids are equal when their ranges agree to this fraction of the width
+N_PERM = 400            # batch relabellings of the permutation null (all of them when fewer)
+EXCHANGE_RTOL = 0.01    # batches are exchangeable when their sample counts agree to this fraction
+MAX_SPLITS = 35         # half/half batch splits used by the calibration check (C(8, 4)/2 = 35)
+DISP_SMOOTH = 5         # the local overdispersion is averaged over this many cells per axis
+ADAPT_MIN_COUNT = 3     # H0 density: cells with fewer pooled counts take a box average holding >= this many ...
+ADAPT_MAX_RADIUS = 16   # ... over a box of radius <= this many cells
+
+
+@dataclass(frozen=True)
+class FieldData:
+    """One field of one result: ``mass`` (Nθ, NΦ) cell probabilities normalised on the grid (Σ = 1);
+    for Monte Carlo also ``batch_counts`` (B, Nθ, NΦ) int and ``phi_disp`` (overdispersion φ)."""
+
+    label: str
+    method: str
+    grid: Grid
+    mass: np.ndarray = field(repr=False)
+    batch_counts: np.ndarray | None = field(default=None, repr=False)
+    phi_disp: float = 1.0
+    paths: int | None = None
+    beta: float | None = None
+    batch_samples: np.ndarray | None = field(default=None, repr=False)   # (B,) samples per batch, on and off grid
+
+    @property
+    def is_mc(self) -> bool:
+        return self.batch_counts is not None
+
+    @property
+    def counts(self):
+        return None if self.batch_counts is None else self.batch_counts.sum(0)
+
+    @property
+    def samples(self) -> int:
+        return int(self.batch_counts.sum()) if self.is_mc else 0
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Distances (``l1``: joint, theta, phi), the H0 noise level per distance (``noise``: mean, sd, or None
+    when both results are deterministic), per-distance and overall ``verdict``, MC ``calibration`` ratios."""
+
+    a: FieldData
+    b: FieldData
+    field: str
+    l1: dict
+    noise: dict | None
+    verdicts: dict
+    verdict: str
+    calibration: dict
+    regridded: str = ""
+    noise_method: str = "none"
+
+
+# ---- loading ---------------------------------------------------------------------------------------
+def _grid_of(arrays, meta) -> Grid:
+    if "grid" in meta:
+        return Grid.from_dict(meta["grid"])
+    th, ph = np.asarray(arrays["theta"]), np.asarray(arrays["phi"])
+    ht, hp = th[1] - th[0], ph[1] - ph[0]
+    return Grid(theta_min=th[0] - ht / 2, theta_max=th[-1] + ht / 2, n_theta=len(th),
+                phi_min=ph[0] - hp / 2, phi_max=ph[-1] + hp / 2, n_phi=len(ph))
+
+
+def _normalise(mass, name):
+    mass = np.where(np.isfinite(mass), mass, 0.0)
+    mass = np.maximum(mass, 0.0)  # PI interpolation undershoot
+    s = mass.sum()
+    if not s > 0:
+        raise ParamError(f"{name}: the field has no positive mass on the grid")
+    return mass / s
+
+
+def load_field(path, field: str = "pdf_mean") -> FieldData:
+    """Read ``field`` of the result in ``path`` (io.load_result) as normalised cell masses (+ MC batch counts)."""
+    if field not in FIELDS:
+        raise ParamError(f"--field {field!r} is not supported; allowed: {', '.join(FIELDS)}")
+    try:
+        arrays, meta = load_result(path)
+    except FileNotFoundError:
+        raise ParamError(f"result directory {str(path)!r} has no result.npz") from None
+    if field not in arrays:
+        raise ParamError(f"{path}: the result has no field {field!r}")
+    grid = _grid_of(arrays, meta)
+    pdf = np.asarray(arrays[field], dtype=float)
+    if pdf.shape != grid.shape:
+        raise ParamError(f"{path}: field {field} has shape {pdf.shape}, grid is {grid.shape}")
+    bkey, skey = _BATCH_KEYS[field]
+    method = meta.get("kind", meta.get("method", "mc" if bkey in arrays else "pi"))
+    beta = meta.get("params", {}).get("beta")
+    label = f"{Path(path).name} ({method})"
+    if bkey in arrays and skey in arrays:
+        samp = np.asarray(arrays[skey], dtype=float)
+        counts = np.rint(np.asarray(arrays[bkey]) * samp[:, None, None] * grid.cell_area).astype(np.int64)
+        mass = _normalise(counts.sum(0).astype(float), str(path))
+        phi = overdispersion(counts)
+        return FieldData(label, method, grid, mass, counts, phi, int(np.asarray(arrays.get("paths", samp.sum()))), beta,
+                         samp.astype(np.int64))
+    return FieldData(label, method, grid, _normalise(pdf * grid.cell_area, str(path)), beta=beta)
+
+
+# ---- grids -----------------------------------------------------------------------------------------
+def _same_range(a, b, lo, hi):
+    w = getattr(a, hi) - getattr(a, lo)
+    return abs(getattr(a, lo) - getattr(b, lo)) <= GRID_RTOL * w and abs(getattr(a, hi) - getattr(b, hi)) <= GRID_RTOL * w
+
+
+def _coarsen(x, f0, f1):
+    """Block sums of the last two axes by factors (f0, f1)."""
+    s = x.shape
+    return x.reshape(s[:-2] + (s[-2] // f0, f0, s[-1] // f1, f1)).sum(axis=(-3, -1))
+
+
+def _coarsen_field(d: FieldData, g: Grid) -> FieldData:
+    f0, f1 = d.grid.n_theta // g.n_theta, d.grid.n_phi // g.n_phi
+    bc = None if d.batch_counts is None else _coarsen(d.batch_counts, f0, f1)
+    phi = d.phi_disp if bc is None else overdispersion(bc)
+    return FieldData(d.label, d.method, g, _coarsen(d.mass, f0, f1), bc, phi, d.paths, d.beta, d.batch_samples)
+
+
+def match_grids(a: FieldData, b: FieldData):
+    """(a, b, note): equal grids pass; same ranges with one size a multiple of the other are block-summed to
+    the coarser grid; anything else is a ParamError."""
+    ga, gb = a.grid, b.grid
+    if not (_same_range(ga, gb, "theta_min", "theta_max") and _same_range(ga, gb, "phi_min", "phi_max")):
+        raise ParamError(f"the results have different grid ranges: theta [{ga.theta_min:.6g}, {ga.theta_max:.6g}] "
+                         f"vs [{gb.theta_min:.6g}, {gb.theta_max:.6g}], phi [{ga.phi_min:.6g}, {ga.phi_max:.6g}] vs "
+                         f"[{gb.phi_min:.6g}, {gb.phi_max:.6g}]; rerun one with the other's --theta-range/--phi-range")
+    if ga.shape == gb.shape:
+        return a, b, ""
+    nt, nph = min(ga.n_theta, gb.n_theta), min(ga.n_phi, gb.n_phi)
+    ok = all(n % m == 0 for n, m in ((ga.n_theta, nt), (gb.n_theta, nt), (ga.n_phi, nph), (gb.n_phi, nph)))
+    if not ok:
+        raise ParamError(f"the results have grids {ga.n_theta}x{ga.n_phi} and {gb.n_theta}x{gb.n_phi}, not integer "
+                         f"multiples of each other; rerun one with the other's --grid")
+    g = Grid(theta_min=ga.theta_min, theta_max=ga.theta_max, n_theta=nt, phi_min=ga.phi_min, phi_max=ga.phi_max, n_phi=nph)
+    note = f"regridded to {nt}x{nph} by summing cells"
+    return (_coarsen_field(a, g) if a.grid.shape != g.shape else a,
+            _coarsen_field(b, g) if b.grid.shape != g.shape else b, note)
+
+
+# ---- distances and noise ---------------------------------------------------------------------------
+LEVELS = ("joint", "theta", "phi")
+
+
+def _level(x, k):
+    """Aggregate (..., Nθ, NΦ) cell values to a level: joint (unchanged), theta (sum over Φ), phi (sum over Θ)."""
+    return x if k == "joint" else (x.sum(-1) if k == "theta" else x.sum(-2))
+
+
+def _l1(a, b, k):
+    axes = (-2, -1) if k == "joint" else (-1,)
+    return np.abs(a - b).sum(axis=axes)
+
+
+def l1_distances(ma, mb) -> dict:
+    """L1 distances of two normalised cell-mass arrays (Nθ, NΦ) or stacks (..., Nθ, NΦ): joint, theta, phi."""
+    return {k: _l1(_level(ma, k), _level(mb, k), k) for k in LEVELS}
+
+
+def dispersion_field(batch_counts, size=DISP_SMOOTH):
+    """Local overdispersion φ (shape of one batch) from (B, ...) batch counts; see the module docstring.
+
+    The dispersion statistic and the counts are both box-smoothed over ``size`` cells per axis before the
+    ratio is taken (count-weighted local average), then clipped at >= 1; φ = 1 when B < 2.
+    """
+    from scipy.ndimage import uniform_filter
+    x = np.asarray(batch_counts, dtype=float)
+    B = x.shape[0]
+    X = x.sum(0)
+    tot = X.sum()
+    if B < 2 or tot <= 0:
+        return np.ones_like(X)
+    w = x.reshape(B, -1).sum(1) / tot
+    w = w.reshape((B,) + (1,) * X.ndim)
+    dev = ((x - w * X) ** 2 / np.where(w > 0, w, 1.0)).sum(0)
+    sd = uniform_filter(dev, size=size, mode="nearest")
+    sx = uniform_filter(X, size=size, mode="nearest")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        phi = np.where(sx > 0, sd / ((B - 1) * sx), 1.0)
+    return np.maximum(phi, 1.0)
+
+
+def overdispersion(batch_counts) -> float:
+    """Global (count-weighted) φ of the over-dispersed Poisson model from (B, ...) batch counts; 1 when B < 2."""
+    x = np.asarray(batch_counts, dtype=float).reshape(len(batch_counts), -1)
+    B = x.shape[0]
+    tot = x.sum()
+    if B < 2 or tot <= 0:
+        return 1.0
+    w = x.sum(1) / tot
+    X = x.sum(0)
+    keep = X > 0
+    dev = ((x[:, keep] - w[:, None] * X[keep]) ** 2 / w[:, None]).sum()
+    return max(1.0, float(dev / ((B - 1) * tot)))
+
+
+def _draw(rng, q, S, phi, R):
+    """R normalised replicas of φ·Poisson(S q / φ), shape (R,) + q.shape."""
+    x = rng.poisson(np.broadcast_to(S * q / phi, (R,) + q.shape)) * phi
+    s = x.sum(axis=tuple(range(1, x.ndim)), keepdims=True)
+    return x / np.where(s > 0, s, 1.0)
+
+
+def noise_model(q, sides, n_boot=N_BOOT, seed=0) -> dict:
+    """H0 distribution of the three distances by parametric bootstrap.
+
+    Parameters
+    ----------
+    q : (Nθ, NΦ) normalised cell masses of the common density under H0.
+    sides : two entries, each None (an exact, deterministic result) or (S, phis) with S the number of samples
+        on the grid and ``phis`` {level: local overdispersion array of that level's shape}.
+
+    Returns {level: dict(mean, sd, q99, n)} for joint, theta, phi; each level is simulated with its own
+    aggregated counts and overdispersion (samples of one path are correlated across neighbouring cells, so a
+    marginal bin is more over-dispersed than a cell).
+    """
+    rng = np.random.default_rng(seed)
+    R = int(max(MIN_BOOT, min(n_boot, BOOT_CELL_BUDGET / q.size)))
+    res = {}
+    for k in LEVELS:
+        qk = _level(q, k)
+        chunk = max(1, int(2e6 // qk.size))
+        vals = []
+        for r0 in range(0, R, chunk):
+            r = min(chunk, R - r0)
+            reps = [qk[None] if sd is None else _draw(rng, qk, sd[0], sd[1][k], r) for sd in sides]
+            vals.append(np.broadcast_to(_l1(reps[0], reps[1], k), (r,)))
+        v = np.concatenate(vals)
+        res[k] = dict(mean=float(v.mean()), sd=float(v.std(ddof=1)), q99=float(np.quantile(v, 0.99)), n=len(v))
+    return res
+
+
+def adaptive_smooth(counts, m_min=ADAPT_MIN_COUNT, r_max=ADAPT_MAX_RADIUS):
+    """H0 density from pooled counts (Nθ, NΦ): a cell with >= m_min counts keeps its count; a sparser cell gets
+    the mean count of the smallest centred box (radius 1..r_max cells, clipped at the edges) holding >= m_min
+    counts (a k-nearest-neighbour "balloon" estimate). Returns normalised cell masses.
+
+    Why: in the sparse tails the raw counts put all mass on the few occupied cells, and the simulated
+    distance of two replicas drawn from them is too small (each real sample lands in a new cell).
+    """
+    X = np.asarray(counts, dtype=float)
+    n0, n1 = X.shape
+    sat = np.zeros((n0 + 1, n1 + 1))
+    sat[1:, 1:] = X.cumsum(0).cumsum(1)
+    i = np.arange(n0)[:, None]
+    j = np.arange(n1)[None, :]
+    q = X.copy()
+    done = X >= m_min
+    box = X
+    area = np.ones_like(X)
+    for r in range(1, r_max + 1):
+        if done.all():
+            break
+        i0, i1 = np.maximum(i - r, 0), np.minimum(i + r, n0 - 1) + 1
+        j0, j1 = np.maximum(j - r, 0), np.minimum(j + r, n1 - 1) + 1
+        box = sat[i1, j1] - sat[i0, j1] - sat[i1, j0] + sat[i0, j0]
+        area = ((i1 - i0) * (j1 - j0)).astype(float)
+        sel = ~done & (box >= m_min)
+        q[sel] = box[sel] / area[sel]
+        done |= sel
+    q[~done] = (box / area)[~done]
+    return q / q.sum()
+
+
+def _phis(batch_counts):
+    return {k: dispersion_field(_level(batch_counts, k)) for k in LEVELS}
+
+
+def exchangeable(a: FieldData, b: FieldData) -> bool:
+    """True when the batches of two MC results are exchangeable units: all batches hold the same number of
+    samples (within EXCHANGE_RTOL), so under H0 any relabelling of batches gives two equally valid runs."""
+    if not (a.is_mc and b.is_mc) or a.batch_samples is None or b.batch_samples is None:
+        return False
+    s = np.concatenate([a.batch_samples, b.batch_samples]).astype(float)
+    return len(a.batch_samples) >= 2 and len(b.batch_samples) >= 2 and s.max() <= s.min() * (1 + EXCHANGE_RTOL)
+
+
+def permutation_null(a: FieldData, b: FieldData, n_perm=N_PERM, seed=0) -> dict:
+    """H0 distribution of the distances by relabelling whole batches between the two MC results.
+
+    Under H0 (same density, same batch size) the Ba + Bb batches are exchangeable; each random split into
+    groups of Ba and Bb batches is a pair of independent runs of the actual sizes. Model-free: it covers
+    over-dispersion (whole paths stay in their batch) and sparse tails exactly. Returns the same dict as
+    ``noise_model``.
+    """
+    rng = np.random.default_rng(seed)
+    allb = np.concatenate([a.batch_counts, b.batch_counts]).astype(float)
+    Ba, n = len(a.batch_counts), len(allb)
+    total = math.comb(n, Ba)
+    if total <= n_perm:
+        subsets = [np.array(c) for c in itertools.combinations(range(n), Ba)]
+    else:
+        subsets = [np.sort(rng.choice(n, Ba, replace=False)) for _ in range(n_perm)]
+    vals = {k: [] for k in LEVELS}
+    tot = allb.sum(0)
+    for idx in subsets:
+        xa = allb[idx].sum(0)
+        xb = tot - xa
+        d = l1_distances(xa / xa.sum(), xb / xb.sum())
+        for k in LEVELS:
+            vals[k].append(float(d[k]))
+    res = {}
+    for k, v in vals.items():
+        v = np.asarray(v)
+        res[k] = dict(mean=float(v.mean()), sd=float(v.std(ddof=1)), q99=float(np.quantile(v, 0.99)), n=len(v))
+    return res
+
+
+def calibration(d: FieldData, q, n_boot=N_BOOT // 2, seed=1) -> dict | None:
+    """Observed / predicted mean half-vs-half batch distance of an MC result (all splits, at most MAX_SPLITS)
+    under the over-dispersed Poisson model with density ``q``; None if B < 2. Near 1 when the model fits."""
+    if not d.is_mc or len(d.batch_counts) < 2:
+        return None
+    bc = d.batch_counts
+    B = len(bc)
+    splits = [s for s in itertools.combinations(range(B), B // 2) if 0 in s][:MAX_SPLITS]
+    obs = {k: [] for k in LEVELS}
+    sizes = []
+    for s in splits:
+        m = np.zeros(B, bool)
+        m[list(s)] = True
+        xa, xb = bc[m].sum(0).astype(float), bc[~m].sum(0).astype(float)
+        sizes.append((xa.sum(), xb.sum()))
+        dd = l1_distances(xa / xa.sum(), xb / xb.sum())
+        for k in obs:
+            obs[k].append(float(dd[k]))
+    Sa, Sb = np.mean(sizes, axis=0)
+    ph = _phis(bc)
+    pred = noise_model(q, [(Sa, ph), (Sb, ph)], n_boot, seed)
+    return {k: float(np.mean(obs[k]) / pred[k]["mean"]) for k in obs}
+
+
+def compare_results(a: FieldData, b: FieldData, field: str = "pdf_mean", n_boot=N_BOOT, seed=0) -> Comparison:
+    """Distances of ``a`` and ``b`` and their significance against the MC noise of whichever side is MC.
+
+    H0 noise: MC vs MC with exchangeable batches -> ``permutation_null`` (model-free); MC vs PI, or MC
+    results with unequal batch sizes -> ``noise_model`` (parametric bootstrap; q = the PI result, or the
+    adaptively smoothed pooled MC counts).
+    """
+    a, b, note = match_grids(a, b)
+    l1 = {k: float(v) for k, v in l1_distances(a.mass, b.mass).items()}
+    noise, method, cal = None, "none", {}
+    if exchangeable(a, b):
+        noise, method = permutation_null(a, b, max(n_boot, N_PERM), seed), "batch permutation"
+    elif a.is_mc or b.is_mc:
+        phis = {id(x): _phis(x.batch_counts) for x in (a, b) if x.is_mc}
+        if a.is_mc and b.is_mc:
+            q = adaptive_smooth(a.counts / phis[id(a)]["joint"] + b.counts / phis[id(b)]["joint"])
+            method = "parametric bootstrap (pooled MC density)"
+        else:
+            q = (b if a.is_mc else a).mass
+            method = "parametric bootstrap (PI density)"
+        sides = [(x.samples, phis[id(x)]) if x.is_mc else None for x in (a, b)]
+        noise = noise_model(q, sides, n_boot, seed)
+        cal = {x.label: calibration(x, q) for x in (a, b) if x.is_mc}
+    verdicts = {}
+    for k, d in l1.items():
+        if noise is None:
+            verdicts[k] = "no sampling noise (both results deterministic)"
+        else:
+            m, sd = noise[k]["mean"], noise[k]["sd"]
+            thr = m + max(Z_CRIT * sd, NOISE_RTOL * m)
+            noise[k]["threshold"] = thr
+            verdicts[k] = "difference significant" if d > thr else "within MC noise"
+    if noise is None:
+        overall = verdicts["joint"]
+    else:
+        overall = "difference significant" if "difference significant" in verdicts.values() else "within MC noise"
+    return Comparison(a, b, field, l1, noise, verdicts, overall, cal, note, method)
+
+
+def compare_dirs(dir_a, dir_b, field: str = "pdf_mean", **kw) -> Comparison:
+    return compare_results(load_field(dir_a, field), load_field(dir_b, field), field, **kw)
+
+
+def format_comparison(c: Comparison) -> str:
+    """Human-readable report (the ``taichi-gear compare`` output)."""
+    def desc(x):
+        if x.is_mc:
+            return f"{x.label}: Monte Carlo, {x.paths} paths, {x.samples} samples on the grid, overdispersion φ = {x.phi_disp:.3g}"
+        return f"{x.label}: deterministic ({x.method})"
+    lines = [f"compare field {c.field} on grid {c.a.grid.n_theta}x{c.a.grid.n_phi}" + (f" ({c.regridded})" if c.regridded else ""),
+             "  A = " + desc(c.a), "  B = " + desc(c.b)]
+    names = {"joint": "L1 joint  ", "theta": "L1 Θ-marg ", "phi": "L1 Φ-marg "}
+    for k in ("joint", "theta", "phi"):
+        s = f"  {names[k]} {c.l1[k]:.4g}"
+        if c.noise is not None:
+            n = c.noise[k]
+            s += f"   MC noise level {n['mean']:.4g} ± {n['sd']:.2g} (threshold {n['threshold']:.4g})   -> {c.verdicts[k]}"
+        lines.append(s)
+    for lab, cal in c.calibration.items():
+        if cal is not None:
+            lines.append(f"  noise-model check for {lab}: observed/predicted half-vs-half distance "
+                         + ", ".join(f"{k} {v:.2f}" for k, v in cal.items()))
+    if c.noise is not None:
+        lines.append(f"  noise level from: {c.noise_method} ({c.noise['joint']['n']} replicas)")
+    lines.append(f"verdict: {c.verdict}")
+    return "\n".join(lines)
+
+
+def plot_comparison(c: Comparison, path):
+    """Overlay of the Θ and Φ marginals of both results (Fig. 7/8 style), saved to ``path`` (matplotlib Agg)."""
+    from taichi_gear.viz.pdf import marginals_figure
+    g = c.a.grid
+    A = g.cell_area
+    beta = c.a.beta if c.a.beta is not None else (c.b.beta or 0.0)
+    fig = marginals_figure(g.theta, g.phi, [(c.a.label, c.a.mass / A), (c.b.label, c.b.mass / A)], beta,
+                           title=f"{c.field}: L1 joint {c.l1['joint']:.3g} ({c.verdict})")
+    fig.savefig(path, dpi=120)
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,123 @@
+"""Analysis of PDFs on a grid: marginals, distances, region masses, impact rates, contact force (issues 3-6).
+
+All functions take node values ``pdf`` (Nθ, NΦ) on a uniform cell-centred grid (``theta`` (Nθ,), ``phi`` (NΦ,)).
+
+Landscape metrics of a (stationary or period-averaged) PDF:
+* masses of upper contact (Θ > β), lower contact (Θ < −β) and free play (|Θ| <= β), from cell fractions;
+* impact rate into each contact per period: the probability flux across Θ = ±β from the PDF,
+  J₊ = ∫_{Φ>0} Φ p(β, Φ) dΦ (entries into Θ > β per unit time, the forcing period is 1), J₋ = ∫_{Φ<0} |Φ| p(−β, Φ) dΦ,
+  with p(±β, Φ) linearly interpolated in Θ;
+* mean and standard deviation of the contact force 2κB(Θ);
+* a classification with the rule stated in ``classify``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from taichi_gear.model import backlash
+
+__all__ = ["normalise", "marginals", "l1_distance", "region_masses", "impact_rates", "contact_force",
+           "landscape_metrics", "classify", "moments", "PERMANENT_CONTACT", "TWO_SIDED_RATIO"]
+
+PERMANENT_CONTACT = 0.95  # mass in one contact above which the state is "permanent contact"
+TWO_SIDED_RATIO = 0.2     # lower/upper impact-rate ratio above which impacts are "two-sided"
+
+
+def _h(x):
+    return float(x[1] - x[0])
+
+
+def normalise(pdf, theta, phi):
+    """pdf / (Σ pdf hθ hΦ)."""
+    m = float(np.sum(pdf, dtype=np.float64)) * _h(theta) * _h(phi)
+    return pdf / m
+
+
+def marginals(pdf, theta, phi):
+    """(p(Θ), p(Φ)) of the joint node values (not renormalised)."""
+    return pdf.sum(1) * _h(phi), pdf.sum(0) * _h(theta)
+
+
+def l1_distance(pa, pb, theta, phi):
+    """L1 distances of two PDFs on the same grid, each normalised on the grid first.
+
+    Returns dict(joint=Σ|pa−pb| hθhΦ, theta=∫|pa(Θ)−pb(Θ)|dΘ, phi=∫|pa(Φ)−pb(Φ)|dΦ); 0 <= each <= 2.
+    """
+    pa, pb = normalise(pa, theta, phi), normalise(pb, theta, phi)
+    ht, hp = _h(theta), _h(phi)
+    mta, mpa = marginals(pa, theta, phi)
+    mtb, mpb = marginals(pb, theta, phi)
+    return dict(joint=float(np.abs(pa - pb).sum() * ht * hp), theta=float(np.abs(mta - mtb).sum() * ht),
+                phi=float(np.abs(mpa - mpb).sum() * hp))
+
+
+def moments(pdf, theta, phi):
+    """Means, standard deviations and correlation of Θ and Φ."""
+    p = normalise(pdf, theta, phi) * _h(theta) * _h(phi)
+    T, P = np.meshgrid(theta, phi, indexing="ij")
+    mt, mp = (p * T).sum(), (p * P).sum()
+    vt, vp = (p * (T - mt) ** 2).sum(), (p * (P - mp) ** 2).sum()
+    c = (p * (T - mt) * (P - mp)).sum()
+    return dict(mean_theta=float(mt), mean_phi=float(mp), std_theta=float(np.sqrt(vt)), std_phi=float(np.sqrt(vp)),
+                corr=float(c / np.sqrt(vt * vp)) if vt > 0 and vp > 0 else 0.0)
+
+
+def _cell_fraction_above(theta, level):
+    """Fraction of each Θ-cell [θ−h/2, θ+h/2] lying above ``level``."""
+    h = _h(theta)
+    return np.clip((theta + 0.5 * h - level) / h, 0.0, 1.0)
+
+
+def region_masses(pdf, theta, phi, beta):
+    """Probability of upper contact (Θ > β), lower contact (Θ < −β), free play; of the normalised PDF."""
+    mt = marginals(normalise(pdf, theta, phi), theta, phi)[0] * _h(theta)
+    up = float((mt * _cell_fraction_above(theta, beta)).sum())
+    low = float((mt * (1.0 - _cell_fraction_above(theta, -beta))).sum())
+    return dict(upper=up, lower=low, free=float(mt.sum() - up - low))
+
+
+def _at_theta(pdf, theta, level):
+    """p(level, Φ) by linear interpolation between the Θ nodes."""
+    x = (level - theta[0]) / _h(theta)
+    i = int(np.clip(np.floor(x), 0, len(theta) - 2))
+    f = x - i
+    return (1 - f) * pdf[i] + f * pdf[i + 1]
+
+
+def impact_rates(pdf, theta, phi, beta):
+    """Entries per period into upper (Θ > β) and lower (Θ < −β) contact: probability flux across ±β."""
+    p = normalise(pdf, theta, phi)
+    hp = _h(phi)
+    up = _at_theta(p, theta, beta)
+    low = _at_theta(p, theta, -beta)
+    return dict(upper=float(np.sum(np.where(phi > 0, phi, 0.0) * up) * hp),
+                lower=float(np.sum(np.where(phi < 0, -phi, 0.0) * low) * hp))
+
+
+def contact_force(pdf, theta, phi, beta, kappa):
+    """Mean and standard deviation of the contact force 2κB(Θ)."""
+    mt = marginals(normalise(pdf, theta, phi), theta, phi)[0] * _h(theta)
+    f = 2 * kappa * backlash(theta, beta)
+    m = float((mt * f).sum())
+    return dict(mean=m, std=float(np.sqrt(max((mt * (f - m) ** 2).sum(), 0.0))))
+
+
+def classify(masses, rates):
+    """Rule: 'permanent contact' if one contact holds > PERMANENT_CONTACT of the mass; else 'two-sided impacts'
+    (like P(m,1,1)) if the smaller impact rate is > TWO_SIDED_RATIO × the larger; else 'one-sided impacts'
+    (like P(m,1,0) for upper, P(m,0,1) for lower)."""
+    if masses["upper"] > PERMANENT_CONTACT or masses["lower"] > PERMANENT_CONTACT:
+        return "permanent contact"
+    hi, lo = max(rates["upper"], rates["lower"]), min(rates["upper"], rates["lower"])
+    if hi > 0 and lo > TWO_SIDED_RATIO * hi:
+        return "two-sided impacts"
+    return "one-sided impacts (upper)" if rates["upper"] >= rates["lower"] else "one-sided impacts (lower)"
+
+
+def landscape_metrics(pdf, theta, phi, beta, kappa):
+    """All landscape metrics of one PDF as a flat dict (see the module docstring)."""
+    m = region_masses(pdf, theta, phi, beta)
+    r = impact_rates(pdf, theta, phi, beta)
+    f = contact_force(pdf, theta, phi, beta, kappa)
+    return dict(mass_upper=m["upper"], mass_lower=m["lower"], mass_free=m["free"], impacts_upper=r["upper"],
+                impacts_lower=r["lower"], force_mean=f["mean"], force_std=f["std"], regime=classify(m, r))

@@ -1,0 +1,593 @@
+"""Path integration (PI) of the gear SDE (11): the one-step operator, its periodic cache, and runs.
+
+One PI step from phase t to t + Δt (eqs. 12-18 of the paper): y = F(y') + (0, ξ), ξ ~ N(0, λ²Δt),
+F the deterministic flow map over Δt (``kernels.flow``: exact piecewise-linear, or RK4 with switch
+location, Sect. 5.2). With det ∂F/∂y' = exp(−δΔt),
+
+    q(y)        = exp(δΔt) · p_old(F⁻¹(y))            (backward flow of each grid node, eq. 12 with 17)
+    p_new(Θ, Φ) = Σ_k g_k q(Θ, Φ − k hΦ)               (the Gaussian of eq. 18 as a convolution in Φ)
+
+* Interpolation of p_old at the pre-images: bilinear ('linear') or prefiltered cubic B-spline
+  ('bspline', the default: measured 10-100× smaller error at the paper's parameters, see
+  ``scripts/accuracy_eps0.py``). Zero padding outside the grid box; a pre-image outside the box gives 0.
+  The operator is linear (B-splines give small negative values; they are reported, and clipped only
+  on request, ``clip_negative=True``).
+* Noise weights ``noise_weights``: a Gaussian shape on the Φ nodes whose width is solved so that the
+  discrete variance is exactly λ²Δt. The physical kernel λ√Δt is far below one cell (0.002-0.06 cells):
+  cell-integrated Gaussian weights are then the identity to machine precision and the noise would be
+  lost entirely (``cell_integrated_weights`` shows it); with the exact-variance weights the step adds
+  exactly the diffusion λ²Δt ∂²/∂Φ²/2 (for a sub-cell kernel they are the 3-point [a, 1 − 2a, a],
+  a = λ²Δt/(2hΦ²)).
+* Periodic cache: with Δt = 1/K the pre-images of the K phases repeat every period; their stencils
+  (base indices and separable weights) and the "forward image leaves the grid" flags are computed once,
+  when they fit under ``CACHE_LIMIT_BYTES``.
+
+``PIOperator`` is the reusable operator (``step(p, k)``, ``period(p)``, ``linear_operator()``) for a
+stationary solver; ``run_pi`` evolves an initial PDF with bookkeeping, snapshots, period mean (Sect. 6.2),
+checkpoints and resume, and saves through ``io.save_result``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from taichi_gear import backend, io
+from taichi_gear.grid import Grid
+from taichi_gear.initial import GaussInit, default_init
+from taichi_gear.params import GearParams, ParamError
+from taichi_gear.runs import PROGRESS_SECONDS, Progress, steps_per_period  # noqa: F401  (steps_per_period: public here too)
+from taichi_gear.density.noise import NOISE_SIGMAS, NoiseKernel, cell_integrated_weights, noise_leak, noise_weights  # noqa: F401
+from taichi_gear.numerics import INTERPS, INVALID, STENCIL_SIZE
+
+__all__ = ["PIOperator", "PIResult", "run_pi", "noise_weights", "NoiseKernel", "cell_integrated_weights",
+           "steps_per_period", "cache_bytes", "INTERPS", "FLOWS", "DEFAULT_INTERP", "DEFAULT_FLOW",
+           "CACHE_LIMIT_BYTES", "NOISE_SIGMAS", "CHECKPOINT_NAME"]
+
+# ---- tuning constants -----------------------------------------------------------------------
+FLOWS = ("exact", "rk4")
+DEFAULT_INTERP = "bspline"     # measured: see the module docstring and scripts/accuracy_eps0.py
+DEFAULT_FLOW = "exact"
+CACHE_LIMIT_BYTES = int(os.environ.get("TAICHI_GEAR_PI_CACHE_LIMIT", 4 * 2**30))  # periodic cache limit
+CHECKPOINT_NAME = "checkpoint.npz"
+STEP_FIELDS = ("mass", "out_transport", "out_noise", "min_value", "neg_mass", "clip_added", "renorm_factor")
+
+
+# ---- validation -------------------------------------------------------------------------------
+def _check_choice(name, value, allowed):
+    if value not in allowed:
+        raise ParamError(f"--{name} {value!r}; allowed: {', '.join(allowed)}")
+
+
+def cache_bytes(n_nodes: int, K: int, interp: str) -> int:
+    """Memory of the periodic cache: per phase and node 2 int32 bases, 2·S f64 weights, 1 int8 flag."""
+    S = STENCIL_SIZE[interp]
+    return int(K) * int(n_nodes) * (2 * 4 + 2 * S * 8 + 1)
+
+
+def _thomas_pivots(n):
+    m = np.empty(n)
+    m[0] = 0.25
+    for i in range(1, n):
+        m[i] = 1.0 / (4.0 - m[i - 1])
+    return m
+
+
+# ---- the operator ---------------------------------------------------------------------------------
+class PIOperator:
+    """The PI step operator of eqs. (12)-(18) on a grid, for Δt = 1/K (Taichi kernels, f64).
+
+    Parameters
+    ----------
+    params : GearParams
+    grid : Grid
+    dt : float
+        Step Δt = 1/K (ParamError otherwise).
+    interp : {'bspline', 'linear'}
+    flow : {'exact', 'rk4'}
+    cache : {'auto', True, False}
+        Periodic cache of the stencils of all K phases: 'auto' uses it when ``cache_bytes`` is at most
+        ``cache_limit``; True always, False never (the flow is then computed in every step).
+    cache_limit : int
+        Bytes; default ``CACHE_LIMIT_BYTES`` (environment ``TAICHI_GEAR_PI_CACHE_LIMIT``).
+    clip_negative : bool
+        Zero negative values after each step (makes the operator nonlinear; reported per step).
+    arch : str or None
+        Taichi arch for ``backend.ensure`` (None: keep the current one / default).
+
+    Notes
+    -----
+    The state lives in Taichi ndarrays between steps; ``step``/``period``/``transport`` take and return
+    numpy arrays (one copy each way), ``load``/``advance``/``state`` are the copy-free path that
+    ``run_pi`` uses. Step k (0 <= k < K) maps phase k·Δt to (k + 1)·Δt. After every step
+    ``last_stats`` holds the bookkeeping: mass, out_transport (mass of nodes whose forward image
+    leaves the box), out_noise (mass carried over the Φ edges by the noise), min_value, neg_mass
+    (−Σ min(p, 0) hθhΦ), clip_added.
+    """
+
+    def __init__(self, params: GearParams, grid: Grid, dt: float, interp: str = DEFAULT_INTERP,
+                 flow: str = DEFAULT_FLOW, *, cache="auto", cache_limit: int | None = None,
+                 clip_negative: bool = False, arch: str | None = None):
+        if not isinstance(params, GearParams):
+            raise ParamError("params must be a GearParams")
+        if not isinstance(grid, Grid):
+            raise ParamError("grid must be a Grid")
+        _check_choice("interp", interp, INTERPS)
+        _check_choice("flow", flow, FLOWS)
+        if cache not in ("auto", True, False):
+            raise ParamError(f"cache {cache!r}; allowed: 'auto', True, False")
+        self.params, self.grid, self.interp, self.flow = params, grid, interp, flow
+        self.K = steps_per_period(dt)
+        self.dt = 1.0 / self.K
+        self.clip_negative = bool(clip_negative)
+        self.S = STENCIL_SIZE[interp]
+        self.cache_limit = CACHE_LIMIT_BYTES if cache_limit is None else int(cache_limit)
+        self.cache_bytes = cache_bytes(grid.n_theta * grid.n_phi, self.K, interp)
+        self.use_cache = bool(cache is True or (cache == "auto" and self.cache_bytes <= self.cache_limit))
+        self.noise = noise_weights(params.lam**2 * self.dt, grid.dphi)
+        self.growth = math.exp(params.delta * self.dt)
+        self.last_stats: dict = {}
+        self.timings = dict(cache_build_s=0.0)
+
+        self.backend_info = backend.ensure(arch)
+        import taichi as ti
+        from taichi_gear.kernels import flow as kflow
+        from taichi_gear.kernels import pi as kpi
+        self._ti, self._k = ti, kpi
+        self._scheme = {"exact": kflow.SCHEME_EXACT, "rk4": kflow.SCHEME_RK4}[flow]
+        nth, nph = grid.shape
+        f64, i32, i8 = ti.f64, ti.i32, ti.i8
+        self._cur = ti.ndarray(f64, (nth, nph))
+        self._nxt = ti.ndarray(f64, (nth, nph))
+        self._q = ti.ndarray(f64, (nth, nph))
+        self._old = ti.ndarray(f64, (nth, nph))
+        self._coef = ti.ndarray(f64, (nth, nph)) if interp == "bspline" else None
+        self._rows = ti.ndarray(f64, (nth, kpi.NSTAT))
+        g = self.noise.weights
+        self._g = ti.ndarray(f64, (len(g),))
+        self._g.from_numpy(np.ascontiguousarray(g))
+        self._leak = ti.ndarray(f64, (nph,))
+        self._leak.from_numpy(noise_leak(nph, g))
+        if interp == "bspline":
+            self._m_th = ti.ndarray(f64, (nth,))
+            self._m_th.from_numpy(_thomas_pivots(nth))
+            self._m_ph = ti.ndarray(f64, (nph,))
+            self._m_ph.from_numpy(_thomas_pivots(nph))
+        nk = self.K if self.use_cache else 1
+        self._flag = ti.ndarray(i8, (nk, nth, nph))
+        self._pre_th = ti.ndarray(f64, (nth, nph))
+        self._pre_ph = ti.ndarray(f64, (nth, nph))
+        self._fw_th = ti.ndarray(f64, (nth, nph))
+        self._fw_ph = ti.ndarray(f64, (nth, nph))
+        if self.use_cache:
+            self._bt = ti.ndarray(i32, (nk, nth, nph))
+            self._bp = ti.ndarray(i32, (nk, nth, nph))
+            self._wt = ti.ndarray(f64, (nk, nth, nph, self.S))
+            self._wp = ti.ndarray(f64, (nk, nth, nph, self.S))
+            t = time.perf_counter()
+            for k in range(self.K):
+                self._flow_nodes(k, k)
+                kpi.build_stencil(k, self._pre_th, self._pre_ph, *self._gridargs(), self._bt, self._bp,
+                                  self._wt, self._wp, self.S)
+            ti.sync()
+            self.timings["cache_build_s"] = time.perf_counter() - t
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _gridargs(self):
+        g = self.grid
+        return (float(g.theta_min), float(g.dtheta), float(g.phi_min), float(g.dphi))
+
+    def _pargs(self):
+        p = self.params
+        return (p.beta, p.delta, p.eps, p.kappa)
+
+    def _flow_nodes(self, k, slot, store_fw=0):
+        """Pre-images of step k into _pre_th/_pre_ph, out-of-box flags into _flag[slot]."""
+        self._k.flow_nodes(slot, self._scheme, k * self.dt, self.dt, *self._gridargs(), *self._pargs(),
+                           self._pre_th, self._pre_ph, self._flag, self._fw_th, self._fw_ph, int(store_fw))
+
+    def _check_pdf(self, p):
+        p = np.ascontiguousarray(p, dtype=np.float64)
+        if p.shape != self.grid.shape:
+            raise ParamError(f"PDF of shape {p.shape}; the grid needs {self.grid.shape}")
+        return p
+
+    def _check_k(self, k):
+        if int(k) != k or not 0 <= k < self.K:
+            raise ParamError(f"step index k = {k}; allowed: integer 0 <= k < K = {self.K}")
+        return int(k)
+
+    @property
+    def shape(self):
+        return self.grid.shape
+
+    def describe(self) -> dict:
+        """Metadata of the operator (for result meta)."""
+        return dict(dt=self.dt, steps_per_period=self.K, interp=self.interp, flow=self.flow,
+                    cache_used=self.use_cache, cache_bytes=self.cache_bytes, cache_limit=self.cache_limit,
+                    cache_build_s=self.timings["cache_build_s"], clip_negative=self.clip_negative,
+                    noise_half_width=self.noise.half_width, noise_width_cells=self.noise.width,
+                    noise_weights=self.noise.weights.tolist(), growth=self.growth)
+
+    # -- copy-free path ----------------------------------------------------------------------
+    def load(self, p):
+        """Set the internal state to the PDF p (Nθ, NΦ)."""
+        self._cur.from_numpy(self._check_pdf(p))
+
+    def state(self) -> np.ndarray:
+        """The internal state as a new numpy array (Nθ, NΦ)."""
+        return self._cur.to_numpy()
+
+    def scale_state(self, f: float):
+        self._k.scale(self._cur, float(f))
+
+    def _transport(self, src_nd, k):
+        kpi = self._k
+        src = src_nd
+        if self.interp == "bspline":
+            kpi.bspline_prefilter(src_nd, self._coef, self._m_th, self._m_ph)
+            src = self._coef
+        if self.use_cache:
+            kpi.transport_cached(src, self._q, self._bt, self._bp, self._wt, self._wp, k, self.growth, self.S)
+        else:
+            self._flow_nodes(k, 0)
+            kpi.transport_points(src, self._q, self._pre_th, self._pre_ph, *self._gridargs(), self.growth, self.S)
+
+    def advance(self, k: int) -> dict:
+        """Apply step k to the internal state (phase k·Δt → (k + 1)·Δt); returns the bookkeeping."""
+        k = self._check_k(k)
+        kpi = self._k
+        self._transport(self._cur, k)
+        kpi.convolve_phi(self._q, self._nxt, self._g)
+        kpi.row_stats(self._nxt, self._q, self._cur, self._flag, k if self.use_cache else 0, self._leak,
+                      self._rows, int(self.clip_negative))
+        r = self._rows.to_numpy()
+        a = self.grid.cell_area
+        neg = float(r[:, 4].sum() * a)
+        self.last_stats = dict(mass=float(r[:, 0].sum() * a), out_transport=float(r[:, 1].sum() * a),
+                               out_noise=float(r[:, 2].sum() * a), min_value=float(r[:, 3].min()),
+                               neg_mass=neg, clip_added=neg if self.clip_negative else 0.0)
+        self._cur, self._nxt = self._nxt, self._cur
+        return self.last_stats
+
+    # -- numpy in / numpy out ------------------------------------------------------------------
+    def step(self, p, k: int = 0) -> np.ndarray:
+        """One step k of the period applied to the PDF p (Nθ, NΦ); a new array (Nθ, NΦ)."""
+        self.load(p)
+        self.advance(k)
+        return self.state()
+
+    def period(self, p) -> np.ndarray:
+        """All K steps of one period (phase 0 → 1) applied to p; a new array."""
+        self.load(p)
+        for k in range(self.K):
+            self.advance(k)
+        return self.state()
+
+    def transport(self, p, k: int = 0) -> np.ndarray:
+        """The deterministic part of step k only, q = exp(δΔt) p(F⁻¹(y)), no noise; a new array."""
+        k = self._check_k(k)
+        self._old.from_numpy(self._check_pdf(p))
+        self._transport(self._old, k)
+        return self._q.to_numpy()
+
+    def stencil(self, k: int = 0):
+        """Stencil of step k as numpy arrays: base_t, base_p (Nθ, NΦ) int32, wt, wp (Nθ, NΦ, S), outflag (Nθ, NΦ)."""
+        k = self._check_k(k)
+        ti, kpi = self._ti, self._k
+        if self.use_cache:
+            arrs = (self._bt, self._bp, self._wt, self._wp, self._flag)
+            return tuple(a.to_numpy()[k] for a in arrs)
+        nth, nph = self.grid.shape
+        bt, bp = ti.ndarray(ti.i32, (1, nth, nph)), ti.ndarray(ti.i32, (1, nth, nph))
+        wt, wp = ti.ndarray(ti.f64, (1, nth, nph, self.S)), ti.ndarray(ti.f64, (1, nth, nph, self.S))
+        self._flow_nodes(k, 0)
+        kpi.build_stencil(0, self._pre_th, self._pre_ph, *self._gridargs(), bt, bp, wt, wp, self.S)
+        return tuple(a.to_numpy()[0] for a in (bt, bp, wt, wp)) + (self._flag.to_numpy()[0],)
+
+    def forward_images(self, k: int = 0):
+        """Forward images F(y) of all nodes over step k (phase k·Δt → (k + 1)·Δt): (Θ, Φ), each (Nθ, NΦ)."""
+        k = self._check_k(k)
+        self._flow_nodes(k, 0 if not self.use_cache else k, store_fw=1)
+        return self._fw_th.to_numpy(), self._fw_ph.to_numpy()
+
+    def sparse_factors(self, k: int = 0):
+        """Step k as sparse matrices on flattened PDFs (row-major, index i·NΦ + j): step = A · B⁻¹.
+
+        A = exp(δΔt) · G · W (G the Φ convolution, W the interpolation weights of the pre-images; CSR),
+        B the B-spline interpolation matrix tridiag(1, 4, 1)/6 ⊗ tridiag(1, 4, 1)/6 (bspline) or the
+        identity (linear), CSC. For shift-invert: (step − σI)⁻¹ = B (A − σB)⁻¹. Built from the same
+        stencils as the kernels (``stencil``).
+        """
+        import scipy.sparse as sps
+        if self.clip_negative:
+            raise ParamError("clip_negative=True makes the operator nonlinear; no sparse_factors")
+        bt, bp, wt, wp, _ = self.stencil(k)
+        nth, nph = self.grid.shape
+        N = nth * nph
+        node = np.arange(N).reshape(nth, nph)
+        rows, cols, vals = [], [], []
+        for a in range(self.S):
+            for b in range(self.S):
+                ia, jb = bt + a, bp + b
+                ok = (bt != INVALID) & (bp != INVALID) & (ia >= 0) & (ia < nth) & (jb >= 0) & (jb < nph)
+                rows.append(node[ok])
+                cols.append((ia * nph + jb)[ok])
+                vals.append((wt[..., a] * wp[..., b])[ok])
+        W = sps.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(N, N))
+        g = self.noise.weights
+        Kh = self.noise.half_width
+        G1 = sps.diags([np.full(nph - abs(m), g[m + Kh]) for m in range(-Kh, Kh + 1)], list(range(-Kh, Kh + 1)),
+                       shape=(nph, nph))
+        G = sps.kron(sps.identity(nth), G1, format="csr")
+        A = (self.growth * (G @ W)).tocsr()
+        if self.interp == "bspline":
+            def tri(n):
+                return sps.diags([np.full(n - 1, 1 / 6), np.full(n, 4 / 6), np.full(n - 1, 1 / 6)], [-1, 0, 1])
+            B = sps.kron(tri(nth), tri(nph), format="csc")
+        else:
+            B = sps.identity(N, format="csc")
+        return A, B
+
+    def linear_operator(self, what: str = "step", k: int = 0):
+        """scipy LinearOperator on flattened PDFs: one step k ('step') or one period ('period').
+
+        For ε = 0 every step is the same operator; its dominant eigenvector is the stationary PDF.
+        """
+        from scipy.sparse.linalg import LinearOperator
+        if self.clip_negative:
+            raise ParamError("clip_negative=True makes the operator nonlinear; no linear_operator")
+        if what not in ("step", "period"):
+            raise ParamError(f"what={what!r}; allowed: step, period")
+        k = self._check_k(k)
+        n = self.grid.n_theta * self.grid.n_phi
+        shape = self.grid.shape
+
+        def mv(x):
+            x = np.asarray(x).reshape(shape)
+            if np.iscomplexobj(x):
+                return (mv(x.real) + 1j * mv(x.imag)).ravel()
+            y = self.step(x, k) if what == "step" else self.period(x)
+            return y.ravel()
+        return LinearOperator((n, n), matvec=mv, dtype=np.float64)
+
+
+# ---- runs --------------------------------------------------------------------------------------
+PIResult = io.RunResult  # the shared result type (status, message, arrays, meta, out_dir)
+
+
+def _fingerprint(params, grid, K, interp, flow, init_spec, renormalise, clip, snaps, snap_every):
+    return json.dumps(dict(params=params.to_dict(), grid=grid.to_dict(), steps_per_period=K, interp=interp,
+                           flow=flow, init=init_spec, renormalise=bool(renormalise), clip_negative=bool(clip),
+                           snapshots_per_period=int(snaps), snapshot_every=int(snap_every)), sort_keys=True)
+
+
+def _snapshot_steps(K, snaps):
+    """Step indices (1..K) within a period after which a snapshot is taken."""
+    if snaps <= 0:
+        return set()
+    return {int(round(j * K / snaps)) for j in range(1, snaps + 1)}
+
+
+def _marginals(pdf, grid):
+    return pdf.sum(axis=1) * grid.dphi, pdf.sum(axis=0) * grid.dtheta
+
+
+def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, interp: str = DEFAULT_INTERP,
+           flow: str = DEFAULT_FLOW, init=None, snapshots_per_period: int = 2, snapshot_every: int = 1, out_dir=None,
+           checkpoint_every: int | None = None, resume: bool = False, renormalise: bool = False,
+           clip_negative: bool = False, progress: bool = True, cache="auto", diagnostics: bool = True,
+           arch: str | None = None) -> PIResult:
+    """Evolve an initial PDF by ``periods`` forcing periods of PI steps (eqs. 12-18).
+
+    Parameters
+    ----------
+    params, grid : GearParams, Grid
+    dt : float
+        Δt = 1/K.
+    periods : int >= 1
+        Total number of periods (also when resuming: the run continues up to this total).
+    interp, flow : see ``PIOperator``.
+    init : GaussInit, (Nθ, NΦ) array or None
+        Initial PDF; None is the Fig. 6 start (``initial.default_init``).
+    snapshots_per_period : int, 0 <= S <= K
+        Snapshots of the PDF taken S times per period (and at t = 0).
+    snapshot_every : int >= 1
+        Take the snapshots only in every this-many-th period (periods m·snapshot_every), for long runs.
+    out_dir : path or None
+        Where ``result.npz``/``meta.json`` (``io.save_result``) and checkpoints go.
+    checkpoint_every : int or None
+        Write ``out_dir/checkpoint.npz`` every this many periods (and at the end); needs out_dir.
+    resume : bool
+        Continue from ``out_dir/checkpoint.npz`` (same run settings; bitwise the same result as an
+        uninterrupted run). Without a checkpoint the run starts at t = 0 and says so.
+    renormalise : bool
+        Rescale the PDF after every step to the initial on-grid mass; the factor is recorded per step.
+    clip_negative : bool
+        Zero negative values after every step; the mass added is recorded per step.
+    progress : bool
+        A progress line on stderr every ``PROGRESS_SECONDS``.
+    cache : see ``PIOperator``.
+    diagnostics : bool
+        Measure the numerical diffusion of the interpolation at the start and at the end
+        (``diagnostics.numerical_diffusion``); warns when it is not small against the noise.
+
+    Returns
+    -------
+    PIResult
+        arrays: theta (Nθ,), phi (NΦ,), pdf (Nθ, NΦ) final, pdf_mean (mean over the K steps of the last
+        period), mass and the other per-step bookkeeping (N,) with N = periods·K (``STEP_FIELDS``),
+        step_times (N,), snapshots (S', Nθ, NΦ), snapshot_times (S',), marg_theta, marg_phi (final),
+        marg_theta_mean, marg_phi_mean, snap_marg_theta (S', Nθ), snap_marg_phi (S', NΦ).
+    """
+    from taichi_gear.density import diagnostics as diag_mod
+    # ---- validation: all before any kernel runs ----
+    K = steps_per_period(dt)
+    dt = 1.0 / K
+    _check_choice("interp", interp, INTERPS)
+    _check_choice("flow", flow, FLOWS)
+    if isinstance(periods, bool) or int(periods) != periods or periods < 1:
+        raise ParamError(f"--periods {periods!r}; allowed: integer >= 1")
+    periods = int(periods)
+    if int(snapshots_per_period) != snapshots_per_period or not 0 <= snapshots_per_period <= K:
+        raise ParamError(f"--snapshots-per-period {snapshots_per_period!r}; allowed: integer 0..{K} (= 1/dt)")
+    if isinstance(snapshot_every, bool) or int(snapshot_every) != snapshot_every or snapshot_every < 1:
+        raise ParamError(f"--snapshot-every {snapshot_every!r}; allowed: integer >= 1 periods")
+    if checkpoint_every is not None and (int(checkpoint_every) != checkpoint_every or checkpoint_every < 1):
+        raise ParamError(f"checkpoint_every {checkpoint_every!r}; allowed: integer >= 1 periods")
+    if (checkpoint_every is not None or resume) and out_dir is None:
+        raise ParamError("checkpoints and --resume need an output directory (--out)")
+    if init is None:
+        init = default_init(params)
+    if isinstance(init, GaussInit):
+        init.check_on(grid)
+        init_spec = init.spec
+        p0 = init.pdf(grid)
+    else:
+        p0 = np.ascontiguousarray(init, dtype=np.float64)
+        if p0.shape != grid.shape or not np.all(np.isfinite(p0)):
+            raise ParamError(f"init array of shape {p0.shape}; the grid needs {grid.shape}, finite values")
+        init_spec = "array"
+    out = Path(out_dir) if out_dir is not None else None
+    fp = _fingerprint(params, grid, K, interp, flow, init_spec, renormalise, clip_negative, snapshots_per_period,
+                      snapshot_every)
+    ck = None
+    notes = []
+    if resume:
+        path = out / CHECKPOINT_NAME
+        if path.exists():
+            with np.load(path, allow_pickle=False) as f:
+                ck = {k: f[k] for k in f.files}
+            if str(ck["fingerprint"]) != fp:
+                raise ParamError(f"--resume: the checkpoint in {out} is of a run with other settings "
+                                 f"({str(ck['fingerprint'])}); allowed: the same settings as that run")
+            if int(ck["step"]) > periods * K:
+                raise ParamError(f"--resume: the checkpoint is at period {int(ck['step']) // K}, past "
+                                 f"--periods {periods}; allowed: --periods >= {int(ck['step']) // K}")
+        else:
+            notes.append("no checkpoint found: started at t = 0")
+            print(f"pi: --resume: no checkpoint in {out}; starting at t = 0", file=sys.stderr)
+
+    # ---- set up ----
+    op = PIOperator(params, grid, dt, interp, flow, cache=cache, clip_negative=clip_negative, arch=arch)
+    N = periods * K
+    snap_steps = _snapshot_steps(K, snapshots_per_period)
+    mass0 = grid.mass(p0)
+    if ck is not None:
+        n0 = int(ck["step"])
+        op.load(ck["pdf"])
+        rec = {f: np.concatenate([ck[f], np.full(N - n0, 1.0 if f == "renorm_factor" else 0.0)])
+               for f in STEP_FIELDS}
+        snaps = list(ck["snapshots"])
+        snap_t = list(ck["snapshot_times"])
+        mean_acc = ck["mean_acc"].copy() if n0 > N - K else np.zeros(grid.shape)
+        mass0 = float(ck["mass0"])
+        wall_before = float(ck["wall_s"])
+        diag_start = json.loads(str(ck["diag_start"]))
+    else:
+        n0 = 0
+        op.load(p0)
+        rec = {f: np.zeros(N) for f in STEP_FIELDS}
+        rec["renorm_factor"][:] = 1.0
+        snaps = [p0.copy()] if snapshots_per_period > 0 else []
+        snap_t = [0.0] if snapshots_per_period > 0 else []
+        mean_acc = np.zeros(grid.shape)
+        wall_before = 0.0
+        diag_start = diag_mod.numerical_diffusion(op, p0, 0, warn=False) if diagnostics else {}
+
+    def checkpoint(n, wall):
+        arrays = dict(pdf=op.state(), step=np.array(n), mean_acc=mean_acc, mass0=np.array(mass0),
+                      snapshots=np.array(snaps).reshape(len(snaps), *grid.shape),
+                      snapshot_times=np.array(snap_t), fingerprint=np.array(fp), wall_s=np.array(wall),
+                      diag_start=np.array(json.dumps(io._jsonable(diag_start))),
+                      **{f: rec[f][:n] for f in STEP_FIELDS})
+        io.atomic_save_npz(out / CHECKPOINT_NAME, **arrays)
+
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    prog = Progress("pi", N, K, enabled=progress, start=n0)
+    t_start = time.perf_counter()
+    t_steps = 0.0
+    for n in range(n0, N):
+        k = n % K
+        ts = time.perf_counter()
+        st = op.advance(k)
+        t_steps += time.perf_counter() - ts
+        for f in STEP_FIELDS[:-1]:
+            rec[f][n] = st[f]
+        if renormalise:
+            fac = mass0 / st["mass"] if st["mass"] > 0 else 1.0
+            op.scale_state(fac)
+            rec["renorm_factor"][n] = fac
+        done = n + 1
+        snap = (k + 1) in snap_steps and (n // K + 1) % snapshot_every == 0
+        if snap or done > N - K:
+            cur = op.state()
+            if snap:
+                snaps.append(cur)
+                snap_t.append(done * dt)
+            if done > N - K:
+                mean_acc += cur
+        if out is not None and checkpoint_every and (k + 1 == K) and ((done // K) % checkpoint_every == 0 or done == N):
+            checkpoint(done, wall_before + time.perf_counter() - t_start)
+        prog.update(done, f"mass {rec['mass'][n] if not renormalise else mass0:.6f}")
+    prog.update(N, f"mass {rec['mass'][N - 1] if N else mass0:.6f}", force=True)
+    wall = time.perf_counter() - t_start
+
+    # ---- results ----
+    pdf = op.state()
+    pdf_mean = mean_acc / K
+    mt, mp = _marginals(pdf, grid)
+    mtm, mpm = _marginals(pdf_mean, grid)
+    snaps_arr = np.array(snaps).reshape(len(snaps), *grid.shape)
+    steps_run = N - n0
+    diag_end = diag_mod.numerical_diffusion(op, pdf, 0, warn=False) if diagnostics else {}
+    diag = dict(noise_width_cells=diag_mod.noise_width_cells(params, grid, dt),
+                noise_half_width=op.noise.half_width, start=diag_start, end=diag_end)
+    warn_msgs = []
+    for when, d in (("start", diag_start), ("end", diag_end)):
+        if d.get("warn"):
+            warn_msgs.append(f"numerical diffusion not small against the physical one at the {when}: "
+                             f"r = {d['r']:.3g} > R_WARN = {diag_mod.R_WARN}")
+    diag["warn"] = bool(warn_msgs)
+    for m in warn_msgs:
+        warnings.warn(m, RuntimeWarning, stacklevel=2)
+    lost = float(np.sum(rec["out_transport"]) + np.sum(rec["out_noise"]))
+    arrays = dict(theta=grid.theta, phi=grid.phi, pdf=pdf, pdf_mean=pdf_mean,
+                  step_times=(np.arange(N) + 1) * dt, snapshots=snaps_arr, snapshot_times=np.array(snap_t),
+                  marg_theta=mt, marg_phi=mp, marg_theta_mean=mtm, marg_phi_mean=mpm,
+                  snap_marg_theta=snaps_arr.sum(axis=2) * grid.dphi, snap_marg_phi=snaps_arr.sum(axis=1) * grid.dtheta,
+                  **{f: rec[f] for f in STEP_FIELDS})
+    nodes = grid.n_theta * grid.n_phi
+    meta = dict(kind="pi", params=params.to_dict(), grid=grid.to_dict(), dt=dt, steps_per_period=K,
+                periods=periods, interp=interp, flow=flow, init=init_spec, arch=op.backend_info, dtype="f64",
+                renormalise=bool(renormalise), clip_negative=bool(clip_negative),
+                snapshots_per_period=int(snapshots_per_period), snapshot_every=int(snapshot_every),
+                resumed_from_step=n0 if ck is not None else None,
+                operator=op.describe(), cache_used=op.use_cache,
+                timings=dict(wall_s=wall, wall_total_s=wall_before + wall, steps=steps_run,
+                             per_step_s=t_steps / max(steps_run, 1),
+                             ns_per_node_update=1e9 * t_steps / max(steps_run * nodes, 1),
+                             cache_build_s=op.timings["cache_build_s"]),
+                bookkeeping=dict(mass_initial=mass0, mass_final=float(rec["mass"][-1]),
+                                 mass_lost_total=lost, out_transport_total=float(np.sum(rec["out_transport"])),
+                                 out_noise_total=float(np.sum(rec["out_noise"])),
+                                 min_value=float(np.min(rec["min_value"])), max_neg_mass=float(np.max(rec["neg_mass"])),
+                                 clip_added_total=float(np.sum(rec["clip_added"])),
+                                 renorm_factor_min=float(np.min(rec["renorm_factor"])),
+                                 renorm_factor_max=float(np.max(rec["renorm_factor"]))),
+                diagnostics=diag, notes=notes)
+    status = "warning" if warn_msgs else "ok"
+    message = (f"{periods} periods of {K} steps on {grid.n_theta}x{grid.n_phi} ({interp}, {flow}); "
+               f"mass {mass0:.6g} -> {rec['mass'][-1]:.6g}, left the grid {lost:.3g}"
+               + ("; " + "; ".join(warn_msgs) if warn_msgs else "") + ("; " + "; ".join(notes) if notes else ""))
+    if out is not None:
+        io.save_result(out, arrays, meta)
+    return PIResult(status=status, message=message, arrays=arrays, meta=meta,
+                    out_dir=str(out) if out is not None else None)

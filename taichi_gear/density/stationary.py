@@ -1,0 +1,300 @@
+"""The asymptotic periodic PDF directly: the fixed point p = P p of the one-period PI operator (issue 5).
+
+P = S_K ⋯ S_1 is the product of the K path-integration step operators of one forcing period (eqs. (12)-(18)
+with Δt = 1/K). Time stepping converges to its dominant eigenvector only at the rate of the slowest transient,
+the energy relaxation ~exp(−δ t): ~1/δ ≈ 3300 periods per e-fold for Table 1. Here the dominant eigenvector is
+found with implicitly restarted Arnoldi (ARPACK via ``scipy.sparse.linalg.eigs``) on P as a matrix-free operator:
+Krylov methods need of the order of sqrt(1/gap) rather than 1/gap applications.
+
+Why the DOMINANT eigenvector (largest |μ|) and not the one nearest 1: no interpolating PI operator conserves
+mass exactly (about δΔt per step, NUMERICS.md), so μ₁ ≠ 1 by a small amount that is reported (``mu - 1``), and
+the eigenvalue nearest 1 can belong to a spurious vector. For ε = 0 the step operator S is time-independent and
+P = S^K; Arnoldi on S itself is cheaper (the gap per application is δΔt, the Krylov cost ∝ sqrt(K) fewer P-units).
+
+The second eigenvalue μ₂ gives the slowest transient: it decays by 1/e in −1/ln|μ₂/μ₁| periods.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["StationaryResult", "dominant_eigenpair", "power_iterate", "residual_l1", "ARPACK_NCV", "N_EIG"]
+
+ARPACK_NCV = 40     # Krylov subspace size of the restarted Arnoldi
+N_EIG = 3           # eigenvalues asked of ARPACK (dominant + the slow transients)
+MAX_RESTARTS = 400  # ARPACK restart cap
+SUSPECT_NEGATIVE = 0.05  # a fixed point with more negative mass (fraction of Σ|p|) than this is flagged 'suspect'
+
+
+@dataclass(frozen=True)
+class StationaryResult:
+    """Fixed point of a Markov-type operator A (one period, or one step for ε = 0).
+
+    Attributes
+    ----------
+    p : (n,) array, the dominant eigenvector, positive orientation, normalised to Σ p w = 1
+    mu : complex, dominant eigenvalue (≈ 1; ``mu - 1`` is the operator's mass defect per application)
+    mu2 : complex or None, next eigenvalue by modulus
+    relaxation : float, −1/ln|μ₂/μ₁| in applications of A (inf if unknown)
+    residual : float, ‖A p − μ p‖₁ / ‖p‖₁ (eigen-residual)
+    residual_fixed : float, ‖A p/Σ(A p) − p‖₁ / ‖p‖₁ after renormalising (what stepping with renormalisation sees)
+    applications : int, applications of A spent
+    wall : float, seconds
+    status, message : 'ok' or 'not-converged' and a sentence
+    eigenvalues : all returned eigenvalues, by decreasing modulus
+    """
+
+    p: np.ndarray
+    mu: complex
+    mu2: complex | None
+    relaxation: float
+    residual: float
+    residual_fixed: float
+    applications: int
+    wall: float
+    status: str = "ok"
+    message: str = ""
+    eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class _Counted:
+    def __init__(self, apply):
+        self.apply = apply
+        self.n = 0
+
+    def __call__(self, x):
+        self.n += 1
+        return self.apply(x)
+
+
+def residual_l1(apply, p, mu=1.0):
+    """‖A p − μ p‖₁ / ‖p‖₁."""
+    ap = apply(p)
+    return float(np.abs(ap - mu * p).sum() / np.abs(p).sum()), ap
+
+
+def _orient(v, w):
+    v = np.real_if_close(v, tol=1e6)
+    v = np.real(v)
+    s = float(np.sum(v * w))
+    if s == 0:
+        s = float(v[np.argmax(np.abs(v))])
+    return v / s
+
+
+def dominant_eigenpair(apply, n, *, p0=None, weights=1.0, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV,
+                       maxiter=MAX_RESTARTS) -> StationaryResult:
+    """Dominant eigenvector of the linear operator ``apply`` (R^n -> R^n) by restarted Arnoldi.
+
+    Parameters
+    ----------
+    apply : callable, x (n,) -> A x (n,), linear
+    p0 : start vector (e.g. a time-stepped PDF); a good one saves restarts
+    weights : cell area (scalar or (n,)) used for the normalisation Σ p w = 1
+    tol : ARPACK relative accuracy of the Ritz values; the returned ``residual`` is measured independently
+    """
+    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
+
+    t0 = time.perf_counter()
+    counted = _Counted(lambda x: np.asarray(apply(np.asarray(x, dtype=np.float64)), dtype=np.float64))
+    op = LinearOperator((n, n), matvec=counted, dtype=np.float64)
+    k = max(1, min(k, n - 2))
+    ncv = max(min(ncv, n - 1), 2 * k + 1)
+    # a deterministic start (ARPACK's default is random): the same call gives the same answer
+    v0 = np.ones(n) if p0 is None else np.asarray(p0, dtype=np.float64).ravel()
+    status, message = "ok", "converged"
+    try:
+        vals, vecs = eigs(op, k=k, which="LM", v0=v0, tol=tol, ncv=ncv, maxiter=maxiter)
+    except ArpackNoConvergence as e:
+        vals, vecs = e.eigenvalues, e.eigenvectors
+        status, message = "not-converged", f"ARPACK did not converge ({len(vals)} of {k} eigenvalues)"
+        warnings.warn(message)
+        if len(vals) == 0:
+            raise
+    order = np.argsort(-np.abs(vals))
+    vals, vecs = vals[order], vecs[:, order]
+    w = np.broadcast_to(np.asarray(weights, dtype=float).ravel() if np.ndim(weights) else weights, (n,))
+    p = _orient(vecs[:, 0], w)
+    mu = complex(vals[0])
+    applications = counted.n
+    res, ap = residual_l1(apply, p, mu.real)
+    res_fixed = float(np.abs(ap / np.sum(ap * w) - p).sum() / np.abs(p).sum())
+    mu2 = complex(vals[1]) if len(vals) > 1 else None
+    relax = (-1.0 / np.log(abs(mu2) / abs(mu))) if mu2 is not None and 0 < abs(mu2) < abs(mu) else float("inf")
+    if abs(mu.imag) > 1e-8 * abs(mu):
+        status, message = "suspect", f"dominant eigenvalue {mu} is not real"
+        warnings.warn(message)
+    return StationaryResult(p=p, mu=mu, mu2=mu2, relaxation=float(relax), residual=res, residual_fixed=res_fixed,
+                            applications=applications, wall=time.perf_counter() - t0, status=status,
+                            message=message, eigenvalues=vals)
+
+
+def power_iterate(apply, p0, *, weights=1.0, tol=1e-10, max_applications=10**6, check_every=1, callback=None):
+    """Plain time stepping with renormalisation (power iteration) until ‖A p/Σ(A p)w − p‖₁/‖p‖₁ < tol.
+
+    The baseline the Arnoldi solver is measured against. Returns (p, applications, residual, wall).
+    """
+    t0 = time.perf_counter()
+    p = np.asarray(p0, dtype=np.float64).copy()
+    w = weights
+    p /= np.sum(p * w)
+    res = np.inf
+    n = 0
+    while n < max_applications:
+        q = apply(p)
+        n += 1
+        q = q / np.sum(q * w)
+        if n % check_every == 0:
+            res = float(np.abs(q - p).sum() / np.abs(p).sum())
+            if callback is not None:
+                callback(n, res)
+            if res < tol:
+                p = q
+                break
+        p = q
+    return p, n, res, time.perf_counter() - t0
+
+
+# ---- the PI operator ----------------------------------------------------------------------------
+def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, autonomous=False) -> dict:
+    """Asymptotic periodic PDF of a ``pathint.PIOperator``: fixed point at phase 0, every phase, period mean.
+
+    Parameters
+    ----------
+    op : PIOperator (linear: ``clip_negative=False``)
+    p0 : (Nθ, NΦ) start vector, e.g. a time-stepped PDF (default: the Fig. 6 initial PDF)
+    tol : ARPACK tolerance (the residuals returned are measured independently)
+    autonomous : bool
+        Use Arnoldi on ONE step operator (valid only for ε = 0, where all steps are equal). Off by default:
+        at δ = 3e-4 the gap per step is tiny and ARPACK on the step operator was measured to stall (64², ε = 0),
+        while Arnoldi on the period operator converged in every case tried.
+
+    Returns
+    -------
+    dict with
+      pdf (Nθ, NΦ)       the stationary PDF at phase 0, normalised on the grid
+      phases (K, Nθ, NΦ) the PDF after steps 1..K of the period (phase k/K; phases[-1] is phase 1 ≡ 0)
+      pdf_mean           mean over those K phases (the period average of Sect. 6.2, as ``run_pi``)
+      residual           ‖P p − p‖₁/‖p‖₁ after renormalisation (P = one period)
+      eig_residual       ‖A p − μ p‖₁/‖p‖₁ of the operator A that Arnoldi used
+      mu, mu2            dominant and next eigenvalue of A; ``mass_defect`` = |μ| − 1 per period
+      relaxation_periods −1/ln|μ₂/μ₁| converted to periods: the slowest transient decays by 1/e in this many
+      applications      applications of A, and ``periods_applied`` the same in units of one period
+      wall_s, status, message, method
+    """
+    g = op.grid
+    shape = g.shape
+    n = shape[0] * shape[1]
+    K = op.K
+    if autonomous and op.params.eps != 0.0:
+        raise ValueError("autonomous=True needs eps = 0 (otherwise the step operators differ by phase)")
+    if p0 is None:
+        from taichi_gear.initial import default_init
+        p0 = default_init(op.params).pdf(g)
+    p0 = np.asarray(p0, dtype=np.float64)
+    if autonomous:
+        def apply(x):
+            return op.step(x.reshape(shape), 0).ravel()
+        per = 1.0 / K
+        method = "arnoldi-step"
+    else:
+        def apply(x):
+            return op.period(x.reshape(shape)).ravel()
+        per = 1.0
+        method = "arnoldi-period"
+    r = dominant_eigenpair(apply, n, p0=p0.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv)
+    p = r.p.reshape(shape)
+    # every phase of the period, renormalised (the operator's small mass defect is not physics)
+    phases = np.empty((K,) + shape)
+    q = p.copy()
+    for j in range(K):
+        q = op.step(q, j)
+        q = q / g.mass(q)
+        phases[j] = q
+    residual = float(np.abs(phases[-1] - p).sum() / np.abs(p).sum())
+    neg = float(-np.minimum(p, 0).sum() / np.abs(p).sum())
+    status, message = r.status, r.message
+    if neg > SUSPECT_NEGATIVE and status == "ok":
+        status = "suspect"
+        message = (f"the fixed point has {neg:.1%} negative mass: the grid under-resolves the PDF (interpolation "
+                   f"error dominates); refine the grid or the box")
+        warnings.warn(message, RuntimeWarning)
+    mu = r.mu
+    relax = r.relaxation * per
+    return dict(pdf=p, phases=phases, pdf_mean=phases.mean(axis=0), residual=residual, eig_residual=r.residual,
+                mu=mu, mu2=r.mu2, mass_defect=float(abs(mu) ** (1.0 / per) - 1.0), relaxation_periods=float(relax),
+                applications=r.applications, periods_applied=r.applications * per, wall_s=r.wall, status=status,
+                message=message, method=method, negative_fraction=neg, eigenvalues=r.eigenvalues)
+
+
+def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=1e-10, out_dir=None,
+                   arch=None, cache="auto", warm_periods=0) -> dict:
+    """Stationary periodic PDF on ``grid`` (``taichi-gear pi --stationary``), saved in the ``run_pi`` layout.
+
+    Arrays: theta, phi, pdf (phase 0), pdf_mean (period average), phases (K, Nθ, NΦ), marginals of both,
+    residual, relaxation_periods; meta: params, grid, scheme, arch, applications, timings, landscape metrics,
+    the numerical-diffusion diagnostic of the stationary PDF.
+    """
+    from taichi_gear.density import diagnostics as diag_mod
+    from taichi_gear.analysis.metrics import landscape_metrics, marginals
+    from taichi_gear.initial import GaussInit, default_init
+    from taichi_gear.density.pathint import PIOperator, steps_per_period
+
+    steps_per_period(dt)
+    if init is None:
+        init = default_init(params)
+    if isinstance(init, GaussInit):
+        init.check_on(grid)
+        p0 = init.pdf(grid)
+        init_spec = init.spec
+    else:
+        p0, init_spec = np.asarray(init, dtype=np.float64), "array"
+    t0 = time.perf_counter()
+    op = PIOperator(params, grid, dt, interp, flow, cache=cache, arch=arch)
+    for _ in range(int(warm_periods)):
+        p0 = op.period(p0)
+    r = solve_pi_stationary(op, p0=p0, tol=tol)
+    wall = time.perf_counter() - t0
+    th, ph = grid.theta, grid.phi
+    mt, mp = marginals(r["pdf"], th, ph)
+    mtm, mpm = marginals(r["pdf_mean"], th, ph)
+    diag = diag_mod.numerical_diffusion(op, r["pdf"], 0, warn=True)
+    metrics = landscape_metrics(r["pdf_mean"], th, ph, params.beta, params.kappa)
+    arrays = dict(theta=th, phi=ph, pdf=r["pdf"], pdf_mean=r["pdf_mean"], phases=r["phases"],
+                  marg_theta=mt, marg_phi=mp, marg_theta_mean=mtm, marg_phi_mean=mpm,
+                  residual=np.array(r["residual"]), relaxation_periods=np.array(r["relaxation_periods"]),
+                  eigenvalues=np.asarray(r["eigenvalues"]))
+    meta = dict(kind="stationary", params=params.to_dict(), grid=grid.to_dict(), dt=op.dt, steps_per_period=op.K,
+                interp=interp, flow=flow, init=init_spec, arch=op.backend_info, dtype="f64",
+                method=r["method"], tol=tol, residual=r["residual"], eig_residual=r["eig_residual"],
+                mu=[r["mu"].real, r["mu"].imag],
+                mu2=None if r["mu2"] is None else [r["mu2"].real, r["mu2"].imag],
+                mass_defect_per_period=r["mass_defect"], relaxation_periods=r["relaxation_periods"],
+                applications=r["applications"], periods_applied=r["periods_applied"], warm_periods=int(warm_periods),
+                status=r["status"], message=r["message"], operator=op.describe(),
+                timings=dict(wall_s=wall, arnoldi_s=r["wall_s"]), diagnostics=diag, metrics=metrics,
+                negative_mass=float(-np.minimum(r["pdf"], 0).sum() * grid.cell_area))
+    if out_dir is not None:
+        from taichi_gear.io import save_result
+        save_result(out_dir, arrays, meta)
+    return dict(arrays=arrays, meta=meta)
+
+
+def summary_lines(meta: dict) -> list:
+    """Human-readable summary of a ``run_stationary`` result's metadata (printed by ``pi --stationary`` and ``demo``)."""
+    mt = meta["metrics"]
+    lines = [f"{meta['status']}: residual |Pp - p|/|p| = {meta['residual']:.2e} after {meta['periods_applied']:.0f} "
+             f"periods of the operator ({meta['timings']['wall_s']:.1f} s)",
+             f"slowest transient decays by 1/e in {meta['relaxation_periods']:.0f} periods; "
+             f"mass defect of the operator {meta['mass_defect_per_period']:.2e} per period",
+             f"P(theta > beta) = {mt['mass_upper']:.4f}, P(theta < -beta) = {mt['mass_lower']:.4f}, "
+             f"free play {mt['mass_free']:.4f}; impacts per period upper {mt['impacts_upper']:.3f}, "
+             f"lower {mt['impacts_lower']:.3f}; {mt['regime']}",
+             f"numerical diffusion r = {meta['diagnostics'].get('r', float('nan')):.3g} "
+             f"(interpolation excess energy / physical noise energy per step)"]
+    if meta["status"] != "ok":
+        lines.append(f"WARNING: {meta['message']}")
+    return lines

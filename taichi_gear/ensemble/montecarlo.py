@@ -1,0 +1,424 @@
+"""Monte Carlo ensembles of eq. (11) and their histograms on a ``Grid`` (the MC side of Sect. 6.1).
+
+``run_mc`` simulates N independent paths with the RKM scheme of eq. (16), the same deterministic step as
+path integration (``flow='exact'``: the exact piecewise-linear flow map; ``'rk4'``: RK4 with switch
+location, Sect. 5.2), followed by the noise increment ``Φ += λ √Δt Z``; ``'em'`` is Euler–Maruyama,
+eq. (15), allowed only for step sizes where it is stable (``em_dt_max``). One Taichi thread runs one
+path; the paths never travel to the host during a run. Histograms are accumulated in the kernel:
+
+* snapshots at given times (whole steps), each with N samples;
+* the final histogram (t = periods), split into B independent path batches (``pdf_batches``);
+* the period-averaged histogram: K phases per period over the last M periods (default: the last period,
+  K = steps per period, i.e. the states at t = T − 1 + Δt, ..., T), also split into the B batches.
+
+A histogram becomes a PDF as ``counts / (N_samples · cell_area)`` with N_samples including the samples off
+the grid, so the mass on the grid is 1 − ``mass_outside`` (as for path integration, nothing is
+renormalised).
+
+Randomness: the counter-based generator of ``kernels/rng.py``; initial states are drawn *in the kernel*
+from the ``GaussInit`` (counter 0, draws 2..5 of each path), the noise of step s from counter s >> 1
+(one Box–Muller pair serves two steps). A run is therefore a pure function of (params, grid, dt, scheme,
+paths, seed, init): independent of the thread schedule and of how the steps are split into launches,
+reproduced by the numpy twin ``reference.mc`` (uniforms bit for bit, states to ~1e-13 relative: libm
+log/cos/sin differ by an ulp or so), and resumable exactly from a checkpoint. Across archs the same holds
+up to the ulp-level differences of the transcendental functions.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from taichi_gear import backend
+from taichi_gear.grid import Grid
+from taichi_gear.initial import GaussInit, parse_init
+from taichi_gear.io import RunResult, atomic_save_npz, save_result
+from taichi_gear.params import GearParams, ParamError
+from taichi_gear.runs import PROGRESS_SECONDS, Progress, steps_per_period  # noqa: F401  (steps_per_period: public here too)
+
+__all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS",
+           "DEFAULT_BATCHES", "CHECKPOINT_NAME"]
+
+# ---- tuning constants ------------------------------------------------------------------------------
+FLOWS = ("exact", "rk4", "em")
+DEFAULT_BATCHES = 8          # independent path batches with their own histograms (noise estimate, compare.py)
+DEFAULT_SNAPSHOTS = 20       # default snapshots: t = 0 and up to this many equally spaced whole periods
+EM_DAMPING_RTOL = 0.1        # EM allowed when its spurious energy growth ω²Δt per unit time is <= this · δ
+MEMORY_FRACTION = 0.5        # use at most this fraction of the available RAM
+BYTES_PER_PATH = 64          # state on the device (16 B) + host copy at checkpoints (16 B) + savez buffer (32 B)
+MAX_PATHS = 2**31 - 1        # the kernels index paths with i32 loop counters
+CHUNK_SECONDS = 0.5          # aim for kernel launches of about this length (progress, Ctrl-C latency)
+MASS_OUTSIDE_WARN = 1e-3     # warn when more than this fraction of the samples fell off the grid
+CHECKPOINT_NAME = "checkpoint.npz"
+_SCHEME_CODES = {"exact": 0, "rk4": 1, "em": 2}   # kernels.flow SCHEME_EXACT / SCHEME_RK4, kernels.mc SCHEME_EM
+
+
+MCResult = RunResult  # the shared result type (status, message, arrays, meta, out_dir)
+
+
+# ---- checks ----------------------------------------------------------------------------------------
+def em_dt_max(p: GearParams) -> float:
+    """Largest Δt for which ``flow='em'`` is allowed: EM_DAMPING_RTOL · δ / ω², ω² = 2κ.
+
+    In contact the Euler–Maruyama amplification matrix [[1, Δt], [−ω²Δt, 1 − δΔt]] has determinant
+    1 − δΔt + ω²Δt², so the oscillation energy changes by that factor per step: a rate −δ + ω²Δt per unit
+    time instead of the physical −δ. The spurious growth ω²Δt must stay below EM_DAMPING_RTOL · δ,
+    otherwise the stationary contact variance (∝ 1/(δ − ω²Δt)) is off by more than that fraction or diverges
+    (docs/numerics.md: EM diverges at Δt = 0.01 with Table 1).
+    """
+    return EM_DAMPING_RTOL * p.delta / (2.0 * p.kappa)
+
+
+def _available_ram() -> int:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def _hist_bytes(grid: Grid, batches: int, n_snap: int) -> int:
+    cells = grid.shape[0] * grid.shape[1]
+    return 8 * cells * (2 * batches + n_snap) * 3  # device + host copy + result PDFs
+
+
+def max_paths(grid: Grid, batches: int = DEFAULT_BATCHES, n_snapshots: int = DEFAULT_SNAPSHOTS + 1) -> int:
+    """Most paths this machine's available RAM allows (MEMORY_FRACTION of it, BYTES_PER_PATH each)."""
+    free = MEMORY_FRACTION * _available_ram() - _hist_bytes(grid, batches, n_snapshots)
+    return int(max(0, min(MAX_PATHS, free // BYTES_PER_PATH)))
+
+
+def _int_arg(v, name, lo, hi=None):
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo or (hi is not None and v > hi):
+        rng = f">= {lo}" if hi is None else f"{lo}..{hi}"
+        raise ParamError(f"{name} {v!r} is not allowed; allowed: integer {rng}")
+    return int(v)
+
+
+def _step_of_time(t, dt, n_total, name="--snapshots"):
+    k = round(t / dt)
+    if not (math.isfinite(t) and 0 <= k <= n_total and abs(k * dt - t) <= 1e-9 * max(1.0, abs(t))):
+        raise ParamError(f"{name}: time {t!r} is not a whole step k·dt in [0, periods]; allowed: multiples of dt={dt!r}")
+    return int(k)
+
+
+def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times, mean_periods, mean_phases,
+              out_dir, checkpoint_every, resume, batches):
+    from taichi_gear.numerics import SEED_MAX
+    if not isinstance(params, GearParams):
+        raise ParamError(f"params must be a GearParams, got {type(params).__name__}")
+    if not isinstance(grid, Grid):
+        raise ParamError(f"grid must be a taichi_gear.grid.Grid, got {type(grid).__name__}")
+    if flow not in FLOWS:
+        raise ParamError(f"--flow {flow!r} is not supported; allowed: {', '.join(FLOWS)}")
+    spp = steps_per_period(dt)
+    periods = _int_arg(periods, "--periods", 1)
+    paths = _int_arg(paths, "--paths", 1)
+    seed = _int_arg(seed, "--seed", 0, SEED_MAX)
+    batches = _int_arg(batches, "--batches", 1)
+    if batches > paths:
+        raise ParamError(f"--batches {batches} exceeds --paths {paths}; allowed: 1 <= batches <= paths")
+    mean_periods = _int_arg(mean_periods, "--mean-periods", 1, periods)
+    mean_phases = spp if mean_phases is None else _int_arg(mean_phases, "--mean-phases", 1, spp)
+    if spp % mean_phases:
+        raise ParamError(f"--mean-phases {mean_phases} must divide the steps per period {spp} (1/dt)")
+    if flow == "em" and dt > em_dt_max(params):
+        raise ParamError(
+            f"--dt {dt!r} is unstable for --flow em: Euler–Maruyama amplifies the contact oscillation by "
+            f"sqrt(1 − δΔt + ω²Δt²) per step; allowed: dt <= {em_dt_max(params):.3g} "
+            f"(= {EM_DAMPING_RTOL}·delta/(2·kappa): spurious energy growth ω²Δt <= {EM_DAMPING_RTOL}·δ); "
+            f"use --flow exact or rk4")
+    if isinstance(init, GaussInit):
+        ginit = init
+    elif init is None or isinstance(init, str):
+        ginit = parse_init(init, params)
+    else:
+        raise ParamError(f"--init must be a GaussInit or a spec string, got {type(init).__name__}")
+    ginit.check_on(grid)
+    n_total = periods * spp
+    if snapshot_times is None:
+        every = max(1, math.ceil(periods / DEFAULT_SNAPSHOTS))
+        snapshot_times = sorted(set(range(0, periods + 1, every)) | {periods})
+    snap_steps = sorted({_step_of_time(float(t), dt, n_total) for t in snapshot_times})
+    if checkpoint_every is not None:
+        checkpoint_every = _int_arg(checkpoint_every, "--checkpoint-every", 1)
+    if (resume or checkpoint_every is not None) and out_dir is None:
+        raise ParamError("--resume and --checkpoint-every need an output directory (--out)")
+    limit = max_paths(grid, batches, len(snap_steps))
+    if paths > limit:
+        raise ParamError(f"--paths {paths} exceeds what this machine's memory allows; allowed: --paths <= {limit} "
+                         f"({BYTES_PER_PATH} B per path, {MEMORY_FRACTION:.0%} of {_available_ram() / 2**30:.1f} GiB available)")
+    if flow != "em":
+        _check_flow_params(params)
+    return dict(spp=spp, periods=periods, paths=paths, seed=seed, batches=batches, mean_periods=mean_periods,
+                mean_phases=mean_phases, init=ginit, n_total=n_total, snap_steps=snap_steps,
+                checkpoint_every=checkpoint_every)
+
+
+def _check_flow_params(params):
+    """Parameters the closed-form flow refuses (resonance) fail here, before any kernel runs."""
+    from taichi_gear.reference import flow as rflow
+    rflow.flow_exact(np.zeros(1), np.zeros(1), 0.0, 1e-3, params)
+
+
+# ---- progress --------------------------------------------------------------------------------------
+# ---- checkpoints -----------------------------------------------------------------------------------
+def _fingerprint(params, grid, dt, flow, v):
+    """What must agree between a checkpoint and the run that resumes it."""
+    return dict(params=params.to_dict(), grid=grid.to_dict(), dt=float(dt), flow=flow, paths=v["paths"],
+                seed=v["seed"], batches=v["batches"], init=v["init"].spec)
+
+
+def _load_checkpoint(path, fp, v, hist_from, hist_stride):
+    with np.load(path, allow_pickle=False) as f:
+        ck = {k: f[k] for k in f.files}
+    old = json.loads(str(ck["config"]))
+    for k, val in fp.items():
+        if old["fingerprint"].get(k) != json.loads(json.dumps(val)):
+            opt = {"params": "--preset/--set", "grid": "--grid/--theta-range/--phi-range"}.get(k, f"--{k}")
+            raise ParamError(f"--resume: the checkpoint {path} was made with a different {opt} "
+                             f"({old['fingerprint'].get(k)!r} vs {val!r}); rerun without --resume or with the same options")
+    step = int(ck["step"])
+    if step > v["n_total"]:
+        raise ParamError(f"--periods {v['periods']}: the checkpoint {path} is already at period {step / v['spp']:g}; "
+                         f"allowed: --periods >= {math.ceil(step / v['spp'])}")
+    # period-averaged histogram: keep it if accumulated with the same window, else it must not have started yet
+    if (int(old["hist_from"]), int(old["hist_stride"])) != (hist_from, hist_stride):
+        if step >= hist_from:
+            raise ParamError(f"--resume: the averaging window of this run (from period {hist_from / v['spp']:g}) starts "
+                             f"before the checkpoint (period {step / v['spp']:g}) but the checkpoint averaged another "
+                             f"window; allowed: the same --periods/--mean-periods, or a window starting after the checkpoint")
+        ck["counts_mean"][:] = 0
+        ck["outside_mean"][:] = 0
+    # snapshots: those before the checkpoint must have been taken by it
+    old_steps = [int(s) for s in ck["snap_steps"]]
+    snap = np.zeros((len(v["snap_steps"]),) + ck["counts_mean"].shape[1:], np.int64)
+    snap_out = np.zeros(len(v["snap_steps"]), np.int64)
+    for i, s in enumerate(v["snap_steps"]):
+        if s in old_steps:
+            snap[i] = ck["counts_snap"][old_steps.index(s)]
+            snap_out[i] = ck["outside_snap"][old_steps.index(s)]
+        elif s <= step:
+            raise ParamError(f"--resume: snapshot time {s / v['spp']:g} lies before the checkpoint "
+                             f"(period {step / v['spp']:g}) and was not recorded; allowed: snapshot times after it")
+    ck["counts_snap"], ck["outside_snap"] = snap, snap_out
+    ck["step"] = step
+    return ck
+
+
+# ---- the run ---------------------------------------------------------------------------------------
+def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: int, seed: int = 0, init=None,
+           flow: str = "exact", snapshot_times=None, mean_periods: int = 1, mean_phases: int | None = None,
+           out_dir=None, checkpoint_every: int | None = None, resume: bool = False, progress: bool = True,
+           batches: int = DEFAULT_BATCHES, keep_paths: bool = False, arch: str | None = None) -> MCResult:
+    """Monte Carlo ensemble of eq. (11) with in-kernel histograms on ``grid``.
+
+    Parameters
+    ----------
+    params : GearParams
+    grid : Grid
+        Histogram cells (the PI grid, so results compare node by node).
+    dt : float
+        Time step; 1/dt must be an integer (steps per forcing period).
+    periods : int
+        Simulated time T = periods (forcing period 1), from t = 0.
+    paths : int
+        Number of paths N (checked against the available memory).
+    seed : int
+        0 <= seed < 2^63; the run is a pure function of the seed (counter RNG, see module docstring).
+    init : GaussInit, str or None
+        Initial PDF (``initial.parse_init`` spec; None: the Fig. 6 start).
+    flow : {'exact', 'rk4', 'em'}
+        Deterministic part of the step: exact flow map or RK4 with switch (RKM, eq. 16), or Euler–Maruyama
+        (eq. 15, only for dt <= ``em_dt_max(params)``).
+    snapshot_times : sequence of float or None
+        Times (whole steps in [0, periods]) of the snapshot histograms; None: 0 and up to DEFAULT_SNAPSHOTS
+        equally spaced whole periods including the end.
+    mean_periods, mean_phases : int
+        Period average over the last M periods at K phases per period (K divides 1/dt; default K = 1/dt).
+    out_dir : path or None
+        Write ``result.npz`` + ``meta.json`` (io.save_result) and checkpoints here.
+    checkpoint_every : int or None
+        Write ``out_dir/checkpoint.npz`` (path states, histograms, step) every this many periods; a checkpoint
+        is always written at the end when ``out_dir`` is given, so a finished run can be extended.
+    resume : bool
+        Continue from ``out_dir/checkpoint.npz`` (identical, bit for bit, to an uninterrupted run); without a
+        checkpoint the run starts fresh (and says so in the message).
+    progress : bool
+        Progress line on stderr every PROGRESS_SECONDS.
+    batches : int
+        B independent path batches, each with its own final and period-averaged histogram.
+    keep_paths : bool
+        Also return (and save) the final states ``theta_paths``, ``phi_paths`` (N,).
+    arch : str or None
+        Taichi arch for ``backend.ensure`` (default: keep the current init, else $TAICHI_GEAR_ARCH or cpu).
+
+    Returns
+    -------
+    MCResult
+        arrays: theta (Nθ,), phi (NΦ,), pdf, pdf_mean (Nθ, NΦ), snapshots (S, Nθ, NΦ), snapshot_times (S,),
+        marg_theta, marg_phi (of pdf), marg_theta_mean, marg_phi_mean (of pdf_mean), paths (), pdf_batches,
+        pdf_mean_batches (B, Nθ, NΦ) with their sample counts samples_batches, samples_mean_batches (B,),
+        mass_outside, mass_outside_mean (), mass_outside_snapshots (S,), region_mass (3,) = fractions of paths
+        in Θ < −β, |Θ| <= β, Θ > β at the end; with ``keep_paths`` also theta_paths, phi_paths (N,).
+    """
+    t_wall = time.perf_counter()
+    v = _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times, mean_periods, mean_phases,
+                  out_dir, checkpoint_every, resume, batches)
+    spp, n_total, N, B = v["spp"], v["n_total"], v["paths"], v["batches"]
+    stride = spp // v["mean_phases"]
+    hist_from = n_total - v["mean_periods"] * spp + stride
+    n_mean = v["mean_periods"] * v["mean_phases"]          # samples per path in the period average
+    snap_steps = v["snap_steps"]
+    out = Path(out_dir) if out_dir is not None else None
+    ck_path = out / CHECKPOINT_NAME if out is not None else None
+    fp = _fingerprint(params, grid, dt, flow, v)
+
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    binfo = backend.ensure(arch)
+    import taichi as ti
+    from taichi_gear.kernels import mc as K
+
+    shape = grid.shape
+    gargs = (grid.theta_min, 1.0 / grid.dtheta, grid.phi_min, 1.0 / grid.dphi)
+    th = ti.ndarray(ti.f64, shape=(N,))
+    ph = ti.ndarray(ti.f64, shape=(N,))
+    c_mean = ti.ndarray(ti.i64, shape=(B,) + shape)
+    o_mean = ti.ndarray(ti.i64, shape=(B,))
+    c_snap = ti.ndarray(ti.i64, shape=(max(1, len(snap_steps)),) + shape)
+    o_snap = ti.ndarray(ti.i64, shape=(max(1, len(snap_steps)),))
+    c_final = ti.ndarray(ti.i64, shape=(B,) + shape)
+    o_final = ti.ndarray(ti.i64, shape=(B,))
+    for a in (c_mean, o_mean, c_snap, o_snap, c_final, o_final):
+        a.fill(0)
+
+    note = ""
+    step = 0
+    if resume and ck_path.exists():
+        ck = _load_checkpoint(ck_path, fp, v, hist_from, stride)
+        th.from_numpy(ck["theta_paths"])
+        ph.from_numpy(ck["phi_paths"])
+        c_mean.from_numpy(ck["counts_mean"])
+        o_mean.from_numpy(ck["outside_mean"])
+        if snap_steps:
+            c_snap.from_numpy(ck["counts_snap"])
+            o_snap.from_numpy(ck["outside_snap"])
+        step = ck["step"]
+        note = f"resumed from period {step / spp:g}; "
+    else:
+        if resume:
+            note = "no checkpoint found, started fresh; "
+        ini = v["init"]
+        K.init_paths(th, ph, v["seed"], 0, ini.mt, ini.mp, ini.st, ini.sp)
+    step0 = step
+
+    def snap_if_due(s):
+        if s in snap_steps:
+            K.histogram(th, ph, 0, N, snap_steps.index(s), 1, c_snap, o_snap, *gargs)
+
+    if step == 0:
+        snap_if_due(0)
+
+    def save_checkpoint(s):
+        config = dict(fingerprint=fp, hist_from=hist_from, hist_stride=stride, step=s)
+        atomic_save_npz(ck_path, config=np.array(json.dumps(config)), step=np.array(s, np.int64),
+                        theta_paths=th.to_numpy(), phi_paths=ph.to_numpy(),
+                        counts_mean=c_mean.to_numpy(), outside_mean=o_mean.to_numpy(),
+                        counts_snap=c_snap.to_numpy()[:len(snap_steps)], outside_snap=o_snap.to_numpy()[:len(snap_steps)],
+                        snap_steps=np.array(snap_steps, np.int64))
+
+    ce = v["checkpoint_every"]
+    ck_steps = set(range(ce * spp, n_total, ce * spp)) if ce else set()
+    events = sorted(e for e in set(snap_steps) | ck_steps | {n_total} if e > step)
+
+    code = _SCHEME_CODES[flow]
+    kargs = (params.beta, params.delta, params.eps, params.kappa, params.lam)
+    prog = Progress("mc", n_total, spp, enabled=progress, start=step)
+    chunk = 1                                    # the first launch compiles; keep it short
+    t_compile = t_kernel = 0.0
+    timed_steps = 0
+    first = True
+    for ev in events:
+        while step < ev:
+            n = int(min(ev - step, chunk))
+            t1 = time.perf_counter()
+            K.advance(th, ph, v["seed"], 0, N, step, n, float(dt), code, *kargs, hist_from, stride, c_mean, o_mean, *gargs)
+            ti.sync()
+            el = time.perf_counter() - t1
+            if first:
+                t_compile, first = el, False
+            else:
+                t_kernel += el
+                timed_steps += n
+                chunk = int(min(2**30, max(1, n * CHUNK_SECONDS / max(el, 1e-6))))
+            step += n
+            prog.update(step, f"{prog.rate(step) * N:.3g} path-steps/s")
+        snap_if_due(step)
+        if step in ck_steps:
+            save_checkpoint(step)
+    K.histogram(th, ph, 0, N, 0, B, c_final, o_final, *gargs)
+    if ck_path is not None:
+        save_checkpoint(step)
+    prog.update(step, f"{prog.rate(step) * N:.3g} path-steps/s", force=True)
+
+    # ---- assemble the result (host side) ----------------------------------------------------------
+    A = grid.cell_area
+    lane_paths = np.array([((b + 1) * N + B - 1) // B - (b * N + B - 1) // B for b in range(B)], np.int64)
+    cf, of = c_final.to_numpy(), o_final.to_numpy()
+    cm, om = c_mean.to_numpy(), o_mean.to_numpy()
+    cs = c_snap.to_numpy()[:len(snap_steps)]
+    os_ = o_snap.to_numpy()[:len(snap_steps)]
+    assert np.array_equal(cf.sum((1, 2)) + of, lane_paths), "lane sizes of the kernel and the host disagree"
+    pdf = cf.sum(0) / (N * A)
+    pdf_mean = cm.sum(0) / (N * n_mean * A)
+    thp = th.to_numpy()
+    beta = params.beta
+    with np.errstate(invalid="ignore"):
+        region_mass = np.array([np.mean(thp < -beta), np.mean(np.abs(thp) <= beta), np.mean(thp > beta)])
+    arrays = dict(
+        theta=grid.theta, phi=grid.phi, pdf=pdf, pdf_mean=pdf_mean,
+        snapshots=cs / (N * A), snapshot_times=np.array(snap_steps, float) * dt,
+        marg_theta=pdf.sum(1) * grid.dphi, marg_phi=pdf.sum(0) * grid.dtheta,
+        marg_theta_mean=pdf_mean.sum(1) * grid.dphi, marg_phi_mean=pdf_mean.sum(0) * grid.dtheta,
+        snap_marg_theta=cs.sum(2) / N * (grid.dphi / A), snap_marg_phi=cs.sum(1) / N * (grid.dtheta / A),
+        paths=np.array(N, np.int64),
+        pdf_batches=cf / (lane_paths[:, None, None] * A), samples_batches=lane_paths,
+        pdf_mean_batches=cm / (lane_paths[:, None, None] * n_mean * A), samples_mean_batches=lane_paths * n_mean,
+        mass_outside=np.array(of.sum() / N), mass_outside_mean=np.array(om.sum() / (N * n_mean)),
+        mass_outside_snapshots=os_ / N, region_mass=region_mass,
+    )
+    if keep_paths:
+        arrays.update(theta_paths=thp, phi_paths=ph.to_numpy())
+    path_steps = (n_total - step0) * N
+    wall = time.perf_counter() - t_wall
+    worst = max(float(arrays["mass_outside"]), float(arrays["mass_outside_mean"]))
+    status, msg = "ok", ""
+    if worst > MASS_OUTSIDE_WARN:
+        status = "warning"
+        msg = f"{worst:.3g} of the samples fell off the grid (more than {MASS_OUTSIDE_WARN}); widen the grid ranges"
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+    message = (f"{note}{N} paths x {periods} periods (dt={dt!r}, {flow}) in {wall:.1f} s; "
+               f"mass off grid {float(arrays['mass_outside']):.3g}" + (f"; {msg}" if msg else ""))
+    meta = dict(
+        kind="mc", method="mc", status=status, flow=flow, dtype="f64", message=message, params=params.to_dict(), grid=grid.to_dict(), dt=float(dt),
+        steps_per_period=spp, periods=v["periods"], paths=N, seed=v["seed"], scheme=flow, init=v["init"].spec,
+        batches=B, mean_periods=v["mean_periods"], mean_phases=v["mean_phases"], snapshot_times=list(arrays["snapshot_times"]),
+        arch=binfo.get("arch"), precision=binfo.get("precision"),
+        rng="counter-based SplitMix64 hash of (seed, path, step, draw) + Box-Muller (kernels/rng.py)",
+        resumed_from_step=step0,
+        timings=dict(wall_s=wall, compile_s=t_compile, kernel_s=t_kernel, path_steps=path_steps,
+                     path_steps_per_s=(timed_steps * N / t_kernel if t_kernel > 0 else float("nan"))),
+    )
+    if out is not None:
+        save_result(out, arrays, meta)
+    return MCResult(status=status, message=message, arrays=arrays, meta=meta,
+                    out_dir=str(out_dir) if out_dir is not None else None)

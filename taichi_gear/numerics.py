@@ -1,0 +1,64 @@
+"""Numerical constants shared by the Taichi kernels (``kernels/``) and their numpy twins (``reference/``).
+
+Both sides import this module and never each other, so a twin is an independent implementation of the
+same algorithm with the same tuning. Nothing here imports Taichi or numpy.
+
+* region codes of the piecewise-linear vector field (free play and the two contacts of eq. (3));
+* tuning of the exact flow map's crossing search and of the paper's RK4 switch location (Sect. 5.2);
+* interpolation stencil sizes of the PI step (eqs. (12)-(17));
+* constants of the counter-based RNG and of the normal quantile (Monte Carlo, Sect. 6.1).
+"""
+
+# ---- regions of the dead-zone function B, eq. (3) ---------------------------------------------------
+FREE, UPPER, LOWER = 0, 1, -1        # |Θ| <= β, Θ > β, Θ < −β
+
+# ---- exact flow map: crossing search and closed forms ------------------------------------------------
+H_CONTACT = 0.1        # sampling interval in contact <= H_CONTACT / ω  (≈ 1/63 of the contact period)
+H_FREE = 0.05          # sampling interval in free play <= H_FREE (forcing period 1) and <= H_FREE / δ
+MAX_SEGMENTS = 256     # most region segments (crossings + 1) in one step; beyond: NaN
+ROOT_MAXITER = 60      # safeguarded-Newton iterations for a crossing / turning point
+ROOT_XTOL = 1e-13      # stop when the Newton step < ROOT_XTOL · sampling interval (quadratic: error ~ step²)
+RESONANCE_RTOL = 1e-12 # (ω²−Ω²)² + (δΩ)² below this · (ω²+Ω²)² : forcing resonant with the contact oscillator
+PHI_SERIES = 0.5       # |z| below this: (e^z − 1)/z and (e^z − 1 − z)/z² by Taylor series
+PHI_TERMS = 19         # series of phi2 = Σ_{j=0}^{PHI_TERMS-1} z^j/(j+2)!  (next term 0.5^19/21! < 1e-25)
+SINH_SERIES = 1e-2     # |y| below this: sinh y by its Taylor series (overdamped contact only)
+CERT_MARGIN = 1e-9     # relative safety margin of the no-crossing certificates
+
+# ---- the paper's RK4 step with switch location (Sect. 5.2, Fig. 5) -----------------------------------
+RK4_MAXITER = 60       # Newton iterations for the RK4 switch time
+RK4_XTOL = 1e-14       # relative (to the step) tolerance of the RK4 switch time
+
+# ---- path integration, eqs. (12)-(17) -----------------------------------------------------------------
+INTERPS = ("linear", "bspline")
+STENCIL_SIZE = {"linear": 2, "bspline": 4}   # points per axis of the interpolation stencil
+INVALID = -(1 << 30)   # base index of a pre-image outside the grid box
+
+# ---- counter-based RNG (Monte Carlo) ---------------------------------------------------------------------
+
+# SplitMix64 / Mix13 constants (Steele, Lea & Flood 2014; Stafford 2011).
+MIX_M1 = 0xBF58476D1CE4E5B9
+MIX_M2 = 0x94D049BB133111EB
+GOLDEN = 0x9E3779B97F4A7C15          # 2^64 / golden ratio: Weyl increment between paths
+SEED_SALT = 0x5851F42D4C957F2D       # separates seed 0 from the all-zero state
+COUNTER_SALT = 0x2545F4914F6CDD1D    # separates counter 0 from key collisions
+DRAWS_PER_COUNTER = 8                # draw indices 0..7 per counter value
+DRAW_NOISE = 0                       # the noise increment of step s: counter s, draw 0
+DRAW_INIT = 2                        # initial state: counter 0, draws 2 (Θ0) and 3 (Φ0)
+SEED_MAX = 2**63 - 1                 # seeds are 0..SEED_MAX (a u64 kernel argument, kept signed-safe)
+INV_2_52 = 1.0 / 4503599627370496.0  # 2^-52
+
+# Wichura (1988), Algorithm AS241 PPND16: Φ⁻¹(p) = q·A(r)/B(r), r = 0.180625 − q², for |q| = |p − 1/2| <= 0.425;
+# else r = sqrt(−ln min(p, 1 − p)) and C(r − 1.6)/D(r − 1.6) (r <= 5) or E(r − 5)/F(r − 5), sign of q.
+AS241_SPLIT1, AS241_SPLIT2, AS241_CONST1, AS241_CONST2 = 0.425, 5.0, 0.180625, 1.6
+AS241_A = (3.3871328727963666080e0, 1.3314166789178437745e+2, 1.9715909503065514427e+3, 1.3731693765509461125e+4,
+           4.5921953931549871457e+4, 6.7265770927008700853e+4, 3.3430575583588128105e+4, 2.5090809287301226727e+3)
+AS241_B = (1.0, 4.2313330701600911252e+1, 6.8718700749205790830e+2, 5.3941960214247511077e+3,
+           2.1213794301586595867e+4, 3.9307895800092710610e+4, 2.8729085735721942674e+4, 5.2264952788528545610e+3)
+AS241_C = (1.42343711074968357734e0, 4.63033784615654529590e0, 5.76949722146069140550e0, 3.64784832476320460504e0,
+           1.27045825245236838258e0, 2.41780725177450611770e-1, 2.27238449892691845833e-2, 7.74545014278341407640e-4)
+AS241_D = (1.0, 2.05319162663775882187e0, 1.67638483018380384940e0, 6.89767334985100004550e-1,
+           1.48103976427480074590e-1, 1.51986665636164571966e-2, 5.47593808499534494600e-4, 1.05075007164441684324e-9)
+AS241_E = (6.65790464350110377720e0, 5.46378491116411436990e0, 1.78482653991729133580e0, 2.96560571828504891230e-1,
+           2.65321895265761230930e-2, 1.24266094738807843860e-3, 2.71155556874348757815e-5, 2.01033439929228813265e-7)
+AS241_F = (1.0, 5.99832206555887937690e-1, 1.36929880922735805310e-1, 1.48753612908506148525e-2,
+           7.86869131145613259100e-4, 1.84631831751005468180e-5, 1.42151175831644588870e-7, 2.04426310338993978564e-15)

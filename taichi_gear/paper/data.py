@@ -1,0 +1,107 @@
+"""Reading the saved runs of the paper reproduction back: results, sweep points, the landscape dataset,
+and the reliability verdict of a stationary point.
+"""
+from __future__ import annotations
+import json
+import math
+from pathlib import Path
+import numpy as np
+from taichi_gear.params import GearParams
+from taichi_gear.paper.config import NEG_MASS_FLAG, _base
+
+
+def unreliable(metrics) -> bool:
+    """A stationary PI solve whose metrics are not to be used: negative mass > NEG_MASS_FLAG, a non-finite
+    metric, or a solver status other than 'ok' (e.g. a complex dominant eigenvalue)."""
+    neg = metrics.get("negative_mass", 0.0)
+    vals = [metrics.get(k, 0.0) for k in ("mass_upper", "impacts_upper", "impacts_lower")]
+    return bool(not all(np.isfinite(vals)) or (neg is not None and neg > NEG_MASS_FLAG)
+                or str(metrics.get("solver_status", "ok")) != "ok")
+
+
+def _load_run(d: Path):
+    from taichi_gear.io import load_result
+    return load_result(d)
+
+
+def _nearest(times, t):
+    times = np.asarray(times, dtype=float)
+    return int(np.argmin(np.abs(times - t)))
+
+
+def _marg(pdf, theta, phi):
+    from taichi_gear.analysis.metrics import marginals, normalise
+    return marginals(normalise(pdf, theta, phi), theta, phi)
+
+
+def _sweep_or_none(d: Path):
+    from taichi_gear.sweep import load_sweep
+    try:
+        return load_sweep(d)
+    except FileNotFoundError:
+        return None
+
+
+def _point(out: Path, sweep_dir: str, p: GearParams):
+    """The sweep point file of ``p`` under ``out/sweep_dir`` as ``sweep.load_point`` (None if missing)."""
+    from taichi_gear.sweep import POINTS_DIR, load_point, point_key
+    f = out / sweep_dir / POINTS_DIR / f"{point_key(p)}.npz"
+    return load_point(f) if f.exists() else None
+
+
+def _stationary_center(out, cfg):
+    return _point(out, "landscape", _base())
+
+
+def _orbit_overlay(out, ds):
+    """(delta, eps) -> compact stable-orbit labels ('110 111' for P(1,1,0), P(1,1,1)) of landscape_orbits.json."""
+    path = out / "landscape_orbits.json"
+    if not path.exists():
+        return {}
+    rec = json.loads(path.read_text())["points"]
+    ov = {}
+    for r in rec.values():
+        labs = [s[2:-1].replace(",", "") for s in r["stable"]]
+        if any(math.isclose(r["delta"], float(v)) for v in ds["delta"].values) and \
+                any(math.isclose(r["eps"], float(v)) for v in ds["eps"].values):
+            lines = [" ".join(labs[i:i + 3]) for i in range(0, len(labs), 3)] or ["none"]
+            ov[(r["delta"], r["eps"])] = "\n".join(lines)
+    return ov
+
+
+def _map_dataset(out, ds):
+    """The landscape dataset with the metrics of ``unreliable`` PI points replaced by their Monte Carlo stand-in
+    (``landscape_mc.json``); returns (dataset, {(delta, eps): 'PI' | 'MC' | 'PI (unreliable)'})."""
+    from taichi_gear.sweep import point_key
+    mc = (_read_json(out / "landscape_mc.json") or {}).get("points", {})
+    ds = ds.copy(deep=True)
+    src = {}
+    base = _base()
+    for i, d in enumerate(ds["delta"].values):
+        for j, e in enumerate(ds["eps"].values):
+            sel = ds.isel(delta=i, eps=j)
+            m = {k: sel[k].item() for k in ("mass_upper", "impacts_upper", "impacts_lower", "negative_mass",
+                                             "solver_status") if k in sel}
+            key = (float(d), float(e))
+            if str(sel["status"].item()) != "ok" or not unreliable(m):
+                src[key] = "PI"
+                continue
+            r = mc.get(point_key(base.replace(delta=float(d), eps=float(e))))
+            if r is None:
+                src[key] = "PI (unreliable)"
+                continue
+            src[key] = "MC"
+            for k, v in (("mass_upper", r["mass_upper"]), ("mass_lower", r["mass_lower"]),
+                         ("mass_free", 1 - r["mass_upper"] - r["mass_lower"]), ("impacts_upper", r["upper"]),
+                         ("impacts_lower", r["lower"]), ("relaxation_periods", np.nan)):
+                if k in ds:
+                    ds[k][i, j] = v
+            ds["regime"][i, j] = r["regime"]
+    return ds, src
+
+
+def _read_json(path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None

@@ -1,0 +1,520 @@
+"""Report stage of the paper reproduction: REPORT.md generated from the saved data, every number read
+back from disk, each figure beside what the paper says of it.
+"""
+from __future__ import annotations
+import math
+from pathlib import Path
+import numpy as np
+from taichi_gear.params import GearParams
+from taichi_gear.paper.config import FLUX_RTOL, FLUX_Z_OK, NEG_MASS_FLAG, PaperConfig, R_NUMERICS, _base, _json_dump
+from taichi_gear.paper.data import _load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json, _stationary_center, _sweep_or_none, unreliable
+from taichi_gear.paper.landscape import design_advice, exact_eps0_masses, orbit_labels, theta_peaks
+
+
+# ================================================================================================================
+# report
+# ================================================================================================================
+def _fmt(v, f=".3g"):
+    if v is None:
+        return "n/a"
+    if isinstance(v, str):
+        return v
+    if not np.isfinite(v):
+        return "inf" if v > 0 else "nan"
+    return format(v, f)
+
+
+def _table(head, rows):
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _under_resolved(m) -> bool:
+    """True when a stationary solve is under-resolved: negative mass > NEG_MASS_FLAG or |r| >= R_NUMERICS."""
+    neg = m.get("negative_mass", 0.0)
+    r = m.get("diffusion_r", 0.0)
+    return bool((neg is not None and neg > NEG_MASS_FLAG) or (r is not None and np.isfinite(r) and abs(r) >= R_NUMERICS))
+
+
+def _point_row(pt, label):
+    from taichi_gear.analysis.metrics import moments
+    m = pt["metrics"]
+    if _under_resolved(m):
+        label += " †"
+    th, ph = pt["coords"]["theta"], pt["coords"]["phi"]
+    mt, _ = _marg(pt["arrays"]["pdf_mean"], th, ph)
+    peaks = theta_peaks(th, mt)
+    mo = moments(np.clip(pt["arrays"]["pdf_mean"], 0, None), th, ph)
+    return [label, _fmt(m["mass_upper"], ".3f"), _fmt(m["mass_lower"], ".3f"), _fmt(m["mass_free"], ".3f"),
+            _fmt(m["impacts_upper"], ".3f"), _fmt(m["impacts_lower"], ".3f"), _fmt(m["force_mean"], ".3g"),
+            _fmt(m["force_std"], ".3g"), m["regime"], str(len(peaks)), _fmt(mo["std_theta"], ".2e"),
+            _fmt(mo["std_phi"], ".2e"), _fmt(m["relaxation_periods"], ".0f"), _fmt(m["residual"], ".1e"),
+            _fmt(m["diffusion_r"], ".2g"), _fmt(m.get("negative_mass"), ".1e")]
+
+
+_POINT_HEAD = ["", "P(Θ>β)", "P(Θ<−β)", "P(free)", "impacts up /period", "impacts low /period", "force mean",
+               "force std", "regime", "Θ modes", "std Θ (p>0)", "std Φ (p>0)", "relaxation (periods)", "residual", "r", "neg. mass"]
+
+
+def _exact_reference(p: GearParams, cfg: PaperConfig):
+    """The exact ε = 0 stationary PDF (``sweep.exact_job``) on the PI grid of ``cfg``, as a point record."""
+    from taichi_gear.sweep import exact_job
+    r = exact_job(p, dict(grid=list(cfg.grid)))
+    return dict(arrays=r["arrays"], coords=r["coords"], metrics=r["metrics"])
+
+
+def _exact_row(ref, label):
+    from taichi_gear.analysis.metrics import moments
+    m = ref["metrics"]
+    th, ph = ref["coords"]["theta"], ref["coords"]["phi"]
+    mt, _ = _marg(ref["arrays"]["pdf_mean"], th, ph)
+    mo = moments(ref["arrays"]["pdf_mean"], th, ph)
+    return [label, _fmt(m["mass_upper"], ".3f"), _fmt(m["mass_lower"], ".3f"), _fmt(m["mass_free"], ".3f"),
+            _fmt(m["impacts_upper"], ".3f"), _fmt(m["impacts_lower"], ".3f"), _fmt(m["force_mean"], ".3g"),
+            _fmt(m["force_std"], ".3g"), m["regime"], str(len(theta_peaks(th, mt))), _fmt(mo["std_theta"], ".2e"),
+            _fmt(mo["std_phi"], ".2e"), "(exact)", "", "", ""]
+
+
+def _section_det(out, cfg, lines):
+    det = out / "deterministic"
+    lines.append("## Figs. 2-4: backlash and deterministic periodic orbits\n")
+    for f in ("fig2_backlash.png", "fig3_orbits_table1.png", "fig4_orbits_low_damping.png"):
+        if (det / f).exists():
+            lines.append(f"![{f}](deterministic/{f})")
+    rows = []
+    for run in ("table1", "table1-beta8e-4", "low-damping"):
+        d = _read_json(det / f"orbits_{run}.json")
+        if d is None:
+            continue
+        st = orbit_labels(d)
+        un = sorted(set(orbit_labels(d, stable_only=False)) - set(st))
+        rows.append([run, ", ".join(st) or "none", ", ".join(un) or "none", str(max(o["m"] for o in d) if d else 0)])
+    if rows:
+        lines.append(_table(["run", "stable orbits found", "only unstable", "largest m found"], rows))
+    from taichi_gear.dynamics.study import FULL, QUICK
+    M = (QUICK if cfg.det_quick else FULL)["orbits"]
+    t1 = _read_json(det / "orbits_table1.json") or []
+    t8 = _read_json(det / "orbits_table1-beta8e-4.json") or []
+    ld = _read_json(det / "orbits_low-damping.json") or []
+    st1 = orbit_labels(t1)
+    p2 = sorted({f"P({o['m']},{o['n_plus']},{o['n_minus']})" for o in t1 if o["m"] == 2})
+    p2_8 = orbit_labels([o for o in t8 if o["m"] == 2])
+    ld_m = sorted({o["m"] for o in ld if o["stable"] and o["n_plus"] == 1 and o["n_minus"] == 0})
+    lines.append(
+        "\n*Paper (Fig. 3):* for Table 1 a P(1,1,0) orbit exists, and \"for m > 1 the orbits hit the other boundary\" "
+        "(its Fig. 3 shows an m = 2 orbit). *Fig. 4:* lowering δ to 0.5e-4 gives P(m,1,0) orbits for m = 1..4.\n")
+    txt = (f"*Ours:* at β = 6e-4 (searched m <= {M.get('table1')}) the stable orbits are {', '.join(st1) or 'none'}"
+           f" (P(1,1,0) {'among them' if 'P(1,1,0)' in st1 else '**not** among them'}). ")
+    if p2:
+        txt += f"Period-2 orbits found: {', '.join(p2)}. "
+    else:
+        txt += ("**No period-2 orbit, stable or not, was found at β = 6e-4**, unlike the paper's Fig. 3. ")
+    if p2_8:
+        txt += (f"At β = 8e-4, the upper end of Table 1's range (searched m <= {M.get('table1-beta8e-4')}), the stable "
+                f"period-2 orbits {', '.join(p2_8)} exist: probably the β of the paper's Fig. 3. ")
+    txt += (f"At δ = 0.5e-4 (searched m <= {M.get('low-damping')}) stable P(m,1,0) orbits exist for m = "
+            f"{', '.join(str(m) for m in ld_m) or 'none'}"
+            + (", as in Fig. 4." if ld_m == list(range(1, max(ld_m or [0]) + 1)) and len(ld_m) >= 4 else "."))
+    lines.append(txt + "\n")
+
+
+def _section_transients(out, cfg, lines):
+    from taichi_gear.analysis.metrics import l1_distance, region_masses
+    st = _stationary_center(out, cfg)
+    lines.append("## Fig. 6: PI from the Fig. 6 start, snapshots every half period\n")
+    lines.append("![fig6](fig6_snapshots.png)\n")
+    d = out / "pi_fig6"
+    if (d / "result.npz").exists():
+        a, m = _load_run(d)
+        rm = region_masses(a["pdf"], a["theta"], a["phi"], m["params"]["beta"])
+        l1 = l1_distance(a["pdf"], st["arrays"]["pdf"], a["theta"], a["phi"])["joint"] if st else None
+        bk = m["bookkeeping"]
+        lines.append(f"*Paper:* the PDF is drawn towards a PDF mainly inside the free play that resembles the P(m,1,0) "
+                     f"solutions.\n\n*Ours:* after {m['periods']} periods P(Θ > β) = {rm['upper']:.3f}, "
+                     f"P(Θ < −β) = {rm['lower']:.3f}, free play {rm['free']:.3f}; L1 distance to the stationary "
+                     f"PDF (same phase) {_fmt(l1)}. Mass on the grid {bk['mass_initial']:.4f} -> {bk['mass_final']:.4f}; "
+                     f"largest negative mass {bk['max_neg_mass']:.2e}. Wall time {m['timings']['wall_s']:.1f} s "
+                     f"({m['timings']['ns_per_node_update']:.0f} ns per node update). Animation: `pi_fig6/pdf.gif`.\n")
+    lines.append("## Fig. 7: marginals at two instants\n")
+    lines.append("![fig7](fig7_marginals.png)\n")
+    if st is not None and "phases" in st["arrays"]:
+        th, ph = st["coords"]["theta"], st["coords"]["phi"]
+        K = st["arrays"]["phases"].shape[0]
+        descr = []
+        for j, lab in ((K // 2 - 1, "½"), (K - 1, "0")):
+            mt, mp = _marg(st["arrays"]["phases"][j], th, ph)
+            pk = theta_peaks(th, mt)
+            pkp = theta_peaks(ph, mp)
+            descr.append(f"phase {lab}: Θ modes at " + ", ".join(f"{x:.2e}" for x in pk)
+                         + "; dΘ/dt modes at " + ", ".join(f"{x:.2e}" for x in pkp))
+        beta = _base().beta
+        tr = ""
+        if (out / "pi_fig6" / "result.npz").exists():
+            a6, m6 = _load_run(out / "pi_fig6")
+            mt6, _ = _marg(a6["pdf"], a6["theta"], a6["phi"])
+            tr = (f"*Ours (PI run at t = {m6['periods']}):* Θ modes at "
+                  + ", ".join(f"{x:.2e}" for x in theta_peaks(a6["theta"], mt6)) + ". ")
+        lines.append("*Paper:* the Θ marginal has two peaks, one in the free play and one in the impact region (low "
+                     "velocities); the velocity peaks move periodically.\n\n" + tr + "*Ours (stationary PDF):* "
+                     + "; ".join(descr) + f" (β = {beta:g}). \n")
+    lines.append("## Fig. 8: Monte Carlo beside PI\n")
+    lines.append("![fig8](fig8_mc_vs_pi.png)\n")
+    cmp_ = _read_json(out / "fig8_compare.json")
+    dm = out / "mc_fig6"
+    if (dm / "result.npz").exists() and cmp_ is not None:
+        _, mm = _load_run(dm)
+        if "error" in cmp_:
+            txt = f"compare_dirs failed: {cmp_['error']}"
+        else:
+            l1 = cmp_["l1"]
+            noise = cmp_.get("noise") or {}
+            nz = ", ".join(f"{k} {l1[k]:.3f} (MC noise level {noise[k]['mean']:.3f})" for k in ("joint", "theta", "phi")
+                           if k in noise)
+            txt = f"L1 MC vs PI: {nz or l1}; verdict of `compare`: **{cmp_['verdict']}** ({cmp_['method']})"
+        lines.append(f"*Paper:* MC (many initial values) shows a similar structure but is far from smooth.\n\n*Ours:* "
+                     f"{mm['paths']} paths, Δt = {mm['dt']:g}, exact-flow RKM, t = {mm['periods']} periods, "
+                     f"{mm['timings']['wall_s']:.1f} s; {txt}. The difference measures the PI discretisation error "
+                     f"on this grid (numerical diffusion of the interpolation) against the MC sampling noise.\n")
+    lines.append("## Fig. 9: the offset start\n")
+    lines.append("![fig9](fig9_snapshots.png)\n\n![masses](masses_vs_time.png)\n")
+    d9 = out / "pi_fig9"
+    if (d9 / "result.npz").exists():
+        a, m = _load_run(d9)
+        rms = [region_masses(x, a["theta"], a["phi"], m["params"]["beta"]) for x in a["snapshots"]]
+        t = a["snapshot_times"]
+        lo_max = max(r["lower"] for r in rms[1:]) if len(rms) > 1 else float("nan")
+        i10 = _nearest(t, min(10.0, t[-1]))
+        lines.append(f"*Paper:* the narrow offset start spends some time around a P(m,1,1) orbit; after ten periods "
+                     f"the snapshot still indicates a P(m,1,1)-type solution.\n\n*Ours:* the largest lower-contact "
+                     f"mass after t = 0 is {lo_max:.3f}; at t = {t[i10]:g}: P(Θ > β) = {rms[i10]['upper']:.3f}, "
+                     f"P(Θ < −β) = {rms[i10]['lower']:.3f}.\n")
+    lines.append("## Fig. 10: long runs from both starts beside the stationary PDF\n")
+    lines.append("![fig10](fig10_long_runs.png)\n")
+    rows = []
+    fin, walls = {}, {}
+    for s in ("fig6", "fig9"):
+        d = out / f"pi_{s}_long"
+        if not (d / "result.npz").exists():
+            continue
+        a, m = _load_run(d)
+        fin[s] = a
+        for tt in cfg.fig10_times:
+            i = _nearest(a["snapshot_times"], tt)
+            rm = region_masses(a["snapshots"][i], a["theta"], a["phi"], m["params"]["beta"])
+            l1 = l1_distance(a["snapshots"][i], st["arrays"]["pdf"], a["theta"], a["phi"])["joint"] if st else None
+            rows.append([s, f"{a['snapshot_times'][i]:g}", f"{rm['upper']:.3f}", f"{rm['lower']:.3f}", _fmt(l1, ".3f")])
+        walls[s] = m["timings"]["wall_s"]
+    if rows:
+        lines.append(_table(["start", "t (periods)", "P(Θ>β)", "P(Θ<−β)", "L1 to stationary (phase 0)"], rows))
+        lines.append("\nWall times: " + ", ".join(f"{k} start {v:.0f} s" for k, v in walls.items()) + ".")
+    if len(fin) == 2:
+        a6, a9 = fin["fig6"], fin["fig9"]
+        l1_69 = l1_distance(a6["snapshots"][-1], a9["snapshots"][-1], a6["theta"], a6["phi"])["joint"]
+        tau = st["metrics"]["relaxation_periods"] if st else float("nan")
+        lines.append(f"\nL1 between the two runs at t = {a6['snapshot_times'][-1]:g}: {l1_69:.3f}. Slowest transient "
+                     f"of the operator (stationary solve): 1/e in {_fmt(tau, '.0f')} periods, so after "
+                     f"{cfg.long_periods} periods a transient is still exp(−{cfg.long_periods}/{_fmt(tau, '.0f')}) = "
+                     f"{_fmt(math.exp(-cfg.long_periods / tau) if tau and np.isfinite(tau) and tau > 0 else float('nan'), '.2f')} "
+                     f"of its start.\n")
+    lm = _read_json(out / "long_mc.json")
+    if lm and lm.get("t") and st is not None:
+        T = np.array(lm["t"], float)
+        mu = np.array(lm["mass_upper"])
+        pick = [int(np.argmin(np.abs(T - x))) for x in sorted({T[0], *[x for x in (1000, 3000, 6000, 12000) if x <= T[-1]],
+                                                                 T[-1]})]
+        lines.append(f"Independent check, Monte Carlo from the Fig. 6 start ({lm['settings']['paths']} paths, exact-flow "
+                     f"RKM step Δt = {lm['settings']['dt']:g}, occupation averaged over chunks of "
+                     f"{lm['settings']['chunk']} periods): P(Θ > β) = "
+                     + ", ".join(f"{mu[i]:.3f} (chunk ending at t = {T[i]:g})" for i in pick)
+                     + f"; entries into the upper contact {lm['upper'][pick[-1]]:.3f} per period in the last chunk. The "
+                     f"stationary PI PDF has P(Θ > β) = {st['metrics']['mass_upper']:.3f} and "
+                     f"{st['metrics']['impacts_upper']:.3f} entries per period.\n")
+    lines.append("*Paper:* both starts approach the same final PDF, and after 3000 periods the system has not reached "
+                 "its final state.\n")
+
+
+def _section_11_12(out, cfg, lines):
+    from taichi_gear.sweep import point_key
+    base = _base()
+    mc = (_read_json(out / "landscape_mc.json") or {}).get("points", {})
+    for key, vals, fig, other, paper in (
+            ("eps", cfg.epss, "Fig. 11", f"δ = {base.delta:g}",
+             "for small ε the solutions are not very different; only a drastic increase changes them. At ε = 1e-3 the "
+             "bimodal structure has almost disappeared, and the PDF is not symmetric in Θ (a P(m,1,0) orbit with a "
+             "minimum close to the lower boundary)."),
+            ("delta", cfg.deltas, "Fig. 12", f"ε = {base.eps:g}",
+             "δ sets how effectively the PDF is drawn into the well: small δ gives large tails, large δ distinct "
+             "peaks. At the largest δ the PDF has moved across the boundary (for larger δ nearly all mass is in upper "
+             "contact); at very low δ it is close to a P(m,1,1) solution with a slight asymmetry in favour of the "
+             "upper contact. Large ε or small δ lengthen the time to the stationary state.")):
+        lines.append(f"## {fig}: stationary marginals for {len(vals)} values of {'ε' if key == 'eps' else 'δ'} ({other})\n")
+        lines.append(f"![{fig}]({'fig11_eps' if key == 'eps' else 'fig12_delta'}.png)\n")
+        rows = []
+        for v in vals:
+            pv = base.replace(**{key: v})
+            pt = _point(out, "landscape", pv)
+            if pt is not None:
+                row = _point_row(pt, f"{'ε' if key == 'eps' else 'δ'} = {v:.1e}")
+                row.append(_fmt(exact_eps0_masses(pv.replace(eps=0.0))["upper"], ".3f"))
+                rows.append(row)
+                r = mc.get(point_key(pv)) if unreliable(pt["metrics"]) else None
+                if r is not None:
+                    rows.append([f"{'ε' if key == 'eps' else 'δ'} = {v:.1e}, MC stand-in", f"{r['mass_upper']:.3f}",
+                                 f"{r['mass_lower']:.3f}", f"{1 - r['mass_upper'] - r['mass_lower']:.3f}",
+                                 f"{r['upper']:.3f}", f"{r['lower']:.3f}", "", "", r["regime"], "", "", "",
+                                 f"(burn-in {r['burn_in']})", "", "", "", ""])
+        if rows:
+            if key == "eps":
+                rows.append(_exact_row(_exact_reference(base.replace(eps=0.0), cfg), "ε = 0 (exact PDF)") + [""])
+            lines.append(_table(_POINT_HEAD + ["P(Θ>β) if ε = 0 (exact)"], rows))
+            lines.append(f"\n† under-resolved: negative mass > {NEG_MASS_FLAG:g} or numerical diffusion |r| >= "
+                         f"{R_NUMERICS:g} (the metrics of such a point are not reliable). r is measured on one step "
+                         f"of the stationary PDF (`diagnostics.numerical_diffusion`); B-splines can give r < 0. A PI point "
+                         f"with negative mass > {NEG_MASS_FLAG:g} or a suspect eigenpair is left out of the figure and "
+                         f"followed by its Monte Carlo stand-in (paths from the Fig. 6 start, entries counted, "
+                         f"`landscape_mc.json`).")
+        lines.append(f"\n*Paper:* {paper}\n")
+
+
+def _lambda_verdict(rows):
+    """Text verdict of the λ check from {(interp, lam): metrics+moments}."""
+    out = []
+    for interp in ("bspline", "linear"):
+        rs = sorted([(lam, r) for (i, lam), r in rows.items() if i == interp], reverse=True)
+        if len(rs) < 2:
+            continue
+        resolved = [lam for lam, r in rs if abs(r["diffusion_r"]) < R_NUMERICS]
+        dominated = [lam for lam, r in rs if abs(r["diffusion_r"]) >= R_NUMERICS]
+        mus = [r["mass_upper"] for _, r in rs]
+        sp = [r["std_phi"] for _, r in rs]
+        lams = [lam for lam, _ in rs]
+        # physical expectation: the spread about the orbit scales with λ
+        ratio = sp[0] / sp[-1] if sp[-1] > 0 else float("nan")
+        out.append(f"- **{interp}**: P(Θ > β) = " + ", ".join(f"{m:.3f} (λ = {lam:.0e})" for m, lam in zip(mus, lams))
+                   + "; std Φ = " + ", ".join(f"{s:.2e}" for s in sp)
+                   + f": the spread changes by a factor {ratio:.2f} over a factor {lams[0] / lams[-1]:.0f} in λ. "
+                   + (f"Numerical diffusion dominates (|r| >= {R_NUMERICS:g}) at λ = "
+                      + ", ".join(f"{lam:.0e}" for lam in dominated) + "; " if dominated else "")
+                   + (f"resolved (|r| < {R_NUMERICS:g}) at λ = " + ", ".join(f"{lam:.0e}" for lam in resolved) + "."
+                      if resolved else "resolved at no λ."))
+    return "\n".join(out)
+
+
+def _section_lambda(out, cfg, lines):
+    from taichi_gear.analysis.metrics import moments
+    base = _base()
+    lines.append("## The noise-intensity check (Sect. 6.2): λ = " + ", ".join(f"{x:.0e}" for x in cfg.lams) + "\n")
+    lines.append("![lambda](lambda_check.png)\n")
+    rows, table = {}, []
+    exact0 = {}
+    for lam in cfg.lams:
+        e0 = exact_eps0_masses(base.replace(lam=lam, eps=0.0))
+        exact0[lam] = f"{e0['upper']:.3f} / {e0['std_phi']:.2e}"
+    for interp in ("bspline", "linear"):
+        for lam in cfg.lams:
+            pt = _point(out, f"lambda_{interp}", base.replace(lam=lam))
+            if pt is None:
+                continue
+            mo = moments(np.clip(pt["arrays"]["pdf_mean"], 0, None), pt["coords"]["theta"], pt["coords"]["phi"])
+            r = dict(pt["metrics"], **mo)
+            rows[(interp, lam)] = r
+            table.append([interp + (" †" if _under_resolved(r) else ""), f"{lam:.0e}", f"{r['mass_upper']:.3f}", f"{r['mass_lower']:.3f}",
+                          f"{r['impacts_upper']:.3f}", f"{r['impacts_lower']:.3f}", f"{mo['std_theta']:.2e}",
+                          f"{mo['std_phi']:.2e}", _fmt(r["diffusion_r"], ".3g"), r["regime"],
+                          _fmt(r["relaxation_periods"], ".0f"), exact0[lam]])
+    if table:
+        lines.append(_table(["interp", "λ", "P(Θ>β)", "P(Θ<−β)", "impacts up", "impacts low", "std Θ", "std Φ",
+                             "r (num./phys. diffusion)", "regime", "relaxation", "ε = 0 exact: P(Θ>β) / std Φ"],
+                            table))
+        lines.append("\n*Paper:* λ = 1e-4 and 1e-6 instead of 1e-5 \"revealed only a marginal effect\".\n\n*Ours:*\n")
+        lines.append(_lambda_verdict(rows) + "\n")
+    return rows
+
+
+def _section_flux(out, lines):
+    rec = _read_json(out / "flux_check.json")
+    if not rec or not rec.get("points"):
+        return
+    s = rec["settings"]
+    lines.append("## Impact rates: probability flux of the PDF against Monte Carlo crossing counts\n")
+    lines.append(f"{s['paths']} paths sampled from the stationary phase-0 PDF, {s['periods']} periods of the exact-flow "
+                 f"RKM step (Δt = {s['dt']:g}) with every entry into Θ > β / Θ < −β counted (`flowmap.flow_events`); the "
+                 f"PI value is `analysis.impact_rates` of the period-averaged PDF. Pass: within {FLUX_Z_OK:g} standard "
+                 f"errors or {100 * FLUX_RTOL:g} %.\n")
+    rows = []
+    for k, r in rec["points"].items():
+        if "pi_unreliable" not in r:          # a record of an older version: judge the point file again
+            from taichi_gear.sweep import POINTS_DIR, load_point
+            f = out / "landscape" / POINTS_DIR / f"{k}.npz"
+            r["pi_unreliable"] = unreliable(load_point(f)["metrics"]) if f.exists() else False
+        rows.append([f"{r['delta']:g}", f"{r['eps']:g}", f"{r['pi']['upper']:.4f}",
+                     f"{r['mc']['upper']:.4f} ± {r['mc']['upper_se']:.4f}", f"{r['pi']['lower']:.4f}",
+                     f"{r['mc']['lower']:.4f} ± {r['mc']['lower_se']:.4f}",
+                     "PI unreliable (no test)" if r.get("pi_unreliable") else
+                     "pass" if r["ok_upper"] and r["ok_lower"] else "FAIL"])
+    lines.append(_table(["δ", "ε", "PI flux up", "MC entries up", "PI flux low", "MC entries low", "check"], rows) + "\n")
+
+
+def _section_map(out, cfg, lines):
+    ds = _sweep_or_none(out / "landscape")
+    if ds is None:
+        return None
+    lines.append(f"## Landscape map over (δ, ε): {ds.sizes['delta']} x {ds.sizes['eps']} stationary solves through a "
+                 f"local Dask cluster\n")
+    for f in ("map_mass_upper.png", "map_impacts_lower.png", "map_regime.png", "map_relaxation_periods.png"):
+        if (out / f).exists():
+            lines.append(f"![{f}]({f})")
+    ov = _orbit_overlay(out, ds)
+    raw = ds
+    ds, src = _map_dataset(out, ds)
+    pts, rows = [], []
+    for i, d in enumerate(ds["delta"].values):
+        for j, e in enumerate(ds["eps"].values):
+            sel = ds.isel(delta=i, eps=j)
+            if str(sel["status"].item()) != "ok":
+                rows.append([f"{d:g}", f"{e:g}", "", str(sel["status"].item())] + [""] * 6)
+                continue
+            rec = {k: (sel[k].item()) for k in ("mass_upper", "mass_lower", "impacts_upper", "impacts_lower",
+                                                "regime", "relaxation_periods", "residual", "diffusion_r")}
+            source = src.get((float(d), float(e)), "PI")
+            if source != "PI (unreliable)":
+                pts.append(dict(delta=float(d), eps=float(e), **rec))
+            rsel = raw.isel(delta=i, eps=j)
+            flag = " †" if source == "PI" and _under_resolved(dict(
+                negative_mass=float(rsel["negative_mass"].item()) if "negative_mass" in rsel else 0.0,
+                diffusion_r=rec["diffusion_r"])) else ""
+            rows.append([f"{d:g}", f"{e:g}", f"{d / e:.3g}", rec["regime"] + flag, f"{rec['mass_upper']:.3f}",
+                         f"{rec['mass_lower']:.3f}", f"{rec['impacts_upper']:.3f}", f"{rec['impacts_lower']:.3f}",
+                         "—" if source == "MC" else _fmt(rec["relaxation_periods"], ".0f"), source,
+                         ov.get((float(d), float(e)), "").replace("\n", " ")])
+    wall = np.nansum(ds["wall_s"].values)
+    lines.append(f"\nGrid {cfg.grid[0]}x{cfg.grid[1]} on each point's default box, Δt = {cfg.dt:g}, B-spline, exact flow; "
+                 f"sum of the job wall times {wall:.0f} s.\n")
+    lines.append(_table(["δ", "ε", "δ/ε", "regime", "P(Θ>β)", "P(Θ<−β)", "impacts up", "impacts low", "relaxation",
+                         "source", f"stable orbits m<={cfg.orbit_max_period} ('m n+ n−')"], rows))
+    n_mc = sum(v == "MC" for v in src.values())
+    n_bad = sum(v == "PI (unreliable)" for v in src.values())
+    lines.append(f"\nsource: PI = the stationary PI solve; MC = Monte Carlo stand-in where the PI solve is unreliable "
+                 f"(negative mass > {NEG_MASS_FLAG:g} or a suspect eigenpair: {n_mc} points); † = PI with |r| >= "
+                 f"{R_NUMERICS:g}. " + (f"{n_bad} unreliable points without a stand-in are left out of the advice "
+                                        f"test." if n_bad else ""))
+    return pts
+
+
+def _section_advice(adv, lines):
+    lines.append("\n## The design advice of Sect. 8 against the map\n")
+    lines.append("*Paper:* with permanent contact optimal and one-sided impacts \"behaving nicely\", high δ/ε gives "
+                 "well-behaved gears; and it is the relation δ/ε that determines the behaviour (Sect. 7).\n")
+    if not adv or not adv.get("n"):
+        lines.append("No map points.\n")
+        return
+    thr = adv["ratio_threshold"]
+    txt = (f"*Ours:* of {adv['n']} points, every point with δ/ε >= {_fmt(thr)} ({adv['n_above']} points) is well "
+           f"behaved (permanent contact or one-sided upper impacts); below it {adv['bad_below']} of {adv['n_below']} "
+           f"points are not." if thr is not None else
+           "*Ours:* the point of largest δ/ε is not well behaved; the advice fails on this map.")
+    for k, name in (("spearman_mass_upper", "P(Θ > β)"), ("spearman_two_sided", "impacts_lower/impacts_upper")):
+        if k in adv:
+            txt += f" Rank correlation of log δ/ε with {name}: ρ = {adv[k]['rho']:.2f} (p = {adv[k]['p']:.2g})."
+    lines.append(txt + "\n")
+    if adv.get("diagonals"):
+        rows = []
+        for dg in adv["diagonals"]:
+            rows.append([_fmt(dg["ratio"]), ", ".join(f"({a:g}, {b:g})" for a, b in dg["points"]),
+                         ", ".join(f"{x:.2f}" for x in dg["mass_upper"]), ", ".join(f"{x:.2f}" for x in dg["two_sided"]),
+                         "yes" if dg["same_regime"] else "no"])
+        lines.append("Points of equal δ/ε (if δ/ε alone set the behaviour, each row would be uniform):\n")
+        lines.append(_table(["δ/ε", "(δ, ε)", "P(Θ>β)", "impacts low/up", "same regime"], rows))
+        sa = adv["spread_all"]
+        sd = np.mean([dg["spread_mass_upper"] for dg in adv["diagonals"]])
+        lines.append(f"\nMean spread of P(Θ > β) along equal-δ/ε diagonals {sd:.2f}, against {sa['mass_upper']:.2f} "
+                     f"over the whole map.\n")
+
+
+FULL_COMMENTARY = """
+## Summary: where we agree with the paper and where we do not
+
+*Written by the engineer after the full run of 2026-12-13 (256x128, Δt = 0.25, 2 shared CPU cores); the numbers
+quoted here are from that run, the tables below are regenerated from the saved results.*
+
+1. **The asymptotic Table 1 state is not a P(m,1,0) orbit in the free play.** The stationary periodic PDF (dominant
+   eigenvector of the one-period operator) is a narrow blob resting on the upper contact, P(Θ > β) = 0.63, with
+   thermal rattling across Θ = β (1.58 entries per period, penetration ~1e-4): the contact equilibrium P(1,0,0)
+   broadened by the noise, close to the exact ε = 0 Boltzmann PDF (0.58, 1.55 entries). Independent evidence:
+   Monte Carlo from the Fig. 6 start (no grid) gives P(Θ > β) = 0.216 at t = 3000 (PI run: 0.216), 0.419 at 12000
+   (docs/numerics.md: 0.41) and 0.515 at 20000, still rising towards the stationary value; paths sampled from the
+   stationary PDF enter the contact at the rate of its probability flux to 0.7 % (flux table). The pictures of
+   Figs. 6-10 (the bouncing ring, the bimodal Θ marginal of Fig. 7) are long transients: the slowest mode decays in
+   ~2800 periods (operator) or more (MC), so the paper's "after 3000 periods the system has not reached its final
+   state" is right, but the final state is a different one from what its Figs. 6-7 suggest.
+2. **Fig. 11 (ε):** as in the paper, ε <= 1e-4 changes little (P(Θ > β) 0.66, 0.66, 0.63 for ε = 1e-5, 5e-5, 1e-4,
+   against 0.58 at ε = 0) and ε = 1e-3 is qualitatively different: the forcing keeps the gear bouncing through the
+   free play (P(Θ > β) = 0.24, broad Θ and Φ marginals, one-sided impacts). The Θ marginal is unimodal at every ε.
+3. **Fig. 12 (δ):** the trend of the paper is reproduced (δ = 3e-5 two-sided with "a slight asymmetry in favour of
+   the upper contact", 0.096 against 0.077; δ >= 1.5e-3 permanent contact), but the numbers follow the exact ε = 0
+   Boltzmann values (0.089, 0.249, 0.581, 1, 1): the δ dependence is mostly the noise temperature λ²/(2δ) and the
+   tilt 4πδ of the potential, not the deterministic orbit landscape.
+4. **Sect. 8 (δ/ε):** high δ/ε is favourable (every map point with δ/ε >= 6 is well behaved; rank correlation with
+   P(Θ > β) ρ = 0.75), but δ/ε does not determine the behaviour: along δ/ε = 3 the map runs from two-sided impacts
+   (δ = 3e-5) to permanent contact (δ = 3e-3). δ dominates; ε matters only at ε >= 5e-4.
+5. **The λ check is not "only a marginal effect":** with resolved B-splines, λ = 1e-4 against 1e-5 changes
+   P(Θ > β) from 0.22 to 0.63 and the regime from two-sided to one-sided (the exact ε = 0 values move the same way:
+   0.22, 0.58, 1.00). λ = 1e-6 is not resolvable on this grid (σΦ = 4e-5 is half a cell; r = 86). With bilinear
+   interpolation the numerical diffusion replaces the noise (r = 10-5000) and the results for λ = 1e-5 and 1e-6 are
+   identical (P(Θ > β) = 0.189 both): the insensitivity to λ the paper reports is what numerical diffusion produces.
+6. **Deterministic:** no period-2 orbit exists at β = 6e-4 (m <= 4 searched); at β = 8e-4 P(2,1,0) and P(2,1,1) do.
+
+Accuracy. The stationary Table 1 numbers depend on the grid by about ±0.05: P(Θ > β) = 0.29 on 96x48 and
+128x64, 0.58 / 0.56 / 0.55 on 192x96 / 256x128 / 384x192 (with the earlier, 1.4x narrower Φ box), 0.63 on 256x128
+with the current box. At δ >= 1.5e-3 the default box (sized for the transients' orbits) leaves ~0.5 cells per σΦ:
+those PI solves are garbage (negative mass up to 1e5) and the map uses Monte Carlo stand-ins there. PI and MC from
+the Fig. 6 start differ significantly at t = 20 (Fig. 8: joint L1 0.46 against an MC noise level of 0.19): the
+interpolation smooths the fine filaments of the transient.
+"""
+
+
+def write_report(out, cfg: PaperConfig, *, commentary: str | None = None) -> Path:
+    """``out/REPORT.md`` from the saved results (every number is read back from disk)."""
+    out = Path(out)
+    lines = [f"# Reproduction of \"Stochastic spur gear dynamics by numerical path integration\" ({cfg.name} run)\n",
+             f"Generated by `taichi-gear paper{'' if cfg.name == 'full' else ' --' + cfg.name}` (taichi_gear/paper.py) "
+             f"from the results under this directory. Table 1 parameters: β = 6e-4, δ = 3e-4, ε = 1e-4, κ = 110, "
+             f"λ = 1e-5. PI: {cfg.grid[0]}x{cfg.grid[1]} cells on the default box (`grid.default_grid`), Δt = {cfg.dt:g} "
+             f"(K = {round(1 / cfg.dt)}), exact flow map, prefiltered cubic B-spline interpolation, variance-exact noise "
+             f"weights; stationary PDFs are the dominant eigenvector of the one-period operator (Arnoldi). Colour bars "
+             f"carry values (the paper omitted them).\n"]
+    tim = _read_json(out / "timings.json")
+    if tim and tim.get("runs"):
+        runs = [r for r in tim["runs"] if r.get("config") == cfg.name]
+        stages: dict = {}
+        for r in runs:
+            for k, v in r.items():
+                if isinstance(v, (int, float)) and k != "compute_total":
+                    stages[k] = stages.get(k, 0.0) + v
+        if runs:
+            total = sum(r.get("compute_total", 0.0) for r in runs)
+            lines.append(f"Compute wall time, summed over the {len(runs)} invocation(s) that built these results (later "
+                         f"ones reuse what exists and add only new stages): {total:.0f} s = {total / 60:.1f} min ("
+                         + ", ".join(f"{k} {v:.0f} s" for k, v in sorted(stages.items(), key=lambda kv: -kv[1]))
+                         + "). Figures, animations and this report come on top.\n")
+    if cfg.name != "full":
+        lines.append(f"**This is the '{cfg.name}' configuration: coarse grids and short runs; the numbers are not "
+                     f"converged and only show that the pipeline works.**\n")
+    if commentary is None and cfg.name == "full":
+        commentary = FULL_COMMENTARY
+    if commentary:
+        lines.append(commentary.strip() + "\n")
+    _section_det(out, cfg, lines)
+    _section_transients(out, cfg, lines)
+    _section_11_12(out, cfg, lines)
+    _section_lambda(out, cfg, lines)
+    _section_flux(out, lines)
+    pts = _section_map(out, cfg, lines)
+    adv = design_advice(pts) if pts else None
+    _section_advice(adv, lines)
+    if adv:
+        _json_dump(adv, out / "design_advice.json")
+    path = out / "REPORT.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

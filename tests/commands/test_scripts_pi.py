@@ -1,0 +1,46 @@
+"""Smoke runs of the PI scripts (scripts/bench_pi.py, scripts/accuracy_eps0.py) with --quick."""
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_bench_pi_quick(ti_cpu, capsys):
+    rows = _load("bench_pi").main(["--quick"])
+    out = capsys.readouterr().out
+    assert "taichi/numpy" in out and len(rows) == 2
+    for r in rows:
+        assert r["cache_s"] > 0 and r["fly_s"] > 0 and r["numpy_s"] > 0
+
+
+def test_accuracy_eps0_quick(ti_cpu, capsys, tmp_path):
+    rows = _load("accuracy_eps0").main(["--quick", "--json", str(tmp_path / "acc.json")])
+    assert (tmp_path / "acc.json").exists() and len(rows) == 2
+    by = {r["interp"]: r for r in rows}
+    assert by["bspline"]["status"] == "ok" and by["linear"]["status"] == "ok"
+    assert by["bspline"]["L1"] < 0.3 * by["linear"]["L1"]    # 64² at λ = 1e-4: measured 0.167 vs 1.15
+    assert "L1" in capsys.readouterr().out
+
+
+
+def test_lambda_check_script_quick():
+    """Smoke run of scripts/lambda_check.py --quick: six r values printed, bilinear above B-spline for each λ."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+    out = subprocess.run([sys.executable, str(Path(__file__).parents[2] / "scripts" / "lambda_check.py"), "--quick"],
+                         capture_output=True, text=True, timeout=600, check=True).stdout
+    r = {(m[0], m[1]): float(m[2]) for m in re.findall(r"lam=(\S+) (\w+)\s+box.*? r=(\S+)", out)}
+    assert len(r) == 6
+    for lam in ("0.0001", "1e-05", "1e-06"):
+        assert r[(lam, "linear")] > r[(lam, "bspline")]

@@ -1,0 +1,111 @@
+"""The Arnoldi stationary solver on operators whose fixed point is known exactly."""
+import numpy as np
+import pytest
+
+from taichi_gear.density.stationary import dominant_eigenpair, power_iterate
+
+
+def _slow_chain(n, gap, rng):
+    """A column-stochastic matrix with a known stationary vector and a slow mode: A = (1-gap) I + gap M,
+    M = Metropolis chain reversible w.r.t. pi. Its second eigenvalue is 1 - gap(1 - m2)."""
+    pi = rng.random(n) + 0.5
+    pi /= pi.sum()
+    M = np.zeros((n, n))
+    for i in range(n):
+        for j in (i - 1, i + 1):
+            if 0 <= j < n:
+                M[j, i] = 0.5 * min(1.0, pi[j] / pi[i])
+        M[i, i] = 1.0 - M[:, i].sum()
+    A = (1 - gap) * np.eye(n) + gap * M
+    return A, pi
+
+
+def test_arnoldi_finds_known_stationary_vector_and_gap(rng):
+    A, pi = _slow_chain(200, 0.05, rng)
+    r = dominant_eigenpair(lambda x: A @ x, 200, tol=1e-12)
+    assert r.status == "ok"
+    assert abs(r.mu - 1) < 1e-12
+    np.testing.assert_allclose(r.p / r.p.sum(), pi, rtol=1e-9)
+    ev = np.sort(np.abs(np.linalg.eigvals(A)))[::-1]
+    assert r.relaxation == pytest.approx(-1 / np.log(ev[1]), rel=1e-6)
+    assert r.residual < 1e-11
+
+
+def test_arnoldi_beats_power_iteration_on_a_slow_operator(rng):
+    A, pi = _slow_chain(40, 0.2, rng)
+    r = dominant_eigenpair(lambda x: A @ x, 40, tol=1e-10)
+    p, n, res, _ = power_iterate(lambda x: A @ x, np.ones(40), tol=1e-12, max_applications=400000)
+    assert res < 1e-10
+    np.testing.assert_allclose(p / p.sum(), pi, rtol=1e-6)
+    np.testing.assert_allclose(r.p / r.p.sum(), pi, rtol=1e-8)
+    assert n > 5 * r.applications  # the whole point of the solver
+
+
+def test_mass_defect_reported():
+    """An operator that loses mass: the dominant eigenvalue is < 1 and is reported, p still found."""
+    rng = np.random.default_rng(3)
+    A, pi = _slow_chain(80, 0.3, rng)
+    r = dominant_eigenpair(lambda x: 0.999 * (A @ x), 80, tol=1e-12)
+    assert r.mu.real == pytest.approx(0.999, abs=1e-12)
+    np.testing.assert_allclose(r.p / r.p.sum(), pi, rtol=1e-9)
+
+
+# ---- on the PI operator -------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def fast_op(ti_cpu):
+    from taichi_gear.grid import default_grid
+    from taichi_gear.params import preset
+    from taichi_gear.density.pathint import PIOperator
+    p = preset("fast-relax")
+    # a box around the contact blob (centre β + 4πδ/2κ = 2.3e-3, σΘ = 2.75e-4, σΦ = 4.1e-3)
+    return PIOperator(p, default_grid(p, (48, 48), (0.6e-3, 4.0e-3), (-0.025, 0.025)), 0.1, "bspline", "exact")
+
+
+def test_pi_stationary_equals_long_stepping_and_exact(fast_op):
+    """Same operator, two routes: Arnoldi and plain (renormalised) time stepping agree; both near the exact PDF."""
+    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.model import exact_stationary_pdf
+    from taichi_gear.density.stationary import solve_pi_stationary
+    g = fast_op.grid
+    r = solve_pi_stationary(fast_op, tol=1e-12)
+    assert r["status"] == "ok" and r["residual"] < 1e-10
+    shape = g.shape
+    p_step, n, res, _ = power_iterate(lambda x: fast_op.period(x.reshape(shape)).ravel(),
+                                      np.ones(shape).ravel(), weights=g.cell_area, tol=1e-13, max_applications=3000)
+    assert res < 1e-13
+    d = l1_distance(r["pdf"], p_step.reshape(shape), g.theta, g.phi)["joint"]
+    assert d < 1e-8
+    # fast-relax relaxes in ~67 periods, so Arnoldi's advantage is small here (measured 1652 vs 657 periods);
+    # at the paper's δ it is 10-15x (scripts/stationary_study.py)
+    assert n > r["periods_applied"]
+    exact = exact_stationary_pdf(g.theta, g.phi, fast_op.params)
+    assert l1_distance(r["pdf"], exact, g.theta, g.phi)["joint"] < 0.15  # 48² grid, measured 0.09
+    # the slowest transient of a lightly damped oscillator decays at δ/2: 2/δ = 67 periods (contact only here)
+    assert r["relaxation_periods"] == pytest.approx(2 / fast_op.params.delta, rel=0.2)
+
+
+def test_pi_stationary_cli(ti_cpu, tmp_path, capsys):
+    from taichi_gear import cli
+    from taichi_gear.io import load_result
+    out = tmp_path / "st"
+    assert cli.main(["pi", "--preset", "fast-relax", "--grid", "32x32", "--dt", "0.1", "--stationary",
+                     "--out", str(out)]) == 0
+    a, m = load_result(out)
+    assert m["kind"] == "stationary" and m["residual"] < 1e-9
+    assert a["pdf"].shape == (32, 32) and a["phases"].shape == (10, 32, 32)
+    assert "slowest transient decays" in capsys.readouterr().out
+    assert cli.main(["pi", "--stationary", "--tol", "2", "--out", str(out)]) == 2
+
+
+def test_under_resolved_fixed_point_is_flagged(ti_cpu):
+    """λ = 1e-5 at 2.7 cells per σΘ: the dominant eigenvector is dominated by interpolation error; it must be
+    reported as 'suspect', not passed off as a PDF."""
+    from taichi_gear.grid import Grid
+    from taichi_gear.params import preset
+    from taichi_gear.density.pathint import PIOperator
+    from taichi_gear.density.stationary import solve_pi_stationary
+    p = preset("unforced")
+    g = Grid(theta_min=3e-4, theta_max=8e-4, n_theta=48, phi_min=-2.5e-3, phi_max=2.5e-3, n_phi=48)
+    with pytest.warns(RuntimeWarning, match="negative mass"):
+        r = solve_pi_stationary(PIOperator(p, g, 0.5, "bspline", "exact"))
+    assert r["status"] == "suspect" and r["negative_fraction"] > 0.05
