@@ -2,15 +2,20 @@
 provides ``add_arguments(parser)`` and ``run(args) -> int``. This module adds the options every
 command shares (``--preset``, ``--set``, ``--arch``), resolves them into ``args.params`` before the
 command runs, and turns bad input (``ParamError``) into one line on stderr and exit code 2.
+
+Before a command runs, ``--arch`` (or ``$TAICHI_GEAR_ARCH``) is resolved to the arch that will actually be
+used (``backend.resolve_arch``), so a GPU that cannot start is an error before any output is written.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 from .params import GearParams, ParamError, PRESETS, apply_sets, preset
 from .backend import ARCHES
+from .cliutil import join_negative_values, param_glossary
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -25,7 +30,21 @@ COMMANDS = {
     "demo": "demo",
     "sweep": "sweep",
     "paper": "paper",
+    "plot": "plot",
 }
+
+PRESET_HELP = ("table1 (Table 1, beta = 6e-4), low-damping (delta = 0.5e-4, Fig. 4), unforced (eps = 0), "
+               "fast-relax (eps = 0, delta = 3e-2, lam = 1e-3)")
+PARAM_COMMANDS_TEXT = "pi, mc, demo, orbits, sweep"   # the commands that simulate one (base) parameter set
+
+
+def clean_doc(text: str | None) -> str:
+    """A module docstring as help text: no RST markup (double back-quotes, '::')."""
+    if not text:
+        return ""
+    text = text.replace("``", "")
+    text = re.sub(r"::\s*$", ":", text, flags=re.M)
+    return text.strip("\n")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,18 +54,38 @@ class _Parser(argparse.ArgumentParser):
         raise ParamError(f"{self.prog}: {message}")
 
 
+class _NoParams(argparse.Action):
+    """--preset/--set on a command that draws fixed parameter sets: a clear error instead of 'unrecognized'."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        raise ParamError(f"{parser.prog}: {option_string} does not apply: this command uses fixed parameter sets; "
+                         f"--preset/--set apply to {PARAM_COMMANDS_TEXT}")
+
+
 def add_common(p: argparse.ArgumentParser, params: bool = True):
     if params:
-        p.add_argument("--preset", default="table1", help=f"parameter preset ({', '.join(PRESETS)}); default table1")
+        p.add_argument("--preset", default="table1", metavar="NAME",
+                       help=f"parameter preset: {PRESET_HELP}; default table1")
         p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                       help="override a parameter (beta, delta, eps, kappa, lam); repeatable")
+                       help="override a parameter (names and defaults below); repeatable")
+    else:
+        p.add_argument("--preset", action=_NoParams, help=argparse.SUPPRESS)
+        p.add_argument("--set", action=_NoParams, help=argparse.SUPPRESS)
     p.add_argument("--arch", default=None, choices=ARCHES,
-                   help="Taichi arch (default: $TAICHI_GEAR_ARCH or cpu)")
+                   help="Taichi arch (default: $TAICHI_GEAR_ARCH or cpu); auto = a GPU if one starts, else the "
+                        "CPU (said in one line); gpu/cuda/vulkan that cannot start are an error")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="taichi-gear", description="Stochastic spur-gear dynamics with backlash (path integration, Monte Carlo).")
-    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    from .io import version
+    parser = _Parser(prog="taichi-gear", formatter_class=argparse.RawDescriptionHelpFormatter,
+                     description="Stochastic spur-gear dynamics with backlash (path integration, Monte Carlo), after "
+                                 "Halse, Wilson, di Bernardo and Homer (2007).",
+                     epilog="Model parameters (--set NAME=VALUE on " + PARAM_COMMANDS_TEXT + "):\n"
+                            + param_glossary()
+                            + "\n\nRun 'taichi-gear COMMAND --help' for the options of one command.")
+    parser.add_argument("--version", action="version", version=f"taichi-gear {version()}")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
     for name, modname in COMMANDS.items():
         try:
             mod = importlib.import_module(f"taichi_gear.commands.{modname}")
@@ -54,9 +93,12 @@ def build_parser() -> argparse.ArgumentParser:
             if e.name and e.name.startswith("taichi_gear.commands"):
                 continue
             raise
-        sp = sub.add_parser(name, help=(mod.__doc__ or "").strip().splitlines()[0] if mod.__doc__ else None,
-                            description=mod.__doc__)
-        add_common(sp, params=getattr(mod, "USES_PARAMS", True))
+        doc = clean_doc(mod.__doc__)
+        uses = getattr(mod, "USES_PARAMS", True)
+        sp = sub.add_parser(name, help=doc.splitlines()[0] if doc else None, description=doc,
+                            formatter_class=argparse.RawDescriptionHelpFormatter,
+                            epilog=("Model parameters (--set NAME=VALUE):\n" + param_glossary()) if uses else None)
+        add_common(sp, params=uses)
         mod.add_arguments(sp)
         sp.set_defaults(_run=mod.run)
     return parser
@@ -70,12 +112,16 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
+        args = parser.parse_args(join_negative_values(argv))
         if not getattr(args, "command", None):
             parser.print_help()
             return 2
-        if hasattr(args, "preset"):
+        if getattr(args, "preset", None) is not None and hasattr(args, "set"):
             args.params = resolve_params(args)
+        if hasattr(args, "arch"):
+            from . import backend
+            args.arch_requested = args.arch
+            args.arch = backend.resolve_arch(args.arch)   # the arch actually used; a GPU that cannot start: exit 2
         return int(args._run(args) or 0)
     except ParamError as e:
         print(f"taichi-gear: error: {e}", file=sys.stderr)

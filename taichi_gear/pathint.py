@@ -604,8 +604,10 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, interp: s
             with np.load(path, allow_pickle=False) as f:
                 ck = {k: f[k] for k in f.files}
             if str(ck["fingerprint"]) != fp:
-                raise ParamError(f"--resume: the checkpoint in {out} is of a run with other settings "
-                                 f"({str(ck['fingerprint'])}); allowed: the same settings as that run")
+                from .cliutil import settings_differ
+                raise ParamError(f"--resume: the checkpoint in {out} was made with other settings: "
+                                 f"{settings_differ(json.loads(str(ck['fingerprint'])), json.loads(fp))}; "
+                                 f"allowed: the same settings as that run, or a fresh run without --resume")
             if int(ck["step"]) > periods * K:
                 raise ParamError(f"--resume: the checkpoint is at period {int(ck['step']) // K}, past "
                                  f"--periods {periods}; allowed: --periods >= {int(ck['step']) // K}")
@@ -644,6 +646,7 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, interp: s
         arrays = dict(pdf=op.state(), step=np.array(n), mean_acc=mean_acc, mass0=np.array(mass0),
                       snapshots=np.array(snaps).reshape(len(snaps), *grid.shape),
                       snapshot_times=np.array(snap_t), fingerprint=np.array(fp), wall_s=np.array(wall),
+                      periods=np.array(periods),
                       diag_start=np.array(json.dumps(io._jsonable(diag_start))),
                       **{f: rec[f][:n] for f in STEP_FIELDS})
         io.atomic_save_npz(out / CHECKPOINT_NAME, **arrays)

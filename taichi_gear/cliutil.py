@@ -1,0 +1,190 @@
+"""Small helpers shared by the ``taichi-gear`` commands: integer options written as 1e4, output paths checked
+(and created) before any kernel runs, the parameter glossary of the help texts, and the space form of option
+values that start with a minus sign (``--theta-range -1e-3,1e-3``).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import tempfile
+from pathlib import Path
+
+from .params import GearParams, ParamError
+
+__all__ = ["int_arg", "check_out_dir", "check_out_file", "check_writable_dir", "join_negative_values",
+           "PARAM_GLOSSARY", "param_glossary"]
+
+
+def int_arg(text: str) -> int:
+    """argparse type: an integer, also written as an integer-valued float (1e4, 2e5, 100000.0)."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer (e.g. 100000 or 1e5)") from None
+    if not math.isfinite(v) or v != int(v):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number (e.g. 100000 or 1e5)")
+    return int(v)
+
+
+def _why(e: OSError) -> str:
+    return e.strerror or type(e).__name__
+
+
+def check_writable_dir(path, option: str) -> Path:
+    """``path`` is an existing directory this process can write into; ParamError naming ``option`` otherwise."""
+    d = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".write-test-", dir=d)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as e:
+        raise ParamError(f"{option} {str(path)!r}: cannot write there ({_why(e)}); allowed: a writable directory") \
+            from None
+    return d
+
+
+def check_out_dir(path, option: str = "--out") -> Path:
+    """Create the output directory ``path`` (with parents) and check it is writable; ParamError otherwise."""
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        raise ParamError(f"{option} {str(path)!r} exists and is not a directory; allowed: a writable directory")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ParamError(f"{option} {str(path)!r}: cannot create the directory ({_why(e)}); "
+                         f"allowed: a writable directory") from None
+    return check_writable_dir(d, option)
+
+
+def check_out_file(path, option: str) -> Path:
+    """Create the parent directory of the output file ``path`` and check the file can be written there."""
+    f = Path(path)
+    if f.is_dir():
+        raise ParamError(f"{option} {str(path)!r} is a directory; allowed: a file path")
+    if f.exists() and not os.access(f, os.W_OK):
+        raise ParamError(f"{option} {str(path)!r}: the file is not writable; allowed: a writable file path")
+    parent = f.parent if str(f.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise ParamError(f"{option} {str(path)!r}: {str(parent)!r} is not a directory; allowed: a writable file path")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ParamError(f"{option} {str(path)!r}: cannot create {str(parent)!r} ({_why(e)}); "
+                         f"allowed: a writable file path") from None
+    check_writable_dir(parent, option)
+    return f
+
+
+_NEG_VALUE = re.compile(r"^-(\d|\.\d)")
+
+
+def join_negative_values(argv) -> list:
+    """``['--theta-range', '-1e-3,1e-3']`` -> ``['--theta-range=-1e-3,1e-3']``.
+
+    argparse takes a token that starts with '-' and is not a plain negative number for an option, so
+    the space form of a range with a negative lower end fails with "expected one argument". Every long
+    option followed by a token that starts with a minus and a digit is joined with '='. (No option of
+    this program is a flag that could be followed by such a positional argument.)
+    """
+    out, i, argv = [], 0, list(argv)
+    while i < len(argv):
+        tok = argv[i]
+        if (tok.startswith("--") and "=" not in tok and tok != "--" and i + 1 < len(argv)
+                and _NEG_VALUE.match(argv[i + 1])):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+PARAM_GLOSSARY = {
+    "beta": "β, half backlash: free play is |Θ| <= β (eq. 3)",
+    "delta": "δ, damping; also sets the mean driving torque 4πδ (eq. 5)",
+    "eps": "ε, amplitude of the eccentricity forcing ε cos 2πt (eq. 8)",
+    "kappa": "κ, mesh stiffness: the contact force is 2κ B(Θ)",
+    "lam": "λ, strength of the white noise on dΘ/dt (eq. 11)",
+}
+
+
+def param_glossary(p: GearParams | None = None) -> str:
+    """The parameter names of ``--set``/``--vary`` with their meaning and the Table 1 default, one per line."""
+    p = p or GearParams()
+    return "\n".join(f"  {k:<6} {v} (default {getattr(p, k):g})" for k, v in PARAM_GLOSSARY.items())
+
+
+# how a fingerprint key is spelled on the command line
+_OPTION_OF = {"params": "--set", "grid": "--grid/--theta-range/--phi-range", "steps_per_period": "--dt",
+              "interp": "--interp", "flow": "--flow", "init": "--init", "renormalise": "--renormalise",
+              "clip_negative": "--clip-negative", "snapshots_per_period": "--snapshots-per-period",
+              "snapshot_every": "--snapshot-every"}
+
+
+def _rng(r):
+    return ",".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in r)
+
+
+def settings_differ(old: dict, new: dict) -> str:
+    """'lam: 1e-05 in the checkpoint, 0.0001 now; --dt: ...': the settings that differ, one phrase each."""
+    parts = []
+    for k in sorted(set(old) | set(new)):
+        a, b = old.get(k), new.get(k)
+        if a == b:
+            continue
+        if k == "grid" and isinstance(a, dict) and isinstance(b, dict):
+            if (a.get("n_theta"), a.get("n_phi")) != (b.get("n_theta"), b.get("n_phi")):
+                parts.append(f"--grid {a.get('n_theta')}x{a.get('n_phi')} in the checkpoint, "
+                             f"{b.get('n_theta')}x{b.get('n_phi')} now")
+            for ax in ("theta", "phi"):
+                ra, rb = (a.get(f"{ax}_min"), a.get(f"{ax}_max")), (b.get(f"{ax}_min"), b.get(f"{ax}_max"))
+                if ra != rb:
+                    parts.append(f"--{ax}-range {_rng(ra)} in the checkpoint, {_rng(rb)} now")
+        elif isinstance(a, dict) and isinstance(b, dict):
+            for kk in sorted(set(a) | set(b)):
+                if a.get(kk) != b.get(kk):
+                    name = kk if k == "params" else f"grid {kk}" if k == "grid" else f"{k}.{kk}"
+                    parts.append(f"{name} {a.get(kk)!r} in the checkpoint, {b.get(kk)!r} now")
+        elif k == "steps_per_period" and isinstance(a, int) and isinstance(b, int):
+            parts.append(f"--dt {1 / a:g} in the checkpoint, {1 / b:g} now")
+        else:
+            parts.append(f"{_OPTION_OF.get(k, k)} {a!r} in the checkpoint, {b!r} now")
+    return "; ".join(parts) or "none found"
+
+
+class _Caught(list):
+    def new(self, already: str = "") -> list:
+        """The distinct warning texts caught, less those that ``already`` (printed text) contains."""
+        out = []
+        for w in self:
+            if not issubclass(w.category, (RuntimeWarning, UserWarning)):
+                continue
+            msg = str(w.message)
+            if msg not in out and msg not in already:
+                out.append(msg)
+        return out
+
+
+class warnings_once:
+    """Context manager: collect the warnings of a run instead of printing them as Python warnings, so a
+    command prints each once, in its own words, after its final line (``caught.new(final_text)``)."""
+
+    def __enter__(self):
+        import warnings
+        self._cm = warnings.catch_warnings(record=True)
+        rec = self._cm.__enter__()
+        warnings.simplefilter("always", RuntimeWarning)
+        warnings.simplefilter("always", UserWarning)
+        self.caught = _Caught()
+        self._rec = rec
+        return self.caught
+
+    def __exit__(self, *exc):
+        self.caught.extend(self._rec)
+        return self._cm.__exit__(*exc)
