@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .params import GearParams, ParamError
 
-__all__ = ["int_arg", "check_out_dir", "check_out_file", "check_writable_dir", "join_negative_values",
+__all__ = ["int_arg", "check_out_dir", "check_out_file", "join_negative_values",
            "PARAM_GLOSSARY", "param_glossary"]
 
 
@@ -36,48 +36,54 @@ def _why(e: OSError) -> str:
     return e.strerror or type(e).__name__
 
 
-def check_writable_dir(path, option: str) -> Path:
-    """``path`` is an existing directory this process can write into; ParamError naming ``option`` otherwise."""
-    d = Path(path)
+def _probe_dir(d: Path, option: str, path) -> None:
+    """Create and remove a scratch directory in the existing directory ``d``: the honest writability test
+    (permission bits say nothing for root or on special file systems)."""
     try:
-        fd, tmp = tempfile.mkstemp(prefix=".write-test-", dir=d)
-        os.close(fd)
-        os.unlink(tmp)
+        os.rmdir(tempfile.mkdtemp(prefix=".write-test-", dir=d))
     except OSError as e:
-        raise ParamError(f"{option} {str(path)!r}: cannot write there ({_why(e)}); allowed: a writable directory") \
-            from None
+        raise ParamError(f"{option} {str(path)!r}: cannot write in {str(d)!r} ({_why(e)}); "
+                         f"allowed: a writable location") from None
+
+
+def _existing_ancestor(p: Path, option: str, path) -> Path:
+    a = p
+    while not a.exists():
+        if a.parent == a:
+            break
+        a = a.parent
+    if not a.is_dir():
+        raise ParamError(f"{option} {str(path)!r}: {str(a)!r} is a file, not a directory; allowed: a writable location")
+    return a
+
+
+def check_out_dir(path, option: str = "--out", create: bool = False, shown=None) -> Path:
+    """Check that the output directory ``path`` exists or can be created, and can be written; ParamError naming
+    ``option`` (and ``shown``, default ``path``) otherwise. Nothing is left behind unless ``create``."""
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        where = "" if shown is None else f": {str(d)!r}"
+        raise ParamError(f"{option} {str(shown if shown is not None else path)!r}{where} exists and is not a "
+                         f"directory; allowed: a writable directory")
+    path = path if shown is None else shown
+    if create:
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ParamError(f"{option} {str(path)!r}: cannot create the directory ({_why(e)}); "
+                             f"allowed: a writable directory") from None
+    _probe_dir(_existing_ancestor(d.absolute(), option, path), option, path)
     return d
 
 
-def check_out_dir(path, option: str = "--out") -> Path:
-    """Create the output directory ``path`` (with parents) and check it is writable; ParamError otherwise."""
-    d = Path(path)
-    if d.exists() and not d.is_dir():
-        raise ParamError(f"{option} {str(path)!r} exists and is not a directory; allowed: a writable directory")
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ParamError(f"{option} {str(path)!r}: cannot create the directory ({_why(e)}); "
-                         f"allowed: a writable directory") from None
-    return check_writable_dir(d, option)
-
-
-def check_out_file(path, option: str) -> Path:
-    """Create the parent directory of the output file ``path`` and check the file can be written there."""
+def check_out_file(path, option: str, create_parent: bool = False) -> Path:
+    """Check that the output file ``path`` can be written (its directory exists or can be created)."""
     f = Path(path)
     if f.is_dir():
         raise ParamError(f"{option} {str(path)!r} is a directory; allowed: a file path")
     if f.exists() and not os.access(f, os.W_OK):
         raise ParamError(f"{option} {str(path)!r}: the file is not writable; allowed: a writable file path")
-    parent = f.parent if str(f.parent) else Path(".")
-    if parent.exists() and not parent.is_dir():
-        raise ParamError(f"{option} {str(path)!r}: {str(parent)!r} is not a directory; allowed: a writable file path")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ParamError(f"{option} {str(path)!r}: cannot create {str(parent)!r} ({_why(e)}); "
-                         f"allowed: a writable file path") from None
-    check_writable_dir(parent, option)
+    check_out_dir(f.absolute().parent, option, create=create_parent, shown=path)
     return f
 
 

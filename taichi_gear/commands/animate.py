@@ -22,6 +22,8 @@ def run(args) -> int:
     from ..animation import animate_result
     if not (Path(args.result_dir) / "result.npz").exists():
         raise ParamError(f"result_dir {args.result_dir!r} has no result.npz")
+    from ..cliutil import check_out_dir
+    check_out_dir(args.result_dir, "result_dir")
     if not args.fps > 0:
         raise ParamError(f"--fps {args.fps} must be > 0")
     if args.max_frames < 1 or args.dpi < 20:

@@ -4,7 +4,8 @@ For a Monte Carlo result the sampling-noise level of each distance is simulated 
 independent path batches (``taichi_gear.compare``), and the verdict says "difference significant" or
 "within MC noise". ``--plot`` overlays the marginals (Fig. 7/8 style).
 
-Example: ``taichi-gear compare outputs/pi_demo outputs/mc_demo --field pdf_mean --plot marg.png``
+Example:
+  taichi-gear compare outputs/pi_demo outputs/mc_demo --field pdf_mean --plot marg.png
 """
 from __future__ import annotations
 
@@ -29,6 +30,9 @@ def run(args) -> int:
     n_boot = N_BOOT if args.boot is None else args.boot
     if n_boot < 10:
         raise ParamError(f"--boot {n_boot}; allowed: integer >= 10")
+    if args.plot:
+        from ..cliutil import check_out_file
+        check_out_file(args.plot, "--plot")
     c = compare_dirs(args.dir_a, args.dir_b, args.field, n_boot=n_boot)
     print(format_comparison(c))
     if args.plot:

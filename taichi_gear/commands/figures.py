@@ -4,7 +4,8 @@ Computes the orbit searches (JSON), stroboscopic clouds and basin maps (result.n
 then plots them from the saved files (``taichi_gear.plotting_det``). ``--quick`` is a smoke run (< 1 min on
 2 cores: small grids, m <= 2, short transients); the full run takes about 6.5 minutes on 2 CPU cores.
 
-Example: ``taichi-gear figures --out outputs/deterministic``.
+Example:
+  taichi-gear figures --out outputs/deterministic
 """
 from __future__ import annotations
 
@@ -40,6 +41,8 @@ def run(args) -> int:
         grid = _shape(args.basin_grid, "--basin-grid")
     if args.plot_only and not (out / "orbits_table1.json").exists():
         raise ParamError(f"--plot-only: {out} holds no earlier run (orbits_table1.json missing)")
+    from ..cliutil import check_out_dir
+    check_out_dir(out, "--out")
     say = (lambda s: None) if args.quiet else (lambda s: print(f"figures: {s}", flush=True))
     tic = time.perf_counter()
     if not args.plot_only:

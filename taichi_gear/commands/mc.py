@@ -4,12 +4,15 @@ Writes DIR/result.npz and DIR/meta.json (``io.save_result``) with the same keys 
 (pdf, pdf_mean, snapshots, marginals) plus the per-batch histograms that ``taichi-gear compare`` uses
 for the sampling-noise level. Checkpoints go to DIR/checkpoint.npz; ``--resume`` continues exactly.
 
-Example: ``taichi-gear mc --paths 100000 --periods 100 --out outputs/mc_demo`` (Table 1, Fig. 6 start).
+Example (Table 1, Fig. 6 start):
+  taichi-gear mc --paths 1e5 --periods 100 --out outputs/mc_demo
 """
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
+from ..cliutil import check_out_dir, int_arg, warnings_once
 from ..grid import add_grid_arguments, grid_from_args
 from ..params import ParamError
 
@@ -33,19 +36,20 @@ def add_arguments(p):
     from ..montecarlo import DEFAULT_BATCHES, FLOWS
     add_grid_arguments(p, DEFAULT_GRID, "histogram cells")
     p.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"time step 1/K (default {DEFAULT_DT})")
-    p.add_argument("--periods", type=int, default=DEFAULT_PERIODS, help=f"forcing periods (default {DEFAULT_PERIODS})")
-    p.add_argument("--paths", type=int, default=DEFAULT_PATHS, help=f"number of paths (default {DEFAULT_PATHS})")
-    p.add_argument("--seed", type=int, default=0, help="seed of the counter RNG, 0 <= S < 2^63 (default 0)")
+    p.add_argument("--periods", type=int_arg, default=DEFAULT_PERIODS, help=f"forcing periods (default {DEFAULT_PERIODS})")
+    p.add_argument("--paths", type=int_arg, default=DEFAULT_PATHS, help=f"number of paths, e.g. 100000 or 1e5 (default {DEFAULT_PATHS:.0e})")
+    p.add_argument("--seed", type=int_arg, default=0, help="seed of the counter RNG, 0 <= S < 2^63 (default 0)")
     p.add_argument("--init", default=None, metavar="SPEC", help="gauss:MT,MP,ST,SP, fig6 (default) or fig9")
     p.add_argument("--flow", default="exact", choices=FLOWS,
                    help="deterministic step: exact flow map, rk4 with switch, or em (Euler-Maruyama, tiny dt only)")
     p.add_argument("--snapshots", default=None, metavar="T1,T2,...", help="snapshot times (default: 0 and ~20 periods)")
-    p.add_argument("--mean-periods", type=int, default=1, metavar="M", help="average over the last M periods (default 1)")
-    p.add_argument("--mean-phases", type=int, default=None, metavar="K", help="phases per period in the average (default 1/dt)")
-    p.add_argument("--batches", type=int, default=DEFAULT_BATCHES, help=f"independent path batches (default {DEFAULT_BATCHES})")
-    p.add_argument("--checkpoint-every", type=int, default=DEFAULT_CHECKPOINT_EVERY, metavar="N",
+    p.add_argument("--mean-periods", type=int_arg, default=1, metavar="M", help="average over the last M periods (default 1)")
+    p.add_argument("--mean-phases", type=int_arg, default=None, metavar="K", help="phases per period in the average (default 1/dt)")
+    p.add_argument("--batches", type=int_arg, default=DEFAULT_BATCHES, help=f"independent path batches (default {DEFAULT_BATCHES})")
+    p.add_argument("--checkpoint-every", type=int_arg, default=DEFAULT_CHECKPOINT_EVERY, metavar="N",
                    help=f"write a checkpoint every N periods (default {DEFAULT_CHECKPOINT_EVERY})")
-    p.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from DIR/checkpoint.npz (an error when there is none)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 
@@ -55,14 +59,24 @@ def run(args) -> int:
     params = args.params
     grid = grid_from_args(args, params)
     snaps = _times(args.snapshots) if args.snapshots else None
-    res = run_mc(params, grid, dt=args.dt, periods=args.periods, paths=args.paths, seed=args.seed, init=args.init,
-                 flow=args.flow, snapshot_times=snaps, mean_periods=args.mean_periods, mean_phases=args.mean_phases,
-                 out_dir=args.out, checkpoint_every=args.checkpoint_every, resume=args.resume,
-                 progress=not args.quiet, batches=args.batches, arch=args.arch)
+    from ..montecarlo import CHECKPOINT_NAME
+    if args.resume and not (Path(args.out) / CHECKPOINT_NAME).exists():
+        raise ParamError(f"--resume: no checkpoint in {args.out!r} ({CHECKPOINT_NAME} missing); "
+                         f"run without --resume to start at t = 0")
+    check_out_dir(args.out, "--out")
+    with warnings_once() as caught:
+        res = run_mc(params, grid, dt=args.dt, periods=args.periods, paths=args.paths, seed=args.seed, init=args.init,
+                     flow=args.flow, snapshot_times=snaps, mean_periods=args.mean_periods,
+                     mean_phases=args.mean_phases, out_dir=args.out, checkpoint_every=args.checkpoint_every,
+                     resume=args.resume, progress=not args.quiet, batches=args.batches, arch=args.arch)
     t = res.meta["timings"]
     print(f"mc: {res.status}: {res.message}")
-    print(f"mc: wrote {args.out}/result.npz ({t['wall_s']:.1f} s, {t['path_steps_per_s']:.3g} path-steps/s on "
-          f"{res.meta['arch']}); region masses lower/free/upper = "
+    for msg in caught.new(res.message):
+        print(f"mc: warning: {msg}")
+    overall = t["path_steps"] / t["wall_s"] if t["wall_s"] > 0 else float("nan")
+    print(f"mc: wrote {args.out}/result.npz ({t['wall_s']:.1f} s on {res.meta['arch']}: {overall:.3g} path-steps/s "
+          f"overall, as in the progress lines; {t['path_steps_per_s']:.3g} in the kernels after the "
+          f"{t['compile_s']:.1f} s first launch); region masses lower/free/upper = "
           + "/".join(f"{x:.3f}" for x in res.arrays["region_mass"]))
     return 0
 

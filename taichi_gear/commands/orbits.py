@@ -4,7 +4,8 @@ Newton shooting on the m-period stroboscopic map from grids of phase-0 starts (`
 n+ / n- count the entries into Theta > beta / Theta < -beta during one orbit period (m forcing periods);
 |floquet| are the moduli of the eigenvalues of D S^m; stable = all below 1.
 
-Example: ``taichi-gear orbits --preset low-damping --max-period 4 --json outputs/orbits.json``.
+Example:
+  taichi-gear orbits --preset low-damping --max-period 4 --json outputs/orbits.json
 """
 from __future__ import annotations
 
@@ -43,6 +44,9 @@ def run(args) -> int:
     if not 1 <= args.max_period <= MAX_PERIOD_LIMIT:
         raise ParamError(f"--max-period {args.max_period} is out of range; allowed: 1..{MAX_PERIOD_LIMIT}")
     shape = _shape(args.search_grid, "--search-grid") if args.search_grid else SEARCH_SHAPE
+    if args.json:
+        from ..cliutil import check_out_file
+        check_out_file(args.json, "--json")
     backend.ensure(args.arch)
     say = None if args.quiet else (lambda s: print(f"orbits: {s}", file=sys.stderr, flush=True))
     tic = time.perf_counter()

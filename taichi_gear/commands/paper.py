@@ -1,14 +1,13 @@
-"""The paper end to end: Figs. 2-12, the noise check, the (δ, ε) landscape map and REPORT.md (issue 6).
+"""The paper end to end: Figs. 2-12, the noise check, the (δ, ε) landscape map and REPORT.md.
 
 Computes every result under DIR (default outputs/paper/), reusing the finished ones, then draws the figures and
 animations from the saved results and writes DIR/REPORT.md. The sweeps (map, Figs. 11-12, λ check) run on a local
 Dask cluster on 127.0.0.1 (``--workers`` processes) or on ``--scheduler ADDRESS``.
 
-Examples::
-
-    taichi-gear paper --quick --out outputs/paper-quick   # a few minutes on 2 cores (coarse, not converged)
-    taichi-gear paper                                     # the full run, outputs/paper/ (~40-60 min on 2 cores)
-    taichi-gear paper --plot-only                         # re-draw figures and REPORT.md from the saved results
+Examples:
+  taichi-gear paper --quick --out outputs/paper-quick   (coarse, numbers not converged)
+  taichi-gear paper                                     (the full run into outputs/paper/)
+  taichi-gear paper --plot-only                         (re-draw figures and REPORT.md from the saved results)
 """
 from __future__ import annotations
 
@@ -43,6 +42,8 @@ def add_arguments(p):
 
 def run(args) -> int:
     from ..paper import CURATED_DIR, curate, make_paper
+    from ..cliutil import check_out_dir
+    check_out_dir(args.out, "--out")
     say = (lambda s: None) if args.quiet else (lambda s: print(f"paper: {s}", file=sys.stderr, flush=True))
     t = time.perf_counter()
     res = make_paper(args.out, args.mode, arch=args.arch, progress=say, plot_only=args.plot_only,
