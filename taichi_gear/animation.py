@@ -1,7 +1,9 @@
 """PDF-evolution animations (Fig. 6 style) assembled by imageio into GIF and MP4.
 
 Reads a result directory (``result.npz`` with ``snapshots`` (S, Nθ, NΦ) and ``snapshot_times`` (S,)), renders one
-heat map per snapshot with its time stamp and Θ = ±β marked, and writes ``pdf.gif`` and ``pdf.mp4`` beside it.
+heat map per snapshot and writes ``pdf.gif`` and ``pdf.mp4`` beside it. Every frame has the same colour scale
+(the largest value of all snapshots) unless asked otherwise, Θ = ±β marked and labelled, negative values marked,
+and a title with the time, the parameters and the mass on the grid.
 Compute and plot are separate steps: this never runs a kernel.
 """
 from __future__ import annotations
@@ -12,7 +14,7 @@ import numpy as np
 
 from .io import load_result
 from .params import ParamError
-from .plotting import _mpl, draw_pdf
+from .plotting import DEFAULT_CMAP, _mpl, draw_pdf
 
 __all__ = ["render_frames", "animate_result", "FPS", "MP4_BLOCK"]
 
@@ -25,16 +27,27 @@ def _fig_to_rgb(fig) -> np.ndarray:
     return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
 
 
-def render_frames(theta, phi, snapshots, times, beta, *, log=False, fixed_scale=False, dpi=90):
-    """RGB frames (S, H, W, 3) uint8, one heat map per snapshot with 't = … periods' in the title."""
+def params_text(params: dict) -> str:
+    """'β 6e-4, δ 3e-4, ε 1e-4, κ 110, λ 1e-5' from a meta 'params' dict."""
+    sym = (("beta", "β"), ("delta", "δ"), ("eps", "ε"), ("kappa", "κ"), ("lam", "λ"))
+    return ", ".join(f"{s} = {params[k]:.3g}" for k, s in sym if k in params)
+
+
+def render_frames(theta, phi, snapshots, times, beta, *, log=False, fixed_scale=True, dpi=90, cmap=None,
+                  params=None, label=""):
+    """RGB frames (S, H, W, 3) uint8, one heat map per snapshot; the title holds t, the parameters (a meta
+    'params' dict) and the mass on the grid. ``fixed_scale``: one colour scale for all frames (default)."""
     plt = _mpl()
     vmax_all = float(np.max(snapshots)) if fixed_scale else None
+    h = (theta[1] - theta[0]) * (phi[1] - phi[0])
+    ptxt = params_text(params or {})
     frames = []
-    fig, ax = plt.subplots(figsize=(6, 4.5), dpi=dpi, layout="constrained")
+    fig, ax = plt.subplots(figsize=(6, 4.8), dpi=dpi, layout="constrained")
     for snap, t in zip(snapshots, times):
         fig.clf()
         ax = fig.add_subplot(111)
-        draw_pdf(ax, theta, phi, snap, beta, log=log, vmax=vmax_all, title=f"t = {t:.2f} periods")
+        title = f"{label}t = {t:.2f} periods, mass on grid {float(np.sum(snap)) * h:.4f}" + (f"\n{ptxt}" if ptxt else "")
+        draw_pdf(ax, theta, phi, snap, beta, log=log, vmax=vmax_all, title=title, cmap=cmap)
         frames.append(_fig_to_rgb(fig))
     plt.close(fig)
     return np.stack(frames)
@@ -48,8 +61,8 @@ def _pad(frames, block=MP4_BLOCK):
     return out
 
 
-def animate_result(result_dir, *, log=False, fixed_scale=False, fps=FPS, formats=("gif", "mp4"), max_frames=400,
-                   dpi=90, stem=None):
+def animate_result(result_dir, *, log=False, fixed_scale=True, fps=FPS, formats=("gif", "mp4"), max_frames=400,
+                   dpi=90, stem=None, cmap=None):
     """Write ``pdf.gif``/``pdf.mp4`` (``pdf_log.*`` for a log scale) into ``result_dir``; returns the paths."""
     import imageio.v2 as imageio
 
@@ -61,8 +74,10 @@ def animate_result(result_dir, *, log=False, fixed_scale=False, fps=FPS, formats
         idx = np.linspace(0, len(snaps) - 1, max_frames).round().astype(int)
         snaps, times = snaps[idx], times[idx]
     beta = float(meta.get("params", {}).get("beta", 0.0))
+    kind = {"pi": "PI", "mc": "Monte Carlo"}.get(str(meta.get("kind", "")), "")
     frames = render_frames(arrays["theta"], arrays["phi"], snaps, times, beta, log=log, fixed_scale=fixed_scale,
-                           dpi=dpi)
+                           dpi=dpi, cmap=cmap or DEFAULT_CMAP, params=meta.get("params"),
+                           label=f"{kind}, " if kind else "")
     out = Path(result_dir)
     stem = stem or ("pdf_log" if log else "pdf")
     paths = []

@@ -7,9 +7,22 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pdf_image", "draw_pdf", "marginals_figure", "LOG_DECADES"]
+__all__ = ["pdf_image", "draw_pdf", "marginals_figure", "LOG_DECADES", "DEFAULT_CMAP", "NEGATIVE_COLOUR",
+           "negative_summary"]
 
-LOG_DECADES = 4.0   # a log colour scale shows this many decades below the maximum
+LOG_DECADES = 4.0          # a log colour scale shows this many decades below the maximum
+DEFAULT_CMAP = "viridis"   # perceptually uniform; 'jet' is the paper's look (--cmap jet)
+NEGATIVE_COLOUR = "red"    # cells where the PDF is negative beyond the floor of the colour scale
+NEG_MARK_LINEAR = 1e-3     # linear scale: mark p < -this * peak (smaller magnitudes are invisible on the scale)
+
+
+def negative_summary(pdf, cell_area) -> dict:
+    """Most negative value, its ratio to the peak, and the negative mass of a PDF on the grid."""
+    z = np.asarray(pdf, dtype=float)
+    peak = float(np.max(z)) if z.size else 0.0
+    mn = float(np.min(z)) if z.size else 0.0
+    return dict(min_value=mn, min_over_peak=mn / peak if peak > 0 else 0.0,
+                negative_mass=float(-np.minimum(z, 0).sum() * cell_area))
 
 
 def _mpl():
@@ -29,30 +42,53 @@ def _sci_axes(ax):
     ax.ticklabel_format(axis="both", style="sci", scilimits=(-2, 3))
 
 
-def draw_pdf(ax, theta, phi, pdf, beta, *, log=False, vmax=None, title=None, colorbar=True):
-    """Heat map of pdf(Θ, Φ) on ``ax`` with Θ = ±β marked; colour bar with values (the paper omitted them)."""
-    from matplotlib.colors import LogNorm, Normalize
+def draw_pdf(ax, theta, phi, pdf, beta, *, log=False, vmax=None, title=None, colorbar=True, cmap=None):
+    """Heat map of pdf(Θ, Φ) on ``ax`` with Θ = ±β marked and labelled; colour bar with values.
+
+    ``cmap`` defaults to a perceptually uniform map (``DEFAULT_CMAP``; 'jet' gives the paper's look).
+    Negative values (B-spline PI undershoots) are not clipped silently: cells below −floor are painted
+    ``NEGATIVE_COLOUR`` (floor: ``NEG_MARK_LINEAR`` of the peak, or the bottom of the log scale) and the
+    colour bar says how negative the PDF gets.
+    """
+    import matplotlib
+    from matplotlib import patheffects
+    from matplotlib.colors import ListedColormap, LogNorm, Normalize
     z = np.asarray(pdf, dtype=float).T
     vmax = float(np.nanmax(z)) if vmax is None else vmax
     if not np.isfinite(vmax) or vmax <= 0:
         vmax = 1.0
+    cm = matplotlib.colormaps[cmap or DEFAULT_CMAP]
+    floor = vmax * (10 ** -LOG_DECADES if log else NEG_MARK_LINEAR)
+    neg = z < -floor
     if log:
         norm = LogNorm(vmin=vmax * 10 ** -LOG_DECADES, vmax=vmax)
-        z = np.where(z > vmax * 10 ** -LOG_DECADES, z, np.nan)
+        zs = np.where(z > vmax * 10 ** -LOG_DECADES, z, np.nan)
+        cm = cm.with_extremes(bad=cm(0.0), under=cm(0.0))   # below the scale: the map's lowest colour
     else:
         norm = Normalize(vmin=0.0, vmax=vmax)
+        zs = np.where(z < 0, np.nan, z)
+        cm = cm.with_extremes(bad=cm(0.0))
     ext = [theta[0] - 0.5 * (theta[1] - theta[0]), theta[-1] + 0.5 * (theta[1] - theta[0]),
            phi[0] - 0.5 * (phi[1] - phi[0]), phi[-1] + 0.5 * (phi[1] - phi[0])]
-    im = ax.imshow(z, origin="lower", aspect="auto", extent=ext, cmap="jet", norm=norm, interpolation="nearest")
-    for s in (-beta, beta):
-        ax.axvline(s, color="w", lw=0.8, ls="--")
+    im = ax.imshow(zs, origin="lower", aspect="auto", extent=ext, cmap=cm, norm=norm, interpolation="nearest")
+    if neg.any():
+        ax.imshow(np.where(neg, 1.0, np.nan), origin="lower", aspect="auto", extent=ext,
+                  cmap=ListedColormap([NEGATIVE_COLOUR]), vmin=0, vmax=1, interpolation="nearest")
+    outline = [patheffects.withStroke(linewidth=2.2, foreground="k")]
+    for s, lab in ((-beta, "−β"), (beta, "+β")):
+        ax.axvline(s, color="w", lw=0.9, ls="--", path_effects=outline)
+        ax.text(s, 0.98, lab, transform=ax.get_xaxis_transform(), ha="center", va="top", fontsize=8, color="w",
+                path_effects=outline)
     ax.set_xlabel("Θ")
     ax.set_ylabel("dΘ/dt")
     _sci_axes(ax)
     if title:
         ax.set_title(title, fontsize=9)
     if colorbar:
-        ax.figure.colorbar(im, ax=ax, label="p(Θ, dΘ/dt)")
+        label = "p(Θ, dΘ/dt)"
+        if neg.any():
+            label += (f"\n{NEGATIVE_COLOUR}: p < {-floor / vmax:.0e}·peak (min {np.min(z) / vmax:.1%} of peak)")
+        ax.figure.colorbar(im, ax=ax, label=label)
     return im
 
 

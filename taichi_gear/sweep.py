@@ -56,7 +56,7 @@ from .params import PARAM_NAMES, GearParams, ParamError
 __all__ = ["JOBS", "JOB_CHECKS", "ARRAY_DIMS", "SweepPoint", "exact_job", "check_exact", "stationary_job",
            "check_stationary", "parse_vary",
            "validate_vary", "sweep_points", "point_key", "run_sweep", "load_sweep", "load_point",
-           "metrics_table", "plot_map"]
+           "metrics_table", "plot_map", "plot_line", "job_metric_names", "result_status", "AXIS_LABELS"]
 
 POINTS_DIR = "points"            # per-point results under out_dir
 DATASET_FILE = "sweep.nc"        # the collected dataset
@@ -248,6 +248,37 @@ def stationary_job(params: GearParams, options: dict) -> dict:
 JOBS = {"exact": exact_job, "stationary": stationary_job}
 # name -> check(params, options) raising ParamError, run for every point before any work
 JOB_CHECKS = {"exact": check_exact, "stationary": check_stationary}
+# numeric metrics a job adds to analysis.landscape_metrics (see stationary_job)
+_JOB_EXTRA_METRICS = {"exact": (), "stationary": ("relaxation_periods", "residual", "mass_defect", "periods_applied",
+                                                  "diffusion_r", "negative_mass", "edge_mass")}
+# axis labels of the maps: the symbol and what it is
+AXIS_LABELS = {"beta": "β (half backlash)", "delta": "δ (damping)", "eps": "ε (forcing amplitude)",
+               "kappa": "κ (mesh stiffness)", "lam": "λ (noise strength)"}
+
+
+def job_metric_names(job) -> list | None:
+    """The numeric metrics (``--map`` names) a built-in job writes; None for a job of unknown metrics."""
+    if not isinstance(job, str) or job not in _JOB_EXTRA_METRICS:
+        return None
+    from .analysis import landscape_metrics
+    th, ph = np.linspace(-1.0, 1.0, 8), np.linspace(-1.0, 1.0, 8)
+    m = landscape_metrics(np.ones((8, 8)), th, ph, 0.5, 1.0)
+    return [k for k, v in m.items() if not isinstance(v, str)] + list(_JOB_EXTRA_METRICS[job])
+
+
+def result_status(meta) -> tuple:
+    """(status, reason) of one point's result from its meta 'status': 'ok', 'warning' or 'unreliable'.
+
+    A job without a status (the exact job) is 'ok'. Statuses other than ok/warning (the solver's 'suspect',
+    'not-converged', 'unreliable', ...) count as 'unreliable'.
+    """
+    st = str((meta or {}).get("status", "ok") or "ok")
+    reason = str((meta or {}).get("message", "") or "")
+    if st == "ok":
+        return "ok", ""
+    if st == "warning":
+        return "warning", reason
+    return "unreliable", f"{st}: {reason}" if reason and st != "unreliable" else (reason or st)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -615,6 +646,9 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
                              f"{_dumps(rec['options'])}, not job {job_name!r} with {_dumps(options)}; "
                              f"use another --out or delete it")
         records[pt.index], status[pt.index] = rec, "ok"
+        q, why = result_status(rec.get("meta"))
+        if q != "ok":
+            _say(progress, f"reused {pt.label}: {q}" + (f" ({why})" if why else ""))
     todo = [pt for pt in points if pt.index not in records]
     n_reused = len(records)
 
@@ -655,7 +689,11 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
         if not out_["ok"]:
             status[pt.index] = f"failed: {out_['error']}"
             failures.append((pt, out_))
-        _say(progress, f"[{n_done[0]}/{len(todo)}] {pt.label}: {status[pt.index]} ({out_['wall_s']:.2f} s)")
+        shown = status[pt.index]
+        if out_["ok"]:
+            q, why = result_status(records[pt.index].get("meta"))
+            shown = q + (f" ({why})" if why else "")
+        _say(progress, f"[{n_done[0]}/{len(todo)}] {pt.label}: {shown} ({out_['wall_s']:.2f} s)")
 
     try:
         if todo:
@@ -707,6 +745,8 @@ def _assemble(base, vary, job_name, options, points, records, status):
     is_str = {k: any(isinstance(records[pt.index]["metrics"].get(k), str) for pt in ok) for k in metric_names}
     metrics = {k: np.full(shape, "", dtype=object) if is_str[k] else np.full(shape, np.nan) for k in metric_names}
     stat = np.full(shape, "", dtype=object)
+    rstat = np.full(shape, "", dtype=object)
+    rwhy = np.full(shape, "", dtype=object)
     wall = np.full(shape, np.nan)
     jmeta = np.full(shape, "", dtype=object)
     for pt in points:
@@ -724,6 +764,7 @@ def _assemble(base, vary, job_name, options, points, records, status):
                 metrics[k][pt.index] = str(v) if is_str[k] else float(v)
         wall[pt.index] = rec["wall_s"]
         jmeta[pt.index] = _dumps(rec["meta"])
+        rstat[pt.index], rwhy[pt.index] = result_status(rec["meta"])
 
     coords = {n: (n, np.asarray(vary[n], dtype=np.float64)) for n in names}
     coords["theta_nodes"] = (names + ["theta"], nodes["theta"], dict(long_name="Θ nodes of each point's grid"))
@@ -742,6 +783,9 @@ def _assemble(base, vary, job_name, options, points, records, status):
     for k in metric_names:
         dvars[k] = (names, metrics[k], dict(long_name=f"metric {k} of job {job_name}"))
     dvars["status"] = (names, stat, dict(long_name="'ok' or 'failed: <error>'"))
+    dvars["result_status"] = (names, rstat, dict(long_name="trust in the point's result: 'ok', 'warning' or "
+                                                          "'unreliable' ('' for a failed point)"))
+    dvars["result_reason"] = (names, rwhy, dict(long_name="why a point's result is not 'ok'"))
     dvars["wall_s"] = (names, wall, dict(long_name="wall time of the job call", units="s"))
     dvars["job_meta"] = (names, jmeta, dict(long_name="job metadata (JSON)"))
     attrs = dict(title="taichi_gear parameter sweep", job=job_name, options=_dumps(options),
@@ -775,6 +819,7 @@ def metrics_table(ds) -> str:
     """A plain-text table: one row per point, the varied values, every metric and the status."""
     names = ds.attrs["varied"].split(",")
     metrics = _metric_names(ds)
+    has_q = "result_status" in ds
     head = names + metrics + ["status"]
     rows = []
     for index in itertools.product(*(range(ds.sizes[n]) for n in names)):
@@ -783,7 +828,9 @@ def metrics_table(ds) -> str:
         for k in metrics:
             v = ds[k].isel(sel).item()
             row.append(v if isinstance(v, str) else f"{v:.4g}")
-        row.append(str(ds["status"].isel(sel).item()))
+        st = str(ds["status"].isel(sel).item())
+        q = str(ds["result_status"].isel(sel).item()) if has_q else ""
+        row.append(q if st == "ok" and q else st)
         rows.append(row)
     width = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(head)]
     fmt = lambda r: "  ".join(c.rjust(w) if j < len(head) - 1 else c for j, (c, w) in enumerate(zip(r, width)))  # noqa
@@ -914,12 +961,73 @@ def plot_map(ds, x="delta", y="eps", metric="mass_upper", path=None, *, overlay=
             r, g, b, _ = cm(norm(v)) if np.isfinite(v) else (0.8, 0.8, 0.8, 1)
             dark = 0.299 * r + 0.587 * g + 0.114 * b < 0.5
             ax.text(xc, yc, text, ha="center", va="center", fontsize=8, color="white" if dark else "black")
+    if "result_status" in ds:   # points whose result is not 'ok': hatched, and said in the cell
+        from matplotlib.patches import Rectangle
+        q = reduce(ds["result_status"]).values
+        ex, ey = _edges(xv, lx), _edges(yv, ly)
+        marked = set()
+        for j in range(len(yv)):
+            for i in range(len(xv)):
+                if str(q[j, i]) in ("warning", "unreliable"):
+                    col = "red" if q[j, i] == "unreliable" else "orange"
+                    ax.add_patch(Rectangle((ex[i], ey[j]), ex[i + 1] - ex[i], ey[j + 1] - ey[j], fill=False,
+                                           hatch="//", edgecolor=col, lw=0.0,
+                                           label=None if q[j, i] in marked else f"result {q[j, i]}"))
+                    ax.text(xv[i], yv[j], f"\n\n\n{q[j, i]}", ha="center", va="center", fontsize=6, color=col)
+                    marked.add(str(q[j, i]))
+        if marked:
+            ax.legend(loc="upper left", bbox_to_anchor=(0, -0.12), fontsize=7, ncol=2, frameon=False)
     ax.set_xticks(xv, [f"{v:.3g}" for v in xv])
     ax.set_yticks(yv, [f"{v:.3g}" for v in yv])
     ax.minorticks_off()
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
+    ax.set_xlabel(AXIS_LABELS.get(x, x))
+    ax.set_ylabel(AXIS_LABELS.get(y, y))
     fig.colorbar(mesh, ax=ax, label=metric)
+    ax.set_title(title if title is not None else f"{metric} (job {ds.attrs.get('job', '?')})", fontsize=10)
+    if path is not None:
+        fig.savefig(path)
+    return fig
+
+
+def plot_line(ds, x, metric="mass_upper", path=None, *, select=None, log_x=None, title=None, figsize=(6.4, 4.2),
+              dpi=120):
+    """A numeric metric against one varied parameter (the ``--map`` of a sweep with a single ``--vary``).
+
+    Points whose result is not 'ok' (``result_status``) are drawn as red (unreliable) or orange (warning)
+    crosses and named in the legend; failed points are left out.
+    """
+    from matplotlib.figure import Figure
+
+    if x not in ds.dims or x in ("theta", "phi"):
+        raise ParamError(f"plot_line: {x!r} is not a varied parameter of the sweep; varied: {ds.attrs.get('varied', '')}")
+    if metric not in ds.data_vars or ds[metric].dtype.kind not in "fiu":
+        raise ParamError(f"plot_line: metric {metric!r} is not a numeric variable of the sweep")
+
+    def reduce(da):
+        if select:
+            da = da.sel({k: v for k, v in select.items() if k in da.dims})
+        extra = [d for d in da.dims if d != x]
+        for d in extra:
+            if da.sizes[d] != 1:
+                raise ParamError(f"plot_line: parameter {d!r} has {da.sizes[d]} values; choose one with select=")
+        return (da.squeeze(extra, drop=True) if extra else da).sortby(x)
+
+    z = reduce(ds[metric])
+    xv, zz = z[x].values.astype(float), z.values.astype(float)
+    q = reduce(ds["result_status"]).values if "result_status" in ds else np.full(len(xv), "ok", dtype=object)
+    fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
+    ax = fig.add_subplot()
+    ax.plot(xv, zz, "o-", color="C0", label=metric)
+    for st, col in (("warning", "orange"), ("unreliable", "red")):
+        sel = np.array([str(v) == st for v in q])
+        if sel.any():
+            ax.plot(xv[sel], zz[sel], "x", color=col, ms=12, mew=2, label=f"result {st}")
+    if log_x if log_x is not None else _spans_decades(xv):
+        ax.set_xscale("log")
+    ax.set_xlabel(AXIS_LABELS.get(x, x))
+    ax.set_ylabel(metric)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     ax.set_title(title if title is not None else f"{metric} (job {ds.attrs.get('job', '?')})", fontsize=10)
     if path is not None:
         fig.savefig(path)

@@ -1,4 +1,12 @@
-"""Assemble the PDF evolution of a result directory into GIF and MP4 (Fig. 6 style)."""
+"""Assemble the PDF evolution of a result directory into GIF and MP4 (Fig. 6 style).
+
+Every frame has one colour scale (--free-scale to scale each frame by itself); the title gives t, the parameters and
+the mass on the grid; cells with negative values are marked red.
+
+Examples:
+  taichi-gear animate outputs/demo/pi
+  taichi-gear animate outputs/demo/pi --log --cmap jet
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,7 +19,12 @@ USES_PARAMS = False
 def add_arguments(p):
     p.add_argument("result_dir", help="a directory written by `taichi-gear pi` or `taichi-gear mc`")
     p.add_argument("--log", action="store_true", help="logarithmic colour scale (4 decades)")
-    p.add_argument("--fixed-scale", action="store_true", help="one colour scale for all frames")
+    p.add_argument("--fixed-scale", action="store_true", default=True,
+                   help="one colour scale for all frames, the largest value of all snapshots (the default)")
+    p.add_argument("--free-scale", action="store_false", dest="fixed_scale",
+                   help="scale each frame to its own maximum instead")
+    p.add_argument("--cmap", default=None, metavar="NAME",
+                   help="matplotlib colour map (default viridis, perceptually uniform; jet for the paper's look)")
     p.add_argument("--fps", type=float, default=8.0)
     p.add_argument("--format", action="append", choices=("gif", "mp4"), help="default: both")
     p.add_argument("--max-frames", type=int, default=400, help="at most this many frames, evenly spaced (default 400)")
@@ -28,7 +41,11 @@ def run(args) -> int:
         raise ParamError(f"--fps {args.fps} must be > 0")
     if args.max_frames < 1 or args.dpi < 20:
         raise ParamError(f"--max-frames {args.max_frames} / --dpi {args.dpi}; allowed: max-frames >= 1, dpi >= 20")
-    paths = animate_result(args.result_dir, log=args.log, fixed_scale=args.fixed_scale, fps=args.fps,
+    if args.cmap:
+        import matplotlib
+        if args.cmap not in matplotlib.colormaps:
+            raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
+    paths = animate_result(args.result_dir, log=args.log, fixed_scale=args.fixed_scale, fps=args.fps, cmap=args.cmap,
                            formats=tuple(args.format or ("gif", "mp4")), max_frames=args.max_frames, dpi=args.dpi)
     for p in paths:
         print(p)

@@ -1,20 +1,26 @@
 """Parameter sweep: run a job (exact ε = 0 PDF, stationary PI PDF) at every point of a Cartesian parameter grid; DIR/sweep.nc.
 
-Example::
+Jobs: 'exact' is the exact eps = 0 stationary PDF (cheap); 'stationary' solves for the stationary periodic
+PI PDF at each point (taichi-gear pi --stationary).
 
-    taichi-gear sweep --preset unforced --vary delta=3e-5,1.5e-4,3e-4 --vary lam=1e-5,3e-5 --grid 128x64 \\
-        --out outputs/sweep-exact --map mass_upper
-    taichi-gear sweep --vary delta=3e-5,3e-4,3e-3 --vary eps=1e-5,1e-4,1e-3 --job stationary --grid 192x96 \\
-        --dt 0.25 --out outputs/sweep-pi --map mass_upper --map impacts_lower
+Examples:
+  taichi-gear sweep --preset unforced --vary delta=3e-5,1.5e-4,3e-4 --vary lam=1e-5,3e-5 --grid 128x64 --out outputs/sweep-exact --map mass_upper
+  taichi-gear sweep --vary delta=3e-5,3e-4,3e-3 --vary eps=1e-5,1e-4,1e-3 --job stationary --grid 192x96 --dt 0.25 --out outputs/sweep-pi --map mass_upper --map impacts_lower
+  taichi-gear sweep --preset unforced --vary lam=1e-5,3e-5,1e-4 --out outputs/sweep-line --map mass_upper   (one --vary: a line plot)
 
+Each point's result carries a status (ok, warning, unreliable) that is shown in the progress lines, the table,
+the dataset (variable result_status) and the map (hatched cells / crosses).
 Finished points are kept in DIR/points/; a rerun with the same settings computes only the missing ones.
-Exit code 0 when every point succeeded, 1 when some failed (see the status column), 2 for bad input.
+Exit code 0 when every point is ok or warning, 3 when some result is unreliable (unless --accept-unreliable),
+1 when some point failed (see the status column), 2 for bad input.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
 from ..params import ParamError
+
+from ..cliutil import check_out_dir
 
 JOB_OPTION_PREFIX = "opt_"   # argparse dests with this prefix are passed to the job as options[<rest>]
 
@@ -59,29 +65,54 @@ def add_arguments(p):
                    help="Dask distributed scheduler address (e.g. tcp://10.0.0.5:8786) instead of local processes")
     p.add_argument("--out", required=True, metavar="DIR", help="results directory (points/, sweep.nc)")
     p.add_argument("--map", action="append", default=[], metavar="METRIC",
-                   help="also write DIR/map_<METRIC>.png over the first two varied parameters; repeatable")
+                   help="also write DIR/map_<METRIC>.png over the first two varied parameters (a line plot for one); "
+                        "repeatable. Metrics: " + _metric_help())
+    p.add_argument("--accept-unreliable", action="store_true",
+                   help="exit 0 even when some point's result is unreliable (default: exit code 3)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     add_job_arguments(p)
 
 
+def _metric_help() -> str:
+    from ..sweep import job_metric_names
+    base = job_metric_names("exact")
+    extra = [m for m in job_metric_names("stationary") if m not in base]
+    return ", ".join(base) + "; the stationary job also: " + ", ".join(extra)
+
+
 def run(args) -> int:
-    from ..sweep import parse_vary, plot_map, run_sweep, metrics_table, DATASET_FILE
+    from ..sweep import parse_vary, plot_line, plot_map, run_sweep, metrics_table, DATASET_FILE, job_metric_names
 
     vary = parse_vary(args.vary)
     if args.map:
-        if len(vary) < 2:
-            raise ParamError("--map needs two --vary parameters (the map's x and y)")
+        known = job_metric_names(args.job)
+        bad = [m for m in args.map if known is not None and m not in known]
+        if bad:
+            raise ParamError(f"--map {bad[0]!r} is not a metric of job {args.job!r}; allowed: {', '.join(known)}")
         extra = [n for n in list(vary)[2:] if len(vary[n]) > 1]
         if extra:
             raise ParamError(f"--map draws the first two --vary parameters; {extra[0]} must then have one value")
+    check_out_dir(args.out, "--out")
     ds = run_sweep(args.params, vary, job=args.job, options=job_options(args), out_dir=args.out,
                    workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
     print(metrics_table(ds))
     print(f"dataset: {Path(args.out) / DATASET_FILE}")
-    x, y = list(vary)[:2] if len(vary) >= 2 else (None, None)
+    names = list(vary)
     for metric in args.map:
         path = Path(args.out) / f"map_{metric}.png"
-        plot_map(ds, x=x, y=y, metric=metric, path=path,
-                 overlay="regime" if "regime" in ds and ds["regime"].dtype.kind == "O" else None)
+        if len(names) == 1 or all(len(vary[n]) == 1 for n in names[1:2]):
+            plot_line(ds, x=names[0], metric=metric, path=path, select={n: vary[n][0] for n in names[1:]})
+        else:
+            plot_map(ds, x=names[0], y=names[1], metric=metric, path=path,
+                     overlay="regime" if "regime" in ds and ds["regime"].dtype.kind == "O" else None)
         print(f"map: {path}")
-    return 1 if ds.attrs["n_failed"] else 0
+    q = [str(v) for v in ds["result_status"].values.ravel()] if "result_status" in ds else []
+    n_bad, n_warn = q.count("unreliable"), q.count("warning")
+    if n_bad or n_warn:
+        print(f"sweep: {n_bad} point(s) unreliable, {n_warn} with a warning (see the status column)")
+    if ds.attrs["n_failed"]:
+        return 1
+    if n_bad and not args.accept_unreliable:
+        print("sweep: exit code 3 because some results are unreliable (--accept-unreliable to accept them)")
+        return 3
+    return 0

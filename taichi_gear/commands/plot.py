@@ -1,0 +1,61 @@
+"""Plot one result (PI, Monte Carlo or stationary): the PDF at a chosen time or phase, both marginals, and the mass and
+negative mass on the grid over time, with the status, parameters and mass on the grid in the title.
+
+Negative PDF values (B-spline undershoots) are painted red and reported in the final line.
+
+Examples:
+  taichi-gear plot outputs/demo/pi                       (the final PDF)
+  taichi-gear plot outputs/demo/pi --time 10.5           (the snapshot nearest t = 10.5 periods)
+  taichi-gear plot outputs/demo/stationary --time 0.25   (phase 0.25 of the stationary periodic PDF)
+  taichi-gear plot outputs/mc --mean --log --out mc_mean.png
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..params import ParamError
+
+USES_PARAMS = False
+
+
+def add_arguments(p):
+    p.add_argument("result_dir", help="a directory written by taichi-gear pi, pi --stationary, mc or demo (its pi/ "
+                                      "or stationary/)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--time", type=float, default=None, metavar="T",
+                   help="the snapshot nearest t = T periods; for a stationary result the phase T mod 1")
+    g.add_argument("--snapshot", type=int, default=None, metavar="I",
+                   help="snapshot number I (negative: from the end); for a stationary result the phase number")
+    g.add_argument("--mean", action="store_true", help="the period-averaged PDF")
+    p.add_argument("--log", action="store_true", help="logarithmic colour scale (4 decades)")
+    p.add_argument("--cmap", default=None, metavar="NAME",
+                   help="matplotlib colour map (default viridis, perceptually uniform; jet for the paper's look)")
+    p.add_argument("--out", default=None, metavar="FILE", help="the figure (default DIR/plot_<time>.png)")
+    p.add_argument("--dpi", type=int, default=110, help="resolution (default 110)")
+
+
+def run(args) -> int:
+    from ..cliutil import check_out_file
+    from ..resultplot import default_name, result_figure
+    d = Path(args.result_dir)
+    if not (d / "result.npz").exists():
+        hint = [s for s in ("pi", "stationary") if (d / s / "result.npz").exists()]
+        raise ParamError(f"result_dir {args.result_dir!r} has no result.npz"
+                         + (f"; it holds {', '.join(str(d / s) for s in hint)}" if hint else ""))
+    if args.cmap:
+        import matplotlib
+        if args.cmap not in matplotlib.colormaps:
+            raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
+    if args.dpi < 20:
+        raise ParamError(f"--dpi {args.dpi}; allowed: >= 20")
+    out = Path(args.out) if args.out else default_name(d, time=args.time, snapshot=args.snapshot, mean=args.mean,
+                                                        log=args.log)
+    check_out_file(out, "--out")
+    fig, s = result_figure(d, time=args.time, snapshot=args.snapshot, mean=args.mean, log=args.log, cmap=args.cmap)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=args.dpi)
+    print(f"plot: wrote {out}")
+    print(f"plot: {s['what']}: status {s['status'] or 'not recorded'}, mass on grid {s['mass']:.6f}, "
+          f"most negative value {s['min_value']:.3g} ({s['min_over_peak']:.2%} of the peak), "
+          f"negative mass {s['negative_mass']:.3g}")
+    return 0
