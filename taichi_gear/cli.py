@@ -80,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .io import version
     parser = _Parser(prog="taichi-gear", formatter_class=argparse.RawDescriptionHelpFormatter,
                      description="Stochastic spur-gear dynamics with backlash (path integration, Monte Carlo), after "
-                                 "Halse, Wilson, di Bernardo and Homer (2007).",
+                                 "Naess, Kolnes and Mo, J. Sound Vib. 302 (2007) 936-950.",
                      epilog="Model parameters (--set NAME=VALUE on " + PARAM_COMMANDS_TEXT + "):\n"
                             + param_glossary()
                             + "\n\nRun 'taichi-gear COMMAND --help' for the options of one command.")
