@@ -15,9 +15,18 @@ A histogram becomes a PDF as ``counts / (N_samples · cell_area)`` with N_sample
 the grid, so the mass on the grid is 1 − ``mass_outside`` (as for path integration, nothing is
 renormalised).
 
+Stepper (``flow='exact'``): by default (``stepper='table'``, ``kernels/mc_tab.py``) a step inside one
+region of eq. (3) is the tabulated per-phase affine map of the exact flow, used where a certificate proves
+that the path cannot reach Θ = ±β within the step; the other steps (about 1-4 % for Table 1 at Δt = 0.01)
+run the exact crossing solver. The paths equal those of ``stepper='direct'`` (the crossing solver in every
+step, ``kernels/mc.py``) to round-off. The table stepper also counts impacts and separations per path and
+offers an f32 state (``precision='f32'``, for GPUs; histograms stay i64 counts). Paths run in chunks of
+``chunk_paths`` (sequentially, each chunk from t = 0 to the end); the per-path random streams depend only on
+the global path index, so the result does not depend on the chunk size.
+
 Randomness: the counter-based generator of ``kernels/rng.py``; initial states are drawn *in the kernel*
-from the ``GaussInit`` (counter 0, draws 2..5 of each path), the noise of step s from counter s >> 1
-(one Box–Muller pair serves two steps). A run is therefore a pure function of (params, grid, dt, scheme,
+from the ``GaussInit`` (counter 0, draws 2, 3 of each path), the noise of step s from counter s, draw 0
+(inverse-CDF normals). A run is therefore a pure function of (params, grid, dt, scheme,
 paths, seed, init): independent of the thread schedule and of how the steps are split into launches,
 reproduced by the numpy twin ``reference.mc`` (uniforms bit for bit, states to ~1e-13 relative: libm
 log/cos/sin differ by an ulp or so), and resumable exactly from a checkpoint. Across archs the same holds
@@ -41,17 +50,20 @@ from .initial import GaussInit, parse_init
 from .io import RunResult, atomic_save_npz, save_result
 from .params import GearParams, ParamError
 
-__all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS",
+__all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS", "STEPPERS", "PRECISIONS",
            "DEFAULT_BATCHES", "CHECKPOINT_NAME"]
 
 # ---- tuning constants ------------------------------------------------------------------------------
 FLOWS = ("exact", "rk4", "em")
+STEPPERS = ("table", "direct")   # exact flow: tabulated per-phase affine steps + crossing solver, or the solver every step
+PRECISIONS = ("f64", "f32")      # state of the paths (table stepper only); histograms are always i64 counts
+DEFAULT_CHUNK_PATHS = 2**24      # paths simulated at once (device memory); more paths run as sequential chunks
 DEFAULT_BATCHES = 8          # independent path batches with their own histograms (noise estimate, compare.py)
 DEFAULT_SNAPSHOTS = 20       # default snapshots: t = 0 and up to this many equally spaced whole periods
 EM_DAMPING_RTOL = 0.1        # EM allowed when its spurious energy growth ω²Δt per unit time is <= this · δ
 DT_DIVIDES_RTOL = 1e-9       # 1/dt must be an integer to this relative tolerance
 MEMORY_FRACTION = 0.5        # use at most this fraction of the available RAM
-BYTES_PER_PATH = 64          # state on the device (16 B) + host copy at checkpoints (16 B) + savez buffer (32 B)
+BYTES_PER_PATH = 80          # state + counters on the device (24 B) + host copy at checkpoints (24 B) + savez buffer (32 B)
 MAX_PATHS = 2**31 - 1        # the kernels index paths with i32 loop counters
 CHUNK_SECONDS = 0.5          # aim for kernel launches of about this length (progress, Ctrl-C latency)
 PROGRESS_SECONDS = 5.0       # a progress line on stderr at most this often
@@ -123,7 +135,8 @@ def _step_of_time(t, dt, n_total, name="--snapshots"):
 
 
 def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times, mean_periods, mean_phases,
-              out_dir, checkpoint_every, resume, batches):
+              out_dir, checkpoint_every, resume, batches, stepper=None, precision="f64", chunk_paths=None,
+              keep_paths=False):
     from .kernels.rng_constants import SEED_MAX
     if not isinstance(params, GearParams):
         raise ParamError(f"params must be a GearParams, got {type(params).__name__}")
@@ -164,15 +177,32 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
         checkpoint_every = _int_arg(checkpoint_every, "--checkpoint-every", 1)
     if (resume or checkpoint_every is not None) and out_dir is None:
         raise ParamError("--resume and --checkpoint-every need an output directory (--out)")
+    if stepper is None:
+        stepper = "table" if flow == "exact" else "direct"
+    if stepper not in STEPPERS:
+        raise ParamError(f"--stepper {stepper!r} is not supported; allowed: {', '.join(STEPPERS)}")
+    if stepper == "table" and flow != "exact":
+        raise ParamError(f"--stepper table tabulates the exact flow; allowed with --flow exact only (got --flow {flow})")
+    if precision not in PRECISIONS:
+        raise ParamError(f"--precision {precision!r} is not supported; allowed: {', '.join(PRECISIONS)}")
+    if precision == "f32" and stepper != "table":
+        raise ParamError("--precision f32 needs --stepper table (the direct kernels keep an f64 state)")
     limit = max_paths(grid, batches, len(snap_steps))
-    if paths > limit:
-        raise ParamError(f"--paths {paths} exceeds what this machine's memory allows; allowed: --paths <= {limit} "
+    if chunk_paths is not None:
+        chunk_paths = _int_arg(chunk_paths, "--chunk-paths", 1, MAX_PATHS)
+        if chunk_paths > limit:
+            raise ParamError(f"--chunk-paths {chunk_paths} exceeds what this machine's memory allows; allowed: "
+                             f"--chunk-paths <= {limit} ({BYTES_PER_PATH} B per path)")
+    chunk = min(paths, chunk_paths if chunk_paths is not None else min(DEFAULT_CHUNK_PATHS, max(1, limit)))
+    if paths > MAX_PATHS or chunk > limit or (keep_paths and paths > limit):
+        raise ParamError(f"--paths {paths} exceeds what this machine's memory allows; allowed: --paths <= "
+                         f"{limit if keep_paths or chunk > limit else MAX_PATHS} "
                          f"({BYTES_PER_PATH} B per path, {MEMORY_FRACTION:.0%} of {_available_ram() / 2**30:.1f} GiB available)")
     if flow != "em":
         _check_flow_params(params)
     return dict(spp=spp, periods=periods, paths=paths, seed=seed, batches=batches, mean_periods=mean_periods,
                 mean_phases=mean_phases, init=ginit, n_total=n_total, snap_steps=snap_steps,
-                checkpoint_every=checkpoint_every)
+                checkpoint_every=checkpoint_every, stepper=stepper, precision=precision, chunk=chunk)
 
 
 def _check_flow_params(params):
@@ -214,7 +244,8 @@ def _hms(s):
 def _fingerprint(params, grid, dt, flow, v):
     """What must agree between a checkpoint and the run that resumes it."""
     return dict(params=params.to_dict(), grid=grid.to_dict(), dt=float(dt), flow=flow, paths=v["paths"],
-                seed=v["seed"], batches=v["batches"], init=v["init"].spec)
+                seed=v["seed"], batches=v["batches"], init=v["init"].spec, stepper=v["stepper"],
+                precision=v["precision"], chunk_paths=v["chunk"])
 
 
 def _load_checkpoint(path, fp, v, hist_from, hist_stride):
@@ -227,7 +258,11 @@ def _load_checkpoint(path, fp, v, hist_from, hist_stride):
             raise ParamError(f"--resume: the checkpoint {path} was made with a different {opt} "
                              f"({old['fingerprint'].get(k)!r} vs {val!r}); rerun without --resume or with the same options")
     step = int(ck["step"])
-    if step > v["n_total"]:
+    chunk = int(ck["chunk"]) if "chunk" in ck else 0
+    ck["chunk"] = chunk
+    if chunk > 0:
+        step = v["n_total"] + 1          # earlier chunks ran to the end: nothing of them may change
+    if step > v["n_total"] and chunk == 0:
         raise ParamError(f"--periods {v['periods']}: the checkpoint {path} is already at period {step / v['spp']:g}; "
                          f"allowed: --periods >= {math.ceil(step / v['spp'])}")
     # period-averaged histogram: keep it if accumulated with the same window, else it must not have started yet
@@ -238,6 +273,10 @@ def _load_checkpoint(path, fp, v, hist_from, hist_stride):
                              f"window; allowed: the same --periods/--mean-periods, or a window starting after the checkpoint")
         ck["counts_mean"][:] = 0
         ck["outside_mean"][:] = 0
+    if chunk > 0 and int(old.get("n_total", -1)) != v["n_total"]:
+        raise ParamError(f"--periods {v['periods']}: the checkpoint {path} is of a run in several path chunks "
+                         f"(--chunk-paths) whose earlier chunks ended at period {old.get('n_total', 0) / v['spp']:g}; "
+                         f"allowed: the same --periods (a chunked run cannot be extended)")
     # snapshots: those before the checkpoint must have been taken by it
     old_steps = [int(s) for s in ck["snap_steps"]]
     snap = np.zeros((len(v["snap_steps"]),) + ck["counts_mean"].shape[1:], np.int64)
@@ -250,7 +289,7 @@ def _load_checkpoint(path, fp, v, hist_from, hist_stride):
             raise ParamError(f"--resume: snapshot time {s / v['spp']:g} lies before the checkpoint "
                              f"(period {step / v['spp']:g}) and was not recorded; allowed: snapshot times after it")
     ck["counts_snap"], ck["outside_snap"] = snap, snap_out
-    ck["step"] = step
+    ck["step"] = int(ck["step"])
     return ck
 
 
@@ -258,7 +297,8 @@ def _load_checkpoint(path, fp, v, hist_from, hist_stride):
 def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: int, seed: int = 0, init=None,
            flow: str = "exact", snapshot_times=None, mean_periods: int = 1, mean_phases: int | None = None,
            out_dir=None, checkpoint_every: int | None = None, resume: bool = False, progress: bool = True,
-           batches: int = DEFAULT_BATCHES, keep_paths: bool = False, arch: str | None = None) -> MCResult:
+           batches: int = DEFAULT_BATCHES, keep_paths: bool = False, arch: str | None = None,
+           stepper: str | None = None, precision: str = "f64", chunk_paths: int | None = None) -> MCResult:
     """Monte Carlo ensemble of eq. (11) with in-kernel histograms on ``grid``.
 
     Parameters
@@ -300,6 +340,15 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         Also return (and save) the final states ``theta_paths``, ``phi_paths`` (N,).
     arch : str or None
         Taichi arch for ``backend.ensure`` (default: keep the current init, else $TAICHI_GEAR_ARCH or cpu).
+    stepper : {'table', 'direct'} or None
+        How the exact flow is stepped: tabulated affine steps with the crossing solver only where a crossing
+        cannot be ruled out (default for ``flow='exact'``), or the crossing solver in every step ('direct',
+        the only choice for rk4/em). Both give the same paths to round-off.
+    precision : {'f64', 'f32'}
+        Type of the path state (f32 only with the table stepper; histograms stay exact i64 counts).
+    chunk_paths : int or None
+        Paths simulated at once (default min(paths, DEFAULT_CHUNK_PATHS, memory limit)); the chunks run one
+        after the other with the same per-path random streams, so the result does not depend on it.
 
     Returns
     -------
@@ -309,11 +358,15 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         pdf_mean_batches (B, Nθ, NΦ) with their sample counts samples_batches, samples_mean_batches (B,),
         mass_outside, mass_outside_mean (), mass_outside_snapshots (S,), region_mass (3,) = fractions of paths
         in Θ < −β, |Θ| <= β, Θ > β at the end; with ``keep_paths`` also theta_paths, phi_paths (N,).
+        Table stepper: impacts_mean, separations_mean () = impacts/separations per path over the run
+        (and impacts_paths, separations_paths (N,) int32 with ``keep_paths``); meta["timings"]["fallback_fraction"]
+        = fraction of the steps that ran the crossing solver.
     """
     t_wall = time.perf_counter()
     v = _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times, mean_periods, mean_phases,
-                  out_dir, checkpoint_every, resume, batches)
+                  out_dir, checkpoint_every, resume, batches, stepper, precision, chunk_paths, keep_paths)
     spp, n_total, N, B = v["spp"], v["n_total"], v["paths"], v["batches"]
+    tabulated, f32 = v["stepper"] == "table", v["precision"] == "f32"
     stride = spp // v["mean_phases"]
     hist_from = n_total - v["mean_periods"] * spp + stride
     n_mean = v["mean_periods"] * v["mean_phases"]          # samples per path in the period average
@@ -327,88 +380,162 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     binfo = backend.ensure(arch)
     import taichi as ti
     from .kernels import mc as K
+    from .kernels import mc_tab as KT
 
     shape = grid.shape
     gargs = (grid.theta_min, 1.0 / grid.dtheta, grid.phi_min, 1.0 / grid.dphi)
-    th = ti.ndarray(ti.f64, shape=(N,))
-    ph = ti.ndarray(ti.f64, shape=(N,))
+    real = ti.f32 if f32 else ti.f64
+    C = v["chunk"]
+    chunks = [(c0, min(C, N - c0)) for c0 in range(0, N, C)]
     c_mean = ti.ndarray(ti.i64, shape=(B,) + shape)
     o_mean = ti.ndarray(ti.i64, shape=(B,))
     c_snap = ti.ndarray(ti.i64, shape=(max(1, len(snap_steps)),) + shape)
     o_snap = ti.ndarray(ti.i64, shape=(max(1, len(snap_steps)),))
     c_final = ti.ndarray(ti.i64, shape=(B,) + shape)
     o_final = ti.ndarray(ti.i64, shape=(B,))
-    for a in (c_mean, o_mean, c_snap, o_snap, c_final, o_final):
+    n_fb = ti.ndarray(ti.i64, shape=(1,))
+    for a in (c_mean, o_mean, c_snap, o_snap, c_final, o_final, n_fb):
         a.fill(0)
+    if tabulated:
+        tP = ti.ndarray(ti.f64, shape=(2, 4))
+        tD = ti.ndarray(ti.f64, shape=(2, spp, 2))
+        tU = ti.ndarray(ti.f64, shape=(spp, 2))
+        tQ = ti.ndarray(ti.f64, shape=(KT.N_CONST,))
+        KT.build_tables(tP, tD, tU, tQ, float(dt), params.beta, params.delta, params.eps, params.kappa)
 
+    # host-side totals of the finished chunks
+    tot = dict(region=np.zeros(3, np.int64), impacts=0, separations=0)
+    kept = dict(theta=[], phi=[], imp=[], sep=[])
+    chunk0, step = 0, 0
     note = ""
-    step = 0
+    ck = None
     if resume and ck_path.exists():
         ck = _load_checkpoint(ck_path, fp, v, hist_from, stride)
-        th.from_numpy(ck["theta_paths"])
-        ph.from_numpy(ck["phi_paths"])
-        c_mean.from_numpy(ck["counts_mean"])
-        o_mean.from_numpy(ck["outside_mean"])
+        chunk0, step = ck["chunk"], ck["step"]
+        for a, k in ((c_mean, "counts_mean"), (o_mean, "outside_mean"), (c_final, "counts_final"),
+                     (o_final, "outside_final"), (n_fb, "fallback")):
+            if k in ck:
+                a.from_numpy(ck[k])
         if snap_steps:
             c_snap.from_numpy(ck["counts_snap"])
             o_snap.from_numpy(ck["outside_snap"])
-        step = ck["step"]
-        note = f"resumed from period {step / spp:g}; "
-    else:
-        if resume:
-            note = "no checkpoint found, started fresh; "
-        ini = v["init"]
-        K.init_paths(th, ph, v["seed"], 0, ini.mt, ini.mp, ini.st, ini.sp)
-    step0 = step
-
-    def snap_if_due(s):
-        if s in snap_steps:
-            K.histogram(th, ph, 0, N, snap_steps.index(s), 1, c_snap, o_snap, *gargs)
-
-    if step == 0:
-        snap_if_due(0)
-
-    def save_checkpoint(s):
-        config = dict(fingerprint=fp, hist_from=hist_from, hist_stride=stride, step=s)
-        atomic_save_npz(ck_path, config=np.array(json.dumps(config)), step=np.array(s, np.int64),
-                        theta_paths=th.to_numpy(), phi_paths=ph.to_numpy(),
-                        counts_mean=c_mean.to_numpy(), outside_mean=o_mean.to_numpy(),
-                        counts_snap=c_snap.to_numpy()[:len(snap_steps)], outside_snap=o_snap.to_numpy()[:len(snap_steps)],
-                        snap_steps=np.array(snap_steps, np.int64))
-
-    ce = v["checkpoint_every"]
-    ck_steps = set(range(ce * spp, n_total, ce * spp)) if ce else set()
-    events = sorted(e for e in set(snap_steps) | ck_steps | {n_total} if e > step)
-
+        if "region_done" in ck:
+            tot["region"] = ck["region_done"].copy()
+            tot["impacts"], tot["separations"] = int(ck["impacts_done"]), int(ck["separations_done"])
+            if keep_paths and chunk0 > 0:
+                for k in kept:
+                    if f"kept_{k}" in ck:
+                        kept[k].append(ck[f"kept_{k}"])
+        note = f"resumed from period {step / spp:g}" + (f" of path chunk {chunk0 + 1}/{len(chunks)}" if chunk0 else "") + "; "
+    elif resume:
+        note = "no checkpoint found, started fresh; "
+    path_steps = 0
     code = _SCHEME_CODES[flow]
     kargs = (params.beta, params.delta, params.eps, params.kappa, params.lam)
-    prog = _Progress(progress, n_total, spp, N, step)
-    chunk = 1                                    # the first launch compiles; keep it short
+    prog = _Progress(progress, n_total * len(chunks), spp, C, step + chunk0 * n_total)
     t_compile = t_kernel = 0.0
     timed_steps = 0
     first = True
-    for ev in events:
-        while step < ev:
-            n = int(min(ev - step, chunk))
-            t1 = time.perf_counter()
-            K.advance(th, ph, v["seed"], 0, N, step, n, float(dt), code, *kargs, hist_from, stride, c_mean, o_mean, *gargs)
-            ti.sync()
-            el = time.perf_counter() - t1
-            if first:
-                t_compile, first = el, False
+    ce = v["checkpoint_every"]
+    ck_steps = set(range(ce * spp, n_total, ce * spp)) if ce else set()
+    th = ph = imp = sep = None
+    for ci in range(chunk0, len(chunks)):
+        p0, n = chunks[ci]
+        if th is None or th.shape[0] != n:
+            th = ti.ndarray(real, shape=(n,))
+            ph = ti.ndarray(real, shape=(n,))
+            imp = ti.ndarray(ti.i32, shape=(n,))
+            sep = ti.ndarray(ti.i32, shape=(n,))
+        imp.fill(0)
+        sep.fill(0)
+        if ck is not None and ci == chunk0:
+            th.from_numpy(ck["theta_paths"].astype(np.float32 if f32 else np.float64))
+            ph.from_numpy(ck["phi_paths"].astype(np.float32 if f32 else np.float64))
+            if "impacts_paths" in ck:
+                imp.from_numpy(ck["impacts_paths"])
+                sep.from_numpy(ck["separations_paths"])
+        else:
+            step = 0
+            if f32:
+                KT.init_paths_real(th, ph, v["seed"], p0, *_init_args(v["init"]))
             else:
-                t_kernel += el
-                timed_steps += n
-                chunk = int(min(2**30, max(1, n * CHUNK_SECONDS / max(el, 1e-6))))
-            step += n
-            prog.update(step)
-        snap_if_due(step)
-        if step in ck_steps:
+                K.init_paths(th, ph, v["seed"], p0, *_init_args(v["init"]))
+        step0 = step
+        base = dict(cf=c_final.to_numpy(), of=o_final.to_numpy(), region=tot["region"].copy(),
+                    impacts=tot["impacts"], separations=tot["separations"], nkept=len(kept["theta"]))
+
+        def histogram(lane0, n_lanes, counts, outside):
+            if f32:
+                KT.histogram_real(th, ph, p0, N, lane0, n_lanes, counts, outside, *gargs)
+            else:
+                K.histogram(th, ph, p0, N, lane0, n_lanes, counts, outside, *gargs)
+
+        def snap_if_due(s):
+            if s in snap_steps:
+                histogram(snap_steps.index(s), 1, c_snap, o_snap)
+
+        def save_checkpoint(s, ci=ci):
+            config = dict(fingerprint=fp, hist_from=hist_from, hist_stride=stride, step=s, chunk=ci, n_total=n_total)
+            extra = {}
+            if keep_paths and ci > 0:
+                extra = {f"kept_{k}": np.concatenate(kept[k][:base["nkept"]]) for k in kept if kept[k][:base["nkept"]]}
+            atomic_save_npz(ck_path, config=np.array(json.dumps(config)), step=np.array(s, np.int64),
+                            chunk=np.array(ci, np.int64),
+                            theta_paths=th.to_numpy(), phi_paths=ph.to_numpy(),
+                            impacts_paths=imp.to_numpy(), separations_paths=sep.to_numpy(),
+                            counts_mean=c_mean.to_numpy(), outside_mean=o_mean.to_numpy(),
+                            counts_final=base["cf"], outside_final=base["of"], fallback=n_fb.to_numpy(),
+                            counts_snap=c_snap.to_numpy()[:len(snap_steps)], outside_snap=o_snap.to_numpy()[:len(snap_steps)],
+                            snap_steps=np.array(snap_steps, np.int64), region_done=base["region"],
+                            impacts_done=np.array(base["impacts"], np.int64),
+                            separations_done=np.array(base["separations"], np.int64), **extra)
+
+        if step == 0:
+            snap_if_due(0)
+        events = sorted(e for e in set(snap_steps) | ck_steps | {n_total} if e > step)
+        chunk = 1                                    # the first launch compiles; keep it short
+        for ev in events:
+            while step < ev:
+                m = int(min(ev - step, chunk))
+                t1 = time.perf_counter()
+                if tabulated:
+                    KT.advance_tab(th, ph, imp, sep, v["seed"], p0, N, step, m, float(dt), tP, tD, tU, tQ, *kargs,
+                                   hist_from, stride, c_mean, o_mean, n_fb, *gargs, real)
+                else:
+                    K.advance(th, ph, v["seed"], p0, N, step, m, float(dt), code, *kargs, hist_from, stride,
+                              c_mean, o_mean, *gargs)
+                ti.sync()
+                el = time.perf_counter() - t1
+                if first:
+                    t_compile, first = el, False
+                else:
+                    t_kernel += el
+                    timed_steps += m * n
+                chunk = int(min(2**30, max(1, m * CHUNK_SECONDS / max(el, 1e-6))))
+                step += m
+                prog.update(step + ci * n_total)
+            snap_if_due(step)
+            if step in ck_steps:
+                save_checkpoint(step)
+        path_steps += (n_total - step0) * n
+        histogram(0, B, c_final, o_final)
+        thp = th.to_numpy().astype(np.float64)
+        beta = params.beta
+        with np.errstate(invalid="ignore"):
+            tot["region"] += np.array([np.sum(thp < -beta), np.sum(np.abs(thp) <= beta), np.sum(thp > beta)])
+        if tabulated:
+            ip, sp = imp.to_numpy(), sep.to_numpy()
+            tot["impacts"] += int(ip.sum(dtype=np.int64))
+            tot["separations"] += int(sp.sum(dtype=np.int64))
+        if keep_paths:
+            kept["theta"].append(thp)
+            kept["phi"].append(ph.to_numpy().astype(np.float64))
+            if tabulated:
+                kept["imp"].append(ip)
+                kept["sep"].append(sp)
+        if ck_path is not None and ci == len(chunks) - 1:
             save_checkpoint(step)
-    K.histogram(th, ph, 0, N, 0, B, c_final, o_final, *gargs)
-    if ck_path is not None:
-        save_checkpoint(step)
-    prog.update(step, force=True)
+    prog.update(n_total * len(chunks), force=True)
 
     # ---- assemble the result (host side) ----------------------------------------------------------
     A = grid.cell_area
@@ -420,10 +547,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     assert np.array_equal(cf.sum((1, 2)) + of, lane_paths), "lane sizes of the kernel and the host disagree"
     pdf = cf.sum(0) / (N * A)
     pdf_mean = cm.sum(0) / (N * n_mean * A)
-    thp = th.to_numpy()
-    beta = params.beta
-    with np.errstate(invalid="ignore"):
-        region_mass = np.array([np.mean(thp < -beta), np.mean(np.abs(thp) <= beta), np.mean(thp > beta)])
+    region_mass = tot["region"] / N
     arrays = dict(
         theta=grid.theta, phi=grid.phi, pdf=pdf, pdf_mean=pdf_mean,
         snapshots=cs / (N * A), snapshot_times=np.array(snap_steps, float) * dt,
@@ -436,9 +560,12 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         mass_outside=np.array(of.sum() / N), mass_outside_mean=np.array(om.sum() / (N * n_mean)),
         mass_outside_snapshots=os_ / N, region_mass=region_mass,
     )
+    if tabulated:
+        arrays.update(impacts_mean=np.array(tot["impacts"] / N), separations_mean=np.array(tot["separations"] / N))
     if keep_paths:
-        arrays.update(theta_paths=thp, phi_paths=ph.to_numpy())
-    path_steps = (n_total - step0) * N
+        arrays.update(theta_paths=np.concatenate(kept["theta"]), phi_paths=np.concatenate(kept["phi"]))
+        if tabulated:
+            arrays.update(impacts_paths=np.concatenate(kept["imp"]), separations_paths=np.concatenate(kept["sep"]))
     wall = time.perf_counter() - t_wall
     worst = max(float(arrays["mass_outside"]), float(arrays["mass_outside_mean"]))
     status, msg = "ok", ""
@@ -446,19 +573,29 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         status = "warning"
         msg = f"{worst:.3g} of the samples fell off the grid (more than {MASS_OUTSIDE_WARN}); widen the grid ranges"
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
-    message = (f"{note}{N} paths x {periods} periods (dt={dt!r}, {flow}) in {wall:.1f} s; "
-               f"mass off grid {float(arrays['mass_outside']):.3g}" + (f"; {msg}" if msg else ""))
+    nchunks = len(chunks)
+    message = (f"{note}{N} paths x {periods} periods (dt={dt!r}, {flow}, {v['stepper']} stepper, {v['precision']}"
+               + (f", {nchunks} path chunks" if nchunks > 1 else "")
+               + f") in {wall:.1f} s; mass off grid {float(arrays['mass_outside']):.3g}" + (f"; {msg}" if msg else ""))
+    fb_frac = float(n_fb.to_numpy()[0]) / max(1, n_total * N) if tabulated else float("nan")
     meta = dict(
-        kind="mc", method="mc", status=status, flow=flow, dtype="f64", message=message, params=params.to_dict(), grid=grid.to_dict(), dt=float(dt),
+        kind="mc", method="mc", status=status, flow=flow, dtype=v["precision"], message=message,
+        params=params.to_dict(), grid=grid.to_dict(), dt=float(dt),
         steps_per_period=spp, periods=v["periods"], paths=N, seed=v["seed"], scheme=flow, init=v["init"].spec,
+        stepper=v["stepper"], chunk_paths=C, chunks=nchunks,
         batches=B, mean_periods=v["mean_periods"], mean_phases=v["mean_phases"], snapshot_times=list(arrays["snapshot_times"]),
-        arch=binfo.get("arch"), precision=binfo.get("precision"),
-        rng="counter-based SplitMix64 hash of (seed, path, step, draw) + Box-Muller (kernels/rng.py)",
-        resumed_from_step=step0,
+        arch=binfo.get("arch"), precision=v["precision"],
+        rng="counter-based SplitMix64 hash of (seed, path, step, draw) + AS241 inverse normal CDF (kernels/rng.py)",
+        resumed_from_step=int(ck["step"]) if ck is not None else 0,
         timings=dict(wall_s=wall, compile_s=t_compile, kernel_s=t_kernel, path_steps=path_steps,
-                     path_steps_per_s=(timed_steps * N / t_kernel if t_kernel > 0 else float("nan"))),
+                     path_steps_per_s=(timed_steps / t_kernel if t_kernel > 0 else float("nan")),
+                     fallback_fraction=fb_frac),
     )
     if out is not None:
         save_result(out, arrays, meta)
     return MCResult(status=status, message=message, arrays=arrays, meta=meta,
                     out_dir=str(out_dir) if out_dir is not None else None)
+
+
+def _init_args(ini):
+    return ini.mt, ini.mp, ini.st, ini.sp

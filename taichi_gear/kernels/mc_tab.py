@@ -1,0 +1,279 @@
+"""Tabulated Monte Carlo steps of eq. (16): the exact flow of eq. (11) as a per-phase affine map, with the
+crossing solver of ``kernels/flow.py`` only on the steps where a crossing of Θ = ±β cannot be ruled out.
+
+Dead-zone coordinates. With b = Θ − clamp(Θ, −β, β) (= B(Θ) of eq. (3); b = Θ ∓ β in contact, 0 in free
+play) the linear dynamics of each region of eq. (3) read b' = Φ, Φ' = 4πδ − δΦ − 2κb + ε cos 2πt, the same
+for the upper and the lower contact. For a fixed step Δt = 1/K the exact flow over one step *inside* a
+region is therefore affine,
+
+    Θ1 = Θ0 + P11_r b0 + P12_r Φ0 + D1_r(k),   Φ1 = P21_r b0 + P22_r Φ0 + D2_r(k),
+
+with r = 0 (free play) or 1 (contact, both sides) and the forcing phase k = s mod K of step s. P_r is
+e^{A_r Δt} (minus the identity in the Θ row), D_r(k) the forced response from b = Φ = 0 at phase kΔt:
+tabulated once (``build_tables``), 2 × 4 + 2 × K × 2 numbers in f64.
+
+Certificate (a step uses the table only where it provably stays in its region). Let g(s) be the signed
+distance to the boundary along the region's *linear* trajectory (free: β − |Θ|; contact: |Θ| − β, sign
+fixed by the start), a C² function on [0, Δt]. With |g''| <= M on [0, Δt] the interpolation bound gives
+g(s) >= min(g(0), g(Δt)) − M Δt²/8, so min(g0, g1) > M Δt²/8 proves that the linear trajectory never
+reaches the boundary: it is the true one. The bounds M (δ >= 0, κ > 0):
+
+* free play: Φ' = −δ(Φ − 4π) + ε cos 2πt with Φ − 4π − v_p(t) decaying, so
+  M_f = ε + δ (2 A_f + 4π + |Φ0|), A_f the amplitude of the free particular velocity v_p;
+* contact: with w = u − u_p (u = b − 4πδ/2κ, u_p the forced response, amplitude A_c) the energy
+  E = 2κ w² + w'² does not grow (dE/dt = −2δ w'²), so |Φ'| = |u_p'' + w''| <= 4π² A_c + (ω + δ) √E0,
+  ω = √(2κ). E0 needs u_p(kΔt), u_p'(kΔt): the table ``U`` (K × 2).
+
+Both bounds carry a relative margin TAB_MARGIN plus an absolute TAB_ULPS ulps of the state (round-off of
+the affine image). The test costs a few flops and one sqrt; a step that fails it (near a boundary, or
+NaN) is done by ``flow.flow_exact_events``, so a path equals today's exact flow map to round-off whatever
+its number of crossings. The interpolation bound needs no assumption on ωΔt (unlike a test on the sign
+of Φ, which sees one extremum per step and so is exact only for ωΔt < π).
+
+Counters per path: impacts (entries into |Θ| > β, from ``flow_exact_events``) and separations (exits),
+the latter from entries + [start in contact] − [end in contact] of each fallback step.
+
+State precision: ``real`` (a compile-time ti.f64 or ti.f32) is the type of the state arrays and of the
+tabulated step; the tables, the noise draw and the fallback crossing solver stay f64, the histograms are
+i64 counts. The numpy twin of every kernel here is ``taichi_gear.reference.mc_tab``.
+"""
+
+import math
+
+import taichi as ti
+
+from . import rng
+from .flow import _phi12, _sinh, flow_exact_events
+from .mc import _bin
+
+__all__ = ["build_tables", "advance_tab", "TAB_MARGIN", "TAB_ULPS", "N_CONST"]
+
+TAB_MARGIN = 1e-6     # relative safety margin on the curvature bounds M of the certificate
+TAB_ULPS = 64.0       # absolute margin: this many ulps of |Θ0| + |Θ1| (round-off of the affine image)
+N_CONST = 6           # entries of the scalar table Q: mf0, mf1, mc0, mc1, 2κ, unused
+
+TWO_PI = 2.0 * math.pi
+FOUR_PI = 4.0 * math.pi
+PI = math.pi
+
+f64_1d = ti.types.ndarray(dtype=ti.f64, ndim=1)
+f64_2d = ti.types.ndarray(dtype=ti.f64, ndim=2)
+f64_3d = ti.types.ndarray(dtype=ti.f64, ndim=3)
+i32_1d = ti.types.ndarray(dtype=ti.i32, ndim=1)
+i64_1d = ti.types.ndarray(dtype=ti.i64, ndim=1)
+i64_3d = ti.types.ndarray(dtype=ti.i64, ndim=3)
+
+
+@ti.kernel
+def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, dt: ti.f64,
+                 beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64):
+    """Fill the step tables for Δt = dt, K = D.shape[1] phases (twin: ``reference.mc_tab.build_tables``).
+
+    P (2, 4): (P11, P12, P21, P22) of free play (row 0) and contact (row 1);
+    D (2, K, 2): forced response (ΔΘ, Φ) over the step from phase k·dt;
+    U (K, 2): (4πδ/2κ + u_p, u_p') at phase k·dt (contact certificate);
+    Q (N_CONST,): mf0, mf1 (M_f Δt²/8 = mf0 + mf1 |Φ0|), mc0, mc1 (M_c Δt²/8 = mc0 + mc1 √E0), 2κ.
+    """
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        h = dt
+        om = TWO_PI
+        w2 = 2.0 * kappa
+        gam = 0.5 * delta
+        disc = gam * gam - w2
+        off = FOUR_PI * delta / w2
+        dw = w2 - om * om
+        dres = dw * dw + (delta * om) ** 2
+        if dres <= 0.0:
+            dres = 1.0
+        ac = eps * dw / dres
+        bc = eps * delta * om / dres
+        df = om * om + delta * delta
+        af = eps * delta / df
+        bf = eps * om / df
+        amp_c = ti.sqrt(ac * ac + bc * bc)
+        amp_f = ti.sqrt(af * af + bf * bf)
+        # contact: E = exp(A_c h) from the damped-oscillator functions C(h), S(h)
+        C = 1.0
+        S = h
+        if disc < 0.0:
+            wd = ti.sqrt(-disc)
+            C = ti.cos(wd * h)
+            S = ti.sin(wd * h) / wd
+        elif disc > 0.0:
+            mu = ti.sqrt(disc)
+            em = ti.exp(mu * h)
+            C = 0.5 * (em + 1.0 / em)
+            S = _sinh(mu * h) / mu
+        e = ti.exp(-gam * h)
+        E11 = e * (C + gam * S)
+        E12 = e * S
+        E21 = -e * w2 * S
+        E22 = e * (C - gam * S)
+        P[1, 0] = E11 - 1.0
+        P[1, 1] = E12
+        P[1, 2] = E21
+        P[1, 3] = E22
+        # free play
+        z = -delta * h
+        pp = _phi12(z)
+        ef = ti.exp(z)
+        P[0, 0] = 0.0
+        P[0, 1] = h * pp[0]
+        P[0, 2] = 0.0
+        P[0, 3] = ef
+        nk = D.shape[1]
+        for k in range(nk):
+            t0 = ti.cast(k, ti.f64) * h
+            t1 = t0 + h
+            c0 = ti.cos(TWO_PI * t0)
+            s0 = ti.sin(TWO_PI * t0)
+            c1 = ti.cos(TWO_PI * t1)
+            s1 = ti.sin(TWO_PI * t1)
+            # contact: b = off + u_p + w; b1 = E b0 + D  with  D = y(t1) − E y(t0), y = (off + u_p, u_p')
+            y0a = off + (ac * c0 + bc * s0)
+            y0b = TWO_PI * (bc * c0 - ac * s0)
+            y1a = off + (ac * c1 + bc * s1)
+            y1b = TWO_PI * (bc * c1 - ac * s1)
+            D[1, k, 0] = y1a - (E11 * y0a + E12 * y0b)
+            D[1, k, 1] = y1b - (E21 * y0a + E22 * y0b)
+            U[k, 0] = y0a
+            U[k, 1] = y0b
+            # free: Φ1 = v_p(t1) + e^{−δh}(Φ0 − v_p(t0)) + 4πδ h φ1;  ΔΘ = ∫v_p + h φ1 (Φ0 − v_p(t0)) + 4πδ h² φ2
+            vp0 = af * c0 + bf * s0
+            vp1 = af * c1 + bf * s1
+            m = TWO_PI * (t0 + 0.5 * h)
+            ip = (ti.sin(PI * h) / PI) * (af * ti.cos(m) + bf * ti.sin(m))
+            D[0, k, 0] = ip - h * pp[0] * vp0 + FOUR_PI * delta * h * h * pp[1]
+            D[0, k, 1] = vp1 - ef * vp0 + FOUR_PI * delta * h * pp[0]
+        q = 0.125 * h * h * (1.0 + TAB_MARGIN)
+        Q[0] = (eps + delta * (2.0 * amp_f + FOUR_PI)) * q
+        Q[1] = delta * q
+        Q[2] = 4.0 * PI * PI * amp_c * q
+        Q[3] = (ti.sqrt(w2) + delta) * q
+        Q[4] = w2
+        Q[5] = 0.0
+
+
+@ti.func
+def tab_step(real: ti.template(), x, v, k: ti.i32, beta, P: ti.template(), D: ti.template(), U: ti.template(),
+             Q: ti.template(), ulp):
+    """Affine step of phase k and its certificate: vector (Θ1, Φ1, ok), ok = 1 where proven in-region.
+
+    All arithmetic in ``real``; beta and ulp are ``real`` scalars, the tables f64 (cast on load).
+    """
+    one = ti.cast(1.0, real)
+    b = x - ti.math.clamp(x, -beta, beta)              # B(Θ) of eq. (3)
+    r = 1 if b != 0.0 else 0
+    x1 = x + ti.cast(P[r, 0], real) * b + ti.cast(P[r, 1], real) * v + ti.cast(D[r, k, 0], real)
+    v1 = ti.cast(P[r, 2], real) * b + ti.cast(P[r, 3], real) * v + ti.cast(D[r, k, 1], real)
+    ax = ti.abs(x)
+    # free: β − max(|Θ0|, |Θ1|) > M_f Δt²/8;  contact: min(|Θ0|, σΘ1) − β > M_c Δt²/8
+    sig = ti.select(x > 0.0, one, -one)
+    w0 = b - ti.cast(U[k, 0], real)
+    wv0 = v - ti.cast(U[k, 1], real)
+    en = ti.cast(Q[4], real) * w0 * w0 + wv0 * wv0
+    g_f = beta - ti.max(ax, ti.abs(x1))
+    m_f = ti.cast(Q[0], real) + ti.cast(Q[1], real) * ti.abs(v)
+    g_c = ti.min(ax, sig * x1) - beta
+    m_c = ti.cast(Q[2], real) + ti.cast(Q[3], real) * ti.sqrt(en)
+    g = ti.select(r == 1, g_c, g_f)
+    m = ti.select(r == 1, m_c, m_f) + ulp * (ax + ti.abs(x1))
+    ok = ti.select(g > m, one, 0.0 * one)              # 0 for NaN
+    return ti.Vector([x1, v1, ok], dt=real)
+
+
+@ti.kernel
+def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp: i32_1d, sep: i32_1d,
+                seed: ti.u64, path0: ti.i64, n_total: ti.i64, s0: ti.i64, nsteps: ti.i32, dt: ti.f64,
+                P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d,
+                beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, lam: ti.f64,
+                hist_from: ti.i64, hist_stride: ti.i64, counts: i64_3d, outside: i64_1d, fallback: i64_1d,
+                th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, real: ti.template()):
+    """Advance every path by ``nsteps`` steps of eq. (16) from step index ``s0`` (tabulated exact flow).
+
+    Same contract as ``kernels.mc.advance`` with ``SCHEME_EXACT`` (same noise draws, same histogram rule,
+    same lanes), plus: imp, sep (N,) i32 accumulate impacts and separations of each path; ``fallback`` (1,)
+    i64 accumulates the steps that needed the crossing solver. th, ph: (N,) arrays of dtype ``real``.
+    The tables come from ``build_tables`` with the same dt and K = D.shape[1] = 1/dt.
+    """
+    n_lanes = counts.shape[0]
+    n_th = counts.shape[1]
+    n_ph = counts.shape[2]
+    nk = D.shape[1]
+    sq = lam * ti.sqrt(dt)
+    ulp = ti.cast(TAB_ULPS * 2.220446049250313e-16, real)
+    if ti.static(real == ti.f32):
+        ulp = ti.cast(TAB_ULPS * 1.1920929e-07, real)
+    rbeta = ti.cast(beta, real)
+    for i in range(th.shape[0]):
+        gi = path0 + i
+        key = rng.path_key(seed, gi)
+        lane = ti.cast(gi * n_lanes // n_total, ti.i32)
+        x = ti.cast(th[i], real)
+        v = ti.cast(ph[i], real)
+        k = ti.cast(s0 % nk, ti.i32)
+        n_imp = 0
+        n_sep = 0
+        n_fb = ti.i64(0)
+        for j in range(nsteps):
+            s = s0 + j
+            r = tab_step(real, x, v, k, rbeta, P, D, U, Q, ulp)
+            if r[2] > 0.5:
+                x = r[0]
+                v = r[1]
+            else:
+                xd = ti.cast(x, ti.f64)
+                vd = ti.cast(v, ti.f64)
+                t = ti.cast(s, ti.f64) * dt
+                # in contact at the start (start-region rule of flow.py on Θ = ±β: where it moves to)
+                acc = FOUR_PI * delta - delta * vd + eps * ti.cos(TWO_PI * (t - ti.floor(t)))
+                c_start = 1 if ti.abs(xd) > beta else 0
+                if ti.abs(xd) == beta:
+                    d = vd * ti.select(xd > 0.0, 1.0, -1.0)
+                    a = acc * ti.select(xd > 0.0, 1.0, -1.0)
+                    c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
+                e = flow_exact_events(xd, vd, t, dt, beta, delta, eps, kappa)
+                ent = ti.cast(e[2] + e[3], ti.i32)
+                c_end = 1 if ti.abs(e[0]) > beta else 0
+                n_imp += ent
+                n_sep += ent + c_start - c_end
+                n_fb += 1
+                x = ti.cast(e[0], real)
+                v = ti.cast(e[1], real)
+            v += ti.cast(sq * rng.normal(key, s, rng.DRAW_NOISE), real)
+            k += 1
+            if k == nk:
+                k = 0
+            s1 = s + 1
+            if hist_stride > 0 and s1 >= hist_from and (s1 - hist_from) % hist_stride == 0:
+                _bin(ti.cast(x, ti.f64), ti.cast(v, ti.f64), lane, counts, outside, th_min, inv_hth, n_th,
+                     ph_min, inv_hph, n_ph)
+        th[i] = x
+        ph[i] = v
+        imp[i] += n_imp
+        sep[i] += n_sep
+        ti.atomic_add(fallback[0], n_fb)
+
+
+@ti.kernel
+def init_paths_real(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), seed: ti.u64, path0: ti.i64,
+                    mt: ti.f64, mp: ti.f64, st: ti.f64, sp: ti.f64):
+    """``kernels.mc.init_paths`` for state arrays of any float dtype (the draws in f64, then rounded)."""
+    for i in range(th.shape[0]):
+        key = rng.path_key(seed, path0 + i)
+        th[i] = mt + st * rng.normal(key, 0, rng.DRAW_INIT)
+        ph[i] = mp + sp * rng.normal(key, 0, rng.DRAW_INIT + 1)
+
+
+@ti.kernel
+def histogram_real(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), path0: ti.i64, n_total: ti.i64,
+                   lane0: ti.i32, n_lanes: ti.i32, counts: i64_3d, outside: i64_1d,
+                   th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64):
+    """``kernels.mc.histogram`` for state arrays of any float dtype (binned in f64)."""
+    n_th = counts.shape[1]
+    n_ph = counts.shape[2]
+    for i in range(th.shape[0]):
+        lane = lane0 + ti.cast((path0 + i) * n_lanes // n_total, ti.i32)
+        _bin(ti.cast(th[i], ti.f64), ti.cast(ph[i], ti.f64), lane, counts, outside, th_min, inv_hth, n_th,
+             ph_min, inv_hph, n_ph)

@@ -1,0 +1,144 @@
+"""Plain-numpy twin of ``taichi_gear.kernels.mc_tab``: tabulated exact steps of eq. (16), vectorised over paths.
+
+Same tables (dead-zone coordinates b = B(Θ) of eq. (3), per-phase affine map of each region), same
+certificate (interpolation bound with the curvature bounds M_f, M_c) and the same fallback (the exact
+crossing solver of ``reference.flow``) as the kernel; see the kernel module's docstring for the
+derivation. Constants are duplicated here (the kernels and the twins do not import each other); a test
+checks that they agree.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import flow as rflow
+from .mc import histogram, normal, path_key
+from ..kernels.rng_constants import DRAW_NOISE
+from ..params import GearParams
+
+__all__ = ["build_tables", "tab_step", "advance_tab", "TAB_MARGIN", "TAB_ULPS", "N_CONST"]
+
+TAB_MARGIN = 1e-6     # relative safety margin on the curvature bounds (as kernels.mc_tab)
+TAB_ULPS = 64.0       # absolute margin in ulps of |Θ0| + |Θ1|
+N_CONST = 6
+
+TWO_PI = 2.0 * math.pi
+FOUR_PI = 4.0 * math.pi
+
+
+def build_tables(p: GearParams, dt: float, K: int):
+    """Step tables for Δt = dt and K phases: (P (2, 4), D (2, K, 2), U (K, 2), Q (N_CONST,)), all f64.
+
+    Rows of P and D: 0 free play, 1 contact (both sides, in b coordinates). See kernels.mc_tab.build_tables.
+    """
+    h = float(dt)
+    beta, delta, eps, kappa = p.beta, p.delta, p.eps, p.kappa
+    om = TWO_PI
+    w2 = 2.0 * kappa
+    gam = 0.5 * delta
+    disc = gam * gam - w2
+    off = FOUR_PI * delta / w2
+    dw = w2 - om * om
+    dres = dw * dw + (delta * om) ** 2
+    dres = dres if dres > 0 else 1.0
+    ac, bc = eps * dw / dres, eps * delta * om / dres
+    df = om * om + delta * delta
+    af, bf = eps * delta / df, eps * om / df
+    amp_c, amp_f = math.sqrt(ac * ac + bc * bc), math.sqrt(af * af + bf * bf)
+    if disc < 0:
+        wd = math.sqrt(-disc)
+        C, S = math.cos(wd * h), math.sin(wd * h) / wd
+    elif disc > 0:
+        mu = math.sqrt(disc)
+        em = math.exp(mu * h)
+        C, S = 0.5 * (em + 1.0 / em), float(rflow._sinh(mu * h)) / mu
+    else:
+        C, S = 1.0, h
+    e = math.exp(-gam * h)
+    E11, E12, E21, E22 = e * (C + gam * S), e * S, -e * w2 * S, e * (C - gam * S)
+    p1, p2 = (float(x) for x in rflow._phi12(-delta * h))
+    ef = math.exp(-delta * h)
+    P = np.array([[0.0, h * p1, 0.0, ef], [E11 - 1.0, E12, E21, E22]])
+    t0 = np.arange(K, dtype=float) * h
+    t1 = t0 + h
+    c0, s0, c1, s1 = np.cos(TWO_PI * t0), np.sin(TWO_PI * t0), np.cos(TWO_PI * t1), np.sin(TWO_PI * t1)
+    y0a, y0b = off + (ac * c0 + bc * s0), TWO_PI * (bc * c0 - ac * s0)
+    y1a, y1b = off + (ac * c1 + bc * s1), TWO_PI * (bc * c1 - ac * s1)
+    D = np.zeros((2, K, 2))
+    D[1, :, 0] = y1a - (E11 * y0a + E12 * y0b)
+    D[1, :, 1] = y1b - (E21 * y0a + E22 * y0b)
+    vp0, vp1 = af * c0 + bf * s0, af * c1 + bf * s1
+    m = TWO_PI * (t0 + 0.5 * h)
+    ip = (math.sin(math.pi * h) / math.pi) * (af * np.cos(m) + bf * np.sin(m))
+    D[0, :, 0] = ip - h * p1 * vp0 + FOUR_PI * delta * h * h * p2
+    D[0, :, 1] = vp1 - ef * vp0 + FOUR_PI * delta * h * p1
+    U = np.stack([y0a, y0b], axis=1)
+    q = 0.125 * h * h * (1.0 + TAB_MARGIN)
+    Q = np.array([(eps + delta * (2.0 * amp_f + FOUR_PI)) * q, delta * q, 4.0 * math.pi**2 * amp_c * q,
+                  (math.sqrt(w2) + delta) * q, w2, 0.0])
+    return P, D, U, Q
+
+
+def tab_step(x, v, k, beta, tables, ulp=TAB_ULPS * np.finfo(float).eps):
+    """Affine step at phase index k (array or int) and its certificate: (Θ1, Φ1, ok) arrays."""
+    P, D, U, Q = tables
+    b = x - np.clip(x, -beta, beta)
+    r = (b != 0.0).astype(np.int64)
+    x1 = x + P[r, 0] * b + P[r, 1] * v + D[r, k, 0]
+    v1 = P[r, 2] * b + P[r, 3] * v + D[r, k, 1]
+    ax = np.abs(x)
+    sig = np.where(x > 0.0, 1.0, -1.0)
+    w0 = b - U[k, 0]
+    wv0 = v - U[k, 1]
+    en = Q[4] * w0 * w0 + wv0 * wv0
+    g = np.where(r == 1, np.minimum(ax, sig * x1) - beta, beta - np.maximum(ax, np.abs(x1)))
+    m = np.where(r == 1, Q[2] + Q[3] * np.sqrt(en), Q[0] + Q[1] * np.abs(v)) + ulp * (ax + np.abs(x1))
+    with np.errstate(invalid="ignore"):
+        ok = g > m
+    return x1, v1, ok
+
+
+def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None, path0=0, n_total=None,
+                grid=None, hist_from=0, hist_stride=0, counts=None, outside=None, imp=None, sep=None):
+    """Twin of ``kernels.mc_tab.advance_tab``: ``nsteps`` tabulated exact steps of eq. (16) from step s0.
+
+    theta, phi : (n,) arrays (copies are returned). imp, sep : (n,) int64 counters, accumulated.
+    Returns (theta, phi, counts, outside, imp, sep, n_fallback).
+    """
+    theta = np.array(theta, dtype=np.float64)
+    phi = np.array(phi, dtype=np.float64)
+    n = len(theta)
+    K = int(round(1.0 / dt))
+    tables = build_tables(p, dt, K) if tables is None else tables
+    n_total = n if n_total is None else n_total
+    gidx = np.arange(path0, path0 + n, dtype=np.int64)
+    key = path_key(seed, gidx.astype(np.uint64))
+    lanes = 1 if counts is None else counts.shape[0]
+    lane_of = gidx * lanes // n_total
+    imp = np.zeros(n, np.int64) if imp is None else np.array(imp, np.int64)
+    sep = np.zeros(n, np.int64) if sep is None else np.array(sep, np.int64)
+    sq = p.lam * math.sqrt(dt)
+    beta = p.beta
+    n_fb = 0
+    for j in range(nsteps):
+        s = s0 + j
+        x1, v1, ok = tab_step(theta, phi, s % K, beta, tables)
+        fb = np.nonzero(~ok)[0]
+        if fb.size:
+            t = s * dt
+            xf, vf = theta[fb], phi[fb]
+            tau = t - math.floor(t)
+            c_start = rflow.start_region(xf, vf, np.full(fb.size, tau), 1.0, rflow._consts(p)) != rflow.FREE
+            xe, ve, npl, nmi = rflow.flow_exact_events(xf, vf, t, dt, p)
+            ent = npl + nmi
+            imp[fb] += ent
+            sep[fb] += ent + c_start.astype(np.int64) - (np.abs(xe) > beta)
+            x1[fb], v1[fb] = xe, ve
+            n_fb += fb.size
+        theta = x1
+        phi = v1 + sq * normal(key, s, DRAW_NOISE)
+        s1 = s + 1
+        if hist_stride > 0 and s1 >= hist_from and (s1 - hist_from) % hist_stride == 0:
+            counts, outside = histogram(theta, phi, grid, lanes, lane_of, counts, outside)
+    return theta, phi, counts, outside, imp, sep, n_fb
