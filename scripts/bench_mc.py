@@ -1,124 +1,138 @@
 #!/usr/bin/env python
-"""Benchmark: Monte Carlo path-steps per second, Taichi ensemble kernel vs the vectorised numpy twin.
+"""Benchmark: Monte Carlo path-steps per second of ``run_mc`` (tabulated exact steps) against today's direct
+exact stepper and a plain vectorised numpy RK4 ensemble, side by side in this process.
 
-What: N paths of eq. (11) (Table 1, Fig. 6 start) advanced by the RKM step of eq. (16) with the same
-deterministic scheme (--flow exact: exact piecewise-linear flow map; rk4: RK4 with switch location) and the
-same counter RNG, once by ``taichi_gear.kernels.mc.advance`` (one thread per path) and once by
-``taichi_gear.reference.mc.advance`` (numpy, vectorised over paths). Both in this process, warm (the
-kernel compile is timed separately). Prints path-steps/s of each and their ratio; also the kernel with
-the in-kernel histogram updated after every step (what a period average costs), and the kernel-vs-numpy
-agreement of the final states.
+What: N paths of eq. (11) (Table 1, Fig. 6 start, Δt = --dt) on the 256x128 PI grid, three ways:
 
-``--full`` also times a real ``run_mc`` of 1e5 paths x 100 periods at dt = 0.01 and extrapolates linearly
-to 1e6 paths x 1000 periods (x100; path-steps scale linearly, memory 64 MB -> 640 MB).
+* ``table``  : ``run_mc(stepper='table')`` -- tabulated per-phase affine steps of the exact flow, the
+               crossing solver only where a crossing of Θ = ±β cannot be ruled out (kernels/mc_tab.py);
+* ``direct`` : ``run_mc(stepper='direct')`` -- the exact crossing solver in every step (kernels/mc.py,
+               what ``taichi-gear mc`` ran before the tables);
+* ``numpy``  : a plain vectorised numpy RK4-Maruyama ensemble (RK4 on the nonsmooth right-hand side with
+               B(Θ) = Θ − clip(Θ, −β, β), then Φ += λ√Δt Z from numpy's generator), defined below.
 
-Run time: default ~1 min on 2 CPU cores (``--full`` adds ~1-5 min); ``--quick`` a few seconds.
-Command:  python scripts/bench_mc.py [--quick] [--flow exact|rk4] [--paths N] [--steps S] [--arch cpu|cuda] [--full]
+Each is run for 1 and for 6 periods (wall clock, after a warm-up run that compiles the kernels); the rate is
+N · 5/Δt / (t6 − t1), so start-up, compilation and the final histogram cancel. The ratios table/numpy and
+table/direct are printed per repeat and as min..max over the repeats (the machine may be shared). Also:
+max |ΔΘ|, |ΔΦ| between the table and direct final states of the same seed (same paths to round-off), the
+fraction of table steps that used the crossing solver, and the impacts per path.
+
+``--arch cuda`` runs the Taichi contenders on the GPU (the numpy one stays on the CPU); ``--precision f32``
+gives the table stepper an f32 state; ``--chunk-paths`` streams the paths in chunks.
+
+Run time: default (2e5 paths, 2 repeats) about 3-6 min on 2 shared CPU cores; ``--quick`` ~1 min.
+Command:  python scripts/bench_mc.py [--quick] [--paths N] [--dt DT] [--repeats R] [--arch cpu|cuda]
+          [--precision f64|f32] [--chunk-paths C] [--skip-numpy] [--skip-direct]
 """
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 
 import numpy as np
 
 
+def numpy_rk4_ensemble(p, n, periods, dt, seed, init):
+    """Plain vectorised numpy RK4-Maruyama: RK4 of the drift of eq. (11), then the noise increment. (Θ, Φ)."""
+    rng = np.random.default_rng(seed)
+    th = init.mt + init.st * rng.standard_normal(n)
+    ph = init.mp + init.sp * rng.standard_normal(n)
+    a0 = 4 * math.pi * p.delta
+    k2 = 2 * p.kappa
+    beta, delta, eps = p.beta, p.delta, p.eps
+    sq = p.lam * math.sqrt(dt)
+    spp = round(1 / dt)
+
+    def acc(t, x, v):
+        return a0 - delta * v - k2 * (x - np.clip(x, -beta, beta)) + eps * math.cos(2 * math.pi * t)
+
+    for s in range(periods * spp):
+        t = s * dt
+        k1x, k1v = ph, acc(t, th, ph)
+        k2x = ph + 0.5 * dt * k1v
+        k2v = acc(t + 0.5 * dt, th + 0.5 * dt * k1x, k2x)
+        k3x = ph + 0.5 * dt * k2v
+        k3v = acc(t + 0.5 * dt, th + 0.5 * dt * k2x, k3x)
+        k4x = ph + dt * k3v
+        k4v = acc(t + dt, th + dt * k3x, k4x)
+        th = th + dt / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+        ph = ph + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v) + sq * rng.standard_normal(n)
+    return th, ph
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--flow", default="exact", choices=("exact", "rk4"))
-    ap.add_argument("--paths", type=int, default=200_000, help="paths of the Taichi ensemble")
-    ap.add_argument("--numpy-paths", type=int, default=20_000, help="paths of the numpy ensemble")
-    ap.add_argument("--steps", type=int, default=200, help="steps timed (dt = --dt)")
+    ap.add_argument("--paths", type=int, default=200_000)
     ap.add_argument("--dt", type=float, default=0.01)
+    ap.add_argument("--repeats", type=int, default=2, help="whole measurements repeated (shared machines)")
     ap.add_argument("--arch", default="cpu")
-    ap.add_argument("--repeats", type=int, default=3, help="timings repeated, best kept (shared machines)")
-    ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
-    ap.add_argument("--full", action="store_true", help="also time run_mc 1e5 paths x 100 periods, dt 0.01")
+    ap.add_argument("--precision", default="f64", choices=("f64", "f32"), help="state of the table stepper")
+    ap.add_argument("--chunk-paths", type=int, default=None)
+    ap.add_argument("--skip-numpy", action="store_true")
+    ap.add_argument("--skip-direct", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="2e4 paths, 1 repeat (smoke test)")
     a = ap.parse_args(argv)
     if a.quick:
-        a.paths, a.numpy_paths, a.steps, a.repeats = 2000, 500, 10, 1
+        a.paths, a.repeats = 20_000, 1
 
     from taichi_gear import backend
     from taichi_gear.grid import default_grid
     from taichi_gear.initial import default_init
+    from taichi_gear.montecarlo import run_mc
     from taichi_gear.params import preset
-    from taichi_gear.reference import mc as R
 
     info = backend.init(a.arch, "f64")
-    import taichi as ti
-    from taichi_gear.kernels import mc as K
-
     p = preset("table1")
     g = default_grid(p, (256, 128))
     ini = default_init(p)
-    code = R.SCHEMES[a.flow]
-    gargs = (g.theta_min, 1.0 / g.dtheta, g.phi_min, 1.0 / g.dphi)
-    kp = (p.beta, p.delta, p.eps, p.kappa, p.lam)
-    seed = 1
-    print(f"bench_mc: flow={a.flow}, dt={a.dt}, arch={info['arch']}, Table 1, Fig. 6 start")
+    N, seed = a.paths, 1
+    spp = round(1 / a.dt)
+    print(f"bench_mc: Table 1, Fig. 6 start, {N} paths, dt={a.dt}, arch={info['arch']}, table state {a.precision}; "
+          f"rates from 6 minus 1 periods (wall clock)")
 
-    N = a.paths
-    th = ti.ndarray(ti.f64, shape=(N,)); ph = ti.ndarray(ti.f64, shape=(N,))
-    c = ti.ndarray(ti.i64, shape=(1,) + g.shape); o = ti.ndarray(ti.i64, shape=(1,))
-    c.fill(0); o.fill(0)
-    K.init_paths(th, ph, seed, 0, ini.mt, ini.mp, ini.st, ini.sp)
-    t0 = time.perf_counter()
-    K.advance(th, ph, seed, 0, N, 0, 1, a.dt, code, *kp, 0, 0, c, o, *gargs)
-    ti.sync()
-    t_compile = time.perf_counter() - t0
-    t_k = t_kh = float("inf")
-    s = 1
-    for _ in range(a.repeats):          # the paths keep moving: each repeat times the next a.steps steps
+    def mc(stepper, periods, keep=False):
+        prec = a.precision if stepper == "table" else "f64"
         t0 = time.perf_counter()
-        K.advance(th, ph, seed, 0, N, s, a.steps, a.dt, code, *kp, 0, 0, c, o, *gargs)
-        ti.sync()
-        t_k = min(t_k, time.perf_counter() - t0)
-        s += a.steps
-        t0 = time.perf_counter()
-        K.advance(th, ph, seed, 0, N, s, a.steps, a.dt, code, *kp, s, 1, c, o, *gargs)
-        ti.sync()
-        t_kh = min(t_kh, time.perf_counter() - t0)
-        s += a.steps
-    rate_k = N * a.steps / t_k
-    rate_kh = N * a.steps / t_kh
+        r = run_mc(p, g, dt=a.dt, periods=periods, paths=N, seed=seed, init=ini, progress=False, stepper=stepper,
+                   precision=prec, chunk_paths=a.chunk_paths, keep_paths=keep, snapshot_times=[0, periods])
+        return time.perf_counter() - t0, r
 
-    Nn = min(a.numpy_paths, N)
-    thn, phn = R.init_paths(Nn, seed, ini)
-    thn, phn, _, _ = R.advance(thn, phn, p, seed=seed, s0=0, nsteps=1, dt=a.dt, scheme=a.flow, n_total=N)
-    t_n = float("inf")
-    s = 1
-    for r in range(a.repeats):
-        t0 = time.perf_counter()
-        thn, phn, _, _ = R.advance(thn, phn, p, seed=seed, s0=s, nsteps=a.steps, dt=a.dt, scheme=a.flow, n_total=N)
-        t_n = min(t_n, time.perf_counter() - t0)
-        s += a.steps
-        if r == 0:
-            th_chk, ph_chk = thn.copy(), phn.copy()
-    rate_n = Nn * a.steps / t_n
-
-    # agreement of the first Nn paths after 1 + steps steps (kernel rerun from the start on those paths)
-    th2 = np.zeros(Nn); ph2 = np.zeros(Nn)
-    K.init_paths(th2, ph2, seed, 0, ini.mt, ini.mp, ini.st, ini.sp)
-    K.advance(th2, ph2, seed, 0, N, 0, 1 + a.steps, a.dt, code, *kp, 0, 0, c, o, *gargs)
-    dth = float(np.nanmax(np.abs(th2 - th_chk)))
-    dph = float(np.nanmax(np.abs(ph2 - ph_chk)))
-
-    print(f"  taichi kernel : {N} paths x {a.steps} steps in {t_k:.3f} s -> {rate_k:.3g} path-steps/s "
-          f"(compile {t_compile:.2f} s; best of {a.repeats})")
-    print(f"  taichi + hist : {rate_kh:.3g} path-steps/s (histogram updated after every step)")
-    print(f"  numpy twin    : {Nn} paths x {a.steps} steps in {t_n:.3f} s -> {rate_n:.3g} path-steps/s (best of {a.repeats})")
-    print(f"  ratio taichi/numpy = {rate_k / rate_n:.2f}x   (kernel vs twin after {1 + a.steps} steps: "
-          f"max |dΘ| {dth:.2e}, max |dΦ| {dph:.2e})")
-
-    if a.full:
-        from taichi_gear.montecarlo import run_mc
-        t0 = time.perf_counter()
-        res = run_mc(p, g, dt=0.01, periods=100, paths=100_000, seed=seed, flow=a.flow, progress=True, arch=a.arch)
-        wall = time.perf_counter() - t0
-        print(f"  run_mc 1e5 paths x 100 periods (dt 0.01, {a.flow}): {wall:.1f} s wall "
-              f"({res.meta['timings']['path_steps_per_s']:.3g} path-steps/s); extrapolated 1e6 x 1000: "
-              f"{wall * 100 / 3600:.2f} h (x100, linear)")
+    contenders = ["table"] + ([] if a.skip_direct else ["direct"])
+    for st in contenders:                                          # warm-up: compile outside the timings
+        run_mc(p, g, dt=a.dt, periods=1, paths=min(N, 1000), seed=seed, init=ini, progress=False, stepper=st,
+               precision=a.precision if st == "table" else "f64", snapshot_times=[0, 1])
+    ratios = {"numpy": [], "direct": []}
+    for rep in range(a.repeats):
+        rate = {}
+        extra = {}
+        for st in contenders:
+            t1, r1 = mc(st, 1, keep=True)
+            t6, _ = mc(st, 6)
+            rate[st] = N * 5 * spp / (t6 - t1)
+            extra[st] = r1
+        if not a.skip_numpy:
+            t0 = time.perf_counter(); numpy_rk4_ensemble(p, N, 1, a.dt, seed, ini); t1 = time.perf_counter() - t0
+            t0 = time.perf_counter(); numpy_rk4_ensemble(p, N, 6, a.dt, seed, ini); t6 = time.perf_counter() - t0
+            rate["numpy"] = N * 5 * spp / (t6 - t1)
+        rt = extra["table"]
+        print(f"  repeat {rep + 1}: " + ", ".join(f"{k} {v:.3g}" for k, v in rate.items()) + " path-steps/s")
+        if "numpy" in rate:
+            ratios["numpy"].append(rate["table"] / rate["numpy"])
+        if "direct" in rate:
+            ratios["direct"].append(rate["table"] / rate["direct"])
+            rd = extra["direct"]
+            dth = np.nanmax(np.abs(rt.arrays["theta_paths"] - rd.arrays["theta_paths"]))
+            dph = np.nanmax(np.abs(rt.arrays["phi_paths"] - rd.arrays["phi_paths"]))
+            print(f"    table vs direct after 1 period, same seed: max |dΘ| {dth:.2e} ({dth / p.beta:.1e} β), "
+                  f"max |dΦ| {dph:.2e}; histograms equal: {np.array_equal(rt.arrays['pdf'], rd.arrays['pdf'])}")
+        print(f"    table: crossing solver in {100 * rt.meta['timings']['fallback_fraction']:.2f}% of the steps, "
+              f"impacts per path in period 1 {float(rt.arrays['impacts_mean']):.3g}")
+    for k, v in ratios.items():
+        if v:
+            print(f"  ratio table/{k} = {min(v):.2f}x .. {max(v):.2f}x over {len(v)} repeat(s)  "
+                  f"(goal >= {3 if k == 'numpy' else 2}x)")
     return 0
 
 

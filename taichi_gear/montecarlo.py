@@ -385,6 +385,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     shape = grid.shape
     gargs = (grid.theta_min, 1.0 / grid.dtheta, grid.phi_min, 1.0 / grid.dphi)
     real = ti.f32 if f32 else ti.f64
+    lanes = KT.LANES_CPU if binfo.get("arch") in ("x64", "arm64", "cpu") else 1
     C = v["chunk"]
     chunks = [(c0, min(C, N - c0)) for c0 in range(0, N, C)]
     c_mean = ti.ndarray(ti.i64, shape=(B,) + shape)
@@ -457,7 +458,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         else:
             step = 0
             if f32:
-                KT.init_paths_real(th, ph, v["seed"], p0, *_init_args(v["init"]))
+                KT.init_paths_real(th, ph, v["seed"], p0, *_init_args(v["init"]), real)
             else:
                 K.init_paths(th, ph, v["seed"], p0, *_init_args(v["init"]))
         step0 = step
@@ -500,7 +501,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                 t1 = time.perf_counter()
                 if tabulated:
                     KT.advance_tab(th, ph, imp, sep, v["seed"], p0, N, step, m, float(dt), tP, tD, tU, tQ, *kargs,
-                                   hist_from, stride, c_mean, o_mean, n_fb, *gargs, real)
+                                   hist_from, stride, c_mean, o_mean, n_fb, *gargs, real, lanes)
                 else:
                     K.advance(th, ph, v["seed"], p0, N, step, m, float(dt), code, *kargs, hist_from, stride,
                               c_mean, o_mean, *gargs)

@@ -30,7 +30,7 @@ def _times(text):
 
 
 def add_arguments(p):
-    from ..montecarlo import DEFAULT_BATCHES, FLOWS
+    from ..montecarlo import DEFAULT_BATCHES, FLOWS, PRECISIONS, STEPPERS
     add_grid_arguments(p, DEFAULT_GRID, "histogram cells")
     p.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"time step 1/K (default {DEFAULT_DT})")
     p.add_argument("--periods", type=int, default=DEFAULT_PERIODS, help=f"forcing periods (default {DEFAULT_PERIODS})")
@@ -39,6 +39,13 @@ def add_arguments(p):
     p.add_argument("--init", default=None, metavar="SPEC", help="gauss:MT,MP,ST,SP, fig6 (default) or fig9")
     p.add_argument("--flow", default="exact", choices=FLOWS,
                    help="deterministic step: exact flow map, rk4 with switch, or em (Euler-Maruyama, tiny dt only)")
+    p.add_argument("--stepper", default=None, choices=STEPPERS,
+                   help="exact flow stepping: table (tabulated steps, crossing solver only where needed; default "
+                        "for --flow exact) or direct (crossing solver every step); same paths to round-off")
+    p.add_argument("--precision", default="f64", choices=PRECISIONS,
+                   help="path state type (f32 for GPUs, table stepper only; histograms are exact counts)")
+    p.add_argument("--chunk-paths", type=int, default=None, metavar="N",
+                   help="paths simulated at once (default: all, up to 2^24 / the memory limit); results do not depend on it")
     p.add_argument("--snapshots", default=None, metavar="T1,T2,...", help="snapshot times (default: 0 and ~20 periods)")
     p.add_argument("--mean-periods", type=int, default=1, metavar="M", help="average over the last M periods (default 1)")
     p.add_argument("--mean-phases", type=int, default=None, metavar="K", help="phases per period in the average (default 1/dt)")
@@ -58,12 +65,17 @@ def run(args) -> int:
     res = run_mc(params, grid, dt=args.dt, periods=args.periods, paths=args.paths, seed=args.seed, init=args.init,
                  flow=args.flow, snapshot_times=snaps, mean_periods=args.mean_periods, mean_phases=args.mean_phases,
                  out_dir=args.out, checkpoint_every=args.checkpoint_every, resume=args.resume,
-                 progress=not args.quiet, batches=args.batches, arch=args.arch)
+                 progress=not args.quiet, batches=args.batches, arch=args.arch, stepper=args.stepper,
+                 precision=args.precision, chunk_paths=args.chunk_paths)
     t = res.meta["timings"]
     print(f"mc: {res.status}: {res.message}")
+    extra = ""
+    if "impacts_mean" in res.arrays:
+        extra = (f"; impacts/path {float(res.arrays['impacts_mean']):.3g}, crossing solver in "
+                 f"{100 * t['fallback_fraction']:.2g}% of the steps")
     print(f"mc: wrote {args.out}/result.npz ({t['wall_s']:.1f} s, {t['path_steps_per_s']:.3g} path-steps/s on "
           f"{res.meta['arch']}); region masses lower/free/upper = "
-          + "/".join(f"{x:.3f}" for x in res.arrays["region_mass"]))
+          + "/".join(f"{x:.3f}" for x in res.arrays["region_mass"]) + extra + f"; status {res.status}")
     return 0
 
 

@@ -46,11 +46,13 @@ from . import rng
 from .flow import _phi12, _sinh, flow_exact_events
 from .mc import _bin
 
-__all__ = ["build_tables", "advance_tab", "TAB_MARGIN", "TAB_ULPS", "N_CONST"]
+__all__ = ["build_tables", "advance_tab", "init_paths_real", "histogram_real", "TAB_MARGIN", "TAB_ULPS", "N_CONST",
+           "LANES_CPU"]
 
 TAB_MARGIN = 1e-6     # relative safety margin on the curvature bounds M of the certificate
 TAB_ULPS = 64.0       # absolute margin: this many ulps of |Θ0| + |Θ1| (round-off of the affine image)
 N_CONST = 6           # entries of the scalar table Q: mf0, mf1, mc0, mc1, 2κ, unused
+LANES_CPU = 4         # paths per thread on CPUs (independent dependency chains); 1 on GPUs
 
 TWO_PI = 2.0 * math.pi
 FOUR_PI = 4.0 * math.pi
@@ -156,31 +158,39 @@ def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, dt: ti.f64,
 
 
 @ti.func
-def tab_step(real: ti.template(), x, v, k: ti.i32, beta, P: ti.template(), D: ti.template(), U: ti.template(),
-             Q: ti.template(), ulp):
-    """Affine step of phase k and its certificate: vector (Θ1, Φ1, ok), ok = 1 where proven in-region.
+def tab_step(real: ti.template(), L: ti.template(), x, v, k: ti.i32, beta, Pf, Pc, D: ti.template(),
+             U: ti.template(), q, ulp):
+    """Affine step of phase k for L paths (L-vectors x, v) and its certificate: (Θ1, Φ1, ok) L-vectors.
 
-    All arithmetic in ``real``; beta and ulp are ``real`` scalars, the tables f64 (cast on load).
+    ok[l] = 1 where path l provably stays in its region over the step (0 for NaN). Arithmetic in ``real``:
+    x, v, beta, ulp and the hoisted tables Pf, Pc (P of free play / contact, 4-vectors) and q (Q[0:5]) are
+    ``real``; D (2, K, 2) and U (K, 2) are f64 ndarrays, cast on load.
     """
     one = ti.cast(1.0, real)
     b = x - ti.math.clamp(x, -beta, beta)              # B(Θ) of eq. (3)
-    r = 1 if b != 0.0 else 0
-    x1 = x + ti.cast(P[r, 0], real) * b + ti.cast(P[r, 1], real) * v + ti.cast(D[r, k, 0], real)
-    v1 = ti.cast(P[r, 2], real) * b + ti.cast(P[r, 3], real) * v + ti.cast(D[r, k, 1], real)
+    c = b != 0.0
+    p0 = ti.select(c, Pc[0], Pf[0])
+    p1 = ti.select(c, Pc[1], Pf[1])
+    p2 = ti.select(c, Pc[2], Pf[2])
+    p3 = ti.select(c, Pc[3], Pf[3])
+    d1 = ti.Vector([ti.cast(D[ti.select(c[l], 1, 0), k, 0], real) for l in ti.static(range(L))], dt=real)
+    d2 = ti.Vector([ti.cast(D[ti.select(c[l], 1, 0), k, 1], real) for l in ti.static(range(L))], dt=real)
+    x1 = x + p0 * b + p1 * v + d1
+    v1 = p2 * b + p3 * v + d2
     ax = ti.abs(x)
     # free: β − max(|Θ0|, |Θ1|) > M_f Δt²/8;  contact: min(|Θ0|, σΘ1) − β > M_c Δt²/8
     sig = ti.select(x > 0.0, one, -one)
     w0 = b - ti.cast(U[k, 0], real)
     wv0 = v - ti.cast(U[k, 1], real)
-    en = ti.cast(Q[4], real) * w0 * w0 + wv0 * wv0
+    en = q[4] * w0 * w0 + wv0 * wv0
     g_f = beta - ti.max(ax, ti.abs(x1))
-    m_f = ti.cast(Q[0], real) + ti.cast(Q[1], real) * ti.abs(v)
+    m_f = q[0] + q[1] * ti.abs(v)
     g_c = ti.min(ax, sig * x1) - beta
-    m_c = ti.cast(Q[2], real) + ti.cast(Q[3], real) * ti.sqrt(en)
-    g = ti.select(r == 1, g_c, g_f)
-    m = ti.select(r == 1, m_c, m_f) + ulp * (ax + ti.abs(x1))
-    ok = ti.select(g > m, one, 0.0 * one)              # 0 for NaN
-    return ti.Vector([x1, v1, ok], dt=real)
+    m_c = q[2] + q[3] * ti.sqrt(en)
+    g = ti.select(c, g_c, g_f)
+    m = ti.select(c, m_c, m_f) + ulp * (ax + ti.abs(x1))
+    ok = ti.select(g > m, 1, 0)
+    return x1, v1, ok
 
 
 @ti.kernel
@@ -189,81 +199,104 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                 P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d,
                 beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, lam: ti.f64,
                 hist_from: ti.i64, hist_stride: ti.i64, counts: i64_3d, outside: i64_1d, fallback: i64_1d,
-                th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, real: ti.template()):
+                th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, real: ti.template(),
+                L: ti.template()):
     """Advance every path by ``nsteps`` steps of eq. (16) from step index ``s0`` (tabulated exact flow).
 
     Same contract as ``kernels.mc.advance`` with ``SCHEME_EXACT`` (same noise draws, same histogram rule,
     same lanes), plus: imp, sep (N,) i32 accumulate impacts and separations of each path; ``fallback`` (1,)
     i64 accumulates the steps that needed the crossing solver. th, ph: (N,) arrays of dtype ``real``.
-    The tables come from ``build_tables`` with the same dt and K = D.shape[1] = 1/dt.
+    The tables come from ``build_tables`` with the same dt and K = D.shape[1] = 1/dt. Each thread runs
+    ``L`` paths side by side (independent dependency chains: instruction-level parallelism on CPUs;
+    L = 1 on GPUs); the result does not depend on L.
     """
     n_lanes = counts.shape[0]
     n_th = counts.shape[1]
     n_ph = counts.shape[2]
     nk = D.shape[1]
+    n = th.shape[0]
     sq = lam * ti.sqrt(dt)
     ulp = ti.cast(TAB_ULPS * 2.220446049250313e-16, real)
     if ti.static(real == ti.f32):
         ulp = ti.cast(TAB_ULPS * 1.1920929e-07, real)
     rbeta = ti.cast(beta, real)
-    for i in range(th.shape[0]):
-        gi = path0 + i
-        key = rng.path_key(seed, gi)
-        lane = ti.cast(gi * n_lanes // n_total, ti.i32)
-        x = ti.cast(th[i], real)
-        v = ti.cast(ph[i], real)
+    Pf = ti.Vector([P[0, 0], P[0, 1], P[0, 2], P[0, 3]], dt=real)
+    Pc = ti.Vector([P[1, 0], P[1, 1], P[1, 2], P[1, 3]], dt=real)
+    q = ti.Vector([Q[0], Q[1], Q[2], Q[3], Q[4]], dt=real)
+    # next step end k = s + 1 that is histogrammed (k >= hist_from, (k − hist_from) % stride == 0)
+    nxt0 = ti.i64(-1)
+    if hist_stride > 0:
+        nxt0 = hist_from
+        if s0 + 1 > hist_from:
+            nxt0 = hist_from + ((s0 + 1 - hist_from + hist_stride - 1) // hist_stride) * hist_stride
+    for grp in range(n // L + (1 if n % L != 0 else 0)):
+        i0 = grp * L
+        valid = ti.Vector([1 if i0 + l < n else 0 for l in ti.static(range(L))], dt=ti.i32)
+        key = ti.Vector([rng.path_key(seed, path0 + i0 + l) for l in ti.static(range(L))], dt=ti.u64)
+        lane = ti.Vector([ti.cast((path0 + i0 + l) * n_lanes // n_total, ti.i32) for l in ti.static(range(L))],
+                         dt=ti.i32)
+        x = ti.Vector([ti.cast(th[ti.min(i0 + l, n - 1)], real) for l in ti.static(range(L))], dt=real)
+        v = ti.Vector([ti.cast(ph[ti.min(i0 + l, n - 1)], real) for l in ti.static(range(L))], dt=real)
         k = ti.cast(s0 % nk, ti.i32)
-        n_imp = 0
-        n_sep = 0
+        n_imp = ti.Vector([0 for l in ti.static(range(L))], dt=ti.i32)
+        n_sep = ti.Vector([0 for l in ti.static(range(L))], dt=ti.i32)
         n_fb = ti.i64(0)
+        nxt = nxt0
         for j in range(nsteps):
             s = s0 + j
-            r = tab_step(real, x, v, k, rbeta, P, D, U, Q, ulp)
-            if r[2] > 0.5:
-                x = r[0]
-                v = r[1]
-            else:
-                xd = ti.cast(x, ti.f64)
-                vd = ti.cast(v, ti.f64)
+            x1, v1, ok = tab_step(real, L, x, v, k, rbeta, Pf, Pc, D, U, q, ulp)
+            if ok.min() == 0:
                 t = ti.cast(s, ti.f64) * dt
-                # in contact at the start (start-region rule of flow.py on Θ = ±β: where it moves to)
-                acc = FOUR_PI * delta - delta * vd + eps * ti.cos(TWO_PI * (t - ti.floor(t)))
-                c_start = 1 if ti.abs(xd) > beta else 0
-                if ti.abs(xd) == beta:
-                    d = vd * ti.select(xd > 0.0, 1.0, -1.0)
-                    a = acc * ti.select(xd > 0.0, 1.0, -1.0)
-                    c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
-                e = flow_exact_events(xd, vd, t, dt, beta, delta, eps, kappa)
-                ent = ti.cast(e[2] + e[3], ti.i32)
-                c_end = 1 if ti.abs(e[0]) > beta else 0
-                n_imp += ent
-                n_sep += ent + c_start - c_end
-                n_fb += 1
-                x = ti.cast(e[0], real)
-                v = ti.cast(e[1], real)
-            v += ti.cast(sq * rng.normal(key, s, rng.DRAW_NOISE), real)
+                acc0 = FOUR_PI * delta + eps * ti.cos(TWO_PI * (t - ti.floor(t)))
+                for l in range(ti.min(L, n - i0)):      # runtime bound: one copy of the solver (no unrolling)
+                    if ok[l] == 0:
+                        xd = ti.cast(x[l], ti.f64)
+                        vd = ti.cast(v[l], ti.f64)
+                        # in contact at the start (start-region rule of flow.py on Θ = ±β: where it moves to)
+                        c_start = 1 if ti.abs(xd) > beta else 0
+                        if ti.abs(xd) == beta:
+                            sg = 1.0 if xd > 0.0 else -1.0
+                            d = vd * sg
+                            a = (acc0 - delta * vd) * sg
+                            c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
+                        e = flow_exact_events(xd, vd, t, dt, beta, delta, eps, kappa)
+                        ent = ti.cast(e[2] + e[3], ti.i32)
+                        c_end = 1 if ti.abs(e[0]) > beta else 0
+                        n_imp[l] += ent
+                        n_sep[l] += ent + c_start - c_end
+                        n_fb += 1
+                        x1[l] = ti.cast(e[0], real)
+                        v1[l] = ti.cast(e[1], real)
+            z = ti.Vector([ti.cast(sq * rng.normal(key[l], s, rng.DRAW_NOISE), real) for l in ti.static(range(L))],
+                          dt=real)
+            x = x1
+            v = v1 + z
             k += 1
             if k == nk:
                 k = 0
-            s1 = s + 1
-            if hist_stride > 0 and s1 >= hist_from and (s1 - hist_from) % hist_stride == 0:
-                _bin(ti.cast(x, ti.f64), ti.cast(v, ti.f64), lane, counts, outside, th_min, inv_hth, n_th,
-                     ph_min, inv_hph, n_ph)
-        th[i] = x
-        ph[i] = v
-        imp[i] += n_imp
-        sep[i] += n_sep
+            if s + 1 == nxt:
+                nxt += hist_stride
+                for l in ti.static(range(L)):
+                    if valid[l] == 1:
+                        _bin(ti.cast(x[l], ti.f64), ti.cast(v[l], ti.f64), lane[l], counts, outside, th_min, inv_hth,
+                             n_th, ph_min, inv_hph, n_ph)
+        for l in ti.static(range(L)):
+            if valid[l] == 1:
+                th[i0 + l] = x[l]
+                ph[i0 + l] = v[l]
+                imp[i0 + l] += n_imp[l]
+                sep[i0 + l] += n_sep[l]
         ti.atomic_add(fallback[0], n_fb)
 
 
 @ti.kernel
 def init_paths_real(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), seed: ti.u64, path0: ti.i64,
-                    mt: ti.f64, mp: ti.f64, st: ti.f64, sp: ti.f64):
-    """``kernels.mc.init_paths`` for state arrays of any float dtype (the draws in f64, then rounded)."""
+                    mt: ti.f64, mp: ti.f64, st: ti.f64, sp: ti.f64, real: ti.template()):
+    """``kernels.mc.init_paths`` for state arrays of dtype ``real`` (the draws in f64, then rounded)."""
     for i in range(th.shape[0]):
         key = rng.path_key(seed, path0 + i)
-        th[i] = mt + st * rng.normal(key, 0, rng.DRAW_INIT)
-        ph[i] = mp + sp * rng.normal(key, 0, rng.DRAW_INIT + 1)
+        th[i] = ti.cast(mt + st * rng.normal(key, 0, rng.DRAW_INIT), real)
+        ph[i] = ti.cast(mp + sp * rng.normal(key, 0, rng.DRAW_INIT + 1), real)
 
 
 @ti.kernel
