@@ -77,8 +77,14 @@ def region_masses(pdf, theta, phi, beta):
 
 
 def _at_theta(pdf, theta, level):
-    """p(level, Φ) by linear interpolation between the Θ nodes."""
-    x = (level - theta[0]) / _h(theta)
+    """p(level, Φ) by linear interpolation between the Θ nodes (zero beyond the outer nodes, as outside the box)."""
+    h = _h(theta)
+    if level < theta[0] or level > theta[-1]:
+        # between the outer node and the box edge: towards zero at the edge; beyond the box: zero
+        edge = pdf[0] if level < theta[0] else pdf[-1]
+        f = 1.0 - abs(level - (theta[0] if level < theta[0] else theta[-1])) / (0.5 * h)
+        return edge * max(f, 0.0)
+    x = (level - theta[0]) / h
     i = int(np.clip(np.floor(x), 0, len(theta) - 2))
     f = x - i
     return (1 - f) * pdf[i] + f * pdf[i + 1]

@@ -1,5 +1,10 @@
 """Path integration: evolve a PDF of eq. (11) by PI steps (eqs. 12-18) and save it.
 
+By default the box, the cells and (for --stationary) the step are chosen from the physics of the job
+(``autogrid``): explicit --grid/--theta-range/--phi-range/--dt override. Every result carries a status
+(ok / warning / unreliable, ``trust``); the last printed line starts with it, and an unreliable result
+exits with code 3 unless --accept-unreliable.
+
 Writes DIR/result.npz and DIR/meta.json (``io.save_result``): the final PDF, the mean over the last
 period, snapshots, marginals and the per-step bookkeeping (mass, mass that left the grid, negative
 values). Checkpoints go to DIR/checkpoint.npz; ``--resume`` continues from there.
@@ -10,22 +15,29 @@ from __future__ import annotations
 
 import sys
 
-from ..grid import add_grid_arguments, grid_from_args
+from ..autogrid import COARSE_FACTOR as COARSE
+from ..grid import parse_grid, parse_range
 from ..initial import parse_init
 from ..params import ParamError
+from ..trust import DEFAULT_TOL as TOL_DEFAULT
 
 USES_PARAMS = True
 
-DEFAULT_GRID = "256x128"
+DEFAULT_GRID = "auto"
 DEFAULT_DT = 0.05
+DEFAULT_STATIONARY_DT = 0.25
 DEFAULT_PERIODS = 1000
 DEFAULT_CHECKPOINT_EVERY = 100
 DEFAULT_SNAPSHOT_EVERY = 10
 
 
 def add_arguments(p):
-    add_grid_arguments(p, DEFAULT_GRID)
-    p.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"time step 1/K (default {DEFAULT_DT})")
+    p.add_argument("--grid", default=DEFAULT_GRID, metavar="NTHxNPHI",
+                   help="cells in theta x phi (default auto: cells per sigma of the PDF, bounded by memory)")
+    p.add_argument("--theta-range", default=None, metavar="A,B", help="theta box (default: from the job's physics)")
+    p.add_argument("--phi-range", default=None, metavar="A,B", help="phi box (default: from the job's physics)")
+    p.add_argument("--dt", type=float, default=None,
+                   help=f"time step 1/K (default {DEFAULT_DT}; --stationary {DEFAULT_STATIONARY_DT})")
     p.add_argument("--periods", type=int, default=DEFAULT_PERIODS, help=f"forcing periods (default {DEFAULT_PERIODS})")
     p.add_argument("--interp", default="bspline", choices=("linear", "bspline"),
                    help="interpolation at the pre-images (default bspline)")
@@ -43,46 +55,83 @@ def add_arguments(p):
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--stationary", action="store_true",
                    help="solve for the asymptotic periodic PDF (fixed point of the one-period operator) instead of stepping")
-    p.add_argument("--tol", type=float, default=1e-10, help="--stationary: Arnoldi tolerance (default 1e-10)")
+    p.add_argument("--tol", type=float, default=TOL_DEFAULT,
+                   help=f"tolerance on the L1 error estimate (difference to a solve with {COARSE:g}x the cells per "
+                        f"axis): unreliable above it, warning above tol/2 (default {TOL_DEFAULT:g})")
+    p.add_argument("--arnoldi-tol", type=float, default=1e-10, help="--stationary: ARPACK tolerance (default 1e-10)")
+    p.add_argument("--error-estimate", default="auto", choices=("auto", "on", "off"),
+                   help="second solve at coarser resolution (stationary: auto = on; time stepping: auto = when cheap)")
+    p.add_argument("--accept-unreliable", action="store_true", help="exit 0 even when the result is unreliable")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 
 
+def _explicit(args):
+    shape = None if args.grid in (None, "auto") else parse_grid(args.grid)
+    tr = parse_range(args.theta_range, "--theta-range") if args.theta_range else None
+    pr = parse_range(args.phi_range, "--phi-range") if args.phi_range else None
+    return shape, tr, pr
+
+
 def run(args) -> int:
-    from ..pathint import run_pi, steps_per_period
+    from ..checked import run_pi_checked
+    from ..pathint import steps_per_period
+    from ..trust import exit_code
     params = args.params
-    grid = grid_from_args(args, params)
-    steps_per_period(args.dt)
+    shape, tr, pr = _explicit(args)
+    dt = args.dt if args.dt is not None else (DEFAULT_STATIONARY_DT if args.stationary else DEFAULT_DT)
+    steps_per_period(dt)
     if args.periods < 1:
         raise ParamError(f"--periods {args.periods}; allowed: integer >= 1")
     if args.checkpoint_every < 1:
         raise ParamError(f"--checkpoint-every {args.checkpoint_every}; allowed: integer >= 1")
+    if not 0 < args.tol < 2:
+        raise ParamError(f"--tol {args.tol}; allowed: 0 < tol < 2 (an L1 distance of PDFs)")
+    if not 0 < args.arnoldi_tol < 1:
+        raise ParamError(f"--arnoldi-tol {args.arnoldi_tol}; allowed: 0 < tol < 1")
     init = parse_init(args.init, params)
-    init.check_on(grid)
     if args.stationary:
-        return _run_stationary(args, params, grid, init)
-    res = run_pi(params, grid, dt=args.dt, periods=args.periods, interp=args.interp, flow=args.flow, init=init,
-                 snapshots_per_period=args.snapshots_per_period, snapshot_every=args.snapshot_every, out_dir=args.out,
-                 checkpoint_every=args.checkpoint_every, resume=args.resume, renormalise=args.renormalise,
-                 clip_negative=args.clip_negative, progress=not args.quiet,
-                 cache=False if args.no_cache else "auto", arch=args.arch)
-    t = res.meta["timings"]
-    print(f"pi: {res.status}: {res.message}")
+        return _run_stationary(args, params, shape, tr, pr, dt, init)
+    est = {"auto": "auto", "on": True, "off": False}[args.error_estimate]
+    res, v = run_pi_checked(params, periods=args.periods, dt=dt, shape=shape, theta_range=tr, phi_range=pr, init=init,
+                            tol=args.tol, estimate=est, out_dir=args.out, progress=not args.quiet,
+                            interp=args.interp, flow=args.flow, snapshots_per_period=args.snapshots_per_period,
+                            snapshot_every=args.snapshot_every, checkpoint_every=args.checkpoint_every,
+                            resume=args.resume, renormalise=args.renormalise, clip_negative=args.clip_negative,
+                            cache=False if args.no_cache else "auto", arch=args.arch)
+    m = res.meta
+    t = m["timings"]
+    g = m["grid"]
+    print(f"pi: chosen: grid {g['n_theta']}x{g['n_phi']} on theta [{g['theta_min']:.4g}, {g['theta_max']:.4g}], "
+          f"phi [{g['phi_min']:.4g}, {g['phi_max']:.4g}], dt {m['dt']:g} ({m['choice'].get('reason', '')})")
+    bk = m["bookkeeping"]
+    print(f"pi: {m['periods']} periods; mass {bk['mass_initial']:.6g} -> {bk['mass_final']:.6g}, left the grid "
+          f"{bk['mass_lost_total']:.3g}; numerical diffusion r = {m['diagnostics'].get('end', {}).get('r', float('nan')):.3g}")
+    if m.get("error_estimate"):
+        e = m["error_estimate"]
+        cg = e["coarse_grid"]
+        print(f"pi: error estimate: L1 {e['l1']:.3g} between the final PDF and the run on {cg['n_theta']}x{cg['n_phi']} "
+              f"(tol {args.tol:g})")
     print(f"pi: wrote {res.out_dir}/result.npz ({t['wall_s']:.1f} s, {t['ns_per_node_update']:.0f} ns per node update, "
-          f"cache {'on' if res.meta['cache_used'] else 'off'})")
-    return 0 if res.status in ("ok", "warning") else 1
+          f"cache {'on' if m['cache_used'] else 'off'})")
+    print(f"{v.status}: {v.reason}")
+    return exit_code(v.status, args.accept_unreliable)
 
 
-def _run_stationary(args, params, grid, init) -> int:
-    from ..stationary import run_stationary, summary_lines
-    if not 0 < args.tol < 1:
-        raise ParamError(f"--tol {args.tol}; allowed: 0 < tol < 1")
-    r = run_stationary(params, grid, dt=args.dt, interp=args.interp, flow=args.flow, init=init, tol=args.tol,
-                       out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto")
+def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
+    from ..checked import run_stationary_checked, summary_lines
+    from ..trust import exit_code
+    r = run_stationary_checked(params, shape=shape, theta_range=tr, phi_range=pr, dt=dt, interp=args.interp,
+                               flow=args.flow, init=init if args.init is not None else None,
+                               arnoldi_tol=args.arnoldi_tol, tol=args.tol, estimate=args.error_estimate != "off",
+                               out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto",
+                               progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)))
     m = r["meta"]
-    for line in summary_lines(m):
+    lines = summary_lines(m)
+    for line in lines[:-1]:
         print(f"stationary: {line}")
     print(f"stationary: wrote {args.out}/result.npz")
-    return 0 if m["status"] == "ok" else 1
+    print(lines[-1])
+    return exit_code(m["status"], args.accept_unreliable)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,290 @@
+"""The box, the resolution and the step of a PI job chosen from the physics of the job.
+
+Stationary PDF (``stationary_choice``)
+    First guess of the support: the exact ε = 0 density p ∝ exp(−(2δ/λ²)(Φ²/2 + V(Θ))),
+    V(Θ) = κ·max(|Θ| − β, 0)² − 4πδΘ (``model.exact_stationary_pdf``). Its Φ marginal is N(0, σΦ²),
+    σΦ = λ/√(2δ); its Θ marginal ∝ exp(−(2δ/λ²) V(Θ)) is evaluated on a fine 1-D grid and the box is the
+    interval where it exceeds exp(−TAIL_LOG) of its maximum (a Gaussian tail of z = √(2·TAIL_LOG) σ).
+    For ε > 0 the box is widened on each side by the linear forced response of the contact oscillator
+    (Θ amplitude ε/|ω² − (2π)²|, Φ amplitude 2π times that) and of the free flight (ε/(2π)², ε/(2π)),
+    times FORCED_MARGIN; the support is then refitted from a coarse pilot solve on that box (``refit_box``).
+    Cells: ``n_sigma_rule(δ, Δt)`` cells per σ on each axis (σΘ = σΦ/ω, ω = √(2κ), the contact spread of
+    eq. (11) at ε = 0): N_SIGMA at the paper's δΔt, fewer at large δΔt; reduced uniformly when the nodes would exceed MAX_NODES_STATIONARY (the error estimate then says what
+    that costs). Step: Δt = STATIONARY_DT: the exact flow map allows long steps, and fewer interpolations per
+    relaxation time are more accurate (measured: ``scripts/accuracy_eps0.py``, ``scripts/param_study_eps0.py``).
+
+Time stepping (``transient_choice``)
+    The region the initial PDF reaches over the requested horizon: PILOT_SAMPLES samples of the initial PDF
+    are moved by the PI step's own stochastic counterpart y ← F(y) + (0, ξ), ξ ~ N(0, λ²Δt) (exact flow,
+    ``reference.flow.flow_exact``), and the box is the hull of every position they take (plus the initial
+    PDF's ±Z_INIT σ box), widened on each side by PILOT_MARGIN times the spread of the cloud at that side
+    (asymmetric boxes allowed). It is joined with the stationary box when the horizon is longer than a few
+    relaxation time 1/δ. Cells: ``n_sigma_rule(δ, Δt)`` per σ of the stationary PDF and N_INIT per σ of the
+    (smooth) initial PDF, whichever is finer, bounded by MAX_NODES_TRANSIENT.
+
+Every choice returns a ``Choice``: the Grid, Δt and a ``why`` dict that goes into meta.json.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .grid import Grid, MIN_CELLS
+from .params import GearParams
+
+__all__ = ["Choice", "stationary_choice", "transient_choice", "exact_theta_support", "refit_box",
+           "coarse_of", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR"]
+
+TAIL_LOG = 10.0            # box edge where the density is exp(-10) of its peak (z = 4.5 for a Gaussian)
+N_SIGMA = 16.0             # cells per σ of the stationary PDF at δΔt <= REF_DELTA_DT (measured: L1 0.0003-0.013)
+N_SIGMA_MIN_RULE = 8.0     # fewest cells per σ the δΔt rule gives (δ = 3e-2: L1 0.0006 in the marginals at 6-8)
+REF_DELTA_DT = 3e-4 * 0.25  # δΔt of Table 1 at Δt = 0.25: interpolations per relaxation time 1/(δΔt)
+MIN_N_SIGMA = 6.0          # below this many cells per σ the node cap is exceeded rather than resolution lost
+STATIONARY_DT = 0.25       # Δt of stationary solves (exact flow; fewer, longer steps are more accurate)
+MAX_NODES_STATIONARY = 160_000   # node cap of a stationary solve (2 cores: a few minutes)
+FORCED_MARGIN = 3.0        # multiples of the linear forced response added to the ε = 0 box
+COARSE_FACTOR = 0.75       # the error-estimate solve uses this fraction of the cells per axis
+PILOT_SAMPLES = 1000       # samples of the initial PDF moved by the flow to find the transient's region
+PILOT_MARGIN = 1.0         # box margin beyond the pilot's hull, in spreads of the cloud at that side
+PILOT_MIN_SPREAD_SIGMAS = 4.0   # ... at least this many σ of the stationary PDF / of the initial PDF
+Z_INIT = 5.0               # the initial PDF is kept to ±Z_INIT σ
+N_INIT = 4.0               # cells per σ of the (smooth, Gaussian) initial PDF for time stepping
+MAX_NODES_TRANSIENT = 160_000
+PILOT_SEED = 20240
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A chosen grid and step, with the reasons (``why``, JSON-able) recorded in meta.json."""
+
+    grid: Grid
+    dt: float
+    why: dict = field(default_factory=dict)
+
+    def line(self) -> str:
+        g = self.grid
+        w = self.why
+        return (f"grid {g.n_theta}x{g.n_phi} on theta [{g.theta_min:.4g}, {g.theta_max:.4g}], "
+                f"phi [{g.phi_min:.4g}, {g.phi_max:.4g}], dt {self.dt:g}: {w.get('reason', '')}")
+
+
+def n_sigma_rule(delta: float, dt: float) -> float:
+    """Cells per σ needed for a stationary solve: the interpolation error accumulates over the 1/(δΔt) steps of a
+    relaxation time, so fewer cells do at large δΔt: N_SIGMA·(REF_DELTA_DT/(δΔt))^(1/6), clipped to
+    [N_SIGMA_MIN_RULE, N_SIGMA] (the exponent from the measured L1 ∝ h^~6-7 of the cubic B-spline scheme)."""
+    if not delta > 0:
+        return N_SIGMA
+    return float(min(N_SIGMA, max(N_SIGMA_MIN_RULE, N_SIGMA * (REF_DELTA_DT / (delta * dt)) ** (1.0 / 6.0))))
+
+
+def _sigmas(p: GearParams):
+    """(σΘ, σΦ) of the exact ε = 0 PDF; λ = 0 or δ = 0 have none (None)."""
+    if p.lam <= 0 or p.delta <= 0:
+        return None, None
+    sp = p.lam / math.sqrt(2.0 * p.delta)
+    return sp / p.omega, sp
+
+
+def exact_theta_support(p: GearParams, tail_log: float = TAIL_LOG):
+    """Interval of Θ where the ε = 0 marginal exp(−(2δ/λ²)V(Θ)) exceeds exp(−tail_log) of its maximum.
+
+    V(Θ) = κ·max(|Θ| − β, 0)² − 4πδΘ. Evaluated on a fine grid around both contacts (2·10⁵ points, refined
+    once around the edges). Returns (lo, hi, contact_mass_upper).
+    """
+    st, sp = _sigmas(p)
+    a = 2.0 * p.delta / p.lam**2
+    z = math.sqrt(2.0 * tail_log)
+    span = p.beta + p.contact_offset + (z + 2.0) * st
+    lo, hi = -span, span
+    for _ in range(2):
+        th = np.linspace(lo, hi, 200_001)
+        pen = np.maximum(np.abs(th) - p.beta, 0.0)
+        lv = -a * (p.kappa * pen**2 - 4.0 * math.pi * p.delta * th)
+        lv -= lv.max()
+        keep = np.nonzero(lv > -tail_log)[0]
+        h = th[1] - th[0]
+        lo, hi = th[keep[0]] - h, th[keep[-1]] + h
+    w = np.exp(lv)
+    up = float(w[th > p.beta].sum() / w.sum())
+    return float(lo), float(hi), up
+
+
+def _forced_amplitudes(p: GearParams):
+    """Linear forced response to ε cos 2πt: (Θ amplitude, Φ amplitude), the larger of contact and free flight."""
+    if p.eps == 0:
+        return 0.0, 0.0
+    w2 = 2.0 * math.pi
+    den = math.hypot(p.omega**2 - w2**2, p.delta * w2)
+    free = math.hypot(w2**2, p.delta * w2)
+    ath = max(p.eps / den, p.eps / free)
+    return ath, w2 * ath
+
+
+def _cells(length, h, lo=MIN_CELLS):
+    return max(int(lo), int(math.ceil(length / h)))
+
+
+def _fit_cells(tr, pr, hth, hph, max_nodes):
+    """Cells for the box at spacing (hθ, hΦ), both coarsened by the same factor to stay under max_nodes."""
+    nth, nph = _cells(tr[1] - tr[0], hth), _cells(pr[1] - pr[0], hph)
+    f = 1.0
+    if nth * nph > max_nodes:
+        f = math.sqrt(max_nodes / (nth * nph))
+        nth, nph = max(MIN_CELLS, int(nth * f)), max(MIN_CELLS, int(nph * f))
+    return nth, nph, f
+
+
+def stationary_box(p: GearParams):
+    """(theta_range, phi_range, why) of the stationary PDF's support (ε = 0 closed form, widened for ε > 0)."""
+    st, sp = _sigmas(p)
+    z = math.sqrt(2.0 * TAIL_LOG)
+    lo, hi, up = exact_theta_support(p)
+    ath, aph = _forced_amplitudes(p)
+    lo -= FORCED_MARGIN * ath
+    hi += FORCED_MARGIN * ath
+    phm = z * sp + FORCED_MARGIN * aph
+    why = dict(sigma_theta=st, sigma_phi=sp, tail_log=TAIL_LOG, z=z, forced_theta=ath, forced_phi=aph,
+               exact_upper_contact_mass=up,
+               box_rule=(f"theta: where the eps=0 marginal exp(-(2 delta/lam^2) V) > exp(-{TAIL_LOG:g}) of its peak; "
+                         f"phi: +-{z:.2f} sigma_phi" + (f"; widened by {FORCED_MARGIN:g}x the linear forced response"
+                                                        if p.eps > 0 else "")))
+    return (lo, hi), (-phm, phm), why
+
+
+def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float = STATIONARY_DT,
+                      max_nodes: int = MAX_NODES_STATIONARY, theta_range=None, phi_range=None, shape=None) -> Choice:
+    """Grid and Δt of a stationary solve of ``p`` (see the module docstring); explicit ranges/shape override.
+
+    Needs λ > 0 and δ > 0 (otherwise there is no stationary PDF to size the box by: the caller reports the
+    run unreliable and falls back to the ranges of ``grid.default_ranges``).
+    """
+    from .grid import default_ranges
+    st, sp = _sigmas(p)
+    if st is None:
+        tr0, pr0 = default_ranges(p)
+        tr, pr = theta_range or tr0, phi_range or pr0
+        n = shape or (256, 128)
+        g = Grid(theta_min=tr[0], theta_max=tr[1], n_theta=n[0], phi_min=pr[0], phi_max=pr[1], n_phi=n[1])
+        return Choice(g, dt, dict(reason="no stationary spread (lam = 0 or delta = 0): default box and grid",
+                                  auto_box=False, auto_cells=False))
+    if n_sigma is None:
+        n_sigma = n_sigma_rule(p.delta, dt)
+    tr_a, pr_a, why = stationary_box(p)
+    tr = tuple(theta_range) if theta_range else tr_a
+    pr = tuple(phi_range) if phi_range else pr_a
+    if shape:
+        nth, nph = shape
+        f = None
+    else:
+        nth, nph, f = _fit_cells(tr, pr, st / n_sigma, sp / n_sigma, max_nodes)
+    g = Grid(theta_min=float(tr[0]), theta_max=float(tr[1]), n_theta=int(nth),
+             phi_min=float(pr[0]), phi_max=float(pr[1]), n_phi=int(nph))
+    cth, cph = st / g.dtheta, sp / g.dphi
+    why.update(auto_box=not (theta_range or phi_range), auto_cells=shape is None, n_sigma_target=n_sigma,
+               cells_per_sigma_theta=cth, cells_per_sigma_phi=cph, max_nodes=max_nodes,
+               node_cap_factor=f, dt_rule=f"dt = {dt:g}: exact flow, long steps (fewer interpolations per relaxation time)")
+    reason = (f"box on the stationary support ({'auto' if why['auto_box'] else 'given'}), "
+              f"{cth:.1f} cells per sigma_theta, {cph:.1f} per sigma_phi"
+              + (" (capped by the node limit)" if f is not None and f < 1 else ""))
+    why["reason"] = reason
+    return Choice(g, dt, why)
+
+
+def coarse_of(grid: Grid, factor: float = COARSE_FACTOR) -> Grid:
+    """The same box with ``factor`` times the cells per axis (the error-estimate solve)."""
+    return Grid(theta_min=grid.theta_min, theta_max=grid.theta_max, n_theta=max(MIN_CELLS, int(round(grid.n_theta * factor))),
+                phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=max(MIN_CELLS, int(round(grid.n_phi * factor))))
+
+
+def refit_box(pdf, grid: Grid, tail_log: float = TAIL_LOG, pad_cells: float = 2.0):
+    """Support of a (coarse) PDF: per axis the interval where its marginal exceeds exp(−tail_log) of its peak,
+    padded by ``pad_cells`` cells. Returns (theta_range, phi_range)."""
+    q = np.clip(np.asarray(pdf, dtype=float), 0, None)
+
+    def supp(m, x, h):
+        m = m / m.max()
+        k = np.nonzero(m > math.exp(-tail_log))[0]
+        return float(x[k[0]] - (0.5 + pad_cells) * h), float(x[k[-1]] + (0.5 + pad_cells) * h)
+    return supp(q.sum(1), grid.theta, grid.dtheta), supp(q.sum(0), grid.phi, grid.dphi)
+
+
+# ---- time stepping ---------------------------------------------------------------------------------
+def _pilot_hull(p: GearParams, init, periods: int, dt: float, n: int, seed: int, max_steps: int):
+    """Move n samples of ``init`` by y ← F(y) + (0, ξ) (exact flow, Taichi ``kernels.flow.flow_kernel``) for
+    periods·K steps of dt (beyond max_steps the later steps are longer: the flow map is exact for any step);
+    return the hull of all positions, the cloud's final spreads and the step stride used."""
+    from . import backend
+    from .kernels import flow as kf
+    backend.ensure()
+    rng = np.random.default_rng(seed)
+    th, ph = (np.ascontiguousarray(a, dtype=np.float64) for a in init.sample(n, rng))
+    K = int(round(1.0 / dt))
+    total = int(periods) * K
+    fine = min(total, max_steps // 2)          # the first steps (impacts of the transient) at the PI step
+    stride = max(1, int(math.ceil((total - fine) / max(max_steps - fine, 1))))
+    lo_t, hi_t, lo_p, hi_p = th.min(), th.max(), ph.min(), ph.max()
+    t, steps = 0.0, 0
+    while steps < total:
+        s = 1 if steps < fine else min(stride, total - steps)
+        h = s * dt
+        kf.flow_kernel(th, ph, t, h, p.beta, p.delta, p.eps, p.kappa, kf.SCHEME_EXACT)
+        if p.lam > 0:
+            ph += p.lam * math.sqrt(h) * rng.standard_normal(n)
+        t += h
+        steps += s
+        lo_t, hi_t = min(lo_t, th.min()), max(hi_t, th.max())
+        lo_p, hi_p = min(lo_p, ph.min()), max(hi_p, ph.max())
+    return (float(lo_t), float(hi_t), float(lo_p), float(hi_p)), (float(th.std()), float(ph.std())), stride
+
+
+def transient_choice(p: GearParams, init, periods: int, dt: float, *, n_sigma: float | None = None,
+                     max_nodes: int = MAX_NODES_TRANSIENT, theta_range=None, phi_range=None, shape=None,
+                     samples: int = PILOT_SAMPLES, seed: int = PILOT_SEED, max_pilot_steps: int = 1200) -> Choice:
+    """Grid for time stepping ``init`` (a GaussInit) over ``periods`` periods at step ``dt``; see the module docstring."""
+    st, sp = _sigmas(p)
+    (lt, ht, lp, hp), (sdt_end, sdp_end), stride = _pilot_hull(p, init, periods, dt, samples, seed, max_pilot_steps)
+    # the initial PDF itself
+    lt, ht = min(lt, init.mt - Z_INIT * init.st), max(ht, init.mt + Z_INIT * init.st)
+    lp, hp = min(lp, init.mp - Z_INIT * init.sp), max(hp, init.mp + Z_INIT * init.sp)
+    # margins: the cloud's own end spread, the stationary spread, the initial spread
+    mt = PILOT_MARGIN * max(sdt_end * 0.5, PILOT_MIN_SPREAD_SIGMAS * (st or 0.0), 0.0)
+    mp = PILOT_MARGIN * max(sdp_end * 0.5, PILOT_MIN_SPREAD_SIGMAS * (sp or 0.0), 0.0)
+    mt = max(mt, 2.0 * init.st)
+    mp = max(mp, 2.0 * init.sp)
+    tr_a, pr_a = [lt - mt, ht + mt], [lp - mp, hp + mp]
+    relax = (periods * p.delta) if p.delta > 0 else 0.0
+    joined = False
+    if st is not None and relax > 1.0:
+        (slo, shi), (splo, sphi), _ = stationary_box(p)
+        tr_a = [min(tr_a[0], slo), max(tr_a[1], shi)]
+        pr_a = [min(pr_a[0], splo), max(pr_a[1], sphi)]
+        joined = True
+    tr = tuple(theta_range) if theta_range else tuple(tr_a)
+    pr = tuple(phi_range) if phi_range else tuple(pr_a)
+    # resolution: n_sigma_rule(δ, Δt) cells per σ of the stationary PDF, N_INIT per σ of the initial PDF
+    if n_sigma is None:
+        n_sigma = n_sigma_rule(p.delta, dt)
+    hth = min(st / n_sigma if st else math.inf, init.st / N_INIT)
+    hph = min(sp / n_sigma if sp else math.inf, init.sp / N_INIT)
+    res_t = min(init.st, st) if st else init.st
+    res_p = min(init.sp, sp) if sp else init.sp
+    if shape:
+        nth, nph = shape
+        f = None
+    else:
+        nth, nph, f = _fit_cells(tr, pr, hth, hph, max_nodes)
+    g = Grid(theta_min=float(tr[0]), theta_max=float(tr[1]), n_theta=int(nth),
+             phi_min=float(pr[0]), phi_max=float(pr[1]), n_phi=int(nph))
+    why = dict(auto_box=not (theta_range or phi_range), auto_cells=shape is None, pilot_samples=samples,
+               pilot_seed=seed, pilot_stride_steps=stride, pilot_hull=[lt, ht, lp, hp], margins=[mt, mp],
+               joined_stationary_box=joined, resolve_sigma_theta=res_t, resolve_sigma_phi=res_p,
+               cells_per_sigma_theta=res_t / g.dtheta, cells_per_sigma_phi=res_p / g.dphi,
+               n_sigma_target=n_sigma, max_nodes=max_nodes, node_cap_factor=f)
+    why["reason"] = (f"box holds {samples} samples of the initial PDF moved by the flow + noise over {periods} periods"
+                     + (" joined with the stationary support" if joined else "")
+                     + f"; {why['cells_per_sigma_theta']:.1f} cells per sigma_theta, "
+                       f"{why['cells_per_sigma_phi']:.1f} per sigma_phi of the narrowest PDF"
+                     + (" (capped by the node limit)" if f is not None and f < 1 else ""))
+    return Choice(g, dt, why)

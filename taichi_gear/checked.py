@@ -1,0 +1,294 @@
+"""Runs that choose their own box, grid and step and say how far they can be trusted.
+
+``run_stationary_checked`` (``taichi-gear pi --stationary``): the stationary periodic PDF (dominant eigenvector of
+the one-period PI operator of eqs. (12)-(18), ``stationary.run_stationary``) on the grid that
+``autogrid.stationary_choice`` picks from the physics, plus a second solve on the same box with
+``autogrid.COARSE_FACTOR`` times the cells per axis. The difference of the two is the error estimate: per metric
+(``P(Θ > β) = 0.563 ± 0.004``) and as the L1 distance of the PDFs (the coarse one interpolated onto the fine grid
+by cubic B-splines). The status comes from ``trust.assess``.
+
+``run_pi_checked`` (``taichi-gear pi``): time stepping on the box that ``autogrid.transient_choice`` finds for the
+initial PDF and the horizon, with the same status rules (mass that left the grid, negative mass, r) and, when
+affordable, the same coarse-resolution error estimate of the final PDF.
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import numpy as np
+
+from . import autogrid, trust
+from .grid import Grid
+
+__all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors", "summary_lines",
+           "half_noise_correction", "coarse_dt",
+           "ESTIMATE_BUDGET_NODE_STEPS", "METRIC_LABELS"]
+
+ESTIMATE_BUDGET_NODE_STEPS = 4e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
+METRIC_LABELS = (("mass_upper", "P(theta > beta)"), ("mass_lower", "P(theta < -beta)"), ("mass_free", "free play"),
+                 ("impacts_upper", "impacts per period upper"), ("impacts_lower", "lower"),
+                 ("force_mean", "contact force mean"), ("force_std", "std"))
+
+
+def prolong(p, coarse: Grid, fine: Grid):
+    """Cubic B-spline interpolation of node values ``p`` on ``coarse`` at the nodes of ``fine`` (zero outside)."""
+    from .reference import pi as rpi
+    TH, PH = fine.mesh()
+    ut = rpi.index_coord(TH, coarse.theta_min, coarse.dtheta)
+    up = rpi.index_coord(PH, coarse.phi_min, coarse.dphi)
+    return rpi.interpolate(rpi.bspline_coefficients(np.asarray(p, dtype=np.float64)), ut, up, "bspline")
+
+
+def _l1(pa, pb, grid):
+    a = grid.cell_area
+    return float(np.abs(pa / (pa.sum() * a) - pb / (pb.sum() * a)).sum() * a)
+
+
+def metric_errors(m_fine: dict, m_coarse: dict) -> dict:
+    """|fine − coarse| of every numeric landscape metric."""
+    return {k: abs(float(m_fine[k]) - float(m_coarse[k])) for k in m_fine
+            if isinstance(m_fine.get(k), (int, float)) and isinstance(m_coarse.get(k), (int, float))}
+
+
+def _start_vector(params, grid):
+    """Arnoldi start: the ε = 0 Boltzmann density on the grid (a good first guess also for small ε)."""
+    from .model import exact_stationary_pdf
+    if params.lam > 0 and params.delta > 0:
+        return exact_stationary_pdf(grid.theta, grid.phi, params.replace(eps=0.0))
+    return None
+
+
+def half_noise_correction(pdf, params, grid, dt):
+    """Remove half a step of noise from a PDF of the PI scheme: p − (λ²Δt/4) ∂²p/∂Φ² (central differences).
+
+    The PI step is transport then noise (eqs. 12-18), a first-order splitting; its stationary PDFs lie half a
+    noise step (variance λ²Δt/2) away from those of the symmetric, second-order splitting N½ T N½
+    (if N T p = p then q = N_−½ p solves N½ T N½ q = q). Measured at δ = 3e-2, Δt = 0.25: the error of the
+    Φ marginal drops from 0.0032 to 0.0006. Works on (..., Nθ, NΦ) arrays.
+    """
+    p = np.asarray(pdf, dtype=np.float64)
+    pad = [(0, 0)] * (p.ndim - 1) + [(1, 1)]
+    q = np.pad(p, pad)
+    d2 = (q[..., 2:] - 2.0 * q[..., 1:-1] + q[..., :-2]) / grid.dphi**2
+    return p - 0.25 * params.lam**2 * dt * d2
+
+
+def _corrected(r, params, grid, dt):
+    """run_stationary result with the half-noise correction applied to its PDFs (marginals, metrics redone)."""
+    from .analysis import landscape_metrics, marginals
+    a, m = r["arrays"], r["meta"]
+    for k in ("pdf", "pdf_mean", "phases"):
+        a[k] = half_noise_correction(a[k], params, grid, dt)
+    th, ph = grid.theta, grid.phi
+    a["marg_theta"], a["marg_phi"] = marginals(a["pdf"], th, ph)
+    a["marg_theta_mean"], a["marg_phi_mean"] = marginals(a["pdf_mean"], th, ph)
+    m["metrics_uncorrected"] = m["metrics"]
+    m["metrics"] = landscape_metrics(a["pdf_mean"], th, ph, params.beta, params.kappa)
+    m["half_noise_correction"] = True
+    m["negative_mass"] = float(-np.minimum(a["pdf"], 0).sum() * grid.cell_area)
+    return r
+
+
+def coarse_dt(dt: float) -> float:
+    """Step of the error-estimate solve: one step fewer per period (one more when K = 1)."""
+    K = int(round(1.0 / dt))
+    return 1.0 / (K - 1 if K > 1 else 2)
+
+
+def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache):
+    from .stationary import run_stationary
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        p0 = init if init is not None else _start_vector(params, grid)
+        if p0 is None:
+            from .initial import default_init
+            p0 = default_init(params).pdf(grid)
+        r = run_stationary(params, grid, dt=dt, interp=interp, flow=flow, init=p0, tol=arnoldi_tol, arch=arch,
+                           cache=cache)
+    r["meta"]["warnings"] = [str(w.message) for w in caught]
+    return _corrected(r, params, grid, dt)
+
+
+def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
+                           flow="exact", init=None, arnoldi_tol=1e-10, tol=trust.DEFAULT_TOL, estimate=True,
+                           n_sigma=None, max_nodes=autogrid.MAX_NODES_STATIONARY, out_dir=None,
+                           arch=None, cache="auto", progress=None) -> dict:
+    """Stationary periodic PDF with the grid chosen from the physics, an error estimate and an earned status.
+
+    Parameters
+    ----------
+    params : GearParams
+    shape, theta_range, phi_range, dt : explicit choices override the automatic ones (``autogrid``)
+    init : (Nθ, NΦ) start vector or GaussInit (default: the ε = 0 Boltzmann density on the grid)
+    arnoldi_tol : ARPACK tolerance
+    tol : tolerance on the L1 error estimate (status 'unreliable' above it, 'warning' above tol/2)
+    estimate : make the coarse second solve (False: the status says 'no error estimate')
+    progress : callable(str) or None, told what is being solved
+
+    Returns
+    -------
+    dict(arrays, meta): meta as ``stationary.run_stationary`` plus ``status``/``message``/``reasons`` (the earned
+    status), ``choice`` (grid, Δt and why), ``error_estimate`` (l1, per-metric errors, coarse grid, coarse
+    metrics) and ``solver_status``/``solver_message`` (the eigen-solver's own verdict).
+    """
+    from .initial import GaussInit
+    from .pathint import steps_per_period
+    say = progress or (lambda s: None)
+    t0 = time.perf_counter()
+    dt = autogrid.STATIONARY_DT if dt is None else float(dt)
+    steps_per_period(dt)
+    choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range,
+                                        phi_range=phi_range, shape=shape)
+    pilot = None
+    if params.eps > 0 and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
+        # refit the support from a coarse pilot solve on the widened ε = 0 box (half the cells per axis)
+        pg = autogrid.coarse_of(choice.grid, 0.5)
+        say(f"pilot solve for the support on {pg.n_theta}x{pg.n_phi}")
+        pr = _solve(params, pg, dt, interp, flow, None, max(arnoldi_tol, 1e-8), arch, cache)
+        tr2, pr2 = autogrid.refit_box(pr["arrays"]["pdf_mean"], pg)
+        tr2 = (min(tr2[0], choice.grid.theta_min) if tr2[0] <= pg.theta_min + 3 * pg.dtheta else tr2[0],
+               max(tr2[1], choice.grid.theta_max) if tr2[1] >= pg.theta_max - 3 * pg.dtheta else tr2[1])
+        pilot = dict(grid=pg.to_dict(), refit_theta=list(tr2), refit_phi=list(pr2), wall_s=pr["meta"]["timings"]["wall_s"])
+        # the refit may only narrow what the forcing margin widened, or widen where mass reached the edge
+        choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes,
+                                            theta_range=tr2 if theta_range is None else theta_range,
+                                            phi_range=(min(pr2[0], -abs(pr2[1])), max(pr2[1], abs(pr2[0])))
+                                            if phi_range is None else phi_range, shape=shape)
+        choice.why["auto_box"] = True
+        choice.why["reason"] = choice.why["reason"].replace("(given)", "(refit from a coarse pilot solve)")
+        choice.why["pilot"] = pilot
+    grid = choice.grid
+    if isinstance(init, GaussInit):
+        init.check_on(grid)
+        init = init.pdf(grid)
+    say(f"solving on {grid.n_theta}x{grid.n_phi}, dt {dt:g}")
+    fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache)
+    a, m = fine["arrays"], fine["meta"]
+    est = None
+    if estimate and params.lam > 0:
+        cg = autogrid.coarse_of(grid)
+        cdt = coarse_dt(dt)
+        say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
+        coarse = _solve(params, cg, cdt, interp, flow, None, arnoldi_tol, arch, cache)
+        ca, cm = coarse["arrays"], coarse["meta"]
+        q = prolong(ca["pdf_mean"], cg, grid)
+        est = dict(l1=_l1(a["pdf_mean"], q, grid), l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
+                   metrics=metric_errors(m["metrics"], cm["metrics"]), coarse_grid=cg.to_dict(),
+                   coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
+                   factor=autogrid.COARSE_FACTOR, coarse_dt=cdt,
+                   rule="second solve on the same box with COARSE_FACTOR x the cells per axis and one step fewer "
+                        "per period; error = |fine - coarse| (per metric), L1 of the period-mean PDFs")
+    neg = float(-np.minimum(a["pdf"], 0).sum() / np.abs(a["pdf"]).sum())
+    extra_un = []
+    if est is not None and est["coarse_status"] != "ok":
+        extra_un.append(f"the coarse error-estimate solve is {est['coarse_status']}")
+    edge = _edge_mass(a["pdf_mean"])
+    extra_wa = [f"{edge:.2g} of the mass in the outermost 2 cells of the box"] if edge > 1e-3 else []
+    if edge > trust.MASS_UNRELIABLE:
+        extra_un.append(f"{edge:.2g} of the mass in the outermost 2 cells: the box cuts the PDF")
+        extra_wa = []
+    v = trust.assess(lam=params.lam, neg_mass=neg, r=m["diagnostics"].get("r"), solver_status=m["status"],
+                     solver_message=m["message"], error_estimate=None if est is None else est["l1"], tol=tol,
+                     metrics=m["metrics"], estimate_expected=True, extra_unreliable=extra_un, extra_warnings=extra_wa)
+    m.update(solver_status=m["status"], solver_message=m["message"], choice=dict(grid=grid.to_dict(), dt=dt, **choice.why),
+             error_estimate=est, tol=tol, arnoldi_tol=arnoldi_tol, negative_fraction=neg, edge_mass=edge,
+             **v.to_dict())
+    m["timings"]["wall_total_s"] = time.perf_counter() - t0
+    if out_dir is not None:
+        from .io import save_result
+        save_result(out_dir, a, m)
+    return dict(arrays=a, meta=m, verdict=v)
+
+
+def _edge_mass(pdf, cells=2):
+    q = np.clip(pdf, 0, None)
+    tot = q.sum()
+    inner = q[cells:-cells, cells:-cells].sum()
+    return float((tot - inner) / tot) if tot > 0 else 1.0
+
+
+def summary_lines(meta: dict) -> list:
+    """Lines printed by ``pi --stationary``: what was chosen, the metrics with their error estimates, the status
+    LAST (the final line starts with the status)."""
+    st = meta["status"]
+    mt = meta["metrics"]
+    est = meta.get("error_estimate") or {}
+    err = est.get("metrics", {})
+    ch = meta.get("choice", {})
+    g = meta["grid"]
+    lines = [f"chosen: grid {g['n_theta']}x{g['n_phi']} on theta [{g['theta_min']:.4g}, {g['theta_max']:.4g}], "
+             f"phi [{g['phi_min']:.4g}, {g['phi_max']:.4g}], dt {meta['dt']:g}"
+             + (f" ({ch.get('reason')})" if ch.get("reason") else ""),
+             f"solver: {meta.get('solver_status', '?')}, residual |Pp - p|/|p| = {meta['residual']:.2e} after "
+             f"{meta['periods_applied']:.0f} periods of the operator ({meta['timings'].get('wall_total_s', meta['timings']['wall_s']):.1f} s); "
+             f"slowest transient 1/e in {meta['relaxation_periods']:.0f} periods",
+             "; ".join(f"{lab} = {trust.format_value(k, mt.get(k), st, err.get(k))}"
+                       for k, lab in METRIC_LABELS[:3]),
+             "; ".join(f"{lab} = {trust.format_value(k, mt.get(k), st, err.get(k), '.3f')}"
+                       for k, lab in METRIC_LABELS[3:5]) + (f"; {mt['regime']}" if st != "unreliable" else ""),
+             f"numerical diffusion r = {meta['diagnostics'].get('r', float('nan')):.3g}; negative mass "
+             f"{meta.get('negative_fraction', float('nan')):.2g}"]
+    if est:
+        cg = est["coarse_grid"]
+        lines.append(f"error estimate: L1 {est['l1']:.3g} between this PDF and the solve on {cg['n_theta']}x{cg['n_phi']}, "
+                     f"dt {est.get('coarse_dt', meta['dt']):.4g} (tol {meta['tol']:g})")
+    lines.append(f"{st}: {meta['message']}")
+    return lines
+
+
+# ---- time stepping -----------------------------------------------------------------------------
+def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_range=None, init=None, tol=trust.DEFAULT_TOL,
+                   estimate="auto", n_sigma=None, max_nodes=autogrid.MAX_NODES_TRANSIENT,
+                   out_dir=None, progress=True, **run_kw):
+    """``pathint.run_pi`` on the box ``autogrid.transient_choice`` finds (explicit shape/ranges override), with the
+    earned status and, when ``estimate`` is True (or 'auto' and nodes × steps <= ESTIMATE_BUDGET_NODE_STEPS), a
+    coarse rerun for the error estimate of the final PDF. Returns (PIResult, Verdict)."""
+    from .initial import GaussInit, default_init
+    from .io import RunResult, save_result
+    from .pathint import run_pi, steps_per_period
+    K = steps_per_period(dt)
+    if init is None:
+        init = default_init(params)
+    if isinstance(init, GaussInit):
+        choice = autogrid.transient_choice(params, init, periods, 1.0 / K, n_sigma=n_sigma, max_nodes=max_nodes,
+                                           theta_range=theta_range, phi_range=phi_range, shape=shape)
+    else:
+        raise ValueError("run_pi_checked needs a GaussInit (an array start has its own grid)")
+    grid = choice.grid
+    init.check_on(grid)
+    res = run_pi(params, grid, dt=dt, periods=periods, init=init, out_dir=out_dir, progress=progress, **run_kw)
+    m = dict(res.meta)
+    nodes = grid.n_theta * grid.n_phi
+    do_est = estimate is True or (estimate == "auto" and nodes * periods * K <= ESTIMATE_BUDGET_NODE_STEPS)
+    est = None
+    if do_est and params.lam > 0 and not run_kw.get("resume"):
+        cg = autogrid.coarse_of(grid)
+        kw = {k: v for k, v in run_kw.items() if k not in ("checkpoint_every", "resume")}
+        cr = run_pi(params, cg, dt=dt, periods=periods, init=init, out_dir=None, progress=False, **kw)
+        q = prolong(cr.arrays["pdf"], cg, grid)
+        from .analysis import landscape_metrics
+        mf = landscape_metrics(res.arrays["pdf_mean"], grid.theta, grid.phi, params.beta, params.kappa)
+        mc = landscape_metrics(cr.arrays["pdf_mean"], cg.theta, cg.phi, params.beta, params.kappa)
+        est = dict(l1=_l1(res.arrays["pdf"], q, grid), metrics=metric_errors(mf, mc), coarse_grid=cg.to_dict(),
+                   factor=autogrid.COARSE_FACTOR, fine_metrics=mf, coarse_metrics=mc,
+                   coarse_wall_s=cr.meta["timings"]["wall_s"])
+    bk = m["bookkeeping"]
+    m0 = bk["mass_initial"] if bk["mass_initial"] > 0 else 1.0
+    r_end = m["diagnostics"].get("end", {}).get("r")
+    extra_wa = []
+    r_start = m["diagnostics"].get("start", {}).get("r")
+    if isinstance(r_start, float) and math.isfinite(r_start) and abs(r_start) > trust.R_WARN:
+        extra_wa.append(f"numerical diffusion of the initial PDF r = {r_start:.3g}")
+    v = trust.assess(lam=params.lam, mass_left=bk["mass_lost_total"] / m0, neg_mass=bk["max_neg_mass"] / m0,
+                     r=r_end, error_estimate=None if est is None else est["l1"], tol=tol,
+                     metrics=None if est is None else est["fine_metrics"], estimate_expected=False,
+                     extra_warnings=extra_wa)
+    m.update(choice=dict(grid=grid.to_dict(), dt=1.0 / K, **choice.why), error_estimate=est, tol=tol,
+             run_status=res.status, run_message=res.message, **v.to_dict())
+    if out_dir is not None:
+        save_result(out_dir, res.arrays, m)
+    out = RunResult(status=v.status, message=f"{v.reason}; {res.message}", arrays=res.arrays, meta=m,
+                    out_dir=str(out_dir) if out_dir is not None else None)
+    return out, v
