@@ -3,7 +3,7 @@
 ``run_stationary_checked`` (``taichi-gear pi --stationary``): the stationary periodic PDF (dominant eigenvector of
 the one-period PI operator of eqs. (12)-(18), ``stationary.run_stationary``) on the grid that
 ``autogrid.stationary_choice`` picks from the physics, plus a second solve on the same box with
-``autogrid.COARSE_FACTOR`` times the cells per axis. The difference of the two is the error estimate: per metric
+``autogrid.COARSE_FACTOR`` times the cells per axis and twice the step (``coarse_dt``). The difference of the two is the error estimate: per metric
 (``P(Θ > β) = 0.563 ± 0.004``) and as the L1 distance of the PDFs (the coarse one interpolated onto the fine grid
 by cubic B-splines). The status comes from ``trust.assess``.
 
@@ -92,9 +92,10 @@ def _corrected(r, params, grid, dt):
 
 
 def coarse_dt(dt: float) -> float:
-    """Step of the error-estimate solve: one step fewer per period (one more when K = 1)."""
+    """Step of the error-estimate solve: 2Δt when K = 1/Δt is even (its phases are every second phase of the fine
+    solve, so the two are compared at the same phases), else Δt."""
     K = int(round(1.0 / dt))
-    return 1.0 / (K - 1 if K > 1 else 2)
+    return 2.0 / K if K % 2 == 0 else 1.0 / K
 
 
 def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache):
@@ -173,13 +174,18 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
         coarse = _solve(params, cg, cdt, interp, flow, None, arnoldi_tol, arch, cache)
         ca, cm = coarse["arrays"], coarse["meta"]
+        from .analysis import landscape_metrics
+        stride = int(round(cdt / dt))
+        fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
+        mf = landscape_metrics(fine_mean, grid.theta, grid.phi, params.beta, params.kappa)
         q = prolong(ca["pdf_mean"], cg, grid)
-        est = dict(l1=_l1(a["pdf_mean"], q, grid), l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
-                   metrics=metric_errors(m["metrics"], cm["metrics"]), coarse_grid=cg.to_dict(),
+        est = dict(l1=_l1(fine_mean, q, grid), l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
+                   metrics=metric_errors(mf, cm["metrics"]), coarse_grid=cg.to_dict(),
                    coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
                    factor=autogrid.COARSE_FACTOR, coarse_dt=cdt,
-                   rule="second solve on the same box with COARSE_FACTOR x the cells per axis and one step fewer "
-                        "per period; error = |fine - coarse| (per metric), L1 of the period-mean PDFs")
+                   rule="second solve on the same box with COARSE_FACTOR x the cells per axis and twice the step "
+                        "(when 1/dt is even); error = |fine - coarse| per metric and L1 of the PDFs averaged over the "
+                        "phases both solves share")
     neg = float(-np.minimum(a["pdf"], 0).sum() / np.abs(a["pdf"]).sum())
     extra_un = []
     if est is not None and est["coarse_status"] != "ok":

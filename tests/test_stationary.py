@@ -88,12 +88,17 @@ def test_pi_stationary_cli(ti_cpu, tmp_path, capsys):
     from taichi_gear import cli
     from taichi_gear.io import load_result
     out = tmp_path / "st"
-    assert cli.main(["pi", "--preset", "fast-relax", "--grid", "32x32", "--dt", "0.1", "--stationary",
-                     "--out", str(out)]) == 0
+    from taichi_gear.trust import exit_code
+    rc = cli.main(["pi", "--preset", "fast-relax", "--grid", "32x32", "--dt", "0.1", "--stationary",
+                   "--out", str(out)])
     a, m = load_result(out)
     assert m["kind"] == "stationary" and m["residual"] < 1e-9
     assert a["pdf"].shape == (32, 32) and a["phases"].shape == (10, 32, 32)
-    assert "slowest transient decays" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "slowest transient 1/e in" in text and "error estimate: L1" in text
+    assert text.strip().splitlines()[-1].startswith(m["status"] + ": ")
+    assert rc == exit_code(m["status"])
+    assert m["error_estimate"]["coarse_grid"]["n_theta"] == 24
     assert cli.main(["pi", "--stationary", "--tol", "2", "--out", str(out)]) == 2
 
 
