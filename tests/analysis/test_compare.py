@@ -11,7 +11,7 @@ import pytest
 from scipy.special import erf
 
 from taichi_gear import cli
-from taichi_gear.analysis.metrics import compare as C
+from taichi_gear.analysis import compare as C
 from taichi_gear.grid import Grid
 from taichi_gear.io import save_result
 from taichi_gear.params import ParamError
