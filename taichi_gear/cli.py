@@ -13,7 +13,8 @@ import importlib
 import re
 import sys
 
-from taichi_gear.params import GearParams, ParamError, PRESETS, apply_sets, preset
+from taichi_gear.commands.common import apply_sets
+from taichi_gear.params import GearParams, ParamError, PRESETS, preset
 from taichi_gear.backend import ARCHES
 from taichi_gear.commands.common import join_negative_values, param_glossary
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from taichi_gear.params import GearParams, ParamError
 
-__all__ = ["Grid", "default_grid", "parse_grid", "parse_range", "add_grid_arguments", "grid_from_args", "MIN_CELLS"]
+__all__ = ["Grid", "default_grid", "parse_grid", "parse_range", "MIN_CELLS"]
 
 PHI_ORBIT_FACTOR = 1.75   # margin on the orbit speed scale: the stable P(1,1,1) orbit of Table 1 reaches 1.55 v_orbit
 PHI_SIGMAS = 6.0          # noise standard deviations kept in Φ
@@ -133,17 +133,3 @@ def parse_range(text: str, name: str):
     if not (math.isfinite(a) and math.isfinite(b)) or not b > a:
         raise ParamError(f"{name} {text!r} is empty or inverted; allowed: A < B, finite")
     return (a, b)
-
-
-def add_grid_arguments(parser, default_shape: str, what: str = "cells in theta x phi"):
-    """The CLI options --grid, --theta-range, --phi-range shared by pi, mc and the other grid commands."""
-    parser.add_argument("--grid", default=default_shape, metavar="NTHxNPHI", help=f"{what} (default {default_shape})")
-    parser.add_argument("--theta-range", default=None, metavar="A,B", help="theta box (default: from the model scales)")
-    parser.add_argument("--phi-range", default=None, metavar="A,B", help="phi box (default: from the model scales)")
-
-
-def grid_from_args(args, p: GearParams) -> Grid:
-    """The Grid of parsed ``add_grid_arguments`` options (validated; ParamError names the option)."""
-    tr = parse_range(args.theta_range, "--theta-range") if args.theta_range else None
-    pr = parse_range(args.phi_range, "--phi-range") if args.phi_range else None
-    return default_grid(p, parse_grid(args.grid), tr, pr)

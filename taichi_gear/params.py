@@ -14,7 +14,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-__all__ = ["GearParams", "ParamError", "PRESETS", "PARAM_NAMES", "preset", "apply_sets", "parse_sets"]
+__all__ = ["GearParams", "ParamError", "PRESETS", "PARAM_NAMES", "preset"]
 
 
 class ParamError(ValueError):
@@ -116,25 +116,3 @@ def preset(name: str) -> GearParams:
         return PRESETS[name]
     except KeyError:
         raise ParamError(f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)}") from None
-
-
-def parse_sets(items) -> dict:
-    """Parse repeatable ``NAME=VALUE`` strings (CLI ``--set``) into a dict of floats."""
-    out = {}
-    for item in items or ():
-        if "=" not in item:
-            raise ParamError(f"--set expects NAME=VALUE, got {item!r}; valid names: {', '.join(PARAM_NAMES)}")
-        name, val = item.split("=", 1)
-        name = name.strip()
-        if name not in PARAM_NAMES:
-            raise ParamError(f"unknown parameter {name!r} in --set; valid names: {', '.join(PARAM_NAMES)}")
-        try:
-            out[name] = float(val)
-        except ValueError:
-            raise ParamError(f"parameter {name} must be a number, got {val!r}; allowed: {_RULES[name][1]}") from None
-    return out
-
-
-def apply_sets(base: GearParams, items) -> GearParams:
-    """``base`` with the ``NAME=VALUE`` overrides applied and validated."""
-    return base.replace(**parse_sets(items)) if items else base

@@ -11,7 +11,8 @@ import re
 import tempfile
 from pathlib import Path
 
-from taichi_gear.params import GearParams, ParamError
+from taichi_gear.grid import Grid, default_grid, parse_grid, parse_range
+from taichi_gear.params import _RULES, PARAM_NAMES, GearParams, ParamError
 
 __all__ = ["int_arg", "check_out_dir", "check_out_file", "join_negative_values",
            "PARAM_GLOSSARY", "param_glossary"]
@@ -194,3 +195,40 @@ class warnings_once:
     def __exit__(self, *exc):
         self.caught.extend(self._rec)
         return self._cm.__exit__(*exc)
+
+
+# ---- options shared by several commands ------------------------------------------------------------
+def add_grid_arguments(parser, default_shape: str, what: str = "cells in theta x phi"):
+    """The CLI options --grid, --theta-range, --phi-range shared by pi, mc and the other grid commands."""
+    parser.add_argument("--grid", default=default_shape, metavar="NTHxNPHI", help=f"{what} (default {default_shape})")
+    parser.add_argument("--theta-range", default=None, metavar="A,B", help="theta box (default: from the model scales)")
+    parser.add_argument("--phi-range", default=None, metavar="A,B", help="phi box (default: from the model scales)")
+
+
+def grid_from_args(args, p: GearParams) -> Grid:
+    """The Grid of parsed ``add_grid_arguments`` options (validated; ParamError names the option)."""
+    tr = parse_range(args.theta_range, "--theta-range") if args.theta_range else None
+    pr = parse_range(args.phi_range, "--phi-range") if args.phi_range else None
+    return default_grid(p, parse_grid(args.grid), tr, pr)
+
+
+def parse_sets(items) -> dict:
+    """Parse repeatable ``NAME=VALUE`` strings (CLI ``--set``) into a dict of floats."""
+    out = {}
+    for item in items or ():
+        if "=" not in item:
+            raise ParamError(f"--set expects NAME=VALUE, got {item!r}; valid names: {', '.join(PARAM_NAMES)}")
+        name, val = item.split("=", 1)
+        name = name.strip()
+        if name not in PARAM_NAMES:
+            raise ParamError(f"unknown parameter {name!r} in --set; valid names: {', '.join(PARAM_NAMES)}")
+        try:
+            out[name] = float(val)
+        except ValueError:
+            raise ParamError(f"parameter {name} must be a number, got {val!r}; allowed: {_RULES[name][1]}") from None
+    return out
+
+
+def apply_sets(base: GearParams, items) -> GearParams:
+    """``base`` with the ``NAME=VALUE`` overrides applied and validated."""
+    return base.replace(**parse_sets(items)) if items else base

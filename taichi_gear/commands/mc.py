@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from taichi_gear.commands.common import check_out_dir, int_arg, warnings_once
-from taichi_gear.grid import add_grid_arguments, grid_from_args
+from taichi_gear.commands.common import add_grid_arguments, grid_from_args
 from taichi_gear.params import ParamError
 
 USES_PARAMS = True
