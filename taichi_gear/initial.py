@@ -4,6 +4,11 @@ A Gaussian in (Θ, Φ) with means (MT, MP) and standard deviations (ST, SP), ind
 The default is the start of the paper's Fig. 6: centred at the origin with most mass inside the
 free play, ST = β/3, SP = FIG6_PHI_STD. ``FIG9`` is the offset narrow start of Fig. 9, placed near the
 P(m, 1, 1)-like orbits (lower contact, moving up).
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 

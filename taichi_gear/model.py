@@ -3,6 +3,11 @@
 State y = (Θ, Φ); ``g(y, t) = (Φ, 4πδ − δΦ − 2κB(Θ) + ε cos 2πt)`` and the noise enters Φ only,
 ``b = (0, λ)`` (eq. 14). Also the exact stationary PDF for ε = 0 (Boltzmann form of the
 Fokker-Planck equation with additive noise on Φ and linear damping).
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 

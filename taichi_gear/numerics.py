@@ -7,6 +7,11 @@ same algorithm with the same tuning. Nothing here imports Taichi or numpy.
 * tuning of the exact flow map's crossing search and of the paper's RK4 switch location (Sect. 5.2);
 * interpolation stencil sizes of the PI step (eqs. (12)-(17));
 * constants of the counter-based RNG and of the normal quantile (Monte Carlo, Sect. 6.1).
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 
 # ---- regions of the dead-zone function B, eq. (3) ---------------------------------------------------

@@ -7,6 +7,11 @@ eccentricity forcing (forcing period 1), Θ is the relative angular displacement
     dΦ = [4πδ − δΦ − 2κ B(Θ) + ε cos 2πt] dt + λ dW          (11)
 
 with the backlash (dead-zone) function B of eq. (3) and half-backlash β.
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 

@@ -9,6 +9,11 @@ Landscape metrics of a (stationary or period-averaged) PDF:
   with p(±β, Φ) linearly interpolated in Θ;
 * mean and standard deviation of the contact force 2κB(Θ);
 * a classification with the rule stated in ``classify``.
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 

@@ -13,6 +13,11 @@ the expected value is ``predicted_r_bilinear``: averaged over the sub-cell posit
 linear interpolation adds the variance h²/6 per axis and step, hence the energy hΦ²/12 + κ hθ² P_c/6
 (P_c: mass in contact, where V = κ(|Θ| − β)²); with n cells per σ on both axes this is
 r ≈ (1 + P_c)/(12 n² δΔt), the rule r ≈ 0.13/(n²δΔt) at P_c ≈ 0.58.
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 

@@ -3,6 +3,11 @@
 Each start of a (Θ, Φ) grid is iterated with the stroboscopic map until it stays within a capture radius of
 one stable orbit point for a hold time; the label is that orbit (or −1). Radii and hold times follow from
 the orbits' spacing and Floquet multipliers; distances are in the scales of ``deterministic.state_scales``.
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 

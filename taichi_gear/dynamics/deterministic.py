@@ -7,6 +7,11 @@ exact piecewise-linear flow; S^m is its m-th iterate. Many states run in paralle
 Scales. Θ is measured in units of β and Φ in units of ``v_orbit = sqrt(2·4πδ·2β)`` (the speed the mean
 torque 4πδ gives over the whole free play; it bounds the speed of orbits that bounce on one side only,
 P(m, 1, 0), see ``search_box``). All tolerances of ``orbits`` and of the basin map are in these units.
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 

@@ -10,6 +10,11 @@ Two schemes (``SCHEMES``):
 Two engines: ``'taichi'`` (``kernels.flow``, compiled, parallel) and ``'numpy'``
 (``reference.flow``, the readable twin the tests compare against). Both take and return numpy
 arrays; ``t0`` and ``dt`` are scalars and ``dt`` may be negative (backward map).
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 

@@ -33,6 +33,11 @@ strongly expanding saddles.
 
 The representative point (theta0, phi0) of an orbit is, among its m phase-0 points, the one with the largest Θ;
 ``points`` lists the m phase-0 points in time order starting from it.
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 

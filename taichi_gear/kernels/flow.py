@@ -14,6 +14,11 @@ Differences from the numpy twin: no exceptions inside a kernel. A step needing m
 ``MAX_SEGMENTS`` segments returns NaN; a resonant forcing (2κ = 4π², δ = 0, ε > 0) gives inf/NaN:
 ``taichi_gear.dynamics.flowmap.flow`` checks the parameters (ParamError) before launching the kernel.
 The vector types are f64 whatever ``default_fp`` is (``ti.math.vec2`` is fixed at import to f32).
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 
 import math

@@ -17,6 +17,11 @@ One step from phase t to t + Δt on the cell-centred grid (node (i, j) at Θ = �
 
 All arrays are f64 ``ti.types.ndarray``; parameters are scalar kernel arguments; the stencil size S is
 a compile-time template (2 or 4), so each kernel exists in at most two compiled versions.
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 
 import taichi as ti

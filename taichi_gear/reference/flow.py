@@ -41,6 +41,11 @@ Conventions shared with the kernels (one to one):
 Known blind spot of the exact map: two crossings closer together than one sampling interval
 (a trajectory that grazes Θ = ±β with two turning points inside one interval, ≤ 0.1/ω in contact,
 ≤ 0.05 in free play) are not resolved; one turning point per interval is (it is located explicitly).
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 

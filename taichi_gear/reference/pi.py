@@ -14,6 +14,11 @@ Readable and vectorised, not fast: tests compare the Taichi kernels against it n
 
 Index coordinates: a point x on an axis with lower edge ``lo`` and cell width ``h`` has the fractional
 node index ``u = (x − lo)/h − 1/2`` (node i sits at u = i); the box is ``−1/2 <= u <= n − 1/2``.
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 from __future__ import annotations
 
