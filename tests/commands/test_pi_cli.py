@@ -22,7 +22,7 @@ TINY = ["--grid", "16x12", "--dt", "0.25", "--quiet", "--set", "lam=1e-4", "--sn
     (["--theta-range", "1e-3,-1e-3"], "--theta-range"),
     (["--phi-range", "0,0"], "--phi-range"),
     (["--phi-range", "1"], "--phi-range"),
-    (["--init", "gauss:0.5,0,1e-4,1e-4"], "--init"),
+    (["--theta-range", "-1e-3,1e-3", "--init", "gauss:0.5,0,1e-4,1e-4"], "--init"),
     (["--init", "nonsense"], "--init"),
     (["--interp", "cubic"], "--interp"),
     (["--flow", "euler"], "--flow"),
