@@ -119,9 +119,12 @@ def main(argv=None) -> int:
         if getattr(args, "preset", None) is not None and hasattr(args, "set"):
             args.params = resolve_params(args)
         if hasattr(args, "arch"):
+            import os
             from . import backend
             args.arch_requested = args.arch
-            args.arch = backend.resolve_arch(args.arch)   # the arch actually used; a GPU that cannot start: exit 2
+            if args.arch is not None or os.environ.get(backend.ENV_ARCH):
+                # the arch actually used; a GPU that cannot start is exit code 2 here, before any output
+                args.arch = backend.resolve_arch(args.arch)
         return int(args._run(args) or 0)
     except ParamError as e:
         print(f"taichi-gear: error: {e}", file=sys.stderr)
