@@ -31,11 +31,11 @@ USES_PARAMS = True
 DEMO_PERIODS = 40          # periods of time stepping from the Fig. 6 start
 DEMO_DT = 0.25             # PI step of the time-stepped run (long steps: least numerical diffusion, README)
 DEMO_SNAPSHOTS = 2         # snapshots (animation frames) per period
-DEMO_GRID = "192x96"
+DEMO_GRID = "256x128"
 STATIONARY_GRID = "192x96"
 STATIONARY_DT = 0.25       # fewer, longer steps are more accurate for the fixed point (README, accuracy table)
-STATIONARY_TOL = 1e-8      # Arnoldi tolerance of the demo's stationary solve
-QUICK = dict(periods=20, grid="128x64")
+STATIONARY_TOL = 1e-7      # Arnoldi tolerance of the demo's stationary solve (its residual is ~1e-11)
+QUICK = dict(periods=20, grid="256x128")
 
 
 def add_arguments(p):
