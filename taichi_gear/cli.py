@@ -13,7 +13,7 @@ import importlib
 import re
 import sys
 
-from .params import GearParams, ParamError, PRESETS, apply_sets, preset
+from .params import GearParams, ParamError, apply_sets, preset
 from .backend import ARCHES
 from .cliutil import join_negative_values, param_glossary
 

@@ -23,7 +23,7 @@ Three separate steps, each reading only what the previous one saved under ``out`
    the λ verdict and the δ/ε design-advice test, all numbers read from the saved results.
 
 Configurations (``CONFIGS``): 'full' (256x128 cells, Δt = 0.25, 3000-period runs, a 5x5 map; about 40-60 min on 2
-shared CPU cores), 'quick' (96x48, a few minutes; coarse: the numbers are not converged) and 'tiny' (the smoke
+shared CPU cores), 'quick' (96x48, about 90 s on 2 cores; coarse: the numbers are not converged) and 'tiny' (the smoke
 test). Δt = 0.25 (K = 4 steps per period) for every PI computation, as measured best for ε > 0 (NUMERICS.md: few
 long steps); the flow map is the exact one, the interpolation the cubic B-spline unless stated.
 """

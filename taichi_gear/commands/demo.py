@@ -106,8 +106,7 @@ def run(args) -> int:
     from ..grid import default_grid, parse_grid
     from ..initial import default_init
     from ..pathint import CHECKPOINT_NAME, run_pi, steps_per_period
-    from ..plotting import negative_summary
-    from .pi import stationary_cli
+    from .pi import negative_line, stationary_cli
 
     tic = time.perf_counter()
     p = args.params
@@ -122,7 +121,7 @@ def run(args) -> int:
         import matplotlib
         if args.cmap not in matplotlib.colormaps:
             raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
-    K = steps_per_period(DEMO_DT)
+    steps_per_period(DEMO_DT)
     init = default_init(p)
     init.check_on(grid)
     if sgrid is not None:
@@ -148,9 +147,7 @@ def run(args) -> int:
     say(f"demo: PI time stepping: {pi_status}: {res.message}")
     for msg in caught.new(res.message):
         say(f"demo: PI warning: {msg}")
-    neg = negative_summary(res.arrays["pdf"], grid.cell_area)
-    say(f"demo: PI most negative value {neg['min_over_peak']:.2%} of the peak, negative mass "
-        f"{neg['negative_mass']:.2g} at t = {periods}")
+    say(f"demo: PI {negative_line(res.arrays['pdf'], grid.cell_area, res.meta.get('bookkeeping', {}))}")
     for f in animate_result(out / "pi", cmap=args.cmap):
         say(f"demo: wrote {f}")
     parts = [(f"PDF at t = {periods} periods, from the Fig. 6 start", grid, res.arrays["pdf"], pi_status)]
@@ -169,9 +166,6 @@ def run(args) -> int:
         statuses["stationary solve"] = st["meta"]["status"]
         pdf_st = st["arrays"]["pdf"]
         parts.append(("stationary periodic PDF, phase 0", sgrid, pdf_st, st["meta"]["status"]))
-        sm = negative_summary(pdf_st, sgrid.cell_area)
-        say(f"demo: stationary most negative value {sm['min_over_peak']:.2%} of the peak, negative mass "
-            f"{sm['negative_mass']:.2g}")
 
     # 3. the summary figure
     lm = landscape_metrics(res.arrays["pdf"], grid.theta, grid.phi, p.beta, p.kappa)

@@ -1,8 +1,8 @@
 """Deterministic figures: backlash (Fig. 2), periodic orbits (Figs. 3, 4), stroboscopic plots, basin maps.
 
 Computes the orbit searches (JSON), stroboscopic clouds and basin maps (result.npz + meta.json) under DIR,
-then plots them from the saved files (``taichi_gear.plotting_det``). ``--quick`` is a smoke run (< 1 min on
-2 cores: small grids, m <= 2, short transients); the full run takes about 6.5 minutes on 2 CPU cores.
+then plots them from the saved files (``taichi_gear.plotting_det``). ``--quick`` is a smoke run (small grids,
+m <= 2, short transients).
 
 Example:
   taichi-gear figures --out outputs/deterministic
@@ -18,7 +18,10 @@ DEFAULT_OUT = "outputs/deterministic"
 
 def add_arguments(p):
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
-    p.add_argument("--quick", action="store_true", help="small grids and short runs (smoke test, < 1 min)")
+    from ..timings import claim
+    p.add_argument("--quick", action="store_true",
+                   help=f"small grids and short runs (smoke test, {claim('figures --quick')}; the full run "
+                        f"{claim('figures')})")
     p.add_argument("--plot-only", action="store_true", help="only re-plot what an earlier run saved in DIR")
     p.add_argument("--basin-periods", type=int, default=None, metavar="T",
                    help="periods per basin-map start (default 30000; --quick 300)")

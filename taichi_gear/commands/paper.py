@@ -6,7 +6,7 @@ Dask cluster on 127.0.0.1 (``--workers`` processes) or on ``--scheduler ADDRESS`
 
 Examples:
   taichi-gear paper --quick --out outputs/paper-quick   (coarse, numbers not converged)
-  taichi-gear paper                                     (the full run into outputs/paper/)
+  taichi-gear paper                                     (the full run into outputs/paper/, the longest job)
   taichi-gear paper --plot-only                         (re-draw figures and REPORT.md from the saved results)
 """
 from __future__ import annotations
@@ -21,8 +21,9 @@ def add_arguments(p):
     from ..paper import DEFAULT_OUT
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
     mode = p.add_mutually_exclusive_group()
+    from ..timings import claim
     mode.add_argument("--quick", action="store_const", const="quick", dest="mode",
-                      help="coarse grids and short runs (a few minutes; numbers not converged)")
+                      help=f"coarse grids and short runs ({claim('paper --quick')}; numbers not converged)")
     mode.add_argument("--tiny", action="store_const", const="tiny", dest="mode",
                       help="smallest run (the smoke test, about a minute)")
     p.set_defaults(mode="full")

@@ -119,9 +119,23 @@ def run(args) -> int:
     print(f"pi: {res.status}: {res.message}")
     for msg in caught.new(res.message):
         print(f"pi: warning: {msg}")
-    print(f"pi: wrote {res.out_dir}/result.npz ({t['wall_s']:.1f} s, {t['ns_per_node_update']:.0f} ns per node update, "
-          f"cache {'on' if res.meta['cache_used'] else 'off'})")
+    print(f"pi: {negative_line(res.arrays['pdf'], grid.cell_area, res.meta.get('bookkeeping', {}))}")
+    cache = (f"plus {t.get('cache_build_s', 0.0):.1f} s building the periodic cache" if res.meta["cache_used"]
+             else "no periodic cache")
+    print(f"pi: wrote {res.out_dir}/result.npz ({t['wall_s']:.1f} s of time stepping, {cache}; "
+          f"{t['ns_per_node_update']:.0f} ns per node update)")
     return 0 if res.status in ("ok", "warning") else 1
+
+
+def negative_line(pdf, cell_area, book=None, what="final PDF") -> str:
+    """'negative values: min -0.8% of the peak, negative mass 2.1e-03 (final PDF); over the run ...'."""
+    from ..plotting import negative_summary
+    n = negative_summary(pdf, cell_area)
+    text = (f"negative values: min {n['min_over_peak']:.2%} of the peak, negative mass {n['negative_mass']:.2g} "
+            f"({what})")
+    if book and "max_neg_mass" in book:
+        text += f"; largest negative mass over the run {book['max_neg_mass']:.2g}"
+    return text
 
 
 def stationary_cli(say, quiet=False, **kw) -> dict:
@@ -139,6 +153,8 @@ def stationary_cli(say, quiet=False, **kw) -> dict:
     lines = summary_lines(r["meta"])
     for line in lines:
         say(line)
+    g = kw["grid"]
+    say(negative_line(r["arrays"]["pdf"], g.cell_area, what="phase 0"))
     for msg in caught.new("\n".join(lines)):
         say(f"warning: {msg}")
     return r
