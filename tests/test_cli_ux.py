@@ -228,6 +228,10 @@ def test_stationary_default_dt_and_each_warning_once(tmp_path, capsys, ti_cpu):
     text = cap.out + cap.err
     for line in cap.out.splitlines():              # no line said twice
         assert text.count(line) == 1, line
+    assert "negative values: min" in cap.out
+    # taichi-gear plot on a stationary result: the phase of the period
+    assert cli.main(["plot", str(out), "--time", "0.5"]) == 0
+    assert "phase 0.5 of the period" in capsys.readouterr().out and (out / "plot_t0.5.png").exists()
 
 
 # ---- 6. sweep -----------------------------------------------------------------------------------------------
@@ -338,3 +342,41 @@ def test_help_texts(capsys):
     assert "mass_upper" in _help(["sweep"], capsys) and "relaxation_periods" in _help(["sweep"], capsys)
     mc = _help(["mc"], capsys)
     assert "\n  taichi-gear mc --paths 1e5" in mc          # examples on their own lines
+
+
+def test_plot_mc_result(tmp_path, capsys, ti_cpu):
+    out = tmp_path / "mc"
+    assert cli.main(["mc", "--out", str(out), "--paths", "2e3", "--periods", "2", "--grid", "16x12", "--dt", "0.05",
+                     "--batches", "4", "--quiet"]) == 0
+    capsys.readouterr()
+    assert cli.main(["plot", str(out), "--mean"]) == 0
+    text = capsys.readouterr().out
+    assert "period average" in text and "status ok" in text and (out / "plot_mean.png").exists()
+
+
+# ---- 9. demo and timing claims ---------------------------------------------------------------------------------------
+def test_timing_claims_have_one_source():
+    """The README and the help texts quote taichi_gear/timings.py (written by scripts/time_demo.py)."""
+    from pathlib import Path
+    from taichi_gear import timings
+    from taichi_gear.commands import demo
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    for name in ("demo", "demo --quick"):
+        c = timings.claim(name)
+        assert c in readme, (name, c)
+        if timings.MEASURED[name]["cpu_s"] is not None and name == "demo":
+            assert timings.MEASURED[name]["cpu_s"] <= timings.DEMO_CPU_BUDGET_S
+    assert f"{demo.DEMO_PERIODS} periods of path integration" in readme
+    assert f"Δt = {demo.DEMO_DT}, {demo.DEMO_GRID} grid" in readme
+    assert f"{demo.STATIONARY_GRID} grid, Δt = {demo.STATIONARY_DT}" in readme
+
+
+def test_demo_quick_smoke(tmp_path, capsys, ti_cpu, monkeypatch):
+    from taichi_gear.commands import demo
+    monkeypatch.setitem(demo.QUICK, "grid", "32x16")
+    monkeypatch.setitem(demo.QUICK, "periods", 1)
+    out = tmp_path / "q"
+    assert cli.main(["demo", "--quick", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert (out / "summary.png").exists() and (out / "pi" / "pdf.gif").exists() and not (out / "stationary").exists()
+    assert "demo: done" in text and "time stepping" in text

@@ -93,7 +93,7 @@ def summary_figure(path, beta, parts, title, cmap=None):
     for a in (a1, a2):
         a.ticklabel_format(axis="both", style="sci", scilimits=(-2, 3))
         a.axhline(0, color="0.6", lw=0.5)
-        a.legend(fontsize=8)
+        a.legend(fontsize=8, loc="upper left")
     fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=100)
     plt.close(fig)
