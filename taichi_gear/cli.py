@@ -95,7 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
             raise
         doc = clean_doc(mod.__doc__)
         uses = getattr(mod, "USES_PARAMS", True)
-        sp = sub.add_parser(name, help=doc.splitlines()[0] if doc else None, description=doc,
+        first = " ".join(doc.split("\n\n")[0].split())
+        sp = sub.add_parser(name, help=first or None, description=doc,
                             formatter_class=argparse.RawDescriptionHelpFormatter,
                             epilog=("Model parameters (--set NAME=VALUE):\n" + param_glossary()) if uses else None)
         add_common(sp, params=uses)

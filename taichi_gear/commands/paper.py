@@ -25,7 +25,7 @@ def add_arguments(p):
     mode.add_argument("--quick", action="store_const", const="quick", dest="mode",
                       help=f"coarse grids and short runs ({claim('paper --quick')}; numbers not converged)")
     mode.add_argument("--tiny", action="store_const", const="tiny", dest="mode",
-                      help="smallest run (the smoke test, about a minute)")
+                      help="smallest run (the smoke test)")
     p.set_defaults(mode="full")
     p.add_argument("--plot-only", action="store_true", help="only re-draw figures and REPORT.md from DIR")
     p.add_argument("--no-landscape", action="store_true",
