@@ -14,7 +14,7 @@ import numpy as np
 
 from .io import load_result
 from .params import ParamError
-from .plotting import DEFAULT_CMAP, _mpl, draw_pdf
+from .plotting import DEFAULT_CMAP, _mpl, draw_pdf, update_pdf
 
 __all__ = ["render_frames", "animate_result", "FPS", "MP4_BLOCK"]
 
@@ -42,12 +42,20 @@ def render_frames(theta, phi, snapshots, times, beta, *, log=False, fixed_scale=
     h = (theta[1] - theta[0]) * (phi[1] - phi[0])
     ptxt = params_text(params or {})
     frames = []
-    fig, ax = plt.subplots(figsize=(6, 4.8), dpi=dpi, layout="constrained")
+    # a fixed layout (no layout engine): laying out every frame would cost more than drawing it
+    fig = plt.figure(figsize=(6.2, 4.8), dpi=dpi)
+    first = True
     for snap, t in zip(snapshots, times):
-        fig.clf()
-        ax = fig.add_subplot(111)
         title = f"{label}t = {t:.2f} periods, mass on grid {float(np.sum(snap)) * h:.4f}" + (f"\n{ptxt}" if ptxt else "")
-        draw_pdf(ax, theta, phi, snap, beta, log=log, vmax=vmax_all, title=title, cmap=cmap)
+        if fixed_scale and not first:   # same scale: only the data, title and colour-bar label change
+            update_pdf(ax, snap, log=log, vmax=vmax_all, title=title)
+        else:
+            fig.clf()
+            ax = fig.add_subplot(111)
+            fig.subplots_adjust(left=0.12, right=0.9, bottom=0.11, top=0.87)
+            draw_pdf(ax, theta, phi, snap, beta, log=log, vmax=vmax_all, title=title, cmap=cmap,
+                     negative_layer=True)
+        first = False
         frames.append(_fig_to_rgb(fig))
     plt.close(fig)
     return np.stack(frames)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["pdf_image", "draw_pdf", "marginals_figure", "LOG_DECADES", "DEFAULT_CMAP", "NEGATIVE_COLOUR",
-           "negative_summary"]
+           "negative_summary", "update_pdf"]
 
 LOG_DECADES = 4.0          # a log colour scale shows this many decades below the maximum
 DEFAULT_CMAP = "viridis"   # perceptually uniform; 'jet' is the paper's look (--cmap jet)
@@ -42,37 +42,52 @@ def _sci_axes(ax):
     ax.ticklabel_format(axis="both", style="sci", scilimits=(-2, 3))
 
 
-def draw_pdf(ax, theta, phi, pdf, beta, *, log=False, vmax=None, title=None, colorbar=True, cmap=None):
+def _layers(pdf, vmax, log):
+    """(shown values (NΦ, Nθ) with NaN below the scale, negative-cell mask layer, vmax, floor) of a PDF."""
+    z = np.asarray(pdf, dtype=float).T
+    vmax = float(np.nanmax(z)) if vmax is None else vmax
+    if not np.isfinite(vmax) or vmax <= 0:
+        vmax = 1.0
+    floor = vmax * (10 ** -LOG_DECADES if log else NEG_MARK_LINEAR)
+    neg = z < -floor
+    zs = np.where(z > vmax * 10 ** -LOG_DECADES, z, np.nan) if log else np.where(z < 0, np.nan, z)
+    return zs, np.where(neg, 1.0, np.nan), vmax, floor, float(np.min(z)) if z.size else 0.0
+
+
+def _colorbar_label(neg_any, floor, vmax, zmin):
+    label = "p(Θ, dΘ/dt)"
+    if neg_any:
+        label += f"\n{NEGATIVE_COLOUR}: p < {-floor / vmax:.0e}·peak (min {zmin / vmax:.1%} of peak)"
+    return label
+
+
+def draw_pdf(ax, theta, phi, pdf, beta, *, log=False, vmax=None, title=None, colorbar=True, cmap=None,
+             negative_layer=False):
     """Heat map of pdf(Θ, Φ) on ``ax`` with Θ = ±β marked and labelled; colour bar with values.
 
     ``cmap`` defaults to a perceptually uniform map (``DEFAULT_CMAP``; 'jet' gives the paper's look).
     Negative values (B-spline PI undershoots) are not clipped silently: cells below −floor are painted
     ``NEGATIVE_COLOUR`` (floor: ``NEG_MARK_LINEAR`` of the peak, or the bottom of the log scale) and the
-    colour bar says how negative the PDF gets.
+    colour bar says how negative the PDF gets. ``negative_layer``: draw that layer even when empty (so that
+    ``update_pdf`` can fill it in later frames).
     """
     import matplotlib
     from matplotlib import patheffects
     from matplotlib.colors import ListedColormap, LogNorm, Normalize
-    z = np.asarray(pdf, dtype=float).T
-    vmax = float(np.nanmax(z)) if vmax is None else vmax
-    if not np.isfinite(vmax) or vmax <= 0:
-        vmax = 1.0
+    zs, negl, vmax, floor, zmin = _layers(pdf, vmax, log)
+    neg_any = bool(np.isfinite(negl).any())
     cm = matplotlib.colormaps[cmap or DEFAULT_CMAP]
-    floor = vmax * (10 ** -LOG_DECADES if log else NEG_MARK_LINEAR)
-    neg = z < -floor
     if log:
         norm = LogNorm(vmin=vmax * 10 ** -LOG_DECADES, vmax=vmax)
-        zs = np.where(z > vmax * 10 ** -LOG_DECADES, z, np.nan)
         cm = cm.with_extremes(bad=cm(0.0), under=cm(0.0))   # below the scale: the map's lowest colour
     else:
         norm = Normalize(vmin=0.0, vmax=vmax)
-        zs = np.where(z < 0, np.nan, z)
         cm = cm.with_extremes(bad=cm(0.0))
     ext = [theta[0] - 0.5 * (theta[1] - theta[0]), theta[-1] + 0.5 * (theta[1] - theta[0]),
            phi[0] - 0.5 * (phi[1] - phi[0]), phi[-1] + 0.5 * (phi[1] - phi[0])]
     im = ax.imshow(zs, origin="lower", aspect="auto", extent=ext, cmap=cm, norm=norm, interpolation="nearest")
-    if neg.any():
-        ax.imshow(np.where(neg, 1.0, np.nan), origin="lower", aspect="auto", extent=ext,
+    if neg_any or negative_layer:
+        ax.imshow(negl, origin="lower", aspect="auto", extent=ext,
                   cmap=ListedColormap([NEGATIVE_COLOUR]), vmin=0, vmax=1, interpolation="nearest")
     outline = [patheffects.withStroke(linewidth=2.2, foreground="k")]
     for s, lab in ((-beta, "−β"), (beta, "+β")):
@@ -85,11 +100,21 @@ def draw_pdf(ax, theta, phi, pdf, beta, *, log=False, vmax=None, title=None, col
     if title:
         ax.set_title(title, fontsize=9)
     if colorbar:
-        label = "p(Θ, dΘ/dt)"
-        if neg.any():
-            label += (f"\n{NEGATIVE_COLOUR}: p < {-floor / vmax:.0e}·peak (min {np.min(z) / vmax:.1%} of peak)")
-        ax.figure.colorbar(im, ax=ax, label=label)
+        ax.figure.colorbar(im, ax=ax, label=_colorbar_label(neg_any, floor, vmax, zmin))
     return im
+
+
+def update_pdf(ax, pdf, *, log=False, vmax, title=None):
+    """Show another PDF in an axes drawn by ``draw_pdf(..., vmax=vmax, negative_layer=True)`` (same scale):
+    the cheap path for animation frames."""
+    zs, negl, vmax, floor, zmin = _layers(pdf, vmax, log)
+    ax.images[0].set_data(zs)
+    ax.images[1].set_data(negl)
+    if title is not None:
+        ax.set_title(title, fontsize=9)
+    cb = ax.images[0].colorbar
+    if cb is not None:
+        cb.set_label(_colorbar_label(bool(np.isfinite(negl).any()), floor, vmax, zmin))
 
 
 def pdf_image(theta, phi, pdf, beta, *, log=False, vmax=None, title=None, figsize=(6, 4.5), dpi=100):

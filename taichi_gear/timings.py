@@ -9,9 +9,10 @@ from __future__ import annotations
 # name -> dict(cpu_s=user+sys CPU seconds, wall_s=wall seconds, cores=cores of the machine, how=command/script)
 MEASURED = {
     # --- written by scripts/time_demo.py (do not edit by hand) ---
-    "demo": dict(cpu_s=None, wall_s=None, cores=2, how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo"),
-    "demo --quick": dict(cpu_s=None, wall_s=None, cores=2,
-                         how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo --quick"),
+    'demo': dict(cpu_s=230, wall_s=1337, cores=2, load=12.4,
+         how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo"),
+    'demo --quick': dict(cpu_s=35, wall_s=135, cores=2, load=12.5,
+         how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo --quick"),
     # --- end of scripts/time_demo.py entries ---
     # earlier measurements quoted by the README (wall time of single runs on the 2 shared cores of the project)
     "paper": dict(cpu_s=None, wall_s=33 * 60, cores=2, how="taichi-gear paper (full run, 2 loaded cores)"),
@@ -29,11 +30,13 @@ def _wall(s: float) -> str:
 
 
 def claim(name: str) -> str:
-    """'210 CPU-seconds, 150 s wall on 2 cores': the recorded time of ``name`` in words."""
+    """'230 CPU-seconds, 22 min wall on 2 cores at load 12': the recorded time of ``name`` in words (the wall time
+    depends on what else the machine ran; the load average at the start is recorded beside it)."""
     m = MEASURED.get(name)
     if not m or (m.get("cpu_s") is None and m.get("wall_s") is None):
         return "not measured yet"
     if m.get("cpu_s") is None:
         return f"about {_wall(m['wall_s'])} wall on {m['cores']} cores"
     wall = f", {_wall(m['wall_s'])} wall" if m.get("wall_s") else ""
-    return f"{m['cpu_s']:.0f} CPU-seconds{wall} on {m['cores']} cores"
+    load = f" at load {m['load']:.0f}" if m.get("load") else ""
+    return f"{m['cpu_s']:.0f} CPU-seconds{wall} on {m['cores']} cores{load}"
