@@ -14,7 +14,7 @@ import re
 import sys
 
 from taichi_gear.commands.common import apply_sets
-from taichi_gear.params import GearParams, ParamError, PRESETS, preset
+from taichi_gear.params import GearParams, ParamError, preset
 from taichi_gear.backend import ARCHES
 from taichi_gear.commands.common import join_negative_values, param_glossary
 
@@ -96,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
             raise
         doc = clean_doc(mod.__doc__)
         uses = getattr(mod, "USES_PARAMS", True)
-        sp = sub.add_parser(name, help=doc.splitlines()[0] if doc else None, description=doc,
+        first = " ".join(doc.split("\n\n")[0].split())
+        sp = sub.add_parser(name, help=first or None, description=doc,
                             formatter_class=argparse.RawDescriptionHelpFormatter,
                             epilog=("Model parameters (--set NAME=VALUE):\n" + param_glossary()) if uses else None)
         add_common(sp, params=uses)
@@ -120,9 +121,12 @@ def main(argv=None) -> int:
         if getattr(args, "preset", None) is not None and hasattr(args, "set"):
             args.params = resolve_params(args)
         if hasattr(args, "arch"):
+            import os
             from taichi_gear import backend
             args.arch_requested = args.arch
-            args.arch = backend.resolve_arch(args.arch)   # the arch actually used; a GPU that cannot start: exit 2
+            if args.arch is not None or os.environ.get(backend.ENV_ARCH):
+                # the arch actually used; a GPU that cannot start is exit code 2 here, before any output
+                args.arch = backend.resolve_arch(args.arch)
         return int(args._run(args) or 0)
     except ParamError as e:
         print(f"taichi-gear: error: {e}", file=sys.stderr)

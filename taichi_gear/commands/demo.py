@@ -23,7 +23,7 @@ from pathlib import Path
 
 from taichi_gear.commands.common import check_out_dir, int_arg, warnings_once
 from taichi_gear.params import ParamError
-from taichi_gear.commands.timings import claim
+from taichi_gear.timings import claim
 
 USES_PARAMS = True
 
@@ -31,11 +31,11 @@ USES_PARAMS = True
 DEMO_PERIODS = 40          # periods of time stepping from the Fig. 6 start
 DEMO_DT = 0.25             # PI step of the time-stepped run (long steps: least numerical diffusion, README)
 DEMO_SNAPSHOTS = 2         # snapshots (animation frames) per period
-DEMO_GRID = "192x96"
+DEMO_GRID = "256x128"
 STATIONARY_GRID = "192x96"
 STATIONARY_DT = 0.25       # fewer, longer steps are more accurate for the fixed point (README, accuracy table)
-STATIONARY_TOL = 1e-8      # Arnoldi tolerance of the demo's stationary solve
-QUICK = dict(periods=20, grid="128x64")
+STATIONARY_TOL = 1e-7      # Arnoldi tolerance of the demo's stationary solve (its residual is ~1e-11)
+QUICK = dict(periods=20, grid="256x128")
 
 
 def add_arguments(p):
@@ -93,7 +93,7 @@ def summary_figure(path, beta, parts, title, cmap=None):
     for a in (a1, a2):
         a.ticklabel_format(axis="both", style="sci", scilimits=(-2, 3))
         a.axhline(0, color="0.6", lw=0.5)
-        a.legend(fontsize=8)
+        a.legend(fontsize=8, loc="upper left")
     fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -106,8 +106,7 @@ def run(args) -> int:
     from taichi_gear.grid import default_grid, parse_grid
     from taichi_gear.initial import default_init
     from taichi_gear.density.pathint import CHECKPOINT_NAME, run_pi, steps_per_period
-    from taichi_gear.viz.pdf import negative_summary
-    from taichi_gear.commands.pi import stationary_cli
+    from taichi_gear.commands.pi import negative_line, stationary_cli
 
     tic = time.perf_counter()
     p = args.params
@@ -122,7 +121,7 @@ def run(args) -> int:
         import matplotlib
         if args.cmap not in matplotlib.colormaps:
             raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
-    K = steps_per_period(DEMO_DT)
+    steps_per_period(DEMO_DT)
     init = default_init(p)
     init.check_on(grid)
     if sgrid is not None:
@@ -148,9 +147,7 @@ def run(args) -> int:
     say(f"demo: PI time stepping: {pi_status}: {res.message}")
     for msg in caught.new(res.message):
         say(f"demo: PI warning: {msg}")
-    neg = negative_summary(res.arrays["pdf"], grid.cell_area)
-    say(f"demo: PI most negative value {neg['min_over_peak']:.2%} of the peak, negative mass "
-        f"{neg['negative_mass']:.2g} at t = {periods}")
+    say(f"demo: PI {negative_line(res.arrays['pdf'], grid.cell_area, res.meta.get('bookkeeping', {}))}")
     for f in animate_result(out / "pi", cmap=args.cmap):
         say(f"demo: wrote {f}")
     parts = [(f"PDF at t = {periods} periods, from the Fig. 6 start", grid, res.arrays["pdf"], pi_status)]
@@ -169,9 +166,6 @@ def run(args) -> int:
         statuses["stationary solve"] = st["meta"]["status"]
         pdf_st = st["arrays"]["pdf"]
         parts.append(("stationary periodic PDF, phase 0", sgrid, pdf_st, st["meta"]["status"]))
-        sm = negative_summary(pdf_st, sgrid.cell_area)
-        say(f"demo: stationary most negative value {sm['min_over_peak']:.2%} of the peak, negative mass "
-            f"{sm['negative_mass']:.2g}")
 
     # 3. the summary figure
     lm = landscape_metrics(res.arrays["pdf"], grid.theta, grid.phi, p.beta, p.kappa)
