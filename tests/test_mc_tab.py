@@ -1,0 +1,243 @@
+"""Tabulated Monte Carlo steps (kernels/mc_tab.py, twin reference/mc_tab.py): tables against matrix
+exponentials, the in-region certificate against dense exact trajectories, paths against today's exact
+flow on crossing-rich ensembles (also for ωΔt > π), kernel == twin, counters, chunking, f32, run_mc/CLI.
+
+CPU backend (``ti_cpu``).
+"""
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from taichi_gear import cli
+from taichi_gear.grid import default_grid
+from taichi_gear.initial import GaussInit
+from taichi_gear.montecarlo import run_mc
+from taichi_gear.params import GearParams, ParamError, preset
+from taichi_gear.reference import flow as rf
+from taichi_gear.reference import mc as R
+from taichi_gear.reference import mc_tab as RT
+
+P1 = preset("table1")
+CASES = {"table1": P1, "undamped": P1.replace(delta=0.0), "overdamped": GearParams(delta=40.0, kappa=100.0, eps=0.3),
+         "strong": P1.replace(eps=0.05, delta=0.2)}
+EDGE = GaussInit(mt=P1.beta, mp=0.0, st=4e-4, sp=3e-3)   # across the upper edge, fast: many crossings
+
+
+def _gargs(g):
+    return (g.theta_min, 1.0 / g.dtheta, g.phi_min, 1.0 / g.dphi)
+
+
+def _kernel_tables(p, dt, K):
+    from taichi_gear.kernels import mc_tab as KT
+    P = np.zeros((2, 4)); D = np.zeros((2, K, 2)); U = np.zeros((K, 2)); Q = np.zeros(KT.N_CONST)
+    KT.build_tables(P, D, U, Q, dt, p.beta, p.delta, p.eps, p.kappa)
+    return P, D, U, Q
+
+
+def test_constants_agree():
+    from taichi_gear.kernels import mc_tab as KT
+    for name in ("TAB_MARGIN", "TAB_ULPS", "N_CONST"):
+        assert getattr(KT, name) == getattr(RT, name), name
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("dt", [0.01, 0.25])
+def test_tables_vs_expm(ti_cpu, case, dt):
+    """P = e^{AΔt} (Θ row minus the identity) and D(k) = forced response of the augmented linear system
+    z = (b, Φ, cos 2πt, sin 2πt, 1), z' = M z, from b = Φ = 0 at phase kΔt; kernel tables == numpy tables."""
+    p = CASES[case]
+    K = round(1 / dt)
+    Pn, Dn, Un, Qn = RT.build_tables(p, dt, K)
+    Pk, Dk, Uk, Qk = _kernel_tables(p, dt, K)
+    for a, b in ((Pk, Pn), (Dk, Dn), (Uk, Un), (Qk, Qn)):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15 * np.abs(b).max())
+    w2 = 2 * p.kappa
+    for r, (k2, f) in enumerate(((0.0, 4 * math.pi * p.delta), (w2, 4 * math.pi * p.delta))):
+        M = np.zeros((5, 5))
+        M[0, 1] = 1.0
+        M[1, :] = [-k2, -p.delta, p.eps, 0.0, f]
+        M[2, 3], M[3, 2] = -2 * math.pi, 2 * math.pi
+        E = expm(M * dt)
+        np.testing.assert_allclose(Pn[r] + [1, 0, 0, 0], E[:2, :2].ravel(), rtol=1e-12, atol=1e-14)
+        for k in range(K):
+            ph = 2 * math.pi * k * dt
+            d = E[:2] @ np.array([0.0, 0.0, math.cos(ph), math.sin(ph), 1.0])
+            scale = np.abs(Dn[r]).max(axis=0)
+            assert np.all(np.abs(Dn[r, k] - d) <= 1e-11 * scale + 1e-18), (r, k, Dn[r, k], d)
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.05, 0.25])
+def test_certificate_is_sound(dt):
+    """States the certificate accepts stay in their region along the dense exact trajectory (200 sub-steps of
+    the exact flow), their tabulated image equals the exact flow, and the certificate is not vacuous."""
+    p = P1
+    rng = np.random.default_rng(3)
+    n = 4000
+    th = np.concatenate([rng.uniform(-3 * p.beta, 3 * p.beta, n), p.beta + rng.normal(0, 3e-5, n // 4)])
+    ph = np.concatenate([rng.normal(0, 3e-3, n), rng.normal(0, 5e-4, n // 4)])
+    K = round(1 / dt)
+    tables = RT.build_tables(p, dt, K)
+    for k in (0, K // 3):
+        x1, v1, ok = RT.tab_step(th, ph, k, p.beta, tables)
+        assert (0.2 if dt <= 0.05 else 0.05) < ok.mean() < 1.0     # at Δt = 0.25 a path moves ~β per step
+        t0 = k * dt
+        reg0 = np.sign(th - np.clip(th, -p.beta, p.beta))
+        x, v = th[ok].copy(), ph[ok].copy()
+        m = 200
+        for j in range(m):
+            x, v = rf.flow_exact(x, v, t0 + j * dt / m, dt / m, p)
+            assert np.array_equal(np.sign(x - np.clip(x, -p.beta, p.beta)), reg0[ok]), j
+        xe, ve, npl, nmi = rf.flow_exact_events(th[ok], ph[ok], t0, dt, p)
+        assert not (npl + nmi).any()
+        assert np.abs(x1[ok] - xe).max() < 1e-14 * np.abs(xe).max()
+        assert np.abs(v1[ok] - ve).max() < 1e-13 * np.abs(ve).max()
+
+
+def _run_pair(p, ini, n, steps, dt, seed, lanes=4, real="f64"):
+    """Direct exact kernel and tabulated kernel from the same initial states and seed."""
+    import taichi as ti
+    from taichi_gear.kernels import mc as K
+    from taichi_gear.kernels import mc_tab as KT
+    g = default_grid(p, (32, 24))
+    th = np.zeros(n); ph = np.zeros(n)
+    K.init_paths(th, ph, seed, 0, ini.mt, ini.mp, ini.st, ini.sp)
+    th0, ph0 = th.copy(), ph.copy()
+    cd = np.zeros((3,) + g.shape, np.int64); od = np.zeros(3, np.int64)
+    K.advance(th, ph, seed, 0, n, 0, steps, dt, 0, p.beta, p.delta, p.eps, p.kappa, p.lam, 3, 2, cd, od, *_gargs(g))
+    tabs = _kernel_tables(p, dt, round(1 / dt))
+    dtype = np.float32 if real == "f32" else np.float64
+    tt, pt = th0.astype(dtype), ph0.astype(dtype)
+    imp = np.zeros(n, np.int32); sep = np.zeros(n, np.int32); fb = np.zeros(1, np.int64)
+    ct = np.zeros_like(cd); ot = np.zeros_like(od)
+    KT.advance_tab(tt, pt, imp, sep, seed, 0, n, 0, steps, dt, *tabs, p.beta, p.delta, p.eps, p.kappa, p.lam, 3, 2,
+                   ct, ot, fb, *_gargs(g), ti.f32 if real == "f32" else ti.f64, lanes)
+    return dict(th0=th0, ph0=ph0, th=th, ph=ph, tt=tt, pt=pt, imp=imp, sep=sep, fb=int(fb[0]), cd=cd, od=od, ct=ct,
+                ot=ot, g=g, tabs=tabs)
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.05, 0.25])
+def test_tabulated_equals_exact_flow_on_crossing_paths(ti_cpu, dt):
+    """Crossing-rich ensemble (start across Θ = β, fast): the tabulated kernel gives today's exact-flow paths
+    to round-off, for ωΔt = 0.15, 0.74 and 3.7 (> π: several extrema of Θ in one step)."""
+    p, n = P1, 515                                 # not a multiple of the 4 lanes
+    steps = round(1.5 / dt)
+    r = _run_pair(p, EDGE, n, steps, dt, seed=21)
+    assert np.abs(r["tt"] - r["th"]).max() < 1e-11 * p.beta
+    assert np.abs(r["pt"] - r["ph"]).max() < 1e-11 * 3e-3
+    assert np.abs(r["ct"] - r["cd"]).sum() <= 4 and np.abs(r["ot"] - r["od"]).sum() <= 4
+    assert r["ct"].sum() + r["ot"].sum() == n * len(range(3, steps + 1, 2))
+    assert r["imp"].sum() >= n and 0.01 < r["fb"] / (n * steps) < 0.9   # really crossing-rich, and tabulated
+    # separations − impacts = [in contact at the start] − [in contact at the end], path by path
+    c0 = (np.abs(r["th0"]) > p.beta).astype(int)
+    c1 = (np.abs(r["tt"]) > p.beta).astype(int)
+    assert np.array_equal(r["sep"] - r["imp"], c0 - c1)
+    # lanes: one path per thread gives the same numbers bit for bit
+    r1 = _run_pair(p, EDGE, n, steps, dt, seed=21, lanes=1)
+    for k in ("tt", "pt", "imp", "sep", "ct", "ot"):
+        assert np.array_equal(r1[k], r[k]), k
+
+
+def test_kernel_matches_twin(ti_cpu):
+    p, n, dt, steps, seed = P1, 130, 0.05, 40, 5
+    r = _run_pair(p, EDGE, n, steps, dt, seed)
+    out = RT.advance_tab(r["th0"], r["ph0"], p, seed=seed, s0=0, nsteps=steps, dt=dt, grid=r["g"], hist_from=3,
+                         hist_stride=2, counts=np.zeros_like(r["cd"]), outside=np.zeros_like(r["od"]))
+    th, ph, c, o, imp, sep, nfb = out
+    assert np.abs(th - r["tt"]).max() < 1e-12 * p.beta and np.abs(ph - r["pt"]).max() < 1e-12 * 3e-3
+    assert np.array_equal(imp, r["imp"]) and np.array_equal(sep, r["sep"]) and nfb == r["fb"]
+    assert np.abs(c - r["ct"]).sum() <= 4
+    # the numpy tables in the twin equal the kernel's
+    for a, b in zip(RT.build_tables(p, dt, 20), r["tabs"]):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15 * np.abs(b).max())
+    # impacts = entries into contact of the direct exact flow, step by step (numpy, noise from the twin RNG)
+    key = R.path_key(seed, np.arange(n, dtype=np.uint64))
+    x, v = r["th0"].copy(), r["ph0"].copy()
+    ent = np.zeros(n, np.int64)
+    for s in range(steps):
+        x, v, npl, nmi = rf.flow_exact_events(x, v, s * dt, dt, p)
+        ent += npl + nmi
+        v = v + p.lam * math.sqrt(dt) * R.normal(key, s, 0)
+    assert np.array_equal(ent, imp)
+
+
+def test_f32_state_close_to_f64(ti_cpu):
+    p, n, dt = P1, 256, 0.01
+    r = _run_pair(p, EDGE, n, 100, dt, seed=4, real="f32")
+    assert r["tt"].dtype == np.float32
+    assert np.abs(r["tt"] - r["th"]).max() < 1e-4 * p.beta
+    assert np.abs(r["pt"] - r["ph"]).max() < 1e-4 * 3e-3
+    assert np.abs(r["ct"] - r["cd"]).sum() <= 0.01 * r["cd"].sum()
+
+
+SMALL = dict(dt=0.05, paths=3000, progress=False, batches=4, periods=2)
+
+
+def test_run_mc_table_default_chunks_and_direct(ti_cpu):
+    p = P1
+    g = default_grid(p, (32, 24))
+    a = run_mc(p, g, seed=1, keep_paths=True, **SMALL)
+    assert a.meta["stepper"] == "table" and a.status == "ok"
+    b = run_mc(p, g, seed=1, keep_paths=True, chunk_paths=700, **SMALL)   # 5 chunks, the last one 200 paths
+    assert b.meta["chunks"] == 5 and "5 path chunks" in b.message
+    for k, v in a.arrays.items():
+        assert np.array_equal(v, b.arrays[k], equal_nan=True), k
+    d = run_mc(p, g, seed=1, keep_paths=True, stepper="direct", **SMALL)
+    assert d.meta["stepper"] == "direct" and "impacts_mean" not in d.arrays
+    assert np.abs(a.arrays["theta_paths"] - d.arrays["theta_paths"]).max() < 1e-11 * p.beta
+    A = g.cell_area
+    assert np.abs(a.arrays["pdf"] - d.arrays["pdf"]).sum() * A * 3000 <= 4
+    assert float(a.arrays["impacts_mean"]) > 0.1
+    assert a.arrays["impacts_paths"].shape == (3000,)
+    assert 0 < a.meta["timings"]["fallback_fraction"] < 0.2
+    f = run_mc(p, g, seed=1, precision="f32", **SMALL)
+    assert f.meta["precision"] == "f32"
+    assert np.abs(f.arrays["pdf"] - a.arrays["pdf"]).sum() * A * 3000 <= 60
+    for kw, name in ((dict(stepper="table", flow="rk4"), "--stepper"), (dict(stepper="fast"), "--stepper"),
+                     (dict(precision="f32", stepper="direct"), "--precision"), (dict(precision="f16"), "--precision"),
+                     (dict(chunk_paths=0), "--chunk-paths")):
+        with pytest.raises(ParamError, match=name):
+            run_mc(p, g, seed=1, **{**SMALL, **kw})
+
+
+def test_chunked_resume_after_crash(ti_cpu, tmp_path, monkeypatch):
+    """Chunked run killed in its second chunk after a checkpoint resumes to the uninterrupted result."""
+    from taichi_gear.kernels import mc as K
+    p = P1
+    g = default_grid(p, (32, 24))
+    kw = dict(seed=8, chunk_paths=1500, **{**SMALL, "periods": 3})
+    full = run_mc(p, g, **kw)
+    d = tmp_path / "crash"
+    real = K.histogram
+    calls = {"final": 0}
+
+    def crash(*a):
+        if a[5] == SMALL["batches"]:
+            calls["final"] += 1
+            if calls["final"] == 2:             # the final histogram of chunk 2: after its period-2 checkpoint
+                raise KeyboardInterrupt
+        return real(*a)
+
+    monkeypatch.setattr(K, "histogram", crash)
+    with pytest.raises(KeyboardInterrupt):
+        run_mc(p, g, out_dir=d, checkpoint_every=1, **kw)
+    monkeypatch.setattr(K, "histogram", real)
+    res = run_mc(p, g, out_dir=d, checkpoint_every=1, resume=True, **kw)
+    assert "resumed from period 2 of path chunk 2/2" in res.message
+    for k, v in full.arrays.items():
+        assert np.array_equal(v, res.arrays[k], equal_nan=True), k
+    with pytest.raises(ParamError, match="--periods"):
+        run_mc(p, g, out_dir=d, resume=True, **{**kw, "periods": 4})
+
+
+def test_cli_stepper_options(ti_cpu, tmp_path, capsys):
+    base = ["mc", "--grid", "16x16", "--paths", "300", "--periods", "1", "--dt", "0.1", "--quiet"]
+    assert cli.main(base + ["--out", str(tmp_path / "a"), "--precision", "f32", "--chunk-paths", "100"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert "table stepper, f32, 3 path chunks" in out[0] and out[-1].endswith("status ok")
+    assert cli.main(base + ["--out", str(tmp_path / "b"), "--stepper", "direct"]) == 0
+    capsys.readouterr()
+    assert cli.main(base + ["--out", str(tmp_path / "c"), "--stepper", "table", "--flow", "rk4"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--stepper" in err[0]
