@@ -15,7 +15,9 @@ Each is run for 1 and for 6 periods (wall clock, after a warm-up run that compil
 N · 5/Δt / (t6 − t1), so start-up, compilation and the final histogram cancel. The ratios table/numpy and
 table/direct are printed per repeat and as min..max over the repeats (the machine may be shared). Also:
 max |ΔΘ|, |ΔΦ| between the table and direct final states of the same seed (same paths to round-off), the
-fraction of table steps that used the crossing solver, and the impacts per path.
+fraction of table steps that used the crossing solver, and the impacts per path. The CPU time of the process
+per path-step (all threads; numpy uses one) is printed beside the wall-clock rates: on a shared machine
+the wall-clock ratios depend on how much of the CPUs this process gets, the CPU times on the work done.
 
 ``--arch cuda`` runs the Taichi contenders on the GPU (the numpy one stays on the CPU); ``--precision f32``
 gives the table stepper an f32 state; ``--chunk-paths`` streams the paths in chunks.
@@ -94,10 +96,10 @@ def main(argv=None):
 
     def mc(stepper, periods, keep=False):
         prec = a.precision if stepper == "table" else "f64"
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = run_mc(p, g, dt=a.dt, periods=periods, paths=N, seed=seed, init=ini, progress=False, stepper=stepper,
                    precision=prec, chunk_paths=a.chunk_paths, keep_paths=keep, snapshot_times=[0, periods])
-        return time.perf_counter() - t0, r
+        return time.perf_counter() - t0, time.process_time() - c0, r
 
     contenders = ["table"] + ([] if a.skip_direct else ["direct"])
     for st in contenders:                                          # warm-up: compile outside the timings
@@ -105,19 +107,24 @@ def main(argv=None):
                precision=a.precision if st == "table" else "f64", snapshot_times=[0, 1])
     ratios = {"numpy": [], "direct": []}
     for rep in range(a.repeats):
-        rate = {}
-        extra = {}
+        rate, cpu, extra = {}, {}, {}
         for st in contenders:
-            t1, r1 = mc(st, 1, keep=True)
-            t6, _ = mc(st, 6)
+            t1, c1, r1 = mc(st, 1, keep=True)
+            t6, c6, _ = mc(st, 6)
             rate[st] = N * 5 * spp / (t6 - t1)
+            cpu[st] = (c6 - c1) / (N * 5 * spp) * 1e9
             extra[st] = r1
         if not a.skip_numpy:
-            t0 = time.perf_counter(); numpy_rk4_ensemble(p, N, 1, a.dt, seed, ini); t1 = time.perf_counter() - t0
-            t0 = time.perf_counter(); numpy_rk4_ensemble(p, N, 6, a.dt, seed, ini); t6 = time.perf_counter() - t0
-            rate["numpy"] = N * 5 * spp / (t6 - t1)
+            tc = []
+            for periods in (1, 6):
+                t0, c0 = time.perf_counter(), time.process_time()
+                numpy_rk4_ensemble(p, N, periods, a.dt, seed, ini)
+                tc.append((time.perf_counter() - t0, time.process_time() - c0))
+            rate["numpy"] = N * 5 * spp / (tc[1][0] - tc[0][0])
+            cpu["numpy"] = (tc[1][1] - tc[0][1]) / (N * 5 * spp) * 1e9
         rt = extra["table"]
-        print(f"  repeat {rep + 1}: " + ", ".join(f"{k} {v:.3g}" for k, v in rate.items()) + " path-steps/s")
+        print(f"  repeat {rep + 1}: " + ", ".join(f"{k} {v:.3g}" for k, v in rate.items()) + " path-steps/s (wall); "
+              "CPU time of this process per path-step: " + ", ".join(f"{k} {v:.1f} ns" for k, v in cpu.items()))
         if "numpy" in rate:
             ratios["numpy"].append(rate["table"] / rate["numpy"])
         if "direct" in rate:
