@@ -26,6 +26,8 @@ __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors
            "half_noise_correction", "coarse_dt",
            "ESTIMATE_BUDGET_NODE_STEPS", "METRIC_LABELS"]
 
+SPLITTING_FACTOR = 1.0    # bound δΔt·this on the L1 error the transport/noise splitting leaves (measured <= 0.92 δΔt
+#                          at δ = 8.6e-3..3e-2 after the half-noise correction; invisible to the coarse solve)
 ESTIMATE_BUDGET_NODE_STEPS = 4e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
 METRIC_LABELS = (("mass_upper", "P(theta > beta)"), ("mass_lower", "P(theta < -beta)"), ("mass_free", "free play"),
                  ("impacts_upper", "impacts per period upper"), ("impacts_lower", "lower"),
@@ -179,13 +181,20 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
         mf = landscape_metrics(fine_mean, grid.theta, grid.phi, params.beta, params.kappa)
         q = prolong(ca["pdf_mean"], cg, grid)
-        est = dict(l1=_l1(fine_mean, q, grid), l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
-                   metrics=metric_errors(mf, cm["metrics"]), coarse_grid=cg.to_dict(),
+        l1_res = _l1(fine_mean, q, grid)
+        split = SPLITTING_FACTOR * params.delta * dt
+        merr = metric_errors(mf, cm["metrics"])
+        for k in ("mass_upper", "mass_lower", "mass_free"):
+            if k in merr:
+                merr[k] += 0.5 * split      # a probability moves by at most half the L1 distance
+        est = dict(l1=l1_res + split, l1_resolution=l1_res, splitting=split,
+                   l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
+                   metrics=merr, coarse_grid=cg.to_dict(),
                    coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
                    factor=autogrid.COARSE_FACTOR, coarse_dt=cdt,
                    rule="second solve on the same box with COARSE_FACTOR x the cells per axis and twice the step "
                         "(when 1/dt is even); error = |fine - coarse| per metric and L1 of the PDFs averaged over the "
-                        "phases both solves share")
+                        "phases both solves share, plus the splitting bound SPLITTING_FACTOR * delta * dt")
     neg = float(-np.minimum(a["pdf"], 0).sum() / np.abs(a["pdf"]).sum())
     extra_un = []
     if est is not None and est["coarse_status"] != "ok":

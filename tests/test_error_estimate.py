@@ -1,0 +1,48 @@
+"""The stationary error estimate against the exact ε = 0 PDF, and the parameter-study script's smoke run."""
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+def _study():
+    spec = importlib.util.spec_from_file_location("param_study_eps0", SCRIPTS / "param_study_eps0.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_param_study_quick_smoke(ti_cpu, capsys, tmp_path):
+    rows = _study().main(["--quick", "--max-points", "1", "--json", str(tmp_path / "s.json")])
+    out = capsys.readouterr().out
+    assert len(rows) == 1 and "| δ | λ |" in out and (tmp_path / "s.json").exists()
+    r = rows[0]
+    assert r["status"] in ("ok", "warning", "unreliable") and r["estimate"] > 0
+    if r["status"] != "unreliable":
+        assert r["l1"] <= 0.02   # an answer not flagged unreliable is within the tolerance of the exact PDF
+
+
+# ε = 0 cases that relax fast (δ >= 3e-3) on deliberately coarse grids (5-8 cells per σ) so that the errors are
+# of the size of the tolerance; the estimate (difference to the solve with 0.75x the cells and 2x the step)
+# should bound the true L1 error of the period-mean PDF in most of them.
+BOUND_CASES = [
+    (dict(delta=3e-2, lam=1e-3, beta=6e-4, kappa=110.0), 5.0),
+    (dict(delta=3e-2, lam=1e-4, beta=3e-4, kappa=300.0), 6.0),
+    (dict(delta=1e-2, lam=3e-4, beta=1e-3, kappa=50.0), 5.0),
+    (dict(delta=1e-2, lam=3e-5, beta=6e-4, kappa=200.0), 6.0),
+    (dict(delta=3e-3, lam=1e-4, beta=6e-4, kappa=110.0), 6.0),
+    (dict(delta=3e-3, lam=1e-3, beta=4e-4, kappa=150.0), 8.0),
+]
+
+
+@pytest.mark.slow
+def test_error_estimate_bounds_the_true_error_in_most_eps0_cases(ti_cpu):
+    study = _study()
+    rows = [study.run_point(kw, n_sigma=n) for kw, n in BOUND_CASES]
+    bounded = sum(r["bounded"] for r in rows)
+    assert bounded >= len(rows) - 1, [(r["l1"], r["estimate"]) for r in rows]
+    for r in rows:   # never 'ok' with an error beyond the tolerance
+        assert not (r["status"] == "ok" and r["l1"] > 0.02)
+        assert r["estimate"] >= 0.5 * r["l1"]   # never a gross under-estimate
