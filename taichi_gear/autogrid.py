@@ -10,8 +10,9 @@ Stationary PDF (``stationary_choice``)
     times FORCED_MARGIN; the support is then refitted from a coarse pilot solve on that box (``refit_box``).
     Cells: ``n_sigma_rule(δ, Δt)`` cells per σ on each axis (σΘ = σΦ/ω, ω = √(2κ), the contact spread of
     eq. (11) at ε = 0): N_SIGMA at the paper's δΔt, fewer at large δΔt; reduced uniformly when the nodes would exceed MAX_NODES_STATIONARY (the error estimate then says what
-    that costs). Step: Δt = STATIONARY_DT: the exact flow map allows long steps, and fewer interpolations per
-    relaxation time are more accurate (measured: ``scripts/accuracy_eps0.py``, ``scripts/param_study_eps0.py``).
+    that costs). Step (``stationary_dt``): 0.25 or the nearest candidate 1/K whose contact rotation per step is
+    away from a multiple of π: the exact flow map allows long steps, and fewer interpolations per relaxation time
+    are more accurate (measured: ``scripts/accuracy_eps0.py``, ``scripts/param_study_eps0.py``).
 
 Time stepping (``transient_choice``)
     The region the initial PDF reaches over the requested horizon: PILOT_SAMPLES samples of the initial PDF
@@ -34,7 +35,7 @@ import numpy as np
 from .grid import Grid, MIN_CELLS
 from .params import GearParams
 
-__all__ = ["Choice", "stationary_choice", "transient_choice", "exact_theta_support", "refit_box",
+__all__ = ["Choice", "stationary_choice", "stationary_dt", "transient_choice", "exact_theta_support", "refit_box",
            "coarse_of", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR"]
 
 TAIL_LOG = 10.0            # box edge where the density is exp(-10) of its peak (z = 4.5 for a Gaussian)
@@ -77,6 +78,23 @@ def n_sigma_rule(delta: float, dt: float) -> float:
     if not delta > 0:
         return N_SIGMA
     return float(min(N_SIGMA, max(N_SIGMA_MIN_RULE, N_SIGMA * (REF_DELTA_DT / (delta * dt)) ** (1.0 / 6.0))))
+
+
+DT_CANDIDATES = (4, 5, 3, 6, 8)   # steps per period tried for a stationary solve, in order of preference
+RESONANCE_BAND = 0.15             # avoid ωΔt within this fraction of π of a multiple of π
+
+
+def stationary_dt(p: GearParams) -> tuple:
+    """Δt of a stationary solve and why: the first of 1/K, K in DT_CANDIDATES (0.25 first: long steps, the flow is
+    exact) whose contact rotation per step ωΔt (ω = √(2κ)) is not within RESONANCE_BAND·π of a multiple of π.
+    Near ωΔt = mπ the step maps the contact ellipse onto itself (turned by mπ) and the interpolation errors add up
+    instead of averaging over the rotation (measured at κ = 110: Δt = 0.2, ωΔt = 0.94π, gave 6x the L1 error of
+    Δt = 0.1 on the same grid; Δt = 0.25, ωΔt = 1.18π, L1 0.0003 at 16 cells per σ)."""
+    for K in DT_CANDIDATES:
+        f = (p.omega / K / math.pi) % 1.0
+        if RESONANCE_BAND <= f <= 1.0 - RESONANCE_BAND:
+            return 1.0 / K, f"dt = 1/{K}: contact rotation per step {p.omega / K / math.pi:.2f} pi, away from a multiple of pi"
+    return STATIONARY_DT, "dt = 0.25 (no candidate avoids a multiple of pi)"
 
 
 def _sigmas(p: GearParams):
@@ -153,7 +171,7 @@ def stationary_box(p: GearParams):
     return (lo, hi), (-phm, phm), why
 
 
-def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float = STATIONARY_DT,
+def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float | None = None,
                       max_nodes: int = MAX_NODES_STATIONARY, theta_range=None, phi_range=None, shape=None) -> Choice:
     """Grid and Δt of a stationary solve of ``p`` (see the module docstring); explicit ranges/shape override.
 
@@ -162,6 +180,9 @@ def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float 
     """
     from .grid import default_ranges
     st, sp = _sigmas(p)
+    dt_rule = f"dt = {dt:g} (given)" if dt is not None else None
+    if dt is None:
+        dt, dt_rule = stationary_dt(p)
     if st is None:
         tr0, pr0 = default_ranges(p)
         tr, pr = theta_range or tr0, phi_range or pr0
@@ -184,10 +205,10 @@ def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float 
     cth, cph = st / g.dtheta, sp / g.dphi
     why.update(auto_box=not (theta_range or phi_range), auto_cells=shape is None, n_sigma_target=n_sigma,
                cells_per_sigma_theta=cth, cells_per_sigma_phi=cph, max_nodes=max_nodes,
-               node_cap_factor=f, dt_rule=f"dt = {dt:g}: exact flow, long steps (fewer interpolations per relaxation time)")
+               node_cap_factor=f, dt_rule=dt_rule)
     reason = (f"box on the stationary support ({'auto' if why['auto_box'] else 'given'}), "
               f"{cth:.1f} cells per sigma_theta, {cph:.1f} per sigma_phi"
-              + (" (capped by the node limit)" if f is not None and f < 1 else ""))
+              + (" (capped by the node limit)" if f is not None and f < 1 else "") + f"; {dt_rule}")
     why["reason"] = reason
     return Choice(g, dt, why)
 

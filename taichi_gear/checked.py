@@ -3,7 +3,7 @@
 ``run_stationary_checked`` (``taichi-gear pi --stationary``): the stationary periodic PDF (dominant eigenvector of
 the one-period PI operator of eqs. (12)-(18), ``stationary.run_stationary``) on the grid that
 ``autogrid.stationary_choice`` picks from the physics, plus a second solve on the same box with
-``autogrid.COARSE_FACTOR`` times the cells per axis and twice the step (``coarse_dt``). The difference of the two is the error estimate: per metric
+``autogrid.COARSE_FACTOR`` times the cells per axis (``coarse_dt``: the same step). The difference of the two is the error estimate: per metric
 (``P(Θ > β) = 0.563 ± 0.004``) and as the L1 distance of the PDFs (the coarse one interpolated onto the fine grid
 by cubic B-splines). The status comes from ``trust.assess``.
 
@@ -28,7 +28,7 @@ __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors
 
 SPLITTING_FACTOR = 1.0    # bound δΔt·this on the L1 error the transport/noise splitting leaves (measured <= 0.92 δΔt
 #                          at δ = 8.6e-3..3e-2 after the half-noise correction; invisible to the coarse solve)
-ESTIMATE_BUDGET_NODE_STEPS = 4e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
+ESTIMATE_BUDGET_NODE_STEPS = 1e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
 METRIC_LABELS = (("mass_upper", "P(theta > beta)"), ("mass_lower", "P(theta < -beta)"), ("mass_free", "free play"),
                  ("impacts_upper", "impacts per period upper"), ("impacts_lower", "lower"),
                  ("force_mean", "contact force mean"), ("force_std", "std"))
@@ -94,10 +94,10 @@ def _corrected(r, params, grid, dt):
 
 
 def coarse_dt(dt: float) -> float:
-    """Step of the error-estimate solve: 2Δt when K = 1/Δt is even (its phases are every second phase of the fine
-    solve, so the two are compared at the same phases), else Δt."""
-    K = int(round(1.0 / dt))
-    return 2.0 / K if K % 2 == 0 else 1.0 / K
+    """Step of the error-estimate solve: the same Δt. (Twice the step was tried: at δ = 3.5e-3, κ = 229 the
+    coarse solve at 2Δt differed by L1 0.11 from a fine solve whose true error was 0.004. The step's own error
+    is bounded by the splitting term δΔt instead.)"""
+    return 1.0 / int(round(1.0 / dt))
 
 
 def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache):
@@ -140,10 +140,11 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     from .pathint import steps_per_period
     say = progress or (lambda s: None)
     t0 = time.perf_counter()
-    dt = autogrid.STATIONARY_DT if dt is None else float(dt)
-    steps_per_period(dt)
+    if dt is not None:
+        steps_per_period(dt)
     choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range,
                                         phi_range=phi_range, shape=shape)
+    dt = choice.dt
     pilot = None
     if params.eps > 0 and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
         # refit the support from a coarse pilot solve on the widened ε = 0 box (half the cells per axis)
@@ -192,9 +193,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
                    metrics=merr, coarse_grid=cg.to_dict(),
                    coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
                    factor=autogrid.COARSE_FACTOR, coarse_dt=cdt,
-                   rule="second solve on the same box with COARSE_FACTOR x the cells per axis and twice the step "
-                        "(when 1/dt is even); error = |fine - coarse| per metric and L1 of the PDFs averaged over the "
-                        "phases both solves share, plus the splitting bound SPLITTING_FACTOR * delta * dt")
+                   rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
+                        "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
+                        "SPLITTING_FACTOR * delta * dt")
     neg = float(-np.minimum(a["pdf"], 0).sum() / np.abs(a["pdf"]).sum())
     extra_un = []
     if est is not None and est["coarse_status"] != "ok":

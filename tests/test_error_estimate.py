@@ -46,3 +46,27 @@ def test_error_estimate_bounds_the_true_error_in_most_eps0_cases(ti_cpu):
     for r in rows:   # never 'ok' with an error beyond the tolerance
         assert not (r["status"] == "ok" and r["l1"] > 0.02)
         assert r["estimate"] >= 0.5 * r["l1"]   # never a gross under-estimate
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lam, goal", [(1e-4, 0.0134), (1e-5, 0.02)])
+def test_table1_eps0_stationary_on_defaults(ti_cpu, lam, goal):
+    """`pi --preset table1 --set eps=0 --set lam=... --stationary` on the defaults (tens of minutes on 2 cores)."""
+    r = _study().run_point(dict(delta=3e-4, lam=lam, beta=6e-4, kappa=110.0))
+    assert r["l1"] <= goal and r["status"] != "unreliable"
+
+
+@pytest.mark.slow
+def test_fast_transient_keeps_its_mass_on_defaults(ti_cpu, tmp_path):
+    """`pi --set eps=0 --set delta=3e-2 --set lam=1e-3 --periods 300`: the first impacts stay on the grid."""
+    from taichi_gear.analysis import l1_distance
+    from taichi_gear.checked import run_pi_checked
+    from taichi_gear.model import exact_stationary_pdf
+    from taichi_gear.params import GearParams
+    p = GearParams(eps=0.0, delta=3e-2, lam=1e-3)
+    res, v = run_pi_checked(p, periods=300, dt=0.05, progress=False)
+    bk = res.meta["bookkeeping"]
+    assert bk["mass_lost_total"] <= 1e-3
+    a = res.arrays
+    assert l1_distance(a["pdf"], exact_stationary_pdf(a["theta"], a["phi"], p), a["theta"], a["phi"])["joint"] <= 0.01
+    assert v.status != "unreliable"

@@ -37,7 +37,8 @@ def add_arguments(p):
     p.add_argument("--theta-range", default=None, metavar="A,B", help="theta box (default: from the job's physics)")
     p.add_argument("--phi-range", default=None, metavar="A,B", help="phi box (default: from the job's physics)")
     p.add_argument("--dt", type=float, default=None,
-                   help=f"time step 1/K (default {DEFAULT_DT}; --stationary {DEFAULT_STATIONARY_DT})")
+                   help=f"time step 1/K (default {DEFAULT_DT}; --stationary: {DEFAULT_STATIONARY_DT} or the nearest 1/K "
+                        f"whose contact rotation per step is away from a multiple of pi)")
     p.add_argument("--periods", type=int, default=DEFAULT_PERIODS, help=f"forcing periods (default {DEFAULT_PERIODS})")
     p.add_argument("--interp", default="bspline", choices=("linear", "bspline"),
                    help="interpolation at the pre-images (default bspline)")
@@ -78,8 +79,9 @@ def run(args) -> int:
     from ..trust import exit_code
     params = args.params
     shape, tr, pr = _explicit(args)
-    dt = args.dt if args.dt is not None else (DEFAULT_STATIONARY_DT if args.stationary else DEFAULT_DT)
-    steps_per_period(dt)
+    dt = args.dt if args.dt is not None else (None if args.stationary else DEFAULT_DT)
+    if dt is not None:
+        steps_per_period(dt)
     if args.periods < 1:
         raise ParamError(f"--periods {args.periods}; allowed: integer >= 1")
     if args.checkpoint_every < 1:
