@@ -13,7 +13,7 @@ from scipy.linalg import expm
 from taichi_gear import cli
 from taichi_gear.grid import default_grid
 from taichi_gear.initial import GaussInit
-from taichi_gear.montecarlo import run_mc
+from taichi_gear.ensemble.montecarlo import run_mc
 from taichi_gear.params import GearParams, ParamError, preset
 from taichi_gear.reference import flow as rf
 from taichi_gear.reference import mc as R

@@ -46,7 +46,8 @@ def add_arguments(p):
     p.add_argument("--theta-range", default=None, metavar="A,B", help="theta box (default: from the job's physics)")
     p.add_argument("--phi-range", default=None, metavar="A,B", help="phi box (default: from the job's physics)")
     p.add_argument("--dt", type=float, default=None,
-                   help=f"time step 1/K (default {DEFAULT_DT}; --stationary {DEFAULT_STATIONARY_DT})")
+                   help=f"time step 1/K (default {DEFAULT_DT}; --stationary: {DEFAULT_STATIONARY_DT} or the nearest 1/K "
+                        f"whose contact rotation per step is away from a multiple of pi)")
     p.add_argument("--periods", type=int_arg, default=None,
                    help=f"forcing periods (default {DEFAULT_PERIODS}; with --resume: the periods the run first asked for)")
     p.add_argument("--interp", default="bspline", choices=("linear", "bspline"),
@@ -109,8 +110,9 @@ def run(args) -> int:
         if given:
             raise ParamError(f"{given[0]} does not apply to --stationary (it solves for the fixed point directly, "
                              f"with no periods to step or resume); allowed: leave it out")
-    dt = args.dt if args.dt is not None else (DEFAULT_STATIONARY_DT if args.stationary else DEFAULT_DT)
-    steps_per_period(dt)
+    dt = args.dt if args.dt is not None else (None if args.stationary else DEFAULT_DT)
+    if dt is not None:
+        steps_per_period(dt)
     if args.periods is not None and args.periods < 1:
         raise ParamError(f"--periods {args.periods}; allowed: integer >= 1")
     if args.checkpoint_every is not None and args.checkpoint_every < 1:
