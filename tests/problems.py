@@ -140,3 +140,72 @@ def sol_ivp(theta, phi, t0, dt, p, rtol=1e-12, atol=1e-15, dense=False):
         else:
             raise RuntimeError(f"sol_ivp failed: {sol.message}")
     return y[0], y[1], times, pieces
+
+
+# ---------------------------------------------------------------------------------------------
+# tangent system (Floquet multipliers of periodic orbits)
+# ---------------------------------------------------------------------------------------------
+def _rhs_tangent(region, p):
+    """Eq. (10) with its variational equations: y = (Θ, Φ, J11, J21, J12, J22), J' = A J, A = ∂g/∂(Θ, Φ)."""
+    b = p.beta
+    k = 2.0 * p.kappa if region != 0 else 0.0
+
+    def f(t, y):
+        B = (y[0] - b) if region == 1 else ((y[0] + b) if region == -1 else 0.0)
+        return [y[1], 4 * math.pi * p.delta - p.delta * y[1] - 2 * p.kappa * B + p.eps * math.cos(TWO_PI * t),
+                y[3], -k * y[2] - p.delta * y[3], y[5], -k * y[4] - p.delta * y[5]]
+    return f
+
+
+def sol_ivp_tangent(theta, phi, t0, dt, p, rtol=1e-12, atol=1e-16):
+    """State and monodromy (Jacobian of the time-dt flow) by DOP853 of the tangent system, restarted at Θ = ±β.
+
+    Independent of the package: the variational equations are integrated region by region; at a crossing the
+    state and J are carried over unchanged. That is right because the vector field is continuous across the
+    switching lines (B is continuous), so the saltation matrix is the identity. Returns (theta, phi, J (2, 2),
+    number of crossings).
+    """
+    b = p.beta
+
+    def reg_of(th, ph):
+        if th > b or (th == b and ph > 0):
+            return 1
+        if th < -b or (th == -b and ph < 0):
+            return -1
+        return 0
+
+    t, t1 = float(t0), float(t0) + float(dt)
+    y = np.array([theta, phi, 1.0, 0.0, 0.0, 1.0])
+    r = reg_of(theta, phi)
+    n_cross = 0
+    while t1 - t > 0:
+        evs, bnds = [], []
+        if r in (0, 1):
+            e1 = lambda tt, yy: yy[0] - b  # noqa: E731
+            e1.terminal, e1.direction = True, (-1.0 if r == 1 else 1.0)
+            evs.append(e1)
+            bnds.append(b)
+        if r in (0, -1):
+            e2 = lambda tt, yy: yy[0] + b  # noqa: E731
+            e2.terminal, e2.direction = True, (1.0 if r == -1 else -1.0)
+            evs.append(e2)
+            bnds.append(-b)
+        # Θ, Φ ~ 1e-3 while J ~ 1: absolute tolerances per component
+        sol = solve_ivp(_rhs_tangent(r, p), (t, t1), y, method="DOP853", rtol=rtol,
+                        atol=[atol, atol, 1e-13, 1e-13, 1e-13, 1e-13], events=evs)
+        if sol.status == 1:
+            hits = [(te[0], ye[0], k) for k, (te, ye) in enumerate(zip(sol.t_events, sol.y_events)) if len(te)]
+            te, ye, k = min(hits, key=lambda h: h[0])
+            if te - t <= 1e-15:
+                raise RuntimeError("sol_ivp_tangent: event at the start of a segment")
+            y = np.array(ye)
+            y[0] = bnds[k]
+            r = 0 if r != 0 else (1 if bnds[k] > 0 else -1)
+            t = te
+            n_cross += 1
+        elif sol.status == 0:
+            t, y = t1, sol.y[:, -1]
+        else:
+            raise RuntimeError(f"sol_ivp_tangent failed: {sol.message}")
+    J = np.array([[y[2], y[4]], [y[3], y[5]]])
+    return y[0], y[1], J, n_cross

@@ -33,8 +33,13 @@ def random_states(rng, n, p=P):
 # ---------------------------------------------------------------------------------------------
 # exact map against independent solutions
 # ---------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("dt", [0.05, -0.05, 0.3])
-@pytest.mark.parametrize("case", [(0.0, 1e-4, 0), (-3e-4, -2e-4, 0), (9e-4, 1e-4, 1), (-1e-3, 4e-3, -1)])
+# (Θ0, Φ0, region, steps): the contact starts reach Θ = ±β after ~0.1 (a quarter of the contact period 2π/ω = 0.42),
+# so their longest step is 0.08; free-play starts take the long step 0.3 as well. Every case stays in its region.
+_EXPM_CASES = [(0.0, 1e-4, 0, (0.05, -0.05, 0.3)), (-3e-4, -2e-4, 0, (0.05, -0.05, 0.3)),
+               (9e-4, 1e-4, 1, (0.05, -0.05, 0.08)), (-1e-3, 1e-3, -1, (0.05, -0.05, 0.08))]
+
+
+@pytest.mark.parametrize("case, dt", [(c[:3], dt) for c in _EXPM_CASES for dt in c[3]])
 @pytest.mark.parametrize("delta", [3e-4, 0.0])
 def test_exact_vs_expm_without_crossing(case, dt, delta):
     """One region, no crossing: closed form = expm of the augmented 5x5 system (machine precision)."""
@@ -42,8 +47,7 @@ def test_exact_vs_expm_without_crossing(case, dt, delta):
     th0, ph0, region = case
     th, ph = rf.flow_exact(th0, ph0, T0, dt, p)
     times, _, _ = rf.crossings(th0, ph0, T0, dt, p)
-    if len(times):
-        pytest.skip("this start crosses within the step (covered by the solve_ivp tests)")
+    assert len(times) == 0, "the case must stay in its region (crossings are covered by the solve_ivp tests)"
     th_e, ph_e = problems.sol_expm(th0, ph0, T0, dt, region, p)
     assert rel_err(th, ph, th_e, ph_e, p) < 1e-13
 
@@ -122,7 +126,8 @@ def test_forward_then_backward_returns(rng, dt):
     th0, ph0 = random_states(rng, 1000)
     th1, ph1, a, b = rf.flow_exact_events(th0, ph0, T0, dt, P)
     th2, ph2, a2, b2 = rf.flow_exact_events(th1, ph1, T0 + dt, -dt, P)
-    assert rel_err(th2, ph2, th0, ph0) < 1e-12
+    # measured: max 5.9e-15 (Δt = 0.3) and 1.6e-15 (Δt = 0.05) over 20 seeds of 1000 states; margin ~17
+    assert rel_err(th2, ph2, th0, ph0) < 1e-13
     # entries are counted in forward time whichever way the step runs
     np.testing.assert_array_equal(a, a2)
     np.testing.assert_array_equal(b, b2)
@@ -140,14 +145,15 @@ def test_jacobian_determinant_liouville():
     """det D(flow) = exp(−δ Δt), also across Θ = ±β (continuous field); central FD with h = 1e-5·scale.
 
     FD error: truncation ~ (h/ℓ)² with ℓ ~ β the scale of the map's curvature -> ~1e-10, rounding
-    ~ 1e-16/1e-5 = 1e-11: a 1e-6 tolerance has margin; the check fails for any wrong crossing state.
+    ~ 1e-16/1e-5 = 1e-11. Measured: max |det − exp(−δΔt)| = 4.2e-10 over these 25 cases; the 1e-8 tolerance
+    leaves a margin of ~24, and the check fails for any wrong crossing state.
     """
     n_crossing = 0
     for p, dt in [(P, 0.05), (P, 0.3), (P, -0.2), (P.replace(delta=3e-2), 0.3), (P.replace(delta=0.0), 0.3)]:
         for th0, ph0 in [(5e-4, 2e-3), (7e-4, -2e-3), (-7e-4, 1e-3), (0.0, 8e-3), (1e-3, 0.0)]:
             n_crossing += len(rf.crossings(th0, ph0, T0, dt, p)[0]) > 0
             d = _jacdet(th0, ph0, T0, dt, p, 1e-5 * p.beta, 1e-5 * V)
-            assert abs(d - math.exp(-p.delta * dt)) < 1e-6, (th0, ph0, dt, d)
+            assert abs(d - math.exp(-p.delta * dt)) < 1e-8, (th0, ph0, dt, d)
     assert n_crossing >= 15
 
 

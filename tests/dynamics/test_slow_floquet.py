@@ -1,0 +1,83 @@
+"""Slow: Floquet multipliers of the periodic orbits found by ``find_orbits`` against an independent tangent-system
+integration (scipy DOP853 of eq. (10) with its variational equations, restarted at Θ = ±β; ``problems``).
+
+Run with ``python -m pytest -m slow tests/dynamics/test_slow_floquet.py``.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from taichi_gear.dynamics import orbits as orb
+from taichi_gear.params import GearParams
+from problems import sol_ivp, sol_ivp_tangent
+
+pytestmark = pytest.mark.slow
+
+CASES = {"table1": GearParams(eps=1e-4, lam=0.0), "low-damping": GearParams(delta=0.5e-4, eps=1e-4, lam=0.0)}
+MAX_PERIOD = 4
+# measured (see the report of the slow suite): max relative difference of the multiplier moduli 2e-7 .. 1e-6;
+# the tolerance leaves a margin of ~50 and is still far below the stability margin 1 − exp(−δm/2) >= 2.5e-5
+MU_RTOL = 5e-5
+DET_TOL = 1e-9          # det of the DOP853 monodromy vs exp(−δm): rtol 1e-12 over <= 4 periods
+RETURN_TOL = 1e-9       # |S^m(x) − x| / (scale of the orbit) by DOP853 at the package's orbit point
+
+
+@pytest.fixture(scope="module", params=list(CASES))
+def search(request, ti_cpu):
+    p = CASES[request.param]
+    return p, orb.find_orbits(p, MAX_PERIOD)
+
+
+def _tangent(p, o):
+    th, ph, J, nc = sol_ivp_tangent(o.theta0, o.phi0, 0.0, float(o.m), p)
+    return th, ph, J, nc
+
+
+def test_multipliers_match_tangent_integration(search):
+    p, res = search
+    assert len(res.orbits) >= 4
+    n_impacting = 0
+    worst = 0.0
+    for o in res.orbits:
+        th, ph, J, nc = _tangent(p, o)
+        scale = max(abs(o.theta0), p.beta) + abs(o.phi0)
+        assert math.hypot(th - o.theta0, ph - o.phi0) < RETURN_TOL * scale * 1e3 or \
+            math.hypot(th - o.theta0, ph - o.phi0) < RETURN_TOL, (o.label, th - o.theta0, ph - o.phi0)
+        mu = np.linalg.eigvals(J)
+        ref = np.sort(np.abs(mu))[::-1]
+        got = np.asarray(o.floquet, float)
+        rel = np.max(np.abs(got - ref) / ref)
+        worst = max(worst, rel)
+        assert rel < MU_RTOL, (o.label, got, ref)
+        # the stable/saddle label, decided independently
+        assert o.stable == bool(ref.max() < 1.0), (o.label, ref)
+        # Liouville for the tangent flow itself and for the package's multipliers (no saltation factor)
+        assert abs(np.linalg.det(J) - math.exp(-p.delta * o.m)) < DET_TOL
+        assert abs(np.prod(np.asarray(o.multipliers)) - math.exp(-p.delta * o.m)) < 1e-6
+        n_impacting += (o.n_plus + o.n_minus) > 0 and nc > 0
+    print(f"\n{len(res.orbits)} orbits, {n_impacting} impacting; max relative |mu| difference {worst:.2e}")
+    assert n_impacting >= 3
+
+
+def test_no_saltation_jump_at_the_switching_lines(search):
+    """The tangent flow carried unchanged across Θ = ±β equals finite differences of the switched flow map.
+
+    A saltation jump (needed where the vector field jumps at the switch) would show up as an O(1) difference;
+    the field of eq. (10) is continuous (B is), so the two agree to the FD error."""
+    p, res = search
+    imp = [o for o in res.orbits if o.n_plus + o.n_minus > 0]
+    o = max(imp, key=lambda q: q.n_plus + q.n_minus)
+    _, _, J, nc = _tangent(p, o)
+    assert nc >= 2
+    hs = (1e-8, 1e-8)   # absolute steps in Θ and Φ (both ~1e-3 in size)
+    Jfd = np.empty((2, 2))
+    for k, h in enumerate(hs):
+        e = np.zeros(2)
+        e[k] = h
+        a = np.array(sol_ivp(o.theta0 + e[0], o.phi0 + e[1], 0.0, float(o.m), p, rtol=1e-13, atol=1e-18)[:2])
+        b = np.array(sol_ivp(o.theta0 - e[0], o.phi0 - e[1], 0.0, float(o.m), p, rtol=1e-13, atol=1e-18)[:2])
+        Jfd[:, k] = (a - b) / (2 * h)
+    err = np.abs(Jfd - J).max() / np.abs(J).max()
+    print(f"\n{o.label}: {nc} crossings, FD vs tangent monodromy {err:.2e}")
+    assert err < 1e-4
