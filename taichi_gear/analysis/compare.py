@@ -56,7 +56,7 @@ from taichi_gear.params import ParamError
 __all__ = ["FieldData", "Comparison", "load_field", "l1_distances", "overdispersion", "dispersion_field",
            "adaptive_smooth", "noise_model", "permutation_null", "exchangeable", "calibration", "match_grids",
            "compare_results", "compare_dirs", "format_comparison", "plot_comparison", "FIELDS", "LEVELS",
-           "Z_CRIT", "NOISE_RTOL", "N_BOOT", "N_PERM"]
+           "Z_CRIT", "NOISE_RTOL", "N_BOOT", "N_PERM", "clipped_fraction"]
 
 FIELDS = ("pdf", "pdf_mean")
 _BATCH_KEYS = {"pdf": ("pdf_batches", "samples_batches"), "pdf_mean": ("pdf_mean_batches", "samples_mean_batches")}
@@ -88,6 +88,7 @@ class FieldData:
     paths: int | None = None
     beta: float | None = None
     batch_samples: np.ndarray | None = field(default=None, repr=False)   # (B,) samples per batch, on and off grid
+    clipped_mass: float = 0.0   # negative (and non-finite) mass set to zero before normalising, over the net mass
 
     @property
     def is_mc(self) -> bool:
@@ -129,6 +130,16 @@ def _grid_of(arrays, meta) -> Grid:
                 phi_min=ph[0] - hp / 2, phi_max=ph[-1] + hp / 2, n_phi=len(ph))
 
 
+def clipped_fraction(mass) -> float:
+    """Mass that ``_normalise`` removes (negative values, e.g. B-spline undershoot), as a fraction of the net
+    on-grid mass; inf when non-finite values are present or the net mass is not positive."""
+    mass = np.asarray(mass, dtype=float)
+    if not np.all(np.isfinite(mass)):
+        return math.inf
+    net = mass.sum()
+    return float(np.maximum(-mass, 0.0).sum() / net) if net > 0 else math.inf
+
+
 def _normalise(mass, name):
     mass = np.where(np.isfinite(mass), mass, 0.0)
     mass = np.maximum(mass, 0.0)  # PI interpolation undershoot
@@ -163,7 +174,8 @@ def load_field(path, field: str = "pdf_mean") -> FieldData:
         phi = overdispersion(counts)
         return FieldData(label, method, grid, mass, counts, phi, int(np.asarray(arrays.get("paths", samp.sum()))), beta,
                          samp.astype(np.int64))
-    return FieldData(label, method, grid, _normalise(pdf * grid.cell_area, str(path)), beta=beta)
+    return FieldData(label, method, grid, _normalise(pdf * grid.cell_area, str(path)), beta=beta,
+                     clipped_mass=clipped_fraction(pdf * grid.cell_area))
 
 
 # ---- grids -----------------------------------------------------------------------------------------
@@ -182,7 +194,8 @@ def _coarsen_field(d: FieldData, g: Grid) -> FieldData:
     f0, f1 = d.grid.n_theta // g.n_theta, d.grid.n_phi // g.n_phi
     bc = None if d.batch_counts is None else _coarsen(d.batch_counts, f0, f1)
     phi = d.phi_disp if bc is None else overdispersion(bc)
-    return FieldData(d.label, d.method, g, _coarsen(d.mass, f0, f1), bc, phi, d.paths, d.beta, d.batch_samples)
+    return FieldData(d.label, d.method, g, _coarsen(d.mass, f0, f1), bc, phi, d.paths, d.beta, d.batch_samples,
+                     d.clipped_mass)
 
 
 def match_grids(a: FieldData, b: FieldData):
@@ -446,7 +459,8 @@ def format_comparison(c: Comparison) -> str:
     def desc(x):
         if x.is_mc:
             return f"{x.label}: Monte Carlo, {x.paths} paths, {x.samples} samples on the grid, overdispersion φ = {x.phi_disp:.3g}"
-        return f"{x.label}: deterministic ({x.method})"
+        return (f"{x.label}: deterministic ({x.method}), negative mass clipped before normalising: "
+                f"{x.clipped_mass:.3g} of the net mass")
     lines = [f"compare field {c.field} on grid {c.a.grid.n_theta}x{c.a.grid.n_phi}" + (f" ({c.regridded})" if c.regridded else ""),
              "  A = " + desc(c.a), "  B = " + desc(c.b)]
     names = {"joint": "L1 joint  ", "theta": "L1 Θ-marg ", "phi": "L1 Φ-marg "}

@@ -432,45 +432,25 @@ def _section_advice(adv, lines):
                      f"over the whole map.\n")
 
 
+# The reading guide of the full report. It holds no numbers: every number in REPORT.md comes from the generated
+# sections below it, which read the saved results back from disk (a test checks that this text has no digits).
 FULL_COMMENTARY = """
-## Summary: where we agree with the paper and where we do not
+## How to read this report
 
-*Written by the engineer after the full run of 2026-12-13 (256x128, Δt = 0.25, 2 shared CPU cores); the numbers
-quoted here are from that run, the tables below are regenerated from the saved results.*
+Every number below is regenerated from the results saved under this directory; this guide quotes none of them.
 
-1. **The asymptotic Table 1 state is not a P(m,1,0) orbit in the free play.** The stationary periodic PDF (dominant
-   eigenvector of the one-period operator) is a narrow blob resting on the upper contact, P(Θ > β) = 0.63, with
-   thermal rattling across Θ = β (1.58 entries per period, penetration ~1e-4): the contact equilibrium P(1,0,0)
-   broadened by the noise, close to the exact ε = 0 Boltzmann PDF (0.58, 1.55 entries). Independent evidence:
-   Monte Carlo from the Fig. 6 start (no grid) gives P(Θ > β) = 0.216 at t = 3000 (PI run: 0.216), 0.419 at 12000
-   (docs/numerics.md: 0.41) and 0.515 at 20000, still rising towards the stationary value; paths sampled from the
-   stationary PDF enter the contact at the rate of its probability flux to 0.7 % (flux table). The pictures of
-   Figs. 6-10 (the bouncing ring, the bimodal Θ marginal of Fig. 7) are long transients: the slowest mode decays in
-   ~2800 periods (operator) or more (MC), so the paper's "after 3000 periods the system has not reached its final
-   state" is right, but the final state is a different one from what its Figs. 6-7 suggest.
-2. **Fig. 11 (ε):** as in the paper, ε <= 1e-4 changes little (P(Θ > β) 0.66, 0.66, 0.63 for ε = 1e-5, 5e-5, 1e-4,
-   against 0.58 at ε = 0) and ε = 1e-3 is qualitatively different: the forcing keeps the gear bouncing through the
-   free play (P(Θ > β) = 0.24, broad Θ and Φ marginals, one-sided impacts). The Θ marginal is unimodal at every ε.
-3. **Fig. 12 (δ):** the trend of the paper is reproduced (δ = 3e-5 two-sided with "a slight asymmetry in favour of
-   the upper contact", 0.096 against 0.077; δ >= 1.5e-3 permanent contact), but the numbers follow the exact ε = 0
-   Boltzmann values (0.089, 0.249, 0.581, 1, 1): the δ dependence is mostly the noise temperature λ²/(2δ) and the
-   tilt 4πδ of the potential, not the deterministic orbit landscape.
-4. **Sect. 8 (δ/ε):** high δ/ε is favourable (every map point with δ/ε >= 6 is well behaved; rank correlation with
-   P(Θ > β) ρ = 0.75), but δ/ε does not determine the behaviour: along δ/ε = 3 the map runs from two-sided impacts
-   (δ = 3e-5) to permanent contact (δ = 3e-3). δ dominates; ε matters only at ε >= 5e-4.
-5. **The λ check is not "only a marginal effect":** with resolved B-splines, λ = 1e-4 against 1e-5 changes
-   P(Θ > β) from 0.22 to 0.63 and the regime from two-sided to one-sided (the exact ε = 0 values move the same way:
-   0.22, 0.58, 1.00). λ = 1e-6 is not resolvable on this grid (σΦ = 4e-5 is half a cell; r = 86). With bilinear
-   interpolation the numerical diffusion replaces the noise (r = 10-5000) and the results for λ = 1e-5 and 1e-6 are
-   identical (P(Θ > β) = 0.189 both): the insensitivity to λ the paper reports is what numerical diffusion produces.
-6. **Deterministic:** no period-2 orbit exists at β = 6e-4 (m <= 4 searched); at β = 8e-4 P(2,1,0) and P(2,1,1) do.
-
-Accuracy. The stationary Table 1 numbers depend on the grid by about ±0.05: P(Θ > β) = 0.29 on 96x48 and
-128x64, 0.58 / 0.56 / 0.55 on 192x96 / 256x128 / 384x192 (with the earlier, 1.4x narrower Φ box), 0.63 on 256x128
-with the current box. At δ >= 1.5e-3 the default box (sized for the transients' orbits) leaves ~0.5 cells per σΦ:
-those PI solves are garbage (negative mass up to 1e5) and the map uses Monte Carlo stand-ins there. PI and MC from
-the Fig. 6 start differ significantly at t = 20 (Fig. 8: joint L1 0.46 against an MC noise level of 0.19): the
-interpolation smooths the fine filaments of the transient.
+* **Transients against the asymptotic state.** Compare the time-stepped PDFs from the paper's two starts with the
+  stationary periodic PDF (dominant eigenvector of the one-period operator) in the transient section: the L1
+  distance to the stationary PDF and P(Θ > β) over time show whether the pictures of Figs. 6-10 are the final state
+  or a long transient, and the exact ε = zero column shows how close the stationary state is to the Boltzmann PDF.
+* **Figs. 11 and 12.** The ε and δ tables give the region masses, impact rates and regime of each stationary PDF next
+  to the exact ε = zero values, so the part of the trend that the noise temperature λ²/(2δ) and the tilt 4πδ of the
+  potential explain can be read off directly.
+* **The λ check.** The λ section lists the numerical-diffusion ratio r of every run; where r is not small against
+  the physical noise, interpolation replaces the noise and an apparent insensitivity to λ is numerical.
+* **The design advice of Sect. 8.** The map section and the δ/ε diagonals test whether δ/ε alone sets the behaviour.
+* **Trust.** Points flagged unreliable (under-resolved grid, negative mass, unconverged solve) are marked in the
+  tables and replaced by Monte Carlo stand-ins where those exist.
 """
 
 
