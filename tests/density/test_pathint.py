@@ -245,6 +245,30 @@ def test_stationary_pdf_converges_to_exact_with_grid_refinement(ti_cpu, interp, 
         assert errs[-1] < 0.01
 
 
+def test_stationary_pdf_with_free_play_mass_converges_to_exact(ti_cpu):
+    """ε = 0, fast-relax with λ = 1e-2: the exact PDF holds 0.118 in the free play and 0.19 in the lower contact
+    (the preset's own λ = 1e-3 leaves 2.5e-10 in the free play, so the case above never exercises the backlash).
+    B-spline, Δt = 0.05, n = 24, 32, 48 over ±(β + 4πδ/2κ + 6σΘ) × ±6σΦ. Measured: L1 0.119, 0.049, 0.0141
+    (fitted order 3.1, the kink of V at ±β limits it); free-play mass 0.11762 vs exact 0.11827 on the 48² grid."""
+    from taichi_gear.analysis.metrics import region_masses
+    p = preset("fast-relax").replace(lam=1e-2)
+    sp, st = p.sigma_phi, p.sigma_theta
+    ns, errs = (24, 32, 48), []
+    for n in ns:
+        w = p.beta + p.contact_offset + 6 * st
+        grid = Grid(theta_min=-w, theta_max=w, n_theta=n, phi_min=-6 * sp, phi_max=6 * sp, n_phi=n)
+        pex = exact_stationary_pdf(grid.theta, grid.phi, p)
+        ps, mu = _stationary(PIOperator(p, grid, 0.05, "bspline", "exact"), pex)
+        errs.append(l1(ps, pex, grid))
+    m, mex = region_masses(ps, grid.theta, grid.phi, p.beta), region_masses(pex, grid.theta, grid.phi, p.beta)
+    assert mex["free"] > 0.1 and mex["lower"] > 0.1
+    order = -np.polyfit(np.log(ns), np.log(errs), 1)[0]
+    assert np.all(np.diff(errs) < 0) and order > 2.5, (errs, order)
+    assert errs[-1] < 0.02, errs
+    for k in ("upper", "lower", "free"):   # measured differences 0.0014, 0.0020, 0.00065
+        assert abs(m[k] - mex[k]) < 0.004, (k, m[k], mex[k])
+
+
 def test_exact_stationary_pdf_stays_put_at_paper_damping(ti_cpu):
     """Preset 'unforced' (δ = 3e-4), λ = 1e-4: a few periods from the exact PDF barely move it with the
     B-spline, much more with bilinear interpolation (its numerical diffusion r is O(1) here)."""

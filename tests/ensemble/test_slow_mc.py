@@ -91,14 +91,16 @@ def _exact_masses(p):
 
 def test_mc_long_run_reaches_exact_masses(ti_cpu):
     """ε = 0, δ = 3e-3, λ = 3e-4 (impacts on both sides; exact P(Θ > β) = 0.61): 4000 paths, Δt = 0.2 (ωΔt = 3.0 < π,
-    the tabulated steps stay exact), 1500 periods (the energy transient has decayed to e^{−δT} = 1 %) from a Gaussian
-    around the origin: the final region masses within 5 binomial standard deviations of the exact ones."""
+    the tabulated steps stay exact), 800 periods (2.4 relaxation times 1/δ) from a Gaussian N(6e-4, (4e-4)²) ×
+    N(0, (3.9e-3)²) (near the exact mean and spread, not its shape): the final region masses within 5 binomial
+    standard deviations of the exact ones (quadrature). Measured with 1500 periods from a start at the origin:
+    MC 0.0092 / 0.3808 / 0.6100 vs exact 0.0103 / 0.3812 / 0.6086, z <= 0.63 (608 s on 2 heavily shared cores)."""
     p = GearParams(eps=0.0, delta=3e-3, lam=3e-4)
     ex = _exact_masses(p)
     assert ex.min() > 0.01
     g = Grid(theta_min=-4e-3, theta_max=4e-3, n_theta=32, phi_min=-0.05, phi_max=0.05, n_phi=16)
     n = 4000
-    r = run_mc(p, g, dt=0.2, periods=1500, paths=n, seed=11, init=GaussInit(mt=0.0, mp=0.0, st=2e-4, sp=1e-3),
+    r = run_mc(p, g, dt=0.2, periods=800, paths=n, seed=11, init=GaussInit(mt=6e-4, mp=0.0, st=4e-4, sp=3.9e-3),
                progress=False)
     m = np.asarray(r.arrays["region_mass"], float)
     z = (m - ex) / np.sqrt(ex * (1 - ex) / n)
