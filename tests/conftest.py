@@ -6,10 +6,10 @@ import pytest
 
 matplotlib.use("Agg")
 
-# Tolerances keyed by dtype: tests look them up rather than scattering literals.
+# Tolerances keyed by dtype: tests look them up rather than scattering literals. Only f64 is tested on the CPU
+# (an f32 entry would be a tolerance no test uses; add one together with the first f32 test).
 TOL = {
     "f64": dict(kernel_vs_reference=1e-11, roundtrip=1e-12, mass=1e-12),
-    "f32": dict(kernel_vs_reference=1e-4, roundtrip=1e-5, mass=1e-5),
 }
 
 
