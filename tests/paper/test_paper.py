@@ -30,12 +30,14 @@ def test_stationary_job_against_the_exact_pdf(ti_cpu):
     np.testing.assert_array_equal(res["coords"]["theta"], ex["coords"]["theta"])
     th, ph = res["coords"]["theta"], res["coords"]["phi"]
     from taichi_gear.analysis.metrics import l1_distance
-    assert l1_distance(res["arrays"]["pdf_mean"], ex["arrays"]["pdf_mean"], th, ph)["joint"] < 0.15
+    # measured: L1 0.0140; masses within 0.0030 (upper, free) and 7e-6 (lower); impact rates within 0.24 % and
+    # 0.03 %. Limits: about twice (L1, masses) and eight times (rates) the measured values.
+    assert l1_distance(res["arrays"]["pdf_mean"], ex["arrays"]["pdf_mean"], th, ph)["joint"] < 0.03
     m, e = res["metrics"], ex["metrics"]
     for k in ("mass_upper", "mass_lower", "mass_free"):
-        assert m[k] == pytest.approx(e[k], abs=0.02), k
+        assert m[k] == pytest.approx(e[k], abs=0.006), k
     for k in ("impacts_upper", "impacts_lower"):
-        assert m[k] == pytest.approx(e[k], rel=0.1), k
+        assert m[k] == pytest.approx(e[k], rel=0.02), k
     assert m["residual"] < 1e-8 and m["solver_status"] == "ok" and m["edge_mass"] < 1e-3
     assert 0.5 / WARM.delta < m["relaxation_periods"] < 3 / WARM.delta   # ~ the 1/δ energy relaxation
     assert "pdf" in res["arrays"] and "phases" not in res["arrays"]
