@@ -13,7 +13,8 @@ from taichi_gear import backend, cli, sweep
 from taichi_gear.io import load_result
 from taichi_gear.params import preset
 
-TINY = ["--grid", "16x12", "--dt", "0.25", "--quiet", "--set", "lam=1e-4", "--snapshot-every", "1"]
+TINY = ["--grid", "16x12", "--dt", "0.25", "--quiet", "--set", "lam=1e-4", "--snapshot-every", "1",
+        "--accept-unreliable"]   # a 16x12 grid cannot resolve the PDF: these tests are about the command line
 UNWRITABLE = "/proc/taichi-gear-test/out"     # cannot be created, even by root
 
 
