@@ -138,7 +138,8 @@ def test_dask_cluster_equals_local(local_run, tmp_path):
 
 
 def test_unreachable_scheduler_is_param_error(tmp_path, monkeypatch):
-    monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT_S", 1.0)
+    from taichi_gear.sweep import executors
+    monkeypatch.setattr(executors, "SCHEDULER_TIMEOUT_S", 1.0)
     with pytest.raises(ParamError, match="--scheduler"):
         sweep.run_sweep(BASE, {"delta": [3e-4]}, options=OPTIONS, out_dir=tmp_path / "o",
                         scheduler="tcp://127.0.0.1:9", progress=False)

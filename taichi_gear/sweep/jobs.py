@@ -1,0 +1,209 @@
+"""Sweep jobs: one function per kind of point ('exact': the exact ε = 0 stationary PDF; 'stationary': the
+asymptotic periodic PDF of path integration), each with a check that runs before any point starts.
+"""
+from __future__ import annotations
+import warnings
+import numpy as np
+from taichi_gear.params import GearParams, ParamError
+from taichi_gear.sweep.config import COMMON_OPTIONS, EXACT_GRID
+
+
+# --------------------------------------------------------------------------------------------------
+# the cheap real job
+# --------------------------------------------------------------------------------------------------
+_EXACT_OPTIONS = ("grid", "theta_range", "phi_range")
+
+
+def _exact_grid(params: GearParams, options: dict):
+    from taichi_gear.grid import default_grid
+
+    shape = options.get("grid", EXACT_GRID)
+    try:
+        shape = tuple(int(n) for n in shape)
+        if len(shape) != 2:
+            raise ValueError
+    except (TypeError, ValueError):
+        raise ParamError(f"option grid {shape!r} must be two integers (Nθ, NΦ)") from None
+    tr, pr = options.get("theta_range"), options.get("phi_range")
+    return default_grid(params, shape, theta_range=tuple(tr) if tr else None, phi_range=tuple(pr) if pr else None)
+
+
+def check_exact(params: GearParams, options: dict) -> None:
+    """Refuse (``ParamError``) a point or options the 'exact' job cannot do: it needs ε = 0, δ > 0, λ > 0."""
+    bad = [k for k in options if k not in _EXACT_OPTIONS + COMMON_OPTIONS]
+    if bad:
+        raise ParamError(f"job 'exact' has no option {bad[0]!r}; its options: {', '.join(_EXACT_OPTIONS)}")
+    if params.eps != 0:
+        raise ParamError(f"job 'exact' needs eps = 0 (the exact stationary PDF exists for ε = 0 only), "
+                         f"got eps = {params.eps!r}")
+    if not params.delta > 0:
+        raise ParamError(f"job 'exact' needs delta > 0, got delta = {params.delta!r}")
+    if not params.lam > 0:
+        raise ParamError(f"job 'exact' needs lam > 0, got lam = {params.lam!r}")
+    _exact_grid(params, options)  # Grid validation: sizes >= MIN_CELLS, ranges A < B
+
+
+def exact_job(params: GearParams, options: dict) -> dict:
+    """Exact ε = 0 stationary PDF p ∝ exp(−(2δ/λ²)(Φ²/2 + V(Θ))) on ``default_grid(params, grid)``.
+
+    Parameters
+    ----------
+    params : GearParams
+        One sweep point (eps must be 0).
+    options : dict
+        ``grid`` (Nθ, NΦ), default ``EXACT_GRID``; optional ``theta_range``, ``phi_range`` (A, B).
+
+    Returns
+    -------
+    dict
+        The job contract of this module: ``arrays`` pdf_mean (Nθ, NΦ) normalised on the grid, marg_theta (Nθ,),
+        marg_phi (NΦ,); ``coords`` theta (Nθ,), phi (NΦ,); ``metrics`` of ``analysis.landscape_metrics``;
+        ``meta`` with the grid.
+    """
+    from taichi_gear.analysis.metrics import landscape_metrics, marginals
+    from taichi_gear.model import exact_stationary_pdf
+
+    g = _exact_grid(params, options)
+    th, ph = g.theta, g.phi
+    pdf = exact_stationary_pdf(th, ph, params)
+    mt, mp = marginals(pdf, th, ph)
+    return dict(arrays=dict(pdf_mean=pdf, marg_theta=mt, marg_phi=mp), coords=dict(theta=th, phi=ph),
+                metrics=landscape_metrics(pdf, th, ph, params.beta, params.kappa),
+                meta=dict(grid=g.to_dict(), method="exact stationary PDF for eps = 0 (model.exact_stationary_pdf)"))
+
+
+# --------------------------------------------------------------------------------------------------
+# the PI job: the stationary periodic PDF (issue 6, the landscape map)
+# --------------------------------------------------------------------------------------------------
+STATIONARY_GRID = (256, 128)     # default (Nθ, NΦ) of the 'stationary' job. Measured at Table 1 (Δt = 0.25, box with
+
+
+                                 # PHI_ORBIT_FACTOR 1.25): P(Θ > β) = 0.29 on 96x48 and 128x64 (negative mass 11 % / 5 %,
+                                 # diffusion r >> 1), 0.579 on 192x96, 0.560 on 256x128, 0.550 on 384x192; with
+                                 # PHI_ORBIT_FACTOR 1.75 (a 1.4x wider Φ box) 0.632 on 256x128
+STATIONARY_DT = 0.25             # default Δt = 1/K: few long steps are the accurate ones (NUMERICS.md)
+
+
+STATIONARY_TOL = 1e-7            # ARPACK tolerance; the residual stored is measured independently. Table 1, 128x64:
+
+
+                                 # 1e-7 and 1e-9 give P(Θ > β) equal to 4e-13 and residual 6e-14, 1e-7 with 33 % fewer periods
+_STATIONARY_OPTIONS = ("grid", "theta_range", "phi_range", "dt", "interp", "flow", "tol", "keep_phases")
+
+
+def _stationary_settings(params: GearParams, options: dict):
+    """(grid, dt, interp, flow, tol) of the 'stationary' job; ParamError for a bad option or value."""
+    from taichi_gear.density.pathint import DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, INTERPS, steps_per_period
+
+    bad = [k for k in options if k not in _STATIONARY_OPTIONS + COMMON_OPTIONS]
+    if bad:
+        raise ParamError(f"job 'stationary' has no option {bad[0]!r}; its options: {', '.join(_STATIONARY_OPTIONS)}")
+    g = _exact_grid(params, dict(options, grid=options.get("grid", STATIONARY_GRID)))
+    dt = options.get("dt", STATIONARY_DT)
+    K = steps_per_period(dt)
+    interp = options.get("interp", DEFAULT_INTERP)
+    if interp not in INTERPS:
+        raise ParamError(f"option interp {interp!r}; allowed: {', '.join(INTERPS)}")
+    flow = options.get("flow", DEFAULT_FLOW)
+    if flow not in FLOWS:
+        raise ParamError(f"option flow {flow!r}; allowed: {', '.join(FLOWS)}")
+    tol = options.get("tol", STATIONARY_TOL)
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 < tol < 1:
+        raise ParamError(f"option tol {tol!r}; allowed: 0 < tol < 1")
+    for k in ("keep_phases",):
+        if not isinstance(options.get(k, False), bool):
+            raise ParamError(f"option {k} {options[k]!r}; allowed: true or false")
+    return g, 1.0 / K, interp, flow, float(tol)
+
+
+def check_stationary(params: GearParams, options: dict) -> None:
+    """Refuse (``ParamError``) options or a point the 'stationary' job cannot do, before any kernel runs:
+    unknown options, a bad grid/dt/interp/flow/tol, or a grid box holding too little of the Fig. 6 start
+    (the Arnoldi start vector)."""
+    from taichi_gear.initial import default_init
+
+    g, *_ = _stationary_settings(params, options)
+    default_init(params).check_on(g)
+
+
+def stationary_job(params: GearParams, options: dict) -> dict:
+    """Stationary periodic PDF (``stationary.run_stationary``: dominant eigenvector of the one-period PI operator,
+    eqs. (12)-(18)) with the landscape metrics of its period average.
+
+    Parameters
+    ----------
+    params : GearParams
+        One sweep point.
+    options : dict
+        ``grid`` (Nθ, NΦ), default ``STATIONARY_GRID``, on ``default_grid(params, grid)``; ``theta_range``,
+        ``phi_range`` (A, B) to override the default box; ``dt`` (1/K, default ``STATIONARY_DT``); ``interp``
+        ('bspline' default, 'linear'); ``flow`` ('exact' default, 'rk4'); ``tol`` (ARPACK, default
+        ``STATIONARY_TOL``); ``keep_phases`` (bool: also return the PDF at every phase); ``arch``.
+
+    Notes
+    -----
+    The default box holds the orbits of the transients (``grid.default_ranges``) and can be much wider than a
+    stationary PDF: at δ = 3e-3 a 256x128 grid has about 0.5 cells per σΦ. ``negative_mass`` and ``diffusion_r``
+    say when a point is under-resolved; ``theta_range``/``phi_range`` narrow the box (the same for every point).
+
+    Returns
+    -------
+    dict
+        The job contract: ``arrays`` pdf_mean (Nθ, NΦ) period average normalised on the grid, marg_theta (Nθ,) and
+        marg_phi (NΦ,) of it, plus pdf (Nθ, NΦ) at phase 0 and, with ``keep_phases``, phases (K, Nθ, NΦ) after
+        steps 1..K; ``coords`` theta, phi; ``metrics`` =
+        ``analysis.landscape_metrics`` of pdf_mean plus relaxation_periods (1/e time of the slowest transient),
+        residual (‖P p − p‖₁/‖p‖₁), mass_defect (|μ| − 1 per period), periods_applied, diffusion_r
+        (numerical-diffusion diagnostic r at phase 0), negative_mass, edge_mass (mass of the positive part in the
+        outermost 2 cells of the box, a truncation check) and solver_status ('ok', 'suspect', 'not-converged');
+        ``meta`` with grid, scheme, eigenvalues, timings and the warnings the solve raised
+        (recorded, not re-raised: a worker's stderr is not the user's).
+    """
+    from taichi_gear.density.stationary import run_stationary
+
+    g, dt, interp, flow, tol = _stationary_settings(params, options)
+    with warnings.catch_warnings(record=True) as caught:   # kept in meta['warnings'] (workers' stderr is lost)
+        warnings.simplefilter("always")
+        r = run_stationary(params, g, dt=dt, interp=interp, flow=flow, tol=tol, arch=options.get("arch"))
+    a, m = r["arrays"], r["meta"]
+    pm = np.clip(a["pdf_mean"], 0, None)
+    tot = pm.sum()
+    inner = pm[2:-2, 2:-2].sum()
+    metrics = dict(m["metrics"])
+    metrics.update(relaxation_periods=float(m["relaxation_periods"]), residual=float(m["residual"]),
+                   mass_defect=float(m["mass_defect_per_period"]), periods_applied=float(m["periods_applied"]),
+                   diffusion_r=float(m["diagnostics"].get("r", float("nan"))),
+                   negative_mass=float(m["negative_mass"]), edge_mass=float((tot - inner) / tot) if tot > 0 else 0.0,
+                   solver_status=str(m["status"]))
+    arrays = dict(pdf_mean=a["pdf_mean"], marg_theta=a["marg_theta_mean"], marg_phi=a["marg_phi_mean"], pdf=a["pdf"])
+    if options.get("keep_phases"):
+        arrays["phases"] = a["phases"]
+    keep = ("grid", "dt", "steps_per_period", "interp", "flow", "method", "tol", "mu", "mu2", "applications",
+            "status", "message", "timings", "arch", "diagnostics", "eig_residual")
+    meta = {k: m[k] for k in keep if k in m}
+    meta["warnings"] = sorted({str(w.message) for w in caught})
+    meta["eigenvalues"] = [[float(np.real(z)), float(np.imag(z))] for z in np.asarray(a["eigenvalues"]).ravel()]
+    return dict(arrays=arrays, coords=dict(theta=a["theta"], phi=a["phi"]), metrics=metrics, meta=meta)
+
+
+# name -> job function (module level, picklable)
+JOBS = {"exact": exact_job, "stationary": stationary_job}
+
+
+# name -> check(params, options) raising ParamError, run for every point before any work
+JOB_CHECKS = {"exact": check_exact, "stationary": check_stationary}
+
+
+# numeric metrics a job adds to analysis.landscape_metrics (see stationary_job)
+_JOB_EXTRA_METRICS = {"exact": (), "stationary": ("relaxation_periods", "residual", "mass_defect", "periods_applied",
+                                                  "diffusion_r", "negative_mass", "edge_mass")}
+
+
+def job_metric_names(job) -> list | None:
+    """The numeric metrics (``--map`` names) a built-in job writes; None for a job of unknown metrics."""
+    if not isinstance(job, str) or job not in _JOB_EXTRA_METRICS:
+        return None
+    from taichi_gear.analysis.metrics import landscape_metrics
+    th, ph = np.linspace(-1.0, 1.0, 8), np.linspace(-1.0, 1.0, 8)
+    m = landscape_metrics(np.ones((8, 8)), th, ph, 0.5, 1.0)
+    return [k for k, v in m.items() if not isinstance(v, str)] + list(_JOB_EXTRA_METRICS[job])

@@ -1,0 +1,178 @@
+"""``run_sweep``: validate, run the missing points with an executor, checkpoint per point, assemble.
+"""
+from __future__ import annotations
+import os
+import sys
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+import numpy as np
+from taichi_gear.io import version
+from taichi_gear.params import GearParams, ParamError
+from taichi_gear.sweep.config import CONFIG_FILE, DATASET_FILE, NC_ENGINE, POINTS_DIR
+from taichi_gear.sweep.dataset import _assemble, _checked, _point_path, _save_point, load_point, result_status
+from taichi_gear.sweep.executors import _connect, _run_dask, _run_processes, _run_serial, _spawn_can_import_main
+from taichi_gear.sweep.jobs import JOB_CHECKS
+from taichi_gear.sweep.points import _canon_options, _dumps, _resolve_job, sweep_points, validate_vary
+
+
+# --------------------------------------------------------------------------------------------------
+# the sweep
+# --------------------------------------------------------------------------------------------------
+def _say(progress, text):
+    if progress:
+        print(f"sweep: {text}", file=sys.stderr, flush=True)
+
+
+def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out_dir, workers=None,
+              scheduler=None, progress=True):
+    """Run ``job`` at every point of the Cartesian product of ``vary`` around ``base``; collect an xarray.Dataset.
+
+    Parameters
+    ----------
+    base : GearParams
+        Parameters not varied (and the defaults of the varied ones).
+    vary : dict name -> list of float
+        Varied parameters of eq. (11) (beta, delta, eps, kappa, lam) and their values; the dataset dims follow
+        this order.
+    job : str or function
+        A name in ``JOBS`` or a module-level function with the job contract (module docstring).
+    options : dict or None
+        Passed to every job call (JSON-able; e.g. ``{'grid': (64, 32)}`` for 'exact').
+    out_dir : path
+        Results directory: ``points/<key>.npz`` per point, ``sweep.json``, ``sweep.nc``.
+    workers : int or None
+        Local worker processes (spawn); None: one per CPU core (at most one per point to compute); 0: run in
+        this process. Not together with ``scheduler``. As always with spawn, a script calling this needs the
+        ``if __name__ == "__main__":`` guard; code piped to ``python -`` falls back to 0 with a warning.
+    scheduler : str or distributed.Client or None
+        Dask scheduler address (e.g. 'tcp://127.0.0.1:8786'): each point is a ``client.submit`` task.
+    progress : bool
+        One line per finished point on stderr.
+
+    Returns
+    -------
+    xarray.Dataset
+        dims (varied names..., theta, phi). Data: pdf_mean (..., theta, phi), marg_theta (..., theta),
+        marg_phi (..., phi), one variable per metric (float, or string for string metrics), status ('ok' or
+        'failed: ...'), wall_s, job_meta (JSON string). Coords: the varied values; theta_nodes (..., theta) and
+        phi_nodes (..., phi), the grid of each point; and 1-D theta, phi when all points share one grid.
+        Attrs: job, options (JSON), base_params (JSON), varied, base_<name>, n_points, n_computed, n_reused,
+        n_failed, package_version, created. Failed points are NaN and raise a warning.
+
+    Raises
+    ------
+    ParamError
+        Before any work: bad ``vary``, an invalid point, a point the job refuses (``JOB_CHECKS``), bad
+        ``workers``/``scheduler``/``options``, or an ``out_dir`` holding points of other job/options.
+    """
+    if not isinstance(base, GearParams):
+        raise ParamError(f"base must be a GearParams, got {type(base).__name__}")
+    job_name, fn = _resolve_job(job)
+    vary = validate_vary(vary)
+    options = _canon_options(options)
+    points = sweep_points(base, vary)
+    check = JOB_CHECKS.get(job_name)
+    if check is not None:
+        for pt in points:
+            try:
+                check(pt.params, dict(options))
+            except ParamError as e:
+                raise ParamError(f"point {pt.label}: {e}") from None
+    if workers is not None:
+        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 0:
+            raise ParamError(f"--workers {workers!r} must be an integer >= 0 (0: run in this process)")
+        if scheduler is not None:
+            raise ParamError("give --workers (local processes) or --scheduler (Dask), not both")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ParamError(f"--out {str(out)!r} exists and is not a directory")
+
+    # finished points from an earlier run: reuse when job and options agree, refuse to mix otherwise
+    records, status = {}, {}
+    for pt in points:
+        path = _point_path(out, pt)
+        if not path.exists():
+            continue
+        try:
+            rec = load_point(path)
+        except Exception as e:  # unreadable (should not happen: writes are atomic) -> compute again
+            warnings.warn(f"sweep: point file {path} is unreadable ({e}); computing the point again", stacklevel=2)
+            continue
+        if rec["job"] != job_name or rec["options"] != options:
+            raise ParamError(f"--out {str(out)!r} holds point {pt.label} of job {rec['job']!r} with options "
+                             f"{_dumps(rec['options'])}, not job {job_name!r} with {_dumps(options)}; "
+                             f"use another --out or delete it")
+        records[pt.index], status[pt.index] = rec, "ok"
+        q, why = result_status(rec.get("meta"))
+        if q != "ok":
+            _say(progress, f"reused {pt.label}: {q}" + (f" ({why})" if why else ""))
+    todo = [pt for pt in points if pt.index not in records]
+    n_reused = len(records)
+
+    client, owned = (None, False)
+    if todo and scheduler is not None:
+        client, owned = _connect(scheduler)
+    if todo and workers is None and scheduler is None:
+        workers = max(1, min(os.cpu_count() or 1, len(todo)))
+    if todo and workers and not _spawn_can_import_main():
+        warnings.warn("sweep: worker processes cannot import this __main__ (not a file); running in this "
+                      "process (workers=0)", RuntimeWarning, stacklevel=2)
+        workers = 0
+
+    (out / POINTS_DIR).mkdir(parents=True, exist_ok=True)
+    config = dict(base=base.to_dict(), vary={k: list(v) for k, v in vary.items()}, job=job_name, options=options,
+                  package_version=version())
+    tmp = out / (CONFIG_FILE + ".tmp")
+    tmp.write_text(_dumps(config, indent=2))
+    os.replace(tmp, out / CONFIG_FILE)
+
+    where = (f"Dask scheduler {scheduler}" if client is not None
+             else "this process" if workers == 0 else f"{workers} local processes")
+    _say(progress, f"{len(points)} points, {n_reused} already done, computing {len(todo)}"
+                   + (f" on {where}" if todo else ""))
+    n_done = [0]
+    failures = []
+
+    def on_done(pt, out_):
+        n_done[0] += 1
+        if out_["ok"]:
+            try:
+                rec = _checked(out_["result"])
+                rec["wall_s"] = float(out_["wall_s"])
+                _save_point(_point_path(out, pt), pt, job_name, options, rec)
+                records[pt.index], status[pt.index] = rec, "ok"
+            except Exception as e:  # off-contract result: a bug in the job; reported like a failure
+                out_ = dict(ok=False, error=f"{type(e).__name__}: {e}", wall_s=out_["wall_s"])
+        if not out_["ok"]:
+            status[pt.index] = f"failed: {out_['error']}"
+            failures.append((pt, out_))
+        shown = status[pt.index]
+        if out_["ok"]:
+            q, why = result_status(records[pt.index].get("meta"))
+            shown = q + (f" ({why})" if why else "")
+        _say(progress, f"[{n_done[0]}/{len(todo)}] {pt.label}: {shown} ({out_['wall_s']:.2f} s)")
+
+    try:
+        if todo:
+            if client is not None:
+                _run_dask(client, fn, todo, options, on_done)
+            elif workers == 0:
+                _run_serial(fn, todo, options, on_done)
+            else:
+                _run_processes(fn, todo, options, workers, on_done)
+    finally:
+        if owned:
+            client.close()
+
+    for pt, o in failures:
+        warnings.warn(f"sweep: point {pt.label} failed: {o['error']}" + (f"\n{o['traceback']}" if "traceback" in o
+                                                                          else ""), RuntimeWarning, stacklevel=2)
+    ds = _assemble(base, vary, job_name, options, points, records, status)
+    ds.attrs.update(n_computed=len(todo) - len(failures), n_reused=n_reused, n_failed=len(failures))
+    path = out / DATASET_FILE
+    tmp = out / (DATASET_FILE + ".tmp")
+    ds.to_netcdf(tmp, engine=NC_ENGINE)
+    os.replace(tmp, path)
+    _say(progress, f"wrote {path}")
+    return ds
