@@ -224,7 +224,7 @@ def test_stationary_default_dt_and_each_warning_once(tmp_path, capsys, ti_cpu):
     cap = capsys.readouterr()
     _, meta = load_result(out)
     assert meta["dt"] == 0.25                      # the README's stationary step
-    assert rc == (0 if meta["status"] == "ok" else 1)
+    assert rc == (0 if meta["status"] in ("ok", "warning") else 3)   # exit 3: unreliable (trust.exit_code)
     assert "RuntimeWarning" not in cap.err and "UserWarning" not in cap.err
     text = cap.out + cap.err
     for line in cap.out.splitlines():              # no line said twice
@@ -359,7 +359,7 @@ def test_plot_mc_result(tmp_path, capsys, ti_cpu):
 def test_timing_claims_have_one_source():
     """The README and the help texts quote taichi_gear/timings.py (written by scripts/time_demo.py)."""
     from pathlib import Path
-    from taichi_gear.commands import timings
+    from taichi_gear import timings
     from taichi_gear.commands import demo
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     for name in ("demo", "demo --quick"):
