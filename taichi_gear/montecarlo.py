@@ -424,6 +424,9 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
             tot["region"] = ck["region_done"].copy()
             tot["impacts"], tot["separations"] = int(ck["impacts_done"]), int(ck["separations_done"])
             if keep_paths and chunk0 > 0:
+                if "kept_theta" not in ck:
+                    raise ParamError("--resume: the checkpoint is in path chunk {} and did not keep the final states of "
+                                     "the earlier chunks; allowed: resume without keep_paths".format(chunk0 + 1))
                 for k in kept:
                     if f"kept_{k}" in ck:
                         kept[k].append(ck[f"kept_{k}"])

@@ -249,9 +249,18 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                 t = ti.cast(s, ti.f64) * dt
                 acc0 = FOUR_PI * delta + eps * ti.cos(TWO_PI * (t - ti.floor(t)))
                 for l in range(ti.min(L, n - i0)):      # runtime bound: one copy of the solver (no unrolling)
-                    if ok[l] == 0:
-                        xd = ti.cast(x[l], ti.f64)
-                        vd = ti.cast(v[l], ti.f64)
+                    # lane l by static selects (no dynamic indexing: the lane vectors stay in registers)
+                    xl = x[0]
+                    vl = v[0]
+                    okl = ok[0]
+                    for m in ti.static(range(1, L)):
+                        if l == m:
+                            xl = x[m]
+                            vl = v[m]
+                            okl = ok[m]
+                    if okl == 0:
+                        xd = ti.cast(xl, ti.f64)
+                        vd = ti.cast(vl, ti.f64)
                         # in contact at the start (start-region rule of flow.py on Θ = ±β: where it moves to)
                         c_start = 1 if ti.abs(xd) > beta else 0
                         if ti.abs(xd) == beta:
@@ -262,11 +271,13 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                         e = flow_exact_events(xd, vd, t, dt, beta, delta, eps, kappa)
                         ent = ti.cast(e[2] + e[3], ti.i32)
                         c_end = 1 if ti.abs(e[0]) > beta else 0
-                        n_imp[l] += ent
-                        n_sep[l] += ent + c_start - c_end
                         n_fb += 1
-                        x1[l] = ti.cast(e[0], real)
-                        v1[l] = ti.cast(e[1], real)
+                        for m in ti.static(range(L)):
+                            if l == m:
+                                n_imp[m] += ent
+                                n_sep[m] += ent + c_start - c_end
+                                x1[m] = ti.cast(e[0], real)
+                                v1[m] = ti.cast(e[1], real)
             z = ti.Vector([ti.cast(sq * rng.normal(key[l], s, rng.DRAW_NOISE), real) for l in ti.static(range(L))],
                           dt=real)
             x = x1

@@ -2,7 +2,7 @@
 
 The counter RNG is reproduced bit for bit (uint64 arithmetic with wraparound; see kernels/rng.py for
 the construction); the ensemble step uses the numpy flow maps of ``taichi_gear.reference.flow``.
-This is also the vectorised numpy ensemble that scripts/bench_mc.py times against the kernel.
+The tabulated stepper's twin is ``reference.mc_tab``.
 """
 from __future__ import annotations
 
