@@ -38,6 +38,11 @@ INTERPS = ("linear", "bspline")
 STENCIL_SIZE = {"linear": 2, "bspline": 4}   # points per axis of the interpolation stencil
 INVALID = -(1 << 30)   # base index of a pre-image outside the grid box
 
+# ---- tabulated Monte Carlo steps (kernels/mc_tab.py and its twin) -----------------------------------------
+TAB_MARGIN = 1e-6     # relative safety margin on the curvature bounds M of the stays-in-region certificate
+TAB_ULPS = 64.0       # absolute margin: this many ulps of |Θ0| + |Θ1| (round-off of the affine image)
+N_CONST = 6           # entries of the scalar table Q: mf0, mf1, mc0, mc1, 2κ, unused
+
 # ---- counter-based RNG (Monte Carlo) ---------------------------------------------------------------------
 
 # SplitMix64 / Mix13 constants (Steele, Lea & Flood 2014; Stafford 2011).

@@ -49,9 +49,7 @@ from taichi_gear.kernels.mc import _bin
 __all__ = ["build_tables", "advance_tab", "init_paths_real", "histogram_real", "TAB_MARGIN", "TAB_ULPS", "N_CONST",
            "LANES_CPU"]
 
-TAB_MARGIN = 1e-6     # relative safety margin on the curvature bounds M of the certificate
-TAB_ULPS = 64.0       # absolute margin: this many ulps of |Θ0| + |Θ1| (round-off of the affine image)
-N_CONST = 6           # entries of the scalar table Q: mf0, mf1, mc0, mc1, 2κ, unused
+from taichi_gear.numerics import N_CONST, TAB_MARGIN, TAB_ULPS  # noqa: E402,F401  (shared with the twin)
 LANES_CPU = 4         # paths per thread on CPUs (independent dependency chains); 1 on GPUs
 
 TWO_PI = 2.0 * math.pi

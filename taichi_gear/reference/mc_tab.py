@@ -3,8 +3,7 @@
 Same tables (dead-zone coordinates b = B(Θ) of eq. (3), per-phase affine map of each region), same
 certificate (interpolation bound with the curvature bounds M_f, M_c) and the same fallback (the exact
 crossing solver of ``reference.flow``) as the kernel; see the kernel module's docstring for the
-derivation. Constants are duplicated here (the kernels and the twins do not import each other); a test
-checks that they agree.
+derivation. Shared constants come from ``numerics`` (the kernels and the twins do not import each other).
 """
 from __future__ import annotations
 
@@ -19,9 +18,7 @@ from taichi_gear.params import GearParams
 
 __all__ = ["build_tables", "tab_step", "advance_tab", "TAB_MARGIN", "TAB_ULPS", "N_CONST"]
 
-TAB_MARGIN = 1e-6     # relative safety margin on the curvature bounds (as kernels.mc_tab)
-TAB_ULPS = 64.0       # absolute margin in ulps of |Θ0| + |Θ1|
-N_CONST = 6
+from taichi_gear.numerics import N_CONST, TAB_MARGIN, TAB_ULPS  # noqa: E402,F401  (shared with the twin)
 
 TWO_PI = 2.0 * math.pi
 FOUR_PI = 4.0 * math.pi
