@@ -9,9 +9,9 @@ from __future__ import annotations
 # name -> dict(cpu_s=user+sys CPU seconds, wall_s=wall seconds, cores=cores of the machine, how=command/script)
 MEASURED = {
     # --- written by scripts/time_demo.py (do not edit by hand) ---
-    'demo': dict(cpu_s=230, wall_s=1337, cores=2, load=12.4,
+    'demo': dict(cpu_s=227, wall_s=833, cores=2, load=11.3,
          how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo"),
-    'demo --quick': dict(cpu_s=35, wall_s=135, cores=2, load=12.5,
+    'demo --quick': dict(cpu_s=26, wall_s=199, cores=2, load=12.6,
          how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo --quick"),
     # --- end of scripts/time_demo.py entries ---
     # earlier measurements quoted by the README (wall time of single runs on the 2 shared cores of the project)
