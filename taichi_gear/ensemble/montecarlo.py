@@ -37,7 +37,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
 import time
 import warnings
 from pathlib import Path
@@ -49,6 +48,7 @@ from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit, parse_init
 from taichi_gear.io import RunResult, atomic_save_npz, save_result
 from taichi_gear.params import GearParams, ParamError
+from taichi_gear.runs import PROGRESS_SECONDS, Progress, steps_per_period  # noqa: F401  (steps_per_period: public here too)
 
 __all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS", "STEPPERS", "PRECISIONS",
            "DEFAULT_BATCHES", "CHECKPOINT_NAME"]
@@ -61,12 +61,10 @@ DEFAULT_CHUNK_PATHS = 2**24      # paths simulated at once (device memory); more
 DEFAULT_BATCHES = 8          # independent path batches with their own histograms (noise estimate, compare.py)
 DEFAULT_SNAPSHOTS = 20       # default snapshots: t = 0 and up to this many equally spaced whole periods
 EM_DAMPING_RTOL = 0.1        # EM allowed when its spurious energy growth ω²Δt per unit time is <= this · δ
-DT_DIVIDES_RTOL = 1e-9       # 1/dt must be an integer to this relative tolerance
 MEMORY_FRACTION = 0.5        # use at most this fraction of the available RAM
 BYTES_PER_PATH = 80          # state + counters on the device (24 B) + host copy at checkpoints (24 B) + savez buffer (32 B)
 MAX_PATHS = 2**31 - 1        # the kernels index paths with i32 loop counters
 CHUNK_SECONDS = 0.5          # aim for kernel launches of about this length (progress, Ctrl-C latency)
-PROGRESS_SECONDS = 5.0       # a progress line on stderr at most this often
 MASS_OUTSIDE_WARN = 1e-3     # warn when more than this fraction of the samples fell off the grid
 CHECKPOINT_NAME = "checkpoint.npz"
 _SCHEME_CODES = {"exact": 0, "rk4": 1, "em": 2}   # kernels.flow SCHEME_EXACT / SCHEME_RK4, kernels.mc SCHEME_EM
@@ -76,16 +74,6 @@ MCResult = RunResult  # the shared result type (status, message, arrays, meta, o
 
 
 # ---- checks ----------------------------------------------------------------------------------------
-def steps_per_period(dt) -> int:
-    """1/dt as an integer; ParamError naming --dt unless dt > 0 divides the forcing period 1."""
-    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating)) or not math.isfinite(dt) or dt <= 0:
-        raise ParamError(f"--dt {dt!r} is not allowed; allowed: dt > 0 with 1/dt an integer (e.g. 0.01)")
-    n = round(1.0 / dt)
-    if n < 1 or abs(n * dt - 1.0) > DT_DIVIDES_RTOL:
-        raise ParamError(f"--dt {dt!r} does not divide the forcing period 1; allowed: dt = 1/n for an integer n (e.g. 0.01)")
-    return int(n)
-
-
 def em_dt_max(p: GearParams) -> float:
     """Largest Δt for which ``flow='em'`` is allowed: EM_DAMPING_RTOL · δ / ω², ω² = 2κ.
 
@@ -212,34 +200,6 @@ def _check_flow_params(params):
 
 
 # ---- progress --------------------------------------------------------------------------------------
-class _Progress:
-    """A line on stderr at most every PROGRESS_SECONDS: periods done, rate, elapsed, ETA."""
-
-    def __init__(self, enabled, total_steps, spp, paths, done_steps=0):
-        self.enabled, self.total, self.spp, self.paths = enabled, total_steps, spp, paths
-        self.t0 = time.perf_counter()
-        self.s0 = done_steps
-        self.last = self.t0
-
-    def update(self, step, force=False):
-        now = time.perf_counter()
-        if not self.enabled or (not force and now - self.last < PROGRESS_SECONDS):
-            return
-        self.last = now
-        el = now - self.t0
-        rate = (step - self.s0) * self.paths / el if el > 0 else 0.0
-        eta = (self.total - step) * self.paths / rate if rate > 0 else float("nan")
-        print(f"mc: period {step / self.spp:.1f}/{self.total / self.spp:g} ({100 * step / self.total:.0f}%), "
-              f"{rate:.3g} path-steps/s, elapsed {_hms(el)}, ETA {_hms(eta)}", file=sys.stderr, flush=True)
-
-
-def _hms(s):
-    if not math.isfinite(s):
-        return "?"
-    s = int(round(s))
-    return f"{s // 3600}h{s % 3600 // 60:02d}m{s % 60:02d}s" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
-
-
 # ---- checkpoints -----------------------------------------------------------------------------------
 def _fingerprint(params, grid, dt, flow, v):
     """What must agree between a checkpoint and the run that resumes it."""
@@ -436,7 +396,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     path_steps = 0
     code = _SCHEME_CODES[flow]
     kargs = (params.beta, params.delta, params.eps, params.kappa, params.lam)
-    prog = _Progress(progress, n_total * len(chunks), spp, C, step + chunk0 * n_total)
+    prog = Progress("mc", n_total * len(chunks), spp, enabled=progress, start=step + chunk0 * n_total)
     t_compile = t_kernel = 0.0
     timed_steps = 0
     first = True
@@ -517,7 +477,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                     timed_steps += m * n
                 chunk = int(min(2**30, max(1, m * CHUNK_SECONDS / max(el, 1e-6))))
                 step += m
-                prog.update(step + ci * n_total)
+                prog.update(step + ci * n_total, f"{prog.rate(step + ci * n_total) * C:.3g} path-steps/s")
             snap_if_due(step)
             if step in ck_steps:
                 save_checkpoint(step)
@@ -539,7 +499,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                 kept["sep"].append(sp)
         if ck_path is not None and ci == len(chunks) - 1:
             save_checkpoint(step)
-    prog.update(n_total * len(chunks), force=True)
+    prog.update(n_total * len(chunks), f"{prog.rate(n_total * len(chunks)) * C:.3g} path-steps/s", force=True)
 
     # ---- assemble the result (host side) ----------------------------------------------------------
     A = grid.cell_area
