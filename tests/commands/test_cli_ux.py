@@ -361,7 +361,7 @@ def test_timing_claims_have_one_source():
     from pathlib import Path
     from taichi_gear import timings
     from taichi_gear.commands import demo
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     for name in ("demo", "demo --quick"):
         c = timings.claim(name)
         assert c in readme, (name, c)
