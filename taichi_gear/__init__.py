@@ -10,7 +10,11 @@ The public API (this list *is* the API; see the README). Importing it does not i
   asymptotic periodic PDF as the fixed point of the one-period operator.
 * ``run_mc`` — Monte Carlo ensembles; ``compare_dirs`` — PI/MC distances with the MC noise level.
 * ``find_orbits`` — periodic orbits P(m, n+, n−); ``landscape_metrics`` — contact masses, impact rates.
-* ``run_sweep`` — parameter sweeps (local processes or Dask); ``load_result``/``save_result`` — result files.
+* ``run_pi_checked``, ``run_stationary_checked`` — the same with the box, grid and step chosen from the physics, an
+  error estimate and an earned status (what the command line runs).
+* ``run_sweep`` — parameter sweeps (local processes or Dask); ``load_result``/``save_result`` — result files;
+  ``RunResult`` and ``Status`` (ok, warning, unreliable, failed) — what every run returns.
+* ``result_figure`` — the PDF, both marginals and the mass over time of any saved result.
 """
 from taichi_gear._version import __version__  # noqa: E402
 
@@ -25,8 +29,11 @@ from taichi_gear.analysis.compare import compare_dirs  # noqa: E402
 from taichi_gear.dynamics.orbits import find_orbits  # noqa: E402
 from taichi_gear.analysis.metrics import landscape_metrics  # noqa: E402
 from taichi_gear.sweep import run_sweep  # noqa: E402
-from taichi_gear.io import load_result, save_result  # noqa: E402
+from taichi_gear.io import RunResult, Status, load_result, save_result  # noqa: E402
+from taichi_gear.density.checked import run_pi_checked, run_stationary_checked  # noqa: E402
+from taichi_gear.viz.result import result_figure  # noqa: E402
 
 __all__ = ["GearParams", "ParamError", "PRESETS", "preset", "Grid", "default_grid", "GaussInit", "parse_init",
            "flow", "PIOperator", "run_pi", "run_stationary", "solve_pi_stationary", "run_mc", "compare_dirs",
-           "find_orbits", "landscape_metrics", "run_sweep", "load_result", "save_result", "__version__"]
+           "find_orbits", "landscape_metrics", "run_sweep", "load_result", "save_result", "__version__",
+           "RunResult", "Status", "run_pi_checked", "run_stationary_checked", "result_figure"]

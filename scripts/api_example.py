@@ -1,0 +1,30 @@
+"""The README's Python example: a stationary PDF and a Monte Carlo run from Python, a figure, the metrics.
+
+Computes: the stationary periodic PDF of eq. (11) at ε = 0, δ = 3e-3, λ = 1e-4 (box, grid and step chosen
+from the physics, with an error estimate and a status), then 100 periods of Monte Carlo from the Fig. 6 start
+on the same grid, and draws the stationary result. About 1-3 minutes on 2 CPU cores.
+Command: ``python scripts/api_example.py [--out outputs/api]``.
+"""
+import argparse
+
+
+def main(out="outputs/api", shape=None, paths=100_000, periods=100):
+    # --8<-- README example
+    import taichi_gear as tg
+    p = tg.GearParams(eps=0.0, delta=3e-3, lam=1e-4)               # dimensionless, Table 1 otherwise
+    st = tg.run_stationary_checked(p, shape=shape, out_dir=f"{out}/stationary")
+    print(st["verdict"].status, st["verdict"].reason)              # ok / warning / unreliable, and why
+    print({k: round(v, 4) for k, v in st["meta"]["metrics"].items() if k.startswith("mass_")})
+    grid = tg.Grid.from_dict(st["meta"]["grid"])                   # the grid the solver chose
+    mc = tg.run_mc(p, grid, dt=0.05, periods=periods, paths=paths, out_dir=f"{out}/mc")
+    print(mc.status, "MC region masses lower/free/upper:", mc.arrays["region_mass"])
+    fig, _ = tg.result_figure(f"{out}/stationary")                # PDF, marginals, status in the title
+    fig.savefig(f"{out}/stationary.png")
+    # --8<--
+    return st, mc
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default="outputs/api")
+    main(ap.parse_args().out)
