@@ -15,17 +15,23 @@ The second eigenvalue μ₂ gives the slowest transient: it decays by 1/e in −
 """
 from __future__ import annotations
 
+import sys
 import time
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["StationaryResult", "dominant_eigenpair", "power_iterate", "residual_l1", "ARPACK_NCV", "N_EIG"]
+__all__ = ["StationaryResult", "dominant_eigenpair", "power_iterate", "residual_l1", "ARPACK_NCV", "N_EIG",
+           "METHODS", "DEFAULT_METHOD", "DEFAULT_TOL"]
 
 ARPACK_NCV = 40     # Krylov subspace size of the restarted Arnoldi
 N_EIG = 3           # eigenvalues asked of ARPACK (dominant + the slow transients)
 MAX_RESTARTS = 400  # ARPACK restart cap
+METHODS = ("arnoldi", "twolevel")  # solve_pi_stationary routes (aggregation.py: the two-level one)
+DEFAULT_METHOD = "arnoldi"          # the route that reaches the tight default tolerance (scripts/bench_stationary.py)
+DEFAULT_TOL = {"arnoldi": 1e-10, "twolevel": 1e-6}
+PROGRESS_SECONDS = 5.0  # Arnoldi: a progress line on stderr at most this often
 SUSPECT_NEGATIVE = 0.05  # a fixed point with more negative mass (fraction of Σ|p|) than this is flagged 'suspect'
 
 
@@ -61,12 +67,20 @@ class StationaryResult:
 
 
 class _Counted:
-    def __init__(self, apply):
+    def __init__(self, apply, progress=False, label="arnoldi"):
         self.apply = apply
         self.n = 0
+        self.progress, self.label = progress, label
+        self.t0 = self.last = time.perf_counter()
 
     def __call__(self, x):
         self.n += 1
+        if self.progress:
+            now = time.perf_counter()
+            if now - self.last >= PROGRESS_SECONDS:
+                self.last = now
+                print(f"{self.label}: {self.n} applications, {now - self.t0:.1f} s elapsed (ARPACK reports no "
+                      f"residual until it converges)", file=sys.stderr, flush=True)
         return self.apply(x)
 
 
@@ -86,7 +100,7 @@ def _orient(v, w):
 
 
 def dominant_eigenpair(apply, n, *, p0=None, weights=1.0, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV,
-                       maxiter=MAX_RESTARTS) -> StationaryResult:
+                       maxiter=MAX_RESTARTS, progress=False) -> StationaryResult:
     """Dominant eigenvector of the linear operator ``apply`` (R^n -> R^n) by restarted Arnoldi.
 
     Parameters
@@ -99,7 +113,7 @@ def dominant_eigenpair(apply, n, *, p0=None, weights=1.0, tol=1e-10, k=N_EIG, nc
     from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
 
     t0 = time.perf_counter()
-    counted = _Counted(lambda x: np.asarray(apply(np.asarray(x, dtype=np.float64)), dtype=np.float64))
+    counted = _Counted(lambda x: np.asarray(apply(np.asarray(x, dtype=np.float64)), dtype=np.float64), progress)
     op = LinearOperator((n, n), matvec=counted, dtype=np.float64)
     k = max(1, min(k, n - 2))
     ncv = max(min(ncv, n - 1), 2 * k + 1)
@@ -159,18 +173,24 @@ def power_iterate(apply, p0, *, weights=1.0, tol=1e-10, max_applications=10**6, 
 
 
 # ---- the PI operator ----------------------------------------------------------------------------
-def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, autonomous=False) -> dict:
+def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, autonomous=False, method=DEFAULT_METHOD,
+                        progress=False, checkpoint=None, resume=False, fingerprint="") -> dict:
     """Asymptotic periodic PDF of a ``pathint.PIOperator``: fixed point at phase 0, every phase, period mean.
 
     Parameters
     ----------
     op : PIOperator (linear: ``clip_negative=False``)
-    p0 : (Nθ, NΦ) start vector, e.g. a time-stepped PDF (default: the Fig. 6 initial PDF)
-    tol : ARPACK tolerance (the residuals returned are measured independently)
+    p0 : (Nθ, NΦ) start vector, e.g. a time-stepped PDF (default: the Fig. 6 initial PDF for 'arnoldi', the ε = 0
+        Boltzmann PDF exp(−2δH/λ²) for 'twolevel')
+    tol : 'arnoldi': ARPACK tolerance; 'twolevel': the measured residual to reach (None: ``DEFAULT_TOL[method]``)
     autonomous : bool
-        Use Arnoldi on ONE step operator (valid only for ε = 0, where all steps are equal). Off by default:
-        at δ = 3e-4 the gap per step is tiny and ARPACK on the step operator was measured to stall (64², ε = 0),
-        while Arnoldi on the period operator converged in every case tried.
+        'arnoldi' only: Arnoldi on ONE step operator (valid only for ε = 0, where all steps are equal). Off by
+        default: at δ = 3e-4 the gap per step is tiny and ARPACK on the step operator was measured to stall (64²,
+        ε = 0), while Arnoldi on the period operator converged in every case tried.
+    method : 'arnoldi' (restarted Arnoldi on P, ``dominant_eigenpair``) or 'twolevel' (energy-shell two-level
+        cycles, ``aggregation.solve_twolevel``)
+    progress : progress lines on stderr ('twolevel': residual and ETA per cycle; 'arnoldi': applications)
+    checkpoint, resume, fingerprint : 'twolevel' only: solver-state file, continue from it, run fingerprint
 
     Returns
     -------
@@ -179,33 +199,60 @@ def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, auto
       phases (K, Nθ, NΦ) the PDF after steps 1..K of the period (phase k/K; phases[-1] is phase 1 ≡ 0)
       pdf_mean           mean over those K phases (the period average of Sect. 6.2, as ``run_pi``)
       residual           ‖P p − p‖₁/‖p‖₁ after renormalisation (P = one period)
-      eig_residual       ‖A p − μ p‖₁/‖p‖₁ of the operator A that Arnoldi used
-      mu, mu2            dominant and next eigenvalue of A; ``mass_defect`` = |μ| − 1 per period
+      eig_residual       ‖A p − μ p‖₁/‖p‖₁ of the operator A that Arnoldi used (twolevel: = residual)
+      mu, mu2            dominant and next eigenvalue of A ('twolevel': the mass ratio and the next eigenvalue of
+                         the coarse energy operator); ``mass_defect`` = |μ| − 1 per period
       relaxation_periods −1/ln|μ₂/μ₁| converted to periods: the slowest transient decays by 1/e in this many
+                         ('twolevel': the slowest ENERGY transient of the coarse operator; the phase transients
+                         of P can be slower)
       applications      applications of A, and ``periods_applied`` the same in units of one period
       wall_s, status, message, method
     """
+    if method not in METHODS:
+        from .params import ParamError
+        raise ParamError(f"--method {method!r}; allowed: {', '.join(METHODS)}")
     g = op.grid
     shape = g.shape
     n = shape[0] * shape[1]
     K = op.K
+    tol = DEFAULT_TOL[method] if tol is None else tol
     if autonomous and op.params.eps != 0.0:
         raise ValueError("autonomous=True needs eps = 0 (otherwise the step operators differ by phase)")
-    if p0 is None:
-        from .initial import default_init
-        p0 = default_init(op.params).pdf(g)
-    p0 = np.asarray(p0, dtype=np.float64)
-    if autonomous:
-        def apply(x):
-            return op.step(x.reshape(shape), 0).ravel()
-        per = 1.0 / K
-        method = "arnoldi-step"
-    else:
-        def apply(x):
-            return op.period(x.reshape(shape)).ravel()
+    if method == "twolevel":
+        from . import aggregation as agg
+        if autonomous:
+            raise ValueError("autonomous=True is an Arnoldi option; the two-level solver works on the period")
+        if p0 is None:
+            p0 = agg.boltzmann_start(g, op.params)
+        r2 = agg.solve_twolevel(lambda x: op.period(x), np.asarray(p0, dtype=np.float64),
+                                agg.unperturbed_energy(g, op.params), weights=g.cell_area, tol=tol,
+                                progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint)
+        mu2 = r2["mu2_coarse"]
+        mu1 = r2["mu_coarse"]
+        relax1 = (-1.0 / np.log(abs(mu2) / abs(mu1))) if mu2 is not None and 0 < abs(mu2) < abs(mu1) else np.inf
+        r = StationaryResult(p=r2["p"].ravel(), mu=r2["mu"], mu2=mu2, relaxation=float(relax1),
+                             residual=r2["residual"], residual_fixed=r2["residual"], applications=r2["applications"],
+                             wall=r2["wall_s"], status=r2["status"], message=r2["message"],
+                             eigenvalues=np.array([r2["mu"]] + ([mu2] if mu2 is not None else [])))
         per = 1.0
-        method = "arnoldi-period"
-    r = dominant_eigenpair(apply, n, p0=p0.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv)
+        method_name = "twolevel-period"
+    else:
+        if p0 is None:
+            from .initial import default_init
+            p0 = default_init(op.params).pdf(g)
+        p0 = np.asarray(p0, dtype=np.float64)
+        if autonomous:
+            def apply(x):
+                return op.step(x.reshape(shape), 0).ravel()
+            per = 1.0 / K
+            method_name = "arnoldi-step"
+        else:
+            def apply(x):
+                return op.period(x.reshape(shape)).ravel()
+            per = 1.0
+            method_name = "arnoldi-period"
+        r = dominant_eigenpair(apply, n, p0=p0.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv,
+                               progress=progress)
     p = r.p.reshape(shape)
     # every phase of the period, renormalised (the operator's small mass defect is not physics)
     phases = np.empty((K,) + shape)
@@ -227,16 +274,21 @@ def solve_pi_stationary(op, *, p0=None, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV, auto
     return dict(pdf=p, phases=phases, pdf_mean=phases.mean(axis=0), residual=residual, eig_residual=r.residual,
                 mu=mu, mu2=r.mu2, mass_defect=float(abs(mu) ** (1.0 / per) - 1.0), relaxation_periods=float(relax),
                 applications=r.applications, periods_applied=r.applications * per, wall_s=r.wall, status=status,
-                message=message, method=method, negative_fraction=neg, eigenvalues=r.eigenvalues)
+                message=message, method=method_name, negative_fraction=neg, eigenvalues=r.eigenvalues)
 
 
-def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=1e-10, out_dir=None,
-                   arch=None, cache="auto", warm_periods=0) -> dict:
+def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=None, out_dir=None,
+                   arch=None, cache="auto", warm_periods=0, method=DEFAULT_METHOD, progress=True,
+                   resume=False) -> dict:
     """Stationary periodic PDF on ``grid`` (``taichi-gear pi --stationary``), saved in the ``run_pi`` layout.
 
     Arrays: theta, phi, pdf (phase 0), pdf_mean (period average), phases (K, Nθ, NΦ), marginals of both,
     residual, relaxation_periods; meta: params, grid, scheme, arch, applications, timings, landscape metrics,
     the numerical-diffusion diagnostic of the stationary PDF.
+
+    ``method`` picks the route of ``solve_pi_stationary``; ``init=None`` starts Arnoldi from the Fig. 6 PDF and the
+    two-level solver from the ε = 0 Boltzmann PDF. The two-level solver saves its state in
+    ``out_dir/stationary_checkpoint.npz`` and ``resume=True`` continues from it.
     """
     from . import diagnostics as diag_mod
     from .analysis import landscape_metrics, marginals
@@ -244,9 +296,17 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     from .pathint import PIOperator, steps_per_period
 
     steps_per_period(dt)
+    if method not in METHODS:
+        from .params import ParamError
+        raise ParamError(f"--method {method!r}; allowed: {', '.join(METHODS)}")
+    tol = DEFAULT_TOL[method] if tol is None else tol
+    boltz = init is None and method == "twolevel" and params.lam > 0 and params.delta > 0
     if init is None:
         init = default_init(params)
-    if isinstance(init, GaussInit):
+    if boltz:
+        from .aggregation import boltzmann_start
+        p0, init_spec = boltzmann_start(grid, params), "boltzmann-eps0"
+    elif isinstance(init, GaussInit):
         init.check_on(grid)
         p0 = init.pdf(grid)
         init_spec = init.spec
@@ -256,7 +316,17 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     op = PIOperator(params, grid, dt, interp, flow, cache=cache, arch=arch)
     for _ in range(int(warm_periods)):
         p0 = op.period(p0)
-    r = solve_pi_stationary(op, p0=p0, tol=tol)
+    ck = None
+    fp = ""
+    if method == "twolevel" and out_dir is not None:
+        import json as _json
+        from pathlib import Path
+        from .aggregation import CHECKPOINT_NAME
+        ck = Path(out_dir) / CHECKPOINT_NAME
+        fp = _json.dumps(dict(params=params.to_dict(), grid=grid.to_dict(), dt=op.dt, interp=interp, flow=flow,
+                              init=init_spec, warm_periods=int(warm_periods), tol=tol), sort_keys=True)
+    r = solve_pi_stationary(op, p0=p0, tol=tol, method=method, progress=progress, checkpoint=ck, resume=resume,
+                            fingerprint=fp)
     wall = time.perf_counter() - t0
     th, ph = grid.theta, grid.phi
     mt, mp = marginals(r["pdf"], th, ph)
@@ -275,7 +345,7 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
                 mass_defect_per_period=r["mass_defect"], relaxation_periods=r["relaxation_periods"],
                 applications=r["applications"], periods_applied=r["periods_applied"], warm_periods=int(warm_periods),
                 status=r["status"], message=r["message"], operator=op.describe(),
-                timings=dict(wall_s=wall, arnoldi_s=r["wall_s"]), diagnostics=diag, metrics=metrics,
+                timings=dict(wall_s=wall, arnoldi_s=r["wall_s"], solver_s=r["wall_s"]), diagnostics=diag, metrics=metrics,
                 negative_mass=float(-np.minimum(r["pdf"], 0).sum() * grid.cell_area))
     if out_dir is not None:
         from .io import save_result
@@ -287,8 +357,10 @@ def summary_lines(meta: dict) -> list:
     """Human-readable summary of a ``run_stationary`` result's metadata (printed by ``pi --stationary`` and ``demo``)."""
     mt = meta["metrics"]
     lines = [f"{meta['status']}: residual |Pp - p|/|p| = {meta['residual']:.2e} after {meta['periods_applied']:.0f} "
-             f"periods of the operator ({meta['timings']['wall_s']:.1f} s)",
-             f"slowest transient decays by 1/e in {meta['relaxation_periods']:.0f} periods; "
+             f"periods of the operator ({meta['timings']['wall_s']:.1f} s, {meta.get('method', 'arnoldi-period')})",
+             (f"slowest energy transient (coarse operator) decays by 1/e in {meta['relaxation_periods']:.0f} periods; "
+              if str(meta.get("method", "")).startswith("twolevel") else
+              f"slowest transient decays by 1/e in {meta['relaxation_periods']:.0f} periods; ") +
              f"mass defect of the operator {meta['mass_defect_per_period']:.2e} per period",
              f"P(theta > beta) = {mt['mass_upper']:.4f}, P(theta < -beta) = {mt['mass_lower']:.4f}, "
              f"free play {mt['mass_free']:.4f}; impacts per period upper {mt['impacts_upper']:.3f}, "

@@ -109,3 +109,107 @@ def test_under_resolved_fixed_point_is_flagged(ti_cpu):
     with pytest.warns(RuntimeWarning, match="negative mass"):
         r = solve_pi_stationary(PIOperator(p, g, 0.5, "bspline", "exact"))
     assert r["status"] == "suspect" and r["negative_fraction"] > 0.05
+
+
+# ---- the two-level (energy-shell) route ---------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def fast_arnoldi(fast_op):
+    from taichi_gear.stationary import solve_pi_stationary
+    return solve_pi_stationary(fast_op, tol=1e-12)
+
+
+def test_twolevel_reaches_the_arnoldi_fixed_point(fast_op, fast_arnoldi):
+    """Same operator, two routes: the two-level solve agrees with Arnoldi (which agrees with long stepping, above)."""
+    from taichi_gear.analysis import l1_distance
+    from taichi_gear.stationary import solve_pi_stationary
+    g = fast_op.grid
+    ra = fast_arnoldi
+    rt = solve_pi_stationary(fast_op, tol=1e-9, method="twolevel")
+    assert rt["status"] == "ok" and rt["method"] == "twolevel-period"
+    assert rt["residual"] < 2e-9  # measured on the returned vector (the phase loop), not taken from the solver
+    assert l1_distance(rt["pdf"], ra["pdf"], g.theta, g.phi)["joint"] < 1e-7  # measured 3e-10
+    assert rt["periods_applied"] < ra["periods_applied"]  # measured 352 vs 657
+    # the coarse operator's slowest energy transient: 1/δ for a lightly damped oscillator (energy decays at δ)
+    assert rt["relaxation_periods"] == pytest.approx(1 / fast_op.params.delta, rel=0.25)
+
+
+def test_twolevel_cap_is_reported_and_resume_continues(fast_op, tmp_path):
+    """A solve stopped at its cap says so (not 'ok'); resuming from its checkpoint gives the uninterrupted answer."""
+    from taichi_gear import aggregation as agg
+    g = fast_op.grid
+    H = agg.unperturbed_energy(g, fast_op.params)
+    p0 = agg.boltzmann_start(g, fast_op.params)
+    kw = dict(weights=g.cell_area, tol=1e-9, progress=False, fingerprint="fast-relax 48x48")
+    full = agg.solve_twolevel(fast_op.period, p0, H, **kw)
+    ck = tmp_path / agg.CHECKPOINT_NAME
+    part = agg.solve_twolevel(fast_op.period, p0, H, max_applications=120, checkpoint=ck, **kw)
+    assert part["status"] == "not-converged" and "cap" in part["message"] and ck.exists()
+    assert part["residual"] > 1e-9
+    rest = agg.solve_twolevel(fast_op.period, p0, H, checkpoint=ck, resume=True, **kw)
+    assert rest["resumed"] and rest["status"] == "ok"
+    assert rest["applications"] == full["applications"]
+    np.testing.assert_allclose(rest["p"], full["p"], rtol=1e-9, atol=1e-9 * np.abs(full["p"]).max())
+    from taichi_gear.params import ParamError
+    with pytest.raises(ParamError, match="another solve"):
+        agg.solve_twolevel(fast_op.period, p0, H, checkpoint=ck, resume=True, **{**kw, "fingerprint": "other"})
+
+
+def test_coarse_step_removes_an_energy_profile_error_in_one_cycle(fast_op, fast_arnoldi):
+    """The coarse space is functions of H: an error p*(1 + a tanh(H)) is removed by one coarse correction."""
+    from taichi_gear import aggregation as agg
+    from taichi_gear.analysis import l1_distance
+    g = fast_op.grid
+    ref = fast_arnoldi["pdf"]
+    H = agg.unperturbed_energy(g, fast_op.params)
+    kT = fast_op.params.lam**2 / (2 * fast_op.params.delta)
+    x = ref * (1 + 0.3 * np.tanh((H - H.min()) / kT - 1.5))
+    E = agg.energy_nodes(H, x, agg.N_HATS)
+    k, t = agg.hat_weights(H, E)
+    A, B, images, px = agg.coarse_operators(fast_op.period, x, k, t, len(E))
+    np.testing.assert_allclose(px, fast_op.period(x), rtol=1e-10, atol=1e-12 * np.abs(px).max())
+    f, mu, _ = agg.coarse_vector(A, B, px.sum() / x.sum())
+    y = np.tensordot(f, images, axes=1)
+    before = l1_distance(x, ref, g.theta, g.phi)["joint"]
+    after = l1_distance(y, ref, g.theta, g.phi)["joint"]
+    assert after < 0.05 * before
+
+
+def test_twolevel_cli_and_stall_fallback(ti_cpu, tmp_path):
+    """32² on the default box of fast-relax: the cycle has a spurious fixed point there (residual 2.8e-3, the operator
+    gains 0.6 % mass per period); the solver must notice, continue with plain periods and still reach tol."""
+    from taichi_gear import cli
+    from taichi_gear.io import load_result
+    out = tmp_path / "st2"
+    assert cli.main(["pi", "--preset", "fast-relax", "--grid", "32x32", "--dt", "0.1", "--stationary",
+                     "--method", "twolevel", "--tol", "1e-8", "--quiet", "--out", str(out)]) == 0
+    a, m = load_result(out)
+    assert m["method"] == "twolevel-period" and m["status"] == "ok" and m["residual"] < 1e-7
+    assert m["init"] == "boltzmann-eps0"
+    assert "stalled" in m["message"]
+    assert (out / "stationary_checkpoint.npz").exists()
+    assert cli.main(["pi", "--stationary", "--method", "multigrid", "--out", str(out)]) == 2
+
+
+@pytest.mark.slow
+def test_twolevel_eps0_exact_pdf_medium_grid(ti_cpu):
+    """ε = 0, λ = 1e-4 on the anchor box, 96², Δt 0.1: the two-level fixed point is the Arnoldi one and as close to
+    the exact Boltzmann PDF."""
+    from taichi_gear.analysis import l1_distance
+    from taichi_gear.grid import Grid
+    from taichi_gear.model import exact_stationary_pdf
+    from taichi_gear.params import preset
+    from taichi_gear.pathint import PIOperator
+    from taichi_gear.stationary import solve_pi_stationary
+    p = preset("unforced").replace(lam=1e-4)
+    g = Grid(theta_min=-2.25e-3, theta_max=2.25e-3, n_theta=96, phi_min=-0.0245, phi_max=0.0245, n_phi=96)
+    op = PIOperator(p, g, 0.1, "bspline", "exact")
+    ex = exact_stationary_pdf(g.theta, g.phi, p)
+    rt = solve_pi_stationary(op, tol=1e-8, method="twolevel")
+    ra = solve_pi_stationary(op, tol=1e-10)
+    assert rt["status"] == "ok"
+    d = l1_distance(rt["pdf"], ra["pdf"], g.theta, g.phi)["joint"]
+    e_t = l1_distance(rt["pdf"], ex, g.theta, g.phi)["joint"]
+    e_a = l1_distance(ra["pdf"], ex, g.theta, g.phi)["joint"]
+    assert d < 1e-4
+    assert abs(e_t - e_a) < 1e-4
+    assert e_t < 0.03

@@ -43,7 +43,12 @@ def add_arguments(p):
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--stationary", action="store_true",
                    help="solve for the asymptotic periodic PDF (fixed point of the one-period operator) instead of stepping")
-    p.add_argument("--tol", type=float, default=1e-10, help="--stationary: Arnoldi tolerance (default 1e-10)")
+    p.add_argument("--tol", type=float, default=None,
+                   help="--stationary: Arnoldi tolerance, or the two-level residual target (default 1e-10 arnoldi, "
+                        "1e-6 twolevel)")
+    p.add_argument("--method", default="arnoldi", choices=("arnoldi", "twolevel"),
+                   help="--stationary: restarted Arnoldi on the period operator (default) or two-level cycles on "
+                        "energy shells (progress with residual and ETA; --resume continues a stopped solve)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 
 
@@ -74,10 +79,13 @@ def run(args) -> int:
 
 def _run_stationary(args, params, grid, init) -> int:
     from ..stationary import run_stationary, summary_lines
-    if not 0 < args.tol < 1:
+    if args.tol is not None and not 0 < args.tol < 1:
         raise ParamError(f"--tol {args.tol}; allowed: 0 < tol < 1")
-    r = run_stationary(params, grid, dt=args.dt, interp=args.interp, flow=args.flow, init=init, tol=args.tol,
-                       out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto")
+    init_given = args.init is not None
+    r = run_stationary(params, grid, dt=args.dt, interp=args.interp, flow=args.flow,
+                       init=init if init_given or args.method == "arnoldi" else None, tol=args.tol,
+                       out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto", method=args.method,
+                       progress=not args.quiet, resume=args.resume)
     m = r["meta"]
     for line in summary_lines(m):
         print(f"stationary: {line}")

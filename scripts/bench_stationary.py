@@ -1,0 +1,113 @@
+"""Stationary solver routes against 100 periods of time stepping on the same grid, Δt and scheme, in one process.
+
+For each case the script builds one PIOperator, times 100 periods of stepping (the baseline), then solves the fixed
+point p = P p with every route and prints one row per route:
+
+    route | period-equivalents (applications of P) | wall | wall / 100-period stepping | residual |
+    P(Θ > β) at phase 0 | L1 to the reference (Arnoldi fixed point of the same operator; exact PDF for ε = 0)
+
+Cases:
+  table1  Table 1 (ε = 1e-4, λ = 1e-5), default box, --grid (default 256x128), Δt --dt (default 0.25)
+  eps0    ε = 0, λ = 1e-4 on the anchor box (±2.25e-3, ±0.0245), 128², Δt 0.1: L1 to the exact Boltzmann PDF
+  quick   Table 1 on a 96×64 box around the contact blob (Θ 3e-4..8e-4, Φ ±2.5e-3), Δt 0.25 (~2 min)
+
+Command: python scripts/bench_stationary.py [--cases table1,eps0] [--grid 256x128] [--dt 0.25]
+         [--twolevel-tol 1e-6] [--out outputs/bench_stationary.json]
+Run time on 2 shared cores: quick ~2 min; table1 at 256×128 ~10-20 min (Arnoldi dominates); eps0 ~3 min.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from taichi_gear import backend
+from taichi_gear.analysis import l1_distance, region_masses
+from taichi_gear.grid import Grid, default_grid, parse_grid
+from taichi_gear.model import exact_stationary_pdf
+from taichi_gear.params import preset
+from taichi_gear.pathint import PIOperator
+from taichi_gear.stationary import solve_pi_stationary
+
+BASELINE_PERIODS = 100
+
+
+def _case(name, grid_shape, dt):
+    if name == "table1":
+        p = preset("table1")
+        return p, default_grid(p, grid_shape), dt
+    if name == "quick":
+        p = preset("table1")
+        return p, Grid(theta_min=3e-4, theta_max=8e-4, n_theta=96, phi_min=-2.5e-3, phi_max=2.5e-3, n_phi=64), 0.25
+    if name == "eps0":
+        p = preset("unforced").replace(lam=1e-4)
+        return p, Grid(theta_min=-2.25e-3, theta_max=2.25e-3, n_theta=128, phi_min=-0.0245, phi_max=0.0245,
+                       n_phi=128), 0.1
+    raise SystemExit(f"unknown case {name!r}; allowed: table1, eps0, quick")
+
+
+def run_case(name, grid_shape, dt, routes, twolevel_tol):
+    p, g, dt = _case(name, grid_shape, dt)
+    op = PIOperator(p, g, dt, "bspline", "exact")
+    from taichi_gear.initial import default_init
+    x = default_init(p).pdf(g)
+    x = op.period(x)  # compile/warm the kernels outside the timing
+    t = time.perf_counter()
+    for _ in range(BASELINE_PERIODS):
+        x = op.period(x)
+    base = time.perf_counter() - t
+    print(f"{name}: {g.n_theta}x{g.n_phi}, dt {dt}: {BASELINE_PERIODS} periods of stepping {base:.2f} s",
+          file=sys.stderr, flush=True)
+    rows, sols = [], {}
+    for route in routes:
+        t = time.perf_counter()
+        r = solve_pi_stationary(op, method=route, tol=None if route == "arnoldi" else twolevel_tol, progress=True)
+        wall = time.perf_counter() - t
+        sols[route] = r["pdf"]
+        rows.append(dict(case=name, route=route, applications=int(r["periods_applied"]), wall_s=wall,
+                         ratio_to_100_periods=wall / base, residual=r["residual"], status=r["status"],
+                         upper=region_masses(r["pdf"], g.theta, g.phi, p.beta)["upper"]))
+        print(f"{name}: {route}: {rows[-1]}", file=sys.stderr, flush=True)
+    if p.eps == 0:
+        ref, ref_name = exact_stationary_pdf(g.theta, g.phi, p), "exact eps=0 PDF"
+    else:
+        ref, ref_name = sols.get("arnoldi"), "Arnoldi fixed point"
+    for row in rows:
+        row["l1_ref"] = (l1_distance(sols[row["route"]], ref, g.theta, g.phi)["joint"] if ref is not None
+                         else float("nan"))
+        row["reference"] = ref_name
+    return dict(case=name, grid=[g.n_theta, g.n_phi], dt=dt, baseline_100_periods_s=base, rows=rows)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default="table1,eps0")
+    ap.add_argument("--routes", default="arnoldi,twolevel")
+    ap.add_argument("--grid", default="256x128", help="table1 grid (default 256x128)")
+    ap.add_argument("--dt", type=float, default=0.25, help="table1 time step (default 0.25)")
+    ap.add_argument("--twolevel-tol", type=float, default=1e-6)
+    ap.add_argument("--out", default=None, help="write the results as JSON here")
+    a = ap.parse_args(argv)
+    backend.ensure()
+    res = [run_case(c, parse_grid(a.grid), a.dt, a.routes.split(","), a.twolevel_tol) for c in a.cases.split(",")]
+    print("| case | grid, dt | route | period-equivalents | wall (s) | wall / 100 periods of stepping | residual | "
+          "P(theta > beta), phase 0 | L1 to reference |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for c in res:
+        for r in c["rows"]:
+            print(f"| {c['case']} | {c['grid'][0]}x{c['grid'][1]}, {c['dt']:g} | {r['route']} | {r['applications']} | "
+                  f"{r['wall_s']:.1f} | {r['ratio_to_100_periods']:.1f} | {r['residual']:.1e} | {r['upper']:.4f} | "
+                  f"{r['l1_ref']:.2e} ({r['reference']}) |")
+        print(f"baseline {c['case']}: {BASELINE_PERIODS} periods of stepping {c['baseline_100_periods_s']:.2f} s")
+    if a.out:
+        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.out).write_text(json.dumps(res, indent=2))
+    return res
+
+
+if __name__ == "__main__":
+    main()
