@@ -39,7 +39,7 @@ __all__ = ["unperturbed_energy", "energy_nodes", "hat_weights", "coarse_operator
 
 N_HATS = 12                 # coarse functions of H (one application of P each per cycle)
 SMOOTH_PERIODS = 16         # periods of P per cycle (the first comes with the coarse step)
-ANDERSON_MEMORY = 5         # Anderson history length (0: plain two-level cycles)
+ANDERSON_MEMORY = 15        # Anderson history length (0: plain two-level cycles); 5 -> 15 halved the cycles
 PRE_SMOOTH_PERIODS = 16     # periods of P before the first coarse step (the start's within-shell error)
 MAX_APPLICATIONS = 20000    # cap on applications of P
 PROGRESS_SECONDS = 5.0      # a progress line on stderr at most this often
