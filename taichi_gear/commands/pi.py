@@ -73,6 +73,9 @@ def add_arguments(p):
     p.add_argument("--arnoldi-tol", type=float, default=1e-10, help="--stationary: ARPACK tolerance (default 1e-10)")
     p.add_argument("--error-estimate", default="auto", choices=("auto", "on", "off"),
                    help="second solve at coarser resolution (stationary: auto = on; time stepping: auto = when cheap)")
+    p.add_argument("--method", default="arnoldi", choices=("arnoldi", "twolevel"),
+                   help="--stationary: restarted Arnoldi on the period operator (default) or two-level cycles on "
+                        "energy shells (--arnoldi-tol is then the residual target; default 1e-6)")
     p.add_argument("--accept-unreliable", action="store_true", help="exit 0 even when the result is unreliable")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 
@@ -208,7 +211,7 @@ def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
     with warnings_once() as caught:
         r = run_stationary_checked(params, shape=shape, theta_range=tr, phi_range=pr, dt=dt, interp=args.interp,
                                    flow=args.flow, init=init if args.init is not None else None,
-                                   arnoldi_tol=args.arnoldi_tol, tol=args.tol, estimate=args.error_estimate != "off",
+                                   arnoldi_tol=args.arnoldi_tol, tol=args.tol, method=args.method, estimate=args.error_estimate != "off",
                                    out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto",
                                    progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)))
     m = r["meta"]

@@ -101,7 +101,7 @@ def coarse_dt(dt: float) -> float:
     return 1.0 / int(round(1.0 / dt))
 
 
-def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache):
+def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method="arnoldi", progress=False):
     from taichi_gear.density.stationary import run_stationary
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -109,8 +109,8 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache):
         if p0 is None:
             from taichi_gear.initial import default_init
             p0 = default_init(params).pdf(grid)
-        r = run_stationary(params, grid, dt=dt, interp=interp, flow=flow, init=p0, tol=arnoldi_tol, arch=arch,
-                           cache=cache)
+        r = run_stationary(params, grid, dt=dt, interp=interp, flow=flow, init=p0, arch=arch, cache=cache,
+                           tol=arnoldi_tol if method == "arnoldi" else None, method=method, progress=progress)
     r["meta"]["warnings"] = [str(w.message) for w in caught]
     return _corrected(r, params, grid, dt)
 
@@ -118,7 +118,7 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache):
 def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
                            flow="exact", init=None, arnoldi_tol=1e-10, tol=trust.DEFAULT_TOL, estimate=True,
                            n_sigma=None, max_nodes=autogrid.MAX_NODES_STATIONARY, out_dir=None,
-                           arch=None, cache="auto", progress=None) -> dict:
+                           arch=None, cache="auto", progress=None, method="arnoldi") -> dict:
     """Stationary periodic PDF with the grid chosen from the physics, an error estimate and an earned status.
 
     Parameters
@@ -169,14 +169,14 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         init.check_on(grid)
         init = init.pdf(grid)
     say(f"solving on {grid.n_theta}x{grid.n_phi}, dt {dt:g}")
-    fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache)
+    fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=method)
     a, m = fine["arrays"], fine["meta"]
     est = None
     if estimate and params.lam > 0:
         cg = autogrid.coarse_of(grid)
         cdt = coarse_dt(dt)
         say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
-        coarse = _solve(params, cg, cdt, interp, flow, None, arnoldi_tol, arch, cache)
+        coarse = _solve(params, cg, cdt, interp, flow, None, arnoldi_tol, arch, cache, method=method)
         ca, cm = coarse["arrays"], coarse["meta"]
         from taichi_gear.analysis.metrics import landscape_metrics
         stride = int(round(cdt / dt))
