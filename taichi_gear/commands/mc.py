@@ -89,7 +89,7 @@ def run(args) -> int:
     print(f"mc: wrote {args.out}/result.npz ({t['wall_s']:.1f} s on {res.meta['arch']}: {overall:.3g} path-steps/s "
           f"overall, as in the progress lines; {t['path_steps_per_s']:.3g} in the kernels after the "
           f"{t['compile_s']:.1f} s first launch); region masses lower/free/upper = "
-          + "/".join(f"{x:.3f}" for x in res.arrays["region_mass"]) + extra)
+          + "/".join(f"{x:.3f}" for x in res.arrays["region_mass"]) + extra + f"; status {res.status}")
     return 0
 
 
