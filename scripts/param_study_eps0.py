@@ -17,11 +17,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 import warnings
 
-import numpy as np
 
 from taichi_gear import backend
 from taichi_gear.analysis import l1_distance

@@ -123,7 +123,7 @@ def test_transient_box_holds_an_independent_ensemble(ti_cpu):
         ph = ph + p.lam * math.sqrt(0.05) * rng.standard_normal(th.size)
         out_old = max(out_old, np.mean((th < a) | (th > b)))
         out_new = max(out_new, np.mean((th < g.theta_min) | (th > g.theta_max) | (ph < g.phi_min) | (ph > g.phi_max)))
-    assert out_old > 0.3      # the old box loses most of it (the measurement)
+    assert out_old > 0.3      # the old default box loses most of it
     assert out_new <= 0.0025  # at most one sample of 400
 
 
