@@ -7,7 +7,8 @@ from taichi_gear import backend
 from taichi_gear.cli import main
 from taichi_gear.io import load_result
 
-TINY = ["--grid", "16x12", "--dt", "0.25", "--quiet", "--set", "lam=1e-4", "--snapshot-every", "1"]
+TINY = ["--grid", "16x12", "--dt", "0.25", "--quiet", "--set", "lam=1e-4", "--snapshot-every", "1",
+        "--accept-unreliable"]  # 16x12 is far too coarse to be trusted (exit 3 without the flag)
 
 
 @pytest.mark.parametrize("argv, word", [

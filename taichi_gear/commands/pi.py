@@ -73,6 +73,26 @@ def _explicit(args):
     return shape, tr, pr
 
 
+INIT_BOX_FACTOR = 10.0   # with an automatic box, an initial PDF must lie mostly within this many default boxes
+
+
+def _check_before_kernels(args, params, init, shape, tr, pr, dt):
+    """Every check that needs no kernel, before the pilot or any solve runs (ParamError, exit 2)."""
+    from ..grid import Grid, default_ranges
+    from ..pathint import steps_per_period
+    if dt is not None and not args.stationary:
+        K = steps_per_period(dt)
+        if not 0 <= args.snapshots_per_period <= K:
+            raise ParamError(f"--snapshots-per-period {args.snapshots_per_period!r}; allowed: integer 0..{K} (= 1/dt)")
+    if args.snapshot_every < 1:
+        raise ParamError(f"--snapshot-every {args.snapshot_every!r}; allowed: integer >= 1 periods")
+    (a, b), (c, d) = default_ranges(params)
+    f = INIT_BOX_FACTOR
+    box = Grid(theta_min=tr[0] if tr else f * a, theta_max=tr[1] if tr else f * b, n_theta=shape[0] if shape else 16,
+               phi_min=pr[0] if pr else f * c, phi_max=pr[1] if pr else f * d, n_phi=shape[1] if shape else 16)
+    init.check_on(box)
+
+
 def run(args) -> int:
     from ..checked import run_pi_checked
     from ..pathint import steps_per_period
@@ -91,6 +111,7 @@ def run(args) -> int:
     if not 0 < args.arnoldi_tol < 1:
         raise ParamError(f"--arnoldi-tol {args.arnoldi_tol}; allowed: 0 < tol < 1")
     init = parse_init(args.init, params)
+    _check_before_kernels(args, params, init, shape, tr, pr, dt)
     if args.stationary:
         return _run_stationary(args, params, shape, tr, pr, dt, init)
     est = {"auto": "auto", "on": True, "off": False}[args.error_estimate]
