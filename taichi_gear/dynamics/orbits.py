@@ -3,9 +3,7 @@
 Method
 ------
 1. Start grids. Phase-0 states on a main grid over ``deterministic.search_box`` and on one small grid per m over
-   ``wall_box(p, m)`` (the P(m, 1, 0) orbits of small δ are tiny next to the main box), and two grazing grids
-   (``graze_starts``: states (±β, Φ ≈ 0) at every phase τ, carried on to phase 0; orbits at the grazing boundary
-   touch Θ = ±β with Φ ≈ 0 and have narrow minima of r_m that the phase-0 grids miss) are advanced
+   ``wall_box(p, m)`` (the P(m, 1, 0) orbits of small δ are tiny next to the main box) are advanced
    ``max_period`` periods in one kernel each (``kernels.det.ensemble_kernel``); for each m the scaled return
    distance ``r_m = |S^m(x) − x|`` is formed (Θ in units of β, Φ in units of v_orbit,
    ``deterministic.state_scales``). Local minima of r_m (8-neighbour), the best ``MAX_SEEDS_PER_PERIOD`` per grid
@@ -54,14 +52,12 @@ import numpy as np
 from taichi_gear.dynamics.deterministic import ENGINES, run_ensemble, search_box, state_scales, strobe
 from taichi_gear.params import GearParams, ParamError
 
-__all__ = ["Orbit", "OrbitSearch", "find_orbits", "graze_starts", "refine", "jacobian", "jacobian_ridders", "floquet", "make_orbit",
+__all__ = ["Orbit", "OrbitSearch", "find_orbits", "refine", "jacobian", "jacobian_ridders", "floquet", "make_orbit",
            "contact_seed", "wall_box", "orbits_to_json", "orbits_from_json", "orbit_path", "format_table", "JSON_KEYS"]
 
 SEARCH_SHAPE = (160, 224)     # main start grid (nΘ, nΦ) over search_box at phase 0
 WALL_SHAPE = (60, 60)         # start grid over wall_box(p, m), one per m (small P(m, 1, 0) orbits)
 WALL_MARGIN = 1.5             # wall_box: margin on the P(m, 1, 0) speed, reach and penetration
-GRAZE_SHAPE = (64, 48)        # grazing starts: (phases τ, speeds Φ) at Θ = ±β, flowed on to phase 0
-GRAZE_SPEED = 0.5             # ... with |Φ| <= this · v_orbit (a grazing orbit touches Θ = ±β with Φ ≈ 0)
 MAX_PERIOD_LIMIT = 12         # largest --max-period accepted
 MAX_SEEDS_PER_PERIOD = 150    # Newton seeds kept per m (the best local minima of r_m)
 SEED_MAX_RESIDUAL = 0.5       # a local minimum of r_m above this (scaled) is not a seed
@@ -450,28 +446,8 @@ def _grid(box, shape):
     return np.meshgrid(th, ph, indexing="ij")
 
 
-def graze_starts(p: GearParams, shape=GRAZE_SHAPE):
-    """Phase-0 start grids for grazing orbits, one per side: states (±β, Φ) at phase τ (τ, Φ on a ``shape`` grid,
-    |Φ| <= GRAZE_SPEED · v_orbit) carried by the exact flow to the next phase 0. An orbit that touches Θ = ±β with
-    Φ ≈ 0 (the grazing boundary, where the return map has a square-root singularity and the minima of r_m are
-    narrow) passes near one of them; on the phase-0 grids it is easily missed. Returns [(TH, PH)], each ``shape``."""
-    from taichi_gear.reference.flow import flow_exact
-    n_tau, n_phi = (int(v) for v in shape)
-    _, sp = state_scales(p)
-    tau = (np.arange(n_tau) + 0.5) / n_tau
-    ph = GRAZE_SPEED * sp * np.linspace(-1.0, 1.0, n_phi)
-    out = []
-    for side in (1.0, -1.0):
-        TH, PH = np.empty((n_tau, n_phi)), np.empty((n_tau, n_phi))
-        for i, t in enumerate(tau):
-            TH[i], PH[i] = flow_exact(np.full(n_phi, side * p.beta), ph, float(t), float(1.0 - t), p)
-        out.append((TH, PH))
-    return out
-
-
 def find_orbits(p: GearParams, max_period: int = 4, *, shape=SEARCH_SHAPE, box=None, wall_shape=WALL_SHAPE,
-                engine: str = "taichi", max_seeds: int = MAX_SEEDS_PER_PERIOD, progress=None,
-                graze_shape=GRAZE_SHAPE) -> OrbitSearch:
+                engine: str = "taichi", max_seeds: int = MAX_SEEDS_PER_PERIOD, progress=None) -> OrbitSearch:
     """All periodic orbits with period <= ``max_period`` that the start grids lead to (see module docstring).
 
     Parameters
@@ -483,8 +459,6 @@ def find_orbits(p: GearParams, max_period: int = 4, *, shape=SEARCH_SHAPE, box=N
         Main start grid over ``box`` (default ``deterministic.search_box(p, max_period)``).
     wall_shape : (nΘ, nΦ) or None
         Extra start grid over ``wall_box(p, m)`` for each m (None: no wall grids).
-    graze_shape : (nτ, nΦ) or None
-        Grazing start grids (``graze_starts``; None: none).
     engine : {'taichi', 'numpy'}
     max_seeds : int
         Newton seeds per m and per grid.
@@ -505,20 +479,15 @@ def find_orbits(p: GearParams, max_period: int = 4, *, shape=SEARCH_SHAPE, box=N
             raise ParamError(f"search grid shape {sh} is out of range; allowed: at least 3 x 3")
     M = int(max_period)
     box = search_box(p, M) if box is None else tuple(float(b) for b in box)
-    if graze_shape is not None and (len(graze_shape) != 2 or min(int(v) for v in graze_shape) < 3):
-        raise ParamError(f"grazing grid shape {tuple(graze_shape)} is out of range; allowed: at least 3 x 3")
     grids = [(box, shapes[0])]
     if wall_shape:
         grids += [(b, shapes[1]) for b in (wall_box(p, m) for m in range(1, M + 1)) if b is not None]
     st, sp = state_scales(p)
     say = progress or (lambda s: None)
     tic = time.perf_counter()
-    starts = [_grid(gbox, gshape) for gbox, gshape in grids]
-    if graze_shape is not None:
-        starts += graze_starts(p, graze_shape)
     seeds = {m: ([], []) for m in range(1, M + 1)}
-    for TH, PH in starts:
-        gshape = TH.shape
+    for gbox, gshape in grids:
+        TH, PH = _grid(gbox, gshape)
         e = run_ensemble(TH.ravel(), PH.ravel(), p, M, M, engine=engine)
         for m in range(1, M + 1):
             r = np.hypot((e.theta[:, m] - e.theta[:, 0]) / st, (e.phi[:, m] - e.phi[:, 0]) / sp).reshape(gshape)
@@ -528,7 +497,7 @@ def find_orbits(p: GearParams, max_period: int = 4, *, shape=SEARCH_SHAPE, box=N
     c = contact_seed(p)
     seeds[1][0].append(c[0])
     seeds[1][1].append(c[1])
-    say(f"{len(starts)} start grid(s), {M} periods: {time.perf_counter() - tic:.2f} s")
+    say(f"{len(grids)} start grid(s), {M} periods: {time.perf_counter() - tic:.2f} s")
     found: list[Orbit] = []
     n_seeds, n_conv = {}, {}
     for m in range(1, M + 1):

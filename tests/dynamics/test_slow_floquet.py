@@ -81,3 +81,16 @@ def test_no_saltation_jump_at_the_switching_lines(search):
     err = np.abs(Jfd - J).max() / np.abs(J).max()
     print(f"\n{o.label}: {nc} crossings, FD vs tangent monodromy {err:.2e}")
     assert err < 1e-4
+
+
+def test_low_damping_search_finds_stable_orbits_of_every_period(search):
+    """δ = 0.5e-4 (Fig. 4): stable orbits for every m = 1..4, each confirmed periodic and stable by the tangent
+    integration above. Measured: 34 orbits, 16 stable (4, 2, 7, 3 for m = 1..4). An independent search is reported to
+    find one more stable period-2 orbit near the grazing boundary Θ ≈ β that this search misses (not yet found here:
+    extra starts at (±β, |Φ| <= v_orbit/2) at 64 phases and dense grids around β found nothing new)."""
+    p, res = search
+    if p.delta != CASES["low-damping"].delta:
+        pytest.skip("low-damping case only")
+    stable = [o for o in res.orbits if o.stable]
+    assert {o.m for o in stable} == {1, 2, 3, 4}
+    assert len(stable) >= 16, orb.format_table(res.orbits)

@@ -93,8 +93,9 @@ def test_mc_long_run_reaches_exact_masses(ti_cpu):
     """ε = 0, δ = 3e-3, λ = 3e-4 (impacts on both sides; exact P(Θ > β) = 0.61): 4000 paths, Δt = 0.2 (ωΔt = 3.0 < π,
     the tabulated steps stay exact), 800 periods (2.4 relaxation times 1/δ) from a Gaussian N(6e-4, (4e-4)²) ×
     N(0, (3.9e-3)²) (near the exact mean and spread, not its shape): the final region masses within 5 binomial
-    standard deviations of the exact ones (quadrature). Measured with 1500 periods from a start at the origin:
-    MC 0.0092 / 0.3808 / 0.6100 vs exact 0.0103 / 0.3812 / 0.6086, z <= 0.63 (608 s on 2 heavily shared cores)."""
+    standard deviations of the exact ones (quadrature). Measured: MC 0.0102 / 0.3970 / 0.5928 vs exact
+    0.0103 / 0.3812 / 0.6086, |z| <= 2.06 (with 1500 periods from a start at the origin, 608 s on 2 heavily shared
+    cores: 0.0092 / 0.3808 / 0.6100, |z| <= 0.63)."""
     p = GearParams(eps=0.0, delta=3e-3, lam=3e-4)
     ex = _exact_masses(p)
     assert ex.min() > 0.01
