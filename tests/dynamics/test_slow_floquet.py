@@ -83,14 +83,20 @@ def test_no_saltation_jump_at_the_switching_lines(search):
     assert err < 1e-4
 
 
-def test_low_damping_search_finds_stable_orbits_of_every_period(search):
-    """δ = 0.5e-4 (Fig. 4): stable orbits for every m = 1..4, each confirmed periodic and stable by the tangent
-    integration above. Measured: 34 orbits, 16 stable (4, 2, 7, 3 for m = 1..4). An independent search is reported to
-    find one more stable period-2 orbit near the grazing boundary Θ ≈ β that this search misses (not yet found here:
-    extra starts at (±β, |Φ| <= v_orbit/2) at 64 phases and dense grids around β found nothing new)."""
+# stable orbits found (measured, default search grids): Table 1 11 orbits, 6 stable; δ = 0.5e-4 34 orbits, 16 stable
+# (4, 2, 7, 3 for m = 1..4)
+MIN_STABLE = {3e-4: (6, set()), 0.5e-4: (16, {1, 2, 3, 4})}
+
+
+def test_search_finds_the_stable_orbits(search):
+    """Every stable orbit is confirmed periodic and stable by the tangent integration above; this checks that the
+    search still finds as many as measured, and for δ = 0.5e-4 (Fig. 4) stable orbits of every m = 1..4. An
+    independent search is reported to find one more stable period-2 orbit near the grazing boundary Θ ≈ β at
+    δ = 0.5e-4 that this search misses (not found yet: extra starts at (±β, |Φ| <= v_orbit/2) at 64 phases, and
+    dense grids around β for m = 2, 3, found nothing new)."""
     p, res = search
-    if p.delta != CASES["low-damping"].delta:
-        pytest.skip("low-damping case only")
+    n_min, periods = MIN_STABLE[p.delta]
     stable = [o for o in res.orbits if o.stable]
-    assert {o.m for o in stable} == {1, 2, 3, 4}
-    assert len(stable) >= 16, orb.format_table(res.orbits)
+    print(f"\n{len(res.orbits)} orbits, {len(stable)} stable")
+    assert len(stable) >= n_min, orb.format_table(res.orbits)
+    assert periods <= {o.m for o in stable}
