@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from taichi_gear.dynamics import orbits as orb
+from taichi_gear.dynamics.deterministic import state_scales
 from taichi_gear.params import GearParams
 from problems import sol_ivp, sol_ivp_tangent
 
@@ -16,11 +17,11 @@ pytestmark = pytest.mark.slow
 
 CASES = {"table1": GearParams(eps=1e-4, lam=0.0), "low-damping": GearParams(delta=0.5e-4, eps=1e-4, lam=0.0)}
 MAX_PERIOD = 4
-# measured (see the report of the slow suite): max relative difference of the multiplier moduli 2e-7 .. 1e-6;
-# the tolerance leaves a margin of ~50 and is still far below the stability margin 1 − exp(−δm/2) >= 2.5e-5
-MU_RTOL = 5e-5
+# measured: max relative difference of the multiplier moduli 5.8e-10 (Table 1, 11 orbits) and 1.8e-8 (δ = 0.5e-4,
+# 34 orbits); the tolerance leaves a margin of ~50 and is far below the stability margin 1 − exp(−δm/2) >= 2.5e-5
+MU_RTOL = 1e-6
 DET_TOL = 1e-9          # det of the DOP853 monodromy vs exp(−δm): rtol 1e-12 over <= 4 periods
-RETURN_TOL = 1e-9       # |S^m(x) − x| / (scale of the orbit) by DOP853 at the package's orbit point
+RETURN_TOL = 1e-8       # scaled |S^m(x) − x| by DOP853 at the package's orbit point (the search converges to 1e-12)
 
 
 @pytest.fixture(scope="module", params=list(CASES))
@@ -37,13 +38,14 @@ def _tangent(p, o):
 def test_multipliers_match_tangent_integration(search):
     p, res = search
     assert len(res.orbits) >= 4
+    st, sp = state_scales(p)
     n_impacting = 0
-    worst = 0.0
+    worst = worst_ret = 0.0
     for o in res.orbits:
         th, ph, J, nc = _tangent(p, o)
-        scale = max(abs(o.theta0), p.beta) + abs(o.phi0)
-        assert math.hypot(th - o.theta0, ph - o.phi0) < RETURN_TOL * scale * 1e3 or \
-            math.hypot(th - o.theta0, ph - o.phi0) < RETURN_TOL, (o.label, th - o.theta0, ph - o.phi0)
+        ret = math.hypot((th - o.theta0) / st, (ph - o.phi0) / sp)     # scaled, as the search measures it
+        worst_ret = max(worst_ret, ret)
+        assert ret < RETURN_TOL, (o.label, th - o.theta0, ph - o.phi0)
         mu = np.linalg.eigvals(J)
         ref = np.sort(np.abs(mu))[::-1]
         got = np.asarray(o.floquet, float)
@@ -56,7 +58,8 @@ def test_multipliers_match_tangent_integration(search):
         assert abs(np.linalg.det(J) - math.exp(-p.delta * o.m)) < DET_TOL
         assert abs(np.prod(np.asarray(o.multipliers)) - math.exp(-p.delta * o.m)) < 1e-6
         n_impacting += (o.n_plus + o.n_minus) > 0 and nc > 0
-    print(f"\n{len(res.orbits)} orbits, {n_impacting} impacting; max relative |mu| difference {worst:.2e}")
+    print(f"\n{len(res.orbits)} orbits, {n_impacting} impacting; max relative |mu| difference {worst:.2e}, "
+          f"max scaled return distance by DOP853 {worst_ret:.2e}")
     assert n_impacting >= 3
 
 
@@ -80,7 +83,9 @@ def test_no_saltation_jump_at_the_switching_lines(search):
         Jfd[:, k] = (a - b) / (2 * h)
     err = np.abs(Jfd - J).max() / np.abs(J).max()
     print(f"\n{o.label}: {nc} crossings, FD vs tangent monodromy {err:.2e}")
-    assert err < 1e-4
+    # measured 2.3e-6 (Table 1, P(3,2,2), 8 crossings) and 4.7e-5 (δ = 0.5e-4, P(3,5,0), 10 crossings: FD truncation
+    # near grazing); a missing or spurious saltation term would change J by O(1)
+    assert err < 1e-3
 
 
 # stable orbits found (measured, default search grids): Table 1 11 orbits, 6 stable; δ = 0.5e-4 34 orbits, 16 stable
