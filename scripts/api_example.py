@@ -16,7 +16,8 @@ def main(out="outputs/api", shape=None, paths=100_000, periods=100):
     print(st["verdict"].status, st["verdict"].reason)              # ok / warning / unreliable, and why
     print({k: round(v, 4) for k, v in st["meta"]["metrics"].items() if k.startswith("mass_")})
     grid = tg.Grid.from_dict(st["meta"]["grid"])                   # the grid the solver chose
-    mc = tg.run_mc(p, grid, dt=0.05, periods=periods, paths=paths, out_dir=f"{out}/mc")
+    start = f"gauss:{p.beta + p.contact_offset},0,{p.sigma_theta},{p.sigma_phi}"   # near the contact equilibrium
+    mc = tg.run_mc(p, grid, dt=0.05, periods=periods, paths=paths, init=start, out_dir=f"{out}/mc")
     print(mc.status, "MC region masses lower/free/upper:", mc.arrays["region_mass"])
     fig, _ = tg.result_figure(f"{out}/stationary")                # PDF, marginals, status in the title
     fig.savefig(f"{out}/stationary.png")

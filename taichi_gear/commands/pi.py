@@ -70,12 +70,14 @@ def add_arguments(p):
     p.add_argument("--tol", type=float, default=TOL_DEFAULT,
                    help=f"tolerance on the L1 error estimate (difference to a solve with {COARSE:g}x the cells per "
                         f"axis): unreliable above it, warning above tol/2 (default {TOL_DEFAULT:g})")
-    p.add_argument("--arnoldi-tol", type=float, default=1e-10, help="--stationary: ARPACK tolerance (default 1e-10)")
+    p.add_argument("--arnoldi-tol", type=float, default=None,
+                   help="--stationary: solver tolerance (ARPACK's for arnoldi, default 1e-10; the residual target for "
+                        "twolevel, default 1e-6)")
     p.add_argument("--error-estimate", default="auto", choices=("auto", "on", "off"),
                    help="second solve at coarser resolution (stationary: auto = on; time stepping: auto = when cheap)")
     p.add_argument("--method", default="arnoldi", choices=("arnoldi", "twolevel"),
                    help="--stationary: restarted Arnoldi on the period operator (default) or two-level cycles on "
-                        "energy shells (--arnoldi-tol is then the residual target; default 1e-6)")
+                        "energy shells (progress with residual and ETA)")
     p.add_argument("--accept-unreliable", action="store_true", help="exit 0 even when the result is unreliable")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 
@@ -142,7 +144,7 @@ def run(args) -> int:
         raise ParamError(f"--checkpoint-every {args.checkpoint_every}; allowed: integer >= 1")
     if not 0 < args.tol < 2:
         raise ParamError(f"--tol {args.tol}; allowed: 0 < tol < 2 (an L1 distance of PDFs)")
-    if not 0 < args.arnoldi_tol < 1:
+    if args.arnoldi_tol is not None and not 0 < args.arnoldi_tol < 1:
         raise ParamError(f"--arnoldi-tol {args.arnoldi_tol}; allowed: 0 < tol < 1")
     init = parse_init(args.init, params)
     out = Path(args.out)
@@ -232,13 +234,17 @@ def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
     with warnings_once() as caught:
         r = run_stationary_checked(params, shape=shape, theta_range=tr, phi_range=pr, dt=dt, interp=args.interp,
                                    flow=args.flow, init=init if args.init is not None else None,
-                                   arnoldi_tol=args.arnoldi_tol, tol=args.tol, method=args.method, estimate=args.error_estimate != "off",
+                                   arnoldi_tol=args.arnoldi_tol, tol=args.tol, method=args.method,
+                                   estimate=args.error_estimate != "off",
                                    out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto",
                                    progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)))
     m = r["meta"]
     lines = summary_lines(m)
     for line in lines[:-1]:
         print(f"stationary: {line}")
+    g = m["grid"]
+    area = (g["theta_max"] - g["theta_min"]) / g["n_theta"] * (g["phi_max"] - g["phi_min"]) / g["n_phi"]
+    print(f"stationary: {negative_line(r['arrays']['pdf'], area, what='phase 0')}")
     for msg in caught.new("\n".join(lines)):
         print(f"stationary: warning: {msg}")
     print(f"stationary: wrote {args.out}/result.npz")

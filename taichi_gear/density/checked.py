@@ -110,13 +110,13 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
             from taichi_gear.initial import default_init
             p0 = default_init(params).pdf(grid)
         r = run_stationary(params, grid, dt=dt, interp=interp, flow=flow, init=p0, arch=arch, cache=cache,
-                           tol=arnoldi_tol if method == "arnoldi" else None, method=method, progress=progress)
+                           tol=arnoldi_tol, method=method, progress=progress)
     r["meta"]["warnings"] = [str(w.message) for w in caught]
     return _corrected(r, params, grid, dt)
 
 
 def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
-                           flow="exact", init=None, arnoldi_tol=1e-10, tol=trust.DEFAULT_TOL, estimate=True,
+                           flow="exact", init=None, arnoldi_tol=None, tol=trust.DEFAULT_TOL, estimate=True,
                            n_sigma=None, max_nodes=autogrid.MAX_NODES_STATIONARY, out_dir=None,
                            arch=None, cache="auto", progress=None, method="arnoldi") -> dict:
     """Stationary periodic PDF with the grid chosen from the physics, an error estimate and an earned status.
@@ -126,7 +126,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     params : GearParams
     shape, theta_range, phi_range, dt : explicit choices override the automatic ones (``autogrid``)
     init : (Nθ, NΦ) start vector or GaussInit (default: the ε = 0 Boltzmann density on the grid)
-    arnoldi_tol : ARPACK tolerance
+    arnoldi_tol : solver tolerance: ARPACK's for 'arnoldi' (None: 1e-10), the residual target for 'twolevel'
+        (None: 1e-6)
+    method : 'arnoldi' (default) or 'twolevel' (``density.aggregation``)
     tol : tolerance on the L1 error estimate (status 'unreliable' above it, 'warning' above tol/2)
     estimate : make the coarse second solve (False: the status says 'no error estimate')
     progress : callable(str) or None, told what is being solved
@@ -151,7 +153,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         # refit the support from a coarse pilot solve on the widened ε = 0 box (half the cells per axis)
         pg = autogrid.coarse_of(choice.grid, 0.5)
         say(f"pilot solve for the support on {pg.n_theta}x{pg.n_phi}")
-        pr = _solve(params, pg, dt, interp, flow, None, max(arnoldi_tol, 1e-8), arch, cache)
+        pr = _solve(params, pg, dt, interp, flow, None, max(arnoldi_tol if arnoldi_tol is not None else 1e-10, 1e-8), arch, cache)
         tr2, pr2 = autogrid.refit_box(pr["arrays"]["pdf_mean"], pg)
         tr2 = (min(tr2[0], choice.grid.theta_min) if tr2[0] <= pg.theta_min + 3 * pg.dtheta else tr2[0],
                max(tr2[1], choice.grid.theta_max) if tr2[1] >= pg.theta_max - 3 * pg.dtheta else tr2[1])
