@@ -30,19 +30,10 @@ def build_tables(p: GearParams, dt: float, K: int):
     Rows of P and D: 0 free play, 1 contact (both sides, in b coordinates). See kernels.mc_tab.build_tables.
     """
     h = float(dt)
-    beta, delta, eps, kappa = p.beta, p.delta, p.eps, p.kappa
-    om = TWO_PI
-    w2 = 2.0 * kappa
-    gam = 0.5 * delta
-    disc = gam * gam - w2
-    off = FOUR_PI * delta / w2
-    dw = w2 - om * om
-    dres = dw * dw + (delta * om) ** 2
-    dres = dres if dres > 0 else 1.0
-    ac, bc = eps * dw / dres, eps * delta * om / dres
-    df = om * om + delta * delta
-    af, bf = eps * delta / df, eps * om / df
-    amp_c, amp_f = math.sqrt(ac * ac + bc * bc), math.sqrt(af * af + bf * bf)
+    delta, eps = p.delta, p.eps
+    c = rflow._Consts(p.beta, p.delta, p.eps, p.kappa)     # the constants of the exact flow map (its twin)
+    w2, gam, disc, off = c.w2, c.gam, c.disc, c.off
+    ac, bc, af, bf, amp_c, amp_f = c.ac, c.bc, c.af, c.bf, c.amp_c, c.amp_f
     if disc < 0:
         wd = math.sqrt(-disc)
         C, S = math.cos(wd * h), math.sin(wd * h) / wd
