@@ -43,7 +43,8 @@ import math
 import taichi as ti
 
 from taichi_gear.kernels import rng
-from taichi_gear.kernels.flow import _phi12, _sinh, flow_exact_events
+from taichi_gear.kernels.flow import (_AC, _AF, _AMPC, _AMPF, _BC, _BF, _DISC, _GAM, _OFF, _W2, _consts, _phi12, _sinh,
+                                      flow_exact_events)
 from taichi_gear.kernels.mc import _bin
 
 __all__ = ["build_tables", "advance_tab", "init_paths_real", "histogram_real", "TAB_MARGIN", "TAB_ULPS", "N_CONST",
@@ -77,22 +78,9 @@ def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, dt: ti.f64,
     ti.loop_config(serialize=True)
     for _ in range(1):
         h = dt
-        om = TWO_PI
-        w2 = 2.0 * kappa
-        gam = 0.5 * delta
-        disc = gam * gam - w2
-        off = FOUR_PI * delta / w2
-        dw = w2 - om * om
-        dres = dw * dw + (delta * om) ** 2
-        if dres <= 0.0:
-            dres = 1.0
-        ac = eps * dw / dres
-        bc = eps * delta * om / dres
-        df = om * om + delta * delta
-        af = eps * delta / df
-        bf = eps * om / df
-        amp_c = ti.sqrt(ac * ac + bc * bc)
-        amp_f = ti.sqrt(af * af + bf * bf)
+        c = _consts(beta, delta, eps, kappa)      # the constants of the exact flow map (kernels.flow)
+        w2, gam, disc, off = c[_W2], c[_GAM], c[_DISC], c[_OFF]
+        ac, bc, af, bf, amp_c, amp_f = c[_AC], c[_BC], c[_AF], c[_BF], c[_AMPC], c[_AMPF]
         # contact: E = exp(A_c h) from the damped-oscillator functions C(h), S(h)
         C = 1.0
         S = h
