@@ -45,8 +45,9 @@ def prolong(p, coarse: Grid, fine: Grid):
 
 
 def _l1(pa, pb, grid):
-    a = grid.cell_area
-    return float(np.abs(pa / (pa.sum() * a) - pb / (pb.sum() * a)).sum() * a)
+    """Σ|pa − pb| hθhΦ of the two PDFs normalised on ``grid`` (``analysis.metrics.l1_distance``, joint)."""
+    from taichi_gear.analysis.metrics import l1_distance
+    return l1_distance(pa, pb, grid.theta, grid.phi)["joint"]
 
 
 def metric_errors(m_fine: dict, m_coarse: dict) -> dict:
