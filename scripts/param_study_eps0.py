@@ -7,11 +7,12 @@ L1 error of the period-mean PDF against the exact one (both normalised on the gr
 the estimate bounds the true error, the status and the wall time.
 
 Points: POINTS_FULL points of a Halton sequence in (log δ, log λ, β, κ) over δ 1e-4..3e-2, λ 1e-5..1e-3,
-β 3e-4..1e-3, κ 50..300 (deterministic). ``--quick``: QUICK points at large δ (fast relaxation) on small grids
+β 3e-4..1e-3, κ 50..300 (deterministic). ``--table1``: the two Table 1 points at ε = 0 (λ = 1e-4, 1e-5). ``--quick``: QUICK points at large δ (fast relaxation) on small grids
 (``--n-sigma 6``) — the smoke test of the suite, about a minute on 2 cores. ``--max-points`` and ``--budget-s``
 stop early (the points are run cheapest first: relaxation time 1/δ times nodes), and the table says how many ran.
 
-    python scripts/param_study_eps0.py [--quick] [--max-points N] [--budget-s S] [--json OUT.json]
+    python scripts/param_study_eps0.py [--quick | --table1] [--skip N] [--max-points N] [--budget-s S]
+                                       [--method arnoldi|twolevel] [--json OUT.json]
 """
 from __future__ import annotations
 
@@ -32,6 +33,9 @@ POINTS_FULL = 24
 RANGES = dict(delta=(1e-4, 3e-2, "log"), lam=(1e-5, 1e-3, "log"), beta=(3e-4, 1e-3, "lin"), kappa=(50.0, 300.0, "lin"))
 QUICK = [dict(delta=3e-2, lam=1e-3, beta=6e-4, kappa=110.0), dict(delta=1e-2, lam=3e-4, beta=4e-4, kappa=200.0)]
 QUICK_N_SIGMA = 6.0
+# --table1: Table 1 at eps = 0 with the paper's two larger noise levels (what `taichi-gear pi --preset table1
+# --set eps=0 --set lam=... --stationary` computes; about 3 and 6 min on 2 idle cores)
+TABLE1 = [dict(delta=3e-4, lam=1e-4, beta=6e-4, kappa=110.0), dict(delta=3e-4, lam=1e-5, beta=6e-4, kappa=110.0)]
 
 
 def _halton(i, base):
@@ -62,7 +66,7 @@ def cost_key(kw):
     return g.n_theta * g.n_phi / kw["delta"]
 
 
-def run_point(kw, n_sigma=None, max_nodes=None, tol=None):
+def run_point(kw, n_sigma=None, max_nodes=None, tol=None, method=None):
     """One point on the defaults; returns a row dict (true L1 of the period mean and of phase 0, estimate, status)."""
     p = GearParams(eps=0.0, **kw)
     opts = {}
@@ -72,6 +76,8 @@ def run_point(kw, n_sigma=None, max_nodes=None, tol=None):
         opts["max_nodes"] = max_nodes
     if tol is not None:
         opts["tol"] = tol
+    if method is not None:
+        opts["method"] = method
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -86,7 +92,9 @@ def run_point(kw, n_sigma=None, max_nodes=None, tol=None):
     return dict(params=kw, grid=f"{g['n_theta']}x{g['n_phi']}", dt=m["dt"],
                 cells_per_sigma=[m["choice"].get("cells_per_sigma_theta"), m["choice"].get("cells_per_sigma_phi")],
                 l1=l1, estimate=est, bounded=bool(est >= l1), status=m["status"], message=m["message"], wall_s=wall,
-                mass_upper=m["metrics"]["mass_upper"])
+                mass_upper=m["metrics"]["mass_upper"], method=m.get("method"),
+                estimate_parts={k: (m.get("error_estimate") or {}).get(k) for k in ("l1_resolution", "splitting",
+                                                                                    "solver")})
 
 
 def table(rows):
@@ -116,14 +124,19 @@ def summary(rows, tol=0.02):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help=f"{len(QUICK)} cheap points, {QUICK_N_SIGMA:g} cells per sigma")
+    ap.add_argument("--table1", action="store_true", help="the Table 1 points at eps = 0, lam = 1e-4 and 1e-5")
     ap.add_argument("--points", type=int, default=POINTS_FULL, help=f"points of the Halton design (default {POINTS_FULL})")
     ap.add_argument("--max-points", type=int, default=None, help="run at most this many (cheapest first)")
+    ap.add_argument("--skip", type=int, default=0, help="leave out the SKIP cheapest points (continue an earlier run)")
+    ap.add_argument("--method", choices=("arnoldi", "twolevel"), default=None,
+                    help="eigen-solver (default: that of pi --stationary)")
     ap.add_argument("--budget-s", type=float, default=None, help="stop starting new points after this many seconds")
     ap.add_argument("--json", default=None, help="write the rows here")
     ap.add_argument("--arch", default=None)
     args = ap.parse_args(argv)
     backend.init(args.arch or "cpu", "f64")
-    pts = QUICK if args.quick else sorted(points(args.points), key=cost_key)
+    pts = QUICK if args.quick else TABLE1 if args.table1 else sorted(points(args.points), key=cost_key)
+    pts = pts[args.skip:]
     if args.max_points:
         pts = pts[:args.max_points]
     rows = []
@@ -132,7 +145,7 @@ def main(argv=None):
         if args.budget_s is not None and time.perf_counter() - t0 > args.budget_s:
             print(f"budget of {args.budget_s:g} s spent: {len(rows)} of {len(pts)} points run", flush=True)
             break
-        r = run_point(kw, n_sigma=QUICK_N_SIGMA if args.quick else None)
+        r = run_point(kw, n_sigma=QUICK_N_SIGMA if args.quick else None, method=args.method)
         rows.append(r)
         k = r["params"]
         print(f"[{i + 1}/{len(pts)}] delta={k['delta']:.3g} lam={k['lam']:.3g} beta={k['beta']:.3g} kappa={k['kappa']:.0f}: "

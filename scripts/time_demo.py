@@ -37,7 +37,7 @@ def measure(argv, env):
     wall_txt = field("Elapsed (wall clock) time (h:mm:ss or m:ss)")
     parts = [float(x) for x in wall_txt.split(":")]
     wall = sum(v * 60 ** i for i, v in enumerate(reversed(parts)))
-    done = [ln for ln in r.stdout.splitlines() if ln.startswith("demo: done")]
+    done = [ln for ln in r.stdout.splitlines() if " demo done in " in ln]
     return dict(rc=r.returncode, cpu_s=user + syst, wall_s=wall, load=load, done=done[-1] if done else "",
                 stdout=r.stdout, stderr=err)
 
@@ -48,7 +48,7 @@ def record(entries):
     body = ""
     for name, m in entries.items():
         body += (f"    {name!r}: dict(cpu_s={m['cpu_s']:.0f}, wall_s={m['wall_s']:.0f}, cores={os.cpu_count()}, "
-                 f"load={m['load']:.1f},\n"
+                 f"load={m['load']:.1f}, status={m.get('status', '?')!r},\n"
                  f"         how=\"scripts/time_demo.py: /usr/bin/time -v taichi-gear {m['argv']}\"),\n")
     TIMINGS.write_text(text[:i] + body + text[j:])
 
@@ -70,9 +70,12 @@ def main():
         m = measure(argv, env)
         m["argv"] = name
         statuses = m["done"].split(";", 1)[-1]
-        all_ok = m["rc"] == 0 and all(s.strip().endswith(" ok") for s in statuses.split(","))
+        every_ok = all(s.strip().endswith(" ok") for s in statuses.split(","))
+        # the promise: the demo exits 0 with every part ok; the quick start exits 0 (ok or warning)
+        all_ok = m["rc"] == 0 and (every_ok or name != "demo")
+        m["status"] = m["done"].split(":", 1)[0] if m["done"] else "no final line"
         print(f"{name}: exit {m['rc']}, {m['cpu_s']:.1f} CPU-s, {m['wall_s']:.1f} s wall (load {m['load']:.1f} at the "
-              f"start); {m['done'] or 'no final line'}; every part ok: {all_ok}")
+              f"start); {m['done'] or 'no final line'}; every part ok: {every_ok}")
         if not all_ok:
             print(m["stdout"][-3000:], m["stderr"][-3000:], sep="\n")
             ok = False

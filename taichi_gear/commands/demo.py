@@ -1,14 +1,15 @@
 """The main job on its defaults (Table 1, Fig. 6 start): PI time stepping with its animation, the stationary periodic
 PDF, and a summary figure.
 
-Writes DIR/pi (time stepping, snapshots twice per period, pdf.gif + pdf.mp4), DIR/stationary (the fixed point of the
-one-period operator, taichi-gear pi --stationary) and DIR/summary.png (the PDF after the time stepping, the
-stationary PDF, and the marginals of both). Each part prints its status; the exit code is 0 when every part is ok
-or has a warning.
+Writes DIR/pi (time stepping on a box that holds the PDF over the run, snapshots twice per period, pdf.gif + pdf.mp4),
+DIR/stationary (the fixed point of the one-period operator, as taichi-gear pi --stationary: grid from the physics,
+error estimate) and DIR/summary.png (the PDF after the time stepping, the stationary PDF, and the marginals of
+both). Each part prints the status that trust.assess earns it (the rules of taichi-gear pi); the exit code is 0
+when every part is ok or has a warning, 3 when one is unreliable (unless --accept-unreliable).
 
 A demo always starts fresh (it overwrites an earlier one in DIR); --resume continues the time stepping of an earlier
 demo in DIR from its checkpoint and reuses its stationary solve when the settings agree.
---quick runs the time-stepped part and the summary on a coarse grid, without the stationary solve.
+--quick runs the time-stepped part (20 periods) and the summary, without the stationary solve.
 
 Examples:
   taichi-gear demo --out outputs/demo
@@ -27,15 +28,18 @@ from taichi_gear.timings import claim
 
 USES_PARAMS = True
 
-# Every part of the default demo is status ok at these settings (checked by scripts/time_demo.py).
+# Every part of the default demo earns status ok at these settings (checked by scripts/time_demo.py).
 DEMO_PERIODS = 40          # periods of time stepping from the Fig. 6 start
 DEMO_DT = 0.25             # PI step of the time-stepped run (long steps: least numerical diffusion, README)
 DEMO_SNAPSHOTS = 2         # snapshots (animation frames) per period
-DEMO_GRID = "256x128"
-STATIONARY_GRID = "192x96"
-STATIONARY_DT = 0.25       # fewer, longer steps are more accurate for the fixed point (README, accuracy table)
-STATIONARY_TOL = 1e-7      # Arnoldi tolerance of the demo's stationary solve (its residual is ~1e-11)
-QUICK = dict(periods=20, grid="256x128")
+DEMO_GRID = "auto"         # box and cells of the time stepping from autogrid.transient_choice, as taichi-gear pi
+DEMO_LAM = 1e-4            # noise of the demo unless --set lam= is given: the paper's larger level (it found the
+#                            effect of λ marginal). At Table 1's λ = 1e-5 the time-stepped PDF draws filaments
+#                            thinner than the cells PI affords on a CPU: its error estimate is L1 0.04-0.25 at
+#                            6-40 periods on 688x232 (unreliable); the stationary PDF at 1e-5 is resolved (ok).
+STATIONARY_GRID = "auto"   # cells per sigma of the stationary PDF from autogrid (16 at Table 1), as pi --stationary
+STATIONARY_METHOD = "twolevel"   # the faster eigen-solver (density.aggregation), residual target 1e-6
+QUICK = dict(periods=20, grid="auto")
 
 
 def add_arguments(p):
@@ -46,25 +50,33 @@ def add_arguments(p):
     p.add_argument("--periods", type=int_arg, default=None,
                    help=f"time-stepped periods (default {DEMO_PERIODS}; --quick {QUICK['periods']})")
     p.add_argument("--grid", default=None, metavar="NTHxNPHI",
-                   help=f"grid of the time stepping (default {DEMO_GRID}; --quick {QUICK['grid']})")
+                   help=f"grid of the time stepping (default {DEMO_GRID}: from the physics, as taichi-gear pi)")
     p.add_argument("--stationary-grid", default=None, metavar="NTHxNPHI",
-                   help=f"grid of the stationary solve (default {STATIONARY_GRID}, or --grid when given)")
+                   help=f"grid of the stationary solve (default {STATIONARY_GRID}: from the physics, as pi "
+                        f"--stationary; or --grid when given)")
     p.add_argument("--no-stationary", action="store_true", help="skip the stationary solve")
     p.add_argument("--resume", action="store_true",
                    help="continue an earlier demo in DIR (its time stepping from the checkpoint; its stationary solve "
                         "is reused when the settings agree)")
     p.add_argument("--cmap", default=None, metavar="NAME", help="colour map (default viridis; jet for the paper's look)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--accept-unreliable", action="store_true",
+                   help="exit 0 even when a part is unreliable (default: exit 3)")
 
 
-def _same_stationary(path: Path, params, grid, dt, tol) -> bool:
-    from taichi_gear.io import load_result
+def _stationary_settings(params, shape) -> dict:
+    return dict(params=params.to_dict(), shape=list(shape) if shape else None, method=STATIONARY_METHOD)
+
+
+def _same_stationary(path: Path, settings: dict) -> bool:
+    import json
     try:
-        _, m = load_result(path)
+        return json.loads((path / SETTINGS_FILE).read_text()) == settings and (path / "result.npz").exists()
     except (FileNotFoundError, OSError, ValueError):
         return False
-    return (m.get("params") == params.to_dict() and m.get("grid") == grid.to_dict()
-            and abs(float(m.get("dt", -1)) - dt) < 1e-12 and float(m.get("tol", -1)) == tol)
+
+
+SETTINGS_FILE = "demo_settings.json"
 
 
 def summary_figure(path, beta, parts, title, cmap=None):
@@ -101,31 +113,35 @@ def summary_figure(path, beta, parts, title, cmap=None):
 
 
 def run(args) -> int:
+    import json
     from taichi_gear.analysis.metrics import landscape_metrics
     from taichi_gear.viz.animation import animate_result, params_text
-    from taichi_gear.grid import default_grid, parse_grid
+    from taichi_gear.grid import Grid, parse_grid
     from taichi_gear.initial import default_init
-    from taichi_gear.density.pathint import CHECKPOINT_NAME, run_pi, steps_per_period
-    from taichi_gear.commands.pi import negative_line, stationary_cli
+    from taichi_gear.density.checked import run_pi_checked, run_stationary_checked
+    from taichi_gear.density.pathint import CHECKPOINT_NAME, steps_per_period
+    from taichi_gear.commands.pi import negative_line, report_stationary
+    from taichi_gear.trust import exit_code
 
     tic = time.perf_counter()
     p = args.params
+    lam_given = any(str(item).split("=", 1)[0].strip() == "lam" for item in (getattr(args, "set", None) or []))
+    if not lam_given:
+        p = p.replace(lam=DEMO_LAM)
     periods = args.periods if args.periods is not None else (QUICK["periods"] if args.quick else DEMO_PERIODS)
     if periods < 1:
         raise ParamError(f"--periods {periods}; allowed: integer >= 1")
     gtext = args.grid or (QUICK["grid"] if args.quick else DEMO_GRID)
-    grid = default_grid(p, parse_grid(gtext))
+    shape = None if gtext == "auto" else parse_grid(gtext)
     do_stat = not (args.no_stationary or args.quick)
-    sgrid = default_grid(p, parse_grid(args.stationary_grid or args.grid or STATIONARY_GRID)) if do_stat else None
+    stext = args.stationary_grid or args.grid
+    sshape = parse_grid(stext) if stext and stext != "auto" else None
     if args.cmap:
         import matplotlib
         if args.cmap not in matplotlib.colormaps:
             raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
     steps_per_period(DEMO_DT)
     init = default_init(p)
-    init.check_on(grid)
-    if sgrid is not None:
-        init.check_on(sgrid)
     out = Path(args.out)
     ck = out / "pi" / CHECKPOINT_NAME
     if args.resume and not ck.exists():
@@ -136,34 +152,48 @@ def run(args) -> int:
         ck.unlink(missing_ok=True)
     say = print
     statuses = {}
+    if not lam_given:
+        say(f"demo: lam = {DEMO_LAM:g}, the paper's larger noise level (--set lam=1e-5 for Table 1's own: its "
+            f"time-stepped PDF is finer than the cells PI affords here, and the demo then says unreliable)")
 
-    # 1. time stepping from the Fig. 6 start, with snapshots for the animation
+    # 1. time stepping from the Fig. 6 start, on a box that holds the PDF over the run, with snapshots
     with warnings_once() as caught:
-        res = run_pi(p, grid, dt=DEMO_DT, periods=periods, init=init, snapshots_per_period=DEMO_SNAPSHOTS,
-                     snapshot_every=1, out_dir=out / "pi", checkpoint_every=10, resume=args.resume,
-                     progress=not args.quiet, arch=args.arch)
-    pi_status = res.meta.get("status", res.status)
-    statuses["time stepping"] = pi_status
-    say(f"demo: PI time stepping: {pi_status}: {res.message}")
-    for msg in caught.new(res.message):
+        res, v = run_pi_checked(p, periods=periods, dt=DEMO_DT, shape=shape, init=init,
+                                snapshots_per_period=DEMO_SNAPSHOTS, snapshot_every=1, out_dir=out / "pi",
+                                checkpoint_every=10, resume=args.resume, progress=not args.quiet, arch=args.arch)
+    grid = Grid.from_dict(res.meta["grid"])
+    statuses["time stepping"] = v.status
+    bk = res.meta["bookkeeping"]
+    est = res.meta.get("error_estimate") or {}
+    say(f"demo: PI time stepping on {grid.n_theta}x{grid.n_phi}, theta [{grid.theta_min:.3g}, {grid.theta_max:.3g}], "
+        f"phi [{grid.phi_min:.3g}, {grid.phi_max:.3g}]; mass left the grid {bk['mass_lost_total']:.2g}"
+        + (f"; error estimate L1 {est['l1']:.2g}" if est else ""))
+    say(f"demo: PI {negative_line(res.arrays['pdf'], grid.cell_area, bk)}")
+    for msg in caught.new(v.reason):
         say(f"demo: PI warning: {msg}")
-    say(f"demo: PI {negative_line(res.arrays['pdf'], grid.cell_area, res.meta.get('bookkeeping', {}))}")
+    say(f"demo: PI time stepping: {v.status}: {v.reason}")
     for f in animate_result(out / "pi", cmap=args.cmap):
         say(f"demo: wrote {f}")
-    parts = [(f"PDF at t = {periods} periods, from the Fig. 6 start", grid, res.arrays["pdf"], pi_status)]
+    parts = [(f"PDF at t = {periods} periods, from the Fig. 6 start", grid, res.arrays["pdf"], v.status)]
 
-    # 2. the stationary periodic PDF
+    # 2. the stationary periodic PDF, by the rules of pi --stationary
     if do_stat:
         sdir = out / "stationary"
-        if args.resume and _same_stationary(sdir, p, sgrid, STATIONARY_DT, STATIONARY_TOL):
+        settings = _stationary_settings(p, sshape)
+        if args.resume and _same_stationary(sdir, settings):
             from taichi_gear.io import load_result
             a, m = load_result(sdir)
             st = dict(arrays=a, meta=m)
-            say(f"demo: stationary: reused {sdir} (same settings)")
+            say(f"demo: stationary: reused {sdir} (same settings): {m['status']}: {m['message']}")
         else:
-            st = stationary_cli(lambda s: say(f"demo: stationary {s}"), quiet=args.quiet, params=p, grid=sgrid,
-                                dt=STATIONARY_DT, init=init, tol=STATIONARY_TOL, out_dir=sdir, arch=args.arch)
+            (sdir / SETTINGS_FILE).unlink(missing_ok=True)
+            with warnings_once() as caught:
+                st = run_stationary_checked(p, shape=sshape, method=STATIONARY_METHOD, out_dir=sdir, arch=args.arch,
+                                            progress=None if args.quiet else (lambda s: say(f"demo: stationary: {s}")))
+            report_stationary(st, lambda s: say(f"demo: stationary {s}"), caught, sdir)
+            (sdir / SETTINGS_FILE).write_text(json.dumps(settings))
         statuses["stationary solve"] = st["meta"]["status"]
+        sgrid = Grid.from_dict(st["meta"]["grid"])
         pdf_st = st["arrays"]["pdf"]
         parts.append(("stationary periodic PDF, phase 0", sgrid, pdf_st, st["meta"]["status"]))
 
@@ -178,6 +208,6 @@ def run(args) -> int:
     say(f"demo: wrote {path}")
     say(f"demo: P(theta > beta) at t = {periods}: {lm['mass_upper']:.3f}"
         + (f"; stationary: {ls['mass_upper']:.3f} (both at phase 0)" if do_stat else ""))
-    bad = {k: v for k, v in statuses.items() if v not in ("ok", "warning")}
-    say(f"demo: done in {time.perf_counter() - tic:.0f} s; " + ", ".join(f"{k} {v}" for k, v in statuses.items()))
-    return 1 if bad else 0
+    worst = "unreliable" if "unreliable" in statuses.values() else ("warning" if "warning" in statuses.values() else "ok")
+    say(f"{worst}: demo done in {time.perf_counter() - tic:.0f} s; " + ", ".join(f"{k} {v}" for k, v in statuses.items()))
+    return exit_code(worst, args.accept_unreliable)

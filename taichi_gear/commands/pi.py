@@ -206,30 +206,26 @@ def negative_line(pdf, cell_area, book=None, what="final PDF") -> str:
     return text
 
 
-def stationary_cli(say, quiet=False, **kw) -> dict:
-    """``run_stationary(**kw)`` for the command line: its summary lines through ``say``, each warning once.
-
-    The solver's RuntimeWarnings are collected while it runs; a warning whose text the summary already holds
-    is not printed again. ``quiet`` is passed on as ``progress=False`` where the solver has progress lines.
-    """
-    import inspect
-    from taichi_gear.density.stationary import run_stationary, summary_lines
-    if "progress" in inspect.signature(run_stationary).parameters:
-        kw["progress"] = not quiet
-    with warnings_once() as caught:
-        r = run_stationary(**kw)
-    lines = summary_lines(r["meta"])
-    for line in lines:
+def report_stationary(r, say, caught, out_dir, say_last=None) -> None:
+    """The lines of a ``run_stationary_checked`` result through ``say``: what was chosen, the metrics with their
+    error estimates, the negative values, each warning once, where it was written; the status line LAST (through
+    ``say_last``, default ``say``)."""
+    from taichi_gear.density.checked import summary_lines
+    m = r["meta"]
+    lines = summary_lines(m)
+    for line in lines[:-1]:
         say(line)
-    g = kw["grid"]
-    say(negative_line(r["arrays"]["pdf"], g.cell_area, what="phase 0"))
+    g = m["grid"]
+    area = (g["theta_max"] - g["theta_min"]) / g["n_theta"] * (g["phi_max"] - g["phi_min"]) / g["n_phi"]
+    say(negative_line(r["arrays"]["pdf"], area, what="phase 0"))
     for msg in caught.new("\n".join(lines)):
         say(f"warning: {msg}")
-    return r
+    say(f"wrote {out_dir}/result.npz")
+    (say_last or say)(lines[-1])
 
 
 def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
-    from taichi_gear.density.checked import run_stationary_checked, summary_lines
+    from taichi_gear.density.checked import run_stationary_checked
     from taichi_gear.trust import exit_code
     with warnings_once() as caught:
         r = run_stationary_checked(params, shape=shape, theta_range=tr, phi_range=pr, dt=dt, interp=args.interp,
@@ -238,18 +234,8 @@ def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
                                    estimate=args.error_estimate != "off",
                                    out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto",
                                    progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)))
-    m = r["meta"]
-    lines = summary_lines(m)
-    for line in lines[:-1]:
-        print(f"stationary: {line}")
-    g = m["grid"]
-    area = (g["theta_max"] - g["theta_min"]) / g["n_theta"] * (g["phi_max"] - g["phi_min"]) / g["n_phi"]
-    print(f"stationary: {negative_line(r['arrays']['pdf'], area, what='phase 0')}")
-    for msg in caught.new("\n".join(lines)):
-        print(f"stationary: warning: {msg}")
-    print(f"stationary: wrote {args.out}/result.npz")
-    print(lines[-1])
-    return exit_code(m["status"], args.accept_unreliable)
+    report_stationary(r, lambda s: print(f"stationary: {s}"), caught, args.out, say_last=print)
+    return exit_code(r["meta"]["status"], args.accept_unreliable)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -35,11 +35,19 @@ def add_job_arguments(p):
     g.add_argument("--grid", type=parse_grid, default=None, dest=JOB_OPTION_PREFIX + "grid", metavar="NTHxNPHI",
                    help="grid size per point (the job's default when not given; 'exact': 256x128, 'stationary': 256x128)")
     g.add_argument("--dt", type=float, default=None, dest=JOB_OPTION_PREFIX + "dt",
-                   help="'stationary': PI time step 1/K (default 0.25)")
+                   help="'stationary': PI time step 1/K (default: chosen per point as pi --stationary; 0.25 with --box orbits)")
     g.add_argument("--interp", default=None, choices=("bspline", "linear"), dest=JOB_OPTION_PREFIX + "interp",
                    help="'stationary': interpolation at the pre-images (default bspline)")
     g.add_argument("--tol", type=float, default=None, dest=JOB_OPTION_PREFIX + "tol",
                    help="'stationary': Arnoldi tolerance (default 1e-7)")
+    g.add_argument("--box", default=None, choices=("auto", "orbits"), dest=JOB_OPTION_PREFIX + "box",
+                   help="'stationary': auto (default: each point's box on its stationary support, as pi --stationary) "
+                        "or orbits (the box that holds the transients' orbits, often much wider)")
+    g.add_argument("--method", default=None, choices=("arnoldi", "twolevel"), dest=JOB_OPTION_PREFIX + "method",
+                   help="'stationary': eigen-solver (default arnoldi)")
+    g.add_argument("--no-estimate", action="store_const", const=False, default=None, dest=JOB_OPTION_PREFIX + "estimate",
+                   help="'stationary': skip the coarse second solve of each point (about half the time; the points "
+                        "are then at best 'warning': no error estimate)")
     return g
 
 

@@ -21,7 +21,8 @@ Time stepping (``transient_choice``)
     PDF's ±Z_INIT σ box), widened on each side by PILOT_MARGIN times the spread of the cloud at that side
     (asymmetric boxes allowed). It is joined with the stationary box when the horizon is longer than a few
     relaxation time 1/δ. Cells: ``n_sigma_rule(δ, Δt)`` per σ of the stationary PDF and N_INIT per σ of the
-    (smooth) initial PDF, whichever is finer, bounded by MAX_NODES_TRANSIENT.
+    (smooth) initial PDF in both orientations a contact rotation gives it (σΘ and σΦ/ω along Θ, σΦ and ωσΘ along
+    Φ, ω = √(2κ)), whichever is finer, bounded by MAX_NODES_TRANSIENT.
 
 Every choice returns a ``Choice``: the Grid, Δt and a ``why`` dict that goes into meta.json.
 """
@@ -51,7 +52,10 @@ PILOT_SAMPLES = 1000       # samples of the initial PDF moved by the flow to fin
 PILOT_MARGIN = 1.0         # box margin beyond the pilot's hull, in spreads of the cloud at that side
 PILOT_MIN_SPREAD_SIGMAS = 4.0   # ... at least this many σ of the stationary PDF / of the initial PDF
 Z_INIT = 5.0               # the initial PDF is kept to ±Z_INIT σ
-N_INIT = 4.0               # cells per σ of the (smooth, Gaussian) initial PDF for time stepping
+N_INIT = 6.0               # cells per σ of the (smooth, Gaussian) initial PDF for time stepping, in both of its
+#                            orientations in contact (σΘ, σΦ/ω and σΦ, ωσΘ). Table 1 with λ = 1e-4, 40 periods from the
+#                            Fig. 6 start: 4 per σΦ and σΘ only (245x171) gave the L1 estimate 0.018 (warning), 6 per
+#                            σΦ/ω in Θ (368x256) 0.006 (ok)
 MAX_NODES_TRANSIENT = 160_000
 PILOT_SEED = 20240
 
@@ -287,10 +291,15 @@ def transient_choice(p: GearParams, init, periods: int, dt: float, *, n_sigma: f
     # resolution: n_sigma_rule(δ, Δt) cells per σ of the stationary PDF, N_INIT per σ of the initial PDF
     if n_sigma is None:
         n_sigma = n_sigma_rule(p.delta, dt)
-    hth = min(st / n_sigma if st else math.inf, init.st / N_INIT)
-    hph = min(sp / n_sigma if sp else math.inf, init.sp / N_INIT)
-    res_t = min(init.st, st) if st else init.st
-    res_p = min(init.sp, sp) if sp else init.sp
+    # In contact the motion is a rotation at ω = √(2κ) (eq. 11): a Φ-spread σ becomes a Θ-spread σ/ω a quarter
+    # turn later and a Θ-spread σ a Φ-spread ωσ, so the initial PDF is resolved in both of its orientations.
+    w = math.sqrt(2.0 * p.kappa) if p.kappa > 0 else math.inf
+    init_t = min(init.st, init.sp / w)
+    init_p = min(init.sp, init.st * w) if math.isfinite(w) else init.sp
+    hth = min(st / n_sigma if st else math.inf, init_t / N_INIT)
+    hph = min(sp / n_sigma if sp else math.inf, init_p / N_INIT)
+    res_t = min(init_t, st) if st else init_t
+    res_p = min(init_p, sp) if sp else init_p
     if shape:
         nth, nph = shape
         f = None

@@ -29,6 +29,7 @@ __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors
 
 SPLITTING_FACTOR = 1.0    # bound δΔt·this on the L1 error the transport/noise splitting leaves (measured <= 0.92 δΔt
 #                          at δ = 8.6e-3..3e-2 after the half-noise correction; invisible to the coarse solve)
+PILOT_TOL = dict(arnoldi=1e-8, twolevel=1e-6)   # solver tolerance of the pilot solve (it only places the box)
 ESTIMATE_BUDGET_NODE_STEPS = 1e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
 METRIC_LABELS = (("mass_upper", "P(theta > beta)"), ("mass_lower", "P(theta < -beta)"), ("mass_free", "free play"),
                  ("impacts_upper", "impacts per period upper"), ("impacts_lower", "lower"),
@@ -62,6 +63,26 @@ def _start_vector(params, grid):
     if params.lam > 0 and params.delta > 0:
         return exact_stationary_pdf(grid.theta, grid.phi, params.replace(eps=0.0))
     return None
+
+
+def _solver_bound(meta, delta: float) -> float:
+    """Bound on the L1 error a solve leaves by stopping early: residual ‖Pp − p‖₁/‖p‖₁ per period times the
+    relaxation time (1/gap, in periods) of the slowest transient (1/δ where the solver did not measure it).
+    Negligible for Arnoldi (residual ~1e-13), about 3e-3 for the two-level solver at Table 1 (residual 1e-6,
+    3300 periods)."""
+    r, t = float(meta.get("residual", 0.0)), float(meta.get("relaxation_periods", float("nan")))
+    if not (math.isfinite(t) and t > 0):
+        t = 1.0 / delta
+    return r * t if math.isfinite(r) else float("inf")
+
+
+def _warm_start(p, src: Grid, dst: Grid):
+    """Start vector on ``dst`` from a fixed point ``p`` on ``src`` (B-spline prolongation, negative values cut,
+    renormalised); None when it holds no mass. Only the solver's starting point: the fixed point does not depend
+    on it, the number of operator periods does."""
+    q = np.clip(prolong(p, src, dst), 0.0, None)
+    m = q.sum() * dst.cell_area
+    return q / m if m > 0 and np.isfinite(m) else None
 
 
 def half_noise_correction(pdf, params, grid, dt):
@@ -148,13 +169,14 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         steps_per_period(dt)
     choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range,
                                         phi_range=phi_range, shape=shape)
-    dt = choice.dt
+    dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
     pilot = None
     if params.eps > 0 and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
         # refit the support from a coarse pilot solve on the widened ε = 0 box (half the cells per axis)
         pg = autogrid.coarse_of(choice.grid, 0.5)
         say(f"pilot solve for the support on {pg.n_theta}x{pg.n_phi}")
-        pr = _solve(params, pg, dt, interp, flow, None, max(arnoldi_tol if arnoldi_tol is not None else 1e-10, 1e-8), arch, cache)
+        ptol = PILOT_TOL[method] if arnoldi_tol is None else max(arnoldi_tol, PILOT_TOL[method])
+        pr = _solve(params, pg, dt, interp, flow, None, ptol, arch, cache, method=method)
         tr2, pr2 = autogrid.refit_box(pr["arrays"]["pdf_mean"], pg)
         tr2 = (min(tr2[0], choice.grid.theta_min) if tr2[0] <= pg.theta_min + 3 * pg.dtheta else tr2[0],
                max(tr2[1], choice.grid.theta_max) if tr2[1] >= pg.theta_max - 3 * pg.dtheta else tr2[1])
@@ -165,12 +187,17 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
                                             phi_range=(min(pr2[0], -abs(pr2[1])), max(pr2[1], abs(pr2[0])))
                                             if phi_range is None else phi_range, shape=shape)
         choice.why["auto_box"] = True
-        choice.why["reason"] = choice.why["reason"].replace("(given)", "(refit from a coarse pilot solve)")
+        choice.why["reason"] = choice.why["reason"].replace("stationary support (given)",
+                                                             "stationary support (refit from a coarse pilot solve)")
+        if dt_given is None:
+            choice.why["reason"] = choice.why["reason"].replace(f"dt = {dt:g} (given)", first_dt_rule)
         choice.why["pilot"] = pilot
     grid = choice.grid
     if isinstance(init, GaussInit):
         init.check_on(grid)
         init = init.pdf(grid)
+    if init is None and pilot is not None:
+        init = _warm_start(pr["arrays"]["pdf"], pg, grid)       # the pilot's fixed point: fewer solver periods
     say(f"solving on {grid.n_theta}x{grid.n_phi}, dt {dt:g}")
     fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=method)
     a, m = fine["arrays"], fine["meta"]
@@ -179,7 +206,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         cg = autogrid.coarse_of(grid)
         cdt = coarse_dt(dt)
         say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
-        coarse = _solve(params, cg, cdt, interp, flow, None, arnoldi_tol, arch, cache, method=method)
+        c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
+        coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method)
         ca, cm = coarse["arrays"], coarse["meta"]
         from taichi_gear.analysis.metrics import landscape_metrics
         stride = int(round(cdt / dt))
@@ -192,14 +220,19 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         for k in ("mass_upper", "mass_lower", "mass_free"):
             if k in merr:
                 merr[k] += 0.5 * split      # a probability moves by at most half the L1 distance
-        est = dict(l1=l1_res + split, l1_resolution=l1_res, splitting=split,
+        solver = _solver_bound(m, params.delta) + _solver_bound(cm, params.delta)
+        for k in ("mass_upper", "mass_lower", "mass_free"):
+            if k in merr:
+                merr[k] += 0.5 * solver
+        est = dict(l1=l1_res + split + solver, l1_resolution=l1_res, splitting=split, solver=solver,
                    l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
                    metrics=merr, coarse_grid=cg.to_dict(),
                    coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
                    factor=autogrid.COARSE_FACTOR, coarse_dt=cdt,
                    rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
                         "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
-                        "SPLITTING_FACTOR * delta * dt")
+                        "SPLITTING_FACTOR * delta * dt, plus the solver bound residual x relaxation periods of both "
+                        "solves")
     neg = float(-np.minimum(a["pdf"], 0).sum() / np.abs(a["pdf"]).sum())
     extra_un = []
     if est is not None and est["coarse_status"] != "ok":

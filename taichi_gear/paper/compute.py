@@ -26,7 +26,9 @@ def _flux_verdict(pi, mc, se):
 # compute
 # ================================================================================================================
 def _stationary_options(cfg: PaperConfig, interp="bspline") -> dict:
-    return dict(grid=list(cfg.grid), dt=cfg.dt, interp=interp, keep_phases=True)
+    # The paper's landscape keeps the box that holds the transients' orbits (the one its MC cross-check and report
+    # were built on) and one solve per point; its points' status is trust.assess without an error estimate.
+    return dict(grid=list(cfg.grid), dt=cfg.dt, interp=interp, keep_phases=True, box="orbits", estimate=False)
 
 
 def _start_cluster(cfg: PaperConfig, say):

@@ -88,19 +88,29 @@ STATIONARY_TOL = 1e-7            # ARPACK tolerance; the residual stored is meas
 
 
                                  # 1e-7 and 1e-9 give P(Θ > β) equal to 4e-13 and residual 6e-14, 1e-7 with 33 % fewer periods
-_STATIONARY_OPTIONS = ("grid", "theta_range", "phi_range", "dt", "interp", "flow", "tol", "keep_phases")
+_STATIONARY_OPTIONS = ("grid", "theta_range", "phi_range", "dt", "interp", "flow", "tol", "keep_phases", "box",
+                       "estimate", "method")
+STATIONARY_BOXES = ("auto", "orbits")
+STATIONARY_METHODS = ("arnoldi", "twolevel")
 
 
 def _stationary_settings(params: GearParams, options: dict):
-    """(grid, dt, interp, flow, tol) of the 'stationary' job; ParamError for a bad option or value."""
+    """(grid or None, dt or None, interp, flow, tol, box, estimate, method) of the 'stationary' job; ParamError for a
+    bad option or value. With box 'auto' (default) the grid is None (chosen per point) unless ranges are given."""
     from taichi_gear.density.pathint import DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, INTERPS, steps_per_period
 
     bad = [k for k in options if k not in _STATIONARY_OPTIONS + COMMON_OPTIONS]
     if bad:
         raise ParamError(f"job 'stationary' has no option {bad[0]!r}; its options: {', '.join(_STATIONARY_OPTIONS)}")
-    g = _exact_grid(params, dict(options, grid=options.get("grid", STATIONARY_GRID)))
-    dt = options.get("dt", STATIONARY_DT)
-    K = steps_per_period(dt)
+    box = options.get("box", "auto")
+    if box not in STATIONARY_BOXES:
+        raise ParamError(f"option box {box!r}; allowed: {', '.join(STATIONARY_BOXES)}")
+    g = _exact_grid(params, dict(options, grid=options.get("grid", STATIONARY_GRID)))   # validates grid and ranges
+    dt = options.get("dt")
+    if dt is not None:
+        dt = 1.0 / steps_per_period(dt)
+    elif box == "orbits":
+        dt = STATIONARY_DT
     interp = options.get("interp", DEFAULT_INTERP)
     if interp not in INTERPS:
         raise ParamError(f"option interp {interp!r}; allowed: {', '.join(INTERPS)}")
@@ -110,41 +120,46 @@ def _stationary_settings(params: GearParams, options: dict):
     tol = options.get("tol", STATIONARY_TOL)
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 < tol < 1:
         raise ParamError(f"option tol {tol!r}; allowed: 0 < tol < 1")
-    for k in ("keep_phases",):
+    for k in ("keep_phases", "estimate"):
         if not isinstance(options.get(k, False), bool):
             raise ParamError(f"option {k} {options[k]!r}; allowed: true or false")
-    return g, 1.0 / K, interp, flow, float(tol)
+    method = options.get("method", "arnoldi")
+    if method not in STATIONARY_METHODS:
+        raise ParamError(f"option method {method!r}; allowed: {', '.join(STATIONARY_METHODS)}")
+    return g, dt, interp, flow, float(tol), box, bool(options.get("estimate", True)), method
 
 
 def check_stationary(params: GearParams, options: dict) -> None:
     """Refuse (``ParamError``) options or a point the 'stationary' job cannot do, before any kernel runs:
-    unknown options, a bad grid/dt/interp/flow/tol, or a grid box holding too little of the Fig. 6 start
-    (the Arnoldi start vector)."""
+    unknown options, a bad grid/dt/interp/flow/tol/box/method, or (box 'orbits') a grid box holding too little of
+    the Fig. 6 start (the Arnoldi start vector there)."""
     from taichi_gear.initial import default_init
 
-    g, *_ = _stationary_settings(params, options)
-    default_init(params).check_on(g)
+    g, _, _, _, _, box, _, _ = _stationary_settings(params, options)
+    if box == "orbits":
+        default_init(params).check_on(g)
 
 
 def stationary_job(params: GearParams, options: dict) -> dict:
     """Stationary periodic PDF (``stationary.run_stationary``: dominant eigenvector of the one-period PI operator,
-    eqs. (12)-(18)) with the landscape metrics of its period average.
+    eqs. (12)-(18)) with the landscape metrics of its period average and the status of ``trust.assess``, by the
+    same rules as ``taichi-gear pi --stationary`` (``density.checked.run_stationary_checked``).
 
     Parameters
     ----------
     params : GearParams
         One sweep point.
     options : dict
-        ``grid`` (Nθ, NΦ), default ``STATIONARY_GRID``, on ``default_grid(params, grid)``; ``theta_range``,
-        ``phi_range`` (A, B) to override the default box; ``dt`` (1/K, default ``STATIONARY_DT``); ``interp``
-        ('bspline' default, 'linear'); ``flow`` ('exact' default, 'rk4'); ``tol`` (ARPACK, default
-        ``STATIONARY_TOL``); ``keep_phases`` (bool: also return the PDF at every phase); ``arch``.
-
-    Notes
-    -----
-    The default box holds the orbits of the transients (``grid.default_ranges``) and can be much wider than a
-    stationary PDF: at δ = 3e-3 a 256x128 grid has about 0.5 cells per σΦ. ``negative_mass`` and ``diffusion_r``
-    say when a point is under-resolved; ``theta_range``/``phi_range`` narrow the box (the same for every point).
+        ``grid`` (Nθ, NΦ), default ``STATIONARY_GRID``: the shape of every point's grid (one size per sweep);
+        ``box`` 'auto' (default: each point's box on the support of its stationary PDF, ``autogrid``) or 'orbits'
+        (the box of ``grid.default_ranges``, which holds the transients' orbits and can be much wider than a
+        stationary PDF: at δ = 3e-3 a 256x128 grid has about 0.5 cells per σΦ); ``theta_range``, ``phi_range``
+        (A, B) override the box; ``dt`` (1/K; default: ``autogrid.stationary_dt`` with box 'auto',
+        ``STATIONARY_DT`` with 'orbits'); ``interp`` ('bspline' default, 'linear'); ``flow`` ('exact' default,
+        'rk4'); ``tol`` (solver tolerance, default ``STATIONARY_TOL``); ``estimate`` (default true: a second solve
+        at ``autogrid.COARSE_FACTOR`` times the cells gives the error estimate; false: the status is at best
+        'warning'); ``method`` ('arnoldi' default, 'twolevel'); ``keep_phases`` (bool: also return the PDF at every
+        phase); ``arch``.
 
     Returns
     -------
@@ -155,33 +170,40 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         ``analysis.landscape_metrics`` of pdf_mean plus relaxation_periods (1/e time of the slowest transient),
         residual (‖P p − p‖₁/‖p‖₁), mass_defect (|μ| − 1 per period), periods_applied, diffusion_r
         (numerical-diffusion diagnostic r at phase 0), negative_mass, edge_mass (mass of the positive part in the
-        outermost 2 cells of the box, a truncation check) and solver_status ('ok', 'suspect', 'not-converged');
-        ``meta`` with grid, scheme, eigenvalues, timings and the warnings the solve raised
-        (recorded, not re-raised: a worker's stderr is not the user's).
+        outermost 2 cells of the box, a truncation check), error_estimate (L1, NaN when not made) and
+        solver_status ('ok', 'suspect', 'not-converged'); ``meta`` with grid, scheme, eigenvalues, timings, the
+        earned ``status``/``message`` and the warnings the solve raised (recorded, not re-raised: a worker's
+        stderr is not the user's).
     """
-    from taichi_gear.density.stationary import run_stationary
+    from taichi_gear.density.checked import run_stationary_checked
+    from taichi_gear.grid import default_ranges
 
-    g, dt, interp, flow, tol = _stationary_settings(params, options)
+    g, dt, interp, flow, tol, box, estimate, method = _stationary_settings(params, options)
+    tr, pr = options.get("theta_range"), options.get("phi_range")
+    if box == "orbits":
+        tr0, pr0 = default_ranges(params)
+        tr, pr = tr or tr0, pr or pr0
     with warnings.catch_warnings(record=True) as caught:   # kept in meta['warnings'] (workers' stderr is lost)
         warnings.simplefilter("always")
-        r = run_stationary(params, g, dt=dt, interp=interp, flow=flow, tol=tol, arch=options.get("arch"))
+        r = run_stationary_checked(params, shape=(g.n_theta, g.n_phi), theta_range=tuple(tr) if tr else None,
+                                   phi_range=tuple(pr) if pr else None, dt=dt, interp=interp, flow=flow,
+                                   arnoldi_tol=tol, estimate=estimate, method=method, arch=options.get("arch"))
     a, m = r["arrays"], r["meta"]
-    pm = np.clip(a["pdf_mean"], 0, None)
-    tot = pm.sum()
-    inner = pm[2:-2, 2:-2].sum()
+    est = m.get("error_estimate") or {}
     metrics = dict(m["metrics"])
     metrics.update(relaxation_periods=float(m["relaxation_periods"]), residual=float(m["residual"]),
                    mass_defect=float(m["mass_defect_per_period"]), periods_applied=float(m["periods_applied"]),
                    diffusion_r=float(m["diagnostics"].get("r", float("nan"))),
-                   negative_mass=float(m["negative_mass"]), edge_mass=float((tot - inner) / tot) if tot > 0 else 0.0,
-                   solver_status=str(m["status"]))
+                   negative_mass=float(m["negative_fraction"]), edge_mass=float(m["edge_mass"]),
+                   error_estimate=float(est.get("l1", float("nan"))), solver_status=str(m["solver_status"]))
     arrays = dict(pdf_mean=a["pdf_mean"], marg_theta=a["marg_theta_mean"], marg_phi=a["marg_phi_mean"], pdf=a["pdf"])
     if options.get("keep_phases"):
         arrays["phases"] = a["phases"]
     keep = ("grid", "dt", "steps_per_period", "interp", "flow", "method", "tol", "mu", "mu2", "applications",
-            "status", "message", "timings", "arch", "diagnostics", "eig_residual")
+            "status", "message", "reasons", "solver_status", "solver_message", "timings", "arch", "diagnostics",
+            "eig_residual", "choice", "error_estimate")
     meta = {k: m[k] for k in keep if k in m}
-    meta["warnings"] = sorted({str(w.message) for w in caught})
+    meta["warnings"] = sorted({str(w.message) for w in caught} | set(m.get("warnings", [])))
     meta["eigenvalues"] = [[float(np.real(z)), float(np.imag(z))] for z in np.asarray(a["eigenvalues"]).ravel()]
     return dict(arrays=arrays, coords=dict(theta=a["theta"], phi=a["phi"]), metrics=metrics, meta=meta)
 
@@ -196,7 +218,8 @@ JOB_CHECKS = {"exact": check_exact, "stationary": check_stationary}
 
 # numeric metrics a job adds to analysis.landscape_metrics (see stationary_job)
 _JOB_EXTRA_METRICS = {"exact": (), "stationary": ("relaxation_periods", "residual", "mass_defect", "periods_applied",
-                                                  "diffusion_r", "negative_mass", "edge_mass")}
+                                                  "diffusion_r", "negative_mass", "edge_mass",
+                                                  "error_estimate")}
 
 
 def job_metric_names(job) -> list | None:

@@ -193,7 +193,8 @@ def test_resume_without_periods_continues_to_the_requested_periods(tmp_path, cap
 
 def test_demo_rerun_with_other_set_is_fresh_and_resume_explains(tmp_path, capsys, ti_cpu):
     out = tmp_path / "d"
-    base = ["demo", "--out", str(out), "--grid", "24x16", "--periods", "1", "--no-stationary", "--quiet"]
+    base = ["demo", "--out", str(out), "--grid", "24x16", "--periods", "1", "--no-stationary", "--quiet",
+            "--accept-unreliable"]
     assert cli.main(base) == 0
     capsys.readouterr()
     assert cli.main(base + ["--set", "lam=2e-5"]) == 0
@@ -368,8 +369,11 @@ def test_timing_claims_have_one_source():
         if timings.MEASURED[name]["cpu_s"] is not None and name == "demo":
             assert timings.MEASURED[name]["cpu_s"] <= timings.DEMO_CPU_BUDGET_S
     assert f"{demo.DEMO_PERIODS} periods of path integration" in readme
-    assert f"Δt = {demo.DEMO_DT}, {demo.DEMO_GRID} grid" in readme
-    assert f"{demo.STATIONARY_GRID} grid, Δt = {demo.STATIONARY_DT}" in readme
+    assert demo.DEMO_GRID == "auto"
+    assert f"Δt = {demo.DEMO_DT}, on the box and cells that" in readme
+    assert timings.MEASURED["demo"].get("status") == "ok"     # the demo's promise, as scripts/time_demo.py found it
+    assert demo.STATIONARY_GRID == "auto" and "by the rules of `pi --stationary`" in readme
+    assert demo.STATIONARY_METHOD == "twolevel" and "with the two-level solver" in readme
 
 
 def test_demo_quick_smoke(tmp_path, capsys, ti_cpu, monkeypatch):
@@ -377,7 +381,7 @@ def test_demo_quick_smoke(tmp_path, capsys, ti_cpu, monkeypatch):
     monkeypatch.setitem(demo.QUICK, "grid", "32x16")
     monkeypatch.setitem(demo.QUICK, "periods", 1)
     out = tmp_path / "q"
-    assert cli.main(["demo", "--quick", "--out", str(out), "--quiet"]) == 0
+    assert cli.main(["demo", "--quick", "--out", str(out), "--quiet", "--accept-unreliable"]) == 0
     text = capsys.readouterr().out
     assert (out / "summary.png").exists() and (out / "pi" / "pdf.gif").exists() and not (out / "stationary").exists()
-    assert "demo: done" in text and "time stepping" in text
+    assert " demo done in " in text and "time stepping" in text

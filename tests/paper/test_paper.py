@@ -23,30 +23,52 @@ WARM = preset("table1").replace(eps=0.0, delta=3e-3, lam=3e-4)
 
 # ---- the 'stationary' sweep job ------------------------------------------------------------------------------
 def test_stationary_job_against_the_exact_pdf(ti_cpu):
-    """ε = 0: the job's PDF and landscape metrics against the exact (Boltzmann) PDF on the same grid."""
-    opts = dict(grid=[64, 48], dt=0.25)
+    """ε = 0: the job's PDF and landscape metrics against the exact (Boltzmann) PDF on the job's own grid (its box
+    chosen from the physics), and its status earned by the rules of ``pi --stationary``."""
+    opts = dict(grid=[96, 64], dt=0.25)
     res = sweep._checked(sweep.stationary_job(WARM, opts))      # on contract
-    ex = sweep.exact_job(WARM, dict(grid=[64, 48]))
-    np.testing.assert_array_equal(res["coords"]["theta"], ex["coords"]["theta"])
     th, ph = res["coords"]["theta"], res["coords"]["phi"]
-    from taichi_gear.analysis.metrics import l1_distance
-    # measured: L1 0.0140; masses within 0.0030 (upper, free) and 7e-6 (lower); impact rates within 0.24 % and
-    # 0.03 %. Limits: about twice (L1, masses) and eight times (rates) the measured values.
-    assert l1_distance(res["arrays"]["pdf_mean"], ex["arrays"]["pdf_mean"], th, ph)["joint"] < 0.03
-    m, e = res["metrics"], ex["metrics"]
+    g = res["meta"]["grid"]
+    assert (g["n_theta"], g["n_phi"]) == (96, 64)
+    # the auto box sits on the stationary support: narrower than the orbits box of grid.default_ranges
+    wide = default_grid(WARM, (96, 64))
+    assert th[-1] - th[0] < wide.theta_max - wide.theta_min
+    from taichi_gear.analysis.metrics import l1_distance, landscape_metrics
+    ex = exact_stationary_pdf(th, ph, WARM)
+    l1 = l1_distance(res["arrays"]["pdf_mean"], ex, th, ph)["joint"]
+    m, e = res["metrics"], landscape_metrics(ex, th, ph, WARM.beta, WARM.kappa)
+    # measured on 96x64 (about 7 cells per sigma): L1 0.0098, estimate 0.0147, masses within 2e-4, impact rates
+    # within 1.2 %; limits about twice those
+    assert l1 < 0.02 and m["error_estimate"] >= l1
     for k in ("mass_upper", "mass_lower", "mass_free"):
-        assert m[k] == pytest.approx(e[k], abs=0.006), k
+        assert m[k] == pytest.approx(e[k], abs=0.002), k
     for k in ("impacts_upper", "impacts_lower"):
-        assert m[k] == pytest.approx(e[k], rel=0.02), k
+        assert m[k] == pytest.approx(e[k], rel=0.025), k
     assert m["residual"] < 1e-8 and m["solver_status"] == "ok" and m["edge_mass"] < 1e-3
     assert 0.5 / WARM.delta < m["relaxation_periods"] < 3 / WARM.delta   # ~ the 1/δ energy relaxation
+    assert res["meta"]["status"] in ("ok", "warning"), res["meta"]["message"]
+    assert sweep.result_status(res["meta"])[0] == res["meta"]["status"]
     assert "pdf" in res["arrays"] and "phases" not in res["arrays"]
     assert isinstance(res["meta"]["warnings"], list)
 
 
+def test_stationary_job_status_is_earned_per_point(ti_cpu):
+    """The status of a point is trust.assess's, not the eigen-solver's: without the error-estimate solve a converged
+    point is at best 'warning'; on a grid far too coarse the reasons name the negative mass and the impossible
+    metrics, not only the solver."""
+    res = sweep._checked(sweep.stationary_job(WARM, dict(grid=[48, 32], box="orbits", estimate=False)))
+    assert res["metrics"]["solver_status"] == "ok"
+    assert res["meta"]["status"] == "warning" and "no error estimate" in res["meta"]["message"]
+    assert math.isnan(res["metrics"]["error_estimate"])
+    bad = sweep._checked(sweep.stationary_job(WARM, dict(grid=[32, 24], box="orbits", estimate=False)))
+    assert sweep.result_status(bad["meta"])[0] == "unreliable"
+    assert "negative mass" in bad["meta"]["message"] and "not a probability" in bad["meta"]["message"]
+
+
 def test_stationary_job_refuses_bad_options_before_work():
     for opts, word in (({"grid": [48, 48], "bogus": 1}, "bogus"), ({"dt": 0.3}, "dt"), ({"interp": "cubic"}, "interp"),
-                       ({"tol": 2.0}, "tol"), ({"flow": "euler"}, "flow"), ({"grid": [4, 4]}, "n_theta")):
+                       ({"tol": 2.0}, "tol"), ({"flow": "euler"}, "flow"), ({"grid": [4, 4]}, "n_theta"),
+                       ({"box": "tight"}, "box"), ({"method": "power"}, "method"), ({"estimate": 1}, "estimate")):
         with pytest.raises(ParamError, match=word):
             sweep.check_stationary(FAST, opts)
     with pytest.raises(ParamError, match="point delta"):
@@ -61,6 +83,9 @@ def test_sweep_cli_passes_the_pi_options():
     assert job_options(args) == {"grid": (64, 32), "dt": 0.5, "interp": "linear", "tol": 1e-7}
     args = cli.build_parser().parse_args(["sweep", "--vary", "delta=3e-4", "--out", "x"])
     assert job_options(args) == {}
+    args = cli.build_parser().parse_args(["sweep", "--vary", "delta=3e-4", "--job", "stationary", "--out", "x",
+                                          "--box", "orbits", "--method", "twolevel", "--no-estimate"])
+    assert job_options(args) == {"box": "orbits", "method": "twolevel", "estimate": False}
 
 
 # ---- analysis helpers ----------------------------------------------------------------------------------------
