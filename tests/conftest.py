@@ -21,6 +21,18 @@ def ti_cpu():
 
 
 @pytest.fixture
+def no_kernels(monkeypatch):
+    """Fail the test if anything sets up Taichi: every kernel path goes through ``backend.ensure`` (or ``init``), so
+    an error path that reaches a kernel fails here instead of passing on an already-initialised backend."""
+    from taichi_gear import backend
+
+    def refuse(*a, **k):
+        raise AssertionError("a kernel path was entered (backend.ensure/init called) before the input was refused")
+    monkeypatch.setattr(backend, "ensure", refuse)
+    monkeypatch.setattr(backend, "init", refuse)
+
+
+@pytest.fixture
 def rng():
     return np.random.default_rng(12345)
 

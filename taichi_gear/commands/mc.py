@@ -58,6 +58,8 @@ def add_arguments(p):
     p.add_argument("--resume", action="store_true",
                    help="continue from DIR/checkpoint.npz (an error when there is none)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--accept-unreliable", action="store_true",
+                   help="exit 0 even when the result is unreliable (more than 1 %% of the paths ended NaN; default: exit 3)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 
 
@@ -89,8 +91,11 @@ def run(args) -> int:
     print(f"mc: wrote {args.out}/result.npz ({t['wall_s']:.1f} s on {res.meta['arch']}: {overall:.3g} path-steps/s "
           f"overall, as in the progress lines; {t['path_steps_per_s']:.3g} in the kernels after the "
           f"{t['compile_s']:.1f} s first launch); region masses lower/free/upper = "
-          + "/".join(f"{x:.3f}" for x in res.arrays["region_mass"]) + extra + f"; status {res.status}")
-    return 0
+          + "/".join(f"{x:.3f}" for x in res.arrays["region_mass"]) + extra
+          + (f"; {int(res.arrays['nan_paths'])} NaN paths" if int(res.arrays["nan_paths"]) else "")
+          + f"; status {res.status}")
+    from taichi_gear.trust import exit_code
+    return exit_code(res.status, getattr(args, "accept_unreliable", False))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -531,11 +531,10 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         if tabulated:
             arrays.update(impacts_paths=np.concatenate(kept["imp"]), separations_paths=np.concatenate(kept["sep"]))
     wall = time.perf_counter() - t_wall
-    worst = max(float(arrays["mass_outside"]), float(arrays["mass_outside_mean"]))
-    status, msg = "ok", ""
-    if worst > MASS_OUTSIDE_WARN:
-        status = "warning"
-        msg = f"{worst:.3g} of the samples fell off the grid (more than {MASS_OUTSIDE_WARN}); widen the grid ranges"
+    nan_paths = int(N - tot["region"].sum())     # a NaN state is in none of the three regions
+    arrays["nan_paths"] = np.array(nan_paths, np.int64)
+    status, msg = mc_status(float(arrays["mass_outside"]), float(arrays["mass_outside_mean"]), nan_paths, N)
+    if msg:
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
     nchunks = len(chunks)
     message = (f"{note}{N} paths x {periods} periods (dt={dt!r}, {flow}, {v['stepper']} stepper, {v['precision']}"
@@ -550,7 +549,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         batches=B, mean_periods=v["mean_periods"], mean_phases=v["mean_phases"], snapshot_times=list(arrays["snapshot_times"]),
         arch=binfo.get("arch"), precision=v["precision"],
         rng="counter-based SplitMix64 hash of (seed, path, step, draw) + AS241 inverse normal CDF (kernels/rng.py)",
-        resumed_from_step=int(ck["step"]) if ck is not None else 0,
+        resumed_from_step=int(ck["step"]) if ck is not None else 0, nan_paths=nan_paths,
         timings=dict(wall_s=wall, compile_s=t_compile, kernel_s=t_kernel, path_steps=path_steps,
                      path_steps_per_s=(timed_steps / t_kernel if t_kernel > 0 else float("nan")),
                      fallback_fraction=fb_frac),
@@ -559,6 +558,26 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         save_result(out, arrays, meta)
     return MCResult(status=status, message=message, arrays=arrays, meta=meta,
                     out_dir=str(out_dir) if out_dir is not None else None)
+
+
+NAN_UNRELIABLE = 0.01    # fraction of paths with a NaN state above which an MC result is unreliable
+
+
+def mc_status(mass_outside: float, mass_outside_mean: float, nan_paths: int, paths: int) -> tuple:
+    """(status, message) of an MC run: 'warning' when more than MASS_OUTSIDE_WARN of the samples fell off the grid
+    or any path ended NaN (a step that needed more than MAX_SEGMENTS crossings: counted apart from the samples off
+    the grid, which they would otherwise join), 'unreliable' when more than NAN_UNRELIABLE of the paths did."""
+    worst = max(mass_outside, mass_outside_mean)
+    status, msgs = "ok", []
+    if nan_paths > 0:
+        frac = nan_paths / max(1, paths)
+        status = "unreliable" if frac > NAN_UNRELIABLE else "warning"
+        msgs.append(f"{nan_paths} of {paths} paths ({frac:.2g}) ended NaN: their step needed more than MAX_SEGMENTS "
+                    f"region crossings; they count as off the grid")
+    if worst > MASS_OUTSIDE_WARN:
+        status = "warning" if status == "ok" else status
+        msgs.append(f"{worst:.3g} of the samples fell off the grid (more than {MASS_OUTSIDE_WARN}); widen the grid ranges")
+    return status, "; ".join(msgs)
 
 
 def _init_args(ini):

@@ -34,7 +34,7 @@ def _no_gpu():
 # ---- 1. arch ---------------------------------------------------------------------------------------
 @pytest.mark.skipif(not _no_gpu(), reason="a GPU starts here")
 @pytest.mark.parametrize("arch", [pytest.param(a, id=f"arch-{a}") for a in ("gpu", "cuda", "vulkan")])
-def test_gpu_arch_without_gpu_is_exit_2(tmp_path, capsys, arch):
+def test_gpu_arch_without_gpu_is_exit_2(tmp_path, capsys, no_kernels, arch):
     before = dict(backend.info())
     assert cli.main(["pi", "--out", str(tmp_path / "o"), "--arch", arch] + TINY) == 2
     _one_line_error(capsys, f"--arch {arch}", "no usable GPU", "allowed")
@@ -93,7 +93,7 @@ def test_probe_reports_a_gpu_that_falls_back(monkeypatch):
     (["figures", "--out", UNWRITABLE], "--out"),
     (["paper", "--out", UNWRITABLE], "--out"),
 ])
-def test_unwritable_output_is_one_line_before_any_kernel(capsys, argv, option):
+def test_unwritable_output_is_one_line_before_any_kernel(capsys, no_kernels, argv, option):
     before = dict(backend.info())
     assert cli.main(argv) == 2
     _one_line_error(capsys, option, UNWRITABLE)

@@ -33,7 +33,7 @@ TINY = ["--grid", "16x12", "--dt", "0.25", "--quiet", "--set", "lam=1e-4", "--sn
     (["--set", "lam=-1"], "lam"),
     (["--preset", "nope"], "preset"),
 ])
-def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, word):
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, no_kernels, argv, word):
     before = dict(backend.info())
     rc = main(["pi", "--out", str(tmp_path / "o")] + argv)
     err = capsys.readouterr().err
@@ -78,3 +78,10 @@ def test_resume_with_other_settings_is_refused(tmp_path, capsys, ti_cpu):
     capsys.readouterr()
     rc = main(["pi", "--out", str(out), "--periods", "2", "--resume", "--interp", "linear"] + TINY)
     assert rc == 2 and "--resume" in capsys.readouterr().err
+
+
+def test_the_no_kernel_guard_catches_a_kernel_path(tmp_path, no_kernels):
+    """The guard of the error-path tests is real: a valid run, which must set up Taichi, trips it."""
+    import pytest
+    with pytest.raises(AssertionError, match="kernel path was entered"):
+        main(["pi", "--out", str(tmp_path / "o")] + TINY)

@@ -14,7 +14,7 @@ from taichi_gear import cli
 from taichi_gear.grid import Grid, default_grid
 from taichi_gear.initial import GaussInit, parse_init
 from taichi_gear.model import exact_stationary_pdf
-from taichi_gear.ensemble.montecarlo import em_dt_max, max_paths, run_mc
+from taichi_gear.ensemble.montecarlo import em_dt_max, max_paths, mc_status, run_mc
 from taichi_gear.params import GearParams, ParamError, preset
 from taichi_gear.reference import mc as R
 
@@ -169,6 +169,9 @@ def test_seed_reproducible_and_bookkeeping(ti_cpu):
     assert g.mass(a.arrays["pdf_mean"]) + a.arrays["mass_outside_mean"] == pytest.approx(1.0, abs=1e-12)
     assert np.allclose(a.arrays["pdf_batches"].mean(0), a.arrays["pdf"], rtol=0, atol=1e-9 / A)  # equal batches
     assert list(a.arrays["snapshot_times"]) == [0.0, 1.0, 2.0]
+    # every path finite: the region counts cover all of them
+    assert int(a.arrays["nan_paths"]) == 0 and a.meta["nan_paths"] == 0
+    assert a.arrays["region_mass"].sum() == pytest.approx(1.0, abs=1e-15)
     np.testing.assert_array_equal(a.arrays["snapshots"][-1], a.arrays["pdf"])
     assert a.arrays["samples_mean_batches"].sum() == 3000 * 20
     # the t = 0 snapshot is the initial GaussInit (chi-square on the populated cells)
@@ -178,6 +181,18 @@ def test_seed_reproducible_and_bookkeeping(ti_cpu):
     m = expected > 5
     chi2 = ((obs[m] - expected[m]) ** 2 / expected[m]).sum()
     assert stats.chi2.sf(chi2, m.sum() - 1) > 1e-4
+
+
+def test_mc_status_counts_nan_paths_apart():
+    """NaN paths (a step past MAX_SEGMENTS crossings) are reported on their own: any is a warning, more than 1 %
+    unreliable; samples off the grid alone give a warning."""
+    assert mc_status(0.0, 0.0, 0, 1000) == ("ok", "")
+    st, msg = mc_status(0.0, 0.0, 3, 1000)
+    assert st == "warning" and "3 of 1000 paths" in msg and "NaN" in msg
+    assert mc_status(0.0, 0.0, 11, 1000)[0] == "unreliable"
+    st, msg = mc_status(0.01, 0.0, 0, 1000)
+    assert st == "warning" and "fell off the grid" in msg and "NaN" not in msg
+    assert mc_status(0.01, 0.0, 20, 1000)[0] == "unreliable"
 
 
 def test_resume_bit_identical(ti_cpu, tmp_path):
