@@ -9,7 +9,12 @@ point p = P p with every route and prints one row per route:
 Cases:
   table1  Table 1 (ε = 1e-4, λ = 1e-5), default box, --grid (default 256x128), Δt --dt (default 0.25)
   eps0    ε = 0, λ = 1e-4 on the anchor box (±2.25e-3, ±0.0245), 128², Δt 0.1: L1 to the exact Boltzmann PDF
+  table1auto  Table 1 on the grid and Δt of pi --stationary (autogrid.stationary_choice: 343x147 on the stationary
+          support, 16 cells per σ, Δt 0.25)
   quick   Table 1 on a 96×64 box around the contact blob (Θ 3e-4..8e-4, Φ ±2.5e-3), Δt 0.25 (~2 min)
+
+Routes (--routes): arnoldi, twolevel (from the Boltzmann start), nested (twolevel on half the cells first, its fixed
+point prolonged as the start; the coarse periods count at their node fraction).
 
 Command: python scripts/bench_stationary.py [--cases table1,eps0] [--grid 256x128] [--dt 0.25]
          [--twolevel-tol 1e-6] [--out outputs/bench_stationary.json]
@@ -40,6 +45,11 @@ def _case(name, grid_shape, dt):
     if name == "table1":
         p = preset("table1")
         return p, default_grid(p, grid_shape), dt
+    if name == "table1auto":
+        from taichi_gear.density.autogrid import stationary_choice
+        p = preset("table1")
+        c = stationary_choice(p)
+        return p, c.grid, c.dt
     if name == "quick":
         p = preset("table1")
         return p, Grid(theta_min=3e-4, theta_max=8e-4, n_theta=96, phi_min=-2.5e-3, phi_max=2.5e-3, n_phi=64), 0.25
@@ -47,7 +57,21 @@ def _case(name, grid_shape, dt):
         p = preset("unforced").replace(lam=1e-4)
         return p, Grid(theta_min=-2.25e-3, theta_max=2.25e-3, n_theta=128, phi_min=-0.0245, phi_max=0.0245,
                        n_phi=128), 0.1
-    raise SystemExit(f"unknown case {name!r}; allowed: table1, eps0, quick")
+    raise SystemExit(f"unknown case {name!r}; allowed: table1, table1auto, eps0, quick")
+
+
+def _nested(p, g, dt, op, tol):
+    """Nested iteration: the two-level solve on half the cells per axis (same box), its fixed point prolonged
+    (cubic B-splines) as the start of the two-level solve on the grid. Period-equivalents count the coarse periods
+    at their node fraction of the fine grid's cost."""
+    from taichi_gear.density.autogrid import coarse_of
+    from taichi_gear.density.checked import _warm_start
+    gc = coarse_of(g, 0.5)
+    rc = solve_pi_stationary(PIOperator(p, gc, dt, "bspline", "exact"), method="twolevel", tol=tol, progress=True)
+    r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=_warm_start(rc["pdf"], gc, g), progress=True)
+    frac = gc.n_theta * gc.n_phi / (g.n_theta * g.n_phi)
+    r["periods_applied"] = r["periods_applied"] + frac * rc["periods_applied"]
+    return r
 
 
 def run_case(name, grid_shape, dt, routes, twolevel_tol):
@@ -65,7 +89,10 @@ def run_case(name, grid_shape, dt, routes, twolevel_tol):
     rows, sols = [], {}
     for route in routes:
         t = time.perf_counter()
-        r = solve_pi_stationary(op, method=route, tol=None if route == "arnoldi" else twolevel_tol, progress=True)
+        if route == "nested":
+            r = _nested(p, g, dt, op, twolevel_tol)
+        else:
+            r = solve_pi_stationary(op, method=route, tol=None if route == "arnoldi" else twolevel_tol, progress=True)
         wall = time.perf_counter() - t
         sols[route] = r["pdf"]
         rows.append(dict(case=name, route=route, applications=int(r["periods_applied"]), wall_s=wall,
