@@ -94,7 +94,8 @@ def run_point(kw, n_sigma=None, max_nodes=None, tol=None, method=None):
                 l1=l1, estimate=est, bounded=bool(est >= l1), status=m["status"], message=m["message"], wall_s=wall,
                 mass_upper=m["metrics"]["mass_upper"], method=m.get("method"),
                 estimate_parts={k: (m.get("error_estimate") or {}).get(k) for k in ("l1_resolution", "splitting",
-                                                                                    "solver")})
+                                                                                    "solver", "diffusion")},
+                r=m["diagnostics"].get("r"))
 
 
 def table(rows):

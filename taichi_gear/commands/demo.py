@@ -38,7 +38,9 @@ DEMO_LAM = 1e-4            # noise of the demo unless --set lam= is given: the p
 #                            thinner than the cells PI affords on a CPU: its error estimate is L1 0.04-0.25 at
 #                            6-40 periods on 688x232 (unreliable); the stationary PDF at 1e-5 is resolved (ok).
 STATIONARY_GRID = "auto"   # cells per sigma of the stationary PDF from autogrid (16 at Table 1), as pi --stationary
-STATIONARY_METHOD = "twolevel"   # the faster eigen-solver (density.aggregation), residual target 1e-6
+STATIONARY_METHOD = "twolevel"   # the faster eigen-solver (density.aggregation)
+STATIONARY_TOL = 2e-7      # its residual target: the solver term of the error estimate (residual x relaxation
+#                            time) is then 5e-4 instead of 2.5e-3 at 1e-6, for 325 instead of 190 solver periods
 QUICK = dict(periods=20, grid="auto")
 
 
@@ -65,7 +67,8 @@ def add_arguments(p):
 
 
 def _stationary_settings(params, shape) -> dict:
-    return dict(params=params.to_dict(), shape=list(shape) if shape else None, method=STATIONARY_METHOD)
+    return dict(params=params.to_dict(), shape=list(shape) if shape else None, method=STATIONARY_METHOD,
+                tol=STATIONARY_TOL)
 
 
 def _same_stationary(path: Path, settings: dict) -> bool:
@@ -188,7 +191,8 @@ def run(args) -> int:
         else:
             (sdir / SETTINGS_FILE).unlink(missing_ok=True)
             with warnings_once() as caught:
-                st = run_stationary_checked(p, shape=sshape, method=STATIONARY_METHOD, out_dir=sdir, arch=args.arch,
+                st = run_stationary_checked(p, shape=sshape, method=STATIONARY_METHOD, arnoldi_tol=STATIONARY_TOL,
+                                            out_dir=sdir, arch=args.arch,
                                             progress=None if args.quiet else (lambda s: say(f"demo: stationary: {s}")))
             report_stationary(st, lambda s: say(f"demo: stationary {s}"), caught, sdir)
             (sdir / SETTINGS_FILE).write_text(json.dumps(settings))

@@ -65,6 +65,25 @@ def _start_vector(params, grid):
     return None
 
 
+DIFFUSION_L1_FACTOR = 2.0 / math.e   # L1 distance per unit relative temperature error of an exponential energy law
+
+
+def _diffusion_bound(meta) -> float:
+    """L1 error the interpolation's numerical diffusion leaves in a stationary PDF: the ratio r of the energy one
+    transport step adds to the energy the noise adds (``diagnostics.numerical_diffusion``) is the relative error
+    of the stationary temperature (energy in = energy out: the numerical part adds to λ²), and for the energy law
+    exp(−H/T) of the lightly damped oscillator a relative temperature error r moves the PDF by L1 ≈ (2/e)|r|.
+    The coarse second solve does not see it where r hardly changes with the cells. Measured at δ = 1.2e-4,
+    λ = 1.5e-4 (171x144, 16 cells per σ): r = −0.018, Φ variance −2.1 %, L1 0.0166-0.0186 against the exact PDF,
+    where the coarse solve differed by only 0.0048."""
+    r = meta.get("diagnostics", {}).get("r")
+    try:
+        r = float(r)
+    except (TypeError, ValueError):
+        return 0.0
+    return DIFFUSION_L1_FACTOR * abs(r) if math.isfinite(r) else 0.0
+
+
 def _solver_bound(meta, delta: float) -> float:
     """Bound on the L1 error a solve leaves by stopping early: residual ‖Pp − p‖₁/‖p‖₁ per period times the
     relaxation time (1/gap, in periods) of the slowest transient (1/δ where the solver did not measure it).
@@ -221,10 +240,12 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             if k in merr:
                 merr[k] += 0.5 * split      # a probability moves by at most half the L1 distance
         solver = _solver_bound(m, params.delta) + _solver_bound(cm, params.delta)
+        diffusion = _diffusion_bound(m)
         for k in ("mass_upper", "mass_lower", "mass_free"):
             if k in merr:
-                merr[k] += 0.5 * solver
-        est = dict(l1=l1_res + split + solver, l1_resolution=l1_res, splitting=split, solver=solver,
+                merr[k] += 0.5 * (solver + diffusion)
+        est = dict(l1=l1_res + split + solver + diffusion, l1_resolution=l1_res, splitting=split, solver=solver,
+                   diffusion=diffusion, diffusion_r=m["diagnostics"].get("r"),
                    l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
                    metrics=merr, coarse_grid=cg.to_dict(),
                    coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
@@ -232,7 +253,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
                    rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
                         "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
                         "SPLITTING_FACTOR * delta * dt, plus the solver bound residual x relaxation periods of both "
-                        "solves")
+                        "solves, plus DIFFUSION_L1_FACTOR * |r| (the numerical diffusion's temperature error)")
     neg = float(-np.minimum(a["pdf"], 0).sum() / np.abs(a["pdf"]).sum())
     extra_un = []
     if est is not None and est["coarse_status"] != "ok":

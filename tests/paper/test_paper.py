@@ -25,25 +25,25 @@ WARM = preset("table1").replace(eps=0.0, delta=3e-3, lam=3e-4)
 def test_stationary_job_against_the_exact_pdf(ti_cpu):
     """ε = 0: the job's PDF and landscape metrics against the exact (Boltzmann) PDF on the job's own grid (its box
     chosen from the physics), and its status earned by the rules of ``pi --stationary``."""
-    opts = dict(grid=[96, 64], dt=0.25)
+    opts = dict(grid=[128, 96], dt=0.25)
     res = sweep._checked(sweep.stationary_job(WARM, opts))      # on contract
     th, ph = res["coords"]["theta"], res["coords"]["phi"]
     g = res["meta"]["grid"]
-    assert (g["n_theta"], g["n_phi"]) == (96, 64)
+    assert (g["n_theta"], g["n_phi"]) == (128, 96)
     # the auto box sits on the stationary support: narrower than the orbits box of grid.default_ranges
-    wide = default_grid(WARM, (96, 64))
+    wide = default_grid(WARM, (128, 96))
     assert th[-1] - th[0] < wide.theta_max - wide.theta_min
     from taichi_gear.analysis.metrics import l1_distance, landscape_metrics
     ex = exact_stationary_pdf(th, ph, WARM)
     l1 = l1_distance(res["arrays"]["pdf_mean"], ex, th, ph)["joint"]
     m, e = res["metrics"], landscape_metrics(ex, th, ph, WARM.beta, WARM.kappa)
-    # measured on 96x64 (about 7 cells per sigma): L1 0.0098, estimate 0.0147, masses within 2e-4, impact rates
-    # within 1.2 %; limits about twice those
-    assert l1 < 0.02 and m["error_estimate"] >= l1
+    # measured on 128x96 (about 10 cells per sigma): L1 0.0034, estimate 0.0077, masses within 8e-5, impact rates
+    # within 0.5 %; limits about twice to three times those
+    assert l1 < 0.007 and m["error_estimate"] >= l1
     for k in ("mass_upper", "mass_lower", "mass_free"):
-        assert m[k] == pytest.approx(e[k], abs=0.002), k
+        assert m[k] == pytest.approx(e[k], abs=3e-4), k
     for k in ("impacts_upper", "impacts_lower"):
-        assert m[k] == pytest.approx(e[k], rel=0.025), k
+        assert m[k] == pytest.approx(e[k], rel=0.012), k
     assert m["residual"] < 1e-8 and m["solver_status"] == "ok" and m["edge_mass"] < 1e-3
     assert 0.5 / WARM.delta < m["relaxation_periods"] < 3 / WARM.delta   # ~ the 1/δ energy relaxation
     assert res["meta"]["status"] in ("ok", "warning"), res["meta"]["message"]
