@@ -124,7 +124,7 @@ def run(args) -> int:
     from taichi_gear.density.checked import run_pi_checked, run_stationary_checked
     from taichi_gear.density.pathint import CHECKPOINT_NAME, steps_per_period
     from taichi_gear.commands.pi import negative_line, report_stationary
-    from taichi_gear.trust import exit_code
+    from taichi_gear.trust import STATUSES, exit_code
 
     tic = time.perf_counter()
     p = args.params
@@ -212,6 +212,6 @@ def run(args) -> int:
     say(f"demo: wrote {path}")
     say(f"demo: P(theta > beta) at t = {periods}: {lm['mass_upper']:.3f}"
         + (f"; stationary: {ls['mass_upper']:.3f} (both at phase 0)" if do_stat else ""))
-    worst = "unreliable" if "unreliable" in statuses.values() else ("warning" if "warning" in statuses.values() else "ok")
+    worst = max(statuses.values(), key=STATUSES.index)
     say(f"{worst}: demo done in {time.perf_counter() - tic:.0f} s; " + ", ".join(f"{k} {v}" for k, v in statuses.items()))
     return exit_code(worst, args.accept_unreliable)

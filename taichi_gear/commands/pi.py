@@ -215,9 +215,8 @@ def report_stationary(r, say, caught, out_dir, say_last=None) -> None:
     lines = summary_lines(m)
     for line in lines[:-1]:
         say(line)
-    g = m["grid"]
-    area = (g["theta_max"] - g["theta_min"]) / g["n_theta"] * (g["phi_max"] - g["phi_min"]) / g["n_phi"]
-    say(negative_line(r["arrays"]["pdf"], area, what="phase 0"))
+    from taichi_gear.grid import Grid
+    say(negative_line(r["arrays"]["pdf"], Grid.from_dict(m["grid"]).cell_area, what="phase 0"))
     for msg in caught.new("\n".join(lines)):
         say(f"warning: {msg}")
     say(f"wrote {out_dir}/result.npz")

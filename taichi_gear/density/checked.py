@@ -76,12 +76,8 @@ def _diffusion_bound(meta) -> float:
     The coarse second solve does not see it where r hardly changes with the cells. Measured at δ = 1.2e-4,
     λ = 1.5e-4 (171x144, 16 cells per σ): r = −0.018, Φ variance −2.1 %, L1 0.0166-0.0186 against the exact PDF,
     where the coarse solve differed by only 0.0048."""
-    r = meta.get("diagnostics", {}).get("r")
-    try:
-        r = float(r)
-    except (TypeError, ValueError):
-        return 0.0
-    return DIFFUSION_L1_FACTOR * abs(r) if math.isfinite(r) else 0.0
+    r = trust._num(meta.get("diagnostics", {}).get("r"))
+    return DIFFUSION_L1_FACTOR * abs(r) if r is not None and math.isfinite(r) else 0.0
 
 
 def _solver_bound(meta, delta: float) -> float:
@@ -236,14 +232,11 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         l1_res = _l1(fine_mean, q, grid)
         split = SPLITTING_FACTOR * params.delta * dt
         merr = metric_errors(mf, cm["metrics"])
-        for k in ("mass_upper", "mass_lower", "mass_free"):
-            if k in merr:
-                merr[k] += 0.5 * split      # a probability moves by at most half the L1 distance
         solver = _solver_bound(m, params.delta) + _solver_bound(cm, params.delta)
         diffusion = _diffusion_bound(m)
         for k in ("mass_upper", "mass_lower", "mass_free"):
             if k in merr:
-                merr[k] += 0.5 * (solver + diffusion)
+                merr[k] += 0.5 * (split + solver + diffusion)   # a probability moves by at most half the L1 distance
         est = dict(l1=l1_res + split + solver + diffusion, l1_resolution=l1_res, splitting=split, solver=solver,
                    diffusion=diffusion, diffusion_r=m["diagnostics"].get("r"),
                    l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
