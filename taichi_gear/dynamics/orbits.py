@@ -14,6 +14,8 @@ Method
    resonance valley) and Levenberg-Marquardt steps are tried together and the best is taken; converged when
    |F| < ``NEWTON_TOL`` (scaled). The valley correction matters: near-conservative resonances make D S^m − I
    strongly non-normal and a plain damped Newton crawls along the curved valley for hundreds of steps.
+   Seeds that stall close to a root (a fixed point whose phase-0 point lies next to Θ = ±β, where the central
+   differences straddle the switch) are refined again for S^m at the section phases ``RETRY_PHASES``.
 3. Minimal period: the smallest divisor d of m with |S^d(x) − x| < ``SAME_POINT_TOL`` — an orbit found with
    m = 2 that is a P(1) orbit is reported with m = 1. Duplicates (the same orbit found from several of its m
    phase-0 points, or for several m) are removed by comparing the sets of their m stroboscopic points.
@@ -22,7 +24,8 @@ Method
    Halse et al. [11]; P(1, 1, 0) bounces once per forcing period on the upper side, P(2, 1, 1) once on each side
    in two forcing periods). A state that never leaves contact is P(1, 0, 0).
 5. Floquet multipliers: eigenvalues μ of D S^m at the orbit by Ridders' extrapolation of central differences
-   (``jacobian_ridders``, error estimate kept); stable when all |μ| < 1. For a weakly damped orbit the margin
+   (``jacobian_ridders``, error estimate kept), at a section phase whose points are away from Θ = ±β
+   (``section_phase``); stable when all |μ| < 1. For a weakly damped orbit the margin
    1 − exp(−δm/2) is ~1e-5..1e-4, so a fixed-step FD is not good enough. Liouville: μ1 μ2 = det D S^m =
    exp(−δ m) (the field is continuous across Θ = ±β, so no saltation factor); ``Orbit.det_error`` keeps that
    check and a warning is issued if it exceeds ``DET_WARN`` or if max |μ| is within the error of 1.
@@ -53,7 +56,7 @@ from taichi_gear.dynamics.deterministic import ENGINES, run_ensemble, search_box
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["Orbit", "OrbitSearch", "find_orbits", "refine", "jacobian", "jacobian_ridders", "floquet", "make_orbit",
-           "contact_seed", "wall_box", "orbits_to_json", "orbits_from_json", "orbit_path", "format_table", "JSON_KEYS"]
+           "contact_seed", "wall_box", "section_phase", "orbits_to_json", "orbits_from_json", "orbit_path", "format_table", "JSON_KEYS"]
 
 SEARCH_SHAPE = (160, 224)     # main start grid (nΘ, nΦ) over search_box at phase 0
 WALL_SHAPE = (60, 60)         # start grid over wall_box(p, m), one per m (small P(m, 1, 0) orbits)
@@ -77,6 +80,12 @@ DET_WARN = 1e-6               # warn when |det D S^m − exp(−δ m)| exceeds t
 RIDDERS_H0 = 3e-3             # Floquet Jacobian: Ridders' extrapolation from this step (scaled) ...
 RIDDERS_CON = 1.4             # ... shrinking by this factor ...
 RIDDERS_NTAB = 16             # ... at most this many steps
+SECTION_PHASES = 16           # candidate section phases j/16 for the Floquet Jacobian (see section_phase)
+SECTION_MIN_DIST = RIDDERS_H0  # phase 0 serves when every phase-0 point is this far (scaled) from Θ = ±β
+RETRY_PHASES = (0.5, 0.25, 0.75)   # Newton is retried at these section phases for seeds that stall ...
+RETRY_MAX_RESIDUAL = 1e-4     # ... with a final residual below this (scaled) ...
+RETRY_NEAR_SWITCH = 4 * 2 * FD_STEP   # ... and a phase-0 point this close (scaled) to Θ = ±β (4 × the FD stencil)
+RETRY_MAXITER = 20            # Newton iterations of a retry (it converges in a few when the section is good)
 JSON_KEYS = ("m", "n_plus", "n_minus", "theta0", "phi0", "floquet", "stable")
 
 
@@ -106,6 +115,9 @@ class Orbit:
         |μ1 μ2 − exp(−δ m)|, the Liouville check of the finite-difference Jacobian.
     jac_error : float
         Ridders' error estimate of the Jacobian entries (scaled units).
+    section : float
+        Section phase in [0, 1) at which the multipliers were computed (``section_phase``; they do not depend
+        on it, but the finite differences need a section whose points are away from Θ = ±β).
     """
 
     m: int
@@ -120,6 +132,7 @@ class Orbit:
     residual: float = field(default=float("nan"), compare=False)
     det_error: float = field(default=float("nan"), compare=False)
     jac_error: float = field(default=float("nan"), compare=False)
+    section: float = field(default=0.0, compare=False)
 
     @property
     def label(self) -> str:
@@ -135,7 +148,8 @@ class Orbit:
         d = self.to_dict()
         d.update(multipliers=[[float(np.real(z)), float(np.imag(z))] for z in self.multipliers],
                  points=[[float(a), float(b)] for a, b in self.points], residual=float(self.residual),
-                 det_error=float(self.det_error), jac_error=float(self.jac_error))
+                 det_error=float(self.det_error), jac_error=float(self.jac_error),
+                 section=float(self.section))
         return d
 
     @classmethod
@@ -145,7 +159,8 @@ class Orbit:
         return cls(m=int(d["m"]), n_plus=int(d["n_plus"]), n_minus=int(d["n_minus"]), theta0=float(d["theta0"]),
                    phi0=float(d["phi0"]), floquet=tuple(float(v) for v in d["floquet"]), stable=bool(d["stable"]),
                    multipliers=mus, points=pts, residual=float(d.get("residual", "nan")),
-                   det_error=float(d.get("det_error", "nan")), jac_error=float(d.get("jac_error", "nan")))
+                   det_error=float(d.get("det_error", "nan")), jac_error=float(d.get("jac_error", "nan")),
+                   section=float(d.get("section", 0.0)))
 
 
 @dataclass(frozen=True)
@@ -169,7 +184,7 @@ class OrbitSearch:
 
 
 # ---------------------------------------------------------------------------------------------- Newton
-def _fd(p, th, ph, m, engine):
+def _fd(p, th, ph, m, engine, t0=0.0):
     """S^m and its scaled FD Jacobian at (th, ph) (arrays (n,)): returns F (n, 2) scaled S^m(x) − x,
     J (n, 2, 2) scaled D S^m. Fourth-order central differences (steps ±h, ±2h, h = FD_STEP scaled):
     a fixed step that is not too small keeps rounding and grazing-free truncation errors below ~1e-8."""
@@ -179,7 +194,7 @@ def _fd(p, th, ph, m, engine):
     offs = np.array([0.0, 1.0, -1.0, 2.0, -2.0])
     T = np.concatenate([th] + [th + o * ht for o in offs[1:]] + [th] * 4)
     P = np.concatenate([ph] * 5 + [ph + o * hp for o in offs[1:]])
-    a, b, _, _ = strobe(T, P, p, m, engine=engine)
+    a, b, _, _ = strobe(T, P, p, m, t0=t0, engine=engine)
     a, b = a.reshape(9, n) / st, b.reshape(9, n) / sp
     F = np.stack([a[0] - th / st, b[0] - ph / sp], axis=1)
 
@@ -203,14 +218,14 @@ def jacobian(p: GearParams, theta, phi, m: int, engine: str = "taichi") -> np.nd
     return J * D[None, :, None] / D[None, None, :]
 
 
-def _resid(p, tt, pp, m, engine):
+def _resid(p, tt, pp, m, engine, t0=0.0):
     """Scaled F = S^m(x) − x at the states (tt, pp) (any shape): returns (Fθ, FΦ) of that shape."""
     st, sp = state_scales(p)
-    a, b, _, _ = strobe(tt.ravel(), pp.ravel(), p, m, engine=engine)
+    a, b, _, _ = strobe(tt.ravel(), pp.ravel(), p, m, t0=t0, engine=engine)
     return ((a - tt.ravel()) / st).reshape(tt.shape), ((b - pp.ravel()) / sp).reshape(tt.shape)
 
 
-def refine(p: GearParams, theta, phi, m: int, engine: str = "taichi", maxiter: int = NEWTON_MAXITER):
+def refine(p: GearParams, theta, phi, m: int, engine: str = "taichi", maxiter: int = NEWTON_MAXITER, t0: float = 0.0):
     """Fixed points of S^m from the seeds (theta, phi) (arrays (n,)): safeguarded Newton, vectorised over seeds.
 
     Near-conservative resonances make G = D S^m − I strongly non-normal (the twist shear): |F| is small
@@ -245,7 +260,7 @@ def refine(p: GearParams, theta, phi, m: int, engine: str = "taichi", maxiter: i
         idx = np.nonzero(alive & ~conv)[0]
         if idx.size == 0:
             break
-        F, J = _fd(p, th[idx], ph[idx], m, engine)
+        F, J = _fd(p, th[idx], ph[idx], m, engine, t0)
         r = np.hypot(F[:, 0], F[:, 1])
         res[idx] = r
         ok = r < NEWTON_TOL
@@ -279,12 +294,12 @@ def refine(p: GearParams, theta, phi, m: int, engine: str = "taichi", maxiter: i
         cap = np.where(nrm > MAX_NEWTON_STEP, MAX_NEWTON_STEP / np.maximum(nrm, 1e-300), 1.0)
         ux = th[idx][None, :] / st + dx * cap                     # scaled candidates
         uy = ph[idx][None, :] / sp + dy * cap
-        fx, fy = _resid(p, ux * st, uy * sp, m, engine)
+        fx, fy = _resid(p, ux * st, uy * sp, m, engine, t0)
         # second-order correction of the Newton candidates onto the valley
         c1 = U[None, :, 0, 0] * fx[:na] + U[None, :, 1, 0] * fy[:na]   # u1 · F(x_t)
         cx = ux[:na] - Vt[None, :, 0, 0] * c1 / S[None, :, 0]
         cy = uy[:na] - Vt[None, :, 0, 1] * c1 / S[None, :, 0]
-        gx, gy = _resid(p, cx * st, cy * sp, m, engine)
+        gx, gy = _resid(p, cx * st, cy * sp, m, engine, t0)
         cand_x = np.concatenate([ux, cx])
         cand_y = np.concatenate([uy, cy])
         rn = np.hypot(np.concatenate([fx, gx]), np.concatenate([fy, gy]))
@@ -300,13 +315,13 @@ def refine(p: GearParams, theta, phi, m: int, engine: str = "taichi", maxiter: i
         alive[idx[~take]] = False
     idx = np.nonzero(~conv)[0]
     if idx.size:
-        fx, fy = _resid(p, th[idx], ph[idx], m, engine)
+        fx, fy = _resid(p, th[idx], ph[idx], m, engine, t0)
         res[idx] = np.hypot(fx, fy)
         conv[idx] = res[idx] < NEWTON_TOL
     return th, ph, res, conv
 
 
-def jacobian_ridders(p: GearParams, theta: float, phi: float, m: int, engine: str = "taichi"):
+def jacobian_ridders(p: GearParams, theta: float, phi: float, m: int, engine: str = "taichi", t0: float = 0.0):
     """D S^m (scaled units) at one phase-0 state by Ridders' extrapolation of central differences.
 
     Steps h_i = ``RIDDERS_H0`` / ``RIDDERS_CON``^i (scaled), i < ``RIDDERS_NTAB``, all evaluated in one batch;
@@ -325,7 +340,7 @@ def jacobian_ridders(p: GearParams, theta: float, phi: float, m: int, engine: st
     h = RIDDERS_H0 / con ** np.arange(nt)
     T = np.concatenate([theta + h * st, theta - h * st, np.full(2 * nt, theta)])
     P = np.concatenate([np.full(2 * nt, phi), phi + h * sp, phi - h * sp])
-    a, b, _, _ = strobe(T, P, p, int(m), engine=engine)
+    a, b, _, _ = strobe(T, P, p, int(m), t0=t0, engine=engine)
     a, b = a / st, b / sp
     J = np.empty((2, 2))
     err = np.empty(2)
@@ -349,7 +364,7 @@ def jacobian_ridders(p: GearParams, theta: float, phi: float, m: int, engine: st
     return J, err
 
 
-def floquet(p: GearParams, theta: float, phi: float, m: int, engine: str = "taichi"):
+def floquet(p: GearParams, theta: float, phi: float, m: int, engine: str = "taichi", t0: float = 0.0):
     """Floquet multipliers of the period-m orbit through the phase-0 point (theta, phi).
 
     Returns
@@ -361,7 +376,7 @@ def floquet(p: GearParams, theta: float, phi: float, m: int, engine: str = "taic
     jac_error : float
         Ridders' error estimate of the Jacobian (largest column).
     """
-    J, err = jacobian_ridders(p, float(theta), float(phi), int(m), engine)
+    J, err = jacobian_ridders(p, float(theta), float(phi), int(m), engine, t0)
     mu = np.linalg.eigvals(J)
     mu = mu[np.argsort(-np.abs(mu), kind="stable")]
     return mu, abs(float(np.linalg.det(J)) - math.exp(-p.delta * m)), float(np.max(err))
@@ -389,11 +404,69 @@ def make_orbit(p: GearParams, theta: float, phi: float, m: int, engine: str = "t
             th0, ph0 = float(x[0]), float(y[0])
             pts = ((th0, ph0),) + pts[1:]
     F, _ = _fd(p, np.array([th0]), np.array([ph0]), d, engine)
-    mu, derr, jerr = floquet(p, th0, ph0, d, engine)
+    tau, (ta, pa) = section_phase(p, th0, ph0, d)
+    mu, derr, jerr = floquet(p, ta, pa, d, engine, t0=tau)
     mods = tuple(float(v) for v in np.abs(mu))
     return Orbit(m=d, n_plus=npl, n_minus=nmi, theta0=th0, phi0=ph0, floquet=mods, stable=bool(max(mods) < 1.0),
                  multipliers=tuple(complex(z) for z in mu), points=pts, residual=float(np.hypot(*F[0])),
-                 det_error=derr, jac_error=jerr)
+                 det_error=derr, jac_error=jerr, section=tau)
+
+
+def section_phase(p: GearParams, theta: float, phi: float, m: int):
+    """A section phase for the finite differences of S^m along the orbit through the phase-0 point (theta, phi).
+
+    S^m is smooth wherever the orbit crosses Θ = ±β transversally, but a central difference whose steps start on
+    both sides of a switching line (a section point closer to ±β than the step) is not: the Jacobian of a grazing
+    P(2, 3, 0) orbit at δ = 0.5e-4, whose phase-0 point lies 7e-8 below β, came out with |μ| = 1.0225 and
+    |det − exp(−δm)| = 0.046 at phase 0, and |μ| = 0.99995, det error 5e-13 at phase 0.5. The multipliers do
+    not depend on the section, so phase 0 is kept when each of its points is at least ``SECTION_MIN_DIST``
+    (scaled, Ridders' largest step) from ±β, and otherwise the phase j/``SECTION_PHASES`` whose points are
+    farthest from ±β is used.
+
+    Returns
+    -------
+    tau : float
+        The phase.
+    (theta_tau, phi_tau) : floats
+        The orbit's state at time tau.
+    """
+    from taichi_gear.dynamics.flowmap import trajectory
+    st, _ = state_scales(p)
+    t, TH, PH = trajectory(float(theta), float(phi), 0.0, float(m), 1.0 / SECTION_PHASES, p)
+    dist = np.abs(np.abs(TH[:-1]) - p.beta).reshape(int(m), SECTION_PHASES).min(axis=0) / st
+    j = 0 if dist[0] >= SECTION_MIN_DIST else int(np.argmax(dist))
+    return j / SECTION_PHASES, (float(TH[j]), float(PH[j]))
+
+
+def _retry_at_shifted_sections(p, x, y, res, ok, m, engine):
+    """Newton again at the phases ``RETRY_PHASES`` for the seeds that stalled near a root (residual below
+    ``RETRY_MAX_RESIDUAL``) with one of their m phase-0 points within ``RETRY_NEAR_SWITCH`` of Θ = ±β: there the
+    finite-difference Jacobian of S^m is wrong (``section_phase``), so the seed is moved to phase tau, refined for
+    S^m at tau and moved back to phase 0 (time 1). Updates x, y, res, ok in place; returns the number of seeds
+    it converged."""
+    from taichi_gear.dynamics.flowmap import flow
+    st, _ = state_scales(p)
+    cand = np.nonzero(~ok & (res < RETRY_MAX_RESIDUAL))[0]
+    if cand.size == 0:
+        return 0
+    e = run_ensemble(x[cand], y[cand], p, m, m, engine=engine)
+    near = (np.abs(np.abs(e.theta[:, :m]) - p.beta) / st).min(axis=1) < RETRY_NEAR_SWITCH
+    retry = np.zeros_like(ok)
+    retry[cand[near]] = True
+    n_new = 0
+    for tau in RETRY_PHASES:
+        idx = np.nonzero(retry & ~ok)[0]
+        if idx.size == 0:
+            break
+        a, b = flow(x[idx], y[idx], 0.0, tau, p)
+        a, b, r, c = refine(p, a, b, m, engine=engine, maxiter=RETRY_MAXITER, t0=tau)
+        if not c.any():
+            continue
+        a0, b0 = flow(a[c], b[c], tau, 1.0 - tau, p)
+        sel = idx[c]
+        x[sel], y[sel], res[sel], ok[sel] = a0, b0, r[c], True
+        n_new += int(c.sum())
+    return n_new
 
 
 def _near(a: float, b: float, q: Orbit, st, sp) -> bool:
@@ -507,6 +580,7 @@ def find_orbits(p: GearParams, max_period: int = 4, *, shape=SEARCH_SHAPE, box=N
             n_conv[m] = 0
             continue
         x, y, res, ok = refine(p, s_th, s_ph, m, engine=engine)
+        _retry_at_shifted_sections(p, x, y, res, ok, m, engine)
         n_conv[m] = int(ok.sum())
         for a, b in zip(x[ok], y[ok]):
             if any(_near(float(a), float(b), q, st, sp) for q in found):

@@ -170,6 +170,27 @@ def test_low_damping_orbits_of_periods_1_to_4(ti_cpu):
         assert abs(np.prod(o.multipliers) - math.exp(-LD.delta * o.m)) < 1e-8
 
 
+def test_grazing_orbit_found_and_classified_at_a_shifted_section(ti_cpu):
+    """δ = 0.5e-4 has a stable P(2, 3, 0) whose phase-0 point lies ~7e-8 below β: the central differences at
+    phase 0 straddle the switch, so Newton stalls there (residual ~1e-6) and the phase-0 Jacobian is wrong
+    (measured |μ| = 1.0225, |det − e^(−2δ)| = 0.046). Retried at phase 0.5 the seed converges, and the multipliers
+    computed at a section away from ±β are e^(−δ) with the Liouville product to round-off."""
+    seed_th, seed_ph = np.array([5.99914e-4]), np.array([1.28907e-4])
+    x, y, res, ok = orb.refine(LD, seed_th, seed_ph, 2)
+    assert not ok[0] and res[0] < orb.RETRY_MAX_RESIDUAL          # the phase-0 Newton stalls next to the root
+    assert orb._retry_at_shifted_sections(LD, x, y, res, ok, 2, "taichi") == 1
+    o = orb.make_orbit(LD, float(x[0]), float(y[0]), 2)
+    assert (o.m, o.n_plus, o.n_minus, o.stable) == (2, 3, 0, True), o
+    assert abs(abs(o.theta0) - LD.beta) < 1e-6 and o.section != 0.0
+    assert abs(np.prod(o.multipliers) - math.exp(-2 * LD.delta)) < 1e-10
+    assert np.allclose(o.floquet, math.exp(-LD.delta), rtol=0, atol=1e-9)
+    # the phase-0 Jacobian is the one that fails; section_phase keeps phase 0 when it is safe
+    _, derr0, _ = orb.floquet(LD, o.theta0, o.phi0, 2)
+    assert derr0 > 1e-3
+    t1 = orb.contact_seed(T1)
+    assert orb.section_phase(T1, *t1, 1)[0] == 0.0
+
+
 # ---------------------------------------------------------------------------------------------- output, input
 def test_json_round_trip(t1_search, tmp_path):
     text = orb.orbits_to_json(t1_search.orbits, tmp_path / "o.json")

@@ -18,7 +18,7 @@ pytestmark = pytest.mark.slow
 CASES = {"table1": GearParams(eps=1e-4, lam=0.0), "low-damping": GearParams(delta=0.5e-4, eps=1e-4, lam=0.0)}
 MAX_PERIOD = 4
 # measured: max relative difference of the multiplier moduli 5.8e-10 (Table 1, 11 orbits) and 1.8e-8 (δ = 0.5e-4,
-# 34 orbits); the tolerance leaves a margin of ~50 and is far below the stability margin 1 − exp(−δm/2) >= 2.5e-5
+# 35 orbits); the tolerance leaves a margin of ~50 and is far below the stability margin 1 − exp(−δm/2) >= 2.5e-5
 MU_RTOL = 1e-6
 DET_TOL = 1e-9          # det of the DOP853 monodromy vs exp(−δm): rtol 1e-12 over <= 4 periods
 RETURN_TOL = 1e-8       # scaled |S^m(x) − x| by DOP853 at the package's orbit point (the search converges to 1e-12)
@@ -88,20 +88,25 @@ def test_no_saltation_jump_at_the_switching_lines(search):
     assert err < 1e-3
 
 
-# stable orbits found (measured, default search grids): Table 1 11 orbits, 6 stable; δ = 0.5e-4 34 orbits, 16 stable
-# (4, 2, 7, 3 for m = 1..4)
-MIN_STABLE = {3e-4: (6, set()), 0.5e-4: (16, {1, 2, 3, 4})}
+# stable orbits found (measured, default search grids): Table 1 11 orbits, 6 stable; δ = 0.5e-4 35 orbits, 17 stable
+# (4, 3, 7, 3 for m = 1..4), among them the grazing P(2, 3, 0) (phase-0 point 7e-8 below β)
+MIN_STABLE = {3e-4: (6, set()), 0.5e-4: (17, {1, 2, 3, 4})}
+GRAZING = {0.5e-4: [(2, 3, 0)]}
 
 
 def test_search_finds_the_stable_orbits(search):
     """Every stable orbit is confirmed periodic and stable by the tangent integration above; this checks that the
     search still finds as many as measured, and for δ = 0.5e-4 (Fig. 4) stable orbits of every m = 1..4. An
     independent search is reported to find one more stable period-2 orbit near the grazing boundary Θ ≈ β at
-    δ = 0.5e-4 that this search misses (not found yet: extra starts at (±β, |Φ| <= v_orbit/2) at 64 phases, and
-    dense grids around β for m = 2, 3, found nothing new)."""
+    δ = 0.5e-4 than the search found before its Newton retries at shifted sections: the stable P(2, 3, 0) whose
+    phase-0 point lies next to β. It must be among the stable orbits, with its phase-0 point within 1e-6 of β."""
     p, res = search
     n_min, periods = MIN_STABLE[p.delta]
     stable = [o for o in res.orbits if o.stable]
     print(f"\n{len(res.orbits)} orbits, {len(stable)} stable")
     assert len(stable) >= n_min, orb.format_table(res.orbits)
     assert periods <= {o.m for o in stable}
+    for m, npl, nmi in GRAZING.get(p.delta, []):
+        hits = [o for o in stable if (o.m, o.n_plus, o.n_minus) == (m, npl, nmi)
+                and min(abs(abs(a) - p.beta) for a, _ in o.points) < 1e-6]
+        assert hits, orb.format_table(res.orbits)
