@@ -10,13 +10,15 @@ period, snapshots, marginals and the per-step bookkeeping (mass, mass that left 
 values). Checkpoints go to DIR/checkpoint.npz; ``--resume`` continues from there.
 
 With --stationary the asymptotic periodic PDF is solved for directly (the fixed point of the one-period
-operator); it has no periods to step, so --periods, --resume and --checkpoint-every are refused there, and its
-default step is dt = 0.25 (fewer, longer steps are more accurate for the fixed point).
+operator); it has no periods to step, so --periods and --checkpoint-every are refused there, and its default
+step is dt = 0.25 (fewer, longer steps are more accurate for the fixed point). Its solver states go to
+DIR/stationary_state/ while it runs (every minute), and ``--stationary --resume`` continues an interrupted solve.
 
 Examples:
   taichi-gear pi --out outputs/pi --periods 100
   taichi-gear pi --out outputs/pi --resume                      (continue to the periods first asked for)
   taichi-gear pi --out outputs/stationary --stationary
+  taichi-gear pi --out outputs/stationary --stationary --resume   (continue an interrupted solve)
 """
 from __future__ import annotations
 
@@ -63,7 +65,8 @@ def add_arguments(p):
     p.add_argument("--clip-negative", action="store_true", help="zero negative values after every step (recorded)")
     p.add_argument("--no-cache", action="store_true", help="compute the flow in every step (no periodic cache)")
     p.add_argument("--resume", action="store_true",
-                   help="continue from DIR/checkpoint.npz (an error when there is none)")
+                   help="continue from DIR/checkpoint.npz (--stationary: from DIR/stationary_state/); an error when "
+                        "there is none")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--stationary", action="store_true",
                    help="solve for the asymptotic periodic PDF (fixed point of the one-period operator) instead of stepping")
@@ -128,13 +131,12 @@ def run(args) -> int:
     params = args.params
     shape, tr, pr = _explicit(args)
     if args.stationary:
-        given = [o for o, v in (("--periods", args.periods), ("--resume", args.resume or None),
-                                ("--checkpoint-every", args.checkpoint_every),
+        given = [o for o, v in (("--periods", args.periods), ("--checkpoint-every", args.checkpoint_every),
                                 ("--renormalise", args.renormalise or None),
                                 ("--clip-negative", args.clip_negative or None)) if v is not None]
         if given:
             raise ParamError(f"{given[0]} does not apply to --stationary (it solves for the fixed point directly, "
-                             f"with no periods to step or resume); allowed: leave it out")
+                             f"with no periods to step); allowed: leave it out")
     dt = args.dt if args.dt is not None else (None if args.stationary else DEFAULT_DT)
     if dt is not None:
         steps_per_period(dt)
@@ -149,7 +151,12 @@ def run(args) -> int:
     init = parse_init(args.init, params)
     out = Path(args.out)
     periods = args.periods
-    if args.resume:
+    if args.resume and args.stationary:
+        from taichi_gear.density.checked import CHECKPOINT_DIR
+        if not (out / CHECKPOINT_DIR).is_dir():
+            raise ParamError(f"--resume: no stationary solver state in {str(out)!r} ({CHECKPOINT_DIR}/ missing: the "
+                             f"run finished or never started); run without --resume to start afresh")
+    elif args.resume:
         first = _checkpoint_periods(out)
         if periods is None:
             if first is None:
@@ -232,6 +239,7 @@ def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
                                    arnoldi_tol=args.arnoldi_tol, tol=args.tol, method=args.method,
                                    estimate=args.error_estimate != "off",
                                    out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto",
+                                   resume=args.resume,
                                    progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)))
     report_stationary(r, lambda s: print(f"stationary: {s}"), caught, args.out, say_last=print)
     return exit_code(r["meta"]["status"], args.accept_unreliable)

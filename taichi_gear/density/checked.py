@@ -14,8 +14,10 @@ affordable, the same coarse-resolution error estimate of the final PDF.
 from __future__ import annotations
 
 import math
+import shutil
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -29,6 +31,7 @@ __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors
 
 SPLITTING_FACTOR = 1.0    # bound δΔt·this on the L1 error the transport/noise splitting leaves (measured <= 0.92 δΔt
 #                          at δ = 8.6e-3..3e-2 after the half-noise correction; invisible to the coarse solve)
+CHECKPOINT_DIR = "stationary_state"   # run_stationary_checked: the solver states of its solves, while they run
 PILOT_TOL = dict(arnoldi=1e-8, twolevel=1e-6)   # solver tolerance of the pilot solve (it only places the box)
 ESTIMATE_BUDGET_NODE_STEPS = 1e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
 METRIC_LABELS = (("mass_upper", "P(theta > beta)"), ("mass_lower", "P(theta < -beta)"), ("mass_free", "free play"),
@@ -138,7 +141,8 @@ def coarse_dt(dt: float) -> float:
     return 1.0 / int(round(1.0 / dt))
 
 
-def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method="arnoldi", progress=False):
+def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method="arnoldi", progress=False,
+           checkpoint=None, resume=False):
     from taichi_gear.density.stationary import run_stationary
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -147,7 +151,7 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
             from taichi_gear.initial import default_init
             p0 = default_init(params).pdf(grid)
         r = run_stationary(params, grid, dt=dt, interp=interp, flow=flow, init=p0, arch=arch, cache=cache,
-                           tol=arnoldi_tol, method=method, progress=progress)
+                           tol=arnoldi_tol, method=method, progress=progress, checkpoint=checkpoint, resume=resume)
     r["meta"]["warnings"] = [str(w.message) for w in caught]
     return _corrected(r, params, grid, dt)
 
@@ -155,7 +159,7 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
 def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
                            flow="exact", init=None, arnoldi_tol=None, tol=trust.DEFAULT_TOL, estimate=True,
                            n_sigma=None, max_nodes=autogrid.MAX_NODES_STATIONARY, out_dir=None,
-                           arch=None, cache="auto", progress=None, method="arnoldi") -> dict:
+                           arch=None, cache="auto", progress=None, method="arnoldi", resume=False) -> dict:
     """Stationary periodic PDF with the grid chosen from the physics, an error estimate and an earned status.
 
     Parameters
@@ -169,6 +173,10 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     tol : tolerance on the L1 error estimate (status 'unreliable' above it, 'warning' above tol/2)
     estimate : make the coarse second solve (False: the status says 'no error estimate')
     progress : callable(str) or None, told what is being solved
+    out_dir, resume : with ``out_dir``, each solve (pilot, fine, error-estimate) saves its solver state in
+        ``out_dir/CHECKPOINT_DIR`` while it runs; ``resume=True`` continues from there (a finished solve is not
+        repeated; the result has the same bits as an uninterrupted run). The states are removed when the result
+        is saved.
 
     Returns
     -------
@@ -182,6 +190,14 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     t0 = time.perf_counter()
     if dt is not None:
         steps_per_period(dt)
+    ck_dir = None if out_dir is None else Path(out_dir) / CHECKPOINT_DIR
+    if resume and (ck_dir is None or not ck_dir.is_dir()):
+        from taichi_gear.params import ParamError
+        raise ParamError(f"resume: no stationary solver state in {ck_dir} (out_dir = {out_dir}); allowed: the "
+                         f"out_dir of an interrupted stationary run")
+
+    def ck(stage):
+        return None if ck_dir is None else ck_dir / f"{stage}_{method}.npz"
     choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range,
                                         phi_range=phi_range, shape=shape)
     dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
@@ -191,7 +207,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         pg = autogrid.coarse_of(choice.grid, 0.5)
         say(f"pilot solve for the support on {pg.n_theta}x{pg.n_phi}")
         ptol = PILOT_TOL[method] if arnoldi_tol is None else max(arnoldi_tol, PILOT_TOL[method])
-        pr = _solve(params, pg, dt, interp, flow, None, ptol, arch, cache, method=method)
+        pr = _solve(params, pg, dt, interp, flow, None, ptol, arch, cache, method=method, checkpoint=ck("pilot"),
+                    resume=resume)
         tr2, pr2 = autogrid.refit_box(pr["arrays"]["pdf_mean"], pg)
         tr2 = (min(tr2[0], choice.grid.theta_min) if tr2[0] <= pg.theta_min + 3 * pg.dtheta else tr2[0],
                max(tr2[1], choice.grid.theta_max) if tr2[1] >= pg.theta_max - 3 * pg.dtheta else tr2[1])
@@ -214,7 +231,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     if init is None and pilot is not None:
         init = _warm_start(pr["arrays"]["pdf"], pg, grid)       # the pilot's fixed point: fewer solver periods
     say(f"solving on {grid.n_theta}x{grid.n_phi}, dt {dt:g}")
-    fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=method)
+    fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=method,
+                  checkpoint=ck("fine"), resume=resume)
     a, m = fine["arrays"], fine["meta"]
     est = None
     if estimate and params.lam > 0:
@@ -222,7 +240,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         cdt = coarse_dt(dt)
         say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
         c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
-        coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method)
+        coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
+                        checkpoint=ck("coarse"), resume=resume)
         ca, cm = coarse["arrays"], coarse["meta"]
         from taichi_gear.analysis.metrics import landscape_metrics
         stride = int(round(cdt / dt))
@@ -263,9 +282,12 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
              error_estimate=est, tol=tol, arnoldi_tol=arnoldi_tol, negative_fraction=neg, edge_mass=edge,
              **v.to_dict())
     m["timings"]["wall_total_s"] = time.perf_counter() - t0
+    if resume:
+        m["resumed"] = True
     if out_dir is not None:
         from taichi_gear.io import save_result
         save_result(out_dir, a, m)
+        shutil.rmtree(ck_dir, ignore_errors=True)     # the result is on disk: the solver states are not needed
     return dict(arrays=a, meta=m, verdict=v)
 
 

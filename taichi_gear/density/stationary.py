@@ -31,6 +31,7 @@ MAX_RESTARTS = 400  # ARPACK restart cap
 METHODS = ("arnoldi", "twolevel")  # solve_pi_stationary routes (aggregation.py: the two-level one)
 DEFAULT_METHOD = "arnoldi"          # the route that reaches the tight default tolerance (scripts/bench_stationary.py)
 DEFAULT_TOL = {"arnoldi": 1e-10, "twolevel": 1e-6}
+ARNOLDI_CHECKPOINT_NAME = "arnoldi_checkpoint.npz"   # the ARPACK state of an 'arnoldi' solve in a run directory
 PROGRESS_SECONDS = 5.0  # Arnoldi: a progress line on stderr at most this often
 SUSPECT_NEGATIVE = 0.05  # a fixed point with more negative mass (fraction of Σ|p|) than this is flagged 'suspect'
 
@@ -100,7 +101,8 @@ def _orient(v, w):
 
 
 def dominant_eigenpair(apply, n, *, p0=None, weights=1.0, tol=1e-10, k=N_EIG, ncv=ARPACK_NCV,
-                       maxiter=MAX_RESTARTS, progress=False) -> StationaryResult:
+                       maxiter=MAX_RESTARTS, progress=False, checkpoint=None, resume=False,
+                       fingerprint="") -> StationaryResult:
     """Dominant eigenvector of the linear operator ``apply`` (R^n -> R^n) by restarted Arnoldi.
 
     Parameters
@@ -109,19 +111,42 @@ def dominant_eigenpair(apply, n, *, p0=None, weights=1.0, tol=1e-10, k=N_EIG, nc
     p0 : start vector (e.g. a time-stepped PDF); a good one saves restarts
     weights : cell area (scalar or (n,)) used for the normalisation Σ p w = 1
     tol : ARPACK relative accuracy of the Ritz values; the returned ``residual`` is measured independently
+    checkpoint, resume, fingerprint : the ARPACK state is saved in ``checkpoint`` (npz, ``arnoldi``) at most every
+        ``arnoldi.CHECKPOINT_SECONDS`` and at the end; ``resume`` continues from it (same ``fingerprint``) and
+        returns the same bits as an uninterrupted solve
     """
     from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
+    from taichi_gear.density import arnoldi
 
     t0 = time.perf_counter()
-    counted = _Counted(lambda x: np.asarray(apply(np.asarray(x, dtype=np.float64)), dtype=np.float64), progress)
-    op = LinearOperator((n, n), matvec=counted, dtype=np.float64)
+    mv = lambda x: np.asarray(apply(np.asarray(x, dtype=np.float64)), dtype=np.float64)  # noqa: E731
     k = max(1, min(k, n - 2))
     ncv = max(min(ncv, n - 1), 2 * k + 1)
     # a deterministic start (ARPACK's default is random): the same call gives the same answer
     v0 = np.ones(n) if p0 is None else np.asarray(p0, dtype=np.float64).ravel()
     status, message = "ok", "converged"
+    resumable = arnoldi.available()
+    if not resumable and checkpoint is not None:
+        warnings.warn("this SciPy keeps ARPACK's state out of reach: the Arnoldi solve runs without checkpoints "
+                      "(the C translation of ARPACK in recent SciPy has them)", RuntimeWarning)
+    ra = None
     try:
-        vals, vecs = eigs(op, k=k, which="LM", v0=v0, tol=tol, ncv=ncv, maxiter=maxiter)
+        if resumable:
+            ra = arnoldi.ResumableArnoldi(mv, n, k=k, ncv=ncv, v0=v0, tol=tol, maxiter=maxiter,
+                                          checkpoint=checkpoint, fingerprint=fingerprint)
+
+            def say(r):
+                print(f"arnoldi: {r.applications} applications, restart {r.restarts}/{maxiter}, "
+                      f"{time.perf_counter() - t0:.1f} s elapsed" +
+                      (f" (resumed at {r.resumed_from})" if r.resumed_from else "") +
+                      (f", checkpoint {r.checkpoint.name}" if r.checkpoint is not None else ""),
+                      file=sys.stderr, flush=True)
+            vals, vecs = ra.run(resume=resume, on_progress=say if progress else None,
+                                progress_seconds=PROGRESS_SECONDS)
+        else:  # pragma: no cover - depends on the SciPy version
+            counted = _Counted(mv, progress)
+            op = LinearOperator((n, n), matvec=counted, dtype=np.float64)
+            vals, vecs = eigs(op, k=k, which="LM", v0=v0, tol=tol, ncv=ncv, maxiter=maxiter)
     except ArpackNoConvergence as e:
         vals, vecs = e.eigenvalues, e.eigenvectors
         status, message = "not-converged", f"ARPACK did not converge ({len(vals)} of {k} eigenvalues)"
@@ -133,7 +158,7 @@ def dominant_eigenpair(apply, n, *, p0=None, weights=1.0, tol=1e-10, k=N_EIG, nc
     w = np.broadcast_to(np.asarray(weights, dtype=float).ravel() if np.ndim(weights) else weights, (n,))
     p = _orient(vecs[:, 0], w)
     mu = complex(vals[0])
-    applications = counted.n
+    applications = ra.applications if ra is not None else counted.n
     res, ap = residual_l1(apply, p, mu.real)
     res_fixed = float(np.abs(ap / np.sum(ap * w) - p).sum() / np.abs(p).sum())
     mu2 = complex(vals[1]) if len(vals) > 1 else None
@@ -190,7 +215,9 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     method : 'arnoldi' (restarted Arnoldi on P, ``dominant_eigenpair``) or 'twolevel' (energy-shell two-level
         cycles, ``aggregation.solve_twolevel``)
     progress : progress lines on stderr ('twolevel': residual and ETA per cycle; 'arnoldi': applications)
-    checkpoint, resume, fingerprint : 'twolevel' only: solver-state file, continue from it, run fingerprint
+    checkpoint, resume, fingerprint : solver-state file, continue from it, run fingerprint (both methods; the
+        file layouts differ: ``aggregation.CHECKPOINT_NAME`` for 'twolevel', ``ARNOLDI_CHECKPOINT_NAME`` for
+        'arnoldi')
 
     Returns
     -------
@@ -252,7 +279,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
             per = 1.0
             method_name = "arnoldi-period"
         r = dominant_eigenpair(apply, n, p0=p0.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv,
-                               progress=progress)
+                               progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint)
     p = r.p.reshape(shape)
     # every phase of the period, renormalised (the operator's small mass defect is not physics)
     phases = np.empty((K,) + shape)
@@ -279,7 +306,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
 
 def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=None, out_dir=None,
                    arch=None, cache="auto", warm_periods=0, method=DEFAULT_METHOD, progress=True,
-                   resume=False) -> dict:
+                   resume=False, checkpoint=None) -> dict:
     """Stationary periodic PDF on ``grid`` (``taichi-gear pi --stationary``), saved in the ``run_pi`` layout.
 
     Arrays: theta, phi, pdf (phase 0), pdf_mean (period average), phases (K, Nθ, NΦ), marginals of both,
@@ -287,8 +314,9 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     the numerical-diffusion diagnostic of the stationary PDF.
 
     ``method`` picks the route of ``solve_pi_stationary``; ``init=None`` starts Arnoldi from the Fig. 6 PDF and the
-    two-level solver from the ε = 0 Boltzmann PDF. The two-level solver saves its state in
-    ``out_dir/stationary_checkpoint.npz`` and ``resume=True`` continues from it.
+    two-level solver from the ε = 0 Boltzmann PDF. The solver saves its state in ``checkpoint`` (default, when
+    ``out_dir`` is given: ``out_dir/stationary_checkpoint.npz`` for 'twolevel', ``out_dir/arnoldi_checkpoint.npz``
+    for 'arnoldi') and ``resume=True`` continues from it; a resumed solve gives the same bits.
     """
     from taichi_gear.density import diagnostics as diag_mod
     from taichi_gear.analysis.metrics import landscape_metrics, marginals
@@ -318,13 +346,17 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
         p0 = op.period(p0)
     ck = None
     fp = ""
-    if method == "twolevel" and out_dir is not None:
+    if checkpoint is not None or out_dir is not None:
+        import hashlib
         import json as _json
         from pathlib import Path
         from taichi_gear.density.aggregation import CHECKPOINT_NAME
-        ck = Path(out_dir) / CHECKPOINT_NAME
+        name = CHECKPOINT_NAME if method == "twolevel" else ARNOLDI_CHECKPOINT_NAME
+        ck = Path(checkpoint) if checkpoint is not None else Path(out_dir) / name
+        start = hashlib.sha256(np.ascontiguousarray(p0, dtype=np.float64).tobytes()).hexdigest()[:16]
         fp = _json.dumps(dict(params=params.to_dict(), grid=grid.to_dict(), dt=op.dt, interp=interp, flow=flow,
-                              init=init_spec, warm_periods=int(warm_periods), tol=tol), sort_keys=True)
+                              init=init_spec, warm_periods=int(warm_periods), tol=tol, method=method,
+                              start=start), sort_keys=True)
     r = solve_pi_stationary(op, p0=p0, tol=tol, method=method, progress=progress, checkpoint=ck, resume=resume,
                             fingerprint=fp)
     wall = time.perf_counter() - t0

@@ -209,7 +209,7 @@ def test_demo_rerun_with_other_set_is_fresh_and_resume_explains(tmp_path, capsys
 
 
 # ---- 5. --stationary options ------------------------------------------------------------------------------
-@pytest.mark.parametrize("extra, word", [(["--periods", "5"], "--periods"), (["--resume"], "--resume"),
+@pytest.mark.parametrize("extra, word", [(["--periods", "5"], "--periods"),
                                           (["--checkpoint-every", "3"], "--checkpoint-every"),
                                           (["--clip-negative"], "--clip-negative")])
 def test_stationary_rejects_stepping_options(tmp_path, capsys, extra, word):
@@ -217,6 +217,12 @@ def test_stationary_rejects_stepping_options(tmp_path, capsys, extra, word):
     assert cli.main(["pi", "--out", str(out), "--stationary", "--grid", "16x12"] + extra) == 2
     _one_line_error(capsys, word, "does not apply to --stationary")
     assert not out.exists()
+
+
+def test_stationary_resume_without_state_fails_at_once(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert cli.main(["pi", "--out", str(out), "--stationary", "--grid", "16x12", "--resume"]) == 2
+    _one_line_error(capsys, "--resume", "no stationary solver state")
 
 
 def test_stationary_default_dt_and_each_warning_once(tmp_path, capsys, ti_cpu):
