@@ -13,9 +13,9 @@ def main(out="outputs/api", shape=None, paths=100_000, periods=100):
     import taichi_gear as tg
     p = tg.GearParams(eps=0.0, delta=3e-3, lam=1e-4)               # dimensionless, Table 1 otherwise
     st = tg.run_stationary_checked(p, shape=shape, out_dir=f"{out}/stationary")
-    print(st["verdict"].status, st["verdict"].reason)              # ok / warning / unreliable, and why
-    print({k: round(v, 4) for k, v in st["meta"]["metrics"].items() if k.startswith("mass_")})
-    grid = tg.Grid.from_dict(st["meta"]["grid"])                   # the grid the solver chose
+    print(st.status, st.message)                                   # ok / warning / unreliable, and why
+    print({k: round(v, 4) for k, v in st.meta["metrics"].items() if k.startswith("mass_")})
+    grid = tg.Grid.from_dict(st.meta["grid"])                   # the grid the solver chose
     start = f"gauss:{p.beta + p.contact_offset},0,{p.sigma_theta},{p.sigma_phi}"   # near the contact equilibrium
     mc = tg.run_mc(p, grid, dt=0.05, periods=periods, paths=paths, init=start, out_dir=f"{out}/mc")
     print(mc.status, "MC region masses lower/free/upper:", mc.arrays["region_mass"])

@@ -83,7 +83,7 @@ def run_point(kw, n_sigma=None, max_nodes=None, tol=None, method=None):
         warnings.simplefilter("ignore")
         r = run_stationary_checked(p, **opts)
     wall = time.perf_counter() - t0
-    a, m = r["arrays"], r["meta"]
+    a, m = r.arrays, r.meta
     th, ph = a["theta"], a["phi"]
     ex = exact_stationary_pdf(th, ph, p)
     l1 = l1_distance(a["pdf_mean"], ex, th, ph)["joint"]

@@ -43,14 +43,14 @@ def main(argv=None):
         t = time.perf_counter()
         d = run_stationary_checked(p, method=args.method)
         wd = time.perf_counter() - t
-        ns = args.finer * n_sigma_rule(p.delta, d["meta"]["dt"])
+        ns = args.finer * n_sigma_rule(p.delta, d.meta["dt"])
         t = time.perf_counter()
-        f = run_stationary_checked(p, method=args.method, n_sigma=ns, estimate=False, dt=d["meta"]["dt"])
+        f = run_stationary_checked(p, method=args.method, n_sigma=ns, estimate=False, dt=d.meta["dt"])
         wf = time.perf_counter() - t
-    md, mf = d["meta"], f["meta"]
+    md, mf = d.meta, f.meta
     est = md["error_estimate"] or {}
     gd, gf = Grid.from_dict(md["grid"]), Grid.from_dict(mf["grid"])
-    l1 = l1_distance(d["arrays"]["pdf_mean"], prolong(f["arrays"]["pdf_mean"], gf, gd), gd.theta, gd.phi)["joint"]
+    l1 = l1_distance(d.arrays["pdf_mean"], prolong(f.arrays["pdf_mean"], gf, gd), gd.theta, gd.phi)["joint"]
     print(f"parameters: {p.to_dict()}; method {args.method}")
     print(f"default: {gd.n_theta}x{gd.n_phi}, dt {md['dt']:g}, status {md['status']} ({md['message']}), {wd:.0f} s")
     print(f"finer:   {gf.n_theta}x{gf.n_phi} ({ns:.1f} cells per sigma), status {mf['status']}, {wf:.0f} s")

@@ -68,7 +68,8 @@ class RunResult:
 
     ``status`` (a ``Status``) and a one-line ``message`` that gives the reason; the saved ``arrays`` and
     ``meta`` (meta.json carries ``status`` and ``message`` at its top level too); ``out_dir``, the directory
-    written (None when nothing was saved).
+    written (None when nothing was saved); ``verdict``, the ``trust.Verdict`` behind an earned status (the checked
+    runs), else None.
     """
 
     status: Status
@@ -76,6 +77,7 @@ class RunResult:
     arrays: dict = field(repr=False)
     meta: dict = field(repr=False)
     out_dir: str | None = None
+    verdict: object = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "status", Status.parse(self.status))

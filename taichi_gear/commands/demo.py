@@ -196,10 +196,10 @@ def run(args) -> int:
                                             progress=None if args.quiet else (lambda s: say(f"demo: stationary: {s}")))
             report_stationary(st, lambda s: say(f"demo: stationary {s}"), caught, sdir)
             (sdir / SETTINGS_FILE).write_text(json.dumps(settings))
-        statuses["stationary solve"] = st["meta"]["status"]
-        sgrid = Grid.from_dict(st["meta"]["grid"])
-        pdf_st = st["arrays"]["pdf"]
-        parts.append(("stationary periodic PDF, phase 0", sgrid, pdf_st, st["meta"]["status"]))
+        statuses["stationary solve"] = st.meta["status"]
+        sgrid = Grid.from_dict(st.meta["grid"])
+        pdf_st = st.arrays["pdf"]
+        parts.append(("stationary periodic PDF, phase 0", sgrid, pdf_st, st.meta["status"]))
 
     # 3. the summary figure
     lm = landscape_metrics(res.arrays["pdf"], grid.theta, grid.phi, p.beta, p.kappa)

@@ -218,12 +218,12 @@ def report_stationary(r, say, caught, out_dir, say_last=None) -> None:
     error estimates, the negative values, each warning once, where it was written; the status line LAST (through
     ``say_last``, default ``say``)."""
     from taichi_gear.density.checked import summary_lines
-    m = r["meta"]
+    m = r.meta
     lines = summary_lines(m)
     for line in lines[:-1]:
         say(line)
     from taichi_gear.grid import Grid
-    say(negative_line(r["arrays"]["pdf"], Grid.from_dict(m["grid"]).cell_area, what="phase 0"))
+    say(negative_line(r.arrays["pdf"], Grid.from_dict(m["grid"]).cell_area, what="phase 0"))
     for msg in caught.new("\n".join(lines)):
         say(f"warning: {msg}")
     say(f"wrote {out_dir}/result.npz")
@@ -242,7 +242,7 @@ def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
                                    resume=args.resume,
                                    progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)))
     report_stationary(r, lambda s: print(f"stationary: {s}"), caught, args.out, say_last=print)
-    return exit_code(r["meta"]["status"], args.accept_unreliable)
+    return exit_code(r.status, args.accept_unreliable)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -24,6 +24,7 @@ import numpy as np
 from taichi_gear.density import autogrid
 from taichi_gear import trust
 from taichi_gear.grid import Grid
+from taichi_gear.io import RunResult
 
 __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors", "summary_lines",
            "half_noise_correction", "coarse_dt",
@@ -121,7 +122,7 @@ def half_noise_correction(pdf, params, grid, dt):
 def _corrected(r, params, grid, dt):
     """run_stationary result with the half-noise correction applied to its PDFs (marginals, metrics redone)."""
     from taichi_gear.analysis.metrics import landscape_metrics, marginals
-    a, m = r["arrays"], r["meta"]
+    a, m = r.arrays, r.meta
     for k in ("pdf", "pdf_mean", "phases"):
         a[k] = half_noise_correction(a[k], params, grid, dt)
     th, ph = grid.theta, grid.phi
@@ -152,14 +153,14 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
             p0 = default_init(params).pdf(grid)
         r = run_stationary(params, grid, dt=dt, interp=interp, flow=flow, init=p0, arch=arch, cache=cache,
                            tol=arnoldi_tol, method=method, progress=progress, checkpoint=checkpoint, resume=resume)
-    r["meta"]["warnings"] = [str(w.message) for w in caught]
+    r.meta["warnings"] = [str(w.message) for w in caught]
     return _corrected(r, params, grid, dt)
 
 
 def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
                            flow="exact", init=None, arnoldi_tol=None, tol=trust.DEFAULT_TOL, estimate=True,
                            n_sigma=None, max_nodes=autogrid.MAX_NODES_STATIONARY, out_dir=None,
-                           arch=None, cache="auto", progress=None, method="arnoldi", resume=False) -> dict:
+                           arch=None, cache="auto", progress=None, method="arnoldi", resume=False) -> RunResult:
     """Stationary periodic PDF with the grid chosen from the physics, an error estimate and an earned status.
 
     Parameters
@@ -180,7 +181,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
 
     Returns
     -------
-    dict(arrays, meta): meta as ``stationary.run_stationary`` plus ``status``/``message``/``reasons`` (the earned
+    io.RunResult with the earned ``status``/``message``, ``verdict`` (``trust.Verdict``), ``arrays`` and ``meta``:
+    meta as ``stationary.run_stationary`` plus ``status``/``message``/``reasons`` (the earned
     status), ``choice`` (grid, Δt and why), ``error_estimate`` (l1, per-metric errors, coarse grid, coarse
     metrics) and ``solver_status``/``solver_message`` (the eigen-solver's own verdict).
     """
@@ -209,10 +211,10 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         ptol = PILOT_TOL[method] if arnoldi_tol is None else max(arnoldi_tol, PILOT_TOL[method])
         pr = _solve(params, pg, dt, interp, flow, None, ptol, arch, cache, method=method, checkpoint=ck("pilot"),
                     resume=resume)
-        tr2, pr2 = autogrid.refit_box(pr["arrays"]["pdf_mean"], pg)
+        tr2, pr2 = autogrid.refit_box(pr.arrays["pdf_mean"], pg)
         tr2 = (min(tr2[0], choice.grid.theta_min) if tr2[0] <= pg.theta_min + 3 * pg.dtheta else tr2[0],
                max(tr2[1], choice.grid.theta_max) if tr2[1] >= pg.theta_max - 3 * pg.dtheta else tr2[1])
-        pilot = dict(grid=pg.to_dict(), refit_theta=list(tr2), refit_phi=list(pr2), wall_s=pr["meta"]["timings"]["wall_s"])
+        pilot = dict(grid=pg.to_dict(), refit_theta=list(tr2), refit_phi=list(pr2), wall_s=pr.meta["timings"]["wall_s"])
         # the refit may only narrow what the forcing margin widened, or widen where mass reached the edge
         choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes,
                                             theta_range=tr2 if theta_range is None else theta_range,
@@ -229,11 +231,11 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         init.check_on(grid)
         init = init.pdf(grid)
     if init is None and pilot is not None:
-        init = _warm_start(pr["arrays"]["pdf"], pg, grid)       # the pilot's fixed point: fewer solver periods
+        init = _warm_start(pr.arrays["pdf"], pg, grid)       # the pilot's fixed point: fewer solver periods
     say(f"solving on {grid.n_theta}x{grid.n_phi}, dt {dt:g}")
     fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=method,
                   checkpoint=ck("fine"), resume=resume)
-    a, m = fine["arrays"], fine["meta"]
+    a, m = fine.arrays, fine.meta
     est = None
     if estimate and params.lam > 0:
         cg = autogrid.coarse_of(grid)
@@ -242,7 +244,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
         coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
                         checkpoint=ck("coarse"), resume=resume)
-        ca, cm = coarse["arrays"], coarse["meta"]
+        ca, cm = coarse.arrays, coarse.meta
         from taichi_gear.analysis.metrics import landscape_metrics
         stride = int(round(cdt / dt))
         fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
@@ -288,7 +290,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         from taichi_gear.io import save_result
         save_result(out_dir, a, m)
         shutil.rmtree(ck_dir, ignore_errors=True)     # the result is on disk: the solver states are not needed
-    return dict(arrays=a, meta=m, verdict=v)
+    return RunResult(status=v.status, message=v.reason, arrays=a, meta=m,
+                     out_dir=None if out_dir is None else str(out_dir), verdict=v)
 
 
 def _edge_mass(pdf, cells=2):

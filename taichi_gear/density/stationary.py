@@ -306,10 +306,11 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
 
 def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=None, out_dir=None,
                    arch=None, cache="auto", warm_periods=0, method=DEFAULT_METHOD, progress=True,
-                   resume=False, checkpoint=None) -> dict:
+                   resume=False, checkpoint=None):
     """Stationary periodic PDF on ``grid`` (``taichi-gear pi --stationary``), saved in the ``run_pi`` layout.
 
-    Arrays: theta, phi, pdf (phase 0), pdf_mean (period average), phases (K, Nθ, NΦ), marginals of both,
+    Returns an ``io.RunResult`` (the solver's own status). Arrays: theta, phi, pdf (phase 0), pdf_mean (period
+    average), phases (K, Nθ, NΦ), marginals of both,
     residual, relaxation_periods; meta: params, grid, scheme, arch, applications, timings, landscape metrics,
     the numerical-diffusion diagnostic of the stationary PDF.
 
@@ -379,10 +380,11 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
                 status=r["status"], message=r["message"], operator=op.describe(),
                 timings=dict(wall_s=wall, arnoldi_s=r["wall_s"], solver_s=r["wall_s"]), diagnostics=diag, metrics=metrics,
                 negative_mass=float(-np.minimum(r["pdf"], 0).sum() * grid.cell_area))
+    from taichi_gear.io import RunResult, save_result
     if out_dir is not None:
-        from taichi_gear.io import save_result
         save_result(out_dir, arrays, meta)
-    return dict(arrays=arrays, meta=meta)
+    return RunResult(status=r["status"], message=r["message"], arrays=arrays, meta=meta,
+                     out_dir=None if out_dir is None else str(out_dir))
 
 
 def summary_lines(meta: dict) -> list:

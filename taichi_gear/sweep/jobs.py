@@ -188,7 +188,7 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         r = run_stationary_checked(params, shape=(g.n_theta, g.n_phi), theta_range=tuple(tr) if tr else None,
                                    phi_range=tuple(pr) if pr else None, dt=dt, interp=interp, flow=flow,
                                    arnoldi_tol=tol, estimate=estimate, method=method, arch=options.get("arch"))
-    a, m = r["arrays"], r["meta"]
+    a, m = r.arrays, r.meta
     est = m.get("error_estimate") or {}
     metrics = dict(m["metrics"])
     metrics.update(relaxation_periods=float(m["relaxation_periods"]), residual=float(m["residual"]),

@@ -24,7 +24,7 @@ def test_readme_shows_the_example():
 
 def test_example_runs_small(tmp_path, ti_cpu):
     st, mc = _example().main(out=str(tmp_path), shape=(32, 16), paths=2000, periods=2)
-    assert st["verdict"].status in ("ok", "warning", "unreliable")
-    assert st["meta"]["status"] == st["verdict"].status
+    assert st.status in ("ok", "warning", "unreliable") and st.status == st.verdict.status
+    assert st.meta["status"] == st.status and st.message == st.meta["message"] == st.verdict.reason
     assert abs(sum(mc.arrays["region_mass"]) - 1.0) < 1e-9 + mc.meta.get("mass_off_grid", 1.0)
     assert (tmp_path / "stationary.png").exists()

@@ -98,10 +98,10 @@ def test_stationary_checked_resumes_to_the_same_bits(ti_cpu, tmp_path, monkeypat
     assert any((tmp_path / "run" / checked.CHECKPOINT_DIR).iterdir())
     monkeypatch.setattr(PIOperator, "period", period)
     r = checked.run_stationary_checked(p, out_dir=tmp_path / "run", resume=True, **kw)
-    assert r["meta"]["resumed"]
+    assert r.meta["resumed"]
     a_ref, _ = load_result(tmp_path / "ref")
     a_run, _ = load_result(tmp_path / "run")
     for k in ("pdf", "pdf_mean", "phases"):
         assert np.array_equal(a_ref[k], a_run[k]), k
-    assert r["meta"]["status"] == ref["meta"]["status"]
+    assert r.meta["status"] == ref.meta["status"]
     assert not (tmp_path / "run" / checked.CHECKPOINT_DIR).exists()

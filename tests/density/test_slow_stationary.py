@@ -57,7 +57,7 @@ def test_stationary_pdf_vs_exact_at_paper_damping(ti_cpu):
     g = Grid(theta_min=b - 3e-4, theta_max=b + 2e-4, n_theta=128, phi_min=-2.5e-3, phi_max=2.5e-3, n_phi=128)
     # start: a Gaussian on the contact edge (not the answer)
     r = run_stationary(P, g, dt=0.5, init=GaussInit(mt=b, mp=0.0, st=1e-4, sp=1e-3))
-    meta, arr = r["meta"], r["arrays"]
+    meta, arr = r.meta, r.arrays
     assert meta["status"] == "ok" and meta["residual"] < 1e-9
     pex = exact_stationary_pdf(g.theta, g.phi, P)
     l1 = l1_distance(arr["pdf"], pex, g.theta, g.phi)["joint"]
