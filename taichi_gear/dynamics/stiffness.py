@@ -16,7 +16,7 @@ so the regions differ only in the coordinate shift Θ = u ± β. With a = 0 this
 Method
 ------
 All maps come from one integrator: the 4-stage Gauss-Legendre collocation method (order ``GAUSS_ORDER`` = 8,
-A-stable, exact for quadratic invariants) applied to the homogeneous linear system Y' = H(t) Y with the 5x5
+A-stable, preserves quadratic invariants) applied to the homogeneous linear system Y' = H(t) Y with the 5x5
 generator of the augmented state (u, v, 1, y1, y2),
 
     H(t) = [[A(t), b(t), e2 e2ᵀ], [0, 0, 0], [0, 0, −A(t)ᵀ]],  A(t) = [[0, 1], [−2k(t), −δ]],
@@ -25,8 +25,10 @@ generator of the augmented state (u, v, 1, y1, y2),
 Over one step the propagator's blocks are E (state transition), c (forced response) and Van Loan's block
 X = ∫ Φ(t1, s) e2 e2ᵀ Φ(s, t0)^{-T} ds, whence the step's noise covariance Q = λ² X Eᵀ. For a linear system a
 Gauss step is a linear solve of size 4·5 per substep (vectorised over the K phases). The substep h is chosen so
-that ω_max h <= ``GAUSS_OMEGA_H`` with ω_max = sqrt(2κ(1 + a)) + δ + 2π; the local error ~5.7e-10 (ω h)^9 is then
-below round-off (measured in the tests against expm and DOP853).
+that ω_max h <= ``GAUSS_OMEGA_H`` with ω_max = sqrt(2κ(1 + a)) + δ + 2π, which puts the local error (about
+5.7e-10 (ω h)^9 by the method's error constant) below rounding; the tests measure ~1e-15 against expm (a = 0)
+and ~1e-13 against DOP853 (a = 0.3). The periodic covariance solves C_0 = M C_0 Mᵀ + Q_period, which amplifies
+relative errors of M by about 1/(1 − ρ²) ≈ 1/δ (``PeriodicGaussian.lyapunov_cond``).
 
 References
 ----------
@@ -57,6 +59,7 @@ GAUSS_STAGES = 4               # Gauss-Legendre collocation with this many stage
 GAUSS_ORDER = 2 * GAUSS_STAGES  # ... has this order
 GAUSS_OMEGA_H = 0.25           # substep h with ω_max h <= this (local error ~5.7e-10 · 0.25^9 ≈ 2e-15)
 CHART_BATCH = 20000            # (κ, a) points per vectorised chunk of mathieu_chart
+MARGINAL_TOL = 1e-12           # stable means spectral radius < 1 − this (rounding of |μ|; δ = 0 is not stable)
 PERIODIC_RTOL = 1e-10          # warn when the periodic Gaussian's C_K differs from C_0 by more (relative)
 TWO_PI = 2.0 * math.pi
 
@@ -146,10 +149,11 @@ def _propagate(gen, t0, h, nsub):
         H = gen(t0[:, None] + (j + _GC[None, :]) * hs)            # (B, s, n, n)
         B, _, n, _ = H.shape
         eye = np.eye(n)
-        L = np.einsum("ij,bjkl->bikjl", -hs * _GA, H).reshape(B, s * n, s * n) + np.eye(s * n)
-        Y = np.linalg.solve(L, np.broadcast_to(np.tile(eye, (s, 1)), (B, s * n, n)))
-        Y = Y.reshape(B, s, n, n)
-        Rj = eye + hs * np.einsum("i,bikl,bilm->bkm", _GB, H, Y)
+        # stage equations Y_i = Y0 + hs Σ_j a_ij H_j Y_j, block (i, j) of L = δ_ij I − hs a_ij H_j
+        L = (-hs * _GA[None, :, None, :, None] * H.transpose(0, 2, 1, 3)[:, None]).reshape(B, s * n, s * n)
+        L += np.eye(s * n)
+        Y = np.linalg.solve(L, np.broadcast_to(np.tile(eye, (s, 1)), (B, s * n, n))).reshape(B, s, n, n)
+        Rj = eye + hs * ((_GB[None, :, None, None] * H) @ Y).sum(axis=1)
         R = Rj if R is None else Rj @ R
     return R
 
@@ -243,7 +247,7 @@ class Monodromy:
     multipliers : (2,) complex ndarray
         Floquet multipliers (eigenvalues of M), largest modulus first.
     spectral_radius : float
-        max |μ|; ``stable`` is spectral_radius < 1.
+        max |μ|; ``stable`` is spectral_radius < 1 − ``MARGINAL_TOL``.
     det_error : float
         |det M − exp(−δ)| (Liouville).
     orbit_residual : float
@@ -303,9 +307,10 @@ def _monodromy(p, a, psi, region, K, E, c):
     z = _orbit(E, c, zstar)
     orbit = z[:-1] + np.array([sign * p.beta, 0.0])
     inside = _in_region(orbit[:, 0], sign, p.beta)
-    stable = rho < 1.0
+    stable = rho < 1.0 - MARGINAL_TOL
     if not stable:
-        status, msg = "unstable", f"spectral radius {rho:.12g} >= 1: parametric resonance (Mathieu tongue)"
+        status, msg = "unstable", f"spectral radius {rho:.12g} >= 1 − {MARGINAL_TOL:g}: not asymptotically " \
+                                  "stable (δ = 0, or parametric resonance in a Mathieu tongue)"
     elif not inside:
         status, msg = "outside", f"the periodic orbit leaves the {region} contact region (min |Θ| − β " \
                                  f"{np.min(sign * orbit[:, 0] - p.beta):.3g})"
@@ -346,6 +351,9 @@ class PeriodicGaussian:
         Covariance of (Θ, Φ) at t: C_{k+1} = E_k C_k E_kᵀ + Q_k, C_0 = M C_0 Mᵀ + Q_period.
     periodic_error : float
         ||C_K − C_0|| / ||C_0|| (Frobenius) after propagating C_0 through one period.
+    lyapunov_cond : float
+        1/(1 − ρ²), ρ the spectral radius: C_0 = Σ_j M^j Q M^jᵀ amplifies relative rounding errors of M by about
+        this much (≈ 1/δ; the a = 0 covariance of Table 1 comes out with relative error ~3e-11).
     mass_outside : float
         Largest over the phases of the Gaussian probability of Θ outside the contact region (the permanent-
         contact model ignores the free play: a large value means this PDF is not the gear's).
@@ -362,6 +370,7 @@ class PeriodicGaussian:
     mean: np.ndarray
     cov: np.ndarray
     periodic_error: float
+    lyapunov_cond: float
     mass_outside: float
     monodromy: Monodromy
     status: str
@@ -391,8 +400,8 @@ def periodic_gaussian(p: GearParams, a: float, psi: float, region: str = "upper"
         warnings.warn(f"periodic_gaussian: no stationary PDF, {mono.message}", RuntimeWarning, stacklevel=2)
         nan = np.full((K, 2), np.nan)
         return PeriodicGaussian(region=region, a=a, psi=psi, K=K, t=t, mean=nan, cov=np.full((K, 2, 2), np.nan),
-                                periodic_error=math.nan, mass_outside=math.nan, monodromy=mono, status=mono.status,
-                                message=mono.message)
+                                periodic_error=math.nan, lyapunov_cond=math.inf, mass_outside=math.nan, monodromy=mono,
+                                status=mono.status, message=mono.message)
     # noise of one period, then the periodic C_0 and its propagation (all in units of λ²)
     Qp = np.zeros((2, 2))
     for Ek, Qk in zip(E, Qn):
@@ -414,7 +423,8 @@ def periodic_gaussian(p: GearParams, a: float, psi: float, region: str = "upper"
         warnings.warn(f"periodic_gaussian: C_K differs from C_0 by {per:.3g} (relative)", RuntimeWarning,
                       stacklevel=2)
     return PeriodicGaussian(region=region, a=a, psi=psi, K=K, t=t, mean=mono.orbit.copy(), cov=cov,
-                            periodic_error=per, mass_outside=float(out.max()), monodromy=mono, status=mono.status,
+                            periodic_error=per, lyapunov_cond=1.0 / (1.0 - mono.spectral_radius ** 2),
+                            mass_outside=float(out.max()), monodromy=mono, status=mono.status,
                             message=msg)
 
 
@@ -432,7 +442,7 @@ class MathieuChart:
     radius : (nk, na) ndarray
         Spectral radius max |μ| of the contact monodromy at (kappa[i], a[j]).
     stable : (nk, na) bool ndarray
-        radius < 1.
+        radius < 1 − ``MARGINAL_TOL``.
     """
 
     kappa: np.ndarray
@@ -484,4 +494,4 @@ def mathieu_chart(p: GearParams, a_values, kappa_values, region: str = "upper") 
         M = _propagate(gen, np.zeros(kb.size), 1.0, _n_substeps(1.0, kb.max(), ab.max(), p.delta))
         rad[i0:i0 + kb.size] = np.abs(np.linalg.eigvals(M)).max(axis=1)
     radius = rad.reshape(KK.shape)
-    return MathieuChart(kappa=kv, a=av, delta=p.delta, radius=radius, stable=radius < 1.0)
+    return MathieuChart(kappa=kv, a=av, delta=p.delta, radius=radius, stable=radius < 1.0 - MARGINAL_TOL)
