@@ -125,12 +125,9 @@ def power_stationary(op, p_start, block=None, rel_tol=POWER_REL_TOL, max_blocks=
 
 
 def prolong(p, coarse, fine):
-    """Cubic B-spline interpolation of a PDF from grid ``coarse`` onto grid ``fine`` (same box)."""
-    from taichi_gear.reference import pi as rpi
-    TH, PH = fine.mesh()
-    ut = rpi.index_coord(TH, coarse.theta_min, coarse.dtheta)
-    up = rpi.index_coord(PH, coarse.phi_min, coarse.dphi)
-    return np.maximum(rpi.interpolate(rpi.bspline_coefficients(p), ut, up, "bspline"), 0.0)
+    """Cubic B-spline interpolation of a PDF from grid ``coarse`` onto grid ``fine`` (same box), negative values cut."""
+    from taichi_gear.density.prolong import prolong as bspline_prolong
+    return np.maximum(bspline_prolong(p, coarse, fine), 0.0)
 
 
 def measure(case, n, interp, dt, tol=RES_TOL, method="auto", warm=None):

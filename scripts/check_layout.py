@@ -1,5 +1,7 @@
-"""Check the package layout: no import cycle between modules, no module over MAX_LINES lines, and no import
-between ``kernels/`` and ``reference/`` (a twin that imports its kernel is no independent check).
+"""Check the package layout: no import cycle between modules, no module over MAX_LINES lines, no import
+between ``kernels/`` and ``reference/`` (a twin that imports its kernel is no independent check), and no
+production module that imports ``reference/`` (the numpy twins the tests compare against) unless it is one of
+the ``REFERENCE_USERS``, whose numpy engine is the twin by design.
 
 Computes: the static import graph of ``taichi_gear`` (every ``import``/``from ... import`` in every module,
 including the ones inside functions) and its strongly connected components (Tarjan).
@@ -16,6 +18,15 @@ ROOT = Path(__file__).resolve().parent.parent
 PKG = "taichi_gear"
 MAX_LINES = 800
 SEPARATED = ("taichi_gear.kernels", "taichi_gear.reference")   # neither may import the other
+REFERENCE = "taichi_gear.reference"
+# production modules that may import reference/ (module: what for); every other module outside reference/ may not
+REFERENCE_USERS = {
+    "taichi_gear.dynamics.flowmap": "flow(engine='numpy') and the flow's parameter check",
+    "taichi_gear.dynamics.deterministic": "ensemble(engine='numpy')",
+    "taichi_gear.dynamics.basins": "basins(engine='numpy')",
+    "taichi_gear.dynamics.orbits": "orbit_path: a dense trajectory by the numpy exact flow",
+    "taichi_gear.ensemble.montecarlo": "the exact flow's resonance check before any kernel runs",
+}
 
 
 def modules(root: Path = ROOT) -> dict:
@@ -102,8 +113,9 @@ def _in(mod: str, pkg: str) -> bool:
     return mod == pkg or mod.startswith(pkg + ".")
 
 
-def violations(root: Path = ROOT, max_lines: int = MAX_LINES) -> list:
-    """One line per violation of the layout rules (empty: the layout is clean)."""
+def violations(root: Path = ROOT, max_lines: int = MAX_LINES, reference_users=None) -> list:
+    """One line per violation of the layout rules (empty: the layout is clean); ``reference_users`` (default
+    ``REFERENCE_USERS``) are the production modules allowed to import ``reference/``."""
     g = graph(root)
     bad = [f"import cycle: {' -> '.join(c)}" for c in cycles(g)]
     for m, p in modules(root).items():
@@ -115,6 +127,13 @@ def violations(root: Path = ROOT, max_lines: int = MAX_LINES) -> list:
         for d in deps:
             if (_in(m, a) and _in(d, b)) or (_in(m, b) and _in(d, a)):
                 bad.append(f"{m} imports {d}: kernels/ and reference/ must not import each other")
+    allowed = REFERENCE_USERS if reference_users is None else reference_users
+    for m, deps in g.items():
+        if _in(m, REFERENCE) or m in allowed:
+            continue
+        for d in sorted(deps):
+            if _in(d, REFERENCE):
+                bad.append(f"{m} imports {d}: production code must not depend on the numpy twins in reference/")
     return bad
 
 

@@ -20,6 +20,7 @@ import warnings
 import numpy as np
 
 from taichi_gear.density import autogrid
+from taichi_gear.density.prolong import prolong
 from taichi_gear import trust
 from taichi_gear.grid import Grid
 
@@ -34,15 +35,6 @@ ESTIMATE_BUDGET_NODE_STEPS = 1e9   # time stepping: coarse rerun made ('auto') w
 METRIC_LABELS = (("mass_upper", "P(theta > beta)"), ("mass_lower", "P(theta < -beta)"), ("mass_free", "free play"),
                  ("impacts_upper", "impacts per period upper"), ("impacts_lower", "lower"),
                  ("force_mean", "contact force mean"), ("force_std", "std"))
-
-
-def prolong(p, coarse: Grid, fine: Grid):
-    """Cubic B-spline interpolation of node values ``p`` on ``coarse`` at the nodes of ``fine`` (zero outside)."""
-    from taichi_gear.reference import pi as rpi
-    TH, PH = fine.mesh()
-    ut = rpi.index_coord(TH, coarse.theta_min, coarse.dtheta)
-    up = rpi.index_coord(PH, coarse.phi_min, coarse.dphi)
-    return rpi.interpolate(rpi.bspline_coefficients(np.asarray(p, dtype=np.float64)), ut, up, "bspline")
 
 
 def _l1(pa, pb, grid):

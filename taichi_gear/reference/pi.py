@@ -23,123 +23,16 @@ Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure n
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_banded
 
 __all__ = ["INTERPS", "STENCIL_SIZE", "INVALID", "index_coord", "stencil", "bspline_coefficients",
            "interpolate", "preimages", "forward_outside", "transport", "convolve_phi", "noise_leak",
            "pi_step"]
 
-from taichi_gear.numerics import INTERPS, STENCIL_SIZE  # noqa: E402
+from taichi_gear.numerics import INTERPS, STENCIL_SIZE  # noqa: E402,F401
 from taichi_gear.density.noise import noise_leak  # noqa: E402
-from taichi_gear.numerics import INVALID  # noqa: E402  (base index of a pre-image outside the box)
-
-
-def index_coord(x, lo, h):
-    """Fractional node index ``u = (x − lo)/h − 1/2`` of coordinates ``x`` (node i at u = i)."""
-    return (np.asarray(x, dtype=np.float64) - lo) / h - 0.5
-
-
-def stencil(u, n, interp):
-    """Separable 1-D interpolation stencil at fractional indices ``u``.
-
-    Parameters
-    ----------
-    u : array, any shape
-        Fractional node indices (see ``index_coord``).
-    n : int
-        Number of nodes on the axis.
-    interp : {'linear', 'bspline'}
-
-    Returns
-    -------
-    base : int64 array, shape of u
-        Index of the first stencil node; ``INVALID`` where u is outside the box [−1/2, n − 1/2].
-    w : float array, shape u.shape + (S,)
-        Weights of nodes base .. base + S − 1 (S = 2 linear, 4 cubic B-spline); zero where invalid.
-    """
-    u = np.asarray(u, dtype=np.float64)
-    valid = (u >= -0.5) & (u <= n - 0.5)
-    uc = np.where(valid, u, 0.0)
-    f = np.floor(uc)
-    t = uc - f
-    if interp == "linear":
-        base = f.astype(np.int64)
-        w = np.stack([1.0 - t, t], axis=-1)
-    elif interp == "bspline":
-        base = f.astype(np.int64) - 1
-        s = 1.0 - t
-        w = np.stack([s * s * s / 6.0,
-                      ((3.0 * t - 6.0) * t * t + 4.0) / 6.0,
-                      (((-3.0 * t + 3.0) * t + 3.0) * t + 1.0) / 6.0,
-                      t * t * t / 6.0], axis=-1)
-    else:
-        raise ValueError(f"interp {interp!r}; allowed: {', '.join(INTERPS)}")
-    base = np.where(valid, base, INVALID)
-    w = np.where(valid[..., None], w, 0.0)
-    return base, w
-
-
-def _banded_141(n):
-    """(1/6)·tridiag(1, 4, 1) of size n in solve_banded's (1, 1) layout."""
-    ab = np.empty((3, n))
-    ab[0, :] = 1.0 / 6.0
-    ab[1, :] = 4.0 / 6.0
-    ab[2, :] = 1.0 / 6.0
-    return ab
-
-
-def bspline_coefficients(p):
-    """Cubic B-spline coefficients c of node values p with zero padding (c = 0 outside the grid).
-
-    Solves (c[i−1] + 4 c[i] + c[i+1]) / 6 = p[i] along axis 0, then along axis 1, with c[−1] = c[n] = 0,
-    so that the spline s(u) = Σ c[i] β3(u − i) interpolates p at every node.
-
-    Parameters
-    ----------
-    p : (Nθ, NΦ) array
-
-    Returns
-    -------
-    c : (Nθ, NΦ) array
-    """
-    p = np.asarray(p, dtype=np.float64)
-    c = solve_banded((1, 1), _banded_141(p.shape[0]), p)
-    c = solve_banded((1, 1), _banded_141(p.shape[1]), c.T).T
-    return np.ascontiguousarray(c)
-
-
-def interpolate(src, ut, up, interp):
-    """Interpolate at fractional indices (ut, up); zero outside the box and zero padding.
-
-    Parameters
-    ----------
-    src : (Nθ, NΦ) array
-        Node values p ('linear') or B-spline coefficients ``bspline_coefficients(p)`` ('bspline').
-    ut, up : arrays of one shape
-        Fractional node indices in Θ and Φ.
-    interp : {'linear', 'bspline'}
-
-    Returns
-    -------
-    values : array, shape of ut
-    """
-    nth, nph = src.shape
-    bt, wt = stencil(ut, nth, interp)
-    bp, wp = stencil(up, nph, interp)
-    valid = (bt != INVALID) & (bp != INVALID)
-    S = wt.shape[-1]
-    out = np.zeros(np.shape(ut))
-    for a in range(S):
-        ia = bt + a
-        oka = valid & (ia >= 0) & (ia < nth)
-        row = np.zeros(np.shape(ut))
-        for b in range(S):
-            jb = bp + b
-            ok = oka & (jb >= 0) & (jb < nph)
-            vals = src[np.where(ok, ia, 0), np.where(ok, jb, 0)]
-            row += wp[..., b] * np.where(ok, vals, 0.0)
-        out += wt[..., a] * row
-    return out
+from taichi_gear.numerics import INVALID  # noqa: E402,F401  (base index of a pre-image outside the box)
+# the interpolation itself is numpy production code, shared with the grid-to-grid prolongation
+from taichi_gear.density.prolong import bspline_coefficients, index_coord, interpolate, stencil  # noqa: E402,F401
 
 
 def _flow_fn(flow):
