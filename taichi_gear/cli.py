@@ -1,7 +1,8 @@
 """The ``taichi-gear`` command. Each subcommand lives in ``taichi_gear/commands/<name>.py`` and
 provides ``add_arguments(parser)`` and ``run(args) -> int``. This module adds the options every
 command shares (``--preset``, ``--set``, ``--arch``), resolves them into ``args.params`` before the
-command runs, and turns bad input (``ParamError``) into one line on stderr and exit code 2.
+command runs, and turns bad input (``ParamError``) into one line on stderr and exit code 2; there the
+arguments a library error names are written as the flags that set them (``commands.common.as_flags``).
 
 Before a command runs, ``--arch`` (or ``$TAICHI_GEAR_ARCH``) is resolved to the arch that will actually be
 used (``backend.resolve_arch``), so a GPU that cannot start is an error before any output is written.
@@ -16,7 +17,7 @@ import sys
 from taichi_gear.commands.common import apply_sets
 from taichi_gear.params import GearParams, ParamError, preset
 from taichi_gear.backend import ARCHES
-from taichi_gear.commands.common import join_negative_values, param_glossary
+from taichi_gear.commands.common import as_flags, join_negative_values, param_glossary
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -129,7 +130,7 @@ def main(argv=None) -> int:
                 args.arch = backend.resolve_arch(args.arch)
         return int(args._run(args) or 0)
     except ParamError as e:
-        print(f"taichi-gear: error: {e}", file=sys.stderr)
+        print(f"taichi-gear: error: {as_flags(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("taichi-gear: interrupted (checkpoints, if any, are kept; rerun with --resume)", file=sys.stderr)

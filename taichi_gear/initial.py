@@ -38,9 +38,9 @@ class GaussInit:
     def __post_init__(self):
         for k in ("mt", "mp", "st", "sp"):
             if not math.isfinite(getattr(self, k)):
-                raise ParamError(f"--init: {k} must be finite")
+                raise ParamError(f"`init`: {k} = {getattr(self, k)!r} must be finite")
         if self.st <= 0 or self.sp <= 0:
-            raise ParamError(f"--init: standard deviations ST={self.st}, SP={self.sp} must be > 0")
+            raise ParamError(f"`init`: standard deviations ST={self.st}, SP={self.sp} must be > 0")
 
     @property
     def spec(self) -> str:
@@ -65,7 +65,7 @@ class GaussInit:
         """Refuse an initial PDF mostly outside the grid (before any kernel runs)."""
         m = self.mass_on_grid(grid)
         if m < MIN_MASS_ON_GRID:
-            raise ParamError(f"--init {self.spec}: only {m:.3g} of its mass lies on the grid "
+            raise ParamError(f"`init` {self.spec}: only {m:.3g} of its mass lies on the grid "
                              f"(theta {grid.theta_min:.3g}..{grid.theta_max:.3g}, phi {grid.phi_min:.3g}..{grid.phi_max:.3g}); "
                              f"allowed: at least {MIN_MASS_ON_GRID}")
 
@@ -91,9 +91,9 @@ def parse_init(text: str | None, p: GearParams) -> GaussInit:
     if text == "fig9":
         return fig9_init(p)
     if not text.startswith("gauss:"):
-        raise ParamError(f"--init {text!r}: allowed forms are gauss:MT,MP,ST,SP, fig6, fig9")
+        raise ParamError(f"`init` {text!r}: allowed forms are gauss:MT,MP,ST,SP, fig6, fig9")
     try:
         mt, mp, st, sp = (float(x) for x in text[len("gauss:"):].split(","))
     except ValueError:
-        raise ParamError(f"--init {text!r}: expected four numbers gauss:MT,MP,ST,SP") from None
+        raise ParamError(f"`init` {text!r}: expected four numbers gauss:MT,MP,ST,SP") from None
     return GaussInit(mt=mt, mp=mp, st=st, sp=sp)

@@ -17,13 +17,43 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
 
 __all__ = ["GearParams", "ParamError", "PRESETS", "PARAM_NAMES", "preset"]
 
 
+_ARG_MARK = re.compile(r"`([A-Za-z_][A-Za-z0-9_]*)`( = )?")
+
+
 class ParamError(ValueError):
-    """Bad user input. The message names the parameter and its allowed range."""
+    """Bad user input. The message names the parameter and its allowed range.
+
+    A message may mark the Python arguments it names in backquotes, ```dt` = 0.3 does not divide ...``: the
+    message (``str(e)``) shows them as plain names (``dt = 0.3 does not divide ...``), and a command line shows
+    them as its own flags with ``e.spelled({"dt": "--dt"})`` (``--dt 0.3 does not divide ...``). ``names`` lists
+    the marked arguments.
+    """
+
+    def __init__(self, message="", *args):
+        self.template = str(message)
+        super().__init__(self.spelled({}), *args)
+
+    def __reduce__(self):
+        return type(self), (self.template,) + tuple(self.args[1:])
+
+    @property
+    def names(self) -> tuple:
+        """The argument names the message marks, in order of appearance."""
+        return tuple(dict.fromkeys(m.group(1) for m in _ARG_MARK.finditer(self.template)))
+
+    def spelled(self, spelling: dict) -> str:
+        """The message with every marked argument written as ``spelling[name]`` (``name = value`` becomes
+        ``FLAG value``); a name not in ``spelling`` stays as it is."""
+        def one(m):
+            name, eq = m.group(1), m.group(2) or ""
+            return f"{spelling[name]}{' ' if eq else ''}" if name in spelling else f"{name}{eq}"
+        return _ARG_MARK.sub(one, self.template)
 
 
 # name -> (human description, allowed-range text, predicate)

@@ -97,7 +97,7 @@ def test_initial_pdf_spec():
     g = default_grid(p, (128, 64))
     assert g.mass(ini.pdf(g)) == pytest.approx(ini.mass_on_grid(g), rel=1e-3)
     assert parse_init("gauss:0,0,1e-4,1e-3", p) == GaussInit(mt=0, mp=0, st=1e-4, sp=1e-3)
-    with pytest.raises(ParamError, match="--init"):
+    with pytest.raises(ParamError, match="^init 'gauss:1,2'"):
         parse_init("gauss:1,2", p)
     with pytest.raises(ParamError, match="mass"):
         parse_init("gauss:0.01,0,1e-4,1e-4", p).check_on(g)

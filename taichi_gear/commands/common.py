@@ -15,7 +15,7 @@ from taichi_gear.grid import Grid, default_grid, parse_grid, parse_range
 from taichi_gear.params import _RULES, PARAM_NAMES, GearParams, ParamError
 
 __all__ = ["int_arg", "check_out_dir", "check_out_file", "join_negative_values",
-           "PARAM_GLOSSARY", "param_glossary"]
+           "PARAM_GLOSSARY", "param_glossary", "FLAGS", "as_flags"]
 
 
 def int_arg(text: str) -> int:
@@ -127,42 +127,21 @@ def param_glossary(p: GearParams | None = None) -> str:
     return "\n".join(f"  {k:<6} {v} (default {getattr(p, k):g})" for k, v in PARAM_GLOSSARY.items())
 
 
-# how a fingerprint key is spelled on the command line
-_OPTION_OF = {"params": "--set", "grid": "--grid/--theta-range/--phi-range", "steps_per_period": "--dt",
-              "interp": "--interp", "flow": "--flow", "init": "--init", "renormalise": "--renormalise",
-              "clip_negative": "--clip-negative", "snapshots_per_period": "--snapshots-per-period",
-              "snapshot_every": "--snapshot-every"}
+# how the arguments that library errors name (ParamError's marked names) are spelled on the command line
+FLAGS = {"dt": "--dt", "periods": "--periods", "out_dir": "--out", "resume": "--resume",
+         "checkpoint_every": "--checkpoint-every", "snapshots_per_period": "--snapshots-per-period",
+         "snapshot_every": "--snapshot-every", "interp": "--interp", "flow": "--flow", "init": "--init",
+         "renormalise": "--renormalise", "clip_negative": "--clip-negative", "grid": "--grid",
+         "theta_range": "--theta-range", "phi_range": "--phi-range", "params": "--preset/--set", "paths": "--paths",
+         "seed": "--seed", "batches": "--batches", "mean_periods": "--mean-periods", "mean_phases": "--mean-phases",
+         "snapshot_times": "--snapshots", "stepper": "--stepper", "precision": "--precision",
+         "chunk_paths": "--chunk-paths"}
 
 
-def _rng(r):
-    return ",".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in r)
-
-
-def settings_differ(old: dict, new: dict) -> str:
-    """'lam: 1e-05 in the checkpoint, 0.0001 now; --dt: ...': the settings that differ, one phrase each."""
-    parts = []
-    for k in sorted(set(old) | set(new)):
-        a, b = old.get(k), new.get(k)
-        if a == b:
-            continue
-        if k == "grid" and isinstance(a, dict) and isinstance(b, dict):
-            if (a.get("n_theta"), a.get("n_phi")) != (b.get("n_theta"), b.get("n_phi")):
-                parts.append(f"--grid {a.get('n_theta')}x{a.get('n_phi')} in the checkpoint, "
-                             f"{b.get('n_theta')}x{b.get('n_phi')} now")
-            for ax in ("theta", "phi"):
-                ra, rb = (a.get(f"{ax}_min"), a.get(f"{ax}_max")), (b.get(f"{ax}_min"), b.get(f"{ax}_max"))
-                if ra != rb:
-                    parts.append(f"--{ax}-range {_rng(ra)} in the checkpoint, {_rng(rb)} now")
-        elif isinstance(a, dict) and isinstance(b, dict):
-            for kk in sorted(set(a) | set(b)):
-                if a.get(kk) != b.get(kk):
-                    name = kk if k == "params" else f"grid {kk}" if k == "grid" else f"{k}.{kk}"
-                    parts.append(f"{name} {a.get(kk)!r} in the checkpoint, {b.get(kk)!r} now")
-        elif k == "steps_per_period" and isinstance(a, int) and isinstance(b, int):
-            parts.append(f"--dt {1 / a:g} in the checkpoint, {1 / b:g} now")
-        else:
-            parts.append(f"{_OPTION_OF.get(k, k)} {a!r} in the checkpoint, {b!r} now")
-    return "; ".join(parts) or "none found"
+def as_flags(e: ParamError) -> str:
+    """The message of a library ParamError with the arguments it names spelled as this program's flags
+    (``dt = 0.3 does not divide ...`` -> ``--dt 0.3 does not divide ...``): the one place that translates."""
+    return e.spelled(FLAGS) if isinstance(e, ParamError) else str(e)
 
 
 class _Caught(list):

@@ -122,7 +122,7 @@ def run(args) -> int:
     from taichi_gear.grid import Grid, parse_grid
     from taichi_gear.initial import default_init
     from taichi_gear.density.checked import run_pi_checked, run_stationary_checked
-    from taichi_gear.density.pathint import CHECKPOINT_NAME, steps_per_period
+    from taichi_gear.density.pathint import CHECKPOINT_NAME, CheckpointOptions, SaveOptions, steps_per_period
     from taichi_gear.commands.pi import negative_line, report_stationary
     from taichi_gear.trust import STATUSES, exit_code
 
@@ -162,8 +162,9 @@ def run(args) -> int:
     # 1. time stepping from the Fig. 6 start, on a box that holds the PDF over the run, with snapshots
     with warnings_once() as caught:
         res, v = run_pi_checked(p, periods=periods, dt=DEMO_DT, shape=shape, init=init,
-                                snapshots_per_period=DEMO_SNAPSHOTS, snapshot_every=1, out_dir=out / "pi",
-                                checkpoint_every=10, resume=args.resume, progress=not args.quiet, arch=args.arch)
+                                save=SaveOptions(out_dir=out / "pi", snapshots_per_period=DEMO_SNAPSHOTS, snapshot_every=1),
+                                checkpoint=CheckpointOptions(every=10, resume=args.resume), progress=not args.quiet,
+                                arch=args.arch)
     grid = Grid.from_dict(res.meta["grid"])
     statuses["time stepping"] = v.status
     bk = res.meta["bookkeeping"]

@@ -108,12 +108,9 @@ def _check_before_kernels(args, params, init, shape, tr, pr, dt):
     """Every check that needs no kernel, before the pilot or any solve runs (ParamError, exit 2)."""
     from taichi_gear.grid import Grid, default_ranges
     from taichi_gear.density.pathint import steps_per_period
+    save = _save_options(args)
     if dt is not None and not args.stationary:
-        K = steps_per_period(dt)
-        if not 0 <= args.snapshots_per_period <= K:
-            raise ParamError(f"--snapshots-per-period {args.snapshots_per_period!r}; allowed: integer 0..{K} (= 1/dt)")
-    if args.snapshot_every < 1:
-        raise ParamError(f"--snapshot-every {args.snapshot_every!r}; allowed: integer >= 1 periods")
+        save.check_steps(steps_per_period(dt))
     (a, b), (c, d) = default_ranges(params)
     f = INIT_BOX_FACTOR
     box = Grid(theta_min=tr[0] if tr else f * a, theta_max=tr[1] if tr else f * b, n_theta=shape[0] if shape else 16,
@@ -121,9 +118,17 @@ def _check_before_kernels(args, params, init, shape, tr, pr, dt):
     init.check_on(box)
 
 
+def _save_options(args, out_dir=None):
+    """The SaveOptions of the parsed options (checked: ParamError naming the option)."""
+    from taichi_gear.density.options import SaveOptions
+    return SaveOptions(out_dir=out_dir, snapshots_per_period=args.snapshots_per_period,
+                       snapshot_every=args.snapshot_every)
+
+
 def run(args) -> int:
     from taichi_gear.density.checked import run_pi_checked
-    from taichi_gear.runs import steps_per_period
+    from taichi_gear.density.options import Scheme
+    from taichi_gear.runs import CheckpointOptions, steps_per_period, whole_number
     from taichi_gear.trust import exit_code
     params = args.params
     shape, tr, pr = _explicit(args)
@@ -138,10 +143,9 @@ def run(args) -> int:
     dt = args.dt if args.dt is not None else (None if args.stationary else DEFAULT_DT)
     if dt is not None:
         steps_per_period(dt)
-    if args.periods is not None and args.periods < 1:
-        raise ParamError(f"--periods {args.periods}; allowed: integer >= 1")
-    if args.checkpoint_every is not None and args.checkpoint_every < 1:
-        raise ParamError(f"--checkpoint-every {args.checkpoint_every}; allowed: integer >= 1")
+    if args.periods is not None:
+        whole_number("periods", args.periods, 1)
+    CheckpointOptions(every=args.checkpoint_every)
     if not 0 < args.tol < 2:
         raise ParamError(f"--tol {args.tol}; allowed: 0 < tol < 2 (an L1 distance of PDFs)")
     if args.arnoldi_tol is not None and not 0 < args.arnoldi_tol < 1:
@@ -165,12 +169,13 @@ def run(args) -> int:
     est = {"auto": "auto", "on": True, "off": False}[args.error_estimate]
     with warnings_once() as caught:
         res, v = run_pi_checked(params, periods=periods, dt=dt, shape=shape, theta_range=tr, phi_range=pr, init=init,
-                                tol=args.tol, estimate=est, out_dir=args.out, progress=not args.quiet,
-                                interp=args.interp, flow=args.flow, snapshots_per_period=args.snapshots_per_period,
-                                snapshot_every=args.snapshot_every,
-                                checkpoint_every=args.checkpoint_every or DEFAULT_CHECKPOINT_EVERY,
-                                resume=args.resume, renormalise=args.renormalise, clip_negative=args.clip_negative,
-                                cache=False if args.no_cache else "auto", arch=args.arch)
+                                tol=args.tol, estimate=est, progress=not args.quiet,
+                                scheme=Scheme(interp=args.interp, flow=args.flow, cache=False if args.no_cache else "auto",
+                                              clip_negative=args.clip_negative),
+                                save=_save_options(args, args.out),
+                                checkpoint=CheckpointOptions(every=args.checkpoint_every or DEFAULT_CHECKPOINT_EVERY,
+                                                             resume=args.resume),
+                                renormalise=args.renormalise, arch=args.arch)
     m = res.meta
     t = m["timings"]
     g = m["grid"]

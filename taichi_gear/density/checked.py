@@ -299,14 +299,18 @@ def summary_lines(meta: dict) -> list:
 
 # ---- time stepping -----------------------------------------------------------------------------
 def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_range=None, init=None, tol=trust.DEFAULT_TOL,
-                   estimate="auto", n_sigma=None, max_nodes=autogrid.MAX_NODES_TRANSIENT,
-                   out_dir=None, progress=True, **run_kw):
+                   estimate="auto", n_sigma=None, max_nodes=autogrid.MAX_NODES_TRANSIENT, scheme=None, save=None,
+                   checkpoint=None, renormalise=False, progress=True, arch=None, **options):
     """``pathint.run_pi`` on the box ``autogrid.transient_choice`` finds (explicit shape/ranges override), with the
     earned status and, when ``estimate`` is True (or 'auto' and nodes × steps <= ESTIMATE_BUDGET_NODE_STEPS), a
-    coarse rerun for the error estimate of the final PDF. Returns (PIResult, Verdict)."""
+    coarse rerun for the error estimate of the final PDF. ``scheme``, ``save``, ``checkpoint`` (or their keyword
+    form ``options``), ``renormalise``, ``progress`` and ``arch`` are those of ``run_pi``. Returns (PIResult, Verdict)."""
+    from dataclasses import replace
     from taichi_gear.initial import GaussInit, default_init
     from taichi_gear.io import RunResult, save_result
+    from taichi_gear.density.options import pi_options
     from taichi_gear.density.pathint import run_pi, steps_per_period
+    scheme, save, checkpoint = pi_options(scheme, save, checkpoint, **options)
     K = steps_per_period(dt)
     if init is None:
         init = default_init(params)
@@ -317,15 +321,15 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
         raise ValueError("run_pi_checked needs a GaussInit (an array start has its own grid)")
     grid = choice.grid
     init.check_on(grid)
-    res = run_pi(params, grid, dt=dt, periods=periods, init=init, out_dir=out_dir, progress=progress, **run_kw)
+    run = dict(dt=dt, periods=periods, init=init, scheme=scheme, renormalise=renormalise, arch=arch)
+    res = run_pi(params, grid, save=save, checkpoint=checkpoint, progress=progress, **run)
     m = dict(res.meta)
     nodes = grid.n_theta * grid.n_phi
     do_est = estimate is True or (estimate == "auto" and nodes * periods * K <= ESTIMATE_BUDGET_NODE_STEPS)
     est = None
-    if do_est and params.lam > 0 and not run_kw.get("resume"):
+    if do_est and params.lam > 0 and not checkpoint.resume:
         cg = autogrid.coarse_of(grid)
-        kw = {k: v for k, v in run_kw.items() if k not in ("checkpoint_every", "resume")}
-        cr = run_pi(params, cg, dt=dt, periods=periods, init=init, out_dir=None, progress=False, **kw)
+        cr = run_pi(params, cg, save=replace(save, out_dir=None), progress=False, **run)
         q = prolong(cr.arrays["pdf"], cg, grid)
         from taichi_gear.analysis.metrics import landscape_metrics
         mf = landscape_metrics(res.arrays["pdf_mean"], grid.theta, grid.phi, params.beta, params.kappa)
@@ -346,8 +350,8 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
                      extra_warnings=extra_wa)
     m.update(choice=dict(grid=grid.to_dict(), dt=1.0 / K, **choice.why), error_estimate=est, tol=tol,
              run_status=res.status, run_message=res.message, **v.to_dict())
-    if out_dir is not None:
-        save_result(out_dir, res.arrays, m)
+    if save.out_dir is not None:
+        save_result(save.out_dir, res.arrays, m)
     out = RunResult(status=v.status, message=f"{v.reason}; {res.message}", arrays=res.arrays, meta=m,
-                    out_dir=str(out_dir) if out_dir is not None else None)
+                    out_dir=res.out_dir)
     return out, v

@@ -24,7 +24,9 @@ location, Sect. 5.2). With det ∂F/∂y' = exp(−δΔt),
 
 ``PIOperator`` is the reusable operator (``step(p, k)``, ``period(p)``, ``linear_operator()``) for a
 stationary solver; ``run_pi`` evolves an initial PDF with bookkeeping, snapshots, period mean (Sect. 6.2),
-checkpoints and resume, and saves through ``io.save_result``.
+checkpoints and resume (``runs.save_checkpoint``/``load_checkpoint``), and saves through ``io.save_result``.
+Its options are the value objects of ``density.options`` (``Scheme``, ``SaveOptions``, ``CheckpointOptions``)
+or, equally, their keyword form.
 """
 from __future__ import annotations
 
@@ -34,7 +36,6 @@ import os
 import sys
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 
@@ -42,27 +43,21 @@ from taichi_gear import backend, io
 from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit, default_init
 from taichi_gear.params import GearParams, ParamError
-from taichi_gear.runs import PROGRESS_SECONDS, Progress, steps_per_period  # noqa: F401  (steps_per_period: public here too)
+from taichi_gear.runs import PROGRESS_SECONDS, Progress, load_checkpoint, save_checkpoint, steps_per_period  # noqa: F401
+from taichi_gear.runs import true_or_false, whole_number
 from taichi_gear.density.noise import NOISE_SIGMAS, NoiseKernel, cell_integrated_weights, noise_leak, noise_weights  # noqa: F401
+from taichi_gear.density.options import (DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, CheckpointOptions, SaveOptions,  # noqa: F401
+                                         Scheme, pi_options)
 from taichi_gear.numerics import INTERPS, INVALID, STENCIL_SIZE
 
 __all__ = ["PIOperator", "PIResult", "run_pi", "noise_weights", "NoiseKernel", "cell_integrated_weights",
            "steps_per_period", "cache_bytes", "INTERPS", "FLOWS", "DEFAULT_INTERP", "DEFAULT_FLOW",
-           "CACHE_LIMIT_BYTES", "NOISE_SIGMAS", "CHECKPOINT_NAME"]
+           "CACHE_LIMIT_BYTES", "NOISE_SIGMAS", "CHECKPOINT_NAME", "Scheme", "SaveOptions", "CheckpointOptions"]
 
 # ---- tuning constants -----------------------------------------------------------------------
-FLOWS = ("exact", "rk4")
-DEFAULT_INTERP = "bspline"     # measured: see the module docstring and scripts/accuracy_eps0.py
-DEFAULT_FLOW = "exact"
 CACHE_LIMIT_BYTES = int(os.environ.get("TAICHI_GEAR_PI_CACHE_LIMIT", 4 * 2**30))  # periodic cache limit
 CHECKPOINT_NAME = "checkpoint.npz"
 STEP_FIELDS = ("mass", "out_transport", "out_noise", "min_value", "neg_mass", "clip_added", "renorm_factor")
-
-
-# ---- validation -------------------------------------------------------------------------------
-def _check_choice(name, value, allowed):
-    if value not in allowed:
-        raise ParamError(f"--{name} {value!r}; allowed: {', '.join(allowed)}")
 
 
 def cache_bytes(n_nodes: int, K: int, interp: str) -> int:
@@ -118,10 +113,7 @@ class PIOperator:
             raise ParamError("params must be a GearParams")
         if not isinstance(grid, Grid):
             raise ParamError("grid must be a Grid")
-        _check_choice("interp", interp, INTERPS)
-        _check_choice("flow", flow, FLOWS)
-        if cache not in ("auto", True, False):
-            raise ParamError(f"cache {cache!r}; allowed: 'auto', True, False")
+        Scheme(interp=interp, flow=flow, cache=cache, clip_negative=bool(clip_negative))   # checks the choices
         self.params, self.grid, self.interp, self.flow = params, grid, interp, flow
         self.K = steps_per_period(dt)
         self.dt = 1.0 / self.K
@@ -362,10 +354,11 @@ class PIOperator:
 PIResult = io.RunResult  # the shared result type (status, message, arrays, meta, out_dir)
 
 
-def _fingerprint(params, grid, K, interp, flow, init_spec, renormalise, clip, snaps, snap_every):
-    return json.dumps(dict(params=params.to_dict(), grid=grid.to_dict(), steps_per_period=K, interp=interp,
-                           flow=flow, init=init_spec, renormalise=bool(renormalise), clip_negative=bool(clip),
-                           snapshots_per_period=int(snaps), snapshot_every=int(snap_every)), sort_keys=True)
+def _settings(params, grid, K, scheme: Scheme, init_spec, renormalise, save: SaveOptions) -> dict:
+    """What must agree between a checkpoint and the run that resumes it (``runs.fingerprint``)."""
+    return dict(params=params.to_dict(), grid=grid.to_dict(), steps_per_period=K, interp=scheme.interp,
+                flow=scheme.flow, init=init_spec, renormalise=bool(renormalise), clip_negative=scheme.clip_negative,
+                snapshots_per_period=save.snapshots_per_period, snapshot_every=save.snapshot_every)
 
 
 def _snapshot_steps(K, snaps):
@@ -379,11 +372,9 @@ def _marginals(pdf, grid):
     return pdf.sum(axis=1) * grid.dphi, pdf.sum(axis=0) * grid.dtheta
 
 
-def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, interp: str = DEFAULT_INTERP,
-           flow: str = DEFAULT_FLOW, init=None, snapshots_per_period: int = 2, snapshot_every: int = 1, out_dir=None,
-           checkpoint_every: int | None = None, resume: bool = False, renormalise: bool = False,
-           clip_negative: bool = False, progress: bool = True, cache="auto", diagnostics: bool = True,
-           arch: str | None = None) -> PIResult:
+def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None, scheme: Scheme | None = None,
+           save: SaveOptions | None = None, checkpoint: CheckpointOptions | None = None, renormalise: bool = False,
+           progress: bool = True, arch: str | None = None, **options) -> PIResult:
     """Evolve an initial PDF by ``periods`` forcing periods of PI steps (eqs. 12-18).
 
     Parameters
@@ -393,30 +384,30 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, interp: s
         Δt = 1/K.
     periods : int >= 1
         Total number of periods (also when resuming: the run continues up to this total).
-    interp, flow : see ``PIOperator``.
     init : GaussInit, (Nθ, NΦ) array or None
         Initial PDF; None is the Fig. 6 start (``initial.default_init``).
-    snapshots_per_period : int, 0 <= S <= K
-        Snapshots of the PDF taken S times per period (and at t = 0).
-    snapshot_every : int >= 1
-        Take the snapshots only in every this-many-th period (periods m·snapshot_every), for long runs.
-    out_dir : path or None
-        Where ``result.npz``/``meta.json`` (``io.save_result``) and checkpoints go.
-    checkpoint_every : int or None
-        Write ``out_dir/checkpoint.npz`` every this many periods (and at the end); needs out_dir.
-    resume : bool
-        Continue from ``out_dir/checkpoint.npz`` (same run settings; bitwise the same result as an
-        uninterrupted run). Without a checkpoint the run starts at t = 0 and says so.
+    scheme : Scheme or None
+        How a step is computed: interp, flow, cache, clip_negative (default ``Scheme()``: bspline, exact, 'auto',
+        no clipping). Clipping zeroes negative values after every step and records the mass added per step.
+    save : SaveOptions or None
+        What is kept and written: out_dir (``result.npz``/``meta.json`` through ``io.save_result``, and the
+        checkpoints), snapshots_per_period S (0 <= S <= K: snapshots S times per period and at t = 0),
+        snapshot_every (only in every this-many-th period), diagnostics (the numerical diffusion of the
+        interpolation at the start and at the end, ``diagnostics.numerical_diffusion``; a warning when it is not
+        small against the noise). Default ``SaveOptions()``: nothing written, 2 snapshots per period.
+    checkpoint : CheckpointOptions or None
+        every: write ``out_dir/checkpoint.npz`` every this many periods (and at the end); resume: continue from
+        it (same run settings; bitwise the same result as an uninterrupted run; without a checkpoint the run
+        starts at t = 0 and says so). Both need out_dir. Default: no checkpoints.
     renormalise : bool
         Rescale the PDF after every step to the initial on-grid mass; the factor is recorded per step.
-    clip_negative : bool
-        Zero negative values after every step; the mass added is recorded per step.
     progress : bool
         A progress line on stderr every ``PROGRESS_SECONDS``.
-    cache : see ``PIOperator``.
-    diagnostics : bool
-        Measure the numerical diffusion of the interpolation at the start and at the end
-        (``diagnostics.numerical_diffusion``); warns when it is not small against the noise.
+    arch : str or None
+        Taichi arch for ``backend.ensure``.
+    **options
+        The keyword form of the three objects: interp, flow, cache, clip_negative; out_dir, snapshots_per_period,
+        snapshot_every, diagnostics; checkpoint_every, resume (``options.pi_options``).
 
     Returns
     -------
@@ -428,21 +419,15 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, interp: s
     """
     from taichi_gear.density import diagnostics as diag_mod
     # ---- validation: all before any kernel runs ----
+    scheme, save, checkpoint = pi_options(scheme, save, checkpoint, **options)
     K = steps_per_period(dt)
     dt = 1.0 / K
-    _check_choice("interp", interp, INTERPS)
-    _check_choice("flow", flow, FLOWS)
-    if isinstance(periods, bool) or int(periods) != periods or periods < 1:
-        raise ParamError(f"--periods {periods!r}; allowed: integer >= 1")
-    periods = int(periods)
-    if int(snapshots_per_period) != snapshots_per_period or not 0 <= snapshots_per_period <= K:
-        raise ParamError(f"--snapshots-per-period {snapshots_per_period!r}; allowed: integer 0..{K} (= 1/dt)")
-    if isinstance(snapshot_every, bool) or int(snapshot_every) != snapshot_every or snapshot_every < 1:
-        raise ParamError(f"--snapshot-every {snapshot_every!r}; allowed: integer >= 1 periods")
-    if checkpoint_every is not None and (int(checkpoint_every) != checkpoint_every or checkpoint_every < 1):
-        raise ParamError(f"checkpoint_every {checkpoint_every!r}; allowed: integer >= 1 periods")
-    if (checkpoint_every is not None or resume) and out_dir is None:
-        raise ParamError("checkpoints and --resume need an output directory (--out)")
+    periods = whole_number("periods", periods, 1)
+    save.check_steps(K)
+    checkpoint.check_out_dir(save.out_dir)
+    renormalise = true_or_false("renormalise", renormalise)
+    interp, flow, clip_negative = scheme.interp, scheme.flow, scheme.clip_negative
+    snapshots_per_period, snapshot_every = save.snapshots_per_period, save.snapshot_every
     if init is None:
         init = default_init(params)
     if isinstance(init, GaussInit):
@@ -452,32 +437,25 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, interp: s
     else:
         p0 = np.ascontiguousarray(init, dtype=np.float64)
         if p0.shape != grid.shape or not np.all(np.isfinite(p0)):
-            raise ParamError(f"init array of shape {p0.shape}; the grid needs {grid.shape}, finite values")
+            raise ParamError(f"`init` array of shape {p0.shape}; the grid needs {grid.shape}, finite values")
         init_spec = "array"
-    out = Path(out_dir) if out_dir is not None else None
-    fp = _fingerprint(params, grid, K, interp, flow, init_spec, renormalise, clip_negative, snapshots_per_period,
-                      snapshot_every)
+    out = save.out_dir
+    settings = _settings(params, grid, K, scheme, init_spec, renormalise, save)
     ck = None
     notes = []
-    if resume:
+    if checkpoint.resume:
         path = out / CHECKPOINT_NAME
         if path.exists():
-            with np.load(path, allow_pickle=False) as f:
-                ck = {k: f[k] for k in f.files}
-            if str(ck["fingerprint"]) != fp:
-                from taichi_gear.commands.common import settings_differ
-                raise ParamError(f"--resume: the checkpoint in {out} was made with other settings: "
-                                 f"{settings_differ(json.loads(str(ck['fingerprint'])), json.loads(fp))}; "
-                                 f"allowed: the same settings as that run, or a fresh run without --resume")
+            ck, _ = load_checkpoint(path, settings)
             if int(ck["step"]) > periods * K:
-                raise ParamError(f"--resume: the checkpoint is at period {int(ck['step']) // K}, past "
-                                 f"--periods {periods}; allowed: --periods >= {int(ck['step']) // K}")
+                raise ParamError(f"`resume`: the checkpoint is at period {int(ck['step']) // K}, past "
+                                 f"`periods` = {periods}; allowed: `periods` >= {int(ck['step']) // K}")
         else:
             notes.append("no checkpoint found: started at t = 0")
-            print(f"pi: --resume: no checkpoint in {out}; starting at t = 0", file=sys.stderr)
+            print(f"pi: resume: no checkpoint in {out}; starting at t = 0", file=sys.stderr)
 
     # ---- set up ----
-    op = PIOperator(params, grid, dt, interp, flow, cache=cache, clip_negative=clip_negative, arch=arch)
+    op = PIOperator(params, grid, dt, interp, flow, cache=scheme.cache, clip_negative=clip_negative, arch=arch)
     N = periods * K
     snap_steps = _snapshot_steps(K, snapshots_per_period)
     mass0 = grid.mass(p0)
@@ -501,19 +479,19 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, interp: s
         snap_t = [0.0] if snapshots_per_period > 0 else []
         mean_acc = np.zeros(grid.shape)
         wall_before = 0.0
-        diag_start = diag_mod.numerical_diffusion(op, p0, 0, warn=False) if diagnostics else {}
+        diag_start = diag_mod.numerical_diffusion(op, p0, 0, warn=False) if save.diagnostics else {}
 
-    def checkpoint(n, wall):
+    def write_checkpoint(n, wall):
         arrays = dict(pdf=op.state(), step=np.array(n), mean_acc=mean_acc, mass0=np.array(mass0),
                       snapshots=np.array(snaps).reshape(len(snaps), *grid.shape),
-                      snapshot_times=np.array(snap_t), fingerprint=np.array(fp), wall_s=np.array(wall),
-                      periods=np.array(periods),
+                      snapshot_times=np.array(snap_t), wall_s=np.array(wall), periods=np.array(periods),
                       diag_start=np.array(json.dumps(io._jsonable(diag_start))),
                       **{f: rec[f][:n] for f in STEP_FIELDS})
-        io.atomic_save_npz(out / CHECKPOINT_NAME, **arrays)
+        save_checkpoint(out / CHECKPOINT_NAME, arrays, settings)
 
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
+    every = checkpoint.every
     prog = Progress("pi", N, K, enabled=progress, start=n0)
     t_start = time.perf_counter()
     t_steps = 0.0
@@ -537,8 +515,8 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, interp: s
                 snap_t.append(done * dt)
             if done > N - K:
                 mean_acc += cur
-        if out is not None and checkpoint_every and (k + 1 == K) and ((done // K) % checkpoint_every == 0 or done == N):
-            checkpoint(done, wall_before + time.perf_counter() - t_start)
+        if out is not None and every and (k + 1 == K) and ((done // K) % every == 0 or done == N):
+            write_checkpoint(done, wall_before + time.perf_counter() - t_start)
         prog.update(done, f"mass {rec['mass'][n] if not renormalise else mass0:.6f}")
     prog.update(N, f"mass {rec['mass'][N - 1] if N else mass0:.6f}", force=True)
     wall = time.perf_counter() - t_start
@@ -550,7 +528,7 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, interp: s
     mtm, mpm = _marginals(pdf_mean, grid)
     snaps_arr = np.array(snaps).reshape(len(snaps), *grid.shape)
     steps_run = N - n0
-    diag_end = diag_mod.numerical_diffusion(op, pdf, 0, warn=False) if diagnostics else {}
+    diag_end = diag_mod.numerical_diffusion(op, pdf, 0, warn=False) if save.diagnostics else {}
     diag = dict(noise_width_cells=diag_mod.noise_width_cells(params, grid, dt),
                 noise_half_width=op.noise.half_width, start=diag_start, end=diag_end)
     warn_msgs = []

@@ -34,7 +34,6 @@ up to the ulp-level differences of the transcendental functions.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -46,9 +45,10 @@ import numpy as np
 from taichi_gear import backend
 from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit, parse_init
-from taichi_gear.io import RunResult, atomic_save_npz, save_result
+from taichi_gear.io import RunResult, save_result
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.runs import PROGRESS_SECONDS, Progress, steps_per_period  # noqa: F401  (steps_per_period: public here too)
+from taichi_gear.runs import CheckpointOptions, load_checkpoint, save_checkpoint, whole_number
 
 __all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS", "STEPPERS", "PRECISIONS",
            "DEFAULT_BATCHES", "CHECKPOINT_NAME"]
@@ -109,16 +109,14 @@ def max_paths(grid: Grid, batches: int = DEFAULT_BATCHES, n_snapshots: int = DEF
 
 
 def _int_arg(v, name, lo, hi=None):
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo or (hi is not None and v > hi):
-        rng = f">= {lo}" if hi is None else f"{lo}..{hi}"
-        raise ParamError(f"{name} {v!r} is not allowed; allowed: integer {rng}")
-    return int(v)
+    """``v`` as an int in lo..hi; ParamError naming the argument ``name`` (an integer type only: 2.0 is refused)."""
+    return whole_number(name, v, lo, hi, strict=True)
 
 
-def _step_of_time(t, dt, n_total, name="--snapshots"):
+def _step_of_time(t, dt, n_total, name="snapshot_times"):
     k = round(t / dt)
     if not (math.isfinite(t) and 0 <= k <= n_total and abs(k * dt - t) <= 1e-9 * max(1.0, abs(t))):
-        raise ParamError(f"{name}: time {t!r} is not a whole step k·dt in [0, periods]; allowed: multiples of dt={dt!r}")
+        raise ParamError(f"`{name}`: time {t!r} is not a whole step k·dt in [0, periods]; allowed: multiples of dt={dt!r}")
     return int(k)
 
 
@@ -131,30 +129,30 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
     if not isinstance(grid, Grid):
         raise ParamError(f"grid must be a taichi_gear.grid.Grid, got {type(grid).__name__}")
     if flow not in FLOWS:
-        raise ParamError(f"--flow {flow!r} is not supported; allowed: {', '.join(FLOWS)}")
+        raise ParamError(f"`flow` = {flow!r} is not supported; allowed: {', '.join(FLOWS)}")
     spp = steps_per_period(dt)
-    periods = _int_arg(periods, "--periods", 1)
-    paths = _int_arg(paths, "--paths", 1)
-    seed = _int_arg(seed, "--seed", 0, SEED_MAX)
-    batches = _int_arg(batches, "--batches", 1)
+    periods = _int_arg(periods, "periods", 1)
+    paths = _int_arg(paths, "paths", 1)
+    seed = _int_arg(seed, "seed", 0, SEED_MAX)
+    batches = _int_arg(batches, "batches", 1)
     if batches > paths:
-        raise ParamError(f"--batches {batches} exceeds --paths {paths}; allowed: 1 <= batches <= paths")
-    mean_periods = _int_arg(mean_periods, "--mean-periods", 1, periods)
-    mean_phases = spp if mean_phases is None else _int_arg(mean_phases, "--mean-phases", 1, spp)
+        raise ParamError(f"`batches` = {batches} exceeds `paths` = {paths}; allowed: 1 <= batches <= paths")
+    mean_periods = _int_arg(mean_periods, "mean_periods", 1, periods)
+    mean_phases = spp if mean_phases is None else _int_arg(mean_phases, "mean_phases", 1, spp)
     if spp % mean_phases:
-        raise ParamError(f"--mean-phases {mean_phases} must divide the steps per period {spp} (1/dt)")
+        raise ParamError(f"`mean_phases` = {mean_phases} must divide the steps per period {spp} (1/dt)")
     if flow == "em" and dt > em_dt_max(params):
         raise ParamError(
-            f"--dt {dt!r} is unstable for --flow em: Euler–Maruyama amplifies the contact oscillation by "
+            f"`dt` = {dt!r} is unstable for `flow` em: Euler–Maruyama amplifies the contact oscillation by "
             f"sqrt(1 − δΔt + ω²Δt²) per step; allowed: dt <= {em_dt_max(params):.3g} "
             f"(= {EM_DAMPING_RTOL}·delta/(2·kappa): spurious energy growth ω²Δt <= {EM_DAMPING_RTOL}·δ); "
-            f"use --flow exact or rk4")
+            f"use `flow` exact or rk4")
     if isinstance(init, GaussInit):
         ginit = init
     elif init is None or isinstance(init, str):
         ginit = parse_init(init, params)
     else:
-        raise ParamError(f"--init must be a GaussInit or a spec string, got {type(init).__name__}")
+        raise ParamError(f"`init` must be a GaussInit or a spec string, got {type(init).__name__}")
     ginit.check_on(grid)
     n_total = periods * spp
     if snapshot_times is None:
@@ -162,28 +160,29 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
         snapshot_times = sorted(set(range(0, periods + 1, every)) | {periods})
     snap_steps = sorted({_step_of_time(float(t), dt, n_total) for t in snapshot_times})
     if checkpoint_every is not None:
-        checkpoint_every = _int_arg(checkpoint_every, "--checkpoint-every", 1)
-    if (resume or checkpoint_every is not None) and out_dir is None:
-        raise ParamError("--resume and --checkpoint-every need an output directory (--out)")
+        _int_arg(checkpoint_every, "checkpoint_every", 1)
+    ckpt = CheckpointOptions(every=checkpoint_every, resume=resume)
+    ckpt.check_out_dir(out_dir)
+    checkpoint_every = ckpt.every
     if stepper is None:
         stepper = "table" if flow == "exact" else "direct"
     if stepper not in STEPPERS:
-        raise ParamError(f"--stepper {stepper!r} is not supported; allowed: {', '.join(STEPPERS)}")
+        raise ParamError(f"`stepper` = {stepper!r} is not supported; allowed: {', '.join(STEPPERS)}")
     if stepper == "table" and flow != "exact":
-        raise ParamError(f"--stepper table tabulates the exact flow; allowed with --flow exact only (got --flow {flow})")
+        raise ParamError(f"`stepper` table tabulates the exact flow; allowed with `flow` exact only (got `flow` {flow})")
     if precision not in PRECISIONS:
-        raise ParamError(f"--precision {precision!r} is not supported; allowed: {', '.join(PRECISIONS)}")
+        raise ParamError(f"`precision` = {precision!r} is not supported; allowed: {', '.join(PRECISIONS)}")
     if precision == "f32" and stepper != "table":
-        raise ParamError("--precision f32 needs --stepper table (the direct kernels keep an f64 state)")
+        raise ParamError("`precision` f32 needs `stepper` table (the direct kernels keep an f64 state)")
     limit = max_paths(grid, batches, len(snap_steps))
     if chunk_paths is not None:
-        chunk_paths = _int_arg(chunk_paths, "--chunk-paths", 1, MAX_PATHS)
+        chunk_paths = _int_arg(chunk_paths, "chunk_paths", 1, MAX_PATHS)
         if chunk_paths > limit:
-            raise ParamError(f"--chunk-paths {chunk_paths} exceeds what this machine's memory allows; allowed: "
-                             f"--chunk-paths <= {limit} ({BYTES_PER_PATH} B per path)")
+            raise ParamError(f"`chunk_paths` = {chunk_paths} exceeds what this machine's memory allows; allowed: "
+                             f"`chunk_paths` <= {limit} ({BYTES_PER_PATH} B per path)")
     chunk = min(paths, chunk_paths if chunk_paths is not None else min(DEFAULT_CHUNK_PATHS, max(1, limit)))
     if paths > MAX_PATHS or chunk > limit or (keep_paths and paths > limit):
-        raise ParamError(f"--paths {paths} exceeds what this machine's memory allows; allowed: --paths <= "
+        raise ParamError(f"`paths` = {paths} exceeds what this machine's memory allows; allowed: `paths` <= "
                          f"{limit if keep_paths or chunk > limit else MAX_PATHS} "
                          f"({BYTES_PER_PATH} B per path, {MEMORY_FRACTION:.0%} of {_available_ram() / 2**30:.1f} GiB available)")
     if flow != "em":
@@ -201,42 +200,37 @@ def _check_flow_params(params):
 
 # ---- progress --------------------------------------------------------------------------------------
 # ---- checkpoints -----------------------------------------------------------------------------------
-def _fingerprint(params, grid, dt, flow, v):
-    """What must agree between a checkpoint and the run that resumes it."""
+def _settings(params, grid, dt, flow, v):
+    """What must agree between a checkpoint and the run that resumes it (``runs.fingerprint``)."""
     return dict(params=params.to_dict(), grid=grid.to_dict(), dt=float(dt), flow=flow, paths=v["paths"],
                 seed=v["seed"], batches=v["batches"], init=v["init"].spec, stepper=v["stepper"],
                 precision=v["precision"], chunk_paths=v["chunk"])
 
 
-def _load_checkpoint(path, fp, v, hist_from, hist_stride):
-    with np.load(path, allow_pickle=False) as f:
-        ck = {k: f[k] for k in f.files}
-    old = json.loads(str(ck["config"]))
-    for k, val in fp.items():
-        if old["fingerprint"].get(k) != json.loads(json.dumps(val)):
-            opt = {"params": "--preset/--set", "grid": "--grid/--theta-range/--phi-range"}.get(k, f"--{k}")
-            raise ParamError(f"--resume: the checkpoint {path} was made with a different {opt} "
-                             f"({old['fingerprint'].get(k)!r} vs {val!r}); rerun without --resume or with the same options")
+def _load_checkpoint(path, settings, v, hist_from, hist_stride):
+    """The arrays of the checkpoint ``path`` made ready for this run: the same ``settings`` (``runs.load_checkpoint``),
+    a step this run can continue from, its averaging window and snapshot histograms carried over."""
+    ck, old = load_checkpoint(path, settings)
     step = int(ck["step"])
     chunk = int(ck["chunk"]) if "chunk" in ck else 0
     ck["chunk"] = chunk
     if chunk > 0:
         step = v["n_total"] + 1          # earlier chunks ran to the end: nothing of them may change
     if step > v["n_total"] and chunk == 0:
-        raise ParamError(f"--periods {v['periods']}: the checkpoint {path} is already at period {step / v['spp']:g}; "
-                         f"allowed: --periods >= {math.ceil(step / v['spp'])}")
+        raise ParamError(f"`periods` = {v['periods']}: the checkpoint {str(path)!r} is already at period "
+                         f"{step / v['spp']:g}; allowed: `periods` >= {math.ceil(step / v['spp'])}")
     # period-averaged histogram: keep it if accumulated with the same window, else it must not have started yet
     if (int(old["hist_from"]), int(old["hist_stride"])) != (hist_from, hist_stride):
         if step >= hist_from:
-            raise ParamError(f"--resume: the averaging window of this run (from period {hist_from / v['spp']:g}) starts "
+            raise ParamError(f"`resume`: the averaging window of this run (from period {hist_from / v['spp']:g}) starts "
                              f"before the checkpoint (period {step / v['spp']:g}) but the checkpoint averaged another "
-                             f"window; allowed: the same --periods/--mean-periods, or a window starting after the checkpoint")
+                             f"window; allowed: the same `periods`/`mean_periods`, or a window starting after the checkpoint")
         ck["counts_mean"][:] = 0
         ck["outside_mean"][:] = 0
     if chunk > 0 and int(old.get("n_total", -1)) != v["n_total"]:
-        raise ParamError(f"--periods {v['periods']}: the checkpoint {path} is of a run in several path chunks "
-                         f"(--chunk-paths) whose earlier chunks ended at period {old.get('n_total', 0) / v['spp']:g}; "
-                         f"allowed: the same --periods (a chunked run cannot be extended)")
+        raise ParamError(f"`periods` = {v['periods']}: the checkpoint {str(path)!r} is of a run in several path chunks "
+                         f"(`chunk_paths`) whose earlier chunks ended at period {old.get('n_total', 0) / v['spp']:g}; "
+                         f"allowed: the same `periods` (a chunked run cannot be extended)")
     # snapshots: those before the checkpoint must have been taken by it
     old_steps = [int(s) for s in ck["snap_steps"]]
     snap = np.zeros((len(v["snap_steps"]),) + ck["counts_mean"].shape[1:], np.int64)
@@ -246,7 +240,7 @@ def _load_checkpoint(path, fp, v, hist_from, hist_stride):
             snap[i] = ck["counts_snap"][old_steps.index(s)]
             snap_out[i] = ck["outside_snap"][old_steps.index(s)]
         elif s <= step:
-            raise ParamError(f"--resume: snapshot time {s / v['spp']:g} lies before the checkpoint "
+            raise ParamError(f"`resume`: snapshot time {s / v['spp']:g} lies before the checkpoint "
                              f"(period {step / v['spp']:g}) and was not recorded; allowed: snapshot times after it")
     ck["counts_snap"], ck["outside_snap"] = snap, snap_out
     ck["step"] = int(ck["step"])
@@ -333,7 +327,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     snap_steps = v["snap_steps"]
     out = Path(out_dir) if out_dir is not None else None
     ck_path = out / CHECKPOINT_NAME if out is not None else None
-    fp = _fingerprint(params, grid, dt, flow, v)
+    settings = _settings(params, grid, dt, flow, v)
 
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
@@ -371,7 +365,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     note = ""
     ck = None
     if resume and ck_path.exists():
-        ck = _load_checkpoint(ck_path, fp, v, hist_from, stride)
+        ck = _load_checkpoint(ck_path, settings, v, hist_from, stride)
         chunk0, step = ck["chunk"], ck["step"]
         for a, k in ((c_mean, "counts_mean"), (o_mean, "outside_mean"), (c_final, "counts_final"),
                      (o_final, "outside_final"), (n_fb, "fallback")):
@@ -385,8 +379,8 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
             tot["impacts"], tot["separations"] = int(ck["impacts_done"]), int(ck["separations_done"])
             if keep_paths and chunk0 > 0:
                 if "kept_theta" not in ck:
-                    raise ParamError("--resume: the checkpoint is in path chunk {} and did not keep the final states of "
-                                     "the earlier chunks; allowed: resume without keep_paths".format(chunk0 + 1))
+                    raise ParamError(f"`resume`: the checkpoint is in path chunk {chunk0 + 1} and did not keep the final "
+                                     f"states of the earlier chunks; allowed: resume without keep_paths")
                 for k in kept:
                     if f"kept_{k}" in ck:
                         kept[k].append(ck[f"kept_{k}"])
@@ -438,21 +432,21 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
             if s in snap_steps:
                 histogram(snap_steps.index(s), 1, c_snap, o_snap)
 
-        def save_checkpoint(s, ci=ci):
-            config = dict(fingerprint=fp, hist_from=hist_from, hist_stride=stride, step=s, chunk=ci, n_total=n_total)
+        def write_checkpoint(s, ci=ci):
+            config = dict(hist_from=hist_from, hist_stride=stride, step=s, chunk=ci, n_total=n_total)
             extra = {}
             if keep_paths and ci > 0:
                 extra = {f"kept_{k}": np.concatenate(kept[k][:base["nkept"]]) for k in kept if kept[k][:base["nkept"]]}
-            atomic_save_npz(ck_path, config=np.array(json.dumps(config)), step=np.array(s, np.int64),
-                            chunk=np.array(ci, np.int64),
-                            theta_paths=th.to_numpy(), phi_paths=ph.to_numpy(),
-                            impacts_paths=imp.to_numpy(), separations_paths=sep.to_numpy(),
-                            counts_mean=c_mean.to_numpy(), outside_mean=o_mean.to_numpy(),
-                            counts_final=base["cf"], outside_final=base["of"], fallback=n_fb.to_numpy(),
-                            counts_snap=c_snap.to_numpy()[:len(snap_steps)], outside_snap=o_snap.to_numpy()[:len(snap_steps)],
-                            snap_steps=np.array(snap_steps, np.int64), region_done=base["region"],
-                            impacts_done=np.array(base["impacts"], np.int64),
-                            separations_done=np.array(base["separations"], np.int64), **extra)
+            arrays = dict(step=np.array(s, np.int64), chunk=np.array(ci, np.int64),
+                          theta_paths=th.to_numpy(), phi_paths=ph.to_numpy(),
+                          impacts_paths=imp.to_numpy(), separations_paths=sep.to_numpy(),
+                          counts_mean=c_mean.to_numpy(), outside_mean=o_mean.to_numpy(),
+                          counts_final=base["cf"], outside_final=base["of"], fallback=n_fb.to_numpy(),
+                          counts_snap=c_snap.to_numpy()[:len(snap_steps)], outside_snap=o_snap.to_numpy()[:len(snap_steps)],
+                          snap_steps=np.array(snap_steps, np.int64), region_done=base["region"],
+                          impacts_done=np.array(base["impacts"], np.int64),
+                          separations_done=np.array(base["separations"], np.int64), **extra)
+            save_checkpoint(ck_path, arrays, settings, config)
 
         if step == 0:
             snap_if_due(0)
@@ -480,7 +474,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                 prog.update(step + ci * n_total, f"{prog.rate(step + ci * n_total) * C:.3g} path-steps/s")
             snap_if_due(step)
             if step in ck_steps:
-                save_checkpoint(step)
+                write_checkpoint(step)
         path_steps += (n_total - step0) * n
         histogram(0, B, c_final, o_final)
         thp = th.to_numpy().astype(np.float64)
@@ -498,7 +492,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                 kept["imp"].append(ip)
                 kept["sep"].append(sp)
         if ck_path is not None and ci == len(chunks) - 1:
-            save_checkpoint(step)
+            write_checkpoint(step)
     prog.update(n_total * len(chunks), f"{prog.rate(n_total * len(chunks)) * C:.3g} path-steps/s", force=True)
 
     # ---- assemble the result (host side) ----------------------------------------------------------

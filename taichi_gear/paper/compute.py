@@ -70,7 +70,7 @@ def _compute_deterministic(out: Path, cfg: PaperConfig, say, timings):
 
 def _compute_transients(out: Path, cfg: PaperConfig, arch, say, timings, progress):
     from taichi_gear.initial import default_init, fig9_init
-    from taichi_gear.density.pathint import run_pi
+    from taichi_gear import CheckpointOptions, SaveOptions, run_pi
 
     p = _base()
     g = _grid(p, cfg)
@@ -85,8 +85,9 @@ def _compute_transients(out: Path, cfg: PaperConfig, arch, say, timings, progres
         t = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)   # the diffusion diagnostic is kept in meta
-            res = run_pi(p, g, dt=cfg.dt, periods=periods, init=init, snapshots_per_period=spp, snapshot_every=every,
-                         out_dir=d, checkpoint_every=min(cfg.checkpoint_every, periods), resume=True,
+            res = run_pi(p, g, dt=cfg.dt, periods=periods, init=init,
+                         save=SaveOptions(out_dir=d, snapshots_per_period=spp, snapshot_every=every),
+                         checkpoint=CheckpointOptions(every=min(cfg.checkpoint_every, periods), resume=True),
                          progress=progress, arch=arch)
         timings[d.name] = time.perf_counter() - t
         say(f"{d.name}: {res.message} ({timings[d.name]:.1f} s)")

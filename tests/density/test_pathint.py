@@ -70,8 +70,9 @@ def test_noise_weights_zero_noise_is_identity():
 def test_steps_per_period_validation():
     assert steps_per_period(0.05) == 20 and steps_per_period(1 / 3) == 3 and steps_per_period(1.0) == 1
     for bad in (0.0, -0.1, 0.03, 2.0, float("nan"), "x"):
-        with pytest.raises(ParamError, match="--dt"):
+        with pytest.raises(ParamError, match="^dt = ") as e:
             steps_per_period(bad)
+        assert e.value.names == ("dt",) and e.value.spelled({"dt": "--dt"}).startswith("--dt ")
 
 
 # ---- kernels against the numpy twin -------------------------------------------------------------
@@ -383,7 +384,7 @@ def test_run_pi_checkpoint_resume_is_identical(ti_cpu, tmp_path):
     assert meta["cache_used"] is True and meta["arch"]["arch"] and meta["dtype"] == "f64"
     # pdf_mean is the mean over the 8 steps of the last period
     assert straight.arrays["snapshots"].shape == (9, 24, 20)
-    with pytest.raises(ParamError, match="--resume"):
+    with pytest.raises(ParamError, match="^resume: .* interp 'bspline' in the checkpoint, 'linear' now"):
         run_pi(RUN_P, RUN_GRID, periods=4, out_dir=d, resume=True, **dict(kw, interp="linear"))
 
 
@@ -451,11 +452,11 @@ def test_numerical_diffusion_of_bilinear_matches_prediction(ti_cpu):
 
 
 def test_run_pi_validates_before_any_kernel():
-    for kw, word in ((dict(dt=0.03, periods=1), "--dt"), (dict(dt=0.1, periods=0), "--periods"),
-                     (dict(dt=0.1, periods=1, snapshots_per_period=11), "--snapshots"),
-                     (dict(dt=0.1, periods=1, init=GaussInit(mt=1.0, mp=0, st=1e-4, sp=1e-4)), "--init"),
-                     (dict(dt=0.1, periods=1, interp="cubic"), "--interp"),
-                     (dict(dt=0.1, periods=1, resume=True), "--out")):
+    for kw, word in ((dict(dt=0.03, periods=1), "^dt = "), (dict(dt=0.1, periods=0), "^periods = "),
+                     (dict(dt=0.1, periods=1, snapshots_per_period=11), "^snapshots_per_period = 11; .*0..10"),
+                     (dict(dt=0.1, periods=1, init=GaussInit(mt=1.0, mp=0, st=1e-4, sp=1e-4)), "^init "),
+                     (dict(dt=0.1, periods=1, interp="cubic"), "^interp = 'cubic'"),
+                     (dict(dt=0.1, periods=1, resume=True), r"need an output directory \(out_dir\)")):
         with pytest.raises(ParamError, match=word):
             run_pi(RUN_P, RUN_GRID, progress=False, **kw)
 

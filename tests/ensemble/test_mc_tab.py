@@ -194,9 +194,9 @@ def test_run_mc_table_default_chunks_and_direct(ti_cpu):
     f = run_mc(p, g, seed=1, precision="f32", **SMALL)
     assert f.meta["precision"] == "f32"
     assert np.abs(f.arrays["pdf"] - a.arrays["pdf"]).sum() * A * 3000 <= 60
-    for kw, name in ((dict(stepper="table", flow="rk4"), "--stepper"), (dict(stepper="fast"), "--stepper"),
-                     (dict(precision="f32", stepper="direct"), "--precision"), (dict(precision="f16"), "--precision"),
-                     (dict(chunk_paths=0), "--chunk-paths")):
+    for kw, name in ((dict(stepper="table", flow="rk4"), "^stepper "), (dict(stepper="fast"), "^stepper = "),
+                     (dict(precision="f32", stepper="direct"), "^precision "), (dict(precision="f16"), "^precision = "),
+                     (dict(chunk_paths=0), "^chunk_paths = ")):
         with pytest.raises(ParamError, match=name):
             run_mc(p, g, seed=1, **{**SMALL, **kw})
 
@@ -227,7 +227,7 @@ def test_chunked_resume_after_crash(ti_cpu, tmp_path, monkeypatch):
     assert "resumed from period 2 of path chunk 2/2" in res.message
     for k, v in full.arrays.items():
         assert np.array_equal(v, res.arrays[k], equal_nan=True), k
-    with pytest.raises(ParamError, match="--periods"):
+    with pytest.raises(ParamError, match="^resume: the averaging window .* the same periods/mean_periods"):
         run_mc(p, g, out_dir=d, resume=True, **{**kw, "periods": 4})
 
 

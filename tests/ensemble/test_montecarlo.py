@@ -205,9 +205,9 @@ def test_resume_bit_identical(ti_cpu, tmp_path):
     assert "resumed from period 2" in res.message
     for k, v in full.arrays.items():
         assert np.array_equal(v, res.arrays[k], equal_nan=True), k
-    with pytest.raises(ParamError, match="--seed"):
+    with pytest.raises(ParamError, match="^resume: .*seed 3 in the checkpoint, 4 now"):
         run_mc(p, g, periods=4, seed=4, out_dir=d, resume=True, **SMALL)
-    with pytest.raises(ParamError, match="--periods"):
+    with pytest.raises(ParamError, match="^periods = 3"):
         run_mc(p, g, periods=3, seed=3, out_dir=d, resume=True, **SMALL)
 
 
@@ -237,11 +237,11 @@ def test_resume_after_crash_mid_run(ti_cpu, tmp_path, monkeypatch):
 
 def test_bad_input_refused_before_kernels():
     p, g = _small_grid()
-    cases = [(dict(dt=0.03), "--dt"), (dict(dt=-0.1), "--dt"), (dict(paths=0), "--paths"),
-             (dict(paths=10**15), "--paths"), (dict(flow="em"), "--dt"), (dict(seed=-1), "--seed"),
-             (dict(snapshot_times=[0.33]), "--snapshots"), (dict(mean_periods=5), "--mean-periods"),
-             (dict(init="gauss:1,0,1e-5,1e-5"), "--init"), (dict(resume=True), "--resume"),
-             (dict(flow="euler"), "--flow"), (dict(mean_phases=3), "--mean-phases")]
+    cases = [(dict(dt=0.03), "^dt = "), (dict(dt=-0.1), "^dt = "), (dict(paths=0), "^paths = "),
+             (dict(paths=10**15), "^paths = "), (dict(flow="em"), "^dt = "), (dict(seed=-1), "^seed = "),
+             (dict(snapshot_times=[0.33]), "^snapshot_times: "), (dict(mean_periods=5), "^mean_periods = "),
+             (dict(init="gauss:1,0,1e-5,1e-5"), "^init "), (dict(resume=True), "resume need an output directory"),
+             (dict(flow="euler"), "^flow = "), (dict(mean_phases=3), "^mean_phases = ")]
     for kw, name in cases:
         args = dict(dt=0.05, periods=2, paths=100, progress=False)
         args.update(kw)
