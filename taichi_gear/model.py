@@ -15,7 +15,7 @@ import numpy as np
 
 from taichi_gear.params import GearParams
 
-__all__ = ["backlash", "drift", "region", "potential", "exact_stationary_pdf", "FREE", "UPPER", "LOWER"]
+__all__ = ["backlash", "stiffness", "drift", "region", "potential", "exact_stationary_pdf", "FREE", "UPPER", "LOWER"]
 
 from taichi_gear.numerics import FREE, LOWER, UPPER  # noqa: F401  (region codes)
 
@@ -32,11 +32,16 @@ def region(theta, beta):
     return np.where(theta > beta, UPPER, np.where(theta < -beta, LOWER, FREE)).astype(np.int8)
 
 
+def stiffness(t, p: GearParams):
+    """Mesh stiffness κ(t) = κ (1 + a cos(2πt + ψ)) (a = ``kappa_amp``, ψ = ``kappa_phase``; a = 0: κ)."""
+    return p.kappa * (1.0 + p.kappa_amp * np.cos(2 * np.pi * np.asarray(t, dtype=float) + p.kappa_phase))
+
+
 def drift(theta, phi, t, p: GearParams):
-    """Drift g(Θ, Φ, t) of eq. (14); returns (dΘ/dt, dΦ/dt) arrays."""
+    """Drift g(Θ, Φ, t) of eq. (14), with the mesh stiffness κ(t) of ``stiffness``; returns (dΘ/dt, dΦ/dt)."""
     theta = np.asarray(theta, dtype=float)
     phi = np.asarray(phi, dtype=float)
-    dphi = 4 * np.pi * p.delta - p.delta * phi - 2 * p.kappa * backlash(theta, p.beta) + p.eps * np.cos(2 * np.pi * t)
+    dphi = 4 * np.pi * p.delta - p.delta * phi - 2 * stiffness(t, p) * backlash(theta, p.beta) + p.eps * np.cos(2 * np.pi * t)
     return phi, dphi
 
 
@@ -60,8 +65,8 @@ def exact_stationary_pdf(theta, phi, p: GearParams, normalise_on_grid: bool = Tr
     -------
     pdf : (len(theta), len(phi)) array
     """
-    if p.eps != 0:
-        raise ValueError("the exact stationary PDF exists for eps = 0 only")
+    if p.eps != 0 or p.kappa_amp != 0:
+        raise ValueError("the exact stationary PDF exists for eps = 0 and kappa_amp = 0 only")
     if p.delta <= 0 or p.lam <= 0:
         raise ValueError("the exact stationary PDF needs delta > 0 and lam > 0")
     theta = np.asarray(theta, dtype=float)

@@ -33,6 +33,10 @@ CERT_MARGIN = 1e-9     # relative safety margin of the no-crossing certificates
 RK4_MAXITER = 60       # Newton iterations for the RK4 switch time
 RK4_XTOL = 1e-14       # relative (to the step) tolerance of the RK4 switch time
 
+# ---- time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)): no closed form in contact --------------
+KT_OMEGA_H = 0.02      # with a != 0 every flow is RK4 with switch location in substeps of ω_max·h <= KT_OMEGA_H
+                       # (ω_max = sqrt(2κ(1 + a)); global error ≈ (ωh)^4/120 · ω per period ≈ 2e-8 at κ = 110)
+
 # ---- path integration, eqs. (12)-(17) -----------------------------------------------------------------
 INTERPS = ("linear", "bspline")
 STENCIL_SIZE = {"linear": 2, "bspline": 4}   # points per axis of the interpolation stencil

@@ -6,7 +6,9 @@ eccentricity forcing (forcing period 1), Θ is the relative angular displacement
     dΘ = Φ dt
     dΦ = [4πδ − δΦ − 2κ B(Θ) + ε cos 2πt] dt + λ dW          (11)
 
-with the backlash (dead-zone) function B of eq. (3) and half-backlash β.
+with the backlash (dead-zone) function B of eq. (3) and half-backlash β. Beyond the paper (its "next step"):
+a time-varying mesh stiffness κ(t) = κ (1 + a cos(2πt + ψ)) in both contact regions, the forcing period being
+the mesh period (``kappa_amp`` = a, ``kappa_phase`` = ψ; a = 0 is the paper's model).
 
 References
 ----------
@@ -20,7 +22,7 @@ import math
 import re
 from dataclasses import dataclass
 
-__all__ = ["GearParams", "ParamError", "PRESETS", "PARAM_NAMES", "preset"]
+__all__ = ["GearParams", "ParamError", "PRESETS", "PARAM_NAMES", "PAPER_NAMES", "preset"]
 
 
 _ARG_MARK = re.compile(r"`([A-Za-z_][A-Za-z0-9_]*)`( = )?")
@@ -63,8 +65,12 @@ _RULES = {
     "eps": ("eccentricity forcing ε", "eps >= 0", lambda v: v >= 0),
     "kappa": ("mesh stiffness κ", "kappa > 0", lambda v: v > 0),
     "lam": ("noise strength λ", "lam >= 0", lambda v: v >= 0),
+    "kappa_amp": ("mesh-stiffness modulation a of κ(1 + a cos(2πt + ψ))", "0 <= kappa_amp < 1",
+                  lambda v: 0 <= v < 1),
+    "kappa_phase": ("mesh-stiffness phase ψ (radians)", "any finite number", lambda v: True),
 }
 PARAM_NAMES = tuple(_RULES)
+PAPER_NAMES = ("beta", "delta", "eps", "kappa", "lam")   # the parameters of the paper's model (a = 0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -83,6 +89,10 @@ class GearParams:
         Mesh stiffness κ > 0; the contact restoring force is 2κ B(Θ).
     lam : float
         Noise strength λ >= 0 of the white noise on Φ, eq. (11).
+    kappa_amp : float
+        Modulation 0 <= a < 1 of the mesh stiffness κ(t) = κ (1 + a cos(2πt + ψ)) (default 0: constant κ).
+    kappa_phase : float
+        Phase ψ (radians) of that modulation against the eccentricity forcing ε cos 2πt.
     """
 
     beta: float = 6e-4
@@ -90,6 +100,8 @@ class GearParams:
     eps: float = 1e-4
     kappa: float = 110.0
     lam: float = 1e-5
+    kappa_amp: float = 0.0
+    kappa_phase: float = 0.0
 
     def __post_init__(self):
         for name, (desc, rng, ok) in _RULES.items():
@@ -122,6 +134,16 @@ class GearParams:
         """Static penetration 4πδ/(2κ) of the upper contact equilibrium Θ* = β + 4πδ/(2κ)."""
         return 4.0 * math.pi * self.delta / (2.0 * self.kappa)
 
+    @property
+    def time_varying(self) -> bool:
+        """True when the mesh stiffness varies in time (kappa_amp != 0): no closed-form flow in contact."""
+        return self.kappa_amp != 0.0
+
+    @property
+    def kernel_args(self) -> tuple:
+        """(β, δ, ε, κ, a, ψ): the parameter arguments of the Taichi kernels, in their order."""
+        return (self.beta, self.delta, self.eps, self.kappa, self.kappa_amp, self.kappa_phase)
+
     def replace(self, **changes) -> "GearParams":
         """A copy with some fields changed (validated again)."""
         bad = [k for k in changes if k not in PARAM_NAMES]
@@ -142,6 +164,8 @@ PRESETS = {
     "unforced": GearParams(eps=0.0),
     # ε = 0 with 100x damping and 100x noise: relaxes in ~33 periods; used by tests.
     "fast-relax": GearParams(eps=0.0, delta=3e-2, lam=1e-3),
+    # Table 1 with a 20 % mesh-stiffness variation per mesh period (beyond the paper).
+    "mesh-stiffness": GearParams(kappa_amp=0.2),
 }
 
 

@@ -1,4 +1,4 @@
-"""Analysis of PDFs on a grid: marginals, distances, region masses, impact rates, contact force (issues 3-6).
+"""Analysis of PDFs on a grid: marginals, distances, region masses, impact rates, contact force, gear metrics.
 
 All functions take node values ``pdf`` (Nθ, NΦ) on a uniform cell-centred grid (``theta`` (Nθ,), ``phi`` (NΦ,)).
 
@@ -22,7 +22,7 @@ import numpy as np
 from taichi_gear.model import backlash
 
 __all__ = ["normalise", "marginals", "l1_distance", "region_masses", "impact_rates", "contact_force",
-           "landscape_metrics", "classify", "moments", "PERMANENT_CONTACT", "TWO_SIDED_RATIO"]
+           "landscape_metrics", "gear_metrics", "classify", "moments", "PERMANENT_CONTACT", "TWO_SIDED_RATIO"]
 
 PERMANENT_CONTACT = 0.95  # mass in one contact above which the state is "permanent contact"
 TWO_SIDED_RATIO = 0.2     # lower/upper impact-rate ratio above which impacts are "two-sided"
@@ -132,3 +132,60 @@ def landscape_metrics(pdf, theta, phi, beta, kappa):
     f = contact_force(pdf, theta, phi, beta, kappa)
     return dict(mass_upper=m["upper"], mass_lower=m["lower"], mass_free=m["free"], impacts_upper=r["upper"],
                 impacts_lower=r["lower"], force_mean=f["mean"], force_std=f["std"], regime=classify(m, r))
+
+
+def _weighted_quantiles(values, weights, qs):
+    order = np.argsort(values, kind="stable")
+    v, w = values[order], np.clip(weights[order], 0.0, None)
+    c = np.cumsum(w)
+    c = c / c[-1] if c[-1] > 0 else c
+    return [float(v[min(int(np.searchsorted(c, q)), v.size - 1)]) for q in qs]
+
+
+def gear_metrics(phases, times, theta, phi, params) -> dict:
+    """What a gear engineer asks of a periodic PDF: mesh force, transmission error, separations, back-side impacts.
+
+    Parameters
+    ----------
+    phases : (K, Nθ, NΦ) PDFs at the times ``times`` (K,) of one period (e.g. a stationary solve's phases)
+    theta, phi : grid nodes
+    params : GearParams (β, δ, κ and the stiffness modulation κ(t) = κ(1 + a cos(2πt + ψ)))
+
+    Returns
+    -------
+    dict of floats, the period average (every phase weighted equally):
+      force_mean, force_rms, force_q50, force_q99, force_q999 — the dynamic mesh force F = 2κ(t)B(Θ) of eq. (11);
+      force_static = 4πδ, the mean drive torque (in a stationary state the period-mean force equals it: the
+      period mean of dΦ/dt is 0 and ε cos 2πt averages out); dynamic_factor = force_q999 / force_static;
+      dte_mean, dte_rms — the dynamic transmission error Θ − Θ_s, Θ_s = β + 2πδ/κ the static deflection;
+      separations_per_period — exits from drive-side contact Θ > β (flux ∫_{Φ<0} |Φ| p(β, Φ) dΦ, period mean);
+      backside_impacts_per_period — entries into Θ < −β; mean_time_between_separations = 1/separations (periods).
+    """
+    from taichi_gear.model import stiffness
+    phases = np.asarray(phases, dtype=float)
+    times = np.asarray(times, dtype=float)
+    K = phases.shape[0]
+    ht = _h(theta)
+    B = backlash(theta, params.beta)
+    th_s = params.beta + 2.0 * np.pi * params.delta / params.kappa
+    forces, weights, sep, back = [], [], 0.0, 0.0
+    dte1 = dte2 = 0.0
+    for k in range(K):
+        p = normalise(phases[k], theta, phi)
+        mt = marginals(p, theta, phi)[0] * ht
+        forces.append(2.0 * float(stiffness(times[k], params)) * B)
+        weights.append(mt / K)
+        dte1 += float((mt * (theta - th_s)).sum()) / K
+        dte2 += float((mt * (theta - th_s) ** 2).sum()) / K
+        hp = _h(phi)
+        sep += float(np.sum(np.where(phi < 0, -phi, 0.0) * _at_theta(p, theta, params.beta)) * hp) / K
+        back += float(np.sum(np.where(phi < 0, -phi, 0.0) * _at_theta(p, theta, -params.beta)) * hp) / K
+    F, W = np.concatenate(forces), np.concatenate(weights)
+    fm = float((F * W).sum() / W.sum())
+    q50, q99, q999 = _weighted_quantiles(F, W, (0.5, 0.99, 0.999))
+    static = 4.0 * np.pi * params.delta
+    return dict(force_mean=fm, force_rms=float(np.sqrt((F * F * W).sum() / W.sum())), force_q50=q50, force_q99=q99,
+                force_q999=q999, force_static=static, dynamic_factor=q999 / static if static > 0 else float("nan"),
+                dte_mean=dte1, dte_rms=float(np.sqrt(max(dte2, 0.0))), separations_per_period=sep,
+                backside_impacts_per_period=back,
+                mean_time_between_separations=1.0 / sep if sep > 0 else float("inf"))

@@ -162,17 +162,45 @@ def stationary_box(p: GearParams):
     """(theta_range, phi_range, why) of the stationary PDF's support (ε = 0 closed form, widened for ε > 0)."""
     st, sp = _sigmas(p)
     z = math.sqrt(2.0 * TAIL_LOG)
-    lo, hi, up = exact_theta_support(p)
+    lo, hi, up = exact_theta_support(p.replace(kappa_amp=0.0))
     ath, aph = _forced_amplitudes(p)
     lo -= FORCED_MARGIN * ath
     hi += FORCED_MARGIN * ath
     phm = z * sp + FORCED_MARGIN * aph
+    kt_rule = ""
+    if p.time_varying:
+        lo, hi, phm, kt_rule = _time_varying_support(p, lo, hi, phm, z)
     why = dict(sigma_theta=st, sigma_phi=sp, tail_log=TAIL_LOG, z=z, forced_theta=ath, forced_phi=aph,
                exact_upper_contact_mass=up,
                box_rule=(f"theta: where the eps=0 marginal exp(-(2 delta/lam^2) V) > exp(-{TAIL_LOG:g}) of its peak; "
                          f"phi: +-{z:.2f} sigma_phi" + (f"; widened by {FORCED_MARGIN:g}x the linear forced response"
-                                                        if p.eps > 0 else "")))
+                                                        if p.eps > 0 else "")
+                         + kt_rule))
     return (lo, hi), (-phm, phm), why
+
+
+def _time_varying_support(p: GearParams, lo, hi, phm, z):
+    """Widen the box for κ(t) = κ(1 + a cos(2πt + ψ)): the static deflection 2πδ/κ is modulated too, so the contact
+    blob travels along the periodic mean orbit of permanent contact (at a = 0.3, δ = 3e-2 by 6 σΘ and 1.6 σΦ) and
+    its covariance breathes. The box takes in mean ± z σ at 64 phases of the exact periodic Gaussian of permanent
+    contact (``dynamics.stiffness.periodic_gaussian``); when that contact is unstable (a Mathieu tongue) there is
+    none, and the box is widened by 1/sqrt(1 − a) (the softest stiffness) instead."""
+    import warnings
+    from taichi_gear.dynamics.stiffness import periodic_gaussian
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        g = periodic_gaussian(p)
+    if g.status == "ok" or np.all(np.isfinite(g.mean)):
+        sd = np.sqrt(np.stack([g.cov[:, 0, 0], g.cov[:, 1, 1]], axis=1))
+        if np.all(np.isfinite(sd)):
+            lo = min(lo, float(np.min(g.mean[:, 0] - z * sd[:, 0])))
+            hi = max(hi, float(np.max(g.mean[:, 0] + z * sd[:, 0])))
+            phm = max(phm, float(np.max(np.abs(g.mean[:, 1]) + z * sd[:, 1])))
+            return lo, hi, phm, "; widened to hold mean +- z sigma of the periodic contact Gaussian at 64 phases"
+    wide = 1.0 / math.sqrt(1.0 - p.kappa_amp)
+    mid = 0.5 * (lo + hi)
+    return (mid - wide * (mid - lo), mid + wide * (hi - mid), wide * phm,
+            "; widened by 1/sqrt(1 - kappa_amp): the contact is parametrically unstable (no periodic Gaussian)")
 
 
 def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float | None = None,
@@ -254,7 +282,7 @@ def _pilot_hull(p: GearParams, init, periods: int, dt: float, n: int, seed: int,
     while steps < total:
         s = 1 if steps < fine else min(stride, total - steps)
         h = s * dt
-        kf.flow_kernel(th, ph, t, h, p.beta, p.delta, p.eps, p.kappa, kf.SCHEME_EXACT)
+        kf.flow_kernel(th, ph, t, h, *p.kernel_args, kf.SCHEME_EXACT)
         if p.lam > 0:
             ph += p.lam * math.sqrt(h) * rng.standard_normal(n)
         t += h

@@ -33,6 +33,8 @@ __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors
 
 SPLITTING_FACTOR = 1.0    # bound δΔt·this on the L1 error the transport/noise splitting leaves (measured <= 0.92 δΔt
 #                          at δ = 8.6e-3..3e-2 after the half-noise correction; invisible to the coarse solve)
+LEAK_UNRELIABLE = 0.05   # stationary: mass carried out of the box per period x 1/δ above this: unreliable ...
+LEAK_WARN = 0.01         # ... above this: warning
 CHECKPOINT_DIR = "stationary_state"   # run_stationary_checked: the solver states of its solves, while they run
 PILOT_TOL = dict(arnoldi=1e-8, twolevel=1e-6)   # solver tolerance of the pilot solve (it only places the box)
 ESTIMATE_BUDGET_NODE_STEPS = 1e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
@@ -57,7 +59,7 @@ def _start_vector(params, grid):
     """Arnoldi start: the ε = 0 Boltzmann density on the grid (a good first guess also for small ε)."""
     from taichi_gear.model import exact_stationary_pdf
     if params.lam > 0 and params.delta > 0:
-        return exact_stationary_pdf(grid.theta, grid.phi, params.replace(eps=0.0))
+        return exact_stationary_pdf(grid.theta, grid.phi, params.replace(eps=0.0, kappa_amp=0.0))
     return None
 
 
@@ -125,6 +127,31 @@ def _corrected(r, params, grid, dt):
     m["half_noise_correction"] = True
     m["negative_mass"] = float(-np.minimum(a["pdf"], 0).sum() * grid.cell_area)
     return r
+
+
+GEAR_PHASES = 16   # gear metrics: phases per period (a 4-phase mean aliases: -1.1 % mean force at a = 0.3)
+
+
+def _gear(params, grid, a, dt, interp, flow, arch, cache):
+    """Gear metrics (``analysis.gear_metrics``) of the stationary PDF over ``GEAR_PHASES`` phases: one period of PI
+    steps of 1/GEAR_PHASES from the (corrected) phase-0 fixed point when the solve's
+    K = 1/Δt phases are fewer and the PDF changes with the phase; else the solve's own phases."""
+    from taichi_gear.analysis.metrics import gear_metrics
+    from taichi_gear.density.pathint import PIOperator
+    K = a["phases"].shape[0]
+    phases, n = a["phases"], K
+    if K < GEAR_PHASES and (params.eps > 0 or params.time_varying) and GEAR_PHASES % K == 0:
+        op = PIOperator(params, grid, 1.0 / GEAR_PHASES, interp, flow, cache=cache, arch=arch)
+        q = a["pdf"]
+        out = []
+        for j in range(GEAR_PHASES):
+            q = op.step(q, j)
+            q = q / grid.mass(q)
+            out.append(q)
+        phases, n = np.stack(out), GEAR_PHASES
+    g = gear_metrics(phases, (np.arange(n) + 1.0) / n, grid.theta, grid.phi, params)
+    g["phases"] = n
+    return g
 
 
 def coarse_dt(dt: float) -> float:
@@ -196,7 +223,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
                                         phi_range=phi_range, shape=shape)
     dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
     pilot = None
-    if params.eps > 0 and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
+    if (params.eps > 0 or params.time_varying) and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
         # refit the support from a coarse pilot solve on the widened ε = 0 box (half the cells per axis)
         pg = autogrid.coarse_of(choice.grid, 0.5)
         say(f"pilot solve for the support on {pg.n_theta}x{pg.n_phi}")
@@ -228,6 +255,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=method,
                   checkpoint=ck("fine"), resume=resume)
     a, m = fine.arrays, fine.meta
+    m["gear"] = _gear(params, grid, a, dt, interp, flow, arch, cache)
     est = None
     if estimate and params.lam > 0:
         cg = autogrid.coarse_of(grid)
@@ -264,11 +292,21 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     extra_un = []
     if est is not None and est["coarse_status"] != "ok":
         extra_un.append(f"the coarse error-estimate solve is {est['coarse_status']}")
-    edge = _edge_mass(a["pdf_mean"])
+    edge = max([_edge_mass(a["pdf_mean"])] + [_edge_mass(q) for q in a["phases"]])   # the worst phase
     extra_wa = [f"{edge:.2g} of the mass in the outermost 2 cells of the box"] if edge > 1e-3 else []
     if edge > trust.MASS_UNRELIABLE:
         extra_un.append(f"{edge:.2g} of the mass in the outermost 2 cells: the box cuts the PDF")
         extra_wa = []
+    # the stationary analogue of 'mass left the grid': what leaves per period, over the energy relaxation time 1/δ
+    # (a box that cuts the PDF at one phase only: δ = 3e-2, κ(t) with a = 0.3 lost 0.6 % per period and the PDF
+    # was off by L1 0.31 while the period-mean edge mass was 0.0007)
+    # (Table 1's default box: 2.2e-6 per period, 0.0074 over 1/δ, and a finer solve agrees to 1e-4: ok)
+    leak = float(m.get("leak_per_period", 0.0)) / params.delta
+    if leak > LEAK_UNRELIABLE:
+        extra_un.append(f"the box loses {m['leak_per_period']:.2g} of the mass per period ({leak:.2g} over the "
+                        f"relaxation time 1/delta): it cuts the PDF")
+    elif leak > LEAK_WARN:
+        extra_wa.append(f"the box loses {m['leak_per_period']:.2g} of the mass per period ({leak:.2g} over 1/delta)")
     v = trust.assess(lam=params.lam, neg_mass=neg, r=m["diagnostics"].get("r"), solver_status=m["status"],
                      solver_message=m["message"], error_estimate=None if est is None else est["l1"], tol=tol,
                      metrics=m["metrics"], estimate_expected=True, extra_unreliable=extra_un, extra_warnings=extra_wa)
@@ -314,6 +352,12 @@ def summary_lines(meta: dict) -> list:
                        for k, lab in METRIC_LABELS[3:5]) + (f"; {mt['regime']}" if st != "unreliable" else ""),
              f"numerical diffusion r = {meta['diagnostics'].get('r', float('nan')):.3g}; negative mass "
              f"{meta.get('negative_fraction', float('nan')):.2g}"]
+    gm = meta.get("gear")
+    if gm and st != "unreliable":
+        lines.append(f"gear: mesh force mean {gm['force_mean']:.4g} (static {gm['force_static']:.4g}), 99.9 % quantile "
+                     f"{gm['force_q999']:.4g} (dynamic factor {gm['dynamic_factor']:.3g}); transmission error rms "
+                     f"{gm['dte_rms']:.3g}; separations {gm['separations_per_period']:.3g} and back-side impacts "
+                     f"{gm['backside_impacts_per_period']:.3g} per period")
     if est:
         cg = est["coarse_grid"]
         lines.append(f"error estimate: L1 {est['l1']:.3g} between this PDF and the solve on {cg['n_theta']}x{cg['n_phi']}, "

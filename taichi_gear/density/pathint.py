@@ -177,7 +177,7 @@ class PIOperator:
 
     def _pargs(self):
         p = self.params
-        return (p.beta, p.delta, p.eps, p.kappa)
+        return p.kernel_args
 
     def _flow_nodes(self, k, slot, store_fw=0):
         """Pre-images of step k into _pre_th/_pre_ph, out-of-box flags into _flag[slot]."""

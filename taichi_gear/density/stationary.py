@@ -243,8 +243,9 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     n = shape[0] * shape[1]
     K = op.K
     tol = DEFAULT_TOL[method] if tol is None else tol
-    if autonomous and op.params.eps != 0.0:
-        raise ValueError("autonomous=True needs eps = 0 (otherwise the step operators differ by phase)")
+    if autonomous and (op.params.eps != 0.0 or op.params.kappa_amp != 0.0):
+        raise ValueError("autonomous=True needs eps = 0 and kappa_amp = 0 (otherwise the step operators differ by "
+                         "phase)")
     if method == "twolevel":
         from taichi_gear.density import aggregation as agg
         if autonomous:
@@ -284,8 +285,12 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     # every phase of the period, renormalised (the operator's small mass defect is not physics)
     phases = np.empty((K,) + shape)
     q = p.copy()
+    leak = 0.0            # mass carried out of the box per period (forward images leaving it, noise over the Φ edges)
     for j in range(K):
+        m_in = g.mass(q)
         q = op.step(q, j)
+        st = op.last_stats or {}
+        leak += (float(st.get("out_transport", 0.0)) + float(st.get("out_noise", 0.0))) / m_in if m_in > 0 else 0.0
         q = q / g.mass(q)
         phases[j] = q
     residual = float(np.abs(phases[-1] - p).sum() / np.abs(p).sum())
@@ -301,7 +306,8 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     return dict(pdf=p, phases=phases, pdf_mean=phases.mean(axis=0), residual=residual, eig_residual=r.residual,
                 mu=mu, mu2=r.mu2, mass_defect=float(abs(mu) ** (1.0 / per) - 1.0), relaxation_periods=float(relax),
                 applications=r.applications, periods_applied=r.applications * per, wall_s=r.wall, status=status,
-                message=message, method=method_name, negative_fraction=neg, eigenvalues=r.eigenvalues)
+                message=message, method=method_name, negative_fraction=neg, eigenvalues=r.eigenvalues,
+                leak_per_period=leak)
 
 
 def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=None, out_dir=None,
@@ -366,6 +372,8 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     mtm, mpm = marginals(r["pdf_mean"], th, ph)
     diag = diag_mod.numerical_diffusion(op, r["pdf"], 0, warn=True)
     metrics = landscape_metrics(r["pdf_mean"], th, ph, params.beta, params.kappa)
+    from taichi_gear.analysis.metrics import gear_metrics
+    gear = gear_metrics(r["phases"], (np.arange(op.K) + 1.0) / op.K, th, ph, params)   # phases[j]: time (j + 1)/K
     arrays = dict(theta=th, phi=ph, pdf=r["pdf"], pdf_mean=r["pdf_mean"], phases=r["phases"],
                   marg_theta=mt, marg_phi=mp, marg_theta_mean=mtm, marg_phi_mean=mpm,
                   residual=np.array(r["residual"]), relaxation_periods=np.array(r["relaxation_periods"]),
@@ -376,9 +384,11 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
                 mu=[r["mu"].real, r["mu"].imag],
                 mu2=None if r["mu2"] is None else [r["mu2"].real, r["mu2"].imag],
                 mass_defect_per_period=r["mass_defect"], relaxation_periods=r["relaxation_periods"],
+                leak_per_period=r["leak_per_period"],
                 applications=r["applications"], periods_applied=r["periods_applied"], warm_periods=int(warm_periods),
                 status=r["status"], message=r["message"], operator=op.describe(),
                 timings=dict(wall_s=wall, arnoldi_s=r["wall_s"], solver_s=r["wall_s"]), diagnostics=diag, metrics=metrics,
+                gear=gear,
                 negative_mass=float(-np.minimum(r["pdf"], 0).sum() * grid.cell_area))
     from taichi_gear.io import RunResult, save_result
     if out_dir is not None:

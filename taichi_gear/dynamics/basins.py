@@ -167,7 +167,7 @@ def basin_map(p: GearParams, orbits, *, shape=(96, 96), box=None, n_periods: int
             l_, p_ = np.empty(c1 - c0, np.int32), np.empty(c1 - c0, np.int32)
             fth, fph = np.empty(c1 - c0), np.empty(c1 - c0)
             kd.basin_kernel(a0, b0, at, ap, aid, atol, ahold, l_, p_, fth, fph, 0.0, int(n_periods),
-                            int(steps_per_period), st, sp, p.beta, p.delta, p.eps, p.kappa)
+                            int(steps_per_period), st, sp, *p.kernel_args)
             lab[c0:c1], per[c0:c1] = l_, p_
         if progress:
             progress(f"basin map: {c1}/{n} starts done ({time.perf_counter() - tic:.0f} s)")

@@ -141,8 +141,7 @@ def run_ensemble(theta0, phi0, p: GearParams, n_periods: int, n_record: int | No
         backend.ensure()
         from taichi_gear.kernels import det as kd
         out = (np.empty((n, R + 1)), np.empty((n, R + 1)), np.zeros((n, R), np.int32), np.zeros((n, R), np.int32))
-        kd.ensemble_kernel(th, ph, *out, float(t0), int(n_periods), R, int(steps_per_period),
-                           p.beta, p.delta, p.eps, p.kappa)
+        kd.ensemble_kernel(th, ph, *out, float(t0), int(n_periods), R, int(steps_per_period), *p.kernel_args)
         arch = backend.info()["arch"]
     sec = time.perf_counter() - tic
     return Ensemble(theta=out[0], phi=out[1], n_plus=out[2], n_minus=out[3],

@@ -77,10 +77,10 @@ def _taichi_run(th, ph, t0, dt, p, sid, events):
     if events:
         a = np.zeros(x.size, dtype=np.int32)
         b = np.zeros(x.size, dtype=np.int32)
-        kf.flow_events_kernel(x, y, a, b, t0, dt, p.beta, p.delta, p.eps, p.kappa)
+        kf.flow_events_kernel(x, y, a, b, t0, dt, *p.kernel_args)
         return (x.reshape(shape), y.reshape(shape), a.astype(np.int64).reshape(shape),
                 b.astype(np.int64).reshape(shape))
-    kf.flow_kernel(x, y, t0, dt, p.beta, p.delta, p.eps, p.kappa, sid)
+    kf.flow_kernel(x, y, t0, dt, *p.kernel_args, sid)
     return x.reshape(shape), y.reshape(shape)
 
 

@@ -185,15 +185,16 @@ def _step_blocks(p, a, psi, K):
     return E, c, 0.5 * (Q + np.swapaxes(Q, 1, 2))
 
 
-def step_maps(p: GearParams, a: float, psi: float, K: int = DEFAULT_K, region: str = "upper"):
+def step_maps(p: GearParams, a: float | None = None, psi: float | None = None, K: int = DEFAULT_K, region: str = "upper"):
     """Affine one-step maps z(t_k + Δt) = E_k z(t_k) + c_k of the contact dynamics, Δt = 1/K, t_k = k/K.
 
     Parameters
     ----------
     p : GearParams
         β, δ, ε, κ (λ is not used).
-    a, psi : float
-        Stiffness modulation depth 0 <= a < 1 and phase ψ (radians): k(t) = κ (1 + a cos(2πt + ψ)).
+    a, psi : float or None
+        Stiffness modulation depth 0 <= a < 1 and phase ψ (radians): k(t) = κ (1 + a cos(2πt + ψ)) (None: the
+        ``kappa_amp`` and ``kappa_phase`` of ``p``).
     K : int
         Steps per forcing period.
     region : {'upper', 'lower'}
@@ -208,6 +209,8 @@ def step_maps(p: GearParams, a: float, psi: float, K: int = DEFAULT_K, region: s
         Forced responses (from z(t_k) = 0) of the drift 4πδ + ε cos 2πt, eq. (11) in contact.
     """
     _check_p(p)
+    a = p.kappa_amp if a is None else a
+    psi = p.kappa_phase if psi is None else psi
     a = float(_check_a(a))
     psi, K = _check_psi(psi), _check_K(K)
     _check_region(region)
@@ -215,12 +218,14 @@ def step_maps(p: GearParams, a: float, psi: float, K: int = DEFAULT_K, region: s
     return E, c
 
 
-def step_noise(p: GearParams, a: float, psi: float, K: int = DEFAULT_K, region: str = "upper"):
+def step_noise(p: GearParams, a: float | None = None, psi: float | None = None, K: int = DEFAULT_K, region: str = "upper"):
     """Noise covariance Q_k = λ² ∫ Φ(t_{k+1}, s) e2 e2ᵀ Φ(t_{k+1}, s)ᵀ ds of each step, shape (K, 2, 2).
 
     Arguments as ``step_maps``; Q_k is the covariance of z(t_{k+1}) given z(t_k) under the noise λ dW of eq. (11).
     """
     _check_p(p)
+    a = p.kappa_amp if a is None else a
+    psi = p.kappa_phase if psi is None else psi
     a = float(_check_a(a))
     psi, K = _check_psi(psi), _check_K(K)
     _check_region(region)
@@ -321,12 +326,14 @@ def _monodromy(p, a, psi, region, K, E, c):
                      orbit_residual=float(np.linalg.norm(z[-1] - z[0])), in_region=inside, status=status, message=msg)
 
 
-def monodromy(p: GearParams, a: float, psi: float, region: str = "upper", K: int = DEFAULT_K) -> Monodromy:
+def monodromy(p: GearParams, a: float | None = None, psi: float | None = None, region: str = "upper", K: int = DEFAULT_K) -> Monodromy:
     """Monodromy, Floquet multipliers and periodic mean orbit of permanent contact (eq. (11) without noise).
 
     Parameters as ``step_maps``. Liouville: det M = exp(−δ) (trace of A(t) is −δ), kept in ``det_error``.
     """
     _check_p(p)
+    a = p.kappa_amp if a is None else a
+    psi = p.kappa_phase if psi is None else psi
     a = float(_check_a(a))
     psi, K = _check_psi(psi), _check_K(K)
     _check_region(region)
@@ -377,7 +384,7 @@ class PeriodicGaussian:
     message: str
 
 
-def periodic_gaussian(p: GearParams, a: float, psi: float, region: str = "upper",
+def periodic_gaussian(p: GearParams, a: float | None = None, psi: float | None = None, region: str = "upper",
                       K: int = DEFAULT_K) -> PeriodicGaussian:
     """Stationary periodic Gaussian of the contact SDE dz = (A(t) z + b(t)) dt + λ e2 dW.
 
@@ -390,6 +397,8 @@ def periodic_gaussian(p: GearParams, a: float, psi: float, region: str = "upper"
     the result has status 'unstable', NaN arrays, and a warning is issued.
     """
     _check_p(p)
+    a = p.kappa_amp if a is None else a
+    psi = p.kappa_phase if psi is None else psi
     a = float(_check_a(a))
     psi, K = _check_psi(psi), _check_K(K)
     _check_region(region)

@@ -165,7 +165,10 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
     ckpt.check_out_dir(out_dir)
     checkpoint_every = ckpt.every
     if stepper is None:
-        stepper = "table" if flow == "exact" else "direct"
+        stepper = "table" if flow == "exact" and not params.time_varying else "direct"
+    if stepper == "table" and params.time_varying:
+        raise ParamError("--stepper table tabulates the constant-stiffness flow; with kappa_amp != 0 use "
+                         "--stepper direct (the substepped RK4 with switch location)")
     if stepper not in STEPPERS:
         raise ParamError(f"`stepper` = {stepper!r} is not supported; allowed: {', '.join(STEPPERS)}")
     if stepper == "table" and flow != "exact":
@@ -389,7 +392,8 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         note = "no checkpoint found, started fresh; "
     path_steps = 0
     code = _SCHEME_CODES[flow]
-    kargs = (params.beta, params.delta, params.eps, params.kappa, params.lam)
+    kargs = (*params.kernel_args, params.lam)
+    targs = (params.beta, params.delta, params.eps, params.kappa, params.lam)   # the table stepper: constant κ
     prog = Progress("mc", n_total * len(chunks), spp, enabled=progress, start=step + chunk0 * n_total)
     t_compile = t_kernel = 0.0
     timed_steps = 0
@@ -457,7 +461,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                 m = int(min(ev - step, chunk))
                 t1 = time.perf_counter()
                 if tabulated:
-                    KT.advance_tab(th, ph, imp, sep, v["seed"], p0, N, step, m, float(dt), tP, tD, tU, tQ, *kargs,
+                    KT.advance_tab(th, ph, imp, sep, v["seed"], p0, N, step, m, float(dt), tP, tD, tU, tQ, *targs,
                                    hist_from, stride, c_mean, o_mean, n_fb, *gargs, real, lanes)
                 else:
                     K.advance(th, ph, v["seed"], p0, N, step, m, float(dt), code, *kargs, hist_from, stride,

@@ -1,6 +1,7 @@
 """Taichi kernels of the deterministic analysis: many trajectories of eq. (10) (λ = 0) in parallel.
 
-* ``ensemble_kernel`` — N states over M forcing periods with the exact flow (``kernels.flow.flow_exact_events``);
+* ``ensemble_kernel`` — N states over M forcing periods with the exact flow (``kernels.flow.flow_events``: the
+  substepped RK4 of ``flow_kt_events`` with a time-varying stiffness);
   records the stroboscopic states at the start phase and the entries into Θ > β / Θ < −β per period.
 * ``basin_kernel`` — N starts integrated until they are captured by one of the known attractors
   (stroboscopic points within the attractor's capture radius for its hold time of consecutive periods)
@@ -13,7 +14,7 @@ Time of step ``s`` of period ``k``: ``t0 + k + s/steps`` (the same arithmetic as
 
 import taichi as ti
 
-from taichi_gear.kernels.flow import flow_exact, flow_exact_events
+from taichi_gear.kernels.flow import flow_events
 
 __all__ = ["ensemble_kernel", "basin_kernel"]
 
@@ -26,7 +27,7 @@ i32arr2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
 @ti.kernel
 def ensemble_kernel(th0: f64arr1, ph0: f64arr1, out_th: f64arr2, out_ph: f64arr2, out_np: i32arr2, out_nm: i32arr2,
                     t0: ti.f64, n_periods: ti.i32, n_record: ti.i32, steps: ti.i32,
-                    beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64):
+                    beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64):
     """Stroboscopic ensemble of eq. (10); see ``reference.det.ensemble`` for the meaning of the outputs.
 
     th0, ph0 : (N,) start states at time t0.  out_th, out_ph : (N, n_record + 1) stroboscopic states of
@@ -47,7 +48,7 @@ def ensemble_kernel(th0: f64arr1, ph0: f64arr1, out_th: f64arr2, out_ph: f64arr2
                 out_nm[i, rec] = 0
             tk = t0 + ti.cast(k, ti.f64)
             for s in range(steps):
-                r = flow_exact_events(th, ph, tk + ti.cast(s, ti.f64) * h, h, beta, delta, eps, kappa)
+                r = flow_events(th, ph, tk + ti.cast(s, ti.f64) * h, h, beta, delta, eps, kappa, kamp, kph)
                 th = r[0]
                 ph = r[1]
                 if rec >= 0:
@@ -63,7 +64,7 @@ def basin_kernel(th0: f64arr1, ph0: f64arr1, att_th: f64arr1, att_ph: f64arr1, a
                  out_label: i32arr1, out_periods: i32arr1, out_th: f64arr1, out_ph: f64arr1,
                  t0: ti.f64, n_periods: ti.i32, steps: ti.i32,
                  scale_th: ti.f64, scale_ph: ti.f64,
-                 beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64):
+                 beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64):
     """Basin of attraction of each start; see ``reference.det.basin`` (identical rules).
 
     att_th, att_ph, att_id, att_tol, att_hold : (K,) attractor points, their attractor index, capture radius
@@ -83,7 +84,7 @@ def basin_kernel(th0: f64arr1, ph0: f64arr1, att_th: f64arr1, att_ph: f64arr1, a
         while k < n_periods and label < 0:
             tk = t0 + ti.cast(k, ti.f64)
             for s in range(steps):
-                r = flow_exact(th, ph, tk + ti.cast(s, ti.f64) * h, h, beta, delta, eps, kappa)
+                r = flow_events(th, ph, tk + ti.cast(s, ti.f64) * h, h, beta, delta, eps, kappa, kamp, kph)
                 th = r[0]
                 ph = r[1]
             if n_att > 0:

@@ -8,7 +8,11 @@ All arguments are plain f64 scalars, so the funcs can be called from any ``@ti.k
     flow_exact(th, ph, t0, dt, beta, delta, eps, kappa)         -> vec2f64 (Θ, Φ) at t0 + dt
     flow_exact_events(th, ph, t0, dt, beta, delta, eps, kappa)  -> vec4f64 (Θ, Φ, n_plus, n_minus)
     flow_rk4(th, ph, t0, dt, beta, delta, eps, kappa)           -> vec2f64 (Sect. 5.2 RK4 + Newton switch)
-    flow_step(scheme, th, ph, t0, dt, beta, delta, eps, kappa)  -> vec2f64, scheme SCHEME_EXACT / SCHEME_RK4
+    flow_kt_events(th, ph, t0, dt, beta, delta, eps, kappa, a, ψ) -> vec4f64, stiffness κ(1 + a cos(2πt + ψ)):
+                                                                   RK4 + switch in substeps (``kt_substeps``)
+    flow_events(..., kappa, a, ψ)                               -> vec4f64: exact for a = 0, else flow_kt_events
+    flow_step(scheme, th, ph, t0, dt, beta, delta, eps, kappa, a, ψ) -> vec2f64, scheme SCHEME_EXACT / SCHEME_RK4
+                                                                   (a != 0: flow_kt_events whatever the scheme)
 
 Differences from the numpy twin: no exceptions inside a kernel. A step needing more than
 ``MAX_SEGMENTS`` segments returns NaN; a resonant forcing (2κ = 4π², δ = 0, ε > 0) gives inf/NaN:
@@ -25,10 +29,11 @@ import math
 
 import taichi as ti
 
-from taichi_gear.numerics import (CERT_MARGIN, FREE, H_CONTACT, H_FREE, LOWER, MAX_SEGMENTS, PHI_SERIES, PHI_TERMS,
-                                  RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, UPPER)
+from taichi_gear.numerics import (CERT_MARGIN, FREE, H_CONTACT, H_FREE, KT_OMEGA_H, LOWER, MAX_SEGMENTS, PHI_SERIES,
+                                  PHI_TERMS, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, UPPER)
 
-__all__ = ["flow_exact", "flow_exact_events", "flow_rk4", "flow_step", "flow_kernel", "flow_events_kernel",
+__all__ = ["flow_exact", "flow_exact_events", "flow_rk4", "flow_kt_events", "flow_events", "kt_substeps", "flow_step",
+           "flow_kernel", "flow_events_kernel",
            "SCHEME_EXACT", "SCHEME_RK4", "vec2f64", "vec3f64", "vec4f64"]
 
 SCHEME_EXACT = 0
@@ -46,9 +51,9 @@ vec2f64 = ti.types.vector(2, ti.f64)
 vec3f64 = ti.types.vector(3, ti.f64)
 vec4f64 = ti.types.vector(4, ti.f64)
 # derived constants (reference.flow._Consts), one vector
-_NK = 13
+_NK = 15
 _K = ti.types.vector(_NK, ti.f64)
-_W2, _GAM, _DISC, _OFF, _AC, _BC, _AF, _BF, _AMPC, _AMPF, _HC, _HF, _WD = range(_NK)
+_W2, _GAM, _DISC, _OFF, _AC, _BC, _AF, _BF, _AMPC, _AMPF, _HC, _HF, _WD, _KA, _KP = range(_NK)
 
 
 @ti.func
@@ -70,7 +75,7 @@ def _consts(beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64) -> _K:
     hf = H_FREE / ti.max(1.0, delta)
     wd = ti.sqrt(ti.abs(disc))
     return _K([w2, gam, disc, off, ac, bc, af, bf, ti.sqrt(ac * ac + bc * bc), ti.sqrt(af * af + bf * bf),
-               H_CONTACT / ti.sqrt(w2), hf, wd])
+               H_CONTACT / ti.sqrt(w2), hf, wd, 0.0, 0.0])
 
 
 @ti.func
@@ -219,15 +224,16 @@ def _gap(reg: ti.i32, q: ti.f64, th0: ti.f64, bsign: ti.i32, beta: ti.f64, K: _K
 @ti.func
 def _rhs(reg: ti.i32, t: ti.f64, th: ti.f64, ph: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
          K: _K) -> ti.f64:
-    """dΦ/dt of region reg's linear right-hand side (reference.flow._rhs)."""
+    """dΦ/dt of region reg's linear right-hand side (reference.flow._rhs); in contact the stiffness is
+    2κ(1 + a cos(2πt + ψ)) with a = K[_KA], ψ = K[_KP] (a = 0: exactly 2κ)."""
     k = 0.0
     f = FOUR_PI * delta
     if reg == UPPER:
-        k = K[_W2]
-        f += K[_W2] * beta
+        k = K[_W2] * (1.0 + K[_KA] * ti.cos(TWO_PI * t + K[_KP]))
+        f += k * beta
     elif reg == LOWER:
-        k = K[_W2]
-        f += -K[_W2] * beta
+        k = K[_W2] * (1.0 + K[_KA] * ti.cos(TWO_PI * t + K[_KP]))
+        f += -k * beta
     return f - delta * ph - k * th + eps * ti.cos(TWO_PI * t)
 
 
@@ -499,12 +505,14 @@ def flow_exact(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, del
 
 
 @ti.func
-def flow_rk4(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
-             eps: ti.f64, kappa: ti.f64) -> vec2f64:
-    """RK4 step with Newton switch-time location, Sect. 5.2 / Fig. 5 (reference.flow.flow_rk4)."""
-    K = _consts(beta, delta, eps, kappa)
+def _rk4_switching(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
+                   eps: ti.f64, K: _K) -> vec4f64:
+    """One RK4 step with Newton switch-time location, Sect. 5.2 / Fig. 5 (reference.flow._rk4_switching);
+    returns (Θ, Φ, n_plus, n_minus) with the entries counted in forward time as ``flow_exact_events``."""
     th = th_in
     ph = ph_in
+    npl = 0.0
+    nmi = 0.0
     finite = (th == th) and (ph == ph) and ti.abs(th) < 1e308 and ti.abs(ph) < 1e308
     if not finite:
         th = ti.math.nan
@@ -541,6 +549,17 @@ def flow_rk4(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64,
             ph = rs[1]
             t = t + sgn * tau
             rem = rem - tau
+            if sgn > 0.0:
+                if reg == FREE:
+                    if bnd > 0.0:
+                        npl += 1.0
+                    else:
+                        nmi += 1.0
+            else:
+                if reg == UPPER:
+                    npl += 1.0
+                elif reg == LOWER:
+                    nmi += 1.0
             if reg == FREE:
                 reg = UPPER if bnd > 0.0 else LOWER
             else:
@@ -551,41 +570,97 @@ def flow_rk4(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64,
         if active == 1:
             th = ti.math.nan
             ph = ti.math.nan
-    return vec2f64([th, ph])
+    return vec4f64([th, ph, npl, nmi])
+
+
+@ti.func
+def flow_rk4(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
+             eps: ti.f64, kappa: ti.f64) -> vec2f64:
+    """The paper's RK4 step with Newton switch-time location, Sect. 5.2 / Fig. 5 (reference.flow.flow_rk4):
+    one RK4 step per segment, constant stiffness."""
+    r = _rk4_switching(th, ph, t0, dt, beta, delta, eps, _consts(beta, delta, eps, kappa))
+    return vec2f64([r[0], r[1]])
+
+
+@ti.func
+def kt_substeps(dt: ti.f64, kappa: ti.f64, kamp: ti.f64) -> ti.i32:
+    """Substeps of a step dt with time-varying stiffness: ω_max·h <= KT_OMEGA_H, ω_max = sqrt(2κ(1 + |a|))."""
+    return ti.max(1, ti.cast(ti.ceil(ti.abs(dt) * ti.sqrt(2.0 * kappa * (1.0 + ti.abs(kamp))) / KT_OMEGA_H), ti.i32))
+
+
+@ti.func
+def flow_kt_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
+                   eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64) -> vec4f64:
+    """Flow with time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)) (reference.flow.flow_kt_events):
+    ``kt_substeps`` RK4 steps with switch location; returns (Θ, Φ, n_plus, n_minus) at t0 + dt."""
+    K = _consts(beta, delta, eps, kappa)
+    K[_KA] = kamp
+    K[_KP] = kph
+    n = kt_substeps(dt, kappa, kamp)
+    h = dt / ti.cast(n, ti.f64)
+    th = th_in
+    ph = ph_in
+    npl = 0.0
+    nmi = 0.0
+    for j in range(n):
+        r = _rk4_switching(th, ph, t0 + ti.cast(j, ti.f64) * h, h, beta, delta, eps, K)
+        th = r[0]
+        ph = r[1]
+        npl += r[2]
+        nmi += r[3]
+    return vec4f64([th, ph, npl, nmi])
+
+
+@ti.func
+def flow_events(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
+                kappa: ti.f64, kamp: ti.f64, kph: ti.f64) -> vec4f64:
+    """The deterministic map with entry counts: exact (a = 0) or ``flow_kt_events`` (a != 0)."""
+    r = vec4f64([0.0, 0.0, 0.0, 0.0])
+    if kamp == 0.0:
+        r = flow_exact_events(th, ph, t0, dt, beta, delta, eps, kappa)
+    else:
+        r = flow_kt_events(th, ph, t0, dt, beta, delta, eps, kappa, kamp, kph)
+    return r
 
 
 @ti.func
 def flow_step(scheme: ti.template(), th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
-              eps: ti.f64, kappa: ti.f64) -> vec2f64:
-    """One deterministic step with the chosen scheme: SCHEME_EXACT (0) or SCHEME_RK4 (1).
+              eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64) -> vec2f64:
+    """One deterministic step with the chosen scheme: SCHEME_EXACT (0) or SCHEME_RK4 (1); with a time-varying
+    stiffness (kamp != 0) both are ``flow_kt_events`` (no closed form exists in contact).
 
     A Python int ``scheme`` (e.g. ``SCHEME_EXACT``, or a kernel's ``ti.template()`` argument)
     selects at compile time, so only that scheme is compiled; a runtime i32 compiles both.
     """
     r = vec2f64([0.0, 0.0])
-    if ti.static(isinstance(scheme, int)):
-        if ti.static(scheme == SCHEME_RK4):
-            r = flow_rk4(th, ph, t0, dt, beta, delta, eps, kappa)
-        else:
-            r = flow_exact(th, ph, t0, dt, beta, delta, eps, kappa)
+    if kamp != 0.0:
+        e = flow_kt_events(th, ph, t0, dt, beta, delta, eps, kappa, kamp, kph)
+        r = vec2f64([e[0], e[1]])
     else:
-        if scheme == SCHEME_RK4:
-            r = flow_rk4(th, ph, t0, dt, beta, delta, eps, kappa)
+        if ti.static(isinstance(scheme, int)):
+            if ti.static(scheme == SCHEME_RK4):
+                r = flow_rk4(th, ph, t0, dt, beta, delta, eps, kappa)
+            else:
+                r = flow_exact(th, ph, t0, dt, beta, delta, eps, kappa)
         else:
-            r = flow_exact(th, ph, t0, dt, beta, delta, eps, kappa)
+            if scheme == SCHEME_RK4:
+                r = flow_rk4(th, ph, t0, dt, beta, delta, eps, kappa)
+            else:
+                r = flow_exact(th, ph, t0, dt, beta, delta, eps, kappa)
     return r
 
 
 @ti.kernel
 def flow_kernel(theta: ti.types.ndarray(dtype=ti.f64, ndim=1), phi: ti.types.ndarray(dtype=ti.f64, ndim=1),
-                t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, scheme: ti.template()):
+                t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64,
+                kph: ti.f64, scheme: ti.template()):
     """In place: (theta[i], phi[i]) <- flow_step(scheme, ...) over one step dt from t0. Arrays (n,) f64.
 
     ``scheme`` (SCHEME_EXACT or SCHEME_RK4, a Python int) is a compile-time argument: one compiled
     kernel per scheme, each containing only its scheme.
     """
     for i in range(theta.shape[0]):
-        r = flow_step(scheme, theta[i], phi[i], t0, dt, beta, delta, eps, kappa)
+        r = flow_step(scheme, theta[i], phi[i], t0, dt, beta, delta, eps, kappa, kamp, kph)
         theta[i] = r[0]
         phi[i] = r[1]
 
@@ -593,10 +668,12 @@ def flow_kernel(theta: ti.types.ndarray(dtype=ti.f64, ndim=1), phi: ti.types.nda
 @ti.kernel
 def flow_events_kernel(theta: ti.types.ndarray(dtype=ti.f64, ndim=1), phi: ti.types.ndarray(dtype=ti.f64, ndim=1),
                        n_plus: ti.types.ndarray(dtype=ti.i32, ndim=1), n_minus: ti.types.ndarray(dtype=ti.i32, ndim=1),
-                       t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64):
-    """In place exact map with entry counts: theta, phi (n,) f64 updated; n_plus, n_minus (n,) i32 written."""
+                       t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64,
+                       kamp: ti.f64, kph: ti.f64):
+    """In place map with entry counts (``flow_events``): theta, phi (n,) f64 updated; n_plus, n_minus (n,) i32
+    written."""
     for i in range(theta.shape[0]):
-        r = flow_exact_events(theta[i], phi[i], t0, dt, beta, delta, eps, kappa)
+        r = flow_events(theta[i], phi[i], t0, dt, beta, delta, eps, kappa, kamp, kph)
         theta[i] = r[0]
         phi[i] = r[1]
         n_plus[i] = ti.cast(r[2], ti.i32)

@@ -39,14 +39,14 @@ i64_3d = ti.types.ndarray(dtype=ti.i64, ndim=3)
 
 
 @ti.func
-def _em_step(th, ph, t, dt, beta, delta, eps, kappa):
-    """Deterministic part of the Euler–Maruyama step, eq. (15): y + g(y, t) Δt."""
+def _em_step(th, ph, t, dt, beta, delta, eps, kappa, kamp, kph):
+    """Deterministic part of the Euler–Maruyama step, eq. (15): y + g(y, t) Δt (stiffness κ(1 + a cos(2πt + ψ)))."""
     b = 0.0
     if th > beta:
         b = th - beta
     elif th < -beta:
         b = th + beta
-    g = FOUR_PI * delta - delta * ph - 2.0 * kappa * b + eps * ti.cos(TWO_PI * t)
+    g = FOUR_PI * delta - delta * ph - 2.0 * kappa * (1.0 + kamp * ti.cos(TWO_PI * t + kph)) * b + eps * ti.cos(TWO_PI * t)
     return ti.Vector([th + ph * dt, ph + g * dt], dt=ti.f64)
 
 
@@ -80,7 +80,7 @@ def init_paths(th: f64_1d, ph: f64_1d, seed: ti.u64, path0: ti.i64,
 @ti.kernel
 def advance(th: f64_1d, ph: f64_1d, seed: ti.u64, path0: ti.i64, n_total: ti.i64,
             s0: ti.i64, nsteps: ti.i32, dt: ti.f64, scheme: ti.i32,
-            beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, lam: ti.f64,
+            beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64, lam: ti.f64,
             hist_from: ti.i64, hist_stride: ti.i64, counts: i64_3d, outside: i64_1d,
             th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64):
     """Advance every path by ``nsteps`` steps of eq. (16) from step index ``s0``.
@@ -106,9 +106,9 @@ def advance(th: f64_1d, ph: f64_1d, seed: ti.u64, path0: ti.i64, n_total: ti.i64
             t = ti.cast(s, ti.f64) * dt
             y = ti.Vector([x, v], dt=ti.f64)
             if scheme == SCHEME_EM:
-                y = _em_step(x, v, t, dt, beta, delta, eps, kappa)
+                y = _em_step(x, v, t, dt, beta, delta, eps, kappa, kamp, kph)
             else:
-                y = flow_step(scheme, x, v, t, dt, beta, delta, eps, kappa)
+                y = flow_step(scheme, x, v, t, dt, beta, delta, eps, kappa, kamp, kph)
             x = y[0]
             v = y[1]
             v += sq * rng.normal(key, s, rng.DRAW_NOISE)

@@ -128,7 +128,7 @@ def bspline_prefilter(p: f64a2, c: f64a2, m_th: f64a1, m_ph: f64a1):
 @ti.kernel
 def flow_nodes(k: ti.i32, scheme: ti.template(), t0: ti.f64, dt: ti.f64,
                th0: ti.f64, hth: ti.f64, ph0: ti.f64, hph: ti.f64,
-               beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64,
+               beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64,
                pre_th: f64a2, pre_ph: f64a2, outflag: i8a3, fw_th: f64a2, fw_ph: f64a2, store_fw: ti.i32):
     """Pre-images F⁻¹(y) of all nodes (flow from t0 + Δt over −Δt) into pre_th, pre_ph (Nθ, NΦ), and
     outflag[k] (K', Nθ, NΦ) int8 = 1 where the forward image F(y) over [t0, t0 + Δt] leaves the box;
@@ -149,7 +149,7 @@ def flow_nodes(k: ti.i32, scheme: ti.template(), t0: ti.f64, dt: ti.f64,
             if d == 1:
                 tt = t0
                 h = dt
-            r = flow_step(scheme, th, ph, tt, h, beta, delta, eps, kappa)
+            r = flow_step(scheme, th, ph, tt, h, beta, delta, eps, kappa, kamp, kph)
             if d == 0:
                 pre_th[i, j] = r[0]
                 pre_ph[i, j] = r[1]

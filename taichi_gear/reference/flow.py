@@ -54,7 +54,7 @@ import warnings
 
 import numpy as np
 
-from taichi_gear.numerics import (CERT_MARGIN, FREE, H_CONTACT, H_FREE, LOWER, MAX_SEGMENTS, PHI_SERIES,  # noqa: F401
+from taichi_gear.numerics import (CERT_MARGIN, FREE, H_CONTACT, H_FREE, KT_OMEGA_H, LOWER, MAX_SEGMENTS, PHI_SERIES,  # noqa: F401
                                   PHI_TERMS, RESONANCE_RTOL, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL,
                                   SINH_SERIES, UPPER)
 from taichi_gear.params import GearParams, ParamError
@@ -74,8 +74,9 @@ FOUR_PI = 4.0 * math.pi
 class _Consts:
     """Scalars derived from the parameters, computed exactly as the kernels compute them."""
 
-    def __init__(self, beta, delta, eps, kappa):
+    def __init__(self, beta, delta, eps, kappa, kamp=0.0, kph=0.0):
         self.beta, self.delta, self.eps, self.kappa = float(beta), float(delta), float(eps), float(kappa)
+        self.kamp, self.kph = float(kamp), float(kph)   # stiffness 2κ(1 + a cos(2πt + ψ)) in contact (RK4 only)
         om = TWO_PI
         self.w2 = 2.0 * self.kappa                      # ω²
         self.gam = 0.5 * self.delta                     # γ = δ/2
@@ -99,8 +100,8 @@ class _Consts:
 def _consts(p: GearParams, closed_form: bool = True) -> _Consts:
     if not isinstance(p, GearParams):
         raise ParamError(f"p must be a GearParams, got {type(p).__name__}")
-    c = _Consts(p.beta, p.delta, p.eps, p.kappa)
-    if closed_form and c.resonant:
+    c = _Consts(p.beta, p.delta, p.eps, p.kappa, p.kappa_amp, p.kappa_phase)
+    if closed_form and c.resonant and c.kamp == 0.0:
         raise ParamError(
             "parameters kappa, delta: forcing 2π is resonant with the undamped contact oscillator "
             f"(2κ = {c.w2!r} ≈ 4π², δ = {p.delta!r}); the closed-form flow needs (2κ − 4π²)² + (2πδ)² > 0")
@@ -433,7 +434,11 @@ def flow_exact_events(theta, phi, t0, dt, p: GearParams):
         State at ``t0 + dt`` of the deterministic part of eq. (11).
     n_plus, n_minus : ndarray of int64, same shape
         Entries into Θ > β and Θ < −β of the trajectory piece, forward-time convention (module doc).
+
+    With a time-varying stiffness (``p.kappa_amp != 0``) there is no closed form: ``flow_kt_events``.
     """
+    if isinstance(p, GearParams) and p.kappa_amp != 0.0:
+        return flow_kt_events(theta, phi, t0, dt, p)
     c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p)
     n = th.size
     npl = np.zeros(n, dtype=np.int64)
@@ -486,6 +491,8 @@ def crossings(theta, phi, t0, dt, p: GearParams):
     region_after : (k,) ndarray of int64
         Region entered (in integration direction): FREE 0, UPPER +1, LOWER −1.
     """
+    if isinstance(p, GearParams) and p.kappa_amp != 0.0:
+        raise ParamError("crossings needs the closed-form flow: kappa_amp = 0 (a time-varying stiffness has none)")
     c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p)
     if th.size != 1:
         raise ParamError(f"crossings takes one start state, got {th.size}")
@@ -524,9 +531,11 @@ def flow_exact(theta, phi, t0, dt, p: GearParams):
 
 # ---- RK4 with switch location (Sect. 5.2, Fig. 5) -------------------------------------------
 def _rhs(reg, t, th, ph, c: _Consts):
-    """Region-r linear right-hand side (B fixed to the region's branch)."""
-    k = np.where(reg != FREE, c.w2, 0.0)
-    f = FOUR_PI * c.delta + np.where(reg == UPPER, c.w2 * c.beta, np.where(reg == LOWER, -c.w2 * c.beta, 0.0))
+    """Region-r linear right-hand side (B fixed to the region's branch); in contact the stiffness is
+    2κ(1 + a cos(2πt + ψ)) (a = ``c.kamp``; a = 0: exactly 2κ)."""
+    kt = c.w2 * (1.0 + c.kamp * np.cos(TWO_PI * t + c.kph))
+    k = np.where(reg != FREE, kt, 0.0)
+    f = FOUR_PI * c.delta + np.where(reg == UPPER, kt * c.beta, np.where(reg == LOWER, -kt * c.beta, 0.0))
     return ph, f - c.delta * ph - k * th + c.eps * np.cos(TWO_PI * t)
 
 
@@ -562,10 +571,22 @@ def flow_rk4(theta, phi, t0, dt, p: GearParams):
     -------
     theta, phi : ndarray
     """
+    if isinstance(p, GearParams) and p.kappa_amp != 0.0:   # as kernels.flow.flow_step: substeps with k(t)
+        th, ph, _, _ = flow_kt_events(theta, phi, t0, dt, p)
+        return th, ph
     c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p, closed_form=False)
+    th, ph, _, _ = _rk4_switching(th, ph, t0, dt, c)
+    return th.reshape(shape), ph.reshape(shape)
+
+
+def _rk4_switching(th, ph, t0, dt, c: _Consts):
+    """One RK4 step with switch location on flat arrays (th, ph changed in place); returns (th, ph, n_plus,
+    n_minus), the entries counted in forward time as in ``flow_exact_events``."""
     n = th.size
+    npl = np.zeros(n, dtype=np.int64)
+    nmi = np.zeros(n, dtype=np.int64)
     if dt == 0.0 or n == 0:
-        return th.reshape(shape), ph.reshape(shape)
+        return th, ph, npl, nmi
     sgn = 1.0 if dt > 0 else -1.0
     t = np.full(n, t0 - math.floor(t0))
     rem = np.full(n, abs(dt))
@@ -609,6 +630,12 @@ def flow_rk4(theta, phi, t0, dt, p: GearParams):
         ph[j] = ph_s
         t[j] = tj + sgn * tau
         rem[j] = Sj - tau
+        if sgn > 0:
+            npl[j] += (rj == FREE) & (bnd > 0)
+            nmi[j] += (rj == FREE) & (bnd < 0)
+        else:
+            npl[j] += rj == UPPER
+            nmi[j] += rj == LOWER
         reg[j] = np.where(rj == FREE, np.where(bnd > 0, UPPER, LOWER), FREE)
         active[j] = rem[j] > 0.0
     if active.any():
@@ -618,4 +645,27 @@ def flow_rk4(theta, phi, t0, dt, p: GearParams):
         ph[active] = np.nan
     th[bad] = np.nan
     ph[bad] = np.nan
-    return th.reshape(shape), ph.reshape(shape)
+    return th, ph, npl, nmi
+
+
+def kt_substeps(dt, kappa, kamp) -> int:
+    """Substeps of a step dt with time-varying stiffness: ω_max·h <= KT_OMEGA_H, ω_max = sqrt(2κ(1 + |a|))
+    (kernels.flow.kt_substeps)."""
+    return max(1, int(math.ceil(abs(dt) * math.sqrt(2.0 * kappa * (1.0 + abs(kamp))) / KT_OMEGA_H)))
+
+
+def flow_kt_events(theta, phi, t0, dt, p: GearParams):
+    """Flow with the time-varying mesh stiffness κ(t) = κ(1 + a cos(2πt + ψ)) (a = ``p.kappa_amp``): no closed
+    form exists in contact, so ``kt_substeps`` RK4 steps with switch location (Sect. 5.2) make the step.
+    Returns (theta, phi, n_plus, n_minus) as ``flow_exact_events``."""
+    c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p, closed_form=False)
+    n = kt_substeps(dt, c.kappa, c.kamp)
+    h = dt / n
+    npl = np.zeros(th.size, dtype=np.int64)
+    nmi = np.zeros(th.size, dtype=np.int64)
+    for j in range(n):
+        th, ph, a, b = _rk4_switching(th, ph, t0 + j * h, h, c)
+        npl += a
+        nmi += b
+    return th.reshape(shape), ph.reshape(shape), npl.reshape(shape), nmi.reshape(shape)
+

@@ -90,7 +90,8 @@ def init_paths(n, seed, init, path0=0):
 def step_em(theta, phi, t, dt, p: GearParams):
     """Deterministic part of the Euler–Maruyama step, eq. (15): y + g(y, t)·Δt."""
     from taichi_gear.model import backlash
-    g = 4 * math.pi * p.delta - p.delta * phi - 2 * p.kappa * backlash(theta, p.beta) + p.eps * math.cos(2 * math.pi * t)
+    k = 2 * p.kappa * (1.0 + p.kappa_amp * math.cos(2 * math.pi * t + p.kappa_phase))   # 2κ(t), as kernels.mc
+    g = 4 * math.pi * p.delta - p.delta * phi - k * backlash(theta, p.beta) + p.eps * math.cos(2 * math.pi * t)
     return theta + phi * dt, phi + g * dt
 
 

@@ -33,9 +33,9 @@ def check_exact(params: GearParams, options: dict) -> None:
     bad = [k for k in options if k not in _EXACT_OPTIONS + COMMON_OPTIONS]
     if bad:
         raise ParamError(f"job 'exact' has no option {bad[0]!r}; its options: {', '.join(_EXACT_OPTIONS)}")
-    if params.eps != 0:
-        raise ParamError(f"job 'exact' needs eps = 0 (the exact stationary PDF exists for ε = 0 only), "
-                         f"got eps = {params.eps!r}")
+    if params.eps != 0 or params.kappa_amp != 0:
+        raise ParamError(f"job 'exact' needs eps = 0 and kappa_amp = 0 (the exact stationary PDF exists for ε = 0 "
+                         f"and a constant stiffness only), got eps = {params.eps!r}, kappa_amp = {params.kappa_amp!r}")
     if not params.delta > 0:
         raise ParamError(f"job 'exact' needs delta > 0, got delta = {params.delta!r}")
     if not params.lam > 0:
@@ -171,7 +171,8 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         residual (‖P p − p‖₁/‖p‖₁), mass_defect (|μ| − 1 per period), periods_applied, diffusion_r
         (numerical-diffusion diagnostic r at phase 0), negative_mass, edge_mass (mass of the positive part in the
         outermost 2 cells of the box, a truncation check), error_estimate (L1, NaN when not made) and
-        solver_status ('ok', 'suspect', 'not-converged'); ``meta`` with grid, scheme, eigenvalues, timings, the
+        solver_status ('ok', 'suspect', 'not-converged'), and the gear metrics ``GEAR_MAP_METRICS`` of
+        ``analysis.gear_metrics`` as gear_<name> (mesh force, dynamic factor, transmission error, separations); ``meta`` with grid, scheme, eigenvalues, timings, the
         earned ``status``/``message`` and the warnings the solve raised (recorded, not re-raised: a worker's
         stderr is not the user's).
     """
@@ -196,6 +197,7 @@ def stationary_job(params: GearParams, options: dict) -> dict:
                    diffusion_r=float(m["diagnostics"].get("r", float("nan"))),
                    negative_mass=float(m["negative_fraction"]), edge_mass=float(m["edge_mass"]),
                    error_estimate=float(est.get("l1", float("nan"))), solver_status=str(m["solver_status"]))
+    metrics.update({f"gear_{k}": float(v) for k, v in (m.get("gear") or {}).items() if k in GEAR_MAP_METRICS})
     arrays = dict(pdf_mean=a["pdf_mean"], marg_theta=a["marg_theta_mean"], marg_phi=a["marg_phi_mean"], pdf=a["pdf"])
     if options.get("keep_phases"):
         arrays["phases"] = a["phases"]
@@ -217,9 +219,11 @@ JOB_CHECKS = {"exact": check_exact, "stationary": check_stationary}
 
 
 # numeric metrics a job adds to analysis.landscape_metrics (see stationary_job)
+GEAR_MAP_METRICS = ("force_rms", "force_q999", "dynamic_factor", "dte_rms", "separations_per_period",
+                    "backside_impacts_per_period")   # analysis.gear_metrics kept per sweep point as gear_<name>
 _JOB_EXTRA_METRICS = {"exact": (), "stationary": ("relaxation_periods", "residual", "mass_defect", "periods_applied",
                                                   "diffusion_r", "negative_mass", "edge_mass",
-                                                  "error_estimate")}
+                                                  "error_estimate") + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
 
 
 def job_metric_names(job) -> list | None:

@@ -9,7 +9,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 import numpy as np
-from taichi_gear.params import PARAM_NAMES, GearParams, ParamError
+from taichi_gear.params import PAPER_NAMES, PARAM_NAMES, GearParams, ParamError
 from taichi_gear.sweep.jobs import JOBS
 
 
@@ -80,8 +80,10 @@ def parse_vary(items) -> dict:
 
 
 def point_key(params: GearParams) -> str:
-    """File key of a point: all parameter values, exactly (``repr`` of the float), e.g. ``beta=0.0006__delta=...``."""
-    return "__".join(f"{n}={getattr(params, n)!r}" for n in PARAM_NAMES)
+    """File key of a point: all parameter values, exactly (``repr`` of the float), e.g. ``beta=0.0006__delta=...``;
+    the mesh-stiffness parameters only where they are not 0 (so keys of the paper's model stay as they were)."""
+    return "__".join(f"{n}={getattr(params, n)!r}" for n in PARAM_NAMES
+                     if n in PAPER_NAMES or getattr(params, n) != 0.0)
 
 
 def sweep_points(base: GearParams, vary: Mapping) -> list:

@@ -320,7 +320,7 @@ def test_taichi_funcs_usable_in_user_kernel(ti_cpu):
           beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64):
         for _ in range(1):
             e = kf.flow_exact_events(x[0], x[1], x[2], x[3], beta, delta, eps, kappa)
-            q = kf.flow_step(kf.SCHEME_RK4, x[0], x[1], x[2], 0.01, beta, delta, eps, kappa)
+            q = kf.flow_step(kf.SCHEME_RK4, x[0], x[1], x[2], 0.01, beta, delta, eps, kappa, 0.0, 0.0)
             out[0], out[1], out[2], out[3], out[4], out[5] = e[0], e[1], e[2], e[3], q[0], q[1]
 
     out = np.zeros(6)

@@ -76,7 +76,7 @@ def test_basin_kernel_matches_numpy_twin(ti_cpu, t1_search):
     n = th0.size
     lab, per, fth, fph = np.empty(n, np.int32), np.empty(n, np.int32), np.empty(n), np.empty(n)
     kd.basin_kernel(th0, ph0, pts[:, 0].copy(), pts[:, 1].copy(), ids, tol, hold, lab, per, fth, fph, 0.0, 40, 1,
-                    st, sp, T1.beta, T1.delta, T1.eps, T1.kappa)
+                    st, sp, *T1.kernel_args)
     rl, rp, rth, rph = ref.basin(th0, ph0, 0.0, 40, pts[:, 0], pts[:, 1], ids, tol, hold, st, sp, 1, T1)
     np.testing.assert_array_equal(lab, rl)
     np.testing.assert_array_equal(per, rp)

@@ -105,7 +105,7 @@ def _run_pair(p, ini, n, steps, dt, seed, lanes=4, real="f64"):
     K.init_paths(th, ph, seed, 0, ini.mt, ini.mp, ini.st, ini.sp)
     th0, ph0 = th.copy(), ph.copy()
     cd = np.zeros((3,) + g.shape, np.int64); od = np.zeros(3, np.int64)
-    K.advance(th, ph, seed, 0, n, 0, steps, dt, 0, p.beta, p.delta, p.eps, p.kappa, p.lam, 3, 2, cd, od, *_gargs(g))
+    K.advance(th, ph, seed, 0, n, 0, steps, dt, 0, *p.kernel_args, p.lam, 3, 2, cd, od, *_gargs(g))
     tabs = _kernel_tables(p, dt, round(1 / dt))
     dtype = np.float32 if real == "f32" else np.float64
     tt, pt = th0.astype(dtype), ph0.astype(dtype)

@@ -94,7 +94,7 @@ def test_kernel_matches_twin(ti_cpu, scheme):
     np.testing.assert_allclose(ph, ph0, rtol=0, atol=1e-14 * (abs(ini.mp) + ini.sp))
     counts = np.zeros((4,) + g.shape, np.int64); out = np.zeros(4, np.int64)
     code = R.SCHEMES[scheme]
-    K.advance(th, ph, seed, 0, n, 0, steps, dt, code, p.beta, p.delta, p.eps, p.kappa, p.lam, 10, 2, counts, out, *_gargs(g))
+    K.advance(th, ph, seed, 0, n, 0, steps, dt, code, *p.kernel_args, p.lam, 10, 2, counts, out, *_gargs(g))
     tr, pr, cr, orr = R.advance(th0, ph0, p, seed=seed, s0=0, nsteps=steps, dt=dt, scheme=scheme, grid=g, hist_from=10,
                                 hist_stride=2, counts=np.zeros_like(counts), outside=np.zeros_like(out))
     assert np.abs(th - tr).max() < 1e-13 * p.beta * 10
@@ -114,7 +114,7 @@ def test_em_step_matches_twin(ti_cpu):
     th = rng.normal(p.beta, 1e-3, 64); ph = rng.normal(0, 1e-2, 64)
     th0, ph0 = th.copy(), ph.copy()
     c = np.zeros((1,) + g.shape, np.int64); o = np.zeros(1, np.int64)
-    K.advance(th, ph, 5, 0, 64, 0, 20, dt, R.SCHEMES["em"], p.beta, p.delta, p.eps, p.kappa, p.lam, 0, 0, c, o, *_gargs(g))
+    K.advance(th, ph, 5, 0, 64, 0, 20, dt, R.SCHEMES["em"], *p.kernel_args, p.lam, 0, 0, c, o, *_gargs(g))
     tr, pr, _, _ = R.advance(th0, ph0, p, seed=5, s0=0, nsteps=20, dt=dt, scheme="em")
     np.testing.assert_allclose(th, tr, rtol=1e-13, atol=1e-18)
     np.testing.assert_allclose(ph, pr, rtol=1e-12, atol=1e-17)
