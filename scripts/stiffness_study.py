@@ -92,15 +92,19 @@ def report(out: Path, data: dict) -> str:
              f"Spectral radius of the monodromy matrix on {len(kc)} × {len(ac)} points, κ = {kc[0]:g}..{kc[-1]:g}, "
              f"a = {ac[0]:g}..{ac[-1]:g}: {int(unstable.sum())} of {unstable.size} points are unstable "
              f"(radius >= 1); without modulation the radius is e^(−δ/2) = {math.exp(-data['params']['delta'] / 2):.6f}."]
+    if unstable.any():
+        ks = kc[unstable.any(axis=1)]
+        amin = ac[np.argmax(unstable, axis=1)][unstable.any(axis=1)]
+        lines.append(f"- unstable where κ = {ks.min():.1f}..{ks.max():.1f} (in {len(ks)} chart columns), from a = "
+                     f"{amin.min():.3g}; largest radius {rad.max():.6f} at κ = {kc[np.unravel_index(np.argmax(rad), rad.shape)[0]]:.1f}.")
+    else:
+        lines.append(f"- no chart point is unstable; largest radius {rad.max():.6f}.")
     for n in (4, 5):
         kn = (n * math.pi) ** 2 / 2
         if kc[0] <= kn <= kc[-1]:
-            j = int(np.argmin(np.abs(kc - kn)))
-            col = unstable[j]
-            a_on = ac[np.argmax(col)] if col.any() else None
-            lines.append(f"- tongue n = {n} (2κ = (nπ)², κ = {kn:.1f}): at the chart's κ = {kc[j]:.1f} the contact "
-                         + (f"is unstable from a = {a_on:.3g}" if a_on is not None else
-                            f"stays stable up to a = {ac[-1]:g}") + f"; largest radius {rad[j].max():.6f}.")
+            lines.append(f"- parametric resonance n = {n}: 2κ = (nπ)² at κ = {kn:.1f}; an n-th order tongue is about "
+                         f"a^{n} wide, so at δ = {data['params']['delta']:g} it is narrower than the chart's κ step "
+                         f"{kc[1] - kc[0]:.2g} except at large a.")
     lines += ["", "## Stationary response (PI, `pi --stationary` rules)", "",
               "| κ | a | contact radius | status | P(separated) | ± | dynamic factor | separations / period | "
               "error estimate L1 |", "|---|---|---|---|---|---|---|---|---|"]
@@ -110,20 +114,25 @@ def report(out: Path, data: dict) -> str:
                      f"{r['p_separated']:.4f} | {'' if err is None else f'{err:.4f}'} | {r['dynamic_factor']:.3f} | "
                      f"{r['separations_per_period']:.3g} | "
                      f"{'' if r['error_estimate'] is None else format(r['error_estimate'], '.4f')} |")
-    bad = [r for r in data["points"] if r["status"] != "ok"]
+    warn = [r for r in data["points"] if r["status"] == "warning"]
+    bad = [r for r in data["points"] if r["status"] not in ("ok", "warning")]
     lines += [""]
+    if warn:
+        lines.append("Warning (usable, a diagnostic is near its limit):")
+        lines += [f"- κ = {r['kappa']:g}, a = {r['a']:g}: {r['message']}" for r in warn]
     if bad:
-        lines.append("Not ok (do not use these numbers as they are; Monte Carlo is the check there):")
-        lines += [f"- κ = {r['kappa']:g}, a = {r['a']:g}: {r['status']}: {r['message']}" for r in bad]
-    else:
+        lines.append("Unreliable (do not use these numbers; Monte Carlo is the check there):")
+        lines += [f"- κ = {r['kappa']:g}, a = {r['a']:g}: {r['message']}" for r in bad]
+    if not warn and not bad:
         lines.append("Every stationary solve earned status ok.")
-    pts = [r for r in data["points"] if r["status"] == "ok"]
+    pts = [r for r in data["points"] if r["status"] in ("ok", "warning")]
+    lines += ["", "Trends over the usable points:"]
     for k in sorted({r["kappa"] for r in pts}):
         row = sorted((r for r in pts if r["kappa"] == k), key=lambda r: r["a"])
         if len(row) >= 2:
             lines.append(f"- κ = {k:g}: from a = {row[0]['a']:g} to {row[-1]['a']:g} P(separated) goes "
-                         f"{row[0]['p_separated']:.4f} → {row[-1]['p_separated']:.4f} and the dynamic factor "
-                         f"{row[0]['dynamic_factor']:.3f} → {row[-1]['dynamic_factor']:.3f}.")
+                         f"{row[0]['p_separated']:.4f} → {row[-1]['p_separated']:.4f} (± {max(r['p_upper_err'] or 0 for r in row):.4f})"
+                         f" and the dynamic factor {row[0]['dynamic_factor']:.3f} → {row[-1]['dynamic_factor']:.3f}.")
     text = "\n".join(lines) + "\n"
     (out / "STUDY.md").write_text(text)
     return text
@@ -140,18 +149,20 @@ def figure(out: Path, data: dict) -> None:
                           shading="auto", cmap="viridis")
     ax[0].contour(kc, ac, rad.T, levels=[1.0], colors="r", linewidths=1.0)
     fig.colorbar(im, ax=ax[0], label="log10(radius / e^(-δ/2))")
-    ax[0].set(xlabel="κ", ylabel="a", title="contact orbit: Floquet radius (red: = 1)")
+    ax[0].set(xlabel="κ", ylabel="a", title="contact orbit: Floquet radius (red line: = 1)\n"
+              "points: PI solves (white ok, orange warning, red unreliable)")
+    face = {"ok": "w", "warning": "orange"}
     for r in data["points"]:
-        ax[0].plot(r["kappa"], r["a"], "o", mfc="w" if r["status"] == "ok" else "r", mec="k")
+        ax[0].plot(r["kappa"], r["a"], "o", mfc=face.get(r["status"], "r"), mec="k")
     for i, (key, lab) in enumerate((("p_separated", "P(separated) = 1 − P(Θ > β)"),
                                     ("dynamic_factor", "dynamic factor (99.9 % force / static)"))):
         for a in sorted({r["a"] for r in data["points"]}):
             row = sorted((r for r in data["points"] if r["a"] == a), key=lambda r: r["kappa"])
             ax[i + 1].plot([r["kappa"] for r in row], [r[key] for r in row], "-o", label=f"a = {a:g}")
             for r in row:
-                if r["status"] != "ok":
+                if r["status"] not in ("ok", "warning"):
                     ax[i + 1].plot(r["kappa"], r[key], "x", color="r", ms=12)
-        ax[i + 1].set(xlabel="κ", title=lab + " (x: not ok)")
+        ax[i + 1].set(xlabel="κ", title=lab + " (x: unreliable)")
         ax[i + 1].legend()
     fig.suptitle(f"time-varying mesh stiffness κ(1 + a cos 2πt), Table 1, λ = {data['lam']:g}")
     fig.tight_layout()

@@ -206,7 +206,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             ck = {k: f[k] for k in f.files}
         if str(ck["fingerprint"]) != fingerprint:
             from taichi_gear.params import ParamError
-            raise ParamError(f"--resume: the stationary checkpoint {ck_path} is of another solve "
+            raise ParamError(f"`resume`: the stationary checkpoint {ck_path} is of another solve "
                              f"({str(ck['fingerprint'])}); allowed: the same settings as that run")
         x, napp, cycles = ck["x"].copy(), int(ck["applications"]), int(ck["cycles"])
         E, wall_before = ck["energy_nodes"].copy(), float(ck["wall_s"])

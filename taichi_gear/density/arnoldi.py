@@ -115,13 +115,13 @@ class ResumableArnoldi:
             meta = json.loads(str(f["__state__"]))
             arrays = {a: f[a] for a in STATE_ARRAYS}
         if meta.get("fingerprint") != self.fingerprint or meta.get("n") != self.n or meta.get("k") != self.k:
-            raise ParamError(f"resume: the Arnoldi checkpoint {self.checkpoint} is of another solve; allowed: the "
+            raise ParamError(f"`resume`: the Arnoldi checkpoint {self.checkpoint} is of another solve; allowed: the "
                              f"same settings as that run (saved: {meta.get('fingerprint')})")
         p = self._p
         for a in STATE_ARRAYS:
             target = getattr(p, a)
             if target.shape != arrays[a].shape:
-                raise ParamError(f"resume: the Arnoldi checkpoint {self.checkpoint} has {a} of shape "
+                raise ParamError(f"`resume`: the Arnoldi checkpoint {self.checkpoint} has {a} of shape "
                                  f"{arrays[a].shape}, this solve needs {target.shape}")
             target[...] = arrays[a]
         p.arpack_dict.clear()

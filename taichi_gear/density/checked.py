@@ -214,7 +214,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     ck_dir = None if out_dir is None else Path(out_dir) / CHECKPOINT_DIR
     if resume and (ck_dir is None or not ck_dir.is_dir()):
         from taichi_gear.params import ParamError
-        raise ParamError(f"resume: no stationary solver state in {ck_dir} (out_dir = {out_dir}); allowed: the "
+        raise ParamError(f"`resume`: no stationary solver state in {ck_dir} (`out_dir` = {out_dir}); allowed: the "
                          f"out_dir of an interrupted stationary run")
 
     def ck(stage):

@@ -237,7 +237,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     """
     if method not in METHODS:
         from taichi_gear.params import ParamError
-        raise ParamError(f"--method {method!r}; allowed: {', '.join(METHODS)}")
+        raise ParamError(f"`method` = {method!r}; allowed: {', '.join(METHODS)}")
     g = op.grid
     shape = g.shape
     n = shape[0] * shape[1]
@@ -333,7 +333,7 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     steps_per_period(dt)
     if method not in METHODS:
         from taichi_gear.params import ParamError
-        raise ParamError(f"--method {method!r}; allowed: {', '.join(METHODS)}")
+        raise ParamError(f"`method` = {method!r}; allowed: {', '.join(METHODS)}")
     tol = DEFAULT_TOL[method] if tol is None else tol
     boltz = init is None and method == "twolevel" and params.lam > 0 and params.delta > 0
     if init is None:

@@ -1,0 +1,34 @@
+"""The curated time-varying stiffness study: its text is generated from its saved data (provenance), and the
+saved data hold what the text and the README claim."""
+import importlib.util
+import json
+import shutil
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+CURATED = ROOT / "outputs" / "curated" / "stiffness"
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("stiffness_study", ROOT / "scripts" / "stiffness_study.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_study_text_is_generated_from_its_data(tmp_path):
+    shutil.copy(CURATED / "study.json", tmp_path / "study.json")
+    data = json.loads((tmp_path / "study.json").read_text())
+    text = _script().report(tmp_path, data)
+    assert text == (CURATED / "STUDY.md").read_text()
+    assert "outputs/curated/stiffness/study.png" in (ROOT / "README.md").read_text()
+
+
+def test_study_data_are_complete_and_flagged():
+    data = json.loads((CURATED / "study.json").read_text())
+    pts = data["points"]
+    assert len(pts) == 9 and {p["status"] for p in pts} <= {"ok", "warning", "unreliable"}
+    for p in pts:      # an unreliable point is one whose own error estimate exceeds the tolerance, or a failed check
+        if p["status"] == "ok":
+            assert p["error_estimate"] <= 0.01
+        assert 0.0 <= p["p_separated"] <= 1.0 and p["dynamic_factor"] > 1.0
