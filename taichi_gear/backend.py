@@ -96,7 +96,7 @@ def resolve_arch(arch: str | None = None, say=None) -> str:
             return a
         reasons.append(f"{a}: {why}")
     if arch != "auto":
-        raise ParamError(f"--arch {arch}: no usable GPU ({'; '.join(reasons)}); allowed here: --arch cpu or auto")
+        raise ParamError(f"`arch` = {arch}: no usable GPU ({'; '.join(reasons)}); allowed here: `arch` cpu or auto")
     msg = f"taichi-gear: --arch auto: no usable GPU ({'; '.join(reasons)}); running on the CPU"
     (say or (lambda m: print(m, file=sys.stderr, flush=True)))(msg)
     _resolved[arch] = "cpu"
@@ -139,7 +139,7 @@ def init(arch: str | None = None, precision: str = "f64", seed: int = 0) -> dict
     ti.init(arch=ti_arch, default_fp=fp, random_seed=int(seed), offline_cache=True, log_level=ti.WARN)
     actual = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     if concrete != "cpu" and actual != concrete:
-        raise ParamError(f"--arch {arch}: Taichi started on {actual}, not {concrete}; allowed here: --arch cpu or auto")
+        raise ParamError(f"`arch` = {arch}: Taichi started on {actual}, not {concrete}; allowed here: `arch` cpu or auto")
     _state.clear()
     _state.update(want=want, arch=actual, requested=arch, precision=precision, seed=int(seed))
     return info()

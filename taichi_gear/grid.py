@@ -117,10 +117,10 @@ def parse_grid(text: str):
         a, b = text.lower().split("x")
         shape = (int(a), int(b))
     except ValueError:
-        raise ParamError(f"--grid {text!r} is not of the form NTHxNPHI (e.g. 256x128)") from None
+        raise ParamError(f"`grid` = {text!r} is not of the form NTHxNPHI (e.g. 256x128)") from None
     for n in shape:
         if n < MIN_CELLS:
-            raise ParamError(f"--grid {text!r}: each size must be an integer >= {MIN_CELLS}")
+            raise ParamError(f"`grid` = {text!r}: each size must be an integer >= {MIN_CELLS}")
     return shape
 
 

@@ -83,9 +83,9 @@ def test_grid_and_validation():
     assert Grid.from_dict(g.to_dict()) == g
     with pytest.raises(ParamError, match="inverted"):
         parse_range("1,0", "--theta-range")
-    with pytest.raises(ParamError, match="--grid"):
+    with pytest.raises(ParamError, match="grid = "):
         parse_grid("4x4")
-    with pytest.raises(ParamError, match="--grid"):
+    with pytest.raises(ParamError, match="grid = "):
         parse_grid("abc")
     with pytest.raises(ParamError, match="n_theta"):
         Grid(theta_min=0, theta_max=1, n_theta=2, phi_min=0, phi_max=1, n_phi=16)

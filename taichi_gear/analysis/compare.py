@@ -152,7 +152,7 @@ def _normalise(mass, name):
 def load_field(path, field: str = "pdf_mean") -> FieldData:
     """Read ``field`` of the result in ``path`` (io.load_result) as normalised cell masses (+ MC batch counts)."""
     if field not in FIELDS:
-        raise ParamError(f"--field {field!r} is not supported; allowed: {', '.join(FIELDS)}")
+        raise ParamError(f"`field` = {field!r} is not supported; allowed: {', '.join(FIELDS)}")
     try:
         arrays, meta = load_result(path)
     except FileNotFoundError:

@@ -135,7 +135,9 @@ FLAGS = {"dt": "--dt", "periods": "--periods", "out_dir": "--out", "resume": "--
          "theta_range": "--theta-range", "phi_range": "--phi-range", "params": "--preset/--set", "paths": "--paths",
          "seed": "--seed", "batches": "--batches", "mean_periods": "--mean-periods", "mean_phases": "--mean-phases",
          "snapshot_times": "--snapshots", "stepper": "--stepper", "precision": "--precision",
-         "chunk_paths": "--chunk-paths", "method": "--method"}
+         "chunk_paths": "--chunk-paths", "method": "--method", "arch": "--arch", "workers": "--workers",
+         "out": "--out", "plot_only": "--plot-only", "scheduler": "--scheduler", "vary": "--vary", "job": "--job",
+         "snapshot": "--snapshot", "time": "--time", "mean": "--mean", "field": "--field"}
 
 
 def as_flags(e: ParamError) -> str:

@@ -167,7 +167,7 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
     if stepper is None:
         stepper = "table" if flow == "exact" and not params.time_varying else "direct"
     if stepper == "table" and params.time_varying:
-        raise ParamError("--stepper table tabulates the constant-stiffness flow; with kappa_amp != 0 use "
+        raise ParamError("`stepper` table tabulates the constant-stiffness flow; with kappa_amp != 0 use "
                          "--stepper direct (the substepped RK4 with switch location)")
     if stepper not in STEPPERS:
         raise ParamError(f"`stepper` = {stepper!r} is not supported; allowed: {', '.join(STEPPERS)}")

@@ -23,13 +23,13 @@ def make_paper(out=DEFAULT_OUT, mode: str = "full", *, arch=None, progress=_say_
     cfg = CONFIGS[mode]
     if workers is not None:
         if isinstance(workers, bool) or int(workers) != workers or workers < 1:
-            raise ParamError(f"--workers {workers!r}; allowed: integer >= 1 (Dask worker processes)")
+            raise ParamError(f"`workers` = {workers!r}; allowed: integer >= 1 (Dask worker processes)")
         cfg = PaperConfig(**dict(cfg.to_dict(), workers=int(workers)))
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise ParamError(f"--out {str(out)!r} exists and is not a directory")
+        raise ParamError(f"`out` = {str(out)!r} exists and is not a directory")
     if plot_only and not (out / "config.json").exists():
-        raise ParamError(f"--plot-only: {out} holds no earlier paper run (config.json missing)")
+        raise ParamError(f"`plot_only`: {out} holds no earlier paper run (config.json missing)")
     t0 = time.perf_counter()
     timings = {} if plot_only else compute_paper(out, cfg, arch=arch, progress=progress, landscape=landscape,
                                                  scheduler=scheduler, stage_progress=stage_progress)

@@ -54,7 +54,7 @@ def _connect(scheduler):
     try:
         return Client(str(scheduler), timeout=SCHEDULER_TIMEOUT_S, set_as_default=False), True
     except (OSError, TimeoutError) as e:
-        raise ParamError(f"--scheduler {scheduler!r}: cannot reach a Dask scheduler there "
+        raise ParamError(f"`scheduler` = {scheduler!r}: cannot reach a Dask scheduler there "
                          f"(within {SCHEDULER_TIMEOUT_S:g} s): {e}") from None
 
 

@@ -34,9 +34,9 @@ def _number(name, text):
     try:
         v = float(text)
     except (TypeError, ValueError):
-        raise ParamError(f"--vary {name}: {text!r} is not a number") from None
+        raise ParamError(f"`vary` = {name}: {text!r} is not a number") from None
     if not math.isfinite(v):
-        raise ParamError(f"--vary {name}: {text!r} is not a finite number")
+        raise ParamError(f"`vary` = {name}: {text!r} is not a finite number")
     return v
 
 
@@ -47,18 +47,18 @@ def validate_vary(vary: Mapping) -> dict:
     not a finite number, or a repeated value.
     """
     if not isinstance(vary, Mapping) or not vary:
-        raise ParamError(f"--vary: give at least one NAME=V1,V2,...; valid names: {', '.join(PARAM_NAMES)}")
+        raise ParamError(f"`vary`: give at least one NAME=V1,V2,...; valid names: {', '.join(PARAM_NAMES)}")
     out = {}
     for name, values in vary.items():
         if name not in PARAM_NAMES:
-            raise ParamError(f"--vary: unknown parameter {name!r}; valid names: {', '.join(PARAM_NAMES)}")
+            raise ParamError(f"`vary`: unknown parameter {name!r}; valid names: {', '.join(PARAM_NAMES)}")
         if isinstance(values, (str, bytes)) or np.ndim(values) == 0:
             values = [values]
         vals = tuple(_number(name, v) for v in values)
         if not vals:
-            raise ParamError(f"--vary {name}: empty list of values; give NAME=V1,V2,...")
+            raise ParamError(f"`vary` = {name}: empty list of values; give NAME=V1,V2,...")
         if len(set(vals)) != len(vals):
-            raise ParamError(f"--vary {name}: repeated value in {list(vals)}; each value once")
+            raise ParamError(f"`vary` = {name}: repeated value in {list(vals)}; each value once")
         out[name] = vals
     return out
 
@@ -68,13 +68,13 @@ def parse_vary(items) -> dict:
     out = {}
     for item in items or ():
         if "=" not in item:
-            raise ParamError(f"--vary expects NAME=V1,V2,..., got {item!r}; valid names: {', '.join(PARAM_NAMES)}")
+            raise ParamError(f"`vary` expects NAME=V1,V2,..., got {item!r}; valid names: {', '.join(PARAM_NAMES)}")
         name, text = (s.strip() for s in item.split("=", 1))
         if name in out:
-            raise ParamError(f"--vary {name} given twice; give all its values in one NAME=V1,V2,...")
+            raise ParamError(f"`vary` = {name} given twice; give all its values in one NAME=V1,V2,...")
         parts = [s.strip() for s in text.split(",")] if text.strip() else []
         if any(s == "" for s in parts):
-            raise ParamError(f"--vary {name}: empty entry in {text!r}; give NAME=V1,V2,...")
+            raise ParamError(f"`vary` = {name}: empty entry in {text!r}; give NAME=V1,V2,...")
         out[name] = parts
     return validate_vary(out)
 
@@ -99,7 +99,7 @@ def sweep_points(base: GearParams, vary: Mapping) -> list:
         try:
             p = base.replace(**values)
         except ParamError as e:
-            raise ParamError(f"--vary point {', '.join(f'{k}={v!r}' for k, v in values.items())}: {e}") from None
+            raise ParamError(f"`vary` point {', '.join(f'{k}={v!r}' for k, v in values.items())}: {e}") from None
         pts.append(SweepPoint(index=tuple(index), values=values, params=p, key=point_key(p)))
     return pts
 
@@ -139,7 +139,7 @@ def _resolve_job(job):
     """(name, function) of ``job`` given as a JOBS name or a module-level callable."""
     if isinstance(job, str):
         if job not in JOBS:
-            raise ParamError(f"--job {job!r} is unknown; valid jobs: {', '.join(JOBS)}")
+            raise ParamError(f"`job` = {job!r} is unknown; valid jobs: {', '.join(JOBS)}")
         return job, JOBS[job]
     if callable(job):
         for name, fn in JOBS.items():

@@ -81,12 +81,12 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
                 raise ParamError(f"point {pt.label}: {e}") from None
     if workers is not None:
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 0:
-            raise ParamError(f"--workers {workers!r} must be an integer >= 0 (0: run in this process)")
+            raise ParamError(f"`workers` = {workers!r} must be an integer >= 0 (0: run in this process)")
         if scheduler is not None:
-            raise ParamError("give --workers (local processes) or --scheduler (Dask), not both")
+            raise ParamError("give `workers` (local processes) or `scheduler` (Dask), not both")
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise ParamError(f"--out {str(out)!r} exists and is not a directory")
+        raise ParamError(f"`out` = {str(out)!r} exists and is not a directory")
 
     # finished points from an earlier run: reuse when job and options agree, refuse to mix otherwise
     records, status = {}, {}
@@ -100,7 +100,7 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
             warnings.warn(f"sweep: point file {path} is unreadable ({e}); computing the point again", stacklevel=2)
             continue
         if rec["job"] != job_name or rec["options"] != options:
-            raise ParamError(f"--out {str(out)!r} holds point {pt.label} of job {rec['job']!r} with options "
+            raise ParamError(f"`out` = {str(out)!r} holds point {pt.label} of job {rec['job']!r} with options "
                              f"{_dumps(rec['options'])}, not job {job_name!r} with {_dumps(options)}; "
                              f"use another --out or delete it")
         records[pt.index], status[pt.index] = rec, "ok"

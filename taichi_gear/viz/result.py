@@ -42,31 +42,31 @@ def pick_pdf(arrays, meta, *, time=None, snapshot=None, mean=False):
         K = len(ph) if ph is not None else 1
         if time is not None or snapshot is not None:
             if ph is None:
-                raise ParamError("this stationary result holds no phases; allowed: --mean or no choice (phase 0)")
+                raise ParamError("this stationary result holds no phases; allowed: `mean` or no choice (phase 0)")
             # phases[j] is the PDF after step j + 1 of the period, i.e. at phase (j + 1)/K mod 1
             if time is not None:
                 j = (int(round(float(time) * K)) - 1) % K
             else:
                 j = int(snapshot)
                 if not -K <= j < K:
-                    raise ParamError(f"--snapshot {snapshot}: the result has {K} phases; allowed: {-K}..{K - 1}")
+                    raise ParamError(f"`snapshot` = {snapshot}: the result has {K} phases; allowed: {-K}..{K - 1}")
                 j %= K
             return ph[j], f"phase {((j + 1) / K) % 1:.3g} of the period"
         return arrays["pdf"], "phase 0 of the period"
     snaps, times = arrays.get("snapshots"), arrays.get("snapshot_times")
     if time is not None or snapshot is not None:
         if snaps is None or len(snaps) == 0:
-            raise ParamError("the result holds no snapshots; allowed: --mean or no choice (the final PDF)")
+            raise ParamError("the result holds no snapshots; allowed: `mean` or no choice (the final PDF)")
         if time is not None:
             t = float(time)
             lo, hi = float(np.min(times)), float(np.max(times))
             if not lo - 1e-9 <= t <= hi + 1e-9:
-                raise ParamError(f"--time {time}: the snapshots span t = {lo:g}..{hi:g}; allowed: a time in that span")
+                raise ParamError(f"`time` = {time}: the snapshots span t = {lo:g}..{hi:g}; allowed: a time in that span")
             i = int(np.argmin(np.abs(times - t)))
         else:
             i = int(snapshot)
             if not -len(snaps) <= i < len(snaps):
-                raise ParamError(f"--snapshot {snapshot}: the result has {len(snaps)} snapshots; "
+                raise ParamError(f"`snapshot` = {snapshot}: the result has {len(snaps)} snapshots; "
                                  f"allowed: {-len(snaps)}..{len(snaps) - 1}")
         return snaps[i], f"t = {float(times[i]):.4g} periods (snapshot {i % len(snaps)})"
     t_end = meta.get("periods")

@@ -78,7 +78,7 @@ def test_probe_reports_a_gpu_that_falls_back(monkeypatch):
     monkeypatch.setattr(backend.subprocess, "run", lambda *a, **k: R())
     assert "fell back to x64" in backend.gpu_probe("cuda")
     monkeypatch.setattr(backend, "_resolved", {})
-    with pytest.raises(backend.ParamError, match="--arch cuda"):
+    with pytest.raises(backend.ParamError, match="arch = cuda"):
         backend.resolve_arch("cuda")
 
 

@@ -140,7 +140,7 @@ def test_dask_cluster_equals_local(local_run, tmp_path):
 def test_unreachable_scheduler_is_param_error(tmp_path, monkeypatch):
     from taichi_gear.sweep import executors
     monkeypatch.setattr(executors, "SCHEDULER_TIMEOUT_S", 1.0)
-    with pytest.raises(ParamError, match="--scheduler"):
+    with pytest.raises(ParamError, match="scheduler = "):
         sweep.run_sweep(BASE, {"delta": [3e-4]}, options=OPTIONS, out_dir=tmp_path / "o",
                         scheduler="tcp://127.0.0.1:9", progress=False)
     assert not (tmp_path / "o").exists()
@@ -171,7 +171,7 @@ def test_validation_before_any_work(tmp_path):
         ({"delta": [float("nan")]}, {}, "finite"),
         ({"delta": [1e-4, 1e-4]}, {}, "repeated"),
         ({"kappa": [-1.0]}, {}, "kappa"),
-        ({"delta": [1e-4]}, dict(workers=-1), "--workers"),
+        ({"delta": [1e-4]}, dict(workers=-1), "workers = -1"),
         ({"delta": [1e-4]}, dict(workers=1, scheduler="tcp://127.0.0.1:1"), "not both"),
         ({"delta": [1e-4]}, dict(job="nosuch"), "valid jobs: exact"),
         ({"delta": [1e-4]}, dict(job=lambda p, o: None), "module-level"),
