@@ -92,10 +92,11 @@ def test_param_error_marks_argument_names():
 
 
 def test_every_flag_is_an_option_of_the_command_line():
-    """FLAGS translates argument names to flags that exist (pi or mc), so a translated message names a real option."""
+    """FLAGS translates argument names to flags that exist (on some command), so a translated message names a real
+    option."""
     from taichi_gear import cli
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if a.dest == "command").choices
-    known = {o for name in ("pi", "mc") for a in sub[name]._actions for o in a.option_strings}
+    known = {o for name in sub for a in sub[name]._actions for o in a.option_strings}
     for name, flag in FLAGS.items():
         assert all(f in known for f in flag.split("/")), (name, flag)
