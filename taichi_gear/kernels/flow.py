@@ -360,6 +360,23 @@ def _certified(reg: ti.i32, th0: ti.f64, ph0: ti.f64, c1: ti.f64, c2: ti.f64, S:
 
 
 @ti.func
+def _entries(sgn: ti.f64, r_from: ti.i32, r_to: ti.i32) -> vec2f64:
+    """(entries into Θ > β, entries into Θ < −β) of a crossing r_from -> r_to in the integration direction sgn,
+    counted in forward time (reference.flow._entries): free -> contact forward, contact -> free backward."""
+    npl = 0.0
+    nmi = 0.0
+    if sgn > 0.0:
+        if r_from == FREE:
+            npl = 1.0 if r_to == UPPER else 0.0
+            nmi = 1.0 if r_to == LOWER else 0.0
+    else:
+        if r_to == FREE:
+            npl = 1.0 if r_from == UPPER else 0.0
+            nmi = 1.0 if r_from == LOWER else 0.0
+    return vec2f64([npl, nmi])
+
+
+@ti.func
 def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
                       eps: ti.f64, kappa: ti.f64) -> vec4f64:
     """Exact flow map with crossing counts; returns (Θ, Φ, n_plus, n_minus) at t0 + dt.
@@ -467,17 +484,9 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                 r_new = FREE
                 if reg == FREE:
                     r_new = UPPER if bs > 0 else LOWER
-                if sgn > 0.0:
-                    if reg == FREE:
-                        if r_new == UPPER:
-                            npl += 1.0
-                        else:
-                            nmi += 1.0
-                else:
-                    if reg == UPPER:
-                        npl += 1.0
-                    elif reg == LOWER:
-                        nmi += 1.0
+                e = _entries(sgn, reg, r_new)
+                npl += e[0]
+                nmi += e[1]
                 reg = r_new
                 if not rem > 0.0:
                     active = 0
@@ -549,21 +558,13 @@ def _rk4_switching(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: t
             ph = rs[1]
             t = t + sgn * tau
             rem = rem - tau
-            if sgn > 0.0:
-                if reg == FREE:
-                    if bnd > 0.0:
-                        npl += 1.0
-                    else:
-                        nmi += 1.0
-            else:
-                if reg == UPPER:
-                    npl += 1.0
-                elif reg == LOWER:
-                    nmi += 1.0
+            r_new = FREE
             if reg == FREE:
-                reg = UPPER if bnd > 0.0 else LOWER
-            else:
-                reg = FREE
+                r_new = UPPER if bnd > 0.0 else LOWER
+            e = _entries(sgn, reg, r_new)
+            npl += e[0]
+            nmi += e[1]
+            reg = r_new
             if not rem > 0.0:
                 active = 0
                 break

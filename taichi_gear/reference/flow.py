@@ -417,6 +417,14 @@ def _prepare(theta, phi, t0, dt, p, closed_form=True):
     return c, t0, dt, th.shape, th.ravel().copy(), ph.ravel().copy()
 
 
+def _entries(sgn, r_from, r_to):
+    """(entries into Θ > β, entries into Θ < −β) of crossings r_from -> r_to (arrays) in the integration direction
+    sgn, counted in forward time (module doc): free -> contact forward, contact -> free backward."""
+    if sgn > 0:
+        return (r_from == FREE) & (r_to == UPPER), (r_from == FREE) & (r_to == LOWER)
+    return (r_from == UPPER) & (r_to == FREE), (r_from == LOWER) & (r_to == FREE)
+
+
 def flow_exact_events(theta, phi, t0, dt, p: GearParams):
     """Exact flow map over one step with crossing counts (closed form per region + root finding).
 
@@ -461,12 +469,9 @@ def flow_exact_events(theta, phi, t0, dt, p: GearParams):
         rem[idx] = np.where(cr, rem[idx] - el, 0.0)
         r_old = reg[idx]
         r_new = np.where(cr, np.where(r_old == FREE, bs, FREE), r_old)
-        if sgn > 0:
-            npl[idx] += (cr & (r_old == FREE) & (r_new == UPPER))
-            nmi[idx] += (cr & (r_old == FREE) & (r_new == LOWER))
-        else:
-            npl[idx] += (cr & (r_old == UPPER))
-            nmi[idx] += (cr & (r_old == LOWER))
+        a, b = _entries(sgn, r_old, r_new)
+        npl[idx] += a
+        nmi[idx] += b
         reg[idx] = r_new
         active[idx] = cr & (rem[idx] > 0.0)
     if active.any():
@@ -630,13 +635,11 @@ def _rk4_switching(th, ph, t0, dt, c: _Consts):
         ph[j] = ph_s
         t[j] = tj + sgn * tau
         rem[j] = Sj - tau
-        if sgn > 0:
-            npl[j] += (rj == FREE) & (bnd > 0)
-            nmi[j] += (rj == FREE) & (bnd < 0)
-        else:
-            npl[j] += rj == UPPER
-            nmi[j] += rj == LOWER
-        reg[j] = np.where(rj == FREE, np.where(bnd > 0, UPPER, LOWER), FREE)
+        r_new = np.where(rj == FREE, np.where(bnd > 0, UPPER, LOWER), FREE)
+        a, b = _entries(sgn, rj, r_new)
+        npl[j] += a
+        nmi[j] += b
+        reg[j] = r_new
         active[j] = rem[j] > 0.0
     if active.any():
         warnings.warn(f"flow_rk4: {int(active.sum())} state(s) needed more than MAX_SEGMENTS = "
