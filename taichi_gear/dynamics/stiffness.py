@@ -111,6 +111,15 @@ def _check_region(region):
     return REGIONS[region]
 
 
+def _args(p, a, psi, K, region):
+    """The checked (a, ψ, K) of a call: a and ψ default to ``p.kappa_amp`` and ``p.kappa_phase``."""
+    _check_p(p)
+    a = float(_check_a(p.kappa_amp if a is None else a))
+    psi, K = _check_psi(p.kappa_phase if psi is None else psi), _check_K(K)
+    _check_region(region)
+    return a, psi, K
+
+
 def stiffness(t, p: GearParams, a, psi):
     """Mesh stiffness k(t) = κ (1 + a cos(2πt + ψ)); ``t`` array_like, returns an ndarray of its shape."""
     return p.kappa * (1.0 + a * np.cos(TWO_PI * np.asarray(t, dtype=float) + psi))
@@ -208,12 +217,7 @@ def step_maps(p: GearParams, a: float | None = None, psi: float | None = None, K
     c : (K, 2) ndarray
         Forced responses (from z(t_k) = 0) of the drift 4πδ + ε cos 2πt, eq. (11) in contact.
     """
-    _check_p(p)
-    a = p.kappa_amp if a is None else a
-    psi = p.kappa_phase if psi is None else psi
-    a = float(_check_a(a))
-    psi, K = _check_psi(psi), _check_K(K)
-    _check_region(region)
+    a, psi, K = _args(p, a, psi, K, region)
     E, c, _ = _step_blocks(p, a, psi, K)
     return E, c
 
@@ -223,12 +227,7 @@ def step_noise(p: GearParams, a: float | None = None, psi: float | None = None, 
 
     Arguments as ``step_maps``; Q_k is the covariance of z(t_{k+1}) given z(t_k) under the noise λ dW of eq. (11).
     """
-    _check_p(p)
-    a = p.kappa_amp if a is None else a
-    psi = p.kappa_phase if psi is None else psi
-    a = float(_check_a(a))
-    psi, K = _check_psi(psi), _check_K(K)
-    _check_region(region)
+    a, psi, K = _args(p, a, psi, K, region)
     return p.lam ** 2 * _step_blocks(p, a, psi, K)[2]
 
 
@@ -331,12 +330,7 @@ def monodromy(p: GearParams, a: float | None = None, psi: float | None = None, r
 
     Parameters as ``step_maps``. Liouville: det M = exp(−δ) (trace of A(t) is −δ), kept in ``det_error``.
     """
-    _check_p(p)
-    a = p.kappa_amp if a is None else a
-    psi = p.kappa_phase if psi is None else psi
-    a = float(_check_a(a))
-    psi, K = _check_psi(psi), _check_K(K)
-    _check_region(region)
+    a, psi, K = _args(p, a, psi, K, region)
     E, c, _ = _step_blocks(p, a, psi, K)
     return _monodromy(p, a, psi, region, K, E, c)
 
@@ -396,12 +390,7 @@ def periodic_gaussian(p: GearParams, a: float | None = None, psi: float | None =
     An unstable contact (spectral radius >= 1, e.g. δ = 0 or inside a Mathieu tongue) has no stationary PDF:
     the result has status 'unstable', NaN arrays, and a warning is issued.
     """
-    _check_p(p)
-    a = p.kappa_amp if a is None else a
-    psi = p.kappa_phase if psi is None else psi
-    a = float(_check_a(a))
-    psi, K = _check_psi(psi), _check_K(K)
-    _check_region(region)
+    a, psi, K = _args(p, a, psi, K, region)
     E, c, Qn = _step_blocks(p, a, psi, K)
     mono = _monodromy(p, a, psi, region, K, E, c)
     t = np.arange(K) / K
