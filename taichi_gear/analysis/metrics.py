@@ -95,14 +95,16 @@ def _at_theta(pdf, theta, level):
     return (1 - f) * pdf[i] + f * pdf[i + 1]
 
 
+def _flux(p, theta, phi, level, direction):
+    """Probability flux of the normalised PDF p across Θ = level in one direction: ∫_{±Φ>0} |Φ| p(level, Φ) dΦ."""
+    speed = np.where(direction * phi > 0, direction * phi, 0.0)
+    return float(np.sum(speed * _at_theta(p, theta, level)) * _h(phi))
+
+
 def impact_rates(pdf, theta, phi, beta):
     """Entries per period into upper (Θ > β) and lower (Θ < −β) contact: probability flux across ±β."""
     p = normalise(pdf, theta, phi)
-    hp = _h(phi)
-    up = _at_theta(p, theta, beta)
-    low = _at_theta(p, theta, -beta)
-    return dict(upper=float(np.sum(np.where(phi > 0, phi, 0.0) * up) * hp),
-                lower=float(np.sum(np.where(phi < 0, -phi, 0.0) * low) * hp))
+    return dict(upper=_flux(p, theta, phi, beta, 1.0), lower=_flux(p, theta, phi, -beta, -1.0))
 
 
 def contact_force(pdf, theta, phi, beta, kappa):
@@ -177,9 +179,8 @@ def gear_metrics(phases, times, theta, phi, params) -> dict:
         weights.append(mt / K)
         dte1 += float((mt * (theta - th_s)).sum()) / K
         dte2 += float((mt * (theta - th_s) ** 2).sum()) / K
-        hp = _h(phi)
-        sep += float(np.sum(np.where(phi < 0, -phi, 0.0) * _at_theta(p, theta, params.beta)) * hp) / K
-        back += float(np.sum(np.where(phi < 0, -phi, 0.0) * _at_theta(p, theta, -params.beta)) * hp) / K
+        sep += _flux(p, theta, phi, params.beta, -1.0) / K
+        back += _flux(p, theta, phi, -params.beta, -1.0) / K
     F, W = np.concatenate(forces), np.concatenate(weights)
     fm = float((F * W).sum() / W.sum())
     q50, q99, q999 = _weighted_quantiles(F, W, (0.5, 0.99, 0.999))

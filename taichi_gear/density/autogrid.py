@@ -190,13 +190,12 @@ def _time_varying_support(p: GearParams, lo, hi, phm, z):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         g = periodic_gaussian(p)
-    if g.status == "ok" or np.all(np.isfinite(g.mean)):
-        sd = np.sqrt(np.stack([g.cov[:, 0, 0], g.cov[:, 1, 1]], axis=1))
-        if np.all(np.isfinite(sd)):
-            lo = min(lo, float(np.min(g.mean[:, 0] - z * sd[:, 0])))
-            hi = max(hi, float(np.max(g.mean[:, 0] + z * sd[:, 0])))
-            phm = max(phm, float(np.max(np.abs(g.mean[:, 1]) + z * sd[:, 1])))
-            return lo, hi, phm, "; widened to hold mean +- z sigma of the periodic contact Gaussian at 64 phases"
+    sd = np.sqrt(np.stack([g.cov[:, 0, 0], g.cov[:, 1, 1]], axis=1))
+    if np.all(np.isfinite(g.mean)) and np.all(np.isfinite(sd)):     # NaN when the contact is unstable
+        lo = min(lo, float(np.min(g.mean[:, 0] - z * sd[:, 0])))
+        hi = max(hi, float(np.max(g.mean[:, 0] + z * sd[:, 0])))
+        phm = max(phm, float(np.max(np.abs(g.mean[:, 1]) + z * sd[:, 1])))
+        return lo, hi, phm, "; widened to hold mean +- z sigma of the periodic contact Gaussian at 64 phases"
     wide = 1.0 / math.sqrt(1.0 - p.kappa_amp)
     mid = 0.5 * (lo + hi)
     return (mid - wide * (mid - lo), mid + wide * (hi - mid), wide * phm,
