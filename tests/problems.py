@@ -209,3 +209,17 @@ def sol_ivp_tangent(theta, phi, t0, dt, p, rtol=1e-12, atol=1e-16):
             raise RuntimeError(f"sol_ivp_tangent failed: {sol.message}")
     J = np.array([[y[2], y[4]], [y[3], y[5]]])
     return y[0], y[1], J, n_cross
+
+
+# ---------------------------------------------------------------------------------------------
+# scripts
+# ---------------------------------------------------------------------------------------------
+def load_script(name: str):
+    """The module ``scripts/<name>.py`` (scripts are not a package), imported from its file."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

@@ -1,16 +1,13 @@
 """The README's Python example (scripts/api_example.py) runs, and the README shows exactly its code."""
-import importlib.util
 from pathlib import Path
+from problems import load_script
 
 ROOT = Path(__file__).resolve().parents[2]
 SUBS = [(", shape=shape", ""), ('f"{out}/', '"outputs/api/'), ("periods=periods", "periods=100"), ("paths=paths", "paths=100_000")]
 
 
 def _example():
-    spec = importlib.util.spec_from_file_location("api_example", ROOT / "scripts" / "api_example.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("api_example")
 
 
 def test_readme_shows_the_example():

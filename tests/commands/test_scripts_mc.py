@@ -1,15 +1,10 @@
 """Smoke test of scripts/bench_mc.py (--quick): it runs, prints both ratios (table/numpy, table/direct) and the
 table and direct steppers agree on the final states of the same seed."""
-import importlib.util
-from pathlib import Path
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "bench_mc.py"
+from problems import load_script
 
 
 def test_bench_mc_quick(ti_cpu, capsys):
-    spec = importlib.util.spec_from_file_location("bench_mc", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("bench_mc")
     assert mod.main(["--quick"]) == 0
     out = capsys.readouterr().out
     assert "ratio table/numpy" in out and "ratio table/direct" in out and "path-steps/s" in out

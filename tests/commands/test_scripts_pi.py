@@ -1,17 +1,11 @@
 """Smoke runs of the PI scripts (scripts/bench_pi.py, scripts/accuracy_eps0.py) with --quick."""
-import importlib.util
-from pathlib import Path
 
 import pytest
-
-SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+from problems import load_script
 
 
 def _load(name):
-    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(name)
 
 
 def test_bench_pi_quick(ti_cpu, capsys):
@@ -29,7 +23,6 @@ def test_accuracy_eps0_quick(ti_cpu, capsys, tmp_path):
     assert by["bspline"]["status"] == "ok" and by["linear"]["status"] == "ok"
     assert by["bspline"]["L1"] < 0.3 * by["linear"]["L1"]    # 64² at λ = 1e-4: measured 0.167 vs 1.15
     assert "L1" in capsys.readouterr().out
-
 
 
 def test_lambda_check_script_quick():

@@ -1,19 +1,16 @@
 """The curated time-varying stiffness study: its text is generated from its saved data (provenance), and the
 saved data hold what the text and the README claim."""
-import importlib.util
 import json
 import shutil
 from pathlib import Path
+from problems import load_script
 
 ROOT = Path(__file__).resolve().parents[2]
 CURATED = ROOT / "outputs" / "curated" / "stiffness"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("stiffness_study", ROOT / "scripts" / "stiffness_study.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("stiffness_study")
 
 
 def test_study_text_is_generated_from_its_data(tmp_path):

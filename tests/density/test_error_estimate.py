@@ -1,17 +1,11 @@
 """The stationary error estimate against the exact ε = 0 PDF, and the parameter-study script's smoke run."""
-import importlib.util
-from pathlib import Path
 
 import pytest
-
-SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+from problems import load_script
 
 
 def _study():
-    spec = importlib.util.spec_from_file_location("param_study_eps0", SCRIPTS / "param_study_eps0.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("param_study_eps0")
 
 
 def test_param_study_quick_smoke(ti_cpu, capsys, tmp_path):

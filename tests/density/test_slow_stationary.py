@@ -9,9 +9,7 @@ preset has free-play mass 2.5e-10). References by 1-D quadrature of the exact PD
 
 Run with ``python -m pytest -m slow tests/density/test_slow_stationary.py``.
 """
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,10 +20,10 @@ from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit
 from taichi_gear.model import exact_stationary_pdf, potential
 from taichi_gear.params import GearParams
+from problems import load_script
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[2]
 P = GearParams(eps=0.0, lam=1e-5)
 
 
@@ -73,10 +71,7 @@ def test_stationary_pdf_vs_exact_at_paper_damping(ti_cpu):
 
 
 def _accuracy_script():
-    spec = importlib.util.spec_from_file_location("accuracy_eps0", ROOT / "scripts" / "accuracy_eps0.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("accuracy_eps0")
 
 
 def test_accuracy_table_lam1e4_at_paper_damping(ti_cpu):
