@@ -81,12 +81,14 @@ def _rhs_region(region, p):
 
     def f(t, y):
         B = (y[0] - b) if region == 1 else ((y[0] + b) if region == -1 else 0.0)
-        return [y[1], 4 * math.pi * p.delta - p.delta * y[1] - 2 * p.kappa * B + p.eps * math.cos(TWO_PI * t)]
+        k = p.kappa * (1.0 + p.kappa_amp * math.cos(TWO_PI * t + p.kappa_phase))     # k(t); κ when a = 0
+        return [y[1], 4 * math.pi * p.delta - p.delta * y[1] - 2 * k * B + p.eps * math.cos(TWO_PI * t)]
     return f
 
 
 def sol_ivp(theta, phi, t0, dt, p, rtol=1e-12, atol=1e-15, dense=False):
-    """scipy DOP853 with terminal events at Θ = ±β, restarted at each crossing (eq. 11, no noise).
+    """scipy DOP853 with terminal events at Θ = ±β, restarted at each crossing (eq. 11, no noise; with the
+    time-varying stiffness k(t) = κ(1 + a cos(2πt + ψ)) of ``p``).
 
     The start region on a boundary follows the direction of motion (as the package's rule).
     Returns (theta, phi, crossing_times, pieces): ``pieces`` is a list of (t_a, t_b, region,

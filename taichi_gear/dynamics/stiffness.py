@@ -51,7 +51,7 @@ from scipy.special import erfc
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["REGIONS", "DEFAULT_K", "GAUSS_ORDER", "stiffness", "step_maps", "step_noise", "monodromy",
-           "periodic_gaussian", "mathieu_chart", "Monodromy", "PeriodicGaussian", "MathieuChart"]
+           "periodic_gaussian", "mathieu_chart", "contact_tables", "ContactTables", "Monodromy", "PeriodicGaussian", "MathieuChart"]
 
 REGIONS = {"upper": 1, "lower": -1}   # region name -> sign of the shift Θ = u + sign·β
 DEFAULT_K = 64                 # phases k/K per forcing period
@@ -333,6 +333,81 @@ def monodromy(p: GearParams, a: float | None = None, psi: float | None = None, r
     a, psi, K = _args(p, a, psi, K, region)
     E, c, _ = _step_blocks(p, a, psi, K)
     return _monodromy(p, a, psi, region, K, E, c)
+
+
+@dataclass(frozen=True)
+class ContactTables:
+    """Per-phase contact step tables of the Monte Carlo table stepper (``kernels.mc_tab``) for k(t).
+
+    For Δt = 1/K the exact contact flow over step k is z(t_{k+1}) = E_k z(t_k) + c_k in z = (u, v) = (B(Θ), Φ)
+    (``step_maps``). The stays-in-contact certificate splits z = z_p + w with z_p the periodic orbit of the
+    contact dynamics; w obeys w'' = −δw' − 2k(t)w, whose energy E = 2k(t)w² + w'² satisfies
+    dE/dt = 2k'w² − 2δw'² <= G E with G = max|k'|/min k = 2πa/(1 − a). Over a step therefore
+    |Φ'| <= max|Φ_p'| + (√(2κ(1 + a)) + δ) e^{GΔt/2} √E0, the curvature bound M_c of ``kernels.mc_tab``.
+
+    Attributes
+    ----------
+    E1 : (K, 4) ndarray
+        (E11 − 1, E12, E21, E22) of each step (the Θ row relative to the identity, as the table stepper adds).
+    c : (K, 2) ndarray
+        Forced response (ΔΘ, Φ) of each step from z = 0.
+    orbit : (K, 2) ndarray
+        z_p(t_k) = (u_p, v_p), the periodic orbit of permanent contact in (u, v).
+    w2 : (K,) ndarray
+        2k(t_k), the weight of the energy E0.
+    mp : float
+        Bound on max_t |Φ_p'(t)| over the period: the maximum over ``m·K`` >= 1024 sample phases plus the
+        sampling error bound max|Δ²f|/8 (the curvature of f between samples).
+    mw : float
+        (√(2κ(1 + a)) + δ) e^{GΔt/2}, the factor of √E0.
+    """
+
+    E1: np.ndarray
+    c: np.ndarray
+    orbit: np.ndarray
+    w2: np.ndarray
+    mp: float
+    mw: float
+
+    def fill(self, dt, D, U, Q, PK, W):
+        """Overwrite, in place, the contact entries of the table stepper's numpy tables for Δt = dt (the layout
+        of ``kernels.mc_tab.build_tables``): D[1], U, PK, W and the contact bounds Q[2] = M_p Δt²/8,
+        Q[3] = mw Δt²/8, both with the margin ``numerics.TAB_MARGIN``."""
+        from taichi_gear.numerics import TAB_MARGIN
+        q = 0.125 * dt * dt * (1.0 + TAB_MARGIN)
+        PK[:] = self.E1
+        D[1] = self.c
+        U[:] = self.orbit
+        W[:] = self.w2
+        Q[2], Q[3] = self.mp * q, self.mw * q
+
+
+def contact_tables(p: GearParams, K: int) -> ContactTables:
+    """Contact tables for the Monte Carlo table stepper with time-varying stiffness, Δt = 1/K (``ContactTables``).
+
+    Raises ParamError when the periodic orbit of permanent contact does not exist in floating point (a Floquet
+    multiplier at 1: then the certificate has no reference orbit).
+    """
+    a, psi, K = _args(p, None, None, K, "upper")
+    m = max(1, -(-1024 // K))
+    Kf = m * K
+    E, c, _ = _step_blocks(p, a, psi, K)
+    Ef, cf, _ = _step_blocks(p, a, psi, Kf)
+    mono = _monodromy(p, a, psi, "upper", Kf, Ef, cf)
+    z = mono.orbit - np.array([p.beta, 0.0])                  # (u, v) at the Kf fine phases
+    tf = np.arange(Kf) / Kf
+    f = 4.0 * math.pi * p.delta - p.delta * z[:, 1] - 2.0 * stiffness(tf, p, a, psi) * z[:, 0] \
+        + p.eps * np.cos(TWO_PI * tf)                          # Φ_p' on the periodic orbit
+    d2 = np.roll(f, -1) - 2.0 * f + np.roll(f, 1)
+    mp = float(np.abs(f).max() + np.abs(d2).max() / 8.0)
+    if not (np.isfinite(mp) and np.all(np.isfinite(z))):
+        raise ParamError(f"`kappa_amp` = {a!r}: the periodic orbit of permanent contact does not exist in floating "
+                         "point (a Floquet multiplier at 1); allowed: `stepper` direct")
+    G = TWO_PI * a / (1.0 - a)
+    mw = (math.sqrt(2.0 * p.kappa * (1.0 + a)) + p.delta) * math.exp(0.5 * G / K)
+    E1 = np.stack([E[:, 0, 0] - 1.0, E[:, 0, 1], E[:, 1, 0], E[:, 1, 1]], axis=1)
+    tk = np.arange(K) / K
+    return ContactTables(E1=E1, c=c, orbit=z[::m].copy(), w2=2.0 * stiffness(tk, p, a, psi), mp=mp, mw=mw)
 
 
 # ---------------------------------------------------------------------------------------------

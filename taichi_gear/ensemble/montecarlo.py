@@ -22,7 +22,11 @@ run the exact crossing solver. The paths equal those of ``stepper='direct'`` (th
 step, ``kernels/mc.py``) to round-off. The table stepper also counts impacts and separations per path and
 offers an f32 state (``precision='f32'``, for GPUs; histograms stay i64 counts). Paths run in chunks of
 ``chunk_paths`` (sequentially, each chunk from t = 0 to the end); the per-path random streams depend only on
-the global path index, so the result does not depend on the chunk size.
+the global path index, so the result does not depend on the chunk size. With a time-varying stiffness
+(``kappa_amp`` != 0) the table stepper tabulates the exact per-phase contact maps (``stiffness.contact_tables``)
+and its crossing solver is the substepped RK4 with switch location that ``stepper='direct'`` runs in every
+step: the paths then agree with the direct ones to that solver's accuracy (~1e-8 β per period), and are
+closer to an independent DOP853 solution (tests/ensemble/test_mc_tab.py).
 
 Randomness: the counter-based generator of ``kernels/rng.py``; initial states are drawn *in the kernel*
 from the ``GaussInit`` (counter 0, draws 2, 3 of each path), the noise of step s from counter s, draw 0
@@ -165,10 +169,7 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
     ckpt.check_out_dir(out_dir)
     checkpoint_every = ckpt.every
     if stepper is None:
-        stepper = "table" if flow == "exact" and not params.time_varying else "direct"
-    if stepper == "table" and params.time_varying:
-        raise ParamError("`stepper` table tabulates the constant-stiffness flow; with kappa_amp != 0 use "
-                         "--stepper direct (the substepped RK4 with switch location)")
+        stepper = "table" if flow == "exact" else "direct"
     if stepper not in STEPPERS:
         raise ParamError(f"`stepper` = {stepper!r} is not supported; allowed: {', '.join(STEPPERS)}")
     if stepper == "table" and flow != "exact":
@@ -177,6 +178,10 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
         raise ParamError(f"`precision` = {precision!r} is not supported; allowed: {', '.join(PRECISIONS)}")
     if precision == "f32" and stepper != "table":
         raise ParamError("`precision` f32 needs `stepper` table (the direct kernels keep an f64 state)")
+    contact = None
+    if stepper == "table" and params.time_varying:       # k(t): per-phase contact maps (raises before any kernel)
+        from taichi_gear.dynamics.stiffness import contact_tables
+        contact = contact_tables(params, round(1.0 / dt))
     limit = max_paths(grid, batches, len(snap_steps))
     if chunk_paths is not None:
         chunk_paths = _int_arg(chunk_paths, "chunk_paths", 1, MAX_PATHS)
@@ -192,7 +197,7 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
         _check_flow_params(params)
     return dict(spp=spp, periods=periods, paths=paths, seed=seed, batches=batches, mean_periods=mean_periods,
                 mean_phases=mean_phases, init=ginit, n_total=n_total, snap_steps=snap_steps,
-                checkpoint_every=checkpoint_every, stepper=stepper, precision=precision, chunk=chunk)
+                checkpoint_every=checkpoint_every, stepper=stepper, precision=precision, chunk=chunk, contact=contact)
 
 
 def _check_flow_params(params):
@@ -359,7 +364,14 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         tD = ti.ndarray(ti.f64, shape=(2, spp, 2))
         tU = ti.ndarray(ti.f64, shape=(spp, 2))
         tQ = ti.ndarray(ti.f64, shape=(KT.N_CONST,))
-        KT.build_tables(tP, tD, tU, tQ, float(dt), params.beta, params.delta, params.eps, params.kappa)
+        tPK = ti.ndarray(ti.f64, shape=(spp, 4))
+        tW = ti.ndarray(ti.f64, shape=(spp,))
+        KT.build_tables(tP, tD, tU, tQ, tPK, tW, float(dt), params.beta, params.delta, params.eps, params.kappa)
+        if v["contact"] is not None:                       # k(t): the per-phase contact maps (numpy, exact)
+            host = [a.to_numpy() for a in (tD, tU, tQ, tPK, tW)]
+            v["contact"].fill(float(dt), *host)
+            for a, h in zip((tD, tU, tQ, tPK, tW), host):
+                a.from_numpy(h)
 
     # host-side totals of the finished chunks
     tot = dict(region=np.zeros(3, np.int64), impacts=0, separations=0)
@@ -393,7 +405,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     path_steps = 0
     code = _SCHEME_CODES[flow]
     kargs = (*params.kernel_args, params.lam)
-    targs = (params.beta, params.delta, params.eps, params.kappa, params.lam)   # the table stepper: constant κ
+    targs = (*params.kernel_args, params.lam)      # β, δ, ε, κ, a, ψ, λ
     prog = Progress("mc", n_total * len(chunks), spp, enabled=progress, start=step + chunk0 * n_total)
     t_compile = t_kernel = 0.0
     timed_steps = 0
@@ -461,7 +473,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                 m = int(min(ev - step, chunk))
                 t1 = time.perf_counter()
                 if tabulated:
-                    KT.advance_tab(th, ph, imp, sep, v["seed"], p0, N, step, m, float(dt), tP, tD, tU, tQ, *targs,
+                    KT.advance_tab(th, ph, imp, sep, v["seed"], p0, N, step, m, float(dt), tP, tD, tU, tQ, tPK, tW, *targs,
                                    hist_from, stride, c_mean, o_mean, n_fb, *gargs, real, lanes)
                 else:
                     K.advance(th, ph, v["seed"], p0, N, step, m, float(dt), code, *kargs, hist_from, stride,

@@ -24,6 +24,15 @@ reaches the boundary: it is the true one. The bounds M (δ >= 0, κ > 0):
   E = 2κ w² + w'² does not grow (dE/dt = −2δ w'²), so |Φ'| = |u_p'' + w''| <= 4π² A_c + (ω + δ) √E0,
   ω = √(2κ). E0 needs u_p(kΔt), u_p'(kΔt): the table ``U`` (K × 2).
 
+Time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)) (issue 13): the contact flow is still affine over a
+step but its matrix depends on the phase, so the contact entries become per-phase tables PK (K, 4), D[1],
+U and W (K,) = 2k(t_k), computed once by ``dynamics.stiffness.contact_tables`` (Gauss-Legendre order 8, to
+round-off) and written over the constant-κ ones. The energy of w = z − z_p (z_p the periodic orbit of
+permanent contact) then obeys dE/dt <= G E with G = 2πa/(1 − a), so the contact bound becomes
+M_c = max|Φ_p'| + (√(2κ(1 + a)) + δ) e^{GΔt/2} √E0 with E0 = 2k(t_k) w0² + w0'². Free play does not depend
+on k(t). The crossing solver is then ``flow.flow_events`` (RK4 with switch location in substeps), so a path is
+as accurate as the direct k(t) stepper or more (the tabulated steps are exact).
+
 Both bounds carry a relative margin TAB_MARGIN plus an absolute TAB_ULPS ulps of the state (round-off of
 the affine image). The test costs a few flops and one sqrt; a step that fails it (near a boundary, or
 NaN) is done by ``flow.flow_exact_events``, so a path equals today's exact flow map to round-off whatever
@@ -44,7 +53,7 @@ import taichi as ti
 
 from taichi_gear.kernels import rng
 from taichi_gear.kernels.flow import (_AC, _AF, _AMPC, _AMPF, _BC, _BF, _DISC, _GAM, _OFF, _W2, _consts, _phi12, _sinh,
-                                      flow_exact_events)
+                                      flow_events)
 from taichi_gear.kernels.mc import _bin
 
 __all__ = ["build_tables", "advance_tab", "init_paths_real", "histogram_real", "TAB_MARGIN", "TAB_ULPS", "N_CONST",
@@ -66,14 +75,17 @@ i64_3d = ti.types.ndarray(dtype=ti.i64, ndim=3)
 
 
 @ti.kernel
-def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, dt: ti.f64,
+def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_1d, dt: ti.f64,
                  beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64):
     """Fill the step tables for Δt = dt, K = D.shape[1] phases (twin: ``reference.mc_tab.build_tables``).
 
     P (2, 4): (P11, P12, P21, P22) of free play (row 0) and contact (row 1);
     D (2, K, 2): forced response (ΔΘ, Φ) over the step from phase k·dt;
     U (K, 2): (4πδ/2κ + u_p, u_p') at phase k·dt (contact certificate);
-    Q (N_CONST,): mf0, mf1 (M_f Δt²/8 = mf0 + mf1 |Φ0|), mc0, mc1 (M_c Δt²/8 = mc0 + mc1 √E0), 2κ.
+    Q (N_CONST,): mf0, mf1 (M_f Δt²/8 = mf0 + mf1 |Φ0|), mc0, mc1 (M_c Δt²/8 = mc0 + mc1 √E0), 2κ;
+    PK (K, 4): the contact step matrix P[1] of each phase; W (K,): the energy weight 2κ of each phase.
+    These are the constant-κ tables; with k(t) the caller overwrites the contact entries (PK, D[1], U, W,
+    Q[2], Q[3]) by ``dynamics.stiffness.contact_tables(p, K).fill`` (numpy).
     """
     ti.loop_config(serialize=True)
     for _ in range(1):
@@ -127,6 +139,11 @@ def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, dt: ti.f64,
             D[1, k, 1] = y1b - (E21 * y0a + E22 * y0b)
             U[k, 0] = y0a
             U[k, 1] = y0b
+            PK[k, 0] = E11 - 1.0
+            PK[k, 1] = E12
+            PK[k, 2] = E21
+            PK[k, 3] = E22
+            W[k] = w2
             # free: Φ1 = v_p(t1) + e^{−δh}(Φ0 − v_p(t0)) + 4πδ h φ1;  ΔΘ = ∫v_p + h φ1 (Φ0 − v_p(t0)) + 4πδ h² φ2
             vp0 = af * c0 + bf * s0
             vp1 = af * c1 + bf * s1
@@ -144,15 +161,16 @@ def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, dt: ti.f64,
 
 
 @ti.func
-def tab_step(real: ti.template(), L: ti.template(), x, v, k: ti.i32, beta, Pf, Pc, D: ti.template(),
-             U: ti.template(), q, ulp):
+def tab_step(real: ti.template(), L: ti.template(), x, v, k: ti.i32, beta, Pf, PK: ti.template(), D: ti.template(),
+             U: ti.template(), W: ti.template(), q, ulp):
     """Affine step of phase k for L paths (L-vectors x, v) and its certificate: (Θ1, Φ1, ok) L-vectors.
 
     ok[l] = 1 where path l provably stays in its region over the step (0 for NaN). Arithmetic in ``real``:
-    x, v, beta, ulp and the hoisted tables Pf, Pc (P of free play / contact, 4-vectors) and q (Q[0:5]) are
-    ``real``; D (2, K, 2) and U (K, 2) are f64 ndarrays, cast on load.
+    x, v, beta, ulp and the hoisted tables Pf (P of free play, a 4-vector) and q (Q[0:4]) are ``real``;
+    PK (K, 4) (the contact matrix of phase k), D (2, K, 2), U (K, 2) and W (K,) are f64 ndarrays, cast on load.
     """
     one = ti.cast(1.0, real)
+    Pc = ti.Vector([PK[k, 0], PK[k, 1], PK[k, 2], PK[k, 3]], dt=real)
     b = x - ti.math.clamp(x, -beta, beta)              # B(Θ) of eq. (3)
     c = b != 0.0
     p0 = ti.select(c, Pc[0], Pf[0])
@@ -168,7 +186,7 @@ def tab_step(real: ti.template(), L: ti.template(), x, v, k: ti.i32, beta, Pf, P
     sig = ti.select(x > 0.0, one, -one)
     w0 = b - ti.cast(U[k, 0], real)
     wv0 = v - ti.cast(U[k, 1], real)
-    en = q[4] * w0 * w0 + wv0 * wv0
+    en = ti.cast(W[k], real) * w0 * w0 + wv0 * wv0
     g_f = beta - ti.max(ax, ti.abs(x1))
     m_f = q[0] + q[1] * ti.abs(v)
     g_c = ti.min(ax, sig * x1) - beta
@@ -182,8 +200,8 @@ def tab_step(real: ti.template(), L: ti.template(), x, v, k: ti.i32, beta, Pf, P
 @ti.kernel
 def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp: i32_1d, sep: i32_1d,
                 seed: ti.u64, path0: ti.i64, n_total: ti.i64, s0: ti.i64, nsteps: ti.i32, dt: ti.f64,
-                P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d,
-                beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, lam: ti.f64,
+                P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_1d,
+                beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64, lam: ti.f64,
                 hist_from: ti.i64, hist_stride: ti.i64, counts: i64_3d, outside: i64_1d, fallback: i64_1d,
                 th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, real: ti.template(),
                 L: ti.template()):
@@ -192,7 +210,9 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
     Same contract as ``kernels.mc.advance`` with ``SCHEME_EXACT`` (same noise draws, same histogram rule,
     same lanes), plus: imp, sep (N,) i32 accumulate impacts and separations of each path; ``fallback`` (1,)
     i64 accumulates the steps that needed the crossing solver. th, ph: (N,) arrays of dtype ``real``.
-    The tables come from ``build_tables`` with the same dt and K = D.shape[1] = 1/dt. Each thread runs
+    The tables come from ``build_tables`` with the same dt and K = D.shape[1] = 1/dt (with a time-varying
+    stiffness kamp != 0 their contact entries from ``stiffness.contact_tables``, and the crossing solver is
+    ``flow.flow_events``: RK4 with switch location in substeps instead of the closed form). Each thread runs
     ``L`` paths side by side (independent dependency chains: instruction-level parallelism on CPUs;
     L = 1 on GPUs); the result does not depend on L.
     """
@@ -207,8 +227,7 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
         ulp = ti.cast(TAB_ULPS * 1.1920929e-07, real)
     rbeta = ti.cast(beta, real)
     Pf = ti.Vector([P[0, 0], P[0, 1], P[0, 2], P[0, 3]], dt=real)
-    Pc = ti.Vector([P[1, 0], P[1, 1], P[1, 2], P[1, 3]], dt=real)
-    q = ti.Vector([Q[0], Q[1], Q[2], Q[3], Q[4]], dt=real)
+    q = ti.Vector([Q[0], Q[1], Q[2], Q[3]], dt=real)
     # next step end k = s + 1 that is histogrammed (k >= hist_from, (k − hist_from) % stride == 0)
     nxt0 = ti.i64(-1)
     if hist_stride > 0:
@@ -230,7 +249,7 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
         nxt = nxt0
         for j in range(nsteps):
             s = s0 + j
-            x1, v1, ok = tab_step(real, L, x, v, k, rbeta, Pf, Pc, D, U, q, ulp)
+            x1, v1, ok = tab_step(real, L, x, v, k, rbeta, Pf, PK, D, U, W, q, ulp)
             if ok.min() == 0:
                 t = ti.cast(s, ti.f64) * dt
                 acc0 = FOUR_PI * delta + eps * ti.cos(TWO_PI * (t - ti.floor(t)))
@@ -254,7 +273,7 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                             d = vd * sg
                             a = (acc0 - delta * vd) * sg
                             c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
-                        e = flow_exact_events(xd, vd, t, dt, beta, delta, eps, kappa)
+                        e = flow_events(xd, vd, t, dt, beta, delta, eps, kappa, kamp, kph)
                         ent = ti.cast(e[2] + e[3], ti.i32)
                         c_end = 1 if ti.abs(e[0]) > beta else 0
                         n_fb += 1

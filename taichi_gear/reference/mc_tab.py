@@ -25,13 +25,17 @@ FOUR_PI = 4.0 * math.pi
 
 
 def build_tables(p: GearParams, dt: float, K: int):
-    """Step tables for Δt = dt and K phases: (P (2, 4), D (2, K, 2), U (K, 2), Q (N_CONST,)), all f64.
+    """Step tables for Δt = dt and K phases: (P (2, 4), D (2, K, 2), U (K, 2), Q (N_CONST,), PK (K, 4), W (K,)),
+    all f64.
 
-    Rows of P and D: 0 free play, 1 contact (both sides, in b coordinates). See kernels.mc_tab.build_tables.
+    Rows of P and D: 0 free play, 1 contact (both sides, in b coordinates); PK and W: the contact step matrix
+    and the energy weight 2k(t_k) of each phase. With a time-varying stiffness (``p.time_varying``) the contact
+    entries (PK, D[1], U, W and the contact bounds Q[2], Q[3]) come from ``dynamics.stiffness.contact_tables``
+    (the same function serves the kernel's tables). See kernels.mc_tab.build_tables.
     """
     h = float(dt)
     delta, eps = p.delta, p.eps
-    c = rflow._Consts(p.beta, p.delta, p.eps, p.kappa)     # the constants of the exact flow map (its twin)
+    c = rflow._Consts(p.beta, p.delta, p.eps, p.kappa)     # the constants of the exact flow map (its twin; constant κ)
     w2, gam, disc, off = c.w2, c.gam, c.disc, c.off
     ac, bc, af, bf, amp_c, amp_f = c.ac, c.bc, c.af, c.bf, c.amp_c, c.amp_f
     if disc < 0:
@@ -65,21 +69,27 @@ def build_tables(p: GearParams, dt: float, K: int):
     q = 0.125 * h * h * (1.0 + TAB_MARGIN)
     Q = np.array([(eps + delta * (2.0 * amp_f + FOUR_PI)) * q, delta * q, 4.0 * math.pi**2 * amp_c * q,
                   (math.sqrt(w2) + delta) * q, w2, 0.0])
-    return P, D, U, Q
+    PK = np.tile(P[1], (K, 1))
+    W = np.full(K, w2)
+    if p.time_varying:
+        from taichi_gear.dynamics.stiffness import contact_tables
+        contact_tables(p, K).fill(h, D, U, Q, PK, W)
+    return P, D, U, Q, PK, W
 
 
 def tab_step(x, v, k, beta, tables, ulp=TAB_ULPS * np.finfo(float).eps):
     """Affine step at phase index k (array or int) and its certificate: (Θ1, Φ1, ok) arrays."""
-    P, D, U, Q = tables
+    P, D, U, Q, PK, W = tables
     b = x - np.clip(x, -beta, beta)
     r = (b != 0.0).astype(np.int64)
-    x1 = x + P[r, 0] * b + P[r, 1] * v + D[r, k, 0]
-    v1 = P[r, 2] * b + P[r, 3] * v + D[r, k, 1]
+    Pr = np.where((r == 1)[..., None], PK[k], P[0])          # contact: the step matrix of phase k
+    x1 = x + Pr[..., 0] * b + Pr[..., 1] * v + D[r, k, 0]
+    v1 = Pr[..., 2] * b + Pr[..., 3] * v + D[r, k, 1]
     ax = np.abs(x)
     sig = np.where(x > 0.0, 1.0, -1.0)
     w0 = b - U[k, 0]
     wv0 = v - U[k, 1]
-    en = Q[4] * w0 * w0 + wv0 * wv0
+    en = W[k] * w0 * w0 + wv0 * wv0
     g = np.where(r == 1, np.minimum(ax, sig * x1) - beta, beta - np.maximum(ax, np.abs(x1)))
     m = np.where(r == 1, Q[2] + Q[3] * np.sqrt(en), Q[0] + Q[1] * np.abs(v)) + ulp * (ax + np.abs(x1))
     with np.errstate(invalid="ignore"):
@@ -109,6 +119,9 @@ def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None,
     sq = p.lam * math.sqrt(dt)
     beta = p.beta
     n_fb = 0
+    # the crossing solver: exact closed form (constant κ) or RK4 with switch location (k(t), kernels.flow_events)
+    fallback = rflow.flow_kt_events if p.time_varying else rflow.flow_exact_events
+    consts = rflow._consts(p, closed_form=not p.time_varying)
     for j in range(nsteps):
         s = s0 + j
         x1, v1, ok = tab_step(theta, phi, s % K, beta, tables)
@@ -117,8 +130,8 @@ def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None,
             t = s * dt
             xf, vf = theta[fb], phi[fb]
             tau = t - math.floor(t)
-            c_start = rflow.start_region(xf, vf, np.full(fb.size, tau), 1.0, rflow._consts(p)) != rflow.FREE
-            xe, ve, npl, nmi = rflow.flow_exact_events(xf, vf, t, dt, p)
+            c_start = rflow.start_region(xf, vf, np.full(fb.size, tau), 1.0, consts) != rflow.FREE
+            xe, ve, npl, nmi = fallback(xf, vf, t, dt, p)
             ent = npl + nmi
             imp[fb] += ent
             sep[fb] += ent + c_start.astype(np.int64) - (np.abs(xe) > beta)

@@ -173,7 +173,7 @@ def test_monte_carlo_keeps_the_periodic_gaussian(ti_cpu):
     var = np.array([x.var(), v.var()])
     print(f"\nMC vs periodic Gaussian after 3 periods: mean {(m - m0) / sd} σ, variance {var / sd**2 - 1}")
     assert np.all(np.abs(m - m0) / sd < 0.05) and np.all(np.abs(var / sd**2 - 1) < 0.03)
-    assert r.meta["stepper"] == "direct"
+    assert r.meta["stepper"] == "table"          # the k(t) contact maps tabulated per phase
 
 
 @pytest.mark.parametrize("scheme", ["exact", "rk4", "em"])

@@ -32,8 +32,12 @@ def _gargs(g):
 def _kernel_tables(p, dt, K):
     from taichi_gear.kernels import mc_tab as KT
     P = np.zeros((2, 4)); D = np.zeros((2, K, 2)); U = np.zeros((K, 2)); Q = np.zeros(KT.N_CONST)
-    KT.build_tables(P, D, U, Q, dt, p.beta, p.delta, p.eps, p.kappa)
-    return P, D, U, Q
+    PK = np.zeros((K, 4)); W = np.zeros(K)
+    KT.build_tables(P, D, U, Q, PK, W, dt, p.beta, p.delta, p.eps, p.kappa)
+    if p.time_varying:                     # as run_mc does: the k(t) contact maps overwrite the contact entries
+        from taichi_gear.dynamics.stiffness import contact_tables
+        contact_tables(p, K).fill(dt, D, U, Q, PK, W)
+    return P, D, U, Q, PK, W
 
 
 def test_constants_agree():
@@ -49,10 +53,11 @@ def test_tables_vs_expm(ti_cpu, case, dt):
     z = (b, Φ, cos 2πt, sin 2πt, 1), z' = M z, from b = Φ = 0 at phase kΔt; kernel tables == numpy tables."""
     p = CASES[case]
     K = round(1 / dt)
-    Pn, Dn, Un, Qn = RT.build_tables(p, dt, K)
-    Pk, Dk, Uk, Qk = _kernel_tables(p, dt, K)
-    for a, b in ((Pk, Pn), (Dk, Dn), (Uk, Un), (Qk, Qn)):
+    Pn, Dn, Un, Qn, PKn, Wn = RT.build_tables(p, dt, K)
+    Pk, Dk, Uk, Qk, PKk, Wk = _kernel_tables(p, dt, K)
+    for a, b in ((Pk, Pn), (Dk, Dn), (Uk, Un), (Qk, Qn), (PKk, PKn), (Wk, Wn)):
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15 * np.abs(b).max())
+    assert np.array_equal(PKn, np.tile(Pn[1], (K, 1))) and np.all(Wn == 2 * p.kappa)   # constant κ: one contact map
     w2 = 2 * p.kappa
     for r, (k2, f) in enumerate(((0.0, 4 * math.pi * p.delta), (w2, 4 * math.pi * p.delta))):
         M = np.zeros((5, 5))
@@ -111,7 +116,7 @@ def _run_pair(p, ini, n, steps, dt, seed, lanes=4, real="f64"):
     tt, pt = th0.astype(dtype), ph0.astype(dtype)
     imp = np.zeros(n, np.int32); sep = np.zeros(n, np.int32); fb = np.zeros(1, np.int64)
     ct = np.zeros_like(cd); ot = np.zeros_like(od)
-    KT.advance_tab(tt, pt, imp, sep, seed, 0, n, 0, steps, dt, *tabs, p.beta, p.delta, p.eps, p.kappa, p.lam, 3, 2,
+    KT.advance_tab(tt, pt, imp, sep, seed, 0, n, 0, steps, dt, *tabs, *p.kernel_args, p.lam, 3, 2,
                    ct, ot, fb, *_gargs(g), ti.f32 if real == "f32" else ti.f64, lanes)
     return dict(th0=th0, ph0=ph0, th=th, ph=ph, tt=tt, pt=pt, imp=imp, sep=sep, fb=int(fb[0]), cd=cd, od=od, ct=ct,
                 ot=ot, g=g, tabs=tabs)
@@ -241,3 +246,64 @@ def test_cli_stepper_options(ti_cpu, tmp_path, capsys):
     assert cli.main(base + ["--out", str(tmp_path / "c"), "--stepper", "table", "--flow", "rk4"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--stepper" in err[0]
+
+
+# ---- time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)): per-phase contact maps ------------------
+KT_P = P1.replace(kappa_amp=0.3, kappa_phase=0.7)
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.05])
+def test_kt_certificate_is_sound(dt):
+    """With k(t), states the certificate accepts stay in their region along an independent DOP853 trajectory
+    (rtol 1e-12, events at Θ = ±β), and their tabulated image is that trajectory's end point."""
+    from problems import sol_ivp
+    p = KT_P
+    rng = np.random.default_rng(5)
+    n = 150
+    th = np.concatenate([rng.uniform(-2 * p.beta, 2 * p.beta, n), p.beta + rng.normal(0, 3e-5, n)])
+    ph = np.concatenate([rng.normal(0, 2e-3, n), rng.normal(0, 5e-4, n)])
+    K = round(1 / dt)
+    tables = RT.build_tables(p, dt, K)
+    assert not np.allclose(tables[4][0], tables[4][K // 2])          # the contact map depends on the phase
+    for k in (0, K // 3):
+        x1, v1, ok = RT.tab_step(th, ph, k, p.beta, tables)
+        assert 0.3 < ok.mean() < 1.0
+        for i in np.nonzero(ok)[0]:
+            xe, ve, times, _ = sol_ivp(th[i], ph[i], k * dt, dt, p)
+            assert not times, (k, i)
+            assert abs(x1[i] - xe) < 1e-12 * max(abs(xe), p.beta) and abs(v1[i] - ve) < 1e-10 * 3e-3
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.05])
+def test_kt_table_paths_against_dop853(ti_cpu, dt):
+    """Crossing-rich paths without noise over one period: the k(t) table stepper against DOP853 (rtol 1e-12)
+    is at least as accurate as the direct substepped RK4 stepper (measured 2.9e-10 and 2.4e-9 β vs 5.9e-9
+    and 7.1e-9 β), and the table is used on most steps."""
+    from problems import sol_ivp
+    p = KT_P.replace(lam=0.0)
+    n, steps = 48, round(1.0 / dt)
+    r = _run_pair(p, EDGE, n, steps, dt, seed=21)
+    ref = np.array([sol_ivp(a, b, 0.0, steps * dt, p)[:2] for a, b in zip(r["th0"], r["ph0"])])
+    e_tab = np.abs(r["tt"] - ref[:, 0]).max()
+    e_dir = np.abs(r["th"] - ref[:, 0]).max()
+    print(f"\nk(t), dt {dt}: max |ΔΘ| vs DOP853 table {e_tab / p.beta:.2e} β, direct {e_dir / p.beta:.2e} β; "
+          f"fallback {r['fb'] / (n * steps):.3f}")
+    assert e_tab < 1e-8 * p.beta and e_tab <= e_dir
+    assert np.abs(r["pt"] - ref[:, 1]).max() < 5e-8 * 3e-3
+    assert r["imp"].sum() >= n and r["fb"] / (n * steps) < 0.3
+
+
+def test_kt_kernel_matches_twin(ti_cpu):
+    """k(t): the table kernel equals its numpy twin (tables, paths, counters), and separations − impacts is
+    [in contact at the start] − [in contact at the end] path by path."""
+    p, n, dt, steps, seed = KT_P, 130, 0.05, 40, 5
+    r = _run_pair(p, EDGE, n, steps, dt, seed)
+    th, ph, c, o, imp, sep, nfb = RT.advance_tab(r["th0"], r["ph0"], p, seed=seed, s0=0, nsteps=steps, dt=dt,
+                                                 grid=r["g"], hist_from=3, hist_stride=2,
+                                                 counts=np.zeros_like(r["cd"]), outside=np.zeros_like(r["od"]))
+    assert np.abs(th - r["tt"]).max() < 1e-12 * p.beta and np.abs(ph - r["pt"]).max() < 1e-12 * 3e-3
+    assert np.array_equal(imp, r["imp"]) and np.array_equal(sep, r["sep"]) and nfb == r["fb"]
+    for a, b in zip(RT.build_tables(p, dt, 20), r["tabs"]):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15 * np.abs(b).max())
+    c0, c1 = (np.abs(r["th0"]) > p.beta).astype(int), (np.abs(r["tt"]) > p.beta).astype(int)
+    assert np.array_equal(r["sep"] - r["imp"], c0 - c1)
