@@ -32,15 +32,20 @@ WINDOW_E_FOLDS = 1.5    # averaging window = this / δ periods, at phase 0
 DEFAULT_DT = 0.05       # 20 steps per period: the table stepper's flow is exact, only the noise is split per step
 BOX_WIDEN = 0.25        # the stationary box of autogrid widened by this fraction of its length on each side
 GRID_SHAPE = (128, 96)
+INIT_SIGMAS = 4.0       # the grid holds the initial Gaussian to this many σ (run_mc checks that it lies on the grid)
 
 
-def stationary_mc_grid(p: GearParams, shape=GRID_SHAPE) -> Grid:
-    """Histogram grid on the stationary box of ``density.autogrid`` (widened by ``BOX_WIDEN``), with Θ = β on a
-    cell edge so that the mass above β is a count."""
+def stationary_mc_grid(p: GearParams, shape=GRID_SHAPE, init=None) -> Grid:
+    """Histogram grid on the stationary box of ``density.autogrid`` (widened by ``BOX_WIDEN``) joined with the
+    ±``INIT_SIGMAS`` σ box of the initial Gaussian (``initial.parse_init`` spec or GaussInit; None: Fig. 6),
+    with Θ = β on a cell edge so that the mass above β is a count."""
     from taichi_gear.density.autogrid import stationary_box
+    from taichi_gear.initial import GaussInit, parse_init
     (lo, hi), (plo, phi_), _ = stationary_box(p)
     w, wp = BOX_WIDEN * (hi - lo), BOX_WIDEN * (phi_ - plo)
-    lo, hi, plo, phi_ = lo - w, hi + w, plo - wp, phi_ + wp
+    g0 = init if isinstance(init, GaussInit) else parse_init(init, p)
+    lo, hi = min(lo - w, g0.mt - INIT_SIGMAS * g0.st), max(hi + w, g0.mt + INIT_SIGMAS * g0.st)
+    plo, phi_ = min(plo - wp, g0.mp - INIT_SIGMAS * g0.sp), max(phi_ + wp, g0.mp + INIT_SIGMAS * g0.sp)
     h = (hi - lo) / shape[0]
     below = math.ceil((p.beta - lo) / h)
     tmin = p.beta - below * h
@@ -85,7 +90,7 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float = DEF
     window = math.ceil(WINDOW_E_FOLDS / params.delta) if window_periods is None else int(window_periods)
     if relax < 0 or window < 1:
         raise ParamError(f"`relax_periods` = {relax}, `window_periods` = {window}: allowed: relax >= 0, window >= 1")
-    g = stationary_mc_grid(params) if grid is None else grid
+    g = stationary_mc_grid(params, init=init) if grid is None else grid
     edge = (params.beta - g.theta_min) / g.dtheta
     if abs(edge - round(edge)) > 1e-9:
         raise ParamError("`grid`: Θ = β must lie on a cell edge (stationary_mc_grid builds such a grid)")

@@ -1,0 +1,80 @@
+#!/usr/bin/env python
+"""Independent check of a stationary PI result by a long Monte Carlo run: P(Θ > β) at phase 0 from both.
+
+What: ``ensemble.stationary.run_mc_stationary`` (relax 4.5/δ periods from the Fig. 6 start, then average the
+phase-0 histogram over 1.5/δ periods; error = spread of the path batches), beside the stationary PI of
+``taichi-gear pi --stationary`` (``density.checked.run_stationary_checked``, its own error estimate), for one
+parameter point (``--preset``, ``--set``). Writes DIR/check.json (every number) and prints the comparison:
+|PI − MC| against max(0.01, 3 × MC standard error + the PI estimate's ± of P(Θ > β)).
+
+Run time (2 cores): Table 1 (λ = 1e-5, 20,000 periods, 2e4 paths at Δt = 0.05) about 5-10 min for the MC
+(resumable: ``--resume`` continues from DIR/mc/checkpoint.npz) plus ~2 min for PI.
+Command:  python scripts/mc_stationary_check.py --out outputs/curated/mc_check/table1 [--preset table1]
+          [--set lam=1e-5] [--paths 20000] [--dt 0.05] [--pi-dir DIR (reuse a pi --stationary result)] [--resume]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--preset", default="table1")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--paths", type=float, default=20000)
+    ap.add_argument("--dt", type=float, default=0.05)
+    ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--pi-dir", default=None, help="a finished pi --stationary output (meta.json) to compare")
+    ap.add_argument("--resume", action="store_true")
+    a = ap.parse_args(argv)
+
+    from taichi_gear import backend
+    from taichi_gear.commands.common import apply_sets
+    from taichi_gear.ensemble.stationary import run_mc_stationary
+    from taichi_gear.params import preset
+    backend.init("cpu", "f64")
+    p = apply_sets(preset(a.preset), a.set)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    mc = run_mc_stationary(p, paths=int(a.paths), dt=a.dt, seed=a.seed, out_dir=out / "mc", checkpoint_every=500,
+                           resume=a.resume, progress=True)
+    t_mc = time.perf_counter() - t0
+    s = mc.meta["stationary_mc"]
+    print(mc.message)
+    pi_dir = Path(a.pi_dir) if a.pi_dir else out / "pi"
+    t_pi = float("nan")
+    if not a.pi_dir:
+        from taichi_gear.density.checked import run_stationary_checked
+        t0 = time.perf_counter()
+        run_stationary_checked(p, out_dir=pi_dir)
+        t_pi = time.perf_counter() - t0
+    import numpy as np
+    from taichi_gear.analysis.metrics import region_masses
+    pm = json.loads((pi_dir / "meta.json").read_text())
+    with np.load(pi_dir / "result.npz") as z:
+        pi_up = region_masses(z["pdf"], z["theta"], z["phi"], p.beta)["upper"]    # the phase-0 PDF
+    # the PI error estimate of P(Θ > β) (fine vs coarse solve, of the period mean) as its ±
+    pi_pm = ((pm.get("error_estimate") or {}).get("metrics") or {}).get("mass_upper", float("nan"))
+    diff = pi_up - s["p_upper"]
+    tol = max(0.01, 3 * s["p_upper_se"] + (pi_pm if pi_pm == pi_pm else 0.0))
+    rec = dict(params=p.to_dict(), mc=s, mc_status=str(mc.status), mc_seconds=t_mc, pi_p_upper=pi_up, pi_pm=pi_pm,
+               pi_p_upper_period_mean=pm["metrics"]["mass_upper"],
+               pi_status=pm.get("status"), pi_message=pm.get("message"), pi_seconds=t_pi, difference=diff,
+               tolerance=tol, agree=bool(abs(diff) <= tol),
+               command="python scripts/mc_stationary_check.py " + " ".join(sys.argv[1:] if argv is None else argv))
+    (out / "check.json").write_text(json.dumps(rec, indent=2))
+    print(f"P(Θ>β) at phase 0: PI {pi_up:.4f} (± {pi_pm:.4f}, {pm.get('status')}), MC {s['p_upper']:.4f} ± "
+          f"{s['p_upper_se']:.4f} ({s['paths']} paths, {s['relax_periods']} + {s['window_periods']} periods, "
+          f"residual e^(-δ·relax) {s['relax_residual']:.3f}); |PI − MC| = {abs(diff):.4f} "
+          f"{'<=' if rec['agree'] else '>'} {tol:.4f}: {'agree' if rec['agree'] else 'DISAGREE'}")
+    return 0 if rec["agree"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
