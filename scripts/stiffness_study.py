@@ -10,11 +10,15 @@ resonances 2κ = (nπ)² of the 2π forcing at κ ≈ 79 (n = 4) and 123 (n = 5)
    ``taichi-gear pi --stationary`` (``density.checked.run_stationary_checked``, two-level solver), with its earned
    status; reported: P(separated) = 1 − P(Θ > β), the dynamic factor (99.9 % mesh-force quantile / static force),
    separations per period, and the error estimate. Points that are not ok are marked in the figure and the text.
-3. Writes DIR/study.json (every number), DIR/study.png and DIR/STUDY.md (text generated from study.json).
+3. Monte Carlo where PI is flagged (``--mc``): at every point whose status is not ok, the period-mean
+   P(separated) of a long stationary MC run (``ensemble.stationary.run_mc_stationary``: 4.5/δ periods of
+   relaxation, 1.5/δ of averaging, error from the path batches), beside PI's.
+4. Writes DIR/study.json (every number), DIR/study.png and DIR/STUDY.md (text generated from study.json).
 
 Run: ``python scripts/stiffness_study.py --out outputs/curated/stiffness`` (about 10 min on 2 cores);
 ``--quick`` (2 x 2 points, coarser chart) about 4 min. ``--report-only`` regenerates the text and figure from
-study.json.
+study.json; ``--mc`` (with or without ``--report-only``) adds the Monte Carlo of step 3 to study.json (about
+1-3 min per flagged point with ``--mc-paths 4000`` on 2 cores).
 """
 from __future__ import annotations
 
@@ -78,6 +82,27 @@ def compute(out: Path, kappas, amps, lam, chart_shape, tol, progress=print) -> d
     return data
 
 
+def add_mc(out: Path, data: dict, paths: int, progress=print) -> dict:
+    """Stationary MC (period mean) at every point whose PI status is not ok and that has none yet; saved as
+    ``point["mc"]`` in study.json after each point (an interrupted run keeps the finished points)."""
+    from taichi_gear import backend
+    from taichi_gear.ensemble.stationary import run_mc_stationary
+    from taichi_gear.params import GearParams
+    backend.ensure("cpu")
+    base = GearParams(**data["params"])
+    for r in data["points"]:
+        if r["status"] == "ok" or r.get("mc"):
+            continue
+        p = base.replace(kappa=r["kappa"], kappa_amp=r["a"])
+        t = time.perf_counter()
+        res = run_mc_stationary(p, paths=paths, seed=7, period_mean=True, progress=False)
+        r["mc"] = dict(res.meta["stationary_mc"], seconds=time.perf_counter() - t, status=str(res.status))
+        progress(f"kappa {r['kappa']:g}, a {r['a']:g}: MC P(separated) {1 - r['mc']['p_upper']:.4f} ± "
+                 f"{r['mc']['p_upper_se']:.4f}, PI {r['p_separated']:.4f} ({r['mc']['seconds']:.0f} s)")
+        (out / "study.json").write_text(json.dumps(data, indent=1))
+    return data
+
+
 def report(out: Path, data: dict) -> str:
     """STUDY.md from study.json: every number below is read from the saved data."""
     ch = data["chart"]
@@ -114,6 +139,27 @@ def report(out: Path, data: dict) -> str:
                      f"{r['p_separated']:.4f} | {'' if err is None else f'{err:.4f}'} | {r['dynamic_factor']:.3f} | "
                      f"{r['separations_per_period']:.3g} | "
                      f"{'' if r['error_estimate'] is None else format(r['error_estimate'], '.4f')} |")
+    mcs = [r for r in data["points"] if r.get("mc")]
+    if mcs:
+        m0 = mcs[0]["mc"]
+        lines += ["", "## Monte Carlo where PI is flagged", "",
+                  f"Period-mean P(separated) of a stationary MC run at each point whose PI status is not ok "
+                  f"({m0['paths']} paths, Δt = {m0['dt']:g}, {m0['relax_periods']} periods of relaxation then "
+                  f"{m0['window_periods']} averaged; ± is the standard error over {m0['batches']} path batches; "
+                  f"`ensemble.stationary.run_mc_stationary`). Agreement: |PI − MC| <= 3 × MC ± + PI ±.", "",
+                  "| κ | a | PI status | PI P(separated) | PI ± | MC P(separated) | MC ± | PI − MC | agree |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for r in mcs:
+            m, e = r["mc"], r["p_upper_err"] or 0.0
+            d = r["p_separated"] - (1.0 - m["p_upper"])
+            ok = abs(d) <= 3 * m["p_upper_se"] + e
+            lines.append(f"| {r['kappa']:g} | {r['a']:g} | {r['status']} | {r['p_separated']:.4f} | {e:.4f} | "
+                         f"{1.0 - m['p_upper']:.4f} | {m['p_upper_se']:.4f} | {d:+.4f} | {'yes' if ok else 'no'} |")
+        n_ok = sum(abs(r["p_separated"] - (1.0 - r["mc"]["p_upper"])) <= 3 * r["mc"]["p_upper_se"] + (r["p_upper_err"] or 0.0)
+                   for r in mcs)
+        lines.append("")
+        lines.append(f"{n_ok} of {len(mcs)} flagged points agree with Monte Carlo within that bound; the largest "
+                     f"|PI − MC| is {max(abs(r['p_separated'] - (1.0 - r['mc']['p_upper'])) for r in mcs):.4f}.")
     warn = [r for r in data["points"] if r["status"] == "warning"]
     bad = [r for r in data["points"] if r["status"] not in ("ok", "warning")]
     lines += [""]
@@ -179,6 +225,8 @@ def main(argv=None):
     ap.add_argument("--tol", type=float, default=2e-7, help="two-level residual target (default 2e-7, as the demo)")
     ap.add_argument("--quick", action="store_true", help="2 x 2 points and a coarser chart")
     ap.add_argument("--report-only", action="store_true", help="regenerate STUDY.md and study.png from study.json")
+    ap.add_argument("--mc", action="store_true", help="add stationary Monte Carlo at the points PI flags (study.json)")
+    ap.add_argument("--mc-paths", type=int, default=4000)
     a = ap.parse_args(argv)
     out = Path(a.out)
     if a.report_only:
@@ -190,6 +238,8 @@ def main(argv=None):
         if a.quick:
             kappas, amps, shape = [kappas[0], kappas[-1]], [amps[0], amps[-1]], (101, 26)
         data = compute(out, kappas, amps, a.lam, shape, a.tol)
+    if a.mc:
+        data = add_mc(out, data, a.mc_paths)
     figure(out, data)
     print(report(out, data))
 

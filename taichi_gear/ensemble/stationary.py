@@ -2,7 +2,7 @@
 
 The stationary periodic PDF of eq. (11) is approached on the energy relaxation time 1/δ (the slowest rate of
 the lightly damped gear; 3300 periods for Table 1), so the run relaxes for ``RELAX_E_FOLDS``/δ periods from the
-Fig. 6 start (or any ``init``) and then averages the histogram at phase 0 (t = whole periods) over a window of
+Fig. 6 start (or any ``init``) and then averages the histogram at phase 0 (t = whole periods; or at every step: the period mean) over a window of
 ``WINDOW_E_FOLDS``/δ periods (``run_mc`` with ``mean_periods`` = window, ``mean_phases`` = 1). Nothing of a PI
 result goes into it.
 
@@ -61,6 +61,7 @@ def _mass_above(pdf, grid: Grid, level: float) -> float:
 
 def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float = DEFAULT_DT, relax_periods=None,
                       window_periods=None, seed: int = 0, batches: int = 8, init=None, grid: Grid | None = None,
+                      period_mean: bool = False,
                       out_dir=None, checkpoint_every=None, resume: bool = False, progress: bool = True, arch=None):
     """Stationary MC estimate of P(Θ > β) at phase 0 (and of the lower contact), with its batch standard error.
 
@@ -74,6 +75,9 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float = DEF
         Relaxation before and averaging window after (None: RELAX_E_FOLDS/δ and WINDOW_E_FOLDS/δ, rounded up).
     grid : Grid or None
         Histogram grid (None: ``stationary_mc_grid``); β must lie on a cell edge.
+    period_mean : bool
+        Average over all 1/dt phases of each period (the period-mean PDF, as a stationary PI result's
+        ``meta["metrics"]``) instead of phase 0 only.
 
     Returns
     -------
@@ -95,7 +99,7 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float = DEF
     if abs(edge - round(edge)) > 1e-9:
         raise ParamError("`grid`: Θ = β must lie on a cell edge (stationary_mc_grid builds such a grid)")
     r = run_mc(params, g, dt=dt, periods=relax + window, paths=paths, seed=seed, init=init, mean_periods=window,
-               mean_phases=1, batches=batches, out_dir=out_dir, checkpoint_every=checkpoint_every, resume=resume,
+               mean_phases=None if period_mean else 1, batches=batches, out_dir=out_dir, checkpoint_every=checkpoint_every, resume=resume,
                progress=progress, arch=arch, snapshot_times=[0, relax + window])
     pb = r.arrays["pdf_mean_batches"]
     up = np.array([_mass_above(b, g, params.beta) for b in pb])
@@ -104,8 +108,9 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float = DEF
     est = dict(p_upper=float(up.mean()), p_upper_se=float(up.std(ddof=1) / math.sqrt(B)),
                p_lower=float(low.mean()), p_lower_se=float(low.std(ddof=1) / math.sqrt(B)),
                outside=float(r.arrays["mass_outside_mean"]), relax_periods=relax, window_periods=window,
-               relax_residual=math.exp(-params.delta * relax), batches=B, paths=int(paths), dt=float(dt))
-    message = (f"stationary MC: P(Θ>β) at phase 0 = {est['p_upper']:.4f} ± {est['p_upper_se']:.4f} "
+               relax_residual=math.exp(-params.delta * relax), batches=B, paths=int(paths), dt=float(dt),
+               average="period mean" if period_mean else "phase 0")
+    message = (f"stationary MC: P(Θ>β) ({est['average']}) = {est['p_upper']:.4f} ± {est['p_upper_se']:.4f} "
                f"(relaxed {relax} periods, averaged {window}; off grid {est['outside']:.2g}); " + r.message)
     meta = dict(r.meta, stationary_mc=est, message=message)
     if r.out_dir is not None:

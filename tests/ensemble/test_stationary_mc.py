@@ -27,7 +27,7 @@ def test_stationary_mc_matches_the_exact_contact_mass(ti_cpu):
     print(f"\nstationary MC P(Θ>β) {s['p_upper']:.4f} ± {s['p_upper_se']:.4f}, exact {exact:.4f}")
     assert s["relax_periods"] == 45 and s["window_periods"] == 15 and s["relax_residual"] < 0.012
     assert s["p_upper_se"] < 0.01 and abs(s["p_upper"] - exact) < 4 * s["p_upper_se"] + 1e-3
-    assert s["outside"] < 1e-3 and r.meta["mean_phases"] == 1 and "P(Θ>β) at phase 0" in r.message
+    assert s["outside"] < 1e-3 and r.meta["mean_phases"] == 1 and "P(Θ>β) (phase 0)" in r.message
 
 
 @pytest.mark.parametrize("bad, match", [(dict(batches=2), "^batches = 2"), (dict(window_periods=0), "window")])
