@@ -25,10 +25,12 @@ from taichi_gear.io import _jsonable, atomic_save_npz
 from taichi_gear.params import ParamError
 
 __all__ = ["steps_per_period", "Progress", "hms", "fingerprint", "diff_settings", "save_checkpoint",
-           "load_checkpoint", "CheckpointOptions", "whole_number", "true_or_false", "DT_RTOL", "PROGRESS_SECONDS"]
+           "load_checkpoint", "CheckpointOptions", "whole_number", "true_or_false", "gear_phase_steps", "DT_RTOL",
+           "PROGRESS_SECONDS", "GEAR_PHASES"]
 
 DT_RTOL = 1e-9            # Δt is accepted as 1/K when |K·Δt − 1| < DT_RTOL
 PROGRESS_SECONDS = 5.0    # a progress line on stderr at most this often
+GEAR_PHASES = 16          # gear metrics: phases per period (a 4-phase mean aliases: -1.1 % mean force at a = 0.3)
 
 
 def steps_per_period(dt) -> int:
@@ -46,6 +48,17 @@ def steps_per_period(dt) -> int:
         raise ParamError(f"`dt` = {dt!r} does not divide the forcing period 1; allowed: 1/K, e.g. "
                          f"{1.0 / max(K, 1):g} or {1.0 / (K + 1):g}")
     return int(K)
+
+
+def gear_phase_steps(K: int, n: int = GEAR_PHASES) -> list:
+    """Steps j (1 <= j <= K) of a period of K steps after which the gear metrics sample the PDF or the ensemble
+    (time stepping: the last period of the run): n equally spaced phases when n divides K, every step when K <= n,
+    else the largest divisor of K below n (equally spaced phases; an equal-weight mean over d phases is exact for
+    the harmonics of the period below d)."""
+    if K <= n:
+        return list(range(1, K + 1))
+    d = max(m for m in range(1, n + 1) if K % m == 0)
+    return [j * (K // d) for j in range(1, d + 1)]
 
 
 def hms(s: float) -> str:

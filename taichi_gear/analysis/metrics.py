@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from taichi_gear.model import backlash
+from taichi_gear.model import backlash, stiffness
 
 __all__ = ["normalise", "marginals", "l1_distance", "region_masses", "impact_rates", "contact_force",
-           "landscape_metrics", "gear_metrics", "classify", "moments", "PERMANENT_CONTACT", "TWO_SIDED_RATIO"]
+           "landscape_metrics", "gear_metrics", "gear_summary", "mesh_force", "static_deflection", "sample_quantiles",
+           "GEAR_QUANTILES", "classify", "moments", "PERMANENT_CONTACT", "TWO_SIDED_RATIO"]
 
 PERMANENT_CONTACT = 0.95  # mass in one contact above which the state is "permanent contact"
 TWO_SIDED_RATIO = 0.2     # lower/upper impact-rate ratio above which impacts are "two-sided"
@@ -144,6 +145,39 @@ def _weighted_quantiles(values, weights, qs):
     return [float(v[min(int(np.searchsorted(c, q)), v.size - 1)]) for q in qs]
 
 
+def static_deflection(params) -> float:
+    """Θ_s = β + 2πδ/κ: the static deflection of drive-side contact under the mean drive torque 4πδ."""
+    return params.beta + 2.0 * np.pi * params.delta / params.kappa
+
+
+def mesh_force(theta, t, params):
+    """The dynamic mesh force F = 2κ(t)B(Θ) of eq. (11) at the states ``theta`` and the time(s) ``t``."""
+    return 2.0 * stiffness(t, params) * backlash(theta, params.beta)
+
+
+def gear_summary(params, *, force_mean, force_rms, force_quantiles, dte_mean, dte_rms, separations, backside) -> dict:
+    """The dict of ``gear_metrics`` from its period means: force mean/rms, the (q50, q99, q999) force quantiles,
+    transmission-error mean/rms, separations and back-side impacts per period (None: not measured)."""
+    q50, q99, q999 = force_quantiles
+    static = 4.0 * np.pi * params.delta
+    sep = separations
+    return dict(force_mean=force_mean, force_rms=force_rms, force_q50=q50, force_q99=q99, force_q999=q999,
+                force_static=static, dynamic_factor=q999 / static if static > 0 else float("nan"),
+                dte_mean=dte_mean, dte_rms=dte_rms, separations_per_period=sep,
+                backside_impacts_per_period=backside,
+                mean_time_between_separations=None if sep is None else (1.0 / sep if sep > 0 else float("inf")))
+
+
+GEAR_QUANTILES = (0.5, 0.99, 0.999)   # force_q50, force_q99, force_q999
+
+
+def sample_quantiles(values, weights=None, qs=GEAR_QUANTILES):
+    """Quantiles of a (weighted) sample: the smallest value whose cumulative weight reaches q (the inverse of the
+    empirical CDF, no interpolation; for equal weights numpy's 'inverted_cdf')."""
+    values = np.asarray(values, dtype=float)
+    return _weighted_quantiles(values, np.ones(values.size) if weights is None else np.asarray(weights, float), qs)
+
+
 def gear_metrics(phases, times, theta, phi, params) -> dict:
     """What a gear engineer asks of a periodic PDF: mesh force, transmission error, separations, back-side impacts.
 
@@ -163,30 +197,24 @@ def gear_metrics(phases, times, theta, phi, params) -> dict:
       separations_per_period — exits from drive-side contact Θ > β (flux ∫_{Φ<0} |Φ| p(β, Φ) dΦ, period mean);
       backside_impacts_per_period — entries into Θ < −β; mean_time_between_separations = 1/separations (periods).
     """
-    from taichi_gear.model import stiffness
     phases = np.asarray(phases, dtype=float)
     times = np.asarray(times, dtype=float)
     K = phases.shape[0]
     ht = _h(theta)
-    B = backlash(theta, params.beta)
-    th_s = params.beta + 2.0 * np.pi * params.delta / params.kappa
+    th_s = static_deflection(params)
     forces, weights, sep, back = [], [], 0.0, 0.0
     dte1 = dte2 = 0.0
     for k in range(K):
         p = normalise(phases[k], theta, phi)
         mt = marginals(p, theta, phi)[0] * ht
-        forces.append(2.0 * float(stiffness(times[k], params)) * B)
+        forces.append(mesh_force(theta, times[k], params))
         weights.append(mt / K)
         dte1 += float((mt * (theta - th_s)).sum()) / K
         dte2 += float((mt * (theta - th_s) ** 2).sum()) / K
         sep += _flux(p, theta, phi, params.beta, -1.0) / K
         back += _flux(p, theta, phi, -params.beta, -1.0) / K
     F, W = np.concatenate(forces), np.concatenate(weights)
-    fm = float((F * W).sum() / W.sum())
-    q50, q99, q999 = _weighted_quantiles(F, W, (0.5, 0.99, 0.999))
-    static = 4.0 * np.pi * params.delta
-    return dict(force_mean=fm, force_rms=float(np.sqrt((F * F * W).sum() / W.sum())), force_q50=q50, force_q99=q99,
-                force_q999=q999, force_static=static, dynamic_factor=q999 / static if static > 0 else float("nan"),
-                dte_mean=dte1, dte_rms=float(np.sqrt(max(dte2, 0.0))), separations_per_period=sep,
-                backside_impacts_per_period=back,
-                mean_time_between_separations=1.0 / sep if sep > 0 else float("inf"))
+    return gear_summary(params, force_mean=float((F * W).sum() / W.sum()),
+                        force_rms=float(np.sqrt((F * F * W).sum() / W.sum())),
+                        force_quantiles=sample_quantiles(F, W), dte_mean=dte1, dte_rms=float(np.sqrt(max(dte2, 0.0))),
+                        separations=sep, backside=back)

@@ -26,6 +26,7 @@ from taichi_gear.density.prolong import prolong
 from taichi_gear import trust
 from taichi_gear.grid import Grid
 from taichi_gear.io import RunResult
+from taichi_gear.runs import GEAR_PHASES   # gear metrics: phases per period
 
 __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors", "summary_lines",
            "half_noise_correction", "coarse_dt",
@@ -127,9 +128,6 @@ def _corrected(r, params, grid, dt):
     m["half_noise_correction"] = True
     m["negative_mass"] = float(-np.minimum(a["pdf"], 0).sum() * grid.cell_area)
     return r
-
-
-GEAR_PHASES = 16   # gear metrics: phases per period (a 4-phase mean aliases: -1.1 % mean force at a = 0.3)
 
 
 def _gear(params, grid, a, dt, interp, flow, arch, cache):
