@@ -30,8 +30,9 @@ NaN) is done by ``flow.flow_exact_events``, so a path equals today's exact flow 
 its number of crossings. The interpolation bound needs no assumption on ωΔt (unlike a test on the sign
 of Φ, which sees one extremum per step and so is exact only for ωΔt < π).
 
-Counters per path: impacts (entries into |Θ| > β, from ``flow_exact_events``) and separations (exits),
-the latter from entries + [start in contact] − [end in contact] of each fallback step.
+Counters per path and side (column 0: drive side Θ > β, column 1: back side Θ < −β): impacts (entries into the
+contact, from ``flow_exact_events``) and separations (exits), the latter from entries + [start in that contact]
+− [end in that contact] of each fallback step.
 
 State precision: ``real`` (a compile-time ti.f64 or ti.f32) is the type of the state arrays and of the
 tabulated step; the tables, the noise draw and the fallback crossing solver stay f64, the histograms are
@@ -61,6 +62,7 @@ f64_1d = ti.types.ndarray(dtype=ti.f64, ndim=1)
 f64_2d = ti.types.ndarray(dtype=ti.f64, ndim=2)
 f64_3d = ti.types.ndarray(dtype=ti.f64, ndim=3)
 i32_1d = ti.types.ndarray(dtype=ti.i32, ndim=1)
+i32_2d = ti.types.ndarray(dtype=ti.i32, ndim=2)
 i64_1d = ti.types.ndarray(dtype=ti.i64, ndim=1)
 i64_3d = ti.types.ndarray(dtype=ti.i64, ndim=3)
 
@@ -180,7 +182,7 @@ def tab_step(real: ti.template(), L: ti.template(), x, v, k: ti.i32, beta, Pf, P
 
 
 @ti.kernel
-def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp: i32_1d, sep: i32_1d,
+def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp: i32_2d, sep: i32_2d,
                 seed: ti.u64, path0: ti.i64, n_total: ti.i64, s0: ti.i64, nsteps: ti.i32, dt: ti.f64,
                 P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d,
                 beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, lam: ti.f64,
@@ -190,7 +192,8 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
     """Advance every path by ``nsteps`` steps of eq. (16) from step index ``s0`` (tabulated exact flow).
 
     Same contract as ``kernels.mc.advance`` with ``SCHEME_EXACT`` (same noise draws, same histogram rule,
-    same lanes), plus: imp, sep (N,) i32 accumulate impacts and separations of each path; ``fallback`` (1,)
+    same lanes), plus: imp, sep (N, 2) i32 accumulate the impacts (entries) and separations (exits) of each path
+    into the drive-side (column 0, Θ > β) and the back-side contact (column 1, Θ < −β); ``fallback`` (1,)
     i64 accumulates the steps that needed the crossing solver. th, ph: (N,) arrays of dtype ``real``.
     The tables come from ``build_tables`` with the same dt and K = D.shape[1] = 1/dt. Each thread runs
     ``L`` paths side by side (independent dependency chains: instruction-level parallelism on CPUs;
@@ -224,8 +227,10 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
         x = ti.Vector([ti.cast(th[ti.min(i0 + l, n - 1)], real) for l in ti.static(range(L))], dt=real)
         v = ti.Vector([ti.cast(ph[ti.min(i0 + l, n - 1)], real) for l in ti.static(range(L))], dt=real)
         k = ti.cast(s0 % nk, ti.i32)
-        n_imp = ti.Vector([0 for l in ti.static(range(L))], dt=ti.i32)
+        n_imp = ti.Vector([0 for l in ti.static(range(L))], dt=ti.i32)     # drive side
         n_sep = ti.Vector([0 for l in ti.static(range(L))], dt=ti.i32)
+        n_imp_b = ti.Vector([0 for l in ti.static(range(L))], dt=ti.i32)   # back side
+        n_sep_b = ti.Vector([0 for l in ti.static(range(L))], dt=ti.i32)
         n_fb = ti.i64(0)
         nxt = nxt0
         for j in range(nsteps):
@@ -254,14 +259,19 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                             d = vd * sg
                             a = (acc0 - delta * vd) * sg
                             c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
+                        c_up = c_start if xd > 0.0 else 0
                         e = flow_exact_events(xd, vd, t, dt, beta, delta, eps, kappa)
-                        ent = ti.cast(e[2] + e[3], ti.i32)
-                        c_end = 1 if ti.abs(e[0]) > beta else 0
+                        ent_up = ti.cast(e[2], ti.i32)
+                        ent_lo = ti.cast(e[3], ti.i32)
+                        e_up = 1 if e[0] > beta else 0
+                        e_lo = 1 if e[0] < -beta else 0
                         n_fb += 1
                         for m in ti.static(range(L)):
                             if l == m:
-                                n_imp[m] += ent
-                                n_sep[m] += ent + c_start - c_end
+                                n_imp[m] += ent_up
+                                n_sep[m] += ent_up + c_up - e_up
+                                n_imp_b[m] += ent_lo
+                                n_sep_b[m] += ent_lo + (c_start - c_up) - e_lo
                                 x1[m] = ti.cast(e[0], real)
                                 v1[m] = ti.cast(e[1], real)
             z = ti.Vector([ti.cast(sq * rng.normal(key[l], s, rng.DRAW_NOISE), real) for l in ti.static(range(L))],
@@ -281,8 +291,10 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
             if valid[l] == 1:
                 th[i0 + l] = x[l]
                 ph[i0 + l] = v[l]
-                imp[i0 + l] += n_imp[l]
-                sep[i0 + l] += n_sep[l]
+                imp[i0 + l, 0] += n_imp[l]
+                sep[i0 + l, 0] += n_sep[l]
+                imp[i0 + l, 1] += n_imp_b[l]
+                sep[i0 + l, 1] += n_sep_b[l]
         ti.atomic_add(fallback[0], n_fb)
 
 

@@ -91,7 +91,8 @@ def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None,
                 grid=None, hist_from=0, hist_stride=0, counts=None, outside=None, imp=None, sep=None):
     """Twin of ``kernels.mc_tab.advance_tab``: ``nsteps`` tabulated exact steps of eq. (16) from step s0.
 
-    theta, phi : (n,) arrays (copies are returned). imp, sep : (n,) int64 counters, accumulated.
+    theta, phi : (n,) arrays (copies are returned). imp, sep : (n, 2) int64 counters of entries and exits of the
+    drive-side (column 0, Θ > β) and back-side contact (column 1, Θ < −β), accumulated.
     Returns (theta, phi, counts, outside, imp, sep, n_fallback).
     """
     theta = np.array(theta, dtype=np.float64)
@@ -104,8 +105,8 @@ def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None,
     key = path_key(seed, gidx.astype(np.uint64))
     lanes = 1 if counts is None else counts.shape[0]
     lane_of = gidx * lanes // n_total
-    imp = np.zeros(n, np.int64) if imp is None else np.array(imp, np.int64)
-    sep = np.zeros(n, np.int64) if sep is None else np.array(sep, np.int64)
+    imp = np.zeros((n, 2), np.int64) if imp is None else np.array(imp, np.int64)
+    sep = np.zeros((n, 2), np.int64) if sep is None else np.array(sep, np.int64)
     sq = p.lam * math.sqrt(dt)
     beta = p.beta
     n_fb = 0
@@ -117,11 +118,12 @@ def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None,
             t = s * dt
             xf, vf = theta[fb], phi[fb]
             tau = t - math.floor(t)
-            c_start = rflow.start_region(xf, vf, np.full(fb.size, tau), 1.0, rflow._consts(p)) != rflow.FREE
+            r0 = rflow.start_region(xf, vf, np.full(fb.size, tau), 1.0, rflow._consts(p))
             xe, ve, npl, nmi = rflow.flow_exact_events(xf, vf, t, dt, p)
-            ent = npl + nmi
-            imp[fb] += ent
-            sep[fb] += ent + c_start.astype(np.int64) - (np.abs(xe) > beta)
+            imp[fb, 0] += npl
+            imp[fb, 1] += nmi
+            sep[fb, 0] += npl + (r0 == rflow.UPPER) - (xe > beta)
+            sep[fb, 1] += nmi + (r0 == rflow.LOWER) - (xe < -beta)
             x1[fb], v1[fb] = xe, ve
             n_fb += fb.size
         theta = x1

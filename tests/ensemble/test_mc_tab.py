@@ -109,7 +109,7 @@ def _run_pair(p, ini, n, steps, dt, seed, lanes=4, real="f64"):
     tabs = _kernel_tables(p, dt, round(1 / dt))
     dtype = np.float32 if real == "f32" else np.float64
     tt, pt = th0.astype(dtype), ph0.astype(dtype)
-    imp = np.zeros(n, np.int32); sep = np.zeros(n, np.int32); fb = np.zeros(1, np.int64)
+    imp = np.zeros((n, 2), np.int32); sep = np.zeros((n, 2), np.int32); fb = np.zeros(1, np.int64)
     ct = np.zeros_like(cd); ot = np.zeros_like(od)
     KT.advance_tab(tt, pt, imp, sep, seed, 0, n, 0, steps, dt, *tabs, p.beta, p.delta, p.eps, p.kappa, p.lam, 3, 2,
                    ct, ot, fb, *_gargs(g), ti.f32 if real == "f32" else ti.f64, lanes)
@@ -129,10 +129,12 @@ def test_tabulated_equals_exact_flow_on_crossing_paths(ti_cpu, dt):
     assert np.abs(r["ct"] - r["cd"]).sum() <= 4 and np.abs(r["ot"] - r["od"]).sum() <= 4
     assert r["ct"].sum() + r["ot"].sum() == n * len(range(3, steps + 1, 2))
     assert r["imp"].sum() >= n and 0.01 < r["fb"] / (n * steps) < 0.9   # really crossing-rich, and tabulated
-    # separations − impacts = [in contact at the start] − [in contact at the end], path by path
-    c0 = (np.abs(r["th0"]) > p.beta).astype(int)
-    c1 = (np.abs(r["tt"]) > p.beta).astype(int)
-    assert np.array_equal(r["sep"] - r["imp"], c0 - c1)
+    # separations − impacts = [in that contact at the start] − [in it at the end], path by path and side by side
+    for side, sg in ((0, 1), (1, -1)):
+        c0 = (sg * r["th0"] > p.beta).astype(int)
+        c1 = (sg * r["tt"] > p.beta).astype(int)
+        assert np.array_equal(r["sep"][:, side] - r["imp"][:, side], c0 - c1)
+    assert r["imp"][:, 1].sum() > 0 and r["sep"][:, 0].sum() > 0   # both sides are exercised
     # lanes: one path per thread gives the same numbers bit for bit
     r1 = _run_pair(p, EDGE, n, steps, dt, seed=21, lanes=1)
     for k in ("tt", "pt", "imp", "sep", "ct", "ot"):
@@ -154,10 +156,10 @@ def test_kernel_matches_twin(ti_cpu):
     # impacts = entries into contact of the direct exact flow, step by step (numpy, noise from the twin RNG)
     key = R.path_key(seed, np.arange(n, dtype=np.uint64))
     x, v = r["th0"].copy(), r["ph0"].copy()
-    ent = np.zeros(n, np.int64)
+    ent = np.zeros((n, 2), np.int64)
     for s in range(steps):
         x, v, npl, nmi = rf.flow_exact_events(x, v, s * dt, dt, p)
-        ent += npl + nmi
+        ent += np.stack([npl, nmi], axis=1)
         v = v + p.lam * math.sqrt(dt) * R.normal(key, s, 0)
     assert np.array_equal(ent, imp)
 
