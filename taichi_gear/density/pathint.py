@@ -44,7 +44,7 @@ from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit, default_init
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.runs import PROGRESS_SECONDS, Progress, load_checkpoint, save_checkpoint, steps_per_period  # noqa: F401
-from taichi_gear.runs import true_or_false, whole_number
+from taichi_gear.runs import gear_phase_steps, true_or_false, whole_number
 from taichi_gear.density.noise import NOISE_SIGMAS, NoiseKernel, cell_integrated_weights, noise_leak, noise_weights  # noqa: F401
 from taichi_gear.density.options import (DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, CheckpointOptions, SaveOptions,  # noqa: F401
                                          Scheme, pi_options)
@@ -372,6 +372,23 @@ def _marginals(pdf, grid):
     return pdf.sum(axis=1) * grid.dphi, pdf.sum(axis=0) * grid.dtheta
 
 
+def _gear_of_run(params, grid, pdfs, times, pdf, N, K) -> dict:
+    """``analysis.gear_metrics`` of a time-stepping run: over its last period, from the PDFs at the phases
+    ``runs.gear_phase_steps(K)`` collected while stepping; at the final time alone when they are missing (a run
+    resumed from the checkpoint at its end). ``window`` [t0, t1], ``phases``, ``times`` and ``rule`` say which."""
+    from taichi_gear.analysis.metrics import gear_metrics
+    dt = 1.0 / K
+    if len(pdfs) == len(gear_phase_steps(K)):
+        g = gear_metrics(np.stack(pdfs), times, grid.theta, grid.phi, params)
+        g.update(window=[(N - K) * dt, N * dt], phases=len(pdfs), times=list(times),
+                 rule="last forcing period: period means over the PDFs at equally spaced phases (runs.gear_phase_steps)")
+    else:
+        g = gear_metrics(pdf[None], [N * dt], grid.theta, grid.phi, params)
+        g.update(window=[N * dt, N * dt], phases=1, times=[N * dt],
+                 rule="final time only: the phases of the last period were not stepped in this run (resumed at its end)")
+    return g
+
+
 def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None, scheme: Scheme | None = None,
            save: SaveOptions | None = None, checkpoint: CheckpointOptions | None = None, renormalise: bool = False,
            progress: bool = True, arch: str | None = None, **options) -> PIResult:
@@ -416,6 +433,8 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None
         period), mass and the other per-step bookkeeping (N,) with N = periods·K (``STEP_FIELDS``),
         step_times (N,), snapshots (S', Nθ, NΦ), snapshot_times (S',), marg_theta, marg_phi (final),
         marg_theta_mean, marg_phi_mean, snap_marg_theta (S', Nθ), snap_marg_phi (S', NΦ).
+        meta["gear"]: ``analysis.gear_metrics`` over the last period (``_gear_of_run``: the PDFs at the
+        ``runs.gear_phase_steps`` phases, collected while stepping and not saved; ``window``, ``phases``, ``times``).
     """
     from taichi_gear.density import diagnostics as diag_mod
     # ---- validation: all before any kernel runs ----
@@ -458,6 +477,8 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None
     op = PIOperator(params, grid, dt, interp, flow, cache=scheme.cache, clip_negative=clip_negative, arch=arch)
     N = periods * K
     snap_steps = _snapshot_steps(K, snapshots_per_period)
+    gear_steps = set(gear_phase_steps(K))
+    gear_pdfs, gear_times = [], []    # the PDF at the gear phases of the last period (not saved)
     mass0 = grid.mass(p0)
     if ck is not None:
         n0 = int(ck["step"])
@@ -515,6 +536,9 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None
                 snap_t.append(done * dt)
             if done > N - K:
                 mean_acc += cur
+                if (k + 1) in gear_steps:
+                    gear_pdfs.append(cur)
+                    gear_times.append(done * dt)
         if out is not None and every and (k + 1 == K) and ((done // K) % every == 0 or done == N):
             write_checkpoint(done, wall_before + time.perf_counter() - t_start)
         prog.update(done, f"mass {rec['mass'][n] if not renormalise else mass0:.6f}")
@@ -563,7 +587,7 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None
                                  clip_added_total=float(np.sum(rec["clip_added"])),
                                  renorm_factor_min=float(np.min(rec["renorm_factor"])),
                                  renorm_factor_max=float(np.max(rec["renorm_factor"]))),
-                diagnostics=diag, notes=notes)
+                diagnostics=diag, notes=notes, gear=_gear_of_run(params, grid, gear_pdfs, gear_times, pdf, N, K))
     status = "warning" if warn_msgs else "ok"
     message = (f"{periods} periods of {K} steps on {grid.n_theta}x{grid.n_phi} ({interp}, {flow}); "
                f"mass {mass0:.6g} -> {rec['mass'][-1]:.6g}, left the grid {lost:.3g}"

@@ -48,7 +48,7 @@ from taichi_gear.initial import GaussInit, parse_init
 from taichi_gear.io import RunResult, save_result
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.runs import PROGRESS_SECONDS, Progress, steps_per_period  # noqa: F401  (steps_per_period: public here too)
-from taichi_gear.runs import CheckpointOptions, load_checkpoint, save_checkpoint, whole_number
+from taichi_gear.runs import CheckpointOptions, gear_phase_steps, load_checkpoint, save_checkpoint, whole_number
 
 __all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS", "STEPPERS", "PRECISIONS",
            "DEFAULT_BATCHES", "CHECKPOINT_NAME"]
@@ -62,11 +62,12 @@ DEFAULT_BATCHES = 8          # independent path batches with their own histogram
 DEFAULT_SNAPSHOTS = 20       # default snapshots: t = 0 and up to this many equally spaced whole periods
 EM_DAMPING_RTOL = 0.1        # EM allowed when its spurious energy growth ω²Δt per unit time is <= this · δ
 MEMORY_FRACTION = 0.5        # use at most this fraction of the available RAM
-BYTES_PER_PATH = 80          # state + counters on the device (24 B) + host copy at checkpoints (24 B) + savez buffer (32 B)
+BYTES_PER_PATH = 96          # state + counters on the device (32 B) + host copy at checkpoints (32 B) + savez buffer (32 B)
 MAX_PATHS = 2**31 - 1        # the kernels index paths with i32 loop counters
 CHUNK_SECONDS = 0.5          # aim for kernel launches of about this length (progress, Ctrl-C latency)
 MASS_OUTSIDE_WARN = 1e-3     # warn when more than this fraction of the samples fell off the grid
 CHECKPOINT_NAME = "checkpoint.npz"
+GEAR_QUANTILE_SAMPLES = 2**24   # gear metrics: force values kept for the exact sample quantiles (over all phases)
 _SCHEME_CODES = {"exact": 0, "rk4": 1, "em": 2}   # kernels.flow SCHEME_EXACT / SCHEME_RK4, kernels.mc SCHEME_EM
 
 
@@ -250,6 +251,79 @@ def _load_checkpoint(path, settings, v, hist_from, hist_stride):
     return ck
 
 
+# ---- gear metrics ----------------------------------------------------------------------------------
+class _GearSamples:
+    """The path states at the gear phases of the last period (``runs.gear_phase_steps``), reduced as they come:
+    per phase the sums of the mesh force F = 2κ(t)B(Θ) and the transmission error Θ − Θ_s and of their squares over
+    the finite states, and the forces of the first GEAR_QUANTILE_SAMPLES // phases paths for the quantiles."""
+
+    def __init__(self, params, n_total, spp, dt, paths):
+        self.params, self.dt, self.paths = params, dt, paths
+        self.steps = [n_total - spp + j for j in gear_phase_steps(spp)]
+        G = len(self.steps)
+        self.cap = max(1, GEAR_QUANTILE_SAMPLES // G)
+        self.sums = np.zeros((G, 5))      # n, ΣF, ΣF², Σd, Σd²
+        self.forces = [[] for _ in range(G)]
+        self.missed = False
+
+    def add(self, step, theta, path0):
+        from taichi_gear.analysis.metrics import mesh_force, static_deflection
+        k = self.steps.index(step)
+        th = np.asarray(theta, dtype=np.float64)
+        t = step * self.dt
+        F = mesh_force(th, t, self.params)
+        d = th - static_deflection(self.params)
+        ok = np.isfinite(th)
+        Fo, do = F[ok], d[ok]
+        self.sums[k] += (Fo.size, Fo.sum(), (Fo * Fo).sum(), do.sum(), (do * do).sum())
+        keep = max(0, min(th.size, self.cap - path0))      # the first `cap` paths of the run (global index)
+        self.forces[k].append(F[:keep][ok[:keep]])
+
+    def result(self, tot, periods, tabulated, N) -> dict:
+        """``analysis.gear_summary`` of the ensemble plus the windows and counts behind it (see ``run_mc``)."""
+        from taichi_gear.analysis.metrics import gear_summary, sample_quantiles
+        G = len(self.steps)
+        times = [s * self.dt for s in self.steps]
+        n = self.sums[:, 0]
+        have = not self.missed and bool(np.all(n > 0))
+        if have:
+            mean = self.sums[:, 1:] / n[:, None]          # per phase: E F, E F², E d, E d²
+            Fq = [np.concatenate(f) for f in self.forces]
+            W = np.concatenate([np.full(f.size, 1.0 / (G * f.size)) for f in Fq])
+            force = dict(force_mean=float(mean[:, 0].mean()), force_rms=float(np.sqrt(mean[:, 1].mean())),
+                         force_quantiles=sample_quantiles(np.concatenate(Fq), W), dte_mean=float(mean[:, 2].mean()),
+                         dte_rms=float(np.sqrt(mean[:, 3].mean())))
+            nq = int(min(f.size for f in Fq))
+        else:
+            nan = float("nan")
+            force = dict(force_mean=nan, force_rms=nan, force_quantiles=(nan, nan, nan), dte_mean=nan, dte_rms=nan)
+            nq = 0
+        if tabulated:
+            rate = float(tot["separations"][0] / (N * periods)), float(tot["impacts"][1] / (N * periods))
+            se = [math.sqrt(max(tot[k + "_sq"][i] / N - (tot[k][i] / N) ** 2, 0.0) / N) / periods
+                  for k, i in (("separations", 0), ("impacts", 1))]
+        else:
+            rate, se = (None, None), (None, None)
+        g = gear_summary(self.params, **force, separations=rate[0], backside=rate[1])
+        g.update(window=[times[-1] - 1.0, times[-1]], phases=G, times=times, quantile_samples_per_phase=nq,
+                 counts_window=[0.0, float(periods)] if tabulated else None,
+                 separations_std_error=se[0], backside_impacts_std_error=se[1],
+                 separations_total=int(tot["separations"][0]) if tabulated else None,
+                 backside_impacts_total=int(tot["impacts"][1]) if tabulated else None,
+                 rule=("force and transmission error: period means over the path states at the phases `times` of "
+                       "the last period (exact sample moments; quantiles of the first quantile_samples_per_phase "
+                       "paths of each phase, every phase weighted equally, no binning); separations (exits from "
+                       "Θ > β) and back-side impacts (entries into Θ < −β) per period: the table stepper's per-path "
+                       "counters over the whole run `counts_window` (the transient from the initial PDF included), "
+                       "std_error the ensemble standard error of the mean"))
+        if self.missed:
+            g["note"] = ("resumed from a checkpoint inside the last period or in a later path chunk: the path states "
+                         "of the earlier phases/chunks were not kept, no force or transmission error")
+        if not tabulated:
+            g["note_counts"] = "the direct stepper keeps no crossing counters: no separations or back-side impacts"
+        return g
+
+
 # ---- the run ---------------------------------------------------------------------------------------
 def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: int, seed: int = 0, init=None,
            flow: str = "exact", snapshot_times=None, mean_periods: int = 1, mean_phases: int | None = None,
@@ -315,8 +389,14 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         pdf_mean_batches (B, Nθ, NΦ) with their sample counts samples_batches, samples_mean_batches (B,),
         mass_outside, mass_outside_mean (), mass_outside_snapshots (S,), region_mass (3,) = fractions of paths
         in Θ < −β, |Θ| <= β, Θ > β at the end; with ``keep_paths`` also theta_paths, phi_paths (N,).
-        Table stepper: impacts_mean, separations_mean () = impacts/separations per path over the run
-        (and impacts_paths, separations_paths (N,) int32 with ``keep_paths``); meta["timings"]["fallback_fraction"]
+        Table stepper: impacts_mean, separations_mean () = impacts/separations per path over the run, both
+        contacts; impacts_sides_mean, separations_sides_mean (2,) = the same for the drive side (Θ > β) and the back
+        side (Θ < −β) (and impacts_paths, separations_paths (N,) int32, both sides, with ``keep_paths``);
+        meta["gear"]: ``analysis.gear_summary`` of the ensemble: mesh force and transmission error over the path
+        states at the ``runs.gear_phase_steps`` phases of the last period (``window``, ``times``); separations
+        (exits from Θ > β) and back-side impacts (entries into Θ < −β) per period from the table stepper's
+        counters over the whole run (``counts_window``; None with the direct stepper, ``note_counts``);
+        meta["timings"]["fallback_fraction"]
         = fraction of the steps that ran the crossing solver.
     """
     t_wall = time.perf_counter()
@@ -362,7 +442,9 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         KT.build_tables(tP, tD, tU, tQ, float(dt), params.beta, params.delta, params.eps, params.kappa)
 
     # host-side totals of the finished chunks
-    tot = dict(region=np.zeros(3, np.int64), impacts=0, separations=0)
+    # impacts/separations: (drive side Θ > β, back side Θ < −β) totals over the paths; *_sq: Σ of squares per path
+    tot = dict(region=np.zeros(3, np.int64), impacts=np.zeros(2, np.int64), separations=np.zeros(2, np.int64),
+               impacts_sq=np.zeros(2), separations_sq=np.zeros(2))
     kept = dict(theta=[], phi=[], imp=[], sep=[])
     chunk0, step = 0, 0
     note = ""
@@ -379,7 +461,11 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
             o_snap.from_numpy(ck["outside_snap"])
         if "region_done" in ck:
             tot["region"] = ck["region_done"].copy()
-            tot["impacts"], tot["separations"] = int(ck["impacts_done"]), int(ck["separations_done"])
+            if np.shape(ck["impacts_done"]) != (2,):
+                raise ParamError(f"`resume`: the checkpoint {str(ck_path)!r} counts impacts without their side (an "
+                                 f"older version); allowed: start afresh")
+            for k in ("impacts", "separations", "impacts_sq", "separations_sq"):
+                tot[k] = np.array(ck[f"{k}_done"])
             if keep_paths and chunk0 > 0:
                 if "kept_theta" not in ck:
                     raise ParamError(f"`resume`: the checkpoint is in path chunk {chunk0 + 1} and did not keep the final "
@@ -400,20 +486,26 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     first = True
     ce = v["checkpoint_every"]
     ck_steps = set(range(ce * spp, n_total, ce * spp)) if ce else set()
+    gear = _GearSamples(params, n_total, spp, dt, N)
+    if ck is not None and (chunk0 > 0 or step >= gear.steps[0]):
+        gear.missed = True         # the states of earlier chunks or phases before the checkpoint were not kept
     th = ph = imp = sep = None
     for ci in range(chunk0, len(chunks)):
         p0, n = chunks[ci]
         if th is None or th.shape[0] != n:
             th = ti.ndarray(real, shape=(n,))
             ph = ti.ndarray(real, shape=(n,))
-            imp = ti.ndarray(ti.i32, shape=(n,))
-            sep = ti.ndarray(ti.i32, shape=(n,))
+            imp = ti.ndarray(ti.i32, shape=(n, 2))
+            sep = ti.ndarray(ti.i32, shape=(n, 2))
         imp.fill(0)
         sep.fill(0)
         if ck is not None and ci == chunk0:
             th.from_numpy(ck["theta_paths"].astype(np.float32 if f32 else np.float64))
             ph.from_numpy(ck["phi_paths"].astype(np.float32 if f32 else np.float64))
             if "impacts_paths" in ck:
+                if ck["impacts_paths"].shape != (n, 2):
+                    raise ParamError(f"`resume`: the checkpoint {str(ck_path)!r} counts impacts without their side "
+                                     f"(an older version); allowed: start afresh")
                 imp.from_numpy(ck["impacts_paths"])
                 sep.from_numpy(ck["separations_paths"])
         else:
@@ -423,8 +515,8 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
             else:
                 K.init_paths(th, ph, v["seed"], p0, *_init_args(v["init"]))
         step0 = step
-        base = dict(cf=c_final.to_numpy(), of=o_final.to_numpy(), region=tot["region"].copy(),
-                    impacts=tot["impacts"], separations=tot["separations"], nkept=len(kept["theta"]))
+        base = dict(cf=c_final.to_numpy(), of=o_final.to_numpy(), nkept=len(kept["theta"]),
+                    **{k: np.array(a, copy=True) for k, a in tot.items()})
 
         def histogram(lane0, n_lanes, counts, outside):
             if f32:
@@ -448,13 +540,13 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                           counts_final=base["cf"], outside_final=base["of"], fallback=n_fb.to_numpy(),
                           counts_snap=c_snap.to_numpy()[:len(snap_steps)], outside_snap=o_snap.to_numpy()[:len(snap_steps)],
                           snap_steps=np.array(snap_steps, np.int64), region_done=base["region"],
-                          impacts_done=np.array(base["impacts"], np.int64),
-                          separations_done=np.array(base["separations"], np.int64), **extra)
+                          **{f"{k}_done": base[k] for k in ("impacts", "separations", "impacts_sq", "separations_sq")},
+                          **extra)
             save_checkpoint(ck_path, arrays, settings, config)
 
         if step == 0:
             snap_if_due(0)
-        events = sorted(e for e in set(snap_steps) | ck_steps | {n_total} if e > step)
+        events = sorted(e for e in set(snap_steps) | ck_steps | {n_total} | set(gear.steps) if e > step)
         chunk = 1                                    # the first launch compiles; keep it short
         for ev in events:
             while step < ev:
@@ -477,6 +569,8 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                 step += m
                 prog.update(step + ci * n_total, f"{prog.rate(step + ci * n_total) * C:.3g} path-steps/s")
             snap_if_due(step)
+            if step in gear.steps:
+                gear.add(step, th.to_numpy(), p0)
             if step in ck_steps:
                 write_checkpoint(step)
         path_steps += (n_total - step0) * n
@@ -486,9 +580,12 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         with np.errstate(invalid="ignore"):
             tot["region"] += np.array([np.sum(thp < -beta), np.sum(np.abs(thp) <= beta), np.sum(thp > beta)])
         if tabulated:
-            ip, sp = imp.to_numpy(), sep.to_numpy()
-            tot["impacts"] += int(ip.sum(dtype=np.int64))
-            tot["separations"] += int(sp.sum(dtype=np.int64))
+            ip, sp = imp.to_numpy().astype(np.int64), sep.to_numpy().astype(np.int64)
+            tot["impacts"] += ip.sum(0)
+            tot["separations"] += sp.sum(0)
+            tot["impacts_sq"] += (ip.astype(float) ** 2).sum(0)
+            tot["separations_sq"] += (sp.astype(float) ** 2).sum(0)
+            ip, sp = ip.sum(1).astype(np.int32), sp.sum(1).astype(np.int32)    # per path, both sides
         if keep_paths:
             kept["theta"].append(thp)
             kept["phi"].append(ph.to_numpy().astype(np.float64))
@@ -523,7 +620,8 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         mass_outside_snapshots=os_ / N, region_mass=region_mass,
     )
     if tabulated:
-        arrays.update(impacts_mean=np.array(tot["impacts"] / N), separations_mean=np.array(tot["separations"] / N))
+        arrays.update(impacts_mean=np.array(tot["impacts"].sum() / N), separations_mean=np.array(tot["separations"].sum() / N),
+                      impacts_sides_mean=tot["impacts"] / N, separations_sides_mean=tot["separations"] / N)
     if keep_paths:
         arrays.update(theta_paths=np.concatenate(kept["theta"]), phi_paths=np.concatenate(kept["phi"]))
         if tabulated:
@@ -531,6 +629,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     wall = time.perf_counter() - t_wall
     nan_paths = int(N - tot["region"].sum())     # a NaN state is in none of the three regions
     arrays["nan_paths"] = np.array(nan_paths, np.int64)
+    gear_m = gear.result(tot, v["periods"], tabulated, N)
     status, msg = mc_status(float(arrays["mass_outside"]), float(arrays["mass_outside_mean"]), nan_paths, N)
     if msg:
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
@@ -551,6 +650,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         timings=dict(wall_s=wall, compile_s=t_compile, kernel_s=t_kernel, path_steps=path_steps,
                      path_steps_per_s=(timed_steps / t_kernel if t_kernel > 0 else float("nan")),
                      fallback_fraction=fb_frac),
+        gear=gear_m,
     )
     if out is not None:
         save_result(out, arrays, meta)
