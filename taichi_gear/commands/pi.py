@@ -196,6 +196,9 @@ def run(args) -> int:
         cg = e["coarse_grid"]
         print(f"pi: error estimate: L1 {e['l1']:.3g} between the final PDF and the run on {cg['n_theta']}x{cg['n_phi']} "
               f"(tol {args.tol:g})")
+    if m.get("gear") and v.status != "unreliable":
+        from taichi_gear.density.checked import gear_line
+        print(f"pi: {gear_line(m['gear'])}")
     print(f"pi: {negative_line(res.arrays['pdf'], (g['theta_max'] - g['theta_min']) / g['n_theta'] * (g['phi_max'] - g['phi_min']) / g['n_phi'], bk)}")
     cache = (f"plus {t.get('cache_build_s', 0.0):.1f} s building the periodic cache" if m["cache_used"]
              else "no periodic cache")

@@ -28,7 +28,7 @@ from taichi_gear.grid import Grid
 from taichi_gear.io import RunResult
 from taichi_gear.runs import GEAR_PHASES   # gear metrics: phases per period
 
-__all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors", "summary_lines",
+__all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors", "summary_lines", "gear_line",
            "half_noise_correction", "coarse_dt",
            "ESTIMATE_BUDGET_NODE_STEPS", "METRIC_LABELS"]
 
@@ -329,6 +329,25 @@ def _edge_mass(pdf, cells=2):
     return float((tot - inner) / tot) if tot > 0 else 1.0
 
 
+def gear_line(gm: dict) -> str:
+    """'gear: mesh force mean ... per period' of a ``meta["gear"]`` (stationary, time stepping or Monte Carlo;
+    the window when the result gives one, 'not counted' for rates a run did not measure)."""
+    def rate(k):
+        v = gm.get(k)
+        return "not counted" if v is None else f"{v:.3g}"
+    sep = gm.get("separations_std_error")
+    win = gm.get("window")
+    return (f"gear: mesh force mean {gm['force_mean']:.4g} (static {gm['force_static']:.4g}), 99.9 % quantile "
+            f"{gm['force_q999']:.4g} (dynamic factor {gm['dynamic_factor']:.3g}); transmission error rms "
+            f"{gm['dte_rms']:.3g}; "
+            + ("separations and back-side impacts not counted" if gm.get("separations_per_period") is None else
+               f"separations {rate('separations_per_period')}" + (f" +- {sep:.2g}" if sep is not None else "")
+               + f" and back-side impacts {rate('backside_impacts_per_period')} per period")
+            + (f" (t in [{win[0]:g}, {win[1]:g}]" + (f", counts over [{gm['counts_window'][0]:g}, "
+                                                     f"{gm['counts_window'][1]:g}]" if gm.get("counts_window") else "")
+               + ")" if win else ""))
+
+
 def summary_lines(meta: dict) -> list:
     """Lines printed by ``pi --stationary``: what was chosen, the metrics with their error estimates, the status
     LAST (the final line starts with the status)."""
@@ -352,10 +371,7 @@ def summary_lines(meta: dict) -> list:
              f"{meta.get('negative_fraction', float('nan')):.2g}"]
     gm = meta.get("gear")
     if gm and st != "unreliable":
-        lines.append(f"gear: mesh force mean {gm['force_mean']:.4g} (static {gm['force_static']:.4g}), 99.9 % quantile "
-                     f"{gm['force_q999']:.4g} (dynamic factor {gm['dynamic_factor']:.3g}); transmission error rms "
-                     f"{gm['dte_rms']:.3g}; separations {gm['separations_per_period']:.3g} and back-side impacts "
-                     f"{gm['backside_impacts_per_period']:.3g} per period")
+        lines.append(gear_line(gm))
     if est:
         cg = est["coarse_grid"]
         lines.append(f"error estimate: L1 {est['l1']:.3g} between this PDF and the solve on {cg['n_theta']}x{cg['n_phi']}, "
@@ -403,6 +419,7 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
         mc = landscape_metrics(cr.arrays["pdf_mean"], cg.theta, cg.phi, params.beta, params.kappa)
         est = dict(l1=_l1(res.arrays["pdf"], q, grid), metrics=metric_errors(mf, mc), coarse_grid=cg.to_dict(),
                    factor=autogrid.COARSE_FACTOR, fine_metrics=mf, coarse_metrics=mc,
+                   gear=metric_errors(res.meta["gear"], cr.meta["gear"]),   # |fine - coarse| of meta["gear"]
                    coarse_wall_s=cr.meta["timings"]["wall_s"])
     bk = m["bookkeeping"]
     m0 = bk["mass_initial"] if bk["mass_initial"] > 0 else 1.0
