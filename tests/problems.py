@@ -223,3 +223,22 @@ def load_script(name: str):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+# ---------------------------------------------------------------------------------------------
+# permanent contact: the exact periodic Gaussian (dynamics.stiffness.periodic_gaussian)
+# ---------------------------------------------------------------------------------------------
+def gauss_on(g, m, C):
+    """The Gaussian N(m, C) (m (2,), C (2, 2) in (Θ, Φ)) at the nodes of the grid ``g``, normalised on it."""
+    d = np.stack(np.meshgrid(g.theta, g.phi, indexing="ij"), -1) - m
+    q = np.exp(-0.5 * np.einsum("...i,ij,...j", d, np.linalg.inv(C), d))
+    return q / (q.sum() * g.cell_area)
+
+
+def contact_grid(pg, shape, sigmas=8.0):
+    """A grid holding every phase of the periodic Gaussian ``pg`` to ``sigmas`` standard deviations."""
+    from taichi_gear.grid import Grid
+    lo = (pg.mean[:, 0] - sigmas * np.sqrt(pg.cov[:, 0, 0])).min()
+    hi = (pg.mean[:, 0] + sigmas * np.sqrt(pg.cov[:, 0, 0])).max()
+    pm = (np.abs(pg.mean[:, 1]) + sigmas * np.sqrt(pg.cov[:, 1, 1])).max()
+    return Grid(theta_min=lo, theta_max=hi, n_theta=shape[0], phi_min=-pm, phi_max=pm, n_phi=shape[1])

@@ -466,3 +466,60 @@ def test_snapshot_every(ti_cpu):
                progress=False, diagnostics=False)
     assert np.allclose(r.arrays["snapshot_times"], [0, 2.5, 3, 5.5, 6])
     assert np.array_equal(r.arrays["snapshots"][-1], r.arrays["pdf"])
+
+
+# ---- gear metrics of a time-stepping run (meta["gear"]) ------------------------------------------
+GEAR_KEYS = ("force_mean", "force_rms", "force_q50", "force_q99", "force_q999", "dte_mean", "dte_rms")
+# permanent contact with κ(t) (fast relaxation: 1/δ = 33 periods; mean penetration > 6 σΘ from the free play)
+CONTACT_KT = GearParams(delta=3e-2, eps=1e-3, lam=1e-3, kappa_amp=0.2, kappa_phase=0.5)
+
+
+def test_gear_metrics_of_stepping_from_the_stationary_pdf(ti_cpu):
+    """Started from the stationary solve's phase-0 PDF, the gear metrics over the last period of PI time stepping
+    equal the stationary solve's meta["gear"]: with its step (its 16 phases, the same operator) to the solver's
+    residual, with half the step (the PDF at every second step, 2 periods) within the step's own error; the
+    quantiles of the gridded force within one cell, 2κ(1 + a)hθ. Nothing separates (permanent contact)."""
+    from taichi_gear.density.stationary import run_stationary
+    from taichi_gear.dynamics.stiffness import periodic_gaussian
+    from problems import contact_grid, gauss_on
+    p = CONTACT_KT
+    pg = periodic_gaussian(p, K=16)
+    g = contact_grid(pg, (40, 32), sigmas=7.0)
+    st = run_stationary(p, g, dt=1 / 16, progress=False, init=gauss_on(g, pg.mean[0], pg.cov[0]), tol=1e-6,
+                        method="twolevel")
+    assert st.status == "ok"
+    ref = st.meta["gear"]
+    cell = 2 * p.kappa * (1 + p.kappa_amp) * g.dtheta
+    for dt, periods, rtol, qtol in ((1 / 16, 1, 1e-4, 1e-4 * ref["force_mean"]), (1 / 32, 2, 2e-3, cell)):
+        r = run_pi(p, g, dt=dt, periods=periods, init=st.arrays["pdf"], progress=False, snapshots_per_period=0,
+                   diagnostics=False)
+        gm = r.meta["gear"]
+        assert gm["window"] == [periods - 1.0, float(periods)] and gm["phases"] == 16
+        np.testing.assert_allclose(gm["times"], periods - 1 + np.arange(1, 17) / 16, rtol=1e-12)
+        for k in ("force_mean", "force_rms"):
+            assert abs(gm[k] - ref[k]) <= rtol * ref["force_mean"], (dt, k)
+        for k in ("dte_mean", "dte_rms"):
+            assert abs(gm[k] - ref[k]) <= rtol * ref["dte_rms"], (dt, k)
+        for k in ("force_q50", "force_q99", "force_q999"):
+            assert abs(gm[k] - ref[k]) <= qtol, (dt, k)
+        assert gm["separations_per_period"] < 1e-6 and ref["separations_per_period"] < 1e-6
+
+
+def test_gear_force_balance_of_the_periodic_gaussian(ti_cpu):
+    """Permanent contact: from the exact periodic Gaussian (``stiffness.periodic_gaussian``), one period of PI
+    steps keeps the period-mean mesh force at the drive torque 4πδ (force balance), and the transmission error's
+    mean and rms are those of the exact Gaussian."""
+    from taichi_gear.dynamics.stiffness import periodic_gaussian
+    from problems import contact_grid, gauss_on
+    p = GearParams(delta=3e-2, eps=1e-3, lam=1e-3, kappa_amp=0.3, kappa_phase=0.7)
+    pg = periodic_gaussian(p, K=16)
+    g = contact_grid(pg, (48, 40), sigmas=7.0)
+    r = run_pi(p, g, dt=1 / 16, periods=1, init=gauss_on(g, pg.mean[0], pg.cov[0]), progress=False,
+               snapshots_per_period=0)
+    gm = r.meta["gear"]
+    th_s = p.beta + 2 * np.pi * p.delta / p.kappa
+    dte = pg.mean[:, 0] - th_s                        # phases k/16: phase 16 is phase 0
+    assert gm["window"] == [0.0, 1.0] and gm["phases"] == 16
+    assert abs(gm["force_mean"] / gm["force_static"] - 1) < 1e-3           # measured 6e-8 (48x40)
+    assert abs(gm["dte_mean"] - dte.mean()) < 0.01 * np.sqrt(pg.cov[:, 0, 0].mean())
+    assert abs(gm["dte_rms"] ** 2 / (dte ** 2 + pg.cov[:, 0, 0]).mean() - 1) < 3e-3   # measured 1.6e-4

@@ -10,6 +10,7 @@ from taichi_gear.dynamics import flowmap
 from taichi_gear.dynamics import orbits as orb
 from taichi_gear.dynamics import stiffness as stf
 from taichi_gear.params import GearParams, ParamError, preset
+from problems import contact_grid, gauss_on as _gauss_on
 
 # permanent contact: the mean penetration 2πδ/κ(t) is > 6 σΘ from the free play (fast-relax damping)
 CONTACT = GearParams(delta=3e-2, eps=1e-3, lam=1e-3, kappa_amp=0.3, kappa_phase=0.7)
@@ -126,11 +127,6 @@ def _grid_moments(pdf, g):
     return m, C
 
 
-def _gauss_on(g, m, C):
-    d = np.stack(np.meshgrid(g.theta, g.phi, indexing="ij"), -1) - m
-    q = np.exp(-0.5 * np.einsum("...i,ij,...j", d, np.linalg.inv(C), d))
-    return q / (q.sum() * g.cell_area)
-
 
 def test_stationary_pi_matches_the_periodic_gaussian(ti_cpu):
     """Permanent contact with κ(t): the stationary PI (``pi --stationary`` rules) at every phase against the exact
@@ -201,13 +197,9 @@ def test_gear_metrics_of_the_periodic_gaussian():
     drive torque 4πδ (force balance of a stationary periodic state), nothing separates, and the transmission
     error's mean and rms are those of the Gaussian."""
     from taichi_gear.analysis.metrics import gear_metrics
-    from taichi_gear.grid import Grid
     K = 16
     pg = stf.periodic_gaussian(CONTACT, K=K)
-    lo = (pg.mean[:, 0] - 8 * np.sqrt(pg.cov[:, 0, 0])).min()
-    hi = (pg.mean[:, 0] + 8 * np.sqrt(pg.cov[:, 0, 0])).max()
-    pm = (np.abs(pg.mean[:, 1]) + 8 * np.sqrt(pg.cov[:, 1, 1])).max()
-    g = Grid(theta_min=lo, theta_max=hi, n_theta=400, phi_min=-pm, phi_max=pm, n_phi=200)
+    g = contact_grid(pg, (400, 200))
     phases = np.stack([_gauss_on(g, pg.mean[k], pg.cov[k]) for k in range(K)])
     gm = gear_metrics(phases, np.arange(K) / K, g.theta, g.phi, CONTACT)
     assert abs(gm["force_mean"] / gm["force_static"] - 1) < 2e-3     # trapezoid-in-time of a smooth periodic mean

@@ -362,3 +362,69 @@ def test_stationary_pdf_chi_square(ti_cpu):
     print("region masses lower/free/upper: MC", np.round(res.arrays["region_mass"], 4), "exact", np.round(ex, 4),
           "z", np.round(z, 2))
     assert np.abs(z).max() < Z_MAX and ex.min() > 0.05   # all three regions populated and right
+
+
+# ---- gear metrics (meta["gear"]) ---------------------------------------------------------------------
+def test_gear_force_balance_in_permanent_contact(ti_cpu):
+    """Permanent contact with κ(t) (direct stepper): started at the exact periodic orbit (the mean of
+    ``stiffness.periodic_gaussian`` at t = 0), the ensemble mean stays on it (linear contact dynamics), so the
+    period-mean mesh force over the last period equals the drive torque 4πδ within the sampling error; the
+    direct stepper counts no crossings and says so."""
+    from taichi_gear.dynamics.stiffness import periodic_gaussian
+    p = GearParams(delta=3e-2, eps=1e-3, lam=1e-3, kappa_amp=0.3, kappa_phase=0.7)
+    pg = periodic_gaussian(p, K=16)
+    sd = np.sqrt(np.diag(pg.cov[0]))
+    ini = GaussInit(mt=pg.mean[0, 0], mp=pg.mean[0, 1], st=sd[0], sp=sd[1])
+    g = Grid(theta_min=pg.mean[:, 0].min() - 8 * sd[0], theta_max=pg.mean[:, 0].max() + 8 * sd[0], n_theta=24,
+             phi_min=-0.05, phi_max=0.05, n_phi=16)
+    n = 4000
+    r = run_mc(p, g, dt=1 / 16, periods=1, paths=n, seed=2, init=ini, progress=False, batches=2)
+    gm = r.meta["gear"]
+    assert r.meta["stepper"] == "direct" and gm["window"] == [0.0, 1.0] and gm["phases"] == 16
+    se = math.sqrt(gm["force_rms"] ** 2 - gm["force_mean"] ** 2) / math.sqrt(n)    # phases correlated: an upper bound
+    assert abs(gm["force_mean"] - gm["force_static"]) < Z_MAX * se and se < 0.01 * gm["force_static"]
+    th_s = p.beta + 2 * math.pi * p.delta / p.kappa
+    assert abs(gm["dte_mean"] - (pg.mean[:, 0] - th_s).mean()) < Z_MAX * sd[0] / math.sqrt(n)
+    assert gm["separations_per_period"] is None and gm["backside_impacts_per_period"] is None
+    assert "direct stepper" in gm["note_counts"] and gm["quantile_samples_per_phase"] == n
+
+
+def test_gear_quantiles_are_exact_sample_quantiles(ti_cpu):
+    """One step per period: the force quantiles are the inverse empirical CDF of 2κB(Θ) of the final states
+    (numpy's 'inverted_cdf'), no binning; mean and rms are the sample moments."""
+    g = default_grid(preset("table1"), (16, 16))
+    r = run_mc(preset("table1"), g, dt=1.0, periods=2, paths=501, seed=4, keep_paths=True, progress=False, batches=1)
+    gm = r.meta["gear"]
+    p = preset("table1")
+    F = 2 * p.kappa * np.clip(np.abs(r.arrays["theta_paths"]) - p.beta, 0, None) * np.sign(r.arrays["theta_paths"])
+    assert gm["phases"] == 1 and gm["times"] == [2.0]
+    np.testing.assert_array_equal([gm["force_q50"], gm["force_q99"], gm["force_q999"]],
+                                  np.quantile(F, [0.5, 0.99, 0.999], method="inverted_cdf"))
+    assert math.isclose(gm["force_mean"], F.mean(), rel_tol=1e-12)
+    assert math.isclose(gm["force_rms"], math.sqrt((F * F).mean()), rel_tol=1e-12)
+
+
+def test_gear_separations_match_the_pi_flux(ti_cpu):
+    """Frequent separations (λ = 5e-3: σΘ ≈ the static deflection 2πδ/κ): the table stepper's exits from Θ > β and
+    entries into Θ < −β per period over [0, 2] against the time mean over [0, 2] of the probability flux of PI
+    from the same initial PDF (``gear_metrics`` of each PDF, trapezoid in time), within Z_MAX ensemble standard
+    errors plus PI's resolution error (measured 64x48 vs 144x96: 0.35 %, 0.4 %; allowed 1 %)."""
+    from taichi_gear.analysis.metrics import gear_metrics
+    from taichi_gear.density.pathint import run_pi
+    p = GearParams(delta=3e-2, eps=1e-3, lam=5e-3)
+    ini = GaussInit(mt=p.beta + 2 * math.pi * p.delta / p.kappa, mp=0.0, st=1.4e-3, sp=0.02)
+    g = Grid(theta_min=-5e-3, theta_max=1.1e-2, n_theta=64, phi_min=-0.11, phi_max=0.11, n_phi=48)
+    q = run_pi(p, g, dt=0.05, periods=2, init=ini, progress=False, snapshots_per_period=20, diagnostics=False)
+    flux = np.array([[gear_metrics(s[None], [t], g.theta, g.phi, p)[k]
+                      for k in ("separations_per_period", "backside_impacts_per_period")]
+                     for s, t in zip(q.arrays["snapshots"], q.arrays["snapshot_times"])])
+    ref = np.trapezoid(flux, q.arrays["snapshot_times"], axis=0) / 2.0
+    r = run_mc(p, g, dt=0.01, periods=2, paths=20000, seed=3, init=ini, progress=False, batches=2)
+    gm = r.meta["gear"]
+    assert r.meta["stepper"] == "table" and gm["counts_window"] == [0.0, 2.0]
+    assert gm["separations_per_period"] > 0.5 and gm["backside_impacts_per_period"] > 0.1    # frequent
+    for k, e, pi in (("separations_per_period", "separations_std_error", ref[0]),
+                     ("backside_impacts_per_period", "backside_impacts_std_error", ref[1])):
+        assert abs(gm[k] - pi) < Z_MAX * gm[e] + 0.01 * pi, (k, gm[k], gm[e], pi)
+    assert gm["separations_total"] == round(gm["separations_per_period"] * 2 * 20000)
+    assert math.isclose(gm["mean_time_between_separations"], 1 / gm["separations_per_period"])
