@@ -62,13 +62,15 @@ def test_tiny_run_writes_a_result_and_resumes(tmp_path, capsys, ti_cpu):
     assert meta["params"]["lam"] == 1e-4 and meta["dt"] == 0.25 and meta["periods"] == 2
     assert meta["interp"] == "bspline" and meta["flow"] == "exact" and meta["arch"]["arch"]
     assert (out / "checkpoint.npz").exists()
+    assert meta["gear"]["window"] == [1.0, 2.0] and meta["gear"]["phases"] == 4    # the last period, every step
     # continue to 3 periods: same as a straight 3-period run
     assert main(["pi", "--out", str(out), "--periods", "3", "--resume"] + TINY) == 0
     straight = tmp_path / "straight"
     assert main(["pi", "--out", str(straight), "--periods", "3"] + TINY) == 0
-    a, _ = load_result(out)
-    b, _ = load_result(straight)
+    a, ma = load_result(out)
+    b, mb = load_result(straight)
     assert np.array_equal(a["pdf"], b["pdf"]) and np.array_equal(a["pdf_mean"], b["pdf_mean"])
+    assert ma["gear"] == mb["gear"] and ma["gear"]["window"] == [2.0, 3.0]
     assert np.array_equal(a["mass"], b["mass"])
 
 

@@ -257,8 +257,11 @@ def test_cli_mc(ti_cpu, tmp_path, capsys):
     d = tmp_path / "mc"
     rc = cli.main(["mc", "--grid", "16x16", "--paths", "500", "--periods", "1", "--dt", "0.1", "--quiet",
                    "--snapshots", "0,0.5,1", "--out", str(d)])
-    assert rc == 0, capsys.readouterr().err
+    text = capsys.readouterr()
+    assert rc == 0, text.err
     arrays, meta = load_result(d)
+    assert "mc: gear: mesh force mean" in text.out and meta["gear"]["window"] == [0.0, 1.0]
+    assert meta["gear"]["separations_per_period"] is not None and meta["gear"]["counts_window"] == [0.0, 1.0]
     for k in ("theta", "phi", "pdf", "pdf_mean", "snapshots", "snapshot_times", "marg_theta", "marg_phi",
               "paths", "pdf_batches", "mass_outside"):
         assert k in arrays, k
