@@ -381,7 +381,7 @@ def test_gear_force_balance_in_permanent_contact(ti_cpu):
     g = Grid(theta_min=pg.mean[:, 0].min() - 8 * sd[0], theta_max=pg.mean[:, 0].max() + 8 * sd[0], n_theta=24,
              phi_min=-0.05, phi_max=0.05, n_phi=16)
     n = 4000
-    r = run_mc(p, g, dt=1 / 16, periods=1, paths=n, seed=2, init=ini, progress=False, batches=2)
+    r = run_mc(p, g, dt=1 / 16, periods=1, paths=n, seed=2, init=ini, progress=False, batches=2, stepper="direct")
     gm = r.meta["gear"]
     assert r.meta["stepper"] == "direct" and gm["window"] == [0.0, 1.0] and gm["phases"] == 16
     se = math.sqrt(gm["force_rms"] ** 2 - gm["force_mean"] ** 2) / math.sqrt(n)    # phases correlated: an upper bound
