@@ -1,0 +1,677 @@
+# FROZEN COPY of taichi_gear/reference/flow.py at commit 9ea5ec3 (before the fast crossing search, issue 12):
+# the 'old' solver that scripts/bench_crossing.py and tests/dynamics/test_crossing_fast.py compare against.
+# Not part of the package; do not edit.
+"""Plain-numpy flow maps of the deterministic gear equation, the twins of ``taichi_gear.kernels.flow``.
+
+Deterministic part of eq. (11), state x = (Θ, Φ), forcing period 1:
+
+    Θ' = Φ,   Φ' = 4πδ − δΦ − 2κ B(Θ) + ε cos 2πt,          B of eq. (3).
+
+In each region the right-hand side is linear with constant coefficients plus the forcing,
+x' = A_r x + f_r + e ε cos 2πt:
+
+* free play |Θ| <= β:   A = [[0, 1], [0, −δ]],    f = (0, 4πδ);
+* upper contact Θ > β:  A = [[0, 1], [−2κ, −δ]],  f = (0, 4πδ + 2κβ);
+* lower contact Θ < −β: A = [[0, 1], [−2κ, −δ]],  f = (0, 4πδ − 2κβ).
+
+``flow_exact`` uses the closed form in each region and locates every crossing of Θ = ±β inside the
+step by root finding on that closed form (bracketing by sampling, then safeguarded Newton); it is
+exact up to rounding. ``flow_rk4`` is the scheme of Sect. 5.2 / Fig. 5 of the paper: one classical
+RK4 step in the current region and, when the end point lies in another region, a Newton iteration
+for the switch time on the RK4 polynomial, then RK4 for the rest of the step in the new region.
+
+Crossing search of the exact map, per region segment: (i) a cheap certificate (amplitude and speed
+bounds of the closed form) proves that no boundary can be reached in the remaining time, then only
+the end point is evaluated; otherwise (ii) the closed form is sampled at intervals h <= 0.1/ω in
+contact, <= 0.05 in free play; in each interval where Φ changes sign the turning point is located
+(safeguarded Newton on Φ) and tested too, so a graze in and out within one interval is found;
+(iii) the first sign change of Θ − (±β) is bracketed and refined by safeguarded Newton to a step
+below 1e-13·h (quadratic convergence: time error ~1e-26 h, i.e. rounding). The state on the
+crossing is set to exactly ±β and the next segment starts in the region entered.
+
+Conventions shared with the kernels (one to one):
+
+* ``t0`` and ``dt`` are scalars; ``dt`` may be negative (backward map, as the PI step of eq. (12)
+  needs). Only the phase ``t0 − floor(t0)`` of the forcing is used.
+* A start point exactly on Θ = ±β belongs to the region it moves into: the sign of Φ·sign(Δt),
+  or, when Φ = 0, the sign of the acceleration (the same in both regions: the field is continuous).
+* ``n_plus`` / ``n_minus`` count the entries into Θ > β / Θ < −β of the trajectory piece between
+  t0 and t0 + Δt *in forward time*: for Δt > 0 the crossings free -> contact, for Δt < 0 the
+  crossings contact -> free met while integrating backward. So a forward step from x0 and the
+  backward step from its image give the same counts. A start exactly on the boundary is not an entry.
+* A step that would need more than ``MAX_SEGMENTS`` region segments returns NaN (and warns here).
+
+Known blind spot of the exact map: two crossings closer together than one sampling interval
+(a trajectory that grazes Θ = ±β with two turning points inside one interval, ≤ 0.1/ω in contact,
+≤ 0.05 in free play) are not resolved; one turning point per interval is (it is located explicitly).
+
+References
+----------
+Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numerical path integration.
+Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from taichi_gear.numerics import (CERT_MARGIN, FREE, H_CONTACT, H_FREE, KT_OMEGA_H, LOWER, MAX_SEGMENTS, PHI_SERIES,  # noqa: F401
+                                  PHI_TERMS, RESONANCE_RTOL, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL,
+                                  SINH_SERIES, UPPER)
+from taichi_gear.params import GearParams, ParamError
+
+__all__ = [
+    "flow_exact", "flow_exact_events", "flow_rk4", "crossings", "check_params",
+    "start_region", "segment_eval", "closed_form",
+    "H_CONTACT", "H_FREE", "MAX_SEGMENTS", "ROOT_MAXITER", "ROOT_XTOL", "RESONANCE_RTOL",
+    "PHI_SERIES", "PHI_TERMS", "SINH_SERIES", "CERT_MARGIN", "RK4_MAXITER", "RK4_XTOL",
+]
+
+TWO_PI = 2.0 * math.pi
+FOUR_PI = 4.0 * math.pi
+
+
+# ---- derived constants ---------------------------------------------------------------------
+class _Consts:
+    """Scalars derived from the parameters, computed exactly as the kernels compute them."""
+
+    def __init__(self, beta, delta, eps, kappa, kamp=0.0, kph=0.0):
+        self.beta, self.delta, self.eps, self.kappa = float(beta), float(delta), float(eps), float(kappa)
+        self.kamp, self.kph = float(kamp), float(kph)   # stiffness 2κ(1 + a cos(2πt + ψ)) in contact (RK4 only)
+        om = TWO_PI
+        self.w2 = 2.0 * self.kappa                      # ω²
+        self.gam = 0.5 * self.delta                     # γ = δ/2
+        self.disc = self.gam * self.gam - self.w2       # γ² − ω²  (< 0: underdamped)
+        self.off = FOUR_PI * self.delta / self.w2       # Θ* − (±β): static penetration
+        dw = self.w2 - om * om
+        self.dres = dw * dw + (self.delta * om) ** 2    # |ω² − Ω² + iδΩ|²
+        self.resonant = self.eps > 0 and self.dres <= RESONANCE_RTOL * (self.w2 + om * om) ** 2
+        dres = self.dres if self.dres > 0 else 1.0
+        self.ac = self.eps * dw / dres                  # contact particular: u_p = ac cos 2πt + bc sin 2πt
+        self.bc = self.eps * self.delta * om / dres
+        df = om * om + self.delta * self.delta
+        self.af = self.eps * self.delta / df            # free particular: v_p = af cos 2πt + bf sin 2πt
+        self.bf = self.eps * om / df
+        self.amp_c = math.hypot(self.ac, self.bc)
+        self.amp_f = math.hypot(self.af, self.bf)
+        self.h_contact = H_CONTACT / math.sqrt(self.w2)
+        self.h_free = H_FREE / max(1.0, self.delta)      # min(H_FREE, H_FREE/δ)
+
+
+def _consts(p: GearParams, closed_form: bool = True) -> _Consts:
+    if not isinstance(p, GearParams):
+        raise ParamError(f"p must be a GearParams, got {type(p).__name__}")
+    c = _Consts(p.beta, p.delta, p.eps, p.kappa, p.kappa_amp, p.kappa_phase)
+    if closed_form and c.resonant and c.kamp == 0.0:
+        raise ParamError(
+            "parameters kappa, delta: forcing 2π is resonant with the undamped contact oscillator "
+            f"(2κ = {c.w2!r} ≈ 4π², δ = {p.delta!r}); the closed-form flow needs (2κ − 4π²)² + (2πδ)² > 0")
+    return c
+
+
+def check_params(p: GearParams, closed_form: bool = True) -> None:
+    """Raise ParamError where the flow map cannot run: not a GearParams, or (exact map only,
+    ``closed_form=True``) forcing resonant with the undamped contact oscillator."""
+    _consts(p, closed_form)
+
+
+def _check_time(t0, dt):
+    for name, v in (("t0", t0), ("dt", dt)):
+        if isinstance(v, bool) or not np.isscalar(v) or not np.isfinite(float(v)):
+            raise ParamError(f"{name} must be a finite scalar number, got {v!r}")
+    return float(t0), float(dt)
+
+
+# ---- elementary functions, written as the kernels write them --------------------------------
+def _phi12(z):
+    """phi1(z) = (e^z − 1)/z and phi2(z) = (e^z − 1 − z)/z², cancellation-free (exact at z = 0).
+
+    |z| < PHI_SERIES: Taylor series of phi2 (PHI_TERMS terms, error < 1e-22), phi1 = 1 + z·phi2;
+    otherwise phi1 = (e^z − 1)/z and phi2 = (phi1 − 1)/z.
+    """
+    z = np.asarray(z, dtype=float)
+    small = np.abs(z) < PHI_SERIES
+    zs = np.where(small, z, 0.0)
+    s2 = np.full(z.shape, 1.0 / math.factorial(PHI_TERMS + 1))
+    for k in range(PHI_TERMS, 1, -1):
+        s2 = s2 * zs + 1.0 / math.factorial(k)
+    zl = np.where(small, 1.0, z)
+    p1 = (np.exp(zl) - 1.0) / zl
+    phi1 = np.where(small, 1.0 + zs * s2, p1)
+    phi2 = np.where(small, s2, (p1 - 1.0) / zl)
+    return phi1, phi2
+
+
+def _sinh(y):
+    y = np.asarray(y, dtype=float)
+    y2 = y * y
+    series = y * (1.0 + y2 / 6.0 * (1.0 + y2 / 20.0 * (1.0 + y2 / 42.0)))
+    e = np.exp(y)
+    return np.where(np.abs(y) < SINH_SERIES, series, 0.5 * (e - 1.0 / e))
+
+
+def _cs(c: _Consts, s):
+    """C(s), S(s) of the damped oscillator: cos(ωd s), sin(ωd s)/ωd (or cosh/sinh; or 1, s)."""
+    s = np.asarray(s, dtype=float)
+    if c.disc < 0.0:
+        wd = math.sqrt(-c.disc)
+        return np.cos(wd * s), np.sin(wd * s) / wd
+    if c.disc > 0.0:
+        mu = math.sqrt(c.disc)
+        e = np.exp(mu * s)
+        return 0.5 * (e + 1.0 / e), _sinh(mu * s) / mu
+    return np.ones_like(s), s.copy()
+
+
+# ---- one region segment in closed form ------------------------------------------------------
+def closed_form(reg, tau, th0, ph0, c: _Consts):
+    """Homogeneous constants of a segment starting at phase ``tau`` from (th0, ph0) in region ``reg``.
+
+    Contact: u = Θ − Θ*, Θ* = ±β + 4πδ/ω²; w0 = u0 − u_p(τ), wv0 = Φ0 − u_p'(τ).
+    Free: c1 = Φ0 − v_p(τ), c2 unused (0); then Φ(s) = v_p + e^{−δs} c1 + 4πδ s phi1(−δs).
+    Returns (c1, c2) arrays.
+    """
+    reg = np.asarray(reg)
+    cf, sf = np.cos(TWO_PI * tau), np.sin(TWO_PI * tau)
+    thstar = np.where(reg > 0, c.beta, -c.beta) + c.off
+    up = c.ac * cf + c.bc * sf
+    upd = TWO_PI * (c.bc * cf - c.ac * sf)
+    vp = c.af * cf + c.bf * sf
+    contact = reg != FREE
+    c1 = np.where(contact, (th0 - thstar) - up, ph0 - vp)
+    c2 = np.where(contact, ph0 - upd, 0.0)
+    return c1, c2
+
+
+def segment_eval(reg, tau, c1, c2, s, c: _Consts):
+    """Closed-form solution at signed elapsed time ``s`` of a segment (eqs. in the module docstring).
+
+    Returns (q, phi, acc): contact q = Θ − Θ* ; free q = Θ − Θ0 ; Φ ; dΦ/dt.
+    """
+    reg = np.asarray(reg)
+    s = np.asarray(s, dtype=float)
+    t = tau + s
+    cf, sf = np.cos(TWO_PI * t), np.sin(TWO_PI * t)
+    # contact
+    C, S = _cs(c, s)
+    E = np.exp(-c.gam * s)
+    w = E * (c1 * C + (c2 + c.gam * c1) * S)
+    wv = E * (c2 * C - (c.w2 * c1 + c.gam * c2) * S)
+    up = c.ac * cf + c.bc * sf
+    upd = TWO_PI * (c.bc * cf - c.ac * sf)
+    q_c = up + w
+    ph_c = upd + wv
+    acc_c = -c.delta * ph_c - c.w2 * q_c + c.eps * cf
+    # free: Φ = v_p(t) + e^{−δs} c1 + 4π(1 − e^{−δs}),  Θ − Θ0 = ∫v_p + c1 s phi1 + 4πδ s² phi2
+    vp = c.af * cf + c.bf * sf
+    z = -c.delta * s
+    p1, p2 = _phi12(z)
+    e = np.exp(z)
+    ph_f = vp + e * c1 + FOUR_PI * c.delta * s * p1
+    half = np.pi * s  # Ω s / 2
+    m = TWO_PI * (tau + 0.5 * s)
+    ip = (np.sin(half) / np.pi) * (c.af * np.cos(m) + c.bf * np.sin(m))
+    q_f = ip + c1 * s * p1 + FOUR_PI * c.delta * s * s * p2
+    acc_f = FOUR_PI * c.delta - c.delta * ph_f + c.eps * cf
+    contact = reg != FREE
+    return (np.where(contact, q_c, q_f), np.where(contact, ph_c, ph_f), np.where(contact, acc_c, acc_f))
+
+
+def start_region(theta, phi, tau, sgn, c: _Consts):
+    """Region of each start point; on Θ = ±β the region it moves into (module docstring)."""
+    theta = np.asarray(theta, dtype=float)
+    phi = np.asarray(phi, dtype=float)
+    acc = FOUR_PI * c.delta - c.delta * phi + c.eps * np.cos(TWO_PI * tau)
+    d = phi * sgn
+    up_on = np.where(d != 0.0, d > 0.0, acc > 0.0)      # on +β: enters Θ > β?
+    lo_on = np.where(d != 0.0, d < 0.0, acc < 0.0)      # on −β: enters Θ < −β?
+    reg = np.where(theta > c.beta, UPPER, np.where(theta < -c.beta, LOWER, FREE))
+    reg = np.where((theta == c.beta) & up_on, UPPER, reg)
+    reg = np.where((theta == -c.beta) & lo_on, LOWER, reg)
+    return reg.astype(np.int64)
+
+
+def _rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter):
+    """Safeguarded Newton (Numerical Recipes ``rtsafe``), vectorised; f(lo)·f(hi) <= 0.
+
+    ``fun(x) -> (f, df)``. Starts at the midpoint; each evaluation narrows the bracket; a Newton
+    step leaving the bracket or not halving it becomes a bisection; stops on f = 0, on a step
+    below ``xtol`` (then the error is ~ step², Newton being quadratic), or after ``maxiter``
+    steps. Same control flow per element as the kernel's scalar version.
+    """
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    out = np.where(flo == 0.0, lo, hi)
+    done = (flo == 0.0) | (fhi == 0.0)
+    xl = np.where(flo < 0.0, lo, hi)
+    xh = np.where(flo < 0.0, hi, lo)
+    rts = 0.5 * (lo + hi)
+    dxold = np.abs(hi - lo)
+    dx = dxold.copy()
+    for it in range(maxiter + 1):
+        act = ~done
+        if not act.any():
+            break
+        f, df = fun(rts)
+        hit = act & (f == 0.0)
+        out = np.where(hit, rts, out)
+        done = done | hit
+        act = act & ~hit
+        xl = np.where(act & (f < 0.0), rts, xl)
+        xh = np.where(act & (f > 0.0), rts, xh)
+        if it == maxiter:
+            break
+        bis = (((rts - xh) * df - f) * ((rts - xl) * df - f) > 0.0) | (np.abs(2.0 * f) > np.abs(dxold * df))
+        dfs = np.where(df == 0.0, 1.0, df)
+        dx_new = np.where(bis, 0.5 * (xh - xl), f / dfs)
+        rts_new = np.where(bis, xl + dx_new, rts - dx_new)
+        dxold = np.where(act, dx, dxold)
+        dx = np.where(act, dx_new, dx)
+        rts = np.where(act, rts_new, rts)
+        conv = act & (np.abs(dx) <= xtol)
+        done = done | conv
+        out = np.where(conv, rts, out)
+    out = np.where(done, out, rts)  # not converged in maxiter: last iterate (inside the bracket)
+    return out
+
+
+def _outside(reg, q, th0, c: _Consts):
+    """Gaps to the region's boundaries and whether the point has left the region.
+
+    Returns (out, gap_to_crossed_boundary, bnd_sign): bnd_sign +1 for Θ = β, −1 for Θ = −β.
+    """
+    g_c = c.off + q                       # contact: Θ − (±β)
+    g_p = (th0 - c.beta) + q              # free: Θ − β
+    g_m = (th0 + c.beta) + q              # free: Θ + β
+    out_u = g_c <= 0.0
+    out_l = g_c >= 0.0
+    out_fp = g_p >= 0.0
+    out_fm = g_m <= 0.0
+    out = np.where(reg == UPPER, out_u, np.where(reg == LOWER, out_l, out_fp | out_fm))
+    bsign = np.where(reg == UPPER, 1, np.where(reg == LOWER, -1, np.where(out_fp, 1, -1)))
+    return out, bsign
+
+
+def _gap(reg, q, th0, bsign, c: _Consts):
+    """Θ − bsign·β of a segment point, in the cancellation-free form."""
+    return np.where(reg != FREE, c.off + q, np.where(bsign > 0, (th0 - c.beta) + q, (th0 + c.beta) + q))
+
+
+def _certified(reg, th0, ph0, c1, c2, S, sgn, c: _Consts):
+    """True where the segment provably stays in its region over [0, S] (skip the sampling)."""
+    grow = np.exp(c.gam * S) if sgn < 0 else 1.0
+    # contact, underdamped: |w| <= e^{−γ s} sqrt(w0² + ((wv0 + γ w0)/ωd)²)
+    if c.disc < 0.0:
+        wd = math.sqrt(-c.disc)
+        aw = np.sqrt(c1 * c1 + ((c2 + c.gam * c1) / wd) ** 2) * grow
+        reach = (c.amp_c + aw) * (1.0 + CERT_MARGIN)
+        # |Φ| <= 2π A_c + e^{−γ s} sqrt(wv0² + ((ω² w0 + γ wv0)/ωd)²): short steps deep in contact
+        vw = np.sqrt(c2 * c2 + ((c.w2 * c1 + c.gam * c2) / wd) ** 2) * grow
+        travel = (TWO_PI * c.amp_c + vw) * S * (1.0 + CERT_MARGIN)
+        # gap Θ − (±β) = off + q with |q| <= reach: upper stays while gap > 0, lower while gap < 0
+        ok_c = np.where(reg == UPPER, (c.off - reach > 0.0) | ((th0 - c.beta) - travel > 0.0),
+                        (c.off + reach < 0.0) | ((th0 + c.beta) + travel < 0.0))
+    else:
+        ok_c = np.zeros(np.shape(th0), dtype=bool)
+    # free: Φ(s) − Φ0 = v_p(t) − v_p(τ) + (e^{−δs} − 1)(c1 − 4π), so |Φ(s)| <= |Φ0| + 2 A_f + δ S e^{δS} |c1 − 4π|
+    fgrow = np.exp(c.delta * S) if sgn < 0 else 1.0
+    phib = (np.abs(ph0) + 2.0 * c.amp_f + c.delta * S * fgrow * np.abs(c1 - FOUR_PI)) * (1.0 + CERT_MARGIN)
+    ok_f = (th0 + phib * S < c.beta) & (th0 - phib * S > -c.beta)
+    return np.where(reg != FREE, ok_c, ok_f)
+
+
+def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts):
+    """Advance each state through its current region for at most S (arrays), vectorised.
+
+    Returns (th, ph, elapsed, crossed, bsign): the state at the end of the segment, the time used
+    (= S when no crossing), whether a crossing ended it and which boundary.
+    """
+    n = th.shape[0]
+    c1, c2 = closed_form(reg, tau, th, ph, c)
+    cert = _certified(reg, th, ph, c1, c2, S, sgn, c)
+    crossed = np.zeros(n, dtype=bool)
+    bsign = np.zeros(n, dtype=np.int64)
+    lo = np.zeros(n)
+    hi = np.zeros(n)
+    found = cert.copy()
+    hmax = np.where(reg != FREE, c.h_contact, c.h_free)
+    nsamp = np.maximum(np.ceil(S / hmax), 1.0)
+    h = S / nsamp
+    nmax = int(nsamp[~cert].max()) if (~cert).any() else 0
+    sig_prev = np.zeros(n)
+    d_prev = ph * sgn
+    for k in range(1, nmax + 1):
+        act = np.nonzero(~found & (k <= nsamp))[0]
+        if act.size == 0:
+            break
+        ra, ta, c1a, c2a, t0a = reg[act], tau[act], c1[act], c2[act], th[act]
+        sk = np.where(k == nsamp[act], S[act], k * h[act])
+        q, phk, _ = segment_eval(ra, ta, c1a, c2a, sgn * sk, c)
+        dk = phk * sgn
+        out_k, bs_k = _outside(ra, q, t0a, c)
+        sp = sig_prev[act]
+        ext = dk * d_prev[act] < 0.0
+        lo_a, hi_a = sp.copy(), sk.copy()
+        ev = np.zeros(act.size, dtype=bool)
+        bs = bs_k.copy()
+        if ext.any():
+            e = np.nonzero(ext)[0]
+            re, te, c1e, c2e = ra[e], ta[e], c1a[e], c2a[e]
+
+            def fphi(x, re=re, te=te, c1e=c1e, c2e=c2e):
+                _, f, a = segment_eval(re, te, c1e, c2e, sgn * x, c)
+                return f, sgn * a
+
+            se = _rtsafe(fphi, sp[e], sk[e], d_prev[act][e] * sgn, phk[e], ROOT_XTOL * h[act][e], ROOT_MAXITER)
+            qe, _, _ = segment_eval(re, te, c1e, c2e, sgn * se, c)
+            out_e, bs_e = _outside(re, qe, t0a[e], c)
+            # turning point outside: crossing in [σ_prev, σ_e]; else crossing (if any) in [σ_e, σ_k]
+            ev[e] = out_e | out_k[e]
+            hi_a[e] = np.where(out_e, se, sk[e])
+            lo_a[e] = np.where(out_e, sp[e], se)
+            bs[e] = np.where(out_e, bs_e, bs_k[e])
+        ne = ~ext
+        ev[ne] = out_k[ne]
+        hit = act[ev]
+        found[hit] = True
+        crossed[hit] = True
+        lo[hit], hi[hit], bsign[hit] = lo_a[ev], hi_a[ev], bs[ev]
+        sig_prev[act] = sk
+        d_prev[act] = dk
+    # crossings: root of the gap on [lo, hi]
+    th_new = np.empty(n)
+    ph_new = np.empty(n)
+    elapsed = S.copy()
+    x = np.nonzero(crossed)[0]
+    if x.size:
+        rx, tx, c1x, c2x, t0x, bx = reg[x], tau[x], c1[x], c2[x], th[x], bsign[x]
+
+        def fgap(s, rx=rx, tx=tx, c1x=c1x, c2x=c2x, t0x=t0x, bx=bx):
+            q, f, _ = segment_eval(rx, tx, c1x, c2x, sgn * s, c)
+            return _gap(rx, q, t0x, bx, c), sgn * f
+
+        glo, _ = fgap(lo[x])
+        ghi, _ = fgap(hi[x])
+        # the bracket ends carry the interior/exterior signs by construction; enforce them exactly
+        interior = np.where(rx == UPPER, 1.0, np.where(rx == LOWER, -1.0, -bx.astype(float)))
+        glo = np.where(glo * interior < 0.0, 0.0, glo)
+        ghi = np.where(ghi * interior > 0.0, 0.0, ghi)
+        sx = _rtsafe(fgap, lo[x], hi[x], glo, ghi, ROOT_XTOL * h[x], ROOT_MAXITER)
+        _, phx, _ = segment_eval(rx, tx, c1x, c2x, sgn * sx, c)
+        th_new[x] = bx * c.beta
+        ph_new[x] = phx
+        elapsed[x] = sx
+    y = np.nonzero(~crossed)[0]
+    if y.size:
+        q, phy, _ = segment_eval(reg[y], tau[y], c1[y], c2[y], sgn * S[y], c)
+        th_new[y] = np.where(reg[y] != FREE, np.where(reg[y] > 0, c.beta, -c.beta) + c.off + q, th[y] + q)
+        ph_new[y] = phy
+    return th_new, ph_new, elapsed, crossed, bsign
+
+
+def _prepare(theta, phi, t0, dt, p, closed_form=True):
+    c = _consts(p, closed_form)
+    t0, dt = _check_time(t0, dt)
+    th = np.asarray(theta, dtype=float)
+    ph = np.asarray(phi, dtype=float)
+    th, ph = np.broadcast_arrays(th, ph)
+    return c, t0, dt, th.shape, th.ravel().copy(), ph.ravel().copy()
+
+
+def _entries(sgn, r_from, r_to):
+    """(entries into Θ > β, entries into Θ < −β) of crossings r_from -> r_to (arrays) in the integration direction
+    sgn, counted in forward time (module doc): free -> contact forward, contact -> free backward."""
+    if sgn > 0:
+        return (r_from == FREE) & (r_to == UPPER), (r_from == FREE) & (r_to == LOWER)
+    return (r_from == UPPER) & (r_to == FREE), (r_from == LOWER) & (r_to == FREE)
+
+
+def flow_exact_events(theta, phi, t0, dt, p: GearParams):
+    """Exact flow map over one step with crossing counts (closed form per region + root finding).
+
+    Parameters
+    ----------
+    theta, phi : array_like, broadcastable
+        Start states (Θ, Φ) at time ``t0``.
+    t0, dt : float
+        Start time and signed step (dt < 0: backward map).
+    p : GearParams
+
+    Returns
+    -------
+    theta, phi : ndarray, broadcast shape
+        State at ``t0 + dt`` of the deterministic part of eq. (11).
+    n_plus, n_minus : ndarray of int64, same shape
+        Entries into Θ > β and Θ < −β of the trajectory piece, forward-time convention (module doc).
+
+    With a time-varying stiffness (``p.kappa_amp != 0``) there is no closed form: ``flow_kt_events``.
+    """
+    if isinstance(p, GearParams) and p.kappa_amp != 0.0:
+        return flow_kt_events(theta, phi, t0, dt, p)
+    c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p)
+    n = th.size
+    npl = np.zeros(n, dtype=np.int64)
+    nmi = np.zeros(n, dtype=np.int64)
+    if dt == 0.0 or n == 0:
+        return th.reshape(shape), ph.reshape(shape), npl.reshape(shape), nmi.reshape(shape)
+    sgn = 1.0 if dt > 0 else -1.0
+    tau = np.full(n, t0 - math.floor(t0))
+    rem = np.full(n, abs(dt))
+    reg = start_region(th, ph, tau, sgn, c)
+    bad = ~(np.isfinite(th) & np.isfinite(ph))
+    active = ~bad
+    for _ in range(MAX_SEGMENTS):
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        thn, phn, el, cr, bs = _segment_round(th[idx], ph[idx], tau[idx], reg[idx], rem[idx], sgn, c)
+        th[idx], ph[idx] = thn, phn
+        tau[idx] += sgn * el
+        rem[idx] = np.where(cr, rem[idx] - el, 0.0)
+        r_old = reg[idx]
+        r_new = np.where(cr, np.where(r_old == FREE, bs, FREE), r_old)
+        a, b = _entries(sgn, r_old, r_new)
+        npl[idx] += a
+        nmi[idx] += b
+        reg[idx] = r_new
+        active[idx] = cr & (rem[idx] > 0.0)
+    if active.any():
+        warnings.warn(f"flow_exact: {int(active.sum())} state(s) needed more than MAX_SEGMENTS = "
+                      f"{MAX_SEGMENTS} region segments in one step; returned NaN", RuntimeWarning, stacklevel=2)
+        th[active] = np.nan
+        ph[active] = np.nan
+    th[bad] = np.nan
+    ph[bad] = np.nan
+    return th.reshape(shape), ph.reshape(shape), npl.reshape(shape), nmi.reshape(shape)
+
+
+def crossings(theta, phi, t0, dt, p: GearParams):
+    """Crossings of Θ = ±β along the exact trajectory of ONE start state over [t0, t0 + dt].
+
+    Returns
+    -------
+    times : (k,) ndarray
+        Crossing times in integration order (decreasing when dt < 0).
+    boundary : (k,) ndarray of int64
+        +1 for Θ = β, −1 for Θ = −β.
+    region_after : (k,) ndarray of int64
+        Region entered (in integration direction): FREE 0, UPPER +1, LOWER −1.
+    """
+    if isinstance(p, GearParams) and p.kappa_amp != 0.0:
+        raise ParamError("crossings needs the closed-form flow: kappa_amp = 0 (a time-varying stiffness has none)")
+    c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p)
+    if th.size != 1:
+        raise ParamError(f"crossings takes one start state, got {th.size}")
+    times, bnds, regs = [], [], []
+    if dt != 0.0 and np.isfinite(th[0]) and np.isfinite(ph[0]):
+        sgn = 1.0 if dt > 0 else -1.0
+        base = math.floor(t0)
+        tau = np.array([t0 - base])
+        rem = np.array([abs(dt)])
+        reg = start_region(th, ph, tau, sgn, c)
+        for _ in range(MAX_SEGMENTS):
+            th, ph, el, cr, bs = _segment_round(th, ph, tau, reg, rem, sgn, c)
+            if not cr[0]:
+                break
+            tau = tau + sgn * el
+            rem = rem - el
+            reg = np.where(reg == FREE, bs, FREE)
+            times.append(base + tau[0])
+            bnds.append(int(bs[0]))
+            regs.append(int(reg[0]))
+            if not rem[0] > 0.0:
+                break
+    return np.array(times, dtype=float), np.array(bnds, dtype=np.int64), np.array(regs, dtype=np.int64)
+
+
+def flow_exact(theta, phi, t0, dt, p: GearParams):
+    """Exact flow map (Θ, Φ)(t0) -> (Θ, Φ)(t0 + dt) of the deterministic part of eq. (11).
+
+    Closed form of the linear dynamics in each region of eq. (3); the crossing times of Θ = ±β
+    are located to ~1e-15 relative by safeguarded Newton on the closed form. Shapes broadcast;
+    ``dt`` may be negative. See ``flow_exact_events`` for the crossing counts.
+    """
+    th, ph, _, _ = flow_exact_events(theta, phi, t0, dt, p)
+    return th, ph
+
+
+# ---- RK4 with switch location (Sect. 5.2, Fig. 5) -------------------------------------------
+def _rhs(reg, t, th, ph, c: _Consts):
+    """Region-r linear right-hand side (B fixed to the region's branch); in contact the stiffness is
+    2κ(1 + a cos(2πt + ψ)) (a = ``c.kamp``; a = 0: exactly 2κ)."""
+    kt = c.w2 * (1.0 + c.kamp * np.cos(TWO_PI * t + c.kph))
+    k = np.where(reg != FREE, kt, 0.0)
+    f = FOUR_PI * c.delta + np.where(reg == UPPER, kt * c.beta, np.where(reg == LOWER, -kt * c.beta, 0.0))
+    return ph, f - c.delta * ph - k * th + c.eps * np.cos(TWO_PI * t)
+
+
+def _rk4(reg, t, th, ph, h, c: _Consts):
+    """One classical RK4 step of length h (signed) in region ``reg``.
+
+    Returns (θ1, φ1, mθ): mθ = (k1 + 2k2 + 2k3 + k4)/6 of Θ, so θ1 = θ + h·mθ.
+    """
+    a1, b1 = _rhs(reg, t, th, ph, c)
+    a2, b2 = _rhs(reg, t + 0.5 * h, th + 0.5 * h * a1, ph + 0.5 * h * b1, c)
+    a3, b3 = _rhs(reg, t + 0.5 * h, th + 0.5 * h * a2, ph + 0.5 * h * b2, c)
+    a4, b4 = _rhs(reg, t + h, th + h * a3, ph + h * b3, c)
+    mth = (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
+    mph = (b1 + 2.0 * b2 + 2.0 * b3 + b4) / 6.0
+    return th + h * mth, ph + h * mph, mth
+
+
+def _region_of(th, beta):
+    return np.where(th > beta, UPPER, np.where(th < -beta, LOWER, FREE))
+
+
+def flow_rk4(theta, phi, t0, dt, p: GearParams):
+    """RK4 flow map with switch-time location, the scheme of Sect. 5.2 / Fig. 5 of the paper.
+
+    One RK4 step in the current region (its own linear right-hand side); if the end point lies in
+    another region, the switch time τ is found by Newton iteration on τ ↦ Θ_RK4(τ) − (±β) with
+    derivative ≈ Φ_RK4(τ) (safeguarded by the bracket [0, Δt]); RK4 to the switch, then the rest of
+    the step in the new region, again checking for switches. One RK4 step per segment (global
+    order 4). A crossing and return within one step (in-out) is invisible to the end-point test.
+    Start region on Θ = ±β as in ``flow_exact``. Shapes broadcast; dt may be negative.
+
+    Returns
+    -------
+    theta, phi : ndarray
+    """
+    if isinstance(p, GearParams) and p.kappa_amp != 0.0:   # as kernels.flow.flow_step: substeps with k(t)
+        th, ph, _, _ = flow_kt_events(theta, phi, t0, dt, p)
+        return th, ph
+    c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p, closed_form=False)
+    th, ph, _, _ = _rk4_switching(th, ph, t0, dt, c)
+    return th.reshape(shape), ph.reshape(shape)
+
+
+def _rk4_switching(th, ph, t0, dt, c: _Consts):
+    """One RK4 step with switch location on flat arrays (th, ph changed in place); returns (th, ph, n_plus,
+    n_minus), the entries counted in forward time as in ``flow_exact_events``."""
+    n = th.size
+    npl = np.zeros(n, dtype=np.int64)
+    nmi = np.zeros(n, dtype=np.int64)
+    if dt == 0.0 or n == 0:
+        return th, ph, npl, nmi
+    sgn = 1.0 if dt > 0 else -1.0
+    t = np.full(n, t0 - math.floor(t0))
+    rem = np.full(n, abs(dt))
+    reg = start_region(th, ph, t, sgn, c)
+    bad = ~(np.isfinite(th) & np.isfinite(ph))
+    active = ~bad
+    for _ in range(MAX_SEGMENTS):
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        r, ta, tha, pha, S = reg[idx], t[idx], th[idx], ph[idx], rem[idx]
+        th1, ph1, _ = _rk4(r, ta, tha, pha, sgn * S, c)
+        r1 = _region_of(th1, c.beta)
+        sw = r1 != r
+        fin = ~sw
+        th[idx[fin]], ph[idx[fin]] = th1[fin], ph1[fin]
+        rem[idx[fin]] = 0.0
+        active[idx[fin]] = False
+        s_i = np.nonzero(sw)[0]
+        if s_i.size == 0:
+            continue
+        j = idx[s_i]
+        rj, tj, thj, phj, Sj = r[s_i], ta[s_i], tha[s_i], pha[s_i], S[s_i]
+        # boundary crossed: from contact its own; from free the side of the end point
+        bnd = np.where(rj == FREE, np.where(r1[s_i] == UPPER, c.beta, -c.beta),
+                       np.where(rj == UPPER, c.beta, -c.beta))
+        on = thj == bnd  # segment starts on the boundary: root of the mean slope mθ(τ), not of Θ
+
+        def fun(x, rj=rj, tj=tj, thj=thj, phj=phj, bnd=bnd, on=on):
+            th_x, ph_x, m = _rk4(rj, tj, thj, phj, sgn * x, c)
+            xs = np.where(x > 0.0, x, 1.0)
+            g = np.where(on, sgn * m, th_x - bnd)
+            dg = np.where(on, (sgn * ph_x - sgn * m) / xs, sgn * ph_x)
+            return g, dg
+
+        glo = np.where(on, sgn * phj, thj - bnd)
+        ghi, _ = fun(Sj)
+        tau = _rtsafe(fun, np.zeros_like(Sj), Sj, glo, ghi, RK4_XTOL * Sj, RK4_MAXITER)
+        _, ph_s, _ = _rk4(rj, tj, thj, phj, sgn * tau, c)
+        th[j] = bnd
+        ph[j] = ph_s
+        t[j] = tj + sgn * tau
+        rem[j] = Sj - tau
+        r_new = np.where(rj == FREE, np.where(bnd > 0, UPPER, LOWER), FREE)
+        a, b = _entries(sgn, rj, r_new)
+        npl[j] += a
+        nmi[j] += b
+        reg[j] = r_new
+        active[j] = rem[j] > 0.0
+    if active.any():
+        warnings.warn(f"flow_rk4: {int(active.sum())} state(s) needed more than MAX_SEGMENTS = "
+                      f"{MAX_SEGMENTS} segments in one step; returned NaN", RuntimeWarning, stacklevel=2)
+        th[active] = np.nan
+        ph[active] = np.nan
+    th[bad] = np.nan
+    ph[bad] = np.nan
+    return th, ph, npl, nmi
+
+
+def kt_substeps(dt, kappa, kamp) -> int:
+    """Substeps of a step dt with time-varying stiffness: ω_max·h <= KT_OMEGA_H, ω_max = sqrt(2κ(1 + |a|))
+    (kernels.flow.kt_substeps)."""
+    return max(1, int(math.ceil(abs(dt) * math.sqrt(2.0 * kappa * (1.0 + abs(kamp))) / KT_OMEGA_H)))
+
+
+def flow_kt_events(theta, phi, t0, dt, p: GearParams):
+    """Flow with the time-varying mesh stiffness κ(t) = κ(1 + a cos(2πt + ψ)) (a = ``p.kappa_amp``): no closed
+    form exists in contact, so ``kt_substeps`` RK4 steps with switch location (Sect. 5.2) make the step.
+    Returns (theta, phi, n_plus, n_minus) as ``flow_exact_events``."""
+    c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p, closed_form=False)
+    n = kt_substeps(dt, c.kappa, c.kamp)
+    h = dt / n
+    npl = np.zeros(th.size, dtype=np.int64)
+    nmi = np.zeros(th.size, dtype=np.int64)
+    for j in range(n):
+        th, ph, a, b = _rk4_switching(th, ph, t0 + j * h, h, c)
+        npl += a
+        nmi += b
+    return th.reshape(shape), ph.reshape(shape), npl.reshape(shape), nmi.reshape(shape)
+
