@@ -28,6 +28,10 @@ PHI_SERIES = 0.5       # |z| below this: (e^z − 1)/z and (e^z − 1 − z)/z²
 PHI_TERMS = 19         # series of phi2 = Σ_{j=0}^{PHI_TERMS-1} z^j/(j+2)!  (next term 0.5^19/21! < 1e-25)
 SINH_SERIES = 1e-2     # |y| below this: sinh y by its Taylor series (overdamped contact only)
 CERT_MARGIN = 1e-9     # relative safety margin of the no-crossing certificates
+GAP_RTOL = 1e-17       # crossing Newton also stops when the predicted gap after the step, |g''|dx²/2 + |g'''||dx|³/6,
+                       # is below GAP_RTOL·β (10x below the round-off of evaluating the gap itself)
+NEWTON_DXMAX = 1e-5    # ... and that step is below NEWTON_DXMAX · sampling interval (Taylor of Φ to the root exact)
+HERMITE_ITERS = 4      # Newton steps on the cubic Hermite model of the bracket (start guess of the crossing search)
 
 # ---- the paper's RK4 step with switch location (Sect. 5.2, Fig. 5) -----------------------------------
 RK4_MAXITER = 60       # Newton iterations for the RK4 switch time

@@ -29,8 +29,9 @@ import math
 
 import taichi as ti
 
-from taichi_gear.numerics import (CERT_MARGIN, FREE, H_CONTACT, H_FREE, KT_OMEGA_H, LOWER, MAX_SEGMENTS, PHI_SERIES,
-                                  PHI_TERMS, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, UPPER)
+from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, H_CONTACT, H_FREE, HERMITE_ITERS, KT_OMEGA_H, LOWER,
+                                  MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, PHI_TERMS, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER,
+                                  ROOT_XTOL, SINH_SERIES, UPPER)
 
 __all__ = ["flow_exact", "flow_exact_events", "flow_rk4", "flow_kt_events", "flow_events", "kt_substeps", "flow_step",
            "flow_kernel", "flow_events_kernel",
@@ -141,14 +142,15 @@ def _closed_form(reg: ti.i32, tau: ti.f64, th0: ti.f64, ph0: ti.f64, beta: ti.f6
 
 @ti.func
 def _seg_eval(reg: ti.i32, tau: ti.f64, c1: ti.f64, c2: ti.f64, s: ti.f64,
-              delta: ti.f64, eps: ti.f64, K: _K) -> vec3f64:
-    """(q, Φ, dΦ/dt) at signed elapsed time s, as reference.flow.segment_eval."""
+              delta: ti.f64, eps: ti.f64, K: _K) -> vec4f64:
+    """(q, Φ, dΦ/dt, d²Φ/dt²) at signed elapsed time s, as reference.flow.segment_eval and ``_jerk``."""
     t = tau + s
     cf = ti.cos(TWO_PI * t)
     sf = ti.sin(TWO_PI * t)
     q = 0.0
     ph = 0.0
     acc = 0.0
+    jerk = 0.0
     if reg != FREE:
         cs = _cs(K, s)
         E = ti.exp(-K[_GAM] * s)
@@ -159,6 +161,7 @@ def _seg_eval(reg: ti.i32, tau: ti.f64, c1: ti.f64, c2: ti.f64, s: ti.f64,
         q = up + w
         ph = upd + wv
         acc = -delta * ph - K[_W2] * q + eps * cf
+        jerk = -delta * acc - K[_W2] * ph - TWO_PI * eps * sf
     else:
         vp = K[_AF] * cf + K[_BF] * sf
         z = -delta * s
@@ -170,7 +173,8 @@ def _seg_eval(reg: ti.i32, tau: ti.f64, c1: ti.f64, c2: ti.f64, s: ti.f64,
         ip = (ti.sin(half) / PI) * (K[_AF] * ti.cos(m) + K[_BF] * ti.sin(m))
         q = ip + c1 * s * pp[0] + FOUR_PI * delta * s * s * pp[1]
         acc = FOUR_PI * delta - delta * ph + eps * cf
-    return vec3f64([q, ph, acc])
+        jerk = -delta * acc - TWO_PI * eps * sf
+    return vec4f64([q, ph, acc, jerk])
 
 
 @ti.func
@@ -256,16 +260,18 @@ def _rk4(reg: ti.i32, t: ti.f64, th: ti.f64, ph: ti.f64, h: ti.f64, beta: ti.f64
 
 @ti.func
 def _fdf(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64, th0: ti.f64, bnd: ti.f64,
-         sgn: ti.f64, x: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> vec2f64:
-    """(f, df/dx) of the three root problems (mode is compile-time); x = |elapsed time| in the segment.
+         sgn: ti.f64, x: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> vec4f64:
+    """(f, f', f'', f''') in x of the three root problems (mode is compile-time); x = |elapsed time| in the segment.
 
-    _MODE_GAP: Θ − bnd (closed form, a, b = c1, c2), derivative sgn·Φ;
-    _MODE_PHI: Φ (turning point), derivative sgn·dΦ/dt;
+    _MODE_GAP: Θ − bnd (closed form, a, b = c1, c2), derivatives sgn·Φ, dΦ/dt, sgn·d²Φ/dt²;
+    _MODE_PHI: Φ (turning point), derivative sgn·dΦ/dt (f'', f''' = 0: not used);
     _MODE_RK4: Θ_RK4(x) − bnd (a = Φ0), derivative ≈ sgn·Φ_RK4(x); on the boundary (th0 == bnd)
                the mean slope sgn·mθ(x) instead, derivative ≈ sgn·(Φ_RK4 − mθ)/x.
     """
     f = 0.0
     df = 0.0
+    d2f = 0.0
+    d3f = 0.0
     if ti.static(mode == _MODE_RK4):
         r = _rk4(reg, tau, th0, a, sgn * x, beta, delta, eps, K)
         if th0 == bnd:
@@ -280,21 +286,63 @@ def _fdf(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64, th
         if ti.static(mode == _MODE_GAP):
             f = _gap(reg, e[0], th0, 1 if bnd > 0.0 else -1, beta, K)
             df = sgn * e[1]
+            d2f = e[2]
+            d3f = sgn * e[3]
         else:
             f = e[1]
             df = sgn * e[2]
-    return vec2f64([f, df])
+    return vec4f64([f, df, d2f, d3f])
+
+
+@ti.func
+def _hermite_guess(lo: ti.f64, hi: ti.f64, flo: ti.f64, dlo: ti.f64, fhi: ti.f64, dhi: ti.f64) -> ti.f64:
+    """Start of the root search on [lo, hi]: the root of the cubic Hermite model of f from the end values and
+    slopes (reference.flow._hermite_guess).
+
+    With L = hi − lo and u = (x − lo)/L: H(u) = flo + L dlo u + a2 u² + a3 u³, a2 = 3(fhi − flo) − L(2 dlo + dhi),
+    a3 = 2(flo − fhi) + L(dlo + dhi); secant start u = flo/(flo − fhi), then HERMITE_ITERS Newton steps on H,
+    bisecting where a step leaves the bracket of H's sign change. A guess only: the search is safeguarded.
+    """
+    L = hi - lo
+    a1 = L * dlo
+    a2 = 3.0 * (fhi - flo) - L * (2.0 * dlo + dhi)
+    a3 = 2.0 * (flo - fhi) + L * (dlo + dhi)
+    ua = 0.0
+    ub = 1.0
+    u = 0.5
+    if flo != fhi:
+        u = flo / (flo - fhi)
+    if not (u > 0.0 and u < 1.0):
+        u = 0.5
+    for _ in ti.static(range(HERMITE_ITERS)):
+        hv = flo + u * (a1 + u * (a2 + u * a3))
+        hd = a1 + u * (2.0 * a2 + 3.0 * u * a3)
+        if hv * flo > 0.0:
+            ua = u
+        else:
+            ub = u
+        un = u - hv / hd if hd != 0.0 else 0.5 * (ua + ub)
+        if not (un > ua and un < ub):
+            un = 0.5 * (ua + ub)
+        u = un
+    return lo + u * L
 
 
 @ti.func
 def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64, th0: ti.f64, bnd: ti.f64,
-            sgn: ti.f64, lo: ti.f64, hi: ti.f64, flo: ti.f64, fhi: ti.f64, xtol: ti.f64, maxiter: ti.template(),
-            beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> ti.f64:
-    """Safeguarded Newton (rtsafe) on [lo, hi], f(lo)·f(hi) <= 0; control flow of reference.flow._rtsafe.
+            sgn: ti.f64, lo: ti.f64, hi: ti.f64, flo: ti.f64, fhi: ti.f64, x0: ti.f64, xtol: ti.f64, rtol_f: ti.f64,
+            dxmax: ti.f64, maxiter: ti.template(), beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> vec3f64:
+    """Safeguarded Newton (rtsafe) on [lo, hi] from x0, f(lo)·f(hi) <= 0; control flow of reference.flow._rtsafe.
 
+    Stops on f = 0, on a step below xtol, or (``_MODE_GAP`` only) on a Newton step dx <= dxmax whose predicted
+    residual |f''| dx²/2 + |f'''| |dx|³/6 is <= rtol_f. Returns (root x, f'(x), evaluated): f'(x) by the Taylor
+    polynomial f' + f'' Δ + f''' Δ²/2 from the last evaluated point (Δ <= dxmax: exact to rounding);
+    evaluated = 0 where f(lo) or f(hi) was 0 (no evaluation: f' unknown).
     One evaluation site (the funcs are inlined: code size matters for compile time).
     """
     out = hi
+    dfo = 0.0
+    evaluated = 0.0
     if flo == 0.0:
         out = lo
     elif fhi != 0.0:
@@ -303,13 +351,21 @@ def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64,
         if flo > 0.0:
             xl = hi
             xh = lo
-        rts = 0.5 * (lo + hi)
+        rts = x0
         dxold = ti.abs(hi - lo)
         dx = dxold
+        xe = rts
+        f1 = 0.0
+        f2 = 0.0
+        f3 = 0.0
         for it in range(maxiter + 1):
             fd = _fdf(mode, reg, tau, a, b, th0, bnd, sgn, rts, beta, delta, eps, K)
             f = fd[0]
             df = fd[1]
+            xe = rts
+            f1 = df
+            f2 = fd[2]
+            f3 = fd[3]
             if f == 0.0:
                 break
             if f < 0.0:
@@ -330,8 +386,15 @@ def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64,
             dx = dx_new
             if ti.abs(dx) <= xtol:
                 break
+            if ti.static(mode == _MODE_GAP):
+                adx = ti.abs(dx)
+                if (not bis) and adx <= dxmax and (0.5 * ti.abs(f2) + ti.abs(f3) * adx / 6.0) * adx * adx <= rtol_f:
+                    break
         out = rts
-    return out
+        d = out - xe
+        dfo = f1 + d * (f2 + 0.5 * d * f3)
+        evaluated = 1.0
+    return vec3f64([out, dfo, evaluated])
 
 
 @ti.func
@@ -410,6 +473,8 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
             hi = 0.0
             glo = 0.0
             ghi = 0.0
+            dlo = 0.0             # slopes sgn·Φ of the gap at lo, hi (Hermite start of the root search)
+            dhi = 0.0
             bs = 0
             hmax = K[_HC] if reg != FREE else K[_HF]
             ns = ti.max(ti.ceil(rem / hmax), 1.0)
@@ -419,6 +484,7 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
             nsi = ti.cast(ns, ti.i32)
             sp = 0.0
             dp = ph * sgn
+            ap = 0.0              # dΦ/dt at σ_prev (at σ = 0 computed where needed)
             qp = 0.0              # q at σ = 0 (contact: Θ0 − Θ*, free: 0)
             if reg != FREE:
                 qp = th - ((beta if reg > 0 else -beta) + K[_OFF])
@@ -433,8 +499,12 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                     dk = e[1] * sgn
                     bs_k = _outside(reg, e[0], th, beta, K)
                     if dk * dp < 0.0:
-                        se = _rtsafe(_MODE_PHI, reg, tau, c1, c2, th, 0.0, sgn, sp, sk, dp * sgn, e[1],
-                                     ROOT_XTOL * hsamp, ROOT_MAXITER, beta, delta, eps, K)
+                        if k == 1:
+                            ap = eps * ti.cos(TWO_PI * tau) - delta * ph
+                            ap += (-K[_W2] * qp) if reg != FREE else FOUR_PI * delta
+                        x0 = _hermite_guess(sp, sk, dp * sgn, sgn * ap, e[1], sgn * e[2])
+                        se = _rtsafe(_MODE_PHI, reg, tau, c1, c2, th, 0.0, sgn, sp, sk, dp * sgn, e[1], x0,
+                                     ROOT_XTOL * hsamp, 0.0, 0.0, ROOT_MAXITER, beta, delta, eps, K)[0]
                         ee = _seg_eval(reg, tau, c1, c2, sgn * se, delta, eps, K)
                         bs_e = _outside(reg, ee[0], th, beta, K)
                         if bs_e != 0:
@@ -444,6 +514,8 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                             bs = bs_e
                             glo = _gap(reg, qp, th, bs, beta, K)
                             ghi = _gap(reg, ee[0], th, bs, beta, K)
+                            dlo = dp
+                            dhi = sgn * ee[1]
                         elif bs_k != 0:
                             crossed = 1
                             lo = se
@@ -451,6 +523,8 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                             bs = bs_k
                             glo = _gap(reg, ee[0], th, bs, beta, K)
                             ghi = _gap(reg, e[0], th, bs, beta, K)
+                            dlo = sgn * ee[1]
+                            dhi = dk
                     elif bs_k != 0:
                         crossed = 1
                         lo = sp
@@ -458,10 +532,13 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                         bs = bs_k
                         glo = _gap(reg, qp, th, bs, beta, K)
                         ghi = _gap(reg, e[0], th, bs, beta, K)
+                        dlo = dp
+                        dhi = dk
                     if crossed == 1:
                         break
                     sp = sk
                     dp = dk
+                    ap = e[2]
                     qp = e[0]
             if crossed == 1:
                 bnd = beta if bs > 0 else -beta
@@ -474,11 +551,14 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                     glo = 0.0
                 if ghi * interior > 0.0:
                     ghi = 0.0
-                sx = _rtsafe(_MODE_GAP, reg, tau, c1, c2, th, bnd, sgn, lo, hi, glo, ghi,
-                             ROOT_XTOL * hsamp, ROOT_MAXITER, beta, delta, eps, K)
-                ex = _seg_eval(reg, tau, c1, c2, sgn * sx, delta, eps, K)
+                x0 = _hermite_guess(lo, hi, glo, dlo, ghi, dhi)
+                rx = _rtsafe(_MODE_GAP, reg, tau, c1, c2, th, bnd, sgn, lo, hi, glo, ghi, x0, ROOT_XTOL * hsamp,
+                             GAP_RTOL * beta, NEWTON_DXMAX * hsamp, ROOT_MAXITER, beta, delta, eps, K)
+                sx = rx[0]
+                ph = sgn * rx[1]  # Φ at the crossing: Taylor from the last Newton point (exact to rounding)
+                if rx[2] == 0.0:
+                    ph = _seg_eval(reg, tau, c1, c2, sgn * sx, delta, eps, K)[1]
                 th = bnd
-                ph = ex[1]
                 tau += sgn * sx
                 rem = rem - sx
                 r_new = FREE
@@ -551,8 +631,8 @@ def _rk4_switching(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: t
                 bnd = beta if reg == UPPER else -beta
             glo = (sgn * ph) if th == bnd else (th - bnd)
             ghi = (sgn * r[2]) if th == bnd else (r[0] - bnd)     # = _fdf(_MODE_RK4, ..., rem)[0]
-            tau = _rtsafe(_MODE_RK4, reg, t, ph, 0.0, th, bnd, sgn, 0.0, rem, glo, ghi, RK4_XTOL * rem,
-                          RK4_MAXITER, beta, delta, eps, K)
+            tau = _rtsafe(_MODE_RK4, reg, t, ph, 0.0, th, bnd, sgn, 0.0, rem, glo, ghi, 0.5 * rem, RK4_XTOL * rem,
+                          0.0, 0.0, RK4_MAXITER, beta, delta, eps, K)[0]
             rs = _rk4(reg, t, th, ph, sgn * tau, beta, delta, eps, K)
             th = bnd
             ph = rs[1]

@@ -54,9 +54,9 @@ import warnings
 
 import numpy as np
 
-from taichi_gear.numerics import (CERT_MARGIN, FREE, H_CONTACT, H_FREE, KT_OMEGA_H, LOWER, MAX_SEGMENTS, PHI_SERIES,  # noqa: F401
-                                  PHI_TERMS, RESONANCE_RTOL, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL,
-                                  SINH_SERIES, UPPER)
+from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, H_CONTACT, H_FREE, HERMITE_ITERS,  # noqa: F401
+                                  KT_OMEGA_H, LOWER, MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, PHI_TERMS, RESONANCE_RTOL,
+                                  RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, UPPER)
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = [
@@ -230,28 +230,76 @@ def start_region(theta, phi, tau, sgn, c: _Consts):
     return reg.astype(np.int64)
 
 
-def _rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter):
+def _jerk(reg, t, ph, acc, c: _Consts):
+    """d²Φ/dt² of the region's linear dynamics at phase t from (Φ, dΦ/dt) there (the kernel's ``_seg_eval``[3]):
+    contact −δ Φ' − 2κ Φ − 2πε sin 2πt, free −δ Φ' − 2πε sin 2πt."""
+    k = np.where(np.asarray(reg) != FREE, c.w2, 0.0)
+    return -c.delta * acc - k * ph - TWO_PI * c.eps * np.sin(TWO_PI * np.asarray(t, dtype=float))
+
+
+def _hermite_guess(lo, hi, flo, dlo, fhi, dhi):
+    """Start of the root search on [lo, hi]: root of the cubic Hermite model of f from the end values and slopes.
+
+    With L = hi − lo and u = (x − lo)/L: H(u) = flo + L dlo u + a2 u² + a3 u³, a2 = 3(fhi − flo) − L(2 dlo + dhi),
+    a3 = 2(flo − fhi) + L(dlo + dhi); secant start u = flo/(flo − fhi), then HERMITE_ITERS Newton steps on H,
+    bisecting where a step leaves the bracket of H's sign change. A guess only: the search is safeguarded.
+    """
+    L = hi - lo
+    a1 = L * dlo
+    a2 = 3.0 * (fhi - flo) - L * (2.0 * dlo + dhi)
+    a3 = 2.0 * (flo - fhi) + L * (dlo + dhi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.where(flo != fhi, flo / np.where(flo != fhi, flo - fhi, 1.0), 0.5)
+        u = np.where((u > 0.0) & (u < 1.0), u, 0.5)
+        ua = np.zeros_like(u)
+        ub = np.ones_like(u)
+        for _ in range(HERMITE_ITERS):
+            hv = flo + u * (a1 + u * (a2 + u * a3))
+            hd = a1 + u * (2.0 * a2 + 3.0 * u * a3)
+            same = hv * flo > 0.0
+            ua = np.where(same, u, ua)
+            ub = np.where(same, ub, u)
+            un = np.where(hd != 0.0, u - hv / np.where(hd != 0.0, hd, 1.0), 0.5 * (ua + ub))
+            u = np.where((un > ua) & (un < ub), un, 0.5 * (ua + ub))
+    return lo + u * L
+
+
+def _rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter, x0=None, rtol_f=None, dxmax=None):
     """Safeguarded Newton (Numerical Recipes ``rtsafe``), vectorised; f(lo)·f(hi) <= 0.
 
-    ``fun(x) -> (f, df)``. Starts at the midpoint; each evaluation narrows the bracket; a Newton
-    step leaving the bracket or not halving it becomes a bisection; stops on f = 0, on a step
-    below ``xtol`` (then the error is ~ step², Newton being quadratic), or after ``maxiter``
-    steps. Same control flow per element as the kernel's scalar version.
+    ``fun(x) -> (f, f')`` or, with ``rtol_f``, ``(f, f', f'', f''')``. Starts at ``x0`` (default: the
+    midpoint); each evaluation narrows the bracket; a Newton step leaving the bracket or not halving it
+    becomes a bisection; stops on f = 0, on a step below ``xtol`` (then the error is ~ step², Newton being
+    quadratic), with ``rtol_f`` also on a Newton step dx <= ``dxmax`` whose predicted residual
+    |f''| dx²/2 + |f'''| |dx|³/6 is <= ``rtol_f``, or after ``maxiter`` steps. Returns (x, f'(x), evaluated):
+    f'(x) by the Taylor polynomial f' + f'' Δ + f''' Δ²/2 from the last evaluated point; evaluated False where
+    f(lo) or f(hi) was 0 (nothing evaluated). Same control flow per element as the kernel's scalar version.
     """
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
     out = np.where(flo == 0.0, lo, hi)
     done = (flo == 0.0) | (fhi == 0.0)
+    evaluated = ~done
     xl = np.where(flo < 0.0, lo, hi)
     xh = np.where(flo < 0.0, hi, lo)
-    rts = 0.5 * (lo + hi)
+    rts = 0.5 * (lo + hi) if x0 is None else np.asarray(x0, dtype=float).copy()
     dxold = np.abs(hi - lo)
     dx = dxold.copy()
+    xe = rts.copy()
+    f1 = np.zeros_like(rts)
+    f2 = np.zeros_like(rts)
+    f3 = np.zeros_like(rts)
     for it in range(maxiter + 1):
         act = ~done
         if not act.any():
             break
-        f, df = fun(rts)
+        r = fun(rts)
+        f, df = r[0], r[1]
+        xe = np.where(act, rts, xe)
+        f1 = np.where(act, df, f1)
+        if rtol_f is not None:
+            f2 = np.where(act, r[2], f2)
+            f3 = np.where(act, r[3], f3)
         hit = act & (f == 0.0)
         out = np.where(hit, rts, out)
         done = done | hit
@@ -267,11 +315,22 @@ def _rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter):
         dxold = np.where(act, dx, dxold)
         dx = np.where(act, dx_new, dx)
         rts = np.where(act, rts_new, rts)
-        conv = act & (np.abs(dx) <= xtol)
+        adx = np.abs(dx)
+        conv = act & (adx <= xtol)
+        if rtol_f is not None:
+            conv = conv | (act & ~bis & (adx <= dxmax) & ((0.5 * np.abs(f2) + np.abs(f3) * adx / 6.0) * adx * adx <= rtol_f))
         done = done | conv
         out = np.where(conv, rts, out)
     out = np.where(done, out, rts)  # not converged in maxiter: last iterate (inside the bracket)
-    return out
+    d = out - xe
+    return out, f1 + d * (f2 + 0.5 * d * f3), evaluated
+
+
+def _start_acc(reg, th0, ph0, tau, c: _Consts):
+    """dΦ/dt of a segment's start state (Θ0, Φ0) at phase tau in region ``reg``."""
+    thstar = np.where(np.asarray(reg) > 0, c.beta, -c.beta) + c.off
+    force = np.where(np.asarray(reg) != FREE, -c.w2 * (th0 - thstar), FOUR_PI * c.delta)
+    return c.eps * np.cos(TWO_PI * tau) - c.delta * ph0 + force
 
 
 def _outside(reg, q, th0, c: _Consts):
@@ -361,7 +420,13 @@ def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts):
                 _, f, a = segment_eval(re, te, c1e, c2e, sgn * x, c)
                 return f, sgn * a
 
-            se = _rtsafe(fphi, sp[e], sk[e], d_prev[act][e] * sgn, phk[e], ROOT_XTOL * h[act][e], ROOT_MAXITER)
+            # Hermite start from Φ and its slope sgn·dΦ/dt at both ends (at σ = 0 from the start state, as the kernel)
+            _, alo = fphi(sp[e])
+            alo = np.where(sp[e] == 0.0, sgn * _start_acc(re, t0a[e], ph[act][e], te, c), alo)
+            _, ahi = fphi(sk[e])
+            x0 = _hermite_guess(sp[e], sk[e], d_prev[act][e] * sgn, alo, phk[e], ahi)
+            se, _, _ = _rtsafe(fphi, sp[e], sk[e], d_prev[act][e] * sgn, phk[e], ROOT_XTOL * h[act][e], ROOT_MAXITER,
+                               x0=x0)
             qe, _, _ = segment_eval(re, te, c1e, c2e, sgn * se, c)
             out_e, bs_e = _outside(re, qe, t0a[e], c)
             # turning point outside: crossing in [σ_prev, σ_e]; else crossing (if any) in [σ_e, σ_k]
@@ -386,17 +451,21 @@ def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts):
         rx, tx, c1x, c2x, t0x, bx = reg[x], tau[x], c1[x], c2[x], th[x], bsign[x]
 
         def fgap(s, rx=rx, tx=tx, c1x=c1x, c2x=c2x, t0x=t0x, bx=bx):
-            q, f, _ = segment_eval(rx, tx, c1x, c2x, sgn * s, c)
-            return _gap(rx, q, t0x, bx, c), sgn * f
+            q, f, a = segment_eval(rx, tx, c1x, c2x, sgn * s, c)
+            return _gap(rx, q, t0x, bx, c), sgn * f, a, sgn * _jerk(rx, tx + sgn * s, f, a, c)
 
-        glo, _ = fgap(lo[x])
-        ghi, _ = fgap(hi[x])
+        glo, dlo, _, _ = fgap(lo[x])
+        ghi, dhi, _, _ = fgap(hi[x])
+        dlo = np.where(lo[x] == 0.0, sgn * ph[x], dlo)   # at σ = 0 the start state's Φ (as the kernel)
         # the bracket ends carry the interior/exterior signs by construction; enforce them exactly
         interior = np.where(rx == UPPER, 1.0, np.where(rx == LOWER, -1.0, -bx.astype(float)))
         glo = np.where(glo * interior < 0.0, 0.0, glo)
         ghi = np.where(ghi * interior > 0.0, 0.0, ghi)
-        sx = _rtsafe(fgap, lo[x], hi[x], glo, ghi, ROOT_XTOL * h[x], ROOT_MAXITER)
-        _, phx, _ = segment_eval(rx, tx, c1x, c2x, sgn * sx, c)
+        x0 = _hermite_guess(lo[x], hi[x], glo, dlo, ghi, dhi)
+        sx, dfx, ev = _rtsafe(fgap, lo[x], hi[x], glo, ghi, ROOT_XTOL * h[x], ROOT_MAXITER, x0=x0,
+                              rtol_f=GAP_RTOL * c.beta, dxmax=NEWTON_DXMAX * h[x])
+        # Φ at the crossing: Taylor from the last Newton point (exact to rounding); evaluated where none was
+        phx = np.where(ev, sgn * dfx, segment_eval(rx, tx, c1x, c2x, sgn * sx, c)[1])
         th_new[x] = bx * c.beta
         ph_new[x] = phx
         elapsed[x] = sx
@@ -629,7 +698,7 @@ def _rk4_switching(th, ph, t0, dt, c: _Consts):
 
         glo = np.where(on, sgn * phj, thj - bnd)
         ghi, _ = fun(Sj)
-        tau = _rtsafe(fun, np.zeros_like(Sj), Sj, glo, ghi, RK4_XTOL * Sj, RK4_MAXITER)
+        tau, _, _ = _rtsafe(fun, np.zeros_like(Sj), Sj, glo, ghi, RK4_XTOL * Sj, RK4_MAXITER)
         _, ph_s, _ = _rk4(rj, tj, thj, phj, sgn * tau, c)
         th[j] = bnd
         ph[j] = ph_s
