@@ -71,12 +71,13 @@ def crossing_groups(kf, p, n_paths, dt=0.01, burn=100, keep=20, seed=3):
     return out
 
 
-def grazing_states(p, n, rng):
-    """Starts on Θ = ±β with |Φ| in 1e-12 .. 1e-6 (both signs) and starts just inside contact at rest."""
+def grazing_states(p, n, rng, lo=-10, hi=-6):
+    """Grazing starts: half on Θ = ±β with |Φ| log-uniform in 10^lo .. 10^hi (both signs), half just inside
+    contact (Θ = ±(β + 10^-14 .. 10^-6)) nearly at rest (Φ ~ N(0, 1e-6)). Below |Φ| ~ 1e-10 a start on ±β
+    moving in makes an excursion shallower than Φ²/(2Φ') ~ 1e-18 ≈ 1e-15 β: below the round-off of the gap."""
     m = n // 2
-    sgn = rng.choice([-1.0, 1.0], m)
-    th_b = sgn * p.beta
-    ph_b = rng.choice([-1.0, 1.0], m) * 10.0 ** rng.uniform(-12, -6, m)
+    th_b = rng.choice([-1.0, 1.0], m) * p.beta
+    ph_b = rng.choice([-1.0, 1.0], m) * 10.0 ** rng.uniform(lo, hi, m)
     th_c = rng.choice([-1.0, 1.0], n - m) * (p.beta + 10.0 ** rng.uniform(-14, -6, n - m))
     ph_c = rng.normal(0.0, 1e-6, n - m)
     return np.concatenate([th_b, th_c]), np.concatenate([ph_b, ph_c])
@@ -133,8 +134,12 @@ def main(argv=None):
         run_kernel(mod, TH[:10], PH[:10], 0.3, 0.01, p)
 
     if not a.check_only:
-        print("  timings: best of %d, ns per state (wall, %s threads)" % (a.repeats, "all"))
-        cases = [("(a) crossing steps, dt=0.01", [(t0, x, y, 0.01) for t0, x, y, _, _ in groups]),
+        print("  timings: best of %d, ns per state (wall, all threads; crossing groups tiled to >= 8192 states)"
+              % a.repeats)
+        def tile(x, n=8192):                                        # amortise the kernel launch (~30 us)
+            return np.tile(x, max(1, -(-n // max(x.size, 1))))
+
+        cases = [("(a) crossing steps, dt=0.01", [(t0, tile(x), tile(y), 0.01) for t0, x, y, _, _ in groups]),
                  ("(b) non-crossing steps, dt=0.01", [(t0, x, y, 0.01) for t0, _, _, x, y in groups[:4]]),
                  ("(c) PI grid 256x128, dt=+0.25", [(0.37, TH, PH, 0.25)]),
                  ("(c) PI grid 256x128, dt=-0.25", [(0.37, TH, PH, -0.25)])]
@@ -149,23 +154,38 @@ def main(argv=None):
     print("  equality, new vs old (kernel):")
     rng = np.random.default_rng(7)
     gth, gph = grazing_states(p, 20000, rng)
+    sth, sph = grazing_states(p, 4000, rng, -13, -10)
     checks = [("MC crossing steps, dt=0.01", [(t0, x, y, 0.01) for t0, x, y, _, _ in groups])]
     for dt in (0.25, -0.25, 1.0):
         checks.append((f"PI grid, dt={dt:+g}", [(0.37, TH, PH, dt)]))
     for dt in (0.01, 0.25, -0.25, 1.0):
         checks.append((f"grazing on/near ±beta, dt={dt:+g}", [(0.81, gth, gph, dt)]))
+    n_main = len(checks)
+    for dt in (0.01, -0.25):
+        checks.append((f"sub-round-off graze, dt={dt:+g}", [(0.81, sth, sph, dt)]))
     worst = [0.0, 0.0, 0]
     total = 0
-    for name, work in checks:
+    rf_old = load_legacy("reference")
+    for j, (name, work) in enumerate(checks):
+        if j == n_main:
+            print(f"  kernel: {total} states, worst max|dTheta|/beta {worst[0]:.1e}, max|dPhi| rel {worst[1]:.1e}, "
+                  f"{worst[2]} differing counts")
+            print("  sub-round-off grazes (on ±beta, |Phi0| 1e-13 .. 1e-10: excursion depth < round-off of the gap; "
+                  "the old kernel and the old twin disagree there too):")
         new = [np.concatenate(z) for z in zip(*[run_kernel(kf_new, x, y, t0, dt, p) for t0, x, y, dt in work])]
         old = [np.concatenate(z) for z in zip(*[run_kernel(kf_old, x, y, t0, dt, p) for t0, x, y, dt in work])]
         r = compare(name, new, old, p)
-        worst = [max(worst[0], r[0]), max(worst[1], r[1]), worst[2] + r[2]]
-        total += new[0].size
-    print(f"  kernel: {total} states, worst max|dTheta|/beta {worst[0]:.1e}, max|dPhi| rel {worst[1]:.1e}, "
-          f"{worst[2]} differing counts")
+        if j < n_main:
+            worst = [max(worst[0], r[0]), max(worst[1], r[1]), worst[2] + r[2]]
+            total += new[0].size
+        if name.startswith(("grazing", "sub-round-off")):         # count noise baseline: old kernel vs old twin
+            t0, x, y, dt = work[0]
+            ot = rf_old.flow_exact_events(x, y, t0, dt, p)
+            nd_old = int(np.sum((ot[2] != old[2]) | (ot[3] != old[3])))
+            nd_new = int(np.sum((ot[2] != new[2]) | (ot[3] != new[3])))
+            print(f"    counts vs the old numpy twin (the spec): old kernel {nd_old} differ, "
+                  f"new kernel {nd_new} differ")
     if not a.skip_twin:
-        rf_old = load_legacy("reference")
         print("  equality, new vs old (numpy twin) and new twin vs new kernel, on a subsample:")
         for name, work in checks:
             t0, x, y, dt = work[0] if len(work) == 1 else (work[0][0], work[0][1], work[0][2], work[0][3])

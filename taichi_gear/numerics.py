@@ -26,12 +26,21 @@ ROOT_XTOL = 1e-13      # stop when the Newton step < ROOT_XTOL · sampling inter
 RESONANCE_RTOL = 1e-12 # (ω²−Ω²)² + (δΩ)² below this · (ω²+Ω²)² : forcing resonant with the contact oscillator
 PHI_SERIES = 0.5       # |z| below this: (e^z − 1)/z and (e^z − 1 − z)/z² by Taylor series
 PHI_TERMS = 19         # series of phi2 = Σ_{j=0}^{PHI_TERMS-1} z^j/(j+2)!  (next term 0.5^19/21! < 1e-25)
+PHI_SMALL = 1e-2       # |z| below this: the same series with PHI_TERMS_SMALL terms
+PHI_TERMS_SMALL = 8    # (next term 1e-16/10! < 1e-22)
+SINCOS_SERIES = 0.25   # |x| below this: sin x, cos x (phases πs, ω_d s of a segment point) by Taylor polynomials
+EXP_SERIES = 1e-3      # |x| below this: e^x (contact decay e^{−γs}) by its Taylor polynomial, degree 6 (error < 1e-25)
 SINH_SERIES = 1e-2     # |y| below this: sinh y by its Taylor series (overdamped contact only)
 CERT_MARGIN = 1e-9     # relative safety margin of the no-crossing certificates
-GAP_RTOL = 1e-17       # crossing Newton also stops when the predicted gap after the step, |g''|dx²/2 + |g'''||dx|³/6,
-                       # is below GAP_RTOL·β (10x below the round-off of evaluating the gap itself)
+GRAZE_RTOL = 1e-14     # a turning point outside its region by less than GRAZE_RTOL·β (round-off of the gap, up to
+                       # ~1e-15 β) is a graze counted as inside: no sub-round-off excursion, no chatter of empty segments
+TAIL_RTOL = 1e-15      # after a crossing, a rest of the step below TAIL_RTOL·|Δt| (the round-off of summing the
+                       # segment times) is not integrated: the step ends on the crossing (no chatter of empty segments)
+GAP_RTOL = 1e-17       # crossing Newton also stops when the predicted gap after the step, r = |g''|dx²/2 + |g'''||dx|³/6,
+                       # is below GAP_RTOL·β (10x below the round-off of the gap) and r/|g'| below ROOT_XTOL·h
 NEWTON_DXMAX = 1e-5    # ... and that step is below NEWTON_DXMAX · sampling interval (Taylor of Φ to the root exact)
-HERMITE_ITERS = 4      # Newton steps on the cubic Hermite model of the bracket (start guess of the crossing search)
+HERMITE_ITERS = 5      # Newton steps on the quintic Hermite model of the bracket (start guess of the crossing search)
+HERMITE_UTOL = 1e-9    # ... until a step is below this (relative to the bracket); the true Newton fixes the rest
 
 # ---- the paper's RK4 step with switch location (Sect. 5.2, Fig. 5) -----------------------------------
 RK4_MAXITER = 60       # Newton iterations for the RK4 switch time

@@ -2,7 +2,8 @@
 
 Same algorithms, same tuning constants (both import ``taichi_gear.numerics``), same
 conventions; see that module's docstring for the closed forms of eq. (11) in the three regions of
-eq. (3), the crossing search, the start-on-boundary rule and the forward-time counting of entries.
+eq. (3), the crossing search (and what makes a crossing cheap: Hermite start, residual stop, Taylor Φ,
+carried phase, ``kernels.elementary``), the start-on-boundary rule and the forward-time counting of entries.
 All arguments are plain f64 scalars, so the funcs can be called from any ``@ti.kernel``:
 
     flow_exact(th, ph, t0, dt, beta, delta, eps, kappa)         -> vec2f64 (Θ, Φ) at t0 + dt
@@ -29,9 +30,10 @@ import math
 
 import taichi as ti
 
-from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, H_CONTACT, H_FREE, HERMITE_ITERS, KT_OMEGA_H, LOWER,
-                                  MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, PHI_TERMS, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER,
-                                  ROOT_XTOL, SINH_SERIES, UPPER)
+from taichi_gear.kernels.elementary import _exp_small, _hermite_guess, _phi12, _sincos, _sinh, vec2f64  # noqa: F401
+from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CONTACT, H_FREE, KT_OMEGA_H, LOWER,
+                                  MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER,
+                                  ROOT_XTOL, TAIL_RTOL, UPPER)
 
 __all__ = ["flow_exact", "flow_exact_events", "flow_rk4", "flow_kt_events", "flow_events", "kt_substeps", "flow_step",
            "flow_kernel", "flow_events_kernel",
@@ -45,10 +47,7 @@ FOUR_PI = 4.0 * math.pi
 PI = math.pi
 # root-finding modes of _fdf
 _MODE_GAP, _MODE_PHI, _MODE_RK4 = 0, 1, 2
-# coefficients 1/k! of the phi2 series, k = 2 .. PHI_TERMS + 1
-_INV_FACT = [1.0 / math.factorial(k) for k in range(PHI_TERMS + 2)]
 
-vec2f64 = ti.types.vector(2, ti.f64)
 vec3f64 = ti.types.vector(3, ti.f64)
 vec4f64 = ti.types.vector(4, ti.f64)
 # derived constants (reference.flow._Consts), one vector
@@ -80,32 +79,10 @@ def _consts(beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64) -> _K:
 
 
 @ti.func
-def _phi12(z: ti.f64) -> vec2f64:
-    """(phi1, phi2) = ((e^z − 1)/z, (e^z − 1 − z)/z²), as reference.flow._phi12."""
-    p1 = 0.0
-    p2 = 0.0
-    if ti.abs(z) < PHI_SERIES:
-        s2 = _INV_FACT[PHI_TERMS + 1]
-        for k in ti.static(range(PHI_TERMS, 1, -1)):
-            s2 = s2 * z + _INV_FACT[k]
-        p1 = 1.0 + z * s2
-        p2 = s2
-    else:
-        p1 = (ti.exp(z) - 1.0) / z
-        p2 = (p1 - 1.0) / z
-    return vec2f64([p1, p2])
-
-
-@ti.func
-def _sinh(y: ti.f64) -> ti.f64:
-    r = 0.0
-    if ti.abs(y) < SINH_SERIES:
-        y2 = y * y
-        r = y * (1.0 + y2 / 6.0 * (1.0 + y2 / 20.0 * (1.0 + y2 / 42.0)))
-    else:
-        e = ti.exp(y)
-        r = 0.5 * (e - 1.0 / e)
-    return r
+def _advance_phase(ct: ti.f64, st: ti.f64, s: ti.f64) -> vec2f64:
+    """(cos 2π(τ+s), sin 2π(τ+s)) from (cos 2πτ, sin 2πτ) by angle addition (reference.flow._advance_phase)."""
+    sc = _sincos(TWO_PI * s)
+    return vec2f64([ct * sc[1] - st * sc[0], st * sc[1] + ct * sc[0]])
 
 
 @ti.func
@@ -113,8 +90,9 @@ def _cs(K: _K, s: ti.f64) -> vec2f64:
     C = 1.0
     S = s
     if K[_DISC] < 0.0:
-        C = ti.cos(K[_WD] * s)
-        S = ti.sin(K[_WD] * s) / K[_WD]
+        sc = _sincos(K[_WD] * s)
+        C = sc[1]
+        S = sc[0] / K[_WD]
     elif K[_DISC] > 0.0:
         e = ti.exp(K[_WD] * s)
         C = 0.5 * (e + 1.0 / e)
@@ -123,10 +101,8 @@ def _cs(K: _K, s: ti.f64) -> vec2f64:
 
 
 @ti.func
-def _closed_form(reg: ti.i32, tau: ti.f64, th0: ti.f64, ph0: ti.f64, beta: ti.f64, K: _K) -> vec2f64:
-    """(c1, c2) of a segment, as reference.flow.closed_form."""
-    cf = ti.cos(TWO_PI * tau)
-    sf = ti.sin(TWO_PI * tau)
+def _closed_form(reg: ti.i32, cf: ti.f64, sf: ti.f64, th0: ti.f64, ph0: ti.f64, beta: ti.f64, K: _K) -> vec2f64:
+    """(c1, c2) of a segment starting at phase τ, cf = cos 2πτ, sf = sin 2πτ, as reference.flow.closed_form."""
     c1 = 0.0
     c2 = 0.0
     if reg != FREE:
@@ -141,19 +117,26 @@ def _closed_form(reg: ti.i32, tau: ti.f64, th0: ti.f64, ph0: ti.f64, beta: ti.f6
 
 
 @ti.func
-def _seg_eval(reg: ti.i32, tau: ti.f64, c1: ti.f64, c2: ti.f64, s: ti.f64,
+def _seg_eval(reg: ti.i32, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, s: ti.f64,
               delta: ti.f64, eps: ti.f64, K: _K) -> vec4f64:
-    """(q, Φ, dΦ/dt, d²Φ/dt²) at signed elapsed time s, as reference.flow.segment_eval and ``_jerk``."""
-    t = tau + s
-    cf = ti.cos(TWO_PI * t)
-    sf = ti.sin(TWO_PI * t)
+    """(q, Φ, dΦ/dt, d²Φ/dt²) at signed elapsed time s of a segment starting at phase τ, ct = cos 2πτ,
+    st = sin 2πτ (carried from segment to segment, ``_advance_phase``), as reference.flow.segment_eval and ``_jerk``.
+
+    The forcing phases from one sincos of πs by angle addition (reference.flow._phases)."""
+    sch = _sincos(PI * s)
+    sh = sch[0]
+    ch = sch[1]
+    c2s = 1.0 - 2.0 * sh * sh             # cos 2πs
+    s2s = 2.0 * sh * ch                   # sin 2πs
+    cf = ct * c2s - st * s2s              # cos 2π(τ + s)
+    sf = st * c2s + ct * s2s
     q = 0.0
     ph = 0.0
     acc = 0.0
     jerk = 0.0
     if reg != FREE:
         cs = _cs(K, s)
-        E = ti.exp(-K[_GAM] * s)
+        E = _exp_small(-K[_GAM] * s)
         w = E * (c1 * cs[0] + (c2 + K[_GAM] * c1) * cs[1])
         wv = E * (c2 * cs[0] - (K[_W2] * c1 + K[_GAM] * c2) * cs[1])
         up = K[_AC] * cf + K[_BC] * sf
@@ -166,11 +149,11 @@ def _seg_eval(reg: ti.i32, tau: ti.f64, c1: ti.f64, c2: ti.f64, s: ti.f64,
         vp = K[_AF] * cf + K[_BF] * sf
         z = -delta * s
         pp = _phi12(z)
-        e = ti.exp(z)
+        e = 1.0 + z * pp[0] if ti.abs(z) < PHI_SERIES else ti.exp(z)     # e^z = 1 + z phi1(z)
         ph = vp + e * c1 + FOUR_PI * delta * s * pp[0]
-        half = PI * s
-        m = TWO_PI * (tau + 0.5 * s)
-        ip = (ti.sin(half) / PI) * (K[_AF] * ti.cos(m) + K[_BF] * ti.sin(m))
+        cm = ct * ch - st * sh            # cos 2π(τ + s/2)
+        sm = st * ch + ct * sh
+        ip = (sh / PI) * (K[_AF] * cm + K[_BF] * sm)
         q = ip + c1 * s * pp[0] + FOUR_PI * delta * s * s * pp[1]
         acc = FOUR_PI * delta - delta * ph + eps * cf
         jerk = -delta * acc - TWO_PI * eps * sf
@@ -180,21 +163,22 @@ def _seg_eval(reg: ti.i32, tau: ti.f64, c1: ti.f64, c2: ti.f64, s: ti.f64,
 @ti.func
 def _start_region(th: ti.f64, ph: ti.f64, tau: ti.f64, sgn: ti.f64,
                   beta: ti.f64, delta: ti.f64, eps: ti.f64) -> ti.i32:
-    acc = FOUR_PI * delta - delta * ph + eps * ti.cos(TWO_PI * tau)
     d = ph * sgn
     reg = FREE
     if th > beta:
         reg = UPPER
     elif th < -beta:
         reg = LOWER
-    if th == beta:
-        up_on = (d > 0.0) if d != 0.0 else (acc > 0.0)
-        if up_on:
-            reg = UPPER
-    if th == -beta:
-        lo_on = (d < 0.0) if d != 0.0 else (acc < 0.0)
-        if lo_on:
-            reg = LOWER
+    elif ti.abs(th) == beta:     # on the boundary: where it moves to (the acceleration only here: one cos)
+        acc = FOUR_PI * delta - delta * ph + eps * ti.cos(TWO_PI * tau)
+        if th == beta:
+            up_on = (d > 0.0) if d != 0.0 else (acc > 0.0)
+            if up_on:
+                reg = UPPER
+        else:
+            lo_on = (d < 0.0) if d != 0.0 else (acc < 0.0)
+            if lo_on:
+                reg = LOWER
     return reg
 
 
@@ -259,7 +243,8 @@ def _rk4(reg: ti.i32, t: ti.f64, th: ti.f64, ph: ti.f64, h: ti.f64, beta: ti.f64
 
 
 @ti.func
-def _fdf(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64, th0: ti.f64, bnd: ti.f64,
+def _fdf(mode: ti.template(), reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, a: ti.f64, b: ti.f64, th0: ti.f64,
+         bnd: ti.f64,
          sgn: ti.f64, x: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> vec4f64:
     """(f, f', f'', f''') in x of the three root problems (mode is compile-time); x = |elapsed time| in the segment.
 
@@ -282,7 +267,7 @@ def _fdf(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64, th
             f = r[0] - bnd
             df = sgn * r[1]
     else:
-        e = _seg_eval(reg, tau, a, b, sgn * x, delta, eps, K)
+        e = _seg_eval(reg, ct, st, a, b, sgn * x, delta, eps, K)
         if ti.static(mode == _MODE_GAP):
             f = _gap(reg, e[0], th0, 1 if bnd > 0.0 else -1, beta, K)
             df = sgn * e[1]
@@ -295,47 +280,16 @@ def _fdf(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64, th
 
 
 @ti.func
-def _hermite_guess(lo: ti.f64, hi: ti.f64, flo: ti.f64, dlo: ti.f64, fhi: ti.f64, dhi: ti.f64) -> ti.f64:
-    """Start of the root search on [lo, hi]: the root of the cubic Hermite model of f from the end values and
-    slopes (reference.flow._hermite_guess).
-
-    With L = hi − lo and u = (x − lo)/L: H(u) = flo + L dlo u + a2 u² + a3 u³, a2 = 3(fhi − flo) − L(2 dlo + dhi),
-    a3 = 2(flo − fhi) + L(dlo + dhi); secant start u = flo/(flo − fhi), then HERMITE_ITERS Newton steps on H,
-    bisecting where a step leaves the bracket of H's sign change. A guess only: the search is safeguarded.
-    """
-    L = hi - lo
-    a1 = L * dlo
-    a2 = 3.0 * (fhi - flo) - L * (2.0 * dlo + dhi)
-    a3 = 2.0 * (flo - fhi) + L * (dlo + dhi)
-    ua = 0.0
-    ub = 1.0
-    u = 0.5
-    if flo != fhi:
-        u = flo / (flo - fhi)
-    if not (u > 0.0 and u < 1.0):
-        u = 0.5
-    for _ in ti.static(range(HERMITE_ITERS)):
-        hv = flo + u * (a1 + u * (a2 + u * a3))
-        hd = a1 + u * (2.0 * a2 + 3.0 * u * a3)
-        if hv * flo > 0.0:
-            ua = u
-        else:
-            ub = u
-        un = u - hv / hd if hd != 0.0 else 0.5 * (ua + ub)
-        if not (un > ua and un < ub):
-            un = 0.5 * (ua + ub)
-        u = un
-    return lo + u * L
-
-
-@ti.func
-def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64, th0: ti.f64, bnd: ti.f64,
+def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, a: ti.f64, b: ti.f64, th0: ti.f64,
+            bnd: ti.f64,
             sgn: ti.f64, lo: ti.f64, hi: ti.f64, flo: ti.f64, fhi: ti.f64, x0: ti.f64, xtol: ti.f64, rtol_f: ti.f64,
             dxmax: ti.f64, maxiter: ti.template(), beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> vec3f64:
     """Safeguarded Newton (rtsafe) on [lo, hi] from x0, f(lo)·f(hi) <= 0; control flow of reference.flow._rtsafe.
 
     Stops on f = 0, on a step below xtol, or (``_MODE_GAP`` only) on a Newton step dx <= dxmax whose predicted
-    residual |f''| dx²/2 + |f'''| |dx|³/6 is <= rtol_f. Returns (root x, f'(x), evaluated): f'(x) by the Taylor
+    residual r = |f''| dx²/2 + |f'''| |dx|³/6 is <= rtol_f and whose predicted next step r/|f'| is <= xtol
+    (the root then is as accurate as after the step that the xtol rule alone would still take).
+    Returns (root x, f'(x), evaluated): f'(x) by the Taylor
     polynomial f' + f'' Δ + f''' Δ²/2 from the last evaluated point (Δ <= dxmax: exact to rounding);
     evaluated = 0 where f(lo) or f(hi) was 0 (no evaluation: f' unknown).
     One evaluation site (the funcs are inlined: code size matters for compile time).
@@ -359,7 +313,7 @@ def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64,
         f2 = 0.0
         f3 = 0.0
         for it in range(maxiter + 1):
-            fd = _fdf(mode, reg, tau, a, b, th0, bnd, sgn, rts, beta, delta, eps, K)
+            fd = _fdf(mode, reg, tau, ct, st, a, b, th0, bnd, sgn, rts, beta, delta, eps, K)
             f = fd[0]
             df = fd[1]
             xe = rts
@@ -388,7 +342,8 @@ def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, a: ti.f64, b: ti.f64,
                 break
             if ti.static(mode == _MODE_GAP):
                 adx = ti.abs(dx)
-                if (not bis) and adx <= dxmax and (0.5 * ti.abs(f2) + ti.abs(f3) * adx / 6.0) * adx * adx <= rtol_f:
+                res = (0.5 * ti.abs(f2) + ti.abs(f3) * adx / 6.0) * adx * adx
+                if (not bis) and adx <= dxmax and res <= rtol_f and res <= xtol * ti.abs(f1):
                     break
         out = rts
         d = out - xe
@@ -462,9 +417,11 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
         tau = t0 - ti.floor(t0)
         rem = ti.abs(dt)
         reg = _start_region(th, ph, tau, sgn, beta, delta, eps)
+        ct = ti.cos(TWO_PI * tau)       # forcing phase cos 2πτ, sin 2πτ of the segment start
+        st = ti.sin(TWO_PI * tau)
         active = 1
         for _seg in range(MAX_SEGMENTS):
-            c = _closed_form(reg, tau, th, ph, beta, K)
+            c = _closed_form(reg, ct, st, th, ph, beta, K)
             c1 = c[0]
             c2 = c[1]
             cert = _certified(reg, th, ph, c1, c2, rem, sgn, beta, delta, K)
@@ -473,8 +430,10 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
             hi = 0.0
             glo = 0.0
             ghi = 0.0
-            dlo = 0.0             # slopes sgn·Φ of the gap at lo, hi (Hermite start of the root search)
+            dlo = 0.0             # slopes sgn·Φ and curvatures dΦ/dt of the gap at lo, hi (Hermite start)
             dhi = 0.0
+            slo = 0.0
+            shi = 0.0
             bs = 0
             hmax = K[_HC] if reg != FREE else K[_HF]
             ns = ti.max(ti.ceil(rem / hmax), 1.0)
@@ -484,29 +443,32 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
             nsi = ti.cast(ns, ti.i32)
             sp = 0.0
             dp = ph * sgn
-            ap = 0.0              # dΦ/dt at σ_prev (at σ = 0 computed where needed)
             qp = 0.0              # q at σ = 0 (contact: Θ0 − Θ*, free: 0)
             if reg != FREE:
                 qp = th - ((beta if reg > 0 else -beta) + K[_OFF])
+            ap = eps * ct - delta * ph      # dΦ/dt and d²Φ/dt² at σ_prev (here σ = 0, reference.flow._start_acc)
+            ap += (-K[_W2] * qp) if reg != FREE else FOUR_PI * delta
+            jp = -delta * ap - TWO_PI * eps * st
+            if reg != FREE:
+                jp = -delta * ap - K[_W2] * ph - TWO_PI * eps * st
             q_end = 0.0
             ph_end = 0.0
             for k in range(1, nsi + 1):
                 sk = rem if k == nsi else k * hsamp
-                e = _seg_eval(reg, tau, c1, c2, sgn * sk, delta, eps, K)
+                e = _seg_eval(reg, ct, st, c1, c2, sgn * sk, delta, eps, K)
                 q_end = e[0]
                 ph_end = e[1]
                 if cert == 0:
                     dk = e[1] * sgn
                     bs_k = _outside(reg, e[0], th, beta, K)
                     if dk * dp < 0.0:
-                        if k == 1:
-                            ap = eps * ti.cos(TWO_PI * tau) - delta * ph
-                            ap += (-K[_W2] * qp) if reg != FREE else FOUR_PI * delta
-                        x0 = _hermite_guess(sp, sk, dp * sgn, sgn * ap, e[1], sgn * e[2])
-                        se = _rtsafe(_MODE_PHI, reg, tau, c1, c2, th, 0.0, sgn, sp, sk, dp * sgn, e[1], x0,
+                        x0 = _hermite_guess(sp, sk, dp * sgn, sgn * ap, jp, e[1], sgn * e[2], e[3])
+                        se = _rtsafe(_MODE_PHI, reg, tau, ct, st, c1, c2, th, 0.0, sgn, sp, sk, dp * sgn, e[1], x0,
                                      ROOT_XTOL * hsamp, 0.0, 0.0, ROOT_MAXITER, beta, delta, eps, K)[0]
-                        ee = _seg_eval(reg, tau, c1, c2, sgn * se, delta, eps, K)
+                        ee = _seg_eval(reg, ct, st, c1, c2, sgn * se, delta, eps, K)
                         bs_e = _outside(reg, ee[0], th, beta, K)
+                        if bs_e != 0 and ti.abs(_gap(reg, ee[0], th, bs_e, beta, K)) <= GRAZE_RTOL * beta:
+                            bs_e = 0      # outside by less than the gap's round-off: a graze, counted as inside
                         if bs_e != 0:
                             crossed = 1
                             lo = sp
@@ -516,6 +478,8 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                             ghi = _gap(reg, ee[0], th, bs, beta, K)
                             dlo = dp
                             dhi = sgn * ee[1]
+                            slo = ap
+                            shi = ee[2]
                         elif bs_k != 0:
                             crossed = 1
                             lo = se
@@ -525,6 +489,8 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                             ghi = _gap(reg, e[0], th, bs, beta, K)
                             dlo = sgn * ee[1]
                             dhi = dk
+                            slo = ee[2]
+                            shi = e[2]
                     elif bs_k != 0:
                         crossed = 1
                         lo = sp
@@ -534,11 +500,14 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                         ghi = _gap(reg, e[0], th, bs, beta, K)
                         dlo = dp
                         dhi = dk
+                        slo = ap
+                        shi = e[2]
                     if crossed == 1:
                         break
                     sp = sk
                     dp = dk
                     ap = e[2]
+                    jp = e[3]
                     qp = e[0]
             if crossed == 1:
                 bnd = beta if bs > 0 else -beta
@@ -551,15 +520,18 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                     glo = 0.0
                 if ghi * interior > 0.0:
                     ghi = 0.0
-                x0 = _hermite_guess(lo, hi, glo, dlo, ghi, dhi)
-                rx = _rtsafe(_MODE_GAP, reg, tau, c1, c2, th, bnd, sgn, lo, hi, glo, ghi, x0, ROOT_XTOL * hsamp,
+                x0 = _hermite_guess(lo, hi, glo, dlo, slo, ghi, dhi, shi)
+                rx = _rtsafe(_MODE_GAP, reg, tau, ct, st, c1, c2, th, bnd, sgn, lo, hi, glo, ghi, x0, ROOT_XTOL * hsamp,
                              GAP_RTOL * beta, NEWTON_DXMAX * hsamp, ROOT_MAXITER, beta, delta, eps, K)
                 sx = rx[0]
                 ph = sgn * rx[1]  # Φ at the crossing: Taylor from the last Newton point (exact to rounding)
                 if rx[2] == 0.0:
-                    ph = _seg_eval(reg, tau, c1, c2, sgn * sx, delta, eps, K)[1]
+                    ph = _seg_eval(reg, ct, st, c1, c2, sgn * sx, delta, eps, K)[1]
                 th = bnd
                 tau += sgn * sx
+                cs = _advance_phase(ct, st, sgn * sx)
+                ct = cs[0]
+                st = cs[1]
                 rem = rem - sx
                 r_new = FREE
                 if reg == FREE:
@@ -568,7 +540,7 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
                 npl += e[0]
                 nmi += e[1]
                 reg = r_new
-                if not rem > 0.0:
+                if not rem > TAIL_RTOL * ti.abs(dt):     # a tail below round-off: the step ends here
                     active = 0
                     break
             else:
@@ -631,7 +603,8 @@ def _rk4_switching(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: t
                 bnd = beta if reg == UPPER else -beta
             glo = (sgn * ph) if th == bnd else (th - bnd)
             ghi = (sgn * r[2]) if th == bnd else (r[0] - bnd)     # = _fdf(_MODE_RK4, ..., rem)[0]
-            tau = _rtsafe(_MODE_RK4, reg, t, ph, 0.0, th, bnd, sgn, 0.0, rem, glo, ghi, 0.5 * rem, RK4_XTOL * rem,
+            tau = _rtsafe(_MODE_RK4, reg, t, 0.0, 0.0, ph, 0.0, th, bnd, sgn, 0.0, rem, glo, ghi, 0.5 * rem,
+                          RK4_XTOL * rem,
                           0.0, 0.0, RK4_MAXITER, beta, delta, eps, K)[0]
             rs = _rk4(reg, t, th, ph, sgn * tau, beta, delta, eps, K)
             th = bnd

@@ -26,6 +26,21 @@ contact, <= 0.05 in free play; in each interval where Φ changes sign the turnin
 below 1e-13·h (quadratic convergence: time error ~1e-26 h, i.e. rounding). The state on the
 crossing is set to exactly ±β and the next segment starts in the region entered.
 
+Cost of a crossing (issue 12; results unchanged to rounding, ``scripts/bench_crossing.py``):
+
+* the Newton iteration starts at the root of the quintic Hermite model of the gap g on the bracket [a, b]
+  from g, g' = sgn·Φ, g'' = dΦ/dt at both ends (all known from the sampling; error ~ g⁽⁶⁾(b − a)⁶/46080), so
+  one Newton step is usually the last: the iteration also stops on a Newton step dx whose predicted residual
+  r = |g''| dx²/2 + |g'''| |dx|³/6 is below GAP_RTOL·β and r/|g'| below ROOT_XTOL·h (``_rtsafe``);
+* Φ at the crossing is the Taylor polynomial Φ + Φ' Δ + Φ'' Δ²/2 from the last Newton point (|Δ| <=
+  NEWTON_DXMAX·h: exact to rounding) instead of one more closed-form evaluation;
+* the forcing phase (cos 2πτ, sin 2πτ) is carried from segment to segment by angle addition, a segment point
+  needs one sincos of πs (and of ω_d s in contact), computed like e^{−γs} and phi1, phi2 by short Taylor
+  polynomials where the argument is small (``reference.elementary``): no libm call inside a short step;
+* a turning point outside by less than GRAZE_RTOL·β (below the round-off of the gap) is a graze counted as
+  inside, and a rest of the step below TAIL_RTOL·|Δt| after a crossing is not integrated: round-off can no
+  longer make a trajectory chatter between two regions in segments of zero length.
+
 Conventions shared with the kernels (one to one):
 
 * ``t0`` and ``dt`` are scalars; ``dt`` may be negative (backward map, as the PI step of eq. (12)
@@ -54,9 +69,10 @@ import warnings
 
 import numpy as np
 
-from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, H_CONTACT, H_FREE, HERMITE_ITERS,  # noqa: F401
-                                  KT_OMEGA_H, LOWER, MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, PHI_TERMS, RESONANCE_RTOL,
-                                  RK4_MAXITER, RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, UPPER)
+from taichi_gear.reference.elementary import _exp_small, _hermite_guess, _phi12, _sincos, _sinh  # noqa: F401
+from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CONTACT, H_FREE, KT_OMEGA_H,  # noqa: F401
+                                  LOWER, MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, PHI_TERMS, RESONANCE_RTOL, RK4_MAXITER,
+                                  RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, TAIL_RTOL, UPPER)
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = [
@@ -122,31 +138,29 @@ def _check_time(t0, dt):
 
 
 # ---- elementary functions, written as the kernels write them --------------------------------
-def _phi12(z):
-    """phi1(z) = (e^z − 1)/z and phi2(z) = (e^z − 1 − z)/z², cancellation-free (exact at z = 0).
-
-    |z| < PHI_SERIES: Taylor series of phi2 (PHI_TERMS terms, error < 1e-22), phi1 = 1 + z·phi2;
-    otherwise phi1 = (e^z − 1)/z and phi2 = (phi1 − 1)/z.
-    """
-    z = np.asarray(z, dtype=float)
-    small = np.abs(z) < PHI_SERIES
-    zs = np.where(small, z, 0.0)
-    s2 = np.full(z.shape, 1.0 / math.factorial(PHI_TERMS + 1))
-    for k in range(PHI_TERMS, 1, -1):
-        s2 = s2 * zs + 1.0 / math.factorial(k)
-    zl = np.where(small, 1.0, z)
-    p1 = (np.exp(zl) - 1.0) / zl
-    phi1 = np.where(small, 1.0 + zs * s2, p1)
-    phi2 = np.where(small, s2, (p1 - 1.0) / zl)
-    return phi1, phi2
+def _phases(tau, s, cs0=None):
+    """Forcing phases of a segment point from one sincos of πs by angle addition (as the kernel's ``_seg_eval``):
+    (cos 2π(τ+s), sin 2π(τ+s), sin πs, cos 2π(τ+s/2), sin 2π(τ+s/2)); ``cs0`` = (cos 2πτ, sin 2πτ) where carried
+    from segment to segment (``_advance_phase``), else computed from τ."""
+    ct, st = _phase(tau, cs0)
+    sh, ch = _sincos(np.pi * s)
+    c2s = 1.0 - 2.0 * sh * sh
+    s2s = 2.0 * sh * ch
+    return ct * c2s - st * s2s, st * c2s + ct * s2s, sh, ct * ch - st * sh, st * ch + ct * sh
 
 
-def _sinh(y):
-    y = np.asarray(y, dtype=float)
-    y2 = y * y
-    series = y * (1.0 + y2 / 6.0 * (1.0 + y2 / 20.0 * (1.0 + y2 / 42.0)))
-    e = np.exp(y)
-    return np.where(np.abs(y) < SINH_SERIES, series, 0.5 * (e - 1.0 / e))
+def _phase(tau, cs0=None):
+    """(cos 2πτ, sin 2πτ): ``cs0`` where given (carried as the kernel carries it), else from τ."""
+    if cs0 is not None:
+        return cs0
+    tau = np.asarray(tau, dtype=float)
+    return np.cos(TWO_PI * tau), np.sin(TWO_PI * tau)
+
+
+def _advance_phase(ct, st, s):
+    """(cos 2π(τ+s), sin 2π(τ+s)) from (cos 2πτ, sin 2πτ) by angle addition (the kernel's ``_advance_phase``)."""
+    sn, cs = _sincos(TWO_PI * np.asarray(s, dtype=float))
+    return ct * cs - st * sn, st * cs + ct * sn
 
 
 def _cs(c: _Consts, s):
@@ -154,7 +168,8 @@ def _cs(c: _Consts, s):
     s = np.asarray(s, dtype=float)
     if c.disc < 0.0:
         wd = math.sqrt(-c.disc)
-        return np.cos(wd * s), np.sin(wd * s) / wd
+        sn, cs = _sincos(wd * s)
+        return cs, sn / wd
     if c.disc > 0.0:
         mu = math.sqrt(c.disc)
         e = np.exp(mu * s)
@@ -163,15 +178,15 @@ def _cs(c: _Consts, s):
 
 
 # ---- one region segment in closed form ------------------------------------------------------
-def closed_form(reg, tau, th0, ph0, c: _Consts):
+def closed_form(reg, tau, th0, ph0, c: _Consts, cs0=None):
     """Homogeneous constants of a segment starting at phase ``tau`` from (th0, ph0) in region ``reg``.
 
     Contact: u = Θ − Θ*, Θ* = ±β + 4πδ/ω²; w0 = u0 − u_p(τ), wv0 = Φ0 − u_p'(τ).
     Free: c1 = Φ0 − v_p(τ), c2 unused (0); then Φ(s) = v_p + e^{−δs} c1 + 4πδ s phi1(−δs).
-    Returns (c1, c2) arrays.
+    Returns (c1, c2) arrays. ``cs0``: (cos 2πτ, sin 2πτ) if carried (``_phase``).
     """
     reg = np.asarray(reg)
-    cf, sf = np.cos(TWO_PI * tau), np.sin(TWO_PI * tau)
+    cf, sf = _phase(tau, cs0)
     thstar = np.where(reg > 0, c.beta, -c.beta) + c.off
     up = c.ac * cf + c.bc * sf
     upd = TWO_PI * (c.bc * cf - c.ac * sf)
@@ -182,18 +197,17 @@ def closed_form(reg, tau, th0, ph0, c: _Consts):
     return c1, c2
 
 
-def segment_eval(reg, tau, c1, c2, s, c: _Consts):
+def segment_eval(reg, tau, c1, c2, s, c: _Consts, cs0=None):
     """Closed-form solution at signed elapsed time ``s`` of a segment (eqs. in the module docstring).
 
     Returns (q, phi, acc): contact q = Θ − Θ* ; free q = Θ − Θ0 ; Φ ; dΦ/dt.
     """
     reg = np.asarray(reg)
     s = np.asarray(s, dtype=float)
-    t = tau + s
-    cf, sf = np.cos(TWO_PI * t), np.sin(TWO_PI * t)
+    cf, sf, sh, cm, sm = _phases(tau, s, cs0)
     # contact
     C, S = _cs(c, s)
-    E = np.exp(-c.gam * s)
+    E = _exp_small(-c.gam * s)
     w = E * (c1 * C + (c2 + c.gam * c1) * S)
     wv = E * (c2 * C - (c.w2 * c1 + c.gam * c2) * S)
     up = c.ac * cf + c.bc * sf
@@ -205,11 +219,9 @@ def segment_eval(reg, tau, c1, c2, s, c: _Consts):
     vp = c.af * cf + c.bf * sf
     z = -c.delta * s
     p1, p2 = _phi12(z)
-    e = np.exp(z)
+    e = np.where(np.abs(z) < PHI_SERIES, 1.0 + z * p1, np.exp(z))      # e^z = 1 + z phi1(z)
     ph_f = vp + e * c1 + FOUR_PI * c.delta * s * p1
-    half = np.pi * s  # Ω s / 2
-    m = TWO_PI * (tau + 0.5 * s)
-    ip = (np.sin(half) / np.pi) * (c.af * np.cos(m) + c.bf * np.sin(m))
+    ip = (sh / np.pi) * (c.af * cm + c.bf * sm)       # sin(Ωs/2)/π · v_p(τ + s/2)
     q_f = ip + c1 * s * p1 + FOUR_PI * c.delta * s * s * p2
     acc_f = FOUR_PI * c.delta - c.delta * ph_f + c.eps * cf
     contact = reg != FREE
@@ -230,38 +242,11 @@ def start_region(theta, phi, tau, sgn, c: _Consts):
     return reg.astype(np.int64)
 
 
-def _jerk(reg, t, ph, acc, c: _Consts):
-    """d²Φ/dt² of the region's linear dynamics at phase t from (Φ, dΦ/dt) there (the kernel's ``_seg_eval``[3]):
+def _jerk(reg, tau, s, ph, acc, c: _Consts, cs0=None):
+    """d²Φ/dt² of the region's linear dynamics at t = τ + s from (Φ, dΦ/dt) there (the kernel's ``_seg_eval``[3]):
     contact −δ Φ' − 2κ Φ − 2πε sin 2πt, free −δ Φ' − 2πε sin 2πt."""
     k = np.where(np.asarray(reg) != FREE, c.w2, 0.0)
-    return -c.delta * acc - k * ph - TWO_PI * c.eps * np.sin(TWO_PI * np.asarray(t, dtype=float))
-
-
-def _hermite_guess(lo, hi, flo, dlo, fhi, dhi):
-    """Start of the root search on [lo, hi]: root of the cubic Hermite model of f from the end values and slopes.
-
-    With L = hi − lo and u = (x − lo)/L: H(u) = flo + L dlo u + a2 u² + a3 u³, a2 = 3(fhi − flo) − L(2 dlo + dhi),
-    a3 = 2(flo − fhi) + L(dlo + dhi); secant start u = flo/(flo − fhi), then HERMITE_ITERS Newton steps on H,
-    bisecting where a step leaves the bracket of H's sign change. A guess only: the search is safeguarded.
-    """
-    L = hi - lo
-    a1 = L * dlo
-    a2 = 3.0 * (fhi - flo) - L * (2.0 * dlo + dhi)
-    a3 = 2.0 * (flo - fhi) + L * (dlo + dhi)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.where(flo != fhi, flo / np.where(flo != fhi, flo - fhi, 1.0), 0.5)
-        u = np.where((u > 0.0) & (u < 1.0), u, 0.5)
-        ua = np.zeros_like(u)
-        ub = np.ones_like(u)
-        for _ in range(HERMITE_ITERS):
-            hv = flo + u * (a1 + u * (a2 + u * a3))
-            hd = a1 + u * (2.0 * a2 + 3.0 * u * a3)
-            same = hv * flo > 0.0
-            ua = np.where(same, u, ua)
-            ub = np.where(same, ub, u)
-            un = np.where(hd != 0.0, u - hv / np.where(hd != 0.0, hd, 1.0), 0.5 * (ua + ub))
-            u = np.where((un > ua) & (un < ub), un, 0.5 * (ua + ub))
-    return lo + u * L
+    return -c.delta * acc - k * ph - TWO_PI * c.eps * _phases(tau, np.asarray(s, dtype=float), cs0)[1]
 
 
 def _rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter, x0=None, rtol_f=None, dxmax=None):
@@ -271,7 +256,8 @@ def _rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter, x0=None, rtol_f=None, dxmax=No
     midpoint); each evaluation narrows the bracket; a Newton step leaving the bracket or not halving it
     becomes a bisection; stops on f = 0, on a step below ``xtol`` (then the error is ~ step², Newton being
     quadratic), with ``rtol_f`` also on a Newton step dx <= ``dxmax`` whose predicted residual
-    |f''| dx²/2 + |f'''| |dx|³/6 is <= ``rtol_f``, or after ``maxiter`` steps. Returns (x, f'(x), evaluated):
+    r = |f''| dx²/2 + |f'''| |dx|³/6 is <= ``rtol_f`` and whose predicted next step r/|f'| is <= ``xtol``, or
+    after ``maxiter`` steps. Returns (x, f'(x), evaluated):
     f'(x) by the Taylor polynomial f' + f'' Δ + f''' Δ²/2 from the last evaluated point; evaluated False where
     f(lo) or f(hi) was 0 (nothing evaluated). Same control flow per element as the kernel's scalar version.
     """
@@ -318,7 +304,8 @@ def _rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter, x0=None, rtol_f=None, dxmax=No
         adx = np.abs(dx)
         conv = act & (adx <= xtol)
         if rtol_f is not None:
-            conv = conv | (act & ~bis & (adx <= dxmax) & ((0.5 * np.abs(f2) + np.abs(f3) * adx / 6.0) * adx * adx <= rtol_f))
+            res = (0.5 * np.abs(f2) + np.abs(f3) * adx / 6.0) * adx * adx
+            conv = conv | (act & ~bis & (adx <= dxmax) & (res <= rtol_f) & (res <= xtol * np.abs(f1)))
         done = done | conv
         out = np.where(conv, rts, out)
     out = np.where(done, out, rts)  # not converged in maxiter: last iterate (inside the bracket)
@@ -326,11 +313,11 @@ def _rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter, x0=None, rtol_f=None, dxmax=No
     return out, f1 + d * (f2 + 0.5 * d * f3), evaluated
 
 
-def _start_acc(reg, th0, ph0, tau, c: _Consts):
+def _start_acc(reg, th0, ph0, tau, c: _Consts, cs0=None):
     """dΦ/dt of a segment's start state (Θ0, Φ0) at phase tau in region ``reg``."""
     thstar = np.where(np.asarray(reg) > 0, c.beta, -c.beta) + c.off
     force = np.where(np.asarray(reg) != FREE, -c.w2 * (th0 - thstar), FOUR_PI * c.delta)
-    return c.eps * np.cos(TWO_PI * tau) - c.delta * ph0 + force
+    return c.eps * _phase(tau, cs0)[0] - c.delta * ph0 + force
 
 
 def _outside(reg, q, th0, c: _Consts):
@@ -378,14 +365,17 @@ def _certified(reg, th0, ph0, c1, c2, S, sgn, c: _Consts):
     return np.where(reg != FREE, ok_c, ok_f)
 
 
-def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts):
+def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts, cs=None):
     """Advance each state through its current region for at most S (arrays), vectorised.
 
-    Returns (th, ph, elapsed, crossed, bsign): the state at the end of the segment, the time used
-    (= S when no crossing), whether a crossing ended it and which boundary.
+    ``cs`` = (cos 2πτ, sin 2πτ) carried from the previous segment (None: from τ).
+    Returns (th, ph, elapsed, crossed, bsign, cs): the state at the end of the segment, the time used
+    (= S when no crossing), whether a crossing ended it, which boundary, and the phase (cos, sin) at the
+    crossing (``_advance_phase``; unchanged where none).
     """
     n = th.shape[0]
-    c1, c2 = closed_form(reg, tau, th, ph, c)
+    ct, st = _phase(tau, cs)
+    c1, c2 = closed_form(reg, tau, th, ph, c, (ct, st))
     cert = _certified(reg, th, ph, c1, c2, S, sgn, c)
     crossed = np.zeros(n, dtype=bool)
     bsign = np.zeros(n, dtype=np.int64)
@@ -403,8 +393,9 @@ def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts):
         if act.size == 0:
             break
         ra, ta, c1a, c2a, t0a = reg[act], tau[act], c1[act], c2[act], th[act]
+        csa = (ct[act], st[act])
         sk = np.where(k == nsamp[act], S[act], k * h[act])
-        q, phk, _ = segment_eval(ra, ta, c1a, c2a, sgn * sk, c)
+        q, phk, _ = segment_eval(ra, ta, c1a, c2a, sgn * sk, c, csa)
         dk = phk * sgn
         out_k, bs_k = _outside(ra, q, t0a, c)
         sp = sig_prev[act]
@@ -415,20 +406,27 @@ def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts):
         if ext.any():
             e = np.nonzero(ext)[0]
             re, te, c1e, c2e = ra[e], ta[e], c1a[e], c2a[e]
+            cse = (csa[0][e], csa[1][e])
 
-            def fphi(x, re=re, te=te, c1e=c1e, c2e=c2e):
-                _, f, a = segment_eval(re, te, c1e, c2e, sgn * x, c)
+            def fphi(x, curv=False, re=re, te=te, c1e=c1e, c2e=c2e, cse=cse):
+                _, f, a = segment_eval(re, te, c1e, c2e, sgn * x, c, cse)
+                if curv:
+                    return f, sgn * a, _jerk(re, te, sgn * x, f, a, c, cse)
                 return f, sgn * a
 
-            # Hermite start from Φ and its slope sgn·dΦ/dt at both ends (at σ = 0 from the start state, as the kernel)
-            _, alo = fphi(sp[e])
-            alo = np.where(sp[e] == 0.0, sgn * _start_acc(re, t0a[e], ph[act][e], te, c), alo)
-            _, ahi = fphi(sk[e])
-            x0 = _hermite_guess(sp[e], sk[e], d_prev[act][e] * sgn, alo, phk[e], ahi)
+            # Hermite start from Φ, sgn·dΦ/dt, d²Φ/dt² at both ends (at σ = 0 from the start state, as the kernel)
+            _, alo, jlo = fphi(sp[e], True)
+            a0 = _start_acc(re, t0a[e], ph[act][e], te, c, cse)
+            alo = np.where(sp[e] == 0.0, sgn * a0, alo)
+            jlo = np.where(sp[e] == 0.0, _jerk(re, te, 0.0, ph[act][e], a0, c, cse), jlo)
+            _, ahi, jhi = fphi(sk[e], True)
+            x0 = _hermite_guess(sp[e], sk[e], d_prev[act][e] * sgn, alo, jlo, phk[e], ahi, jhi)
             se, _, _ = _rtsafe(fphi, sp[e], sk[e], d_prev[act][e] * sgn, phk[e], ROOT_XTOL * h[act][e], ROOT_MAXITER,
                                x0=x0)
-            qe, _, _ = segment_eval(re, te, c1e, c2e, sgn * se, c)
+            qe, _, _ = segment_eval(re, te, c1e, c2e, sgn * se, c, cse)
             out_e, bs_e = _outside(re, qe, t0a[e], c)
+            # a turning point outside by less than GRAZE_RTOL·β (below the round-off of the gap) counts as inside
+            out_e = out_e & (np.abs(_gap(re, qe, t0a[e], bs_e, c)) > GRAZE_RTOL * c.beta)
             # turning point outside: crossing in [σ_prev, σ_e]; else crossing (if any) in [σ_e, σ_k]
             ev[e] = out_e | out_k[e]
             hi_a[e] = np.where(out_e, se, sk[e])
@@ -449,32 +447,36 @@ def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts):
     x = np.nonzero(crossed)[0]
     if x.size:
         rx, tx, c1x, c2x, t0x, bx = reg[x], tau[x], c1[x], c2[x], th[x], bsign[x]
+        csx = (ct[x], st[x])
 
-        def fgap(s, rx=rx, tx=tx, c1x=c1x, c2x=c2x, t0x=t0x, bx=bx):
-            q, f, a = segment_eval(rx, tx, c1x, c2x, sgn * s, c)
-            return _gap(rx, q, t0x, bx, c), sgn * f, a, sgn * _jerk(rx, tx + sgn * s, f, a, c)
+        def fgap(s, rx=rx, tx=tx, c1x=c1x, c2x=c2x, t0x=t0x, bx=bx, csx=csx):
+            q, f, a = segment_eval(rx, tx, c1x, c2x, sgn * s, c, csx)
+            return _gap(rx, q, t0x, bx, c), sgn * f, a, sgn * _jerk(rx, tx, sgn * s, f, a, c, csx)
 
-        glo, dlo, _, _ = fgap(lo[x])
-        ghi, dhi, _, _ = fgap(hi[x])
-        dlo = np.where(lo[x] == 0.0, sgn * ph[x], dlo)   # at σ = 0 the start state's Φ (as the kernel)
+        glo, dlo, slo, _ = fgap(lo[x])
+        ghi, dhi, shi, _ = fgap(hi[x])
+        dlo = np.where(lo[x] == 0.0, sgn * ph[x], dlo)   # at σ = 0 the start state's Φ, Φ' (as the kernel)
+        slo = np.where(lo[x] == 0.0, _start_acc(rx, t0x, ph[x], tx, c, csx), slo)
         # the bracket ends carry the interior/exterior signs by construction; enforce them exactly
         interior = np.where(rx == UPPER, 1.0, np.where(rx == LOWER, -1.0, -bx.astype(float)))
         glo = np.where(glo * interior < 0.0, 0.0, glo)
         ghi = np.where(ghi * interior > 0.0, 0.0, ghi)
-        x0 = _hermite_guess(lo[x], hi[x], glo, dlo, ghi, dhi)
+        x0 = _hermite_guess(lo[x], hi[x], glo, dlo, slo, ghi, dhi, shi)
         sx, dfx, ev = _rtsafe(fgap, lo[x], hi[x], glo, ghi, ROOT_XTOL * h[x], ROOT_MAXITER, x0=x0,
                               rtol_f=GAP_RTOL * c.beta, dxmax=NEWTON_DXMAX * h[x])
         # Φ at the crossing: Taylor from the last Newton point (exact to rounding); evaluated where none was
-        phx = np.where(ev, sgn * dfx, segment_eval(rx, tx, c1x, c2x, sgn * sx, c)[1])
+        phx = np.where(ev, sgn * dfx, segment_eval(rx, tx, c1x, c2x, sgn * sx, c, csx)[1])
         th_new[x] = bx * c.beta
         ph_new[x] = phx
         elapsed[x] = sx
+        ct, st = ct.copy(), st.copy()
+        ct[x], st[x] = _advance_phase(csx[0], csx[1], sgn * sx)
     y = np.nonzero(~crossed)[0]
     if y.size:
-        q, phy, _ = segment_eval(reg[y], tau[y], c1[y], c2[y], sgn * S[y], c)
+        q, phy, _ = segment_eval(reg[y], tau[y], c1[y], c2[y], sgn * S[y], c, (ct[y], st[y]))
         th_new[y] = np.where(reg[y] != FREE, np.where(reg[y] > 0, c.beta, -c.beta) + c.off + q, th[y] + q)
         ph_new[y] = phy
-    return th_new, ph_new, elapsed, crossed, bsign
+    return th_new, ph_new, elapsed, crossed, bsign, (ct, st)
 
 
 def _prepare(theta, phi, t0, dt, p, closed_form=True):
@@ -526,13 +528,15 @@ def flow_exact_events(theta, phi, t0, dt, p: GearParams):
     tau = np.full(n, t0 - math.floor(t0))
     rem = np.full(n, abs(dt))
     reg = start_region(th, ph, tau, sgn, c)
+    ct, st = _phase(tau)            # forcing phase of the segment start, carried across crossings (as the kernel)
     bad = ~(np.isfinite(th) & np.isfinite(ph))
     active = ~bad
     for _ in range(MAX_SEGMENTS):
         idx = np.nonzero(active)[0]
         if idx.size == 0:
             break
-        thn, phn, el, cr, bs = _segment_round(th[idx], ph[idx], tau[idx], reg[idx], rem[idx], sgn, c)
+        thn, phn, el, cr, bs, (ct[idx], st[idx]) = _segment_round(th[idx], ph[idx], tau[idx], reg[idx], rem[idx],
+                                                                  sgn, c, (ct[idx], st[idx]))
         th[idx], ph[idx] = thn, phn
         tau[idx] += sgn * el
         rem[idx] = np.where(cr, rem[idx] - el, 0.0)
@@ -542,7 +546,7 @@ def flow_exact_events(theta, phi, t0, dt, p: GearParams):
         npl[idx] += a
         nmi[idx] += b
         reg[idx] = r_new
-        active[idx] = cr & (rem[idx] > 0.0)
+        active[idx] = cr & (rem[idx] > TAIL_RTOL * abs(dt))     # a tail below round-off: the step ends there
     if active.any():
         warnings.warn(f"flow_exact: {int(active.sum())} state(s) needed more than MAX_SEGMENTS = "
                       f"{MAX_SEGMENTS} region segments in one step; returned NaN", RuntimeWarning, stacklevel=2)
@@ -577,8 +581,9 @@ def crossings(theta, phi, t0, dt, p: GearParams):
         tau = np.array([t0 - base])
         rem = np.array([abs(dt)])
         reg = start_region(th, ph, tau, sgn, c)
+        cs = _phase(tau)
         for _ in range(MAX_SEGMENTS):
-            th, ph, el, cr, bs = _segment_round(th, ph, tau, reg, rem, sgn, c)
+            th, ph, el, cr, bs, cs = _segment_round(th, ph, tau, reg, rem, sgn, c, cs)
             if not cr[0]:
                 break
             tau = tau + sgn * el
@@ -587,7 +592,7 @@ def crossings(theta, phi, t0, dt, p: GearParams):
             times.append(base + tau[0])
             bnds.append(int(bs[0]))
             regs.append(int(reg[0]))
-            if not rem[0] > 0.0:
+            if not rem[0] > TAIL_RTOL * abs(dt):
                 break
     return np.array(times, dtype=float), np.array(bnds, dtype=np.int64), np.array(regs, dtype=np.int64)
 
