@@ -134,8 +134,8 @@ def main(argv=None):
         run_kernel(mod, TH[:10], PH[:10], 0.3, 0.01, p)
 
     if not a.check_only:
-        print("  timings: best of %d, ns per state (wall, all threads; crossing groups tiled to >= 8192 states)"
-              % a.repeats)
+        print("  timings: best of %d interleaved runs, ns per state (wall, all threads; crossing groups tiled to "
+              ">= 8192 states)" % a.repeats)
         def tile(x, n=8192):                                        # amortise the kernel launch (~30 us)
             return np.tile(x, max(1, -(-n // max(x.size, 1))))
 
@@ -145,9 +145,11 @@ def main(argv=None):
                  ("(c) PI grid 256x128, dt=-0.25", [(0.37, TH, PH, -0.25)])]
         for name, work in cases:
             n = sum(w[1].size for w in work)
-            ts = {}
-            for label, mod in (("old", kf_old), ("new", kf_new)):
-                ts[label] = timeit(lambda: [run_kernel(mod, x, y, t0, dt, p) for t0, x, y, dt in work], a.repeats)
+            ts = {"old": math.inf, "new": math.inf}
+            for _ in range(a.repeats):                             # interleaved: both see the same machine load
+                for label, mod in (("old", kf_old), ("new", kf_new)):
+                    ts[label] = min(ts[label], timeit(lambda: [run_kernel(mod, x, y, t0, dt, p)
+                                                               for t0, x, y, dt in work], 1))
             print(f"  {name:<34s} n={n:7d}  old {ts['old'] / n * 1e9:7.1f} ns  new {ts['new'] / n * 1e9:7.1f} ns  "
                   f"old/new {ts['old'] / ts['new']:.2f}x")
 

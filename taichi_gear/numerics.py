@@ -39,8 +39,6 @@ TAIL_RTOL = 1e-15      # after a crossing, a rest of the step below TAIL_RTOL·|
 GAP_RTOL = 1e-17       # crossing Newton also stops when the predicted gap after the step, r = |g''|dx²/2 + |g'''||dx|³/6,
                        # is below GAP_RTOL·β (10x below the round-off of the gap) and r/|g'| below ROOT_XTOL·h
 NEWTON_DXMAX = 1e-5    # ... and that step is below NEWTON_DXMAX · sampling interval (Taylor of Φ to the root exact)
-HERMITE_ITERS = 5      # Newton steps on the quintic Hermite model of the bracket (start guess of the crossing search)
-HERMITE_UTOL = 1e-9    # ... until a step is below this (relative to the bracket); the true Newton fixes the rest
 
 # ---- the paper's RK4 step with switch location (Sect. 5.2, Fig. 5) -----------------------------------
 RK4_MAXITER = 60       # Newton iterations for the RK4 switch time

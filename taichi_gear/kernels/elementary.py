@@ -5,7 +5,8 @@
 * ``_sinh``: sinh y with its Taylor series near 0 (overdamped contact);
 * ``_exp_small``, ``_sincos``: e^x and (sin x, cos x) by Taylor polynomials for the small arguments of a
   sampling interval (|x| < EXP_SERIES, SINCOS_SERIES; libm beyond), exact to rounding;
-* ``_hermite_guess``: root of the quintic Hermite model of f on a bracket, the start of the crossing Newton.
+* ``_sincos_turns``: (sin 2πt, cos 2πt) by quadrant reduction and Taylor polynomials (the forcing phase);
+* ``_hermite_guess``: the inverse quintic Hermite interpolant of a bracket at f = 0, the start of the crossing Newton.
 
 References
 ----------
@@ -17,8 +18,8 @@ import math
 
 import taichi as ti
 
-from taichi_gear.numerics import (EXP_SERIES, HERMITE_ITERS, HERMITE_UTOL, PHI_SERIES, PHI_SMALL, PHI_TERMS,
-                                  PHI_TERMS_SMALL, SINCOS_SERIES, SINH_SERIES)
+from taichi_gear.numerics import (EXP_SERIES, PHI_SERIES, PHI_SMALL, PHI_TERMS, PHI_TERMS_SMALL, SINCOS_SERIES,
+                                  SINH_SERIES)
 
 vec2f64 = ti.types.vector(2, ti.f64)
 # coefficients 1/k! of the phi2 series, k = 2 .. PHI_TERMS + 1
@@ -26,6 +27,10 @@ _INV_FACT = [1.0 / math.factorial(k) for k in range(PHI_TERMS + 2)]
 # Taylor coefficients of sin x / x and cos x in x² (reference.elementary._sincos)
 _SIN_C = [(-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 7)]
 _COS_C = [(-1.0) ** j / math.factorial(2 * j) for j in range(1, 8)]
+# ... to x¹⁷ and x¹⁸ for |x| <= π/4 (``_sincos_turns``)
+_SIN_L = [(-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 9)]
+_COS_L = [(-1.0) ** j / math.factorial(2 * j) for j in range(1, 10)]
+TWO_PI = 2.0 * math.pi
 
 
 @ti.func
@@ -92,45 +97,58 @@ def _sincos(x: ti.f64) -> vec2f64:
 
 
 @ti.func
+def _sincos_turns(t: ti.f64) -> vec2f64:
+    """(sin 2πt, cos 2πt) without libm, as reference.elementary._sincos_turns: t = k/4 + r with k = round(4t)
+    (r exact, |r| <= 1/8), x = 2πr, Taylor polynomials to x¹⁷ and x¹⁸ (error < 1e-19 relative), quadrant k mod 4."""
+    k = ti.round(4.0 * t)
+    x = TWO_PI * (t - 0.25 * k)
+    y = x * x
+    sn = x * (1.0 + y * (_SIN_L[0] + y * (_SIN_L[1] + y * (_SIN_L[2] + y * (_SIN_L[3] + y * (_SIN_L[4] + y * (_SIN_L[5]
+              + y * (_SIN_L[6] + y * _SIN_L[7]))))))))
+    cs = 1.0 + y * (_COS_L[0] + y * (_COS_L[1] + y * (_COS_L[2] + y * (_COS_L[3] + y * (_COS_L[4] + y * (_COS_L[5]
+              + y * (_COS_L[6] + y * (_COS_L[7] + y * _COS_L[8]))))))))
+    q = ti.cast(k - 4.0 * ti.floor(0.25 * k), ti.i32)       # k mod 4
+    r = vec2f64([sn, cs])
+    if q == 1:
+        r = vec2f64([cs, -sn])
+    elif q == 2:
+        r = vec2f64([-sn, -cs])
+    elif q == 3:
+        r = vec2f64([-cs, sn])
+    return r
+
+
+@ti.func
 def _hermite_guess(lo: ti.f64, hi: ti.f64, flo: ti.f64, dlo: ti.f64, slo: ti.f64, fhi: ti.f64, dhi: ti.f64,
                    shi: ti.f64) -> ti.f64:
-    """Start of the root search on [lo, hi]: the root of the quintic Hermite model of f from the end values,
-    slopes and curvatures (f, f', f'') (reference.elementary._hermite_guess).
+    """Start of the root search on [lo, hi], f(lo)·f(hi) < 0: the inverse quintic Hermite interpolant of x(f) at
+    f = 0 from the end values, slopes and curvatures (f, f', f'') (reference.elementary._hermite_guess).
 
-    With L = hi − lo, u = (x − lo)/L: H(u) = Σ a_j u^j, a0 = flo, a1 = L dlo, a2 = L² slo/2 and, with
-    A = fhi − a0 − a1 − a2, B = L dhi − a1 − 2a2, C = L² shi − 2a2: a3 = 10A − 4B + C/2, a4 = −15A + 7B − C,
-    a5 = 6A − 3B + C/2 (error ~ f⁽⁶⁾ L⁶/46080). Secant start u = flo/(flo − fhi), then at most HERMITE_ITERS
-    Newton steps on H (until a step <= HERMITE_UTOL), bisecting where a step leaves the bracket of H's sign
-    change. A guess only: the search that follows is safeguarded.
+    x(f) has x' = 1/f', x'' = −f''/f'³ at both ends; with L = fhi − flo, u = −flo/L: X(u) = Σ a_j u^j,
+    a0 = lo, a1 = L x'(lo), a2 = L² x''(lo)/2 and, with A = hi − a0 − a1 − a2, B = L x'(hi) − a1 − 2a2,
+    C = L² x''(hi) − 2a2: a3 = 10A − 4B + C/2, a4 = −15A + 7B − C, a5 = 6A − 3B + C/2 (error ~ x⁽⁶⁾ L⁶/46080).
+    No iteration; where X(u) is not strictly inside the bracket (f' ~ 0 at an end: a graze) the secant point,
+    else the midpoint. A guess only: the safeguarded Newton that follows decides.
     """
-    L = hi - lo
-    a1 = L * dlo
-    a2 = 0.5 * L * L * slo
-    A = fhi - flo - a1 - a2
-    B = L * dhi - a1 - 2.0 * a2
-    C = L * L * shi - 2.0 * a2
-    a3 = 10.0 * A - 4.0 * B + 0.5 * C
-    a4 = -15.0 * A + 7.0 * B - C
-    a5 = 6.0 * A - 3.0 * B + 0.5 * C
-    ua = 0.0
-    ub = 1.0
-    u = 0.5
+    x0 = 0.5 * (lo + hi)
     if flo != fhi:
-        u = flo / (flo - fhi)
-    if not (u > 0.0 and u < 1.0):
-        u = 0.5
-    for _ in range(HERMITE_ITERS):
-        hv = flo + u * (a1 + u * (a2 + u * (a3 + u * (a4 + u * a5))))
-        hd = a1 + u * (2.0 * a2 + u * (3.0 * a3 + u * (4.0 * a4 + u * 5.0 * a5)))
-        if hv * flo > 0.0:
-            ua = u
-        else:
-            ub = u
-        un = u - hv / hd if hd != 0.0 else 0.5 * (ua + ub)
-        if not (un > ua and un < ub):
-            un = 0.5 * (ua + ub)
-        du = un - u
-        u = un
-        if ti.abs(du) <= HERMITE_UTOL:
-            break
-    return lo + u * L
+        L = fhi - flo
+        u = -flo / L
+        xs = lo + u * (hi - lo)               # secant
+        if xs > ti.min(lo, hi) and xs < ti.max(lo, hi):
+            x0 = xs
+        if dlo != 0.0 and dhi != 0.0:
+            ilo = 1.0 / dlo
+            ihi = 1.0 / dhi
+            a1 = L * ilo
+            a2 = -0.5 * L * L * slo * ilo * ilo * ilo
+            A = hi - lo - a1 - a2
+            B = L * ihi - a1 - 2.0 * a2
+            C = -L * L * shi * ihi * ihi * ihi - 2.0 * a2
+            a3 = 10.0 * A - 4.0 * B + 0.5 * C
+            a4 = -15.0 * A + 7.0 * B - C
+            a5 = 6.0 * A - 3.0 * B + 0.5 * C
+            xh = lo + u * (a1 + u * (a2 + u * (a3 + u * (a4 + u * a5))))
+            if xh > ti.min(lo, hi) and xh < ti.max(lo, hi):
+                x0 = xh
+    return x0

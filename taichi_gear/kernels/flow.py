@@ -30,7 +30,8 @@ import math
 
 import taichi as ti
 
-from taichi_gear.kernels.elementary import _exp_small, _hermite_guess, _phi12, _sincos, _sinh, vec2f64  # noqa: F401
+from taichi_gear.kernels.elementary import (_exp_small, _hermite_guess, _phi12, _sincos, _sincos_turns,  # noqa: F401
+                                            _sinh, vec2f64)
 from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CONTACT, H_FREE, KT_OMEGA_H, LOWER,
                                   MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER,
                                   ROOT_XTOL, TAIL_RTOL, UPPER)
@@ -417,8 +418,9 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
         tau = t0 - ti.floor(t0)
         rem = ti.abs(dt)
         reg = _start_region(th, ph, tau, sgn, beta, delta, eps)
-        ct = ti.cos(TWO_PI * tau)       # forcing phase cos 2πτ, sin 2πτ of the segment start
-        st = ti.sin(TWO_PI * tau)
+        sct = _sincos_turns(tau)        # forcing phase cos 2πτ, sin 2πτ of the segment start
+        ct = sct[1]
+        st = sct[0]
         active = 1
         for _seg in range(MAX_SEGMENTS):
             c = _closed_form(reg, ct, st, th, ph, beta, K)

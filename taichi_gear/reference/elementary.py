@@ -5,7 +5,8 @@
 * ``_sinh``: sinh y with its Taylor series near 0 (overdamped contact);
 * ``_exp_small``, ``_sincos``: e^x and (sin x, cos x) by Taylor polynomials for the small arguments of a
   sampling interval (|x| < EXP_SERIES, SINCOS_SERIES; numpy's libm beyond), exact to rounding;
-* ``_hermite_guess``: root of the quintic Hermite model of f on a bracket, the start of the crossing Newton.
+* ``_sincos_turns``: (sin 2πt, cos 2πt) by quadrant reduction and Taylor polynomials (the forcing phase);
+* ``_hermite_guess``: the inverse quintic Hermite interpolant of a bracket at f = 0, the start of the crossing Newton.
 """
 from __future__ import annotations
 
@@ -13,11 +14,13 @@ import math
 
 import numpy as np
 
-from taichi_gear.numerics import (EXP_SERIES, HERMITE_ITERS, HERMITE_UTOL, PHI_SERIES, PHI_SMALL, PHI_TERMS,
-                                  PHI_TERMS_SMALL, SINCOS_SERIES, SINH_SERIES)
+from taichi_gear.numerics import (EXP_SERIES, PHI_SERIES, PHI_SMALL, PHI_TERMS, PHI_TERMS_SMALL, SINCOS_SERIES,
+                                  SINH_SERIES)
 
 _SIN_C = [(-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 7)]   # sin x / x and cos x in powers of x²
 _COS_C = [(-1.0) ** j / math.factorial(2 * j) for j in range(1, 8)]
+_SIN_L = [(-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 9)]   # ... to x¹⁷, x¹⁸ (``_sincos_turns``)
+_COS_L = [(-1.0) ** j / math.factorial(2 * j) for j in range(1, 10)]
 
 
 def _phi12(z):
@@ -72,42 +75,52 @@ def _sincos(x):
     return np.where(small, sp, np.sin(x)), np.where(small, cp, np.cos(x))
 
 
-def _hermite_guess(lo, hi, flo, dlo, slo, fhi, dhi, shi):
-    """Start of the root search on [lo, hi]: root of the quintic Hermite model of f from the end values, slopes
-    and curvatures (f, f', f'').
+def _sincos_turns(t):
+    """(sin 2πt, cos 2πt) without libm, as the kernel: t = k/4 + r with k = round(4t) (r exact, |r| <= 1/8),
+    x = 2πr, Taylor polynomials to x¹⁷ and x¹⁸ (error < 1e-19 relative), quadrant k mod 4."""
+    t = np.asarray(t, dtype=float)
+    k = np.round(4.0 * t)
+    x = 2.0 * math.pi * (t - 0.25 * k)
+    y = x * x
+    sn = x * (1.0 + y * (_SIN_L[0] + y * (_SIN_L[1] + y * (_SIN_L[2] + y * (_SIN_L[3] + y * (_SIN_L[4] + y * (_SIN_L[5]
+              + y * (_SIN_L[6] + y * _SIN_L[7]))))))))
+    cs = 1.0 + y * (_COS_L[0] + y * (_COS_L[1] + y * (_COS_L[2] + y * (_COS_L[3] + y * (_COS_L[4] + y * (_COS_L[5]
+              + y * (_COS_L[6] + y * (_COS_L[7] + y * _COS_L[8]))))))))
+    q = (k - 4.0 * np.floor(0.25 * k)).astype(np.int64)
+    s = np.choose(q, [sn, cs, -sn, -cs])
+    c = np.choose(q, [cs, -sn, -cs, sn])
+    return s, c
 
-    With L = hi − lo, u = (x − lo)/L: H(u) = Σ a_j u^j, a0 = flo, a1 = L dlo, a2 = L² slo/2 and, with
-    A = fhi − a0 − a1 − a2, B = L dhi − a1 − 2a2, C = L² shi − 2a2: a3 = 10A − 4B + C/2, a4 = −15A + 7B − C,
-    a5 = 6A − 3B + C/2 (error ~ f⁽⁶⁾ L⁶/46080). Secant start u = flo/(flo − fhi), then at most HERMITE_ITERS
-    Newton steps on H (until a step <= HERMITE_UTOL), bisecting where a step leaves the bracket of H's sign
-    change. A guess only: the search that follows is safeguarded. Same arithmetic per element as the kernel.
+
+def _hermite_guess(lo, hi, flo, dlo, slo, fhi, dhi, shi):
+    """Start of the root search on [lo, hi], f(lo)·f(hi) < 0: the inverse quintic Hermite interpolant of x(f) at
+    f = 0 from the end values, slopes and curvatures (f, f', f'').
+
+    x(f) has x' = 1/f', x'' = −f''/f'³ at both ends; with L = fhi − flo, u = −flo/L: X(u) = Σ a_j u^j,
+    a0 = lo, a1 = L x'(lo), a2 = L² x''(lo)/2 and, with A = hi − a0 − a1 − a2, B = L x'(hi) − a1 − 2a2,
+    C = L² x''(hi) − 2a2: a3 = 10A − 4B + C/2, a4 = −15A + 7B − C, a5 = 6A − 3B + C/2 (error ~ x⁽⁶⁾ L⁶/46080).
+    No iteration; where X(u) is not strictly inside the bracket (f' ~ 0 at an end: a graze) the secant point,
+    else the midpoint. A guess only: the safeguarded Newton that follows decides. Same arithmetic as the kernel.
     """
-    L = hi - lo
-    a1 = L * dlo
-    a2 = 0.5 * L * L * slo
-    A = fhi - flo - a1 - a2
-    B = L * dhi - a1 - 2.0 * a2
-    C = L * L * shi - 2.0 * a2
-    a3 = 10.0 * A - 4.0 * B + 0.5 * C
-    a4 = -15.0 * A + 7.0 * B - C
-    a5 = 6.0 * A - 3.0 * B + 0.5 * C
+    lo, hi, flo, dlo, slo, fhi, dhi, shi = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in
+                                                                  (lo, hi, flo, dlo, slo, fhi, dhi, shi)))
+    a, b = np.minimum(lo, hi), np.maximum(lo, hi)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        u = np.where(flo != fhi, flo / np.where(flo != fhi, flo - fhi, 1.0), 0.5)
-        u = np.where((u > 0.0) & (u < 1.0), u, 0.5)
-        ua = np.zeros_like(u)
-        ub = np.ones_like(u)
-        go = np.ones(u.shape, dtype=bool)
-        for _ in range(HERMITE_ITERS):
-            hv = flo + u * (a1 + u * (a2 + u * (a3 + u * (a4 + u * a5))))
-            hd = a1 + u * (2.0 * a2 + u * (3.0 * a3 + u * (4.0 * a4 + u * 5.0 * a5)))
-            same = hv * flo > 0.0
-            ua = np.where(go & same, u, ua)
-            ub = np.where(go & ~same, u, ub)
-            un = np.where(hd != 0.0, u - hv / np.where(hd != 0.0, hd, 1.0), 0.5 * (ua + ub))
-            un = np.where((un > ua) & (un < ub), un, 0.5 * (ua + ub))
-            du = un - u
-            u = np.where(go, un, u)
-            go = go & ~(np.abs(du) <= HERMITE_UTOL)
-            if not go.any():
-                break
-    return lo + u * L
+        L = fhi - flo
+        u = -flo / np.where(L != 0.0, L, 1.0)
+        xs = lo + u * (hi - lo)
+        ok = (dlo != 0.0) & (dhi != 0.0)
+        ilo = 1.0 / np.where(ok, dlo, 1.0)
+        ihi = 1.0 / np.where(ok, dhi, 1.0)
+        a1 = L * ilo
+        a2 = -0.5 * L * L * slo * ilo * ilo * ilo
+        A = hi - lo - a1 - a2
+        B = L * ihi - a1 - 2.0 * a2
+        C = -L * L * shi * ihi * ihi * ihi - 2.0 * a2
+        a3 = 10.0 * A - 4.0 * B + 0.5 * C
+        a4 = -15.0 * A + 7.0 * B - C
+        a5 = 6.0 * A - 3.0 * B + 0.5 * C
+        xh = lo + u * (a1 + u * (a2 + u * (a3 + u * (a4 + u * a5))))
+    x0 = 0.5 * (lo + hi)
+    x0 = np.where((L != 0.0) & (xs > a) & (xs < b), xs, x0)
+    return np.where((L != 0.0) & ok & (xh > a) & (xh < b), xh, x0)

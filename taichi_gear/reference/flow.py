@@ -69,7 +69,8 @@ import warnings
 
 import numpy as np
 
-from taichi_gear.reference.elementary import _exp_small, _hermite_guess, _phi12, _sincos, _sinh  # noqa: F401
+from taichi_gear.reference.elementary import (_exp_small, _hermite_guess, _phi12, _sincos, _sincos_turns,  # noqa: F401
+                                              _sinh)
 from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CONTACT, H_FREE, KT_OMEGA_H,  # noqa: F401
                                   LOWER, MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, PHI_TERMS, RESONANCE_RTOL, RK4_MAXITER,
                                   RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, TAIL_RTOL, UPPER)
@@ -154,7 +155,8 @@ def _phase(tau, cs0=None):
     if cs0 is not None:
         return cs0
     tau = np.asarray(tau, dtype=float)
-    return np.cos(TWO_PI * tau), np.sin(TWO_PI * tau)
+    sn, cs = _sincos_turns(tau)
+    return cs, sn
 
 
 def _advance_phase(ct, st, s):
