@@ -134,9 +134,13 @@ def main(argv=None):
         run_kernel(mod, TH[:10], PH[:10], 0.3, 0.01, p)
 
     if not a.check_only:
+        one = (np.zeros(1), np.zeros(1))
+        launch = min(timeit(lambda: run_kernel(kf_new, *one, 0.3, 0.01, p), 20),
+                     timeit(lambda: run_kernel(kf_old, *one, 0.3, 0.01, p), 20))
         print("  timings: best of %d interleaved runs, ns per state (wall, all threads; crossing groups tiled to "
-              ">= 8192 states)" % a.repeats)
-        def tile(x, n=8192):                                        # amortise the kernel launch (~30 us)
+              ">= 65536 states; the launch overhead %.0f us per call, measured on one state, subtracted)"
+              % (a.repeats, launch * 1e6))
+        def tile(x, n=65536):                                       # amortise the kernel launch (Python side)
             return np.tile(x, max(1, -(-n // max(x.size, 1))))
 
         cases = [("(a) crossing steps, dt=0.01", [(t0, tile(x), tile(y), 0.01) for t0, x, y, _, _ in groups]),
@@ -146,12 +150,14 @@ def main(argv=None):
         for name, work in cases:
             n = sum(w[1].size for w in work)
             ts = {"old": math.inf, "new": math.inf}
+            over = launch * len(work)
             for _ in range(a.repeats):                             # interleaved: both see the same machine load
                 for label, mod in (("old", kf_old), ("new", kf_new)):
                     ts[label] = min(ts[label], timeit(lambda: [run_kernel(mod, x, y, t0, dt, p)
                                                                for t0, x, y, dt in work], 1))
-            print(f"  {name:<34s} n={n:7d}  old {ts['old'] / n * 1e9:7.1f} ns  new {ts['new'] / n * 1e9:7.1f} ns  "
-                  f"old/new {ts['old'] / ts['new']:.2f}x")
+            to, tn = ts["old"] - over, ts["new"] - over
+            print(f"  {name:<34s} n={n:7d}  old {to / n * 1e9:7.1f} ns  new {tn / n * 1e9:7.1f} ns  "
+                  f"old/new {to / tn:.2f}x  (without subtracting the launch: {ts['old'] / ts['new']:.2f}x)")
 
     print("  equality, new vs old (kernel):")
     rng = np.random.default_rng(7)

@@ -36,7 +36,7 @@ from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CON
                                   MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER,
                                   ROOT_XTOL, TAIL_RTOL, UPPER)
 
-__all__ = ["flow_exact", "flow_exact_events", "flow_rk4", "flow_kt_events", "flow_events", "kt_substeps", "flow_step",
+__all__ = ["flow_exact", "flow_exact_events", "flow_exact_events_k", "flow_rk4", "flow_kt_events", "flow_events", "kt_substeps", "flow_step",
            "flow_kernel", "flow_events_kernel",
            "SCHEME_EXACT", "SCHEME_RK4", "vec2f64", "vec3f64", "vec4f64"]
 
@@ -404,7 +404,14 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
     safeguarded Newton; counts of entries into Θ > β / Θ < −β in forward time (reference.flow).
     The values sampled in the search are reused (the numpy twin re-evaluates them: same numbers).
     """
-    K = _consts(beta, delta, eps, kappa)
+    return flow_exact_events_k(th_in, ph_in, t0, dt, beta, delta, eps, _consts(beta, delta, eps, kappa))
+
+
+@ti.func
+def flow_exact_events_k(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
+                        eps: ti.f64, K: _K) -> vec4f64:
+    """``flow_exact_events`` with the derived constants K = _consts(β, δ, ε, κ) computed once by the caller,
+    outside its loops (a few divisions and square roots per call saved)."""
     th = th_in
     ph = ph_in
     npl = 0.0
@@ -728,8 +735,13 @@ def flow_events_kernel(theta: ti.types.ndarray(dtype=ti.f64, ndim=1), phi: ti.ty
                        kamp: ti.f64, kph: ti.f64):
     """In place map with entry counts (``flow_events``): theta, phi (n,) f64 updated; n_plus, n_minus (n,) i32
     written."""
+    K = _consts(beta, delta, eps, kappa)
     for i in range(theta.shape[0]):
-        r = flow_events(theta[i], phi[i], t0, dt, beta, delta, eps, kappa, kamp, kph)
+        r = vec4f64([0.0, 0.0, 0.0, 0.0])
+        if kamp == 0.0:
+            r = flow_exact_events_k(theta[i], phi[i], t0, dt, beta, delta, eps, K)
+        else:
+            r = flow_kt_events(theta[i], phi[i], t0, dt, beta, delta, eps, kappa, kamp, kph)
         theta[i] = r[0]
         phi[i] = r[1]
         n_plus[i] = ti.cast(r[2], ti.i32)

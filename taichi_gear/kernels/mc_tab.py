@@ -44,7 +44,7 @@ import taichi as ti
 
 from taichi_gear.kernels import rng
 from taichi_gear.kernels.flow import (_AC, _AF, _AMPC, _AMPF, _BC, _BF, _DISC, _GAM, _OFF, _W2, _consts, _phi12, _sinh,
-                                      flow_exact_events)
+                                      flow_exact_events_k)
 from taichi_gear.kernels.mc import _bin
 
 __all__ = ["build_tables", "advance_tab", "init_paths_real", "histogram_real", "TAB_MARGIN", "TAB_ULPS", "N_CONST",
@@ -209,6 +209,7 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
     Pf = ti.Vector([P[0, 0], P[0, 1], P[0, 2], P[0, 3]], dt=real)
     Pc = ti.Vector([P[1, 0], P[1, 1], P[1, 2], P[1, 3]], dt=real)
     q = ti.Vector([Q[0], Q[1], Q[2], Q[3], Q[4]], dt=real)
+    Kf = _consts(beta, delta, eps, kappa)      # derived constants of the fallback solver, once per launch
     # next step end k = s + 1 that is histogrammed (k >= hist_from, (k − hist_from) % stride == 0)
     nxt0 = ti.i64(-1)
     if hist_stride > 0:
@@ -254,7 +255,7 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                             d = vd * sg
                             a = (acc0 - delta * vd) * sg
                             c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
-                        e = flow_exact_events(xd, vd, t, dt, beta, delta, eps, kappa)
+                        e = flow_exact_events_k(xd, vd, t, dt, beta, delta, eps, Kf)
                         ent = ti.cast(e[2] + e[3], ti.i32)
                         c_end = 1 if ti.abs(e[0]) > beta else 0
                         n_fb += 1
