@@ -14,8 +14,8 @@ max |ΔΦ| / max(|Φ|, V) (V = 3e-3, the contact speed scale) and the number of 
 (new vs old) and numpy twin (new vs old), on the crossing-rich states: (a), (c), Δt = 1.0 and grazing starts
 on Θ = ±β with |Φ| in 1e-12 .. 1e-6 (``--check-only`` skips the timings).
 
-Run time: about 1 min on 2 shared CPU cores (``--paths 50000``: ~30 s).
-Command:  python scripts/bench_crossing.py [--paths N] [--repeats R] [--check-only] [--skip-twin]
+Run time: about 1 min on 2 shared CPU cores with the defaults (``--paths 50000``: ~40 s; ``--quick`` ~15 s).
+Command:  python scripts/bench_crossing.py [--paths N] [--repeats R] [--check-only] [--skip-twin] [--quick]
 """
 from __future__ import annotations
 
@@ -110,7 +110,11 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--check-only", action="store_true")
     ap.add_argument("--skip-twin", action="store_true", help="no numpy-twin comparison (it takes ~20 s)")
+    ap.add_argument("--quick", action="store_true", help="smoke run: 4000 paths, 1 repeat, small checks (~15 s)")
     a = ap.parse_args(argv)
+    big = not a.quick
+    if a.quick:
+        a.paths, a.repeats = 4000, 1
 
     from taichi_gear import backend
     from taichi_gear.grid import default_grid
@@ -122,10 +126,11 @@ def main(argv=None):
     kf_old = load_legacy("kernels")
     p = preset("table1")
     t_gen = time.perf_counter()
-    groups = crossing_groups(kf_new, p, a.paths)
+    groups = crossing_groups(kf_new, p, a.paths, keep=20 if big else 5)
     n_cross = sum(g[1].size for g in groups)
     n_free = sum(g[3].size for g in groups)
-    print(f"bench_crossing: Table 1, arch={info['arch']}; MC ensemble of {a.paths} paths, Δt = 0.01, steps 100..119: "
+    print(f"bench_crossing: Table 1, arch={info['arch']}; MC ensemble of {a.paths} paths, Δt = 0.01, "
+          f"steps 100..{99 + len(groups)}: "
           f"{n_cross} crossing and {n_free} non-crossing step starts ({time.perf_counter() - t_gen:.1f} s)")
     g = default_grid(p, (256, 128))
     TH, PH = np.meshgrid(g.theta, g.phi, indexing="ij")
@@ -140,7 +145,7 @@ def main(argv=None):
         print("  timings: best of %d interleaved runs, ns per state (wall, all threads; crossing groups tiled to "
               ">= 65536 states; the launch overhead %.0f us per call, measured on one state, subtracted)"
               % (a.repeats, launch * 1e6))
-        def tile(x, n=65536):                                       # amortise the kernel launch (Python side)
+        def tile(x, n=65536 if big else 4096):                                       # amortise the kernel launch (Python side)
             return np.tile(x, max(1, -(-n // max(x.size, 1))))
 
         cases = [("(a) crossing steps, dt=0.01", [(t0, tile(x), tile(y), 0.01) for t0, x, y, _, _ in groups]),
@@ -161,8 +166,8 @@ def main(argv=None):
 
     print("  equality, new vs old (kernel):")
     rng = np.random.default_rng(7)
-    gth, gph = grazing_states(p, 20000, rng)
-    sth, sph = grazing_states(p, 4000, rng, -13, -10)
+    gth, gph = grazing_states(p, 20000 if big else 2000, rng)
+    sth, sph = grazing_states(p, 4000 if big else 1000, rng, -13, -10)
     checks = [("MC crossing steps, dt=0.01", [(t0, x, y, 0.01) for t0, x, y, _, _ in groups])]
     for dt in (0.25, -0.25, 1.0):
         checks.append((f"PI grid, dt={dt:+g}", [(0.37, TH, PH, dt)]))
@@ -197,7 +202,7 @@ def main(argv=None):
         print("  equality, new vs old (numpy twin) and new twin vs new kernel, on a subsample:")
         for name, work in checks:
             t0, x, y, dt = work[0] if len(work) == 1 else (work[0][0], work[0][1], work[0][2], work[0][3])
-            x, y = x[:20000], y[:20000]
+            x, y = x[:20000 if big else 2000], y[:20000 if big else 2000]
             new = rf_new.flow_exact_events(x, y, t0, dt, p)
             old = rf_old.flow_exact_events(x, y, t0, dt, p)
             compare("twin " + name, new, old, p)
