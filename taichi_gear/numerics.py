@@ -28,7 +28,10 @@ PHI_SERIES = 0.5       # |z| below this: (e^z − 1)/z and (e^z − 1 − z)/z²
 PHI_TERMS = 19         # series of phi2 = Σ_{j=0}^{PHI_TERMS-1} z^j/(j+2)!  (next term 0.5^19/21! < 1e-25)
 PHI_SMALL = 1e-2       # |z| below this: the same series with PHI_TERMS_SMALL terms
 PHI_TERMS_SMALL = 8    # (next term 1e-16/10! < 1e-22)
+PHI_TINY = 1e-5        # |z| below this: PHI_TERMS_TINY terms (next term 1e-20/6! < 1e-22)
+PHI_TERMS_TINY = 4
 SINCOS_SERIES = 0.25   # |x| below this: sin x, cos x (phases πs, ω_d s of a segment point) by Taylor polynomials
+SINCOS_TINY = 0.05     # |x| below this: the polynomials to x⁹ and x¹⁰ only (next terms < 1.2e-22)
 EXP_SERIES = 1e-3      # |x| below this: e^x (contact decay e^{−γs}) by its Taylor polynomial, degree 6 (error < 1e-25)
 SINH_SERIES = 1e-2     # |y| below this: sinh y by its Taylor series (overdamped contact only)
 CERT_MARGIN = 1e-9     # relative safety margin of the no-crossing certificates

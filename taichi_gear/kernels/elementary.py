@@ -18,8 +18,8 @@ import math
 
 import taichi as ti
 
-from taichi_gear.numerics import (EXP_SERIES, PHI_SERIES, PHI_SMALL, PHI_TERMS, PHI_TERMS_SMALL, SINCOS_SERIES,
-                                  SINH_SERIES)
+from taichi_gear.numerics import (EXP_SERIES, PHI_SERIES, PHI_SMALL, PHI_TERMS, PHI_TERMS_SMALL, PHI_TERMS_TINY,
+                                  PHI_TINY, SINCOS_SERIES, SINCOS_TINY, SINH_SERIES)
 
 vec2f64 = ti.types.vector(2, ti.f64)
 # coefficients 1/k! of the phi2 series, k = 2 .. PHI_TERMS + 1
@@ -38,7 +38,13 @@ def _phi12(z: ti.f64) -> vec2f64:
     """(phi1, phi2) = ((e^z − 1)/z, (e^z − 1 − z)/z²), as reference.elementary._phi12."""
     p1 = 0.0
     p2 = 0.0
-    if ti.abs(z) < PHI_SMALL:
+    if ti.abs(z) < PHI_TINY:
+        s2 = _INV_FACT[PHI_TERMS_TINY + 1]
+        for k in ti.static(range(PHI_TERMS_TINY, 1, -1)):
+            s2 = s2 * z + _INV_FACT[k]
+        p1 = 1.0 + z * s2
+        p2 = s2
+    elif ti.abs(z) < PHI_SMALL:
         s2 = _INV_FACT[PHI_TERMS_SMALL + 1]
         for k in ti.static(range(PHI_TERMS_SMALL, 1, -1)):
             s2 = s2 * z + _INV_FACT[k]
@@ -82,10 +88,15 @@ def _exp_small(x: ti.f64) -> ti.f64:
 
 @ti.func
 def _sincos(x: ti.f64) -> vec2f64:
-    """(sin x, cos x); |x| < SINCOS_SERIES by Taylor polynomials to x¹³ and x¹⁴ (error < 3e-21 relative),
+    """(sin x, cos x); |x| < SINCOS_SERIES by Taylor polynomials to x¹³ and x¹⁴ (to x⁹, x¹⁰ where |x| < SINCOS_TINY;
+    error < 3e-21 relative),
     as reference.elementary._sincos (the short steps of the crossing search need no argument reduction)."""
     r = vec2f64([0.0, 0.0])
-    if ti.abs(x) < SINCOS_SERIES:
+    if ti.abs(x) < SINCOS_TINY:
+        y = x * x
+        r[0] = x * (1.0 + y * (_SIN_C[0] + y * (_SIN_C[1] + y * (_SIN_C[2] + y * _SIN_C[3]))))
+        r[1] = 1.0 + y * (_COS_C[0] + y * (_COS_C[1] + y * (_COS_C[2] + y * (_COS_C[3] + y * _COS_C[4]))))
+    elif ti.abs(x) < SINCOS_SERIES:
         y = x * x
         r[0] = x * (1.0 + y * (_SIN_C[0] + y * (_SIN_C[1] + y * (_SIN_C[2] + y * (_SIN_C[3] + y * (_SIN_C[4]
                     + y * _SIN_C[5]))))))

@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from taichi_gear.numerics import (EXP_SERIES, PHI_SERIES, PHI_SMALL, PHI_TERMS, PHI_TERMS_SMALL, SINCOS_SERIES,
-                                  SINH_SERIES)
+from taichi_gear.numerics import (EXP_SERIES, PHI_SERIES, PHI_SMALL, PHI_TERMS, PHI_TERMS_SMALL, PHI_TERMS_TINY,
+                                  PHI_TINY, SINCOS_SERIES, SINCOS_TINY, SINH_SERIES)
 
 _SIN_C = [(-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 7)]   # sin x / x and cos x in powers of x²
 _COS_C = [(-1.0) ** j / math.factorial(2 * j) for j in range(1, 8)]
@@ -27,7 +27,7 @@ def _phi12(z):
     """phi1(z) = (e^z − 1)/z and phi2(z) = (e^z − 1 − z)/z², cancellation-free (exact at z = 0).
 
     |z| < PHI_SERIES: Taylor series of phi2 (PHI_TERMS terms, error < 1e-22; PHI_TERMS_SMALL terms where
-    |z| < PHI_SMALL), phi1 = 1 + z·phi2; otherwise phi1 = (e^z − 1)/z and phi2 = (phi1 − 1)/z.
+    |z| < PHI_SMALL, PHI_TERMS_TINY where |z| < PHI_TINY), phi1 = 1 + z·phi2; otherwise phi1 = (e^z − 1)/z and phi2 = (phi1 − 1)/z.
     """
     z = np.asarray(z, dtype=float)
     small = np.abs(z) < PHI_SERIES
@@ -35,12 +35,13 @@ def _phi12(z):
     s2 = np.full(z.shape, 1.0 / math.factorial(PHI_TERMS + 1))
     for k in range(PHI_TERMS, 1, -1):
         s2 = s2 * zs + 1.0 / math.factorial(k)
-    tiny = np.abs(z) < PHI_SMALL
-    if tiny.any():
-        s2t = np.full(z.shape, 1.0 / math.factorial(PHI_TERMS_SMALL + 1))
-        for k in range(PHI_TERMS_SMALL, 1, -1):
-            s2t = s2t * zs + 1.0 / math.factorial(k)
-        s2 = np.where(tiny, s2t, s2)
+    for cut, terms in ((PHI_SMALL, PHI_TERMS_SMALL), (PHI_TINY, PHI_TERMS_TINY)):   # shorter where |z| is small
+        tiny = np.abs(z) < cut
+        if tiny.any():
+            s2t = np.full(z.shape, 1.0 / math.factorial(terms + 1))
+            for k in range(terms, 1, -1):
+                s2t = s2t * zs + 1.0 / math.factorial(k)
+            s2 = np.where(tiny, s2t, s2)
     zl = np.where(small, 1.0, z)
     p1 = (np.exp(zl) - 1.0) / zl
     phi1 = np.where(small, 1.0 + zs * s2, p1)
@@ -64,13 +65,18 @@ def _exp_small(x):
 
 
 def _sincos(x):
-    """(sin x, cos x); |x| < SINCOS_SERIES by Taylor polynomials to x¹³ and x¹⁴ (error < 3e-21 relative)."""
+    """(sin x, cos x); |x| < SINCOS_SERIES by Taylor polynomials to x¹³ and x¹⁴ (to x⁹, x¹⁰ where
+    |x| < SINCOS_TINY; error < 3e-21 relative)."""
     x = np.asarray(x, dtype=float)
     y = x * x
     sp = x * (1.0 + y * (_SIN_C[0] + y * (_SIN_C[1] + y * (_SIN_C[2] + y * (_SIN_C[3] + y * (_SIN_C[4]
               + y * _SIN_C[5]))))))
     cp = 1.0 + y * (_COS_C[0] + y * (_COS_C[1] + y * (_COS_C[2] + y * (_COS_C[3] + y * (_COS_C[4]
               + y * (_COS_C[5] + y * _COS_C[6]))))))
+    spt = x * (1.0 + y * (_SIN_C[0] + y * (_SIN_C[1] + y * (_SIN_C[2] + y * _SIN_C[3]))))
+    cpt = 1.0 + y * (_COS_C[0] + y * (_COS_C[1] + y * (_COS_C[2] + y * (_COS_C[3] + y * _COS_C[4]))))
+    tiny = np.abs(x) < SINCOS_TINY
+    sp, cp = np.where(tiny, spt, sp), np.where(tiny, cpt, cp)
     small = np.abs(x) < SINCOS_SERIES
     return np.where(small, sp, np.sin(x)), np.where(small, cp, np.cos(x))
 
