@@ -8,6 +8,7 @@ All arguments are plain f64 scalars, so the funcs can be called from any ``@ti.k
 
     flow_exact(th, ph, t0, dt, beta, delta, eps, kappa)         -> vec2f64 (Θ, Φ) at t0 + dt
     flow_exact_events(th, ph, t0, dt, beta, delta, eps, kappa)  -> vec4f64 (Θ, Φ, n_plus, n_minus)
+    flow_exact_events_k(th, ph, t0, dt, beta, delta, eps, K)    -> the same with K = _consts(β, δ, ε, κ) hoisted
     flow_rk4(th, ph, t0, dt, beta, delta, eps, kappa)           -> vec2f64 (Sect. 5.2 RK4 + Newton switch)
     flow_kt_events(th, ph, t0, dt, beta, delta, eps, kappa, a, ψ) -> vec4f64, stiffness κ(1 + a cos(2πt + ψ)):
                                                                    RK4 + switch in substeps (``kt_substeps``)
