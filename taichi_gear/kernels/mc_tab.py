@@ -30,12 +30,12 @@ U and W (K,) = 2k(t_k), computed once by ``dynamics.stiffness.contact_tables`` (
 round-off) and written over the constant-κ ones. The energy of w = z − z_p (z_p the periodic orbit of
 permanent contact) then obeys dE/dt <= G E with G = 2πa/(1 − a), so the contact bound becomes
 M_c = max|Φ_p'| + (√(2κ(1 + a)) + δ) e^{GΔt/2} √E0 with E0 = 2k(t_k) w0² + w0'². Free play does not depend
-on k(t). The crossing solver is then ``flow.flow_events`` (RK4 with switch location in substeps), so a path is
+on k(t). The crossing solver is then ``flow.flow_kt_events`` (RK4 with switch location in substeps), so a path is
 as accurate as the direct k(t) stepper or more (the tabulated steps are exact).
 
 Both bounds carry a relative margin TAB_MARGIN plus an absolute TAB_ULPS ulps of the state (round-off of
 the affine image). The test costs a few flops and one sqrt; a step that fails it (near a boundary, or
-NaN) is done by ``flow.flow_exact_events`` (``flow.flow_events`` with k(t)), so a path equals today's exact flow map to round-off whatever
+NaN) is done by ``flow.flow_exact_events`` (``flow.flow_kt_events`` with k(t)), so a path equals today's exact flow map to round-off whatever
 its number of crossings. The interpolation bound needs no assumption on ωΔt (unlike a test on the sign
 of Φ, which sees one extremum per step and so is exact only for ωΔt < π).
 
@@ -54,7 +54,7 @@ import taichi as ti
 
 from taichi_gear.kernels import rng
 from taichi_gear.kernels.flow import (_AC, _AF, _AMPC, _AMPF, _BC, _BF, _DISC, _GAM, _OFF, _W2, _consts, _phi12, _sinh,
-                                      flow_events)
+                                      flow_exact_events_k, flow_kt_events)
 from taichi_gear.kernels.mc import _bin
 
 __all__ = ["build_tables", "advance_tab", "init_paths_real", "histogram_real", "TAB_MARGIN", "TAB_ULPS", "N_CONST",
@@ -215,7 +215,7 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
     i64 accumulates the steps that needed the crossing solver. th, ph: (N,) arrays of dtype ``real``.
     The tables come from ``build_tables`` with the same dt and K = D.shape[1] = 1/dt (with a time-varying
     stiffness kamp != 0 their contact entries from ``stiffness.contact_tables``, and the crossing solver is
-    ``flow.flow_events``: RK4 with switch location in substeps instead of the closed form). Each thread runs
+    ``flow.flow_kt_events``: RK4 with switch location in substeps instead of the closed form). Each thread runs
     ``L`` paths side by side (independent dependency chains: instruction-level parallelism on CPUs;
     L = 1 on GPUs); the result does not depend on L.
     """
@@ -231,6 +231,7 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
     rbeta = ti.cast(beta, real)
     Pf = ti.Vector([P[0, 0], P[0, 1], P[0, 2], P[0, 3]], dt=real)
     q = ti.Vector([Q[0], Q[1], Q[2], Q[3]], dt=real)
+    Kf = _consts(beta, delta, eps, kappa)      # derived constants of the fallback solver, once per launch
     # next step end k = s + 1 that is histogrammed (k >= hist_from, (k − hist_from) % stride == 0)
     nxt0 = ti.i64(-1)
     if hist_stride > 0:
@@ -279,7 +280,11 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                             a = (acc0 - delta * vd) * sg
                             c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
                         c_up = c_start if xd > 0.0 else 0
-                        e = flow_events(xd, vd, t, dt, beta, delta, eps, kappa, kamp, kph)
+                        e = ti.Vector([0.0, 0.0, 0.0, 0.0], dt=ti.f64)
+                        if kamp == 0.0:                 # the exact closed-form crossing solver (constant κ)
+                            e = flow_exact_events_k(xd, vd, t, dt, beta, delta, eps, Kf)
+                        else:                           # k(t): RK4 with switch location in substeps
+                            e = flow_kt_events(xd, vd, t, dt, beta, delta, eps, kappa, kamp, kph)
                         ent_up = ti.cast(e[2], ti.i32)
                         ent_lo = ti.cast(e[3], ti.i32)
                         e_up = 1 if e[0] > beta else 0
