@@ -1,14 +1,16 @@
 #!/usr/bin/env python
 """Independent check of a stationary PI result by a long Monte Carlo run: P(Θ > β) at phase 0 from both.
 
-What: ``ensemble.stationary.run_mc_stationary`` (relax 4.5/δ periods from the Fig. 6 start, then average the
-phase-0 histogram over 1.5/δ periods; error = spread of the path batches), beside the stationary PI of
+What: ``ensemble.stationary.run_mc_stationary`` (from two starts, Fig. 6 and the contact blob, that bracket the
+stationary value; relax 4.5/δ periods or ``--relax``, then average the phase-0 histogram over 1.5/δ periods or
+``--window``; error = spread of the path batches and of the two starts), beside the stationary PI of
 ``taichi-gear pi --stationary`` (``density.checked.run_stationary_checked``, its own error estimate), for one
 parameter point (``--preset``, ``--set``). Writes DIR/check.json (every number) and prints the comparison:
-|PI − MC| against max(0.01, 3 × MC standard error + the PI estimate's ± of P(Θ > β)).
+|PI − MC| against max(0.01, 3 × MC standard error + half the spread of the starts + the PI estimate's ±).
 
-Run time (2 cores): Table 1 (λ = 1e-5, 20,000 periods, 2e4 paths at Δt = 0.05) about 5-10 min for the MC
-(resumable: ``--resume`` continues from DIR/mc/checkpoint.npz) plus ~2 min for PI.
+Run time (2 cores): Table 1 (λ = 1e-5) needs ``--relax 40000`` (its slowest PI mode decays by 1/e in ~7900
+periods): 2 starts × 1e4 paths × 45,000 periods at Δt = 0.05 take about 15-30 min (resumable: ``--resume``
+continues from DIR/mc/<start>/checkpoint.npz), plus ~2-5 min for PI (``--pi-dir`` reuses a result).
 Command:  python scripts/mc_stationary_check.py --out outputs/curated/mc_check/table1 [--preset table1]
           [--set lam=1e-5] [--paths 20000] [--dt 0.05] [--pi-dir DIR (reuse a pi --stationary result)] [--resume]
 """
@@ -29,6 +31,8 @@ def main(argv=None):
     ap.add_argument("--paths", type=float, default=20000)
     ap.add_argument("--dt", type=float, default=0.05)
     ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--relax", type=int, default=None, help="relaxation periods (default 4.5/δ; Table 1 needs more)")
+    ap.add_argument("--window", type=int, default=None, help="averaging periods (default 1.5/δ)")
     ap.add_argument("--pi-dir", default=None, help="a finished pi --stationary output (meta.json) to compare")
     ap.add_argument("--resume", action="store_true")
     a = ap.parse_args(argv)
@@ -43,7 +47,7 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     mc = run_mc_stationary(p, paths=int(a.paths), dt=a.dt, seed=a.seed, out_dir=out / "mc", checkpoint_every=500,
-                           resume=a.resume, progress=True)
+                           resume=a.resume, progress=True, relax_periods=a.relax, window_periods=a.window)
     t_mc = time.perf_counter() - t0
     s = mc.meta["stationary_mc"]
     print(mc.message)
@@ -62,7 +66,7 @@ def main(argv=None):
     # the PI error estimate of P(Θ > β) (fine vs coarse solve, of the period mean) as its ±
     pi_pm = ((pm.get("error_estimate") or {}).get("metrics") or {}).get("mass_upper", float("nan"))
     diff = pi_up - s["p_upper"]
-    tol = max(0.01, 3 * s["p_upper_se"] + (pi_pm if pi_pm == pi_pm else 0.0))
+    tol = max(0.01, 3 * s["p_upper_se"] + 0.5 * s["spread"] + (pi_pm if pi_pm == pi_pm else 0.0))
     rec = dict(params=p.to_dict(), mc=s, mc_status=str(mc.status), mc_seconds=t_mc, pi_p_upper=pi_up, pi_pm=pi_pm,
                pi_p_upper_period_mean=pm["metrics"]["mass_upper"],
                pi_status=pm.get("status"), pi_message=pm.get("message"), pi_seconds=t_pi, difference=diff,
@@ -70,8 +74,9 @@ def main(argv=None):
                command="python scripts/mc_stationary_check.py " + " ".join(sys.argv[1:] if argv is None else argv))
     (out / "check.json").write_text(json.dumps(rec, indent=2))
     print(f"P(Θ>β) at phase 0: PI {pi_up:.4f} (± {pi_pm:.4f}, {pm.get('status')}), MC {s['p_upper']:.4f} ± "
-          f"{s['p_upper_se']:.4f} ({s['paths']} paths, {s['relax_periods']} + {s['window_periods']} periods, "
-          f"residual e^(-δ·relax) {s['relax_residual']:.3f}); |PI − MC| = {abs(diff):.4f} "
+          f"{s['p_upper_bound']:.4f} ({mc.status}; starts " + ", ".join(f"{q['p_upper']:.4f} ± {q['p_upper_se']:.4f}"
+                                                               for q in s["per_start"])
+          + f"; {s['paths']} paths each, {s['relax_periods']} + {s['window_periods']} periods); |PI − MC| = {abs(diff):.4f} "
           f"{'<=' if rec['agree'] else '>'} {tol:.4f}: {'agree' if rec['agree'] else 'DISAGREE'}")
     return 0 if rec["agree"] else 1
 

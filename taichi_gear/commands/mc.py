@@ -4,8 +4,14 @@ Writes DIR/result.npz and DIR/meta.json (``io.save_result``) with the same keys 
 (pdf, pdf_mean, snapshots, marginals) plus the per-batch histograms that ``taichi-gear compare`` uses
 for the sampling-noise level. Checkpoints go to DIR/checkpoint.npz; ``--resume`` continues exactly.
 
+With --stationary it is the independent check of a stationary PDF (``ensemble.stationary``): runs from two
+starts on opposite sides (the Fig. 6 start and the contact blob) relax for --relax periods (default 4.5/δ) and
+average the phase-0 histogram over --window periods (default 1.5/δ); P(Θ > β) is their mean, and the status is
+unreliable when the two starts still disagree (not yet stationary).
+
 Example (Table 1, Fig. 6 start):
   taichi-gear mc --paths 1e5 --periods 100 --out outputs/mc_demo
+  taichi-gear mc --stationary --set delta=3e-3 --set lam=1e-4 --paths 1e4 --out outputs/mc_stationary
 """
 from __future__ import annotations
 
@@ -23,6 +29,10 @@ DEFAULT_DT = 0.01
 DEFAULT_PERIODS = 100
 DEFAULT_PATHS = 100_000
 DEFAULT_CHECKPOINT_EVERY = 50
+STATIONARY_ONLY = ("--relax", "--window")
+NOT_STATIONARY = (("--periods", "periods"), ("--init", "init"), ("--snapshots", "snapshots"),
+                  ("--mean-periods", "mean_periods"), ("--mean-phases", "mean_phases"), ("--theta-range", "theta_range"),
+                  ("--phi-range", "phi_range"), ("--flow", "flow"), ("--stepper", "stepper"))
 
 
 def _times(text):
@@ -35,12 +45,13 @@ def _times(text):
 def add_arguments(p):
     from taichi_gear.ensemble.montecarlo import DEFAULT_BATCHES, FLOWS, PRECISIONS, STEPPERS
     add_grid_arguments(p, DEFAULT_GRID, "histogram cells")
-    p.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"time step 1/K (default {DEFAULT_DT})")
-    p.add_argument("--periods", type=int_arg, default=DEFAULT_PERIODS, help=f"forcing periods (default {DEFAULT_PERIODS})")
+    from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT
+    p.add_argument("--dt", type=float, default=None, help=f"time step 1/K (default {DEFAULT_DT}; --stationary: {ST_DT})")
+    p.add_argument("--periods", type=int_arg, default=None, help=f"forcing periods (default {DEFAULT_PERIODS})")
     p.add_argument("--paths", type=int_arg, default=DEFAULT_PATHS, help=f"number of paths, e.g. 100000 or 1e5 (default {DEFAULT_PATHS:.0e})")
     p.add_argument("--seed", type=int_arg, default=0, help="seed of the counter RNG, 0 <= S < 2^63 (default 0)")
     p.add_argument("--init", default=None, metavar="SPEC", help="gauss:MT,MP,ST,SP, fig6 (default) or fig9")
-    p.add_argument("--flow", default="exact", choices=FLOWS,
+    p.add_argument("--flow", default=None, choices=FLOWS,
                    help="deterministic step: exact flow map, rk4 with switch, or em (Euler-Maruyama, tiny dt only)")
     p.add_argument("--stepper", default=None, choices=STEPPERS,
                    help="exact flow stepping: table (tabulated steps, crossing solver only where needed; default "
@@ -50,22 +61,65 @@ def add_arguments(p):
     p.add_argument("--chunk-paths", type=int, default=None, metavar="N",
                    help="paths simulated at once (default: all, up to 2^24 / the memory limit); results do not depend on it")
     p.add_argument("--snapshots", default=None, metavar="T1,T2,...", help="snapshot times (default: 0 and ~20 periods)")
-    p.add_argument("--mean-periods", type=int_arg, default=1, metavar="M", help="average over the last M periods (default 1)")
+    p.add_argument("--mean-periods", type=int_arg, default=None, metavar="M", help="average over the last M periods (default 1)")
     p.add_argument("--mean-phases", type=int_arg, default=None, metavar="K", help="phases per period in the average (default 1/dt)")
     p.add_argument("--batches", type=int_arg, default=DEFAULT_BATCHES, help=f"independent path batches (default {DEFAULT_BATCHES})")
     p.add_argument("--checkpoint-every", type=int_arg, default=DEFAULT_CHECKPOINT_EVERY, metavar="N",
                    help=f"write a checkpoint every N periods (default {DEFAULT_CHECKPOINT_EVERY})")
     p.add_argument("--resume", action="store_true",
                    help="continue from DIR/checkpoint.npz (an error when there is none)")
+    p.add_argument("--stationary", action="store_true",
+                   help="the stationary P(theta > beta) from two starts that bracket it (the check of pi --stationary)")
+    p.add_argument("--relax", type=int_arg, default=None, metavar="N",
+                   help="--stationary: relaxation periods before the average (default 4.5/delta)")
+    p.add_argument("--window", type=int_arg, default=None, metavar="N",
+                   help="--stationary: periods averaged at phase 0 (default 1.5/delta)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--accept-unreliable", action="store_true",
                    help="exit 0 even when the result is unreliable (more than 1 %% of the paths ended NaN; default: exit 3)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 
 
+def _run_stationary(args, params) -> int:
+    """``mc --stationary``: ``ensemble.stationary.run_mc_stationary`` on its own grid (``--grid`` sets the cells)."""
+    from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT, STARTS, parse_start, run_mc_stationary, stationary_mc_grid
+    from taichi_gear.grid import parse_grid
+    from taichi_gear.trust import exit_code
+    given = [o for o, k in NOT_STATIONARY if getattr(args, k) is not None]
+    if given:
+        raise ParamError(f"{given[0]} does not apply to --stationary (it runs until stationary from its two starts, "
+                         f"on its own box); allowed: leave it out")
+    from taichi_gear.ensemble.montecarlo import CHECKPOINT_NAME
+    if args.resume and not (Path(args.out) / "0" / CHECKPOINT_NAME).exists():
+        raise ParamError(f"--resume: no checkpoint in {args.out!r} (0/{CHECKPOINT_NAME} missing); run without --resume")
+    check_out_dir(args.out, "--out")
+    grid = stationary_mc_grid(params, parse_grid(args.grid), init=[parse_start(x, params) for x in STARTS])
+    with warnings_once():
+        res = run_mc_stationary(params, paths=args.paths, dt=args.dt if args.dt is not None else ST_DT,
+                                relax_periods=args.relax, window_periods=args.window, seed=args.seed,
+                                batches=args.batches, grid=grid, out_dir=args.out,
+                                checkpoint_every=args.checkpoint_every, resume=args.resume, progress=not args.quiet,
+                                arch=args.arch)
+    s = res.meta["stationary_mc"]
+    for i, q in enumerate(s["per_start"]):
+        print(f"mc: start {i} ({q['start']}): P(theta > beta) {q['p_upper']:.4f} ± {q['p_upper_se']:.4f}, "
+              f"P(theta < -beta) {q['p_lower']:.4f}; wrote {args.out}/{i}/result.npz")
+    print(f"mc: {res.message}")
+    return exit_code(res.status, getattr(args, "accept_unreliable", False))
+
+
 def run(args) -> int:
     from taichi_gear.ensemble.montecarlo import run_mc
     params = args.params
+    if args.stationary:
+        return _run_stationary(args, params)
+    given = [o for o in STATIONARY_ONLY if getattr(args, o[2:]) is not None]
+    if given:
+        raise ParamError(f"{given[0]} applies to --stationary only; allowed: leave it out, or add --stationary")
+    args.dt = DEFAULT_DT if args.dt is None else args.dt
+    args.periods = DEFAULT_PERIODS if args.periods is None else args.periods
+    args.flow = "exact" if args.flow is None else args.flow
+    args.mean_periods = 1 if args.mean_periods is None else args.mean_periods
     grid = grid_from_args(args, params)
     snaps = _times(args.snapshots) if args.snapshots else None
     from taichi_gear.ensemble.montecarlo import CHECKPOINT_NAME

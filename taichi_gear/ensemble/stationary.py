@@ -11,8 +11,14 @@ mean, its standard error their standard deviation / √B (the time average withi
 ~1/δ, which the batch spread includes). β lies on a cell edge of the histogram grid, so the mass above β is
 an exact count; the paths off the grid (``mass_outside_mean``) are an interval [p, p + outside] on top.
 
-The relaxation left after R e-folds is ~e^(−R) of the initial energy deviation: ``RELAX_E_FOLDS`` = 4.5 leaves
-about 1 %, and the estimate says so (``relax_residual``).
+Two starts bracket the answer. The energy relaxes on 1/δ, but the share between coexisting attractors (Table 1
+has six stable periodic orbits) can relax much more slowly: Table 1's slowest PI mode decays by 1/e in about
+7900 periods = 2.4/δ. The run is therefore made from two starts on opposite sides, the Fig. 6 start (wide, in
+free play) and the contact start (the ε = 0 stationary blob at the static deflection β + 2πδ/κ): approached
+from below and from above, their estimates bracket the stationary value. The estimate is the mean of the two,
+its error bound half their spread plus the standard error, and the status says whether the starts agree:
+ok when the spread is within max(``SPREAD_TOL``, 4 standard errors), else unreliable (not yet stationary:
+run longer, ``relax_periods``).
 """
 from __future__ import annotations
 
@@ -20,37 +26,60 @@ import dataclasses
 import math
 
 import numpy as np
+from pathlib import Path
 
 from taichi_gear.grid import Grid
 from taichi_gear.io import save_result
 from taichi_gear.params import GearParams, ParamError
 
-__all__ = ["RELAX_E_FOLDS", "WINDOW_E_FOLDS", "DEFAULT_DT", "stationary_mc_grid", "run_mc_stationary"]
+__all__ = ["RELAX_E_FOLDS", "WINDOW_E_FOLDS", "DEFAULT_DT", "SPREAD_TOL", "STARTS", "contact_start", "parse_start",
+           "stationary_mc_grid", "run_mc_stationary"]
 
 RELAX_E_FOLDS = 4.5     # relaxation periods = this / δ before the average starts
 WINDOW_E_FOLDS = 1.5    # averaging window = this / δ periods, at phase 0
 DEFAULT_DT = 0.05       # 20 steps per period: the table stepper's flow is exact, only the noise is split per step
 BOX_WIDEN = 0.25        # the stationary box of autogrid widened by this fraction of its length on each side
 GRID_SHAPE = (128, 96)
+SPREAD_TOL = 0.01      # the two starts must agree within this (or 4 standard errors) for status ok
+STARTS = ("fig6", "contact")
 INIT_SIGMAS = 4.0       # the grid holds the initial Gaussian to this many σ (run_mc checks that it lies on the grid)
 
 
 def stationary_mc_grid(p: GearParams, shape=GRID_SHAPE, init=None) -> Grid:
     """Histogram grid on the stationary box of ``density.autogrid`` (widened by ``BOX_WIDEN``) joined with the
-    ±``INIT_SIGMAS`` σ box of the initial Gaussian (``initial.parse_init`` spec or GaussInit; None: Fig. 6),
+    ±``INIT_SIGMAS`` σ box of the initial Gaussians (``initial.parse_init`` specs or GaussInits; None: Fig. 6),
     with Θ = β on a cell edge so that the mass above β is a count."""
     from taichi_gear.density.autogrid import stationary_box
     from taichi_gear.initial import GaussInit, parse_init
     (lo, hi), (plo, phi_), _ = stationary_box(p)
     w, wp = BOX_WIDEN * (hi - lo), BOX_WIDEN * (phi_ - plo)
-    g0 = init if isinstance(init, GaussInit) else parse_init(init, p)
-    lo, hi = min(lo - w, g0.mt - INIT_SIGMAS * g0.st), max(hi + w, g0.mt + INIT_SIGMAS * g0.st)
-    plo, phi_ = min(plo - wp, g0.mp - INIT_SIGMAS * g0.sp), max(phi_ + wp, g0.mp + INIT_SIGMAS * g0.sp)
+    lo, hi, plo, phi_ = lo - w, hi + w, plo - wp, phi_ + wp
+    for g0 in (init if isinstance(init, (list, tuple)) else [init]):
+        g0 = g0 if isinstance(g0, GaussInit) else parse_init(g0, p)
+        lo, hi = min(lo, g0.mt - INIT_SIGMAS * g0.st), max(hi, g0.mt + INIT_SIGMAS * g0.st)
+        plo, phi_ = min(plo, g0.mp - INIT_SIGMAS * g0.sp), max(phi_, g0.mp + INIT_SIGMAS * g0.sp)
     h = (hi - lo) / shape[0]
     below = math.ceil((p.beta - lo) / h)
     tmin = p.beta - below * h
     n = below + math.ceil((hi - p.beta) / h)
     return Grid(theta_min=tmin, theta_max=tmin + n * h, n_theta=n, phi_min=plo, phi_max=phi_, n_phi=shape[1])
+
+
+def contact_start(p: GearParams):
+    """The contact start: the Gaussian of the ε = 0 stationary blob at the static deflection β + 2πδ/κ (σΘ, σΦ of
+    the exact ε = 0 PDF, ``autogrid._sigmas``)."""
+    from taichi_gear.density.autogrid import _sigmas
+    from taichi_gear.initial import GaussInit
+    st, sp = _sigmas(p)
+    return GaussInit(mt=p.beta + 2.0 * math.pi * p.delta / p.kappa, mp=0.0, st=st, sp=sp)
+
+
+def parse_start(name, p):
+    """A start of ``run_mc_stationary``: 'contact' (``contact_start``), an ``initial.parse_init`` spec or a GaussInit."""
+    from taichi_gear.initial import GaussInit, parse_init
+    if isinstance(name, GaussInit):
+        return name
+    return contact_start(p) if name == "contact" else parse_init(name, p)
 
 
 def _mass_above(pdf, grid: Grid, level: float) -> float:
@@ -60,31 +89,42 @@ def _mass_above(pdf, grid: Grid, level: float) -> float:
 
 
 def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float = DEFAULT_DT, relax_periods=None,
-                      window_periods=None, seed: int = 0, batches: int = 8, init=None, grid: Grid | None = None,
-                      period_mean: bool = False,
-                      out_dir=None, checkpoint_every=None, resume: bool = False, progress: bool = True, arch=None):
-    """Stationary MC estimate of P(Θ > β) at phase 0 (and of the lower contact), with its batch standard error.
+                      window_periods=None, seed: int = 0, batches: int = 8, starts=STARTS, grid: Grid | None = None,
+                      period_mean: bool = False, out_dir=None, checkpoint_every=None, resume: bool = False,
+                      progress: bool = True, arch=None):
+    """Stationary MC estimate of P(Θ > β) at phase 0 (and of the lower contact): one run per start, batch errors.
 
     Parameters
     ----------
     params : GearParams
         δ > 0 (the relaxation time 1/δ sets the run length).
-    paths, dt, seed, batches, init, out_dir, checkpoint_every, resume, progress, arch
+    paths : int
+        Paths per start.
+    dt, seed, batches, checkpoint_every, resume, progress, arch
         As ``ensemble.montecarlo.run_mc`` (batches >= 4 for an error estimate).
     relax_periods, window_periods : int or None
         Relaxation before and averaging window after (None: RELAX_E_FOLDS/δ and WINDOW_E_FOLDS/δ, rounded up).
+    starts : sequence
+        Initial PDFs, each 'fig6', 'fig9', 'contact' (``contact_start``), a 'gauss:...' spec or a GaussInit.
+        Two starts on opposite sides (the default) bracket the stationary value; one start gives no bracket
+        and at best status warning.
     grid : Grid or None
-        Histogram grid (None: ``stationary_mc_grid``); β must lie on a cell edge.
+        Histogram grid (None: ``stationary_mc_grid`` holding every start); β must lie on a cell edge.
     period_mean : bool
         Average over all 1/dt phases of each period (the period-mean PDF, as a stationary PI result's
         ``meta["metrics"]``) instead of phase 0 only.
+    out_dir : path or None
+        Each start's run is saved (and checkpointed) in out_dir/<start index>.
 
     Returns
     -------
-    RunResult of ``run_mc`` with ``meta["stationary_mc"]``: p_upper, p_upper_se, p_lower, p_lower_se,
-    outside (mass off the grid), relax_periods, window_periods, relax_residual = e^(−δ·relax), batches.
+    RunResult of the last start's ``run_mc`` with the status of the bracket and ``meta["stationary_mc"]``: p_upper
+    (mean over the starts), p_upper_se (their standard errors combined), p_upper_bound (half the spread + the
+    standard error), spread, per_start (p_upper, p_upper_se, p_lower, p_lower_se, outside of each), p_lower,
+    relax_periods, window_periods, relax_residual = e^(−δ·relax), batches, paths, dt, average.
     """
     from taichi_gear.ensemble.montecarlo import run_mc
+    from taichi_gear.io import Status
     if not (isinstance(params, GearParams) and params.delta > 0):
         raise ParamError("`delta` must be > 0 for a stationary Monte Carlo run (its length is a few 1/δ); "
                          f"got {getattr(params, 'delta', params)!r}")
@@ -94,25 +134,52 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float = DEF
     window = math.ceil(WINDOW_E_FOLDS / params.delta) if window_periods is None else int(window_periods)
     if relax < 0 or window < 1:
         raise ParamError(f"`relax_periods` = {relax}, `window_periods` = {window}: allowed: relax >= 0, window >= 1")
-    g = stationary_mc_grid(params, init=init) if grid is None else grid
+    if not starts:
+        raise ParamError("`starts` is empty; allowed: one or more of 'fig6', 'fig9', 'contact', 'gauss:...'")
+    inits = [parse_start(x, params) for x in starts]
+    g = stationary_mc_grid(params, init=inits) if grid is None else grid
     edge = (params.beta - g.theta_min) / g.dtheta
     if abs(edge - round(edge)) > 1e-9:
         raise ParamError("`grid`: Θ = β must lie on a cell edge (stationary_mc_grid builds such a grid)")
-    r = run_mc(params, g, dt=dt, periods=relax + window, paths=paths, seed=seed, init=init, mean_periods=window,
-               mean_phases=None if period_mean else 1, batches=batches, out_dir=out_dir, checkpoint_every=checkpoint_every, resume=resume,
-               progress=progress, arch=arch, snapshot_times=[0, relax + window])
-    pb = r.arrays["pdf_mean_batches"]
-    up = np.array([_mass_above(b, g, params.beta) for b in pb])
-    low = np.array([float(b.sum() * g.dtheta * g.dphi) - _mass_above(b, g, -params.beta) for b in pb])
-    B = len(pb)
-    est = dict(p_upper=float(up.mean()), p_upper_se=float(up.std(ddof=1) / math.sqrt(B)),
-               p_lower=float(low.mean()), p_lower_se=float(low.std(ddof=1) / math.sqrt(B)),
-               outside=float(r.arrays["mass_outside_mean"]), relax_periods=relax, window_periods=window,
-               relax_residual=math.exp(-params.delta * relax), batches=B, paths=int(paths), dt=float(dt),
+    per, r = [], None
+    for i, ini in enumerate(inits):
+        r = run_mc(params, g, dt=dt, periods=relax + window, paths=paths, seed=seed + i, init=ini,
+                   mean_periods=window, mean_phases=None if period_mean else 1, batches=batches,
+                   out_dir=None if out_dir is None else Path(out_dir) / str(i), checkpoint_every=checkpoint_every,
+                   resume=resume, progress=progress, arch=arch, snapshot_times=[0, relax + window])
+        pb = r.arrays["pdf_mean_batches"]
+        up = np.array([_mass_above(b, g, params.beta) for b in pb])
+        low = np.array([float(b.sum() * g.dtheta * g.dphi) - _mass_above(b, g, -params.beta) for b in pb])
+        B = len(pb)
+        per.append(dict(start=ini.spec, p_upper=float(up.mean()), p_upper_se=float(up.std(ddof=1) / math.sqrt(B)),
+                        p_lower=float(low.mean()), p_lower_se=float(low.std(ddof=1) / math.sqrt(B)),
+                        outside=float(r.arrays["mass_outside_mean"]), mc_status=str(r.status)))
+    ups = np.array([q["p_upper"] for q in per])
+    se = float(math.sqrt(sum(q["p_upper_se"] ** 2 for q in per)) / len(per))
+    spread = float(ups.max() - ups.min())
+    est = dict(p_upper=float(ups.mean()), p_upper_se=se, spread=spread, p_upper_bound=0.5 * spread + se,
+               p_lower=float(np.mean([q["p_lower"] for q in per])), per_start=per,
+               outside=max(q["outside"] for q in per), relax_periods=relax, window_periods=window,
+               relax_residual=math.exp(-params.delta * relax), batches=batches, paths=int(paths), dt=float(dt),
                average="period mean" if period_mean else "phase 0")
-    message = (f"stationary MC: P(Θ>β) ({est['average']}) = {est['p_upper']:.4f} ± {est['p_upper_se']:.4f} "
-               f"(relaxed {relax} periods, averaged {window}; off grid {est['outside']:.2g}); " + r.message)
-    meta = dict(r.meta, stationary_mc=est, message=message)
+    limit = max(SPREAD_TOL, 4.0 * math.sqrt(sum(q["p_upper_se"] ** 2 for q in per)))
+    if len(per) < 2:
+        status, why = Status.WARNING, "one start: no bracket of the stationary value"
+    elif spread > limit:
+        status, why = Status.UNRELIABLE, (f"not yet stationary: the starts differ by {spread:.4f} > {limit:.4f} "
+                                          f"(run longer than {relax} + {window} periods)")
+    else:
+        status, why = Status.OK, f"the {len(per)} starts agree within {spread:.4f} <= {limit:.4f}"
+    order = list(Status)
+    for q in per:                              # a run's own status (mass off the grid, NaN paths) counts too
+        if order.index(Status.parse(q["mc_status"])) > order.index(status):
+            status, why = Status.parse(q["mc_status"]), why + f"; the run from {q['start']} is {q['mc_status']}"
+    est["status"], est["reason"] = str(status), why
+    each = ", ".join(format(q["p_upper"], ".4f") for q in per)
+    message = (f"{status}: stationary MC P(Θ>β) ({est['average']}) = {est['p_upper']:.4f} ± {est['p_upper_bound']:.4f} "
+               f"(starts {each}; relaxed {relax} periods, averaged "
+               f"{window}; off grid {est['outside']:.2g}); {why}")
+    meta = dict(r.meta, stationary_mc=est, message=message, status=str(status))
     if r.out_dir is not None:
         save_result(r.out_dir, r.arrays, meta)
-    return dataclasses.replace(r, message=message, meta=meta)
+    return dataclasses.replace(r, status=status, message=message, meta=meta)

@@ -21,13 +21,25 @@ def test_grid_puts_beta_on_a_cell_edge():
 
 
 def test_stationary_mc_matches_the_exact_contact_mass(ti_cpu):
+    """Both starts (Fig. 6 in free play, the contact blob) relax to the exact P(Θ > β); they agree, status ok."""
     exact = exact_theta_support(FAST)[2]
-    r = run_mc_stationary(FAST, paths=4000, seed=3, progress=False)
+    r = run_mc_stationary(FAST, paths=2000, seed=3, progress=False)
     s = r.meta["stationary_mc"]
-    print(f"\nstationary MC P(Θ>β) {s['p_upper']:.4f} ± {s['p_upper_se']:.4f}, exact {exact:.4f}")
+    print(f"\nstationary MC P(Θ>β) {s['p_upper']:.4f} ± {s['p_upper_bound']:.4f} (starts "
+          f"{[round(q['p_upper'], 4) for q in s['per_start']]}), exact {exact:.4f}")
     assert s["relax_periods"] == 45 and s["window_periods"] == 15 and s["relax_residual"] < 0.012
+    assert len(s["per_start"]) == 2 and s["per_start"][1]["start"].startswith("gauss:")
     assert s["p_upper_se"] < 0.01 and abs(s["p_upper"] - exact) < 4 * s["p_upper_se"] + 1e-3
-    assert s["outside"] < 1e-3 and r.meta["mean_phases"] == 1 and "P(Θ>β) (phase 0)" in r.message
+    assert r.status == "ok" and s["outside"] < 1e-3 and r.meta["mean_phases"] == 1 and "(phase 0)" in r.message
+
+
+def test_starts_that_disagree_are_unreliable(ti_cpu):
+    """Too short a relaxation: the two starts still remember where they came from, and the status says so."""
+    r = run_mc_stationary(FAST, paths=1000, relax_periods=0, window_periods=2, progress=False)
+    s = r.meta["stationary_mc"]
+    assert s["spread"] > 0.05 and r.status == "unreliable" and "not yet stationary" in r.message
+    one = run_mc_stationary(FAST, paths=1000, relax_periods=40, window_periods=5, starts=("contact",), progress=False)
+    assert one.status == "warning" and "no bracket" in one.message
 
 
 @pytest.mark.parametrize("bad, match", [(dict(batches=2), "^batches = 2"), (dict(window_periods=0), "window")])
@@ -36,3 +48,19 @@ def test_bad_arguments_are_named(bad, match):
         run_mc_stationary(FAST, paths=10, progress=False, **bad)
     with pytest.raises(ParamError, match="delta"):
         run_mc_stationary(FAST.replace(delta=0.0), paths=10, progress=False)
+
+
+def test_cli_mc_stationary(ti_cpu, tmp_path, capsys):
+    """``taichi-gear mc --stationary``: both starts written, the bracket's status in the last line and the exit code;
+    options that do not apply are refused before any kernel runs."""
+    from taichi_gear import cli
+    base = ["mc", "--set", "eps=0", "--set", "delta=0.1", "--set", "lam=0.05", "--paths", "1000", "--quiet",
+            "--grid", "64x48"]
+    assert cli.main(base + ["--stationary", "--out", str(tmp_path / "s")]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[-1].startswith("mc: ok: stationary MC P(Θ>β) (phase 0)") and "start 1 (gauss:" in out[-2]
+    assert (tmp_path / "s" / "0" / "meta.json").exists() and (tmp_path / "s" / "1" / "result.npz").exists()
+    assert cli.main(base + ["--stationary", "--periods", "5", "--out", str(tmp_path / "t")]) == 2
+    assert "--periods does not apply to --stationary" in capsys.readouterr().err
+    assert cli.main(base + ["--relax", "5", "--out", str(tmp_path / "u")]) == 2
+    assert "--relax applies to --stationary only" in capsys.readouterr().err
