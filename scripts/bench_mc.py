@@ -23,7 +23,10 @@ the wall-clock ratios depend on how much of the CPUs this process gets, the CPU 
 gives the table stepper an f32 state; ``--chunk-paths`` streams the paths in chunks.
 
 Run time: default (2e5 paths, 2 repeats) about 3-6 min on 2 shared CPU cores; ``--quick`` ~1 min.
-Command:  python scripts/bench_mc.py [--quick] [--paths N] [--dt DT] [--repeats R] [--arch cpu|cuda]
+With ``--preset mesh-stiffness`` (κ(t) = κ(1 + 0.2 cos 2πt)) the table stepper runs the per-phase contact
+maps and the k(t) crossing solver, the direct one the substepped RK4 in every step, numpy RK4 with κ(t).
+
+Command:  python scripts/bench_mc.py [--quick] [--paths N] [--dt DT] [--repeats R] [--arch cpu|cuda] [--preset P]
           [--precision f64|f32] [--chunk-paths C] [--skip-numpy] [--skip-direct]
 """
 from __future__ import annotations
@@ -43,12 +46,13 @@ def numpy_rk4_ensemble(p, n, periods, dt, seed, init):
     ph = init.mp + init.sp * rng.standard_normal(n)
     a0 = 4 * math.pi * p.delta
     k2 = 2 * p.kappa
-    beta, delta, eps = p.beta, p.delta, p.eps
+    beta, delta, eps, ka, kp = p.beta, p.delta, p.eps, p.kappa_amp, p.kappa_phase
     sq = p.lam * math.sqrt(dt)
     spp = round(1 / dt)
 
     def acc(t, x, v):
-        return a0 - delta * v - k2 * (x - np.clip(x, -beta, beta)) + eps * math.cos(2 * math.pi * t)
+        k = k2 * (1.0 + ka * math.cos(2 * math.pi * t + kp))          # 2κ(t); 2κ when a = 0
+        return a0 - delta * v - k * (x - np.clip(x, -beta, beta)) + eps * math.cos(2 * math.pi * t)
 
     for s in range(periods * spp):
         t = s * dt
@@ -75,6 +79,7 @@ def main(argv=None):
     ap.add_argument("--skip-numpy", action="store_true")
     ap.add_argument("--skip-direct", action="store_true")
     ap.add_argument("--quick", action="store_true", help="2e4 paths, 1 repeat (smoke test)")
+    ap.add_argument("--preset", default="table1", help="parameter preset (mesh-stiffness: κ(t) with a = 0.2)")
     a = ap.parse_args(argv)
     if a.quick:
         a.paths, a.repeats = 20_000, 1
@@ -86,12 +91,12 @@ def main(argv=None):
     from taichi_gear.params import preset
 
     info = backend.init(a.arch, "f64")
-    p = preset("table1")
+    p = preset(a.preset)
     g = default_grid(p, (256, 128))
     ini = default_init(p)
     N, seed = a.paths, 1
     spp = round(1 / a.dt)
-    print(f"bench_mc: Table 1, Fig. 6 start, {N} paths, dt={a.dt}, arch={info['arch']}, table state {a.precision}; "
+    print(f"bench_mc: preset {a.preset}, Fig. 6 start, {N} paths, dt={a.dt}, arch={info['arch']}, table state {a.precision}; "
           f"rates from 6 minus 1 periods (wall clock)")
 
     def mc(stepper, periods, keep=False):

@@ -82,7 +82,7 @@ def compute(out: Path, kappas, amps, lam, chart_shape, tol, progress=print) -> d
     return data
 
 
-def add_mc(out: Path, data: dict, paths: int, progress=print) -> dict:
+def add_mc(out: Path, data: dict, paths: int, relax=None, window=None, progress=print) -> dict:
     """Stationary MC (period mean) at every point whose PI status is not ok and that has none yet; saved as
     ``point["mc"]`` in study.json after each point (an interrupted run keeps the finished points)."""
     from taichi_gear import backend
@@ -95,10 +95,11 @@ def add_mc(out: Path, data: dict, paths: int, progress=print) -> dict:
             continue
         p = base.replace(kappa=r["kappa"], kappa_amp=r["a"])
         t = time.perf_counter()
-        res = run_mc_stationary(p, paths=paths, seed=7, period_mean=True, progress=False)
+        res = run_mc_stationary(p, paths=paths, seed=7, period_mean=True, progress=False, relax_periods=relax,
+                                window_periods=window)
         r["mc"] = dict(res.meta["stationary_mc"], seconds=time.perf_counter() - t, status=str(res.status))
-        progress(f"kappa {r['kappa']:g}, a {r['a']:g}: MC P(separated) {1 - r['mc']['p_upper']:.4f} ± "
-                 f"{r['mc']['p_upper_se']:.4f}, PI {r['p_separated']:.4f} ({r['mc']['seconds']:.0f} s)")
+        progress(f"kappa {r['kappa']:g}, a {r['a']:g}: MC {r['mc']['status']}, P(separated) {1 - r['mc']['p_upper']:.4f} ± "
+                 f"{r['mc']['p_upper_bound']:.4f}, PI {r['p_separated']:.4f} ({r['mc']['seconds']:.0f} s)")
         (out / "study.json").write_text(json.dumps(data, indent=1))
     return data
 
@@ -142,24 +143,32 @@ def report(out: Path, data: dict) -> str:
     mcs = [r for r in data["points"] if r.get("mc")]
     if mcs:
         m0 = mcs[0]["mc"]
+
+        def tol(r):        # 3 MC standard errors + half the spread of the MC starts + PI's own ±
+            return 3 * r["mc"]["p_upper_se"] + 0.5 * r["mc"]["spread"] + (r["p_upper_err"] or 0.0)
+
+        def diff(r):
+            return r["p_separated"] - (1.0 - r["mc"]["p_upper"])
         lines += ["", "## Monte Carlo where PI is flagged", "",
-                  f"Period-mean P(separated) of a stationary MC run at each point whose PI status is not ok "
-                  f"({m0['paths']} paths, Δt = {m0['dt']:g}, {m0['relax_periods']} periods of relaxation then "
-                  f"{m0['window_periods']} averaged; ± is the standard error over {m0['batches']} path batches; "
-                  f"`ensemble.stationary.run_mc_stationary`). Agreement: |PI − MC| <= 3 × MC ± + PI ±.", "",
-                  "| κ | a | PI status | PI P(separated) | PI ± | MC P(separated) | MC ± | PI − MC | agree |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  f"Period-mean P(separated) of stationary MC runs at each point whose PI status is not ok "
+                  f"(`ensemble.stationary.run_mc_stationary`: two starts, the Fig. 6 start and the contact blob, "
+                  f"{m0['paths']} paths each, Δt = {' or '.join(sorted({format(r['mc']['dt'], 'g') for r in mcs}))} "
+                  f"(0.01 with k(t): its crossing steps are substepped), {m0['relax_periods']} periods of relaxation then "
+                  f"{m0['window_periods']} averaged; MC ± is half the spread of the two starts plus the standard "
+                  f"error over {m0['batches']} path batches; the MC status is unreliable while the starts disagree). "
+                  f"Agreement: |PI − MC| <= 3 MC standard errors + half the starts' spread + PI ±.", "",
+                  "| κ | a | PI status | PI P(separated) | PI ± | MC status | MC P(separated) | MC ± | PI − MC | agree |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for r in mcs:
-            m, e = r["mc"], r["p_upper_err"] or 0.0
-            d = r["p_separated"] - (1.0 - m["p_upper"])
-            ok = abs(d) <= 3 * m["p_upper_se"] + e
-            lines.append(f"| {r['kappa']:g} | {r['a']:g} | {r['status']} | {r['p_separated']:.4f} | {e:.4f} | "
-                         f"{1.0 - m['p_upper']:.4f} | {m['p_upper_se']:.4f} | {d:+.4f} | {'yes' if ok else 'no'} |")
-        n_ok = sum(abs(r["p_separated"] - (1.0 - r["mc"]["p_upper"])) <= 3 * r["mc"]["p_upper_se"] + (r["p_upper_err"] or 0.0)
-                   for r in mcs)
+            m = r["mc"]
+            lines.append(f"| {r['kappa']:g} | {r['a']:g} | {r['status']} | {r['p_separated']:.4f} | "
+                         f"{(r['p_upper_err'] or 0.0):.4f} | {m['status']} | {1.0 - m['p_upper']:.4f} | "
+                         f"{m['p_upper_bound']:.4f} | {diff(r):+.4f} | {'yes' if abs(diff(r)) <= tol(r) else 'no'} |")
+        n_ok = sum(abs(diff(r)) <= tol(r) for r in mcs)
         lines.append("")
         lines.append(f"{n_ok} of {len(mcs)} flagged points agree with Monte Carlo within that bound; the largest "
-                     f"|PI − MC| is {max(abs(r['p_separated'] - (1.0 - r['mc']['p_upper'])) for r in mcs):.4f}.")
+                     f"|PI − MC| is {max(abs(diff(r)) for r in mcs):.4f}; "
+                     f"{sum(r['mc']['status'] == 'ok' for r in mcs)} of the MC runs are ok (their starts agree).")
     warn = [r for r in data["points"] if r["status"] == "warning"]
     bad = [r for r in data["points"] if r["status"] not in ("ok", "warning")]
     lines += [""]
@@ -226,7 +235,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="2 x 2 points and a coarser chart")
     ap.add_argument("--report-only", action="store_true", help="regenerate STUDY.md and study.png from study.json")
     ap.add_argument("--mc", action="store_true", help="add stationary Monte Carlo at the points PI flags (study.json)")
-    ap.add_argument("--mc-paths", type=int, default=4000)
+    ap.add_argument("--mc-paths", type=int, default=1000, help="paths per start (default 1000)")
+    ap.add_argument("--mc-relax", type=int, default=None, help="MC relaxation periods (default 4.5/δ)")
+    ap.add_argument("--mc-window", type=int, default=None, help="MC averaging periods (default 1.5/δ)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     if a.report_only:
@@ -239,7 +250,7 @@ def main(argv=None):
             kappas, amps, shape = [kappas[0], kappas[-1]], [amps[0], amps[-1]], (101, 26)
         data = compute(out, kappas, amps, a.lam, shape, a.tol)
     if a.mc:
-        data = add_mc(out, data, a.mc_paths)
+        data = add_mc(out, data, a.mc_paths, a.mc_relax, a.mc_window)
     figure(out, data)
     print(report(out, data))
 

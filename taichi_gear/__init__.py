@@ -10,7 +10,7 @@ The public API (this list *is* the API; see the README). Importing it does not i
   cache, clipping), ``SaveOptions`` (output directory, snapshots, diagnostics) and ``CheckpointOptions`` (checkpoints,
   resume; also Monte Carlo's); ``run_stationary``, ``solve_pi_stationary`` — the asymptotic periodic PDF as the
   fixed point of the one-period operator.
-* ``run_mc`` — Monte Carlo ensembles; ``compare_dirs`` — PI/MC distances with the MC noise level.
+* ``run_mc`` — Monte Carlo ensembles; ``run_mc_stationary`` — the long MC check of a stationary PDF; ``compare_dirs`` — PI/MC distances with the MC noise level.
 * ``find_orbits`` — periodic orbits P(m, n+, n−); ``landscape_metrics`` — contact masses, impact rates.
 * ``run_pi_checked``, ``run_stationary_checked`` — the same with the box, grid and step chosen from the physics, an
   error estimate and an earned status (what the command line runs).
@@ -28,6 +28,7 @@ from taichi_gear.density.pathint import PIOperator, run_pi  # noqa: E402
 from taichi_gear.density.options import CheckpointOptions, SaveOptions, Scheme  # noqa: E402
 from taichi_gear.density.stationary import run_stationary, solve_pi_stationary  # noqa: E402
 from taichi_gear.ensemble.montecarlo import run_mc  # noqa: E402
+from taichi_gear.ensemble.stationary import run_mc_stationary  # noqa: E402
 from taichi_gear.analysis.compare import compare_dirs  # noqa: E402
 from taichi_gear.dynamics.orbits import find_orbits  # noqa: E402
 from taichi_gear.analysis.metrics import landscape_metrics  # noqa: E402
@@ -38,6 +39,6 @@ from taichi_gear.viz.result import result_figure  # noqa: E402
 
 __all__ = ["GearParams", "ParamError", "PRESETS", "preset", "Grid", "default_grid", "GaussInit", "parse_init",
            "flow", "PIOperator", "run_pi", "Scheme", "SaveOptions", "CheckpointOptions", "run_stationary",
-           "solve_pi_stationary", "run_mc", "compare_dirs",
+           "solve_pi_stationary", "run_mc", "run_mc_stationary", "compare_dirs",
            "find_orbits", "landscape_metrics", "run_sweep", "load_result", "save_result", "__version__",
            "RunResult", "Status", "run_pi_checked", "run_stationary_checked", "result_figure"]

@@ -45,8 +45,9 @@ def _times(text):
 def add_arguments(p):
     from taichi_gear.ensemble.montecarlo import DEFAULT_BATCHES, FLOWS, PRECISIONS, STEPPERS
     add_grid_arguments(p, DEFAULT_GRID, "histogram cells")
-    from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT
-    p.add_argument("--dt", type=float, default=None, help=f"time step 1/K (default {DEFAULT_DT}; --stationary: {ST_DT})")
+    from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT, DEFAULT_DT_KT
+    p.add_argument("--dt", type=float, default=None,
+                   help=f"time step 1/K (default {DEFAULT_DT}; --stationary: {ST_DT}, with kappa_amp != 0 {DEFAULT_DT_KT})")
     p.add_argument("--periods", type=int_arg, default=None, help=f"forcing periods (default {DEFAULT_PERIODS})")
     p.add_argument("--paths", type=int_arg, default=DEFAULT_PATHS, help=f"number of paths, e.g. 100000 or 1e5 (default {DEFAULT_PATHS:.0e})")
     p.add_argument("--seed", type=int_arg, default=0, help="seed of the counter RNG, 0 <= S < 2^63 (default 0)")
@@ -82,7 +83,7 @@ def add_arguments(p):
 
 def _run_stationary(args, params) -> int:
     """``mc --stationary``: ``ensemble.stationary.run_mc_stationary`` on its own grid (``--grid`` sets the cells)."""
-    from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT, STARTS, parse_start, run_mc_stationary, stationary_mc_grid
+    from taichi_gear.ensemble.stationary import STARTS, parse_start, run_mc_stationary, stationary_mc_grid
     from taichi_gear.grid import parse_grid
     from taichi_gear.trust import exit_code
     given = [o for o, k in NOT_STATIONARY if getattr(args, k) is not None]
@@ -95,7 +96,7 @@ def _run_stationary(args, params) -> int:
     check_out_dir(args.out, "--out")
     grid = stationary_mc_grid(params, parse_grid(args.grid), init=[parse_start(x, params) for x in STARTS])
     with warnings_once():
-        res = run_mc_stationary(params, paths=args.paths, dt=args.dt if args.dt is not None else ST_DT,
+        res = run_mc_stationary(params, paths=args.paths, dt=args.dt,
                                 relax_periods=args.relax, window_periods=args.window, seed=args.seed,
                                 batches=args.batches, grid=grid, out_dir=args.out,
                                 checkpoint_every=args.checkpoint_every, resume=args.resume, progress=not args.quiet,

@@ -38,6 +38,7 @@ __all__ = ["RELAX_E_FOLDS", "WINDOW_E_FOLDS", "DEFAULT_DT", "SPREAD_TOL", "START
 RELAX_E_FOLDS = 4.5     # relaxation periods = this / δ before the average starts
 WINDOW_E_FOLDS = 1.5    # averaging window = this / δ periods, at phase 0
 DEFAULT_DT = 0.05       # 20 steps per period: the table stepper's flow is exact, only the noise is split per step
+DEFAULT_DT_KT = 0.01    # with k(t): a crossing step runs ~ω·Δt/0.02 RK4 substeps, so shorter steps cost less overall
 BOX_WIDEN = 0.25        # the stationary box of autogrid widened by this fraction of its length on each side
 GRID_SHAPE = (128, 96)
 SPREAD_TOL = 0.01      # the two starts must agree within this (or 4 standard errors) for status ok
@@ -88,7 +89,7 @@ def _mass_above(pdf, grid: Grid, level: float) -> float:
     return float(pdf[i:].sum() * grid.dtheta * grid.dphi)
 
 
-def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float = DEFAULT_DT, relax_periods=None,
+def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | None = None, relax_periods=None,
                       window_periods=None, seed: int = 0, batches: int = 8, starts=STARTS, grid: Grid | None = None,
                       period_mean: bool = False, out_dir=None, checkpoint_every=None, resume: bool = False,
                       progress: bool = True, arch=None):
@@ -100,7 +101,9 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float = DEF
         δ > 0 (the relaxation time 1/δ sets the run length).
     paths : int
         Paths per start.
-    dt, seed, batches, checkpoint_every, resume, progress, arch
+    dt : float or None
+        Step (None: DEFAULT_DT, or DEFAULT_DT_KT with a time-varying stiffness).
+    seed, batches, checkpoint_every, resume, progress, arch
         As ``ensemble.montecarlo.run_mc`` (batches >= 4 for an error estimate).
     relax_periods, window_periods : int or None
         Relaxation before and averaging window after (None: RELAX_E_FOLDS/δ and WINDOW_E_FOLDS/δ, rounded up).
@@ -137,6 +140,7 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float = DEF
     if not starts:
         raise ParamError("`starts` is empty; allowed: one or more of 'fig6', 'fig9', 'contact', 'gauss:...'")
     inits = [parse_start(x, params) for x in starts]
+    dt = (DEFAULT_DT_KT if params.time_varying else DEFAULT_DT) if dt is None else dt
     g = stationary_mc_grid(params, init=inits) if grid is None else grid
     edge = (params.beta - g.theta_min) / g.dtheta
     if abs(edge - round(edge)) > 1e-9:
