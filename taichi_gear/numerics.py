@@ -39,8 +39,10 @@ GRAZE_RTOL = 1e-14     # a turning point outside its region by less than GRAZE_R
                        # ~1e-15 β) is a graze counted as inside: no sub-round-off excursion, no chatter of empty segments
 TAIL_RTOL = 1e-15      # after a crossing, a rest of the step below TAIL_RTOL·|Δt| (the round-off of summing the
                        # segment times) is not integrated: the step ends on the crossing (no chatter of empty segments)
-GAP_RTOL = 1e-17       # crossing Newton also stops when the predicted gap after the step, r = |g''|dx²/2 + |g'''||dx|³/6,
-                       # is below GAP_RTOL·β (10x below the round-off of the gap) and r/|g'| below ROOT_XTOL·h
+GAP_RTOL = 0.0         # crossing Newton may stop early when the predicted gap after the step is below GAP_RTOL·β
+                       # (and r/|g'| below ROOT_XTOL·h). Off: at 1e-17 the early stop cost the orbit finder's
+                       # Jacobians accuracy (det D S^4 off by 1.9e-8 instead of < 3e-9 for a P(4,1,1) orbit at
+                       # δ = 5e-5, tests/dynamics/test_orbits.py), so Newton converges as before
 NEWTON_DXMAX = 1e-5    # ... and that step is below NEWTON_DXMAX · sampling interval (Taylor of Φ to the root exact)
 
 # ---- the paper's RK4 step with switch location (Sect. 5.2, Fig. 5) -----------------------------------
