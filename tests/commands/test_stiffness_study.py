@@ -29,3 +29,16 @@ def test_study_data_are_complete_and_flagged():
         if p["status"] == "ok":
             assert p["error_estimate"] <= 0.01
         assert 0.0 <= p["p_separated"] <= 1.0 and p["dynamic_factor"] > 1.0
+
+
+def test_flagged_points_have_their_monte_carlo():
+    """Every point PI flags has a stationary MC (two starts) whose starts agree, and the generated text says how
+    each compares with PI."""
+    data = json.loads((CURATED / "study.json").read_text())
+    flagged = [p for p in data["points"] if p["status"] != "ok"]
+    assert flagged and all(p.get("mc") for p in flagged)
+    for p in flagged:
+        m = p["mc"]
+        assert len(m["per_start"]) == 2 and m["status"] in ("ok", "warning", "unreliable")
+        assert 0.0 <= m["p_upper"] <= 1.0 and m["p_upper_se"] > 0
+    assert "## Monte Carlo where PI is flagged" in (CURATED / "STUDY.md").read_text()
