@@ -57,19 +57,24 @@ def exact_job(params: GearParams, options: dict) -> dict:
     -------
     dict
         The job contract of this module: ``arrays`` pdf_mean (Nθ, NΦ) normalised on the grid, marg_theta (Nθ,),
-        marg_phi (NΦ,); ``coords`` theta (Nθ,), phi (NΦ,); ``metrics`` of ``analysis.landscape_metrics``;
-        ``meta`` with the grid.
+        marg_phi (NΦ,); ``coords`` theta (Nθ,), phi (NΦ,); ``metrics`` of ``analysis.landscape_metrics`` and the
+        gear metrics ``GEAR_MAP_METRICS`` as gear_<name>; ``meta`` with the grid and ``gear`` (all of
+        ``analysis.gear_metrics``).
     """
-    from taichi_gear.analysis.metrics import landscape_metrics, marginals
+    from taichi_gear.analysis.metrics import gear_metrics, landscape_metrics, marginals
     from taichi_gear.model import exact_stationary_pdf
 
     g = _exact_grid(params, options)
     th, ph = g.theta, g.phi
     pdf = exact_stationary_pdf(th, ph, params)
     mt, mp = marginals(pdf, th, ph)
+    metrics = landscape_metrics(pdf, th, ph, params.beta, params.kappa)
+    gear = gear_metrics(pdf[None], [0.0], th, ph, params)       # ε = 0, constant κ: the PDF is the same at every phase
+    metrics.update({f"gear_{k}": float(v) for k, v in gear.items() if k in GEAR_MAP_METRICS})
     return dict(arrays=dict(pdf_mean=pdf, marg_theta=mt, marg_phi=mp), coords=dict(theta=th, phi=ph),
-                metrics=landscape_metrics(pdf, th, ph, params.beta, params.kappa),
-                meta=dict(grid=g.to_dict(), method="exact stationary PDF for eps = 0 (model.exact_stationary_pdf)"))
+                metrics=metrics,
+                meta=dict(grid=g.to_dict(), gear=gear,
+                          method="exact stationary PDF for eps = 0 (model.exact_stationary_pdf)"))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -221,7 +226,7 @@ JOB_CHECKS = {"exact": check_exact, "stationary": check_stationary}
 # numeric metrics a job adds to analysis.landscape_metrics (see stationary_job)
 GEAR_MAP_METRICS = ("force_rms", "force_q999", "dynamic_factor", "dte_rms", "separations_per_period",
                     "backside_impacts_per_period")   # analysis.gear_metrics kept per sweep point as gear_<name>
-_JOB_EXTRA_METRICS = {"exact": (), "stationary": ("relaxation_periods", "residual", "mass_defect", "periods_applied",
+_JOB_EXTRA_METRICS = {"exact": tuple(f"gear_{k}" for k in GEAR_MAP_METRICS), "stationary": ("relaxation_periods", "residual", "mass_defect", "periods_applied",
                                                   "diffusion_r", "negative_mass", "edge_mass",
                                                   "error_estimate") + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
 

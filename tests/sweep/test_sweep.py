@@ -1,4 +1,5 @@
 """Parameter sweeps (taichi_gear.sweep, `taichi-gear sweep`): local processes, Dask, resume, dataset, map, CLI."""
+import math
 import os
 import uuid
 import warnings
@@ -9,6 +10,7 @@ import pytest
 import xarray as xr
 
 from taichi_gear import cli, sweep
+from taichi_gear.sweep import jobs as sweep_jobs
 from taichi_gear.analysis.metrics import marginals
 from taichi_gear.grid import default_grid
 from taichi_gear.io import load_result
@@ -294,3 +296,14 @@ def test_off_contract_result_is_a_failed_point(tmp_path):
     with pytest.raises(RuntimeError, match="all 1 points failed"), pytest.warns(RuntimeWarning):
         sweep.run_sweep(BASE, {"delta": [3e-5]}, job=off_contract_at_low_delta, options=OPTIONS,
                         out_dir=tmp_path / "b", workers=0, progress=False)
+
+
+def test_exact_job_gear_metrics_balance_the_drive_torque():
+    """ε = 0: the stationary mean of dΦ/dt vanishes and E[Φ] = 0, so the mean mesh force equals 4πδ (force balance)
+    on the exact PDF; the gear metrics are sweep metrics of the exact job too."""
+    p = GearParams(eps=0.0, delta=3e-2, lam=1e-2)            # P(Θ > β) = 0.69: the gear rattles
+    res = sweep.exact_job(p, {"grid": (256, 128)})
+    g, m = res["meta"]["gear"], res["metrics"]
+    assert abs(g["force_mean"] / (4 * math.pi * p.delta) - 1) < 1e-3
+    assert g["separations_per_period"] > 0.1 and m["gear_dynamic_factor"] == g["dynamic_factor"]
+    assert {f"gear_{k}" for k in sweep_jobs.GEAR_MAP_METRICS} <= set(sweep_jobs.job_metric_names("exact"))
