@@ -13,3 +13,16 @@ def test_bench_mc_quick(ti_cpu, capsys):
     d_phi = float(line.split("max |dΦ|")[1].split(";")[0])
     assert d_theta < 1e-15 and d_phi < 1e-13          # β = 6e-4, |Φ| ~ 1e-3: round-off
     assert "histograms equal: True" in line
+
+
+def test_mc_stationary_check_agrees_on_the_exact_case(ti_cpu, tmp_path, capsys):
+    """scripts/mc_stationary_check.py on a fast-relaxing ε = 0 point: the PI solve and the two-start MC agree on
+    P(Θ > β) at phase 0, and check.json holds both with the command that made it."""
+    import json
+    mod = load_script("mc_stationary_check")
+    rc = mod.main(["--out", str(tmp_path), "--set", "eps=0", "--set", "delta=0.1", "--set", "lam=0.05",
+                   "--paths", "1000"])
+    rec = json.loads((tmp_path / "check.json").read_text())
+    assert rc == 0 and rec["agree"] and rec["mc_status"] == "ok" and len(rec["mc"]["per_start"]) == 2
+    assert abs(rec["pi_p_upper"] - rec["mc"]["p_upper"]) <= rec["tolerance"]
+    assert "agree" in capsys.readouterr().out.splitlines()[-1] and "mc_stationary_check.py" in rec["command"]
