@@ -124,7 +124,8 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
     RunResult of the last start's ``run_mc`` with the status of the bracket and ``meta["stationary_mc"]``: p_upper
     (mean over the starts), p_upper_se (their standard errors combined), p_upper_bound (half the spread + the
     standard error), spread, per_start (p_upper, p_upper_se, p_lower, p_lower_se, outside of each), p_lower,
-    relax_periods, window_periods, relax_residual = e^(−δ·relax), batches, paths, dt, average.
+    relax_periods, window_periods, relax_residual = e^(−δ·relax), batches, paths, dt, average, run_messages (the
+    message of each start's run_mc: timings, resume notes).
     """
     from taichi_gear.ensemble.montecarlo import run_mc
     from taichi_gear.io import Status
@@ -145,12 +146,13 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
     edge = (params.beta - g.theta_min) / g.dtheta
     if abs(edge - round(edge)) > 1e-9:
         raise ParamError("`grid`: Θ = β must lie on a cell edge (stationary_mc_grid builds such a grid)")
-    per, r = [], None
+    per, runs, r = [], [], None
     for i, ini in enumerate(inits):
         r = run_mc(params, g, dt=dt, periods=relax + window, paths=paths, seed=seed + i, init=ini,
                    mean_periods=window, mean_phases=None if period_mean else 1, batches=batches,
                    out_dir=None if out_dir is None else Path(out_dir) / str(i), checkpoint_every=checkpoint_every,
                    resume=resume, progress=progress, arch=arch, snapshot_times=[0, relax + window])
+        runs.append(r.message)
         pb = r.arrays["pdf_mean_batches"]
         up = np.array([_mass_above(b, g, params.beta) for b in pb])
         low = np.array([float(b.sum() * g.dtheta * g.dphi) - _mass_above(b, g, -params.beta) for b in pb])
@@ -165,7 +167,7 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
                p_lower=float(np.mean([q["p_lower"] for q in per])), per_start=per,
                outside=max(q["outside"] for q in per), relax_periods=relax, window_periods=window,
                relax_residual=math.exp(-params.delta * relax), batches=batches, paths=int(paths), dt=float(dt),
-               average="period mean" if period_mean else "phase 0")
+               average="period mean" if period_mean else "phase 0", run_messages=runs)
     limit = max(SPREAD_TOL, 4.0 * math.sqrt(sum(q["p_upper_se"] ** 2 for q in per)))
     if len(per) < 2:
         status, why = Status.WARNING, "one start: no bracket of the stationary value"

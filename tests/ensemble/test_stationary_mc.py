@@ -64,3 +64,28 @@ def test_cli_mc_stationary(ti_cpu, tmp_path, capsys):
     assert "--periods does not apply to --stationary" in capsys.readouterr().err
     assert cli.main(base + ["--relax", "5", "--out", str(tmp_path / "u")]) == 2
     assert "--relax applies to --stationary only" in capsys.readouterr().err
+
+
+def test_stationary_mc_resume_is_identical(ti_cpu, tmp_path, monkeypatch):
+    """Killed in the second start after two of its checkpoints, the run resumes (the finished first start is only
+    read back) to the same numbers, bit for bit, as the straight run."""
+    import numpy as np
+    from taichi_gear.ensemble import montecarlo as M
+    kw = dict(paths=500, relax_periods=20, window_periods=10, progress=False, checkpoint_every=5)
+    straight = run_mc_stationary(FAST, out_dir=tmp_path / "a", **kw)
+    real, saves = M.save_checkpoint, []
+
+    def crash(path, *a, **k):
+        real(path, *a, **k)
+        saves.append(str(path))
+        if sum("/1/" in x for x in saves) == 2:
+            raise KeyboardInterrupt
+    monkeypatch.setattr(M, "save_checkpoint", crash)
+    with pytest.raises(KeyboardInterrupt):
+        run_mc_stationary(FAST, out_dir=tmp_path / "b", **kw)
+    monkeypatch.setattr(M, "save_checkpoint", real)
+    resumed = run_mc_stationary(FAST, out_dir=tmp_path / "b", resume=True, **kw)
+    a, b = straight.meta["stationary_mc"], resumed.meta["stationary_mc"]
+    assert "resumed from period 10" in b["run_messages"][1] and "resumed from period 30" in b["run_messages"][0]
+    assert a["p_upper"] == b["p_upper"] and a["per_start"] == b["per_start"]
+    assert np.array_equal(straight.arrays["pdf_mean"], resumed.arrays["pdf_mean"])
