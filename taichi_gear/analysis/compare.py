@@ -89,6 +89,7 @@ class FieldData:
     beta: float | None = None
     batch_samples: np.ndarray | None = field(default=None, repr=False)   # (B,) samples per batch, on and off grid
     clipped_mass: float = 0.0   # negative (and non-finite) mass set to zero before normalising, over the net mass
+    params: dict | None = field(default=None, repr=False)    # the model parameters of the result (meta.json)
 
     @property
     def is_mc(self) -> bool:
@@ -118,6 +119,7 @@ class Comparison:
     calibration: dict
     regridded: str = ""
     noise_method: str = "none"
+    param_diff: tuple = ()     # "name A vs B" for each model parameter the two results do not share
 
 
 # ---- loading ---------------------------------------------------------------------------------------
@@ -173,9 +175,9 @@ def load_field(path, field: str = "pdf_mean") -> FieldData:
         mass = _normalise(counts.sum(0).astype(float), str(path))
         phi = overdispersion(counts)
         return FieldData(label, method, grid, mass, counts, phi, int(np.asarray(arrays.get("paths", samp.sum()))), beta,
-                         samp.astype(np.int64))
+                         samp.astype(np.int64), params=meta.get("params"))
     return FieldData(label, method, grid, _normalise(pdf * grid.cell_area, str(path)), beta=beta,
-                     clipped_mass=clipped_fraction(pdf * grid.cell_area))
+                     clipped_mass=clipped_fraction(pdf * grid.cell_area), params=meta.get("params"))
 
 
 # ---- grids -----------------------------------------------------------------------------------------
@@ -447,7 +449,22 @@ def compare_results(a: FieldData, b: FieldData, field: str = "pdf_mean", n_boot=
         overall = verdicts["joint"]
     else:
         overall = "difference significant" if "difference significant" in verdicts.values() else "within MC noise"
-    return Comparison(a, b, field, l1, noise, verdicts, overall, cal, note, method)
+    return Comparison(a, b, field, l1, noise, verdicts, overall, cal, note, method, parameter_differences(a, b))
+
+
+def parameter_differences(a: FieldData, b: FieldData, rtol: float = 1e-12) -> tuple:
+    """The model parameters (meta.json ``params``) on which two results differ, as "name A vs B" strings: comparing
+    the PDFs of two different gears is legitimate, but the verdict is then not a check of one against the other."""
+    pa, pb = a.params or {}, b.params or {}
+    out = []
+    for k in sorted(set(pa) & set(pb)):
+        x, y = pa[k], pb[k]
+        if isinstance(x, (int, float)) and isinstance(y, (int, float)):
+            if abs(x - y) > rtol * max(abs(x), abs(y)):
+                out.append(f"{k} {x:g} vs {y:g}")
+        elif x != y:
+            out.append(f"{k} {x} vs {y}")
+    return tuple(out)
 
 
 def compare_dirs(dir_a, dir_b, field: str = "pdf_mean", **kw) -> Comparison:
@@ -476,6 +493,9 @@ def format_comparison(c: Comparison) -> str:
                          + ", ".join(f"{k} {v:.2f}" for k, v in cal.items()))
     if c.noise is not None:
         lines.append(f"  noise level from: {c.noise_method} ({c.noise['joint']['n']} replicas)")
+    if c.param_diff:
+        lines.append("  warning: the two results are of different parameters (" + ", ".join(c.param_diff)
+                     + "): the verdict compares two gears, it does not check one result against the other")
     lines.append(f"verdict: {c.verdict}")
     return "\n".join(lines)
 

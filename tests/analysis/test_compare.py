@@ -4,6 +4,7 @@ The synthetic "MC results" below are written in the layout of ``montecarlo.run_m
 samples_batches) by plain numpy, so the noise model is tested against many independent replicas quickly;
 ``test_two_real_mc_runs_within_noise`` checks the same on real ensembles.
 """
+import json
 import math
 
 import numpy as np
@@ -13,7 +14,7 @@ from scipy.special import erf
 from taichi_gear import cli
 from taichi_gear.analysis import compare as C
 from taichi_gear.grid import Grid
-from taichi_gear.io import save_result
+from taichi_gear.io import load_result, save_result
 from taichi_gear.params import ParamError
 
 GRID = Grid(theta_min=-3.0, theta_max=3.0, n_theta=48, phi_min=-3.0, phi_max=3.0, n_phi=40)
@@ -178,6 +179,25 @@ def test_compare_cli(tmp_path, capsys):
     assert len(err) == 1 and "no result.npz" in err[0]
     assert cli.main(["compare", str(da), str(db), "--preset", "table1"]) == 2   # takes no parameters
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_different_parameters_are_named(tmp_path, capsys):
+    """Two results of different gears: the report names every differing parameter (and only those) and says the
+    verdict is no check of one against the other; results of the same parameters get no such line."""
+    rng = np.random.default_rng(5)
+    da = _fake_mc(tmp_path / "a", rng, 1000)
+    db = _fake_mc(tmp_path / "b", rng, 1000)
+    same = C.compare_dirs(da, db, n_boot=20)
+    assert same.param_diff == () and "different parameters" not in C.format_comparison(same)
+    meta_b = json.loads((db / "meta.json").read_text())
+    arrays, _ = load_result(db)
+    save_result(db, arrays, dict(meta_b, params=dict(beta=1.0, kappa_amp=0.2), kind="mc"))
+    save_result(da, load_result(da)[0], dict(json.loads((da / "meta.json").read_text()), params=dict(beta=1.0, kappa_amp=0.0)))
+    c = C.compare_dirs(da, db, n_boot=20)
+    assert c.param_diff == ("kappa_amp 0 vs 0.2",)
+    assert "different parameters (kappa_amp 0 vs 0.2)" in C.format_comparison(c)
+    assert cli.main(["compare", str(da), str(db), "--boot", "20"]) == 0
+    assert "warning: the two results are of different parameters" in capsys.readouterr().out
 
 
 def test_two_real_mc_runs_within_noise(ti_cpu, tmp_path):
