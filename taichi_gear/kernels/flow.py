@@ -13,6 +13,7 @@ All arguments are plain f64 scalars, so the funcs can be called from any ``@ti.k
     flow_kt_events(th, ph, t0, dt, beta, delta, eps, kappa, a, ψ) -> vec4f64, stiffness κ(1 + a cos(2πt + ψ)):
                                                                    RK4 + switch in substeps (``kt_substeps``)
     flow_events(..., kappa, a, ψ)                               -> vec4f64: exact for a = 0, else flow_kt_events
+    flow_events_k(..., kappa, a, ψ, K)                          -> the same with K = _consts(β, δ, ε, κ) hoisted
     flow_step(scheme, th, ph, t0, dt, beta, delta, eps, kappa, a, ψ) -> vec2f64, scheme SCHEME_EXACT / SCHEME_RK4
                                                                    (a != 0: flow_kt_events whatever the scheme)
 
@@ -37,7 +38,7 @@ from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CON
                                   MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER,
                                   ROOT_XTOL, TAIL_RTOL, UPPER)
 
-__all__ = ["flow_exact", "flow_exact_events", "flow_exact_events_k", "flow_rk4", "flow_kt_events", "flow_events", "kt_substeps", "flow_step",
+__all__ = ["flow_exact", "flow_exact_events", "flow_exact_events_k", "flow_rk4", "flow_kt_events", "flow_events", "flow_events_k", "kt_substeps", "flow_step",
            "flow_kernel", "flow_events_kernel",
            "SCHEME_EXACT", "SCHEME_RK4", "vec2f64", "vec3f64", "vec4f64"]
 
@@ -679,9 +680,17 @@ def flow_kt_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: t
 def flow_events(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
                 kappa: ti.f64, kamp: ti.f64, kph: ti.f64) -> vec4f64:
     """The deterministic map with entry counts: exact (a = 0) or ``flow_kt_events`` (a != 0)."""
+    return flow_events_k(th, ph, t0, dt, beta, delta, eps, kappa, kamp, kph, _consts(beta, delta, eps, kappa))
+
+
+@ti.func
+def flow_events_k(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
+                  kappa: ti.f64, kamp: ti.f64, kph: ti.f64, K: _K) -> vec4f64:
+    """``flow_events`` with the derived constants K = _consts(β, δ, ε, κ) of the exact map computed once by the
+    caller, outside its loops (``flow_exact_events_k``; unused with a != 0)."""
     r = vec4f64([0.0, 0.0, 0.0, 0.0])
     if kamp == 0.0:
-        r = flow_exact_events(th, ph, t0, dt, beta, delta, eps, kappa)
+        r = flow_exact_events_k(th, ph, t0, dt, beta, delta, eps, K)
     else:
         r = flow_kt_events(th, ph, t0, dt, beta, delta, eps, kappa, kamp, kph)
     return r
@@ -738,11 +747,7 @@ def flow_events_kernel(theta: ti.types.ndarray(dtype=ti.f64, ndim=1), phi: ti.ty
     written."""
     K = _consts(beta, delta, eps, kappa)
     for i in range(theta.shape[0]):
-        r = vec4f64([0.0, 0.0, 0.0, 0.0])
-        if kamp == 0.0:
-            r = flow_exact_events_k(theta[i], phi[i], t0, dt, beta, delta, eps, K)
-        else:
-            r = flow_kt_events(theta[i], phi[i], t0, dt, beta, delta, eps, kappa, kamp, kph)
+        r = flow_events_k(theta[i], phi[i], t0, dt, beta, delta, eps, kappa, kamp, kph, K)
         theta[i] = r[0]
         phi[i] = r[1]
         n_plus[i] = ti.cast(r[2], ti.i32)

@@ -54,7 +54,7 @@ import taichi as ti
 
 from taichi_gear.kernels import rng
 from taichi_gear.kernels.flow import (_AC, _AF, _AMPC, _AMPF, _BC, _BF, _DISC, _GAM, _OFF, _W2, _consts, _phi12, _sinh,
-                                      flow_exact_events_k, flow_kt_events)
+                                      flow_events_k)
 from taichi_gear.kernels.mc import _bin
 
 __all__ = ["build_tables", "advance_tab", "init_paths_real", "histogram_real", "TAB_MARGIN", "TAB_ULPS", "N_CONST",
@@ -280,11 +280,7 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                             a = (acc0 - delta * vd) * sg
                             c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
                         c_up = c_start if xd > 0.0 else 0
-                        e = ti.Vector([0.0, 0.0, 0.0, 0.0], dt=ti.f64)
-                        if kamp == 0.0:                 # the exact closed-form crossing solver (constant κ)
-                            e = flow_exact_events_k(xd, vd, t, dt, beta, delta, eps, Kf)
-                        else:                           # k(t): RK4 with switch location in substeps
-                            e = flow_kt_events(xd, vd, t, dt, beta, delta, eps, kappa, kamp, kph)
+                        e = flow_events_k(xd, vd, t, dt, beta, delta, eps, kappa, kamp, kph, Kf)
                         ent_up = ti.cast(e[2], ti.i32)
                         ent_lo = ti.cast(e[3], ti.i32)
                         e_up = 1 if e[0] > beta else 0
