@@ -1,8 +1,8 @@
 """Stationary Monte Carlo: a long ensemble run that is the independent check of a stationary PI result.
 
-The stationary periodic PDF of eq. (11) is approached on the energy relaxation time 1/δ (the slowest rate of
-the lightly damped gear; 3300 periods for Table 1), so the run relaxes for ``RELAX_E_FOLDS``/δ periods from the
-Fig. 6 start (or any ``init``) and then averages the histogram at phase 0 (t = whole periods; or at every step: the period mean) over a window of
+The stationary periodic PDF of eq. (11) is approached on the energy relaxation time 1/δ (3300 periods for
+Table 1) or slower, so each run relaxes for ``RELAX_E_FOLDS``/δ periods from its start and then averages the
+histogram at phase 0 (t = whole periods; with ``period_mean`` at every step) over a window of
 ``WINDOW_E_FOLDS``/δ periods (``run_mc`` with ``mean_periods`` = window, ``mean_phases`` = 1). Nothing of a PI
 result goes into it.
 
@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
-from pathlib import Path
 
 from taichi_gear.grid import Grid
 from taichi_gear.io import save_result
@@ -67,12 +67,10 @@ def stationary_mc_grid(p: GearParams, shape=GRID_SHAPE, init=None) -> Grid:
 
 
 def contact_start(p: GearParams):
-    """The contact start: the Gaussian of the ε = 0 stationary blob at the static deflection β + 2πδ/κ (σΘ, σΦ of
-    the exact ε = 0 PDF, ``autogrid._sigmas``)."""
-    from taichi_gear.density.autogrid import _sigmas
+    """The contact start: the Gaussian of the ε = 0 stationary blob at the static deflection β + 4πδ/(2κ) (σΘ, σΦ
+    of the exact ε = 0 PDF)."""
     from taichi_gear.initial import GaussInit
-    st, sp = _sigmas(p)
-    return GaussInit(mt=p.beta + 2.0 * math.pi * p.delta / p.kappa, mp=0.0, st=st, sp=sp)
+    return GaussInit(mt=p.beta + p.contact_offset, mp=0.0, st=p.sigma_theta, sp=p.sigma_phi)
 
 
 def parse_start(name, p):
@@ -129,6 +127,7 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
     """
     from taichi_gear.ensemble.montecarlo import run_mc
     from taichi_gear.io import Status
+    from taichi_gear.trust import STATUSES
     if not (isinstance(params, GearParams) and params.delta > 0):
         raise ParamError("`delta` must be > 0 for a stationary Monte Carlo run (its length is a few 1/δ); "
                          f"got {getattr(params, 'delta', params)!r}")
@@ -176,9 +175,8 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
                                           f"(run longer than {relax} + {window} periods)")
     else:
         status, why = Status.OK, f"the {len(per)} starts agree within {spread:.4f} <= {limit:.4f}"
-    order = list(Status)
     for q in per:                              # a run's own status (mass off the grid, NaN paths) counts too
-        if order.index(Status.parse(q["mc_status"])) > order.index(status):
+        if STATUSES.index(q["mc_status"]) > STATUSES.index(status):
             status, why = Status.parse(q["mc_status"]), why + f"; the run from {q['start']} is {q['mc_status']}"
     est["status"], est["reason"] = str(status), why
     each = ", ".join(format(q["p_upper"], ".4f") for q in per)
