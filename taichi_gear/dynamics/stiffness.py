@@ -391,8 +391,9 @@ def contact_tables(p: GearParams, K: int) -> ContactTables:
     a, psi, K = _args(p, None, None, K, "upper")
     m = max(1, -(-1024 // K))
     Kf = m * K
-    E, c, _ = _step_blocks(p, a, psi, K)
     Ef, cf, _ = _step_blocks(p, a, psi, Kf)
+    steps = [_compose(Ef[k * m:(k + 1) * m], cf[k * m:(k + 1) * m]) for k in range(K)]   # step k: m fine steps
+    E, c = np.array([s[0] for s in steps]), np.array([s[1] for s in steps])
     mono = _monodromy(p, a, psi, "upper", Kf, Ef, cf)
     z = mono.orbit - np.array([p.beta, 0.0])                  # (u, v) at the Kf fine phases
     tf = np.arange(Kf) / Kf
