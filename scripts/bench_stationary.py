@@ -17,7 +17,7 @@ Routes (--routes): arnoldi, twolevel (from the Boltzmann start), nested (twoleve
 point prolonged as the start; the coarse periods count at their node fraction).
 
 Command: python scripts/bench_stationary.py [--cases table1,eps0] [--grid 256x128] [--dt 0.25]
-         [--twolevel-tol 1e-6] [--out outputs/bench_stationary.json]
+         [--twolevel-tol 1e-7] [--out outputs/bench_stationary.json]
 Run time on 2 shared cores: quick ~2 min; table1 at 256×128 ~10-20 min (Arnoldi dominates); eps0 ~3 min.
 """
 from __future__ import annotations
@@ -116,7 +116,8 @@ def main(argv=None):
     ap.add_argument("--routes", default="arnoldi,twolevel")
     ap.add_argument("--grid", default="256x128", help="table1 grid (default 256x128)")
     ap.add_argument("--dt", type=float, default=0.25, help="table1 time step (default 0.25)")
-    ap.add_argument("--twolevel-tol", type=float, default=1e-6)
+    ap.add_argument("--twolevel-tol", type=float, default=None,
+                    help="residual target of the two-level routes (default: stationary.DEFAULT_TOL, 1e-7)")
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     a = ap.parse_args(argv)
     backend.ensure()

@@ -44,7 +44,7 @@ def add_job_arguments(p):
                    help="'stationary': auto (default: each point's box on its stationary support, as pi --stationary) "
                         "or orbits (the box that holds the transients' orbits, often much wider)")
     g.add_argument("--method", default=None, choices=("arnoldi", "twolevel"), dest=JOB_OPTION_PREFIX + "method",
-                   help="'stationary': eigen-solver (default arnoldi)")
+                   help="'stationary': eigen-solver (default twolevel)")
     g.add_argument("--no-estimate", action="store_const", const=False, default=None, dest=JOB_OPTION_PREFIX + "estimate",
                    help="'stationary': skip the coarse second solve of each point (about half the time; the points "
                         "are then at best 'warning': no error estimate)")

@@ -9,21 +9,30 @@ around a level set of the unperturbed energy
 many times, while the noise and the damping move it across level sets only slowly. A coarse space of functions
 of H removes those modes; the within-shell (phase) errors are left to the smoother, plain periods of P.
 
-One cycle from the current iterate x (Σ x·w = 1):
+The coarse operator is built once, from the iterate after ``PRE_SMOOTH_PERIODS`` periods of P:
+hat functions φ_J(H) on energy nodes E_1 < ... < E_n (placed at mass quantiles of that iterate x₀), a partition
+of unity; trial functions x₀·φ_J, test functions φ_I:
+    A[I, J] = Σ_i φ_I(H_i) (P(x₀ φ_J))_i,      B[I, J] = Σ_i φ_I(H_i) φ_J(H_i) x₀_i
+(one application of P per hat). Its generalised eigenvalues give the slowest energy transient (``mu2_coarse``).
 
-1. Coarse space: hat functions φ_J(H) on energy nodes E_1 < ... < E_n (placed at mass quantiles of the start),
-   a partition of unity. Trial functions x·φ_J, test functions φ_I:
-       A[I, J] = Σ_i φ_I(H_i) (P(x φ_J))_i,      B[I, J] = Σ_i φ_I(H_i) φ_J(H_i) x_i
-   (one application of P per hat). Σ_J P(x φ_J) = P x gives the residual of x for free.
-2. Coarse solve: A f = μ B f, the eigenvector f whose eigenvalue is nearest the mass ratio Σ P x / Σ x.
-   The fixed point is a fixed point of the cycle: for x = p, f = 1 (consistency).
-3. Correction and smoothing: x' = P(x·f) = Σ_J f_J P(x φ_J) (already computed), then ``smooth − 1`` more periods.
+One cycle from the current iterate x (a defect correction, so the fine fixed point is a fixed point of the cycle
+whatever A and B are, and an operator built from an early iterate may serve to the end):
+
+1. y = P x (one application), μ = Σy/Σx, and the coarse defect r_I = Σ_i φ_I(H_i)(y − μx)_i.
+2. Coarse solve (``coarse_defect``): (A − μB) g = −r, bordered by Σ(Bg) = 0 (a multiple of the coarse fixed point is
+   only a rescaling).
+3. Correction applied to the smoothed vector: y·(1 + g(H)), then ``smooth − 1`` more periods of P.
 4. Anderson acceleration (type II, memory m) of the cycle map x → x'.
 
-Measured on Table 1 (see ``scripts/bench_stationary.py``): the coarse correction removes an energy-profile error in
-one cycle, but the within-shell error of the iterate biases the coarse operator (its spectral gap is ~δ per
-period), so the cycle converges linearly; it reaches the landscape metrics (P(Θ > β)) to ~1e-3 quickly and a
-residual of 1e-10 slowly. The residual ‖P x/Σ(P x)w − x‖₁/‖x‖₁ is always measured, never estimated.
+Should the residual stall (no 10 % gain in ``STALL_APPLICATIONS`` applications), the coarse operator is rebuilt from the current
+iterate (at most ``MAX_COARSE_BUILDS`` times), then the coarse step is dropped for plain periods of P.
+
+Measured (``scripts/bench_stationary.py``; the residual counts applications of P including the n of the build):
+on Table 1, 256×128, Δt 0.25, the residual reaches 1e-6 after 336 applications, 1e-7 after 424 and 1e-8 after 668;
+the earlier cycle (the Galerkin operator rebuilt every cycle, 16 periods of smoothing, memory 15) needed 811 for
+1e-6. Rebuilding the operator when the residual has fallen 100-fold did not help (718 for 1e-8): what is left
+near 1e-8 are within-shell (phase) errors, which no function of H reaches. The residual
+‖P x/Σ(P x)w − x‖₁/‖x‖₁ is always measured, never estimated.
 """
 from __future__ import annotations
 
@@ -34,20 +43,24 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["unperturbed_energy", "energy_nodes", "hat_weights", "coarse_operators", "coarse_vector",
-           "solve_twolevel", "boltzmann_start", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
+           "solve_twolevel", "coarse_dominant", "coarse_defect", "boltzmann_start", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
            "MAX_APPLICATIONS", "CHECKPOINT_NAME"]
 
 N_HATS = 12                 # coarse functions of H (one application of P each per cycle)
-SMOOTH_PERIODS = 16         # periods of P per cycle (the first comes with the coarse step)
-ANDERSON_MEMORY = 15        # Anderson history length (0: plain two-level cycles); 5 -> 15 halved the cycles
+SMOOTH_PERIODS = 4          # applications of P per cycle (the first gives the residual; scripts/bench_stationary.py)
+ANDERSON_MEMORY = 30        # Anderson history length (0: plain two-level cycles)
+MAX_COARSE_BUILDS = 3       # the coarse operator is rebuilt from the iterate when the residual stalls, this often
+PLAIN_STALL_APPLICATIONS = 1000   # then plain periods; no 10 % gain in this many applications ends the solve
 PRE_SMOOTH_PERIODS = 16     # periods of P before the first coarse step (the start's within-shell error)
 MAX_APPLICATIONS = 20000    # cap on applications of P
 PROGRESS_SECONDS = 5.0      # a progress line on stderr at most this often
 CHECKPOINT_SECONDS = 30.0   # the solver state is saved at most this often (and at the end)
 CHECKPOINT_NAME = "stationary_checkpoint.npz"
 RESTART_GROWTH = 10.0       # Anderson history is dropped when the residual grows by this factor
-STALL_CYCLES = 5            # the coarse step is dropped when the best residual has not fallen by STALL_FACTOR
-STALL_FACTOR = 0.9          # in this many cycles (a spurious fixed point of the cycle; plain periods follow)
+STALL_APPLICATIONS = 160    # the coarse operator is rebuilt when the best residual has not fallen by STALL_FACTOR
+                            # in this many applications (Table 1, 256x128: plateaus of 60 before it falls again)
+STALL_FACTOR = 0.9
+GRAM_RCOND = 1e-13          # Anderson: relative cut of the Gram matrix's pseudo-inverse (singular values of ΔF ~3e-7)
 
 
 def unperturbed_energy(grid, params) -> np.ndarray:
@@ -125,18 +138,60 @@ def coarse_vector(A, B, mu_est):
 
 
 class _Anderson:
-    """Type-II Anderson mixing of a fixed-point map x -> g(x) on flattened vectors."""
+    """Type-II Anderson mixing of a fixed-point map x -> g(x) on flattened vectors.
+
+    The least-squares problem min ‖f − ΔF γ‖ is solved through the m×m Gram matrix ΔFᵀΔF, kept up to date one
+    column per call (m dot products), with a pseudo-inverse cut at ``GRAM_RCOND``: 2 ms per call at 256×128 and
+    m = 30, where ``np.linalg.lstsq`` on the N×m matrix took 45 ms (3.5 periods of P). X and F (the last m + 1
+    iterates and residuals) are the state a checkpoint keeps; the differences and the Gram matrix are rebuilt
+    from them with the same dot products, so a resumed solve has the same bits."""
 
     def __init__(self, m):
-        self.m, self.X, self.F = int(m), [], []
+        self.m = int(m)
+        self.reset()
 
     def reset(self):
         self.X, self.F = [], []
+        self._DF = self._DXF = None    # (m, N) ring buffers: rows ΔF_i and ΔX_i + ΔF_i
+        self._slot = []                # their rows in logical order, oldest first
+        self._G = np.zeros((0, 0))
+
+    def _push(self, dx, df):
+        if self._DF is None or self._DF.shape[1] != df.size:
+            self._DF = np.empty((self.m, df.size))
+            self._DXF = np.empty((self.m, df.size))
+            self._slot = []
+            self._G = np.zeros((0, 0))
+        if len(self._slot) == self.m:                   # the oldest difference's row is reused
+            r = self._slot.pop(0)
+            self._G = self._G[1:, 1:]
+        else:
+            r = len(self._slot)
+        np.copyto(self._DF[r], df)
+        np.add(dx, df, out=self._DXF[r])
+        self._slot.append(r)
+        n = len(self._slot)
+        col = np.array([float(np.dot(self._DF[i], df)) for i in self._slot])
+        G = np.empty((n, n))
+        G[:n - 1, :n - 1] = self._G
+        G[:, n - 1] = col
+        G[n - 1, :] = col
+        self._G = G
+
+    def _sync(self):
+        """Rebuild the differences and the Gram matrix from X and F (after a resume), with the same dot products."""
+        X, F = self.X, self.F
+        self.reset()
+        self.X, self.F = X, F
+        for i in range(len(X) - 1):
+            self._push(X[i + 1] - X[i], F[i + 1] - F[i])
 
     def __call__(self, x, gx):
         if self.m <= 0:
             return gx
         fx = (gx - x).ravel()
+        if len(self._slot) != max(len(self.F) - 1, 0):
+            self._sync()
         self.X.append(x.ravel().copy())
         self.F.append(fx)
         if len(self.X) > self.m + 1:
@@ -144,10 +199,21 @@ class _Anderson:
             self.F.pop(0)
         if len(self.X) < 2:
             return gx
-        dF = np.array([self.F[i + 1] - self.F[i] for i in range(len(self.F) - 1)]).T
-        dX = np.array([self.X[i + 1] - self.X[i] for i in range(len(self.X) - 1)]).T
-        gam = np.linalg.lstsq(dF, fx, rcond=None)[0]
-        return (x.ravel() + fx - (dX + dF) @ gam).reshape(x.shape)
+        self._push(self.X[-1] - self.X[-2], self.F[-1] - self.F[-2])
+        rhs = np.array([float(np.dot(self._DF[i], fx)) for i in self._slot])
+        gam = np.linalg.lstsq(self._G, rhs, rcond=GRAM_RCOND)[0]
+        out = x.ravel() + fx
+        tmp = np.empty_like(out)
+        for g, i in zip(gam, self._slot):              # in logical order: the same bits whatever the ring's layout
+            np.multiply(self._DXF[i], g, out=tmp)
+            out -= tmp
+        return out.reshape(x.shape)
+
+
+def _stalled(hist, since, m) -> bool:
+    """True when the best residual of the last m cycles is not STALL_FACTOR below the best since cycle ``since``."""
+    return len(hist) - since > m and \
+        min(h[1] for h in hist[-m:]) > STALL_FACTOR * min(h[1] for h in hist[since:-m])
 
 
 def _eta(hist, tol, per_app):
@@ -162,6 +228,32 @@ def _eta(hist, tol, per_app):
     return max(0.0, (np.log(tol) - r[-1]) / slope) * per_app
 
 
+def coarse_dominant(A, B) -> float:
+    """The largest real part among the finite generalised eigenvalues of A f = μ B f (the coarse dominant one).
+
+    The coarse defect solve is shifted by it, not by the current mass ratio: a shift at the mass ratio of an iterate
+    near a lower eigenvalue is a Rayleigh-quotient iteration and converges to that eigenvector (measured: a 40x24
+    Table 1 grid, whose period operator has real eigenvalues 0.99990, 0.99828, 0.99312, ..., converged to the
+    third one); a shift at the dominant one drives every other eigenvector away."""
+    import scipy.linalg as sla
+    active = np.diag(B) > 0
+    w = sla.eig(A[np.ix_(active, active)], B[np.ix_(active, active)], right=False)
+    w = w[np.isfinite(w)]
+    return float(np.max(w.real)) if w.size else 1.0
+
+
+def coarse_defect(A, B, r, mu):
+    """Coarse correction g of the defect-correction cycle: (A − μB) g = −r with Σ_I (B g)_I = 0 (bordered, least
+    squares). r is the restricted residual Σ_i φ_I(H_i)(P x − μ x)_i; the border removes the multiple of the coarse
+    fixed point (a rescaling of x, which normalisation undoes anyway). r = 0 gives g = 0: the fine fixed point is a
+    fixed point of the cycle whatever A and B are (consistency), so A and B may be those of an earlier iterate."""
+    n = A.shape[0]
+    one = B @ np.ones(n)
+    M = np.block([[A - mu * B, one[:, None]], [B.sum(axis=0)[None, :], np.zeros((1, 1))]])
+    sol = np.linalg.lstsq(M, np.concatenate([-np.asarray(r, dtype=float), [0.0]]), rcond=None)[0]
+    return sol[:n]
+
+
 def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth=SMOOTH_PERIODS,
                    anderson=ANDERSON_MEMORY, pre_smooth=PRE_SMOOTH_PERIODS, max_applications=MAX_APPLICATIONS,
                    progress=True, checkpoint=None, resume=False, fingerprint="", label="stationary") -> dict:
@@ -174,7 +266,8 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     H : array of p0's shape, the slow variable (``unperturbed_energy``)
     weights : cell area (scalar or array) for the normalisation Σ p w = 1
     tol : stop when the measured residual ‖P x/Σ(P x)w − x‖₁/‖x‖₁ < tol
-    n_hats, smooth, anderson, pre_smooth : coarse functions, periods per cycle, Anderson memory, start smoothing
+    n_hats, smooth, anderson, pre_smooth : coarse functions, applications of P per cycle, Anderson memory, start
+        smoothing
     max_applications : cap on applications of P (then status 'not-converged')
     progress : a line on stderr at most every ``PROGRESS_SECONDS`` (cycle, applications, residual, ETA)
     checkpoint : path of the solver-state file (``CHECKPOINT_NAME`` in a run directory) or None
@@ -184,7 +277,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     -------
     dict: p, residual, applications, cycles, mu (mass ratio Σ P p/Σ p per period), mu_coarse, mu2_coarse (next
     coarse eigenvalue: the slowest energy transient), history (applications, residual) per cycle, wall_s,
-    status ('ok' or 'not-converged'), message, resumed (bool), energy_nodes.
+    status ('ok' or 'not-converged'), message, resumed (bool), energy_nodes, coarse_builds.
     """
     t0 = time.perf_counter()
     w = weights
@@ -193,12 +286,14 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         raise ValueError(f"p0 of shape {x.shape} and H of shape {np.shape(H)} differ")
     napp = 0
     cycles = 0
+    builds = 0
     hist = []
     wall_before = 0.0
     resumed = False
     E = None
     coarse_on = True
     notes = []
+    A = B = None
     acc = _Anderson(anderson)
     ck_path = Path(checkpoint) if checkpoint is not None else None
     if resume and ck_path is not None and ck_path.exists():
@@ -212,6 +307,9 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         E, wall_before = ck["energy_nodes"].copy(), float(ck["wall_s"])
         hist = [tuple(h) for h in ck["history"].tolist()]
         coarse_on = bool(ck["coarse_on"])
+        builds = int(ck["coarse_builds"])
+        if ck["coarse_A"].size:
+            A, B = ck["coarse_A"].copy(), ck["coarse_B"].copy()
         notes = [str(v) for v in ck["notes"]]
         acc.X = [v.ravel().copy() for v in ck["anderson_x"]]
         acc.F = [v.ravel().copy() for v in ck["anderson_f"]]
@@ -224,12 +322,23 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             x /= np.sum(x * w)
         E = energy_nodes(H, x, n_hats)
     k, t = hat_weights(np.asarray(H, dtype=float), E)
+    kf, tf = k.ravel(), t.ravel()
     n = len(E)
+
+    def restrict(v):
+        v = np.ravel(v)
+        return np.bincount(kf, v * (1.0 - tf), n) + np.bincount(kf + 1, v * tf, n)
+
     last_print = last_ck = time.perf_counter()
     res = float("inf")
     mu = mu_c = 1.0
     mu2_c = None
+    shift = None
+    if A is not None:
+        _, mu_c, mu2_c = coarse_vector(A, B, 1.0)
+        shift = coarse_dominant(A, B)
     best = (np.inf, x)
+    build_at = len(hist)         # the cycle from which the stall test counts (reset by a rebuild)
 
     def save():
         if ck_path is None:
@@ -241,17 +350,23 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                         history=np.array(hist, dtype=float).reshape(-1, 2), fingerprint=np.array(fingerprint),
                         anderson_x=np.array(acc.X).reshape(len(acc.X), *x.shape),
                         anderson_f=np.array(acc.F).reshape(len(acc.F), *x.shape), coarse_on=np.array(coarse_on),
-                        notes=np.array(notes, dtype=str))
+                        coarse_builds=np.array(builds), coarse_A=A if A is not None else np.zeros(0),
+                        coarse_B=B if B is not None else np.zeros(0), notes=np.array(notes, dtype=str))
 
     status, message = "not-converged", ""
     while True:
-        if napp + (n if coarse_on else 1) > max_applications:
+        build = coarse_on and A is None
+        if napp + (n if build else 1) > max_applications:
             message = (f"stopped at the cap of {max_applications} applications of P with residual {res:.2e} "
                        f"(tol {tol:g})")
             break
-        if coarse_on:
-            A, B, images, px = coarse_operators(apply, x, k, t, n)
+        if build:
+            A, B, _, px = coarse_operators(apply, x, k, t, n)
             napp += n
+            builds += 1
+            _, mu_c, mu2_c = coarse_vector(A, B, float(np.sum(px * w) / np.sum(x * w)))
+            shift = coarse_dominant(A, B)
+            build_at = len(hist)
         else:
             px = apply(x)
             napp += 1
@@ -272,19 +387,27 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         if res < tol:
             status, message = "ok", f"two-level residual {res:.2e} < tol {tol:g} after {napp} applications of P"
             break
-        if coarse_on and len(hist) > STALL_CYCLES and \
-                min(h[1] for h in hist[-STALL_CYCLES:]) > STALL_FACTOR * min(h[1] for h in hist[:-STALL_CYCLES]):
-            coarse_on = False
+        if coarse_on and _stalled(hist, build_at, max(5, -(-STALL_APPLICATIONS // int(smooth)))):
             acc.reset()
-            notes.append(f"the coarse step stalled at residual {res:.2e} after {napp} applications; continued "
-                         f"with plain periods of P")
+            if builds < MAX_COARSE_BUILDS:
+                A = B = None          # the coarse operator of an early iterate no longer fits: rebuild it
+                notes.append(f"the residual stalled at {res:.2e} after {napp} applications; rebuilt the coarse "
+                             f"operator")
+            else:
+                coarse_on = False
+                build_at = len(hist)
+                notes.append(f"the coarse step stalled at residual {res:.2e} after {napp} applications; continued "
+                             f"with plain periods of P")
             if progress:
                 print(f"{label}: {notes[-1]}", file=sys.stderr, flush=True)
-        if coarse_on:
-            f, mu_c, mu2_c = coarse_vector(A, B, mu)
-            y = np.tensordot(f, images, axes=1)
-        else:
-            y = px
+        elif not coarse_on and _stalled(hist, build_at, max(5, -(-PLAIN_STALL_APPLICATIONS // int(smooth)))):
+            message = (f"stalled at residual {res:.2e} after {napp} applications of P (tol {tol:g}): plain periods "
+                       f"gain nothing either (a complex dominant eigenvalue, or an under-resolved grid)")
+            break
+        y = px / spx
+        if coarse_on and A is not None:
+            g = coarse_defect(A, B, restrict(px / sx - mu * x / sx), shift)
+            y = y * (1.0 + g[np.minimum(k, n - 1)] * (1.0 - t) + g[np.minimum(k + 1, n - 1)] * t)
         y /= np.sum(y * w)
         for _ in range(int(smooth) - 1):
             y = apply(y)
@@ -308,7 +431,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     return dict(p=x / np.sum(x * w), residual=res, applications=napp, cycles=cycles, mu=complex(mu),
                 mu_coarse=complex(mu_c), mu2_coarse=mu2_c, history=np.array(hist, dtype=float).reshape(-1, 2),
                 wall_s=wall_before + time.perf_counter() - t0, status=status, message=message, resumed=resumed,
-                energy_nodes=E)
+                energy_nodes=E, coarse_builds=builds)
 
 
 def boltzmann_start(grid, params) -> np.ndarray:

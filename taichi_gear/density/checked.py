@@ -159,7 +159,7 @@ def coarse_dt(dt: float) -> float:
     return 1.0 / int(round(1.0 / dt))
 
 
-def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method="arnoldi", progress=False,
+def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=None, progress=False,
            checkpoint=None, resume=False):
     from taichi_gear.density.stationary import run_stationary
     with warnings.catch_warnings(record=True) as caught:
@@ -177,7 +177,7 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
 def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
                            flow="exact", init=None, arnoldi_tol=None, tol=trust.DEFAULT_TOL, estimate=True,
                            n_sigma=None, max_nodes=autogrid.MAX_NODES_STATIONARY, out_dir=None,
-                           arch=None, cache="auto", progress=None, method="arnoldi", resume=False) -> RunResult:
+                           arch=None, cache="auto", progress=None, method=None, resume=False) -> RunResult:
     """Stationary periodic PDF with the grid chosen from the physics, an error estimate and an earned status.
 
     Parameters
@@ -186,8 +186,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     shape, theta_range, phi_range, dt : explicit choices override the automatic ones (``autogrid``)
     init : (Nθ, NΦ) start vector or GaussInit (default: the ε = 0 Boltzmann density on the grid)
     arnoldi_tol : solver tolerance: ARPACK's for 'arnoldi' (None: 1e-10), the residual target for 'twolevel'
-        (None: 1e-6)
-    method : 'arnoldi' (default) or 'twolevel' (``density.aggregation``)
+        (None: 1e-7; ``stationary.DEFAULT_TOL``)
+    method : 'twolevel' (``density.aggregation``) or 'arnoldi'; None: ``stationary.DEFAULT_METHOD`` ('twolevel')
     tol : tolerance on the L1 error estimate (status 'unreliable' above it, 'warning' above tol/2)
     estimate : make the coarse second solve (False: the status says 'no error estimate')
     progress : callable(str) or None, told what is being solved
@@ -205,6 +205,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     """
     from taichi_gear.initial import GaussInit
     from taichi_gear.density.pathint import steps_per_period
+    from taichi_gear.density.stationary import DEFAULT_METHOD
+    method = DEFAULT_METHOD if method is None else method
     say = progress or (lambda s: None)
     t0 = time.perf_counter()
     if dt is not None:

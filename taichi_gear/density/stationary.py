@@ -18,7 +18,8 @@ from __future__ import annotations
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -29,8 +30,8 @@ ARPACK_NCV = 40     # Krylov subspace size of the restarted Arnoldi
 N_EIG = 3           # eigenvalues asked of ARPACK (dominant + the slow transients)
 MAX_RESTARTS = 400  # ARPACK restart cap
 METHODS = ("arnoldi", "twolevel")  # solve_pi_stationary routes (aggregation.py: the two-level one)
-DEFAULT_METHOD = "arnoldi"          # the route that reaches the tight default tolerance (scripts/bench_stationary.py)
-DEFAULT_TOL = {"arnoldi": 1e-10, "twolevel": 1e-6}
+DEFAULT_METHOD = "twolevel"         # 2.4x fewer applications of P than Arnoldi at Table 1 (scripts/bench_stationary.py)
+DEFAULT_TOL = {"arnoldi": 1e-10, "twolevel": 1e-7}   # twolevel: solver L1 bound residual x relaxation ~1e-3
 ARNOLDI_CHECKPOINT_NAME = "arnoldi_checkpoint.npz"   # the ARPACK state of an 'arnoldi' solve in a run directory
 PROGRESS_SECONDS = 5.0  # Arnoldi: a progress line on stderr at most this often
 SUSPECT_NEGATIVE = 0.05  # a fixed point with more negative mass (fraction of Σ|p|) than this is flagged 'suspect'
@@ -246,6 +247,17 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     if autonomous and (op.params.eps != 0.0 or op.params.kappa_amp != 0.0):
         raise ValueError("autonomous=True needs eps = 0 and kappa_amp = 0 (otherwise the step operators differ by "
                          "phase)")
+    def arnoldi_route(start, ck):
+        start = np.asarray(start, dtype=np.float64)
+        if autonomous:
+            def apply(x):
+                return op.step(x.reshape(shape), 0).ravel()
+        else:
+            def apply(x):
+                return op.period(x.reshape(shape)).ravel()
+        return dominant_eigenpair(apply, n, p0=start.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv,
+                                  progress=progress, checkpoint=ck, resume=resume, fingerprint=fingerprint)
+
     if method == "twolevel":
         from taichi_gear.density import aggregation as agg
         if autonomous:
@@ -258,29 +270,37 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         mu2 = r2["mu2_coarse"]
         mu1 = r2["mu_coarse"]
         relax1 = (-1.0 / np.log(abs(mu2) / abs(mu1))) if mu2 is not None and 0 < abs(mu2) < abs(mu1) else np.inf
+        if op.params.delta > 0:   # the phase transients of a lightly damped oscillation decay at δ/2: 2/δ periods
+            relax1 = max(relax1, 2.0 / op.params.delta) if np.isfinite(relax1) else 2.0 / op.params.delta
         r = StationaryResult(p=r2["p"].ravel(), mu=r2["mu"], mu2=mu2, relaxation=float(relax1),
                              residual=r2["residual"], residual_fixed=r2["residual"], applications=r2["applications"],
                              wall=r2["wall_s"], status=r2["status"], message=r2["message"],
                              eigenvalues=np.array([r2["mu"]] + ([mu2] if mu2 is not None else [])))
         per = 1.0
         method_name = "twolevel-period"
+        p2 = r2["p"]
+        neg2 = float(-np.minimum(p2, 0).sum() / np.abs(p2).sum())
+        if neg2 > SUSPECT_NEGATIVE:
+            # A fixed point of the cycle that is not the dominant eigenvector: any eigenvector of P is one, and on
+            # an under-resolved grid the cycle was seen to converge to the 2nd or 3rd (their mass nearly cancels,
+            # so normalised they carry large negative mass). Arnoldi finds the dominant one; keep the larger |μ|.
+            ck = None if checkpoint is None else Path(checkpoint).with_name(Path(checkpoint).stem + "_arnoldi.npz")
+            ra = arnoldi_route(agg.boltzmann_start(g, op.params), ck)
+            note = (f"the two-level fixed point (mu {abs(r2['mu']):.8f}) had {100 * neg2:.1f} % negative mass; "
+                    f"restarted Arnoldi gave mu {abs(ra.mu):.8f}")
+            if abs(ra.mu) > abs(r2["mu"]) * (1 + 1e-9):
+                r = replace(ra, applications=ra.applications + r2["applications"],
+                            message=f"{ra.message}; {note}: its eigenvector is the one returned")
+                method_name = "twolevel-period+arnoldi"
+            else:
+                r = replace(r, message=f"{r.message}; {note}")
     else:
         if p0 is None:
             from taichi_gear.initial import default_init
             p0 = default_init(op.params).pdf(g)
-        p0 = np.asarray(p0, dtype=np.float64)
-        if autonomous:
-            def apply(x):
-                return op.step(x.reshape(shape), 0).ravel()
-            per = 1.0 / K
-            method_name = "arnoldi-step"
-        else:
-            def apply(x):
-                return op.period(x.reshape(shape)).ravel()
-            per = 1.0
-            method_name = "arnoldi-period"
-        r = dominant_eigenpair(apply, n, p0=p0.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv,
-                               progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint)
+        per = 1.0 / K if autonomous else 1.0
+        method_name = "arnoldi-step" if autonomous else "arnoldi-period"
+        r = arnoldi_route(p0, checkpoint)
     p = r.p.reshape(shape)
     # every phase of the period, renormalised (the operator's small mass defect is not physics)
     phases = np.empty((K,) + shape)

@@ -89,14 +89,12 @@ STATIONARY_GRID = (256, 128)     # default (Nθ, NΦ) of the 'stationary' job. M
 STATIONARY_DT = 0.25             # default Δt = 1/K: few long steps are the accurate ones (NUMERICS.md)
 
 
-STATIONARY_TOL = 1e-7            # ARPACK tolerance; the residual stored is measured independently. Table 1, 128x64:
-
-
-                                 # 1e-7 and 1e-9 give P(Θ > β) equal to 4e-13 and residual 6e-14, 1e-7 with 33 % fewer periods
+STATIONARY_TOL = 1e-7            # solver tolerance: the measured residual target of 'twolevel' (its L1 bound residual x
+                                 # relaxation periods, ~1e-3 at Table 1, enters the error), ARPACK's for 'arnoldi'
 _STATIONARY_OPTIONS = ("grid", "theta_range", "phi_range", "dt", "interp", "flow", "tol", "keep_phases", "box",
                        "estimate", "method")
 STATIONARY_BOXES = ("auto", "orbits")
-STATIONARY_METHODS = ("arnoldi", "twolevel")
+from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS as STATIONARY_METHODS  # noqa: E402
 
 
 def _stationary_settings(params: GearParams, options: dict):
@@ -128,7 +126,7 @@ def _stationary_settings(params: GearParams, options: dict):
     for k in ("keep_phases", "estimate"):
         if not isinstance(options.get(k, False), bool):
             raise ParamError(f"option {k} {options[k]!r}; allowed: true or false")
-    method = options.get("method", "arnoldi")
+    method = options.get("method", DEFAULT_METHOD)
     if method not in STATIONARY_METHODS:
         raise ParamError(f"option method {method!r}; allowed: {', '.join(STATIONARY_METHODS)}")
     return g, dt, interp, flow, float(tol), box, bool(options.get("estimate", True)), method
@@ -163,7 +161,7 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         ``STATIONARY_DT`` with 'orbits'); ``interp`` ('bspline' default, 'linear'); ``flow`` ('exact' default,
         'rk4'); ``tol`` (solver tolerance, default ``STATIONARY_TOL``); ``estimate`` (default true: a second solve
         at ``autogrid.COARSE_FACTOR`` times the cells gives the error estimate; false: the status is at best
-        'warning'); ``method`` ('arnoldi' default, 'twolevel'); ``keep_phases`` (bool: also return the PDF at every
+        'warning'); ``method`` ('twolevel' default, 'arnoldi'); ``keep_phases`` (bool: also return the PDF at every
         phase); ``arch``.
 
     Returns

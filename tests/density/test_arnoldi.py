@@ -72,16 +72,19 @@ def test_checkpoint_of_another_solve_is_refused(tmp_path):
         other.run(resume=True)
 
 
-def test_stationary_checked_resumes_to_the_same_bits(ti_cpu, tmp_path, monkeypatch):
+@pytest.mark.parametrize("method,tol", [("arnoldi", 1e-11), ("twolevel", 1e-9)])
+def test_stationary_checked_resumes_to_the_same_bits(ti_cpu, tmp_path, monkeypatch, method, tol):
     """``pi --stationary`` as a library call: the fine solve is interrupted, the run is resumed from its
     out_dir, and the saved result equals an uninterrupted run's bit for bit; the solver states are gone after."""
-    from taichi_gear.density import checked
+    from taichi_gear.density import aggregation, checked
     from taichi_gear.density.pathint import PIOperator
     from taichi_gear.io import load_result
     from taichi_gear.params import preset
     monkeypatch.setattr(arnoldi, "CHECKPOINT_SECONDS", 0.0)
+    monkeypatch.setattr(aggregation, "CHECKPOINT_SECONDS", 0.0)
     p = preset("fast-relax")
-    kw = dict(shape=(24, 20), theta_range=(0.6e-3, 4.0e-3), phi_range=(-0.025, 0.025), dt=0.25, arnoldi_tol=1e-11)
+    kw = dict(shape=(24, 20), theta_range=(0.6e-3, 4.0e-3), phi_range=(-0.025, 0.025), dt=0.25, arnoldi_tol=tol,
+              method=method)
     ref = checked.run_stationary_checked(p, out_dir=tmp_path / "ref", **kw)
     assert not (tmp_path / "ref" / checked.CHECKPOINT_DIR).exists()
     period = PIOperator.period

@@ -61,13 +61,14 @@ def fast_op(ti_cpu):
     return PIOperator(p, default_grid(p, (48, 48), (0.6e-3, 4.0e-3), (-0.025, 0.025)), 0.1, "bspline", "exact")
 
 
-def test_pi_stationary_equals_long_stepping_and_exact(fast_op):
-    """Same operator, two routes: Arnoldi and plain (renormalised) time stepping agree; both near the exact PDF."""
+@pytest.mark.parametrize("method,tol", [("arnoldi", 1e-12), ("twolevel", 1e-11)])
+def test_pi_stationary_equals_long_stepping_and_exact(fast_op, method, tol):
+    """Same operator, two routes: each solver and plain (renormalised) time stepping agree; all near the exact PDF."""
     from taichi_gear.analysis.metrics import l1_distance
     from taichi_gear.model import exact_stationary_pdf
     from taichi_gear.density.stationary import solve_pi_stationary
     g = fast_op.grid
-    r = solve_pi_stationary(fast_op, tol=1e-12)
+    r = solve_pi_stationary(fast_op, tol=tol, method=method)
     assert r["status"] == "ok" and r["residual"] < 1e-10
     shape = g.shape
     p_step, n, res, _ = power_iterate(lambda x: fast_op.period(x.reshape(shape)).ravel(),
@@ -92,7 +93,7 @@ def test_pi_stationary_cli(ti_cpu, tmp_path, capsys):
     rc = cli.main(["pi", "--preset", "fast-relax", "--grid", "32x32", "--dt", "0.1", "--stationary",
                    "--out", str(out)])
     a, m = load_result(out)
-    assert m["kind"] == "stationary" and m["residual"] < 1e-9
+    assert m["kind"] == "stationary" and m["residual"] < 1e-7   # the two-level default tol
     assert a["pdf"].shape == (32, 32) and a["phases"].shape == (10, 32, 32)
     text = capsys.readouterr().out
     assert "slowest transient 1/e in" in text and "error estimate: L1" in text
@@ -111,9 +112,13 @@ def test_under_resolved_fixed_point_is_flagged(ti_cpu):
     from taichi_gear.density.stationary import solve_pi_stationary
     p = preset("unforced")
     g = Grid(theta_min=3e-4, theta_max=8e-4, n_theta=48, phi_min=-2.5e-3, phi_max=2.5e-3, n_phi=48)
+    op = PIOperator(p, g, 0.5, "bspline", "exact")
     with pytest.warns(RuntimeWarning, match="negative mass"):
-        r = solve_pi_stationary(PIOperator(p, g, 0.5, "bspline", "exact"))
+        r = solve_pi_stationary(op, method="arnoldi")
     assert r["status"] == "suspect" and r["negative_fraction"] > 0.05
+    # the operator gains 16 % mass per period here; the two-level route must not call any answer ok either
+    r2 = solve_pi_stationary(op, method="twolevel")
+    assert r2["status"] in ("suspect", "not-converged")
 
 
 # ---- the two-level (energy-shell) route ---------------------------------------------------------------------
@@ -134,8 +139,9 @@ def test_twolevel_reaches_the_arnoldi_fixed_point(fast_op, fast_arnoldi):
     assert rt["residual"] < 2e-9  # measured on the returned vector (the phase loop), not taken from the solver
     assert l1_distance(rt["pdf"], ra["pdf"], g.theta, g.phi)["joint"] < 1e-7  # measured 3e-10
     assert rt["periods_applied"] < ra["periods_applied"]  # measured 352 vs 657
-    # the coarse operator's slowest energy transient: 1/δ for a lightly damped oscillator (energy decays at δ)
-    assert rt["relaxation_periods"] == pytest.approx(1 / fast_op.params.delta, rel=0.25)
+    # the relaxation that bounds the solver's error is never shorter than the phase transients' 2/δ (the coarse
+    # operator's slowest energy transient, measured 30 periods here, is about 1/δ)
+    assert rt["relaxation_periods"] >= 2 / fast_op.params.delta
 
 
 def test_twolevel_cap_is_reported_and_resume_continues(fast_op, tmp_path):
@@ -147,7 +153,7 @@ def test_twolevel_cap_is_reported_and_resume_continues(fast_op, tmp_path):
     kw = dict(weights=g.cell_area, tol=1e-9, progress=False, fingerprint="fast-relax 48x48")
     full = agg.solve_twolevel(fast_op.period, p0, H, **kw)
     ck = tmp_path / agg.CHECKPOINT_NAME
-    part = agg.solve_twolevel(fast_op.period, p0, H, max_applications=120, checkpoint=ck, **kw)
+    part = agg.solve_twolevel(fast_op.period, p0, H, max_applications=full["applications"] // 2, checkpoint=ck, **kw)
     assert part["status"] == "not-converged" and "cap" in part["message"] and ck.exists()
     assert part["residual"] > 1e-9
     rest = agg.solve_twolevel(fast_op.period, p0, H, checkpoint=ck, resume=True, **kw)
@@ -179,9 +185,10 @@ def test_coarse_step_removes_an_energy_profile_error_in_one_cycle(fast_op, fast_
     assert after < 0.05 * before
 
 
-def test_twolevel_cli_and_stall_fallback(ti_cpu, tmp_path):
-    """32² on the default box of fast-relax: the cycle has a spurious fixed point there (residual 2.8e-3, the operator
-    gains 0.6 % mass per period); the solver must notice, continue with plain periods and still reach tol."""
+def test_twolevel_cli_where_the_galerkin_cycle_stalled(ti_cpu, tmp_path):
+    """32² on the default box of fast-relax, where the operator gains 0.6 % mass per period: the earlier cycle (the
+    Galerkin operator rebuilt every cycle) had a spurious fixed point there (residual 2.8e-3) and had to fall back to
+    plain periods. The defect correction is consistent (its fixed points are those of P), so it converges."""
     from taichi_gear import cli
     from taichi_gear.io import load_result
     out = tmp_path / "st2"
@@ -195,7 +202,7 @@ def test_twolevel_cli_and_stall_fallback(ti_cpu, tmp_path):
     a, m = load_result(out)
     # the residual is that of the stored PDF, after the half-noise correction of density.checked (measured 2.3e-7)
     assert m["method"] == "twolevel-period" and m["solver_status"] == "ok" and m["residual"] < 1e-6
-    assert "stalled" in m["solver_message"]
+    assert "stalled" not in m["solver_message"]
     assert cli.main(["pi", "--stationary", "--method", "multigrid", "--out", str(out)]) == 2
 
 
@@ -222,3 +229,15 @@ def test_twolevel_eps0_exact_pdf_medium_grid(ti_cpu):
     assert d < 1e-4
     assert abs(e_t - e_a) < 1e-4
     assert e_t < 0.06  # the grid's error (measured 0.0505 for both routes at 96²; 0.0085 at 128², README table)
+
+
+def test_twolevel_stops_and_says_stalled_on_a_rotation():
+    """A period operator with no real eigenvalue (a quarter turn, eigenvalues ±i) has no fixed point to converge to:
+    the solve must end 'not-converged', say 'stalled', and stop long before its cap."""
+    from taichi_gear.density import aggregation as agg
+    rng = np.random.default_rng(3)
+    H = rng.random((2, 8))
+    p0 = 1.0 + rng.random((2, 8))
+    r = agg.solve_twolevel(lambda x: np.stack([-x[1], x[0]]), p0, H, tol=1e-9, progress=False)
+    assert r["status"] == "not-converged" and "stalled" in r["message"]
+    assert r["applications"] < agg.MAX_APPLICATIONS / 4

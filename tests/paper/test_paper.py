@@ -44,7 +44,7 @@ def test_stationary_job_against_the_exact_pdf(ti_cpu):
         assert m[k] == pytest.approx(e[k], abs=3e-4), k
     for k in ("impacts_upper", "impacts_lower"):
         assert m[k] == pytest.approx(e[k], rel=0.012), k
-    assert m["residual"] < 1e-8 and m["solver_status"] == "ok" and m["edge_mass"] < 1e-3
+    assert m["residual"] < 1e-7 and m["solver_status"] == "ok" and m["edge_mass"] < 1e-3
     assert 0.5 / WARM.delta < m["relaxation_periods"] < 3 / WARM.delta   # ~ the 1/δ energy relaxation
     assert res["meta"]["status"] in ("ok", "warning"), res["meta"]["message"]
     assert sweep.result_status(res["meta"])[0] == res["meta"]["status"]
