@@ -92,3 +92,47 @@ AS241_E = (6.65790464350110377720e0, 5.46378491116411436990e0, 1.784826539917291
            2.65321895265761230930e-2, 1.24266094738807843860e-3, 2.71155556874348757815e-5, 2.01033439929228813265e-7)
 AS241_F = (1.0, 5.99832206555887937690e-1, 1.36929880922735805310e-1, 1.48753612908506148525e-2,
            7.86869131145613259100e-4, 1.84631831751005468180e-5, 1.42151175831644588870e-7, 2.04426310338993978564e-15)
+
+# Ziggurat normal (Marsaglia & Tsang 2000, "The ziggurat method for generating random variables", J. Stat.
+# Softw. 5(8)): the half-normal f(x) = exp(−x²/2) covered by ZIG_LAYERS boxes of equal area ZIG_V. Box i >= 1
+# spans [0, ZIG_X[i]] × [ZIG_F[i], ZIG_F[i+1]] (ZIG_F[i] = f(ZIG_X[i])); box 0 is [0, ZIG_R] × [0, f(ZIG_R)]
+# plus the tail x > ZIG_R, drawn as the box [0, ZIG_X[0]] with ZIG_X[0] = ZIG_V / f(ZIG_R). ZIG_X[1] = ZIG_R,
+# ZIG_X[ZIG_LAYERS] = 0, ZIG_F[0] = 0 (unused), ZIG_F[ZIG_LAYERS] = 1. Computed here in plain floats (ZIG_R by
+# bisection to the last bit: the top box closes at x = 0); kernels and twins get the same tuples.
+ZIG_LAYERS = 256                     # boxes (8 bits of the layer index)
+ZIG_RETRY = GOLDEN                   # further 64-bit words of a draw: mix(bits + j · ZIG_RETRY), j = 1, 2, ...
+
+
+def _ziggurat_tables(n):
+    import math
+
+    def f(x):
+        return math.exp(-0.5 * x * x)
+
+    def layers(r):
+        v = r * f(r) + math.sqrt(0.5 * math.pi) * math.erfc(r / math.sqrt(2.0))
+        xs = [v / f(r), r]
+        for _ in range(2, n):
+            y = f(xs[-1]) + v / xs[-1]
+            if y >= 1.0:
+                return None, v
+            xs.append(math.sqrt(-2.0 * math.log(y)))
+        return xs, v
+
+    lo, hi = 2.0, 5.0          # the top box overshoots (layers None) for r < ZIG_R, stays below 1 for r > ZIG_R
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        xs, v = layers(mid)
+        if xs is None or f(xs[-1]) + v / xs[-1] >= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    xs, v = layers(hi)
+    xs.append(0.0)
+    return hi, v, tuple(xs), (0.0,) + tuple(f(x) for x in xs[1:])
+
+
+ZIG_R, ZIG_V, ZIG_X, ZIG_F = _ziggurat_tables(ZIG_LAYERS)
+del _ziggurat_tables

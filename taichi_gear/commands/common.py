@@ -134,7 +134,7 @@ FLAGS = {"dt": "--dt", "periods": "--periods", "out_dir": "--out", "resume": "--
          "renormalise": "--renormalise", "clip_negative": "--clip-negative", "grid": "--grid",
          "theta_range": "--theta-range", "phi_range": "--phi-range", "params": "--preset/--set", "paths": "--paths",
          "seed": "--seed", "batches": "--batches", "relax_periods": "--relax", "window_periods": "--window", "mean_periods": "--mean-periods", "mean_phases": "--mean-phases",
-         "snapshot_times": "--snapshots", "stepper": "--stepper", "precision": "--precision",
+         "snapshot_times": "--snapshots", "stepper": "--stepper", "precision": "--precision", "normal": "--normal",
          "chunk_paths": "--chunk-paths", "method": "--method", "arch": "--arch", "workers": "--workers",
          "out": "--out", "plot_only": "--plot-only", "scheduler": "--scheduler", "vary": "--vary", "job": "--job",
          "snapshot": "--snapshot", "time": "--time", "mean": "--mean", "field": "--field"}

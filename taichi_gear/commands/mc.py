@@ -32,7 +32,8 @@ DEFAULT_CHECKPOINT_EVERY = 50
 STATIONARY_ONLY = ("--relax", "--window")
 NOT_STATIONARY = (("--periods", "periods"), ("--init", "init"), ("--snapshots", "snapshots"),
                   ("--mean-periods", "mean_periods"), ("--mean-phases", "mean_phases"), ("--theta-range", "theta_range"),
-                  ("--phi-range", "phi_range"), ("--flow", "flow"), ("--stepper", "stepper"))
+                  ("--phi-range", "phi_range"), ("--flow", "flow"), ("--stepper", "stepper"),
+                  ("--normal", "normal"))
 
 
 def _times(text):
@@ -43,7 +44,7 @@ def _times(text):
 
 
 def add_arguments(p):
-    from taichi_gear.ensemble.montecarlo import DEFAULT_BATCHES, FLOWS, PRECISIONS, STEPPERS
+    from taichi_gear.ensemble.montecarlo import DEFAULT_BATCHES, DEFAULT_NORMAL, FLOWS, NORMALS, PRECISIONS, STEPPERS
     add_grid_arguments(p, DEFAULT_GRID, "histogram cells")
     from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT, DEFAULT_DT_KT
     p.add_argument("--dt", type=float, default=None,
@@ -57,6 +58,9 @@ def add_arguments(p):
     p.add_argument("--stepper", default=None, choices=STEPPERS,
                    help="exact flow stepping: table (tabulated steps, crossing solver only where needed; default "
                         "for --flow exact) or direct (crossing solver every step); same paths to round-off")
+    p.add_argument("--normal", default=None, choices=NORMALS,
+                   help=f"normal generator of the noise and the start (default {DEFAULT_NORMAL}; icdf: AS241 inverse "
+                        "CDF, what runs made before the ziggurat used)")
     p.add_argument("--precision", default="f64", choices=PRECISIONS,
                    help="path state type (f32 for GPUs, table stepper only; histograms are exact counts)")
     p.add_argument("--chunk-paths", type=int, default=None, metavar="N",
@@ -133,7 +137,8 @@ def run(args) -> int:
                      flow=args.flow, snapshot_times=snaps, mean_periods=args.mean_periods,
                      mean_phases=args.mean_phases, out_dir=args.out, checkpoint_every=args.checkpoint_every,
                      resume=args.resume, progress=not args.quiet, batches=args.batches, arch=args.arch,
-                     stepper=args.stepper, precision=args.precision, chunk_paths=args.chunk_paths)
+                     stepper=args.stepper, precision=args.precision, chunk_paths=args.chunk_paths,
+                     **({} if args.normal is None else dict(normal=args.normal)))
     t = res.meta["timings"]
     print(f"mc: {res.status}: {res.message}")
     for msg in caught.new(res.message):

@@ -29,9 +29,11 @@ step: the paths then agree with the direct ones to that solver's accuracy (~1e-8
 closer to an independent DOP853 solution (tests/ensemble/test_mc_tab.py).
 
 Randomness: the counter-based generator of ``kernels/rng.py``; initial states are drawn *in the kernel*
-from the ``GaussInit`` (counter 0, draws 2, 3 of each path), the noise of step s from counter s, draw 0
-(inverse-CDF normals). A run is therefore a pure function of (params, grid, dt, scheme,
-paths, seed, init): independent of the thread schedule and of how the steps are split into launches,
+from the ``GaussInit`` (counter 0, draws 2, 3 of each path), the noise of step s from counter s, draw 0.
+The normals: ``normal='ziggurat'`` (default; Marsaglia–Tsang, 256 layers, ~8 ns per path-step cheaper in the
+table step than the inverse CDF) or ``'icdf'`` (AS241 inverse CDF, what runs before the ziggurat used: their
+records regenerate bit for bit with it); recorded in meta["normal"]. A run is therefore a pure function of
+(params, grid, dt, scheme, paths, seed, init, normal): independent of the thread schedule and of how the steps are split into launches,
 reproduced by the numpy twin ``reference.mc`` (uniforms bit for bit, states to ~1e-13 relative: libm
 log/cos/sin differ by an ulp or so), and resumable exactly from a checkpoint. Across archs the same holds
 up to the ulp-level differences of the transcendental functions.
@@ -60,6 +62,8 @@ __all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "
 # ---- tuning constants ------------------------------------------------------------------------------
 FLOWS = ("exact", "rk4", "em")
 STEPPERS = ("table", "direct")   # exact flow: tabulated per-phase affine steps + crossing solver, or the solver every step
+NORMALS = ("ziggurat", "icdf")   # normal generator of the noise and the start (kernels/rng.py)
+DEFAULT_NORMAL = "ziggurat"
 PRECISIONS = ("f64", "f32")      # state of the paths (table stepper only); histograms are always i64 counts
 DEFAULT_CHUNK_PATHS = 2**24      # paths simulated at once (device memory); more paths run as sequential chunks
 DEFAULT_BATCHES = 8          # independent path batches with their own histograms (noise estimate, compare.py)
@@ -127,7 +131,7 @@ def _step_of_time(t, dt, n_total, name="snapshot_times"):
 
 def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times, mean_periods, mean_phases,
               out_dir, checkpoint_every, resume, batches, stepper=None, precision="f64", chunk_paths=None,
-              keep_paths=False):
+              keep_paths=False, normal=DEFAULT_NORMAL):
     from taichi_gear.numerics import SEED_MAX
     if not isinstance(params, GearParams):
         raise ParamError(f"params must be a GearParams, got {type(params).__name__}")
@@ -179,6 +183,8 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
         raise ParamError(f"`precision` = {precision!r} is not supported; allowed: {', '.join(PRECISIONS)}")
     if precision == "f32" and stepper != "table":
         raise ParamError("`precision` f32 needs `stepper` table (the direct kernels keep an f64 state)")
+    if normal not in NORMALS:
+        raise ParamError(f"`normal` = {normal!r} is not supported; allowed: {', '.join(NORMALS)}")
     contact = None
     if stepper == "table" and params.time_varying:       # k(t): per-phase contact maps (raises before any kernel)
         from taichi_gear.dynamics.stiffness import contact_tables
@@ -198,7 +204,8 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
         _check_flow_params(params)
     return dict(spp=spp, periods=periods, paths=paths, seed=seed, batches=batches, mean_periods=mean_periods,
                 mean_phases=mean_phases, init=ginit, n_total=n_total, snap_steps=snap_steps,
-                checkpoint_every=checkpoint_every, stepper=stepper, precision=precision, chunk=chunk, contact=contact)
+                checkpoint_every=checkpoint_every, stepper=stepper, precision=precision, chunk=chunk, contact=contact,
+                normal=normal)
 
 
 def _check_flow_params(params):
@@ -213,7 +220,9 @@ def _settings(params, grid, dt, flow, v):
     """What must agree between a checkpoint and the run that resumes it (``runs.fingerprint``)."""
     return dict(params=params.to_dict(), grid=grid.to_dict(), dt=float(dt), flow=flow, paths=v["paths"],
                 seed=v["seed"], batches=v["batches"], init=v["init"].spec, stepper=v["stepper"],
-                precision=v["precision"], chunk_paths=v["chunk"])
+                precision=v["precision"], chunk_paths=v["chunk"],
+                # the generator only when not icdf: checkpoints written before the choice existed (icdf) still resume
+                **({} if v["normal"] == "icdf" else dict(normal=v["normal"])))
 
 
 def _load_checkpoint(path, settings, v, hist_from, hist_stride):
@@ -334,7 +343,8 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
            flow: str = "exact", snapshot_times=None, mean_periods: int = 1, mean_phases: int | None = None,
            out_dir=None, checkpoint_every: int | None = None, resume: bool = False, progress: bool = True,
            batches: int = DEFAULT_BATCHES, keep_paths: bool = False, arch: str | None = None,
-           stepper: str | None = None, precision: str = "f64", chunk_paths: int | None = None) -> MCResult:
+           stepper: str | None = None, precision: str = "f64", chunk_paths: int | None = None,
+           normal: str = DEFAULT_NORMAL) -> MCResult:
     """Monte Carlo ensemble of eq. (11) with in-kernel histograms on ``grid``.
 
     Parameters
@@ -382,6 +392,9 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         the only choice for rk4/em). Both give the same paths to round-off.
     precision : {'f64', 'f32'}
         Type of the path state (f32 only with the table stepper; histograms stay exact i64 counts).
+    normal : {'ziggurat', 'icdf'}
+        Normal generator of the noise and the initial states (``kernels/rng.py``): the ziggurat (default,
+        cheaper) or the AS241 inverse CDF (earlier runs). Same distribution, other numbers.
     chunk_paths : int or None
         Paths simulated at once (default min(paths, DEFAULT_CHUNK_PATHS, memory limit)); the chunks run one
         after the other with the same per-path random streams, so the result does not depend on it.
@@ -406,7 +419,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     """
     t_wall = time.perf_counter()
     v = _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times, mean_periods, mean_phases,
-                  out_dir, checkpoint_every, resume, batches, stepper, precision, chunk_paths, keep_paths)
+                  out_dir, checkpoint_every, resume, batches, stepper, precision, chunk_paths, keep_paths, normal)
     spp, n_total, N, B = v["spp"], v["n_total"], v["paths"], v["batches"]
     tabulated, f32 = v["stepper"] == "table", v["precision"] == "f32"
     stride = spp // v["mean_phases"]
@@ -439,6 +452,9 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     n_fb = ti.ndarray(ti.i64, shape=(1,))
     for a in (c_mean, o_mean, c_snap, o_snap, c_final, o_final, n_fb):
         a.fill(0)
+    zig = 1 if v["normal"] == "ziggurat" else 0
+    from taichi_gear.kernels import rng as KR
+    tZ = KR.zig_tables()
     if tabulated:
         tP = ti.ndarray(ti.f64, shape=(2, 4))
         tD = ti.ndarray(ti.f64, shape=(2, spp, 2))
@@ -523,9 +539,9 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         else:
             step = 0
             if f32:
-                KT.init_paths_real(th, ph, v["seed"], p0, *_init_args(v["init"]), real)
+                KT.init_paths_real(th, ph, v["seed"], p0, *_init_args(v["init"]), tZ, real, zig)
             else:
-                K.init_paths(th, ph, v["seed"], p0, *_init_args(v["init"]))
+                K.init_paths(th, ph, v["seed"], p0, *_init_args(v["init"]), tZ, zig)
         step0 = step
         base = dict(cf=c_final.to_numpy(), of=o_final.to_numpy(), nkept=len(kept["theta"]),
                     **{k: np.array(a, copy=True) for k, a in tot.items()})
@@ -566,10 +582,10 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                 t1 = time.perf_counter()
                 if tabulated:
                     KT.advance_tab(th, ph, imp, sep, v["seed"], p0, N, step, m, float(dt), tP, tD, tU, tQ, tPK, tW, *targs,
-                                   hist_from, stride, c_mean, o_mean, n_fb, *gargs, real, lanes)
+                                   hist_from, stride, c_mean, o_mean, n_fb, *gargs, tZ, real, lanes, zig)
                 else:
                     K.advance(th, ph, v["seed"], p0, N, step, m, float(dt), code, *kargs, hist_from, stride,
-                              c_mean, o_mean, *gargs)
+                              c_mean, o_mean, *gargs, tZ, zig)
                 ti.sync()
                 el = time.perf_counter() - t1
                 if first:
@@ -647,7 +663,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
     nchunks = len(chunks)
     message = (f"{note}{N} paths x {periods} periods (dt={dt!r}, {flow}, {v['stepper']} stepper, {v['precision']}"
-               + (f", {nchunks} path chunks" if nchunks > 1 else "")
+               + (f", {nchunks} path chunks" if nchunks > 1 else "") + f", {v['normal']} normals"
                + f") in {wall:.1f} s; mass off grid {float(arrays['mass_outside']):.3g}" + (f"; {msg}" if msg else ""))
     fb_frac = float(n_fb.to_numpy()[0]) / max(1, n_total * N) if tabulated else float("nan")
     meta = dict(
@@ -657,7 +673,10 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         stepper=v["stepper"], chunk_paths=C, chunks=nchunks,
         batches=B, mean_periods=v["mean_periods"], mean_phases=v["mean_phases"], snapshot_times=list(arrays["snapshot_times"]),
         arch=binfo.get("arch"), precision=v["precision"],
-        rng="counter-based SplitMix64 hash of (seed, path, step, draw) + AS241 inverse normal CDF (kernels/rng.py)",
+        normal=v["normal"],
+        rng="counter-based SplitMix64 hash of (seed, path, step, draw) + "
+            + ("Marsaglia-Tsang ziggurat normal, 256 layers" if v["normal"] == "ziggurat"
+               else "AS241 inverse normal CDF") + " (kernels/rng.py)",
         resumed_from_step=int(ck["step"]) if ck is not None else 0, nan_paths=nan_paths,
         timings=dict(wall_s=wall, compile_s=t_compile, kernel_s=t_kernel, path_steps=path_steps,
                      path_steps_per_s=(timed_steps / t_kernel if t_kernel > 0 else float("nan")),

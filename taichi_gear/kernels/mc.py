@@ -34,6 +34,7 @@ FOUR_PI = 4.0 * math.pi
 TWO_PI = 2.0 * math.pi
 
 f64_1d = ti.types.ndarray(dtype=ti.f64, ndim=1)
+f64_2d = ti.types.ndarray(dtype=ti.f64, ndim=2)
 i64_1d = ti.types.ndarray(dtype=ti.i64, ndim=1)
 i64_3d = ti.types.ndarray(dtype=ti.i64, ndim=3)
 
@@ -66,15 +67,16 @@ def _bin(th, ph, lane, counts: ti.template(), outside: ti.template(),
 
 @ti.kernel
 def init_paths(th: f64_1d, ph: f64_1d, seed: ti.u64, path0: ti.i64,
-               mt: ti.f64, mp: ti.f64, st: ti.f64, sp: ti.f64):
+               mt: ti.f64, mp: ti.f64, st: ti.f64, sp: ti.f64, Z: f64_2d, zig: ti.template()):
     """Initial states Θ0 = mt + st·Z, Φ0 = mp + sp·Z' from the counter RNG (counter 0, draws DRAW_INIT, DRAW_INIT + 1).
 
-    th, ph : (N,) f64, written. ``path0`` is the global index of path 0 of these arrays.
+    th, ph : (N,) f64, written. ``path0`` is the global index of path 0 of these arrays. Z: the ziggurat
+    tables (``rng.zig_tables()``); zig: 1 for ziggurat normals, 0 for AS241 inverse-CDF normals (compile time).
     """
     for i in range(th.shape[0]):
         key = rng.path_key(seed, path0 + i)
-        th[i] = mt + st * rng.normal(key, 0, rng.DRAW_INIT)
-        ph[i] = mp + sp * rng.normal(key, 0, rng.DRAW_INIT + 1)
+        th[i] = mt + st * rng.normal_of(zig, key, 0, rng.DRAW_INIT, Z)
+        ph[i] = mp + sp * rng.normal_of(zig, key, 0, rng.DRAW_INIT + 1, Z)
 
 
 @ti.kernel
@@ -82,14 +84,14 @@ def advance(th: f64_1d, ph: f64_1d, seed: ti.u64, path0: ti.i64, n_total: ti.i64
             s0: ti.i64, nsteps: ti.i32, dt: ti.f64, scheme: ti.i32,
             beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64, lam: ti.f64,
             hist_from: ti.i64, hist_stride: ti.i64, counts: i64_3d, outside: i64_1d,
-            th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64):
+            th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, Z: f64_2d, zig: ti.template()):
     """Advance every path by ``nsteps`` steps of eq. (16) from step index ``s0``.
 
     th, ph : (N,) f64, updated in place. The state after step s (at time (s + 1)·Δt, s + 1 =: k) is
     added to ``counts[lane]`` (L, Nθ, NΦ) i64 when ``hist_stride > 0``, ``k >= hist_from`` and
     ``(k − hist_from) % hist_stride == 0`` (the period-averaged histogram); off-grid samples go to
     ``outside`` (L,) i64. lane = (path0 + i)·L // n_total. Time is s·Δt recomputed each step (no
-    accumulated round-off, so a resumed run is identical).
+    accumulated round-off, so a resumed run is identical). Z, zig: the normal generator as in ``init_paths``.
     """
     n_lanes = counts.shape[0]
     n_th = counts.shape[1]
@@ -111,7 +113,7 @@ def advance(th: f64_1d, ph: f64_1d, seed: ti.u64, path0: ti.i64, n_total: ti.i64
                 y = flow_step(scheme, x, v, t, dt, beta, delta, eps, kappa, kamp, kph)
             x = y[0]
             v = y[1]
-            v += sq * rng.normal(key, s, rng.DRAW_NOISE)
+            v += sq * rng.normal_of(zig, key, s, rng.DRAW_NOISE, Z)
             s1 = s + 1
             if hist_stride > 0 and s1 >= hist_from and (s1 - hist_from) % hist_stride == 0:
                 _bin(x, v, lane, counts, outside, th_min, inv_hth, n_th, ph_min, inv_hph, n_ph)

@@ -205,8 +205,8 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                 P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_1d,
                 beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64, lam: ti.f64,
                 hist_from: ti.i64, hist_stride: ti.i64, counts: i64_3d, outside: i64_1d, fallback: i64_1d,
-                th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, real: ti.template(),
-                L: ti.template()):
+                th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, Z: f64_2d, real: ti.template(),
+                L: ti.template(), zig: ti.template()):
     """Advance every path by ``nsteps`` steps of eq. (16) from step index ``s0`` (tabulated exact flow).
 
     Same contract as ``kernels.mc.advance`` with ``SCHEME_EXACT`` (same noise draws, same histogram rule,
@@ -294,8 +294,8 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                                 n_sep_b[m] += ent_lo + (c_start - c_up) - e_lo
                                 x1[m] = ti.cast(e[0], real)
                                 v1[m] = ti.cast(e[1], real)
-            z = ti.Vector([ti.cast(sq * rng.normal(key[l], s, rng.DRAW_NOISE), real) for l in ti.static(range(L))],
-                          dt=real)
+            z = ti.Vector([ti.cast(sq * rng.normal_of(zig, key[l], s, rng.DRAW_NOISE, Z), real)
+                           for l in ti.static(range(L))], dt=real)
             x = x1
             v = v1 + z
             k += 1
@@ -320,12 +320,13 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
 
 @ti.kernel
 def init_paths_real(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), seed: ti.u64, path0: ti.i64,
-                    mt: ti.f64, mp: ti.f64, st: ti.f64, sp: ti.f64, real: ti.template()):
+                    mt: ti.f64, mp: ti.f64, st: ti.f64, sp: ti.f64, Z: f64_2d, real: ti.template(),
+                    zig: ti.template()):
     """``kernels.mc.init_paths`` for state arrays of dtype ``real`` (the draws in f64, then rounded)."""
     for i in range(th.shape[0]):
         key = rng.path_key(seed, path0 + i)
-        th[i] = ti.cast(mt + st * rng.normal(key, 0, rng.DRAW_INIT), real)
-        ph[i] = ti.cast(mp + sp * rng.normal(key, 0, rng.DRAW_INIT + 1), real)
+        th[i] = ti.cast(mt + st * rng.normal_of(zig, key, 0, rng.DRAW_INIT, Z), real)
+        ph[i] = ti.cast(mp + sp * rng.normal_of(zig, key, 0, rng.DRAW_INIT + 1, Z), real)
 
 
 @ti.kernel

@@ -13,6 +13,7 @@ Construction (all arithmetic mod 2^64):
     bits(key, c, d)  = mix(key ^ mix(c · DRAWS_PER_COUNTER + d + COUNTER_SALT))
     uniform          = ((bits >> 12) + 1/2) · 2^-52             in (0, 1), symmetric: [2^-53, 1 − 2^-53]
     normal(key, c, d) = Φ⁻¹(uniform(key, c, d))                 inverse normal CDF, Wichura's AS241 (PPND16)
+    normal_zig(key, c, d) = ziggurat of bits(key, c, d)        (see below; the Monte Carlo default)
 
 ``mix`` applied to a counter is the SplitMix64 generator, which passes BigCrush; chaining two ``mix``
 rounds decorrelates neighbouring paths and counters. AS241 is a rational approximation of Φ⁻¹ with
@@ -23,6 +24,23 @@ it about 2.5x cheaper than Box–Muller (log, sqrt, cos, sin) here (10 vs 26 ns 
 evaluation order the compiler picks (fast-math may distribute the product), and 1 − u is exact too; the
 tails are symmetric and |Z| <= 8.2. The normals agree with numpy to a few ulp (fused multiply-adds).
 
+Ziggurat normals (``normal_zig``, the Monte Carlo default; Marsaglia & Tsang 2000, 256 layers of the
+half-normal, tables ZIG_X, ZIG_F computed in ``numerics``): from one word b = bits(key, c, d), layer
+i = b & 255, sign = bit 8, abscissa x = (b >> 12)·2^-52·X[i] (bits 12-63; bits 9-11 unused); x < X[i+1]
+accepts at once (98.5 % of the draws: one table load, one multiply, one compare, instead of AS241's two
+degree-7 polynomials and a division). Otherwise the wedge test (layers 1..255: a uniform height, exp) or the
+tail x > r = 3.654 (layer 0, Marsaglia 1964: two logs per try), and on rejection a fresh layer and abscissa;
+the further words these take are w_j = mix(b + j · ZIG_RETRY), j = 1, 2, ... (SplitMix64 seeded by b: a
+pure function of (key, c, d), never another (c, d)'s word). Exact N(0, 1) in distribution (up to the 52-bit
+abscissa), |Z| unbounded. The numpy twin (``reference.mc.zig_from_bits``) takes the same decisions; its
+normals are bit for bit those of the kernel but for the tail (libm log, 1 ulp; 5 of 1e6 draws differ).
+Measured: the table Monte Carlo step (Table 1, Δt = 0.01, 2 cores) 19-20 ns per path-step with AS241,
+11 ns with the ziggurat (scripts/bench_mc.py prints both).
+
+Draw-index map (DRAWS_PER_COUNTER = 8 per counter value): 0 = DRAW_NOISE (the noise of step s: counter s),
+2, 3 = DRAW_INIT, DRAW_INIT + 1 (Θ0, Φ0 at counter 0); 1, 4-7 unused. A ziggurat's retry words are not draw
+indices (they hang off the word b itself), so the map is the same for both generators.
+
 Counter use in the ensemble (``kernels/mc.py``): the noise of step s (from t = s·Δt to (s + 1)·Δt) is
 ``normal(key, s, DRAW_NOISE)``; the initial state of a path uses counter 0, draws DRAW_INIT (Θ0) and
 DRAW_INIT + 1 (Φ0). Noise and initial state never share a draw index.
@@ -32,11 +50,15 @@ import taichi as ti
 
 __all__ = ["mix64", "path_key", "bits64", "uniform", "normal", "inv_normal_cdf", "fill_bits", "fill_uniforms",
            "fill_normals",
+           "fill_normals_zig", "zig_of_bits", "zig_tables", "zig_from_bits", "normal_zig", "normal_of", "NORMALS",
            "GOLDEN", "SEED_SALT", "COUNTER_SALT", "DRAWS_PER_COUNTER", "DRAW_NOISE", "DRAW_INIT", "SEED_MAX"]
 
 from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E,  # noqa: F401
                             AS241_F, AS241_SPLIT1, AS241_SPLIT2, COUNTER_SALT, DRAW_INIT, DRAW_NOISE,
-                            DRAWS_PER_COUNTER, GOLDEN, INV_2_52, MIX_M1, MIX_M2, SEED_MAX, SEED_SALT)
+                            DRAWS_PER_COUNTER, GOLDEN, INV_2_52, MIX_M1, MIX_M2, SEED_MAX, SEED_SALT, ZIG_F,
+                            ZIG_LAYERS, ZIG_R, ZIG_RETRY, ZIG_X)
+
+NORMALS = ("ziggurat", "icdf")      # normal generators: ziggurat (Marsaglia–Tsang) or AS241 inverse CDF
 
 
 @ti.func
@@ -103,6 +125,86 @@ def normal(key, counter, draw):
     return inv_normal_cdf(uniform(key, counter, draw))
 
 
+def zig_tables():
+    """The ziggurat tables as a (2, ZIG_LAYERS + 1) f64 ``ti.ndarray``: row 0 ZIG_X, row 1 ZIG_F (after ti.init)."""
+    import numpy as np
+    z = ti.ndarray(ti.f64, shape=(2, ZIG_LAYERS + 1))
+    z.from_numpy(np.array([ZIG_X, ZIG_F], dtype=np.float64))
+    return z
+
+
+@ti.func
+def _word(b, j):
+    """The j-th further 64-bit word of a draw whose first word is b: mix(b + j · ZIG_RETRY) (SplitMix64 from b)."""
+    return mix64(b + ti.cast(j, ti.u64) * ti.u64(ZIG_RETRY))
+
+
+@ti.func
+def _unit(w):
+    """Uniform in (0, 1) from a 64-bit word, as ``uniform``."""
+    return (ti.cast(w >> ti.u64(12), ti.f64) + 0.5) * INV_2_52
+
+
+@ti.func
+def _zig_slow(b, i0, x0, Z: ti.template()):
+    """|Z| after the fast test failed for layer i0, abscissa x0: wedge test or tail, then fresh tries from the
+    further words of b until one is accepted (Marsaglia & Tsang 2000)."""
+    i = i0
+    x = x0
+    j = 1
+    while True:
+        if i == 0:                                     # tail x > r (Marsaglia 1964): r + e1/r, e1, e2 ~ Exp(1)
+            xt = 0.0
+            while True:
+                xt = -ti.log(_unit(_word(b, j))) / ZIG_R
+                y = -ti.log(_unit(_word(b, j + 1)))
+                j += 2
+                if 2.0 * y > xt * xt:
+                    break
+            x = ZIG_R + xt
+            break
+        fy = Z[1, i] + (ti.cast(_word(b, j) >> ti.u64(12), ti.f64) * INV_2_52) * (Z[1, i + 1] - Z[1, i])
+        j += 1
+        if fy < ti.exp(-0.5 * x * x):                  # wedge: under the curve
+            break
+        w = _word(b, j)                                # rejected: a fresh layer and abscissa
+        j += 1
+        i = ti.cast(w & ti.u64(ZIG_LAYERS - 1), ti.i32)
+        x = ti.cast(w >> ti.u64(12), ti.f64) * INV_2_52 * Z[0, i]
+        if x < Z[0, i + 1]:
+            break
+    return x
+
+
+@ti.func
+def zig_from_bits(b, Z: ti.template()):
+    """Standard normal f64 from the 64 bits b by the ziggurat: layer i = bits 0-7, sign = bit 8, abscissa
+    x = (b >> 12) · 2^-52 · X[i] (bits 12-63); accepted at once when x < X[i+1] (98.5 %), else ``_zig_slow``.
+    Z: the (2, ZIG_LAYERS + 1) tables of ``zig_tables``."""
+    i = ti.cast(b & ti.u64(ZIG_LAYERS - 1), ti.i32)
+    x = ti.cast(b >> ti.u64(12), ti.f64) * INV_2_52 * Z[0, i]
+    if x >= Z[0, i + 1]:
+        x = _zig_slow(b, i, x, Z)
+    return ti.select((b & ti.u64(ZIG_LAYERS)) != ti.u64(0), -x, x)
+
+
+@ti.func
+def normal_zig(key, counter, draw, Z: ti.template()):
+    """Standard normal f64 of (key, counter, draw) by the ziggurat (``zig_from_bits`` of ``bits64``)."""
+    return zig_from_bits(bits64(key, counter, draw), Z)
+
+
+@ti.func
+def normal_of(zig: ti.template(), key, counter, draw, Z: ti.template()):
+    """The normal of (key, counter, draw) by the generator the compile-time ``zig`` (0/1) picks."""
+    out = 0.0
+    if ti.static(zig):
+        out = normal_zig(key, counter, draw, Z)
+    else:
+        out = normal(key, counter, draw)
+    return out
+
+
 # ---- kernels that expose the generator (tests, diagnostics) --------------------------------------
 @ti.kernel
 def fill_bits(out: ti.types.ndarray(dtype=ti.u64, ndim=2), seed: ti.u64, path0: ti.i64, counter0: ti.i64, draw: ti.i32):
@@ -123,4 +225,20 @@ def fill_normals(out: ti.types.ndarray(dtype=ti.f64, ndim=2), seed: ti.u64, path
     """out[i, k] = normal(key(seed, path0 + i), counter0 + k, draw0); out (n_paths, n_counters) f64."""
     for i, k in out:
         out[i, k] = normal(path_key(seed, path0 + i), counter0 + k, draw0)
+
+
+@ti.kernel
+def fill_normals_zig(out: ti.types.ndarray(dtype=ti.f64, ndim=2), seed: ti.u64, path0: ti.i64, counter0: ti.i64,
+                     draw0: ti.i32, Z: ti.types.ndarray(dtype=ti.f64, ndim=2)):
+    """``fill_normals`` by the ziggurat (Z: ``zig_tables()``)."""
+    for i, k in out:
+        out[i, k] = normal_zig(path_key(seed, path0 + i), counter0 + k, draw0, Z)
+
+
+@ti.kernel
+def zig_of_bits(out: ti.types.ndarray(dtype=ti.f64, ndim=1), bits: ti.types.ndarray(dtype=ti.u64, ndim=1),
+                Z: ti.types.ndarray(dtype=ti.f64, ndim=2)):
+    """out[i] = zig_from_bits(bits[i]): the ziggurat of given words (tests drive its wedge and tail paths)."""
+    for i in out:
+        out[i] = zig_from_bits(bits[i], Z)
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E, AS241_F,
                            AS241_SPLIT1, AS241_SPLIT2, COUNTER_SALT, DRAW_INIT, DRAW_NOISE, DRAWS_PER_COUNTER,
-                           GOLDEN, MIX_M1, MIX_M2, SEED_SALT)
+                           GOLDEN, MIX_M1, MIX_M2, SEED_SALT, ZIG_F, ZIG_LAYERS, ZIG_R, ZIG_RETRY, ZIG_X)
 from taichi_gear.params import GearParams
 
 __all__ = ["mix64", "path_key", "bits64", "uniform", "normal", "inv_normal_cdf", "init_paths", "step_em", "advance",
@@ -74,16 +74,78 @@ def inv_normal_cdf(p):
     return np.where(central, zc, np.where(q < 0.0, -v, v))
 
 
-def normal(key, counter, draw):
-    """Standard normal Φ⁻¹(uniform(key, counter, draw)) (agrees with the kernel to a few ulp)."""
+def normal(key, counter, draw, gen="icdf"):
+    """Standard normal of (key, counter, draw): Φ⁻¹(uniform(key, counter, draw)) (``normal='icdf'``) or the
+    ziggurat of bits64(key, counter, draw) (``gen='ziggurat'``); agrees with the kernel to a few ulp."""
+    if gen == "ziggurat":
+        return zig_from_bits(bits64(key, counter, draw))
     return inv_normal_cdf(uniform(key, counter, draw))
 
 
-def init_paths(n, seed, init, path0=0):
-    """Initial states of paths path0 .. path0 + n − 1 from a GaussInit: (theta (n,), phi (n,))."""
+_ZX = np.array(ZIG_X)
+_ZF = np.array(ZIG_F)
+_MASK = _U(ZIG_LAYERS - 1)
+_INV_2_52 = 1.0 / 4503599627370496.0
+
+
+def _word(b, j):
+    with np.errstate(over="ignore"):
+        return mix64(b + _u64(j) * _U(ZIG_RETRY))
+
+
+def _unit(w):
+    return ((w >> _U(12)).astype(np.float64) + 0.5) * _INV_2_52
+
+
+def zig_from_bits(b):
+    """Ziggurat normals from 64-bit words b (any shape), the kernel's ``rng.zig_from_bits`` step for step: the
+    fast test vectorised, the rare wedge / tail / fresh tries on the shrinking set of undecided draws."""
+    b = _u64(b)
+    shape = b.shape
+    b = b.ravel()
+    i = (b & _MASK).astype(np.int64)
+    x = (b >> _U(12)).astype(np.float64) * _INV_2_52 * _ZX[i]
+    slow = np.nonzero(x >= _ZX[i + 1])[0]
+    # undecided draws: index into b, layer, abscissa, next word j
+    idx, li, xs, j = slow, i[slow], x[slow], np.ones(slow.size, np.uint64)
+    while idx.size:
+        done = np.zeros(idx.size, bool)
+        tail = li == 0
+        if tail.any():                                   # tail: repeat until accepted, per draw
+            for m in np.nonzero(tail)[0]:
+                bm, jm = b[idx[m]:idx[m] + 1], j[m]
+                while True:
+                    xt = -np.log(_unit(_word(bm, jm)))[0] / ZIG_R
+                    y = -np.log(_unit(_word(bm, jm + _U(1))))[0]
+                    jm += _U(2)
+                    if 2.0 * y > xt * xt:
+                        break
+                xs[m], j[m], done[m] = ZIG_R + xt, jm, True
+        w = ~tail
+        fy = _ZF[li[w]] + ((_word(b[idx[w]], j[w]) >> _U(12)).astype(np.float64) * _INV_2_52) * (
+            _ZF[li[w] + 1] - _ZF[li[w]])
+        j[w] += _U(1)
+        done[w] = fy < np.exp(-0.5 * xs[w] * xs[w])
+        x[idx[done]] = xs[done]
+        r = ~done                                        # rejected: a fresh layer and abscissa
+        idx, li, xs, j = idx[r], li[r], xs[r], j[r]
+        wd = _word(b[idx], j)
+        j += _U(1)
+        li = (wd & _MASK).astype(np.int64)
+        xs = (wd >> _U(12)).astype(np.float64) * _INV_2_52 * _ZX[li]
+        acc = xs < _ZX[li + 1]
+        x[idx[acc]] = xs[acc]
+        idx, li, xs, j = idx[~acc], li[~acc], xs[~acc], j[~acc]
+    x = np.where((b & _U(ZIG_LAYERS)) != _U(0), -x, x)
+    return x.reshape(shape)
+
+
+def init_paths(n, seed, init, path0=0, gen="icdf"):
+    """Initial states of paths path0 .. path0 + n − 1 from a GaussInit: (theta (n,), phi (n,)); ``gen`` the
+    normal generator ('icdf' or 'ziggurat')."""
     key = path_key(seed, np.arange(path0, path0 + n, dtype=np.uint64))
-    th = init.mt + init.st * normal(key, 0, DRAW_INIT)
-    ph = init.mp + init.sp * normal(key, 0, DRAW_INIT + 1)
+    th = init.mt + init.st * normal(key, 0, DRAW_INIT, gen)
+    ph = init.mp + init.sp * normal(key, 0, DRAW_INIT + 1, gen)
     return th, ph
 
 
@@ -127,8 +189,9 @@ def histogram(theta, phi, grid, lanes=1, lane_of=None, counts=None, outside=None
 
 
 def advance(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, scheme="exact", path0=0, n_total=None,
-            grid=None, hist_from=0, hist_stride=0, counts=None, outside=None):
-    """Twin of ``kernels.mc.advance``: ``nsteps`` steps of eq. (16) from step s0 for paths path0.. .
+            grid=None, hist_from=0, hist_stride=0, counts=None, outside=None, gen="icdf"):
+    """Twin of ``kernels.mc.advance``: ``nsteps`` steps of eq. (16) from step s0 for paths path0.. , the normals
+    by ``gen`` ('icdf' or 'ziggurat').
 
     theta, phi : (n,) arrays (copies are returned, inputs untouched).
     The state after step s (k = s + 1) is histogrammed into ``counts`` (L, Nθ, NΦ) when
@@ -148,7 +211,7 @@ def advance(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, scheme="exact", 
     for k in range(nsteps):
         s = s0 + k
         theta, phi = _det_step(scheme, theta, phi, s * dt, dt, p)
-        phi = phi + sq * normal(key, s, DRAW_NOISE)
+        phi = phi + sq * normal(key, s, DRAW_NOISE, gen)
         s1 = s + 1
         if hist_stride > 0 and s1 >= hist_from and (s1 - hist_from) % hist_stride == 0:
             counts, outside = histogram(theta, phi, grid, lanes, lane_of, counts, outside)

@@ -98,8 +98,9 @@ def tab_step(x, v, k, beta, tables, ulp=TAB_ULPS * np.finfo(float).eps):
 
 
 def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None, path0=0, n_total=None,
-                grid=None, hist_from=0, hist_stride=0, counts=None, outside=None, imp=None, sep=None):
-    """Twin of ``kernels.mc_tab.advance_tab``: ``nsteps`` tabulated exact steps of eq. (16) from step s0.
+                grid=None, hist_from=0, hist_stride=0, counts=None, outside=None, imp=None, sep=None, gen="icdf"):
+    """Twin of ``kernels.mc_tab.advance_tab``: ``nsteps`` tabulated exact steps of eq. (16) from step s0
+    (``gen``: the normal generator, 'icdf' or 'ziggurat').
 
     theta, phi : (n,) arrays (copies are returned). imp, sep : (n, 2) int64 counters of entries and exits of the
     drive-side (column 0, Θ > β) and back-side contact (column 1, Θ < −β), accumulated.
@@ -140,7 +141,7 @@ def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None,
             x1[fb], v1[fb] = xe, ve
             n_fb += fb.size
         theta = x1
-        phi = v1 + sq * normal(key, s, DRAW_NOISE)
+        phi = v1 + sq * normal(key, s, DRAW_NOISE, gen)
         s1 = s + 1
         if hist_stride > 0 and s1 >= hist_from and (s1 - hist_from) % hist_stride == 0:
             counts, outside = histogram(theta, phi, grid, lanes, lane_of, counts, outside)

@@ -187,7 +187,9 @@ def test_mc_kernel_equals_numpy_twin_with_kt(ti_cpu, scheme):
     c = np.zeros((1,) + g.shape, np.int64)
     o = np.zeros(1, np.int64)
     ga = (g.theta_min, 1.0 / g.dtheta, g.phi_min, 1.0 / g.dphi)
-    K.advance(th, ph, 5, 0, n, 0, steps, dt, R.SCHEMES[scheme], *p.kernel_args, p.lam, 0, 0, c, o, *ga)
+    from taichi_gear.kernels import rng as KR
+    K.advance(th, ph, 5, 0, n, 0, steps, dt, R.SCHEMES[scheme], *p.kernel_args, p.lam, 0, 0, c, o, *ga,
+              KR.zig_tables().to_numpy(), 0)
     tr, pr, _, _ = R.advance(th0, ph0, p, seed=5, s0=0, nsteps=steps, dt=dt, scheme=scheme)
     assert np.abs(th - tr).max() < 1e-12 * np.abs(tr).max() and np.abs(ph - pr).max() < 1e-12 * np.abs(pr).max()
 

@@ -100,24 +100,27 @@ def test_certificate_is_sound(dt):
         assert np.abs(v1[ok] - ve).max() < 1e-13 * np.abs(ve).max()
 
 
-def _run_pair(p, ini, n, steps, dt, seed, lanes=4, real="f64"):
-    """Direct exact kernel and tabulated kernel from the same initial states and seed."""
+def _run_pair(p, ini, n, steps, dt, seed, lanes=4, real="f64", gen="ziggurat"):
+    """Direct exact kernel and tabulated kernel from the same initial states and seed (normals by ``gen``)."""
     import taichi as ti
     from taichi_gear.kernels import mc as K
     from taichi_gear.kernels import mc_tab as KT
+    from taichi_gear.kernels import rng as KR
+    zig = 1 if gen == "ziggurat" else 0
+    Z = KR.zig_tables().to_numpy()
     g = default_grid(p, (32, 24))
     th = np.zeros(n); ph = np.zeros(n)
-    K.init_paths(th, ph, seed, 0, ini.mt, ini.mp, ini.st, ini.sp)
+    K.init_paths(th, ph, seed, 0, ini.mt, ini.mp, ini.st, ini.sp, Z, zig)
     th0, ph0 = th.copy(), ph.copy()
     cd = np.zeros((3,) + g.shape, np.int64); od = np.zeros(3, np.int64)
-    K.advance(th, ph, seed, 0, n, 0, steps, dt, 0, *p.kernel_args, p.lam, 3, 2, cd, od, *_gargs(g))
+    K.advance(th, ph, seed, 0, n, 0, steps, dt, 0, *p.kernel_args, p.lam, 3, 2, cd, od, *_gargs(g), Z, zig)
     tabs = _kernel_tables(p, dt, round(1 / dt))
     dtype = np.float32 if real == "f32" else np.float64
     tt, pt = th0.astype(dtype), ph0.astype(dtype)
     imp = np.zeros((n, 2), np.int32); sep = np.zeros((n, 2), np.int32); fb = np.zeros(1, np.int64)
     ct = np.zeros_like(cd); ot = np.zeros_like(od)
     KT.advance_tab(tt, pt, imp, sep, seed, 0, n, 0, steps, dt, *tabs, *p.kernel_args, p.lam, 3, 2,
-                   ct, ot, fb, *_gargs(g), ti.f32 if real == "f32" else ti.f64, lanes)
+                   ct, ot, fb, *_gargs(g), Z, ti.f32 if real == "f32" else ti.f64, lanes, zig)
     return dict(th0=th0, ph0=ph0, th=th, ph=ph, tt=tt, pt=pt, imp=imp, sep=sep, fb=int(fb[0]), cd=cd, od=od, ct=ct,
                 ot=ot, g=g, tabs=tabs)
 
@@ -150,11 +153,14 @@ def test_tabulated_equals_exact_flow_on_crossing_paths(ti_cpu, dt):
         assert np.array_equal(r1[k], r[k]), k
 
 
-def test_kernel_matches_twin(ti_cpu):
+@pytest.mark.parametrize("gen", ["ziggurat", "icdf"])
+def test_kernel_matches_twin(ti_cpu, gen):
     p, n, dt, steps, seed = P1, 130, 0.05, 40, 5
-    r = _run_pair(p, EDGE, n, steps, dt, seed)
+    r = _run_pair(p, EDGE, n, steps, dt, seed, gen=gen)
+    th0, ph0 = R.init_paths(n, seed, EDGE, gen=gen)
+    assert np.abs(th0 - r["th0"]).max() < 1e-14 * p.beta and np.abs(ph0 - r["ph0"]).max() < 1e-14 * 3e-3
     out = RT.advance_tab(r["th0"], r["ph0"], p, seed=seed, s0=0, nsteps=steps, dt=dt, grid=r["g"], hist_from=3,
-                         hist_stride=2, counts=np.zeros_like(r["cd"]), outside=np.zeros_like(r["od"]))
+                         hist_stride=2, counts=np.zeros_like(r["cd"]), outside=np.zeros_like(r["od"]), gen=gen)
     th, ph, c, o, imp, sep, nfb = out
     assert np.abs(th - r["tt"]).max() < 1e-12 * p.beta and np.abs(ph - r["pt"]).max() < 1e-12 * 3e-3
     assert np.array_equal(imp, r["imp"]) and np.array_equal(sep, r["sep"]) and nfb == r["fb"]
@@ -169,7 +175,7 @@ def test_kernel_matches_twin(ti_cpu):
     for s in range(steps):
         x, v, npl, nmi = rf.flow_exact_events(x, v, s * dt, dt, p)
         ent += np.stack([npl, nmi], axis=1)
-        v = v + p.lam * math.sqrt(dt) * R.normal(key, s, 0)
+        v = v + p.lam * math.sqrt(dt) * R.normal(key, s, 0, gen)
     assert np.array_equal(ent, imp)
 
 
@@ -305,7 +311,7 @@ def test_kt_kernel_matches_twin(ti_cpu):
     p, n, dt, steps, seed = KT_P, 130, 0.05, 40, 5
     r = _run_pair(p, EDGE, n, steps, dt, seed)
     th, ph, c, o, imp, sep, nfb = RT.advance_tab(r["th0"], r["ph0"], p, seed=seed, s0=0, nsteps=steps, dt=dt,
-                                                 grid=r["g"], hist_from=3, hist_stride=2,
+                                                 grid=r["g"], hist_from=3, hist_stride=2, gen="ziggurat",
                                                  counts=np.zeros_like(r["cd"]), outside=np.zeros_like(r["od"]))
     assert np.abs(th - r["tt"]).max() < 1e-12 * p.beta and np.abs(ph - r["pt"]).max() < 1e-12 * 3e-3
     assert np.array_equal(imp, r["imp"]) and np.array_equal(sep, r["sep"]) and nfb == r["fb"]

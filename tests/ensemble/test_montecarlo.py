@@ -79,24 +79,98 @@ def test_normals_statistics(ti_cpu):
     assert abs(tail - 0.0026998) < Z_MAX * math.sqrt(0.0027 / n)
 
 
+def _zig_kernel_and_twin(P=1000, S=1000, seed=2024, draw=0):
+    _, KR = _kernels()
+    Z = KR.zig_tables().to_numpy()
+    z = np.zeros((P, S))
+    KR.fill_normals_zig(z, seed, 0, 0, draw, Z)
+    key = R.path_key(seed, np.arange(P, dtype=np.uint64))[:, None]
+    return z, R.normal(key, np.arange(S, dtype=np.uint64)[None, :], draw, "ziggurat")
+
+
+def test_ziggurat_kernel_equals_twin(ti_cpu):
+    """1e6 ziggurat normals (kernel) against the twin: the same accept/reject decisions (equal but for a few ulp
+    of libm's log/exp on the tail; a different decision would differ by O(1)); and on words forced into the slow
+    paths (wedge of every layer, the tail): the same numbers."""
+    from taichi_gear.numerics import ZIG_LAYERS, ZIG_X
+    _, KR = _kernels()
+    z, zr = _zig_kernel_and_twin()
+    assert np.all(np.abs(z - zr) <= 4 * np.spacing(np.abs(zr))), np.abs(z - zr).max()
+    assert np.mean(z == zr) > 0.999                    # bit for bit but for the tail (|Z| > r: 2.6e-4 of the draws)
+    # words whose fast test fails: layer i, abscissa in [X[i+1], X[i]) (the wedge; for layer 0 the tail)
+    rng = np.random.default_rng(3)
+    n = 200_000
+    lay = rng.integers(0, ZIG_LAYERS, n).astype(np.uint64)
+    X = np.array(ZIG_X)
+    ratio = X[lay.astype(int) + 1] / X[lay.astype(int)]
+    u = ratio + (1 - ratio) * rng.random(n)
+    m52 = np.minimum(np.floor(u * 2.0**52), 2.0**52 - 1).astype(np.uint64)
+    b = (m52 << np.uint64(12)) | (rng.integers(0, 8, n).astype(np.uint64) << np.uint64(9)) | lay | (
+        rng.integers(0, 2, n).astype(np.uint64) << np.uint64(8))
+    assert np.all(X[lay.astype(int)] * (b >> np.uint64(12)).astype(float) * 2.0**-52 >= X[lay.astype(int) + 1])
+    zk = np.zeros(n)
+    KR.zig_of_bits(zk, b, KR.zig_tables().to_numpy())
+    zt = R.zig_from_bits(b)
+    assert np.all(np.abs(zk - zt) <= 8 * np.spacing(np.abs(zt))), np.abs(zk - zt).max()
+    assert np.all(np.isfinite(zk)) and np.all(np.signbit(zk) == ((b >> np.uint64(8)) & np.uint64(1)).astype(bool))
+
+
+def test_ziggurat_statistics(ti_cpu):
+    """1e6 ziggurat normals of the step noise: mean 0, variance 1, E Z⁴ = 3 (z-scores from their standard errors
+    1/√n, √(2/n), √(96/n)), no lag-1 correlation along steps or paths, none with the initial-state draws;
+    KS and a 200-bin equiprobable chi-square against Φ; P(|Z| > 3), P(|Z| > r = 3.654) (the tail sampler) and
+    P(|Z| > 4) within their binomial standard errors."""
+    from taichi_gear.numerics import ZIG_R
+    z2d, _ = _zig_kernel_and_twin()
+    zi, _ = _zig_kernel_and_twin(draw=2)
+    z = z2d.ravel()
+    n = z.size
+    P, S = z2d.shape
+    zs = [z.mean() * math.sqrt(n), (np.mean(z * z) - 1) / math.sqrt(2 / n), (np.mean(z**4) - 3) / math.sqrt(96 / n),
+          (z2d[:, 1:] * z2d[:, :-1]).mean() * math.sqrt(P * (S - 1)),
+          (z2d[1:, :] * z2d[:-1, :]).mean() * math.sqrt((P - 1) * S), (z2d * zi).mean() * math.sqrt(n)]
+    assert max(abs(x) for x in zs) < Z_MAX, zs
+    assert stats.kstest(z, "norm").pvalue > 1e-4
+    k = 200
+    obs = np.bincount(np.minimum((stats.norm.cdf(z) * k).astype(int), k - 1), minlength=k)
+    assert stats.chisquare(obs).pvalue > 1e-4
+    for c in (3.0, ZIG_R, 4.0):
+        q = 2 * stats.norm.sf(c)
+        assert abs(np.mean(np.abs(z) > c) - q) < Z_MAX * math.sqrt(q * (1 - q) / n), c
+    # the tail sampler alone: |Z| beyond r, conditional law (Φ(−|z|)/Φ(−r)) by KS
+    t = np.abs(z[np.abs(z) > ZIG_R])
+    _, KR = _kernels()
+    Zt = KR.zig_tables().to_numpy()
+    b = R.path_key(9, np.arange(400_000, dtype=np.uint64)) & ~np.uint64(0xFF)   # layer 0: tail when x >= r
+    zt = np.zeros(b.size)
+    KR.zig_of_bits(zt, b, Zt)
+    x0 = (b >> np.uint64(12)).astype(float) * 2.0**-52 * Zt[0, 0]
+    tail = np.abs(zt[x0 >= ZIG_R])
+    assert tail.size > 20000 and t.size > 150
+    sf = lambda x: stats.norm.sf(x) / stats.norm.sf(ZIG_R)  # noqa: E731
+    assert stats.kstest(tail, lambda x: 1 - sf(x)).pvalue > 1e-4
+    assert tail.min() > ZIG_R
+
+
 # ---- ensemble kernel vs numpy twin -----------------------------------------------------------------
-@pytest.mark.parametrize("scheme", ["exact", "rk4"])
-def test_kernel_matches_twin(ti_cpu, scheme):
-    K, _ = _kernels()
+@pytest.mark.parametrize("scheme,gen", [("exact", "ziggurat"), ("rk4", "ziggurat"), ("exact", "icdf")])
+def test_kernel_matches_twin(ti_cpu, scheme, gen):
+    K, KR = _kernels()
+    Z, zig = KR.zig_tables().to_numpy(), int(gen == "ziggurat")
     p = preset("table1")
     g = default_grid(p, (32, 24))
     ini = GaussInit(mt=p.beta, mp=0.0, st=4e-4, sp=3e-3)   # across the upper edge, fast: many crossings
     n, seed, dt, steps = 256, 99, 0.05, 30
     th = np.zeros(n); ph = np.zeros(n)
-    K.init_paths(th, ph, seed, 0, ini.mt, ini.mp, ini.st, ini.sp)
-    th0, ph0 = R.init_paths(n, seed, ini)
+    K.init_paths(th, ph, seed, 0, ini.mt, ini.mp, ini.st, ini.sp, Z, zig)
+    th0, ph0 = R.init_paths(n, seed, ini, gen=gen)
     np.testing.assert_allclose(th, th0, rtol=0, atol=1e-14 * (abs(ini.mt) + ini.st))
     np.testing.assert_allclose(ph, ph0, rtol=0, atol=1e-14 * (abs(ini.mp) + ini.sp))
     counts = np.zeros((4,) + g.shape, np.int64); out = np.zeros(4, np.int64)
     code = R.SCHEMES[scheme]
-    K.advance(th, ph, seed, 0, n, 0, steps, dt, code, *p.kernel_args, p.lam, 10, 2, counts, out, *_gargs(g))
+    K.advance(th, ph, seed, 0, n, 0, steps, dt, code, *p.kernel_args, p.lam, 10, 2, counts, out, *_gargs(g), Z, zig)
     tr, pr, cr, orr = R.advance(th0, ph0, p, seed=seed, s0=0, nsteps=steps, dt=dt, scheme=scheme, grid=g, hist_from=10,
-                                hist_stride=2, counts=np.zeros_like(counts), outside=np.zeros_like(out))
+                                hist_stride=2, counts=np.zeros_like(counts), outside=np.zeros_like(out), gen=gen)
     assert np.abs(th - tr).max() < 1e-13 * p.beta * 10
     assert np.abs(ph - pr).max() < 1e-13 * 1e-2
     assert counts.sum() + out.sum() == n * 11
@@ -105,7 +179,7 @@ def test_kernel_matches_twin(ti_cpu, scheme):
 
 
 def test_em_step_matches_twin(ti_cpu):
-    K, _ = _kernels()
+    K, KR = _kernels()
     p = preset("fast-relax")
     dt = 1e-5
     assert dt <= em_dt_max(p)
@@ -114,7 +188,8 @@ def test_em_step_matches_twin(ti_cpu):
     th = rng.normal(p.beta, 1e-3, 64); ph = rng.normal(0, 1e-2, 64)
     th0, ph0 = th.copy(), ph.copy()
     c = np.zeros((1,) + g.shape, np.int64); o = np.zeros(1, np.int64)
-    K.advance(th, ph, 5, 0, 64, 0, 20, dt, R.SCHEMES["em"], *p.kernel_args, p.lam, 0, 0, c, o, *_gargs(g))
+    K.advance(th, ph, 5, 0, 64, 0, 20, dt, R.SCHEMES["em"], *p.kernel_args, p.lam, 0, 0, c, o, *_gargs(g),
+              KR.zig_tables().to_numpy(), 0)
     tr, pr, _, _ = R.advance(th0, ph0, p, seed=5, s0=0, nsteps=20, dt=dt, scheme="em")
     np.testing.assert_allclose(th, tr, rtol=1e-13, atol=1e-18)
     np.testing.assert_allclose(ph, pr, rtol=1e-12, atol=1e-17)
@@ -302,7 +377,8 @@ def linear_moments(p, init, t):
     return z[:2], S
 
 
-def test_linear_oscillator_moments(ti_cpu):
+@pytest.mark.parametrize("normal", ["ziggurat", "icdf"])
+def test_linear_oscillator_moments(ti_cpu, normal):
     """Paths kept in upper contact: mean and covariance at t = 2 against the exact linear SDE.
 
     Δt = 0.005: the RKM noise increment at step ends biases the covariance by O(Δt) relative, < 0.3 z here
@@ -310,7 +386,8 @@ def test_linear_oscillator_moments(ti_cpu):
     p, ini, t, N = LIN, LIN_INIT, 2.0, 20000
     g = Grid(theta_min=p.beta, theta_max=0.8, n_theta=16, phi_min=-0.6, phi_max=0.6, n_phi=16)
     res = run_mc(p, g, dt=0.005, periods=int(t), paths=N, seed=11, init=ini, flow="exact", progress=False,
-                 keep_paths=True, snapshot_times=[0, t])
+                 keep_paths=True, snapshot_times=[0, t], normal=normal)
+    assert res.meta["normal"] == normal
     th, ph = res.arrays["theta_paths"], res.arrays["phi_paths"]
     assert th.min() > p.beta + 0.1                       # never left contact (margin >> one step of motion)
     m, S = linear_moments(p, ini, t)
@@ -324,7 +401,8 @@ def test_linear_oscillator_moments(ti_cpu):
     assert np.abs(z).max() < Z_MAX, z
 
 
-def test_stationary_pdf_chi_square(ti_cpu):
+@pytest.mark.parametrize("normal", ["ziggurat", "icdf"])
+def test_stationary_pdf_chi_square(ti_cpu, normal):
     """ε = 0, fast-relax (δ = 3e-2) with λ raised to 1e-2 so that the stationary PDF spreads over free play
     and both contacts (with the preset's λ = 1e-3 it sits e^-18 away from the free play). After 100 periods
     (e^{-δt} = 0.05 of the initial discrepancy; Δt = 0.1, the exact flow, RKM bias O(δΔt) = 0.3 %) the final
@@ -337,7 +415,7 @@ def test_stationary_pdf_chi_square(ti_cpu):
              phi_min=-6 * sp, phi_max=6 * sp, n_phi=32)
     N = 10000
     init = GaussInit(mt=0.0, mp=0.0, st=1e-3, sp=sp)
-    res = run_mc(p, g, dt=0.1, periods=100, paths=N, seed=5, init=init, flow="exact", progress=False)
+    res = run_mc(p, g, dt=0.1, periods=100, paths=N, seed=5, init=init, flow="exact", progress=False, normal=normal)
     counts = np.rint(res.arrays["pdf"] * N * g.cell_area)
     # exact cell masses: the exact PDF on a 4x refined grid (normalised there), summed over sub-cells
     r = 4
