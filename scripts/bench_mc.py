@@ -5,7 +5,10 @@ exact stepper and a plain vectorised numpy RK4 ensemble, side by side in this pr
 What: N paths of eq. (11) (Table 1, Fig. 6 start, Δt = --dt) on the 256x128 PI grid, three ways:
 
 * ``table``  : ``run_mc(stepper='table')`` -- tabulated per-phase affine steps of the exact flow, the
-               crossing solver only where a crossing of Θ = ±β cannot be ruled out (kernels/mc_tab.py);
+               crossing solver only where a crossing of Θ = ±β cannot be ruled out (kernels/mc_tab.py),
+               normals by ``--normal`` (default: run_mc's, the ziggurat);
+* ``table-icdf``: the same with AS241 inverse-CDF normals (what the table stepper drew before the ziggurat),
+               shown when ``--normal`` is ziggurat so that the generator's gain is measured in this process;
 * ``direct`` : ``run_mc(stepper='direct')`` -- the exact crossing solver in every step (kernels/mc.py,
                what ``taichi-gear mc`` ran before the tables);
 * ``numpy``  : a plain vectorised numpy RK4-Maruyama ensemble (RK4 on the nonsmooth right-hand side with
@@ -13,7 +16,7 @@ What: N paths of eq. (11) (Table 1, Fig. 6 start, Δt = --dt) on the 256x128 PI 
 
 Each is run for 1 and for 6 periods (wall clock, after a warm-up run that compiles the kernels); the rate is
 N · 5/Δt / (t6 − t1), so start-up, compilation and the final histogram cancel. The ratios table/numpy and
-table/direct are printed per repeat and as min..max over the repeats (the machine may be shared). Also:
+table/direct (and table/table-icdf) are printed per repeat and as min..max over the repeats (the machine may be shared). Also:
 max |ΔΘ|, |ΔΦ| between the table and direct final states of the same seed (same paths to round-off), the
 fraction of table steps that used the crossing solver, and the impacts per path. The CPU time of the process
 per path-step (all threads; numpy uses one) is printed beside the wall-clock rates: on a shared machine
@@ -27,7 +30,8 @@ With ``--preset mesh-stiffness`` (κ(t) = κ(1 + 0.2 cos 2πt)) the table steppe
 maps and the k(t) crossing solver, the direct one the substepped RK4 in every step, numpy RK4 with κ(t).
 
 Command:  python scripts/bench_mc.py [--quick] [--paths N] [--dt DT] [--repeats R] [--arch cpu|cuda] [--preset P]
-          [--precision f64|f32] [--chunk-paths C] [--skip-numpy] [--skip-direct]
+          [--precision f64|f32] [--chunk-paths C] [--skip-numpy] [--skip-direct] [--normal ziggurat|icdf]
+          [--skip-icdf]
 """
 from __future__ import annotations
 
@@ -78,6 +82,8 @@ def main(argv=None):
     ap.add_argument("--chunk-paths", type=int, default=None)
     ap.add_argument("--skip-numpy", action="store_true")
     ap.add_argument("--skip-direct", action="store_true")
+    ap.add_argument("--normal", default="ziggurat", choices=("ziggurat", "icdf"), help="normals of table and direct")
+    ap.add_argument("--skip-icdf", action="store_true", help="no table-icdf contender")
     ap.add_argument("--quick", action="store_true", help="2e4 paths, 1 repeat (smoke test)")
     ap.add_argument("--preset", default="table1", help="parameter preset (mesh-stiffness: κ(t) with a = 0.2)")
     a = ap.parse_args(argv)
@@ -97,20 +103,27 @@ def main(argv=None):
     N, seed = a.paths, 1
     spp = round(1 / a.dt)
     print(f"bench_mc: preset {a.preset}, Fig. 6 start, {N} paths, dt={a.dt}, arch={info['arch']}, table state {a.precision}; "
-          f"rates from 6 minus 1 periods (wall clock)")
+          f"{a.normal} normals; rates from 6 minus 1 periods (wall clock)")
 
-    def mc(stepper, periods, keep=False):
-        prec = a.precision if stepper == "table" else "f64"
+    def opts(name):
+        """run_mc options of a contender: table, direct, table-icdf."""
+        stepper = name.split("-")[0]
+        return dict(stepper=stepper, precision=a.precision if stepper == "table" else "f64",
+                    normal="icdf" if name == "table-icdf" else a.normal)
+
+    def mc(name, periods, keep=False):
         t0, c0 = time.perf_counter(), time.process_time()
-        r = run_mc(p, g, dt=a.dt, periods=periods, paths=N, seed=seed, init=ini, progress=False, stepper=stepper,
-                   precision=prec, chunk_paths=a.chunk_paths, keep_paths=keep, snapshot_times=[0, periods])
+        r = run_mc(p, g, dt=a.dt, periods=periods, paths=N, seed=seed, init=ini, progress=False, **opts(name),
+                   chunk_paths=a.chunk_paths, keep_paths=keep, snapshot_times=[0, periods])
         return time.perf_counter() - t0, time.process_time() - c0, r
 
-    contenders = ["table"] + ([] if a.skip_direct else ["direct"])
+    contenders = (["table"] + ([] if a.skip_direct else ["direct"])
+                  + ([] if a.skip_icdf or a.normal == "icdf" else ["table-icdf"]))
     for st in contenders:                                          # warm-up: compile outside the timings
-        run_mc(p, g, dt=a.dt, periods=1, paths=min(N, 1000), seed=seed, init=ini, progress=False, stepper=st,
-               precision=a.precision if st == "table" else "f64", snapshot_times=[0, 1])
-    ratios = {"numpy": [], "direct": []}
+        run_mc(p, g, dt=a.dt, periods=1, paths=min(N, 1000), seed=seed, init=ini, progress=False, **opts(st),
+               snapshot_times=[0, 1])
+    ratios = {"numpy": [], "direct": [], "table-icdf": []}
+    goals = {"numpy": 3, "direct": 2, "table-icdf": 1}
     for rep in range(a.repeats):
         rate, cpu, extra = {}, {}, {}
         for st in contenders:
@@ -132,6 +145,8 @@ def main(argv=None):
               "CPU time of this process per path-step: " + ", ".join(f"{k} {v:.1f} ns" for k, v in cpu.items()))
         if "numpy" in rate:
             ratios["numpy"].append(rate["table"] / rate["numpy"])
+        if "table-icdf" in rate:
+            ratios["table-icdf"].append(rate["table"] / rate["table-icdf"])
         if "direct" in rate:
             ratios["direct"].append(rate["table"] / rate["direct"])
             rd = extra["direct"]
@@ -144,7 +159,7 @@ def main(argv=None):
     for k, v in ratios.items():
         if v:
             print(f"  ratio table/{k} = {min(v):.2f}x .. {max(v):.2f}x over {len(v)} repeat(s)  "
-                  f"(goal >= {3 if k == 'numpy' else 2}x)")
+                  + (f"(goal >= {goals[k]}x)" if k != "table-icdf" else "(the ziggurat's gain)"))
     return 0
 
 

@@ -98,8 +98,9 @@ AS241_F = (1.0, 5.99832206555887937690e-1, 1.36929880922735805310e-1, 1.48753612
 # spans [0, ZIG_X[i]] × [ZIG_F[i], ZIG_F[i+1]] (ZIG_F[i] = f(ZIG_X[i])); box 0 is [0, ZIG_R] × [0, f(ZIG_R)]
 # plus the tail x > ZIG_R, drawn as the box [0, ZIG_X[0]] with ZIG_X[0] = ZIG_V / f(ZIG_R). ZIG_X[1] = ZIG_R,
 # ZIG_X[ZIG_LAYERS] = 0, ZIG_F[0] = 0 (unused), ZIG_F[ZIG_LAYERS] = 1. Computed here in plain floats (ZIG_R by
-# bisection to the last bit: the top box closes at x = 0); kernels and twins get the same tuples.
-ZIG_LAYERS = 256                     # boxes (8 bits of the layer index)
+# bisection to the last bit: the top box closes at x = 0; the box areas then agree to 4e-12 relative, the
+# round-off of the recursion); kernels and twins get the same tuples.
+ZIG_LAYERS = 1024                    # boxes: 10 bits of a word for the layer index, the next bit the sign
 ZIG_RETRY = GOLDEN                   # further 64-bit words of a draw: mix(bits + j · ZIG_RETRY), j = 1, 2, ...
 
 

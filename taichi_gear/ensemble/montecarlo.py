@@ -30,8 +30,8 @@ closer to an independent DOP853 solution (tests/ensemble/test_mc_tab.py).
 
 Randomness: the counter-based generator of ``kernels/rng.py``; initial states are drawn *in the kernel*
 from the ``GaussInit`` (counter 0, draws 2, 3 of each path), the noise of step s from counter s, draw 0.
-The normals: ``normal='ziggurat'`` (default; Marsaglia–Tsang, 256 layers, ~8 ns per path-step cheaper in the
-table step than the inverse CDF) or ``'icdf'`` (AS241 inverse CDF, what runs before the ziggurat used: their
+The normals: ``normal='ziggurat'`` (default; Marsaglia–Tsang, 1024 layers, about 9 ns per path-step cheaper
+in the table step than the inverse CDF) or ``'icdf'`` (AS241 inverse CDF, what runs before the ziggurat used: their
 records regenerate bit for bit with it); recorded in meta["normal"]. A run is therefore a pure function of
 (params, grid, dt, scheme, paths, seed, init, normal): independent of the thread schedule and of how the steps are split into launches,
 reproduced by the numpy twin ``reference.mc`` (uniforms bit for bit, states to ~1e-13 relative: libm
@@ -675,7 +675,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         arch=binfo.get("arch"), precision=v["precision"],
         normal=v["normal"],
         rng="counter-based SplitMix64 hash of (seed, path, step, draw) + "
-            + ("Marsaglia-Tsang ziggurat normal, 256 layers" if v["normal"] == "ziggurat"
+            + ("Marsaglia-Tsang ziggurat normal, 1024 layers" if v["normal"] == "ziggurat"
                else "AS241 inverse normal CDF") + " (kernels/rng.py)",
         resumed_from_step=int(ck["step"]) if ck is not None else 0, nan_paths=nan_paths,
         timings=dict(wall_s=wall, compile_s=t_compile, kernel_s=t_kernel, path_steps=path_steps,

@@ -294,8 +294,14 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                                 n_sep_b[m] += ent_lo + (c_start - c_up) - e_lo
                                 x1[m] = ti.cast(e[0], real)
                                 v1[m] = ti.cast(e[1], real)
-            z = ti.Vector([ti.cast(sq * rng.normal_of(zig, key[l], s, rng.DRAW_NOISE, Z), real)
-                           for l in ti.static(range(L))], dt=real)
+            ch = rng.counter_hash(s, rng.DRAW_NOISE)       # shared by the L lanes
+            z = ti.Vector([0.0 for l in ti.static(range(L))], dt=real)
+            if ti.static(zig):                              # the L draws at once, the slow path out of line
+                zl = rng.zig_lanes(L, ti.Vector([rng.mix64(key[l] ^ ch) for l in ti.static(range(L))], dt=ti.u64), Z)
+                z = ti.Vector([ti.cast(sq * zl[l], real) for l in ti.static(range(L))], dt=real)
+            else:
+                z = ti.Vector([ti.cast(sq * rng.normal_hashed(zig, key[l], ch, Z), real) for l in ti.static(range(L))],
+                              dt=real)
             x = x1
             v = v1 + z
             k += 1

@@ -24,18 +24,21 @@ it about 2.5x cheaper than Box–Muller (log, sqrt, cos, sin) here (10 vs 26 ns 
 evaluation order the compiler picks (fast-math may distribute the product), and 1 − u is exact too; the
 tails are symmetric and |Z| <= 8.2. The normals agree with numpy to a few ulp (fused multiply-adds).
 
-Ziggurat normals (``normal_zig``, the Monte Carlo default; Marsaglia & Tsang 2000, 256 layers of the
-half-normal, tables ZIG_X, ZIG_F computed in ``numerics``): from one word b = bits(key, c, d), layer
-i = b & 255, sign = bit 8, abscissa x = (b >> 12)·2^-52·X[i] (bits 12-63; bits 9-11 unused); x < X[i+1]
-accepts at once (98.5 % of the draws: one table load, one multiply, one compare, instead of AS241's two
-degree-7 polynomials and a division). Otherwise the wedge test (layers 1..255: a uniform height, exp) or the
-tail x > r = 3.654 (layer 0, Marsaglia 1964: two logs per try), and on rejection a fresh layer and abscissa;
+Ziggurat normals (``normal_zig``, the Monte Carlo default; Marsaglia & Tsang 2000, ZIG_LAYERS = 1024 layers
+of the half-normal, tables ZIG_X, ZIG_F computed in ``numerics``): from one word b = bits(key, c, d), layer
+i = b & 1023 (bits 0-9), sign = bit 10, abscissa x = (b >> 12)·2^-52·X[i] (bits 12-63; bit 11 unused);
+x < X[i+1] accepts at once (99.57 % of the draws: one table load, one multiply, one compare, instead of
+AS241's two degree-7 polynomials and a division). Otherwise the wedge test (layers 1..1023: a uniform height,
+exp) or the tail x > r = 4.039 (layer 0, Marsaglia 1964: two logs per try), then on rejection a fresh layer
+and abscissa;
 the further words these take are w_j = mix(b + j · ZIG_RETRY), j = 1, 2, ... (SplitMix64 seeded by b: a
 pure function of (key, c, d), never another (c, d)'s word). Exact N(0, 1) in distribution (up to the 52-bit
 abscissa), |Z| unbounded. The numpy twin (``reference.mc.zig_from_bits``) takes the same decisions; its
 normals are bit for bit those of the kernel but for the tail (libm log, 1 ulp; 5 of 1e6 draws differ).
-Measured: the table Monte Carlo step (Table 1, Δt = 0.01, 2 cores) 19-20 ns per path-step with AS241,
-11 ns with the ziggurat (scripts/bench_mc.py prints both).
+Measured (one core of the 2-core EPYC, CPU time, a kernel summing normals in 4 lanes): AS241 10.6 ns per normal,
+the ziggurat 3.7 ns with 256 layers drawn lane by lane, 2.2 ns with the fast test of the 4 lanes at once and
+the slow path out of line (``zig_lanes``), 1.5 ns with 1024 layers (fewer slow paths; 16 KiB of tables);
+the 64 random bits alone 0.4 ns.
 
 Draw-index map (DRAWS_PER_COUNTER = 8 per counter value): 0 = DRAW_NOISE (the noise of step s: counter s),
 2, 3 = DRAW_INIT, DRAW_INIT + 1 (Θ0, Φ0 at counter 0); 1, 4-7 unused. A ziggurat's retry words are not draw
@@ -50,7 +53,8 @@ import taichi as ti
 
 __all__ = ["mix64", "path_key", "bits64", "uniform", "normal", "inv_normal_cdf", "fill_bits", "fill_uniforms",
            "fill_normals",
-           "fill_normals_zig", "zig_of_bits", "zig_tables", "zig_from_bits", "normal_zig", "normal_of", "NORMALS",
+           "fill_normals_zig", "zig_of_bits", "zig_tables", "zig_from_bits", "normal_zig", "normal_of", "normal_hashed", "zig_lanes",
+           "counter_hash", "NORMALS",
            "GOLDEN", "SEED_SALT", "COUNTER_SALT", "DRAWS_PER_COUNTER", "DRAW_NOISE", "DRAW_INIT", "SEED_MAX"]
 
 from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E,  # noqa: F401
@@ -76,10 +80,16 @@ def path_key(seed, path):
 
 
 @ti.func
+def counter_hash(counter, draw):
+    """mix(counter · DRAWS_PER_COUNTER + draw + COUNTER_SALT): the half of ``bits64`` that all paths share."""
+    c = ti.cast(counter, ti.u64) * ti.u64(DRAWS_PER_COUNTER) + ti.cast(draw, ti.u64) + ti.u64(COUNTER_SALT)
+    return mix64(c)
+
+
+@ti.func
 def bits64(key, counter, draw):
     """64 random bits for (key, counter, draw); counter and draw are integers, draw < DRAWS_PER_COUNTER."""
-    c = ti.cast(counter, ti.u64) * ti.u64(DRAWS_PER_COUNTER) + ti.cast(draw, ti.u64) + ti.u64(COUNTER_SALT)
-    return mix64(key ^ mix64(c))
+    return mix64(key ^ counter_hash(counter, draw))
 
 
 @ti.func
@@ -178,20 +188,63 @@ def _zig_slow(b, i0, x0, Z: ti.template()):
 
 @ti.func
 def zig_from_bits(b, Z: ti.template()):
-    """Standard normal f64 from the 64 bits b by the ziggurat: layer i = bits 0-7, sign = bit 8, abscissa
-    x = (b >> 12) · 2^-52 · X[i] (bits 12-63); accepted at once when x < X[i+1] (98.5 %), else ``_zig_slow``.
+    """Standard normal f64 from the 64 bits b by the ziggurat: layer i = bits 0-9, sign = bit 10, abscissa
+    x = (b >> 12) · 2^-52 · X[i] (bits 12-63); accepted at once when x < X[i+1] (99.57 %), else ``_zig_slow``.
     Z: the (2, ZIG_LAYERS + 1) tables of ``zig_tables``."""
     i = ti.cast(b & ti.u64(ZIG_LAYERS - 1), ti.i32)
-    x = ti.cast(b >> ti.u64(12), ti.f64) * INV_2_52 * Z[0, i]
+    x = ti.cast(ti.cast(b >> ti.u64(12), ti.i64), ti.f64) * INV_2_52 * Z[0, i]     # < 2^52: exact via i64
     if x >= Z[0, i + 1]:
         x = _zig_slow(b, i, x, Z)
     return ti.select((b & ti.u64(ZIG_LAYERS)) != ti.u64(0), -x, x)
 
 
 @ti.func
+def zig_lanes(L: ti.template(), b, Z: ti.template()):
+    """``zig_from_bits`` of the L words of the u64 L-vector b, an f64 L-vector: the fast test for all lanes at
+    once (branch-free, vectorisable), the slow path out of line in a runtime loop over the lanes that need it
+    (one copy of its code; 0.43 % of the draws). The same numbers as ``zig_from_bits`` lane by lane."""
+    i = ti.Vector([ti.cast(b[l] & ti.u64(ZIG_LAYERS - 1), ti.i32) for l in ti.static(range(L))], dt=ti.i32)
+    x = ti.Vector([ti.cast(ti.cast(b[l] >> ti.u64(12), ti.i64), ti.f64) * INV_2_52 * Z[0, i[l]]
+                   for l in ti.static(range(L))], dt=ti.f64)
+    slow = ti.Vector([ti.select(x[l] >= Z[0, i[l] + 1], 1, 0) for l in ti.static(range(L))], dt=ti.i32)
+    if slow.max() == 1:
+        for l in range(L):                  # runtime bound: one copy of the slow path; lanes by static selects
+            bl = b[0]
+            il = i[0]
+            xl = x[0]
+            sl = slow[0]
+            for m in ti.static(range(1, L)):
+                if l == m:
+                    bl = b[m]
+                    il = i[m]
+                    xl = x[m]
+                    sl = slow[m]
+            if sl == 1:
+                xl = _zig_slow(bl, il, xl, Z)
+                for m in ti.static(range(L)):
+                    if l == m:
+                        x[m] = xl
+    return ti.Vector([ti.select((b[l] & ti.u64(ZIG_LAYERS)) != ti.u64(0), -x[l], x[l]) for l in ti.static(range(L))],
+                     dt=ti.f64)
+
+
+@ti.func
 def normal_zig(key, counter, draw, Z: ti.template()):
     """Standard normal f64 of (key, counter, draw) by the ziggurat (``zig_from_bits`` of ``bits64``)."""
     return zig_from_bits(bits64(key, counter, draw), Z)
+
+
+@ti.func
+def normal_hashed(zig: ti.template(), key, ch, Z: ti.template()):
+    """The normal of (key, counter, draw) from ch = counter_hash(counter, draw) (hoisted out of a loop over
+    paths or lanes: the same bits as ``normal_of``), by the generator ``zig`` picks."""
+    b = mix64(key ^ ch)
+    out = 0.0
+    if ti.static(zig):
+        out = zig_from_bits(b, Z)
+    else:
+        out = inv_normal_cdf((ti.cast(b >> ti.u64(12), ti.f64) + 0.5) * INV_2_52)
+    return out
 
 
 @ti.func

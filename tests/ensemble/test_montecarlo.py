@@ -105,22 +105,22 @@ def test_ziggurat_kernel_equals_twin(ti_cpu):
     ratio = X[lay.astype(int) + 1] / X[lay.astype(int)]
     u = ratio + (1 - ratio) * rng.random(n)
     m52 = np.minimum(np.floor(u * 2.0**52), 2.0**52 - 1).astype(np.uint64)
-    b = (m52 << np.uint64(12)) | (rng.integers(0, 8, n).astype(np.uint64) << np.uint64(9)) | lay | (
-        rng.integers(0, 2, n).astype(np.uint64) << np.uint64(8))
+    sign = rng.integers(0, 2, n).astype(np.uint64) * np.uint64(ZIG_LAYERS)        # the bit above the layer index
+    b = (m52 << np.uint64(12)) | lay | sign
     assert np.all(X[lay.astype(int)] * (b >> np.uint64(12)).astype(float) * 2.0**-52 >= X[lay.astype(int) + 1])
     zk = np.zeros(n)
     KR.zig_of_bits(zk, b, KR.zig_tables().to_numpy())
     zt = R.zig_from_bits(b)
     assert np.all(np.abs(zk - zt) <= 8 * np.spacing(np.abs(zt))), np.abs(zk - zt).max()
-    assert np.all(np.isfinite(zk)) and np.all(np.signbit(zk) == ((b >> np.uint64(8)) & np.uint64(1)).astype(bool))
+    assert np.all(np.isfinite(zk)) and np.all(np.signbit(zk) == (sign != 0))
 
 
 def test_ziggurat_statistics(ti_cpu):
     """1e6 ziggurat normals of the step noise: mean 0, variance 1, E Z⁴ = 3 (z-scores from their standard errors
     1/√n, √(2/n), √(96/n)), no lag-1 correlation along steps or paths, none with the initial-state draws;
-    KS and a 200-bin equiprobable chi-square against Φ; P(|Z| > 3), P(|Z| > r = 3.654) (the tail sampler) and
+    KS and a 200-bin equiprobable chi-square against Φ; P(|Z| > 3), P(|Z| > r = 4.04) (the tail sampler) and
     P(|Z| > 4) within their binomial standard errors."""
-    from taichi_gear.numerics import ZIG_R
+    from taichi_gear.numerics import ZIG_LAYERS, ZIG_R
     z2d, _ = _zig_kernel_and_twin()
     zi, _ = _zig_kernel_and_twin(draw=2)
     z = z2d.ravel()
@@ -138,15 +138,14 @@ def test_ziggurat_statistics(ti_cpu):
         q = 2 * stats.norm.sf(c)
         assert abs(np.mean(np.abs(z) > c) - q) < Z_MAX * math.sqrt(q * (1 - q) / n), c
     # the tail sampler alone: |Z| beyond r, conditional law (Φ(−|z|)/Φ(−r)) by KS
-    t = np.abs(z[np.abs(z) > ZIG_R])
     _, KR = _kernels()
     Zt = KR.zig_tables().to_numpy()
-    b = R.path_key(9, np.arange(400_000, dtype=np.uint64)) & ~np.uint64(0xFF)   # layer 0: tail when x >= r
+    b = R.path_key(9, np.arange(400_000, dtype=np.uint64)) & ~np.uint64(ZIG_LAYERS - 1)   # layer 0: tail when x >= r
     zt = np.zeros(b.size)
     KR.zig_of_bits(zt, b, Zt)
     x0 = (b >> np.uint64(12)).astype(float) * 2.0**-52 * Zt[0, 0]
     tail = np.abs(zt[x0 >= ZIG_R])
-    assert tail.size > 20000 and t.size > 150
+    assert tail.size > 15000
     sf = lambda x: stats.norm.sf(x) / stats.norm.sf(ZIG_R)  # noqa: E731
     assert stats.kstest(tail, lambda x: 1 - sf(x)).pvalue > 1e-4
     assert tail.min() > ZIG_R
