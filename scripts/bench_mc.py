@@ -25,7 +25,8 @@ the wall-clock ratios depend on how much of the CPUs this process gets, the CPU 
 ``--arch cuda`` runs the Taichi contenders on the GPU (the numpy one stays on the CPU); ``--precision f32``
 gives the table stepper an f32 state; ``--chunk-paths`` streams the paths in chunks.
 
-Run time: default (2e5 paths, 2 repeats) about 3-6 min on 2 shared CPU cores; ``--quick`` ~1 min.
+Run time: default (2e5 paths, 2 repeats) about 1 min on 2 shared CPU cores (3 repeats: 55 s measured);
+``--quick`` ~20 s.
 With ``--preset mesh-stiffness`` (κ(t) = κ(1 + 0.2 cos 2πt)) the table stepper runs the per-phase contact
 maps and the k(t) crossing solver, the direct one the substepped RK4 in every step, numpy RK4 with κ(t).
 

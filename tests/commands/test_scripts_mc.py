@@ -1,4 +1,5 @@
-"""Smoke test of scripts/bench_mc.py (--quick): it runs, prints both ratios (table/numpy, table/direct) and the
+"""Smoke test of scripts/bench_mc.py (--quick): it runs, prints the ratios (table/numpy, table/direct,
+table/table-icdf) and the
 table and direct steppers agree on the final states of the same seed."""
 from problems import load_script
 
@@ -8,6 +9,7 @@ def test_bench_mc_quick(ti_cpu, capsys):
     assert mod.main(["--quick"]) == 0
     out = capsys.readouterr().out
     assert "ratio table/numpy" in out and "ratio table/direct" in out and "path-steps/s" in out
+    assert "ziggurat normals" in out and "ratio table/table-icdf" in out
     line = [l for l in out.splitlines() if "table vs direct" in l][0]
     d_theta = float(line.split("max |dΘ|")[1].split("(")[0])
     d_phi = float(line.split("max |dΦ|")[1].split(";")[0])

@@ -211,7 +211,15 @@ def test_run_mc_table_default_chunks_and_direct(ti_cpu):
     f = run_mc(p, g, seed=1, precision="f32", **SMALL)
     assert f.meta["precision"] == "f32"
     assert np.abs(f.arrays["pdf"] - a.arrays["pdf"]).sum() * A * 3000 <= 60
+    # the normal generator: ziggurat by default, icdf (the earlier runs' AS241 normals) on request, table == direct
+    assert a.meta["normal"] == "ziggurat" and "ziggurat normals" in a.message
+    e = run_mc(p, g, seed=1, keep_paths=True, normal="icdf", **SMALL)
+    ed = run_mc(p, g, seed=1, keep_paths=True, normal="icdf", stepper="direct", **SMALL)
+    assert e.meta["normal"] == "icdf" and "AS241" in e.meta["rng"]
+    assert np.abs(e.arrays["theta_paths"] - ed.arrays["theta_paths"]).max() < 1e-11 * p.beta
+    assert np.mean(e.arrays["theta_paths"] == a.arrays["theta_paths"]) < 0.01      # other numbers
     for kw, name in ((dict(stepper="table", flow="rk4"), "^stepper "), (dict(stepper="fast"), "^stepper = "),
+                     (dict(normal="box-muller"), "^normal = "),
                      (dict(precision="f32", stepper="direct"), "^precision "), (dict(precision="f16"), "^precision = "),
                      (dict(chunk_paths=0), "^chunk_paths = ")):
         with pytest.raises(ParamError, match=name):
@@ -248,11 +256,32 @@ def test_chunked_resume_after_crash(ti_cpu, tmp_path, monkeypatch):
         run_mc(p, g, out_dir=d, resume=True, **{**kw, "periods": 4})
 
 
+def test_resume_needs_the_same_normal_generator(ti_cpu, tmp_path):
+    """A checkpoint of an icdf run resumes with normal='icdf' (to the uninterrupted result) and is refused, naming
+    `normal`, by a ziggurat run; an icdf checkpoint holds no `normal` setting, like those written before the
+    choice existed."""
+    p = P1
+    g = default_grid(p, (32, 24))
+    kw = dict(seed=8, normal="icdf", **{**SMALL, "periods": 2})
+    d = tmp_path / "icdf"
+    run_mc(p, g, out_dir=d, checkpoint_every=1, **{**kw, "periods": 1})
+    with pytest.raises(ParamError, match="normal"):
+        run_mc(p, g, out_dir=d, checkpoint_every=1, resume=True, **{**kw, "normal": "ziggurat"})
+    res = run_mc(p, g, out_dir=d, checkpoint_every=1, resume=True, **kw)
+    full = run_mc(p, g, **kw)
+    assert "resumed" in res.message
+    assert np.array_equal(res.arrays["pdf"], full.arrays["pdf"])
+
+
 def test_cli_stepper_options(ti_cpu, tmp_path, capsys):
     base = ["mc", "--grid", "16x16", "--paths", "300", "--periods", "1", "--dt", "0.1", "--quiet"]
     assert cli.main(base + ["--out", str(tmp_path / "a"), "--precision", "f32", "--chunk-paths", "100"]) == 0
     out = capsys.readouterr().out.strip().splitlines()
-    assert "table stepper, f32, 3 path chunks" in out[0] and out[-1].endswith("status ok")
+    assert "table stepper, f32, 3 path chunks, ziggurat normals" in out[0] and out[-1].endswith("status ok")
+    assert cli.main(base + ["--out", str(tmp_path / "i"), "--normal", "icdf"]) == 0
+    assert "icdf normals" in capsys.readouterr().out
+    import json
+    assert json.loads((tmp_path / "i" / "meta.json").read_text())["normal"] == "icdf"
     assert cli.main(base + ["--out", str(tmp_path / "b"), "--stepper", "direct"]) == 0
     capsys.readouterr()
     assert cli.main(base + ["--out", str(tmp_path / "c"), "--stepper", "table", "--flow", "rk4"]) == 2
