@@ -1,6 +1,5 @@
 """Smoke test of scripts/bench_mc.py (--quick): it runs, prints the ratios (table/numpy, table/direct,
-table/table-icdf) and the
-table and direct steppers agree on the final states of the same seed."""
+table/table-icdf) and the table and direct steppers agree on the final states of the same seed."""
 from problems import load_script
 
 
