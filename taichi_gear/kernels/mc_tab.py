@@ -34,8 +34,9 @@ on k(t). The crossing solver is then ``flow.flow_kt_events`` (RK4 with switch lo
 as accurate as the direct k(t) stepper or more (the tabulated steps are exact).
 
 Both bounds carry a relative margin TAB_MARGIN plus an absolute TAB_ULPS ulps of the state (round-off of
-the affine image). The test costs a few flops and one sqrt; a step that fails it (near a boundary, or
-NaN) is done by ``flow.flow_exact_events`` (``flow.flow_kt_events`` with k(t)), so a path equals today's exact flow map to round-off whatever
+the affine image). The test costs a few flops (the contact bound h > mc1 √E0 is tested as h > 0 and
+h² > mc1² E0, no sqrt: 0.3-0.9 ns less of the ~9 ns CPU per path-step, the same fallbacks and states over
+2e8 path-steps of Table 1); a step that fails it (near a boundary, or NaN) is done by ``flow.flow_exact_events`` (``flow.flow_kt_events`` with k(t)), so a path equals today's exact flow map to round-off whatever
 its number of crossings. The interpolation bound needs no assumption on ωΔt (unlike a test on the sign
 of Φ, which sees one extremum per step and so is exact only for ωΔt < π).
 
@@ -190,12 +191,10 @@ def tab_step(real: ti.template(), L: ti.template(), x, v, k: ti.i32, beta, Pf, P
     wv0 = v - ti.cast(U[k, 1], real)
     en = ti.cast(W[k], real) * w0 * w0 + wv0 * wv0
     g_f = beta - ti.max(ax, ti.abs(x1))
-    m_f = q[0] + q[1] * ti.abs(v)
     g_c = ti.min(ax, sig * x1) - beta
-    m_c = q[2] + q[3] * ti.sqrt(en)
-    g = ti.select(c, g_c, g_f)
-    m = ti.select(c, m_c, m_f) + ulp * (ax + ti.abs(x1))
-    ok = ti.select(g > m, 1, 0)
+    # h = g − (the bound's constant part) − ulps; contact: h > q3 √E0 tested as h > 0 and h² > q3² E0 (no sqrt)
+    h = ti.select(c, g_c, g_f) - ti.select(c, q[2], q[0] + q[1] * ti.abs(v)) - ulp * (ax + ti.abs(x1))
+    ok = ti.select(h > 0.0, ti.select(c, ti.select(h * h > q[4] * en, 1, 0), 1), 0)
     return x1, v1, ok
 
 
@@ -230,7 +229,7 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
         ulp = ti.cast(TAB_ULPS * 1.1920929e-07, real)
     rbeta = ti.cast(beta, real)
     Pf = ti.Vector([P[0, 0], P[0, 1], P[0, 2], P[0, 3]], dt=real)
-    q = ti.Vector([Q[0], Q[1], Q[2], Q[3]], dt=real)
+    q = ti.Vector([Q[0], Q[1], Q[2], Q[3], Q[3] * Q[3]], dt=real)      # q[4] = q3²: the contact test without sqrt
     Kf = _consts(beta, delta, eps, kappa)      # derived constants of the fallback solver, once per launch
     # next step end k = s + 1 that is histogrammed (k >= hist_from, (k − hist_from) % stride == 0)
     nxt0 = ti.i64(-1)

@@ -91,9 +91,10 @@ def tab_step(x, v, k, beta, tables, ulp=TAB_ULPS * np.finfo(float).eps):
     wv0 = v - U[k, 1]
     en = W[k] * w0 * w0 + wv0 * wv0
     g = np.where(r == 1, np.minimum(ax, sig * x1) - beta, beta - np.maximum(ax, np.abs(x1)))
-    m = np.where(r == 1, Q[2] + Q[3] * np.sqrt(en), Q[0] + Q[1] * np.abs(v)) + ulp * (ax + np.abs(x1))
+    # g > M Δt²/8 + ulps; in contact h > Q3 √E0 as h > 0 and h² > Q3² E0 (the kernel's sqrt-free form)
+    h = g - np.where(r == 1, Q[2], Q[0] + Q[1] * np.abs(v)) - ulp * (ax + np.abs(x1))
     with np.errstate(invalid="ignore"):
-        ok = g > m
+        ok = (h > 0.0) & ((r == 0) | (h * h > (Q[3] * Q[3]) * en))
     return x1, v1, ok
 
 
