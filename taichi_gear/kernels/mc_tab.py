@@ -36,8 +36,9 @@ as accurate as the direct k(t) stepper or more (the tabulated steps are exact).
 Both bounds carry a relative margin TAB_MARGIN plus an absolute TAB_ULPS ulps of the state (round-off of
 the affine image). The test costs a few flops (the contact bound h > mc1 √E0 is tested as h > 0 and
 h² > mc1² E0, no sqrt: 0.3-0.9 ns less of the ~9 ns CPU per path-step, the same fallbacks and states over
-2e8 path-steps of Table 1); a step that fails it (near a boundary, or NaN) is done by ``flow.flow_exact_events`` (``flow.flow_kt_events`` with k(t)), so a path equals today's exact flow map to round-off whatever
-its number of crossings. The interpolation bound needs no assumption on ωΔt (unlike a test on the sign
+2e8 path-steps of Table 1); a step that fails it (near a boundary, or NaN) is done by
+``flow.flow_exact_events`` (``flow.flow_kt_events`` with k(t)), so a path equals today's exact flow map to
+round-off whatever its number of crossings. The interpolation bound needs no assumption on ωΔt (unlike a test on the sign
 of Φ, which sees one extremum per step and so is exact only for ωΔt < π).
 
 Counters per path and side (column 0: drive side Θ > β, column 1: back side Θ < −β): impacts (entries into the
