@@ -30,31 +30,33 @@ i = b & 1023 (bits 0-9), sign = bit 10, abscissa x = (b >> 12)·2^-52·X[i] (bit
 x < X[i+1] accepts at once (99.57 % of the draws: one table load, one multiply, one compare, instead of
 AS241's two degree-7 polynomials and a division). Otherwise the wedge test (layers 1..1023: a uniform height,
 exp) or the tail x > r = 4.039 (layer 0, Marsaglia 1964: two logs per try), then on rejection a fresh layer
-and abscissa;
-the further words these take are w_j = mix(b + j · ZIG_RETRY), j = 1, 2, ... (SplitMix64 seeded by b: a
-pure function of (key, c, d), never another (c, d)'s word). Exact N(0, 1) in distribution (up to the 52-bit
-abscissa), |Z| unbounded. The numpy twin (``reference.mc.zig_from_bits``) takes the same decisions; its
-normals are bit for bit those of the kernel but for the tail (libm log, 1 ulp; 5 of 1e6 draws differ).
+and abscissa. The further words these take are w_j = mix(b + j · ZIG_RETRY), j = 1, 2, ... (SplitMix64 seeded
+by b: a pure function of (key, c, d), equal to another draw's word only by a 2^-64 chance). Exact N(0, 1) in
+distribution (up to the 52-bit abscissa and the 4e-12 relative round-off of the box areas), |Z| unbounded.
+The numpy twin (``reference.mc.zig_from_bits``) takes the same decisions; its normals are bit for bit those
+of the kernel but in the tail and the wedges (libm log/exp: none of 1e6 draws differed, forced slow-path
+words within 8 ulp).
 Measured (one core of the 2-core EPYC, CPU time, a kernel summing normals in 4 lanes): AS241 10.6 ns per normal,
 the ziggurat 3.7 ns with 256 layers drawn lane by lane, 2.2 ns with the fast test of the 4 lanes at once and
 the slow path out of line (``zig_lanes``), 1.5 ns with 1024 layers (fewer slow paths; 16 KiB of tables);
-the 64 random bits alone 0.4 ns.
+the 64 random bits alone 0.4 ns. The per-counter half of ``bits`` (``counter_hash``) is the same for all paths:
+the table stepper computes it once per step for its L lanes; precomputing it per launch for all threads would
+save less than 0.1 ns of those 0.4 ns, so it is not done.
 
 Draw-index map (DRAWS_PER_COUNTER = 8 per counter value): 0 = DRAW_NOISE (the noise of step s: counter s),
 2, 3 = DRAW_INIT, DRAW_INIT + 1 (Θ0, Φ0 at counter 0); 1, 4-7 unused. A ziggurat's retry words are not draw
 indices (they hang off the word b itself), so the map is the same for both generators.
 
-Counter use in the ensemble (``kernels/mc.py``): the noise of step s (from t = s·Δt to (s + 1)·Δt) is
-``normal(key, s, DRAW_NOISE)``; the initial state of a path uses counter 0, draws DRAW_INIT (Θ0) and
+Counter use in the ensemble (``kernels/mc.py``, ``kernels/mc_tab.py``): the noise of step s (from t = s·Δt
+to (s + 1)·Δt) is ``normal_of(zig, key, s, DRAW_NOISE, Z)`` (ziggurat or AS241 by the compile-time ``zig``); the initial state of a path uses counter 0, draws DRAW_INIT (Θ0) and
 DRAW_INIT + 1 (Φ0). Noise and initial state never share a draw index.
 """
 
 import taichi as ti
 
-__all__ = ["mix64", "path_key", "bits64", "uniform", "normal", "inv_normal_cdf", "fill_bits", "fill_uniforms",
-           "fill_normals",
-           "fill_normals_zig", "zig_of_bits", "zig_tables", "zig_from_bits", "normal_zig", "normal_of", "normal_hashed", "zig_lanes",
-           "counter_hash", "NORMALS",
+__all__ = ["mix64", "path_key", "bits64", "counter_hash", "uniform", "normal", "inv_normal_cdf", "fill_bits",
+           "fill_uniforms", "fill_normals", "fill_normals_zig", "zig_of_bits", "zig_tables", "zig_from_bits",
+           "zig_lanes", "normal_zig", "normal_of", "normal_hashed", "NORMALS",
            "GOLDEN", "SEED_SALT", "COUNTER_SALT", "DRAWS_PER_COUNTER", "DRAW_NOISE", "DRAW_INIT", "SEED_MAX"]
 
 from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E,  # noqa: F401

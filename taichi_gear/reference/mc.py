@@ -1,7 +1,8 @@
 """Plain-numpy twin of ``taichi_gear.kernels.rng`` and ``taichi_gear.kernels.mc`` (vectorised over paths).
 
 The counter RNG is reproduced bit for bit (uint64 arithmetic with wraparound; see kernels/rng.py for
-the construction); the ensemble step uses the numpy flow maps of ``taichi_gear.reference.flow``.
+the construction), its two normal generators (``gen='icdf'``: AS241; ``'ziggurat'``: ``zig_from_bits``, the
+same accept/reject decisions as the kernel) to a few ulp; the ensemble step uses the numpy flow maps of ``taichi_gear.reference.flow``.
 The tabulated stepper's twin is ``reference.mc_tab``.
 """
 from __future__ import annotations

@@ -94,6 +94,8 @@ def test_ziggurat_kernel_equals_twin(ti_cpu):
     paths (wedge of every layer, the tail): the same numbers."""
     from taichi_gear.numerics import ZIG_LAYERS, ZIG_X
     _, KR = _kernels()
+    from taichi_gear.ensemble.montecarlo import NORMALS
+    assert KR.NORMALS == NORMALS
     z, zr = _zig_kernel_and_twin()
     assert np.all(np.abs(z - zr) <= 4 * np.spacing(np.abs(zr))), np.abs(z - zr).max()
     assert np.mean(z == zr) > 0.999                    # bit for bit but for the tail (|Z| > r: 2.6e-4 of the draws)
