@@ -34,9 +34,11 @@ on k(t). The crossing solver is then ``flow.flow_kt_events`` (RK4 with switch lo
 as accurate as the direct k(t) stepper or more (the tabulated steps are exact).
 
 Both bounds carry a relative margin TAB_MARGIN plus an absolute TAB_ULPS ulps of the state (round-off of
-the affine image). The test costs a few flops and one sqrt; a step that fails it (near a boundary, or
-NaN) is done by ``flow.flow_exact_events`` (``flow.flow_kt_events`` with k(t)), so a path equals today's exact flow map to round-off whatever
-its number of crossings. The interpolation bound needs no assumption on ωΔt (unlike a test on the sign
+the affine image). The test costs a few flops (the contact bound h > mc1 √E0 is tested as h > 0 and
+h² > mc1² E0, no sqrt: 0.3-0.9 ns less of the ~9 ns CPU per path-step, the same fallbacks and states over
+2e8 path-steps of Table 1); a step that fails it (near a boundary, or NaN) is done by
+``flow.flow_exact_events`` (``flow.flow_kt_events`` with k(t)), so a path equals today's exact flow map to
+round-off whatever its number of crossings. The interpolation bound needs no assumption on ωΔt (unlike a test on the sign
 of Φ, which sees one extremum per step and so is exact only for ωΔt < π).
 
 Counters per path and side (column 0: drive side Θ > β, column 1: back side Θ < −β): impacts (entries into the
@@ -190,12 +192,10 @@ def tab_step(real: ti.template(), L: ti.template(), x, v, k: ti.i32, beta, Pf, P
     wv0 = v - ti.cast(U[k, 1], real)
     en = ti.cast(W[k], real) * w0 * w0 + wv0 * wv0
     g_f = beta - ti.max(ax, ti.abs(x1))
-    m_f = q[0] + q[1] * ti.abs(v)
     g_c = ti.min(ax, sig * x1) - beta
-    m_c = q[2] + q[3] * ti.sqrt(en)
-    g = ti.select(c, g_c, g_f)
-    m = ti.select(c, m_c, m_f) + ulp * (ax + ti.abs(x1))
-    ok = ti.select(g > m, 1, 0)
+    # h = g − (the bound's constant part) − ulps; contact: h > q3 √E0 tested as h > 0 and h² > q3² E0 (no sqrt)
+    h = ti.select(c, g_c, g_f) - ti.select(c, q[2], q[0] + q[1] * ti.abs(v)) - ulp * (ax + ti.abs(x1))
+    ok = ti.select(h > 0.0, ti.select(c, ti.select(h * h > q[4] * en, 1, 0), 1), 0)
     return x1, v1, ok
 
 
@@ -205,8 +205,8 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                 P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_1d,
                 beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64, lam: ti.f64,
                 hist_from: ti.i64, hist_stride: ti.i64, counts: i64_3d, outside: i64_1d, fallback: i64_1d,
-                th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, real: ti.template(),
-                L: ti.template()):
+                th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, Z: f64_2d, real: ti.template(),
+                L: ti.template(), zig: ti.template()):
     """Advance every path by ``nsteps`` steps of eq. (16) from step index ``s0`` (tabulated exact flow).
 
     Same contract as ``kernels.mc.advance`` with ``SCHEME_EXACT`` (same noise draws, same histogram rule,
@@ -230,7 +230,7 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
         ulp = ti.cast(TAB_ULPS * 1.1920929e-07, real)
     rbeta = ti.cast(beta, real)
     Pf = ti.Vector([P[0, 0], P[0, 1], P[0, 2], P[0, 3]], dt=real)
-    q = ti.Vector([Q[0], Q[1], Q[2], Q[3]], dt=real)
+    q = ti.Vector([Q[0], Q[1], Q[2], Q[3], Q[3] * Q[3]], dt=real)      # q[4] = q3²: the contact test without sqrt
     Kf = _consts(beta, delta, eps, kappa)      # derived constants of the fallback solver, once per launch
     # next step end k = s + 1 that is histogrammed (k >= hist_from, (k − hist_from) % stride == 0)
     nxt0 = ti.i64(-1)
@@ -294,8 +294,14 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                                 n_sep_b[m] += ent_lo + (c_start - c_up) - e_lo
                                 x1[m] = ti.cast(e[0], real)
                                 v1[m] = ti.cast(e[1], real)
-            z = ti.Vector([ti.cast(sq * rng.normal(key[l], s, rng.DRAW_NOISE), real) for l in ti.static(range(L))],
-                          dt=real)
+            ch = rng.counter_hash(s, rng.DRAW_NOISE)       # shared by the L lanes
+            z = ti.Vector([0.0 for l in ti.static(range(L))], dt=real)
+            if ti.static(zig):                              # the L draws at once, the slow path out of line
+                zl = rng.zig_lanes(L, ti.Vector([rng.mix64(key[l] ^ ch) for l in ti.static(range(L))], dt=ti.u64), Z)
+                z = ti.Vector([ti.cast(sq * zl[l], real) for l in ti.static(range(L))], dt=real)
+            else:
+                z = ti.Vector([ti.cast(sq * rng.normal_hashed(zig, key[l], ch, Z), real) for l in ti.static(range(L))],
+                              dt=real)
             x = x1
             v = v1 + z
             k += 1
@@ -320,12 +326,13 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
 
 @ti.kernel
 def init_paths_real(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), seed: ti.u64, path0: ti.i64,
-                    mt: ti.f64, mp: ti.f64, st: ti.f64, sp: ti.f64, real: ti.template()):
+                    mt: ti.f64, mp: ti.f64, st: ti.f64, sp: ti.f64, Z: f64_2d, real: ti.template(),
+                    zig: ti.template()):
     """``kernels.mc.init_paths`` for state arrays of dtype ``real`` (the draws in f64, then rounded)."""
     for i in range(th.shape[0]):
         key = rng.path_key(seed, path0 + i)
-        th[i] = ti.cast(mt + st * rng.normal(key, 0, rng.DRAW_INIT), real)
-        ph[i] = ti.cast(mp + sp * rng.normal(key, 0, rng.DRAW_INIT + 1), real)
+        th[i] = ti.cast(mt + st * rng.normal_of(zig, key, 0, rng.DRAW_INIT, Z), real)
+        ph[i] = ti.cast(mp + sp * rng.normal_of(zig, key, 0, rng.DRAW_INIT + 1, Z), real)
 
 
 @ti.kernel
