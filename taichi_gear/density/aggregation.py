@@ -24,8 +24,8 @@ whatever A and B are, and an operator built from an early iterate may serve to t
 3. Correction applied to the smoothed vector: y·(1 + g(H)), then ``smooth − 1`` more periods of P.
 4. Anderson acceleration (type II, memory m) of the cycle map x → x'.
 
-Should the residual stall (no 10 % gain in ``STALL_APPLICATIONS`` applications), the coarse operator is rebuilt from the current
-iterate (at most ``MAX_COARSE_BUILDS`` times), then the coarse step is dropped for plain periods of P.
+Should the residual stall (no 10 % gain in ``STALL_APPLICATIONS`` applications), the coarse step is dropped for plain
+periods of P (``MAX_COARSE_BUILDS`` > 1 would first rebuild the coarse operator from the current iterate).
 
 Measured (``scripts/bench_stationary.py``; the residual counts applications of P including the n of the build):
 on Table 1, 256×128, Δt 0.25, the residual reaches 1e-6 after 336 applications, 1e-7 after 424 and 1e-8 after 668;
@@ -48,8 +48,12 @@ __all__ = ["unperturbed_energy", "energy_nodes", "hat_weights", "coarse_operator
 
 N_HATS = 12                 # coarse functions of H (one application of P each per cycle)
 SMOOTH_PERIODS = 4          # applications of P per cycle (the first gives the residual; scripts/bench_stationary.py)
-ANDERSON_MEMORY = 30        # Anderson history length (0: plain two-level cycles)
-MAX_COARSE_BUILDS = 3       # the coarse operator is rebuilt from the iterate when the residual stalls, this often
+ANDERSON_MEMORY = 80        # Anderson history length (0: plain two-level cycles); Table 1 343x147 to 1e-7: 30 -> 692
+                            # applications, 50 -> 568, 80 -> 540, 120 -> 520
+ANDERSON_BYTES = 256e6      # ... at most this much history (4 vectors per entry): fewer entries on big grids
+MAX_COARSE_BUILDS = 1       # builds of the coarse operator; >1: rebuilt from the iterate when the residual stalls
+                            # (rebuilding never helped where measured: Table 1 256x128, 718 vs 668 applications
+                            # to 1e-8; an under-resolved δ = 3e-3 grid, 3 builds wasted 585 applications)
 PLAIN_STALL_APPLICATIONS = 1000   # then plain periods; no 10 % gain in this many applications ends the solve
 PRE_SMOOTH_PERIODS = 16     # periods of P before the first coarse step (the start's within-shell error)
 MAX_APPLICATIONS = 20000    # cap on applications of P
@@ -141,10 +145,13 @@ class _Anderson:
     """Type-II Anderson mixing of a fixed-point map x -> g(x) on flattened vectors.
 
     The least-squares problem min ‖f − ΔF γ‖ is solved through the m×m Gram matrix ΔFᵀΔF, kept up to date one
-    column per call (m dot products), with a pseudo-inverse cut at ``GRAM_RCOND``: 2 ms per call at 256×128 and
-    m = 30, where ``np.linalg.lstsq`` on the N×m matrix took 45 ms (3.5 periods of P). X and F (the last m + 1
-    iterates and residuals) are the state a checkpoint keeps; the differences and the Gram matrix are rebuilt
-    from them with the same dot products, so a resumed solve has the same bits."""
+    column per call, with a pseudo-inverse cut at ``GRAM_RCOND``: ``np.linalg.lstsq`` on the N×m matrix took 45 ms
+    per call at 256×128 and m = 30 (3.5 periods of P). The dot products are einsum's, not BLAS's: each row's sum
+    does not depend on the other rows (so the ring's layout does not change the bits), and BLAS dot products
+    right after Taichi kernels took 18 ms per call for m = 80 (thread contention) against 1 ms idle. X and F (the
+    last m + 1 iterates and residuals) are the state a checkpoint keeps; the differences and the Gram matrix are
+    rebuilt from them with the same sums, so a resumed solve has the same bits.
+    """
 
     def __init__(self, m):
         self.m = int(m)
@@ -171,7 +178,7 @@ class _Anderson:
         np.add(dx, df, out=self._DXF[r])
         self._slot.append(r)
         n = len(self._slot)
-        col = np.array([float(np.dot(self._DF[i], df)) for i in self._slot])
+        col = np.einsum("ij,j->i", self._DF[:n], df)[self._slot]     # rows 0..n-1 are the ones in use
         G = np.empty((n, n))
         G[:n - 1, :n - 1] = self._G
         G[:, n - 1] = col
@@ -200,7 +207,7 @@ class _Anderson:
         if len(self.X) < 2:
             return gx
         self._push(self.X[-1] - self.X[-2], self.F[-1] - self.F[-2])
-        rhs = np.array([float(np.dot(self._DF[i], fx)) for i in self._slot])
+        rhs = np.einsum("ij,j->i", self._DF[:len(self._slot)], fx)[self._slot]
         gam = np.linalg.lstsq(self._G, rhs, rcond=GRAM_RCOND)[0]
         out = x.ravel() + fx
         tmp = np.empty_like(out)
@@ -294,7 +301,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     coarse_on = True
     notes = []
     A = B = None
-    acc = _Anderson(anderson)
+    acc = _Anderson(max(min(int(anderson), int(ANDERSON_BYTES // (32 * x.size))), min(int(anderson), 10)))
     ck_path = Path(checkpoint) if checkpoint is not None else None
     if resume and ck_path is not None and ck_path.exists():
         with np.load(ck_path, allow_pickle=False) as f:

@@ -82,8 +82,8 @@ def _diffusion_bound(meta) -> float:
 def _solver_bound(meta, delta: float) -> float:
     """Bound on the L1 error a solve leaves by stopping early: residual ‖Pp − p‖₁/‖p‖₁ per period times the
     relaxation time (1/gap, in periods) of the slowest transient (1/δ where the solver did not measure it).
-    Negligible for Arnoldi (residual ~1e-13), about 3e-3 for the two-level solver at Table 1 (residual 1e-6,
-    3300 periods)."""
+    Negligible for Arnoldi (residual ~1e-13), about 2e-4 for the two-level default at Table 1 (residual 3e-8,
+    relaxation max(coarse energy transient, 2/δ) = 6 667 periods)."""
     r, t = float(meta.get("residual", 0.0)), float(meta.get("relaxation_periods", float("nan")))
     if not (math.isfinite(t) and t > 0):
         t = 1.0 / delta

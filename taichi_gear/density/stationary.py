@@ -31,9 +31,10 @@ N_EIG = 3           # eigenvalues asked of ARPACK (dominant + the slow transient
 MAX_RESTARTS = 400  # ARPACK restart cap
 METHODS = ("arnoldi", "twolevel")  # solve_pi_stationary routes (aggregation.py: the two-level one)
 DEFAULT_METHOD = "twolevel"         # 2.4x fewer applications of P than Arnoldi at Table 1 (scripts/bench_stationary.py)
-DEFAULT_TOL = {"arnoldi": 1e-10, "twolevel": 1e-7}   # twolevel: solver L1 bound residual x relaxation ~1e-3
+DEFAULT_TOL = {"arnoldi": 1e-10, "twolevel": 3e-8}   # twolevel: solver L1 bound residual x relaxation 2e-4 at Table 1
 ARNOLDI_CHECKPOINT_NAME = "arnoldi_checkpoint.npz"   # the ARPACK state of an 'arnoldi' solve in a run directory
 PROGRESS_SECONDS = 5.0  # Arnoldi: a progress line on stderr at most this often
+FALLBACK_MIN_RESTARTS = 8   # the Arnoldi fallback of a two-level fixed point with negative mass: at least this many
 SUSPECT_NEGATIVE = 0.05  # a fixed point with more negative mass (fraction of Σ|p|) than this is flagged 'suspect'
 
 
@@ -247,7 +248,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     if autonomous and (op.params.eps != 0.0 or op.params.kappa_amp != 0.0):
         raise ValueError("autonomous=True needs eps = 0 and kappa_amp = 0 (otherwise the step operators differ by "
                          "phase)")
-    def arnoldi_route(start, ck):
+    def arnoldi_route(start, ck, maxiter=MAX_RESTARTS):
         start = np.asarray(start, dtype=np.float64)
         if autonomous:
             def apply(x):
@@ -256,7 +257,8 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
             def apply(x):
                 return op.period(x.reshape(shape)).ravel()
         return dominant_eigenpair(apply, n, p0=start.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv,
-                                  progress=progress, checkpoint=ck, resume=resume, fingerprint=fingerprint)
+                                  maxiter=maxiter, progress=progress, checkpoint=ck, resume=resume,
+                                  fingerprint=fingerprint)
 
     if method == "twolevel":
         from taichi_gear.density import aggregation as agg
@@ -285,10 +287,19 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
             # an under-resolved grid the cycle was seen to converge to the 2nd or 3rd (their mass nearly cancels,
             # so normalised they carry large negative mass). Arnoldi finds the dominant one; keep the larger |μ|.
             ck = None if checkpoint is None else Path(checkpoint).with_name(Path(checkpoint).stem + "_arnoldi.npz")
-            ra = arnoldi_route(agg.boltzmann_start(g, op.params), ck)
+            # at most about half the two-level effort again: the result is flagged 'suspect' in either case
+            from scipy.sparse.linalg import ArpackNoConvergence
+            restarts = max(FALLBACK_MIN_RESTARTS, r2["applications"] // (2 * max(ncv - k, 1)))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    ra = arnoldi_route(agg.boltzmann_start(g, op.params), ck, maxiter=restarts)
+                    got = f"gave mu {abs(ra.mu):.8f} ({ra.status})"
+                except ArpackNoConvergence:
+                    ra, got = None, f"did not converge in {restarts} restarts"
             note = (f"the two-level fixed point (mu {abs(r2['mu']):.8f}) had {100 * neg2:.1f} % negative mass; "
-                    f"restarted Arnoldi gave mu {abs(ra.mu):.8f}")
-            if abs(ra.mu) > abs(r2["mu"]) * (1 + 1e-9):
+                    f"restarted Arnoldi {got}")
+            if ra is not None and ra.status == "ok" and abs(ra.mu) > abs(r2["mu"]) * (1 + 1e-9):
                 r = replace(ra, applications=ra.applications + r2["applications"],
                             message=f"{ra.message}; {note}: its eigenvector is the one returned")
                 method_name = "twolevel-period+arnoldi"
