@@ -15,7 +15,7 @@ inverse iteration with σ = the mass ratio of P on the Boltzmann start + 1e-7 un
 prints LU time, fill (nnz(L + U)/nnz(M)), iterations, the total in period-equivalents and its ratio to the baseline.
 
 Command: python scripts/bench_direct_lu.py [--case quick] [--tol 1e-8]
-Run time on 2 cores: quick (96x64, K = 4: 24 576 unknowns) about 20 s; the 343x147 default grid of Table 1
+Run time on 2 cores: quick (96x64, K = 4: 24 576 unknowns) about 25 s (LU 20 s, fill 38x); the 343x147 default grid of Table 1
 (201 684 unknowns): its LU had not finished after 4 minutes when stopped, which is why this route is not shipped.
 """
 from __future__ import annotations

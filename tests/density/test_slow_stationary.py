@@ -46,17 +46,18 @@ def test_exact_reference_has_free_play_mass():
 
 
 def test_stationary_pdf_vs_exact_at_paper_damping(ti_cpu):
-    """``run_stationary`` (Arnoldi on the period operator, B-spline, Δt = 0.5, 128² on the blob) vs the exact PDF.
+    """``run_stationary`` (its default route, B-spline, Δt = 0.5, 128² on the blob) vs the exact PDF.
 
-    Measured (2 shared cores): L1 0.0160, P(Θ > β) 0.5843 vs 0.5814, impacts 1.5432 vs 1.5421 per period, 3007
-    periods of the operator, 584 s under heavy load. Limits: L1 <= 0.03, masses ± 0.005, impact rate ± 2 %."""
+    Measured (2 shared cores), Arnoldi: L1 0.0160, P(Θ > β) 0.5843 vs 0.5814, impacts 1.5432 vs 1.5421 per period,
+    3007 periods of the operator, 584 s under heavy load; the two-level default: the same four numbers in 400 periods.
+    Limits: L1 <= 0.03, masses ± 0.005, impact rate ± 2 %; residual below 1e-7 (the two-level target is 3e-8)."""
     from taichi_gear.density.stationary import run_stationary
     b = P.beta
     g = Grid(theta_min=b - 3e-4, theta_max=b + 2e-4, n_theta=128, phi_min=-2.5e-3, phi_max=2.5e-3, n_phi=128)
     # start: a Gaussian on the contact edge (not the answer)
     r = run_stationary(P, g, dt=0.5, init=GaussInit(mt=b, mp=0.0, st=1e-4, sp=1e-3))
     meta, arr = r.meta, r.arrays
-    assert meta["status"] == "ok" and meta["residual"] < 1e-9
+    assert meta["status"] == "ok" and meta["residual"] < 1e-7
     pex = exact_stationary_pdf(g.theta, g.phi, P)
     l1 = l1_distance(arr["pdf"], pex, g.theta, g.phi)["joint"]
     m = region_masses(arr["pdf"], g.theta, g.phi, b)
