@@ -39,8 +39,9 @@ DEMO_LAM = 1e-4            # noise of the demo unless --set lam= is given: the p
 #                            6-40 periods on 688x232 (unreliable); the stationary PDF at 1e-5 is resolved (ok).
 STATIONARY_GRID = "auto"   # cells per sigma of the stationary PDF from autogrid (16 at Table 1), as pi --stationary
 STATIONARY_METHOD = "twolevel"   # the faster eigen-solver (density.aggregation)
-STATIONARY_TOL = 2e-7      # its residual target: the solver term of the error estimate (residual x relaxation
-#                            time) is then 5e-4 instead of 2.5e-3 at 1e-6, for 325 instead of 190 solver periods
+STATIONARY_TOL = 3e-8      # its residual target (the two-level default): the solver term of the error estimate,
+#                            residual x relaxation max(coarse, 2/δ) per solve, is then 4e-4 in all; at 2e-7 it was
+#                            2.7e-3 and pushed the demo's L1 estimate to 0.0104 (> tol/2: warning)
 QUICK = dict(periods=20, grid="auto")
 
 
