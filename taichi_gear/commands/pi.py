@@ -28,6 +28,7 @@ from pathlib import Path
 from taichi_gear.commands.common import check_out_dir, int_arg, warnings_once
 from taichi_gear.density.autogrid import COARSE_FACTOR as COARSE
 from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS
+from taichi_gear.density.stationary import DEFAULT_TOL as STATIONARY_TOLS
 from taichi_gear.grid import parse_grid, parse_range
 from taichi_gear.initial import parse_init
 from taichi_gear.params import ParamError
@@ -75,8 +76,8 @@ def add_arguments(p):
                    help=f"tolerance on the L1 error estimate (difference to a solve with {COARSE:g}x the cells per "
                         f"axis): unreliable above it, warning above tol/2 (default {TOL_DEFAULT:g})")
     p.add_argument("--arnoldi-tol", type=float, default=None,
-                   help="--stationary: solver tolerance (the residual target for twolevel, default 1e-7; ARPACK's "
-                        "for arnoldi, default 1e-10)")
+                   help=f"--stationary: solver tolerance (the residual target for twolevel, default "
+                        f"{STATIONARY_TOLS['twolevel']:g}; ARPACK's for arnoldi, default {STATIONARY_TOLS['arnoldi']:g})")
     p.add_argument("--error-estimate", default="auto", choices=("auto", "on", "off"),
                    help="second solve at coarser resolution (stationary: auto = on; time stepping: auto = when cheap)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS,

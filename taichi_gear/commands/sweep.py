@@ -39,7 +39,7 @@ def add_job_arguments(p):
     g.add_argument("--interp", default=None, choices=("bspline", "linear"), dest=JOB_OPTION_PREFIX + "interp",
                    help="'stationary': interpolation at the pre-images (default bspline)")
     g.add_argument("--tol", type=float, default=None, dest=JOB_OPTION_PREFIX + "tol",
-                   help="'stationary': Arnoldi tolerance (default 1e-7)")
+                   help="'stationary': solver tolerance (default 1e-7: the two-level residual target, or ARPACK's)")
     g.add_argument("--box", default=None, choices=("auto", "orbits"), dest=JOB_OPTION_PREFIX + "box",
                    help="'stationary': auto (default: each point's box on its stationary support, as pi --stationary) "
                         "or orbits (the box that holds the transients' orbits, often much wider)")

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["unperturbed_energy", "energy_nodes", "hat_weights", "coarse_operators", "coarse_vector",
-           "solve_twolevel", "coarse_dominant", "coarse_defect", "boltzmann_start", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
+           "solve_twolevel", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
            "MAX_APPLICATIONS", "CHECKPOINT_NAME"]
 
 N_HATS = 12                 # coarse functions of H (one application of P each per cycle)
@@ -97,6 +97,18 @@ def hat_weights(H, E):
     return k, t
 
 
+def restrict_to_hats(v, k, t, n) -> np.ndarray:
+    """Σ_i φ_I(H_i) v_i for the n hats of ``hat_weights`` (k, t): the coarse (test-function) sums of v."""
+    kf, tf, vf = np.ravel(k), np.ravel(t), np.ravel(v)
+    return np.bincount(kf, vf * (1.0 - tf), n) + np.bincount(kf + 1, vf * tf, n)
+
+
+def hat_expand(g, k, t) -> np.ndarray:
+    """Σ_J g_J φ_J(H) at the nodes: the function of H with hat coefficients g (``hat_weights`` keeps k <= n − 2)."""
+    g = np.asarray(g, dtype=float)
+    return g[k] * (1.0 - t) + g[k + 1] * t
+
+
 def coarse_operators(apply, x, k, t, n):
     """A[I, J] = Σ φ_I (P(x φ_J)), B[I, J] = Σ φ_I φ_J x, the images P(x φ_J) (n, ...) and P x (n applications)."""
     kf, tf = k.ravel(), t.ravel()
@@ -107,8 +119,7 @@ def coarse_operators(apply, x, k, t, n):
         phi = np.where(k == J, 1.0 - t, 0.0) + np.where(k + 1 == J, t, 0.0)
         z = apply(x * phi)
         images[J] = z
-        zf = z.ravel()
-        A[:, J] = np.bincount(kf, zf * (1.0 - tf), n) + np.bincount(kf + 1, zf * tf, n)
+        A[:, J] = restrict_to_hats(z, k, t, n)
     B = np.zeros((n, n))
     np.add.at(B, (kf, kf), xf * (1 - tf) ** 2)
     np.add.at(B, (kf + 1, kf + 1), xf * tf**2)
@@ -329,13 +340,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             x /= np.sum(x * w)
         E = energy_nodes(H, x, n_hats)
     k, t = hat_weights(np.asarray(H, dtype=float), E)
-    kf, tf = k.ravel(), t.ravel()
     n = len(E)
-
-    def restrict(v):
-        v = np.ravel(v)
-        return np.bincount(kf, v * (1.0 - tf), n) + np.bincount(kf + 1, v * tf, n)
-
     last_print = last_ck = time.perf_counter()
     res = float("inf")
     mu = mu_c = 1.0
@@ -413,8 +418,8 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             break
         y = px / spx
         if coarse_on and A is not None:
-            g = coarse_defect(A, B, restrict(px / sx - mu * x / sx), shift)
-            y = y * (1.0 + g[np.minimum(k, n - 1)] * (1.0 - t) + g[np.minimum(k + 1, n - 1)] * t)
+            g = coarse_defect(A, B, restrict_to_hats(px / sx - mu * x / sx, k, t, n), shift)
+            y = y * (1.0 + hat_expand(g, k, t))
         y /= np.sum(y * w)
         for _ in range(int(smooth) - 1):
             y = apply(y)

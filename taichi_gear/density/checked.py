@@ -186,7 +186,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     shape, theta_range, phi_range, dt : explicit choices override the automatic ones (``autogrid``)
     init : (Nθ, NΦ) start vector or GaussInit (default: the ε = 0 Boltzmann density on the grid)
     arnoldi_tol : solver tolerance: ARPACK's for 'arnoldi' (None: 1e-10), the residual target for 'twolevel'
-        (None: 1e-7; ``stationary.DEFAULT_TOL``)
+        (None: 3e-8; ``stationary.DEFAULT_TOL``)
     method : 'twolevel' (``density.aggregation``) or 'arnoldi'; None: ``stationary.DEFAULT_METHOD`` ('twolevel')
     tol : tolerance on the L1 error estimate (status 'unreliable' above it, 'warning' above tol/2)
     estimate : make the coarse second solve (False: the status says 'no error estimate')

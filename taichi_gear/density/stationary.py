@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["StationaryResult", "dominant_eigenpair", "power_iterate", "residual_l1", "ARPACK_NCV", "N_EIG",
-           "METHODS", "DEFAULT_METHOD", "DEFAULT_TOL"]
+           "METHODS", "DEFAULT_METHOD", "DEFAULT_TOL", "negative_fraction"]
 
 ARPACK_NCV = 40     # Krylov subspace size of the restarted Arnoldi
 N_EIG = 3           # eigenvalues asked of ARPACK (dominant + the slow transients)
 MAX_RESTARTS = 400  # ARPACK restart cap
 METHODS = ("arnoldi", "twolevel")  # solve_pi_stationary routes (aggregation.py: the two-level one)
-DEFAULT_METHOD = "twolevel"         # 2.4x fewer applications of P than Arnoldi at Table 1 (scripts/bench_stationary.py)
+DEFAULT_METHOD = "twolevel"         # 22x fewer applications of P than Arnoldi at Table 1 (scripts/bench_stationary.py)
 DEFAULT_TOL = {"arnoldi": 1e-10, "twolevel": 3e-8}   # twolevel: solver L1 bound residual x relaxation 2e-4 at Table 1
 ARNOLDI_CHECKPOINT_NAME = "arnoldi_checkpoint.npz"   # the ARPACK state of an 'arnoldi' solve in a run directory
 PROGRESS_SECONDS = 5.0  # Arnoldi: a progress line on stderr at most this often
@@ -199,6 +199,12 @@ def power_iterate(apply, p0, *, weights=1.0, tol=1e-10, max_applications=10**6, 
     return p, n, res, time.perf_counter() - t0
 
 
+def negative_fraction(p) -> float:
+    """Negative mass as a fraction of Σ|p| (the 'suspect' test, SUSPECT_NEGATIVE)."""
+    p = np.asarray(p)
+    return float(-np.minimum(p, 0).sum() / np.abs(p).sum())
+
+
 # ---- the PI operator ----------------------------------------------------------------------------
 def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, autonomous=False, method=DEFAULT_METHOD,
                         progress=False, checkpoint=None, resume=False, fingerprint="") -> dict:
@@ -280,8 +286,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
                              eigenvalues=np.array([r2["mu"]] + ([mu2] if mu2 is not None else [])))
         per = 1.0
         method_name = "twolevel-period"
-        p2 = r2["p"]
-        neg2 = float(-np.minimum(p2, 0).sum() / np.abs(p2).sum())
+        neg2 = negative_fraction(r2["p"])
         if neg2 > SUSPECT_NEGATIVE:
             # A fixed point of the cycle that is not the dominant eigenvector: any eigenvector of P is one, and on
             # an under-resolved grid the cycle was seen to converge to the 2nd or 3rd (their mass nearly cancels,
@@ -325,7 +330,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         q = q / g.mass(q)
         phases[j] = q
     residual = float(np.abs(phases[-1] - p).sum() / np.abs(p).sum())
-    neg = float(-np.minimum(p, 0).sum() / np.abs(p).sum())
+    neg = negative_fraction(p)
     status, message = r.status, r.message
     if neg > SUSPECT_NEGATIVE and status == "ok":
         status = "suspect"
