@@ -13,8 +13,20 @@ Cases:
           support, 16 cells per σ, Δt 0.25)
   quick   Table 1 on a 96×64 box around the contact blob (Θ 3e-4..8e-4, Φ ±2.5e-3), Δt 0.25 (~2 min)
 
-Routes (--routes): arnoldi, twolevel (from the Boltzmann start), nested (twolevel on half the cells first, its fixed
-point prolonged as the start; the coarse periods count at their node fraction).
+Routes (--routes):
+  arnoldi    restarted Arnoldi on P (route of stationary.dominant_eigenpair)
+  twolevel   the two-level energy-shell cycles from the Boltzmann start (the default solver, route 1)
+  nested     twolevel on half the cells first, its fixed point prolonged as the start (coarse periods count at their
+             node fraction)
+  averaging  route 2, first-order stochastic averaging in energy: the ε = 0 Boltzmann PDF exp(−2δH/λ²) taken as the
+             answer (0 applications; the forcing averages out at first order); its residual under P is measured
+  corrected  route 4 as shipped: the twolevel fixed point with half a noise step removed
+             (checked.half_noise_correction, the stationary PDF of the Strang splitting N½ T N½)
+  strang     route 4 built: twolevel on the Strang operator itself (half-step noise, transport, half-step noise; the
+             half steps are numpy convolutions, so its wall is not comparable)
+  warm-eps, warm-delta  route 5: twolevel started from the fixed point of the sweep neighbour (ε/2 or δ/2, the
+             landscape's spacing, same grid); period-equivalents count the warm solve only (the neighbour's solve is
+             a sweep point of its own)
 
 Command: python scripts/bench_stationary.py [--cases table1,eps0] [--grid 256x128] [--dt 0.25]
          [--twolevel-tol 1e-7] [--out outputs/bench_stationary.json]
@@ -74,6 +86,54 @@ def _nested(p, g, dt, op, tol):
     return r
 
 
+def _strang_apply(op):
+    """One period of the Strang splitting N½ T N½ per step: numpy half-step noise (exact-variance weights of
+    λ²Δt/2, zero padding as the kernel's), the kernel's transport."""
+    from scipy.ndimage import convolve1d
+    from taichi_gear.density.noise import noise_weights
+    wh = noise_weights(op.params.lam**2 * op.dt / 2.0, op.grid.dphi).weights
+
+    def half(x):
+        return convolve1d(x, wh, axis=1, mode="constant", cval=0.0)
+
+    def apply(x):
+        for k in range(op.K):
+            x = half(op.transport(half(x), k))
+        return x
+    return apply
+
+
+def _solve_route(route, p, g, dt, op, tol):
+    from taichi_gear.density.aggregation import boltzmann_start
+    from taichi_gear.density.checked import half_noise_correction
+    if route == "nested":
+        return _nested(p, g, dt, op, tol)
+    if route == "averaging":
+        x = boltzmann_start(g, p)
+        x = x / (x.sum() * g.cell_area)
+        px = op.period(x)
+        res = float(np.abs(px / (px.sum() * g.cell_area) - x).sum() / np.abs(x).sum())
+        return dict(pdf=x, periods_applied=1, residual=res, status="model")
+    if route == "corrected":
+        r = solve_pi_stationary(op, method="twolevel", tol=tol, progress=True)
+        return dict(r, pdf=half_noise_correction(r["pdf"], p, g, op.dt))
+    if route == "strang":
+        from taichi_gear.density import aggregation as agg
+        r = agg.solve_twolevel(_strang_apply(op), agg.boltzmann_start(g, p), agg.unperturbed_energy(g, p),
+                               weights=g.cell_area, tol=tol or 3e-8, progress=True, label="strang")
+        return dict(pdf=r["p"], periods_applied=r["applications"], residual=r["residual"], status=r["status"])
+    if route.startswith("warm-"):
+        name = route.split("-", 1)[1]
+        nb = p.replace(**{name: getattr(p, name) / 2.0})
+        rn = solve_pi_stationary(PIOperator(nb, g, dt, "bspline", "exact"), method="twolevel", tol=tol,
+                                 progress=True)
+        t = time.perf_counter()
+        r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=np.clip(rn["pdf"], 0.0, None), progress=True)
+        r["wall_only"] = time.perf_counter() - t
+        return r
+    return solve_pi_stationary(op, method=route, tol=None if route == "arnoldi" else tol, progress=True)
+
+
 def run_case(name, grid_shape, dt, routes, twolevel_tol):
     p, g, dt = _case(name, grid_shape, dt)
     op = PIOperator(p, g, dt, "bspline", "exact")
@@ -88,12 +148,13 @@ def run_case(name, grid_shape, dt, routes, twolevel_tol):
           file=sys.stderr, flush=True)
     rows, sols = [], {}
     for route in routes:
+        if route.startswith("warm-") and getattr(p, route.split("-", 1)[1]) == 0:
+            print(f"{name}: {route}: skipped ({route.split('-', 1)[1]} = 0 has no neighbour at half of it)",
+                  file=sys.stderr)
+            continue
         t = time.perf_counter()
-        if route == "nested":
-            r = _nested(p, g, dt, op, twolevel_tol)
-        else:
-            r = solve_pi_stationary(op, method=route, tol=None if route == "arnoldi" else twolevel_tol, progress=True)
-        wall = time.perf_counter() - t
+        r = _solve_route(route, p, g, dt, op, twolevel_tol)
+        wall = r.get("wall_only", time.perf_counter() - t)
         sols[route] = r["pdf"]
         rows.append(dict(case=name, route=route, applications=int(r["periods_applied"]), wall_s=wall,
                          ratio_to_100_periods=wall / base, residual=r["residual"], status=r["status"],
@@ -103,6 +164,8 @@ def run_case(name, grid_shape, dt, routes, twolevel_tol):
         ref, ref_name = exact_stationary_pdf(g.theta, g.phi, p), "exact eps=0 PDF"
     else:
         ref, ref_name = sols.get("arnoldi"), "Arnoldi fixed point"
+        if ref is None and "twolevel" in sols:
+            ref, ref_name = sols["twolevel"], "two-level fixed point"
     for row in rows:
         row["l1_ref"] = (l1_distance(sols[row["route"]], ref, g.theta, g.phi)["joint"] if ref is not None
                          else float("nan"))

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["unperturbed_energy", "energy_nodes", "hat_weights", "coarse_operators", "coarse_vector",
-           "solve_twolevel", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
+           "solve_twolevel", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
            "MAX_APPLICATIONS", "CHECKPOINT_NAME"]
 
 N_HATS = 12                 # coarse functions of H (one application of P each per cycle)
@@ -452,3 +452,22 @@ def boltzmann_start(grid, params) -> np.ndarray:
     a = 2.0 * params.delta / params.lam**2
     return np.exp(-a * (H - H.min()))
 
+
+
+def averaging_model(pdf_mean, grid, params) -> dict:
+    """First-order stochastic averaging in energy as a model in its own right, against a PI period-mean PDF.
+
+    Averaged over the fast oscillation, H obeys a 1-D Fokker–Planck equation with drift −δ⟨Φ²⟩_H + λ²/2 and
+    diffusion λ²⟨Φ²⟩_H; its stationary density in the phase plane is exp(−2δH/λ²) (``boltzmann_start``). The
+    forcing ε cos 2πt is away from the contact resonance and averages out at first order, so the model is the exact
+    ε = 0 PDF whatever ε: it costs nothing and misses what the forcing does (resonant layers, impacts). Returns
+    mass_upper (P(Θ > β) of the model), error_upper (|model − PI|, P(Θ > β) of ``pdf_mean``), l1 (L1 distance of
+    the two PDFs on the grid).
+    """
+    from taichi_gear.analysis.metrics import l1_distance, region_masses
+    q = boltzmann_start(grid, params)
+    up = region_masses(q, grid.theta, grid.phi, params.beta)["upper"]
+    up_pi = region_masses(pdf_mean, grid.theta, grid.phi, params.beta)["upper"]
+    return dict(mass_upper=float(up), error_upper=float(abs(up - up_pi)),
+                l1=float(l1_distance(q, pdf_mean, grid.theta, grid.phi)["joint"]),
+                model="first-order stochastic averaging in H: exp(-2 delta H / lambda^2), forcing averaged out")

@@ -313,6 +313,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     m.update(solver_status=m["status"], solver_message=m["message"], choice=dict(grid=grid.to_dict(), dt=dt, **choice.why),
              error_estimate=est, tol=tol, arnoldi_tol=arnoldi_tol, negative_fraction=neg, edge_mass=edge,
              **v.to_dict())
+    if params.lam > 0 and params.delta > 0:
+        from taichi_gear.density.aggregation import averaging_model
+        m["averaging"] = averaging_model(a["pdf_mean"], grid, params)    # route 2 of the solver issue, per result
     m["timings"]["wall_total_s"] = time.perf_counter() - t0
     if resume:
         m["resumed"] = True
@@ -378,6 +381,10 @@ def summary_lines(meta: dict) -> list:
         cg = est["coarse_grid"]
         lines.append(f"error estimate: L1 {est['l1']:.3g} between this PDF and the solve on {cg['n_theta']}x{cg['n_phi']}, "
                      f"dt {est.get('coarse_dt', meta['dt']):.4g} (tol {meta['tol']:g})")
+    av = meta.get("averaging")
+    if av:
+        lines.append(f"fast model (stochastic averaging in energy, forcing averaged out): P(theta > beta) = "
+                     f"{av['mass_upper']:.4f}, {av['error_upper']:.4f} from this PDF's; L1 distance {av['l1']:.3g}")
     lines.append(f"{st}: {meta['message']}")
     return lines
 

@@ -173,7 +173,9 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         ``analysis.landscape_metrics`` of pdf_mean plus relaxation_periods (1/e time of the slowest transient),
         residual (‖P p − p‖₁/‖p‖₁), mass_defect (|μ| − 1 per period), periods_applied, diffusion_r
         (numerical-diffusion diagnostic r at phase 0), negative_mass, edge_mass (mass of the positive part in the
-        outermost 2 cells of the box, a truncation check), error_estimate (L1, NaN when not made) and
+        outermost 2 cells of the box, a truncation check), error_estimate (L1, NaN when not made),
+        averaging_upper, averaging_error, averaging_l1 (the stochastic-averaging fast model
+        ``aggregation.averaging_model``: its P(Θ > β), that minus the PI's, its L1 distance to the PI PDF) and
         solver_status ('ok', 'suspect', 'not-converged'), and the gear metrics ``GEAR_MAP_METRICS`` of
         ``analysis.gear_metrics`` as gear_<name> (mesh force, dynamic factor, transmission error, separations); ``meta`` with grid, scheme, eigenvalues, timings, the
         earned ``status``/``message`` and the warnings the solve raised (recorded, not re-raised: a worker's
@@ -200,6 +202,10 @@ def stationary_job(params: GearParams, options: dict) -> dict:
                    diffusion_r=float(m["diagnostics"].get("r", float("nan"))),
                    negative_mass=float(m["negative_fraction"]), edge_mass=float(m["edge_mass"]),
                    error_estimate=float(est.get("l1", float("nan"))), solver_status=str(m["solver_status"]))
+    av = m.get("averaging") or {}
+    metrics.update(averaging_upper=float(av.get("mass_upper", float("nan"))),
+                   averaging_error=float(av.get("error_upper", float("nan"))),
+                   averaging_l1=float(av.get("l1", float("nan"))))
     metrics.update({f"gear_{k}": float(v) for k, v in (m.get("gear") or {}).items() if k in GEAR_MAP_METRICS})
     arrays = dict(pdf_mean=a["pdf_mean"], marg_theta=a["marg_theta_mean"], marg_phi=a["marg_phi_mean"], pdf=a["pdf"])
     if options.get("keep_phases"):
@@ -226,7 +232,8 @@ GEAR_MAP_METRICS = ("force_rms", "force_q999", "dynamic_factor", "dte_rms", "sep
                     "backside_impacts_per_period")   # analysis.gear_metrics kept per sweep point as gear_<name>
 _JOB_EXTRA_METRICS = {"exact": tuple(f"gear_{k}" for k in GEAR_MAP_METRICS), "stationary": ("relaxation_periods", "residual", "mass_defect", "periods_applied",
                                                   "diffusion_r", "negative_mass", "edge_mass",
-                                                  "error_estimate") + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
+                                                  "error_estimate", "averaging_upper", "averaging_error",
+                                                  "averaging_l1") + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
 
 
 def job_metric_names(job) -> list | None:

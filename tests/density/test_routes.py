@@ -1,0 +1,72 @@
+"""The stationary-solver routes besides the two-level solve (issue 11): the Strang splitting as the shipped
+half-noise correction, the stochastic-averaging fast model, the splitting error of a linear region."""
+import numpy as np
+import pytest
+
+from problems import load_script
+
+
+@pytest.fixture(scope="module")
+def fast_op(ti_cpu):
+    from taichi_gear.grid import default_grid
+    from taichi_gear.params import preset
+    from taichi_gear.density.pathint import PIOperator
+    p = preset("fast-relax")
+    return PIOperator(p, default_grid(p, (48, 48), (0.6e-3, 4.0e-3), (-0.025, 0.025)), 0.25, "bspline", "exact")
+
+
+def test_strang_fixed_point_is_the_half_noise_corrected_one(fast_op):
+    """Route 4: the fixed point of N½ T N½ (built with numpy half steps) is the PI (Lie, T then N) fixed point with
+    half a noise step removed, which is what run_stationary_checked ships (checked.half_noise_correction)."""
+    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.density import aggregation as agg
+    from taichi_gear.density.checked import half_noise_correction
+    from taichi_gear.density.stationary import solve_pi_stationary
+    op, g, p = fast_op, fast_op.grid, fast_op.params
+    bench = load_script("bench_stationary")
+    lie = solve_pi_stationary(op, method="twolevel", tol=1e-11)["pdf"]
+    st = agg.solve_twolevel(bench._strang_apply(op), agg.boltzmann_start(g, p), agg.unperturbed_energy(g, p),
+                            weights=g.cell_area, tol=1e-11, progress=False)
+    assert st["status"] == "ok"
+    d_lie = l1_distance(lie, st["p"], g.theta, g.phi)["joint"]
+    d_cor = l1_distance(half_noise_correction(lie, p, g, op.dt), st["p"], g.theta, g.phi)["joint"]
+    assert d_lie > 1e-3                      # half a noise step is visible at this δ, λ and Δt
+    assert d_cor < 0.5 * d_lie               # measured 0.0016 against 0.0044: the rest is the discrete kernels'
+    #                                          semigroup defect (N½ N½ ≠ N at O(a²), a = λ²Δt/2hΦ² = 0.12 here)
+
+
+def test_averaging_model_is_the_exact_eps0_pdf_and_blind_to_eps():
+    """Route 2: the fast model is exp(−2δH/λ²) (model.exact_stationary_pdf, another code) whatever ε."""
+    from taichi_gear.density.aggregation import averaging_model
+    from taichi_gear.grid import default_grid
+    from taichi_gear.model import exact_stationary_pdf
+    from taichi_gear.params import preset
+    p0 = preset("unforced").replace(lam=1e-4)
+    g = default_grid(p0, (64, 48))
+    exact = exact_stationary_pdf(g.theta, g.phi, p0)
+    a0 = averaging_model(exact, g, p0)
+    assert a0["l1"] < 1e-10 and a0["error_upper"] < 1e-12
+    a1 = averaging_model(exact, g, p0.replace(eps=1e-3))
+    assert a1["mass_upper"] == pytest.approx(a0["mass_upper"], abs=1e-14)
+    shifted = np.roll(exact, 3, axis=0)      # another PDF: the model's distance to it is measured, not assumed
+    a2 = averaging_model(shifted, g, p0)
+    assert a2["l1"] > 0.05 and a2["error_upper"] > 1e-3
+
+
+def test_linear_region_splitting_errors():
+    """Route 4 in a linear region: the exact-transition scheme has no splitting error, the PI's splitting (flow,
+    then the step's noise in Φ) inflates var Φ by δΔt, the Strang splitting by O(δ²Δt²)."""
+    sl = load_script("splitting_linear")
+    delta, kappa, lam = 3e-3, 110.0, 1e-5
+    S = sl.continuous_cov(delta, kappa, lam)
+    assert S[1, 1] == pytest.approx(lam**2 / (2 * delta), rel=1e-12)
+    assert S[0, 0] == pytest.approx(lam**2 / (4 * delta * kappa), rel=1e-12)
+    for dt in (0.1, 0.25):
+        ex = sl.scheme_cov("exact", delta, kappa, lam, dt)
+        assert np.allclose(ex, S, rtol=1e-8, atol=1e-8 * S[1, 1])
+        lie = sl.scheme_cov("lie", delta, kappa, lam, dt)
+        assert lie[1, 1] / S[1, 1] - 1 == pytest.approx(delta * dt, rel=0.02)
+        st = sl.scheme_cov("strang", delta, kappa, lam, dt)
+        assert abs(st[1, 1] / S[1, 1] - 1) < 0.02 * delta * dt
+    assert sl.gaussian_l1(S, S) < 1e-10
+    assert sl.gaussian_l1(1.1 * S, S) == pytest.approx(0.0698, abs=0.002)   # 2-D: 2·(…) for a 10 % scale
