@@ -12,6 +12,8 @@ Cases:
   table1auto  Table 1 on the grid and Δt of pi --stationary (autogrid.stationary_choice: 343x147 on the stationary
           support, 16 cells per σ, Δt 0.25)
   quick   Table 1 on a 96×64 box around the contact blob (Θ 3e-4..8e-4, Φ ±2.5e-3), Δt 0.25 (~2 min)
+  run     the parameters, grid and Δt of a saved ``pi --stationary`` result (--run-dir DIR): the grid the default
+          box growth and refinement end on (Table 1: 559×225)
 
 Routes (--routes):
   arnoldi    restarted Arnoldi on P (route of stationary.dominant_eigenpair)
@@ -53,7 +55,17 @@ from taichi_gear.density.stationary import solve_pi_stationary
 BASELINE_PERIODS = 100
 
 
+RUN_DIR = None     # --run-dir: the case 'run' takes its parameters, grid and Δt from a saved pi --stationary result
+
+
 def _case(name, grid_shape, dt):
+    if name == "run":
+        import json as _json
+        from taichi_gear.params import GearParams
+        if RUN_DIR is None:
+            raise SystemExit("case 'run' needs --run-dir DIR (a pi --stationary output with meta.json)")
+        m = _json.loads((Path(RUN_DIR) / "meta.json").read_text())
+        return GearParams(**m["params"]), Grid.from_dict(m["grid"]), float(m["dt"])
     if name == "table1":
         p = preset("table1")
         return p, default_grid(p, grid_shape), dt
@@ -69,7 +81,7 @@ def _case(name, grid_shape, dt):
         p = preset("unforced").replace(lam=1e-4)
         return p, Grid(theta_min=-2.25e-3, theta_max=2.25e-3, n_theta=128, phi_min=-0.0245, phi_max=0.0245,
                        n_phi=128), 0.1
-    raise SystemExit(f"unknown case {name!r}; allowed: table1, table1auto, eps0, quick")
+    raise SystemExit(f"unknown case {name!r}; allowed: table1, table1auto, eps0, quick, run")
 
 
 def _nested(p, g, dt, op, tol):
@@ -182,7 +194,11 @@ def main(argv=None):
     ap.add_argument("--twolevel-tol", type=float, default=None,
                     help="residual target of the two-level routes (default: stationary.DEFAULT_TOL, 1e-7)")
     ap.add_argument("--out", default=None, help="write the results as JSON here")
+    ap.add_argument("--run-dir", default=None, help="case 'run': the parameters, grid and dt of this pi --stationary "
+                                                     "output (e.g. the grid its box growth and refinement ended on)")
     a = ap.parse_args(argv)
+    global RUN_DIR
+    RUN_DIR = a.run_dir
     backend.ensure()
     res = [run_case(c, parse_grid(a.grid), a.dt, a.routes.split(","), a.twolevel_tol) for c in a.cases.split(",")]
     print("| case | grid, dt | route | period-equivalents | wall (s) | wall / 100 periods of stepping | residual | "

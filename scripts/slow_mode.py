@@ -9,7 +9,12 @@ P, and prints, for its error e = x − p (both normalised):
   * the second eigenvalue of the coarse energy operator (12 hats at mass quantiles, the solver's; 12 hats uniform
     in u up to ``--u-max``) and what one coarse defect correction does to e.
 
+With ``--bands DIR [DIR ...]`` it only prints the mass per band of u of saved results instead (each DIR holds a
+result.npz with pdf, theta, phi at phase 0: a ``pi --stationary`` output, or a Monte Carlo start of
+``scripts/mc_stationary_check.py``, DIR/mc/0 and DIR/mc/1), beside the ε = 0 Boltzmann PDF.
+
 Command: python scripts/slow_mode.py [--at 250] [--decay 100] [--u-max 10.5]   (about 1 min on 2 cores)
+         python scripts/slow_mode.py --bands outputs/t1 outputs/mc_check/table1_long/mc/0 ...   (instant)
 """
 from __future__ import annotations
 
@@ -30,9 +35,12 @@ def main(argv=None):
     ap.add_argument("--at", type=int, default=250, help="keep the iterate after this many applications of P")
     ap.add_argument("--decay", type=int, default=100, help="periods of P to measure the error's decay over")
     ap.add_argument("--u-max", type=float, default=10.5, help="top node of the uniform-in-u hats")
+    ap.add_argument("--bands", nargs="+", default=None, metavar="DIR", help="only the u-band masses of results")
     a = ap.parse_args(argv)
-    backend.ensure()
     p = preset("table1")
+    if a.bands:
+        return bands(p, a.bands)
+    backend.ensure()
     c = stationary_choice(p)
     g, op = c.grid, PIOperator(p, c.grid, c.dt, "bspline", "exact")
     H = agg.unperturbed_energy(g, p)
@@ -83,6 +91,27 @@ def main(argv=None):
         y /= y.sum()
         print(f"{name}: coarse eigenvalues {ev[0]:.6f}, {ev[1]:.6f} (decay {1 - ev[1] / ev[0]:.2e} per period); one "
               f"coarse correction takes the L1 error from {np.abs(e).sum():.4f} to {np.abs(y - ps).sum():.4f}")
+
+
+BANDS = ((0, 4), (4, 5), (5, 10), (10, np.inf))
+
+
+def bands(p, dirs):
+    """Mass per band of u = 2δ(H − min H)/λ² (min H of the stationary choice's grid) of saved phase-0 PDFs."""
+    from taichi_gear.model import potential
+    g = stationary_choice(p).grid
+    Hmin = agg.unperturbed_energy(g, p).min()
+    rows = [("eps = 0 Boltzmann PDF (on the stationary choice's grid)", g.theta, g.phi, agg.boltzmann_start(g, p))]
+    for d in dirs:
+        with np.load(f"{d}/result.npz") as z:
+            rows.append((d, z["theta"], z["phi"], z["pdf"]))
+    print("| PDF | " + " | ".join(f"u in [{lo:g}, {hi:g})" for lo, hi in BANDS) + " |")
+    print("|---|" + "---|" * len(BANDS))
+    for name, th, ph, pdf in rows:
+        T, F = np.meshgrid(th, ph, indexing="ij")
+        u = 2.0 * p.delta * (0.5 * F**2 + potential(T, p) - Hmin) / p.lam**2
+        w = np.clip(pdf, 0, None) / np.clip(pdf, 0, None).sum()
+        print(f"| {name} | " + " | ".join(f"{w[(u >= lo) & (u < hi)].sum():.4f}" for lo, hi in BANDS) + " |")
 
 
 if __name__ == "__main__":

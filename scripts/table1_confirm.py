@@ -9,6 +9,8 @@ interpolated onto the default grid) is set against the default's L1 estimate.
     python scripts/table1_confirm.py [--method arnoldi|twolevel] [--finer 1.25] [--set name=value ...] [--json F]
 
 About 15 min on 2 idle cores with Arnoldi (the default of pi --stationary), 5 min with the two-level solver.
+The finer solve has ``--finer`` times the cells per σ of the default as it ended (after its refinement, when the
+default was refined), on its own automatic box.
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ import warnings
 
 from taichi_gear import backend
 from taichi_gear.analysis.metrics import l1_distance
-from taichi_gear.density.autogrid import n_sigma_rule
+from taichi_gear.density.autogrid import COARSE_FACTOR, n_sigma_rule
 from taichi_gear.density.checked import METRIC_LABELS, prolong, run_stationary_checked
 from taichi_gear.grid import Grid
 from taichi_gear.params import preset
@@ -43,9 +45,14 @@ def main(argv=None):
         t = time.perf_counter()
         d = run_stationary_checked(p, method=args.method)
         wd = time.perf_counter() - t
-        ns = args.finer * n_sigma_rule(p.delta, d.meta["dt"])
+        ns = n_sigma_rule(p.delta, d.meta["dt"])
+        if d.meta["choice"].get("refined"):       # the default was refined once: 1/COARSE_FACTOR the cells per σ
+            ns /= COARSE_FACTOR
+        ns *= args.finer
         t = time.perf_counter()
-        f = run_stationary_checked(p, method=args.method, n_sigma=ns, estimate=False, dt=d.meta["dt"])
+        f = run_stationary_checked(p, method=args.method, n_sigma=ns, estimate=False, dt=d.meta["dt"],
+                                   max_nodes=int(args.finer**2 * 1.05 * d.meta["grid"]["n_theta"]
+                                                 * d.meta["grid"]["n_phi"]))
         wf = time.perf_counter() - t
     md, mf = d.meta, f.meta
     est = md["error_estimate"] or {}

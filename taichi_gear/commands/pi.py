@@ -118,6 +118,8 @@ def _check_before_kernels(args, params, init, shape, tr, pr, dt):
         save.check_steps(steps_per_period(dt))
     (a, b), (c, d) = default_ranges(params)
     f = INIT_BOX_FACTOR
+    if args.stationary and args.init is None:
+        return      # no --init: the stationary solve starts from its own vector (Boltzmann or pilot), not fig6
     box = Grid(theta_min=tr[0] if tr else f * a, theta_max=tr[1] if tr else f * b, n_theta=shape[0] if shape else 16,
                phi_min=pr[0] if pr else f * c, phi_max=pr[1] if pr else f * d, n_phi=shape[1] if shape else 16)
     init.check_on(box)

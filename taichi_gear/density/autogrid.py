@@ -37,7 +37,7 @@ from taichi_gear.grid import Grid, MIN_CELLS
 from taichi_gear.params import GearParams
 
 __all__ = ["Choice", "stationary_choice", "stationary_dt", "transient_choice", "exact_theta_support", "refit_box",
-           "coarse_of", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR"]
+           "coarse_of", "refine_of", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR"]
 
 TAIL_LOG = 10.0            # box edge where the density is exp(-10) of its peak (z = 4.5 for a Gaussian)
 N_SIGMA = 16.0             # cells per σ of the stationary PDF at δΔt <= REF_DELTA_DT (measured: L1 0.0003-0.013)
@@ -248,6 +248,12 @@ def coarse_of(grid: Grid, factor: float = COARSE_FACTOR) -> Grid:
     """The same box with ``factor`` times the cells per axis (the error-estimate solve)."""
     return Grid(theta_min=grid.theta_min, theta_max=grid.theta_max, n_theta=max(MIN_CELLS, int(round(grid.n_theta * factor))),
                 phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=max(MIN_CELLS, int(round(grid.n_phi * factor))))
+
+
+def refine_of(grid: Grid, factor: float = COARSE_FACTOR) -> Grid:
+    """The same box with 1/``factor`` times the cells per axis: the grid whose ``coarse_of`` is about ``grid``."""
+    return Grid(theta_min=grid.theta_min, theta_max=grid.theta_max, n_theta=int(round(grid.n_theta / factor)),
+                phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=int(round(grid.n_phi / factor)))
 
 
 def refit_box(pdf, grid: Grid, tail_log: float = TAIL_LOG, pad_cells: float = 2.0):

@@ -38,6 +38,16 @@ LEAK_UNRELIABLE = 0.05   # stationary: mass carried out of the box per period x 
 LEAK_WARN = 0.01         # ... above this: warning
 CHECKPOINT_DIR = "stationary_state"   # run_stationary_checked: the solver states of its solves, while they run
 PILOT_TOL = dict(arnoldi=1e-8, twolevel=1e-6)   # solver tolerance of the pilot solve (it only places the box)
+BOX_GROWTH = 0.5         # a side of the automatic box where the pilot's PDF reaches the edge grows by this fraction
+#                          of the box's width, and the pilot is solved again (the ε = 0 box cut Table 1's resonant
+#                          free-flight layer at u = 2δ(H − min H)/λ² = 10: P(Θ > β) 0.5920 against the Monte Carlo
+#                          0.5831 ± 0.0031; with Θ from −1e-4, 0.5862; scripts/slow_mode.py shows the layer)
+REFINE_ABOVE = 0.5       # an automatic grid whose error estimate exceeds this x tol (status warning or worse) is
+#                          refined once by 1/COARSE_FACTOR per axis on the same box (Table 1 with the grown box: L1
+#                          0.031 at 16 cells per σ, 0.0086 at 22: the resonant layer needs the finer grid)
+MAX_REFINES = 1
+MAX_BOX_GROWTHS = 3      # at most this many growths; a pilot still at the edge after them gives a warning
+EDGE_CELLS = 3           # the pilot's support within this many cells of a side "reaches the edge"
 ESTIMATE_BUDGET_NODE_STEPS = 1e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
 METRIC_LABELS = (("mass_upper", "P(theta > beta)"), ("mass_lower", "P(theta < -beta)"), ("mass_free", "free play"),
                  ("impacts_upper", "impacts per period upper"), ("impacts_lower", "lower"),
@@ -224,16 +234,36 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
     pilot = None
     if (params.eps > 0 or params.time_varying) and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
-        # refit the support from a coarse pilot solve on the widened ε = 0 box (half the cells per axis)
-        pg = autogrid.coarse_of(choice.grid, 0.5)
-        say(f"pilot solve for the support on {pg.n_theta}x{pg.n_phi}")
-        ptol = PILOT_TOL[method] if arnoldi_tol is None else max(arnoldi_tol, PILOT_TOL[method])
-        pr = _solve(params, pg, dt, interp, flow, None, ptol, arch, cache, method=method, checkpoint=ck("pilot"),
-                    resume=resume)
-        tr2, pr2 = autogrid.refit_box(pr.arrays["pdf_mean"], pg)
+        # refit the support from a coarse pilot solve on the widened ε = 0 box (half the cells per axis); a side the
+        # pilot's PDF reaches grows (BOX_GROWTH) and the pilot is solved again, at most MAX_BOX_GROWTHS times
+        growths, pilot_wall = [], 0.0
+        while True:
+            pg = autogrid.coarse_of(choice.grid, 0.5)
+            say(f"pilot solve for the support on {pg.n_theta}x{pg.n_phi}")
+            ptol = PILOT_TOL[method] if arnoldi_tol is None else max(arnoldi_tol, PILOT_TOL[method])
+            pr = _solve(params, pg, dt, interp, flow, None, ptol, arch, cache, method=method,
+                        checkpoint=ck("pilot" if not growths else f"pilot{len(growths)}"), resume=resume)
+            pilot_wall += pr.meta["timings"]["wall_s"]
+            tr2, pr2 = autogrid.refit_box(pr.arrays["pdf_mean"], pg)
+            at = dict(theta_lo=theta_range is None and tr2[0] <= pg.theta_min + EDGE_CELLS * pg.dtheta,
+                      theta_hi=theta_range is None and tr2[1] >= pg.theta_max - EDGE_CELLS * pg.dtheta,
+                      phi=phi_range is None and max(-pr2[0], pr2[1]) >= pg.phi_max - EDGE_CELLS * pg.dphi)
+            if not any(at.values()) or len(growths) >= MAX_BOX_GROWTHS:
+                break
+            wt, wp = BOX_GROWTH * (pg.theta_max - pg.theta_min), BOX_GROWTH * (pg.phi_max - pg.phi_min)
+            tr_g = (pg.theta_min - (wt if at["theta_lo"] else 0.0), pg.theta_max + (wt if at["theta_hi"] else 0.0))
+            pm = pg.phi_max + (wp / 2 if at["phi"] else 0.0)
+            growths.append(dict(sides=[k for k, v in at.items() if v], theta=list(tr_g), phi=[-pm, pm]))
+            say(f"the pilot's PDF reaches the box edge ({', '.join(growths[-1]['sides'])}): box grown to theta "
+                f"[{tr_g[0]:.4g}, {tr_g[1]:.4g}], phi +-{pm:.4g}")
+            choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes,
+                                                theta_range=tr_g if theta_range is None else theta_range,
+                                                phi_range=(-pm, pm) if phi_range is None else phi_range, shape=shape)
+        still_at_edge = [k for k, v in at.items() if v]
         tr2 = (min(tr2[0], choice.grid.theta_min) if tr2[0] <= pg.theta_min + 3 * pg.dtheta else tr2[0],
                max(tr2[1], choice.grid.theta_max) if tr2[1] >= pg.theta_max - 3 * pg.dtheta else tr2[1])
-        pilot = dict(grid=pg.to_dict(), refit_theta=list(tr2), refit_phi=list(pr2), wall_s=pr.meta["timings"]["wall_s"])
+        pilot = dict(grid=pg.to_dict(), refit_theta=list(tr2), refit_phi=list(pr2), wall_s=pilot_wall,
+                     growths=growths, still_at_edge=still_at_edge)
         # the refit may only narrow what the forcing margin widened, or widen where mass reached the edge
         choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes,
                                             theta_range=tr2 if theta_range is None else theta_range,
@@ -251,49 +281,71 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         init = init.pdf(grid)
     if init is None and pilot is not None:
         init = _warm_start(pr.arrays["pdf"], pg, grid)       # the pilot's fixed point: fewer solver periods
-    say(f"solving on {grid.n_theta}x{grid.n_phi}, dt {dt:g}")
-    fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=method,
-                  checkpoint=ck("fine"), resume=resume)
-    a, m = fine.arrays, fine.meta
+    refined = []
+    explicit_ok = shape is None          # only an automatic grid is refined
+    while True:
+        tag = f"{len(refined)}" if refined else ""
+        say(f"solving on {grid.n_theta}x{grid.n_phi}, dt {dt:g}")
+        fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=method,
+                      checkpoint=ck("fine" + tag), resume=resume)
+        a, m = fine.arrays, fine.meta
+        est = None
+        if estimate and params.lam > 0:
+            cg = autogrid.coarse_of(grid)
+            cdt = coarse_dt(dt)
+            say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
+            c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
+            coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
+                            checkpoint=ck("coarse" + tag), resume=resume)
+            ca, cm = coarse.arrays, coarse.meta
+            from taichi_gear.analysis.metrics import landscape_metrics
+            stride = int(round(cdt / dt))
+            fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
+            mf = landscape_metrics(fine_mean, grid.theta, grid.phi, params.beta, params.kappa)
+            q = prolong(ca["pdf_mean"], cg, grid)
+            l1_res = _l1(fine_mean, q, grid)
+            split = SPLITTING_FACTOR * params.delta * dt
+            merr = metric_errors(mf, cm["metrics"])
+            solver = _solver_bound(m, params.delta) + _solver_bound(cm, params.delta)
+            diffusion = _diffusion_bound(m)
+            for k in ("mass_upper", "mass_lower", "mass_free"):
+                if k in merr:
+                    merr[k] += 0.5 * (split + solver + diffusion)   # a probability moves by at most half the L1 distance
+            est = dict(l1=l1_res + split + solver + diffusion, l1_resolution=l1_res, splitting=split, solver=solver,
+                       diffusion=diffusion, diffusion_r=m["diagnostics"].get("r"),
+                       l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
+                       metrics=merr, coarse_grid=cg.to_dict(),
+                       coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
+                       factor=autogrid.COARSE_FACTOR, coarse_dt=cdt,
+                       rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
+                            "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
+                            "SPLITTING_FACTOR * delta * dt, plus the solver bound residual x relaxation periods of both "
+                            "solves, plus DIFFUSION_L1_FACTOR * |r| (the numerical diffusion's temperature error)")
+        nxt = autogrid.refine_of(grid)
+        if (est is None or est["l1"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES or not explicit_ok
+                or nxt.n_theta * nxt.n_phi > max_nodes):
+            break
+        refined.append(dict(grid=grid.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
+                            diffusion=est["diffusion"]))
+        say(f"error estimate L1 {est['l1']:.3g} > {REFINE_ABOVE:g} x tol {tol:g}: refining to "
+            f"{nxt.n_theta}x{nxt.n_phi} (the same box, {1 / autogrid.COARSE_FACTOR:.3g}x the cells per axis)")
+        init = _warm_start(a["pdf"], grid, nxt)
+        grid = nxt
     m["gear"] = _gear(params, grid, a, dt, interp, flow, arch, cache)
-    est = None
-    if estimate and params.lam > 0:
-        cg = autogrid.coarse_of(grid)
-        cdt = coarse_dt(dt)
-        say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
-        c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
-        coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
-                        checkpoint=ck("coarse"), resume=resume)
-        ca, cm = coarse.arrays, coarse.meta
-        from taichi_gear.analysis.metrics import landscape_metrics
-        stride = int(round(cdt / dt))
-        fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
-        mf = landscape_metrics(fine_mean, grid.theta, grid.phi, params.beta, params.kappa)
-        q = prolong(ca["pdf_mean"], cg, grid)
-        l1_res = _l1(fine_mean, q, grid)
-        split = SPLITTING_FACTOR * params.delta * dt
-        merr = metric_errors(mf, cm["metrics"])
-        solver = _solver_bound(m, params.delta) + _solver_bound(cm, params.delta)
-        diffusion = _diffusion_bound(m)
-        for k in ("mass_upper", "mass_lower", "mass_free"):
-            if k in merr:
-                merr[k] += 0.5 * (split + solver + diffusion)   # a probability moves by at most half the L1 distance
-        est = dict(l1=l1_res + split + solver + diffusion, l1_resolution=l1_res, splitting=split, solver=solver,
-                   diffusion=diffusion, diffusion_r=m["diagnostics"].get("r"),
-                   l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
-                   metrics=merr, coarse_grid=cg.to_dict(),
-                   coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
-                   factor=autogrid.COARSE_FACTOR, coarse_dt=cdt,
-                   rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
-                        "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
-                        "SPLITTING_FACTOR * delta * dt, plus the solver bound residual x relaxation periods of both "
-                        "solves, plus DIFFUSION_L1_FACTOR * |r| (the numerical diffusion's temperature error)")
+    if refined:
+        choice.why["refined"] = refined
+        choice.why["reason"] = (choice.why.get("reason", "") + f"; refined once: the error estimate on "
+                                f"{refined[0]['grid']['n_theta']}x{refined[0]['grid']['n_phi']} was L1 "
+                                f"{refined[0]['l1']:.3g}")
     neg = float(-np.minimum(a["pdf"], 0).sum() / np.abs(a["pdf"]).sum())
     extra_un = []
     if est is not None and est["coarse_status"] != "ok":
         extra_un.append(f"the coarse error-estimate solve is {est['coarse_status']}")
     edge = max([_edge_mass(a["pdf_mean"])] + [_edge_mass(q) for q in a["phases"]])   # the worst phase
     extra_wa = [f"{edge:.2g} of the mass in the outermost 2 cells of the box"] if edge > 1e-3 else []
+    if pilot is not None and pilot["still_at_edge"]:
+        extra_wa.append(f"the pilot's PDF still reaches the box edge ({', '.join(pilot['still_at_edge'])}) after "
+                        f"{len(pilot['growths'])} growths of the box: its tail may be cut; widen --theta-range/--phi-range")
     if edge > trust.MASS_UNRELIABLE:
         extra_un.append(f"{edge:.2g} of the mass in the outermost 2 cells: the box cuts the PDF")
         extra_wa = []
