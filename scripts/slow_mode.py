@@ -91,6 +91,25 @@ def main(argv=None):
         y /= y.sum()
         print(f"{name}: coarse eigenvalues {ev[0]:.6f}, {ev[1]:.6f} (decay {1 - ev[1] / ev[0]:.2e} per period); one "
               f"coarse correction takes the L1 error from {np.abs(e).sum():.4f} to {np.abs(y - ps).sum():.4f}")
+    # the same hats uniform in u times (1, T, T²), T the standardised Θ: a Galerkin correction on general functions
+    k, t = agg.hat_weights(H, E)
+    hats = [np.where(k == J, 1.0 - t, 0.0) + np.where(k + 1 == J, t, 0.0) for J in range(len(E))]
+    th = g.mesh()[0]
+    T = (th - th.mean()) / th.std()
+    funcs = [h * T**j for h in hats for j in range(3)]
+    A = np.zeros((len(funcs), len(funcs)))
+    for J, f in enumerate(funcs):
+        z = op.period(kept["x"] * f)
+        A[:, J] = [np.sum(fi * z) for fi in funcs]
+    B = np.array([[np.sum(fi * fj * kept["x"]) for fj in funcs] for fi in funcs])
+    mu = px.sum() / x.sum()
+    r_c = np.array([np.sum(fi * (px / x.sum() - mu * x / x.sum())) for fi in funcs])
+    one = np.array([1.0 if j == 0 else 0.0 for _ in hats for j in range(3)])     # the hats sum to 1
+    gc = agg.coarse_defect(A, B, r_c, agg.coarse_dominant(A, B), one)
+    y = px * (1 + sum(c * f for c, f in zip(gc, funcs)))
+    y /= y.sum()
+    print(f"12 hats uniform in u times (1, T, T^2), T the standardised theta ({len(funcs)} functions): one coarse "
+          f"correction takes the L1 error from {np.abs(e).sum():.4f} to {np.abs(y - ps).sum():.4f}")
 
 
 BANDS = ((0, 4), (4, 5), (5, 10), (10, np.inf))

@@ -260,14 +260,20 @@ def coarse_dominant(A, B) -> float:
     return float(np.max(w.real)) if w.size else 1.0
 
 
-def coarse_defect(A, B, r, mu):
+def coarse_defect(A, B, r, mu, one=None):
     """Coarse correction g of the defect-correction cycle: (A − μB) g = −r with Σ_I (B g)_I = 0 (bordered, least
     squares). r is the restricted residual Σ_i φ_I(H_i)(P x − μ x)_i; the border removes the multiple of the coarse
     fixed point (a rescaling of x, which normalisation undoes anyway). r = 0 gives g = 0: the fine fixed point is a
-    fixed point of the cycle whatever A and B are (consistency), so A and B may be those of an earlier iterate."""
+    fixed point of the cycle whatever A and B are (consistency), so A and B may be those of an earlier iterate.
+    ``one``: the coefficients of the constant function in the coarse functions (default all ones, as for hats,
+    which sum to 1)."""
     n = A.shape[0]
-    one = B @ np.ones(n)
-    M = np.block([[A - mu * B, one[:, None]], [B.sum(axis=0)[None, :], np.zeros((1, 1))]])
+    if one is None:
+        col, row = B @ np.ones(n), B.sum(axis=0)
+    else:
+        c = np.asarray(one, dtype=float)
+        col, row = B @ c, c @ B
+    M = np.block([[A - mu * B, col[:, None]], [row[None, :], np.zeros((1, 1))]])
     sol = np.linalg.lstsq(M, np.concatenate([-np.asarray(r, dtype=float), [0.0]]), rcond=None)[0]
     return sol[:n]
 

@@ -184,6 +184,43 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
     return _corrected(r, params, grid, dt)
 
 
+def _error_estimate(params, grid, dt, a, m, *, interp, flow, arnoldi_tol, arch, cache, method, checkpoint, resume,
+                    say):
+    """The error estimate of a stationary solve (arrays ``a``, meta ``m``): a second solve on the same box and Δt
+    with COARSE_FACTOR × the cells per axis, warm-started from the fine one (``rule`` in the returned dict)."""
+    cg = autogrid.coarse_of(grid)
+    cdt = coarse_dt(dt)
+    say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
+    c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
+    coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
+                    checkpoint=checkpoint, resume=resume)
+    ca, cm = coarse.arrays, coarse.meta
+    from taichi_gear.analysis.metrics import landscape_metrics
+    stride = int(round(cdt / dt))
+    fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
+    mf = landscape_metrics(fine_mean, grid.theta, grid.phi, params.beta, params.kappa)
+    q = prolong(ca["pdf_mean"], cg, grid)
+    l1_res = _l1(fine_mean, q, grid)
+    split = SPLITTING_FACTOR * params.delta * dt
+    merr = metric_errors(mf, cm["metrics"])
+    solver = _solver_bound(m, params.delta) + _solver_bound(cm, params.delta)
+    diffusion = _diffusion_bound(m)
+    for k in ("mass_upper", "mass_lower", "mass_free"):
+        if k in merr:
+            merr[k] += 0.5 * (split + solver + diffusion)   # a probability moves by at most half the L1 distance
+    est = dict(l1=l1_res + split + solver + diffusion, l1_resolution=l1_res, splitting=split, solver=solver,
+               diffusion=diffusion, diffusion_r=m["diagnostics"].get("r"),
+               l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
+               metrics=merr, coarse_grid=cg.to_dict(),
+               coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
+               factor=autogrid.COARSE_FACTOR, coarse_dt=cdt,
+               rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
+                    "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
+                    "SPLITTING_FACTOR * delta * dt, plus the solver bound residual x relaxation periods of both "
+                    "solves, plus DIFFUSION_L1_FACTOR * |r| (the numerical diffusion's temperature error)")
+    return est
+
+
 def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
                            flow="exact", init=None, arnoldi_tol=None, tol=trust.DEFAULT_TOL, estimate=True,
                            n_sigma=None, max_nodes=autogrid.MAX_NODES_STATIONARY, out_dir=None,
@@ -291,36 +328,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         a, m = fine.arrays, fine.meta
         est = None
         if estimate and params.lam > 0:
-            cg = autogrid.coarse_of(grid)
-            cdt = coarse_dt(dt)
-            say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
-            c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
-            coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
-                            checkpoint=ck("coarse" + tag), resume=resume)
-            ca, cm = coarse.arrays, coarse.meta
-            from taichi_gear.analysis.metrics import landscape_metrics
-            stride = int(round(cdt / dt))
-            fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
-            mf = landscape_metrics(fine_mean, grid.theta, grid.phi, params.beta, params.kappa)
-            q = prolong(ca["pdf_mean"], cg, grid)
-            l1_res = _l1(fine_mean, q, grid)
-            split = SPLITTING_FACTOR * params.delta * dt
-            merr = metric_errors(mf, cm["metrics"])
-            solver = _solver_bound(m, params.delta) + _solver_bound(cm, params.delta)
-            diffusion = _diffusion_bound(m)
-            for k in ("mass_upper", "mass_lower", "mass_free"):
-                if k in merr:
-                    merr[k] += 0.5 * (split + solver + diffusion)   # a probability moves by at most half the L1 distance
-            est = dict(l1=l1_res + split + solver + diffusion, l1_resolution=l1_res, splitting=split, solver=solver,
-                       diffusion=diffusion, diffusion_r=m["diagnostics"].get("r"),
-                       l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
-                       metrics=merr, coarse_grid=cg.to_dict(),
-                       coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
-                       factor=autogrid.COARSE_FACTOR, coarse_dt=cdt,
-                       rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
-                            "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
-                            "SPLITTING_FACTOR * delta * dt, plus the solver bound residual x relaxation periods of both "
-                            "solves, plus DIFFUSION_L1_FACTOR * |r| (the numerical diffusion's temperature error)")
+            est = _error_estimate(params, grid, dt, a, m, interp=interp, flow=flow, arnoldi_tol=arnoldi_tol, arch=arch,
+                                  cache=cache, method=method, checkpoint=ck("coarse" + tag), resume=resume, say=say)
         nxt = autogrid.refine_of(grid)
         if (est is None or est["l1"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES or not explicit_ok
                 or nxt.n_theta * nxt.n_phi > max_nodes):
