@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["unperturbed_energy", "energy_nodes", "hat_weights", "coarse_operators", "coarse_vector",
-           "solve_twolevel", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
+           "solve_twolevel", "extend_coarse", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
            "MAX_APPLICATIONS", "CHECKPOINT_NAME"]
 
 N_HATS = 12                 # coarse functions of H (one application of P each per cycle)
@@ -64,6 +64,11 @@ RESTART_GROWTH = 10.0       # Anderson history is dropped when the residual grow
 STALL_APPLICATIONS = 160    # the coarse operator is rebuilt when the best residual has not fallen by STALL_FACTOR
                             # in this many applications (Table 1, 256x128: plateaus of 60 before it falls again)
 STALL_FACTOR = 0.9
+KEEP_RESIDUAL = 2e-5        # the iterate at which the residual first falls below this is kept: minus the fixed
+                            # point it is the solve's slow error (``slow``), a deflation vector for the next solve on
+                            # a finer grid. Table 1, 343x147 deflated by its 172x74 pilot's: 560 -> 437 applications
+                            # from the Boltzmann start, 488 -> 397 from the pilot's fixed point (kept at 1e-4: 481 /
+                            # 413; 1e-5: 421 / 393; 3e-6: 517 / 445)
 GRAM_RCOND = 1e-13          # Anderson: relative cut of the Gram matrix's pseudo-inverse (singular values of ΔF ~3e-7)
 
 
@@ -126,6 +131,25 @@ def coarse_operators(apply, x, k, t, n):
     np.add.at(B, (kf, kf + 1), xf * tf * (1 - tf))
     np.add.at(B, (kf + 1, kf), xf * tf * (1 - tf))
     return A, B, images, images.sum(axis=0)
+
+
+def extend_coarse(A, B, images, x, k, t, D, apply):
+    """The coarse operators with extra trial and test vectors D (m, ...) beside the n hats (deflation vectors, e.g. a
+    slow mode found on a coarser grid): Galerkin blocks Σ d_i P(x φ_J), Σ φ_I P d_j, Σ d_i P d_j and their B
+    counterparts. ``images`` are the P(x φ_J) of ``coarse_operators``; m more applications of P."""
+    n, m = A.shape[0], len(D)
+    Df = np.asarray(D, dtype=float).reshape(m, -1)
+    PD = np.array([apply(d) for d in np.asarray(D, dtype=float)]).reshape(m, -1)
+    Ae, Be = np.zeros((n + m, n + m)), np.zeros((n + m, n + m))
+    Ae[:n, :n], Be[:n, :n] = A, B
+    for i in range(m):
+        Ae[:n, n + i] = restrict_to_hats(PD[i], k, t, n)
+        Be[:n, n + i] = restrict_to_hats(Df[i], k, t, n)
+        Be[n + i, :n] = restrict_to_hats(Df[i] * np.ravel(x), k, t, n)
+    Ae[n:, :n] = np.einsum("ij,kj->ik", Df, np.asarray(images).reshape(n, -1))
+    Ae[n:, n:] = np.einsum("ij,kj->ik", Df, PD)
+    Be[n:, n:] = np.einsum("ij,kj->ik", Df, Df)
+    return Ae, Be
 
 
 def coarse_vector(A, B, mu_est):
@@ -280,7 +304,8 @@ def coarse_defect(A, B, r, mu, one=None):
 
 def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth=SMOOTH_PERIODS,
                    anderson=ANDERSON_MEMORY, pre_smooth=PRE_SMOOTH_PERIODS, max_applications=MAX_APPLICATIONS,
-                   progress=True, checkpoint=None, resume=False, fingerprint="", label="stationary") -> dict:
+                   progress=True, checkpoint=None, resume=False, fingerprint="", label="stationary", extra=None,
+                   keep_at=KEEP_RESIDUAL) -> dict:
     """Fixed point p = P p / Σ(P p)w of a one-period operator by two-level cycles on shells of H (module docstring).
 
     Parameters
@@ -296,12 +321,16 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     progress : a line on stderr at most every ``PROGRESS_SECONDS`` (cycle, applications, residual, ETA)
     checkpoint : path of the solver-state file (``CHECKPOINT_NAME`` in a run directory) or None
     resume : continue from ``checkpoint`` when it exists (same fingerprint)
+    extra : deflation vectors (m, ...) added to the coarse space as trial and test vectors (``extend_coarse``), e.g.
+        the ``slow`` of a solve on a coarser grid prolonged to this one; m more applications of P per build
+    keep_at : the iterate where the residual first falls below this is kept (None: not kept)
 
     Returns
     -------
     dict: p, residual, applications, cycles, mu (mass ratio Σ P p/Σ p per period), mu_coarse, mu2_coarse (next
     coarse eigenvalue: the slowest energy transient), history (applications, residual) per cycle, wall_s,
-    status ('ok' or 'not-converged'), message, resumed (bool), energy_nodes, coarse_builds.
+    status ('ok' or 'not-converged'), message, resumed (bool), energy_nodes, coarse_builds, slow (the kept iterate
+    minus the returned fixed point, both normalised, scaled to Σ|slow|w = 1; None when none was kept).
     """
     t0 = time.perf_counter()
     w = weights
@@ -319,7 +348,14 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     notes = []
     A = B = None
     acc = _Anderson(max(min(int(anderson), int(ANDERSON_BYTES // (32 * x.size))), min(int(anderson), 10)))
+    if extra is not None and len(extra):
+        # a deflation vector carries no mass: its component along the start (≈ the fixed point) is removed. A slow
+        # error prolonged from another box had 7e-4 of its |mass| left and made the solve take 1369 applications
+        # instead of 572 (it is nearly the dominant eigenvector)
+        x0 = x / np.sum(x)
+        extra = np.array([d - np.sum(d) * x0 for d in np.asarray(extra, dtype=float)])
     ck_path = Path(checkpoint) if checkpoint is not None else None
+    kept0 = None
     if resume and ck_path is not None and ck_path.exists():
         with np.load(ck_path, allow_pickle=False) as f:
             ck = {k: f[k] for k in f.files}
@@ -337,6 +373,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         notes = [str(v) for v in ck["notes"]]
         acc.X = [v.ravel().copy() for v in ck["anderson_x"]]
         acc.F = [v.ravel().copy() for v in ck["anderson_f"]]
+        kept0 = ck["kept"].copy() if "kept" in ck and ck["kept"].size else None
         resumed = True
     else:
         x /= np.sum(x * w)
@@ -356,6 +393,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         _, mu_c, mu2_c = coarse_vector(A, B, 1.0)
         shift = coarse_dominant(A, B)
     best = (np.inf, x)
+    kept = kept0 if resumed else None
     build_at = len(hist)         # the cycle from which the stall test counts (reset by a rebuild)
 
     def save():
@@ -369,7 +407,8 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                         anderson_x=np.array(acc.X).reshape(len(acc.X), *x.shape),
                         anderson_f=np.array(acc.F).reshape(len(acc.F), *x.shape), coarse_on=np.array(coarse_on),
                         coarse_builds=np.array(builds), coarse_A=A if A is not None else np.zeros(0),
-                        coarse_B=B if B is not None else np.zeros(0), notes=np.array(notes, dtype=str))
+                        coarse_B=B if B is not None else np.zeros(0), notes=np.array(notes, dtype=str),
+                        kept=kept if kept is not None else np.zeros(0))
 
     status, message = "not-converged", ""
     while True:
@@ -379,8 +418,12 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                        f"(tol {tol:g})")
             break
         if build:
-            A, B, _, px = coarse_operators(apply, x, k, t, n)
+            A, B, images, px = coarse_operators(apply, x, k, t, n)
             napp += n
+            if extra is not None and len(extra):
+                A, B = extend_coarse(A, B, images, x, k, t, extra, apply)
+                napp += len(extra)
+            del images
             builds += 1
             _, mu_c, mu2_c = coarse_vector(A, B, float(np.sum(px * w) / np.sum(x * w)))
             shift = coarse_dominant(A, B)
@@ -392,6 +435,8 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         mu = spx / sx
         res = float(np.abs(px / spx - x / sx).sum() / np.abs(x / sx).sum())
         hist.append((napp, res))
+        if keep_at is not None and kept is None and res < keep_at:
+            kept = x / np.sum(x * w)
         if res < best[0]:
             best = (res, x.copy())
         now = time.perf_counter()
@@ -424,8 +469,16 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             break
         y = px / spx
         if coarse_on and A is not None:
-            g = coarse_defect(A, B, restrict_to_hats(px / sx - mu * x / sx, k, t, n), shift)
-            y = y * (1.0 + hat_expand(g, k, t))
+            rr = px / sx - mu * x / sx
+            rc = restrict_to_hats(rr, k, t, n)
+            if A.shape[0] > n:          # extra vectors: their test sums, additive correction
+                Df = np.asarray(extra, dtype=float).reshape(A.shape[0] - n, -1)
+                rc = np.concatenate([rc, Df @ rr.ravel()])
+                g = coarse_defect(A, B, rc, shift, np.r_[np.ones(n), np.zeros(A.shape[0] - n)])
+                y = y * (1.0 + hat_expand(g[:n], k, t)) + (g[n:] @ Df).reshape(y.shape)
+            else:
+                g = coarse_defect(A, B, rc, shift)
+                y = y * (1.0 + hat_expand(g, k, t))
         y /= np.sum(y * w)
         for _ in range(int(smooth) - 1):
             y = apply(y)
@@ -449,7 +502,16 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     return dict(p=x / np.sum(x * w), residual=res, applications=napp, cycles=cycles, mu=complex(mu),
                 mu_coarse=complex(mu_c), mu2_coarse=mu2_c, history=np.array(hist, dtype=float).reshape(-1, 2),
                 wall_s=wall_before + time.perf_counter() - t0, status=status, message=message, resumed=resumed,
-                energy_nodes=E, coarse_builds=builds)
+                energy_nodes=E, coarse_builds=builds, slow=_slow(kept, x / np.sum(x * w), w))
+
+
+def _slow(kept, p, w):
+    """kept − p scaled to Σ|·|w = 1 (None without a kept iterate or when it is the fixed point itself)."""
+    if kept is None:
+        return None
+    d = kept - p
+    s = float(np.sum(np.abs(d) * w))
+    return d / s if s > 0 and np.isfinite(s) else None
 
 
 def boltzmann_start(grid, params) -> np.ndarray:

@@ -170,8 +170,20 @@ def coarse_dt(dt: float) -> float:
 
 
 def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=None, progress=False,
-           checkpoint=None, resume=False):
+           checkpoint=None, resume=False, slow_from=None):
+    """One stationary solve with the half-noise correction. ``slow_from`` = (RunResult, its Grid) of an earlier solve
+    on the same box: its slow error (``arrays["slow_mode"]``), prolonged to ``grid``, deflates this one (two-level
+    solver only; ignored for another box)."""
     from taichi_gear.density.stationary import run_stationary
+    extra = None
+    src = None if slow_from is None else slow_from[1]
+    same_box = src is not None and (src.theta_min, src.theta_max, src.phi_min, src.phi_max) == \
+        (grid.theta_min, grid.theta_max, grid.phi_min, grid.phi_max)
+    if same_box and slow_from[0].arrays.get("slow_mode") is not None and method != "arnoldi":
+        # only from a solve on the same box: the pilot's (another box) made Table 1's 419x169 solve take 1369
+        # applications instead of 572; on the same box the refined solve took 389 instead of 420 and its estimate
+        # solve 193 instead of 436
+        extra = [prolong(slow_from[0].arrays["slow_mode"], src, grid)]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         p0 = init if init is not None else _start_vector(params, grid)
@@ -179,21 +191,32 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
             from taichi_gear.initial import default_init
             p0 = default_init(params).pdf(grid)
         r = run_stationary(params, grid, dt=dt, interp=interp, flow=flow, init=p0, arch=arch, cache=cache,
-                           tol=arnoldi_tol, method=method, progress=progress, checkpoint=checkpoint, resume=resume)
+                           tol=arnoldi_tol, method=method, progress=progress, checkpoint=checkpoint, resume=resume,
+                           extra=extra)
+    r.meta["deflated"] = extra is not None
     r.meta["warnings"] = [str(w.message) for w in caught]
     return _corrected(r, params, grid, dt)
 
 
-def _error_estimate(params, grid, dt, a, m, *, interp, flow, arnoldi_tol, arch, cache, method, checkpoint, resume,
+def _stage(name, grid, r) -> dict:
+    """What one solve of ``run_stationary_checked`` cost, for meta['stages']."""
+    m = r.meta
+    return dict(stage=name, grid=[grid.n_theta, grid.n_phi], applications=int(m["applications"]),
+                wall_s=float(m["timings"]["wall_s"]), deflated=bool(m.get("deflated", False)), status=m["status"])
+
+
+def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, cache, method, checkpoint, resume,
                     say):
     """The error estimate of a stationary solve (arrays ``a``, meta ``m``): a second solve on the same box and Δt
-    with COARSE_FACTOR × the cells per axis, warm-started from the fine one (``rule`` in the returned dict)."""
+    with COARSE_FACTOR × the cells per axis, warm-started and deflated from the fine one (``rule`` in the returned
+    dict)."""
+    a, m = fine.arrays, fine.meta
     cg = autogrid.coarse_of(grid)
     cdt = coarse_dt(dt)
     say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
     c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
     coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
-                    checkpoint=checkpoint, resume=resume)
+                    checkpoint=checkpoint, resume=resume, slow_from=(fine, grid) if cdt == dt else None)
     ca, cm = coarse.arrays, coarse.meta
     from taichi_gear.analysis.metrics import landscape_metrics
     stride = int(round(cdt / dt))
@@ -213,7 +236,7 @@ def _error_estimate(params, grid, dt, a, m, *, interp, flow, arnoldi_tol, arch, 
                l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
                metrics=merr, coarse_grid=cg.to_dict(),
                coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
-               factor=autogrid.COARSE_FACTOR, coarse_dt=cdt,
+               factor=autogrid.COARSE_FACTOR, coarse_dt=cdt, stage=_stage("error estimate", cg, coarse),
                rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
                     "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
                     "SPLITTING_FACTOR * delta * dt, plus the solver bound residual x relaxation periods of both "
@@ -270,6 +293,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
                                         phi_range=phi_range, shape=shape)
     dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
     pilot = None
+    stages = []      # every solve: what it cost (meta["stages"])
     if (params.eps > 0 or params.time_varying) and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
         # refit the support from a coarse pilot solve on the widened ε = 0 box (half the cells per axis); a side the
         # pilot's PDF reaches grows (BOX_GROWTH) and the pilot is solved again, at most MAX_BOX_GROWTHS times
@@ -281,6 +305,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             pr = _solve(params, pg, dt, interp, flow, None, ptol, arch, cache, method=method,
                         checkpoint=ck("pilot" if not growths else f"pilot{len(growths)}"), resume=resume)
             pilot_wall += pr.meta["timings"]["wall_s"]
+            stages.append(_stage("pilot", pg, pr))
             tr2, pr2 = autogrid.refit_box(pr.arrays["pdf_mean"], pg)
             at = dict(theta_lo=theta_range is None and tr2[0] <= pg.theta_min + EDGE_CELLS * pg.dtheta,
                       theta_hi=theta_range is None and tr2[1] >= pg.theta_max - EDGE_CELLS * pg.dtheta,
@@ -320,16 +345,19 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         init = _warm_start(pr.arrays["pdf"], pg, grid)       # the pilot's fixed point: fewer solver periods
     refined = []
     explicit_ok = shape is None          # only an automatic grid is refined
+    deflate = (pr, pg) if pilot is not None else None   # the pilot's slow error deflates the fine solve
     while True:
         tag = f"{len(refined)}" if refined else ""
         say(f"solving on {grid.n_theta}x{grid.n_phi}, dt {dt:g}")
         fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=method,
-                      checkpoint=ck("fine" + tag), resume=resume)
+                      checkpoint=ck("fine" + tag), resume=resume, slow_from=deflate)
         a, m = fine.arrays, fine.meta
+        stages.append(_stage("fine", grid, fine))
         est = None
         if estimate and params.lam > 0:
-            est = _error_estimate(params, grid, dt, a, m, interp=interp, flow=flow, arnoldi_tol=arnoldi_tol, arch=arch,
+            est = _error_estimate(params, grid, dt, fine, interp=interp, flow=flow, arnoldi_tol=arnoldi_tol, arch=arch,
                                   cache=cache, method=method, checkpoint=ck("coarse" + tag), resume=resume, say=say)
+            stages.append(est.pop("stage"))
         nxt = autogrid.refine_of(grid)
         if (est is None or est["l1"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES or not explicit_ok
                 or nxt.n_theta * nxt.n_phi > max_nodes):
@@ -339,8 +367,10 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         say(f"error estimate L1 {est['l1']:.3g} > {REFINE_ABOVE:g} x tol {tol:g}: refining to "
             f"{nxt.n_theta}x{nxt.n_phi} (the same box, {1 / autogrid.COARSE_FACTOR:.3g}x the cells per axis)")
         init = _warm_start(a["pdf"], grid, nxt)
+        deflate = (fine, grid)
         grid = nxt
     m["gear"] = _gear(params, grid, a, dt, interp, flow, arch, cache)
+    m["stages"] = stages
     if refined:
         choice.why["refined"] = refined
         choice.why["reason"] = (choice.why.get("reason", "") + f"; refined once: the error estimate on "
@@ -380,6 +410,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     m["timings"]["wall_total_s"] = time.perf_counter() - t0
     if resume:
         m["resumed"] = True
+    a.pop("slow_mode", None)                # a solver aid, not a result
     if out_dir is not None:
         from taichi_gear.io import save_result
         save_result(out_dir, a, m)

@@ -207,7 +207,7 @@ def negative_fraction(p) -> float:
 
 # ---- the PI operator ----------------------------------------------------------------------------
 def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, autonomous=False, method=DEFAULT_METHOD,
-                        progress=False, checkpoint=None, resume=False, fingerprint="") -> dict:
+                        progress=False, checkpoint=None, resume=False, fingerprint="", extra=None) -> dict:
     """Asymptotic periodic PDF of a ``pathint.PIOperator``: fixed point at phase 0, every phase, period mean.
 
     Parameters
@@ -223,6 +223,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     method : 'arnoldi' (restarted Arnoldi on P, ``dominant_eigenpair``) or 'twolevel' (energy-shell two-level
         cycles, ``aggregation.solve_twolevel``)
     progress : progress lines on stderr ('twolevel': residual and ETA per cycle; 'arnoldi': applications)
+    extra : 'twolevel' only: deflation vectors (m, Nθ, NΦ) for its coarse space (``aggregation.extend_coarse``)
     checkpoint, resume, fingerprint : solver-state file, continue from it, run fingerprint (both methods; the
         file layouts differ: ``aggregation.CHECKPOINT_NAME`` for 'twolevel', ``ARNOLDI_CHECKPOINT_NAME`` for
         'arnoldi')
@@ -266,6 +267,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
                                   maxiter=maxiter, progress=progress, checkpoint=ck, resume=resume,
                                   fingerprint=fingerprint)
 
+    slow = None
     if method == "twolevel":
         from taichi_gear.density import aggregation as agg
         if autonomous:
@@ -274,7 +276,9 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
             p0 = agg.boltzmann_start(g, op.params)
         r2 = agg.solve_twolevel(lambda x: op.period(x), np.asarray(p0, dtype=np.float64),
                                 agg.unperturbed_energy(g, op.params), weights=g.cell_area, tol=tol,
-                                progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint)
+                                progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint,
+                                extra=extra)
+        slow = r2["slow"]
         mu2 = r2["mu2_coarse"]
         mu1 = r2["mu_coarse"]
         relax1 = (-1.0 / np.log(abs(mu2) / abs(mu1))) if mu2 is not None and 0 < abs(mu2) < abs(mu1) else np.inf
@@ -343,12 +347,12 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
                 mu=mu, mu2=r.mu2, mass_defect=float(abs(mu) ** (1.0 / per) - 1.0), relaxation_periods=float(relax),
                 applications=r.applications, periods_applied=r.applications * per, wall_s=r.wall, status=status,
                 message=message, method=method_name, negative_fraction=neg, eigenvalues=r.eigenvalues,
-                leak_per_period=leak)
+                leak_per_period=leak, slow=slow)
 
 
 def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=None, out_dir=None,
                    arch=None, cache="auto", warm_periods=0, method=DEFAULT_METHOD, progress=True,
-                   resume=False, checkpoint=None):
+                   resume=False, checkpoint=None, extra=None):
     """Stationary periodic PDF on ``grid`` (``taichi-gear pi --stationary``), saved in the ``run_pi`` layout.
 
     Returns an ``io.RunResult`` (the solver's own status). Arrays: theta, phi, pdf (phase 0), pdf_mean (period
@@ -356,7 +360,9 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     residual, relaxation_periods; meta: params, grid, scheme, arch, applications, timings, landscape metrics,
     the numerical-diffusion diagnostic of the stationary PDF.
 
-    ``method`` picks the route of ``solve_pi_stationary``; ``init=None`` starts Arnoldi from the Fig. 6 PDF and the
+    ``extra``: deflation vectors on ``grid`` for the two-level solver; ``arrays["slow_mode"]`` of the result (when
+    the two-level solver kept one) is its slow error, prolonged as ``extra`` of a finer solve. ``method`` picks the
+    route of ``solve_pi_stationary``; ``init=None`` starts Arnoldi from the Fig. 6 PDF and the
     two-level solver from the ε = 0 Boltzmann PDF. The solver saves its state in ``checkpoint`` (default, when
     ``out_dir`` is given: ``out_dir/stationary_checkpoint.npz`` for 'twolevel', ``out_dir/arnoldi_checkpoint.npz``
     for 'arnoldi') and ``resume=True`` continues from it; a resumed solve gives the same bits.
@@ -401,7 +407,7 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
                               init=init_spec, warm_periods=int(warm_periods), tol=tol, method=method,
                               start=start), sort_keys=True)
     r = solve_pi_stationary(op, p0=p0, tol=tol, method=method, progress=progress, checkpoint=ck, resume=resume,
-                            fingerprint=fp)
+                            fingerprint=fp, extra=extra)
     wall = time.perf_counter() - t0
     th, ph = grid.theta, grid.phi
     mt, mp = marginals(r["pdf"], th, ph)
@@ -429,6 +435,8 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     from taichi_gear.io import RunResult, save_result
     if out_dir is not None:
         save_result(out_dir, arrays, meta)
+    if r["slow"] is not None:
+        arrays["slow_mode"] = r["slow"]      # the solver's slow error, to deflate a finer solve (not saved)
     return RunResult(status=r["status"], message=r["message"], arrays=arrays, meta=meta,
                      out_dir=None if out_dir is None else str(out_dir))
 

@@ -37,5 +37,9 @@ def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
     assert (g["theta_min"], g["phi_max"]) == (first["theta_min"], first["phi_max"])
     assert r.meta["error_estimate"]["coarse_grid"]["n_theta"] == round(g["n_theta"] * autogrid.COARSE_FACTOR)
     assert r.meta["error_estimate"]["l1_resolution"] < ref[0]["l1_resolution"]
+    names = [st["stage"] for st in r.meta["stages"]]
+    assert names.count("fine") == 2 and names.count("error estimate") == 2 and names[0] == "pilot"
+    assert r.meta["stages"][-2]["grid"] == [g["n_theta"], g["n_phi"]]
+    assert all(st["applications"] > 0 for st in r.meta["stages"])
     fixed = checked.run_stationary_checked(FORCED, shape=(first["n_theta"], first["n_phi"]), max_nodes=20000)
     assert "refined" not in fixed.meta["choice"]

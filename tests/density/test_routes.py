@@ -70,3 +70,22 @@ def test_linear_region_splitting_errors():
         assert abs(st[1, 1] / S[1, 1] - 1) < 0.02 * delta * dt
     assert sl.gaussian_l1(S, S) < 1e-10
     assert sl.gaussian_l1(1.1 * S, S) == pytest.approx(0.0698, abs=0.002)   # 2-D: 2·(…) for a 10 % scale
+
+
+def test_deflation_by_a_slow_vector_keeps_the_fixed_point(fast_op):
+    """A solve returns its slow error (the iterate kept at KEEP_RESIDUAL minus the fixed point: no mass, unit L1); a
+    second solve deflated by it (and by an arbitrary vector) reaches the same fixed point: the correction is
+    computed from the residual, so any extra coarse vector leaves the fixed points of P alone."""
+    from taichi_gear.density import aggregation as agg
+    g, p = fast_op.grid, fast_op.params
+    H = agg.unperturbed_energy(g, p)
+    kw = dict(weights=g.cell_area, tol=1e-10, progress=False)
+    r1 = agg.solve_twolevel(fast_op.period, agg.boltzmann_start(g, p), H, **kw)
+    d = r1["slow"]
+    assert d is not None and abs(float(np.sum(d) * g.cell_area)) < 1e-6
+    assert float(np.sum(np.abs(d)) * g.cell_area) == pytest.approx(1.0)
+    rng = np.random.default_rng(3)
+    for extra in ([d], [d, rng.standard_normal(d.shape)]):
+        r2 = agg.solve_twolevel(fast_op.period, agg.boltzmann_start(g, p), H, extra=extra, **kw)
+        assert r2["status"] == "ok"
+        assert np.abs(r2["p"] - r1["p"]).sum() / np.abs(r1["p"]).sum() < 1e-8
