@@ -206,17 +206,22 @@ def _stage(name, grid, r) -> dict:
 
 
 def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, cache, method, checkpoint, resume,
-                    say):
+                    say, reuse=None):
     """The error estimate of a stationary solve (arrays ``a``, meta ``m``): a second solve on the same box and Δt
     with COARSE_FACTOR × the cells per axis, warm-started and deflated from the fine one (``rule`` in the returned
     dict)."""
     a, m = fine.arrays, fine.meta
     cg = autogrid.coarse_of(grid)
     cdt = coarse_dt(dt)
-    say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
-    c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
-    coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
-                    checkpoint=checkpoint, resume=resume, slow_from=(fine, grid) if cdt == dt else None)
+    if reuse is not None and reuse[1] == cg and cdt == dt:
+        # a solve on exactly this grid and step exists (the fine solve before a refinement): it is the second solve
+        say(f"error estimate: the earlier solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
+        coarse = reuse[0]
+    else:
+        say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
+        c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
+        coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
+                        checkpoint=checkpoint, resume=resume, slow_from=(fine, grid) if cdt == dt else None)
     ca, cm = coarse.arrays, coarse.meta
     from taichi_gear.analysis.metrics import landscape_metrics
     stride = int(round(cdt / dt))
@@ -236,7 +241,8 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
                l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
                metrics=merr, coarse_grid=cg.to_dict(),
                coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
-               factor=autogrid.COARSE_FACTOR, coarse_dt=cdt, stage=_stage("error estimate", cg, coarse),
+               factor=autogrid.COARSE_FACTOR, coarse_dt=cdt, coarse_reused=coarse is (reuse or (None,))[0],
+               stage=None if coarse is (reuse or (None,))[0] else _stage("error estimate", cg, coarse),
                rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
                     "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
                     "SPLITTING_FACTOR * delta * dt, plus the solver bound residual x relaxation periods of both "
@@ -356,8 +362,11 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         est = None
         if estimate and params.lam > 0:
             est = _error_estimate(params, grid, dt, fine, interp=interp, flow=flow, arnoldi_tol=arnoldi_tol, arch=arch,
-                                  cache=cache, method=method, checkpoint=ck("coarse" + tag), resume=resume, say=say)
-            stages.append(est.pop("stage"))
+                                  cache=cache, method=method, checkpoint=ck("coarse" + tag), resume=resume, say=say,
+                                  reuse=deflate if refined else None)
+            st = est.pop("stage")
+            if st is not None:          # not for a reused solve
+                stages.append(st)
         nxt = autogrid.refine_of(grid)
         if (est is None or est["l1"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES or not explicit_ok
                 or nxt.n_theta * nxt.n_phi > max_nodes):

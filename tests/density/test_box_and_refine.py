@@ -38,8 +38,12 @@ def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
     assert r.meta["error_estimate"]["coarse_grid"]["n_theta"] == round(g["n_theta"] * autogrid.COARSE_FACTOR)
     assert r.meta["error_estimate"]["l1_resolution"] < ref[0]["l1_resolution"]
     names = [st["stage"] for st in r.meta["stages"]]
-    assert names.count("fine") == 2 and names.count("error estimate") == 2 and names[0] == "pilot"
-    assert r.meta["stages"][-2]["grid"] == [g["n_theta"], g["n_phi"]]
+    est = r.meta["error_estimate"]
+    # the refined grid's second solve is the first fine solve when coarse_of gives back its grid exactly
+    reused = est["coarse_grid"] == first
+    assert est["coarse_reused"] == reused
+    assert names.count("fine") == 2 and names.count("error estimate") == (1 if reused else 2) and names[0] == "pilot"
+    assert [st for st in r.meta["stages"] if st["stage"] == "fine"][-1]["grid"] == [g["n_theta"], g["n_phi"]]
     assert all(st["applications"] > 0 for st in r.meta["stages"])
     fixed = checked.run_stationary_checked(FORCED, shape=(first["n_theta"], first["n_phi"]), max_nodes=20000)
     assert "refined" not in fixed.meta["choice"]
