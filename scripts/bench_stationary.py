@@ -20,6 +20,8 @@ Routes (--routes):
   twolevel   the two-level energy-shell cycles from the Boltzmann start (the default solver, route 1)
   nested     twolevel on half the cells first, its fixed point prolonged as the start (coarse periods count at their
              node fraction)
+  nested-deflated  nested, and the half-cells solve's slow error (its iterate at residual 2e-5 minus its fixed
+             point, aggregation.KEEP_RESIDUAL) prolonged as a deflation vector of the fine solve's coarse space
   averaging  route 2, first-order stochastic averaging in energy: the ε = 0 Boltzmann PDF exp(−2δH/λ²) taken as the
              answer (0 applications; the forcing averages out at first order); its residual under P is measured
   corrected  route 4 as shipped: the twolevel fixed point with half a noise step removed
@@ -84,15 +86,18 @@ def _case(name, grid_shape, dt):
     raise SystemExit(f"unknown case {name!r}; allowed: table1, table1auto, eps0, quick, run")
 
 
-def _nested(p, g, dt, op, tol):
+def _nested(p, g, dt, op, tol, deflate=False):
     """Nested iteration: the two-level solve on half the cells per axis (same box), its fixed point prolonged
     (cubic B-splines) as the start of the two-level solve on the grid. Period-equivalents count the coarse periods
     at their node fraction of the fine grid's cost."""
     from taichi_gear.density.autogrid import coarse_of
     from taichi_gear.density.checked import _warm_start
+    from taichi_gear.density.prolong import prolong
     gc = coarse_of(g, 0.5)
     rc = solve_pi_stationary(PIOperator(p, gc, dt, "bspline", "exact"), method="twolevel", tol=tol, progress=True)
-    r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=_warm_start(rc["pdf"], gc, g), progress=True)
+    extra = [prolong(rc["slow"], gc, g)] if deflate and rc["slow"] is not None else None
+    r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=_warm_start(rc["pdf"], gc, g), progress=True,
+                            extra=extra)
     frac = gc.n_theta * gc.n_phi / (g.n_theta * g.n_phi)
     r["periods_applied"] = r["periods_applied"] + frac * rc["periods_applied"]
     return r
@@ -118,8 +123,8 @@ def _strang_apply(op):
 def _solve_route(route, p, g, dt, op, tol):
     from taichi_gear.density.aggregation import boltzmann_start
     from taichi_gear.density.checked import half_noise_correction
-    if route == "nested":
-        return _nested(p, g, dt, op, tol)
+    if route in ("nested", "nested-deflated"):
+        return _nested(p, g, dt, op, tol, deflate=route == "nested-deflated")
     if route == "averaging":
         x = boltzmann_start(g, p)
         x = x / (x.sum() * g.cell_area)

@@ -66,9 +66,9 @@ STALL_APPLICATIONS = 160    # the coarse operator is rebuilt when the best resid
 STALL_FACTOR = 0.9
 KEEP_RESIDUAL = 2e-5        # the iterate at which the residual first falls below this is kept: minus the fixed
                             # point it is the solve's slow error (``slow``), a deflation vector for the next solve on
-                            # a finer grid. Table 1, 343x147 deflated by its 172x74 pilot's: 560 -> 437 applications
-                            # from the Boltzmann start, 488 -> 397 from the pilot's fixed point (kept at 1e-4: 481 /
-                            # 413; 1e-5: 421 / 393; 3e-6: 517 / 445)
+                            # a finer grid on the same box. Table 1, 343x147 warm from its 172x74 half-cells solve:
+                            # 638 -> 543 period-equivalents (scripts/bench_stationary.py, nested-deflated); in
+                            # scratch runs kept at 1e-4 / 1e-5 / 3e-6 the fine solve took 413 / 393 / 445
 GRAM_RCOND = 1e-13          # Anderson: relative cut of the Gram matrix's pseudo-inverse (singular values of ΔF ~3e-7)
 
 
