@@ -349,10 +349,9 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     A = B = None
     acc = _Anderson(max(min(int(anderson), int(ANDERSON_BYTES // (32 * x.size))), min(int(anderson), 10)))
     if extra is not None and len(extra):
-        # a deflation vector carries no mass: its component along the start (≈ the fixed point) is removed. A slow
-        # error prolonged from another box had 7e-4 of its |mass| left and made the solve take 1369 applications
-        # instead of 572 (it is nearly the dominant eigenvector)
-        x0 = x / np.sum(x)
+        # a deflation vector carries no mass: its component along the start is removed (mass is a rescaling, which
+        # the border of coarse_defect handles; a prolonged slow error keeps some, 7e-4 of its |mass| from another box)
+        x0 = np.asarray(p0, dtype=np.float64) / np.sum(p0)
         extra = np.array([d - np.sum(d) * x0 for d in np.asarray(extra, dtype=float)])
     ck_path = Path(checkpoint) if checkpoint is not None else None
     kept0 = None
