@@ -32,8 +32,7 @@ DEFAULT_CHECKPOINT_EVERY = 50
 STATIONARY_ONLY = ("--relax", "--window")
 NOT_STATIONARY = (("--periods", "periods"), ("--init", "init"), ("--snapshots", "snapshots"),
                   ("--mean-periods", "mean_periods"), ("--mean-phases", "mean_phases"), ("--theta-range", "theta_range"),
-                  ("--phi-range", "phi_range"), ("--flow", "flow"), ("--stepper", "stepper"),
-                  ("--normal", "normal"))
+                  ("--phi-range", "phi_range"), ("--flow", "flow"), ("--stepper", "stepper"))
 
 
 def _times(text):
@@ -104,7 +103,7 @@ def _run_stationary(args, params) -> int:
                                 relax_periods=args.relax, window_periods=args.window, seed=args.seed,
                                 batches=args.batches, grid=grid, out_dir=args.out,
                                 checkpoint_every=args.checkpoint_every, resume=args.resume, progress=not args.quiet,
-                                arch=args.arch)
+                                arch=args.arch, normal=args.normal)
     s = res.meta["stationary_mc"]
     for i, q in enumerate(s["per_start"]):
         print(f"mc: start {i} ({q['start']}): P(theta > beta) {q['p_upper']:.4f} ± {q['p_upper_se']:.4f}, "

@@ -90,7 +90,7 @@ def _mass_above(pdf, grid: Grid, level: float) -> float:
 def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | None = None, relax_periods=None,
                       window_periods=None, seed: int = 0, batches: int = 8, starts=STARTS, grid: Grid | None = None,
                       period_mean: bool = False, out_dir=None, checkpoint_every=None, resume: bool = False,
-                      progress: bool = True, arch=None):
+                      progress: bool = True, arch=None, normal=None):
     """Stationary MC estimate of P(Θ > β) at phase 0 (and of the lower contact): one run per start, batch errors.
 
     Parameters
@@ -101,8 +101,9 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
         Paths per start.
     dt : float or None
         Step (None: DEFAULT_DT, or DEFAULT_DT_KT with a time-varying stiffness).
-    seed, batches, checkpoint_every, resume, progress, arch
-        As ``ensemble.montecarlo.run_mc`` (batches >= 4 for an error estimate).
+    seed, batches, checkpoint_every, resume, progress, arch, normal
+        As ``ensemble.montecarlo.run_mc`` (batches >= 4 for an error estimate; normal None: its default generator,
+        'icdf' reproduces runs made before the ziggurat became the default).
     relax_periods, window_periods : int or None
         Relaxation before and averaging window after (None: RELAX_E_FOLDS/δ and WINDOW_E_FOLDS/δ, rounded up).
     starts : sequence
@@ -150,7 +151,8 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
         r = run_mc(params, g, dt=dt, periods=relax + window, paths=paths, seed=seed + i, init=ini,
                    mean_periods=window, mean_phases=None if period_mean else 1, batches=batches,
                    out_dir=None if out_dir is None else Path(out_dir) / str(i), checkpoint_every=checkpoint_every,
-                   resume=resume, progress=progress, arch=arch, snapshot_times=[0, relax + window])
+                   resume=resume, progress=progress, arch=arch, snapshot_times=[0, relax + window],
+                   **({} if normal is None else dict(normal=normal)))
         runs.append(r.message)
         pb = r.arrays["pdf_mean_batches"]
         up = np.array([_mass_above(b, g, params.beta) for b in pb])

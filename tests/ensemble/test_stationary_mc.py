@@ -89,3 +89,20 @@ def test_stationary_mc_resume_is_identical(ti_cpu, tmp_path, monkeypatch):
     assert "resumed from period 10" in b["run_messages"][1] and "resumed from period 30" in b["run_messages"][0]
     assert a["p_upper"] == b["p_upper"] and a["per_start"] == b["per_start"]
     assert np.array_equal(straight.arrays["pdf_mean"], resumed.arrays["pdf_mean"])
+
+
+def test_cli_mc_stationary_takes_the_normal_generator(ti_cpu, tmp_path, capsys):
+    """``mc --stationary --normal icdf|ziggurat``: every start's run uses and records the generator asked for, and
+    both runs bracket the stationary value (status ok: their starts agree)."""
+    import json
+    from taichi_gear import cli
+    base = ["mc", "--set", "eps=0", "--set", "delta=0.1", "--set", "lam=0.05", "--paths", "1000", "--quiet",
+            "--grid", "64x48", "--stationary"]
+    vals = {}
+    for normal in ("icdf", "ziggurat"):
+        out = tmp_path / normal
+        assert cli.main(base + ["--normal", normal, "--out", str(out)]) == 0
+        for i in (0, 1):
+            assert json.loads((out / str(i) / "meta.json").read_text())["normal"] == normal
+        vals[normal] = capsys.readouterr().out
+    assert all("mc: ok: stationary MC" in v for v in vals.values())
