@@ -348,11 +348,13 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     notes = []
     A = B = None
     acc = _Anderson(max(min(int(anderson), int(ANDERSON_BYTES // (32 * x.size))), min(int(anderson), 10)))
+    Df = np.zeros((0, x.size))          # deflation vectors, flattened rows
     if extra is not None and len(extra):
         # a deflation vector carries no mass: its component along the start is removed (mass is a rescaling, which
         # the border of coarse_defect handles; a prolonged slow error keeps some, 7e-4 of its |mass| from another box)
         x0 = np.asarray(p0, dtype=np.float64) / np.sum(p0)
         extra = np.array([d - np.sum(d) * x0 for d in np.asarray(extra, dtype=float)])
+        Df = extra.reshape(len(extra), -1)
     ck_path = Path(checkpoint) if checkpoint is not None else None
     kept0 = None
     if resume and ck_path is not None and ck_path.exists():
@@ -369,6 +371,11 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         builds = int(ck["coarse_builds"])
         if ck["coarse_A"].size:
             A, B = ck["coarse_A"].copy(), ck["coarse_B"].copy()
+            if A.shape[0] != len(ck["energy_nodes"]) + len(Df):
+                from taichi_gear.params import ParamError
+                raise ParamError(f"`resume`: the stationary checkpoint {ck_path} was written with "
+                                 f"{A.shape[0] - len(ck['energy_nodes'])} deflation vectors, this solve has "
+                                 f"{len(Df)}; allowed: the same `extra` as that run")
         notes = [str(v) for v in ck["notes"]]
         acc.X = [v.ravel().copy() for v in ck["anderson_x"]]
         acc.F = [v.ravel().copy() for v in ck["anderson_f"]]
@@ -419,9 +426,9 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         if build:
             A, B, images, px = coarse_operators(apply, x, k, t, n)
             napp += n
-            if extra is not None and len(extra):
+            if len(Df):
                 A, B = extend_coarse(A, B, images, x, k, t, extra, apply)
-                napp += len(extra)
+                napp += len(Df)
             del images
             builds += 1
             _, mu_c, mu2_c = coarse_vector(A, B, float(np.sum(px * w) / np.sum(x * w)))
@@ -470,10 +477,9 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         if coarse_on and A is not None:
             rr = px / sx - mu * x / sx
             rc = restrict_to_hats(rr, k, t, n)
-            if A.shape[0] > n:          # extra vectors: their test sums, additive correction
-                Df = np.asarray(extra, dtype=float).reshape(A.shape[0] - n, -1)
+            if len(Df):                 # deflation vectors: their test sums, additive correction
                 rc = np.concatenate([rc, Df @ rr.ravel()])
-                g = coarse_defect(A, B, rc, shift, np.r_[np.ones(n), np.zeros(A.shape[0] - n)])
+                g = coarse_defect(A, B, rc, shift, np.r_[np.ones(n), np.zeros(len(Df))])
                 y = y * (1.0 + hat_expand(g[:n], k, t)) + (g[n:] @ Df).reshape(y.shape)
             else:
                 g = coarse_defect(A, B, rc, shift)

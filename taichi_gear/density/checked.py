@@ -181,8 +181,8 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
         (grid.theta_min, grid.theta_max, grid.phi_min, grid.phi_max)
     if same_box and slow_from[0].arrays.get("slow_mode") is not None and method != "arnoldi":
         # only from a solve on the same box: the pilot's (another box) made Table 1's 419x169 solve take 1369
-        # applications instead of 572; on the same box the refined solve took 389 instead of 420 and its estimate
-        # solve 193 instead of 436
+        # applications instead of 572; on the same box the refined solve took 409 instead of 420 and its estimate
+        # solve 217 instead of 436 (that solve is now a reuse)
         extra = [prolong(slow_from[0].arrays["slow_mode"], src, grid)]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -281,7 +281,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     """
     from taichi_gear.initial import GaussInit
     from taichi_gear.density.pathint import steps_per_period
-    from taichi_gear.density.stationary import DEFAULT_METHOD
+    from taichi_gear.density.stationary import DEFAULT_METHOD, negative_fraction
     method = DEFAULT_METHOD if method is None else method
     say = progress or (lambda s: None)
     t0 = time.perf_counter()
@@ -328,8 +328,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
                                                 theta_range=tr_g if theta_range is None else theta_range,
                                                 phi_range=(-pm, pm) if phi_range is None else phi_range, shape=shape)
         still_at_edge = [k for k, v in at.items() if v]
-        tr2 = (min(tr2[0], choice.grid.theta_min) if tr2[0] <= pg.theta_min + 3 * pg.dtheta else tr2[0],
-               max(tr2[1], choice.grid.theta_max) if tr2[1] >= pg.theta_max - 3 * pg.dtheta else tr2[1])
+        tr2 = (min(tr2[0], choice.grid.theta_min) if at["theta_lo"] else tr2[0],
+               max(tr2[1], choice.grid.theta_max) if at["theta_hi"] else tr2[1])
         pilot = dict(grid=pg.to_dict(), refit_theta=list(tr2), refit_phi=list(pr2), wall_s=pilot_wall,
                      growths=growths, still_at_edge=still_at_edge)
         # the refit may only narrow what the forcing margin widened, or widen where mass reached the edge
@@ -350,7 +350,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     if init is None and pilot is not None:
         init = _warm_start(pr.arrays["pdf"], pg, grid)       # the pilot's fixed point: fewer solver periods
     refined = []
-    explicit_ok = shape is None          # only an automatic grid is refined
+    auto_grid = shape is None            # only an automatic grid is refined
     deflate = (pr, pg) if pilot is not None else None   # the pilot's slow error deflates the fine solve
     while True:
         tag = f"{len(refined)}" if refined else ""
@@ -368,7 +368,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             if st is not None:          # not for a reused solve
                 stages.append(st)
         nxt = autogrid.refine_of(grid)
-        if (est is None or est["l1"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES or not explicit_ok
+        if (est is None or est["l1"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES or not auto_grid
                 or nxt.n_theta * nxt.n_phi > max_nodes):
             break
         refined.append(dict(grid=grid.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
@@ -385,7 +385,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         choice.why["reason"] = (choice.why.get("reason", "") + f"; refined once: the error estimate on "
                                 f"{refined[0]['grid']['n_theta']}x{refined[0]['grid']['n_phi']} was L1 "
                                 f"{refined[0]['l1']:.3g}")
-    neg = float(-np.minimum(a["pdf"], 0).sum() / np.abs(a["pdf"]).sum())
+    neg = negative_fraction(a["pdf"])
     extra_un = []
     if est is not None and est["coarse_status"] != "ok":
         extra_un.append(f"the coarse error-estimate solve is {est['coarse_status']}")

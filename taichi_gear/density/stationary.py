@@ -312,6 +312,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
                 r = replace(ra, applications=ra.applications + r2["applications"],
                             message=f"{ra.message}; {note}: its eigenvector is the one returned")
                 method_name = "twolevel-period+arnoldi"
+                slow = None      # the two-level solve's slow error is not that of the returned eigenvector
             else:
                 r = replace(r, message=f"{r.message}; {note}")
     else:
