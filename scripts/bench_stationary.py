@@ -28,6 +28,8 @@ Routes (--routes):
              (checked.half_noise_correction, the stationary PDF of the Strang splitting N½ T N½)
   strang     route 4 built: twolevel on the Strang operator itself (half-step noise, transport, half-step noise; the
              half steps are numpy convolutions, so its wall is not comparable)
+  direct     route 3: shift-invert on one sparse LU of the block-cyclic period system (density.direct; exact to
+             the residual ~1e-15; skipped above direct.MAX_UNKNOWNS = K·cells, scripts/direct_fill.py says why)
   warm-eps, warm-delta  route 5: twolevel started from the fixed point of the sweep neighbour (ε/2 or δ/2, the
              landscape's spacing, same grid); period-equivalents count the warm solve only (the neighbour's solve is
              a sweep point of its own)
@@ -53,6 +55,7 @@ from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import preset
 from taichi_gear.density.pathint import PIOperator
 from taichi_gear.density.stationary import solve_pi_stationary
+from taichi_gear.density.direct import MAX_UNKNOWNS as DIRECT_MAX_UNKNOWNS
 
 BASELINE_PERIODS = 100
 
@@ -148,7 +151,7 @@ def _solve_route(route, p, g, dt, op, tol):
         r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=np.clip(rn["pdf"], 0.0, None), progress=True)
         r["wall_only"] = time.perf_counter() - t
         return r
-    return solve_pi_stationary(op, method=route, tol=None if route == "arnoldi" else tol, progress=True)
+    return solve_pi_stationary(op, method=route, tol=None if route in ("arnoldi", "direct") else tol, progress=True)
 
 
 def run_case(name, grid_shape, dt, routes, twolevel_tol):
@@ -165,6 +168,10 @@ def run_case(name, grid_shape, dt, routes, twolevel_tol):
           file=sys.stderr, flush=True)
     rows, sols = [], {}
     for route in routes:
+        if route == "direct" and g.n_theta * g.n_phi * op.K > DIRECT_MAX_UNKNOWNS:
+            print(f"{name}: direct: skipped ({op.K} x {g.n_theta * g.n_phi} unknowns > direct.MAX_UNKNOWNS = "
+                  f"{DIRECT_MAX_UNKNOWNS}; scripts/direct_fill.py extrapolates its cost)", file=sys.stderr)
+            continue
         if route.startswith("warm-") and getattr(p, route.split("-", 1)[1]) == 0:
             print(f"{name}: {route}: skipped ({route.split('-', 1)[1]} = 0 has no neighbour at half of it)",
                   file=sys.stderr)

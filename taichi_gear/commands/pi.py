@@ -28,6 +28,7 @@ from pathlib import Path
 from taichi_gear.commands.common import check_out_dir, int_arg, warnings_once
 from taichi_gear.density.autogrid import COARSE_FACTOR as COARSE
 from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS
+from taichi_gear.density.direct import MAX_UNKNOWNS as DIRECT_MAX_UNKNOWNS
 from taichi_gear.density.stationary import DEFAULT_TOL as STATIONARY_TOLS
 from taichi_gear.grid import parse_grid, parse_range
 from taichi_gear.initial import parse_init
@@ -81,8 +82,9 @@ def add_arguments(p):
     p.add_argument("--error-estimate", default="auto", choices=("auto", "on", "off"),
                    help="second solve at coarser resolution (stationary: auto = on; time stepping: auto = when cheap)")
     p.add_argument("--method", default=DEFAULT_METHOD, choices=METHODS,
-                   help="--stationary: two-level cycles on energy shells (default; progress with residual and ETA) "
-                        "or restarted Arnoldi on the period operator")
+                   help="--stationary: two-level cycles on energy shells (default; progress with residual and ETA), "
+                        "restarted Arnoldi on the period operator, or direct (one sparse LU of the block-cyclic "
+                        f"system: exact, for small grids only, K x cells <= {DIRECT_MAX_UNKNOWNS})")
     p.add_argument("--accept-unreliable", action="store_true", help="exit 0 even when the result is unreliable")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 

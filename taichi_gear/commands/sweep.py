@@ -19,6 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from taichi_gear.params import ParamError
+from taichi_gear.density.stationary import METHODS as STATIONARY_METHODS
 
 from taichi_gear.commands.common import check_out_dir
 
@@ -43,7 +44,7 @@ def add_job_arguments(p):
     g.add_argument("--box", default=None, choices=("auto", "orbits"), dest=JOB_OPTION_PREFIX + "box",
                    help="'stationary': auto (default: each point's box on its stationary support, as pi --stationary) "
                         "or orbits (the box that holds the transients' orbits, often much wider)")
-    g.add_argument("--method", default=None, choices=("arnoldi", "twolevel"), dest=JOB_OPTION_PREFIX + "method",
+    g.add_argument("--method", default=None, choices=STATIONARY_METHODS, dest=JOB_OPTION_PREFIX + "method",
                    help="'stationary': eigen-solver (default twolevel)")
     g.add_argument("--no-estimate", action="store_const", const=False, default=None, dest=JOB_OPTION_PREFIX + "estimate",
                    help="'stationary': skip the coarse second solve of each point (about half the time; the points "

@@ -37,7 +37,8 @@ SPLITTING_FACTOR = 1.0    # bound δΔt·this on the L1 error the transport/nois
 LEAK_UNRELIABLE = 0.05   # stationary: mass carried out of the box per period x 1/δ above this: unreliable ...
 LEAK_WARN = 0.01         # ... above this: warning
 CHECKPOINT_DIR = "stationary_state"   # run_stationary_checked: the solver states of its solves, while they run
-PILOT_TOL = dict(arnoldi=1e-8, twolevel=1e-6)   # solver tolerance of the pilot solve (it only places the box)
+PILOT_TOL = dict(arnoldi=1e-8, twolevel=1e-6, direct=1e-10)   # solver tolerance of the pilot solve (it only places
+                                                             # the box; direct: exact anyway)
 BOX_GROWTH = 0.5         # a side of the automatic box where the pilot's PDF reaches the edge grows by this fraction
 #                          of the box's width, and the pilot is solved again (the ε = 0 box cut Table 1's resonant
 #                          free-flight layer at u = 2δ(H − min H)/λ² = 10: P(Θ > β) 0.5920 against the Monte Carlo
@@ -169,6 +170,11 @@ def coarse_dt(dt: float) -> float:
     return 1.0 / int(round(1.0 / dt))
 
 
+def _direct_cap() -> int:
+    from taichi_gear.density.direct import MAX_UNKNOWNS
+    return MAX_UNKNOWNS
+
+
 def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=None, progress=False,
            checkpoint=None, resume=False, slow_from=None):
     """One stationary solve with the half-noise correction. ``slow_from`` = (RunResult, its Grid) of an earlier solve
@@ -179,7 +185,7 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
     src = None if slow_from is None else slow_from[1]
     same_box = src is not None and (src.theta_min, src.theta_max, src.phi_min, src.phi_max) == \
         (grid.theta_min, grid.theta_max, grid.phi_min, grid.phi_max)
-    if same_box and slow_from[0].arrays.get("slow_mode") is not None and method != "arnoldi":
+    if same_box and slow_from[0].arrays.get("slow_mode") is not None and method in (None, "twolevel"):
         # only from a solve on the same box: the pilot's (another box) made Table 1's 419x169 solve take 1369
         # applications instead of 572; on the same box the refined solve took 409 instead of 420 and its estimate
         # solve 217 instead of 436 (that solve is now a reuse)
@@ -298,6 +304,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range,
                                         phi_range=phi_range, shape=shape)
     dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
+    if method == "direct":       # refused before any kernel runs when the chosen grid is too large for one LU
+        from taichi_gear.density.direct import check_size
+        check_size(choice.grid.n_theta * choice.grid.n_phi, steps_per_period(dt))
     pilot = None
     stages = []      # every solve: what it cost (meta["stages"])
     if (params.eps > 0 or params.time_varying) and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
@@ -369,7 +378,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
                 stages.append(st)
         nxt = autogrid.refine_of(grid)
         if (est is None or est["l1"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES or not auto_grid
-                or nxt.n_theta * nxt.n_phi > max_nodes):
+                or nxt.n_theta * nxt.n_phi > max_nodes or (method == "direct" and nxt.n_theta * nxt.n_phi
+                                                            * steps_per_period(dt) > _direct_cap())):
             break
         refined.append(dict(grid=grid.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
                             diffusion=est["diffusion"]))

@@ -29,9 +29,10 @@ __all__ = ["StationaryResult", "dominant_eigenpair", "power_iterate", "residual_
 ARPACK_NCV = 40     # Krylov subspace size of the restarted Arnoldi
 N_EIG = 3           # eigenvalues asked of ARPACK (dominant + the slow transients)
 MAX_RESTARTS = 400  # ARPACK restart cap
-METHODS = ("arnoldi", "twolevel")  # solve_pi_stationary routes (aggregation.py: the two-level one)
+METHODS = ("arnoldi", "twolevel", "direct")  # solve_pi_stationary routes (aggregation.py: the two-level one;
+                                             # direct.py: one sparse LU, small grids only)
 DEFAULT_METHOD = "twolevel"         # 22x fewer applications of P than Arnoldi at Table 1 (scripts/bench_stationary.py)
-DEFAULT_TOL = {"arnoldi": 1e-10, "twolevel": 3e-8}   # twolevel: solver L1 bound residual x relaxation 2e-4 at Table 1
+DEFAULT_TOL = {"arnoldi": 1e-10, "twolevel": 3e-8, "direct": 1e-10}   # twolevel: solver L1 bound residual x relaxation 2e-4 at Table 1
 ARNOLDI_CHECKPOINT_NAME = "arnoldi_checkpoint.npz"   # the ARPACK state of an 'arnoldi' solve in a run directory
 PROGRESS_SECONDS = 5.0  # Arnoldi: a progress line on stderr at most this often
 FALLBACK_MIN_RESTARTS = 8   # the Arnoldi fallback of a two-level fixed point with negative mass: at least this many
@@ -220,8 +221,10 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         'arnoldi' only: Arnoldi on ONE step operator (valid only for ε = 0, where all steps are equal). Off by
         default: at δ = 3e-4 the gap per step is tiny and ARPACK on the step operator was measured to stall (64²,
         ε = 0), while Arnoldi on the period operator converged in every case tried.
-    method : 'arnoldi' (restarted Arnoldi on P, ``dominant_eigenpair``) or 'twolevel' (energy-shell two-level
-        cycles, ``aggregation.solve_twolevel``)
+    method : 'arnoldi' (restarted Arnoldi on P, ``dominant_eigenpair``), 'twolevel' (energy-shell two-level
+        cycles, ``aggregation.solve_twolevel``) or 'direct' (shift-invert on one sparse LU of the block-cyclic
+        system, ``direct.solve_direct``; K·Nθ·NΦ <= ``direct.MAX_UNKNOWNS``, ParamError otherwise; no checkpoint:
+        it is short by construction)
     progress : progress lines on stderr ('twolevel': residual and ETA per cycle; 'arnoldi': applications)
     extra : 'twolevel' only: deflation vectors (m, Nθ, NΦ) for its coarse space (``aggregation.extend_coarse``)
     checkpoint, resume, fingerprint : solver-state file, continue from it, run fingerprint (both methods; the
@@ -252,6 +255,9 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     n = shape[0] * shape[1]
     K = op.K
     tol = DEFAULT_TOL[method] if tol is None else tol
+    if method == "direct":
+        from taichi_gear.density.direct import check_size
+        check_size(n, K)
     if autonomous and (op.params.eps != 0.0 or op.params.kappa_amp != 0.0):
         raise ValueError("autonomous=True needs eps = 0 and kappa_amp = 0 (otherwise the step operators differ by "
                          "phase)")
@@ -315,6 +321,28 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
                 slow = None      # the two-level solve's slow error is not that of the returned eigenvector
             else:
                 r = replace(r, message=f"{r.message}; {note}")
+    elif method == "direct":
+        from taichi_gear.density import direct as dmod
+        if autonomous:
+            raise ValueError("autonomous=True is an Arnoldi option; the direct solver works on the period")
+        if p0 is None:
+            from taichi_gear.density.aggregation import boltzmann_start
+            p0 = boltzmann_start(g, op.params) if op.params.lam > 0 and op.params.delta > 0 else None
+        if p0 is None:
+            from taichi_gear.initial import default_init
+            p0 = default_init(op.params).pdf(g)
+        rd = dmod.solve_direct(op, p0, tol=tol, progress=progress)
+        mu2 = rd["mu2"]
+        relax1 = (-1.0 / np.log(abs(mu2) / abs(rd["mu"]))) if mu2 is not None and 0 < abs(mu2) < abs(rd["mu"]) \
+            else np.inf
+        if op.params.delta > 0:   # the ring of phase transients (|μ| ≈ e^(−δ/2)) lies farther from σ than μ₂: 2/δ
+            relax1 = max(relax1, 2.0 / op.params.delta) if np.isfinite(relax1) else 2.0 / op.params.delta
+        r = StationaryResult(p=rd["p"].ravel(), mu=complex(rd["mu"]), mu2=mu2, relaxation=float(relax1),
+                             residual=rd["residual"], residual_fixed=rd["residual"], applications=rd["applications"],
+                             wall=rd["wall_s"], status=rd["status"], message=rd["message"],
+                             eigenvalues=np.array([rd["mu"]] + ([mu2] if mu2 is not None else [])))
+        per = 1.0
+        method_name = "direct-period"
     else:
         if p0 is None:
             from taichi_gear.initial import default_init
@@ -378,7 +406,10 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
         from taichi_gear.params import ParamError
         raise ParamError(f"`method` = {method!r}; allowed: {', '.join(METHODS)}")
     tol = DEFAULT_TOL[method] if tol is None else tol
-    boltz = init is None and method == "twolevel" and params.lam > 0 and params.delta > 0
+    if method == "direct":
+        from taichi_gear.density.direct import check_size
+        check_size(grid.n_theta * grid.n_phi, steps_per_period(dt))
+    boltz = init is None and method in ("twolevel", "direct") and params.lam > 0 and params.delta > 0
     if init is None:
         init = default_init(params)
     if boltz:
