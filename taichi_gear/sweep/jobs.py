@@ -129,6 +129,10 @@ def _stationary_settings(params: GearParams, options: dict):
     method = options.get("method", DEFAULT_METHOD)
     if method not in STATIONARY_METHODS:
         raise ParamError(f"option method {method!r}; allowed: {', '.join(STATIONARY_METHODS)}")
+    if method == "direct":       # one sparse LU per point: refused for the sweep's grid before any point runs
+        from taichi_gear.density.direct import check_size
+        nth, nph = options.get("grid", STATIONARY_GRID)
+        check_size(int(nth) * int(nph), steps_per_period(dt if dt is not None else STATIONARY_DT))
     return g, dt, interp, flow, float(tol), box, bool(options.get("estimate", True)), method
 
 

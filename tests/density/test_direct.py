@@ -93,8 +93,8 @@ E0_BOUND = 0.07   # the 64² grid's own error to the exact PDF at Δt 0.25: meas
 
 
 def test_direct_refuses_a_large_grid_before_any_kernel(no_kernels):
-    """K x cells above MAX_UNKNOWNS: a ParamError naming `method` and the allowed range, from run_stationary and
-    from the checked pipeline, before the backend is touched."""
+    """K x cells above MAX_UNKNOWNS: a ParamError naming `method` and the allowed range, from run_stationary, the
+    checked pipeline and a sweep's job check, before the backend is touched."""
     from taichi_gear.density.checked import run_stationary_checked
     from taichi_gear.density.direct import MAX_UNKNOWNS
     from taichi_gear.density.stationary import run_stationary
@@ -106,3 +106,7 @@ def test_direct_refuses_a_large_grid_before_any_kernel(no_kernels):
         run_stationary(p, g, dt=0.25, method="direct")
     with pytest.raises(ParamError, match=rf"method.*direct.*at most {MAX_UNKNOWNS}"):
         run_stationary_checked(p, method="direct")
+    from taichi_gear.sweep.jobs import check_stationary
+    with pytest.raises(ParamError, match=rf"method.*direct.*at most {MAX_UNKNOWNS}"):
+        check_stationary(p, dict(method="direct"))             # the sweep's default 256x128 grid
+    check_stationary(p, dict(method="direct", grid=(64, 48)))  # 4 x 3072 unknowns: accepted
