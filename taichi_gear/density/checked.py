@@ -477,7 +477,9 @@ def summary_lines(meta: dict) -> list:
              f"phi [{g['phi_min']:.4g}, {g['phi_max']:.4g}], dt {meta['dt']:g}"
              + (f" ({ch.get('reason')})" if ch.get("reason") else ""),
              f"solver: {meta.get('solver_status', '?')}, residual |Pp - p|/|p| = {meta['residual']:.2e} after "
-             f"{meta['periods_applied']:.0f} periods of the operator ({meta['timings'].get('wall_total_s', meta['timings']['wall_s']):.1f} s); "
+             f"{meta['periods_applied']:.0f} periods of the operator"
+             + (" and one sparse LU" if str(meta.get("method", "")).startswith("direct") else "")
+             + f" ({meta['timings'].get('wall_total_s', meta['timings']['wall_s']):.1f} s); "
              f"slowest transient 1/e in {meta['relaxation_periods']:.0f} periods",
              "; ".join(f"{lab} = {trust.format_value(k, mt.get(k), st, err.get(k))}"
                        for k, lab in METRIC_LABELS[:3]),
