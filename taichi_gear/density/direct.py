@@ -56,13 +56,16 @@ def block_cyclic(op, sigma: float):
     import scipy.sparse as sps
     K = op.K
     fac = [op.sparse_factors(k) for k in range(K)]
-    B = fac[0][1]
+    A, B = [f[0] for f in fac], fac[0][1]
     blocks = [[None] * K for _ in range(K)]
-    for k in range(K):
-        blocks[k][k] = B * float(sigma) if k == 0 else B
-        blocks[k][(k - 1) % K] = -fac[(k - 1) % K][0] if K > 1 else None
+    for k in range(1, K):
+        blocks[k][k] = B
+        blocks[k][k - 1] = -A[k - 1]
     if K == 1:
-        blocks[0][0] = B * float(sigma) - fac[0][0]
+        blocks[0][0] = float(sigma) * B - A[0]
+    else:
+        blocks[0][0] = float(sigma) * B
+        blocks[0][K - 1] = -A[K - 1]
     return sps.bmat(blocks, format="csc"), B
 
 
@@ -74,7 +77,10 @@ def solve_direct(op, p0, *, tol=1e-10, progress=False, label="direct"):
     MARGIN, μ_est the start's mass ratio), |σ − μ| >= σ − |μ| > σ − μ₁ for every other eigenvalue, so the nearest
     one IS the dominant one, whatever the ring of lightly damped eigenvalues near the unit circle: plain inverse
     iteration from a σ between eigenvalues was seen to hop among them. Should the nearest one lie above σ, σ is
-    raised above it and the system factored again (once).
+    raised above it and the system factored again (once). An operator that gains more than MARGIN of mass per
+    period beyond the start's mass ratio could still hand back a lower eigenvector (a real one has a small residual
+    too); such a vector carries large negative mass, which ``solve_pi_stationary`` flags 'suspect' as for every
+    route.
 
     Parameters
     ----------

@@ -17,11 +17,15 @@ def small_op(ti_cpu):
     return PIOperator(p, g, 0.25, "bspline", "exact")
 
 
-def test_block_cyclic_system_is_the_kernels_period_map(small_op):
-    """y = (σI − P)⁻¹ x from the sparse system satisfies σy − P y = x with P applied by the Taichi kernels."""
+@pytest.mark.parametrize("K", [4, 1])
+def test_block_cyclic_system_is_the_kernels_period_map(small_op, K):
+    """y = (σI − P)⁻¹ x from the sparse system satisfies σy − P y = x with P applied by the Taichi kernels (K steps
+    per period, and the one-block case K = 1)."""
     import scipy.sparse.linalg as spla
     from taichi_gear.density.direct import block_cyclic
-    op = small_op
+    from taichi_gear.density.pathint import PIOperator
+    op = small_op if K == 4 else PIOperator(small_op.params, small_op.grid, 1.0, "bspline", "exact")
+    assert op.K == K
     n = op.grid.n_theta * op.grid.n_phi
     sigma = 1.01
     M, B = block_cyclic(op, sigma)
