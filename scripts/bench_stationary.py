@@ -28,6 +28,8 @@ Routes (--routes):
              (checked.half_noise_correction, the stationary PDF of the Strang splitting N½ T N½)
   strang     route 4 built: twolevel on the Strang operator itself (half-step noise, transport, half-step noise; the
              half steps are numpy convolutions, so its wall is not comparable)
+  coarse-deflated  twolevel deflated by the slow eigenvectors of the direct route on 0.1x the cells (trial d_j,
+             tests d_j/p_c; not the default: 1 stall in 6 coarse settings measured, see _coarse_deflated)
   direct     route 3: shift-invert on one sparse LU of the block-cyclic period system (density.direct; exact to
              the residual ~1e-15; skipped above direct.MAX_UNKNOWNS = K·cells, scripts/direct_fill.py says why)
   warm-eps, warm-delta  route 5: twolevel started from the fixed point of the sweep neighbour (ε/2 or δ/2, the
@@ -106,6 +108,35 @@ def _nested(p, g, dt, op, tol, deflate=False):
     return r
 
 
+COARSE_DEFLATION = (0.1, 6)   # route coarse-deflated: coarse grid factor, eigenvalues asked of its direct solve
+
+
+def _coarse_deflated(p, g, dt, op, tol):
+    """Route coarse-deflated: the direct route on COARSE_DEFLATION[0] x the cells (same box) gives the slow
+    eigenvectors d_j of its period map; prolonged, they join the 12 hats as trial vectors of the two-level solve
+    from the Boltzmann start, with test vectors d_j/p_c (p_c the coarse fixed point, floored at 1e-3 of its
+    peak). The coarse solve's wall counts (``wall_only`` is the whole)."""
+    from taichi_gear.density import aggregation as agg
+    from taichi_gear.density.autogrid import coarse_of
+    from taichi_gear.density.direct import solve_direct
+    from taichi_gear.density.prolong import prolong
+    t = time.perf_counter()
+    gc = coarse_of(g, COARSE_DEFLATION[0])
+    oc = PIOperator(p, gc, dt, "bspline", "exact")
+    rd = solve_direct(oc, agg.boltzmann_start(gc, p), k=COARSE_DEFLATION[1])
+    pc = np.abs(prolong(rd["p"], gc, g))
+    pc = np.maximum(pc / pc.max(), 1e-3)
+    D = [prolong(v, gc, g) for v in rd["vectors"]]
+    D = [d / np.abs(d).max() for d in D]
+    S = [d / pc for d in D]
+    S = [s_ / np.abs(s_).max() for s_ in S]
+    print(f"coarse-deflated: {gc.n_theta}x{gc.n_phi} direct solve {time.perf_counter() - t:.1f} s, "
+          f"{len(D)} vectors", file=sys.stderr, flush=True)
+    r = solve_pi_stationary(op, method="twolevel", tol=tol, progress=True, extra=D, extra_tests=S)
+    r["wall_only"] = time.perf_counter() - t
+    return r
+
+
 def _strang_apply(op):
     """One period of the Strang splitting N½ T N½ per step: numpy half-step noise (exact-variance weights of
     λ²Δt/2, zero padding as the kernel's), the kernel's transport."""
@@ -126,6 +157,8 @@ def _strang_apply(op):
 def _solve_route(route, p, g, dt, op, tol):
     from taichi_gear.density.aggregation import boltzmann_start
     from taichi_gear.density.checked import half_noise_correction
+    if route == "coarse-deflated":
+        return _coarse_deflated(p, g, dt, op, tol)
     if route in ("nested", "nested-deflated"):
         return _nested(p, g, dt, op, tol, deflate=route == "nested-deflated")
     if route == "averaging":

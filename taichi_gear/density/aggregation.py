@@ -133,22 +133,24 @@ def coarse_operators(apply, x, k, t, n):
     return A, B, images, images.sum(axis=0)
 
 
-def extend_coarse(A, B, images, x, k, t, D, apply):
-    """The coarse operators with extra trial and test vectors D (m, ...) beside the n hats (deflation vectors, e.g. a
-    slow mode found on a coarser grid): Galerkin blocks Σ d_i P(x φ_J), Σ φ_I P d_j, Σ d_i P d_j and their B
-    counterparts. ``images`` are the P(x φ_J) of ``coarse_operators``; m more applications of P."""
+def extend_coarse(A, B, images, x, k, t, D, apply, tests=None):
+    """The coarse operators with extra trial vectors D (m, ...) beside the n hats (deflation vectors, e.g. a slow
+    mode found on a coarser grid) and their test vectors ``tests`` (m, ...; default D itself): Petrov-Galerkin
+    blocks Σ s_i P(x φ_J), Σ φ_I P d_j, Σ s_i P d_j and their B counterparts. ``images`` are the P(x φ_J) of
+    ``coarse_operators``; m more applications of P."""
     n, m = A.shape[0], len(D)
     Df = np.asarray(D, dtype=float).reshape(m, -1)
+    Sf = Df if tests is None else np.asarray(tests, dtype=float).reshape(m, -1)
     PD = np.array([apply(d) for d in np.asarray(D, dtype=float)]).reshape(m, -1)
     Ae, Be = np.zeros((n + m, n + m)), np.zeros((n + m, n + m))
     Ae[:n, :n], Be[:n, :n] = A, B
     for i in range(m):
         Ae[:n, n + i] = restrict_to_hats(PD[i], k, t, n)
         Be[:n, n + i] = restrict_to_hats(Df[i], k, t, n)
-        Be[n + i, :n] = restrict_to_hats(Df[i] * np.ravel(x), k, t, n)
-    Ae[n:, :n] = np.einsum("ij,kj->ik", Df, np.asarray(images).reshape(n, -1))
-    Ae[n:, n:] = np.einsum("ij,kj->ik", Df, PD)
-    Be[n:, n:] = np.einsum("ij,kj->ik", Df, Df)
+        Be[n + i, :n] = restrict_to_hats(Sf[i] * np.ravel(x), k, t, n)
+    Ae[n:, :n] = np.einsum("ij,kj->ik", Sf, np.asarray(images).reshape(n, -1))
+    Ae[n:, n:] = np.einsum("ij,kj->ik", Sf, PD)
+    Be[n:, n:] = np.einsum("ij,kj->ik", Sf, Df)
     return Ae, Be
 
 
@@ -305,6 +307,7 @@ def coarse_defect(A, B, r, mu, one=None):
 def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth=SMOOTH_PERIODS,
                    anderson=ANDERSON_MEMORY, pre_smooth=PRE_SMOOTH_PERIODS, max_applications=MAX_APPLICATIONS,
                    progress=True, checkpoint=None, resume=False, fingerprint="", label="stationary", extra=None,
+                   extra_tests=None,
                    keep_at=KEEP_RESIDUAL) -> dict:
     """Fixed point p = P p / Σ(P p)w of a one-period operator by two-level cycles on shells of H (module docstring).
 
@@ -323,6 +326,9 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     resume : continue from ``checkpoint`` when it exists (same fingerprint)
     extra : deflation vectors (m, ...) added to the coarse space as trial and test vectors (``extend_coarse``), e.g.
         the ``slow`` of a solve on a coarser grid prolonged to this one; m more applications of P per build
+    extra_tests : test vectors (m, ...) of the extra trial vectors (default: ``extra`` itself); e.g. d_j/p_c, the
+        vectors divided by a coarse fixed point (functions, as the hats' tests are): see scripts/bench_stationary.py,
+        route coarse-deflated
     keep_at : the iterate where the residual first falls below this is kept (None: not kept)
 
     Returns
@@ -355,6 +361,9 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         x0 = np.asarray(p0, dtype=np.float64) / np.sum(p0)
         extra = np.array([d - np.sum(d) * x0 for d in np.asarray(extra, dtype=float)])
         Df = extra.reshape(len(extra), -1)
+        if extra_tests is not None and np.shape(extra_tests) != np.shape(extra):
+            raise ValueError(f"extra_tests of shape {np.shape(extra_tests)} and extra of shape {np.shape(extra)} differ")
+    Sf = Df if extra_tests is None else np.asarray(extra_tests, dtype=float).reshape(len(Df), -1)
     ck_path = Path(checkpoint) if checkpoint is not None else None
     kept0 = None
     if resume and ck_path is not None and ck_path.exists():
@@ -427,7 +436,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             A, B, images, px = coarse_operators(apply, x, k, t, n)
             napp += n
             if len(Df):
-                A, B = extend_coarse(A, B, images, x, k, t, extra, apply)
+                A, B = extend_coarse(A, B, images, x, k, t, extra, apply, tests=extra_tests)
                 napp += len(Df)
             del images
             builds += 1
@@ -478,7 +487,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             rr = px / sx - mu * x / sx
             rc = restrict_to_hats(rr, k, t, n)
             if len(Df):                 # deflation vectors: their test sums, additive correction
-                rc = np.concatenate([rc, Df @ rr.ravel()])
+                rc = np.concatenate([rc, Sf @ rr.ravel()])
                 g = coarse_defect(A, B, rc, shift, np.r_[np.ones(n), np.zeros(len(Df))])
                 y = y * (1.0 + hat_expand(g[:n], k, t)) + (g[n:] @ Df).reshape(y.shape)
             else:

@@ -69,7 +69,7 @@ def block_cyclic(op, sigma: float):
     return sps.bmat(blocks, format="csc"), B
 
 
-def solve_direct(op, p0, *, tol=1e-10, progress=False, label="direct"):
+def solve_direct(op, p0, *, tol=1e-10, k=N_EIG, progress=False, label="direct"):
     """Dominant eigenvector of the period operator of ``op`` (a PIOperator) by shift-invert on one sparse LU.
 
     T = (σI − P)⁻¹ is applied by the LU of ``block_cyclic``; ARPACK finds its N_EIG largest eigenvalues θ
@@ -87,11 +87,14 @@ def solve_direct(op, p0, *, tol=1e-10, progress=False, label="direct"):
     op : PIOperator (linear), K·Nθ·NΦ <= MAX_UNKNOWNS
     p0 : (Nθ, NΦ) start vector (ARPACK's start; its mass ratio after START_PERIODS periods places the shift)
     tol : the measured residual ‖P p/Σ(P p)w − p‖₁/‖p‖₁ to reach (status 'not-converged' otherwise)
+    k : eigenvalues of P nearest σ to find (the dominant one and k − 1 slow ones, returned in ``vectors``)
     progress : one line on stderr per stage (assembly, factorisation, eigen solve)
 
     Returns
     -------
     dict: p (Nθ, NΦ, Σ p w = 1), mu (dominant eigenvalue), mu2 (next eigenvalue of those found, by modulus),
+    eigenvalues (the k found, nearest σ first), vectors (the slow eigenvectors after the dominant one, real and
+    imaginary parts of a complex pair, (Nθ, NΦ) each),
     sigma, residual (measured with the kernels), applications (periods of P with the kernels), solves (LU
     solves), factorisations, wall_s, factor_s, fill (nonzeros of L + U), unknowns, status ('ok' or
     'not-converged'), message.
@@ -141,7 +144,8 @@ def solve_direct(op, p0, *, tol=1e-10, progress=False, label="direct"):
             return out
 
         T = spla.LinearOperator((n, n), matvec=t_apply, dtype=np.float64)
-        vals, vecs = spla.eigs(T, k=N_EIG, ncv=NCV, v0=x.ravel(), tol=ARPACK_TOL, maxiter=MAX_RESTARTS)
+        vals, vecs = spla.eigs(T, k=int(k), ncv=max(NCV, 2 * int(k) + 1), v0=x.ravel(), tol=ARPACK_TOL,
+                               maxiter=MAX_RESTARTS)
         mus = sigma - 1.0 / vals
         order = np.argsort(-np.abs(vals))          # nearest σ first
         j = int(order[0])
@@ -158,12 +162,20 @@ def solve_direct(op, p0, *, tol=1e-10, progress=False, label="direct"):
     mu = float(np.sum(px * w))
     res = float(np.abs(px / mu - x).sum() / np.abs(x).sum())
     rest = [complex(mus[i]) for i in order[1:]]
+    vectors = []          # the slow eigenvectors after the dominant one (real and imaginary parts), nearest σ first
+    for i in order[1:]:
+        v = vecs[:, i].reshape(shape)
+        if abs(mus[i].imag) > 1e-12 * abs(mus[i]) and mus[i].imag < 0:
+            continue                               # the conjugate of a pair already taken
+        vectors.append(np.real(v))
+        if abs(mus[i].imag) > 1e-12 * abs(mus[i]):
+            vectors.append(np.imag(v))
     mu2 = max(rest, key=abs) if rest else None
     status = "ok" if res < tol and abs(mu1.imag) <= 1e-9 * abs(mu1) else "not-converged"
     message = (f"shift-invert ARPACK on one sparse LU ({unknowns} unknowns, {fill} nonzeros in L + U, "
                f"{factor_s:.1f} s to factor, {solves} solves): residual {res:.2e}"
                + ("" if status == "ok" else f" (tol {tol:g}; dominant eigenvalue {mu1:.10f})"))
     say(message)
-    return dict(p=x, mu=mu, mu2=mu2, sigma=sigma, residual=res, applications=napp, solves=solves,
+    return dict(p=x, mu=mu, mu2=mu2, eigenvalues=[complex(mus[i]) for i in order], vectors=vectors, sigma=sigma, residual=res, applications=napp, solves=solves,
                 factorisations=factorisations, wall_s=time.perf_counter() - t0, factor_s=factor_s, fill=fill,
                 unknowns=unknowns, status=status, message=message)

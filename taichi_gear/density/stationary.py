@@ -208,7 +208,8 @@ def negative_fraction(p) -> float:
 
 # ---- the PI operator ----------------------------------------------------------------------------
 def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, autonomous=False, method=DEFAULT_METHOD,
-                        progress=False, checkpoint=None, resume=False, fingerprint="", extra=None) -> dict:
+                        progress=False, checkpoint=None, resume=False, fingerprint="", extra=None,
+                        extra_tests=None) -> dict:
     """Asymptotic periodic PDF of a ``pathint.PIOperator``: fixed point at phase 0, every phase, period mean.
 
     Parameters
@@ -227,6 +228,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         it is short by construction)
     progress : progress lines on stderr ('twolevel': residual and ETA per cycle; 'arnoldi': applications)
     extra : 'twolevel' only: deflation vectors (m, Nθ, NΦ) for its coarse space (``aggregation.extend_coarse``)
+    extra_tests : 'twolevel' only: their test vectors (default: ``extra`` itself)
     checkpoint, resume, fingerprint : solver-state file, continue from it, run fingerprint (both methods; the
         file layouts differ: ``aggregation.CHECKPOINT_NAME`` for 'twolevel', ``ARNOLDI_CHECKPOINT_NAME`` for
         'arnoldi')
@@ -283,7 +285,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         r2 = agg.solve_twolevel(lambda x: op.period(x), np.asarray(p0, dtype=np.float64),
                                 agg.unperturbed_energy(g, op.params), weights=g.cell_area, tol=tol,
                                 progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint,
-                                extra=extra)
+                                extra=extra, extra_tests=extra_tests)
         slow = r2["slow"]
         mu2 = r2["mu2_coarse"]
         mu1 = r2["mu_coarse"]

@@ -89,3 +89,11 @@ def test_deflation_by_a_slow_vector_keeps_the_fixed_point(fast_op):
         r2 = agg.solve_twolevel(fast_op.period, agg.boltzmann_start(g, p), H, extra=extra, **kw)
         assert r2["status"] == "ok"
         assert np.abs(r2["p"] - r1["p"]).sum() / np.abs(r1["p"]).sum() < 1e-8
+    # other test vectors than the trial ones (Petrov-Galerkin, extra_tests): the same fixed point
+    tests = [d / np.maximum(np.abs(r1["p"]) / np.abs(r1["p"]).max(), 1e-3), rng.standard_normal(d.shape)]
+    r3 = agg.solve_twolevel(fast_op.period, agg.boltzmann_start(g, p), H, extra=[d, rng.standard_normal(d.shape)],
+                            extra_tests=tests, **kw)
+    assert r3["status"] == "ok"
+    assert np.abs(r3["p"] - r1["p"]).sum() / np.abs(r1["p"]).sum() < 1e-8
+    with pytest.raises(ValueError, match="extra_tests"):
+        agg.solve_twolevel(fast_op.period, agg.boltzmann_start(g, p), H, extra=[d], extra_tests=tests, **kw)
