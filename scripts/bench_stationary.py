@@ -37,7 +37,7 @@ Routes (--routes):
              a sweep point of its own)
 
 Command: python scripts/bench_stationary.py [--cases table1,eps0] [--grid 256x128] [--dt 0.25]
-         [--twolevel-tol 1e-7] [--out outputs/bench_stationary.json]
+         [--twolevel-tol 1e-7] [--coarse-deflation 0.1,6] [--out outputs/bench_stationary.json]
 Run time on 2 shared cores: quick ~2 min; table1 at 256×128 ~10-20 min (Arnoldi dominates); eps0 ~3 min.
 """
 from __future__ import annotations
@@ -231,6 +231,7 @@ def run_case(name, grid_shape, dt, routes, twolevel_tol):
 
 
 def main(argv=None):
+    global RUN_DIR, COARSE_DEFLATION
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="table1,eps0")
     ap.add_argument("--routes", default="arnoldi,twolevel")
@@ -238,12 +239,17 @@ def main(argv=None):
     ap.add_argument("--dt", type=float, default=0.25, help="table1 time step (default 0.25)")
     ap.add_argument("--twolevel-tol", type=float, default=None,
                     help="residual target of the two-level routes (default: stationary.DEFAULT_TOL, 1e-7)")
+    ap.add_argument("--coarse-deflation", default=None, metavar="F,K",
+                    help="route coarse-deflated: coarse grid factor and eigenvalues asked (default "
+                         f"{COARSE_DEFLATION[0]:g},{COARSE_DEFLATION[1]})")
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     ap.add_argument("--run-dir", default=None, help="case 'run': the parameters, grid and dt of this pi --stationary "
                                                      "output (e.g. the grid its box growth and refinement ended on)")
     a = ap.parse_args(argv)
-    global RUN_DIR
     RUN_DIR = a.run_dir
+    if a.coarse_deflation:
+        f_, k_ = a.coarse_deflation.split(",")
+        COARSE_DEFLATION = (float(f_), int(k_))
     backend.ensure()
     res = [run_case(c, parse_grid(a.grid), a.dt, a.routes.split(","), a.twolevel_tol) for c in a.cases.split(",")]
     print("| case | grid, dt | route | period-equivalents | wall (s) | wall / 100 periods of stepping | residual | "

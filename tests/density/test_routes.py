@@ -97,3 +97,15 @@ def test_deflation_by_a_slow_vector_keeps_the_fixed_point(fast_op):
     assert np.abs(r3["p"] - r1["p"]).sum() / np.abs(r1["p"]).sum() < 1e-8
     with pytest.raises(ValueError, match="extra_tests"):
         agg.solve_twolevel(fast_op.period, agg.boltzmann_start(g, p), H, extra=[d], extra_tests=tests, **kw)
+
+
+def test_coarse_deflated_route_reaches_the_same_fixed_point(fast_op):
+    """The bench route coarse-deflated (slow eigenvectors of a direct solve on 0.1x the cells as trial vectors,
+    divided by the coarse fixed point as tests) changes the cost, not the fixed point."""
+    from taichi_gear.density.stationary import solve_pi_stationary
+    bench = load_script("bench_stationary")
+    op, g = fast_op, fast_op.grid
+    r0 = solve_pi_stationary(op, method="twolevel", tol=1e-10)
+    r1 = bench._coarse_deflated(op.params, g, op.dt, op, 1e-10)
+    assert r1["status"] == "ok"
+    assert np.abs(r1["pdf"] - r0["pdf"]).sum() / np.abs(r0["pdf"]).sum() < 1e-7
