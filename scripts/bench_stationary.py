@@ -57,7 +57,7 @@ from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import preset
 from taichi_gear.density.pathint import PIOperator
 from taichi_gear.density.stationary import solve_pi_stationary
-from taichi_gear.density.direct import MAX_UNKNOWNS as DIRECT_MAX_UNKNOWNS
+from taichi_gear.density.direct import MAX_UNKNOWNS as DIRECT_MAX_UNKNOWNS, fits as direct_fits
 
 BASELINE_PERIODS = 100
 
@@ -201,7 +201,7 @@ def run_case(name, grid_shape, dt, routes, twolevel_tol):
           file=sys.stderr, flush=True)
     rows, sols = [], {}
     for route in routes:
-        if route == "direct" and g.n_theta * g.n_phi * op.K > DIRECT_MAX_UNKNOWNS:
+        if route == "direct" and not direct_fits(g.n_theta * g.n_phi, op.K):
             print(f"{name}: direct: skipped ({op.K} x {g.n_theta * g.n_phi} unknowns > direct.MAX_UNKNOWNS = "
                   f"{DIRECT_MAX_UNKNOWNS}; scripts/direct_fill.py extrapolates its cost)", file=sys.stderr)
             continue

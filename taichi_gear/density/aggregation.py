@@ -436,7 +436,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             A, B, images, px = coarse_operators(apply, x, k, t, n)
             napp += n
             if len(Df):
-                A, B = extend_coarse(A, B, images, x, k, t, extra, apply, tests=extra_tests)
+                A, B = extend_coarse(A, B, images, x, k, t, extra, apply, tests=Sf)
                 napp += len(Df)
             del images
             builds += 1

@@ -170,11 +170,6 @@ def coarse_dt(dt: float) -> float:
     return 1.0 / int(round(1.0 / dt))
 
 
-def _direct_cap() -> int:
-    from taichi_gear.density.direct import MAX_UNKNOWNS
-    return MAX_UNKNOWNS
-
-
 def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=None, progress=False,
            checkpoint=None, resume=False, slow_from=None):
     """One stationary solve with the half-noise correction. ``slow_from`` = (RunResult, its Grid) of an earlier solve
@@ -304,8 +299,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range,
                                         phi_range=phi_range, shape=shape)
     dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
+    from taichi_gear.density.direct import check_size, fits as direct_fits
     if method == "direct":       # refused before any kernel runs when the chosen grid is too large for one LU
-        from taichi_gear.density.direct import check_size
         check_size(choice.grid.n_theta * choice.grid.n_phi, steps_per_period(dt))
     pilot = None
     stages = []      # every solve: what it cost (meta["stages"])
@@ -378,8 +373,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
                 stages.append(st)
         nxt = autogrid.refine_of(grid)
         if (est is None or est["l1"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES or not auto_grid
-                or nxt.n_theta * nxt.n_phi > max_nodes or (method == "direct" and nxt.n_theta * nxt.n_phi
-                                                            * steps_per_period(dt) > _direct_cap())):
+                or nxt.n_theta * nxt.n_phi > max_nodes
+                or (method == "direct" and not direct_fits(nxt.n_theta * nxt.n_phi, steps_per_period(dt)))):
             break
         refined.append(dict(grid=grid.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
                             diffusion=est["diffusion"]))

@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-__all__ = ["MAX_UNKNOWNS", "MARGIN", "check_size", "block_cyclic", "solve_direct"]
+__all__ = ["MAX_UNKNOWNS", "MARGIN", "fits", "check_size", "block_cyclic", "solve_direct"]
 
 MAX_UNKNOWNS = 25_000   # K·Nθ·NΦ above which the route is refused: 96×64 at K = 4 (24 576) took 12 s, 42 M nonzeros
 MARGIN = 1e-4           # σ = max(1, μ_est) + MARGIN: above the dominant modulus (μ_est the start's mass ratio)
@@ -38,10 +38,15 @@ ARPACK_TOL = 1e-13      # its relative accuracy of the Ritz values
 MAX_RESTARTS = 200      # its restart cap
 
 
+def fits(n_nodes: int, K: int) -> bool:
+    """True when the block-cyclic system of K steps on n_nodes cells has at most MAX_UNKNOWNS unknowns."""
+    return int(n_nodes) * int(K) <= MAX_UNKNOWNS
+
+
 def check_size(n_nodes: int, K: int, method: str = "direct"):
     """ParamError naming ``method`` when K·n_nodes exceeds MAX_UNKNOWNS (before any kernel or matrix is built)."""
     m = int(n_nodes) * int(K)
-    if m > MAX_UNKNOWNS:
+    if not fits(n_nodes, K):
         from taichi_gear.params import ParamError
         raise ParamError(f"`method` = {method!r} factors a system of K x cells = {K} x {n_nodes} = {m} unknowns; "
                          f"allowed: at most {MAX_UNKNOWNS} (the LU fills in: ~12 s at 24 576): use fewer cells "
@@ -176,6 +181,6 @@ def solve_direct(op, p0, *, tol=1e-10, k=N_EIG, progress=False, label="direct"):
                f"{factor_s:.1f} s to factor, {solves} solves): residual {res:.2e}"
                + ("" if status == "ok" else f" (tol {tol:g}; dominant eigenvalue {mu1:.10f})"))
     say(message)
-    return dict(p=x, mu=mu, mu2=mu2, eigenvalues=[complex(mus[i]) for i in order], vectors=vectors, sigma=sigma, residual=res, applications=napp, solves=solves,
-                factorisations=factorisations, wall_s=time.perf_counter() - t0, factor_s=factor_s, fill=fill,
+    return dict(p=x, mu=mu, mu2=mu2, eigenvalues=[complex(mus[i]) for i in order], vectors=vectors, sigma=sigma,
+                residual=res, applications=napp, solves=solves, factorisations=factorisations, wall_s=time.perf_counter() - t0, factor_s=factor_s, fill=fill,
                 unknowns=unknowns, status=status, message=message)

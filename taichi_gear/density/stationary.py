@@ -206,6 +206,15 @@ def negative_fraction(p) -> float:
     return float(-np.minimum(p, 0).sum() / np.abs(p).sum())
 
 
+def _relaxation_periods(mu1, mu2, delta) -> float:
+    """−1/ln|μ₂/μ₁| (inf without a smaller μ₂), at least 2/δ for δ > 0: the phase transients of a lightly damped
+    oscillation decay at δ/2, and neither the coarse energy operator nor the eigenvalues nearest a shift see them."""
+    relax = (-1.0 / np.log(abs(mu2) / abs(mu1))) if mu2 is not None and 0 < abs(mu2) < abs(mu1) else np.inf
+    if delta > 0:
+        relax = max(relax, 2.0 / delta) if np.isfinite(relax) else 2.0 / delta
+    return float(relax)
+
+
 # ---- the PI operator ----------------------------------------------------------------------------
 def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, autonomous=False, method=DEFAULT_METHOD,
                         progress=False, checkpoint=None, resume=False, fingerprint="", extra=None,
@@ -289,9 +298,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         slow = r2["slow"]
         mu2 = r2["mu2_coarse"]
         mu1 = r2["mu_coarse"]
-        relax1 = (-1.0 / np.log(abs(mu2) / abs(mu1))) if mu2 is not None and 0 < abs(mu2) < abs(mu1) else np.inf
-        if op.params.delta > 0:   # the phase transients of a lightly damped oscillation decay at δ/2: 2/δ periods
-            relax1 = max(relax1, 2.0 / op.params.delta) if np.isfinite(relax1) else 2.0 / op.params.delta
+        relax1 = _relaxation_periods(mu1, mu2, op.params.delta)
         r = StationaryResult(p=r2["p"].ravel(), mu=r2["mu"], mu2=mu2, relaxation=float(relax1),
                              residual=r2["residual"], residual_fixed=r2["residual"], applications=r2["applications"],
                              wall=r2["wall_s"], status=r2["status"], message=r2["message"],
@@ -327,18 +334,16 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         from taichi_gear.density import direct as dmod
         if autonomous:
             raise ValueError("autonomous=True is an Arnoldi option; the direct solver works on the period")
-        if p0 is None:
+        if p0 is None and op.params.lam > 0 and op.params.delta > 0:
             from taichi_gear.density.aggregation import boltzmann_start
-            p0 = boltzmann_start(g, op.params) if op.params.lam > 0 and op.params.delta > 0 else None
-        if p0 is None:
+            p0 = boltzmann_start(g, op.params)
+        elif p0 is None:
             from taichi_gear.initial import default_init
             p0 = default_init(op.params).pdf(g)
         rd = dmod.solve_direct(op, p0, tol=tol, progress=progress)
         mu2 = rd["mu2"]
-        relax1 = (-1.0 / np.log(abs(mu2) / abs(rd["mu"]))) if mu2 is not None and 0 < abs(mu2) < abs(rd["mu"]) \
-            else np.inf
-        if op.params.delta > 0:   # the ring of phase transients (|μ| ≈ e^(−δ/2)) lies farther from σ than μ₂: 2/δ
-            relax1 = max(relax1, 2.0 / op.params.delta) if np.isfinite(relax1) else 2.0 / op.params.delta
+        # the ring of phase transients (|μ| ≈ e^(−δ/2)) lies farther from σ than the μ₂ found: 2/δ at least
+        relax1 = _relaxation_periods(rd["mu"], mu2, op.params.delta)
         r = StationaryResult(p=rd["p"].ravel(), mu=complex(rd["mu"]), mu2=mu2, relaxation=float(relax1),
                              residual=rd["residual"], residual_fixed=rd["residual"], applications=rd["applications"],
                              wall=rd["wall_s"], status=rd["status"], message=rd["message"],
