@@ -136,6 +136,8 @@ def _corrected(r, params, grid, dt):
     a["marg_theta_mean"], a["marg_phi_mean"] = marginals(a["pdf_mean"], th, ph)
     m["metrics_uncorrected"] = m["metrics"]
     m["metrics"] = landscape_metrics(a["pdf_mean"], th, ph, params.beta, params.kappa)
+    from taichi_gear.analysis.metrics import region_masses
+    m["masses_phase0"] = region_masses(a["pdf"], th, ph, params.beta)
     m["half_noise_correction"] = True
     m["negative_mass"] = float(-np.minimum(a["pdf"], 0).sum() * grid.cell_area)
     return r
@@ -462,6 +464,7 @@ def gear_line(gm: dict) -> str:
 def summary_lines(meta: dict) -> list:
     """Lines printed by ``pi --stationary``: what was chosen, the metrics with their error estimates, the status
     LAST (the final line starts with the status)."""
+    from taichi_gear.density.stationary import phase0_text
     st = meta["status"]
     mt = meta["metrics"]
     est = meta.get("error_estimate") or {}
@@ -476,8 +479,9 @@ def summary_lines(meta: dict) -> list:
              + (" and one sparse LU" if str(meta.get("method", "")).startswith("direct") else "")
              + f" ({meta['timings'].get('wall_total_s', meta['timings']['wall_s']):.1f} s); "
              f"slowest transient 1/e in {meta['relaxation_periods']:.0f} periods",
-             "; ".join(f"{lab} = {trust.format_value(k, mt.get(k), st, err.get(k))}"
-                       for k, lab in METRIC_LABELS[:3]),
+             "period means: " + "; ".join(f"{lab} = {trust.format_value(k, mt.get(k), st, err.get(k))}"
+                                          for k, lab in METRIC_LABELS[:3])
+             + phase0_text(meta),
              "; ".join(f"{lab} = {trust.format_value(k, mt.get(k), st, err.get(k), '.3f')}"
                        for k, lab in METRIC_LABELS[3:5]) + (f"; {mt['regime']}" if st != "unreliable" else ""),
              f"numerical diffusion r = {meta['diagnostics'].get('r', float('nan')):.3g}; negative mass "

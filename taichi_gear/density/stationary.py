@@ -453,7 +453,7 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     mtm, mpm = marginals(r["pdf_mean"], th, ph)
     diag = diag_mod.numerical_diffusion(op, r["pdf"], 0, warn=True)
     metrics = landscape_metrics(r["pdf_mean"], th, ph, params.beta, params.kappa)
-    from taichi_gear.analysis.metrics import gear_metrics
+    from taichi_gear.analysis.metrics import gear_metrics, region_masses
     gear = gear_metrics(r["phases"], (np.arange(op.K) + 1.0) / op.K, th, ph, params)   # phases[j]: time (j + 1)/K
     arrays = dict(theta=th, phi=ph, pdf=r["pdf"], pdf_mean=r["pdf_mean"], phases=r["phases"],
                   marg_theta=mt, marg_phi=mp, marg_theta_mean=mtm, marg_phi_mean=mpm,
@@ -469,7 +469,7 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
                 applications=r["applications"], periods_applied=r["periods_applied"], warm_periods=int(warm_periods),
                 status=r["status"], message=r["message"], operator=op.describe(),
                 timings=dict(wall_s=wall, arnoldi_s=r["wall_s"], solver_s=r["wall_s"]), diagnostics=diag, metrics=metrics,
-                gear=gear,
+                gear=gear, masses_phase0=region_masses(r["pdf"], th, ph, params.beta),
                 negative_mass=float(-np.minimum(r["pdf"], 0).sum() * grid.cell_area))
     from taichi_gear.io import RunResult, save_result
     if out_dir is not None:
@@ -478,6 +478,13 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
         arrays["slow_mode"] = r["slow"]      # the solver's slow error, to deflate a finer solve (not saved)
     return RunResult(status=r["status"], message=r["message"], arrays=arrays, meta=meta,
                      out_dir=None if out_dir is None else str(out_dir))
+
+
+def phase0_text(meta: dict) -> str:
+    """' (at phase 0: P(theta > beta) = ...)' from ``meta['masses_phase0']`` (empty for results saved without it):
+    the metrics are period means, the Monte Carlo check and the paper's figures are at phase 0."""
+    m0 = meta.get("masses_phase0")
+    return f" (at phase 0: P(theta > beta) = {m0['upper']:.4f})" if m0 else ""
 
 
 def summary_lines(meta: dict) -> list:
@@ -489,8 +496,8 @@ def summary_lines(meta: dict) -> list:
               if str(meta.get("method", "")).startswith("twolevel") else
               f"slowest transient decays by 1/e in {meta['relaxation_periods']:.0f} periods; ") +
              f"mass defect of the operator {meta['mass_defect_per_period']:.2e} per period",
-             f"P(theta > beta) = {mt['mass_upper']:.4f}, P(theta < -beta) = {mt['mass_lower']:.4f}, "
-             f"free play {mt['mass_free']:.4f}; impacts per period upper {mt['impacts_upper']:.3f}, "
+             f"period means: P(theta > beta) = {mt['mass_upper']:.4f}, P(theta < -beta) = {mt['mass_lower']:.4f}, "
+             f"free play {mt['mass_free']:.4f}{phase0_text(meta)}; impacts per period upper {mt['impacts_upper']:.3f}, "
              f"lower {mt['impacts_lower']:.3f}; {mt['regime']}",
              f"numerical diffusion r = {meta['diagnostics'].get('r', float('nan')):.3g} "
              f"(interpolation excess energy / physical noise energy per step)"]

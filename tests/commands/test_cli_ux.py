@@ -237,6 +237,12 @@ def test_stationary_default_dt_and_each_warning_once(tmp_path, capsys, ti_cpu):
     for line in cap.out.splitlines():              # no line said twice
         assert text.count(line) == 1, line
     assert "negative values: min" in cap.out
+    # the metrics line says they are period means and gives P(theta > beta) of the phase-0 PDF beside them
+    from taichi_gear.analysis.metrics import region_masses
+    arrays, _ = load_result(out)
+    up0 = region_masses(arrays["pdf"], arrays["theta"], arrays["phi"], meta["params"]["beta"])["upper"]
+    assert abs(meta["masses_phase0"]["upper"] - up0) < 1e-12
+    assert "period means: P(theta > beta) = " in cap.out and f"(at phase 0: P(theta > beta) = {up0:.4f})" in cap.out
     # taichi-gear plot on a stationary result: the phase of the period
     assert cli.main(["plot", str(out), "--time", "0.5"]) == 0
     assert "phase 0.5 of the period" in capsys.readouterr().out and (out / "plot_t0.5.png").exists()
