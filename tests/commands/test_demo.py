@@ -13,7 +13,7 @@ def test_demo_smoke(tmp_path, capsys):
     a, m = load_result(out / "stationary")
     assert m["kind"] == "stationary" and a["pdf"].shape == (48, 24)
     text = capsys.readouterr().out
-    assert "stationary P(theta > beta)" in text and "demo: stationary error estimate: L1" in text
+    assert "stationary period means: P(theta > beta)" in text and "at phase 0: P(theta > beta)" in text and "demo: stationary error estimate: L1" in text
     last = text.strip().splitlines()[-1]
     assert last.startswith("unreliable: demo done in") and "stationary solve unreliable" in last
     assert m["status"] == "unreliable" and m["error_estimate"]["l1"] > 0.02
