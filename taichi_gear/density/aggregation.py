@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["unperturbed_energy", "energy_nodes", "hat_weights", "coarse_operators", "coarse_vector",
+__all__ = ["unperturbed_energy", "averaged_energy", "AVERAGE_PERIODS", "energy_nodes", "hat_weights", "coarse_operators", "coarse_vector",
            "solve_twolevel", "extend_coarse", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
            "MAX_APPLICATIONS", "CHECKPOINT_NAME"]
 
@@ -56,6 +56,10 @@ MAX_COARSE_BUILDS = 1       # builds of the coarse operator; >1: rebuilt from th
                             # to 1e-8; an under-resolved δ = 3e-3 grid, 3 builds wasted 585 applications)
 PLAIN_STALL_APPLICATIONS = 1000   # then plain periods; no 10 % gain in this many applications ends the solve
 PRE_SMOOTH_PERIODS = 16     # periods of P before the first coarse step (the start's within-shell error)
+AVERAGE_PERIODS = 4         # forced operators: the shells are level sets of H averaged over this many periods of the
+                            # deterministic flow (``averaged_energy``). Cold solves, applications to 3e-8 with H /
+                            # averaged H (4 periods counted): Table 1 559x225 736 / 640, 343x147 560 / 540, 96x64
+                            # 204 / 180, 256x128 436 / 456; eps = 3e-4 896 / 652; 8, 16, 32, 64 periods: 640-644
 MAX_APPLICATIONS = 20000    # cap on applications of P
 PROGRESS_SECONDS = 5.0      # a progress line on stderr at most this often
 CHECKPOINT_SECONDS = 30.0   # the solver state is saved at most this often (and at the end)
@@ -77,6 +81,31 @@ def unperturbed_energy(grid, params) -> np.ndarray:
     from taichi_gear.model import potential
     th, ph = grid.mesh()
     return 0.5 * ph**2 + potential(th, params)
+
+
+def averaged_energy(op, H, periods: int = AVERAGE_PERIODS) -> np.ndarray:
+    """The slow variable of a forced operator: H averaged along the deterministic flow, (H + Σ_n H∘Φ⁻ⁿ)/(N + 1).
+
+    Φ is the period map of the flow at phase 0 (eq. (10) with λ = 0), so the average over N periods is (a finite
+    Birkhoff sum of) an invariant of the forced stroboscopic map, where H is one only for ε = 0: the forcing
+    moves the orbits off the level sets of H, most in free play (the forced excursion ε/(2π)² is about a tenth of
+    σ_Θ at Table 1). H∘Φ⁻ⁿ is the operator's own transport (``PIOperator.transport``, the interpolation at the
+    pre-images, divided by its growth exp(δΔt)): N periods cost N·K transports, less than N periods of P. A node
+    whose backward orbit leaves the box averages over the part inside (the transported constant 1 counts it) and
+    keeps H where less than half of it is inside. Any function of the nodes gives the same fixed point (the
+    cycle is a defect correction); this one only changes how fast it is reached (``AVERAGE_PERIODS``).
+    """
+    f = np.array(H, dtype=np.float64)
+    one = np.ones_like(f)
+    acc, cnt = f.copy(), one.copy()
+    for _ in range(int(periods)):
+        for k in range(op.K):
+            f = op.transport(f, k) / op.growth
+            one = op.transport(one, k) / op.growth
+        acc += f
+        cnt += one
+    inside = cnt > 0.5 * (int(periods) + 1)
+    return np.where(inside, acc / np.where(inside, cnt, 1.0), H)
 
 
 def energy_nodes(H, x, n) -> np.ndarray:

@@ -291,10 +291,21 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
             raise ValueError("autonomous=True is an Arnoldi option; the two-level solver works on the period")
         if p0 is None:
             p0 = agg.boltzmann_start(g, op.params)
-        r2 = agg.solve_twolevel(lambda x: op.period(x), np.asarray(p0, dtype=np.float64),
-                                agg.unperturbed_energy(g, op.params), weights=g.cell_area, tol=tol,
+        H = agg.unperturbed_energy(g, op.params)
+        forced = op.params.eps != 0.0 or op.params.kappa_amp != 0.0
+        n_avg = agg.AVERAGE_PERIODS if forced else 0      # H is itself the invariant without forcing
+        t_avg = time.perf_counter()
+        if n_avg:
+            H = agg.averaged_energy(op, H, n_avg)
+        t_avg = time.perf_counter() - t_avg
+        r2 = agg.solve_twolevel(lambda x: op.period(x), np.asarray(p0, dtype=np.float64), H,
+                                weights=g.cell_area, tol=tol,
                                 progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint,
                                 extra=extra, extra_tests=extra_tests)
+        if n_avg:                         # the transports of the average, counted as periods of P
+            r2["applications"] += n_avg
+            r2["wall_s"] += t_avg
+            r2["message"] += f"; shells of H averaged over {n_avg} periods of the flow (counted)"
         slow = r2["slow"]
         mu2 = r2["mu2_coarse"]
         mu1 = r2["mu_coarse"]

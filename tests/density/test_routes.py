@@ -109,3 +109,64 @@ def test_coarse_deflated_route_reaches_the_same_fixed_point(fast_op):
     r1 = bench._coarse_deflated(op.params, g, op.dt, op, 1e-10)
     assert r1["status"] == "ok"
     assert np.abs(r1["pdf"] - r0["pdf"]).sum() / np.abs(r0["pdf"]).sum() < 1e-7
+
+
+def _back_period(op, f):
+    """f∘Φ⁻¹: one period of the operator's transport, its growth divided out (a function, not a density)."""
+    for k in range(op.K):
+        f = op.transport(f, k) / op.growth
+    return f
+
+
+@pytest.mark.parametrize("eps", [1e-4, 3e-4, 0.0])
+def test_averaged_energy_is_the_better_invariant_of_the_forced_period_map(ti_cpu, eps):
+    """The two-level shells of a forced operator are level sets of H averaged over AVERAGE_PERIODS periods of the
+    flow: on the blob it changes per period 7x less than H (Table 1, 64x48: 0.0099 against 0.069 in units of
+    2δH/λ² at ε = 1e-4; 0.028 against 0.19 at 3e-4). At ε = 0, H is itself invariant and the average keeps it."""
+    from taichi_gear.grid import Grid
+    from taichi_gear.params import preset
+    from taichi_gear.density.pathint import PIOperator
+    from taichi_gear.density import aggregation as agg
+    p = preset("table1").replace(eps=eps)
+    g = Grid(theta_min=3e-4, theta_max=8e-4, n_theta=64, phi_min=-2.5e-3, phi_max=2.5e-3, n_phi=48)
+    op = PIOperator(p, g, 0.25, "bspline", "exact")
+    H, a = agg.unperturbed_energy(g, p), 2 * p.delta / p.lam**2
+    w = agg.boltzmann_start(g, p)
+    one = np.ones_like(H)
+    inner = (np.abs(_back_period(op, one) - 1) < 1e-3) & (np.abs(_back_period(op, _back_period(op, one)) - 1) < 1e-3)
+    assert inner.sum() > 200                      # nodes whose backward orbits stay in the box for two periods
+    Hb = agg.averaged_energy(op, H)
+
+    def change(f):                                # weighted rms change per period on the blob, units of u
+        d = (_back_period(op, f) - f) * a
+        return float(np.sqrt(np.sum((w * d**2)[inner]) / w[inner].sum()))
+
+    if eps == 0.0:
+        assert np.sqrt(np.sum(w * (a * (Hb - H))**2) / w.sum()) < 0.02      # measured 0.006
+        assert change(H) < 0.005 and change(Hb) < 0.005                      # damping and interpolation only
+    else:
+        assert change(Hb) < 0.25 * change(H)                                 # measured 0.14-0.15
+
+
+def test_averaged_energy_shells_keep_the_fixed_point(ti_cpu):
+    """Shells of the averaged energy change the cost of the two-level solve, not its fixed point (a defect
+    correction); solve_pi_stationary uses them for a forced operator and counts their transports."""
+    from taichi_gear.grid import Grid
+    from taichi_gear.params import preset
+    from taichi_gear.density.pathint import PIOperator
+    from taichi_gear.density import aggregation as agg
+    from taichi_gear.density.stationary import solve_pi_stationary
+    p = preset("table1")
+    g = Grid(theta_min=3e-4, theta_max=8e-4, n_theta=64, phi_min=-2.5e-3, phi_max=2.5e-3, n_phi=48)
+    op = PIOperator(p, g, 0.25, "bspline", "exact")
+    H = agg.unperturbed_energy(g, p)
+    kw = dict(weights=g.cell_area, tol=1e-10, progress=False)
+    r1 = agg.solve_twolevel(op.period, agg.boltzmann_start(g, p), H, **kw)
+    r2 = agg.solve_twolevel(op.period, agg.boltzmann_start(g, p), agg.averaged_energy(op, H), **kw)
+    assert r1["status"] == r2["status"] == "ok"
+    assert np.abs(r2["p"] - r1["p"]).sum() / np.abs(r1["p"]).sum() < 1e-6        # measured 5e-8
+    r = solve_pi_stationary(op, method="twolevel", tol=1e-8)
+    assert f"averaged over {agg.AVERAGE_PERIODS} periods" in r["message"]
+    assert r["periods_applied"] == r["applications"] and r["applications"] > agg.AVERAGE_PERIODS
+    op0 = PIOperator(p.replace(eps=0.0), g, 0.25, "bspline", "exact")
+    assert "averaged" not in solve_pi_stationary(op0, method="twolevel", tol=1e-6)["message"]
