@@ -18,6 +18,8 @@ Cases:
 Routes (--routes):
   arnoldi    restarted Arnoldi on P (route of stationary.dominant_eigenpair)
   twolevel   the two-level energy-shell cycles from the Boltzmann start (the default solver, route 1)
+  shells-H   twolevel with shells of H itself, not of H averaged along the flow (aggregation.averaged_energy, the
+             default for a forced operator): what the average gains
   nested     twolevel on half the cells first, its fixed point prolonged as the start (coarse periods count at their
              node fraction)
   nested-deflated  nested, and the half-cells solve's slow error (its iterate at residual 2e-5 minus its fixed
@@ -174,6 +176,11 @@ def _solve_route(route, p, g, dt, op, tol):
         from taichi_gear.density import aggregation as agg
         r = agg.solve_twolevel(_strang_apply(op), agg.boltzmann_start(g, p), agg.unperturbed_energy(g, p),
                                weights=g.cell_area, tol=tol or 3e-8, progress=True, label="strang")
+        return dict(pdf=r["p"], periods_applied=r["applications"], residual=r["residual"], status=r["status"])
+    if route == "shells-H":
+        from taichi_gear.density import aggregation as agg
+        r = agg.solve_twolevel(op.period, agg.boltzmann_start(g, p), agg.unperturbed_energy(g, p),
+                               weights=g.cell_area, tol=tol or 3e-8, progress=True, label="shells-H")
         return dict(pdf=r["p"], periods_applied=r["applications"], residual=r["residual"], status=r["status"])
     if route.startswith("warm-"):
         name = route.split("-", 1)[1]

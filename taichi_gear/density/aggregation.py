@@ -57,9 +57,10 @@ MAX_COARSE_BUILDS = 1       # builds of the coarse operator; >1: rebuilt from th
 PLAIN_STALL_APPLICATIONS = 1000   # then plain periods; no 10 % gain in this many applications ends the solve
 PRE_SMOOTH_PERIODS = 16     # periods of P before the first coarse step (the start's within-shell error)
 AVERAGE_PERIODS = 4         # forced operators: the shells are level sets of H averaged over this many periods of the
-                            # deterministic flow (``averaged_energy``). Cold solves, applications to 3e-8 with H /
-                            # averaged H (4 periods counted): Table 1 559x225 736 / 640, 343x147 560 / 540, 96x64
-                            # 204 / 180, 256x128 436 / 456; eps = 3e-4 896 / 652; 8, 16, 32, 64 periods: 640-644
+                            # deterministic flow (``averaged_energy``). Cold solves to 3e-8, applications with the
+                            # average (4 periods counted) / with H (scripts/bench_stationary.py, routes twolevel and
+                            # shells-H): Table 1 556x225 656 / 756, 343x147 540 / 560, 96x64 180 / 204, but 256x128
+                            # 456 / 436; 8 to 64 periods gained nothing more in scratch runs
 MAX_APPLICATIONS = 20000    # cap on applications of P
 PROGRESS_SECONDS = 5.0      # a progress line on stderr at most this often
 CHECKPOINT_SECONDS = 30.0   # the solver state is saved at most this often (and at the end)

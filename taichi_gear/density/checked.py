@@ -29,6 +29,7 @@ from taichi_gear.io import RunResult
 from taichi_gear.runs import GEAR_PHASES   # gear metrics: phases per period
 
 __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors", "summary_lines", "gear_line",
+           "reaches_edges",
            "half_noise_correction", "coarse_dt",
            "ESTIMATE_BUDGET_NODE_STEPS", "METRIC_LABELS"]
 
@@ -48,7 +49,12 @@ REFINE_ABOVE = 0.5       # an automatic grid whose error estimate exceeds this x
 #                          0.031 at 16 cells per σ, 0.0086 at 22: the resonant layer needs the finer grid)
 MAX_REFINES = 1
 MAX_BOX_GROWTHS = 3      # at most this many growths; a pilot still at the edge after them gives a warning
-EDGE_CELLS = 3           # the pilot's support within this many cells of a side "reaches the edge"
+EDGE_CELLS = 3           # the pilot's support within this many cells of a side "reaches the edge" ...
+EDGE_SIGMAS = 0.6875     # ... or, for a pilot finer than the default, within this many σ (before refit_box's pad of
+#                          2.5 cells; 5.5 pilot cells at the default 8 cells per σ): a band of the same width. Table 1
+#                          with 26.7 cells per σ (scripts/table1_confirm.py): 3 cells of its 13-cells-per-σ pilot
+#                          missed the resonant layer at Θ_lo, the box cut it and P(Θ > β) at phase 0 was 0.594
+#                          against the Monte Carlo 0.583; this band grew the box and gave 0.584
 ESTIMATE_BUDGET_NODE_STEPS = 1e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
 METRIC_LABELS = (("mass_upper", "P(theta > beta)"), ("mass_lower", "P(theta < -beta)"), ("mass_free", "free play"),
                  ("impacts_upper", "impacts per period upper"), ("impacts_lower", "lower"),
@@ -65,6 +71,22 @@ def metric_errors(m_fine: dict, m_coarse: dict) -> dict:
     """|fine − coarse| of every numeric landscape metric."""
     return {k: abs(float(m_fine[k]) - float(m_coarse[k])) for k in m_fine
             if isinstance(m_fine.get(k), (int, float)) and isinstance(m_coarse.get(k), (int, float))}
+
+
+def reaches_edges(tr2, pr2, pg, params, free_theta=True, free_phi=True) -> dict:
+    """Which sides of the pilot grid ``pg`` its refit support (``autogrid.refit_box``: tr2, pr2, padded by 2.5
+    cells) reaches: within EDGE_CELLS cells of the side, or within EDGE_SIGMAS σ of it before the pad, whichever
+    band is wider (the σ of the ε = 0 PDF, ``autogrid._sigmas``), so that a finer pilot tests the same band as
+    the default one. Sides the user fixed (free_theta / free_phi False) never grow."""
+    sth, sph = autogrid._sigmas(params)
+    pad = 2.5                                    # refit_box: pad_cells = 2 plus half a cell
+    bt, bp = EDGE_CELLS * pg.dtheta, EDGE_CELLS * pg.dphi
+    if sth is not None:
+        bt = max(bt, EDGE_SIGMAS * sth - pad * pg.dtheta)
+        bp = max(bp, EDGE_SIGMAS * sph - pad * pg.dphi)
+    return dict(theta_lo=bool(free_theta and tr2[0] <= pg.theta_min + bt),
+                theta_hi=bool(free_theta and tr2[1] >= pg.theta_max - bt),
+                phi=bool(free_phi and max(-pr2[0], pr2[1]) >= pg.phi_max - bp))
 
 
 def _start_vector(params, grid):
@@ -319,9 +341,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             pilot_wall += pr.meta["timings"]["wall_s"]
             stages.append(_stage("pilot", pg, pr))
             tr2, pr2 = autogrid.refit_box(pr.arrays["pdf_mean"], pg)
-            at = dict(theta_lo=theta_range is None and tr2[0] <= pg.theta_min + EDGE_CELLS * pg.dtheta,
-                      theta_hi=theta_range is None and tr2[1] >= pg.theta_max - EDGE_CELLS * pg.dtheta,
-                      phi=phi_range is None and max(-pr2[0], pr2[1]) >= pg.phi_max - EDGE_CELLS * pg.dphi)
+            at = reaches_edges(tr2, pr2, pg, params, theta_range is None, phi_range is None)
             if not any(at.values()) or len(growths) >= MAX_BOX_GROWTHS:
                 break
             wt, wp = BOX_GROWTH * (pg.theta_max - pg.theta_min), BOX_GROWTH * (pg.phi_max - pg.phi_min)

@@ -47,3 +47,31 @@ def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
     assert all(st["applications"] > 0 for st in r.meta["stages"])
     fixed = checked.run_stationary_checked(FORCED, shape=(first["n_theta"], first["n_phi"]), max_nodes=20000)
     assert "refined" not in fixed.meta["choice"]
+
+
+def test_the_edge_band_of_the_pilot_is_physical_not_a_cell_count():
+    """A side is reached when the pilot's support comes within EDGE_CELLS cells of it or EDGE_SIGMAS σ (before the
+    refit's 2.5-cell pad), whichever is wider: the default pilot (8 cells per σ) keeps its 3 cells, a finer pilot
+    (Table 1 at 26.7 cells per σ: 13.35 per σ for its pilot) tests the same physical band instead of 3 of its
+    smaller cells (which missed the resonant layer and cut it from the box)."""
+    from taichi_gear.density import autogrid
+    from taichi_gear.density.checked import EDGE_CELLS, EDGE_SIGMAS, reaches_edges
+    from taichi_gear.params import preset
+    p = preset("table1")
+    sth, sph = autogrid._sigmas(p)
+    for cells_per_sigma in (8.0, 13.35):
+        pg = autogrid.coarse_of(autogrid.stationary_choice(p, n_sigma=2 * cells_per_sigma).grid, 0.5)
+        n_band = max(EDGE_CELLS, EDGE_SIGMAS * sth / pg.dtheta - 2.5)     # the band in pilot cells
+        if cells_per_sigma == 8.0:
+            assert n_band == pytest.approx(EDGE_CELLS, abs=0.2)
+        else:
+            assert n_band > 6.0 and n_band * pg.dtheta == pytest.approx(EDGE_SIGMAS * sth - 2.5 * pg.dtheta)
+        inside = (pg.theta_min + (n_band + 0.3) * pg.dtheta, pg.theta_max - (n_band + 0.3) * pg.dtheta)
+        at_lo = (pg.theta_min + (n_band - 0.3) * pg.dtheta, inside[1])
+        phi_in = (-(pg.phi_max - 10 * pg.dphi), pg.phi_max - 10 * pg.dphi)
+        assert not any(reaches_edges(inside, phi_in, pg, p).values())
+        assert reaches_edges(at_lo, phi_in, pg, p) == dict(theta_lo=True, theta_hi=False, phi=False)
+        assert not reaches_edges(at_lo, phi_in, pg, p, free_theta=False)["theta_lo"]    # a given range never grows
+        # 4.5 cells from the side: inside the default pilot's band only for the finer pilot
+        four = (pg.theta_min + 4.5 * pg.dtheta, inside[1])
+        assert reaches_edges(four, phi_in, pg, p)["theta_lo"] == (cells_per_sigma > 8.0)
