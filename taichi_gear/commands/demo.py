@@ -36,7 +36,7 @@ DEMO_GRID = "auto"         # box and cells of the time stepping from autogrid.tr
 DEMO_LAM = 1e-4            # noise of the demo unless --set lam= is given: the paper's larger level (it found the
 #                            effect of λ marginal). At Table 1's λ = 1e-5 the time-stepped PDF draws filaments
 #                            thinner than the cells PI affords on a CPU: its error estimate is L1 0.04-0.25 at
-#                            6-40 periods on 688x232 (unreliable); the stationary PDF at 1e-5 is resolved (warning, L1 0.0103).
+#                            6-40 periods on 688x232 (unreliable); the stationary PDF at 1e-5 is resolved (ok, L1 0.0094).
 STATIONARY_GRID = "auto"   # cells per sigma of the stationary PDF from autogrid (16 at Table 1), as pi --stationary
 STATIONARY_METHOD = "twolevel"   # the faster eigen-solver (density.aggregation)
 STATIONARY_TOL = 3e-8      # its residual target (the two-level default): the solver term of the error estimate,

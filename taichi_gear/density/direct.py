@@ -16,7 +16,7 @@ operator the other routes use.
 Why small grids only (``scripts/direct_fill.py``, Table 1, Δt 0.25): the flow is a rotation (in contact
 ~0.6 turns per step), so the factors fill in: 48×32 (6 144 unknowns) 0.6 s and 12.5 % of a dense matrix; 64×48
 2.5 s, 9 %; 96×64 (24 576 unknowns) 12 s, 42 M nonzeros (7 %). The time grows about as the square of the
-unknowns: the default Table 1 grid (559×225, 503 100 unknowns) would need hours and ~10¹⁰ nonzeros. So the
+unknowns: the default Table 1 grid (556×225, 500 400 unknowns) would need hours and ~10¹⁰ nonzeros. So the
 route is capped (``MAX_UNKNOWNS``, checked before anything is built) and serves small grids: previews, and an
 exact reference of the discrete operator for tests of the iterative routes.
 """
