@@ -7,7 +7,10 @@ around a level set of the unperturbed energy
     H(Θ, Φ) = Φ²/2 + V(Θ),   V(Θ) = κ·max(|Θ| − β, 0)² − 4πδΘ      (eq. (11) with ε = λ = 0; V convex)
 
 many times, while the noise and the damping move it across level sets only slowly. A coarse space of functions
-of H removes those modes; the within-shell (phase) errors are left to the smoother, plain periods of P.
+of H removes those modes; the within-shell (phase) errors are left to the smoother, plain periods of P. With
+forcing the orbits leave the level sets of H, so ``stationary.solve_pi_stationary`` passes the shells of H
+averaged along the flow over ``AVERAGE_PERIODS`` periods (``averaged_energy``), an invariant of the forced
+period map to within its Birkhoff sum; any H gives the same fixed point.
 
 The coarse operator is built once, from the iterate after ``PRE_SMOOTH_PERIODS`` periods of P:
 hat functions φ_J(H) on energy nodes E_1 < ... < E_n (placed at mass quantiles of that iterate x₀), a partition
