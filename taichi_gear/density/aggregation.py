@@ -45,8 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["unperturbed_energy", "averaged_energy", "AVERAGE_PERIODS", "energy_nodes", "hat_weights", "coarse_operators", "coarse_vector",
-           "solve_twolevel", "extend_coarse", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
+__all__ = ["unperturbed_energy", "averaged_energy", "AVERAGE_PERIODS", "energy_nodes", "hat_weights",
+           "coarse_operators", "coarse_vector", "solve_twolevel", "extend_coarse", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
            "MAX_APPLICATIONS", "CHECKPOINT_NAME"]
 
 N_HATS = 12                 # coarse functions of H (one application of P each per cycle)
