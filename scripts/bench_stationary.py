@@ -172,15 +172,12 @@ def _solve_route(route, p, g, dt, op, tol):
     if route == "corrected":
         r = solve_pi_stationary(op, method="twolevel", tol=tol, progress=True)
         return dict(r, pdf=half_noise_correction(r["pdf"], p, g, op.dt))
-    if route == "strang":
+    if route in ("strang", "shells-H"):
+        # the two-level cycles on shells of H itself from the Boltzmann start, on the Strang operator or on P
         from taichi_gear.density import aggregation as agg
-        r = agg.solve_twolevel(_strang_apply(op), agg.boltzmann_start(g, p), agg.unperturbed_energy(g, p),
-                               weights=g.cell_area, tol=tol or 3e-8, progress=True, label="strang")
-        return dict(pdf=r["p"], periods_applied=r["applications"], residual=r["residual"], status=r["status"])
-    if route == "shells-H":
-        from taichi_gear.density import aggregation as agg
-        r = agg.solve_twolevel(op.period, agg.boltzmann_start(g, p), agg.unperturbed_energy(g, p),
-                               weights=g.cell_area, tol=tol or 3e-8, progress=True, label="shells-H")
+        apply = _strang_apply(op) if route == "strang" else op.period
+        r = agg.solve_twolevel(apply, agg.boltzmann_start(g, p), agg.unperturbed_energy(g, p),
+                               weights=g.cell_area, tol=tol or 3e-8, progress=True, label=route)
         return dict(pdf=r["p"], periods_applied=r["applications"], residual=r["residual"], status=r["status"])
     if route.startswith("warm-"):
         name = route.split("-", 1)[1]

@@ -65,7 +65,7 @@ def exact_stationary_pdf(theta, phi, p: GearParams, normalise_on_grid: bool = Tr
     -------
     pdf : (len(theta), len(phi)) array
     """
-    if p.eps != 0 or p.kappa_amp != 0:
+    if p.forced:
         raise ValueError("the exact stationary PDF exists for eps = 0 and kappa_amp = 0 only")
     if p.delta <= 0 or p.lam <= 0:
         raise ValueError("the exact stationary PDF needs delta > 0 and lam > 0")

@@ -135,6 +135,12 @@ class GearParams:
         return 4.0 * math.pi * self.delta / (2.0 * self.kappa)
 
     @property
+    def forced(self) -> bool:
+        """True when the flow depends on the phase of the period (eps != 0 or kappa_amp != 0): no exact stationary
+        PDF, no autonomous one-step operator, and the energy H is no invariant of the period map."""
+        return self.eps != 0.0 or self.kappa_amp != 0.0
+
+    @property
     def time_varying(self) -> bool:
         """True when the mesh stiffness varies in time (kappa_amp != 0): no closed-form flow in contact."""
         return self.kappa_amp != 0.0

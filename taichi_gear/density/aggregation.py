@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["unperturbed_energy", "averaged_energy", "AVERAGE_PERIODS", "energy_nodes", "hat_weights",
+__all__ = ["unperturbed_energy", "back_period", "averaged_energy", "AVERAGE_PERIODS", "energy_nodes", "hat_weights",
            "coarse_operators", "coarse_vector", "solve_twolevel", "extend_coarse", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
            "MAX_APPLICATIONS", "CHECKPOINT_NAME"]
 
@@ -87,14 +87,22 @@ def unperturbed_energy(grid, params) -> np.ndarray:
     return 0.5 * ph**2 + potential(th, params)
 
 
+def back_period(op, f) -> np.ndarray:
+    """f∘Φ⁻¹ at the nodes: one period of the operator's transport (``PIOperator.transport``) with its growth
+    exp(δΔt) divided out, so a function of the state (not a density) carried by the deterministic flow."""
+    for k in range(op.K):
+        f = op.transport(f, k) / op.growth
+    return f
+
+
 def averaged_energy(op, H, periods: int = AVERAGE_PERIODS) -> np.ndarray:
     """The slow variable of a forced operator: H averaged along the deterministic flow, (H + Σ_n H∘Φ⁻ⁿ)/(N + 1).
 
     Φ is the period map of the flow at phase 0 (eq. (10) with λ = 0), so the average over N periods is (a finite
     Birkhoff sum of) an invariant of the forced stroboscopic map, where H is one only for ε = 0: the forcing
     moves the orbits off the level sets of H, most in free play (the forced excursion ε/(2π)² is about a tenth of
-    σ_Θ at Table 1). H∘Φ⁻ⁿ is the operator's own transport (``PIOperator.transport``, the interpolation at the
-    pre-images, divided by its growth exp(δΔt)): N periods cost N·K transports, less than N periods of P. A node
+    σ_Θ at Table 1). H∘Φ⁻ⁿ is the operator's own transport (``back_period``: the interpolation at the
+    pre-images, its growth divided out): N periods cost N·K transports, less than N periods of P. A node
     whose backward orbit leaves the box averages over the part inside (the transported constant 1 counts it) and
     keeps H where less than half of it is inside. Any function of the nodes gives the same fixed point (the
     cycle is a defect correction); this one only changes how fast it is reached (``AVERAGE_PERIODS``).
@@ -103,9 +111,7 @@ def averaged_energy(op, H, periods: int = AVERAGE_PERIODS) -> np.ndarray:
     one = np.ones_like(f)
     acc, cnt = f.copy(), one.copy()
     for _ in range(int(periods)):
-        for k in range(op.K):
-            f = op.transport(f, k) / op.growth
-            one = op.transport(one, k) / op.growth
+        f, one = back_period(op, f), back_period(op, one)
         acc += f
         cnt += one
     inside = cnt > 0.5 * (int(periods) + 1)

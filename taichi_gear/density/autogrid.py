@@ -37,9 +37,11 @@ from taichi_gear.grid import Grid, MIN_CELLS
 from taichi_gear.params import GearParams
 
 __all__ = ["Choice", "stationary_choice", "stationary_dt", "transient_choice", "exact_theta_support", "refit_box",
-           "coarse_of", "refine_of", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR"]
+           "coarse_of", "refine_of", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR",
+           "REFIT_PAD_CELLS"]
 
 TAIL_LOG = 10.0            # box edge where the density is exp(-10) of its peak (z = 4.5 for a Gaussian)
+REFIT_PAD_CELLS = 2.0      # refit_box pads the support by this many cells (beyond the half cell of the outer node)
 N_SIGMA = 16.0             # cells per σ of the stationary PDF at δΔt <= REF_DELTA_DT (measured: L1 0.0003-0.013)
 N_SIGMA_MIN_RULE = 8.0     # fewest cells per σ the δΔt rule gives (δ = 3e-2: L1 0.0006 in the marginals at 6-8)
 REF_DELTA_DT = 3e-4 * 0.25  # δΔt of Table 1 at Δt = 0.25: interpolations per relaxation time 1/(δΔt)
@@ -256,7 +258,7 @@ def refine_of(grid: Grid, factor: float = COARSE_FACTOR) -> Grid:
                 phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=int(round(grid.n_phi / factor)))
 
 
-def refit_box(pdf, grid: Grid, tail_log: float = TAIL_LOG, pad_cells: float = 2.0):
+def refit_box(pdf, grid: Grid, tail_log: float = TAIL_LOG, pad_cells: float = REFIT_PAD_CELLS):
     """Support of a (coarse) PDF: per axis the interval where its marginal exceeds exp(−tail_log) of its peak,
     padded by ``pad_cells`` cells. Returns (theta_range, phi_range)."""
     q = np.clip(np.asarray(pdf, dtype=float), 0, None)

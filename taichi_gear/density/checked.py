@@ -74,12 +74,12 @@ def metric_errors(m_fine: dict, m_coarse: dict) -> dict:
 
 
 def reaches_edges(tr2, pr2, pg, params, free_theta=True, free_phi=True) -> dict:
-    """Which sides of the pilot grid ``pg`` its refit support (``autogrid.refit_box``: tr2, pr2, padded by 2.5
-    cells) reaches: within EDGE_CELLS cells of the side, or within EDGE_SIGMAS σ of it before the pad, whichever
+    """Which sides of the pilot grid ``pg`` its refit support (``autogrid.refit_box``: tr2, pr2, padded by
+    REFIT_PAD_CELLS + ½ cells) reaches: within EDGE_CELLS cells of the side, or within EDGE_SIGMAS σ of it before the pad, whichever
     band is wider (the σ of the ε = 0 PDF, ``autogrid._sigmas``), so that a finer pilot tests the same band as
     the default one. Sides the user fixed (free_theta / free_phi False) never grow."""
     sth, sph = autogrid._sigmas(params)
-    pad = 2.5                                    # refit_box: pad_cells = 2 plus half a cell
+    pad = autogrid.REFIT_PAD_CELLS + 0.5        # refit_box's pad beyond the outer node's half cell
     bt, bp = EDGE_CELLS * pg.dtheta, EDGE_CELLS * pg.dphi
     if sth is not None:
         bt = max(bt, EDGE_SIGMAS * sth - pad * pg.dtheta)
@@ -149,7 +149,7 @@ def half_noise_correction(pdf, params, grid, dt):
 
 def _corrected(r, params, grid, dt):
     """run_stationary result with the half-noise correction applied to its PDFs (marginals, metrics redone)."""
-    from taichi_gear.analysis.metrics import landscape_metrics, marginals
+    from taichi_gear.analysis.metrics import landscape_metrics, marginals, region_masses
     a, m = r.arrays, r.meta
     for k in ("pdf", "pdf_mean", "phases"):
         a[k] = half_noise_correction(a[k], params, grid, dt)
@@ -158,7 +158,6 @@ def _corrected(r, params, grid, dt):
     a["marg_theta_mean"], a["marg_phi_mean"] = marginals(a["pdf_mean"], th, ph)
     m["metrics_uncorrected"] = m["metrics"]
     m["metrics"] = landscape_metrics(a["pdf_mean"], th, ph, params.beta, params.kappa)
-    from taichi_gear.analysis.metrics import region_masses
     m["masses_phase0"] = region_masses(a["pdf"], th, ph, params.beta)
     m["half_noise_correction"] = True
     m["negative_mass"] = float(-np.minimum(a["pdf"], 0).sum() * grid.cell_area)

@@ -269,7 +269,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     if method == "direct":
         from taichi_gear.density.direct import check_size
         check_size(n, K)
-    if autonomous and (op.params.eps != 0.0 or op.params.kappa_amp != 0.0):
+    if autonomous and op.params.forced:
         raise ValueError("autonomous=True needs eps = 0 and kappa_amp = 0 (otherwise the step operators differ by "
                          "phase)")
     def arnoldi_route(start, ck, maxiter=MAX_RESTARTS):
@@ -292,8 +292,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         if p0 is None:
             p0 = agg.boltzmann_start(g, op.params)
         H = agg.unperturbed_energy(g, op.params)
-        forced = op.params.eps != 0.0 or op.params.kappa_amp != 0.0
-        n_avg = agg.AVERAGE_PERIODS if forced else 0      # H is itself the invariant without forcing
+        n_avg = agg.AVERAGE_PERIODS if op.params.forced else 0     # H is itself the invariant without forcing
         t_avg = time.perf_counter()
         if n_avg:
             H = agg.averaged_energy(op, H, n_avg)

@@ -33,7 +33,7 @@ def check_exact(params: GearParams, options: dict) -> None:
     bad = [k for k in options if k not in _EXACT_OPTIONS + COMMON_OPTIONS]
     if bad:
         raise ParamError(f"job 'exact' has no option {bad[0]!r}; its options: {', '.join(_EXACT_OPTIONS)}")
-    if params.eps != 0 or params.kappa_amp != 0:
+    if params.forced:
         raise ParamError(f"job 'exact' needs eps = 0 and kappa_amp = 0 (the exact stationary PDF exists for ε = 0 "
                          f"and a constant stiffness only), got eps = {params.eps!r}, kappa_amp = {params.kappa_amp!r}")
     if not params.delta > 0:

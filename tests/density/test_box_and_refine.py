@@ -61,11 +61,12 @@ def test_the_edge_band_of_the_pilot_is_physical_not_a_cell_count():
     sth, sph = autogrid._sigmas(p)
     for cells_per_sigma in (8.0, 13.35):
         pg = autogrid.coarse_of(autogrid.stationary_choice(p, n_sigma=2 * cells_per_sigma).grid, 0.5)
-        n_band = max(EDGE_CELLS, EDGE_SIGMAS * sth / pg.dtheta - 2.5)     # the band in pilot cells
+        pad = autogrid.REFIT_PAD_CELLS + 0.5                               # refit_box's pad, cells
+        n_band = max(EDGE_CELLS, EDGE_SIGMAS * sth / pg.dtheta - pad)     # the band in pilot cells
         if cells_per_sigma == 8.0:
             assert n_band == pytest.approx(EDGE_CELLS, abs=0.2)
         else:
-            assert n_band > 6.0 and n_band * pg.dtheta == pytest.approx(EDGE_SIGMAS * sth - 2.5 * pg.dtheta)
+            assert n_band > 6.0 and n_band * pg.dtheta == pytest.approx(EDGE_SIGMAS * sth - pad * pg.dtheta)
         inside = (pg.theta_min + (n_band + 0.3) * pg.dtheta, pg.theta_max - (n_band + 0.3) * pg.dtheta)
         at_lo = (pg.theta_min + (n_band - 0.3) * pg.dtheta, inside[1])
         phi_in = (-(pg.phi_max - 10 * pg.dphi), pg.phi_max - 10 * pg.dphi)

@@ -111,13 +111,6 @@ def test_coarse_deflated_route_reaches_the_same_fixed_point(fast_op):
     assert np.abs(r1["pdf"] - r0["pdf"]).sum() / np.abs(r0["pdf"]).sum() < 1e-7
 
 
-def _back_period(op, f):
-    """f∘Φ⁻¹: one period of the operator's transport, its growth divided out (a function, not a density)."""
-    for k in range(op.K):
-        f = op.transport(f, k) / op.growth
-    return f
-
-
 @pytest.mark.parametrize("eps", [1e-4, 3e-4, 0.0])
 def test_averaged_energy_is_the_better_invariant_of_the_forced_period_map(ti_cpu, eps):
     """The two-level shells of a forced operator are level sets of H averaged over AVERAGE_PERIODS periods of the
@@ -132,13 +125,13 @@ def test_averaged_energy_is_the_better_invariant_of_the_forced_period_map(ti_cpu
     op = PIOperator(p, g, 0.25, "bspline", "exact")
     H, a = agg.unperturbed_energy(g, p), 2 * p.delta / p.lam**2
     w = agg.boltzmann_start(g, p)
-    one = np.ones_like(H)
-    inner = (np.abs(_back_period(op, one) - 1) < 1e-3) & (np.abs(_back_period(op, _back_period(op, one)) - 1) < 1e-3)
+    one, back = np.ones_like(H), agg.back_period
+    inner = (np.abs(back(op, one) - 1) < 1e-3) & (np.abs(back(op, back(op, one)) - 1) < 1e-3)
     assert inner.sum() > 200                      # nodes whose backward orbits stay in the box for two periods
     Hb = agg.averaged_energy(op, H)
 
     def change(f):                                # weighted rms change per period on the blob, units of u
-        d = (_back_period(op, f) - f) * a
+        d = (back(op, f) - f) * a
         return float(np.sqrt(np.sum((w * d**2)[inner]) / w[inner].sum()))
 
     if eps == 0.0:
