@@ -172,7 +172,7 @@ def _gear(params, grid, a, dt, interp, flow, arch, cache):
     from taichi_gear.density.pathint import PIOperator
     K = a["phases"].shape[0]
     phases, n = a["phases"], K
-    if K < GEAR_PHASES and (params.eps > 0 or params.time_varying) and GEAR_PHASES % K == 0:
+    if K < GEAR_PHASES and params.forced and GEAR_PHASES % K == 0:
         op = PIOperator(params, grid, 1.0 / GEAR_PHASES, interp, flow, cache=cache, arch=arch)
         q = a["pdf"]
         out = []
@@ -327,7 +327,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         check_size(choice.grid.n_theta * choice.grid.n_phi, steps_per_period(dt))
     pilot = None
     stages = []      # every solve: what it cost (meta["stages"])
-    if (params.eps > 0 or params.time_varying) and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
+    if params.forced and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
         # refit the support from a coarse pilot solve on the widened ε = 0 box (half the cells per axis); a side the
         # pilot's PDF reaches grows (BOX_GROWTH) and the pilot is solved again, at most MAX_BOX_GROWTHS times
         growths, pilot_wall = [], 0.0
