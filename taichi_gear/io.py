@@ -109,10 +109,13 @@ def _jsonable(o):
     return o
 
 
-def atomic_save_npz(path, **arrays):
+def atomic_save_npz(path, compress=True, **arrays):
+    """Write arrays to ``path`` (.npz) through a temporary file, so a crash never leaves a half-written file.
+    ``compress=False`` for solver state rewritten every few seconds (zlib took 16 s of a 78 s Table 1 ``pi
+    --stationary`` run on its Anderson history)."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
+    (np.savez_compressed if compress else np.savez)(tmp, **arrays)
     os.replace(tmp, path)
 
 

@@ -27,6 +27,19 @@ whatever A and B are, and an operator built from an early iterate may serve to t
 3. Correction applied to the smoothed vector: y·(1 + g(H)), then ``smooth − 1`` more periods of P.
 4. Anderson acceleration (type II, memory m) of the cycle map x → x'.
 
+The correction's coefficients are taken in units of the current iterate (``_rescale``): g_J/c_J, with c_J the growth
+of hat J's mass since the build. Without it a shell whose mass has grown c-fold is corrected c times too much.
+
+Outer shells (forced operators, ``OUTER_*``). The quantile nodes end where the start's mass runs out (u =
+2δ(H − min H)/λ² ≈ 3.7 at Table 1), but the forced PDF holds 10-30 times the Boltzmann mass at u = 8-12, most of it
+in free play. Its profile there was the slowest error of the solve: after 100 applications the error was 0.053 in
+L1, 93 % of it a function of the shells and half of that beyond the last node, and it took 200 applications to fall.
+After ``OUTER_BUILD_AT`` applications the coarse operator is built once more, from the iterate then, on the quantile
+nodes plus ``outer_nodes`` (every ``OUTER_SPACING`` λ²/(2δ) while ``OUTER_TAIL`` of the mass lies beyond). Built from
+the start instead, or without the rescaled correction, these nodes stall the solve. If that operator's residual grows
+``OUTER_GIVE_UP``-fold or stalls, the first operator and the best iterate are restored. Only on grids that resolve the
+shells (``outer_scale``).
+
 Should the residual stall (no 10 % gain in ``STALL_APPLICATIONS`` applications), the coarse step is dropped for plain
 periods of P (``MAX_COARSE_BUILDS`` > 1 would first rebuild the coarse operator from the current iterate).
 
@@ -46,7 +59,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["unperturbed_energy", "back_period", "averaged_energy", "AVERAGE_PERIODS", "energy_nodes", "hat_weights",
-           "coarse_operators", "coarse_vector", "solve_twolevel", "extend_coarse", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
+           "coarse_operators", "coarse_vector", "solve_twolevel", "extend_coarse", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "outer_nodes", "outer_scale", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
            "MAX_APPLICATIONS", "CHECKPOINT_NAME"]
 
 N_HATS = 12                 # coarse functions of H (one application of P each per cycle)
@@ -59,11 +72,21 @@ MAX_COARSE_BUILDS = 1       # builds of the coarse operator; >1: rebuilt from th
                             # to 1e-8; an under-resolved δ = 3e-3 grid, 3 builds wasted 585 applications)
 PLAIN_STALL_APPLICATIONS = 1000   # then plain periods; no 10 % gain in this many applications ends the solve
 PRE_SMOOTH_PERIODS = 16     # periods of P before the first coarse step (the start's within-shell error)
-AVERAGE_PERIODS = 4         # forced operators: the shells are level sets of H averaged over this many periods of the
-                            # deterministic flow (``averaged_energy``). Cold solves to 3e-8, applications with the
-                            # average (4 periods counted) / with H (scripts/bench_stationary.py, routes twolevel and
-                            # shells-H): Table 1 556x225 656 / 756, 343x147 540 / 560, 96x64 180 / 204, but 256x128
-                            # 456 / 436; 8 to 64 periods gained nothing more in scratch runs
+AVERAGE_PERIODS = 16        # forced operators: the shells are level sets of H averaged over this many periods of the
+                            # deterministic flow (``averaged_energy``). With quantile nodes only, 4 periods did as
+                            # well (Table 1 556x225: 656 applications, H itself 756); the outer shells need 16: there
+                            # (u = 5-8) H averaged over 4 periods changes by 0.19 λ²/(2δ) per period, over 16 by 0.04,
+                            # and with 8 or 12 the outer operator stalled (863-891 applications against 441)
+OUTER_BUILD_AT = 60         # forced operators: after this many applications the coarse operator is built once
+                            # more, from the iterate then, on nodes extended into the outer shells (``outer_nodes``);
+                            # built from the start (16 periods in) or after 36 such nodes stalled the solve. Table 1
+                            # 556x225, cold to 3e-8: 441 applications (44: 437, 80: 457; no outer build: 652)
+OUTER_SPACING = 1.0         # ... a node every this many λ²/(2δ) beyond the last quantile node (556x225: 1.5 -> 495,
+                            # 2.0 -> 498 applications)
+OUTER_TAIL = 1e-4           # ... while the iterate's mass beyond the node is at least this fraction (1e-5: 418)
+OUTER_MIN_RESOLUTION = 0.5  # ... only on grids with at least this fraction of the stationary cells per σ (outer_scale)
+OUTER_GIVE_UP = 10.0        # ... and the first operator is restored when the residual exceeds this many times the
+                            # residual at the outer build (or stalls)
 MAX_APPLICATIONS = 20000    # cap on applications of P
 PROGRESS_SECONDS = 5.0      # a progress line on stderr at most this often
 CHECKPOINT_SECONDS = 30.0   # the solver state is saved at most this often (and at the end)
@@ -132,6 +155,44 @@ def energy_nodes(H, x, n) -> np.ndarray:
     if len(E) < 2:
         E = np.array([h.min(), h.max()])
     return E
+
+
+def outer_nodes(H, x, E, scale, spacing=None, tail=None) -> np.ndarray:
+    """E extended beyond its last node into the outer shells: nodes every ``spacing`` energy units ``scale``
+    (λ²/(2δ), the Boltzmann scale) while the mass of |x| beyond the new node is at least ``tail`` of the total.
+
+    The quantile nodes of ``energy_nodes`` stop where the start's mass runs out (the last near u = 2δ(H − min H)/λ²
+    ≈ 3.7 at Table 1); the forced PDF has 10-30 times the Boltzmann mass at u = 8-12 (the outer shells, most of them
+    in free play), whose profile is the solve's slowest error with quantile nodes only."""
+    spacing = OUTER_SPACING if spacing is None else float(spacing)
+    tail = OUTER_TAIL if tail is None else float(tail)
+    h = np.asarray(H, dtype=float).ravel()
+    m = np.abs(np.asarray(x, dtype=float).ravel())
+    total = m.sum()
+    nodes = list(np.asarray(E, dtype=float))
+    while total > 0:
+        e = nodes[-1] + spacing * float(scale)
+        if e > h.max() or m[h > e].sum() < tail * total:
+            break
+        nodes.append(e)
+    return np.array(nodes)
+
+
+def outer_scale(op):
+    """λ²/(2δ), the energy unit of ``outer_nodes``, where the operator's grid resolves the outer shells (at least
+    ``OUTER_MIN_RESOLUTION`` of ``autogrid.n_sigma_rule`` cells per σ of the ε = 0 PDF on both axes), else None (no
+    outer build). Measured on Table 1 boxes: 3.5-3.7 cells per σ_Θ (64×48, 256×128) the outer operator stalled or
+    diverged and the solve fell back to the first one (424 -> 602 and 456 -> 465 applications); 16 and 21 cells
+    (343×147, 556×225) 540 -> 404 and 652 -> 441."""
+    from taichi_gear.density.autogrid import _sigmas, n_sigma_rule
+    p, g = op.params, op.grid
+    st, sp = _sigmas(p)
+    if st is None:
+        return None
+    cells = min(st / g.dtheta, sp / g.dphi)
+    if cells < OUTER_MIN_RESOLUTION * n_sigma_rule(p.delta, op.dt):
+        return None
+    return p.lam**2 / (2.0 * p.delta)
 
 
 def hat_weights(H, E):
@@ -347,7 +408,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                    anderson=ANDERSON_MEMORY, pre_smooth=PRE_SMOOTH_PERIODS, max_applications=MAX_APPLICATIONS,
                    progress=True, checkpoint=None, resume=False, fingerprint="", label="stationary", extra=None,
                    extra_tests=None,
-                   keep_at=KEEP_RESIDUAL) -> dict:
+                   keep_at=KEEP_RESIDUAL, energy_scale=None, outer_at=None) -> dict:
     """Fixed point p = P p / Σ(P p)w of a one-period operator by two-level cycles on shells of H (module docstring).
 
     Parameters
@@ -369,6 +430,9 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         vectors divided by a coarse fixed point (functions, as the hats' tests are): see scripts/bench_stationary.py,
         route coarse-deflated
     keep_at : the iterate where the residual first falls below this is kept (None: not kept)
+    energy_scale : the unit of H for the outer nodes (λ²/(2δ)); None: no outer build. With it the coarse operator is
+        built once more after ``outer_at`` applications, on ``outer_nodes`` (when they add any); should that
+        operator stall, the first one is restored
 
     Returns
     -------
@@ -392,6 +456,10 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     coarse_on = True
     notes = []
     A = B = None
+    outer_done = energy_scale is None
+    outer_at = OUTER_BUILD_AT if outer_at is None else int(outer_at)
+    first = None                        # (E, A, B) of the first build while the outer one is in use
+    outer_res = np.inf                  # the residual when the outer build was made
     acc = _Anderson(max(min(int(anderson), int(ANDERSON_BYTES // (32 * x.size))), min(int(anderson), 10)))
     Df = np.zeros((0, x.size))          # deflation vectors, flattened rows
     if extra is not None and len(extra):
@@ -425,6 +493,9 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                                  f"{A.shape[0] - len(ck['energy_nodes'])} deflation vectors, this solve has "
                                  f"{len(Df)}; allowed: the same `extra` as that run")
         notes = [str(v) for v in ck["notes"]]
+        outer_done = bool(ck["outer_done"]) if "outer_done" in ck else outer_done
+        if "first_E" in ck and ck["first_E"].size:
+            first = (ck["first_E"].copy(), ck["first_A"].copy(), ck["first_B"].copy())
         acc.X = [v.ravel().copy() for v in ck["anderson_x"]]
         acc.F = [v.ravel().copy() for v in ck["anderson_f"]]
         kept0 = ck["kept"].copy() if "kept" in ck and ck["kept"].size else None
@@ -455,17 +526,31 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             return
         from taichi_gear.io import atomic_save_npz
         ck_path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_save_npz(ck_path, x=x, applications=np.array(napp), cycles=np.array(cycles), energy_nodes=E,
+        atomic_save_npz(ck_path, compress=False, x=x, applications=np.array(napp), cycles=np.array(cycles), energy_nodes=E,
                         wall_s=np.array(wall_before + time.perf_counter() - t0),
                         history=np.array(hist, dtype=float).reshape(-1, 2), fingerprint=np.array(fingerprint),
                         anderson_x=np.array(acc.X).reshape(len(acc.X), *x.shape),
                         anderson_f=np.array(acc.F).reshape(len(acc.F), *x.shape), coarse_on=np.array(coarse_on),
                         coarse_builds=np.array(builds), coarse_A=A if A is not None else np.zeros(0),
                         coarse_B=B if B is not None else np.zeros(0), notes=np.array(notes, dtype=str),
-                        kept=kept if kept is not None else np.zeros(0))
+                        kept=kept if kept is not None else np.zeros(0), outer_done=np.array(outer_done),
+                        first_E=first[0] if first else np.zeros(0), first_A=first[1] if first else np.zeros(0),
+                        first_B=first[2] if first else np.zeros(0))
 
     status, message = "not-converged", ""
     while True:
+        if not outer_done and coarse_on and A is not None and napp >= outer_at:
+            outer_done = True
+            E2 = outer_nodes(H, x, E, energy_scale)
+            if len(E2) > len(E):
+                first = (E, A, B)
+                outer_res = res
+                E, A, B = E2, None, None
+                k, t = hat_weights(np.asarray(H, dtype=float), E)
+                n = len(E)
+                acc.reset()
+                notes.append(f"coarse operator rebuilt after {napp} applications on {n} energy nodes "
+                             f"({n - len(first[0])} in the outer shells)")
         build = coarse_on and A is None
         if napp + (n if build else 1) > max_applications:
             message = (f"stopped at the cap of {max_applications} applications of P with residual {res:.2e} "
@@ -504,9 +589,25 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         if res < tol:
             status, message = "ok", f"two-level residual {res:.2e} < tol {tol:g} after {napp} applications of P"
             break
-        if coarse_on and _stalled(hist, build_at, max(5, -(-STALL_APPLICATIONS // int(smooth)))):
+        diverged = first is not None and res > OUTER_GIVE_UP * outer_res
+        if coarse_on and (diverged or _stalled(hist, build_at, max(5, -(-STALL_APPLICATIONS // int(smooth))))):
             acc.reset()
-            if builds < MAX_COARSE_BUILDS:
+            if first is not None:
+                E, A, B = first         # the outer shells' operator stalled or diverged: back to the first one
+                first = None
+                x = best[1].copy()      # ... and to the best iterate measured
+                k, t = hat_weights(np.asarray(H, dtype=float), E)
+                n = len(E)
+                _, mu_c, mu2_c = coarse_vector(A, B, 1.0)
+                shift = coarse_dominant(A, B)
+                build_at = len(hist)
+                notes.append(f"the outer shells' coarse operator {'diverged' if diverged else 'stalled'} at residual "
+                             f"{res:.2e} after {napp} applications; restored the first one and the best iterate "
+                             f"(residual {best[0]:.2e})")
+                if progress:
+                    print(f"{label}: {notes[-1]}", file=sys.stderr, flush=True)
+                continue
+            elif builds < MAX_COARSE_BUILDS:
                 A = B = None          # the coarse operator of an early iterate no longer fits: rebuild it
                 notes.append(f"the residual stalled at {res:.2e} after {napp} applications; rebuilt the coarse "
                              f"operator")
@@ -528,10 +629,10 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             if len(Df):                 # deflation vectors: their test sums, additive correction
                 rc = np.concatenate([rc, Sf @ rr.ravel()])
                 g = coarse_defect(A, B, rc, shift, np.r_[np.ones(n), np.zeros(len(Df))])
-                y = y * (1.0 + hat_expand(g[:n], k, t)) + (g[n:] @ Df).reshape(y.shape)
+                y = y * (1.0 + hat_expand(g[:n] * _rescale(B[:n, :n], y, k, t, n), k, t)) + (g[n:] @ Df).reshape(y.shape)
             else:
                 g = coarse_defect(A, B, rc, shift)
-                y = y * (1.0 + hat_expand(g, k, t))
+                y = y * (1.0 + hat_expand(g * _rescale(B, y, k, t, n), k, t))
         y /= np.sum(y * w)
         for _ in range(int(smooth) - 1):
             y = apply(y)
@@ -556,6 +657,24 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                 mu_coarse=complex(mu_c), mu2_coarse=mu2_c, history=np.array(hist, dtype=float).reshape(-1, 2),
                 wall_s=wall_before + time.perf_counter() - t0, status=status, message=message, resumed=resumed,
                 energy_nodes=E, coarse_builds=builds, slow=_slow(kept, x / np.sum(x * w), w))
+
+
+def _rescale(B, y, k, t, n):
+    """Hat coefficients of the coarse solution in units of the current iterate y instead of the built one x_b.
+
+    The coarse model is for perturbations Σ g_J x_b φ_J; applied as y·(1 + Σ g'_J φ_J) with y ≈ x_b·c(H) (the slow
+    error is a function of the shells) the coefficients are g'_J = g_J / c_J, c_J = Σ y φ_J / Σ x_b φ_J (B's row sums
+    are the latter, since the hats sum to 1). Without it a shell whose mass has grown c-fold since the build is
+    corrected c times too much (a period-2 instability of the outer shells). Returns 1/c (1 where undefined)."""
+    if not RESCALE:
+        return 1.0
+    mb = B.sum(axis=1)
+    my = restrict_to_hats(y, k, t, n)
+    ok = (mb > 0) & (my > 0)
+    return np.where(ok, mb / np.where(ok, my, 1.0), 1.0)
+
+
+RESCALE = True
 
 
 def _slow(kept, p, w):

@@ -297,14 +297,16 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         if n_avg:
             H = agg.averaged_energy(op, H, n_avg)
         t_avg = time.perf_counter() - t_avg
+        scale = agg.outer_scale(op) if n_avg else None
         r2 = agg.solve_twolevel(lambda x: op.period(x), np.asarray(p0, dtype=np.float64), H,
-                                weights=g.cell_area, tol=tol,
+                                weights=g.cell_area, tol=tol, energy_scale=scale,
                                 progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint,
                                 extra=extra, extra_tests=extra_tests)
-        if n_avg:                         # the transports of the average, counted as periods of P
-            r2["applications"] += n_avg
+        if n_avg:                         # the transports of the average (H and the constant 1), counted as periods of P
+            r2["applications"] += 2 * n_avg
             r2["wall_s"] += t_avg
-            r2["message"] += f"; shells of H averaged over {n_avg} periods of the flow (counted)"
+            r2["message"] += (f"; shells of H averaged over {n_avg} periods of the flow (counted as {2 * n_avg} "
+                              f"periods of P)")
         slow = r2["slow"]
         mu2 = r2["mu2_coarse"]
         mu1 = r2["mu_coarse"]
