@@ -27,8 +27,10 @@ whatever A and B are, and an operator built from an early iterate may serve to t
 3. Correction applied to the smoothed vector: y·(1 + g(H)), then ``smooth − 1`` more periods of P.
 4. Anderson acceleration (type II, memory m) of the cycle map x → x'.
 
-The correction's coefficients are taken in units of the current iterate (``_rescale``): g_J/c_J, with c_J the growth
-of hat J's mass since the build. Without it a shell whose mass has grown c-fold is corrected c times too much.
+With the outer shells' operator (below) the correction's coefficients are taken in units of the current iterate
+(``_rescale``): g_J/c_J, with c_J the growth of hat J's mass since the build. Without it a shell whose mass has
+grown c-fold is corrected c times too much. It is not used with the first operator: on Table 1's 256×128 box with
+shells of H it made the solve stall (944 applications against 436).
 
 Outer shells (forced operators, ``OUTER_*``). The quantile nodes end where the start's mass runs out (u =
 2δ(H − min H)/λ² ≈ 3.7 at Table 1), but the forced PDF holds 10-30 times the Boltzmann mass at u = 8-12, most of it
@@ -58,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["unperturbed_energy", "back_period", "averaged_energy", "AVERAGE_PERIODS", "energy_nodes", "hat_weights",
+__all__ = ["unperturbed_energy", "back_period", "averaged_energy", "AVERAGE_PERIODS", "OUTER_AVERAGE_PERIODS", "energy_nodes", "hat_weights",
            "coarse_operators", "coarse_vector", "solve_twolevel", "extend_coarse", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "outer_nodes", "outer_scale", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
            "MAX_APPLICATIONS", "CHECKPOINT_NAME"]
 
@@ -72,11 +74,14 @@ MAX_COARSE_BUILDS = 1       # builds of the coarse operator; >1: rebuilt from th
                             # to 1e-8; an under-resolved δ = 3e-3 grid, 3 builds wasted 585 applications)
 PLAIN_STALL_APPLICATIONS = 1000   # then plain periods; no 10 % gain in this many applications ends the solve
 PRE_SMOOTH_PERIODS = 16     # periods of P before the first coarse step (the start's within-shell error)
-AVERAGE_PERIODS = 16        # forced operators: the shells are level sets of H averaged over this many periods of the
-                            # deterministic flow (``averaged_energy``). With quantile nodes only, 4 periods did as
-                            # well (Table 1 556x225: 656 applications, H itself 756); the outer shells need 16: there
-                            # (u = 5-8) H averaged over 4 periods changes by 0.19 λ²/(2δ) per period, over 16 by 0.04,
-                            # and with 8 or 12 the outer operator stalled (863-891 applications against 441)
+AVERAGE_PERIODS = 4         # forced operators: the shells are level sets of H averaged over this many periods of the
+                            # deterministic flow (``averaged_energy``). Cold solves to 3e-8, applications with the
+                            # average (counted twice: H and 1 are transported) / with H (scripts/bench_stationary.py,
+                            # routes twolevel and shells-H): Table 1 556x225 656 / 756, 343x147 540 / 560, 96x64
+                            # 180 / 204, but 256x128 456 / 436 (before the outer shells)
+OUTER_AVERAGE_PERIODS = 16  # ... this many where the outer build is made (``outer_scale``): in the outer shells
+                            # (u = 5-8) H averaged over 4 periods changes by 0.19 λ²/(2δ) per period, over 16 by 0.04;
+                            # with 8 or 12 the outer operator stalled (863-891 applications against 441)
 OUTER_BUILD_AT = 60         # forced operators: after this many applications the coarse operator is built once
                             # more, from the iterate then, on nodes extended into the outer shells (``outer_nodes``);
                             # built from the start (16 periods in) or after 36 such nodes stalled the solve. Table 1
@@ -629,10 +634,12 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             if len(Df):                 # deflation vectors: their test sums, additive correction
                 rc = np.concatenate([rc, Sf @ rr.ravel()])
                 g = coarse_defect(A, B, rc, shift, np.r_[np.ones(n), np.zeros(len(Df))])
-                y = y * (1.0 + hat_expand(g[:n] * _rescale(B[:n, :n], y, k, t, n), k, t)) + (g[n:] @ Df).reshape(y.shape)
+                rs = _rescale(B[:n, :n], y, k, t, n) if first is not None else 1.0
+                y = y * (1.0 + hat_expand(g[:n] * rs, k, t)) + (g[n:] @ Df).reshape(y.shape)
             else:
                 g = coarse_defect(A, B, rc, shift)
-                y = y * (1.0 + hat_expand(g * _rescale(B, y, k, t, n), k, t))
+                rs = _rescale(B, y, k, t, n) if first is not None else 1.0
+                y = y * (1.0 + hat_expand(g * rs, k, t))
         y /= np.sum(y * w)
         for _ in range(int(smooth) - 1):
             y = apply(y)

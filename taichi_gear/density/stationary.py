@@ -292,12 +292,12 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         if p0 is None:
             p0 = agg.boltzmann_start(g, op.params)
         H = agg.unperturbed_energy(g, op.params)
-        n_avg = agg.AVERAGE_PERIODS if op.params.forced else 0     # H is itself the invariant without forcing
+        scale = agg.outer_scale(op) if op.params.forced else None    # H is itself the invariant without forcing
+        n_avg = (agg.OUTER_AVERAGE_PERIODS if scale else agg.AVERAGE_PERIODS) if op.params.forced else 0
         t_avg = time.perf_counter()
         if n_avg:
             H = agg.averaged_energy(op, H, n_avg)
         t_avg = time.perf_counter() - t_avg
-        scale = agg.outer_scale(op) if n_avg else None
         r2 = agg.solve_twolevel(lambda x: op.period(x), np.asarray(p0, dtype=np.float64), H,
                                 weights=g.cell_area, tol=tol, energy_scale=scale,
                                 progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint,

@@ -51,7 +51,7 @@ def forced_8(ti_cpu):
     p = preset("table1").replace(delta=1e-3, lam=3e-5, eps=2e-4)
     c = stationary_choice(p, n_sigma=8.0)
     op = PIOperator(p, c.grid, c.dt, "bspline", "exact")
-    H = agg.averaged_energy(op, agg.unperturbed_energy(c.grid, p))
+    H = agg.averaged_energy(op, agg.unperturbed_energy(c.grid, p), agg.OUTER_AVERAGE_PERIODS)
     kw = dict(weights=c.grid.cell_area, tol=1e-10, progress=False)
     plain = agg.solve_twolevel(op.period, agg.boltzmann_start(c.grid, p), H, **kw)
     return op, H, kw, plain
@@ -96,3 +96,19 @@ def test_outer_build_that_diverges_is_undone(forced_8, monkeypatch):
     assert "outer shells' coarse operator diverged" in r["message"] and "restored the first one" in r["message"]
     assert len(r["energy_nodes"]) < len(agg.outer_nodes(H, plain["p"], r["energy_nodes"], agg.outer_scale(op)))
     assert np.abs(r["p"] - plain["p"]).sum() / np.abs(plain["p"]).sum() < 1e-6
+
+
+def test_solve_pi_stationary_makes_the_outer_build_where_resolved(forced_8):
+    """``solve_pi_stationary`` averages H over OUTER_AVERAGE_PERIODS and makes the outer build on a resolved grid;
+    on an under-resolved one it keeps the first operator and AVERAGE_PERIODS."""
+    from taichi_gear.grid import Grid
+    from taichi_gear.density.pathint import PIOperator
+    from taichi_gear.density import aggregation as agg
+    from taichi_gear.density.stationary import solve_pi_stationary
+    op = forced_8[0]
+    r = solve_pi_stationary(op, method="twolevel", tol=1e-8)
+    assert r["status"] == "ok" and "in the outer shells" in r["message"]
+    assert f"averaged over {agg.OUTER_AVERAGE_PERIODS} periods" in r["message"]
+    g = Grid(theta_min=3e-4, theta_max=9e-4, n_theta=40, phi_min=-3.5e-3, phi_max=3.5e-3, n_phi=32)
+    r = solve_pi_stationary(PIOperator(op.params, g, op.dt, "bspline", "exact"), method="twolevel", tol=1e-6)
+    assert "outer shells" not in r["message"] and f"averaged over {agg.AVERAGE_PERIODS} periods" in r["message"]
