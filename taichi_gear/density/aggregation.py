@@ -85,7 +85,8 @@ OUTER_AVERAGE_PERIODS = 16  # ... this many where the outer build is made (``out
 OUTER_BUILD_AT = 60         # forced operators: after this many applications the coarse operator is built once
                             # more, from the iterate then, on nodes extended into the outer shells (``outer_nodes``);
                             # built from the start (16 periods in) or after 36 such nodes stalled the solve. Table 1
-                            # 556x225, cold to 3e-8: 441 applications (44: 437, 80: 457; no outer build: 652)
+                            # 556x225, cold to 3e-8, the average counted as 16: 441 applications (44: 437, 80: 457; no outer
+                            # build: 652)
 OUTER_SPACING = 1.0         # ... a node every this many λ²/(2δ) beyond the last quantile node (556x225: 1.5 -> 495,
                             # 2.0 -> 498 applications)
 OUTER_TAIL = 1e-4           # ... while the iterate's mass beyond the node is at least this fraction (1e-5: 418)
