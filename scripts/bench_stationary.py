@@ -19,7 +19,7 @@ Routes (--routes):
   arnoldi    restarted Arnoldi on P (route of stationary.dominant_eigenpair)
   twolevel   the two-level energy-shell cycles from the Boltzmann start (the default solver, route 1)
   shells-H   twolevel with shells of H itself, not of H averaged along the flow (aggregation.averaged_energy, the
-             default for a forced operator): what the average gains
+             default for a forced operator), and without the outer shells' second build: what the two gain
   nested     twolevel on half the cells first, its fixed point prolonged as the start (coarse periods count at their
              node fraction)
   nested-deflated  nested, and the half-cells solve's slow error (its iterate at residual 2e-5 minus its fixed
