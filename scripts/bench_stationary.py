@@ -1,7 +1,8 @@
 """Stationary solver routes against 100 periods of time stepping on the same grid, Δt and scheme, in one process.
 
-For each case the script builds one PIOperator, times 100 periods of stepping (the baseline), then solves the fixed
-point p = P p with every route and prints one row per route:
+For each case the script builds one PIOperator, times 100 periods of stepping, solves the fixed point p = P p with
+every route, and times 100 periods again: the baseline is the mean of the two (the machine's speed drifts during a
+run). It prints one row per route:
 
     route | period-equivalents (applications of P) | wall | wall / 100-period stepping | residual |
     P(Θ > β) at phase 0 | L1 to the reference (Arnoldi fixed point of the same operator; exact PDF for ε = 0)
@@ -197,11 +198,8 @@ def run_case(name, grid_shape, dt, routes, twolevel_tol):
     from taichi_gear.initial import default_init
     x = default_init(p).pdf(g)
     x = op.period(x)  # compile/warm the kernels outside the timing
-    t = time.perf_counter()
-    for _ in range(BASELINE_PERIODS):
-        x = op.period(x)
-    base = time.perf_counter() - t
-    print(f"{name}: {g.n_theta}x{g.n_phi}, dt {dt}: {BASELINE_PERIODS} periods of stepping {base:.2f} s",
+    before, x = _stepping_seconds(op, x)
+    print(f"{name}: {g.n_theta}x{g.n_phi}, dt {dt}: {BASELINE_PERIODS} periods of stepping {before:.2f} s",
           file=sys.stderr, flush=True)
     rows, sols = [], {}
     for route in routes:
@@ -218,9 +216,13 @@ def run_case(name, grid_shape, dt, routes, twolevel_tol):
         wall = r.get("wall_only", time.perf_counter() - t)
         sols[route] = r["pdf"]
         rows.append(dict(case=name, route=route, applications=int(r["periods_applied"]), wall_s=wall,
-                         ratio_to_100_periods=wall / base, residual=r["residual"], status=r["status"],
+                         ratio_to_100_periods_before=wall / before, residual=r["residual"], status=r["status"],
                          upper=region_masses(r["pdf"], g.theta, g.phi, p.beta)["upper"]))
         print(f"{name}: {route}: {rows[-1]}", file=sys.stderr, flush=True)
+    after, x = _stepping_seconds(op, x)     # the machine's speed drifts: the baseline is the mean of both
+    base = 0.5 * (before + after)
+    for row in rows:
+        row["ratio_to_100_periods"] = row["wall_s"] / base
     if p.eps == 0:
         ref, ref_name = exact_stationary_pdf(g.theta, g.phi, p), "exact eps=0 PDF"
     else:
@@ -231,7 +233,16 @@ def run_case(name, grid_shape, dt, routes, twolevel_tol):
         row["l1_ref"] = (l1_distance(sols[row["route"]], ref, g.theta, g.phi)["joint"] if ref is not None
                          else float("nan"))
         row["reference"] = ref_name
-    return dict(case=name, grid=[g.n_theta, g.n_phi], dt=dt, baseline_100_periods_s=base, rows=rows)
+    return dict(case=name, grid=[g.n_theta, g.n_phi], dt=dt, baseline_100_periods_s=base,
+                baseline_before_s=before, baseline_after_s=after, rows=rows)
+
+
+def _stepping_seconds(op, x):
+    """Wall seconds of BASELINE_PERIODS periods of stepping, and the PDF they end on."""
+    t = time.perf_counter()
+    for _ in range(BASELINE_PERIODS):
+        x = op.period(x)
+    return time.perf_counter() - t, x
 
 
 def main(argv=None):
@@ -264,7 +275,8 @@ def main(argv=None):
             print(f"| {c['case']} | {c['grid'][0]}x{c['grid'][1]}, {c['dt']:g} | {r['route']} | {r['applications']} | "
                   f"{r['wall_s']:.1f} | {r['ratio_to_100_periods']:.1f} | {r['residual']:.1e} | {r['upper']:.4f} | "
                   f"{r['l1_ref']:.2e} ({r['reference']}) |")
-        print(f"baseline {c['case']}: {BASELINE_PERIODS} periods of stepping {c['baseline_100_periods_s']:.2f} s")
+        print(f"baseline {c['case']}: {BASELINE_PERIODS} periods of stepping {c['baseline_100_periods_s']:.2f} s "
+              f"(mean of {c['baseline_before_s']:.2f} s before the routes and {c['baseline_after_s']:.2f} s after)")
     if a.out:
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps(res, indent=2))
