@@ -438,7 +438,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     keep_at : the iterate where the residual first falls below this is kept (None: not kept)
     energy_scale : the unit of H for the outer nodes (λ²/(2δ)); None: no outer build. With it the coarse operator is
         built once more after ``outer_at`` applications, on ``outer_nodes`` (when they add any); should that
-        operator stall, the first one is restored
+        operator stall or its residual grow ``OUTER_GIVE_UP``-fold, the first one and the best iterate are restored
 
     Returns
     -------
@@ -466,6 +466,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     outer_at = OUTER_BUILD_AT if outer_at is None else int(outer_at)
     first = None                        # (E, A, B) of the first build while the outer one is in use
     outer_res = np.inf                  # the residual when the outer build was made
+    best0 = None                        # (residual, iterate) of the best measured iterate, from a checkpoint
     acc = _Anderson(max(min(int(anderson), int(ANDERSON_BYTES // (32 * x.size))), min(int(anderson), 10)))
     Df = np.zeros((0, x.size))          # deflation vectors, flattened rows
     if extra is not None and len(extra):
@@ -502,6 +503,9 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         outer_done = bool(ck["outer_done"]) if "outer_done" in ck else outer_done
         if "first_E" in ck and ck["first_E"].size:
             first = (ck["first_E"].copy(), ck["first_A"].copy(), ck["first_B"].copy())
+            outer_res = float(ck["outer_res"])
+        if "best_x" in ck and ck["best_x"].size:
+            best0 = (float(ck["best_res"]), ck["best_x"].copy())
         acc.X = [v.ravel().copy() for v in ck["anderson_x"]]
         acc.F = [v.ravel().copy() for v in ck["anderson_f"]]
         kept0 = ck["kept"].copy() if "kept" in ck and ck["kept"].size else None
@@ -513,7 +517,8 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             napp += 1
             x /= np.sum(x * w)
         E = energy_nodes(H, x, n_hats)
-    k, t = hat_weights(np.asarray(H, dtype=float), E)
+    Hf = np.asarray(H, dtype=float)
+    k, t = hat_weights(Hf, E)
     n = len(E)
     last_print = last_ck = time.perf_counter()
     res = float("inf")
@@ -523,7 +528,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     if A is not None:
         _, mu_c, mu2_c = coarse_vector(A, B, 1.0)
         shift = coarse_dominant(A, B)
-    best = (np.inf, x)
+    best = best0 if best0 is not None else (np.inf, x)
     kept = kept0 if resumed else None
     build_at = len(hist)         # the cycle from which the stall test counts (reset by a rebuild)
 
@@ -541,7 +546,8 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                         coarse_B=B if B is not None else np.zeros(0), notes=np.array(notes, dtype=str),
                         kept=kept if kept is not None else np.zeros(0), outer_done=np.array(outer_done),
                         first_E=first[0] if first else np.zeros(0), first_A=first[1] if first else np.zeros(0),
-                        first_B=first[2] if first else np.zeros(0))
+                        first_B=first[2] if first else np.zeros(0), outer_res=np.array(outer_res),
+                        best_res=np.array(best[0]), best_x=best[1])
 
     status, message = "not-converged", ""
     while True:
@@ -552,7 +558,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                 first = (E, A, B)
                 outer_res = res
                 E, A, B = E2, None, None
-                k, t = hat_weights(np.asarray(H, dtype=float), E)
+                k, t = hat_weights(Hf, E)
                 n = len(E)
                 acc.reset()
                 notes.append(f"coarse operator rebuilt after {napp} applications on {n} energy nodes "
@@ -602,7 +608,7 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                 E, A, B = first         # the outer shells' operator stalled or diverged: back to the first one
                 first = None
                 x = best[1].copy()      # ... and to the best iterate measured
-                k, t = hat_weights(np.asarray(H, dtype=float), E)
+                k, t = hat_weights(Hf, E)
                 n = len(E)
                 _, mu_c, mu2_c = coarse_vector(A, B, 1.0)
                 shift = coarse_dominant(A, B)
@@ -632,14 +638,13 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         if coarse_on and A is not None:
             rr = px / sx - mu * x / sx
             rc = restrict_to_hats(rr, k, t, n)
+            rs = _rescale(B[:n, :n], y, k, t, n) if first is not None else 1.0   # outer operator only
             if len(Df):                 # deflation vectors: their test sums, additive correction
                 rc = np.concatenate([rc, Sf @ rr.ravel()])
                 g = coarse_defect(A, B, rc, shift, np.r_[np.ones(n), np.zeros(len(Df))])
-                rs = _rescale(B[:n, :n], y, k, t, n) if first is not None else 1.0
                 y = y * (1.0 + hat_expand(g[:n] * rs, k, t)) + (g[n:] @ Df).reshape(y.shape)
             else:
                 g = coarse_defect(A, B, rc, shift)
-                rs = _rescale(B, y, k, t, n) if first is not None else 1.0
                 y = y * (1.0 + hat_expand(g * rs, k, t))
         y /= np.sum(y * w)
         for _ in range(int(smooth) - 1):
@@ -674,15 +679,11 @@ def _rescale(B, y, k, t, n):
     error is a function of the shells) the coefficients are g'_J = g_J / c_J, c_J = Σ y φ_J / Σ x_b φ_J (B's row sums
     are the latter, since the hats sum to 1). Without it a shell whose mass has grown c-fold since the build is
     corrected c times too much (a period-2 instability of the outer shells). Returns 1/c (1 where undefined)."""
-    if not RESCALE:
-        return 1.0
     mb = B.sum(axis=1)
     my = restrict_to_hats(y, k, t, n)
     ok = (mb > 0) & (my > 0)
     return np.where(ok, mb / np.where(ok, my, 1.0), 1.0)
 
-
-RESCALE = True
 
 
 def _slow(kept, p, w):

@@ -21,7 +21,7 @@ def test_outer_nodes_follow_the_tail():
     np.testing.assert_array_equal(agg.outer_nodes(h, np.where(h < 3.0, x, 0.0), E, 1.0, 1.0, 1e-4), E)
 
 
-def test_correction_is_rescaled_to_the_current_iterate(monkeypatch):
+def test_correction_is_rescaled_to_the_current_iterate():
     """The coarse model is for perturbations Σ g_J x_b φ_J; an iterate whose shells hold c times the built one's
     mass takes the coefficients g/c (else a grown outer shell is over-corrected c-fold)."""
     from taichi_gear.density import aggregation as agg
@@ -37,8 +37,6 @@ def test_correction_is_rescaled_to_the_current_iterate(monkeypatch):
     y = xb * c[np.clip(np.searchsorted(E, H) - 1, 0, n - 1)]
     s = agg._rescale(B, y, k, t, n)
     assert np.all(s > 1.0 / 8.0 - 1e-12) and np.all(s <= 1.0 + 1e-12) and s[0] > s[-1]
-    monkeypatch.setattr(agg, "RESCALE", False)
-    assert agg._rescale(B, y, k, t, n) == 1.0
 
 
 @pytest.fixture(scope="module")
@@ -112,3 +110,21 @@ def test_solve_pi_stationary_makes_the_outer_build_where_resolved(forced_8):
     g = Grid(theta_min=3e-4, theta_max=9e-4, n_theta=40, phi_min=-3.5e-3, phi_max=3.5e-3, n_phi=32)
     r = solve_pi_stationary(PIOperator(op.params, g, op.dt, "bspline", "exact"), method="twolevel", tol=1e-6)
     assert "outer shells" not in r["message"] and f"averaged over {agg.AVERAGE_PERIODS} periods" in r["message"]
+
+
+def test_outer_phase_resumes_to_the_same_bits(forced_8, tmp_path):
+    """A solve stopped while the outer shells' operator is in use resumes from its checkpoint (both operators, the
+    residual at the outer build, the best iterate) to the uninterrupted answer."""
+    from taichi_gear.density import aggregation as agg
+    op, H, kw, plain = forced_8
+    p0 = agg.boltzmann_start(op.grid, op.params)
+    kw = dict(kw, energy_scale=agg.outer_scale(op), fingerprint="forced_8")
+    full = agg.solve_twolevel(op.period, p0, H, **kw)
+    ck = tmp_path / agg.CHECKPOINT_NAME
+    part = agg.solve_twolevel(op.period, p0, H, max_applications=agg.OUTER_BUILD_AT + 40, checkpoint=ck, **kw)
+    assert part["status"] == "not-converged" and "in the outer shells" in part["message"]
+    rest = agg.solve_twolevel(op.period, p0, H, checkpoint=ck, resume=True, **kw)
+    assert rest["resumed"] and rest["status"] == "ok"
+    assert rest["applications"] == full["applications"]
+    np.testing.assert_array_equal(rest["energy_nodes"], full["energy_nodes"])
+    np.testing.assert_allclose(rest["p"], full["p"], rtol=1e-9, atol=1e-9 * np.abs(full["p"]).max())
