@@ -238,10 +238,10 @@ def run_case(name, grid_shape, dt, routes, twolevel_tol):
 
 
 def _stepping_seconds(op, x):
-    """Wall seconds of BASELINE_PERIODS periods of stepping, and the PDF they end on."""
+    """Wall seconds of BASELINE_PERIODS periods of stepping, and the PDF they end on. The state stays in Taichi
+    memory between the periods (``PIOperator.periods``), as in ``run_pi``'s time stepping."""
     t = time.perf_counter()
-    for _ in range(BASELINE_PERIODS):
-        x = op.period(x)
+    x = op.periods(x, BASELINE_PERIODS)
     return time.perf_counter() - t, x
 
 

@@ -117,11 +117,9 @@ def unperturbed_energy(grid, params) -> np.ndarray:
 
 
 def back_period(op, f) -> np.ndarray:
-    """f∘Φ⁻¹ at the nodes: one period of the operator's transport (``PIOperator.transport``) with its growth
-    exp(δΔt) divided out, so a function of the state (not a density) carried by the deterministic flow."""
-    for k in range(op.K):
-        f = op.transport(f, k) / op.growth
-    return f
+    """f∘Φ⁻¹ at the nodes: one period of the operator's deterministic transport, its growth exp(δΔt) left out, so
+    a function of the state (not a density) carried by the flow (``PIOperator.back_period``)."""
+    return op.back_period(f)
 
 
 def averaged_energy(op, H, periods: int = AVERAGE_PERIODS) -> np.ndarray:
@@ -289,11 +287,13 @@ class _Anderson:
 
     The least-squares problem min ‖f − ΔF γ‖ is solved through the m×m Gram matrix ΔFᵀΔF, kept up to date one
     column per call, with a pseudo-inverse cut at ``GRAM_RCOND``: ``np.linalg.lstsq`` on the N×m matrix took 45 ms
-    per call at 256×128 and m = 30 (3.5 periods of P). The dot products are einsum's, not BLAS's: each row's sum
-    does not depend on the other rows (so the ring's layout does not change the bits), and BLAS dot products
-    right after Taichi kernels took 18 ms per call for m = 80 (thread contention) against 1 ms idle. X and F (the
-    last m + 1 iterates and residuals) are the state a checkpoint keeps; the differences and the Gram matrix are
-    rebuilt from them with the same sums, so a resumed solve has the same bits.
+    per call at 256×128 and m = 30 (3.5 periods of P). The sums are einsum's, not BLAS's (BLAS right after Taichi
+    kernels took 18 ms per call for m = 80, thread contention, against 1 ms idle). Each Gram entry is one row's dot
+    product, which does not depend on the other rows; the mixed vector x + f − Σ γ_i (ΔX_i + ΔF_i) is one einsum
+    over the ring's rows in their storage order (4.8 ms against 8.4 ms for a loop in logical order, 556×225,
+    m = 64). X and F (the last m + 1 iterates and residuals) and the ring's row order are the state a checkpoint
+    keeps; the rows and the Gram matrix are rebuilt from them with the same sums, so a resumed solve has the
+    same bits.
     """
 
     def __init__(self, m):
@@ -306,12 +306,15 @@ class _Anderson:
         self._slot = []                # their rows in logical order, oldest first
         self._G = np.zeros((0, 0))
 
-    def _push(self, dx, df):
-        if self._DF is None or self._DF.shape[1] != df.size:
-            self._DF = np.empty((self.m, df.size))
-            self._DXF = np.empty((self.m, df.size))
+    def _rows(self, size):
+        if self._DF is None or self._DF.shape[1] != size:
+            self._DF = np.empty((self.m, size))
+            self._DXF = np.empty((self.m, size))
             self._slot = []
             self._G = np.zeros((0, 0))
+
+    def _push(self, dx, df):
+        self._rows(df.size)
         if len(self._slot) == self.m:                   # the oldest difference's row is reused
             r = self._slot.pop(0)
             self._G = self._G[1:, 1:]
@@ -328,13 +331,27 @@ class _Anderson:
         G[n - 1, :] = col
         self._G = G
 
-    def _sync(self):
-        """Rebuild the differences and the Gram matrix from X and F (after a resume), with the same dot products."""
+    def _sync(self, slot=None):
+        """Rebuild the rows (at the storage rows ``slot``, in logical order; default 0, 1, ...) and the Gram matrix
+        from X and F (after a resume), with the same dot products."""
         X, F = self.X, self.F
         self.reset()
         self.X, self.F = X, F
-        for i in range(len(X) - 1):
-            self._push(X[i + 1] - X[i], F[i + 1] - F[i])
+        n = len(X) - 1
+        if n < 1:
+            return
+        slot = list(range(n)) if slot is None or len(slot) != n else [int(r) for r in slot]
+        self._rows(X[0].size)
+        for i, r in enumerate(slot):
+            np.subtract(F[i + 1], F[i], out=self._DF[r])
+            np.add(X[i + 1] - X[i], self._DF[r], out=self._DXF[r])
+        self._slot = slot
+        G = np.empty((n, n))
+        for j, r in enumerate(slot):           # column j as _push computed it when row j was the newest
+            col = np.einsum("ij,j->i", self._DF[:max(slot[:j + 1]) + 1], self._DF[r])
+            G[:j + 1, j] = col[slot[:j + 1]]
+            G[j, :j + 1] = G[:j + 1, j]
+        self._G = G
 
     def __call__(self, x, gx):
         if self.m <= 0:
@@ -350,13 +367,13 @@ class _Anderson:
         if len(self.X) < 2:
             return gx
         self._push(self.X[-1] - self.X[-2], self.F[-1] - self.F[-2])
-        rhs = np.einsum("ij,j->i", self._DF[:len(self._slot)], fx)[self._slot]
+        n = len(self._slot)
+        rhs = np.einsum("ij,j->i", self._DF[:n], fx)[self._slot]
         gam = np.linalg.lstsq(self._G, rhs, rcond=GRAM_RCOND)[0]
+        gs = np.empty(n)
+        gs[self._slot] = gam                           # the coefficients in the rows' storage order
         out = x.ravel() + fx
-        tmp = np.empty_like(out)
-        for g, i in zip(gam, self._slot):              # in logical order: the same bits whatever the ring's layout
-            np.multiply(self._DXF[i], g, out=tmp)
-            out -= tmp
+        out -= np.einsum("i,ij->j", gs, self._DXF[:n])
         return out.reshape(x.shape)
 
 
@@ -414,12 +431,14 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                    anderson=ANDERSON_MEMORY, pre_smooth=PRE_SMOOTH_PERIODS, max_applications=MAX_APPLICATIONS,
                    progress=True, checkpoint=None, resume=False, fingerprint="", label="stationary", extra=None,
                    extra_tests=None,
-                   keep_at=KEEP_RESIDUAL, energy_scale=None, outer_at=None) -> dict:
+                   keep_at=KEEP_RESIDUAL, energy_scale=None, outer_at=None, apply_many=None) -> dict:
     """Fixed point p = P p / Σ(P p)w of a one-period operator by two-level cycles on shells of H (module docstring).
 
     Parameters
     ----------
     apply : callable, x (shape of p0) -> P x, linear
+    apply_many : callable, (x, m) -> P^m x, or None (m calls of ``apply``): the smoothing periods in one call
+        (``PIOperator.periods`` keeps the state in Taichi memory between them)
     p0 : start vector (e.g. the ε = 0 Boltzmann PDF exp(−2δH/λ²), the stochastic-averaging warm start)
     H : array of p0's shape, the slow variable (``unperturbed_energy``)
     weights : cell area (scalar or array) for the normalisation Σ p w = 1
@@ -450,6 +469,14 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     t0 = time.perf_counter()
     w = weights
     x = np.array(p0, dtype=np.float64)
+
+    def many(v, m):
+        if apply_many is not None:
+            return apply_many(v, m) if m > 0 else v
+        for _ in range(m):
+            v = apply(v)
+        return v
+
     if x.shape != np.shape(H):
         raise ValueError(f"p0 of shape {x.shape} and H of shape {np.shape(H)} differ")
     napp = 0
@@ -508,14 +535,14 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
             best0 = (float(ck["best_res"]), ck["best_x"].copy())
         acc.X = [v.ravel().copy() for v in ck["anderson_x"]]
         acc.F = [v.ravel().copy() for v in ck["anderson_f"]]
+        acc._sync(ck["anderson_slot"].tolist() if "anderson_slot" in ck else None)
         kept0 = ck["kept"].copy() if "kept" in ck and ck["kept"].size else None
         resumed = True
     else:
         x /= np.sum(x * w)
-        for _ in range(int(pre_smooth)):
-            x = apply(x)
-            napp += 1
-            x /= np.sum(x * w)
+        x = many(x, int(pre_smooth))
+        napp += int(pre_smooth)
+        x /= np.sum(x * w)
         E = energy_nodes(H, x, n_hats)
     Hf = np.asarray(H, dtype=float)
     k, t = hat_weights(Hf, E)
@@ -541,7 +568,8 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                         wall_s=np.array(wall_before + time.perf_counter() - t0),
                         history=np.array(hist, dtype=float).reshape(-1, 2), fingerprint=np.array(fingerprint),
                         anderson_x=np.array(acc.X).reshape(len(acc.X), *x.shape),
-                        anderson_f=np.array(acc.F).reshape(len(acc.F), *x.shape), coarse_on=np.array(coarse_on),
+                        anderson_f=np.array(acc.F).reshape(len(acc.F), *x.shape),
+                        anderson_slot=np.array(acc._slot, dtype=np.int64), coarse_on=np.array(coarse_on),
                         coarse_builds=np.array(builds), coarse_A=A if A is not None else np.zeros(0),
                         coarse_B=B if B is not None else np.zeros(0), notes=np.array(notes, dtype=str),
                         kept=kept if kept is not None else np.zeros(0), outer_done=np.array(outer_done),
@@ -647,10 +675,9 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
                 g = coarse_defect(A, B, rc, shift)
                 y = y * (1.0 + hat_expand(g * rs, k, t))
         y /= np.sum(y * w)
-        for _ in range(int(smooth) - 1):
-            y = apply(y)
-            napp += 1
-            y /= np.sum(y * w)
+        y = many(y, int(smooth) - 1)
+        napp += int(smooth) - 1
+        y /= np.sum(y * w)
         if len(hist) >= 2 and res > RESTART_GROWTH * min(h[1] for h in hist):
             acc.reset()
         xn = acc(x, y)

@@ -219,24 +219,34 @@ class PIOperator:
     def scale_state(self, f: float):
         self._k.scale(self._cur, float(f))
 
-    def _transport(self, src_nd, k):
+    def _transport(self, src_nd, k, growth=None):
         kpi = self._k
         src = src_nd
+        growth = self.growth if growth is None else float(growth)
         if self.interp == "bspline":
             kpi.bspline_prefilter(src_nd, self._coef, self._m_th, self._m_ph)
             src = self._coef
         if self.use_cache:
-            kpi.transport_cached(src, self._q, self._bt, self._bp, self._wt, self._wp, k, self.growth, self.S)
+            kpi.transport_cached(src, self._q, self._bt, self._bp, self._wt, self._wp, k, growth, self.S)
         else:
             self._flow_nodes(k, 0)
-            kpi.transport_points(src, self._q, self._pre_th, self._pre_ph, *self._gridargs(), self.growth, self.S)
+            kpi.transport_points(src, self._q, self._pre_th, self._pre_ph, *self._gridargs(), growth, self.S)
 
-    def advance(self, k: int) -> dict:
-        """Apply step k to the internal state (phase k·Δt → (k + 1)·Δt); returns the bookkeeping."""
+    def advance(self, k: int, stats: bool = True) -> dict:
+        """Apply step k to the internal state (phase k·Δt → (k + 1)·Δt); returns the bookkeeping.
+
+        stats=False leaves the bookkeeping out (mass, leaks, negative mass: one kernel and a copy per step, about
+        a tenth of a step at Table 1's default grid) where nothing reads it, e.g. the stationary solver's periods;
+        ``last_stats`` is then empty. With ``clip_negative`` the bookkeeping kernel also clips, so it always runs.
+        """
         k = self._check_k(k)
         kpi = self._k
         self._transport(self._cur, k)
         kpi.convolve_phi(self._q, self._nxt, self._g)
+        if not stats and not self.clip_negative:
+            self.last_stats = {}
+            self._cur, self._nxt = self._nxt, self._cur
+            return self.last_stats
         kpi.row_stats(self._nxt, self._q, self._cur, self._flag, k if self.use_cache else 0, self._leak,
                       self._rows, int(self.clip_negative))
         r = self._rows.to_numpy()
@@ -257,10 +267,27 @@ class PIOperator:
 
     def period(self, p) -> np.ndarray:
         """All K steps of one period (phase 0 → 1) applied to p; a new array."""
+        return self.periods(p, 1)
+
+    def periods(self, p, n: int, stats: bool = True) -> np.ndarray:
+        """n periods applied to p, P^n p, with the state kept in Taichi memory between them; a new array.
+        stats=False: without the per-step bookkeeping (``advance``)."""
         self.load(p)
-        for k in range(self.K):
-            self.advance(k)
+        for _ in range(int(n)):
+            for k in range(self.K):
+                self.advance(k, stats)
         return self.state()
+
+    def back_period(self, f) -> np.ndarray:
+        """f∘Φ⁻¹: a function of the state (not a density) carried one period by the deterministic flow.
+
+        The K transports of the period (``transport``) without their growth exp(δΔt) and without the copies
+        between them; f is read at the pre-images by the operator's interpolation (zero outside the box)."""
+        self._old.from_numpy(self._check_pdf(f))
+        for k in range(self.K):
+            self._transport(self._old, k, growth=1.0)
+            self._old, self._q = self._q, self._old
+        return self._old.to_numpy()
 
     def transport(self, p, k: int = 0) -> np.ndarray:
         """The deterministic part of step k only, q = exp(δΔt) p(F⁻¹(y)), no noise; a new array."""

@@ -279,7 +279,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
                 return op.step(x.reshape(shape), 0).ravel()
         else:
             def apply(x):
-                return op.period(x.reshape(shape)).ravel()
+                return op.periods(x.reshape(shape), 1, stats=False).ravel()
         return dominant_eigenpair(apply, n, p0=start.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv,
                                   maxiter=maxiter, progress=progress, checkpoint=ck, resume=resume,
                                   fingerprint=fingerprint)
@@ -298,8 +298,10 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         if n_avg:
             H = agg.averaged_energy(op, H, n_avg)
         t_avg = time.perf_counter() - t_avg
-        r2 = agg.solve_twolevel(lambda x: op.period(x), np.asarray(p0, dtype=np.float64), H,
-                                weights=g.cell_area, tol=tol, energy_scale=scale,
+        # the solver's periods: state kept in Taichi memory through the smoothing periods, no per-step bookkeeping
+        r2 = agg.solve_twolevel(lambda v: op.periods(v, 1, stats=False), np.asarray(p0, dtype=np.float64), H,
+                                apply_many=lambda v, m: op.periods(v, m, stats=False), weights=g.cell_area,
+                                tol=tol, energy_scale=scale,
                                 progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint,
                                 extra=extra, extra_tests=extra_tests)
         if n_avg:                         # the transports of the average (H and the constant 1), counted as periods of P

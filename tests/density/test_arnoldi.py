@@ -87,19 +87,19 @@ def test_stationary_checked_resumes_to_the_same_bits(ti_cpu, tmp_path, monkeypat
               method=method)
     ref = checked.run_stationary_checked(p, out_dir=tmp_path / "ref", **kw)
     assert not (tmp_path / "ref" / checked.CHECKPOINT_DIR).exists()
-    period = PIOperator.period
+    periods = PIOperator.periods        # both solvers' applications of P go through it
     calls = [0]
 
     def crashing(self, x, *a, **k):
         calls[0] += 1
         if calls[0] == 40:
             raise Crash
-        return period(self, x, *a, **k)
-    monkeypatch.setattr(PIOperator, "period", crashing)
+        return periods(self, x, *a, **k)
+    monkeypatch.setattr(PIOperator, "periods", crashing)
     with pytest.raises(Crash):
         checked.run_stationary_checked(p, out_dir=tmp_path / "run", **kw)
     assert any((tmp_path / "run" / checked.CHECKPOINT_DIR).iterdir())
-    monkeypatch.setattr(PIOperator, "period", period)
+    monkeypatch.setattr(PIOperator, "periods", periods)
     r = checked.run_stationary_checked(p, out_dir=tmp_path / "run", resume=True, **kw)
     assert r.meta["resumed"]
     a_ref, _ = load_result(tmp_path / "ref")

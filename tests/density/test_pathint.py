@@ -160,6 +160,32 @@ def test_step_matches_numpy_twin(ti_cpu, interp, flow):
         assert np.abs(got[True] - got[False]).max() < 1e-14 * np.abs(ref).max()
 
 
+@pytest.mark.parametrize("interp", ["linear", "bspline"])
+@pytest.mark.parametrize("cache", [True, False])
+def test_back_period_and_periods_match_numpy_twin(ti_cpu, interp, cache):
+    """``back_period`` (the K transports of a period without their growth, kept in Taichi memory) against
+    reference.pi.transport; ``periods(p, n)`` against n ``step`` loops; and without the bookkeeping
+    (stats=False) the same bits."""
+    p = GearParams(lam=3e-4)
+    dt, K = 0.25, 4
+    pdf = GaussInit(mt=1e-4, mp=1e-3, st=3e-4, sp=2e-3).pdf(SMALL)
+    op = PIOperator(p, SMALL, dt, interp, "exact", cache=cache)
+    f = pdf.copy()
+    for k in range(K):
+        f = rpi.transport(f, SMALL, p, k * dt, dt, interp, "exact") / math.exp(p.delta * dt)
+    got = op.back_period(pdf)
+    assert np.abs(got - f).max() < 1e-12 * np.abs(f).max()
+    q = pdf.copy()
+    for _ in range(3):
+        for k in range(K):
+            q = op.step(q, k)
+    with_stats = op.periods(pdf, 3)
+    assert op.last_stats["mass"] > 0
+    assert np.abs(with_stats - q).max() < 1e-14 * np.abs(q).max()
+    assert np.array_equal(op.periods(pdf, 3, stats=False), with_stats)
+    assert op.last_stats == {}
+
+
 # ---- invariants ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("interp", ["linear", "bspline"])
 def test_free_flight_conserves_mass(ti_cpu, interp):
