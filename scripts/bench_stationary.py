@@ -176,8 +176,9 @@ def _solve_route(route, p, g, dt, op, tol):
     if route in ("strang", "shells-H"):
         # the two-level cycles on shells of H itself from the Boltzmann start, on the Strang operator or on P
         from taichi_gear.density import aggregation as agg
-        apply = _strang_apply(op) if route == "strang" else op.period
-        r = agg.solve_twolevel(apply, agg.boltzmann_start(g, p), agg.unperturbed_energy(g, p),
+        from taichi_gear.density.stationary import solver_periods
+        apply, many = (_strang_apply(op), None) if route == "strang" else solver_periods(op)
+        r = agg.solve_twolevel(apply, agg.boltzmann_start(g, p), agg.unperturbed_energy(g, p), apply_many=many,
                                weights=g.cell_area, tol=tol or 3e-8, progress=True, label=route)
         return dict(pdf=r["p"], periods_applied=r["applications"], residual=r["residual"], status=r["status"])
     if route.startswith("warm-"):

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["StationaryResult", "dominant_eigenpair", "power_iterate", "residual_l1", "ARPACK_NCV", "N_EIG",
-           "METHODS", "DEFAULT_METHOD", "DEFAULT_TOL", "negative_fraction"]
+           "METHODS", "DEFAULT_METHOD", "DEFAULT_TOL", "negative_fraction", "solver_periods"]
 
 ARPACK_NCV = 40     # Krylov subspace size of the restarted Arnoldi
 N_EIG = 3           # eigenvalues asked of ARPACK (dominant + the slow transients)
@@ -216,6 +216,12 @@ def _relaxation_periods(mu1, mu2, delta) -> float:
 
 
 # ---- the PI operator ----------------------------------------------------------------------------
+def solver_periods(op):
+    """The solvers' applications of P: (x -> P x, (x, m) -> P^m x), the state kept in Taichi memory through the m
+    periods and without the per-step bookkeeping (mass, leaks; ``PIOperator.advance``), which no solver reads."""
+    return (lambda v: op.periods(v, 1, stats=False)), (lambda v, m: op.periods(v, m, stats=False))
+
+
 def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, autonomous=False, method=DEFAULT_METHOD,
                         progress=False, checkpoint=None, resume=False, fingerprint="", extra=None,
                         extra_tests=None) -> dict:
@@ -279,7 +285,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
                 return op.step(x.reshape(shape), 0).ravel()
         else:
             def apply(x):
-                return op.periods(x.reshape(shape), 1, stats=False).ravel()
+                return solver_periods(op)[0](x.reshape(shape)).ravel()
         return dominant_eigenpair(apply, n, p0=start.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv,
                                   maxiter=maxiter, progress=progress, checkpoint=ck, resume=resume,
                                   fingerprint=fingerprint)
@@ -298,9 +304,8 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         if n_avg:
             H = agg.averaged_energy(op, H, n_avg)
         t_avg = time.perf_counter() - t_avg
-        # the solver's periods: state kept in Taichi memory through the smoothing periods, no per-step bookkeeping
-        r2 = agg.solve_twolevel(lambda v: op.periods(v, 1, stats=False), np.asarray(p0, dtype=np.float64), H,
-                                apply_many=lambda v, m: op.periods(v, m, stats=False), weights=g.cell_area,
+        one, many = solver_periods(op)
+        r2 = agg.solve_twolevel(one, np.asarray(p0, dtype=np.float64), H, apply_many=many, weights=g.cell_area,
                                 tol=tol, energy_scale=scale,
                                 progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint,
                                 extra=extra, extra_tests=extra_tests)
@@ -444,8 +449,8 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
         p0, init_spec = np.asarray(init, dtype=np.float64), "array"
     t0 = time.perf_counter()
     op = PIOperator(params, grid, dt, interp, flow, cache=cache, arch=arch)
-    for _ in range(int(warm_periods)):
-        p0 = op.period(p0)
+    if int(warm_periods) > 0:
+        p0 = solver_periods(op)[1](p0, int(warm_periods))
     ck = None
     fp = ""
     if checkpoint is not None or out_dir is not None:
