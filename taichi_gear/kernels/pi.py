@@ -4,7 +4,7 @@ One step from phase t to t + Δt on the cell-centred grid (node (i, j) at Θ = �
 Φ = φ0 + (j + ½)hΦ):
 
 1. ``bspline_prefilter`` (cubic B-spline only): coefficients c of p_old, zero padded, by one Thomas
-   solve of (c[i−1] + 4c[i] + c[i+1])/6 = p[i] per grid line (one thread per line, Θ then Φ).
+   solve of (c[i−1] + 4c[i] + c[i+1])/6 = p[i] per grid line (Θ then Φ; a thread per ``LANES`` lines).
 2. ``flow_nodes``: the pre-image F⁻¹(y) of every node from ``kernels.flow.flow_step`` over −Δt from
    phase t + Δt, and a flag for the nodes whose forward image F(y) leaves the box (mass that leaves
    the grid). Then ``transport_points`` (no cache: every step), or once per phase ``build_stencil``
@@ -99,30 +99,53 @@ def _outside(th, ph, th0, hth, nth, ph0, hph, nph):
     return out
 
 
+LANES = 8                 # grid lines the prefilter solves in lockstep per thread (8 doubles: one cache line)
+
+
 @ti.kernel
 def bspline_prefilter(p: f64a2, c: f64a2, m_th: f64a1, m_ph: f64a1):
     """Zero-padded cubic B-spline coefficients c (Nθ, NΦ) of node values p (Nθ, NΦ).
 
-    Thomas algorithm for tridiag(1, 4, 1)·c = 6p along Θ (one thread per column), then along Φ
-    (one thread per row, in place). ``m_th`` (Nθ,), ``m_ph`` (NΦ,) are the pivots
-    m[0] = 1/4, m[i] = 1/(4 − m[i−1]) (the same for every line).
+    Thomas algorithm for tridiag(1, 4, 1)·c = 6p along Θ, then along Φ (in place). ``m_th`` (Nθ,), ``m_ph`` (NΦ,)
+    are the pivots m[0] = 1/4, m[i] = 1/(4 − m[i−1]) (the same for every line). Each thread solves ``LANES``
+    neighbouring lines in lockstep: the same operations on each element as one line per thread (the same bits),
+    in 0.6× the time at 556×225 (one dependent chain per line left the core idle, and along Θ every element
+    was another cache line).
     """
     nth = p.shape[0]
     nph = p.shape[1]
-    for j in range(nph):
-        c[0, j] = 6.0 * p[0, j] * m_th[0]
+    for b in range((nph + LANES - 1) // LANES):           # along Θ: columns j = b·LANES + l
+        for l in ti.static(range(LANES)):
+            j = b * LANES + l
+            if j < nph:
+                c[0, j] = 6.0 * p[0, j] * m_th[0]
         for i in range(1, nth):
-            c[i, j] = (6.0 * p[i, j] - c[i - 1, j]) * m_th[i]
+            for l in ti.static(range(LANES)):
+                j = b * LANES + l
+                if j < nph:
+                    c[i, j] = (6.0 * p[i, j] - c[i - 1, j]) * m_th[i]
         for ii in range(1, nth):
             i = nth - 1 - ii
-            c[i, j] -= m_th[i] * c[i + 1, j]
-    for i in range(nth):
-        c[i, 0] = 6.0 * c[i, 0] * m_ph[0]
+            for l in ti.static(range(LANES)):
+                j = b * LANES + l
+                if j < nph:
+                    c[i, j] -= m_th[i] * c[i + 1, j]
+    for b in range((nth + LANES - 1) // LANES):           # along Φ: rows i = b·LANES + l
+        for l in ti.static(range(LANES)):
+            i = b * LANES + l
+            if i < nth:
+                c[i, 0] = 6.0 * c[i, 0] * m_ph[0]
         for j in range(1, nph):
-            c[i, j] = (6.0 * c[i, j] - c[i, j - 1]) * m_ph[j]
+            for l in ti.static(range(LANES)):
+                i = b * LANES + l
+                if i < nth:
+                    c[i, j] = (6.0 * c[i, j] - c[i, j - 1]) * m_ph[j]
         for jj in range(1, nph):
             j = nph - 1 - jj
-            c[i, j] -= m_ph[j] * c[i, j + 1]
+            for l in ti.static(range(LANES)):
+                i = b * LANES + l
+                if i < nth:
+                    c[i, j] -= m_ph[j] * c[i, j + 1]
 
 
 @ti.kernel

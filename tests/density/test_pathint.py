@@ -76,21 +76,22 @@ def test_steps_per_period_validation():
 
 
 # ---- kernels against the numpy twin -------------------------------------------------------------
-def test_bspline_prefilter_matches_scipy_and_interpolates(ti_cpu, rng):
+@pytest.mark.parametrize("shape", [(37, 23), (16, 8), (5, 3)])     # the kernel solves 8 lines per thread
+def test_bspline_prefilter_matches_scipy_and_interpolates(ti_cpu, rng, shape):
     import taichi as ti
     from taichi_gear.kernels import pi as kpi
-    p = rng.random((37, 23))
+    p = rng.random(shape)
     P = ti.ndarray(ti.f64, p.shape)
     P.from_numpy(p)
     C = ti.ndarray(ti.f64, p.shape)
-    mt = ti.ndarray(ti.f64, (37,))
-    mt.from_numpy(_thomas_pivots(37))
-    mp = ti.ndarray(ti.f64, (23,))
-    mp.from_numpy(_thomas_pivots(23))
+    mt = ti.ndarray(ti.f64, (shape[0],))
+    mt.from_numpy(_thomas_pivots(shape[0]))
+    mp = ti.ndarray(ti.f64, (shape[1],))
+    mp.from_numpy(_thomas_pivots(shape[1]))
     kpi.bspline_prefilter(P, C, mt, mp)
     c_ref = rpi.bspline_coefficients(p)
     assert np.abs(C.to_numpy() - c_ref).max() < 1e-13
-    I, J = np.meshgrid(np.arange(37.0), np.arange(23.0), indexing="ij")
+    I, J = np.meshgrid(np.arange(float(shape[0])), np.arange(float(shape[1])), indexing="ij")
     assert np.abs(rpi.interpolate(c_ref, I, J, "bspline") - p).max() < 1e-14   # interpolates the nodes
 
 
