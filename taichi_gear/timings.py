@@ -11,7 +11,7 @@ MEASURED = {
     # --- written by scripts/time_demo.py (do not edit by hand) ---
     'demo --quick': dict(cpu_s=19, wall_s=17, cores=2, load=1.3, status='warning',
          how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo --quick"),
-    'demo': dict(cpu_s=50, wall_s=43, cores=2, load=2.4, status='ok',
+    'demo': dict(cpu_s=50, wall_s=43, cores=2, load=1.6, status='ok',
          how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo"),
     # --- end of scripts/time_demo.py entries ---
     # earlier measurements quoted by the README (wall time of single runs on the 2 shared cores of the project)
