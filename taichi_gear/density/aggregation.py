@@ -188,9 +188,9 @@ def outer_scale(op):
     outer build). Measured on Table 1 boxes: 3.5-3.7 cells per σ_Θ (64×48, 256×128) the outer operator stalled or
     diverged and the solve fell back to the first one (424 -> 602 and 456 -> 465 applications); 16 and 21 cells
     (343×147, 556×225) 540 -> 404 and 652 -> 441."""
-    from taichi_gear.density.autogrid import _sigmas, n_sigma_rule
+    from taichi_gear.density.autogrid import stationary_sigmas, n_sigma_rule
     p, g = op.params, op.grid
-    st, sp = _sigmas(p)
+    st, sp = stationary_sigmas(p)
     if st is None:
         return None
     cells = min(st / g.dtheta, sp / g.dphi)

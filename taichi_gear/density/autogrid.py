@@ -36,7 +36,8 @@ import numpy as np
 from taichi_gear.grid import Grid, MIN_CELLS
 from taichi_gear.params import GearParams
 
-__all__ = ["Choice", "stationary_choice", "stationary_dt", "transient_choice", "exact_theta_support", "refit_box",
+__all__ = ["Choice", "stationary_choice", "stationary_dt", "stationary_sigmas", "transient_choice",
+           "exact_theta_support", "refit_box",
            "coarse_of", "refine_of", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR",
            "REFIT_PAD_CELLS"]
 
@@ -103,7 +104,7 @@ def stationary_dt(p: GearParams) -> tuple:
     return STATIONARY_DT, "dt = 0.25 (no candidate avoids a multiple of pi)"
 
 
-def _sigmas(p: GearParams):
+def stationary_sigmas(p: GearParams):
     """(σΘ, σΦ) of the exact ε = 0 PDF; λ = 0 or δ = 0 have none (None)."""
     if p.lam <= 0 or p.delta <= 0:
         return None, None
@@ -117,7 +118,7 @@ def exact_theta_support(p: GearParams, tail_log: float = TAIL_LOG):
     V(Θ) = κ·max(|Θ| − β, 0)² − 4πδΘ. Evaluated on a fine grid around both contacts (2·10⁵ points, refined
     once around the edges). Returns (lo, hi, contact_mass_upper).
     """
-    st, sp = _sigmas(p)
+    st, sp = stationary_sigmas(p)
     a = 2.0 * p.delta / p.lam**2
     z = math.sqrt(2.0 * tail_log)
     span = p.beta + p.contact_offset + (z + 2.0) * st
@@ -162,7 +163,7 @@ def _fit_cells(tr, pr, hth, hph, max_nodes):
 
 def stationary_box(p: GearParams):
     """(theta_range, phi_range, why) of the stationary PDF's support (ε = 0 closed form, widened for ε > 0)."""
-    st, sp = _sigmas(p)
+    st, sp = stationary_sigmas(p)
     z = math.sqrt(2.0 * TAIL_LOG)
     lo, hi, up = exact_theta_support(p.replace(kappa_amp=0.0))
     ath, aph = _forced_amplitudes(p)
@@ -212,7 +213,7 @@ def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float 
     run unreliable and falls back to the ranges of ``grid.default_ranges``).
     """
     from taichi_gear.grid import default_ranges
-    st, sp = _sigmas(p)
+    st, sp = stationary_sigmas(p)
     dt_rule = f"dt = {dt:g} (given)" if dt is not None else None
     if dt is None:
         dt, dt_rule = stationary_dt(p)
@@ -303,7 +304,7 @@ def transient_choice(p: GearParams, init, periods: int, dt: float, *, n_sigma: f
                      max_nodes: int = MAX_NODES_TRANSIENT, theta_range=None, phi_range=None, shape=None,
                      samples: int = PILOT_SAMPLES, seed: int = PILOT_SEED, max_pilot_steps: int = 1200) -> Choice:
     """Grid for time stepping ``init`` (a GaussInit) over ``periods`` periods at step ``dt``; see the module docstring."""
-    st, sp = _sigmas(p)
+    st, sp = stationary_sigmas(p)
     (lt, ht, lp, hp), (sdt_end, sdp_end), stride = _pilot_hull(p, init, periods, dt, samples, seed, max_pilot_steps)
     # the initial PDF itself
     lt, ht = min(lt, init.mt - Z_INIT * init.st), max(ht, init.mt + Z_INIT * init.st)

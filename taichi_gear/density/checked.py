@@ -76,9 +76,9 @@ def metric_errors(m_fine: dict, m_coarse: dict) -> dict:
 def reaches_edges(tr2, pr2, pg, params, free_theta=True, free_phi=True) -> dict:
     """Which sides of the pilot grid ``pg`` its refit support (``autogrid.refit_box``: tr2, pr2, padded by
     REFIT_PAD_CELLS + ½ cells) reaches: within EDGE_CELLS cells of the side, or within EDGE_SIGMAS σ of it before the pad, whichever
-    band is wider (the σ of the ε = 0 PDF, ``autogrid._sigmas``), so that a finer pilot tests the same band as
+    band is wider (the σ of the ε = 0 PDF, ``autogrid.stationary_sigmas``), so that a finer pilot tests the same band as
     the default one. Sides the user fixed (free_theta / free_phi False) never grow."""
-    sth, sph = autogrid._sigmas(params)
+    sth, sph = autogrid.stationary_sigmas(params)
     pad = autogrid.REFIT_PAD_CELLS + 0.5        # refit_box's pad beyond the outer node's half cell
     bt, bp = EDGE_CELLS * pg.dtheta, EDGE_CELLS * pg.dphi
     if sth is not None:

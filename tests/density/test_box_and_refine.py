@@ -58,7 +58,7 @@ def test_the_edge_band_of_the_pilot_is_physical_not_a_cell_count():
     from taichi_gear.density.checked import EDGE_CELLS, EDGE_SIGMAS, reaches_edges
     from taichi_gear.params import preset
     p = preset("table1")
-    sth, sph = autogrid._sigmas(p)
+    sth, sph = autogrid.stationary_sigmas(p)
     for cells_per_sigma in (8.0, 13.35):
         pg = autogrid.coarse_of(autogrid.stationary_choice(p, n_sigma=2 * cells_per_sigma).grid, 0.5)
         pad = autogrid.REFIT_PAD_CELLS + 0.5                               # refit_box's pad, cells
