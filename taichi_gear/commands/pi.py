@@ -19,6 +19,7 @@ Examples:
   taichi-gear pi --out outputs/pi --resume                      (continue to the periods first asked for)
   taichi-gear pi --out outputs/stationary --stationary
   taichi-gear pi --out outputs/stationary --stationary --resume   (continue an interrupted solve)
+  taichi-gear pi --out outputs/stationary --stationary --max-nodes 1e6   (a larger automatic grid: GPU, big machine)
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ import sys
 from pathlib import Path
 
 from taichi_gear.commands.common import check_out_dir, int_arg, warnings_once
+from taichi_gear.density import autogrid
 from taichi_gear.density.autogrid import COARSE_FACTOR as COARSE
 from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS
 from taichi_gear.density.direct import MAX_UNKNOWNS as DIRECT_MAX_UNKNOWNS
@@ -43,11 +45,17 @@ DEFAULT_STATIONARY_DT = 0.25   # --stationary: fewer, longer steps are more accu
 DEFAULT_PERIODS = 1000
 DEFAULT_CHECKPOINT_EVERY = 100
 DEFAULT_SNAPSHOT_EVERY = 10
+MIN_NODES = 1024          # --max-nodes: allowed range (32x32 cells ... 100 million nodes, about 0.8 GB per array)
+MAX_NODES = 100_000_000
 
 
 def add_arguments(p):
     p.add_argument("--grid", default=DEFAULT_GRID, metavar="NTHxNPHI",
                    help="cells in theta x phi (default auto: cells per sigma of the PDF, bounded by memory)")
+    p.add_argument("--max-nodes", type=int_arg, default=None, metavar="N",
+                   help=f"cap on the automatic grid's nodes, a refinement's included (default "
+                        f"{autogrid.MAX_NODES_STATIONARY} for --stationary, {autogrid.MAX_NODES_TRANSIENT} for time "
+                        f"stepping: a few minutes on 2 cores); raise it on a bigger machine or a GPU; not with --grid")
     p.add_argument("--theta-range", default=None, metavar="A,B", help="theta box (default: from the job's physics)")
     p.add_argument("--phi-range", default=None, metavar="A,B", help="phi box (default: from the job's physics)")
     p.add_argument("--dt", type=float, default=None,
@@ -156,6 +164,11 @@ def run(args) -> int:
     CheckpointOptions(every=args.checkpoint_every)
     if not 0 < args.tol < 2:
         raise ParamError(f"--tol {args.tol}; allowed: 0 < tol < 2 (an L1 distance of PDFs)")
+    if args.max_nodes is not None:
+        if shape is not None:
+            raise ParamError("--max-nodes caps the automatic grid; allowed: leave out either --grid or --max-nodes")
+        if not MIN_NODES <= args.max_nodes <= MAX_NODES:
+            raise ParamError(f"--max-nodes {args.max_nodes}; allowed: {MIN_NODES} <= N <= {MAX_NODES}")
     if args.arnoldi_tol is not None and not 0 < args.arnoldi_tol < 1:
         raise ParamError(f"--arnoldi-tol {args.arnoldi_tol}; allowed: 0 < tol < 1")
     init = parse_init(args.init, params)
@@ -188,7 +201,8 @@ def run(args) -> int:
                                 save=_save_options(args, args.out),
                                 checkpoint=CheckpointOptions(every=args.checkpoint_every or DEFAULT_CHECKPOINT_EVERY,
                                                              resume=args.resume),
-                                renormalise=args.renormalise, arch=args.arch)
+                                renormalise=args.renormalise, arch=args.arch,
+                                **({} if args.max_nodes is None else dict(max_nodes=args.max_nodes)))
     m = res.meta
     t = m["timings"]
     g = m["grid"]
@@ -254,7 +268,8 @@ def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
                                    estimate=args.error_estimate != "off",
                                    out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto",
                                    resume=args.resume,
-                                   progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)))
+                                   progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)),
+                                   **({} if args.max_nodes is None else dict(max_nodes=args.max_nodes)))
     report_stationary(r, lambda s: print(f"stationary: {s}"), caught, args.out, say_last=print)
     return exit_code(r.status, args.accept_unreliable)
 

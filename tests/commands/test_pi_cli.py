@@ -32,6 +32,10 @@ TINY = ["--grid", "16x12", "--dt", "0.25", "--quiet", "--set", "lam=1e-4", "--sn
     (["--dt", "0.25", "--snapshots-per-period", "5"], "--snapshots-per-period"),
     (["--set", "lam=-1"], "lam"),
     (["--preset", "nope"], "preset"),
+    (["--max-nodes", "100"], "--max-nodes"),
+    (["--max-nodes", "1234.5"], "--max-nodes"),
+    (["--grid", "32x32", "--max-nodes", "5000"], "--max-nodes"),
+    (["--stationary", "--max-nodes", "1e9"], "--max-nodes"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, no_kernels, argv, word):
     before = dict(backend.info())
@@ -87,3 +91,17 @@ def test_the_no_kernel_guard_catches_a_kernel_path(tmp_path, no_kernels):
     import pytest
     with pytest.raises(AssertionError, match="kernel path was entered"):
         main(["pi", "--out", str(tmp_path / "o")] + TINY)
+
+
+@pytest.mark.parametrize("stationary", [False, True])
+def test_max_nodes_caps_the_automatic_grid(tmp_path, capsys, ti_cpu, stationary):
+    """--max-nodes bounds the automatic grid (a refinement's included) and is recorded with the choice."""
+    out = tmp_path / "o"
+    argv = ["pi", "--preset", "fast-relax", "--max-nodes", "2000", "--quiet", "--accept-unreliable",
+            "--error-estimate", "off", "--out", str(out)]
+    argv += ["--stationary"] if stationary else ["--periods", "1", "--dt", "0.25"]
+    assert main(argv) in (0, 3)
+    _, m = load_result(out)
+    g = m["grid"]
+    assert g["n_theta"] * g["n_phi"] <= 2000
+    assert m["choice"]["max_nodes"] == 2000
