@@ -98,9 +98,10 @@ class PIOperator:
 
     Notes
     -----
-    The state lives in Taichi ndarrays between steps; ``step``/``period``/``transport`` take and return
-    numpy arrays (one copy each way), ``load``/``advance``/``state`` are the copy-free path that
-    ``run_pi`` uses. Step k (0 <= k < K) maps phase k·Δt to (k + 1)·Δt. After every step
+    The state lives in Taichi ndarrays between steps; ``step``/``period``/``periods``/``transport``/
+    ``back_period`` take and return numpy arrays (one copy each way, ``periods(p, n)`` one for all n periods),
+    ``load``/``advance``/``state`` are the copy-free path that ``run_pi`` uses. Step k (0 <= k < K) maps
+    phase k·Δt to (k + 1)·Δt. After every step (unless ``advance(k, stats=False)``)
     ``last_stats`` holds the bookkeeping: mass, out_transport (mass of nodes whose forward image
     leaves the box), out_noise (mass carried over the Φ edges by the noise), min_value, neg_mass
     (−Σ min(p, 0) hθhΦ), clip_added.
