@@ -104,6 +104,11 @@ def _explicit(args):
     return shape, tr, pr
 
 
+def _node_cap(args) -> dict:
+    """The ``max_nodes`` keyword of the checked runs when --max-nodes is given (else their own default)."""
+    return {} if args.max_nodes is None else dict(max_nodes=args.max_nodes)
+
+
 def _checkpoint_periods(out: Path, grid=None):
     """The periods the run in ``out`` first asked for, from its checkpoint; ParamError when there is none."""
     import numpy as np
@@ -201,8 +206,7 @@ def run(args) -> int:
                                 save=_save_options(args, args.out),
                                 checkpoint=CheckpointOptions(every=args.checkpoint_every or DEFAULT_CHECKPOINT_EVERY,
                                                              resume=args.resume),
-                                renormalise=args.renormalise, arch=args.arch,
-                                **({} if args.max_nodes is None else dict(max_nodes=args.max_nodes)))
+                                renormalise=args.renormalise, arch=args.arch, **_node_cap(args))
     m = res.meta
     t = m["timings"]
     g = m["grid"]
@@ -269,7 +273,7 @@ def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
                                    out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto",
                                    resume=args.resume,
                                    progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)),
-                                   **({} if args.max_nodes is None else dict(max_nodes=args.max_nodes)))
+                                   **_node_cap(args))
     report_stationary(r, lambda s: print(f"stationary: {s}"), caught, args.out, say_last=print)
     return exit_code(r.status, args.accept_unreliable)
 

@@ -284,8 +284,10 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
             def apply(x):
                 return op.step(x.reshape(shape), 0).ravel()
         else:
+            one = solver_periods(op)[0]
+
             def apply(x):
-                return solver_periods(op)[0](x.reshape(shape)).ravel()
+                return one(x.reshape(shape)).ravel()
         return dominant_eigenpair(apply, n, p0=start.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv,
                                   maxiter=maxiter, progress=progress, checkpoint=ck, resume=resume,
                                   fingerprint=fingerprint)
