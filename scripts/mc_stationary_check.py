@@ -2,7 +2,8 @@
 """Independent check of a stationary PI result by a long Monte Carlo run: P(Θ > β) at phase 0 from both.
 
 What: ``ensemble.stationary.run_mc_stationary`` (from two starts, Fig. 6 and the contact blob, that bracket the
-stationary value; relax 4.5/δ periods or ``--relax``, then average the phase-0 histogram over 1.5/δ periods or
+stationary value; relax 4.5/δ periods, or MIXING_FOLDS times the PI's slowest transient −1/ln|μ₂| when longer, or
+``--relax`` (shorter than that: the Monte Carlo status says so), then average the phase-0 histogram over 1.5/δ periods or
 ``--window``; error = spread of the path batches and of the two starts), beside the stationary PI of
 ``taichi-gear pi --stationary`` (``density.checked.run_stationary_checked``, its own error estimate), for one
 parameter point (``--preset``, ``--set``). Writes DIR/check.json (every number) and prints the comparison:
@@ -58,22 +59,24 @@ def main(argv=None):
         s, t_mc, mc_command = old["mc"], old["mc_seconds"], old.get("mc_command", old["command"])
         mc_status = old["mc_status"]
         print(f"Monte Carlo reused from {a.mc_from} ({mc_command})")
-    else:
+    pi_dir = Path(a.pi_dir) if a.pi_dir else out / "pi"
+    t_pi = float("nan")
+    if not a.pi_dir:         # PI first: its slowest transient sets the Monte Carlo's relaxation
+        from taichi_gear.density.checked import run_stationary_checked
+        t1 = time.perf_counter()
+        run_stationary_checked(p, out_dir=pi_dir)
+        t_pi = time.perf_counter() - t1
+    pm = json.loads((pi_dir / "meta.json").read_text())
+    if not a.mc_from:
+        t0 = time.perf_counter()
         mc = run_mc_stationary(p, paths=int(a.paths), dt=a.dt, seed=a.seed, out_dir=out / "mc", checkpoint_every=500,
-                               resume=a.resume, progress=True, relax_periods=a.relax, window_periods=a.window)
+                               resume=a.resume, progress=True, relax_periods=a.relax, window_periods=a.window,
+                               mixing_periods=pm.get("relaxation_periods"))
         t_mc = time.perf_counter() - t0
         s, mc_status = mc.meta["stationary_mc"], str(mc.status)
         print(mc.message)
-    pi_dir = Path(a.pi_dir) if a.pi_dir else out / "pi"
-    t_pi = float("nan")
-    if not a.pi_dir:
-        from taichi_gear.density.checked import run_stationary_checked
-        t0 = time.perf_counter()
-        run_stationary_checked(p, out_dir=pi_dir)
-        t_pi = time.perf_counter() - t0
     import numpy as np
     from taichi_gear.analysis.metrics import region_masses
-    pm = json.loads((pi_dir / "meta.json").read_text())
     with np.load(pi_dir / "result.npz") as z:
         pi_up = region_masses(z["pdf"], z["theta"], z["phi"], p.beta)["upper"]    # the phase-0 PDF
     # the PI error estimate of P(Θ > β) (fine vs coarse solve, of the period mean) as its ±

@@ -29,7 +29,7 @@ from taichi_gear.io import RunResult
 from taichi_gear.runs import GEAR_PHASES   # gear metrics: phases per period
 
 __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors", "summary_lines", "gear_line",
-           "reaches_edges",
+           "reaches_edges", "box_term", "BOX_LEAK_TARGET",
            "half_noise_correction", "coarse_dt",
            "ESTIMATE_BUDGET_NODE_STEPS", "METRIC_LABELS"]
 
@@ -49,6 +49,11 @@ REFINE_ABOVE = 0.5       # an automatic grid whose error estimate exceeds this x
 #                          0.031 at 16 cells per σ, 0.0086 at 22: the resonant layer needs the finer grid)
 MAX_REFINES = 1
 MAX_BOX_GROWTHS = 3      # at most this many growths; a pilot still at the edge after them gives a warning
+BOX_LEAK_TARGET = 1e-3   # a side whose box term (mass removed per period x slowest transient, ``box_term``) exceeds
+#                          this grows ...
+BOX_LEAK_GROWTH = 0.25   # ... by this fraction of the box's width (δ = 7e-4, λ = 3e-5, ε = 2.5e-4: the refit box cut
+#                          the free play at Θ = 2.6e-5, box term 0.012, and P(Θ > β) was 0.0073 above a box that holds
+#                          the free play)
 EDGE_CELLS = 3           # the pilot's support within this many cells of a side "reaches the edge" ...
 EDGE_SIGMAS = 0.6875     # ... or, for a pilot finer than the default, within this many σ (before refit_box's pad of
 #                          2.5 cells; 5.5 pilot cells at the default 8 cells per σ): a band of the same width. Table 1
@@ -257,11 +262,14 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
     merr = metric_errors(mf, cm["metrics"])
     solver = _solver_bound(m, params.delta) + _solver_bound(cm, params.delta)
     diffusion = _diffusion_bound(m)
+    box = box_term(m, params.delta)
     for k in ("mass_upper", "mass_lower", "mass_free"):
         if k in merr:
-            merr[k] += 0.5 * (split + solver + diffusion)   # a probability moves by at most half the L1 distance
-    est = dict(l1=l1_res + split + solver + diffusion, l1_resolution=l1_res, splitting=split, solver=solver,
-               diffusion=diffusion, diffusion_r=m["diagnostics"].get("r"),
+            # a probability moves by at most half the L1 distance; the box removes at most ``box`` of the mass
+            merr[k] += 0.5 * (split + solver + diffusion) + box
+    est = dict(l1=l1_res + split + solver + diffusion + 2.0 * box, l1_resolution=l1_res, splitting=split,
+               solver=solver, diffusion=diffusion, diffusion_r=m["diagnostics"].get("r"), box=box,
+               leak_per_period=float(m.get("leak_per_period", 0.0)),
                l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
                metrics=merr, coarse_grid=cg.to_dict(),
                coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
@@ -270,8 +278,118 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
                rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
                     "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
                     "SPLITTING_FACTOR * delta * dt, plus the solver bound residual x relaxation periods of both "
-                    "solves, plus DIFFUSION_L1_FACTOR * |r| (the numerical diffusion's temperature error)")
+                    "solves, plus DIFFUSION_L1_FACTOR * |r| (the numerical diffusion's temperature error), plus twice the box "
+                    "term (leak per period x slowest transient; each probability: once)")
     return est
+
+
+def _side_terms(params, grid, dt, r, interp, flow, arch) -> dict:
+    """Box term of each side of a stationary solve ``r`` on ``grid``: the mass its absorbing edge removes per period
+    (``diagnostics.side_leaks``) times the slowest transient (``relaxation_periods``): a deficit of that size builds
+    up before the lost mass would have relaxed back."""
+    from taichi_gear.density.diagnostics import side_leaks
+    from taichi_gear.density.pathint import PIOperator
+    op = PIOperator(params, grid, dt, interp, flow, cache=False, arch=arch)
+    a = r.arrays
+    leaks = side_leaks(op, [a["pdf"]] + list(a["phases"][:-1]))
+    tau = _relaxation(r.meta, params.delta)
+    return {k: v * tau for k, v in leaks.items()}
+
+
+def _relaxation(meta, delta) -> float:
+    t = float(meta.get("relaxation_periods") or float("nan"))
+    return t if math.isfinite(t) and t > 0 else 2.0 / delta
+
+
+def box_term(meta, delta) -> float:
+    """The probability a box's absorbing edges can move: leak per period × slowest transient in periods. Measured
+    against a box that holds the whole free play (aligned cells, ``scripts/forced_box_study.py``): the change of
+    P(Θ > β) was 0.5-0.65 of it at five ε > 0 points (Table 1: 0.0010 of 0.0017; δ = 7e-4, λ = 3e-5, ε = 2.5e-4:
+    0.0073 of 0.0116)."""
+    return float(meta.get("leak_per_period", 0.0)) * _relaxation(meta, delta)
+
+
+def _grown(g: Grid, grow: dict) -> tuple:
+    """(theta_range, phi_range) of ``g`` with each side moved out by ``grow[side]`` times the width of its axis
+    (Φ symmetric: each edge by half of that)."""
+    wt, wp = g.theta_max - g.theta_min, g.phi_max - g.phi_min
+    pm = g.phi_max + 0.5 * grow.get("phi", 0.0) * wp
+    return (g.theta_min - grow.get("theta_lo", 0.0) * wt, g.theta_max + grow.get("theta_hi", 0.0) * wt), (-pm, pm)
+
+
+def _forced_box(params, choice, *, dt, first_dt_rule, dt_given, n_sigma, max_nodes, theta_range, phi_range, shape,
+                interp, flow, arnoldi_tol, arch, cache, method, ck, resume, say, stages):
+    """The box of a forced stationary solve, from coarse pilot solves (half the cells per axis).
+
+    1. Grow: a pilot on the box; a side grows where the pilot's PDF reaches it (``reaches_edges``: BOX_GROWTH of
+       the width) or where the mass its absorbing edge removes, times the slowest transient (``_side_terms``),
+       exceeds BOX_LEAK_TARGET (BOX_LEAK_GROWTH of the width); at most MAX_BOX_GROWTHS times. The forcing carries
+       probability into the free play on long flights whose density is low beside the contact peak: an edge there
+       shows in the flux across it, not in the marginal.
+    2. Narrow: the support of the last pilot's marginals (``autogrid.refit_box``); a pilot on that box checks it,
+       and a side whose box term there exceeds BOX_LEAK_TARGET keeps its extent from step 1.
+    Returns (choice, pilot record, the last pilot's RunResult, its Grid).
+    """
+    growths, pilot_wall = [], 0.0
+    free = dict(theta_lo=theta_range is None, theta_hi=theta_range is None, phi=phi_range is None)
+    ptol = PILOT_TOL[method] if arnoldi_tol is None else max(arnoldi_tol, PILOT_TOL[method])
+
+    def pilot_on(c, tag):
+        nonlocal pilot_wall
+        g = autogrid.coarse_of(c.grid, 0.5)
+        say(f"pilot solve for the support on {g.n_theta}x{g.n_phi}")
+        r = _solve(params, g, dt, interp, flow, None, ptol, arch, cache, method=method, checkpoint=ck(tag),
+                   resume=resume)
+        pilot_wall += r.meta["timings"]["wall_s"]
+        stages.append(_stage("pilot", g, r))
+        return r, g, _side_terms(params, g, dt, r, interp, flow, arch)
+
+    def choose(tr, prr):
+        return autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes,
+                                          theta_range=tr if theta_range is None else theta_range,
+                                          phi_range=prr if phi_range is None else phi_range, shape=shape)
+    while True:
+        pr, pg, terms = pilot_on(choice, "pilot" if not growths else f"pilot{len(growths)}")
+        tr2, pr2 = autogrid.refit_box(pr.arrays["pdf_mean"], pg)
+        at = reaches_edges(tr2, pr2, pg, params, free["theta_lo"], free["phi"])
+        leaking = {k: bool(free[k] and terms[k] > BOX_LEAK_TARGET) for k in terms}
+        grow = {k: BOX_GROWTH if at[k] else BOX_LEAK_GROWTH for k in at if at[k] or leaking[k]}
+        if not grow or len(growths) >= MAX_BOX_GROWTHS:
+            break
+        tr_g, pr_g = _grown(pg, grow)
+        growths.append(dict(sides=sorted(grow), edge=[k for k in grow if at[k]],
+                            box_terms={k: terms[k] for k in grow}, theta=list(tr_g), phi=list(pr_g)))
+        say(f"the pilot's PDF reaches or leaks through the box edge ({', '.join(sorted(grow))}): box grown to theta "
+            f"[{tr_g[0]:.4g}, {tr_g[1]:.4g}], phi +-{pr_g[1]:.4g}")
+        choice = choose(tr_g, pr_g)
+    still = sorted(set(k for k, v in at.items() if v) | set(k for k, v in leaking.items() if v))
+    outer = pg
+    # the refit narrows only what the margins widened; a side reached or leaking keeps the pilot's extent
+    tr2 = (outer.theta_min if (at["theta_lo"] or leaking["theta_lo"]) else max(tr2[0], outer.theta_min),
+           outer.theta_max if (at["theta_hi"] or leaking["theta_hi"]) else min(tr2[1], outer.theta_max))
+    pm2 = outer.phi_max if (at["phi"] or leaking["phi"]) else min(max(-pr2[0], pr2[1]), outer.phi_max)
+    check = None
+    narrowed = (tr2[0] > outer.theta_min + outer.dtheta, tr2[1] < outer.theta_max - outer.dtheta,
+                pm2 < outer.phi_max - outer.dphi)
+    if any(narrowed):
+        cand = choose(tr2, (-pm2, pm2))
+        cr, cg, cterms = pilot_on(cand, "pilot_check")
+        restore = [k for k, n in zip(("theta_lo", "theta_hi", "phi"), narrowed) if n and cterms[k] > BOX_LEAK_TARGET]
+        check = dict(grid=cg.to_dict(), box_terms=cterms, restored=restore)
+        tr2 = (outer.theta_min if "theta_lo" in restore else tr2[0], outer.theta_max if "theta_hi" in restore else tr2[1])
+        pm2 = outer.phi_max if "phi" in restore else pm2
+        if not restore:
+            pr, pg = cr, cg
+    pilot = dict(grid=outer.to_dict(), refit_theta=list(tr2), refit_phi=[-pm2, pm2], wall_s=pilot_wall,
+                 growths=growths, still_at_edge=still, box_terms=terms, check=check)
+    choice = choose(tr2, (-pm2, pm2))
+    choice.why["auto_box"] = True
+    choice.why["reason"] = choice.why["reason"].replace("stationary support (given)",
+                                                         "stationary support (refit from a coarse pilot solve)")
+    if dt_given is None:
+        choice.why["reason"] = choice.why["reason"].replace(f"dt = {dt:g} (given)", first_dt_rule)
+    choice.why["pilot"] = pilot
+    return choice, pilot, pr, pg
 
 
 def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
@@ -328,46 +446,11 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     pilot = None
     stages = []      # every solve: what it cost (meta["stages"])
     if params.forced and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
-        # refit the support from a coarse pilot solve on the widened ε = 0 box (half the cells per axis); a side the
-        # pilot's PDF reaches grows (BOX_GROWTH) and the pilot is solved again, at most MAX_BOX_GROWTHS times
-        growths, pilot_wall = [], 0.0
-        while True:
-            pg = autogrid.coarse_of(choice.grid, 0.5)
-            say(f"pilot solve for the support on {pg.n_theta}x{pg.n_phi}")
-            ptol = PILOT_TOL[method] if arnoldi_tol is None else max(arnoldi_tol, PILOT_TOL[method])
-            pr = _solve(params, pg, dt, interp, flow, None, ptol, arch, cache, method=method,
-                        checkpoint=ck("pilot" if not growths else f"pilot{len(growths)}"), resume=resume)
-            pilot_wall += pr.meta["timings"]["wall_s"]
-            stages.append(_stage("pilot", pg, pr))
-            tr2, pr2 = autogrid.refit_box(pr.arrays["pdf_mean"], pg)
-            at = reaches_edges(tr2, pr2, pg, params, theta_range is None, phi_range is None)
-            if not any(at.values()) or len(growths) >= MAX_BOX_GROWTHS:
-                break
-            wt, wp = BOX_GROWTH * (pg.theta_max - pg.theta_min), BOX_GROWTH * (pg.phi_max - pg.phi_min)
-            tr_g = (pg.theta_min - (wt if at["theta_lo"] else 0.0), pg.theta_max + (wt if at["theta_hi"] else 0.0))
-            pm = pg.phi_max + (wp / 2 if at["phi"] else 0.0)
-            growths.append(dict(sides=[k for k, v in at.items() if v], theta=list(tr_g), phi=[-pm, pm]))
-            say(f"the pilot's PDF reaches the box edge ({', '.join(growths[-1]['sides'])}): box grown to theta "
-                f"[{tr_g[0]:.4g}, {tr_g[1]:.4g}], phi +-{pm:.4g}")
-            choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes,
-                                                theta_range=tr_g if theta_range is None else theta_range,
-                                                phi_range=(-pm, pm) if phi_range is None else phi_range, shape=shape)
-        still_at_edge = [k for k, v in at.items() if v]
-        tr2 = (min(tr2[0], choice.grid.theta_min) if at["theta_lo"] else tr2[0],
-               max(tr2[1], choice.grid.theta_max) if at["theta_hi"] else tr2[1])
-        pilot = dict(grid=pg.to_dict(), refit_theta=list(tr2), refit_phi=list(pr2), wall_s=pilot_wall,
-                     growths=growths, still_at_edge=still_at_edge)
-        # the refit may only narrow what the forcing margin widened, or widen where mass reached the edge
-        choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes,
-                                            theta_range=tr2 if theta_range is None else theta_range,
-                                            phi_range=(min(pr2[0], -abs(pr2[1])), max(pr2[1], abs(pr2[0])))
-                                            if phi_range is None else phi_range, shape=shape)
-        choice.why["auto_box"] = True
-        choice.why["reason"] = choice.why["reason"].replace("stationary support (given)",
-                                                             "stationary support (refit from a coarse pilot solve)")
-        if dt_given is None:
-            choice.why["reason"] = choice.why["reason"].replace(f"dt = {dt:g} (given)", first_dt_rule)
-        choice.why["pilot"] = pilot
+        choice, pilot, pr, pg = _forced_box(params, choice, dt=dt, first_dt_rule=first_dt_rule, dt_given=dt_given,
+                                            n_sigma=n_sigma, max_nodes=max_nodes, theta_range=theta_range,
+                                            phi_range=phi_range, shape=shape, interp=interp, flow=flow,
+                                            arnoldi_tol=arnoldi_tol, arch=arch, cache=cache, method=method,
+                                            ck=ck, resume=resume, say=say, stages=stages)
     grid = choice.grid
     if isinstance(init, GaussInit):
         init.check_on(grid)
@@ -393,7 +476,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             if st is not None:          # not for a reused solve
                 stages.append(st)
         nxt = autogrid.refine_of(grid)
-        if (est is None or est["l1"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES or not auto_grid
+        # the box term does not shrink with the cells: it does not ask for a refinement
+        if (est is None or est["l1"] - 2.0 * est["box"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES
+                or not auto_grid
                 or nxt.n_theta * nxt.n_phi > max_nodes
                 or (method == "direct" and not direct_fits(nxt.n_theta * nxt.n_phi, steps_per_period(dt)))):
             break
@@ -511,7 +596,9 @@ def summary_lines(meta: dict) -> list:
     if est:
         cg = est["coarse_grid"]
         lines.append(f"error estimate: L1 {est['l1']:.3g} between this PDF and the solve on {cg['n_theta']}x{cg['n_phi']}, "
-                     f"dt {est.get('coarse_dt', meta['dt']):.4g} (tol {meta['tol']:g})")
+                     f"dt {est.get('coarse_dt', meta['dt']):.4g}, with the bounds"
+                     + (f" and the box term {est['box']:.2g} (leak {est['leak_per_period']:.2g} per period x slowest "
+                        f"transient)" if est.get("box") is not None else "") + f" (tol {meta['tol']:g})")
     av = meta.get("averaging")
     if av:
         lines.append(f"fast model (stochastic averaging in energy, forcing averaged out): P(theta > beta) = "

@@ -29,7 +29,9 @@ import numpy as np
 from taichi_gear.model import potential
 
 __all__ = ["R_WARN", "noise_width_cells", "energy", "numerical_diffusion", "predicted_r_bilinear",
-           "contact_mass"]
+           "contact_mass", "side_leaks", "exit_sides", "SIDES"]
+
+SIDES = ("theta_lo", "theta_hi", "phi")
 
 R_WARN = 0.1   # r above this: "numerical diffusion not small against the physical one"
 
@@ -104,4 +106,32 @@ def numerical_diffusion(op, pdf, k: int = 0, warn: bool = True) -> dict:
     if warn and out["warn"]:
         warnings.warn(f"numerical diffusion not small against the physical one: r = {r:.3g} > R_WARN = {R_WARN}",
                       RuntimeWarning, stacklevel=2)
+    return out
+
+
+def exit_sides(fth, fph, grid) -> dict:
+    """Boolean masks of the forward images (fth, fph) that leave ``grid``, by the side they leave through: below
+    θ_min, above θ_max, or (inside the Θ range) beyond a Φ edge."""
+    lo, hi = fth < grid.theta_min, fth > grid.theta_max
+    ph = ~(lo | hi) & ((fph < grid.phi_min) | (fph > grid.phi_max))
+    return dict(theta_lo=lo, theta_hi=hi, phi=ph)
+
+
+def side_leaks(op, before) -> dict:
+    """Mass carried out of the box per period through each side, as a fraction of the mass (``SIDES``).
+
+    The box of a PI solve absorbs: a node whose forward image F(y) over a step leaves the grid loses its mass.
+    ``before`` holds the K PDFs at the start of the K steps of one period (phase k·Δt, k = 0..K−1); the mass of
+    the nodes whose image leaves through a side, over the mass, is summed over the period. The total is the
+    transport part of a stationary solve's ``leak_per_period`` (the noise over the Φ edges is a tail of it).
+    """
+    out = dict.fromkeys(SIDES, 0.0)
+    for k, q in enumerate(before):
+        q = np.clip(np.asarray(q, dtype=np.float64), 0.0, None)
+        tot = q.sum()
+        if not tot > 0:
+            continue
+        fth, fph = op.forward_images(k)
+        for side, mask in exit_sides(fth, fph, op.grid).items():
+            out[side] += float(q[mask].sum() / tot)
     return out

@@ -32,10 +32,11 @@ from taichi_gear.grid import Grid
 from taichi_gear.io import save_result
 from taichi_gear.params import GearParams, ParamError
 
-__all__ = ["RELAX_E_FOLDS", "WINDOW_E_FOLDS", "DEFAULT_DT", "SPREAD_TOL", "STARTS", "contact_start", "parse_start",
+__all__ = ["RELAX_E_FOLDS", "MIXING_FOLDS", "WINDOW_E_FOLDS", "DEFAULT_DT", "SPREAD_TOL", "STARTS", "contact_start", "parse_start",
            "stationary_mc_grid", "run_mc_stationary"]
 
 RELAX_E_FOLDS = 4.5     # relaxation periods = this / δ before the average starts
+MIXING_FOLDS = 5.0      # ... or this many mixing times −1/ln|μ₂| of the period map, when given and longer
 WINDOW_E_FOLDS = 1.5    # averaging window = this / δ periods, at phase 0
 DEFAULT_DT = 0.05       # 20 steps per period: the table stepper's flow is exact, only the noise is split per step
 DEFAULT_DT_KT = 0.01    # with k(t): a crossing step runs ~ω·Δt/0.02 RK4 substeps, so shorter steps cost less overall
@@ -90,7 +91,7 @@ def _mass_above(pdf, grid: Grid, level: float) -> float:
 def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | None = None, relax_periods=None,
                       window_periods=None, seed: int = 0, batches: int = 8, starts=STARTS, grid: Grid | None = None,
                       period_mean: bool = False, out_dir=None, checkpoint_every=None, resume: bool = False,
-                      progress: bool = True, arch=None, normal=None):
+                      progress: bool = True, arch=None, normal=None, mixing_periods: float | None = None):
     """Stationary MC estimate of P(Θ > β) at phase 0 (and of the lower contact): one run per start, batch errors.
 
     Parameters
@@ -105,7 +106,13 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
         As ``ensemble.montecarlo.run_mc`` (batches >= 4 for an error estimate; normal None: its default generator,
         'icdf' reproduces runs made before the ziggurat became the default).
     relax_periods, window_periods : int or None
-        Relaxation before and averaging window after (None: RELAX_E_FOLDS/δ and WINDOW_E_FOLDS/δ, rounded up).
+        Relaxation before and averaging window after (None: RELAX_E_FOLDS/δ, or MIXING_FOLDS × ``mixing_periods``
+        when longer, and WINDOW_E_FOLDS/δ, rounded up).
+    mixing_periods : float or None
+        The slowest transient of the period map in periods, −1/ln|μ₂| (a stationary PI result's
+        ``relaxation_periods``). Coexisting attractors with slow switching make it far longer than 1/δ, and two
+        starts that have not mixed may still agree; a relaxation shorter than MIXING_FOLDS of it is at best
+        'warning', with that reason.
     starts : sequence
         Initial PDFs, each 'fig6', 'fig9', 'contact' (``contact_start``), a 'gauss:...' spec or a GaussInit.
         Two starts on opposite sides (the default) bracket the stationary value; one start gives no bracket
@@ -134,7 +141,9 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
                          f"got {getattr(params, 'delta', params)!r}")
     if batches < 4:
         raise ParamError(f"`batches` = {batches!r}: allowed: >= 4 (the error estimate is the spread of the batches)")
-    relax = math.ceil(RELAX_E_FOLDS / params.delta) if relax_periods is None else int(relax_periods)
+    mix = float(mixing_periods) if mixing_periods is not None and math.isfinite(mixing_periods) else 0.0
+    relax = (math.ceil(max(RELAX_E_FOLDS / params.delta, MIXING_FOLDS * mix)) if relax_periods is None
+             else int(relax_periods))
     window = math.ceil(WINDOW_E_FOLDS / params.delta) if window_periods is None else int(window_periods)
     if relax < 0 or window < 1:
         raise ParamError(f"`relax_periods` = {relax}, `window_periods` = {window}: allowed: relax >= 0, window >= 1")
@@ -167,7 +176,8 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
     est = dict(p_upper=float(ups.mean()), p_upper_se=se, spread=spread, p_upper_bound=0.5 * spread + se,
                p_lower=float(np.mean([q["p_lower"] for q in per])), per_start=per,
                outside=max(q["outside"] for q in per), relax_periods=relax, window_periods=window,
-               relax_residual=math.exp(-params.delta * relax), batches=batches, paths=int(paths), dt=float(dt),
+               relax_residual=math.exp(-params.delta * relax), mixing_periods=mix or None, batches=batches,
+               paths=int(paths), dt=float(dt),
                average="period mean" if period_mean else "phase 0", run_messages=runs)
     limit = max(SPREAD_TOL, 4.0 * math.sqrt(sum(q["p_upper_se"] ** 2 for q in per)))
     if len(per) < 2:
@@ -177,6 +187,10 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
                                           f"(run longer than {relax} + {window} periods)")
     else:
         status, why = Status.OK, f"the {len(per)} starts agree within {spread:.4f} <= {limit:.4f}"
+    if relax < MIXING_FOLDS * mix and status == Status.OK:
+        status, why = Status.WARNING, (why + f"; the relaxation ({relax} periods) is shorter than {MIXING_FOLDS:g} x "
+                                       f"the mixing time {mix:.0f} periods (-1/ln|mu2| of the period map): the "
+                                       f"starts cannot show a slow switching")
     for q in per:                              # a run's own status (mass off the grid, NaN paths) counts too
         if STATUSES.index(q["mc_status"]) > STATUSES.index(status):
             status, why = Status.parse(q["mc_status"]), why + f"; the run from {q['start']} is {q['mc_status']}"

@@ -106,3 +106,17 @@ def test_cli_mc_stationary_takes_the_normal_generator(ti_cpu, tmp_path, capsys):
             assert json.loads((out / str(i) / "meta.json").read_text())["normal"] == normal
         vals[normal] = capsys.readouterr().out
     assert all("mc: ok: stationary MC" in v for v in vals.values())
+
+
+def test_the_relaxation_follows_the_mixing_time_and_a_shorter_run_says_so(ti_cpu):
+    """A slow mixing time (−1/ln|μ₂| of a PI result: coexisting attractors switch rarely) lengthens the default
+    relaxation to MIXING_FOLDS of it; a relaxation given shorter than that is at best a warning, since two starts
+    that have not mixed can still agree."""
+    from taichi_gear.ensemble.stationary import MIXING_FOLDS
+    r = run_mc_stationary(FAST, paths=500, window_periods=3, mixing_periods=20.0, progress=False)
+    assert r.meta["stationary_mc"]["relax_periods"] == int(MIXING_FOLDS * 20)      # longer than 4.5/δ = 45
+    short = run_mc_stationary(FAST, paths=500, relax_periods=45, window_periods=3, mixing_periods=20.0,
+                              progress=False)
+    assert short.status == "warning" and "shorter than" in short.message and "mixing time 20" in short.message
+    fast = run_mc_stationary(FAST, paths=500, relax_periods=45, window_periods=3, mixing_periods=5.0, progress=False)
+    assert "mixing time" not in fast.message
