@@ -9,8 +9,8 @@ reaches the free play and the back side), the period-mean P(Θ > β) of
     (``wide_box``) at ``WIDE_N_SIGMA`` cells per σ, with its own error estimate;
   * Monte Carlo (``ensemble.stationary.run_mc_stationary``, period means, two starts that bracket the stationary
     value, relaxation MIXING_FOLDS × 2/δ and window WINDOW_E_FOLDS/δ periods) at two steps Δt = 0.1 and 0.05: their
-    difference is the step bias of the Monte Carlo scheme (first order in Δt), and the extrapolation
-    2·P(0.05) − P(0.1) is the reference. The run is compared with the slowest PI transient (``relaxation_periods``
+    difference measures the step bias of the Monte Carlo scheme (first order in Δt, so the bias left at 0.05 is
+    about that difference), and the reference is the Δt = 0.05 run with ± its own bound plus |difference|. The run is compared with the slowest PI transient (``relaxation_periods``
     of the wide solve): a relaxation shorter than MIXING_FOLDS of them is said in the table ("short").
 
 Each part is saved per point (``--out``/<point>/{default,wide,mc_dt*}.json) and reused when it exists, so the study
@@ -170,32 +170,37 @@ def table(a):
         if de is None or wi is None or None in mcs:
             continue
         coarse, fine = mcs
-        ext = 2.0 * fine["p_upper"] - coarse["p_upper"]
-        ref_err = math.hypot(2 * fine["bound"], coarse["bound"])
+        # the step bias of the finer run is about the pair's difference (first order in Δt): it adds to its ±
+        bias = fine["p_upper"] - coarse["p_upper"]
+        bias_se = math.hypot(fine["se"], coarse["se"])
+        ref, ref_err = fine["p_upper"], fine["bound"] + abs(bias)
         short = fine["relax_periods"] < MIXING_FOLDS * float(wi.get("relaxation_periods") or 0.0)
-        err_wide, err_mc = de["p_upper"] - wi["p_upper"], de["p_upper"] - ext
+        err_wide, err_mc = de["p_upper"] - wi["p_upper"], de["p_upper"] - ref
         pm = de["pm"] if de["pm"] is not None else float("nan")
+        within = abs(err_wide) <= 2 * pm and abs(err_mc) <= 2 * pm + ref_err
         rows.append(dict(point=name, params=over, eps_over_delta=over["eps"] / over["delta"], default=de, wide=wi,
-                         mc=dict(dt_pair=mcs, extrapolated=ext, error=ref_err, short=short),
-                         err_wide=err_wide, err_mc=err_mc,
-                         ok_within_2pm=(de["status"] != "ok") or abs(err_wide) <= 2 * pm))
+                         mc=dict(dt_pair=mcs, reference=ref, error=ref_err, step_bias=bias, step_bias_se=bias_se,
+                                 short=short),
+                         err_wide=err_wide, err_mc=err_mc, ok_within_2pm=(de["status"] != "ok") or within))
     if not rows:
         raise SystemExit(f"no complete point under {out}: run the parts first")
-    lines = ["| point | ε/δ | default P(Θ>β) ± (status) | grid | wide box | MC Δt 0.1 / 0.05 → extrapolated | "
-             "default − wide | default − MC | ok within 2± |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| point | ε/δ | default P(Θ>β) ± (status) | grid, s | wide box | MC Δt 0.05 ± | step bias 0.1→0.05 | "
+             "default − wide | default − MC | ok within 2± |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         de, wi, mc = r["default"], r["wide"], r["mc"]
-        c, f = mc["dt_pair"]
+        f = mc["dt_pair"][1]
         lines.append(
             f"| {r['point']} | {r['eps_over_delta']:.2g} | {de['p_upper']:.4f} ± {de['pm'] or float('nan'):.4f} "
-            f"({de['status']}) | {de['grid'][0]}x{de['grid'][1]} | {wi['p_upper']:.4f} ± {wi['pm'] or float('nan'):.4f}"
-            f" ({wi['status']}) | {c['p_upper']:.4f} / {f['p_upper']:.4f} → {mc['extrapolated']:.4f} ± "
-            f"{mc['error']:.4f}{' (short)' if mc['short'] else ''} | {r['err_wide']:+.4f} | {r['err_mc']:+.4f} | "
+            f"({de['status']}) | {de['grid'][0]}x{de['grid'][1]}, {de['seconds']:.0f} | {wi['p_upper']:.4f} ± "
+            f"{wi['pm'] or float('nan'):.4f} ({wi['status']}) | {mc['reference']:.4f} ± {mc['error']:.4f} ({f['status']}"
+            f"{', short' if mc['short'] else ''}) | {mc['step_bias']:+.4f} ± {mc['step_bias_se']:.4f} | "
+            f"{r['err_wide']:+.4f} | {r['err_mc']:+.4f} | "
             f"{'yes' if r['ok_within_2pm'] else 'NO'} |")
     n_ok = sum(r["default"]["status"] == "ok" for r in rows)
     bad = [r["point"] for r in rows if not r["ok_within_2pm"]]
     lines.append("")
-    lines.append(f"{len(rows)} points, {n_ok} ok on defaults; ok answers off the wide box by more than twice their ±: "
+    lines.append(f"{len(rows)} points, {n_ok} ok on defaults; ok answers off the wide box by more than twice their ± "
+                 f"(or off the Monte Carlo by more than that plus its ±): "
                  f"{', '.join(bad) if bad else 'none'}. Regenerate: `python scripts/forced_box_study.py --out "
                  f"{a.out}` then `--table`.")
     text = "\n".join(lines) + "\n"

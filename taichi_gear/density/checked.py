@@ -14,7 +14,6 @@ affordable, the same coarse-resolution error estimate of the final PDF.
 from __future__ import annotations
 
 import math
-import shutil
 import time
 import warnings
 from pathlib import Path
@@ -435,8 +434,13 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         raise ParamError(f"`resume`: no stationary solver state in {ck_dir} (`out_dir` = {out_dir}); allowed: the "
                          f"out_dir of an interrupted stationary run")
 
+    written = []          # the solver states this run names: the only files it removes
+
     def ck(stage):
-        return None if ck_dir is None else ck_dir / f"{stage}_{method}.npz"
+        if ck_dir is None:
+            return None
+        written.append(ck_dir / f"{stage}_{method}.npz")
+        return written[-1]
     choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range,
                                         phi_range=phi_range, shape=shape)
     dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
@@ -534,9 +538,20 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     if out_dir is not None:
         from taichi_gear.io import save_result
         save_result(out_dir, a, m)
-        shutil.rmtree(ck_dir, ignore_errors=True)     # the result is on disk: the solver states are not needed
+        _remove_states(ck_dir, written)     # the result is on disk: the solver states are not needed
     return RunResult(status=v.status, message=v.reason, arrays=a, meta=m,
                      out_dir=None if out_dir is None else str(out_dir), verdict=v)
+
+
+def _remove_states(ck_dir: Path, written) -> None:
+    """Remove the solver states a run wrote, then their folder if nothing else is in it: a file of the user's in
+    ``ck_dir`` stays, and so does the folder."""
+    for f in written:
+        Path(f).unlink(missing_ok=True)
+    try:
+        ck_dir.rmdir()
+    except OSError:
+        pass
 
 
 def _edge_mass(pdf, cells=2):
@@ -637,7 +652,7 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
     nodes = grid.n_theta * grid.n_phi
     do_est = estimate is True or (estimate == "auto" and nodes * periods * K <= ESTIMATE_BUDGET_NODE_STEPS)
     est = None
-    if do_est and params.lam > 0 and not checkpoint.resume:
+    if do_est and params.lam > 0:       # a resumed run is assessed as an uninterrupted one: the estimate again
         cg = autogrid.coarse_of(grid)
         cr = run_pi(params, cg, save=replace(save, out_dir=None), progress=False, **run)
         q = prolong(cr.arrays["pdf"], cg, grid)
@@ -657,7 +672,7 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
         extra_wa.append(f"numerical diffusion of the initial PDF r = {r_start:.3g}")
     v = trust.assess(lam=params.lam, mass_left=bk["mass_lost_total"] / m0, neg_mass=bk["max_neg_mass"] / m0,
                      r=r_end, error_estimate=None if est is None else est["l1"], tol=tol,
-                     metrics=None if est is None else est["fine_metrics"], estimate_expected=False,
+                     metrics=None if est is None else est["fine_metrics"], estimate_expected=True,
                      extra_warnings=extra_wa)
     m.update(choice=dict(grid=grid.to_dict(), dt=1.0 / K, **choice.why), error_estimate=est, tol=tol,
              run_status=res.status, run_message=res.message, **v.to_dict())

@@ -105,3 +105,23 @@ def test_max_nodes_caps_the_automatic_grid(tmp_path, capsys, ti_cpu, stationary)
     g = m["grid"]
     assert g["n_theta"] * g["n_phi"] <= 2000
     assert m["choice"]["max_nodes"] == 2000
+
+
+def test_a_resume_earns_the_status_of_an_uninterrupted_run(tmp_path, capsys, ti_cpu):
+    """The error estimate is made again on --resume (it used to be skipped, and a run that ended unreliable
+    resumed to 'ok'); a run without an estimate is at best 'warning'."""
+    import json
+    out = tmp_path / "run"
+    args = ["pi", "--out", str(out), "--periods", "2", "--checkpoint-every", "1", "--tol", "1e-6"] + TINY
+    main(args)
+    first = json.loads((out / "meta.json").read_text())
+    assert first["status"] == "unreliable" and first["error_estimate"] is not None
+    main(args + ["--resume"])
+    again = json.loads((out / "meta.json").read_text())
+    assert again["status"] == first["status"] and again["reasons"] == first["reasons"]
+    assert again["error_estimate"]["l1"] == first["error_estimate"]["l1"]
+    off = tmp_path / "off"
+    main(["pi", "--out", str(off), "--periods", "1", "--error-estimate", "off"] + TINY)
+    meta = json.loads((off / "meta.json").read_text())
+    assert meta["error_estimate"] is None and meta["status"] != "ok" and "no error estimate" in meta["reasons"]
+    capsys.readouterr()
