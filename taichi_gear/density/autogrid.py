@@ -7,7 +7,9 @@ Stationary PDF (``stationary_choice``)
     interval where it exceeds exp(−TAIL_LOG) of its maximum (a Gaussian tail of z = √(2·TAIL_LOG) σ).
     For ε > 0 the box is widened on each side by the linear forced response of the contact oscillator
     (Θ amplitude ε/|ω² − (2π)²|, Φ amplitude 2π times that) and of the free flight (ε/(2π)², ε/(2π)),
-    times FORCED_MARGIN; the support is then refitted from a coarse pilot solve on that box (``refit_box``).
+    times FORCED_MARGIN, and to hold the paths of the stable periodic orbits (``stable_orbit_hull``) with
+    ORBIT_PAD_SIGMAS of noise around them; ``density.checked`` then grows it where coarse pilot solves lose mass
+    through an edge and narrows it where they hold none (``refit_box``).
     Cells: ``n_sigma_rule(δ, Δt)`` cells per σ on each axis (σΘ = σΦ/ω, ω = √(2κ), the contact spread of
     eq. (11) at ε = 0): N_SIGMA at the paper's δΔt, fewer at large δΔt; reduced uniformly when the nodes would exceed MAX_NODES_STATIONARY (the error estimate then says what
     that costs). Step (``stationary_dt``): 0.25 or the nearest candidate 1/K whose contact rotation per step is
@@ -28,7 +30,9 @@ Every choice returns a ``Choice``: the Grid, Δt and a ``why`` dict that goes in
 """
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,8 +41,8 @@ from taichi_gear.grid import Grid, MIN_CELLS
 from taichi_gear.params import GearParams
 
 __all__ = ["Choice", "stationary_choice", "stationary_dt", "stationary_sigmas", "transient_choice",
-           "exact_theta_support", "refit_box",
-           "coarse_of", "refine_of", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR",
+           "exact_theta_support", "refit_box", "stable_orbit_hull",
+           "coarse_of", "refine_of", "refine_within", "contact_aligned", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR",
            "REFIT_PAD_CELLS"]
 
 TAIL_LOG = 10.0            # box edge where the density is exp(-10) of its peak (z = 4.5 for a Gaussian)
@@ -50,6 +54,9 @@ MIN_N_SIGMA = 6.0          # below this many cells per σ the node cap is exceed
 STATIONARY_DT = 0.25       # Δt of stationary solves (exact flow; fewer, longer steps are more accurate)
 MAX_NODES_STATIONARY = 160_000   # node cap of a stationary solve (2 cores: a few minutes)
 FORCED_MARGIN = 3.0        # multiples of the linear forced response added to the ε = 0 box
+ORBIT_MAX_PERIOD = 2       # the box of a forced solve holds the stable periodic orbits up to this period m ...
+ORBIT_PAD_SIGMAS = 3.0     # ... and this many σ of noise around their paths
+ORBIT_SAMPLES = 200        # points per period of an orbit's path
 COARSE_FACTOR = 0.75       # the error-estimate solve uses this fraction of the cells per axis
 PILOT_SAMPLES = 1000       # samples of the initial PDF moved by the flow to find the transient's region
 PILOT_MARGIN = 1.0         # box margin beyond the pilot's hull, in spreads of the cloud at that side
@@ -161,8 +168,44 @@ def _fit_cells(tr, pr, hth, hph, max_nodes):
     return nth, nph, f
 
 
+@functools.lru_cache(maxsize=64)
+def stable_orbit_hull(p: GearParams):
+    """((θmin, θmax), Φmax, labels) of the paths of the stable periodic orbits P(m, n+, n−), m <= ORBIT_MAX_PERIOD,
+    of the deterministic forced system (``dynamics.orbits.find_orbits``); None when there is none.
+
+    With ε > 0 several stable orbits coexist (Table 1: P(1,0,0) in contact, P(1,1,0), P(1,2,0), and P(1,1,1)
+    across the whole free play); noise moves probability between them, so a stationary PDF can hold mass on an
+    orbit far from the contact blob, and a box without it cannot."""
+    from taichi_gear.dynamics.orbits import find_orbits, orbit_path
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        found = find_orbits(p, max_period=ORBIT_MAX_PERIOD).stable
+    if not found:
+        return None
+    lo, hi, pm, labels = math.inf, -math.inf, 0.0, []
+    for o in found:
+        _, th, ph = orbit_path(p, o, ORBIT_SAMPLES)
+        lo, hi, pm = min(lo, float(th.min())), max(hi, float(th.max())), max(pm, float(np.abs(ph).max()))
+        labels.append(f"P({o.m},{o.n_plus},{o.n_minus})")
+    return (lo, hi), pm, tuple(labels)
+
+
+def _orbit_support(p: GearParams, lo, hi, phm):
+    """Widen (lo, hi, ±phm) to hold the stable orbits' paths with ORBIT_PAD_SIGMAS of noise spread around them
+    (Φ: σΦ; Θ: σΦ/2π, the drift of a speed spread over a radian of the forcing, or σΘ where larger)."""
+    hull = stable_orbit_hull(p) if p.eps > 0 else None
+    if hull is None:
+        return lo, hi, phm, ""
+    st, sp = stationary_sigmas(p)
+    pt, pp = ORBIT_PAD_SIGMAS * max(st, sp / (2.0 * math.pi)), ORBIT_PAD_SIGMAS * sp
+    (olo, ohi), opm, labels = hull
+    return (min(lo, olo - pt), max(hi, ohi + pt), max(phm, opm + pp),
+            f"; widened to hold the stable orbits {', '.join(labels)} (+-{ORBIT_PAD_SIGMAS:g} sigma)")
+
+
 def stationary_box(p: GearParams):
-    """(theta_range, phi_range, why) of the stationary PDF's support (ε = 0 closed form, widened for ε > 0)."""
+    """(theta_range, phi_range, why) of the stationary PDF's support (ε = 0 closed form, widened for ε > 0 by the
+    linear forced response and the stable periodic orbits)."""
     st, sp = stationary_sigmas(p)
     z = math.sqrt(2.0 * TAIL_LOG)
     lo, hi, up = exact_theta_support(p.replace(kappa_amp=0.0))
@@ -173,6 +216,8 @@ def stationary_box(p: GearParams):
     kt_rule = ""
     if p.time_varying:
         lo, hi, phm, kt_rule = _time_varying_support(p, lo, hi, phm, z)
+    lo, hi, phm, orbit_rule = _orbit_support(p, lo, hi, phm)
+    kt_rule += orbit_rule
     why = dict(sigma_theta=st, sigma_phi=sp, tail_log=TAIL_LOG, z=z, forced_theta=ath, forced_phi=aph,
                exact_upper_contact_mass=up,
                box_rule=(f"theta: where the eps=0 marginal exp(-(2 delta/lam^2) V) > exp(-{TAIL_LOG:g}) of its peak; "
@@ -188,7 +233,6 @@ def _time_varying_support(p: GearParams, lo, hi, phm, z):
     its covariance breathes. The box takes in mean ± z σ at 64 phases of the exact periodic Gaussian of permanent
     contact (``dynamics.stiffness.periodic_gaussian``); when that contact is unstable (a Mathieu tongue) there is
     none, and the box is widened by 1/sqrt(1 − a) (the softest stiffness) instead."""
-    import warnings
     from taichi_gear.dynamics.stiffness import periodic_gaussian
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -234,6 +278,7 @@ def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float 
         f = None
     else:
         nth, nph, f = _fit_cells(tr, pr, st / n_sigma, sp / n_sigma, max_nodes)
+        tr, nth = contact_aligned(tr, nth, p.beta)
     g = Grid(theta_min=float(tr[0]), theta_max=float(tr[1]), n_theta=int(nth),
              phi_min=float(pr[0]), phi_max=float(pr[1]), n_phi=int(nph))
     cth, cph = st / g.dtheta, sp / g.dphi
@@ -247,6 +292,31 @@ def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float 
     return Choice(g, dt, why)
 
 
+ALIGN_BLOCK = 12           # contact_aligned: cell counts and offsets in multiples of this (3/4 and 4/3 of them too)
+
+
+def contact_aligned(theta_range, n: int, beta: float):
+    """(theta_range, n) of a Θ axis with about ``n`` cells on about ``theta_range`` whose cell edges fall on Θ = β
+    and, where the cells fit 2β, on Θ = −β: and so do the edges of its ``coarse_of`` (3/4 of the cells) and its
+    ``refine_of`` (4/3), the grids its error estimate compares it with.
+
+    The stiffness switches at ±β, so the PDF's second derivative jumps there, and the interpolation error near a
+    contact depends on where ±β falls in a cell. On two grids that place it differently the estimate measures that
+    placement rather than the convergence: Table 1 at 684x233 (16 cells per σ), L1 estimate 0.0162 with β at 0.63 of
+    a cell, 0.0031 with β on an edge of both grids, for the same P(Θ > β) within 0.0003. The cell size moves by
+    at most 1/(2J) (J ≈ 2β/(ALIGN_BLOCK h)) and the box grows by less than ALIGN_BLOCK cells on each side."""
+    lo, hi = float(theta_range[0]), float(theta_range[1])
+    h = (hi - lo) / n
+    b = ALIGN_BLOCK
+    j = round(2.0 * beta / (b * h))
+    if j >= 1:
+        h = 2.0 * beta / (b * j)
+    k = math.ceil((beta - lo) / (b * h) - 1e-9)
+    lo2 = beta - k * b * h
+    m = max(1, math.ceil((hi - lo2) / (b * h) - 1e-9))
+    return (lo2, lo2 + m * b * h), m * b
+
+
 def coarse_of(grid: Grid, factor: float = COARSE_FACTOR) -> Grid:
     """The same box with ``factor`` times the cells per axis (the error-estimate solve)."""
     return Grid(theta_min=grid.theta_min, theta_max=grid.theta_max, n_theta=max(MIN_CELLS, int(round(grid.n_theta * factor))),
@@ -257,6 +327,23 @@ def refine_of(grid: Grid, factor: float = COARSE_FACTOR) -> Grid:
     """The same box with 1/``factor`` times the cells per axis: the grid whose ``coarse_of`` is about ``grid``."""
     return Grid(theta_min=grid.theta_min, theta_max=grid.theta_max, n_theta=int(round(grid.n_theta / factor)),
                 phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=int(round(grid.n_phi / factor)))
+
+
+REFINE_MIN_GAIN = 1.1      # a refinement capped by the node limit is made only if it adds this factor of cells per axis
+
+
+def refine_within(grid: Grid, max_nodes: int, factor: float = COARSE_FACTOR):
+    """``refine_of(grid)``, or as fine as ``max_nodes`` allows when that has more nodes (the same factor on both
+    axes); None when the cap leaves less than REFINE_MIN_GAIN more cells per axis."""
+    nxt = refine_of(grid, factor)
+    nodes = nxt.n_theta * nxt.n_phi
+    if nodes <= max_nodes:
+        return nxt
+    f = math.sqrt(max_nodes / (grid.n_theta * grid.n_phi))
+    if f < REFINE_MIN_GAIN:
+        return None
+    return Grid(theta_min=grid.theta_min, theta_max=grid.theta_max, n_theta=int(grid.n_theta * f),
+                phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=int(grid.n_phi * f))
 
 
 def refit_box(pdf, grid: Grid, tail_log: float = TAIL_LOG, pad_cells: float = REFIT_PAD_CELLS):

@@ -48,6 +48,7 @@ REFINE_ABOVE = 0.5       # an automatic grid whose error estimate exceeds this x
 #                          0.031 at 16 cells per σ, 0.0086 at 22: the resonant layer needs the finer grid)
 MAX_REFINES = 1
 MAX_BOX_GROWTHS = 3      # at most this many growths; a pilot still at the edge after them gives a warning
+REFIT_MASS_CUT = 1e-3    # the refit keeps a side whose cut-off strip holds more of the pilot's mass at any phase
 BOX_LEAK_TARGET = 1e-3   # a side whose box term (mass removed per period x slowest transient, ``box_term``) exceeds
 #                          this grows ...
 BOX_LEAK_GROWTH = 0.25   # ... by this fraction of the box's width (δ = 7e-4, λ = 3e-5, ε = 2.5e-4: the refit box cut
@@ -308,6 +309,26 @@ def box_term(meta, delta) -> float:
     return float(meta.get("leak_per_period", 0.0)) * _relaxation(meta, delta)
 
 
+SIDE_ORDER = ("theta_lo", "theta_hi", "phi")
+
+
+def _cell(g: Grid, side) -> float:
+    return g.dphi if side == "phi" else g.dtheta
+
+
+def _strip_masses(phases, g: Grid, lo, hi, pm) -> dict:
+    """The largest share over the phases of the mass in each strip that a box (lo, hi) x (−pm, pm) cuts off ``g``:
+    Θ below lo, Θ above hi, |Φ| above pm (inside the Θ range)."""
+    q = np.clip(np.asarray(phases, dtype=float), 0.0, None)
+    tot = q.sum(axis=(1, 2))
+    tot = np.where(tot > 0, tot, 1.0)
+    th, ph = g.theta, g.phi
+    inside = (th >= lo) & (th <= hi)
+    return dict(theta_lo=float(np.max(q[:, th < lo, :].sum(axis=(1, 2)) / tot)),
+                theta_hi=float(np.max(q[:, th > hi, :].sum(axis=(1, 2)) / tot)),
+                phi=float(np.max(q[:, inside][:, :, np.abs(ph) > pm].sum(axis=(1, 2)) / tot)))
+
+
 def _grown(g: Grid, grow: dict) -> tuple:
     """(theta_range, phi_range) of ``g`` with each side moved out by ``grow[side]`` times the width of its axis
     (Φ symmetric: each edge by half of that)."""
@@ -325,8 +346,10 @@ def _forced_box(params, choice, *, dt, first_dt_rule, dt_given, n_sigma, max_nod
        exceeds BOX_LEAK_TARGET (BOX_LEAK_GROWTH of the width); at most MAX_BOX_GROWTHS times. The forcing carries
        probability into the free play on long flights whose density is low beside the contact peak: an edge there
        shows in the flux across it, not in the marginal.
-    2. Narrow: the support of the last pilot's marginals (``autogrid.refit_box``); a pilot on that box checks it,
-       and a side whose box term there exceeds BOX_LEAK_TARGET keeps its extent from step 1.
+    2. Narrow: the support of the last pilot's marginals (``autogrid.refit_box``), except on a side whose strip held
+       more than REFIT_MASS_CUT of the mass at some phase; a pilot on that box checks it, and a narrowed side whose
+       box term there exceeds BOX_LEAK_TARGET moves back out by BOX_LEAK_GROWTH of the width and is checked again
+       (at most MAX_BOX_GROWTHS times, then it takes the extent of step 1).
     Returns (choice, pilot record, the last pilot's RunResult, its Grid).
     """
     growths, pilot_wall = [], 0.0
@@ -363,24 +386,37 @@ def _forced_box(params, choice, *, dt, first_dt_rule, dt_given, n_sigma, max_nod
         choice = choose(tr_g, pr_g)
     still = sorted(set(k for k, v in at.items() if v) | set(k for k, v in leaking.items() if v))
     outer = pg
-    # the refit narrows only what the margins widened; a side reached or leaking keeps the pilot's extent
-    tr2 = (outer.theta_min if (at["theta_lo"] or leaking["theta_lo"]) else max(tr2[0], outer.theta_min),
-           outer.theta_max if (at["theta_hi"] or leaking["theta_hi"]) else min(tr2[1], outer.theta_max))
-    pm2 = outer.phi_max if (at["phi"] or leaking["phi"]) else min(max(-pr2[0], pr2[1]), outer.phi_max)
-    check = None
-    narrowed = (tr2[0] > outer.theta_min + outer.dtheta, tr2[1] < outer.theta_max - outer.dtheta,
-                pm2 < outer.phi_max - outer.dphi)
-    if any(narrowed):
-        cand = choose(tr2, (-pm2, pm2))
-        cr, cg, cterms = pilot_on(cand, "pilot_check")
-        restore = [k for k, n in zip(("theta_lo", "theta_hi", "phi"), narrowed) if n and cterms[k] > BOX_LEAK_TARGET]
-        check = dict(grid=cg.to_dict(), box_terms=cterms, restored=restore)
-        tr2 = (outer.theta_min if "theta_lo" in restore else tr2[0], outer.theta_max if "theta_hi" in restore else tr2[1])
-        pm2 = outer.phi_max if "phi" in restore else pm2
-        if not restore:
+    # the refit narrows only what the margins widened; a side reached or leaking keeps the pilot's extent, and so
+    # does a side whose strip holds more than REFIT_MASS_CUT at some phase (a stable orbit's share, say)
+    pm2 = min(max(-pr2[0], pr2[1]), outer.phi_max)
+    cut = _strip_masses(pr.arrays["phases"], outer, tr2[0], tr2[1], pm2)
+    keep = {k: at[k] or leaking[k] or cut[k] > REFIT_MASS_CUT for k in at}
+    tr2 = (outer.theta_min if keep["theta_lo"] else max(tr2[0], outer.theta_min),
+           outer.theta_max if keep["theta_hi"] else min(tr2[1], outer.theta_max))
+    pm2 = outer.phi_max if keep["phi"] else pm2
+    extent = dict(theta_lo=outer.theta_min, theta_hi=outer.theta_max, phi=outer.phi_max)
+    box, checks = dict(theta_lo=tr2[0], theta_hi=tr2[1], phi=pm2), []
+    for attempt in range(MAX_BOX_GROWTHS + 1):
+        narrowed = [k for k in SIDE_ORDER if abs(box[k] - extent[k]) > _cell(outer, k)]
+        if not narrowed:
+            break
+        cand = choose((box["theta_lo"], box["theta_hi"]), (-box["phi"], box["phi"]))
+        cr, cg, cterms = pilot_on(cand, f"pilot_check{attempt or ''}")
+        bad = [k for k in narrowed if cterms[k] > BOX_LEAK_TARGET]
+        checks.append(dict(grid=cg.to_dict(), box_terms=cterms, moved_out=bad))
+        if not bad:
             pr, pg = cr, cg
+            break
+        # a narrowed side that leaks moves back out by BOX_LEAK_GROWTH of the width, at most to the pilot's extent
+        (lo, hi), (_, pm) = _grown(cg, dict.fromkeys(bad, BOX_LEAK_GROWTH))
+        moved = dict(theta_lo=max(lo, extent["theta_lo"]), theta_hi=min(hi, extent["theta_hi"]),
+                     phi=min(pm, extent["phi"]))
+        for k in bad:
+            box[k] = extent[k] if attempt == MAX_BOX_GROWTHS else moved[k]
+    tr2, pm2 = (box["theta_lo"], box["theta_hi"]), box["phi"]
+    check = checks or None
     pilot = dict(grid=outer.to_dict(), refit_theta=list(tr2), refit_phi=[-pm2, pm2], wall_s=pilot_wall,
-                 growths=growths, still_at_edge=still, box_terms=terms, check=check)
+                 growths=growths, still_at_edge=still, box_terms=terms, strip_masses=cut, check=check)
     choice = choose(tr2, (-pm2, pm2))
     choice.why["auto_box"] = True
     choice.why["reason"] = choice.why["reason"].replace("stationary support (given)",
@@ -479,17 +515,18 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             st = est.pop("stage")
             if st is not None:          # not for a reused solve
                 stages.append(st)
-        nxt = autogrid.refine_of(grid)
-        # the box term does not shrink with the cells: it does not ask for a refinement
-        if (est is None or est["l1"] - 2.0 * est["box"] <= REFINE_ABOVE * tol or len(refined) >= MAX_REFINES
-                or not auto_grid
-                or nxt.n_theta * nxt.n_phi > max_nodes
+        nxt = autogrid.refine_within(grid, max_nodes)
+        # the box term does not shrink with the cells: where it alone is above the refinement level, finer cells
+        # cannot bring the estimate under it
+        if (est is None or est["l1"] <= REFINE_ABOVE * tol or 2.0 * est["box"] > REFINE_ABOVE * tol
+                or len(refined) >= MAX_REFINES
+                or not auto_grid or nxt is None
                 or (method == "direct" and not direct_fits(nxt.n_theta * nxt.n_phi, steps_per_period(dt)))):
             break
         refined.append(dict(grid=grid.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
                             diffusion=est["diffusion"]))
         say(f"error estimate L1 {est['l1']:.3g} > {REFINE_ABOVE:g} x tol {tol:g}: refining to "
-            f"{nxt.n_theta}x{nxt.n_phi} (the same box, {1 / autogrid.COARSE_FACTOR:.3g}x the cells per axis)")
+            f"{nxt.n_theta}x{nxt.n_phi} (the same box, {nxt.n_theta / grid.n_theta:.3g}x the cells per axis)")
         init = _warm_start(a["pdf"], grid, nxt)
         deflate = (fine, grid)
         grid = nxt

@@ -89,10 +89,11 @@ STATIONARY_GRID = (256, 128)     # default (Nθ, NΦ) of the 'stationary' job. M
 STATIONARY_DT = 0.25             # default Δt = 1/K: few long steps are the accurate ones (NUMERICS.md)
 
 
-STATIONARY_TOL = 1e-7            # solver tolerance: the measured residual target of 'twolevel' (its L1 bound residual x
-                                 # relaxation periods, ~1e-3 at Table 1, enters the error), ARPACK's for 'arnoldi'
+STATIONARY_TOL = None            # solver tolerance: None is pi --stationary's (``stationary.DEFAULT_TOL`` per method:
+                                 # the residual target of 'twolevel', ARPACK's for 'arnoldi'), so that a point of a
+                                 # sweep is the single-point solve
 _STATIONARY_OPTIONS = ("grid", "theta_range", "phi_range", "dt", "interp", "flow", "tol", "keep_phases", "box",
-                       "estimate", "method")
+                       "estimate", "method", "max_nodes")
 STATIONARY_BOXES = ("auto", "orbits")
 from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS as STATIONARY_METHODS  # noqa: E402
 
@@ -121,7 +122,7 @@ def _stationary_settings(params: GearParams, options: dict):
     if flow not in FLOWS:
         raise ParamError(f"option flow {flow!r}; allowed: {', '.join(FLOWS)}")
     tol = options.get("tol", STATIONARY_TOL)
-    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 < tol < 1:
+    if tol is not None and (isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 < tol < 1):
         raise ParamError(f"option tol {tol!r}; allowed: 0 < tol < 1")
     for k in ("keep_phases", "estimate"):
         if not isinstance(options.get(k, False), bool):
@@ -133,7 +134,13 @@ def _stationary_settings(params: GearParams, options: dict):
         from taichi_gear.density.direct import check_size
         nth, nph = options.get("grid", STATIONARY_GRID)
         check_size(int(nth) * int(nph), steps_per_period(dt if dt is not None else STATIONARY_DT))
-    return g, dt, interp, flow, float(tol), box, bool(options.get("estimate", True)), method
+    from taichi_gear.density.autogrid import MAX_NODES_STATIONARY
+    from taichi_gear.grid import MAX_NODES
+    cap = options.get("max_nodes", MAX_NODES_STATIONARY)
+    if isinstance(cap, bool) or not isinstance(cap, int) or not 1024 <= cap <= MAX_NODES:
+        raise ParamError(f"option max_nodes {cap!r}; allowed: an integer in [1024, {MAX_NODES}] (the node cap of each "
+                         f"point's automatic grid)")
+    return g, dt, interp, flow, None if tol is None else float(tol), box, bool(options.get("estimate", True)), method
 
 
 def check_stationary(params: GearParams, options: dict) -> None:
@@ -157,13 +164,15 @@ def stationary_job(params: GearParams, options: dict) -> dict:
     params : GearParams
         One sweep point.
     options : dict
-        ``grid`` (Nθ, NΦ), default ``STATIONARY_GRID``: the shape of every point's grid (one size per sweep);
+        ``grid`` (Nθ, NΦ): the shape of every point's grid, an explicit override (the point is then not refined);
+        default: each point chooses its box, cells, refinement and step as ``pi --stationary`` does;
         ``box`` 'auto' (default: each point's box on the support of its stationary PDF, ``autogrid``) or 'orbits'
-        (the box of ``grid.default_ranges``, which holds the transients' orbits and can be much wider than a
-        stationary PDF: at δ = 3e-3 a 256x128 grid has about 0.5 cells per σΦ); ``theta_range``, ``phi_range``
+        (the box of ``grid.default_ranges`` on the ``STATIONARY_GRID`` shape unless ``grid`` is given, which holds
+        the transients' orbits and can be much wider than a stationary PDF: at δ = 3e-3 a 256x128 grid has about
+        0.5 cells per σΦ); ``theta_range``, ``phi_range``
         (A, B) override the box; ``dt`` (1/K; default: ``autogrid.stationary_dt`` with box 'auto',
         ``STATIONARY_DT`` with 'orbits'); ``interp`` ('bspline' default, 'linear'); ``flow`` ('exact' default,
-        'rk4'); ``tol`` (solver tolerance, default ``STATIONARY_TOL``); ``estimate`` (default true: a second solve
+        'rk4'); ``tol`` (solver tolerance, default that of ``pi --stationary``); ``estimate`` (default true: a second solve
         at ``autogrid.COARSE_FACTOR`` times the cells gives the error estimate; false: the status is at best
         'warning'); ``method`` ('twolevel' default, 'arnoldi'); ``keep_phases`` (bool: also return the PDF at every
         phase); ``arch``.
@@ -175,6 +184,8 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         marg_phi (NΦ,) of it, plus pdf (Nθ, NΦ) at phase 0 and, with ``keep_phases``, phases (K, Nθ, NΦ) after
         steps 1..K; ``coords`` theta, phi; ``metrics`` =
         ``analysis.landscape_metrics`` of pdf_mean plus relaxation_periods (1/e time of the slowest transient),
+        box_term (``checked.box_term``), applications (of the period operator, the final solve), wall_s (the whole
+        point), nodes (of its final grid), refined (1 when the estimate asked for a finer grid),
         residual (‖P p − p‖₁/‖p‖₁), mass_defect (|μ| − 1 per period), periods_applied, diffusion_r
         (numerical-diffusion diagnostic r at phase 0), negative_mass, edge_mass (mass of the positive part in the
         outermost 2 cells of the box, a truncation check), error_estimate (L1, NaN when not made),
@@ -185,6 +196,7 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         earned ``status``/``message`` and the warnings the solve raised (recorded, not re-raised: a worker's
         stderr is not the user's).
     """
+    from taichi_gear.density.autogrid import MAX_NODES_STATIONARY
     from taichi_gear.density.checked import run_stationary_checked
     from taichi_gear.grid import default_ranges
 
@@ -193,11 +205,15 @@ def stationary_job(params: GearParams, options: dict) -> dict:
     if box == "orbits":
         tr0, pr0 = default_ranges(params)
         tr, pr = tr or tr0, pr or pr0
+    # every point on the rules of pi --stationary: its own box, cells, refinement and step; a given grid overrides
+    # the cells (and the point is then not refined)
+    shape = (g.n_theta, g.n_phi) if options.get("grid") is not None or box == "orbits" else None
     with warnings.catch_warnings(record=True) as caught:   # kept in meta['warnings'] (workers' stderr is lost)
         warnings.simplefilter("always")
-        r = run_stationary_checked(params, shape=(g.n_theta, g.n_phi), theta_range=tuple(tr) if tr else None,
+        r = run_stationary_checked(params, shape=shape, theta_range=tuple(tr) if tr else None,
                                    phi_range=tuple(pr) if pr else None, dt=dt, interp=interp, flow=flow,
-                                   arnoldi_tol=tol, estimate=estimate, method=method, arch=options.get("arch"))
+                                   arnoldi_tol=tol, estimate=estimate, method=method, arch=options.get("arch"),
+                                   max_nodes=options.get("max_nodes", MAX_NODES_STATIONARY))
     a, m = r.arrays, r.meta
     est = m.get("error_estimate") or {}
     metrics = dict(m["metrics"])
@@ -205,7 +221,11 @@ def stationary_job(params: GearParams, options: dict) -> dict:
                    mass_defect=float(m["mass_defect_per_period"]), periods_applied=float(m["periods_applied"]),
                    diffusion_r=float(m["diagnostics"].get("r", float("nan"))),
                    negative_mass=float(m["negative_fraction"]), edge_mass=float(m["edge_mass"]),
-                   error_estimate=float(est.get("l1", float("nan"))), solver_status=str(m["solver_status"]))
+                   error_estimate=float(est.get("l1", float("nan"))), solver_status=str(m["solver_status"]),
+                   box_term=float(est.get("box", float("nan"))), applications=float(m["applications"]),
+                   wall_s=float(m["timings"].get("wall_total_s", m["timings"]["wall_s"])),
+                   nodes=float(m["grid"]["n_theta"] * m["grid"]["n_phi"]),
+                   refined=float(bool((m.get("choice") or {}).get("refined"))))
     av = m.get("averaging") or {}
     metrics.update(averaging_upper=float(av.get("mass_upper", float("nan"))),
                    averaging_error=float(av.get("error_upper", float("nan"))),
@@ -236,7 +256,8 @@ GEAR_MAP_METRICS = ("force_rms", "force_q999", "dynamic_factor", "dte_rms", "sep
                     "backside_impacts_per_period")   # analysis.gear_metrics kept per sweep point as gear_<name>
 _JOB_EXTRA_METRICS = {"exact": tuple(f"gear_{k}" for k in GEAR_MAP_METRICS), "stationary": ("relaxation_periods", "residual", "mass_defect", "periods_applied",
                                                   "diffusion_r", "negative_mass", "edge_mass",
-                                                  "error_estimate", "averaging_upper", "averaging_error",
+                                                  "error_estimate", "box_term", "applications", "wall_s", "nodes",
+                                                  "refined", "averaging_upper", "averaging_error",
                                                   "averaging_l1") + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
 
 

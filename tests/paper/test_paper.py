@@ -52,6 +52,27 @@ def test_stationary_job_against_the_exact_pdf(ti_cpu):
     assert isinstance(res["meta"]["warnings"], list)
 
 
+def test_a_sweep_point_is_solved_as_pi_stationary_alone(ti_cpu):
+    """Without a grid option a point chooses its own box, cells, refinement and step (the rules of
+    ``run_stationary_checked``): the same grid, status and bits as the single-point solve; ``grid`` overrides the cells
+    and the point is then not refined."""
+    from taichi_gear.density.checked import run_stationary_checked
+    forced = preset("fast-relax").replace(eps=1e-3)
+    res = sweep._checked(sweep.stationary_job(forced, dict(max_nodes=6000)))
+    alone = run_stationary_checked(forced, max_nodes=6000)
+    assert res["meta"]["grid"] == alone.meta["grid"] and res["meta"]["status"] == alone.status
+    assert np.array_equal(res["arrays"]["pdf_mean"], alone.arrays["pdf_mean"])
+    m = res["metrics"]
+    assert m["mass_upper"] == alone.meta["metrics"]["mass_upper"]
+    assert m["nodes"] == alone.meta["grid"]["n_theta"] * alone.meta["grid"]["n_phi"] and m["wall_s"] > 0
+    assert m["applications"] == alone.meta["applications"] and m["box_term"] == alone.meta["error_estimate"]["box"]
+    fixed = sweep.stationary_job(forced, dict(grid=[40, 30], max_nodes=6000))
+    assert (fixed["meta"]["grid"]["n_theta"], fixed["meta"]["grid"]["n_phi"]) == (40, 30)
+    assert fixed["metrics"]["refined"] == 0.0 and "refined" not in fixed["meta"]["choice"]
+    with pytest.raises(ParamError, match="max_nodes"):
+        sweep.check_stationary(forced, dict(max_nodes=10))
+
+
 def test_stationary_job_status_is_earned_per_point(ti_cpu):
     """The status of a point is trust.assess's, not the eigen-solver's: without the error-estimate solve a converged
     point is at best 'warning'; on a grid far too coarse the reasons name the negative mass and the impossible
