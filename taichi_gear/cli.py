@@ -102,9 +102,26 @@ def build_parser() -> argparse.ArgumentParser:
                             formatter_class=argparse.RawDescriptionHelpFormatter,
                             epilog=("Model parameters (--set NAME=VALUE):\n" + param_glossary()) if uses else None)
         add_common(sp, params=uses)
+        if name in OUT_DIR_COMMANDS:
+            sp.add_argument("--force", action="store_true",
+                            help="write into --out even when it holds files taichi-gear did not write")
         mod.add_arguments(sp)
         sp.set_defaults(_run=mod.run)
     return parser
+
+
+OUT_DIR_COMMANDS = ("pi", "mc", "demo", "sweep", "paper", "figures")   # commands whose --out is a directory
+
+
+def _run_claimed(args) -> int:
+    """Run the command; one that writes a directory runs inside ``outdir.claim`` (ours or empty, one run at a time),
+    after its own checks of the arguments."""
+    out = getattr(args, "out", None)
+    if args.command not in OUT_DIR_COMMANDS or out is None or getattr(args, "plot_only", False):
+        return int(args._run(args) or 0)
+    from taichi_gear.commands.outdir import claim
+    with claim(out, force=getattr(args, "force", False), command=f"taichi-gear {args.command}"):
+        return int(args._run(args) or 0)
 
 
 def resolve_params(args) -> GearParams:
@@ -128,7 +145,7 @@ def main(argv=None) -> int:
             if args.arch is not None or os.environ.get(backend.ENV_ARCH):
                 # the arch actually used; a GPU that cannot start is exit code 2 here, before any output
                 args.arch = backend.resolve_arch(args.arch)
-        return int(args._run(args) or 0)
+        return _run_claimed(args)
     except ParamError as e:
         print(f"taichi-gear: error: {as_flags(e)}", file=sys.stderr)
         return 2

@@ -10,12 +10,13 @@ from __future__ import annotations
 import enum
 import json
 import os
+import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["save_result", "load_result", "atomic_save_npz", "version", "RunResult", "Status", "EXIT_CODES"]
+__all__ = ["save_result", "load_result", "atomic_save_npz", "atomic_write_text", "temp_path", "version", "RunResult", "Status", "EXIT_CODES"]
 
 
 class Status(str, enum.Enum):
@@ -109,14 +110,36 @@ def _jsonable(o):
     return o
 
 
+def temp_path(path, suffix: str = ".tmp") -> Path:
+    """A temporary file beside ``path`` whose name no other process uses (pid and a random tag): two runs that
+    write the same file never write each other's temporary file, and the last complete one wins."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}{suffix}")
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file beside it (``temp_path``) and an atomic rename."""
+    path = Path(path)
+    tmp = temp_path(path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
 def atomic_save_npz(path, compress=True, **arrays):
     """Write arrays to ``path`` (.npz) through a temporary file, so a crash never leaves a half-written file.
     ``compress=False`` for solver state rewritten every few seconds (zlib took 16 s of a 78 s Table 1 ``pi
     --stationary`` run on its Anderson history)."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    (np.savez_compressed if compress else np.savez)(tmp, **arrays)
-    os.replace(tmp, path)
+    tmp = temp_path(path, ".tmp.npz")
+    try:
+        (np.savez_compressed if compress else np.savez)(tmp, **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def save_result(out_dir, arrays: dict, meta: dict) -> Path:
@@ -126,9 +149,7 @@ def save_result(out_dir, arrays: dict, meta: dict) -> Path:
     meta = _jsonable(dict(meta, package_version=version()))
     text = json.dumps(meta, indent=2, sort_keys=True)
     atomic_save_npz(out / "result.npz", __meta__=np.array(text), **arrays)
-    tmp = out / "meta.json.tmp"
-    tmp.write_text(text)
-    os.replace(tmp, out / "meta.json")
+    atomic_write_text(out / "meta.json", text)
     return out
 
 

@@ -59,12 +59,16 @@ class ParamError(ValueError):
 
 
 # name -> (human description, allowed-range text, predicate)
+# Upper bounds: the model is dimensionless with forcing period 1 (Table 1: β 6e-4, δ 3e-4, ε 1e-4, κ 110, λ 1e-5).
+# Each bound is orders of magnitude beyond any gear (a backlash of 1 rad, the damping critical within a hundredth of
+# a period, a contact frequency of 1e4 per period) and below where the grids, steps and exponentials overflow.
+MAX_BETA, MAX_DELTA, MAX_EPS, MAX_KAPPA, MAX_LAM = 1.0, 100.0, 100.0, 1e8, 100.0
 _RULES = {
-    "beta": ("half backlash β", "beta > 0", lambda v: v > 0),
-    "delta": ("damping δ", "delta >= 0", lambda v: v >= 0),
-    "eps": ("eccentricity forcing ε", "eps >= 0", lambda v: v >= 0),
-    "kappa": ("mesh stiffness κ", "kappa > 0", lambda v: v > 0),
-    "lam": ("noise strength λ", "lam >= 0", lambda v: v >= 0),
+    "beta": ("half backlash β", f"0 < beta <= {MAX_BETA:g}", lambda v: 0 < v <= MAX_BETA),
+    "delta": ("damping δ", f"0 <= delta <= {MAX_DELTA:g}", lambda v: 0 <= v <= MAX_DELTA),
+    "eps": ("eccentricity forcing ε", f"0 <= eps <= {MAX_EPS:g}", lambda v: 0 <= v <= MAX_EPS),
+    "kappa": ("mesh stiffness κ", f"0 < kappa <= {MAX_KAPPA:g}", lambda v: 0 < v <= MAX_KAPPA),
+    "lam": ("noise strength λ", f"0 <= lam <= {MAX_LAM:g}", lambda v: 0 <= v <= MAX_LAM),
     "kappa_amp": ("mesh-stiffness modulation a of κ(1 + a cos(2πt + ψ))", "0 <= kappa_amp < 1",
                   lambda v: 0 <= v < 1),
     "kappa_phase": ("mesh-stiffness phase ψ (radians)", "any finite number", lambda v: True),

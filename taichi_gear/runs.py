@@ -113,6 +113,13 @@ def fingerprint(settings: dict) -> str:
     return json.dumps(_jsonable(settings), sort_keys=True)
 
 
+def _versioned(settings: dict) -> dict:
+    """The settings a checkpoint keeps: with the package version, so that a checkpoint of other code is not
+    continued."""
+    from taichi_gear.io import version
+    return dict(settings, package_version=version())
+
+
 def _range_text(r):
     return ",".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in r)
 
@@ -157,7 +164,7 @@ def save_checkpoint(path, arrays: dict, settings: dict, config: dict | None = No
     """Write the checkpoint ``path`` (.npz) atomically: ``arrays``, the ``fingerprint`` of ``settings`` and,
     when given, ``config`` (JSON) with the run's own bookkeeping. Returns the path."""
     path = Path(path)
-    extra = dict(fingerprint=np.array(fingerprint(settings)))
+    extra = dict(fingerprint=np.array(fingerprint(_versioned(settings))))
     if config is not None:
         extra["config"] = np.array(json.dumps(_jsonable(config)))
     atomic_save_npz(path, **arrays, **extra)
@@ -179,7 +186,7 @@ def load_checkpoint(path, expected_settings: dict) -> tuple:
     if not isinstance(settings, dict):
         raise ParamError(f"`resume`: {str(path)!r} holds no settings fingerprint; allowed: a checkpoint written by "
                          f"this program, or a fresh run without `resume`")
-    diffs = _differences(settings, json.loads(fingerprint(expected_settings)))
+    diffs = _differences(settings, json.loads(fingerprint(_versioned(expected_settings))))
     if diffs:
         raise ParamError(f"`resume`: the checkpoint {str(path)!r} was made with other settings: "
                          f"{'; '.join(phrase for _, phrase in diffs)}; allowed: the same settings as that run, "

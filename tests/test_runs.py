@@ -49,10 +49,21 @@ def test_checkpoint_round_trip_and_refusal(tmp_path):
     assert cli.startswith("--resume: ") and "--interp 'bspline' in the checkpoint" in cli and "--dt 0.25" in cli
 
 
+def test_a_checkpoint_of_another_version_is_not_continued(tmp_path, monkeypatch):
+    import taichi_gear.io as io
+    path = tmp_path / "checkpoint.npz"
+    save_checkpoint(path, dict(step=np.array(8)), SETTINGS, {})
+    monkeypatch.setattr(io, "version", lambda: "99.0")
+    with pytest.raises(ParamError, match="package_version '.*' in the checkpoint, '99.0' now"):
+        load_checkpoint(path, dict(SETTINGS))
+
+
 def test_earlier_monte_carlo_layout_still_loads(tmp_path):
     """Monte Carlo checkpoints kept their settings inside the 'config' entry."""
     path = tmp_path / "checkpoint.npz"
-    config = dict(fingerprint=SETTINGS, hist_from=5, hist_stride=1, step=4, chunk=0, n_total=8)
+    from taichi_gear.io import version
+    config = dict(fingerprint=dict(SETTINGS, package_version=version()), hist_from=5, hist_stride=1, step=4, chunk=0,
+                  n_total=8)
     np.savez_compressed(path, config=np.array(json.dumps(config)), step=np.array(4))
     arrays, cfg = load_checkpoint(path, SETTINGS)
     assert int(arrays["step"]) == 4 and cfg == dict(hist_from=5, hist_stride=1, step=4, chunk=0, n_total=8)

@@ -90,6 +90,8 @@ class FieldData:
     batch_samples: np.ndarray | None = field(default=None, repr=False)   # (B,) samples per batch, on and off grid
     clipped_mass: float = 0.0   # negative (and non-finite) mass set to zero before normalising, over the net mass
     params: dict | None = field(default=None, repr=False)    # the model parameters of the result (meta.json)
+    status: str | None = None          # the result's own status (meta.json) and its reason
+    reason: str = ""
 
     @property
     def is_mc(self) -> bool:
@@ -169,15 +171,16 @@ def load_field(path, field: str = "pdf_mean") -> FieldData:
     method = meta.get("kind", meta.get("method", "mc" if bkey in arrays else "pi"))
     beta = meta.get("params", {}).get("beta")
     label = f"{Path(path).name} ({method})"
+    trust = dict(status=meta.get("status"), reason=str(meta.get("message", "")))
     if bkey in arrays and skey in arrays:
         samp = np.asarray(arrays[skey], dtype=float)
         counts = np.rint(np.asarray(arrays[bkey]) * samp[:, None, None] * grid.cell_area).astype(np.int64)
         mass = _normalise(counts.sum(0).astype(float), str(path))
         phi = overdispersion(counts)
         return FieldData(label, method, grid, mass, counts, phi, int(np.asarray(arrays.get("paths", samp.sum()))), beta,
-                         samp.astype(np.int64), params=meta.get("params"))
+                         samp.astype(np.int64), params=meta.get("params"), **trust)
     return FieldData(label, method, grid, _normalise(pdf * grid.cell_area, str(path)), beta=beta,
-                     clipped_mass=clipped_fraction(pdf * grid.cell_area), params=meta.get("params"))
+                     clipped_mass=clipped_fraction(pdf * grid.cell_area), params=meta.get("params"), **trust)
 
 
 # ---- grids -----------------------------------------------------------------------------------------
@@ -197,7 +200,7 @@ def _coarsen_field(d: FieldData, g: Grid) -> FieldData:
     bc = None if d.batch_counts is None else _coarsen(d.batch_counts, f0, f1)
     phi = d.phi_disp if bc is None else overdispersion(bc)
     return FieldData(d.label, d.method, g, _coarsen(d.mass, f0, f1), bc, phi, d.paths, d.beta, d.batch_samples,
-                     d.clipped_mass)
+                     d.clipped_mass, d.params, d.status, d.reason)
 
 
 def match_grids(a: FieldData, b: FieldData):
@@ -474,10 +477,12 @@ def compare_dirs(dir_a, dir_b, field: str = "pdf_mean", **kw) -> Comparison:
 def format_comparison(c: Comparison) -> str:
     """Human-readable report (the ``taichi-gear compare`` output)."""
     def desc(x):
+        st = f"; status {x.status or 'not recorded'}"
         if x.is_mc:
-            return f"{x.label}: Monte Carlo, {x.paths} paths, {x.samples} samples on the grid, overdispersion φ = {x.phi_disp:.3g}"
+            return (f"{x.label}: Monte Carlo, {x.paths} paths, {x.samples} samples on the grid, overdispersion "
+                    f"φ = {x.phi_disp:.3g}{st}")
         return (f"{x.label}: deterministic ({x.method}), negative mass clipped before normalising: "
-                f"{x.clipped_mass:.3g} of the net mass")
+                f"{x.clipped_mass:.3g} of the net mass{st}")
     lines = [f"compare field {c.field} on grid {c.a.grid.n_theta}x{c.a.grid.n_phi}" + (f" ({c.regridded})" if c.regridded else ""),
              "  A = " + desc(c.a), "  B = " + desc(c.b)]
     names = {"joint": "L1 joint  ", "theta": "L1 Θ-marg ", "phi": "L1 Φ-marg "}
@@ -496,7 +501,10 @@ def format_comparison(c: Comparison) -> str:
     if c.param_diff:
         lines.append("  warning: the two results are of different parameters (" + ", ".join(c.param_diff)
                      + "): the verdict compares two gears, it does not check one result against the other")
-    lines.append(f"verdict: {c.verdict}")
+    shaky = [f"{n} ({x.reason})" for n, x in (("A", c.a), ("B", c.b)) if x.status == "unreliable"]
+    if shaky:
+        lines.append("  warning: the verdict stands on an unreliable input: " + "; ".join(shaky))
+    lines.append(f"verdict: {c.verdict}" + (" (on an unreliable input)" if shaky else ""))
     return "\n".join(lines)
 
 

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 from taichi_gear.commands.common import check_out_dir, int_arg, warnings_once
+from taichi_gear.io import atomic_write_text
 from taichi_gear.params import ParamError
 from taichi_gear.timings import claim
 
@@ -197,7 +198,7 @@ def run(args) -> int:
                                             out_dir=sdir, arch=args.arch,
                                             progress=None if args.quiet else (lambda s: say(f"demo: stationary: {s}")))
             report_stationary(st, lambda s: say(f"demo: stationary {s}"), caught, sdir)
-            (sdir / SETTINGS_FILE).write_text(json.dumps(settings))
+            atomic_write_text(sdir / SETTINGS_FILE, json.dumps(settings))
         statuses["stationary solve"] = st.meta["status"]
         sgrid = Grid.from_dict(st.meta["grid"])
         pdf_st = st.arrays["pdf"]

@@ -73,6 +73,8 @@ def add_arguments(p):
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address (e.g. tcp://10.0.0.5:8786) instead of local processes")
     p.add_argument("--out", required=True, metavar="DIR", help="results directory (points/, sweep.nc)")
+    p.add_argument("--reuse-older", action="store_true",
+                   help="reuse finished points that another taichi_gear version computed (default: computed again)")
     p.add_argument("--map", action="append", default=[], metavar="METRIC",
                    help="also write DIR/map_<METRIC>.png over the first two varied parameters (a line plot for one); "
                         "repeatable. Metrics: " + _metric_help())
@@ -103,7 +105,8 @@ def run(args) -> int:
             raise ParamError(f"--map draws the first two --vary parameters; {extra[0]} must then have one value")
     check_out_dir(args.out, "--out")
     ds = run_sweep(args.params, vary, job=args.job, options=job_options(args), out_dir=args.out,
-                   workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+                   workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
+                   reuse_older=args.reuse_older)
     print(metrics_table(ds))
     print(f"dataset: {Path(args.out) / DATASET_FILE}")
     names = list(vary)

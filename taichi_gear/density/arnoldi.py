@@ -103,9 +103,8 @@ class ResumableArnoldi:
         if self.checkpoint is None:
             return
         self.checkpoint.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.checkpoint.with_name(self.checkpoint.name + ".tmp.npz")
-        np.savez(tmp, **self.state())   # uncompressed: the Krylov basis does not compress; temp file + rename
-        tmp.replace(self.checkpoint)
+        from taichi_gear.io import atomic_save_npz
+        atomic_save_npz(self.checkpoint, compress=False, **self.state())   # the Krylov basis does not compress
         self.saved += 1
 
     def load(self):

@@ -278,7 +278,7 @@ def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float 
         f = None
     else:
         nth, nph, f = _fit_cells(tr, pr, st / n_sigma, sp / n_sigma, max_nodes)
-        tr, nth = contact_aligned(tr, nth, p.beta)
+        tr, nth = _aligned_within(tr, nth, nph, p.beta, max_nodes)
     g = Grid(theta_min=float(tr[0]), theta_max=float(tr[1]), n_theta=int(nth),
              phi_min=float(pr[0]), phi_max=float(pr[1]), n_phi=int(nph))
     cth, cph = st / g.dtheta, sp / g.dphi
@@ -315,6 +315,18 @@ def contact_aligned(theta_range, n: int, beta: float):
     lo2 = beta - k * b * h
     m = max(1, math.ceil((hi - lo2) / (b * h) - 1e-9))
     return (lo2, lo2 + m * b * h), m * b
+
+
+def _aligned_within(tr, nth, nph, beta, max_nodes):
+    """``contact_aligned`` with at most ``max_nodes`` nodes (a little coarser if need be); the unaligned axis when
+    no aligned one fits."""
+    n = nth
+    while n >= MIN_CELLS:
+        tr2, n2 = contact_aligned(tr, n, beta)
+        if n2 * nph <= max_nodes and n2 >= MIN_CELLS:
+            return tr2, n2
+        n -= max(1, ALIGN_BLOCK // 2)
+    return tr, nth
 
 
 def coarse_of(grid: Grid, factor: float = COARSE_FACTOR) -> Grid:

@@ -516,9 +516,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             if st is not None:          # not for a reused solve
                 stages.append(st)
         nxt = autogrid.refine_within(grid, max_nodes)
-        # the box term does not shrink with the cells: where it alone is above the refinement level, finer cells
-        # cannot bring the estimate under it
-        if (est is None or est["l1"] <= REFINE_ABOVE * tol or 2.0 * est["box"] > REFINE_ABOVE * tol
+        # the box term does not shrink with the cells: where it is half the estimate or more, finer cells cannot
+        # halve the estimate
+        if (est is None or est["l1"] <= REFINE_ABOVE * tol or 4.0 * est["box"] >= est["l1"]
                 or len(refined) >= MAX_REFINES
                 or not auto_grid or nxt is None
                 or (method == "direct" and not direct_fits(nxt.n_theta * nxt.n_phi, steps_per_period(dt)))):
@@ -533,8 +533,14 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     m["gear"] = _gear(params, grid, a, dt, interp, flow, arch, cache)
     m["stages"] = stages
     if refined:
-        choice.why["refined"] = refined
-        choice.why["reason"] = (choice.why.get("reason", "") + f"; refined once: the error estimate on "
+        st, sp = autogrid.stationary_sigmas(params)
+        cth, cph = st / grid.dtheta, sp / grid.dphi
+        was = (f"{choice.why['cells_per_sigma_theta']:.1f} cells per sigma_theta, "
+               f"{choice.why['cells_per_sigma_phi']:.1f} per sigma_phi")
+        choice.why.update(refined=refined, cells_per_sigma_theta=cth, cells_per_sigma_phi=cph)
+        choice.why["reason"] = (choice.why.get("reason", "").replace(was, f"{cth:.1f} cells per sigma_theta, "
+                                                                          f"{cph:.1f} per sigma_phi")
+                                + f"; refined once: the error estimate on "
                                 f"{refined[0]['grid']['n_theta']}x{refined[0]['grid']['n_phi']} was L1 "
                                 f"{refined[0]['l1']:.3g}")
     neg = negative_fraction(a["pdf"])

@@ -60,6 +60,25 @@ CHECKPOINT_NAME = "checkpoint.npz"
 STEP_FIELDS = ("mass", "out_transport", "out_noise", "min_value", "neg_mass", "clip_added", "renorm_factor")
 
 
+FIELD_ARRAYS = 24        # f64 node arrays of an operator and its driver (PDFs, prefilter, images, stats, host copies)
+MEMORY_FRACTION = 0.8    # of the machine's memory a PI run may plan on
+
+
+def check_memory(grid: Grid, cache: int = 0) -> None:
+    """Refuse (``ParamError``, before any Taichi allocation) a grid whose PI arrays would not fit in memory: the
+    figure, what it is made of and the machine's memory are in the message."""
+    need = FIELD_ARRAYS * 8 * grid.n_theta * grid.n_phi + int(cache)
+    try:
+        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return
+    if need > MEMORY_FRACTION * total:
+        raise ParamError(f"`grid` {grid.n_theta}x{grid.n_phi} needs about {need / 2**30:.1f} GiB "
+                         f"({FIELD_ARRAYS} arrays of 8 B per node" + (f" + the periodic cache {cache / 2**30:.1f} GiB"
+                                                                     if cache else "")
+                         + f"); allowed: at most {MEMORY_FRACTION:.0%} of this machine's {total / 2**30:.1f} GiB")
+
+
 def cache_bytes(n_nodes: int, K: int, interp: str) -> int:
     """Memory of the periodic cache: per phase and node 2 int32 bases, 2·S f64 weights, 1 int8 flag."""
     S = STENCIL_SIZE[interp]
@@ -123,6 +142,7 @@ class PIOperator:
         self.cache_limit = CACHE_LIMIT_BYTES if cache_limit is None else int(cache_limit)
         self.cache_bytes = cache_bytes(grid.n_theta * grid.n_phi, self.K, interp)
         self.use_cache = bool(cache is True or (cache == "auto" and self.cache_bytes <= self.cache_limit))
+        check_memory(grid, self.cache_bytes if self.use_cache else 0)
         self.noise = noise_weights(params.lam**2 * self.dt, grid.dphi)
         self.growth = math.exp(params.delta * self.dt)
         self.last_stats: dict = {}

@@ -611,8 +611,9 @@ def orbits_to_json(orbits, path=None, full: bool = False) -> str:
     text = json.dumps(data, indent=2)
     if path is not None:
         from pathlib import Path
+        from taichi_gear.io import atomic_write_text
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(text + "\n")
+        atomic_write_text(path, text + "\n")
     return text
 
 

@@ -196,9 +196,12 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
             raise ParamError(f"`chunk_paths` = {chunk_paths} exceeds what this machine's memory allows; allowed: "
                              f"`chunk_paths` <= {limit} ({BYTES_PER_PATH} B per path)")
     chunk = min(paths, chunk_paths if chunk_paths is not None else min(DEFAULT_CHUNK_PATHS, max(1, limit)))
-    if paths > MAX_PATHS or chunk > limit or (keep_paths and paths > limit):
+    if paths > MAX_PATHS:
+        raise ParamError(f"`paths` = {paths}: allowed: `paths` <= {MAX_PATHS} (the kernels count paths in 32-bit "
+                         f"integers; more paths: run several seeds and pool them)")
+    if chunk > limit or (keep_paths and paths > limit):
         raise ParamError(f"`paths` = {paths} exceeds what this machine's memory allows; allowed: `paths` <= "
-                         f"{limit if keep_paths or chunk > limit else MAX_PATHS} "
+                         f"{limit} "
                          f"({BYTES_PER_PATH} B per path, {MEMORY_FRACTION:.0%} of {_available_ram() / 2**30:.1f} GiB available)")
     if flow != "em":
         _check_flow_params(params)
@@ -658,7 +661,8 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     nan_paths = int(N - tot["region"].sum())     # a NaN state is in none of the three regions
     arrays["nan_paths"] = np.array(nan_paths, np.int64)
     gear_m = gear.result(tot, v["periods"], tabulated, N)
-    status, msg = mc_status(float(arrays["mass_outside"]), float(arrays["mass_outside_mean"]), nan_paths, N)
+    status, msg = mc_status(float(arrays["mass_outside"]), float(arrays["mass_outside_mean"]), nan_paths, N,
+                            metrics=gear_m)
     if msg:
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
     nchunks = len(chunks)
@@ -692,20 +696,38 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
 NAN_UNRELIABLE = 0.01    # fraction of paths with a NaN state above which an MC result is unreliable
 
 
-def mc_status(mass_outside: float, mass_outside_mean: float, nan_paths: int, paths: int) -> tuple:
-    """(status, message) of an MC run: 'warning' when more than MASS_OUTSIDE_WARN of the samples fell off the grid
-    or any path ended NaN (a step that needed more than MAX_SEGMENTS crossings: counted apart from the samples off
-    the grid, which they would otherwise join), 'unreliable' when more than NAN_UNRELIABLE of the paths did."""
+def mc_status(mass_outside: float, mass_outside_mean: float, nan_paths: int, paths: int, metrics=None) -> tuple:
+    """(status, message) of an MC run by the rules PI results meet (``trust``): samples off the grid are mass that
+    left the box ('warning' above MASS_OUTSIDE_WARN, 'unreliable' above trust.MASS_UNRELIABLE); any path that ended
+    NaN (a step that needed more than MAX_SEGMENTS crossings: counted apart from the samples off the grid, which they
+    would otherwise join) is a warning, more than NAN_UNRELIABLE of them unreliable; an infinite metric (``metrics``,
+    e.g. the gear metrics: the states overflowed) is unreliable (NaN there means 'not measured': a resumed run past
+    its window)."""
+    from taichi_gear.trust import MASS_UNRELIABLE
     worst = max(mass_outside, mass_outside_mean)
+    rank = dict(ok=0, warning=1, unreliable=2)
     status, msgs = "ok", []
+
+    def worse(s):
+        nonlocal status
+        status = s if rank[s] > rank[status] else status
     if nan_paths > 0:
         frac = nan_paths / max(1, paths)
-        status = "unreliable" if frac > NAN_UNRELIABLE else "warning"
+        worse("unreliable" if frac > NAN_UNRELIABLE else "warning")
         msgs.append(f"{nan_paths} of {paths} paths ({frac:.2g}) ended NaN: their step needed more than MAX_SEGMENTS "
                     f"region crossings; they count as off the grid")
-    if worst > MASS_OUTSIDE_WARN:
-        status = "warning" if status == "ok" else status
+    if not math.isfinite(worst) or worst > MASS_UNRELIABLE:
+        worse("unreliable")
+        msgs.append(f"{worst:.3g} of the samples fell off the grid (more than {MASS_UNRELIABLE:g}): the grid does not "
+                    f"hold the PDF; widen the grid ranges")
+    elif worst > MASS_OUTSIDE_WARN:
+        worse("warning")
         msgs.append(f"{worst:.3g} of the samples fell off the grid (more than {MASS_OUTSIDE_WARN}); widen the grid ranges")
+    bad = sorted(k for k, v in (metrics or {}).items()
+                 if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isinf(v))
+    if bad:
+        worse("unreliable")
+        msgs.append(f"infinite: {', '.join(bad)} (the states overflowed)")
     return status, "; ".join(msgs)
 
 

@@ -135,10 +135,8 @@ def _grid(p: GearParams, cfg: PaperConfig):
 
 
 def _json_dump(obj, path: Path):
-    from taichi_gear.io import _jsonable
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(obj), indent=2, sort_keys=True) + "\n")
-    tmp.replace(path)
+    from taichi_gear.io import _jsonable, atomic_write_text
+    atomic_write_text(path, json.dumps(_jsonable(obj), indent=2, sort_keys=True) + "\n")
 
 
 def _done(d: Path, **expect) -> bool:

@@ -101,7 +101,7 @@ def load_point(path) -> dict:
         arrays = {k: f[k] for k in f.files if k not in RESERVED_NAMES}
         coords = {k: f[k] for k in ("theta", "phi")}
     return dict(arrays=arrays, coords=coords, metrics=m["metrics"], meta=m.get("job_meta", {}), wall_s=m["wall_s"],
-                job=m["job"], options=m["options"], params=m["params"])
+                job=m["job"], options=m["options"], params=m["params"], package_version=m.get("package_version"))
 
 
 def _assemble(base, vary, job_name, options, points, records, status):

@@ -45,10 +45,25 @@ def _run_processes(fn, todo, options, workers, on_done):
     ex.shutdown(wait=True)
 
 
+SCHEDULER_SCHEMES = ("tcp", "tls", "ucx", "inproc", "ws", "wss")
+
+
+def check_scheduler_address(address) -> None:
+    """Refuse (``ParamError``, before any connection) an address that is not SCHEME://HOST:PORT with a scheme Dask
+    speaks: a typo otherwise costs the connection timeout and a long traceback."""
+    import re
+    m = re.fullmatch(r"([a-z]+)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+)(?::(\d{1,5}))?", str(address))
+    if not m or m.group(1) not in SCHEDULER_SCHEMES or (m.group(3) is not None and not 0 < int(m.group(3)) < 65536):
+        raise ParamError(f"`scheduler` = {str(address)!r} is not a Dask scheduler address; allowed: "
+                         f"SCHEME://HOST:PORT with SCHEME one of {', '.join(SCHEDULER_SCHEMES)} "
+                         f"(e.g. tcp://127.0.0.1:8786)")
+
+
 def _connect(scheduler):
     """(client, owned) for an address string or an existing ``distributed.Client``."""
     if hasattr(scheduler, "submit"):
         return scheduler, False
+    check_scheduler_address(scheduler)
     from distributed import Client
 
     try:

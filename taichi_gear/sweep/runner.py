@@ -7,11 +7,11 @@ import warnings
 from collections.abc import Mapping
 from pathlib import Path
 import numpy as np
-from taichi_gear.io import version
+from taichi_gear.io import atomic_write_text, temp_path, version
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.sweep.config import CONFIG_FILE, DATASET_FILE, NC_ENGINE, POINTS_DIR
 from taichi_gear.sweep.dataset import _assemble, _checked, _point_path, _save_point, load_point, result_status
-from taichi_gear.sweep.executors import _connect, _run_dask, _run_processes, _run_serial, _spawn_can_import_main
+from taichi_gear.sweep.executors import check_scheduler_address, _connect, _run_dask, _run_processes, _run_serial, _spawn_can_import_main
 from taichi_gear.sweep.jobs import JOB_CHECKS
 from taichi_gear.sweep.points import _canon_options, _dumps, _resolve_job, sweep_points, validate_vary
 
@@ -25,7 +25,7 @@ def _say(progress, text):
 
 
 def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out_dir, workers=None,
-              scheduler=None, progress=True):
+              scheduler=None, progress=True, reuse_older=False):
     """Run ``job`` at every point of the Cartesian product of ``vary`` around ``base``; collect an xarray.Dataset.
 
     Parameters
@@ -49,6 +49,9 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
         Dask scheduler address (e.g. 'tcp://127.0.0.1:8786'): each point is a ``client.submit`` task.
     progress : bool
         One line per finished point on stderr.
+    reuse_older : bool
+        Reuse finished points that another version of taichi_gear computed (default: they are computed again, and
+        each such point is said on stderr).
 
     Returns
     -------
@@ -84,6 +87,8 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
             raise ParamError(f"`workers` = {workers!r} must be an integer >= 0 (0: run in this process)")
         if scheduler is not None:
             raise ParamError("give `workers` (local processes) or `scheduler` (Dask), not both")
+    if scheduler is not None and not hasattr(scheduler, "submit"):
+        check_scheduler_address(scheduler)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ParamError(f"`out` = {str(out)!r} exists and is not a directory")
@@ -98,6 +103,10 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
             rec = load_point(path)
         except Exception as e:  # unreadable (should not happen: writes are atomic) -> compute again
             warnings.warn(f"sweep: point file {path} is unreadable ({e}); computing the point again", stacklevel=2)
+            continue
+        if rec.get("package_version") != version() and not reuse_older:
+            _say(progress, f"recomputing {pt.label}: computed by taichi_gear {rec.get('package_version') or '(unknown)'}"
+                           f", this is {version()} (reuse_older / --reuse-older keeps such points)")
             continue
         if rec["job"] != job_name or rec["options"] != options:
             raise ParamError(f"`out` = {str(out)!r} holds point {pt.label} of job {rec['job']!r} with options "
@@ -123,9 +132,7 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
     (out / POINTS_DIR).mkdir(parents=True, exist_ok=True)
     config = dict(base=base.to_dict(), vary={k: list(v) for k, v in vary.items()}, job=job_name, options=options,
                   package_version=version())
-    tmp = out / (CONFIG_FILE + ".tmp")
-    tmp.write_text(_dumps(config, indent=2))
-    os.replace(tmp, out / CONFIG_FILE)
+    atomic_write_text(out / CONFIG_FILE, _dumps(config, indent=2))
 
     where = (f"Dask scheduler {scheduler}" if client is not None
              else "this process" if workers == 0 else f"{workers} local processes")
@@ -171,8 +178,11 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
     ds = _assemble(base, vary, job_name, options, points, records, status)
     ds.attrs.update(n_computed=len(todo) - len(failures), n_reused=n_reused, n_failed=len(failures))
     path = out / DATASET_FILE
-    tmp = out / (DATASET_FILE + ".tmp")
-    ds.to_netcdf(tmp, engine=NC_ENGINE)
-    os.replace(tmp, path)
+    tmp = temp_path(path)
+    try:
+        ds.to_netcdf(tmp, engine=NC_ENGINE)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     _say(progress, f"wrote {path}")
     return ds

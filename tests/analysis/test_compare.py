@@ -225,3 +225,17 @@ def test_two_real_mc_runs_within_noise(ti_cpu, tmp_path):
         assert np.all(np.abs(np.mean(zs, 0)) < 2.5), zs          # mean of 4 z-scores: sd ~0.5
         d = C.compare_dirs(tmp_path / "s1", tmp_path / "other", field)
         assert d.verdict == "difference significant", C.format_comparison(d)
+
+
+def test_compare_prints_both_statuses_and_says_when_an_input_is_unreliable(tmp_path):
+    rng = np.random.default_rng(7)
+    da = _fake_mc(tmp_path / "a", rng, 1000)
+    db = _fake_mc(tmp_path / "b", rng, 1000)
+    for d, st, why in ((da, "ok", "all checks passed"), (db, "unreliable", "0.52 of the samples fell off the grid")):
+        save_result(d, load_result(d)[0], dict(json.loads((d / "meta.json").read_text()), status=st, message=why))
+    text = C.format_comparison(C.compare_dirs(da, db, n_boot=20))
+    assert "status ok" in text and "status unreliable" in text
+    assert "the verdict stands on an unreliable input: B (0.52 of the samples fell off the grid)" in text
+    assert text.splitlines()[-1].endswith("(on an unreliable input)")
+    save_result(db, load_result(db)[0], dict(json.loads((db / "meta.json").read_text()), status="warning"))
+    assert "unreliable input" not in C.format_comparison(C.compare_dirs(da, db, n_boot=20))

@@ -125,3 +125,12 @@ def test_a_resume_earns_the_status_of_an_uninterrupted_run(tmp_path, capsys, ti_
     meta = json.loads((off / "meta.json").read_text())
     assert meta["error_estimate"] is None and meta["status"] != "ok" and "no error estimate" in meta["reasons"]
     capsys.readouterr()
+
+
+def test_a_grid_beyond_the_machines_memory_is_one_line(tmp_path, capsys, ti_cpu):
+    """The PI arrays are sized before they are allocated: a grid that cannot fit names its figure and the
+    machine's memory (it used to end in a Taichi RuntimeError or the OOM killer)."""
+    assert main(["pi", "--out", str(tmp_path / "o"), "--grid", "11000x11000", "--periods", "1"]) == 2
+    err = [s for s in capsys.readouterr().err.splitlines() if s.strip() and not s.startswith("[Taichi]")]
+    assert len(err) == 1 and "--grid 11000x11000 needs about" in err[0] and "GiB" in err[0]
+    assert not (tmp_path / "o").exists()

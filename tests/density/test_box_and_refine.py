@@ -60,7 +60,7 @@ def test_the_edge_band_of_the_pilot_is_physical_not_a_cell_count():
     p = preset("table1")
     sth, sph = autogrid.stationary_sigmas(p)
     for cells_per_sigma in (8.0, 13.35):
-        pg = autogrid.coarse_of(autogrid.stationary_choice(p, n_sigma=2 * cells_per_sigma).grid, 0.5)
+        pg = autogrid.coarse_of(autogrid.stationary_choice(p, n_sigma=2 * cells_per_sigma, max_nodes=10**8).grid, 0.5)
         pad = autogrid.REFIT_PAD_CELLS + 0.5                               # refit_box's pad, cells
         n_band = max(EDGE_CELLS, EDGE_SIGMAS * sth / pg.dtheta - pad)     # the band in pilot cells
         if cells_per_sigma == 8.0:

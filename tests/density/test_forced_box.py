@@ -38,34 +38,46 @@ def test_side_leaks_match_the_numpy_flow_and_the_step_bookkeeping(ti_cpu):
     assert sum(got.values()) == pytest.approx(out, rel=1e-9)
 
 
+CUT = dict(theta_range=(2.6e-5, 8.7e-4), phi_range=(-3.36e-3, 3.36e-3))   # the box the marginal's refit chose
+
+
 @pytest.fixture(scope="module")
 def free_play_runs(ti_cpu):
-    """The default rules, the same rules without the leak-driven growth (BOX_LEAK_TARGET = inf: the box of the
-    marginal's support), and a reference on a box that holds the whole free play."""
+    """The default rules; a solve on the box the marginal's support gave (it cut the free play); a reference on a
+    box that holds the whole free play."""
     from taichi_gear.density import checked
     new = checked.run_stationary_checked(FREE_PLAY, max_nodes=NODES)
-    target = checked.BOX_LEAK_TARGET
-    checked.BOX_LEAK_TARGET = math.inf
-    try:
-        old = checked.run_stationary_checked(FREE_PLAY, max_nodes=NODES)
-    finally:
-        checked.BOX_LEAK_TARGET = target
+    old = checked.run_stationary_checked(FREE_PLAY, max_nodes=NODES, **CUT)
     wide = checked.run_stationary_checked(FREE_PLAY, theta_range=(-8e-4, 1e-3), phi_range=(-5e-3, 5e-3),
                                           max_nodes=4 * NODES, estimate=False)
     return new, old, wide
 
 
-def test_the_forced_box_grows_into_the_free_play_and_agrees_with_a_wide_box(free_play_runs):
+def test_the_forced_box_holds_the_free_play_and_agrees_with_a_wide_box(free_play_runs):
     new, old, wide = free_play_runs
     ref = wide.meta["metrics"]["mass_upper"]
-    assert old.meta["grid"]["theta_min"] > 0.0                  # the marginal's support cuts the free play ...
-    assert new.meta["grid"]["theta_min"] < -FREE_PLAY.beta / 2  # ... the flux across the edge grows it
+    assert new.meta["grid"]["theta_min"] < -FREE_PLAY.beta / 2          # the flights into the free play are held
     pilot = new.meta["choice"]["pilot"]
-    assert any("theta_lo" in gr["sides"] for gr in pilot["growths"])
+    assert pilot["check"] is not None and all(c["box_terms"] for c in pilot["check"])
     est = new.meta["error_estimate"]
     assert est["box"] < BOX_LEAK_TARGET
     assert abs(new.meta["metrics"]["mass_upper"] - ref) <= est["metrics"]["mass_upper"]
     assert abs(old.meta["metrics"]["mass_upper"] - ref) > 0.005      # what the cut box gave: off by 0.007
+
+
+def test_a_leaking_narrowed_side_moves_back_out(ti_cpu, monkeypatch):
+    """A refit that cuts into the free play (here the marginal's support at exp(-3) of its peak instead of exp(-10),
+    and no mass test): the check pilot sees the narrowed side leak and moves it back out."""
+    from taichi_gear.density import autogrid, checked
+    refit = autogrid.refit_box
+    monkeypatch.setattr(autogrid, "refit_box", lambda pdf, grid: refit(pdf, grid, tail_log=3.0))
+    monkeypatch.setattr(checked, "REFIT_MASS_CUT", 1.0)
+    r = checked.run_stationary_checked(FREE_PLAY, max_nodes=NODES, estimate=False)
+    checks = r.meta["choice"]["pilot"]["check"]
+    assert checks and "theta_lo" in checks[0]["moved_out"]
+    assert checks[0]["box_terms"]["theta_lo"] > BOX_LEAK_TARGET
+    assert r.meta["grid"]["theta_min"] < checks[0]["grid"]["theta_min"]
+    assert checked.box_term(r.meta, FREE_PLAY.delta) < 2 * BOX_LEAK_TARGET
 
 
 def test_the_box_term_is_in_the_estimate_and_flags_a_cut_box(free_play_runs):

@@ -261,14 +261,19 @@ def test_seed_reproducible_and_bookkeeping(ti_cpu):
 
 def test_mc_status_counts_nan_paths_apart():
     """NaN paths (a step past MAX_SEGMENTS crossings) are reported on their own: any is a warning, more than 1 %
-    unreliable; samples off the grid alone give a warning."""
+    unreliable; samples off the grid give a warning, more than 1 % (trust.MASS_UNRELIABLE) unreliable; an
+    infinite metric is unreliable, a NaN one (not measured) is not."""
     assert mc_status(0.0, 0.0, 0, 1000) == ("ok", "")
     st, msg = mc_status(0.0, 0.0, 3, 1000)
     assert st == "warning" and "3 of 1000 paths" in msg and "NaN" in msg
     assert mc_status(0.0, 0.0, 11, 1000)[0] == "unreliable"
-    st, msg = mc_status(0.01, 0.0, 0, 1000)
+    st, msg = mc_status(0.005, 0.0, 0, 1000)
     assert st == "warning" and "fell off the grid" in msg and "NaN" not in msg
-    assert mc_status(0.01, 0.0, 20, 1000)[0] == "unreliable"
+    assert mc_status(0.005, 0.0, 20, 1000)[0] == "unreliable"
+    st, msg = mc_status(0.52, 0.0, 0, 1000)            # the PI rule: more than 1 % off the box is unreliable
+    assert st == "unreliable" and "does not hold the PDF" in msg
+    st, msg = mc_status(0.0, 0.0, 0, 1000, metrics=dict(dte_rms=float("inf"), force_mean=1.0, force_rms=float("nan")))
+    assert st == "unreliable" and "dte_rms" in msg and "force_mean" not in msg and "force_rms" not in msg
 
 
 def test_resume_bit_identical(ti_cpu, tmp_path):

@@ -119,6 +119,20 @@ def test_rerun_skips_finished_points(local_run, monkeypatch, tmp_path):
     xr.testing.assert_equal(third.drop_vars("wall_s"), ds.drop_vars("wall_s"))
 
 
+def test_a_point_of_another_version_is_computed_again_unless_asked(local_run, monkeypatch, tmp_path, capsys):
+    """A finished point written by another taichi_gear version is not reused silently: computed again and said so,
+    or reused with reuse_older=True."""
+    import taichi_gear.sweep.runner as runner
+    _, out, _ = local_run
+    monkeypatch.setattr(runner, "version", lambda: "99.0")
+    kept = sweep.run_sweep(BASE, VARY, job="exact", options=OPTIONS, out_dir=out, workers=0, progress=False,
+                           reuse_older=True)
+    assert kept.attrs["n_reused"] == 4 and kept.attrs["n_computed"] == 0
+    again = sweep.run_sweep(BASE, VARY, job="exact", options=OPTIONS, out_dir=out, workers=0, progress=True)
+    assert again.attrs["n_reused"] == 0 and again.attrs["n_computed"] == 4
+    assert "this is 99.0" in capsys.readouterr().err
+
+
 def test_other_options_in_same_out_dir_refused(local_run):
     _, out, _ = local_run
     with pytest.raises(ParamError, match="another --out"):
@@ -307,3 +321,12 @@ def test_exact_job_gear_metrics_balance_the_drive_torque():
     assert abs(g["force_mean"] / (4 * math.pi * p.delta) - 1) < 1e-3
     assert g["separations_per_period"] > 0.1 and m["gear_dynamic_factor"] == g["dynamic_factor"]
     assert {f"gear_{k}" for k in sweep_jobs.GEAR_MAP_METRICS} <= set(sweep_jobs.job_metric_names("exact"))
+
+
+@pytest.mark.parametrize("address", ["not a url", "http://127.0.0.1:8786", "tcp://host:99999", "tcp//127.0.0.1:1"])
+def test_a_bad_scheduler_address_is_refused_before_any_work(address, capsys):
+    from taichi_gear import cli
+    assert cli.main(["sweep", "--vary", "lam=1e-5,2e-5", "--preset", "unforced", "--scheduler", address,
+                     "--out", "/tmp/never-written"]) == 2
+    err = [s for s in capsys.readouterr().err.splitlines() if s.strip()]
+    assert len(err) == 1 and "--scheduler" in err[0] and "tcp://127.0.0.1:8786" in err[0]
