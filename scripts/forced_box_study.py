@@ -20,6 +20,7 @@ resumes where it stopped; ``--redo default`` recomputes the default answers only
 Commands (2 cores: PI parts ~1-3 min per point, Monte Carlo ~2-6 min per point at 3000 paths):
     python scripts/forced_box_study.py --out outputs/forced_study [--parts default,wide,mc] [--points a,b]
     python scripts/forced_box_study.py --out outputs/forced_study --table [--curate outputs/curated/forced_study]
+    python scripts/forced_box_study.py --drain e05 [--periods 40000 --paths 2000]   # ~3 min
 """
 from __future__ import annotations
 
@@ -199,6 +200,12 @@ def table(a):
     n_ok = sum(r["default"]["status"] == "ok" for r in rows)
     bad = [r["point"] for r in rows if not r["ok_within_2pm"]]
     lines.append("")
+    apart = [f"{r['point']} ({r['mc']['dt_pair'][1]['spread']:.3f} after {r['mc']['dt_pair'][1]['relax_periods']}"
+             f" periods)" for r in rows if r["mc"]["dt_pair"][1]["status"] == "unreliable"]
+    if apart:
+        lines.append("Monte Carlo unreliable where its two starts still differ, the start in the free play keeping "
+                     "paths on large coexisting orbits: " + ", ".join(apart) + ".")
+        lines.append("")
     lines.append(f"{len(rows)} points, {n_ok} ok on defaults; ok answers off the wide box by more than twice their ± "
                  f"(or off the Monte Carlo by more than that plus its ±): "
                  f"{', '.join(bad) if bad else 'none'}. Regenerate: `python scripts/forced_box_study.py --out "
@@ -215,6 +222,27 @@ def table(a):
     return 1 if bad else 0
 
 
+def drain(a):
+    """One Monte Carlo run of a point from the Fig. 6 start, P(Θ > β) at phase 0 every DRAIN_EVERY periods: how long
+    paths stay on the large coexisting orbits (the mixing time the two-start check needs)."""
+    from taichi_gear import backend
+    from taichi_gear.ensemble.montecarlo import run_mc
+    from taichi_gear.params import GearParams
+    backend.init("cpu", "f64")
+    p = GearParams().replace(**dict(POINTS)[a.drain])
+    g = mc_grid(p)
+    times = list(range(0, a.periods + 1, DRAIN_EVERY))
+    r = run_mc(p, g, dt=0.1, periods=a.periods, paths=a.paths, seed=5, init="fig6", snapshot_times=times,
+               progress=False)
+    for t, s in zip(r.arrays["snapshot_times"], r.arrays["snapshots"]):
+        print(f"{a.drain}: t = {t:7.0f}  P(theta > beta) at phase 0 = {s[g.theta > p.beta].sum() * g.cell_area:.3f}")
+    print(r.message)
+    return 0
+
+
+DRAIN_EVERY = 2500
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="outputs/forced_study")
@@ -223,7 +251,12 @@ def main(argv=None):
     ap.add_argument("--redo", default="", help="parts to recompute even when saved (e.g. 'default')")
     ap.add_argument("--table", action="store_true")
     ap.add_argument("--curate", default=None)
+    ap.add_argument("--drain", default=None, metavar="POINT", help="one Monte Carlo run from the Fig. 6 start")
+    ap.add_argument("--periods", type=int, default=40000, help="--drain: periods (default 40000)")
+    ap.add_argument("--paths", type=int, default=2000, help="--drain: paths (default 2000)")
     a = ap.parse_args(argv)
+    if a.drain:
+        return drain(a)
     if a.table:
         return table(a)
     compute(a)

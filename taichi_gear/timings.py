@@ -9,10 +9,10 @@ from __future__ import annotations
 # name -> dict(cpu_s=user+sys CPU seconds, wall_s=wall seconds, cores=cores of the machine, how=command/script)
 MEASURED = {
     # --- written by scripts/time_demo.py (do not edit by hand) ---
-    'demo --quick': dict(cpu_s=19, wall_s=17, cores=2, load=1.3, status='warning',
-         how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo --quick"),
-    'demo': dict(cpu_s=50, wall_s=43, cores=2, load=1.6, status='ok',
+    'demo': dict(cpu_s=29, wall_s=28, cores=2, load=2.4, status='ok',
          how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo"),
+    'demo --quick': dict(cpu_s=10, wall_s=10, cores=2, load=2.5, status='warning',
+         how="scripts/time_demo.py: /usr/bin/time -v taichi-gear demo --quick"),
     # --- end of scripts/time_demo.py entries ---
     # earlier measurements quoted by the README (wall time of single runs on the 2 shared cores of the project)
     "paper": dict(cpu_s=None, wall_s=33 * 60, cores=2, how="taichi-gear paper (full run, 2 loaded cores)"),

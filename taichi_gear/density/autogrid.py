@@ -344,9 +344,10 @@ def refine_of(grid: Grid, factor: float = COARSE_FACTOR) -> Grid:
 REFINE_MIN_GAIN = 1.1      # a refinement capped by the node limit is made only if it adds this factor of cells per axis
 
 
-def refine_within(grid: Grid, max_nodes: int, factor: float = COARSE_FACTOR):
+def refine_within(grid: Grid, max_nodes: int, factor: float = COARSE_FACTOR, beta: float | None = None):
     """``refine_of(grid)``, or as fine as ``max_nodes`` allows when that has more nodes (the same factor on both
-    axes); None when the cap leaves less than REFINE_MIN_GAIN more cells per axis."""
+    axes, the Θ axis then ``contact_aligned`` anew when ``beta`` is given); None when the cap leaves less than
+    REFINE_MIN_GAIN more cells per axis."""
     nxt = refine_of(grid, factor)
     nodes = nxt.n_theta * nxt.n_phi
     if nodes <= max_nodes:
@@ -354,8 +355,10 @@ def refine_within(grid: Grid, max_nodes: int, factor: float = COARSE_FACTOR):
     f = math.sqrt(max_nodes / (grid.n_theta * grid.n_phi))
     if f < REFINE_MIN_GAIN:
         return None
-    return Grid(theta_min=grid.theta_min, theta_max=grid.theta_max, n_theta=int(grid.n_theta * f),
-                phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=int(grid.n_phi * f))
+    tr, nth, nph = (grid.theta_min, grid.theta_max), int(grid.n_theta * f), int(grid.n_phi * f)
+    if beta is not None:
+        tr, nth = _aligned_within(tr, nth, nph, beta, max_nodes)
+    return Grid(theta_min=tr[0], theta_max=tr[1], n_theta=nth, phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=nph)
 
 
 def refit_box(pdf, grid: Grid, tail_log: float = TAIL_LOG, pad_cells: float = REFIT_PAD_CELLS):

@@ -337,94 +337,115 @@ def _grown(g: Grid, grow: dict) -> tuple:
     return (g.theta_min - grow.get("theta_lo", 0.0) * wt, g.theta_max + grow.get("theta_hi", 0.0) * wt), (-pm, pm)
 
 
-def _forced_box(params, choice, *, dt, first_dt_rule, dt_given, n_sigma, max_nodes, theta_range, phi_range, shape,
-                interp, flow, arnoldi_tol, arch, cache, method, ck, resume, say, stages):
-    """The box of a forced stationary solve, from coarse pilot solves (half the cells per axis).
+class _Pilots:
+    """The coarse pilot solves (half the cells per axis) of one forced stationary run and the choice of a box: what
+    ``_forced_box`` steps share."""
 
-    1. Grow: a pilot on the box; a side grows where the pilot's PDF reaches it (``reaches_edges``: BOX_GROWTH of
-       the width) or where the mass its absorbing edge removes, times the slowest transient (``_side_terms``),
-       exceeds BOX_LEAK_TARGET (BOX_LEAK_GROWTH of the width); at most MAX_BOX_GROWTHS times. The forcing carries
-       probability into the free play on long flights whose density is low beside the contact peak: an edge there
-       shows in the flux across it, not in the marginal.
-    2. Narrow: the support of the last pilot's marginals (``autogrid.refit_box``), except on a side whose strip held
-       more than REFIT_MASS_CUT of the mass at some phase; a pilot on that box checks it, and a narrowed side whose
-       box term there exceeds BOX_LEAK_TARGET moves back out by BOX_LEAK_GROWTH of the width and is checked again
-       (at most MAX_BOX_GROWTHS times, then it takes the extent of step 1).
-    Returns (choice, pilot record, the last pilot's RunResult, its Grid).
-    """
-    growths, pilot_wall = [], 0.0
-    free = dict(theta_lo=theta_range is None, theta_hi=theta_range is None, phi=phi_range is None)
-    ptol = PILOT_TOL[method] if arnoldi_tol is None else max(arnoldi_tol, PILOT_TOL[method])
+    def __init__(self, params, *, dt, n_sigma, max_nodes, theta_range, phi_range, shape, interp, flow, arnoldi_tol,
+                 arch, cache, method, ck, resume, say, stages):
+        self.params, self.dt, self.interp, self.flow, self.arch, self.cache = params, dt, interp, flow, arch, cache
+        self.method, self.ck, self.resume, self.say, self.stages = method, ck, resume, say, stages
+        self.given = dict(theta_range=theta_range, phi_range=phi_range)
+        self.sizes = dict(n_sigma=n_sigma, max_nodes=max_nodes, shape=shape)
+        self.free = dict(theta_lo=theta_range is None, theta_hi=theta_range is None, phi=phi_range is None)
+        self.tol = PILOT_TOL[method] if arnoldi_tol is None else max(arnoldi_tol, PILOT_TOL[method])
+        self.wall = 0.0
 
-    def pilot_on(c, tag):
-        nonlocal pilot_wall
-        g = autogrid.coarse_of(c.grid, 0.5)
-        say(f"pilot solve for the support on {g.n_theta}x{g.n_phi}")
-        r = _solve(params, g, dt, interp, flow, None, ptol, arch, cache, method=method, checkpoint=ck(tag),
-                   resume=resume)
-        pilot_wall += r.meta["timings"]["wall_s"]
-        stages.append(_stage("pilot", g, r))
-        return r, g, _side_terms(params, g, dt, r, interp, flow, arch)
+    def choose(self, tr, pr):
+        """The fine choice on the box (tr, pr), a range the user gave overriding it."""
+        g = self.given
+        return autogrid.stationary_choice(self.params, dt=self.dt, theta_range=g["theta_range"] or tr,
+                                          phi_range=g["phi_range"] or pr, **self.sizes)
 
-    def choose(tr, prr):
-        return autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes,
-                                          theta_range=tr if theta_range is None else theta_range,
-                                          phi_range=prr if phi_range is None else phi_range, shape=shape)
+    def solve(self, choice, tag):
+        """(RunResult, Grid, box term per side) of a pilot on the box of ``choice``."""
+        g = autogrid.coarse_of(choice.grid, 0.5)
+        self.say(f"pilot solve for the support on {g.n_theta}x{g.n_phi}")
+        r = _solve(self.params, g, self.dt, self.interp, self.flow, None, self.tol, self.arch, self.cache,
+                   method=self.method, checkpoint=self.ck(tag), resume=self.resume)
+        self.wall += r.meta["timings"]["wall_s"]
+        self.stages.append(_stage("pilot", g, r))
+        return r, g, _side_terms(self.params, g, self.dt, r, self.interp, self.flow, self.arch)
+
+
+def _grow(pl: _Pilots, choice):
+    """Step 1 of ``_forced_box``: pilots on growing boxes. Returns (pilot RunResult, its Grid, box terms, sides
+    reached, sides leaking, refit support (tr, pr), growths)."""
+    growths = []
     while True:
-        pr, pg, terms = pilot_on(choice, "pilot" if not growths else f"pilot{len(growths)}")
+        pr, pg, terms = pl.solve(choice, "pilot" if not growths else f"pilot{len(growths)}")
         tr2, pr2 = autogrid.refit_box(pr.arrays["pdf_mean"], pg)
-        at = reaches_edges(tr2, pr2, pg, params, free["theta_lo"], free["phi"])
-        leaking = {k: bool(free[k] and terms[k] > BOX_LEAK_TARGET) for k in terms}
+        at = reaches_edges(tr2, pr2, pg, pl.params, pl.free["theta_lo"], pl.free["phi"])
+        leaking = {k: bool(pl.free[k] and terms[k] > BOX_LEAK_TARGET) for k in terms}
         grow = {k: BOX_GROWTH if at[k] else BOX_LEAK_GROWTH for k in at if at[k] or leaking[k]}
         if not grow or len(growths) >= MAX_BOX_GROWTHS:
-            break
+            return pr, pg, terms, at, leaking, (tr2, pr2), growths
         tr_g, pr_g = _grown(pg, grow)
         growths.append(dict(sides=sorted(grow), edge=[k for k in grow if at[k]],
                             box_terms={k: terms[k] for k in grow}, theta=list(tr_g), phi=list(pr_g)))
-        say(f"the pilot's PDF reaches or leaks through the box edge ({', '.join(sorted(grow))}): box grown to theta "
-            f"[{tr_g[0]:.4g}, {tr_g[1]:.4g}], phi +-{pr_g[1]:.4g}")
-        choice = choose(tr_g, pr_g)
-    still = sorted(set(k for k, v in at.items() if v) | set(k for k, v in leaking.items() if v))
-    outer = pg
-    # the refit narrows only what the margins widened; a side reached or leaking keeps the pilot's extent, and so
-    # does a side whose strip holds more than REFIT_MASS_CUT at some phase (a stable orbit's share, say)
-    pm2 = min(max(-pr2[0], pr2[1]), outer.phi_max)
-    cut = _strip_masses(pr.arrays["phases"], outer, tr2[0], tr2[1], pm2)
-    keep = {k: at[k] or leaking[k] or cut[k] > REFIT_MASS_CUT for k in at}
-    tr2 = (outer.theta_min if keep["theta_lo"] else max(tr2[0], outer.theta_min),
-           outer.theta_max if keep["theta_hi"] else min(tr2[1], outer.theta_max))
-    pm2 = outer.phi_max if keep["phi"] else pm2
+        pl.say(f"the pilot's PDF reaches or leaks through the box edge ({', '.join(sorted(grow))}): box grown to "
+               f"theta [{tr_g[0]:.4g}, {tr_g[1]:.4g}], phi +-{pr_g[1]:.4g}")
+        choice = pl.choose(tr_g, pr_g)
+
+
+def _narrow(pl: _Pilots, outer: Grid, box: dict, pilot):
+    """Step 2 of ``_forced_box``: check pilots on the narrowed ``box`` (side -> edge); a narrowed side that leaks
+    moves back out by BOX_LEAK_GROWTH of the width, at most to ``outer``'s extent (which it takes after
+    MAX_BOX_GROWTHS checks). Returns (box, checks, (RunResult, Grid) of the pilot to start from)."""
     extent = dict(theta_lo=outer.theta_min, theta_hi=outer.theta_max, phi=outer.phi_max)
-    box, checks = dict(theta_lo=tr2[0], theta_hi=tr2[1], phi=pm2), []
+    checks = []
     for attempt in range(MAX_BOX_GROWTHS + 1):
         narrowed = [k for k in SIDE_ORDER if abs(box[k] - extent[k]) > _cell(outer, k)]
         if not narrowed:
             break
-        cand = choose((box["theta_lo"], box["theta_hi"]), (-box["phi"], box["phi"]))
-        cr, cg, cterms = pilot_on(cand, f"pilot_check{attempt or ''}")
+        cand = pl.choose((box["theta_lo"], box["theta_hi"]), (-box["phi"], box["phi"]))
+        cr, cg, cterms = pl.solve(cand, f"pilot_check{attempt or ''}")
         bad = [k for k in narrowed if cterms[k] > BOX_LEAK_TARGET]
         checks.append(dict(grid=cg.to_dict(), box_terms=cterms, moved_out=bad))
         if not bad:
-            pr, pg = cr, cg
-            break
-        # a narrowed side that leaks moves back out by BOX_LEAK_GROWTH of the width, at most to the pilot's extent
+            return box, checks, (cr, cg)
         (lo, hi), (_, pm) = _grown(cg, dict.fromkeys(bad, BOX_LEAK_GROWTH))
         moved = dict(theta_lo=max(lo, extent["theta_lo"]), theta_hi=min(hi, extent["theta_hi"]),
                      phi=min(pm, extent["phi"]))
-        for k in bad:
-            box[k] = extent[k] if attempt == MAX_BOX_GROWTHS else moved[k]
+        box = dict(box, **{k: extent[k] if attempt == MAX_BOX_GROWTHS else moved[k] for k in bad})
+    return box, checks, pilot
+
+
+def _forced_box(params, choice, *, first_dt_rule, dt_given, **context):
+    """The box of a forced stationary solve, from coarse pilot solves (half the cells per axis).
+
+    1. Grow (``_grow``): a pilot on the box; a side grows where the pilot's PDF reaches it (``reaches_edges``:
+       BOX_GROWTH of the width) or where the mass its absorbing edge removes, times the slowest transient
+       (``_side_terms``), exceeds BOX_LEAK_TARGET (BOX_LEAK_GROWTH of the width); at most MAX_BOX_GROWTHS times.
+       The forcing carries probability into the free play on long flights whose density is low beside the contact
+       peak: an edge there shows in the flux across it, not in the marginal.
+    2. Narrow (``_narrow``): to the support of the last pilot's marginals (``autogrid.refit_box``), except on a
+       side reached, leaking, or whose strip held more than REFIT_MASS_CUT of the mass at some phase; check
+       pilots move a narrowed side that leaks back out.
+    ``context``: the keywords of ``_Pilots``. Returns (choice, pilot record, the pilot RunResult to start from, its
+    Grid).
+    """
+    pl = _Pilots(params, **context)
+    pr, pg, terms, at, leaking, (tr2, pr2), growths = _grow(pl, choice)
+    still = sorted(set(k for k, v in at.items() if v) | set(k for k, v in leaking.items() if v))
+    pm2 = min(max(-pr2[0], pr2[1]), pg.phi_max)
+    cut = _strip_masses(pr.arrays["phases"], pg, tr2[0], tr2[1], pm2)
+    keep = {k: at[k] or leaking[k] or cut[k] > REFIT_MASS_CUT for k in at}
+    box = dict(theta_lo=pg.theta_min if keep["theta_lo"] else max(tr2[0], pg.theta_min),
+               theta_hi=pg.theta_max if keep["theta_hi"] else min(tr2[1], pg.theta_max),
+               phi=pg.phi_max if keep["phi"] else pm2)
+    box, checks, (pr, start_grid) = _narrow(pl, pg, box, (pr, pg))
     tr2, pm2 = (box["theta_lo"], box["theta_hi"]), box["phi"]
-    check = checks or None
-    pilot = dict(grid=outer.to_dict(), refit_theta=list(tr2), refit_phi=[-pm2, pm2], wall_s=pilot_wall,
-                 growths=growths, still_at_edge=still, box_terms=terms, strip_masses=cut, check=check)
-    choice = choose(tr2, (-pm2, pm2))
+    pilot = dict(grid=pg.to_dict(), refit_theta=list(tr2), refit_phi=[-pm2, pm2], wall_s=pl.wall,
+                 growths=growths, still_at_edge=still, box_terms=terms, strip_masses=cut, check=checks or None)
+    choice = pl.choose(tr2, (-pm2, pm2))
     choice.why["auto_box"] = True
     choice.why["reason"] = choice.why["reason"].replace("stationary support (given)",
                                                          "stationary support (refit from a coarse pilot solve)")
     if dt_given is None:
-        choice.why["reason"] = choice.why["reason"].replace(f"dt = {dt:g} (given)", first_dt_rule)
+        choice.why["reason"] = choice.why["reason"].replace(f"dt = {pl.dt:g} (given)", first_dt_rule)
     choice.why["pilot"] = pilot
-    return choice, pilot, pr, pg
+    return choice, pilot, pr, start_grid
 
 
 def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
@@ -515,7 +536,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             st = est.pop("stage")
             if st is not None:          # not for a reused solve
                 stages.append(st)
-        nxt = autogrid.refine_within(grid, max_nodes)
+        nxt = autogrid.refine_within(grid, max_nodes, beta=params.beta)
         # the box term does not shrink with the cells: where it is half the estimate or more, finer cells cannot
         # halve the estimate
         if (est is None or est["l1"] <= REFINE_ABOVE * tol or 4.0 * est["box"] >= est["l1"]
@@ -526,7 +547,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         refined.append(dict(grid=grid.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
                             diffusion=est["diffusion"]))
         say(f"error estimate L1 {est['l1']:.3g} > {REFINE_ABOVE:g} x tol {tol:g}: refining to "
-            f"{nxt.n_theta}x{nxt.n_phi} (the same box, {nxt.n_theta / grid.n_theta:.3g}x the cells per axis)")
+            f"{nxt.n_theta}x{nxt.n_phi} ({nxt.n_theta / grid.n_theta:.3g}x the cells per axis"
+            + (", the same box)" if (nxt.theta_min, nxt.theta_max) == (grid.theta_min, grid.theta_max)
+               else ", the box aligned to +-beta anew)"))
         init = _warm_start(a["pdf"], grid, nxt)
         deflate = (fine, grid)
         grid = nxt

@@ -1,0 +1,118 @@
+#!/usr/bin/env python
+"""The README's numbers, generated from the curated results: nothing in a generated block is typed by hand.
+
+Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`` is rendered from saved data by
+``BLOCKS[name]``:
+  * ``table1``: ``outputs/curated/table1/summary.json``, the summary of a ``taichi-gear pi --stationary`` result
+    (written by ``--curate-table1 DIR``);
+  * ``forced_study``: ``outputs/curated/forced_study/study.md`` (``scripts/forced_box_study.py --table --curate``);
+  * ``eps0``: ``outputs/curated/eps0_study.json`` (``scripts/param_study_eps0.py --max-points 12 --json ...``);
+  * ``demo_time``: ``taichi_gear/timings.py`` (``scripts/time_demo.py``).
+
+Commands:
+    python scripts/readme_tables.py                 # rewrite the blocks of README.md
+    python scripts/readme_tables.py --check         # exit 1 if a block differs from its data (the test suite runs it)
+    python scripts/readme_tables.py --curate-table1 outputs/table1   # summary.json from a pi --stationary result
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CURATED = ROOT / "outputs" / "curated"
+TABLE1 = CURATED / "table1" / "summary.json"
+FORCED = CURATED / "forced_study" / "study.md"
+EPS0 = CURATED / "eps0_study.json"
+
+
+def curate_table1(result_dir) -> Path:
+    """Keep what the README quotes of a ``pi --stationary`` result (meta.json) in TABLE1."""
+    m = json.loads((Path(result_dir) / "meta.json").read_text())
+    est = m.get("error_estimate") or {}
+    g = m["grid"]
+    keep = dict(params=m["params"], grid=[g["n_theta"], g["n_phi"]], theta=[g["theta_min"], g["theta_max"]],
+                phi_max=g["phi_max"], dt=m["dt"], status=m["status"], message=m["message"],
+                mass_upper=m["metrics"]["mass_upper"], pm=(est.get("metrics") or {}).get("mass_upper"),
+                mass_upper_phase0=m["masses_phase0"]["upper"], l1=est.get("l1"), box=est.get("box"),
+                wall_s=m["timings"].get("wall_total_s"), applications=m.get("applications"),
+                package_version=m.get("package_version"),
+                command="taichi-gear pi --stationary --out " + str(result_dir))
+    TABLE1.parent.mkdir(parents=True, exist_ok=True)
+    TABLE1.write_text(json.dumps(keep, indent=2) + "\n")
+    return TABLE1
+
+
+def _table1() -> str:
+    t = json.loads(TABLE1.read_text())
+    return (f"Table 1 (`{t['command']}`, taichi_gear {t['package_version']}): grid {t['grid'][0]}x{t['grid'][1]} on "
+            f"Θ [{t['theta'][0]:.3g}, {t['theta'][1]:.3g}], Φ ±{t['phi_max']:.3g}, Δt {t['dt']:g}; period-mean "
+            f"P(Θ > β) = {t['mass_upper']:.4f} ± {t['pm']:.4f}, at phase 0 {t['mass_upper_phase0']:.4f}; "
+            f"error estimate L1 {t['l1']:.4f} (box term {t['box']:.2g}); status **{t['status']}**; "
+            f"{t['wall_s']:.0f} s on 2 cores.")
+
+
+def _forced() -> str:
+    return FORCED.read_text().rstrip()
+
+
+def _eps0() -> str:
+    rows = json.loads(EPS0.read_text())
+    n_b = sum(bool(r["bounded"]) for r in rows)
+    st = {k: sum(r["status"] == k for r in rows) for k in ("ok", "warning", "unreliable")}
+    worst = max(rows, key=lambda r: r["l1"])
+    return (f"{len(rows)} points of δ {min(r['params']['delta'] for r in rows):.2g}..."
+            f"{max(r['params']['delta'] for r in rows):.2g}, λ {min(r['params']['lam'] for r in rows):.2g}..."
+            f"{max(r['params']['lam'] for r in rows):.2g}: {st['ok']} ok, {st['warning']} warning, "
+            f"{st['unreliable']} unreliable; the estimate bounds the true L1 at {n_b} of {len(rows)}; largest true "
+            f"L1 {worst['l1']:.4f} (estimate {worst['estimate']:.4f}). Each row: `outputs/curated/eps0_study.json`, "
+            f"from `python scripts/param_study_eps0.py --max-points {len(rows)} --json outputs/curated/eps0_study.json`.")
+
+
+def _demo_time() -> str:
+    from taichi_gear.timings import MEASURED, claim
+    d, q = MEASURED["demo"], MEASURED["demo --quick"]
+    return (f"The demo takes {claim('demo')} (status {d.get('status')}); `taichi-gear demo --quick --out "
+            f"outputs/demo-quick` {claim('demo --quick')} (status {q.get('status')}); measured by "
+            f"`scripts/time_demo.py` into `taichi_gear/timings.py`.")
+
+
+BLOCKS = {"table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time}
+PATTERN = re.compile(r"(<!-- BEGIN (\w+) -->\n)(.*?)(<!-- END \2 -->)", re.S)
+
+
+def render(text: str) -> str:
+    def one(m):
+        name = m.group(2)
+        if name not in BLOCKS:
+            return m.group(0)
+        return m.group(1) + BLOCKS[name]() + "\n" + m.group(4)
+    return PATTERN.sub(one, text)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true")
+    ap.add_argument("--curate-table1", default=None, metavar="DIR")
+    ap.add_argument("--readme", default=str(ROOT / "README.md"))
+    a = ap.parse_args(argv)
+    if a.curate_table1:
+        print(f"wrote {curate_table1(a.curate_table1)}")
+    path = Path(a.readme)
+    text = path.read_text()
+    new = render(text)
+    if a.check:
+        if new != text:
+            print("README.md: a generated block differs from its data; run python scripts/readme_tables.py")
+            return 1
+        return 0
+    path.write_text(new)
+    print(f"rendered {len(PATTERN.findall(text))} blocks of {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
