@@ -153,13 +153,33 @@ def save_result(out_dir, arrays: dict, meta: dict) -> Path:
     return out
 
 
+def read_npz(path, what: str = "result") -> dict:
+    """All arrays of the .npz file ``path``; a file that is not a readable .npz (truncated, another format) is a
+    ``ParamError`` of one line that names it and ``what`` it should be, not a traceback."""
+    import zipfile
+    from taichi_gear.params import ParamError
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return {k: f[k] for k in f.files}
+    except FileNotFoundError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as e:
+        raise ParamError(f"{str(path)!r} is not a readable {what} ({type(e).__name__}: {e}); allowed: a complete "
+                         f"file that taichi-gear wrote") from None
+
+
 def load_result(path):
     """(arrays: dict of np.ndarray, meta: dict) from a result directory or its result.npz."""
     path = Path(path)
     npz = path / "result.npz" if path.is_dir() else path
     if not npz.exists():
         raise FileNotFoundError(f"no result.npz at {path}")
-    with np.load(npz, allow_pickle=False) as f:
-        arrays = {k: f[k] for k in f.files if k != "__meta__"}
-        meta = json.loads(str(f["__meta__"])) if "__meta__" in f.files else {}
+    arrays = read_npz(npz, "taichi-gear result")
+    text = arrays.pop("__meta__", None)
+    try:
+        meta = json.loads(str(text)) if text is not None else {}
+    except ValueError as e:
+        from taichi_gear.params import ParamError
+        raise ParamError(f"{str(npz)!r}: its metadata is not JSON ({e}); allowed: a result that taichi-gear wrote") \
+            from None
     return arrays, meta

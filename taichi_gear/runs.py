@@ -175,9 +175,9 @@ def load_checkpoint(path, expected_settings: dict) -> tuple:
     """(arrays, config) of the checkpoint ``path``; ParamError naming every setting in which it differs from
     ``expected_settings`` (compared as JSON, ``fingerprint``). Also reads the earlier Monte Carlo layout, whose
     ``config`` entry held the settings under 'fingerprint'."""
+    from taichi_gear.io import read_npz
     path = Path(path)
-    with np.load(path, allow_pickle=False) as f:
-        arrays = {k: f[k] for k in f.files}
+    arrays = read_npz(path, "checkpoint (rerun without --resume to start afresh)")
     config = json.loads(str(arrays.pop("config"))) if "config" in arrays else {}
     if "fingerprint" in arrays:
         settings = json.loads(str(arrays.pop("fingerprint")))

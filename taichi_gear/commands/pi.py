@@ -117,8 +117,9 @@ def _checkpoint_periods(out: Path, grid=None):
     if not path.exists():
         raise ParamError(f"--resume: no checkpoint in {str(out)!r} ({CHECKPOINT_NAME} missing); "
                          f"run without --resume to start at t = 0")
-    with np.load(path, allow_pickle=False) as f:
-        return int(f["periods"]) if "periods" in f.files else None
+    from taichi_gear.io import read_npz
+    f = read_npz(path, "checkpoint (run without --resume to start at t = 0)")
+    return int(f["periods"]) if "periods" in f else None
 
 
 INIT_BOX_FACTOR = 10.0   # with an automatic box, an initial PDF must lie mostly within this many default boxes

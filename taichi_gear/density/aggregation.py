@@ -508,8 +508,8 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     ck_path = Path(checkpoint) if checkpoint is not None else None
     kept0 = None
     if resume and ck_path is not None and ck_path.exists():
-        with np.load(ck_path, allow_pickle=False) as f:
-            ck = {k: f[k] for k in f.files}
+        from taichi_gear.io import read_npz
+        ck = read_npz(ck_path, "stationary solver state (rerun without --resume to start afresh)")
         if str(ck["fingerprint"]) != fingerprint:
             from taichi_gear.params import ParamError
             raise ParamError(f"`resume`: the stationary checkpoint {ck_path} is of another solve "

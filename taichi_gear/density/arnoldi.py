@@ -110,9 +110,10 @@ class ResumableArnoldi:
     def load(self):
         """Restore the state from ``checkpoint``; ParamError if it belongs to another solve."""
         from taichi_gear.params import ParamError
-        with np.load(self.checkpoint, allow_pickle=False) as f:
-            meta = json.loads(str(f["__state__"]))
-            arrays = {a: f[a] for a in STATE_ARRAYS}
+        from taichi_gear.io import read_npz
+        f = read_npz(self.checkpoint, "Arnoldi state (rerun without --resume to start afresh)")
+        meta = json.loads(str(f["__state__"]))
+        arrays = {a: f[a] for a in STATE_ARRAYS}
         if meta.get("fingerprint") != self.fingerprint or meta.get("n") != self.n or meta.get("k") != self.k:
             raise ParamError(f"`resume`: the Arnoldi checkpoint {self.checkpoint} is of another solve; allowed: the "
                              f"same settings as that run (saved: {meta.get('fingerprint')})")

@@ -63,3 +63,21 @@ def test_atomic_writes_use_unique_temporary_names(tmp_path):
     atomic_write_text(tmp_path / "meta.json", "{}")
     atomic_save_npz(tmp_path / "r.npz", x=[1, 2])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["meta.json", "r.npz"]     # no temporary file left
+
+
+def test_a_truncated_checkpoint_or_a_garbage_result_is_one_line(tmp_path, capsys, ti_cpu):
+    """A checkpoint cut short by a crash and a result.npz that is no zip give one line and exit 2, not a
+    traceback: --resume, plot, compare, animate."""
+    out = tmp_path / "run"
+    assert main(["pi", "--out", str(out), "--checkpoint-every", "1"] + TINY) == 0
+    ck = out / "checkpoint.npz"
+    ck.write_bytes(ck.read_bytes()[:200])
+    capsys.readouterr()
+    assert main(["pi", "--out", str(out), "--resume"] + TINY) == 2
+    err = _lines(capsys.readouterr().err)
+    assert len(err) == 1 and "checkpoint.npz" in err[0] and "not a readable checkpoint" in err[0]
+    (out / "result.npz").write_bytes(b"not a zip at all")
+    for argv in (["plot", str(out)], ["compare", str(out), str(out)], ["animate", str(out)]):
+        assert main(argv) == 2, argv
+        err = _lines(capsys.readouterr().err)
+        assert len(err) == 1 and "result.npz" in err[0] and "not a readable taichi-gear result" in err[0], argv
