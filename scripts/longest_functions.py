@@ -1,0 +1,51 @@
+#!/usr/bin/env python
+"""The longest functions of the package: the drivers that still need splitting into named steps.
+
+Computes: every function and method of ``taichi_gear`` (ast), its length in lines from ``def`` to its last line,
+docstring included; prints the ``--top`` longest (default 10) and how many exceed ``--limit`` (default 80).
+Run time: about a second.  Command: ``python scripts/longest_functions.py [--top 10] [--limit 80]``; exit 0.
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PKG = ROOT / "taichi_gear"
+
+
+def functions(root: Path = PKG):
+    """[(lines, 'module:qualname')] of every function and method under ``root``."""
+    out = []
+    for path in sorted(root.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        mod = ".".join(path.relative_to(root.parent).with_suffix("").parts)
+
+        def walk(node, prefix):
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    name = f"{prefix}{child.name}"
+                    out.append((child.end_lineno - child.lineno + 1, f"{mod}:{name}"))
+                    walk(child, name + ".")
+                elif isinstance(child, ast.ClassDef):
+                    walk(child, f"{prefix}{child.name}.")
+        walk(tree, "")
+    return sorted(out, reverse=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--top", type=int, default=10)
+    ap.add_argument("--limit", type=int, default=80)
+    a = ap.parse_args(argv)
+    fs = functions()
+    for n, name in fs[:a.top]:
+        print(f"{n:5d}  {name}")
+    print(f"{sum(n > a.limit for n, _ in fs)} of {len(fs)} functions are longer than {a.limit} lines")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
