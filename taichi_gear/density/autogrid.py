@@ -179,7 +179,12 @@ def stable_orbit_hull(p: GearParams):
     from taichi_gear.dynamics.orbits import find_orbits, orbit_path
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        found = find_orbits(p, max_period=ORBIT_MAX_PERIOD).stable
+        try:
+            found = find_orbits(p, max_period=ORBIT_MAX_PERIOD).stable
+        except (ArithmeticError, ValueError, RuntimeError) as e:     # the box then rests on the pilots alone
+            warnings.warn(f"autogrid: the periodic-orbit search failed ({e}); the box is grown by the pilots only",
+                          RuntimeWarning, stacklevel=2)
+            return None
     if not found:
         return None
     lo, hi, pm, labels = math.inf, -math.inf, 0.0, []

@@ -115,13 +115,9 @@ def _assemble(base, vary, job_name, options, points, records, status):
         first = next(iter(status.values()), "no point")
         raise RuntimeError(f"sweep: all {len(points)} points failed; first: {first}")
     r0 = records[ok[0].index]
-    nth, nph = r0["coords"]["theta"].shape[0], r0["coords"]["phi"].shape[0]
-    for pt in ok:
-        c = records[pt.index]["coords"]
-        if (c["theta"].shape[0], c["phi"].shape[0]) != (nth, nph):
-            raise RuntimeError(f"sweep: point {pt.label} has a {c['theta'].shape[0]}x{c['phi'].shape[0]} grid, "
-                               f"point {ok[0].label} {nth}x{nph}; one grid size per sweep")
-    size = {"theta": nth, "phi": nph}
+    # each point may have its own grid (the stationary job sizes it from the point's physics): the theta and phi
+    # dims are the largest, a smaller point's arrays and nodes are padded with NaN
+    size = {d: max(records[pt.index]["coords"][d].shape[0] for pt in ok) for d in ("theta", "phi")}
 
     data = {k: np.full(shape + tuple(size[d] for d in dims), np.nan) for k, dims in ARRAY_DIMS.items()}
     nodes = {d: np.full(shape + (size[d],), np.nan) for d in ("theta", "phi")}
@@ -138,10 +134,11 @@ def _assemble(base, vary, job_name, options, points, records, status):
         rec = records.get(pt.index)
         if rec is None:
             continue
-        for k in ARRAY_DIMS:
-            data[k][pt.index] = rec["arrays"][k]
+        for k, dims in ARRAY_DIMS.items():
+            a = np.asarray(rec["arrays"][k])
+            data[k][pt.index][tuple(slice(0, n) for n in a.shape)] = a
         for d in ("theta", "phi"):
-            nodes[d][pt.index] = rec["coords"][d]
+            nodes[d][pt.index][:rec["coords"][d].shape[0]] = rec["coords"][d]
         for k in metric_names:
             v = rec["metrics"].get(k)
             if v is not None:
@@ -151,8 +148,10 @@ def _assemble(base, vary, job_name, options, points, records, status):
         rstat[pt.index], rwhy[pt.index] = result_status(rec["meta"])
 
     coords = {n: (n, np.asarray(vary[n], dtype=np.float64)) for n in names}
-    coords["theta_nodes"] = (names + ["theta"], nodes["theta"], dict(long_name="Θ nodes of each point's grid"))
-    coords["phi_nodes"] = (names + ["phi"], nodes["phi"], dict(long_name="Φ = dΘ/dt nodes of each point's grid"))
+    coords["theta_nodes"] = (names + ["theta"], nodes["theta"],
+                             dict(long_name="Θ nodes of each point's grid (NaN past its size)"))
+    coords["phi_nodes"] = (names + ["phi"], nodes["phi"],
+                           dict(long_name="Φ = dΘ/dt nodes of each point's grid (NaN past its size)"))
     if len(ok) == len(points) and all(np.array_equal(records[pt.index]["coords"]["theta"], r0["coords"]["theta"])
                                       and np.array_equal(records[pt.index]["coords"]["phi"], r0["coords"]["phi"])
                                       for pt in ok):

@@ -31,6 +31,12 @@ def counting_exact(params, options):
     return sweep.exact_job(params, options)
 
 
+def sized_by_delta(params, options):
+    """The 'exact' job on a grid whose size grows with δ (as the stationary job sizes each point's grid)."""
+    n = 24 if params.delta < 1e-4 else 36
+    return sweep.exact_job(params, dict(options, grid=(n, n // 2 + 4)))
+
+
 def failing_at_low_delta(params, options):
     if params.delta < 1e-4:
         raise FloatingPointError("solver diverged (test)")
@@ -330,3 +336,19 @@ def test_a_bad_scheduler_address_is_refused_before_any_work(address, capsys):
                      "--out", "/tmp/never-written"]) == 2
     err = [s for s in capsys.readouterr().err.splitlines() if s.strip()]
     assert len(err) == 1 and "--scheduler" in err[0] and "tcp://127.0.0.1:8786" in err[0]
+
+
+def test_points_of_different_grid_sizes_make_one_dataset(tmp_path):
+    """Each point keeps its own grid: the dataset's theta/phi dims are the largest, a smaller point is padded with
+    NaN, and its own nodes and PDF come back unchanged."""
+    ds = sweep.run_sweep(BASE, {"delta": [3e-5, 3e-4]}, job=sized_by_delta, options={}, out_dir=tmp_path, workers=0,
+                         progress=False)
+    assert ds.sizes["theta"] == 36 and ds.sizes["phi"] == 22
+    small = ds.sel(delta=3e-5)
+    th = small["theta_nodes"].values
+    assert np.isfinite(th[:24]).all() and np.isnan(th[24:]).all()
+    pdf = small["pdf_mean"].values
+    assert np.isnan(pdf[24:, :]).all() and np.isnan(pdf[:, 16:]).all() and np.isfinite(pdf[:24, :16]).all()
+    pt = sweep.load_point(tmp_path / "points" / f"{sweep.point_key(BASE.replace(delta=3e-5))}.npz")
+    assert np.array_equal(pdf[:24, :16], pt["arrays"]["pdf_mean"]) and np.array_equal(th[:24], pt["coords"]["theta"])
+    assert "theta" not in ds.coords                       # no common grid
