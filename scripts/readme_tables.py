@@ -7,7 +7,8 @@ Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`
     (written by ``--curate-table1 DIR``);
   * ``forced_study``: ``outputs/curated/forced_study/study.md`` (``scripts/forced_box_study.py --table --curate``);
   * ``eps0``: ``outputs/curated/eps0_study.json`` (``scripts/param_study_eps0.py --max-points 12 --json ...``);
-  * ``demo_time``: ``taichi_gear/timings.py`` (``scripts/time_demo.py``).
+  * ``demo_time``: ``taichi_gear/timings.py`` (``scripts/time_demo.py``);
+  * ``mc_checks``: ``outputs/curated/mc_check/*.json`` (``scripts/mc_stationary_check.py``).
 
 Commands:
     python scripts/readme_tables.py                 # rewrite the blocks of README.md
@@ -72,6 +73,24 @@ def _eps0() -> str:
             f"from `python scripts/param_study_eps0.py --max-points {len(rows)} --json outputs/curated/eps0_study.json`.")
 
 
+MC_CHECKS = ("table1", "away", "point3", "point4", "point4_dt025")
+
+
+def _mc_checks() -> str:
+    out = ["| check | parameters | PI P(Θ > β) at phase 0 ± (status) | Monte Carlo ± (status, Δt) | PI − MC |",
+           "|---|---|---|---|---|"]
+    for n in MC_CHECKS:
+        d = json.loads((CURATED / "mc_check" / f"{n}.json").read_text())
+        p = d["params"]
+        out.append(f"| {n} | δ {p['delta']:g}, ε {p['eps']:g}, λ {p['lam']:g}, β {p['beta']:g}, κ {p['kappa']:g} | "
+                   f"{d['pi_p_upper']:.4f} ± {d['pi_pm']:.4f} ({d['pi_status']}) | {d['mc']['p_upper']:.4f} ± "
+                   f"{d['mc']['p_upper_bound']:.4f} ({d['mc_status']}, {d['mc']['dt']:g}) | {d['difference']:+.4f} |")
+    out.append("")
+    out.append("Each row: `outputs/curated/mc_check/<check>.json` and the command in it (`scripts/mc_stationary_check.py`;"
+               " the Monte Carlo runs of 10 000-20 000 paths per start are reused with `--mc-from`).")
+    return "\n".join(out)
+
+
 def _demo_time() -> str:
     from taichi_gear.timings import MEASURED, claim
     d, q = MEASURED["demo"], MEASURED["demo --quick"]
@@ -80,7 +99,7 @@ def _demo_time() -> str:
             f"`scripts/time_demo.py` into `taichi_gear/timings.py`.")
 
 
-BLOCKS = {"table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time}
+BLOCKS = {"table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
 PATTERN = re.compile(r"(<!-- BEGIN (\w+) -->\n)(.*?)(<!-- END \2 -->)", re.S)
 
 
