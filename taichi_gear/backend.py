@@ -19,7 +19,7 @@ import sys
 
 from taichi_gear.params import ParamError
 
-__all__ = ["ARCHES", "init", "ensure", "info", "ENV_ARCH", "resolve_arch", "gpu_probe"]
+__all__ = ["ARCHES", "init", "ensure", "info", "ENV_ARCH", "resolve_arch", "gpu_probe", "available_memory"]
 
 ENV_ARCH = "TAICHI_GEAR_ARCH"
 ARCHES = ("cpu", "gpu", "cuda", "vulkan", "auto")
@@ -153,6 +153,19 @@ def ensure(arch: str | None = None, precision: str = "f64") -> dict:
     if _state and (arch is None or arch == _state["requested"]) and precision == _state["precision"]:
         return info()
     return init(arch, precision, _state.get("seed", 0))
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new allocation now (Linux ``MemAvailable``, else the free pages): what the PI
+    grids and the Monte Carlo path arrays are sized against before anything is allocated."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
 
 
 def info() -> dict:

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear.density import autogrid
+from taichi_gear.density.diagnostics import SIDES
 from taichi_gear.density.prolong import prolong
 from taichi_gear import trust
 from taichi_gear.grid import Grid
@@ -288,7 +289,7 @@ def _side_terms(params, grid, dt, r, interp, flow, arch) -> dict:
     (``diagnostics.side_leaks``) times the slowest transient (``relaxation_periods``): a deficit of that size builds
     up before the lost mass would have relaxed back."""
     from taichi_gear.density.diagnostics import side_leaks
-    from taichi_gear.density.pathint import PIOperator
+    from taichi_gear.density.pathint import PIOperator   # Taichi starts with it
     op = PIOperator(params, grid, dt, interp, flow, cache=False, arch=arch)
     a = r.arrays
     leaks = side_leaks(op, [a["pdf"]] + list(a["phases"][:-1]))
@@ -307,9 +308,6 @@ def box_term(meta, delta) -> float:
     P(Θ > β) was 0.5-0.65 of it at five ε > 0 points (Table 1: 0.0010 of 0.0017; δ = 7e-4, λ = 3e-5, ε = 2.5e-4:
     0.0073 of 0.0116)."""
     return float(meta.get("leak_per_period", 0.0)) * _relaxation(meta, delta)
-
-
-SIDE_ORDER = ("theta_lo", "theta_hi", "phi")
 
 
 def _cell(g: Grid, side) -> float:
@@ -395,7 +393,7 @@ def _narrow(pl: _Pilots, outer: Grid, box: dict, pilot):
     extent = dict(theta_lo=outer.theta_min, theta_hi=outer.theta_max, phi=outer.phi_max)
     checks = []
     for attempt in range(MAX_BOX_GROWTHS + 1):
-        narrowed = [k for k in SIDE_ORDER if abs(box[k] - extent[k]) > _cell(outer, k)]
+        narrowed = [k for k in SIDES if abs(box[k] - extent[k]) > _cell(outer, k)]
         if not narrowed:
             break
         cand = pl.choose((box["theta_lo"], box["theta_hi"]), (-box["phi"], box["phi"]))

@@ -61,22 +61,23 @@ STEP_FIELDS = ("mass", "out_transport", "out_noise", "min_value", "neg_mass", "c
 
 
 FIELD_ARRAYS = 24        # f64 node arrays of an operator and its driver (PDFs, prefilter, images, stats, host copies)
-MEMORY_FRACTION = 0.8    # of the machine's memory a PI run may plan on
+MEMORY_FRACTION = 0.8    # of the available memory a PI run may plan on
 
 
 def check_memory(grid: Grid, cache: int = 0) -> None:
     """Refuse (``ParamError``, before any Taichi allocation) a grid whose PI arrays would not fit in memory: the
-    figure, what it is made of and the machine's memory are in the message."""
+    figure, what it is made of and the memory available (``backend.available_memory``) are in the message."""
+    from taichi_gear.backend import available_memory
     need = FIELD_ARRAYS * 8 * grid.n_theta * grid.n_phi + int(cache)
     try:
-        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        avail = available_memory()
     except (ValueError, OSError, AttributeError):
         return
-    if need > MEMORY_FRACTION * total:
+    if need > MEMORY_FRACTION * avail:
         raise ParamError(f"`grid` {grid.n_theta}x{grid.n_phi} needs about {need / 2**30:.1f} GiB "
                          f"({FIELD_ARRAYS} arrays of 8 B per node" + (f" + the periodic cache {cache / 2**30:.1f} GiB"
                                                                      if cache else "")
-                         + f"); allowed: at most {MEMORY_FRACTION:.0%} of this machine's {total / 2**30:.1f} GiB")
+                         + f"); allowed: at most {MEMORY_FRACTION:.0%} of the {avail / 2**30:.1f} GiB available")
 
 
 def cache_bytes(n_nodes: int, K: int, interp: str) -> int:

@@ -41,7 +41,6 @@ up to the ulp-level differences of the transcendental functions.
 from __future__ import annotations
 
 import math
-import os
 import time
 import warnings
 from pathlib import Path
@@ -95,17 +94,6 @@ def em_dt_max(p: GearParams) -> float:
     return EM_DAMPING_RTOL * p.delta / (2.0 * p.kappa)
 
 
-def _available_ram() -> int:
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-
-
 def _hist_bytes(grid: Grid, batches: int, n_snap: int) -> int:
     cells = grid.shape[0] * grid.shape[1]
     return 8 * cells * (2 * batches + n_snap) * 3  # device + host copy + result PDFs
@@ -113,7 +101,7 @@ def _hist_bytes(grid: Grid, batches: int, n_snap: int) -> int:
 
 def max_paths(grid: Grid, batches: int = DEFAULT_BATCHES, n_snapshots: int = DEFAULT_SNAPSHOTS + 1) -> int:
     """Most paths this machine's available RAM allows (MEMORY_FRACTION of it, BYTES_PER_PATH each)."""
-    free = MEMORY_FRACTION * _available_ram() - _hist_bytes(grid, batches, n_snapshots)
+    free = MEMORY_FRACTION * backend.available_memory() - _hist_bytes(grid, batches, n_snapshots)
     return int(max(0, min(MAX_PATHS, free // BYTES_PER_PATH)))
 
 
@@ -202,7 +190,7 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
     if chunk > limit or (keep_paths and paths > limit):
         raise ParamError(f"`paths` = {paths} exceeds what this machine's memory allows; allowed: `paths` <= "
                          f"{limit} "
-                         f"({BYTES_PER_PATH} B per path, {MEMORY_FRACTION:.0%} of {_available_ram() / 2**30:.1f} GiB available)")
+                         f"({BYTES_PER_PATH} B per path, {MEMORY_FRACTION:.0%} of {backend.available_memory() / 2**30:.1f} GiB available)")
     if flow != "em":
         _check_flow_params(params)
     return dict(spp=spp, periods=periods, paths=paths, seed=seed, batches=batches, mean_periods=mean_periods,
@@ -703,14 +691,13 @@ def mc_status(mass_outside: float, mass_outside_mean: float, nan_paths: int, pat
     would otherwise join) is a warning, more than NAN_UNRELIABLE of them unreliable; an infinite metric (``metrics``,
     e.g. the gear metrics: the states overflowed) is unreliable (NaN there means 'not measured': a resumed run past
     its window)."""
-    from taichi_gear.trust import MASS_UNRELIABLE
+    from taichi_gear.trust import MASS_UNRELIABLE, STATUSES
     worst = max(mass_outside, mass_outside_mean)
-    rank = dict(ok=0, warning=1, unreliable=2)
     status, msgs = "ok", []
 
     def worse(s):
         nonlocal status
-        status = s if rank[s] > rank[status] else status
+        status = max(status, s, key=STATUSES.index)
     if nan_paths > 0:
         frac = nan_paths / max(1, paths)
         worse("unreliable" if frac > NAN_UNRELIABLE else "warning")
