@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 """Microbenchmark of the exact crossing solver ``flow_exact_events``: today's code against the frozen copy of
-commit 9ea5ec3 (``tests/legacy/flow_*_9ea5ec3.py``, the solver before issue 12), in the same process.
+commit 9ea5ec3 (``scripts/baselines/flow_*_9ea5ec3.py``, the solver before issue 12), in the same process.
 
 What: the Taichi ``flow_events_kernel`` (CPU, all threads) of both versions on
 
@@ -29,13 +29,14 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+BASELINES = ROOT / "scripts" / "baselines"      # the frozen 9ea5ec3 copies: timing baselines, not product code
 V = 3e-3
 
 
 def load_legacy(kind):
-    """The frozen module tests/legacy/flow_<kind>_9ea5ec3.py (kind: 'kernels' or 'reference')."""
+    """The frozen module scripts/baselines/flow_<kind>_9ea5ec3.py (kind: 'kernels' or 'reference')."""
     name = f"flow_{kind}_9ea5ec3"
-    spec = importlib.util.spec_from_file_location(name, ROOT / "tests" / "legacy" / f"{name}.py")
+    spec = importlib.util.spec_from_file_location(name, BASELINES / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

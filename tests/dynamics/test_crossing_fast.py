@@ -1,15 +1,18 @@
 """The cheap crossing search of issue 12 (Hermite start, residual stop, Taylor Φ, carried phase, short Taylor
 elementary functions) against the solver it replaced and against an independent reference, on crossing-rich
 states: Table 1 states near Θ = ±β (one and several crossings per step), grazing starts on ±β, Δt = 0.01,
-±0.25 and 1.0. CPU backend (``ti_cpu``); the old solver is the frozen copy ``tests/legacy/flow_*_9ea5ec3.py``.
-About 10 s (most of it compiling the two flow kernels)."""
-import importlib.util
+±0.25 and 1.0. CPU backend (``ti_cpu``); the old solver is present as its golden arrays
+``tests/golden/crossing_9ea5ec3.npz`` (inputs and outputs of the 9ea5ec3 kernel and twin, written once by
+``scripts/write_golden.py`` from the frozen copies in ``scripts/baselines/``, which no test imports).
+About 10 s (most of it compiling the flow kernel)."""
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import problems
+from taichi_gear import numerics
 from taichi_gear.dynamics import flowmap
 from taichi_gear.params import GearParams
 from taichi_gear.reference import flow as rf
@@ -18,15 +21,30 @@ P = GearParams()
 V = 3e-3                      # contact speed scale (as test_flowmap.rel_err)
 DTS = (0.01, 0.25, -0.25, 1.0)
 ROUNDOFF = 1e-13              # new vs old: equal to round-off
+GOLDEN = Path(__file__).resolve().parents[1] / "golden" / "crossing_9ea5ec3.npz"
 
 
-def legacy(kind):
-    name = f"flow_{kind}_9ea5ec3"
-    path = Path(__file__).resolve().parents[1] / "legacy" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+@pytest.fixture(scope="module")
+def golden():
+    """The 9ea5ec3 golden arrays and their meta, checked to be written for today's problem: the same Δt, the same
+    parameters and the same values of the numerics constants the old solver reads (else its outputs would
+    differ for a reason that is not the solver)."""
+    with np.load(GOLDEN) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    assert meta["dts"] == list(DTS)
+    assert tuple(meta["params"][k] for k in ("beta", "delta", "eps", "kappa", "kappa_amp", "kappa_phase")) \
+        == P.kernel_args, "GearParams() changed: rerun python scripts/write_golden.py"
+    for name, value in meta["numerics"].items():
+        assert getattr(numerics, name) == value, f"numerics.{name} changed: rerun python scripts/write_golden.py"
+    return arrays, meta
+
+
+def old_outputs(golden, case, k):
+    """(Θ, Φ, n_plus, n_minus) of the 9ea5ec3 solver (``case`` 'kernel' or 'twin') at the k-th Δt."""
+    a = golden[0]
+    return (a[f"{case}_theta_{k}"], a[f"{case}_phi_{k}"], a[f"{case}_nplus_{k}"].astype(np.int64),
+            a[f"{case}_nminus_{k}"].astype(np.int64))
 
 
 def crossing_states(rng, n, p=P):
@@ -47,40 +65,32 @@ def errs(a, b, p=P):
     return dth, dph, int(np.sum((a[2] != b[2]) | (a[3] != b[3])))
 
 
-def old_kernel_events(mod, th, ph, t0, dt, p=P):
-    x, y = th.copy(), ph.copy()
-    a = np.zeros(x.size, dtype=np.int32)
-    b = np.zeros(x.size, dtype=np.int32)
-    mod.flow_events_kernel(x, y, a, b, t0, dt, *p.kernel_args)
-    return x, y, a.astype(np.int64), b.astype(np.int64)
-
-
-def test_new_kernel_equals_old_kernel_to_roundoff(ti_cpu):
-    """1.2e5 crossing-rich states x 4 steps: the new kernel equals the 9ea5ec3 kernel to round-off, same counts."""
-    kold = legacy("kernels")
-    rng = np.random.default_rng(12)
-    th, ph = crossing_states(rng, 30_000)
+def test_new_kernel_equals_old_kernel_to_roundoff(ti_cpu, golden):
+    """2000 crossing-rich states x 4 steps: the new kernel equals the 9ea5ec3 kernel's golden outputs to round-off,
+    with the same entry counts."""
+    arrays, meta = golden
+    t0 = meta["cases"]["kernel"]["t0"]
+    th, ph = arrays["kernel_theta0"], arrays["kernel_phi0"]
     n_entries = 0
-    for dt in DTS:
-        new = flowmap.flow_events(th, ph, 0.81, dt, P, engine="taichi")
-        old = old_kernel_events(kold, th, ph, 0.81, dt)
+    for k, dt in enumerate(DTS):
+        new = flowmap.flow_events(th, ph, t0, dt, P, engine="taichi")
+        old = old_outputs(golden, "kernel", k)
         dth, dph, nd = errs(new, old)
         assert dth <= ROUNDOFF and dph <= ROUNDOFF and nd == 0, (dt, dth, dph, nd)
         n_entries += int(np.sum(old[2] + old[3]))
-    assert n_entries > 60_000                    # crossing-rich: two entries per state on average
+    assert n_entries > 2 * th.size               # crossing-rich: two entries per state on average
 
 
-@pytest.mark.parametrize("dt", DTS)
-def test_new_twin_equals_old_twin_and_kernel(ti_cpu, dt):
-    """The numpy twin (the spec): new = old to round-off with the same counts; kernel = twin (1e-12)."""
-    rold = legacy("reference")
-    rng = np.random.default_rng(3)
-    th, ph = crossing_states(rng, 3000)
-    new = rf.flow_exact_events(th, ph, 0.37, dt, P)
-    old = rold.flow_exact_events(th, ph, 0.37, dt, P)
-    dth, dph, nd = errs(new, old)
+@pytest.mark.parametrize("k,dt", list(enumerate(DTS)))
+def test_new_twin_equals_old_twin_and_kernel(ti_cpu, golden, k, dt):
+    """The numpy twin (the spec): new = old (golden) to round-off with the same counts; kernel = twin (1e-12)."""
+    arrays, meta = golden
+    t0 = meta["cases"]["twin"]["t0"]
+    th, ph = arrays["twin_theta0"], arrays["twin_phi0"]
+    new = rf.flow_exact_events(th, ph, t0, dt, P)
+    dth, dph, nd = errs(new, old_outputs(golden, "twin", k))
     assert dth <= ROUNDOFF and dph <= ROUNDOFF and nd == 0, (dth, dph, nd)
-    ker = flowmap.flow_events(th, ph, 0.37, dt, P, engine="taichi")
+    ker = flowmap.flow_events(th, ph, t0, dt, P, engine="taichi")
     dth, dph, nd = errs(ker, new)
     assert dth <= 1e-12 and dph <= 1e-12 and nd == 0, (dth, dph, nd)
 

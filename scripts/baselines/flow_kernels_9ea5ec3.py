@@ -1,5 +1,6 @@
 # FROZEN COPY of taichi_gear/kernels/flow.py at commit 9ea5ec3 (before the fast crossing search, issue 12):
-# the 'old' solver that scripts/bench_crossing.py and tests/dynamics/test_crossing_fast.py compare against.
+# the 'old' solver: scripts/bench_crossing.py times it as its baseline, scripts/write_golden.py computes the
+# golden arrays of tests/golden/ from it. No test module imports it (the bench's smoke test runs it via the bench).
 # Not part of the package; do not edit.
 """Taichi flow maps of the deterministic gear equation: ``@ti.func`` twins of ``reference.flow``.
 
