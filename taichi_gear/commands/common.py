@@ -210,6 +210,17 @@ def parse_sets(items) -> dict:
     return out
 
 
-def apply_sets(base: GearParams, items) -> GearParams:
-    """``base`` with the ``NAME=VALUE`` overrides applied and validated."""
+def apply_sets(base: GearParams, items, physical=None) -> GearParams:
+    """``base`` with the ``NAME=VALUE`` overrides applied and validated; ``physical`` (a ``--physical`` TOML file,
+    ``taichi_gear.physical.read_toml``) first replaces β, δ, ε, κ, λ by those of the gear it describes."""
+    if physical is not None:
+        from taichi_gear.physical import read_toml, to_params
+        base = to_params(read_toml(physical), base)
     return base.replace(**parse_sets(items)) if items else base
+
+
+def add_physical_argument(parser) -> None:
+    """The ``--physical FILE.toml`` option of the commands that take parameters (before ``--set``)."""
+    parser.add_argument("--physical", default=None, metavar="FILE.toml",
+                        help="a gear in SI units (docs/examples/gear.toml, docs/physical_units.md): sets beta, "
+                             "delta, eps, kappa, lam; --set overrides on top")
