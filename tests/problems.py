@@ -244,3 +244,23 @@ def contact_grid(pg, shape, sigmas=8.0):
     hi = (pg.mean[:, 0] + sigmas * np.sqrt(pg.cov[:, 0, 0])).max()
     pm = (np.abs(pg.mean[:, 1]) + sigmas * np.sqrt(pg.cov[:, 1, 1])).max()
     return Grid(theta_min=lo, theta_max=hi, n_theta=shape[0], phi_min=-pm, phi_max=pm, n_phi=shape[1])
+
+
+# ---------------------------------------------------------------------------------------------
+# ε = 0: the exact region masses of the Boltzmann stationary PDF, in closed form
+# ---------------------------------------------------------------------------------------------
+def stationary_masses_eps0(p) -> dict:
+    """P(Θ < −β), P(|Θ| <= β), P(Θ > β) of the exact ε = 0 stationary PDF p ∝ exp(−a(Φ²/2 + V(Θ))), a = 2δ/λ²,
+    V = κB(Θ)² − cΘ, c = 4πδ (B of eq. (3)): the Θ-marginal exp(−aV) integrated region by region in closed form
+    (error functions in contact, exponentials in the free play), every weight scaled by exp(−acβ) against overflow.
+    Independent of ``model.exact_stationary_pdf`` and of any grid. Returns {'lower', 'free', 'upper'}."""
+    from scipy.special import erfc
+    a, c, k, b = 2.0 * p.delta / p.lam**2, 4.0 * math.pi * p.delta, p.kappa, p.beta
+    s = 0.5 * math.sqrt(math.pi / (a * k))           # half the Gaussian integral of exp(−aκu²)
+    z = c / (2.0 * k) * math.sqrt(a * k)             # the contact equilibrium offset c/2κ in standard deviations
+    g = math.exp(a * c * c / (4.0 * k))
+    upper = g * s * erfc(-z)
+    free = -math.expm1(-2.0 * a * c * b) / (a * c)
+    lower = math.exp(-2.0 * a * c * b) * g * s * erfc(z)
+    tot = upper + free + lower
+    return dict(lower=float(lower / tot), free=float(free / tot), upper=float(upper / tot))

@@ -378,8 +378,9 @@ def test_timing_claims_have_one_source():
     for name in ("demo", "demo --quick"):
         c = timings.claim(name)
         assert c in readme, (name, c)
-        if timings.MEASURED[name]["cpu_s"] is not None and name == "demo":
-            assert timings.MEASURED[name]["cpu_s"] <= timings.DEMO_CPU_BUDGET_S
+    # the README quotes the demo's measured CPU time: it is measured, and within the demo's budget
+    cpu = timings.MEASURED["demo"]["cpu_s"]
+    assert cpu is not None and cpu <= timings.DEMO_CPU_BUDGET_S, cpu
     assert f"{demo.DEMO_PERIODS} periods of path integration" in readme
     assert demo.DEMO_GRID == "auto"
     assert f"Δt = {demo.DEMO_DT}, on the box and cells that" in readme

@@ -100,7 +100,7 @@ def test_max_nodes_caps_the_automatic_grid(tmp_path, capsys, ti_cpu, stationary)
     argv = ["pi", "--preset", "fast-relax", "--max-nodes", "2000", "--quiet", "--accept-unreliable",
             "--error-estimate", "off", "--out", str(out)]
     argv += ["--stationary"] if stationary else ["--periods", "1", "--dt", "0.25"]
-    assert main(argv) in (0, 3)
+    assert main(argv) == 0                      # --accept-unreliable: exit 0 whatever the status (trust.exit_code)
     _, m = load_result(out)
     g = m["grid"]
     assert g["n_theta"] * g["n_phi"] <= 2000

@@ -1,6 +1,6 @@
 """Smoke test of scripts/bench_mc.py (--quick): it runs, prints the ratios (table/numpy, table/direct,
 table/table-icdf) and the table and direct steppers agree on the final states of the same seed."""
-from problems import load_script
+from problems import load_script, stationary_masses_eps0
 
 
 def test_bench_mc_quick(ti_cpu, capsys):
@@ -25,5 +25,11 @@ def test_mc_stationary_check_agrees_on_the_exact_case(ti_cpu, tmp_path, capsys):
                    "--paths", "1000"])
     rec = json.loads((tmp_path / "check.json").read_text())
     assert rc == 0 and rec["agree"] and rec["mc_status"] == "ok" and len(rec["mc"]["per_start"]) == 2
-    assert abs(rec["pi_p_upper"] - rec["mc"]["p_upper"]) <= rec["tolerance"]
+    # each against the exact ε = 0 value (closed form of the Boltzmann PDF, 0.7609), not only against each other:
+    # PI within its own error estimate, MC within 4.5 standard errors plus half the spread of its two starts
+    from taichi_gear.params import GearParams
+    exact = stationary_masses_eps0(GearParams(**rec["params"]))["upper"]
+    assert abs(rec["pi_p_upper"] - exact) <= rec["pi_pm"], (rec["pi_p_upper"], rec["pi_pm"], exact)
+    mc = rec["mc"]
+    assert abs(mc["p_upper"] - exact) <= 4.5 * mc["p_upper_se"] + 0.5 * mc["spread"], (mc["p_upper"], exact)
     assert "agree" in capsys.readouterr().out.splitlines()[-1] and "mc_stationary_check.py" in rec["command"]

@@ -56,9 +56,10 @@ def test_direct_fixed_point_is_that_of_long_stepping(small_op):
     # the slow eigenvectors it returns beside the dominant one are eigenvectors of the kernels' P
     r3 = solve_direct(op, agg.boltzmann_start(g, op.params), k=3)
     assert len(r3["vectors"]) >= 2 and abs(r3["eigenvalues"][0] - r3["mu"]) < 1e-9
-    for v, mu in zip(r3["vectors"], r3["eigenvalues"][1:]):
-        if abs(mu.imag) < 1e-12:
-            assert np.abs(op.period(v) - mu.real * v).sum() < 1e-8 * np.abs(v).sum()
+    real = [(v, mu.real) for v, mu in zip(r3["vectors"], r3["eigenvalues"][1:]) if abs(mu.imag) < 1e-12]
+    assert real, r3["eigenvalues"]        # at least one real slow pair, so the check below is made (here both are)
+    for v, mu in real:
+        assert np.abs(op.period(v) - mu * v).sum() < 1e-8 * np.abs(v).sum()
 
 
 def test_twolevel_default_is_within_its_reported_bound_of_the_direct_one(small_op):

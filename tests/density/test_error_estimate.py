@@ -3,6 +3,8 @@
 import pytest
 from problems import load_script
 
+from taichi_gear.trust import DEFAULT_TOL
+
 
 def _study():
     return load_script("param_study_eps0")
@@ -13,9 +15,12 @@ def test_param_study_quick_smoke(ti_cpu, capsys, tmp_path):
     out = capsys.readouterr().out
     assert len(rows) == 1 and "| δ | λ |" in out and (tmp_path / "s.json").exists()
     r = rows[0]
-    assert r["status"] in ("ok", "warning", "unreliable") and r["estimate"] > 0
-    if r["status"] != "unreliable":
-        assert r["l1"] <= 0.02   # an answer not flagged unreliable is within the tolerance of the exact PDF
+    # the first quick point (δ = 3e-2, fast relaxation) on 6 cells per σ: its true L1 error against the exact ε = 0
+    # PDF (measured 0.0033) is within half the tolerance, so the estimate must not call it unreliable, and the
+    # estimate is no gross under-estimate of that true error (the slow test's rule; measured 0.0085)
+    assert r["l1"] <= DEFAULT_TOL / 2, r["l1"]
+    assert r["status"] != "unreliable", r["message"]
+    assert r["estimate"] >= 0.5 * r["l1"], (r["estimate"], r["l1"])
 
 
 # ε = 0 cases that relax fast (δ >= 3e-3) on deliberately coarse grids (5-8 cells per σ) so that the errors are

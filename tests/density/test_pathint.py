@@ -431,8 +431,16 @@ def test_run_pi_period_mean_and_bookkeeping(ti_cpu):
     assert np.allclose(a["marg_theta"], states[-1].sum(axis=1) * RUN_GRID.dphi)
     assert np.allclose(a["marg_phi"].sum() * RUN_GRID.dphi, RUN_GRID.mass(states[-1]))
     assert np.all(a["renorm_factor"] == 1.0) and np.all(a["clip_added"] == 0.0)
-    # mass that leaves: the PDF is pushed against the Θ edges (contact); it is counted, not hidden
-    assert r.meta["bookkeeping"]["mass_lost_total"] >= 0
+    # mass that leaves: the PDF is pushed against the Θ edges (contact); it is counted, not hidden: the total is
+    # what the numpy twin counts step by step (forward images off the box + noise over the Φ edges), and not nil
+    g = noise_weights(RUN_P.lam**2 * 0.25, RUN_GRID.dphi).weights
+    lost = 0.0
+    for n, x in enumerate([RUN_INIT.pdf(RUN_GRID)] + states[:-1]):
+        st_ref = rpi.pi_step(x, RUN_GRID, RUN_P, (n % 4) * 0.25, 0.25, g, op.interp, op.flow)[1]
+        lost += st_ref["out_transport"] + st_ref["out_noise"]
+    assert lost > 1e-4                                       # measured 1.7e-3
+    # 8 steps, each within the tolerance of test_step_matches_numpy_twin
+    assert abs(r.meta["bookkeeping"]["mass_lost_total"] - lost) < 8 * 1e-12
 
 
 def test_mass_leaving_is_counted(ti_cpu):

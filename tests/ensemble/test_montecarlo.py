@@ -342,7 +342,18 @@ def test_cli_mc(ti_cpu, tmp_path, capsys):
     assert rc == 0, text.err
     arrays, meta = load_result(d)
     assert "mc: gear: mesh force mean" in text.out and meta["gear"]["window"] == [0.0, 1.0]
-    assert meta["gear"]["separations_per_period"] is not None and meta["gear"]["counts_window"] == [0.0, 1.0]
+    assert meta["gear"]["counts_window"] == [0.0, 1.0]
+    # the table stepper's counters (1 period): the rates in meta are the per-path counts of the arrays, and exits
+    # minus entries of a contact are [in it at t = 0] − [in it at the end], so with the end regions they give the
+    # fraction that started in contact: binomial around P(Θ0 > β), P(Θ0 < −β) of the default (Fig. 6) Gaussian
+    sep, imp, end = arrays["separations_sides_mean"], arrays["impacts_sides_mean"], arrays["region_mass"]
+    assert meta["gear"]["separations_per_period"] == pytest.approx(sep[0], rel=1e-12)
+    assert meta["gear"]["backside_impacts_per_period"] == pytest.approx(imp[1], rel=1e-12)
+    assert imp[0] > 0.1 and sep[0] > 0.1     # the counters are exercised (measured 0.91 entries, 0.75 exits per path)
+    p, ini, n = preset("table1"), parse_init(None, preset("table1")), 500
+    for started, q in ((sep[0] - imp[0] + end[2], stats.norm.sf((p.beta - ini.mt) / ini.st)),
+                       (sep[1] - imp[1] + end[0], stats.norm.cdf((-p.beta - ini.mt) / ini.st))):
+        assert abs(started - q) < Z_MAX * math.sqrt(q * (1 - q) / n) + 1e-12, (started, q)
     for k in ("theta", "phi", "pdf", "pdf_mean", "snapshots", "snapshot_times", "marg_theta", "marg_phi",
               "paths", "pdf_batches", "mass_outside"):
         assert k in arrays, k

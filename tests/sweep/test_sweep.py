@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from problems import stationary_masses_eps0
 
 from taichi_gear import cli, sweep
 from taichi_gear.sweep import jobs as sweep_jobs
-from taichi_gear.analysis.metrics import marginals
+from taichi_gear.analysis.metrics import PERMANENT_CONTACT, marginals
 from taichi_gear.grid import default_grid
 from taichi_gear.io import load_result
 from taichi_gear.model import exact_stationary_pdf
@@ -273,7 +274,13 @@ def test_exact_job_contract():
     assert pdf.sum() * (th[1] - th[0]) * (ph[1] - ph[0]) == pytest.approx(1.0, abs=1e-12)
     m = res["metrics"]
     assert m["mass_upper"] + m["mass_lower"] + m["mass_free"] == pytest.approx(1.0, abs=1e-12)
-    assert isinstance(m["regime"], str)
+    # against the closed-form masses of the exact PDF (0.581 upper; the 64x32 node sums are 1.4e-3 off it): the back
+    # side lies 4πδ·2β·2δ/λ² = 27 (in units of the noise temperature) uphill, never reached, and the upper contact
+    # holds less than PERMANENT_CONTACT: one-sided impacts on the drive side
+    exact = stationary_masses_eps0(p)
+    assert m["mass_upper"] == pytest.approx(exact["upper"], abs=3e-3) and m["mass_lower"] < 1e-9
+    assert exact["upper"] < PERMANENT_CONTACT and exact["lower"] < 1e-9
+    assert m["regime"] == "one-sided impacts (upper)"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sweep.check_exact(p, {"grid": [64, 32], "arch": "cpu"})
