@@ -22,7 +22,8 @@ import warnings
 from taichi_gear import backend
 from taichi_gear.analysis.metrics import l1_distance
 from taichi_gear.density.autogrid import COARSE_FACTOR, n_sigma_rule
-from taichi_gear.density.checked import METRIC_LABELS, prolong, run_stationary_checked
+from taichi_gear.commands.lines import METRIC_LABELS
+from taichi_gear.density.checked import prolong, run_stationary_checked
 from taichi_gear.grid import Grid
 from taichi_gear.params import preset
 

@@ -14,10 +14,9 @@ import importlib
 import re
 import sys
 
-from taichi_gear.commands.common import apply_sets
 from taichi_gear.params import GearParams, ParamError, preset
 from taichi_gear.backend import ARCHES
-from taichi_gear.commands.common import as_flags, join_negative_values, param_glossary
+from taichi_gear.commands.common import add_physical_argument, apply_sets, as_flags, join_negative_values, param_glossary
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -33,6 +32,7 @@ COMMANDS = {
     "sweep": "sweep",
     "paper": "paper",
     "plot": "plot",
+    "summary": "summary",
 }
 
 PRESET_HELP = ("table1 (Table 1, beta = 6e-4), low-damping (delta = 0.5e-4, Fig. 4), unforced (eps = 0), "
@@ -70,9 +70,11 @@ def add_common(p: argparse.ArgumentParser, params: bool = True):
                        help=f"parameter preset: {PRESET_HELP}; default table1")
         p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                        help="override a parameter (names and defaults below); repeatable")
+        add_physical_argument(p)
     else:
         p.add_argument("--preset", action=_NoParams, help=argparse.SUPPRESS)
         p.add_argument("--set", action=_NoParams, help=argparse.SUPPRESS)
+        p.add_argument("--physical", action=_NoParams, help=argparse.SUPPRESS)
     p.add_argument("--arch", default=None, choices=ARCHES,
                    help="Taichi arch (default: $TAICHI_GEAR_ARCH or cpu); auto = a GPU if one starts, else the "
                         "CPU (said in one line); gpu/cuda/vulkan that cannot start are an error")
@@ -125,7 +127,7 @@ def _run_claimed(args) -> int:
 
 
 def resolve_params(args) -> GearParams:
-    return apply_sets(preset(args.preset), args.set)
+    return apply_sets(preset(args.preset), args.set, getattr(args, "physical", None))
 
 
 def main(argv=None) -> int:

@@ -18,10 +18,11 @@ import time
 import numpy as np
 
 from taichi_gear.analysis.peaks import pdf_maxima
+from taichi_gear.trust import STATUSES
 
 __all__ = ["stationary_physics", "region_of"]
 
-_RANK = {"ok": 0, "warning": 1, "unreliable": 2}
+_RANK = {s: i for i, s in enumerate(STATUSES)}   # trust.STATUSES, least trusted last
 
 
 def region_of(theta: float, beta: float) -> str:

@@ -224,3 +224,14 @@ def add_physical_argument(parser) -> None:
     parser.add_argument("--physical", default=None, metavar="FILE.toml",
                         help="a gear in SI units (docs/examples/gear.toml, docs/physical_units.md): sets beta, "
                              "delta, eps, kappa, lam; --set overrides on top")
+
+
+def check_result_dir(text: str) -> Path:
+    """The directory ``result_dir`` of a command that reads a result: it must hold result.npz (ParamError naming
+    the subdirectories that do, e.g. a demo's pi/ and stationary/)."""
+    d = Path(text)
+    if not (d / "result.npz").exists():
+        hint = [s for s in ("pi", "stationary") if (d / s / "result.npz").exists()]
+        raise ParamError(f"result_dir {text!r} has no result.npz"
+                         + (f"; it holds {', '.join(str(d / s) for s in hint)}" if hint else ""))
+    return d

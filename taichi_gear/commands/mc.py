@@ -147,7 +147,7 @@ def run(args) -> int:
         extra = (f"; impacts/path {float(res.arrays['impacts_mean']):.3g}, crossing solver in "
                  f"{100 * t['fallback_fraction']:.2g}% of the steps")
     if res.meta.get("gear") and res.status != "unreliable":
-        from taichi_gear.density.checked import gear_line
+        from taichi_gear.commands.lines import gear_line
         print(f"mc: {gear_line(res.meta['gear'])}")
     overall = t["path_steps"] / t["wall_s"] if t["wall_s"] > 0 else float("nan")
     print(f"mc: wrote {args.out}/result.npz ({t['wall_s']:.1f} s on {res.meta['arch']}: {overall:.3g} path-steps/s "

@@ -93,6 +93,9 @@ def add_arguments(p):
                    help="--stationary: two-level cycles on energy shells (default; progress with residual and ETA), "
                         "restarted Arnoldi on the period operator, or direct (one sparse LU of the block-cyclic "
                         f"system: exact, for small grids only, K x cells <= {DIRECT_MAX_UNKNOWNS})")
+    p.add_argument("--mixing", action="store_true",
+                   help="--stationary: also |mu2| of the period map and the mixing time -1/ln|mu2| in periods (the "
+                        "time scale of switching between coexisting orbits; about the cost of the solve again)")
     p.add_argument("--accept-unreliable", action="store_true", help="exit 0 even when the result is unreliable")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 
@@ -162,6 +165,8 @@ def run(args) -> int:
         if given:
             raise ParamError(f"{given[0]} does not apply to --stationary (it solves for the fixed point directly, "
                              f"with no periods to step); allowed: leave it out")
+    elif args.mixing:
+        raise ParamError("--mixing is a property of the stationary period map; allowed: with --stationary")
     dt = args.dt if args.dt is not None else (None if args.stationary else DEFAULT_DT)
     if dt is not None:
         steps_per_period(dt)
@@ -222,7 +227,7 @@ def run(args) -> int:
         print(f"pi: error estimate: L1 {e['l1']:.3g} between the final PDF and the run on {cg['n_theta']}x{cg['n_phi']} "
               f"(tol {args.tol:g})")
     if m.get("gear") and v.status != "unreliable":
-        from taichi_gear.density.checked import gear_line
+        from taichi_gear.commands.lines import gear_line
         print(f"pi: {gear_line(m['gear'])}")
     print(f"pi: {negative_line(res.arrays['pdf'], (g['theta_max'] - g['theta_min']) / g['n_theta'] * (g['phi_max'] - g['phi_min']) / g['n_phi'], bk)}")
     cache = (f"plus {t.get('cache_build_s', 0.0):.1f} s building the periodic cache" if m["cache_used"]
@@ -250,7 +255,7 @@ def report_stationary(r, say, caught, out_dir, say_last=None) -> None:
     """The lines of a ``run_stationary_checked`` result through ``say``: what was chosen, the metrics with their
     error estimates, the negative values, each warning once, where it was written; the status line LAST (through
     ``say_last``, default ``say``)."""
-    from taichi_gear.density.checked import summary_lines
+    from taichi_gear.commands.lines import summary_lines
     m = r.meta
     lines = summary_lines(m)
     for line in lines[:-1]:
@@ -274,7 +279,7 @@ def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
                                    out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto",
                                    resume=args.resume,
                                    progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)),
-                                   **_node_cap(args))
+                                   mixing=args.mixing, **_node_cap(args))
     report_stationary(r, lambda s: print(f"stationary: {s}"), caught, args.out, say_last=print)
     return exit_code(r.status, args.accept_unreliable)
 

@@ -35,13 +35,9 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from taichi_gear.commands.common import check_out_file
+    from taichi_gear.commands.common import check_out_file, check_result_dir
     from taichi_gear.viz.result import default_name, result_figure
-    d = Path(args.result_dir)
-    if not (d / "result.npz").exists():
-        hint = [s for s in ("pi", "stationary") if (d / s / "result.npz").exists()]
-        raise ParamError(f"result_dir {args.result_dir!r} has no result.npz"
-                         + (f"; it holds {', '.join(str(d / s) for s in hint)}" if hint else ""))
+    d = check_result_dir(args.result_dir)
     if args.cmap:
         import matplotlib
         if args.cmap not in matplotlib.colormaps:

@@ -49,6 +49,9 @@ def add_job_arguments(p):
     g.add_argument("--no-estimate", action="store_const", const=False, default=None, dest=JOB_OPTION_PREFIX + "estimate",
                    help="'stationary': skip the coarse second solve of each point (about half the time; the points "
                         "are then at best 'warning': no error estimate)")
+    g.add_argument("--mixing", action="store_const", const=True, default=None, dest=JOB_OPTION_PREFIX + "mixing",
+                   help="'stationary': also |mu2| of each point's period map and the mixing time -1/ln|mu2| in periods "
+                        "(map metric mixing_periods; about the cost of the solve again)")
     return g
 
 

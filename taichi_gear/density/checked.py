@@ -9,7 +9,11 @@ by cubic B-splines). The status comes from ``trust.assess``.
 
 ``run_pi_checked`` (``taichi-gear pi``): time stepping on the box that ``autogrid.transient_choice`` finds for the
 initial PDF and the horizon, with the same status rules (mass that left the grid, negative mass, r) and, when
-affordable, the same coarse-resolution error estimate of the final PDF.
+affordable, the same coarse-resolution error estimate of the final PDF. The negative mass that counts is the final
+PDF's: a narrow start can dip below zero at an early step (Table 1 from gauss:0,0,2e-4,1e-3: 0.018 at some step,
+7e-7 at the end, true L1 error 0.014 against twice the cells), and the estimate measures what that step left; the
+worst step's negative mass is then a warning, and it counts in full only when no estimate was made. Calibrated
+against a true error at 12 cases by ``scripts/calibrate_transient.py`` (README: time-stepping calibration).
 """
 from __future__ import annotations
 
@@ -28,10 +32,10 @@ from taichi_gear.grid import Grid
 from taichi_gear.io import RunResult
 from taichi_gear.runs import GEAR_PHASES   # gear metrics: phases per period
 
-__all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors", "summary_lines", "gear_line",
+__all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors",
            "reaches_edges", "box_term", "BOX_LEAK_TARGET",
            "half_noise_correction", "coarse_dt",
-           "ESTIMATE_BUDGET_NODE_STEPS", "METRIC_LABELS"]
+           "ESTIMATE_BUDGET_NODE_STEPS"]
 
 SPLITTING_FACTOR = 1.0    # bound δΔt·this on the L1 error the transport/noise splitting leaves (measured <= 0.92 δΔt
 #                          at δ = 8.6e-3..3e-2 after the half-noise correction; invisible to the coarse solve)
@@ -62,9 +66,6 @@ EDGE_SIGMAS = 0.6875     # ... or, for a pilot finer than the default, within th
 #                          missed the resonant layer at Θ_lo, the box cut it and P(Θ > β) at phase 0 was 0.594
 #                          against the Monte Carlo 0.583; this band grew the box and gave 0.584
 ESTIMATE_BUDGET_NODE_STEPS = 1e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
-METRIC_LABELS = (("mass_upper", "P(theta > beta)"), ("mass_lower", "P(theta < -beta)"), ("mass_free", "free play"),
-                 ("impacts_upper", "impacts per period upper"), ("impacts_lower", "lower"),
-                 ("force_mean", "contact force mean"), ("force_std", "std"))
 
 
 def _l1(pa, pb, grid):
@@ -192,6 +193,17 @@ def _gear(params, grid, a, dt, interp, flow, arch, cache):
     return g
 
 
+def _physics(params, grid, a, dt, interp, flow, arch, cache, mixing: bool) -> dict:
+    """``analysis.physics.stationary_physics`` of a stationary solve: the maxima of the PDF at every phase and, with
+    ``mixing``, |μ₂| of the period map deflated with the solve's own (uncorrected) fixed point."""
+    from taichi_gear.analysis.physics import stationary_physics
+    op = None
+    if mixing:
+        from taichi_gear.density.pathint import PIOperator
+        op = PIOperator(params, grid, dt, interp, flow, cache=cache, arch=arch)
+    return stationary_physics(params, grid, a["phases"], op, p_fixed=a.get("pdf_fixed"))
+
+
 def coarse_dt(dt: float) -> float:
     """Step of the error-estimate solve: the same Δt. (Twice the step was tried: at δ = 3.5e-3, κ = 229 the
     coarse solve at 2Δt differed by L1 0.11 from a fine solve whose true error was 0.004. The step's own error
@@ -225,6 +237,7 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
                            extra=extra)
     r.meta["deflated"] = extra is not None
     r.meta["warnings"] = [str(w.message) for w in caught]
+    r.arrays["pdf_fixed"] = r.arrays["pdf"].copy()    # the operator's own eigenvector, before the correction
     return _corrected(r, params, grid, dt)
 
 
@@ -253,6 +266,7 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
         coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
                         checkpoint=checkpoint, resume=resume, slow_from=(fine, grid) if cdt == dt else None)
     ca, cm = coarse.arrays, coarse.meta
+    coarse_gear = _gear(params, cg, ca, cdt, interp, flow, arch, cache)
     from taichi_gear.analysis.metrics import landscape_metrics
     stride = int(round(cdt / dt))
     fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
@@ -274,7 +288,7 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
                l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
                metrics=merr, coarse_grid=cg.to_dict(),
                coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
-               factor=autogrid.COARSE_FACTOR, coarse_dt=cdt, coarse_reused=coarse is (reuse or (None,))[0],
+               coarse_gear=coarse_gear, factor=autogrid.COARSE_FACTOR, coarse_dt=cdt, coarse_reused=coarse is (reuse or (None,))[0],
                stage=None if coarse is (reuse or (None,))[0] else _stage("error estimate", cg, coarse),
                rule="second solve on the same box and dt with COARSE_FACTOR x the cells per axis; "
                     "error = |fine - coarse| per metric and L1 of the period-mean PDFs, plus the splitting bound "
@@ -449,7 +463,8 @@ def _forced_box(params, choice, *, first_dt_rule, dt_given, **context):
 def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
                            flow="exact", init=None, arnoldi_tol=None, tol=trust.DEFAULT_TOL, estimate=True,
                            n_sigma=None, max_nodes=autogrid.MAX_NODES_STATIONARY, out_dir=None,
-                           arch=None, cache="auto", progress=None, method=None, resume=False) -> RunResult:
+                           arch=None, cache="auto", progress=None, method=None, resume=False,
+                           mixing=False) -> RunResult:
     """Stationary periodic PDF with the grid chosen from the physics, an error estimate and an earned status.
 
     Parameters
@@ -463,6 +478,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     tol : tolerance on the L1 error estimate (status 'unreliable' above it, 'warning' above tol/2)
     estimate : make the coarse second solve (False: the status says 'no error estimate')
     progress : callable(str) or None, told what is being solved
+    mixing : also the second eigenvalue |μ₂| of the period map and the mixing time −1/ln|μ₂| in periods
+        (``analysis.physics``, ``density.mixing``: a short deflated Arnoldi, about the cost of the fine solve);
+        the maxima of the PDF and their masses are always in meta['physics']
     out_dir, resume : with ``out_dir``, each solve (pilot, fine, error-estimate) saves its solver state in
         ``out_dir/CHECKPOINT_DIR`` while it runs; ``resume=True`` continues from there (a finished solve is not
         repeated; the result has the same bits as an uninterrupted run). The states are removed when the result
@@ -496,11 +514,16 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             return None
         written.append(ck_dir / f"{stage}_{method}.npz")
         return written[-1]
-    choice = autogrid.stationary_choice(params, n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range,
-                                        phi_range=phi_range, shape=shape)
-    dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
     from taichi_gear.density.direct import check_size, fits as direct_fits
-    if method == "direct":       # refused before any kernel runs when the chosen grid is too large for one LU
+    choose = dict(n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range, phi_range=phi_range,
+                  shape=shape)
+    if method == "direct" and params.forced:
+        # refused before any kernel runs (the forced box searches orbits): the unforced box's grid is as fine
+        c0 = autogrid.stationary_choice(params.replace(eps=0.0), **choose)
+        check_size(c0.grid.n_theta * c0.grid.n_phi, steps_per_period(c0.dt))
+    choice = autogrid.stationary_choice(params, **choose)
+    dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
+    if method == "direct":       # refused when the chosen grid is too large for one LU
         check_size(choice.grid.n_theta * choice.grid.n_phi, steps_per_period(dt))
     pilot = None
     stages = []      # every solve: what it cost (meta["stages"])
@@ -552,6 +575,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         deflate = (fine, grid)
         grid = nxt
     m["gear"] = _gear(params, grid, a, dt, interp, flow, arch, cache)
+    if est is not None:     # |fine − coarse| of every gear metric: the ± of the engineering summary
+        est["gear"] = metric_errors(m["gear"], est.pop("coarse_gear"))
+    m["physics"] = _physics(params, grid, a, dt, interp, flow, arch, cache, mixing)
     m["stages"] = stages
     if refined:
         st, sp = autogrid.stationary_sigmas(params)
@@ -598,7 +624,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     m["timings"]["wall_total_s"] = time.perf_counter() - t0
     if resume:
         m["resumed"] = True
-    a.pop("slow_mode", None)                # a solver aid, not a result
+    a.pop("slow_mode", None)                # solver aids, not results
+    a.pop("pdf_fixed", None)
     if out_dir is not None:
         from taichi_gear.io import save_result
         save_result(out_dir, a, m)
@@ -625,68 +652,19 @@ def _edge_mass(pdf, cells=2):
     return float((tot - inner) / tot) if tot > 0 else 1.0
 
 
-def gear_line(gm: dict) -> str:
-    """'gear: mesh force mean ... per period' of a ``meta["gear"]`` (stationary, time stepping or Monte Carlo;
-    the window when the result gives one, 'not counted' for rates a run did not measure)."""
-    def rate(k):
-        v = gm.get(k)
-        return "not counted" if v is None else f"{v:.3g}"
-    sep = gm.get("separations_std_error")
-    win = gm.get("window")
-    return (f"gear: mesh force mean {gm['force_mean']:.4g} (static {gm['force_static']:.4g}), 99.9 % quantile "
-            f"{gm['force_q999']:.4g} (dynamic factor {gm['dynamic_factor']:.3g}); transmission error rms "
-            f"{gm['dte_rms']:.3g}; "
-            + ("separations and back-side impacts not counted" if gm.get("separations_per_period") is None else
-               f"separations {rate('separations_per_period')}" + (f" +- {sep:.2g}" if sep is not None else "")
-               + f" and back-side impacts {rate('backside_impacts_per_period')} per period")
-            + (f" (t in [{win[0]:g}, {win[1]:g}]" + (f", counts over [{gm['counts_window'][0]:g}, "
-                                                     f"{gm['counts_window'][1]:g}]" if gm.get("counts_window") else "")
-               + ")" if win else ""))
-
-
-def summary_lines(meta: dict) -> list:
-    """Lines printed by ``pi --stationary``: what was chosen, the metrics with their error estimates, the status
-    LAST (the final line starts with the status)."""
-    from taichi_gear.density.stationary import phase0_text
-    st = meta["status"]
-    mt = meta["metrics"]
-    est = meta.get("error_estimate") or {}
-    err = est.get("metrics", {})
-    ch = meta.get("choice", {})
-    g = meta["grid"]
-    lines = [f"chosen: grid {g['n_theta']}x{g['n_phi']} on theta [{g['theta_min']:.4g}, {g['theta_max']:.4g}], "
-             f"phi [{g['phi_min']:.4g}, {g['phi_max']:.4g}], dt {meta['dt']:g}"
-             + (f" ({ch.get('reason')})" if ch.get("reason") else ""),
-             f"solver: {meta.get('solver_status', '?')}, residual |Pp - p|/|p| = {meta['residual']:.2e} after "
-             f"{meta['periods_applied']:.0f} periods of the operator"
-             + (" and one sparse LU" if str(meta.get("method", "")).startswith("direct") else "")
-             + f" ({meta['timings'].get('wall_total_s', meta['timings']['wall_s']):.1f} s); "
-             f"slowest transient 1/e in {meta['relaxation_periods']:.0f} periods",
-             "period means: " + "; ".join(f"{lab} = {trust.format_value(k, mt.get(k), st, err.get(k))}"
-                                          for k, lab in METRIC_LABELS[:3])
-             + phase0_text(meta),
-             "; ".join(f"{lab} = {trust.format_value(k, mt.get(k), st, err.get(k), '.3f')}"
-                       for k, lab in METRIC_LABELS[3:5]) + (f"; {mt['regime']}" if st != "unreliable" else ""),
-             f"numerical diffusion r = {meta['diagnostics'].get('r', float('nan')):.3g}; negative mass "
-             f"{meta.get('negative_fraction', float('nan')):.2g}"]
-    gm = meta.get("gear")
-    if gm and st != "unreliable":
-        lines.append(gear_line(gm))
-    if est:
-        cg = est["coarse_grid"]
-        lines.append(f"error estimate: L1 {est['l1']:.3g} between this PDF and the solve on {cg['n_theta']}x{cg['n_phi']}, "
-                     f"dt {est.get('coarse_dt', meta['dt']):.4g}, with the bounds"
-                     + (f" and the box term {est['box']:.2g} (leak {est['leak_per_period']:.2g} per period x slowest "
-                        f"transient)" if est.get("box") is not None else "") + f" (tol {meta['tol']:g})")
-    av = meta.get("averaging")
-    if av:
-        lines.append(f"fast model (stochastic averaging in energy, forcing averaged out): P(theta > beta) = "
-                     f"{av['mass_upper']:.4f}, {av['error_upper']:.4f} from this PDF's; L1 distance {av['l1']:.3g}")
-    lines.append(f"{st}: {meta['message']}")
-    return lines
-
-
 # ---- time stepping -----------------------------------------------------------------------------
+def transient_negative(neg_end: float, neg_run: float, *, estimated: bool) -> tuple:
+    """(negative mass that ``trust.assess`` judges, warnings) of a time-stepped run: the final PDF's when the error
+    estimate measured what the worst step left in it (the worst step's is then a warning above NEG_WARN), the
+    worst step's when no estimate was made."""
+    if not estimated:
+        return max(neg_end, neg_run), []
+    if neg_run > trust.NEG_WARN:
+        return neg_end, [f"negative mass up to {neg_run:.2g} during the run (final PDF {neg_end:.2g}): an early step "
+                         f"under-resolved the PDF, and the error estimate measures what that left in the final PDF"]
+    return neg_end, []
+
+
 def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_range=None, init=None, tol=trust.DEFAULT_TOL,
                    estimate="auto", n_sigma=None, max_nodes=autogrid.MAX_NODES_TRANSIENT, scheme=None, save=None,
                    checkpoint=None, renormalise=False, progress=True, arch=None, **options):
@@ -734,11 +712,16 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
     r_start = m["diagnostics"].get("start", {}).get("r")
     if isinstance(r_start, float) and math.isfinite(r_start) and abs(r_start) > trust.R_WARN:
         extra_wa.append(f"numerical diffusion of the initial PDF r = {r_start:.3g}")
-    v = trust.assess(lam=params.lam, mass_left=bk["mass_lost_total"] / m0, neg_mass=bk["max_neg_mass"] / m0,
+    from taichi_gear.density.stationary import negative_fraction
+    neg_end = negative_fraction(res.arrays["pdf"])
+    neg, why = transient_negative(neg_end, bk["max_neg_mass"] / m0, estimated=est is not None)
+    extra_wa += why
+    v = trust.assess(lam=params.lam, mass_left=bk["mass_lost_total"] / m0, neg_mass=neg,
                      r=r_end, error_estimate=None if est is None else est["l1"], tol=tol,
                      metrics=None if est is None else est["fine_metrics"], estimate_expected=True,
                      extra_warnings=extra_wa)
     m.update(choice=dict(grid=grid.to_dict(), dt=1.0 / K, **choice.why), error_estimate=est, tol=tol,
+             negative_fraction=neg_end,
              run_status=res.status, run_message=res.message, **v.to_dict())
     if save.out_dir is not None:
         save_result(save.out_dir, res.arrays, m)

@@ -93,7 +93,7 @@ STATIONARY_TOL = None            # solver tolerance: None is pi --stationary's (
                                  # the residual target of 'twolevel', ARPACK's for 'arnoldi'), so that a point of a
                                  # sweep is the single-point solve
 _STATIONARY_OPTIONS = ("grid", "theta_range", "phi_range", "dt", "interp", "flow", "tol", "keep_phases", "box",
-                       "estimate", "method", "max_nodes")
+                       "estimate", "method", "max_nodes", "mixing")
 STATIONARY_BOXES = ("auto", "orbits")
 from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS as STATIONARY_METHODS  # noqa: E402
 
@@ -175,7 +175,8 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         'rk4'); ``tol`` (solver tolerance, default that of ``pi --stationary``); ``estimate`` (default true: a second solve
         at ``autogrid.COARSE_FACTOR`` times the cells gives the error estimate; false: the status is at best
         'warning'); ``method`` ('twolevel' default, 'arnoldi'); ``keep_phases`` (bool: also return the PDF at every
-        phase); ``arch``.
+        phase); ``mixing`` (bool: also |μ₂| of the period map and the mixing time, about the cost of the solve);
+        ``arch``.
 
     Returns
     -------
@@ -187,7 +188,8 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         box_term (``checked.box_term``), applications (of the period operator, the final solve), wall_s (the whole
         point), nodes (of its final grid), refined (1 when the estimate asked for a finer grid),
         residual (‖P p − p‖₁/‖p‖₁), mass_defect (|μ| − 1 per period), periods_applied, diffusion_r
-        (numerical-diffusion diagnostic r at phase 0), negative_mass, edge_mass (mass of the positive part in the
+        (numerical-diffusion diagnostic r at phase 0), n_maxima, n_maxima_max, secondary_mass and mixing_periods
+        (``_physics_metrics``), negative_mass, edge_mass (mass of the positive part in the
         outermost 2 cells of the box, a truncation check), error_estimate (L1, NaN when not made),
         averaging_upper, averaging_error, averaging_l1 (the stochastic-averaging fast model
         ``aggregation.averaging_model``: its P(Θ > β), that minus the PI's, its L1 distance to the PI PDF) and
@@ -213,7 +215,8 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         r = run_stationary_checked(params, shape=shape, theta_range=tuple(tr) if tr else None,
                                    phi_range=tuple(pr) if pr else None, dt=dt, interp=interp, flow=flow,
                                    arnoldi_tol=tol, estimate=estimate, method=method, arch=options.get("arch"),
-                                   max_nodes=options.get("max_nodes", MAX_NODES_STATIONARY))
+                                   max_nodes=options.get("max_nodes", MAX_NODES_STATIONARY),
+                                   mixing=bool(options.get("mixing", False)))
     a, m = r.arrays, r.meta
     est = m.get("error_estimate") or {}
     metrics = dict(m["metrics"])
@@ -231,6 +234,7 @@ def stationary_job(params: GearParams, options: dict) -> dict:
                    averaging_error=float(av.get("error_upper", float("nan"))),
                    averaging_l1=float(av.get("l1", float("nan"))))
     metrics.update({f"gear_{k}": float(v) for k, v in (m.get("gear") or {}).items() if k in GEAR_MAP_METRICS})
+    metrics.update(_physics_metrics(m.get("physics") or {}))
     arrays = dict(pdf_mean=a["pdf_mean"], marg_theta=a["marg_theta_mean"], marg_phi=a["marg_phi_mean"], pdf=a["pdf"])
     if options.get("keep_phases"):
         arrays["phases"] = a["phases"]
@@ -241,6 +245,18 @@ def stationary_job(params: GearParams, options: dict) -> dict:
     meta["warnings"] = sorted({str(w.message) for w in caught} | set(m.get("warnings", [])))
     meta["eigenvalues"] = [[float(np.real(z)), float(np.imag(z))] for z in np.asarray(a["eigenvalues"]).ravel()]
     return dict(arrays=arrays, coords=dict(theta=a["theta"], phi=a["phi"]), metrics=metrics, meta=meta)
+
+
+def _physics_metrics(ph: dict) -> dict:
+    """The map metrics of ``meta['physics']`` (``analysis.physics``): the number of maxima of the stationary PDF at
+    phase 0 and the most at any phase, the mass outside the largest peak's basin (0 for one peak: coexisting
+    attractors share the probability where it is not), and the mixing time when it was computed (NaN if not)."""
+    nan = float("nan")
+    masses = ph.get("maxima_masses") or []
+    mix = ph.get("mixing_periods")
+    return dict(n_maxima=float(ph.get("n_maxima", nan)), n_maxima_max=float(ph.get("n_maxima_max", nan)),
+                secondary_mass=float(1.0 - masses[0]) if masses else nan,
+                mixing_periods=float(mix) if mix is not None else nan)
 
 
 # name -> job function (module level, picklable)
@@ -258,7 +274,8 @@ _JOB_EXTRA_METRICS = {"exact": tuple(f"gear_{k}" for k in GEAR_MAP_METRICS), "st
                                                   "diffusion_r", "negative_mass", "edge_mass",
                                                   "error_estimate", "box_term", "applications", "wall_s", "nodes",
                                                   "refined", "averaging_upper", "averaging_error",
-                                                  "averaging_l1") + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
+                                                  "averaging_l1", "n_maxima", "n_maxima_max", "secondary_mass",
+                                                  "mixing_periods") + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
 
 
 def job_metric_names(job) -> list | None:

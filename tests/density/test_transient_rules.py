@@ -1,0 +1,63 @@
+"""The time-stepping trust rules on evidence (density.checked.run_pi_checked, scripts/calibrate_transient.py):
+the negative mass that counts, and an estimate that bounds a true error above the tolerance."""
+import pytest
+
+from taichi_gear import trust
+from taichi_gear.density.checked import transient_negative
+
+
+def test_the_final_pdf_negative_mass_counts_when_estimated():
+    """An early dip (0.018 at some step, Table 1 from gauss:0,0,2e-4,1e-3) with an estimate: the final PDF's
+    negative mass is judged and the dip is a warning; without an estimate the dip is judged."""
+    neg, why = transient_negative(7e-7, 0.018, estimated=True)
+    assert neg == 7e-7 and len(why) == 1 and "0.018" in why[0]
+    assert trust.assess(lam=1e-5, neg_mass=neg, error_estimate=0.005, extra_warnings=why).status == "warning"
+    neg, why = transient_negative(7e-7, 0.018, estimated=False)
+    assert neg == 0.018 and why == []
+    assert trust.assess(lam=1e-5, neg_mass=neg, error_estimate=None).status == "unreliable"
+    assert transient_negative(1e-6, 5e-4, estimated=True) == (1e-6, [])
+
+
+def _true_l1(p, res, init, periods, dt):
+    """L1 of the final PDF against the same run on twice the cells per axis (same box)."""
+    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.density.pathint import run_pi
+    from taichi_gear.density.prolong import prolong
+    from taichi_gear.grid import Grid
+    g = Grid(**res.meta["choice"]["grid"])
+    rg = Grid(theta_min=g.theta_min, theta_max=g.theta_max, n_theta=2 * g.n_theta, phi_min=g.phi_min,
+              phi_max=g.phi_max, n_phi=2 * g.n_phi)
+    ref = run_pi(p, rg, dt=dt, periods=periods, init=init, progress=False)
+    return l1_distance(prolong(res.arrays["pdf"], g, rg), ref.arrays["pdf"], rg.theta, rg.phi)["joint"]
+
+
+def test_an_under_resolved_transient_is_unreliable_and_its_estimate_bounds_the_error(ti_cpu):
+    """Fig. 9 start (σΘ = β/20, σΦ = 1e-4) at λ = 1e-4 over 5 periods on defaults: the true error (against twice
+    the cells; measured 0.11) is above tol, the estimate (0.47) is above it too, and the status is unreliable."""
+    from taichi_gear.density.checked import run_pi_checked
+    from taichi_gear.initial import fig9_init
+    from taichi_gear.params import preset
+    p = preset("table1").replace(lam=1e-4)
+    init = fig9_init(p)
+    res, v = run_pi_checked(p, periods=5, dt=0.25, init=init, estimate=True, progress=False)
+    true = _true_l1(p, res, init, 5, 0.25)
+    assert true > trust.DEFAULT_TOL
+    assert res.meta["error_estimate"]["l1"] >= true
+    assert v.status == "unreliable"
+
+
+@pytest.mark.slow
+def test_table1_from_a_narrow_start_is_not_called_unreliable(ti_cpu):
+    """Table 1 from gauss:0,0,2e-4,1e-3 over 100 periods on defaults (the issue's false alarm): negative mass 0.018
+    at some step, true L1 error 0.014 against twice the cells (<= tol): the status is warning, not unreliable, and
+    the estimate (0.0197) bounds the true error."""
+    from taichi_gear.density.checked import run_pi_checked
+    from taichi_gear.initial import parse_init
+    from taichi_gear.params import preset
+    p = preset("table1")
+    init = parse_init("gauss:0,0,2e-4,1e-3", p)
+    res, v = run_pi_checked(p, periods=100, dt=0.05, init=init, estimate=True, progress=False)
+    true = _true_l1(p, res, init, 100, 0.05)
+    assert true <= trust.DEFAULT_TOL
+    assert res.meta["error_estimate"]["l1"] >= true
+    assert v.status == "warning" and any("during the run" in r for r in v.reasons)
