@@ -36,9 +36,10 @@ from taichi_gear.sweep import run_sweep  # noqa: E402
 from taichi_gear.io import RunResult, Status, load_result, save_result  # noqa: E402
 from taichi_gear.density.checked import run_pi_checked, run_stationary_checked  # noqa: E402
 from taichi_gear.viz.result import result_figure  # noqa: E402
+from taichi_gear.export import open_result  # noqa: E402
 
 __all__ = ["GearParams", "ParamError", "PRESETS", "preset", "Grid", "default_grid", "GaussInit", "parse_init",
            "flow", "PIOperator", "run_pi", "Scheme", "SaveOptions", "CheckpointOptions", "run_stationary",
            "solve_pi_stationary", "run_mc", "run_mc_stationary", "compare_dirs",
            "find_orbits", "landscape_metrics", "run_sweep", "load_result", "save_result", "__version__",
-           "RunResult", "Status", "run_pi_checked", "run_stationary_checked", "result_figure"]
+           "RunResult", "Status", "run_pi_checked", "run_stationary_checked", "result_figure", "open_result"]

@@ -33,6 +33,7 @@ COMMANDS = {
     "paper": "paper",
     "plot": "plot",
     "summary": "summary",
+    "export": "export",
 }
 
 PRESET_HELP = ("table1 (Table 1, beta = 6e-4), low-damping (delta = 0.5e-4, Fig. 4), unforced (eps = 0), "

@@ -226,6 +226,23 @@ def add_physical_argument(parser) -> None:
                              "delta, eps, kappa, lam; --set overrides on top")
 
 
+def add_progress_argument(parser) -> None:
+    """The ``--progress bar|lines|none`` option of the commands that run long (pi, mc, demo, sweep, paper)."""
+    from taichi_gear.progress import MODES
+    parser.add_argument("--progress", default=None, choices=MODES,
+                        help="bar (a tqdm bar with period, mass or rate, elapsed and ETA), lines (a line every few "
+                             "seconds) or none; default: bar when stderr is a terminal, else lines")
+
+
+def progress_mode(args) -> str:
+    """The progress mode of parsed ``add_progress_argument`` options: 'none' with --quiet, else ``--progress`` or,
+    without it, 'bar' on a terminal and 'lines' otherwise (``taichi_gear.progress.resolve``)."""
+    from taichi_gear.progress import resolve
+    if getattr(args, "quiet", False):
+        return "none"
+    return resolve(getattr(args, "progress", None) or "auto")
+
+
 def check_result_dir(text: str) -> Path:
     """The directory ``result_dir`` of a command that reads a result: it must hold result.npz (ParamError naming
     the subdirectories that do, e.g. a demo's pi/ and stationary/)."""

@@ -22,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-from taichi_gear.commands.common import check_out_dir, int_arg, warnings_once
+from taichi_gear.commands.common import add_progress_argument, check_out_dir, int_arg, progress_mode, warnings_once
 from taichi_gear.io import atomic_write_text
 from taichi_gear.params import ParamError
 from taichi_gear.timings import claim
@@ -63,7 +63,8 @@ def add_arguments(p):
                    help="continue an earlier demo in DIR (its time stepping from the checkpoint; its stationary solve "
                         "is reused when the settings agree)")
     p.add_argument("--cmap", default=None, metavar="NAME", help="colour map (default viridis; jet for the paper's look)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--quiet", action="store_true", help="no progress lines (as --progress none)")
+    add_progress_argument(p)
     p.add_argument("--accept-unreliable", action="store_true",
                    help="exit 0 even when a part is unreliable (default: exit 3)")
 
@@ -127,6 +128,7 @@ def run(args) -> int:
     from taichi_gear.density.pathint import CHECKPOINT_NAME, CheckpointOptions, SaveOptions, steps_per_period
     from taichi_gear.commands.pi import negative_line, report_stationary
     from taichi_gear.trust import STATUSES, exit_code
+    from taichi_gear.progress import stage_reporter
 
     tic = time.perf_counter()
     p = args.params
@@ -165,7 +167,7 @@ def run(args) -> int:
     with warnings_once() as caught:
         res, v = run_pi_checked(p, periods=periods, dt=DEMO_DT, shape=shape, init=init,
                                 save=SaveOptions(out_dir=out / "pi", snapshots_per_period=DEMO_SNAPSHOTS, snapshot_every=1),
-                                checkpoint=CheckpointOptions(every=10, resume=args.resume), progress=not args.quiet,
+                                checkpoint=CheckpointOptions(every=10, resume=args.resume), progress=progress_mode(args),
                                 arch=args.arch)
     grid = Grid.from_dict(res.meta["grid"])
     statuses["time stepping"] = v.status
@@ -196,7 +198,8 @@ def run(args) -> int:
             with warnings_once() as caught:
                 st = run_stationary_checked(p, shape=sshape, method=STATIONARY_METHOD, arnoldi_tol=STATIONARY_TOL,
                                             out_dir=sdir, arch=args.arch,
-                                            progress=None if args.quiet else (lambda s: say(f"demo: stationary: {s}")))
+                                            progress=stage_reporter(progress_mode(args), "demo: stationary",
+                                                                    lines=lambda s: say(f"demo: stationary: {s}")))
             report_stationary(st, lambda s: say(f"demo: stationary {s}"), caught, sdir)
             atomic_write_text(sdir / SETTINGS_FILE, json.dumps(settings))
         statuses["stationary solve"] = st.meta["status"]

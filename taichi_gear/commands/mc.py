@@ -18,7 +18,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from taichi_gear.commands.common import check_out_dir, int_arg, warnings_once
+from taichi_gear.commands.common import add_progress_argument, check_out_dir, int_arg, progress_mode, warnings_once
 from taichi_gear.commands.common import add_grid_arguments, grid_from_args
 from taichi_gear.params import ParamError
 
@@ -78,7 +78,8 @@ def add_arguments(p):
                    help="--stationary: relaxation periods before the average (default 4.5/delta)")
     p.add_argument("--window", type=int_arg, default=None, metavar="N",
                    help="--stationary: periods averaged at phase 0 (default 1.5/delta)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--quiet", action="store_true", help="no progress lines (as --progress none)")
+    add_progress_argument(p)
     p.add_argument("--accept-unreliable", action="store_true",
                    help="exit 0 even when the result is unreliable (more than 1 %% of the paths ended NaN; default: exit 3)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
@@ -102,7 +103,7 @@ def _run_stationary(args, params) -> int:
         res = run_mc_stationary(params, paths=args.paths, dt=args.dt,
                                 relax_periods=args.relax, window_periods=args.window, seed=args.seed,
                                 batches=args.batches, grid=grid, out_dir=args.out,
-                                checkpoint_every=args.checkpoint_every, resume=args.resume, progress=not args.quiet,
+                                checkpoint_every=args.checkpoint_every, resume=args.resume, progress=progress_mode(args),
                                 arch=args.arch, normal=args.normal)
     s = res.meta["stationary_mc"]
     for i, q in enumerate(s["per_start"]):
@@ -135,7 +136,7 @@ def run(args) -> int:
         res = run_mc(params, grid, dt=args.dt, periods=args.periods, paths=args.paths, seed=args.seed, init=args.init,
                      flow=args.flow, snapshot_times=snaps, mean_periods=args.mean_periods,
                      mean_phases=args.mean_phases, out_dir=args.out, checkpoint_every=args.checkpoint_every,
-                     resume=args.resume, progress=not args.quiet, batches=args.batches, arch=args.arch,
+                     resume=args.resume, progress=progress_mode(args), batches=args.batches, arch=args.arch,
                      stepper=args.stepper, precision=args.precision, chunk_paths=args.chunk_paths,
                      **({} if args.normal is None else dict(normal=args.normal)))
     t = res.meta["timings"]

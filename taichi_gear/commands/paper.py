@@ -19,6 +19,7 @@ USES_PARAMS = False
 
 def add_arguments(p):
     from taichi_gear.paper import DEFAULT_OUT
+    from taichi_gear.commands.common import add_progress_argument
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
     mode = p.add_mutually_exclusive_group()
     from taichi_gear.timings import claim
@@ -37,19 +38,23 @@ def add_arguments(p):
     p.add_argument("--no-animations", action="store_true", help="skip the GIF/MP4 animations")
     p.add_argument("--curate", action="store_true",
                    help="also copy REPORT.md and the key figures (< 300 KB each) to outputs/curated/paper/")
-    p.add_argument("--verbose", action="store_true", help="progress lines of the runs themselves")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--verbose", action="store_true",
+                   help="progress of the runs themselves (also shown when --progress bar|lines is given)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines (as --progress none)")
+    add_progress_argument(p)
 
 
 def run(args) -> int:
     from taichi_gear.paper import CURATED_DIR, curate, make_paper
-    from taichi_gear.commands.common import check_out_dir
+    from taichi_gear.commands.common import check_out_dir, progress_mode
     check_out_dir(args.out, "--out")
-    say = (lambda s: None) if args.quiet else (lambda s: print(f"paper: {s}", file=sys.stderr, flush=True))
+    mode = progress_mode(args)
+    say = (lambda s: None) if mode == "none" else (lambda s: print(f"paper: {s}", file=sys.stderr, flush=True))
     t = time.perf_counter()
     res = make_paper(args.out, args.mode, arch=args.arch, progress=say, plot_only=args.plot_only,
                      landscape=not args.no_landscape, scheduler=args.scheduler, workers=args.workers,
-                     animations=not args.no_animations, stage_progress=args.verbose)
+                     animations=not args.no_animations,
+                     stage_progress=mode if args.verbose or args.progress else False)
     for f in res["figures"]:
         print(f)
     print(res["report"])

@@ -26,7 +26,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from taichi_gear.commands.common import check_out_dir, int_arg, warnings_once
+from taichi_gear.commands.common import add_progress_argument, check_out_dir, int_arg, progress_mode, warnings_once
 from taichi_gear.density import autogrid
 from taichi_gear.density.autogrid import COARSE_FACTOR as COARSE
 from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS
@@ -78,7 +78,8 @@ def add_arguments(p):
     p.add_argument("--resume", action="store_true",
                    help="continue from DIR/checkpoint.npz (--stationary: from DIR/stationary_state/); an error when "
                         "there is none")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--quiet", action="store_true", help="no progress lines (as --progress none)")
+    add_progress_argument(p)
     p.add_argument("--stationary", action="store_true",
                    help="solve for the asymptotic periodic PDF (fixed point of the one-period operator) instead of stepping")
     p.add_argument("--tol", type=float, default=TOL_DEFAULT,
@@ -206,7 +207,7 @@ def run(args) -> int:
     est = {"auto": "auto", "on": True, "off": False}[args.error_estimate]
     with warnings_once() as caught:
         res, v = run_pi_checked(params, periods=periods, dt=dt, shape=shape, theta_range=tr, phi_range=pr, init=init,
-                                tol=args.tol, estimate=est, progress=not args.quiet,
+                                tol=args.tol, estimate=est, progress=progress_mode(args),
                                 scheme=Scheme(interp=args.interp, flow=args.flow, cache=False if args.no_cache else "auto",
                                               clip_negative=args.clip_negative),
                                 save=_save_options(args, args.out),
@@ -270,6 +271,7 @@ def report_stationary(r, say, caught, out_dir, say_last=None) -> None:
 
 def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
     from taichi_gear.density.checked import run_stationary_checked
+    from taichi_gear.progress import stage_reporter
     from taichi_gear.trust import exit_code
     with warnings_once() as caught:
         r = run_stationary_checked(params, shape=shape, theta_range=tr, phi_range=pr, dt=dt, interp=args.interp,
@@ -278,7 +280,8 @@ def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
                                    estimate=args.error_estimate != "off",
                                    out_dir=args.out, arch=args.arch, cache=False if args.no_cache else "auto",
                                    resume=args.resume,
-                                   progress=None if args.quiet else (lambda s: print(f"stationary: {s}", flush=True)),
+                                   progress=stage_reporter(progress_mode(args), "stationary",
+                                                           lines=lambda s: print(f"stationary: {s}", flush=True)),
                                    mixing=args.mixing, **_node_cap(args))
     report_stationary(r, lambda s: print(f"stationary: {s}"), caught, args.out, say_last=print)
     return exit_code(r.status, args.accept_unreliable)

@@ -21,7 +21,7 @@ from pathlib import Path
 from taichi_gear.params import ParamError
 from taichi_gear.density.stationary import METHODS as STATIONARY_METHODS
 
-from taichi_gear.commands.common import check_out_dir
+from taichi_gear.commands.common import add_progress_argument, check_out_dir, progress_mode
 
 JOB_OPTION_PREFIX = "opt_"   # argparse dests with this prefix are passed to the job as options[<rest>]
 
@@ -83,7 +83,8 @@ def add_arguments(p):
                         "repeatable. Metrics: " + _metric_help())
     p.add_argument("--accept-unreliable", action="store_true",
                    help="exit 0 even when some point's result is unreliable (default: exit code 3)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--quiet", action="store_true", help="no progress lines (as --progress none)")
+    add_progress_argument(p)
     add_job_arguments(p)
 
 
@@ -108,7 +109,7 @@ def run(args) -> int:
             raise ParamError(f"--map draws the first two --vary parameters; {extra[0]} must then have one value")
     check_out_dir(args.out, "--out")
     ds = run_sweep(args.params, vary, job=args.job, options=job_options(args), out_dir=args.out,
-                   workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
+                   workers=args.workers, scheduler=args.scheduler, progress=progress_mode(args),
                    reuse_older=args.reuse_older)
     print(metrics_table(ds))
     print(f"dataset: {Path(args.out) / DATASET_FILE}")

@@ -477,7 +477,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     method : 'twolevel' (``density.aggregation``) or 'arnoldi'; None: ``stationary.DEFAULT_METHOD`` ('twolevel')
     tol : tolerance on the L1 error estimate (status 'unreliable' above it, 'warning' above tol/2)
     estimate : make the coarse second solve (False: the status says 'no error estimate')
-    progress : callable(str) or None, told what is being solved
+    progress : callable(str), a mode ('bar', 'lines', 'none', 'auto' = True; ``progress.stage_reporter``) or None
+        (silent): told what is being solved
     mixing : also the second eigenvalue |μ₂| of the period map and the mixing time −1/ln|μ₂| in periods
         (``analysis.physics``, ``density.mixing``: a short deflated Arnoldi, about the cost of the fine solve);
         the maxima of the PDF and their masses are always in meta['physics']
@@ -497,7 +498,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     from taichi_gear.density.pathint import steps_per_period
     from taichi_gear.density.stationary import DEFAULT_METHOD, negative_fraction
     method = DEFAULT_METHOD if method is None else method
-    say = progress or (lambda s: None)
+    from taichi_gear.progress import stage_reporter
+    say = stage_reporter(progress, "stationary")
     t0 = time.perf_counter()
     if dt is not None:
         steps_per_period(dt)
@@ -630,6 +632,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         from taichi_gear.io import save_result
         save_result(out_dir, a, m)
         _remove_states(ck_dir, written)     # the result is on disk: the solver states are not needed
+    say.close()
     return RunResult(status=v.status, message=v.reason, arrays=a, meta=m,
                      out_dir=None if out_dir is None else str(out_dir), verdict=v)
 

@@ -45,6 +45,7 @@ from taichi_gear.initial import GaussInit, default_init
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.runs import PROGRESS_SECONDS, Progress, load_checkpoint, save_checkpoint, steps_per_period  # noqa: F401
 from taichi_gear.runs import gear_phase_steps, true_or_false, whole_number
+from taichi_gear.progress import period_progress
 from taichi_gear.density.noise import NOISE_SIGMAS, NoiseKernel, cell_integrated_weights, noise_leak, noise_weights  # noqa: F401
 from taichi_gear.density.options import (DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, CheckpointOptions, SaveOptions,  # noqa: F401
                                          Scheme, pi_options)
@@ -440,7 +441,7 @@ def _gear_of_run(params, grid, pdfs, times, pdf, N, K) -> dict:
 
 def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None, scheme: Scheme | None = None,
            save: SaveOptions | None = None, checkpoint: CheckpointOptions | None = None, renormalise: bool = False,
-           progress: bool = True, arch: str | None = None, **options) -> PIResult:
+           progress: bool | str = True, arch: str | None = None, **options) -> PIResult:
     """Evolve an initial PDF by ``periods`` forcing periods of PI steps (eqs. 12-18).
 
     Parameters
@@ -467,8 +468,9 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None
         starts at t = 0 and says so). Both need out_dir. Default: no checkpoints.
     renormalise : bool
         Rescale the PDF after every step to the initial on-grid mass; the factor is recorded per step.
-    progress : bool
-        A progress line on stderr every ``PROGRESS_SECONDS``.
+    progress : bool or {'bar', 'lines', 'none', 'auto'}
+        Progress on stderr (``taichi_gear.progress``): a line every ``PROGRESS_SECONDS``, a tqdm bar, or nothing;
+        True is 'auto' (a bar on a terminal, else lines), False 'none'.
     arch : str or None
         Taichi arch for ``backend.ensure``.
     **options
@@ -562,7 +564,7 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     every = checkpoint.every
-    prog = Progress("pi", N, K, enabled=progress, start=n0)
+    prog = period_progress("pi", N, K, mode=progress, start=n0)
     t_start = time.perf_counter()
     t_steps = 0.0
     for n in range(n0, N):

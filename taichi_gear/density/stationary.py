@@ -422,9 +422,13 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     route of ``solve_pi_stationary``; ``init=None`` starts Arnoldi from the Fig. 6 PDF and the
     two-level solver from the ε = 0 Boltzmann PDF. The solver saves its state in ``checkpoint`` (default, when
     ``out_dir`` is given: ``out_dir/stationary_checkpoint.npz`` for 'twolevel', ``out_dir/arnoldi_checkpoint.npz``
-    for 'arnoldi') and ``resume=True`` continues from it; a resumed solve gives the same bits.
+    for 'arnoldi') and ``resume=True`` continues from it; a resumed solve gives the same bits. ``progress``: the
+    solver's lines on stderr (True, or a mode of ``taichi_gear.progress``: 'lines', and 'bar' too, as the solvers
+    print lines only; 'none' or False: silent).
     """
     from taichi_gear.density import diagnostics as diag_mod
+    from taichi_gear.progress import resolve
+    progress = resolve(progress) != "none"
     from taichi_gear.analysis.metrics import landscape_metrics, marginals
     from taichi_gear.initial import GaussInit, default_init
     from taichi_gear.density.pathint import PIOperator, steps_per_period

@@ -54,6 +54,7 @@ from taichi_gear.io import RunResult, save_result
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.runs import PROGRESS_SECONDS, Progress, steps_per_period  # noqa: F401  (steps_per_period: public here too)
 from taichi_gear.runs import CheckpointOptions, gear_phase_steps, load_checkpoint, save_checkpoint, whole_number
+from taichi_gear.progress import period_progress
 
 __all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS", "STEPPERS", "PRECISIONS",
            "DEFAULT_BATCHES", "CHECKPOINT_NAME"]
@@ -332,7 +333,7 @@ class _GearSamples:
 # ---- the run ---------------------------------------------------------------------------------------
 def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: int, seed: int = 0, init=None,
            flow: str = "exact", snapshot_times=None, mean_periods: int = 1, mean_phases: int | None = None,
-           out_dir=None, checkpoint_every: int | None = None, resume: bool = False, progress: bool = True,
+           out_dir=None, checkpoint_every: int | None = None, resume: bool = False, progress: bool | str = True,
            batches: int = DEFAULT_BATCHES, keep_paths: bool = False, arch: str | None = None,
            stepper: str | None = None, precision: str = "f64", chunk_paths: int | None = None,
            normal: str = DEFAULT_NORMAL) -> MCResult:
@@ -369,8 +370,9 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     resume : bool
         Continue from ``out_dir/checkpoint.npz`` (identical, bit for bit, to an uninterrupted run); without a
         checkpoint the run starts fresh (and says so in the message).
-    progress : bool
-        Progress line on stderr every PROGRESS_SECONDS.
+    progress : bool or {'bar', 'lines', 'none', 'auto'}
+        Progress on stderr (``taichi_gear.progress``): a line every PROGRESS_SECONDS, a tqdm bar, or nothing; True
+        is 'auto' (a bar on a terminal, else lines), False 'none'.
     batches : int
         B independent path batches, each with its own final and period-averaged histogram.
     keep_paths : bool
@@ -499,7 +501,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     code = _SCHEME_CODES[flow]
     kargs = (*params.kernel_args, params.lam)
     targs = (*params.kernel_args, params.lam)      # β, δ, ε, κ, a, ψ, λ
-    prog = Progress("mc", n_total * len(chunks), spp, enabled=progress, start=step + chunk0 * n_total)
+    prog = period_progress("mc", n_total * len(chunks), spp, mode=progress, start=step + chunk0 * n_total)
     t_compile = t_kernel = 0.0
     timed_steps = 0
     first = True

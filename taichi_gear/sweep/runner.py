@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 from taichi_gear.io import atomic_write_text, temp_path, version
 from taichi_gear.params import GearParams, ParamError
+from taichi_gear.progress import ItemProgress, resolve
 from taichi_gear.sweep.config import CONFIG_FILE, DATASET_FILE, NC_ENGINE, POINTS_DIR
 from taichi_gear.sweep.dataset import _assemble, _checked, _point_path, _save_point, load_point, result_status
 from taichi_gear.sweep.executors import check_scheduler_address, _connect, _run_dask, _run_processes, _run_serial, _spawn_can_import_main
@@ -20,7 +21,7 @@ from taichi_gear.sweep.points import _canon_options, _dumps, _resolve_job, sweep
 # the sweep
 # --------------------------------------------------------------------------------------------------
 def _say(progress, text):
-    if progress:
+    if progress and progress != "none":
         print(f"sweep: {text}", file=sys.stderr, flush=True)
 
 
@@ -47,8 +48,9 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
         ``if __name__ == "__main__":`` guard; code piped to ``python -`` falls back to 0 with a warning.
     scheduler : str or distributed.Client or None
         Dask scheduler address (e.g. 'tcp://127.0.0.1:8786'): each point is a ``client.submit`` task.
-    progress : bool
-        One line per finished point on stderr.
+    progress : bool or {'bar', 'lines', 'none', 'auto'}
+        One line per finished point on stderr, or a tqdm bar over the points (``taichi_gear.progress``); True is
+        'auto' (a bar on a terminal, else lines), False 'none'.
     reuse_older : bool
         Reuse finished points that another version of taichi_gear computed (default: they are computed again, and
         each such point is said on stderr).
@@ -71,6 +73,7 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
     """
     if not isinstance(base, GearParams):
         raise ParamError(f"base must be a GearParams, got {type(base).__name__}")
+    progress = resolve(progress)
     job_name, fn = _resolve_job(job)
     vary = validate_vary(vary)
     options = _canon_options(options)
@@ -138,11 +141,10 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
              else "this process" if workers == 0 else f"{workers} local processes")
     _say(progress, f"{len(points)} points, {n_reused} already done, computing {len(todo)}"
                    + (f" on {where}" if todo else ""))
-    n_done = [0]
+    items = ItemProgress("sweep", len(todo), progress)
     failures = []
 
     def on_done(pt, out_):
-        n_done[0] += 1
         if out_["ok"]:
             try:
                 rec = _checked(out_["result"])
@@ -158,7 +160,7 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
         if out_["ok"]:
             q, why = result_status(records[pt.index].get("meta"))
             shown = q + (f" ({why})" if why else "")
-        _say(progress, f"[{n_done[0]}/{len(todo)}] {pt.label}: {shown} ({out_['wall_s']:.2f} s)")
+        items.item(f"{pt.label}: {shown} ({out_['wall_s']:.2f} s)")
 
     try:
         if todo:
@@ -169,6 +171,7 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
             else:
                 _run_processes(fn, todo, options, workers, on_done)
     finally:
+        items.close()
         if owned:
             client.close()
 
