@@ -81,7 +81,7 @@ def run_case(name, over, init_text, periods, dt, out: Path):
     reused from ``out``/<name>.json when there)."""
     import numpy as np
     from taichi_gear.analysis.metrics import l1_distance
-    from taichi_gear.density.checked import run_pi_checked
+    from taichi_gear.density.checked import noise_spread_cells, run_pi_checked
     from taichi_gear.density.pathint import run_pi
     from taichi_gear.density.prolong import prolong
     from taichi_gear.ensemble.montecarlo import run_mc
@@ -104,7 +104,8 @@ def run_case(name, over, init_text, periods, dt, out: Path):
                           mass_left=bk["mass_lost_total"] / bk["mass_initial"],
                           r_end=res.meta["diagnostics"].get("end", {}).get("r"),
                           mass_upper=_mass_upper(pdf, grid, p.beta),
-                          mass_upper_err=est["metrics"].get("mass_upper"), seconds=time.perf_counter() - t0)
+                          mass_upper_err=est["metrics"].get("mass_upper"), l1_measured=est.get("l1_measured"),
+                          spread_cells=noise_spread_cells(p, grid, periods), seconds=time.perf_counter() - t0)
     print(f"{name}: default {grid.n_theta}x{grid.n_phi} {v.status} estimate {est['l1']:.4f} "
           f"({rec['default']['seconds']:.0f} s)", flush=True)
     f = REF_FACTOR
@@ -155,23 +156,27 @@ def table(a):
                          estimate=d["l1_estimate"], true_l1=r["true_l1"], ref_factor=r["ref"]["factor"],
                          max_neg=d["max_neg_mass"], final_neg=d["final_neg_mass"], dP_mc=r["dP_mc"],
                          mc_se=r["mc"]["se"], p_upper=d["mass_upper"], right=right(d["status"], r["true_l1"], tol),
-                         bound=d["l1_estimate"] >= r["true_l1"] * 0.75, reasons=d["reasons"]))
+                         bound=d["l1_estimate"] >= r["true_l1"], measured=d.get("l1_measured"),
+                         spread_cells=d.get("spread_cells"), reasons=d["reasons"]))
     ok_wrong = [x["case"] for x in rows if x["status"] != "unreliable" and x["true_l1"] > tol]
     false_alarm = [x["case"] for x in rows if x["status"] == "unreliable" and x["true_l1"] <= tol]
     summary = dict(tol=tol, cases=len(rows), right=sum(x["right"] for x in rows), ok_but_wrong=ok_wrong,
+                   bounds=sum(x["bound"] for x in rows),
                    false_alarms=false_alarm, ref_factor=REF_FACTOR, mc_paths=MC_PATHS, mc_dt=MC_DT,
                    command="python scripts/calibrate_transient.py --out outputs/calibration --table", rows=rows)
     out = Path(a.out)
     _write(out / "calibration.json", summary)
-    lines = ["| case | λ | ε | Δt | periods | grid | status | estimate | true L1 | max neg. mass | final neg. mass "
-             "| P(Θ>β) | \\|ΔP\\| vs MC (se) |", "|" + "---|" * 13]
+    lines = ["| case | λ | ε | Δt | periods | grid | cells per λ√t | status | estimate | true L1 | max neg. mass "
+             "| final neg. mass | P(Θ>β) | \\|ΔP\\| vs MC (se) |", "|" + "---|" * 14]
     for x in rows:
+        est = f"{x['estimate']:.4f}" + (f" (6 × {x['measured']:.4f})" if x["measured"] is not None else "")
         lines.append(f"| {x['case']} | {x['lam']:g} | {x['eps']:g} | {x['dt']:g} | {x['periods']} | {x['grid']} | "
-                     f"{x['status']} | {x['estimate']:.4f} | {x['true_l1']:.4f} | {x['max_neg']:.2g} | "
+                     f"{x['spread_cells']:.2f} | {x['status']} | {est} | {x['true_l1']:.4f} | {x['max_neg']:.2g} | "
                      f"{x['final_neg']:.2g} | {x['p_upper']:.4f} | {x['dP_mc']:.4f} ({x['mc_se']:.4f}) |")
     lines.append("")
     lines.append(f"{summary['right']} of {len(rows)} statuses right at tol {tol:g} (true L1 against {REF_FACTOR:g}× "
-                 f"the cells per axis); ok or warning with a true error above tol: "
+                 f"the cells per axis); the estimate bounds the true L1 in {summary['bounds']} of {len(rows)}; "
+                 f"ok or warning with a true error above tol: "
                  f"{', '.join(ok_wrong) or 'none'}; unreliable with a true error within tol: "
                  f"{', '.join(false_alarm) or 'none'}.")
     (out / "calibration.md").write_text("\n".join(lines) + "\n")

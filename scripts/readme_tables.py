@@ -8,7 +8,9 @@ Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`
   * ``forced_study``: ``outputs/curated/forced_study/study.md`` (``scripts/forced_box_study.py --table --curate``);
   * ``eps0``: ``outputs/curated/eps0_study.json`` (``scripts/param_study_eps0.py --max-points 12 --json ...``);
   * ``demo_time``: ``taichi_gear/timings.py`` (``scripts/time_demo.py``);
-  * ``mc_checks``: ``outputs/curated/mc_check/*.json`` (``scripts/mc_stationary_check.py``).
+  * ``mc_checks``: ``outputs/curated/mc_check/*.json`` (``scripts/mc_stationary_check.py``);
+  * ``calibration``: ``outputs/curated/calibration/calibration.json`` (``scripts/calibrate_transient.py --table
+    --curate``), the time-stepping statuses against true errors.
 
 Commands:
     python scripts/readme_tables.py                 # rewrite the blocks of README.md
@@ -28,6 +30,7 @@ CURATED = ROOT / "outputs" / "curated"
 TABLE1 = CURATED / "table1" / "summary.json"
 FORCED = CURATED / "forced_study" / "study.md"
 EPS0 = CURATED / "eps0_study.json"
+CALIBRATION = CURATED / "calibration" / "calibration.json"
 
 
 def curate_table1(result_dir) -> Path:
@@ -99,7 +102,22 @@ def _demo_time() -> str:
             f"`scripts/time_demo.py` into `taichi_gear/timings.py`.")
 
 
-BLOCKS = {"table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
+def _calibration() -> str:
+    c = json.loads(CALIBRATION.read_text())
+    lines = ["| case | λ | Δt | periods | status | estimate | true L1 | \\|ΔP(Θ>β)\\| vs MC (se) |", "|---|---|---|---|---|---|---|---|"]
+    for x in c["rows"]:
+        lines.append(f"| {x['case']} | {x['lam']:g} | {x['dt']:g} | {x['periods']} | {x['status']} | "
+                     f"{x['estimate']:.4f} | {x['true_l1']:.4f} | {x['dP_mc']:.4f} ({x['mc_se']:.4f}) |")
+    wrong = ", ".join(c["ok_but_wrong"]) or "none"
+    alarms = ", ".join(c["false_alarms"]) or "none"
+    lines.append(f"\n{c['right']} of {c['cases']} statuses right at tol {c['tol']:g}; the estimate bounds the true L1 "
+                 f"(against {c['ref_factor']:g}× the cells per axis) in {c['bounds']} of {c['cases']}; ok or warning "
+                 f"with a true error above tol: {wrong}; unreliable with a true error within tol: {alarms}. "
+                 f"Regenerate: `python scripts/calibrate_transient.py --out outputs/calibration` then `--table`.")
+    return "\n".join(lines)
+
+
+BLOCKS = {"calibration": _calibration, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
 PATTERN = re.compile(r"(<!-- BEGIN (\w+) -->\n)(.*?)(<!-- END \2 -->)", re.S)
 
 

@@ -8,6 +8,7 @@ Examples:
   taichi-gear plot outputs/demo/pi --time 10.5           (the snapshot nearest t = 10.5 periods)
   taichi-gear plot outputs/demo/stationary --time 0.25   (phase 0.25 of the stationary periodic PDF)
   taichi-gear plot outputs/mc --mean --log --out mc_mean.png
+  taichi-gear plot outputs/demo/stationary --exceedance  (mesh-force exceedance curves)
 """
 from __future__ import annotations
 
@@ -27,6 +28,8 @@ def add_arguments(p):
     g.add_argument("--snapshot", type=int, default=None, metavar="I",
                    help="snapshot number I (negative: from the end); for a stationary result the phase number")
     g.add_argument("--mean", action="store_true", help="the period-averaged PDF")
+    g.add_argument("--exceedance", action="store_true", help="exceedance curves of the mesh force of a stationary "
+                   "result instead: up-crossings per period and P(F_max > F) per mesh cycle (DIR/exceedance.png)")
     p.add_argument("--log", action="store_true", help="logarithmic colour scale (4 decades)")
     p.add_argument("--cmap", default=None, metavar="NAME",
                    help="matplotlib colour map (default viridis, perceptually uniform; jet for the paper's look)")
@@ -44,6 +47,13 @@ def run(args) -> int:
             raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
     if args.dpi < 20:
         raise ParamError(f"--dpi {args.dpi}; allowed: >= 20")
+    if args.exceedance:
+        from taichi_gear.viz.exceedance import default_exceedance_name, exceedance_figure
+        out = check_out_file(args.out or default_exceedance_name(d), "--out")
+        fig, s = exceedance_figure(d)
+        fig.savefig(out, dpi=args.dpi)
+        print(f"plot: wrote {out}\nplot: exceedance {s['status']}: {s['message']}")
+        return 0
     out = Path(args.out) if args.out else default_name(d, time=args.time, snapshot=args.snapshot, mean=args.mean,
                                                         log=args.log)
     check_out_file(out, "--out")

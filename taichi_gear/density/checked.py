@@ -12,8 +12,9 @@ initial PDF and the horizon, with the same status rules (mass that left the grid
 affordable, the same coarse-resolution error estimate of the final PDF. The negative mass that counts is the final
 PDF's: a narrow start can dip below zero at an early step (Table 1 from gauss:0,0,2e-4,1e-3: 0.018 at some step,
 7e-7 at the end, true L1 error 0.014 against twice the cells), and the estimate measures what that step left; the
-worst step's negative mass is then a warning, and it counts in full only when no estimate was made. Calibrated
-against a true error at 12 cases by ``scripts/calibrate_transient.py`` (README: time-stepping calibration).
+worst step's negative mass is then a warning, and it counts in full only when no estimate was made. On a grid with
+fewer than MIN_SPREAD_CELLS cells per noise spread λ√t the estimate compares two under-resolved grids and counts
+PRE_ASYMPTOTIC_FACTOR times. Both rules come from the true errors of ``scripts/calibrate_transient.py``.
 """
 from __future__ import annotations
 
@@ -35,7 +36,7 @@ from taichi_gear.runs import GEAR_PHASES   # gear metrics: phases per period
 __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors",
            "reaches_edges", "box_term", "BOX_LEAK_TARGET",
            "half_noise_correction", "coarse_dt",
-           "ESTIMATE_BUDGET_NODE_STEPS"]
+           "ESTIMATE_BUDGET_NODE_STEPS", "noise_spread_cells", "transient_negative"]
 
 SPLITTING_FACTOR = 1.0    # bound δΔt·this on the L1 error the transport/noise splitting leaves (measured <= 0.92 δΔt
 #                          at δ = 8.6e-3..3e-2 after the half-noise correction; invisible to the coarse solve)
@@ -66,6 +67,10 @@ EDGE_SIGMAS = 0.6875     # ... or, for a pilot finer than the default, within th
 #                          missed the resonant layer at Θ_lo, the box cut it and P(Θ > β) at phase 0 was 0.594
 #                          against the Monte Carlo 0.583; this band grew the box and gave 0.584
 ESTIMATE_BUDGET_NODE_STEPS = 1e9   # time stepping: coarse rerun made ('auto') when nodes x steps is below this
+MIN_SPREAD_CELLS = 1.5   # time stepping: below this many cells per noise spread (``noise_spread_cells``) the
+#                          estimate compares two under-resolved grids (``scripts/calibrate_transient.py``: at 1.05
+#                          cells it was 1/4.9 and 1/5.8 of the true error, at 1.66 and above 0.17-0.81 of it) ...
+PRE_ASYMPTOTIC_FACTOR = 6.0   # ... and counts this many times (the largest measured ratio, 5.8, rounded up)
 
 
 def _l1(pa, pb, grid):
@@ -656,6 +661,16 @@ def _edge_mass(pdf, cells=2):
 
 
 # ---- time stepping -----------------------------------------------------------------------------
+def noise_spread_cells(params, grid: Grid, periods: float) -> float:
+    """Cells per noise spread of a time-stepped PDF after ``periods``: the noise has smoothed its filaments over
+    s = λ√min(t, 1/(2δ)) in Φ (the stationary σΦ once t > 1/(2δ)) and s/ω in Θ (a contact quarter turn,
+    ω = √(2κ)); the fewer cells of the two axes. Below MIN_SPREAD_CELLS the error estimate is pre-asymptotic."""
+    t = min(periods, 0.5 / params.delta) if params.delta > 0 else periods
+    s = params.lam * math.sqrt(t)
+    w = math.sqrt(2.0 * params.kappa) if params.kappa > 0 else 1.0
+    return min(s / grid.dphi, s / w / grid.dtheta)
+
+
 def transient_negative(neg_end: float, neg_run: float, *, estimated: bool) -> tuple:
     """(negative mass that ``trust.assess`` judges, warnings) of a time-stepped run: the final PDF's when the error
     estimate measured what the worst step left in it (the worst step's is then a warning above NEG_WARN), the
@@ -708,10 +723,16 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
                    factor=autogrid.COARSE_FACTOR, fine_metrics=mf, coarse_metrics=mc,
                    gear=metric_errors(res.meta["gear"], cr.meta["gear"]),   # |fine - coarse| of meta["gear"]
                    coarse_wall_s=cr.meta["timings"]["wall_s"])
+    extra_wa = []
+    spread = noise_spread_cells(params, grid, periods)
+    if est is not None and spread < MIN_SPREAD_CELLS:
+        est.update(l1_measured=est["l1"], l1=PRE_ASYMPTOTIC_FACTOR * est["l1"], spread_cells=spread)
+        extra_wa.append(f"{spread:.2g} cells per noise spread lam*sqrt(t) (< {MIN_SPREAD_CELLS:g}): the grids of the "
+                        f"estimate are both under-resolved, so it counts {PRE_ASYMPTOTIC_FACTOR:g}x (measured "
+                        f"{est['l1_measured']:.3g}); more nodes (--max-nodes) resolve it")
     bk = m["bookkeeping"]
     m0 = bk["mass_initial"] if bk["mass_initial"] > 0 else 1.0
     r_end = m["diagnostics"].get("end", {}).get("r")
-    extra_wa = []
     r_start = m["diagnostics"].get("start", {}).get("r")
     if isinstance(r_start, float) and math.isfinite(r_start) and abs(r_start) > trust.R_WARN:
         extra_wa.append(f"numerical diffusion of the initial PDF r = {r_start:.3g}")

@@ -26,9 +26,12 @@ def _flux_verdict(pi, mc, se):
 # compute
 # ================================================================================================================
 def _stationary_options(cfg: PaperConfig, interp="bspline") -> dict:
-    # The paper's landscape keeps the box that holds the transients' orbits (the one its MC cross-check and report
-    # were built on) and one solve per point; its points' status is trust.assess without an error estimate.
-    return dict(grid=list(cfg.grid), dt=cfg.dt, interp=interp, keep_phases=True, box="orbits", estimate=False)
+    # Every map point on the rules of pi --stationary: its own box, cells, step, refinement, error estimate and
+    # earned status (``sweep.jobs.stationary_job``); the configuration only caps the nodes
+    o = dict(interp=interp, keep_phases=True)
+    if cfg.stationary_max_nodes is not None:
+        o["max_nodes"] = int(cfg.stationary_max_nodes)
+    return o
 
 
 def _start_cluster(cfg: PaperConfig, say):
@@ -252,7 +255,7 @@ def _compute_flux(out: Path, cfg: PaperConfig, arch, say, timings):
         thp = mc.pop("theta_end")
         mc.pop("phi_end")
         frac = dict(upper=float(np.mean(thp > p.beta)), lower=float(np.mean(thp < -p.beta)))
-        r = dict(delta=d, eps=e, pi=pi, mc=mc, mc_mass_end=frac, pi_unreliable=unreliable(pt["metrics"]),
+        r = dict(delta=d, eps=e, pi=pi, mc=mc, mc_mass_end=frac, pi_unreliable=unreliable(pt["metrics"], pt["meta"].get("status")),
                  pi_mass=dict(upper=pt["metrics"]["mass_upper"],
                  lower=pt["metrics"]["mass_lower"]), source_mtime=f.stat().st_mtime,
                  ok_upper=_flux_verdict(pi["upper"], mc["upper"], mc["upper_se"]),
@@ -264,6 +267,20 @@ def _compute_flux(out: Path, cfg: PaperConfig, arch, say, timings):
         _json_dump(rec, path)
     if n_new:
         timings["flux_check"] = time.perf_counter() - t0
+
+
+MC_STAND_IN_OK_RELAX = 10.0      # a Monte Carlo stand-in is ok after a burn-in of this many 1/δ (5 × the 2/δ of the
+MC_STAND_IN_WARN_RELAX = 2.0     # phase transients), a warning after this many, unreliable before: not relaxed
+
+
+def _stand_in_status(burn: int, delta: float) -> dict:
+    """The status of a Monte Carlo stand-in from its burn-in against the relaxation time 1/δ."""
+    need = dict(ok=MC_STAND_IN_OK_RELAX / delta, warning=MC_STAND_IN_WARN_RELAX / delta)
+    if burn >= need["ok"]:
+        return dict(status="ok", message="all checks passed")
+    st = "warning" if burn >= need["warning"] else "unreliable"
+    return dict(status=st, message=f"burn-in {burn} periods < {need['ok']:.0f} ({MC_STAND_IN_OK_RELAX:g}/delta): "
+                                   f"the ensemble may not have relaxed from the Fig. 6 start")
 
 
 def _compute_map_mc(out: Path, cfg: PaperConfig, arch, say, timings):
@@ -289,7 +306,10 @@ def _compute_map_mc(out: Path, cfg: PaperConfig, arch, say, timings):
             p = base.replace(delta=d, eps=e)
             k = point_key(p)
             f = out / "landscape" / POINTS_DIR / f"{k}.npz"
-            if k in rec["points"] or not f.exists() or not unreliable(load_point(f)["metrics"]):
+            if k in rec["points"] or not f.exists():
+                continue
+            pt = load_point(f)
+            if not unreliable(pt["metrics"], pt["meta"].get("status")):
                 continue
             backend.ensure(arch)
             rng = np.random.default_rng(5000 + 100 * i + j)
@@ -301,12 +321,13 @@ def _compute_map_mc(out: Path, cfg: PaperConfig, arch, say, timings):
             r.pop("phi_end")
             masses = dict(upper=r["mass_upper"], lower=r["mass_lower"], free=1 - r["mass_upper"] - r["mass_lower"])
             r["regime"] = classify(masses, dict(upper=r["upper"], lower=r["lower"]))
-            r.update(delta=d, eps=e, seconds=time.perf_counter() - t)
+            r.update(delta=d, eps=e, seconds=time.perf_counter() - t, **_stand_in_status(burn, d))
             rec["points"][k] = r
             n_new += 1
             _json_dump(rec, path)
             say(f"MC stand-in δ={d:g}, ε={e:g} ({burn} + {cfg.mc_map_count} periods): P(Θ>β) {r['mass_upper']:.3f}, "
-                f"entries up {r['upper']:.3g}, low {r['lower']:.3g} per period, {r['regime']} ({r['seconds']:.0f} s)")
+                f"entries up {r['upper']:.3g}, low {r['lower']:.3g} per period, {r['regime']} ({r['seconds']:.0f} s); "
+                f"{r['status']}")
     if n_new:
         timings["landscape_mc"] = time.perf_counter() - t0
 

@@ -10,9 +10,12 @@ from taichi_gear.params import GearParams
 from taichi_gear.paper.config import NEG_MASS_FLAG, _base
 
 
-def unreliable(metrics) -> bool:
-    """A stationary PI solve whose metrics are not to be used: negative mass > NEG_MASS_FLAG, a non-finite
-    metric, or a solver status other than 'ok' (e.g. a complex dominant eigenvalue)."""
+def unreliable(metrics, status=None) -> bool:
+    """A stationary PI solve whose metrics are not to be used: its earned status (``trust.assess`` on the rules of
+    ``pi --stationary``) is 'unreliable', or negative mass > NEG_MASS_FLAG, a non-finite metric, or a solver status
+    other than 'ok' (e.g. a complex dominant eigenvalue)."""
+    if status is not None and str(status) == "unreliable":
+        return True
     neg = metrics.get("negative_mass", 0.0)
     vals = [metrics.get(k, 0.0) for k in ("mass_upper", "impacts_upper", "impacts_lower")]
     return bool(not all(np.isfinite(vals)) or (neg is not None and neg > NEG_MASS_FLAG)
@@ -49,6 +52,23 @@ def _point(out: Path, sweep_dir: str, p: GearParams):
     return load_point(f) if f.exists() else None
 
 
+def _node_grid(th, ph):
+    from taichi_gear.grid import Grid
+    ht, hp = th[1] - th[0], ph[1] - ph[0]
+    return Grid(theta_min=float(th[0] - ht / 2), theta_max=float(th[-1] + ht / 2), n_theta=len(th),
+                phi_min=float(ph[0] - hp / 2), phi_max=float(ph[-1] + hp / 2), n_phi=len(ph))
+
+
+def stationary_on(st, theta, phi, key="pdf"):
+    """The stationary point ``st``'s PDF ``arrays[key]`` at the nodes (theta, phi) of a time-stepped run: each map
+    point has its own grid, so it is resampled (cubic B-spline, zero outside its box) unless the nodes agree."""
+    from taichi_gear.density.prolong import prolong
+    p, th, ph = st["arrays"][key], st["coords"]["theta"], st["coords"]["phi"]
+    if th.shape == theta.shape and ph.shape == phi.shape and np.allclose(th, theta) and np.allclose(ph, phi):
+        return p
+    return prolong(p, _node_grid(th, ph), _node_grid(theta, phi))
+
+
 def _stationary_center(out, cfg):
     return _point(out, "landscape", _base())
 
@@ -71,7 +91,8 @@ def _orbit_overlay(out, ds):
 
 def _map_dataset(out, ds):
     """The landscape dataset with the metrics of ``unreliable`` PI points replaced by their Monte Carlo stand-in
-    (``landscape_mc.json``); returns (dataset, {(delta, eps): 'PI' | 'MC' | 'PI (unreliable)'})."""
+    (``landscape_mc.json``) and ``result_status`` by the stand-in's own status; returns (dataset,
+    {(delta, eps): 'PI' | 'MC' | 'PI (unreliable)'})."""
     from taichi_gear.sweep import point_key
     mc = (_read_json(out / "landscape_mc.json") or {}).get("points", {})
     ds = ds.copy(deep=True)
@@ -83,7 +104,8 @@ def _map_dataset(out, ds):
             m = {k: sel[k].item() for k in ("mass_upper", "impacts_upper", "impacts_lower", "negative_mass",
                                              "solver_status") if k in sel}
             key = (float(d), float(e))
-            if str(sel["status"].item()) != "ok" or not unreliable(m):
+            earned = sel["result_status"].item() if "result_status" in sel else None
+            if not unreliable(m, earned):
                 src[key] = "PI"
                 continue
             r = mc.get(point_key(base.replace(delta=float(d), eps=float(e))))
@@ -97,6 +119,8 @@ def _map_dataset(out, ds):
                 if k in ds:
                     ds[k][i, j] = v
             ds["regime"][i, j] = r["regime"]
+            if "result_status" in ds:          # the map shows the stand-in's own status
+                ds["result_status"][i, j] = r.get("status", "unreliable")
     return ds, src
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 import numpy as np
 from taichi_gear.paper.config import LOG_MARGINAL_DECADES, MAP_FIGSIZE, PaperConfig, SNAPSHOT_DPI, _base, _say_default
-from taichi_gear.paper.data import _load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json, _stationary_center, _sweep_or_none, unreliable
+from taichi_gear.paper.data import _load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json, _stationary_center, _sweep_or_none, stationary_on, unreliable
 from taichi_gear.paper.landscape import REGIME_SHORT, regime_code
 
 
@@ -52,9 +52,10 @@ def _plot_marginal_curves(curves, beta, title, figsize=(10, 6.4), log_row=True):
     styles = ["-.", "--", "-", (0, (3, 1, 1, 1)), ":", (0, (5, 1))]
     for i, (label, th, ph, pdf) in enumerate(curves):
         mt, mp = _marg(pdf, th, ph)
+        kw = dict(color="0.6", lw=0.8) if label.endswith("[unreliable]") else {}
         for r in range(nrows):
-            axes[r, 0].plot(th, mt, ls=styles[i % len(styles)], label=label)
-            axes[r, 1].plot(ph, mp, ls=styles[i % len(styles)], label=label)
+            axes[r, 0].plot(th, mt, ls=styles[i % len(styles)], label=label, **kw)
+            axes[r, 1].plot(ph, mp, ls=styles[i % len(styles)], label=label, **kw)
     for r in range(nrows):
         a1, a2 = axes[r]
         for s in (-beta, beta):
@@ -161,7 +162,7 @@ def _plot_fig10(out, cfg, paths):
             i = _nearest(a["snapshot_times"], t)
             tt = f"{'Fig. 6' if s == 'fig6' else 'Fig. 9'} start, t = {a['snapshot_times'][i]:g}"
             if st is not None:
-                l1 = l1_distance(a["snapshots"][i], st["arrays"]["pdf"], a["theta"], a["phi"])["joint"]
+                l1 = l1_distance(a["snapshots"][i], stationary_on(st, a["theta"], a["phi"]), a["theta"], a["phi"])["joint"]
                 tt += f"\nL1 to stationary {l1:.3f}"
             draw_pdf(axes[r, c], a["theta"], a["phi"], a["snapshots"][i], beta, title=tt, log=True)
         if st is not None:
@@ -181,14 +182,17 @@ def _plot_fig11_12(out, cfg, paths):
         curves = []
         for v in vals:
             pt = _point(out, "landscape", base.replace(**{key: v}))
-            if pt is None or unreliable(pt["metrics"]):   # an under-resolved PDF would only hide the others
+            if pt is None:
                 continue
             sym = "ε" if key == "eps" else "δ"
-            curves.append((f"{sym} = {v:.1e}", pt["coords"]["theta"], pt["coords"]["phi"], pt["arrays"]["pdf_mean"]))
+            # every point with its earned status in the legend; an unreliable one is drawn thin and grey
+            st = "unreliable" if unreliable(pt["metrics"], pt["meta"].get("status")) else pt["meta"].get("status", "?")
+            curves.append((f"{sym} = {v:.1e} [{st}]", pt["coords"]["theta"], pt["coords"]["phi"],
+                           pt["arrays"]["pdf_mean"]))
         if curves:
             fig = _plot_marginal_curves(curves, base.beta, f"{'Fig. 11' if key == 'eps' else 'Fig. 12'}: period-averaged "
-                                        f"stationary marginals, {other}, Table 1 otherwise "
-                                        f"({cfg.grid[0]}x{cfg.grid[1]}, Δt = {cfg.dt:g})")
+                                        f"stationary marginals, {other}, Table 1 otherwise (each point on the rules of "
+                                        f"pi --stationary; [status])")
             paths.append(_save(fig, out / f"{name}.png"))
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from taichi_gear.params import GearParams
 from taichi_gear.paper.config import FLUX_RTOL, FLUX_Z_OK, NEG_MASS_FLAG, PaperConfig, R_NUMERICS, _base, _json_dump
-from taichi_gear.paper.data import _load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json, _stationary_center, _sweep_or_none, unreliable
+from taichi_gear.paper.data import _load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json, _stationary_center, _sweep_or_none, stationary_on, unreliable
 from taichi_gear.paper.landscape import design_advice, exact_eps0_masses, orbit_labels, theta_peaks
 
 
@@ -128,7 +128,7 @@ def _section_transients(out, cfg, lines):
     if (d / "result.npz").exists():
         a, m = _load_run(d)
         rm = region_masses(a["pdf"], a["theta"], a["phi"], m["params"]["beta"])
-        l1 = l1_distance(a["pdf"], st["arrays"]["pdf"], a["theta"], a["phi"])["joint"] if st else None
+        l1 = l1_distance(a["pdf"], stationary_on(st, a["theta"], a["phi"]), a["theta"], a["phi"])["joint"] if st else None
         bk = m["bookkeeping"]
         lines.append(f"*Paper:* the PDF is drawn towards a PDF mainly inside the free play that resembles the P(m,1,0) "
                      f"solutions.\n\n*Ours:* after {m['periods']} periods P(Θ > β) = {rm['upper']:.3f}, "
@@ -202,7 +202,7 @@ def _section_transients(out, cfg, lines):
         for tt in cfg.fig10_times:
             i = _nearest(a["snapshot_times"], tt)
             rm = region_masses(a["snapshots"][i], a["theta"], a["phi"], m["params"]["beta"])
-            l1 = l1_distance(a["snapshots"][i], st["arrays"]["pdf"], a["theta"], a["phi"])["joint"] if st else None
+            l1 = l1_distance(a["snapshots"][i], stationary_on(st, a["theta"], a["phi"]), a["theta"], a["phi"])["joint"] if st else None
             rows.append([s, f"{a['snapshot_times'][i]:g}", f"{rm['upper']:.3f}", f"{rm['lower']:.3f}", _fmt(l1, ".3f")])
         walls[s] = m["timings"]["wall_s"]
     if rows:
@@ -258,7 +258,7 @@ def _section_11_12(out, cfg, lines):
                 row = _point_row(pt, f"{'ε' if key == 'eps' else 'δ'} = {v:.1e}")
                 row.append(_fmt(exact_eps0_masses(pv.replace(eps=0.0))["upper"], ".3f"))
                 rows.append(row)
-                r = mc.get(point_key(pv)) if unreliable(pt["metrics"]) else None
+                r = mc.get(point_key(pv)) if unreliable(pt["metrics"], pt["meta"].get("status")) else None
                 if r is not None:
                     rows.append([f"{'ε' if key == 'eps' else 'δ'} = {v:.1e}, MC stand-in", f"{r['mass_upper']:.3f}",
                                  f"{r['mass_lower']:.3f}", f"{1 - r['mass_upper'] - r['mass_lower']:.3f}",
@@ -347,7 +347,8 @@ def _section_flux(out, lines):
         if "pi_unreliable" not in r:          # a record of an older version: judge the point file again
             from taichi_gear.sweep import POINTS_DIR, load_point
             f = out / "landscape" / POINTS_DIR / f"{k}.npz"
-            r["pi_unreliable"] = unreliable(load_point(f)["metrics"]) if f.exists() else False
+            pt = load_point(f) if f.exists() else None
+            r["pi_unreliable"] = pt is not None and unreliable(pt["metrics"], pt["meta"].get("status"))
         rows.append([f"{r['delta']:g}", f"{r['eps']:g}", f"{r['pi']['upper']:.4f}",
                      f"{r['mc']['upper']:.4f} ± {r['mc']['upper_se']:.4f}", f"{r['pi']['lower']:.4f}",
                      f"{r['mc']['lower']:.4f} ± {r['mc']['lower_se']:.4f}",
@@ -373,7 +374,7 @@ def _section_map(out, cfg, lines):
         for j, e in enumerate(ds["eps"].values):
             sel = ds.isel(delta=i, eps=j)
             if str(sel["status"].item()) != "ok":
-                rows.append([f"{d:g}", f"{e:g}", "", str(sel["status"].item())] + [""] * 6)
+                rows.append([f"{d:g}", f"{e:g}", "", str(sel["status"].item())] + [""] * 7)
                 continue
             rec = {k: (sel[k].item()) for k in ("mass_upper", "mass_lower", "impacts_upper", "impacts_lower",
                                                 "regime", "relaxation_periods", "residual", "diffusion_r")}
@@ -387,16 +388,19 @@ def _section_map(out, cfg, lines):
             rows.append([f"{d:g}", f"{e:g}", f"{d / e:.3g}", rec["regime"] + flag, f"{rec['mass_upper']:.3f}",
                          f"{rec['mass_lower']:.3f}", f"{rec['impacts_upper']:.3f}", f"{rec['impacts_lower']:.3f}",
                          "—" if source == "MC" else _fmt(rec["relaxation_periods"], ".0f"), source,
+                         str(sel["result_status"].item()) if "result_status" in sel else "?",
                          ov.get((float(d), float(e)), "").replace("\n", " ")])
     wall = np.nansum(ds["wall_s"].values)
-    lines.append(f"\nGrid {cfg.grid[0]}x{cfg.grid[1]} on each point's default box, Δt = {cfg.dt:g}, B-spline, exact flow; "
-                 f"sum of the job wall times {wall:.0f} s.\n")
+    nodes = ds["nodes"].values if "nodes" in ds else np.array([np.nan])
+    lines.append(f"\nEach point solved as `taichi-gear pi --stationary` alone: its own box, cells, step, refinement and "
+                 f"error estimate ({np.nanmin(nodes):.0f} to {np.nanmax(nodes):.0f} nodes), B-spline, exact flow; "
+                 f"status = the point's earned status (a stand-in's own); sum of the job wall times {wall:.0f} s.\n")
     lines.append(_table(["δ", "ε", "δ/ε", "regime", "P(Θ>β)", "P(Θ<−β)", "impacts up", "impacts low", "relaxation",
-                         "source", f"stable orbits m<={cfg.orbit_max_period} ('m n+ n−')"], rows))
+                         "source", "status", f"stable orbits m<={cfg.orbit_max_period} ('m n+ n−')"], rows))
     n_mc = sum(v == "MC" for v in src.values())
     n_bad = sum(v == "PI (unreliable)" for v in src.values())
     lines.append(f"\nsource: PI = the stationary PI solve; MC = Monte Carlo stand-in where the PI solve is unreliable "
-                 f"(negative mass > {NEG_MASS_FLAG:g} or a suspect eigenpair: {n_mc} points); † = PI with |r| >= "
+                 f"(its earned status, negative mass > {NEG_MASS_FLAG:g} or a suspect eigenpair: {n_mc} points); † = PI with |r| >= "
                  f"{R_NUMERICS:g}. " + (f"{n_bad} unreliable points without a stand-in are left out of the advice "
                                         f"test." if n_bad else ""))
     return pts
@@ -460,10 +464,13 @@ def write_report(out, cfg: PaperConfig, *, commentary: str | None = None) -> Pat
     lines = [f"# Reproduction of \"Stochastic spur gear dynamics by numerical path integration\" ({cfg.name} run)\n",
              f"Generated by `taichi-gear paper{'' if cfg.name == 'full' else ' --' + cfg.name}` (taichi_gear/paper.py) "
              f"from the results under this directory. Table 1 parameters: β = 6e-4, δ = 3e-4, ε = 1e-4, κ = 110, "
-             f"λ = 1e-5. PI: {cfg.grid[0]}x{cfg.grid[1]} cells on the default box (`grid.default_grid`), Δt = {cfg.dt:g} "
-             f"(K = {round(1 / cfg.dt)}), exact flow map, prefiltered cubic B-spline interpolation, variance-exact noise "
-             f"weights; stationary PDFs are the dominant eigenvector of the one-period operator (Arnoldi). Colour bars "
-             f"carry values (the paper omitted them).\n"]
+             f"λ = 1e-5. PI time stepping (Figs. 6-10): {cfg.grid[0]}x{cfg.grid[1]} cells on the default box "
+             f"(`grid.default_grid`), Δt = {cfg.dt:g} (K = {round(1 / cfg.dt)}); stationary PDFs (the map, Figs. 11-12, "
+             f"the λ check): each point on the rules of `taichi-gear pi --stationary` (its own box, cells, step, "
+             f"refinement, error estimate and earned status"
+             + (f", at most {cfg.stationary_max_nodes} nodes" if cfg.stationary_max_nodes else "")
+             + "); exact flow map, prefiltered cubic B-spline interpolation, variance-exact noise weights. Colour bars "
+               "carry values (the paper omitted them).\n"]
     tim = _read_json(out / "timings.json")
     if tim and tim.get("runs"):
         runs = [r for r in tim["runs"] if r.get("config") == cfg.name]

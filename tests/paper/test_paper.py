@@ -247,12 +247,16 @@ def test_paper_tiny_writes_every_figure_and_the_report(tiny_run):
                  "## The design advice"):
         assert head in rep, head
     assert "tiny' configuration" in rep
-    # the numbers in the report are those on disk: the Table 1 row of the map
-    c = ds.sel(delta=3e-4, eps=1e-4)
+    # the numbers in the report are those on disk: the Table 1 row of the map (PI, or its Monte Carlo stand-in
+    # where the point earned 'unreliable'), with the status it shows
+    from taichi_gear.paper.data import _map_dataset
+    shown, src = _map_dataset(out, ds)
+    c = shown.sel(delta=3e-4, eps=1e-4)
     import re
     row = re.escape(f"| 0.0003 | 0.0001 | 3 | {c['regime'].item()}") + r"( †)?" + re.escape(
         f" | {c['mass_upper'].item():.3f} |")
     assert re.search(row, rep), row
+    assert re.search(re.escape(f"| {src[(3e-4, 1e-4)]} | {c['result_status'].item()} |"), rep)
     assert (out / "long_mc.json").exists() and len(json.loads((out / "long_mc.json").read_text())["t"]) == 2
     # the λ = base point of the B-spline λ sweep was reused from the map, not recomputed
     lam = load_sweep(out / "lambda_bspline")
