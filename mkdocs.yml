@@ -35,7 +35,7 @@ nav:
       - physical: api/physical.md
       - analysis.summary: api/summary.md
       - analysis.rice: api/rice.md
-      - analysis.peaks: api/peaks.md
+      - peaks: api/peaks.md
       - density.mixing: api/mixing.md
       - io: api/io.md
   - Developers: developers.md

@@ -126,7 +126,7 @@ def power_stationary(op, p_start, block=None, rel_tol=POWER_REL_TOL, max_blocks=
 
 def prolong(p, coarse, fine):
     """Cubic B-spline interpolation of a PDF from grid ``coarse`` onto grid ``fine`` (same box), negative values cut."""
-    from taichi_gear.density.prolong import prolong as bspline_prolong
+    from taichi_gear.stencils import prolong as bspline_prolong
     return np.maximum(bspline_prolong(p, coarse, fine), 0.0)
 
 

@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear import backend
-from taichi_gear.analysis.metrics import l1_distance, region_masses
+from taichi_gear.metrics import l1_distance, region_masses
 from taichi_gear.grid import Grid, default_grid, parse_grid
 from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import preset
@@ -100,7 +100,7 @@ def _nested(p, g, dt, op, tol, deflate=False):
     at their node fraction of the fine grid's cost."""
     from taichi_gear.density.autogrid import coarse_of
     from taichi_gear.density.checked import _warm_start
-    from taichi_gear.density.prolong import prolong
+    from taichi_gear.stencils import prolong
     gc = coarse_of(g, 0.5)
     rc = solve_pi_stationary(PIOperator(p, gc, dt, "bspline", "exact"), method="twolevel", tol=tol, progress=True)
     extra = [prolong(rc["slow"], gc, g)] if deflate and rc["slow"] is not None else None
@@ -122,7 +122,7 @@ def _coarse_deflated(p, g, dt, op, tol):
     from taichi_gear.density import aggregation as agg
     from taichi_gear.density.autogrid import coarse_of
     from taichi_gear.density.direct import solve_direct
-    from taichi_gear.density.prolong import prolong
+    from taichi_gear.stencils import prolong
     t = time.perf_counter()
     gc = coarse_of(g, COARSE_DEFLATION[0])
     oc = PIOperator(p, gc, dt, "bspline", "exact")
@@ -144,7 +144,7 @@ def _strang_apply(op):
     """One period of the Strang splitting N½ T N½ per step: numpy half-step noise (exact-variance weights of
     λ²Δt/2, zero padding as the kernel's), the kernel's transport."""
     from scipy.ndimage import convolve1d
-    from taichi_gear.density.noise import noise_weights
+    from taichi_gear.noise import noise_weights
     wh = noise_weights(op.params.lam**2 * op.dt / 2.0, op.grid.dphi).weights
 
     def half(x):

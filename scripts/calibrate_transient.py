@@ -6,7 +6,7 @@ Fig. 9 and narrow Gaussian starts, Δt 0.05 to 0.25, 20 to 100 periods) the fina
   * ``taichi-gear pi`` on its defaults (``density.checked.run_pi_checked``: its own box and cells, the error
     estimate L1(p, p_coarse) against the rerun on 3/4 of the cells per axis, and the status);
   * a reference on the same box at REF_FACTOR times the cells per axis (REF_FACTOR² the nodes): the true error
-    is L1(p, p_ref) with p prolonged onto the reference grid (``density.prolong``). At second order in the cell
+    is L1(p, p_ref) with p prolonged onto the reference grid (``stencils.prolong``). At second order in the cell
     the reference's own error is about 1/REF_FACTOR² of the default's, so L1(p, p_ref) is 3/4 of the default's
     error or more;
   * Monte Carlo (``ensemble.montecarlo.run_mc``, MC_PATHS paths at Δt = MC_DT, the exact flow, its own seed):
@@ -67,7 +67,7 @@ def _params(over):
 
 
 def _mass_upper(pdf, grid, beta):
-    from taichi_gear.analysis.metrics import region_masses
+    from taichi_gear.metrics import region_masses
     return float(region_masses(pdf, grid.theta, grid.phi, beta)["upper"])
 
 
@@ -80,10 +80,10 @@ def run_case(name, over, init_text, periods, dt, out: Path):
     """The default run (always redone: it is what the rules judge), its reference and its Monte Carlo check (both
     reused from ``out``/<name>.json when there)."""
     import numpy as np
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     from taichi_gear.density.checked import noise_spread_cells, run_pi_checked
     from taichi_gear.density.pathint import run_pi
-    from taichi_gear.density.prolong import prolong
+    from taichi_gear.stencils import prolong
     from taichi_gear.ensemble.montecarlo import run_mc
     from taichi_gear.grid import Grid
     from taichi_gear.initial import parse_init

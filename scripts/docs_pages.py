@@ -240,13 +240,13 @@ def _options_tables(sp) -> str:
 
 
 def _param_table() -> str:
-    from taichi_gear.params import GearParams, PARAM_NAMES, _RULES
-    from taichi_gear.commands.common import PARAM_GLOSSARY
+    from taichi_gear.params import GearParams, PARAM_NAMES, PARAM_RULES
+    from taichi_gear.params_cli import PARAM_GLOSSARY
     p = GearParams()
     rows = ["| name | meaning | default (Table 1) | allowed |", "|---|---|---|---|"]
     for n in PARAM_NAMES:
-        what = PARAM_GLOSSARY.get(n) or _RULES[n][0]
-        allowed = f"`{_RULES[n][1]}`" if re.search(r"[<=>]", _RULES[n][1]) else _RULES[n][1]
+        what = PARAM_GLOSSARY.get(n) or PARAM_RULES[n][0]
+        allowed = f"`{PARAM_RULES[n][1]}`" if re.search(r"[<=>]", PARAM_RULES[n][1]) else PARAM_RULES[n][1]
         rows.append(f"| `{n}` | {cell(what)} | `{getattr(p, n):g}` | {allowed} |")
     return "\n".join(rows)
 

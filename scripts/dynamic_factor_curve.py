@@ -122,7 +122,7 @@ def pi_point(params, sn, shape=None) -> tuple:
 def mc_point(params, sn, grid, phases, *, paths, periods, burn_in, seed) -> dict:
     """Monte Carlo of one κ from samples of the PI phase-0 PDF; see the module docstring, step 2."""
     from taichi_gear.analysis import fatigue
-    from taichi_gear.analysis.metrics import sample_quantiles
+    from taichi_gear.metrics import sample_quantiles
     from taichi_gear.ensemble.crossings import sample_pdf
     from taichi_gear.ensemble.force_paths import force_paths
     rng = np.random.default_rng(seed)

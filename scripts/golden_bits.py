@@ -19,7 +19,6 @@ Run time: about a minute on two CPU cores.  Command: ``python scripts/golden_bit
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import hashlib
 import json
 import re

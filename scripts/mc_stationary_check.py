@@ -42,7 +42,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
 
     from taichi_gear import backend
-    from taichi_gear.commands.common import apply_sets
+    from taichi_gear.params_cli import apply_sets
     from taichi_gear.ensemble.stationary import run_mc_stationary
     from taichi_gear.params import preset
     backend.init("cpu", "f64")
@@ -76,7 +76,7 @@ def main(argv=None):
         s, mc_status = mc.meta["stationary_mc"], str(mc.status)
         print(mc.message)
     import numpy as np
-    from taichi_gear.analysis.metrics import region_masses
+    from taichi_gear.metrics import region_masses
     with np.load(pi_dir / "result.npz") as z:
         pi_up = region_masses(z["pdf"], z["theta"], z["phi"], p.beta)["upper"]    # the phase-0 PDF
     # the PI error estimate of P(Θ > β) (fine vs coarse solve, of the period mean) as its ±

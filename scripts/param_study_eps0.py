@@ -23,7 +23,7 @@ import warnings
 
 
 from taichi_gear import backend
-from taichi_gear.analysis.metrics import l1_distance
+from taichi_gear.metrics import l1_distance
 from taichi_gear.density.autogrid import stationary_choice
 from taichi_gear.density.checked import run_stationary_checked
 from taichi_gear.model import exact_stationary_pdf

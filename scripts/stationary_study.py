@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear import backend
-from taichi_gear.analysis.metrics import l1_distance, region_masses
+from taichi_gear.metrics import l1_distance, region_masses
 from taichi_gear.grid import Grid, default_grid
 from taichi_gear.initial import GaussInit, default_init, fig9_init
 from taichi_gear.model import exact_stationary_pdf

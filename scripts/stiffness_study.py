@@ -5,7 +5,7 @@ Model: eq. (11) with κ(t) = κ(1 + a cos 2πt). The natural contact frequency s
 resonances 2κ = (nπ)² of the 2π forcing at κ ≈ 79 (n = 4) and 123 (n = 5) within κ = 50..150.
 
 1. Chart: the spectral radius of the permanent-contact monodromy matrix over (κ, a)
-   (``dynamics.stiffness.mathieu_chart``); radius >= 1 is an instability tongue.
+   (``linear.mathieu_chart``); radius >= 1 is an instability tongue.
 2. Stochastic points: at each (κ, a) of ``--kappa`` × ``--amp`` the stationary PDF by the rules of
    ``taichi-gear pi --stationary`` (``density.checked.run_stationary_checked``, two-level solver), with its earned
    status; reported: P(separated) = 1 − P(Θ > β), the dynamic factor (99.9 % mesh-force quantile / static force),
@@ -40,7 +40,7 @@ CHART_AMP = (0.0, 0.5)
 def compute(out: Path, kappas, amps, lam, chart_shape, tol, progress=print) -> dict:
     import taichi as ti
     from taichi_gear.density.checked import run_stationary_checked
-    from taichi_gear.dynamics.stiffness import mathieu_chart
+    from taichi_gear.linear import mathieu_chart
     from taichi_gear.params import GearParams
     ti.init(arch=ti.cpu, default_fp=ti.f64, log_level=ti.WARN)
     base = GearParams(lam=lam)
@@ -58,7 +58,7 @@ def compute(out: Path, kappas, amps, lam, chart_shape, tol, progress=print) -> d
             t = time.perf_counter()
             r = run_stationary_checked(p, method="twolevel", arnoldi_tol=tol)
             m, g = r.meta, r.meta["gear"]
-            from taichi_gear.dynamics.stiffness import monodromy
+            from taichi_gear.linear import monodromy
             mono = monodromy(p)
             rec = dict(kappa=float(k), a=float(a), status=str(r.status), message=r.message,
                        p_separated=1.0 - m["metrics"]["mass_upper"], p_upper=m["metrics"]["mass_upper"],

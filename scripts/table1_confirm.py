@@ -20,7 +20,7 @@ import time
 import warnings
 
 from taichi_gear import backend
-from taichi_gear.analysis.metrics import l1_distance
+from taichi_gear.metrics import l1_distance
 from taichi_gear.density.autogrid import COARSE_FACTOR, n_sigma_rule
 from taichi_gear.commands.lines import METRIC_LABELS
 from taichi_gear.density.checked import prolong, run_stationary_checked

@@ -31,7 +31,7 @@ from taichi_gear.ensemble.montecarlo import run_mc  # noqa: E402
 from taichi_gear.ensemble.stationary import run_mc_stationary  # noqa: E402
 from taichi_gear.analysis.compare import compare_dirs  # noqa: E402
 from taichi_gear.dynamics.orbits import find_orbits  # noqa: E402
-from taichi_gear.analysis.metrics import landscape_metrics  # noqa: E402
+from taichi_gear.metrics import landscape_metrics  # noqa: E402
 from taichi_gear.sweep import run_sweep  # noqa: E402
 from taichi_gear.io import RunResult, Status, load_result, save_result  # noqa: E402
 from taichi_gear.density.checked import run_pi_checked, run_stationary_checked  # noqa: E402

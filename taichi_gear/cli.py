@@ -2,7 +2,7 @@
 provides ``add_arguments(parser)`` and ``run(args) -> int``. This module adds the options every
 command shares (``--preset``, ``--set``, ``--arch``), resolves them into ``args.params`` before the
 command runs, and turns bad input (``ParamError``) into one line on stderr and exit code 2; there the
-arguments a library error names are written as the flags that set them (``commands.common.as_flags``).
+arguments a library error names are written as the flags that set them (``params_cli.as_flags``).
 
 Before a command runs, ``--arch`` (or ``$TAICHI_GEAR_ARCH``) is resolved to the arch that will actually be
 used (``backend.resolve_arch``), so a GPU that cannot start is an error before any output is written.
@@ -16,9 +16,33 @@ import sys
 
 from taichi_gear.params import GearParams, ParamError, preset
 from taichi_gear.backend import ARCHES
-from taichi_gear.commands.common import add_physical_argument, apply_sets, as_flags, join_negative_values, param_glossary
+from taichi_gear.params_cli import add_physical_argument, apply_sets, as_flags, param_glossary
 
-__all__ = ["main", "build_parser", "COMMANDS"]
+__all__ = ["main", "build_parser", "COMMANDS", "join_negative_values"]
+
+_NEG_VALUE = re.compile(r"^-(\d|\.\d)")
+
+
+def join_negative_values(argv) -> list:
+    """``['--theta-range', '-1e-3,1e-3']`` -> ``['--theta-range=-1e-3,1e-3']``.
+
+    argparse takes a token that starts with '-' and is not a plain negative number for an option, so
+    the space form of a range with a negative lower end fails with "expected one argument". Every long
+    option followed by a token that starts with a minus and a digit is joined with '='. (No option of
+    this program is a flag that could be followed by such a positional argument.)
+    """
+    out, i, argv = [], 0, list(argv)
+    while i < len(argv):
+        tok = argv[i]
+        if (tok.startswith("--") and "=" not in tok and tok != "--" and i + 1 < len(argv)
+                and _NEG_VALUE.match(argv[i + 1])):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
 
 # subcommand name -> module in taichi_gear.commands
 COMMANDS = {

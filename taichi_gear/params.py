@@ -22,7 +22,7 @@ import math
 import re
 from dataclasses import dataclass
 
-__all__ = ["GearParams", "ParamError", "PRESETS", "PARAM_NAMES", "PAPER_NAMES", "preset"]
+__all__ = ["GearParams", "ParamError", "PRESETS", "PARAM_NAMES", "PARAM_RULES", "PAPER_NAMES", "preset"]
 
 
 _ARG_MARK = re.compile(r"`([A-Za-z_][A-Za-z0-9_]*)`( = )?")
@@ -63,7 +63,7 @@ class ParamError(ValueError):
 # Each bound is orders of magnitude beyond any gear (a backlash of 1 rad, the damping critical within a hundredth of
 # a period, a contact frequency of 1e4 per period) and below where the grids, steps and exponentials overflow.
 MAX_BETA, MAX_DELTA, MAX_EPS, MAX_KAPPA, MAX_LAM = 1.0, 100.0, 100.0, 1e8, 100.0
-_RULES = {
+PARAM_RULES = {
     "beta": ("half backlash β", f"0 < beta <= {MAX_BETA:g}", lambda v: 0 < v <= MAX_BETA),
     "delta": ("damping δ", f"0 <= delta <= {MAX_DELTA:g}", lambda v: 0 <= v <= MAX_DELTA),
     "eps": ("eccentricity forcing ε", f"0 <= eps <= {MAX_EPS:g}", lambda v: 0 <= v <= MAX_EPS),
@@ -73,7 +73,7 @@ _RULES = {
                   lambda v: 0 <= v < 1),
     "kappa_phase": ("mesh-stiffness phase ψ (radians)", "any finite number", lambda v: True),
 }
-PARAM_NAMES = tuple(_RULES)
+PARAM_NAMES = tuple(PARAM_RULES)
 PAPER_NAMES = ("beta", "delta", "eps", "kappa", "lam")   # the parameters of the paper's model (a = 0)
 
 
@@ -108,7 +108,7 @@ class GearParams:
     kappa_phase: float = 0.0
 
     def __post_init__(self):
-        for name, (desc, rng, ok) in _RULES.items():
+        for name, (desc, rng, ok) in PARAM_RULES.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ParamError(f"parameter {name} ({desc}) must be a number, got {v!r}; allowed: {rng}")

@@ -228,7 +228,7 @@ def load_script(name: str):
 
 
 # ---------------------------------------------------------------------------------------------
-# permanent contact: the exact periodic Gaussian (dynamics.stiffness.periodic_gaussian)
+# permanent contact: the exact periodic Gaussian (linear.periodic_gaussian)
 # ---------------------------------------------------------------------------------------------
 def gauss_on(g, m, C):
     """The Gaussian N(m, C) (m (2,), C (2, 2) in (Θ, Φ)) at the nodes of the grid ``g``, normalised on it."""

@@ -1,6 +1,9 @@
-"""The package layout (scripts/check_layout.py): no import cycle, no module over 800 lines, no import
-between kernels/ and reference/ (a twin that imports its kernel would not be an independent check), and no
-production module outside the listed numpy engines that imports reference/."""
+"""The package layout (scripts/check_layout.py): every module on a floor and no import up the floors (the twins
+stand on the problem and numerics floor alone), no import cycle, no module over 800 lines, no import between
+kernels/ and reference/ (a twin that imports its kernel would not be an independent check), no production module
+outside the listed numpy engines that imports reference/; and importing the package starts neither Taichi nor
+the heavy optional dependencies (the measured cost that the function-level imports avoid)."""
+import subprocess
 import importlib.util
 import sys
 from pathlib import Path
@@ -44,3 +47,43 @@ def test_checker_finds_a_cycle_and_a_crossing_import(tmp_path):
     assert any("taichi_gear.density.prod imports taichi_gear.reference.r" in b and "production" in b for b in bad)
     assert not any(b.startswith("taichi_gear.density.engine") or b.startswith("taichi_gear.reference.twin")
                    for b in bad)
+
+
+def test_checker_finds_arrows_up_the_floors(tmp_path):
+    """A twin that imports a stage, a stage that imports a later stage or the figures, and a module on no floor are
+    found; imports down the floors and within a floor are not."""
+    cl = _load()
+    pkg = tmp_path / "taichi_gear"
+    for d in ("reference", "density", "analysis", "viz", "commands"):
+        (pkg / d).mkdir(parents=True)
+        (pkg / d / "__init__.py").write_text("")
+    (pkg / "__init__.py").write_text("")
+    (pkg / "params.py").write_text("")
+    (pkg / "stray.py").write_text("")
+    (pkg / "reference" / "pi.py").write_text("from taichi_gear.density.noise import w\nfrom taichi_gear import params\n")
+    (pkg / "density" / "noise.py").write_text("from taichi_gear.params import x\n")
+    (pkg / "density" / "run.py").write_text("def f():\n    from taichi_gear.analysis.metrics import m\n")
+    (pkg / "analysis" / "metrics.py").write_text("from taichi_gear.density import noise\n")
+    (pkg / "analysis" / "compare.py").write_text("from taichi_gear.viz.pdf import draw\n")
+    (pkg / "viz" / "pdf.py").write_text("")
+    (pkg / "commands" / "run.py").write_text("from taichi_gear.cli import main\n")
+    (pkg / "cli.py").write_text("from taichi_gear.commands import run\n")
+    bad = cl.violations(tmp_path)
+    up = [b for b in bad if "up the floors" in b]
+    assert any("taichi_gear.reference.pi (kernels and twins) imports taichi_gear.density.noise" in b for b in up)
+    assert any("taichi_gear.reference.pi imports taichi_gear.density.noise" in b and "only the" in b for b in bad)
+    assert any(b.startswith("taichi_gear.density.run (density) imports taichi_gear.analysis.metrics") for b in up)
+    assert any(b.startswith("taichi_gear.analysis.compare (analysis) imports taichi_gear.viz.pdf") for b in up)
+    assert any(b.startswith("taichi_gear.stray: on no floor") for b in bad)
+    assert len(up) == 3, up          # density -> params, analysis -> density, cli <-> commands are allowed
+
+
+def test_import_starts_no_heavy_dependency():
+    """``import taichi_gear`` (and the command line's module) import neither Taichi nor matplotlib, xarray, Dask,
+    scipy.sparse or tqdm: the imports kept inside functions are there for this (each says so)."""
+    code = ("import sys, taichi_gear, taichi_gear.cli\n"
+            "heavy = ('taichi', 'matplotlib', 'xarray', 'dask', 'distributed', 'scipy.sparse', 'tqdm')\n"
+            "print(sorted({m for m in sys.modules for h in heavy if m == h or m.startswith(h + '.')}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1]).stdout.strip()
+    assert out == "[]", out

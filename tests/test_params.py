@@ -8,7 +8,7 @@ from taichi_gear.grid import Grid, default_grid, parse_grid, parse_range
 from taichi_gear.initial import GaussInit, parse_init
 from taichi_gear.io import load_result, save_result
 from taichi_gear.model import backlash, exact_stationary_pdf, potential
-from taichi_gear.commands.common import apply_sets
+from taichi_gear.params_cli import apply_sets
 from taichi_gear.params import GearParams, ParamError, PRESETS, preset
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from taichi_gear.commands.common import add_physical_argument, apply_sets
+from taichi_gear.params_cli import add_physical_argument, apply_sets
 from taichi_gear.params import GearParams, ParamError, preset
 from taichi_gear.physical import (EXAMPLE_GEAR, MeshScales, PhysicalGear, from_physical, read_toml, scales,
                                   to_params, to_physical)

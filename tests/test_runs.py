@@ -7,7 +7,7 @@ import pickle
 import numpy as np
 import pytest
 
-from taichi_gear.commands.common import FLAGS, as_flags
+from taichi_gear.params_cli import FLAGS, as_flags
 from taichi_gear.params import ParamError
 from taichi_gear.runs import (CheckpointOptions, diff_settings, fingerprint, load_checkpoint, save_checkpoint,
                               whole_number)

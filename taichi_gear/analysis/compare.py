@@ -55,7 +55,7 @@ from taichi_gear.params import ParamError
 
 __all__ = ["FieldData", "Comparison", "load_field", "l1_distances", "overdispersion", "dispersion_field",
            "adaptive_smooth", "noise_model", "permutation_null", "exchangeable", "calibration", "match_grids",
-           "compare_results", "compare_dirs", "format_comparison", "plot_comparison", "FIELDS", "LEVELS",
+           "compare_results", "compare_dirs", "format_comparison", "FIELDS", "LEVELS",
            "Z_CRIT", "NOISE_RTOL", "N_BOOT", "N_PERM", "clipped_fraction"]
 
 FIELDS = ("pdf", "pdf_mean")
@@ -506,17 +506,3 @@ def format_comparison(c: Comparison) -> str:
         lines.append("  warning: the verdict stands on an unreliable input: " + "; ".join(shaky))
     lines.append(f"verdict: {c.verdict}" + (" (on an unreliable input)" if shaky else ""))
     return "\n".join(lines)
-
-
-def plot_comparison(c: Comparison, path):
-    """Overlay of the Θ and Φ marginals of both results (Fig. 7/8 style), saved to ``path`` (matplotlib Agg)."""
-    from taichi_gear.viz.pdf import marginals_figure
-    g = c.a.grid
-    A = g.cell_area
-    beta = c.a.beta if c.a.beta is not None else (c.b.beta or 0.0)
-    fig = marginals_figure(g.theta, g.phi, [(c.a.label, c.a.mass / A), (c.b.label, c.b.mass / A)], beta,
-                           title=f"{c.field}: L1 joint {c.l1['joint']:.3g} ({c.verdict})")
-    fig.savefig(path, dpi=120)
-    import matplotlib.pyplot as plt
-    plt.close(fig)
-    return Path(path)

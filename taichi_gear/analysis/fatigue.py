@@ -69,7 +69,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from taichi_gear.analysis.metrics import normalise
+from taichi_gear.metrics import normalise
 from taichi_gear.analysis.rice import period_crossing_rates
 from taichi_gear.params import GearParams, ParamError
 

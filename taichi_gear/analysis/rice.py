@@ -36,7 +36,7 @@ import math
 
 import numpy as np
 
-from taichi_gear.analysis.metrics import _flux, normalise
+from taichi_gear.metrics import _flux, normalise
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["crossing_rates", "force_levels", "force_crossing_rates", "period_crossing_rates", "window_crossings",

@@ -1,21 +1,20 @@
 """Small helpers shared by the ``taichi-gear`` commands: integer options written as 1e4, output paths checked
-(and created) before any kernel runs, the parameter glossary of the help texts, and the space form of option
-values that start with a minus sign (``--theta-range -1e-3,1e-3``).
+(and created) before any kernel runs, the grid and progress options, warnings printed once. The parameters'
+own command-line helpers (``--set``, ``--physical``, the glossary, the flag names) are ``taichi_gear.params_cli``.
 """
 from __future__ import annotations
 
 import argparse
 import math
 import os
-import re
 import tempfile
 from pathlib import Path
 
 from taichi_gear.grid import Grid, default_grid, parse_grid, parse_range
-from taichi_gear.params import _RULES, PARAM_NAMES, GearParams, ParamError
+from taichi_gear.params import GearParams, ParamError
 
-__all__ = ["int_arg", "check_out_dir", "check_out_file", "join_negative_values",
-           "PARAM_GLOSSARY", "param_glossary", "FLAGS", "as_flags"]
+__all__ = ["int_arg", "check_out_dir", "check_out_file", "warnings_once", "add_grid_arguments", "grid_from_args",
+           "add_progress_argument", "progress_mode", "check_result_dir"]
 
 
 def int_arg(text: str) -> int:
@@ -88,64 +87,6 @@ def check_out_file(path, option: str, create_parent: bool = False) -> Path:
     return f
 
 
-_NEG_VALUE = re.compile(r"^-(\d|\.\d)")
-
-
-def join_negative_values(argv) -> list:
-    """``['--theta-range', '-1e-3,1e-3']`` -> ``['--theta-range=-1e-3,1e-3']``.
-
-    argparse takes a token that starts with '-' and is not a plain negative number for an option, so
-    the space form of a range with a negative lower end fails with "expected one argument". Every long
-    option followed by a token that starts with a minus and a digit is joined with '='. (No option of
-    this program is a flag that could be followed by such a positional argument.)
-    """
-    out, i, argv = [], 0, list(argv)
-    while i < len(argv):
-        tok = argv[i]
-        if (tok.startswith("--") and "=" not in tok and tok != "--" and i + 1 < len(argv)
-                and _NEG_VALUE.match(argv[i + 1])):
-            out.append(f"{tok}={argv[i + 1]}")
-            i += 2
-            continue
-        out.append(tok)
-        i += 1
-    return out
-
-
-PARAM_GLOSSARY = {
-    "beta": "β, half backlash: free play is |Θ| <= β (eq. 3)",
-    "delta": "δ, damping; also sets the mean driving torque 4πδ (eq. 5)",
-    "eps": "ε, amplitude of the eccentricity forcing ε cos 2πt (eq. 8)",
-    "kappa": "κ, mesh stiffness: the contact force is 2κ B(Θ)",
-    "lam": "λ, strength of the white noise on dΘ/dt (eq. 11)",
-}
-
-
-def param_glossary(p: GearParams | None = None) -> str:
-    """The parameter names of ``--set``/``--vary`` with their meaning and the Table 1 default, one per line."""
-    p = p or GearParams()
-    return "\n".join(f"  {k:<6} {v} (default {getattr(p, k):g})" for k, v in PARAM_GLOSSARY.items())
-
-
-# how the arguments that library errors name (ParamError's marked names) are spelled on the command line
-FLAGS = {"dt": "--dt", "periods": "--periods", "out_dir": "--out", "resume": "--resume",
-         "checkpoint_every": "--checkpoint-every", "snapshots_per_period": "--snapshots-per-period",
-         "snapshot_every": "--snapshot-every", "interp": "--interp", "flow": "--flow", "init": "--init",
-         "renormalise": "--renormalise", "clip_negative": "--clip-negative", "grid": "--grid",
-         "theta_range": "--theta-range", "phi_range": "--phi-range", "params": "--preset/--set", "paths": "--paths",
-         "seed": "--seed", "batches": "--batches", "relax_periods": "--relax", "window_periods": "--window", "mean_periods": "--mean-periods", "mean_phases": "--mean-phases",
-         "snapshot_times": "--snapshots", "stepper": "--stepper", "precision": "--precision", "normal": "--normal",
-         "chunk_paths": "--chunk-paths", "method": "--method", "arch": "--arch", "workers": "--workers",
-         "out": "--out", "plot_only": "--plot-only", "scheduler": "--scheduler", "vary": "--vary", "job": "--job",
-         "snapshot": "--snapshot", "time": "--time", "mean": "--mean", "field": "--field"}
-
-
-def as_flags(e: ParamError) -> str:
-    """The message of a library ParamError with the arguments it names spelled as this program's flags
-    (``dt = 0.3 does not divide ...`` -> ``--dt 0.3 does not divide ...``): the one place that translates."""
-    return e.spelled(FLAGS) if isinstance(e, ParamError) else str(e)
-
-
 class _Caught(list):
     def new(self, already: str = "") -> list:
         """The distinct warning texts caught, less those that ``already`` (printed text) contains."""
@@ -191,39 +132,6 @@ def grid_from_args(args, p: GearParams) -> Grid:
     tr = parse_range(args.theta_range, "--theta-range") if args.theta_range else None
     pr = parse_range(args.phi_range, "--phi-range") if args.phi_range else None
     return default_grid(p, parse_grid(args.grid), tr, pr)
-
-
-def parse_sets(items) -> dict:
-    """Parse repeatable ``NAME=VALUE`` strings (CLI ``--set``) into a dict of floats."""
-    out = {}
-    for item in items or ():
-        if "=" not in item:
-            raise ParamError(f"--set expects NAME=VALUE, got {item!r}; valid names: {', '.join(PARAM_NAMES)}")
-        name, val = item.split("=", 1)
-        name = name.strip()
-        if name not in PARAM_NAMES:
-            raise ParamError(f"unknown parameter {name!r} in --set; valid names: {', '.join(PARAM_NAMES)}")
-        try:
-            out[name] = float(val)
-        except ValueError:
-            raise ParamError(f"parameter {name} must be a number, got {val!r}; allowed: {_RULES[name][1]}") from None
-    return out
-
-
-def apply_sets(base: GearParams, items, physical=None) -> GearParams:
-    """``base`` with the ``NAME=VALUE`` overrides applied and validated; ``physical`` (a ``--physical`` TOML file,
-    ``taichi_gear.physical.read_toml``) first replaces β, δ, ε, κ, λ by those of the gear it describes."""
-    if physical is not None:
-        from taichi_gear.physical import read_toml, to_params
-        base = to_params(read_toml(physical), base)
-    return base.replace(**parse_sets(items)) if items else base
-
-
-def add_physical_argument(parser) -> None:
-    """The ``--physical FILE.toml`` option of the commands that take parameters (before ``--set``)."""
-    parser.add_argument("--physical", default=None, metavar="FILE.toml",
-                        help="a gear in SI units (docs/examples/gear.toml, docs/physical_units.md): sets beta, "
-                             "delta, eps, kappa, lam; --set overrides on top")
 
 
 def add_progress_argument(parser) -> None:

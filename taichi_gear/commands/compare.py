@@ -1,7 +1,7 @@
 """Compare two results (PI or MC): L1 distances of the joint PDF and both marginals, and the MC noise level.
 
 For a Monte Carlo result the sampling-noise level of each distance is simulated from the result's own
-independent path batches (``taichi_gear.analysis.metrics.compare``), and the verdict says "difference significant" or
+independent path batches (``taichi_gear.analysis.compare``), and the verdict says "difference significant" or
 "within MC noise". ``--plot`` overlays the marginals (Fig. 7/8 style).
 
 Example:
@@ -26,7 +26,8 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from taichi_gear.analysis.compare import N_BOOT, compare_dirs, format_comparison, plot_comparison
+    from taichi_gear.analysis.compare import N_BOOT, compare_dirs, format_comparison
+    from taichi_gear.viz.compare import plot_comparison
     n_boot = N_BOOT if args.boot is None else args.boot
     if n_boot < 10:
         raise ParamError(f"--boot {n_boot}; allowed: integer >= 10")

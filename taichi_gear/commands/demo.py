@@ -87,8 +87,8 @@ SETTINGS_FILE = "demo_settings.json"
 
 def summary_figure(path, beta, parts, title, cmap=None):
     """The demo's summary: each (label, grid, pdf, status) PDF side by side, and below them both marginals of all."""
-    from taichi_gear.viz.pdf import _mpl, draw_pdf
-    plt = _mpl()
+    from taichi_gear.viz.pdf import draw_pdf, pyplot
+    plt = pyplot()
     n = len(parts)
     fig = plt.figure(figsize=(6 * max(n, 2), 8.5), layout="constrained")
     gs = fig.add_gridspec(2, 2 * max(n, 2))
@@ -120,7 +120,7 @@ def summary_figure(path, beta, parts, title, cmap=None):
 
 def run(args) -> int:
     import json
-    from taichi_gear.analysis.metrics import landscape_metrics
+    from taichi_gear.metrics import landscape_metrics
     from taichi_gear.viz.animation import animate_result, params_text
     from taichi_gear.grid import Grid, parse_grid
     from taichi_gear.initial import default_init

@@ -740,7 +740,7 @@ def averaging_model(pdf_mean, grid, params) -> dict:
     mass_upper (P(Θ > β) of the model), error_upper (|model − PI|, P(Θ > β) of ``pdf_mean``), l1 (L1 distance of
     the two PDFs on the grid).
     """
-    from taichi_gear.analysis.metrics import l1_distance, region_masses
+    from taichi_gear.metrics import l1_distance, region_masses
     q = boltzmann_start(grid, params)
     up = region_masses(q, grid.theta, grid.phi, params.beta)["upper"]
     up_pi = region_masses(pdf_mean, grid.theta, grid.phi, params.beta)["upper"]

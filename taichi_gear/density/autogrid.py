@@ -236,9 +236,9 @@ def _time_varying_support(p: GearParams, lo, hi, phm, z):
     """Widen the box for κ(t) = κ(1 + a cos(2πt + ψ)): the static deflection 2πδ/κ is modulated too, so the contact
     blob travels along the periodic mean orbit of permanent contact (at a = 0.3, δ = 3e-2 by 6 σΘ and 1.6 σΦ) and
     its covariance breathes. The box takes in mean ± z σ at 64 phases of the exact periodic Gaussian of permanent
-    contact (``dynamics.stiffness.periodic_gaussian``); when that contact is unstable (a Mathieu tongue) there is
+    contact (``linear.periodic_gaussian``); when that contact is unstable (a Mathieu tongue) there is
     none, and the box is widened by 1/sqrt(1 − a) (the softest stiffness) instead."""
-    from taichi_gear.dynamics.stiffness import periodic_gaussian
+    from taichi_gear.linear import periodic_gaussian
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         g = periodic_gaussian(p)

@@ -27,7 +27,7 @@ import numpy as np
 
 from taichi_gear.density import autogrid
 from taichi_gear.density.diagnostics import SIDES
-from taichi_gear.density.prolong import prolong
+from taichi_gear.stencils import prolong
 from taichi_gear import trust
 from taichi_gear.grid import Grid
 from taichi_gear.io import RunResult
@@ -74,8 +74,8 @@ PRE_ASYMPTOTIC_FACTOR = 6.0   # ... and counts this many times (the largest meas
 
 
 def _l1(pa, pb, grid):
-    """Σ|pa − pb| hθhΦ of the two PDFs normalised on ``grid`` (``analysis.metrics.l1_distance``, joint)."""
-    from taichi_gear.analysis.metrics import l1_distance
+    """Σ|pa − pb| hθhΦ of the two PDFs normalised on ``grid`` (``metrics.l1_distance``, joint)."""
+    from taichi_gear.metrics import l1_distance
     return l1_distance(pa, pb, grid.theta, grid.phi)["joint"]
 
 
@@ -161,7 +161,7 @@ def half_noise_correction(pdf, params, grid, dt):
 
 def _corrected(r, params, grid, dt):
     """run_stationary result with the half-noise correction applied to its PDFs (marginals, metrics redone)."""
-    from taichi_gear.analysis.metrics import landscape_metrics, marginals, region_masses
+    from taichi_gear.metrics import landscape_metrics, marginals, region_masses
     a, m = r.arrays, r.meta
     for k in ("pdf", "pdf_mean", "phases"):
         a[k] = half_noise_correction(a[k], params, grid, dt)
@@ -180,7 +180,7 @@ def _gear(params, grid, a, dt, interp, flow, arch, cache):
     """Gear metrics (``analysis.gear_metrics``) of the stationary PDF over ``GEAR_PHASES`` phases: one period of PI
     steps of 1/GEAR_PHASES from the (corrected) phase-0 fixed point when the solve's
     K = 1/Δt phases are fewer and the PDF changes with the phase; else the solve's own phases."""
-    from taichi_gear.analysis.metrics import gear_metrics
+    from taichi_gear.metrics import gear_metrics
     from taichi_gear.density.pathint import PIOperator
     K = a["phases"].shape[0]
     phases, n = a["phases"], K
@@ -199,9 +199,9 @@ def _gear(params, grid, a, dt, interp, flow, arch, cache):
 
 
 def _physics(params, grid, a, dt, interp, flow, arch, cache, mixing: bool) -> dict:
-    """``analysis.physics.stationary_physics`` of a stationary solve: the maxima of the PDF at every phase and, with
+    """``density.physics.stationary_physics`` of a stationary solve: the maxima of the PDF at every phase and, with
     ``mixing``, |μ₂| of the period map deflated with the solve's own (uncorrected) fixed point."""
-    from taichi_gear.analysis.physics import stationary_physics
+    from taichi_gear.density.physics import stationary_physics
     op = None
     if mixing:
         from taichi_gear.density.pathint import PIOperator
@@ -272,7 +272,7 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
                         checkpoint=checkpoint, resume=resume, slow_from=(fine, grid) if cdt == dt else None)
     ca, cm = coarse.arrays, coarse.meta
     coarse_gear = _gear(params, cg, ca, cdt, interp, flow, arch, cache)
-    from taichi_gear.analysis.metrics import landscape_metrics
+    from taichi_gear.metrics import landscape_metrics
     stride = int(round(cdt / dt))
     fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
     mf = landscape_metrics(fine_mean, grid.theta, grid.phi, params.beta, params.kappa)
@@ -485,7 +485,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     progress : callable(str), a mode ('bar', 'lines', 'none', 'auto' = True; ``progress.stage_reporter``) or None
         (silent): told what is being solved
     mixing : also the second eigenvalue |μ₂| of the period map and the mixing time −1/ln|μ₂| in periods
-        (``analysis.physics``, ``density.mixing``: a short deflated Arnoldi, about the cost of the fine solve);
+        (``density.physics``, ``density.mixing``: a short deflated Arnoldi, about the cost of the fine solve);
         the maxima of the PDF and their masses are always in meta['physics']
     out_dir, resume : with ``out_dir``, each solve (pilot, fine, error-estimate) saves its solver state in
         ``out_dir/CHECKPOINT_DIR`` while it runs; ``resume=True`` continues from there (a finished solve is not
@@ -716,7 +716,7 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
         cg = autogrid.coarse_of(grid)
         cr = run_pi(params, cg, save=replace(save, out_dir=None), progress=False, **run)
         q = prolong(cr.arrays["pdf"], cg, grid)
-        from taichi_gear.analysis.metrics import landscape_metrics
+        from taichi_gear.metrics import landscape_metrics
         mf = landscape_metrics(res.arrays["pdf_mean"], grid.theta, grid.phi, params.beta, params.kappa)
         mc = landscape_metrics(cr.arrays["pdf_mean"], cg.theta, cg.phi, params.beta, params.kappa)
         est = dict(l1=_l1(res.arrays["pdf"], q, grid), metrics=metric_errors(mf, mc), coarse_grid=cg.to_dict(),

@@ -46,7 +46,7 @@ from taichi_gear.params import GearParams, ParamError
 from taichi_gear.runs import PROGRESS_SECONDS, Progress, load_checkpoint, save_checkpoint, steps_per_period  # noqa: F401
 from taichi_gear.runs import gear_phase_steps, true_or_false, whole_number
 from taichi_gear.progress import period_progress
-from taichi_gear.density.noise import NOISE_SIGMAS, NoiseKernel, cell_integrated_weights, noise_leak, noise_weights  # noqa: F401
+from taichi_gear.noise import NOISE_SIGMAS, NoiseKernel, cell_integrated_weights, noise_leak, noise_weights  # noqa: F401
 from taichi_gear.density.options import (DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, CheckpointOptions, SaveOptions,  # noqa: F401
                                          Scheme, pi_options)
 from taichi_gear.numerics import INTERPS, INVALID, STENCIL_SIZE
@@ -426,7 +426,7 @@ def _gear_of_run(params, grid, pdfs, times, pdf, N, K) -> dict:
     """``analysis.gear_metrics`` of a time-stepping run: over its last period, from the PDFs at the phases
     ``runs.gear_phase_steps(K)`` collected while stepping; at the final time alone when they are missing (a run
     resumed from the checkpoint at its end). ``window`` [t0, t1], ``phases``, ``times`` and ``rule`` say which."""
-    from taichi_gear.analysis.metrics import gear_metrics
+    from taichi_gear.metrics import gear_metrics
     dt = 1.0 / K
     if len(pdfs) == len(gear_phase_steps(K)):
         g = gear_metrics(np.stack(pdfs), times, grid.theta, grid.phi, params)

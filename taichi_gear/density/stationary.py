@@ -429,7 +429,7 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     from taichi_gear.density import diagnostics as diag_mod
     from taichi_gear.progress import resolve
     progress = resolve(progress) != "none"
-    from taichi_gear.analysis.metrics import landscape_metrics, marginals
+    from taichi_gear.metrics import landscape_metrics, marginals
     from taichi_gear.initial import GaussInit, default_init
     from taichi_gear.density.pathint import PIOperator, steps_per_period
 
@@ -478,7 +478,7 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     mtm, mpm = marginals(r["pdf_mean"], th, ph)
     diag = diag_mod.numerical_diffusion(op, r["pdf"], 0, warn=True)
     metrics = landscape_metrics(r["pdf_mean"], th, ph, params.beta, params.kappa)
-    from taichi_gear.analysis.metrics import gear_metrics, region_masses
+    from taichi_gear.metrics import gear_metrics, region_masses
     gear = gear_metrics(r["phases"], (np.arange(op.K) + 1.0) / op.K, th, ph, params)   # phases[j]: time (j + 1)/K
     arrays = dict(theta=th, phi=ph, pdf=r["pdf"], pdf_mean=r["pdf_mean"], phases=r["phases"],
                   marg_theta=mt, marg_phi=mp, marg_theta_mean=mtm, marg_phi_mean=mpm,

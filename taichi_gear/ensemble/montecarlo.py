@@ -176,7 +176,7 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
         raise ParamError(f"`normal` = {normal!r} is not supported; allowed: {', '.join(NORMALS)}")
     contact = None
     if stepper == "table" and params.time_varying:       # k(t): per-phase contact maps (raises before any kernel)
-        from taichi_gear.dynamics.stiffness import contact_tables
+        from taichi_gear.linear import contact_tables
         contact = contact_tables(params, round(1.0 / dt))
     limit = max_paths(grid, batches, len(snap_steps))
     if chunk_paths is not None:
@@ -273,7 +273,7 @@ class _GearSamples:
         self.missed = False
 
     def add(self, step, theta, path0):
-        from taichi_gear.analysis.metrics import mesh_force, static_deflection
+        from taichi_gear.metrics import mesh_force, static_deflection
         k = self.steps.index(step)
         th = np.asarray(theta, dtype=np.float64)
         t = step * self.dt
@@ -287,7 +287,7 @@ class _GearSamples:
 
     def result(self, tot, periods, tabulated, N) -> dict:
         """``analysis.gear_summary`` of the ensemble plus the windows and counts behind it (see ``run_mc``)."""
-        from taichi_gear.analysis.metrics import gear_summary, sample_quantiles
+        from taichi_gear.metrics import gear_summary, sample_quantiles
         G = len(self.steps)
         times = [s * self.dt for s in self.steps]
         n = self.sums[:, 0]

@@ -26,7 +26,7 @@ reaches the boundary: it is the true one. The bounds M (δ >= 0, κ > 0):
 
 Time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)) (issue 13): the contact flow is still affine over a
 step but its matrix depends on the phase, so the contact entries become per-phase tables PK (K, 4), D[1],
-U and W (K,) = 2k(t_k), computed once by ``dynamics.stiffness.contact_tables`` (Gauss-Legendre order 8, to
+U and W (K,) = 2k(t_k), computed once by ``linear.contact_tables`` (Gauss-Legendre order 8, to
 round-off) and written over the constant-κ ones. The energy of w = z − z_p (z_p the periodic orbit of
 permanent contact) then obeys dE/dt <= G E with G = 2πa/(1 − a), so the contact bound becomes
 M_c = max|Φ_p'| + (√(2κ(1 + a)) + δ) e^{GΔt/2} √E0 with E0 = 2k(t_k) w0² + w0'². Free play does not depend
@@ -89,7 +89,7 @@ def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_
     Q (N_CONST,): mf0, mf1 (M_f Δt²/8 = mf0 + mf1 |Φ0|), mc0, mc1 (M_c Δt²/8 = mc0 + mc1 √E0), 2κ;
     PK (K, 4): the contact step matrix P[1] of each phase; W (K,): the energy weight 2κ of each phase.
     These are the constant-κ tables; with k(t) the caller overwrites the contact entries (PK, D[1], U, W,
-    Q[2], Q[3]) by ``dynamics.stiffness.contact_tables(p, K).fill`` (numpy).
+    Q[2], Q[3]) by ``linear.contact_tables(p, K).fill`` (numpy).
     """
     ti.loop_config(serialize=True)
     for _ in range(1):

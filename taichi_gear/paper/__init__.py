@@ -14,7 +14,7 @@ Three separate steps, each reading only what the previous one saved under ``out`
                            the one-period PI operator) through a local Dask cluster; Figs. 11, 12 and the maps
    lambda_bspline/, ...    λ sweeps of the same job with B-spline and bilinear interpolation (the noise check)
    landscape_orbits.json   stable deterministic orbits P(m, n+, n−), m <= ``orbit_max_period``, at every map point
-   flux_check.json         impact rates of stationary PDFs (probability flux across ±β, ``analysis.metrics.impact_rates``)
+   flux_check.json         impact rates of stationary PDFs (probability flux across ±β, ``metrics.impact_rates``)
                            against crossing counts of Monte Carlo paths sampled from those PDFs
    ======================  =====================================================================================
 

@@ -225,7 +225,7 @@ def _compute_landscape_orbits(out: Path, cfg: PaperConfig, say, timings):
 
 def _compute_flux(out: Path, cfg: PaperConfig, arch, say, timings):
     from taichi_gear import backend
-    from taichi_gear.analysis.metrics import impact_rates
+    from taichi_gear.metrics import impact_rates
     from taichi_gear.grid import Grid
     from taichi_gear.sweep import POINTS_DIR, load_point, point_key
 
@@ -288,7 +288,7 @@ def _compute_map_mc(out: Path, cfg: PaperConfig, arch, say, timings):
     from the Fig. 6 start, a burn-in of min(mc_map_burn_max, mc_map_relax/δ) periods, then contact occupation and
     entries counted (``mc_crossing_rates``); ``landscape_mc.json``."""
     from taichi_gear import backend
-    from taichi_gear.analysis.metrics import classify
+    from taichi_gear.metrics import classify
     from taichi_gear.initial import default_init
     from taichi_gear.sweep import POINTS_DIR, load_point, point_key
 

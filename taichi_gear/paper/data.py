@@ -33,7 +33,7 @@ def _nearest(times, t):
 
 
 def _marg(pdf, theta, phi):
-    from taichi_gear.analysis.metrics import marginals, normalise
+    from taichi_gear.metrics import marginals, normalise
     return marginals(normalise(pdf, theta, phi), theta, phi)
 
 
@@ -62,7 +62,7 @@ def _node_grid(th, ph):
 def stationary_on(st, theta, phi, key="pdf"):
     """The stationary point ``st``'s PDF ``arrays[key]`` at the nodes (theta, phi) of a time-stepped run: each map
     point has its own grid, so it is resampled (cubic B-spline, zero outside its box) unless the nodes agree."""
-    from taichi_gear.density.prolong import prolong
+    from taichi_gear.stencils import prolong
     p, th, ph = st["arrays"][key], st["coords"]["theta"], st["coords"]["phi"]
     if th.shape == theta.shape and ph.shape == phi.shape and np.allclose(th, theta) and np.allclose(ph, phi):
         return p

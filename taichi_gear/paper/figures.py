@@ -6,26 +6,22 @@ import numpy as np
 from taichi_gear.paper.config import LOG_MARGINAL_DECADES, MAP_FIGSIZE, PaperConfig, SNAPSHOT_DPI, _base, _say_default
 from taichi_gear.paper.data import _load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json, _stationary_center, _sweep_or_none, stationary_on, unreliable
 from taichi_gear.paper.landscape import REGIME_SHORT, regime_code
+from taichi_gear.viz.pdf import pyplot
 
 
 # ================================================================================================================
 # plot
 # ================================================================================================================
-def _plt():
-    from taichi_gear.viz.pdf import _mpl
-    return _mpl()
-
-
 def _save(fig, path: Path, dpi=110):
     fig.savefig(path, dpi=dpi)
-    _plt().close(fig)
+    pyplot().close(fig)
     return path
 
 
 def snapshots_figure(arrays, meta, times, *, title, ncols=4, log=False):
     """Heat maps of the snapshots nearest to ``times`` (Fig. 6 / 9 style), one colour bar with values each."""
     from taichi_gear.viz.pdf import draw_pdf
-    plt = _plt()
+    plt = pyplot()
     beta = float(meta["params"]["beta"])
     idx = [_nearest(arrays["snapshot_times"], t) for t in times]
     nrows = -(-len(idx) // ncols)
@@ -45,7 +41,7 @@ def snapshots_figure(arrays, meta, times, *, title, ncols=4, log=False):
 def _plot_marginal_curves(curves, beta, title, figsize=(10, 6.4), log_row=True):
     """Marginals of Θ and Φ of PDFs on their own grids: ``curves`` = [(label, theta, phi, pdf)] (normalised).
     Top row linear, bottom row (``log_row``) the same on a logarithmic scale, so that tails and small peaks show."""
-    plt = _plt()
+    plt = pyplot()
     nrows = 2 if log_row else 1
     fig, axes = plt.subplots(nrows, 2, figsize=figsize if log_row else (figsize[0], figsize[1] / 2 + 0.6),
                              layout="constrained", squeeze=False)
@@ -116,7 +112,7 @@ def _plot_fig7(out, cfg, paths):
 
 
 def _plot_fig8(out, cfg, paths):
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     from taichi_gear.viz.pdf import draw_pdf
     dm, dp = out / "mc_fig6", out / "pi_fig6"
     if not ((dm / "result.npz").exists() and (dp / "result.npz").exists()):
@@ -124,7 +120,7 @@ def _plot_fig8(out, cfg, paths):
     am, mm = _load_run(dm)
     ap, mp = _load_run(dp)
     beta = _base().beta
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.8), layout="constrained")
     T = mm["periods"]
     vmax = float(max(am["pdf"].max(), ap["pdf"].max()))
@@ -146,13 +142,13 @@ def _plot_fig8(out, cfg, paths):
 
 
 def _plot_fig10(out, cfg, paths):
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     from taichi_gear.viz.pdf import draw_pdf
     st = _stationary_center(out, cfg)
     runs = [(s, out / f"pi_{s}_long") for s in ("fig6", "fig9")]
     if not all((d / "result.npz").exists() for _, d in runs):
         return
-    plt = _plt()
+    plt = pyplot()
     beta = _base().beta
     ncol = len(cfg.fig10_times) + (1 if st is not None else 0)
     fig, axes = plt.subplots(2, ncol, figsize=(3.4 * ncol, 5.4), layout="constrained", squeeze=False)
@@ -198,7 +194,7 @@ def _plot_fig11_12(out, cfg, paths):
 
 def _plot_lambda(out, cfg, paths):
     base = _base()
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.6), layout="constrained")
     any_ = False
     for r, interp in enumerate(("bspline", "linear")):
@@ -272,8 +268,8 @@ def _plot_maps(out, cfg, paths):
 
 def _plot_masses(out, cfg, paths):
     """Region masses against time for both starts (Figs. 9-10: how long the Fig. 9 start stays two-sided)."""
-    from taichi_gear.analysis.metrics import region_masses
-    plt = _plt()
+    from taichi_gear.metrics import region_masses
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
     any_ = False
     for ax, suffix, xl in ((axes[0], "", "t (periods)"), (axes[1], "_long", "t (periods)")):

@@ -38,7 +38,7 @@ def _under_resolved(m) -> bool:
 
 
 def _point_row(pt, label):
-    from taichi_gear.analysis.metrics import moments
+    from taichi_gear.metrics import moments
     m = pt["metrics"]
     if _under_resolved(m):
         label += " †"
@@ -65,7 +65,7 @@ def _exact_reference(p: GearParams, cfg: PaperConfig):
 
 
 def _exact_row(ref, label):
-    from taichi_gear.analysis.metrics import moments
+    from taichi_gear.metrics import moments
     m = ref["metrics"]
     th, ph = ref["coords"]["theta"], ref["coords"]["phi"]
     mt, _ = _marg(ref["arrays"]["pdf_mean"], th, ph)
@@ -120,7 +120,7 @@ def _section_det(out, cfg, lines):
 
 
 def _section_transients(out, cfg, lines):
-    from taichi_gear.analysis.metrics import l1_distance, region_masses
+    from taichi_gear.metrics import l1_distance, region_masses
     st = _stationary_center(out, cfg)
     lines.append("## Fig. 6: PI from the Fig. 6 start, snapshots every half period\n")
     lines.append("![fig6](fig6_snapshots.png)\n")
@@ -302,7 +302,7 @@ def _lambda_verdict(rows):
 
 
 def _section_lambda(out, cfg, lines):
-    from taichi_gear.analysis.metrics import moments
+    from taichi_gear.metrics import moments
     base = _base()
     lines.append("## The noise-intensity check (Sect. 6.2): λ = " + ", ".join(f"{x:.0e}" for x in cfg.lams) + "\n")
     lines.append("![lambda](lambda_check.png)\n")

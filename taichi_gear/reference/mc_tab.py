@@ -4,6 +4,12 @@ Same tables (dead-zone coordinates b = B(Θ) of eq. (3), per-phase affine map of
 certificate (interpolation bound with the curvature bounds M_f, M_c) and the same fallback (the exact
 crossing solver of ``reference.flow``) as the kernel; see the kernel module's docstring for the
 derivation. Shared constants come from ``numerics`` (the kernels and the twins do not import each other).
+
+With a time-varying stiffness k(t) = κ(1 + a cos(2πt + ψ)) the contact entries are built here too, from the
+maths of ``linear.ContactTables`` but by another integrator (the production builder is not imported, so the
+comparison of the two is a check): the step maps of the contact system u' = v, v' = 4πδ − δv − 2k(t)u + ε cos 2πt
+by its Taylor series (``TAYLOR_TERMS`` terms, substeps with ω_max h <= ``TAYLOR_OMEGA_H``), the periodic orbit
+as the fixed point of the period map, and the bounds M_p, mw of the certificate as defined there.
 """
 from __future__ import annotations
 
@@ -14,14 +20,95 @@ import numpy as np
 from taichi_gear.reference import flow as rflow
 from taichi_gear.reference.mc import histogram, normal, path_key
 from taichi_gear.numerics import DRAW_NOISE
-from taichi_gear.params import GearParams
+from taichi_gear.params import GearParams, ParamError
 
-__all__ = ["build_tables", "tab_step", "advance_tab", "TAB_MARGIN", "TAB_ULPS", "N_CONST"]
+__all__ = ["build_tables", "contact_entries", "tab_step", "advance_tab", "TAB_MARGIN", "TAB_ULPS", "N_CONST"]
 
 from taichi_gear.numerics import N_CONST, TAB_MARGIN, TAB_ULPS  # noqa: E402,F401  (shared with the twin)
 
 TWO_PI = 2.0 * math.pi
 FOUR_PI = 4.0 * math.pi
+TAYLOR_TERMS = 24       # Taylor terms of a contact substep: (ω h)^n / n! < 1e-26 beyond them at ω h = 0.5
+TAYLOR_OMEGA_H = 0.5    # substeps with ω_max h <= this, ω_max = √(2κ(1 + a)) + δ + 2π
+CURVATURE_SAMPLES = 1024  # M_p samples Φ_p' at m·K >= this many phases (m = ceil(this / K))
+
+
+def _taylor_maps(p: GearParams, t0, h):
+    """Affine maps z(t0 + h) = E z(t0) + c of the contact system of k(t), one per start time in ``t0`` (array):
+    (E (n, 2, 2), c (n, 2), E − I (n, 2, 2)), by the Taylor series of the augmented state (u, v, s) with s' = 0
+    about each t0 (E − I summed without the identity, so that E11 − 1 keeps its digits for small steps)."""
+    a, psi, kap, delta = p.kappa_amp, p.kappa_phase, p.kappa, p.delta
+    t0 = np.asarray(t0, dtype=np.float64)
+    w = math.sqrt(2.0 * kap * (1.0 + a)) + delta + TWO_PI
+    nsub = max(1, math.ceil(abs(h) * w / TAYLOR_OMEGA_H))
+    hs = h / nsub
+    n = np.arange(TAYLOR_TERMS)
+    fact = np.cumprod(np.concatenate([[1.0], np.arange(1, TAYLOR_TERMS)]))
+    Rd = np.zeros((t0.size, 3, 3))                                    # R − I of the substeps so far
+    for j in range(nsub):
+        ts = t0 + j * hs
+        # Taylor coefficients in σ of k(ts + σ) and of the drive 4πδ + ε cos 2π(ts + σ): d^n/dσ^n cos = (2π)^n cos(· + nπ/2)
+        pw = TWO_PI ** n / fact
+        kn = kap * a * pw[None, :] * np.cos(TWO_PI * ts[:, None] + psi + 0.5 * math.pi * n[None, :])
+        kn[:, 0] += kap
+        fn = p.eps * pw[None, :] * np.cos(TWO_PI * ts[:, None] + 0.5 * math.pi * n[None, :])
+        fn[:, 0] += FOUR_PI * delta
+        # columns: the three unit starts (u, v, s); coefficients U[n], V[n] of each column
+        U = np.zeros((TAYLOR_TERMS, t0.size, 3))
+        V = np.zeros((TAYLOR_TERMS, t0.size, 3))
+        U[0, :, 0] = 1.0
+        V[0, :, 1] = 1.0
+        s0 = np.zeros((t0.size, 3))
+        s0[:, 2] = 1.0
+        for m in range(TAYLOR_TERMS - 1):
+            conv = np.einsum("bj,jbc->bc", kn[:, m::-1], U[:m + 1])     # Σ_j k_j u_{m−j}
+            U[m + 1] = V[m] / (m + 1)
+            V[m + 1] = (-2.0 * conv - delta * V[m] + fn[:, m, None] * s0) / (m + 1)
+        hp = hs ** n[1:]                                              # S − I: the terms n >= 1
+        Sd = np.zeros((t0.size, 3, 3))
+        Sd[:, 0] = np.einsum("n,nbc->bc", hp, U[1:])
+        Sd[:, 1] = np.einsum("n,nbc->bc", hp, V[1:])
+        Rd = Sd + Rd + Sd @ Rd                                        # S R − I, kept without the identity
+    return np.eye(2) + Rd[:, :2, :2], Rd[:, :2, 2], Rd[:, :2, :2]
+
+
+def contact_entries(p: GearParams, dt: float, K: int):
+    """The contact entries of the tables for k(t) (the layout of ``build_tables``): (PK (K, 4), D1 (K, 2),
+    U (K, 2), W (K,), mp, mw), from the definitions of ``linear.ContactTables``:
+
+    * PK: (E11 − 1, E12, E21, E22) of the exact contact step map E_k of step k (from t_k = k Δt), D1 its forced
+      response c_k (from z = 0);
+    * U: the periodic orbit z_p(t_k) of permanent contact in (u, v) = (B(Θ), Φ), the fixed point of the period map;
+    * W: 2k(t_k), the weight of the energy E = 2k w² + w'² of w = z − z_p;
+    * mp: max |Φ_p'| over m·K >= ``CURVATURE_SAMPLES`` sample phases plus the sampling bound max|Δ²f|/8;
+    * mw: (√(2κ(1 + a)) + δ) e^{GΔt/2} with G = 2πa/(1 − a), the growth bound of √E.
+    """
+    a, h = p.kappa_amp, float(dt)
+    m = max(1, -(-CURVATURE_SAMPLES // K))
+    tk = np.arange(K) * h
+    E, c, Ed = _taylor_maps(p, tk, h)
+    M, mf = np.eye(2), np.zeros(2)
+    for k in range(K):                                          # the period map z(1) = M z(0) + mf
+        M, mf = E[k] @ M, E[k] @ mf + c[k]
+    z0 = np.linalg.solve(np.eye(2) - M, mf)
+    hf = h / m
+    tf = np.arange(m * K) * hf
+    Ef, cf, _ = _taylor_maps(p, tf, hf)
+    z = np.empty((m * K, 2))
+    z[0] = z0
+    for j in range(m * K - 1):
+        z[j + 1] = Ef[j] @ z[j] + cf[j]
+    kf = p.kappa * (1.0 + a * np.cos(TWO_PI * tf + p.kappa_phase))
+    f = FOUR_PI * p.delta - p.delta * z[:, 1] - 2.0 * kf * z[:, 0] + p.eps * np.cos(TWO_PI * tf)   # Φ_p'
+    d2 = np.roll(f, -1) - 2.0 * f + np.roll(f, 1)
+    mp = float(np.abs(f).max() + np.abs(d2).max() / 8.0)
+    if not (np.isfinite(mp) and np.all(np.isfinite(z))):
+        raise ParamError(f"`kappa_amp` = {a!r}: the periodic orbit of permanent contact does not exist in floating "
+                         "point (a Floquet multiplier at 1); allowed: `stepper` direct")
+    mw = (math.sqrt(2.0 * p.kappa * (1.0 + a)) + p.delta) * math.exp(0.5 * h * TWO_PI * a / (1.0 - a))
+    PK = np.stack([Ed[:, 0, 0], E[:, 0, 1], E[:, 1, 0], E[:, 1, 1]], axis=1)
+    W = 2.0 * p.kappa * (1.0 + a * np.cos(TWO_PI * tk + p.kappa_phase))
+    return PK, c, z[::m].copy(), W, mp, mw
 
 
 def build_tables(p: GearParams, dt: float, K: int):
@@ -30,8 +117,8 @@ def build_tables(p: GearParams, dt: float, K: int):
 
     Rows of P and D: 0 free play, 1 contact (both sides, in b coordinates); PK and W: the contact step matrix
     and the energy weight 2k(t_k) of each phase. With a time-varying stiffness (``p.time_varying``) the contact
-    entries (PK, D[1], U, W and the contact bounds Q[2], Q[3]) come from ``dynamics.stiffness.contact_tables``
-    (the same function serves the kernel's tables). See kernels.mc_tab.build_tables.
+    entries (PK, D[1], U, W and the contact bounds Q[2], Q[3]) come from ``contact_entries`` (the twin's own
+    builder; the kernel's come from ``linear.contact_tables``). See kernels.mc_tab.build_tables.
     """
     h = float(dt)
     delta, eps = p.delta, p.eps
@@ -72,8 +159,8 @@ def build_tables(p: GearParams, dt: float, K: int):
     PK = np.tile(P[1], (K, 1))
     W = np.full(K, w2)
     if p.time_varying:
-        from taichi_gear.dynamics.stiffness import contact_tables
-        contact_tables(p, K).fill(h, D, U, Q, PK, W)
+        PK, D[1], U, W, mp, mw = contact_entries(p, h, K)
+        Q[2], Q[3] = mp * q, mw * q
     return P, D, U, Q, PK, W
 
 

@@ -24,19 +24,19 @@ from __future__ import annotations
 
 import numpy as np
 
+# the numerics floor only: the shared constants, the noise weights' edge leak and the interpolation stencils
+# (numerics, noise, stencils); never kernels/ nor the stages (density/, ensemble/)
+from taichi_gear.noise import noise_leak
+from taichi_gear.numerics import INTERPS, INVALID, STENCIL_SIZE  # noqa: F401  (INVALID: a pre-image outside the box)
+from taichi_gear.reference import flow as rflow
+from taichi_gear.stencils import bspline_coefficients, index_coord, interpolate, stencil  # noqa: F401
+
 __all__ = ["INTERPS", "STENCIL_SIZE", "INVALID", "index_coord", "stencil", "bspline_coefficients",
            "interpolate", "preimages", "forward_outside", "transport", "convolve_phi", "noise_leak",
            "pi_step"]
 
-from taichi_gear.numerics import INTERPS, STENCIL_SIZE  # noqa: E402,F401
-from taichi_gear.density.noise import noise_leak  # noqa: E402
-from taichi_gear.numerics import INVALID  # noqa: E402,F401  (base index of a pre-image outside the box)
-# the interpolation itself is numpy production code, shared with the grid-to-grid prolongation
-from taichi_gear.density.prolong import bspline_coefficients, index_coord, interpolate, stencil  # noqa: E402,F401
-
 
 def _flow_fn(flow):
-    from taichi_gear.reference import flow as rflow
     try:
         return {"exact": rflow.flow_exact, "rk4": rflow.flow_rk4}[flow]
     except KeyError:
@@ -101,7 +101,7 @@ def pi_step(p_old, grid, params, t0, dt, g, interp="bspline", flow="exact", clip
     grid : Grid
     params : GearParams
     t0, dt : float, phase and step (Δt > 0)
-    g : (2K + 1,) noise weights (``taichi_gear.density.pathint.noise_weights``)
+    g : (2K + 1,) noise weights (``taichi_gear.noise.noise_weights``)
     interp, flow : str
     clip_negative : bool
         Zero the negative values of the result (the mass this adds is reported).

@@ -61,7 +61,7 @@ def exact_job(params: GearParams, options: dict) -> dict:
         gear metrics ``GEAR_MAP_METRICS`` as gear_<name>; ``meta`` with the grid and ``gear`` (all of
         ``analysis.gear_metrics``).
     """
-    from taichi_gear.analysis.metrics import gear_metrics, landscape_metrics, marginals
+    from taichi_gear.metrics import gear_metrics, landscape_metrics, marginals
     from taichi_gear.model import exact_stationary_pdf
 
     g = _exact_grid(params, options)
@@ -248,7 +248,7 @@ def stationary_job(params: GearParams, options: dict) -> dict:
 
 
 def _physics_metrics(ph: dict) -> dict:
-    """The map metrics of ``meta['physics']`` (``analysis.physics``): the number of maxima of the stationary PDF at
+    """The map metrics of ``meta['physics']`` (``density.physics``): the number of maxima of the stationary PDF at
     phase 0 and the most at any phase, the mass outside the largest peak's basin (0 for one peak: coexisting
     attractors share the probability where it is not), and the mixing time when it was computed (NaN if not)."""
     nan = float("nan")
@@ -282,7 +282,7 @@ def job_metric_names(job) -> list | None:
     """The numeric metrics (``--map`` names) a built-in job writes; None for a job of unknown metrics."""
     if not isinstance(job, str) or job not in _JOB_EXTRA_METRICS:
         return None
-    from taichi_gear.analysis.metrics import landscape_metrics
+    from taichi_gear.metrics import landscape_metrics
     th, ph = np.linspace(-1.0, 1.0, 8), np.linspace(-1.0, 1.0, 8)
     m = landscape_metrics(np.ones((8, 8)), th, ph, 0.5, 1.0)
     return [k for k, v in m.items() if not isinstance(v, str)] + list(_JOB_EXTRA_METRICS[job])

@@ -14,7 +14,7 @@ import numpy as np
 
 from taichi_gear.io import load_result
 from taichi_gear.params import ParamError
-from taichi_gear.viz.pdf import DEFAULT_CMAP, _mpl, draw_pdf, update_pdf
+from taichi_gear.viz.pdf import DEFAULT_CMAP, pyplot, draw_pdf, update_pdf
 
 __all__ = ["render_frames", "animate_result", "FPS", "MP4_BLOCK"]
 
@@ -37,7 +37,7 @@ def render_frames(theta, phi, snapshots, times, beta, *, log=False, fixed_scale=
                   params=None, label=""):
     """RGB frames (S, H, W, 3) uint8, one heat map per snapshot; the title holds t, the parameters (a meta
     'params' dict) and the mass on the grid. ``fixed_scale``: one colour scale for all frames (default)."""
-    plt = _mpl()
+    plt = pyplot()
     vmax_all = float(np.max(snapshots)) if fixed_scale else None
     h = (theta[1] - theta[0]) * (phi[1] - phi[0])
     ptxt = params_text(params or {})

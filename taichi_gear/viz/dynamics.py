@@ -18,17 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear.dynamics.study import RUNS, compute_deterministic, run_params
+from taichi_gear.viz.pdf import pyplot
 
 __all__ = ["backlash_figure", "draw_orbits", "orbit_phase_figure", "stroboscopic_figure", "basin_figure",
            "plot_deterministic", "make_deterministic_figures"]
 
 M_STYLES = {1: "-", 2: "--", 3: "-.", 4: ":"}   # line style per period m (the paper's legend)
 
-
-
-def _mpl():
-    from taichi_gear.viz.pdf import _mpl as mpl
-    return mpl()
 
 
 def _mark_beta(ax, beta, color="k"):
@@ -41,7 +37,7 @@ def _mark_beta(ax, beta, color="k"):
 def backlash_figure(beta: float = 6e-4, figsize=(5, 3.6)):
     """Fig. 2: the backlash function B(y) of eq. (3) on [−3β, 3β] with ±β marked."""
     from taichi_gear.model import backlash
-    plt = _mpl()
+    plt = pyplot()
     y = np.linspace(-3 * beta, 3 * beta, 601)
     fig, ax = plt.subplots(figsize=figsize, layout="constrained")
     ax.plot(y, backlash(y, beta), "k-")
@@ -59,7 +55,7 @@ def draw_orbits(ax, p, orbits, *, title=None, samples_per_period=400, show_unsta
     """Phase plot (Θ, dΘ/dt) of the given orbits over one orbit period on ``ax``: line style by m, phase-0
     points as dots; unstable orbits thin and grey when ``show_unstable``."""
     from taichi_gear.dynamics.orbits import orbit_path
-    plt = _mpl()
+    plt = pyplot()
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     k = 0
     for o in orbits:
@@ -84,7 +80,7 @@ def draw_orbits(ax, p, orbits, *, title=None, samples_per_period=400, show_unsta
 
 def orbit_phase_figure(panels, *, samples_per_period=400, show_unstable=False, figsize=None):
     """Figs. 3 / 4: one phase-plot panel per ``(p, orbits, title)`` in ``panels`` (``draw_orbits``)."""
-    plt = _mpl()
+    plt = pyplot()
     figsize = figsize or (6.4 * len(panels), 4.6)
     fig, axs = plt.subplots(1, len(panels), figsize=figsize, layout="constrained", squeeze=False)
     for ax, (p, orbits, title) in zip(axs[0], panels):
@@ -94,7 +90,7 @@ def orbit_phase_figure(panels, *, samples_per_period=400, show_unstable=False, f
 
 def stroboscopic_figure(theta, phi, p, orbits=(), *, title=None, figsize=(8.2, 4.6)):
     """Stroboscopic plot: phase-0 points (arrays of any shape) with the stable orbits' points overlaid."""
-    plt = _mpl()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=figsize, layout="constrained")
     ax.plot(np.ravel(theta), np.ravel(phi), ",", color="k", alpha=0.5)
     for o in orbits:
@@ -115,7 +111,7 @@ def basin_figure(bm, p, *, title=None, figsize=(8.6, 4.8)):
     / not captured within the integration time. Attractor points are overlaid."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
-    plt = _mpl()
+    plt = pyplot()
     base = plt.get_cmap("tab10").colors
     cols = ["0.85"] + [base[i % 10] for i in range(len(bm.names))]
     cmap = ListedColormap(cols)

@@ -13,7 +13,7 @@ import numpy as np
 
 from taichi_gear.io import load_result
 from taichi_gear.params import GearParams, ParamError
-from taichi_gear.viz.pdf import _mpl
+from taichi_gear.viz.pdf import pyplot
 
 __all__ = ["exceedance_of_result", "exceedance_figure", "default_exceedance_name"]
 
@@ -41,7 +41,7 @@ def exceedance_figure(result_dir):
     ex, params, meta = exceedance_of_result(result_dir)
     static = 4.0 * math.pi * params.delta
     x = ex.levels / static
-    plt = _mpl()
+    plt = pyplot()
     fig, axs = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
     for a, y, lab in ((axs[0], ex.rates, "up-crossings ν⁺(F) per period"),
                       (axs[1], ex.p_cycle, f"P(F_max > F) per mesh cycle ({ex.cycle:g} period)")):

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pdf_image", "draw_pdf", "marginals_figure", "LOG_DECADES", "DEFAULT_CMAP", "NEGATIVE_COLOUR",
+__all__ = ["pdf_image", "draw_pdf", "marginals_figure", "pyplot", "LOG_DECADES", "DEFAULT_CMAP", "NEGATIVE_COLOUR",
            "negative_summary", "update_pdf"]
 
 LOG_DECADES = 4.0          # a log colour scale shows this many decades below the maximum
@@ -25,7 +25,9 @@ def negative_summary(pdf, cell_area) -> dict:
                 negative_mass=float(-np.minimum(z, 0).sum() * cell_area))
 
 
-def _mpl():
+def pyplot():
+    """``matplotlib.pyplot``, switched to the Agg backend unless the session already draws to a file format or
+    an interactive backend it keeps (matplotlib is imported here, on the first figure: it costs ~0.5 s)."""
     import matplotlib
     if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg"):
         try:
@@ -118,7 +120,7 @@ def update_pdf(ax, pdf, *, log=False, vmax, title=None):
 
 
 def pdf_image(theta, phi, pdf, beta, *, log=False, vmax=None, title=None, figsize=(6, 4.5), dpi=100):
-    plt = _mpl()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=figsize, dpi=dpi, layout="constrained")
     draw_pdf(ax, theta, phi, pdf, beta, log=log, vmax=vmax, title=title)
     return fig
@@ -127,7 +129,7 @@ def pdf_image(theta, phi, pdf, beta, *, log=False, vmax=None, title=None, figsiz
 def marginals_figure(theta, phi, curves, beta, *, title=None, figsize=(9, 3.6)):
     """Marginals of Θ and dΘ/dt for several PDFs: ``curves`` is a list of (label, pdf (Nθ, NΦ)) or
     (label, (marg_theta, marg_phi)), each normalised on the grid before plotting."""
-    plt = _mpl()
+    plt = pyplot()
     dth, dph = theta[1] - theta[0], phi[1] - phi[0]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=figsize, layout="constrained")
     styles = ["-", "--", "-.", ":", (0, (5, 1, 1, 1, 1, 1))]

@@ -10,7 +10,7 @@ import numpy as np
 
 from taichi_gear.io import load_result
 from taichi_gear.params import ParamError
-from taichi_gear.viz.pdf import DEFAULT_CMAP, _mpl, draw_pdf, negative_summary
+from taichi_gear.viz.pdf import DEFAULT_CMAP, pyplot, draw_pdf, negative_summary
 
 __all__ = ["pick_pdf", "result_figure", "mass_history"]
 
@@ -112,7 +112,7 @@ def result_figure(result_dir, *, time=None, snapshot=None, mean=False, log=False
     beta = float(meta.get("params", {}).get("beta", 0.0))
     neg = negative_summary(pdf, area)
     mass = float(pdf.sum() * area)
-    plt = _mpl()
+    plt = pyplot()
     fig, axs = plt.subplots(2, 2, figsize=(11, 8), layout="constrained")
     draw_pdf(axs[0, 0], th, ph, pdf, beta, log=log, cmap=cmap or DEFAULT_CMAP, title=what)
     mt, mp = pdf.sum(1) * (ph[1] - ph[0]), pdf.sum(0) * (th[1] - th[0])

@@ -72,7 +72,7 @@ def test_l1_distances_exact_values():
     d = C.l1_distances(a, b)
     assert d["joint"] == pytest.approx(2.0) and d["theta"] == pytest.approx(0.0) and d["phi"] == pytest.approx(2.0)
     # against the analysis module's independent definition (densities, h-weighted sums)
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     m2 = _cell_masses(GRID, mu=(0.3, -0.2))
     ref = l1_distance(m / GRID.cell_area, m2 / GRID.cell_area, GRID.theta, GRID.phi)
     ref = ref["joint"] if isinstance(ref, dict) else ref

@@ -9,7 +9,7 @@ from scipy.integrate import quad
 from scipy.stats import norm
 
 from taichi_gear.analysis import rice
-from taichi_gear.analysis.metrics import impact_rates
+from taichi_gear.metrics import impact_rates
 from taichi_gear.grid import Grid
 from taichi_gear.model import exact_stationary_pdf, potential
 from taichi_gear.params import GearParams, ParamError

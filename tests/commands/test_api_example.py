@@ -24,7 +24,7 @@ def test_readme_shows_the_example():
 def test_example_runs_small(tmp_path, ti_cpu):
     """The example on a 32x16 grid: ε = 0, so its PDF is checked against the exact (Boltzmann) PDF; that coarse grid
     misses it by more than the tolerance, and the status must say so (unreliable), not merely be a status."""
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     from taichi_gear.model import exact_stationary_pdf
     from taichi_gear.params import GearParams
     from taichi_gear.trust import DEFAULT_TOL

@@ -119,7 +119,7 @@ def test_negative_range_in_space_form(tmp_path, capsys, ti_cpu):
 
 
 def test_join_negative_values_leaves_other_tokens():
-    from taichi_gear.commands.common import join_negative_values
+    from taichi_gear.cli import join_negative_values
     assert join_negative_values(["--a", "-1,2", "--b", "x", "--c=-3", "-q", "--d", "--e"]) == \
         ["--a=-1,2", "--b", "x", "--c=-3", "-q", "--d", "--e"]
 
@@ -238,7 +238,7 @@ def test_stationary_default_dt_and_each_warning_once(tmp_path, capsys, ti_cpu):
         assert text.count(line) == 1, line
     assert "negative values: min" in cap.out
     # the metrics line says they are period means and gives P(theta > beta) of the phase-0 PDF beside them
-    from taichi_gear.analysis.metrics import region_masses
+    from taichi_gear.metrics import region_masses
     arrays, _ = load_result(out)
     up0 = region_masses(arrays["pdf"], arrays["theta"], arrays["phi"], meta["params"]["beta"])["upper"]
     assert abs(meta["masses_phase0"]["upper"] - up0) < 1e-12

@@ -80,7 +80,7 @@ def test_twolevel_default_is_within_its_reported_bound_of_the_direct_one(small_o
 def test_direct_eps0_matches_exact_pdf_as_the_twolevel_route(ti_cpu):
     """ε = 0, λ = 1e-4 on the anchor box, 64², Δt 0.25 (16 384 unknowns): the direct fixed point is the two-level
     one, and as close to the exact Boltzmann PDF (the grid's error)."""
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     from taichi_gear.grid import Grid
     from taichi_gear.model import exact_stationary_pdf
     from taichi_gear.params import preset

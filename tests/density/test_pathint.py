@@ -278,7 +278,7 @@ def test_stationary_pdf_with_free_play_mass_converges_to_exact(ti_cpu):
     (the preset's own λ = 1e-3 leaves 2.5e-10 in the free play, so the case above never exercises the backlash).
     B-spline, Δt = 0.05, n = 24, 32, 48 over ±(β + 4πδ/2κ + 6σΘ) × ±6σΦ. Measured: L1 0.119, 0.049, 0.0141
     (fitted order 3.1, the kink of V at ±β limits it); free-play mass 0.11762 vs exact 0.11827 on the 48² grid."""
-    from taichi_gear.analysis.metrics import region_masses
+    from taichi_gear.metrics import region_masses
     p = preset("fast-relax").replace(lam=1e-2)
     sp, st = p.sigma_phi, p.sigma_theta
     ns, errs = (24, 32, 48), []
@@ -515,7 +515,7 @@ def test_gear_metrics_of_stepping_from_the_stationary_pdf(ti_cpu):
     residual, with half the step (the PDF at every second step, 2 periods) within the step's own error; the
     quantiles of the gridded force within one cell, 2κ(1 + a)hθ. Nothing separates (permanent contact)."""
     from taichi_gear.density.stationary import run_stationary
-    from taichi_gear.dynamics.stiffness import periodic_gaussian
+    from taichi_gear.linear import periodic_gaussian
     from problems import contact_grid, gauss_on
     p = CONTACT_KT
     pg = periodic_gaussian(p, K=16)
@@ -544,7 +544,7 @@ def test_gear_force_balance_of_the_periodic_gaussian(ti_cpu):
     """Permanent contact: from the exact periodic Gaussian (``stiffness.periodic_gaussian``), one period of PI
     steps keeps the period-mean mesh force at the drive torque 4πδ (force balance), and the transmission error's
     mean and rms are those of the exact Gaussian."""
-    from taichi_gear.dynamics.stiffness import periodic_gaussian
+    from taichi_gear.linear import periodic_gaussian
     from problems import contact_grid, gauss_on
     p = GearParams(delta=3e-2, eps=1e-3, lam=1e-3, kappa_amp=0.3, kappa_phase=0.7)
     pg = periodic_gaussian(p, K=16)

@@ -18,7 +18,7 @@ def fast_op(ti_cpu):
 def test_strang_fixed_point_is_the_half_noise_corrected_one(fast_op):
     """Route 4: the fixed point of N½ T N½ (built with numpy half steps) is the PI (Lie, T then N) fixed point with
     half a noise step removed, which is what run_stationary_checked ships (checked.half_noise_correction)."""
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     from taichi_gear.density import aggregation as agg
     from taichi_gear.density.checked import half_noise_correction
     from taichi_gear.density.stationary import solve_pi_stationary

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from taichi_gear.analysis.metrics import impact_rates, l1_distance, region_masses
+from taichi_gear.metrics import impact_rates, l1_distance, region_masses
 from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit
 from taichi_gear.model import exact_stationary_pdf, potential

@@ -64,7 +64,7 @@ def fast_op(ti_cpu):
 @pytest.mark.parametrize("method,tol", [("arnoldi", 1e-12), ("twolevel", 1e-11)])
 def test_pi_stationary_equals_long_stepping_and_exact(fast_op, method, tol):
     """Same operator, two routes: each solver and plain (renormalised) time stepping agree; all near the exact PDF."""
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     from taichi_gear.model import exact_stationary_pdf
     from taichi_gear.density.stationary import solve_pi_stationary
     g = fast_op.grid
@@ -130,7 +130,7 @@ def fast_arnoldi(fast_op):
 
 def test_twolevel_reaches_the_arnoldi_fixed_point(fast_op, fast_arnoldi):
     """Same operator, two routes: the two-level solve agrees with Arnoldi (which agrees with long stepping, above)."""
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     from taichi_gear.density.stationary import solve_pi_stationary
     g = fast_op.grid
     ra = fast_arnoldi
@@ -168,7 +168,7 @@ def test_twolevel_cap_is_reported_and_resume_continues(fast_op, tmp_path):
 def test_coarse_step_removes_an_energy_profile_error_in_one_cycle(fast_op, fast_arnoldi):
     """The coarse space is functions of H: an error p*(1 + a tanh(H)) is removed by one coarse correction."""
     from taichi_gear.density import aggregation as agg
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     g = fast_op.grid
     ref = fast_arnoldi["pdf"]
     H = agg.unperturbed_energy(g, fast_op.params)
@@ -210,7 +210,7 @@ def test_twolevel_cli_where_the_galerkin_cycle_stalled(ti_cpu, tmp_path):
 def test_twolevel_eps0_exact_pdf_medium_grid(ti_cpu):
     """ε = 0, λ = 1e-4 on the anchor box, 96², Δt 0.1: the two-level fixed point is the Arnoldi one and as close to
     the exact Boltzmann PDF."""
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     from taichi_gear.grid import Grid
     from taichi_gear.model import exact_stationary_pdf
     from taichi_gear.params import preset

@@ -1,5 +1,5 @@
 """Per-point physics and the gear ± of a stationary result (density.checked.run_stationary_checked,
-analysis.physics), and the engineering summary of it (taichi-gear summary)."""
+density.physics), and the engineering summary of it (taichi-gear summary)."""
 import math
 
 import numpy as np

@@ -20,9 +20,9 @@ def test_the_final_pdf_negative_mass_counts_when_estimated():
 
 def _true_l1(p, res, init, periods, dt):
     """L1 of the final PDF against the same run on twice the cells per axis (same box)."""
-    from taichi_gear.analysis.metrics import l1_distance
+    from taichi_gear.metrics import l1_distance
     from taichi_gear.density.pathint import run_pi
-    from taichi_gear.density.prolong import prolong
+    from taichi_gear.stencils import prolong
     from taichi_gear.grid import Grid
     g = Grid(**res.meta["choice"]["grid"])
     rg = Grid(theta_min=g.theta_min, theta_max=g.theta_max, n_theta=2 * g.n_theta, phi_min=g.phi_min,

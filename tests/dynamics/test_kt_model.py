@@ -1,5 +1,5 @@
 """Time-varying mesh stiffness κ(t) = κ(1 + a cos(2πt + ψ)) through the whole model: kernels vs numpy twin,
-the substepped RK4 flow vs the exact affine maps of permanent contact (``dynamics.stiffness``), the orbit finder's
+the substepped RK4 flow vs the exact affine maps of permanent contact (``linear``), the orbit finder's
 contact orbit and Floquet multipliers vs the monodromy matrix, and a = 0 giving today's numbers."""
 import math
 
@@ -8,7 +8,7 @@ import pytest
 
 from taichi_gear.dynamics import flowmap
 from taichi_gear.dynamics import orbits as orb
-from taichi_gear.dynamics import stiffness as stf
+from taichi_gear import linear as stf
 from taichi_gear.params import GearParams, ParamError, preset
 from problems import contact_grid, gauss_on as _gauss_on
 
@@ -198,7 +198,7 @@ def test_gear_metrics_of_the_periodic_gaussian():
     """Gear metrics on the exact periodic Gaussian of permanent contact: the period-mean mesh force equals the
     drive torque 4πδ (force balance of a stationary periodic state), nothing separates, and the transmission
     error's mean and rms are those of the Gaussian."""
-    from taichi_gear.analysis.metrics import gear_metrics
+    from taichi_gear.metrics import gear_metrics
     K = 16
     pg = stf.periodic_gaussian(CONTACT, K=K)
     g = contact_grid(pg, (400, 200))

@@ -35,7 +35,7 @@ def _kernel_tables(p, dt, K):
     PK = np.zeros((K, 4)); W = np.zeros(K)
     KT.build_tables(P, D, U, Q, PK, W, dt, p.beta, p.delta, p.eps, p.kappa)
     if p.time_varying:                     # as run_mc does: the k(t) contact maps overwrite the contact entries
-        from taichi_gear.dynamics.stiffness import contact_tables
+        from taichi_gear.linear import contact_tables
         contact_tables(p, K).fill(dt, D, U, Q, PK, W)
     return P, D, U, Q, PK, W
 
@@ -291,6 +291,29 @@ def test_cli_stepper_options(ti_cpu, tmp_path, capsys):
 
 # ---- time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)): per-phase contact maps ------------------
 KT_P = P1.replace(kappa_amp=0.3, kappa_phase=0.7)
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.05, 0.25])
+@pytest.mark.parametrize("case", ["table1", "strong"])
+def test_kt_twin_contact_tables_match_the_production_builder(case, dt):
+    """The twin builds its k(t) contact tables its own way (Taylor series of the contact system, the periodic orbit
+    from the period map) and does not import the production builder ``linear.contact_tables`` (Gauss-Legendre
+    order 8, the orbit from the fine monodromy); the two agree to round-off (measured <= 8e-14 relative)."""
+    import ast
+    import inspect
+    from taichi_gear.linear import contact_tables
+    tree = ast.parse(inspect.getsource(RT))
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not any(m and m.startswith(("taichi_gear.linear", "taichi_gear.kernels")) for m in imported), imported
+    p = KT_P if case == "table1" else CASES["strong"].replace(kappa_amp=0.6, kappa_phase=-2.0)
+    K = round(1 / dt)
+    PK, D1, U, W, mp, mw = RT.contact_entries(p, dt, K)
+    ct = contact_tables(p, K)
+    for a, b in ((PK, ct.E1), (D1, ct.c), (U, ct.orbit), (W, ct.w2)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14 * np.abs(b).max())
+    assert mp == pytest.approx(ct.mp, rel=1e-12) and mw == pytest.approx(ct.mw, rel=1e-14)
+    assert not np.allclose(PK[0], PK[K // 2])                        # the contact map depends on the phase
 
 
 @pytest.mark.parametrize("dt", [0.01, 0.05])

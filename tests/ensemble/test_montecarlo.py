@@ -468,7 +468,7 @@ def test_gear_force_balance_in_permanent_contact(ti_cpu):
     ``stiffness.periodic_gaussian`` at t = 0), the ensemble mean stays on it (linear contact dynamics), so the
     period-mean mesh force over the last period equals the drive torque 4πδ within the sampling error; the
     direct stepper counts no crossings and says so."""
-    from taichi_gear.dynamics.stiffness import periodic_gaussian
+    from taichi_gear.linear import periodic_gaussian
     p = GearParams(delta=3e-2, eps=1e-3, lam=1e-3, kappa_amp=0.3, kappa_phase=0.7)
     pg = periodic_gaussian(p, K=16)
     sd = np.sqrt(np.diag(pg.cov[0]))
@@ -507,7 +507,7 @@ def test_gear_separations_match_the_pi_flux(ti_cpu):
     entries into Θ < −β per period over [0, 2] against the time mean over [0, 2] of the probability flux of PI
     from the same initial PDF (``gear_metrics`` of each PDF, trapezoid in time), within Z_MAX ensemble standard
     errors plus PI's resolution error (measured 64x48 vs 144x96: 0.35 %, 0.4 %; allowed 1 %)."""
-    from taichi_gear.analysis.metrics import gear_metrics
+    from taichi_gear.metrics import gear_metrics
     from taichi_gear.density.pathint import run_pi
     p = GearParams(delta=3e-2, eps=1e-3, lam=5e-3)
     ini = GaussInit(mt=p.beta + 2 * math.pi * p.delta / p.kappa, mp=0.0, st=1.4e-3, sp=0.02)

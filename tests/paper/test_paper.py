@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from taichi_gear import cli, paper, sweep
-from taichi_gear.analysis.metrics import impact_rates
+from taichi_gear.metrics import impact_rates
 from taichi_gear.grid import default_grid
 from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import ParamError, preset
@@ -33,7 +33,7 @@ def test_stationary_job_against_the_exact_pdf(ti_cpu):
     # the auto box sits on the stationary support: narrower than the orbits box of grid.default_ranges
     wide = default_grid(WARM, (128, 96))
     assert th[-1] - th[0] < wide.theta_max - wide.theta_min
-    from taichi_gear.analysis.metrics import l1_distance, landscape_metrics
+    from taichi_gear.metrics import l1_distance, landscape_metrics
     ex = exact_stationary_pdf(th, ph, WARM)
     l1 = l1_distance(res["arrays"]["pdf_mean"], ex, th, ph)["joint"]
     m, e = res["metrics"], landscape_metrics(ex, th, ph, WARM.beta, WARM.kappa)

@@ -12,7 +12,7 @@ from problems import stationary_masses_eps0
 
 from taichi_gear import cli, sweep
 from taichi_gear.sweep import jobs as sweep_jobs
-from taichi_gear.analysis.metrics import PERMANENT_CONTACT, marginals
+from taichi_gear.metrics import PERMANENT_CONTACT, marginals
 from taichi_gear.grid import default_grid
 from taichi_gear.io import load_result
 from taichi_gear.model import exact_stationary_pdf

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from taichi_gear.analysis.metrics import (classify, contact_force, impact_rates, l1_distance, landscape_metrics, moments,
+from taichi_gear.metrics import (classify, contact_force, impact_rates, l1_distance, landscape_metrics, moments,
                                   region_masses)
 from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import preset

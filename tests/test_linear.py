@@ -1,4 +1,4 @@
-"""Time-varying mesh stiffness in permanent contact (``dynamics.stiffness``): step maps against expm and DOP853,
+"""Time-varying mesh stiffness in permanent contact (``linear``): step maps against expm and DOP853,
 the integrator's order, Floquet multipliers against DOP853 inside and outside the Mathieu tongues, Liouville, the
 periodic Gaussian against the a = 0 closed form, against an independent stochastic-Heun discretisation (its exact
 covariance recursion and a 2e5-path Monte Carlo), and the stability chart against perturbation theory."""
@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_discrete_lyapunov
 
-from taichi_gear.dynamics import stiffness as st
+from taichi_gear import linear as st
 from taichi_gear.params import GearParams, ParamError
 
 TWO_PI = 2.0 * math.pi

@@ -3,7 +3,7 @@
 ``stationary_physics`` gathers, as one JSON-able dict for ``meta.json`` or a sweep dataset:
 
 * the number of significant maxima of the stationary PDF and the probability mass of each
-  (``analysis.peaks.pdf_maxima``): one peak turning into two marks a P-bifurcation, coexisting attractors that
+  (``peaks.pdf_maxima``): one peak turning into two marks a P-bifurcation, coexisting attractors that
   share the probability; each maximum is placed in its region of the backlash B(Θ) of eq. (3) (upper contact
   Θ > β, free play |Θ| <= β, lower contact Θ < −β);
 * when the PI operator is given, the second eigenvalue μ₂ of its one-period map and the mixing time
@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from taichi_gear.analysis.peaks import pdf_maxima
+from taichi_gear.peaks import pdf_maxima
 from taichi_gear.trust import STATUSES
 
 __all__ = ["stationary_physics", "region_of"]

@@ -1,4 +1,4 @@
-"""Maxima of a 2-D PDF and their masses (analysis.peaks): known one- and two-peak PDFs (sums of Gaussians).
+"""Maxima of a 2-D PDF and their masses (peaks): known one- and two-peak PDFs (sums of Gaussians).
 
 The tolerances come from the discrete watershed itself. For a product PDF p = F(Θ)·H(Φ) with F, H > 0, the
 highest of the 3×3 neighbours is the product of the highest along each axis, so the ascent moves in Θ by F alone:
@@ -13,7 +13,7 @@ import pytest
 from scipy.optimize import brentq, minimize_scalar
 from scipy.stats import norm
 
-from taichi_gear.analysis.peaks import PROMINENCE_FRACTION, pdf_maxima
+from taichi_gear.peaks import PROMINENCE_FRACTION, pdf_maxima
 
 S_TH, S_PH = 1e-4, 1e-3          # σ of each Gaussian in Θ and Φ (anisotropic on purpose)
 

@@ -1,4 +1,4 @@
-"""stationary_physics (analysis.physics): the maxima and the mixing time of a stationary result as one JSON-able
+"""stationary_physics (density.physics): the maxima and the mixing time of a stationary result as one JSON-able
 dict, equal to what pdf_maxima and second_eigenvalue give on their own."""
 import json
 
@@ -18,8 +18,8 @@ def solved(ti_cpu):
 
 
 def test_physics_dict_is_json_and_matches_the_parts(solved):
-    from taichi_gear.analysis.peaks import pdf_maxima
-    from taichi_gear.analysis.physics import stationary_physics
+    from taichi_gear.peaks import pdf_maxima
+    from taichi_gear.density.physics import stationary_physics
     from taichi_gear.density.mixing import second_eigenvalue
     op, r = solved
     g, p = op.grid, op.params
@@ -38,7 +38,7 @@ def test_physics_dict_is_json_and_matches_the_parts(solved):
 
 def test_the_operators_own_fixed_point_deflates_post_processed_phases(solved):
     """Phases changed after the solve (as by the half-noise correction) deflate badly; ``p_fixed`` restores μ₂."""
-    from taichi_gear.analysis.physics import stationary_physics
+    from taichi_gear.density.physics import stationary_physics
     from taichi_gear.density.mixing import second_eigenvalue
     op, r = solved
     T, _ = op.grid.mesh()
@@ -52,7 +52,7 @@ def test_the_operators_own_fixed_point_deflates_post_processed_phases(solved):
 
 
 def test_without_the_operator_only_the_maxima(solved):
-    from taichi_gear.analysis.physics import region_of, stationary_physics
+    from taichi_gear.density.physics import region_of, stationary_physics
     op, r = solved
     d = stationary_physics(op.params, op.grid, r["pdf"])
     assert d["n_maxima_by_phase"] == [d["n_maxima"]]
