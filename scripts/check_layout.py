@@ -38,9 +38,9 @@ FLOORS = (
     ("ensemble", ("ensemble",), "Monte Carlo, its stationary check, crossing counts"),
     ("analysis", ("analysis",), "comparisons of results with their noise level, fatigue, summaries"),
     ("outputs", ("viz", "sweep", "export"), "figures and animations, parameter sweeps and their datasets, exports"),
-    ("public API", ("",), "the names that ``taichi_gear`` re-exports"),
+    ("public API", ("",), "the names that `taichi_gear` re-exports"),
     ("paper", ("paper",), "the paper end to end, through the public API"),
-    ("command line", ("cli", "commands"), "every argparse line and the commands that run the stages"),
+    ("command line", ("cli", "commands"), "the argument parsers and the commands that run the stages"),
 )
 TWIN_FLOORS = ("problem and numerics",)   # the only floor that kernels/ and reference/ stand on
 # production modules that may import reference/ (module: what for); every other module outside reference/ may not

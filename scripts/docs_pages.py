@@ -447,13 +447,20 @@ def layout_part() -> str:
     sys.modules.setdefault("check_layout", cl)
     spec.loader.exec_module(cl)
     a, b = cl.SEPARATED
-    out = ["| rule | checked as |", "|---|---|",
-           "| no import cycle | strongly connected components of the static import graph (imports inside functions "
-           "count) |",
-           f"| no module longer than `MAX_LINES` = {cl.MAX_LINES} lines | line count of every module |",
-           f"| `{a}` and `{b}` never import each other | a twin that imports its kernel is no independent check |",
-           f"| production code does not import `{cl.REFERENCE}` | except the modules below, whose numpy engine is "
-           "the twin by design |", "", "| module allowed to import the twins | what for |", "|---|---|"]
+    out = ["| floor (from the bottom) | rooms | what they hold |", "|---|---|---|"]
+    out += [f"| {name} | {', '.join(f'`{r}`' if r else '`taichi_gear` (`__init__`)' for r in rooms)} | {cell(what)} |"
+            for name, rooms, what in cl.FLOORS]
+    out += ["", "| rule | checked as |", "|---|---|",
+            "| every module on a floor, no import up the floors | the floor of each module and of each module it "
+            "imports |",
+            f"| `{a}` and `{b}` import only the {' and '.join(cl.TWIN_FLOORS)} floor | a twin that imports the "
+            "stages is no independent check |",
+            "| no import cycle | strongly connected components of the static import graph (imports inside functions "
+            "count) |",
+            f"| no module longer than `MAX_LINES` = {cl.MAX_LINES} lines | line count of every module |",
+            f"| `{a}` and `{b}` never import each other | a twin that imports its kernel is no independent check |",
+            f"| production code does not import `{cl.REFERENCE}` | except the modules below, whose numpy engine is "
+            "the twin by design |", "", "| module allowed to import the twins | what for |", "|---|---|"]
     out += [f"| `{m}` | {cell(why)} |" for m, why in cl.REFERENCE_USERS.items()]
     return "\n".join(out) + "\n"
 

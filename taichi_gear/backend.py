@@ -129,7 +129,7 @@ def init(arch: str | None = None, precision: str = "f64", seed: int = 0) -> dict
     want = (arch, precision, int(seed))
     if _state.get("want") == want:
         return info()
-    import taichi as ti
+    import taichi as ti  # lazy: Taichi (~0.4 s)
 
     concrete = resolve_arch(arch)
     if _state:

@@ -11,11 +11,15 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import re
 import sys
 
-from taichi_gear.params import GearParams, ParamError, preset
+from taichi_gear import backend
 from taichi_gear.backend import ARCHES
+from taichi_gear.commands.outdir import claim
+from taichi_gear.io import version
+from taichi_gear.params import GearParams, ParamError, preset
 from taichi_gear.params_cli import add_physical_argument, apply_sets, as_flags, param_glossary
 
 __all__ = ["main", "build_parser", "COMMANDS", "join_negative_values"]
@@ -106,7 +110,6 @@ def add_common(p: argparse.ArgumentParser, params: bool = True):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from taichi_gear.io import version
     parser = _Parser(prog="taichi-gear", formatter_class=argparse.RawDescriptionHelpFormatter,
                      description="Stochastic spur-gear dynamics with backlash (path integration, Monte Carlo), after "
                                  "Naess, Kolnes and Mo, J. Sound Vib. 302 (2007) 936-950.",
@@ -146,7 +149,6 @@ def _run_claimed(args) -> int:
     out = getattr(args, "out", None)
     if args.command not in OUT_DIR_COMMANDS or out is None or getattr(args, "plot_only", False):
         return int(args._run(args) or 0)
-    from taichi_gear.commands.outdir import claim
     with claim(out, force=getattr(args, "force", False), command=f"taichi-gear {args.command}"):
         return int(args._run(args) or 0)
 
@@ -166,8 +168,6 @@ def main(argv=None) -> int:
         if getattr(args, "preset", None) is not None and hasattr(args, "set"):
             args.params = resolve_params(args)
         if hasattr(args, "arch"):
-            import os
-            from taichi_gear import backend
             args.arch_requested = args.arch
             if args.arch is not None or os.environ.get(backend.ENV_ARCH):
                 # the arch actually used; a GPU that cannot start is exit code 2 here, before any output

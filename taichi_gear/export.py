@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -234,7 +235,7 @@ def open_result(path):
         ε, κ, λ, a, ψ under their names, with ``<name>_symbol`` and ``<name>_units``), grid_*, dt and the other
         scalars of meta.json, meta_json (all of it). The values are those of the npz, unchanged.
     """
-    import xarray as xr
+    import xarray as xr  # lazy: xarray (~0.7 s)
 
     arrays, meta = load_result(path)
     kind = _kind(arrays, meta)
@@ -302,7 +303,6 @@ def write_dataset(ds, path, to: str = "netcdf") -> tuple:
     _check_attrs(ds)
     if to == "zarr":
         require_zarr()
-        import warnings
         with warnings.catch_warnings():      # zarr 3 says consolidated metadata is outside its spec; xarray reads it
             warnings.filterwarnings("ignore", message="Consolidated metadata", category=UserWarning)
             ds.to_zarr(path, mode="w")

@@ -11,12 +11,17 @@ import enum
 import json
 import os
 import secrets
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["save_result", "load_result", "atomic_save_npz", "atomic_write_text", "temp_path", "version", "RunResult", "Status", "EXIT_CODES"]
+from taichi_gear._version import __version__
+from taichi_gear.params import ParamError
+
+__all__ = ["save_result", "load_result", "atomic_save_npz", "atomic_write_text", "temp_path", "version", "jsonable",
+           "RunResult", "Status", "EXIT_CODES"]
 
 
 class Status(str, enum.Enum):
@@ -90,15 +95,16 @@ class RunResult:
 
 
 def version() -> str:
-    from taichi_gear._version import __version__
     return __version__
 
 
-def _jsonable(o):
+def jsonable(o):
+    """``o`` with numpy scalars and arrays, ``Status`` values and non-finite floats as plain JSON values (dict keys as
+    strings, tuples as lists)."""
     if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
+        return {str(k): jsonable(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
+        return [jsonable(v) for v in o]
     if isinstance(o, Status):
         return o.value
     if isinstance(o, np.generic):
@@ -146,7 +152,7 @@ def save_result(out_dir, arrays: dict, meta: dict) -> Path:
     """Write ``out_dir/result.npz`` and ``out_dir/meta.json``; returns the directory."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    meta = _jsonable(dict(meta, package_version=version()))
+    meta = jsonable(dict(meta, package_version=version()))
     text = json.dumps(meta, indent=2, sort_keys=True)
     atomic_save_npz(out / "result.npz", __meta__=np.array(text), **arrays)
     atomic_write_text(out / "meta.json", text)
@@ -156,8 +162,6 @@ def save_result(out_dir, arrays: dict, meta: dict) -> Path:
 def read_npz(path, what: str = "result") -> dict:
     """All arrays of the .npz file ``path``; a file that is not a readable .npz (truncated, another format) is a
     ``ParamError`` of one line that names it and ``what`` it should be, not a traceback."""
-    import zipfile
-    from taichi_gear.params import ParamError
     try:
         with np.load(path, allow_pickle=False) as f:
             return {k: f[k] for k in f.files}
@@ -179,7 +183,6 @@ def load_result(path):
     try:
         meta = json.loads(str(text)) if text is not None else {}
     except ValueError as e:
-        from taichi_gear.params import ParamError
         raise ParamError(f"{str(npz)!r}: its metadata is not JSON ({e}); allowed: a result that taichi-gear wrote") \
             from None
     return arrays, meta

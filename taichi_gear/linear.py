@@ -48,6 +48,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 from scipy.special import erfc
 
+from taichi_gear.numerics import TAB_MARGIN
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["REGIONS", "DEFAULT_K", "GAUSS_ORDER", "stiffness", "step_maps", "step_noise", "monodromy",
@@ -373,7 +374,6 @@ class ContactTables:
         """Overwrite, in place, the contact entries of the table stepper's numpy tables for Δt = dt (the layout
         of ``kernels.mc_tab.build_tables``): D[1], U, PK, W and the contact bounds Q[2] = M_p Δt²/8,
         Q[3] = mw Δt²/8, both with the margin ``numerics.TAB_MARGIN``."""
-        from taichi_gear.numerics import TAB_MARGIN
         q = 0.125 * dt * dt * (1.0 + TAB_MARGIN)
         PK[:] = self.E1
         D[1] = self.c

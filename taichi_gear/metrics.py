@@ -21,7 +21,7 @@ import numpy as np
 
 from taichi_gear.model import backlash, stiffness
 
-__all__ = ["normalise", "marginals", "l1_distance", "region_masses", "impact_rates", "contact_force",
+__all__ = ["normalise", "marginals", "l1_distance", "region_masses", "impact_rates", "level_flux", "contact_force",
            "landscape_metrics", "gear_metrics", "gear_summary", "mesh_force", "static_deflection", "sample_quantiles",
            "GEAR_QUANTILES", "classify", "moments", "PERMANENT_CONTACT", "TWO_SIDED_RATIO"]
 
@@ -96,7 +96,7 @@ def _at_theta(pdf, theta, level):
     return (1 - f) * pdf[i] + f * pdf[i + 1]
 
 
-def _flux(p, theta, phi, level, direction):
+def level_flux(p, theta, phi, level, direction):
     """Probability flux of the normalised PDF p across Θ = level in one direction: ∫_{±Φ>0} |Φ| p(level, Φ) dΦ."""
     speed = np.where(direction * phi > 0, direction * phi, 0.0)
     return float(np.sum(speed * _at_theta(p, theta, level)) * _h(phi))
@@ -105,7 +105,7 @@ def _flux(p, theta, phi, level, direction):
 def impact_rates(pdf, theta, phi, beta):
     """Entries per period into upper (Θ > β) and lower (Θ < −β) contact: probability flux across ±β."""
     p = normalise(pdf, theta, phi)
-    return dict(upper=_flux(p, theta, phi, beta, 1.0), lower=_flux(p, theta, phi, -beta, -1.0))
+    return dict(upper=level_flux(p, theta, phi, beta, 1.0), lower=level_flux(p, theta, phi, -beta, -1.0))
 
 
 def contact_force(pdf, theta, phi, beta, kappa):
@@ -211,8 +211,8 @@ def gear_metrics(phases, times, theta, phi, params) -> dict:
         weights.append(mt / K)
         dte1 += float((mt * (theta - th_s)).sum()) / K
         dte2 += float((mt * (theta - th_s) ** 2).sum()) / K
-        sep += _flux(p, theta, phi, params.beta, -1.0) / K
-        back += _flux(p, theta, phi, -params.beta, -1.0) / K
+        sep += level_flux(p, theta, phi, params.beta, -1.0) / K
+        back += level_flux(p, theta, phi, -params.beta, -1.0) / K
     F, W = np.concatenate(forces), np.concatenate(weights)
     return gear_summary(params, force_mean=float((F * W).sum() / W.sum()),
                         force_rms=float(np.sqrt((F * F * W).sum() / W.sum())),

@@ -117,7 +117,7 @@ def cell_integrated_weights(var: float, h: float, K: int | None = None) -> np.nd
     For a sub-cell kernel they are [0, 1, 0] to machine precision: the physical noise is lost. Kept to
     document (and test) why ``noise_weights`` matches the variance instead.
     """
-    from scipy.special import ndtr
+    from scipy.special import ndtr  # lazy: scipy.special (~0.07 s)
     sd = math.sqrt(var)
     if K is None:
         K = max(1, math.ceil(NOISE_SIGMAS * sd / h))

@@ -14,6 +14,8 @@ Naess, A., Kolnes, F. E., Mo, E. (2007). Stochastic spur gear dynamics by numeri
 Journal of Sound and Vibration 302(4-5), 936-950. Equation, section and figure numbers are the paper's.
 """
 
+import math
+
 # ---- regions of the dead-zone function B, eq. (3) ---------------------------------------------------
 FREE, UPPER, LOWER = 0, 1, -1        # |Θ| <= β, Θ > β, Θ < −β
 
@@ -105,7 +107,6 @@ ZIG_RETRY = GOLDEN                   # further 64-bit words of a draw: mix(bits 
 
 
 def _ziggurat_tables(n):
-    import math
 
     def f(x):
         return math.exp(-0.5 * x * x)

@@ -339,7 +339,7 @@ def read_toml(path) -> PhysicalGear:
     ParamError naming the file and the valid keys.
     """
     try:
-        import tomllib
+        import tomllib  # lazy: absent before Python 3.11, where only --physical needs it
     except ModuleNotFoundError:   # Python 3.10
         raise ParamError("--physical needs Python >= 3.11 (tomllib); allowed: run under Python 3.11+") from None
     path = Path(path)

@@ -19,6 +19,7 @@ fine and error-estimate solves).
 """
 from __future__ import annotations
 
+import multiprocessing
 import sys
 import time
 import warnings
@@ -41,13 +42,12 @@ STAGE_FORMAT = "{desc} (stage {n}, {elapsed} elapsed)"
 
 def in_worker() -> bool:
     """True in a Dask worker (``distributed.get_worker`` answers) or in a child process of ``multiprocessing``."""
-    import multiprocessing
     if multiprocessing.parent_process() is not None:
         return True
     if "distributed" not in sys.modules:        # a worker has imported it; importing it here costs a second
         return False
     try:
-        from distributed import get_worker
+        from distributed import get_worker  # lazy: see above
         get_worker()
         return True
     except (ImportError, ValueError):
@@ -57,7 +57,7 @@ def in_worker() -> bool:
 def _tqdm():
     """``tqdm.auto.tqdm``, or None (with a warning) when tqdm is not installed."""
     try:
-        from tqdm.auto import tqdm
+        from tqdm.auto import tqdm  # lazy: tqdm.auto probes for Jupyter; only when a bar is drawn
     except ImportError:
         warnings.warn("progress: a bar needs the tqdm package (pip install 'tqdm>=4.66'); printing lines instead",
                       RuntimeWarning, stacklevel=3)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from taichi_gear.io import _jsonable, atomic_save_npz
+from taichi_gear.io import atomic_save_npz, jsonable, read_npz, version
 from taichi_gear.params import ParamError
 
 __all__ = ["steps_per_period", "Progress", "hms", "fingerprint", "diff_settings", "save_checkpoint",
@@ -110,13 +110,12 @@ class Progress:
 def fingerprint(settings: dict) -> str:
     """The settings of a run (what must agree between a checkpoint and the run that resumes it) as canonical
     JSON: sorted keys, numpy scalars and arrays as plain numbers and lists."""
-    return json.dumps(_jsonable(settings), sort_keys=True)
+    return json.dumps(jsonable(settings), sort_keys=True)
 
 
 def _versioned(settings: dict) -> dict:
     """The settings a checkpoint keeps: with the package version, so that a checkpoint of other code is not
     continued."""
-    from taichi_gear.io import version
     return dict(settings, package_version=version())
 
 
@@ -166,7 +165,7 @@ def save_checkpoint(path, arrays: dict, settings: dict, config: dict | None = No
     path = Path(path)
     extra = dict(fingerprint=np.array(fingerprint(_versioned(settings))))
     if config is not None:
-        extra["config"] = np.array(json.dumps(_jsonable(config)))
+        extra["config"] = np.array(json.dumps(jsonable(config)))
     atomic_save_npz(path, **arrays, **extra)
     return path
 
@@ -175,7 +174,6 @@ def load_checkpoint(path, expected_settings: dict) -> tuple:
     """(arrays, config) of the checkpoint ``path``; ParamError naming every setting in which it differs from
     ``expected_settings`` (compared as JSON, ``fingerprint``). Also reads the earlier Monte Carlo layout, whose
     ``config`` entry held the settings under 'fingerprint'."""
-    from taichi_gear.io import read_npz
     path = Path(path)
     arrays = read_npz(path, "checkpoint (rerun without --resume to start afresh)")
     config = json.loads(str(arrays.pop("config"))) if "config" in arrays else {}

@@ -80,9 +80,9 @@ def test_checker_finds_arrows_up_the_floors(tmp_path):
 
 def test_import_starts_no_heavy_dependency():
     """``import taichi_gear`` (and the command line's module) import neither Taichi nor matplotlib, xarray, Dask,
-    scipy.sparse or tqdm: the imports kept inside functions are there for this (each says so)."""
+    scipy.sparse, scipy.special or tqdm: the imports kept inside functions are there for this (each says so)."""
     code = ("import sys, taichi_gear, taichi_gear.cli\n"
-            "heavy = ('taichi', 'matplotlib', 'xarray', 'dask', 'distributed', 'scipy.sparse', 'tqdm')\n"
+            "heavy = ('taichi', 'matplotlib', 'xarray', 'dask', 'distributed', 'scipy.sparse', 'scipy.special', 'tqdm')\n"
             "print(sorted({m for m in sys.modules for h in heavy if m == h or m.startswith(h + '.')}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parents[1]).stdout.strip()

@@ -50,10 +50,10 @@ def test_checkpoint_round_trip_and_refusal(tmp_path):
 
 
 def test_a_checkpoint_of_another_version_is_not_continued(tmp_path, monkeypatch):
-    import taichi_gear.io as io
+    import taichi_gear.runs as runs
     path = tmp_path / "checkpoint.npz"
     save_checkpoint(path, dict(step=np.array(8)), SETTINGS, {})
-    monkeypatch.setattr(io, "version", lambda: "99.0")
+    monkeypatch.setattr(runs, "version", lambda: "99.0")     # io.version as runs uses it
     with pytest.raises(ParamError, match="package_version '.*' in the checkpoint, '99.0' now"):
         load_checkpoint(path, dict(SETTINGS))
 

@@ -249,7 +249,7 @@ def dispersion_field(batch_counts, size=DISP_SMOOTH):
     The dispersion statistic and the counts are both box-smoothed over ``size`` cells per axis before the
     ratio is taken (count-weighted local average), then clipped at >= 1; φ = 1 when B < 2.
     """
-    from scipy.ndimage import uniform_filter
+    from scipy.ndimage import uniform_filter  # lazy: scipy.ndimage (~0.1 s)
     x = np.asarray(batch_counts, dtype=float)
     B = x.shape[0]
     X = x.sum(0)

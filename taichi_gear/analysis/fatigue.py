@@ -69,8 +69,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from taichi_gear.analysis.rice import DOWN, period_crossing_rates
 from taichi_gear.metrics import normalise
-from taichi_gear.analysis.rice import period_crossing_rates
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["SNCurve", "CrossingSpectrum", "Exceedance", "DamageRate", "crossing_spectrum", "exceedance",
@@ -372,7 +372,6 @@ def contact_loss(phases, times, theta, phi, params: GearParams, *, cycle: float 
     1 − (1 − P(Θ(0) <= β)) exp(−ν_sep T), ν_sep the separations (down-crossings of Θ = β) per period.
 
     Returns dict(separations_per_period, p_free_start, p_cycle, approximation)."""
-    from taichi_gear.analysis.rice import DOWN
     pdfs, times = _phases(phases, times)
     theta, phi = np.asarray(theta, float), np.asarray(phi, float)
     sep = float(period_crossing_rates(pdfs, times, theta, phi, levels=[params.beta], direction=DOWN)["mean"][0])
@@ -425,7 +424,7 @@ def narrow_band_damage(spectrum: CrossingSpectrum, sn: SNCurve) -> DamageRate:
     """D_NB of the resolved part of a ``crossing_spectrum`` (ν⁺ = 0 beyond it), with a Gaussian-tail estimate of
     the fraction it misses: Γ(1 + m/2, ln(ν₀⁺/ν_end))/Γ(1 + m/2), ν_end the larger rate at the two resolved ends
     (the fraction of E[S^m] beyond the amplitude where a Gaussian's rate is ν_end)."""
-    from scipy.special import gammaincc
+    from scipy.special import gammaincc  # lazy: scipy.special (~0.07 s)
     _check_sn(sn)
     r = spectrum.resolved
     if not r.any():
@@ -452,7 +451,7 @@ def rainflow_damage(reversals, sn: SNCurve, periods: int) -> DamageRate:
     """Rainflow damage per period of force paths: ``reversals`` a list of N (R_i,) force series (their reversal
     samples, ``ensemble.force_paths``), each over ``periods`` periods. ASTM E1049-85 cycles of the ``rainflow``
     package, half cycles ½; the mean over the paths with its standard error."""
-    import rainflow
+    import rainflow  # lazy: an optional dependency
     _check_sn(sn)
     if not len(reversals):
         raise ParamError("`reversals`: one or more force series")

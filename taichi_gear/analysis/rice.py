@@ -6,7 +6,7 @@ time (per forcing period) is Rice's flux
     ν⁺(x, t) = ∫ max(Φ, 0) p(x, Φ, t) dΦ,          ν⁻(x, t) = ∫ max(−Φ, 0) p(x, Φ, t) dΦ,
 
 with p(x, ·, t) the PDF interpolated linearly in Θ to the level. The impact rates at Θ = ±β
-(``metrics.impact_rates``) are the special case x = ±β; both use the one flux ``metrics._flux``.
+(``metrics.impact_rates``) are the special case x = ±β; both use the one flux ``metrics.level_flux``.
 
 For a level that moves, x(t), the rate of crossings is the flux of the velocity relative to the level,
 ∫ max(±(Φ − ẋ), 0) p(x, Φ, t) dΦ. That is how mesh-force levels enter: F = 2κ(t)B(Θ) is zero in free play and
@@ -36,7 +36,7 @@ import math
 
 import numpy as np
 
-from taichi_gear.metrics import _flux, normalise
+from taichi_gear.metrics import level_flux, normalise
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["crossing_rates", "force_levels", "force_crossing_rates", "period_crossing_rates", "window_crossings",
@@ -61,7 +61,7 @@ def _levels(levels, name="levels") -> np.ndarray:
 def _rates(p, theta, phi, levels, direction, speeds=None) -> np.ndarray:
     """Rice fluxes of the normalised PDF ``p`` at the levels (moving at ``speeds``, default 0)."""
     speeds = np.zeros(levels.size) if speeds is None else speeds
-    return np.array([_flux(p, theta, phi - v, x, direction) for x, v in zip(levels, speeds)])
+    return np.array([level_flux(p, theta, phi - v, x, direction) for x, v in zip(levels, speeds)])
 
 
 def crossing_rates(pdf, theta, phi, levels, direction=UP) -> np.ndarray:

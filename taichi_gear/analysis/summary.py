@@ -33,7 +33,10 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from taichi_gear.io import load_result
 from taichi_gear.params import GearParams, ParamError
+from taichi_gear.physical import scales as gear_scales
+from taichi_gear.physical import to_params
 
 __all__ = ["Entry", "Summary", "summary", "ENTRIES"]
 
@@ -121,7 +124,6 @@ def _meta(result) -> dict:
     if isinstance(result, dict):
         return result
     if isinstance(result, (str, Path)):
-        from taichi_gear.io import load_result
         return load_result(result)[1]
     meta = getattr(result, "meta", None)
     if isinstance(meta, dict):
@@ -216,7 +218,6 @@ def summary(result, gear=None) -> Summary:
     params = GearParams(**meta["params"]) if "params" in meta else None
     scales = None
     if gear is not None:
-        from taichi_gear.physical import scales as gear_scales, to_params
         q = to_params(gear, params)
         if params is None or any(not math.isclose(getattr(q, k), getattr(params, k), rel_tol=1e-9)
                                  for k in ("beta", "delta", "eps", "kappa", "lam")):

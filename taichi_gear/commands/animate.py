@@ -11,7 +11,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from taichi_gear.commands.common import check_out_dir
 from taichi_gear.params import ParamError
+from taichi_gear.viz.animation import animate_result
 
 USES_PARAMS = False
 
@@ -32,17 +34,15 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from taichi_gear.viz.animation import animate_result
     if not (Path(args.result_dir) / "result.npz").exists():
         raise ParamError(f"result_dir {args.result_dir!r} has no result.npz")
-    from taichi_gear.commands.common import check_out_dir
     check_out_dir(args.result_dir, "result_dir")
     if not args.fps > 0:
         raise ParamError(f"--fps {args.fps} must be > 0")
     if args.max_frames < 1 or args.dpi < 20:
         raise ParamError(f"--max-frames {args.max_frames} / --dpi {args.dpi}; allowed: max-frames >= 1, dpi >= 20")
     if args.cmap:
-        import matplotlib
+        import matplotlib  # lazy: matplotlib (~0.5 s), for figures only
         if args.cmap not in matplotlib.colormaps:
             raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
     paths = animate_result(args.result_dir, log=args.log, fixed_scale=args.fixed_scale, fps=args.fps, cmap=args.cmap,

@@ -8,10 +8,12 @@ import argparse
 import math
 import os
 import tempfile
+import warnings
 from pathlib import Path
 
 from taichi_gear.grid import Grid, default_grid, parse_grid, parse_range
 from taichi_gear.params import GearParams, ParamError
+from taichi_gear.progress import MODES, resolve
 
 __all__ = ["int_arg", "check_out_dir", "check_out_file", "warnings_once", "add_grid_arguments", "grid_from_args",
            "add_progress_argument", "progress_mode", "check_result_dir"]
@@ -105,7 +107,6 @@ class warnings_once:
     command prints each once, in its own words, after its final line (``caught.new(final_text)``)."""
 
     def __enter__(self):
-        import warnings
         self._cm = warnings.catch_warnings(record=True)
         rec = self._cm.__enter__()
         warnings.simplefilter("always", RuntimeWarning)
@@ -136,7 +137,6 @@ def grid_from_args(args, p: GearParams) -> Grid:
 
 def add_progress_argument(parser) -> None:
     """The ``--progress bar|lines|none`` option of the commands that run long (pi, mc, demo, sweep, paper)."""
-    from taichi_gear.progress import MODES
     parser.add_argument("--progress", default=None, choices=MODES,
                         help="bar (a tqdm bar with period, mass or rate, elapsed and ETA), lines (a line every few "
                              "seconds) or none; default: bar when stderr is a terminal, else lines")
@@ -145,7 +145,6 @@ def add_progress_argument(parser) -> None:
 def progress_mode(args) -> str:
     """The progress mode of parsed ``add_progress_argument`` options: 'none' with --quiet, else ``--progress`` or,
     without it, 'bar' on a terminal and 'lines' otherwise (``taichi_gear.progress.resolve``)."""
-    from taichi_gear.progress import resolve
     if getattr(args, "quiet", False):
         return "none"
     return resolve(getattr(args, "progress", None) or "auto")

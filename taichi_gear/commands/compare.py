@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import sys
 
+from taichi_gear.analysis.compare import FIELDS, N_BOOT, compare_dirs, format_comparison
+from taichi_gear.commands.common import check_out_file
 from taichi_gear.params import ParamError
+from taichi_gear.viz.compare import plot_comparison
 
 USES_PARAMS = False
 
 
 def add_arguments(p):
-    from taichi_gear.analysis.compare import FIELDS
     p.add_argument("dir_a", help="first result directory (taichi-gear pi or mc)")
     p.add_argument("dir_b", help="second result directory")
     p.add_argument("--field", default="pdf_mean", choices=FIELDS, help="which PDF to compare (default pdf_mean)")
@@ -26,13 +28,10 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from taichi_gear.analysis.compare import N_BOOT, compare_dirs, format_comparison
-    from taichi_gear.viz.compare import plot_comparison
     n_boot = N_BOOT if args.boot is None else args.boot
     if n_boot < 10:
         raise ParamError(f"--boot {n_boot}; allowed: integer >= 10")
     if args.plot:
-        from taichi_gear.commands.common import check_out_file
         check_out_file(args.plot, "--plot")
     c = compare_dirs(args.dir_a, args.dir_b, args.field, n_boot=n_boot)
     print(format_comparison(c))

@@ -18,14 +18,25 @@ Examples:
 """
 from __future__ import annotations
 
+import json
 import sys
 import time
 from pathlib import Path
 
 from taichi_gear.commands.common import add_progress_argument, check_out_dir, int_arg, progress_mode, warnings_once
-from taichi_gear.io import atomic_write_text
+from taichi_gear.commands.pi import negative_line, report_stationary
+from taichi_gear.density.checked import run_pi_checked, run_stationary_checked
+from taichi_gear.density.pathint import CHECKPOINT_NAME, CheckpointOptions, SaveOptions, steps_per_period
+from taichi_gear.grid import Grid, parse_grid
+from taichi_gear.initial import default_init
+from taichi_gear.io import atomic_write_text, load_result
+from taichi_gear.metrics import landscape_metrics
 from taichi_gear.params import ParamError
+from taichi_gear.progress import stage_reporter
 from taichi_gear.timings import claim
+from taichi_gear.trust import STATUSES, exit_code
+from taichi_gear.viz.animation import animate_result, params_text
+from taichi_gear.viz.pdf import draw_pdf, pyplot
 
 USES_PARAMS = True
 
@@ -75,7 +86,6 @@ def _stationary_settings(params, shape) -> dict:
 
 
 def _same_stationary(path: Path, settings: dict) -> bool:
-    import json
     try:
         return json.loads((path / SETTINGS_FILE).read_text()) == settings and (path / "result.npz").exists()
     except (FileNotFoundError, OSError, ValueError):
@@ -87,7 +97,6 @@ SETTINGS_FILE = "demo_settings.json"
 
 def summary_figure(path, beta, parts, title, cmap=None):
     """The demo's summary: each (label, grid, pdf, status) PDF side by side, and below them both marginals of all."""
-    from taichi_gear.viz.pdf import draw_pdf, pyplot
     plt = pyplot()
     n = len(parts)
     fig = plt.figure(figsize=(6 * max(n, 2), 8.5), layout="constrained")
@@ -119,16 +128,6 @@ def summary_figure(path, beta, parts, title, cmap=None):
 
 
 def run(args) -> int:
-    import json
-    from taichi_gear.metrics import landscape_metrics
-    from taichi_gear.viz.animation import animate_result, params_text
-    from taichi_gear.grid import Grid, parse_grid
-    from taichi_gear.initial import default_init
-    from taichi_gear.density.checked import run_pi_checked, run_stationary_checked
-    from taichi_gear.density.pathint import CHECKPOINT_NAME, CheckpointOptions, SaveOptions, steps_per_period
-    from taichi_gear.commands.pi import negative_line, report_stationary
-    from taichi_gear.trust import STATUSES, exit_code
-    from taichi_gear.progress import stage_reporter
 
     tic = time.perf_counter()
     p = args.params
@@ -144,7 +143,7 @@ def run(args) -> int:
     stext = args.stationary_grid or args.grid
     sshape = parse_grid(stext) if stext and stext != "auto" else None
     if args.cmap:
-        import matplotlib
+        import matplotlib  # lazy: matplotlib (~0.5 s), for figures only
         if args.cmap not in matplotlib.colormaps:
             raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
     steps_per_period(DEMO_DT)
@@ -189,7 +188,6 @@ def run(args) -> int:
         sdir = out / "stationary"
         settings = _stationary_settings(p, sshape)
         if args.resume and _same_stationary(sdir, settings):
-            from taichi_gear.io import load_result
             a, m = load_result(sdir)
             st = dict(arrays=a, meta=m)
             say(f"demo: stationary: reused {sdir} (same settings): {m['status']}: {m['message']}")

@@ -15,11 +15,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from taichi_gear.commands.common import check_out_dir, check_out_file, check_result_dir
+from taichi_gear.export import DEFAULT_SUFFIX, FORMATS, open_result, require_zarr, write_dataset
+
 USES_PARAMS = False
 
 
 def add_arguments(p):
-    from taichi_gear.export import FORMATS
     p.add_argument("result_dir", help="a directory written by taichi-gear pi, pi --stationary, mc or demo (its pi/ "
                                       "or stationary/)")
     p.add_argument("--to", default="netcdf", choices=FORMATS, help="netcdf (default: one .nc file) or zarr (a "
@@ -30,8 +32,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from taichi_gear.commands.common import check_out_dir, check_out_file, check_result_dir
-    from taichi_gear.export import DEFAULT_SUFFIX, open_result, require_zarr, write_dataset
     d = check_result_dir(args.result_dir)
     if args.to == "zarr":
         require_zarr()

@@ -11,6 +11,15 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
+
+from taichi_gear import backend
+from taichi_gear.commands.common import check_out_dir
+from taichi_gear.commands.orbits import _shape
+from taichi_gear.dynamics.study import compute_deterministic
+from taichi_gear.params import ParamError
+from taichi_gear.timings import claim
+from taichi_gear.viz.dynamics import plot_deterministic
 
 USES_PARAMS = False
 DEFAULT_OUT = "outputs/deterministic"
@@ -18,7 +27,6 @@ DEFAULT_OUT = "outputs/deterministic"
 
 def add_arguments(p):
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
-    from taichi_gear.timings import claim
     p.add_argument("--quick", action="store_true",
                    help=f"small grids and short runs (smoke test, {claim('figures --quick')}; the full run "
                         f"{claim('figures')})")
@@ -30,22 +38,15 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from pathlib import Path
 
-    from taichi_gear import backend
-    from taichi_gear.params import ParamError
-    from taichi_gear.dynamics.study import compute_deterministic
-    from taichi_gear.viz.dynamics import plot_deterministic
     out = Path(args.out)
     if args.basin_periods is not None and args.basin_periods < 1:
         raise ParamError(f"--basin-periods {args.basin_periods} is out of range; allowed: integer >= 1")
     grid = None
     if args.basin_grid:
-        from taichi_gear.commands.orbits import _shape
         grid = _shape(args.basin_grid, "--basin-grid")
     if args.plot_only and not (out / "orbits_table1.json").exists():
         raise ParamError(f"--plot-only: {out} holds no earlier run (orbits_table1.json missing)")
-    from taichi_gear.commands.common import check_out_dir
     check_out_dir(out, "--out")
     say = (lambda s: None) if args.quiet else (lambda s: print(f"figures: {s}", flush=True))
     tic = time.perf_counter()

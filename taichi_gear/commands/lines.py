@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from taichi_gear import trust
+from taichi_gear.density.stationary import phase0_text
 
 __all__ = ["summary_lines", "gear_line", "physics_line", "METRIC_LABELS"]
 
@@ -34,7 +35,6 @@ def gear_line(gm: dict) -> str:
 def summary_lines(meta: dict) -> list:
     """Lines printed by ``pi --stationary``: what was chosen, the metrics with their error estimates, the status
     LAST (the final line starts with the status)."""
-    from taichi_gear.density.stationary import phase0_text
     st = meta["status"]
     mt = meta["metrics"]
     est = meta.get("error_estimate") or {}

@@ -18,9 +18,31 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from taichi_gear.commands.common import add_progress_argument, check_out_dir, int_arg, progress_mode, warnings_once
-from taichi_gear.commands.common import add_grid_arguments, grid_from_args
+from taichi_gear.commands.common import (
+    add_grid_arguments,
+    add_progress_argument,
+    check_out_dir,
+    grid_from_args,
+    int_arg,
+    progress_mode,
+    warnings_once,
+)
+from taichi_gear.commands.lines import gear_line
+from taichi_gear.ensemble.montecarlo import (
+    CHECKPOINT_NAME,
+    DEFAULT_BATCHES,
+    DEFAULT_NORMAL,
+    FLOWS,
+    NORMALS,
+    PRECISIONS,
+    STEPPERS,
+    run_mc,
+)
+from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT
+from taichi_gear.ensemble.stationary import DEFAULT_DT_KT, STARTS, parse_start, run_mc_stationary, stationary_mc_grid
+from taichi_gear.grid import parse_grid
 from taichi_gear.params import ParamError
+from taichi_gear.trust import exit_code
 
 USES_PARAMS = True
 
@@ -43,9 +65,7 @@ def _times(text):
 
 
 def add_arguments(p):
-    from taichi_gear.ensemble.montecarlo import DEFAULT_BATCHES, DEFAULT_NORMAL, FLOWS, NORMALS, PRECISIONS, STEPPERS
     add_grid_arguments(p, DEFAULT_GRID, "histogram cells")
-    from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT, DEFAULT_DT_KT
     p.add_argument("--dt", type=float, default=None,
                    help=f"time step 1/K (default {DEFAULT_DT}; --stationary: {ST_DT}, with kappa_amp != 0 {DEFAULT_DT_KT})")
     p.add_argument("--periods", type=int_arg, default=None, help=f"forcing periods (default {DEFAULT_PERIODS})")
@@ -87,14 +107,10 @@ def add_arguments(p):
 
 def _run_stationary(args, params) -> int:
     """``mc --stationary``: ``ensemble.stationary.run_mc_stationary`` on its own grid (``--grid`` sets the cells)."""
-    from taichi_gear.ensemble.stationary import STARTS, parse_start, run_mc_stationary, stationary_mc_grid
-    from taichi_gear.grid import parse_grid
-    from taichi_gear.trust import exit_code
     given = [o for o, k in NOT_STATIONARY if getattr(args, k) is not None]
     if given:
         raise ParamError(f"{given[0]} does not apply to --stationary (it runs until stationary from its two starts, "
                          f"on its own box); allowed: leave it out")
-    from taichi_gear.ensemble.montecarlo import CHECKPOINT_NAME
     if args.resume and not (Path(args.out) / "0" / CHECKPOINT_NAME).exists():
         raise ParamError(f"--resume: no checkpoint in {args.out!r} (0/{CHECKPOINT_NAME} missing); run without --resume")
     check_out_dir(args.out, "--out")
@@ -114,7 +130,6 @@ def _run_stationary(args, params) -> int:
 
 
 def run(args) -> int:
-    from taichi_gear.ensemble.montecarlo import run_mc
     params = args.params
     if args.stationary:
         return _run_stationary(args, params)
@@ -127,7 +142,6 @@ def run(args) -> int:
     args.mean_periods = 1 if args.mean_periods is None else args.mean_periods
     grid = grid_from_args(args, params)
     snaps = _times(args.snapshots) if args.snapshots else None
-    from taichi_gear.ensemble.montecarlo import CHECKPOINT_NAME
     if args.resume and not (Path(args.out) / CHECKPOINT_NAME).exists():
         raise ParamError(f"--resume: no checkpoint in {args.out!r} ({CHECKPOINT_NAME} missing); "
                          f"run without --resume to start at t = 0")
@@ -148,7 +162,6 @@ def run(args) -> int:
         extra = (f"; impacts/path {float(res.arrays['impacts_mean']):.3g}, crossing solver in "
                  f"{100 * t['fallback_fraction']:.2g}% of the steps")
     if res.meta.get("gear") and res.status != "unreliable":
-        from taichi_gear.commands.lines import gear_line
         print(f"mc: {gear_line(res.meta['gear'])}")
     overall = t["path_steps"] / t["wall_s"] if t["wall_s"] > 0 else float("nan")
     print(f"mc: wrote {args.out}/result.npz ({t['wall_s']:.1f} s on {res.meta['arch']}: {overall:.3g} path-steps/s "
@@ -157,7 +170,6 @@ def run(args) -> int:
           + "/".join(f"{x:.3f}" for x in res.arrays["region_mass"]) + extra
           + (f"; {int(res.arrays['nan_paths'])} NaN paths" if int(res.arrays["nan_paths"]) else "")
           + f"; status {res.status}")
-    from taichi_gear.trust import exit_code
     return exit_code(res.status, getattr(args, "accept_unreliable", False))
 
 

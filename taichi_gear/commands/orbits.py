@@ -12,6 +12,9 @@ from __future__ import annotations
 import sys
 import time
 
+from taichi_gear import backend
+from taichi_gear.commands.common import check_out_file
+from taichi_gear.dynamics.orbits import MAX_PERIOD_LIMIT, SEARCH_SHAPE, find_orbits, format_table, orbits_to_json
 from taichi_gear.params import ParamError
 
 USES_PARAMS = True
@@ -29,7 +32,6 @@ def _shape(text, name):
 
 
 def add_arguments(p):
-    from taichi_gear.dynamics.orbits import MAX_PERIOD_LIMIT, SEARCH_SHAPE
     p.add_argument("--max-period", type=int, default=DEFAULT_MAX_PERIOD, metavar="M",
                    help=f"largest period m searched, 1..{MAX_PERIOD_LIMIT} (default {DEFAULT_MAX_PERIOD})")
     p.add_argument("--json", default=None, metavar="PATH", help="write the orbits as a JSON list to PATH")
@@ -39,13 +41,10 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from taichi_gear import backend
-    from taichi_gear.dynamics.orbits import MAX_PERIOD_LIMIT, SEARCH_SHAPE, find_orbits, format_table, orbits_to_json
     if not 1 <= args.max_period <= MAX_PERIOD_LIMIT:
         raise ParamError(f"--max-period {args.max_period} is out of range; allowed: 1..{MAX_PERIOD_LIMIT}")
     shape = _shape(args.search_grid, "--search-grid") if args.search_grid else SEARCH_SHAPE
     if args.json:
-        from taichi_gear.commands.common import check_out_file
         check_out_file(args.json, "--json")
     backend.ensure(args.arch)
     say = None if args.quiet else (lambda s: print(f"orbits: {s}", file=sys.stderr, flush=True))

@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+from taichi_gear.commands.common import check_out_dir
+from taichi_gear.io import atomic_write_text, version
 from taichi_gear.params import ParamError
 
 __all__ = ["claim", "MARKER", "LOCK", "KNOWN_FILES", "KNOWN_DIRS"]
@@ -76,7 +78,6 @@ def _take_lock(d: Path, option: str, command: str) -> Path:
 def claim(path, *, force: bool = False, option: str = "--out", command: str = ""):
     """Run the body with ``path`` checked as ours (or empty, or ``force``), marked and locked; see the module
     docstring."""
-    from taichi_gear.commands.common import check_out_dir
     d = check_out_dir(path, option)          # a file or an unwritable place: one line, before anything is made
     if d.is_dir() and not force and not _ours(d):
         raise ParamError(f"{option} {str(d)!r} holds files that taichi-gear did not write; allowed: an empty or "
@@ -91,7 +92,6 @@ def claim(path, *, force: bool = False, option: str = "--out", command: str = ""
     marker = d / MARKER
     try:
         if not marker.exists():
-            from taichi_gear.io import atomic_write_text, version
             atomic_write_text(marker, json.dumps(dict(tool="taichi_gear", version=version())) + "\n")
         yield d
     finally:

@@ -14,15 +14,16 @@ from __future__ import annotations
 import sys
 import time
 
+from taichi_gear.commands.common import add_progress_argument, check_out_dir, progress_mode
+from taichi_gear.paper import CURATED_DIR, DEFAULT_OUT, curate, make_paper
+from taichi_gear.timings import claim
+
 USES_PARAMS = False
 
 
 def add_arguments(p):
-    from taichi_gear.paper import DEFAULT_OUT
-    from taichi_gear.commands.common import add_progress_argument
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
     mode = p.add_mutually_exclusive_group()
-    from taichi_gear.timings import claim
     mode.add_argument("--quick", action="store_const", const="quick", dest="mode",
                       help=f"coarse grids and short runs ({claim('paper --quick')}; numbers not converged)")
     mode.add_argument("--tiny", action="store_const", const="tiny", dest="mode",
@@ -45,8 +46,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from taichi_gear.paper import CURATED_DIR, curate, make_paper
-    from taichi_gear.commands.common import check_out_dir, progress_mode
     check_out_dir(args.out, "--out")
     mode = progress_mode(args)
     say = (lambda s: None) if mode == "none" else (lambda s: print(f"paper: {s}", file=sys.stderr, flush=True))

@@ -27,15 +27,24 @@ import sys
 from pathlib import Path
 
 from taichi_gear.commands.common import add_progress_argument, check_out_dir, int_arg, progress_mode, warnings_once
+from taichi_gear.commands.lines import gear_line, summary_lines
 from taichi_gear.density import autogrid
 from taichi_gear.density.autogrid import COARSE_FACTOR as COARSE
-from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS
+from taichi_gear.density.checked import CHECKPOINT_DIR, run_pi_checked, run_stationary_checked
 from taichi_gear.density.direct import MAX_UNKNOWNS as DIRECT_MAX_UNKNOWNS
+from taichi_gear.density.options import SaveOptions, Scheme
+from taichi_gear.density.pathint import CHECKPOINT_NAME
+from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS
 from taichi_gear.density.stationary import DEFAULT_TOL as STATIONARY_TOLS
-from taichi_gear.grid import parse_grid, parse_range
+from taichi_gear.grid import Grid, default_ranges, parse_grid, parse_range
 from taichi_gear.initial import parse_init
+from taichi_gear.io import read_npz
 from taichi_gear.params import ParamError
+from taichi_gear.progress import stage_reporter
+from taichi_gear.runs import CheckpointOptions, steps_per_period, whole_number
 from taichi_gear.trust import DEFAULT_TOL as TOL_DEFAULT
+from taichi_gear.trust import exit_code
+from taichi_gear.viz.pdf import negative_summary
 
 USES_PARAMS = True
 
@@ -115,13 +124,10 @@ def _node_cap(args) -> dict:
 
 def _checkpoint_periods(out: Path, grid=None):
     """The periods the run in ``out`` first asked for, from its checkpoint; ParamError when there is none."""
-    import numpy as np
-    from taichi_gear.density.pathint import CHECKPOINT_NAME
     path = out / CHECKPOINT_NAME
     if not path.exists():
         raise ParamError(f"--resume: no checkpoint in {str(out)!r} ({CHECKPOINT_NAME} missing); "
                          f"run without --resume to start at t = 0")
-    from taichi_gear.io import read_npz
     f = read_npz(path, "checkpoint (run without --resume to start at t = 0)")
     return int(f["periods"]) if "periods" in f else None
 
@@ -131,8 +137,6 @@ INIT_BOX_FACTOR = 10.0   # with an automatic box, an initial PDF must lie mostly
 
 def _check_before_kernels(args, params, init, shape, tr, pr, dt):
     """Every check that needs no kernel, before the pilot or any solve runs (ParamError, exit 2)."""
-    from taichi_gear.grid import Grid, default_ranges
-    from taichi_gear.density.pathint import steps_per_period
     save = _save_options(args)
     if dt is not None and not args.stationary:
         save.check_steps(steps_per_period(dt))
@@ -147,16 +151,11 @@ def _check_before_kernels(args, params, init, shape, tr, pr, dt):
 
 def _save_options(args, out_dir=None):
     """The SaveOptions of the parsed options (checked: ParamError naming the option)."""
-    from taichi_gear.density.options import SaveOptions
     return SaveOptions(out_dir=out_dir, snapshots_per_period=args.snapshots_per_period,
                        snapshot_every=args.snapshot_every)
 
 
 def run(args) -> int:
-    from taichi_gear.density.checked import run_pi_checked
-    from taichi_gear.density.options import Scheme
-    from taichi_gear.runs import CheckpointOptions, steps_per_period, whole_number
-    from taichi_gear.trust import exit_code
     params = args.params
     shape, tr, pr = _explicit(args)
     if args.stationary:
@@ -187,7 +186,6 @@ def run(args) -> int:
     out = Path(args.out)
     periods = args.periods
     if args.resume and args.stationary:
-        from taichi_gear.density.checked import CHECKPOINT_DIR
         if not (out / CHECKPOINT_DIR).is_dir():
             raise ParamError(f"--resume: no stationary solver state in {str(out)!r} ({CHECKPOINT_DIR}/ missing: the "
                              f"run finished or never started); run without --resume to start afresh")
@@ -228,7 +226,6 @@ def run(args) -> int:
         print(f"pi: error estimate: L1 {e['l1']:.3g} between the final PDF and the run on {cg['n_theta']}x{cg['n_phi']} "
               f"(tol {args.tol:g})")
     if m.get("gear") and v.status != "unreliable":
-        from taichi_gear.commands.lines import gear_line
         print(f"pi: {gear_line(m['gear'])}")
     print(f"pi: {negative_line(res.arrays['pdf'], (g['theta_max'] - g['theta_min']) / g['n_theta'] * (g['phi_max'] - g['phi_min']) / g['n_phi'], bk)}")
     cache = (f"plus {t.get('cache_build_s', 0.0):.1f} s building the periodic cache" if m["cache_used"]
@@ -243,7 +240,6 @@ def run(args) -> int:
 
 def negative_line(pdf, cell_area, book=None, what="final PDF") -> str:
     """'negative values: min -0.8% of the peak, negative mass 2.1e-03 (final PDF); over the run ...'."""
-    from taichi_gear.viz.pdf import negative_summary
     n = negative_summary(pdf, cell_area)
     text = (f"negative values: min {n['min_over_peak']:.2%} of the peak, negative mass {n['negative_mass']:.2g} "
             f"({what})")
@@ -256,12 +252,10 @@ def report_stationary(r, say, caught, out_dir, say_last=None) -> None:
     """The lines of a ``run_stationary_checked`` result through ``say``: what was chosen, the metrics with their
     error estimates, the negative values, each warning once, where it was written; the status line LAST (through
     ``say_last``, default ``say``)."""
-    from taichi_gear.commands.lines import summary_lines
     m = r.meta
     lines = summary_lines(m)
     for line in lines[:-1]:
         say(line)
-    from taichi_gear.grid import Grid
     say(negative_line(r.arrays["pdf"], Grid.from_dict(m["grid"]).cell_area, what="phase 0"))
     for msg in caught.new("\n".join(lines)):
         say(f"warning: {msg}")
@@ -270,9 +264,6 @@ def report_stationary(r, say, caught, out_dir, say_last=None) -> None:
 
 
 def _run_stationary(args, params, shape, tr, pr, dt, init) -> int:
-    from taichi_gear.density.checked import run_stationary_checked
-    from taichi_gear.progress import stage_reporter
-    from taichi_gear.trust import exit_code
     with warnings_once() as caught:
         r = run_stationary_checked(params, shape=shape, theta_range=tr, phi_range=pr, dt=dt, interp=args.interp,
                                    flow=args.flow, init=init if args.init is not None else None,

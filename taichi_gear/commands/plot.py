@@ -14,7 +14,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from taichi_gear.commands.common import check_out_file, check_result_dir
 from taichi_gear.params import ParamError
+from taichi_gear.viz.exceedance import default_exceedance_name, exceedance_figure
+from taichi_gear.viz.result import default_name, result_figure
 
 USES_PARAMS = False
 
@@ -38,17 +41,14 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from taichi_gear.commands.common import check_out_file, check_result_dir
-    from taichi_gear.viz.result import default_name, result_figure
     d = check_result_dir(args.result_dir)
     if args.cmap:
-        import matplotlib
+        import matplotlib  # lazy: matplotlib (~0.5 s), for figures only
         if args.cmap not in matplotlib.colormaps:
             raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
     if args.dpi < 20:
         raise ParamError(f"--dpi {args.dpi}; allowed: >= 20")
     if args.exceedance:
-        from taichi_gear.viz.exceedance import default_exceedance_name, exceedance_figure
         out = check_out_file(args.out or default_exceedance_name(d), "--out")
         fig, s = exceedance_figure(d)
         fig.savefig(out, dpi=args.dpi)

@@ -11,6 +11,12 @@ Examples:
 from __future__ import annotations
 
 import json
+
+from taichi_gear.analysis.summary import summary
+from taichi_gear.commands.common import check_result_dir
+from taichi_gear.physical import read_toml
+from taichi_gear.trust import exit_code
+
 USES_PARAMS = False
 
 
@@ -23,10 +29,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from taichi_gear.analysis.summary import summary
-    from taichi_gear.commands.common import check_result_dir
-    from taichi_gear.physical import read_toml
-    from taichi_gear.trust import exit_code
     gear = read_toml(args.gear) if args.gear else None
     s = summary(check_result_dir(args.result_dir), gear)
     if args.json:

@@ -18,10 +18,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from taichi_gear.params import ParamError
-from taichi_gear.density.stationary import METHODS as STATIONARY_METHODS
-
 from taichi_gear.commands.common import add_progress_argument, check_out_dir, progress_mode
+from taichi_gear.density.stationary import METHODS as STATIONARY_METHODS
+from taichi_gear.grid import parse_grid
+from taichi_gear.params import ParamError
+from taichi_gear.sweep import (
+    DATASET_FILE,
+    JOBS,
+    job_metric_names,
+    metrics_table,
+    parse_vary,
+    plot_line,
+    plot_map,
+    run_sweep,
+)
 
 JOB_OPTION_PREFIX = "opt_"   # argparse dests with this prefix are passed to the job as options[<rest>]
 
@@ -30,7 +40,6 @@ def add_job_arguments(p):
     """Options passed through to the job. Each is an argument with ``dest='opt_<key>'`` and default None;
     a given one arrives as ``options[<key>]`` (an option not given is not passed, so jobs that do not know
     it are not bothered). Add the PI solver's options here."""
-    from taichi_gear.grid import parse_grid
 
     g = p.add_argument_group("job options (passed to the job)")
     g.add_argument("--grid", type=parse_grid, default=None, dest=JOB_OPTION_PREFIX + "grid", metavar="NTHxNPHI",
@@ -65,7 +74,6 @@ def job_options(args) -> dict:
 
 
 def add_arguments(p):
-    from taichi_gear.sweep import JOBS
 
     p.add_argument("--vary", action="append", default=[], required=True, metavar="NAME=V1,V2,...",
                    help="a varied parameter (beta, delta, eps, kappa, lam) and its values; repeatable, "
@@ -89,14 +97,12 @@ def add_arguments(p):
 
 
 def _metric_help() -> str:
-    from taichi_gear.sweep import job_metric_names
     base = job_metric_names("exact")
     extra = [m for m in job_metric_names("stationary") if m not in base]
     return ", ".join(base) + "; the stationary job also: " + ", ".join(extra)
 
 
 def run(args) -> int:
-    from taichi_gear.sweep import parse_vary, plot_line, plot_map, run_sweep, metrics_table, DATASET_FILE, job_metric_names
 
     vary = parse_vary(args.vary)
     if args.map:

@@ -59,6 +59,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import scipy.linalg as sla
+
+from taichi_gear.density.autogrid import n_sigma_rule, stationary_sigmas
+from taichi_gear.io import atomic_save_npz, read_npz
+from taichi_gear.metrics import l1_distance, region_masses
+from taichi_gear.model import potential
+from taichi_gear.params import ParamError
 
 __all__ = ["unperturbed_energy", "back_period", "averaged_energy", "AVERAGE_PERIODS", "OUTER_AVERAGE_PERIODS", "energy_nodes", "hat_weights",
            "coarse_operators", "coarse_vector", "solve_twolevel", "extend_coarse", "coarse_dominant", "coarse_defect", "restrict_to_hats", "hat_expand", "boltzmann_start", "averaging_model", "outer_nodes", "outer_scale", "N_HATS", "SMOOTH_PERIODS", "ANDERSON_MEMORY", "PRE_SMOOTH_PERIODS",
@@ -111,7 +118,6 @@ GRAM_RCOND = 1e-13          # Anderson: relative cut of the Gram matrix's pseudo
 
 def unperturbed_energy(grid, params) -> np.ndarray:
     """H = Φ²/2 + V(Θ) at the grid nodes, (Nθ, NΦ); V of ``model.potential`` (the ε = 0 Boltzmann exponent)."""
-    from taichi_gear.model import potential
     th, ph = grid.mesh()
     return 0.5 * ph**2 + potential(th, params)
 
@@ -188,7 +194,6 @@ def outer_scale(op):
     outer build). Measured on Table 1 boxes: 3.5-3.7 cells per σ_Θ (64×48, 256×128) the outer operator stalled or
     diverged and the solve fell back to the first one (424 -> 602 and 456 -> 465 applications); 16 and 21 cells
     (343×147, 556×225) 540 -> 404 and 652 -> 441."""
-    from taichi_gear.density.autogrid import stationary_sigmas, n_sigma_rule
     p, g = op.params, op.grid
     st, sp = stationary_sigmas(p)
     if st is None:
@@ -263,7 +268,6 @@ def coarse_vector(A, B, mu_est):
 
     Returns (f, mu, mu2): f real, scaled to mean 1 over the active functions; mu2 the next eigenvalue by modulus.
     """
-    import scipy.linalg as sla
     n = A.shape[0]
     active = np.diag(B) > 0
     w, V = sla.eig(A[np.ix_(active, active)], B[np.ix_(active, active)])
@@ -402,7 +406,6 @@ def coarse_dominant(A, B) -> float:
     near a lower eigenvalue is a Rayleigh-quotient iteration and converges to that eigenvector (measured: a 40x24
     Table 1 grid, whose period operator has real eigenvalues 0.99990, 0.99828, 0.99312, ..., converged to the
     third one); a shift at the dominant one drives every other eigenvector away."""
-    import scipy.linalg as sla
     active = np.diag(B) > 0
     w = sla.eig(A[np.ix_(active, active)], B[np.ix_(active, active)], right=False)
     w = w[np.isfinite(w)]
@@ -508,10 +511,8 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     ck_path = Path(checkpoint) if checkpoint is not None else None
     kept0 = None
     if resume and ck_path is not None and ck_path.exists():
-        from taichi_gear.io import read_npz
         ck = read_npz(ck_path, "stationary solver state (rerun without --resume to start afresh)")
         if str(ck["fingerprint"]) != fingerprint:
-            from taichi_gear.params import ParamError
             raise ParamError(f"`resume`: the stationary checkpoint {ck_path} is of another solve "
                              f"({str(ck['fingerprint'])}); allowed: the same settings as that run")
         x, napp, cycles = ck["x"].copy(), int(ck["applications"]), int(ck["cycles"])
@@ -522,7 +523,6 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         if ck["coarse_A"].size:
             A, B = ck["coarse_A"].copy(), ck["coarse_B"].copy()
             if A.shape[0] != len(ck["energy_nodes"]) + len(Df):
-                from taichi_gear.params import ParamError
                 raise ParamError(f"`resume`: the stationary checkpoint {ck_path} was written with "
                                  f"{A.shape[0] - len(ck['energy_nodes'])} deflation vectors, this solve has "
                                  f"{len(Df)}; allowed: the same `extra` as that run")
@@ -562,7 +562,6 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     def save():
         if ck_path is None:
             return
-        from taichi_gear.io import atomic_save_npz
         ck_path.parent.mkdir(parents=True, exist_ok=True)
         atomic_save_npz(ck_path, compress=False, x=x, applications=np.array(napp), cycles=np.array(cycles), energy_nodes=E,
                         wall_s=np.array(wall_before + time.perf_counter() - t0),
@@ -740,7 +739,6 @@ def averaging_model(pdf_mean, grid, params) -> dict:
     mass_upper (P(Θ > β) of the model), error_upper (|model − PI|, P(Θ > β) of ``pdf_mean``), l1 (L1 distance of
     the two PDFs on the grid).
     """
-    from taichi_gear.metrics import l1_distance, region_masses
     q = boltzmann_start(grid, params)
     up = region_masses(q, grid.theta, grid.phi, params.beta)["upper"]
     up_pi = region_masses(pdf_mean, grid.theta, grid.phi, params.beta)["upper"]

@@ -26,6 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_gear.io import atomic_save_npz, read_npz
+from taichi_gear.params import ParamError
+
 __all__ = ["ResumableArnoldi", "available", "CHECKPOINT_SECONDS", "STATE_ARRAYS"]
 
 CHECKPOINT_SECONDS = 60.0     # the solver state is saved at most this often (and when it converges)
@@ -35,7 +38,7 @@ RNG_SEED = 0                  # ARPACK asks for a random vector only after a bre
 
 def _driver_class():
     try:
-        from scipy.sparse.linalg._eigen.arpack.arpack import _UnsymmetricArpackParams
+        from scipy.sparse.linalg._eigen.arpack.arpack import _UnsymmetricArpackParams  # lazy: scipy.sparse
     except ImportError:  # pragma: no cover - depends on the SciPy version
         return None
     return _UnsymmetricArpackParams
@@ -103,14 +106,11 @@ class ResumableArnoldi:
         if self.checkpoint is None:
             return
         self.checkpoint.parent.mkdir(parents=True, exist_ok=True)
-        from taichi_gear.io import atomic_save_npz
         atomic_save_npz(self.checkpoint, compress=False, **self.state())   # the Krylov basis does not compress
         self.saved += 1
 
     def load(self):
         """Restore the state from ``checkpoint``; ParamError if it belongs to another solve."""
-        from taichi_gear.params import ParamError
-        from taichi_gear.io import read_npz
         f = read_npz(self.checkpoint, "Arnoldi state (rerun without --resume to start afresh)")
         meta = json.loads(str(f["__state__"]))
         arrays = {a: f[a] for a in STATE_ARRAYS}

@@ -37,7 +37,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from taichi_gear.grid import Grid, MIN_CELLS
+from taichi_gear import backend
+from taichi_gear.dynamics.orbits import find_orbits, orbit_path
+from taichi_gear.grid import MIN_CELLS, Grid, default_ranges
 from taichi_gear.params import GearParams
 
 __all__ = ["Choice", "stationary_choice", "stationary_dt", "stationary_sigmas", "transient_choice",
@@ -176,7 +178,6 @@ def stable_orbit_hull(p: GearParams):
     With ε > 0 several stable orbits coexist (Table 1: P(1,0,0) in contact, P(1,1,0), P(1,2,0), and P(1,1,1)
     across the whole free play); noise moves probability between them, so a stationary PDF can hold mass on an
     orbit far from the contact blob, and a box without it cannot."""
-    from taichi_gear.dynamics.orbits import find_orbits, orbit_path
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
@@ -238,7 +239,7 @@ def _time_varying_support(p: GearParams, lo, hi, phm, z):
     its covariance breathes. The box takes in mean ± z σ at 64 phases of the exact periodic Gaussian of permanent
     contact (``linear.periodic_gaussian``); when that contact is unstable (a Mathieu tongue) there is
     none, and the box is widened by 1/sqrt(1 − a) (the softest stiffness) instead."""
-    from taichi_gear.linear import periodic_gaussian
+    from taichi_gear.linear import periodic_gaussian  # lazy: linear imports scipy.special (~0.07 s)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         g = periodic_gaussian(p)
@@ -261,7 +262,6 @@ def stationary_choice(p: GearParams, *, n_sigma: float | None = None, dt: float 
     Needs λ > 0 and δ > 0 (otherwise there is no stationary PDF to size the box by: the caller reports the
     run unreliable and falls back to the ranges of ``grid.default_ranges``).
     """
-    from taichi_gear.grid import default_ranges
     st, sp = stationary_sigmas(p)
     dt_rule = f"dt = {dt:g} (given)" if dt is not None else None
     if dt is None:
@@ -383,8 +383,7 @@ def _pilot_hull(p: GearParams, init, periods: int, dt: float, n: int, seed: int,
     """Move n samples of ``init`` by y ← F(y) + (0, ξ) (exact flow, Taichi ``kernels.flow.flow_kernel``) for
     periods·K steps of dt (beyond max_steps the later steps are longer: the flow map is exact for any step);
     return the hull of all positions, the cloud's final spreads and the step stride used."""
-    from taichi_gear import backend
-    from taichi_gear.kernels import flow as kf
+    from taichi_gear.kernels import flow as kf  # lazy: kernels/ imports Taichi (~0.4 s)
     backend.ensure()
     rng = np.random.default_rng(seed)
     th, ph = (np.ascontiguousarray(a, dtype=np.float64) for a in init.sample(n, rng))

@@ -21,17 +21,30 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from taichi_gear.density import autogrid
-from taichi_gear.density.diagnostics import SIDES
-from taichi_gear.stencils import prolong
 from taichi_gear import trust
+from taichi_gear.density import autogrid
+from taichi_gear.density.aggregation import averaging_model
+from taichi_gear.density.diagnostics import SIDES, side_leaks
+from taichi_gear.density.direct import check_size
+from taichi_gear.density.direct import fits as direct_fits
+from taichi_gear.density.options import pi_options
+from taichi_gear.density.pathint import PIOperator, run_pi, steps_per_period
+from taichi_gear.density.physics import stationary_physics
+from taichi_gear.density.stationary import DEFAULT_METHOD, negative_fraction, run_stationary
 from taichi_gear.grid import Grid
-from taichi_gear.io import RunResult
-from taichi_gear.runs import GEAR_PHASES   # gear metrics: phases per period
+from taichi_gear.initial import GaussInit, default_init
+from taichi_gear.io import RunResult, save_result
+from taichi_gear.metrics import gear_metrics, l1_distance, landscape_metrics, marginals, region_masses
+from taichi_gear.model import exact_stationary_pdf
+from taichi_gear.params import ParamError
+from taichi_gear.progress import stage_reporter
+from taichi_gear.runs import GEAR_PHASES  # gear metrics: phases per period
+from taichi_gear.stencils import prolong
 
 __all__ = ["run_stationary_checked", "run_pi_checked", "prolong", "metric_errors",
            "reaches_edges", "box_term", "BOX_LEAK_TARGET",
@@ -75,7 +88,6 @@ PRE_ASYMPTOTIC_FACTOR = 6.0   # ... and counts this many times (the largest meas
 
 def _l1(pa, pb, grid):
     """Σ|pa − pb| hθhΦ of the two PDFs normalised on ``grid`` (``metrics.l1_distance``, joint)."""
-    from taichi_gear.metrics import l1_distance
     return l1_distance(pa, pb, grid.theta, grid.phi)["joint"]
 
 
@@ -103,7 +115,6 @@ def reaches_edges(tr2, pr2, pg, params, free_theta=True, free_phi=True) -> dict:
 
 def _start_vector(params, grid):
     """Arnoldi start: the ε = 0 Boltzmann density on the grid (a good first guess also for small ε)."""
-    from taichi_gear.model import exact_stationary_pdf
     if params.lam > 0 and params.delta > 0:
         return exact_stationary_pdf(grid.theta, grid.phi, params.replace(eps=0.0, kappa_amp=0.0))
     return None
@@ -161,7 +172,6 @@ def half_noise_correction(pdf, params, grid, dt):
 
 def _corrected(r, params, grid, dt):
     """run_stationary result with the half-noise correction applied to its PDFs (marginals, metrics redone)."""
-    from taichi_gear.metrics import landscape_metrics, marginals, region_masses
     a, m = r.arrays, r.meta
     for k in ("pdf", "pdf_mean", "phases"):
         a[k] = half_noise_correction(a[k], params, grid, dt)
@@ -180,8 +190,6 @@ def _gear(params, grid, a, dt, interp, flow, arch, cache):
     """Gear metrics (``analysis.gear_metrics``) of the stationary PDF over ``GEAR_PHASES`` phases: one period of PI
     steps of 1/GEAR_PHASES from the (corrected) phase-0 fixed point when the solve's
     K = 1/Δt phases are fewer and the PDF changes with the phase; else the solve's own phases."""
-    from taichi_gear.metrics import gear_metrics
-    from taichi_gear.density.pathint import PIOperator
     K = a["phases"].shape[0]
     phases, n = a["phases"], K
     if K < GEAR_PHASES and params.forced and GEAR_PHASES % K == 0:
@@ -201,10 +209,8 @@ def _gear(params, grid, a, dt, interp, flow, arch, cache):
 def _physics(params, grid, a, dt, interp, flow, arch, cache, mixing: bool) -> dict:
     """``density.physics.stationary_physics`` of a stationary solve: the maxima of the PDF at every phase and, with
     ``mixing``, |μ₂| of the period map deflated with the solve's own (uncorrected) fixed point."""
-    from taichi_gear.density.physics import stationary_physics
     op = None
     if mixing:
-        from taichi_gear.density.pathint import PIOperator
         op = PIOperator(params, grid, dt, interp, flow, cache=cache, arch=arch)
     return stationary_physics(params, grid, a["phases"], op, p_fixed=a.get("pdf_fixed"))
 
@@ -221,7 +227,6 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
     """One stationary solve with the half-noise correction. ``slow_from`` = (RunResult, its Grid) of an earlier solve
     on the same box: its slow error (``arrays["slow_mode"]``), prolonged to ``grid``, deflates this one (two-level
     solver only; ignored for another box)."""
-    from taichi_gear.density.stationary import run_stationary
     extra = None
     src = None if slow_from is None else slow_from[1]
     same_box = src is not None and (src.theta_min, src.theta_max, src.phi_min, src.phi_max) == \
@@ -235,7 +240,6 @@ def _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, metho
         warnings.simplefilter("always")
         p0 = init if init is not None else _start_vector(params, grid)
         if p0 is None:
-            from taichi_gear.initial import default_init
             p0 = default_init(params).pdf(grid)
         r = run_stationary(params, grid, dt=dt, interp=interp, flow=flow, init=p0, arch=arch, cache=cache,
                            tol=arnoldi_tol, method=method, progress=progress, checkpoint=checkpoint, resume=resume,
@@ -272,7 +276,6 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
                         checkpoint=checkpoint, resume=resume, slow_from=(fine, grid) if cdt == dt else None)
     ca, cm = coarse.arrays, coarse.meta
     coarse_gear = _gear(params, cg, ca, cdt, interp, flow, arch, cache)
-    from taichi_gear.metrics import landscape_metrics
     stride = int(round(cdt / dt))
     fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
     mf = landscape_metrics(fine_mean, grid.theta, grid.phi, params.beta, params.kappa)
@@ -307,8 +310,6 @@ def _side_terms(params, grid, dt, r, interp, flow, arch) -> dict:
     """Box term of each side of a stationary solve ``r`` on ``grid``: the mass its absorbing edge removes per period
     (``diagnostics.side_leaks``) times the slowest transient (``relaxation_periods``): a deficit of that size builds
     up before the lost mass would have relaxed back."""
-    from taichi_gear.density.diagnostics import side_leaks
-    from taichi_gear.density.pathint import PIOperator   # Taichi starts with it
     op = PIOperator(params, grid, dt, interp, flow, cache=False, arch=arch)
     a = r.arrays
     leaks = side_leaks(op, [a["pdf"]] + list(a["phases"][:-1]))
@@ -499,18 +500,13 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     status), ``choice`` (grid, Δt and why), ``error_estimate`` (l1, per-metric errors, coarse grid, coarse
     metrics) and ``solver_status``/``solver_message`` (the eigen-solver's own verdict).
     """
-    from taichi_gear.initial import GaussInit
-    from taichi_gear.density.pathint import steps_per_period
-    from taichi_gear.density.stationary import DEFAULT_METHOD, negative_fraction
     method = DEFAULT_METHOD if method is None else method
-    from taichi_gear.progress import stage_reporter
     say = stage_reporter(progress, "stationary")
     t0 = time.perf_counter()
     if dt is not None:
         steps_per_period(dt)
     ck_dir = None if out_dir is None else Path(out_dir) / CHECKPOINT_DIR
     if resume and (ck_dir is None or not ck_dir.is_dir()):
-        from taichi_gear.params import ParamError
         raise ParamError(f"`resume`: no stationary solver state in {ck_dir} (`out_dir` = {out_dir}); allowed: the "
                          f"out_dir of an interrupted stationary run")
 
@@ -521,7 +517,6 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             return None
         written.append(ck_dir / f"{stage}_{method}.npz")
         return written[-1]
-    from taichi_gear.density.direct import check_size, fits as direct_fits
     choose = dict(n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range, phi_range=phi_range,
                   shape=shape)
     if method == "direct" and params.forced:
@@ -626,7 +621,6 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
              error_estimate=est, tol=tol, arnoldi_tol=arnoldi_tol, negative_fraction=neg, edge_mass=edge,
              **v.to_dict())
     if params.lam > 0 and params.delta > 0:
-        from taichi_gear.density.aggregation import averaging_model
         m["averaging"] = averaging_model(a["pdf_mean"], grid, params)    # route 2 of the solver issue, per result
     m["timings"]["wall_total_s"] = time.perf_counter() - t0
     if resume:
@@ -634,7 +628,6 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     a.pop("slow_mode", None)                # solver aids, not results
     a.pop("pdf_fixed", None)
     if out_dir is not None:
-        from taichi_gear.io import save_result
         save_result(out_dir, a, m)
         _remove_states(ck_dir, written)     # the result is on disk: the solver states are not needed
     say.close()
@@ -690,11 +683,6 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
     earned status and, when ``estimate`` is True (or 'auto' and nodes × steps <= ESTIMATE_BUDGET_NODE_STEPS), a
     coarse rerun for the error estimate of the final PDF. ``scheme``, ``save``, ``checkpoint`` (or their keyword
     form ``options``), ``renormalise``, ``progress`` and ``arch`` are those of ``run_pi``. Returns (PIResult, Verdict)."""
-    from dataclasses import replace
-    from taichi_gear.initial import GaussInit, default_init
-    from taichi_gear.io import RunResult, save_result
-    from taichi_gear.density.options import pi_options
-    from taichi_gear.density.pathint import run_pi, steps_per_period
     scheme, save, checkpoint = pi_options(scheme, save, checkpoint, **options)
     K = steps_per_period(dt)
     if init is None:
@@ -716,7 +704,6 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
         cg = autogrid.coarse_of(grid)
         cr = run_pi(params, cg, save=replace(save, out_dir=None), progress=False, **run)
         q = prolong(cr.arrays["pdf"], cg, grid)
-        from taichi_gear.metrics import landscape_metrics
         mf = landscape_metrics(res.arrays["pdf_mean"], grid.theta, grid.phi, params.beta, params.kappa)
         mc = landscape_metrics(cr.arrays["pdf_mean"], cg.theta, cg.phi, params.beta, params.kappa)
         est = dict(l1=_l1(res.arrays["pdf"], q, grid), metrics=metric_errors(mf, mc), coarse_grid=cg.to_dict(),
@@ -736,7 +723,6 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
     r_start = m["diagnostics"].get("start", {}).get("r")
     if isinstance(r_start, float) and math.isfinite(r_start) and abs(r_start) > trust.R_WARN:
         extra_wa.append(f"numerical diffusion of the initial PDF r = {r_start:.3g}")
-    from taichi_gear.density.stationary import negative_fraction
     neg_end = negative_fraction(res.arrays["pdf"])
     neg, why = transient_negative(neg_end, bk["max_neg_mass"] / m0, estimated=est is not None)
     extra_wa += why

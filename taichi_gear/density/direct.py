@@ -27,6 +27,8 @@ import time
 
 import numpy as np
 
+from taichi_gear.params import ParamError
+
 __all__ = ["MAX_UNKNOWNS", "MARGIN", "fits", "check_size", "block_cyclic", "solve_direct"]
 
 MAX_UNKNOWNS = 25_000   # K·Nθ·NΦ above which the route is refused: 96×64 at K = 4 (24 576) took 12 s, 42 M nonzeros
@@ -47,7 +49,6 @@ def check_size(n_nodes: int, K: int, method: str = "direct"):
     """ParamError naming ``method`` when K·n_nodes exceeds MAX_UNKNOWNS (before any kernel or matrix is built)."""
     m = int(n_nodes) * int(K)
     if not fits(n_nodes, K):
-        from taichi_gear.params import ParamError
         raise ParamError(f"`method` = {method!r} factors a system of K x cells = {K} x {n_nodes} = {m} unknowns; "
                          f"allowed: at most {MAX_UNKNOWNS} (the LU fills in: ~12 s at 24 576): use fewer cells "
                          f"(--grid), a longer step, or --method twolevel")
@@ -58,7 +59,7 @@ def block_cyclic(op, sigma: float):
 
     Rows/columns: K blocks of Nθ·NΦ (row-major nodes), block k the coefficients at phase k/K.
     """
-    import scipy.sparse as sps
+    import scipy.sparse as sps  # lazy: scipy.sparse, on this solver's path only
     K = op.K
     fac = [op.sparse_factors(k) for k in range(K)]
     A, B = [f[0] for f in fac], fac[0][1]
@@ -104,7 +105,7 @@ def solve_direct(op, p0, *, tol=1e-10, k=N_EIG, progress=False, label="direct"):
     solves), factorisations, wall_s, factor_s, fill (nonzeros of L + U), unknowns, status ('ok' or
     'not-converged'), message.
     """
-    import scipy.sparse.linalg as spla
+    import scipy.sparse.linalg as spla  # lazy: scipy.sparse, on this solver's path only
     g = op.grid
     shape, w = g.shape, g.cell_area
     n = shape[0] * shape[1]

@@ -156,6 +156,7 @@ def second_eigenvalue(op, p_stationary=None, *, k=N_EIG, ncv=NCV, tol=TOL, maxit
     -------
     MixingResult
     """
+    # lazy: scipy.sparse, on this solver's path only
     from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
 
     t0 = time.perf_counter()

@@ -40,16 +40,34 @@ import warnings
 import numpy as np
 
 from taichi_gear import backend, io
+from taichi_gear.backend import available_memory
+from taichi_gear.density import diagnostics as diag_mod
+from taichi_gear.density.options import (  # noqa: F401
+    DEFAULT_FLOW,
+    DEFAULT_INTERP,
+    FLOWS,
+    CheckpointOptions,
+    SaveOptions,
+    Scheme,
+    pi_options,
+)
 from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit, default_init
-from taichi_gear.params import GearParams, ParamError
-from taichi_gear.runs import PROGRESS_SECONDS, Progress, load_checkpoint, save_checkpoint, steps_per_period  # noqa: F401
-from taichi_gear.runs import gear_phase_steps, true_or_false, whole_number
-from taichi_gear.progress import period_progress
+from taichi_gear.metrics import gear_metrics
 from taichi_gear.noise import NOISE_SIGMAS, NoiseKernel, cell_integrated_weights, noise_leak, noise_weights  # noqa: F401
-from taichi_gear.density.options import (DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, CheckpointOptions, SaveOptions,  # noqa: F401
-                                         Scheme, pi_options)
 from taichi_gear.numerics import INTERPS, INVALID, STENCIL_SIZE
+from taichi_gear.params import GearParams, ParamError
+from taichi_gear.progress import period_progress
+from taichi_gear.runs import (  # noqa: F401
+    PROGRESS_SECONDS,
+    Progress,
+    gear_phase_steps,
+    load_checkpoint,
+    save_checkpoint,
+    steps_per_period,
+    true_or_false,
+    whole_number,
+)
 
 __all__ = ["PIOperator", "PIResult", "run_pi", "noise_weights", "NoiseKernel", "cell_integrated_weights",
            "steps_per_period", "cache_bytes", "INTERPS", "FLOWS", "DEFAULT_INTERP", "DEFAULT_FLOW",
@@ -68,7 +86,6 @@ MEMORY_FRACTION = 0.8    # of the available memory a PI run may plan on
 def check_memory(grid: Grid, cache: int = 0) -> None:
     """Refuse (``ParamError``, before any Taichi allocation) a grid whose PI arrays would not fit in memory: the
     figure, what it is made of and the memory available (``backend.available_memory``) are in the message."""
-    from taichi_gear.backend import available_memory
     need = FIELD_ARRAYS * 8 * grid.n_theta * grid.n_phi + int(cache)
     try:
         avail = available_memory()
@@ -151,8 +168,9 @@ class PIOperator:
         self.timings = dict(cache_build_s=0.0)
 
         self.backend_info = backend.ensure(arch)
-        import taichi as ti
-        from taichi_gear.kernels import flow as kflow
+        import taichi as ti  # lazy: Taichi (~0.4 s)
+
+        from taichi_gear.kernels import flow as kflow  # lazy: kernels/ imports Taichi (~0.4 s)
         from taichi_gear.kernels import pi as kpi
         self._ti, self._k = ti, kpi
         self._scheme = {"exact": kflow.SCHEME_EXACT, "rk4": kflow.SCHEME_RK4}[flow]
@@ -347,7 +365,7 @@ class PIOperator:
         identity (linear), CSC. For shift-invert: (step − σI)⁻¹ = B (A − σB)⁻¹. Built from the same
         stencils as the kernels (``stencil``).
         """
-        import scipy.sparse as sps
+        import scipy.sparse as sps  # lazy: scipy.sparse, on this solver's path only
         if self.clip_negative:
             raise ParamError("clip_negative=True makes the operator nonlinear; no sparse_factors")
         bt, bp, wt, wp, _ = self.stencil(k)
@@ -382,7 +400,7 @@ class PIOperator:
 
         For ε = 0 every step is the same operator; its dominant eigenvector is the stationary PDF.
         """
-        from scipy.sparse.linalg import LinearOperator
+        from scipy.sparse.linalg import LinearOperator  # lazy: scipy.sparse, on this solver's path only
         if self.clip_negative:
             raise ParamError("clip_negative=True makes the operator nonlinear; no linear_operator")
         if what not in ("step", "period"):
@@ -426,7 +444,6 @@ def _gear_of_run(params, grid, pdfs, times, pdf, N, K) -> dict:
     """``analysis.gear_metrics`` of a time-stepping run: over its last period, from the PDFs at the phases
     ``runs.gear_phase_steps(K)`` collected while stepping; at the final time alone when they are missing (a run
     resumed from the checkpoint at its end). ``window`` [t0, t1], ``phases``, ``times`` and ``rule`` say which."""
-    from taichi_gear.metrics import gear_metrics
     dt = 1.0 / K
     if len(pdfs) == len(gear_phase_steps(K)):
         g = gear_metrics(np.stack(pdfs), times, grid.theta, grid.phi, params)
@@ -487,7 +504,6 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None
         meta["gear"]: ``analysis.gear_metrics`` over the last period (``_gear_of_run``: the PDFs at the
         ``runs.gear_phase_steps`` phases, collected while stepping and not saved; ``window``, ``phases``, ``times``).
     """
-    from taichi_gear.density import diagnostics as diag_mod
     # ---- validation: all before any kernel runs ----
     scheme, save, checkpoint = pi_options(scheme, save, checkpoint, **options)
     K = steps_per_period(dt)
@@ -557,7 +573,7 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None
         arrays = dict(pdf=op.state(), step=np.array(n), mean_acc=mean_acc, mass0=np.array(mass0),
                       snapshots=np.array(snaps).reshape(len(snaps), *grid.shape),
                       snapshot_times=np.array(snap_t), wall_s=np.array(wall), periods=np.array(periods),
-                      diag_start=np.array(json.dumps(io._jsonable(diag_start))),
+                      diag_start=np.array(json.dumps(io.jsonable(diag_start))),
                       **{f: rec[f][:n] for f in STEP_FIELDS})
         save_checkpoint(out / CHECKPOINT_NAME, arrays, settings)
 

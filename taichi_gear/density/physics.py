@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from taichi_gear.density.mixing import second_eigenvalue
 from taichi_gear.peaks import pdf_maxima
 from taichi_gear.trust import STATUSES
 
@@ -80,7 +81,6 @@ def stationary_physics(params, grid, pdf_phases, op=None, *, p_fixed=None, **mix
     out.update(mu1=None, mu2=None, mu2_abs=None, mu2_arg=None, mixing_periods=None, mixing_error=None,
                linear_periods=lin, mixing_applications=0, mixing_converged=None, mixing_wall_s=0.0)
     if op is not None:
-        from taichi_gear.density.mixing import second_eigenvalue
         if op.grid != grid:
             raise ValueError("`op` is on another grid than `pdf_phases`")
         r = second_eigenvalue(op, phases[-1] if p_fixed is None else p_fixed, **mixing)

@@ -15,6 +15,8 @@ The second eigenvalue μ₂ gives the slowest transient: it decays by 1/e in −
 """
 from __future__ import annotations
 
+import hashlib
+import json as _json
 import sys
 import time
 import warnings
@@ -22,6 +24,19 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+
+from taichi_gear.density import aggregation as agg
+from taichi_gear.density import arnoldi
+from taichi_gear.density import diagnostics as diag_mod
+from taichi_gear.density import direct as dmod
+from taichi_gear.density.aggregation import CHECKPOINT_NAME, boltzmann_start
+from taichi_gear.density.direct import check_size
+from taichi_gear.density.pathint import PIOperator, steps_per_period
+from taichi_gear.initial import GaussInit, default_init
+from taichi_gear.io import RunResult, save_result
+from taichi_gear.metrics import gear_metrics, landscape_metrics, marginals, region_masses
+from taichi_gear.params import ParamError
+from taichi_gear.progress import resolve
 
 __all__ = ["StationaryResult", "dominant_eigenpair", "power_iterate", "residual_l1", "ARPACK_NCV", "N_EIG",
            "METHODS", "DEFAULT_METHOD", "DEFAULT_TOL", "negative_fraction", "solver_periods"]
@@ -118,8 +133,8 @@ def dominant_eigenpair(apply, n, *, p0=None, weights=1.0, tol=1e-10, k=N_EIG, nc
         ``arnoldi.CHECKPOINT_SECONDS`` and at the end; ``resume`` continues from it (same ``fingerprint``) and
         returns the same bits as an uninterrupted solve
     """
+    # lazy: scipy.sparse, on this solver's path only
     from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
-    from taichi_gear.density import arnoldi
 
     t0 = time.perf_counter()
     mv = lambda x: np.asarray(apply(np.asarray(x, dtype=np.float64)), dtype=np.float64)  # noqa: E731
@@ -265,7 +280,6 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
       wall_s, status, message, method
     """
     if method not in METHODS:
-        from taichi_gear.params import ParamError
         raise ParamError(f"`method` = {method!r}; allowed: {', '.join(METHODS)}")
     g = op.grid
     shape = g.shape
@@ -273,7 +287,6 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     K = op.K
     tol = DEFAULT_TOL[method] if tol is None else tol
     if method == "direct":
-        from taichi_gear.density.direct import check_size
         check_size(n, K)
     if autonomous and op.params.forced:
         raise ValueError("autonomous=True needs eps = 0 and kappa_amp = 0 (otherwise the step operators differ by "
@@ -294,7 +307,6 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
 
     slow = None
     if method == "twolevel":
-        from taichi_gear.density import aggregation as agg
         if autonomous:
             raise ValueError("autonomous=True is an Arnoldi option; the two-level solver works on the period")
         if p0 is None:
@@ -333,7 +345,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
             # so normalised they carry large negative mass). Arnoldi finds the dominant one; keep the larger |μ|.
             ck = None if checkpoint is None else Path(checkpoint).with_name(Path(checkpoint).stem + "_arnoldi.npz")
             # at most about half the two-level effort again: the result is flagged 'suspect' in either case
-            from scipy.sparse.linalg import ArpackNoConvergence
+            from scipy.sparse.linalg import ArpackNoConvergence  # lazy: scipy.sparse, on this solver's path only
             restarts = max(FALLBACK_MIN_RESTARTS, r2["applications"] // (2 * max(ncv - k, 1)))
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -352,14 +364,11 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
             else:
                 r = replace(r, message=f"{r.message}; {note}")
     elif method == "direct":
-        from taichi_gear.density import direct as dmod
         if autonomous:
             raise ValueError("autonomous=True is an Arnoldi option; the direct solver works on the period")
         if p0 is None and op.params.lam > 0 and op.params.delta > 0:
-            from taichi_gear.density.aggregation import boltzmann_start
             p0 = boltzmann_start(g, op.params)
         elif p0 is None:
-            from taichi_gear.initial import default_init
             p0 = default_init(op.params).pdf(g)
         rd = dmod.solve_direct(op, p0, tol=tol, progress=progress)
         mu2 = rd["mu2"]
@@ -373,7 +382,6 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
         method_name = "direct-period"
     else:
         if p0 is None:
-            from taichi_gear.initial import default_init
             p0 = default_init(op.params).pdf(g)
         per = 1.0 / K if autonomous else 1.0
         method_name = "arnoldi-step" if autonomous else "arnoldi-period"
@@ -426,26 +434,18 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     solver's lines on stderr (True, or a mode of ``taichi_gear.progress``: 'lines', and 'bar' too, as the solvers
     print lines only; 'none' or False: silent).
     """
-    from taichi_gear.density import diagnostics as diag_mod
-    from taichi_gear.progress import resolve
     progress = resolve(progress) != "none"
-    from taichi_gear.metrics import landscape_metrics, marginals
-    from taichi_gear.initial import GaussInit, default_init
-    from taichi_gear.density.pathint import PIOperator, steps_per_period
 
     steps_per_period(dt)
     if method not in METHODS:
-        from taichi_gear.params import ParamError
         raise ParamError(f"`method` = {method!r}; allowed: {', '.join(METHODS)}")
     tol = DEFAULT_TOL[method] if tol is None else tol
     if method == "direct":
-        from taichi_gear.density.direct import check_size
         check_size(grid.n_theta * grid.n_phi, steps_per_period(dt))
     boltz = init is None and method in ("twolevel", "direct") and params.lam > 0 and params.delta > 0
     if init is None:
         init = default_init(params)
     if boltz:
-        from taichi_gear.density.aggregation import boltzmann_start
         p0, init_spec = boltzmann_start(grid, params), "boltzmann-eps0"
     elif isinstance(init, GaussInit):
         init.check_on(grid)
@@ -460,10 +460,6 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     ck = None
     fp = ""
     if checkpoint is not None or out_dir is not None:
-        import hashlib
-        import json as _json
-        from pathlib import Path
-        from taichi_gear.density.aggregation import CHECKPOINT_NAME
         name = CHECKPOINT_NAME if method == "twolevel" else ARNOLDI_CHECKPOINT_NAME
         ck = Path(checkpoint) if checkpoint is not None else Path(out_dir) / name
         start = hashlib.sha256(np.ascontiguousarray(p0, dtype=np.float64).tobytes()).hexdigest()[:16]
@@ -478,7 +474,6 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     mtm, mpm = marginals(r["pdf_mean"], th, ph)
     diag = diag_mod.numerical_diffusion(op, r["pdf"], 0, warn=True)
     metrics = landscape_metrics(r["pdf_mean"], th, ph, params.beta, params.kappa)
-    from taichi_gear.metrics import gear_metrics, region_masses
     gear = gear_metrics(r["phases"], (np.arange(op.K) + 1.0) / op.K, th, ph, params)   # phases[j]: time (j + 1)/K
     arrays = dict(theta=th, phi=ph, pdf=r["pdf"], pdf_mean=r["pdf_mean"], phases=r["phases"],
                   marg_theta=mt, marg_phi=mp, marg_theta_mean=mtm, marg_phi_mean=mpm,
@@ -496,7 +491,6 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
                 timings=dict(wall_s=wall, arnoldi_s=r["wall_s"], solver_s=r["wall_s"]), diagnostics=diag, metrics=metrics,
                 gear=gear, masses_phase0=region_masses(r["pdf"], th, ph, params.beta),
                 negative_mass=float(-np.minimum(r["pdf"], 0).sum() * grid.cell_area))
-    from taichi_gear.io import RunResult, save_result
     if out_dir is not None:
         save_result(out_dir, arrays, meta)
     if r["slow"] is not None:

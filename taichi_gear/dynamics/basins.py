@@ -19,7 +19,10 @@ import numpy as np
 
 from taichi_gear import backend
 from taichi_gear.dynamics.deterministic import STEPS_PER_PERIOD, _check_engine, search_box, state_scales
+from taichi_gear.dynamics.orbits import Orbit
+from taichi_gear.io import load_result, save_result
 from taichi_gear.params import GearParams, ParamError
+from taichi_gear.reference import det as ref
 
 __all__ = ["BasinMap", "basin_map", "basin_tolerances", "basin_holds", "save_basin", "load_basin"]
 
@@ -152,7 +155,7 @@ def basin_map(p: GearParams, orbits, *, shape=(96, 96), box=None, n_periods: int
     lab, per = np.empty(n, np.int32), np.empty(n, np.int32)
     if engine == "taichi":
         backend.ensure()
-        from taichi_gear.kernels import det as kd
+        from taichi_gear.kernels import det as kd  # lazy: kernels/ imports Taichi (~0.4 s)
         if at.size == 0:   # a zero-size ndarray cannot be passed: one far dummy point that never hits
             at, ap, aid, atol = np.array([1e300]), np.array([1e300]), np.array([0], np.int32), np.array([0.0])
             ahold = np.array([1], np.int32)
@@ -160,7 +163,6 @@ def basin_map(p: GearParams, orbits, *, shape=(96, 96), box=None, n_periods: int
     for c0, c1 in zip(bounds[:-1], bounds[1:]):
         a0, b0 = np.ascontiguousarray(th0[c0:c1]), np.ascontiguousarray(ph0[c0:c1])
         if engine == "numpy":
-            from taichi_gear.reference import det as ref
             lab[c0:c1], per[c0:c1], _, _ = ref.basin(a0, b0, 0.0, int(n_periods), at, ap, aid, atol, ahold, st, sp,
                                                      int(steps_per_period), p)
         else:
@@ -181,7 +183,6 @@ def basin_map(p: GearParams, orbits, *, shape=(96, 96), box=None, n_periods: int
 
 def save_basin(out_dir, bm: BasinMap, p: GearParams):
     """Write the basin map as ``out_dir/result.npz`` + ``meta.json`` (attractor orbits in the metadata)."""
-    from taichi_gear.io import save_result
     meta = dict(kind="basin", params=p.to_dict(), names=list(bm.names), n_periods=bm.n_periods, holds=list(bm.holds),
                 tolerances=list(bm.tolerances), engine=bm.engine, arch=bm.arch, seconds=bm.seconds, dtype="f64",
                 attractors=[o.to_full_dict() for o in bm.attractors], fractions=bm.fractions())
@@ -189,8 +190,6 @@ def save_basin(out_dir, bm: BasinMap, p: GearParams):
 
 
 def load_basin(path) -> tuple[BasinMap, dict]:
-    from taichi_gear.io import load_result
-    from taichi_gear.dynamics.orbits import Orbit
     a, meta = load_result(path)
     atts = tuple(Orbit.from_dict(d) for d in meta.get("attractors", []))
     bm = BasinMap(theta=a["theta"], phi=a["phi"], label=a["label"], periods=a["periods"], names=tuple(meta["names"]),

@@ -22,7 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from taichi_gear import backend
+from taichi_gear.io import load_result, save_result
 from taichi_gear.params import GearParams, ParamError
+from taichi_gear.reference import det as ref
 
 __all__ = ["STEPS_PER_PERIOD", "ENGINES", "Ensemble", "state_scales", "search_box", "run_ensemble",
            "strobe", "stroboscopic_cloud", "save_ensemble", "load_ensemble"]
@@ -134,12 +136,11 @@ def run_ensemble(theta0, phi0, p: GearParams, n_periods: int, n_record: int | No
     n, R = th.size, int(n_record)
     tic = time.perf_counter()
     if engine == "numpy":
-        from taichi_gear.reference import det as ref
         out = ref.ensemble(th, ph, float(t0), int(n_periods), R, int(steps_per_period), p)
         arch = "numpy"
     else:
         backend.ensure()
-        from taichi_gear.kernels import det as kd
+        from taichi_gear.kernels import det as kd  # lazy: kernels/ imports Taichi (~0.4 s)
         out = (np.empty((n, R + 1)), np.empty((n, R + 1)), np.zeros((n, R), np.int32), np.zeros((n, R), np.int32))
         kd.ensemble_kernel(th, ph, *out, float(t0), int(n_periods), R, int(steps_per_period), *p.kernel_args)
         arch = backend.info()["arch"]
@@ -182,14 +183,12 @@ def stroboscopic_cloud(p: GearParams, n_starts: int = 2000, transient: int = 200
 
 
 def save_ensemble(out_dir, ens: Ensemble, p: GearParams, extra: dict | None = None):
-    from taichi_gear.io import save_result
     meta = dict(kind="ensemble", params=p.to_dict(), t_record=ens.t_record, n_periods=ens.n_periods,
                 engine=ens.engine, arch=ens.arch, seconds=ens.seconds, dtype="f64", **(extra or {}))
     return save_result(out_dir, dict(theta=ens.theta, phi=ens.phi, n_plus=ens.n_plus, n_minus=ens.n_minus), meta)
 
 
 def load_ensemble(path):
-    from taichi_gear.io import load_result
     a, meta = load_result(path)
     ens = Ensemble(theta=a["theta"], phi=a["phi"], n_plus=a["n_plus"], n_minus=a["n_minus"],
                    t_record=meta["t_record"], n_periods=meta["n_periods"], engine=meta["engine"], arch=meta["arch"],

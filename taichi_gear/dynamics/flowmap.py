@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from taichi_gear import backend
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.reference import flow as _ref
 
@@ -64,8 +65,7 @@ def _validate(theta, phi, t0, dt, p, scheme, engine):
 
 
 def _taichi_run(th, ph, t0, dt, p, sid, events):
-    from taichi_gear import backend
-    from taichi_gear.kernels import flow as kf
+    from taichi_gear.kernels import flow as kf  # lazy: kernels/ imports Taichi (~0.4 s)
 
     backend.ensure()
     shape = th.shape

@@ -49,11 +49,15 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from taichi_gear.dynamics.deterministic import ENGINES, run_ensemble, search_box, state_scales, strobe
+from taichi_gear.dynamics.flowmap import flow, trajectory
+from taichi_gear.io import atomic_write_text
 from taichi_gear.params import GearParams, ParamError
+from taichi_gear.reference.flow import flow_exact
 
 __all__ = ["Orbit", "OrbitSearch", "find_orbits", "refine", "jacobian", "jacobian_ridders", "floquet", "make_orbit",
            "contact_seed", "wall_box", "section_phase", "orbits_to_json", "orbits_from_json", "orbit_path", "format_table", "JSON_KEYS"]
@@ -430,7 +434,6 @@ def section_phase(p: GearParams, theta: float, phi: float, m: int):
     (theta_tau, phi_tau) : floats
         The orbit's state at time tau.
     """
-    from taichi_gear.dynamics.flowmap import trajectory
     st, _ = state_scales(p)
     t, TH, PH = trajectory(float(theta), float(phi), 0.0, float(m), 1.0 / SECTION_PHASES, p)
     dist = np.abs(np.abs(TH[:-1]) - p.beta).reshape(int(m), SECTION_PHASES).min(axis=0) / st
@@ -444,7 +447,6 @@ def _retry_at_shifted_sections(p, x, y, res, ok, m, engine):
     finite-difference Jacobian of S^m is wrong (``section_phase``), so the seed is moved to phase tau, refined for
     S^m at tau and moved back to phase 0 (time 1). Updates x, y, res, ok in place; returns the number of seeds
     it converged."""
-    from taichi_gear.dynamics.flowmap import flow
     st, _ = state_scales(p)
     cand = np.nonzero(~ok & (res < RETRY_MAX_RESIDUAL))[0]
     if cand.size == 0:
@@ -610,15 +612,12 @@ def orbits_to_json(orbits, path=None, full: bool = False) -> str:
     data = [o.to_full_dict() if full else o.to_dict() for o in orbits]
     text = json.dumps(data, indent=2)
     if path is not None:
-        from pathlib import Path
-        from taichi_gear.io import atomic_write_text
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(path, text + "\n")
     return text
 
 
 def orbits_from_json(text_or_path) -> list:
-    from pathlib import Path
     s = str(text_or_path)
     text = Path(s).read_text() if not s.lstrip().startswith("[") else s
     return [Orbit.from_dict(d) for d in json.loads(text)]
@@ -639,7 +638,6 @@ def orbit_path(p: GearParams, orbit: Orbit, samples_per_period: int = 400):
 
     Returns t, theta, phi : arrays (m · samples_per_period + 1,)
     """
-    from taichi_gear.reference.flow import flow_exact
     n = int(orbit.m) * int(samples_per_period)
     h = 1.0 / int(samples_per_period)
     t = np.arange(n + 1) * h

@@ -8,6 +8,11 @@ import math
 import time
 from pathlib import Path
 
+from taichi_gear.dynamics import basins
+from taichi_gear.dynamics import deterministic as det
+from taichi_gear.dynamics.orbits import SEARCH_SHAPE, WALL_SHAPE, find_orbits, orbits_to_json
+from taichi_gear.params import preset
+
 __all__ = ["RUNS", "QUICK", "FULL", "STROBE_RELAX", "STROBE_MAX", "run_params", "compute_deterministic"]
 
 # Orbit searches: run name -> (preset, parameter overrides). "table1-beta8e-4": Table 1 gives β = 4..8e-4;
@@ -27,7 +32,6 @@ FULL = dict(orbits={"table1": 4, "table1-beta8e-4": 2, "low-damping": 4}, search
 
 def run_params(run: str):
     """GearParams of a named run of ``RUNS``."""
-    from taichi_gear.params import preset
     name, over = RUNS[run]
     return preset(name).replace(**over) if over else preset(name)
 
@@ -35,8 +39,6 @@ def run_params(run: str):
 def compute_deterministic(out, quick=False, progress=print, basin_periods=None, basin_grid=None):
     """Compute step: orbit searches (``orbits_<run>.json``, full records), stroboscopic clouds and basin maps
     (``strobe_<run>/``, ``basin_<run>/`` result directories) under ``out``; ``timings.json`` with wall times."""
-    from taichi_gear.dynamics import basins, deterministic as det
-    from taichi_gear.dynamics.orbits import SEARCH_SHAPE, WALL_SHAPE, find_orbits, orbits_to_json
     cfg = QUICK if quick else FULL
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

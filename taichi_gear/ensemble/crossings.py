@@ -2,8 +2,13 @@
 a PDF on the grid: the independent check of the impact rates that PI gives as a probability flux.
 """
 from __future__ import annotations
+
 import math
+
 import numpy as np
+
+from taichi_gear.density.pathint import steps_per_period
+from taichi_gear.dynamics.flowmap import flow_events
 from taichi_gear.params import GearParams, ParamError
 
 
@@ -34,8 +39,6 @@ def mc_crossing_rates(p: GearParams, theta, phi, *, dt: float, periods: int, rng
     of the paths in each contact, averaged over the K counted phases of every counted period), paths, periods,
     burn_in, dt, steps, theta_end, phi_end).
     """
-    from taichi_gear.dynamics.flowmap import flow_events
-    from taichi_gear.density.pathint import steps_per_period
 
     K = steps_per_period(dt)
     dt = 1.0 / K

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from taichi_gear.dynamics.flowmap import flow_events
 from taichi_gear.model import backlash, stiffness
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.runs import gear_phase_steps, steps_per_period, whole_number
@@ -110,7 +111,6 @@ def force_paths(params: GearParams, theta0, phi0, *, dt: float, periods: int, rn
     -------
     ForcePaths
     """
-    from taichi_gear.dynamics.flowmap import flow_events
     if not isinstance(params, GearParams):
         raise ParamError(f"params must be a GearParams, got {type(params).__name__}")
     K = steps_per_period(dt)

@@ -51,10 +51,22 @@ from taichi_gear import backend
 from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit, parse_init
 from taichi_gear.io import RunResult, save_result
+from taichi_gear.metrics import gear_summary, mesh_force, sample_quantiles, static_deflection
+from taichi_gear.numerics import SEED_MAX
 from taichi_gear.params import GearParams, ParamError
-from taichi_gear.runs import PROGRESS_SECONDS, Progress, steps_per_period  # noqa: F401  (steps_per_period: public here too)
-from taichi_gear.runs import CheckpointOptions, gear_phase_steps, load_checkpoint, save_checkpoint, whole_number
 from taichi_gear.progress import period_progress
+from taichi_gear.reference import flow as rflow
+from taichi_gear.runs import (  # noqa: F401  (steps_per_period: public here too)
+    PROGRESS_SECONDS,
+    CheckpointOptions,
+    Progress,
+    gear_phase_steps,
+    load_checkpoint,
+    save_checkpoint,
+    steps_per_period,
+    whole_number,
+)
+from taichi_gear.trust import MASS_UNRELIABLE, STATUSES
 
 __all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS", "STEPPERS", "PRECISIONS",
            "DEFAULT_BATCHES", "CHECKPOINT_NAME"]
@@ -121,7 +133,6 @@ def _step_of_time(t, dt, n_total, name="snapshot_times"):
 def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times, mean_periods, mean_phases,
               out_dir, checkpoint_every, resume, batches, stepper=None, precision="f64", chunk_paths=None,
               keep_paths=False, normal=DEFAULT_NORMAL):
-    from taichi_gear.numerics import SEED_MAX
     if not isinstance(params, GearParams):
         raise ParamError(f"params must be a GearParams, got {type(params).__name__}")
     if not isinstance(grid, Grid):
@@ -176,7 +187,7 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
         raise ParamError(f"`normal` = {normal!r} is not supported; allowed: {', '.join(NORMALS)}")
     contact = None
     if stepper == "table" and params.time_varying:       # k(t): per-phase contact maps (raises before any kernel)
-        from taichi_gear.linear import contact_tables
+        from taichi_gear.linear import contact_tables  # lazy: linear imports scipy.special (~0.07 s)
         contact = contact_tables(params, round(1.0 / dt))
     limit = max_paths(grid, batches, len(snap_steps))
     if chunk_paths is not None:
@@ -202,7 +213,6 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
 
 def _check_flow_params(params):
     """Parameters the closed-form flow refuses (resonance) fail here, before any kernel runs."""
-    from taichi_gear.reference import flow as rflow
     rflow.flow_exact(np.zeros(1), np.zeros(1), 0.0, 1e-3, params)
 
 
@@ -273,7 +283,6 @@ class _GearSamples:
         self.missed = False
 
     def add(self, step, theta, path0):
-        from taichi_gear.metrics import mesh_force, static_deflection
         k = self.steps.index(step)
         th = np.asarray(theta, dtype=np.float64)
         t = step * self.dt
@@ -287,7 +296,6 @@ class _GearSamples:
 
     def result(self, tot, periods, tabulated, N) -> dict:
         """``analysis.gear_summary`` of the ensemble plus the windows and counts behind it (see ``run_mc``)."""
-        from taichi_gear.metrics import gear_summary, sample_quantiles
         G = len(self.steps)
         times = [s * self.dt for s in self.steps]
         n = self.sums[:, 0]
@@ -426,8 +434,9 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     binfo = backend.ensure(arch)
-    import taichi as ti
-    from taichi_gear.kernels import mc as K
+    import taichi as ti  # lazy: Taichi (~0.4 s)
+
+    from taichi_gear.kernels import mc as K  # lazy: kernels/ imports Taichi (~0.4 s)
     from taichi_gear.kernels import mc_tab as KT
 
     shape = grid.shape
@@ -446,7 +455,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     for a in (c_mean, o_mean, c_snap, o_snap, c_final, o_final, n_fb):
         a.fill(0)
     zig = 1 if v["normal"] == "ziggurat" else 0
-    from taichi_gear.kernels import rng as KR
+    from taichi_gear.kernels import rng as KR  # lazy: kernels/ imports Taichi (~0.4 s)
     tZ = KR.zig_tables()
     if tabulated:
         tP = ti.ndarray(ti.f64, shape=(2, 4))
@@ -693,7 +702,6 @@ def mc_status(mass_outside: float, mass_outside_mean: float, nan_paths: int, pat
     would otherwise join) is a warning, more than NAN_UNRELIABLE of them unreliable; an infinite metric (``metrics``,
     e.g. the gear metrics: the states overflowed) is unreliable (NaN there means 'not measured': a resumed run past
     its window)."""
-    from taichi_gear.trust import MASS_UNRELIABLE, STATUSES
     worst = max(mass_outside, mass_outside_mean)
     status, msgs = "ok", []
 

@@ -28,9 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_gear.density.autogrid import stationary_box
+from taichi_gear.ensemble.montecarlo import run_mc
 from taichi_gear.grid import Grid
-from taichi_gear.io import save_result
+from taichi_gear.initial import GaussInit, parse_init
+from taichi_gear.io import Status, save_result
 from taichi_gear.params import GearParams, ParamError
+from taichi_gear.trust import STATUSES
 
 __all__ = ["RELAX_E_FOLDS", "MIXING_FOLDS", "WINDOW_E_FOLDS", "DEFAULT_DT", "SPREAD_TOL", "STARTS", "contact_start", "parse_start",
            "stationary_mc_grid", "run_mc_stationary"]
@@ -51,8 +55,6 @@ def stationary_mc_grid(p: GearParams, shape=GRID_SHAPE, init=None) -> Grid:
     """Histogram grid on the stationary box of ``density.autogrid`` (widened by ``BOX_WIDEN``) joined with the
     ±``INIT_SIGMAS`` σ box of the initial Gaussians (``initial.parse_init`` specs or GaussInits; None: Fig. 6),
     with Θ = β on a cell edge so that the mass above β is a count."""
-    from taichi_gear.density.autogrid import stationary_box
-    from taichi_gear.initial import GaussInit, parse_init
     (lo, hi), (plo, phi_), _ = stationary_box(p)
     w, wp = BOX_WIDEN * (hi - lo), BOX_WIDEN * (phi_ - plo)
     lo, hi, plo, phi_ = lo - w, hi + w, plo - wp, phi_ + wp
@@ -70,13 +72,11 @@ def stationary_mc_grid(p: GearParams, shape=GRID_SHAPE, init=None) -> Grid:
 def contact_start(p: GearParams):
     """The contact start: the Gaussian of the ε = 0 stationary blob at the static deflection β + 4πδ/(2κ) (σΘ, σΦ
     of the exact ε = 0 PDF)."""
-    from taichi_gear.initial import GaussInit
     return GaussInit(mt=p.beta + p.contact_offset, mp=0.0, st=p.sigma_theta, sp=p.sigma_phi)
 
 
 def parse_start(name, p):
     """A start of ``run_mc_stationary``: 'contact' (``contact_start``), an ``initial.parse_init`` spec or a GaussInit."""
-    from taichi_gear.initial import GaussInit, parse_init
     if isinstance(name, GaussInit):
         return name
     return contact_start(p) if name == "contact" else parse_init(name, p)
@@ -133,9 +133,6 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
     relax_periods, window_periods, relax_residual = e^(−δ·relax), batches, paths, dt, average, run_messages (the
     message of each start's run_mc: timings, resume notes).
     """
-    from taichi_gear.ensemble.montecarlo import run_mc
-    from taichi_gear.io import Status
-    from taichi_gear.trust import STATUSES
     if not (isinstance(params, GearParams) and params.delta > 0):
         raise ParamError("`delta` must be > 0 for a stationary Monte Carlo run (its length is a few 1/δ); "
                          f"got {getattr(params, 'delta', params)!r}")

@@ -52,6 +52,7 @@ to (s + 1)·Δt) is ``normal_of(zig, key, s, DRAW_NOISE, Z)`` (ziggurat or AS241
 DRAW_INIT + 1 (Φ0). Noise and initial state never share a draw index.
 """
 
+import numpy as np
 import taichi as ti
 
 __all__ = ["mix64", "path_key", "bits64", "counter_hash", "uniform", "normal", "inv_normal_cdf", "fill_bits",
@@ -59,10 +60,33 @@ __all__ = ["mix64", "path_key", "bits64", "counter_hash", "uniform", "normal", "
            "zig_lanes", "normal_zig", "normal_of", "normal_hashed", "NORMALS",
            "GOLDEN", "SEED_SALT", "COUNTER_SALT", "DRAWS_PER_COUNTER", "DRAW_NOISE", "DRAW_INIT", "SEED_MAX"]
 
-from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E,  # noqa: F401
-                            AS241_F, AS241_SPLIT1, AS241_SPLIT2, COUNTER_SALT, DRAW_INIT, DRAW_NOISE,
-                            DRAWS_PER_COUNTER, GOLDEN, INV_2_52, MIX_M1, MIX_M2, SEED_MAX, SEED_SALT, ZIG_F,
-                            ZIG_LAYERS, ZIG_R, ZIG_RETRY, ZIG_X)
+from taichi_gear.numerics import (  # noqa: F401
+    AS241_A,
+    AS241_B,
+    AS241_C,
+    AS241_CONST1,
+    AS241_CONST2,
+    AS241_D,
+    AS241_E,
+    AS241_F,
+    AS241_SPLIT1,
+    AS241_SPLIT2,
+    COUNTER_SALT,
+    DRAW_INIT,
+    DRAW_NOISE,
+    DRAWS_PER_COUNTER,
+    GOLDEN,
+    INV_2_52,
+    MIX_M1,
+    MIX_M2,
+    SEED_MAX,
+    SEED_SALT,
+    ZIG_F,
+    ZIG_LAYERS,
+    ZIG_R,
+    ZIG_RETRY,
+    ZIG_X,
+)
 
 NORMALS = ("ziggurat", "icdf")      # normal generators: ziggurat (Marsaglia–Tsang) or AS241 inverse CDF
 
@@ -139,7 +163,6 @@ def normal(key, counter, draw):
 
 def zig_tables():
     """The ziggurat tables as a (2, ZIG_LAYERS + 1) f64 ``ti.ndarray``: row 0 ZIG_X, row 1 ZIG_F (after ti.init)."""
-    import numpy as np
     z = ti.ndarray(ti.f64, shape=(2, ZIG_LAYERS + 1))
     z.from_numpy(np.array([ZIG_X, ZIG_F], dtype=np.float64))
     return z

@@ -3,18 +3,31 @@ Monte Carlo, the (δ, ε) landscape, impact-rate fluxes, the long Monte Carlo ru
 ``compute_paper``; the figures and the report read only what this stage saved.
 """
 from __future__ import annotations
+
 import json
+import logging
 import math
 import shutil
 import time
 import warnings
 from pathlib import Path
+
 import numpy as np
-from taichi_gear.params import GearParams
-from taichi_gear.paper.config import FLUX_RTOL, FLUX_Z_OK, PaperConfig, _base, _done, _grid, _json_dump, _say_default
+
+from taichi_gear import CheckpointOptions, SaveOptions, backend, run_pi
+from taichi_gear.analysis.compare import compare_dirs
+from taichi_gear.dynamics.orbits import SEARCH_SHAPE, WALL_SHAPE, find_orbits, orbits_to_json
+from taichi_gear.dynamics.study import FULL, QUICK, run_params
 from taichi_gear.ensemble.crossings import mc_crossing_rates, sample_pdf
+from taichi_gear.ensemble.montecarlo import run_mc
+from taichi_gear.grid import Grid
+from taichi_gear.initial import default_init, fig9_init
+from taichi_gear.metrics import classify, impact_rates
+from taichi_gear.paper.config import FLUX_RTOL, FLUX_Z_OK, PaperConfig, _base, _done, _grid, _json_dump, _say_default
 from taichi_gear.paper.data import unreliable
 from taichi_gear.paper.landscape import orbit_labels
+from taichi_gear.params import GearParams
+from taichi_gear.sweep import POINTS_DIR, load_point, point_key, run_sweep, sweep_points
 
 
 def _flux_verdict(pi, mc, se):
@@ -36,9 +49,7 @@ def _stationary_options(cfg: PaperConfig, interp="bspline") -> dict:
 
 def _start_cluster(cfg: PaperConfig, say):
     """(client, cluster) of a local Dask cluster on 127.0.0.1: cfg.workers processes, one thread each."""
-    import logging
-
-    from distributed import Client, LocalCluster
+    from distributed import Client, LocalCluster  # lazy: Dask (~0.7 s), with a scheduler only
 
     logging.getLogger("distributed").setLevel(logging.ERROR)
     t = time.perf_counter()
@@ -53,8 +64,6 @@ def _start_cluster(cfg: PaperConfig, say):
 def _compute_deterministic(out: Path, cfg: PaperConfig, say, timings):
     """Orbit searches of Figs. 3-4 (the ``dynamics.study`` runs); the basin maps and stroboscopic clouds of
     ``taichi-gear figures`` are not part of the paper and are left to that command."""
-    from taichi_gear.dynamics.orbits import SEARCH_SHAPE, WALL_SHAPE, find_orbits, orbits_to_json
-    from taichi_gear.dynamics.study import FULL, QUICK, run_params
 
     det_cfg = QUICK if cfg.det_quick else FULL
     d = out / "deterministic"
@@ -72,8 +81,6 @@ def _compute_deterministic(out: Path, cfg: PaperConfig, say, timings):
 
 
 def _compute_transients(out: Path, cfg: PaperConfig, arch, say, timings, progress):
-    from taichi_gear.initial import default_init, fig9_init
-    from taichi_gear import CheckpointOptions, SaveOptions, run_pi
 
     p = _base()
     g = _grid(p, cfg)
@@ -97,8 +104,6 @@ def _compute_transients(out: Path, cfg: PaperConfig, arch, say, timings, progres
 
 
 def _compute_mc(out: Path, cfg: PaperConfig, arch, say, timings, progress):
-    from taichi_gear.initial import default_init
-    from taichi_gear.ensemble.montecarlo import run_mc
 
     p = _base()
     g = _grid(p, cfg)
@@ -116,7 +121,6 @@ def _compute_mc(out: Path, cfg: PaperConfig, arch, say, timings, progress):
     cmp_path = out / "fig8_compare.json"
     if not cmp_path.exists() or cmp_path.stat().st_mtime < (d / "result.npz").stat().st_mtime:
         try:
-            from taichi_gear.analysis.compare import compare_dirs
             c = compare_dirs(d, out / "pi_fig6", field="pdf")
             rec = dict(l1=c.l1, verdict=c.verdict, verdicts=c.verdicts, noise=c.noise, method=c.noise_method,
                        calibration=c.calibration, regridded=c.regridded)
@@ -127,7 +131,6 @@ def _compute_mc(out: Path, cfg: PaperConfig, arch, say, timings, progress):
 
 def _copy_point(src_dir: Path, dst_dir: Path, p: GearParams):
     """Seed a sweep directory with a finished point of another sweep (same job and options): the sweep reuses it."""
-    from taichi_gear.sweep import POINTS_DIR, point_key
     src = src_dir / POINTS_DIR / f"{point_key(p)}.npz"
     dst = dst_dir / POINTS_DIR / f"{point_key(p)}.npz"
     if src.exists() and not dst.exists():
@@ -136,7 +139,6 @@ def _copy_point(src_dir: Path, dst_dir: Path, p: GearParams):
 
 
 def _compute_sweeps(out: Path, cfg: PaperConfig, arch, say, timings, scheduler, progress):
-    from taichi_gear.sweep import POINTS_DIR, load_point, run_sweep, sweep_points
 
     base = _base()
     opts = _stationary_options(cfg)
@@ -190,8 +192,6 @@ def _compute_sweeps(out: Path, cfg: PaperConfig, arch, say, timings, scheduler, 
 
 
 def _compute_landscape_orbits(out: Path, cfg: PaperConfig, say, timings):
-    from taichi_gear.dynamics.orbits import find_orbits
-    from taichi_gear.sweep import point_key
 
     path = out / "landscape_orbits.json"
     rec = json.loads(path.read_text()) if path.exists() else {}
@@ -224,10 +224,6 @@ def _compute_landscape_orbits(out: Path, cfg: PaperConfig, say, timings):
 
 
 def _compute_flux(out: Path, cfg: PaperConfig, arch, say, timings):
-    from taichi_gear import backend
-    from taichi_gear.metrics import impact_rates
-    from taichi_gear.grid import Grid
-    from taichi_gear.sweep import POINTS_DIR, load_point, point_key
 
     path = out / "flux_check.json"
     rec = json.loads(path.read_text()) if path.exists() else {}
@@ -287,10 +283,6 @@ def _compute_map_mc(out: Path, cfg: PaperConfig, arch, say, timings):
     """Monte Carlo at the map points whose PI solve is ``unreliable`` (under-resolved on the default box): paths
     from the Fig. 6 start, a burn-in of min(mc_map_burn_max, mc_map_relax/δ) periods, then contact occupation and
     entries counted (``mc_crossing_rates``); ``landscape_mc.json``."""
-    from taichi_gear import backend
-    from taichi_gear.metrics import classify
-    from taichi_gear.initial import default_init
-    from taichi_gear.sweep import POINTS_DIR, load_point, point_key
 
     path = out / "landscape_mc.json"
     rec = json.loads(path.read_text()) if path.exists() else {}
@@ -335,8 +327,6 @@ def _compute_map_mc(out: Path, cfg: PaperConfig, arch, say, timings):
 def _compute_long_mc(out: Path, cfg: PaperConfig, arch, say, timings):
     """Table 1 Monte Carlo from the Fig. 6 start over ``long_mc_periods`` (dt = mc_map_dt): contact occupation and
     entries per period in chunks of ``long_mc_chunk`` periods (``long_mc.json``; resumable chunk by chunk)."""
-    from taichi_gear import backend
-    from taichi_gear.initial import default_init
 
     path = out / "long_mc.json"
     settings = dict(paths=cfg.long_mc_paths, periods=cfg.long_mc_periods, chunk=cfg.long_mc_chunk, dt=cfg.mc_map_dt)
@@ -395,7 +385,6 @@ def compute_paper(out, cfg: PaperConfig, *, arch=None, progress=_say_default, la
     -------
     dict stage -> wall seconds of what was computed now (``timings.json`` accumulates them).
     """
-    from taichi_gear import backend
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -2,12 +2,15 @@
 PaperConfig and the small helpers every stage of ``taichi_gear.paper`` shares.
 """
 from __future__ import annotations
+
 import json
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from taichi_gear.params import GearParams, preset
 
+from taichi_gear.grid import default_grid
+from taichi_gear.io import atomic_write_text, jsonable
+from taichi_gear.params import GearParams, preset
 
 # ---- tuning constants ---------------------------------------------------------------------------------------------
 DEFAULT_OUT = "outputs/paper"
@@ -131,13 +134,11 @@ def _base() -> GearParams:
 
 
 def _grid(p: GearParams, cfg: PaperConfig):
-    from taichi_gear.grid import default_grid
     return default_grid(p, cfg.grid)
 
 
 def _json_dump(obj, path: Path):
-    from taichi_gear.io import _jsonable, atomic_write_text
-    atomic_write_text(path, json.dumps(_jsonable(obj), indent=2, sort_keys=True) + "\n")
+    atomic_write_text(path, json.dumps(jsonable(obj), indent=2, sort_keys=True) + "\n")
 
 
 def _done(d: Path, **expect) -> bool:

@@ -2,12 +2,20 @@
 and the reliability verdict of a stationary point.
 """
 from __future__ import annotations
+
 import json
 import math
 from pathlib import Path
+
 import numpy as np
-from taichi_gear.params import GearParams
+
+from taichi_gear.grid import Grid
+from taichi_gear.io import load_result
+from taichi_gear.metrics import marginals, normalise
 from taichi_gear.paper.config import NEG_MASS_FLAG, _base
+from taichi_gear.params import GearParams
+from taichi_gear.stencils import prolong
+from taichi_gear.sweep import POINTS_DIR, load_point, load_sweep, point_key
 
 
 def unreliable(metrics, status=None) -> bool:
@@ -23,7 +31,6 @@ def unreliable(metrics, status=None) -> bool:
 
 
 def _load_run(d: Path):
-    from taichi_gear.io import load_result
     return load_result(d)
 
 
@@ -33,12 +40,10 @@ def _nearest(times, t):
 
 
 def _marg(pdf, theta, phi):
-    from taichi_gear.metrics import marginals, normalise
     return marginals(normalise(pdf, theta, phi), theta, phi)
 
 
 def _sweep_or_none(d: Path):
-    from taichi_gear.sweep import load_sweep
     try:
         return load_sweep(d)
     except FileNotFoundError:
@@ -47,13 +52,11 @@ def _sweep_or_none(d: Path):
 
 def _point(out: Path, sweep_dir: str, p: GearParams):
     """The sweep point file of ``p`` under ``out/sweep_dir`` as ``sweep.load_point`` (None if missing)."""
-    from taichi_gear.sweep import POINTS_DIR, load_point, point_key
     f = out / sweep_dir / POINTS_DIR / f"{point_key(p)}.npz"
     return load_point(f) if f.exists() else None
 
 
 def _node_grid(th, ph):
-    from taichi_gear.grid import Grid
     ht, hp = th[1] - th[0], ph[1] - ph[0]
     return Grid(theta_min=float(th[0] - ht / 2), theta_max=float(th[-1] + ht / 2), n_theta=len(th),
                 phi_min=float(ph[0] - hp / 2), phi_max=float(ph[-1] + hp / 2), n_phi=len(ph))
@@ -62,7 +65,6 @@ def _node_grid(th, ph):
 def stationary_on(st, theta, phi, key="pdf"):
     """The stationary point ``st``'s PDF ``arrays[key]`` at the nodes (theta, phi) of a time-stepped run: each map
     point has its own grid, so it is resampled (cubic B-spline, zero outside its box) unless the nodes agree."""
-    from taichi_gear.stencils import prolong
     p, th, ph = st["arrays"][key], st["coords"]["theta"], st["coords"]["phi"]
     if th.shape == theta.shape and ph.shape == phi.shape and np.allclose(th, theta) and np.allclose(ph, phi):
         return p
@@ -93,7 +95,6 @@ def _map_dataset(out, ds):
     """The landscape dataset with the metrics of ``unreliable`` PI points replaced by their Monte Carlo stand-in
     (``landscape_mc.json``) and ``result_status`` by the stand-in's own status; returns (dataset,
     {(delta, eps): 'PI' | 'MC' | 'PI (unreliable)'})."""
-    from taichi_gear.sweep import point_key
     mc = (_read_json(out / "landscape_mc.json") or {}).get("points", {})
     ds = ds.copy(deep=True)
     src = {}

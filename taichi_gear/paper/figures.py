@@ -1,12 +1,31 @@
 """Figure stage of the paper reproduction: Figs. 6-12 and the landscape maps, drawn from the saved runs.
 """
 from __future__ import annotations
+
 from pathlib import Path
+
 import numpy as np
-from taichi_gear.paper.config import LOG_MARGINAL_DECADES, MAP_FIGSIZE, PaperConfig, SNAPSHOT_DPI, _base, _say_default
-from taichi_gear.paper.data import _load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json, _stationary_center, _sweep_or_none, stationary_on, unreliable
+
+from taichi_gear.metrics import l1_distance, region_masses
+from taichi_gear.paper.config import LOG_MARGINAL_DECADES, MAP_FIGSIZE, SNAPSHOT_DPI, PaperConfig, _base, _say_default
+from taichi_gear.paper.data import (
+    _load_run,
+    _map_dataset,
+    _marg,
+    _nearest,
+    _orbit_overlay,
+    _point,
+    _read_json,
+    _stationary_center,
+    _sweep_or_none,
+    stationary_on,
+    unreliable,
+)
 from taichi_gear.paper.landscape import REGIME_SHORT, regime_code
-from taichi_gear.viz.pdf import pyplot
+from taichi_gear.sweep import plot_map
+from taichi_gear.viz.animation import animate_result
+from taichi_gear.viz.dynamics import plot_deterministic
+from taichi_gear.viz.pdf import draw_pdf, pyplot
 
 
 # ================================================================================================================
@@ -20,7 +39,6 @@ def _save(fig, path: Path, dpi=110):
 
 def snapshots_figure(arrays, meta, times, *, title, ncols=4, log=False):
     """Heat maps of the snapshots nearest to ``times`` (Fig. 6 / 9 style), one colour bar with values each."""
-    from taichi_gear.viz.pdf import draw_pdf
     plt = pyplot()
     beta = float(meta["params"]["beta"])
     idx = [_nearest(arrays["snapshot_times"], t) for t in times]
@@ -112,8 +130,6 @@ def _plot_fig7(out, cfg, paths):
 
 
 def _plot_fig8(out, cfg, paths):
-    from taichi_gear.metrics import l1_distance
-    from taichi_gear.viz.pdf import draw_pdf
     dm, dp = out / "mc_fig6", out / "pi_fig6"
     if not ((dm / "result.npz").exists() and (dp / "result.npz").exists()):
         return
@@ -142,8 +158,6 @@ def _plot_fig8(out, cfg, paths):
 
 
 def _plot_fig10(out, cfg, paths):
-    from taichi_gear.metrics import l1_distance
-    from taichi_gear.viz.pdf import draw_pdf
     st = _stationary_center(out, cfg)
     runs = [(s, out / f"pi_{s}_long") for s in ("fig6", "fig9")]
     if not all((d / "result.npz").exists() for _, d in runs):
@@ -230,9 +244,8 @@ def _plot_lambda(out, cfg, paths):
 
 
 def _plot_maps(out, cfg, paths):
-    import xarray as xr
+    import xarray as xr  # lazy: xarray (~0.7 s)
 
-    from taichi_gear.sweep import plot_map
     ds = _sweep_or_none(out / "landscape")
     if ds is None or ds.sizes.get("delta", 0) < 2 or ds.sizes.get("eps", 0) < 2:
         return
@@ -268,7 +281,6 @@ def _plot_maps(out, cfg, paths):
 
 def _plot_masses(out, cfg, paths):
     """Region masses against time for both starts (Figs. 9-10: how long the Fig. 9 start stays two-sided)."""
-    from taichi_gear.metrics import region_masses
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
     any_ = False
@@ -305,7 +317,6 @@ def _plot_masses(out, cfg, paths):
 
 def plot_paper(out, cfg: PaperConfig, *, progress=_say_default, animations=True) -> list:
     """Draw every figure from what ``compute_paper`` saved under ``out``; returns the paths written."""
-    from taichi_gear.viz.dynamics import plot_deterministic
     out = Path(out)
     say = progress or (lambda s: None)
     paths: list = []
@@ -321,7 +332,6 @@ def plot_paper(out, cfg: PaperConfig, *, progress=_say_default, animations=True)
     _plot_lambda(out, cfg, paths)
     _plot_maps(out, cfg, paths)
     if animations:
-        from taichi_gear.viz.animation import animate_result
         for name in ("pi_fig6", "pi_fig9", "pi_fig6_long", "pi_fig9_long"):
             d = out / name
             if not (d / "result.npz").exists():

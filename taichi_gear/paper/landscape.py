@@ -2,10 +2,14 @@
 advice of Sect. 8 (δ/ε), and the exact ε = 0 region masses.
 """
 from __future__ import annotations
-import math
-import numpy as np
-from taichi_gear.params import GearParams, ParamError
 
+import math
+
+import numpy as np
+
+from taichi_gear.grid import default_ranges
+from taichi_gear.model import potential
+from taichi_gear.params import GearParams, ParamError
 
 PEAK_MIN_FRACTION = 0.05         # theta_peaks: a local maximum counts when above this fraction of the maximum ...
 
@@ -37,7 +41,7 @@ def theta_peaks(x, m, *, min_fraction=PEAK_MIN_FRACTION, min_prominence=PEAK_MIN
     ``min_fraction`` × max and with a topographic prominence of at least ``min_prominence`` × max. Returns the x of
     the modes, by decreasing height.
     """
-    from scipy.signal import find_peaks
+    from scipy.signal import find_peaks  # lazy: scipy.signal (~0.7 s)
 
     m = np.asarray(m, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -90,7 +94,7 @@ def design_advice(points) -> dict:
         whether the regime is the same; spread_all: the same spreads over all points (the diagonal spreads
         being much smaller says that δ/ε alone sets the behaviour, Sect. 7).
     """
-    from scipy.stats import spearmanr
+    from scipy.stats import spearmanr  # lazy: scipy.stats (~0.6 s)
 
     pts = [dict(p, ratio=p["delta"] / p["eps"]) for p in points if p["eps"] > 0 and np.isfinite(p["mass_upper"])]
     if not pts:
@@ -146,8 +150,6 @@ def exact_eps0_masses(p: GearParams, n: int = EXACT_QUAD_NODES) -> dict:
     Θ marginal is ∝ exp(−(2δ/λ²)V(Θ)), integrated here on ``n`` nodes over the default Θ box widened to hold
     THETA_SIGMAS contact standard deviations around the equilibrium.
     """
-    from taichi_gear.grid import default_ranges
-    from taichi_gear.model import potential
     (a, b), _ = default_ranges(p)
     th_eq = p.beta + p.contact_offset
     a = min(a, -th_eq - 12 * p.sigma_theta)

@@ -2,13 +2,31 @@
 back from disk, each figure beside what the paper says of it.
 """
 from __future__ import annotations
+
 import math
 from pathlib import Path
+
 import numpy as np
-from taichi_gear.params import GearParams
-from taichi_gear.paper.config import FLUX_RTOL, FLUX_Z_OK, NEG_MASS_FLAG, PaperConfig, R_NUMERICS, _base, _json_dump
-from taichi_gear.paper.data import _load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json, _stationary_center, _sweep_or_none, stationary_on, unreliable
+
+from taichi_gear.dynamics.study import FULL, QUICK
+from taichi_gear.metrics import l1_distance, moments, region_masses
+from taichi_gear.paper.config import FLUX_RTOL, FLUX_Z_OK, NEG_MASS_FLAG, R_NUMERICS, PaperConfig, _base, _json_dump
+from taichi_gear.paper.data import (
+    _load_run,
+    _map_dataset,
+    _marg,
+    _nearest,
+    _orbit_overlay,
+    _point,
+    _read_json,
+    _stationary_center,
+    _sweep_or_none,
+    stationary_on,
+    unreliable,
+)
 from taichi_gear.paper.landscape import design_advice, exact_eps0_masses, orbit_labels, theta_peaks
+from taichi_gear.params import GearParams
+from taichi_gear.sweep import POINTS_DIR, exact_job, load_point, point_key
 
 
 # ================================================================================================================
@@ -38,7 +56,6 @@ def _under_resolved(m) -> bool:
 
 
 def _point_row(pt, label):
-    from taichi_gear.metrics import moments
     m = pt["metrics"]
     if _under_resolved(m):
         label += " †"
@@ -59,13 +76,11 @@ _POINT_HEAD = ["", "P(Θ>β)", "P(Θ<−β)", "P(free)", "impacts up /period", "
 
 def _exact_reference(p: GearParams, cfg: PaperConfig):
     """The exact ε = 0 stationary PDF (``sweep.exact_job``) on the PI grid of ``cfg``, as a point record."""
-    from taichi_gear.sweep import exact_job
     r = exact_job(p, dict(grid=list(cfg.grid)))
     return dict(arrays=r["arrays"], coords=r["coords"], metrics=r["metrics"])
 
 
 def _exact_row(ref, label):
-    from taichi_gear.metrics import moments
     m = ref["metrics"]
     th, ph = ref["coords"]["theta"], ref["coords"]["phi"]
     mt, _ = _marg(ref["arrays"]["pdf_mean"], th, ph)
@@ -92,7 +107,6 @@ def _section_det(out, cfg, lines):
         rows.append([run, ", ".join(st) or "none", ", ".join(un) or "none", str(max(o["m"] for o in d) if d else 0)])
     if rows:
         lines.append(_table(["run", "stable orbits found", "only unstable", "largest m found"], rows))
-    from taichi_gear.dynamics.study import FULL, QUICK
     M = (QUICK if cfg.det_quick else FULL)["orbits"]
     t1 = _read_json(det / "orbits_table1.json") or []
     t8 = _read_json(det / "orbits_table1-beta8e-4.json") or []
@@ -120,7 +134,6 @@ def _section_det(out, cfg, lines):
 
 
 def _section_transients(out, cfg, lines):
-    from taichi_gear.metrics import l1_distance, region_masses
     st = _stationary_center(out, cfg)
     lines.append("## Fig. 6: PI from the Fig. 6 start, snapshots every half period\n")
     lines.append("![fig6](fig6_snapshots.png)\n")
@@ -235,7 +248,6 @@ def _section_transients(out, cfg, lines):
 
 
 def _section_11_12(out, cfg, lines):
-    from taichi_gear.sweep import point_key
     base = _base()
     mc = (_read_json(out / "landscape_mc.json") or {}).get("points", {})
     for key, vals, fig, other, paper in (
@@ -302,7 +314,6 @@ def _lambda_verdict(rows):
 
 
 def _section_lambda(out, cfg, lines):
-    from taichi_gear.metrics import moments
     base = _base()
     lines.append("## The noise-intensity check (Sect. 6.2): λ = " + ", ".join(f"{x:.0e}" for x in cfg.lams) + "\n")
     lines.append("![lambda](lambda_check.png)\n")
@@ -345,7 +356,6 @@ def _section_flux(out, lines):
     rows = []
     for k, r in rec["points"].items():
         if "pi_unreliable" not in r:          # a record of an older version: judge the point file again
-            from taichi_gear.sweep import POINTS_DIR, load_point
             f = out / "landscape" / POINTS_DIR / f"{k}.npz"
             pt = load_point(f) if f.exists() else None
             r["pi_unreliable"] = pt is not None and unreliable(pt["metrics"], pt["meta"].get("status"))

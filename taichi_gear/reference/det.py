@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from taichi_gear.params import GearParams
+from taichi_gear.reference.flow import flow_exact, flow_exact_events
 
 __all__ = ["ensemble", "basin"]
 
@@ -41,7 +42,6 @@ def ensemble(theta0, phi0, t0: float, n_periods: int, n_record: int, steps_per_p
     """
     th = np.array(theta0, dtype=float).ravel().copy()
     ph = np.array(phi0, dtype=float).ravel().copy()
-    from taichi_gear.reference.flow import flow_exact_events
 
     n = th.size
     R = int(n_record)
@@ -92,7 +92,6 @@ def basin(theta0, phi0, t0: float, n_periods: int, att_theta, att_phi, att_id, a
     theta, phi : (N,) arrays
         Final states.
     """
-    from taichi_gear.reference.flow import flow_exact
 
     th = np.array(theta0, dtype=float).ravel().copy()
     ph = np.array(phi0, dtype=float).ravel().copy()

@@ -11,10 +11,34 @@ import math
 
 import numpy as np
 
-from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E, AS241_F,
-                           AS241_SPLIT1, AS241_SPLIT2, COUNTER_SALT, DRAW_INIT, DRAW_NOISE, DRAWS_PER_COUNTER,
-                           GOLDEN, MIX_M1, MIX_M2, SEED_SALT, ZIG_F, ZIG_LAYERS, ZIG_R, ZIG_RETRY, ZIG_X)
+from taichi_gear.model import backlash
+from taichi_gear.numerics import (
+    AS241_A,
+    AS241_B,
+    AS241_C,
+    AS241_CONST1,
+    AS241_CONST2,
+    AS241_D,
+    AS241_E,
+    AS241_F,
+    AS241_SPLIT1,
+    AS241_SPLIT2,
+    COUNTER_SALT,
+    DRAW_INIT,
+    DRAW_NOISE,
+    DRAWS_PER_COUNTER,
+    GOLDEN,
+    MIX_M1,
+    MIX_M2,
+    SEED_SALT,
+    ZIG_F,
+    ZIG_LAYERS,
+    ZIG_R,
+    ZIG_RETRY,
+    ZIG_X,
+)
 from taichi_gear.params import GearParams
+from taichi_gear.reference import flow
 
 __all__ = ["mix64", "path_key", "bits64", "uniform", "normal", "inv_normal_cdf", "init_paths", "step_em", "advance",
            "histogram", "SCHEMES"]
@@ -152,7 +176,6 @@ def init_paths(n, seed, init, path0=0, gen="icdf"):
 
 def step_em(theta, phi, t, dt, p: GearParams):
     """Deterministic part of the Euler–Maruyama step, eq. (15): y + g(y, t)·Δt."""
-    from taichi_gear.model import backlash
     k = 2 * p.kappa * (1.0 + p.kappa_amp * math.cos(2 * math.pi * t + p.kappa_phase))   # 2κ(t), as kernels.mc
     g = 4 * math.pi * p.delta - p.delta * phi - k * backlash(theta, p.beta) + p.eps * math.cos(2 * math.pi * t)
     return theta + phi * dt, phi + g * dt
@@ -161,7 +184,6 @@ def step_em(theta, phi, t, dt, p: GearParams):
 def _det_step(scheme, theta, phi, t, dt, p):
     if scheme == "em":
         return step_em(theta, phi, t, dt, p)
-    from taichi_gear.reference import flow
     f = {"exact": flow.flow_exact, "rk4": flow.flow_rk4}[scheme]
     return f(theta, phi, t, dt, p)
 

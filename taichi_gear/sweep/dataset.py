@@ -1,6 +1,7 @@
 """Per-point result files and the collected xarray dataset (netCDF) of a sweep.
 """
 from __future__ import annotations
+
 import datetime
 import itertools
 import json
@@ -8,7 +9,9 @@ import time
 import traceback
 from collections.abc import Mapping
 from pathlib import Path
+
 import numpy as np
+
 from taichi_gear.io import atomic_save_npz, version
 from taichi_gear.params import PARAM_NAMES, GearParams
 from taichi_gear.sweep.config import ARRAY_DIMS, DATASET_FILE, NC_ENGINE, POINTS_DIR, RESERVED_NAMES
@@ -106,7 +109,7 @@ def load_point(path) -> dict:
 
 def _assemble(base, vary, job_name, options, points, records, status):
     """One labelled Dataset from the per-point records (see ``run_sweep`` for the layout)."""
-    import xarray as xr
+    import xarray as xr  # lazy: xarray (~0.7 s)
 
     names = list(vary)
     shape = tuple(len(v) for v in vary.values())
@@ -181,7 +184,7 @@ def _assemble(base, vary, job_name, options, points, records, status):
 
 def load_sweep(path):
     """The Dataset of ``out_dir/sweep.nc`` (or a path to the .nc), loaded into memory and the file closed."""
-    import xarray as xr
+    import xarray as xr  # lazy: xarray (~0.7 s)
 
     path = Path(path)
     nc = path / DATASET_FILE if path.is_dir() else path

@@ -1,10 +1,14 @@
 """Executors of sweep points: serial, local processes, or a Dask cluster; each calls back per finished point.
 """
 from __future__ import annotations
+
 import multiprocessing
 import os
+import re
 import sys
 import uuid
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
 from taichi_gear.params import ParamError
 from taichi_gear.sweep.config import SCHEDULER_TIMEOUT_S
 from taichi_gear.sweep.dataset import _call_job
@@ -28,7 +32,6 @@ def _spawn_can_import_main() -> bool:
 
 
 def _run_processes(fn, todo, options, workers, on_done):
-    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
     try:
@@ -51,7 +54,6 @@ SCHEDULER_SCHEMES = ("tcp", "tls", "ucx", "inproc", "ws", "wss")
 def check_scheduler_address(address) -> None:
     """Refuse (``ParamError``, before any connection) an address that is not SCHEME://HOST:PORT with a scheme Dask
     speaks: a typo otherwise costs the connection timeout and a long traceback."""
-    import re
     m = re.fullmatch(r"([a-z]+)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+)(?::(\d{1,5}))?", str(address))
     if not m or m.group(1) not in SCHEDULER_SCHEMES or (m.group(3) is not None and not 0 < int(m.group(3)) < 65536):
         raise ParamError(f"`scheduler` = {str(address)!r} is not a Dask scheduler address; allowed: "
@@ -64,7 +66,7 @@ def _connect(scheduler):
     if hasattr(scheduler, "submit"):
         return scheduler, False
     check_scheduler_address(scheduler)
-    from distributed import Client
+    from distributed import Client  # lazy: Dask (~0.7 s), with a scheduler only
 
     try:
         return Client(str(scheduler), timeout=SCHEDULER_TIMEOUT_S, set_as_default=False), True
@@ -74,7 +76,7 @@ def _connect(scheduler):
 
 
 def _run_dask(client, fn, todo, options, on_done):
-    from distributed import as_completed
+    from distributed import as_completed  # lazy: Dask (~0.7 s), with a scheduler only
 
     tag = uuid.uuid4().hex[:8]
     futs = {client.submit(_call_job, fn, pt.params, options, key=f"taichi-gear-sweep-{tag}-{i}", pure=False): pt

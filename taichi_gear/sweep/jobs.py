@@ -2,11 +2,21 @@
 asymptotic periodic PDF of path integration), each with a check that runs before any point starts.
 """
 from __future__ import annotations
+
 import warnings
+
 import numpy as np
+
+from taichi_gear.density.autogrid import MAX_NODES_STATIONARY
+from taichi_gear.density.checked import run_stationary_checked
+from taichi_gear.density.direct import check_size
+from taichi_gear.density.pathint import DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, INTERPS, steps_per_period
+from taichi_gear.grid import MAX_NODES, default_grid, default_ranges
+from taichi_gear.initial import default_init
+from taichi_gear.metrics import gear_metrics, landscape_metrics, marginals
+from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.sweep.config import COMMON_OPTIONS, EXACT_GRID
-
 
 # --------------------------------------------------------------------------------------------------
 # the cheap real job
@@ -15,7 +25,6 @@ _EXACT_OPTIONS = ("grid", "theta_range", "phi_range")
 
 
 def _exact_grid(params: GearParams, options: dict):
-    from taichi_gear.grid import default_grid
 
     shape = options.get("grid", EXACT_GRID)
     try:
@@ -61,8 +70,6 @@ def exact_job(params: GearParams, options: dict) -> dict:
         gear metrics ``GEAR_MAP_METRICS`` as gear_<name>; ``meta`` with the grid and ``gear`` (all of
         ``analysis.gear_metrics``).
     """
-    from taichi_gear.metrics import gear_metrics, landscape_metrics, marginals
-    from taichi_gear.model import exact_stationary_pdf
 
     g = _exact_grid(params, options)
     th, ph = g.theta, g.phi
@@ -95,13 +102,13 @@ STATIONARY_TOL = None            # solver tolerance: None is pi --stationary's (
 _STATIONARY_OPTIONS = ("grid", "theta_range", "phi_range", "dt", "interp", "flow", "tol", "keep_phases", "box",
                        "estimate", "method", "max_nodes", "mixing")
 STATIONARY_BOXES = ("auto", "orbits")
-from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS as STATIONARY_METHODS  # noqa: E402
+from taichi_gear.density.stationary import DEFAULT_METHOD  # noqa: E402
+from taichi_gear.density.stationary import METHODS as STATIONARY_METHODS
 
 
 def _stationary_settings(params: GearParams, options: dict):
     """(grid or None, dt or None, interp, flow, tol, box, estimate, method) of the 'stationary' job; ParamError for a
     bad option or value. With box 'auto' (default) the grid is None (chosen per point) unless ranges are given."""
-    from taichi_gear.density.pathint import DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, INTERPS, steps_per_period
 
     bad = [k for k in options if k not in _STATIONARY_OPTIONS + COMMON_OPTIONS]
     if bad:
@@ -131,11 +138,8 @@ def _stationary_settings(params: GearParams, options: dict):
     if method not in STATIONARY_METHODS:
         raise ParamError(f"option method {method!r}; allowed: {', '.join(STATIONARY_METHODS)}")
     if method == "direct":       # one sparse LU per point: refused for the sweep's grid before any point runs
-        from taichi_gear.density.direct import check_size
         nth, nph = options.get("grid", STATIONARY_GRID)
         check_size(int(nth) * int(nph), steps_per_period(dt if dt is not None else STATIONARY_DT))
-    from taichi_gear.density.autogrid import MAX_NODES_STATIONARY
-    from taichi_gear.grid import MAX_NODES
     cap = options.get("max_nodes", MAX_NODES_STATIONARY)
     if isinstance(cap, bool) or not isinstance(cap, int) or not 1024 <= cap <= MAX_NODES:
         raise ParamError(f"option max_nodes {cap!r}; allowed: an integer in [1024, {MAX_NODES}] (the node cap of each "
@@ -147,7 +151,6 @@ def check_stationary(params: GearParams, options: dict) -> None:
     """Refuse (``ParamError``) options or a point the 'stationary' job cannot do, before any kernel runs:
     unknown options, a bad grid/dt/interp/flow/tol/box/method, or (box 'orbits') a grid box holding too little of
     the Fig. 6 start (the Arnoldi start vector there)."""
-    from taichi_gear.initial import default_init
 
     g, _, _, _, _, box, _, _ = _stationary_settings(params, options)
     if box == "orbits":
@@ -198,9 +201,6 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         earned ``status``/``message`` and the warnings the solve raised (recorded, not re-raised: a worker's
         stderr is not the user's).
     """
-    from taichi_gear.density.autogrid import MAX_NODES_STATIONARY
-    from taichi_gear.density.checked import run_stationary_checked
-    from taichi_gear.grid import default_ranges
 
     g, dt, interp, flow, tol, box, estimate, method = _stationary_settings(params, options)
     tr, pr = options.get("theta_range"), options.get("phi_range")
@@ -282,7 +282,6 @@ def job_metric_names(job) -> list | None:
     """The numeric metrics (``--map`` names) a built-in job writes; None for a job of unknown metrics."""
     if not isinstance(job, str) or job not in _JOB_EXTRA_METRICS:
         return None
-    from taichi_gear.metrics import landscape_metrics
     th, ph = np.linspace(-1.0, 1.0, 8), np.linspace(-1.0, 1.0, 8)
     m = landscape_metrics(np.ones((8, 8)), th, ph, 0.5, 1.0)
     return [k for k, v in m.items() if not isinstance(v, str)] + list(_JOB_EXTRA_METRICS[job])

@@ -14,7 +14,7 @@ import numpy as np
 
 from taichi_gear.io import load_result
 from taichi_gear.params import ParamError
-from taichi_gear.viz.pdf import DEFAULT_CMAP, pyplot, draw_pdf, update_pdf
+from taichi_gear.viz.pdf import DEFAULT_CMAP, draw_pdf, pyplot, update_pdf
 
 __all__ = ["render_frames", "animate_result", "FPS", "MP4_BLOCK"]
 
@@ -72,7 +72,7 @@ def _pad(frames, block=MP4_BLOCK):
 def animate_result(result_dir, *, log=False, fixed_scale=True, fps=FPS, formats=("gif", "mp4"), max_frames=400,
                    dpi=90, stem=None, cmap=None):
     """Write ``pdf.gif``/``pdf.mp4`` (``pdf_log.*`` for a log scale) into ``result_dir``; returns the paths."""
-    import imageio.v2 as imageio
+    import imageio.v2 as imageio  # lazy: an optional dependency
 
     arrays, meta = load_result(result_dir)
     if "snapshots" not in arrays or len(arrays["snapshots"]) == 0:

@@ -17,7 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_gear.dynamics import basins
+from taichi_gear.dynamics import deterministic as det
+from taichi_gear.dynamics.orbits import orbit_path, orbits_from_json
 from taichi_gear.dynamics.study import RUNS, compute_deterministic, run_params
+from taichi_gear.model import backlash
 from taichi_gear.viz.pdf import pyplot
 
 __all__ = ["backlash_figure", "draw_orbits", "orbit_phase_figure", "stroboscopic_figure", "basin_figure",
@@ -36,7 +40,6 @@ def _mark_beta(ax, beta, color="k"):
 
 def backlash_figure(beta: float = 6e-4, figsize=(5, 3.6)):
     """Fig. 2: the backlash function B(y) of eq. (3) on [−3β, 3β] with ±β marked."""
-    from taichi_gear.model import backlash
     plt = pyplot()
     y = np.linspace(-3 * beta, 3 * beta, 601)
     fig, ax = plt.subplots(figsize=figsize, layout="constrained")
@@ -54,7 +57,6 @@ def backlash_figure(beta: float = 6e-4, figsize=(5, 3.6)):
 def draw_orbits(ax, p, orbits, *, title=None, samples_per_period=400, show_unstable=False):
     """Phase plot (Θ, dΘ/dt) of the given orbits over one orbit period on ``ax``: line style by m, phase-0
     points as dots; unstable orbits thin and grey when ``show_unstable``."""
-    from taichi_gear.dynamics.orbits import orbit_path
     plt = pyplot()
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     k = 0
@@ -109,7 +111,7 @@ def stroboscopic_figure(theta, phi, p, orbits=(), *, title=None, figsize=(8.2, 4
 def basin_figure(bm, p, *, title=None, figsize=(8.6, 4.8)):
     """Basin map: colour = attractor the phase-0 start converged to (legend P(m, n+, n−)); grey = other
     / not captured within the integration time. Attractor points are overlaid."""
-    from matplotlib.colors import ListedColormap
+    from matplotlib.colors import ListedColormap  # lazy: matplotlib (~0.5 s), for figures only
     from matplotlib.patches import Patch
     plt = pyplot()
     base = plt.get_cmap("tab10").colors
@@ -138,15 +140,13 @@ def basin_figure(bm, p, *, title=None, figsize=(8.6, 4.8)):
 # ---------------------------------------------------------------------------------------------- pipeline
 def _save(fig, path):
     fig.savefig(path, dpi=120)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib (~0.5 s), for figures only
     plt.close(fig)
     return Path(path)
 
 
 def plot_deterministic(out, progress=print):
     """Plot step: read what ``compute_deterministic`` wrote under ``out`` and write the PNG figures."""
-    from taichi_gear.dynamics import basins, deterministic as det
-    from taichi_gear.dynamics.orbits import orbits_from_json
     out = Path(out)
     paths = [_save(backlash_figure(run_params("table1").beta), out / "fig2_backlash.png")]
     orb = {run: orbits_from_json(out / f"orbits_{run}.json") for run in RUNS if (out / f"orbits_{run}.json").exists()}

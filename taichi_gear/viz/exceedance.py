@@ -11,8 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_gear.analysis.fatigue import exceedance
 from taichi_gear.io import load_result
 from taichi_gear.params import GearParams, ParamError
+from taichi_gear.viz.animation import params_text
 from taichi_gear.viz.pdf import pyplot
 
 __all__ = ["exceedance_of_result", "exceedance_figure", "default_exceedance_name"]
@@ -20,7 +22,6 @@ __all__ = ["exceedance_of_result", "exceedance_figure", "default_exceedance_name
 
 def exceedance_of_result(result_dir):
     """(Exceedance, GearParams, meta) of the stationary result in ``result_dir``: its phases at (j + 1)/K."""
-    from taichi_gear.analysis.fatigue import exceedance
     arrays, meta = load_result(result_dir)
     if "phases" not in arrays:
         raise ParamError(f"result_dir {str(result_dir)!r} holds no stationary PDF (no phases); allowed: a result of "
@@ -37,7 +38,6 @@ def default_exceedance_name(result_dir) -> Path:
 
 def exceedance_figure(result_dir):
     """(Figure, summary dict) of the exceedance curves of a stationary result; see the module docstring."""
-    from taichi_gear.viz.animation import params_text
     ex, params, meta = exceedance_of_result(result_dir)
     static = 4.0 * math.pi * params.delta
     x = ex.levels / static

@@ -2,10 +2,12 @@
 the points whose status is not ok marked.
 """
 from __future__ import annotations
-from collections.abc import Mapping
-import numpy as np
-from taichi_gear.params import ParamError
 
+from collections.abc import Mapping
+
+import numpy as np
+
+from taichi_gear.params import ParamError
 
 LOG_AXIS_SPAN = 10.0             # plot_map: an axis is logarithmic if its values are > 0 and max/min >= this
 
@@ -63,9 +65,9 @@ def plot_map(ds, x="delta", y="eps", metric="mass_upper", path=None, *, overlay=
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib
-    import xarray as xr
-    from matplotlib.colors import LogNorm, Normalize
+    import matplotlib  # lazy: matplotlib (~0.5 s), for figures only
+    import xarray as xr  # lazy: xarray (~0.7 s)
+    from matplotlib.colors import LogNorm, Normalize  # lazy: matplotlib (~0.5 s), for figures only
     from matplotlib.figure import Figure
 
     for name in (x, y):
@@ -143,7 +145,7 @@ def plot_map(ds, x="delta", y="eps", metric="mass_upper", path=None, *, overlay=
             dark = 0.299 * r + 0.587 * g + 0.114 * b < 0.5
             ax.text(xc, yc, text, ha="center", va="center", fontsize=8, color="white" if dark else "black")
     if "result_status" in ds:   # points whose result is not 'ok': hatched, and said in the cell
-        from matplotlib.patches import Rectangle
+        from matplotlib.patches import Rectangle  # lazy: matplotlib (~0.5 s), for figures only
         q = reduce(ds["result_status"]).values
         ex, ey = _edges(xv, lx), _edges(yv, ly)
         marked = set()
@@ -177,7 +179,7 @@ def plot_line(ds, x, metric="mass_upper", path=None, *, select=None, log_x=None,
     Points whose result is not 'ok' (``result_status``) are drawn as red (unreliable) or orange (warning)
     crosses and named in the legend; failed points are left out.
     """
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # lazy: matplotlib (~0.5 s), for figures only
 
     if x not in ds.dims or x in ("theta", "phi"):
         raise ParamError(f"plot_line: {x!r} is not a varied parameter of the sweep; varied: {ds.attrs.get('varied', '')}")

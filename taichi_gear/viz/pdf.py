@@ -28,18 +28,18 @@ def negative_summary(pdf, cell_area) -> dict:
 def pyplot():
     """``matplotlib.pyplot``, switched to the Agg backend unless the session already draws to a file format or
     an interactive backend it keeps (matplotlib is imported here, on the first figure: it costs ~0.5 s)."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib (~0.5 s), for figures only
     if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg"):
         try:
             matplotlib.use("Agg")
         except Exception:  # an interactive session keeps its backend
             pass
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib (~0.5 s), for figures only
     return plt
 
 
 def _sci_axes(ax):
-    from matplotlib.ticker import MaxNLocator
+    from matplotlib.ticker import MaxNLocator  # lazy: matplotlib (~0.5 s), for figures only
     ax.xaxis.set_major_locator(MaxNLocator(5))
     ax.ticklabel_format(axis="both", style="sci", scilimits=(-2, 3))
 
@@ -73,7 +73,7 @@ def draw_pdf(ax, theta, phi, pdf, beta, *, log=False, vmax=None, title=None, col
     colour bar says how negative the PDF gets. ``negative_layer``: draw that layer even when empty (so that
     ``update_pdf`` can fill it in later frames).
     """
-    import matplotlib
+    import matplotlib  # lazy: matplotlib (~0.5 s), for figures only
     from matplotlib import patheffects
     from matplotlib.colors import ListedColormap, LogNorm, Normalize
     zs, negl, vmax, floor, zmin = _layers(pdf, vmax, log)
