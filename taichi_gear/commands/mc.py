@@ -18,26 +18,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from taichi_gear.commands.common import (
-    add_grid_arguments,
-    add_progress_argument,
-    check_out_dir,
-    grid_from_args,
-    int_arg,
-    progress_mode,
-    warnings_once,
-)
+from taichi_gear.commands.common import (add_grid_arguments, add_progress_argument, check_out_dir, grid_from_args,
+                                         int_arg, progress_mode, warnings_once)
 from taichi_gear.commands.lines import gear_line
-from taichi_gear.ensemble.montecarlo import (
-    CHECKPOINT_NAME,
-    DEFAULT_BATCHES,
-    DEFAULT_NORMAL,
-    FLOWS,
-    NORMALS,
-    PRECISIONS,
-    STEPPERS,
-    run_mc,
-)
+from taichi_gear.ensemble.montecarlo import (CHECKPOINT_NAME, DEFAULT_BATCHES, DEFAULT_NORMAL, FLOWS, NORMALS,
+                                             PRECISIONS, STEPPERS, run_mc)
 from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT
 from taichi_gear.ensemble.stationary import DEFAULT_DT_KT, STARTS, parse_start, run_mc_stationary, stationary_mc_grid
 from taichi_gear.grid import parse_grid

@@ -22,16 +22,8 @@ from taichi_gear.commands.common import add_progress_argument, check_out_dir, pr
 from taichi_gear.density.stationary import METHODS as STATIONARY_METHODS
 from taichi_gear.grid import parse_grid
 from taichi_gear.params import ParamError
-from taichi_gear.sweep import (
-    DATASET_FILE,
-    JOBS,
-    job_metric_names,
-    metrics_table,
-    parse_vary,
-    plot_line,
-    plot_map,
-    run_sweep,
-)
+from taichi_gear.sweep import (DATASET_FILE, JOBS, job_metric_names, metrics_table, parse_vary, plot_line, plot_map,
+                               run_sweep)
 
 JOB_OPTION_PREFIX = "opt_"   # argparse dests with this prefix are passed to the job as options[<rest>]
 

@@ -42,15 +42,8 @@ import numpy as np
 from taichi_gear import backend, io
 from taichi_gear.backend import available_memory
 from taichi_gear.density import diagnostics as diag_mod
-from taichi_gear.density.options import (  # noqa: F401
-    DEFAULT_FLOW,
-    DEFAULT_INTERP,
-    FLOWS,
-    CheckpointOptions,
-    SaveOptions,
-    Scheme,
-    pi_options,
-)
+from taichi_gear.density.options import (DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, CheckpointOptions,  # noqa: F401
+                                         SaveOptions, Scheme, pi_options)
 from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit, default_init
 from taichi_gear.metrics import gear_metrics
@@ -58,16 +51,8 @@ from taichi_gear.noise import NOISE_SIGMAS, NoiseKernel, cell_integrated_weights
 from taichi_gear.numerics import INTERPS, INVALID, STENCIL_SIZE
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.progress import period_progress
-from taichi_gear.runs import (  # noqa: F401
-    PROGRESS_SECONDS,
-    Progress,
-    gear_phase_steps,
-    load_checkpoint,
-    save_checkpoint,
-    steps_per_period,
-    true_or_false,
-    whole_number,
-)
+from taichi_gear.runs import (PROGRESS_SECONDS, Progress, gear_phase_steps, load_checkpoint,  # noqa: F401
+                              save_checkpoint, steps_per_period, true_or_false, whole_number)
 
 __all__ = ["PIOperator", "PIResult", "run_pi", "noise_weights", "NoiseKernel", "cell_integrated_weights",
            "steps_per_period", "cache_bytes", "INTERPS", "FLOWS", "DEFAULT_INTERP", "DEFAULT_FLOW",

@@ -56,16 +56,9 @@ from taichi_gear.numerics import SEED_MAX
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.progress import period_progress
 from taichi_gear.reference import flow as rflow
-from taichi_gear.runs import (  # noqa: F401  (steps_per_period: public here too)
-    PROGRESS_SECONDS,
-    CheckpointOptions,
-    Progress,
-    gear_phase_steps,
-    load_checkpoint,
-    save_checkpoint,
-    steps_per_period,
-    whole_number,
-)
+from taichi_gear.runs import (PROGRESS_SECONDS, CheckpointOptions,  # noqa: F401  (steps_per_period: public here too)
+                              Progress, gear_phase_steps, load_checkpoint, save_checkpoint, steps_per_period,
+                              whole_number)
 from taichi_gear.trust import MASS_UNRELIABLE, STATUSES
 
 __all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS", "STEPPERS", "PRECISIONS",

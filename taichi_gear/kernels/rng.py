@@ -60,33 +60,10 @@ __all__ = ["mix64", "path_key", "bits64", "counter_hash", "uniform", "normal", "
            "zig_lanes", "normal_zig", "normal_of", "normal_hashed", "NORMALS",
            "GOLDEN", "SEED_SALT", "COUNTER_SALT", "DRAWS_PER_COUNTER", "DRAW_NOISE", "DRAW_INIT", "SEED_MAX"]
 
-from taichi_gear.numerics import (  # noqa: F401
-    AS241_A,
-    AS241_B,
-    AS241_C,
-    AS241_CONST1,
-    AS241_CONST2,
-    AS241_D,
-    AS241_E,
-    AS241_F,
-    AS241_SPLIT1,
-    AS241_SPLIT2,
-    COUNTER_SALT,
-    DRAW_INIT,
-    DRAW_NOISE,
-    DRAWS_PER_COUNTER,
-    GOLDEN,
-    INV_2_52,
-    MIX_M1,
-    MIX_M2,
-    SEED_MAX,
-    SEED_SALT,
-    ZIG_F,
-    ZIG_LAYERS,
-    ZIG_R,
-    ZIG_RETRY,
-    ZIG_X,
-)
+from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E,  # noqa: F401
+                                  AS241_F, AS241_SPLIT1, AS241_SPLIT2, COUNTER_SALT, DRAW_INIT, DRAW_NOISE,
+                                  DRAWS_PER_COUNTER, GOLDEN, INV_2_52, MIX_M1, MIX_M2, SEED_MAX, SEED_SALT, ZIG_F,
+                                  ZIG_LAYERS, ZIG_R, ZIG_RETRY, ZIG_X)
 
 NORMALS = ("ziggurat", "icdf")      # normal generators: ziggurat (Marsaglia–Tsang) or AS241 inverse CDF
 

@@ -8,19 +8,8 @@ import numpy as np
 
 from taichi_gear.metrics import l1_distance, region_masses
 from taichi_gear.paper.config import LOG_MARGINAL_DECADES, MAP_FIGSIZE, SNAPSHOT_DPI, PaperConfig, _base, _say_default
-from taichi_gear.paper.data import (
-    _load_run,
-    _map_dataset,
-    _marg,
-    _nearest,
-    _orbit_overlay,
-    _point,
-    _read_json,
-    _stationary_center,
-    _sweep_or_none,
-    stationary_on,
-    unreliable,
-)
+from taichi_gear.paper.data import (_load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json,
+                                    _stationary_center, _sweep_or_none, stationary_on, unreliable)
 from taichi_gear.paper.landscape import REGIME_SHORT, regime_code
 from taichi_gear.sweep import plot_map
 from taichi_gear.viz.animation import animate_result

@@ -11,19 +11,8 @@ import numpy as np
 from taichi_gear.dynamics.study import FULL, QUICK
 from taichi_gear.metrics import l1_distance, moments, region_masses
 from taichi_gear.paper.config import FLUX_RTOL, FLUX_Z_OK, NEG_MASS_FLAG, R_NUMERICS, PaperConfig, _base, _json_dump
-from taichi_gear.paper.data import (
-    _load_run,
-    _map_dataset,
-    _marg,
-    _nearest,
-    _orbit_overlay,
-    _point,
-    _read_json,
-    _stationary_center,
-    _sweep_or_none,
-    stationary_on,
-    unreliable,
-)
+from taichi_gear.paper.data import (_load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json,
+                                    _stationary_center, _sweep_or_none, stationary_on, unreliable)
 from taichi_gear.paper.landscape import design_advice, exact_eps0_masses, orbit_labels, theta_peaks
 from taichi_gear.params import GearParams
 from taichi_gear.sweep import POINTS_DIR, exact_job, load_point, point_key

@@ -12,31 +12,9 @@ import math
 import numpy as np
 
 from taichi_gear.model import backlash
-from taichi_gear.numerics import (
-    AS241_A,
-    AS241_B,
-    AS241_C,
-    AS241_CONST1,
-    AS241_CONST2,
-    AS241_D,
-    AS241_E,
-    AS241_F,
-    AS241_SPLIT1,
-    AS241_SPLIT2,
-    COUNTER_SALT,
-    DRAW_INIT,
-    DRAW_NOISE,
-    DRAWS_PER_COUNTER,
-    GOLDEN,
-    MIX_M1,
-    MIX_M2,
-    SEED_SALT,
-    ZIG_F,
-    ZIG_LAYERS,
-    ZIG_R,
-    ZIG_RETRY,
-    ZIG_X,
-)
+from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241_CONST2, AS241_D, AS241_E, AS241_F,
+                                  AS241_SPLIT1, AS241_SPLIT2, COUNTER_SALT, DRAW_INIT, DRAW_NOISE, DRAWS_PER_COUNTER,
+                                  GOLDEN, MIX_M1, MIX_M2, SEED_SALT, ZIG_F, ZIG_LAYERS, ZIG_R, ZIG_RETRY, ZIG_X)
 from taichi_gear.params import GearParams
 from taichi_gear.reference import flow
 
