@@ -14,7 +14,10 @@ Computes (CPU backend, f64):
 Each entry hashes its arrays (name, dtype, shape and bytes, names sorted) and, separately, its status and the
 metadata without the fields that change from run to run (times, paths, versions, host). Prints one line per
 entry and writes them to ``--out`` (JSON); ``--check FILE`` compares with an earlier output (exit 1 on a change).
-Run time: about a minute on two CPU cores.  Command: ``python scripts/golden_bits.py --out bits.json``.
+The hashes hold on one machine and build: compare two outputs made there (before and after a change). It also runs
+on the tree before issue 28's moves (``density.noise``, ``dynamics.stiffness``), to make the "before" file.
+Run time: about 15 s on two CPU cores.  Command: ``python scripts/golden_bits.py --out bits.json``
+(``--check bits.json`` afterwards; ``tests/test_golden_bits.py`` checks only its hashing).
 """
 from __future__ import annotations
 
