@@ -31,19 +31,25 @@ def _true_l1(p, res, init, periods, dt):
     return l1_distance(prolong(res.arrays["pdf"], g, rg), ref.arrays["pdf"], rg.theta, rg.phi)["joint"]
 
 
-def test_an_under_resolved_transient_is_unreliable_and_its_estimate_bounds_the_error(ti_cpu):
-    """Fig. 9 start (σΘ = β/20, σΦ = 1e-4) at λ = 1e-4 over 5 periods on defaults: the true error (against twice
-    the cells; measured 0.11) is above tol, the estimate (0.47) is above it too, and the status is unreliable."""
+@pytest.mark.parametrize("init_text, periods, above_tol", [
+    ("fig9", 5, True),                      # σΘ = β/20, σΦ = 1e-4: measured true 0.11, estimate 0.47
+    ("gauss:0,0,1e-4,5e-4", 10, False),     # measured true 0.009 (near tol/2), estimate 0.033
+])
+def test_the_transient_estimate_bounds_a_true_error_near_or_above_tol(ti_cpu, init_text, periods, above_tol):
+    """λ = 1e-4, Δt = 0.25 on defaults from narrow starts: the estimate is at least the true error (against twice
+    the cells per axis), the true error is on the side of tol the case was chosen for, and the status follows the
+    estimate (unreliable above tol)."""
     from taichi_gear.density.checked import run_pi_checked
-    from taichi_gear.initial import fig9_init
+    from taichi_gear.initial import parse_init
     from taichi_gear.params import preset
     p = preset("table1").replace(lam=1e-4)
-    init = fig9_init(p)
-    res, v = run_pi_checked(p, periods=5, dt=0.25, init=init, estimate=True, progress=False)
-    true = _true_l1(p, res, init, 5, 0.25)
-    assert true > trust.DEFAULT_TOL
-    assert res.meta["error_estimate"]["l1"] >= true
-    assert v.status == "unreliable"
+    init = parse_init(init_text, p)
+    res, v = run_pi_checked(p, periods=periods, dt=0.25, init=init, estimate=True, progress=False)
+    true = _true_l1(p, res, init, periods, 0.25)
+    est = res.meta["error_estimate"]["l1"]
+    assert (true > trust.DEFAULT_TOL) == above_tol
+    assert est >= true
+    assert (v.status == "unreliable") == (est > trust.DEFAULT_TOL)
 
 
 @pytest.mark.slow
