@@ -5,10 +5,12 @@ Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`
 ``BLOCKS[name]``:
   * ``table1``: ``outputs/curated/table1/summary.json``, the summary of a ``taichi-gear pi --stationary`` result
     (written by ``--curate-table1 DIR``);
-  * ``forced_study``: ``outputs/curated/forced_study/study.md`` (``scripts/forced_box_study.py --table --curate``);
+  * ``forced_study``: ``outputs/curated/forced_study/study.md`` (``scripts/forced_box_study.py --table --curate``),
+    ``forced_summary`` its summary lines;
   * ``eps0``: ``outputs/curated/eps0_study.json`` (``scripts/param_study_eps0.py --max-points 12 --json ...``);
   * ``demo_time``: ``taichi_gear/timings.py`` (``scripts/time_demo.py``);
-  * ``mc_checks``: ``outputs/curated/mc_check/*.json`` (``scripts/mc_stationary_check.py``);
+  * ``mc_checks``: ``outputs/curated/mc_check/*.json`` (``scripts/mc_stationary_check.py``), ``mc_summary`` in one
+    line;
   * ``calibration``: ``outputs/curated/calibration/calibration.json`` (``scripts/calibrate_transient.py --table
     --curate``), the time-stepping statuses against true errors.
 
@@ -63,6 +65,12 @@ def _forced() -> str:
     return FORCED.read_text().rstrip()
 
 
+def _forced_summary() -> str:
+    """The study's summary lines (points, statuses, wrong ok answers) without its table: the docs' gallery has it."""
+    text = FORCED.read_text().rstrip().splitlines()
+    return "\n".join(ln for ln in text if ln and not ln.startswith("|"))
+
+
 def _eps0() -> str:
     rows = json.loads(EPS0.read_text())
     n_b = sum(bool(r["bounded"]) for r in rows)
@@ -94,6 +102,17 @@ def _mc_checks() -> str:
     return "\n".join(out)
 
 
+def _mc_summary() -> str:
+    """One line of the Monte Carlo checks: how many, the largest |PI − MC| and its check, the statuses."""
+    ds = {n: json.loads((CURATED / "mc_check" / f"{n}.json").read_text()) for n in MC_CHECKS}
+    worst = max(ds, key=lambda n: abs(ds[n]["difference"]))
+    stats = sorted({d["pi_status"] for d in ds.values()} | {d["mc_status"] for d in ds.values()})
+    return (f"{len(ds)} checks ({', '.join(ds)}): |PI − MC| of P(Θ > β) at phase 0 at most "
+            f"{abs(ds[worst]['difference']):.4f} ({worst}: PI ± {ds[worst]['pi_pm']:.4f}, Monte Carlo ± "
+            f"{ds[worst]['mc']['p_upper_bound']:.4f} at Δt {ds[worst]['mc']['dt']:g}); statuses {', '.join(stats)}. Each: "
+            f"`outputs/curated/mc_check/<check>.json` and the command in it (`scripts/mc_stationary_check.py`).")
+
+
 def _demo_time() -> str:
     from taichi_gear.timings import MEASURED, claim
     d, q = MEASURED["demo"], MEASURED["demo --quick"]
@@ -117,7 +136,7 @@ def _calibration() -> str:
     return "\n".join(lines)
 
 
-BLOCKS = {"calibration": _calibration, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
+BLOCKS = {"calibration": _calibration, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
 PATTERN = re.compile(r"(<!-- BEGIN (\w+) -->\n)(.*?)(<!-- END \2 -->)", re.S)
 
 
