@@ -252,3 +252,22 @@ def check_result_dir(text: str) -> Path:
         raise ParamError(f"result_dir {text!r} has no result.npz"
                          + (f"; it holds {', '.join(str(d / s) for s in hint)}" if hint else ""))
     return d
+
+
+def add_keep_checkpoint(parser) -> None:
+    """``--keep-checkpoint`` of the commands that checkpoint a time-stepped run."""
+    parser.add_argument("--keep-checkpoint", action="store_true",
+                        help="keep DIR/checkpoint.npz when the run finishes, to extend it later with --resume and "
+                             "more periods (by default a finished run removes it: it is as large as the result)")
+
+
+def drop_checkpoint(path: Path, keep: bool, say=print, prefix="") -> None:
+    """Remove a finished run's checkpoint ``path`` (the tool wrote it in a folder it owns) unless ``keep``."""
+    if keep or not path.exists():
+        return
+    size = path.stat().st_size
+    path.unlink()
+    say(f"{prefix}removed {path.name} of the finished run ({size / 1e6:.0f} MB; --keep-checkpoint keeps it)")
+
+
+NO_CHECKPOINT_HINT = "a finished run removes its checkpoint unless --keep-checkpoint"

@@ -8,13 +8,15 @@ both). Each part prints the status that trust.assess earns it (the rules of taic
 when every part is ok or has a warning, 3 when one is unreliable (unless --accept-unreliable).
 
 A demo always starts fresh (it overwrites an earlier one in DIR); --resume continues the time stepping of an earlier
-demo in DIR from its checkpoint and reuses its stationary solve when the settings agree.
+demo in DIR from its checkpoint (kept with --keep-checkpoint; a finished demo removes it) and reuses its stationary
+solve when the settings agree.
 --quick runs the time-stepped part (20 periods) and the summary, without the stationary solve.
 
 Examples:
   taichi-gear demo --out outputs/demo
   taichi-gear demo --quick --out outputs/demo-quick
-  taichi-gear demo --out outputs/demo --periods 80 --resume     (continue the earlier demo to 80 periods)
+  taichi-gear demo --out outputs/demo --keep-checkpoint && taichi-gear demo --out outputs/demo --periods 80 --resume
+                                                                (continue the kept demo to 80 periods)
 """
 from __future__ import annotations
 
@@ -22,7 +24,8 @@ import sys
 import time
 from pathlib import Path
 
-from taichi_gear.commands.common import add_progress_argument, check_out_dir, int_arg, progress_mode, warnings_once
+from taichi_gear.commands.common import (NO_CHECKPOINT_HINT, add_keep_checkpoint, add_progress_argument, check_out_dir,
+                                         drop_checkpoint, int_arg, progress_mode, warnings_once)
 from taichi_gear.io import atomic_write_text
 from taichi_gear.params import ParamError
 from taichi_gear.timings import claim
@@ -59,6 +62,7 @@ def add_arguments(p):
                    help=f"grid of the stationary solve (default {STATIONARY_GRID}: from the physics, as pi "
                         f"--stationary; or --grid when given)")
     p.add_argument("--no-stationary", action="store_true", help="skip the stationary solve")
+    add_keep_checkpoint(p)
     p.add_argument("--resume", action="store_true",
                    help="continue an earlier demo in DIR (its time stepping from the checkpoint; its stationary solve "
                         "is reused when the settings agree)")
@@ -152,7 +156,8 @@ def run(args) -> int:
     out = Path(args.out)
     ck = out / "pi" / CHECKPOINT_NAME
     if args.resume and not ck.exists():
-        raise ParamError(f"--resume: {str(out)!r} holds no earlier demo ({ck} missing); run without --resume")
+        raise ParamError(f"--resume: {str(out)!r} holds no earlier demo to continue ({ck} missing; {NO_CHECKPOINT_HINT}); "
+                         f"run without --resume")
     check_out_dir(out, "--out")
     if not args.resume and ((out / "pi" / "result.npz").exists() or ck.exists()):
         print(f"demo: {out} holds an earlier demo; starting fresh (--resume continues it instead)", file=sys.stderr)
@@ -180,6 +185,7 @@ def run(args) -> int:
     for msg in caught.new(v.reason):
         say(f"demo: PI warning: {msg}")
     say(f"demo: PI time stepping: {v.status}: {v.reason}")
+    drop_checkpoint(ck, args.keep_checkpoint, say, prefix="demo: ")
     for f in animate_result(out / "pi", cmap=args.cmap):
         say(f"demo: wrote {f}")
     parts = [(f"PDF at t = {periods} periods, from the Fig. 6 start", grid, res.arrays["pdf"], v.status)]

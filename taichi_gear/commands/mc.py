@@ -18,7 +18,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from taichi_gear.commands.common import add_progress_argument, check_out_dir, int_arg, progress_mode, warnings_once
+from taichi_gear.commands.common import (NO_CHECKPOINT_HINT, add_keep_checkpoint, add_progress_argument, check_out_dir,
+                                         drop_checkpoint, int_arg, progress_mode, warnings_once)
 from taichi_gear.commands.common import add_grid_arguments, grid_from_args
 from taichi_gear.params import ParamError
 
@@ -70,6 +71,7 @@ def add_arguments(p):
     p.add_argument("--batches", type=int_arg, default=DEFAULT_BATCHES, help=f"independent path batches (default {DEFAULT_BATCHES})")
     p.add_argument("--checkpoint-every", type=int_arg, default=DEFAULT_CHECKPOINT_EVERY, metavar="N",
                    help=f"write a checkpoint every N periods (default {DEFAULT_CHECKPOINT_EVERY})")
+    add_keep_checkpoint(p)
     p.add_argument("--resume", action="store_true",
                    help="continue from DIR/checkpoint.npz (an error when there is none)")
     p.add_argument("--stationary", action="store_true",
@@ -129,7 +131,7 @@ def run(args) -> int:
     snaps = _times(args.snapshots) if args.snapshots else None
     from taichi_gear.ensemble.montecarlo import CHECKPOINT_NAME
     if args.resume and not (Path(args.out) / CHECKPOINT_NAME).exists():
-        raise ParamError(f"--resume: no checkpoint in {args.out!r} ({CHECKPOINT_NAME} missing); "
+        raise ParamError(f"--resume: no checkpoint in {args.out!r} ({CHECKPOINT_NAME} missing; {NO_CHECKPOINT_HINT}); "
                          f"run without --resume to start at t = 0")
     check_out_dir(args.out, "--out")
     with warnings_once() as caught:
@@ -157,6 +159,7 @@ def run(args) -> int:
           + "/".join(f"{x:.3f}" for x in res.arrays["region_mass"]) + extra
           + (f"; {int(res.arrays['nan_paths'])} NaN paths" if int(res.arrays["nan_paths"]) else "")
           + f"; status {res.status}")
+    drop_checkpoint(Path(args.out) / CHECKPOINT_NAME, args.keep_checkpoint, prefix="mc: ")
     from taichi_gear.trust import exit_code
     return exit_code(res.status, getattr(args, "accept_unreliable", False))
 

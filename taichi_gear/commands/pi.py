@@ -26,7 +26,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from taichi_gear.commands.common import add_progress_argument, check_out_dir, int_arg, progress_mode, warnings_once
+from taichi_gear.commands.common import (NO_CHECKPOINT_HINT, add_keep_checkpoint, add_progress_argument, check_out_dir,
+                                         drop_checkpoint, int_arg, progress_mode, warnings_once)
 from taichi_gear.density import autogrid
 from taichi_gear.density.autogrid import COARSE_FACTOR as COARSE
 from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS
@@ -75,6 +76,7 @@ def add_arguments(p):
     p.add_argument("--renormalise", action="store_true", help="rescale to the initial mass after every step (recorded)")
     p.add_argument("--clip-negative", action="store_true", help="zero negative values after every step (recorded)")
     p.add_argument("--no-cache", action="store_true", help="compute the flow in every step (no periodic cache)")
+    add_keep_checkpoint(p)
     p.add_argument("--resume", action="store_true",
                    help="continue from DIR/checkpoint.npz (--stationary: from DIR/stationary_state/); an error when "
                         "there is none")
@@ -119,7 +121,7 @@ def _checkpoint_periods(out: Path, grid=None):
     from taichi_gear.density.pathint import CHECKPOINT_NAME
     path = out / CHECKPOINT_NAME
     if not path.exists():
-        raise ParamError(f"--resume: no checkpoint in {str(out)!r} ({CHECKPOINT_NAME} missing); "
+        raise ParamError(f"--resume: no checkpoint in {str(out)!r} ({CHECKPOINT_NAME} missing; {NO_CHECKPOINT_HINT}); "
                          f"run without --resume to start at t = 0")
     from taichi_gear.io import read_npz
     f = read_npz(path, "checkpoint (run without --resume to start at t = 0)")
@@ -237,6 +239,8 @@ def run(args) -> int:
           f"{t['ns_per_node_update']:.0f} ns per node update)")
     for msg in caught.new(v.reason):
         print(f"pi: warning: {msg}")
+    from taichi_gear.density.pathint import CHECKPOINT_NAME
+    drop_checkpoint(Path(args.out) / CHECKPOINT_NAME, args.keep_checkpoint, prefix="pi: ")
     print(f"{v.status}: {v.reason}")
     return exit_code(v.status, args.accept_unreliable)
 

@@ -153,7 +153,7 @@ def test_preset_on_fixed_parameter_commands_says_why(capsys, command):
 # ---- 4. resume -------------------------------------------------------------------------------------------
 def test_resume_mismatch_names_the_setting(tmp_path, capsys, ti_cpu):
     out = tmp_path / "o"
-    assert cli.main(["pi", "--out", str(out), "--periods", "1", "--checkpoint-every", "1"] + TINY) == 0
+    assert cli.main(["pi", "--out", str(out), "--periods", "1", "--checkpoint-every", "1", "--keep-checkpoint"] + TINY) == 0
     capsys.readouterr()
     assert cli.main(["pi", "--out", str(out), "--periods", "2", "--resume", "--interp", "linear"] + TINY) == 2
     line = _one_line_error(capsys, "--resume", "--interp 'bspline' in the checkpoint, 'linear' now")
@@ -194,7 +194,7 @@ def test_resume_without_periods_continues_to_the_requested_periods(tmp_path, cap
 def test_demo_rerun_with_other_set_is_fresh_and_resume_explains(tmp_path, capsys, ti_cpu):
     out = tmp_path / "d"
     base = ["demo", "--out", str(out), "--grid", "24x16", "--periods", "1", "--no-stationary", "--quiet",
-            "--accept-unreliable"]
+            "--accept-unreliable", "--keep-checkpoint"]
     assert cli.main(base) == 0
     capsys.readouterr()
     assert cli.main(base + ["--set", "lam=2e-5"]) == 0

@@ -69,7 +69,7 @@ def test_a_truncated_checkpoint_or_a_garbage_result_is_one_line(tmp_path, capsys
     """A checkpoint cut short by a crash and a result.npz that is no zip give one line and exit 2, not a
     traceback: --resume, plot, compare, animate."""
     out = tmp_path / "run"
-    assert main(["pi", "--out", str(out), "--checkpoint-every", "1"] + TINY) == 0
+    assert main(["pi", "--out", str(out), "--checkpoint-every", "1", "--keep-checkpoint"] + TINY) == 0
     ck = out / "checkpoint.npz"
     ck.write_bytes(ck.read_bytes()[:200])
     capsys.readouterr()

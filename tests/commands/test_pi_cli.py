@@ -55,7 +55,7 @@ def test_missing_out_is_an_error(capsys):
 
 def test_tiny_run_writes_a_result_and_resumes(tmp_path, capsys, ti_cpu):
     out = tmp_path / "run"
-    assert main(["pi", "--out", str(out), "--periods", "2", "--checkpoint-every", "1"] + TINY) == 0
+    assert main(["pi", "--out", str(out), "--periods", "2", "--checkpoint-every", "1", "--keep-checkpoint"] + TINY) == 0
     text = capsys.readouterr().out
     assert "wrote" in text
     arrays, meta = load_result(out)
@@ -80,7 +80,7 @@ def test_tiny_run_writes_a_result_and_resumes(tmp_path, capsys, ti_cpu):
 
 def test_resume_with_other_settings_is_refused(tmp_path, capsys, ti_cpu):
     out = tmp_path / "run"
-    assert main(["pi", "--out", str(out), "--periods", "1", "--checkpoint-every", "1"] + TINY) == 0
+    assert main(["pi", "--out", str(out), "--periods", "1", "--checkpoint-every", "1", "--keep-checkpoint"] + TINY) == 0
     capsys.readouterr()
     rc = main(["pi", "--out", str(out), "--periods", "2", "--resume", "--interp", "linear"] + TINY)
     assert rc == 2 and "--resume" in capsys.readouterr().err
@@ -112,7 +112,7 @@ def test_a_resume_earns_the_status_of_an_uninterrupted_run(tmp_path, capsys, ti_
     resumed to 'ok'); a run without an estimate is at best 'warning'."""
     import json
     out = tmp_path / "run"
-    args = ["pi", "--out", str(out), "--periods", "2", "--checkpoint-every", "1", "--tol", "1e-6"] + TINY
+    args = ["pi", "--out", str(out), "--periods", "2", "--checkpoint-every", "1", "--tol", "1e-6", "--keep-checkpoint"] + TINY
     main(args)
     first = json.loads((out / "meta.json").read_text())
     assert first["status"] == "unreliable" and first["error_estimate"] is not None
@@ -134,3 +134,17 @@ def test_a_grid_beyond_the_machines_memory_is_one_line(tmp_path, capsys, ti_cpu)
     err = [s for s in capsys.readouterr().err.splitlines() if s.strip() and not s.startswith("[Taichi]")]
     assert len(err) == 1 and "--grid 11000x11000 needs about" in err[0] and "GiB" in err[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_a_finished_run_removes_its_checkpoint_unless_kept(tmp_path, capsys, ti_cpu):
+    """The checkpoint is as large as the result: a finished run removes it and says so; --keep-checkpoint keeps
+    it, and a --resume of a finished run without it names the option."""
+    out = tmp_path / "run"
+    assert main(["pi", "--out", str(out), "--periods", "1", "--checkpoint-every", "1"] + TINY) == 0
+    assert not (out / "checkpoint.npz").exists() and (out / "result.npz").exists()
+    assert "removed checkpoint.npz" in capsys.readouterr().out
+    assert main(["pi", "--out", str(out), "--periods", "2", "--resume"] + TINY) == 2
+    assert "--keep-checkpoint" in capsys.readouterr().err
+    kept = tmp_path / "kept"
+    assert main(["pi", "--out", str(kept), "--periods", "1", "--keep-checkpoint"] + TINY) == 0
+    assert (kept / "checkpoint.npz").exists()
