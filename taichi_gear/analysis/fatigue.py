@@ -7,7 +7,11 @@ Crossing spectrum
 of a periodic PDF). A drive-side level F >= 0 is up-crossed when Θ up-crosses β + F/(2κ(t)); a back-side level
 u = −F < 0 when Θ up-crosses −β − F/(2κ(t)), whose period-mean rate equals that of the down-crossings that
 ``rice.force_crossing_rates`` gives (a periodic state crosses each level as often up as down per period). The
-levels are uniform, spacing h, from the back-side box edge to the drive-side one.
+levels are uniform, spacing h, from the back-side box edge to the drive-side one. The period mean is the mean over
+the K given phases: a strongly periodic response (a resonance, a small noise) passes a level within a short window
+of the period, and K phases then alias the mean (κ = 30, δ = 3e-3, λ = 1e-4, ε = 1e-5, a = 0.2: 16 phases give
+rates 0.81..1.24 where 32 and 64 give 1.000 ± 0.001, and a narrow-band damage 2.8 % low); ``alias`` compares the
+mean of every other phase with that of all K.
 
 Where the spectrum ends (``resolved``): outward from its peak, at the first level where ν⁺ falls to FLOOR_MARGIN
 times its floor, the phase mean of the larger of
@@ -21,7 +25,7 @@ Within the resolved levels a ringing of the size of the negative values changes 
 Exceedance per mesh cycle
 -------------------------
 P(F_max > F) over a mesh cycle of T periods (T = 1: the forcing period is the mesh period, ``params``):
-Poisson approximation of the up-crossings (Rice 1944; Cramér & Leadbetter 1967, ch. 12),
+Poisson approximation of the up-crossings (Rice 1944; Cramér & Leadbetter 1967),
 
     P(F_max > F) = 1 − (1 − q₀(F)) exp(−ν⁺(F) T),      q₀(F) = P(F(0) > F) at the cycle's start (phase 0).
 
@@ -36,7 +40,7 @@ Fatigue damage rate per period
 Basquin's S–N curve N(S) = K S^(−m), K = n_ref s_ref^m (S the force range, n_ref cycles at the range s_ref), and
 Palmgren–Miner's rule D = Σ_i 1/N(S_i) = Σ_i S_i^m / K.
 
-* Narrow band, from the crossing spectrum (Rychlik 1993, eq. (3)): with f(S) = S^m,
+* Narrow band, from the crossing spectrum (Rychlik 1993): with f(S) = S^m,
 
       D_NB = (1/K) [f'(0) M(0) + ∫₀^∞ f''(s) M(s) ds],     M(s) = ∫ min(ν⁺(u), ν⁺(u + s)) du,
 
@@ -74,17 +78,20 @@ from taichi_gear.analysis.rice import period_crossing_rates
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["SNCurve", "CrossingSpectrum", "Exceedance", "DamageRate", "crossing_spectrum", "exceedance",
-           "contact_loss", "crossing_damage", "gaussian_damage", "narrow_band_damage", "rainflow_damage",
-           "path_crossing_rates", "cycle_exceedance", "compare_damage", "EXCEEDANCE_MIN", "LEVELS", "FLOOR_MARGIN",
-           "DOUBLE_FLOOR", "TAIL_LOSS_WARN", "APPROXIMATION"]
+           "contact_loss", "contact_loss_first_passage", "crossing_damage", "gaussian_damage", "narrow_band_damage",
+           "rainflow_damage", "path_crossing_rates", "cycle_exceedance", "compare_damage", "EXCEEDANCE_MIN", "LEVELS",
+           "FLOOR_MARGIN", "DOUBLE_FLOOR", "TAIL_LOSS_WARN", "ALIAS_WARN", "FIRST_PASSAGE_STEPS", "APPROXIMATION"]
 
 EXCEEDANCE_MIN = 1e-6     # exceedance curves go down to this probability per mesh cycle where the PDF resolves it
 LEVELS = 600              # force levels from 0 to the drive-side box edge (the back side with the same spacing)
 FLOOR_MARGIN = 10.0       # a rate counts as resolved while it is above this many times its numerical floor
 DOUBLE_FLOOR = 1e-13      # the floor of a PDF without negative values: round-off, relative to its peak
+FIRST_PASSAGE_STEPS = 64  # PI steps per period of the absorbed first-passage solve (contact looked at after each)
+ALIAS_WARN = 0.01         # the period mean of K phases and of every other phase differ by more (of the peak): warning
 TAIL_LOSS_WARN = 0.01     # damage: a Gaussian-tail estimate of the part beyond the resolved levels above this: warning
 APPROXIMATION = ("Poisson: P(F_max > F) = 1 - (1 - q0(F)) exp(-nu+(F) T), up-crossings independent (conservative "
-                 "for a narrow-band force, whose high-level crossings come in clumps)")
+                 "where P << 1 for a narrow-band force, whose high-level crossings come in clumps; low where "
+                 "nu+(F) T >~ 1 and the crossings are regular)")
 
 
 @dataclass(frozen=True)
@@ -116,7 +123,9 @@ class CrossingSpectrum:
 
     levels (L,) uniform signed force levels u (back side u < 0); rates (L,) ν⁺(u) per period; floor (L,) the
     numerical floor of each rate; resolved (L,) bool, a contiguous run around the peak; limits: why the resolved run
-    ends below and above ('box edge' or 'numerical floor'); phases: how many phases the period mean took.
+    ends below and above ('box edge' or 'numerical floor'); phases: how many phases the period mean took; alias:
+    max |ν⁺_K − ν⁺_(K/2)| / max ν⁺_K, the period mean of every other phase against all K (None for K odd), large
+    where the phases are too few for a fast periodic response (module docstring).
     """
 
     levels: np.ndarray
@@ -125,6 +134,14 @@ class CrossingSpectrum:
     resolved: np.ndarray
     limits: dict
     phases: int
+    alias: float | None = None
+
+    def alias_note(self) -> str:
+        """'' or the warning that the phases alias the period mean."""
+        if self.alias is None or self.alias <= ALIAS_WARN:
+            return ""
+        return (f"; the {self.phases} phases alias the period mean of the rates (every other phase gives rates "
+                f"{self.alias:.2g} of the peak apart): more phases")
 
     @property
     def h(self) -> float:
@@ -280,8 +297,15 @@ def crossing_spectrum(phases, times, theta, phi, params: GearParams, *, n_levels
     nb = int(min(n_levels - 1, math.floor(f_back / h * (1 + 1e-12)))) if f_back > 0 else 0
     fd = np.arange(n_levels) * h
     fb = np.arange(1, nb + 1) * h
-    rd = period_crossing_rates(pdfs, times, theta, phi, forces=fd, params=params)["drive_mean"]
-    rb = period_crossing_rates(pdfs, times, theta, phi, forces=fb, params=params)["back_mean"] if nb else np.zeros(0)
+    rd_k = period_crossing_rates(pdfs, times, theta, phi, forces=fd, params=params)["drive"]
+    rb_k = (period_crossing_rates(pdfs, times, theta, phi, forces=fb, params=params)["back"] if nb
+            else np.zeros((len(times), 0)))
+    rd, rb = rd_k.mean(axis=0), rb_k.mean(axis=0)
+    alias = None
+    if len(times) % 2 == 0:          # every other phase: the same period mean where the phases resolve the response
+        both = np.concatenate([rb_k[:, ::-1], rd_k], axis=1)
+        mean = both.mean(axis=0)
+        alias = float(np.max(np.abs(both[1::2].mean(axis=0) - mean)) / max(mean.max(), 1e-300))
     levels = np.concatenate([-fb[::-1], fd])
     rates = np.concatenate([rb[::-1], rd])
     # the Θ level of each signed force level at each phase: x = sign(u)β + u/(2κ(t)), increasing in u
@@ -301,7 +325,7 @@ def crossing_spectrum(phases, times, theta, phi, params: GearParams, *, n_levels
         resolved[lo:hi + 1] = True
         limits = dict(low=why(lo - 1), high=why(hi + 1))
     return CrossingSpectrum(levels=levels, rates=rates, floor=floor, resolved=resolved, limits=limits,
-                            phases=len(times))
+                            phases=len(times), alias=alias)
 
 
 # ---- exceedance ---------------------------------------------------------------------------------------------
@@ -358,10 +382,11 @@ def exceedance(phases, times, theta, phi, params: GearParams, *, cycle: float = 
     end = int(below[0]) if below.size else last
     reached = below.size > 0
     F_end = float(F[end])
-    status = "ok" if reached else "warning"
+    note = sp.alias_note()
+    status = "ok" if reached and not note else "warning"
     msg = (f"resolved to F = {float(F[last]):.4g} ({limit}); the curve reaches P = {p[end]:.2g} < {p_min:g} at "
            f"F = {F_end:.4g}" if reached else
-           f"the curve ends at F = {F_end:.4g}, P = {p[end]:.2g} > {p_min:g}: the {limit} ends the resolution")
+           f"the curve ends at F = {F_end:.4g}, P = {p[end]:.2g} > {p_min:g}: the {limit} ends the resolution") + note
     return Exceedance(levels=F[:end + 1], rates=nu[:end + 1], p_start=q0[:end + 1], p_cycle=p[:end + 1],
                       resolved_to=float(F[last]), limit=limit, end="p_min reached" if reached else limit,
                       p_min=float(p_min), cycle=float(cycle), status=status, message=msg)
@@ -381,6 +406,37 @@ def contact_loss(phases, times, theta, phi, params: GearParams, *, cycle: float 
     return dict(separations_per_period=sep, p_free_start=q, p_cycle=1.0 - (1.0 - q) * math.exp(-sep * cycle),
                 approximation=APPROXIMATION.replace("F_max > F", "Θ_min <= β").replace("nu+(F)", "separations")
                 .replace("q0(F)", "P(Θ(0) <= β)"))
+
+
+def contact_loss_first_passage(params: GearParams, grid, pdf0, *, steps: int = FIRST_PASSAGE_STEPS,
+                               cycle: int = 1, interp: str = "bspline", flow: str = "exact") -> dict:
+    """P(contact loss) per mesh cycle as a first passage: 1 − the mass of the phase-0 PDF that stays in drive
+    contact Θ > β through the cycle, by PI (eqs. (12)-(18)) with the free play and back side absorbing.
+
+    The phase-0 PDF ``pdf0`` (Nθ, NΦ) on ``grid`` is cut to Θ > β (the cut mass is P(Θ(0) <= β)), stepped ``steps``
+    times per period for ``cycle`` periods by ``density.pathint.PIOperator`` (Δt = 1/steps), and after each step
+    the nodes with Θ <= β are zeroed. Contact is looked at after each step only: an excursion into free play that
+    begins and ends within one step is missed, so the result is a lower bound that rises towards the continuous
+    first passage as ``steps`` grows; mass carried off the box counts as lost. Unlike ``contact_loss`` it needs no
+    assumption on how separations cluster (at the resonance they come once per cycle, regularly, and the Poisson
+    form underestimates).
+
+    Returns dict(p_cycle (1 − survival clipped to [0, 1]), p_free_start, survival (the surviving mass, which
+    interpolation can leave a round-off above the start), steps, cycle, rule).
+    """
+    from taichi_gear.density.pathint import PIOperator
+    steps = int(steps)
+    op = PIOperator(params, grid, 1.0 / steps, interp, flow)
+    contact = (grid.theta > params.beta)[:, None]
+    q = np.where(contact, normalise(np.asarray(pdf0, dtype=float), grid.theta, grid.phi), 0.0)
+    start = float(q.sum() * grid.cell_area)
+    for k in range(steps * int(cycle)):
+        q = np.where(contact, op.step(q, k % steps), 0.0)
+    survival = float(q.sum() * grid.cell_area)
+    return dict(p_cycle=min(max(1.0 - survival, 0.0), 1.0), p_free_start=1.0 - start, survival=survival, steps=steps,
+                cycle=int(cycle),
+                rule=f"first passage by PI, Θ <= β absorbing, looked at after each of {steps} steps per period "
+                     f"(a lower bound: excursions within a step are missed)")
 
 
 # ---- damage -------------------------------------------------------------------------------------------------
@@ -443,9 +499,10 @@ def narrow_band_damage(spectrum: CrossingSpectrum, sn: SNCurve) -> DamageRate:
     msg = (f"levels {lo:.4g}..{hi:.4g} resolved ({spectrum.limits['low']} / {spectrum.limits['high']}), end rates "
            f"{ends[0] / nu0:.2g}, {ends[1] / nu0:.2g} of the peak; Gaussian-tail estimate of the damage beyond: "
            f"{loss:.2g}")
+    note = spectrum.alias_note()
     return DamageRate(damage=d, std_error=None, method="narrow band (Rychlik)", cycles_per_period=nu0,
                       equivalent_range=(sn.K * d / nu0) ** (1.0 / sn.m) if d > 0 else 0.0, sn=sn, tail_loss=loss,
-                      status="ok" if loss <= TAIL_LOSS_WARN else "warning", message=msg)
+                      status="ok" if loss <= TAIL_LOSS_WARN and not note else "warning", message=msg + note)
 
 
 def rainflow_damage(reversals, sn: SNCurve, periods: int) -> DamageRate:

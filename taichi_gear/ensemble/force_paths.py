@@ -30,7 +30,7 @@ import numpy as np
 
 from taichi_gear.model import backlash, stiffness
 from taichi_gear.params import GearParams, ParamError
-from taichi_gear.runs import gear_phase_steps, steps_per_period, whole_number
+from taichi_gear.runs import GEAR_PHASES, gear_phase_steps, steps_per_period, whole_number
 
 __all__ = ["ForcePaths", "force_paths", "hermite_weights", "MAX_SAMPLE_ANGLE", "MIN_SAMPLES"]
 
@@ -94,7 +94,7 @@ def _keep(block):
 
 
 def force_paths(params: GearParams, theta0, phi0, *, dt: float, periods: int, rng, burn_in: int = 0,
-                samples_per_step: int | None = None, engine: str = "taichi") -> ForcePaths:
+                samples_per_step: int | None = None, phases: int = GEAR_PHASES, engine: str = "taichi") -> ForcePaths:
     """Simulate N paths of eq. (11) from the phase-0 states (theta0, phi0) and keep their mesh-force histories.
 
     Parameters
@@ -104,6 +104,7 @@ def force_paths(params: GearParams, theta0, phi0, *, dt: float, periods: int, rn
     dt : step 1/K; periods : counted periods P >= 1; burn_in : uncounted periods first (>= 0)
     rng : numpy Generator of the noise
     samples_per_step : S (None: enough for MAX_SAMPLE_ANGLE, at least MIN_SAMPLES)
+    phases : gear phases per period at which F is kept (``runs.gear_phase_steps(1/dt, phases)``)
     engine : 'taichi' or 'numpy' (``flowmap.flow_events``)
 
     Returns
@@ -126,7 +127,7 @@ def force_paths(params: GearParams, theta0, phi0, *, dt: float, periods: int, rn
          else whole_number("samples_per_step", samples_per_step, 1, strict=True))
     hw = hermite_weights(S)
     frac = np.linspace(0.0, 1.0, S + 1)[1:]
-    gsteps = gear_phase_steps(K)
+    gsteps = gear_phase_steps(K, whole_number("phases", phases, 1, strict=True))
     N, sd = th.size, params.lam * math.sqrt(dt)
     t_wall = time.perf_counter()
     for s in range(burn_in * K):

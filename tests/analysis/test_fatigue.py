@@ -222,12 +222,22 @@ def test_monte_carlo_rainflow_within_the_narrow_band_bound(ti_cpu):
     assert np.all(ex.p_cycle[idx][high] >= pc[high] - Z_MAX * pse[high])   # Poisson: conservative at high levels
 
 
+def _aligned(p, n_theta, n_phi):
+    """``_box`` moved so that Θ = β is a cell edge (the first-passage solve absorbs whole cells)."""
+    g = _box(p, n_theta, n_phi)
+    lo = p.beta - math.ceil((p.beta - g.theta_min) / g.dtheta) * g.dtheta
+    return Grid(theta_min=lo, theta_max=lo + n_theta * g.dtheta, n_theta=n_theta, phi_min=g.phi_min,
+                phi_max=g.phi_max, n_phi=n_phi)
+
+
 def test_monte_carlo_contact_loss_and_separations(ti_cpu):
     """λ = 2e-3: the static deflection 3.1 σΘ above β, about 0.02 separations per period. 4000 paths x 40 periods:
-    entries into drive contact per period against PI's separations (equal rates in a stationary state), the
-    fraction of cycles with a contact loss within Boole's bound P(Θ(0) <= β) + ν_sep, and rainflow <= narrow band."""
+    entries into drive contact per period against PI's separations (equal rates in a stationary state); the
+    fraction of cycles with a contact loss within Boole's bound P(Θ(0) <= β) + ν_sep, below the Poisson form
+    (separations cluster), and equal to the PI first passage within the standard error plus its monitoring bias
+    (the change from 32 to 64 looks per period); rainflow <= narrow band."""
     p = P_LOSS
-    g = _box(p, 400, 200)
+    g = _aligned(p, 400, 200)
     pdf = exact_stationary_pdf(g.theta, g.phi, p)
     periods = 40
     fp = _mc(p, g, pdf, 4000, periods, seed=13)
@@ -238,7 +248,31 @@ def test_monte_carlo_contact_loss_and_separations(ti_cpu):
     se = lost.std(ddof=1) / math.sqrt(lost.size)
     assert 0 < lost.mean() <= cl["p_free_start"] + cl["separations_per_period"] + Z_MAX * se
     assert cl["p_cycle"] >= lost.mean() - Z_MAX * se                          # Poisson: conservative
+    fp64 = fa.contact_loss_first_passage(p, g, pdf, steps=64)
+    fp32 = fa.contact_loss_first_passage(p, g, pdf, steps=32)
+    assert fp32["p_cycle"] <= fp64["p_cycle"] < cl["p_cycle"]                 # more looks find more excursions
+    bias = fp64["p_cycle"] - fp32["p_cycle"]
+    assert abs(lost.mean() - fp64["p_cycle"]) <= Z_MAX * se + bias, (lost.mean(), se, fp64["p_cycle"], bias)
+    assert fp64["p_free_start"] == pytest.approx(cl["p_free_start"], rel=1e-9)
     sn = fa.SNCurve(m=3.0, s_ref=4 * math.pi * p.delta)
     spec = fa.crossing_spectrum(pdf, [0.0], g.theta, g.phi, p)
     c = fa.compare_damage(fa.narrow_band_damage(spec, sn), fa.rainflow_damage(fp.reversals, sn, periods))
     assert c["ratio"] <= 1 + Z_MAX * c["ratio_se"], c
+
+
+def test_dropping_monotone_samples_keeps_cycles_and_crossings(rng):
+    """force_paths keeps only the samples that can be reversals (plateaus of F = 0 in free play included): the
+    rainflow cycles and the level crossings of the kept samples are those of the whole series."""
+    import rainflow
+    from taichi_gear.ensemble.force_paths import _keep
+    x = np.cumsum(rng.standard_normal((3, 400)), axis=1)
+    x[:, 100:130] = 0.0                               # a plateau, as F in free play
+    keep = _keep(x)
+    assert keep.sum() < 0.8 * x.size
+    levels = np.linspace(x.min(), x.max(), 57)
+    for row, k in zip(x, keep):
+        full = sorted((round(r, 12), c) for r, _, c, _, _ in rainflow.extract_cycles(row))
+        kept = sorted((round(r, 12), c) for r, _, c, _, _ in rainflow.extract_cycles(row[k]))
+        assert full == kept
+        counts = ((row[:-1, None] < levels) & (row[1:, None] >= levels)).sum(axis=0)
+        np.testing.assert_array_equal(fa.path_crossing_rates([row[k]], levels, 1)[0], counts)
