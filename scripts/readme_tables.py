@@ -11,6 +11,7 @@ Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`
   * ``demo_time``: ``taichi_gear/timings.py`` (``scripts/time_demo.py``);
   * ``mc_checks``: ``outputs/curated/mc_check/*.json`` (``scripts/mc_stationary_check.py``), ``mc_summary`` in one
     line;
+  * ``paper``: ``outputs/curated/paper/map_summary.json`` and ``design_advice.json`` (``taichi-gear paper --curate``);
   * ``calibration``: ``outputs/curated/calibration/calibration.json`` (``scripts/calibrate_transient.py --table
     --curate``), the time-stepping statuses against true errors.
 
@@ -113,6 +114,34 @@ def _mc_summary() -> str:
             f"`outputs/curated/mc_check/<check>.json` and the command in it (`scripts/mc_stationary_check.py`).")
 
 
+PAPER = CURATED / "paper"
+
+
+def _paper() -> str:
+    """The paper run's map in one paragraph: statuses as solved and as shown, stand-ins, Table 1, the δ/ε test."""
+    f = PAPER / "map_summary.json"
+    if not f.exists():
+        return ("No paper run on the current rules is curated yet: `taichi-gear paper --curate` writes "
+                "`outputs/curated/paper/`.")
+    m = json.loads(f.read_text())
+    adv = json.loads((PAPER / "design_advice.json").read_text()) if (PAPER / "design_advice.json").exists() else {}
+    def c(d):
+        return ", ".join(f"{v} {k}" for k, v in d.items())
+    t1 = m.get("table1") or {}
+    text = (f"`taichi-gear paper` ({m['config']} run, every map point on the rules of `pi --stationary`): "
+            f"{m['points']} (δ, ε) points, solved {c(m['pi_status'])}; with Monte Carlo stand-ins where PI is "
+            f"unreliable, shown {c(m['shown_status'])} (sources: {c(m['sources'])}); "
+            f"{m['wall_s'] / 60:.0f} min of job time.")
+    if t1:
+        text += f" Table 1: period-mean P(Θ > β) {t1['mass_upper']:.4f} ({t1['source']}, {t1['status']})."
+    if adv.get("n"):
+        thr = adv.get("ratio_threshold")
+        text += (f" Sect. 8's δ/ε advice on the shown points: every point with δ/ε >= {thr:.3g} is well behaved "
+                 f"({adv['n_above']} points), {adv['bad_below']} of {adv['n_below']} below it are not."
+                 if thr is not None else " Sect. 8's δ/ε advice fails on this map.")
+    return text + " Each figure beside what the paper says of it: `outputs/curated/paper/REPORT.md`."
+
+
 def _demo_time() -> str:
     from taichi_gear.timings import MEASURED, claim
     d, q = MEASURED["demo"], MEASURED["demo --quick"]
@@ -136,7 +165,7 @@ def _calibration() -> str:
     return "\n".join(lines)
 
 
-BLOCKS = {"calibration": _calibration, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
+BLOCKS = {"paper": _paper, "calibration": _calibration, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
 PATTERN = re.compile(r"(<!-- BEGIN (\w+) -->\n)(.*?)(<!-- END \2 -->)", re.S)
 
 

@@ -357,6 +357,23 @@ def _section_flux(out, lines):
     lines.append(_table(["δ", "ε", "PI flux up", "MC entries up", "PI flux low", "MC entries low", "check"], rows) + "\n")
 
 
+def _map_summary(out, cfg, raw, shown, src, wall):
+    """``map_summary.json``: the map's statuses as solved (PI) and as shown (with the stand-ins), its sources and
+    the Table 1 point, for the README's generated block."""
+    def counts(da):
+        vals = [str(v) for v in np.asarray(da.values).ravel()]
+        return {k: vals.count(k) for k in ("ok", "warning", "unreliable") if k in vals}
+    base = _base()
+    t1 = shown.sel(delta=base.delta, eps=base.eps) if (base.delta in shown["delta"].values
+                                                       and base.eps in shown["eps"].values) else None
+    _json_dump(dict(config=cfg.name, points=int(raw["result_status"].size), pi_status=counts(raw["result_status"]),
+                    shown_status=counts(shown["result_status"]),
+                    sources={k: sum(v == k for v in src.values()) for k in sorted(set(src.values()))},
+                    wall_s=float(wall), table1=None if t1 is None else dict(
+                        mass_upper=float(t1["mass_upper"].item()), status=str(t1["result_status"].item()),
+                        source=src.get((base.delta, base.eps)))), out / "map_summary.json")
+
+
 def _section_map(out, cfg, lines):
     ds = _sweep_or_none(out / "landscape")
     if ds is None:
@@ -399,6 +416,7 @@ def _section_map(out, cfg, lines):
                          "source", "status", f"stable orbits m<={cfg.orbit_max_period} ('m n+ n−')"], rows))
     n_mc = sum(v == "MC" for v in src.values())
     n_bad = sum(v == "PI (unreliable)" for v in src.values())
+    _map_summary(out, cfg, raw, ds, src, wall)
     lines.append(f"\nsource: PI = the stationary PI solve; MC = Monte Carlo stand-in where the PI solve is unreliable "
                  f"(its earned status, negative mass > {NEG_MASS_FLAG:g} or a suspect eigenpair: {n_mc} points); † = PI with |r| >= "
                  f"{R_NUMERICS:g}. " + (f"{n_bad} unreliable points without a stand-in are left out of the advice "

@@ -41,13 +41,14 @@ def make_paper(out=DEFAULT_OUT, mode: str = "full", *, arch=None, progress=_say_
 
 
 def curate(out=DEFAULT_OUT, dest=CURATED_DIR, max_bytes=CURATED_MAX_BYTES) -> list:
-    """Copy REPORT.md and the small key figures of ``out`` into ``dest`` (for the README); returns the copies."""
+    """Copy REPORT.md, the map's summary and the small key figures of ``out`` into ``dest`` (for the README and the
+    docs); returns the copies."""
     out, dest = Path(out), Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     done = []
-    for name in CURATED_FIGURES + ("REPORT.md",):
+    for name in CURATED_FIGURES + ("REPORT.md", "map_summary.json", "design_advice.json"):
         src = out / name
-        if src.exists() and (name.endswith(".md") or src.stat().st_size <= max_bytes):
+        if src.exists() and (name.endswith((".md", ".json")) or src.stat().st_size <= max_bytes):
             shutil.copy2(src, dest / name)
             done.append(dest / name)
     for name in ("fig2_backlash.png", "fig3_orbits_table1.png", "fig4_orbits_low_damping.png"):
