@@ -150,6 +150,7 @@ def run(args) -> int:
                  f"{100 * t['fallback_fraction']:.2g}% of the steps")
     if res.meta.get("gear") and res.status != "unreliable":
         print(f"mc: {gear_line(res.meta['gear'])}")
+    drop_checkpoint(Path(args.out) / CHECKPOINT_NAME, args.keep_checkpoint, prefix="mc: ")
     overall = t["path_steps"] / t["wall_s"] if t["wall_s"] > 0 else float("nan")
     print(f"mc: wrote {args.out}/result.npz ({t['wall_s']:.1f} s on {res.meta['arch']}: {overall:.3g} path-steps/s "
           f"overall, as in the progress lines; {t['path_steps_per_s']:.3g} in the kernels after the "
@@ -157,7 +158,6 @@ def run(args) -> int:
           + "/".join(f"{x:.3f}" for x in res.arrays["region_mass"]) + extra
           + (f"; {int(res.arrays['nan_paths'])} NaN paths" if int(res.arrays["nan_paths"]) else "")
           + f"; status {res.status}")
-    drop_checkpoint(Path(args.out) / CHECKPOINT_NAME, args.keep_checkpoint, prefix="mc: ")
     return exit_code(res.status, getattr(args, "accept_unreliable", False))
 
 
