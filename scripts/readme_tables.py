@@ -136,7 +136,7 @@ def _paper() -> str:
         text += f" Table 1: period-mean P(Θ > β) {t1['mass_upper']:.4f} ({t1['source']}, {t1['status']})."
     if adv.get("n"):
         thr = adv.get("ratio_threshold")
-        text += (f" Sect. 8's δ/ε advice on the shown points: every point with δ/ε >= {thr:.3g} is well behaved "
+        text += (f" Sect. 8's δ/ε advice on the {adv['n']} trusted points (ok or warning): every point with δ/ε >= {thr:.3g} is well behaved "
                  f"({adv['n_above']} points), {adv['bad_below']} of {adv['n_below']} below it are not."
                  if thr is not None else " Sect. 8's δ/ε advice fails on this map.")
     return text + " Each figure beside what the paper says of it: `outputs/curated/paper/REPORT.md`."

@@ -395,7 +395,8 @@ def _section_map(out, cfg, lines):
             rec = {k: (sel[k].item()) for k in ("mass_upper", "mass_lower", "impacts_upper", "impacts_lower",
                                                 "regime", "relaxation_periods", "residual", "diffusion_r")}
             source = src.get((float(d), float(e)), "PI")
-            if source != "PI (unreliable)":
+            shown_status = str(sel["result_status"].item()) if "result_status" in sel else "ok"
+            if source != "PI (unreliable)" and shown_status != "unreliable":   # the advice test: trusted points
                 pts.append(dict(delta=float(d), eps=float(e), **rec))
             rsel = raw.isel(delta=i, eps=j)
             flag = " †" if source == "PI" and _under_resolved(dict(
@@ -419,7 +420,8 @@ def _section_map(out, cfg, lines):
     lines.append(f"\nsource: PI = the stationary PI solve; MC = Monte Carlo stand-in where the PI solve is unreliable "
                  f"(its earned status, negative mass > {NEG_MASS_FLAG:g} or a suspect eigenpair: {n_mc} points); † = PI with |r| >= "
                  f"{R_NUMERICS:g}. " + (f"{n_bad} unreliable points without a stand-in are left out of the advice "
-                                        f"test." if n_bad else ""))
+                                        f"test. " if n_bad else "")
+                 + "The advice test below uses the trusted points only (status ok or warning, PI or stand-in).")
     return pts
 
 
