@@ -264,3 +264,35 @@ def stationary_masses_eps0(p) -> dict:
     lower = math.exp(-2.0 * a * c * b) * g * s * erfc(z)
     tot = upper + free + lower
     return dict(lower=float(lower / tot), free=float(free / tot), upper=float(upper / tot))
+
+
+# ---- the exact ε = 0 Θ marginal and the grid bound of a Rice rate on it (tests/analysis/test_rice.py, test_fatigue.py)
+def exact_theta_marginal(p):
+    """(p_Θ, w, p''/p, z) of the exact ε = 0 PDF p ∝ exp(−(2δ/λ²)(Φ²/2 + V(Θ))): p_Θ(x) = w(x)/z with the
+    unnormalised weight w (relative to the contact equilibrium) normalised by quadrature on the three regions, and
+    the curvature p''/p = (aV')² − aV'' (a = 2δ/λ²)."""
+    from scipy.integrate import quad
+    from taichi_gear.model import potential
+    a = 2 * p.delta / p.lam**2
+    v0 = float(potential(np.array([p.beta + p.contact_offset]), p)[0])
+
+    def w(x):
+        return math.exp(-a * (float(potential(np.array([x]), p)[0]) - v0))
+    b, far = p.beta, 40 * p.sigma_theta
+    z = sum(quad(w, lo, hi, limit=200, epsabs=0)[0] for lo, hi in [(-b - far, -b), (-b, b), (b, b + far)])
+
+    def curvature(x):
+        v1 = 2 * p.kappa * max(abs(x) - b, 0.0) * math.copysign(1.0, x) - 4 * math.pi * p.delta
+        return (a * v1) ** 2 - a * (2 * p.kappa if abs(x) > b else 0.0)
+    return (lambda x: w(x) / z), w, curvature, z
+
+
+def rice_rate_tolerance(g, x, w, curvature, sigma_phi, safety=1.5, samples=201):
+    """Relative error bound of a grid's Rice rate at the Θ level x: linear interpolation in Θ, hθ²/8 · max over the
+    cell of |p''|, and the midpoint rule of ∫ max(Φ, 0) N(0, σΦ²) dΦ with the kink on a cell edge, (hΦ/σΦ)²/24;
+    times ``safety`` for the next terms."""
+    h, th = g.dtheta, g.theta
+    i = int(np.clip(np.floor((x - th[0]) / h), 0, th.size - 2))
+    ys = np.linspace(th[i], th[i + 1], samples)
+    interp = h * h / 8 * max(abs(curvature(y)) * w(y) for y in ys) / w(x)
+    return safety * (interp + (g.dphi / sigma_phi) ** 2 / 24)

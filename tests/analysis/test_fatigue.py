@@ -10,10 +10,10 @@ import pytest
 from scipy.integrate import quad
 from scipy.special import gammaincc
 
-from problems import stationary_masses_eps0
+from problems import exact_theta_marginal, rice_rate_tolerance, stationary_masses_eps0
 from taichi_gear.analysis import fatigue as fa
 from taichi_gear.grid import Grid
-from taichi_gear.model import exact_stationary_pdf, potential
+from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import GearParams, ParamError
 
 P0 = GearParams(eps=0.0, delta=3e-2, lam=1e-3)   # σΘ = 2.75e-4, offset 6.2 σΘ: F is Gaussian up to 1e-10, ~30 periods
@@ -32,35 +32,8 @@ def _box(p, n_theta, n_phi, top=SIGMAS_THETA):
 
 
 # ---- the exact ε = 0 rates: ν⁺(F) = p_Θ(β + F/2κ) σΦ/√(2π), p_Θ ∝ exp(−(2δ/λ²) V(Θ)) ---------------------------
-def _marginal(p):
-    """(p_Θ, its unnormalised weight w, p''/p) of the exact ε = 0 PDF, normalised by quadrature on the regions."""
-    a = 2 * p.delta / p.lam**2
-    v0 = float(potential(np.array([p.beta + p.contact_offset]), p)[0])
-
-    def w(x):
-        return math.exp(-a * (float(potential(np.array([x]), p)[0]) - v0))
-    b, far = p.beta, 40 * p.sigma_theta
-    z = sum(quad(w, lo, hi, limit=200, epsabs=0)[0] for lo, hi in [(-b - far, -b), (-b, b), (b, b + far)])
-
-    def curvature(x):                               # p''/p = (aV')² − aV'' of p ∝ exp(−aV)
-        v1 = 2 * p.kappa * max(abs(x) - b, 0.0) * math.copysign(1.0, x) - 4 * math.pi * p.delta
-        return (a * v1) ** 2 - a * (2 * p.kappa if abs(x) > b else 0.0)
-    return (lambda x: w(x) / z), w, curvature, z
-
-
-def _rate_tolerance(g, x, w, curvature, sigma_phi):
-    """Relative error bound of the grid's rate at the Θ level x (as tests/analysis/test_rice.py): linear
-    interpolation in Θ, hθ²/8 max|p''| over the cell, and the midpoint rule of ∫ max(Φ, 0) N(0, σΦ²) dΦ with the
-    kink on a cell edge, (hΦ/σΦ)²/24."""
-    h, th = g.dtheta, g.theta
-    i = int(np.clip(np.floor((x - th[0]) / h), 0, th.size - 2))
-    ys = np.linspace(th[i], th[i + 1], 101)
-    interp = h * h / 8 * max(abs(curvature(y)) * w(y) for y in ys) / w(x)
-    return SAFETY * (interp + (g.dphi / sigma_phi) ** 2 / 24)
-
-
 def _exact_rates(p, forces):
-    p_theta = _marginal(p)[0]
+    p_theta = exact_theta_marginal(p)[0]
     return np.array([p_theta(p.beta + f / (2 * p.kappa)) for f in forces]) * p.sigma_phi / math.sqrt(2 * math.pi)
 
 
@@ -69,10 +42,10 @@ def test_eps0_exceedance_matches_rice_in_closed_form():
     g = _box(p, 400, 200)
     pdf = exact_stationary_pdf(g.theta, g.phi, p)
     ex = fa.exceedance(pdf, [0.0], g.theta, g.phi, p)
-    p_theta, w, curvature, z = _marginal(p)
+    p_theta, w, curvature, z = exact_theta_marginal(p)
     x = p.beta + ex.levels / (2 * p.kappa)
     exact = _exact_rates(p, ex.levels)
-    tol = np.array([_rate_tolerance(g, xi, w, curvature, p.sigma_phi) for xi in x])
+    tol = np.array([rice_rate_tolerance(g, xi, w, curvature, p.sigma_phi, safety=SAFETY, samples=101) for xi in x])
     err = np.abs(ex.rates / exact - 1)
     assert np.all(err <= tol), (err.max(), tol[np.argmax(err / tol)])
     # the start term q₀(F) = P(Θ > x) at phase 0: the cell-fraction rule errs by at most the partial cell's mass
@@ -152,9 +125,10 @@ def test_eps0_narrow_band_damage_is_the_gaussian_closed_form(m):
     sf, nu0 = 2 * p.kappa * p.sigma_theta, p.omega / (2 * math.pi)
     exact = fa.gaussian_damage(sf, nu0, sn)
     u = spec.levels[spec.resolved]
-    _, w, curvature, _ = _marginal(p)
+    _, w, curvature, _ = exact_theta_marginal(p)
     nu_ex = _exact_rates(p, u)
-    tol = np.array([_rate_tolerance(g, p.beta + f / (2 * p.kappa), w, curvature, p.sigma_phi) for f in u])
+    tol = np.array([rice_rate_tolerance(g, p.beta + f / (2 * p.kappa), w, curvature, p.sigma_phi, safety=SAFETY,
+                                        samples=101) for f in u])
     grid_err = fa.crossing_damage(u, nu_ex * (1 + tol), sn) - fa.crossing_damage(u, nu_ex, sn)
     c = stationary_masses_eps0(p)["upper"]          # the contact rates are c·ν₀ exp(−(F − μ)²/2σ_F²)
     trap = abs(fa.crossing_damage(u, c * nu0 * np.exp(-(u - STATIC) ** 2 / (2 * sf**2)), sn) - exact)

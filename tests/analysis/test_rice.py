@@ -5,13 +5,13 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import quad
 from scipy.stats import norm
 
+from problems import exact_theta_marginal, rice_rate_tolerance
 from taichi_gear.analysis import rice
 from taichi_gear.metrics import impact_rates
 from taichi_gear.grid import Grid
-from taichi_gear.model import exact_stationary_pdf, potential
+from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import GearParams, ParamError
 
 P0 = GearParams(eps=0.0, lam=1e-4)   # σΘ = 2.75e-4, σΦ = 4.08e-3: a fast, well-resolved case
@@ -33,45 +33,17 @@ def _levels(p):
 
 
 # ---- the exact ε = 0 rate: ν⁺(x) = p_Θ(x) σΦ/√(2π), p_Θ ∝ exp(−(2δ/λ²) V(Θ)) ---------------------------------
-def _marginal(p):
-    """(p_Θ(x), (d²p_Θ/dΘ²)/p_Θ at x) of the exact ε = 0 PDF, normalised by quadrature on the three regions."""
-    a = 2 * p.delta / p.lam**2
-    v0 = float(potential(np.array([p.beta + p.contact_offset]), p)[0])
-
-    def w(x):
-        return math.exp(-a * (float(potential(np.array([x]), p)[0]) - v0))
-    b, far = p.beta, 40 * p.sigma_theta
-    z = sum(quad(w, lo, hi, limit=200, epsabs=0)[0] for lo, hi in [(-b - far, -b), (-b, b), (b, b + far)])
-
-    def curvature(x):                              # p''/p = (aV')² − aV'' of p ∝ exp(−aV)
-        pen = max(abs(x) - b, 0.0)
-        v1 = 2 * p.kappa * pen * math.copysign(1.0, x) - 4 * math.pi * p.delta
-        return (a * v1) ** 2 - a * (2 * p.kappa if abs(x) > b else 0.0)
-    return (lambda x: w(x) / z), w, curvature
-
-
-def _grid_tolerance(g, x, w, curvature, sigma_phi):
-    """Relative error bound of the grid's rate at level x, from the grid (leading terms, x 1.5 for the next):
-    linear interpolation in Θ, |p_lin − p| <= hθ²/8 · max over the cell of |p''|, and the midpoint rule of
-    ∫ max(Φ, 0) N(0, σΦ²) dΦ with the kink at a cell edge, relative error hΦ²/(24 σΦ²)."""
-    h, th = g.dtheta, g.theta
-    i = int(np.clip(np.floor((x - th[0]) / h), 0, th.size - 2))
-    ys = np.linspace(th[i], th[i + 1], 201)
-    interp = h * h / 8 * max(abs(curvature(y)) * w(y) for y in ys) / w(x)
-    return 1.5 * (interp + (g.dphi / sigma_phi) ** 2 / 24)
-
-
 @pytest.mark.parametrize("n", [100, 200, 400])
 def test_eps0_rates_match_the_closed_form_within_the_grid_error(n):
     p = P0
     g = _box(p, n, n // 2)          # an even Φ count: Φ = 0 is a cell edge
     pdf = exact_stationary_pdf(g.theta, g.phi, p)
     levels = _levels(p)
-    p_theta, w, curvature = _marginal(p)
+    p_theta, w, curvature, _ = exact_theta_marginal(p)
     exact = np.array([p_theta(x) for x in levels]) * p.sigma_phi / math.sqrt(2 * math.pi)
     up = rice.crossing_rates(pdf, g.theta, g.phi, levels)
     down = rice.crossing_rates(pdf, g.theta, g.phi, levels, rice.DOWN)
-    tol = np.array([_grid_tolerance(g, x, w, curvature, p.sigma_phi) for x in levels])
+    tol = np.array([rice_rate_tolerance(g, x, w, curvature, p.sigma_phi) for x in levels])
     err = np.abs(up / exact - 1)
     assert np.all(err <= tol), (err, tol)
     np.testing.assert_allclose(down, up, rtol=1e-12)   # p even in Φ: as many down- as up-crossings
