@@ -12,6 +12,7 @@ Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`
   * ``mc_checks``: ``outputs/curated/mc_check/*.json`` (``scripts/mc_stationary_check.py``), ``mc_summary`` in one
     line;
   * ``paper``: ``outputs/curated/paper/map_summary.json`` and ``design_advice.json`` (``taichi-gear paper --curate``);
+  * ``dynamic_factor``: ``outputs/curated/dynamic_factor/curve.json`` (``scripts/dynamic_factor_curve.py --curate``);
   * ``calibration``: ``outputs/curated/calibration/calibration.json`` (``scripts/calibrate_transient.py --table
     --curate``), the time-stepping statuses against true errors.
 
@@ -142,6 +143,24 @@ def _paper() -> str:
     return text + " Each figure beside what the paper says of it: `outputs/curated/paper/REPORT.md`."
 
 
+DYNAMIC = CURATED / "dynamic_factor" / "curve.json"
+
+
+def _dynamic_factor() -> str:
+    """The dynamic-factor curve in one line: points, statuses, the peak of DF q99.9, PI against Monte Carlo."""
+    c = json.loads(DYNAMIC.read_text())
+    pts = c["points"]
+    stats = sorted({q["status"] for q in pts})
+    top = max(pts, key=lambda q: q["dynamic_factor"][2])
+    mc = [q for q in pts if q.get("mc")]
+    pairs = ", ".join(f"κ {q['kappa']:g}: {q['dynamic_factor'][2]:.3f} / {q['mc']['dynamic_factor'][2]:.3f}"
+                      for q in mc if q["mc"].get("dynamic_factor"))
+    return (f"Dynamic-factor curve through the main resonance (`scripts/dynamic_factor_curve.py`, "
+            f"`outputs/curated/dynamic_factor/curve.md`): {len(pts)} points κ {pts[0]['kappa']:g}..{pts[-1]['kappa']:g} "
+            f"with κ(t) a = {c['config']['params']['kappa_amp']:g}, statuses {', '.join(stats)}; DF q99.9 peaks at "
+            f"{top['dynamic_factor'][2]:.3f} (κ {top['kappa']:g}); PI / Monte Carlo: {pairs}.")
+
+
 def _demo_time() -> str:
     from taichi_gear.timings import MEASURED, claim
     d, q = MEASURED["demo"], MEASURED["demo --quick"]
@@ -165,7 +184,7 @@ def _calibration() -> str:
     return "\n".join(lines)
 
 
-BLOCKS = {"paper": _paper, "calibration": _calibration, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
+BLOCKS = {"paper": _paper, "dynamic_factor": _dynamic_factor, "calibration": _calibration, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
 PATTERN = re.compile(r"(<!-- BEGIN (\w+) -->\n)(.*?)(<!-- END \2 -->)", re.S)
 
 
