@@ -217,12 +217,15 @@ def sol_ivp_tangent(theta, phi, t0, dt, p, rtol=1e-12, atol=1e-16):
 # scripts
 # ---------------------------------------------------------------------------------------------
 def load_script(name: str):
-    """The module ``scripts/<name>.py`` (scripts are not a package), imported from its file."""
+    """The module ``scripts/<name>.py`` (scripts are not a package), imported from its file and registered in
+    ``sys.modules`` (its dataclasses and pickled functions look their module up there)."""
     import importlib.util
+    import sys
     from pathlib import Path
     path = Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
     spec.loader.exec_module(mod)
     return mod
 

@@ -1,25 +1,13 @@
 """scripts/golden_bits.py: the hashes it prints change with any bit, dtype, shape or name of an array, and not with
 the metadata that differs from run to run (times, versions, paths). The computation itself is not run here: its
 hashes hold on one machine and build (compare two of its outputs there, ``--check``), not across machines."""
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "golden_bits.py"
-
-
-def _load():
-    spec = importlib.util.spec_from_file_location("golden_bits", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["golden_bits"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+from problems import load_script
 
 
 def test_hashes_see_every_bit_and_ignore_timings():
-    gb = _load()
+    gb = load_script("golden_bits")
     a = np.linspace(0.0, 1.0, 7)
     h = gb.hash_arrays({"a": a, "b": np.arange(3)})
     assert h == gb.hash_arrays({"b": np.arange(3), "a": a.copy()})           # order of the names does not count

@@ -4,30 +4,21 @@ kernels/ and reference/ (a twin that imports its kernel would not be an independ
 outside the listed numpy engines that imports reference/; and importing the package starts neither Taichi nor
 the heavy optional dependencies (the measured cost that the function-level imports avoid)."""
 import subprocess
-import importlib.util
 import sys
 from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "check_layout.py"
-
-
-def _load():
-    spec = importlib.util.spec_from_file_location("check_layout", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["check_layout"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+from problems import load_script
 
 
 def test_layout_is_clean():
-    cl = _load()
+    cl = load_script("check_layout")
     assert cl.violations() == []
 
 
 def test_checker_finds_a_cycle_and_a_crossing_import(tmp_path):
     """The checker itself: a planted cycle, an oversized module, a kernels -> reference import and a production
     module that imports reference/ are found; an allowed user of reference/ is not reported."""
-    cl = _load()
+    cl = load_script("check_layout")
     pkg = tmp_path / "taichi_gear"
     for d in ("kernels", "reference", "density"):
         (pkg / d).mkdir(parents=True)
@@ -52,7 +43,7 @@ def test_checker_finds_a_cycle_and_a_crossing_import(tmp_path):
 def test_checker_finds_arrows_up_the_floors(tmp_path):
     """A twin that imports a stage, a stage that imports a later stage or the figures, and a module on no floor are
     found; imports down the floors and within a floor are not."""
-    cl = _load()
+    cl = load_script("check_layout")
     pkg = tmp_path / "taichi_gear"
     for d in ("reference", "density", "analysis", "viz", "commands"):
         (pkg / d).mkdir(parents=True)
