@@ -1,4 +1,4 @@
-"""Local maxima of a 2-D stationary PDF and the probability mass of each: the P-bifurcation marker (issue 29).
+"""Local maxima of a 2-D stationary PDF and the probability mass of each: the P-bifurcation marker.
 
 A P-bifurcation of the stochastic gear model (eq. (11)) is where the stationary PDF turns from one peak to two:
 coexisting attractors (for instance contact and impacting motion) that share the probability. ``pdf_maxima``

@@ -1,4 +1,4 @@
-"""The second eigenvalue of the one-period PI operator and the mixing time it sets (issue 29).
+"""The second eigenvalue of the one-period PI operator and the mixing time it sets.
 
 P = S_K ⋯ S_1 is the period map of path integration (eqs. (12)-(18), Δt = 1/K). Its dominant eigenvalue μ₁ ≈ 1
 belongs to the stationary periodic PDF; every other part of an initial PDF decays at least as fast as |μ₂/μ₁|

@@ -1,4 +1,4 @@
-"""Per-point physics of a stationary result that no other tool reports (issue 29, item 4).
+"""Per-point physics of a stationary result that no other tool reports.
 
 ``stationary_physics`` gathers, as one JSON-able dict for ``meta.json`` or a sweep dataset:
 

@@ -1,4 +1,4 @@
-"""The asymptotic periodic PDF directly: the fixed point p = P p of the one-period PI operator (issue 5).
+"""The asymptotic periodic PDF directly: the fixed point p = P p of the one-period PI operator.
 
 P = S_K ⋯ S_1 is the product of the K path-integration step operators of one forcing period (eqs. (12)-(18)
 with Δt = 1/K). Time stepping converges to its dominant eigenvector only at the rate of the slowest transient,

@@ -24,7 +24,7 @@ reaches the boundary: it is the true one. The bounds M (δ >= 0, κ > 0):
   E = 2κ w² + w'² does not grow (dE/dt = −2δ w'²), so |Φ'| = |u_p'' + w''| <= 4π² A_c + (ω + δ) √E0,
   ω = √(2κ). E0 needs u_p(kΔt), u_p'(kΔt): the table ``U`` (K × 2).
 
-Time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)) (issue 13): the contact flow is still affine over a
+Time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)): the contact flow is still affine over a
 step but its matrix depends on the phase, so the contact entries become per-phase tables PK (K, 4), D[1],
 U and W (K,) = 2k(t_k), computed once by ``linear.contact_tables`` (Gauss-Legendre order 8, to
 round-off) and written over the constant-κ ones. The energy of w = z − z_p (z_p the periodic orbit of

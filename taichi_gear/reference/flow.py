@@ -26,7 +26,7 @@ contact, <= 0.05 in free play; in each interval where Φ changes sign the turnin
 below 1e-13·h (quadratic convergence: time error ~1e-26 h, i.e. rounding). The state on the
 crossing is set to exactly ±β and the next segment starts in the region entered.
 
-Cost of a crossing (issue 12; results unchanged to rounding, ``scripts/bench_crossing.py``):
+Cost of a crossing (``scripts/bench_crossing.py`` measures it against the earlier solver):
 
 * the Newton iteration starts at the root of the quintic Hermite model of the gap g on the bracket [a, b]
   from g, g' = sgn·Φ, g'' = dΦ/dt at both ends (all known from the sampling; error ~ g⁽⁶⁾(b − a)⁶/46080), so

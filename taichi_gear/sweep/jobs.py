@@ -85,7 +85,7 @@ def exact_job(params: GearParams, options: dict) -> dict:
 
 
 # --------------------------------------------------------------------------------------------------
-# the PI job: the stationary periodic PDF (issue 6, the landscape map)
+# the PI job: the stationary periodic PDF (the landscape map)
 # --------------------------------------------------------------------------------------------------
 STATIONARY_GRID = (256, 128)     # default (Nθ, NΦ) of the 'stationary' job. Measured at Table 1 (Δt = 0.25, box with
 
