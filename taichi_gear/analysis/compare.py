@@ -6,6 +6,11 @@ Distances (``l1_distances``): both PDFs are normalised to unit mass on the grid,
 
 with the marginals m = Σ_j p hΦ, n = Σ_i p hθ (Figs. 7, 8, 11, 12).
 
+Grids (``match_grids``): results on different boxes or cell counts are compared on the common cells, per axis
+the cells of the coarser grid that lie inside both boxes; the other result is integrated over them (``rebin``:
+the fraction of each of its cells inside each common cell, so no mass is created or lost inside the common box).
+The mass outside the common box is reported, and each result is normalised on the common box.
+
 Sampling noise: the distribution of the distances under H0, "both results estimate the same density".
 
 * MC vs MC (``permutation_null``). ``run_mc`` stores B independent path batches (``pdf_batches``). When all
@@ -44,18 +49,18 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from taichi_gear.grid import Grid
+from taichi_gear.grid import MIN_CELLS, Grid
 from taichi_gear.io import load_result
 from taichi_gear.params import ParamError
 
 __all__ = ["FieldData", "Comparison", "load_field", "l1_distances", "overdispersion", "dispersion_field",
            "adaptive_smooth", "noise_model", "permutation_null", "exchangeable", "calibration", "match_grids",
-           "compare_results", "compare_dirs", "format_comparison", "FIELDS", "LEVELS",
+           "compare_results", "compare_dirs", "overlap_matrix", "rebin", "format_comparison", "FIELDS", "LEVELS",
            "Z_CRIT", "NOISE_RTOL", "N_BOOT", "N_PERM", "clipped_fraction"]
 
 FIELDS = ("pdf", "pdf_mean")
@@ -66,6 +71,8 @@ N_BOOT = 200            # bootstrap replicas (fewer on huge grids: at most BOOT_
 BOOT_CELL_BUDGET = 4e7
 MIN_BOOT = 40
 GRID_RTOL = 1e-9        # grids are equal when their ranges agree to this fraction of the width
+CELL_RTOL = 1e-6        # a box edge this close (in cells) to a cell edge is on it
+OVERLAP_SNAP = 1e-9     # overlap fractions this close to 0 or 1 are 0 or 1 (nested cells keep integer counts)
 N_PERM = 400            # batch relabellings of the permutation null (all of them when fewer)
 EXCHANGE_RTOL = 0.01    # batches are exchangeable when their sample counts agree to this fraction
 MAX_SPLITS = 35         # half/half batch splits used by the calibration check (C(8, 4)/2 = 35)
@@ -92,6 +99,7 @@ class FieldData:
     params: dict | None = field(default=None, repr=False)    # the model parameters of the result (meta.json)
     status: str | None = None          # the result's own status (meta.json) and its reason
     reason: str = ""
+    outside_mass: float = 0.0   # mass outside the common box of a comparison (``match_grids``), before normalising
 
     @property
     def is_mc(self) -> bool:
@@ -189,39 +197,92 @@ def _same_range(a, b, lo, hi):
     return abs(getattr(a, lo) - getattr(b, lo)) <= GRID_RTOL * w and abs(getattr(a, hi) - getattr(b, hi)) <= GRID_RTOL * w
 
 
-def _coarsen(x, f0, f1):
-    """Block sums of the last two axes by factors (f0, f1)."""
-    s = x.shape
-    return x.reshape(s[:-2] + (s[-2] // f0, f0, s[-1] // f1, f1)).sum(axis=(-3, -1))
+def overlap_matrix(src, dst):
+    """(len(dst) − 1, len(src) − 1) fraction of each source cell (edges ``src``) that lies in each destination cell
+    (edges ``dst``): W[k, i] = |cell_i ∩ cell_k| / |cell_i|. Fractions within OVERLAP_SNAP of 0 or 1 are set to 0 or 1,
+    so cells that nest exactly keep whole (integer) counts."""
+    src, dst = np.asarray(src, dtype=float), np.asarray(dst, dtype=float)
+    lo = np.maximum(dst[:-1, None], src[None, :-1])
+    hi = np.minimum(dst[1:, None], src[None, 1:])
+    w = np.clip(hi - lo, 0.0, None) / np.diff(src)[None, :]
+    w[w < OVERLAP_SNAP] = 0.0
+    w[w > 1.0 - OVERLAP_SNAP] = 1.0
+    return w
 
 
-def _coarsen_field(d: FieldData, g: Grid) -> FieldData:
-    f0, f1 = d.grid.n_theta // g.n_theta, d.grid.n_phi // g.n_phi
-    bc = None if d.batch_counts is None else _coarsen(d.batch_counts, f0, f1)
-    phi = d.phi_disp if bc is None else overdispersion(bc)
-    return FieldData(d.label, d.method, g, _coarsen(d.mass, f0, f1), bc, phi, d.paths, d.beta, d.batch_samples,
-                     d.clipped_mass, d.params, d.status, d.reason)
+def rebin(x, w_theta, w_phi):
+    """Cell masses or counts ``x`` (..., Nθ, NΦ) integrated over other cells: Σ_ij Wθ[k, i] x[..., i, j] WΦ[l, j].
+    Conservative: mass in source cells wholly inside the destination box is kept exactly (columns of W sum to 1)."""
+    return np.einsum("ki,...ij,lj->...kl", w_theta, np.asarray(x, dtype=float), w_phi, optimize=True)
+
+
+def _axis_edges(g: Grid, ax: str):
+    return np.linspace(getattr(g, f"{ax}_min"), getattr(g, f"{ax}_max"), getattr(g, f"n_{ax}") + 1)
+
+
+def _range_text(g: Grid, ax: str) -> str:
+    # repr: the shortest text that gives the float back, so two different ranges never print alike
+    return f"[{getattr(g, f'{ax}_min')!r}, {getattr(g, f'{ax}_max')!r}]"
+
+
+def _target_axis(ga: Grid, gb: Grid, ax: str):
+    """(lo, hi, n) of the common cells of one axis: the cells of the coarser of the two grids (the first when
+    equal) that lie wholly inside the overlap of both ranges; ParamError when fewer than MIN_CELLS remain."""
+    lo = max(getattr(ga, f"{ax}_min"), getattr(gb, f"{ax}_min"))
+    hi = min(getattr(ga, f"{ax}_max"), getattr(gb, f"{ax}_max"))
+    ha, hb = (getattr(g, f"d{ax}") for g in (ga, gb))
+    c = ga if ha >= hb * (1 - CELL_RTOL) else gb
+    c_lo, h = getattr(c, f"{ax}_min"), getattr(c, f"d{ax}")
+    i0 = max(0, math.ceil((lo - c_lo) / h - CELL_RTOL)) if hi > lo else 0
+    i1 = min(getattr(c, f"n_{ax}"), math.floor((hi - c_lo) / h + CELL_RTOL)) if hi > lo else 0
+    if i1 - i0 < MIN_CELLS:
+        raise ParamError(f"the results' {ax} ranges {_range_text(ga, ax)} and {_range_text(gb, ax)} share "
+                         f"{max(i1 - i0, 0)} cells of the coarser grid; allowed: boxes that overlap by at least "
+                         f"{MIN_CELLS} cells (rerun one with the other's --{ax}-range)")
+    return c_lo + i0 * h, c_lo + i1 * h, i1 - i0
+
+
+def _rebin_field(d: FieldData, g: Grid) -> FieldData:
+    """``d`` integrated over the cells of ``g`` (overlap fractions per axis), renormalised on ``g``; the mass of
+    ``d`` outside ``g``'s box goes to ``outside_mass``."""
+    if d.grid == g:
+        return d
+    wt = overlap_matrix(_axis_edges(d.grid, "theta"), _axis_edges(g, "theta"))
+    wp = overlap_matrix(_axis_edges(d.grid, "phi"), _axis_edges(g, "phi"))
+    mass = rebin(d.mass, wt, wp)
+    kept = float(mass.sum())
+    bc, phi = None, d.phi_disp
+    if d.batch_counts is not None:
+        bc = rebin(d.batch_counts, wt, wp)
+        whole = np.all(np.isin(wt, (0.0, 1.0))) and np.all(np.isin(wp, (0.0, 1.0)))
+        bc = np.rint(bc).astype(np.int64) if whole else bc   # nested cells: counts stay counts
+        mass = bc.sum(0).astype(float)
+        phi = overdispersion(bc)
+    return replace(d, grid=g, mass=_normalise(mass, d.label), batch_counts=bc, phi_disp=phi,
+                   outside_mass=0.0 if kept > 1.0 - OVERLAP_SNAP else 1.0 - kept)
 
 
 def match_grids(a: FieldData, b: FieldData):
-    """(a, b, note): equal grids pass; same ranges with one size a multiple of the other are block-summed to
-    the coarser grid; anything else is a ParamError."""
+    """(a, b, note): equal grids pass; otherwise both are integrated (``rebin``, overlap fractions of the cells in
+    each axis) onto the common cells: per axis the cells of the coarser grid that lie inside both boxes. Mass
+    outside the common box is reported in the note (and in each side's ``outside_mass``); each side is then
+    normalised on the common box. A ParamError when the boxes share fewer than MIN_CELLS cells in an axis."""
     ga, gb = a.grid, b.grid
-    if not (_same_range(ga, gb, "theta_min", "theta_max") and _same_range(ga, gb, "phi_min", "phi_max")):
-        raise ParamError(f"the results have different grid ranges: theta [{ga.theta_min:.6g}, {ga.theta_max:.6g}] "
-                         f"vs [{gb.theta_min:.6g}, {gb.theta_max:.6g}], phi [{ga.phi_min:.6g}, {ga.phi_max:.6g}] vs "
-                         f"[{gb.phi_min:.6g}, {gb.phi_max:.6g}]; rerun one with the other's --theta-range/--phi-range")
-    if ga.shape == gb.shape:
+    if ga == gb or (ga.shape == gb.shape and _same_range(ga, gb, "theta_min", "theta_max")
+                    and _same_range(ga, gb, "phi_min", "phi_max")):
         return a, b, ""
-    nt, nph = min(ga.n_theta, gb.n_theta), min(ga.n_phi, gb.n_phi)
-    ok = all(n % m == 0 for n, m in ((ga.n_theta, nt), (gb.n_theta, nt), (ga.n_phi, nph), (gb.n_phi, nph)))
-    if not ok:
-        raise ParamError(f"the results have grids {ga.n_theta}x{ga.n_phi} and {gb.n_theta}x{gb.n_phi}, not integer "
-                         f"multiples of each other; rerun one with the other's --grid")
-    g = Grid(theta_min=ga.theta_min, theta_max=ga.theta_max, n_theta=nt, phi_min=ga.phi_min, phi_max=ga.phi_max, n_phi=nph)
-    note = f"regridded to {nt}x{nph} by summing cells"
-    return (_coarsen_field(a, g) if a.grid.shape != g.shape else a,
-            _coarsen_field(b, g) if b.grid.shape != g.shape else b, note)
+    t_lo, t_hi, nt = _target_axis(ga, gb, "theta")
+    p_lo, p_hi, nph = _target_axis(ga, gb, "phi")
+    g = Grid(theta_min=t_lo, theta_max=t_hi, n_theta=nt, phi_min=p_lo, phi_max=p_hi, n_phi=nph)
+    a2, b2 = _rebin_field(a, g), _rebin_field(b, g)
+    note = f"regridded to {nt}x{nph} by integrating the cells over the coarser cells"
+    same_box = (_same_range(ga, gb, "theta_min", "theta_max") and _same_range(ga, gb, "phi_min", "phi_max"))
+    if not same_box or a2.outside_mass > 0 or b2.outside_mass > 0:
+        note += (f" on the common box theta {_range_text(g, 'theta')}, phi {_range_text(g, 'phi')} (A: theta "
+                 f"{_range_text(ga, 'theta')}, phi {_range_text(ga, 'phi')}; B: theta {_range_text(gb, 'theta')}, "
+                 f"phi {_range_text(gb, 'phi')}); mass outside it: A {a2.outside_mass:.3g}, B {b2.outside_mass:.3g}, "
+                 f"each side normalised on the common box")
+    return a2, b2, note
 
 
 # ---- distances and noise ---------------------------------------------------------------------------

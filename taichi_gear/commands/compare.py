@@ -4,6 +4,10 @@ For a Monte Carlo result the sampling-noise level of each distance is simulated 
 independent path batches (``taichi_gear.analysis.compare``), and the verdict says "difference significant" or
 "within MC noise". ``--plot`` overlays the marginals (Fig. 7/8 style).
 
+Results on different boxes or cell counts are compared on the common box, on the coarser of the two grids' cells
+(the other result integrated over them by the overlap of its cells); the mass outside the common box is reported.
+``taichi-gear mc --like DIR`` runs Monte Carlo on the box and cells of a saved result, for a cell-by-cell comparison.
+
 Example:
   taichi-gear compare outputs/pi_demo outputs/mc_demo --field pdf_mean --plot marg.png
 """

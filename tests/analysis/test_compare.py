@@ -155,14 +155,54 @@ def test_grid_mismatch_and_regrid(tmp_path):
     b = C.load_field(_fake_pi(tmp_path / "fine", _cell_masses(fine), fine))
     c = C.compare_results(a, b)
     assert c.regridded and c.l1["joint"] < 1e-12          # block sums of exact cell masses are exact
+    # another box: compared on the common box, on the coarser cells, the mass outside it reported
     other = Grid(theta_min=-2.0, theta_max=3.0, n_theta=48, phi_min=-3.0, phi_max=3.0, n_phi=40)
     d = C.load_field(_fake_pi(tmp_path / "other", _cell_masses(other), other))
-    with pytest.raises(ParamError, match="grid ranges"):
-        C.compare_results(a, d)
+    c = C.compare_results(a, d)
+    assert (c.a.grid.theta_min, c.a.grid.theta_max, c.a.grid.n_theta) == (-2.0, 3.0, 40)   # A's cells inside B's box
+    cdf = [0.5 * (1 + erf(x / (SIG[0] * math.sqrt(2)))) for x in (-3.0, -2.0, 3.0)]
+    assert c.a.outside_mass == pytest.approx((cdf[1] - cdf[0]) / (cdf[2] - cdf[0]), rel=1e-9)   # A's mass in [-3, -2]
+    assert c.b.outside_mass == 0.0 and "mass outside it: A 0.00" in c.regridded
+    assert c.l1["joint"] < 0.01      # the same Gaussian; B's cells straddle A's, split by their overlap
+    # cell counts that are not multiples of each other
     odd = Grid(theta_min=-3.0, theta_max=3.0, n_theta=50, phi_min=-3.0, phi_max=3.0, n_phi=40)
     e = C.load_field(_fake_pi(tmp_path / "odd", _cell_masses(odd), odd))
-    with pytest.raises(ParamError, match="--grid"):
-        C.compare_results(a, e)
+    c = C.compare_results(a, e)
+    assert c.a.grid.shape == (48, 40) and c.l1["joint"] < 0.01 and c.l1["theta"] < 0.01
+
+
+def test_rebin_conserves_mass_and_a_pdf_matches_its_rebinned_self(tmp_path, rng):
+    fine = Grid(theta_min=-3.1, theta_max=2.9, n_theta=97, phi_min=-3.2, phi_max=3.05, n_phi=61)
+    coarse = Grid(theta_min=-3.1, theta_max=2.9, n_theta=41, phi_min=-3.2, phi_max=3.05, n_phi=23)
+    m = rng.random(fine.shape)
+    m /= m.sum()
+    wt = C.overlap_matrix(np.linspace(-3.1, 2.9, 98), np.linspace(-3.1, 2.9, 42))
+    wp = C.overlap_matrix(np.linspace(-3.2, 3.05, 62), np.linspace(-3.2, 3.05, 24))
+    np.testing.assert_allclose(wt.sum(0), 1.0, atol=1e-12)
+    assert C.rebin(m, wt, wp).sum() == pytest.approx(1.0, abs=1e-12)
+    # a PDF against itself rebinned onto the coarser grid: the comparison rebins the fine one the same way
+    a = C.load_field(_fake_pi(tmp_path / "fine", m, fine))
+    b = C.load_field(_fake_pi(tmp_path / "coarse", C.rebin(m, wt, wp), coarse))
+    c = C.compare_results(a, b)
+    assert c.a.grid.shape == coarse.shape and max(c.l1.values()) < 1e-12
+    # MC counts on nested cells stay integer counts, and their total is kept
+    mc = C.load_field(_fake_mc(tmp_path / "mc", rng, 3000, grid=Grid(theta_min=-3.0, theta_max=3.0, n_theta=96,
+                                                                       phi_min=-3.0, phi_max=3.0, n_phi=80)))
+    pi = C.load_field(_fake_pi(tmp_path / "pi", _cell_masses(GRID)))
+    c = C.compare_results(mc, pi, n_boot=20)
+    assert c.a.batch_counts.dtype == np.int64 and c.a.samples == mc.samples
+
+
+def test_disjoint_boxes_name_the_ranges_unrounded(tmp_path):
+    a = C.load_field(_fake_pi(tmp_path / "a", _cell_masses(GRID)))
+    g = Grid(theta_min=2.9999999, theta_max=9.0, n_theta=48, phi_min=-3.0, phi_max=3.0, n_phi=40)
+    b = C.load_field(_fake_pi(tmp_path / "b", _cell_masses(g, mu=(6.0, 0.0)), g))
+    with pytest.raises(ParamError, match=r"\[-3\.0, 3\.0\] and \[2\.9999999, 9\.0\]"):
+        C.compare_results(a, b)
+    # ranges that differ in the 7th digit print differently in the note
+    h = Grid(theta_min=-3.0000001, theta_max=3.0, n_theta=48, phi_min=-3.0, phi_max=3.0, n_phi=40)
+    c = C.compare_results(a, C.load_field(_fake_pi(tmp_path / "h", _cell_masses(h), h)))
+    assert "[-3.0000001, 3.0]" in c.regridded and "[-3.0, 3.0]" in c.regridded
 
 
 def test_compare_cli(tmp_path, capsys):
