@@ -9,9 +9,15 @@ starts on opposite sides (the Fig. 6 start and the contact blob) relax for --rel
 average the phase-0 histogram over --window periods (default 1.5/δ); P(Θ > β) is their mean, and the status is
 unreliable when the two starts still disagree (not yet stationary).
 
+With --like DIR it runs on the box and cells of the saved result in DIR (taichi-gear pi, pi --stationary, mc or a
+demo's pi/ or stationary/), with its parameters (--set changes one on top; --preset and --physical do not apply)
+and, for a time-stepped result, its start and periods unless --init/--periods are given, so that
+taichi-gear compare DIR OUT compares them cell by cell.
+
 Example (Table 1, Fig. 6 start):
   taichi-gear mc --paths 1e5 --periods 100 --out outputs/mc_demo
   taichi-gear mc --stationary --set delta=3e-3 --set lam=1e-4 --paths 1e4 --out outputs/mc_stationary
+  taichi-gear pi --set lam=1e-4 --periods 10 --out outputs/pi_ten && taichi-gear mc --like outputs/pi_ten --paths 2e4 --out outputs/mc_ten
 """
 from __future__ import annotations
 
@@ -26,8 +32,10 @@ from taichi_gear.ensemble.montecarlo import (CHECKPOINT_NAME, DEFAULT_BATCHES, D
                                              PRECISIONS, STEPPERS, run_mc)
 from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT
 from taichi_gear.ensemble.stationary import DEFAULT_DT_KT, STARTS, parse_start, run_mc_stationary, stationary_mc_grid
-from taichi_gear.grid import parse_grid
-from taichi_gear.params import ParamError
+from taichi_gear.grid import Grid, parse_grid
+from taichi_gear.io import load_result
+from taichi_gear.params import GearParams, ParamError
+from taichi_gear.params_cli import apply_sets
 from taichi_gear.trust import exit_code
 
 USES_PARAMS = True
@@ -89,10 +97,69 @@ def add_arguments(p):
     add_progress_argument(p)
     p.add_argument("--accept-unreliable", action="store_true",
                    help="exit 0 even when the result is unreliable (more than 1 %% of the paths ended NaN; default: exit 3)")
+    p.add_argument("--like", default=None, metavar="DIR",
+                   help="the box, cells and parameters of the saved result in DIR (and its start and periods when it "
+                        "is time-stepped), so that taichi-gear compare DIR OUT compares cell by cell; --set overrides "
+                        "a parameter")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
 
 
-def _run_stationary(args, params) -> int:
+LIKE_GRID_OPTIONS = ("--theta-range", "--phi-range", "--physical")
+
+
+def like_source(args):
+    """(params, grid, meta) of the result that ``--like DIR`` names, with ``--set`` applied to its parameters; a
+    one-line ParamError naming --like when DIR holds no readable result with a grid and parameters."""
+    text = args.like
+    d = Path(text)
+    given = [o for o in LIKE_GRID_OPTIONS if getattr(args, o[2:].replace("-", "_"), None)]
+    if given or args.grid != DEFAULT_GRID:
+        raise ParamError(f"{(given or ['--grid'])[0]} does not apply with --like (the box, cells and gear are those of "
+                         f"{text!r}); allowed: leave it out, or --set NAME=VALUE to change a parameter")
+    if not (d / "result.npz").is_file():
+        subs = [str(d / s) for s in ("pi", "stationary", "0") if (d / s / "result.npz").is_file()]
+        raise ParamError(f"--like {text!r}: no result.npz there" + (f" (it holds {', '.join(subs)})" if subs else "")
+                         + "; allowed: a directory written by taichi-gear pi, mc or demo")
+    try:
+        _, meta = load_result(d)
+    except ParamError as e:
+        raise ParamError(f"--like {text!r}: {e}") from None
+    if not isinstance(meta.get("grid"), dict) or not isinstance(meta.get("params"), dict):
+        raise ParamError(f"--like {text!r}: its metadata records no grid or parameters; allowed: a result that "
+                         f"taichi-gear wrote")
+    try:
+        params = apply_sets(GearParams(**meta["params"]), args.set)
+        grid = Grid.from_dict(meta["grid"])
+    except (TypeError, KeyError) as e:
+        raise ParamError(f"--like {text!r}: its parameters or grid are not those of this version ({e}); allowed: a "
+                         f"result that taichi-gear wrote") from None
+    return params, grid, meta
+
+
+def _apply_like(args):
+    """``args`` filled from the ``--like`` result: params and grid always, the start and periods of a time-stepped
+    one unless given; returns (params, grid)."""
+    params, grid, meta = like_source(args)
+    kind = str(meta.get("kind", ""))
+    if not args.stationary and kind in ("pi", "mc"):
+        init = meta.get("init")
+        if args.init is None and isinstance(init, str) and init != "array":
+            args.init = init
+        if args.periods is None and meta.get("periods") is not None:
+            args.periods = int(meta["periods"])
+    if args.stationary:
+        edge = (params.beta - grid.theta_min) / grid.dtheta
+        if abs(edge - round(edge)) > 1e-9:
+            raise ParamError(f"--like {args.like!r} with --stationary: Θ = β = {params.beta:g} lies inside a cell of "
+                             f"its grid (the stationary check counts the mass above β on a cell edge); allowed: a "
+                             f"pi --stationary result, or --like without --stationary")
+    print(f"mc: like {args.like} ({kind or 'result'}): grid {grid.n_theta}x{grid.n_phi} on theta "
+          f"[{grid.theta_min!r}, {grid.theta_max!r}], phi [{grid.phi_min!r}, {grid.phi_max!r}]"
+          + (f", start {args.init}, {args.periods} periods" if args.init and not args.stationary else ""))
+    return params, grid
+
+
+def _run_stationary(args, params, grid=None) -> int:
     """``mc --stationary``: ``ensemble.stationary.run_mc_stationary`` on its own grid (``--grid`` sets the cells)."""
     given = [o for o, k in NOT_STATIONARY if getattr(args, k) is not None]
     if given:
@@ -101,7 +168,8 @@ def _run_stationary(args, params) -> int:
     if args.resume and not (Path(args.out) / "0" / CHECKPOINT_NAME).exists():
         raise ParamError(f"--resume: no checkpoint in {args.out!r} (0/{CHECKPOINT_NAME} missing); run without --resume")
     check_out_dir(args.out, "--out")
-    grid = stationary_mc_grid(params, parse_grid(args.grid), init=[parse_start(x, params) for x in STARTS])
+    if grid is None:
+        grid = stationary_mc_grid(params, parse_grid(args.grid), init=[parse_start(x, params) for x in STARTS])
     with warnings_once():
         res = run_mc_stationary(params, paths=args.paths, dt=args.dt,
                                 relax_periods=args.relax, window_periods=args.window, seed=args.seed,
@@ -117,9 +185,9 @@ def _run_stationary(args, params) -> int:
 
 
 def run(args) -> int:
-    params = args.params
+    params, grid = _apply_like(args) if args.like else (args.params, None)
     if args.stationary:
-        return _run_stationary(args, params)
+        return _run_stationary(args, params, grid)
     given = [o for o in STATIONARY_ONLY if getattr(args, o[2:]) is not None]
     if given:
         raise ParamError(f"{given[0]} applies to --stationary only; allowed: leave it out, or add --stationary")
@@ -127,7 +195,7 @@ def run(args) -> int:
     args.periods = DEFAULT_PERIODS if args.periods is None else args.periods
     args.flow = "exact" if args.flow is None else args.flow
     args.mean_periods = 1 if args.mean_periods is None else args.mean_periods
-    grid = grid_from_args(args, params)
+    grid = grid_from_args(args, params) if grid is None else grid
     snaps = _times(args.snapshots) if args.snapshots else None
     if args.resume and not (Path(args.out) / CHECKPOINT_NAME).exists():
         raise ParamError(f"--resume: no checkpoint in {args.out!r} ({CHECKPOINT_NAME} missing; {NO_CHECKPOINT_HINT}); "
