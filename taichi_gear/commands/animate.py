@@ -1,7 +1,9 @@
 """Assemble the PDF evolution of a result directory into GIF and MP4 (Fig. 6 style).
 
-Every frame has one colour scale (--free-scale to scale each frame by itself); the title gives t, the parameters and
-the mass on the grid; cells with negative values are marked red.
+Each frame is scaled to its own peak by default, so that no frame is dim whatever the start (the colour bar gives
+its values); --scale robust gives all frames one scale, the 99.5th percentile of the values of all frames (a narrow
+start's few tall cells saturate), --scale max the largest value of all frames. The colour bar says which scale, the title gives t, the parameters and the mass on the grid, a corner the result's status; cells with negative
+values are marked red.
 
 Examples:
   taichi-gear animate outputs/demo/pi
@@ -13,7 +15,7 @@ from pathlib import Path
 
 from taichi_gear.commands.common import check_out_dir
 from taichi_gear.params import ParamError
-from taichi_gear.viz.animation import animate_result
+from taichi_gear.viz.animation import DEFAULT_SCALE, SCALES, animate_result
 
 USES_PARAMS = False
 
@@ -21,10 +23,12 @@ USES_PARAMS = False
 def add_arguments(p):
     p.add_argument("result_dir", help="a directory written by `taichi-gear pi` or `taichi-gear mc`")
     p.add_argument("--log", action="store_true", help="logarithmic colour scale (4 decades)")
-    p.add_argument("--fixed-scale", action="store_true", default=True,
-                   help="one colour scale for all frames, the largest value of all snapshots (the default)")
-    p.add_argument("--free-scale", action="store_false", dest="fixed_scale",
-                   help="scale each frame to its own maximum instead")
+    p.add_argument("--scale", default=DEFAULT_SCALE, choices=SCALES,
+                   help=f"colour scale: frame (each frame's own peak), robust (one for all frames, the 99.5th "
+                        f"percentile of all frames' values) or max (the largest value of all frames); default "
+                        f"{DEFAULT_SCALE}")
+    p.add_argument("--fixed-scale", action="store_const", const="max", dest="scale", help="the same as --scale max")
+    p.add_argument("--free-scale", action="store_const", const="frame", dest="scale", help="the same as --scale frame")
     p.add_argument("--cmap", default=None, metavar="NAME",
                    help="matplotlib colour map (default viridis, perceptually uniform; jet for the paper's look)")
     p.add_argument("--fps", type=float, default=8.0)
@@ -45,7 +49,7 @@ def run(args) -> int:
         import matplotlib  # lazy: matplotlib (~0.5 s), for figures only
         if args.cmap not in matplotlib.colormaps:
             raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
-    paths = animate_result(args.result_dir, log=args.log, fixed_scale=args.fixed_scale, fps=args.fps, cmap=args.cmap,
+    paths = animate_result(args.result_dir, log=args.log, scale=args.scale, fps=args.fps, cmap=args.cmap,
                            formats=tuple(args.format or ("gif", "mp4")), max_frames=args.max_frames, dpi=args.dpi)
     for p in paths:
         print(p)

@@ -1,9 +1,11 @@
 """PDF-evolution animations (Fig. 6 style) assembled by imageio into GIF and MP4.
 
 Reads a result directory (``result.npz`` with ``snapshots`` (S, Nθ, NΦ) and ``snapshot_times`` (S,)), renders one
-heat map per snapshot and writes ``pdf.gif`` and ``pdf.mp4`` beside it. Every frame has the same colour scale
-(the largest value of all snapshots) unless asked otherwise, Θ = ±β marked and labelled, negative values marked,
-and a title with the time, the parameters and the mass on the grid.
+heat map per snapshot and writes ``pdf.gif`` and ``pdf.mp4`` beside it. The colour scale (``frame_scale``) is by
+default each frame's own peak, so that no frame is dim whatever the start (the colour bar's values change); or one
+for all frames, robust (a high percentile of the values of all frames pooled: a narrow start's tall cells saturate)
+or the largest value of all (a tall start then leaves the later frames dim). The colour bar says which. Θ = ±β is marked and labelled, negative values marked, the
+title holds the time, the parameters and the mass on the grid, and a corner the result's status.
 Compute and plot are separate steps: this never runs a kernel.
 """
 from __future__ import annotations
@@ -16,10 +18,38 @@ from taichi_gear.io import load_result
 from taichi_gear.params import ParamError
 from taichi_gear.viz.pdf import DEFAULT_CMAP, draw_pdf, pyplot, update_pdf
 
-__all__ = ["render_frames", "animate_result", "FPS", "MP4_BLOCK"]
+__all__ = ["render_frames", "animate_result", "frame_scale", "SCALES", "FPS", "MP4_BLOCK", "ROBUST_QUANTILE"]
 
 FPS = 8            # frames per second of the animations
 MP4_BLOCK = 16     # H.264 macro-block: frame sizes are padded to a multiple of this
+ROBUST_QUANTILE = 0.995   # robust scale: this quantile of the occupied cells' values of all frames pooled ...
+OCCUPIED = 1e-4           # ... a cell being occupied above this fraction of the largest value
+SCALES = ("frame", "robust", "max")
+DEFAULT_SCALE = "frame"   # each frame to its own peak: no frame is dim whatever the start (the bar gives the values)
+STATUS_COLOURS = {"ok": "tab:green", "warning": "tab:orange", "unreliable": "tab:red"}
+
+
+def frame_scale(snapshots, scale: str = DEFAULT_SCALE):
+    """(vmax or None, note for the colour bar) of the animation's colour scale.
+
+    robust: one scale for all frames, the ROBUST_QUANTILE of the values of the occupied cells (p > OCCUPIED of the
+    largest value) of all frames pooled: a narrow start's tall cells are few among them, so they saturate instead
+    of dimming every later frame; frame: None, each frame scaled to its own peak; max: the largest value of all
+    frames.
+    """
+    if scale not in SCALES:
+        raise ParamError(f"`scale` = {scale!r}; allowed: {', '.join(SCALES)}")
+    if scale == "frame":
+        return None, "scale: this frame's peak"
+    z = np.asarray(snapshots, dtype=float).ravel()
+    z = z[np.isfinite(z) & (z > 0)]
+    if z.size == 0:
+        return 1.0, "scale fixed"
+    top = float(z.max())
+    if scale == "max":
+        return top, "scale: the largest value of all frames"
+    v = float(np.quantile(z[z > OCCUPIED * top], ROBUST_QUANTILE))
+    return v, f"scale: {100 * ROBUST_QUANTILE:g}th percentile of all frames"
 
 
 def _fig_to_rgb(fig) -> np.ndarray:
@@ -33,12 +63,13 @@ def params_text(params: dict) -> str:
     return ", ".join(f"{s} = {params[k]:.3g}" for k, s in sym if k in params)
 
 
-def render_frames(theta, phi, snapshots, times, beta, *, log=False, fixed_scale=True, dpi=90, cmap=None,
-                  params=None, label=""):
+def render_frames(theta, phi, snapshots, times, beta, *, log=False, scale=DEFAULT_SCALE, dpi=90, cmap=None,
+                  params=None, label="", status=None):
     """RGB frames (S, H, W, 3) uint8, one heat map per snapshot; the title holds t, the parameters (a meta
-    'params' dict) and the mass on the grid. ``fixed_scale``: one colour scale for all frames (default)."""
+    'params' dict) and the mass on the grid, the upper right corner the result's ``status``. ``scale``: the colour
+    scale of ``frame_scale`` (robust, frame or max)."""
     plt = pyplot()
-    vmax_all = float(np.max(snapshots)) if fixed_scale else None
+    vmax_all, note = frame_scale(snapshots, scale)
     h = (theta[1] - theta[0]) * (phi[1] - phi[0])
     ptxt = params_text(params or {})
     frames = []
@@ -47,14 +78,17 @@ def render_frames(theta, phi, snapshots, times, beta, *, log=False, fixed_scale=
     first = True
     for snap, t in zip(snapshots, times):
         title = f"{label}t = {t:.2f} periods, mass on grid {float(np.sum(snap)) * h:.4f}" + (f"\n{ptxt}" if ptxt else "")
-        if fixed_scale and not first:   # same scale: only the data, title and colour-bar label change
-            update_pdf(ax, snap, log=log, vmax=vmax_all, title=title)
+        if not first:   # only the data, the scale of a per-frame scale, the title and colour-bar label change
+            update_pdf(ax, snap, log=log, vmax=vmax_all, title=title, scale_note=note)
         else:
             fig.clf()
             ax = fig.add_subplot(111)
             fig.subplots_adjust(left=0.12, right=0.9, bottom=0.11, top=0.87)
             draw_pdf(ax, theta, phi, snap, beta, log=log, vmax=vmax_all, title=title, cmap=cmap,
-                     negative_layer=True)
+                     negative_layer=True, scale_note=note)
+            if status:
+                fig.text(0.995, 0.995, f"status {status}", ha="right", va="top", fontsize=8, color="white",
+                         bbox=dict(boxstyle="round,pad=0.25", fc=STATUS_COLOURS.get(str(status), "0.4"), ec="none"))
         first = False
         frames.append(_fig_to_rgb(fig))
     plt.close(fig)
@@ -69,9 +103,10 @@ def _pad(frames, block=MP4_BLOCK):
     return out
 
 
-def animate_result(result_dir, *, log=False, fixed_scale=True, fps=FPS, formats=("gif", "mp4"), max_frames=400,
+def animate_result(result_dir, *, log=False, scale=DEFAULT_SCALE, fps=FPS, formats=("gif", "mp4"), max_frames=400,
                    dpi=90, stem=None, cmap=None):
-    """Write ``pdf.gif``/``pdf.mp4`` (``pdf_log.*`` for a log scale) into ``result_dir``; returns the paths."""
+    """Write ``pdf.gif``/``pdf.mp4`` (``pdf_log.*`` for a log scale) into ``result_dir``; returns the paths.
+    ``scale``: frame (default), robust or max (``frame_scale``)."""
     import imageio.v2 as imageio  # lazy: an optional dependency
 
     arrays, meta = load_result(result_dir)
@@ -83,9 +118,9 @@ def animate_result(result_dir, *, log=False, fixed_scale=True, fps=FPS, formats=
         snaps, times = snaps[idx], times[idx]
     beta = float(meta.get("params", {}).get("beta", 0.0))
     kind = {"pi": "PI", "mc": "Monte Carlo"}.get(str(meta.get("kind", "")), "")
-    frames = render_frames(arrays["theta"], arrays["phi"], snaps, times, beta, log=log, fixed_scale=fixed_scale,
+    frames = render_frames(arrays["theta"], arrays["phi"], snaps, times, beta, log=log, scale=scale,
                            dpi=dpi, cmap=cmap or DEFAULT_CMAP, params=meta.get("params"),
-                           label=f"{kind}, " if kind else "")
+                           label=f"{kind}, " if kind else "", status=meta.get("status"))
     out = Path(result_dir)
     stem = stem or ("pdf_log" if log else "pdf")
     paths = []

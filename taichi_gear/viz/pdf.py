@@ -56,22 +56,23 @@ def _layers(pdf, vmax, log):
     return zs, np.where(neg, 1.0, np.nan), vmax, floor, float(np.min(z)) if z.size else 0.0
 
 
-def _colorbar_label(neg_any, floor, vmax, zmin):
-    label = "p(Θ, dΘ/dt)"
+def _colorbar_label(neg_any, floor, vmax, zmin, scale_note=None):
+    label = "p(Θ, dΘ/dt)" + (f", {scale_note}" if scale_note else "")
     if neg_any:
         label += f"\n{NEGATIVE_COLOUR}: p < {-floor / vmax:.0e}·peak (min {zmin / vmax:.1%} of peak)"
     return label
 
 
 def draw_pdf(ax, theta, phi, pdf, beta, *, log=False, vmax=None, title=None, colorbar=True, cmap=None,
-             negative_layer=False):
+             negative_layer=False, scale_note=None):
     """Heat map of pdf(Θ, Φ) on ``ax`` with Θ = ±β marked and labelled; colour bar with values.
 
     ``cmap`` defaults to a perceptually uniform map (``DEFAULT_CMAP``; 'jet' gives the paper's look).
     Negative values (B-spline PI undershoots) are not clipped silently: cells below −floor are painted
     ``NEGATIVE_COLOUR`` (floor: ``NEG_MARK_LINEAR`` of the peak, or the bottom of the log scale) and the
     colour bar says how negative the PDF gets. ``negative_layer``: draw that layer even when empty (so that
-    ``update_pdf`` can fill it in later frames).
+    ``update_pdf`` can fill it in later frames). ``scale_note``: how ``vmax`` was chosen, in the colour-bar label;
+    values above ``vmax`` saturate (the bar's arrow).
     """
     import matplotlib  # lazy: matplotlib (~0.5 s), for figures only
     from matplotlib import patheffects
@@ -102,21 +103,25 @@ def draw_pdf(ax, theta, phi, pdf, beta, *, log=False, vmax=None, title=None, col
     if title:
         ax.set_title(title, fontsize=9)
     if colorbar:
-        ax.figure.colorbar(im, ax=ax, label=_colorbar_label(neg_any, floor, vmax, zmin))
+        extend = "max" if float(np.nanmax(np.asarray(pdf, dtype=float))) > vmax * (1 + 1e-12) else "neither"
+        ax.figure.colorbar(im, ax=ax, label=_colorbar_label(neg_any, floor, vmax, zmin, scale_note), extend=extend)
     return im
 
 
-def update_pdf(ax, pdf, *, log=False, vmax, title=None):
-    """Show another PDF in an axes drawn by ``draw_pdf(..., vmax=vmax, negative_layer=True)`` (same scale):
-    the cheap path for animation frames."""
+def update_pdf(ax, pdf, *, log=False, vmax, title=None, scale_note=None):
+    """Show another PDF in an axes drawn by ``draw_pdf(..., negative_layer=True)``, on the colour scale up to
+    ``vmax`` (None: the PDF's own peak): the cheap path for animation frames."""
     zs, negl, vmax, floor, zmin = _layers(pdf, vmax, log)
+    norm = ax.images[0].norm
+    if norm.vmax != vmax:   # a scale per frame: the colour bar follows the norm
+        norm.vmin, norm.vmax = (vmax * 10 ** -LOG_DECADES if log else 0.0), vmax
     ax.images[0].set_data(zs)
     ax.images[1].set_data(negl)
     if title is not None:
         ax.set_title(title, fontsize=9)
     cb = ax.images[0].colorbar
     if cb is not None:
-        cb.set_label(_colorbar_label(bool(np.isfinite(negl).any()), floor, vmax, zmin))
+        cb.set_label(_colorbar_label(bool(np.isfinite(negl).any()), floor, vmax, zmin, scale_note))
 
 
 def pdf_image(theta, phi, pdf, beta, *, log=False, vmax=None, title=None, figsize=(6, 4.5), dpi=100):
