@@ -1,5 +1,6 @@
-"""Plot one result (PI, Monte Carlo or stationary): the PDF at a chosen time or phase, both marginals, and the mass and
-negative mass on the grid over time, with the status, parameters and mass on the grid in the title.
+"""Plot one result (PI, Monte Carlo or stationary): the PDF at a chosen time or phase, both marginals, and the mass
+defect 1 − mass and the negative mass on the grid over time (a number where the mass is flat to round-off), with the
+status, parameters and mass on the grid in the title.
 
 Negative PDF values (B-spline undershoots) are painted red and reported in the final line.
 
@@ -7,7 +8,7 @@ Examples:
   taichi-gear plot outputs/demo/pi                       (the final PDF)
   taichi-gear plot outputs/demo/pi --time 10.5           (the snapshot nearest t = 10.5 periods)
   taichi-gear plot outputs/demo/stationary --time 0.25   (phase 0.25 of the stationary periodic PDF)
-  taichi-gear plot outputs/mc --mean --log --out mc_mean.png
+  taichi-gear plot outputs/mc_demo --mean --log --out mc_mean.png
   taichi-gear plot outputs/demo/stationary --exceedance  (mesh-force exceedance curves)
 """
 from __future__ import annotations

@@ -1,5 +1,6 @@
 """One figure of any result directory (PI, Monte Carlo or stationary; layout of ``io``): the PDF at a chosen time or
-phase, both marginals, and the mass and negative mass on the grid over time. The title holds the result's status,
+phase, both marginals, and the mass defect 1 − mass and the negative mass on the grid over time (a line of text where
+the mass is flat to round-off). The title holds the result's status,
 parameters and mass on the grid. Reads saved files only; never runs a kernel (``taichi-gear plot``).
 """
 from __future__ import annotations
@@ -13,9 +14,10 @@ from taichi_gear.params import ParamError
 from taichi_gear.viz.animation import params_text
 from taichi_gear.viz.pdf import DEFAULT_CMAP, draw_pdf, negative_summary, pyplot
 
-__all__ = ["pick_pdf", "result_figure", "mass_history"]
+__all__ = ["pick_pdf", "result_figure", "mass_history", "mass_panel", "MASS_ROUNDOFF"]
 
 KIND_NAMES = {"pi": "path integration", "mc": "Monte Carlo", "stationary": "stationary periodic PDF"}
+MASS_ROUNDOFF = 1e-10   # a mass series that varies less than this is flat: written as a number, not plotted
 
 
 def _kind(arrays, meta) -> str:
@@ -93,6 +95,36 @@ def mass_history(arrays, meta, cell_area):
     return np.array([]), np.array([]), np.array([])
 
 
+def mass_panel(a, t, m, nm, kind):
+    """The mass defect 1 − mass on the grid (and the negative mass) over the run or the period on ``a``; a line of
+    text instead where the mass is flat to round-off (a stationary PDF, a Monte Carlo histogram), whose plot would
+    show only the round-off about an offset."""
+    over = "one period" if kind == "stationary" else "the run"
+    if not t.size:
+        a.text(0.5, 0.5, "no time series in this result", ha="center", va="center", transform=a.transAxes)
+        a.set_axis_off()
+        return "none"
+    defect = 1.0 - np.asarray(m, dtype=float)
+    flat = float(np.ptp(defect)) <= MASS_ROUNDOFF and float(np.max(np.abs(nm))) <= MASS_ROUNDOFF
+    if flat:
+        a.text(0.5, 0.5, f"mass on the grid {float(np.mean(m)):.10g} over {over}\n(it varies by "
+               f"{float(np.ptp(defect)):.1g}: round-off); no negative mass", ha="center", va="center",
+               transform=a.transAxes, fontsize=9)
+        a.set_title(f"mass on the grid over {over}", fontsize=9)
+        a.set_axis_off()
+        return "flat"
+    a.plot(t, defect, color="C0")
+    a.set_xlabel("phase t mod 1" if kind == "stationary" else "t (periods)")
+    a.set_ylabel("mass defect 1 − mass on the grid", color="C0")
+    a.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useOffset=False)
+    b = a.twinx()
+    b.plot(t, nm, color="C3")
+    b.set_ylabel("negative mass", color="C3")
+    b.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useOffset=False)
+    a.set_title(f"mass defect and negative mass over {over}", fontsize=9)
+    return "defect"
+
+
 def _status(meta) -> str:
     st = meta.get("status")
     if st is None:
@@ -129,24 +161,10 @@ def result_figure(result_dir, *, time=None, snapshot=None, mean=False, log=False
     a.axhline(0, color="0.6", lw=0.5)
     a.set_xlabel("dΘ/dt"); a.set_ylabel("p(dΘ/dt)"); a.set_title("marginal of dΘ/dt", fontsize=9)
     a.ticklabel_format(axis="both", style="sci", scilimits=(-2, 3))
-    a = axs[1, 1]
-    t, m, nm = mass_history(arrays, meta, area)
-    if t.size:
-        a.plot(t, m, color="C0", label="mass on the grid")
-        a.set_xlabel("phase t mod 1" if kind == "stationary" else "t (periods)")
-        a.set_ylabel("mass on the grid", color="C0")
-        b = a.twinx()
-        b.plot(t, nm, color="C3", label="negative mass")
-        b.set_ylabel("negative mass", color="C3")
-        b.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
-        a.set_title("mass and negative mass over " + ("one period" if kind == "stationary" else "the run"),
-                    fontsize=9)
-    else:
-        a.text(0.5, 0.5, "no time series in this result", ha="center", va="center", transform=a.transAxes)
-        a.set_axis_off()
+    panel = mass_panel(axs[1, 1], *mass_history(arrays, meta, area), kind)
     fig.suptitle(f"{KIND_NAMES[kind]}: {_status(meta)}; mass on grid {mass:.4f}\n"
                  f"{params_text(meta.get('params', {}))}", fontsize=10)
-    summary = dict(kind=kind, what=what, status=meta.get("status"), mass=mass, **neg)
+    summary = dict(kind=kind, what=what, status=meta.get("status"), mass=mass, mass_panel=panel, **neg)
     return fig, summary
 
 
