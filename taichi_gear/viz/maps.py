@@ -287,8 +287,8 @@ def _fit_labels(fig, ax, labels, tags, ex, ey, fmt):
         return bb.width <= wh[0] and bb.height <= wh[1]
 
     sizes = np.arange(LABEL_FONT, MIN_LABEL_FONT - 1e-9, -0.5)
-    # one font for every label: the largest at which each label fits whole (none below MIN_LABEL_FONT) ...
-    best = [next((z for z in sizes if fits(t, lines, z, room[k])), None) for k, (t, lines, v) in labels.items()]
+    # one font for every label: the largest at which each cell's value fits (none below MIN_LABEL_FONT) ...
+    best = [next((z for z in sizes if fits(t, lines[:1], z, room[k])), None) for k, (t, lines, v) in labels.items()]
     size = min((z for z in best if z is not None), default=MIN_LABEL_FONT)
     # ... and a label that does not fit at it loses its overlay line, then digits, then is left out
     for k, (t, lines, v) in labels.items():
