@@ -39,7 +39,8 @@ from taichi_gear.progress import stage_reporter
 from taichi_gear.timings import claim
 from taichi_gear.trust import STATUSES, exit_code
 from taichi_gear.viz.animation import animate_result, params_text
-from taichi_gear.viz.pdf import draw_pdf, pyplot
+from taichi_gear.viz.maps import value_text
+from taichi_gear.viz.summary import SummaryPanel, summary_figure
 
 USES_PARAMS = True
 
@@ -99,36 +100,10 @@ def _same_stationary(path: Path, settings: dict) -> bool:
 SETTINGS_FILE = "demo_settings.json"
 
 
-def summary_figure(path, beta, parts, title, cmap=None):
-    """The demo's summary: each (label, grid, pdf, status) PDF side by side, and below them both marginals of all."""
-    plt = pyplot()
-    n = len(parts)
-    fig = plt.figure(figsize=(6 * max(n, 2), 8.5), layout="constrained")
-    gs = fig.add_gridspec(2, 2 * max(n, 2))
-    w = 2 * max(n, 2) // n
-    for i, (label, grid, pdf, status) in enumerate(parts):
-        ax = fig.add_subplot(gs[0, i * w:(i + 1) * w])
-        draw_pdf(ax, grid.theta, grid.phi, pdf, beta, title=f"{label} ({status})", cmap=cmap)
-    half = max(n, 2)
-    a1, a2 = fig.add_subplot(gs[1, :half]), fig.add_subplot(gs[1, half:])
-    styles = ["-", "--", "-.", ":"]
-    for i, (label, grid, pdf, _) in enumerate(parts):
-        mt, mp = pdf.sum(1) * grid.dphi, pdf.sum(0) * grid.dtheta
-        a1.plot(grid.theta, mt, ls=styles[i % 4], label=label)
-        a2.plot(grid.phi, mp, ls=styles[i % 4], label=label)
-    for s, lab in ((-beta, "−β"), (beta, "+β")):
-        a1.axvline(s, color="k", lw=0.6, ls=":")
-        a1.text(s, 0.98, lab, transform=a1.get_xaxis_transform(), ha="center", va="top", fontsize=8)
-    a1.set_xlabel("Θ"); a1.set_ylabel("p(Θ)"); a1.set_title("marginal of Θ", fontsize=9)
-    a2.set_xlabel("dΘ/dt"); a2.set_ylabel("p(dΘ/dt)"); a2.set_title("marginal of dΘ/dt", fontsize=9)
-    for a in (a1, a2):
-        a.ticklabel_format(axis="both", style="sci", scilimits=(-2, 3))
-        a.axhline(0, color="0.6", lw=0.5)
-        a.legend(fontsize=8, loc="upper left")
-    fig.suptitle(title, fontsize=10)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+def _err(meta, status):
+    """The ± of P(Θ > β) from a result's error estimate (None without one, or for an unreliable result)."""
+    e = ((meta.get("error_estimate") or {}).get("metrics") or {}).get("mass_upper")
+    return None if e is None or status == "unreliable" else float(e)
 
 
 def run(args) -> int:
@@ -187,7 +162,9 @@ def run(args) -> int:
     drop_checkpoint(ck, args.keep_checkpoint, say, prefix="demo: ")
     for f in animate_result(out / "pi", cmap=args.cmap):
         say(f"demo: wrote {f}")
-    parts = [(f"PDF at t = {periods} periods, from the Fig. 6 start", grid, res.arrays["pdf"], v.status)]
+    lm = landscape_metrics(res.arrays["pdf"], grid.theta, grid.phi, p.beta, p.kappa)
+    parts = [SummaryPanel(f"PDF at t = {periods} periods, from the Fig. 6 start", grid, res.arrays["pdf"], v.status,
+                          lm["mass_upper"], _err(res.meta, v.status))]
 
     # 2. the stationary periodic PDF, by the rules of pi --stationary
     if do_stat:
@@ -209,14 +186,17 @@ def run(args) -> int:
         statuses["stationary solve"] = st.meta["status"]
         sgrid = Grid.from_dict(st.meta["grid"])
         pdf_st = st.arrays["pdf"]
-        parts.append(("stationary periodic PDF, phase 0", sgrid, pdf_st, st.meta["status"]))
+        ls = landscape_metrics(pdf_st, sgrid.theta, sgrid.phi, p.beta, p.kappa)
+        mean = (st.meta.get("metrics") or {}).get("mass_upper")
+        # the estimate's ± is that of the period mean: the phase-0 value is shown beside it without one
+        note = "" if mean is None else f"period mean {value_text(mean, _err(st.meta, st.meta['status']), '.4f')}"
+        parts.append(SummaryPanel("stationary periodic PDF, phase 0", sgrid, pdf_st, st.meta["status"],
+                                  ls["mass_upper"], None, note))
 
     # 3. the summary figure
-    lm = landscape_metrics(res.arrays["pdf"], grid.theta, grid.phi, p.beta, p.kappa)
     title = (f"Table 1 gear{'' if p.to_dict() == type(p)().to_dict() else ' (modified)'}: {params_text(p.to_dict())}"
              f"\nP(Θ > β) at t = {periods}: {lm['mass_upper']:.3f}")
     if do_stat:
-        ls = landscape_metrics(pdf_st, sgrid.theta, sgrid.phi, p.beta, p.kappa)
         title += f"; stationary: {ls['mass_upper']:.3f} (both at phase 0)"
     path = summary_figure(out / "summary.png", p.beta, parts, title, cmap=args.cmap)
     say(f"demo: wrote {path}")
