@@ -209,10 +209,11 @@ def run_gpu_tests(enable: bool, timeout_s: float) -> dict:
 def pi_traffic(op) -> dict:
     """Bytes one ``op.advance(k)`` moves, by ``kernel.array``: each array argument's elements once if the kernel
     reads it and once more if it writes it (per-phase arrays: the slot k only). Mirrors ``PIOperator.advance``:
-    [bspline_prefilter], transport_cached or flow_nodes + transport_points, convolve_phi, row_stats."""
+    [bspline_prefilter], [flow_nodes without the cache], then on a GPU transport_cached, convolve_phi, row_stats,
+    on the CPU (``op.fused_rows``) step_rows, which reads q back from L1 (counted once, as written)."""
     from taichi_gear.kernels.pi import NSTAT
     nth, nph = op.grid.shape
-    N, S, F = nth * nph, op.S, 8
+    N, F = nth * nph, 8
     t = {}
 
     def add(kernel, array, nbytes, mode):
@@ -223,21 +224,26 @@ def pi_traffic(op) -> dict:
         add("bspline_prefilter", "c", N * F, "rw")             # the Thomas passes read back what they wrote
         add("bspline_prefilter", "m_th", nth * F, "r")
         add("bspline_prefilter", "m_ph", nph * F, "r")
-    if op.use_cache:
-        add("transport_cached", "src", N * F, "r")
-        add("transport_cached", "q", N * F, "w")
-        add("transport_cached", "base_t", N * 4, "r")
-        add("transport_cached", "base_p", N * 4, "r")
-        add("transport_cached", "wt", N * S * F, "r")
-        add("transport_cached", "wp", N * S * F, "r")
-    else:
-        add("flow_nodes", "pre_th", N * F, "w")
-        add("flow_nodes", "pre_ph", N * F, "w")
+    if not op.use_cache:
+        add("flow_nodes", "ut", N * F, "w")
+        add("flow_nodes", "up", N * F, "w")
         add("flow_nodes", "outflag", N, "w")                   # fw_th, fw_ph are not written (store_fw = 0)
-        add("transport_points", "src", N * F, "r")
-        add("transport_points", "pre_th", N * F, "r")
-        add("transport_points", "pre_ph", N * F, "r")
-        add("transport_points", "q", N * F, "w")
+    if op.fused_rows:
+        add("step_rows", "src", N * F, "r")
+        add("step_rows", "q", N * F, "w")
+        add("step_rows", "p_new", N * F, "w")
+        add("step_rows", "ut", N * F, "r")
+        add("step_rows", "up", N * F, "r")
+        add("step_rows", "g", len(op.noise.weights) * F, "r")
+        add("step_rows", "p_old", N * F, "r")
+        add("step_rows", "outflag", N, "r")
+        add("step_rows", "leak", nph * F, "r")
+        add("step_rows", "rows", nth * NSTAT * F, "w")
+        return t
+    add("transport_cached", "src", N * F, "r")
+    add("transport_cached", "q", N * F, "w")
+    add("transport_cached", "ut", N * F, "r")
+    add("transport_cached", "up", N * F, "r")
     add("convolve_phi", "q", N * F, "r")
     add("convolve_phi", "out", N * F, "w")
     add("convolve_phi", "g", len(op.noise.weights) * F, "r")

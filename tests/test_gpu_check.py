@@ -130,7 +130,8 @@ class _Recorder:
 
 @pytest.mark.parametrize("interp, cache, clip", [("bspline", True, False), ("linear", False, False),
                                                  ("bspline", False, True)])
-def test_traffic_counts_the_arguments_of_the_launched_kernels(ti_cpu, interp, cache, clip):
+@pytest.mark.parametrize("fused", [True, False])           # the CPU's one-pass step, the GPU's three kernels
+def test_traffic_counts_the_arguments_of_the_launched_kernels(ti_cpu, interp, cache, clip, fused):
     """``pi_traffic`` names exactly the kernels one ``advance`` launches and, for each, array arguments of it with
     their size once (read or written) or twice (both): per-phase arrays (3 or more dimensions) by one phase slot."""
     from taichi_gear.density.pathint import PIOperator
@@ -139,6 +140,7 @@ def test_traffic_counts_the_arguments_of_the_launched_kernels(ti_cpu, interp, ca
     gc = load_script("gpu_check")
     grid = Grid(theta_min=-1.1e-3, theta_max=1.1e-3, n_theta=12, phi_min=-6e-3, phi_max=6e-3, n_phi=10)
     op = PIOperator(GearParams(lam=3e-4), grid, 0.1, interp, "exact", cache=cache, clip_negative=clip)
+    op.fused_rows = fused
     op.load(np.ones(grid.shape))
     rec = _Recorder(op._k)
     op._k = rec
@@ -155,4 +157,5 @@ def test_traffic_counts_the_arguments_of_the_launched_kernels(ti_cpu, interp, ca
     counted = {tuple(k.split(".")) for k in traffic}
     left_out = {(k, a) for k, arrays in called.items() for a in arrays} - counted
     assert left_out <= {("flow_nodes", "fw_th"), ("flow_nodes", "fw_ph")}, left_out   # written only with store_fw
-    assert traffic["row_stats.p_new"] == (2 if clip else 1) * grid.n_theta * grid.n_phi * 8
+    p_new = "step_rows.p_new" if fused else "row_stats.p_new"
+    assert traffic[p_new] == (1 if fused else 2 if clip else 1) * grid.n_theta * grid.n_phi * 8

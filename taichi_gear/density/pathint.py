@@ -18,9 +18,9 @@ location, Sect. 5.2). With det ∂F/∂y' = exp(−δΔt),
   lost entirely (``cell_integrated_weights`` shows it); with the exact-variance weights the step adds
   exactly the diffusion λ²Δt ∂²/∂Φ²/2 (for a sub-cell kernel they are the 3-point [a, 1 − 2a, a],
   a = λ²Δt/(2hΦ²)).
-* Periodic cache: with Δt = 1/K the pre-images of the K phases repeat every period; their stencils
-  (base indices and separable weights) and the "forward image leaves the grid" flags are computed once,
-  when they fit under ``CACHE_LIMIT_BYTES``.
+* Periodic cache: with Δt = 1/K the pre-images of the K phases repeat every period; they (as fractional
+  node indices, from which the kernels compute the stencil weights on the fly) and the "forward image
+  leaves the grid" flags are computed once, when they fit under ``CACHE_LIMIT_BYTES``.
 
 ``PIOperator`` is the reusable operator (``step(p, k)``, ``period(p)``, ``linear_operator()``) for a
 stationary solver; ``run_pi`` evolves an initial PDF with bookkeeping, snapshots, period mean (Sect. 6.2),
@@ -61,6 +61,7 @@ __all__ = ["PIOperator", "PIResult", "run_pi", "noise_weights", "NoiseKernel", "
 # ---- tuning constants -----------------------------------------------------------------------
 CACHE_LIMIT_BYTES = int(os.environ.get("TAICHI_GEAR_PI_CACHE_LIMIT", 4 * 2**30))  # periodic cache limit
 CHECKPOINT_NAME = "checkpoint.npz"
+CPU_ARCHES = ("x64", "arm64")   # Taichi arches that get the row-per-thread kernels
 STEP_FIELDS = ("mass", "out_transport", "out_noise", "min_value", "neg_mass", "clip_added", "renorm_factor")
 
 
@@ -84,9 +85,11 @@ def check_memory(grid: Grid, cache: int = 0) -> None:
 
 
 def cache_bytes(n_nodes: int, K: int, interp: str) -> int:
-    """Memory of the periodic cache: per phase and node 2 int32 bases, 2·S f64 weights, 1 int8 flag."""
-    S = STENCIL_SIZE[interp]
-    return int(K) * int(n_nodes) * (2 * 4 + 2 * S * 8 + 1)
+    """Memory of the periodic cache: per phase and node the pre-image (2 f64 fractional indices) and 1 int8 flag,
+    for either interpolation (``interp`` is kept for the callers: the weights are not stored)."""
+    if interp not in INTERPS:
+        raise ParamError(f"interp {interp!r}; allowed: {', '.join(INTERPS)}")
+    return int(K) * int(n_nodes) * (2 * 8 + 1)
 
 
 def _thomas_pivots(n):
@@ -110,7 +113,7 @@ class PIOperator:
     interp : {'bspline', 'linear'}
     flow : {'exact', 'rk4'}
     cache : {'auto', True, False}
-        Periodic cache of the stencils of all K phases: 'auto' uses it when ``cache_bytes`` is at most
+        Periodic cache of the pre-images of all K phases: 'auto' uses it when ``cache_bytes`` is at most
         ``cache_limit``; True always, False never (the flow is then computed in every step).
     cache_limit : int
         Bytes; default ``CACHE_LIMIT_BYTES`` (environment ``TAICHI_GEAR_PI_CACHE_LIMIT``).
@@ -153,6 +156,8 @@ class PIOperator:
         self.timings = dict(cache_build_s=0.0)
 
         self.backend_info = backend.ensure(arch)
+        # a thread per Θ row and the one-pass step on the CPU; a thread per node on a GPU (see kernels.pi)
+        self.fused_rows = self.backend_info.get("arch") in CPU_ARCHES
         import taichi as ti  # lazy: Taichi (~0.4 s)
 
         from taichi_gear.kernels import flow as kflow  # lazy: kernels/ imports Taichi (~0.4 s)
@@ -160,7 +165,7 @@ class PIOperator:
         self._ti, self._k = ti, kpi
         self._scheme = {"exact": kflow.SCHEME_EXACT, "rk4": kflow.SCHEME_RK4}[flow]
         nth, nph = grid.shape
-        f64, i32, i8 = ti.f64, ti.i32, ti.i8
+        f64, i8 = ti.f64, ti.i8
         self._cur = ti.ndarray(f64, (nth, nph))
         self._nxt = ti.ndarray(f64, (nth, nph))
         self._q = ti.ndarray(f64, (nth, nph))
@@ -179,20 +184,14 @@ class PIOperator:
             self._m_ph.from_numpy(_thomas_pivots(nph))
         nk = self.K if self.use_cache else 1
         self._flag = ti.ndarray(i8, (nk, nth, nph))
-        self._pre_th = ti.ndarray(f64, (nth, nph))
-        self._pre_ph = ti.ndarray(f64, (nth, nph))
+        self._ut = ti.ndarray(f64, (nk, nth, nph))
+        self._up = ti.ndarray(f64, (nk, nth, nph))
         self._fw_th = ti.ndarray(f64, (nth, nph))
         self._fw_ph = ti.ndarray(f64, (nth, nph))
         if self.use_cache:
-            self._bt = ti.ndarray(i32, (nk, nth, nph))
-            self._bp = ti.ndarray(i32, (nk, nth, nph))
-            self._wt = ti.ndarray(f64, (nk, nth, nph, self.S))
-            self._wp = ti.ndarray(f64, (nk, nth, nph, self.S))
             t = time.perf_counter()
             for k in range(self.K):
                 self._flow_nodes(k, k)
-                kpi.build_stencil(k, self._pre_th, self._pre_ph, *self._gridargs(), self._bt, self._bp,
-                                  self._wt, self._wp, self.S)
             ti.sync()
             self.timings["cache_build_s"] = time.perf_counter() - t
 
@@ -206,9 +205,9 @@ class PIOperator:
         return p.kernel_args
 
     def _flow_nodes(self, k, slot, store_fw=0):
-        """Pre-images of step k into _pre_th/_pre_ph, out-of-box flags into _flag[slot]."""
+        """Pre-images of step k into _ut/_up[slot], out-of-box flags into _flag[slot]."""
         self._k.flow_nodes(slot, self._scheme, k * self.dt, self.dt, *self._gridargs(), *self._pargs(),
-                           self._pre_th, self._pre_ph, self._flag, self._fw_th, self._fw_ph, int(store_fw))
+                           self._ut, self._up, self._flag, self._fw_th, self._fw_ph, int(store_fw))
 
     def _check_pdf(self, p):
         p = np.ascontiguousarray(p, dtype=np.float64)
@@ -245,18 +244,22 @@ class PIOperator:
     def scale_state(self, f: float):
         self._k.scale(self._cur, float(f))
 
-    def _transport(self, src_nd, k, growth=None):
-        kpi = self._k
+    def _source(self, src_nd, k):
+        """The interpolated array (node values or their B-spline coefficients) and the pre-image slot of step k
+        (computing the pre-images into slot 0 without the cache)."""
         src = src_nd
-        growth = self.growth if growth is None else float(growth)
         if self.interp == "bspline":
-            kpi.bspline_prefilter(src_nd, self._coef, self._m_th, self._m_ph)
+            self._k.bspline_prefilter(src_nd, self._coef, self._m_th, self._m_ph)
             src = self._coef
         if self.use_cache:
-            kpi.transport_cached(src, self._q, self._bt, self._bp, self._wt, self._wp, k, growth, self.S)
-        else:
-            self._flow_nodes(k, 0)
-            kpi.transport_points(src, self._q, self._pre_th, self._pre_ph, *self._gridargs(), growth, self.S)
+            return src, k
+        self._flow_nodes(k, 0)
+        return src, 0
+
+    def _transport(self, src_nd, k, growth=None):
+        growth = self.growth if growth is None else float(growth)
+        src, slot = self._source(src_nd, k)
+        self._k.transport_cached(src, self._q, self._ut, self._up, slot, growth, self.S, self.fused_rows)
 
     def advance(self, k: int, stats: bool = True) -> dict:
         """Apply step k to the internal state (phase k·Δt → (k + 1)·Δt); returns the bookkeeping.
@@ -267,14 +270,21 @@ class PIOperator:
         """
         k = self._check_k(k)
         kpi = self._k
-        self._transport(self._cur, k)
-        kpi.convolve_phi(self._q, self._nxt, self._g)
-        if not stats and not self.clip_negative:
+        book = bool(stats or self.clip_negative)
+        if self.fused_rows:
+            src, slot = self._source(self._cur, k)
+            kpi.step_rows(src, self._q, self._nxt, self._ut, self._up, slot, self.growth, self._g, self._cur,
+                          self._flag, self._leak, self._rows, book, int(self.clip_negative), self.S)
+        else:
+            self._transport(self._cur, k)
+            kpi.convolve_phi(self._q, self._nxt, self._g, False)
+            if book:
+                kpi.row_stats(self._nxt, self._q, self._cur, self._flag, k if self.use_cache else 0, self._leak,
+                              self._rows, int(self.clip_negative))
+        if not book:
             self.last_stats = {}
             self._cur, self._nxt = self._nxt, self._cur
             return self.last_stats
-        kpi.row_stats(self._nxt, self._q, self._cur, self._flag, k if self.use_cache else 0, self._leak,
-                      self._rows, int(self.clip_negative))
         r = self._rows.to_numpy()
         a = self.grid.cell_area
         neg = float(r[:, 4].sum() * a)
@@ -326,15 +336,14 @@ class PIOperator:
         """Stencil of step k as numpy arrays: base_t, base_p (Nθ, NΦ) int32, wt, wp (Nθ, NΦ, S), outflag (Nθ, NΦ)."""
         k = self._check_k(k)
         ti, kpi = self._ti, self._k
-        if self.use_cache:
-            arrs = (self._bt, self._bp, self._wt, self._wp, self._flag)
-            return tuple(a.to_numpy()[k] for a in arrs)
         nth, nph = self.grid.shape
         bt, bp = ti.ndarray(ti.i32, (1, nth, nph)), ti.ndarray(ti.i32, (1, nth, nph))
         wt, wp = ti.ndarray(ti.f64, (1, nth, nph, self.S)), ti.ndarray(ti.f64, (1, nth, nph, self.S))
-        self._flow_nodes(k, 0)
-        kpi.build_stencil(0, self._pre_th, self._pre_ph, *self._gridargs(), bt, bp, wt, wp, self.S)
-        return tuple(a.to_numpy()[0] for a in (bt, bp, wt, wp)) + (self._flag.to_numpy()[0],)
+        slot = k if self.use_cache else 0
+        if not self.use_cache:
+            self._flow_nodes(k, 0)
+        kpi.build_stencil(slot, self._ut, self._up, bt, bp, wt, wp, self.S)
+        return tuple(a.to_numpy()[0] for a in (bt, bp, wt, wp)) + (self._flag.to_numpy()[slot],)
 
     def forward_images(self, k: int = 0):
         """Forward images F(y) of all nodes over step k (phase k·Δt → (k + 1)·Δt): (Θ, Φ), each (Nθ, NΦ)."""

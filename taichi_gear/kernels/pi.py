@@ -6,17 +6,22 @@ One step from phase t to t + Δt on the cell-centred grid (node (i, j) at Θ = �
 1. ``bspline_prefilter`` (cubic B-spline only): coefficients c of p_old, zero padded, by one Thomas
    solve of (c[i−1] + 4c[i] + c[i+1])/6 = p[i] per grid line (Θ then Φ; a thread per ``LANES`` lines).
 2. ``flow_nodes``: the pre-image F⁻¹(y) of every node from ``kernels.flow.flow_step`` over −Δt from
-   phase t + Δt, and a flag for the nodes whose forward image F(y) leaves the box (mass that leaves
-   the grid). Then ``transport_points`` (no cache: every step), or once per phase ``build_stencil``
-   and every step ``transport_cached`` (periodic cache): q = exp(δΔt)·p_old(F⁻¹(y)) by a separable
-   stencil of S = 2 (bilinear) or 4 (cubic B-spline) points per axis; zero padding, and 0 for a
-   pre-image outside the grid box.
-3. ``convolve_phi``: p_new[i, j] = Σ_k g[k + K] q[i, j − k] (the Gaussian of eq. 18), zero padded.
-4. ``row_stats``: per Θ-row sums for the bookkeeping (one thread per row: deterministic sums),
-   optional clipping of negative values.
+   phase t + Δt, stored as fractional node indices (uθ, uΦ), and a flag for the nodes whose forward image
+   F(y) leaves the box (mass that leaves the grid). Without the cache it runs every step into slot 0;
+   with the periodic cache once per phase into slot k.
+3. The transport q = exp(δΔt)·p_old(F⁻¹(y)) by a separable stencil of S = 2 (bilinear) or 4 (cubic
+   B-spline) points per axis whose weights are computed from (uθ, uΦ) on the fly (16 bytes per node
+   and phase streamed, against 8 + 16·S for stored bases and weights); zero padding, and 0 for a
+   pre-image outside the grid box. Then the Gaussian of eq. 18, p_new[i, j] = Σ_k g[k + K] q[i, j − k],
+   zero padded, and per Θ-row sums for the bookkeeping (optional clipping of negative values).
+   On the CPU one kernel, ``step_rows``, does all three in one pass per Θ row (a thread per row, the
+   convolution K nodes behind the transport, so q is read back from L1); on a GPU, where a thread per
+   row leaves the device idle, three: ``transport_cached`` and ``convolve_phi`` (a thread per node)
+   and ``row_stats`` (a thread per row: deterministic sums). Both give the same bits.
 
-All arrays are f64 ``ti.types.ndarray``; parameters are scalar kernel arguments; the stencil size S is
-a compile-time template (2 or 4), so each kernel exists in at most two compiled versions.
+All arrays are f64 ``ti.types.ndarray``; parameters are scalar kernel arguments; the stencil size S and the
+loop form (``rows``: a thread per row, serial along Φ, on the CPU, where a flattened (i, j) loop spends a
+division per node on its indices) are compile-time templates.
 
 References
 ----------
@@ -30,7 +35,7 @@ from taichi_gear.kernels.flow import flow_step
 from taichi_gear.numerics import INVALID
 
 __all__ = ["INVALID", "NSTAT", "STAT_COLUMNS", "bspline_prefilter", "flow_nodes", "build_stencil",
-           "transport_cached", "transport_points", "convolve_phi", "row_stats", "interp_points", "scale"]
+           "transport_cached", "convolve_phi", "row_stats", "step_rows", "interp_points", "scale"]
 
 BIG = 1e300               # start value of a running minimum
 # columns of the per-row statistics written by ``row_stats``
@@ -39,6 +44,7 @@ NSTAT = len(STAT_COLUMNS)
 
 f64a1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 f64a2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
+f64a3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 f64a4 = ti.types.ndarray(dtype=ti.f64, ndim=4)
 i32a3 = ti.types.ndarray(dtype=ti.i32, ndim=3)
 i8a3 = ti.types.ndarray(dtype=ti.i8, ndim=3)
@@ -152,17 +158,18 @@ def bspline_prefilter(p: f64a2, c: f64a2, m_th: f64a1, m_ph: f64a1):
 def flow_nodes(k: ti.i32, scheme: ti.template(), t0: ti.f64, dt: ti.f64,
                th0: ti.f64, hth: ti.f64, ph0: ti.f64, hph: ti.f64,
                beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64,
-               pre_th: f64a2, pre_ph: f64a2, outflag: i8a3, fw_th: f64a2, fw_ph: f64a2, store_fw: ti.i32):
-    """Pre-images F⁻¹(y) of all nodes (flow from t0 + Δt over −Δt) into pre_th, pre_ph (Nθ, NΦ), and
-    outflag[k] (K', Nθ, NΦ) int8 = 1 where the forward image F(y) over [t0, t0 + Δt] leaves the box;
-    with store_fw ≠ 0 also the forward images into fw_th, fw_ph (Nθ, NΦ) (for the diagnostics).
+               ut: f64a3, up: f64a3, outflag: i8a3, fw_th: f64a2, fw_ph: f64a2, store_fw: ti.i32):
+    """Pre-images F⁻¹(y) of all nodes (flow from t0 + Δt over −Δt) as fractional node indices
+    u = (x − x0)/h − ½ into ut[k], up[k] (K', Nθ, NΦ), and outflag[k] (K', Nθ, NΦ) int8 = 1 where the
+    forward image F(y) over [t0, t0 + Δt] leaves the box; with store_fw ≠ 0 also the forward images into
+    fw_th, fw_ph (Nθ, NΦ) (for the diagnostics).
 
     The only kernel that inlines ``flow_step``, once (a runtime loop over the two directions), for the
     one scheme (template argument: SCHEME_EXACT or SCHEME_RK4): the flow map is large and compiling it
     dominates the first call.
     """
-    nth = pre_th.shape[0]
-    nph = pre_th.shape[1]
+    nth = ut.shape[1]
+    nph = ut.shape[2]
     for i, j in ti.ndrange(nth, nph):
         th = th0 + (ti.cast(i, ti.f64) + 0.5) * hth
         ph = ph0 + (ti.cast(j, ti.f64) + 0.5) * hph
@@ -174,8 +181,8 @@ def flow_nodes(k: ti.i32, scheme: ti.template(), t0: ti.f64, dt: ti.f64,
                 h = dt
             r = flow_step(scheme, th, ph, tt, h, beta, delta, eps, kappa, kamp, kph)
             if d == 0:
-                pre_th[i, j] = r[0]
-                pre_ph[i, j] = r[1]
+                ut[k, i, j] = (r[0] - th0) / hth - 0.5
+                up[k, i, j] = (r[1] - ph0) / hph - 0.5
             else:
                 outflag[k, i, j] = ti.cast(_outside(r[0], r[1], th0, hth, nth, ph0, hph, nph), ti.i8)
                 if store_fw != 0:
@@ -184,68 +191,129 @@ def flow_nodes(k: ti.i32, scheme: ti.template(), t0: ti.f64, dt: ti.f64,
 
 
 @ti.kernel
-def build_stencil(k: ti.i32, pre_th: f64a2, pre_ph: f64a2, th0: ti.f64, hth: ti.f64, ph0: ti.f64, hph: ti.f64,
-                  base_t: i32a3, base_p: i32a3, wt: f64a4, wp: f64a4, S: ti.template()):
-    """Periodic cache of phase slot k from the pre-images (``flow_nodes``).
+def build_stencil(k: ti.i32, ut: f64a3, up: f64a3, base_t: i32a3, base_p: i32a3, wt: f64a4, wp: f64a4,
+                  S: ti.template()):
+    """Stencil of phase slot k from its pre-images (``flow_nodes``), for the sparse matrix of a step.
 
-    base_t, base_p : (K, Nθ, NΦ) int32 stencil base indices (INVALID: pre-image outside the box);
-    wt, wp : (K, Nθ, NΦ, S) weights.
+    base_t, base_p : (1, Nθ, NΦ) int32 stencil base indices (INVALID: pre-image outside the box);
+    wt, wp : (1, Nθ, NΦ, S) weights: those that the transport kernels compute on the fly.
     """
-    nth = pre_th.shape[0]
-    nph = pre_th.shape[1]
+    nth = ut.shape[1]
+    nph = ut.shape[2]
     for i, j in ti.ndrange(nth, nph):
-        bt, at = _axis_stencil((pre_th[i, j] - th0) / hth - 0.5, nth, S)
-        bp, ap = _axis_stencil((pre_ph[i, j] - ph0) / hph - 0.5, nph, S)
-        base_t[k, i, j] = bt
-        base_p[k, i, j] = bp
+        bt, at = _axis_stencil(ut[k, i, j], nth, S)
+        bp, ap = _axis_stencil(up[k, i, j], nph, S)
+        base_t[0, i, j] = bt
+        base_p[0, i, j] = bp
         for a in ti.static(range(S)):
-            wt[k, i, j, a] = at[a]
-            wp[k, i, j, a] = ap[a]
+            wt[0, i, j, a] = at[a]
+            wp[0, i, j, a] = ap[a]
+
+
+@ti.func
+def _transport_node(src: ti.template(), ut: ti.template(), up: ti.template(), k, i, j, growth, nth, nph,
+                    S: ti.template()):
+    """growth · (interpolant of src at the pre-image of node (i, j) in slot k), weights from (uθ, uΦ)."""
+    bt, at = _axis_stencil(ut[k, i, j], nth, S)
+    bp, ap = _axis_stencil(up[k, i, j], nph, S)
+    return growth * _evaluate(src, bt, at, bp, ap, nth, nph, S)
+
+
+@ti.func
+def _convolve_node(q: ti.template(), g: ti.template(), i, j, K, nph):
+    """Σ_m g[m] q[i, j + K − m], m = 0..2K, zero padded; the same order of the sum inside and at the edges."""
+    s = 0.0
+    if j >= K and j + K < nph:
+        for m in range(2 * K + 1):
+            s += g[m] * q[i, j + K - m]
+    else:
+        for m in range(2 * K + 1):
+            jj = j + K - m
+            if jj >= 0 and jj < nph:
+                s += g[m] * q[i, jj]
+    return s
 
 
 @ti.kernel
-def transport_cached(src: f64a2, q: f64a2, base_t: i32a3, base_p: i32a3, wt: f64a4, wp: f64a4,
-                     k: ti.i32, growth: ti.f64, S: ti.template()):
-    """q = growth · (interpolant of src at the cached pre-images of phase slot k); shapes (Nθ, NΦ).
+def transport_cached(src: f64a2, q: f64a2, ut: f64a3, up: f64a3, k: ti.i32, growth: ti.f64,
+                     S: ti.template(), rows: ti.template()):
+    """q = growth · (interpolant of src at the pre-images of phase slot k); shapes (Nθ, NΦ).
 
-    src : node values (bilinear) or B-spline coefficients; growth = exp(δΔt).
+    src : node values (bilinear) or B-spline coefficients; growth = exp(δΔt); ut, up (K', Nθ, NΦ) the
+    pre-images as fractional node indices (``flow_nodes``). rows: a thread per Θ row (CPU), else per node.
     """
     nth = q.shape[0]
     nph = q.shape[1]
-    for i, j in ti.ndrange(nth, nph):
-        at = ti.Vector([0.0] * S, dt=ti.f64)
-        ap = ti.Vector([0.0] * S, dt=ti.f64)
-        for a in ti.static(range(S)):
-            at[a] = wt[k, i, j, a]
-            ap[a] = wp[k, i, j, a]
-        q[i, j] = growth * _evaluate(src, base_t[k, i, j], at, base_p[k, i, j], ap, nth, nph, S)
+    if ti.static(rows):
+        for i in range(nth):
+            for j in range(nph):
+                q[i, j] = _transport_node(src, ut, up, k, i, j, growth, nth, nph, S)
+    else:
+        for i, j in ti.ndrange(nth, nph):
+            q[i, j] = _transport_node(src, ut, up, k, i, j, growth, nth, nph, S)
 
 
 @ti.kernel
-def transport_points(src: f64a2, q: f64a2, pre_th: f64a2, pre_ph: f64a2,
-                     th0: ti.f64, hth: ti.f64, ph0: ti.f64, hph: ti.f64, growth: ti.f64, S: ti.template()):
-    """q = growth · (interpolant of src at the pre-images pre_th, pre_ph); the path without the cache."""
-    nth = q.shape[0]
-    nph = q.shape[1]
-    for i, j in ti.ndrange(nth, nph):
-        bt, at = _axis_stencil((pre_th[i, j] - th0) / hth - 0.5, nth, S)
-        bp, ap = _axis_stencil((pre_ph[i, j] - ph0) / hph - 0.5, nph, S)
-        q[i, j] = growth * _evaluate(src, bt, at, bp, ap, nth, nph, S)
-
-
-@ti.kernel
-def convolve_phi(q: f64a2, out: f64a2, g: f64a1):
-    """out[i, j] = Σ_k g[k + K] q[i, j − k], k = −K..K, zero padded in Φ; g has 2K + 1 weights."""
+def convolve_phi(q: f64a2, out: f64a2, g: f64a1, rows: ti.template()):
+    """out[i, j] = Σ_k g[k + K] q[i, j − k], k = −K..K, zero padded in Φ; g has 2K + 1 weights.
+    rows: a thread per Θ row (CPU), else per node."""
     nth = q.shape[0]
     nph = q.shape[1]
     K = (g.shape[0] - 1) // 2
-    for i, j in ti.ndrange(nth, nph):
-        s = 0.0
-        for m in range(2 * K + 1):
-            jj = j - (m - K)
-            if jj >= 0 and jj < nph:
-                s += g[m] * q[i, jj]
-        out[i, j] = s
+    if ti.static(rows):
+        for i in range(nth):
+            for j in range(nph):
+                out[i, j] = _convolve_node(q, g, i, j, K, nph)
+    else:
+        for i, j in ti.ndrange(nth, nph):
+            out[i, j] = _convolve_node(q, g, i, j, K, nph)
+
+
+@ti.kernel
+def step_rows(src: f64a2, q: f64a2, p_new: f64a2, ut: f64a3, up: f64a3, k: ti.i32, growth: ti.f64, g: f64a1,
+              p_old: f64a2, outflag: i8a3, leak: f64a1, rows: f64a2, stats: ti.template(), clip: ti.i32,
+              S: ti.template()):
+    """One step's transport, Φ convolution and bookkeeping in one pass per Θ row (the CPU form).
+
+    Row i: q[i, j] = growth · (interpolant of src at the pre-image of (i, j), slot k) for j = 0..NΦ − 1 and,
+    K nodes behind, p_new[i, j − K] = Σ_m g[m] q[i, j − K + K − m] (eq. 18), so every q is read back while in
+    L1. With ``stats`` (template) also the row's bookkeeping as ``row_stats`` computes it (rows (Nθ, NSTAT);
+    each sum serial in j: the same bits) and, with clip ≠ 0, the negative values of p_new set to 0.
+    """
+    nth = q.shape[0]
+    nph = q.shape[1]
+    K = (g.shape[0] - 1) // 2
+    for i in range(nth):
+        mass = 0.0
+        out_t = 0.0
+        out_n = 0.0
+        mn = BIG
+        neg = 0.0
+        for j in range(nph + K):
+            if j < nph:
+                v = _transport_node(src, ut, up, k, i, j, growth, nth, nph, S)
+                q[i, j] = v
+                if ti.static(stats):
+                    out_n += v * leak[j]
+                    if outflag[k, i, j] != 0:
+                        out_t += p_old[i, j]
+            jo = j - K
+            if jo >= 0:
+                s = _convolve_node(q, g, i, jo, K, nph)
+                if ti.static(stats):
+                    mn = ti.min(mn, s)
+                    if s < 0.0:
+                        neg -= s
+                        if clip != 0:
+                            s = 0.0
+                    mass += s
+                p_new[i, jo] = s
+        if ti.static(stats):
+            rows[i, 0] = mass
+            rows[i, 1] = out_t
+            rows[i, 2] = out_n
+            rows[i, 3] = mn
+            rows[i, 4] = neg
 
 
 @ti.kernel

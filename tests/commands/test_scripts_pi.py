@@ -9,11 +9,13 @@ def _load(name):
 
 
 def test_bench_pi_quick(ti_cpu, capsys):
-    rows = _load("bench_pi").main(["--quick"])
+    pytest.importorskip("numba")                               # its baseline is a numba step
+    rows = _load("bench_pi").main(["--quick", "--numpy"])
     out = capsys.readouterr().out
-    assert "taichi/numpy" in out and len(rows) == 2
+    assert "numba/taichi" in out and len(rows) == 2
     for r in rows:
-        assert r["cache_s"] > 0 and r["fly_s"] > 0 and r["numpy_s"] > 0
+        assert r["cache_s"] > 0 and r["fly_s"] > 0 and r["numba_s"] > 0 and r["numpy_s"] > 0
+        assert r["max_rel_diff"] < 1e-13                       # the numba step is the same step
 
 
 def test_accuracy_eps0_quick(ti_cpu, capsys, tmp_path):

@@ -131,8 +131,10 @@ def test_convolution_conserves_mass_and_adds_exactly_the_noise_variance(ti_cpu):
         Q, O, G = ti.ndarray(ti.f64, q.shape), ti.ndarray(ti.f64, q.shape), ti.ndarray(ti.f64, g.shape)
         Q.from_numpy(q)
         G.from_numpy(g)
-        kpi.convolve_phi(Q, O, G)
+        kpi.convolve_phi(Q, O, G, False)               # a thread per node (the GPU form)
         out = O.to_numpy()
+        kpi.convolve_phi(Q, O, G, True)                # a thread per row (the CPU form): the same bits
+        assert np.array_equal(O.to_numpy(), out)
         assert np.abs(out - rpi.convolve_phi(q, g)).max() < 1e-15
         assert abs(out.sum() / q.sum() - 1) < 1e-14
         dvar = ((out * phi**2).sum() - (q * phi**2).sum()) / q.sum()
@@ -159,6 +161,29 @@ def test_step_matches_numpy_twin(ti_cpu, interp, flow):
             for key in ("mass", "out_transport", "out_noise", "neg_mass"):
                 assert abs(op.last_stats[key] - st_ref[key]) < 1e-12, key
         assert np.abs(got[True] - got[False]).max() < 1e-14 * np.abs(ref).max()
+
+
+@pytest.mark.parametrize("interp", ["linear", "bspline"])
+@pytest.mark.parametrize("clip", [False, True])
+def test_one_pass_row_step_matches_the_per_node_kernels(ti_cpu, interp, clip):
+    """``step_rows`` (the CPU step: transport, convolution and bookkeeping in one pass per row) gives the bits of
+    ``transport_cached`` + ``convolve_phi`` + ``row_stats`` (the GPU form), with a noise kernel of 2K + 1 > 3
+    weights, mass at the Φ edges and B-spline negative values to clip."""
+    p = GearParams(lam=2e-3)
+    pdf = GaussInit(mt=1e-4, mp=4e-3, st=3e-4, sp=2e-3).pdf(SMALL)
+    got = {}
+    for fused in (True, False):
+        op = PIOperator(p, SMALL, 0.1, interp, "exact", cache=True, clip_negative=clip)
+        assert op.fused_rows                                       # the CPU default
+        op.fused_rows = fused
+        assert op.noise.half_width >= 2
+        op.load(pdf)
+        st = [op.advance(k) for k in (0, 7, 3)]
+        got[fused] = op.state(), st
+    assert np.array_equal(got[True][0], got[False][0])
+    assert got[True][1] == got[False][1]
+    if interp == "bspline" and clip:
+        assert any(s["clip_added"] > 0 for s in got[True][1])
 
 
 @pytest.mark.parametrize("interp", ["linear", "bspline"])
