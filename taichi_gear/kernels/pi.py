@@ -114,44 +114,47 @@ def bspline_prefilter(p: f64a2, c: f64a2, m_th: f64a1, m_ph: f64a1):
 
     Thomas algorithm for tridiag(1, 4, 1)·c = 6p along Θ, then along Φ (in place). ``m_th`` (Nθ,), ``m_ph`` (NΦ,)
     are the pivots m[0] = 1/4, m[i] = 1/(4 − m[i−1]) (the same for every line). Each thread solves ``LANES``
-    neighbouring lines in lockstep: the same operations on each element as one line per thread (the same bits),
-    in 0.6× the time at 556×225 (one dependent chain per line left the core idle, and along Θ every element
-    was another cache line).
+    neighbouring lines in lockstep: the same operations on each element as one line per thread (the same bits);
+    one dependent chain per line left the core idle, and along Θ every element was another cache line. The
+    recurrence carries c[i − 1] (forward) and c[i + 1] (backward) in registers: read back from memory, every
+    element waited for the store before it (3.3× the time at 512×512, measured in CPU time).
     """
     nth = p.shape[0]
     nph = p.shape[1]
     for b in range((nph + LANES - 1) // LANES):           # along Θ: columns j = b·LANES + l
-        for l in ti.static(range(LANES)):
-            j = b * LANES + l
-            if j < nph:
-                c[0, j] = 6.0 * p[0, j] * m_th[0]
-        for i in range(1, nth):
+        v = ti.Vector([0.0] * LANES, dt=ti.f64)           # c[i − 1, j]; 0 before the first row: (6p − 0)·m = 6p·m
+        for i in range(nth):
+            m = m_th[i]
             for l in ti.static(range(LANES)):
                 j = b * LANES + l
                 if j < nph:
-                    c[i, j] = (6.0 * p[i, j] - c[i - 1, j]) * m_th[i]
-        for ii in range(1, nth):
+                    v[l] = (6.0 * p[i, j] - v[l]) * m
+                    c[i, j] = v[l]
+        for ii in range(1, nth):                          # v holds c[nth − 1, j], final
             i = nth - 1 - ii
+            m = m_th[i]
             for l in ti.static(range(LANES)):
                 j = b * LANES + l
                 if j < nph:
-                    c[i, j] -= m_th[i] * c[i + 1, j]
+                    v[l] = c[i, j] - m * v[l]
+                    c[i, j] = v[l]
     for b in range((nth + LANES - 1) // LANES):           # along Φ: rows i = b·LANES + l
-        for l in ti.static(range(LANES)):
-            i = b * LANES + l
-            if i < nth:
-                c[i, 0] = 6.0 * c[i, 0] * m_ph[0]
-        for j in range(1, nph):
+        v = ti.Vector([0.0] * LANES, dt=ti.f64)
+        for j in range(nph):
+            m = m_ph[j]
             for l in ti.static(range(LANES)):
                 i = b * LANES + l
                 if i < nth:
-                    c[i, j] = (6.0 * c[i, j] - c[i, j - 1]) * m_ph[j]
+                    v[l] = (6.0 * c[i, j] - v[l]) * m
+                    c[i, j] = v[l]
         for jj in range(1, nph):
             j = nph - 1 - jj
+            m = m_ph[j]
             for l in ti.static(range(LANES)):
                 i = b * LANES + l
                 if i < nth:
-                    c[i, j] -= m_ph[j] * c[i, j + 1]
+                    v[l] = c[i, j] - m * v[l]
+                    c[i, j] = v[l]
 
 
 @ti.kernel
