@@ -9,7 +9,7 @@ Results on different boxes or cell counts are compared on the common box, on the
 ``taichi-gear mc --like DIR`` runs Monte Carlo on the box and cells of a saved result, for a cell-by-cell comparison.
 
 Example:
-  taichi-gear compare outputs/pi_demo outputs/mc_demo --field pdf_mean --plot marg.png
+  taichi-gear compare outputs/pi_short outputs/mc_short --field pdf_mean --plot marg.png   (the runs of mc --like's example)
 """
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ zarr needs the zarr package.
 
 Examples:
   taichi-gear export outputs/demo/pi                       (writes outputs/demo/pi/result.nc)
-  taichi-gear export outputs/mc --to zarr --out mc.zarr
+  taichi-gear export outputs/mc_demo --to zarr --out mc.zarr   (with the zarr package installed)
 """
 from __future__ import annotations
 

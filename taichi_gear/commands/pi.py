@@ -15,8 +15,8 @@ step is dt = 0.25 (fewer, longer steps are more accurate for the fixed point). I
 DIR/stationary_state/ while it runs (every minute), and ``--stationary --resume`` continues an interrupted solve.
 
 Examples:
-  taichi-gear pi --out outputs/pi --periods 40 --dt 0.25 --set lam=1e-4   (the demo's time stepping: ok)
-  taichi-gear pi --out outputs/pi --resume                      (continue to the periods first asked for)
+  taichi-gear pi --out outputs/pi --periods 40 --dt 0.25 --set lam=1e-4 --keep-checkpoint   (the demo's time stepping)
+  taichi-gear pi --out outputs/pi --periods 60 --dt 0.25 --set lam=1e-4 --resume   (continue the kept run to 60 periods)
   taichi-gear pi --out outputs/stationary --stationary
   taichi-gear pi --out outputs/stationary --stationary --resume   (continue an interrupted solve)
   taichi-gear pi --out outputs/stationary --stationary --max-nodes 1e6   (a larger automatic grid: GPU, big machine)

@@ -4,9 +4,9 @@ estimate (or the Monte Carlo standard error) and the paper's symbol beside it; w
 (N, µm, per second and per hour). The status of the result is the last line.
 
 Examples:
-  taichi-gear summary outputs/table1
-  taichi-gear summary outputs/table1 --physical docs/examples/gear.toml
-  taichi-gear summary outputs/table1 --json
+  taichi-gear summary outputs/stationary   (the Table 1 gear of taichi-gear pi --stationary's example)
+  taichi-gear summary outputs/stationary --physical docs/examples/gear.toml
+  taichi-gear summary outputs/stationary --json
 """
 from __future__ import annotations
 
