@@ -28,7 +28,12 @@ gives the table stepper an f32 state; ``--chunk-paths`` streams the paths in chu
 Run time: default (2e5 paths, 2 repeats) about 1 min on 2 shared CPU cores (3 repeats: 55 s measured);
 ``--quick`` ~20 s.
 With ``--preset mesh-stiffness`` (κ(t) = κ(1 + 0.2 cos 2πt)) the table stepper runs the per-phase contact
-maps and the k(t) crossing solver, the direct one the substepped RK4 in every step, numpy RK4 with κ(t).
+maps and its crossing steps from sub-step tables (exact sub-step maps, the switch by the region's Taylor
+polynomial: ``kernels.mc_tab.kt_sub_events``), the direct one the substepped RK4 in every step, numpy RK4 with
+κ(t); table vs direct then differ by the direct's RK4 error (~3e-9 β after one period), not round-off.
+Measured on 2 CPU cores shared with 3-4 other jobs (wall rates swing 2x between repeats): with the sub-step
+tables table 4.2e7-8.1e7 path-steps/s, 1.4x-4.3x numpy (3 repeats; 2.6x-3.3x over 4 more), 10-15 ns CPU per
+path-step; with the substepped RK4 in its crossing steps (before) 3.6e7-4.1e7, 1.1x-1.8x numpy, 17-22 ns.
 
 Command:  python scripts/bench_mc.py [--quick] [--paths N] [--dt DT] [--repeats R] [--arch cpu|cuda] [--preset P]
           [--precision f64|f32] [--chunk-paths C] [--skip-numpy] [--skip-direct] [--normal ziggurat|icdf]

@@ -54,6 +54,10 @@ RK4_XTOL = 1e-14       # relative (to the step) tolerance of the RK4 switch time
 # ---- time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)): no closed form in contact --------------
 KT_OMEGA_H = 0.02      # with a != 0 every flow is RK4 with switch location in substeps of ω_max·h <= KT_OMEGA_H
                        # (ω_max = sqrt(2κ(1 + a)); global error ≈ (ωh)^4/120 · ω per period ≈ 2e-8 at κ = 110)
+KT_SEG_DEGREE = 8      # table stepper's k(t) crossing steps: a region's flow inside a sub-step by its Taylor
+                       # polynomial of this degree about the segment start ...
+KT_SEG_OMEGA_H = 0.05  # ... on sub-steps with ω_tot·h <= this (ω_tot = sqrt(2κ(1 + a)) + δ + 2π): next term
+                       # 0.05^9/9! < 6e-18 of the state's scale
 
 # ---- path integration, eqs. (12)-(17) -----------------------------------------------------------------
 INTERPS = ("linear", "bspline")

@@ -23,10 +23,11 @@ step, ``kernels/mc.py``) to round-off. The table stepper also counts impacts and
 offers an f32 state (``precision='f32'``, for GPUs; histograms stay i64 counts). Paths run in chunks of
 ``chunk_paths`` (sequentially, each chunk from t = 0 to the end); the per-path random streams depend only on
 the global path index, so the result does not depend on the chunk size. With a time-varying stiffness
-(``kappa_amp`` != 0) the table stepper tabulates the exact per-phase contact maps (``stiffness.contact_tables``)
-and its crossing solver is the substepped RK4 with switch location that ``stepper='direct'`` runs in every
-step: the paths then agree with the direct ones to that solver's accuracy (~1e-8 β per period), and are
-closer to an independent DOP853 solution (tests/ensemble/test_mc_tab.py).
+(``kappa_amp`` != 0) the table stepper tabulates the exact per-phase contact maps (``linear.contact_tables``)
+and, for its crossing steps, the exact maps over the sub-steps of the direct stepper's substepped RK4
+(``linear.step_maps``), locating a switch by the region's Taylor polynomial (``kernels.mc_tab.kt_sub_events``):
+the paths then agree with the direct ones to the direct's RK4 accuracy (~1e-8 β per period), are closer to an
+independent DOP853 solution (tests/ensemble/test_mc_tab.py), and run at about the speed of a = 0.
 
 Randomness: the counter-based generator of ``kernels/rng.py``; initial states are drawn *in the kernel*
 from the ``GaussInit`` (counter 0, draws 2, 3 of each path), the noise of step s from counter s, draw 0.
@@ -181,7 +182,7 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
     contact = None
     if stepper == "table" and params.time_varying:       # k(t): per-phase contact maps (raises before any kernel)
         from taichi_gear.linear import contact_tables  # lazy: linear imports scipy.special (~0.07 s)
-        contact = contact_tables(params, round(1.0 / dt))
+        contact = (contact_tables(params, round(1.0 / dt)), _contact_sub_maps(params, dt))
     limit = max_paths(grid, batches, len(snap_steps))
     if chunk_paths is not None:
         chunk_paths = _int_arg(chunk_paths, "chunk_paths", 1, MAX_PATHS)
@@ -202,6 +203,20 @@ def _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times
                 mean_phases=mean_phases, init=ginit, n_total=n_total, snap_steps=snap_steps,
                 checkpoint_every=checkpoint_every, stepper=stepper, precision=precision, chunk=chunk, contact=contact,
                 normal=normal)
+
+
+def _contact_sub_maps(params, dt):
+    """Contact sub-step maps of the table stepper's k(t) crossing solver (``kernels.mc_tab.kt_sub_events``):
+    SC (K, n, 6) = (E11 − 1, E12, E21, E22, c1, c2) of the exact contact flow over sub-step j of phase k, from
+    t = k Δt + j h (h = Δt/n, n = ``kernels.mc_tab.sub_steps``), in b = B(Θ) of eq. (3); the maps of
+    ``linear.step_maps`` with K·n phases per period."""
+    from taichi_gear.kernels.mc_tab import sub_steps  # lazy: kernels/ imports Taichi (~0.4 s)
+    from taichi_gear.linear import step_maps  # lazy: linear imports scipy.special (~0.07 s)
+    K = round(1.0 / dt)
+    n = sub_steps(float(dt), params.kappa, params.kappa_amp, params.delta)
+    E, c = step_maps(params, K=K * n)
+    SC = np.stack([E[:, 0, 0] - 1.0, E[:, 0, 1], E[:, 1, 0], E[:, 1, 1], c[:, 0], c[:, 1]], axis=1)
+    return np.ascontiguousarray(SC.reshape(K, n, 6))
 
 
 def _check_flow_params(params):
@@ -458,11 +473,19 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
         tPK = ti.ndarray(ti.f64, shape=(spp, 4))
         tW = ti.ndarray(ti.f64, shape=(spp,))
         KT.build_tables(tP, tD, tU, tQ, tPK, tW, float(dt), params.beta, params.delta, params.eps, params.kappa)
+        sub = None
         if v["contact"] is not None:                       # k(t): the per-phase contact maps (numpy, exact)
+            ct, SC = v["contact"]
             host = [a.to_numpy() for a in (tD, tU, tQ, tPK, tW)]
-            v["contact"].fill(float(dt), *host)
+            ct.fill(float(dt), *host)
             for a, h in zip((tD, tU, tQ, tPK, tW), host):
                 a.from_numpy(h)
+            # ... and the sub-step maps of its crossing steps (free play: closed form in the kernel)
+            tSF = ti.ndarray(ti.f64, shape=SC.shape[:2] + (2,))
+            KT.build_sub_tables(tSF, float(dt), params.beta, params.delta, params.eps, params.kappa)
+            tSC = ti.ndarray(ti.f64, shape=SC.shape)
+            tSC.from_numpy(SC)
+            sub = (tSF, tSC)
 
     # host-side totals of the finished chunks
     # impacts/separations: (drive side Θ > β, back side Θ < −β) totals over the paths; *_sq: Σ of squares per path
@@ -577,7 +600,7 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
                 t1 = time.perf_counter()
                 if tabulated:
                     KT.advance_tab(th, ph, imp, sep, v["seed"], p0, N, step, m, float(dt), tP, tD, tU, tQ, tPK, tW, *targs,
-                                   hist_from, stride, c_mean, o_mean, n_fb, *gargs, tZ, real, lanes, zig)
+                                   hist_from, stride, c_mean, o_mean, n_fb, *gargs, tZ, real, lanes, zig, sub=sub)
                 else:
                     K.advance(th, ph, v["seed"], p0, N, step, m, float(dt), code, *kargs, hist_from, stride,
                               c_mean, o_mean, *gargs, tZ, zig)

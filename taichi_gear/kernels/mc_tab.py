@@ -30,14 +30,26 @@ U and W (K,) = 2k(t_k), computed once by ``linear.contact_tables`` (Gauss-Legend
 round-off) and written over the constant-κ ones. The energy of w = z − z_p (z_p the periodic orbit of
 permanent contact) then obeys dE/dt <= G E with G = 2πa/(1 − a), so the contact bound becomes
 M_c = max|Φ_p'| + (√(2κ(1 + a)) + δ) e^{GΔt/2} √E0 with E0 = 2k(t_k) w0² + w0'². Free play does not depend
-on k(t). The crossing solver is then ``flow.flow_kt_events`` (RK4 with switch location in substeps), so a path is
-as accurate as the direct k(t) stepper or more (the tabulated steps are exact).
+on k(t).
+
+Crossing steps with k(t) (``kt_sub_events``) run on sub-step tables: the step is split into the n sub-steps of
+the direct stepper's RK4 (``sub_steps``: ω_max h <= KT_OMEGA_H, so both look at the regions at the same times),
+and for each (phase k, sub-step j) the exact affine maps of free play (SF, ``build_sub_tables``) and of the
+k(t) contact (SC, ``linear.step_maps`` with K·n phases) are tabulated. A sub-step whose map ends in its start
+region is that map (exact, a few flops); only a sub-step that ends elsewhere locates its switch, with the
+region's Taylor polynomial of degree KT_SEG_DEGREE about the segment start (eq. (11) in that region; ω_tot h
+<= KT_SEG_OMEGA_H makes it exact to rounding) and Newton on it, then the next region from Θ = ±β. This is the
+decision rule of the direct stepper's RK4 with switch location (Sect. 5.2) on the exact flow instead of RK4,
+so a path agrees with the direct one to the direct's RK4 error (~3e-8 β over 1.5 periods) and is closer to an
+independent DOP853 solution; a crossing step costs ~9 table sub-steps and one or two Taylor segments instead
+of ~9 RK4 substeps with Newton. Without the sub-step tables (``advance_tab(..., sub=None)``) the crossing solver
+is ``flow.flow_kt_events`` (RK4 in every substep).
 
 Both bounds carry a relative margin TAB_MARGIN plus an absolute TAB_ULPS ulps of the state (round-off of
 the affine image). The test costs a few flops (the contact bound h > mc1 √E0 is tested as h > 0 and
 h² > mc1² E0, no sqrt: 0.3-0.9 ns less of the ~9 ns CPU per path-step, the same fallbacks and states over
 2e8 path-steps of Table 1); a step that fails it (near a boundary, or NaN) is done by
-``flow.flow_exact_events`` (``flow.flow_kt_events`` with k(t)), so a path equals today's exact flow map to
+``flow.flow_exact_events`` (``kt_sub_events`` with k(t)), so a path equals today's exact flow map to
 round-off whatever its number of crossings. The interpolation bound needs no assumption on ωΔt (unlike a test on the sign
 of Φ, which sees one extremum per step and so is exact only for ωΔt < π).
 
@@ -52,15 +64,18 @@ i64 counts. The numpy twin of every kernel here is ``taichi_gear.reference.mc_ta
 
 import math
 
+import numpy as np
 import taichi as ti
 
 from taichi_gear.kernels import rng
 from taichi_gear.kernels.flow import (_AC, _AF, _AMPC, _AMPF, _BC, _BF, _DISC, _GAM, _OFF, _W2, _consts, _phi12, _sinh,
-                                      flow_events_k)
+                                      _start_region, flow_events_k, vec4f64)
 from taichi_gear.kernels.mc import _bin
+from taichi_gear.numerics import (FREE, KT_OMEGA_H, KT_SEG_DEGREE, KT_SEG_OMEGA_H, LOWER, MAX_SEGMENTS, RK4_MAXITER,
+                                  RK4_XTOL, UPPER)
 
-__all__ = ["build_tables", "advance_tab", "init_paths_real", "histogram_real", "TAB_MARGIN", "TAB_ULPS", "N_CONST",
-           "LANES_CPU"]
+__all__ = ["build_tables", "build_sub_tables", "sub_steps", "advance_tab", "init_paths_real", "histogram_real",
+           "TAB_MARGIN", "TAB_ULPS", "N_CONST", "LANES_CPU"]
 
 from taichi_gear.numerics import N_CONST, TAB_MARGIN, TAB_ULPS  # noqa: E402,F401  (shared with the twin)
 LANES_CPU = 4         # paths per thread on CPUs (independent dependency chains); 1 on GPUs
@@ -68,6 +83,10 @@ LANES_CPU = 4         # paths per thread on CPUs (independent dependency chains)
 TWO_PI = 2.0 * math.pi
 FOUR_PI = 4.0 * math.pi
 PI = math.pi
+
+_DEG = KT_SEG_DEGREE
+_TP = [TWO_PI ** n / math.factorial(n) for n in range(_DEG + 1)]   # (2π)^n / n!: Taylor of cos(2π(t + σ))
+vecc = ti.types.vector(_DEG + 1, ti.f64)                           # Taylor coefficients of one segment
 
 f64_1d = ti.types.ndarray(dtype=ti.f64, ndim=1)
 f64_2d = ti.types.ndarray(dtype=ti.f64, ndim=2)
@@ -164,6 +183,262 @@ def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_
         Q[5] = 0.0
 
 
+def sub_steps(dt: float, kappa: float, kamp: float, delta: float) -> int:
+    """Sub-steps per step of the k(t) crossing solver (``kt_sub_events``): as many as the direct stepper's RK4
+    (``flow.kt_substeps``: ω_max h <= KT_OMEGA_H, the same partition, so both test the regions at the same times),
+    more where needed for the Taylor segments (ω_tot h <= KT_SEG_OMEGA_H, ω_tot = ω_max + δ + 2π)."""
+    w = math.sqrt(2.0 * kappa * (1.0 + abs(kamp)))
+    n_rk4 = max(1, math.ceil(abs(dt) * w / KT_OMEGA_H))
+    return max(n_rk4, math.ceil(abs(dt) * (w + delta + TWO_PI) / KT_SEG_OMEGA_H))
+
+
+@ti.kernel
+def build_sub_tables(SF: f64_3d, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64):
+    """Free-play sub-step tables of the k(t) crossing solver (twin: ``reference.mc_tab.substep_tables``).
+
+    SF (K, n, 2): forced response (ΔΘ, Φ) of free play, eq. (11) with B = 0, over the sub-step h = dt/n from
+    t = k dt + j h (the closed form of ``build_tables``'s row 0 for the step h). The sub-step matrix
+    (h φ1(−δh), e^{−δh}) is recomputed by ``advance_tab`` from h; the contact sub-step maps of k(t) come
+    from the caller (``linear.step_maps`` with K·n phases).
+    """
+    nk = SF.shape[0]
+    ns = SF.shape[1]
+    h = dt / ti.cast(ns, ti.f64)
+    c = _consts(beta, delta, eps, kappa)
+    af, bf = c[_AF], c[_BF]
+    pp = _phi12(-delta * h)
+    ef = ti.exp(-delta * h)
+    for k, j in ti.ndrange(nk, ns):
+        t0 = ti.cast(k, ti.f64) * dt + ti.cast(j, ti.f64) * h
+        t1 = t0 + h
+        vp0 = af * ti.cos(TWO_PI * t0) + bf * ti.sin(TWO_PI * t0)
+        vp1 = af * ti.cos(TWO_PI * t1) + bf * ti.sin(TWO_PI * t1)
+        m = TWO_PI * (t0 + 0.5 * h)
+        ip = (ti.sin(PI * h) / PI) * (af * ti.cos(m) + bf * ti.sin(m))
+        SF[k, j, 0] = ip - h * pp[0] * vp0 + FOUR_PI * delta * h * h * pp[1]
+        SF[k, j, 1] = vp1 - ef * vp0 + FOUR_PI * delta * h * pp[0]
+
+
+@ti.func
+def _cos_shift(n: ti.template(), c: ti.f64, s: ti.f64) -> ti.f64:
+    """cos(x + nπ/2) from c = cos x, s = sin x (n compile-time: the n-th derivative of cos, over 1)."""
+    r = c
+    if ti.static(n % 4 == 1):
+        r = -s
+    elif ti.static(n % 4 == 2):
+        r = -c
+    elif ti.static(n % 4 == 3):
+        r = s
+    return r
+
+
+@ti.func
+def _seg_poly(contact: ti.i32, t: ti.f64, u0: ti.f64, v0: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64,
+              kamp: ti.f64, kph: ti.f64) -> vecc:
+    """Taylor coefficients U_n of u(t + σ) = Σ U_n σ^n, n <= KT_SEG_DEGREE, of eq. (11) in one region of eq. (3):
+    u' = v, v' = 4πδ − δv − 2k(t)u + ε cos 2πt with u = B(Θ) in contact (``contact`` = 1, k(t) = κ(1 + a cos(2πt + ψ)))
+    or u = Θ in free play (k = 0), from u(t) = u0, v(t) = v0. Φ(t + σ) is the derivative Σ n U_n σ^{n−1}
+    (U_{n+1} = V_n/(n + 1) term by term); twin: ``reference.mc_tab._seg_poly``."""
+    w = TWO_PI * t
+    cf = ti.cos(w)
+    sf = ti.sin(w)
+    kk = 0.0
+    ck = 0.0
+    sk = 0.0
+    if contact != 0:
+        kk = 2.0 * kappa
+        ck = ti.cos(w + kph)
+        sk = ti.sin(w + kph)
+    ka = kk * kamp
+    k2 = vecc(0.0)                      # Taylor coefficients of 2k(t + σ) (0 in free play)
+    k2[0] = kk + ka * ck
+    for j in ti.static(range(1, _DEG)):
+        k2[j] = ka * _TP[j] * _cos_shift(j, ck, sk)
+    U = vecc(0.0)
+    V = vecc(0.0)
+    U[0] = u0
+    V[0] = v0
+    for m in ti.static(range(_DEG)):
+        U[m + 1] = V[m] * (1.0 / (m + 1))
+        if ti.static(m + 1 < _DEG):
+            f = eps * _TP[m] * _cos_shift(m, cf, sf)
+            if ti.static(m == 0):
+                f += FOUR_PI * delta
+            conv = k2[0] * U[m]
+            for j in ti.static(range(1, m + 1)):
+                conv += k2[j] * U[m - j]
+            V[m + 1] = (f - delta * V[m] - conv) * (1.0 / (m + 1))
+    return U
+
+
+@ti.func
+def _poly(c: vecc, x: ti.f64) -> ti.f64:
+    r = c[_DEG]
+    for n in ti.static(range(_DEG - 1, -1, -1)):
+        r = r * x + c[n]
+    return r
+
+
+@ti.func
+def _dpoly(c: vecc, x: ti.f64) -> ti.f64:
+    r = _DEG * c[_DEG]
+    for n in ti.static(range(_DEG - 1, 0, -1)):
+        r = r * x + n * c[n]
+    return r
+
+
+@ti.func
+def _poly_root(A: vecc, hi: ti.f64, flo: ti.f64, fhi: ti.f64) -> ti.f64:
+    """Root of the polynomial A on [0, hi] with A(0) = flo, A(hi) = fhi of opposite signs: safeguarded Newton
+    (the control flow of ``flow._rtsafe``, tolerance RK4_XTOL·hi as the direct stepper's switch time) from the
+    secant point; 0 when the signs agree (a graze that leaves the region at once)."""
+    out = hi
+    if flo == 0.0 or flo * fhi > 0.0:
+        out = 0.0
+    elif fhi != 0.0:
+        xl = 0.0
+        xh = hi
+        if flo > 0.0:
+            xl = hi
+            xh = 0.0
+        rts = hi * flo / (flo - fhi)
+        dxold = hi
+        dx = dxold
+        for it in range(RK4_MAXITER + 1):
+            f = _poly(A, rts)
+            df = _dpoly(A, rts)
+            if f == 0.0:
+                break
+            if f < 0.0:
+                xl = rts
+            else:
+                xh = rts
+            if it == RK4_MAXITER:
+                break
+            bis = (((rts - xh) * df - f) * ((rts - xl) * df - f) > 0.0) or (ti.abs(2.0 * f) > ti.abs(dxold * df))
+            dx_new = 0.0
+            if bis:
+                dx_new = 0.5 * (xh - xl)
+                rts = xl + dx_new
+            else:
+                dx_new = f / df
+                rts = rts - dx_new
+            dxold = dx
+            dx = dx_new
+            if ti.abs(dx) <= RK4_XTOL * hi:
+                break
+        out = rts
+    return out
+
+
+@ti.func
+def _region(x: ti.f64, beta: ti.f64) -> ti.i32:
+    r = FREE
+    if x > beta:
+        r = UPPER
+    elif x < -beta:
+        r = LOWER
+    return r
+
+
+@ti.func
+def kt_sub_events(x_in: ti.f64, v_in: ti.f64, k: ti.i32, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
+                  kappa: ti.f64, kamp: ti.f64, kph: ti.f64, pf0: ti.f64, pf1: ti.f64, SF: ti.template(),
+                  SC: ti.template()) -> vec4f64:
+    """Crossing step of phase k with k(t) = κ(1 + a cos(2πt + ψ)) from sub-step tables: (Θ, Φ, n_plus, n_minus).
+
+    The step is split into the n = SF.shape[1] sub-steps of ``sub_steps`` (the direct stepper's RK4 substeps).
+    A sub-step whose tabulated exact map of its start region (free play: (pf0, pf1) = (h φ1(−δh), e^{−δh}) and
+    SF (K, n, 2); contact: SC (K, n, 6) = (E11 − 1, E12, E21, E22, c1, c2) of the k(t) contact map in b = B(Θ),
+    eq. (3)) ends in that region is taken as it is; where it ends in another region the sub-step runs in
+    segments: the region's Taylor polynomial (``_seg_poly``) from the segment start, the switch time at Θ = ±β by
+    Newton on it, Φ there from its derivative, then the next region from the switch. This is the decision rule
+    of the direct stepper's ``flow._rk4_switching`` (the region at each sub-step end) on the exact flow of
+    eq. (11) instead of RK4; entries are counted in forward time as ``flow_kt_events`` counts them.
+    """
+    x = x_in
+    v = v_in
+    npl = 0.0
+    nmi = 0.0
+    ns = SF.shape[1]
+    h = dt / ti.cast(ns, ti.f64)
+    tk = ti.cast(k, ti.f64) * dt
+    if not ((x == x) and (v == v) and ti.abs(x) < 1e308 and ti.abs(v) < 1e308):
+        x = ti.math.nan
+        v = ti.math.nan
+    else:
+        for j in range(ns):
+            tj = tk + ti.cast(j, ti.f64) * h
+            reg = _start_region(x, v, tj, 1.0, beta, delta, eps)
+            x1 = 0.0
+            v1 = 0.0
+            if reg == FREE:
+                x1 = x + pf0 * v + SF[k, j, 0]
+                v1 = pf1 * v + SF[k, j, 1]
+            else:
+                b = x - (beta if reg == UPPER else -beta)
+                x1 = x + SC[k, j, 0] * b + SC[k, j, 1] * v + SC[k, j, 4]
+                v1 = SC[k, j, 2] * b + SC[k, j, 3] * v + SC[k, j, 5]
+            if _region(x1, beta) == reg:
+                x = x1
+                v = v1
+            else:                                        # a switch in this sub-step: segments by Taylor polynomials
+                t = tj
+                rem = h
+                active = 1
+                for _seg in range(MAX_SEGMENTS):
+                    off = 0.0
+                    if reg == UPPER:
+                        off = beta
+                    elif reg == LOWER:
+                        off = -beta
+                    c = _seg_poly(0 if reg == FREE else 1, t, x - off, v, delta, eps, kappa, kamp, kph)
+                    xe = off + _poly(c, rem)
+                    ve = _dpoly(c, rem)
+                    r1 = _region(xe, beta)
+                    if r1 == reg:
+                        x = xe
+                        v = ve
+                        active = 0
+                        break
+                    bnd = off
+                    if reg == FREE:
+                        bnd = beta if r1 == UPPER else -beta
+                    # gap Θ − bnd along the segment; from the boundary itself its quotient by σ (the next root)
+                    onb = x == bnd
+                    A = vecc(0.0)
+                    for n in ti.static(range(_DEG)):
+                        A[n] = ti.select(onb, c[n + 1], c[n])
+                    A[_DEG] = ti.select(onb, 0.0, c[_DEG])
+                    flo = v
+                    fhi = (xe - bnd) / rem
+                    if not onb:
+                        A[0] = x - bnd
+                        flo = x - bnd
+                        fhi = xe - bnd
+                    tau = _poly_root(A, rem, flo, fhi)
+                    v = _dpoly(c, tau)
+                    x = bnd
+                    t += tau
+                    rem -= tau
+                    if reg == FREE:
+                        if bnd > 0.0:
+                            npl += 1.0
+                            reg = UPPER
+                        else:
+                            nmi += 1.0
+                            reg = LOWER
+                    else:
+                        reg = FREE
+                    if not rem > 0.0:
+                        active = 0
+                        break
+                if active == 1:
+                    x = ti.math.nan
+                    v = ti.math.nan
+    return vec4f64([x, v, npl, nmi])
+
+
 @ti.func
 def tab_step(real: ti.template(), L: ti.template(), x, v, k: ti.i32, beta, Pf, PK: ti.template(), D: ti.template(),
              U: ti.template(), W: ti.template(), q, ulp):
@@ -199,14 +474,34 @@ def tab_step(real: ti.template(), L: ti.template(), x, v, k: ti.i32, beta, Pf, P
     return x1, v1, ok
 
 
+def advance_tab(th, ph, imp, sep, seed, path0, n_total, s0, nsteps, dt, P, D, U, Q, PK, W, beta, delta, eps, kappa,
+                kamp, kph, lam, hist_from, hist_stride, counts, outside, fallback, th_min, inv_hth, ph_min, inv_hph, Z,
+                real, L, zig, sub=None):
+    """Advance every path by ``nsteps`` steps of eq. (16) from step index ``s0`` (tabulated exact flow).
+
+    The arguments of ``_advance_tab`` (see there), and ``sub``: None, or with k(t) (kamp != 0) the sub-step
+    tables (SF (K, n, 2) of ``build_sub_tables``, SC (K, n, 6) the contact sub-step maps) of ``kt_sub_events``,
+    the crossing solver then. Without them the k(t) crossing solver is ``flow.flow_kt_events`` (RK4 in every
+    substep); with constant κ the tables are not used (the exact closed-form solver).
+    """
+    kt = 0 if sub is None or kamp == 0.0 else 1
+    SF, SC = sub if kt else _NO_SUB
+    _advance_tab(th, ph, imp, sep, seed, path0, n_total, s0, nsteps, dt, P, D, U, Q, PK, W, SF, SC, beta, delta, eps,
+                 kappa, kamp, kph, lam, hist_from, hist_stride, counts, outside, fallback, th_min, inv_hth, ph_min,
+                 inv_hph, Z, real, L, zig, kt)
+
+
+_NO_SUB = (np.zeros((1, 1, 2)), np.zeros((1, 1, 6)))     # placeholders where the crossing solver needs no sub-steps
+
+
 @ti.kernel
-def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp: i32_2d, sep: i32_2d,
-                seed: ti.u64, path0: ti.i64, n_total: ti.i64, s0: ti.i64, nsteps: ti.i32, dt: ti.f64,
-                P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_1d,
-                beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64, lam: ti.f64,
-                hist_from: ti.i64, hist_stride: ti.i64, counts: i64_3d, outside: i64_1d, fallback: i64_1d,
-                th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, Z: f64_2d, real: ti.template(),
-                L: ti.template(), zig: ti.template()):
+def _advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp: i32_2d, sep: i32_2d,
+                 seed: ti.u64, path0: ti.i64, n_total: ti.i64, s0: ti.i64, nsteps: ti.i32, dt: ti.f64,
+                 P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_1d, SF: f64_3d, SC: f64_3d,
+                 beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64, lam: ti.f64,
+                 hist_from: ti.i64, hist_stride: ti.i64, counts: i64_3d, outside: i64_1d, fallback: i64_1d,
+                 th_min: ti.f64, inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64, Z: f64_2d, real: ti.template(),
+                 L: ti.template(), zig: ti.template(), kt: ti.template()):
     """Advance every path by ``nsteps`` steps of eq. (16) from step index ``s0`` (tabulated exact flow).
 
     Same contract as ``kernels.mc.advance`` with ``SCHEME_EXACT`` (same noise draws, same histogram rule,
@@ -214,8 +509,9 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
     into the drive-side (column 0, Θ > β) and the back-side contact (column 1, Θ < −β); ``fallback`` (1,)
     i64 accumulates the steps that needed the crossing solver. th, ph: (N,) arrays of dtype ``real``.
     The tables come from ``build_tables`` with the same dt and K = D.shape[1] = 1/dt (with a time-varying
-    stiffness kamp != 0 their contact entries from ``stiffness.contact_tables``, and the crossing solver is
-    ``flow.flow_kt_events``: RK4 with switch location in substeps instead of the closed form). Each thread runs
+    stiffness kamp != 0 their contact entries from ``linear.contact_tables``, and the crossing solver is
+    ``flow.flow_kt_events``: RK4 with switch location in substeps instead of the closed form; with ``kt`` = 1
+    ``kt_sub_events`` on the sub-step tables SF, SC instead, unused otherwise). Each thread runs
     ``L`` paths side by side (independent dependency chains: instruction-level parallelism on CPUs;
     L = 1 on GPUs); the result does not depend on L.
     """
@@ -232,6 +528,10 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
     Pf = ti.Vector([P[0, 0], P[0, 1], P[0, 2], P[0, 3]], dt=real)
     q = ti.Vector([Q[0], Q[1], Q[2], Q[3], Q[3] * Q[3]], dt=real)      # q[4] = q3²: the contact test without sqrt
     Kf = _consts(beta, delta, eps, kappa)      # derived constants of the fallback solver, once per launch
+    hs = dt / ti.cast(SF.shape[1], ti.f64)     # k(t) sub-step and its free-play matrix (h φ1(−δh), e^{−δh})
+    pfs = _phi12(-delta * hs)
+    pf0 = hs * pfs[0]
+    pf1 = ti.exp(-delta * hs)
     # next step end k = s + 1 that is histogrammed (k >= hist_from, (k − hist_from) % stride == 0)
     nxt0 = ti.i64(-1)
     if hist_stride > 0:
@@ -280,7 +580,11 @@ def advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp:
                             a = (acc0 - delta * vd) * sg
                             c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
                         c_up = c_start if xd > 0.0 else 0
-                        e = flow_events_k(xd, vd, t, dt, beta, delta, eps, kappa, kamp, kph, Kf)
+                        e = vec4f64([0.0, 0.0, 0.0, 0.0])
+                        if ti.static(kt == 1):
+                            e = kt_sub_events(xd, vd, k, dt, beta, delta, eps, kappa, kamp, kph, pf0, pf1, SF, SC)
+                        else:
+                            e = flow_events_k(xd, vd, t, dt, beta, delta, eps, kappa, kamp, kph, Kf)
                         ent_up = ti.cast(e[2], ti.i32)
                         ent_lo = ti.cast(e[3], ti.i32)
                         e_up = 1 if e[0] > beta else 0

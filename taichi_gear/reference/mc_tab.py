@@ -9,7 +9,10 @@ With a time-varying stiffness k(t) = κ(1 + a cos(2πt + ψ)) the contact entrie
 maths of ``linear.ContactTables`` but by another integrator (the production builder is not imported, so the
 comparison of the two is a check): the step maps of the contact system u' = v, v' = 4πδ − δv − 2k(t)u + ε cos 2πt
 by its Taylor series (``TAYLOR_TERMS`` terms, substeps with ω_max h <= ``TAYLOR_OMEGA_H``), the periodic orbit
-as the fixed point of the period map, and the bounds M_p, mw of the certificate as defined there.
+as the fixed point of the period map, and the bounds M_p, mw of the certificate as defined there. Its crossing
+steps are the kernel's ``kt_sub_events`` (sub-step tables, Taylor segments; the kernel module's docstring),
+written here per path in plain floats, with the sub-step tables built here (``substep_tables``: the closed
+form in free play, the Taylor substeps of ``_taylor_maps`` in contact).
 """
 from __future__ import annotations
 
@@ -19,10 +22,12 @@ import numpy as np
 
 from taichi_gear.reference import flow as rflow
 from taichi_gear.reference.mc import histogram, normal, path_key
-from taichi_gear.numerics import DRAW_NOISE
+from taichi_gear.numerics import (DRAW_NOISE, KT_OMEGA_H, KT_SEG_DEGREE, KT_SEG_OMEGA_H, MAX_SEGMENTS, RK4_MAXITER,
+                                  RK4_XTOL)
 from taichi_gear.params import GearParams, ParamError
 
-__all__ = ["build_tables", "contact_entries", "tab_step", "advance_tab", "TAB_MARGIN", "TAB_ULPS", "N_CONST"]
+__all__ = ["build_tables", "contact_entries", "sub_steps", "substep_tables", "kt_sub_events", "tab_step", "advance_tab",
+           "TAB_MARGIN", "TAB_ULPS", "N_CONST"]
 
 from taichi_gear.numerics import N_CONST, TAB_MARGIN, TAB_ULPS  # noqa: E402,F401  (shared with the twin)
 
@@ -164,6 +169,178 @@ def build_tables(p: GearParams, dt: float, K: int):
     return P, D, U, Q, PK, W
 
 
+# ---- k(t) crossing steps from sub-step tables (kernels.mc_tab.kt_sub_events) -------------------------------
+def sub_steps(p: GearParams, dt: float) -> int:
+    """Sub-steps per step of the k(t) crossing solver: the direct stepper's RK4 substeps (ω_max h <= KT_OMEGA_H),
+    more where the Taylor segments need them (ω_tot h <= KT_SEG_OMEGA_H, ω_tot = ω_max + δ + 2π)."""
+    w = math.sqrt(2.0 * p.kappa * (1.0 + abs(p.kappa_amp)))
+    return max(1, math.ceil(abs(dt) * w / KT_OMEGA_H), math.ceil(abs(dt) * (w + p.delta + TWO_PI) / KT_SEG_OMEGA_H))
+
+
+def substep_tables(p: GearParams, dt: float, K: int):
+    """Sub-step tables of the k(t) crossing solver, built here (the kernel's come from ``build_sub_tables`` and
+    ``linear.step_maps``): (SF (K, n, 2), SC (K, n, 6), (pf0, pf1)) for h = dt/n from t = k dt + j h.
+
+    SF: forced response (ΔΘ, Φ) of free play over the sub-step (the closed form of ``build_tables``, step h);
+    (pf0, pf1) = (h φ1(−δh), e^{−δh}) its matrix; SC: (E11 − 1, E12, E21, E22, c1, c2) of the contact map over
+    the sub-step in b = B(Θ), by the Taylor substeps of ``_taylor_maps``.
+    """
+    n = sub_steps(p, dt)
+    h = float(dt) / n
+    t0 = (np.arange(K)[:, None] * float(dt) + np.arange(n)[None, :] * h).ravel()
+    c = rflow._Consts(p.beta, p.delta, p.eps, p.kappa)
+    p1, p2 = (float(x) for x in rflow._phi12(-p.delta * h))
+    ef = math.exp(-p.delta * h)
+    vp0 = c.af * np.cos(TWO_PI * t0) + c.bf * np.sin(TWO_PI * t0)
+    vp1 = c.af * np.cos(TWO_PI * (t0 + h)) + c.bf * np.sin(TWO_PI * (t0 + h))
+    m = TWO_PI * (t0 + 0.5 * h)
+    ip = (math.sin(math.pi * h) / math.pi) * (c.af * np.cos(m) + c.bf * np.sin(m))
+    SF = np.stack([ip - h * p1 * vp0 + FOUR_PI * p.delta * h * h * p2, vp1 - ef * vp0 + FOUR_PI * p.delta * h * p1],
+                  axis=1)
+    E, cc, Ed = _taylor_maps(p, t0, h)
+    SC = np.stack([Ed[:, 0, 0], E[:, 0, 1], E[:, 1, 0], E[:, 1, 1], cc[:, 0], cc[:, 1]], axis=1)
+    return SF.reshape(K, n, 2), SC.reshape(K, n, 6), (h * p1, ef)
+
+
+def _seg_poly(contact, t, u0, v0, p: GearParams):
+    """Taylor coefficients U_0..U_KT_SEG_DEGREE of u(t + σ) in one region of eq. (3): u' = v,
+    v' = 4πδ − δv − 2k(t)u + ε cos 2πt, u = B(Θ) in contact (k(t) = κ(1 + a cos(2πt + ψ))), u = Θ in free play
+    (k = 0); the kernel's ``_seg_poly``. Φ(t + σ) is the derivative of the polynomial."""
+    deg = KT_SEG_DEGREE
+    tp = [TWO_PI ** n / math.factorial(n) for n in range(deg + 1)]
+    w = TWO_PI * t
+    cf, sf = math.cos(w), math.sin(w)
+    kk, ck, sk = (2.0 * p.kappa, math.cos(w + p.kappa_phase), math.sin(w + p.kappa_phase)) if contact else (0., 0., 0.)
+    ka = kk * p.kappa_amp
+
+    def cshift(n, c, s):                      # cos(x + nπ/2)
+        return (c, -s, -c, s)[n % 4]
+
+    k2 = [kk + ka * ck] + [ka * tp[j] * cshift(j, ck, sk) for j in range(1, deg)]
+    U, V = [u0], [v0]
+    for m in range(deg):
+        U.append(V[m] * (1.0 / (m + 1)))
+        if m + 1 < deg:
+            f = p.eps * tp[m] * cshift(m, cf, sf) + (FOUR_PI * p.delta if m == 0 else 0.0)
+            conv = k2[0] * U[m]
+            for j in range(1, m + 1):
+                conv += k2[j] * U[m - j]
+            V.append((f - p.delta * V[m] - conv) * (1.0 / (m + 1)))
+    return U
+
+
+def _poly(c, x):
+    r = c[-1]
+    for a in reversed(c[:-1]):
+        r = r * x + a
+    return r
+
+
+def _dpoly(c, x):
+    deg = len(c) - 1
+    r = deg * c[deg]
+    for n in range(deg - 1, 0, -1):
+        r = r * x + n * c[n]
+    return r
+
+
+def _poly_root(A, hi, flo, fhi):
+    """Root of the polynomial A on [0, hi], A(0) = flo and A(hi) = fhi of opposite signs, by safeguarded Newton
+    from the secant point (tolerance RK4_XTOL·hi); 0 where the signs agree."""
+    if flo == 0.0 or flo * fhi > 0.0:
+        return 0.0
+    if fhi == 0.0:
+        return hi
+    xl, xh = (0.0, hi) if flo < 0.0 else (hi, 0.0)
+    rts = hi * flo / (flo - fhi)
+    dxold = dx = hi
+    for it in range(RK4_MAXITER + 1):
+        f, df = _poly(A, rts), _dpoly(A, rts)
+        if f == 0.0:
+            break
+        if f < 0.0:
+            xl = rts
+        else:
+            xh = rts
+        if it == RK4_MAXITER:
+            break
+        if ((rts - xh) * df - f) * ((rts - xl) * df - f) > 0.0 or abs(2.0 * f) > abs(dxold * df):
+            dx_new = 0.5 * (xh - xl)
+            rts = xl + dx_new
+        else:
+            dx_new = f / df
+            rts = rts - dx_new
+        dxold, dx = dx, dx_new
+        if abs(dx) <= RK4_XTOL * hi:
+            break
+    return rts
+
+
+def _region(x, beta):
+    return rflow.UPPER if x > beta else (rflow.LOWER if x < -beta else rflow.FREE)
+
+
+def kt_sub_events(x, v, k, dt, p: GearParams, sub):
+    """One crossing step of phase k with k(t) from the sub-step tables ``sub`` = ``substep_tables(p, dt, K)``:
+    (Θ, Φ, n_plus, n_minus), scalars; the algorithm of the kernel's ``kt_sub_events`` (its docstring).
+
+    Each sub-step takes the tabulated exact map of its start region where that map ends in the region; else it
+    runs in segments, the region's Taylor polynomial from the segment start and the switch at Θ = ±β by Newton
+    on it, entries counted in forward time.
+    """
+    SF, SC, (pf0, pf1) = sub
+    beta, FREE, UPPER, LOWER = p.beta, rflow.FREE, rflow.UPPER, rflow.LOWER
+    npl = nmi = 0
+    if not (math.isfinite(x) and math.isfinite(v)):
+        return math.nan, math.nan, 0, 0
+    ns = SF.shape[1]
+    h = dt / ns
+    tk = k * dt
+    for j in range(ns):
+        tj = tk + j * h
+        reg = _region(x, beta)
+        if abs(x) == beta:                         # on the boundary: the region it moves into (start_region)
+            acc = FOUR_PI * p.delta - p.delta * v + p.eps * math.cos(TWO_PI * tj)
+            into = (v > 0.0 if v != 0.0 else acc > 0.0) if x > 0 else (v < 0.0 if v != 0.0 else acc < 0.0)
+            reg = (UPPER if x > 0 else LOWER) if into else FREE
+        if reg == FREE:
+            x1, v1 = x + pf0 * v + SF[k, j, 0], pf1 * v + SF[k, j, 1]
+        else:
+            b = x - (beta if reg == UPPER else -beta)
+            e = SC[k, j]
+            x1, v1 = x + e[0] * b + e[1] * v + e[4], e[2] * b + e[3] * v + e[5]
+        if _region(x1, beta) == reg:
+            x, v = x1, v1
+            continue
+        t, rem = tj, h
+        for _seg in range(MAX_SEGMENTS):
+            off = beta if reg == UPPER else (-beta if reg == LOWER else 0.0)
+            c = _seg_poly(reg != FREE, t, x - off, v, p)
+            xe, ve = off + _poly(c, rem), _dpoly(c, rem)
+            r1 = _region(xe, beta)
+            if r1 == reg:
+                x, v = xe, ve
+                break
+            bnd = off if reg != FREE else (beta if r1 == UPPER else -beta)
+            if x == bnd:                           # from the boundary: the gap over σ (its next root)
+                A, flo, fhi = c[1:] + [0.0], v, (xe - bnd) / rem
+            else:
+                A, flo, fhi = [x - bnd] + c[1:], x - bnd, xe - bnd
+            tau = _poly_root(A, rem, flo, fhi)
+            v, x = _dpoly(c, tau), bnd
+            t, rem = t + tau, rem - tau
+            if reg == FREE:
+                npl, nmi = (npl + 1, nmi) if bnd > 0.0 else (npl, nmi + 1)
+                reg = UPPER if bnd > 0.0 else LOWER
+            else:
+                reg = FREE
+            if not rem > 0.0:
+                break
+        else:
+            return math.nan, math.nan, npl, nmi
+    return x, v, npl, nmi
+
+
 def tab_step(x, v, k, beta, tables, ulp=TAB_ULPS * np.finfo(float).eps):
     """Affine step at phase index k (array or int) and its certificate: (Θ1, Φ1, ok) arrays."""
     P, D, U, Q, PK, W = tables
@@ -186,9 +363,11 @@ def tab_step(x, v, k, beta, tables, ulp=TAB_ULPS * np.finfo(float).eps):
 
 
 def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None, path0=0, n_total=None,
-                grid=None, hist_from=0, hist_stride=0, counts=None, outside=None, imp=None, sep=None, gen="icdf"):
+                grid=None, hist_from=0, hist_stride=0, counts=None, outside=None, imp=None, sep=None, gen="icdf",
+                sub=None):
     """Twin of ``kernels.mc_tab.advance_tab``: ``nsteps`` tabulated exact steps of eq. (16) from step s0
-    (``gen``: the normal generator, 'icdf' or 'ziggurat').
+    (``gen``: the normal generator, 'icdf' or 'ziggurat'). With k(t) the crossing steps are ``kt_sub_events``
+    on ``sub`` (default ``substep_tables(p, dt, K)``), as ``run_mc`` runs the kernel.
 
     theta, phi : (n,) arrays (copies are returned). imp, sep : (n, 2) int64 counters of entries and exits of the
     drive-side (column 0, Θ > β) and back-side contact (column 1, Θ < −β), accumulated.
@@ -209,8 +388,16 @@ def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None,
     sq = p.lam * math.sqrt(dt)
     beta = p.beta
     n_fb = 0
-    # the crossing solver: exact closed form (constant κ) or RK4 with switch location (k(t), kernels.flow_events)
-    fallback = rflow.flow_kt_events if p.time_varying else rflow.flow_exact_events
+    # the crossing solver: exact closed form (constant κ) or the sub-step tables with Taylor segments (k(t))
+    if p.time_varying:
+        sub = substep_tables(p, dt, K) if sub is None else sub
+
+        def fallback(xf, vf, t, dt, p):
+            k = int(round(t / dt)) % K
+            out = np.array([kt_sub_events(float(a), float(b), k, dt, p, sub) for a, b in zip(xf, vf)]).reshape(-1, 4)
+            return out[:, 0], out[:, 1], out[:, 2].astype(np.int64), out[:, 3].astype(np.int64)
+    else:
+        fallback = rflow.flow_exact_events
     consts = rflow._consts(p, closed_form=not p.time_varying)
     for j in range(nsteps):
         s = s0 + j

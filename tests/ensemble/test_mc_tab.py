@@ -40,6 +40,16 @@ def _kernel_tables(p, dt, K):
     return P, D, U, Q, PK, W
 
 
+def _kernel_sub(p, dt):
+    """The sub-step tables (SF, SC) of the k(t) crossing steps, as run_mc builds them."""
+    from taichi_gear.ensemble.montecarlo import _contact_sub_maps
+    from taichi_gear.kernels import mc_tab as KT
+    SC = _contact_sub_maps(p, dt)
+    SF = np.zeros(SC.shape[:2] + (2,))
+    KT.build_sub_tables(SF, dt, p.beta, p.delta, p.eps, p.kappa)
+    return SF, SC
+
+
 def test_constants_agree():
     from taichi_gear.kernels import mc_tab as KT
     for name in ("TAB_MARGIN", "TAB_ULPS", "N_CONST"):
@@ -100,8 +110,9 @@ def test_certificate_is_sound(dt):
         assert np.abs(v1[ok] - ve).max() < 1e-13 * np.abs(ve).max()
 
 
-def _run_pair(p, ini, n, steps, dt, seed, lanes=4, real="f64", gen="ziggurat"):
-    """Direct exact kernel and tabulated kernel from the same initial states and seed (normals by ``gen``)."""
+def _run_pair(p, ini, n, steps, dt, seed, lanes=4, real="f64", gen="ziggurat", sub=True):
+    """Direct exact kernel and tabulated kernel from the same initial states and seed (normals by ``gen``); with
+    k(t) the table kernel's crossing steps from the sub-step tables as in run_mc (``sub``; False: substepped RK4)."""
     import taichi as ti
     from taichi_gear.kernels import mc as K
     from taichi_gear.kernels import mc_tab as KT
@@ -119,10 +130,11 @@ def _run_pair(p, ini, n, steps, dt, seed, lanes=4, real="f64", gen="ziggurat"):
     tt, pt = th0.astype(dtype), ph0.astype(dtype)
     imp = np.zeros((n, 2), np.int32); sep = np.zeros((n, 2), np.int32); fb = np.zeros(1, np.int64)
     ct = np.zeros_like(cd); ot = np.zeros_like(od)
+    st = _kernel_sub(p, dt) if sub and p.time_varying else None
     KT.advance_tab(tt, pt, imp, sep, seed, 0, n, 0, steps, dt, *tabs, *p.kernel_args, p.lam, 3, 2,
-                   ct, ot, fb, *_gargs(g), Z, ti.f32 if real == "f32" else ti.f64, lanes, zig)
+                   ct, ot, fb, *_gargs(g), Z, ti.f32 if real == "f32" else ti.f64, lanes, zig, sub=st)
     return dict(th0=th0, ph0=ph0, th=th, ph=ph, tt=tt, pt=pt, imp=imp, sep=sep, fb=int(fb[0]), cd=cd, od=od, ct=ct,
-                ot=ot, g=g, tabs=tabs)
+                ot=ot, g=g, tabs=tabs, sub=st)
 
 
 def _check_side_counts(r, p):
@@ -340,9 +352,9 @@ def test_kt_certificate_is_sound(dt):
 
 @pytest.mark.parametrize("dt", [0.01, 0.05])
 def test_kt_table_paths_against_dop853(ti_cpu, dt):
-    """Crossing-rich paths without noise over one period: the k(t) table stepper against DOP853 (rtol 1e-12)
-    is at least as accurate as the direct substepped RK4 stepper (measured 2.9e-10 and 2.4e-9 β vs 5.9e-9
-    and 7.1e-9 β), and the table is used on most steps."""
+    """Crossing-rich paths without noise over one period: the k(t) table stepper (crossing steps from the sub-step
+    tables) against DOP853 (rtol 1e-12) is at least as accurate as the direct substepped RK4 stepper (measured
+    4.0e-11 β at both steps, DOP853's own level, vs 1.3e-8 and 1.6e-8 β), and the table is used on most steps."""
     from problems import sol_ivp
     p = KT_P.replace(lam=0.0)
     n, steps = 48, round(1.0 / dt)
@@ -370,3 +382,106 @@ def test_kt_kernel_matches_twin(ti_cpu):
     for a, b in zip(RT.build_tables(p, dt, 20), r["tabs"]):
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15 * np.abs(b).max())
     _check_side_counts(r, p)
+
+
+def test_kt_sub_tables_twin_vs_production(ti_cpu):
+    """The sub-step tables of the k(t) crossing steps: the twin's (closed form in free play, Taylor substeps in
+    contact) equal the kernel's free table and the production contact maps (``linear.step_maps``, Gauss-Legendre),
+    with the same sub-step count (the direct stepper's RK4 substeps, or more where the Taylor segments need them)."""
+    from taichi_gear.kernels import mc_tab as KT
+    for p, dt in ((preset("mesh-stiffness"), 0.01), (KT_P, 0.05), (CASES["strong"].replace(kappa_amp=0.6), 0.25),
+                  (GearParams(kappa=0.5, kappa_amp=0.2), 0.25)):
+        n = RT.sub_steps(p, dt)
+        assert n == KT.sub_steps(dt, p.kappa, p.kappa_amp, p.delta)
+        w = math.sqrt(2 * p.kappa * (1 + p.kappa_amp))
+        assert n >= math.ceil(dt * w / 0.02) and dt * (w + p.delta + 2 * math.pi) / n <= 0.05
+        SF, SC = _kernel_sub(p, dt)
+        SFt, SCt, (pf0, pf1) = RT.substep_tables(p, dt, round(1 / dt))
+        assert SC.shape == SCt.shape == (round(1 / dt), n, 6)
+        np.testing.assert_allclose(SF, SFt, rtol=1e-13, atol=1e-15 * np.abs(SFt).max())
+        np.testing.assert_allclose(SC, SCt, rtol=1e-12, atol=1e-14 * np.abs(SCt).max())
+        assert not np.allclose(SC[0, 0], SC[len(SC) // 2, 0])                  # the contact maps follow k(t)
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.05, 0.25])
+def test_kt_table_equals_direct_path_by_path(ti_cpu, dt):
+    """a = 0.2 (preset mesh-stiffness), crossing-rich start, noise: the table stepper (its crossing steps from the
+    sub-step tables and Taylor segments) gives the direct stepper's paths to the direct's RK4 accuracy (measured
+    2.4e-8, 3.4e-8, 3.5e-8 β), the same histograms, and impacts equal path by path to the entries of the direct
+    flow (numpy, step by step)."""
+    p, n = preset("mesh-stiffness"), 515
+    steps = round(1.5 / dt)
+    r = _run_pair(p, EDGE, n, steps, dt, seed=21)
+    assert np.abs(r["tt"] - r["th"]).max() < 1e-7 * p.beta
+    assert np.abs(r["pt"] - r["ph"]).max() < 1e-9
+    assert np.abs(r["ct"] - r["cd"]).sum() <= 4 and np.abs(r["ot"] - r["od"]).sum() <= 4
+    assert r["imp"].sum() >= 2 * n and r["fb"] / (n * steps) < 0.8
+    _check_side_counts(r, p)
+    if dt < 0.25:                                    # the numpy direct flow at 0.25 (200 RK4 substeps) is slow
+        key = R.path_key(21, np.arange(n, dtype=np.uint64))
+        x, v = r["th0"].copy(), r["ph0"].copy()
+        ent = np.zeros((n, 2), np.int64)
+        for s in range(steps):
+            x, v, npl, nmi = rf.flow_kt_events(x, v, s * dt, dt, p)
+            ent += np.stack([npl, nmi], axis=1)
+            v = v + p.lam * math.sqrt(dt) * R.normal(key, s, 0, "ziggurat")
+        assert np.array_equal(ent, r["imp"])
+    r1 = _run_pair(p, EDGE, n, steps, dt, seed=21, lanes=1)          # the lanes do not change a bit
+    for k in ("tt", "pt", "imp", "sep", "ct", "ot"):
+        assert np.array_equal(r1[k], r[k]), k
+
+
+def test_kt_sub_events_twin_on_grazes_and_boundaries(ti_cpu):
+    """The crossing step alone, kernel (``kt_sub_events`` through advance_tab without noise, every step a crossing
+    step by a certificate that never holds) against the twin on starts on Θ = ±β, grazes (Φ ≈ 0 at the
+    boundary) and fast crossings of both sides: states to round-off, the same entry counts."""
+    import taichi as ti
+    from problems import sol_ivp
+    from taichi_gear.kernels import mc_tab as KT
+    from taichi_gear.kernels import rng as KR
+    p, dt = KT_P.replace(lam=0.0), 0.05
+    K = round(1 / dt)
+    b = p.beta
+    th = np.array([b, -b, b, -b, b * (1 + 1e-9), b * (1 - 1e-9), 0.0, 0.9 * b, -1.5 * b, 2 * b, b, -b,
+                   b + 1e-5, -b - 1e-5, 0.0, b - 1e-6, b + 1e-6, -b - 1e-6, b - 1e-10])
+    ph = np.array([1e-3, -1e-3, 0.0, 0.0, -1e-9, 1e-9, 5e-2, 2e-4, 3e-3, -6e-3, -2e-3, 2e-3,
+                   -1e-3, 1e-3, -5e-2, 1e-4, -5e-2, 5e-2, 1e-8])
+    tabs = list(_kernel_tables(p, dt, K))
+    tabs[3] = tabs[3].copy()
+    tabs[3][0] = 1e30                                            # no certificate holds: the crossing solver always
+    tabs[3][2] = 1e30
+    SF, SC = _kernel_sub(p, dt)
+    g = default_grid(p, (8, 8))
+    Z = KR.zig_tables().to_numpy()
+    sub_t = RT.substep_tables(p, dt, K)
+    for k0 in (0, 7):
+        tt, pt = th.copy(), ph.copy()
+        n = len(th)
+        imp = np.zeros((n, 2), np.int32); sep = np.zeros((n, 2), np.int32); fb = np.zeros(1, np.int64)
+        KT.advance_tab(tt, pt, imp, sep, 1, 0, n, k0, 1, dt, *tabs, *p.kernel_args, 0.0, 0, 0,
+                       np.zeros((1,) + g.shape, np.int64), np.zeros(1, np.int64), fb, *_gargs(g), Z, ti.f64, 4, 1,
+                       sub=(SF, SC))
+        assert int(fb[0]) == n
+        assert imp[:, 0].sum() >= 3 and imp[:, 1].sum() >= 2 and sep.sum() >= 4     # both sides, in and out
+        for i in range(n):
+            x, v, npl, nmi = RT.kt_sub_events(th[i], ph[i], k0, dt, p, sub_t)
+            assert abs(x - tt[i]) <= 1e-12 * b and abs(v - pt[i]) <= 1e-12 * 3e-3, (k0, i, x, tt[i], v, pt[i])
+            assert (npl, nmi) == tuple(imp[i]), (k0, i)
+            if not (abs(th[i]) == b and ph[i] == 0.0):          # DOP853's events cannot start at rest on ±β
+                xe, ve, _, _ = sol_ivp(th[i], ph[i], k0 * dt, dt, p)
+                assert abs(x - xe) < 1e-9 * b and abs(v - ve) < 1e-9 * 3e-3, (k0, i, x - xe, v - ve)
+
+
+def test_run_mc_kt_table_equals_direct(ti_cpu):
+    """run_mc with a = 0.2: table and direct stepper on the same seed agree path by path (the direct's RK4
+    accuracy) with the histograms within a few samples on cell edges; the a = 0 table run is untouched by the
+    k(t) route (the same numbers as without sub-step tables, the closed-form crossing solver)."""
+    p = preset("mesh-stiffness")
+    g = default_grid(p, (32, 24))
+    a = run_mc(p, g, seed=1, keep_paths=True, **SMALL)
+    d = run_mc(p, g, seed=1, keep_paths=True, stepper="direct", **SMALL)
+    assert a.meta["stepper"] == "table" and a.status == "ok"
+    assert np.abs(a.arrays["theta_paths"] - d.arrays["theta_paths"]).max() < 1e-7 * p.beta
+    assert np.abs(a.arrays["phi_paths"] - d.arrays["phi_paths"]).max() < 1e-9
+    assert np.abs(a.arrays["pdf"] - d.arrays["pdf"]).sum() * g.cell_area * 3000 <= 4
+    assert 0 < a.meta["timings"]["fallback_fraction"] < 0.2 and float(a.arrays["impacts_mean"]) > 0.1
