@@ -2,7 +2,8 @@
 """The longest functions of the package: the drivers that still need splitting into named steps.
 
 Computes: every function and method of ``taichi_gear`` (ast), its length in lines from ``def`` to its last line,
-docstring included; prints the ``--top`` longest (default 10) and how many exceed ``--limit`` (default 80).
+docstring included; prints the ``--top`` longest (default 10: lines, qualified name, file:line of the ``def``) and
+how many exceed ``--limit`` (default 80).
 Run time: about a second.  Command: ``python scripts/longest_functions.py [--top 10] [--limit 80]``; exit 0.
 """
 from __future__ import annotations
@@ -17,7 +18,8 @@ PKG = ROOT / "taichi_gear"
 
 
 def functions(root: Path = PKG):
-    """[(lines, 'module:qualname')] of every function and method under ``root``."""
+    """[(lines, 'module:qualname', 'file:line')] of every function and method under ``root``, longest first; the
+    file is relative to the parent of ``root`` (the repository)."""
     out = []
     for path in sorted(root.rglob("*.py")):
         tree = ast.parse(path.read_text())
@@ -27,7 +29,8 @@ def functions(root: Path = PKG):
             for child in ast.iter_child_nodes(node):
                 if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
                     name = f"{prefix}{child.name}"
-                    out.append((child.end_lineno - child.lineno + 1, f"{mod}:{name}"))
+                    out.append((child.end_lineno - child.lineno + 1, f"{mod}:{name}",
+                                f"{path.relative_to(root.parent).as_posix()}:{child.lineno}"))
                     walk(child, name + ".")
                 elif isinstance(child, ast.ClassDef):
                     walk(child, f"{prefix}{child.name}.")
@@ -41,9 +44,10 @@ def main(argv=None) -> int:
     ap.add_argument("--limit", type=int, default=80)
     a = ap.parse_args(argv)
     fs = functions()
-    for n, name in fs[:a.top]:
-        print(f"{n:5d}  {name}")
-    print(f"{sum(n > a.limit for n, _ in fs)} of {len(fs)} functions are longer than {a.limit} lines")
+    width = max((len(name) for _, name, _ in fs[:a.top]), default=0)
+    for n, name, where in fs[:a.top]:
+        print(f"{n:5d}  {name:<{width}}  {where}")
+    print(f"{sum(n > a.limit for n, _, _ in fs)} of {len(fs)} functions are longer than {a.limit} lines")
     return 0
 
 

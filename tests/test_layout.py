@@ -78,3 +78,24 @@ def test_import_starts_no_heavy_dependency():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=Path(__file__).resolve().parents[1]).stdout.strip()
     assert out == "[]", out
+
+
+def test_longest_functions_parses_the_package(tmp_path, capsys):
+    """scripts/longest_functions.py: every module of the package parsed, lengths from ``def`` to the last line
+    (nested functions and methods by their qualified names), and the table it prints."""
+    lf = load_script("longest_functions")
+    fs = lf.functions()
+    pkg = Path(__file__).resolve().parents[1] / "taichi_gear"
+    assert {w.split(":")[0] for _, _, w in fs} == {p.relative_to(pkg.parent).as_posix() for p in pkg.rglob("*.py")
+                                                  if "def " in p.read_text()}
+    assert [n for n, _, _ in fs] == sorted((n for n, _, _ in fs), reverse=True)
+    assert any(name == "taichi_gear.grid:Grid.mesh" for _, name, _ in fs)
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "pkg" / "m.py").write_text("def f():\n    def g():\n        pass\n    return 1\n\n\n"
+                                           "class C:\n    def h(self):\n        return 2\n")
+    assert lf.functions(tmp_path / "pkg") == [(4, "pkg.m:f", "pkg/m.py:1"), (2, "pkg.m:f.g", "pkg/m.py:2"),
+                                              (2, "pkg.m:C.h", "pkg/m.py:8")]
+    assert lf.main(["--top", "3", "--limit", "80"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 4 and lines[-1].endswith(f"of {len(fs)} functions are longer than 80 lines")
+    assert lines[0].split()[1] == fs[0][1] and lines[0].split()[2] == fs[0][2]
