@@ -61,6 +61,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg as sla
 
+from taichi_gear.density.anderson import Anderson
 from taichi_gear.density.autogrid import n_sigma_rule, stationary_sigmas
 from taichi_gear.io import atomic_save_npz, read_npz
 from taichi_gear.metrics import l1_distance, region_masses
@@ -113,7 +114,6 @@ KEEP_RESIDUAL = 2e-5        # the iterate at which the residual first falls belo
                             # a finer grid on the same box. Table 1, 343x147 warm from its 172x74 half-cells solve:
                             # 638 -> 543 period-equivalents (scripts/bench_stationary.py, nested-deflated); in
                             # scratch runs kept at 1e-4 / 1e-5 / 3e-6 the fine solve took 413 / 393 / 445
-GRAM_RCOND = 1e-13          # Anderson: relative cut of the Gram matrix's pseudo-inverse (singular values of ΔF ~3e-7)
 
 
 def unperturbed_energy(grid, params) -> np.ndarray:
@@ -286,101 +286,6 @@ def coarse_vector(A, B, mu_est):
     return f, complex(w[j]), mu2
 
 
-class _Anderson:
-    """Type-II Anderson mixing of a fixed-point map x -> g(x) on flattened vectors.
-
-    The least-squares problem min ‖f − ΔF γ‖ is solved through the m×m Gram matrix ΔFᵀΔF, kept up to date one
-    column per call, with a pseudo-inverse cut at ``GRAM_RCOND``: ``np.linalg.lstsq`` on the N×m matrix took 45 ms
-    per call at 256×128 and m = 30 (3.5 periods of P). The sums are einsum's, not BLAS's (BLAS right after Taichi
-    kernels took 18 ms per call for m = 80, thread contention, against 1 ms idle). Each Gram entry is one row's dot
-    product, which does not depend on the other rows; the mixed vector x + f − Σ γ_i (ΔX_i + ΔF_i) is one einsum
-    over the ring's rows in their storage order (4.8 ms against 8.4 ms for a loop in logical order, 556×225,
-    m = 64). X and F (the last m + 1 iterates and residuals) and the ring's row order are the state a checkpoint
-    keeps; the rows and the Gram matrix are rebuilt from them with the same sums, so a resumed solve has the
-    same bits.
-    """
-
-    def __init__(self, m):
-        self.m = int(m)
-        self.reset()
-
-    def reset(self):
-        self.X, self.F = [], []
-        self._DF = self._DXF = None    # (m, N) ring buffers: rows ΔF_i and ΔX_i + ΔF_i
-        self._slot = []                # their rows in logical order, oldest first
-        self._G = np.zeros((0, 0))
-
-    def _rows(self, size):
-        if self._DF is None or self._DF.shape[1] != size:
-            self._DF = np.empty((self.m, size))
-            self._DXF = np.empty((self.m, size))
-            self._slot = []
-            self._G = np.zeros((0, 0))
-
-    def _push(self, dx, df):
-        self._rows(df.size)
-        if len(self._slot) == self.m:                   # the oldest difference's row is reused
-            r = self._slot.pop(0)
-            self._G = self._G[1:, 1:]
-        else:
-            r = len(self._slot)
-        np.copyto(self._DF[r], df)
-        np.add(dx, df, out=self._DXF[r])
-        self._slot.append(r)
-        n = len(self._slot)
-        col = np.einsum("ij,j->i", self._DF[:n], df)[self._slot]     # rows 0..n-1 are the ones in use
-        G = np.empty((n, n))
-        G[:n - 1, :n - 1] = self._G
-        G[:, n - 1] = col
-        G[n - 1, :] = col
-        self._G = G
-
-    def _sync(self, slot=None):
-        """Rebuild the rows (at the storage rows ``slot``, in logical order; default 0, 1, ...) and the Gram matrix
-        from X and F (after a resume), with the same dot products."""
-        X, F = self.X, self.F
-        self.reset()
-        self.X, self.F = X, F
-        n = len(X) - 1
-        if n < 1:
-            return
-        slot = list(range(n)) if slot is None or len(slot) != n else [int(r) for r in slot]
-        self._rows(X[0].size)
-        for i, r in enumerate(slot):
-            np.subtract(F[i + 1], F[i], out=self._DF[r])
-            np.add(X[i + 1] - X[i], self._DF[r], out=self._DXF[r])
-        self._slot = slot
-        G = np.empty((n, n))
-        for j, r in enumerate(slot):           # column j as _push computed it when row j was the newest
-            col = np.einsum("ij,j->i", self._DF[:max(slot[:j + 1]) + 1], self._DF[r])
-            G[:j + 1, j] = col[slot[:j + 1]]
-            G[j, :j + 1] = G[:j + 1, j]
-        self._G = G
-
-    def __call__(self, x, gx):
-        if self.m <= 0:
-            return gx
-        fx = (gx - x).ravel()
-        if len(self._slot) != max(len(self.F) - 1, 0):
-            self._sync()
-        self.X.append(x.ravel().copy())
-        self.F.append(fx)
-        if len(self.X) > self.m + 1:
-            self.X.pop(0)
-            self.F.pop(0)
-        if len(self.X) < 2:
-            return gx
-        self._push(self.X[-1] - self.X[-2], self.F[-1] - self.F[-2])
-        n = len(self._slot)
-        rhs = np.einsum("ij,j->i", self._DF[:n], fx)[self._slot]
-        gam = np.linalg.lstsq(self._G, rhs, rcond=GRAM_RCOND)[0]
-        gs = np.empty(n)
-        gs[self._slot] = gam                           # the coefficients in the rows' storage order
-        out = x.ravel() + fx
-        out -= np.einsum("i,ij->j", gs, self._DXF[:n])
-        return out.reshape(x.shape)
-
-
 def _stalled(hist, since, m) -> bool:
     """True when the best residual of the last m cycles is not STALL_FACTOR below the best since cycle ``since``."""
     return len(hist) - since > m and \
@@ -469,36 +374,38 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
     status ('ok' or 'not-converged'), message, resumed (bool), energy_nodes, coarse_builds, slow (the kept iterate
     minus the returned fixed point, both normalised, scaled to Σ|slow|w = 1; None when none was kept).
     """
-    t0 = time.perf_counter()
-    w = weights
-    x = np.array(p0, dtype=np.float64)
+    st = _TwoLevel(apply, p0, H, apply_many=apply_many, weights=weights, tol=tol, smooth=smooth, anderson=anderson,
+                   max_applications=max_applications, progress=progress, checkpoint=checkpoint,
+                   fingerprint=fingerprint, label=label, extra=extra, extra_tests=extra_tests, keep_at=keep_at,
+                   energy_scale=energy_scale, outer_at=outer_at)
+    if resume and st.ck_path is not None and st.ck_path.exists():
+        st.resume()
+    else:
+        st.start(pre_smooth, n_hats)
+    st.prepare()
+    while True:
+        st.outer_build()
+        if not st.measure():
+            break                                     # the cap of applications
+        st.report()
+        if st.res < tol:
+            st.status = "ok"
+            st.message = f"two-level residual {st.res:.2e} < tol {tol:g} after {st.napp} applications of P"
+            break
+        verdict = st.on_stall()
+        if verdict == "restored":
+            continue
+        if verdict == "stop":
+            break
+        st.correct()
+        st.checkpoint()
+    return st.assemble()
 
-    def many(v, m):
-        if apply_many is not None:
-            return apply_many(v, m) if m > 0 else v
-        for _ in range(m):
-            v = apply(v)
-        return v
 
-    if x.shape != np.shape(H):
-        raise ValueError(f"p0 of shape {x.shape} and H of shape {np.shape(H)} differ")
-    napp = 0
-    cycles = 0
-    builds = 0
-    hist = []
-    wall_before = 0.0
-    resumed = False
-    E = None
-    coarse_on = True
-    notes = []
-    A = B = None
-    outer_done = energy_scale is None
-    outer_at = OUTER_BUILD_AT if outer_at is None else int(outer_at)
-    first = None                        # (E, A, B) of the first build while the outer one is in use
-    outer_res = np.inf                  # the residual when the outer build was made
-    best0 = None                        # (residual, iterate) of the best measured iterate, from a checkpoint
-    acc = _Anderson(max(min(int(anderson), int(ANDERSON_BYTES // (32 * x.size))), min(int(anderson), 10)))
-    Df = np.zeros((0, x.size))          # deflation vectors, flattened rows
+def _deflation(p0, extra, extra_tests, size):
+    """(extra, Df, Sf): the deflation vectors (m, ...) without their component along the start, and their trial and
+    test rows flattened, (m, size) each ((0, size) without any)."""
+    Df = np.zeros((0, size))
     if extra is not None and len(extra):
         # a deflation vector carries no mass: its component along the start is removed (mass is a rescaling, which
         # the border of coarse_defect handles; a prolonged slow error keeps some, 7e-4 of its |mass| from another box)
@@ -508,194 +415,283 @@ def solve_twolevel(apply, p0, H, *, weights=1.0, tol=1e-6, n_hats=N_HATS, smooth
         if extra_tests is not None and np.shape(extra_tests) != np.shape(extra):
             raise ValueError(f"extra_tests of shape {np.shape(extra_tests)} and extra of shape {np.shape(extra)} differ")
     Sf = Df if extra_tests is None else np.asarray(extra_tests, dtype=float).reshape(len(Df), -1)
-    ck_path = Path(checkpoint) if checkpoint is not None else None
-    kept0 = None
-    if resume and ck_path is not None and ck_path.exists():
+    return extra, Df, Sf
+
+
+class _TwoLevel:
+    """The state of one two-level solve (``solve_twolevel``) and its named steps.
+
+    The state is what a checkpoint keeps: the iterate x, the counters (applications, cycles, coarse builds), the
+    energy nodes and the coarse operator (A, B), the first operator while the outer shells' one is in use, the
+    Anderson history, the residual history, the best and the kept iterates, the notes. A cycle is ``outer_build``
+    (once), ``measure`` (P x, or the build of the coarse operator, and the measured residual), ``report``,
+    ``on_stall`` and ``correct`` (coarse correction, smoothing periods, Anderson mixing); ``assemble`` makes the
+    result.
+    """
+
+    def __init__(self, apply, p0, H, *, apply_many, weights, tol, smooth, anderson, max_applications, progress,
+                 checkpoint, fingerprint, label, extra, extra_tests, keep_at, energy_scale, outer_at):
+        self.t0 = time.perf_counter()
+        self.apply, self.apply_many, self.w, self.tol, self.smooth = apply, apply_many, weights, tol, int(smooth)
+        self.max_applications, self.progress, self.label = max_applications, progress, label
+        self.fingerprint, self.keep_at, self.energy_scale = fingerprint, keep_at, energy_scale
+        self.x = np.array(p0, dtype=np.float64)
+        if self.x.shape != np.shape(H):
+            raise ValueError(f"p0 of shape {self.x.shape} and H of shape {np.shape(H)} differ")
+        self.H, self.Hf = H, np.asarray(H, dtype=float)
+        self.napp = self.cycles = self.builds = 0
+        self.hist, self.notes = [], []     # (applications, residual) per cycle; what changed on the way
+        self.wall_before, self.resumed, self.coarse_on = 0.0, False, True
+        self.E = self.A = self.B = None
+        self.outer_done = energy_scale is None
+        self.outer_at = OUTER_BUILD_AT if outer_at is None else int(outer_at)
+        self.first = None                  # (E, A, B) of the first build while the outer one is in use
+        self.outer_res = np.inf            # the residual when the outer build was made
+        self.best = None                   # (residual, iterate) of the best measured iterate
+        self.kept = None                   # the iterate where the residual first fell below keep_at
+        self.acc = Anderson(max(min(int(anderson), int(ANDERSON_BYTES // (32 * self.x.size))),
+                                 min(int(anderson), 10)))
+        self.extra, self.Df, self.Sf = _deflation(p0, extra, extra_tests, self.x.size)
+        self.ck_path = Path(checkpoint) if checkpoint is not None else None
+        self.res, self.mu, self.mu_c, self.mu2_c, self.shift = float("inf"), 1.0, 1.0, None, None
+        self.status, self.message = "not-converged", ""
+
+    def many(self, v, m):
+        """P^m v (``apply_many`` where given, else m applications)."""
+        if self.apply_many is not None:
+            return self.apply_many(v, m) if m > 0 else v
+        for _ in range(m):
+            v = self.apply(v)
+        return v
+
+    def start(self, pre_smooth, n_hats):
+        """A fresh start: the normalised start after ``pre_smooth`` periods of P, and its energy nodes."""
+        self.x /= np.sum(self.x * self.w)
+        self.x = self.many(self.x, int(pre_smooth))
+        self.napp += int(pre_smooth)
+        self.x /= np.sum(self.x * self.w)
+        self.E = energy_nodes(self.H, self.x, n_hats)
+
+    def resume(self):
+        """The state from the checkpoint, which must be of a solve with the same fingerprint and deflation vectors."""
+        ck_path = self.ck_path
         ck = read_npz(ck_path, "stationary solver state (rerun without --resume to start afresh)")
-        if str(ck["fingerprint"]) != fingerprint:
+        if str(ck["fingerprint"]) != self.fingerprint:
             raise ParamError(f"`resume`: the stationary checkpoint {ck_path} is of another solve "
                              f"({str(ck['fingerprint'])}); allowed: the same settings as that run")
-        x, napp, cycles = ck["x"].copy(), int(ck["applications"]), int(ck["cycles"])
-        E, wall_before = ck["energy_nodes"].copy(), float(ck["wall_s"])
-        hist = [tuple(h) for h in ck["history"].tolist()]
-        coarse_on = bool(ck["coarse_on"])
-        builds = int(ck["coarse_builds"])
+        self.x, self.napp, self.cycles = ck["x"].copy(), int(ck["applications"]), int(ck["cycles"])
+        self.E, self.wall_before = ck["energy_nodes"].copy(), float(ck["wall_s"])
+        self.hist = [tuple(h) for h in ck["history"].tolist()]
+        self.coarse_on = bool(ck["coarse_on"])
+        self.builds = int(ck["coarse_builds"])
         if ck["coarse_A"].size:
-            A, B = ck["coarse_A"].copy(), ck["coarse_B"].copy()
-            if A.shape[0] != len(ck["energy_nodes"]) + len(Df):
+            self.A, self.B = ck["coarse_A"].copy(), ck["coarse_B"].copy()
+            if self.A.shape[0] != len(ck["energy_nodes"]) + len(self.Df):
                 raise ParamError(f"`resume`: the stationary checkpoint {ck_path} was written with "
-                                 f"{A.shape[0] - len(ck['energy_nodes'])} deflation vectors, this solve has "
-                                 f"{len(Df)}; allowed: the same `extra` as that run")
-        notes = [str(v) for v in ck["notes"]]
-        outer_done = bool(ck["outer_done"]) if "outer_done" in ck else outer_done
+                                 f"{self.A.shape[0] - len(ck['energy_nodes'])} deflation vectors, this solve has "
+                                 f"{len(self.Df)}; allowed: the same `extra` as that run")
+        self.notes = [str(v) for v in ck["notes"]]
+        self.outer_done = bool(ck["outer_done"]) if "outer_done" in ck else self.outer_done
         if "first_E" in ck and ck["first_E"].size:
-            first = (ck["first_E"].copy(), ck["first_A"].copy(), ck["first_B"].copy())
-            outer_res = float(ck["outer_res"])
+            self.first = (ck["first_E"].copy(), ck["first_A"].copy(), ck["first_B"].copy())
+            self.outer_res = float(ck["outer_res"])
         if "best_x" in ck and ck["best_x"].size:
-            best0 = (float(ck["best_res"]), ck["best_x"].copy())
-        acc.X = [v.ravel().copy() for v in ck["anderson_x"]]
-        acc.F = [v.ravel().copy() for v in ck["anderson_f"]]
-        acc._sync(ck["anderson_slot"].tolist() if "anderson_slot" in ck else None)
-        kept0 = ck["kept"].copy() if "kept" in ck and ck["kept"].size else None
-        resumed = True
-    else:
-        x /= np.sum(x * w)
-        x = many(x, int(pre_smooth))
-        napp += int(pre_smooth)
-        x /= np.sum(x * w)
-        E = energy_nodes(H, x, n_hats)
-    Hf = np.asarray(H, dtype=float)
-    k, t = hat_weights(Hf, E)
-    n = len(E)
-    last_print = last_ck = time.perf_counter()
-    res = float("inf")
-    mu = mu_c = 1.0
-    mu2_c = None
-    shift = None
-    if A is not None:
-        _, mu_c, mu2_c = coarse_vector(A, B, 1.0)
-        shift = coarse_dominant(A, B)
-    best = best0 if best0 is not None else (np.inf, x)
-    kept = kept0 if resumed else None
-    build_at = len(hist)         # the cycle from which the stall test counts (reset by a rebuild)
+            self.best = (float(ck["best_res"]), ck["best_x"].copy())
+        self.acc.X = [v.ravel().copy() for v in ck["anderson_x"]]
+        self.acc.F = [v.ravel().copy() for v in ck["anderson_f"]]
+        self.acc._sync(ck["anderson_slot"].tolist() if "anderson_slot" in ck else None)
+        self.kept = ck["kept"].copy() if "kept" in ck and ck["kept"].size else None
+        self.resumed = True
 
-    def save():
-        if ck_path is None:
+    def prepare(self):
+        """The hats of the energy nodes, the spectrum of a resumed coarse operator, the timers."""
+        self.set_nodes(self.E)
+        self.last_print = self.last_ck = time.perf_counter()
+        if self.A is not None:
+            self.spectrum(1.0)
+        if self.best is None:
+            self.best = (np.inf, self.x)
+        self.build_at = len(self.hist)     # the cycle from which the stall test counts (reset by a rebuild)
+
+    def set_nodes(self, E):
+        self.E = E
+        self.k, self.t = hat_weights(self.Hf, E)
+        self.n = len(E)
+
+    def spectrum(self, mu_est):
+        """The coarse eigenvalues (``coarse_vector``, nearest ``mu_est``) and the shift of the defect solve."""
+        _, self.mu_c, self.mu2_c = coarse_vector(self.A, self.B, mu_est)
+        self.shift = coarse_dominant(self.A, self.B)
+
+    def outer_build(self):
+        """After ``outer_at`` applications, once: the nodes extended into the outer shells (``outer_nodes``) and the
+        coarse operator dropped, to be built on them from the iterate then; the first one is kept to fall back on."""
+        if self.outer_done or not self.coarse_on or self.A is None or self.napp < self.outer_at:
             return
-        ck_path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_save_npz(ck_path, compress=False, x=x, applications=np.array(napp), cycles=np.array(cycles), energy_nodes=E,
-                        wall_s=np.array(wall_before + time.perf_counter() - t0),
-                        history=np.array(hist, dtype=float).reshape(-1, 2), fingerprint=np.array(fingerprint),
-                        anderson_x=np.array(acc.X).reshape(len(acc.X), *x.shape),
-                        anderson_f=np.array(acc.F).reshape(len(acc.F), *x.shape),
-                        anderson_slot=np.array(acc._slot, dtype=np.int64), coarse_on=np.array(coarse_on),
-                        coarse_builds=np.array(builds), coarse_A=A if A is not None else np.zeros(0),
-                        coarse_B=B if B is not None else np.zeros(0), notes=np.array(notes, dtype=str),
-                        kept=kept if kept is not None else np.zeros(0), outer_done=np.array(outer_done),
-                        first_E=first[0] if first else np.zeros(0), first_A=first[1] if first else np.zeros(0),
-                        first_B=first[2] if first else np.zeros(0), outer_res=np.array(outer_res),
-                        best_res=np.array(best[0]), best_x=best[1])
+        self.outer_done = True
+        E2 = outer_nodes(self.H, self.x, self.E, self.energy_scale)
+        if len(E2) > len(self.E):
+            self.first, self.outer_res = (self.E, self.A, self.B), self.res
+            self.A = self.B = None
+            self.set_nodes(E2)
+            self.acc.reset()
+            self.notes.append(f"coarse operator rebuilt after {self.napp} applications on {self.n} energy nodes "
+                              f"({self.n - len(self.first[0])} in the outer shells)")
 
-    status, message = "not-converged", ""
-    while True:
-        if not outer_done and coarse_on and A is not None and napp >= outer_at:
-            outer_done = True
-            E2 = outer_nodes(H, x, E, energy_scale)
-            if len(E2) > len(E):
-                first = (E, A, B)
-                outer_res = res
-                E, A, B = E2, None, None
-                k, t = hat_weights(Hf, E)
-                n = len(E)
-                acc.reset()
-                notes.append(f"coarse operator rebuilt after {napp} applications on {n} energy nodes "
-                             f"({n - len(first[0])} in the outer shells)")
-        build = coarse_on and A is None
-        if napp + (n if build else 1) > max_applications:
-            message = (f"stopped at the cap of {max_applications} applications of P with residual {res:.2e} "
-                       f"(tol {tol:g})")
-            break
+    def measure(self) -> bool:
+        """P x (or, without a coarse operator, its build: n applications, the sum of the images is P x) and the
+        measured residual ‖P x/Σ(P x)w − x‖₁/‖x‖₁; False, with nothing applied, where that would pass the cap."""
+        build = self.coarse_on and self.A is None
+        if self.napp + (self.n if build else 1) > self.max_applications:
+            self.message = (f"stopped at the cap of {self.max_applications} applications of P with residual "
+                            f"{self.res:.2e} (tol {self.tol:g})")
+            return False
+        x, w = self.x, self.w
         if build:
-            A, B, images, px = coarse_operators(apply, x, k, t, n)
-            napp += n
-            if len(Df):
-                A, B = extend_coarse(A, B, images, x, k, t, extra, apply, tests=Sf)
-                napp += len(Df)
+            self.A, self.B, images, px = coarse_operators(self.apply, x, self.k, self.t, self.n)
+            self.napp += self.n
+            if len(self.Df):
+                self.A, self.B = extend_coarse(self.A, self.B, images, x, self.k, self.t, self.extra, self.apply,
+                                               tests=self.Sf)
+                self.napp += len(self.Df)
             del images
-            builds += 1
-            _, mu_c, mu2_c = coarse_vector(A, B, float(np.sum(px * w) / np.sum(x * w)))
-            shift = coarse_dominant(A, B)
-            build_at = len(hist)
+            self.builds += 1
+            self.spectrum(float(np.sum(px * w) / np.sum(x * w)))
+            self.build_at = len(self.hist)
         else:
-            px = apply(x)
-            napp += 1
+            px = self.apply(x)
+            self.napp += 1
         sx, spx = float(np.sum(x * w)), float(np.sum(px * w))
-        mu = spx / sx
-        res = float(np.abs(px / spx - x / sx).sum() / np.abs(x / sx).sum())
-        hist.append((napp, res))
-        if keep_at is not None and kept is None and res < keep_at:
-            kept = x / np.sum(x * w)
-        if res < best[0]:
-            best = (res, x.copy())
+        self.mu = spx / sx
+        self.res = res = float(np.abs(px / spx - x / sx).sum() / np.abs(x / sx).sum())
+        self.hist.append((self.napp, res))
+        if self.keep_at is not None and self.kept is None and res < self.keep_at:
+            self.kept = x / np.sum(x * w)
+        if res < self.best[0]:
+            self.best = (res, x.copy())
+        self.px, self.sx, self.spx = px, sx, spx
+        return True
+
+    def report(self):
+        """A progress line on stderr at most every ``PROGRESS_SECONDS`` (and at convergence)."""
         now = time.perf_counter()
-        if progress and (now - last_print >= PROGRESS_SECONDS or res < tol):
-            el = wall_before + now - t0
-            eta = _eta(hist, tol, (now - t0) / max(napp, 1))
+        if self.progress and (now - self.last_print >= PROGRESS_SECONDS or self.res < self.tol):
+            el = self.wall_before + now - self.t0
+            eta = _eta(self.hist, self.tol, (now - self.t0) / max(self.napp, 1))
             eta_txt = f"eta {eta:.3g} s" if np.isfinite(eta) else "eta unknown (residual not decreasing)"
-            print(f"{label}: two-level cycle {cycles}, {napp} applications of P, residual {res:.2e} (target "
-                  f"{tol:g}), {el:.1f} s elapsed, {eta_txt}", file=sys.stderr, flush=True)
-            last_print = now
-        if res < tol:
-            status, message = "ok", f"two-level residual {res:.2e} < tol {tol:g} after {napp} applications of P"
-            break
-        diverged = first is not None and res > OUTER_GIVE_UP * outer_res
-        if coarse_on and (diverged or _stalled(hist, build_at, max(5, -(-STALL_APPLICATIONS // int(smooth))))):
-            acc.reset()
-            if first is not None:
-                E, A, B = first         # the outer shells' operator stalled or diverged: back to the first one
-                first = None
-                x = best[1].copy()      # ... and to the best iterate measured
-                k, t = hat_weights(Hf, E)
-                n = len(E)
-                _, mu_c, mu2_c = coarse_vector(A, B, 1.0)
-                shift = coarse_dominant(A, B)
-                build_at = len(hist)
-                notes.append(f"the outer shells' coarse operator {'diverged' if diverged else 'stalled'} at residual "
-                             f"{res:.2e} after {napp} applications; restored the first one and the best iterate "
-                             f"(residual {best[0]:.2e})")
-                if progress:
-                    print(f"{label}: {notes[-1]}", file=sys.stderr, flush=True)
-                continue
-            elif builds < MAX_COARSE_BUILDS:
-                A = B = None          # the coarse operator of an early iterate no longer fits: rebuild it
-                notes.append(f"the residual stalled at {res:.2e} after {napp} applications; rebuilt the coarse "
-                             f"operator")
+            print(f"{self.label}: two-level cycle {self.cycles}, {self.napp} applications of P, residual "
+                  f"{self.res:.2e} (target {self.tol:g}), {el:.1f} s elapsed, {eta_txt}", file=sys.stderr, flush=True)
+            self.last_print = now
+
+    def on_stall(self):
+        """What a stalled residual (or a diverged one, with the outer operator) changes: 'restored' (the first operator
+        and the best iterate are back; the cycle starts again), 'stop' (plain periods stalled too) or None (the
+        coarse operator dropped, to be rebuilt, or the coarse step off; or nothing)."""
+        res, napp, hist = self.res, self.napp, self.hist
+        diverged = self.first is not None and res > OUTER_GIVE_UP * self.outer_res
+        if self.coarse_on and (diverged or _stalled(hist, self.build_at, max(5, -(-STALL_APPLICATIONS // self.smooth)))):
+            self.acc.reset()
+            if self.first is not None:
+                E, self.A, self.B = self.first    # the outer shells' operator stalled or diverged: back to the first
+                self.first = None
+                self.x = self.best[1].copy()      # ... and to the best iterate measured
+                self.set_nodes(E)
+                self.spectrum(1.0)
+                self.build_at = len(hist)
+                self.notes.append(f"the outer shells' coarse operator {'diverged' if diverged else 'stalled'} at "
+                                  f"residual {res:.2e} after {napp} applications; restored the first one and the "
+                                  f"best iterate (residual {self.best[0]:.2e})")
+                if self.progress:
+                    print(f"{self.label}: {self.notes[-1]}", file=sys.stderr, flush=True)
+                return "restored"
+            elif self.builds < MAX_COARSE_BUILDS:
+                self.A = self.B = None            # the coarse operator of an early iterate no longer fits: rebuild it
+                self.notes.append(f"the residual stalled at {res:.2e} after {napp} applications; rebuilt the coarse "
+                                  f"operator")
             else:
-                coarse_on = False
-                build_at = len(hist)
-                notes.append(f"the coarse step stalled at residual {res:.2e} after {napp} applications; continued "
-                             f"with plain periods of P")
-            if progress:
-                print(f"{label}: {notes[-1]}", file=sys.stderr, flush=True)
-        elif not coarse_on and _stalled(hist, build_at, max(5, -(-PLAIN_STALL_APPLICATIONS // int(smooth)))):
-            message = (f"stalled at residual {res:.2e} after {napp} applications of P (tol {tol:g}): plain periods "
-                       f"gain nothing either (a complex dominant eigenvalue, or an under-resolved grid)")
-            break
+                self.coarse_on = False
+                self.build_at = len(hist)
+                self.notes.append(f"the coarse step stalled at residual {res:.2e} after {napp} applications; "
+                                  f"continued with plain periods of P")
+            if self.progress:
+                print(f"{self.label}: {self.notes[-1]}", file=sys.stderr, flush=True)
+        elif not self.coarse_on and _stalled(hist, self.build_at, max(5, -(-PLAIN_STALL_APPLICATIONS // self.smooth))):
+            self.message = (f"stalled at residual {res:.2e} after {napp} applications of P (tol {self.tol:g}): plain "
+                            f"periods gain nothing either (a complex dominant eigenvalue, or an under-resolved grid)")
+            return "stop"
+        return None
+
+    def correct(self):
+        """The rest of the cycle from P x: the coarse correction y·(1 + g(H)) (``coarse_defect``; the deflation
+        vectors' part added), ``smooth − 1`` more periods of P, Anderson mixing of the cycle map x → x'."""
+        x, w, px, sx, spx, k, t, n = self.x, self.w, self.px, self.sx, self.spx, self.k, self.t, self.n
         y = px / spx
-        if coarse_on and A is not None:
-            rr = px / sx - mu * x / sx
+        if self.coarse_on and self.A is not None:
+            A, B, Df = self.A, self.B, self.Df
+            rr = px / sx - self.mu * x / sx
             rc = restrict_to_hats(rr, k, t, n)
-            rs = _rescale(B[:n, :n], y, k, t, n) if first is not None else 1.0   # outer operator only
+            rs = _rescale(B[:n, :n], y, k, t, n) if self.first is not None else 1.0   # outer operator only
             if len(Df):                 # deflation vectors: their test sums, additive correction
-                rc = np.concatenate([rc, Sf @ rr.ravel()])
-                g = coarse_defect(A, B, rc, shift, np.r_[np.ones(n), np.zeros(len(Df))])
+                rc = np.concatenate([rc, self.Sf @ rr.ravel()])
+                g = coarse_defect(A, B, rc, self.shift, np.r_[np.ones(n), np.zeros(len(Df))])
                 y = y * (1.0 + hat_expand(g[:n] * rs, k, t)) + (g[n:] @ Df).reshape(y.shape)
             else:
-                g = coarse_defect(A, B, rc, shift)
+                g = coarse_defect(A, B, rc, self.shift)
                 y = y * (1.0 + hat_expand(g * rs, k, t))
         y /= np.sum(y * w)
-        y = many(y, int(smooth) - 1)
-        napp += int(smooth) - 1
+        y = self.many(y, self.smooth - 1)
+        self.napp += self.smooth - 1
         y /= np.sum(y * w)
-        if len(hist) >= 2 and res > RESTART_GROWTH * min(h[1] for h in hist):
-            acc.reset()
-        xn = acc(x, y)
+        if len(self.hist) >= 2 and self.res > RESTART_GROWTH * min(h[1] for h in self.hist):
+            self.acc.reset()
+        xn = self.acc(x, y)
         s = np.sum(xn * w)
-        x = xn / s if np.isfinite(s) and s > 0 else y
-        cycles += 1
-        if ck_path is not None and time.perf_counter() - last_ck >= CHECKPOINT_SECONDS:
-            save()
-            last_ck = time.perf_counter()
-    if notes:
-        message += "; " + "; ".join(notes)
-    save()  # the state to resume from (before the best iterate is picked)
-    if status != "ok" and best[0] < res:
-        x, res = best[1], best[0]  # the best measured iterate (its residual was measured, not estimated)
-        message += f"; returned the best iterate, residual {res:.2e}"
-    return dict(p=x / np.sum(x * w), residual=res, applications=napp, cycles=cycles, mu=complex(mu),
-                mu_coarse=complex(mu_c), mu2_coarse=mu2_c, history=np.array(hist, dtype=float).reshape(-1, 2),
-                wall_s=wall_before + time.perf_counter() - t0, status=status, message=message, resumed=resumed,
-                energy_nodes=E, coarse_builds=builds, slow=_slow(kept, x / np.sum(x * w), w))
+        self.x = xn / s if np.isfinite(s) and s > 0 else y
+        self.cycles += 1
+
+    def checkpoint(self):
+        """The state saved, at most every ``CHECKPOINT_SECONDS``."""
+        if self.ck_path is not None and time.perf_counter() - self.last_ck >= CHECKPOINT_SECONDS:
+            self.save()
+            self.last_ck = time.perf_counter()
+
+    def save(self):
+        if self.ck_path is None:
+            return
+        x, acc, first = self.x, self.acc, self.first
+        self.ck_path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_save_npz(self.ck_path, compress=False, x=x, applications=np.array(self.napp),
+                        cycles=np.array(self.cycles), energy_nodes=self.E,
+                        wall_s=np.array(self.wall_before + time.perf_counter() - self.t0),
+                        history=np.array(self.hist, dtype=float).reshape(-1, 2),
+                        fingerprint=np.array(self.fingerprint),
+                        anderson_x=np.array(acc.X).reshape(len(acc.X), *x.shape),
+                        anderson_f=np.array(acc.F).reshape(len(acc.F), *x.shape),
+                        anderson_slot=np.array(acc._slot, dtype=np.int64), coarse_on=np.array(self.coarse_on),
+                        coarse_builds=np.array(self.builds), coarse_A=self.A if self.A is not None else np.zeros(0),
+                        coarse_B=self.B if self.B is not None else np.zeros(0),
+                        notes=np.array(self.notes, dtype=str),
+                        kept=self.kept if self.kept is not None else np.zeros(0), outer_done=np.array(self.outer_done),
+                        first_E=first[0] if first else np.zeros(0), first_A=first[1] if first else np.zeros(0),
+                        first_B=first[2] if first else np.zeros(0), outer_res=np.array(self.outer_res),
+                        best_res=np.array(self.best[0]), best_x=self.best[1])
+
+    def assemble(self) -> dict:
+        """The result (``solve_twolevel``'s Returns), after the state is saved; a solve that did not converge
+        returns its best measured iterate."""
+        if self.notes:
+            self.message += "; " + "; ".join(self.notes)
+        self.save()  # the state to resume from (before the best iterate is picked)
+        x, res, w = self.x, self.res, self.w
+        if self.status != "ok" and self.best[0] < res:
+            x, res = self.best[1], self.best[0]  # the best measured iterate (its residual was measured, not estimated)
+            self.message += f"; returned the best iterate, residual {res:.2e}"
+        return dict(p=x / np.sum(x * w), residual=res, applications=self.napp, cycles=self.cycles,
+                    mu=complex(self.mu), mu_coarse=complex(self.mu_c), mu2_coarse=self.mu2_c,
+                    history=np.array(self.hist, dtype=float).reshape(-1, 2),
+                    wall_s=self.wall_before + time.perf_counter() - self.t0, status=self.status,
+                    message=self.message, resumed=self.resumed, energy_nodes=self.E, coarse_builds=self.builds,
+                    slow=_slow(self.kept, x / np.sum(x * w), w))
 
 
 def _rescale(B, y, k, t, n):

@@ -1,8 +1,8 @@
-"""Anderson mixing of the two-level cycle (aggregation._Anderson): the textbook type-II step, and a resumed ring
+"""Anderson mixing of the two-level cycle (anderson.Anderson): the textbook type-II step, and a resumed ring
 that has wrapped gives the same bits as the uninterrupted one."""
 import numpy as np
 
-from taichi_gear.density.aggregation import _Anderson
+from taichi_gear.density.anderson import Anderson
 
 
 def _affine_map(n, rng):
@@ -16,7 +16,7 @@ def _affine_map(n, rng):
 def test_step_is_the_least_squares_mixing(rng):
     """x' = x + f − (ΔX + ΔF)γ, γ = argmin ‖f − ΔF γ‖ over the last m differences (dense lstsq as reference)."""
     g, _ = _affine_map(40, rng)
-    acc, m = _Anderson(5), 5
+    acc, m = Anderson(5), 5
     xs, fs, x = [], [], rng.standard_normal(40)
     for it in range(12):                                # the ring of 5 rows wraps twice
         gx = g(x)
@@ -34,7 +34,7 @@ def test_step_is_the_least_squares_mixing(rng):
 
 def test_mixing_converges_faster_than_plain_iteration(rng):
     g, xstar = _affine_map(60, rng)
-    acc, x, y = _Anderson(20), np.zeros(60), np.zeros(60)
+    acc, x, y = Anderson(20), np.zeros(60), np.zeros(60)
     for _ in range(40):
         x = acc(x, g(x))
         y = g(y)
@@ -46,12 +46,12 @@ def test_resumed_wrapped_ring_has_the_same_bits(rng):
     """The checkpoint keeps X, F and the ring's row order; the rows and the Gram matrix rebuilt from them equal the
     uninterrupted ones bit for bit, and so do the mixed vectors after."""
     g, _ = _affine_map(200, rng)
-    a = _Anderson(6)
+    a = Anderson(6)
     x = rng.standard_normal(200)
     for _ in range(10):                                 # rows reused: the ring's storage order is rotated
         x = a(x, g(x))
     assert a._slot != sorted(a._slot)                   # (rebuilt in logical order instead, the bits differ here)
-    b = _Anderson(6)
+    b = Anderson(6)
     b.X, b.F = [v.copy() for v in a.X], [v.copy() for v in a.F]
     b._sync(list(a._slot))
     assert np.array_equal(b._G, a._G)
