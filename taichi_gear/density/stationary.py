@@ -242,6 +242,9 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
                         extra_tests=None) -> dict:
     """Asymptotic periodic PDF of a ``pathint.PIOperator``: fixed point at phase 0, every phase, period mean.
 
+    The arguments are checked, the route of ``method`` finds the fixed point (``_ROUTES``, each returning a
+    ``_Route``) and ``_assess`` steps it through one period: every phase, the measured residual, the verdict.
+
     Parameters
     ----------
     op : PIOperator (linear: ``clip_negative=False``)
@@ -281,113 +284,164 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     """
     if method not in METHODS:
         raise ParamError(f"`method` = {method!r}; allowed: {', '.join(METHODS)}")
-    g = op.grid
-    shape = g.shape
-    n = shape[0] * shape[1]
-    K = op.K
     tol = DEFAULT_TOL[method] if tol is None else tol
     if method == "direct":
-        check_size(n, K)
+        check_size(op.grid.shape[0] * op.grid.shape[1], op.K)
     if autonomous and op.params.forced:
         raise ValueError("autonomous=True needs eps = 0 and kappa_amp = 0 (otherwise the step operators differ by "
                          "phase)")
-    def arnoldi_route(start, ck, maxiter=MAX_RESTARTS):
-        start = np.asarray(start, dtype=np.float64)
-        if autonomous:
-            def apply(x):
-                return op.step(x.reshape(shape), 0).ravel()
-        else:
-            one = solver_periods(op)[0]
+    if autonomous and method != "arnoldi":
+        raise ValueError(f"autonomous=True is an Arnoldi option; the {'two-level' if method == 'twolevel' else method}"
+                         f" solver works on the period")
+    s = _Solve(op=op, tol=tol, k=k, ncv=ncv, autonomous=autonomous, progress=progress, checkpoint=checkpoint,
+               resume=resume, fingerprint=fingerprint)
+    route = _ROUTES[method](s, p0, extra, extra_tests)
+    return _assess(op, route)
 
-            def apply(x):
-                return one(x.reshape(shape)).ravel()
-        return dominant_eigenpair(apply, n, p0=start.ravel(), weights=g.cell_area, tol=tol, k=k, ncv=ncv,
-                                  maxiter=maxiter, progress=progress, checkpoint=ck, resume=resume,
-                                  fingerprint=fingerprint)
 
-    slow = None
-    if method == "twolevel":
-        if autonomous:
-            raise ValueError("autonomous=True is an Arnoldi option; the two-level solver works on the period")
-        if p0 is None:
-            p0 = agg.boltzmann_start(g, op.params)
-        H = agg.unperturbed_energy(g, op.params)
-        scale = agg.outer_scale(op) if op.params.forced else None    # H is itself the invariant without forcing
-        n_avg = (agg.OUTER_AVERAGE_PERIODS if scale else agg.AVERAGE_PERIODS) if op.params.forced else 0
-        t_avg = time.perf_counter()
-        if n_avg:
-            H = agg.averaged_energy(op, H, n_avg)
-        t_avg = time.perf_counter() - t_avg
-        one, many = solver_periods(op)
-        r2 = agg.solve_twolevel(one, np.asarray(p0, dtype=np.float64), H, apply_many=many, weights=g.cell_area,
-                                tol=tol, energy_scale=scale,
-                                progress=progress, checkpoint=checkpoint, resume=resume, fingerprint=fingerprint,
-                                extra=extra, extra_tests=extra_tests)
-        if n_avg:                         # the transports of the average (H and the constant 1), counted as periods of P
-            r2["applications"] += 2 * n_avg
-            r2["wall_s"] += t_avg
-            r2["message"] += (f"; shells of H averaged over {n_avg} periods of the flow (counted as {2 * n_avg} "
-                              f"periods of P)")
-        slow = r2["slow"]
-        mu2 = r2["mu2_coarse"]
-        mu1 = r2["mu_coarse"]
-        relax1 = _relaxation_periods(mu1, mu2, op.params.delta)
-        r = StationaryResult(p=r2["p"].ravel(), mu=r2["mu"], mu2=mu2, relaxation=float(relax1),
-                             residual=r2["residual"], residual_fixed=r2["residual"], applications=r2["applications"],
-                             wall=r2["wall_s"], status=r2["status"], message=r2["message"],
-                             eigenvalues=np.array([r2["mu"]] + ([mu2] if mu2 is not None else [])))
-        per = 1.0
-        method_name = "twolevel-period"
-        neg2 = negative_fraction(r2["p"])
-        if neg2 > SUSPECT_NEGATIVE:
-            # A fixed point of the cycle that is not the dominant eigenvector: any eigenvector of P is one, and on
-            # an under-resolved grid the cycle was seen to converge to the 2nd or 3rd (their mass nearly cancels,
-            # so normalised they carry large negative mass). Arnoldi finds the dominant one; keep the larger |μ|.
-            ck = None if checkpoint is None else Path(checkpoint).with_name(Path(checkpoint).stem + "_arnoldi.npz")
-            # at most about half the two-level effort again: the result is flagged 'suspect' in either case
-            from scipy.sparse.linalg import ArpackNoConvergence  # lazy: scipy.sparse, on this solver's path only
-            restarts = max(FALLBACK_MIN_RESTARTS, r2["applications"] // (2 * max(ncv - k, 1)))
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                try:
-                    ra = arnoldi_route(agg.boltzmann_start(g, op.params), ck, maxiter=restarts)
-                    got = f"gave mu {abs(ra.mu):.8f} ({ra.status})"
-                except ArpackNoConvergence:
-                    ra, got = None, f"did not converge in {restarts} restarts"
-            note = (f"the two-level fixed point (mu {abs(r2['mu']):.8f}) had {100 * neg2:.1f} % negative mass; "
-                    f"restarted Arnoldi {got}")
-            if ra is not None and ra.status == "ok" and abs(ra.mu) > abs(r2["mu"]) * (1 + 1e-9):
-                r = replace(ra, applications=ra.applications + r2["applications"],
-                            message=f"{ra.message}; {note}: its eigenvector is the one returned")
-                method_name = "twolevel-period+arnoldi"
-                slow = None      # the two-level solve's slow error is not that of the returned eigenvector
-            else:
-                r = replace(r, message=f"{r.message}; {note}")
-    elif method == "direct":
-        if autonomous:
-            raise ValueError("autonomous=True is an Arnoldi option; the direct solver works on the period")
-        if p0 is None and op.params.lam > 0 and op.params.delta > 0:
-            p0 = boltzmann_start(g, op.params)
-        elif p0 is None:
-            p0 = default_init(op.params).pdf(g)
-        rd = dmod.solve_direct(op, p0, tol=tol, progress=progress)
-        mu2 = rd["mu2"]
-        # the ring of phase transients (|μ| ≈ e^(−δ/2)) lies farther from σ than the μ₂ found: 2/δ at least
-        relax1 = _relaxation_periods(rd["mu"], mu2, op.params.delta)
-        r = StationaryResult(p=rd["p"].ravel(), mu=complex(rd["mu"]), mu2=mu2, relaxation=float(relax1),
-                             residual=rd["residual"], residual_fixed=rd["residual"], applications=rd["applications"],
-                             wall=rd["wall_s"], status=rd["status"], message=rd["message"],
-                             eigenvalues=np.array([rd["mu"]] + ([mu2] if mu2 is not None else [])))
-        per = 1.0
-        method_name = "direct-period"
+@dataclass(frozen=True)
+class _Solve:
+    """The settings of one ``solve_pi_stationary`` call that its routes share."""
+
+    op: PIOperator
+    tol: float
+    k: int
+    ncv: int
+    autonomous: bool
+    progress: bool
+    checkpoint: object
+    resume: bool
+    fingerprint: str
+
+
+@dataclass(frozen=True)
+class _Route:
+    """What a route of ``solve_pi_stationary`` found: its fixed point, the period fraction of one application of
+    its operator (1/K for Arnoldi on a step), the method's name in the result, the two-level slow error (or None)."""
+
+    r: StationaryResult
+    per: float
+    method: str
+    slow: np.ndarray | None = None
+
+
+def _arnoldi(s: _Solve, start, ck, maxiter=MAX_RESTARTS) -> StationaryResult:
+    """Restarted Arnoldi (``dominant_eigenpair``) on P, or on one step operator where ``s.autonomous``."""
+    op, shape = s.op, s.op.grid.shape
+    start = np.asarray(start, dtype=np.float64)
+    if s.autonomous:
+        def apply(x):
+            return op.step(x.reshape(shape), 0).ravel()
     else:
-        if p0 is None:
-            p0 = default_init(op.params).pdf(g)
-        per = 1.0 / K if autonomous else 1.0
-        method_name = "arnoldi-step" if autonomous else "arnoldi-period"
-        r = arnoldi_route(p0, checkpoint)
+        one = solver_periods(op)[0]
+
+        def apply(x):
+            return one(x.reshape(shape)).ravel()
+    return dominant_eigenpair(apply, shape[0] * shape[1], p0=start.ravel(), weights=op.grid.cell_area, tol=s.tol,
+                              k=s.k, ncv=s.ncv, maxiter=maxiter, progress=s.progress, checkpoint=ck,
+                              resume=s.resume, fingerprint=s.fingerprint)
+
+
+def _route_arnoldi(s: _Solve, p0, extra, extra_tests) -> _Route:
+    """Arnoldi from p0 (default: the Fig. 6 initial PDF); ``extra`` is a two-level option and unused here."""
+    if p0 is None:
+        p0 = default_init(s.op.params).pdf(s.op.grid)
+    return _Route(_arnoldi(s, p0, s.checkpoint), 1.0 / s.op.K if s.autonomous else 1.0,
+                  "arnoldi-step" if s.autonomous else "arnoldi-period")
+
+
+def _route_twolevel(s: _Solve, p0, extra, extra_tests) -> _Route:
+    """The two-level solve (``aggregation.solve_twolevel``) on shells of H, averaged along the flow where forced;
+    a fixed point with much negative mass is checked by Arnoldi (``_arnoldi_check``)."""
+    op, g = s.op, s.op.grid
+    if p0 is None:
+        p0 = agg.boltzmann_start(g, op.params)
+    H = agg.unperturbed_energy(g, op.params)
+    scale = agg.outer_scale(op) if op.params.forced else None    # H is itself the invariant without forcing
+    n_avg = (agg.OUTER_AVERAGE_PERIODS if scale else agg.AVERAGE_PERIODS) if op.params.forced else 0
+    t_avg = time.perf_counter()
+    if n_avg:
+        H = agg.averaged_energy(op, H, n_avg)
+    t_avg = time.perf_counter() - t_avg
+    one, many = solver_periods(op)
+    r2 = agg.solve_twolevel(one, np.asarray(p0, dtype=np.float64), H, apply_many=many, weights=g.cell_area,
+                            tol=s.tol, energy_scale=scale,
+                            progress=s.progress, checkpoint=s.checkpoint, resume=s.resume, fingerprint=s.fingerprint,
+                            extra=extra, extra_tests=extra_tests)
+    if n_avg:                         # the transports of the average (H and the constant 1), counted as periods of P
+        r2["applications"] += 2 * n_avg
+        r2["wall_s"] += t_avg
+        r2["message"] += (f"; shells of H averaged over {n_avg} periods of the flow (counted as {2 * n_avg} "
+                          f"periods of P)")
+    mu2 = r2["mu2_coarse"]
+    relax1 = _relaxation_periods(r2["mu_coarse"], mu2, op.params.delta)
+    r = StationaryResult(p=r2["p"].ravel(), mu=r2["mu"], mu2=mu2, relaxation=float(relax1),
+                         residual=r2["residual"], residual_fixed=r2["residual"], applications=r2["applications"],
+                         wall=r2["wall_s"], status=r2["status"], message=r2["message"],
+                         eigenvalues=np.array([r2["mu"]] + ([mu2] if mu2 is not None else [])))
+    neg2 = negative_fraction(r2["p"])
+    if neg2 > SUSPECT_NEGATIVE:
+        return _arnoldi_check(s, r2, r, neg2)
+    return _Route(r, 1.0, "twolevel-period", r2["slow"])
+
+
+def _arnoldi_check(s: _Solve, r2, r, neg2) -> _Route:
+    """A two-level fixed point with more than ``SUSPECT_NEGATIVE`` negative mass, checked by restarted Arnoldi.
+
+    It is a fixed point of the cycle that is not the dominant eigenvector: any eigenvector of P is one, and on an
+    under-resolved grid the cycle was seen to converge to the 2nd or 3rd (their mass nearly cancels, so normalised
+    they carry large negative mass). Arnoldi finds the dominant one; the larger |μ| is kept."""
+    op, checkpoint = s.op, s.checkpoint
+    ck = None if checkpoint is None else Path(checkpoint).with_name(Path(checkpoint).stem + "_arnoldi.npz")
+    # at most about half the two-level effort again: the result is flagged 'suspect' in either case
+    from scipy.sparse.linalg import ArpackNoConvergence  # lazy: scipy.sparse, on this solver's path only
+    restarts = max(FALLBACK_MIN_RESTARTS, r2["applications"] // (2 * max(s.ncv - s.k, 1)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            ra = _arnoldi(s, agg.boltzmann_start(op.grid, op.params), ck, maxiter=restarts)
+            got = f"gave mu {abs(ra.mu):.8f} ({ra.status})"
+        except ArpackNoConvergence:
+            ra, got = None, f"did not converge in {restarts} restarts"
+    note = (f"the two-level fixed point (mu {abs(r2['mu']):.8f}) had {100 * neg2:.1f} % negative mass; "
+            f"restarted Arnoldi {got}")
+    if ra is not None and ra.status == "ok" and abs(ra.mu) > abs(r2["mu"]) * (1 + 1e-9):
+        # the two-level solve's slow error is not that of the returned eigenvector
+        return _Route(replace(ra, applications=ra.applications + r2["applications"],
+                              message=f"{ra.message}; {note}: its eigenvector is the one returned"),
+                      1.0, "twolevel-period+arnoldi")
+    return _Route(replace(r, message=f"{r.message}; {note}"), 1.0, "twolevel-period", r2["slow"])
+
+
+def _route_direct(s: _Solve, p0, extra, extra_tests) -> _Route:
+    """Shift-invert on one sparse LU of the block-cyclic system (``direct.solve_direct``), from p0 (default: the
+    ε = 0 Boltzmann PDF where λ, δ > 0, else the Fig. 6 initial PDF)."""
+    op = s.op
+    if p0 is None and op.params.lam > 0 and op.params.delta > 0:
+        p0 = boltzmann_start(op.grid, op.params)
+    elif p0 is None:
+        p0 = default_init(op.params).pdf(op.grid)
+    rd = dmod.solve_direct(op, p0, tol=s.tol, progress=s.progress)
+    mu2 = rd["mu2"]
+    # the ring of phase transients (|μ| ≈ e^(−δ/2)) lies farther from σ than the μ₂ found: 2/δ at least
+    relax1 = _relaxation_periods(rd["mu"], mu2, op.params.delta)
+    r = StationaryResult(p=rd["p"].ravel(), mu=complex(rd["mu"]), mu2=mu2, relaxation=float(relax1),
+                         residual=rd["residual"], residual_fixed=rd["residual"], applications=rd["applications"],
+                         wall=rd["wall_s"], status=rd["status"], message=rd["message"],
+                         eigenvalues=np.array([rd["mu"]] + ([mu2] if mu2 is not None else [])))
+    return _Route(r, 1.0, "direct-period")
+
+
+_ROUTES = {"arnoldi": _route_arnoldi, "twolevel": _route_twolevel, "direct": _route_direct}   # METHODS -> route
+
+
+def _assess(op, route: _Route) -> dict:
+    """The result of ``solve_pi_stationary`` from a route's fixed point: every phase of the period (renormalised:
+    the operator's small mass defect is not physics), the measured period residual, the leak per period, and the
+    'suspect' verdict on a fixed point with more than ``SUSPECT_NEGATIVE`` negative mass."""
+    g, K, r, per = op.grid, op.K, route.r, route.per
+    shape = g.shape
     p = r.p.reshape(shape)
-    # every phase of the period, renormalised (the operator's small mass defect is not physics)
     phases = np.empty((K,) + shape)
     q = p.copy()
     leak = 0.0            # mass carried out of the box per period (forward images leaving it, noise over the Φ edges)
@@ -411,8 +465,8 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
     return dict(pdf=p, phases=phases, pdf_mean=phases.mean(axis=0), residual=residual, eig_residual=r.residual,
                 mu=mu, mu2=r.mu2, mass_defect=float(abs(mu) ** (1.0 / per) - 1.0), relaxation_periods=float(relax),
                 applications=r.applications, periods_applied=r.applications * per, wall_s=r.wall, status=status,
-                message=message, method=method_name, negative_fraction=neg, eigenvalues=r.eigenvalues,
-                leak_per_period=leak, slow=slow)
+                message=message, method=route.method, negative_fraction=neg, eigenvalues=r.eigenvalues,
+                leak_per_period=leak, slow=route.slow)
 
 
 def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=None, out_dir=None,

@@ -241,3 +241,19 @@ def test_twolevel_stops_and_says_stalled_on_a_rotation():
     r = agg.solve_twolevel(lambda x: np.stack([-x[1], x[0]]), p0, H, tol=1e-9, progress=False)
     assert r["status"] == "not-converged" and "stalled" in r["message"]
     assert r["applications"] < agg.MAX_APPLICATIONS / 4
+
+
+def test_solve_pi_stationary_checks_before_any_route():
+    """An unknown method, and autonomous=True with forcing or outside Arnoldi, are refused before any route runs
+    (a stand-in operator without kernels)."""
+    from types import SimpleNamespace
+    from taichi_gear.params import ParamError, preset
+    from taichi_gear.density.stationary import solve_pi_stationary
+    op = SimpleNamespace(params=preset("unforced"), K=4, grid=SimpleNamespace(shape=(8, 8)))
+    with pytest.raises(ParamError, match="allowed: arnoldi, twolevel, direct"):
+        solve_pi_stationary(op, method="power")
+    for method, name in (("twolevel", "two-level"), ("direct", "direct")):
+        with pytest.raises(ValueError, match=f"an Arnoldi option; the {name} solver works on the period"):
+            solve_pi_stationary(op, method=method, autonomous=True)
+    with pytest.raises(ValueError, match="needs eps = 0"):
+        solve_pi_stationary(SimpleNamespace(params=preset("table1"), K=4, grid=op.grid), autonomous=True)
