@@ -540,7 +540,8 @@ class _TwoLevel:
 
     def measure(self) -> bool:
         """P x (or, without a coarse operator, its build: n applications, the sum of the images is P x) and the
-        measured residual ‖P x/Σ(P x)w − x‖₁/‖x‖₁; False, with nothing applied, where that would pass the cap."""
+        measured residual ‖P x/Σ(P x)w − x‖₁/‖x‖₁; False, with nothing applied, where that would pass the
+        cap."""
         build = self.coarse_on and self.A is None
         if self.napp + (self.n if build else 1) > self.max_applications:
             self.message = (f"stopped at the cap of {self.max_applications} applications of P with residual "
@@ -589,7 +590,8 @@ class _TwoLevel:
         coarse operator dropped, to be rebuilt, or the coarse step off; or nothing)."""
         res, napp, hist = self.res, self.napp, self.hist
         diverged = self.first is not None and res > OUTER_GIVE_UP * self.outer_res
-        if self.coarse_on and (diverged or _stalled(hist, self.build_at, max(5, -(-STALL_APPLICATIONS // self.smooth)))):
+        stalled = _stalled(hist, self.build_at, max(5, -(-STALL_APPLICATIONS // self.smooth)))
+        if self.coarse_on and (diverged or stalled):
             self.acc.reset()
             if self.first is not None:
                 E, self.A, self.B = self.first    # the outer shells' operator stalled or diverged: back to the first

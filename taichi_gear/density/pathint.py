@@ -489,162 +489,216 @@ def run_pi(params: GearParams, grid: Grid, *, dt: float, periods: int, init=None
         meta["gear"]: ``analysis.gear_metrics`` over the last period (``_gear_of_run``: the PDFs at the
         ``runs.gear_phase_steps`` phases, collected while stepping and not saved; ``window``, ``phases``, ``times``).
     """
-    # ---- validation: all before any kernel runs ----
-    scheme, save, checkpoint = pi_options(scheme, save, checkpoint, **options)
-    K = steps_per_period(dt)
-    dt = 1.0 / K
-    periods = whole_number("periods", periods, 1)
-    save.check_steps(K)
-    checkpoint.check_out_dir(save.out_dir)
-    renormalise = true_or_false("renormalise", renormalise)
-    interp, flow, clip_negative = scheme.interp, scheme.flow, scheme.clip_negative
-    snapshots_per_period, snapshot_every = save.snapshots_per_period, save.snapshot_every
+    run = _PIRun(params, grid, dt=dt, periods=periods, init=init, scheme=scheme, save=save, checkpoint=checkpoint,
+                 renormalise=renormalise, **options)       # every check before any kernel runs
+    run.allocate(arch)
+    N = run.N
+    prog = period_progress("pi", N, run.K, mode=progress, start=run.n0)
+    t_start = time.perf_counter()
+    for n in range(run.n0, N):
+        run.advance(n)
+        run.collect(n)
+        run.checkpoint(n, t_start)
+        prog.update(n + 1, f"mass {run.rec['mass'][n] if not run.renormalise else run.mass0:.6f}")
+    prog.update(N, f"mass {run.rec['mass'][N - 1] if N else run.mass0:.6f}", force=True)
+    arrays, meta, warn_msgs = run.assemble(time.perf_counter() - t_start)
+    for m in warn_msgs:
+        warnings.warn(m, RuntimeWarning, stacklevel=2)
+    status = "warning" if warn_msgs else "ok"
+    if run.out is not None:
+        io.save_result(run.out, arrays, meta)
+    return PIResult(status=status, message=run.message(warn_msgs), arrays=arrays, meta=meta,
+                    out_dir=str(run.out) if run.out is not None else None)
+
+
+def _pi_start(params, grid, init):
+    """(p0, spec) of ``run_pi``'s ``init``: a GaussInit (checked on the grid), an array or None (Fig. 6 start)."""
     if init is None:
         init = default_init(params)
     if isinstance(init, GaussInit):
         init.check_on(grid)
-        init_spec = init.spec
-        p0 = init.pdf(grid)
-    else:
-        p0 = np.ascontiguousarray(init, dtype=np.float64)
-        if p0.shape != grid.shape or not np.all(np.isfinite(p0)):
-            raise ParamError(f"`init` array of shape {p0.shape}; the grid needs {grid.shape}, finite values")
-        init_spec = "array"
-    out = save.out_dir
-    settings = _settings(params, grid, K, scheme, init_spec, renormalise, save)
-    ck = None
-    notes = []
-    if checkpoint.resume:
-        path = out / CHECKPOINT_NAME
-        if path.exists():
-            ck, _ = load_checkpoint(path, settings)
-            if int(ck["step"]) > periods * K:
-                raise ParamError(f"`resume`: the checkpoint is at period {int(ck['step']) // K}, past "
-                                 f"`periods` = {periods}; allowed: `periods` >= {int(ck['step']) // K}")
+        return init.pdf(grid), init.spec
+    p0 = np.ascontiguousarray(init, dtype=np.float64)
+    if p0.shape != grid.shape or not np.all(np.isfinite(p0)):
+        raise ParamError(f"`init` array of shape {p0.shape}; the grid needs {grid.shape}, finite values")
+    return p0, "array"
+
+
+class _PIRun:
+    """The state of one ``run_pi``: the checked settings, the operator, the per-step records (``STEP_FIELDS``),
+    the snapshots, the sum of the last period's PDFs and its PDFs at the gear phases. One step is ``advance``,
+    ``collect`` and ``checkpoint``; ``assemble`` makes the arrays and the metadata."""
+
+    def __init__(self, params, grid, *, dt, periods, init, scheme, save, checkpoint, renormalise, **options):
+        self.scheme, self.save_opts, self.ck_opts = pi_options(scheme, save, checkpoint, **options)
+        self.K = steps_per_period(dt)
+        self.dt = 1.0 / self.K
+        self.periods = whole_number("periods", periods, 1)
+        self.save_opts.check_steps(self.K)
+        self.ck_opts.check_out_dir(self.save_opts.out_dir)
+        self.renormalise = true_or_false("renormalise", renormalise)
+        self.params, self.grid = params, grid
+        self.p0, self.init_spec = _pi_start(params, grid, init)
+        self.out = self.save_opts.out_dir
+        self.settings = _settings(params, grid, self.K, self.scheme, self.init_spec, self.renormalise, self.save_opts)
+        self.ck, self.notes = self._find_checkpoint()
+
+    def _find_checkpoint(self):
+        """(checkpoint or None, notes): the checkpoint to resume from, checked against the settings and ``periods``."""
+        ck, notes = None, []
+        if self.ck_opts.resume:
+            path = self.out / CHECKPOINT_NAME
+            if path.exists():
+                ck, _ = load_checkpoint(path, self.settings)
+                if int(ck["step"]) > self.periods * self.K:
+                    raise ParamError(f"`resume`: the checkpoint is at period {int(ck['step']) // self.K}, past "
+                                     f"`periods` = {self.periods}; allowed: `periods` >= {int(ck['step']) // self.K}")
+            else:
+                notes.append("no checkpoint found: started at t = 0")
+                print(f"pi: resume: no checkpoint in {self.out}; starting at t = 0", file=sys.stderr)
+        return ck, notes
+
+    def allocate(self, arch):
+        """The operator and the records, from the checkpoint or from t = 0 (with the start's numerical diffusion
+        where ``diagnostics`` asks for it)."""
+        g, K, ck, sc = self.grid, self.K, self.ck, self.scheme
+        self.op = op = PIOperator(self.params, g, self.dt, sc.interp, sc.flow, cache=sc.cache,
+                                  clip_negative=sc.clip_negative, arch=arch)
+        self.N = N = self.periods * K
+        self.snap_steps = _snapshot_steps(K, self.save_opts.snapshots_per_period)
+        self.gear_steps = set(gear_phase_steps(K))
+        self.gear_pdfs, self.gear_times = [], []    # the PDF at the gear phases of the last period (not saved)
+        self.mass0 = g.mass(self.p0)
+        if ck is not None:
+            self.n0 = n0 = int(ck["step"])
+            op.load(ck["pdf"])
+            self.rec = {f: np.concatenate([ck[f], np.full(N - n0, 1.0 if f == "renorm_factor" else 0.0)])
+                        for f in STEP_FIELDS}
+            self.snaps = list(ck["snapshots"])
+            self.snap_t = list(ck["snapshot_times"])
+            self.mean_acc = ck["mean_acc"].copy() if n0 > N - K else np.zeros(g.shape)
+            self.mass0 = float(ck["mass0"])
+            self.wall_before = float(ck["wall_s"])
+            self.diag_start = json.loads(str(ck["diag_start"]))
         else:
-            notes.append("no checkpoint found: started at t = 0")
-            print(f"pi: resume: no checkpoint in {out}; starting at t = 0", file=sys.stderr)
+            self.n0 = 0
+            op.load(self.p0)
+            self.rec = {f: np.zeros(N) for f in STEP_FIELDS}
+            self.rec["renorm_factor"][:] = 1.0
+            snapping = self.save_opts.snapshots_per_period > 0
+            self.snaps = [self.p0.copy()] if snapping else []
+            self.snap_t = [0.0] if snapping else []
+            self.mean_acc = np.zeros(g.shape)
+            self.wall_before = 0.0
+            self.diag_start = (diag_mod.numerical_diffusion(op, self.p0, 0, warn=False) if self.save_opts.diagnostics
+                               else {})
+        if self.out is not None:
+            self.out.mkdir(parents=True, exist_ok=True)
+        self.t_steps = 0.0     # seconds in the step kernels
 
-    # ---- set up ----
-    op = PIOperator(params, grid, dt, interp, flow, cache=scheme.cache, clip_negative=clip_negative, arch=arch)
-    N = periods * K
-    snap_steps = _snapshot_steps(K, snapshots_per_period)
-    gear_steps = set(gear_phase_steps(K))
-    gear_pdfs, gear_times = [], []    # the PDF at the gear phases of the last period (not saved)
-    mass0 = grid.mass(p0)
-    if ck is not None:
-        n0 = int(ck["step"])
-        op.load(ck["pdf"])
-        rec = {f: np.concatenate([ck[f], np.full(N - n0, 1.0 if f == "renorm_factor" else 0.0)])
-               for f in STEP_FIELDS}
-        snaps = list(ck["snapshots"])
-        snap_t = list(ck["snapshot_times"])
-        mean_acc = ck["mean_acc"].copy() if n0 > N - K else np.zeros(grid.shape)
-        mass0 = float(ck["mass0"])
-        wall_before = float(ck["wall_s"])
-        diag_start = json.loads(str(ck["diag_start"]))
-    else:
-        n0 = 0
-        op.load(p0)
-        rec = {f: np.zeros(N) for f in STEP_FIELDS}
-        rec["renorm_factor"][:] = 1.0
-        snaps = [p0.copy()] if snapshots_per_period > 0 else []
-        snap_t = [0.0] if snapshots_per_period > 0 else []
-        mean_acc = np.zeros(grid.shape)
-        wall_before = 0.0
-        diag_start = diag_mod.numerical_diffusion(op, p0, 0, warn=False) if save.diagnostics else {}
-
-    def write_checkpoint(n, wall):
-        arrays = dict(pdf=op.state(), step=np.array(n), mean_acc=mean_acc, mass0=np.array(mass0),
-                      snapshots=np.array(snaps).reshape(len(snaps), *grid.shape),
-                      snapshot_times=np.array(snap_t), wall_s=np.array(wall), periods=np.array(periods),
-                      diag_start=np.array(json.dumps(io.jsonable(diag_start))),
-                      **{f: rec[f][:n] for f in STEP_FIELDS})
-        save_checkpoint(out / CHECKPOINT_NAME, arrays, settings)
-
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-    every = checkpoint.every
-    prog = period_progress("pi", N, K, mode=progress, start=n0)
-    t_start = time.perf_counter()
-    t_steps = 0.0
-    for n in range(n0, N):
-        k = n % K
+    def advance(self, n):
+        """Step n (phase n mod K) in the operator's memory: its bookkeeping recorded, and the mass rescaled to the
+        initial one where ``renormalise`` (the factor recorded)."""
         ts = time.perf_counter()
-        st = op.advance(k)
-        t_steps += time.perf_counter() - ts
+        st = self.op.advance(n % self.K)
+        self.t_steps += time.perf_counter() - ts
         for f in STEP_FIELDS[:-1]:
-            rec[f][n] = st[f]
-        if renormalise:
-            fac = mass0 / st["mass"] if st["mass"] > 0 else 1.0
-            op.scale_state(fac)
-            rec["renorm_factor"][n] = fac
-        done = n + 1
-        snap = (k + 1) in snap_steps and (n // K + 1) % snapshot_every == 0
-        if snap or done > N - K:
-            cur = op.state()
-            if snap:
-                snaps.append(cur)
-                snap_t.append(done * dt)
-            if done > N - K:
-                mean_acc += cur
-                if (k + 1) in gear_steps:
-                    gear_pdfs.append(cur)
-                    gear_times.append(done * dt)
-        if out is not None and every and (k + 1 == K) and ((done // K) % every == 0 or done == N):
-            write_checkpoint(done, wall_before + time.perf_counter() - t_start)
-        prog.update(done, f"mass {rec['mass'][n] if not renormalise else mass0:.6f}")
-    prog.update(N, f"mass {rec['mass'][N - 1] if N else mass0:.6f}", force=True)
-    wall = time.perf_counter() - t_start
+            self.rec[f][n] = st[f]
+        if self.renormalise:
+            fac = self.mass0 / st["mass"] if st["mass"] > 0 else 1.0
+            self.op.scale_state(fac)
+            self.rec["renorm_factor"][n] = fac
 
-    # ---- results ----
-    pdf = op.state()
-    pdf_mean = mean_acc / K
-    mt, mp = _marginals(pdf, grid)
-    mtm, mpm = _marginals(pdf_mean, grid)
-    snaps_arr = np.array(snaps).reshape(len(snaps), *grid.shape)
-    steps_run = N - n0
-    diag_end = diag_mod.numerical_diffusion(op, pdf, 0, warn=False) if save.diagnostics else {}
-    diag = dict(noise_width_cells=diag_mod.noise_width_cells(params, grid, dt),
-                noise_half_width=op.noise.half_width, start=diag_start, end=diag_end)
-    warn_msgs = []
-    for when, d in (("start", diag_start), ("end", diag_end)):
-        if d.get("warn"):
-            warn_msgs.append(f"numerical diffusion not small against the physical one at the {when}: "
-                             f"r = {d['r']:.3g} > R_WARN = {diag_mod.R_WARN}")
-    diag["warn"] = bool(warn_msgs)
-    for m in warn_msgs:
-        warnings.warn(m, RuntimeWarning, stacklevel=2)
-    lost = float(np.sum(rec["out_transport"]) + np.sum(rec["out_noise"]))
-    arrays = dict(theta=grid.theta, phi=grid.phi, pdf=pdf, pdf_mean=pdf_mean,
-                  step_times=(np.arange(N) + 1) * dt, snapshots=snaps_arr, snapshot_times=np.array(snap_t),
-                  marg_theta=mt, marg_phi=mp, marg_theta_mean=mtm, marg_phi_mean=mpm,
-                  snap_marg_theta=snaps_arr.sum(axis=2) * grid.dphi, snap_marg_phi=snaps_arr.sum(axis=1) * grid.dtheta,
-                  **{f: rec[f] for f in STEP_FIELDS})
-    nodes = grid.n_theta * grid.n_phi
-    meta = dict(kind="pi", params=params.to_dict(), grid=grid.to_dict(), dt=dt, steps_per_period=K,
-                periods=periods, interp=interp, flow=flow, init=init_spec, arch=op.backend_info, dtype="f64",
-                renormalise=bool(renormalise), clip_negative=bool(clip_negative),
-                snapshots_per_period=int(snapshots_per_period), snapshot_every=int(snapshot_every),
-                resumed_from_step=n0 if ck is not None else None,
-                operator=op.describe(), cache_used=op.use_cache,
-                timings=dict(wall_s=wall, wall_total_s=wall_before + wall, steps=steps_run,
-                             per_step_s=t_steps / max(steps_run, 1),
-                             ns_per_node_update=1e9 * t_steps / max(steps_run * nodes, 1),
-                             cache_build_s=op.timings["cache_build_s"]),
-                bookkeeping=dict(mass_initial=mass0, mass_final=float(rec["mass"][-1]),
-                                 mass_lost_total=lost, out_transport_total=float(np.sum(rec["out_transport"])),
-                                 out_noise_total=float(np.sum(rec["out_noise"])),
-                                 min_value=float(np.min(rec["min_value"])), max_neg_mass=float(np.max(rec["neg_mass"])),
-                                 clip_added_total=float(np.sum(rec["clip_added"])),
-                                 renorm_factor_min=float(np.min(rec["renorm_factor"])),
-                                 renorm_factor_max=float(np.max(rec["renorm_factor"]))),
-                diagnostics=diag, notes=notes, gear=_gear_of_run(params, grid, gear_pdfs, gear_times, pdf, N, K))
-    status = "warning" if warn_msgs else "ok"
-    message = (f"{periods} periods of {K} steps on {grid.n_theta}x{grid.n_phi} ({interp}, {flow}); "
-               f"mass {mass0:.6g} -> {rec['mass'][-1]:.6g}, left the grid {lost:.3g}"
-               + ("; " + "; ".join(warn_msgs) if warn_msgs else "") + ("; " + "; ".join(notes) if notes else ""))
-    if out is not None:
-        io.save_result(out, arrays, meta)
-    return PIResult(status=status, message=message, arrays=arrays, meta=meta,
-                    out_dir=str(out) if out is not None else None)
+    def collect(self, n):
+        """After step n: a snapshot where one is due; in the last period the PDF's sum and its gear phases."""
+        K, k, done = self.K, n % self.K, n + 1
+        snap = (k + 1) in self.snap_steps and (n // K + 1) % self.save_opts.snapshot_every == 0
+        if snap or done > self.N - K:
+            cur = self.op.state()
+            if snap:
+                self.snaps.append(cur)
+                self.snap_t.append(done * self.dt)
+            if done > self.N - K:
+                self.mean_acc += cur
+                if (k + 1) in self.gear_steps:
+                    self.gear_pdfs.append(cur)
+                    self.gear_times.append(done * self.dt)
+
+    def checkpoint(self, n, t_start):
+        """After step n, at the end of every ``every``-th period and of the run: the checkpoint written."""
+        every, done, K = self.ck_opts.every, n + 1, self.K
+        if self.out is not None and every and (n % K + 1 == K) and ((done // K) % every == 0 or done == self.N):
+            self.write_checkpoint(done, self.wall_before + time.perf_counter() - t_start)
+
+    def write_checkpoint(self, n, wall):
+        snaps = self.snaps
+        arrays = dict(pdf=self.op.state(), step=np.array(n), mean_acc=self.mean_acc, mass0=np.array(self.mass0),
+                      snapshots=np.array(snaps).reshape(len(snaps), *self.grid.shape),
+                      snapshot_times=np.array(self.snap_t), wall_s=np.array(wall), periods=np.array(self.periods),
+                      diag_start=np.array(json.dumps(io.jsonable(self.diag_start))),
+                      **{f: self.rec[f][:n] for f in STEP_FIELDS})
+        save_checkpoint(self.out / CHECKPOINT_NAME, arrays, self.settings)
+
+    def assemble(self, wall):
+        """(arrays, meta, warnings) of the run (``run_pi``'s Returns); the warnings say where the numerical
+        diffusion is not small against the physical one."""
+        g, rec = self.grid, self.rec
+        pdf = self.op.state()
+        pdf_mean = self.mean_acc / self.K
+        mt, mp = _marginals(pdf, g)
+        mtm, mpm = _marginals(pdf_mean, g)
+        snaps_arr = np.array(self.snaps).reshape(len(self.snaps), *g.shape)
+        diag, warn_msgs = self._diagnostics(pdf)
+        self.lost = float(np.sum(rec["out_transport"]) + np.sum(rec["out_noise"]))
+        arrays = dict(theta=g.theta, phi=g.phi, pdf=pdf, pdf_mean=pdf_mean,
+                      step_times=(np.arange(self.N) + 1) * self.dt, snapshots=snaps_arr,
+                      snapshot_times=np.array(self.snap_t), marg_theta=mt, marg_phi=mp, marg_theta_mean=mtm,
+                      marg_phi_mean=mpm, snap_marg_theta=snaps_arr.sum(axis=2) * g.dphi,
+                      snap_marg_phi=snaps_arr.sum(axis=1) * g.dtheta, **{f: rec[f] for f in STEP_FIELDS})
+        return arrays, self._meta(pdf, diag, wall), warn_msgs
+
+    def _diagnostics(self, pdf):
+        """(diagnostics, warnings): the numerical diffusion at the start and the end (``diagnostics`` asked) against
+        the noise, and the noise kernel's width."""
+        diag_start = self.diag_start
+        diag_end = diag_mod.numerical_diffusion(self.op, pdf, 0, warn=False) if self.save_opts.diagnostics else {}
+        diag = dict(noise_width_cells=diag_mod.noise_width_cells(self.params, self.grid, self.dt),
+                    noise_half_width=self.op.noise.half_width, start=diag_start, end=diag_end)
+        warn_msgs = []
+        for when, d in (("start", diag_start), ("end", diag_end)):
+            if d.get("warn"):
+                warn_msgs.append(f"numerical diffusion not small against the physical one at the {when}: "
+                                 f"r = {d['r']:.3g} > R_WARN = {diag_mod.R_WARN}")
+        diag["warn"] = bool(warn_msgs)
+        return diag, warn_msgs
+
+    def _meta(self, pdf, diag, wall) -> dict:
+        g, op, rec, sc, sv, K, N = self.grid, self.op, self.rec, self.scheme, self.save_opts, self.K, self.N
+        steps_run = N - self.n0
+        nodes = g.n_theta * g.n_phi
+        return dict(kind="pi", params=self.params.to_dict(), grid=g.to_dict(), dt=self.dt, steps_per_period=K,
+                    periods=self.periods, interp=sc.interp, flow=sc.flow, init=self.init_spec, arch=op.backend_info,
+                    dtype="f64", renormalise=bool(self.renormalise), clip_negative=bool(sc.clip_negative),
+                    snapshots_per_period=int(sv.snapshots_per_period), snapshot_every=int(sv.snapshot_every),
+                    resumed_from_step=self.n0 if self.ck is not None else None,
+                    operator=op.describe(), cache_used=op.use_cache,
+                    timings=dict(wall_s=wall, wall_total_s=self.wall_before + wall, steps=steps_run,
+                                 per_step_s=self.t_steps / max(steps_run, 1),
+                                 ns_per_node_update=1e9 * self.t_steps / max(steps_run * nodes, 1),
+                                 cache_build_s=op.timings["cache_build_s"]),
+                    bookkeeping=dict(mass_initial=self.mass0, mass_final=float(rec["mass"][-1]),
+                                     mass_lost_total=self.lost, out_transport_total=float(np.sum(rec["out_transport"])),
+                                     out_noise_total=float(np.sum(rec["out_noise"])),
+                                     min_value=float(np.min(rec["min_value"])),
+                                     max_neg_mass=float(np.max(rec["neg_mass"])),
+                                     clip_added_total=float(np.sum(rec["clip_added"])),
+                                     renorm_factor_min=float(np.min(rec["renorm_factor"])),
+                                     renorm_factor_max=float(np.max(rec["renorm_factor"]))),
+                    diagnostics=diag, notes=self.notes,
+                    gear=_gear_of_run(self.params, g, self.gear_pdfs, self.gear_times, pdf, N, K))
+
+    def message(self, warn_msgs) -> str:
+        g, sc, notes = self.grid, self.scheme, self.notes
+        return (f"{self.periods} periods of {self.K} steps on {g.n_theta}x{g.n_phi} ({sc.interp}, {sc.flow}); "
+                f"mass {self.mass0:.6g} -> {self.rec['mass'][-1]:.6g}, left the grid {self.lost:.3g}"
+                + ("; " + "; ".join(warn_msgs) if warn_msgs else "") + ("; " + "; ".join(notes) if notes else ""))
