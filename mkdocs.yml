@@ -21,6 +21,7 @@ theme:
 nav:
   - Home: index.md
   - Getting started: getting_started.md
+  - Notebook tour: notebook.md
   - Commands and options: generated/commands.md
   - How far a result can be trusted: trust.md
   - Numerics: numerics.md
