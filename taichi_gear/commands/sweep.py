@@ -53,6 +53,13 @@ def add_job_arguments(p):
     g.add_argument("--mixing", action="store_const", const=True, default=None, dest=JOB_OPTION_PREFIX + "mixing",
                    help="'stationary': also |mu2| of each point's period map and the mixing time -1/ln|mu2| in periods "
                         "(map metric mixing_periods; about the cost of the solve again)")
+    g.add_argument("--standin", default=None, choices=("mc", "none"), dest=JOB_OPTION_PREFIX + "standin",
+                   help="'stationary': what replaces a point the PI solve leaves unreliable: mc (default: the long "
+                        "Monte Carlo check from two starts, with its own status and +-; map metric method says PI or "
+                        "MC) or none")
+    g.add_argument("--standin-budget", type=float, default=None, dest=JOB_OPTION_PREFIX + "standin_budget",
+                   metavar="PATH_STEPS", help="'stationary': path-steps of one Monte Carlo stand-in over both starts "
+                                              "(default 1.2e10, about 1-2 min on 2 cores)")
     return g
 
 
@@ -76,6 +83,9 @@ def add_arguments(p):
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address (e.g. tcp://10.0.0.5:8786) instead of local processes")
     p.add_argument("--out", required=True, metavar="DIR", help="results directory (points/, sweep.nc)")
+    p.add_argument("--no-continuation", action="store_false", dest="continuation", default=None,
+                   help="solve every point from a cold start (default for the stationary job: the points along the "
+                        "last --vary axis are solved in order, each started from its neighbour's PDF)")
     p.add_argument("--reuse-older", action="store_true",
                    help="reuse finished points that another taichi_gear version computed (default: computed again)")
     p.add_argument("--map", action="append", default=[], metavar="METRIC",
@@ -108,7 +118,7 @@ def run(args) -> int:
     check_out_dir(args.out, "--out")
     ds = run_sweep(args.params, vary, job=args.job, options=job_options(args), out_dir=args.out,
                    workers=args.workers, scheduler=args.scheduler, progress=progress_mode(args),
-                   reuse_older=args.reuse_older)
+                   reuse_older=args.reuse_older, continuation=args.continuation)
     print(metrics_table(ds))
     print(f"dataset: {Path(args.out) / DATASET_FILE}")
     names = list(vary)

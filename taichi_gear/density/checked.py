@@ -360,8 +360,9 @@ class _Pilots:
     ``_forced_box`` steps share."""
 
     def __init__(self, params, *, dt, n_sigma, max_nodes, theta_range, phi_range, shape, interp, flow, arnoldi_tol,
-                 arch, cache, method, ck, resume, say, stages):
+                 arch, cache, method, ck, resume, say, stages, warm=None):
         self.params, self.dt, self.interp, self.flow, self.arch, self.cache = params, dt, interp, flow, arch, cache
+        self.warm = warm
         self.method, self.ck, self.resume, self.say, self.stages = method, ck, resume, say, stages
         self.given = dict(theta_range=theta_range, phi_range=phi_range)
         self.sizes = dict(n_sigma=n_sigma, max_nodes=max_nodes, shape=shape)
@@ -379,7 +380,8 @@ class _Pilots:
         """(RunResult, Grid, box term per side) of a pilot on the box of ``choice``."""
         g = autogrid.coarse_of(choice.grid, 0.5)
         self.say(f"pilot solve for the support on {g.n_theta}x{g.n_phi}")
-        r = _solve(self.params, g, self.dt, self.interp, self.flow, None, self.tol, self.arch, self.cache,
+        start = None if self.warm is None else _warm_start(self.warm[0], self.warm[1], g)
+        r = _solve(self.params, g, self.dt, self.interp, self.flow, start, self.tol, self.arch, self.cache,
                    method=self.method, checkpoint=self.ck(tag), resume=self.resume)
         self.wall += r.meta["timings"]["wall_s"]
         self.stages.append(_stage("pilot", g, r))
@@ -470,7 +472,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
                            flow="exact", init=None, arnoldi_tol=None, tol=trust.DEFAULT_TOL, estimate=True,
                            n_sigma=None, max_nodes=autogrid.MAX_NODES_STATIONARY, out_dir=None,
                            arch=None, cache="auto", progress=None, method=None, resume=False,
-                           mixing=False) -> RunResult:
+                           mixing=False, warm=None) -> RunResult:
     """Stationary periodic PDF with the grid chosen from the physics, an error estimate and an earned status.
 
     Parameters
@@ -488,6 +490,10 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     mixing : also the second eigenvalue |μ₂| of the period map and the mixing time −1/ln|μ₂| in periods
         (``density.physics``, ``density.mixing``: a short deflated Arnoldi, about the cost of the fine solve);
         the maxima of the PDF and their masses are always in meta['physics']
+    warm : (pdf, Grid) or None
+        Continuation: a neighbouring point's stationary PDF (phase 0) and its grid, prolonged onto the grid of each
+        first solve (the pilots, or the fine solve where there is no pilot) as its start vector. The fixed point
+        does not depend on the start (to the solver tolerance); the number of operator periods does.
     out_dir, resume : with ``out_dir``, each solve (pilot, fine, error-estimate) saves its solver state in
         ``out_dir/CHECKPOINT_DIR`` while it runs; ``resume=True`` continues from there (a finished solve is not
         repeated; the result has the same bits as an uninterrupted run). The states are removed when the result
@@ -534,13 +540,15 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
                                             n_sigma=n_sigma, max_nodes=max_nodes, theta_range=theta_range,
                                             phi_range=phi_range, shape=shape, interp=interp, flow=flow,
                                             arnoldi_tol=arnoldi_tol, arch=arch, cache=cache, method=method,
-                                            ck=ck, resume=resume, say=say, stages=stages)
+                                            ck=ck, resume=resume, say=say, stages=stages, warm=warm)
     grid = choice.grid
     if isinstance(init, GaussInit):
         init.check_on(grid)
         init = init.pdf(grid)
     if init is None and pilot is not None:
         init = _warm_start(pr.arrays["pdf"], pg, grid)       # the pilot's fixed point: fewer solver periods
+    elif init is None and warm is not None:
+        init = _warm_start(warm[0], warm[1], grid)
     refined = []
     auto_grid = shape is None            # only an automatic grid is refined
     deflate = (pr, pg) if pilot is not None else None   # the pilot's slow error deflates the fine solve

@@ -127,7 +127,8 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
 
     Returns
     -------
-    RunResult of the last start's ``run_mc`` with the status of the bracket and ``meta["stationary_mc"]``: p_upper
+    RunResult of the last start's ``run_mc`` (plus ``arrays["pdf_mean_starts"]`` (S, Nθ, NΦ), the averaged histogram of
+    every start) with the status of the bracket and ``meta["stationary_mc"]``: p_upper
     (mean over the starts), p_upper_se (their standard errors combined), p_upper_bound (half the spread + the
     standard error), spread, per_start (p_upper, p_upper_se, p_lower, p_lower_se, outside of each), p_lower,
     relax_periods, window_periods, relax_residual = e^(−δ·relax), batches, paths, dt, average, run_messages (the
@@ -152,7 +153,7 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
     edge = (params.beta - g.theta_min) / g.dtheta
     if abs(edge - round(edge)) > 1e-9:
         raise ParamError("`grid`: Θ = β must lie on a cell edge (stationary_mc_grid builds such a grid)")
-    per, runs, r = [], [], None
+    per, runs, r, means = [], [], None, []
     for i, ini in enumerate(inits):
         r = run_mc(params, g, dt=dt, periods=relax + window, paths=paths, seed=seed + i, init=ini,
                    mean_periods=window, mean_phases=None if period_mean else 1, batches=batches,
@@ -160,6 +161,7 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
                    resume=resume, progress=progress, arch=arch, snapshot_times=[0, relax + window],
                    **({} if normal is None else dict(normal=normal)))
         runs.append(r.message)
+        means.append(r.arrays["pdf_mean"])
         pb = r.arrays["pdf_mean_batches"]
         up = np.array([_mass_above(b, g, params.beta) for b in pb])
         low = np.array([float(b.sum() * g.dtheta * g.dphi) - _mass_above(b, g, -params.beta) for b in pb])
@@ -197,6 +199,7 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
                f"(starts {each}; relaxed {relax} periods, averaged "
                f"{window}; off grid {est['outside']:.2g}); {why}")
     meta = dict(r.meta, stationary_mc=est, message=message, status=str(status))
+    arrays = dict(r.arrays, pdf_mean_starts=np.stack(means))
     if r.out_dir is not None:
-        save_result(r.out_dir, r.arrays, meta)
-    return dataclasses.replace(r, status=status, message=message, meta=meta)
+        save_result(r.out_dir, arrays, meta)
+    return dataclasses.replace(r, status=status, message=message, meta=meta, arrays=arrays)

@@ -41,7 +41,7 @@ def _flux_verdict(pi, mc, se):
 def _stationary_options(cfg: PaperConfig, interp="bspline") -> dict:
     # Every map point on the rules of pi --stationary: its own box, cells, step, refinement, error estimate and
     # earned status (``sweep.jobs.stationary_job``); the configuration only caps the nodes
-    o = dict(interp=interp, keep_phases=True)
+    o = dict(interp=interp, keep_phases=True, standin=cfg.map_standin)
     if cfg.stationary_max_nodes is not None:
         o["max_nodes"] = int(cfg.stationary_max_nodes)
     return o
@@ -146,7 +146,9 @@ def _compute_sweeps(out: Path, cfg: PaperConfig, arch, say, timings, scheduler, 
         opts["arch"] = arch
     jobs = [("landscape", {"delta": list(cfg.deltas), "eps": list(cfg.epss)}, opts)]
     for interp in ("bspline", "linear"):
-        o = dict(opts, interp=interp)
+        # linear: no stand-in, the λ check shows what that interpolation does itself (bspline: the map's options,
+        # so that the map's centre point is reused)
+        o = dict(opts, interp=interp) if interp == "bspline" else dict(opts, interp=interp, standin="none")
         jobs.append((f"lambda_{interp}", {"lam": list(cfg.lams)}, o))
 
     def missing(name, vary, o):
@@ -301,8 +303,8 @@ def _compute_map_mc(out: Path, cfg: PaperConfig, arch, say, timings):
             if k in rec["points"] or not f.exists():
                 continue
             pt = load_point(f)
-            if not unreliable(pt["metrics"], pt["meta"].get("status")):
-                continue
+            if pt["metrics"].get("method") == "MC" or not unreliable(pt["metrics"], pt["meta"].get("status")):
+                continue        # the sweep's own stand-in (two starts, its own status) or a trusted PI point
             backend.ensure(arch)
             rng = np.random.default_rng(5000 + 100 * i + j)
             th, ph = default_init(p).sample(cfg.mc_map_paths, rng)

@@ -87,6 +87,8 @@ class PaperConfig:
     long_mc_periods: int = 20000      # stationary PI PDF?), occupation and entries per chunk of
     long_mc_chunk: int = 500          # this many periods
     stationary_max_nodes: int | None = None   # node cap of each map point's stationary solve (None: pi --stationary's)
+    map_standin: str = "mc"           # an unreliable map point's stand-in: the sweep's long Monte Carlo check ('mc',
+                                      # sweep.standin) or 'none' (then the short one of landscape_mc.json)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -114,14 +116,16 @@ CONFIGS = {
                          orbit_shape=(32, 48), orbit_wall=(16, 16), det_quick=True,
                          flux_points=((3e-4, 1e-4),), flux_paths=4000, flux_periods=4, workers=2, anim_max_frames=30,
                          mc_map_paths=1000, mc_map_burn_max=500, mc_map_count=5, long_mc_paths=1000,
-                         long_mc_periods=2000, long_mc_chunk=250, stationary_max_nodes=20_000),
+                         long_mc_periods=2000, long_mc_chunk=250, stationary_max_nodes=20_000,
+                         map_standin="none"),
     "tiny": PaperConfig(name="tiny", grid=(40, 24), dt=0.25, transient_periods=3, long_periods=12,
                         long_snapshot_every=4, fig10_times=(4, 8, 12), mc_paths=2000, mc_dt=0.05,
                         deltas=(3e-4, 3e-3), epss=(1e-4, 1e-3), lams=(1e-5, 1e-6), orbit_max_period=1,
                         orbit_shape=(16, 24), orbit_wall=None, det_quick=True, flux_points=((3e-4, 1e-4),),
                         flux_paths=1000, flux_periods=2, workers=2, anim_max_frames=8, checkpoint_every=4,
                         mc_map_paths=500, mc_map_burn_max=50, mc_map_count=2, long_mc_paths=200,
-                        long_mc_periods=20, long_mc_chunk=10, stationary_max_nodes=2_000),
+                        long_mc_periods=20, long_mc_chunk=10, stationary_max_nodes=2_000,
+                        map_standin="none"),
 }
 
 

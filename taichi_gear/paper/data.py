@@ -105,6 +105,9 @@ def _map_dataset(out, ds):
             m = {k: sel[k].item() for k in ("mass_upper", "impacts_upper", "impacts_lower", "negative_mass",
                                              "solver_status") if k in sel}
             key = (float(d), float(e))
+            if "method" in sel and sel["method"].item() == "MC":
+                src[key] = "MC"           # the sweep's stand-in: its metrics and status are in the dataset
+                continue
             earned = sel["result_status"].item() if "result_status" in sel else None
             if not unreliable(m, earned):
                 src[key] = "PI"
@@ -120,6 +123,8 @@ def _map_dataset(out, ds):
                 if k in ds:
                     ds[k][i, j] = v
             ds["regime"][i, j] = r["regime"]
+            if "method" in ds:
+                ds["method"][i, j] = "MC"
             if "result_status" in ds:          # the map shows the stand-in's own status
                 ds["result_status"][i, j] = r.get("status", "unreliable")
     return ds, src

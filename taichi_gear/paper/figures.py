@@ -14,6 +14,7 @@ from taichi_gear.paper.landscape import REGIME_SHORT, regime_code
 from taichi_gear.sweep import plot_map
 from taichi_gear.viz.animation import animate_result
 from taichi_gear.viz.dynamics import plot_deterministic
+from taichi_gear.viz.maps import METRIC_LABELS
 from taichi_gear.viz.pdf import draw_pdf, pyplot
 
 
@@ -240,16 +241,18 @@ def _plot_maps(out, cfg, paths):
         return
     ds, src = _map_dataset(out, ds)
     orb = _orbit_overlay(out, ds)
-    ov = {k: ("[MC] " if src.get(k) == "MC" else "[?] " if src.get(k) == "PI (unreliable)" else "") + orb.get(k, "")
-          for k in set(orb) | set(src)}
-    note = (f"\nbelow: stable orbits P(m,n+,n−), m <= {cfg.orbit_max_period}, as 'm n+ n−'; "
-            f"[MC]: Monte Carlo stand-in (PI under-resolved)")
+    tagged = "method" in ds            # plot_map tags the stand-ins of a dataset that says each point's method
+    ov = {k: ("[MC] " if src.get(k) == "MC" and not tagged else "[?] " if src.get(k) == "PI (unreliable)" else "")
+          + orb.get(k, "") for k in set(orb) | set(src)}
+    note = (f"\nbelow: stable orbits P(m,n+,n−), m <= {cfg.orbit_max_period}, as 'm n+ n−'"
+            + ("" if tagged else "; [MC]: Monte Carlo stand-in (PI under-resolved)"))
     for metric, fmt in (("mass_upper", ".2f"), ("impacts_lower", ".2g"), ("impacts_upper", ".2g"),
                         ("relaxation_periods", ".0f")):
         if metric not in ds:
             continue
         fig = plot_map(ds, x="delta", y="eps", metric=metric, overlay=ov or None, fmt=fmt, figsize=MAP_FIGSIZE,
-                       title=f"{metric} of the stationary PDF ({cfg.grid[0]}x{cfg.grid[1]}, Δt = {cfg.dt:g}){note}")
+                       title=f"{METRIC_LABELS.get(metric, metric)} of the stationary PDF (each point on the rules "
+                             f"of pi --stationary){note}")
         paths.append(_save(fig, out / f"map_{metric}.png"))
     if "regime" in ds:
         codes = xr.DataArray(np.vectorize(regime_code, otypes=[float])(ds["regime"].values), dims=ds["regime"].dims,

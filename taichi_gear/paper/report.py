@@ -46,7 +46,7 @@ def _under_resolved(m) -> bool:
 
 def _point_row(pt, label):
     m = pt["metrics"]
-    if _under_resolved(m):
+    if m.get("method") != "MC" and _under_resolved(m):     # a stand-in's PDF columns are its histogram's
         label += " †"
     th, ph = pt["coords"]["theta"], pt["coords"]["phi"]
     mt, _ = _marg(pt["arrays"]["pdf_mean"], th, ph)
@@ -256,10 +256,14 @@ def _section_11_12(out, cfg, lines):
             pv = base.replace(**{key: v})
             pt = _point(out, "landscape", pv)
             if pt is not None:
-                row = _point_row(pt, f"{'ε' if key == 'eps' else 'δ'} = {v:.1e}")
+                standin = pt["metrics"].get("method") == "MC"
+                row = _point_row(pt, f"{'ε' if key == 'eps' else 'δ'} = {v:.1e}"
+                                 + (f", MC stand-in (P(Θ>β) ± {pt['metrics']['mass_upper_error']:.3f}, "
+                                    f"{pt['meta'].get('status')})" if standin else ""))
                 row.append(_fmt(exact_eps0_masses(pv.replace(eps=0.0))["upper"], ".3f"))
                 rows.append(row)
-                r = mc.get(point_key(pv)) if unreliable(pt["metrics"], pt["meta"].get("status")) else None
+                r = (mc.get(point_key(pv)) if not standin and unreliable(pt["metrics"], pt["meta"].get("status"))
+                     else None)
                 if r is not None:
                     rows.append([f"{'ε' if key == 'eps' else 'δ'} = {v:.1e}, MC stand-in", f"{r['mass_upper']:.3f}",
                                  f"{r['mass_lower']:.3f}", f"{1 - r['mass_upper'] - r['mass_lower']:.3f}",
@@ -272,9 +276,11 @@ def _section_11_12(out, cfg, lines):
             lines.append(f"\n† under-resolved: negative mass > {NEG_MASS_FLAG:g} or numerical diffusion |r| >= "
                          f"{R_NUMERICS:g} (the metrics of such a point are not reliable). r is measured on one step "
                          f"of the stationary PDF (`diagnostics.numerical_diffusion`); B-splines can give r < 0. A PI point "
-                         f"with negative mass > {NEG_MASS_FLAG:g} or a suspect eigenpair is left out of the figure and "
-                         f"followed by its Monte Carlo stand-in (paths from the Fig. 6 start, entries counted, "
-                         f"`landscape_mc.json`).")
+                         f"with negative mass > {NEG_MASS_FLAG:g} or a suspect eigenpair is left out of the figure. "
+                         f"An unreliable PI point is followed by its Monte Carlo stand-in: the sweep's own "
+                         f"(`sweep.standin`: two starts, relaxed max(4.5/δ, 5 mixing times), period mean, its own "
+                         f"status and ±; its PDF columns are the histogram's) or, for results made without one, paths "
+                         f"from the Fig. 6 start with entries counted (`landscape_mc.json`).")
         lines.append(f"\n*Paper:* {paper}\n")
 
 

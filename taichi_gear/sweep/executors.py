@@ -7,7 +7,7 @@ import os
 import re
 import sys
 import uuid
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from taichi_gear.params import ParamError
 from taichi_gear.sweep.config import SCHEDULER_TIMEOUT_S
@@ -17,9 +17,12 @@ from taichi_gear.sweep.dataset import _call_job
 # --------------------------------------------------------------------------------------------------
 # executors
 # --------------------------------------------------------------------------------------------------
-def _run_serial(fn, todo, options, on_done):
-    for pt in todo:
-        on_done(pt, _call_job(fn, pt.params, options))
+def _run_serial(fn, calls, on_done):
+    """Run the calls [(point, options)] in this process; ``on_done(pt, out)`` returns the calls that follow."""
+    queue = list(calls)
+    while queue:
+        pt, opts = queue.pop(0)
+        queue.extend(on_done(pt, _call_job(fn, pt.params, opts)) or ())
 
 
 def _spawn_can_import_main() -> bool:
@@ -31,17 +34,22 @@ def _spawn_can_import_main() -> bool:
     return path is None or os.path.exists(path)
 
 
-def _run_processes(fn, todo, options, workers, on_done):
-
+def _run_processes(fn, calls, workers, on_done):
+    """Run the calls [(point, options)] on ``workers`` spawned processes; the calls ``on_done`` returns are
+    submitted as their predecessors finish."""
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
     try:
-        futs = {ex.submit(_call_job, fn, pt.params, options): pt for pt in todo}
-        for f in as_completed(futs):
-            try:
-                out = f.result()
-            except Exception as e:  # a worker died (BrokenProcessPool) or the result did not unpickle
-                out = dict(ok=False, error=f"{type(e).__name__}: {e}", wall_s=float("nan"))
-            on_done(futs[f], out)
+        futs = {ex.submit(_call_job, fn, pt.params, opts): pt for pt, opts in calls}
+        while futs:
+            done, _ = wait(list(futs), return_when=FIRST_COMPLETED)
+            for f in done:
+                pt = futs.pop(f)
+                try:
+                    out = f.result()
+                except Exception as e:  # a worker died (BrokenProcessPool) or the result did not unpickle
+                    out = dict(ok=False, error=f"{type(e).__name__}: {e}", wall_s=float("nan"))
+                for pt2, opts in on_done(pt, out) or ():
+                    futs[ex.submit(_call_job, fn, pt2.params, opts)] = pt2
     except BaseException:
         ex.shutdown(wait=False, cancel_futures=True)
         raise
@@ -75,19 +83,29 @@ def _connect(scheduler):
                          f"(within {SCHEDULER_TIMEOUT_S:g} s): {e}") from None
 
 
-def _run_dask(client, fn, todo, options, on_done):
+def _run_dask(client, fn, calls, on_done):
+    """Run the calls [(point, options)] as Dask tasks; the calls ``on_done`` returns are submitted as their
+    predecessors finish."""
     from distributed import as_completed  # lazy: Dask (~0.7 s), with a scheduler only
 
     tag = uuid.uuid4().hex[:8]
-    futs = {client.submit(_call_job, fn, pt.params, options, key=f"taichi-gear-sweep-{tag}-{i}", pure=False): pt
-            for i, pt in enumerate(todo)}
+    count = iter(range(1 << 62))
+
+    def submit(pt, opts):
+        return client.submit(_call_job, fn, pt.params, opts, key=f"taichi-gear-sweep-{tag}-{next(count)}",
+                             pure=False)
+    futs = {submit(pt, opts): pt for pt, opts in calls}
     try:
-        for f in as_completed(list(futs), loop=client.loop):
+        queue = as_completed(list(futs), loop=client.loop)
+        for f in queue:
             try:
                 out = f.result()
             except Exception as e:  # worker lost, deserialisation failed
                 out = dict(ok=False, error=f"{type(e).__name__}: {e}", wall_s=float("nan"))
-            on_done(futs[f], out)
+            for pt2, opts in on_done(futs[f], out) or ():
+                g = submit(pt2, opts)
+                futs[g] = pt2
+                queue.add(g)
     except BaseException:
         client.cancel(list(futs))
         raise

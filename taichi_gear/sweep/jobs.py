@@ -17,6 +17,8 @@ from taichi_gear.metrics import gear_metrics, landscape_metrics, marginals
 from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.sweep.config import COMMON_OPTIONS, EXACT_GRID
+from taichi_gear.sweep.continuation import take_warm
+from taichi_gear.sweep.standin import STANDIN_BUDGET, STANDINS, mc_standin
 
 # --------------------------------------------------------------------------------------------------
 # the cheap real job
@@ -100,7 +102,7 @@ STATIONARY_TOL = None            # solver tolerance: None is pi --stationary's (
                                  # the residual target of 'twolevel', ARPACK's for 'arnoldi'), so that a point of a
                                  # sweep is the single-point solve
 _STATIONARY_OPTIONS = ("grid", "theta_range", "phi_range", "dt", "interp", "flow", "tol", "keep_phases", "box",
-                       "estimate", "method", "max_nodes", "mixing")
+                       "estimate", "method", "max_nodes", "mixing", "standin", "standin_budget")
 STATIONARY_BOXES = ("auto", "orbits")
 from taichi_gear.density.stationary import DEFAULT_METHOD  # noqa: E402
 from taichi_gear.density.stationary import METHODS as STATIONARY_METHODS
@@ -144,6 +146,12 @@ def _stationary_settings(params: GearParams, options: dict):
     if isinstance(cap, bool) or not isinstance(cap, int) or not 1024 <= cap <= MAX_NODES:
         raise ParamError(f"option max_nodes {cap!r}; allowed: an integer in [1024, {MAX_NODES}] (the node cap of each "
                          f"point's automatic grid)")
+    if options.get("standin", "mc") not in STANDINS:
+        raise ParamError(f"option standin {options['standin']!r}; allowed: {', '.join(STANDINS)} (the Monte Carlo "
+                         f"stand-in of an unreliable point, or none)")
+    budget = options.get("standin_budget", STANDIN_BUDGET)
+    if isinstance(budget, bool) or not isinstance(budget, (int, float)) or not 1e6 <= budget <= 1e14:
+        raise ParamError(f"option standin_budget {budget!r}; allowed: path-steps in [1e6, 1e14]")
     return g, dt, interp, flow, None if tol is None else float(tol), box, bool(options.get("estimate", True)), method
 
 
@@ -179,7 +187,10 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         at ``autogrid.COARSE_FACTOR`` times the cells gives the error estimate; false: the status is at best
         'warning'); ``method`` ('twolevel' default, 'arnoldi'); ``keep_phases`` (bool: also return the PDF at every
         phase); ``mixing`` (bool: also |μ₂| of the period map and the mixing time, about the cost of the solve);
-        ``arch``.
+        ``standin`` ('mc' default: a point the PI solve leaves unreliable is solved again by the long Monte Carlo
+        check, ``sweep.standin``; 'none'); ``standin_budget`` (path-steps of one stand-in, default
+        ``standin.STANDIN_BUDGET``); ``arch``. The per-call key ``continuation.WARM_KEY`` (set by ``run_sweep``,
+        not an option) carries the neighbour's PDF to start from.
 
     Returns
     -------
@@ -197,12 +208,19 @@ def stationary_job(params: GearParams, options: dict) -> dict:
         averaging_upper, averaging_error, averaging_l1 (the stochastic-averaging fast model
         ``aggregation.averaging_model``: its P(Θ > β), that minus the PI's, its L1 distance to the PI PDF) and
         solver_status ('ok', 'suspect', 'not-converged'), and the gear metrics ``GEAR_MAP_METRICS`` of
-        ``analysis.gear_metrics`` as gear_<name> (mesh force, dynamic factor, transmission error, separations); ``meta`` with grid, scheme, eigenvalues, timings, the
+        ``analysis.gear_metrics`` as gear_<name> (mesh force, dynamic factor, transmission error, separations);
+        method ('PI', or 'MC' for a stand-in), mass_upper_error (the ± of mass_upper: the estimate's per-metric error,
+        or the stand-in's bracket), pi_mass_upper (the PI value, also of a replaced point) and standin_wall_s.
+        A stand-in point's PDF metrics (masses, impacts, force, regime) are the Monte Carlo histogram's, those it
+        does not measure (gear, maxima, mixing, averaging) NaN, its arrays and coords the histogram's, its status and
+        message its own; the PI attempt stays in meta['pi']. ``meta`` with grid, scheme, eigenvalues, timings, the
         earned ``status``/``message`` and the warnings the solve raised (recorded, not re-raised: a worker's
         stderr is not the user's).
     """
 
+    options, warm = take_warm(options)
     g, dt, interp, flow, tol, box, estimate, method = _stationary_settings(params, options)
+    standin = options.get("standin", "mc")
     tr, pr = options.get("theta_range"), options.get("phi_range")
     if box == "orbits":
         tr0, pr0 = default_ranges(params)
@@ -216,7 +234,7 @@ def stationary_job(params: GearParams, options: dict) -> dict:
                                    phi_range=tuple(pr) if pr else None, dt=dt, interp=interp, flow=flow,
                                    arnoldi_tol=tol, estimate=estimate, method=method, arch=options.get("arch"),
                                    max_nodes=options.get("max_nodes", MAX_NODES_STATIONARY),
-                                   mixing=bool(options.get("mixing", False)))
+                                   mixing=bool(options.get("mixing", False)), warm=warm)
     a, m = r.arrays, r.meta
     est = m.get("error_estimate") or {}
     metrics = dict(m["metrics"])
@@ -235,6 +253,8 @@ def stationary_job(params: GearParams, options: dict) -> dict:
                    averaging_l1=float(av.get("l1", float("nan"))))
     metrics.update({f"gear_{k}": float(v) for k, v in (m.get("gear") or {}).items() if k in GEAR_MAP_METRICS})
     metrics.update(_physics_metrics(m.get("physics") or {}))
+    metrics.update(method="PI", mass_upper_error=float((est.get("metrics") or {}).get("mass_upper", float("nan"))),
+                   pi_mass_upper=float(metrics["mass_upper"]), standin_wall_s=0.0)
     arrays = dict(pdf_mean=a["pdf_mean"], marg_theta=a["marg_theta_mean"], marg_phi=a["marg_phi_mean"], pdf=a["pdf"])
     if options.get("keep_phases"):
         arrays["phases"] = a["phases"]
@@ -242,9 +262,38 @@ def stationary_job(params: GearParams, options: dict) -> dict:
             "status", "message", "reasons", "solver_status", "solver_message", "timings", "arch", "diagnostics",
             "eig_residual", "choice", "error_estimate")
     meta = {k: m[k] for k in keep if k in m}
+    meta["warm_start"] = warm is not None      # continuation: started from the neighbour's PDF
     meta["warnings"] = sorted({str(w.message) for w in caught} | set(m.get("warnings", [])))
     meta["eigenvalues"] = [[float(np.real(z)), float(np.imag(z))] for z in np.asarray(a["eigenvalues"]).ravel()]
-    return dict(arrays=arrays, coords=dict(theta=a["theta"], phi=a["phi"]), metrics=metrics, meta=meta)
+    coords = dict(theta=a["theta"], phi=a["phi"])
+    if standin == "mc" and str(r.status) == "unreliable" and params.delta > 0 and params.lam > 0:
+        arrays, coords = _stand_in(params, metrics, meta, options)
+    return dict(arrays=arrays, coords=coords, metrics=metrics, meta=meta)
+
+
+# metrics of a PI point that describe the PI attempt (kept for a stand-in point); the others describe the PDF and
+# are the stand-in's or NaN
+_ATTEMPT_METRICS = ("residual", "mass_defect", "periods_applied", "diffusion_r", "negative_mass", "edge_mass",
+                    "error_estimate", "box_term", "applications", "wall_s", "nodes", "refined", "solver_status",
+                    "pi_mass_upper", "relaxation_periods")
+
+
+def _stand_in(params, metrics: dict, meta: dict, options: dict):
+    """Replace an unreliable PI point by its Monte Carlo stand-in (``sweep.standin``), in place: the PDF metrics
+    become the stand-in's (NaN where it has none), the status and message its own; the PI attempt stays in
+    meta['pi']. Returns the stand-in's (arrays, coords)."""
+    s = mc_standin(params, metrics["relaxation_periods"], budget=options.get("standin_budget", STANDIN_BUDGET),
+                   arch=options.get("arch"))
+    meta["pi"] = dict(status=meta.get("status"), message=meta.get("message"),
+                      metrics={k: v for k, v in metrics.items() if k not in _ATTEMPT_METRICS})
+    for k, v in metrics.items():
+        if k not in _ATTEMPT_METRICS:
+            metrics[k] = s["metrics"].get(k, float("nan") if not isinstance(v, str) else "")
+    metrics.update(method="MC", standin_wall_s=s["meta"]["wall_s"])
+    meta.update(status=s["status"], standin=s["meta"],
+                message=f"Monte Carlo stand-in: {s['message']} (the PI solve was unreliable: {meta.get('message')})")
+    arrays = dict(pdf_mean=s["pdf"], marg_theta=s["marg_theta"], marg_phi=s["marg_phi"], pdf=s["pdf"])
+    return arrays, dict(theta=s["theta"], phi=s["phi"])
 
 
 def _physics_metrics(ph: dict) -> dict:
@@ -275,7 +324,8 @@ _JOB_EXTRA_METRICS = {"exact": tuple(f"gear_{k}" for k in GEAR_MAP_METRICS), "st
                                                   "error_estimate", "box_term", "applications", "wall_s", "nodes",
                                                   "refined", "averaging_upper", "averaging_error",
                                                   "averaging_l1", "n_maxima", "n_maxima_max", "secondary_mass",
-                                                  "mixing_periods") + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
+                                                  "mixing_periods", "mass_upper_error", "pi_mass_upper",
+                                                  "standin_wall_s") + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
 
 
 def job_metric_names(job) -> list | None:

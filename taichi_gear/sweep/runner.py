@@ -10,6 +10,7 @@ import numpy as np
 from taichi_gear.io import atomic_write_text, temp_path, version
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.progress import ItemProgress, resolve
+from taichi_gear.sweep.continuation import Chains, independent
 from taichi_gear.sweep.config import CONFIG_FILE, DATASET_FILE, NC_ENGINE, POINTS_DIR
 from taichi_gear.sweep.dataset import _assemble, _checked, _point_path, _save_point, load_point, result_status
 from taichi_gear.sweep.executors import check_scheduler_address, _connect, _run_dask, _run_processes, _run_serial, _spawn_can_import_main
@@ -20,13 +21,14 @@ from taichi_gear.sweep.points import _canon_options, _dumps, _resolve_job, sweep
 # --------------------------------------------------------------------------------------------------
 # the sweep
 # --------------------------------------------------------------------------------------------------
+CONTINUED_JOBS = ("stationary",)   # jobs whose points start from their neighbour's by default
 def _say(progress, text):
     if progress and progress != "none":
         print(f"sweep: {text}", file=sys.stderr, flush=True)
 
 
 def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out_dir, workers=None,
-              scheduler=None, progress=True, reuse_older=False):
+              scheduler=None, progress=True, reuse_older=False, continuation=None):
     """Run ``job`` at every point of the Cartesian product of ``vary`` around ``base``; collect an xarray.Dataset.
 
     Parameters
@@ -54,6 +56,11 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
     reuse_older : bool
         Reuse finished points that another version of taichi_gear computed (default: they are computed again, and
         each such point is said on stderr).
+    continuation : bool or None
+        Solve the points of each chain (along the last varied axis) in order, each started from its
+        neighbour's stationary PDF (``sweep.continuation``); None: on for the 'stationary' job (where
+        it is measured to save operator periods, ``scripts/bench_continuation.py``), off otherwise. The chains run
+        in parallel.
 
     Returns
     -------
@@ -144,7 +151,17 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
     items = ItemProgress("sweep", len(todo), progress)
     failures = []
 
+    if continuation is None:
+        continuation = job_name in CONTINUED_JOBS
+    plan = Chains(points, todo, records, options) if continuation else None
+
     def on_done(pt, out_):
+        _finished(pt, out_)
+        if plan is None:
+            return []
+        return plan.after(pt, records.get(pt.index) if status.get(pt.index) == "ok" else None)
+
+    def _finished(pt, out_):
         if out_["ok"]:
             try:
                 rec = _checked(out_["result"])
@@ -164,12 +181,13 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
 
     try:
         if todo:
+            calls = plan.first() if plan else independent(todo, options)
             if client is not None:
-                _run_dask(client, fn, todo, options, on_done)
+                _run_dask(client, fn, calls, on_done)
             elif workers == 0:
-                _run_serial(fn, todo, options, on_done)
+                _run_serial(fn, calls, on_done)
             else:
-                _run_processes(fn, todo, options, workers, on_done)
+                _run_processes(fn, calls, workers, on_done)
     finally:
         items.close()
         if owned:

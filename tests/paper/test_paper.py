@@ -81,7 +81,7 @@ def test_stationary_job_status_is_earned_per_point(ti_cpu):
     assert res["metrics"]["solver_status"] == "ok"
     assert res["meta"]["status"] == "warning" and "no error estimate" in res["meta"]["message"]
     assert math.isnan(res["metrics"]["error_estimate"])
-    bad = sweep._checked(sweep.stationary_job(WARM, dict(grid=[32, 24], box="orbits", estimate=False)))
+    bad = sweep._checked(sweep.stationary_job(WARM, dict(grid=[32, 24], box="orbits", estimate=False, standin="none")))
     assert sweep.result_status(bad["meta"])[0] == "unreliable"
     assert "negative mass" in bad["meta"]["message"] and "not a probability" in bad["meta"]["message"]
 

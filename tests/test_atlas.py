@@ -1,0 +1,44 @@
+"""scripts/atlas.py: its grid, maps and generated summary from a small hand-made sweep dataset."""
+import numpy as np
+import xarray as xr
+
+from problems import load_script
+
+
+def _dataset(n=4):
+    atlas = load_script("atlas")
+    deltas, epss = atlas.grid_values(n)
+    dims = ("delta", "eps")
+    up = np.linspace(0.1, 0.9, n * n).reshape(n, n)
+    st = np.full((n, n), "ok", dtype=object)
+    st[0, 0], st[0, 1] = "unreliable", "warning"
+    meth = np.full((n, n), "PI", dtype=object)
+    meth[0, 0] = "MC"
+    nmax = np.ones((n, n))
+    nmax[2, 3] = 2.0
+    ds = xr.Dataset(dict(mass_upper=(dims, up), result_status=(dims, st), method=(dims, meth),
+                         n_maxima=(dims, nmax), wall_s=(dims, np.full((n, n), 10.0)),
+                         standin_wall_s=(dims, np.zeros((n, n))), error_estimate=(dims, np.full((n, n), 0.004)),
+                         regime=(dims, np.full((n, n), "one-sided impacts (upper)", dtype=object))),
+                    coords=dict(delta=deltas, eps=epss),
+                    attrs=dict(job="stationary", varied="delta,eps", base_beta=6e-4, base_kappa=110.0, base_lam=1e-5))
+    return atlas, ds
+
+
+def test_grid_values_span_the_map():
+    atlas = load_script("atlas")
+    d, e = atlas.grid_values(20)
+    assert len(d) == len(e) == 20 and d[0] == 3e-5 and abs(d[-1] - 3e-3) < 1e-18 and e[0] == 1e-5
+    assert np.allclose(np.diff(np.log(d)), np.log(100) / 19)
+
+
+def test_summary_counts_the_statuses_by_method_and_names_the_two_peak_point(tmp_path):
+    atlas, ds = _dataset()
+    text = atlas.summary(ds)
+    assert "| MC | 0 | 0 | 1 |" in text and "| PI | 14 | 1 | 0 |" in text
+    assert "Sum of the point wall times 160 s" in text
+    d, e = float(ds.delta[2]), float(ds.eps[3])
+    assert f"more than one maximum (trusted PI points): 1: (δ {d:.2g}, ε {e:.2g})" in text
+    paths = atlas.draw(ds, tmp_path)
+    assert {p.name for p in paths} == {"atlas_mass_upper.png", "atlas_n_maxima.png", "atlas_regime.png"}
+    assert all(p.stat().st_size > 1000 for p in paths)
