@@ -469,6 +469,28 @@ def _assess(op, route: _Route) -> dict:
                 leak_per_period=leak, slow=route.slow)
 
 
+def period_diffusion(op, pdf, phases) -> dict:
+    """The numerical-diffusion diagnostic of a stationary PDF over one period: ``diagnostics.numerical_diffusion``
+    of every step k of the period on the PDF at its start (``pdf`` for k = 0, ``phases[k − 1]`` after), with r the
+    mean of the steps' r. The stationary energy balance holds over the period, not per step: with forcing (or a
+    time-varying stiffness) the steps' r scatter with the phase (Table 1 at δ = 1.5e-4 on 780x204: 0.024, 0.043,
+    −0.070, −0.032), and one step's r is a sample of it. Without either the steps are one map and r is step 0's.
+    The dict is step 0's with r replaced, plus r_steps (each step's r) and r_step0."""
+    d0 = diag_mod.numerical_diffusion(op, pdf, 0, warn=False)
+    p = op.params
+    if op.K == 1 or not (p.eps != 0.0 or p.time_varying):
+        rs = [d0["r"]]
+    else:
+        rs = [d0["r"]] + [diag_mod.numerical_diffusion(op, phases[k - 1], k, warn=False)["r"] for k in range(1, op.K)]
+    r = float(np.mean(rs))
+    out = dict(d0, r=r, r_steps=[float(x) for x in rs], r_step0=d0["r"],
+               warn=bool(p.lam > 0 and r > diag_mod.R_WARN))
+    if out["warn"]:
+        warnings.warn(f"numerical diffusion not small against the physical one: r = {r:.3g} > R_WARN = "
+                      f"{diag_mod.R_WARN} (mean over the period's steps)", RuntimeWarning, stacklevel=3)
+    return out
+
+
 def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=None, tol=None, out_dir=None,
                    arch=None, cache="auto", warm_periods=0, method=DEFAULT_METHOD, progress=True,
                    resume=False, checkpoint=None, extra=None):
@@ -526,7 +548,7 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
     th, ph = grid.theta, grid.phi
     mt, mp = marginals(r["pdf"], th, ph)
     mtm, mpm = marginals(r["pdf_mean"], th, ph)
-    diag = diag_mod.numerical_diffusion(op, r["pdf"], 0, warn=True)
+    diag = period_diffusion(op, r["pdf"], r["phases"])
     metrics = landscape_metrics(r["pdf_mean"], th, ph, params.beta, params.kappa)
     gear = gear_metrics(r["phases"], (np.arange(op.K) + 1.0) / op.K, th, ph, params)   # phases[j]: time (j + 1)/K
     arrays = dict(theta=th, phi=ph, pdf=r["pdf"], pdf_mean=r["pdf_mean"], phases=r["phases"],
