@@ -293,7 +293,8 @@ def test_map_marks_unreliable_points(tmp_path, monkeypatch):
     assert ax.get_xlabel().startswith("δ") and ax.get_ylabel().startswith("λ")
     hatched = [p for p in ax.patches if p.get_hatch()]
     assert len(hatched) == 2                       # the two lam = 2e-5 points
-    assert any("unreliable" in t.get_text() for t in ax.texts)
+    legend = [t.get_text() for lg in fig.legends for t in lg.get_texts()]   # one legend below the axes names them
+    assert any("unreliable" in t for t in legend), legend
 
 
 # ---- 7. plot --------------------------------------------------------------------------------------------------

@@ -121,3 +121,30 @@ def test_an_unreliable_point_is_replaced_by_its_monte_carlo_stand_in(ti_cpu):
         sweep.check_stationary(QUICK, dict(standin="long"))
     with pytest.raises(ParamError, match="standin_budget"):
         sweep.check_stationary(QUICK, dict(standin_budget=10))
+
+
+@pytest.mark.parametrize("args, word", [(["--standin-budget", "10"], "standin_budget"),
+                                        (["--standin", "long"], "--standin")])
+def test_cli_refuses_a_bad_standin_before_any_work(tmp_path, capsys, args, word):
+    from taichi_gear import cli
+    out = tmp_path / "o"
+    rc = cli.main(["sweep", "--job", "stationary", "--vary", "eps=1e-4,2e-4", "--out", str(out)] + args)
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert word in err and not (out / "points").exists()
+
+
+def test_cli_passes_continuation_and_standin_to_the_sweep(monkeypatch, tmp_path):
+    from taichi_gear import cli
+    from taichi_gear.commands import sweep as cmd
+    seen = {}
+
+    def fake(base, vary, **kw):
+        seen.update(kw)
+        raise SystemExit(0)
+    monkeypatch.setattr(cmd, "run_sweep", fake)
+    with pytest.raises(SystemExit):
+        cli.main(["sweep", "--job", "stationary", "--vary", "eps=1e-4,2e-4", "--out", str(tmp_path / "o"),
+                  "--no-continuation", "--standin", "none", "--standin-budget", "1e8"])
+    assert seen["continuation"] is False
+    assert seen["options"]["standin"] == "none" and seen["options"]["standin_budget"] == 1e8
