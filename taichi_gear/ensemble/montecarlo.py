@@ -49,16 +49,16 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear import backend
+from taichi_gear.ensemble.gear_samples import GearSamples
 from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit, parse_init
 from taichi_gear.io import RunResult, save_result
-from taichi_gear.metrics import gear_summary, mesh_force, sample_quantiles, static_deflection
 from taichi_gear.numerics import SEED_MAX
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.progress import period_progress
 from taichi_gear.reference import flow as rflow
 from taichi_gear.runs import (PROGRESS_SECONDS, CheckpointOptions,  # noqa: F401  (steps_per_period: public here too)
-                              Progress, gear_phase_steps, load_checkpoint, save_checkpoint, steps_per_period,
+                              Progress, load_checkpoint, save_checkpoint, steps_per_period,
                               whole_number)
 from taichi_gear.trust import MASS_UNRELIABLE, STATUSES
 
@@ -81,7 +81,6 @@ MAX_PATHS = 2**31 - 1        # the kernels index paths with i32 loop counters
 CHUNK_SECONDS = 0.5          # aim for kernel launches of about this length (progress, Ctrl-C latency)
 MASS_OUTSIDE_WARN = 1e-3     # warn when more than this fraction of the samples fell off the grid
 CHECKPOINT_NAME = "checkpoint.npz"
-GEAR_QUANTILE_SAMPLES = 2**24   # gear metrics: force values kept for the exact sample quantiles (over all phases)
 _SCHEME_CODES = {"exact": 0, "rk4": 1, "em": 2}   # kernels.flow SCHEME_EXACT / SCHEME_RK4, kernels.mc SCHEME_EM
 
 
@@ -275,77 +274,6 @@ def _load_checkpoint(path, settings, v, hist_from, hist_stride):
     return ck
 
 
-# ---- gear metrics ----------------------------------------------------------------------------------
-class _GearSamples:
-    """The path states at the gear phases of the last period (``runs.gear_phase_steps``), reduced as they come:
-    per phase the sums of the mesh force F = 2κ(t)B(Θ) and the transmission error Θ − Θ_s and of their squares over
-    the finite states, and the forces of the first GEAR_QUANTILE_SAMPLES // phases paths for the quantiles."""
-
-    def __init__(self, params, n_total, spp, dt, paths):
-        self.params, self.dt, self.paths = params, dt, paths
-        self.steps = [n_total - spp + j for j in gear_phase_steps(spp)]
-        G = len(self.steps)
-        self.cap = max(1, GEAR_QUANTILE_SAMPLES // G)
-        self.sums = np.zeros((G, 5))      # n, ΣF, ΣF², Σd, Σd²
-        self.forces = [[] for _ in range(G)]
-        self.missed = False
-
-    def add(self, step, theta, path0):
-        k = self.steps.index(step)
-        th = np.asarray(theta, dtype=np.float64)
-        t = step * self.dt
-        F = mesh_force(th, t, self.params)
-        d = th - static_deflection(self.params)
-        ok = np.isfinite(th)
-        Fo, do = F[ok], d[ok]
-        self.sums[k] += (Fo.size, Fo.sum(), (Fo * Fo).sum(), do.sum(), (do * do).sum())
-        keep = max(0, min(th.size, self.cap - path0))      # the first `cap` paths of the run (global index)
-        self.forces[k].append(F[:keep][ok[:keep]])
-
-    def result(self, tot, periods, tabulated, N) -> dict:
-        """``analysis.gear_summary`` of the ensemble plus the windows and counts behind it (see ``run_mc``)."""
-        G = len(self.steps)
-        times = [s * self.dt for s in self.steps]
-        n = self.sums[:, 0]
-        have = not self.missed and bool(np.all(n > 0))
-        if have:
-            mean = self.sums[:, 1:] / n[:, None]          # per phase: E F, E F², E d, E d²
-            Fq = [np.concatenate(f) for f in self.forces]
-            W = np.concatenate([np.full(f.size, 1.0 / (G * f.size)) for f in Fq])
-            force = dict(force_mean=float(mean[:, 0].mean()), force_rms=float(np.sqrt(mean[:, 1].mean())),
-                         force_quantiles=sample_quantiles(np.concatenate(Fq), W), dte_mean=float(mean[:, 2].mean()),
-                         dte_rms=float(np.sqrt(mean[:, 3].mean())))
-            nq = int(min(f.size for f in Fq))
-        else:
-            nan = float("nan")
-            force = dict(force_mean=nan, force_rms=nan, force_quantiles=(nan, nan, nan), dte_mean=nan, dte_rms=nan)
-            nq = 0
-        if tabulated:
-            rate = float(tot["separations"][0] / (N * periods)), float(tot["impacts"][1] / (N * periods))
-            se = [math.sqrt(max(tot[k + "_sq"][i] / N - (tot[k][i] / N) ** 2, 0.0) / N) / periods
-                  for k, i in (("separations", 0), ("impacts", 1))]
-        else:
-            rate, se = (None, None), (None, None)
-        g = gear_summary(self.params, **force, separations=rate[0], backside=rate[1])
-        g.update(window=[times[-1] - 1.0, times[-1]], phases=G, times=times, quantile_samples_per_phase=nq,
-                 counts_window=[0.0, float(periods)] if tabulated else None,
-                 separations_std_error=se[0], backside_impacts_std_error=se[1],
-                 separations_total=int(tot["separations"][0]) if tabulated else None,
-                 backside_impacts_total=int(tot["impacts"][1]) if tabulated else None,
-                 rule=("force and transmission error: period means over the path states at the phases `times` of "
-                       "the last period (exact sample moments; quantiles of the first quantile_samples_per_phase "
-                       "paths of each phase, every phase weighted equally, no binning); separations (exits from "
-                       "Θ > β) and back-side impacts (entries into Θ < −β) per period: the table stepper's per-path "
-                       "counters over the whole run `counts_window` (the transient from the initial PDF included), "
-                       "std_error the ensemble standard error of the mean"))
-        if self.missed:
-            g["note"] = ("resumed from a checkpoint inside the last period or in a later path chunk: the path states "
-                         "of the earlier phases/chunks were not kept, no force or transmission error")
-        if not tabulated:
-            g["note_counts"] = "the direct stepper keeps no crossing counters: no separations or back-side impacts"
-        return g
-
-
 # ---- the run ---------------------------------------------------------------------------------------
 def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: int, seed: int = 0, init=None,
            flow: str = "exact", snapshot_times=None, mean_periods: int = 1, mean_phases: int | None = None,
@@ -429,283 +357,342 @@ def run_mc(params: GearParams, grid: Grid, *, dt: float, periods: int, paths: in
     t_wall = time.perf_counter()
     v = _validate(params, grid, dt, periods, paths, seed, init, flow, snapshot_times, mean_periods, mean_phases,
                   out_dir, checkpoint_every, resume, batches, stepper, precision, chunk_paths, keep_paths, normal)
-    spp, n_total, N, B = v["spp"], v["n_total"], v["paths"], v["batches"]
-    tabulated, f32 = v["stepper"] == "table", v["precision"] == "f32"
-    stride = spp // v["mean_phases"]
-    hist_from = n_total - v["mean_periods"] * spp + stride
-    n_mean = v["mean_periods"] * v["mean_phases"]          # samples per path in the period average
-    snap_steps = v["snap_steps"]
-    out = Path(out_dir) if out_dir is not None else None
-    ck_path = out / CHECKPOINT_NAME if out is not None else None
-    settings = _settings(params, grid, dt, flow, v)
+    run = _MCRun(params, grid, dt, flow, v, out_dir, keep_paths)
+    run.allocate(arch)
+    run.start(resume)
+    n_total, n_chunks = run.n_total, len(run.chunks)
+    prog = period_progress("mc", n_total * n_chunks, run.spp, mode=progress, start=run.step + run.chunk0 * n_total)
+    for ci in range(run.chunk0, n_chunks):
+        run.start_chunk(ci)
+        for ev in run.events():
+            run.advance(ev, prog)
+            run.at_event()
+        run.finish_chunk()
+    prog.update(n_total * n_chunks, f"{prog.rate(n_total * n_chunks) * run.C:.3g} path-steps/s", force=True)
+    arrays = run.assemble()
+    wall = time.perf_counter() - t_wall
+    gear_m = run.gear.result(run.tot, v["periods"], run.tabulated, run.N)
+    status, msg = mc_status(float(arrays["mass_outside"]), float(arrays["mass_outside_mean"]), run.nan_paths, run.N,
+                            metrics=gear_m)
+    if msg:
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+    message = run.message(msg, wall)
+    meta = run.meta(status, message, wall, gear_m)
+    if run.out is not None:
+        save_result(run.out, arrays, meta)
+    return MCResult(status=status, message=message, arrays=arrays, meta=meta,
+                    out_dir=str(out_dir) if out_dir is not None else None)
 
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-    binfo = backend.ensure(arch)
-    import taichi as ti  # lazy: Taichi (~0.4 s)
 
-    from taichi_gear.kernels import mc as K  # lazy: kernels/ imports Taichi (~0.4 s)
-    from taichi_gear.kernels import mc_tab as KT
+class _MCRun:
+    """The state of one ``run_mc``: the checked settings ``v``, the device histograms and step tables, the host
+    totals of the finished path chunks, the kept final states, the gear samples and the timings. ``allocate`` and
+    ``start`` (from t = 0 or from the checkpoint); per path chunk ``start_chunk``, then for each of its ``events``
+    (snapshot, checkpoint, gear phase, end) ``advance`` and ``at_event``, then ``finish_chunk``; ``assemble`` makes
+    the arrays, ``message`` and ``meta`` the rest of the result."""
 
-    shape = grid.shape
-    gargs = (grid.theta_min, 1.0 / grid.dtheta, grid.phi_min, 1.0 / grid.dphi)
-    real = ti.f32 if f32 else ti.f64
-    lanes = KT.LANES_CPU if binfo.get("arch") in ("x64", "arm64", "cpu") else 1
-    C = v["chunk"]
-    chunks = [(c0, min(C, N - c0)) for c0 in range(0, N, C)]
-    c_mean = ti.ndarray(ti.i64, shape=(B,) + shape)
-    o_mean = ti.ndarray(ti.i64, shape=(B,))
-    c_snap = ti.ndarray(ti.i64, shape=(max(1, len(snap_steps)),) + shape)
-    o_snap = ti.ndarray(ti.i64, shape=(max(1, len(snap_steps)),))
-    c_final = ti.ndarray(ti.i64, shape=(B,) + shape)
-    o_final = ti.ndarray(ti.i64, shape=(B,))
-    n_fb = ti.ndarray(ti.i64, shape=(1,))
-    for a in (c_mean, o_mean, c_snap, o_snap, c_final, o_final, n_fb):
-        a.fill(0)
-    zig = 1 if v["normal"] == "ziggurat" else 0
-    from taichi_gear.kernels import rng as KR  # lazy: kernels/ imports Taichi (~0.4 s)
-    tZ = KR.zig_tables()
-    if tabulated:
-        tP = ti.ndarray(ti.f64, shape=(2, 4))
-        tD = ti.ndarray(ti.f64, shape=(2, spp, 2))
-        tU = ti.ndarray(ti.f64, shape=(spp, 2))
-        tQ = ti.ndarray(ti.f64, shape=(KT.N_CONST,))
-        tPK = ti.ndarray(ti.f64, shape=(spp, 4))
-        tW = ti.ndarray(ti.f64, shape=(spp,))
-        KT.build_tables(tP, tD, tU, tQ, tPK, tW, float(dt), params.beta, params.delta, params.eps, params.kappa)
-        sub = None
-        if v["contact"] is not None:                       # k(t): the per-phase contact maps (numpy, exact)
-            ct, SC = v["contact"]
-            host = [a.to_numpy() for a in (tD, tU, tQ, tPK, tW)]
-            ct.fill(float(dt), *host)
-            for a, h in zip((tD, tU, tQ, tPK, tW), host):
+    def __init__(self, params, grid, dt, flow, v, out_dir, keep_paths):
+        self.params, self.grid, self.dt, self.flow, self.v, self.keep_paths = params, grid, dt, flow, v, keep_paths
+        self.spp, self.n_total, self.N, self.B = v["spp"], v["n_total"], v["paths"], v["batches"]
+        self.tabulated, self.f32 = v["stepper"] == "table", v["precision"] == "f32"
+        self.stride = self.spp // v["mean_phases"]
+        self.hist_from = self.n_total - v["mean_periods"] * self.spp + self.stride
+        self.n_mean = v["mean_periods"] * v["mean_phases"]          # samples per path in the period average
+        self.snap_steps = v["snap_steps"]
+        self.out = Path(out_dir) if out_dir is not None else None
+        self.ck_path = self.out / CHECKPOINT_NAME if self.out is not None else None
+        self.settings = _settings(params, grid, dt, flow, v)
+        self.C = C = v["chunk"]
+        self.chunks = [(c0, min(C, self.N - c0)) for c0 in range(0, self.N, C)]
+
+    def allocate(self, arch):
+        """The backend, the zeroed device histograms (period mean, snapshots, final; counts and samples off the grid
+        per batch) and fallback counter, the ziggurat tables and, for the table stepper, its step tables."""
+        if self.out is not None:
+            self.out.mkdir(parents=True, exist_ok=True)
+        self.binfo = backend.ensure(arch)
+        import taichi as ti  # lazy: Taichi (~0.4 s)
+
+        from taichi_gear.kernels import mc as K  # lazy: kernels/ imports Taichi (~0.4 s)
+        from taichi_gear.kernels import mc_tab as KT
+        from taichi_gear.kernels import rng as KR
+        self.ti, self.kmc, self.ktab = ti, K, KT
+        g, B, S = self.grid, self.B, max(1, len(self.snap_steps))
+        self.gargs = (g.theta_min, 1.0 / g.dtheta, g.phi_min, 1.0 / g.dphi)
+        self.real = ti.f32 if self.f32 else ti.f64
+        self.lanes = KT.LANES_CPU if self.binfo.get("arch") in ("x64", "arm64", "cpu") else 1
+        self.c_mean, self.o_mean = ti.ndarray(ti.i64, shape=(B,) + g.shape), ti.ndarray(ti.i64, shape=(B,))
+        self.c_snap, self.o_snap = ti.ndarray(ti.i64, shape=(S,) + g.shape), ti.ndarray(ti.i64, shape=(S,))
+        self.c_final, self.o_final = ti.ndarray(ti.i64, shape=(B,) + g.shape), ti.ndarray(ti.i64, shape=(B,))
+        self.n_fb = ti.ndarray(ti.i64, shape=(1,))
+        for a in (self.c_mean, self.o_mean, self.c_snap, self.o_snap, self.c_final, self.o_final, self.n_fb):
+            a.fill(0)
+        self.zig = 1 if self.v["normal"] == "ziggurat" else 0
+        self.tZ = KR.zig_tables()
+        if self.tabulated:
+            self._tables()
+
+    def _tables(self):
+        """The table stepper's per-phase tables (``kernels.mc_tab.build_tables``); with k(t) the exact per-phase
+        contact maps in their place and the sub-step maps of its crossing steps (free play in closed form)."""
+        ti, KT, p, dt, spp = self.ti, self.ktab, self.params, float(self.dt), self.spp
+        tabs = (ti.ndarray(ti.f64, shape=(2, 4)), ti.ndarray(ti.f64, shape=(2, spp, 2)),
+                ti.ndarray(ti.f64, shape=(spp, 2)), ti.ndarray(ti.f64, shape=(KT.N_CONST,)),
+                ti.ndarray(ti.f64, shape=(spp, 4)), ti.ndarray(ti.f64, shape=(spp,)))   # P, D, U, Q, PK, W
+        KT.build_tables(*tabs, dt, p.beta, p.delta, p.eps, p.kappa)
+        self.tabs, self.sub = tabs, None
+        if self.v["contact"] is not None:
+            ct, SC = self.v["contact"]
+            host = [a.to_numpy() for a in tabs[1:]]
+            ct.fill(dt, *host)
+            for a, h in zip(tabs[1:], host):
                 a.from_numpy(h)
-            # ... and the sub-step maps of its crossing steps (free play: closed form in the kernel)
             tSF = ti.ndarray(ti.f64, shape=SC.shape[:2] + (2,))
-            KT.build_sub_tables(tSF, float(dt), params.beta, params.delta, params.eps, params.kappa)
+            KT.build_sub_tables(tSF, dt, p.beta, p.delta, p.eps, p.kappa)
             tSC = ti.ndarray(ti.f64, shape=SC.shape)
             tSC.from_numpy(SC)
-            sub = (tSF, tSC)
+            self.sub = (tSF, tSC)
 
-    # host-side totals of the finished chunks
-    # impacts/separations: (drive side Θ > β, back side Θ < −β) totals over the paths; *_sq: Σ of squares per path
-    tot = dict(region=np.zeros(3, np.int64), impacts=np.zeros(2, np.int64), separations=np.zeros(2, np.int64),
-               impacts_sq=np.zeros(2), separations_sq=np.zeros(2))
-    kept = dict(theta=[], phi=[], imp=[], sep=[])
-    chunk0, step = 0, 0
-    note = ""
-    ck = None
-    if resume and ck_path.exists():
-        ck = _load_checkpoint(ck_path, settings, v, hist_from, stride)
-        chunk0, step = ck["chunk"], ck["step"]
-        for a, k in ((c_mean, "counts_mean"), (o_mean, "outside_mean"), (c_final, "counts_final"),
-                     (o_final, "outside_final"), (n_fb, "fallback")):
+    def start(self, resume):
+        """Where the run starts: t = 0 of the first chunk, or the checkpoint's chunk and step where ``resume`` finds
+        one (its histograms and totals loaded); the counters, the checkpoint steps and the gear samples."""
+        # impacts/separations: (drive side Θ > β, back side Θ < −β) totals over the paths; *_sq: Σ of squares per path
+        self.tot = dict(region=np.zeros(3, np.int64), impacts=np.zeros(2, np.int64),
+                        separations=np.zeros(2, np.int64), impacts_sq=np.zeros(2), separations_sq=np.zeros(2))
+        self.kept = dict(theta=[], phi=[], imp=[], sep=[])
+        self.chunk0, self.step, self.note, self.ck = 0, 0, "", None
+        if resume and self.ck_path.exists():
+            self._resume()
+        elif resume:
+            self.note = "no checkpoint found, started fresh; "
+        self.path_steps = self.timed_steps = 0
+        self.t_compile = self.t_kernel = 0.0
+        self.first = True                          # the first launch compiles: timed apart
+        ce = self.v["checkpoint_every"]
+        self.ck_steps = set(range(ce * self.spp, self.n_total, ce * self.spp)) if ce else set()
+        self.gear = GearSamples(self.params, self.n_total, self.spp, self.dt, self.N)
+        if self.ck is not None and (self.chunk0 > 0 or self.step >= self.gear.steps[0]):
+            self.gear.missed = True    # the states of earlier chunks or phases before the checkpoint were not kept
+        self.th = self.ph = self.imp = self.sep = None
+
+    def _resume(self):
+        ck = self.ck = _load_checkpoint(self.ck_path, self.settings, self.v, self.hist_from, self.stride)
+        self.chunk0, self.step = ck["chunk"], ck["step"]
+        for a, k in ((self.c_mean, "counts_mean"), (self.o_mean, "outside_mean"), (self.c_final, "counts_final"),
+                     (self.o_final, "outside_final"), (self.n_fb, "fallback")):
             if k in ck:
                 a.from_numpy(ck[k])
-        if snap_steps:
-            c_snap.from_numpy(ck["counts_snap"])
-            o_snap.from_numpy(ck["outside_snap"])
+        if self.snap_steps:
+            self.c_snap.from_numpy(ck["counts_snap"])
+            self.o_snap.from_numpy(ck["outside_snap"])
         if "region_done" in ck:
-            tot["region"] = ck["region_done"].copy()
+            self.tot["region"] = ck["region_done"].copy()
             if np.shape(ck["impacts_done"]) != (2,):
-                raise ParamError(f"`resume`: the checkpoint {str(ck_path)!r} counts impacts without their side (an "
+                raise ParamError(f"`resume`: the checkpoint {str(self.ck_path)!r} counts impacts without their side (an "
                                  f"older version); allowed: start afresh")
             for k in ("impacts", "separations", "impacts_sq", "separations_sq"):
-                tot[k] = np.array(ck[f"{k}_done"])
-            if keep_paths and chunk0 > 0:
+                self.tot[k] = np.array(ck[f"{k}_done"])
+            if self.keep_paths and self.chunk0 > 0:
                 if "kept_theta" not in ck:
-                    raise ParamError(f"`resume`: the checkpoint is in path chunk {chunk0 + 1} and did not keep the final "
-                                     f"states of the earlier chunks; allowed: resume without keep_paths")
-                for k in kept:
+                    raise ParamError(f"`resume`: the checkpoint is in path chunk {self.chunk0 + 1} and did not keep "
+                                     f"the final states of the earlier chunks; allowed: resume without keep_paths")
+                for k in self.kept:
                     if f"kept_{k}" in ck:
-                        kept[k].append(ck[f"kept_{k}"])
-        note = f"resumed from period {step / spp:g}" + (f" of path chunk {chunk0 + 1}/{len(chunks)}" if chunk0 else "") + "; "
-    elif resume:
-        note = "no checkpoint found, started fresh; "
-    path_steps = 0
-    code = _SCHEME_CODES[flow]
-    kargs = (*params.kernel_args, params.lam)
-    targs = (*params.kernel_args, params.lam)      # β, δ, ε, κ, a, ψ, λ
-    prog = period_progress("mc", n_total * len(chunks), spp, mode=progress, start=step + chunk0 * n_total)
-    t_compile = t_kernel = 0.0
-    timed_steps = 0
-    first = True
-    ce = v["checkpoint_every"]
-    ck_steps = set(range(ce * spp, n_total, ce * spp)) if ce else set()
-    gear = _GearSamples(params, n_total, spp, dt, N)
-    if ck is not None and (chunk0 > 0 or step >= gear.steps[0]):
-        gear.missed = True         # the states of earlier chunks or phases before the checkpoint were not kept
-    th = ph = imp = sep = None
-    for ci in range(chunk0, len(chunks)):
-        p0, n = chunks[ci]
-        if th is None or th.shape[0] != n:
-            th = ti.ndarray(real, shape=(n,))
-            ph = ti.ndarray(real, shape=(n,))
-            imp = ti.ndarray(ti.i32, shape=(n, 2))
-            sep = ti.ndarray(ti.i32, shape=(n, 2))
-        imp.fill(0)
-        sep.fill(0)
-        if ck is not None and ci == chunk0:
-            th.from_numpy(ck["theta_paths"].astype(np.float32 if f32 else np.float64))
-            ph.from_numpy(ck["phi_paths"].astype(np.float32 if f32 else np.float64))
+                        self.kept[k].append(ck[f"kept_{k}"])
+        self.note = (f"resumed from period {self.step / self.spp:g}"
+                     + (f" of path chunk {self.chunk0 + 1}/{len(self.chunks)}" if self.chunk0 else "") + "; ")
+
+    def start_chunk(self, ci):
+        """Path chunk ci: its states on the device (the checkpoint's where it resumes, else drawn in the kernel from
+        the start PDF), its crossing counters, the totals of the earlier chunks that its checkpoints hold, and the
+        snapshot at t = 0."""
+        ti, p0_n = self.ti, self.chunks[ci]
+        self.ci, (self.p0, n) = ci, p0_n
+        if self.th is None or self.th.shape[0] != n:
+            self.th, self.ph = ti.ndarray(self.real, shape=(n,)), ti.ndarray(self.real, shape=(n,))
+            self.imp, self.sep = ti.ndarray(ti.i32, shape=(n, 2)), ti.ndarray(ti.i32, shape=(n, 2))
+        self.imp.fill(0)
+        self.sep.fill(0)
+        ck = self.ck
+        if ck is not None and ci == self.chunk0:
+            self.th.from_numpy(ck["theta_paths"].astype(np.float32 if self.f32 else np.float64))
+            self.ph.from_numpy(ck["phi_paths"].astype(np.float32 if self.f32 else np.float64))
             if "impacts_paths" in ck:
                 if ck["impacts_paths"].shape != (n, 2):
-                    raise ParamError(f"`resume`: the checkpoint {str(ck_path)!r} counts impacts without their side "
-                                     f"(an older version); allowed: start afresh")
-                imp.from_numpy(ck["impacts_paths"])
-                sep.from_numpy(ck["separations_paths"])
+                    raise ParamError(f"`resume`: the checkpoint {str(self.ck_path)!r} counts impacts without their "
+                                     f"side (an older version); allowed: start afresh")
+                self.imp.from_numpy(ck["impacts_paths"])
+                self.sep.from_numpy(ck["separations_paths"])
         else:
-            step = 0
-            if f32:
-                KT.init_paths_real(th, ph, v["seed"], p0, *_init_args(v["init"]), tZ, real, zig)
+            self.step = 0
+            v, ini = self.v, _init_args(self.v["init"])
+            if self.f32:
+                self.ktab.init_paths_real(self.th, self.ph, v["seed"], self.p0, *ini, self.tZ, self.real, self.zig)
             else:
-                K.init_paths(th, ph, v["seed"], p0, *_init_args(v["init"]), tZ, zig)
-        step0 = step
-        base = dict(cf=c_final.to_numpy(), of=o_final.to_numpy(), nkept=len(kept["theta"]),
-                    **{k: np.array(a, copy=True) for k, a in tot.items()})
+                self.kmc.init_paths(self.th, self.ph, v["seed"], self.p0, *ini, self.tZ, self.zig)
+        self.step0 = self.step
+        self.base = dict(cf=self.c_final.to_numpy(), of=self.o_final.to_numpy(), nkept=len(self.kept["theta"]),
+                         **{k: np.array(a, copy=True) for k, a in self.tot.items()})
+        if self.step == 0:
+            self._snap_if_due(0)
+        self.launch = 1                              # the first launch compiles; keep it short
 
-        def histogram(lane0, n_lanes, counts, outside):
-            if f32:
-                KT.histogram_real(th, ph, p0, N, lane0, n_lanes, counts, outside, *gargs)
+    def events(self):
+        """The steps after the current one where the chunk stops: snapshots, checkpoints, gear phases, the end."""
+        stops = set(self.snap_steps) | self.ck_steps | {self.n_total} | set(self.gear.steps)
+        return sorted(e for e in stops if e > self.step)
+
+    def advance(self, ev, prog):
+        """The chunk's paths from the current step to step ``ev``, in launches of about CHUNK_SECONDS each."""
+        v, n, dt = self.v, self.chunks[self.ci][1], float(self.dt)
+        kargs = (*self.params.kernel_args, self.params.lam)      # β, δ, ε, κ, a, ψ, λ
+        while self.step < ev:
+            m = int(min(ev - self.step, self.launch))
+            t1 = time.perf_counter()
+            if self.tabulated:
+                self.ktab.advance_tab(self.th, self.ph, self.imp, self.sep, v["seed"], self.p0, self.N, self.step, m,
+                                      dt, *self.tabs, *kargs, self.hist_from, self.stride, self.c_mean, self.o_mean,
+                                      self.n_fb, *self.gargs, self.tZ, self.real, self.lanes, self.zig, sub=self.sub)
             else:
-                K.histogram(th, ph, p0, N, lane0, n_lanes, counts, outside, *gargs)
+                self.kmc.advance(self.th, self.ph, v["seed"], self.p0, self.N, self.step, m, dt,
+                                 _SCHEME_CODES[self.flow], *kargs, self.hist_from, self.stride, self.c_mean,
+                                 self.o_mean, *self.gargs, self.tZ, self.zig)
+            self.ti.sync()
+            el = time.perf_counter() - t1
+            if self.first:
+                self.t_compile, self.first = el, False
+            else:
+                self.t_kernel += el
+                self.timed_steps += m * n
+            self.launch = int(min(2**30, max(1, m * CHUNK_SECONDS / max(el, 1e-6))))
+            self.step += m
+            done = self.step + self.ci * self.n_total
+            prog.update(done, f"{prog.rate(done) * self.C:.3g} path-steps/s")
 
-        def snap_if_due(s):
-            if s in snap_steps:
-                histogram(snap_steps.index(s), 1, c_snap, o_snap)
+    def at_event(self):
+        """At an event step: the snapshot, the gear sample and the checkpoint that are due."""
+        self._snap_if_due(self.step)
+        if self.step in self.gear.steps:
+            self.gear.add(self.step, self.th.to_numpy(), self.p0)
+        if self.step in self.ck_steps:
+            self._write_checkpoint()
 
-        def write_checkpoint(s, ci=ci):
-            config = dict(hist_from=hist_from, hist_stride=stride, step=s, chunk=ci, n_total=n_total)
-            extra = {}
-            if keep_paths and ci > 0:
-                extra = {f"kept_{k}": np.concatenate(kept[k][:base["nkept"]]) for k in kept if kept[k][:base["nkept"]]}
-            arrays = dict(step=np.array(s, np.int64), chunk=np.array(ci, np.int64),
-                          theta_paths=th.to_numpy(), phi_paths=ph.to_numpy(),
-                          impacts_paths=imp.to_numpy(), separations_paths=sep.to_numpy(),
-                          counts_mean=c_mean.to_numpy(), outside_mean=o_mean.to_numpy(),
-                          counts_final=base["cf"], outside_final=base["of"], fallback=n_fb.to_numpy(),
-                          counts_snap=c_snap.to_numpy()[:len(snap_steps)], outside_snap=o_snap.to_numpy()[:len(snap_steps)],
-                          snap_steps=np.array(snap_steps, np.int64), region_done=base["region"],
-                          **{f"{k}_done": base[k] for k in ("impacts", "separations", "impacts_sq", "separations_sq")},
-                          **extra)
-            save_checkpoint(ck_path, arrays, settings, config)
+    def _histogram(self, lane0, n_lanes, counts, outside):
+        args = (self.th, self.ph, self.p0, self.N, lane0, n_lanes, counts, outside, *self.gargs)
+        (self.ktab.histogram_real if self.f32 else self.kmc.histogram)(*args)
 
-        if step == 0:
-            snap_if_due(0)
-        events = sorted(e for e in set(snap_steps) | ck_steps | {n_total} | set(gear.steps) if e > step)
-        chunk = 1                                    # the first launch compiles; keep it short
-        for ev in events:
-            while step < ev:
-                m = int(min(ev - step, chunk))
-                t1 = time.perf_counter()
-                if tabulated:
-                    KT.advance_tab(th, ph, imp, sep, v["seed"], p0, N, step, m, float(dt), tP, tD, tU, tQ, tPK, tW, *targs,
-                                   hist_from, stride, c_mean, o_mean, n_fb, *gargs, tZ, real, lanes, zig, sub=sub)
-                else:
-                    K.advance(th, ph, v["seed"], p0, N, step, m, float(dt), code, *kargs, hist_from, stride,
-                              c_mean, o_mean, *gargs, tZ, zig)
-                ti.sync()
-                el = time.perf_counter() - t1
-                if first:
-                    t_compile, first = el, False
-                else:
-                    t_kernel += el
-                    timed_steps += m * n
-                chunk = int(min(2**30, max(1, m * CHUNK_SECONDS / max(el, 1e-6))))
-                step += m
-                prog.update(step + ci * n_total, f"{prog.rate(step + ci * n_total) * C:.3g} path-steps/s")
-            snap_if_due(step)
-            if step in gear.steps:
-                gear.add(step, th.to_numpy(), p0)
-            if step in ck_steps:
-                write_checkpoint(step)
-        path_steps += (n_total - step0) * n
-        histogram(0, B, c_final, o_final)
-        thp = th.to_numpy().astype(np.float64)
-        beta = params.beta
+    def _snap_if_due(self, s):
+        if s in self.snap_steps:
+            self._histogram(self.snap_steps.index(s), 1, self.c_snap, self.o_snap)
+
+    def _write_checkpoint(self):
+        """The chunk's path states and counters at the current step, the histograms, and the totals of the earlier
+        chunks (``base``: a resumed chunk adds its own again)."""
+        s, ci, base, kept, snaps = self.step, self.ci, self.base, self.kept, self.snap_steps
+        config = dict(hist_from=self.hist_from, hist_stride=self.stride, step=s, chunk=ci, n_total=self.n_total)
+        extra = {}
+        if self.keep_paths and ci > 0:
+            extra = {f"kept_{k}": np.concatenate(kept[k][:base["nkept"]]) for k in kept if kept[k][:base["nkept"]]}
+        arrays = dict(step=np.array(s, np.int64), chunk=np.array(ci, np.int64),
+                      theta_paths=self.th.to_numpy(), phi_paths=self.ph.to_numpy(),
+                      impacts_paths=self.imp.to_numpy(), separations_paths=self.sep.to_numpy(),
+                      counts_mean=self.c_mean.to_numpy(), outside_mean=self.o_mean.to_numpy(),
+                      counts_final=base["cf"], outside_final=base["of"], fallback=self.n_fb.to_numpy(),
+                      counts_snap=self.c_snap.to_numpy()[:len(snaps)], outside_snap=self.o_snap.to_numpy()[:len(snaps)],
+                      snap_steps=np.array(snaps, np.int64), region_done=base["region"],
+                      **{f"{k}_done": base[k] for k in ("impacts", "separations", "impacts_sq", "separations_sq")},
+                      **extra)
+        save_checkpoint(self.ck_path, arrays, self.settings, config)
+
+    def finish_chunk(self):
+        """The chunk at the end: its final histogram, its paths' regions and crossing counts added to the totals,
+        its final states kept where asked, and the last chunk's checkpoint."""
+        tot, tabulated = self.tot, self.tabulated
+        self.path_steps += (self.n_total - self.step0) * self.chunks[self.ci][1]
+        self._histogram(0, self.B, self.c_final, self.o_final)
+        thp = self.th.to_numpy().astype(np.float64)
+        beta = self.params.beta
         with np.errstate(invalid="ignore"):
             tot["region"] += np.array([np.sum(thp < -beta), np.sum(np.abs(thp) <= beta), np.sum(thp > beta)])
         if tabulated:
-            ip, sp = imp.to_numpy().astype(np.int64), sep.to_numpy().astype(np.int64)
+            ip, sp = self.imp.to_numpy().astype(np.int64), self.sep.to_numpy().astype(np.int64)
             tot["impacts"] += ip.sum(0)
             tot["separations"] += sp.sum(0)
             tot["impacts_sq"] += (ip.astype(float) ** 2).sum(0)
             tot["separations_sq"] += (sp.astype(float) ** 2).sum(0)
             ip, sp = ip.sum(1).astype(np.int32), sp.sum(1).astype(np.int32)    # per path, both sides
-        if keep_paths:
-            kept["theta"].append(thp)
-            kept["phi"].append(ph.to_numpy().astype(np.float64))
+        if self.keep_paths:
+            self.kept["theta"].append(thp)
+            self.kept["phi"].append(self.ph.to_numpy().astype(np.float64))
             if tabulated:
-                kept["imp"].append(ip)
-                kept["sep"].append(sp)
-        if ck_path is not None and ci == len(chunks) - 1:
-            write_checkpoint(step)
-    prog.update(n_total * len(chunks), f"{prog.rate(n_total * len(chunks)) * C:.3g} path-steps/s", force=True)
+                self.kept["imp"].append(ip)
+                self.kept["sep"].append(sp)
+        if self.ck_path is not None and self.ci == len(self.chunks) - 1:
+            self._write_checkpoint()
 
-    # ---- assemble the result (host side) ----------------------------------------------------------
-    A = grid.cell_area
-    lane_paths = np.array([((b + 1) * N + B - 1) // B - (b * N + B - 1) // B for b in range(B)], np.int64)
-    cf, of = c_final.to_numpy(), o_final.to_numpy()
-    cm, om = c_mean.to_numpy(), o_mean.to_numpy()
-    cs = c_snap.to_numpy()[:len(snap_steps)]
-    os_ = o_snap.to_numpy()[:len(snap_steps)]
-    assert np.array_equal(cf.sum((1, 2)) + of, lane_paths), "lane sizes of the kernel and the host disagree"
-    pdf = cf.sum(0) / (N * A)
-    pdf_mean = cm.sum(0) / (N * n_mean * A)
-    region_mass = tot["region"] / N
-    arrays = dict(
-        theta=grid.theta, phi=grid.phi, pdf=pdf, pdf_mean=pdf_mean,
-        snapshots=cs / (N * A), snapshot_times=np.array(snap_steps, float) * dt,
-        marg_theta=pdf.sum(1) * grid.dphi, marg_phi=pdf.sum(0) * grid.dtheta,
-        marg_theta_mean=pdf_mean.sum(1) * grid.dphi, marg_phi_mean=pdf_mean.sum(0) * grid.dtheta,
-        snap_marg_theta=cs.sum(2) / N * (grid.dphi / A), snap_marg_phi=cs.sum(1) / N * (grid.dtheta / A),
-        paths=np.array(N, np.int64),
-        pdf_batches=cf / (lane_paths[:, None, None] * A), samples_batches=lane_paths,
-        pdf_mean_batches=cm / (lane_paths[:, None, None] * n_mean * A), samples_mean_batches=lane_paths * n_mean,
-        mass_outside=np.array(of.sum() / N), mass_outside_mean=np.array(om.sum() / (N * n_mean)),
-        mass_outside_snapshots=os_ / N, region_mass=region_mass,
-    )
-    if tabulated:
-        arrays.update(impacts_mean=np.array(tot["impacts"].sum() / N), separations_mean=np.array(tot["separations"].sum() / N),
-                      impacts_sides_mean=tot["impacts"] / N, separations_sides_mean=tot["separations"] / N)
-    if keep_paths:
-        arrays.update(theta_paths=np.concatenate(kept["theta"]), phi_paths=np.concatenate(kept["phi"]))
-        if tabulated:
-            arrays.update(impacts_paths=np.concatenate(kept["imp"]), separations_paths=np.concatenate(kept["sep"]))
-    wall = time.perf_counter() - t_wall
-    nan_paths = int(N - tot["region"].sum())     # a NaN state is in none of the three regions
-    arrays["nan_paths"] = np.array(nan_paths, np.int64)
-    gear_m = gear.result(tot, v["periods"], tabulated, N)
-    status, msg = mc_status(float(arrays["mass_outside"]), float(arrays["mass_outside_mean"]), nan_paths, N,
-                            metrics=gear_m)
-    if msg:
-        warnings.warn(msg, RuntimeWarning, stacklevel=2)
-    nchunks = len(chunks)
-    message = (f"{note}{N} paths x {periods} periods (dt={dt!r}, {flow}, {v['stepper']} stepper, {v['precision']}"
-               + (f", {nchunks} path chunks" if nchunks > 1 else "") + f", {v['normal']} normals"
-               + f") in {wall:.1f} s; mass off grid {float(arrays['mass_outside']):.3g}" + (f"; {msg}" if msg else ""))
-    fb_frac = float(n_fb.to_numpy()[0]) / max(1, n_total * N) if tabulated else float("nan")
-    meta = dict(
-        kind="mc", method="mc", status=status, flow=flow, dtype=v["precision"], message=message,
-        params=params.to_dict(), grid=grid.to_dict(), dt=float(dt),
-        steps_per_period=spp, periods=v["periods"], paths=N, seed=v["seed"], scheme=flow, init=v["init"].spec,
-        stepper=v["stepper"], chunk_paths=C, chunks=nchunks,
-        batches=B, mean_periods=v["mean_periods"], mean_phases=v["mean_phases"], snapshot_times=list(arrays["snapshot_times"]),
-        arch=binfo.get("arch"), precision=v["precision"],
-        normal=v["normal"],
-        rng="counter-based SplitMix64 hash of (seed, path, step, draw) + "
-            + ("Marsaglia-Tsang ziggurat normal, 1024 layers" if v["normal"] == "ziggurat"
-               else "AS241 inverse normal CDF") + " (kernels/rng.py)",
-        resumed_from_step=int(ck["step"]) if ck is not None else 0, nan_paths=nan_paths,
-        timings=dict(wall_s=wall, compile_s=t_compile, kernel_s=t_kernel, path_steps=path_steps,
-                     path_steps_per_s=(timed_steps / t_kernel if t_kernel > 0 else float("nan")),
-                     fallback_fraction=fb_frac),
-        gear=gear_m,
-    )
-    if out is not None:
-        save_result(out, arrays, meta)
-    return MCResult(status=status, message=message, arrays=arrays, meta=meta,
-                    out_dir=str(out_dir) if out_dir is not None else None)
+    def assemble(self) -> dict:
+        """The arrays of the result (``run_mc``'s Returns) from the device histograms and the host totals."""
+        g, N, B, n_mean, tot, kept = self.grid, self.N, self.B, self.n_mean, self.tot, self.kept
+        A, S = g.cell_area, len(self.snap_steps)
+        lane_paths = np.array([((b + 1) * N + B - 1) // B - (b * N + B - 1) // B for b in range(B)], np.int64)
+        cf, of = self.c_final.to_numpy(), self.o_final.to_numpy()
+        cm, om = self.c_mean.to_numpy(), self.o_mean.to_numpy()
+        cs, os_ = self.c_snap.to_numpy()[:S], self.o_snap.to_numpy()[:S]
+        assert np.array_equal(cf.sum((1, 2)) + of, lane_paths), "lane sizes of the kernel and the host disagree"
+        pdf = cf.sum(0) / (N * A)
+        pdf_mean = cm.sum(0) / (N * n_mean * A)
+        arrays = dict(
+            theta=g.theta, phi=g.phi, pdf=pdf, pdf_mean=pdf_mean,
+            snapshots=cs / (N * A), snapshot_times=np.array(self.snap_steps, float) * self.dt,
+            marg_theta=pdf.sum(1) * g.dphi, marg_phi=pdf.sum(0) * g.dtheta,
+            marg_theta_mean=pdf_mean.sum(1) * g.dphi, marg_phi_mean=pdf_mean.sum(0) * g.dtheta,
+            snap_marg_theta=cs.sum(2) / N * (g.dphi / A), snap_marg_phi=cs.sum(1) / N * (g.dtheta / A),
+            paths=np.array(N, np.int64),
+            pdf_batches=cf / (lane_paths[:, None, None] * A), samples_batches=lane_paths,
+            pdf_mean_batches=cm / (lane_paths[:, None, None] * n_mean * A), samples_mean_batches=lane_paths * n_mean,
+            mass_outside=np.array(of.sum() / N), mass_outside_mean=np.array(om.sum() / (N * n_mean)),
+            mass_outside_snapshots=os_ / N, region_mass=tot["region"] / N,
+        )
+        if self.tabulated:
+            arrays.update(impacts_mean=np.array(tot["impacts"].sum() / N),
+                          separations_mean=np.array(tot["separations"].sum() / N),
+                          impacts_sides_mean=tot["impacts"] / N, separations_sides_mean=tot["separations"] / N)
+        if self.keep_paths:
+            arrays.update(theta_paths=np.concatenate(kept["theta"]), phi_paths=np.concatenate(kept["phi"]))
+            if self.tabulated:
+                arrays.update(impacts_paths=np.concatenate(kept["imp"]), separations_paths=np.concatenate(kept["sep"]))
+        self.nan_paths = int(N - tot["region"].sum())     # a NaN state is in none of the three regions
+        arrays["nan_paths"] = np.array(self.nan_paths, np.int64)
+        self.mass_outside = float(arrays["mass_outside"])
+        return arrays
+
+    def message(self, msg, wall) -> str:
+        v, n = self.v, len(self.chunks)
+        return (f"{self.note}{self.N} paths x {v['periods']} periods (dt={self.dt!r}, {self.flow}, {v['stepper']} "
+                f"stepper, {v['precision']}" + (f", {n} path chunks" if n > 1 else "") + f", {v['normal']} normals"
+                + f") in {wall:.1f} s; mass off grid {self.mass_outside:.3g}" + (f"; {msg}" if msg else ""))
+
+    def meta(self, status, message, wall, gear_m) -> dict:
+        v, flow, N = self.v, self.flow, self.N
+        fb_frac = float(self.n_fb.to_numpy()[0]) / max(1, self.n_total * N) if self.tabulated else float("nan")
+        return dict(
+            kind="mc", method="mc", status=status, flow=flow, dtype=v["precision"], message=message,
+            params=self.params.to_dict(), grid=self.grid.to_dict(), dt=float(self.dt),
+            steps_per_period=self.spp, periods=v["periods"], paths=N, seed=v["seed"], scheme=flow,
+            init=v["init"].spec, stepper=v["stepper"], chunk_paths=self.C, chunks=len(self.chunks),
+            batches=self.B, mean_periods=v["mean_periods"], mean_phases=v["mean_phases"],
+            snapshot_times=list(np.array(self.snap_steps, float) * self.dt),
+            arch=self.binfo.get("arch"), precision=v["precision"],
+            normal=v["normal"],
+            rng="counter-based SplitMix64 hash of (seed, path, step, draw) + "
+                + ("Marsaglia-Tsang ziggurat normal, 1024 layers" if v["normal"] == "ziggurat"
+                   else "AS241 inverse normal CDF") + " (kernels/rng.py)",
+            resumed_from_step=int(self.ck["step"]) if self.ck is not None else 0, nan_paths=self.nan_paths,
+            timings=dict(wall_s=wall, compile_s=self.t_compile, kernel_s=self.t_kernel, path_steps=self.path_steps,
+                         path_steps_per_s=(self.timed_steps / self.t_kernel if self.t_kernel > 0 else float("nan")),
+                         fallback_fraction=fb_frac),
+            gear=gear_m,
+        )
 
 
 NAN_UNRELIABLE = 0.01    # fraction of paths with a NaN state above which an MC result is unreliable

@@ -1,0 +1,90 @@
+"""The gear metrics of a Monte Carlo ensemble (``run_mc``'s meta["gear"]): mesh force and transmission error over
+the path states at the gear phases of the last period, separations and back-side impacts from the table stepper's
+per-path counters, reduced by ``metrics.gear_summary`` as for path integration.
+
+The states arrive chunk by chunk and phase by phase while the paths run (they never all sit on the host); each
+phase keeps its exact sample moments and the forces of the first GEAR_QUANTILE_SAMPLES // phases paths, whose
+exact sample quantiles weight every phase equally (no binning).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from taichi_gear.metrics import gear_summary, mesh_force, sample_quantiles, static_deflection
+from taichi_gear.runs import gear_phase_steps
+
+__all__ = ["GearSamples", "GEAR_QUANTILE_SAMPLES"]
+
+GEAR_QUANTILE_SAMPLES = 2**24   # gear metrics: force values kept for the exact sample quantiles (over all phases)
+
+
+class GearSamples:
+    """The path states at the gear phases of the last period (``runs.gear_phase_steps``), reduced as they come:
+    per phase the sums of the mesh force F = 2κ(t)B(Θ) and the transmission error Θ − Θ_s and of their squares over
+    the finite states, and the forces of the first GEAR_QUANTILE_SAMPLES // phases paths for the quantiles."""
+
+    def __init__(self, params, n_total, spp, dt, paths):
+        self.params, self.dt, self.paths = params, dt, paths
+        self.steps = [n_total - spp + j for j in gear_phase_steps(spp)]
+        G = len(self.steps)
+        self.cap = max(1, GEAR_QUANTILE_SAMPLES // G)
+        self.sums = np.zeros((G, 5))      # n, ΣF, ΣF², Σd, Σd²
+        self.forces = [[] for _ in range(G)]
+        self.missed = False
+
+    def add(self, step, theta, path0):
+        k = self.steps.index(step)
+        th = np.asarray(theta, dtype=np.float64)
+        t = step * self.dt
+        F = mesh_force(th, t, self.params)
+        d = th - static_deflection(self.params)
+        ok = np.isfinite(th)
+        Fo, do = F[ok], d[ok]
+        self.sums[k] += (Fo.size, Fo.sum(), (Fo * Fo).sum(), do.sum(), (do * do).sum())
+        keep = max(0, min(th.size, self.cap - path0))      # the first `cap` paths of the run (global index)
+        self.forces[k].append(F[:keep][ok[:keep]])
+
+    def result(self, tot, periods, tabulated, N) -> dict:
+        """``analysis.gear_summary`` of the ensemble plus the windows and counts behind it (see ``run_mc``)."""
+        G = len(self.steps)
+        times = [s * self.dt for s in self.steps]
+        n = self.sums[:, 0]
+        have = not self.missed and bool(np.all(n > 0))
+        if have:
+            mean = self.sums[:, 1:] / n[:, None]          # per phase: E F, E F², E d, E d²
+            Fq = [np.concatenate(f) for f in self.forces]
+            W = np.concatenate([np.full(f.size, 1.0 / (G * f.size)) for f in Fq])
+            force = dict(force_mean=float(mean[:, 0].mean()), force_rms=float(np.sqrt(mean[:, 1].mean())),
+                         force_quantiles=sample_quantiles(np.concatenate(Fq), W), dte_mean=float(mean[:, 2].mean()),
+                         dte_rms=float(np.sqrt(mean[:, 3].mean())))
+            nq = int(min(f.size for f in Fq))
+        else:
+            nan = float("nan")
+            force = dict(force_mean=nan, force_rms=nan, force_quantiles=(nan, nan, nan), dte_mean=nan, dte_rms=nan)
+            nq = 0
+        if tabulated:
+            rate = float(tot["separations"][0] / (N * periods)), float(tot["impacts"][1] / (N * periods))
+            se = [math.sqrt(max(tot[k + "_sq"][i] / N - (tot[k][i] / N) ** 2, 0.0) / N) / periods
+                  for k, i in (("separations", 0), ("impacts", 1))]
+        else:
+            rate, se = (None, None), (None, None)
+        g = gear_summary(self.params, **force, separations=rate[0], backside=rate[1])
+        g.update(window=[times[-1] - 1.0, times[-1]], phases=G, times=times, quantile_samples_per_phase=nq,
+                 counts_window=[0.0, float(periods)] if tabulated else None,
+                 separations_std_error=se[0], backside_impacts_std_error=se[1],
+                 separations_total=int(tot["separations"][0]) if tabulated else None,
+                 backside_impacts_total=int(tot["impacts"][1]) if tabulated else None,
+                 rule=("force and transmission error: period means over the path states at the phases `times` of "
+                       "the last period (exact sample moments; quantiles of the first quantile_samples_per_phase "
+                       "paths of each phase, every phase weighted equally, no binning); separations (exits from "
+                       "Θ > β) and back-side impacts (entries into Θ < −β) per period: the table stepper's per-path "
+                       "counters over the whole run `counts_window` (the transient from the initial PDF included), "
+                       "std_error the ensemble standard error of the mean"))
+        if self.missed:
+            g["note"] = ("resumed from a checkpoint inside the last period or in a later path chunk: the path states "
+                         "of the earlier phases/chunks were not kept, no force or transmission error")
+        if not tabulated:
+            g["note_counts"] = "the direct stepper keeps no crossing counters: no separations or back-side impacts"
+        return g
