@@ -134,6 +134,35 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
     relax_periods, window_periods, relax_residual = e^(−δ·relax), batches, paths, dt, average, run_messages (the
     message of each start's run_mc: timings, resume notes).
     """
+    relax, window, mix, inits, dt, g = _plan(params, dt, relax_periods, window_periods, mixing_periods, batches,
+                                             starts, grid)
+    per, runs, r, means = [], [], None, []
+    for i, ini in enumerate(inits):
+        r = run_mc(params, g, dt=dt, periods=relax + window, paths=paths, seed=seed + i, init=ini,
+                   mean_periods=window, mean_phases=None if period_mean else 1, batches=batches,
+                   out_dir=None if out_dir is None else Path(out_dir) / str(i), checkpoint_every=checkpoint_every,
+                   resume=resume, progress=progress, arch=arch, snapshot_times=[0, relax + window],
+                   **({} if normal is None else dict(normal=normal)))
+        runs.append(r.message)
+        means.append(r.arrays["pdf_mean"])
+        per.append(_start_estimate(r, g, params, ini))
+    est = _bracket(per, relax=relax, window=window, mix=mix, delta=params.delta, batches=batches, paths=paths, dt=dt,
+                   average="period mean" if period_mean else "phase 0", runs=runs)
+    status, why = _verdict(per, est["spread"], relax, window, mix)
+    est["status"], est["reason"] = str(status), why
+    each = ", ".join(format(q["p_upper"], ".4f") for q in per)
+    message = (f"{status}: stationary MC P(Θ>β) ({est['average']}) = {est['p_upper']:.4f} ± {est['p_upper_bound']:.4f} "
+               f"(starts {each}; relaxed {relax} periods, averaged "
+               f"{window}; off grid {est['outside']:.2g}); {why}")
+    meta = dict(r.meta, stationary_mc=est, message=message, status=str(status))
+    arrays = dict(r.arrays, pdf_mean_starts=np.stack(means))
+    if r.out_dir is not None:
+        save_result(r.out_dir, arrays, meta)
+    return dataclasses.replace(r, status=status, message=message, meta=meta, arrays=arrays)
+
+
+def _plan(params, dt, relax_periods, window_periods, mixing_periods, batches, starts, grid):
+    """(relax, window, mixing periods, start GaussInits, dt, grid) of ``run_mc_stationary``, checked before any run."""
     if not (isinstance(params, GearParams) and params.delta > 0):
         raise ParamError("`delta` must be > 0 for a stationary Monte Carlo run (its length is a few 1/δ); "
                          f"got {getattr(params, 'delta', params)!r}")
@@ -153,31 +182,38 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
     edge = (params.beta - g.theta_min) / g.dtheta
     if abs(edge - round(edge)) > 1e-9:
         raise ParamError("`grid`: Θ = β must lie on a cell edge (stationary_mc_grid builds such a grid)")
-    per, runs, r, means = [], [], None, []
-    for i, ini in enumerate(inits):
-        r = run_mc(params, g, dt=dt, periods=relax + window, paths=paths, seed=seed + i, init=ini,
-                   mean_periods=window, mean_phases=None if period_mean else 1, batches=batches,
-                   out_dir=None if out_dir is None else Path(out_dir) / str(i), checkpoint_every=checkpoint_every,
-                   resume=resume, progress=progress, arch=arch, snapshot_times=[0, relax + window],
-                   **({} if normal is None else dict(normal=normal)))
-        runs.append(r.message)
-        means.append(r.arrays["pdf_mean"])
-        pb = r.arrays["pdf_mean_batches"]
-        up = np.array([_mass_above(b, g, params.beta) for b in pb])
-        low = np.array([float(b.sum() * g.dtheta * g.dphi) - _mass_above(b, g, -params.beta) for b in pb])
-        B = len(pb)
-        per.append(dict(start=ini.spec, p_upper=float(up.mean()), p_upper_se=float(up.std(ddof=1) / math.sqrt(B)),
-                        p_lower=float(low.mean()), p_lower_se=float(low.std(ddof=1) / math.sqrt(B)),
-                        outside=float(r.arrays["mass_outside_mean"]), mc_status=str(r.status)))
+    return relax, window, mix, inits, dt, g
+
+
+def _start_estimate(r, g, params, ini) -> dict:
+    """One start's P(Θ > β) and P(Θ < −β) at the averaged phase: the mean over its path batches and the standard
+    error of that mean (their spread / √B), with its mass off the grid and its run's status."""
+    pb = r.arrays["pdf_mean_batches"]
+    up = np.array([_mass_above(b, g, params.beta) for b in pb])
+    low = np.array([float(b.sum() * g.dtheta * g.dphi) - _mass_above(b, g, -params.beta) for b in pb])
+    B = len(pb)
+    return dict(start=ini.spec, p_upper=float(up.mean()), p_upper_se=float(up.std(ddof=1) / math.sqrt(B)),
+                p_lower=float(low.mean()), p_lower_se=float(low.std(ddof=1) / math.sqrt(B)),
+                outside=float(r.arrays["mass_outside_mean"]), mc_status=str(r.status))
+
+
+def _bracket(per, *, relax, window, mix, delta, batches, paths, dt, average, runs) -> dict:
+    """``meta["stationary_mc"]`` without its verdict: the mean of the starts, their combined standard error, their
+    spread and the bound half the spread + the standard error."""
     ups = np.array([q["p_upper"] for q in per])
     se = float(math.sqrt(sum(q["p_upper_se"] ** 2 for q in per)) / len(per))
     spread = float(ups.max() - ups.min())
-    est = dict(p_upper=float(ups.mean()), p_upper_se=se, spread=spread, p_upper_bound=0.5 * spread + se,
-               p_lower=float(np.mean([q["p_lower"] for q in per])), per_start=per,
-               outside=max(q["outside"] for q in per), relax_periods=relax, window_periods=window,
-               relax_residual=math.exp(-params.delta * relax), mixing_periods=mix or None, batches=batches,
-               paths=int(paths), dt=float(dt),
-               average="period mean" if period_mean else "phase 0", run_messages=runs)
+    return dict(p_upper=float(ups.mean()), p_upper_se=se, spread=spread, p_upper_bound=0.5 * spread + se,
+                p_lower=float(np.mean([q["p_lower"] for q in per])), per_start=per,
+                outside=max(q["outside"] for q in per), relax_periods=relax, window_periods=window,
+                relax_residual=math.exp(-delta * relax), mixing_periods=mix or None, batches=batches,
+                paths=int(paths), dt=float(dt), average=average, run_messages=runs)
+
+
+def _verdict(per, spread, relax, window, mix):
+    """(Status, reason) of the bracket: ok when the starts agree within max(SPREAD_TOL, 4 standard errors), a
+    warning with one start or a relaxation shorter than MIXING_FOLDS mixing times, and never better than the
+    status of a start's own run (mass off the grid, NaN paths)."""
     limit = max(SPREAD_TOL, 4.0 * math.sqrt(sum(q["p_upper_se"] ** 2 for q in per)))
     if len(per) < 2:
         status, why = Status.WARNING, "one start: no bracket of the stationary value"
@@ -190,16 +226,7 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
         status, why = Status.WARNING, (why + f"; the relaxation ({relax} periods) is shorter than {MIXING_FOLDS:g} x "
                                        f"the mixing time {mix:.0f} periods (-1/ln|mu2| of the period map): the "
                                        f"starts cannot show a slow switching")
-    for q in per:                              # a run's own status (mass off the grid, NaN paths) counts too
+    for q in per:
         if STATUSES.index(q["mc_status"]) > STATUSES.index(status):
             status, why = Status.parse(q["mc_status"]), why + f"; the run from {q['start']} is {q['mc_status']}"
-    est["status"], est["reason"] = str(status), why
-    each = ", ".join(format(q["p_upper"], ".4f") for q in per)
-    message = (f"{status}: stationary MC P(Θ>β) ({est['average']}) = {est['p_upper']:.4f} ± {est['p_upper_bound']:.4f} "
-               f"(starts {each}; relaxed {relax} periods, averaged "
-               f"{window}; off grid {est['outside']:.2g}); {why}")
-    meta = dict(r.meta, stationary_mc=est, message=message, status=str(status))
-    arrays = dict(r.arrays, pdf_mean_starts=np.stack(means))
-    if r.out_dir is not None:
-        save_result(r.out_dir, arrays, meta)
-    return dataclasses.replace(r, status=status, message=message, meta=meta, arrays=arrays)
+    return status, why
