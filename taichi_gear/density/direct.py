@@ -105,7 +105,6 @@ def solve_direct(op, p0, *, tol=1e-10, k=N_EIG, progress=False, label="direct"):
     solves), factorisations, wall_s, factor_s, fill (nonzeros of L + U), unknowns, status ('ok' or
     'not-converged'), message.
     """
-    import scipy.sparse.linalg as spla  # lazy: scipy.sparse, on this solver's path only
     g = op.grid
     shape, w = g.shape, g.cell_area
     n = shape[0] * shape[1]
@@ -116,42 +115,15 @@ def solve_direct(op, p0, *, tol=1e-10, k=N_EIG, progress=False, label="direct"):
         if progress:
             print(f"{label}: {msg} ({time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
 
-    x = np.array(p0, dtype=np.float64)
-    x /= np.sum(x * w)
-    napp = 0
-    mu_est = 1.0
-    for _ in range(START_PERIODS):
-        px = op.period(x)
-        napp += 1
-        mu_est = float(np.sum(px * w))
-        x = px / mu_est
-    sigma = max(1.0, mu_est) + MARGIN
-    solves, factorisations, factor_s, fill, unknowns = 0, 0, 0.0, 0, 0
+    x, sigma = _start(op, p0, w)
+    napp = START_PERIODS
+    solves, factorisations, factor_s = 0, 0, 0.0
     for _attempt in range(2):
-        M, B = block_cyclic(op, sigma)
-        unknowns = int(M.shape[0])
-        say(f"block-cyclic system of {unknowns} unknowns, {M.nnz} nonzeros, sigma = {sigma:.10f}; factorising")
-        tf = time.perf_counter()
-        lu = spla.splu(M, permc_spec="COLAMD")
-        factor_s += time.perf_counter() - tf
+        T = _ShiftInvert(op, sigma, say)
         factorisations += 1
-        fill = int(lu.L.nnz + lu.U.nnz)
-        say(f"LU done in {time.perf_counter() - tf:.1f} s, {fill} nonzeros in L + U")
-        rhs = np.zeros(unknowns)
-
-        def t_apply(v, lu=lu, B=B, rhs=rhs):
-            nonlocal solves
-            solves += 1
-            rhs[:n] = np.real(v)
-            out = B @ lu.solve(rhs)[:n]
-            if np.iscomplexobj(v):
-                rhs[:n] = np.imag(v)
-                out = out + 1j * (B @ lu.solve(rhs)[:n])
-            return out
-
-        T = spla.LinearOperator((n, n), matvec=t_apply, dtype=np.float64)
-        vals, vecs = spla.eigs(T, k=int(k), ncv=max(NCV, 2 * int(k) + 1), v0=x.ravel(), tol=ARPACK_TOL,
-                               maxiter=MAX_RESTARTS)
+        factor_s += T.factor_s
+        vals, vecs = T.eigs(x, k)
+        solves += T.solves
         mus = sigma - 1.0 / vals
         order = np.argsort(-np.abs(vals))          # nearest σ first
         j = int(order[0])
@@ -168,7 +140,71 @@ def solve_direct(op, p0, *, tol=1e-10, k=N_EIG, progress=False, label="direct"):
     mu = float(np.sum(px * w))
     res = float(np.abs(px / mu - x).sum() / np.abs(x).sum())
     rest = [complex(mus[i]) for i in order[1:]]
-    vectors = []          # the slow eigenvectors after the dominant one (real and imaginary parts), nearest σ first
+    mu2 = max(rest, key=abs) if rest else None
+    status = "ok" if res < tol and abs(mu1.imag) <= 1e-9 * abs(mu1) else "not-converged"
+    message = (f"shift-invert ARPACK on one sparse LU ({T.unknowns} unknowns, {T.fill} nonzeros in L + U, "
+               f"{factor_s:.1f} s to factor, {solves} solves): residual {res:.2e}"
+               + ("" if status == "ok" else f" (tol {tol:g}; dominant eigenvalue {mu1:.10f})"))
+    say(message)
+    return dict(p=x, mu=mu, mu2=mu2, eigenvalues=[complex(mus[i]) for i in order],
+                vectors=_slow_vectors(vecs, mus, order, shape), sigma=sigma, residual=res, applications=napp,
+                solves=solves, factorisations=factorisations, wall_s=time.perf_counter() - t0, factor_s=factor_s,
+                fill=T.fill, unknowns=T.unknowns, status=status, message=message)
+
+
+def _start(op, p0, w):
+    """(x, σ): the start after START_PERIODS periods of P, normalised, and the shift σ = max(1, μ_est) + MARGIN
+    above its mass ratio μ_est."""
+    x = np.array(p0, dtype=np.float64)
+    x /= np.sum(x * w)
+    mu_est = 1.0
+    for _ in range(START_PERIODS):
+        px = op.period(x)
+        mu_est = float(np.sum(px * w))
+        x = px / mu_est
+    return x, max(1.0, mu_est) + MARGIN
+
+
+class _ShiftInvert:
+    """T = (σI − P)⁻¹ applied by one LU of ``block_cyclic`` (COLAMD ordering): y = B c_0 of the solution with x in
+    the first block of the right-hand side; counts its solves (two for a complex vector)."""
+
+    def __init__(self, op, sigma, say):
+        import scipy.sparse.linalg as spla  # lazy: scipy.sparse, on this solver's path only
+        M, self.B = block_cyclic(op, sigma)
+        self.n = op.grid.shape[0] * op.grid.shape[1]
+        self.unknowns = int(M.shape[0])
+        say(f"block-cyclic system of {self.unknowns} unknowns, {M.nnz} nonzeros, sigma = {sigma:.10f}; factorising")
+        tf = time.perf_counter()
+        self.lu = spla.splu(M, permc_spec="COLAMD")
+        self.factor_s = time.perf_counter() - tf
+        self.fill = int(self.lu.L.nnz + self.lu.U.nnz)
+        say(f"LU done in {time.perf_counter() - tf:.1f} s, {self.fill} nonzeros in L + U")
+        self.rhs = np.zeros(self.unknowns)
+        self.solves = 0
+
+    def apply(self, v):
+        n, rhs, lu, B = self.n, self.rhs, self.lu, self.B
+        self.solves += 1
+        rhs[:n] = np.real(v)
+        out = B @ lu.solve(rhs)[:n]
+        if np.iscomplexobj(v):
+            rhs[:n] = np.imag(v)
+            out = out + 1j * (B @ lu.solve(rhs)[:n])
+        return out
+
+    def eigs(self, x, k):
+        """ARPACK's k largest eigenvalues θ of T and their vectors, from the start x."""
+        import scipy.sparse.linalg as spla  # lazy: scipy.sparse, on this solver's path only
+        T = spla.LinearOperator((self.n, self.n), matvec=self.apply, dtype=np.float64)
+        return spla.eigs(T, k=int(k), ncv=max(NCV, 2 * int(k) + 1), v0=x.ravel(), tol=ARPACK_TOL,
+                         maxiter=MAX_RESTARTS)
+
+
+def _slow_vectors(vecs, mus, order, shape):
+    """The eigenvectors after the dominant one, nearest σ first, as (Nθ, NΦ) arrays: a real one as it is, a complex
+    pair as the real and imaginary parts of its member with Im μ > 0."""
+    vectors = []
     for i in order[1:]:
         v = vecs[:, i].reshape(shape)
         if abs(mus[i].imag) > 1e-12 * abs(mus[i]) and mus[i].imag < 0:
@@ -176,12 +212,4 @@ def solve_direct(op, p0, *, tol=1e-10, k=N_EIG, progress=False, label="direct"):
         vectors.append(np.real(v))
         if abs(mus[i].imag) > 1e-12 * abs(mus[i]):
             vectors.append(np.imag(v))
-    mu2 = max(rest, key=abs) if rest else None
-    status = "ok" if res < tol and abs(mu1.imag) <= 1e-9 * abs(mu1) else "not-converged"
-    message = (f"shift-invert ARPACK on one sparse LU ({unknowns} unknowns, {fill} nonzeros in L + U, "
-               f"{factor_s:.1f} s to factor, {solves} solves): residual {res:.2e}"
-               + ("" if status == "ok" else f" (tol {tol:g}; dominant eigenvalue {mu1:.10f})"))
-    say(message)
-    return dict(p=x, mu=mu, mu2=mu2, eigenvalues=[complex(mus[i]) for i in order], vectors=vectors, sigma=sigma,
-                residual=res, applications=napp, solves=solves, factorisations=factorisations, wall_s=time.perf_counter() - t0, factor_s=factor_s, fill=fill,
-                unknowns=unknowns, status=status, message=message)
+    return vectors
