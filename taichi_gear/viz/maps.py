@@ -134,67 +134,20 @@ def plot_map(ds, x="delta", y="eps", metric="mass_upper", path=None, *, overlay=
     matplotlib.figure.Figure
     """
     import matplotlib  # lazy: matplotlib (~0.5 s), for figures only
-    import xarray as xr  # lazy: xarray (~0.7 s)
-    from matplotlib.colors import LogNorm, Normalize  # lazy: matplotlib (~0.5 s), for figures only
     from matplotlib.figure import Figure
 
-    for name in (x, y):
-        if name not in ds.dims or name in ("theta", "phi"):
-            raise ParamError(f"plot_map: {name!r} is not a varied parameter of the sweep; "
-                             f"varied: {ds.attrs.get('varied', '')}")
-    if x == y:
-        raise ParamError("plot_map: x and y must be different parameters")
-    if metric not in ds.data_vars or ds[metric].dtype.kind not in "fiu":
-        numeric = [k for k in ds.data_vars if ds[k].dtype.kind in "fiu" and set(ds[k].dims) <= set(ds.attrs.get(
-            "varied", "").split(","))]
-        raise ParamError(f"plot_map: metric {metric!r} is not a numeric variable; numeric: {', '.join(numeric)}")
-    # the overlay as a DataArray over the dataset's own (unsorted) coordinates
-    ov = None
-    if overlay is not None:
-        if isinstance(overlay, str):
-            if overlay not in ds:
-                raise ParamError(f"plot_map: overlay variable {overlay!r} is not in the dataset")
-            ov = ds[overlay]
-        elif isinstance(overlay, xr.DataArray):
-            ov = overlay
-        elif isinstance(overlay, Mapping):
-            arr = np.full((ds.sizes[x], ds.sizes[y]), "", dtype=object)
-            xs, ys = [float(v) for v in ds[x].values], [float(v) for v in ds[y].values]
-            for (xv, yv), text in overlay.items():
-                try:
-                    arr[xs.index(float(xv)), ys.index(float(yv))] = str(text)
-                except ValueError:
-                    raise ParamError(f"plot_map: overlay point ({xv}, {yv}) is not a sweep point") from None
-            ov = xr.DataArray(arr, dims=(x, y), coords={x: ds[x], y: ds[y]})
-        else:
-            arr = np.asarray(overlay, dtype=object)
-            if arr.shape != (ds.sizes[x], ds.sizes[y]):
-                raise ParamError(f"plot_map: overlay shape {arr.shape} != ({ds.sizes[x]}, {ds.sizes[y]}) ({x}, {y})")
-            ov = xr.DataArray(arr, dims=(x, y), coords={x: ds[x], y: ds[y]})
+    _check_map_args(ds, x, y, metric)
+    ov = _overlay(ds, overlay, x, y)
 
     def reduce(da):
-        if select:
-            da = da.sel({k: v for k, v in select.items() if k in da.dims})
-        extra = [d for d in da.dims if d not in (x, y)]
-        for d in extra:
-            if da.sizes[d] != 1:
-                raise ParamError(f"plot_map: parameter {d!r} has {da.sizes[d]} values; choose one with select=")
-        if extra:
-            da = da.squeeze(extra, drop=True)
-        return da.sortby([x, y]).transpose(y, x)
+        return _on_axes(da, x, y, select)
 
     z = reduce(ds[metric])
     xv, yv = z[x].values.astype(float), z[y].values.astype(float)
     lx = _spans_decades(xv) if log_x is None else bool(log_x)
     ly = _spans_decades(yv) if log_y is None else bool(log_y)
     zz = z.values.astype(float)
-    lc = _spans_decades(zz, LOG_COLOR_SPAN) if log_color is None else bool(log_color)
-    finite = zz[np.isfinite(zz)]
-    if lc:
-        norm = LogNorm(vmin=finite.min(), vmax=finite.max())
-    else:
-        lo, hi = (finite.min(), finite.max()) if finite.size else (0.0, 1.0)
-        norm = Normalize(vmin=lo, vmax=hi if hi > lo else lo + (abs(lo) or 1.0))
+    norm = _colour_norm(zz, _spans_decades(zz, LOG_COLOR_SPAN) if log_color is None else bool(log_color))
     fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
     ax = fig.add_subplot()
     cm = matplotlib.colormaps[cmap].with_extremes(bad="0.8")  # failed points grey
@@ -202,43 +155,14 @@ def plot_map(ds, x="delta", y="eps", metric="mass_upper", path=None, *, overlay=
                          shading="flat")
     ax.set_xscale("log" if lx else "linear")
     ax.set_yscale("log" if ly else "linear")
-    ov_text = reduce(ov).values if ov is not None else None
     err_da = metric_errors(ds, metric)
-    errs = reduce(err_da).values.astype(float) if err_da is not None else np.full(zz.shape, np.nan)
-    method = reduce(ds["method"]).values if "method" in ds.data_vars else None
+    cells = dict(z=zz, errs=reduce(err_da).values.astype(float) if err_da is not None else np.full(zz.shape, np.nan),
+                 overlay=reduce(ov).values if ov is not None else None,
+                 method=reduce(ds["method"]).values if "method" in ds.data_vars else None)
     ex, ey = _edges(xv, lx), _edges(yv, ly)
-    labels, tags = {}, {}
-    for j, yc in enumerate(yv):
-        for i, xc in enumerate(xv):
-            v = zz[j, i]
-            r, g, b, _ = cm(norm(v)) if np.isfinite(v) else (0.8, 0.8, 0.8, 1)
-            colour = "white" if 0.299 * r + 0.587 * g + 0.114 * b < 0.5 else "black"
-            lines = [value_text(v, errs[j, i], fmt)]
-            if ov_text is not None and str(ov_text[j, i]):
-                lines.append(str(ov_text[j, i]))
-            t = ax.text(xc, yc, "\n".join(lines), ha="center", va="center", fontsize=LABEL_FONT, color=colour)
-            t.set_in_layout(False)   # labels are fitted to the cells after the layout, never the other way
-            labels[j, i] = (t, lines, v)
-            if method is not None and str(method[j, i]).upper() == "MC":
-                tg = ax.text(ex[i], ey[j + 1], " MC", ha="left", va="top", fontsize=TAG_FONT, color=colour,
-                             fontweight="bold")
-                tg.set_in_layout(False)
-                tags[j, i] = tg
-    handles = []
+    labels, tags = _cell_labels(ax, cm, norm, xv, yv, ex, ey, fmt, **cells)
     q = trust_of(ds)
-    if q is not None:   # points whose result is not 'ok': hatched red (unreliable) or outlined orange (warning)
-        from matplotlib.patches import Rectangle  # lazy: matplotlib (~0.5 s), for figures only
-        q = reduce(q).values
-        style = {"unreliable": dict(hatch="/", edgecolor="red", lw=0.0, fill=False),
-                 "warning": dict(edgecolor="orange", lw=1.5, fill=False)}
-        for j in range(len(yv)):
-            for i in range(len(xv)):
-                st = str(q[j, i])
-                if st in style:
-                    ax.add_patch(Rectangle((ex[i], ey[j]), ex[i + 1] - ex[i], ey[j + 1] - ey[j], **style[st]))
-        for st in ("warning", "unreliable"):
-            if any(str(v) == st for v in np.ravel(q)):
-                handles.append(Rectangle((0, 0), 1, 1, label=f"result {st}", **style[st]))
+    handles = _trust_patches(ax, reduce(q).values, ex, ey) if q is not None else []
     if tags:
         from matplotlib.lines import Line2D  # lazy: matplotlib (~0.5 s), for figures only
         handles.append(Line2D([], [], ls="none", marker="$MC$", markersize=9, color="k",
@@ -257,6 +181,108 @@ def plot_map(ds, x="delta", y="eps", metric="mass_upper", path=None, *, overlay=
     if path is not None:
         fig.savefig(path)
     return fig
+
+
+def _check_map_args(ds, x, y, metric):
+    """ParamError unless x and y are two different varied parameters and ``metric`` a numeric variable."""
+    for name in (x, y):
+        if name not in ds.dims or name in ("theta", "phi"):
+            raise ParamError(f"plot_map: {name!r} is not a varied parameter of the sweep; "
+                             f"varied: {ds.attrs.get('varied', '')}")
+    if x == y:
+        raise ParamError("plot_map: x and y must be different parameters")
+    if metric not in ds.data_vars or ds[metric].dtype.kind not in "fiu":
+        numeric = [k for k in ds.data_vars if ds[k].dtype.kind in "fiu" and set(ds[k].dims) <= set(ds.attrs.get(
+            "varied", "").split(","))]
+        raise ParamError(f"plot_map: metric {metric!r} is not a numeric variable; numeric: {', '.join(numeric)}")
+
+
+def _overlay(ds, overlay, x, y):
+    """``plot_map``'s overlay as a DataArray over the dataset's own (unsorted) coordinates, or None."""
+    import xarray as xr  # lazy: xarray (~0.7 s)
+    if overlay is None:
+        return None
+    if isinstance(overlay, str):
+        if overlay not in ds:
+            raise ParamError(f"plot_map: overlay variable {overlay!r} is not in the dataset")
+        return ds[overlay]
+    if isinstance(overlay, xr.DataArray):
+        return overlay
+    if isinstance(overlay, Mapping):
+        arr = np.full((ds.sizes[x], ds.sizes[y]), "", dtype=object)
+        xs, ys = [float(v) for v in ds[x].values], [float(v) for v in ds[y].values]
+        for (xv, yv), text in overlay.items():
+            try:
+                arr[xs.index(float(xv)), ys.index(float(yv))] = str(text)
+            except ValueError:
+                raise ParamError(f"plot_map: overlay point ({xv}, {yv}) is not a sweep point") from None
+    else:
+        arr = np.asarray(overlay, dtype=object)
+        if arr.shape != (ds.sizes[x], ds.sizes[y]):
+            raise ParamError(f"plot_map: overlay shape {arr.shape} != ({ds.sizes[x]}, {ds.sizes[y]}) ({x}, {y})")
+    return xr.DataArray(arr, dims=(x, y), coords={x: ds[x], y: ds[y]})
+
+
+def _on_axes(da, x, y, select):
+    """``da`` at the ``select``ed values of the other parameters (each must then have one value), sorted along x
+    and y, shaped (len y, len x)."""
+    if select:
+        da = da.sel({k: v for k, v in select.items() if k in da.dims})
+    extra = [d for d in da.dims if d not in (x, y)]
+    for d in extra:
+        if da.sizes[d] != 1:
+            raise ParamError(f"plot_map: parameter {d!r} has {da.sizes[d]} values; choose one with select=")
+    if extra:
+        da = da.squeeze(extra, drop=True)
+    return da.sortby([x, y]).transpose(y, x)
+
+
+def _colour_norm(zz, log):
+    """The colour scale over the finite values (logarithmic where ``log``; a flat map gets a unit range)."""
+    from matplotlib.colors import LogNorm, Normalize  # lazy: matplotlib (~0.5 s), for figures only
+    finite = zz[np.isfinite(zz)]
+    if log:
+        return LogNorm(vmin=finite.min(), vmax=finite.max())
+    lo, hi = (finite.min(), finite.max()) if finite.size else (0.0, 1.0)
+    return Normalize(vmin=lo, vmax=hi if hi > lo else lo + (abs(lo) or 1.0))
+
+
+def _cell_labels(ax, cm, norm, xv, yv, ex, ey, fmt, *, z, errs, overlay, method):
+    """({(j, i): (text, lines, value)}, {(j, i): tag}): each cell's value (with its ± and overlay line) in black or
+    white by the luminance of its colour, and the "MC" tag of a Monte Carlo stand-in in its upper left corner."""
+    labels, tags = {}, {}
+    for j, yc in enumerate(yv):
+        for i, xc in enumerate(xv):
+            v = z[j, i]
+            r, g, b, _ = cm(norm(v)) if np.isfinite(v) else (0.8, 0.8, 0.8, 1)
+            colour = "white" if 0.299 * r + 0.587 * g + 0.114 * b < 0.5 else "black"
+            lines = [value_text(v, errs[j, i], fmt)]
+            if overlay is not None and str(overlay[j, i]):
+                lines.append(str(overlay[j, i]))
+            t = ax.text(xc, yc, "\n".join(lines), ha="center", va="center", fontsize=LABEL_FONT, color=colour)
+            t.set_in_layout(False)   # labels are fitted to the cells after the layout, never the other way
+            labels[j, i] = (t, lines, v)
+            if method is not None and str(method[j, i]).upper() == "MC":
+                tg = ax.text(ex[i], ey[j + 1], " MC", ha="left", va="top", fontsize=TAG_FONT, color=colour,
+                             fontweight="bold")
+                tg.set_in_layout(False)
+                tags[j, i] = tg
+    return labels, tags
+
+
+def _trust_patches(ax, q, ex, ey):
+    """The cells whose result is not 'ok' hatched red (unreliable) or outlined orange (warning); the legend handles
+    of the kinds present."""
+    from matplotlib.patches import Rectangle  # lazy: matplotlib (~0.5 s), for figures only
+    style = {"unreliable": dict(hatch="/", edgecolor="red", lw=0.0, fill=False),
+             "warning": dict(edgecolor="orange", lw=1.5, fill=False)}
+    for j in range(len(ey) - 1):
+        for i in range(len(ex) - 1):
+            st = str(q[j, i])
+            if st in style:
+                ax.add_patch(Rectangle((ex[i], ey[j]), ex[i + 1] - ex[i], ey[j + 1] - ey[j], **style[st]))
+    return [Rectangle((0, 0), 1, 1, label=f"result {st}", **style[st])
+            for st in ("warning", "unreliable") if any(str(v) == st for v in np.ravel(q))]
 
 
 def _fit_labels(fig, ax, labels, tags, ex, ey, fmt):
