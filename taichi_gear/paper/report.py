@@ -123,7 +123,20 @@ def _section_det(out, cfg, lines):
 
 
 def _section_transients(out, cfg, lines):
+    """Figs. 6-10: the transients from the two starts (PI and Monte Carlo) beside the stationary PDF."""
     st = _stationary_center(out, cfg)
+    _fig6(out, st, lines)
+    _fig7(out, st, lines)
+    _fig8(out, lines)
+    _fig9(out, lines)
+    _fig10(out, cfg, st, lines)
+    _long_mc(out, st, lines)
+    lines.append("*Paper:* both starts approach the same final PDF, and after 3000 periods the system has not reached "
+                 "its final state.\n")
+
+
+def _fig6(out, st, lines):
+    """Fig. 6: the PI run from the Fig. 6 start at its end: region masses, L1 to the stationary PDF, bookkeeping."""
     lines.append("## Fig. 6: PI from the Fig. 6 start, snapshots every half period\n")
     lines.append("![fig6](fig6_snapshots.png)\n")
     d = out / "pi_fig6"
@@ -138,6 +151,10 @@ def _section_transients(out, cfg, lines):
                      f"PDF (same phase) {_fmt(l1)}. Mass on the grid {bk['mass_initial']:.4f} -> {bk['mass_final']:.4f}; "
                      f"largest negative mass {bk['max_neg_mass']:.2e}. Wall time {m['timings']['wall_s']:.1f} s "
                      f"({m['timings']['ns_per_node_update']:.0f} ns per node update). Animation: `pi_fig6/pdf.gif`.\n")
+
+
+def _fig7(out, st, lines):
+    """Fig. 7: the modes of the stationary PDF's marginals at phases ½ and 0 (and of the Fig. 6 run at its end)."""
     lines.append("## Fig. 7: marginals at two instants\n")
     lines.append("![fig7](fig7_marginals.png)\n")
     if st is not None and "phases" in st["arrays"]:
@@ -160,6 +177,10 @@ def _section_transients(out, cfg, lines):
         lines.append("*Paper:* the Θ marginal has two peaks, one in the free play and one in the impact region (low "
                      "velocities); the velocity peaks move periodically.\n\n" + tr + "*Ours (stationary PDF):* "
                      + "; ".join(descr) + f" (β = {beta:g}). \n")
+
+
+def _fig8(out, lines):
+    """Fig. 8: the Monte Carlo run beside PI (``fig8_compare.json``: L1 against the MC noise level, the verdict)."""
     lines.append("## Fig. 8: Monte Carlo beside PI\n")
     lines.append("![fig8](fig8_mc_vs_pi.png)\n")
     cmp_ = _read_json(out / "fig8_compare.json")
@@ -178,6 +199,10 @@ def _section_transients(out, cfg, lines):
                      f"{mm['paths']} paths, Δt = {mm['dt']:g}, exact-flow RKM, t = {mm['periods']} periods, "
                      f"{mm['timings']['wall_s']:.1f} s; {txt}. The difference measures the PI discretisation error "
                      f"on this grid (numerical diffusion of the interpolation) against the MC sampling noise.\n")
+
+
+def _fig9(out, lines):
+    """Fig. 9: the offset start: the largest lower-contact mass and the region masses at t = 10."""
     lines.append("## Fig. 9: the offset start\n")
     lines.append("![fig9](fig9_snapshots.png)\n\n![masses](masses_vs_time.png)\n")
     d9 = out / "pi_fig9"
@@ -191,6 +216,11 @@ def _section_transients(out, cfg, lines):
                      f"the snapshot still indicates a P(m,1,1)-type solution.\n\n*Ours:* the largest lower-contact "
                      f"mass after t = 0 is {lo_max:.3f}; at t = {t[i10]:g}: P(Θ > β) = {rms[i10]['upper']:.3f}, "
                      f"P(Θ < −β) = {rms[i10]['lower']:.3f}.\n")
+
+
+def _fig10(out, cfg, st, lines):
+    """Fig. 10: the long PI runs from both starts at ``cfg.fig10_times`` against the stationary PDF, their
+    L1 to each other and the slowest transient."""
     lines.append("## Fig. 10: long runs from both starts beside the stationary PDF\n")
     lines.append("![fig10](fig10_long_runs.png)\n")
     rows = []
@@ -219,6 +249,11 @@ def _section_transients(out, cfg, lines):
                      f"{cfg.long_periods} periods a transient is still exp(−{cfg.long_periods}/{_fmt(tau, '.0f')}) = "
                      f"{_fmt(math.exp(-cfg.long_periods / tau) if tau and np.isfinite(tau) and tau > 0 else float('nan'), '.2f')} "
                      f"of its start.\n")
+
+
+def _long_mc(out, st, lines):
+    """Fig. 10's independent check: the long Monte Carlo run from the Fig. 6 start (``long_mc.json``) against
+    the stationary PI PDF."""
     lm = _read_json(out / "long_mc.json")
     if lm and lm.get("t") and st is not None:
         T = np.array(lm["t"], float)
@@ -232,8 +267,6 @@ def _section_transients(out, cfg, lines):
                      + f"; entries into the upper contact {lm['upper'][pick[-1]]:.3f} per period in the last chunk. The "
                      f"stationary PI PDF has P(Θ > β) = {st['metrics']['mass_upper']:.3f} and "
                      f"{st['metrics']['impacts_upper']:.3f} entries per period.\n")
-    lines.append("*Paper:* both starts approach the same final PDF, and after 3000 periods the system has not reached "
-                 "its final state.\n")
 
 
 def _section_11_12(out, cfg, lines):
