@@ -5,8 +5,8 @@ What: at each point, the stationary PI solve with ``mixing=True`` (``density.che
 ``density.physics``: the second eigenvalue μ₂ of the one-period operator by a deflated Arnoldi, the mixing time
 T = −1/ln|μ₂| in periods). Then Monte Carlo (``ensemble.montecarlo.run_mc``, exact-flow table stepper, Δt = 0.05)
 from the two starts of ``mc --stationary`` on opposite sides (the Fig. 6 start in the free play, the contact blob):
-P(Θ > β) at phase 0 every ``--every`` periods from each. Their difference D(t) = P_a(t) − P_b(t) has no stationary
-part: every mode but the slowest has died out after a few of its own times, so ln|D(t)| falls by 1/T per period.
+P(Θ > β) and E[Θ] at phase 0 every ``--every`` periods from each. The difference D(t) of the two starts' values has
+no stationary part: every mode but the slowest has died out after a few of its own times, so ln|D(t)| falls by 1/T per period.
 The script fits that slope over the stretch where |D| is above NOISE_Z standard errors (binomial, both starts) and
 after SKIP_FOLDS mixing times of PI's T, and prints T_MC = −1/slope beside T_PI, with the fits over the two halves of
 that stretch (the snapshots share their paths, so the fit's own standard error is too small; the halves show how
@@ -69,21 +69,30 @@ def check_point(name, over, paths, every, seed=0):
     periods = int(math.ceil(RUN_FOLDS * T / every) * every)
     times = list(range(0, periods + 1, every))
     i_beta = int(round((p.beta - g.theta_min) / g.dtheta))
-    curves = []
+    curves, means, var = [], [], []
     for k, ini in enumerate(inits):
         m = run_mc(p, g, dt=0.05, periods=periods, paths=paths, seed=seed + k, init=ini, snapshot_times=times,
                    progress=False)
-        snaps = m.arrays["snapshots"]
-        curves.append(np.array([s[i_beta:].sum() * g.dtheta * g.dphi for s in snaps]))
-    d = curves[0] - curves[1]
-    se = np.sqrt(sum(c * (1 - c) for c in curves) / paths)
+        w = np.array([s.sum(axis=1) * g.dtheta * g.dphi for s in m.arrays["snapshots"]])   # Θ-cell masses
+        curves.append(w[:, i_beta:].sum(axis=1))
+        mu = (w * g.theta).sum(axis=1) / w.sum(axis=1)
+        means.append(mu)
+        var.append((w * g.theta**2).sum(axis=1) / w.sum(axis=1) - mu**2)
     tt = np.array(m.arrays["snapshot_times"])
     late = tt >= SKIP_FOLDS * T
+    # two observables of the same decay: P(Θ > β) (binomial error) and E[Θ] (error std Θ / √N); the one with more
+    # snapshots above its noise is fitted (a slow mode can be nearly invisible in one of them)
+    obs = {"P(theta > beta)": (curves[0] - curves[1], np.sqrt(sum(c * (1 - c) for c in curves) / paths)),
+           "E[theta]": (means[0] - means[1], np.sqrt((var[0] + var[1]) / paths))}
+    above = {k: int((np.abs(d[late]) > NOISE_Z * se[late]).sum()) for k, (d, se) in obs.items()}
+    name = max(above, key=above.get)
+    d, se = obs[name]
     fit = decay_fit(tt[late], d[late], se[late])
     out = dict(point=name, params=p.to_dict(), pi_status=str(r.status), pi_mixing_periods=float(T),
                mu2_abs=ph.get("mu2_abs"), mu2_arg=ph.get("mu2_arg"), pi_mixing_error=ph.get("mixing_error"),
                relax_energy_periods=1.0 / p.delta, mc_paths=paths, mc_periods=periods, every=every,
-               times=tt.tolist(), p_upper_starts=[c.tolist() for c in curves], d_se=se.tolist(),
+               times=tt.tolist(), p_upper_starts=[c.tolist() for c in curves], theta_mean_starts=[x.tolist() for x in means],
+               observable=name, snapshots_above_noise=above, d=d.tolist(), d_se=se.tolist(),
                wall_s=time.perf_counter() - t0)
     if fit is None:
         out["note"] = "fewer than 4 snapshots with |D| above the noise: no fit"
@@ -121,7 +130,7 @@ def main(argv=None):
             rng = r["mc_mixing_range"]
             print(f"{n}: T_PI = {r['pi_mixing_periods']:.0f} periods (|mu2| = {r['mu2_abs']:.6f}, PI {r['pi_status']}); "
                   f"T_MC = {r['mc_mixing_periods']:.0f}" + (f" (2 se: {rng[0]:.0f}..{rng[1]:.0f})" if rng else "")
-                  + f" from {r['fit_points']} snapshots (halves: "
+                  + f" from {r['fit_points']} snapshots of {r['observable']} (halves: "
                   + ", ".join("n/a" if h is None else f"{h:.0f}" for h in r["mc_mixing_halves"])
                   + f"); ratio MC/PI {r['ratio']:.3f}; 1/delta = "
                     f"{r['relax_energy_periods']:.0f}", flush=True)
