@@ -219,56 +219,75 @@ def stationary_job(params: GearParams, options: dict) -> dict:
     """
 
     options, warm = take_warm(options)
+    with warnings.catch_warnings(record=True) as caught:   # kept in meta['warnings'] (workers' stderr is lost)
+        warnings.simplefilter("always")
+        r = _solve_point(params, options, warm)
+    metrics = _point_metrics(r.meta)
+    a = r.arrays
+    arrays = dict(pdf_mean=a["pdf_mean"], marg_theta=a["marg_theta_mean"], marg_phi=a["marg_phi_mean"], pdf=a["pdf"])
+    if options.get("keep_phases"):
+        arrays["phases"] = a["phases"]
+    meta = _point_meta(r, caught, warm)
+    coords = dict(theta=a["theta"], phi=a["phi"])
+    if options.get("standin", "mc") == "mc" and str(r.status) == "unreliable" and params.delta > 0 and params.lam > 0:
+        arrays, coords = _stand_in(params, metrics, meta, options)
+    return dict(arrays=arrays, coords=coords, metrics=metrics, meta=meta)
+
+
+def _solve_point(params, options: dict, warm):
+    """``run_stationary_checked`` on the job's options: every point on the rules of pi --stationary (its own box,
+    cells, refinement and step); a given grid overrides the cells (and the point is then not refined)."""
     g, dt, interp, flow, tol, box, estimate, method = _stationary_settings(params, options)
-    standin = options.get("standin", "mc")
     tr, pr = options.get("theta_range"), options.get("phi_range")
     if box == "orbits":
         tr0, pr0 = default_ranges(params)
         tr, pr = tr or tr0, pr or pr0
-    # every point on the rules of pi --stationary: its own box, cells, refinement and step; a given grid overrides
-    # the cells (and the point is then not refined)
     shape = (g.n_theta, g.n_phi) if options.get("grid") is not None or box == "orbits" else None
-    with warnings.catch_warnings(record=True) as caught:   # kept in meta['warnings'] (workers' stderr is lost)
-        warnings.simplefilter("always")
-        r = run_stationary_checked(params, shape=shape, theta_range=tuple(tr) if tr else None,
-                                   phi_range=tuple(pr) if pr else None, dt=dt, interp=interp, flow=flow,
-                                   arnoldi_tol=tol, estimate=estimate, method=method, arch=options.get("arch"),
-                                   max_nodes=options.get("max_nodes", MAX_NODES_STATIONARY),
-                                   mixing=bool(options.get("mixing", False)), warm=warm)
-    a, m = r.arrays, r.meta
+    return run_stationary_checked(params, shape=shape, theta_range=tuple(tr) if tr else None,
+                                  phi_range=tuple(pr) if pr else None, dt=dt, interp=interp, flow=flow,
+                                  arnoldi_tol=tol, estimate=estimate, method=method, arch=options.get("arch"),
+                                  max_nodes=options.get("max_nodes", MAX_NODES_STATIONARY),
+                                  mixing=bool(options.get("mixing", False)), warm=warm)
+
+
+def _point_metrics(m: dict) -> dict:
+    """The map metrics of one PI point from its meta (see ``stationary_job``)."""
+    nan = float("nan")
     est = m.get("error_estimate") or {}
     metrics = dict(m["metrics"])
     metrics.update(relaxation_periods=float(m["relaxation_periods"]), residual=float(m["residual"]),
                    mass_defect=float(m["mass_defect_per_period"]), periods_applied=float(m["periods_applied"]),
-                   diffusion_r=float(m["diagnostics"].get("r", float("nan"))),
+                   diffusion_r=float(m["diagnostics"].get("r", nan)),
                    negative_mass=float(m["negative_fraction"]), edge_mass=float(m["edge_mass"]),
-                   error_estimate=float(est.get("l1", float("nan"))), solver_status=str(m["solver_status"]),
-                   box_term=float(est.get("box", float("nan"))), applications=float(m["applications"]),
+                   error_estimate=float(est.get("l1", nan)), solver_status=str(m["solver_status"]),
+                   box_term=float(est.get("box", nan)), applications=float(m["applications"]),
                    wall_s=float(m["timings"].get("wall_total_s", m["timings"]["wall_s"])),
                    nodes=float(m["grid"]["n_theta"] * m["grid"]["n_phi"]),
                    refined=float(bool((m.get("choice") or {}).get("refined"))))
     av = m.get("averaging") or {}
-    metrics.update(averaging_upper=float(av.get("mass_upper", float("nan"))),
-                   averaging_error=float(av.get("error_upper", float("nan"))),
-                   averaging_l1=float(av.get("l1", float("nan"))))
+    metrics.update(averaging_upper=float(av.get("mass_upper", nan)), averaging_error=float(av.get("error_upper", nan)),
+                   averaging_l1=float(av.get("l1", nan)))
     metrics.update({f"gear_{k}": float(v) for k, v in (m.get("gear") or {}).items() if k in GEAR_MAP_METRICS})
     metrics.update(_physics_metrics(m.get("physics") or {}))
-    metrics.update(method="PI", mass_upper_error=float((est.get("metrics") or {}).get("mass_upper", float("nan"))),
+    metrics.update(method="PI", mass_upper_error=float((est.get("metrics") or {}).get("mass_upper", nan)),
                    pi_mass_upper=float(metrics["mass_upper"]), standin_wall_s=0.0)
-    arrays = dict(pdf_mean=a["pdf_mean"], marg_theta=a["marg_theta_mean"], marg_phi=a["marg_phi_mean"], pdf=a["pdf"])
-    if options.get("keep_phases"):
-        arrays["phases"] = a["phases"]
-    keep = ("grid", "dt", "steps_per_period", "interp", "flow", "method", "tol", "mu", "mu2", "applications",
-            "status", "message", "reasons", "solver_status", "solver_message", "timings", "arch", "diagnostics",
-            "eig_residual", "choice", "error_estimate")
-    meta = {k: m[k] for k in keep if k in m}
+    return metrics
+
+
+_KEPT_META = ("grid", "dt", "steps_per_period", "interp", "flow", "method", "tol", "mu", "mu2", "applications",
+              "status", "message", "reasons", "solver_status", "solver_message", "timings", "arch", "diagnostics",
+              "eig_residual", "choice", "error_estimate")
+
+
+def _point_meta(r, caught, warm) -> dict:
+    """The meta of one PI point: what the map keeps of the solve's meta, the warnings it raised, its eigenvalues
+    and whether it started from a neighbour's PDF."""
+    m = r.meta
+    meta = {k: m[k] for k in _KEPT_META if k in m}
     meta["warm_start"] = warm is not None      # continuation: started from the neighbour's PDF
     meta["warnings"] = sorted({str(w.message) for w in caught} | set(m.get("warnings", [])))
-    meta["eigenvalues"] = [[float(np.real(z)), float(np.imag(z))] for z in np.asarray(a["eigenvalues"]).ravel()]
-    coords = dict(theta=a["theta"], phi=a["phi"])
-    if standin == "mc" and str(r.status) == "unreliable" and params.delta > 0 and params.lam > 0:
-        arrays, coords = _stand_in(params, metrics, meta, options)
-    return dict(arrays=arrays, coords=coords, metrics=metrics, meta=meta)
+    meta["eigenvalues"] = [[float(np.real(z)), float(np.imag(z))] for z in np.asarray(r.arrays["eigenvalues"]).ravel()]
+    return meta
 
 
 # metrics of a PI point that describe the PI attempt (kept for a stand-in point); the others describe the PDF and

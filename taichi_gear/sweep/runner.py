@@ -85,13 +85,58 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
     vary = validate_vary(vary)
     options = _canon_options(options)
     points = sweep_points(base, vary)
+    _check_points(job_name, points, options)
+    out = _check_run_args(workers, scheduler, out_dir)
+    records, status = _reuse_finished(points, out, job_name, options, reuse_older, progress)
+    todo = [pt for pt in points if pt.index not in records]
+    client, owned, workers = _executor(todo, workers, scheduler)
+    _write_config(out, base, vary, job_name, options)
+    where = (f"Dask scheduler {scheduler}" if client is not None
+             else "this process" if workers == 0 else f"{workers} local processes")
+    _say(progress, f"{len(points)} points, {len(records)} already done, computing {len(todo)}"
+                   + (f" on {where}" if todo else ""))
+    if continuation is None:
+        continuation = job_name in CONTINUED_JOBS
+    plan = Chains(points, todo, records, options) if continuation else None
+    col = _Collector(out, job_name, options, records, status, plan, ItemProgress("sweep", len(todo), progress))
+    try:
+        if todo:
+            calls = plan.first() if plan else independent(todo, options)
+            if client is not None:
+                _run_dask(client, fn, calls, col.on_done)
+            elif workers == 0:
+                _run_serial(fn, calls, col.on_done)
+            else:
+                _run_processes(fn, calls, workers, col.on_done)
+    finally:
+        col.items.close()
+        if owned:
+            client.close()
+    for pt, o in col.failures:
+        warnings.warn(f"sweep: point {pt.label} failed: {o['error']}" + (f"\n{o['traceback']}" if "traceback" in o
+                                                                          else ""), RuntimeWarning, stacklevel=2)
+    ds = _assemble(base, vary, job_name, options, points, records, status)
+    ds.attrs.update(n_computed=len(todo) - len(col.failures), n_reused=len(points) - len(todo),
+                    n_failed=len(col.failures))
+    path = _write_dataset(ds, out)
+    _say(progress, f"wrote {path}")
+    return ds
+
+
+def _check_points(job_name, points, options) -> None:
+    """Every point through its job's check (``JOB_CHECKS``) before any work: a ParamError names the point."""
     check = JOB_CHECKS.get(job_name)
-    if check is not None:
-        for pt in points:
-            try:
-                check(pt.params, dict(options))
-            except ParamError as e:
-                raise ParamError(f"point {pt.label}: {e}") from None
+    if check is None:
+        return
+    for pt in points:
+        try:
+            check(pt.params, dict(options))
+        except ParamError as e:
+            raise ParamError(f"point {pt.label}: {e}") from None
+
+
+def _check_run_args(workers, scheduler, out_dir) -> Path:
+    """``workers``, ``scheduler`` and ``out_dir`` checked before any work; returns the output Path."""
     if workers is not None:
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 0:
             raise ParamError(f"`workers` = {workers!r} must be an integer >= 0 (0: run in this process)")
@@ -102,8 +147,12 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ParamError(f"`out` = {str(out)!r} exists and is not a directory")
+    return out
 
-    # finished points from an earlier run: reuse when job and options agree, refuse to mix otherwise
+
+def _reuse_finished(points, out: Path, job_name, options, reuse_older, progress):
+    """(records, status) of the finished points of an earlier run in ``out``: reused when job and options agree
+    (and the package version, unless ``reuse_older``), refused (ParamError) when they mix other settings."""
     records, status = {}, {}
     for pt in points:
         path = _point_path(out, pt)
@@ -112,7 +161,7 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
         try:
             rec = load_point(path)
         except Exception as e:  # unreadable (should not happen: writes are atomic) -> compute again
-            warnings.warn(f"sweep: point file {path} is unreadable ({e}); computing the point again", stacklevel=2)
+            warnings.warn(f"sweep: point file {path} is unreadable ({e}); computing the point again", stacklevel=3)
             continue
         if rec.get("package_version") != version() and not reuse_older:
             _say(progress, f"recomputing {pt.label}: computed by taichi_gear {rec.get('package_version') or '(unknown)'}"
@@ -126,9 +175,11 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
         q, why = result_status(rec.get("meta"))
         if q != "ok":
             _say(progress, f"reused {pt.label}: {q}" + (f" ({why})" if why else ""))
-    todo = [pt for pt in points if pt.index not in records]
-    n_reused = len(records)
+    return records, status
 
+
+def _executor(todo, workers, scheduler):
+    """(Dask client or None, whether this run owns it, local workers) for the points to compute."""
     client, owned = (None, False)
     if todo and scheduler is not None:
         client, owned = _connect(scheduler)
@@ -136,68 +187,20 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
         workers = max(1, min(os.cpu_count() or 1, len(todo)))
     if todo and workers and not _spawn_can_import_main():
         warnings.warn("sweep: worker processes cannot import this __main__ (not a file); running in this "
-                      "process (workers=0)", RuntimeWarning, stacklevel=2)
+                      "process (workers=0)", RuntimeWarning, stacklevel=3)
         workers = 0
+    return client, owned, workers
 
+
+def _write_config(out: Path, base, vary, job_name, options) -> None:
     (out / POINTS_DIR).mkdir(parents=True, exist_ok=True)
     config = dict(base=base.to_dict(), vary={k: list(v) for k, v in vary.items()}, job=job_name, options=options,
                   package_version=version())
     atomic_write_text(out / CONFIG_FILE, _dumps(config, indent=2))
 
-    where = (f"Dask scheduler {scheduler}" if client is not None
-             else "this process" if workers == 0 else f"{workers} local processes")
-    _say(progress, f"{len(points)} points, {n_reused} already done, computing {len(todo)}"
-                   + (f" on {where}" if todo else ""))
-    items = ItemProgress("sweep", len(todo), progress)
-    failures = []
 
-    if continuation is None:
-        continuation = job_name in CONTINUED_JOBS
-    plan = Chains(points, todo, records, options) if continuation else None
-
-    def on_done(pt, out_):
-        _finished(pt, out_)
-        if plan is None:
-            return []
-        return plan.after(pt, records.get(pt.index) if status.get(pt.index) == "ok" else None)
-
-    def _finished(pt, out_):
-        if out_["ok"]:
-            try:
-                rec = _checked(out_["result"])
-                rec["wall_s"] = float(out_["wall_s"])
-                _save_point(_point_path(out, pt), pt, job_name, options, rec)
-                records[pt.index], status[pt.index] = rec, "ok"
-            except Exception as e:  # off-contract result: a bug in the job; reported like a failure
-                out_ = dict(ok=False, error=f"{type(e).__name__}: {e}", wall_s=out_["wall_s"])
-        if not out_["ok"]:
-            status[pt.index] = f"failed: {out_['error']}"
-            failures.append((pt, out_))
-        shown = status[pt.index]
-        if out_["ok"]:
-            q, why = result_status(records[pt.index].get("meta"))
-            shown = q + (f" ({why})" if why else "")
-        items.item(f"{pt.label}: {shown} ({out_['wall_s']:.2f} s)")
-
-    try:
-        if todo:
-            calls = plan.first() if plan else independent(todo, options)
-            if client is not None:
-                _run_dask(client, fn, calls, on_done)
-            elif workers == 0:
-                _run_serial(fn, calls, on_done)
-            else:
-                _run_processes(fn, calls, workers, on_done)
-    finally:
-        items.close()
-        if owned:
-            client.close()
-
-    for pt, o in failures:
-        warnings.warn(f"sweep: point {pt.label} failed: {o['error']}" + (f"\n{o['traceback']}" if "traceback" in o
-                                                                          else ""), RuntimeWarning, stacklevel=2)
-    ds = _assemble(base, vary, job_name, options, points, records, status)
-    ds.attrs.update(n_computed=len(todo) - len(failures), n_reused=n_reused, n_failed=len(failures))
+def _write_dataset(ds, out: Path) -> Path:
+    """The dataset to ``out/DATASET_FILE`` through a temporary file (never half written)."""
     path = out / DATASET_FILE
     tmp = temp_path(path)
     try:
@@ -205,5 +208,39 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
-    _say(progress, f"wrote {path}")
-    return ds
+    return path
+
+
+class _Collector:
+    """What happens when a point finishes: its record checked and saved (an off-contract result counts as a failure),
+    its line of progress, and the calls that follow it in its chain (continuation)."""
+
+    def __init__(self, out, job_name, options, records, status, plan, items):
+        self.out, self.job_name, self.options = out, job_name, options
+        self.records, self.status, self.plan, self.items = records, status, plan, items
+        self.failures = []
+
+    def on_done(self, pt, out_):
+        self.finished(pt, out_)
+        if self.plan is None:
+            return []
+        ok = self.status.get(pt.index) == "ok"
+        return self.plan.after(pt, self.records.get(pt.index) if ok else None)
+
+    def finished(self, pt, out_):
+        if out_["ok"]:
+            try:
+                rec = _checked(out_["result"])
+                rec["wall_s"] = float(out_["wall_s"])
+                _save_point(_point_path(self.out, pt), pt, self.job_name, self.options, rec)
+                self.records[pt.index], self.status[pt.index] = rec, "ok"
+            except Exception as e:  # off-contract result: a bug in the job; reported like a failure
+                out_ = dict(ok=False, error=f"{type(e).__name__}: {e}", wall_s=out_["wall_s"])
+        if not out_["ok"]:
+            self.status[pt.index] = f"failed: {out_['error']}"
+            self.failures.append((pt, out_))
+        shown = self.status[pt.index]
+        if out_["ok"]:
+            q, why = result_status(self.records[pt.index].get("meta"))
+            shown = q + (f" ({why})" if why else "")
+        self.items.item(f"{pt.label}: {shown} ({out_['wall_s']:.2f} s)")
