@@ -52,8 +52,8 @@ SLOW = {
     "taichi-gear summary outputs/stationary --json": "reads outputs/stationary",
     "taichi-gear export outputs/demo/pi": "reads outputs/demo",
     "taichi-gear export outputs/mc_demo --to zarr --out mc.zarr": "reads outputs/mc_demo",
-    "taichi-gear sweep --vary delta=3e-5,3e-4,3e-3 --vary eps=1e-5,1e-4,1e-3 --job stationary --grid 192x96 --dt 0.25 "
-    "--out outputs/sweep-pi --map mass_upper --map impacts_lower": "9 stationary solves, minutes",
+    "taichi-gear sweep --vary delta=1e-3,3e-3 --vary eps=1e-4,1e-3 --job stationary --out outputs/sweep-pi "
+    "--map mass_upper --map impacts_upper": "4 stationary solves, a minute",
     "taichi-gear paper --quick --out outputs/paper-quick": "minutes",
     "taichi-gear paper": "the paper in full, ~140 min",
     "taichi-gear paper --plot-only": "reads outputs/paper",

@@ -5,11 +5,14 @@ PI PDF at each point (taichi-gear pi --stationary).
 
 Examples:
   taichi-gear sweep --preset unforced --vary delta=3e-5,1.5e-4,3e-4 --vary lam=1e-5,3e-5 --grid 128x64 --out outputs/sweep-exact --map mass_upper
-  taichi-gear sweep --vary delta=3e-5,3e-4,3e-3 --vary eps=1e-5,1e-4,1e-3 --job stationary --grid 192x96 --dt 0.25 --out outputs/sweep-pi --map mass_upper --map impacts_lower
+  taichi-gear sweep --vary delta=1e-3,3e-3 --vary eps=1e-4,1e-3 --job stationary --out outputs/sweep-pi --map mass_upper --map impacts_upper
   taichi-gear sweep --preset unforced --vary lam=1e-5,3e-5,1e-4 --out outputs/sweep-line --map mass_upper   (one --vary: a line plot)
 
 Each point's result carries a status (ok, warning, unreliable) that is shown in the progress lines, the table,
-the dataset (variable result_status) and the map (hatched cells / crosses).
+the dataset (variable result_status) and the map (hatched cells / crosses). A 'stationary' point is solved as
+pi --stationary alone (its own box, cells, refinement, error estimate), started from its neighbour's PDF along
+the last --vary axis; one the PI solve leaves unreliable is replaced by its Monte Carlo stand-in (variable method:
+PI or MC; mass_upper_error: the +- of P(theta > beta)).
 Finished points are kept in DIR/points/; a rerun with the same settings computes only the missing ones.
 Exit code 0 when every point is ok or warning, 3 when some result is unreliable (unless --accept-unreliable),
 1 when some point failed (see the status column), 2 for bad input.
