@@ -156,9 +156,6 @@ def second_eigenvalue(op, p_stationary=None, *, k=N_EIG, ncv=NCV, tol=TOL, maxit
     -------
     MixingResult
     """
-    # lazy: scipy.sparse, on this solver's path only
-    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
-
     t0 = time.perf_counter()
     if op.clip_negative:
         raise ValueError("`op` clips negative values: the operator is nonlinear and has no spectrum")
@@ -166,38 +163,69 @@ def second_eigenvalue(op, p_stationary=None, *, k=N_EIG, ncv=NCV, tol=TOL, maxit
     n = shape[0] * shape[1]
     if not (isinstance(k, (int, np.integer)) and 2 <= k <= n - 3):
         raise ValueError(f"`k` = {k!r}; allowed: an integer, 2 <= k <= n - 3 = {n - 3}")
-    one = solver_periods(op)[0]
-    count = [0]
+    d = _Deflated(op, p_stationary)
+    kk = k if d.p is not None else k + 1
+    start = _start(d.p, shape) if v0 is None else np.asarray(v0, dtype=np.float64).ravel()
+    vals, vecs, converged, msg = _arnoldi(d.mv, n, kk, start, tol, ncv, maxiter)
+    mu1, vals, vecs = (d.mu1, vals, vecs) if d.p is not None else _split_first(vals, vecs)
+    mu2 = complex(vals[0]) if len(vals) else None
+    res = float("nan") if mu2 is None else float(np.linalg.norm(d.mv(vecs[:, 0]) - mu2 * vecs[:, 0])
+                                                / np.linalg.norm(vecs[:, 0]))
+    status = "ok" if converged and mu2 is not None else "warning"
+    if d.p is not None and mu2 is not None and d.p_res > max(1e-6, 1e-2 * (abs(mu1) - abs(mu2))):
+        status = "warning"
+        msg += (f"; the deflating vector's eigen-residual {d.p_res:.1e} is not small against the gap "
+                f"|mu1| - |mu2| = {abs(mu1) - abs(mu2):.1e}: mu2 may be off by about that much")
+    if status != "ok":
+        warnings.warn(msg, RuntimeWarning)
+    allv = np.concatenate([[mu1], np.asarray(vals, dtype=complex)])
+    return MixingResult(mu1=mu1, mu2=mu2, mixing_periods=mixing_periods(mu1, mu2), applications=d.count,
+                        converged=converged, residual=res, p_residual=d.p_res, eigenvalues=allv,
+                        wall_s=time.perf_counter() - t0, status=status, message=msg)
 
-    def period(x):
-        count[0] += 1
-        return one(np.asarray(x, dtype=np.float64).reshape(shape)).ravel()
 
-    p_res = float("nan")
-    if p_stationary is not None:
+class _Deflated:
+    """One period of ``op`` (``stationary.solver_periods``), deflated by the stationary PDF when one is given:
+    x -> P x − p (μ₁/Σp) Σx removes the eigenvalue μ₁ (Wielandt deflation with the unit row vector, which P
+    preserves up to the leak); ``mv`` applies it to real or complex vectors and counts the periods."""
+
+    def __init__(self, op, p_stationary):
+        self.shape = op.grid.shape
+        self.one = solver_periods(op)[0]
+        self.count = 0
+        self.p, self.mu1, self.p_res, self.z = None, None, float("nan"), 0.0
+        if p_stationary is None:
+            return
         p = np.asarray(p_stationary, dtype=np.float64)
-        if p.shape != shape:
-            raise ValueError(f"`p_stationary` has shape {p.shape}; allowed: the grid's {shape}")
+        if p.shape != self.shape:
+            raise ValueError(f"`p_stationary` has shape {p.shape}; allowed: the grid's {self.shape}")
         p = p.ravel()
         if not p.sum() > 0:
             raise ValueError("`p_stationary` has no positive mass: it cannot be the stationary PDF")
-        pp = period(p)
-        mu1 = complex(pp.sum() / p.sum())
-        p_res = float(np.linalg.norm(pp - mu1.real * p) / np.linalg.norm(p))
-        z = mu1.real / p.sum()
+        pp = self.period(p)
+        self.p, self.mu1 = p, complex(pp.sum() / p.sum())
+        self.p_res = float(np.linalg.norm(pp - self.mu1.real * p) / np.linalg.norm(p))
+        self.z = self.mu1.real / p.sum()
 
-        def apply(x):
-            return period(x) - p * (z * x.sum())
-        kk = k
-    else:
-        p, mu1, kk = None, None, k + 1
-        apply = period
+    def period(self, x):
+        self.count += 1
+        return self.one(np.asarray(x, dtype=np.float64).reshape(self.shape)).ravel()
 
-    def mv(x):
+    def apply(self, x):
+        return self.period(x) if self.p is None else self.period(x) - self.p * (self.z * x.sum())
+
+    def mv(self, x):
         if np.iscomplexobj(x):
-            return apply(x.real) + 1j * apply(x.imag)
-        return apply(x)
-    start = _start(p, shape) if v0 is None else np.asarray(v0, dtype=np.float64).ravel()
+            return self.apply(x.real) + 1j * self.apply(x.imag)
+        return self.apply(x)
+
+
+def _arnoldi(mv, n, kk, start, tol, ncv, maxiter):
+    """(eigenvalues, eigenvectors, converged, message) of the kk largest by modulus (ARPACK ``eigs``), sorted by
+    decreasing modulus; what converged when ARPACK stops at its restart cap."""
+    # lazy: scipy.sparse, on this solver's path only
+    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
+
     lin = LinearOperator((n, n), matvec=mv, dtype=np.float64)
     ncv = int(min(max(ncv, 2 * kk + 1), n - 1))
     converged, msg = True, "converged"
@@ -208,27 +236,11 @@ def second_eigenvalue(op, p_stationary=None, *, k=N_EIG, ncv=NCV, tol=TOL, maxit
         converged = False
         msg = f"ARPACK did not converge in {maxiter} restarts ({len(vals)} of {kk} Ritz values to tol {tol:g})"
     order = np.argsort(-np.abs(vals), kind="stable")
-    vals, vecs = vals[order], vecs[:, order]
-    if p is None:
-        if len(vals) == 0:
-            mu1 = complex(np.nan)
-        else:
-            mu1, vals, vecs = complex(vals[0]), vals[1:], vecs[:, 1:]
-    mu2 = complex(vals[0]) if len(vals) else None
-    res = float("nan")
-    if mu2 is not None:
-        v = vecs[:, 0]
-        res = float(np.linalg.norm(mv(v) - mu2 * v) / np.linalg.norm(v))
-    status = "ok"
-    if not converged or mu2 is None:
-        status = "warning"
-    if p_stationary is not None and mu2 is not None and p_res > max(1e-6, 1e-2 * (abs(mu1) - abs(mu2))):
-        status = "warning"
-        msg += (f"; the deflating vector's eigen-residual {p_res:.1e} is not small against the gap "
-                f"|mu1| - |mu2| = {abs(mu1) - abs(mu2):.1e}: mu2 may be off by about that much")
-    if status != "ok":
-        warnings.warn(msg, RuntimeWarning)
-    allv = np.concatenate([[mu1], np.asarray(vals, dtype=complex)])
-    return MixingResult(mu1=mu1, mu2=mu2, mixing_periods=mixing_periods(mu1, mu2), applications=count[0],
-                        converged=converged, residual=res, p_residual=p_res, eigenvalues=allv,
-                        wall_s=time.perf_counter() - t0, status=status, message=msg)
+    return vals[order], vecs[:, order], converged, msg
+
+
+def _split_first(vals, vecs):
+    """Without deflation μ₁ is the first eigenvalue and μ₂ the next: (μ₁, the rest, their vectors)."""
+    if len(vals) == 0:
+        return complex(np.nan), vals, vecs
+    return complex(vals[0]), vals[1:], vecs[:, 1:]
