@@ -23,11 +23,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from taichi_gear.io import EXIT_CODES, Status
+
 __all__ = ["Verdict", "assess", "exit_code", "format_value", "impossible_metrics", "DEFAULT_TOL",
            "MASS_UNRELIABLE", "NEG_UNRELIABLE", "R_UNRELIABLE", "R_WARN", "STATUSES", "EXIT_UNRELIABLE",
            "PROBABILITY_METRICS", "RATE_METRICS"]
 
-STATUSES = ("ok", "warning", "unreliable")
+STATUSES = tuple(str(s) for s in (Status.OK, Status.WARNING, Status.UNRELIABLE))   # a result's statuses, best first
 DEFAULT_TOL = 0.02          # tolerance on the L1 error estimate of a PDF (Σ|p − p_coarse| hθhΦ)
 MASS_UNRELIABLE = 0.01      # fraction of the initial mass that left the grid
 MASS_WARN = 1e-3
@@ -37,7 +39,7 @@ R_UNRELIABLE = 1.0          # numerical diffusion ratio
 R_WARN = 0.1
 PROB_SLACK = 1e-9           # rounding allowed on a probability
 RATE_SLACK = 1e-6           # a rate this close below 0 is the B-spline's ringing on an empty region: printed as 0
-EXIT_UNRELIABLE = 3         # exit code of a command whose result is unreliable
+EXIT_UNRELIABLE = EXIT_CODES[Status.UNRELIABLE]   # exit code of a command whose result is unreliable (io.EXIT_CODES)
 
 PROBABILITY_METRICS = ("mass_upper", "mass_lower", "mass_free")
 RATE_METRICS = ("impacts_upper", "impacts_lower")
@@ -45,10 +47,14 @@ RATE_METRICS = ("impacts_upper", "impacts_lower")
 
 @dataclass(frozen=True)
 class Verdict:
-    """status in STATUSES; ``reason`` one line (the reasons joined), ``reasons`` the list."""
+    """``status`` an ``io.Status`` (a str: ``Status.OK == "ok"``; a word is parsed into one); ``reason`` one line
+    (the reasons joined), ``reasons`` the list."""
 
-    status: str
+    status: Status
     reasons: list = field(default_factory=list)
+
+    def __post_init__(self):
+        object.__setattr__(self, "status", Status.parse(self.status))
 
     @property
     def reason(self) -> str:
@@ -146,9 +152,11 @@ def assess(*, lam: float, mass_left: float | None = None, neg_mass: float | None
     return Verdict("ok", [])
 
 
-def exit_code(status: str, accept_unreliable: bool = False) -> int:
-    """0 for ok and warning; EXIT_UNRELIABLE for unreliable unless accepted."""
-    return EXIT_UNRELIABLE if status == "unreliable" and not accept_unreliable else 0
+def exit_code(status, accept_unreliable: bool = False) -> int:
+    """The exit code of ``io.EXIT_CODES`` for a status (0 for ok and warning, EXIT_UNRELIABLE for unreliable, 1 for
+    failed); an unreliable result the user accepts exits 0."""
+    st = Status.parse(status)
+    return 0 if st == Status.UNRELIABLE and accept_unreliable else st.exit_code
 
 
 def format_value(name: str, value, status: str, err=None, fmt: str = ".4f") -> str:
