@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from taichi_gear.commands.common import (NO_CHECKPOINT_HINT, add_keep_checkpoint, add_progress_argument, check_out_dir,
@@ -34,7 +35,7 @@ from taichi_gear.grid import Grid, parse_grid
 from taichi_gear.initial import default_init
 from taichi_gear.io import atomic_write_text, load_result
 from taichi_gear.metrics import landscape_metrics
-from taichi_gear.params import ParamError
+from taichi_gear.params import GearParams, ParamError
 from taichi_gear.progress import stage_reporter
 from taichi_gear.timings import claim
 from taichi_gear.trust import STATUSES, exit_code
@@ -107,8 +108,43 @@ def _err(meta, status):
 
 
 def run(args) -> int:
-
+    """The demo: settings, the output folder, time stepping, the stationary solve, the summary figure."""
     tic = time.perf_counter()
+    d = _settings(args)
+    _prepare_out(args, d)
+    say = print
+    if not d.lam_given:
+        say(f"demo: lam = {DEMO_LAM:g}, the paper's larger noise level (--set lam=1e-5 for Table 1's own: its "
+            f"time-stepped PDF is finer than the cells PI affords here, and the demo then says unreliable)")
+    statuses = {}
+    panel, lm, statuses["time stepping"] = _time_stepping(args, d, say)
+    parts = [panel]
+    ls = None
+    if d.do_stat:
+        panel, ls, statuses["stationary solve"] = _stationary(args, d, say)
+        parts.append(panel)
+    _summary(args, d, parts, lm, ls, say)
+    worst = max(statuses.values(), key=STATUSES.index)
+    say(f"{worst}: demo done in {time.perf_counter() - tic:.0f} s; " + ", ".join(f"{k} {v}" for k, v in statuses.items()))
+    return exit_code(worst, args.accept_unreliable)
+
+
+@dataclass
+class _Demo:
+    """What the demo runs: the gear, its periods and grids, whether it solves the stationary PDF, where it writes."""
+
+    p: GearParams
+    lam_given: bool
+    periods: int
+    shape: tuple | None
+    do_stat: bool
+    sshape: tuple | None
+    out: Path
+    ck: Path
+
+
+def _settings(args) -> _Demo:
+    """The demo's settings from its arguments, checked before any kernel runs."""
     p = args.params
     lam_given = any(str(item).split("=", 1)[0].strip() == "lam" for item in (getattr(args, "set", None) or []))
     if not lam_given:
@@ -117,39 +153,40 @@ def run(args) -> int:
     if periods < 1:
         raise ParamError(f"--periods {periods}; allowed: integer >= 1")
     gtext = args.grid or (QUICK["grid"] if args.quick else DEMO_GRID)
-    shape = None if gtext == "auto" else parse_grid(gtext)
-    do_stat = not (args.no_stationary or args.quick)
     stext = args.stationary_grid or args.grid
-    sshape = parse_grid(stext) if stext and stext != "auto" else None
     if args.cmap:
         import matplotlib  # lazy: matplotlib (~0.5 s), for figures only
         if args.cmap not in matplotlib.colormaps:
             raise ParamError(f"--cmap {args.cmap!r} is not a matplotlib colour map; e.g. viridis, magma, jet")
     steps_per_period(DEMO_DT)
-    init = default_init(p)
     out = Path(args.out)
-    ck = out / "pi" / CHECKPOINT_NAME
-    if args.resume and not ck.exists():
-        raise ParamError(f"--resume: {str(out)!r} holds no earlier demo to continue ({ck} missing; {NO_CHECKPOINT_HINT}); "
-                         f"run without --resume")
-    check_out_dir(out, "--out")
-    if not args.resume and ((out / "pi" / "result.npz").exists() or ck.exists()):
-        print(f"demo: {out} holds an earlier demo; starting fresh (--resume continues it instead)", file=sys.stderr)
-        ck.unlink(missing_ok=True)
-    say = print
-    statuses = {}
-    if not lam_given:
-        say(f"demo: lam = {DEMO_LAM:g}, the paper's larger noise level (--set lam=1e-5 for Table 1's own: its "
-            f"time-stepped PDF is finer than the cells PI affords here, and the demo then says unreliable)")
+    return _Demo(p=p, lam_given=lam_given, periods=periods, shape=None if gtext == "auto" else parse_grid(gtext),
+                 do_stat=not (args.no_stationary or args.quick),
+                 sshape=parse_grid(stext) if stext and stext != "auto" else None, out=out,
+                 ck=out / "pi" / CHECKPOINT_NAME)
 
-    # 1. time stepping from the Fig. 6 start, on a box that holds the PDF over the run, with snapshots
+
+def _prepare_out(args, d: _Demo) -> None:
+    """Refuse a --resume with nothing to continue or a folder that is not the tool's; a fresh demo drops the
+    earlier one's checkpoint."""
+    if args.resume and not d.ck.exists():
+        raise ParamError(f"--resume: {str(d.out)!r} holds no earlier demo to continue ({d.ck} missing; "
+                         f"{NO_CHECKPOINT_HINT}); run without --resume")
+    check_out_dir(d.out, "--out")
+    if not args.resume and ((d.out / "pi" / "result.npz").exists() or d.ck.exists()):
+        print(f"demo: {d.out} holds an earlier demo; starting fresh (--resume continues it instead)", file=sys.stderr)
+        d.ck.unlink(missing_ok=True)
+
+
+def _time_stepping(args, d: _Demo, say):
+    """1. Time stepping from the Fig. 6 start on a box that holds the PDF over the run, with snapshots and the
+    animation: (summary panel, landscape metrics of the final PDF, status)."""
     with warnings_once() as caught:
-        res, v = run_pi_checked(p, periods=periods, dt=DEMO_DT, shape=shape, init=init,
-                                save=SaveOptions(out_dir=out / "pi", snapshots_per_period=DEMO_SNAPSHOTS, snapshot_every=1),
+        res, v = run_pi_checked(d.p, periods=d.periods, dt=DEMO_DT, shape=d.shape, init=default_init(d.p),
+                                save=SaveOptions(out_dir=d.out / "pi", snapshots_per_period=DEMO_SNAPSHOTS, snapshot_every=1),
                                 checkpoint=CheckpointOptions(every=10, resume=args.resume), progress=progress_mode(args),
                                 arch=args.arch)
     grid = Grid.from_dict(res.meta["grid"])
-    statuses["time stepping"] = v.status
     bk = res.meta["bookkeeping"]
     est = res.meta.get("error_estimate") or {}
     say(f"demo: PI time stepping on {grid.n_theta}x{grid.n_phi}, theta [{grid.theta_min:.3g}, {grid.theta_max:.3g}], "
@@ -159,49 +196,52 @@ def run(args) -> int:
     for msg in caught.new(v.reason):
         say(f"demo: PI warning: {msg}")
     say(f"demo: PI time stepping: {v.status}: {v.reason}")
-    drop_checkpoint(ck, args.keep_checkpoint, say, prefix="demo: ")
-    for f in animate_result(out / "pi", cmap=args.cmap):
+    drop_checkpoint(d.ck, args.keep_checkpoint, say, prefix="demo: ")
+    for f in animate_result(d.out / "pi", cmap=args.cmap):
         say(f"demo: wrote {f}")
-    lm = landscape_metrics(res.arrays["pdf"], grid.theta, grid.phi, p.beta, p.kappa)
-    parts = [SummaryPanel(f"PDF at t = {periods} periods, from the Fig. 6 start", grid, res.arrays["pdf"], v.status,
-                          lm["mass_upper"], _err(res.meta, v.status))]
+    lm = landscape_metrics(res.arrays["pdf"], grid.theta, grid.phi, d.p.beta, d.p.kappa)
+    panel = SummaryPanel(f"PDF at t = {d.periods} periods, from the Fig. 6 start", grid, res.arrays["pdf"], v.status,
+                         lm["mass_upper"], _err(res.meta, v.status))
+    return panel, lm, v.status
 
-    # 2. the stationary periodic PDF, by the rules of pi --stationary
-    if do_stat:
-        sdir = out / "stationary"
-        settings = _stationary_settings(p, sshape)
-        if args.resume and _same_stationary(sdir, settings):
-            a, m = load_result(sdir)
-            st = dict(arrays=a, meta=m)
-            say(f"demo: stationary: reused {sdir} (same settings): {m['status']}: {m['message']}")
-        else:
-            (sdir / SETTINGS_FILE).unlink(missing_ok=True)
-            with warnings_once() as caught:
-                st = run_stationary_checked(p, shape=sshape, method=STATIONARY_METHOD, arnoldi_tol=STATIONARY_TOL,
-                                            out_dir=sdir, arch=args.arch,
-                                            progress=stage_reporter(progress_mode(args), "demo: stationary",
-                                                                    lines=lambda s: say(f"demo: stationary: {s}")))
-            report_stationary(st, lambda s: say(f"demo: stationary {s}"), caught, sdir)
-            atomic_write_text(sdir / SETTINGS_FILE, json.dumps(settings))
-        statuses["stationary solve"] = st.meta["status"]
-        sgrid = Grid.from_dict(st.meta["grid"])
-        pdf_st = st.arrays["pdf"]
-        ls = landscape_metrics(pdf_st, sgrid.theta, sgrid.phi, p.beta, p.kappa)
-        mean = (st.meta.get("metrics") or {}).get("mass_upper")
-        # the estimate's ± is that of the period mean: the phase-0 value is shown beside it without one
-        note = "" if mean is None else f"period mean {value_text(mean, _err(st.meta, st.meta['status']), '.4f')}"
-        parts.append(SummaryPanel("stationary periodic PDF, phase 0", sgrid, pdf_st, st.meta["status"],
-                                  ls["mass_upper"], None, note))
 
-    # 3. the summary figure
+def _stationary(args, d: _Demo, say):
+    """2. The stationary periodic PDF by the rules of pi --stationary (reused on --resume when its settings are
+    the same): (summary panel, landscape metrics at phase 0, status)."""
+    sdir = d.out / "stationary"
+    settings = _stationary_settings(d.p, d.sshape)
+    if args.resume and _same_stationary(sdir, settings):
+        a, m = load_result(sdir)
+        st = dict(arrays=a, meta=m)
+        say(f"demo: stationary: reused {sdir} (same settings): {m['status']}: {m['message']}")
+    else:
+        (sdir / SETTINGS_FILE).unlink(missing_ok=True)
+        with warnings_once() as caught:
+            st = run_stationary_checked(d.p, shape=d.sshape, method=STATIONARY_METHOD, arnoldi_tol=STATIONARY_TOL,
+                                        out_dir=sdir, arch=args.arch,
+                                        progress=stage_reporter(progress_mode(args), "demo: stationary",
+                                                                lines=lambda s: say(f"demo: stationary: {s}")))
+        report_stationary(st, lambda s: say(f"demo: stationary {s}"), caught, sdir)
+        atomic_write_text(sdir / SETTINGS_FILE, json.dumps(settings))
+    sgrid = Grid.from_dict(st.meta["grid"])
+    pdf_st = st.arrays["pdf"]
+    ls = landscape_metrics(pdf_st, sgrid.theta, sgrid.phi, d.p.beta, d.p.kappa)
+    mean = (st.meta.get("metrics") or {}).get("mass_upper")
+    # the estimate's ± is that of the period mean: the phase-0 value is shown beside it without one
+    note = "" if mean is None else f"period mean {value_text(mean, _err(st.meta, st.meta['status']), '.4f')}"
+    panel = SummaryPanel("stationary periodic PDF, phase 0", sgrid, pdf_st, st.meta["status"], ls["mass_upper"], None,
+                         note)
+    return panel, ls, st.meta["status"]
+
+
+def _summary(args, d: _Demo, parts, lm, ls, say) -> None:
+    """3. The summary figure and its line."""
+    p = d.p
     title = (f"Table 1 gear{'' if p.to_dict() == type(p)().to_dict() else ' (modified)'}: {params_text(p.to_dict())}"
-             f"\nP(Θ > β) at t = {periods}: {lm['mass_upper']:.3f}")
-    if do_stat:
+             f"\nP(Θ > β) at t = {d.periods}: {lm['mass_upper']:.3f}")
+    if ls is not None:
         title += f"; stationary: {ls['mass_upper']:.3f} (both at phase 0)"
-    path = summary_figure(out / "summary.png", p.beta, parts, title, cmap=args.cmap)
+    path = summary_figure(d.out / "summary.png", p.beta, parts, title, cmap=args.cmap)
     say(f"demo: wrote {path}")
-    say(f"demo: P(theta > beta) at t = {periods}: {lm['mass_upper']:.3f}"
-        + (f"; stationary: {ls['mass_upper']:.3f} (both at phase 0)" if do_stat else ""))
-    worst = max(statuses.values(), key=STATUSES.index)
-    say(f"{worst}: demo done in {time.perf_counter() - tic:.0f} s; " + ", ".join(f"{k} {v}" for k, v in statuses.items()))
-    return exit_code(worst, args.accept_unreliable)
+    say(f"demo: P(theta > beta) at t = {d.periods}: {lm['mass_upper']:.3f}"
+        + (f"; stationary: {ls['mass_upper']:.3f} (both at phase 0)" if ls is not None else ""))
