@@ -379,6 +379,27 @@ def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts, cs=None):
     ct, st = _phase(tau, cs)
     c1, c2 = closed_form(reg, tau, th, ph, c, (ct, st))
     cert = _certified(reg, th, ph, c1, c2, S, sgn, c)
+    crossed, bsign, lo, hi, h = _bracket(th, ph, tau, reg, S, sgn, c, c1, c2, (ct, st), cert)
+    # crossings: root of the gap on [lo, hi]
+    th_new = np.empty(n)
+    ph_new = np.empty(n)
+    elapsed = S.copy()
+    ct, st = _locate(th, ph, tau, reg, sgn, c, c1, c2, (ct, st), crossed, bsign, lo, hi, h, th_new, ph_new, elapsed)
+    y = np.nonzero(~crossed)[0]
+    if y.size:
+        q, phy, _ = segment_eval(reg[y], tau[y], c1[y], c2[y], sgn * S[y], c, (ct[y], st[y]))
+        th_new[y] = np.where(reg[y] != FREE, np.where(reg[y] > 0, c.beta, -c.beta) + c.off + q, th[y] + q)
+        ph_new[y] = phy
+    return th_new, ph_new, elapsed, crossed, bsign, (ct, st)
+
+
+def _bracket(th, ph, tau, reg, S, sgn, c: _Consts, c1, c2, cs, cert):
+    """Step 1 of ``_segment_round``: sample each uncertified segment at most every h_contact / h_free and bracket
+    its first crossing: (crossed, bsign, lo, hi, h), the bracket [lo, hi] of each crossing and the sampling step h.
+    A sign change of Φ between samples is a turning point, located first (it can carry the state outside and back
+    between two samples)."""
+    n = th.shape[0]
+    ct, st = cs
     crossed = np.zeros(n, dtype=bool)
     bsign = np.zeros(n, dtype=np.int64)
     lo = np.zeros(n)
@@ -442,10 +463,14 @@ def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts, cs=None):
         lo[hit], hi[hit], bsign[hit] = lo_a[ev], hi_a[ev], bs[ev]
         sig_prev[act] = sk
         d_prev[act] = dk
-    # crossings: root of the gap on [lo, hi]
-    th_new = np.empty(n)
-    ph_new = np.empty(n)
-    elapsed = S.copy()
+    return crossed, bsign, lo, hi, h
+
+
+def _locate(th, ph, tau, reg, sgn, c: _Consts, c1, c2, cs, crossed, bsign, lo, hi, h, th_new, ph_new, elapsed):
+    """Step 2 of ``_segment_round``: the root of the gap in each bracket (safeguarded Newton from a Hermite guess);
+    writes the crossing states into th_new, ph_new and their times into elapsed; returns the phase (cos, sin) at
+    the crossings (unchanged where none)."""
+    ct, st = cs
     x = np.nonzero(crossed)[0]
     if x.size:
         rx, tx, c1x, c2x, t0x, bx = reg[x], tau[x], c1[x], c2[x], th[x], bsign[x]
@@ -473,12 +498,7 @@ def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts, cs=None):
         elapsed[x] = sx
         ct, st = ct.copy(), st.copy()
         ct[x], st[x] = _advance_phase(csx[0], csx[1], sgn * sx)
-    y = np.nonzero(~crossed)[0]
-    if y.size:
-        q, phy, _ = segment_eval(reg[y], tau[y], c1[y], c2[y], sgn * S[y], c, (ct[y], st[y]))
-        th_new[y] = np.where(reg[y] != FREE, np.where(reg[y] > 0, c.beta, -c.beta) + c.off + q, th[y] + q)
-        ph_new[y] = phy
-    return th_new, ph_new, elapsed, crossed, bsign, (ct, st)
+    return ct, st
 
 
 def _prepare(theta, phi, t0, dt, p, closed_form=True):
