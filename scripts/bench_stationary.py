@@ -15,6 +15,13 @@ Cases:
   quick   Table 1 on a 96×64 box around the contact blob (Θ 3e-4..8e-4, Φ ±2.5e-3), Δt 0.25 (~2 min)
   run     the parameters, grid and Δt of a saved ``pi --stationary`` result (--run-dir DIR): the grid the default
           box growth and refinement end on (Table 1: 559×225)
+  checked:NAME[:k=v,...]  the whole ``pi --stationary`` (``checked.run_stationary_checked``: pilots, fine solve,
+          error estimate, refinement, gear metrics, physics) on preset NAME with parameters k=v replaced; then 100
+          periods of stepping on the grid and Δt it ended on, in the same process. Prints its stages (applications,
+          wall) and the ratio of its wall to the 100 periods; --routes is ignored. --save-dir DIR writes each run's
+          PDF and meta (DIR/<case>.npz, .json) to compare two versions (--compare-dir DIR: L1 to the saved PDF on
+          the same grid, ΔP(Θ > β), the estimates side by side). E.g. checked:table1, checked:table1:delta=1.5e-4,
+          checked:table1:delta=3e-3,eps=1e-3, checked:unforced:delta=3e-3,lam=1e-4 (~2-6 min each)
 
 Routes (--routes):
   arnoldi    restarted Arnoldi on P (route of stationary.dominant_eigenpair)
@@ -41,6 +48,8 @@ Routes (--routes):
 
 Command: python scripts/bench_stationary.py [--cases table1,eps0] [--grid 256x128] [--dt 0.25]
          [--twolevel-tol 1e-7] [--coarse-deflation 0.1,6] [--out outputs/bench_stationary.json]
+         python scripts/bench_stationary.py --cases "checked:table1;checked:table1:delta=1.5e-4" [--save-dir D]
+         [--compare-dir D]     (checked cases: separated by ';', as their parameters contain commas)
 Run time on 2 shared cores: quick ~2 min; table1 at 256×128 ~10-20 min (Arnoldi dominates); eps0 ~3 min.
 """
 from __future__ import annotations
@@ -61,6 +70,7 @@ from taichi_gear.params import preset
 from taichi_gear.density.pathint import PIOperator
 from taichi_gear.density.stationary import solve_pi_stationary
 from taichi_gear.density.direct import MAX_UNKNOWNS as DIRECT_MAX_UNKNOWNS, fits as direct_fits
+from taichi_gear.stencils import prolong
 
 BASELINE_PERIODS = 100
 
@@ -193,6 +203,80 @@ def _solve_route(route, p, g, dt, op, tol):
     return solve_pi_stationary(op, method=route, tol=None if route in ("arnoldi", "direct") else tol, progress=True)
 
 
+def _checked_params(name):
+    """GearParams of a case 'checked:NAME[:k=v,...]'."""
+    parts = name.split(":")
+    p = preset(parts[1] if len(parts) > 1 else "table1")
+    if len(parts) > 2 and parts[2]:
+        p = p.replace(**{k: float(v) for k, v in (kv.split("=") for kv in parts[2].split(","))})
+    return p
+
+
+def _safe(name):
+    return name.replace(":", "_").replace(",", "_").replace("=", "")
+
+
+def run_checked(name, save_dir=None, compare_dir=None):
+    """Case 'checked:...': the whole run_stationary_checked, its stages, and the ratio of its wall to 100 periods of
+    stepping on the grid and Δt it ended on (same process, after the run: the kernels are compiled)."""
+    from taichi_gear.density.checked import run_stationary_checked
+    p = _checked_params(name)
+    t = time.perf_counter()
+    r = run_stationary_checked(p, progress=None)
+    wall = time.perf_counter() - t
+    m = r.meta
+    g, dt = Grid.from_dict(m["choice"]["grid"]), float(m["choice"]["dt"])
+    op = PIOperator(p, g, dt, "bspline", "exact")
+    x = op.period(np.asarray(r.arrays["pdf"]))
+    base, x = _stepping_seconds(op, x)
+    est = m.get("error_estimate") or {}
+    row = dict(case=name, grid=[g.n_theta, g.n_phi], dt=dt, wall_s=wall, baseline_100_periods_s=base,
+               ratio_to_100_periods=wall / base, status=r.status, upper=m["metrics"]["mass_upper"],
+               upper_pm=(est.get("metrics") or {}).get("mass_upper"), l1_estimate=est.get("l1"),
+               l1_resolution=est.get("l1_resolution"), box=est.get("box"), stages=m["stages"],
+               applications=sum(s_["applications"] for s_ in m["stages"]), timings=m["timings"],
+               refined=m["choice"].get("refined"), coarse_residual=est.get("solver"))
+    if p.eps == 0 and p.kappa_amp == 0:
+        row["l1_exact"] = l1_distance(r.arrays["pdf"], exact_stationary_pdf(g.theta, g.phi, p), g.theta,
+                                      g.phi)["joint"]
+    if compare_dir is not None and (Path(compare_dir) / f"{_safe(name)}.npz").exists():
+        old = np.load(Path(compare_dir) / f"{_safe(name)}.npz")
+        og = Grid.from_dict(json.loads((Path(compare_dir) / f"{_safe(name)}.json").read_text())["grid"])
+        row["old"] = json.loads((Path(compare_dir) / f"{_safe(name)}.json").read_text())["row"]
+        row["same_grid"] = og == g
+        row["l1_to_old"] = (l1_distance(r.arrays["pdf"], old["pdf"], g.theta, g.phi)["joint"] if og == g else
+                            l1_distance(r.arrays["pdf"], prolong(old["pdf"], og, g), g.theta, g.phi)["joint"])
+    if save_dir is not None:
+        Path(save_dir).mkdir(parents=True, exist_ok=True)
+        np.savez(Path(save_dir) / f"{_safe(name)}.npz", pdf=r.arrays["pdf"], pdf_mean=r.arrays["pdf_mean"])
+        keep = {k: v for k, v in row.items() if k != "old"}
+        (Path(save_dir) / f"{_safe(name)}.json").write_text(json.dumps(dict(grid=g.to_dict(), row=keep), indent=1,
+                                                                      default=str))
+    print(f"{name}: {json.dumps(row, default=str)}", file=sys.stderr, flush=True)
+    return row
+
+
+def _print_checked(row):
+    print(f"\n{row['case']}: {row['status']}, {row['grid'][0]}x{row['grid'][1]}, dt {row['dt']:g}: wall "
+          f"{row['wall_s']:.1f} s = {row['ratio_to_100_periods']:.2f} x 100 periods of stepping "
+          f"({row['baseline_100_periods_s']:.2f} s); {row['applications']} applications in all")
+    print("| stage | grid | applications | wall (s) | deflated | status |")
+    print("|---|---|---|---|---|---|")
+    for s_ in row["stages"]:
+        print(f"| {s_['stage']} | {s_['grid'][0]}x{s_['grid'][1]} | {s_['applications']} | {s_['wall_s']:.1f} | "
+              f"{s_['deflated']} | {s_['status']} |")
+    pm = row["upper_pm"]
+    print(f"P(theta > beta) {row['upper']:.5f} +- {pm if pm is None else f'{pm:.2g}'}, L1 estimate "
+          f"{row['l1_estimate']}, resolution part {row['l1_resolution']}, box term {row['box']}"
+          + (f", L1 to the exact PDF {row['l1_exact']:.4g}" if "l1_exact" in row else ""))
+    if "old" in row:
+        o = row["old"]
+        print(f"against the saved run: {o['status']}, {o['grid'][0]}x{o['grid'][1]}, ratio "
+              f"{o['ratio_to_100_periods']:.2f}, {o['applications']} applications, P(theta > beta) {o['upper']:.5f} "
+              f"(diff {row['upper'] - o['upper']:.2g}), L1 estimate {o['l1_estimate']}; L1 new-old "
+              f"{row['l1_to_old']:.3g} ({'same grid' if row['same_grid'] else 'old prolonged onto the new grid'})")
+
+
 def run_case(name, grid_shape, dt, routes, twolevel_tol):
     p, g, dt = _case(name, grid_shape, dt)
     op = PIOperator(p, g, dt, "bspline", "exact")
@@ -259,6 +343,8 @@ def main(argv=None):
                     help="route coarse-deflated: coarse grid factor and eigenvalues asked (default "
                          f"{COARSE_DEFLATION[0]:g},{COARSE_DEFLATION[1]})")
     ap.add_argument("--out", default=None, help="write the results as JSON here")
+    ap.add_argument("--save-dir", default=None, help="checked cases: write each run's PDF and meta here")
+    ap.add_argument("--compare-dir", default=None, help="checked cases: compare with the runs saved here")
     ap.add_argument("--run-dir", default=None, help="case 'run': the parameters, grid and dt of this pi --stationary "
                                                      "output (e.g. the grid its box growth and refinement ended on)")
     a = ap.parse_args(argv)
@@ -267,7 +353,17 @@ def main(argv=None):
         f_, k_ = a.coarse_deflation.split(",")
         COARSE_DEFLATION = (float(f_), int(k_))
     backend.ensure()
-    res = [run_case(c, parse_grid(a.grid), a.dt, a.routes.split(","), a.twolevel_tol) for c in a.cases.split(",")]
+    cases = a.cases.split(";") if ";" in a.cases or a.cases.startswith("checked") else a.cases.split(",")
+    checked = [run_checked(c, a.save_dir, a.compare_dir) for c in cases if c.startswith("checked")]
+    for row in checked:
+        _print_checked(row)
+    res = [run_case(c, parse_grid(a.grid), a.dt, a.routes.split(","), a.twolevel_tol) for c in cases
+           if not c.startswith("checked")]
+    if not res:
+        if a.out:
+            Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+            Path(a.out).write_text(json.dumps(checked, indent=2, default=str))
+        return checked
     print("| case | grid, dt | route | period-equivalents | wall (s) | wall / 100 periods of stepping | residual | "
           "P(theta > beta), phase 0 | L1 to reference |")
     print("|---|---|---|---|---|---|---|---|---|")

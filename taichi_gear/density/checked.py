@@ -369,6 +369,7 @@ class _Pilots:
         self.free = dict(theta_lo=theta_range is None, theta_hi=theta_range is None, phi=phi_range is None)
         self.tol = PILOT_TOL[method] if arnoldi_tol is None else max(arnoldi_tol, PILOT_TOL[method])
         self.wall = 0.0
+        self.last = None      # (fixed point, Grid) of the last pilot solved: the start of the next
 
     def choose(self, tr, pr):
         """The fine choice on the box (tr, pr), a range the user gave overriding it."""
@@ -380,9 +381,14 @@ class _Pilots:
         """(RunResult, Grid, box term per side) of a pilot on the box of ``choice``."""
         g = autogrid.coarse_of(choice.grid, 0.5)
         self.say(f"pilot solve for the support on {g.n_theta}x{g.n_phi}")
-        start = None if self.warm is None else _warm_start(self.warm[0], self.warm[1], g)
+        # a later pilot starts from the last one's fixed point, prolonged onto its box (zero where the box grew):
+        # the fixed point does not depend on the start, the periods do (Table 1: the two check pilots take 344 and
+        # 224 applications from it, 940 and 432 from the Boltzmann start)
+        src = self.last if self.last is not None else self.warm
+        start = None if src is None else _warm_start(src[0], src[1], g)
         r = _solve(self.params, g, self.dt, self.interp, self.flow, start, self.tol, self.arch, self.cache,
                    method=self.method, checkpoint=self.ck(tag), resume=self.resume)
+        self.last = (r.arrays["pdf_fixed"], g)
         self.wall += r.meta["timings"]["wall_s"]
         self.stages.append(_stage("pilot", g, r))
         return r, g, _side_terms(self.params, g, self.dt, r, self.interp, self.flow, self.arch)
@@ -491,8 +497,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         (``density.physics``, ``density.mixing``: a short deflated Arnoldi, about the cost of the fine solve);
         the maxima of the PDF and their masses are always in meta['physics']
     warm : (pdf, Grid) or None
-        Continuation: a neighbouring point's stationary PDF (phase 0) and its grid, prolonged onto the grid of each
-        first solve (the pilots, or the fine solve where there is no pilot) as its start vector. The fixed point
+        Continuation: a neighbouring point's stationary PDF (phase 0) and its grid, prolonged onto the grid of the
+        first solve (the first pilot, or the fine solve where there is no pilot) as its start vector; a later pilot
+        starts from the one before it. The fixed point
         does not depend on the start (to the solver tolerance); the number of operator periods does.
     out_dir, resume : with ``out_dir``, each solve (pilot, fine, error-estimate) saves its solver state in
         ``out_dir/CHECKPOINT_DIR`` while it runs; ``resume=True`` continues from there (a finished solve is not

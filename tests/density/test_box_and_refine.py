@@ -22,6 +22,36 @@ def test_a_cut_box_grows_until_the_pilot_is_inside(ti_cpu, monkeypatch):
     assert cut.meta["metrics"]["mass_upper"] == pytest.approx(ref.meta["metrics"]["mass_upper"], abs=0.01)
 
 
+def test_a_later_pilot_starts_from_the_last_ones_fixed_point(ti_cpu, monkeypatch):
+    """The pilots of a growing box (TAIL_LOG 3, as above) chained, each from the one before prolonged onto its box,
+    and cold (each from the Boltzmann start): the same box and P(Θ > β). (At this δ = 3e-2 every pilot costs the
+    solver's floor of ~110 applications either way; at Table 1 the chained check pilots take 344 + 224 instead of
+    940 + 432.)"""
+    import numpy as np
+    from taichi_gear.density import autogrid, checked
+    monkeypatch.setattr(autogrid, "TAIL_LOG", 3.0)
+    solve, starts = checked._solve, []
+
+    def spy(params, grid, dt, interp, flow, init, *a, **k):
+        r = solve(params, grid, dt, interp, flow, init, *a, **k)
+        starts.append((init, grid, r.arrays["pdf_fixed"]))
+        return r
+    monkeypatch.setattr(checked, "_solve", spy)
+    chained = checked.run_stationary_checked(FORCED, max_nodes=5000, estimate=False)
+    n = sum(st["stage"] == "pilot" for st in chained.meta["stages"])
+    assert n >= 2 and starts[0][0] is None
+    for (_, g0, p0), (init, g1, _) in zip(starts[:n - 1], starts[1:n]):
+        assert np.allclose(init, checked._warm_start(p0, g0, g1))
+    monkeypatch.setattr(checked._Pilots, "last", property(lambda self: None, lambda self, v: None), raising=False)
+    cold = checked.run_stationary_checked(FORCED, max_nodes=5000, estimate=False)
+    assert sum(st["stage"] == "pilot" for st in cold.meta["stages"]) == n
+    g0, g1 = chained.meta["grid"], cold.meta["grid"]
+    assert (g0["n_theta"], g0["n_phi"]) == (g1["n_theta"], g1["n_phi"])
+    for k in ("theta_min", "theta_max", "phi_max"):
+        assert g0[k] == pytest.approx(g1[k], rel=1e-3)
+    assert chained.meta["metrics"]["mass_upper"] == pytest.approx(cold.meta["metrics"]["mass_upper"], abs=1e-4)
+
+
 def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
     """With REFINE_ABOVE 0 every estimate refines: the grid gets 1/0.75 the cells per axis on the same box, the
     estimate is redone there and is smaller; an explicit grid is never refined."""

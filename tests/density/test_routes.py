@@ -163,3 +163,16 @@ def test_averaged_energy_shells_keep_the_fixed_point(ti_cpu):
     assert r["periods_applied"] == r["applications"] and r["applications"] > agg.AVERAGE_PERIODS
     op0 = PIOperator(p.replace(eps=0.0), g, 0.25, "bspline", "exact")
     assert "averaged" not in solve_pi_stationary(op0, method="twolevel", tol=1e-6)["message"]
+
+
+def test_bench_checked_case_smoke(ti_cpu, tmp_path, capsys):
+    """The bench case 'checked:...' (the whole run_stationary_checked, its stages and the ratio to 100 periods of
+    stepping on its final grid) runs, saves, and compares with its saved run (the same PDF: L1 0)."""
+    bench = load_script("bench_stationary")
+    case = "checked:fast-relax:eps=1e-3"
+    rows = bench.main(["--cases", case, "--save-dir", str(tmp_path)])
+    assert rows[0]["stages"] and rows[0]["ratio_to_100_periods"] > 0
+    assert [s["stage"] for s in rows[0]["stages"]][0] == "pilot"
+    again = bench.main(["--cases", case, "--compare-dir", str(tmp_path)])
+    assert again[0]["same_grid"] and again[0]["l1_to_old"] < 1e-12
+    assert "x 100 periods of stepping" in capsys.readouterr().out
