@@ -49,7 +49,7 @@ Routes (--routes):
 Command: python scripts/bench_stationary.py [--cases table1,eps0] [--grid 256x128] [--dt 0.25]
          [--twolevel-tol 1e-7] [--coarse-deflation 0.1,6] [--out outputs/bench_stationary.json]
          python scripts/bench_stationary.py --cases "checked:table1;checked:table1:delta=1.5e-4" [--save-dir D]
-         [--compare-dir D]     (checked cases: separated by ';', as their parameters contain commas)
+         [--compare-dir D] [--warmup]    (checked cases: separated by ';', as their parameters contain commas)
 Run time on 2 shared cores: quick ~2 min; table1 at 256×128 ~10-20 min (Arnoldi dominates); eps0 ~3 min.
 """
 from __future__ import annotations
@@ -235,7 +235,11 @@ def run_checked(name, save_dir=None, compare_dir=None):
                upper_pm=(est.get("metrics") or {}).get("mass_upper"), l1_estimate=est.get("l1"),
                l1_resolution=est.get("l1_resolution"), box=est.get("box"), stages=m["stages"],
                applications=sum(s_["applications"] for s_ in m["stages"]), timings=m["timings"],
-               refined=m["choice"].get("refined"), coarse_residual=est.get("solver"))
+               refined=m["choice"].get("refined"), pilot_estimate=m["choice"].get("pilot_estimate"))
+    nodes = g.n_theta * g.n_phi
+    # applications weighted by each stage's nodes: the cost in periods of the final grid, without the load's noise
+    row["fine_equivalents"] = sum(s_["applications"] * s_["grid"][0] * s_["grid"][1] / nodes for s_ in m["stages"])
+    row["other_s"] = wall - sum(s_["wall_s"] for s_ in m["stages"])     # orbit search, side terms, gear, physics
     if p.eps == 0 and p.kappa_amp == 0:
         row["l1_exact"] = l1_distance(r.arrays["pdf"], exact_stationary_pdf(g.theta, g.phi, p), g.theta,
                                       g.phi)["joint"]
@@ -259,7 +263,8 @@ def run_checked(name, save_dir=None, compare_dir=None):
 def _print_checked(row):
     print(f"\n{row['case']}: {row['status']}, {row['grid'][0]}x{row['grid'][1]}, dt {row['dt']:g}: wall "
           f"{row['wall_s']:.1f} s = {row['ratio_to_100_periods']:.2f} x 100 periods of stepping "
-          f"({row['baseline_100_periods_s']:.2f} s); {row['applications']} applications in all")
+          f"({row['baseline_100_periods_s']:.2f} s); {row['applications']} applications in all, "
+          f"{row['fine_equivalents']:.0f} periods of the final grid by nodes; {row['other_s']:.1f} s outside the solves")
     print("| stage | grid | applications | wall (s) | deflated | status |")
     print("|---|---|---|---|---|---|")
     for s_ in row["stages"]:
@@ -345,6 +350,8 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     ap.add_argument("--save-dir", default=None, help="checked cases: write each run's PDF and meta here")
     ap.add_argument("--compare-dir", default=None, help="checked cases: compare with the runs saved here")
+    ap.add_argument("--warmup", action="store_true", help="checked cases: a small forced run first, so that no case "
+                                                          "pays the kernels' compilation")
     ap.add_argument("--run-dir", default=None, help="case 'run': the parameters, grid and dt of this pi --stationary "
                                                      "output (e.g. the grid its box growth and refinement ended on)")
     a = ap.parse_args(argv)
@@ -354,6 +361,9 @@ def main(argv=None):
         COARSE_DEFLATION = (float(f_), int(k_))
     backend.ensure()
     cases = a.cases.split(";") if ";" in a.cases or a.cases.startswith("checked") else a.cases.split(",")
+    if a.warmup and any(c.startswith("checked") for c in cases):
+        from taichi_gear.density.checked import run_stationary_checked
+        run_stationary_checked(preset("fast-relax").replace(eps=1e-3), progress=None)
     checked = [run_checked(c, a.save_dir, a.compare_dir) for c in cases if c.startswith("checked")]
     for row in checked:
         _print_checked(row)

@@ -66,6 +66,9 @@ REFINE_ABOVE = 0.5       # an automatic grid whose error estimate exceeds this x
 #                          refined once by 1/COARSE_FACTOR per axis on the same box (Table 1 with the grown box: L1
 #                          0.031 at 16 cells per σ, 0.0086 at 22: the resonant layer needs the finer grid)
 MAX_REFINES = 1
+PROXY_SCALE = ((4.0 / 3.0) ** 4 - 1.0) / (2.0 ** 4 - 1.0)   # fine − coarse (COARSE_FACTOR) L1 per fine − pilot (½) L1
+#                          at convergence order 4, the smallest of orders 1-4 (0.33 at order 1, 0.26 at 2): the
+#                          pilot refines a grid early only where the error-estimate solve would have refined it
 MAX_BOX_GROWTHS = 3      # at most this many growths; a pilot still at the edge after them gives a warning
 REFIT_MASS_CUT = 1e-3    # the refit keeps a side whose cut-off strip holds more of the pilot's mass at any phase
 BOX_LEAK_TARGET = 1e-3   # a side whose box term (mass removed per period x slowest transient, ``box_term``) exceeds
@@ -304,6 +307,25 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
                     "solves, plus DIFFUSION_L1_FACTOR * |r| (the numerical diffusion's temperature error), plus twice the box "
                     "term (leak per period x slowest transient; each probability: once)")
     return est
+
+
+def _pilot_proxy(params, grid, dt, fine, pilot, pg):
+    """L1 estimate of the fine solve from the pilot on its box (half the cells per axis; None for another box),
+    the terms of ``_error_estimate`` with the fine − pilot distance in place of fine − coarse, scaled by
+    PROXY_SCALE (the smallest ratio of the two distances a convergence order up to 4 gives). It only decides an
+    early refinement: the refined grid has its own error-estimate solve."""
+    if pg is None or pg != autogrid.coarse_of(grid, 0.5):
+        return None
+    m = fine.meta
+    d = _l1(fine.arrays["pdf_mean"], prolong(pilot.arrays["pdf_mean"], pg, grid), grid)
+    res = PROXY_SCALE * d
+    split = SPLITTING_FACTOR * params.delta * dt
+    solver = 2.0 * _solver_bound(m, params.delta)      # the coarse solve's bound, as large as the fine one's
+    diffusion = _diffusion_bound(m)
+    box = box_term(m, params.delta)
+    return dict(l1=res + split + solver + diffusion + 2.0 * box, l1_resolution=res, l1_pilot=d, diffusion=diffusion,
+                box=box, rule=f"pilot on the same box with half the cells: PROXY_SCALE = {PROXY_SCALE:.3g} x L1 "
+                              f"{d:.3g} + the bounds of _error_estimate")
 
 
 def _side_terms(params, grid, dt, r, interp, flow, arch) -> dict:
@@ -558,6 +580,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         init = _warm_start(warm[0], warm[1], grid)
     refined = []
     auto_grid = shape is None            # only an automatic grid is refined
+    pg_start = pg if pilot is not None else None
     deflate = (pr, pg) if pilot is not None else None   # the pilot's slow error deflates the fine solve
     while True:
         tag = f"{len(refined)}" if refined else ""
@@ -567,6 +590,23 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         a, m = fine.arrays, fine.meta
         stages.append(_stage("fine", grid, fine))
         est = None
+        nxt = autogrid.refine_within(grid, max_nodes, beta=params.beta)
+        can_refine = (len(refined) < MAX_REFINES and auto_grid and nxt is not None
+                      and not (method == "direct" and not direct_fits(nxt.n_theta * nxt.n_phi, steps_per_period(dt))))
+        # the pilot on this box says already that the grid is refined: its error-estimate solve is not made
+        proxy = (_pilot_proxy(params, grid, dt, fine, pr, pg_start)
+                 if estimate and params.lam > 0 and can_refine and pilot is not None else None)
+        if proxy is not None:
+            choice.why["pilot_estimate"] = dict(proxy, grid=grid.to_dict())
+        if proxy is not None and proxy["l1"] > REFINE_ABOVE * tol and 4.0 * proxy["box"] < proxy["l1"]:
+            refined.append(dict(grid=grid.to_dict(), l1=proxy["l1"], l1_resolution=proxy["l1_resolution"],
+                                diffusion=proxy["diffusion"], rule=proxy["rule"]))
+            say(f"the pilot's L1 estimate {proxy['l1']:.3g} > {REFINE_ABOVE:g} x tol {tol:g}: refining to "
+                f"{nxt.n_theta}x{nxt.n_phi}")
+            init = _warm_start(a["pdf"], grid, nxt)
+            deflate = (fine, grid)
+            grid = nxt
+            continue
         if estimate and params.lam > 0:
             est = _error_estimate(params, grid, dt, fine, interp=interp, flow=flow, arnoldi_tol=arnoldi_tol, arch=arch,
                                   cache=cache, method=method, checkpoint=ck("coarse" + tag), resume=resume, say=say,
@@ -574,13 +614,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             st = est.pop("stage")
             if st is not None:          # not for a reused solve
                 stages.append(st)
-        nxt = autogrid.refine_within(grid, max_nodes, beta=params.beta)
         # the box term does not shrink with the cells: where it is half the estimate or more, finer cells cannot
         # halve the estimate
-        if (est is None or est["l1"] <= REFINE_ABOVE * tol or 4.0 * est["box"] >= est["l1"]
-                or len(refined) >= MAX_REFINES
-                or not auto_grid or nxt is None
-                or (method == "direct" and not direct_fits(nxt.n_theta * nxt.n_phi, steps_per_period(dt)))):
+        if est is None or est["l1"] <= REFINE_ABOVE * tol or 4.0 * est["box"] >= est["l1"] or not can_refine:
             break
         refined.append(dict(grid=grid.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
                             diffusion=est["diffusion"]))
@@ -604,7 +640,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         choice.why.update(refined=refined, cells_per_sigma_theta=cth, cells_per_sigma_phi=cph)
         choice.why["reason"] = (choice.why.get("reason", "").replace(was, f"{cth:.1f} cells per sigma_theta, "
                                                                           f"{cph:.1f} per sigma_phi")
-                                + f"; refined once: the error estimate on "
+                                + f"; refined once: the {'pilot' + chr(39) + 's ' if 'rule' in refined[0] else ''}error estimate on "
                                 f"{refined[0]['grid']['n_theta']}x{refined[0]['grid']['n_phi']} was L1 "
                                 f"{refined[0]['l1']:.3g}")
     neg = negative_fraction(a["pdf"])

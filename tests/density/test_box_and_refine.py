@@ -72,11 +72,37 @@ def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
     # the refined grid's second solve is the first fine solve when coarse_of gives back its grid exactly
     reused = est["coarse_grid"] == first
     assert est["coarse_reused"] == reused
-    assert names.count("fine") == 2 and names.count("error estimate") == (1 if reused else 2) and names[0] == "pilot"
+    # with REFINE_ABOVE 0 the pilot on the first grid's box refines it before its error-estimate solve
+    assert "pilot" in ref[0]["rule"]
+    assert names.count("fine") == 2 and names.count("error estimate") == (0 if reused else 1) and names[0] == "pilot"
     assert [st for st in r.meta["stages"] if st["stage"] == "fine"][-1]["grid"] == [g["n_theta"], g["n_phi"]]
     assert all(st["applications"] > 0 for st in r.meta["stages"])
     fixed = checked.run_stationary_checked(FORCED, shape=(first["n_theta"], first["n_phi"]), max_nodes=20000)
     assert "refined" not in fixed.meta["choice"]
+
+
+@pytest.mark.parametrize("above", [0.5, 0.9])   # 36x38: the pilot refines at 0.5 (its estimate 0.017), not at 0.9
+def test_the_pilot_refines_only_where_the_estimate_solve_would(ti_cpu, monkeypatch, above):
+    """The pilot's estimate (PROXY_SCALE x its L1 to the fine solve on the same box, plus the bounds) against the
+    first grid's error-estimate solve (the pilot's estimate turned off): where the pilot refines, that solve's estimate
+    is above REFINE_ABOVE x tol too; the result is the same (grid, PDF, estimate) either way."""
+    import numpy as np
+    from taichi_gear.density import checked
+    monkeypatch.setattr(checked, "REFINE_ABOVE", above)
+    kw = dict(n_sigma=3.0, max_nodes=20000, tol=0.02)
+    r = checked.run_stationary_checked(FORCED, **kw)
+    pe = r.meta["choice"]["pilot_estimate"]
+    assert pe["l1_pilot"] > 0 and pe["l1_resolution"] == pytest.approx(checked.PROXY_SCALE * pe["l1_pilot"])
+    monkeypatch.setattr(checked, "_pilot_proxy", lambda *a: None)
+    off = checked.run_stationary_checked(FORCED, **kw)
+    fired = "rule" in (r.meta["choice"].get("refined") or [{}])[0]
+    if fired:
+        assert off.meta["choice"]["refined"][0]["l1"] > above * 0.02
+    assert r.meta["grid"] == off.meta["grid"]
+    assert np.abs(r.arrays["pdf"] - off.arrays["pdf"]).sum() / np.abs(off.arrays["pdf"]).sum() < 1e-6
+    assert r.meta["error_estimate"]["l1"] == pytest.approx(off.meta["error_estimate"]["l1"], rel=1e-3)
+    n = [sum(st["stage"] == "error estimate" for st in x.meta["stages"]) for x in (r, off)]
+    assert n[0] == n[1] - (1 if fired else 0)
 
 
 def test_the_edge_band_of_the_pilot_is_physical_not_a_cell_count():
