@@ -64,7 +64,8 @@ BOX_GROWTH = 0.5         # a side of the automatic box where the pilot's PDF rea
 #                          0.5831 ± 0.0031; with Θ from −1e-4, 0.5862; scripts/slow_mode.py shows the layer)
 REFINE_ABOVE = 0.5       # an automatic grid whose error estimate exceeds this x tol (status warning or worse) is
 #                          refined once by 1/COARSE_FACTOR per axis on the same box (Table 1 with the grown box: L1
-#                          0.031 at 16 cells per σ, 0.0086 at 22: the resonant layer needs the finer grid)
+#                          0.031 at 16 cells per σ, 0.0086 at 22: the resonant layer needs the finer grid); the
+#                          pilot's estimate (``_pilot_proxy``) refines before the error-estimate solve where it is above
 MAX_REFINES = 1
 PROXY_SCALE = ((4.0 / 3.0) ** 4 - 1.0) / (2.0 ** 4 - 1.0)   # fine − coarse (COARSE_FACTOR) L1 per fine − pilot (½) L1
 #                          at convergence order 4, the smallest of orders 1-4 (0.33 at order 1, 0.26 at 2): the
@@ -593,7 +594,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         nxt = autogrid.refine_within(grid, max_nodes, beta=params.beta)
         can_refine = (len(refined) < MAX_REFINES and auto_grid and nxt is not None
                       and not (method == "direct" and not direct_fits(nxt.n_theta * nxt.n_phi, steps_per_period(dt))))
-        # the pilot on this box says already that the grid is refined: its error-estimate solve is not made
+        # where the pilot on this box already puts the estimate above REFINE_ABOVE x tol, the grid is refined without
+        # its error-estimate solve (the refined grid has its own)
         proxy = (_pilot_proxy(params, grid, dt, fine, pr, pg_start)
                  if estimate and params.lam > 0 and can_refine and pilot is not None else None)
         if proxy is not None:
@@ -638,9 +640,10 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         was = (f"{choice.why['cells_per_sigma_theta']:.1f} cells per sigma_theta, "
                f"{choice.why['cells_per_sigma_phi']:.1f} per sigma_phi")
         choice.why.update(refined=refined, cells_per_sigma_theta=cth, cells_per_sigma_phi=cph)
+        whose = "pilot's " if "rule" in refined[0] else ""
         choice.why["reason"] = (choice.why.get("reason", "").replace(was, f"{cth:.1f} cells per sigma_theta, "
                                                                           f"{cph:.1f} per sigma_phi")
-                                + f"; refined once: the {'pilot' + chr(39) + 's ' if 'rule' in refined[0] else ''}error estimate on "
+                                + f"; refined once: the {whose}error estimate on "
                                 f"{refined[0]['grid']['n_theta']}x{refined[0]['grid']['n_phi']} was L1 "
                                 f"{refined[0]['l1']:.3g}")
     neg = negative_fraction(a["pdf"])
