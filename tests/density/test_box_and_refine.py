@@ -22,6 +22,36 @@ def test_a_cut_box_grows_until_the_pilot_is_inside(ti_cpu, monkeypatch):
     assert cut.meta["metrics"]["mass_upper"] == pytest.approx(ref.meta["metrics"]["mass_upper"], abs=0.01)
 
 
+def test_a_later_pilot_starts_from_the_last_ones_fixed_point(ti_cpu, monkeypatch):
+    """The pilots of a growing box (TAIL_LOG 3, as above) chained, each from the one before prolonged onto its box,
+    and cold (each from the Boltzmann start): the same box and P(Θ > β). (At this δ = 3e-2 every pilot costs the
+    solver's floor of ~110 applications either way; at Table 1 the chained check pilots take 344 + 224 instead of
+    940 + 432.)"""
+    import numpy as np
+    from taichi_gear.density import autogrid, checked
+    monkeypatch.setattr(autogrid, "TAIL_LOG", 3.0)
+    solve, starts = checked._solve, []
+
+    def spy(params, grid, dt, interp, flow, init, *a, **k):
+        r = solve(params, grid, dt, interp, flow, init, *a, **k)
+        starts.append((init, grid, r.arrays["pdf_fixed"]))
+        return r
+    monkeypatch.setattr(checked, "_solve", spy)
+    chained = checked.run_stationary_checked(FORCED, max_nodes=5000, estimate=False)
+    n = sum(st["stage"] == "pilot" for st in chained.meta["stages"])
+    assert n >= 2 and starts[0][0] is None
+    for (_, g0, p0), (init, g1, _) in zip(starts[:n - 1], starts[1:n]):
+        assert np.allclose(init, checked._warm_start(p0, g0, g1))
+    monkeypatch.setattr(checked._Pilots, "last", property(lambda self: None, lambda self, v: None), raising=False)
+    cold = checked.run_stationary_checked(FORCED, max_nodes=5000, estimate=False)
+    assert sum(st["stage"] == "pilot" for st in cold.meta["stages"]) == n
+    g0, g1 = chained.meta["grid"], cold.meta["grid"]
+    assert (g0["n_theta"], g0["n_phi"]) == (g1["n_theta"], g1["n_phi"])
+    for k in ("theta_min", "theta_max", "phi_max"):
+        assert g0[k] == pytest.approx(g1[k], rel=1e-3)
+    assert chained.meta["metrics"]["mass_upper"] == pytest.approx(cold.meta["metrics"]["mass_upper"], abs=1e-4)
+
+
 def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
     """With REFINE_ABOVE 0 every estimate refines: the grid gets 1/0.75 the cells per axis on the same box, the
     estimate is redone there and is smaller; an explicit grid is never refined."""
@@ -42,11 +72,37 @@ def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
     # the refined grid's second solve is the first fine solve when coarse_of gives back its grid exactly
     reused = est["coarse_grid"] == first
     assert est["coarse_reused"] == reused
-    assert names.count("fine") == 2 and names.count("error estimate") == (1 if reused else 2) and names[0] == "pilot"
+    # with REFINE_ABOVE 0 the pilot on the first grid's box refines it before its error-estimate solve
+    assert "pilot" in ref[0]["rule"]
+    assert names.count("fine") == 2 and names.count("error estimate") == (0 if reused else 1) and names[0] == "pilot"
     assert [st for st in r.meta["stages"] if st["stage"] == "fine"][-1]["grid"] == [g["n_theta"], g["n_phi"]]
     assert all(st["applications"] > 0 for st in r.meta["stages"])
     fixed = checked.run_stationary_checked(FORCED, shape=(first["n_theta"], first["n_phi"]), max_nodes=20000)
     assert "refined" not in fixed.meta["choice"]
+
+
+@pytest.mark.parametrize("above", [0.5, 0.9])   # 36x38: the pilot refines at 0.5 (its estimate 0.017), not at 0.9
+def test_the_pilot_refines_only_where_the_estimate_solve_would(ti_cpu, monkeypatch, above):
+    """The pilot's estimate (PROXY_SCALE x its L1 to the fine solve on the same box, plus the bounds) against the
+    first grid's error-estimate solve (the pilot's estimate turned off): where the pilot refines, that solve's estimate
+    is above REFINE_ABOVE x tol too; the result is the same (grid, PDF, estimate) either way."""
+    import numpy as np
+    from taichi_gear.density import checked
+    monkeypatch.setattr(checked, "REFINE_ABOVE", above)
+    kw = dict(n_sigma=3.0, max_nodes=20000, tol=0.02)
+    r = checked.run_stationary_checked(FORCED, **kw)
+    pe = r.meta["choice"]["pilot_estimate"]
+    assert pe["l1_pilot"] > 0 and pe["l1_resolution"] == pytest.approx(checked.PROXY_SCALE * pe["l1_pilot"])
+    monkeypatch.setattr(checked, "_pilot_proxy", lambda *a: None)
+    off = checked.run_stationary_checked(FORCED, **kw)
+    fired = "rule" in (r.meta["choice"].get("refined") or [{}])[0]
+    if fired:
+        assert off.meta["choice"]["refined"][0]["l1"] > above * 0.02
+    assert r.meta["grid"] == off.meta["grid"]
+    assert np.abs(r.arrays["pdf"] - off.arrays["pdf"]).sum() / np.abs(off.arrays["pdf"]).sum() < 1e-6
+    assert r.meta["error_estimate"]["l1"] == pytest.approx(off.meta["error_estimate"]["l1"], rel=1e-3)
+    n = [sum(st["stage"] == "error estimate" for st in x.meta["stages"]) for x in (r, off)]
+    assert n[0] == n[1] - (1 if fired else 0)
 
 
 def test_the_edge_band_of_the_pilot_is_physical_not_a_cell_count():
