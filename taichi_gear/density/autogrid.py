@@ -24,7 +24,9 @@ Time stepping (``transient_choice``)
     (asymmetric boxes allowed). It is joined with the stationary box when the horizon is longer than a few
     relaxation time 1/δ. Cells: ``n_sigma_rule(δ, Δt)`` per σ of the stationary PDF and N_INIT per σ of the
     (smooth) initial PDF in both orientations a contact rotation gives it (σΘ and σΦ/ω along Θ, σΦ and ωσΘ along
-    Φ, ω = √(2κ)), whichever is finer, bounded by MAX_NODES_TRANSIENT.
+    Φ, ω = √(2κ)), whichever is finer, bounded by MAX_NODES_TRANSIENT. ``density.checked.run_pi_checked`` refines
+    that grid while its error estimate asks: ``transient_refinement`` gives the next grid within the node budget
+    of the memory (``transient_node_budget``) and the work budget TRANSIENT_WORK_BUDGET.
 
 Every choice returns a ``Choice``: the Grid, Δt and a ``why`` dict that goes into meta.json.
 """
@@ -44,7 +46,7 @@ from taichi_gear.params import GearParams
 
 __all__ = ["Choice", "stationary_choice", "stationary_dt", "stationary_sigmas", "transient_choice",
            "exact_theta_support", "refit_box", "stable_orbit_hull",
-           "coarse_of", "refine_of", "refine_within", "contact_aligned", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR",
+           "coarse_of", "refine_of", "refine_within", "transient_node_budget", "transient_refinement", "contact_aligned", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR",
            "REFIT_PAD_CELLS"]
 
 TAIL_LOG = 10.0            # box edge where the density is exp(-10) of its peak (z = 4.5 for a Gaussian)
@@ -68,7 +70,15 @@ N_INIT = 6.0               # cells per σ of the (smooth, Gaussian) initial PDF 
 #                            orientations in contact (σΘ, σΦ/ω and σΦ, ωσΘ). Table 1 with λ = 1e-4, 40 periods from the
 #                            Fig. 6 start: 4 per σΦ and σΘ only (245x171) gave the L1 estimate 0.018 (warning), 6 per
 #                            σΦ/ω in Θ (368x256) 0.006 (ok)
-MAX_NODES_TRANSIENT = 160_000
+MAX_NODES_TRANSIENT = 160_000   # node cap of the FIRST automatic time-stepping grid (Table 1, 40 periods: 688x232,
+#                                  about a minute on 2 cores); checked.run_pi_checked refines it past this cap while its
+#                                  error estimate asks, within transient_node_budget and TRANSIENT_WORK_BUDGET
+TRANSIENT_WORK_BUDGET = 1.0e10  # node-steps that all the runs of one refined time stepping may take (first grid, its
+#                                  coarse rerun, the refinements; without the periodic cache a node-step counts
+#                                  UNCACHED_COST): 2 cores at 20-60 ns per node update, 3-10 minutes
+UNCACHED_COST = 2.5             # a node update without the periodic cache costs this many cached ones (139 ns / 58 ns)
+TRANSIENT_MEMORY_SHARE = 0.5    # of the available memory (backend.available_memory) a refined grid may plan on: the
+#                                  PI arrays and the periodic cache of the run, the previous grid's PDFs beside them
 PILOT_SEED = 20240
 
 
@@ -460,3 +470,40 @@ def transient_choice(p: GearParams, init, periods: int, dt: float, *, n_sigma: f
                        f"{why['cells_per_sigma_phi']:.1f} per sigma_phi of the narrowest PDF"
                      + (" (capped by the node limit)" if f is not None and f < 1 else ""))
     return Choice(g, dt, why)
+
+
+def transient_node_budget(K: int, snapshots: int = 0, *, share: float = TRANSIENT_MEMORY_SHARE,
+                          avail: int | None = None) -> int:
+    """Most nodes a refined time-stepping grid at K steps per period may have: ``share`` of the available memory
+    (``backend.available_memory``, or ``avail`` bytes) over the PI arrays of a run (``pathint.FIELD_ARRAYS`` f64 per
+    node, and its ``snapshots``, those of the grid before, 1/COARSE_FACTOR² fewer nodes, beside them) plus its
+    periodic cache (``pathint.cache_bytes``: 17 B per node and phase) while the cache fits under
+    ``pathint.CACHE_LIMIT_BYTES``; a larger grid runs without the cache (UNCACHED_COST), on the arrays alone."""
+    from taichi_gear.density.pathint import CACHE_LIMIT_BYTES, FIELD_ARRAYS, cache_bytes   # lazy: the grid rules stay light
+    mem = share * (backend.available_memory() if avail is None else avail)
+    arrays, cache = 8 * (FIELD_ARRAYS + snapshots * (1.0 + COARSE_FACTOR**2)), cache_bytes(1, K, "bspline")
+    cached = min(mem / (arrays + cache), CACHE_LIMIT_BYTES / cache)
+    return int(max(cached, mem / arrays))
+
+
+def transient_refinement(grid: Grid, cap: int, work: float, steps: int, K: int, budget: float | None, cache="auto"):
+    """(next grid, its work in node-steps, whether ``grid`` is its coarse grid, '') of a time stepping refined past
+    ``grid`` (``refine_within`` the node cap ``cap``), or (None, 0, False, why not): no finer grid within ``cap``, or
+    the work so far plus the next grid's (and its own coarse rerun's where ``grid`` is not that) above ``budget``
+    node-steps; a node-step without the periodic cache (``pathint.cache_bytes`` above ``CACHE_LIMIT_BYTES``, or
+    ``cache`` False) counts UNCACHED_COST."""
+    from taichi_gear.density.pathint import CACHE_LIMIT_BYTES, cache_bytes   # lazy: the grid rules stay light
+    nxt = refine_within(grid, cap)
+    if nxt is None:
+        return None, 0.0, False, f"the node budget {cap:.3g} allows no finer grid than {grid.n_theta}x{grid.n_phi}"
+    cg = coarse_of(nxt)
+    reuse = (cg.n_theta, cg.n_phi, cg.theta_min, cg.phi_min) == (grid.n_theta, grid.n_phi, grid.theta_min, grid.phi_min)
+    cost = 0.0
+    for n in [nxt.n_theta * nxt.n_phi] + ([] if reuse else [cg.n_theta * cg.n_phi]):
+        cached = cache is not False and cache_bytes(n, K, "bspline") <= CACHE_LIMIT_BYTES
+        cost += n * steps * (1.0 if cached else UNCACHED_COST)
+    if budget is not None and work + cost > budget:
+        return None, 0.0, False, (f"the next grid {nxt.n_theta}x{nxt.n_phi} would bring the work to "
+                                  f"{work + cost:.3g} node-steps, above the budget {budget:.3g} "
+                                  f"(autogrid.TRANSIENT_WORK_BUDGET; --max-nodes sets the cap instead)")
+    return nxt, cost, reuse, ""

@@ -684,47 +684,92 @@ def transient_negative(neg_end: float, neg_run: float, *, estimated: bool) -> tu
     return neg_end, []
 
 
+def _transient_estimate(params, grid, res, cg, cr, periods) -> dict:
+    """Error estimate of a time-stepped final PDF ``res`` on ``grid`` from the run ``cr`` on the coarser ``cg`` (the
+    same box): L1 of the two, |fine − coarse| of the metrics; PRE_ASYMPTOTIC_FACTOR times below MIN_SPREAD_CELLS."""
+    q = prolong(cr.arrays["pdf"], cg, grid)
+    mf = landscape_metrics(res.arrays["pdf_mean"], grid.theta, grid.phi, params.beta, params.kappa)
+    mc = landscape_metrics(cr.arrays["pdf_mean"], cg.theta, cg.phi, params.beta, params.kappa)
+    est = dict(l1=_l1(res.arrays["pdf"], q, grid), metrics=metric_errors(mf, mc), coarse_grid=cg.to_dict(),
+               factor=cg.n_theta / grid.n_theta, fine_metrics=mf, coarse_metrics=mc,
+               gear=metric_errors(res.meta["gear"], cr.meta["gear"]),   # |fine - coarse| of meta["gear"]
+               coarse_wall_s=cr.meta["timings"]["wall_s"])
+    spread = noise_spread_cells(params, grid, periods)
+    if spread < MIN_SPREAD_CELLS:
+        est.update(l1_measured=est["l1"], l1=PRE_ASYMPTOTIC_FACTOR * est["l1"], spread_cells=spread)
+    return est
+
+
 def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_range=None, init=None, tol=trust.DEFAULT_TOL,
-                   estimate="auto", n_sigma=None, max_nodes=autogrid.MAX_NODES_TRANSIENT, scheme=None, save=None,
+                   estimate="auto", n_sigma=None, max_nodes=None, refine=True, scheme=None, save=None,
                    checkpoint=None, renormalise=False, progress=True, arch=None, **options):
     """``pathint.run_pi`` on the box ``autogrid.transient_choice`` finds (explicit shape/ranges override), with the
     earned status and, when ``estimate`` is True (or 'auto' and nodes × steps <= ESTIMATE_BUDGET_NODE_STEPS), a
-    coarse rerun for the error estimate of the final PDF. ``scheme``, ``save``, ``checkpoint`` (or their keyword
-    form ``options``), ``renormalise``, ``progress`` and ``arch`` are those of ``run_pi``. Returns (PIResult, Verdict)."""
+    coarse rerun for the error estimate of the final PDF. An automatic grid (``shape`` None, ``refine``) whose
+    estimate exceeds REFINE_ABOVE × tol is refined by 1/COARSE_FACTOR per axis on the same box while the estimate
+    asks (on pre-asymptotic grids it can rise before it falls), the grid before being the coarse run of the next
+    (``autogrid.transient_refinement``). The first grid has at most ``max_nodes`` nodes (default
+    ``autogrid.MAX_NODES_TRANSIENT``), a refined one at most ``max_nodes`` or by default
+    ``autogrid.transient_node_budget`` (memory), within ``autogrid.TRANSIENT_WORK_BUDGET`` node-steps in all; refined
+    grids checkpoint into ``out_dir/refine/<grid>/`` while they run. ``scheme``, ``save``, ``checkpoint`` (or their
+    keyword form ``options``), ``renormalise``, ``progress`` and ``arch`` are those of ``run_pi``. Returns
+    (PIResult, Verdict)."""
     scheme, save, checkpoint = pi_options(scheme, save, checkpoint, **options)
     K = steps_per_period(dt)
     if init is None:
         init = default_init(params)
-    if isinstance(init, GaussInit):
-        choice = autogrid.transient_choice(params, init, periods, 1.0 / K, n_sigma=n_sigma, max_nodes=max_nodes,
-                                           theta_range=theta_range, phi_range=phi_range, shape=shape)
-    else:
+    if not isinstance(init, GaussInit):
         raise ValueError("run_pi_checked needs a GaussInit (an array start has its own grid)")
+    choice = autogrid.transient_choice(params, init, periods, 1.0 / K, n_sigma=n_sigma, theta_range=theta_range,
+                                       max_nodes=autogrid.MAX_NODES_TRANSIENT if max_nodes is None else max_nodes,
+                                       phi_range=phi_range, shape=shape)
     grid = choice.grid
     init.check_on(grid)
     run = dict(dt=dt, periods=periods, init=init, scheme=scheme, renormalise=renormalise, arch=arch)
     res = run_pi(params, grid, save=save, checkpoint=checkpoint, progress=progress, **run)
     m = dict(res.meta)
-    nodes = grid.n_theta * grid.n_phi
-    do_est = estimate is True or (estimate == "auto" and nodes * periods * K <= ESTIMATE_BUDGET_NODE_STEPS)
-    est = None
+    nodes, steps = grid.n_theta * grid.n_phi, periods * K
+    do_est = estimate is True or (estimate == "auto" and nodes * steps <= ESTIMATE_BUDGET_NODE_STEPS)
+    est, work, refined, stop, written = None, float(nodes * steps), [], "", []
     if do_est and params.lam > 0:       # a resumed run is assessed as an uninterrupted one: the estimate again
         cg = autogrid.coarse_of(grid)
         cr = run_pi(params, cg, save=replace(save, out_dir=None), progress=False, **run)
-        q = prolong(cr.arrays["pdf"], cg, grid)
-        mf = landscape_metrics(res.arrays["pdf_mean"], grid.theta, grid.phi, params.beta, params.kappa)
-        mc = landscape_metrics(cr.arrays["pdf_mean"], cg.theta, cg.phi, params.beta, params.kappa)
-        est = dict(l1=_l1(res.arrays["pdf"], q, grid), metrics=metric_errors(mf, mc), coarse_grid=cg.to_dict(),
-                   factor=autogrid.COARSE_FACTOR, fine_metrics=mf, coarse_metrics=mc,
-                   gear=metric_errors(res.meta["gear"], cr.meta["gear"]),   # |fine - coarse| of meta["gear"]
-                   coarse_wall_s=cr.meta["timings"]["wall_s"])
+        work += cg.n_theta * cg.n_phi * steps
+        est = _transient_estimate(params, grid, res, cg, cr, periods)
+    snaps = 1 + save.snapshots_per_period * (periods // save.snapshot_every)
+    cap = autogrid.transient_node_budget(K, snaps) if max_nodes is None else max_nodes
+    budget = autogrid.TRANSIENT_WORK_BUDGET if max_nodes is None else None
+    while refine and shape is None and est is not None and est["l1"] > REFINE_ABOVE * tol:
+        nxt, cost, reuse, stop = autogrid.transient_refinement(grid, cap, work, steps, K, budget, scheme.cache)
+        if nxt is None:
+            break
+        refined.append(dict(grid=grid.to_dict(), l1=est["l1"], l1_measured=est.get("l1_measured", est["l1"]),
+                            wall_s=res.meta["timings"]["wall_s"]))
+        stage_reporter("none" if progress in (False, "none") else "lines", "pi")(
+            f"error estimate L1 {est['l1']:.3g} > {REFINE_ABOVE:g} x tol on {grid.n_theta}x{grid.n_phi}: refining to "
+            f"{nxt.n_theta}x{nxt.n_phi}")
+        d = None if save.out_dir is None else save.out_dir / "refine" / f"{nxt.n_theta}x{nxt.n_phi}"
+        written += [] if d is None else [d / n for n in ("result.npz", "meta.json", "checkpoint.npz")]
+        r2 = run_pi(params, nxt, save=replace(save, out_dir=d), checkpoint=checkpoint, progress=progress, **run)
+        cg, cr = (grid, res) if reuse else (autogrid.coarse_of(nxt), None)
+        if cr is None:
+            cr = run_pi(params, cg, save=replace(save, out_dir=None), progress=False, **run)
+        est = _transient_estimate(params, nxt, r2, cg, cr, periods)
+        res, grid, work = r2, nxt, work + cost
+        m = dict(res.meta)
     extra_wa = []
-    spread = noise_spread_cells(params, grid, periods)
-    if est is not None and spread < MIN_SPREAD_CELLS:
-        est.update(l1_measured=est["l1"], l1=PRE_ASYMPTOTIC_FACTOR * est["l1"], spread_cells=spread)
-        extra_wa.append(f"{spread:.2g} cells per noise spread lam*sqrt(t) (< {MIN_SPREAD_CELLS:g}): the grids of the "
-                        f"estimate are both under-resolved, so it counts {PRE_ASYMPTOTIC_FACTOR:g}x (measured "
-                        f"{est['l1_measured']:.3g}); more nodes (--max-nodes) resolve it")
+    if est is not None and "spread_cells" in est:
+        extra_wa.append(f"{est['spread_cells']:.2g} cells per noise spread lam*sqrt(t) (< {MIN_SPREAD_CELLS:g}): the "
+                        f"grids of the estimate are both under-resolved, so it counts {PRE_ASYMPTOTIC_FACTOR:g}x "
+                        f"(measured {est['l1_measured']:.3g}); more nodes (--max-nodes) resolve it")
+    if refined or stop:
+        cth, cph = choice.why["resolve_sigma_theta"] / grid.dtheta, choice.why["resolve_sigma_phi"] / grid.dphi
+        choice.why.update(refined=refined, refine_stop=stop, work_node_steps=work, node_budget=cap,
+                          cells_per_sigma_theta=cth, cells_per_sigma_phi=cph)
+        if refined:
+            choice.why["reason"] += (f"; refined {len(refined)}x to {cth:.1f} cells per sigma_theta, {cph:.1f} per "
+                                     f"sigma_phi (L1 estimate {refined[0]['l1']:.3g} at first)")
+        choice.why["reason"] += f"; refinement stopped: {stop}" if stop else ""
     bk = m["bookkeeping"]
     m0 = bk["mass_initial"] if bk["mass_initial"] > 0 else 1.0
     r_end = m["diagnostics"].get("end", {}).get("r")
@@ -743,6 +788,10 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
              run_status=res.status, run_message=res.message, **v.to_dict())
     if save.out_dir is not None:
         save_result(save.out_dir, res.arrays, m)
+        for d in {w.parent for w in written}:     # the refined grids' own files: the result is in out_dir now
+            _remove_states(d, [w for w in written if w.parent == d])
+        if written:
+            _remove_states(save.out_dir / "refine", [])
     out = RunResult(status=v.status, message=f"{v.reason}; {res.message}", arrays=res.arrays, meta=m,
-                    out_dir=res.out_dir)
+                    out_dir=str(save.out_dir) if save.out_dir is not None else res.out_dir)
     return out, v
