@@ -44,7 +44,8 @@ def test_the_transient_estimate_bounds_a_true_error_near_or_above_tol(ti_cpu, in
     from taichi_gear.params import preset
     p = preset("table1").replace(lam=1e-4)
     init = parse_init(init_text, p)
-    res, v = run_pi_checked(p, periods=periods, dt=0.25, init=init, estimate=True, progress=False)
+    res, v = run_pi_checked(p, periods=periods, dt=0.25, init=init, estimate=True, progress=False,
+                            refine=False)      # the rule on the first grid (a refinement would be judged anew)
     true = _true_l1(p, res, init, periods, 0.25)
     est = res.meta["error_estimate"]["l1"]
     assert (true > trust.DEFAULT_TOL) == above_tol
@@ -62,7 +63,7 @@ def test_table1_from_a_narrow_start_is_not_called_unreliable(ti_cpu):
     from taichi_gear.params import preset
     p = preset("table1")
     init = parse_init("gauss:0,0,2e-4,1e-3", p)
-    res, v = run_pi_checked(p, periods=100, dt=0.05, init=init, estimate=True, progress=False)
+    res, v = run_pi_checked(p, periods=100, dt=0.05, init=init, estimate=True, progress=False, refine=False)
     true = _true_l1(p, res, init, 100, 0.05)
     assert true <= trust.DEFAULT_TOL
     assert res.meta["error_estimate"]["l1"] >= true
