@@ -3,7 +3,7 @@
 
 What: for each case of ``CASES`` (Table 1 and points around it, ε = 0 and ε > 0, λ from 2e-5 to 1e-4, the Fig. 6,
 Fig. 9 and narrow Gaussian starts, Δt 0.05 to 0.25, 20 to 100 periods) the final PDF of
-  * ``taichi-gear pi`` on its defaults (``density.checked.run_pi_checked``: its own box and cells, the error
+  * ``taichi-gear pi`` on its defaults (``density.transient.run_pi_checked``: its own box and cells, the error
     estimate L1(p, p_coarse) against the rerun on 3/4 of the cells per axis, and the status);
   * a reference on the same box at REF_FACTOR times the cells per axis (REF_FACTOR² the nodes): the true error
     is L1(p, p_ref) with p prolonged onto the reference grid (``stencils.prolong``). At second order in the cell
@@ -81,7 +81,7 @@ def run_case(name, over, init_text, periods, dt, out: Path):
     reused from ``out``/<name>.json when there)."""
     import numpy as np
     from taichi_gear.metrics import l1_distance
-    from taichi_gear.density.checked import noise_spread_cells, run_pi_checked
+    from taichi_gear.density.transient import noise_spread_cells, run_pi_checked
     from taichi_gear.density.pathint import run_pi
     from taichi_gear.stencils import prolong
     from taichi_gear.ensemble.montecarlo import run_mc

@@ -34,7 +34,8 @@ from taichi_gear.dynamics.orbits import find_orbits  # noqa: E402
 from taichi_gear.metrics import landscape_metrics  # noqa: E402
 from taichi_gear.sweep import run_sweep  # noqa: E402
 from taichi_gear.io import RunResult, Status, load_result, save_result  # noqa: E402
-from taichi_gear.density.checked import run_pi_checked, run_stationary_checked  # noqa: E402
+from taichi_gear.density.checked import run_stationary_checked  # noqa: E402
+from taichi_gear.density.transient import run_pi_checked  # noqa: E402
 from taichi_gear.viz.result import result_figure  # noqa: E402
 from taichi_gear.export import open_result  # noqa: E402
 

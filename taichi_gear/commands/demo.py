@@ -29,8 +29,9 @@ from pathlib import Path
 from taichi_gear.commands.common import (NO_CHECKPOINT_HINT, add_keep_checkpoint, add_progress_argument, check_out_dir,
                                          drop_checkpoint, int_arg, progress_mode, warnings_once)
 from taichi_gear.commands.pi import negative_line, report_stationary
-from taichi_gear.density.checked import run_pi_checked, run_stationary_checked
+from taichi_gear.density.checked import run_stationary_checked
 from taichi_gear.density.pathint import CHECKPOINT_NAME, CheckpointOptions, SaveOptions, steps_per_period
+from taichi_gear.density.transient import run_pi_checked
 from taichi_gear.grid import Grid, parse_grid
 from taichi_gear.initial import default_init
 from taichi_gear.io import atomic_write_text, load_result

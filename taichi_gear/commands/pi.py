@@ -31,7 +31,7 @@ from taichi_gear.commands.common import (NO_CHECKPOINT_HINT, add_keep_checkpoint
 from taichi_gear.commands.lines import gear_line, summary_lines
 from taichi_gear.density import autogrid
 from taichi_gear.density.autogrid import COARSE_FACTOR as COARSE
-from taichi_gear.density.checked import CHECKPOINT_DIR, run_pi_checked, run_stationary_checked
+from taichi_gear.density.checked import CHECKPOINT_DIR, run_stationary_checked
 from taichi_gear.density.direct import MAX_UNKNOWNS as DIRECT_MAX_UNKNOWNS
 from taichi_gear.density.options import SaveOptions, Scheme
 from taichi_gear.density.pathint import CHECKPOINT_NAME

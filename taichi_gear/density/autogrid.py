@@ -24,7 +24,7 @@ Time stepping (``transient_choice``)
     (asymmetric boxes allowed). It is joined with the stationary box when the horizon is longer than a few
     relaxation time 1/δ. Cells: ``n_sigma_rule(δ, Δt)`` per σ of the stationary PDF and N_INIT per σ of the
     (smooth) initial PDF in both orientations a contact rotation gives it (σΘ and σΦ/ω along Θ, σΦ and ωσΘ along
-    Φ, ω = √(2κ)), whichever is finer, bounded by MAX_NODES_TRANSIENT. ``density.checked.run_pi_checked`` refines
+    Φ, ω = √(2κ)), whichever is finer, bounded by MAX_NODES_TRANSIENT. ``density.transient.run_pi_checked`` refines
     that grid while its error estimate asks: ``transient_refinement`` gives the next grid within the node budget
     of the memory (``transient_node_budget``) and the work budget TRANSIENT_WORK_BUDGET.
 
@@ -71,7 +71,7 @@ N_INIT = 6.0               # cells per σ of the (smooth, Gaussian) initial PDF 
 #                            Fig. 6 start: 4 per σΦ and σΘ only (245x171) gave the L1 estimate 0.018 (warning), 6 per
 #                            σΦ/ω in Θ (368x256) 0.006 (ok)
 MAX_NODES_TRANSIENT = 160_000   # node cap of the FIRST automatic time-stepping grid (Table 1, 40 periods: 688x232,
-#                                  about a minute on 2 cores); checked.run_pi_checked refines it past this cap while its
+#                                  about a minute on 2 cores); transient.run_pi_checked refines it past this cap while its
 #                                  error estimate asks, within transient_node_budget and TRANSIENT_WORK_BUDGET
 TRANSIENT_WORK_BUDGET = 1.0e10  # node-steps that all the runs of one refined time stepping may take (first grid, its
 #                                  coarse rerun, the refinements; without the periodic cache a node-step counts

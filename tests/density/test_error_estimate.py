@@ -59,7 +59,7 @@ def test_table1_eps0_stationary_on_defaults(ti_cpu, lam, goal):
 def test_fast_transient_keeps_its_mass_on_defaults(ti_cpu, tmp_path):
     """`pi --set eps=0 --set delta=3e-2 --set lam=1e-3 --periods 300`: the first impacts stay on the grid."""
     from taichi_gear.metrics import l1_distance
-    from taichi_gear.density.checked import run_pi_checked
+    from taichi_gear.density.transient import run_pi_checked
     from taichi_gear.model import exact_stationary_pdf
     from taichi_gear.params import GearParams
     p = GearParams(eps=0.0, delta=3e-2, lam=1e-3)

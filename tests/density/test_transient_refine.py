@@ -1,5 +1,5 @@
 """The automatic time-stepping grid refines past its first choice while its error estimate asks
-(density.checked.run_pi_checked, autogrid.transient_refinement): within a node budget (memory) and a work budget
+(density.transient.run_pi_checked, autogrid.transient_refinement): within a node budget (memory) and a work budget
 (node-steps), the grid before as the coarse run of the next, and only an automatic grid."""
 import pytest
 
@@ -14,7 +14,7 @@ FIRST = 4000                 # nodes of the first grid (autogrid.MAX_NODES_TRANS
 
 
 def _run(monkeypatch, cap=None, budget=None, **kw):
-    from taichi_gear.density.checked import run_pi_checked
+    from taichi_gear.density.transient import run_pi_checked
     from taichi_gear.initial import parse_init
     from taichi_gear.params import preset
     monkeypatch.setattr(autogrid, "MAX_NODES_TRANSIENT", FIRST)

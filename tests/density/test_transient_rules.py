@@ -1,9 +1,9 @@
-"""The time-stepping trust rules on evidence (density.checked.run_pi_checked, scripts/calibrate_transient.py):
+"""The time-stepping trust rules on evidence (density.transient.run_pi_checked, scripts/calibrate_transient.py):
 the negative mass that counts, and an estimate that bounds a true error above the tolerance."""
 import pytest
 
 from taichi_gear import trust
-from taichi_gear.density.checked import transient_negative
+from taichi_gear.density.transient import transient_negative
 
 
 def test_the_final_pdf_negative_mass_counts_when_estimated():
@@ -39,7 +39,7 @@ def test_the_transient_estimate_bounds_a_true_error_near_or_above_tol(ti_cpu, in
     """λ = 1e-4, Δt = 0.25 on defaults from narrow starts: the estimate is at least the true error (against twice
     the cells per axis), the true error is on the side of tol the case was chosen for, and the status follows the
     estimate (unreliable above tol)."""
-    from taichi_gear.density.checked import run_pi_checked
+    from taichi_gear.density.transient import run_pi_checked
     from taichi_gear.initial import parse_init
     from taichi_gear.params import preset
     p = preset("table1").replace(lam=1e-4)
@@ -58,7 +58,7 @@ def test_table1_from_a_narrow_start_is_not_called_unreliable(ti_cpu):
     """Table 1 from gauss:0,0,2e-4,1e-3 over 100 periods on defaults (the issue's false alarm): negative mass 0.018
     at some step, true L1 error 0.014 against twice the cells (<= tol): the status is warning, not unreliable, and
     the estimate (0.0197) bounds the true error."""
-    from taichi_gear.density.checked import run_pi_checked
+    from taichi_gear.density.transient import run_pi_checked
     from taichi_gear.initial import parse_init
     from taichi_gear.params import preset
     p = preset("table1")
