@@ -37,6 +37,7 @@ from taichi_gear.density.options import SaveOptions, Scheme
 from taichi_gear.density.pathint import CHECKPOINT_NAME
 from taichi_gear.density.stationary import DEFAULT_METHOD, METHODS
 from taichi_gear.density.stationary import DEFAULT_TOL as STATIONARY_TOLS
+from taichi_gear.density.transient import run_pi_checked
 from taichi_gear.grid import Grid, default_ranges, parse_grid, parse_range
 from taichi_gear.initial import parse_init
 from taichi_gear.io import read_npz

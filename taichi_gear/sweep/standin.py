@@ -22,7 +22,9 @@ from taichi_gear.ensemble.stationary import (DEFAULT_DT, DEFAULT_DT_KT, MIXING_F
 from taichi_gear.metrics import landscape_metrics, marginals
 from taichi_gear.params import GearParams
 
-STANDIN_BUDGET = 1.2e10    # path-steps of one stand-in over both starts (about 1-2 min on 2 cores at a = 0)
+STANDIN_BUDGET = 1.2e10    # path-steps of one stand-in over both starts: about 11 CPU-minutes, 6 min on 2 free
+                           # cores (measured at δ = 1.5e-4, ε = 1e-4: 1.8e7 path-steps per CPU-second, the paths
+                           # crossing ±β often); MIN_PATHS makes a stand-in at δ = 3e-5 cost more (1.5e10)
 MIN_PATHS = 1000           # fewer paths leave too few per batch for the standard error
 MAX_PATHS = 20000          # more gain little: the spread of the starts, not the paths, dominates the ±
 STANDINS = ("mc", "none")

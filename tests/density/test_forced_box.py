@@ -1,6 +1,5 @@
 """The box of a forced stationary solve holds where the forcing sends probability, and the box term enters the ±
 (density.checked._forced_box, checked.box_term, diagnostics.side_leaks)."""
-import math
 
 import numpy as np
 import pytest

@@ -69,7 +69,6 @@ def test_cli_mc_stationary(ti_cpu, tmp_path, capsys):
 def test_stationary_mc_resume_is_identical(ti_cpu, tmp_path, monkeypatch):
     """Killed in the second start after two of its checkpoints, the run resumes (the finished first start is only
     read back) to the same numbers, bit for bit, as the straight run."""
-    import numpy as np
     from taichi_gear.ensemble import montecarlo as M
     kw = dict(paths=500, relax_periods=20, window_periods=10, progress=False, checkpoint_every=5)
     straight = run_mc_stationary(FAST, out_dir=tmp_path / "a", **kw)
