@@ -578,7 +578,7 @@ def pages() -> dict:
     parts = {"status_rules.md": status_rules(), "exit_codes.md": exit_codes(), "constants.md": constants_part(),
              "calibration.md": calibration_part(), "times.md": times_part(), "eps0_rows.md": eps0_rows(),
              "api_example.md": api_example_part(), "layout.md": layout_part()}
-    for name in ("table1", "mc_checks", "eps0", "forced_study", "demo_time"):
+    for name in ("table1", "mc_checks", "eps0", "forced_study", "demo_time", "bench"):
         parts[f"{name}.md"] = rt.BLOCKS[name]().rstrip() + "\n"
     parts.update(examples_parts())
     parts.update(benchmark_parts())

@@ -14,7 +14,9 @@ Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`
   * ``paper``: ``outputs/curated/paper/map_summary.json`` and ``design_advice.json`` (``taichi-gear paper --curate``);
   * ``dynamic_factor``: ``outputs/curated/dynamic_factor/curve.json`` (``scripts/dynamic_factor_curve.py --curate``);
   * ``calibration``: ``outputs/curated/calibration/calibration.json`` (``scripts/calibrate_transient.py --table
-    --curate``), the time-stepping statuses against true errors.
+    --curate``), the time-stepping statuses against true errors;
+  * ``bench``: ``outputs/curated/bench/bench_mc_mesh_stiffness.txt`` and ``bench_pi.txt``, the saved output of
+    ``scripts/bench_mc.py --preset mesh-stiffness`` and ``scripts/bench_pi.py`` (the command on each file's first line).
 
 Commands:
     python scripts/readme_tables.py                 # rewrite the blocks of README.md
@@ -184,7 +186,30 @@ def _calibration() -> str:
     return "\n".join(lines)
 
 
-BLOCKS = {"paper": _paper, "dynamic_factor": _dynamic_factor, "calibration": _calibration, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
+BENCH = CURATED / "bench"
+
+
+def _bench() -> str:
+    """The two benchmark targets in one line, parsed from the saved output of the benchmark scripts
+    (``outputs/curated/bench/*.txt``, each file's first line the command that wrote it)."""
+    mc = (BENCH / "bench_mc_mesh_stiffness.txt").read_text()
+    rates = [float(x) for x in re.findall(r"table ([0-9.e+]+), table-icdf", mc)]
+    lo, hi = re.search(r"ratio table/numpy = ([0-9.]+)x \.\. ([0-9.]+)x", mc).groups()
+    pi = (BENCH / "bench_pi.txt").read_text()
+    rows = {m.group(2): m.group(3) for m in re.finditer(r"^\s*(512x512)\s+(\w+) \|[^|]*\|[^|]*\|\s*([0-9.]+\.\.[0-9.]+)", pi,
+                                                       re.M)}
+    load = re.search(r"load average: ([0-9.]+)", mc.splitlines()[0])
+    mc_met = min(rates) >= 1e8 and float(lo) >= 3.0
+    pi_met = all(float(v.split("..")[0]) >= 2.0 for v in rows.values()) and len(rows) == 2
+    return (f"Benchmarks (`outputs/curated/bench/`, each file starts with its command; 2 CPU cores"
+            + (f" at load {float(load.group(1)):.1f}" if load else "") + "): "
+            f"Monte Carlo with κ(t), a = 0.2, {min(rates):.3g}..{max(rates):.3g} path-steps/s, {lo}..{hi}× a numpy RK4 "
+            f"ensemble (targets ≥ 1e8 and ≥ 3×: {'met' if mc_met else 'not met'}); the cached PI step on 512×512 at "
+            f"{rows.get('linear')}× (bilinear) and {rows.get('bspline')}× (B-spline) the speed of a plain numba step "
+            f"(target ≥ 2×: {'met' if pi_met else 'not met'}; `docs/performance.md`).")
+
+
+BLOCKS = {"bench": _bench, "paper": _paper, "dynamic_factor": _dynamic_factor, "calibration": _calibration, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
 PATTERN = re.compile(r"(<!-- BEGIN (\w+) -->\n)(.*?)(<!-- END \2 -->)", re.S)
 
 
