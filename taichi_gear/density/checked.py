@@ -490,6 +490,66 @@ def _forced_box(params, choice, *, first_dt_rule, dt_given, **context):
     return choice, pilot, pr, start_grid
 
 
+def _first_choice(params, method, choose: dict):
+    """``autogrid.stationary_choice`` of a stationary run; for the direct method refused (``check_size``) before any
+    kernel runs when the grid is too large for one LU (with forcing: the unforced box's grid, as fine)."""
+    if method == "direct" and params.forced:
+        c0 = autogrid.stationary_choice(params.replace(eps=0.0), **choose)
+        check_size(c0.grid.n_theta * c0.grid.n_phi, steps_per_period(c0.dt))
+    choice = autogrid.stationary_choice(params, **choose)
+    if method == "direct":
+        check_size(choice.grid.n_theta * choice.grid.n_phi, steps_per_period(choice.dt))
+    return choice
+
+
+def _say_refined(params, grid, choice, refined) -> None:
+    """Record a refinement in ``choice.why``: the grids it went through and the cells per σ of the final grid, and
+    say so in the reason."""
+    st, sp = autogrid.stationary_sigmas(params)
+    cth, cph = st / grid.dtheta, sp / grid.dphi
+    was = (f"{choice.why['cells_per_sigma_theta']:.1f} cells per sigma_theta, "
+           f"{choice.why['cells_per_sigma_phi']:.1f} per sigma_phi")
+    choice.why.update(refined=refined, cells_per_sigma_theta=cth, cells_per_sigma_phi=cph)
+    whose = "pilot's " if "rule" in refined[0] else ""
+    choice.why["reason"] = (choice.why.get("reason", "").replace(was, f"{cth:.1f} cells per sigma_theta, "
+                                                                      f"{cph:.1f} per sigma_phi")
+                            + f"; refined once: the {whose}error estimate on "
+                            f"{refined[0]['grid']['n_theta']}x{refined[0]['grid']['n_phi']} was L1 "
+                            f"{refined[0]['l1']:.3g}")
+
+
+def _earned(params, a, m, est, pilot, tol):
+    """(verdict, negative mass, edge mass) of a stationary solve: ``trust.assess`` on its diagnostics and estimate,
+    with the stationary checks beside them (the coarse solve's own status, mass in the box's outer cells at the
+    worst phase, a pilot still at an edge, the mass the box lets out per period over the relaxation time 1/δ)."""
+    neg = negative_fraction(a["pdf"])
+    extra_un = []
+    if est is not None and est["coarse_status"] != "ok":
+        extra_un.append(f"the coarse error-estimate solve is {est['coarse_status']}")
+    edge = max([_edge_mass(a["pdf_mean"])] + [_edge_mass(q) for q in a["phases"]])   # the worst phase
+    extra_wa = [f"{edge:.2g} of the mass in the outermost 2 cells of the box"] if edge > 1e-3 else []
+    if pilot is not None and pilot["still_at_edge"]:
+        extra_wa.append(f"the pilot's PDF still reaches the box edge ({', '.join(pilot['still_at_edge'])}) after "
+                        f"{len(pilot['growths'])} growths of the box: its tail may be cut; widen --theta-range/--phi-range")
+    if edge > trust.MASS_UNRELIABLE:
+        extra_un.append(f"{edge:.2g} of the mass in the outermost 2 cells: the box cuts the PDF")
+        extra_wa = []
+    # the stationary analogue of 'mass left the grid': what leaves per period, over the energy relaxation time 1/δ
+    # (a box that cuts the PDF at one phase only: δ = 3e-2, κ(t) with a = 0.3 lost 0.6 % per period and the PDF
+    # was off by L1 0.31 while the period-mean edge mass was 0.0007)
+    # (Table 1's default box: 2.2e-6 per period, 0.0074 over 1/δ, and a finer solve agrees to 1e-4: ok)
+    leak = float(m.get("leak_per_period", 0.0)) / params.delta
+    if leak > LEAK_UNRELIABLE:
+        extra_un.append(f"the box loses {m['leak_per_period']:.2g} of the mass per period ({leak:.2g} over the "
+                        f"relaxation time 1/delta): it cuts the PDF")
+    elif leak > LEAK_WARN:
+        extra_wa.append(f"the box loses {m['leak_per_period']:.2g} of the mass per period ({leak:.2g} over 1/delta)")
+    v = trust.assess(lam=params.lam, neg_mass=neg, r=m["diagnostics"].get("r"), solver_status=m["status"],
+                     solver_message=m["message"], error_estimate=None if est is None else est["l1"], tol=tol,
+                     metrics=m["metrics"], estimate_expected=True, extra_unreliable=extra_un, extra_warnings=extra_wa)
+    return v, neg, edge
+
+
 def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=None, dt=None, interp="bspline",
                            flow="exact", init=None, arnoldi_tol=None, tol=trust.DEFAULT_TOL, estimate=True,
                            n_sigma=None, max_nodes=autogrid.MAX_NODES_STATIONARY, out_dir=None,
@@ -546,16 +606,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
             return None
         written.append(ck_dir / f"{stage}_{method}.npz")
         return written[-1]
-    choose = dict(n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range, phi_range=phi_range,
-                  shape=shape)
-    if method == "direct" and params.forced:
-        # refused before any kernel runs (the forced box searches orbits): the unforced box's grid is as fine
-        c0 = autogrid.stationary_choice(params.replace(eps=0.0), **choose)
-        check_size(c0.grid.n_theta * c0.grid.n_phi, steps_per_period(c0.dt))
-    choice = autogrid.stationary_choice(params, **choose)
+    choice = _first_choice(params, method, dict(n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range,
+                                                phi_range=phi_range, shape=shape))
     dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
-    if method == "direct":       # refused when the chosen grid is too large for one LU
-        check_size(choice.grid.n_theta * choice.grid.n_phi, steps_per_period(dt))
     pilot = None
     stages = []      # every solve: what it cost (meta["stages"])
     if params.forced and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
@@ -628,42 +681,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     m["physics"] = _physics(params, grid, a, dt, interp, flow, arch, cache, mixing)
     m["stages"] = stages
     if refined:
-        st, sp = autogrid.stationary_sigmas(params)
-        cth, cph = st / grid.dtheta, sp / grid.dphi
-        was = (f"{choice.why['cells_per_sigma_theta']:.1f} cells per sigma_theta, "
-               f"{choice.why['cells_per_sigma_phi']:.1f} per sigma_phi")
-        choice.why.update(refined=refined, cells_per_sigma_theta=cth, cells_per_sigma_phi=cph)
-        whose = "pilot's " if "rule" in refined[0] else ""
-        choice.why["reason"] = (choice.why.get("reason", "").replace(was, f"{cth:.1f} cells per sigma_theta, "
-                                                                          f"{cph:.1f} per sigma_phi")
-                                + f"; refined once: the {whose}error estimate on "
-                                f"{refined[0]['grid']['n_theta']}x{refined[0]['grid']['n_phi']} was L1 "
-                                f"{refined[0]['l1']:.3g}")
-    neg = negative_fraction(a["pdf"])
-    extra_un = []
-    if est is not None and est["coarse_status"] != "ok":
-        extra_un.append(f"the coarse error-estimate solve is {est['coarse_status']}")
-    edge = max([_edge_mass(a["pdf_mean"])] + [_edge_mass(q) for q in a["phases"]])   # the worst phase
-    extra_wa = [f"{edge:.2g} of the mass in the outermost 2 cells of the box"] if edge > 1e-3 else []
-    if pilot is not None and pilot["still_at_edge"]:
-        extra_wa.append(f"the pilot's PDF still reaches the box edge ({', '.join(pilot['still_at_edge'])}) after "
-                        f"{len(pilot['growths'])} growths of the box: its tail may be cut; widen --theta-range/--phi-range")
-    if edge > trust.MASS_UNRELIABLE:
-        extra_un.append(f"{edge:.2g} of the mass in the outermost 2 cells: the box cuts the PDF")
-        extra_wa = []
-    # the stationary analogue of 'mass left the grid': what leaves per period, over the energy relaxation time 1/δ
-    # (a box that cuts the PDF at one phase only: δ = 3e-2, κ(t) with a = 0.3 lost 0.6 % per period and the PDF
-    # was off by L1 0.31 while the period-mean edge mass was 0.0007)
-    # (Table 1's default box: 2.2e-6 per period, 0.0074 over 1/δ, and a finer solve agrees to 1e-4: ok)
-    leak = float(m.get("leak_per_period", 0.0)) / params.delta
-    if leak > LEAK_UNRELIABLE:
-        extra_un.append(f"the box loses {m['leak_per_period']:.2g} of the mass per period ({leak:.2g} over the "
-                        f"relaxation time 1/delta): it cuts the PDF")
-    elif leak > LEAK_WARN:
-        extra_wa.append(f"the box loses {m['leak_per_period']:.2g} of the mass per period ({leak:.2g} over 1/delta)")
-    v = trust.assess(lam=params.lam, neg_mass=neg, r=m["diagnostics"].get("r"), solver_status=m["status"],
-                     solver_message=m["message"], error_estimate=None if est is None else est["l1"], tol=tol,
-                     metrics=m["metrics"], estimate_expected=True, extra_unreliable=extra_un, extra_warnings=extra_wa)
+        _say_refined(params, grid, choice, refined)
+    v, neg, edge = _earned(params, a, m, est, pilot, tol)
     m.update(solver_status=m["status"], solver_message=m["message"], choice=dict(grid=grid.to_dict(), dt=dt, **choice.why),
              error_estimate=est, tol=tol, arnoldi_tol=arnoldi_tol, negative_fraction=neg, edge_mass=edge,
              **v.to_dict())
