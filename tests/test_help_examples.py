@@ -34,7 +34,7 @@ SLOW = {
     "taichi-gear pi --out outputs/stationary --stationary --resume": "reads outputs/stationary",
     "taichi-gear pi --out outputs/stationary --stationary --max-nodes 1e6": "a 1e6-node stationary solve, minutes",
     "taichi-gear mc --paths 1e5 --periods 100 --out outputs/mc_demo": "1e9 path-steps, minutes",
-    "taichi-gear mc --stationary --set delta=3e-3 --set lam=1e-4 --paths 1e4 --out outputs/mc_stationary":
+    "taichi-gear mc --stationary --set delta=3e-3 --set lam=1e-4 --paths 1e4 --relax 3000 --out outputs/mc_stationary":
         "2000 periods from two starts, minutes",
     "taichi-gear figures --out outputs/deterministic": "the deterministic figures, over 7 min at load 3",
     "taichi-gear demo --out outputs/demo": "~30 s, and more at load",
@@ -48,7 +48,7 @@ SLOW = {
     "taichi-gear plot outputs/mc_demo --mean --log --out mc_mean.png": "reads outputs/mc_demo",
     "taichi-gear plot outputs/demo/stationary --exceedance": "reads outputs/demo",
     "taichi-gear summary outputs/stationary": "reads outputs/stationary",
-    "taichi-gear summary outputs/stationary --physical docs/examples/gear.toml": "reads outputs/stationary",
+    "taichi-gear summary outputs/stationary --gear docs/examples/gear.toml": "reads outputs/stationary",
     "taichi-gear summary outputs/stationary --json": "reads outputs/stationary",
     "taichi-gear export outputs/demo/pi": "reads outputs/demo",
     "taichi-gear export outputs/mc_demo --to zarr --out mc.zarr": "reads outputs/mc_demo",

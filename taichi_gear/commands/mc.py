@@ -16,7 +16,7 @@ taichi-gear compare DIR OUT compares them cell by cell.
 
 Example (Table 1, Fig. 6 start):
   taichi-gear mc --paths 1e5 --periods 100 --out outputs/mc_demo
-  taichi-gear mc --stationary --set delta=3e-3 --set lam=1e-4 --paths 1e4 --out outputs/mc_stationary
+  taichi-gear mc --stationary --set delta=3e-3 --set lam=1e-4 --paths 1e4 --relax 3000 --out outputs/mc_stationary
   taichi-gear pi --set lam=1e-4 --periods 20 --dt 0.25 --out outputs/pi_short && taichi-gear mc --like outputs/pi_short --paths 2e4 --out outputs/mc_short
 """
 from __future__ import annotations

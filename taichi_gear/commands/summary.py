@@ -1,11 +1,11 @@
 """The engineering summary of a result: P(contact loss), separations and back-side impacts per period, the mesh
 force and its quantiles, the dynamic factor and the transmission error, each with its ± from the result's own error
-estimate (or the Monte Carlo standard error) and the paper's symbol beside it; with --physical also in SI units
+estimate (or the Monte Carlo standard error) and the paper's symbol beside it; with --gear also in SI units
 (N, µm, per second and per hour). The status of the result is the last line.
 
 Examples:
   taichi-gear summary outputs/stationary   (the Table 1 gear of taichi-gear pi --stationary's example)
-  taichi-gear summary outputs/stationary --physical docs/examples/gear.toml
+  taichi-gear summary outputs/stationary --gear docs/examples/gear.toml
   taichi-gear summary outputs/stationary --json
 """
 from __future__ import annotations
