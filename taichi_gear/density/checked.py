@@ -63,6 +63,10 @@ REFINE_ABOVE = 0.5       # an automatic grid whose error estimate exceeds this x
 #                          0.031 at 16 cells per σ, 0.0086 at 22: the resonant layer needs the finer grid); the
 #                          pilot's estimate (``_pilot_proxy``) refines before the error-estimate solve where it is above
 MAX_REFINES = 1
+# Off: with both on, δ = 1e-3, ε = 1e-3 (ok before) ended unreliable: its fine solve, deflated by a chained pilot's
+# slow error, did not converge, the pilot proxy then refined and the estimate reused that solve (L1 0.593)
+CHAIN_PILOTS = False     # a later pilot starts from the last pilot's fixed point (fewer periods; see above)
+PILOT_PROXY = False      # the half-cells pilot may trigger the refinement without the first estimate solve
 PROXY_SCALE = ((4.0 / 3.0) ** 4 - 1.0) / (2.0 ** 4 - 1.0)   # fine − coarse (COARSE_FACTOR) L1 per fine − pilot (½) L1
 #                          at convergence order 4, the smallest of orders 1-4 (0.33 at order 1, 0.26 at 2): the
 #                          pilot refines a grid early only where the error-estimate solve would have refined it
@@ -400,7 +404,7 @@ class _Pilots:
         # a later pilot starts from the last one's fixed point, prolonged onto its box (zero where the box grew):
         # the fixed point does not depend on the start, the periods do (Table 1: the two check pilots take 344 and
         # 224 applications from it, 940 and 432 from the Boltzmann start)
-        src = self.last if self.last is not None else self.warm
+        src = self.last if (CHAIN_PILOTS and self.last is not None) else self.warm
         start = None if src is None else _warm_start(src[0], src[1], g)
         r = _solve(self.params, g, self.dt, self.interp, self.flow, start, self.tol, self.arch, self.cache,
                    method=self.method, checkpoint=self.ck(tag), resume=self.resume)
@@ -643,7 +647,7 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         # where the pilot on this box already puts the estimate above REFINE_ABOVE x tol, the grid is refined without
         # its error-estimate solve (the refined grid has its own)
         proxy = (_pilot_proxy(params, grid, dt, fine, pr, pg_start)
-                 if estimate and params.lam > 0 and can_refine and pilot is not None else None)
+                 if PILOT_PROXY and estimate and params.lam > 0 and can_refine and pilot is not None else None)
         if proxy is not None:
             choice.why["pilot_estimate"] = dict(proxy, grid=grid.to_dict())
         if proxy is not None and proxy["l1"] > REFINE_ABOVE * tol and 4.0 * proxy["box"] < proxy["l1"]:

@@ -30,6 +30,7 @@ def test_a_later_pilot_starts_from_the_last_ones_fixed_point(ti_cpu, monkeypatch
     import numpy as np
     from taichi_gear.density import autogrid, checked
     monkeypatch.setattr(autogrid, "TAIL_LOG", 3.0)
+    monkeypatch.setattr(checked, "CHAIN_PILOTS", True)    # off by default (see checked.CHAIN_PILOTS)
     solve, starts = checked._solve, []
 
     def spy(params, grid, dt, interp, flow, init, *a, **k):
@@ -72,9 +73,10 @@ def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
     # the refined grid's second solve is the first fine solve when coarse_of gives back its grid exactly
     reused = est["coarse_grid"] == first
     assert est["coarse_reused"] == reused
-    # with REFINE_ABOVE 0 the pilot on the first grid's box refines it before its error-estimate solve
-    assert "pilot" in ref[0]["rule"]
-    assert names.count("fine") == 2 and names.count("error estimate") == (0 if reused else 1) and names[0] == "pilot"
+    if checked.PILOT_PROXY:     # the pilot on the first grid's box refines it before its error-estimate solve
+        assert "pilot" in ref[0]["rule"]
+    n_est = (0 if reused else 1) + (0 if checked.PILOT_PROXY else 1)
+    assert names.count("fine") == 2 and names.count("error estimate") == n_est and names[0] == "pilot"
     assert [st for st in r.meta["stages"] if st["stage"] == "fine"][-1]["grid"] == [g["n_theta"], g["n_phi"]]
     assert all(st["applications"] > 0 for st in r.meta["stages"])
     fixed = checked.run_stationary_checked(FORCED, shape=(first["n_theta"], first["n_phi"]), max_nodes=20000)
@@ -89,6 +91,7 @@ def test_the_pilot_refines_only_where_the_estimate_solve_would(ti_cpu, monkeypat
     import numpy as np
     from taichi_gear.density import checked
     monkeypatch.setattr(checked, "REFINE_ABOVE", above)
+    monkeypatch.setattr(checked, "PILOT_PROXY", True)     # off by default (see checked.PILOT_PROXY)
     kw = dict(n_sigma=3.0, max_nodes=20000, tol=0.02)
     r = checked.run_stationary_checked(FORCED, **kw)
     pe = r.meta["choice"]["pilot_estimate"]
