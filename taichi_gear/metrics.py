@@ -22,7 +22,7 @@ import numpy as np
 from taichi_gear.model import backlash, stiffness
 
 __all__ = ["normalise", "marginals", "l1_distance", "region_masses", "impact_rates", "level_flux", "contact_force",
-           "landscape_metrics", "gear_metrics", "gear_summary", "mesh_force", "static_deflection", "sample_quantiles",
+           "landscape_metrics", "gear_metrics", "gear_summary", "cycle_start_index", "contact_loss_per_cycle", "mesh_force", "static_deflection", "sample_quantiles",
            "GEAR_QUANTILES", "classify", "moments", "PERMANENT_CONTACT", "TWO_SIDED_RATIO"]
 
 PERMANENT_CONTACT = 0.95  # mass in one contact above which the state is "permanent contact"
@@ -155,9 +155,27 @@ def mesh_force(theta, t, params):
     return 2.0 * stiffness(t, params) * backlash(theta, params.beta)
 
 
-def gear_summary(params, *, force_mean, force_rms, force_quantiles, dte_mean, dte_rms, separations, backside) -> dict:
+def cycle_start_index(times) -> int:
+    """The phase at the start of a mesh cycle among ``times``: the time nearest 0 mod 1."""
+    d = np.abs(((np.asarray(times, dtype=float) + 0.5) % 1.0) - 0.5)
+    return int(np.argmin(d))
+
+
+def contact_loss_per_cycle(separations, free_start, cycle: float = 1.0):
+    """P(contact loss) per mesh cycle of ``cycle`` periods, Poisson in the separations (exits from Θ > β, per
+    period): 1 − (1 − P(Θ(0) <= β)) exp(−ν_sep T). None where either is not measured. Separations in clumps (one per
+    oscillation at a resonance) make it conservative where it is small (``analysis.fatigue`` module docstring)."""
+    if separations is None or free_start is None:
+        return None
+    return float(1.0 - (1.0 - free_start) * np.exp(-separations * cycle))
+
+
+def gear_summary(params, *, force_mean, force_rms, force_quantiles, dte_mean, dte_rms, separations, backside,
+                 free_start=None) -> dict:
     """The dict of ``gear_metrics`` from its period means: force mean/rms, the (q50, q99, q999) force quantiles,
-    transmission-error mean/rms, separations and back-side impacts per period (None: not measured)."""
+    transmission-error mean/rms, separations and back-side impacts per period, P(Θ <= β) at the start of a mesh
+    cycle ``free_start`` (phase 0) and from it and the separations the contact loss per mesh cycle
+    (``contact_loss_per_cycle``; None: not measured)."""
     q50, q99, q999 = force_quantiles
     static = 4.0 * np.pi * params.delta
     sep = separations
@@ -165,7 +183,8 @@ def gear_summary(params, *, force_mean, force_rms, force_quantiles, dte_mean, dt
                 force_static=static, dynamic_factor=q999 / static if static > 0 else float("nan"),
                 dte_mean=dte_mean, dte_rms=dte_rms, separations_per_period=sep,
                 backside_impacts_per_period=backside,
-                mean_time_between_separations=None if sep is None else (1.0 / sep if sep > 0 else float("inf")))
+                mean_time_between_separations=None if sep is None else (1.0 / sep if sep > 0 else float("inf")),
+                free_at_cycle_start=free_start, contact_loss_per_cycle=contact_loss_per_cycle(sep, free_start))
 
 
 GEAR_QUANTILES = (0.5, 0.99, 0.999)   # force_q50, force_q99, force_q999
@@ -196,6 +215,8 @@ def gear_metrics(phases, times, theta, phi, params) -> dict:
       dte_mean, dte_rms — the dynamic transmission error Θ − Θ_s, Θ_s = β + 2πδ/κ the static deflection;
       separations_per_period — exits from drive-side contact Θ > β (flux ∫_{Φ<0} |Φ| p(β, Φ) dΦ, period mean);
       backside_impacts_per_period — entries into Θ < −β; mean_time_between_separations = 1/separations (periods).
+      free_at_cycle_start — P(Θ <= β) at the phase nearest 0 of ``times``; contact_loss_per_cycle — P(contact
+      lost within a mesh cycle) from it and the separations (``contact_loss_per_cycle``).
     """
     phases = np.asarray(phases, dtype=float)
     times = np.asarray(times, dtype=float)
@@ -203,6 +224,8 @@ def gear_metrics(phases, times, theta, phi, params) -> dict:
     ht = _h(theta)
     th_s = static_deflection(params)
     forces, weights, sep, back = [], [], 0.0, 0.0
+    j0 = cycle_start_index(times)
+    free0 = None
     dte1 = dte2 = 0.0
     for k in range(K):
         p = normalise(phases[k], theta, phi)
@@ -213,8 +236,10 @@ def gear_metrics(phases, times, theta, phi, params) -> dict:
         dte2 += float((mt * (theta - th_s) ** 2).sum()) / K
         sep += level_flux(p, theta, phi, params.beta, -1.0) / K
         back += level_flux(p, theta, phi, -params.beta, -1.0) / K
+        if k == j0:
+            free0 = 1.0 - region_masses(p, theta, phi, params.beta)["upper"]
     F, W = np.concatenate(forces), np.concatenate(weights)
     return gear_summary(params, force_mean=float((F * W).sum() / W.sum()),
                         force_rms=float(np.sqrt((F * F * W).sum() / W.sum())),
                         force_quantiles=sample_quantiles(F, W), dte_mean=dte1, dte_rms=float(np.sqrt(max(dte2, 0.0))),
-                        separations=sep, backside=back)
+                        separations=sep, backside=back, free_start=free0)

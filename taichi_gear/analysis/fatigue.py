@@ -74,7 +74,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from taichi_gear.analysis.rice import DOWN, period_crossing_rates
-from taichi_gear.metrics import normalise
+from taichi_gear.metrics import contact_loss_per_cycle, cycle_start_index, normalise
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["SNCurve", "CrossingSpectrum", "Exceedance", "DamageRate", "crossing_spectrum", "exceedance",
@@ -329,12 +329,6 @@ def crossing_spectrum(phases, times, theta, phi, params: GearParams, *, n_levels
 
 
 # ---- exceedance ---------------------------------------------------------------------------------------------
-def _start_index(times) -> int:
-    """The phase at the start of a cycle: the time nearest 0 mod 1."""
-    d = np.abs(((np.asarray(times) + 0.5) % 1.0) - 0.5)
-    return int(np.argmin(d))
-
-
 def _mass_above(pdf, theta, phi, x):
     """P(Θ > x) for each level x of the normalised PDF, from cell fractions (``metrics.region_masses``' rule)."""
     h = float(theta[1] - theta[0])
@@ -366,7 +360,7 @@ def exceedance(phases, times, theta, phi, params: GearParams, *, cycle: float = 
     drive = sp.levels >= 0
     F, nu, res = sp.levels[drive], sp.rates[drive], sp.resolved[drive]
     limit = sp.limits["high"]
-    j0 = _start_index(times)
+    j0 = cycle_start_index(times)
     kt0 = params.kappa * (1.0 + params.kappa_amp * math.cos(2 * math.pi * times[j0] + params.kappa_phase))
     q0 = _mass_above(pdfs[j0], np.asarray(theta, float), np.asarray(phi, float), params.beta + F / (2 * kt0))
     if not res.any():
@@ -400,9 +394,9 @@ def contact_loss(phases, times, theta, phi, params: GearParams, *, cycle: float 
     pdfs, times = _phases(phases, times)
     theta, phi = np.asarray(theta, float), np.asarray(phi, float)
     sep = float(period_crossing_rates(pdfs, times, theta, phi, levels=[params.beta], direction=DOWN)["mean"][0])
-    j0 = _start_index(times)
+    j0 = cycle_start_index(times)
     q = 1.0 - float(_mass_above(pdfs[j0], theta, phi, [params.beta])[0])
-    return dict(separations_per_period=sep, p_free_start=q, p_cycle=1.0 - (1.0 - q) * math.exp(-sep * cycle),
+    return dict(separations_per_period=sep, p_free_start=q, p_cycle=contact_loss_per_cycle(sep, q, cycle),
                 approximation=APPROXIMATION.replace("F_max > F", "Θ_min <= β").replace("nu+(F)", "separations")
                 .replace("q0(F)", "P(Θ(0) <= β)"))
 

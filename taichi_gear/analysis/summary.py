@@ -4,6 +4,8 @@
 ``mc --stationary``) and gives
 
 * P(contact loss) = P(|Θ| <= β), the free-play mass (eq. (3)), and P(back-side contact) = P(Θ < −β);
+* P(contact loss per mesh cycle): 1 − (1 − P(Θ(0) <= β)) exp(−ν_sep), Poisson in the separations
+  (``metrics.contact_loss_per_cycle``);
 * separations per period (exits from drive-side contact Θ > β) and back-side impacts per period (entries into
   Θ < −β): Rice fluxes at ±β (``analysis.rice``);
 * the mesh force 2κB(Θ) of eq. (11): mean, quantiles F₅₀, F₉₉, F₉₉.₉, and the dynamic factor F₉₉.₉ / 4πδ (4πδ the
@@ -46,6 +48,8 @@ NOT_ESTIMATED = "not covered by this result's error estimate"
 ENTRIES = {
     "contact_loss": ("P(contact loss)", "P(|Θ| <= β), free-play mass", "probability"),
     "backside_contact": ("P(back-side contact)", "P(Θ < −β)", "probability"),
+    "contact_loss_cycle": ("P(contact loss per mesh cycle)", "1 − (1 − P(Θ(0) <= β)) exp(−ν_sep), Poisson",
+                           "probability"),
     "separations": ("separations", "exits from Θ > β (Rice flux at β)", "rate"),
     "backside_impacts": ("back-side impacts", "entries into Θ < −β (Rice flux at −β)", "rate"),
     "force_mean": ("mesh force mean", "E[2κB(Θ)]", "force"),
@@ -58,7 +62,8 @@ ENTRIES = {
     "te_rms": ("transmission error rms", "√E[(Θ − Θs)²]", "displacement"),
 }
 # the gear-metric key of meta['gear'] behind each entry that comes from there
-_GEAR_KEYS = dict(separations="separations_per_period", backside_impacts="backside_impacts_per_period",
+_GEAR_KEYS = dict(contact_loss_cycle="contact_loss_per_cycle", separations="separations_per_period",
+                  backside_impacts="backside_impacts_per_period",
                   force_mean="force_mean", force_q50="force_q50", force_q99="force_q99", force_q999="force_q999",
                   force_static="force_static", dynamic_factor="dynamic_factor", te_mean="dte_mean", te_rms="dte_rms")
 _UNITS = dict(probability="", rate="per period", force="force unit of eq. (9)", ratio="",
@@ -171,7 +176,8 @@ def _gear_error(meta: dict, key: str, gm: dict) -> tuple:
     if est.get("gear") and _num(est["gear"].get(gk)) is not None:
         return _num(est["gear"][gk]), "error estimate (|fine − coarse| of the gear metrics)"
     if meta.get("kind") == "mc" or "stationary_mc" in meta:
-        se = {"separations": "separations_std_error", "backside_impacts": "backside_impacts_std_error"}.get(key)
+        se = {"separations": "separations_std_error", "backside_impacts": "backside_impacts_std_error",
+              "contact_loss_cycle": "contact_loss_std_error"}.get(key)
         if se and _num(gm.get(se)) is not None:
             return _num(gm[se]), "Monte Carlo standard error"
         return None, "no Monte Carlo error for this quantity"

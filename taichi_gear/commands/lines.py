@@ -27,6 +27,8 @@ def gear_line(gm: dict) -> str:
             + ("separations and back-side impacts not counted" if gm.get("separations_per_period") is None else
                f"separations {rate('separations_per_period')}" + (f" +- {sep:.2g}" if sep is not None else "")
                + f" and back-side impacts {rate('backside_impacts_per_period')} per period")
+            + (f"; contact lost in {gm['contact_loss_per_cycle']:.3g} of mesh cycles"
+               if gm.get("contact_loss_per_cycle") is not None else "")
             + (f" (t in [{win[0]:g}, {win[1]:g}]" + (f", counts over [{gm['counts_window'][0]:g}, "
                                                      f"{gm['counts_window'][1]:g}]" if gm.get("counts_window") else "")
                + ")" if win else ""))

@@ -30,7 +30,7 @@ class GearSamples:
         self.steps = [n_total - spp + j for j in gear_phase_steps(spp)]
         G = len(self.steps)
         self.cap = max(1, GEAR_QUANTILE_SAMPLES // G)
-        self.sums = np.zeros((G, 5))      # n, ΣF, ΣF², Σd, Σd²
+        self.sums = np.zeros((G, 6))      # n, ΣF, ΣF², Σd, Σd², #(Θ <= β)
         self.forces = [[] for _ in range(G)]
         self.missed = False
 
@@ -42,7 +42,8 @@ class GearSamples:
         d = th - static_deflection(self.params)
         ok = np.isfinite(th)
         Fo, do = F[ok], d[ok]
-        self.sums[k] += (Fo.size, Fo.sum(), (Fo * Fo).sum(), do.sum(), (do * do).sum())
+        self.sums[k] += (Fo.size, Fo.sum(), (Fo * Fo).sum(), do.sum(), (do * do).sum(),
+                         np.count_nonzero(th[ok] <= self.params.beta))
         keep = max(0, min(th.size, self.cap - path0))      # the first `cap` paths of the run (global index)
         self.forces[k].append(F[:keep][ok[:keep]])
 
@@ -60,17 +61,23 @@ class GearSamples:
                          force_quantiles=sample_quantiles(np.concatenate(Fq), W), dte_mean=float(mean[:, 2].mean()),
                          dte_rms=float(np.sqrt(mean[:, 3].mean())))
             nq = int(min(f.size for f in Fq))
+            free0 = float(self.sums[-1, 5] / n[-1])       # the last step ends a period: phase 0
         else:
             nan = float("nan")
             force = dict(force_mean=nan, force_rms=nan, force_quantiles=(nan, nan, nan), dte_mean=nan, dte_rms=nan)
             nq = 0
+            free0 = None
         if tabulated:
             rate = float(tot["separations"][0] / (N * periods)), float(tot["impacts"][1] / (N * periods))
             se = [math.sqrt(max(tot[k + "_sq"][i] / N - (tot[k][i] / N) ** 2, 0.0) / N) / periods
                   for k, i in (("separations", 0), ("impacts", 1))]
         else:
             rate, se = (None, None), (None, None)
-        g = gear_summary(self.params, **force, separations=rate[0], backside=rate[1])
+        g = gear_summary(self.params, **force, separations=rate[0], backside=rate[1], free_start=free0)
+        if g["contact_loss_per_cycle"] is not None:   # the separations' se and free0's binomial se, propagated
+            e = math.exp(-rate[0])
+            g["contact_loss_std_error"] = math.hypot((1.0 - free0) * e * se[0],
+                                                     e * math.sqrt(free0 * (1.0 - free0) / n[-1]))
         g.update(window=[times[-1] - 1.0, times[-1]], phases=G, times=times, quantile_samples_per_phase=nq,
                  counts_window=[0.0, float(periods)] if tabulated else None,
                  separations_std_error=se[0], backside_impacts_std_error=se[1],
@@ -81,7 +88,10 @@ class GearSamples:
                        "paths of each phase, every phase weighted equally, no binning); separations (exits from "
                        "Θ > β) and back-side impacts (entries into Θ < −β) per period: the table stepper's per-path "
                        "counters over the whole run `counts_window` (the transient from the initial PDF included), "
-                       "std_error the ensemble standard error of the mean"))
+                       "std_error the ensemble standard error of the mean; free_at_cycle_start: the fraction of "
+                       "paths with Θ <= β at the run's end (phase 0), contact_loss_per_cycle from it and the "
+                       "separations (metrics.contact_loss_per_cycle), contact_loss_std_error both errors "
+                       "propagated"))
         if self.missed:
             g["note"] = ("resumed from a checkpoint inside the last period or in a later path chunk: the path states "
                          "of the earlier phases/chunks were not kept, no force or transmission error")

@@ -79,7 +79,7 @@ def exact_job(params: GearParams, options: dict) -> dict:
     mt, mp = marginals(pdf, th, ph)
     metrics = landscape_metrics(pdf, th, ph, params.beta, params.kappa)
     gear = gear_metrics(pdf[None], [0.0], th, ph, params)       # ε = 0, constant κ: the PDF is the same at every phase
-    metrics.update({f"gear_{k}": float(v) for k, v in gear.items() if k in GEAR_MAP_METRICS})
+    metrics.update(gear_map_metrics(gear))
     return dict(arrays=dict(pdf_mean=pdf, marg_theta=mt, marg_phi=mp), coords=dict(theta=th, phi=ph),
                 metrics=metrics,
                 meta=dict(grid=g.to_dict(), gear=gear,
@@ -267,7 +267,7 @@ def _point_metrics(m: dict) -> dict:
     av = m.get("averaging") or {}
     metrics.update(averaging_upper=float(av.get("mass_upper", nan)), averaging_error=float(av.get("error_upper", nan)),
                    averaging_l1=float(av.get("l1", nan)))
-    metrics.update({f"gear_{k}": float(v) for k, v in (m.get("gear") or {}).items() if k in GEAR_MAP_METRICS})
+    metrics.update(gear_map_metrics(m.get("gear"), est.get("gear") or {}))
     metrics.update(_physics_metrics(m.get("physics") or {}))
     metrics.update(method="PI", mass_upper_error=float((est.get("metrics") or {}).get("mass_upper", nan)),
                    pi_mass_upper=float(metrics["mass_upper"]), standin_wall_s=0.0)
@@ -337,14 +337,27 @@ JOB_CHECKS = {"exact": check_exact, "stationary": check_stationary}
 
 # numeric metrics a job adds to analysis.landscape_metrics (see stationary_job)
 GEAR_MAP_METRICS = ("force_rms", "force_q999", "dynamic_factor", "dte_rms", "separations_per_period",
-                    "backside_impacts_per_period")   # analysis.gear_metrics kept per sweep point as gear_<name>
-_JOB_EXTRA_METRICS = {"exact": tuple(f"gear_{k}" for k in GEAR_MAP_METRICS), "stationary": ("relaxation_periods", "residual", "mass_defect", "periods_applied",
+                    "backside_impacts_per_period", "contact_loss_per_cycle")   # kept per point as gear_<name>
+_JOB_EXTRA_METRICS = {"exact": tuple(f"gear_{k}" for k in GEAR_MAP_METRICS),
+                      "stationary": ("relaxation_periods", "residual", "mass_defect", "periods_applied",
                                                   "diffusion_r", "negative_mass", "edge_mass",
                                                   "error_estimate", "box_term", "applications", "wall_s", "nodes",
                                                   "refined", "averaging_upper", "averaging_error",
                                                   "averaging_l1", "n_maxima", "n_maxima_max", "secondary_mass",
                                                   "mixing_periods", "mass_upper_error", "pi_mass_upper",
-                                                  "standin_wall_s") + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
+                                                  "standin_wall_s", "gear_contact_loss_per_cycle_error")
+                      + tuple(f"gear_{k}" for k in GEAR_MAP_METRICS)}
+
+
+def gear_map_metrics(gear: dict | None, errors: dict | None = None) -> dict:
+    """The ``GEAR_MAP_METRICS`` of a meta['gear'] as gear_<name> (NaN where the result did not measure one) and,
+    with the error estimate's gear errors, the contact loss's ± as gear_contact_loss_per_cycle_error."""
+    g = gear or {}
+    out = {f"gear_{k}": float("nan") if g.get(k) is None else float(g[k]) for k in GEAR_MAP_METRICS}
+    if errors is not None:
+        e = errors.get("contact_loss_per_cycle")
+        out["gear_contact_loss_per_cycle_error"] = float("nan") if e is None else float(e)
+    return out
 
 
 def job_metric_names(job) -> list | None:

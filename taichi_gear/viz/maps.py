@@ -38,6 +38,7 @@ METRIC_LABELS = {
     "gear_dynamic_factor": "DF = F₀.₉₉₉ / F_static, dynamic factor",
     "gear_dte_rms": "DTE_rms, rms transmission error", "gear_separations_per_period": "separations per period",
     "gear_backside_impacts_per_period": "back-side impacts per period",
+    "gear_contact_loss_per_cycle": "P(contact loss per mesh cycle)",
 }
 PROBABILITY_METRICS = ("mass_upper", "mass_lower", "mass_free")   # half the L1 estimate bounds their error
 

@@ -234,6 +234,23 @@ def test_monte_carlo_contact_loss_and_separations(ti_cpu):
     assert c["ratio"] <= 1 + Z_MAX * c["ratio_se"], c
 
 
+def test_gear_metrics_contact_loss_per_cycle_is_the_poisson_form():
+    """meta['gear']'s contact loss per mesh cycle (``metrics.gear_metrics``: the flux at β and the region masses)
+    equals ``fatigue.contact_loss`` (Rice's rates and the cell-fraction masses, another path through the code) on
+    the exact ε = 0 PDF, lies between P(Θ(0) <= β) and Boole's bound, and is None for a run without separations."""
+    from taichi_gear.metrics import contact_loss_per_cycle, gear_metrics
+    p = P_LOSS
+    g = _aligned(p, 400, 200)
+    pdf = exact_stationary_pdf(g.theta, g.phi, p)
+    gm = gear_metrics(pdf[None], [0.0], g.theta, g.phi, p)
+    cl = fa.contact_loss(pdf, [0.0], g.theta, g.phi, p)
+    assert gm["free_at_cycle_start"] == pytest.approx(cl["p_free_start"], rel=1e-9)
+    assert gm["contact_loss_per_cycle"] == pytest.approx(cl["p_cycle"], rel=1e-6)
+    q, s = gm["free_at_cycle_start"], gm["separations_per_period"]
+    assert q < gm["contact_loss_per_cycle"] < q + s
+    assert contact_loss_per_cycle(None, q) is None and contact_loss_per_cycle(s, None) is None
+
+
 def test_dropping_monotone_samples_keeps_cycles_and_crossings(rng):
     """force_paths keeps only the samples that can be reversals (plateaus of F = 0 in free play included): the
     rainflow cycles and the level crossings of the kept samples are those of the whole series."""

@@ -13,7 +13,8 @@ from taichi_gear.physical import EXAMPLE_GEAR, scales
 PARAMS = GearParams().to_dict()
 GEAR = dict(force_mean=0.00377, force_rms=0.00607, force_q50=0.0016, force_q99=0.0181, force_q999=0.0259,
             force_static=4 * math.pi * 3e-4, dynamic_factor=0.0259 / (4 * math.pi * 3e-4), dte_mean=-2.3e-5,
-            dte_rms=6.46e-5, separations_per_period=1.5237, backside_impacts_per_period=0.0)
+            dte_rms=6.46e-5, separations_per_period=1.5237, backside_impacts_per_period=0.0,
+            free_at_cycle_start=0.4296, contact_loss_per_cycle=1 - 0.5704 * math.exp(-1.5237))
 METRICS = dict(mass_upper=0.5704, mass_lower=0.0, mass_free=0.4296, impacts_upper=1.5237, impacts_lower=0.0,
                force_mean=0.00377, force_std=0.00476, regime="one-sided impacts (upper)")
 ERRORS = dict(mass_upper=8.9e-4, mass_lower=7.7e-4, mass_free=8.9e-4, impacts_upper=1.6e-4, impacts_lower=0.0,

@@ -507,7 +507,7 @@ def test_gear_separations_match_the_pi_flux(ti_cpu):
     entries into Θ < −β per period over [0, 2] against the time mean over [0, 2] of the probability flux of PI
     from the same initial PDF (``gear_metrics`` of each PDF, trapezoid in time), within Z_MAX ensemble standard
     errors plus PI's resolution error (measured 64x48 vs 144x96: 0.35 %, 0.4 %; allowed 1 %)."""
-    from taichi_gear.metrics import gear_metrics
+    from taichi_gear.metrics import gear_metrics, region_masses
     from taichi_gear.density.pathint import run_pi
     p = GearParams(delta=3e-2, eps=1e-3, lam=5e-3)
     ini = GaussInit(mt=p.beta + 2 * math.pi * p.delta / p.kappa, mp=0.0, st=1.4e-3, sp=0.02)
@@ -526,3 +526,9 @@ def test_gear_separations_match_the_pi_flux(ti_cpu):
         assert abs(gm[k] - pi) < Z_MAX * gm[e] + 0.01 * pi, (k, gm[k], gm[e], pi)
     assert gm["separations_total"] == round(gm["separations_per_period"] * 2 * 20000)
     assert math.isclose(gm["mean_time_between_separations"], 1 / gm["separations_per_period"])
+    # P(Θ <= β) at the end (phase 0) against PI's last snapshot, within Z_MAX binomial errors plus 1 % resolution
+    free_pi = 1.0 - region_masses(q.arrays["snapshots"][-1], g.theta, g.phi, p.beta)["upper"]
+    q0 = gm["free_at_cycle_start"]
+    assert abs(q0 - free_pi) < Z_MAX * math.sqrt(q0 * (1 - q0) / 20000) + 0.01 * free_pi, (q0, free_pi)
+    assert gm["contact_loss_per_cycle"] == pytest.approx(1 - (1 - q0) * math.exp(-gm["separations_per_period"]))
+    assert 0 < gm["contact_loss_std_error"] < 0.05
