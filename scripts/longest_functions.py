@@ -2,8 +2,8 @@
 """The longest functions of the package: the drivers that still need splitting into named steps.
 
 Computes: every function and method of ``taichi_gear`` (ast), its length in lines from ``def`` to its last line,
-docstring included; prints the ``--top`` longest (default 10: lines, qualified name, file:line of the ``def``) and
-how many exceed ``--limit`` (default 80).
+docstring included; prints the ``--top`` longest (default 10: lines, the lines without the docstring, qualified name,
+file:line of the ``def``) and how many exceed ``--limit`` (default 80) with and without their docstrings.
 Run time: about a second.  Command: ``python scripts/longest_functions.py [--top 10] [--limit 80]``; exit 0.
 """
 from __future__ import annotations
@@ -38,16 +38,41 @@ def functions(root: Path = PKG):
     return sorted(out, reverse=True)
 
 
+def docstring_lines(root: Path = PKG) -> dict:
+    """'module:qualname' -> the lines of its docstring (0 without one), for every function of ``functions``."""
+    out = {}
+    for path in sorted(root.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        mod = ".".join(path.relative_to(root.parent).with_suffix("").parts)
+
+        def walk(node, prefix):
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    name = f"{prefix}{child.name}"
+                    first = child.body[0] if child.body else None
+                    doc = (isinstance(first, ast.Expr) and isinstance(getattr(first, "value", None), ast.Constant)
+                           and isinstance(first.value.value, str))
+                    out[f"{mod}:{name}"] = first.end_lineno - first.lineno + 1 if doc else 0
+                    walk(child, name + ".")
+                elif isinstance(child, ast.ClassDef):
+                    walk(child, f"{prefix}{child.name}.")
+        walk(tree, "")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--top", type=int, default=10)
     ap.add_argument("--limit", type=int, default=80)
     a = ap.parse_args(argv)
     fs = functions()
+    doc = docstring_lines()
     width = max((len(name) for _, name, _ in fs[:a.top]), default=0)
     for n, name, where in fs[:a.top]:
-        print(f"{n:5d}  {name:<{width}}  {where}")
-    print(f"{sum(n > a.limit for n, _, _ in fs)} of {len(fs)} functions are longer than {a.limit} lines")
+        print(f"{n:5d} {n - doc.get(name, 0):5d}  {name:<{width}}  {where}")
+    code = sum(n - doc.get(name, 0) > a.limit for n, name, _ in fs)
+    print(f"{sum(n > a.limit for n, _, _ in fs)} of {len(fs)} functions are longer than {a.limit} lines, "
+          f"{code} without their docstrings")
     return 0
 
 

@@ -97,5 +97,8 @@ def test_longest_functions_parses_the_package(tmp_path, capsys):
                                               (2, "pkg.m:C.h", "pkg/m.py:8")]
     assert lf.main(["--top", "3", "--limit", "80"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert len(lines) == 4 and lines[-1].endswith(f"of {len(fs)} functions are longer than 80 lines")
-    assert lines[0].split()[1] == fs[0][1] and lines[0].split()[2] == fs[0][2]
+    assert len(lines) == 4 and f"of {len(fs)} functions are longer than 80 lines, " in lines[-1]
+    assert lines[0].split()[2] == fs[0][1] and lines[0].split()[3] == fs[0][2]
+    assert lf.docstring_lines(tmp_path / "pkg") == {"pkg.m:f": 0, "pkg.m:f.g": 0, "pkg.m:C.h": 0}
+    (tmp_path / "pkg" / "m.py").write_text('def f():\n    """One\n    two."""\n    return 1\n')
+    assert lf.docstring_lines(tmp_path / "pkg") == {"pkg.m:f": 2}

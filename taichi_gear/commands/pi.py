@@ -161,6 +161,34 @@ def _save_options(args, out_dir=None):
 def run(args) -> int:
     params = args.params
     shape, tr, pr = _explicit(args)
+    dt, periods = _checked_args(args, shape)
+    init = parse_init(args.init, params)
+    out = Path(args.out)
+    periods = _resumed_periods(args, out, periods)
+    check_out_dir(out, "--out")
+    _check_before_kernels(args, params, init, shape, tr, pr, dt)
+    if args.stationary:
+        return _run_stationary(args, params, shape, tr, pr, dt, init)
+    est = {"auto": "auto", "on": True, "off": False}[args.error_estimate]
+    with warnings_once() as caught:
+        res, v = run_pi_checked(params, periods=periods, dt=dt, shape=shape, theta_range=tr, phi_range=pr, init=init,
+                                tol=args.tol, estimate=est, progress=progress_mode(args),
+                                scheme=Scheme(interp=args.interp, flow=args.flow, cache=False if args.no_cache else "auto",
+                                              clip_negative=args.clip_negative),
+                                save=_save_options(args, args.out),
+                                checkpoint=CheckpointOptions(every=args.checkpoint_every or DEFAULT_CHECKPOINT_EVERY,
+                                                             resume=args.resume),
+                                renormalise=args.renormalise, arch=args.arch, **_node_cap(args))
+    _print_transient(res, v, args)
+    for msg in caught.new(v.reason):
+        print(f"pi: warning: {msg}")
+    drop_checkpoint(Path(args.out) / CHECKPOINT_NAME, args.keep_checkpoint, prefix="pi: ")
+    print(f"{v.status}: {v.reason}")
+    return exit_code(v.status, args.accept_unreliable)
+
+
+def _checked_args(args, shape):
+    """The options checked before anything runs: (Δt or None for the stationary default, --periods or None)."""
     if args.stationary:
         given = [o for o, v in (("--periods", args.periods), ("--checkpoint-every", args.checkpoint_every),
                                 ("--renormalise", args.renormalise or None),
@@ -185,9 +213,12 @@ def run(args) -> int:
             raise ParamError(f"--max-nodes {args.max_nodes}; allowed: {MIN_NODES} <= N <= {MAX_NODES}")
     if args.arnoldi_tol is not None and not 0 < args.arnoldi_tol < 1:
         raise ParamError(f"--arnoldi-tol {args.arnoldi_tol}; allowed: 0 < tol < 1")
-    init = parse_init(args.init, params)
-    out = Path(args.out)
-    periods = args.periods
+    return dt, args.periods
+
+
+def _resumed_periods(args, out: Path, periods):
+    """The periods to run: --periods, else with --resume those the checkpoint asked for, else DEFAULT_PERIODS; a
+    --resume without a state to resume from is refused."""
     if args.resume and args.stationary:
         if not (out / CHECKPOINT_DIR).is_dir():
             raise ParamError(f"--resume: no stationary solver state in {str(out)!r} ({CHECKPOINT_DIR}/ missing: the "
@@ -200,21 +231,12 @@ def run(args) -> int:
                                  f"give --periods")
             periods = first
             print(f"pi: --resume: continuing to the {periods} periods the run asked for", file=sys.stderr)
-    periods = DEFAULT_PERIODS if periods is None else periods
-    check_out_dir(out, "--out")
-    _check_before_kernels(args, params, init, shape, tr, pr, dt)
-    if args.stationary:
-        return _run_stationary(args, params, shape, tr, pr, dt, init)
-    est = {"auto": "auto", "on": True, "off": False}[args.error_estimate]
-    with warnings_once() as caught:
-        res, v = run_pi_checked(params, periods=periods, dt=dt, shape=shape, theta_range=tr, phi_range=pr, init=init,
-                                tol=args.tol, estimate=est, progress=progress_mode(args),
-                                scheme=Scheme(interp=args.interp, flow=args.flow, cache=False if args.no_cache else "auto",
-                                              clip_negative=args.clip_negative),
-                                save=_save_options(args, args.out),
-                                checkpoint=CheckpointOptions(every=args.checkpoint_every or DEFAULT_CHECKPOINT_EVERY,
-                                                             resume=args.resume),
-                                renormalise=args.renormalise, arch=args.arch, **_node_cap(args))
+    return DEFAULT_PERIODS if periods is None else periods
+
+
+def _print_transient(res, v, args) -> None:
+    """What a time-stepping run chose and found: grid, mass, diffusion, error estimate, gear metrics, negative
+    values, where it wrote and how fast."""
     m = res.meta
     t = m["timings"]
     g = m["grid"]
@@ -235,11 +257,6 @@ def run(args) -> int:
              else "no periodic cache")
     print(f"pi: wrote {res.out_dir}/result.npz ({t['wall_s']:.1f} s of time stepping, {cache}; "
           f"{t['ns_per_node_update']:.0f} ns per node update)")
-    for msg in caught.new(v.reason):
-        print(f"pi: warning: {msg}")
-    drop_checkpoint(Path(args.out) / CHECKPOINT_NAME, args.keep_checkpoint, prefix="pi: ")
-    print(f"{v.status}: {v.reason}")
-    return exit_code(v.status, args.accept_unreliable)
 
 
 def negative_line(pdf, cell_area, book=None, what="final PDF") -> str:

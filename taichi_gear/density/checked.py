@@ -593,116 +593,189 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     status), ``choice`` (grid, Δt and why), ``error_estimate`` (l1, per-metric errors, coarse grid, coarse
     metrics) and ``solver_status``/``solver_message`` (the eigen-solver's own verdict).
     """
-    method = DEFAULT_METHOD if method is None else method
-    say = stage_reporter(progress, "stationary")
-    t0 = time.perf_counter()
-    if dt is not None:
-        steps_per_period(dt)
-    ck_dir = None if out_dir is None else Path(out_dir) / CHECKPOINT_DIR
-    if resume and (ck_dir is None or not ck_dir.is_dir()):
-        raise ParamError(f"`resume`: no stationary solver state in {ck_dir} (`out_dir` = {out_dir}); allowed: the "
-                         f"out_dir of an interrupted stationary run")
-
-    written = []          # the solver states this run names: the only files it removes
-
-    def ck(stage):
-        if ck_dir is None:
-            return None
-        written.append(ck_dir / f"{stage}_{method}.npz")
-        return written[-1]
-    choice = _first_choice(params, method, dict(n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range,
-                                                phi_range=phi_range, shape=shape))
-    dt, dt_given, first_dt_rule = choice.dt, dt, choice.why.get("dt_rule", "")
-    pilot = None
-    stages = []      # every solve: what it cost (meta["stages"])
-    if params.forced and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
-        choice, pilot, pr, pg = _forced_box(params, choice, dt=dt, first_dt_rule=first_dt_rule, dt_given=dt_given,
-                                            n_sigma=n_sigma, max_nodes=max_nodes, theta_range=theta_range,
-                                            phi_range=phi_range, shape=shape, interp=interp, flow=flow,
-                                            arnoldi_tol=arnoldi_tol, arch=arch, cache=cache, method=method,
-                                            ck=ck, resume=resume, say=say, stages=stages, warm=warm)
-    grid = choice.grid
-    if isinstance(init, GaussInit):
-        init.check_on(grid)
-        init = init.pdf(grid)
-    if init is None and pilot is not None:
-        init = _warm_start(pr.arrays["pdf"], pg, grid)       # the pilot's fixed point: fewer solver periods
-    elif init is None and warm is not None:
-        init = _warm_start(warm[0], warm[1], grid)
-    refined = []
-    auto_grid = shape is None            # only an automatic grid is refined
-    pg_start = pg if pilot is not None else None
-    deflate = (pr, pg) if pilot is not None else None   # the pilot's slow error deflates the fine solve
+    run = _CheckedRun.start(params, dict(
+        interp=interp, flow=flow, arnoldi_tol=arnoldi_tol, arch=arch, cache=cache, tol=tol, estimate=estimate,
+        max_nodes=max_nodes, resume=resume, method=DEFAULT_METHOD if method is None else method,
+        auto_grid=shape is None), out_dir=out_dir, progress=progress,
+        choose=dict(n_sigma=n_sigma, dt=dt, max_nodes=max_nodes, theta_range=theta_range, phi_range=phi_range,
+                    shape=shape), init=init, warm=warm)
     while True:
-        tag = f"{len(refined)}" if refined else ""
-        say(f"solving on {grid.n_theta}x{grid.n_phi}, dt {dt:g}")
-        fine = _solve(params, grid, dt, interp, flow, init, arnoldi_tol, arch, cache, method=method,
-                      checkpoint=ck("fine" + tag), resume=resume, slow_from=deflate)
-        a, m = fine.arrays, fine.meta
-        stages.append(_stage("fine", grid, fine))
-        est = None
-        nxt = autogrid.refine_within(grid, max_nodes, beta=params.beta)
-        can_refine = (len(refined) < MAX_REFINES and auto_grid and nxt is not None
-                      and not (method == "direct" and not direct_fits(nxt.n_theta * nxt.n_phi, steps_per_period(dt))))
-        # where the pilot on this box already puts the estimate above REFINE_ABOVE x tol, the grid is refined without
-        # its error-estimate solve (the refined grid has its own)
-        proxy = (_pilot_proxy(params, grid, dt, fine, pr, pg_start)
-                 if PILOT_PROXY and estimate and params.lam > 0 and can_refine and pilot is not None else None)
-        if proxy is not None:
-            choice.why["pilot_estimate"] = dict(proxy, grid=grid.to_dict())
-        if proxy is not None and proxy["l1"] > REFINE_ABOVE * tol and 4.0 * proxy["box"] < proxy["l1"]:
-            refined.append(dict(grid=grid.to_dict(), l1=proxy["l1"], l1_resolution=proxy["l1_resolution"],
-                                diffusion=proxy["diffusion"], rule=proxy["rule"]))
-            say(f"the pilot's L1 estimate {proxy['l1']:.3g} > {REFINE_ABOVE:g} x tol {tol:g}: refining to "
-                f"{nxt.n_theta}x{nxt.n_phi}")
-            init = _warm_start(a["pdf"], grid, nxt)
-            deflate = (fine, grid)
-            grid = nxt
+        fine = run.solve()
+        nxt = run.next_grid()
+        if run.proxy_refines(fine, nxt):     # the pilot already puts the estimate too high: no estimate solve
+            run.move_to(nxt, fine)
             continue
-        if estimate and params.lam > 0:
-            est = _error_estimate(params, grid, dt, fine, interp=interp, flow=flow, arnoldi_tol=arnoldi_tol, arch=arch,
-                                  cache=cache, method=method, checkpoint=ck("coarse" + tag), resume=resume, say=say,
-                                  reuse=deflate if refined else None)
-            st = est.pop("stage")
-            if st is not None:          # not for a reused solve
-                stages.append(st)
-        # the box term does not shrink with the cells: where it is half the estimate or more, finer cells cannot
-        # halve the estimate
-        if est is None or est["l1"] <= REFINE_ABOVE * tol or 4.0 * est["box"] >= est["l1"] or not can_refine:
+        est = run.estimate(fine)
+        if not run.estimate_refines(est, nxt):
             break
-        refined.append(dict(grid=grid.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
-                            diffusion=est["diffusion"]))
-        say(f"error estimate L1 {est['l1']:.3g} > {REFINE_ABOVE:g} x tol {tol:g}: refining to "
-            f"{nxt.n_theta}x{nxt.n_phi} ({nxt.n_theta / grid.n_theta:.3g}x the cells per axis"
-            + (", the same box)" if (nxt.theta_min, nxt.theta_max) == (grid.theta_min, grid.theta_max)
-               else ", the box aligned to +-beta anew)"))
-        init = _warm_start(a["pdf"], grid, nxt)
-        deflate = (fine, grid)
-        grid = nxt
-    m["gear"] = _gear(params, grid, a, dt, interp, flow, arch, cache)
-    if est is not None:     # |fine − coarse| of every gear metric: the ± of the engineering summary
-        est["gear"] = metric_errors(m["gear"], est.pop("coarse_gear"))
-    m["physics"] = _physics(params, grid, a, dt, interp, flow, arch, cache, mixing)
-    m["stages"] = stages
-    if refined:
-        _say_refined(params, grid, choice, refined)
-    v, neg, edge = _earned(params, a, m, est, pilot, tol)
-    m.update(solver_status=m["status"], solver_message=m["message"], choice=dict(grid=grid.to_dict(), dt=dt, **choice.why),
-             error_estimate=est, tol=tol, arnoldi_tol=arnoldi_tol, negative_fraction=neg, edge_mass=edge,
-             **v.to_dict())
-    if params.lam > 0 and params.delta > 0:
-        m["averaging"] = averaging_model(a["pdf_mean"], grid, params)    # route 2 of the solver issue, per result
-    m["timings"]["wall_total_s"] = time.perf_counter() - t0
-    if resume:
-        m["resumed"] = True
-    a.pop("slow_mode", None)                # solver aids, not results
-    a.pop("pdf_fixed", None)
-    if out_dir is not None:
-        save_result(out_dir, a, m)
-        _remove_states(ck_dir, written)     # the result is on disk: the solver states are not needed
-    say.close()
-    return RunResult(status=v.status, message=v.reason, arrays=a, meta=m,
-                     out_dir=None if out_dir is None else str(out_dir), verdict=v)
+        run.move_to(nxt, fine)
+    return run.finish(fine, est, mixing=mixing)
+
+
+class _CheckedRun:
+    """The state of ``run_stationary_checked``: the options, the grid and Δt of the next solve, its start vector
+    and the solve that deflates it, what every solve cost (``stages``) and the refinements made so far."""
+
+    def __init__(self, params, opts, say, ck_dir, choice, pilot, pr, pg, init):
+        self.params, self.o, self.say, self.ck_dir = params, opts, say, ck_dir
+        self.choice, self.pilot, self.pr, self.pg_start = choice, pilot, pr, pg
+        self.grid, self.dt, self.init = choice.grid, choice.dt, init
+        self.deflate = (pr, pg) if pilot is not None else None   # the pilot's slow error deflates the fine solve
+        self.refined, self.written, self.stages = [], [], []
+        self.t0 = time.perf_counter()
+
+    @classmethod
+    def start(cls, params, opts, *, out_dir, progress, choose, init, warm):
+        """Check the run's arguments, make the first choice (and the forced box's pilots) and the start vector."""
+        t0 = time.perf_counter()
+        if choose["dt"] is not None:
+            steps_per_period(choose["dt"])
+        ck_dir = None if out_dir is None else Path(out_dir) / CHECKPOINT_DIR
+        if opts["resume"] and (ck_dir is None or not ck_dir.is_dir()):
+            raise ParamError(f"`resume`: no stationary solver state in {ck_dir} (`out_dir` = {out_dir}); allowed: "
+                             f"the out_dir of an interrupted stationary run")
+        opts = dict(opts, out_dir=out_dir)
+        say = stage_reporter(progress, "stationary")
+        run = cls(params, opts, say, ck_dir, _first_choice(params, opts["method"], choose), None, None, None, None)
+        run.t0 = t0
+        choice = run.choice
+        if params.forced and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
+            o = opts
+            choice, run.pilot, run.pr, run.pg_start = _forced_box(
+                params, choice, dt=choice.dt, first_dt_rule=choice.why.get("dt_rule", ""), dt_given=choose["dt"],
+                n_sigma=choose["n_sigma"], max_nodes=o["max_nodes"], theta_range=choose["theta_range"],
+                phi_range=choose["phi_range"], shape=choose["shape"], interp=o["interp"], flow=o["flow"],
+                arnoldi_tol=o["arnoldi_tol"], arch=o["arch"], cache=o["cache"], method=o["method"], ck=run.ck,
+                resume=o["resume"], say=say, stages=run.stages, warm=warm)
+            run.choice, run.grid, run.dt = choice, choice.grid, choice.dt
+            run.deflate = (run.pr, run.pg_start) if run.pilot is not None else None
+        run.init = run._start_vector(init, warm)
+        return run
+
+    def _start_vector(self, init, warm):
+        """The given start (a GaussInit on the grid), else the pilot's fixed point, else the warm start, else None
+        (the solver's own, the ε = 0 Boltzmann density)."""
+        if isinstance(init, GaussInit):
+            init.check_on(self.grid)
+            return init.pdf(self.grid)
+        if init is None and self.pilot is not None:
+            return _warm_start(self.pr.arrays["pdf"], self.pg_start, self.grid)   # fewer solver periods
+        if init is None and warm is not None:
+            return _warm_start(warm[0], warm[1], self.grid)
+        return init
+
+    def ck(self, stage):
+        """The solver-state file of ``stage`` (None without out_dir); the run removes only the files it names."""
+        if self.ck_dir is None:
+            return None
+        self.written.append(self.ck_dir / f"{stage}_{self.o['method']}.npz")
+        return self.written[-1]
+
+    @property
+    def tag(self) -> str:
+        return f"{len(self.refined)}" if self.refined else ""
+
+    def solve(self):
+        """The fine solve on the current grid, started from ``init`` and deflated by the solve before it."""
+        o, g = self.o, self.grid
+        self.say(f"solving on {g.n_theta}x{g.n_phi}, dt {self.dt:g}")
+        fine = _solve(self.params, g, self.dt, o["interp"], o["flow"], self.init, o["arnoldi_tol"], o["arch"],
+                      o["cache"], method=o["method"], checkpoint=self.ck("fine" + self.tag), resume=o["resume"],
+                      slow_from=self.deflate)
+        self.stages.append(_stage("fine", g, fine))
+        return fine
+
+    def next_grid(self):
+        """The refined grid within the node budget, or None where this run may not refine (a grid given by the user,
+        MAX_REFINES reached, no finer grid fits, or one the direct method cannot factor)."""
+        o = self.o
+        nxt = autogrid.refine_within(self.grid, o["max_nodes"], beta=self.params.beta)
+        if (len(self.refined) >= MAX_REFINES or not o["auto_grid"] or nxt is None
+                or (o["method"] == "direct" and not direct_fits(nxt.n_theta * nxt.n_phi, steps_per_period(self.dt)))):
+            return None
+        return nxt
+
+    def proxy_refines(self, fine, nxt) -> bool:
+        """PILOT_PROXY: where the pilot on this box already puts the estimate above REFINE_ABOVE x tol, the grid is
+        refined without its error-estimate solve (the refined grid has its own)."""
+        p, o = self.params, self.o
+        if not (PILOT_PROXY and o["estimate"] and p.lam > 0 and nxt is not None and self.pilot is not None):
+            return False
+        proxy = _pilot_proxy(p, self.grid, self.dt, fine, self.pr, self.pg_start)
+        if proxy is None:
+            return False
+        self.choice.why["pilot_estimate"] = dict(proxy, grid=self.grid.to_dict())
+        if not (proxy["l1"] > REFINE_ABOVE * o["tol"] and 4.0 * proxy["box"] < proxy["l1"]):
+            return False
+        self.refined.append(dict(grid=self.grid.to_dict(), l1=proxy["l1"], l1_resolution=proxy["l1_resolution"],
+                                 diffusion=proxy["diffusion"], rule=proxy["rule"]))
+        self.say(f"the pilot's L1 estimate {proxy['l1']:.3g} > {REFINE_ABOVE:g} x tol {o['tol']:g}: refining to "
+                 f"{nxt.n_theta}x{nxt.n_phi}")
+        return True
+
+    def estimate(self, fine):
+        """The error estimate of the fine solve (``_error_estimate``), or None (no estimate asked, or λ = 0)."""
+        o = self.o
+        if not (o["estimate"] and self.params.lam > 0):
+            return None
+        est = _error_estimate(self.params, self.grid, self.dt, fine, interp=o["interp"], flow=o["flow"],
+                              arnoldi_tol=o["arnoldi_tol"], arch=o["arch"], cache=o["cache"], method=o["method"],
+                              checkpoint=self.ck("coarse" + self.tag), resume=o["resume"], say=self.say,
+                              reuse=self.deflate if self.refined else None)
+        st = est.pop("stage")
+        if st is not None:          # not for a reused solve
+            self.stages.append(st)
+        return est
+
+    def estimate_refines(self, est, nxt) -> bool:
+        """Refine where the estimate exceeds REFINE_ABOVE x tol and a finer grid may be taken. The box term does not
+        shrink with the cells: where it is a quarter of the estimate or more, finer cells cannot halve it."""
+        tol, g = self.o["tol"], self.grid
+        if est is None or est["l1"] <= REFINE_ABOVE * tol or 4.0 * est["box"] >= est["l1"] or nxt is None:
+            return False
+        self.refined.append(dict(grid=g.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
+                                 diffusion=est["diffusion"]))
+        self.say(f"error estimate L1 {est['l1']:.3g} > {REFINE_ABOVE:g} x tol {tol:g}: refining to "
+                 f"{nxt.n_theta}x{nxt.n_phi} ({nxt.n_theta / g.n_theta:.3g}x the cells per axis"
+                 + (", the same box)" if (nxt.theta_min, nxt.theta_max) == (g.theta_min, g.theta_max)
+                    else ", the box aligned to +-beta anew)"))
+        return True
+
+    def move_to(self, nxt, fine) -> None:
+        """The next solve on ``nxt``, started from this solve's fixed point and deflated by its slow error."""
+        self.init = _warm_start(fine.arrays["pdf"], self.grid, nxt)
+        self.deflate = (fine, self.grid)
+        self.grid = nxt
+
+    def finish(self, fine, est, *, mixing: bool) -> RunResult:
+        """The gear metrics and their errors, the physics, the earned status; saved to out_dir when given."""
+        p, o, grid, dt = self.params, self.o, self.grid, self.dt
+        a, m = fine.arrays, fine.meta
+        m["gear"] = _gear(p, grid, a, dt, o["interp"], o["flow"], o["arch"], o["cache"])
+        if est is not None:     # |fine − coarse| of every gear metric: the ± of the engineering summary
+            est["gear"] = metric_errors(m["gear"], est.pop("coarse_gear"))
+        m["physics"] = _physics(p, grid, a, dt, o["interp"], o["flow"], o["arch"], o["cache"], mixing)
+        m["stages"] = self.stages
+        if self.refined:
+            _say_refined(p, grid, self.choice, self.refined)
+        v, neg, edge = _earned(p, a, m, est, self.pilot, o["tol"])
+        m.update(solver_status=m["status"], solver_message=m["message"],
+                 choice=dict(grid=grid.to_dict(), dt=dt, **self.choice.why), error_estimate=est, tol=o["tol"],
+                 arnoldi_tol=o["arnoldi_tol"], negative_fraction=neg, edge_mass=edge, **v.to_dict())
+        if p.lam > 0 and p.delta > 0:
+            m["averaging"] = averaging_model(a["pdf_mean"], grid, p)    # the averaged model's answer, per result
+        m["timings"]["wall_total_s"] = time.perf_counter() - self.t0
+        if o["resume"]:
+            m["resumed"] = True
+        a.pop("slow_mode", None)                # solver aids, not results
+        a.pop("pdf_fixed", None)
+        out_dir = o["out_dir"]
+        if out_dir is not None:
+            save_result(out_dir, a, m)
+            _remove_states(self.ck_dir, self.written)     # the result is on disk: the solver states are not needed
+        self.say.close()
+        return RunResult(status=v.status, message=v.reason, arrays=a, meta=m,
+                         out_dir=None if out_dir is None else str(out_dir), verdict=v)
 
 
 def _remove_states(ck_dir: Path, written) -> None:

@@ -127,41 +127,58 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
         est = _transient_estimate(params, nxt, r2, cg, cr, periods)
         res, grid, work = r2, nxt, work + cost
         m = dict(res.meta)
+    if refined or stop:
+        _say_refined(choice, grid, refined, stop, work, cap)
+    v = _earned(params, res, m, est, tol)
+    m.update(choice=dict(grid=grid.to_dict(), dt=1.0 / K, **choice.why), error_estimate=est, tol=tol,
+             negative_fraction=negative_fraction(res.arrays["pdf"]),
+             run_status=res.status, run_message=res.message, **v.to_dict())
+    if save.out_dir is not None:
+        _save(save.out_dir, res, m, written)
+    out = RunResult(status=v.status, message=f"{v.reason}; {res.message}", arrays=res.arrays, meta=m,
+                    out_dir=str(save.out_dir) if save.out_dir is not None else res.out_dir)
+    return out, v
+
+
+def _say_refined(choice, grid, refined, stop, work, cap) -> None:
+    """The refinements (and why they stopped) in the choice's record and its reason."""
+    cth, cph = choice.why["resolve_sigma_theta"] / grid.dtheta, choice.why["resolve_sigma_phi"] / grid.dphi
+    choice.why.update(refined=refined, refine_stop=stop, work_node_steps=work, node_budget=cap,
+                      cells_per_sigma_theta=cth, cells_per_sigma_phi=cph)
+    if refined:
+        choice.why["reason"] += (f"; refined {len(refined)}x to {cth:.1f} cells per sigma_theta, {cph:.1f} per "
+                                 f"sigma_phi (L1 estimate {refined[0]['l1']:.3g} at first)")
+    choice.why["reason"] += f"; refinement stopped: {stop}" if stop else ""
+
+
+def _earned(params, res, m, est, tol):
+    """The earned ``trust.Verdict`` of the final run: mass carried off the box, negative mass, numerical diffusion
+    at the start and the end, the error estimate (counted PRE_ASYMPTOTIC_FACTOR x where both of its grids are
+    under-resolved)."""
     extra_wa = []
     if est is not None and "spread_cells" in est:
         extra_wa.append(f"{est['spread_cells']:.2g} cells per noise spread lam*sqrt(t) (< {MIN_SPREAD_CELLS:g}): the "
                         f"grids of the estimate are both under-resolved, so it counts {PRE_ASYMPTOTIC_FACTOR:g}x "
                         f"(measured {est['l1_measured']:.3g}); more nodes (--max-nodes) resolve it")
-    if refined or stop:
-        cth, cph = choice.why["resolve_sigma_theta"] / grid.dtheta, choice.why["resolve_sigma_phi"] / grid.dphi
-        choice.why.update(refined=refined, refine_stop=stop, work_node_steps=work, node_budget=cap,
-                          cells_per_sigma_theta=cth, cells_per_sigma_phi=cph)
-        if refined:
-            choice.why["reason"] += (f"; refined {len(refined)}x to {cth:.1f} cells per sigma_theta, {cph:.1f} per "
-                                     f"sigma_phi (L1 estimate {refined[0]['l1']:.3g} at first)")
-        choice.why["reason"] += f"; refinement stopped: {stop}" if stop else ""
     bk = m["bookkeeping"]
     m0 = bk["mass_initial"] if bk["mass_initial"] > 0 else 1.0
     r_end = m["diagnostics"].get("end", {}).get("r")
     r_start = m["diagnostics"].get("start", {}).get("r")
     if isinstance(r_start, float) and math.isfinite(r_start) and abs(r_start) > trust.R_WARN:
         extra_wa.append(f"numerical diffusion of the initial PDF r = {r_start:.3g}")
-    neg_end = negative_fraction(res.arrays["pdf"])
-    neg, why = transient_negative(neg_end, bk["max_neg_mass"] / m0, estimated=est is not None)
+    neg, why = transient_negative(negative_fraction(res.arrays["pdf"]), bk["max_neg_mass"] / m0,
+                                  estimated=est is not None)
     extra_wa += why
-    v = trust.assess(lam=params.lam, mass_left=bk["mass_lost_total"] / m0, neg_mass=neg,
-                     r=r_end, error_estimate=None if est is None else est["l1"], tol=tol,
-                     metrics=None if est is None else est["fine_metrics"], estimate_expected=True,
-                     extra_warnings=extra_wa)
-    m.update(choice=dict(grid=grid.to_dict(), dt=1.0 / K, **choice.why), error_estimate=est, tol=tol,
-             negative_fraction=neg_end,
-             run_status=res.status, run_message=res.message, **v.to_dict())
-    if save.out_dir is not None:
-        save_result(save.out_dir, res.arrays, m)
-        for d in {w.parent for w in written}:     # the refined grids' own files: the result is in out_dir now
-            _remove_states(d, [w for w in written if w.parent == d])
-        if written:
-            _remove_states(save.out_dir / "refine", [])
-    out = RunResult(status=v.status, message=f"{v.reason}; {res.message}", arrays=res.arrays, meta=m,
-                    out_dir=str(save.out_dir) if save.out_dir is not None else res.out_dir)
-    return out, v
+    return trust.assess(lam=params.lam, mass_left=bk["mass_lost_total"] / m0, neg_mass=neg,
+                        r=r_end, error_estimate=None if est is None else est["l1"], tol=tol,
+                        metrics=None if est is None else est["fine_metrics"], estimate_expected=True,
+                        extra_warnings=extra_wa)
+
+
+def _save(out_dir, res, m, written) -> None:
+    """The result into out_dir; then the refined grids' own files go (the result is in out_dir now)."""
+    save_result(out_dir, res.arrays, m)
+    for d in {w.parent for w in written}:
+        _remove_states(d, [w for w in written if w.parent == d])
+    if written:
+        _remove_states(out_dir / "refine", [])

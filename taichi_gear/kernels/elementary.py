@@ -22,6 +22,26 @@ from taichi_gear.numerics import (EXP_SERIES, PHI_SERIES, PHI_SMALL, PHI_TERMS, 
                                   PHI_TINY, SINCOS_SERIES, SINCOS_TINY, SINH_SERIES)
 
 vec2f64 = ti.types.vector(2, ti.f64)
+_vec3 = ti.types.vector(3, ti.f64)
+
+
+@ti.func
+def _safeguarded_step(f: ti.f64, df: ti.f64, rts: ti.f64, xl: ti.f64, xh: ti.f64, dx: ti.f64,
+                      dxold: ti.f64) -> _vec3:
+    """One step of safeguarded Newton (rtsafe; Press et al., Numerical Recipes, Sect. 9.4) inside the bracket
+    [xl, xh] after f(rts), f'(rts): bisection where the Newton step leaves the bracket or does not halve the step
+    before last, else the Newton step. Returns (the new rts, its step dx, 1.0 for a bisection else 0.0); the root
+    finders of flow.py and mc_tab.py share it (and reference.flow._rtsafe mirrors it)."""
+    bis = (((rts - xh) * df - f) * ((rts - xl) * df - f) > 0.0) or (ti.abs(2.0 * f) > ti.abs(dxold * df))
+    dx_new = 0.0
+    r = rts
+    if bis:
+        dx_new = 0.5 * (xh - xl)
+        r = xl + dx_new
+    else:
+        dx_new = f / df
+        r = rts - dx_new
+    return _vec3([r, dx_new, 1.0 if bis else 0.0])
 # coefficients 1/k! of the phi2 series, k = 2 .. PHI_TERMS + 1
 _INV_FACT = [1.0 / math.factorial(k) for k in range(PHI_TERMS + 2)]
 # Taylor coefficients of sin x / x and cos x in x² (reference.elementary._sincos)

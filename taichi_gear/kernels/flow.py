@@ -32,8 +32,8 @@ import math
 
 import taichi as ti
 
-from taichi_gear.kernels.elementary import (_exp_small, _hermite_guess, _phi12, _sincos, _sincos_turns,  # noqa: F401
-                                            _sinh, vec2f64)
+from taichi_gear.kernels.elementary import (_exp_small, _hermite_guess, _phi12, _safeguarded_step, _sincos,  # noqa: F401
+                                            _sincos_turns, _sinh, vec2f64)
 from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CONTACT, H_FREE, KT_OMEGA_H, LOWER,
                                   MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER,
                                   ROOT_XTOL, TAIL_RTOL, UPPER)
@@ -331,16 +331,11 @@ def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f6
                 xh = rts
             if it == maxiter:
                 break
-            bis = (((rts - xh) * df - f) * ((rts - xl) * df - f) > 0.0) or (ti.abs(2.0 * f) > ti.abs(dxold * df))
-            dx_new = 0.0
-            if bis:
-                dx_new = 0.5 * (xh - xl)
-                rts = xl + dx_new
-            else:
-                dx_new = f / df
-                rts = rts - dx_new
+            sf = _safeguarded_step(f, df, rts, xl, xh, dx, dxold)
+            bis = sf[2] != 0.0
+            rts = sf[0]
             dxold = dx
-            dx = dx_new
+            dx = sf[1]
             if ti.abs(dx) <= xtol:
                 break
             if ti.static(mode == _MODE_GAP):
@@ -413,7 +408,8 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
 def flow_exact_events_k(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
                         eps: ti.f64, K: _K) -> vec4f64:
     """``flow_exact_events`` with the derived constants K = _consts(β, δ, ε, κ) computed once by the caller,
-    outside its loops (a few divisions and square roots per call saved)."""
+    outside its loops (a few divisions and square roots per call saved). Each segment: its closed form, the scan
+    for a bracketed crossing (``_scan``), then the crossing's root (``_crossing``) or the segment's end point."""
     th = th_in
     ph = ph_in
     npl = 0.0
@@ -436,109 +432,13 @@ def flow_exact_events_k(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, be
             c1 = c[0]
             c2 = c[1]
             cert = _certified(reg, th, ph, c1, c2, rem, sgn, beta, delta, K)
-            crossed = 0
-            lo = 0.0
-            hi = 0.0
-            glo = 0.0
-            ghi = 0.0
-            dlo = 0.0             # slopes sgn·Φ and curvatures dΦ/dt of the gap at lo, hi (Hermite start)
-            dhi = 0.0
-            slo = 0.0
-            shi = 0.0
-            bs = 0
-            hmax = K[_HC] if reg != FREE else K[_HF]
-            ns = ti.max(ti.ceil(rem / hmax), 1.0)
-            if cert == 1:
-                ns = 1.0          # provably no crossing: only the end point
-            hsamp = rem / ns
-            nsi = ti.cast(ns, ti.i32)
-            sp = 0.0
-            dp = ph * sgn
-            qp = 0.0              # q at σ = 0 (contact: Θ0 − Θ*, free: 0)
-            if reg != FREE:
-                qp = th - ((beta if reg > 0 else -beta) + K[_OFF])
-            ap = eps * ct - delta * ph      # dΦ/dt and d²Φ/dt² at σ_prev (here σ = 0, reference.flow._start_acc)
-            ap += (-K[_W2] * qp) if reg != FREE else FOUR_PI * delta
-            jp = -delta * ap - TWO_PI * eps * st
-            if reg != FREE:
-                jp = -delta * ap - K[_W2] * ph - TWO_PI * eps * st
-            q_end = 0.0
-            ph_end = 0.0
-            for k in range(1, nsi + 1):
-                sk = rem if k == nsi else k * hsamp
-                e = _seg_eval(reg, ct, st, c1, c2, sgn * sk, delta, eps, K)
-                q_end = e[0]
-                ph_end = e[1]
-                if cert == 0:
-                    dk = e[1] * sgn
-                    bs_k = _outside(reg, e[0], th, beta, K)
-                    if dk * dp < 0.0:
-                        x0 = _hermite_guess(sp, sk, dp * sgn, sgn * ap, jp, e[1], sgn * e[2], e[3])
-                        se = _rtsafe(_MODE_PHI, reg, tau, ct, st, c1, c2, th, 0.0, sgn, sp, sk, dp * sgn, e[1], x0,
-                                     ROOT_XTOL * hsamp, 0.0, 0.0, ROOT_MAXITER, beta, delta, eps, K)[0]
-                        ee = _seg_eval(reg, ct, st, c1, c2, sgn * se, delta, eps, K)
-                        bs_e = _outside(reg, ee[0], th, beta, K)
-                        if bs_e != 0 and ti.abs(_gap(reg, ee[0], th, bs_e, beta, K)) <= GRAZE_RTOL * beta:
-                            bs_e = 0      # outside by less than the gap's round-off: a graze, counted as inside
-                        if bs_e != 0:
-                            crossed = 1
-                            lo = sp
-                            hi = se
-                            bs = bs_e
-                            glo = _gap(reg, qp, th, bs, beta, K)
-                            ghi = _gap(reg, ee[0], th, bs, beta, K)
-                            dlo = dp
-                            dhi = sgn * ee[1]
-                            slo = ap
-                            shi = ee[2]
-                        elif bs_k != 0:
-                            crossed = 1
-                            lo = se
-                            hi = sk
-                            bs = bs_k
-                            glo = _gap(reg, ee[0], th, bs, beta, K)
-                            ghi = _gap(reg, e[0], th, bs, beta, K)
-                            dlo = sgn * ee[1]
-                            dhi = dk
-                            slo = ee[2]
-                            shi = e[2]
-                    elif bs_k != 0:
-                        crossed = 1
-                        lo = sp
-                        hi = sk
-                        bs = bs_k
-                        glo = _gap(reg, qp, th, bs, beta, K)
-                        ghi = _gap(reg, e[0], th, bs, beta, K)
-                        dlo = dp
-                        dhi = dk
-                        slo = ap
-                        shi = e[2]
-                    if crossed == 1:
-                        break
-                    sp = sk
-                    dp = dk
-                    ap = e[2]
-                    jp = e[3]
-                    qp = e[0]
-            if crossed == 1:
-                bnd = beta if bs > 0 else -beta
-                interior = 1.0
-                if reg == LOWER:
-                    interior = -1.0
-                elif reg == FREE:
-                    interior = -1.0 if bs > 0 else 1.0
-                if glo * interior < 0.0:
-                    glo = 0.0
-                if ghi * interior > 0.0:
-                    ghi = 0.0
-                x0 = _hermite_guess(lo, hi, glo, dlo, slo, ghi, dhi, shi)
-                rx = _rtsafe(_MODE_GAP, reg, tau, ct, st, c1, c2, th, bnd, sgn, lo, hi, glo, ghi, x0, ROOT_XTOL * hsamp,
-                             GAP_RTOL * beta, NEWTON_DXMAX * hsamp, ROOT_MAXITER, beta, delta, eps, K)
+            sc = _scan(reg, tau, ct, st, c1, c2, th, ph, rem, sgn, cert, beta, delta, eps, K)
+            if sc[_S_CROSSED] == 1.0:
+                bs = ti.cast(sc[_S_SIDE], ti.i32)
+                rx = _crossing(reg, tau, ct, st, c1, c2, th, sgn, sc, beta, delta, eps, K)
                 sx = rx[0]
-                ph = sgn * rx[1]  # Φ at the crossing: Taylor from the last Newton point (exact to rounding)
-                if rx[2] == 0.0:
-                    ph = _seg_eval(reg, ct, st, c1, c2, sgn * sx, delta, eps, K)[1]
-                th = bnd
+                ph = rx[1]
+                th = beta if bs > 0 else -beta
                 tau += sgn * sx
                 cs = _advance_phase(ct, st, sgn * sx)
                 ct = cs[0]
@@ -556,16 +456,148 @@ def flow_exact_events_k(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, be
                     break
             else:
                 if reg != FREE:
-                    th = (beta if reg > 0 else -beta) + K[_OFF] + q_end
+                    th = (beta if reg > 0 else -beta) + K[_OFF] + sc[_S_QEND]
                 else:
-                    th = th + q_end
-                ph = ph_end
+                    th = th + sc[_S_QEND]
+                ph = sc[_S_PHEND]
                 active = 0
                 break
         if active == 1:
             th = ti.math.nan
             ph = ti.math.nan
     return vec4f64([th, ph, npl, nmi])
+
+
+# _scan's result: crossed (1.0 or 0.0), the bracket [lo, hi] with the side bs (±1) and, at lo and hi, the gap, its
+# slope sgn·Φ and its curvature dΦ/dt (the Hermite start), the segment's end q and Φ (no crossing), the sample step
+_S_CROSSED, _S_LO, _S_HI, _S_SIDE, _S_GLO, _S_GHI, _S_DLO, _S_DHI, _S_SLO, _S_SHI, _S_QEND, _S_PHEND, _S_H = range(13)
+_Scan = ti.types.vector(13, ti.f64)
+
+
+@ti.func
+def _scan(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, th: ti.f64, ph: ti.f64,
+          rem: ti.f64, sgn: ti.f64, cert: ti.i32, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> _Scan:
+    """Sample the segment in steps below the region's sampling bound (one step where ``cert`` proves no crossing)
+    until the first sample outside the region, or an extremum of Θ (a sign change of Φ, located by rtsafe) that lies
+    outside: the bracket of the crossing (reference.flow's sampling, the same numbers)."""
+    crossed = 0
+    lo = 0.0
+    hi = 0.0
+    glo = 0.0
+    ghi = 0.0
+    dlo = 0.0             # slopes sgn·Φ and curvatures dΦ/dt of the gap at lo, hi (Hermite start)
+    dhi = 0.0
+    slo = 0.0
+    shi = 0.0
+    bs = 0
+    hmax = K[_HC] if reg != FREE else K[_HF]
+    ns = ti.max(ti.ceil(rem / hmax), 1.0)
+    if cert == 1:
+        ns = 1.0          # provably no crossing: only the end point
+    hsamp = rem / ns
+    nsi = ti.cast(ns, ti.i32)
+    sp = 0.0
+    dp = ph * sgn
+    qp = 0.0              # q at σ = 0 (contact: Θ0 − Θ*, free: 0)
+    if reg != FREE:
+        qp = th - ((beta if reg > 0 else -beta) + K[_OFF])
+    ap = eps * ct - delta * ph      # dΦ/dt and d²Φ/dt² at σ_prev (here σ = 0, reference.flow._start_acc)
+    ap += (-K[_W2] * qp) if reg != FREE else FOUR_PI * delta
+    jp = -delta * ap - TWO_PI * eps * st
+    if reg != FREE:
+        jp = -delta * ap - K[_W2] * ph - TWO_PI * eps * st
+    q_end = 0.0
+    ph_end = 0.0
+    for k in range(1, nsi + 1):
+        sk = rem if k == nsi else k * hsamp
+        e = _seg_eval(reg, ct, st, c1, c2, sgn * sk, delta, eps, K)
+        q_end = e[0]
+        ph_end = e[1]
+        if cert == 0:
+            dk = e[1] * sgn
+            bs_k = _outside(reg, e[0], th, beta, K)
+            if dk * dp < 0.0:
+                x0 = _hermite_guess(sp, sk, dp * sgn, sgn * ap, jp, e[1], sgn * e[2], e[3])
+                se = _rtsafe(_MODE_PHI, reg, tau, ct, st, c1, c2, th, 0.0, sgn, sp, sk, dp * sgn, e[1], x0,
+                             ROOT_XTOL * hsamp, 0.0, 0.0, ROOT_MAXITER, beta, delta, eps, K)[0]
+                ee = _seg_eval(reg, ct, st, c1, c2, sgn * se, delta, eps, K)
+                bs_e = _outside(reg, ee[0], th, beta, K)
+                if bs_e != 0 and ti.abs(_gap(reg, ee[0], th, bs_e, beta, K)) <= GRAZE_RTOL * beta:
+                    bs_e = 0      # outside by less than the gap's round-off: a graze, counted as inside
+                if bs_e != 0:
+                    crossed = 1
+                    lo = sp
+                    hi = se
+                    bs = bs_e
+                    glo = _gap(reg, qp, th, bs, beta, K)
+                    ghi = _gap(reg, ee[0], th, bs, beta, K)
+                    dlo = dp
+                    dhi = sgn * ee[1]
+                    slo = ap
+                    shi = ee[2]
+                elif bs_k != 0:
+                    crossed = 1
+                    lo = se
+                    hi = sk
+                    bs = bs_k
+                    glo = _gap(reg, ee[0], th, bs, beta, K)
+                    ghi = _gap(reg, e[0], th, bs, beta, K)
+                    dlo = sgn * ee[1]
+                    dhi = dk
+                    slo = ee[2]
+                    shi = e[2]
+            elif bs_k != 0:
+                crossed = 1
+                lo = sp
+                hi = sk
+                bs = bs_k
+                glo = _gap(reg, qp, th, bs, beta, K)
+                ghi = _gap(reg, e[0], th, bs, beta, K)
+                dlo = dp
+                dhi = dk
+                slo = ap
+                shi = e[2]
+            if crossed == 1:
+                break
+            sp = sk
+            dp = dk
+            ap = e[2]
+            jp = e[3]
+            qp = e[0]
+    return _Scan([ti.cast(crossed, ti.f64), lo, hi, ti.cast(bs, ti.f64), glo, ghi, dlo, dhi, slo, shi, q_end, ph_end,
+                  hsamp])
+
+
+@ti.func
+def _crossing(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, th: ti.f64, sgn: ti.f64,
+              sc: _Scan, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> vec2f64:
+    """(σ, Φ) at the crossing of Θ = ±β that ``_scan`` bracketed: rtsafe on the gap from the Hermite guess, the gap
+    values at the bracket's ends clipped to their sides of the boundary (round-off), Φ by the Taylor polynomial of
+    the last Newton point (exact to rounding) or, without one, from the closed form."""
+    bs = ti.cast(sc[_S_SIDE], ti.i32)
+    lo = sc[_S_LO]
+    hi = sc[_S_HI]
+    glo = sc[_S_GLO]
+    ghi = sc[_S_GHI]
+    bnd = beta if bs > 0 else -beta
+    interior = 1.0
+    if reg == LOWER:
+        interior = -1.0
+    elif reg == FREE:
+        interior = -1.0 if bs > 0 else 1.0
+    if glo * interior < 0.0:
+        glo = 0.0
+    if ghi * interior > 0.0:
+        ghi = 0.0
+    x0 = _hermite_guess(lo, hi, glo, sc[_S_DLO], sc[_S_SLO], ghi, sc[_S_DHI], sc[_S_SHI])
+    hsamp = sc[_S_H]
+    rx = _rtsafe(_MODE_GAP, reg, tau, ct, st, c1, c2, th, bnd, sgn, lo, hi, glo, ghi, x0, ROOT_XTOL * hsamp,
+                 GAP_RTOL * beta, NEWTON_DXMAX * hsamp, ROOT_MAXITER, beta, delta, eps, K)
+    sx = rx[0]
+    ph = sgn * rx[1]
+    if rx[2] == 0.0:
+        ph = _seg_eval(reg, ct, st, c1, c2, sgn * sx, delta, eps, K)[1]
+    return vec2f64([sx, ph])
 
 
 @ti.func

@@ -70,6 +70,7 @@ import taichi as ti
 from taichi_gear.kernels import rng
 from taichi_gear.kernels.flow import (_AC, _AF, _AMPC, _AMPF, _BC, _BF, _DISC, _GAM, _OFF, _W2, _consts, _phi12, _sinh,
                                       _start_region, flow_events_k, vec4f64)
+from taichi_gear.kernels.elementary import _safeguarded_step
 from taichi_gear.kernels.mc import _bin
 from taichi_gear.numerics import (FREE, KT_OMEGA_H, KT_SEG_DEGREE, KT_SEG_OMEGA_H, LOWER, MAX_SEGMENTS, RK4_MAXITER,
                                   RK4_XTOL, UPPER)
@@ -315,16 +316,10 @@ def _poly_root(A: vecc, hi: ti.f64, flo: ti.f64, fhi: ti.f64) -> ti.f64:
                 xh = rts
             if it == RK4_MAXITER:
                 break
-            bis = (((rts - xh) * df - f) * ((rts - xl) * df - f) > 0.0) or (ti.abs(2.0 * f) > ti.abs(dxold * df))
-            dx_new = 0.0
-            if bis:
-                dx_new = 0.5 * (xh - xl)
-                rts = xl + dx_new
-            else:
-                dx_new = f / df
-                rts = rts - dx_new
+            sf = _safeguarded_step(f, df, rts, xl, xh, dx, dxold)
+            rts = sf[0]
             dxold = dx
-            dx = dx_new
+            dx = sf[1]
             if ti.abs(dx) <= RK4_XTOL * hi:
                 break
         out = rts
@@ -339,6 +334,73 @@ def _region(x: ti.f64, beta: ti.f64) -> ti.i32:
     elif x < -beta:
         r = LOWER
     return r
+
+
+@ti.func
+def _switching_substep(x_in: ti.f64, v_in: ti.f64, reg_in: ti.i32, tj: ti.f64, h: ti.f64, beta: ti.f64, delta: ti.f64,
+                       eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64) -> vec4f64:
+    """A k(t) sub-step of length h from tj that ends in another region than its start region ``reg_in``: segments
+    by the regions' Taylor polynomials (``_seg_poly``), the switch time at Θ = ±β by Newton on the gap polynomial,
+    Φ there from its derivative; (Θ, Φ, entries into Θ > β, entries into Θ < −β), NaN after MAX_SEGMENTS."""
+    x = x_in
+    v = v_in
+    reg = reg_in
+    npl = 0.0
+    nmi = 0.0
+    t = tj
+    rem = h
+    active = 1
+    for _seg in range(MAX_SEGMENTS):
+        off = 0.0
+        if reg == UPPER:
+            off = beta
+        elif reg == LOWER:
+            off = -beta
+        c = _seg_poly(0 if reg == FREE else 1, t, x - off, v, delta, eps, kappa, kamp, kph)
+        xe = off + _poly(c, rem)
+        ve = _dpoly(c, rem)
+        r1 = _region(xe, beta)
+        if r1 == reg:
+            x = xe
+            v = ve
+            active = 0
+            break
+        bnd = off
+        if reg == FREE:
+            bnd = beta if r1 == UPPER else -beta
+        # gap Θ − bnd along the segment; from the boundary itself its quotient by σ (the next root)
+        onb = x == bnd
+        A = vecc(0.0)
+        for n in ti.static(range(_DEG)):
+            A[n] = ti.select(onb, c[n + 1], c[n])
+        A[_DEG] = ti.select(onb, 0.0, c[_DEG])
+        flo = v
+        fhi = (xe - bnd) / rem
+        if not onb:
+            A[0] = x - bnd
+            flo = x - bnd
+            fhi = xe - bnd
+        tau = _poly_root(A, rem, flo, fhi)
+        v = _dpoly(c, tau)
+        x = bnd
+        t += tau
+        rem -= tau
+        if reg == FREE:
+            if bnd > 0.0:
+                npl += 1.0
+                reg = UPPER
+            else:
+                nmi += 1.0
+                reg = LOWER
+        else:
+            reg = FREE
+        if not rem > 0.0:
+            active = 0
+            break
+    if active == 1:
+        x = ti.math.nan
+        v = ti.math.nan
+    return vec4f64([x, v, npl, nmi])
 
 
 @ti.func
@@ -383,59 +445,11 @@ def kt_sub_events(x_in: ti.f64, v_in: ti.f64, k: ti.i32, dt: ti.f64, beta: ti.f6
                 x = x1
                 v = v1
             else:                                        # a switch in this sub-step: segments by Taylor polynomials
-                t = tj
-                rem = h
-                active = 1
-                for _seg in range(MAX_SEGMENTS):
-                    off = 0.0
-                    if reg == UPPER:
-                        off = beta
-                    elif reg == LOWER:
-                        off = -beta
-                    c = _seg_poly(0 if reg == FREE else 1, t, x - off, v, delta, eps, kappa, kamp, kph)
-                    xe = off + _poly(c, rem)
-                    ve = _dpoly(c, rem)
-                    r1 = _region(xe, beta)
-                    if r1 == reg:
-                        x = xe
-                        v = ve
-                        active = 0
-                        break
-                    bnd = off
-                    if reg == FREE:
-                        bnd = beta if r1 == UPPER else -beta
-                    # gap Θ − bnd along the segment; from the boundary itself its quotient by σ (the next root)
-                    onb = x == bnd
-                    A = vecc(0.0)
-                    for n in ti.static(range(_DEG)):
-                        A[n] = ti.select(onb, c[n + 1], c[n])
-                    A[_DEG] = ti.select(onb, 0.0, c[_DEG])
-                    flo = v
-                    fhi = (xe - bnd) / rem
-                    if not onb:
-                        A[0] = x - bnd
-                        flo = x - bnd
-                        fhi = xe - bnd
-                    tau = _poly_root(A, rem, flo, fhi)
-                    v = _dpoly(c, tau)
-                    x = bnd
-                    t += tau
-                    rem -= tau
-                    if reg == FREE:
-                        if bnd > 0.0:
-                            npl += 1.0
-                            reg = UPPER
-                        else:
-                            nmi += 1.0
-                            reg = LOWER
-                    else:
-                        reg = FREE
-                    if not rem > 0.0:
-                        active = 0
-                        break
-                if active == 1:
-                    x = ti.math.nan
-                    v = ti.math.nan
+                r = _switching_substep(x, v, reg, tj, h, beta, delta, eps, kappa, kamp, kph)
+                x = r[0]
+                v = r[1]
+                npl += r[2]
+                nmi += r[3]
     return vec4f64([x, v, npl, nmi])
 
 
@@ -492,6 +506,49 @@ def advance_tab(th, ph, imp, sep, seed, path0, n_total, s0, nsteps, dt, P, D, U,
 
 
 _NO_SUB = (np.zeros((1, 1, 2)), np.zeros((1, 1, 6)))     # placeholders where the crossing solver needs no sub-steps
+
+
+@ti.func
+def _crossing_step(xd: ti.f64, vd: ti.f64, k: ti.i32, t: ti.f64, acc0: ti.f64, dt: ti.f64, beta: ti.f64,
+                   delta: ti.f64, eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64, pf0: ti.f64, pf1: ti.f64,
+                   SF: ti.template(), SC: ti.template(), Kf: ti.template(), kt: ti.template()):
+    """One path's step by the crossing solver (``kt_sub_events`` with k(t) sub-step tables, else
+    ``flow.flow_events_k``): (Θ1, Φ1, entries into and exits from Θ > β, entries into and exits from Θ < −β); the
+    exits from the region at the start (start-region rule of flow.py on Θ = ±β: where the path moves to), the
+    entries and the region at the end."""
+    c_start = 1 if ti.abs(xd) > beta else 0
+    if ti.abs(xd) == beta:
+        sg = 1.0 if xd > 0.0 else -1.0
+        d = vd * sg
+        a = (acc0 - delta * vd) * sg
+        c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
+    c_up = c_start if xd > 0.0 else 0
+    e = vec4f64([0.0, 0.0, 0.0, 0.0])
+    if ti.static(kt == 1):
+        e = kt_sub_events(xd, vd, k, dt, beta, delta, eps, kappa, kamp, kph, pf0, pf1, SF, SC)
+    else:
+        e = flow_events_k(xd, vd, t, dt, beta, delta, eps, kappa, kamp, kph, Kf)
+    ent_up = ti.cast(e[2], ti.i32)
+    ent_lo = ti.cast(e[3], ti.i32)
+    e_up = 1 if e[0] > beta else 0
+    e_lo = 1 if e[0] < -beta else 0
+    return ti.Vector([e[0], e[1], ti.cast(ent_up, ti.f64), ti.cast(ent_up + c_up - e_up, ti.f64),
+                      ti.cast(ent_lo, ti.f64), ti.cast(ent_lo + (c_start - c_up) - e_lo, ti.f64)], dt=ti.f64)
+
+
+@ti.func
+def _lane_noise(real: ti.template(), L: ti.template(), zig: ti.template(), key, s, sq: ti.f64, Z: ti.template()):
+    """The L lanes' noise increments λ√Δt·Z of step s (one counter hash shared by the lanes; with ``zig`` the L
+    ziggurat draws at once, the slow path out of line)."""
+    ch = rng.counter_hash(s, rng.DRAW_NOISE)
+    z = ti.Vector([0.0 for l in ti.static(range(L))], dt=real)
+    if ti.static(zig):
+        zl = rng.zig_lanes(L, ti.Vector([rng.mix64(key[l] ^ ch) for l in ti.static(range(L))], dt=ti.u64), Z)
+        z = ti.Vector([ti.cast(sq * zl[l], real) for l in ti.static(range(L))], dt=real)
+    else:
+        z = ti.Vector([ti.cast(sq * rng.normal_hashed(zig, key[l], ch, Z), real) for l in ti.static(range(L))],
+                      dt=real)
+    return z
 
 
 @ti.kernel
@@ -570,44 +627,19 @@ def _advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp
                             vl = v[m]
                             okl = ok[m]
                     if okl == 0:
-                        xd = ti.cast(xl, ti.f64)
-                        vd = ti.cast(vl, ti.f64)
-                        # in contact at the start (start-region rule of flow.py on Θ = ±β: where it moves to)
-                        c_start = 1 if ti.abs(xd) > beta else 0
-                        if ti.abs(xd) == beta:
-                            sg = 1.0 if xd > 0.0 else -1.0
-                            d = vd * sg
-                            a = (acc0 - delta * vd) * sg
-                            c_start = 1 if (d > 0.0 or (d == 0.0 and a > 0.0)) else 0
-                        c_up = c_start if xd > 0.0 else 0
-                        e = vec4f64([0.0, 0.0, 0.0, 0.0])
-                        if ti.static(kt == 1):
-                            e = kt_sub_events(xd, vd, k, dt, beta, delta, eps, kappa, kamp, kph, pf0, pf1, SF, SC)
-                        else:
-                            e = flow_events_k(xd, vd, t, dt, beta, delta, eps, kappa, kamp, kph, Kf)
-                        ent_up = ti.cast(e[2], ti.i32)
-                        ent_lo = ti.cast(e[3], ti.i32)
-                        e_up = 1 if e[0] > beta else 0
-                        e_lo = 1 if e[0] < -beta else 0
+                        r = _crossing_step(ti.cast(xl, ti.f64), ti.cast(vl, ti.f64), k, t, acc0, dt, beta, delta,
+                                           eps, kappa, kamp, kph, pf0, pf1, SF, SC, Kf, kt)
                         n_fb += 1
                         for m in ti.static(range(L)):
                             if l == m:
-                                n_imp[m] += ent_up
-                                n_sep[m] += ent_up + c_up - e_up
-                                n_imp_b[m] += ent_lo
-                                n_sep_b[m] += ent_lo + (c_start - c_up) - e_lo
-                                x1[m] = ti.cast(e[0], real)
-                                v1[m] = ti.cast(e[1], real)
-            ch = rng.counter_hash(s, rng.DRAW_NOISE)       # shared by the L lanes
-            z = ti.Vector([0.0 for l in ti.static(range(L))], dt=real)
-            if ti.static(zig):                              # the L draws at once, the slow path out of line
-                zl = rng.zig_lanes(L, ti.Vector([rng.mix64(key[l] ^ ch) for l in ti.static(range(L))], dt=ti.u64), Z)
-                z = ti.Vector([ti.cast(sq * zl[l], real) for l in ti.static(range(L))], dt=real)
-            else:
-                z = ti.Vector([ti.cast(sq * rng.normal_hashed(zig, key[l], ch, Z), real) for l in ti.static(range(L))],
-                              dt=real)
+                                n_imp[m] += ti.cast(r[2], ti.i32)
+                                n_sep[m] += ti.cast(r[3], ti.i32)
+                                n_imp_b[m] += ti.cast(r[4], ti.i32)
+                                n_sep_b[m] += ti.cast(r[5], ti.i32)
+                                x1[m] = ti.cast(r[0], real)
+                                v1[m] = ti.cast(r[1], real)
             x = x1
-            v = v1 + z
+            v = v1 + _lane_noise(real, L, zig, key, s, sq, Z)
             k += 1
             if k == nk:
                 k = 0
