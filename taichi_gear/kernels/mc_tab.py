@@ -616,6 +616,7 @@ def _advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp
             if ok.min() == 0:
                 t = ti.cast(s, ti.f64) * dt
                 acc0 = FOUR_PI * delta + eps * ti.cos(TWO_PI * (t - ti.floor(t)))
+                # inline, not a func returning the lane vectors: that one spills registers (docs/performance.md)
                 for l in range(ti.min(L, n - i0)):      # runtime bound: one copy of the solver (no unrolling)
                     # lane l by static selects (no dynamic indexing: the lane vectors stay in registers)
                     xl = x[0]
