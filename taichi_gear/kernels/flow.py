@@ -480,16 +480,7 @@ def _scan(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f
     """Sample the segment in steps below the region's sampling bound (one step where ``cert`` proves no crossing)
     until the first sample outside the region, or an extremum of Θ (a sign change of Φ, located by rtsafe) that lies
     outside: the bracket of the crossing (reference.flow's sampling, the same numbers)."""
-    crossed = 0
-    lo = 0.0
-    hi = 0.0
-    glo = 0.0
-    ghi = 0.0
-    dlo = 0.0             # slopes sgn·Φ and curvatures dΦ/dt of the gap at lo, hi (Hermite start)
-    dhi = 0.0
-    slo = 0.0
-    shi = 0.0
-    bs = 0
+    out = _Scan(0.0)
     hmax = K[_HC] if reg != FREE else K[_HF]
     ns = ti.max(ti.ceil(rem / hmax), 1.0)
     if cert == 1:
@@ -517,55 +508,59 @@ def _scan(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f
             dk = e[1] * sgn
             bs_k = _outside(reg, e[0], th, beta, K)
             if dk * dp < 0.0:
-                x0 = _hermite_guess(sp, sk, dp * sgn, sgn * ap, jp, e[1], sgn * e[2], e[3])
-                se = _rtsafe(_MODE_PHI, reg, tau, ct, st, c1, c2, th, 0.0, sgn, sp, sk, dp * sgn, e[1], x0,
-                             ROOT_XTOL * hsamp, 0.0, 0.0, ROOT_MAXITER, beta, delta, eps, K)[0]
-                ee = _seg_eval(reg, ct, st, c1, c2, sgn * se, delta, eps, K)
-                bs_e = _outside(reg, ee[0], th, beta, K)
-                if bs_e != 0 and ti.abs(_gap(reg, ee[0], th, bs_e, beta, K)) <= GRAZE_RTOL * beta:
-                    bs_e = 0      # outside by less than the gap's round-off: a graze, counted as inside
-                if bs_e != 0:
-                    crossed = 1
-                    lo = sp
-                    hi = se
-                    bs = bs_e
-                    glo = _gap(reg, qp, th, bs, beta, K)
-                    ghi = _gap(reg, ee[0], th, bs, beta, K)
-                    dlo = dp
-                    dhi = sgn * ee[1]
-                    slo = ap
-                    shi = ee[2]
-                elif bs_k != 0:
-                    crossed = 1
-                    lo = se
-                    hi = sk
-                    bs = bs_k
-                    glo = _gap(reg, ee[0], th, bs, beta, K)
-                    ghi = _gap(reg, e[0], th, bs, beta, K)
-                    dlo = sgn * ee[1]
-                    dhi = dk
-                    slo = ee[2]
-                    shi = e[2]
+                tp = _turning_point(reg, tau, ct, st, c1, c2, th, sgn, sp, sk, dp, ap, jp, e, hsamp, beta, delta,
+                                    eps, K)
+                bs_e = ti.cast(tp[_T_SIDE_E], ti.i32)
+                if bs_e != 0:       # out and back before the sample: the bracket ends at the extremum
+                    out = _bracket(reg, th, sp, tp[_T_SE], bs_e, qp, tp[_T_QE], dp, sgn * tp[_T_PHE], ap,
+                                   tp[_T_AE], beta, K)
+                elif bs_k != 0:     # the extremum is inside, the sample outside: it starts there
+                    out = _bracket(reg, th, tp[_T_SE], sk, bs_k, tp[_T_QE], e[0], sgn * tp[_T_PHE], dk, tp[_T_AE],
+                                   e[2], beta, K)
             elif bs_k != 0:
-                crossed = 1
-                lo = sp
-                hi = sk
-                bs = bs_k
-                glo = _gap(reg, qp, th, bs, beta, K)
-                ghi = _gap(reg, e[0], th, bs, beta, K)
-                dlo = dp
-                dhi = dk
-                slo = ap
-                shi = e[2]
-            if crossed == 1:
+                out = _bracket(reg, th, sp, sk, bs_k, qp, e[0], dp, dk, ap, e[2], beta, K)
+            if out[_S_CROSSED] == 1.0:
                 break
             sp = sk
             dp = dk
             ap = e[2]
             jp = e[3]
             qp = e[0]
-    return _Scan([ti.cast(crossed, ti.f64), lo, hi, ti.cast(bs, ti.f64), glo, ghi, dlo, dhi, slo, shi, q_end, ph_end,
-                  hsamp])
+    out[_S_QEND] = q_end
+    out[_S_PHEND] = ph_end
+    out[_S_H] = hsamp
+    return out
+
+
+@ti.func
+def _bracket(reg: ti.i32, th: ti.f64, lo: ti.f64, hi: ti.f64, bs: ti.i32, q_lo: ti.f64, q_hi: ti.f64, dlo: ti.f64,
+             dhi: ti.f64, slo: ti.f64, shi: ti.f64, beta: ti.f64, K: _K) -> _Scan:
+    """``_scan``'s result for a crossing of side bs in [lo, hi]: the gap at both ends from the segment's q there,
+    the slopes sgn·Φ and curvatures dΦ/dt given (the Hermite start of ``_crossing``)."""
+    return _Scan([1.0, lo, hi, ti.cast(bs, ti.f64), _gap(reg, q_lo, th, bs, beta, K), _gap(reg, q_hi, th, bs, beta, K),
+                  dlo, dhi, slo, shi, 0.0, 0.0, 0.0])
+
+
+# _turning_point's result: σ of the extremum of Θ (Φ = 0) between two samples, the segment's q, Φ and dΦ/dt there,
+# and the side (±1) on which it lies outside the region (0: inside, or outside by less than the gap's round-off)
+_T_SE, _T_QE, _T_PHE, _T_AE, _T_SIDE_E = range(5)
+_Turn = ti.types.vector(5, ti.f64)
+
+
+@ti.func
+def _turning_point(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, th: ti.f64, sgn: ti.f64,
+                   sp: ti.f64, sk: ti.f64, dp: ti.f64, ap: ti.f64, jp: ti.f64, e: vec4f64, hsamp: ti.f64, beta: ti.f64,
+                   delta: ti.f64, eps: ti.f64, K: _K) -> _Turn:
+    """The extremum of Θ between the samples sp and sk where Φ changes sign (rtsafe on Φ from the Hermite guess)
+    and whether it lies outside the region: a crossing and back within one sample step (reference.flow)."""
+    x0 = _hermite_guess(sp, sk, dp * sgn, sgn * ap, jp, e[1], sgn * e[2], e[3])
+    se = _rtsafe(_MODE_PHI, reg, tau, ct, st, c1, c2, th, 0.0, sgn, sp, sk, dp * sgn, e[1], x0,
+                 ROOT_XTOL * hsamp, 0.0, 0.0, ROOT_MAXITER, beta, delta, eps, K)[0]
+    ee = _seg_eval(reg, ct, st, c1, c2, sgn * se, delta, eps, K)
+    bs_e = _outside(reg, ee[0], th, beta, K)
+    if bs_e != 0 and ti.abs(_gap(reg, ee[0], th, bs_e, beta, K)) <= GRAZE_RTOL * beta:
+        bs_e = 0      # outside by less than the gap's round-off: a graze, counted as inside
+    return _Turn([se, ee[0], ee[1], ee[2], ti.cast(bs_e, ti.f64)])
 
 
 @ti.func
