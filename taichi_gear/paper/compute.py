@@ -245,6 +245,11 @@ def _compute_flux(out: Path, cfg: PaperConfig, arch, say, timings):
         if not f.exists():
             continue
         pt = load_point(f)
+        if pt["metrics"].get("method") == "MC":     # a stand-in's arrays are its histogram: no PI flux to check
+            rec["points"][k] = dict(delta=d, eps=e, standin=True, source_mtime=f.stat().st_mtime)
+            say(f"flux check δ={d:g}, ε={e:g}: the map shows a Monte Carlo stand-in there (no PI PDF to check)")
+            _json_dump(rec, path)
+            continue
         g = Grid.from_dict(pt["meta"]["grid"])
         pi = impact_rates(pt["arrays"]["pdf_mean"], g.theta, g.phi, p.beta)
         rng = np.random.default_rng(1000 + i)

@@ -383,6 +383,10 @@ def _section_flux(out, lines):
                  f"errors or {100 * FLUX_RTOL:g} %.\n")
     rows = []
     for k, r in rec["points"].items():
+        if r.get("standin"):
+            rows.append([f"{r['delta']:g}", f"{r['eps']:g}", "—", "—", "—", "—",
+                         "Monte Carlo stand-in on the map (no PI flux to test)"])
+            continue
         if "pi_unreliable" not in r:          # a record of an older version: judge the point file again
             f = out / "landscape" / POINTS_DIR / f"{k}.npz"
             pt = load_point(f) if f.exists() else None

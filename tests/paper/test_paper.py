@@ -311,3 +311,30 @@ def test_reproduce_script_header_and_help():
     assert "Run time" in text and "Run:" in text and '__name__ == "__main__"' in text
     r = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and "--quick" in r.stdout and "--scheduler" in r.stdout
+
+
+def test_flux_check_skips_a_monte_carlo_stand_in(tmp_path):
+    """The flux check samples the PI PDF of a map point: at a point the map shows by its Monte Carlo stand-in the
+    arrays are the stand-in's histogram on its own grid (not the PI grid of meta['grid']), so the point is recorded
+    as a stand-in and reported so, with no PI flux (it once indexed the histogram with the PI grid and crashed)."""
+    from taichi_gear.paper import compute, report
+    from taichi_gear.paper.config import CONFIGS
+    from taichi_gear.sweep.dataset import _save_point
+    from taichi_gear.sweep.points import sweep_points
+    cfg = CONFIGS["tiny"]
+    d, e = cfg.flux_points[0]
+    pt = next(p for p in sweep_points(compute._base(), {"delta": [d], "eps": [e]}))
+    h = np.ones((7, 5))
+    rec = dict(arrays=dict(pdf=h, pdf_mean=h, marg_theta=h.sum(1), marg_phi=h.sum(0)),
+               coords=dict(theta=np.linspace(0, 1, 7), phi=np.linspace(-1, 1, 5)),
+               metrics=dict(method="MC", mass_upper=0.5, mass_lower=0.0), wall_s=1.0,
+               meta=dict(grid=default_grid(pt.params, (64, 32)).to_dict(), status="ok"))
+    (tmp_path / "landscape" / "points").mkdir(parents=True)
+    _save_point(tmp_path / "landscape" / "points" / f"{pt.key}.npz", pt, "stationary", {}, rec)
+    said = []
+    compute._compute_flux(tmp_path, cfg, None, said.append, {})
+    got = json.loads((tmp_path / "flux_check.json").read_text())["points"][pt.key]
+    assert got["standin"] is True and "stand-in" in said[0]
+    lines = []
+    report._section_flux(tmp_path, lines)
+    assert "Monte Carlo stand-in on the map (no PI flux to test)" in "".join(lines)
