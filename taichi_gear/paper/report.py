@@ -3,6 +3,7 @@ back from disk, each figure beside what the paper says of it.
 """
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -399,17 +400,30 @@ def _section_flux(out, lines):
     lines.append(_table(["δ", "ε", "PI flux up", "MC entries up", "PI flux low", "MC entries low", "check"], rows) + "\n")
 
 
+def solved_statuses(ds) -> list:
+    """Each map point's status as path integration solved it: a point shown by its Monte Carlo stand-in keeps the
+    PI attempt's status in its job metadata (``meta['pi']``, ``sweep.standin``), the others their own."""
+    out = []
+    for jm, st in zip(np.asarray(ds["job_meta"].values).ravel(), np.asarray(ds["result_status"].values).ravel()):
+        try:
+            m = json.loads(str(jm)) if str(jm) else {}
+        except ValueError:
+            m = {}
+        out.append(str((m.get("pi") or {}).get("status", st)))
+    return out
+
+
 def _map_summary(out, cfg, raw, shown, src, wall):
     """``map_summary.json``: the map's statuses as solved (PI) and as shown (with the stand-ins), its sources and
     the Table 1 point, for the README's generated block."""
-    def counts(da):
-        vals = [str(v) for v in np.asarray(da.values).ravel()]
+    def counts(vals):
+        vals = [str(v) for v in vals]
         return {k: vals.count(k) for k in ("ok", "warning", "unreliable") if k in vals}
     base = _base()
     t1 = shown.sel(delta=base.delta, eps=base.eps) if (base.delta in shown["delta"].values
                                                        and base.eps in shown["eps"].values) else None
-    _json_dump(dict(config=cfg.name, points=int(raw["result_status"].size), pi_status=counts(raw["result_status"]),
-                    shown_status=counts(shown["result_status"]),
+    _json_dump(dict(config=cfg.name, points=int(raw["result_status"].size), pi_status=counts(solved_statuses(raw)),
+                    shown_status=counts(np.asarray(shown["result_status"].values).ravel()),
                     sources={k: sum(v == k for v in src.values()) for k in sorted(set(src.values()))},
                     wall_s=float(wall), table1=None if t1 is None else dict(
                         mass_upper=float(t1["mass_upper"].item()), status=str(t1["result_status"].item()),

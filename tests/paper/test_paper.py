@@ -338,3 +338,15 @@ def test_flux_check_skips_a_monte_carlo_stand_in(tmp_path):
     lines = []
     report._section_flux(tmp_path, lines)
     assert "Monte Carlo stand-in on the map (no PI flux to test)" in "".join(lines)
+
+
+def test_map_summary_counts_the_pi_status_behind_a_stand_in():
+    """map_summary.json's 'solved' statuses are those of path integration: a point shown by its Monte Carlo
+    stand-in (status ok) counts with its PI attempt's status (unreliable), the others with their own."""
+    import xarray as xr
+    from taichi_gear.paper.report import solved_statuses
+    jm = np.array([[json.dumps(dict(status="ok", pi=dict(status="unreliable"))), json.dumps(dict(status="warning"))]],
+                  dtype=object)
+    ds = xr.Dataset(dict(job_meta=(("delta", "eps"), jm),
+                         result_status=(("delta", "eps"), np.array([["ok", "warning"]], dtype=object))))
+    assert solved_statuses(ds) == ["unreliable", "warning"]
