@@ -398,20 +398,34 @@ def compute_paper(out, cfg: PaperConfig, *, arch=None, progress=_say_default, la
     say = progress or (lambda s: None)
     timings: dict = {}
     t0 = time.perf_counter()
+    started = time.strftime("%Y-%m-%d %H:%M:%S")
     backend.ensure(arch)
-    _compute_deterministic(out, cfg, say, timings)
-    _compute_transients(out, cfg, arch, say, timings, stage_progress)
-    _compute_mc(out, cfg, arch, say, timings, stage_progress)
+    stages = [lambda: _compute_deterministic(out, cfg, say, timings),
+              lambda: _compute_transients(out, cfg, arch, say, timings, stage_progress),
+              lambda: _compute_mc(out, cfg, arch, say, timings, stage_progress)]
     if landscape:
-        _compute_sweeps(out, cfg, arch, say, timings, scheduler, stage_progress)
-        _compute_landscape_orbits(out, cfg, say, timings)
-        _compute_flux(out, cfg, arch, say, timings)
-        _compute_map_mc(out, cfg, arch, say, timings)
-        _compute_long_mc(out, cfg, arch, say, timings)
+        stages += [lambda: _compute_sweeps(out, cfg, arch, say, timings, scheduler, stage_progress),
+                   lambda: _compute_landscape_orbits(out, cfg, say, timings),
+                   lambda: _compute_flux(out, cfg, arch, say, timings),
+                   lambda: _compute_map_mc(out, cfg, arch, say, timings),
+                   lambda: _compute_long_mc(out, cfg, arch, say, timings)]
+    for stage in stages:
+        stage()
+        # after every stage: what an interrupted run computed keeps its times
+        _record_timings(out, cfg, started, dict(timings, compute_total=time.perf_counter() - t0), finished=False)
     timings["compute_total"] = time.perf_counter() - t0
-    tpath = out / "timings.json"
-    old = json.loads(tpath.read_text()) if tpath.exists() else {}
-    old.setdefault("runs", []).append(dict(config=cfg.name, finished=time.strftime("%Y-%m-%d %H:%M:%S"), **timings))
-    _json_dump(old, tpath)
+    _record_timings(out, cfg, started, timings, finished=True)
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     return timings
+
+
+def _record_timings(out: Path, cfg: PaperConfig, started: str, timings: dict, *, finished: bool) -> None:
+    """This invocation's entry of ``timings.json`` (one per invocation, keyed by its start), written anew after
+    each stage; ``finished`` is the time it ended, or None while it runs (or when it was interrupted)."""
+    tpath = out / "timings.json"
+    rec = json.loads(tpath.read_text()) if tpath.exists() else {}
+    runs = [r for r in rec.get("runs", []) if r.get("started") != started]
+    runs.append(dict(config=cfg.name, started=started,
+                     finished=time.strftime("%Y-%m-%d %H:%M:%S") if finished else None, **timings))
+    rec["runs"] = runs
+    _json_dump(rec, tpath)

@@ -413,6 +413,23 @@ def solved_statuses(ds) -> list:
     return out
 
 
+def _job_seconds(ds) -> float:
+    """The job time of a sweep's points: their PI solves (wall_s) and Monte Carlo stand-ins (standin_wall_s)."""
+    return float(np.nansum(ds["wall_s"].values)) + (float(np.nansum(ds["standin_wall_s"].values))
+                                                     if "standin_wall_s" in ds else 0.0)
+
+
+def _landscape_job_time(out) -> str:
+    """The map's job time from its own points (``_job_seconds``) where no invocation recorded the stage."""
+    ds = _sweep_or_none(out / "landscape")
+    if ds is None or "wall_s" not in ds:
+        return "The map's stage has no recorded time.\n"
+    job = _job_seconds(ds)
+    return (f"The map's stage was computed by an invocation that recorded no time (it was interrupted later); its "
+            f"points took {job:.0f} s = {job / 60:.0f} min of job time (their wall_s and stand-in times summed; two "
+            f"worker processes share the cores).\n")
+
+
 def _map_summary(out, cfg, raw, shown, src, wall):
     """``map_summary.json``: the map's statuses as solved (PI) and as shown (with the stand-ins), its sources and
     the Table 1 point, for the README's generated block."""
@@ -464,11 +481,12 @@ def _section_map(out, cfg, lines):
                          "—" if source == "MC" else _fmt(rec["relaxation_periods"], ".0f"), source,
                          str(sel["result_status"].item()) if "result_status" in sel else "?",
                          ov.get((float(d), float(e)), "").replace("\n", " ")])
-    wall = np.nansum(ds["wall_s"].values)
+    wall = _job_seconds(ds)
     nodes = ds["nodes"].values if "nodes" in ds else np.array([np.nan])
     lines.append(f"\nEach point solved as `taichi-gear pi --stationary` alone: its own box, cells, step, refinement and "
                  f"error estimate ({np.nanmin(nodes):.0f} to {np.nanmax(nodes):.0f} nodes), B-spline, exact flow; "
-                 f"status = the point's earned status (a stand-in's own); sum of the job wall times {wall:.0f} s.\n")
+                 f"status = the point's earned status (a stand-in's own); sum of the job wall times (PI solves and "
+                 f"stand-ins) {wall:.0f} s.\n")
     lines.append(_table(["δ", "ε", "δ/ε", "regime", "P(Θ>β)", "P(Θ<−β)", "impacts up", "impacts low", "relaxation",
                          "source", "status", f"stable orbits m<={cfg.orbit_max_period} ('m n+ n−')"], rows))
     n_mc = sum(v == "MC" for v in src.values())
@@ -557,10 +575,12 @@ def write_report(out, cfg: PaperConfig, *, commentary: str | None = None) -> Pat
                     stages[k] = stages.get(k, 0.0) + v
         if runs:
             total = sum(r.get("compute_total", 0.0) for r in runs)
-            lines.append(f"Compute wall time, summed over the {len(runs)} invocation(s) that built these results (later "
+            lines.append(f"Compute wall time, summed over the {len(runs)} invocation(s) that recorded their times (later "
                          f"ones reuse what exists and add only new stages): {total:.0f} s = {total / 60:.1f} min ("
                          + ", ".join(f"{k} {v:.0f} s" for k, v in sorted(stages.items(), key=lambda kv: -kv[1]))
                          + "). Figures, animations and this report come on top.\n")
+            if "landscape" not in stages and (out / "landscape").is_dir():
+                lines.append(_landscape_job_time(out))
     if cfg.name != "full":
         lines.append(f"**This is the '{cfg.name}' configuration: coarse grids and short runs; the numbers are not "
                      f"converged and only show that the pipeline works.**\n")

@@ -268,7 +268,7 @@ def test_paper_rerun_reuses_everything_and_plot_only(tiny_run, capsys):
     before = (out / "landscape" / "sweep.nc").stat().st_mtime
     assert cli.main(["paper", "--tiny", "--out", str(out), "--quiet", "--no-animations"]) == 0
     runs = json.loads((out / "timings.json").read_text())["runs"]
-    assert set(runs[-1]) == {"config", "finished", "compute_total"}     # nothing computed again
+    assert set(runs[-1]) == {"config", "started", "finished", "compute_total"}     # nothing computed again
     assert (out / "landscape" / "sweep.nc").stat().st_mtime == before
     assert cli.main(["paper", "--tiny", "--out", str(out), "--plot-only", "--quiet"]) == 0
     assert "REPORT.md" in capsys.readouterr().out
@@ -350,3 +350,18 @@ def test_map_summary_counts_the_pi_status_behind_a_stand_in():
     ds = xr.Dataset(dict(job_meta=(("delta", "eps"), jm),
                          result_status=(("delta", "eps"), np.array([["ok", "warning"]], dtype=object))))
     assert solved_statuses(ds) == ["unreliable", "warning"]
+
+
+def test_stage_times_survive_an_interrupted_run(tmp_path):
+    """compute_paper writes its timings.json entry after every stage (keyed by its start): an invocation that
+    stops in a later stage keeps the times of the stages it finished, and a finished one has its end time."""
+    from taichi_gear.paper import compute
+    from taichi_gear.paper.config import CONFIGS
+    cfg = CONFIGS["tiny"]
+    compute._record_timings(tmp_path, cfg, "t0", dict(landscape=10.0), finished=False)
+    compute._record_timings(tmp_path, cfg, "t0", dict(landscape=10.0, flux_check=1.0), finished=False)
+    runs = json.loads((tmp_path / "timings.json").read_text())["runs"]
+    assert len(runs) == 1 and runs[0]["landscape"] == 10.0 and runs[0]["finished"] is None
+    compute._record_timings(tmp_path, cfg, "t1", dict(long_mc=2.0), finished=True)
+    runs = json.loads((tmp_path / "timings.json").read_text())["runs"]
+    assert [r["started"] for r in runs] == ["t0", "t1"] and runs[1]["finished"] is not None
