@@ -17,46 +17,38 @@ ROOT = Path(__file__).resolve().parent.parent
 PKG = ROOT / "taichi_gear"
 
 
-def functions(root: Path = PKG):
-    """[(lines, 'module:qualname', 'file:line')] of every function and method under ``root``, longest first; the
-    file is relative to the parent of ``root`` (the repository)."""
-    out = []
+def _walk(root: Path):
+    """(module, qualified name, function node, file) of every function and method under ``root``."""
     for path in sorted(root.rglob("*.py")):
         tree = ast.parse(path.read_text())
         mod = ".".join(path.relative_to(root.parent).with_suffix("").parts)
-
-        def walk(node, prefix):
+        todo = [(tree, "")]
+        while todo:
+            node, prefix = todo.pop(0)
             for child in ast.iter_child_nodes(node):
                 if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                    name = f"{prefix}{child.name}"
-                    out.append((child.end_lineno - child.lineno + 1, f"{mod}:{name}",
-                                f"{path.relative_to(root.parent).as_posix()}:{child.lineno}"))
-                    walk(child, name + ".")
+                    yield mod, f"{prefix}{child.name}", child, path
+                    todo.append((child, f"{prefix}{child.name}."))
                 elif isinstance(child, ast.ClassDef):
-                    walk(child, f"{prefix}{child.name}.")
-        walk(tree, "")
+                    todo.append((child, f"{prefix}{child.name}."))
+
+
+def functions(root: Path = PKG):
+    """[(lines, 'module:qualname', 'file:line')] of every function and method under ``root``, longest first; the
+    file is relative to the parent of ``root`` (the repository)."""
+    out = [(fn.end_lineno - fn.lineno + 1, f"{mod}:{name}", f"{path.relative_to(root.parent).as_posix()}:{fn.lineno}")
+           for mod, name, fn, path in _walk(root)]
     return sorted(out, reverse=True)
 
 
 def docstring_lines(root: Path = PKG) -> dict:
     """'module:qualname' -> the lines of its docstring (0 without one), for every function of ``functions``."""
     out = {}
-    for path in sorted(root.rglob("*.py")):
-        tree = ast.parse(path.read_text())
-        mod = ".".join(path.relative_to(root.parent).with_suffix("").parts)
-
-        def walk(node, prefix):
-            for child in ast.iter_child_nodes(node):
-                if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                    name = f"{prefix}{child.name}"
-                    first = child.body[0] if child.body else None
-                    doc = (isinstance(first, ast.Expr) and isinstance(getattr(first, "value", None), ast.Constant)
-                           and isinstance(first.value.value, str))
-                    out[f"{mod}:{name}"] = first.end_lineno - first.lineno + 1 if doc else 0
-                    walk(child, name + ".")
-                elif isinstance(child, ast.ClassDef):
-                    walk(child, f"{prefix}{child.name}.")
-        walk(tree, "")
+    for mod, name, fn, _ in _walk(root):
+        first = fn.body[0] if fn.body else None
+        doc = (isinstance(first, ast.Expr) and isinstance(getattr(first, "value", None), ast.Constant)
+               and isinstance(first.value.value, str))
+        out[f"{mod}:{name}"] = first.end_lineno - first.lineno + 1 if doc else 0
     return out
 
 
