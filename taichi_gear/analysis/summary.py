@@ -16,10 +16,11 @@ Each ± comes from the result's own error estimate where it has one: for ``pi --
 ``meta['error_estimate']['metrics']`` (a second solve with coarser cells plus the bounds); the separations take
 the error of the impacts into Θ > β, as in a periodic stationary state every entry into contact is followed by
 one exit, so the two rates per period are equal. For ``pi`` time stepping, ``meta['error_estimate']['gear']``
-(|fine − coarse| of every gear metric). For Monte Carlo, the ensemble standard errors
-(``separations_std_error``, ``backside_impacts_std_error``; ``stationary_mc``'s bound on P(Θ > β)). A quantity the
-estimate does not cover has no ± (``error is None``, and ``error_source`` says so): the mesh-force quantiles and
-the transmission error of a stationary solve, for instance.
+(|fine − coarse| of every gear metric; a stationary solve has it too). For Monte Carlo, the ensemble standard
+errors of meta['gear'] (``<metric>_std_error``: the counted rates, the per-cycle contact loss, the means, the
+transmission error's rms and the force quantiles by their order statistics, ``ensemble.gear_samples
+.sample_errors``; ``stationary_mc``'s bound on P(Θ > β)). A quantity the result's estimate does not cover has no ±
+(``error is None``, and ``error_source`` says so).
 
 With a ``physical.PhysicalGear`` the values are also given in SI units: rates per second and per hour, forces in
 N, the transmission error in µm (``physical.MeshScales``).
@@ -152,6 +153,11 @@ def _masses(meta: dict) -> tuple:
             out[side] = (_num(mt.get(f"mass_{side}")), e, "error estimate (|fine − coarse| + bounds)" if e is not None
                          else NOT_ESTIMATED)
         return out
+    gm = meta.get("gear") or {}
+    if meta.get("kind") == "mc" and _num(gm.get("mass_free")) is not None:   # period means over the gear phases
+        return {side: (_num(gm.get(f"mass_{side}")), _num(gm.get(f"mass_{side}_std_error")),
+                       "Monte Carlo standard error (period mean over the last period's phases)")
+                for side in ("upper", "lower", "free")}
     smc = meta.get("stationary_mc")
     if smc:   # Monte Carlo from two starts: P(Θ > β) ± (half the spread + standard error); P(Θ < −β) ± its se
         up, low = _num(smc.get("p_upper")), _num(smc.get("p_lower"))
@@ -177,7 +183,7 @@ def _gear_error(meta: dict, key: str, gm: dict) -> tuple:
         return _num(est["gear"][gk]), "error estimate (|fine − coarse| of the gear metrics)"
     if meta.get("kind") == "mc" or "stationary_mc" in meta:
         se = {"separations": "separations_std_error", "backside_impacts": "backside_impacts_std_error",
-              "contact_loss_cycle": "contact_loss_std_error"}.get(key)
+              "contact_loss_cycle": "contact_loss_std_error"}.get(key, f"{gk}_std_error")
         if se and _num(gm.get(se)) is not None:
             return _num(gm[se]), "Monte Carlo standard error"
         return None, "no Monte Carlo error for this quantity"

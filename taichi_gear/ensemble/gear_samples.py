@@ -12,10 +12,10 @@ import math
 
 import numpy as np
 
-from taichi_gear.metrics import gear_summary, mesh_force, sample_quantiles, static_deflection
+from taichi_gear.metrics import GEAR_QUANTILES, gear_summary, mesh_force, sample_quantiles, static_deflection
 from taichi_gear.runs import gear_phase_steps
 
-__all__ = ["GearSamples", "GEAR_QUANTILE_SAMPLES"]
+__all__ = ["GearSamples", "GEAR_QUANTILE_SAMPLES", "sample_errors", "region_masses_of"]
 
 GEAR_QUANTILE_SAMPLES = 2**24   # gear metrics: force values kept for the exact sample quantiles (over all phases)
 
@@ -30,7 +30,7 @@ class GearSamples:
         self.steps = [n_total - spp + j for j in gear_phase_steps(spp)]
         G = len(self.steps)
         self.cap = max(1, GEAR_QUANTILE_SAMPLES // G)
-        self.sums = np.zeros((G, 6))      # n, ΣF, ΣF², Σd, Σd², #(Θ <= β)
+        self.sums = np.zeros((G, 8))      # n, ΣF, ΣF², Σd, Σd², #(Θ <= β), Σd⁴, #(Θ < −β)
         self.forces = [[] for _ in range(G)]
         self.missed = False
 
@@ -43,7 +43,8 @@ class GearSamples:
         ok = np.isfinite(th)
         Fo, do = F[ok], d[ok]
         self.sums[k] += (Fo.size, Fo.sum(), (Fo * Fo).sum(), do.sum(), (do * do).sum(),
-                         np.count_nonzero(th[ok] <= self.params.beta))
+                         np.count_nonzero(th[ok] <= self.params.beta), (do ** 4).sum(),
+                         np.count_nonzero(th[ok] < -self.params.beta))
         keep = max(0, min(th.size, self.cap - path0))      # the first `cap` paths of the run (global index)
         self.forces[k].append(F[:keep][ok[:keep]])
 
@@ -62,11 +63,14 @@ class GearSamples:
                          dte_rms=float(np.sqrt(mean[:, 3].mean())))
             nq = int(min(f.size for f in Fq))
             free0 = float(self.sums[-1, 5] / n[-1])       # the last step ends a period: phase 0
+            errors = sample_errors(self.sums, np.concatenate(Fq), W, force, 4.0 * np.pi * self.params.delta)
+            errors.update(region_masses_of(self.sums))
         else:
             nan = float("nan")
             force = dict(force_mean=nan, force_rms=nan, force_quantiles=(nan, nan, nan), dte_mean=nan, dte_rms=nan)
             nq = 0
             free0 = None
+            errors = {}
         if tabulated:
             rate = float(tot["separations"][0] / (N * periods)), float(tot["impacts"][1] / (N * periods))
             se = [math.sqrt(max(tot[k + "_sq"][i] / N - (tot[k][i] / N) ** 2, 0.0) / N) / periods
@@ -78,6 +82,7 @@ class GearSamples:
             e = math.exp(-rate[0])
             g["contact_loss_std_error"] = math.hypot((1.0 - free0) * e * se[0],
                                                      e * math.sqrt(free0 * (1.0 - free0) / n[-1]))
+        g.update(errors)
         g.update(window=[times[-1] - 1.0, times[-1]], phases=G, times=times, quantile_samples_per_phase=nq,
                  counts_window=[0.0, float(periods)] if tabulated else None,
                  separations_std_error=se[0], backside_impacts_std_error=se[1],
@@ -91,10 +96,51 @@ class GearSamples:
                        "std_error the ensemble standard error of the mean; free_at_cycle_start: the fraction of "
                        "paths with Θ <= β at the run's end (phase 0), contact_loss_per_cycle from it and the "
                        "separations (metrics.contact_loss_per_cycle), contact_loss_std_error both errors "
-                       "propagated"))
+                       "propagated; <metric>_std_error: the standard error of each force and transmission-error "
+                       "figure (sample_errors)"))
         if self.missed:
             g["note"] = ("resumed from a checkpoint inside the last period or in a later path chunk: the path states "
                          "of the earlier phases/chunks were not kept, no force or transmission error")
         if not tabulated:
             g["note_counts"] = "the direct stepper keeps no crossing counters: no separations or back-side impacts"
         return g
+
+
+def sample_errors(sums, forces, weights, force: dict, static: float) -> dict:
+    """Standard errors of the ensemble's force and transmission-error figures: ``<name>_std_error`` for the means
+    (the per-phase sample variances; phases are independent draws of the paths' states), the rms of the
+    transmission error (delta method, from the per-phase fourth moments), and the force quantiles by the order
+    statistics: half the distance between the sample quantiles at q ± √(q(1 − q)/n), n the quantile samples (the
+    distribution-free 1-σ interval of a quantile); the dynamic factor's from its quantile's."""
+    G = sums.shape[0]
+    n = sums[:, 0]
+    eF, eF2, ed, ed2, ed4 = (sums[:, i] / n for i in (1, 2, 3, 4, 6))
+
+    def se_of_mean(var):
+        return float(math.sqrt(float(np.sum(np.maximum(var, 0.0) / n))) / G)
+
+    rms = force["dte_rms"]
+    out = dict(force_mean_std_error=se_of_mean(eF2 - eF * eF), dte_mean_std_error=se_of_mean(ed2 - ed * ed),
+               dte_rms_std_error=se_of_mean(ed4 - ed2 * ed2) / (2.0 * rms) if rms > 0 else float("nan"))
+    m = forces.size
+    for name, q in zip(("force_q50", "force_q99", "force_q999"), GEAR_QUANTILES):
+        d = math.sqrt(q * (1.0 - q) / m)
+        lo, hi = sample_quantiles(forces, weights, (max(q - d, 0.0), min(q + d, 1.0)))
+        out[f"{name}_std_error"] = float(0.5 * (hi - lo))
+    out["dynamic_factor_std_error"] = out["force_q999_std_error"] / static if static > 0 else float("nan")
+    return out
+
+
+def region_masses_of(sums) -> dict:
+    """Period means over the gear phases of the fractions of paths in Θ > β, Θ < −β and the free play |Θ| <= β
+    (``mass_upper``, ``mass_lower``, ``mass_free``), each with the binomial standard error of a period mean of
+    independent phase samples (``<name>_std_error``)."""
+    G = sums.shape[0]
+    n = sums[:, 0]
+    below = sums[:, 5] / n                  # Θ <= β
+    lower = sums[:, 7] / n                  # Θ < −β
+    out = {}
+    for name, frac in (("mass_upper", 1.0 - below), ("mass_lower", lower), ("mass_free", below - lower)):
+        out[name] = float(frac.mean())
+        out[f"{name}_std_error"] = float(math.sqrt(float(np.sum(frac * (1.0 - frac) / n))) / G)
+    return out

@@ -532,3 +532,56 @@ def test_gear_separations_match_the_pi_flux(ti_cpu):
     assert abs(q0 - free_pi) < Z_MAX * math.sqrt(q0 * (1 - q0) / 20000) + 0.01 * free_pi, (q0, free_pi)
     assert gm["contact_loss_per_cycle"] == pytest.approx(1 - (1 - q0) * math.exp(-gm["separations_per_period"]))
     assert 0 < gm["contact_loss_std_error"] < 0.05
+
+
+def test_gear_sample_errors_against_the_spread_of_independent_ensembles():
+    """ensemble.gear_samples.sample_errors: the standard errors of the mean force, the transmission error's mean
+    and rms and the force quantiles of one ensemble against the spread of the same figures over 40 independent
+    ensembles of the same size (a ratio within 0.6..1.6, the scatter of a standard deviation from 40 draws being
+    about 11 %); the dynamic factor's is its quantile's over 4πδ."""
+    from taichi_gear.ensemble.gear_samples import sample_errors
+    from taichi_gear.metrics import sample_quantiles
+    rng = np.random.default_rng(7)
+    p = GearParams()
+    static = 4 * math.pi * p.delta
+
+    def ensemble(n=4000, G=4):
+        d = rng.normal(2e-5, 6e-5, (G, n))                       # transmission-error-like samples per phase
+        F = np.maximum(d + 3e-5, 0.0) * 2 * p.kappa              # a force-like, partly zero sample
+        sums = np.stack([np.full(G, n), F.sum(1), (F * F).sum(1), d.sum(1), (d * d).sum(1), np.zeros(G),
+                         (d ** 4).sum(1)], axis=1)
+        Fa, W = F.ravel(), np.full(G * n, 1.0 / (G * n))
+        force = dict(force_mean=float(F.mean()), dte_mean=float(d.mean()), dte_rms=float(np.sqrt((d * d).mean())),
+                     force_quantiles=sample_quantiles(Fa, W))
+        return force, sample_errors(sums, Fa, W, force, static)
+    draws = [ensemble() for _ in range(40)]
+    err = draws[0][1]
+    for key, pick in (("force_mean", lambda f: f["force_mean"]), ("dte_mean", lambda f: f["dte_mean"]),
+                      ("dte_rms", lambda f: f["dte_rms"]), ("force_q50", lambda f: f["force_quantiles"][0]),
+                      ("force_q99", lambda f: f["force_quantiles"][1])):
+        spread = np.std([pick(f) for f, _ in draws], ddof=1)
+        assert 0.6 < err[f"{key}_std_error"] / spread < 1.6, (key, err[f"{key}_std_error"], spread)
+    assert err["dynamic_factor_std_error"] == pytest.approx(err["force_q999_std_error"] / static)
+
+
+def test_gear_samples_region_masses_are_the_period_mean_fractions():
+    """GearSamples counts per gear phase the paths in Θ <= β and Θ < −β: region_masses_of gives the period means of
+    the three fractions (they add to 1) and binomial standard errors; the summary of a Monte Carlo result takes them
+    as P(contact loss) and P(back-side contact) with those errors."""
+    from taichi_gear.analysis.summary import summary
+    from taichi_gear.ensemble.gear_samples import GearSamples, region_masses_of
+    p = GearParams()
+    rng = np.random.default_rng(3)
+    gs = GearSamples(p, n_total=100, spp=4, dt=0.25, paths=5000)
+    ths = [rng.normal(p.beta, 2 * p.beta, 5000) for _ in gs.steps]
+    for step, th in zip(gs.steps, ths):
+        gs.add(step, th, 0)
+    m = region_masses_of(gs.sums)
+    up = np.mean([np.mean(t > p.beta) for t in ths])
+    low = np.mean([np.mean(t < -p.beta) for t in ths])
+    assert m["mass_upper"] == pytest.approx(up) and m["mass_lower"] == pytest.approx(low)
+    assert m["mass_free"] == pytest.approx(1 - up - low)
+    assert m["mass_upper_std_error"] == pytest.approx(math.sqrt(up * (1 - up) / (5000 * len(ths))), rel=0.05)
+    s = summary(dict(kind="mc", status="ok", message="", params=p.to_dict(), gear=m))
+    assert (s["contact_loss"].value, s["contact_loss"].error) == (m["mass_free"], m["mass_free_std_error"])
+    assert s["backside_contact"].value == m["mass_lower"]
