@@ -22,8 +22,9 @@ import numpy as np
 from taichi_gear.model import backlash, stiffness
 
 __all__ = ["normalise", "marginals", "l1_distance", "region_masses", "impact_rates", "level_flux", "contact_force",
-           "landscape_metrics", "gear_metrics", "gear_summary", "cycle_start_index", "contact_loss_per_cycle", "mesh_force", "static_deflection", "sample_quantiles",
-           "GEAR_QUANTILES", "classify", "moments", "PERMANENT_CONTACT", "TWO_SIDED_RATIO"]
+           "landscape_metrics", "gear_metrics", "gear_summary", "cycle_start_index", "contact_loss_per_cycle",
+           "mesh_force", "static_deflection", "sample_quantiles", "GEAR_QUANTILES", "classify", "moments",
+           "PERMANENT_CONTACT", "TWO_SIDED_RATIO"]
 
 PERMANENT_CONTACT = 0.95  # mass in one contact above which the state is "permanent contact"
 TWO_SIDED_RATIO = 0.2     # lower/upper impact-rate ratio above which impacts are "two-sided"

@@ -182,9 +182,9 @@ def _gear_error(meta: dict, key: str, gm: dict) -> tuple:
     if est.get("gear") and _num(est["gear"].get(gk)) is not None:
         return _num(est["gear"][gk]), "error estimate (|fine − coarse| of the gear metrics)"
     if meta.get("kind") == "mc" or "stationary_mc" in meta:
-        se = {"separations": "separations_std_error", "backside_impacts": "backside_impacts_std_error",
-              "contact_loss_cycle": "contact_loss_std_error"}.get(key, f"{gk}_std_error")
-        if se and _num(gm.get(se)) is not None:
+        se = {"separations": "separations_std_error", "backside_impacts": "backside_impacts_std_error"}.get(
+            key, f"{gk}_std_error")
+        if _num(gm.get(se)) is not None:
             return _num(gm[se]), "Monte Carlo standard error"
         return None, "no Monte Carlo error for this quantity"
     stand_in = {"separations": "impacts_upper", "backside_impacts": "impacts_lower", "force_mean": "force_mean"}.get(key)

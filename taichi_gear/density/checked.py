@@ -616,13 +616,17 @@ class _CheckedRun:
     """The state of ``run_stationary_checked``: the options, the grid and Δt of the next solve, its start vector
     and the solve that deflates it, what every solve cost (``stages``) and the refinements made so far."""
 
-    def __init__(self, params, opts, say, ck_dir, choice, pilot, pr, pg, init):
-        self.params, self.o, self.say, self.ck_dir = params, opts, say, ck_dir
-        self.choice, self.pilot, self.pr, self.pg_start = choice, pilot, pr, pg
-        self.grid, self.dt, self.init = choice.grid, choice.dt, init
-        self.deflate = (pr, pg) if pilot is not None else None   # the pilot's slow error deflates the fine solve
+    def __init__(self, params, opts, say, ck_dir, choice, t0):
+        self.params, self.o, self.say, self.ck_dir, self.t0 = params, opts, say, ck_dir, t0
         self.refined, self.written, self.stages = [], [], []
-        self.t0 = time.perf_counter()
+        self.init = None
+        self._take(choice, None, None, None)
+
+    def _take(self, choice, pilot, pr, pg) -> None:
+        """The choice the next solve is made on, and the pilot behind it (None: none), whose slow error deflates it."""
+        self.choice, self.pilot, self.pr, self.pg_start = choice, pilot, pr, pg
+        self.grid, self.dt = choice.grid, choice.dt
+        self.deflate = (pr, pg) if pilot is not None else None
 
     @classmethod
     def start(cls, params, opts, *, out_dir, progress, choose, init, warm):
@@ -634,21 +638,17 @@ class _CheckedRun:
         if opts["resume"] and (ck_dir is None or not ck_dir.is_dir()):
             raise ParamError(f"`resume`: no stationary solver state in {ck_dir} (`out_dir` = {out_dir}); allowed: "
                              f"the out_dir of an interrupted stationary run")
-        opts = dict(opts, out_dir=out_dir)
+        o = dict(opts, out_dir=out_dir)
         say = stage_reporter(progress, "stationary")
-        run = cls(params, opts, say, ck_dir, _first_choice(params, opts["method"], choose), None, None, None, None)
-        run.t0 = t0
+        run = cls(params, o, say, ck_dir, _first_choice(params, o["method"], choose), t0)
         choice = run.choice
         if params.forced and choice.why.get("auto_box") and params.lam > 0 and params.delta > 0:
-            o = opts
-            choice, run.pilot, run.pr, run.pg_start = _forced_box(
+            run._take(*_forced_box(
                 params, choice, dt=choice.dt, first_dt_rule=choice.why.get("dt_rule", ""), dt_given=choose["dt"],
                 n_sigma=choose["n_sigma"], max_nodes=o["max_nodes"], theta_range=choose["theta_range"],
                 phi_range=choose["phi_range"], shape=choose["shape"], interp=o["interp"], flow=o["flow"],
                 arnoldi_tol=o["arnoldi_tol"], arch=o["arch"], cache=o["cache"], method=o["method"], ck=run.ck,
-                resume=o["resume"], say=say, stages=run.stages, warm=warm)
-            run.choice, run.grid, run.dt = choice, choice.grid, choice.dt
-            run.deflate = (run.pr, run.pg_start) if run.pilot is not None else None
+                resume=o["resume"], say=say, stages=run.stages, warm=warm))
         run.init = run._start_vector(init, warm)
         return run
 

@@ -129,9 +129,10 @@ def run_pi_checked(params, *, periods, dt, shape=None, theta_range=None, phi_ran
         m = dict(res.meta)
     if refined or stop:
         _say_refined(choice, grid, refined, stop, work, cap)
-    v = _earned(params, res, m, est, tol)
+    neg_end = negative_fraction(res.arrays["pdf"])
+    v = _earned(params, m, est, tol, neg_end)
     m.update(choice=dict(grid=grid.to_dict(), dt=1.0 / K, **choice.why), error_estimate=est, tol=tol,
-             negative_fraction=negative_fraction(res.arrays["pdf"]),
+             negative_fraction=neg_end,
              run_status=res.status, run_message=res.message, **v.to_dict())
     if save.out_dir is not None:
         _save(save.out_dir, res, m, written)
@@ -151,8 +152,9 @@ def _say_refined(choice, grid, refined, stop, work, cap) -> None:
     choice.why["reason"] += f"; refinement stopped: {stop}" if stop else ""
 
 
-def _earned(params, res, m, est, tol):
-    """The earned ``trust.Verdict`` of the final run: mass carried off the box, negative mass, numerical diffusion
+def _earned(params, m, est, tol, neg_end):
+    """The earned ``trust.Verdict`` of the final run (``neg_end`` the negative fraction of its final PDF): mass
+    carried off the box, negative mass, numerical diffusion
     at the start and the end, the error estimate (counted PRE_ASYMPTOTIC_FACTOR x where both of its grids are
     under-resolved)."""
     extra_wa = []
@@ -166,8 +168,7 @@ def _earned(params, res, m, est, tol):
     r_start = m["diagnostics"].get("start", {}).get("r")
     if isinstance(r_start, float) and math.isfinite(r_start) and abs(r_start) > trust.R_WARN:
         extra_wa.append(f"numerical diffusion of the initial PDF r = {r_start:.3g}")
-    neg, why = transient_negative(negative_fraction(res.arrays["pdf"]), bk["max_neg_mass"] / m0,
-                                  estimated=est is not None)
+    neg, why = transient_negative(neg_end, bk["max_neg_mass"] / m0, estimated=est is not None)
     extra_wa += why
     return trust.assess(lam=params.lam, mass_left=bk["mass_lost_total"] / m0, neg_mass=neg,
                         r=r_end, error_estimate=None if est is None else est["l1"], tol=tol,

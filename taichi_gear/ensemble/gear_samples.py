@@ -18,6 +18,8 @@ from taichi_gear.runs import gear_phase_steps
 __all__ = ["GearSamples", "GEAR_QUANTILE_SAMPLES", "sample_errors", "region_masses_of"]
 
 GEAR_QUANTILE_SAMPLES = 2**24   # gear metrics: force values kept for the exact sample quantiles (over all phases)
+# the columns of GearSamples.sums, per phase: finite states, ΣF, ΣF², Σd, Σd², Σd⁴ (d = Θ − Θ_s), #(Θ <= β), #(Θ < −β)
+_N, _F, _F2, _D, _D2, _D4, _BELOW, _LOWER = range(8)
 
 
 class GearSamples:
@@ -30,7 +32,7 @@ class GearSamples:
         self.steps = [n_total - spp + j for j in gear_phase_steps(spp)]
         G = len(self.steps)
         self.cap = max(1, GEAR_QUANTILE_SAMPLES // G)
-        self.sums = np.zeros((G, 8))      # n, ΣF, ΣF², Σd, Σd², #(Θ <= β), Σd⁴, #(Θ < −β)
+        self.sums = np.zeros((G, 8))      # the columns _N .. _LOWER
         self.forces = [[] for _ in range(G)]
         self.missed = False
 
@@ -42,9 +44,9 @@ class GearSamples:
         d = th - static_deflection(self.params)
         ok = np.isfinite(th)
         Fo, do = F[ok], d[ok]
-        self.sums[k] += (Fo.size, Fo.sum(), (Fo * Fo).sum(), do.sum(), (do * do).sum(),
-                         np.count_nonzero(th[ok] <= self.params.beta), (do ** 4).sum(),
-                         np.count_nonzero(th[ok] < -self.params.beta))
+        d2 = do * do
+        self.sums[k] += (Fo.size, Fo.sum(), (Fo * Fo).sum(), do.sum(), d2.sum(), (d2 * d2).sum(),
+                         np.count_nonzero(th[ok] <= self.params.beta), np.count_nonzero(th[ok] < -self.params.beta))
         keep = max(0, min(th.size, self.cap - path0))      # the first `cap` paths of the run (global index)
         self.forces[k].append(F[:keep][ok[:keep]])
 
@@ -52,17 +54,17 @@ class GearSamples:
         """``analysis.gear_summary`` of the ensemble plus the windows and counts behind it (see ``run_mc``)."""
         G = len(self.steps)
         times = [s * self.dt for s in self.steps]
-        n = self.sums[:, 0]
+        n = self.sums[:, _N]
         have = not self.missed and bool(np.all(n > 0))
         if have:
-            mean = self.sums[:, 1:] / n[:, None]          # per phase: E F, E F², E d, E d²
+            mean = self.sums / n[:, None]                 # per phase: the sample means of the columns
             Fq = [np.concatenate(f) for f in self.forces]
             W = np.concatenate([np.full(f.size, 1.0 / (G * f.size)) for f in Fq])
-            force = dict(force_mean=float(mean[:, 0].mean()), force_rms=float(np.sqrt(mean[:, 1].mean())),
-                         force_quantiles=sample_quantiles(np.concatenate(Fq), W), dte_mean=float(mean[:, 2].mean()),
-                         dte_rms=float(np.sqrt(mean[:, 3].mean())))
+            force = dict(force_mean=float(mean[:, _F].mean()), force_rms=float(np.sqrt(mean[:, _F2].mean())),
+                         force_quantiles=sample_quantiles(np.concatenate(Fq), W), dte_mean=float(mean[:, _D].mean()),
+                         dte_rms=float(np.sqrt(mean[:, _D2].mean())))
             nq = int(min(f.size for f in Fq))
-            free0 = float(self.sums[-1, 5] / n[-1])       # the last step ends a period: phase 0
+            free0 = float(mean[-1, _BELOW])               # the last step ends a period: phase 0
             errors = sample_errors(self.sums, np.concatenate(Fq), W, force, 4.0 * np.pi * self.params.delta)
             errors.update(region_masses_of(self.sums))
         else:
@@ -80,8 +82,8 @@ class GearSamples:
         g = gear_summary(self.params, **force, separations=rate[0], backside=rate[1], free_start=free0)
         if g["contact_loss_per_cycle"] is not None:   # the separations' se and free0's binomial se, propagated
             e = math.exp(-rate[0])
-            g["contact_loss_std_error"] = math.hypot((1.0 - free0) * e * se[0],
-                                                     e * math.sqrt(free0 * (1.0 - free0) / n[-1]))
+            g["contact_loss_per_cycle_std_error"] = math.hypot((1.0 - free0) * e * se[0],
+                                                               e * math.sqrt(free0 * (1.0 - free0) / n[-1]))
         g.update(errors)
         g.update(window=[times[-1] - 1.0, times[-1]], phases=G, times=times, quantile_samples_per_phase=nq,
                  counts_window=[0.0, float(periods)] if tabulated else None,
@@ -95,7 +97,7 @@ class GearSamples:
                        "counters over the whole run `counts_window` (the transient from the initial PDF included), "
                        "std_error the ensemble standard error of the mean; free_at_cycle_start: the fraction of "
                        "paths with Θ <= β at the run's end (phase 0), contact_loss_per_cycle from it and the "
-                       "separations (metrics.contact_loss_per_cycle), contact_loss_std_error both errors "
+                       "separations (metrics.contact_loss_per_cycle), its std_error both errors "
                        "propagated; <metric>_std_error: the standard error of each force and transmission-error "
                        "figure (sample_errors)"))
         if self.missed:
@@ -113,8 +115,8 @@ def sample_errors(sums, forces, weights, force: dict, static: float) -> dict:
     statistics: half the distance between the sample quantiles at q ± √(q(1 − q)/n), n the quantile samples (the
     distribution-free 1-σ interval of a quantile); the dynamic factor's from its quantile's."""
     G = sums.shape[0]
-    n = sums[:, 0]
-    eF, eF2, ed, ed2, ed4 = (sums[:, i] / n for i in (1, 2, 3, 4, 6))
+    n = sums[:, _N]
+    eF, eF2, ed, ed2, ed4 = (sums[:, i] / n for i in (_F, _F2, _D, _D2, _D4))
 
     def se_of_mean(var):
         return float(math.sqrt(float(np.sum(np.maximum(var, 0.0) / n))) / G)
@@ -136,9 +138,8 @@ def region_masses_of(sums) -> dict:
     (``mass_upper``, ``mass_lower``, ``mass_free``), each with the binomial standard error of a period mean of
     independent phase samples (``<name>_std_error``)."""
     G = sums.shape[0]
-    n = sums[:, 0]
-    below = sums[:, 5] / n                  # Θ <= β
-    lower = sums[:, 7] / n                  # Θ < −β
+    n = sums[:, _N]
+    below, lower = sums[:, _BELOW] / n, sums[:, _LOWER] / n
     out = {}
     for name, frac in (("mass_upper", 1.0 - below), ("mass_lower", lower), ("mass_free", below - lower)):
         out[name] = float(frac.mean())

@@ -531,7 +531,7 @@ def test_gear_separations_match_the_pi_flux(ti_cpu):
     q0 = gm["free_at_cycle_start"]
     assert abs(q0 - free_pi) < Z_MAX * math.sqrt(q0 * (1 - q0) / 20000) + 0.01 * free_pi, (q0, free_pi)
     assert gm["contact_loss_per_cycle"] == pytest.approx(1 - (1 - q0) * math.exp(-gm["separations_per_period"]))
-    assert 0 < gm["contact_loss_std_error"] < 0.05
+    assert 0 < gm["contact_loss_per_cycle_std_error"] < 0.05
 
 
 def test_gear_sample_errors_against_the_spread_of_independent_ensembles():
@@ -548,8 +548,8 @@ def test_gear_sample_errors_against_the_spread_of_independent_ensembles():
     def ensemble(n=4000, G=4):
         d = rng.normal(2e-5, 6e-5, (G, n))                       # transmission-error-like samples per phase
         F = np.maximum(d + 3e-5, 0.0) * 2 * p.kappa              # a force-like, partly zero sample
-        sums = np.stack([np.full(G, n), F.sum(1), (F * F).sum(1), d.sum(1), (d * d).sum(1), np.zeros(G),
-                         (d ** 4).sum(1)], axis=1)
+        sums = np.stack([np.full(G, n), F.sum(1), (F * F).sum(1), d.sum(1), (d * d).sum(1), (d ** 4).sum(1),
+                         np.zeros(G), np.zeros(G)], axis=1)                 # the columns of GearSamples.sums
         Fa, W = F.ravel(), np.full(G * n, 1.0 / (G * n))
         force = dict(force_mean=float(F.mean()), dte_mean=float(d.mean()), dte_rms=float(np.sqrt((d * d).mean())),
                      force_quantiles=sample_quantiles(Fa, W))
