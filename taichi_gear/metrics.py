@@ -24,7 +24,8 @@ from taichi_gear.model import backlash, stiffness
 __all__ = ["normalise", "marginals", "l1_distance", "region_masses", "impact_rates", "level_flux", "contact_force",
            "landscape_metrics", "gear_metrics", "gear_summary", "cycle_start_index", "contact_loss_per_cycle",
            "mesh_force", "static_deflection", "sample_quantiles", "GEAR_QUANTILES", "classify", "moments",
-           "PERMANENT_CONTACT", "TWO_SIDED_RATIO"]
+           "PERMANENT_CONTACT", "TWO_SIDED_RATIO", "metric_errors", "gear_errors",
+           "FORCE_QUANTILE_KEYS"]
 
 PERMANENT_CONTACT = 0.95  # mass in one contact above which the state is "permanent contact"
 TWO_SIDED_RATIO = 0.2     # lower/upper impact-rate ratio above which impacts are "two-sided"
@@ -244,3 +245,28 @@ def gear_metrics(phases, times, theta, phi, params) -> dict:
                         force_rms=float(np.sqrt((F * F * W).sum() / W.sum())),
                         force_quantiles=sample_quantiles(F, W), dte_mean=dte1, dte_rms=float(np.sqrt(max(dte2, 0.0))),
                         separations=sep, backside=back, free_start=free0)
+
+
+def metric_errors(m_fine: dict, m_coarse: dict) -> dict:
+    """|fine − coarse| of every numeric landscape metric."""
+    return {k: abs(float(m_fine[k]) - float(m_coarse[k])) for k in m_fine
+            if isinstance(m_fine.get(k), (int, float)) and isinstance(m_coarse.get(k), (int, float))}
+
+
+FORCE_QUANTILE_KEYS = ("force_q50", "force_q99", "force_q999")   # gear metrics that are a node's value
+
+
+def gear_errors(g_fine: dict, g_coarse: dict, grid, params) -> dict:
+    """|fine − coarse| of every gear metric, the force quantiles and the dynamic factor at least the force step of
+    one Θ cell, 2κ(1 + |a|)ΔΘ (over 4πδ): a quantile of the gridded PDF is the force at a node, so it can sit a cell
+    from the true one however well the two solves agree (β 1e-3, κ 60, δ 1e-3, ε 2e-4, λ 3e-5: |fine − coarse| of the
+    dynamic factor 0.0072 on 180x141, against 0.033 to a 400x300 wide-box solve; the cell's step is 0.043)."""
+    e = metric_errors(g_fine, g_coarse)
+    step = 2.0 * params.kappa * (1.0 + abs(params.kappa_amp)) * grid.dtheta
+    for k in FORCE_QUANTILE_KEYS:
+        if k in e:
+            e[k] = max(e[k], step)
+    static = 4.0 * np.pi * params.delta
+    if "dynamic_factor" in e and static > 0:
+        e["dynamic_factor"] = max(e["dynamic_factor"], step / static)
+    return e

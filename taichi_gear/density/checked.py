@@ -37,7 +37,8 @@ from taichi_gear.density.stationary import DEFAULT_METHOD, negative_fraction, ru
 from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit, default_init
 from taichi_gear.io import RunResult, save_result
-from taichi_gear.metrics import gear_metrics, l1_distance, landscape_metrics, marginals, region_masses
+from taichi_gear.metrics import (gear_errors, gear_metrics, l1_distance, landscape_metrics, marginals,
+                                 metric_errors, region_masses)
 from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import ParamError
 from taichi_gear.progress import stage_reporter
@@ -90,12 +91,6 @@ EDGE_SIGMAS = 0.6875     # ... or, for a pilot finer than the default, within th
 def _l1(pa, pb, grid):
     """Σ|pa − pb| hθhΦ of the two PDFs normalised on ``grid`` (``metrics.l1_distance``, joint)."""
     return l1_distance(pa, pb, grid.theta, grid.phi)["joint"]
-
-
-def metric_errors(m_fine: dict, m_coarse: dict) -> dict:
-    """|fine − coarse| of every numeric landscape metric."""
-    return {k: abs(float(m_fine[k]) - float(m_coarse[k])) for k in m_fine
-            if isinstance(m_fine.get(k), (int, float)) and isinstance(m_coarse.get(k), (int, float))}
 
 
 def reaches_edges(tr2, pr2, pg, params, free_theta=True, free_phi=True) -> dict:
@@ -753,7 +748,7 @@ class _CheckedRun:
         a, m = fine.arrays, fine.meta
         m["gear"] = _gear(p, grid, a, dt, o["interp"], o["flow"], o["arch"], o["cache"])
         if est is not None:     # |fine − coarse| of every gear metric: the ± of the engineering summary
-            est["gear"] = metric_errors(m["gear"], est.pop("coarse_gear"))
+            est["gear"] = gear_errors(m["gear"], est.pop("coarse_gear"), grid, p)
         m["physics"] = _physics(p, grid, a, dt, o["interp"], o["flow"], o["arch"], o["cache"], mixing)
         m["stages"] = self.stages
         if self.refined:

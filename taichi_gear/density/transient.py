@@ -13,14 +13,14 @@ from dataclasses import replace
 
 from taichi_gear import trust
 from taichi_gear.density import autogrid
-from taichi_gear.density.checked import REFINE_ABOVE, _l1, _remove_states, metric_errors
+from taichi_gear.density.checked import REFINE_ABOVE, _l1, _remove_states
 from taichi_gear.density.options import pi_options
 from taichi_gear.density.pathint import run_pi, steps_per_period
 from taichi_gear.density.stationary import negative_fraction
 from taichi_gear.grid import Grid
 from taichi_gear.initial import GaussInit, default_init
 from taichi_gear.io import RunResult, save_result
-from taichi_gear.metrics import landscape_metrics
+from taichi_gear.metrics import gear_errors, landscape_metrics, metric_errors
 from taichi_gear.progress import stage_reporter
 from taichi_gear.stencils import prolong
 
@@ -62,7 +62,7 @@ def _transient_estimate(params, grid, res, cg, cr, periods) -> dict:
     mc = landscape_metrics(cr.arrays["pdf_mean"], cg.theta, cg.phi, params.beta, params.kappa)
     est = dict(l1=_l1(res.arrays["pdf"], q, grid), metrics=metric_errors(mf, mc), coarse_grid=cg.to_dict(),
                factor=cg.n_theta / grid.n_theta, fine_metrics=mf, coarse_metrics=mc,
-               gear=metric_errors(res.meta["gear"], cr.meta["gear"]),   # |fine - coarse| of meta["gear"]
+               gear=gear_errors(res.meta["gear"], cr.meta["gear"], grid, params),
                coarse_wall_s=cr.meta["timings"]["wall_s"])
     spread = noise_spread_cells(params, grid, periods)
     if spread < MIN_SPREAD_CELLS:

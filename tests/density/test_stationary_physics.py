@@ -62,6 +62,11 @@ def test_gear_metrics_carry_an_estimate(solved):
     assert "coarse_gear" not in r.meta["error_estimate"]
     assert set(est) >= {"dynamic_factor", "force_mean", "force_q999"}
     assert gm["force_mean"] == pytest.approx(4 * math.pi * FAST.delta, rel=0.01)
+    # a quantile is a node's force: its ± is at least one Θ cell's step 2κΔΘ (the dynamic factor's over 4πδ)
+    step = 2 * FAST.kappa * (1 + abs(FAST.kappa_amp)) * (r.meta["grid"]["theta_max"] - r.meta["grid"]["theta_min"]) \
+        / r.meta["grid"]["n_theta"]
+    assert all(est[k] >= step * (1 - 1e-12) for k in ("force_q50", "force_q99", "force_q999"))
+    assert est["dynamic_factor"] >= step / (4 * math.pi * FAST.delta) * (1 - 1e-12)
 
 
 def test_summary_command_prints_every_figure_with_its_error(solved, capsys):
