@@ -93,6 +93,11 @@ class RunResult:
         """True for OK and WARNING (the numbers may be used)."""
         return self.status in (Status.OK, Status.WARNING)
 
+    @property
+    def status_line(self) -> str:
+        """'status: reason', the final line every command prints for a result."""
+        return f"{self.status}: {self.message}"
+
 
 def version() -> str:
     return __version__
@@ -137,8 +142,8 @@ def atomic_write_text(path, text: str) -> Path:
 
 def atomic_save_npz(path, compress=True, **arrays):
     """Write arrays to ``path`` (.npz) through a temporary file, so a crash never leaves a half-written file.
-    ``compress=False`` for solver state rewritten every few seconds (zlib took 16 s of a 78 s Table 1 ``pi
-    --stationary`` run on its Anderson history)."""
+    ``compress=False`` for solver state rewritten every few seconds: zlib on an Anderson history costs about a
+    fifth of a stationary solve's wall time."""
     path = Path(path)
     tmp = temp_path(path, ".tmp.npz")
     try:

@@ -180,7 +180,7 @@ def _run_stationary(args, params, grid=None) -> int:
     for i, q in enumerate(s["per_start"]):
         print(f"mc: start {i} ({q['start']}): P(theta > beta) {q['p_upper']:.4f} ± {q['p_upper_se']:.4f}, "
               f"P(theta < -beta) {q['p_lower']:.4f}; wrote {args.out}/{i}/result.npz")
-    print(f"mc: {res.message}")
+    print(f"mc: {res.status_line}")
     return exit_code(res.status, getattr(args, "accept_unreliable", False))
 
 
@@ -209,7 +209,7 @@ def run(args) -> int:
                      stepper=args.stepper, precision=args.precision, chunk_paths=args.chunk_paths,
                      **({} if args.normal is None else dict(normal=args.normal)))
     t = res.meta["timings"]
-    print(f"mc: {res.status}: {res.message}")
+    print(f"mc: {res.status_line}")
     for msg in caught.new(res.message):
         print(f"mc: warning: {msg}")
     extra = ""

@@ -62,7 +62,7 @@ def add_job_arguments(p):
                         "MC) or none")
     g.add_argument("--standin-budget", type=float, default=None, dest=JOB_OPTION_PREFIX + "standin_budget",
                    metavar="PATH_STEPS", help="'stationary': path-steps of one Monte Carlo stand-in over both starts "
-                                              "(default 1.2e10, about 6 min on 2 free cores)")
+                                              "(default 3e9, about 2.5 min on 2 free cores at delta = 1.5e-4)")
     return g
 
 

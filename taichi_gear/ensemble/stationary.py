@@ -151,7 +151,7 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
     status, why = _verdict(per, est["spread"], relax, window, mix)
     est["status"], est["reason"] = str(status), why
     each = ", ".join(format(q["p_upper"], ".4f") for q in per)
-    message = (f"{status}: stationary MC P(Θ>β) ({est['average']}) = {est['p_upper']:.4f} ± {est['p_upper_bound']:.4f} "
+    message = (f"stationary MC P(Θ>β) ({est['average']}) = {est['p_upper']:.4f} ± {est['p_upper_bound']:.4f} "
                f"(starts {each}; relaxed {relax} periods, averaged "
                f"{window}; off grid {est['outside']:.2g}); {why}")
     meta = dict(r.meta, stationary_mc=est, message=message, status=str(status))

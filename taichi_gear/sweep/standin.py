@@ -22,9 +22,11 @@ from taichi_gear.ensemble.stationary import (DEFAULT_DT, DEFAULT_DT_KT, MIXING_F
 from taichi_gear.metrics import landscape_metrics, marginals
 from taichi_gear.params import GearParams
 
-STANDIN_BUDGET = 1.2e10    # path-steps of one stand-in over both starts: about 11 CPU-minutes, 6 min on 2 free
-                           # cores (measured at δ = 1.5e-4, ε = 1e-4: 1.8e7 path-steps per CPU-second, the paths
-                           # crossing ±β often); MIN_PATHS makes a stand-in at δ = 3e-5 cost more (1.5e10)
+STANDIN_BUDGET = 3e9       # path-steps of one stand-in over both starts: about 2.5 min on 2 free cores. At δ = 1.5e-4,
+                           # ε = 1e-4 it buys MIN_PATHS paths relaxed 66665 periods: P(Θ > β) 0.2274 ± 0.0056 and
+                           # 0.2217 ± 0.0051 (two seeds, 155-168 s) around the PI value 0.2214-0.2225 of 780x202 to
+                           # 1560x404; 4x the budget narrows the ± only to 0.004 (the starts' spread is most of it).
+                           # MIN_PATHS makes a stand-in at δ = 3e-5 cost more than the budget
 MIN_PATHS = 1000           # fewer paths leave too few per batch for the standard error
 MAX_PATHS = 20000          # more gain little: the spread of the starts, not the paths, dominates the ±
 STANDINS = ("mc", "none")

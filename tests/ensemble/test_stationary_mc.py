@@ -38,6 +38,7 @@ def test_starts_that_disagree_are_unreliable(ti_cpu):
     r = run_mc_stationary(FAST, paths=1000, relax_periods=0, window_periods=2, progress=False)
     s = r.meta["stationary_mc"]
     assert s["spread"] > 0.05 and r.status == "unreliable" and "not yet stationary" in r.message
+    assert r.status_line == f"unreliable: {r.message}" and r.message.startswith("stationary MC")  # status once
     one = run_mc_stationary(FAST, paths=1000, relax_periods=40, window_periods=5, starts=("contact",), progress=False)
     assert one.status == "warning" and "no bracket" in one.message
 
