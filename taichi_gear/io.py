@@ -20,7 +20,7 @@ import numpy as np
 from taichi_gear._version import __version__
 from taichi_gear.params import ParamError
 
-__all__ = ["save_result", "load_result", "atomic_save_npz", "atomic_write_text", "temp_path", "version", "jsonable",
+__all__ = ["save_result", "load_result", "load_run", "FORMAT_VERSION", "atomic_save_npz", "atomic_write_text", "temp_path", "version", "jsonable",
            "RunResult", "Status", "EXIT_CODES"]
 
 
@@ -153,11 +153,14 @@ def atomic_save_npz(path, compress=True, **arrays):
         tmp.unlink(missing_ok=True)
 
 
+FORMAT_VERSION = 1     # of result.npz + meta.json; a reader refuses a newer one (its keys may mean other things)
+
+
 def save_result(out_dir, arrays: dict, meta: dict) -> Path:
-    """Write ``out_dir/result.npz`` and ``out_dir/meta.json``; returns the directory."""
+    """Write ``out_dir/result.npz`` and ``out_dir/meta.json`` (with ``format_version``); returns the directory."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    meta = jsonable(dict(meta, package_version=version()))
+    meta = jsonable(dict(meta, package_version=version(), format_version=FORMAT_VERSION))
     text = json.dumps(meta, indent=2, sort_keys=True)
     atomic_save_npz(out / "result.npz", __meta__=np.array(text), **arrays)
     atomic_write_text(out / "meta.json", text)
@@ -190,4 +193,20 @@ def load_result(path):
     except ValueError as e:
         raise ParamError(f"{str(npz)!r}: its metadata is not JSON ({e}); allowed: a result that taichi-gear wrote") \
             from None
+    fmt = meta.get("format_version", 0)      # results written before the version was recorded are format 0
+    if not isinstance(fmt, int) or fmt > FORMAT_VERSION:
+        raise ParamError(f"{str(npz)!r} has format_version {fmt!r}; allowed: <= {FORMAT_VERSION} (written by a newer "
+                         f"taichi-gear, {meta.get('package_version', '?')}: upgrade to read it)")
     return arrays, meta
+
+
+def load_run(path) -> RunResult:
+    """The saved result at ``path`` as a ``RunResult``: its arrays, meta, the status and message it earned (a result
+    that records no status is unreliable) and its directory."""
+    arrays, meta = load_result(path)
+    path = Path(path)
+    status, message = meta.get("status"), meta.get("message", "")
+    if status is None:
+        status, message = Status.UNRELIABLE, "the result records no status"
+    return RunResult(status=status, message=message, arrays=arrays, meta=meta,
+                     out_dir=str(path if path.is_dir() else path.parent))
