@@ -530,6 +530,10 @@ def gallery_page() -> str:
          script_commands("stiffness_study")),
         ("Deterministic figures", script_summary("deterministic_figures"), [],
          _figures(*_pngs("paper/deterministic"), "basin_table1.png"), script_commands("deterministic_figures")),
+        ("The δ-ε map on the sweep's defaults (the atlas)", script_summary("atlas") +
+         (" Its generated summary: [SUMMARY.md](../outputs/curated/atlas/SUMMARY.md)."
+          if (CURATED / "atlas" / "SUMMARY.md").exists() else ""), [B["atlas"]()],
+         _figures(*_pngs("atlas")) if (CURATED / "atlas").is_dir() else [], script_commands("atlas")),
         ("The paper end to end", script_summary("reproduce_paper") +
          " Each figure beside what the paper says of it: [REPORT.md](../outputs/curated/paper/REPORT.md).", [],
          _figures(*_pngs("paper")), script_commands("reproduce_paper")),

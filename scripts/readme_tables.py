@@ -14,7 +14,9 @@ Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`
   * ``paper``: ``outputs/curated/paper/map_summary.json`` and ``design_advice.json`` (``taichi-gear paper --curate``);
   * ``dynamic_factor``: ``outputs/curated/dynamic_factor/curve.json`` (``scripts/dynamic_factor_curve.py --curate``);
   * ``calibration``: ``outputs/curated/calibration/calibration.json`` (``scripts/calibrate_transient.py --table
-    --curate``), the time-stepping statuses against true errors;
+    --curate``), the time-stepping statuses against true errors, ``calibration_summary`` its summary line;
+  * ``atlas``: ``outputs/curated/atlas/atlas.json`` (``scripts/atlas.py --n 5 --workers 2 --curate``), the δ-ε map
+    on the sweep's defaults: statuses by method and its wall time;
   * ``bench``: ``outputs/curated/bench/bench_mc_mesh_stiffness.txt`` and ``bench_pi.txt``, the saved output of
     ``scripts/bench_mc.py --preset mesh-stiffness`` and ``scripts/bench_pi.py`` (the command on each file's first line).
 
@@ -145,6 +147,26 @@ def _paper() -> str:
     return text + " Each figure beside what the paper says of it: `outputs/curated/paper/REPORT.md`."
 
 
+ATLAS = CURATED / "atlas" / "atlas.json"
+MAP_TARGET_S = 600.0      # issue 29: the 5 x 5 landscape on defaults within 10 min wall on 2 cores
+
+
+def _atlas() -> str:
+    """The δ-ε map on the sweep's defaults in one paragraph: statuses by method, as shown, and its wall time."""
+    if not ATLAS.exists():
+        return "No atlas is curated yet: `python scripts/atlas.py --n 5 --workers 2 --curate` writes `outputs/curated/atlas/`."
+    a = json.loads(ATLAS.read_text())
+    def c(d):
+        return ", ".join(f"{v} {k}" for k, v in d.items() if v)
+    by = "; ".join(f"{m}: {c(d)}" for m, d in a["by_method"].items())
+    w = a.get("sweep_wall_s")
+    wall = (f"{w / 60:.1f} min wall with {a['workers']} workers on {a['cpus']} cores (target <= {MAP_TARGET_S / 60:.0f} "
+            f"min: {'met' if w <= MAP_TARGET_S else 'not met'})" if w else "wall time not recorded")
+    return (f"The {a['n_delta']}×{a['n_eps']} δ-ε map on the sweep's defaults (`python scripts/atlas.py --n 5 --workers 2 "
+            f"--curate`, δ 3e-5..3e-3, ε 1e-5..1e-3, Table 1 otherwise): points by method {by}; shown {c(a['shown'])}; "
+            f"{wall}, {a['point_wall_s'] / 60:.0f} min of point time. Maps and summary: `outputs/curated/atlas/`.")
+
+
 DYNAMIC = CURATED / "dynamic_factor" / "curve.json"
 
 
@@ -186,6 +208,11 @@ def _calibration() -> str:
     return "\n".join(lines)
 
 
+def _calibration_summary() -> str:
+    """The calibration's summary line without its table (the docs' trust page has the table)."""
+    return _calibration().rsplit("\n\n", 1)[-1]
+
+
 BENCH = CURATED / "bench"
 
 
@@ -209,7 +236,7 @@ def _bench() -> str:
             f"(target ≥ 2×: {'met' if pi_met else 'not met'}; `docs/performance.md`).")
 
 
-BLOCKS = {"bench": _bench, "paper": _paper, "dynamic_factor": _dynamic_factor, "calibration": _calibration, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
+BLOCKS = {"bench": _bench, "atlas": _atlas, "paper": _paper, "dynamic_factor": _dynamic_factor, "calibration": _calibration, "calibration_summary": _calibration_summary, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
 PATTERN = re.compile(r"(<!-- BEGIN (\w+) -->\n)(.*?)(<!-- END \2 -->)", re.S)
 
 

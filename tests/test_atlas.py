@@ -36,7 +36,11 @@ def test_summary_counts_the_statuses_by_method_and_names_the_two_peak_point(tmp_
     atlas, ds = _dataset()
     text = atlas.summary(ds)
     assert "| MC | 0 | 0 | 1 |" in text and "| PI | 14 | 1 | 0 |" in text
-    assert "Sum of the point wall times 160 s" in text
+    assert "Sum of the point wall times 160 s" in text and "the sweep took" not in text
+    assert "the sweep took 90 s (1.5 min) wall" in atlas.summary(ds, 90.0)
+    rec = atlas.record(ds, 90.0, 2)
+    assert rec["by_method"]["PI"] == dict(ok=14, warning=1, unreliable=0) and rec["by_method"]["MC"]["unreliable"] == 1
+    assert rec["shown"] == dict(ok=14, warning=1, unreliable=1) and rec["points"] == 16 and rec["point_wall_s"] == 160
     d, e = float(ds.delta[2]), float(ds.eps[3])
     assert f"more than one maximum (trusted PI points): 1: (δ {d:.2g}, ε {e:.2g})" in text
     paths = atlas.draw(ds, tmp_path)
