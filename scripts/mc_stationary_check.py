@@ -74,7 +74,7 @@ def main(argv=None):
                                mixing_periods=pm.get("relaxation_periods"))
         t_mc = time.perf_counter() - t0
         s, mc_status = mc.meta["stationary_mc"], str(mc.status)
-        print(mc.message)
+        print(mc.status_line)
     import numpy as np
     from taichi_gear.metrics import region_masses
     with np.load(pi_dir / "result.npz") as z:

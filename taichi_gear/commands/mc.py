@@ -180,6 +180,7 @@ def _run_stationary(args, params, grid=None) -> int:
     for i, q in enumerate(s["per_start"]):
         print(f"mc: start {i} ({q['start']}): P(theta > beta) {q['p_upper']:.4f} ± {q['p_upper_se']:.4f}, "
               f"P(theta < -beta) {q['p_lower']:.4f}; wrote {args.out}/{i}/result.npz")
+    print(f"mc: both starts: wrote {args.out}/result.npz")
     print(f"mc: {res.status_line}")
     return exit_code(res.status, getattr(args, "accept_unreliable", False))
 

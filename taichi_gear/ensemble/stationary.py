@@ -123,12 +123,13 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
         Average over all 1/dt phases of each period (the period-mean PDF, as a stationary PI result's
         ``meta["metrics"]``) instead of phase 0 only.
     out_dir : path or None
-        Each start's run is saved (and checkpointed) in out_dir/<start index>.
+        Each start's run is saved (and checkpointed) in out_dir/<start index>, the combined result in out_dir.
 
     Returns
     -------
-    RunResult of the last start's ``run_mc`` (plus ``arrays["pdf_mean_starts"]`` (S, Nθ, NΦ), the averaged histogram of
-    every start) with the status of the bracket and ``meta["stationary_mc"]``: p_upper
+    RunResult of both starts: ``arrays["pdf_mean"]`` the averaged histogram pooled over the starts and
+    ``arrays["pdf_mean_starts"]`` (S, Nθ, NΦ) each start's; the other arrays and meta (time series, snapshots, the gear
+    statistics) the last start's run; the status of the bracket and ``meta["stationary_mc"]``: p_upper
     (mean over the starts), p_upper_se (their standard errors combined), p_upper_bound (half the spread + the
     standard error), spread, per_start (p_upper, p_upper_se, p_lower, p_lower_se, outside of each), p_lower,
     relax_periods, window_periods, relax_residual = e^(−δ·relax), batches, paths, dt, average, run_messages (the
@@ -155,10 +156,11 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
                f"(starts {each}; relaxed {relax} periods, averaged "
                f"{window}; off grid {est['outside']:.2g}); {why}")
     meta = dict(r.meta, stationary_mc=est, message=message, status=str(status))
-    arrays = dict(r.arrays, pdf_mean_starts=np.stack(means))
-    if r.out_dir is not None:
-        save_result(r.out_dir, arrays, meta)
-    return dataclasses.replace(r, status=status, message=message, meta=meta, arrays=arrays)
+    arrays = dict(r.arrays, pdf_mean=np.mean(means, axis=0), pdf_mean_starts=np.stack(means))   # equal paths: pooled
+    if out_dir is not None:                    # the combined result beside the starts' own runs
+        save_result(out_dir, arrays, meta)
+    return dataclasses.replace(r, status=status, message=message, meta=meta, arrays=arrays,
+                               out_dir=None if out_dir is None else str(out_dir))
 
 
 def _plan(params, dt, relax_periods, window_periods, mixing_periods, batches, starts, grid):
