@@ -31,6 +31,7 @@ from taichi_gear.commands.common import (NO_CHECKPOINT_HINT, add_keep_checkpoint
 from taichi_gear.commands.lines import gear_line, summary_lines
 from taichi_gear.density import autogrid
 from taichi_gear.density.autogrid import COARSE_FACTOR as COARSE
+from taichi_gear.density.autogrid import STATIONARY_DT as DEFAULT_STATIONARY_DT
 from taichi_gear.density.checked import CHECKPOINT_DIR, run_stationary_checked
 from taichi_gear.density.direct import MAX_UNKNOWNS as DIRECT_MAX_UNKNOWNS
 from taichi_gear.density.options import SaveOptions, Scheme
@@ -52,7 +53,6 @@ USES_PARAMS = True
 
 DEFAULT_GRID = "auto"
 DEFAULT_DT = 0.05
-DEFAULT_STATIONARY_DT = 0.25   # --stationary: fewer, longer steps are more accurate for the fixed point (README)
 DEFAULT_PERIODS = 1000
 DEFAULT_CHECKPOINT_EVERY = 100
 DEFAULT_SNAPSHOT_EVERY = 10

@@ -7,7 +7,7 @@ import warnings
 
 import numpy as np
 
-from taichi_gear.density.autogrid import MAX_NODES_STATIONARY
+from taichi_gear.density.autogrid import MAX_NODES_STATIONARY, STATIONARY_DT  # Δt of the 'orbits' box
 from taichi_gear.density.checked import run_stationary_checked
 from taichi_gear.density.direct import check_size
 from taichi_gear.density.pathint import DEFAULT_FLOW, DEFAULT_INTERP, FLOWS, INTERPS, steps_per_period
@@ -89,13 +89,9 @@ def exact_job(params: GearParams, options: dict) -> dict:
 # --------------------------------------------------------------------------------------------------
 # the PI job: the stationary periodic PDF (the landscape map)
 # --------------------------------------------------------------------------------------------------
-STATIONARY_GRID = (256, 128)     # default (Nθ, NΦ) of the 'stationary' job. Measured at Table 1 (Δt = 0.25, box with
-
-
-                                 # PHI_ORBIT_FACTOR 1.25): P(Θ > β) = 0.29 on 96x48 and 128x64 (negative mass 11 % / 5 %,
-                                 # diffusion r >> 1), 0.579 on 192x96, 0.560 on 256x128, 0.550 on 384x192; with
-                                 # PHI_ORBIT_FACTOR 1.75 (a 1.4x wider Φ box) 0.632 on 256x128
-STATIONARY_DT = 0.25             # default Δt = 1/K: few long steps are the accurate ones (NUMERICS.md)
+STATIONARY_GRID = (256, 128)     # (Nθ, NΦ) of the 'orbits' box: at Table 1 (Δt = 0.25) P(Θ > β) is 0.29 on 96x48 and
+                                 # 128x64 (negative mass 11 % / 5 %, diffusion r >> 1), 0.579 on 192x96, 0.560 on 256x128,
+                                 # 0.550 on 384x192: the coarsest shape that resolves the transients' orbits
 
 
 STATIONARY_TOL = None            # solver tolerance: None is pi --stationary's (``stationary.DEFAULT_TOL`` per method:
