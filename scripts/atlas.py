@@ -84,9 +84,9 @@ def _statuses(ds) -> tuple:
 
 
 def _point_wall(ds) -> float:
-    """Sum of the point wall times (PI solves and stand-ins) in s."""
-    return float(np.nansum(ds["wall_s"].values.astype(float))
-                 + np.nansum(ds.get("standin_wall_s", ds["wall_s"] * 0).values))
+    """Sum of the point wall times in s: each job call's ``wall_s`` holds its PI solve and its stand-in (of which
+    ``standin_wall_s`` is a part)."""
+    return float(np.nansum(ds["wall_s"].values.astype(float)))
 
 
 def record(ds, sweep_wall_s, workers) -> dict:
@@ -140,19 +140,20 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if not 2 <= args.n <= 64:
         raise SystemExit(f"--n {args.n}: allowed 2..64")
-    wall = None
+    wall, workers = None, args.workers
     if args.summary_only:
         import xarray as xr
         ds = xr.load_dataset(args.out / "sweep.nc")
-        old = args.out / "atlas.json"
-        wall = json.loads(old.read_text()).get("sweep_wall_s") if old.exists() else None   # the run's own, kept
+        old = json.loads((args.out / "atlas.json").read_text()) if (args.out / "atlas.json").exists() else {}
+        wall = old.get("sweep_wall_s")                      # the run's own, kept
+        workers = old.get("workers") if workers is None else workers
     else:
         t0 = time.perf_counter()
         ds = run(args)
         wall = time.perf_counter() - t0
     paths = draw(ds, args.out)
     (args.out / "SUMMARY.md").write_text(summary(ds, wall))
-    (args.out / "atlas.json").write_text(json.dumps(record(ds, wall, args.workers), indent=1))
+    (args.out / "atlas.json").write_text(json.dumps(record(ds, wall, workers), indent=1))
     if args.curate:
         CURATED.mkdir(parents=True, exist_ok=True)
         for p in paths + [args.out / "SUMMARY.md", args.out / "atlas.json"]:

@@ -41,6 +41,8 @@ def test_summary_counts_the_statuses_by_method_and_names_the_two_peak_point(tmp_
     rec = atlas.record(ds, 90.0, 2)
     assert rec["by_method"]["PI"] == dict(ok=14, warning=1, unreliable=0) and rec["by_method"]["MC"]["unreliable"] == 1
     assert rec["shown"] == dict(ok=14, warning=1, unreliable=1) and rec["points"] == 16 and rec["point_wall_s"] == 160
+    part = ds.assign(standin_wall_s=ds["standin_wall_s"] + 4.0)        # a stand-in's time is inside its job's wall_s
+    assert atlas.record(part, 90.0, 2)["point_wall_s"] == 160
     d, e = float(ds.delta[2]), float(ds.eps[3])
     assert f"more than one maximum (trusted PI points): 1: (δ {d:.2g}, ε {e:.2g})" in text
     paths = atlas.draw(ds, tmp_path)

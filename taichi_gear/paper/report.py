@@ -414,9 +414,9 @@ def solved_statuses(ds) -> list:
 
 
 def _job_seconds(ds) -> float:
-    """The job time of a sweep's points: their PI solves (wall_s) and Monte Carlo stand-ins (standin_wall_s)."""
-    return float(np.nansum(ds["wall_s"].values)) + (float(np.nansum(ds["standin_wall_s"].values))
-                                                     if "standin_wall_s" in ds else 0.0)
+    """The job time of a sweep's points: the wall time of each job call (``wall_s``), which holds the PI solve and
+    the Monte Carlo stand-in after it (``standin_wall_s`` is the stand-in's part of it)."""
+    return float(np.nansum(ds["wall_s"].values))
 
 
 def _landscape_job_time(out) -> str:
