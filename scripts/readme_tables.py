@@ -135,8 +135,9 @@ def _paper() -> str:
     t1 = m.get("table1") or {}
     text = (f"`taichi-gear paper` ({m['config']} run, every map point on the rules of `pi --stationary`): "
             f"{m['points']} (δ, ε) points, solved {c(m['pi_status'])}; with Monte Carlo stand-ins where PI is "
-            f"unreliable, shown {c(m['shown_status'])} (sources: {c(m['sources'])}); "
-            f"{m['wall_s'] / 60:.0f} min of job time.")
+            f"unreliable, shown {c(m['shown_status'])} (sources: {c(m['sources'])})"
+            # a summary without wall_rule added each stand-in's time twice: its job time is not shown
+            + (f"; {m['wall_s'] / 60:.0f} min of job time." if m.get("wall_rule") else "."))
     if t1:
         text += f" Table 1: period-mean P(Θ > β) {t1['mass_upper']:.4f} ({t1['source']}, {t1['status']})."
     if adv.get("n"):

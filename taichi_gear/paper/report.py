@@ -442,7 +442,8 @@ def _map_summary(out, cfg, raw, shown, src, wall):
     _json_dump(dict(config=cfg.name, points=int(raw["result_status"].size), pi_status=counts(solved_statuses(raw)),
                     shown_status=counts(np.asarray(shown["result_status"].values).ravel()),
                     sources={k: sum(v == k for v in src.values()) for k in sorted(set(src.values()))},
-                    wall_s=float(wall), table1=None if t1 is None else dict(
+                    wall_s=float(wall), wall_rule="the job calls' wall_s (each holds its stand-in)",
+                    table1=None if t1 is None else dict(
                         mass_upper=float(t1["mass_upper"].item()), status=str(t1["result_status"].item()),
                         source=src.get((base.delta, base.eps)))), out / "map_summary.json")
 
