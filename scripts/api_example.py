@@ -1,8 +1,9 @@
 """The README's Python example: a stationary PDF and a Monte Carlo run from Python, a figure, the metrics.
 
 Computes: the stationary periodic PDF of eq. (11) at ε = 0, δ = 3e-3, λ = 1e-4 (box, grid and step chosen
-from the physics, with an error estimate and a status), then 100 periods of Monte Carlo from the Fig. 6 start
-on the same grid, and draws the stationary result. About 1-3 minutes on 2 CPU cores.
+from the physics, with an error estimate and a status), then 100 periods of Monte Carlo on the same grid from a
+Gaussian at the contact equilibrium (β + 2πδ/κ, with the σΘ, σΦ of the exact ε = 0 PDF), and draws the stationary
+result. Well under a minute on 2 CPU cores.
 Command: ``python scripts/api_example.py [--out outputs/api]``.
 """
 import argparse
