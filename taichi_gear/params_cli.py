@@ -18,13 +18,17 @@ PARAM_GLOSSARY = {
     "eps": "ε, amplitude of the eccentricity forcing ε cos 2πt (eq. 8)",
     "kappa": "κ, mesh stiffness: the contact force is 2κ B(Θ)",
     "lam": "λ, strength of the white noise on dΘ/dt (eq. 11)",
+    "kappa_amp": "a, mesh-stiffness modulation κ(t) = κ(1 + a cos(2πt + ψ)); 0 is the paper's model",
+    "kappa_phase": "ψ, phase of the mesh-stiffness modulation (radians)",
 }
 
 
 def param_glossary(p: GearParams | None = None) -> str:
-    """The parameter names of ``--set``/``--vary`` with their meaning and the Table 1 default, one per line."""
+    """The parameter names of ``--set``/``--vary`` with their meaning, the Table 1 default and the allowed range,
+    one per line."""
     p = p or GearParams()
-    return "\n".join(f"  {k:<6} {v} (default {getattr(p, k):g})" for k, v in PARAM_GLOSSARY.items())
+    return "\n".join(f"  {k:<11} {v} (default {getattr(p, k):g}; allowed: {PARAM_RULES[k][1]})"
+                      for k, v in PARAM_GLOSSARY.items())
 
 
 # how the arguments that library errors name (ParamError's marked names) are spelled on the command line

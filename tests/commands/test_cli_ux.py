@@ -399,3 +399,14 @@ def test_demo_quick_smoke(tmp_path, capsys, ti_cpu, monkeypatch):
     text = capsys.readouterr().out
     assert (out / "summary.png").exists() and (out / "pi" / "pdf.gif").exists() and not (out / "stationary").exists()
     assert " demo done in " in text and "time stepping" in text
+
+
+def test_top_level_help_lists_every_parameter_with_its_range(capsys):
+    """`taichi-gear --help` names every --set parameter (the stiffness modulation too) with its allowed range."""
+    from taichi_gear.params import PARAM_NAMES, PARAM_RULES
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    out = capsys.readouterr().out
+    lines = {ln.split()[0]: ln for ln in out.splitlines() if ln.startswith("  ") and ln.split()}
+    for k in PARAM_NAMES:
+        assert k in lines and f"allowed: {PARAM_RULES[k][1]}" in lines[k], k
