@@ -200,18 +200,19 @@ def _calibration() -> str:
     for x in c["rows"]:
         lines.append(f"| {x['case']} | {x['lam']:g} | {x['dt']:g} | {x['periods']} | {x['status']} | "
                      f"{x['estimate']:.4f} | {x['true_l1']:.4f} | {x['dP_mc']:.4f} ({x['mc_se']:.4f}) |")
-    wrong = ", ".join(c["ok_but_wrong"]) or "none"
-    alarms = ", ".join(c["false_alarms"]) or "none"
-    lines.append(f"\n{c['right']} of {c['cases']} statuses right at tol {c['tol']:g}; the estimate bounds the true L1 "
-                 f"(against {c['ref_factor']:g}× the cells per axis) in {c['bounds']} of {c['cases']}; ok or warning "
-                 f"with a true error above tol: {wrong}; unreliable with a true error within tol: {alarms}. "
-                 f"Regenerate: `python scripts/calibrate_transient.py --out outputs/calibration` then `--table`.")
+    lines.append("\n" + _calibration_summary(c))
     return "\n".join(lines)
 
 
-def _calibration_summary() -> str:
+def _calibration_summary(c=None) -> str:
     """The calibration's summary line without its table (the docs' trust page has the table)."""
-    return _calibration().rsplit("\n\n", 1)[-1]
+    c = json.loads(CALIBRATION.read_text()) if c is None else c
+    wrong = ", ".join(c["ok_but_wrong"]) or "none"
+    alarms = ", ".join(c["false_alarms"]) or "none"
+    return (f"{c['right']} of {c['cases']} statuses right at tol {c['tol']:g}; the estimate bounds the true L1 "
+            f"(against {c['ref_factor']:g}× the cells per axis) in {c['bounds']} of {c['cases']}; ok or warning "
+            f"with a true error above tol: {wrong}; unreliable with a true error within tol: {alarms}. "
+            f"Regenerate: `python scripts/calibrate_transient.py --out outputs/calibration` then `--table`.")
 
 
 BENCH = CURATED / "bench"

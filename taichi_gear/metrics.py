@@ -189,7 +189,8 @@ def gear_summary(params, *, force_mean, force_rms, force_quantiles, dte_mean, dt
                 free_at_cycle_start=free_start, contact_loss_per_cycle=contact_loss_per_cycle(sep, free_start))
 
 
-GEAR_QUANTILES = (0.5, 0.99, 0.999)   # force_q50, force_q99, force_q999
+GEAR_QUANTILES = (0.5, 0.99, 0.999)   # the levels of ...
+FORCE_QUANTILE_KEYS = ("force_q50", "force_q99", "force_q999")   # ... these gear metrics (a node's value on a grid)
 
 
 def sample_quantiles(values, weights=None, qs=GEAR_QUANTILES):
@@ -252,8 +253,6 @@ def metric_errors(m_fine: dict, m_coarse: dict) -> dict:
     return {k: abs(float(m_fine[k]) - float(m_coarse[k])) for k in m_fine
             if isinstance(m_fine.get(k), (int, float)) and isinstance(m_coarse.get(k), (int, float))}
 
-
-FORCE_QUANTILE_KEYS = ("force_q50", "force_q99", "force_q999")   # gear metrics that are a node's value
 
 
 def gear_errors(g_fine: dict, g_coarse: dict, grid, params) -> dict:

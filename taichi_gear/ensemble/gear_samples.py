@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from taichi_gear.metrics import GEAR_QUANTILES, gear_summary, mesh_force, sample_quantiles, static_deflection
+from taichi_gear.metrics import FORCE_QUANTILE_KEYS, GEAR_QUANTILES, gear_summary, mesh_force, sample_quantiles, static_deflection
 from taichi_gear.runs import gear_phase_steps
 
 __all__ = ["GearSamples", "GEAR_QUANTILE_SAMPLES", "sample_errors", "region_masses_of"]
@@ -125,7 +125,7 @@ def sample_errors(sums, forces, weights, force: dict, static: float) -> dict:
     out = dict(force_mean_std_error=se_of_mean(eF2 - eF * eF), dte_mean_std_error=se_of_mean(ed2 - ed * ed),
                dte_rms_std_error=se_of_mean(ed4 - ed2 * ed2) / (2.0 * rms) if rms > 0 else float("nan"))
     m = forces.size
-    for name, q in zip(("force_q50", "force_q99", "force_q999"), GEAR_QUANTILES):
+    for name, q in zip(FORCE_QUANTILE_KEYS, GEAR_QUANTILES):
         d = math.sqrt(q * (1.0 - q) / m)
         lo, hi = sample_quantiles(forces, weights, (max(q - d, 0.0), min(q + d, 1.0)))
         out[f"{name}_std_error"] = float(0.5 * (hi - lo))

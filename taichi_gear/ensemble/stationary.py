@@ -156,7 +156,8 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
                f"(starts {each}; relaxed {relax} periods, averaged "
                f"{window}; off grid {est['outside']:.2g}); {why}")
     meta = dict(r.meta, stationary_mc=est, message=message, status=str(status))
-    arrays = dict(r.arrays, pdf_mean=np.mean(means, axis=0), pdf_mean_starts=np.stack(means))   # equal paths: pooled
+    each_start = np.stack(means)
+    arrays = dict(r.arrays, pdf_mean=each_start.mean(axis=0), pdf_mean_starts=each_start)   # equal paths: pooled
     if out_dir is not None:                    # the combined result beside the starts' own runs
         save_result(out_dir, arrays, meta)
     return dataclasses.replace(r, status=status, message=message, meta=meta, arrays=arrays,

@@ -15,8 +15,6 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
-
 from taichi_gear.ensemble.stationary import (DEFAULT_DT, DEFAULT_DT_KT, MIXING_FOLDS, RELAX_E_FOLDS, STARTS,
                                              WINDOW_E_FOLDS, run_mc_stationary)
 from taichi_gear.metrics import landscape_metrics, marginals
@@ -58,7 +56,7 @@ def mc_standin(params: GearParams, mixing_periods: float | None, *, budget: floa
                           arch=arch, seed=seed)
     est = r.meta["stationary_mc"]
     th, ph = r.arrays["theta"], r.arrays["phi"]
-    pdf = np.mean(r.arrays["pdf_mean_starts"], axis=0)
+    pdf = r.arrays["pdf_mean"]                      # the starts' histograms pooled
     metrics = landscape_metrics(pdf, th, ph, params.beta, params.kappa)
     metrics.update(mass_upper=float(est["p_upper"]), mass_upper_error=float(est["p_upper_bound"]))
     mt, mp = marginals(pdf, th, ph)
