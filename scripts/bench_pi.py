@@ -28,7 +28,7 @@ import numba as nb
 import numpy as np
 
 from taichi_gear import backend
-from taichi_gear.density.pathint import PIOperator, _thomas_pivots
+from taichi_gear.density.pathint import PIOperator, thomas_pivots
 from taichi_gear.grid import default_grid, parse_grid
 from taichi_gear.initial import default_init
 from taichi_gear.noise import noise_leak
@@ -138,7 +138,7 @@ class NumbaStep:
         K = round(1 / dt)
         self.interp, self.S, self.growth, self.g = interp, rpi.STENCIL_SIZE[interp], np.exp(params.delta * dt), weights
         self.leak = noise_leak(grid.n_phi, weights)
-        self.m_th, self.m_ph = _thomas_pivots(grid.n_theta), _thomas_pivots(grid.n_phi)
+        self.m_th, self.m_ph = thomas_pivots(grid.n_theta), thomas_pivots(grid.n_phi)
         self.ks = [int(round(k)) for k in np.linspace(0, K - 1, min(phases, K))]
         self.u, self.flag = [], []
         for k in self.ks:

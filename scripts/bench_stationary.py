@@ -109,12 +109,12 @@ def _nested(p, g, dt, op, tol, deflate=False):
     (cubic B-splines) as the start of the two-level solve on the grid. Period-equivalents count the coarse periods
     at their node fraction of the fine grid's cost."""
     from taichi_gear.density.autogrid import coarse_of
-    from taichi_gear.density.checked import _warm_start
+    from taichi_gear.density.checked import warm_start
     from taichi_gear.stencils import prolong
     gc = coarse_of(g, 0.5)
     rc = solve_pi_stationary(PIOperator(p, gc, dt, "bspline", "exact"), method="twolevel", tol=tol, progress=True)
     extra = [prolong(rc["slow"], gc, g)] if deflate and rc["slow"] is not None else None
-    r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=_warm_start(rc["pdf"], gc, g), progress=True,
+    r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=warm_start(rc["pdf"], gc, g), progress=True,
                             extra=extra)
     frac = gc.n_theta * gc.n_phi / (g.n_theta * g.n_phi)
     r["periods_applied"] = r["periods_applied"] + frac * rc["periods_applied"]

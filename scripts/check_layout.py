@@ -34,7 +34,8 @@ FLOORS = (
     ("kernels and twins", ("kernels", "reference"),
      "every @ti.kernel and @ti.func, and their plain-numpy twins (never importing each other)"),
     ("dynamics", ("dynamics",), "flow map, deterministic ensembles, periodic orbits and Floquet, basins"),
-    ("density", ("density",), "path integration, the stationary solvers, the automatic box and grid, diagnostics"),
+    ("density", ("density",), "path integration, the stationary solvers, the mixing time, the automatic box and grid "
+     "(`autogrid`), the checked stationary and time-stepping runs (`checked`, `transient`), diagnostics"),
     ("ensemble", ("ensemble",), "Monte Carlo, its stationary check, crossing counts"),
     ("analysis", ("analysis",), "comparisons of results with their noise level, fatigue, summaries"),
     ("outputs", ("viz", "sweep", "export"), "figures and animations, parameter sweeps and their datasets, exports"),

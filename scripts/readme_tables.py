@@ -17,6 +17,7 @@ Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`
     --curate``), the time-stepping statuses against true errors, ``calibration_summary`` its summary line;
   * ``atlas``: ``outputs/curated/atlas/atlas.json`` (``scripts/atlas.py --n 5 --workers 2 --curate``), the δ-ε map
     on the sweep's defaults: statuses by method and its wall time;
+  * ``layout``: the floors of ``scripts/check_layout.py`` (``FLOORS``), the package layout that check enforces;
   * ``bench``: ``outputs/curated/bench/bench_mc_mesh_stiffness.txt`` and ``bench_pi.txt``, the saved output of
     ``scripts/bench_mc.py --preset mesh-stiffness`` and ``scripts/bench_pi.py`` (the command on each file's first line).
 
@@ -28,6 +29,7 @@ Commands:
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import re
 import sys
@@ -238,7 +240,20 @@ def _bench() -> str:
             f"(target ≥ 2×: {'met' if pi_met else 'not met'}; `docs/performance.md`).")
 
 
-BLOCKS = {"bench": _bench, "atlas": _atlas, "paper": _paper, "dynamic_factor": _dynamic_factor, "calibration": _calibration, "calibration_summary": _calibration_summary, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
+def _layout() -> str:
+    """The package's floors as a table, from ``FLOORS`` of ``scripts/check_layout.py`` (the rule the layout check
+    enforces), from the bottom floor up."""
+    spec = importlib.util.spec_from_file_location("check_layout", ROOT / "scripts" / "check_layout.py")
+    layout = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(layout)
+
+    def room(r):
+        return "`taichi_gear`" if r == "" else f"`{r}/`" if (ROOT / "taichi_gear" / r).is_dir() else f"`{r}`"
+    rows = [f"| {name} | {', '.join(room(r) for r in rooms)} | {what} |" for name, rooms, what in layout.FLOORS]
+    return "\n".join(["| floor | rooms | what they hold |", "|---|---|---|", *rows])
+
+
+BLOCKS = {"layout": _layout, "bench": _bench, "atlas": _atlas, "paper": _paper, "dynamic_factor": _dynamic_factor, "calibration": _calibration, "calibration_summary": _calibration_summary, "forced_summary": _forced_summary, "mc_summary": _mc_summary, "table1": _table1, "forced_study": _forced, "eps0": _eps0, "demo_time": _demo_time, "mc_checks": _mc_checks}
 PATTERN = re.compile(r"(<!-- BEGIN (\w+) -->\n)(.*?)(<!-- END \2 -->)", re.S)
 
 

@@ -14,8 +14,8 @@ The public API (this list *is* the API; see the README). Importing it does not i
 * ``find_orbits`` — periodic orbits P(m, n+, n−); ``landscape_metrics`` — contact masses, impact rates.
 * ``run_pi_checked``, ``run_stationary_checked`` — the same with the box, grid and step chosen from the physics, an
   error estimate and an earned status (what the command line runs).
-* ``run_sweep`` — parameter sweeps (local processes or Dask); ``load_result``/``save_result`` — result files, ``load_run`` — a saved
-  result as a ``RunResult``;
+* ``run_sweep`` — parameter sweeps (local processes or Dask); ``save_result``/``load_result`` — result files
+  (``load_result`` gives a saved result as a ``RunResult``; ``io.read_result`` its bare arrays and metadata);
   ``RunResult`` and ``Status`` (ok, warning, unreliable, failed) — what every run returns.
 * ``result_figure`` — the PDF, both marginals and the mass over time of any saved result.
 """
@@ -34,7 +34,7 @@ from taichi_gear.analysis.compare import compare_dirs  # noqa: E402
 from taichi_gear.dynamics.orbits import find_orbits  # noqa: E402
 from taichi_gear.metrics import landscape_metrics  # noqa: E402
 from taichi_gear.sweep import run_sweep  # noqa: E402
-from taichi_gear.io import RunResult, Status, load_result, load_run, save_result  # noqa: E402
+from taichi_gear.io import RunResult, Status, load_result, save_result  # noqa: E402
 from taichi_gear.density.checked import run_stationary_checked  # noqa: E402
 from taichi_gear.density.transient import run_pi_checked  # noqa: E402
 from taichi_gear.viz.result import result_figure  # noqa: E402
@@ -43,5 +43,5 @@ from taichi_gear.export import open_result  # noqa: E402
 __all__ = ["GearParams", "ParamError", "PRESETS", "preset", "Grid", "default_grid", "GaussInit", "parse_init",
            "flow", "PIOperator", "run_pi", "Scheme", "SaveOptions", "CheckpointOptions", "run_stationary",
            "solve_pi_stationary", "run_mc", "run_mc_stationary", "compare_dirs",
-           "find_orbits", "landscape_metrics", "run_sweep", "load_result", "load_run", "save_result", "__version__",
+           "find_orbits", "landscape_metrics", "run_sweep", "load_result", "save_result", "__version__",
            "RunResult", "Status", "run_pi_checked", "run_stationary_checked", "result_figure", "open_result"]

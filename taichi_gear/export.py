@@ -1,6 +1,6 @@
 """A saved result as a labelled ``xarray.Dataset``, and that dataset as netCDF or zarr.
 
-``open_result(DIR)`` reads ``DIR/result.npz`` (``io.load_result``; the npz stays the native format) of any kind of
+``open_result(DIR)`` reads ``DIR/result.npz`` (``io.read_result``; the npz stays the native format) of any kind of
 run and labels it: dims (time or phase, theta, phi), the variables below, the coordinates, and attrs with the
 parameters (their symbols and units), the status and message, the kind, the package version, the grid and Δt. The
 names are those of a sweep's dataset (``sweep.dataset``: pdf_mean, marg_theta, marg_phi, the metric names, theta,
@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.params import PARAM_NAMES, ParamError
 
 __all__ = ["open_result", "write_dataset", "netcdf_engine", "FORMATS", "NETCDF_ENGINES", "PARAM_SYMBOLS",
@@ -223,7 +223,7 @@ def open_result(path):
 
     Parameters
     ----------
-    path : a result directory or its ``result.npz`` (``io.load_result``)
+    path : a result directory or its ``result.npz`` (``io.read_result``)
 
     Returns
     -------
@@ -237,7 +237,7 @@ def open_result(path):
     """
     import xarray as xr  # lazy: xarray (~0.7 s)
 
-    arrays, meta = load_result(path)
+    arrays, meta = read_result(path)
     kind = _kind(arrays, meta)
     coords = {"theta": ("theta", np.asarray(arrays["theta"]),
                         dict(long_name="Θ, relative angular displacement (cell centres)", units=PAPER_UNITS)),

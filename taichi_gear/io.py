@@ -20,7 +20,7 @@ import numpy as np
 from taichi_gear._version import __version__
 from taichi_gear.params import ParamError
 
-__all__ = ["save_result", "load_result", "load_run", "FORMAT_VERSION", "atomic_save_npz", "atomic_write_text", "temp_path", "version", "jsonable",
+__all__ = ["save_result", "load_result", "read_result", "FORMAT_VERSION", "atomic_save_npz", "atomic_write_text", "temp_path", "version", "jsonable",
            "RunResult", "Status", "EXIT_CODES"]
 
 
@@ -180,8 +180,9 @@ def read_npz(path, what: str = "result") -> dict:
                          f"file that taichi-gear wrote") from None
 
 
-def load_result(path):
-    """(arrays: dict of np.ndarray, meta: dict) from a result directory or its result.npz."""
+def read_result(path):
+    """(arrays: dict of np.ndarray, meta: dict) from a result directory or its result.npz: the file as it is, for
+    readers that want its arrays and metadata alone (``load_result`` gives the RunResult)."""
     path = Path(path)
     npz = path / "result.npz" if path.is_dir() else path
     if not npz.exists():
@@ -200,10 +201,10 @@ def load_result(path):
     return arrays, meta
 
 
-def load_run(path) -> RunResult:
+def load_result(path) -> RunResult:
     """The saved result at ``path`` as a ``RunResult``: its arrays, meta, the status and message it earned (a result
     that records no status is unreliable) and its directory."""
-    arrays, meta = load_result(path)
+    arrays, meta = read_result(path)
     path = Path(path)
     status, message = meta.get("status"), meta.get("message", "")
     if status is None:

@@ -10,7 +10,7 @@ import pytest
 from taichi_gear.cli import main
 from taichi_gear.export import (DEFAULT_SUFFIX, PARAM_SYMBOLS, _NAMES, netcdf_engine, open_result, require_zarr,
                                 write_dataset)
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.params import PARAM_NAMES, ParamError
 
 xr = pytest.importorskip("xarray")
@@ -54,7 +54,7 @@ def test_netcdf_round_trip_is_identical(results, tmp_path, kind):
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_values_are_the_npz_arrays(results, kind):
-    arrays, meta = load_result(results[kind])
+    arrays, meta = read_result(results[kind])
     ds = open_result(results[kind])
     assert ds.attrs["kind"] == kind
     np.testing.assert_array_equal(ds["theta"].values, arrays["theta"])
@@ -97,7 +97,7 @@ def test_values_are_the_npz_arrays(results, kind):
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_attrs_carry_status_parameters_and_are_netcdf_safe(results, kind):
-    _, meta = load_result(results[kind])
+    _, meta = read_result(results[kind])
     a = open_result(results[kind]).attrs
     assert a["status"] == meta["status"] and a["message"] == meta["message"]
     assert a["package_version"] == meta["package_version"]

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from taichi_gear.io import FORMAT_VERSION, RunResult, Status, load_result, load_run, save_result
+from taichi_gear.io import FORMAT_VERSION, RunResult, Status, read_result, load_result, save_result
 from taichi_gear.params import ParamError
 
 
@@ -14,25 +14,25 @@ def _saved(tmp_path, **meta):
 
 def test_a_saved_result_reads_back_as_a_run_result(tmp_path):
     out = _saved(tmp_path, status="warning", message="error estimate L1 0.012 > tol/2 = 0.01")
-    r = load_run(out)
+    r = load_result(out)
     assert isinstance(r, RunResult) and r.status == Status.WARNING and r.ok and r.out_dir == str(out)
     assert r.status_line == "warning: error estimate L1 0.012 > tol/2 = 0.01"
     assert np.array_equal(r.arrays["pdf"], np.arange(6.0).reshape(2, 3))
-    assert r.meta["format_version"] == FORMAT_VERSION == load_run(out / "result.npz").meta["format_version"]
+    assert r.meta["format_version"] == FORMAT_VERSION == load_result(out / "result.npz").meta["format_version"]
 
 
 def test_a_result_without_a_status_is_unreliable(tmp_path):
-    r = load_run(_saved(tmp_path))
+    r = load_result(_saved(tmp_path))
     assert r.status == Status.UNRELIABLE and not r.ok and "no status" in r.message
 
 
 def test_a_newer_format_is_refused_by_name(tmp_path):
     out = _saved(tmp_path, status="ok", message="")
-    arrays, meta = load_result(out)
+    arrays, meta = read_result(out)
     meta["format_version"] = FORMAT_VERSION + 1
     np.savez(out / "result.npz", __meta__=np.array(json.dumps(meta)), **arrays)
     with pytest.raises(ParamError, match="format_version"):
-        load_result(out)
+        read_result(out)
     meta.pop("format_version")          # written before the version was recorded: format 0, read as before
     np.savez(out / "result.npz", __meta__=np.array(json.dumps(meta)), **arrays)
-    assert load_run(out).status == Status.OK
+    assert load_result(out).status == Status.OK

@@ -6,7 +6,7 @@ import pytest
 from taichi_gear import backend
 from taichi_gear.grid import Grid, default_grid, parse_grid, parse_range
 from taichi_gear.initial import GaussInit, parse_init
-from taichi_gear.io import load_result, save_result
+from taichi_gear.io import read_result, save_result
 from taichi_gear.model import backlash, exact_stationary_pdf, potential
 from taichi_gear.params_cli import apply_sets
 from taichi_gear.params import GearParams, ParamError, PRESETS, preset
@@ -107,7 +107,7 @@ def test_result_round_trip(tmp_path):
     arrays = dict(theta=np.linspace(0, 1, 5), pdf=np.arange(6.0).reshape(2, 3))
     meta = dict(params=GearParams().to_dict(), scheme="x", nested={"a": [1, 2]})
     save_result(tmp_path / "r", arrays, meta)
-    a2, m2 = load_result(tmp_path / "r")
+    a2, m2 = read_result(tmp_path / "r")
     for k in arrays:
         np.testing.assert_array_equal(a2[k], arrays[k])
     assert m2["params"] == meta["params"] and m2["nested"] == meta["nested"] and "package_version" in m2

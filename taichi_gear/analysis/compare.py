@@ -55,7 +55,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear.grid import MIN_CELLS, Grid
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.params import ParamError
 
 __all__ = ["FieldData", "Comparison", "load_field", "l1_distances", "overdispersion", "dispersion_field",
@@ -162,11 +162,11 @@ def _normalise(mass, name):
 
 
 def load_field(path, field: str = "pdf_mean") -> FieldData:
-    """Read ``field`` of the result in ``path`` (io.load_result) as normalised cell masses (+ MC batch counts)."""
+    """Read ``field`` of the result in ``path`` (io.read_result) as normalised cell masses (+ MC batch counts)."""
     if field not in FIELDS:
         raise ParamError(f"`field` = {field!r} is not supported; allowed: {', '.join(FIELDS)}")
     try:
-        arrays, meta = load_result(path)
+        arrays, meta = read_result(path)
     except FileNotFoundError:
         raise ParamError(f"result directory {str(path)!r} has no result.npz") from None
     if field not in arrays:

@@ -36,7 +36,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.physical import scales as gear_scales
 from taichi_gear.physical import to_params
@@ -130,7 +130,7 @@ def _meta(result) -> dict:
     if isinstance(result, dict):
         return result
     if isinstance(result, (str, Path)):
-        return load_result(result)[1]
+        return read_result(result)[1]
     meta = getattr(result, "meta", None)
     if isinstance(meta, dict):
         return meta

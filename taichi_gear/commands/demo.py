@@ -34,7 +34,7 @@ from taichi_gear.density.pathint import CHECKPOINT_NAME, CheckpointOptions, Save
 from taichi_gear.density.transient import run_pi_checked
 from taichi_gear.grid import Grid, parse_grid
 from taichi_gear.initial import default_init
-from taichi_gear.io import RunResult, Status, atomic_write_text, load_result
+from taichi_gear.io import RunResult, Status, atomic_write_text, read_result
 from taichi_gear.metrics import landscape_metrics
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.progress import stage_reporter
@@ -212,7 +212,7 @@ def _stationary(args, d: _Demo, say):
     sdir = d.out / "stationary"
     settings = _stationary_settings(d.p, d.sshape)
     if args.resume and _same_stationary(sdir, settings):
-        a, m = load_result(sdir)
+        a, m = read_result(sdir)
         st = RunResult(status=Status.parse(m["status"]), message=m["message"], arrays=a, meta=m)
         say(f"demo: stationary: reused {sdir} (same settings): {m['status']}: {m['message']}")
     else:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from taichi_gear import backend
 from taichi_gear.commands.common import check_out_dir
-from taichi_gear.commands.orbits import _shape
+from taichi_gear.commands.orbits import parse_shape
 from taichi_gear.dynamics.study import compute_deterministic
 from taichi_gear.params import ParamError
 from taichi_gear.timings import claim
@@ -44,7 +44,7 @@ def run(args) -> int:
         raise ParamError(f"--basin-periods {args.basin_periods} is out of range; allowed: integer >= 1")
     grid = None
     if args.basin_grid:
-        grid = _shape(args.basin_grid, "--basin-grid")
+        grid = parse_shape(args.basin_grid, "--basin-grid")
     if args.plot_only and not (out / "orbits_table1.json").exists():
         raise ParamError(f"--plot-only: {out} holds no earlier run (orbits_table1.json missing)")
     check_out_dir(out, "--out")

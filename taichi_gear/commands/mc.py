@@ -33,7 +33,7 @@ from taichi_gear.ensemble.montecarlo import (CHECKPOINT_NAME, DEFAULT_BATCHES, D
 from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT
 from taichi_gear.ensemble.stationary import DEFAULT_DT_KT, STARTS, parse_start, run_mc_stationary, stationary_mc_grid
 from taichi_gear.grid import Grid, parse_grid
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.params_cli import apply_sets
 from taichi_gear.trust import exit_code
@@ -121,7 +121,7 @@ def like_source(args):
         raise ParamError(f"--like {text!r}: no result.npz there" + (f" (it holds {', '.join(subs)})" if subs else "")
                          + "; allowed: a directory written by taichi-gear pi, mc or demo")
     try:
-        _, meta = load_result(d)
+        _, meta = read_result(d)
     except ParamError as e:
         raise ParamError(f"--like {text!r}: {e}") from None
     if not isinstance(meta.get("grid"), dict) or not isinstance(meta.get("params"), dict):

@@ -21,7 +21,7 @@ USES_PARAMS = True
 DEFAULT_MAX_PERIOD = 4
 
 
-def _shape(text, name):
+def parse_shape(text, name):
     try:
         a, b = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -43,7 +43,7 @@ def add_arguments(p):
 def run(args) -> int:
     if not 1 <= args.max_period <= MAX_PERIOD_LIMIT:
         raise ParamError(f"--max-period {args.max_period} is out of range; allowed: 1..{MAX_PERIOD_LIMIT}")
-    shape = _shape(args.search_grid, "--search-grid") if args.search_grid else SEARCH_SHAPE
+    shape = parse_shape(args.search_grid, "--search-grid") if args.search_grid else SEARCH_SHAPE
     if args.json:
         check_out_file(args.json, "--json")
     backend.ensure(args.arch)

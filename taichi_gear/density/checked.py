@@ -88,7 +88,7 @@ EDGE_SIGMAS = 0.6875     # ... or, for a pilot finer than the default, within th
 #                          cells it was 1/4.9 and 1/5.8 of the true error, at 1.66 and above 0.17-0.81 of it) ...
 
 
-def _l1(pa, pb, grid):
+def pdf_l1(pa, pb, grid):
     """Σ|pa − pb| hθhΦ of the two PDFs normalised on ``grid`` (``metrics.l1_distance``, joint)."""
     return l1_distance(pa, pb, grid.theta, grid.phi)["joint"]
 
@@ -142,7 +142,7 @@ def _solver_bound(meta, delta: float) -> float:
     return r * t if math.isfinite(r) else float("inf")
 
 
-def _warm_start(p, src: Grid, dst: Grid):
+def warm_start(p, src: Grid, dst: Grid):
     """Start vector on ``dst`` from a fixed point ``p`` on ``src`` (B-spline prolongation, negative values cut,
     renormalised); None when it holds no mass. Only the solver's starting point: the fixed point does not depend
     on it, the number of operator periods does."""
@@ -267,7 +267,7 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
         coarse = reuse[0]
     else:
         say(f"error estimate: second solve on {cg.n_theta}x{cg.n_phi}, dt {cdt:g}")
-        c0 = _warm_start(a["pdf"], grid, cg) if cdt == dt else None
+        c0 = warm_start(a["pdf"], grid, cg) if cdt == dt else None
         coarse = _solve(params, cg, cdt, interp, flow, c0, arnoldi_tol, arch, cache, method=method,
                         checkpoint=checkpoint, resume=resume, slow_from=(fine, grid) if cdt == dt else None)
     ca, cm = coarse.arrays, coarse.meta
@@ -276,7 +276,7 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
     fine_mean = a["phases"][stride - 1::stride].mean(axis=0)   # the fine PDF at the coarse solve's phases
     mf = landscape_metrics(fine_mean, grid.theta, grid.phi, params.beta, params.kappa)
     q = prolong(ca["pdf_mean"], cg, grid)
-    l1_res = _l1(fine_mean, q, grid)
+    l1_res = pdf_l1(fine_mean, q, grid)
     split = SPLITTING_FACTOR * params.delta * dt
     merr = metric_errors(mf, cm["metrics"])
     solver = _solver_bound(m, params.delta) + _solver_bound(cm, params.delta)
@@ -289,7 +289,7 @@ def _error_estimate(params, grid, dt, fine, *, interp, flow, arnoldi_tol, arch, 
     est = dict(l1=l1_res + split + solver + diffusion + 2.0 * box, l1_resolution=l1_res, splitting=split,
                solver=solver, diffusion=diffusion, diffusion_r=m["diagnostics"].get("r"), box=box,
                leak_per_period=float(m.get("leak_per_period", 0.0)),
-               l1_phase0=_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
+               l1_phase0=pdf_l1(a["pdf"], prolong(ca["pdf"], cg, grid), grid),
                metrics=merr, coarse_grid=cg.to_dict(),
                coarse_metrics=cm["metrics"], coarse_status=cm["status"], coarse_wall_s=cm["timings"]["wall_s"],
                coarse_gear=coarse_gear, factor=autogrid.COARSE_FACTOR, coarse_dt=cdt, coarse_reused=coarse is (reuse or (None,))[0],
@@ -310,7 +310,7 @@ def _pilot_proxy(params, grid, dt, fine, pilot, pg):
     if pg is None or pg != autogrid.coarse_of(grid, 0.5):
         return None
     m = fine.meta
-    d = _l1(fine.arrays["pdf_mean"], prolong(pilot.arrays["pdf_mean"], pg, grid), grid)
+    d = pdf_l1(fine.arrays["pdf_mean"], prolong(pilot.arrays["pdf_mean"], pg, grid), grid)
     res = PROXY_SCALE * d
     split = SPLITTING_FACTOR * params.delta * dt
     solver = 2.0 * _solver_bound(m, params.delta)      # the coarse solve's bound, as large as the fine one's
@@ -400,7 +400,7 @@ class _Pilots:
         # the fixed point does not depend on the start, the periods do (Table 1: the two check pilots take 344 and
         # 224 applications from it, 940 and 432 from the Boltzmann start)
         src = self.last if (CHAIN_PILOTS and self.last is not None) else self.warm
-        start = None if src is None else _warm_start(src[0], src[1], g)
+        start = None if src is None else warm_start(src[0], src[1], g)
         r = _solve(self.params, g, self.dt, self.interp, self.flow, start, self.tol, self.arch, self.cache,
                    method=self.method, checkpoint=self.ck(tag), resume=self.resume)
         self.last = (r.arrays["pdf_fixed"], g)
@@ -654,9 +654,9 @@ class _CheckedRun:
             init.check_on(self.grid)
             return init.pdf(self.grid)
         if init is None and self.pilot is not None:
-            return _warm_start(self.pr.arrays["pdf"], self.pg_start, self.grid)   # fewer solver periods
+            return warm_start(self.pr.arrays["pdf"], self.pg_start, self.grid)   # fewer solver periods
         if init is None and warm is not None:
-            return _warm_start(warm[0], warm[1], self.grid)
+            return warm_start(warm[0], warm[1], self.grid)
         return init
 
     def ck(self, stage):
@@ -738,7 +738,7 @@ class _CheckedRun:
 
     def move_to(self, nxt, fine) -> None:
         """The next solve on ``nxt``, started from this solve's fixed point and deflated by its slow error."""
-        self.init = _warm_start(fine.arrays["pdf"], self.grid, nxt)
+        self.init = warm_start(fine.arrays["pdf"], self.grid, nxt)
         self.deflate = (fine, self.grid)
         self.grid = nxt
 
@@ -767,13 +767,13 @@ class _CheckedRun:
         out_dir = o["out_dir"]
         if out_dir is not None:
             save_result(out_dir, a, m)
-            _remove_states(self.ck_dir, self.written)     # the result is on disk: the solver states are not needed
+            remove_states(self.ck_dir, self.written)     # the result is on disk: the solver states are not needed
         self.say.close()
         return RunResult(status=v.status, message=v.reason, arrays=a, meta=m,
                          out_dir=None if out_dir is None else str(out_dir), verdict=v)
 
 
-def _remove_states(ck_dir: Path, written) -> None:
+def remove_states(ck_dir: Path, written) -> None:
     """Remove the solver states a run wrote, then their folder if nothing else is in it: a file of the user's in
     ``ck_dir`` stays, and so does the folder."""
     for f in written:

@@ -92,7 +92,7 @@ def cache_bytes(n_nodes: int, K: int, interp: str) -> int:
     return int(K) * int(n_nodes) * (2 * 8 + 1)
 
 
-def _thomas_pivots(n):
+def thomas_pivots(n):
     m = np.empty(n)
     m[0] = 0.25
     for i in range(1, n):
@@ -179,9 +179,9 @@ class PIOperator:
         self._leak.from_numpy(noise_leak(nph, g))
         if interp == "bspline":
             self._m_th = ti.ndarray(f64, (nth,))
-            self._m_th.from_numpy(_thomas_pivots(nth))
+            self._m_th.from_numpy(thomas_pivots(nth))
             self._m_ph = ti.ndarray(f64, (nph,))
-            self._m_ph.from_numpy(_thomas_pivots(nph))
+            self._m_ph.from_numpy(thomas_pivots(nph))
         nk = self.K if self.use_cache else 1
         self._flag = ti.ndarray(i8, (nk, nth, nph))
         self._ut = ti.ndarray(f64, (nk, nth, nph))

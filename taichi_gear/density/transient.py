@@ -13,7 +13,7 @@ from dataclasses import replace
 
 from taichi_gear import trust
 from taichi_gear.density import autogrid
-from taichi_gear.density.checked import REFINE_ABOVE, _l1, _remove_states
+from taichi_gear.density.checked import REFINE_ABOVE, pdf_l1, remove_states
 from taichi_gear.density.options import pi_options
 from taichi_gear.density.pathint import run_pi, steps_per_period
 from taichi_gear.density.stationary import negative_fraction
@@ -60,7 +60,7 @@ def _transient_estimate(params, grid, res, cg, cr, periods) -> dict:
     q = prolong(cr.arrays["pdf"], cg, grid)
     mf = landscape_metrics(res.arrays["pdf_mean"], grid.theta, grid.phi, params.beta, params.kappa)
     mc = landscape_metrics(cr.arrays["pdf_mean"], cg.theta, cg.phi, params.beta, params.kappa)
-    est = dict(l1=_l1(res.arrays["pdf"], q, grid), metrics=metric_errors(mf, mc), coarse_grid=cg.to_dict(),
+    est = dict(l1=pdf_l1(res.arrays["pdf"], q, grid), metrics=metric_errors(mf, mc), coarse_grid=cg.to_dict(),
                factor=cg.n_theta / grid.n_theta, fine_metrics=mf, coarse_metrics=mc,
                gear=gear_errors(res.meta["gear"], cr.meta["gear"], grid, params),
                coarse_wall_s=cr.meta["timings"]["wall_s"])
@@ -180,6 +180,6 @@ def _save(out_dir, res, m, written) -> None:
     """The result into out_dir; then the refined grids' own files go (the result is in out_dir now)."""
     save_result(out_dir, res.arrays, m)
     for d in {w.parent for w in written}:
-        _remove_states(d, [w for w in written if w.parent == d])
+        remove_states(d, [w for w in written if w.parent == d])
     if written:
-        _remove_states(out_dir / "refine", [])
+        remove_states(out_dir / "refine", [])

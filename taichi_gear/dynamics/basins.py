@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from taichi_gear import backend
-from taichi_gear.dynamics.deterministic import STEPS_PER_PERIOD, _check_engine, search_box, state_scales
+from taichi_gear.dynamics.deterministic import STEPS_PER_PERIOD, check_engine, search_box, state_scales
 from taichi_gear.dynamics.orbits import Orbit
-from taichi_gear.io import load_result, save_result
+from taichi_gear.io import read_result, save_result
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.reference import det as ref
 
@@ -121,7 +121,7 @@ def basin_map(p: GearParams, orbits, *, shape=(96, 96), box=None, n_periods: int
         The grid is run in this many kernel calls (progress is reported after each).
     progress : callable(str) or None
     """
-    _check_engine(engine)
+    check_engine(engine)
     nt, nphi = (int(s) for s in shape)
     if nt < 2 or nphi < 2:
         raise ParamError(f"basin grid shape {shape} is out of range; allowed: at least 2 x 2")
@@ -190,7 +190,7 @@ def save_basin(out_dir, bm: BasinMap, p: GearParams):
 
 
 def load_basin(path) -> tuple[BasinMap, dict]:
-    a, meta = load_result(path)
+    a, meta = read_result(path)
     atts = tuple(Orbit.from_dict(d) for d in meta.get("attractors", []))
     bm = BasinMap(theta=a["theta"], phi=a["phi"], label=a["label"], periods=a["periods"], names=tuple(meta["names"]),
                   n_periods=meta["n_periods"], holds=tuple(meta["holds"]), tolerances=tuple(meta["tolerances"]),

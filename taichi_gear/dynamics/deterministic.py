@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from taichi_gear import backend
-from taichi_gear.io import load_result, save_result
+from taichi_gear.io import read_result, save_result
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.reference import det as ref
 
@@ -86,7 +86,7 @@ class Ensemble:
     seconds: float
 
 
-def _check_engine(engine):
+def check_engine(engine):
     if engine not in ENGINES:
         raise ParamError(f"engine {engine!r} is not supported; allowed: {', '.join(ENGINES)}")
 
@@ -127,7 +127,7 @@ def run_ensemble(theta0, phi0, p: GearParams, n_periods: int, n_record: int | No
     engine : {'taichi', 'numpy'}
         The kernel ``kernels.det.ensemble_kernel`` or its twin ``reference.det.ensemble``.
     """
-    _check_engine(engine)
+    check_engine(engine)
     n_record = n_periods if n_record is None else n_record
     _check_counts(n_periods, n_record, steps_per_period)
     if not math.isfinite(t0):
@@ -189,7 +189,7 @@ def save_ensemble(out_dir, ens: Ensemble, p: GearParams, extra: dict | None = No
 
 
 def load_ensemble(path):
-    a, meta = load_result(path)
+    a, meta = read_result(path)
     ens = Ensemble(theta=a["theta"], phi=a["phi"], n_plus=a["n_plus"], n_minus=a["n_minus"],
                    t_record=meta["t_record"], n_periods=meta["n_periods"], engine=meta["engine"], arch=meta["arch"],
                    seconds=meta["seconds"])

@@ -23,7 +23,8 @@ from taichi_gear.ensemble.montecarlo import run_mc
 from taichi_gear.grid import Grid
 from taichi_gear.initial import default_init, fig9_init
 from taichi_gear.metrics import classify, impact_rates
-from taichi_gear.paper.config import FLUX_RTOL, FLUX_Z_OK, PaperConfig, _base, _done, _grid, _json_dump, _say_default
+from taichi_gear.paper.config import (FLUX_RTOL, FLUX_Z_OK, PaperConfig, table1_params, result_done, paper_grid,
+                                      json_dump, say_default)
 from taichi_gear.paper.data import unreliable
 from taichi_gear.paper.landscape import orbit_labels
 from taichi_gear.params import GearParams
@@ -82,14 +83,14 @@ def _compute_deterministic(out: Path, cfg: PaperConfig, say, timings):
 
 def _compute_transients(out: Path, cfg: PaperConfig, arch, say, timings, progress):
 
-    p = _base()
-    g = _grid(p, cfg)
+    p = table1_params()
+    g = paper_grid(p, cfg)
     runs = []
     for start, init in (("fig6", default_init(p)), ("fig9", fig9_init(p))):
         runs.append((out / f"pi_{start}", init, cfg.transient_periods, 2, 1))
         runs.append((out / f"pi_{start}_long", init, cfg.long_periods, 1, cfg.long_snapshot_every))
     for d, init, periods, spp, every in runs:
-        if _done(d, periods=periods, grid=g.to_dict(), init=init.spec, dt=1.0 / round(1 / cfg.dt),
+        if result_done(d, periods=periods, grid=g.to_dict(), init=init.spec, dt=1.0 / round(1 / cfg.dt),
                  snapshots_per_period=spp, snapshot_every=every):
             continue
         t = time.perf_counter()
@@ -105,11 +106,11 @@ def _compute_transients(out: Path, cfg: PaperConfig, arch, say, timings, progres
 
 def _compute_mc(out: Path, cfg: PaperConfig, arch, say, timings, progress):
 
-    p = _base()
-    g = _grid(p, cfg)
+    p = table1_params()
+    g = paper_grid(p, cfg)
     d = out / "mc_fig6"
     T = cfg.transient_periods
-    if not _done(d, periods=T, paths=cfg.mc_paths, grid=g.to_dict(), dt=cfg.mc_dt):
+    if not result_done(d, periods=T, paths=cfg.mc_paths, grid=g.to_dict(), dt=cfg.mc_dt):
         t = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
@@ -126,7 +127,7 @@ def _compute_mc(out: Path, cfg: PaperConfig, arch, say, timings, progress):
                        calibration=c.calibration, regridded=c.regridded)
         except Exception as e:  # compare.py belongs to another stage; the figure still has the L1 numbers
             rec = dict(error=f"{type(e).__name__}: {e}")
-        _json_dump(rec, cmp_path)
+        json_dump(rec, cmp_path)
 
 
 def _copy_point(src_dir: Path, dst_dir: Path, p: GearParams):
@@ -140,7 +141,7 @@ def _copy_point(src_dir: Path, dst_dir: Path, p: GearParams):
 
 def _compute_sweeps(out: Path, cfg: PaperConfig, arch, say, timings, scheduler, progress):
 
-    base = _base()
+    base = table1_params()
     opts = _stationary_options(cfg)
     if arch:
         opts["arch"] = arch
@@ -201,7 +202,7 @@ def _compute_landscape_orbits(out: Path, cfg: PaperConfig, say, timings):
                     wall=list(cfg.orbit_wall) if cfg.orbit_wall else None)
     if rec.get("settings") != settings:
         rec = dict(settings=settings, points={})
-    base = _base()
+    base = table1_params()
     t0 = time.perf_counter()
     n_new = 0
     for d in cfg.deltas:
@@ -218,7 +219,7 @@ def _compute_landscape_orbits(out: Path, cfg: PaperConfig, say, timings):
                                     all=orbit_labels(res.orbits, stable_only=False),
                                     orbits=[o.to_dict() for o in res.orbits], seconds=time.perf_counter() - t)
             n_new += 1
-            _json_dump(rec, path)
+            json_dump(rec, path)
     if n_new:
         timings["landscape_orbits"] = time.perf_counter() - t0
         say(f"deterministic orbits (m <= {cfg.orbit_max_period}) at {n_new} map points "
@@ -232,7 +233,7 @@ def _compute_flux(out: Path, cfg: PaperConfig, arch, say, timings):
     settings = dict(paths=cfg.flux_paths, periods=cfg.flux_periods, dt=cfg.mc_dt)
     if rec.get("settings") != settings:
         rec = dict(settings=settings, points={})
-    base = _base()
+    base = table1_params()
     backend.ensure(arch)
     t0 = time.perf_counter()
     n_new = 0
@@ -248,7 +249,7 @@ def _compute_flux(out: Path, cfg: PaperConfig, arch, say, timings):
         if pt["metrics"].get("method") == "MC":     # a stand-in's arrays are its histogram: no PI flux to check
             rec["points"][k] = dict(delta=d, eps=e, standin=True, source_mtime=f.stat().st_mtime)
             say(f"flux check δ={d:g}, ε={e:g}: the map shows a Monte Carlo stand-in there (no PI PDF to check)")
-            _json_dump(rec, path)
+            json_dump(rec, path)
             continue
         g = Grid.from_dict(pt["meta"]["grid"])
         pi = impact_rates(pt["arrays"]["pdf_mean"], g.theta, g.phi, p.beta)
@@ -267,7 +268,7 @@ def _compute_flux(out: Path, cfg: PaperConfig, arch, say, timings):
         n_new += 1
         say(f"flux check δ={d:g}, ε={e:g}: upper PI {pi['upper']:.4f} vs MC {mc['upper']:.4f} ± {mc['upper_se']:.4f}, "
             f"lower PI {pi['lower']:.4f} vs MC {mc['lower']:.4f} ± {mc['lower_se']:.4f}")
-        _json_dump(rec, path)
+        json_dump(rec, path)
     if n_new:
         timings["flux_check"] = time.perf_counter() - t0
 
@@ -297,7 +298,7 @@ def _compute_map_mc(out: Path, cfg: PaperConfig, arch, say, timings):
                     count=cfg.mc_map_count)
     if rec.get("settings") != settings:
         rec = dict(settings=settings, points={})
-    base = _base()
+    base = table1_params()
     t0 = time.perf_counter()
     n_new = 0
     for i, d in enumerate(cfg.deltas):
@@ -323,7 +324,7 @@ def _compute_map_mc(out: Path, cfg: PaperConfig, arch, say, timings):
             r.update(delta=d, eps=e, seconds=time.perf_counter() - t, **_stand_in_status(burn, d))
             rec["points"][k] = r
             n_new += 1
-            _json_dump(rec, path)
+            json_dump(rec, path)
             say(f"MC stand-in δ={d:g}, ε={e:g} ({burn} + {cfg.mc_map_count} periods): P(Θ>β) {r['mass_upper']:.3f}, "
                 f"entries up {r['upper']:.3g}, low {r['lower']:.3g} per period, {r['regime']} ({r['seconds']:.0f} s); "
                 f"{r['status']}")
@@ -345,7 +346,7 @@ def _compute_long_mc(out: Path, cfg: PaperConfig, arch, say, timings):
     done = int(rec["t"][-1]) if rec["t"] else 0
     if done >= cfg.long_mc_periods:
         return
-    p = _base()
+    p = table1_params()
     backend.ensure(arch)
     rng = np.random.default_rng(777 + done)
     if done and state.exists():
@@ -365,13 +366,13 @@ def _compute_long_mc(out: Path, cfg: PaperConfig, arch, say, timings):
             rec[k].append(r[k])
         rec["t"].append(done)
         np.savez(state, theta=th, phi=ph)
-        _json_dump(rec, path)
+        json_dump(rec, path)
     timings["long_mc"] = time.perf_counter() - t0
     say(f"long MC (Table 1, Fig. 6 start, {cfg.long_mc_paths} paths): P(Θ>β) over the chunk ending at "
         f"t = {rec['t'][-1]}: {rec['mass_upper'][-1]:.3f} ({timings['long_mc']:.0f} s)")
 
 
-def compute_paper(out, cfg: PaperConfig, *, arch=None, progress=_say_default, landscape=True, scheduler=None,
+def compute_paper(out, cfg: PaperConfig, *, arch=None, progress=say_default, landscape=True, scheduler=None,
                   stage_progress=False) -> dict:
     """Compute every result of the paper under ``out`` (see the module docstring); finished results are reused.
 
@@ -428,4 +429,4 @@ def _record_timings(out: Path, cfg: PaperConfig, started: str, timings: dict, *,
     runs.append(dict(config=cfg.name, started=started,
                      finished=time.strftime("%Y-%m-%d %H:%M:%S") if finished else None, **timings))
     rec["runs"] = runs
-    _json_dump(rec, tpath)
+    json_dump(rec, tpath)

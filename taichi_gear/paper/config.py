@@ -129,23 +129,23 @@ CONFIGS = {
 }
 
 
-def _say_default(s):
+def say_default(s):
     print(f"paper: {s}", file=sys.stderr, flush=True)
 
 
-def _base() -> GearParams:
+def table1_params() -> GearParams:
     return preset("table1")
 
 
-def _grid(p: GearParams, cfg: PaperConfig):
+def paper_grid(p: GearParams, cfg: PaperConfig):
     return default_grid(p, cfg.grid)
 
 
-def _json_dump(obj, path: Path):
+def json_dump(obj, path: Path):
     atomic_write_text(path, json.dumps(jsonable(obj), indent=2, sort_keys=True) + "\n")
 
 
-def _done(d: Path, **expect) -> bool:
+def result_done(d: Path, **expect) -> bool:
     """A finished result directory whose meta has the expected values (grid compared as dict)."""
     if not (d / "result.npz").exists() or not (d / "meta.json").exists():
         return False

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear.grid import Grid
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.metrics import marginals, normalise
-from taichi_gear.paper.config import NEG_MASS_FLAG, _base
+from taichi_gear.paper.config import NEG_MASS_FLAG, table1_params
 from taichi_gear.params import GearParams
 from taichi_gear.stencils import prolong
 from taichi_gear.sweep import POINTS_DIR, load_point, load_sweep, point_key
@@ -30,27 +30,23 @@ def unreliable(metrics, status=None) -> bool:
                 or str(metrics.get("solver_status", "ok")) != "ok")
 
 
-def _load_run(d: Path):
-    return load_result(d)
-
-
-def _nearest(times, t):
+def nearest_index(times, t):
     times = np.asarray(times, dtype=float)
     return int(np.argmin(np.abs(times - t)))
 
 
-def _marg(pdf, theta, phi):
+def marginals_of(pdf, theta, phi):
     return marginals(normalise(pdf, theta, phi), theta, phi)
 
 
-def _sweep_or_none(d: Path):
+def sweep_or_none(d: Path):
     try:
         return load_sweep(d)
     except FileNotFoundError:
         return None
 
 
-def _point(out: Path, sweep_dir: str, p: GearParams):
+def sweep_point(out: Path, sweep_dir: str, p: GearParams):
     """The sweep point file of ``p`` under ``out/sweep_dir`` as ``sweep.load_point`` (None if missing)."""
     f = out / sweep_dir / POINTS_DIR / f"{point_key(p)}.npz"
     return load_point(f) if f.exists() else None
@@ -71,11 +67,11 @@ def stationary_on(st, theta, phi, key="pdf"):
     return prolong(p, _node_grid(th, ph), _node_grid(theta, phi))
 
 
-def _stationary_center(out, cfg):
-    return _point(out, "landscape", _base())
+def stationary_center(out, cfg):
+    return sweep_point(out, "landscape", table1_params())
 
 
-def _orbit_overlay(out, ds):
+def orbit_overlay(out, ds):
     """(delta, eps) -> compact stable-orbit labels ('110 111' for P(1,1,0), P(1,1,1)) of landscape_orbits.json."""
     path = out / "landscape_orbits.json"
     if not path.exists():
@@ -91,14 +87,14 @@ def _orbit_overlay(out, ds):
     return ov
 
 
-def _map_dataset(out, ds):
+def map_dataset(out, ds):
     """The landscape dataset with the metrics of ``unreliable`` PI points replaced by their Monte Carlo stand-in
     (``landscape_mc.json``) and ``result_status`` by the stand-in's own status; returns (dataset,
     {(delta, eps): 'PI' | 'MC' | 'PI (unreliable)'})."""
-    mc = (_read_json(out / "landscape_mc.json") or {}).get("points", {})
+    mc = (read_json_or_none(out / "landscape_mc.json") or {}).get("points", {})
     ds = ds.copy(deep=True)
     src = {}
-    base = _base()
+    base = table1_params()
     for i, d in enumerate(ds["delta"].values):
         for j, e in enumerate(ds["eps"].values):
             sel = ds.isel(delta=i, eps=j)
@@ -130,7 +126,7 @@ def _map_dataset(out, ds):
     return ds, src
 
 
-def _read_json(path):
+def read_json_or_none(path):
     try:
         return json.loads(Path(path).read_text())
     except (OSError, ValueError):

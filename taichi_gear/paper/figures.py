@@ -6,10 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_gear.io import read_result
 from taichi_gear.metrics import l1_distance, region_masses
-from taichi_gear.paper.config import LOG_MARGINAL_DECADES, MAP_FIGSIZE, SNAPSHOT_DPI, PaperConfig, _base, _say_default
-from taichi_gear.paper.data import (_load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json,
-                                    _stationary_center, _sweep_or_none, stationary_on, unreliable)
+from taichi_gear.paper.config import (LOG_MARGINAL_DECADES, MAP_FIGSIZE, SNAPSHOT_DPI, PaperConfig, table1_params,
+                                      say_default)
+from taichi_gear.paper.data import (map_dataset, marginals_of, nearest_index, orbit_overlay, read_json_or_none,
+                                    stationary_center, stationary_on, sweep_or_none, sweep_point, unreliable)
 from taichi_gear.paper.landscape import REGIME_SHORT, regime_code
 from taichi_gear.sweep import plot_map
 from taichi_gear.viz.animation import animate_result
@@ -31,7 +33,7 @@ def snapshots_figure(arrays, meta, times, *, title, ncols=4, log=False):
     """Heat maps of the snapshots nearest to ``times`` (Fig. 6 / 9 style), one colour bar with values each."""
     plt = pyplot()
     beta = float(meta["params"]["beta"])
-    idx = [_nearest(arrays["snapshot_times"], t) for t in times]
+    idx = [nearest_index(arrays["snapshot_times"], t) for t in times]
     nrows = -(-len(idx) // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols, 2.6 * nrows), layout="constrained", squeeze=False)
     for ax in axes.ravel()[len(idx):]:
@@ -55,7 +57,7 @@ def _plot_marginal_curves(curves, beta, title, figsize=(10, 6.4), log_row=True):
                              layout="constrained", squeeze=False)
     styles = ["-.", "--", "-", (0, (3, 1, 1, 1)), ":", (0, (5, 1))]
     for i, (label, th, ph, pdf) in enumerate(curves):
-        mt, mp = _marg(pdf, th, ph)
+        mt, mp = marginals_of(pdf, th, ph)
         kw = dict(color="0.6", lw=0.8) if label.endswith("[unreliable]") else {}
         for r in range(nrows):
             axes[r, 0].plot(th, mt, ls=styles[i % len(styles)], label=label, **kw)
@@ -86,7 +88,7 @@ def _plot_snapshots(out, cfg, say, paths):
         d = out / f"pi_{start}"
         if not (d / "result.npz").exists():
             continue
-        a, m = _load_run(d)
+        a, m = read_result(d)
         T = m["periods"]
         if start == "fig6":
             times = [0.5 * k for k in range(min(12, 2 * T + 1))]
@@ -100,13 +102,13 @@ def _plot_snapshots(out, cfg, say, paths):
 def _plot_fig7(out, cfg, paths):
     d = out / "pi_fig6"
     curves = []
-    beta = _base().beta
+    beta = table1_params().beta
     if (d / "result.npz").exists():
-        a, m = _load_run(d)
+        a, m = read_result(d)
         for t in (m["periods"] - 0.5, m["periods"]):
-            i = _nearest(a["snapshot_times"], t)
+            i = nearest_index(a["snapshot_times"], t)
             curves.append((f"PI run, t = {a['snapshot_times'][i]:g}", a["theta"], a["phi"], a["snapshots"][i]))
-    st = _stationary_center(out, cfg)
+    st = stationary_center(out, cfg)
     if st is not None and "phases" in st["arrays"]:
         ph = st["arrays"]["phases"]
         K = ph.shape[0]
@@ -123,9 +125,9 @@ def _plot_fig8(out, cfg, paths):
     dm, dp = out / "mc_fig6", out / "pi_fig6"
     if not ((dm / "result.npz").exists() and (dp / "result.npz").exists()):
         return
-    am, mm = _load_run(dm)
-    ap, mp = _load_run(dp)
-    beta = _base().beta
+    am, mm = read_result(dm)
+    ap, mp = read_result(dp)
+    beta = table1_params().beta
     plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.8), layout="constrained")
     T = mm["periods"]
@@ -134,8 +136,8 @@ def _plot_fig8(out, cfg, paths):
              title=f"Monte Carlo, {mm['paths']} paths, t = {T}")
     draw_pdf(axes[1], ap["theta"], ap["phi"], ap["pdf"], beta, vmax=vmax, title=f"path integration, t = {mp['periods']}")
     d = l1_distance(am["pdf"], ap["pdf"], ap["theta"], ap["phi"])
-    mt_m, mp_m = _marg(am["pdf"], am["theta"], am["phi"])
-    mt_p, mp_p = _marg(ap["pdf"], ap["theta"], ap["phi"])
+    mt_m, mp_m = marginals_of(am["pdf"], am["theta"], am["phi"])
+    mt_p, mp_p = marginals_of(ap["pdf"], ap["theta"], ap["phi"])
     ax = axes[2]
     ax.plot(ap["theta"], mt_m, label="MC p(Θ)")
     ax.plot(ap["theta"], mt_p, "--", label="PI p(Θ)")
@@ -148,18 +150,18 @@ def _plot_fig8(out, cfg, paths):
 
 
 def _plot_fig10(out, cfg, paths):
-    st = _stationary_center(out, cfg)
+    st = stationary_center(out, cfg)
     runs = [(s, out / f"pi_{s}_long") for s in ("fig6", "fig9")]
     if not all((d / "result.npz").exists() for _, d in runs):
         return
     plt = pyplot()
-    beta = _base().beta
+    beta = table1_params().beta
     ncol = len(cfg.fig10_times) + (1 if st is not None else 0)
     fig, axes = plt.subplots(2, ncol, figsize=(3.4 * ncol, 5.4), layout="constrained", squeeze=False)
     for r, (s, d) in enumerate(runs):
-        a, m = _load_run(d)
+        a, m = read_result(d)
         for c, t in enumerate(cfg.fig10_times):
-            i = _nearest(a["snapshot_times"], t)
+            i = nearest_index(a["snapshot_times"], t)
             tt = f"{'Fig. 6' if s == 'fig6' else 'Fig. 9'} start, t = {a['snapshot_times'][i]:g}"
             if st is not None:
                 l1 = l1_distance(a["snapshots"][i], stationary_on(st, a["theta"], a["phi"]), a["theta"], a["phi"])["joint"]
@@ -176,12 +178,12 @@ def _plot_fig10(out, cfg, paths):
 
 
 def _plot_fig11_12(out, cfg, paths):
-    base = _base()
+    base = table1_params()
     for name, key, vals, other in (("fig11_eps", "eps", cfg.epss, f"δ = {base.delta:g}"),
                                    ("fig12_delta", "delta", cfg.deltas, f"ε = {base.eps:g}")):
         curves = []
         for v in vals:
-            pt = _point(out, "landscape", base.replace(**{key: v}))
+            pt = sweep_point(out, "landscape", base.replace(**{key: v}))
             if pt is None:
                 continue
             sym = "ε" if key == "eps" else "δ"
@@ -197,18 +199,18 @@ def _plot_fig11_12(out, cfg, paths):
 
 
 def _plot_lambda(out, cfg, paths):
-    base = _base()
+    base = table1_params()
     plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.6), layout="constrained")
     any_ = False
     for r, interp in enumerate(("bspline", "linear")):
         for lam in cfg.lams:
-            pt = _point(out, f"lambda_{interp}", base.replace(lam=lam))
+            pt = sweep_point(out, f"lambda_{interp}", base.replace(lam=lam))
             if pt is None:
                 continue
             any_ = True
             th, ph = pt["coords"]["theta"], pt["coords"]["phi"]
-            mt, mp = _marg(pt["arrays"]["pdf_mean"], th, ph)
+            mt, mp = marginals_of(pt["arrays"]["pdf_mean"], th, ph)
             lab = f"λ = {lam:.0e}, r = {pt['metrics']['diffusion_r']:.3g}"
             axes[r, 0].plot(th, mt, label=lab)
             axes[r, 1].plot(ph, mp, label=lab)
@@ -236,11 +238,11 @@ def _plot_lambda(out, cfg, paths):
 def _plot_maps(out, cfg, paths):
     import xarray as xr  # lazy: xarray (~0.7 s)
 
-    ds = _sweep_or_none(out / "landscape")
+    ds = sweep_or_none(out / "landscape")
     if ds is None or ds.sizes.get("delta", 0) < 2 or ds.sizes.get("eps", 0) < 2:
         return
-    ds, src = _map_dataset(out, ds)
-    orb = _orbit_overlay(out, ds)
+    ds, src = map_dataset(out, ds)
+    orb = orbit_overlay(out, ds)
     tagged = "method" in ds            # plot_map tags the stand-ins of a dataset that says each point's method
     ov = {k: ("[MC] " if src.get(k) == "MC" and not tagged else "[?] " if src.get(k) == "PI (unreliable)" else "")
           + orb.get(k, "") for k in set(orb) | set(src)}
@@ -281,7 +283,7 @@ def _plot_masses(out, cfg, paths):
             d = out / f"pi_{s}{suffix}"
             if not (d / "result.npz").exists():
                 continue
-            a, m = _load_run(d)
+            a, m = read_result(d)
             rm = [region_masses(x, a["theta"], a["phi"], m["params"]["beta"]) for x in a["snapshots"]]
             t = a["snapshot_times"]
             ax.plot(t, [r["upper"] for r in rm], color=c, label=f"{s} start: Θ > β")
@@ -290,13 +292,13 @@ def _plot_masses(out, cfg, paths):
         ax.set_xlabel(xl)
         ax.set_ylabel("probability")
         ax.legend(fontsize=7)
-    lm = _read_json(out / "long_mc.json")
+    lm = read_json_or_none(out / "long_mc.json")
     if lm and lm.get("t"):
         t_mid = np.array(lm["t"], float) - 0.5 * lm["settings"]["chunk"]
         axes[1].plot(t_mid, lm["mass_upper"], "o", ms=3, color="C2", label="MC, Fig. 6 start: Θ > β (chunk mean)")
         axes[1].legend(fontsize=7)
         any_ = True
-    st = _stationary_center(out, cfg)
+    st = stationary_center(out, cfg)
     if st is not None:
         for ax in axes:
             ax.axhline(st["metrics"]["mass_upper"], color="k", lw=0.7, ls=":")
@@ -307,7 +309,7 @@ def _plot_masses(out, cfg, paths):
         plt.close(fig)
 
 
-def plot_paper(out, cfg: PaperConfig, *, progress=_say_default, animations=True) -> list:
+def plot_paper(out, cfg: PaperConfig, *, progress=say_default, animations=True) -> list:
     """Draw every figure from what ``compute_paper`` saved under ``out``; returns the paths written."""
     out = Path(out)
     say = progress or (lambda s: None)

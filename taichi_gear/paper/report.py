@@ -10,13 +10,15 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear.dynamics.study import FULL, QUICK
+from taichi_gear.io import read_result
 from taichi_gear.metrics import l1_distance, moments, region_masses
-from taichi_gear.paper.config import FLUX_RTOL, FLUX_Z_OK, NEG_MASS_FLAG, R_NUMERICS, PaperConfig, _base, _json_dump
-from taichi_gear.paper.data import (_load_run, _map_dataset, _marg, _nearest, _orbit_overlay, _point, _read_json,
-                                    _stationary_center, _sweep_or_none, stationary_on, unreliable)
+from taichi_gear.paper.config import (FLUX_RTOL, FLUX_Z_OK, NEG_MASS_FLAG, R_NUMERICS, PaperConfig, table1_params,
+                                      json_dump)
+from taichi_gear.paper.data import (map_dataset, marginals_of, nearest_index, orbit_overlay, read_json_or_none,
+                                    stationary_center, stationary_on, sweep_or_none, sweep_point, unreliable)
 from taichi_gear.paper.landscape import design_advice, exact_eps0_masses, orbit_labels, theta_peaks
 from taichi_gear.params import GearParams
-from taichi_gear.sweep import POINTS_DIR, exact_job, load_point, point_key
+from taichi_gear.sweep import POINTS_DIR, exact_job, job_seconds, load_point, point_key
 
 
 # ================================================================================================================
@@ -50,7 +52,7 @@ def _point_row(pt, label):
     if m.get("method") != "MC" and _under_resolved(m):     # a stand-in's PDF columns are its histogram's
         label += " †"
     th, ph = pt["coords"]["theta"], pt["coords"]["phi"]
-    mt, _ = _marg(pt["arrays"]["pdf_mean"], th, ph)
+    mt, _ = marginals_of(pt["arrays"]["pdf_mean"], th, ph)
     peaks = theta_peaks(th, mt)
     mo = moments(np.clip(pt["arrays"]["pdf_mean"], 0, None), th, ph)
     return [label, _fmt(m["mass_upper"], ".3f"), _fmt(m["mass_lower"], ".3f"), _fmt(m["mass_free"], ".3f"),
@@ -73,7 +75,7 @@ def _exact_reference(p: GearParams, cfg: PaperConfig):
 def _exact_row(ref, label):
     m = ref["metrics"]
     th, ph = ref["coords"]["theta"], ref["coords"]["phi"]
-    mt, _ = _marg(ref["arrays"]["pdf_mean"], th, ph)
+    mt, _ = marginals_of(ref["arrays"]["pdf_mean"], th, ph)
     mo = moments(ref["arrays"]["pdf_mean"], th, ph)
     return [label, _fmt(m["mass_upper"], ".3f"), _fmt(m["mass_lower"], ".3f"), _fmt(m["mass_free"], ".3f"),
             _fmt(m["impacts_upper"], ".3f"), _fmt(m["impacts_lower"], ".3f"), _fmt(m["force_mean"], ".3g"),
@@ -89,7 +91,7 @@ def _section_det(out, cfg, lines):
             lines.append(f"![{f}](deterministic/{f})")
     rows = []
     for run in ("table1", "table1-beta8e-4", "low-damping"):
-        d = _read_json(det / f"orbits_{run}.json")
+        d = read_json_or_none(det / f"orbits_{run}.json")
         if d is None:
             continue
         st = orbit_labels(d)
@@ -98,9 +100,9 @@ def _section_det(out, cfg, lines):
     if rows:
         lines.append(_table(["run", "stable orbits found", "only unstable", "largest m found"], rows))
     M = (QUICK if cfg.det_quick else FULL)["orbits"]
-    t1 = _read_json(det / "orbits_table1.json") or []
-    t8 = _read_json(det / "orbits_table1-beta8e-4.json") or []
-    ld = _read_json(det / "orbits_low-damping.json") or []
+    t1 = read_json_or_none(det / "orbits_table1.json") or []
+    t8 = read_json_or_none(det / "orbits_table1-beta8e-4.json") or []
+    ld = read_json_or_none(det / "orbits_low-damping.json") or []
     st1 = orbit_labels(t1)
     p2 = sorted({f"P({o['m']},{o['n_plus']},{o['n_minus']})" for o in t1 if o["m"] == 2})
     p2_8 = orbit_labels([o for o in t8 if o["m"] == 2])
@@ -125,7 +127,7 @@ def _section_det(out, cfg, lines):
 
 def _section_transients(out, cfg, lines):
     """Figs. 6-10: the transients from the two starts (PI and Monte Carlo) beside the stationary PDF."""
-    st = _stationary_center(out, cfg)
+    st = stationary_center(out, cfg)
     _fig6(out, st, lines)
     _fig7(out, st, lines)
     _fig8(out, lines)
@@ -142,7 +144,7 @@ def _fig6(out, st, lines):
     lines.append("![fig6](fig6_snapshots.png)\n")
     d = out / "pi_fig6"
     if (d / "result.npz").exists():
-        a, m = _load_run(d)
+        a, m = read_result(d)
         rm = region_masses(a["pdf"], a["theta"], a["phi"], m["params"]["beta"])
         l1 = l1_distance(a["pdf"], stationary_on(st, a["theta"], a["phi"]), a["theta"], a["phi"])["joint"] if st else None
         bk = m["bookkeeping"]
@@ -163,16 +165,16 @@ def _fig7(out, st, lines):
         K = st["arrays"]["phases"].shape[0]
         descr = []
         for j, lab in ((K // 2 - 1, "½"), (K - 1, "0")):
-            mt, mp = _marg(st["arrays"]["phases"][j], th, ph)
+            mt, mp = marginals_of(st["arrays"]["phases"][j], th, ph)
             pk = theta_peaks(th, mt)
             pkp = theta_peaks(ph, mp)
             descr.append(f"phase {lab}: Θ modes at " + ", ".join(f"{x:.2e}" for x in pk)
                          + "; dΘ/dt modes at " + ", ".join(f"{x:.2e}" for x in pkp))
-        beta = _base().beta
+        beta = table1_params().beta
         tr = ""
         if (out / "pi_fig6" / "result.npz").exists():
-            a6, m6 = _load_run(out / "pi_fig6")
-            mt6, _ = _marg(a6["pdf"], a6["theta"], a6["phi"])
+            a6, m6 = read_result(out / "pi_fig6")
+            mt6, _ = marginals_of(a6["pdf"], a6["theta"], a6["phi"])
             tr = (f"*Ours (PI run at t = {m6['periods']}):* Θ modes at "
                   + ", ".join(f"{x:.2e}" for x in theta_peaks(a6["theta"], mt6)) + ". ")
         lines.append("*Paper:* the Θ marginal has two peaks, one in the free play and one in the impact region (low "
@@ -184,10 +186,10 @@ def _fig8(out, lines):
     """Fig. 8: the Monte Carlo run beside PI (``fig8_compare.json``: L1 against the MC noise level, the verdict)."""
     lines.append("## Fig. 8: Monte Carlo beside PI\n")
     lines.append("![fig8](fig8_mc_vs_pi.png)\n")
-    cmp_ = _read_json(out / "fig8_compare.json")
+    cmp_ = read_json_or_none(out / "fig8_compare.json")
     dm = out / "mc_fig6"
     if (dm / "result.npz").exists() and cmp_ is not None:
-        _, mm = _load_run(dm)
+        _, mm = read_result(dm)
         if "error" in cmp_:
             txt = f"compare_dirs failed: {cmp_['error']}"
         else:
@@ -208,11 +210,11 @@ def _fig9(out, lines):
     lines.append("![fig9](fig9_snapshots.png)\n\n![masses](masses_vs_time.png)\n")
     d9 = out / "pi_fig9"
     if (d9 / "result.npz").exists():
-        a, m = _load_run(d9)
+        a, m = read_result(d9)
         rms = [region_masses(x, a["theta"], a["phi"], m["params"]["beta"]) for x in a["snapshots"]]
         t = a["snapshot_times"]
         lo_max = max(r["lower"] for r in rms[1:]) if len(rms) > 1 else float("nan")
-        i10 = _nearest(t, min(10.0, t[-1]))
+        i10 = nearest_index(t, min(10.0, t[-1]))
         lines.append(f"*Paper:* the narrow offset start spends some time around a P(m,1,1) orbit; after ten periods "
                      f"the snapshot still indicates a P(m,1,1)-type solution.\n\n*Ours:* the largest lower-contact "
                      f"mass after t = 0 is {lo_max:.3f}; at t = {t[i10]:g}: P(Θ > β) = {rms[i10]['upper']:.3f}, "
@@ -230,10 +232,10 @@ def _fig10(out, cfg, st, lines):
         d = out / f"pi_{s}_long"
         if not (d / "result.npz").exists():
             continue
-        a, m = _load_run(d)
+        a, m = read_result(d)
         fin[s] = a
         for tt in cfg.fig10_times:
-            i = _nearest(a["snapshot_times"], tt)
+            i = nearest_index(a["snapshot_times"], tt)
             rm = region_masses(a["snapshots"][i], a["theta"], a["phi"], m["params"]["beta"])
             l1 = l1_distance(a["snapshots"][i], stationary_on(st, a["theta"], a["phi"]), a["theta"], a["phi"])["joint"] if st else None
             rows.append([s, f"{a['snapshot_times'][i]:g}", f"{rm['upper']:.3f}", f"{rm['lower']:.3f}", _fmt(l1, ".3f")])
@@ -255,7 +257,7 @@ def _fig10(out, cfg, st, lines):
 def _long_mc(out, st, lines):
     """Fig. 10's independent check: the long Monte Carlo run from the Fig. 6 start (``long_mc.json``) against
     the stationary PI PDF."""
-    lm = _read_json(out / "long_mc.json")
+    lm = read_json_or_none(out / "long_mc.json")
     if lm and lm.get("t") and st is not None:
         T = np.array(lm["t"], float)
         mu = np.array(lm["mass_upper"])
@@ -271,8 +273,8 @@ def _long_mc(out, st, lines):
 
 
 def _section_11_12(out, cfg, lines):
-    base = _base()
-    mc = (_read_json(out / "landscape_mc.json") or {}).get("points", {})
+    base = table1_params()
+    mc = (read_json_or_none(out / "landscape_mc.json") or {}).get("points", {})
     for key, vals, fig, other, paper in (
             ("eps", cfg.epss, "Fig. 11", f"δ = {base.delta:g}",
              "for small ε the solutions are not very different; only a drastic increase changes them. At ε = 1e-3 the "
@@ -288,7 +290,7 @@ def _section_11_12(out, cfg, lines):
         rows = []
         for v in vals:
             pv = base.replace(**{key: v})
-            pt = _point(out, "landscape", pv)
+            pt = sweep_point(out, "landscape", pv)
             if pt is not None:
                 standin = pt["metrics"].get("method") == "MC"
                 row = _point_row(pt, f"{'ε' if key == 'eps' else 'δ'} = {v:.1e}"
@@ -343,7 +345,7 @@ def _lambda_verdict(rows):
 
 
 def _section_lambda(out, cfg, lines):
-    base = _base()
+    base = table1_params()
     lines.append("## The noise-intensity check (Sect. 6.2): λ = " + ", ".join(f"{x:.0e}" for x in cfg.lams) + "\n")
     lines.append("![lambda](lambda_check.png)\n")
     rows, table = {}, []
@@ -353,7 +355,7 @@ def _section_lambda(out, cfg, lines):
         exact0[lam] = f"{e0['upper']:.3f} / {e0['std_phi']:.2e}"
     for interp in ("bspline", "linear"):
         for lam in cfg.lams:
-            pt = _point(out, f"lambda_{interp}", base.replace(lam=lam))
+            pt = sweep_point(out, f"lambda_{interp}", base.replace(lam=lam))
             if pt is None:
                 continue
             mo = moments(np.clip(pt["arrays"]["pdf_mean"], 0, None), pt["coords"]["theta"], pt["coords"]["phi"])
@@ -373,7 +375,7 @@ def _section_lambda(out, cfg, lines):
 
 
 def _section_flux(out, lines):
-    rec = _read_json(out / "flux_check.json")
+    rec = read_json_or_none(out / "flux_check.json")
     if not rec or not rec.get("points"):
         return
     s = rec["settings"]
@@ -413,18 +415,12 @@ def solved_statuses(ds) -> list:
     return out
 
 
-def _job_seconds(ds) -> float:
-    """The job time of a sweep's points: the wall time of each job call (``wall_s``), which holds the PI solve and
-    the Monte Carlo stand-in after it (``standin_wall_s`` is the stand-in's part of it)."""
-    return float(np.nansum(ds["wall_s"].values))
-
-
 def _landscape_job_time(out) -> str:
-    """The map's job time from its own points (``_job_seconds``) where no invocation recorded the stage."""
-    ds = _sweep_or_none(out / "landscape")
+    """The map's job time from its own points (``sweep.job_seconds``) where no invocation recorded the stage."""
+    ds = sweep_or_none(out / "landscape")
     if ds is None or "wall_s" not in ds:
         return "The map's stage has no recorded time.\n"
-    job = _job_seconds(ds)
+    job = job_seconds(ds)
     return (f"The map's stage was computed by an invocation that recorded no time (it was interrupted later); its "
             f"points took {job:.0f} s = {job / 60:.0f} min of job time (their wall_s and stand-in times summed; two "
             f"worker processes share the cores).\n")
@@ -436,10 +432,10 @@ def _map_summary(out, cfg, raw, shown, src, wall):
     def counts(vals):
         vals = [str(v) for v in vals]
         return {k: vals.count(k) for k in ("ok", "warning", "unreliable") if k in vals}
-    base = _base()
+    base = table1_params()
     t1 = shown.sel(delta=base.delta, eps=base.eps) if (base.delta in shown["delta"].values
                                                        and base.eps in shown["eps"].values) else None
-    _json_dump(dict(config=cfg.name, points=int(raw["result_status"].size), pi_status=counts(solved_statuses(raw)),
+    json_dump(dict(config=cfg.name, points=int(raw["result_status"].size), pi_status=counts(solved_statuses(raw)),
                     shown_status=counts(np.asarray(shown["result_status"].values).ravel()),
                     sources={k: sum(v == k for v in src.values()) for k in sorted(set(src.values()))},
                     wall_s=float(wall), wall_rule="the job calls' wall_s (each holds its stand-in)",
@@ -449,7 +445,7 @@ def _map_summary(out, cfg, raw, shown, src, wall):
 
 
 def _section_map(out, cfg, lines):
-    ds = _sweep_or_none(out / "landscape")
+    ds = sweep_or_none(out / "landscape")
     if ds is None:
         return None
     lines.append(f"## Landscape map over (δ, ε): {ds.sizes['delta']} x {ds.sizes['eps']} stationary solves through a "
@@ -457,9 +453,9 @@ def _section_map(out, cfg, lines):
     for f in ("map_mass_upper.png", "map_impacts_lower.png", "map_regime.png", "map_relaxation_periods.png"):
         if (out / f).exists():
             lines.append(f"![{f}]({f})")
-    ov = _orbit_overlay(out, ds)
+    ov = orbit_overlay(out, ds)
     raw = ds
-    ds, src = _map_dataset(out, ds)
+    ds, src = map_dataset(out, ds)
     pts, rows = [], []
     for i, d in enumerate(ds["delta"].values):
         for j, e in enumerate(ds["eps"].values):
@@ -482,7 +478,7 @@ def _section_map(out, cfg, lines):
                          "—" if source == "MC" else _fmt(rec["relaxation_periods"], ".0f"), source,
                          str(sel["result_status"].item()) if "result_status" in sel else "?",
                          ov.get((float(d), float(e)), "").replace("\n", " ")])
-    wall = _job_seconds(ds)
+    wall = job_seconds(ds)
     nodes = ds["nodes"].values if "nodes" in ds else np.array([np.nan])
     lines.append(f"\nEach point solved as `taichi-gear pi --stationary` alone: its own box, cells, step, refinement and "
                  f"error estimate ({np.nanmin(nodes):.0f} to {np.nanmax(nodes):.0f} nodes), B-spline, exact flow; "
@@ -566,7 +562,7 @@ def write_report(out, cfg: PaperConfig, *, commentary: str | None = None) -> Pat
              + (f", at most {cfg.stationary_max_nodes} nodes" if cfg.stationary_max_nodes else "")
              + "); exact flow map, prefiltered cubic B-spline interpolation, variance-exact noise weights. Colour bars "
                "carry values (the paper omitted them).\n"]
-    tim = _read_json(out / "timings.json")
+    tim = read_json_or_none(out / "timings.json")
     if tim and tim.get("runs"):
         runs = [r for r in tim["runs"] if r.get("config") == cfg.name]
         stages: dict = {}
@@ -598,7 +594,7 @@ def write_report(out, cfg: PaperConfig, *, commentary: str | None = None) -> Pat
     adv = design_advice(pts) if pts else None
     _section_advice(adv, lines)
     if adv:
-        _json_dump(adv, out / "design_advice.json")
+        json_dump(adv, out / "design_advice.json")
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
     return path

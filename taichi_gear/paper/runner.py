@@ -6,7 +6,8 @@ import time
 from pathlib import Path
 from taichi_gear.params import ParamError
 from taichi_gear.paper.compute import compute_paper
-from taichi_gear.paper.config import CONFIGS, CURATED_DIR, CURATED_FIGURES, CURATED_MAX_BYTES, DEFAULT_OUT, PaperConfig, _say_default
+from taichi_gear.paper.config import (CONFIGS, CURATED_DIR, CURATED_FIGURES, CURATED_MAX_BYTES, DEFAULT_OUT,
+                                      PaperConfig, say_default)
 from taichi_gear.paper.figures import plot_paper
 from taichi_gear.paper.report import write_report
 
@@ -14,7 +15,7 @@ from taichi_gear.paper.report import write_report
 # ================================================================================================================
 # orchestration
 # ================================================================================================================
-def make_paper(out=DEFAULT_OUT, mode: str = "full", *, arch=None, progress=_say_default, plot_only=False,
+def make_paper(out=DEFAULT_OUT, mode: str = "full", *, arch=None, progress=say_default, plot_only=False,
                landscape=True, scheduler=None, workers=None, animations=True, commentary=None,
                stage_progress=False) -> dict:
     """Compute (unless ``plot_only``), plot and report; returns dict(timings, figures, report, wall_s)."""

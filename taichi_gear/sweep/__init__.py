@@ -17,7 +17,7 @@ refused before any work. The built-in job ``'exact'`` is the exact ε = 0 statio
 
 Layout of ``out_dir``::
 
-  points/<key>.npz  one finished point (``io.atomic_save_npz``; readable with ``io.load_result``):
+  points/<key>.npz  one finished point (``io.atomic_save_npz``; readable with ``io.read_result``):
             the job's arrays, ``theta``, ``phi`` and ``__meta__`` (JSON: params, job, options,
             metrics, job meta, wall time). ``key`` spells all five parameter values.
   sweep.json     the sweep's settings (for people; the point files are the ground truth)
@@ -37,12 +37,13 @@ computes), ``executors`` (serial, processes, Dask), ``dataset`` (point files, th
 """
 from __future__ import annotations
 
-from taichi_gear.sweep.jobs import STATIONARY_DT, STATIONARY_GRID, STATIONARY_TOL, JOBS, JOB_CHECKS, exact_job, check_exact, stationary_job, check_stationary, job_metric_names  # noqa: F401
+from taichi_gear.sweep.jobs import (STATIONARY_DT, STATIONARY_GRID, STATIONARY_TOL, JOBS, JOB_CHECKS, exact_job,
+                                    check_exact, stationary_job, check_stationary, job_metric_names)  # noqa: F401
 from taichi_gear.sweep.config import (ARRAY_DIMS, CONFIG_FILE, DATASET_FILE, EXACT_GRID, NC_ENGINE, POINTS_DIR,  # noqa: F401
                                       RESERVED_NAMES)
 from taichi_gear.sweep.points import SweepPoint, parse_vary, validate_vary, sweep_points, point_key  # noqa: F401
 from taichi_gear.sweep.runner import run_sweep  # noqa: F401
-from taichi_gear.sweep.dataset import _checked, load_sweep, load_point, metrics_table, result_status  # noqa: F401
+from taichi_gear.sweep.dataset import checked_result, job_seconds, load_sweep, load_point, metrics_table, result_status  # noqa: F401
 from taichi_gear.viz.maps import plot_map, plot_line, AXIS_LABELS  # noqa: F401
 
-__all__ = ['JOBS', 'JOB_CHECKS', 'ARRAY_DIMS', 'SweepPoint', 'exact_job', 'check_exact', 'stationary_job', 'check_stationary', 'parse_vary', 'validate_vary', 'sweep_points', 'point_key', 'run_sweep', 'load_sweep', 'load_point', 'metrics_table', 'plot_map', 'plot_line', 'job_metric_names', 'result_status', 'AXIS_LABELS']
+__all__ = ['JOBS', 'JOB_CHECKS', 'ARRAY_DIMS', 'SweepPoint', 'exact_job', 'check_exact', 'stationary_job', 'check_stationary', 'parse_vary', 'validate_vary', 'sweep_points', 'point_key', 'run_sweep', 'load_sweep', 'load_point', 'metrics_table', 'job_seconds', 'plot_map', 'plot_line', 'job_metric_names', 'result_status', 'AXIS_LABELS']

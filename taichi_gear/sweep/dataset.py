@@ -15,7 +15,7 @@ import numpy as np
 from taichi_gear.io import atomic_save_npz, version
 from taichi_gear.params import PARAM_NAMES, GearParams
 from taichi_gear.sweep.config import ARRAY_DIMS, DATASET_FILE, NC_ENGINE, POINTS_DIR, RESERVED_NAMES
-from taichi_gear.sweep.points import SweepPoint, _dumps
+from taichi_gear.sweep.points import SweepPoint, canon_dumps
 
 
 def result_status(meta) -> tuple:
@@ -36,7 +36,7 @@ def result_status(meta) -> tuple:
 # --------------------------------------------------------------------------------------------------
 # running one point (in a worker) and checking its result (in the client)
 # --------------------------------------------------------------------------------------------------
-def _call_job(fn, params: GearParams, options: dict) -> dict:
+def call_job(fn, params: GearParams, options: dict) -> dict:
     """Run ``fn(params, options)`` in a worker; never raises, so no exception has to be pickled back."""
     t0 = time.perf_counter()
     try:
@@ -47,7 +47,7 @@ def _call_job(fn, params: GearParams, options: dict) -> dict:
                     wall_s=time.perf_counter() - t0)
 
 
-def _checked(res) -> dict:
+def checked_result(res) -> dict:
     """The job result with arrays as float64 numpy and metrics as float or str; ValueError if off-contract."""
     if not isinstance(res, Mapping):
         raise ValueError(f"job returned {type(res).__name__}, not a dict(arrays, coords, metrics, meta)")
@@ -78,21 +78,21 @@ def _checked(res) -> dict:
             metrics[str(k)] = float(v)
         else:
             raise ValueError(f"metric {k!r} = {v!r} is neither a number nor a string")
-    meta = json.loads(_dumps(dict(res.get("meta") or {})))
+    meta = json.loads(canon_dumps(dict(res.get("meta") or {})))
     return dict(arrays=arrays, coords=coords, metrics=metrics, meta=meta)
 
 
-def _point_path(out: Path, pt: SweepPoint) -> Path:
+def point_path(out: Path, pt: SweepPoint) -> Path:
     return out / POINTS_DIR / f"{pt.key}.npz"
 
 
-def _save_point(path: Path, pt: SweepPoint, job_name: str, options: dict, rec: dict) -> None:
+def save_point(path: Path, pt: SweepPoint, job_name: str, options: dict, rec: dict) -> None:
     meta = dict(key=pt.key, params=pt.params.to_dict(), values=pt.values, job=job_name, options=options,
                 metrics=rec["metrics"], job_meta=rec["meta"], wall_s=rec["wall_s"],
                 array_names=sorted(rec["arrays"]), package_version=version(),
                 finished=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
     # sort_keys=False keeps the job's metric order for the dataset and the table
-    atomic_save_npz(path, __meta__=np.array(_dumps(meta, sort_keys=False)), theta=rec["coords"]["theta"],
+    atomic_save_npz(path, __meta__=np.array(canon_dumps(meta, sort_keys=False)), theta=rec["coords"]["theta"],
                     phi=rec["coords"]["phi"],
                     **rec["arrays"])
 
@@ -107,7 +107,7 @@ def load_point(path) -> dict:
                 job=m["job"], options=m["options"], params=m["params"], package_version=m.get("package_version"))
 
 
-def _assemble(base, vary, job_name, options, points, records, status):
+def assemble_dataset(base, vary, job_name, options, points, records, status):
     """One labelled Dataset from the per-point records (see ``run_sweep`` for the layout)."""
     import xarray as xr  # lazy: xarray (~0.7 s)
 
@@ -147,7 +147,7 @@ def _assemble(base, vary, job_name, options, points, records, status):
             if v is not None:
                 metrics[k][pt.index] = str(v) if is_str[k] else float(v)
         wall[pt.index] = rec["wall_s"]
-        jmeta[pt.index] = _dumps(rec["meta"])
+        jmeta[pt.index] = canon_dumps(rec["meta"])
         rstat[pt.index], rwhy[pt.index] = result_status(rec["meta"])
 
     coords = {n: (n, np.asarray(vary[n], dtype=np.float64)) for n in names}
@@ -174,8 +174,8 @@ def _assemble(base, vary, job_name, options, points, records, status):
     dvars["result_reason"] = (names, rwhy, dict(long_name="why a point's result is not 'ok'"))
     dvars["wall_s"] = (names, wall, dict(long_name="wall time of the job call", units="s"))
     dvars["job_meta"] = (names, jmeta, dict(long_name="job metadata (JSON)"))
-    attrs = dict(title="taichi_gear parameter sweep", job=job_name, options=_dumps(options),
-                 base_params=_dumps(base.to_dict()), varied=",".join(names), metrics=",".join(metric_names),
+    attrs = dict(title="taichi_gear parameter sweep", job=job_name, options=canon_dumps(options),
+                 base_params=canon_dumps(base.to_dict()), varied=",".join(names), metrics=",".join(metric_names),
                  n_points=len(points), package_version=version(),
                  created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
     attrs.update({f"base_{n}": getattr(base, n) for n in PARAM_NAMES})
@@ -197,6 +197,12 @@ def load_sweep(path):
 # --------------------------------------------------------------------------------------------------
 # reporting
 # --------------------------------------------------------------------------------------------------
+def job_seconds(ds) -> float:
+    """The job time of a sweep's points in s: the sum of each job call's wall time (``wall_s``), which holds the PI
+    solve and the Monte Carlo stand-in after it (``standin_wall_s`` is the stand-in's part of it, not added again)."""
+    return float(np.nansum(ds["wall_s"].values.astype(float)))
+
+
 def _metric_names(ds):
     return [k for k in ds.attrs.get("metrics", "").split(",") if k and k in ds]
 

@@ -11,21 +11,21 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from taichi_gear.params import ParamError
 from taichi_gear.sweep.config import SCHEDULER_TIMEOUT_S
-from taichi_gear.sweep.dataset import _call_job
+from taichi_gear.sweep.dataset import call_job
 
 
 # --------------------------------------------------------------------------------------------------
 # executors
 # --------------------------------------------------------------------------------------------------
-def _run_serial(fn, calls, on_done):
+def run_serial(fn, calls, on_done):
     """Run the calls [(point, options)] in this process; ``on_done(pt, out)`` returns the calls that follow."""
     queue = list(calls)
     while queue:
         pt, opts = queue.pop(0)
-        queue.extend(on_done(pt, _call_job(fn, pt.params, opts)) or ())
+        queue.extend(on_done(pt, call_job(fn, pt.params, opts)) or ())
 
 
-def _spawn_can_import_main() -> bool:
+def spawn_can_import_main() -> bool:
     """False where spawned workers could not re-import ``__main__`` (code piped to ``python -``)."""
     main = sys.modules.get("__main__")
     if main is None or getattr(main, "__spec__", None) is not None:
@@ -34,12 +34,12 @@ def _spawn_can_import_main() -> bool:
     return path is None or os.path.exists(path)
 
 
-def _run_processes(fn, calls, workers, on_done):
+def run_processes(fn, calls, workers, on_done):
     """Run the calls [(point, options)] on ``workers`` spawned processes; the calls ``on_done`` returns are
     submitted as their predecessors finish."""
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
     try:
-        futs = {ex.submit(_call_job, fn, pt.params, opts): pt for pt, opts in calls}
+        futs = {ex.submit(call_job, fn, pt.params, opts): pt for pt, opts in calls}
         while futs:
             done, _ = wait(list(futs), return_when=FIRST_COMPLETED)
             for f in done:
@@ -49,7 +49,7 @@ def _run_processes(fn, calls, workers, on_done):
                 except Exception as e:  # a worker died (BrokenProcessPool) or the result did not unpickle
                     out = dict(ok=False, error=f"{type(e).__name__}: {e}", wall_s=float("nan"))
                 for pt2, opts in on_done(pt, out) or ():
-                    futs[ex.submit(_call_job, fn, pt2.params, opts)] = pt2
+                    futs[ex.submit(call_job, fn, pt2.params, opts)] = pt2
     except BaseException:
         ex.shutdown(wait=False, cancel_futures=True)
         raise
@@ -69,7 +69,7 @@ def check_scheduler_address(address) -> None:
                          f"(e.g. tcp://127.0.0.1:8786)")
 
 
-def _connect(scheduler):
+def connect(scheduler):
     """(client, owned) for an address string or an existing ``distributed.Client``."""
     if hasattr(scheduler, "submit"):
         return scheduler, False
@@ -83,7 +83,7 @@ def _connect(scheduler):
                          f"(within {SCHEDULER_TIMEOUT_S:g} s): {e}") from None
 
 
-def _run_dask(client, fn, calls, on_done):
+def run_dask(client, fn, calls, on_done):
     """Run the calls [(point, options)] as Dask tasks; the calls ``on_done`` returns are submitted as their
     predecessors finish."""
     from distributed import as_completed  # lazy: Dask (~0.7 s), with a scheduler only
@@ -92,7 +92,7 @@ def _run_dask(client, fn, calls, on_done):
     count = iter(range(1 << 62))
 
     def submit(pt, opts):
-        return client.submit(_call_job, fn, pt.params, opts, key=f"taichi-gear-sweep-{tag}-{next(count)}",
+        return client.submit(call_job, fn, pt.params, opts, key=f"taichi-gear-sweep-{tag}-{next(count)}",
                              pure=False)
     futs = {submit(pt, opts): pt for pt, opts in calls}
     try:

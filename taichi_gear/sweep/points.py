@@ -119,23 +119,23 @@ def _json_default(o):
     raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
 
 
-def _dumps(o, sort_keys=True, **kw) -> str:
+def canon_dumps(o, sort_keys=True, **kw) -> str:
     return json.dumps(o, default=_json_default, sort_keys=sort_keys, **kw)
 
 
-def _canon_options(options) -> dict:
+def canon_options(options) -> dict:
     """Options as their JSON round trip (tuples -> lists), so stored and requested options compare equal."""
     if options is None:
         return {}
     if not isinstance(options, Mapping):
         raise ParamError(f"options must be a dict, got {type(options).__name__}")
     try:
-        return json.loads(_dumps(dict(options)))
+        return json.loads(canon_dumps(dict(options)))
     except TypeError as e:
         raise ParamError(f"options must be JSON-serialisable (numbers, strings, lists, dicts): {e}") from None
 
 
-def _resolve_job(job):
+def resolve_job(job):
     """(name, function) of ``job`` given as a JOBS name or a module-level callable."""
     if isinstance(job, str):
         if job not in JOBS:

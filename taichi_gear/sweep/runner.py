@@ -12,10 +12,12 @@ from taichi_gear.params import GearParams, ParamError
 from taichi_gear.progress import ItemProgress, resolve
 from taichi_gear.sweep.continuation import Chains, independent
 from taichi_gear.sweep.config import CONFIG_FILE, DATASET_FILE, NC_ENGINE, POINTS_DIR
-from taichi_gear.sweep.dataset import _assemble, _checked, _point_path, _save_point, load_point, result_status
-from taichi_gear.sweep.executors import check_scheduler_address, _connect, _run_dask, _run_processes, _run_serial, _spawn_can_import_main
+from taichi_gear.sweep.dataset import (assemble_dataset, checked_result, point_path, save_point, load_point,
+                                       result_status)
+from taichi_gear.sweep.executors import (check_scheduler_address, connect, run_dask, run_processes, run_serial,
+                                         spawn_can_import_main)
 from taichi_gear.sweep.jobs import JOB_CHECKS
-from taichi_gear.sweep.points import _canon_options, _dumps, _resolve_job, sweep_points, validate_vary
+from taichi_gear.sweep.points import canon_options, canon_dumps, resolve_job, sweep_points, validate_vary
 
 
 # --------------------------------------------------------------------------------------------------
@@ -81,9 +83,9 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
     if not isinstance(base, GearParams):
         raise ParamError(f"base must be a GearParams, got {type(base).__name__}")
     progress = resolve(progress)
-    job_name, fn = _resolve_job(job)
+    job_name, fn = resolve_job(job)
     vary = validate_vary(vary)
-    options = _canon_options(options)
+    options = canon_options(options)
     points = sweep_points(base, vary)
     _check_points(job_name, points, options)
     out = _check_run_args(workers, scheduler, out_dir)
@@ -103,11 +105,11 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
         if todo:
             calls = plan.first() if plan else independent(todo, options)
             if client is not None:
-                _run_dask(client, fn, calls, col.on_done)
+                run_dask(client, fn, calls, col.on_done)
             elif workers == 0:
-                _run_serial(fn, calls, col.on_done)
+                run_serial(fn, calls, col.on_done)
             else:
-                _run_processes(fn, calls, workers, col.on_done)
+                run_processes(fn, calls, workers, col.on_done)
     finally:
         col.items.close()
         if owned:
@@ -115,7 +117,7 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
     for pt, o in col.failures:
         warnings.warn(f"sweep: point {pt.label} failed: {o['error']}" + (f"\n{o['traceback']}" if "traceback" in o
                                                                           else ""), RuntimeWarning, stacklevel=2)
-    ds = _assemble(base, vary, job_name, options, points, records, status)
+    ds = assemble_dataset(base, vary, job_name, options, points, records, status)
     ds.attrs.update(n_computed=len(todo) - len(col.failures), n_reused=len(points) - len(todo),
                     n_failed=len(col.failures))
     path = _write_dataset(ds, out)
@@ -155,7 +157,7 @@ def _reuse_finished(points, out: Path, job_name, options, reuse_older, progress)
     (and the package version, unless ``reuse_older``), refused (ParamError) when they mix other settings."""
     records, status = {}, {}
     for pt in points:
-        path = _point_path(out, pt)
+        path = point_path(out, pt)
         if not path.exists():
             continue
         try:
@@ -169,7 +171,7 @@ def _reuse_finished(points, out: Path, job_name, options, reuse_older, progress)
             continue
         if rec["job"] != job_name or rec["options"] != options:
             raise ParamError(f"`out` = {str(out)!r} holds point {pt.label} of job {rec['job']!r} with options "
-                             f"{_dumps(rec['options'])}, not job {job_name!r} with {_dumps(options)}; "
+                             f"{canon_dumps(rec['options'])}, not job {job_name!r} with {canon_dumps(options)}; "
                              f"use another --out or delete it")
         records[pt.index], status[pt.index] = rec, "ok"
         q, why = result_status(rec.get("meta"))
@@ -182,10 +184,10 @@ def _executor(todo, workers, scheduler):
     """(Dask client or None, whether this run owns it, local workers) for the points to compute."""
     client, owned = (None, False)
     if todo and scheduler is not None:
-        client, owned = _connect(scheduler)
+        client, owned = connect(scheduler)
     if todo and workers is None and scheduler is None:
         workers = max(1, min(os.cpu_count() or 1, len(todo)))
-    if todo and workers and not _spawn_can_import_main():
+    if todo and workers and not spawn_can_import_main():
         warnings.warn("sweep: worker processes cannot import this __main__ (not a file); running in this "
                       "process (workers=0)", RuntimeWarning, stacklevel=3)
         workers = 0
@@ -196,7 +198,7 @@ def _write_config(out: Path, base, vary, job_name, options) -> None:
     (out / POINTS_DIR).mkdir(parents=True, exist_ok=True)
     config = dict(base=base.to_dict(), vary={k: list(v) for k, v in vary.items()}, job=job_name, options=options,
                   package_version=version())
-    atomic_write_text(out / CONFIG_FILE, _dumps(config, indent=2))
+    atomic_write_text(out / CONFIG_FILE, canon_dumps(config, indent=2))
 
 
 def _write_dataset(ds, out: Path) -> Path:
@@ -230,9 +232,9 @@ class _Collector:
     def finished(self, pt, out_):
         if out_["ok"]:
             try:
-                rec = _checked(out_["result"])
+                rec = checked_result(out_["result"])
                 rec["wall_s"] = float(out_["wall_s"])
-                _save_point(_point_path(self.out, pt), pt, self.job_name, self.options, rec)
+                save_point(point_path(self.out, pt), pt, self.job_name, self.options, rec)
                 self.records[pt.index], self.status[pt.index] = rec, "ok"
             except Exception as e:  # off-contract result: a bug in the job; reported like a failure
                 out_ = dict(ok=False, error=f"{type(e).__name__}: {e}", wall_s=out_["wall_s"])

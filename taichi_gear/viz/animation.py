@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.params import ParamError
 from taichi_gear.viz.pdf import DEFAULT_CMAP, draw_pdf, pyplot, update_pdf
 
@@ -109,7 +109,7 @@ def animate_result(result_dir, *, log=False, scale=DEFAULT_SCALE, fps=FPS, forma
     ``scale``: frame (default), robust or max (``frame_scale``)."""
     import imageio.v2 as imageio  # lazy: an optional dependency
 
-    arrays, meta = load_result(result_dir)
+    arrays, meta = read_result(result_dir)
     if "snapshots" not in arrays or len(arrays["snapshots"]) == 0:
         raise ParamError(f"{result_dir}: the result has no snapshots to animate")
     snaps, times = arrays["snapshots"], arrays["snapshot_times"]

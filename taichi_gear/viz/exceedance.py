@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear.analysis.fatigue import exceedance
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.viz.animation import params_text
 from taichi_gear.viz.pdf import pyplot
@@ -22,7 +22,7 @@ __all__ = ["exceedance_of_result", "exceedance_figure", "default_exceedance_name
 
 def exceedance_of_result(result_dir):
     """(Exceedance, GearParams, meta) of the stationary result in ``result_dir``: its phases at (j + 1)/K."""
-    arrays, meta = load_result(result_dir)
+    arrays, meta = read_result(result_dir)
     if "phases" not in arrays:
         raise ParamError(f"result_dir {str(result_dir)!r} holds no stationary PDF (no phases); allowed: a result of "
                          f"taichi-gear pi --stationary (exceedance needs the stationary PDF)")

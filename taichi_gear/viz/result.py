@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.params import ParamError
 from taichi_gear.viz.animation import params_text
 from taichi_gear.viz.pdf import DEFAULT_CMAP, draw_pdf, negative_summary, pyplot
@@ -135,7 +135,7 @@ def _status(meta) -> str:
 
 def result_figure(result_dir, *, time=None, snapshot=None, mean=False, log=False, cmap=None):
     """(Figure, summary dict) for ``taichi-gear plot``; see the module docstring."""
-    arrays, meta = load_result(result_dir)
+    arrays, meta = read_result(result_dir)
     th, ph = np.asarray(arrays["theta"]), np.asarray(arrays["phi"])
     area = float((th[1] - th[0]) * (ph[1] - ph[0]))
     pdf, what = pick_pdf(arrays, meta, time=time, snapshot=snapshot, mean=mean)

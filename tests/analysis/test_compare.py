@@ -14,7 +14,7 @@ from scipy.special import erf
 from taichi_gear import cli
 from taichi_gear.analysis import compare as C
 from taichi_gear.grid import Grid
-from taichi_gear.io import load_result, save_result
+from taichi_gear.io import read_result, save_result
 from taichi_gear.params import ParamError
 
 GRID = Grid(theta_min=-3.0, theta_max=3.0, n_theta=48, phi_min=-3.0, phi_max=3.0, n_phi=40)
@@ -230,9 +230,9 @@ def test_different_parameters_are_named(tmp_path, capsys):
     same = C.compare_dirs(da, db, n_boot=20)
     assert same.param_diff == () and "different parameters" not in C.format_comparison(same)
     meta_b = json.loads((db / "meta.json").read_text())
-    arrays, _ = load_result(db)
+    arrays, _ = read_result(db)
     save_result(db, arrays, dict(meta_b, params=dict(beta=1.0, kappa_amp=0.2), kind="mc"))
-    save_result(da, load_result(da)[0], dict(json.loads((da / "meta.json").read_text()), params=dict(beta=1.0, kappa_amp=0.0)))
+    save_result(da, read_result(da)[0], dict(json.loads((da / "meta.json").read_text()), params=dict(beta=1.0, kappa_amp=0.0)))
     c = C.compare_dirs(da, db, n_boot=20)
     assert c.param_diff == ("kappa_amp 0 vs 0.2",)
     assert "different parameters (kappa_amp 0 vs 0.2)" in C.format_comparison(c)
@@ -272,10 +272,10 @@ def test_compare_prints_both_statuses_and_says_when_an_input_is_unreliable(tmp_p
     da = _fake_mc(tmp_path / "a", rng, 1000)
     db = _fake_mc(tmp_path / "b", rng, 1000)
     for d, st, why in ((da, "ok", "all checks passed"), (db, "unreliable", "0.52 of the samples fell off the grid")):
-        save_result(d, load_result(d)[0], dict(json.loads((d / "meta.json").read_text()), status=st, message=why))
+        save_result(d, read_result(d)[0], dict(json.loads((d / "meta.json").read_text()), status=st, message=why))
     text = C.format_comparison(C.compare_dirs(da, db, n_boot=20))
     assert "status ok" in text and "status unreliable" in text
     assert "the verdict stands on an unreliable input: B (0.52 of the samples fell off the grid)" in text
     assert text.splitlines()[-1].endswith("(on an unreliable input)")
-    save_result(db, load_result(db)[0], dict(json.loads((db / "meta.json").read_text()), status="warning"))
+    save_result(db, read_result(db)[0], dict(json.loads((db / "meta.json").read_text()), status="warning"))
     assert "unreliable input" not in C.format_comparison(C.compare_dirs(da, db, n_boot=20))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from taichi_gear import backend, cli, sweep
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.params import preset
 
 TINY = ["--grid", "16x12", "--dt", "0.25", "--quiet", "--set", "lam=1e-4", "--snapshot-every", "1",
@@ -64,7 +64,7 @@ def test_auto_falls_back_to_cpu_and_says_so_once(tmp_path, capsys, monkeypatch, 
     assert cli.main(["pi", "--out", str(out), "--periods", "1", "--arch", "auto"] + TINY) == 0
     err = capsys.readouterr().err
     assert err.count("--arch auto: no usable GPU") == 1 and "running on the CPU" in err
-    _, meta = load_result(out)
+    _, meta = read_result(out)
     assert meta["arch"]["arch"] == "x64"
 
 
@@ -114,7 +114,7 @@ def test_negative_range_in_space_form(tmp_path, capsys, ti_cpu):
     out = tmp_path / "o"
     assert cli.main(["pi", "--out", str(out), "--periods", "1", "--theta-range", "-1e-3,1e-3",
                      "--phi-range", "-.02,.02"] + TINY) == 0
-    _, meta = load_result(out)
+    _, meta = read_result(out)
     assert meta["grid"]["theta_min"] == -1e-3 and meta["grid"]["phi_min"] == -0.02
 
 
@@ -187,7 +187,7 @@ def test_resume_without_periods_continues_to_the_requested_periods(tmp_path, cap
     capsys.readouterr()
     assert cli.main(["pi", "--out", str(out), "--resume"] + TINY) == 0
     assert "continuing to the 3 periods" in capsys.readouterr().err
-    _, meta = load_result(out)
+    _, meta = read_result(out)
     assert meta["periods"] == 3 and meta["resumed_from_step"] == 8
 
 
@@ -199,12 +199,12 @@ def test_demo_rerun_with_other_set_is_fresh_and_resume_explains(tmp_path, capsys
     capsys.readouterr()
     assert cli.main(base + ["--set", "lam=2e-5"]) == 0
     assert "starting fresh" in capsys.readouterr().err
-    _, meta = load_result(out / "pi")
+    _, meta = read_result(out / "pi")
     assert meta["params"]["lam"] == 2e-5
     assert cli.main(base + ["--set", "lam=3e-5", "--resume", "--periods", "2"]) == 2
     _one_line_error(capsys, "--resume", "lam 2e-05 in the checkpoint, 3e-05 now")
     assert cli.main(base + ["--set", "lam=2e-5", "--resume", "--periods", "2"]) == 0
-    _, meta = load_result(out / "pi")
+    _, meta = read_result(out / "pi")
     assert meta["periods"] == 2 and meta["resumed_from_step"] == 4
 
 
@@ -229,7 +229,7 @@ def test_stationary_default_dt_and_each_warning_once(tmp_path, capsys, ti_cpu):
     out = tmp_path / "s"
     rc = cli.main(["pi", "--out", str(out), "--stationary", "--preset", "fast-relax", "--grid", "16x16", "--quiet"])
     cap = capsys.readouterr()
-    _, meta = load_result(out)
+    _, meta = read_result(out)
     assert meta["dt"] == 0.25                      # the README's stationary step
     assert rc == (0 if meta["status"] in ("ok", "warning") else 3)   # exit 3: unreliable (trust.exit_code)
     assert "RuntimeWarning" not in cap.err and "UserWarning" not in cap.err
@@ -239,7 +239,7 @@ def test_stationary_default_dt_and_each_warning_once(tmp_path, capsys, ti_cpu):
     assert "negative values: min" in cap.out
     # the metrics line says they are period means and gives P(theta > beta) of the phase-0 PDF beside them
     from taichi_gear.metrics import region_masses
-    arrays, _ = load_result(out)
+    arrays, _ = read_result(out)
     up0 = region_masses(arrays["pdf"], arrays["theta"], arrays["phi"], meta["params"]["beta"])["upper"]
     assert abs(meta["masses_phase0"]["upper"] - up0) < 1e-12
     assert "period means: P(theta > beta) = " in cap.out and f"(at phase 0: P(theta > beta) = {up0:.4f})" in cap.out
@@ -306,7 +306,7 @@ def test_plot_pi_result_at_a_time(tmp_path, capsys, ti_cpu):
     text = capsys.readouterr().out
     assert (out / "plot_t1.png").exists()
     assert "t = 1 periods" in text and "negative mass" in text and "% of the peak" in text
-    a, _ = load_result(out)
+    a, _ = read_result(out)
     h = (a["theta"][1] - a["theta"][0]) * (a["phi"][1] - a["phi"][0])
     i = int(np.argmin(np.abs(a["snapshot_times"] - 1)))
     assert f"mass on grid {a['snapshots'][i].sum() * h:.6f}" in text

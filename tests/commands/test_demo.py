@@ -1,6 +1,6 @@
 """Smoke run of the README's main job (`taichi-gear demo`) on a tiny grid."""
 from taichi_gear import cli
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 
 
 def test_demo_smoke(tmp_path, capsys):
@@ -10,7 +10,7 @@ def test_demo_smoke(tmp_path, capsys):
                      "--accept-unreliable"]) == 0
     for f in ("pi/result.npz", "pi/pdf.gif", "pi/pdf.mp4", "stationary/result.npz", "summary.png"):
         assert (out / f).exists(), f
-    a, m = load_result(out / "stationary")
+    a, m = read_result(out / "stationary")
     assert m["kind"] == "stationary" and a["pdf"].shape == (48, 24)
     text = capsys.readouterr().out
     assert "stationary period means: P(theta > beta)" in text and "at phase 0: P(theta > beta)" in text and "demo: stationary error estimate: L1" in text

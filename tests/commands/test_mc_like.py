@@ -5,7 +5,7 @@ import pytest
 
 from taichi_gear import cli
 from taichi_gear.grid import default_grid
-from taichi_gear.io import load_result, save_result
+from taichi_gear.io import read_result, save_result
 from taichi_gear.params import GearParams
 
 
@@ -26,7 +26,7 @@ def test_mc_like_takes_grid_params_start_and_periods(ti_cpu, tmp_path, capsys):
     rc = cli.main(["mc", "--like", str(src), "--set", "eps=2e-4", "--paths", "2000", "--dt", "0.1", "--quiet",
                    "--out", str(out)])
     assert rc == 0
-    _, meta = load_result(out)
+    _, meta = read_result(out)
     assert meta["grid"] == g.to_dict()                                  # the same box and cells, to the bit
     assert meta["params"] == dict(p.to_dict(), eps=2e-4)               # its parameters, --set on top
     assert meta["periods"] == 2 and meta["init"] == "gauss:0.0,0.0,0.0002,0.001"

@@ -5,7 +5,7 @@ import pytest
 
 from taichi_gear import backend
 from taichi_gear.cli import main
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 
 TINY = ["--grid", "16x12", "--dt", "0.25", "--quiet", "--set", "lam=1e-4", "--snapshot-every", "1",
         "--accept-unreliable"]   # a 16x12 grid cannot resolve the PDF: these tests are about the command line
@@ -58,7 +58,7 @@ def test_tiny_run_writes_a_result_and_resumes(tmp_path, capsys, ti_cpu):
     assert main(["pi", "--out", str(out), "--periods", "2", "--checkpoint-every", "1", "--keep-checkpoint"] + TINY) == 0
     text = capsys.readouterr().out
     assert "wrote" in text
-    arrays, meta = load_result(out)
+    arrays, meta = read_result(out)
     for k in ("theta", "phi", "pdf", "pdf_mean", "mass", "snapshots", "snapshot_times", "marg_theta", "marg_phi"):
         assert k in arrays, k
     assert arrays["pdf"].shape == (16, 12) and arrays["mass"].shape == (8,)
@@ -71,8 +71,8 @@ def test_tiny_run_writes_a_result_and_resumes(tmp_path, capsys, ti_cpu):
     assert main(["pi", "--out", str(out), "--periods", "3", "--resume"] + TINY) == 0
     straight = tmp_path / "straight"
     assert main(["pi", "--out", str(straight), "--periods", "3"] + TINY) == 0
-    a, ma = load_result(out)
-    b, mb = load_result(straight)
+    a, ma = read_result(out)
+    b, mb = read_result(straight)
     assert np.array_equal(a["pdf"], b["pdf"]) and np.array_equal(a["pdf_mean"], b["pdf_mean"])
     assert ma["gear"] == mb["gear"] and ma["gear"]["window"] == [2.0, 3.0]
     assert np.array_equal(a["mass"], b["mass"])
@@ -101,7 +101,7 @@ def test_max_nodes_caps_the_automatic_grid(tmp_path, capsys, ti_cpu, stationary)
             "--error-estimate", "off", "--out", str(out)]
     argv += ["--stationary"] if stationary else ["--periods", "1", "--dt", "0.25"]
     assert main(argv) == 0                      # --accept-unreliable: exit 0 whatever the status (trust.exit_code)
-    _, m = load_result(out)
+    _, m = read_result(out)
     g = m["grid"]
     assert g["n_theta"] * g["n_phi"] <= 2000
     assert m["choice"]["max_nodes"] == 2000

@@ -78,7 +78,7 @@ def test_stationary_checked_resumes_to_the_same_bits(ti_cpu, tmp_path, monkeypat
     out_dir, and the saved result equals an uninterrupted run's bit for bit; the solver states are gone after."""
     from taichi_gear.density import aggregation, checked
     from taichi_gear.density.pathint import PIOperator
-    from taichi_gear.io import load_result
+    from taichi_gear.io import read_result
     from taichi_gear.params import preset
     monkeypatch.setattr(arnoldi, "CHECKPOINT_SECONDS", 0.0)
     monkeypatch.setattr(aggregation, "CHECKPOINT_SECONDS", 0.0)
@@ -102,8 +102,8 @@ def test_stationary_checked_resumes_to_the_same_bits(ti_cpu, tmp_path, monkeypat
     monkeypatch.setattr(PIOperator, "periods", periods)
     r = checked.run_stationary_checked(p, out_dir=tmp_path / "run", resume=True, **kw)
     assert r.meta["resumed"]
-    a_ref, _ = load_result(tmp_path / "ref")
-    a_run, _ = load_result(tmp_path / "run")
+    a_ref, _ = read_result(tmp_path / "ref")
+    a_run, _ = read_result(tmp_path / "run")
     for k in ("pdf", "pdf_mean", "phases"):
         assert np.array_equal(a_ref[k], a_run[k]), k
     assert r.meta["status"] == ref.meta["status"]

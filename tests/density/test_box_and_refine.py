@@ -42,7 +42,7 @@ def test_a_later_pilot_starts_from_the_last_ones_fixed_point(ti_cpu, monkeypatch
     n = sum(st["stage"] == "pilot" for st in chained.meta["stages"])
     assert n >= 2 and starts[0][0] is None
     for (_, g0, p0), (init, g1, _) in zip(starts[:n - 1], starts[1:n]):
-        assert np.allclose(init, checked._warm_start(p0, g0, g1))
+        assert np.allclose(init, checked.warm_start(p0, g0, g1))
     monkeypatch.setattr(checked._Pilots, "last", property(lambda self: None, lambda self, v: None), raising=False)
     cold = checked.run_stationary_checked(FORCED, max_nodes=5000, estimate=False)
     assert sum(st["stage"] == "pilot" for st in cold.meta["stages"]) == n

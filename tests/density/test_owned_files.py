@@ -1,4 +1,4 @@
-"""A stationary run removes only the solver states it wrote (density.checked._remove_states)."""
+"""A stationary run removes only the solver states it wrote (density.checked.remove_states)."""
 from taichi_gear.params import GearParams
 
 

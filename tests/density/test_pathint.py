@@ -10,7 +10,7 @@ from taichi_gear.initial import GaussInit
 from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import GearParams, ParamError, preset
 from taichi_gear.density.pathint import (PIOperator, cell_integrated_weights, noise_weights, run_pi,
-                                 steps_per_period, _thomas_pivots)
+                                 steps_per_period, thomas_pivots)
 from taichi_gear.reference import pi as rpi
 
 
@@ -85,9 +85,9 @@ def test_bspline_prefilter_matches_scipy_and_interpolates(ti_cpu, rng, shape):
     P.from_numpy(p)
     C = ti.ndarray(ti.f64, p.shape)
     mt = ti.ndarray(ti.f64, (shape[0],))
-    mt.from_numpy(_thomas_pivots(shape[0]))
+    mt.from_numpy(thomas_pivots(shape[0]))
     mp = ti.ndarray(ti.f64, (shape[1],))
-    mp.from_numpy(_thomas_pivots(shape[1]))
+    mp.from_numpy(thomas_pivots(shape[1]))
     kpi.bspline_prefilter(P, C, mt, mp)
     c_ref = rpi.bspline_coefficients(p)
     assert np.abs(C.to_numpy() - c_ref).max() < 1e-13
@@ -430,8 +430,8 @@ def test_run_pi_checkpoint_resume_is_identical(ti_cpu, tmp_path):
     for k, a in straight.arrays.items():
         assert np.array_equal(a, resumed.arrays[k]), k
     # the saved result loads back equal
-    from taichi_gear.io import load_result
-    arrays, meta = load_result(d)
+    from taichi_gear.io import read_result
+    arrays, meta = read_result(d)
     assert np.array_equal(arrays["pdf"], straight.arrays["pdf"]) and meta["periods"] == 4
     assert meta["cache_used"] is True and meta["arch"]["arch"] and meta["dtype"] == "f64"
     # pdf_mean is the mean over the 8 steps of the last period

@@ -87,12 +87,12 @@ def test_pi_stationary_equals_long_stepping_and_exact(fast_op, method, tol):
 
 def test_pi_stationary_cli(ti_cpu, tmp_path, capsys):
     from taichi_gear import cli
-    from taichi_gear.io import load_result
+    from taichi_gear.io import read_result
     out = tmp_path / "st"
     from taichi_gear.trust import exit_code
     rc = cli.main(["pi", "--preset", "fast-relax", "--grid", "32x32", "--dt", "0.1", "--stationary",
                    "--out", str(out)])
-    a, m = load_result(out)
+    a, m = read_result(out)
     assert m["kind"] == "stationary" and m["residual"] < 1e-7   # the two-level default tol
     assert a["pdf"].shape == (32, 32) and a["phases"].shape == (10, 32, 32)
     text = capsys.readouterr().out
@@ -190,7 +190,7 @@ def test_twolevel_cli_where_the_galerkin_cycle_stalled(ti_cpu, tmp_path):
     Galerkin operator rebuilt every cycle) had a spurious fixed point there (residual 2.8e-3) and had to fall back to
     plain periods. The defect correction is consistent (its fixed points are those of P), so it converges."""
     from taichi_gear import cli
-    from taichi_gear.io import load_result
+    from taichi_gear.io import read_result
     out = tmp_path / "st2"
     from taichi_gear.grid import default_ranges
     from taichi_gear.params import preset
@@ -199,7 +199,7 @@ def test_twolevel_cli_where_the_galerkin_cycle_stalled(ti_cpu, tmp_path):
                      f"--theta-range={a},{b}", f"--phi-range={c},{d}",
                      "--method", "twolevel", "--arnoldi-tol", "1e-8", "--error-estimate", "off", "--quiet",
                      "--accept-unreliable", "--out", str(out)]) == 0
-    a, m = load_result(out)
+    a, m = read_result(out)
     # the residual is that of the stored PDF, after the half-noise correction of density.checked (measured 2.3e-7)
     assert m["method"] == "twolevel-period" and m["solver_status"] == "ok" and m["residual"] < 1e-6
     assert "stalled" not in m["solver_message"]

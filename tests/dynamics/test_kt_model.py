@@ -218,15 +218,15 @@ def test_cli_takes_the_stiffness_parameters(tmp_path, capsys):
     """--set kappa_amp / kappa_phase on a command, bad values exit 2 naming the parameter, and a = 0 with any
     phase gives the numbers of the constant-stiffness model bit for bit."""
     from taichi_gear import cli
-    from taichi_gear.io import load_result
+    from taichi_gear.io import read_result
     assert cli.main(["mc", "--out", str(tmp_path / "bad"), "--set", "kappa_amp=1.5", "--paths", "100"]) == 2
     assert "kappa_amp" in capsys.readouterr().err
     base = ["mc", "--paths", "2000", "--periods", "2", "--grid", "24x16", "--quiet"]
     assert cli.main(base + ["--out", str(tmp_path / "a")]) == 0
     assert cli.main(base + ["--out", str(tmp_path / "b"), "--set", "kappa_amp=0", "--set", "kappa_phase=2.0"]) == 0
-    a, ma = load_result(tmp_path / "a")
-    b, mb = load_result(tmp_path / "b")
+    a, ma = read_result(tmp_path / "a")
+    b, mb = read_result(tmp_path / "b")
     assert np.array_equal(a["pdf"], b["pdf"]) and mb["params"]["kappa_phase"] == 2.0
     assert cli.main(base + ["--out", str(tmp_path / "c"), "--preset", "mesh-stiffness"]) == 0
-    c, mc_ = load_result(tmp_path / "c")
+    c, mc_ = read_result(tmp_path / "c")
     assert mc_["params"]["kappa_amp"] == 0.2 and not np.array_equal(a["pdf"], c["pdf"])

@@ -334,13 +334,13 @@ def test_bad_input_refused_before_kernels():
 
 
 def test_cli_mc(ti_cpu, tmp_path, capsys):
-    from taichi_gear.io import load_result
+    from taichi_gear.io import read_result
     d = tmp_path / "mc"
     rc = cli.main(["mc", "--grid", "16x16", "--paths", "500", "--periods", "1", "--dt", "0.1", "--quiet",
                    "--snapshots", "0,0.5,1", "--out", str(d)])
     text = capsys.readouterr()
     assert rc == 0, text.err
-    arrays, meta = load_result(d)
+    arrays, meta = read_result(d)
     assert "mc: gear: mesh force mean" in text.out and meta["gear"]["window"] == [0.0, 1.0]
     assert meta["gear"]["counts_window"] == [0.0, 1.0]
     # the table stepper's counters (1 period): the rates in meta are the per-path counts of the arrays, and exits

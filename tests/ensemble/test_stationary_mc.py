@@ -8,7 +8,7 @@ import pytest
 
 from taichi_gear.density.autogrid import exact_theta_support
 from taichi_gear.ensemble.stationary import run_mc_stationary, stationary_mc_grid
-from taichi_gear.io import load_run
+from taichi_gear.io import load_result
 from taichi_gear.params import GearParams, ParamError, preset
 
 FAST = GearParams(eps=0.0, delta=0.1, lam=0.05)      # relaxes in 10 periods; P(Θ > β) = 0.761, many crossings
@@ -63,7 +63,7 @@ def test_cli_mc_stationary(ti_cpu, tmp_path, capsys):
     assert out[-1].startswith("mc: ok: stationary MC P(Θ>β) (phase 0)") and "start 1 (gauss:" in out[-3]
     assert out[-2] == f"mc: both starts: wrote {tmp_path / 's'}/result.npz"
     assert (tmp_path / "s" / "0" / "meta.json").exists() and (tmp_path / "s" / "1" / "result.npz").exists()
-    both, one = load_run(tmp_path / "s"), load_run(tmp_path / "s" / "1")      # the combined result, start 1's own
+    both, one = load_result(tmp_path / "s"), load_result(tmp_path / "s" / "1")      # the combined result, start 1's own
     assert both.status == "ok" and "stationary_mc" in both.meta and "stationary_mc" not in one.meta
     assert np.allclose(both.arrays["pdf_mean"], both.arrays["pdf_mean_starts"].mean(axis=0))
     assert not np.allclose(both.arrays["pdf_mean"], one.arrays["pdf_mean"])

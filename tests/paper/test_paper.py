@@ -26,7 +26,7 @@ def test_stationary_job_against_the_exact_pdf(ti_cpu):
     """ε = 0: the job's PDF and landscape metrics against the exact (Boltzmann) PDF on the job's own grid (its box
     chosen from the physics), and its status earned by the rules of ``pi --stationary``."""
     opts = dict(grid=[128, 96], dt=0.25)
-    res = sweep._checked(sweep.stationary_job(WARM, opts))      # on contract
+    res = sweep.checked_result(sweep.stationary_job(WARM, opts))      # on contract
     th, ph = res["coords"]["theta"], res["coords"]["phi"]
     g = res["meta"]["grid"]
     assert (g["n_theta"], g["n_phi"]) == (128, 96)
@@ -58,7 +58,7 @@ def test_a_sweep_point_is_solved_as_pi_stationary_alone(ti_cpu):
     and the point is then not refined."""
     from taichi_gear.density.checked import run_stationary_checked
     forced = preset("fast-relax").replace(eps=1e-3)
-    res = sweep._checked(sweep.stationary_job(forced, dict(max_nodes=6000)))
+    res = sweep.checked_result(sweep.stationary_job(forced, dict(max_nodes=6000)))
     alone = run_stationary_checked(forced, max_nodes=6000)
     assert res["meta"]["grid"] == alone.meta["grid"] and res["meta"]["status"] == alone.status
     assert np.array_equal(res["arrays"]["pdf_mean"], alone.arrays["pdf_mean"])
@@ -77,11 +77,11 @@ def test_stationary_job_status_is_earned_per_point(ti_cpu):
     """The status of a point is trust.assess's, not the eigen-solver's: without the error-estimate solve a converged
     point is at best 'warning'; on a grid far too coarse the reasons name the negative mass and the impossible
     metrics, not only the solver."""
-    res = sweep._checked(sweep.stationary_job(WARM, dict(grid=[48, 32], box="orbits", estimate=False)))
+    res = sweep.checked_result(sweep.stationary_job(WARM, dict(grid=[48, 32], box="orbits", estimate=False)))
     assert res["metrics"]["solver_status"] == "ok"
     assert res["meta"]["status"] == "warning" and "no error estimate" in res["meta"]["message"]
     assert math.isnan(res["metrics"]["error_estimate"])
-    bad = sweep._checked(sweep.stationary_job(WARM, dict(grid=[32, 24], box="orbits", estimate=False, standin="none")))
+    bad = sweep.checked_result(sweep.stationary_job(WARM, dict(grid=[32, 24], box="orbits", estimate=False, standin="none")))
     assert sweep.result_status(bad["meta"])[0] == "unreliable"
     assert "negative mass" in bad["meta"]["message"] and "not a probability" in bad["meta"]["message"]
 
@@ -249,8 +249,8 @@ def test_paper_tiny_writes_every_figure_and_the_report(tiny_run):
     assert "tiny' configuration" in rep
     # the numbers in the report are those on disk: the Table 1 row of the map (PI, or its Monte Carlo stand-in
     # where the point earned 'unreliable'), with the status it shows
-    from taichi_gear.paper.data import _map_dataset
-    shown, src = _map_dataset(out, ds)
+    from taichi_gear.paper.data import map_dataset
+    shown, src = map_dataset(out, ds)
     c = shown.sel(delta=3e-4, eps=1e-4)
     import re
     row = re.escape(f"| 0.0003 | 0.0001 | 3 | {c['regime'].item()}") + r"( †)?" + re.escape(
@@ -319,18 +319,18 @@ def test_flux_check_skips_a_monte_carlo_stand_in(tmp_path):
     as a stand-in and reported so, with no PI flux (it once indexed the histogram with the PI grid and crashed)."""
     from taichi_gear.paper import compute, report
     from taichi_gear.paper.config import CONFIGS
-    from taichi_gear.sweep.dataset import _save_point
+    from taichi_gear.sweep.dataset import save_point
     from taichi_gear.sweep.points import sweep_points
     cfg = CONFIGS["tiny"]
     d, e = cfg.flux_points[0]
-    pt = next(p for p in sweep_points(compute._base(), {"delta": [d], "eps": [e]}))
+    pt = next(p for p in sweep_points(compute.table1_params(), {"delta": [d], "eps": [e]}))
     h = np.ones((7, 5))
     rec = dict(arrays=dict(pdf=h, pdf_mean=h, marg_theta=h.sum(1), marg_phi=h.sum(0)),
                coords=dict(theta=np.linspace(0, 1, 7), phi=np.linspace(-1, 1, 5)),
                metrics=dict(method="MC", mass_upper=0.5, mass_lower=0.0), wall_s=1.0,
                meta=dict(grid=default_grid(pt.params, (64, 32)).to_dict(), status="ok"))
     (tmp_path / "landscape" / "points").mkdir(parents=True)
-    _save_point(tmp_path / "landscape" / "points" / f"{pt.key}.npz", pt, "stationary", {}, rec)
+    save_point(tmp_path / "landscape" / "points" / f"{pt.key}.npz", pt, "stationary", {}, rec)
     said = []
     compute._compute_flux(tmp_path, cfg, None, said.append, {})
     got = json.loads((tmp_path / "flux_check.json").read_text())["points"][pt.key]

@@ -104,7 +104,7 @@ def test_an_unreliable_point_is_replaced_by_its_monte_carlo_stand_in(ti_cpu):
     agrees with the exact ε = 0 mass, and keeps the PI attempt in meta['pi']; PDF metrics it does not measure are
     NaN (not the unreliable PI's)."""
     opts = dict(grid=[16, 12], box="orbits", estimate=False, standin_budget=1e6)
-    res = sweep._checked(sweep.stationary_job(QUICK, opts))
+    res = sweep.checked_result(sweep.stationary_job(QUICK, opts))
     m, meta = res["metrics"], res["meta"]
     assert m["method"] == "MC" and meta["pi"]["status"] == "unreliable"
     assert "negative mass" in meta["message"] and meta["message"].startswith("Monte Carlo stand-in")
@@ -115,7 +115,7 @@ def test_an_unreliable_point_is_replaced_by_its_monte_carlo_stand_in(ti_cpu):
     assert abs(meta["pi"]["metrics"]["mass_upper"] - exact) > 0.01 or True   # the PI value is kept as it was
     assert math.isnan(m["gear_dynamic_factor"]) and math.isnan(m["n_maxima"])
     assert m["error_estimate"] != m["error_estimate"] and m["standin_wall_s"] > 0   # the PI attempt's (NaN: none made)
-    off = sweep._checked(sweep.stationary_job(QUICK, dict(opts, standin="none")))
+    off = sweep.checked_result(sweep.stationary_job(QUICK, dict(opts, standin="none")))
     assert off["metrics"]["method"] == "PI" and off["meta"]["status"] == "unreliable"
     with pytest.raises(ParamError, match="standin"):
         sweep.check_stationary(QUICK, dict(standin="long"))

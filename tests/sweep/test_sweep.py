@@ -14,7 +14,7 @@ from taichi_gear import cli, sweep
 from taichi_gear.sweep import jobs as sweep_jobs
 from taichi_gear.metrics import PERMANENT_CONTACT, marginals
 from taichi_gear.grid import default_grid
-from taichi_gear.io import load_result
+from taichi_gear.io import read_result
 from taichi_gear.model import exact_stationary_pdf
 from taichi_gear.params import GearParams, ParamError, preset
 
@@ -97,7 +97,7 @@ def test_local_sweep_dataset(local_run):
 
     # the file on disk is the same dataset; a point file is a readable result
     xr.testing.assert_identical(sweep.load_sweep(out), ds)
-    arrays, meta = load_result(out / "points" / f"{sweep.point_key(p)}.npz")
+    arrays, meta = read_result(out / "points" / f"{sweep.point_key(p)}.npz")
     np.testing.assert_array_equal(arrays["pdf_mean"], direct["arrays"]["pdf_mean"])
     assert meta["job"] == "exact" and meta["params"] == p.to_dict()
 
