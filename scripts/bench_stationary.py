@@ -55,6 +55,7 @@ Run time on 2 shared cores: quick ~2 min; table1 at 256×128 ~10-20 min (Arnoldi
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -113,12 +114,17 @@ def _nested(p, g, dt, op, tol, deflate=False):
     from taichi_gear.stencils import prolong
     gc = coarse_of(g, 0.5)
     rc = solve_pi_stationary(PIOperator(p, gc, dt, "bspline", "exact"), method="twolevel", tol=tol, progress=True)
-    extra = [prolong(rc["slow"], gc, g)] if deflate and rc["slow"] is not None else None
-    r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=warm_start(rc["pdf"], gc, g), progress=True,
+    extra = [prolong(rc.slow, gc, g)] if deflate and rc.slow is not None else None
+    r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=warm_start(rc.pdf, gc, g), progress=True,
                             extra=extra)
     frac = gc.n_theta * gc.n_phi / (g.n_theta * g.n_phi)
-    r["periods_applied"] = r["periods_applied"] + frac * rc["periods_applied"]
-    return r
+    return dataclasses.replace(r, periods_applied=r.periods_applied + frac * rc.periods_applied)
+
+
+def _row(fp, **over) -> dict:
+    """What a route's row keeps of a ``FixedPoint`` (the routes that are no ``solve_pi_stationary`` call give the same
+    keys): its PDF, periods applied, residual and status, with ``over`` replacing or adding entries."""
+    return dict(dict(pdf=fp.pdf, periods_applied=fp.periods_applied, residual=fp.residual, status=fp.status), **over)
 
 
 COARSE_DEFLATION = (0.1, 6)   # route coarse-deflated: coarse grid factor, eigenvalues asked of its direct solve
@@ -146,8 +152,7 @@ def _coarse_deflated(p, g, dt, op, tol):
     print(f"coarse-deflated: {gc.n_theta}x{gc.n_phi} direct solve {time.perf_counter() - t:.1f} s, "
           f"{len(D)} vectors", file=sys.stderr, flush=True)
     r = solve_pi_stationary(op, method="twolevel", tol=tol, progress=True, extra=D, extra_tests=S)
-    r["wall_only"] = time.perf_counter() - t
-    return r
+    return _row(r, wall_only=time.perf_counter() - t)
 
 
 def _strang_apply(op):
@@ -173,7 +178,7 @@ def _solve_route(route, p, g, dt, op, tol):
     if route == "coarse-deflated":
         return _coarse_deflated(p, g, dt, op, tol)
     if route in ("nested", "nested-deflated"):
-        return _nested(p, g, dt, op, tol, deflate=route == "nested-deflated")
+        return _row(_nested(p, g, dt, op, tol, deflate=route == "nested-deflated"))
     if route == "averaging":
         x = boltzmann_start(g, p)
         x = x / (x.sum() * g.cell_area)
@@ -182,7 +187,7 @@ def _solve_route(route, p, g, dt, op, tol):
         return dict(pdf=x, periods_applied=1, residual=res, status="model")
     if route == "corrected":
         r = solve_pi_stationary(op, method="twolevel", tol=tol, progress=True)
-        return dict(r, pdf=half_noise_correction(r["pdf"], p, g, op.dt))
+        return _row(r, pdf=half_noise_correction(r.pdf, p, g, op.dt))
     if route in ("strang", "shells-H"):
         # the two-level cycles on shells of H itself from the Boltzmann start, on the Strang operator or on P
         from taichi_gear.density import aggregation as agg
@@ -197,10 +202,10 @@ def _solve_route(route, p, g, dt, op, tol):
         rn = solve_pi_stationary(PIOperator(nb, g, dt, "bspline", "exact"), method="twolevel", tol=tol,
                                  progress=True)
         t = time.perf_counter()
-        r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=np.clip(rn["pdf"], 0.0, None), progress=True)
-        r["wall_only"] = time.perf_counter() - t
-        return r
-    return solve_pi_stationary(op, method=route, tol=None if route in ("arnoldi", "direct") else tol, progress=True)
+        r = solve_pi_stationary(op, method="twolevel", tol=tol, p0=np.clip(rn.pdf, 0.0, None), progress=True)
+        return _row(r, wall_only=time.perf_counter() - t)
+    return _row(solve_pi_stationary(op, method=route, tol=None if route in ("arnoldi", "direct") else tol,
+                                    progress=True))
 
 
 def _checked_params(name):

@@ -93,17 +93,17 @@ def part_eps0(out, quick):
         t = time.perf_counter()
         st = solve_pi_stationary(op, p0=c["init"].pdf(g), tol=1e-10)
         wall_st = time.perf_counter() - t
-        l1_st = l1_distance(st["pdf"], ex, g.theta, g.phi)["joint"]
-        print(f"eps0 {name}: stationary L1 {l1_st:.4f}, {st['periods_applied']:.0f} periods, {wall_st:.0f} s, "
-              f"relaxation {st['relaxation_periods']:.0f} periods", file=sys.stderr)
+        l1_st = l1_distance(st.pdf, ex, g.theta, g.phi)["joint"]
+        print(f"eps0 {name}: stationary L1 {l1_st:.4f}, {st.periods_applied:.0f} periods, {wall_st:.0f} s, "
+              f"relaxation {st.relaxation_periods:.0f} periods", file=sys.stderr)
         pst, rt, rl1, rres, wall = _step_history(
             op, c["init"].pdf(g), periods, RECORD_EVERY if not quick else 100,
             lambda q: l1_distance(q, ex, g.theta, g.phi)["joint"])
-        d = l1_distance(pst, st["pdf"], g.theta, g.phi)["joint"]
+        d = l1_distance(pst, st.pdf, g.theta, g.phi)["joint"]
         res[name] = dict(l1_stationary=l1_st, l1_stepping_final=rl1[-1], stepping_periods=periods,
-                         stepping_vs_stationary=d, periods_applied=st["periods_applied"], wall_stationary=wall_st,
-                         wall_stepping=wall, relaxation_periods=st["relaxation_periods"], residual=st["residual"],
-                         grid=n, dt=c["dt"], mass_defect=st["mass_defect"])
+                         stepping_vs_stationary=d, periods_applied=st.periods_applied, wall_stationary=wall_st,
+                         wall_stepping=wall, relaxation_periods=st.relaxation_periods, residual=st.residual,
+                         grid=n, dt=c["dt"], mass_defect=st.mass_defect)
         _save(out, f"eps0_{name}", t=rt, l1=np.array(rl1), residual=rres, meta=json.dumps(res[name]))
     (out / "eps0.json").write_text(json.dumps(res, indent=2))
     _save(out, "eps0", meta=json.dumps(res))
@@ -122,25 +122,25 @@ def part_fig10(out, quick):
     t = time.perf_counter()
     st = solve_pi_stationary(op, p0=default_init(p).pdf(g), tol=1e-10)
     wall_st = time.perf_counter() - t
-    masses = region_masses(st["pdf_mean"], g.theta, g.phi, p.beta)
-    print(f"fig10: stationary {st['periods_applied']:.0f} periods, {wall_st:.0f} s, residual {st['residual']:.2e}, "
-          f"relaxation {st['relaxation_periods']:.0f} periods, masses {masses}", file=sys.stderr)
+    masses = region_masses(st.pdf_mean, g.theta, g.phi, p.beta)
+    print(f"fig10: stationary {st.periods_applied:.0f} periods, {wall_st:.0f} s, residual {st.residual:.2e}, "
+          f"relaxation {st.relaxation_periods:.0f} periods, masses {masses}", file=sys.stderr)
     periods = 600 if quick else PERIODS_FIG10
     every = 100 if quick else RECORD_EVERY
     hist = {}
     for name, ini in (("fig6", default_init(p)), ("fig9", fig9_init(p))):
         pend, rt, rec, rres, wall = _step_history(
             op, ini.pdf(g), periods, every,
-            lambda q: (l1_distance(q, st["pdf"], g.theta, g.phi)["joint"], region_masses(q, g.theta, g.phi, p.beta)["upper"]))
+            lambda q: (l1_distance(q, st.pdf, g.theta, g.phi)["joint"], region_masses(q, g.theta, g.phi, p.beta)["upper"]))
         hist[name] = dict(t=rt, l1=np.array([r[0] for r in rec]), upper=np.array([r[1] for r in rec]), residual=rres,
                           wall=wall)
-    _save(out, "fig10", pdf=st["pdf"], pdf_mean=st["pdf_mean"], theta=g.theta, phi=g.phi,
+    _save(out, "fig10", pdf=st.pdf, pdf_mean=st.pdf_mean, theta=g.theta, phi=g.phi,
           **{f"{k}_{f}": v[f] for k, v in hist.items() for f in ("t", "l1", "upper", "residual")},
-          meta=json.dumps(dict(periods_applied=st["periods_applied"], wall_stationary=wall_st,
-                               residual=st["residual"], relaxation_periods=st["relaxation_periods"],
-                               mass_defect=st["mass_defect"], masses=masses,
+          meta=json.dumps(dict(periods_applied=st.periods_applied, wall_stationary=wall_st,
+                               residual=st.residual, relaxation_periods=st.relaxation_periods,
+                               mass_defect=st.mass_defect, masses=masses,
                                stepping_wall={k: v["wall"] for k, v in hist.items()}, stepping_periods=periods,
-                               grid=list(g.shape), dt=FIG10_DT, mu2=[st["mu2"].real, st["mu2"].imag])))
+                               grid=list(g.shape), dt=FIG10_DT, mu2=[st.mu2.real, st.mu2.imag])))
 
 
 def part_speed(out, quick):

@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from taichi_gear._version import __version__
-from taichi_gear.params import ParamError
+from taichi_gear.grid import Grid
+from taichi_gear.params import GearParams, ParamError
 
 __all__ = ["save_result", "load_result", "read_result", "FORMAT_VERSION", "atomic_save_npz", "atomic_write_text", "temp_path", "version", "jsonable",
            "RunResult", "Status", "EXIT_CODES"]
@@ -92,6 +93,18 @@ class RunResult:
     def ok(self) -> bool:
         """True for OK and WARNING (the numbers may be used)."""
         return self.status in (Status.OK, Status.WARNING)
+
+    @property
+    def params(self):
+        """The run's parameters (``meta['params']``) as a ``params.GearParams``; None where the meta records none."""
+        d = self.meta.get("params")
+        return None if d is None else GearParams(**d)
+
+    @property
+    def grid(self):
+        """The result's grid (``meta['grid']``) as a ``grid.Grid``; None where the meta records none."""
+        d = self.meta.get("grid")
+        return None if d is None else Grid.from_dict(d)
 
     @property
     def status_line(self) -> str:

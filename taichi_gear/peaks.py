@@ -237,7 +237,7 @@ def pdf_maxima(pdf, theta, phi, *, prominence=PROMINENCE_FRACTION, floor=PROMINE
     ----------
     pdf : (Nθ, NΦ) or (K, Nθ, NΦ) array
         Node values of the PDF (a stationary PDF at one phase, or every phase of the period as in
-        ``solve_pi_stationary(...)['phases']``); not necessarily normalised, small negative values allowed.
+        ``solve_pi_stationary(...).phases``); not necessarily normalised, small negative values allowed.
     theta, phi : (Nθ,), (NΦ,) arrays, node coordinates (uniform)
     prominence : float
         A maximum counts only if its prominence exceeds this fraction of its own height.

@@ -36,3 +36,17 @@ def test_a_newer_format_is_refused_by_name(tmp_path):
     meta.pop("format_version")          # written before the version was recorded: format 0, read as before
     np.savez(out / "result.npz", __meta__=np.array(json.dumps(meta)), **arrays)
     assert load_result(out).status == Status.OK
+
+
+def test_a_run_result_gives_its_grid_and_parameters_typed(tmp_path):
+    """``RunResult.grid`` and ``.params`` rebuild the meta's sections as the objects that wrote them (the same
+    cell area and parameters), and are None where the meta has no such section."""
+    from taichi_gear.grid import Grid
+    from taichi_gear.params import preset
+    g = Grid(theta_min=-1e-3, theta_max=2e-3, n_theta=30, phi_min=-4e-3, phi_max=4e-3, n_phi=20)
+    p = preset("table1").replace(eps=2e-4)
+    r = load_result(_saved(tmp_path, status="ok", message="", grid=g.to_dict(), params=p.to_dict()))
+    assert r.grid == g and r.grid.cell_area == g.cell_area
+    assert r.params == p
+    bare = load_result(save_result(tmp_path / "bare", dict(x=np.zeros(1)), dict(status="ok", message="")))
+    assert bare.grid is None and bare.params is None

@@ -32,7 +32,7 @@ from taichi_gear.commands.pi import negative_line, report_stationary
 from taichi_gear.density.checked import run_stationary_checked
 from taichi_gear.density.pathint import CHECKPOINT_NAME, CheckpointOptions, SaveOptions, steps_per_period
 from taichi_gear.density.transient import run_pi_checked
-from taichi_gear.grid import Grid, parse_grid
+from taichi_gear.grid import parse_grid
 from taichi_gear.initial import default_init
 from taichi_gear.io import RunResult, Status, atomic_write_text, read_result
 from taichi_gear.metrics import landscape_metrics
@@ -187,7 +187,7 @@ def _time_stepping(args, d: _Demo, say):
                                 save=SaveOptions(out_dir=d.out / "pi", snapshots_per_period=DEMO_SNAPSHOTS, snapshot_every=1),
                                 checkpoint=CheckpointOptions(every=10, resume=args.resume), progress=progress_mode(args),
                                 arch=args.arch)
-    grid = Grid.from_dict(res.meta["grid"])
+    grid = res.grid
     bk = res.meta["bookkeeping"]
     est = res.meta.get("error_estimate") or {}
     say(f"demo: PI time stepping on {grid.n_theta}x{grid.n_phi}, theta [{grid.theta_min:.3g}, {grid.theta_max:.3g}], "
@@ -224,7 +224,7 @@ def _stationary(args, d: _Demo, say):
                                                                 lines=lambda s: say(f"demo: stationary: {s}")))
         report_stationary(st, lambda s: say(f"demo: stationary {s}"), caught, sdir)
         atomic_write_text(sdir / SETTINGS_FILE, json.dumps(settings))
-    sgrid = Grid.from_dict(st.meta["grid"])
+    sgrid = st.grid
     pdf_st = st.arrays["pdf"]
     ls = landscape_metrics(pdf_st, sgrid.theta, sgrid.phi, d.p.beta, d.p.kappa)
     mean = (st.meta.get("metrics") or {}).get("mass_upper")

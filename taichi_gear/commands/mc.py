@@ -32,9 +32,9 @@ from taichi_gear.ensemble.montecarlo import (CHECKPOINT_NAME, DEFAULT_BATCHES, D
                                              PRECISIONS, STEPPERS, run_mc)
 from taichi_gear.ensemble.stationary import DEFAULT_DT as ST_DT
 from taichi_gear.ensemble.stationary import DEFAULT_DT_KT, STARTS, parse_start, run_mc_stationary, stationary_mc_grid
-from taichi_gear.grid import Grid, parse_grid
-from taichi_gear.io import read_result
-from taichi_gear.params import GearParams, ParamError
+from taichi_gear.grid import parse_grid
+from taichi_gear.io import load_result
+from taichi_gear.params import ParamError
 from taichi_gear.params_cli import apply_sets
 from taichi_gear.trust import exit_code
 
@@ -121,15 +121,16 @@ def like_source(args):
         raise ParamError(f"--like {text!r}: no result.npz there" + (f" (it holds {', '.join(subs)})" if subs else "")
                          + "; allowed: a directory written by taichi-gear pi, mc or demo")
     try:
-        _, meta = read_result(d)
+        like = load_result(d)
     except ParamError as e:
         raise ParamError(f"--like {text!r}: {e}") from None
+    meta = like.meta
     if not isinstance(meta.get("grid"), dict) or not isinstance(meta.get("params"), dict):
         raise ParamError(f"--like {text!r}: its metadata records no grid or parameters; allowed: a result that "
                          f"taichi-gear wrote")
     try:
-        params = apply_sets(GearParams(**meta["params"]), args.set)
-        grid = Grid.from_dict(meta["grid"])
+        params = apply_sets(like.params, args.set)
+        grid = like.grid
     except (TypeError, KeyError) as e:
         raise ParamError(f"--like {text!r}: its parameters or grid are not those of this version ({e}); allowed: a "
                          f"result that taichi-gear wrote") from None

@@ -277,7 +277,7 @@ def report_stationary(r, say, caught, out_dir, say_last=None) -> None:
     lines = summary_lines(m)
     for line in lines[:-1]:
         say(line)
-    say(negative_line(r.arrays["pdf"], Grid.from_dict(m["grid"]).cell_area, what="phase 0"))
+    say(negative_line(r.arrays["pdf"], r.grid.cell_area, what="phase 0"))
     for msg in caught.new("\n".join(lines)):
         say(f"warning: {msg}")
     say(f"wrote {out_dir}/result.npz")

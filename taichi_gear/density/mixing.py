@@ -17,7 +17,7 @@ whose eigenvalues are exactly {0, μ₂, μ₃, …} when p is an eigenvector of
 in place of 1). 1 is chosen because P nearly conserves mass: the other eigenvectors have nearly zero mass, so P'
 leaves them nearly as they are. No Krylov vector is spent on μ₁, and the start vector has zero mass. An error ρ
 in p (its eigen-residual, reported) moves the deflated eigenvalues by about ρ: p must be the operator's own fixed
-point (``solve_pi_stationary(op)['pdf']``), not a PDF post-processed after the solve (the half-noise correction
+point (``solve_pi_stationary(op).pdf``), not a PDF post-processed after the solve (the half-noise correction
 of ``density.checked`` leaves an eigen-residual of 3e-5 at Table 1, as large as 1 − |μ₂|).
 
 For a linear oscillator (the box inside one contact region, where B(Θ) = Θ ∓ β) P is an Ornstein–Uhlenbeck
@@ -144,7 +144,7 @@ def second_eigenvalue(op, p_stationary=None, *, k=N_EIG, ncv=NCV, tol=TOL, maxit
     ----------
     op : PIOperator (linear, ``clip_negative=False``); P is one period of it (``stationary.solver_periods``)
     p_stationary : (Nθ, NΦ) array or None
-        The stationary PDF at phase 0 (``solve_pi_stationary(op)['pdf']``): the deflating vector. None: no
+        The stationary PDF at phase 0 (``solve_pi_stationary(op).pdf``): the deflating vector. None: no
         deflation; ARPACK is asked for k + 1 eigenvalues and μ₂ is the second by modulus.
     k : int, eigenvalues of the deflated P asked of ARPACK (>= 2)
     ncv : int, Krylov subspace size (> k + 1)

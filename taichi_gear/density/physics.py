@@ -43,7 +43,7 @@ def stationary_physics(params, grid, pdf_phases, op=None, *, p_fixed=None, **mix
     params : GearParams
     grid : Grid, the grid of ``pdf_phases``
     pdf_phases : (K, Nθ, NΦ) or (Nθ, NΦ) array
-        Every phase of the stationary periodic PDF (``solve_pi_stationary(...)['phases']``: phases[j] at phase
+        Every phase of the stationary periodic PDF (``solve_pi_stationary(...).phases``: phases[j] at phase
         (j + 1)/K, so phases[-1] is phase 1 ≡ 0), or the phase-0 PDF alone.
     op : PIOperator or None
         The operator the PDF is the fixed point of; None skips the spectrum (its fields are None).

@@ -38,7 +38,7 @@ from taichi_gear.metrics import gear_metrics, landscape_metrics, marginals, regi
 from taichi_gear.params import ParamError
 from taichi_gear.progress import resolve
 
-__all__ = ["StationaryResult", "dominant_eigenpair", "power_iterate", "residual_l1", "ARPACK_NCV", "N_EIG",
+__all__ = ["FixedPoint", "StationaryResult", "dominant_eigenpair", "power_iterate", "residual_l1", "ARPACK_NCV", "N_EIG",
            "METHODS", "DEFAULT_METHOD", "DEFAULT_TOL", "negative_fraction", "solver_periods"]
 
 ARPACK_NCV = 40     # Krylov subspace size of the restarted Arnoldi
@@ -83,6 +83,51 @@ class StationaryResult:
     status: str = "ok"
     message: str = ""
     eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+@dataclass(frozen=True)
+class FixedPoint:
+    """The asymptotic periodic PDF that ``solve_pi_stationary`` returns, whatever its route: the fixed point of the
+    period map P (eq. 18 applied over the K steps of one period) and what stepping it through one period measured.
+
+    Attributes
+    ----------
+    pdf : (Nθ, NΦ) the stationary PDF at phase 0, normalised on the grid
+    phases : (K, Nθ, NΦ) the PDF after steps 1..K of the period (phase k/K; phases[-1] is phase 1 ≡ 0)
+    pdf_mean : the mean over those K phases (the period average of Sect. 6.2, as ``run_pi``)
+    residual : ‖P p − p‖₁/‖p‖₁ after renormalisation (P = one period)
+    eig_residual : ‖A p − μ p‖₁/‖p‖₁ of the operator A that the route used (twolevel: = residual)
+    mu, mu2 : the dominant and next eigenvalue of A ('twolevel': the mass ratio and the next eigenvalue of the coarse
+        energy operator); ``mass_defect`` = |μ| − 1 per period
+    relaxation_periods : −1/ln|μ₂/μ₁| in periods: the slowest transient decays by 1/e in this many ('twolevel': the
+        slowest ENERGY transient of the coarse operator; the phase transients of P can be slower)
+    applications : applications of A, ``periods_applied`` the same in periods
+    wall_s, status, message, method : the route's time, verdict ('ok', 'not-converged', 'suspect'), its reason, name
+    negative_fraction : the negative mass of ``pdf`` as a fraction of Σ|p|
+    eigenvalues : every eigenvalue the route returned, by decreasing modulus
+    leak_per_period : the mass carried out of the box per period (forward images leaving it, noise over the Φ edges)
+    slow : the two-level solver's slow error (deflates a finer solve), or None
+    """
+
+    pdf: np.ndarray
+    phases: np.ndarray
+    pdf_mean: np.ndarray
+    residual: float
+    eig_residual: float
+    mu: complex
+    mu2: complex | None
+    mass_defect: float
+    relaxation_periods: float
+    applications: int
+    periods_applied: float
+    wall_s: float
+    status: str
+    message: str
+    method: str
+    negative_fraction: float
+    eigenvalues: np.ndarray
+    leak_per_period: float
+    slow: np.ndarray | None = None
 
 
 class _Counted:
@@ -239,7 +284,7 @@ def solver_periods(op):
 
 def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, autonomous=False, method=DEFAULT_METHOD,
                         progress=False, checkpoint=None, resume=False, fingerprint="", extra=None,
-                        extra_tests=None) -> dict:
+                        extra_tests=None) -> FixedPoint:
     """Asymptotic periodic PDF of a ``pathint.PIOperator``: fixed point at phase 0, every phase, period mean.
 
     The arguments are checked, the route of ``method`` finds the fixed point (``_ROUTES``, each returning a
@@ -268,19 +313,7 @@ def solve_pi_stationary(op, *, p0=None, tol=None, k=N_EIG, ncv=ARPACK_NCV, auton
 
     Returns
     -------
-    dict with
-      pdf (Nθ, NΦ)       the stationary PDF at phase 0, normalised on the grid
-      phases (K, Nθ, NΦ) the PDF after steps 1..K of the period (phase k/K; phases[-1] is phase 1 ≡ 0)
-      pdf_mean           mean over those K phases (the period average of Sect. 6.2, as ``run_pi``)
-      residual           ‖P p − p‖₁/‖p‖₁ after renormalisation (P = one period)
-      eig_residual       ‖A p − μ p‖₁/‖p‖₁ of the operator A that Arnoldi used (twolevel: = residual)
-      mu, mu2            dominant and next eigenvalue of A ('twolevel': the mass ratio and the next eigenvalue of
-                         the coarse energy operator); ``mass_defect`` = |μ| − 1 per period
-      relaxation_periods −1/ln|μ₂/μ₁| converted to periods: the slowest transient decays by 1/e in this many
-                         ('twolevel': the slowest ENERGY transient of the coarse operator; the phase transients
-                         of P can be slower)
-      applications      applications of A, and ``periods_applied`` the same in units of one period
-      wall_s, status, message, method
+    FixedPoint
     """
     if method not in METHODS:
         raise ParamError(f"`method` = {method!r}; allowed: {', '.join(METHODS)}")
@@ -435,7 +468,7 @@ def _route_direct(s: _Solve, p0, extra, extra_tests) -> _Route:
 _ROUTES = {"arnoldi": _route_arnoldi, "twolevel": _route_twolevel, "direct": _route_direct}   # METHODS -> route
 
 
-def _assess(op, route: _Route) -> dict:
+def _assess(op, route: _Route) -> FixedPoint:
     """The result of ``solve_pi_stationary`` from a route's fixed point: every phase of the period (renormalised:
     the operator's small mass defect is not physics), the measured period residual, the leak per period, and the
     'suspect' verdict on a fixed point with more than ``SUSPECT_NEGATIVE`` negative mass."""
@@ -462,11 +495,12 @@ def _assess(op, route: _Route) -> dict:
         warnings.warn(message, RuntimeWarning)
     mu = r.mu
     relax = r.relaxation * per
-    return dict(pdf=p, phases=phases, pdf_mean=phases.mean(axis=0), residual=residual, eig_residual=r.residual,
-                mu=mu, mu2=r.mu2, mass_defect=float(abs(mu) ** (1.0 / per) - 1.0), relaxation_periods=float(relax),
-                applications=r.applications, periods_applied=r.applications * per, wall_s=r.wall, status=status,
-                message=message, method=route.method, negative_fraction=neg, eigenvalues=r.eigenvalues,
-                leak_per_period=leak, slow=route.slow)
+    return FixedPoint(pdf=p, phases=phases, pdf_mean=phases.mean(axis=0), residual=residual,
+                      eig_residual=r.residual, mu=mu, mu2=r.mu2, mass_defect=float(abs(mu) ** (1.0 / per) - 1.0),
+                      relaxation_periods=float(relax), applications=r.applications,
+                      periods_applied=r.applications * per, wall_s=r.wall, status=status, message=message,
+                      method=route.method, negative_fraction=neg, eigenvalues=r.eigenvalues, leak_per_period=leak,
+                      slow=route.slow)
 
 
 def period_diffusion(op, pdf, phases) -> dict:
@@ -546,32 +580,32 @@ def run_stationary(params, grid, *, dt, interp="bspline", flow="exact", init=Non
                             fingerprint=fp, extra=extra)
     wall = time.perf_counter() - t0
     th, ph = grid.theta, grid.phi
-    mt, mp = marginals(r["pdf"], th, ph)
-    mtm, mpm = marginals(r["pdf_mean"], th, ph)
-    diag = period_diffusion(op, r["pdf"], r["phases"])
-    metrics = landscape_metrics(r["pdf_mean"], th, ph, params.beta, params.kappa)
-    gear = gear_metrics(r["phases"], (np.arange(op.K) + 1.0) / op.K, th, ph, params)   # phases[j]: time (j + 1)/K
-    arrays = dict(theta=th, phi=ph, pdf=r["pdf"], pdf_mean=r["pdf_mean"], phases=r["phases"],
+    mt, mp = marginals(r.pdf, th, ph)
+    mtm, mpm = marginals(r.pdf_mean, th, ph)
+    diag = period_diffusion(op, r.pdf, r.phases)
+    metrics = landscape_metrics(r.pdf_mean, th, ph, params.beta, params.kappa)
+    gear = gear_metrics(r.phases, (np.arange(op.K) + 1.0) / op.K, th, ph, params)   # phases[j]: time (j + 1)/K
+    arrays = dict(theta=th, phi=ph, pdf=r.pdf, pdf_mean=r.pdf_mean, phases=r.phases,
                   marg_theta=mt, marg_phi=mp, marg_theta_mean=mtm, marg_phi_mean=mpm,
-                  residual=np.array(r["residual"]), relaxation_periods=np.array(r["relaxation_periods"]),
-                  eigenvalues=np.asarray(r["eigenvalues"]))
+                  residual=np.array(r.residual), relaxation_periods=np.array(r.relaxation_periods),
+                  eigenvalues=np.asarray(r.eigenvalues))
     meta = dict(kind="stationary", params=params.to_dict(), grid=grid.to_dict(), dt=op.dt, steps_per_period=op.K,
                 interp=interp, flow=flow, init=init_spec, arch=op.backend_info, dtype="f64",
-                method=r["method"], tol=tol, residual=r["residual"], eig_residual=r["eig_residual"],
-                mu=[r["mu"].real, r["mu"].imag],
-                mu2=None if r["mu2"] is None else [r["mu2"].real, r["mu2"].imag],
-                mass_defect_per_period=r["mass_defect"], relaxation_periods=r["relaxation_periods"],
-                leak_per_period=r["leak_per_period"],
-                applications=r["applications"], periods_applied=r["periods_applied"], warm_periods=int(warm_periods),
-                status=r["status"], message=r["message"], operator=op.describe(),
-                timings=dict(wall_s=wall, arnoldi_s=r["wall_s"], solver_s=r["wall_s"]), diagnostics=diag, metrics=metrics,
-                gear=gear, masses_phase0=region_masses(r["pdf"], th, ph, params.beta),
-                negative_mass=float(-np.minimum(r["pdf"], 0).sum() * grid.cell_area))
+                method=r.method, tol=tol, residual=r.residual, eig_residual=r.eig_residual,
+                mu=[r.mu.real, r.mu.imag],
+                mu2=None if r.mu2 is None else [r.mu2.real, r.mu2.imag],
+                mass_defect_per_period=r.mass_defect, relaxation_periods=r.relaxation_periods,
+                leak_per_period=r.leak_per_period,
+                applications=r.applications, periods_applied=r.periods_applied, warm_periods=int(warm_periods),
+                status=r.status, message=r.message, operator=op.describe(),
+                timings=dict(wall_s=wall, arnoldi_s=r.wall_s, solver_s=r.wall_s), diagnostics=diag, metrics=metrics,
+                gear=gear, masses_phase0=region_masses(r.pdf, th, ph, params.beta),
+                negative_mass=float(-np.minimum(r.pdf, 0).sum() * grid.cell_area))
     if out_dir is not None:
         save_result(out_dir, arrays, meta)
-    if r["slow"] is not None:
-        arrays["slow_mode"] = r["slow"]      # the solver's slow error, to deflate a finer solve (not saved)
-    return RunResult(status=r["status"], message=r["message"], arrays=arrays, meta=meta,
+    if r.slow is not None:
+        arrays["slow_mode"] = r.slow      # the solver's slow error, to deflate a finer solve (not saved)
+    return RunResult(status=r.status, message=r.message, arrays=arrays, meta=meta,
                      out_dir=None if out_dir is None else str(out_dir))
 
 

@@ -70,10 +70,10 @@ def test_twolevel_default_is_within_its_reported_bound_of_the_direct_one(small_o
     op, g = small_op, small_op.grid
     rd = solve_pi_stationary(op, method="direct")
     rt = solve_pi_stationary(op, method="twolevel", tol=1e-6)
-    assert rd["method"] == "direct-period" and rd["status"] == "ok" and rd["residual"] < 1e-10
-    bound = _solver_bound(dict(residual=rt["residual"], relaxation_periods=rt["relaxation_periods"]),
+    assert rd.method == "direct-period" and rd.status == "ok" and rd.residual < 1e-10
+    bound = _solver_bound(dict(residual=rt.residual, relaxation_periods=rt.relaxation_periods),
                           op.params.delta)
-    d = np.abs(rt["pdf"] - rd["pdf"]).sum() * g.cell_area
+    d = np.abs(rt.pdf - rd.pdf).sum() * g.cell_area
     assert 0 < d <= bound, (d, bound)     # measured 2.4e-5 against a bound of 2.3e-3 (tol 1e-6)
 
 
@@ -92,10 +92,10 @@ def test_direct_eps0_matches_exact_pdf_as_the_twolevel_route(ti_cpu):
     ex = exact_stationary_pdf(g.theta, g.phi, p)
     rd = solve_pi_stationary(op, method="direct")
     rt = solve_pi_stationary(op, method="twolevel", tol=1e-9)
-    assert rd["status"] == "ok"
-    e_d = l1_distance(rd["pdf"], ex, g.theta, g.phi)["joint"]
-    e_t = l1_distance(rt["pdf"], ex, g.theta, g.phi)["joint"]
-    assert l1_distance(rd["pdf"], rt["pdf"], g.theta, g.phi)["joint"] < 1e-5
+    assert rd.status == "ok"
+    e_d = l1_distance(rd.pdf, ex, g.theta, g.phi)["joint"]
+    e_t = l1_distance(rt.pdf, ex, g.theta, g.phi)["joint"]
+    assert l1_distance(rd.pdf, rt.pdf, g.theta, g.phi)["joint"] < 1e-5
     assert abs(e_d - e_t) < 1e-5
     assert e_d < E0_BOUND, e_d
 

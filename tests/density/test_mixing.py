@@ -40,7 +40,7 @@ def small(ti_cpu):
 def test_mu2_is_that_of_the_dense_period_matrix(small, deflate):
     from taichi_gear.density.mixing import second_eigenvalue
     op, ev, r = small
-    m = second_eigenvalue(op, r["pdf"] if deflate else None)
+    m = second_eigenvalue(op, r.pdf if deflate else None)
     assert m.converged and m.status == "ok"
     assert abs(m.mu1 - ev[0]) < 1e-12
     assert abs(abs(m.mu2) - abs(ev[1])) < 1e-12             # measured 1e-15
@@ -70,7 +70,7 @@ def test_linear_oscillator_limit_is_the_ou_spectrum(ti_cpu):
         assert g.theta_min > p.beta                      # B(Θ) = Θ − β on the whole box
         op = PIOperator(p, g, 0.25, "bspline", "exact")
         r = solve_pi_stationary(op, tol=1e-11)
-        m = second_eigenvalue(op, r["pdf"])
+        m = second_eigenvalue(op, r.pdf)
         assert m.converged
         ratio = abs(m.mu2) / abs(m.mu1)
         errs.append(abs(ratio - math.exp(-p.delta / 2)))
@@ -98,7 +98,7 @@ def test_mu2_of_a_nonlinear_forced_box_is_the_dense_one(ti_cpu):
     g = Grid(theta_min=g0.theta_min, theta_max=g0.theta_max, n_theta=g0.n_theta // 4, phi_min=g0.phi_min,
              phi_max=g0.phi_max, n_phi=g0.n_phi // 4)
     op = PIOperator(p, g, ch.dt, "bspline", "exact")
-    m = second_eigenvalue(op, solve_pi_stationary(op, tol=1e-11)["pdf"])
+    m = second_eigenvalue(op, solve_pi_stationary(op, tol=1e-11).pdf)
     ev = _dense_period(op)
     assert m.converged and abs(abs(m.mu2) - abs(ev[1])) < 1e-7
     assert m.mixing_periods == pytest.approx(-1 / math.log(abs(ev[1]) / abs(ev[0])), rel=1e-3)
@@ -108,11 +108,11 @@ def test_refusals(small):
     from taichi_gear.density.mixing import mixing_periods, second_eigenvalue
     op, _, r = small
     with pytest.raises(ValueError, match="shape"):
-        second_eigenvalue(op, r["pdf"][:, :-1])
+        second_eigenvalue(op, r.pdf[:, :-1])
     with pytest.raises(ValueError, match="k"):
-        second_eigenvalue(op, r["pdf"], k=1)
+        second_eigenvalue(op, r.pdf, k=1)
     with pytest.raises(ValueError, match="positive mass"):
-        second_eigenvalue(op, -r["pdf"])
+        second_eigenvalue(op, -r.pdf)
     assert mixing_periods(1.0, None) == math.inf and mixing_periods(1.0, 1.0) == math.inf
     assert mixing_periods(1.0, 0.0) == 0.0
     assert mixing_periods(1.0, math.exp(-0.5)) == pytest.approx(2.0)
@@ -122,5 +122,5 @@ def test_a_short_arnoldi_that_does_not_converge_says_so(small):
     from taichi_gear.density.mixing import second_eigenvalue
     op, _, r = small
     with pytest.warns(RuntimeWarning, match="did not converge"):
-        m = second_eigenvalue(op, r["pdf"], ncv=9, tol=1e-14, maxiter=1)
+        m = second_eigenvalue(op, r.pdf, ncv=9, tol=1e-14, maxiter=1)
     assert not m.converged and m.status == "warning"

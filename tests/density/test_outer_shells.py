@@ -105,11 +105,11 @@ def test_solve_pi_stationary_makes_the_outer_build_where_resolved(forced_8):
     from taichi_gear.density.stationary import solve_pi_stationary
     op = forced_8[0]
     r = solve_pi_stationary(op, method="twolevel", tol=1e-8)
-    assert r["status"] == "ok" and "in the outer shells" in r["message"]
-    assert f"averaged over {agg.OUTER_AVERAGE_PERIODS} periods" in r["message"]
+    assert r.status == "ok" and "in the outer shells" in r.message
+    assert f"averaged over {agg.OUTER_AVERAGE_PERIODS} periods" in r.message
     g = Grid(theta_min=3e-4, theta_max=9e-4, n_theta=40, phi_min=-3.5e-3, phi_max=3.5e-3, n_phi=32)
     r = solve_pi_stationary(PIOperator(op.params, g, op.dt, "bspline", "exact"), method="twolevel", tol=1e-6)
-    assert "outer shells" not in r["message"] and f"averaged over {agg.AVERAGE_PERIODS} periods" in r["message"]
+    assert "outer shells" not in r.message and f"averaged over {agg.AVERAGE_PERIODS} periods" in r.message
 
 
 def test_outer_phase_resumes_to_the_same_bits(forced_8, tmp_path):

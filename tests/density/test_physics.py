@@ -23,13 +23,13 @@ def test_physics_dict_is_json_and_matches_the_parts(solved):
     from taichi_gear.density.mixing import second_eigenvalue
     op, r = solved
     g, p = op.grid, op.params
-    d = stationary_physics(p, g, r["phases"], op)
+    d = stationary_physics(p, g, r.phases, op)
     json.dumps(d, allow_nan=False)
-    m = pdf_maxima(r["phases"][-1], g.theta, g.phi)
+    m = pdf_maxima(r.phases[-1], g.theta, g.phi)
     assert d["n_maxima"] == m.n_maxima and np.allclose(d["maxima_masses"], m.masses)
     assert len(d["n_maxima_by_phase"]) == op.K and d["n_maxima_max"] >= d["n_maxima"]
     assert set(d["maxima_regions"]) <= {"upper", "free", "lower"}
-    mix = second_eigenvalue(op, r["phases"][-1])
+    mix = second_eigenvalue(op, r.phases[-1])
     assert d["mu2_abs"] == pytest.approx(abs(mix.mu2), abs=1e-12)
     assert d["mixing_periods"] == pytest.approx(mix.mixing_periods, rel=1e-9)
     assert d["linear_periods"] == pytest.approx(2 / p.delta)
@@ -42,9 +42,9 @@ def test_the_operators_own_fixed_point_deflates_post_processed_phases(solved):
     from taichi_gear.density.mixing import second_eigenvalue
     op, r = solved
     T, _ = op.grid.mesh()
-    bent = r["phases"] * (1 + 0.05 * (T - T.mean()) / T.std())
-    exact = second_eigenvalue(op, r["pdf"])
-    d = stationary_physics(op.params, op.grid, bent, op, p_fixed=r["pdf"])
+    bent = r.phases * (1 + 0.05 * (T - T.mean()) / T.std())
+    exact = second_eigenvalue(op, r.pdf)
+    d = stationary_physics(op.params, op.grid, bent, op, p_fixed=r.pdf)
     assert d["mu2_abs"] == pytest.approx(abs(exact.mu2), abs=1e-12)
     with pytest.warns(RuntimeWarning, match="eigen-residual"):
         bad = stationary_physics(op.params, op.grid, bent, op)
@@ -54,10 +54,10 @@ def test_the_operators_own_fixed_point_deflates_post_processed_phases(solved):
 def test_without_the_operator_only_the_maxima(solved):
     from taichi_gear.density.physics import region_of, stationary_physics
     op, r = solved
-    d = stationary_physics(op.params, op.grid, r["pdf"])
+    d = stationary_physics(op.params, op.grid, r.pdf)
     assert d["n_maxima_by_phase"] == [d["n_maxima"]]
     assert d["mu2"] is None and d["mixing_periods"] is None and d["mixing_applications"] == 0
     json.dumps(d, allow_nan=False)
     assert [region_of(t, 6e-4) for t in (7e-4, 0.0, -7e-4, 6e-4)] == ["upper", "free", "lower", "free"]
     with pytest.raises(ValueError, match="shape"):
-        stationary_physics(op.params, op.grid, r["pdf"][:, :-1])
+        stationary_physics(op.params, op.grid, r.pdf[:, :-1])

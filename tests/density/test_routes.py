@@ -24,7 +24,7 @@ def test_strang_fixed_point_is_the_half_noise_corrected_one(fast_op):
     from taichi_gear.density.stationary import solve_pi_stationary
     op, g, p = fast_op, fast_op.grid, fast_op.params
     bench = load_script("bench_stationary")
-    lie = solve_pi_stationary(op, method="twolevel", tol=1e-11)["pdf"]
+    lie = solve_pi_stationary(op, method="twolevel", tol=1e-11).pdf
     st = agg.solve_twolevel(bench._strang_apply(op), agg.boltzmann_start(g, p), agg.unperturbed_energy(g, p),
                             weights=g.cell_area, tol=1e-11, progress=False)
     assert st["status"] == "ok"
@@ -108,7 +108,7 @@ def test_coarse_deflated_route_reaches_the_same_fixed_point(fast_op):
     r0 = solve_pi_stationary(op, method="twolevel", tol=1e-10)
     r1 = bench._coarse_deflated(op.params, g, op.dt, op, 1e-10)
     assert r1["status"] == "ok"
-    assert np.abs(r1["pdf"] - r0["pdf"]).sum() / np.abs(r0["pdf"]).sum() < 1e-7
+    assert np.abs(r1["pdf"] - r0.pdf).sum() / np.abs(r0.pdf).sum() < 1e-7
 
 
 @pytest.mark.parametrize("eps", [1e-4, 3e-4, 0.0])
@@ -159,10 +159,10 @@ def test_averaged_energy_shells_keep_the_fixed_point(ti_cpu):
     assert r1["status"] == r2["status"] == "ok"
     assert np.abs(r2["p"] - r1["p"]).sum() / np.abs(r1["p"]).sum() < 1e-6        # measured 5e-8
     r = solve_pi_stationary(op, method="twolevel", tol=1e-8)
-    assert f"averaged over {agg.AVERAGE_PERIODS} periods" in r["message"]
-    assert r["periods_applied"] == r["applications"] and r["applications"] > agg.AVERAGE_PERIODS
+    assert f"averaged over {agg.AVERAGE_PERIODS} periods" in r.message
+    assert r.periods_applied == r.applications and r.applications > agg.AVERAGE_PERIODS
     op0 = PIOperator(p.replace(eps=0.0), g, 0.25, "bspline", "exact")
-    assert "averaged" not in solve_pi_stationary(op0, method="twolevel", tol=1e-6)["message"]
+    assert "averaged" not in solve_pi_stationary(op0, method="twolevel", tol=1e-6).message
 
 
 def test_bench_checked_case_smoke(ti_cpu, tmp_path, capsys):

@@ -69,20 +69,20 @@ def test_pi_stationary_equals_long_stepping_and_exact(fast_op, method, tol):
     from taichi_gear.density.stationary import solve_pi_stationary
     g = fast_op.grid
     r = solve_pi_stationary(fast_op, tol=tol, method=method)
-    assert r["status"] == "ok" and r["residual"] < 1e-10
+    assert r.status == "ok" and r.residual < 1e-10
     shape = g.shape
     p_step, n, res, _ = power_iterate(lambda x: fast_op.period(x.reshape(shape)).ravel(),
                                       np.ones(shape).ravel(), weights=g.cell_area, tol=1e-13, max_applications=3000)
     assert res < 1e-13
-    d = l1_distance(r["pdf"], p_step.reshape(shape), g.theta, g.phi)["joint"]
+    d = l1_distance(r.pdf, p_step.reshape(shape), g.theta, g.phi)["joint"]
     assert d < 1e-8
     # fast-relax relaxes in ~67 periods, so Arnoldi's advantage is small here (measured 1652 vs 657 periods);
     # at the paper's δ it is 10-15x (scripts/stationary_study.py)
-    assert n > r["periods_applied"]
+    assert n > r.periods_applied
     exact = exact_stationary_pdf(g.theta, g.phi, fast_op.params)
-    assert l1_distance(r["pdf"], exact, g.theta, g.phi)["joint"] < 0.15  # 48² grid, measured 0.09
+    assert l1_distance(r.pdf, exact, g.theta, g.phi)["joint"] < 0.15  # 48² grid, measured 0.09
     # the slowest transient of a lightly damped oscillator decays at δ/2: 2/δ = 67 periods (contact only here)
-    assert r["relaxation_periods"] == pytest.approx(2 / fast_op.params.delta, rel=0.2)
+    assert r.relaxation_periods == pytest.approx(2 / fast_op.params.delta, rel=0.2)
 
 
 def test_pi_stationary_cli(ti_cpu, tmp_path, capsys):
@@ -115,10 +115,10 @@ def test_under_resolved_fixed_point_is_flagged(ti_cpu):
     op = PIOperator(p, g, 0.5, "bspline", "exact")
     with pytest.warns(RuntimeWarning, match="negative mass"):
         r = solve_pi_stationary(op, method="arnoldi")
-    assert r["status"] == "suspect" and r["negative_fraction"] > 0.05
+    assert r.status == "suspect" and r.negative_fraction > 0.05
     # the operator gains 16 % mass per period here; the two-level route must not call any answer ok either
     r2 = solve_pi_stationary(op, method="twolevel")
-    assert r2["status"] in ("suspect", "not-converged")
+    assert r2.status in ("suspect", "not-converged")
 
 
 # ---- the two-level (energy-shell) route ---------------------------------------------------------------------
@@ -135,13 +135,13 @@ def test_twolevel_reaches_the_arnoldi_fixed_point(fast_op, fast_arnoldi):
     g = fast_op.grid
     ra = fast_arnoldi
     rt = solve_pi_stationary(fast_op, tol=1e-9, method="twolevel")
-    assert rt["status"] == "ok" and rt["method"] == "twolevel-period"
-    assert rt["residual"] < 2e-9  # measured on the returned vector (the phase loop), not taken from the solver
-    assert l1_distance(rt["pdf"], ra["pdf"], g.theta, g.phi)["joint"] < 1e-7  # measured 3e-10
-    assert rt["periods_applied"] < ra["periods_applied"]  # measured 352 vs 657
+    assert rt.status == "ok" and rt.method == "twolevel-period"
+    assert rt.residual < 2e-9  # measured on the returned vector (the phase loop), not taken from the solver
+    assert l1_distance(rt.pdf, ra.pdf, g.theta, g.phi)["joint"] < 1e-7  # measured 3e-10
+    assert rt.periods_applied < ra.periods_applied  # measured 352 vs 657
     # the relaxation that bounds the solver's error is never shorter than the phase transients' 2/δ (the coarse
     # operator's slowest energy transient, measured 30 periods here, is about 1/δ)
-    assert rt["relaxation_periods"] >= 2 / fast_op.params.delta
+    assert rt.relaxation_periods >= 2 / fast_op.params.delta
 
 
 def test_twolevel_cap_is_reported_and_resume_continues(fast_op, tmp_path):
@@ -170,7 +170,7 @@ def test_coarse_step_removes_an_energy_profile_error_in_one_cycle(fast_op, fast_
     from taichi_gear.density import aggregation as agg
     from taichi_gear.metrics import l1_distance
     g = fast_op.grid
-    ref = fast_arnoldi["pdf"]
+    ref = fast_arnoldi.pdf
     H = agg.unperturbed_energy(g, fast_op.params)
     kT = fast_op.params.lam**2 / (2 * fast_op.params.delta)
     x = ref * (1 + 0.3 * np.tanh((H - H.min()) / kT - 1.5))
@@ -222,10 +222,10 @@ def test_twolevel_eps0_exact_pdf_medium_grid(ti_cpu):
     ex = exact_stationary_pdf(g.theta, g.phi, p)
     rt = solve_pi_stationary(op, tol=1e-8, method="twolevel")
     ra = solve_pi_stationary(op, tol=1e-10)
-    assert rt["status"] == "ok"
-    d = l1_distance(rt["pdf"], ra["pdf"], g.theta, g.phi)["joint"]
-    e_t = l1_distance(rt["pdf"], ex, g.theta, g.phi)["joint"]
-    e_a = l1_distance(ra["pdf"], ex, g.theta, g.phi)["joint"]
+    assert rt.status == "ok"
+    d = l1_distance(rt.pdf, ra.pdf, g.theta, g.phi)["joint"]
+    e_t = l1_distance(rt.pdf, ex, g.theta, g.phi)["joint"]
+    e_a = l1_distance(ra.pdf, ex, g.theta, g.phi)["joint"]
     assert d < 1e-4
     assert abs(e_t - e_a) < 1e-4
     assert e_t < 0.06  # the grid's error (measured 0.0505 for both routes at 96²; 0.0085 at 128², README table)
