@@ -16,12 +16,14 @@ def main(out="outputs/api", shape=None, paths=100_000, periods=100):
     st = tg.run_stationary_checked(p, shape=shape, out_dir=f"{out}/stationary")
     print(st.status, st.message)                                   # ok / warning / unreliable, and why
     print({k: round(v, 4) for k, v in st.meta["metrics"].items() if k.startswith("mass_")})
-    grid = tg.Grid.from_dict(st.meta["grid"])                   # the grid the solver chose
+    grid = st.grid                                                 # the grid the solver chose
     start = f"gauss:{p.beta + p.contact_offset},0,{p.sigma_theta},{p.sigma_phi}"   # near the contact equilibrium
     mc = tg.run_mc(p, grid, dt=0.05, periods=periods, paths=paths, init=start, out_dir=f"{out}/mc")
     print(mc.status, "MC region masses lower/free/upper:", mc.arrays["region_mass"])
     fig, _ = tg.result_figure(f"{out}/stationary")                # PDF, marginals, status in the title
     fig.savefig(f"{out}/stationary.png")
+    saved = tg.load_result(f"{out}/stationary")                    # the saved result, later or elsewhere
+    print(saved.status_line, saved.grid.shape, saved.params.delta)
     # --8<--
     return st, mc
 

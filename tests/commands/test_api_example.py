@@ -35,6 +35,10 @@ def test_example_runs_small(tmp_path, ti_cpu):
     assert l1 > DEFAULT_TOL, l1                     # measured 0.17: the smoke grid under-resolves the PDF
     assert st.status == "unreliable" and st.status == st.verdict.status, st.message
     assert st.meta["status"] == st.status and st.message == st.meta["message"] == st.verdict.reason
+    from taichi_gear.io import load_result
+    saved = load_result(tmp_path / "stationary")          # what the example reads back: the same status, grid, PDF
+    assert saved.status == st.status and saved.grid == st.grid and saved.params == st.params
+    assert np.array_equal(saved.arrays["pdf_mean"], st.arrays["pdf_mean"])
     # every path ends in one of the three regions of eq. (3) (a NaN path, past MAX_SEGMENTS, would be in none)
     assert int(mc.arrays["nan_paths"]) == 0
     assert abs(float(np.sum(mc.arrays["region_mass"])) - 1.0) < 1e-12
