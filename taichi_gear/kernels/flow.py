@@ -568,23 +568,35 @@ def _crossing(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: 
               sc: _Scan, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> vec2f64:
     """(σ, Φ) at the crossing of Θ = ±β that ``_scan`` bracketed: rtsafe on the gap from the Hermite guess, the gap
     values at the bracket's ends clipped to their sides of the boundary (round-off), Φ by the Taylor polynomial of
-    the last Newton point (exact to rounding) or, without one, from the closed form."""
+    the last Newton point (exact to rounding) or, without one, from the closed form.
+
+    A bracket [0, hi] of a segment that starts on this boundary moving into its region (the start-region rule)
+    holds no sign change of Φ that the sampling saw (Φ = 0 at the start, or two turning points in one sampling
+    interval), and its root σ = 0 is the start itself: a segment of zero length, after which the state would
+    chatter between the two regions. So σ is halved from hi until the gap is inside (the lift-off,
+    reference.flow._lift_off), and the exit is bracketed between there and the last point outside."""
     bs = ti.cast(sc[_S_SIDE], ti.i32)
-    lo = sc[_S_LO]
-    hi = sc[_S_HI]
-    glo = sc[_S_GLO]
-    ghi = sc[_S_GHI]
+    lo, hi, glo, ghi = sc[_S_LO], sc[_S_HI], sc[_S_GLO], sc[_S_GHI]
+    dlo, slo, dhi, shi = sc[_S_DLO], sc[_S_SLO], sc[_S_DHI], sc[_S_SHI]
     bnd = beta if bs > 0 else -beta
-    interior = 1.0
-    if reg == LOWER:
-        interior = -1.0
-    elif reg == FREE:
-        interior = -1.0 if bs > 0 else 1.0
+    interior = -1.0 if (reg == LOWER or (reg == FREE and bs > 0)) else 1.0
+    if lo == 0.0 and th == bnd and (dlo * interior > 0.0 or (dlo == 0.0 and slo * interior > 0.0)):
+        a = hi
+        for _ in range(ROOT_MAXITER):
+            a = 0.5 * a
+            if a <= ROOT_XTOL * sc[_S_H]:      # none inside above the root's tolerance: the crossing is the start
+                break
+            e = _seg_eval(reg, ct, st, c1, c2, sgn * a, delta, eps, K)
+            g = _gap(reg, e[0], th, bs, beta, K)
+            if g * interior > 0.0:
+                lo, glo, dlo, slo = a, g, sgn * e[1], e[2]
+                break
+            hi, ghi, dhi, shi = a, g, sgn * e[1], e[2]
     if glo * interior < 0.0:
         glo = 0.0
     if ghi * interior > 0.0:
         ghi = 0.0
-    x0 = _hermite_guess(lo, hi, glo, sc[_S_DLO], sc[_S_SLO], ghi, sc[_S_DHI], sc[_S_SHI])
+    x0 = _hermite_guess(lo, hi, glo, dlo, slo, ghi, dhi, shi)
     hsamp = sc[_S_H]
     rx = _rtsafe(_MODE_GAP, reg, tau, ct, st, c1, c2, th, bnd, sgn, lo, hi, glo, ghi, x0, ROOT_XTOL * hsamp,
                  GAP_RTOL * beta, NEWTON_DXMAX * hsamp, ROOT_MAXITER, beta, delta, eps, K)

@@ -38,8 +38,9 @@ Cost of a crossing (``scripts/bench_crossing.py`` measures it against the earlie
   needs one sincos of πs (and of ω_d s in contact), computed like e^{−γs} and phi1, phi2 by short Taylor
   polynomials where the argument is small (``reference.elementary``): no libm call inside a short step;
 * a turning point outside by less than GRAZE_RTOL·β (below the round-off of the gap) is a graze counted as
-  inside, and a rest of the step below TAIL_RTOL·|Δt| after a crossing is not integrated: round-off can no
-  longer make a trajectory chatter between two regions in segments of zero length.
+  inside, a rest of the step below TAIL_RTOL·|Δt| after a crossing is not integrated, and a segment that starts
+  on Θ = ±β moving into its region ends at its exit, not at its start (``_lift_off``): a trajectory cannot
+  chatter between two regions in segments of zero length.
 
 Conventions shared with the kernels (one to one):
 
@@ -55,7 +56,8 @@ Conventions shared with the kernels (one to one):
 
 Known blind spot of the exact map: two crossings closer together than one sampling interval
 (a trajectory that grazes Θ = ±β with two turning points inside one interval, ≤ 0.1/ω in contact,
-≤ 0.05 in free play) are not resolved; one turning point per interval is (it is located explicitly).
+≤ 0.05 in free play) are not resolved, unless the interval starts on that boundary (the lift-off); one
+turning point per interval is (it is located explicitly).
 
 References
 ----------
@@ -484,12 +486,18 @@ def _locate(th, ph, tau, reg, sgn, c: _Consts, c1, c2, cs, crossed, bsign, lo, h
         ghi, dhi, shi, _ = fgap(hi[x])
         dlo = np.where(lo[x] == 0.0, sgn * ph[x], dlo)   # at σ = 0 the start state's Φ, Φ' (as the kernel)
         slo = np.where(lo[x] == 0.0, _start_acc(rx, t0x, ph[x], tx, c, csx), slo)
-        # the bracket ends carry the interior/exterior signs by construction; enforce them exactly
         interior = np.where(rx == UPPER, 1.0, np.where(rx == LOWER, -1.0, -bx.astype(float)))
+        lox, hix = lo[x].copy(), hi[x].copy()
+        lift = (lox == 0.0) & (t0x == bx * c.beta) & ((dlo * interior > 0.0) | ((dlo == 0.0) & (slo * interior > 0.0)))
+        if lift.any():      # from the boundary into the region: σ = 0 is the start, the exit lies after it
+            r = np.nonzero(lift)[0]
+            _lift_off(r, lambda s: fgap(s, rx[r], tx[r], c1x[r], c2x[r], t0x[r], bx[r], (csx[0][r], csx[1][r])),
+                      interior, h[x], [lox, glo, dlo, slo, hix, ghi, dhi, shi])
+        # the bracket ends carry the interior/exterior signs by construction; enforce them exactly
         glo = np.where(glo * interior < 0.0, 0.0, glo)
         ghi = np.where(ghi * interior > 0.0, 0.0, ghi)
-        x0 = _hermite_guess(lo[x], hi[x], glo, dlo, slo, ghi, dhi, shi)
-        sx, dfx, ev = _rtsafe(fgap, lo[x], hi[x], glo, ghi, ROOT_XTOL * h[x], ROOT_MAXITER, x0=x0,
+        x0 = _hermite_guess(lox, hix, glo, dlo, slo, ghi, dhi, shi)
+        sx, dfx, ev = _rtsafe(fgap, lox, hix, glo, ghi, ROOT_XTOL * h[x], ROOT_MAXITER, x0=x0,
                               rtol_f=GAP_RTOL * c.beta, dxmax=NEWTON_DXMAX * h[x])
         # Φ at the crossing: Taylor from the last Newton point (exact to rounding); evaluated where none was
         phx = np.where(ev, sgn * dfx, segment_eval(rx, tx, c1x, c2x, sgn * sx, c, csx)[1])
@@ -499,6 +507,28 @@ def _locate(th, ph, tau, reg, sgn, c: _Consts, c1, c2, cs, crossed, bsign, lo, h
         ct, st = ct.copy(), st.copy()
         ct[x], st[x] = _advance_phase(csx[0], csx[1], sgn * sx)
     return ct, st
+
+
+def _lift_off(rows, fgap, interior, h, ends):
+    """The lift-off of the kernel's ``_crossing`` for the crossings ``rows`` (``fgap`` evaluates those rows), whose
+    bracket [0, hi] starts on the boundary it crosses, moving into the region: σ = 0 is the start, not the root (Φ = 0
+    there, or two turning points in one sampling interval: no sign change of Φ seen; the root 0 would be a segment
+    of zero length, the state chattering between the regions). σ is halved from hi until the gap is inside; ``ends``
+    = [lo, glo, dlo, slo, hi, ghi, dhi, shi] (σ, gap, slope sgn·Φ, curvature dΦ/dt at both ends) are updated in place:
+    the lo end there, the hi end at the last point outside. None inside above ROOT_XTOL·h: the lo end stays σ = 0."""
+    a = ends[4][rows].copy()
+    act = np.ones(rows.size, dtype=bool)
+    for _ in range(ROOT_MAXITER):
+        a = np.where(act, 0.5 * a, a)
+        act &= a > ROOT_XTOL * h[rows]
+        if not act.any():
+            break
+        vals = (a,) + tuple(fgap(a)[:3])
+        inside = act & (vals[1] * interior[rows] > 0.0)
+        for j, v in enumerate(vals):
+            ends[j][rows[inside]] = v[inside]
+            ends[4 + j][rows[act & ~inside]] = v[act & ~inside]
+        act &= ~inside
 
 
 def _prepare(theta, phi, t0, dt, p, closed_form=True):
