@@ -1,12 +1,12 @@
 """Elementary functions of the closed-form flow, written for the crossing search: ``@ti.func`` twins of
 ``taichi_gear.reference.elementary`` (same series, same cut-offs from ``taichi_gear.numerics``).
 
-* ``_phi12``: phi1(z) = (e^z − 1)/z, phi2(z) = (e^z − 1 − z)/z² without cancellation (free-play closed form);
-* ``_sinh``: sinh y with its Taylor series near 0 (overdamped contact);
-* ``_exp_small``, ``_sincos``: e^x and (sin x, cos x) by Taylor polynomials for the small arguments of a
+* ``phi12``: phi1(z) = (e^z − 1)/z, phi2(z) = (e^z − 1 − z)/z² without cancellation (free-play closed form);
+* ``sinh``: sinh y with its Taylor series near 0 (overdamped contact);
+* ``exp_small``, ``sincos``: e^x and (sin x, cos x) by Taylor polynomials for the small arguments of a
   sampling interval (|x| < EXP_SERIES, SINCOS_SERIES; libm beyond), exact to rounding;
-* ``_sincos_turns``: (sin 2πt, cos 2πt) by quadrant reduction and Taylor polynomials (the forcing phase);
-* ``_hermite_guess``: the inverse quintic Hermite interpolant of a bracket at f = 0, the start of the crossing Newton.
+* ``sincos_turns``: (sin 2πt, cos 2πt) by quadrant reduction and Taylor polynomials (the forcing phase);
+* ``hermite_guess``: the inverse quintic Hermite interpolant of a bracket at f = 0, the start of the crossing Newton.
 
 References
 ----------
@@ -26,8 +26,8 @@ _vec3 = ti.types.vector(3, ti.f64)
 
 
 @ti.func
-def _safeguarded_step(f: ti.f64, df: ti.f64, rts: ti.f64, xl: ti.f64, xh: ti.f64, dx: ti.f64,
-                      dxold: ti.f64) -> _vec3:
+def safeguarded_step(f: ti.f64, df: ti.f64, rts: ti.f64, xl: ti.f64, xh: ti.f64, dx: ti.f64,
+                     dxold: ti.f64) -> _vec3:
     """One step of safeguarded Newton (rtsafe; Press et al., Numerical Recipes, Sect. 9.4) inside the bracket
     [xl, xh] after f(rts), f'(rts): bisection where the Newton step leaves the bracket or does not halve the step
     before last, else the Newton step. Returns (the new rts, its step dx, 1.0 for a bisection else 0.0); the root
@@ -44,18 +44,18 @@ def _safeguarded_step(f: ti.f64, df: ti.f64, rts: ti.f64, xl: ti.f64, xh: ti.f64
     return _vec3([r, dx_new, 1.0 if bis else 0.0])
 # coefficients 1/k! of the phi2 series, k = 2 .. PHI_TERMS + 1
 _INV_FACT = [1.0 / math.factorial(k) for k in range(PHI_TERMS + 2)]
-# Taylor coefficients of sin x / x and cos x in x² (reference.elementary._sincos)
+# Taylor coefficients of sin x / x and cos x in x² (reference.elementary.sincos)
 _SIN_C = [(-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 7)]
 _COS_C = [(-1.0) ** j / math.factorial(2 * j) for j in range(1, 8)]
-# ... to x¹⁷ and x¹⁸ for |x| <= π/4 (``_sincos_turns``)
+# ... to x¹⁷ and x¹⁸ for |x| <= π/4 (``sincos_turns``)
 _SIN_L = [(-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 9)]
 _COS_L = [(-1.0) ** j / math.factorial(2 * j) for j in range(1, 10)]
 TWO_PI = 2.0 * math.pi
 
 
 @ti.func
-def _phi12(z: ti.f64) -> vec2f64:
-    """(phi1, phi2) = ((e^z − 1)/z, (e^z − 1 − z)/z²), as reference.elementary._phi12."""
+def phi12(z: ti.f64) -> vec2f64:
+    """(phi1, phi2) = ((e^z − 1)/z, (e^z − 1 − z)/z²), as reference.elementary.phi12."""
     p1 = 0.0
     p2 = 0.0
     if ti.abs(z) < PHI_TINY:
@@ -83,7 +83,7 @@ def _phi12(z: ti.f64) -> vec2f64:
 
 
 @ti.func
-def _sinh(y: ti.f64) -> ti.f64:
+def sinh(y: ti.f64) -> ti.f64:
     r = 0.0
     if ti.abs(y) < SINH_SERIES:
         y2 = y * y
@@ -95,9 +95,9 @@ def _sinh(y: ti.f64) -> ti.f64:
 
 
 @ti.func
-def _exp_small(x: ti.f64) -> ti.f64:
+def exp_small(x: ti.f64) -> ti.f64:
     """e^x; |x| < EXP_SERIES by its Taylor polynomial to x⁶/6! (error < x⁷/7! < 1e-25), as
-    reference.elementary._exp_small."""
+    reference.elementary.exp_small."""
     r = 0.0
     if ti.abs(x) < EXP_SERIES:
         r = 1.0 + x * (1.0 + x * (0.5 + x * (1.0 / 6.0 + x * (1.0 / 24.0 + x * (1.0 / 120.0 + x / 720.0)))))
@@ -107,10 +107,10 @@ def _exp_small(x: ti.f64) -> ti.f64:
 
 
 @ti.func
-def _sincos(x: ti.f64) -> vec2f64:
+def sincos(x: ti.f64) -> vec2f64:
     """(sin x, cos x); |x| < SINCOS_SERIES by Taylor polynomials to x¹³ and x¹⁴ (to x⁹, x¹⁰ where |x| < SINCOS_TINY;
     error < 3e-21 relative),
-    as reference.elementary._sincos (the short steps of the crossing search need no argument reduction)."""
+    as reference.elementary.sincos (the short steps of the crossing search need no argument reduction)."""
     r = vec2f64([0.0, 0.0])
     if ti.abs(x) < SINCOS_TINY:
         y = x * x
@@ -128,8 +128,8 @@ def _sincos(x: ti.f64) -> vec2f64:
 
 
 @ti.func
-def _sincos_turns(t: ti.f64) -> vec2f64:
-    """(sin 2πt, cos 2πt) without libm, as reference.elementary._sincos_turns: t = k/4 + r with k = round(4t)
+def sincos_turns(t: ti.f64) -> vec2f64:
+    """(sin 2πt, cos 2πt) without libm, as reference.elementary.sincos_turns: t = k/4 + r with k = round(4t)
     (r exact, |r| <= 1/8), x = 2πr, Taylor polynomials to x¹⁷ and x¹⁸ (error < 1e-19 relative), quadrant k mod 4."""
     k = ti.round(4.0 * t)
     x = TWO_PI * (t - 0.25 * k)
@@ -150,10 +150,10 @@ def _sincos_turns(t: ti.f64) -> vec2f64:
 
 
 @ti.func
-def _hermite_guess(lo: ti.f64, hi: ti.f64, flo: ti.f64, dlo: ti.f64, slo: ti.f64, fhi: ti.f64, dhi: ti.f64,
-                   shi: ti.f64) -> ti.f64:
+def hermite_guess(lo: ti.f64, hi: ti.f64, flo: ti.f64, dlo: ti.f64, slo: ti.f64, fhi: ti.f64, dhi: ti.f64,
+                  shi: ti.f64) -> ti.f64:
     """Start of the root search on [lo, hi], f(lo)·f(hi) < 0: the inverse quintic Hermite interpolant of x(f) at
-    f = 0 from the end values, slopes and curvatures (f, f', f'') (reference.elementary._hermite_guess).
+    f = 0 from the end values, slopes and curvatures (f, f', f'') (reference.elementary.hermite_guess).
 
     x(f) has x' = 1/f', x'' = −f''/f'³ at both ends; with L = fhi − flo, u = −flo/L: X(u) = Σ a_j u^j,
     a0 = lo, a1 = L x'(lo), a2 = L² x''(lo)/2 and, with A = hi − a0 − a1 − a2, B = L x'(hi) − a1 − 2a2,

@@ -8,12 +8,12 @@ All arguments are plain f64 scalars, so the funcs can be called from any ``@ti.k
 
     flow_exact(th, ph, t0, dt, beta, delta, eps, kappa)         -> vec2f64 (Θ, Φ) at t0 + dt
     flow_exact_events(th, ph, t0, dt, beta, delta, eps, kappa)  -> vec4f64 (Θ, Φ, n_plus, n_minus)
-    flow_exact_events_k(th, ph, t0, dt, beta, delta, eps, K)    -> the same with K = _consts(β, δ, ε, κ) hoisted
+    flow_exact_events_k(th, ph, t0, dt, beta, delta, eps, K)    -> the same with K = consts(β, δ, ε, κ) hoisted
     flow_rk4(th, ph, t0, dt, beta, delta, eps, kappa)           -> vec2f64 (Sect. 5.2 RK4 + Newton switch)
     flow_kt_events(th, ph, t0, dt, beta, delta, eps, kappa, a, ψ) -> vec4f64, stiffness κ(1 + a cos(2πt + ψ)):
                                                                    RK4 + switch in substeps (``kt_substeps``)
     flow_events(..., kappa, a, ψ)                               -> vec4f64: exact for a = 0, else flow_kt_events
-    flow_events_k(..., kappa, a, ψ, K)                          -> the same with K = _consts(β, δ, ε, κ) hoisted
+    flow_events_k(..., kappa, a, ψ, K)                          -> the same with K = consts(β, δ, ε, κ) hoisted
     flow_step(scheme, th, ph, t0, dt, beta, delta, eps, kappa, a, ψ) -> vec2f64, scheme SCHEME_EXACT / SCHEME_RK4
                                                                    (a != 0: flow_kt_events whatever the scheme)
 
@@ -32,15 +32,16 @@ import math
 
 import taichi as ti
 
-from taichi_gear.kernels.elementary import (_exp_small, _hermite_guess, _phi12, _safeguarded_step, _sincos,  # noqa: F401
-                                            _sincos_turns, _sinh, vec2f64)
+from taichi_gear.kernels.elementary import (exp_small, hermite_guess, phi12, safeguarded_step, sincos, sincos_turns,
+                                            sinh, vec2f64)
 from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CONTACT, H_FREE, KT_OMEGA_H, LOWER,
                                   MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER,
                                   ROOT_XTOL, TAIL_RTOL, UPPER)
 
-__all__ = ["flow_exact", "flow_exact_events", "flow_exact_events_k", "flow_rk4", "flow_kt_events", "flow_events", "flow_events_k", "kt_substeps", "flow_step",
-           "flow_kernel", "flow_events_kernel",
-           "SCHEME_EXACT", "SCHEME_RK4", "vec2f64", "vec3f64", "vec4f64"]
+__all__ = ["flow_exact", "flow_exact_events", "flow_exact_events_k", "flow_rk4", "flow_kt_events", "flow_events",
+           "flow_events_k", "kt_substeps", "flow_step", "flow_kernel", "flow_events_kernel", "consts", "start_region",
+           "SCHEME_EXACT", "SCHEME_RK4", "vec2f64", "vec3f64", "vec4f64",
+           "W2", "GAM", "DISC", "OFF", "AC", "BC", "AF", "BF", "AMPC", "AMPF", "HC", "HF", "WD", "KA", "KP"]
 
 SCHEME_EXACT = 0
 SCHEME_RK4 = 1
@@ -53,14 +54,14 @@ _MODE_GAP, _MODE_PHI, _MODE_RK4 = 0, 1, 2
 
 vec3f64 = ti.types.vector(3, ti.f64)
 vec4f64 = ti.types.vector(4, ti.f64)
-# derived constants (reference.flow._Consts), one vector
+# derived constants (reference.flow.Consts), one vector K = consts(β, δ, ε, κ); its entries by these indices
 _NK = 15
 _K = ti.types.vector(_NK, ti.f64)
-_W2, _GAM, _DISC, _OFF, _AC, _BC, _AF, _BF, _AMPC, _AMPF, _HC, _HF, _WD, _KA, _KP = range(_NK)
+W2, GAM, DISC, OFF, AC, BC, AF, BF, AMPC, AMPF, HC, HF, WD, KA, KP = range(_NK)
 
 
 @ti.func
-def _consts(beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64) -> _K:
+def consts(beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64) -> _K:
     om = TWO_PI
     w2 = 2.0 * kappa
     gam = 0.5 * delta
@@ -84,7 +85,7 @@ def _consts(beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64) -> _K:
 @ti.func
 def _advance_phase(ct: ti.f64, st: ti.f64, s: ti.f64) -> vec2f64:
     """(cos 2π(τ+s), sin 2π(τ+s)) from (cos 2πτ, sin 2πτ) by angle addition (reference.flow._advance_phase)."""
-    sc = _sincos(TWO_PI * s)
+    sc = sincos(TWO_PI * s)
     return vec2f64([ct * sc[1] - st * sc[0], st * sc[1] + ct * sc[0]])
 
 
@@ -92,14 +93,14 @@ def _advance_phase(ct: ti.f64, st: ti.f64, s: ti.f64) -> vec2f64:
 def _cs(K: _K, s: ti.f64) -> vec2f64:
     C = 1.0
     S = s
-    if K[_DISC] < 0.0:
-        sc = _sincos(K[_WD] * s)
+    if K[DISC] < 0.0:
+        sc = sincos(K[WD] * s)
         C = sc[1]
-        S = sc[0] / K[_WD]
-    elif K[_DISC] > 0.0:
-        e = ti.exp(K[_WD] * s)
+        S = sc[0] / K[WD]
+    elif K[DISC] > 0.0:
+        e = ti.exp(K[WD] * s)
         C = 0.5 * (e + 1.0 / e)
-        S = _sinh(K[_WD] * s) / K[_WD]
+        S = sinh(K[WD] * s) / K[WD]
     return vec2f64([C, S])
 
 
@@ -109,13 +110,13 @@ def _closed_form(reg: ti.i32, cf: ti.f64, sf: ti.f64, th0: ti.f64, ph0: ti.f64, 
     c1 = 0.0
     c2 = 0.0
     if reg != FREE:
-        thstar = (beta if reg > 0 else -beta) + K[_OFF]
-        up = K[_AC] * cf + K[_BC] * sf
-        upd = TWO_PI * (K[_BC] * cf - K[_AC] * sf)
+        thstar = (beta if reg > 0 else -beta) + K[OFF]
+        up = K[AC] * cf + K[BC] * sf
+        upd = TWO_PI * (K[BC] * cf - K[AC] * sf)
         c1 = (th0 - thstar) - up
         c2 = ph0 - upd
     else:
-        c1 = ph0 - (K[_AF] * cf + K[_BF] * sf)
+        c1 = ph0 - (K[AF] * cf + K[BF] * sf)
     return vec2f64([c1, c2])
 
 
@@ -126,7 +127,7 @@ def _seg_eval(reg: ti.i32, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, s: ti
     st = sin 2πτ (carried from segment to segment, ``_advance_phase``), as reference.flow.segment_eval and ``_jerk``.
 
     The forcing phases from one sincos of πs by angle addition (reference.flow._phases)."""
-    sch = _sincos(PI * s)
+    sch = sincos(PI * s)
     sh = sch[0]
     ch = sch[1]
     c2s = 1.0 - 2.0 * sh * sh             # cos 2πs
@@ -139,24 +140,24 @@ def _seg_eval(reg: ti.i32, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, s: ti
     jerk = 0.0
     if reg != FREE:
         cs = _cs(K, s)
-        E = _exp_small(-K[_GAM] * s)
-        w = E * (c1 * cs[0] + (c2 + K[_GAM] * c1) * cs[1])
-        wv = E * (c2 * cs[0] - (K[_W2] * c1 + K[_GAM] * c2) * cs[1])
-        up = K[_AC] * cf + K[_BC] * sf
-        upd = TWO_PI * (K[_BC] * cf - K[_AC] * sf)
+        E = exp_small(-K[GAM] * s)
+        w = E * (c1 * cs[0] + (c2 + K[GAM] * c1) * cs[1])
+        wv = E * (c2 * cs[0] - (K[W2] * c1 + K[GAM] * c2) * cs[1])
+        up = K[AC] * cf + K[BC] * sf
+        upd = TWO_PI * (K[BC] * cf - K[AC] * sf)
         q = up + w
         ph = upd + wv
-        acc = -delta * ph - K[_W2] * q + eps * cf
-        jerk = -delta * acc - K[_W2] * ph - TWO_PI * eps * sf
+        acc = -delta * ph - K[W2] * q + eps * cf
+        jerk = -delta * acc - K[W2] * ph - TWO_PI * eps * sf
     else:
-        vp = K[_AF] * cf + K[_BF] * sf
+        vp = K[AF] * cf + K[BF] * sf
         z = -delta * s
-        pp = _phi12(z)
+        pp = phi12(z)
         e = 1.0 + z * pp[0] if ti.abs(z) < PHI_SERIES else ti.exp(z)     # e^z = 1 + z phi1(z)
         ph = vp + e * c1 + FOUR_PI * delta * s * pp[0]
         cm = ct * ch - st * sh            # cos 2π(τ + s/2)
         sm = st * ch + ct * sh
-        ip = (sh / PI) * (K[_AF] * cm + K[_BF] * sm)
+        ip = (sh / PI) * (K[AF] * cm + K[BF] * sm)
         q = ip + c1 * s * pp[0] + FOUR_PI * delta * s * s * pp[1]
         acc = FOUR_PI * delta - delta * ph + eps * cf
         jerk = -delta * acc - TWO_PI * eps * sf
@@ -164,8 +165,8 @@ def _seg_eval(reg: ti.i32, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, s: ti
 
 
 @ti.func
-def _start_region(th: ti.f64, ph: ti.f64, tau: ti.f64, sgn: ti.f64,
-                  beta: ti.f64, delta: ti.f64, eps: ti.f64) -> ti.i32:
+def start_region(th: ti.f64, ph: ti.f64, tau: ti.f64, sgn: ti.f64,
+                 beta: ti.f64, delta: ti.f64, eps: ti.f64) -> ti.i32:
     d = ph * sgn
     reg = FREE
     if th > beta:
@@ -189,7 +190,7 @@ def _start_region(th: ti.f64, ph: ti.f64, tau: ti.f64, sgn: ti.f64,
 def _outside(reg: ti.i32, q: ti.f64, th0: ti.f64, beta: ti.f64, K: _K) -> ti.i32:
     """0: still inside; +1: out through Θ = β; −1: out through Θ = −β (reference.flow._outside)."""
     res = 0
-    g_c = K[_OFF] + q
+    g_c = K[OFF] + q
     if reg == UPPER:
         if g_c <= 0.0:
             res = 1
@@ -206,7 +207,7 @@ def _outside(reg: ti.i32, q: ti.f64, th0: ti.f64, beta: ti.f64, K: _K) -> ti.i32
 
 @ti.func
 def _gap(reg: ti.i32, q: ti.f64, th0: ti.f64, bsign: ti.i32, beta: ti.f64, K: _K) -> ti.f64:
-    g = K[_OFF] + q
+    g = K[OFF] + q
     if reg == FREE:
         g = ((th0 - beta) + q) if bsign > 0 else ((th0 + beta) + q)
     return g
@@ -216,14 +217,14 @@ def _gap(reg: ti.i32, q: ti.f64, th0: ti.f64, bsign: ti.i32, beta: ti.f64, K: _K
 def _rhs(reg: ti.i32, t: ti.f64, th: ti.f64, ph: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
          K: _K) -> ti.f64:
     """dΦ/dt of region reg's linear right-hand side (reference.flow._rhs); in contact the stiffness is
-    2κ(1 + a cos(2πt + ψ)) with a = K[_KA], ψ = K[_KP] (a = 0: exactly 2κ)."""
+    2κ(1 + a cos(2πt + ψ)) with a = K[KA], ψ = K[KP] (a = 0: exactly 2κ)."""
     k = 0.0
     f = FOUR_PI * delta
     if reg == UPPER:
-        k = K[_W2] * (1.0 + K[_KA] * ti.cos(TWO_PI * t + K[_KP]))
+        k = K[W2] * (1.0 + K[KA] * ti.cos(TWO_PI * t + K[KP]))
         f += k * beta
     elif reg == LOWER:
-        k = K[_W2] * (1.0 + K[_KA] * ti.cos(TWO_PI * t + K[_KP]))
+        k = K[W2] * (1.0 + K[KA] * ti.cos(TWO_PI * t + K[KP]))
         f += -k * beta
     return f - delta * ph - k * th + eps * ti.cos(TWO_PI * t)
 
@@ -331,7 +332,7 @@ def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f6
                 xh = rts
             if it == maxiter:
                 break
-            sf = _safeguarded_step(f, df, rts, xl, xh, dx, dxold)
+            sf = safeguarded_step(f, df, rts, xl, xh, dx, dxold)
             bis = sf[2] != 0.0
             rts = sf[0]
             dxold = dx
@@ -356,21 +357,21 @@ def _certified(reg: ti.i32, th0: ti.f64, ph0: ti.f64, c1: ti.f64, c2: ti.f64, S:
     """1 where the segment provably stays in its region over [0, S] (reference.flow._certified)."""
     ok = 0
     if reg != FREE:
-        if K[_DISC] < 0.0:
-            grow = ti.exp(K[_GAM] * S) if sgn < 0.0 else 1.0
-            bw = (c2 + K[_GAM] * c1) / K[_WD]
+        if K[DISC] < 0.0:
+            grow = ti.exp(K[GAM] * S) if sgn < 0.0 else 1.0
+            bw = (c2 + K[GAM] * c1) / K[WD]
             aw = ti.sqrt(c1 * c1 + bw * bw) * grow
-            reach = (K[_AMPC] + aw) * (1.0 + CERT_MARGIN)
-            bv = (K[_W2] * c1 + K[_GAM] * c2) / K[_WD]
+            reach = (K[AMPC] + aw) * (1.0 + CERT_MARGIN)
+            bv = (K[W2] * c1 + K[GAM] * c2) / K[WD]
             vw = ti.sqrt(c2 * c2 + bv * bv) * grow
-            travel = (TWO_PI * K[_AMPC] + vw) * S * (1.0 + CERT_MARGIN)
+            travel = (TWO_PI * K[AMPC] + vw) * S * (1.0 + CERT_MARGIN)
             if reg == UPPER:
-                ok = 1 if (K[_OFF] - reach > 0.0) or ((th0 - beta) - travel > 0.0) else 0
+                ok = 1 if (K[OFF] - reach > 0.0) or ((th0 - beta) - travel > 0.0) else 0
             else:
-                ok = 1 if (K[_OFF] + reach < 0.0) or ((th0 + beta) + travel < 0.0) else 0
+                ok = 1 if (K[OFF] + reach < 0.0) or ((th0 + beta) + travel < 0.0) else 0
     else:
         fgrow = ti.exp(delta * S) if sgn < 0.0 else 1.0
-        phib = (ti.abs(ph0) + 2.0 * K[_AMPF] + delta * S * fgrow * ti.abs(c1 - FOUR_PI)) * (1.0 + CERT_MARGIN)
+        phib = (ti.abs(ph0) + 2.0 * K[AMPF] + delta * S * fgrow * ti.abs(c1 - FOUR_PI)) * (1.0 + CERT_MARGIN)
         ok = 1 if (th0 + phib * S < beta) and (th0 - phib * S > -beta) else 0
     return ok
 
@@ -401,13 +402,13 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
     safeguarded Newton; counts of entries into Θ > β / Θ < −β in forward time (reference.flow).
     The values sampled in the search are reused (the numpy twin re-evaluates them: same numbers).
     """
-    return flow_exact_events_k(th_in, ph_in, t0, dt, beta, delta, eps, _consts(beta, delta, eps, kappa))
+    return flow_exact_events_k(th_in, ph_in, t0, dt, beta, delta, eps, consts(beta, delta, eps, kappa))
 
 
 @ti.func
 def flow_exact_events_k(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
                         eps: ti.f64, K: _K) -> vec4f64:
-    """``flow_exact_events`` with the derived constants K = _consts(β, δ, ε, κ) computed once by the caller,
+    """``flow_exact_events`` with the derived constants K = consts(β, δ, ε, κ) computed once by the caller,
     outside its loops (a few divisions and square roots per call saved). Each segment: its closed form, the scan
     for a bracketed crossing (``_scan``), then the crossing's root (``_crossing``) or the segment's end point."""
     th = th_in
@@ -422,8 +423,8 @@ def flow_exact_events_k(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, be
         sgn = 1.0 if dt > 0.0 else -1.0
         tau = t0 - ti.floor(t0)
         rem = ti.abs(dt)
-        reg = _start_region(th, ph, tau, sgn, beta, delta, eps)
-        sct = _sincos_turns(tau)        # forcing phase cos 2πτ, sin 2πτ of the segment start
+        reg = start_region(th, ph, tau, sgn, beta, delta, eps)
+        sct = sincos_turns(tau)        # forcing phase cos 2πτ, sin 2πτ of the segment start
         ct = sct[1]
         st = sct[0]
         active = 1
@@ -456,7 +457,7 @@ def flow_exact_events_k(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, be
                     break
             else:
                 if reg != FREE:
-                    th = (beta if reg > 0 else -beta) + K[_OFF] + sc[_S_QEND]
+                    th = (beta if reg > 0 else -beta) + K[OFF] + sc[_S_QEND]
                 else:
                     th = th + sc[_S_QEND]
                 ph = sc[_S_PHEND]
@@ -481,7 +482,7 @@ def _scan(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f
     until the first sample outside the region, or an extremum of Θ (a sign change of Φ, located by rtsafe) that lies
     outside: the bracket of the crossing (reference.flow's sampling, the same numbers)."""
     out = _Scan(0.0)
-    hmax = K[_HC] if reg != FREE else K[_HF]
+    hmax = K[HC] if reg != FREE else K[HF]
     ns = ti.max(ti.ceil(rem / hmax), 1.0)
     if cert == 1:
         ns = 1.0          # provably no crossing: only the end point
@@ -491,12 +492,12 @@ def _scan(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f
     dp = ph * sgn
     qp = 0.0              # q at σ = 0 (contact: Θ0 − Θ*, free: 0)
     if reg != FREE:
-        qp = th - ((beta if reg > 0 else -beta) + K[_OFF])
+        qp = th - ((beta if reg > 0 else -beta) + K[OFF])
     ap = eps * ct - delta * ph      # dΦ/dt and d²Φ/dt² at σ_prev (here σ = 0, reference.flow._start_acc)
-    ap += (-K[_W2] * qp) if reg != FREE else FOUR_PI * delta
+    ap += (-K[W2] * qp) if reg != FREE else FOUR_PI * delta
     jp = -delta * ap - TWO_PI * eps * st
     if reg != FREE:
-        jp = -delta * ap - K[_W2] * ph - TWO_PI * eps * st
+        jp = -delta * ap - K[W2] * ph - TWO_PI * eps * st
     q_end = 0.0
     ph_end = 0.0
     for k in range(1, nsi + 1):
@@ -553,7 +554,7 @@ def _turning_point(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64,
                    delta: ti.f64, eps: ti.f64, K: _K) -> _Turn:
     """The extremum of Θ between the samples sp and sk where Φ changes sign (rtsafe on Φ from the Hermite guess)
     and whether it lies outside the region: a crossing and back within one sample step (reference.flow)."""
-    x0 = _hermite_guess(sp, sk, dp * sgn, sgn * ap, jp, e[1], sgn * e[2], e[3])
+    x0 = hermite_guess(sp, sk, dp * sgn, sgn * ap, jp, e[1], sgn * e[2], e[3])
     se = _rtsafe(_MODE_PHI, reg, tau, ct, st, c1, c2, th, 0.0, sgn, sp, sk, dp * sgn, e[1], x0,
                  ROOT_XTOL * hsamp, 0.0, 0.0, ROOT_MAXITER, beta, delta, eps, K)[0]
     ee = _seg_eval(reg, ct, st, c1, c2, sgn * se, delta, eps, K)
@@ -596,7 +597,7 @@ def _crossing(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: 
         glo = 0.0
     if ghi * interior > 0.0:
         ghi = 0.0
-    x0 = _hermite_guess(lo, hi, glo, dlo, slo, ghi, dhi, shi)
+    x0 = hermite_guess(lo, hi, glo, dlo, slo, ghi, dhi, shi)
     hsamp = sc[_S_H]
     rx = _rtsafe(_MODE_GAP, reg, tau, ct, st, c1, c2, th, bnd, sgn, lo, hi, glo, ghi, x0, ROOT_XTOL * hsamp,
                  GAP_RTOL * beta, NEWTON_DXMAX * hsamp, ROOT_MAXITER, beta, delta, eps, K)
@@ -632,7 +633,7 @@ def _rk4_switching(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: t
         sgn = 1.0 if dt > 0.0 else -1.0
         t = t0 - ti.floor(t0)
         rem = ti.abs(dt)
-        reg = _start_region(th, ph, t, sgn, beta, delta, eps)
+        reg = start_region(th, ph, t, sgn, beta, delta, eps)
         active = 1
         for _seg in range(MAX_SEGMENTS):
             r = _rk4(reg, t, th, ph, sgn * rem, beta, delta, eps, K)
@@ -682,7 +683,7 @@ def flow_rk4(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta
              eps: ti.f64, kappa: ti.f64) -> vec2f64:
     """The paper's RK4 step with Newton switch-time location, Sect. 5.2 / Fig. 5 (reference.flow.flow_rk4):
     one RK4 step per segment, constant stiffness."""
-    r = _rk4_switching(th, ph, t0, dt, beta, delta, eps, _consts(beta, delta, eps, kappa))
+    r = _rk4_switching(th, ph, t0, dt, beta, delta, eps, consts(beta, delta, eps, kappa))
     return vec2f64([r[0], r[1]])
 
 
@@ -697,9 +698,9 @@ def flow_kt_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: t
                    eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64) -> vec4f64:
     """Flow with time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)) (reference.flow.flow_kt_events):
     ``kt_substeps`` RK4 steps with switch location; returns (Θ, Φ, n_plus, n_minus) at t0 + dt."""
-    K = _consts(beta, delta, eps, kappa)
-    K[_KA] = kamp
-    K[_KP] = kph
+    K = consts(beta, delta, eps, kappa)
+    K[KA] = kamp
+    K[KP] = kph
     n = kt_substeps(dt, kappa, kamp)
     h = dt / ti.cast(n, ti.f64)
     th = th_in
@@ -719,13 +720,13 @@ def flow_kt_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: t
 def flow_events(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
                 kappa: ti.f64, kamp: ti.f64, kph: ti.f64) -> vec4f64:
     """The deterministic map with entry counts: exact (a = 0) or ``flow_kt_events`` (a != 0)."""
-    return flow_events_k(th, ph, t0, dt, beta, delta, eps, kappa, kamp, kph, _consts(beta, delta, eps, kappa))
+    return flow_events_k(th, ph, t0, dt, beta, delta, eps, kappa, kamp, kph, consts(beta, delta, eps, kappa))
 
 
 @ti.func
 def flow_events_k(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
                   kappa: ti.f64, kamp: ti.f64, kph: ti.f64, K: _K) -> vec4f64:
-    """``flow_events`` with the derived constants K = _consts(β, δ, ε, κ) of the exact map computed once by the
+    """``flow_events`` with the derived constants K = consts(β, δ, ε, κ) of the exact map computed once by the
     caller, outside its loops (``flow_exact_events_k``; unused with a != 0)."""
     r = vec4f64([0.0, 0.0, 0.0, 0.0])
     if kamp == 0.0:
@@ -784,7 +785,7 @@ def flow_events_kernel(theta: ti.types.ndarray(dtype=ti.f64, ndim=1), phi: ti.ty
                        kamp: ti.f64, kph: ti.f64):
     """In place map with entry counts (``flow_events``): theta, phi (n,) f64 updated; n_plus, n_minus (n,) i32
     written."""
-    K = _consts(beta, delta, eps, kappa)
+    K = consts(beta, delta, eps, kappa)
     for i in range(theta.shape[0]):
         r = flow_events_k(theta[i], phi[i], t0, dt, beta, delta, eps, kappa, kamp, kph, K)
         theta[i] = r[0]

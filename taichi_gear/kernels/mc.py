@@ -25,7 +25,7 @@ import taichi as ti
 from taichi_gear.kernels import rng
 from taichi_gear.kernels.flow import SCHEME_EXACT, SCHEME_RK4, flow_step
 
-__all__ = ["init_paths", "advance", "histogram", "SCHEME_EXACT", "SCHEME_RK4", "SCHEME_EM"]
+__all__ = ["init_paths", "advance", "histogram", "bin_sample", "SCHEME_EXACT", "SCHEME_RK4", "SCHEME_EM"]
 
 SCHEME_EM = 2  # Euler–Maruyama, eq. (15); handled here, not by flow_step
 assert SCHEME_EM not in (SCHEME_EXACT, SCHEME_RK4)
@@ -52,8 +52,8 @@ def _em_step(th, ph, t, dt, beta, delta, eps, kappa, kamp, kph):
 
 
 @ti.func
-def _bin(th, ph, lane, counts: ti.template(), outside: ti.template(),
-         th_min, inv_hth, n_th, ph_min, inv_hph, n_ph):
+def bin_sample(th, ph, lane, counts: ti.template(), outside: ti.template(),
+               th_min, inv_hth, n_th, ph_min, inv_hph, n_ph):
     """Add one sample to cell (i, j) of ``counts[lane]`` or to ``outside[lane]``."""
     a = (th - th_min) * inv_hth
     b = (ph - ph_min) * inv_hph
@@ -116,7 +116,7 @@ def advance(th: f64_1d, ph: f64_1d, seed: ti.u64, path0: ti.i64, n_total: ti.i64
             v += sq * rng.normal_of(zig, key, s, rng.DRAW_NOISE, Z)
             s1 = s + 1
             if hist_stride > 0 and s1 >= hist_from and (s1 - hist_from) % hist_stride == 0:
-                _bin(x, v, lane, counts, outside, th_min, inv_hth, n_th, ph_min, inv_hph, n_ph)
+                bin_sample(x, v, lane, counts, outside, th_min, inv_hth, n_th, ph_min, inv_hph, n_ph)
         th[i] = x
         ph[i] = v
 
@@ -131,4 +131,4 @@ def histogram(th: f64_1d, ph: f64_1d, path0: ti.i64, n_total: ti.i64, lane0: ti.
     n_ph = counts.shape[2]
     for i in range(th.shape[0]):
         lane = lane0 + ti.cast((path0 + i) * n_lanes // n_total, ti.i32)
-        _bin(th[i], ph[i], lane, counts, outside, th_min, inv_hth, n_th, ph_min, inv_hph, n_ph)
+        bin_sample(th[i], ph[i], lane, counts, outside, th_min, inv_hth, n_th, ph_min, inv_hph, n_ph)

@@ -68,10 +68,10 @@ import numpy as np
 import taichi as ti
 
 from taichi_gear.kernels import rng
-from taichi_gear.kernels.flow import (_AC, _AF, _AMPC, _AMPF, _BC, _BF, _DISC, _GAM, _OFF, _W2, _consts, _phi12, _sinh,
-                                      _start_region, flow_events_k, vec4f64)
-from taichi_gear.kernels.elementary import _safeguarded_step
-from taichi_gear.kernels.mc import _bin
+from taichi_gear.kernels.elementary import phi12, safeguarded_step, sinh
+from taichi_gear.kernels.flow import (AC, AF, AMPC, AMPF, BC, BF, DISC, GAM, OFF, W2, consts, flow_events_k,
+                                      start_region, vec4f64)
+from taichi_gear.kernels.mc import bin_sample
 from taichi_gear.numerics import (FREE, KT_OMEGA_H, KT_SEG_DEGREE, KT_SEG_OMEGA_H, LOWER, MAX_SEGMENTS, RK4_MAXITER,
                                   RK4_XTOL, UPPER)
 
@@ -114,9 +114,9 @@ def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_
     ti.loop_config(serialize=True)
     for _ in range(1):
         h = dt
-        c = _consts(beta, delta, eps, kappa)      # the constants of the exact flow map (kernels.flow)
-        w2, gam, disc, off = c[_W2], c[_GAM], c[_DISC], c[_OFF]
-        ac, bc, af, bf, amp_c, amp_f = c[_AC], c[_BC], c[_AF], c[_BF], c[_AMPC], c[_AMPF]
+        c = consts(beta, delta, eps, kappa)      # the constants of the exact flow map (kernels.flow)
+        w2, gam, disc, off = c[W2], c[GAM], c[DISC], c[OFF]
+        ac, bc, af, bf, amp_c, amp_f = c[AC], c[BC], c[AF], c[BF], c[AMPC], c[AMPF]
         # contact: E = exp(A_c h) from the damped-oscillator functions C(h), S(h)
         C = 1.0
         S = h
@@ -128,7 +128,7 @@ def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_
             mu = ti.sqrt(disc)
             em = ti.exp(mu * h)
             C = 0.5 * (em + 1.0 / em)
-            S = _sinh(mu * h) / mu
+            S = sinh(mu * h) / mu
         e = ti.exp(-gam * h)
         E11 = e * (C + gam * S)
         E12 = e * S
@@ -140,7 +140,7 @@ def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_
         P[1, 3] = E22
         # free play
         z = -delta * h
-        pp = _phi12(z)
+        pp = phi12(z)
         ef = ti.exp(z)
         P[0, 0] = 0.0
         P[0, 1] = h * pp[0]
@@ -205,9 +205,9 @@ def build_sub_tables(SF: f64_3d, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: t
     nk = SF.shape[0]
     ns = SF.shape[1]
     h = dt / ti.cast(ns, ti.f64)
-    c = _consts(beta, delta, eps, kappa)
-    af, bf = c[_AF], c[_BF]
-    pp = _phi12(-delta * h)
+    c = consts(beta, delta, eps, kappa)
+    af, bf = c[AF], c[BF]
+    pp = phi12(-delta * h)
     ef = ti.exp(-delta * h)
     for k, j in ti.ndrange(nk, ns):
         t0 = ti.cast(k, ti.f64) * dt + ti.cast(j, ti.f64) * h
@@ -316,7 +316,7 @@ def _poly_root(A: vecc, hi: ti.f64, flo: ti.f64, fhi: ti.f64) -> ti.f64:
                 xh = rts
             if it == RK4_MAXITER:
                 break
-            sf = _safeguarded_step(f, df, rts, xl, xh, dx, dxold)
+            sf = safeguarded_step(f, df, rts, xl, xh, dx, dxold)
             rts = sf[0]
             dxold = dx
             dx = sf[1]
@@ -431,7 +431,7 @@ def kt_sub_events(x_in: ti.f64, v_in: ti.f64, k: ti.i32, dt: ti.f64, beta: ti.f6
     else:
         for j in range(ns):
             tj = tk + ti.cast(j, ti.f64) * h
-            reg = _start_region(x, v, tj, 1.0, beta, delta, eps)
+            reg = start_region(x, v, tj, 1.0, beta, delta, eps)
             x1 = 0.0
             v1 = 0.0
             if reg == FREE:
@@ -584,9 +584,9 @@ def _advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp
     rbeta = ti.cast(beta, real)
     Pf = ti.Vector([P[0, 0], P[0, 1], P[0, 2], P[0, 3]], dt=real)
     q = ti.Vector([Q[0], Q[1], Q[2], Q[3], Q[3] * Q[3]], dt=real)      # q[4] = q3²: the contact test without sqrt
-    Kf = _consts(beta, delta, eps, kappa)      # derived constants of the fallback solver, once per launch
+    Kf = consts(beta, delta, eps, kappa)      # derived constants of the fallback solver, once per launch
     hs = dt / ti.cast(SF.shape[1], ti.f64)     # k(t) sub-step and its free-play matrix (h φ1(−δh), e^{−δh})
-    pfs = _phi12(-delta * hs)
+    pfs = phi12(-delta * hs)
     pf0 = hs * pfs[0]
     pf1 = ti.exp(-delta * hs)
     # next step end k = s + 1 that is histogrammed (k >= hist_from, (k − hist_from) % stride == 0)
@@ -648,8 +648,8 @@ def _advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp
                 nxt += hist_stride
                 for l in ti.static(range(L)):
                     if valid[l] == 1:
-                        _bin(ti.cast(x[l], ti.f64), ti.cast(v[l], ti.f64), lane[l], counts, outside, th_min, inv_hth,
-                             n_th, ph_min, inv_hph, n_ph)
+                        bin_sample(ti.cast(x[l], ti.f64), ti.cast(v[l], ti.f64), lane[l], counts, outside, th_min,
+                                   inv_hth, n_th, ph_min, inv_hph, n_ph)
         for l in ti.static(range(L)):
             if valid[l] == 1:
                 th[i0 + l] = x[l]
@@ -681,5 +681,5 @@ def histogram_real(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), p
     n_ph = counts.shape[2]
     for i in range(th.shape[0]):
         lane = lane0 + ti.cast((path0 + i) * n_lanes // n_total, ti.i32)
-        _bin(ti.cast(th[i], ti.f64), ti.cast(ph[i], ti.f64), lane, counts, outside, th_min, inv_hth, n_th,
-             ph_min, inv_hph, n_ph)
+        bin_sample(ti.cast(th[i], ti.f64), ti.cast(ph[i], ti.f64), lane, counts, outside, th_min, inv_hth, n_th,
+                   ph_min, inv_hph, n_ph)

@@ -1,12 +1,12 @@
 """Elementary functions of the closed-form flow, written as the kernels write them (numpy twins of
 ``taichi_gear.kernels.elementary``; cut-offs and series lengths from ``taichi_gear.numerics``).
 
-* ``_phi12``: phi1(z) = (e^z − 1)/z, phi2(z) = (e^z − 1 − z)/z² without cancellation (free-play closed form);
-* ``_sinh``: sinh y with its Taylor series near 0 (overdamped contact);
-* ``_exp_small``, ``_sincos``: e^x and (sin x, cos x) by Taylor polynomials for the small arguments of a
+* ``phi12``: phi1(z) = (e^z − 1)/z, phi2(z) = (e^z − 1 − z)/z² without cancellation (free-play closed form);
+* ``sinh``: sinh y with its Taylor series near 0 (overdamped contact);
+* ``exp_small``, ``sincos``: e^x and (sin x, cos x) by Taylor polynomials for the small arguments of a
   sampling interval (|x| < EXP_SERIES, SINCOS_SERIES; numpy's libm beyond), exact to rounding;
-* ``_sincos_turns``: (sin 2πt, cos 2πt) by quadrant reduction and Taylor polynomials (the forcing phase);
-* ``_hermite_guess``: the inverse quintic Hermite interpolant of a bracket at f = 0, the start of the crossing Newton.
+* ``sincos_turns``: (sin 2πt, cos 2πt) by quadrant reduction and Taylor polynomials (the forcing phase);
+* ``hermite_guess``: the inverse quintic Hermite interpolant of a bracket at f = 0, the start of the crossing Newton.
 """
 from __future__ import annotations
 
@@ -19,11 +19,11 @@ from taichi_gear.numerics import (EXP_SERIES, PHI_SERIES, PHI_SMALL, PHI_TERMS, 
 
 _SIN_C = [(-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 7)]   # sin x / x and cos x in powers of x²
 _COS_C = [(-1.0) ** j / math.factorial(2 * j) for j in range(1, 8)]
-_SIN_L = [(-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 9)]   # ... to x¹⁷, x¹⁸ (``_sincos_turns``)
+_SIN_L = [(-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 9)]   # ... to x¹⁷, x¹⁸ (``sincos_turns``)
 _COS_L = [(-1.0) ** j / math.factorial(2 * j) for j in range(1, 10)]
 
 
-def _phi12(z):
+def phi12(z):
     """phi1(z) = (e^z − 1)/z and phi2(z) = (e^z − 1 − z)/z², cancellation-free (exact at z = 0).
 
     |z| < PHI_SERIES: Taylor series of phi2 (PHI_TERMS terms, error < 1e-22; PHI_TERMS_SMALL terms where
@@ -49,7 +49,7 @@ def _phi12(z):
     return phi1, phi2
 
 
-def _sinh(y):
+def sinh(y):
     y = np.asarray(y, dtype=float)
     y2 = y * y
     series = y * (1.0 + y2 / 6.0 * (1.0 + y2 / 20.0 * (1.0 + y2 / 42.0)))
@@ -57,14 +57,14 @@ def _sinh(y):
     return np.where(np.abs(y) < SINH_SERIES, series, 0.5 * (e - 1.0 / e))
 
 
-def _exp_small(x):
+def exp_small(x):
     """e^x; |x| < EXP_SERIES by its Taylor polynomial to x⁶/6! (error < x⁷/7! < 1e-25)."""
     x = np.asarray(x, dtype=float)
     poly = 1.0 + x * (1.0 + x * (0.5 + x * (1.0 / 6.0 + x * (1.0 / 24.0 + x * (1.0 / 120.0 + x / 720.0)))))
     return np.where(np.abs(x) < EXP_SERIES, poly, np.exp(x))
 
 
-def _sincos(x):
+def sincos(x):
     """(sin x, cos x); |x| < SINCOS_SERIES by Taylor polynomials to x¹³ and x¹⁴ (to x⁹, x¹⁰ where
     |x| < SINCOS_TINY; error < 3e-21 relative)."""
     x = np.asarray(x, dtype=float)
@@ -81,7 +81,7 @@ def _sincos(x):
     return np.where(small, sp, np.sin(x)), np.where(small, cp, np.cos(x))
 
 
-def _sincos_turns(t):
+def sincos_turns(t):
     """(sin 2πt, cos 2πt) without libm, as the kernel: t = k/4 + r with k = round(4t) (r exact, |r| <= 1/8),
     x = 2πr, Taylor polynomials to x¹⁷ and x¹⁸ (error < 1e-19 relative), quadrant k mod 4."""
     t = np.asarray(t, dtype=float)
@@ -98,7 +98,7 @@ def _sincos_turns(t):
     return s, c
 
 
-def _hermite_guess(lo, hi, flo, dlo, slo, fhi, dhi, shi):
+def hermite_guess(lo, hi, flo, dlo, slo, fhi, dhi, shi):
     """Start of the root search on [lo, hi], f(lo)·f(hi) < 0: the inverse quintic Hermite interpolant of x(f) at
     f = 0 from the end values, slopes and curvatures (f, f', f'').
 

@@ -71,15 +71,14 @@ import warnings
 
 import numpy as np
 
-from taichi_gear.reference.elementary import (_exp_small, _hermite_guess, _phi12, _sincos, _sincos_turns,  # noqa: F401
-                                              _sinh)
+from taichi_gear.reference.elementary import exp_small, hermite_guess, phi12, sincos, sincos_turns, sinh
 from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CONTACT, H_FREE, KT_OMEGA_H,  # noqa: F401
                                   LOWER, MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, PHI_TERMS, RESONANCE_RTOL, RK4_MAXITER,
                                   RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, TAIL_RTOL, UPPER)
 from taichi_gear.params import GearParams, ParamError
 
 __all__ = [
-    "flow_exact", "flow_exact_events", "flow_rk4", "crossings", "check_params",
+    "flow_exact", "flow_exact_events", "flow_rk4", "crossings", "check_params", "Consts", "consts",
     "start_region", "segment_eval", "closed_form",
     "H_CONTACT", "H_FREE", "MAX_SEGMENTS", "ROOT_MAXITER", "ROOT_XTOL", "RESONANCE_RTOL",
     "PHI_SERIES", "PHI_TERMS", "SINH_SERIES", "CERT_MARGIN", "RK4_MAXITER", "RK4_XTOL",
@@ -90,7 +89,7 @@ FOUR_PI = 4.0 * math.pi
 
 
 # ---- derived constants ---------------------------------------------------------------------
-class _Consts:
+class Consts:
     """Scalars derived from the parameters, computed exactly as the kernels compute them."""
 
     def __init__(self, beta, delta, eps, kappa, kamp=0.0, kph=0.0):
@@ -116,10 +115,11 @@ class _Consts:
         self.h_free = H_FREE / max(1.0, self.delta)      # min(H_FREE, H_FREE/δ)
 
 
-def _consts(p: GearParams, closed_form: bool = True) -> _Consts:
+def consts(p: GearParams, closed_form: bool = True) -> Consts:
+    """The derived constants of ``p``; ParamError where p is no GearParams or (``closed_form``) resonant."""
     if not isinstance(p, GearParams):
         raise ParamError(f"p must be a GearParams, got {type(p).__name__}")
-    c = _Consts(p.beta, p.delta, p.eps, p.kappa, p.kappa_amp, p.kappa_phase)
+    c = Consts(p.beta, p.delta, p.eps, p.kappa, p.kappa_amp, p.kappa_phase)
     if closed_form and c.resonant and c.kamp == 0.0:
         raise ParamError(
             "parameters kappa, delta: forcing 2π is resonant with the undamped contact oscillator "
@@ -130,7 +130,7 @@ def _consts(p: GearParams, closed_form: bool = True) -> _Consts:
 def check_params(p: GearParams, closed_form: bool = True) -> None:
     """Raise ParamError where the flow map cannot run: not a GearParams, or (exact map only,
     ``closed_form=True``) forcing resonant with the undamped contact oscillator."""
-    _consts(p, closed_form)
+    consts(p, closed_form)
 
 
 def _check_time(t0, dt):
@@ -146,7 +146,7 @@ def _phases(tau, s, cs0=None):
     (cos 2π(τ+s), sin 2π(τ+s), sin πs, cos 2π(τ+s/2), sin 2π(τ+s/2)); ``cs0`` = (cos 2πτ, sin 2πτ) where carried
     from segment to segment (``_advance_phase``), else computed from τ."""
     ct, st = _phase(tau, cs0)
-    sh, ch = _sincos(np.pi * s)
+    sh, ch = sincos(np.pi * s)
     c2s = 1.0 - 2.0 * sh * sh
     s2s = 2.0 * sh * ch
     return ct * c2s - st * s2s, st * c2s + ct * s2s, sh, ct * ch - st * sh, st * ch + ct * sh
@@ -157,32 +157,32 @@ def _phase(tau, cs0=None):
     if cs0 is not None:
         return cs0
     tau = np.asarray(tau, dtype=float)
-    sn, cs = _sincos_turns(tau)
+    sn, cs = sincos_turns(tau)
     return cs, sn
 
 
 def _advance_phase(ct, st, s):
     """(cos 2π(τ+s), sin 2π(τ+s)) from (cos 2πτ, sin 2πτ) by angle addition (the kernel's ``_advance_phase``)."""
-    sn, cs = _sincos(TWO_PI * np.asarray(s, dtype=float))
+    sn, cs = sincos(TWO_PI * np.asarray(s, dtype=float))
     return ct * cs - st * sn, st * cs + ct * sn
 
 
-def _cs(c: _Consts, s):
+def _cs(c: Consts, s):
     """C(s), S(s) of the damped oscillator: cos(ωd s), sin(ωd s)/ωd (or cosh/sinh; or 1, s)."""
     s = np.asarray(s, dtype=float)
     if c.disc < 0.0:
         wd = math.sqrt(-c.disc)
-        sn, cs = _sincos(wd * s)
+        sn, cs = sincos(wd * s)
         return cs, sn / wd
     if c.disc > 0.0:
         mu = math.sqrt(c.disc)
         e = np.exp(mu * s)
-        return 0.5 * (e + 1.0 / e), _sinh(mu * s) / mu
+        return 0.5 * (e + 1.0 / e), sinh(mu * s) / mu
     return np.ones_like(s), s.copy()
 
 
 # ---- one region segment in closed form ------------------------------------------------------
-def closed_form(reg, tau, th0, ph0, c: _Consts, cs0=None):
+def closed_form(reg, tau, th0, ph0, c: Consts, cs0=None):
     """Homogeneous constants of a segment starting at phase ``tau`` from (th0, ph0) in region ``reg``.
 
     Contact: u = Θ − Θ*, Θ* = ±β + 4πδ/ω²; w0 = u0 − u_p(τ), wv0 = Φ0 − u_p'(τ).
@@ -201,7 +201,7 @@ def closed_form(reg, tau, th0, ph0, c: _Consts, cs0=None):
     return c1, c2
 
 
-def segment_eval(reg, tau, c1, c2, s, c: _Consts, cs0=None):
+def segment_eval(reg, tau, c1, c2, s, c: Consts, cs0=None):
     """Closed-form solution at signed elapsed time ``s`` of a segment (eqs. in the module docstring).
 
     Returns (q, phi, acc): contact q = Θ − Θ* ; free q = Θ − Θ0 ; Φ ; dΦ/dt.
@@ -211,7 +211,7 @@ def segment_eval(reg, tau, c1, c2, s, c: _Consts, cs0=None):
     cf, sf, sh, cm, sm = _phases(tau, s, cs0)
     # contact
     C, S = _cs(c, s)
-    E = _exp_small(-c.gam * s)
+    E = exp_small(-c.gam * s)
     w = E * (c1 * C + (c2 + c.gam * c1) * S)
     wv = E * (c2 * C - (c.w2 * c1 + c.gam * c2) * S)
     up = c.ac * cf + c.bc * sf
@@ -222,7 +222,7 @@ def segment_eval(reg, tau, c1, c2, s, c: _Consts, cs0=None):
     # free: Φ = v_p(t) + e^{−δs} c1 + 4π(1 − e^{−δs}),  Θ − Θ0 = ∫v_p + c1 s phi1 + 4πδ s² phi2
     vp = c.af * cf + c.bf * sf
     z = -c.delta * s
-    p1, p2 = _phi12(z)
+    p1, p2 = phi12(z)
     e = np.where(np.abs(z) < PHI_SERIES, 1.0 + z * p1, np.exp(z))      # e^z = 1 + z phi1(z)
     ph_f = vp + e * c1 + FOUR_PI * c.delta * s * p1
     ip = (sh / np.pi) * (c.af * cm + c.bf * sm)       # sin(Ωs/2)/π · v_p(τ + s/2)
@@ -232,7 +232,7 @@ def segment_eval(reg, tau, c1, c2, s, c: _Consts, cs0=None):
     return (np.where(contact, q_c, q_f), np.where(contact, ph_c, ph_f), np.where(contact, acc_c, acc_f))
 
 
-def start_region(theta, phi, tau, sgn, c: _Consts):
+def start_region(theta, phi, tau, sgn, c: Consts):
     """Region of each start point; on Θ = ±β the region it moves into (module docstring)."""
     theta = np.asarray(theta, dtype=float)
     phi = np.asarray(phi, dtype=float)
@@ -246,7 +246,7 @@ def start_region(theta, phi, tau, sgn, c: _Consts):
     return reg.astype(np.int64)
 
 
-def _jerk(reg, tau, s, ph, acc, c: _Consts, cs0=None):
+def _jerk(reg, tau, s, ph, acc, c: Consts, cs0=None):
     """d²Φ/dt² of the region's linear dynamics at t = τ + s from (Φ, dΦ/dt) there (the kernel's ``_seg_eval``[3]):
     contact −δ Φ' − 2κ Φ − 2πε sin 2πt, free −δ Φ' − 2πε sin 2πt."""
     k = np.where(np.asarray(reg) != FREE, c.w2, 0.0)
@@ -317,14 +317,14 @@ def _rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter, x0=None, rtol_f=None, dxmax=No
     return out, f1 + d * (f2 + 0.5 * d * f3), evaluated
 
 
-def _start_acc(reg, th0, ph0, tau, c: _Consts, cs0=None):
+def _start_acc(reg, th0, ph0, tau, c: Consts, cs0=None):
     """dΦ/dt of a segment's start state (Θ0, Φ0) at phase tau in region ``reg``."""
     thstar = np.where(np.asarray(reg) > 0, c.beta, -c.beta) + c.off
     force = np.where(np.asarray(reg) != FREE, -c.w2 * (th0 - thstar), FOUR_PI * c.delta)
     return c.eps * _phase(tau, cs0)[0] - c.delta * ph0 + force
 
 
-def _outside(reg, q, th0, c: _Consts):
+def _outside(reg, q, th0, c: Consts):
     """Gaps to the region's boundaries and whether the point has left the region.
 
     Returns (out, gap_to_crossed_boundary, bnd_sign): bnd_sign +1 for Θ = β, −1 for Θ = −β.
@@ -341,12 +341,12 @@ def _outside(reg, q, th0, c: _Consts):
     return out, bsign
 
 
-def _gap(reg, q, th0, bsign, c: _Consts):
+def _gap(reg, q, th0, bsign, c: Consts):
     """Θ − bsign·β of a segment point, in the cancellation-free form."""
     return np.where(reg != FREE, c.off + q, np.where(bsign > 0, (th0 - c.beta) + q, (th0 + c.beta) + q))
 
 
-def _certified(reg, th0, ph0, c1, c2, S, sgn, c: _Consts):
+def _certified(reg, th0, ph0, c1, c2, S, sgn, c: Consts):
     """True where the segment provably stays in its region over [0, S] (skip the sampling)."""
     grow = np.exp(c.gam * S) if sgn < 0 else 1.0
     # contact, underdamped: |w| <= e^{−γ s} sqrt(w0² + ((wv0 + γ w0)/ωd)²)
@@ -369,7 +369,7 @@ def _certified(reg, th0, ph0, c1, c2, S, sgn, c: _Consts):
     return np.where(reg != FREE, ok_c, ok_f)
 
 
-def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts, cs=None):
+def _segment_round(th, ph, tau, reg, S, sgn, c: Consts, cs=None):
     """Advance each state through its current region for at most S (arrays), vectorised.
 
     ``cs`` = (cos 2πτ, sin 2πτ) carried from the previous segment (None: from τ).
@@ -395,7 +395,7 @@ def _segment_round(th, ph, tau, reg, S, sgn, c: _Consts, cs=None):
     return th_new, ph_new, elapsed, crossed, bsign, (ct, st)
 
 
-def _bracket(th, ph, tau, reg, S, sgn, c: _Consts, c1, c2, cs, cert):
+def _bracket(th, ph, tau, reg, S, sgn, c: Consts, c1, c2, cs, cert):
     """Step 1 of ``_segment_round``: sample each uncertified segment at most every h_contact / h_free and bracket
     its first crossing: (crossed, bsign, lo, hi, h), the bracket [lo, hi] of each crossing and the sampling step h.
     A sign change of Φ between samples is a turning point, located first (it can carry the state outside and back
@@ -445,7 +445,7 @@ def _bracket(th, ph, tau, reg, S, sgn, c: _Consts, c1, c2, cs, cert):
             alo = np.where(sp[e] == 0.0, sgn * a0, alo)
             jlo = np.where(sp[e] == 0.0, _jerk(re, te, 0.0, ph[act][e], a0, c, cse), jlo)
             _, ahi, jhi = fphi(sk[e], True)
-            x0 = _hermite_guess(sp[e], sk[e], d_prev[act][e] * sgn, alo, jlo, phk[e], ahi, jhi)
+            x0 = hermite_guess(sp[e], sk[e], d_prev[act][e] * sgn, alo, jlo, phk[e], ahi, jhi)
             se, _, _ = _rtsafe(fphi, sp[e], sk[e], d_prev[act][e] * sgn, phk[e], ROOT_XTOL * h[act][e], ROOT_MAXITER,
                                x0=x0)
             qe, _, _ = segment_eval(re, te, c1e, c2e, sgn * se, c, cse)
@@ -468,7 +468,7 @@ def _bracket(th, ph, tau, reg, S, sgn, c: _Consts, c1, c2, cs, cert):
     return crossed, bsign, lo, hi, h
 
 
-def _locate(th, ph, tau, reg, sgn, c: _Consts, c1, c2, cs, crossed, bsign, lo, hi, h, th_new, ph_new, elapsed):
+def _locate(th, ph, tau, reg, sgn, c: Consts, c1, c2, cs, crossed, bsign, lo, hi, h, th_new, ph_new, elapsed):
     """Step 2 of ``_segment_round``: the root of the gap in each bracket (safeguarded Newton from a Hermite guess);
     writes the crossing states into th_new, ph_new and their times into elapsed; returns the phase (cos, sin) at
     the crossings (unchanged where none)."""
@@ -496,7 +496,7 @@ def _locate(th, ph, tau, reg, sgn, c: _Consts, c1, c2, cs, crossed, bsign, lo, h
         # the bracket ends carry the interior/exterior signs by construction; enforce them exactly
         glo = np.where(glo * interior < 0.0, 0.0, glo)
         ghi = np.where(ghi * interior > 0.0, 0.0, ghi)
-        x0 = _hermite_guess(lox, hix, glo, dlo, slo, ghi, dhi, shi)
+        x0 = hermite_guess(lox, hix, glo, dlo, slo, ghi, dhi, shi)
         sx, dfx, ev = _rtsafe(fgap, lox, hix, glo, ghi, ROOT_XTOL * h[x], ROOT_MAXITER, x0=x0,
                               rtol_f=GAP_RTOL * c.beta, dxmax=NEWTON_DXMAX * h[x])
         # Φ at the crossing: Taylor from the last Newton point (exact to rounding); evaluated where none was
@@ -532,7 +532,7 @@ def _lift_off(rows, fgap, interior, h, ends):
 
 
 def _prepare(theta, phi, t0, dt, p, closed_form=True):
-    c = _consts(p, closed_form)
+    c = consts(p, closed_form)
     t0, dt = _check_time(t0, dt)
     th = np.asarray(theta, dtype=float)
     ph = np.asarray(phi, dtype=float)
@@ -661,7 +661,7 @@ def flow_exact(theta, phi, t0, dt, p: GearParams):
 
 
 # ---- RK4 with switch location (Sect. 5.2, Fig. 5) -------------------------------------------
-def _rhs(reg, t, th, ph, c: _Consts):
+def _rhs(reg, t, th, ph, c: Consts):
     """Region-r linear right-hand side (B fixed to the region's branch); in contact the stiffness is
     2κ(1 + a cos(2πt + ψ)) (a = ``c.kamp``; a = 0: exactly 2κ)."""
     kt = c.w2 * (1.0 + c.kamp * np.cos(TWO_PI * t + c.kph))
@@ -670,7 +670,7 @@ def _rhs(reg, t, th, ph, c: _Consts):
     return ph, f - c.delta * ph - k * th + c.eps * np.cos(TWO_PI * t)
 
 
-def _rk4(reg, t, th, ph, h, c: _Consts):
+def _rk4(reg, t, th, ph, h, c: Consts):
     """One classical RK4 step of length h (signed) in region ``reg``.
 
     Returns (θ1, φ1, mθ): mθ = (k1 + 2k2 + 2k3 + k4)/6 of Θ, so θ1 = θ + h·mθ.
@@ -710,7 +710,7 @@ def flow_rk4(theta, phi, t0, dt, p: GearParams):
     return th.reshape(shape), ph.reshape(shape)
 
 
-def _rk4_switching(th, ph, t0, dt, c: _Consts):
+def _rk4_switching(th, ph, t0, dt, c: Consts):
     """One RK4 step with switch location on flat arrays (th, ph changed in place); returns (th, ph, n_plus,
     n_minus), the entries counted in forward time as in ``flow_exact_events``."""
     n = th.size

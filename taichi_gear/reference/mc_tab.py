@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from taichi_gear.reference import flow as rflow
+from taichi_gear.reference.elementary import phi12, sinh
 from taichi_gear.reference.mc import histogram, normal, path_key
 from taichi_gear.numerics import (DRAW_NOISE, KT_OMEGA_H, KT_SEG_DEGREE, KT_SEG_OMEGA_H, MAX_SEGMENTS, RK4_MAXITER,
                                   RK4_XTOL)
@@ -127,7 +128,7 @@ def build_tables(p: GearParams, dt: float, K: int):
     """
     h = float(dt)
     delta, eps = p.delta, p.eps
-    c = rflow._Consts(p.beta, p.delta, p.eps, p.kappa)     # the constants of the exact flow map (its twin; constant κ)
+    c = rflow.Consts(p.beta, p.delta, p.eps, p.kappa)     # the constants of the exact flow map (its twin; constant κ)
     w2, gam, disc, off = c.w2, c.gam, c.disc, c.off
     ac, bc, af, bf, amp_c, amp_f = c.ac, c.bc, c.af, c.bf, c.amp_c, c.amp_f
     if disc < 0:
@@ -136,12 +137,12 @@ def build_tables(p: GearParams, dt: float, K: int):
     elif disc > 0:
         mu = math.sqrt(disc)
         em = math.exp(mu * h)
-        C, S = 0.5 * (em + 1.0 / em), float(rflow._sinh(mu * h)) / mu
+        C, S = 0.5 * (em + 1.0 / em), float(sinh(mu * h)) / mu
     else:
         C, S = 1.0, h
     e = math.exp(-gam * h)
     E11, E12, E21, E22 = e * (C + gam * S), e * S, -e * w2 * S, e * (C - gam * S)
-    p1, p2 = (float(x) for x in rflow._phi12(-delta * h))
+    p1, p2 = (float(x) for x in phi12(-delta * h))
     ef = math.exp(-delta * h)
     P = np.array([[0.0, h * p1, 0.0, ef], [E11 - 1.0, E12, E21, E22]])
     t0 = np.arange(K, dtype=float) * h
@@ -188,8 +189,8 @@ def substep_tables(p: GearParams, dt: float, K: int):
     n = sub_steps(p, dt)
     h = float(dt) / n
     t0 = (np.arange(K)[:, None] * float(dt) + np.arange(n)[None, :] * h).ravel()
-    c = rflow._Consts(p.beta, p.delta, p.eps, p.kappa)
-    p1, p2 = (float(x) for x in rflow._phi12(-p.delta * h))
+    c = rflow.Consts(p.beta, p.delta, p.eps, p.kappa)
+    p1, p2 = (float(x) for x in phi12(-p.delta * h))
     ef = math.exp(-p.delta * h)
     vp0 = c.af * np.cos(TWO_PI * t0) + c.bf * np.sin(TWO_PI * t0)
     vp1 = c.af * np.cos(TWO_PI * (t0 + h)) + c.bf * np.sin(TWO_PI * (t0 + h))
@@ -398,7 +399,7 @@ def advance_tab(theta, phi, p: GearParams, *, seed, s0, nsteps, dt, tables=None,
             return out[:, 0], out[:, 1], out[:, 2].astype(np.int64), out[:, 3].astype(np.int64)
     else:
         fallback = rflow.flow_exact_events
-    consts = rflow._consts(p, closed_form=not p.time_varying)
+    consts = rflow.consts(p, closed_form=not p.time_varying)
     for j in range(nsteps):
         s = s0 + j
         x1, v1, ok = tab_step(theta, phi, s % K, beta, tables)

@@ -203,7 +203,7 @@ def test_no_crossing_certificates_change_nothing(rng, monkeypatch):
 def test_boundary_start_rule():
     """On Θ = β the start region follows the motion: moving in -> contact dynamics, out -> free."""
     b = P.beta
-    c = rf._consts(P)
+    c = rf.consts(P)
     reg = rf.start_region(np.array([b, b, -b, -b, b]), np.array([1e-3, -1e-3, -1e-3, 1e-3, 0.0]), 0.0, 1.0, c)
     np.testing.assert_array_equal(reg, [1, 0, -1, 0, 1])  # last: Φ = 0, acceleration 4πδ + ε > 0
     reg_b = rf.start_region(np.array([b, b]), np.array([1e-3, -1e-3]), 0.0, -1.0, c)
