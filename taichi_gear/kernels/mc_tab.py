@@ -68,7 +68,7 @@ import numpy as np
 import taichi as ti
 
 from taichi_gear.kernels import rng
-from taichi_gear.kernels.elementary import phi12, safeguarded_step, sinh
+from taichi_gear.kernels.elementary import phi12, safeguarded_step, sinh, vec2f64
 from taichi_gear.kernels.flow import (AC, AF, AMPC, AMPF, BC, BF, DISC, GAM, OFF, W2, consts, flow_events_k,
                                       start_region, vec4f64)
 from taichi_gear.kernels.mc import bin_sample
@@ -551,6 +551,74 @@ def _lane_noise(real: ti.template(), L: ti.template(), zig: ti.template(), key, 
     return z
 
 
+@ti.func
+def _tab_ulp(real: ti.template()):
+    """TAB_ULPS ulps of 1 in ``real``: the absolute margin of the certificate (``tab_step``) per unit of |Θ|."""
+    ulp = ti.cast(TAB_ULPS * 2.220446049250313e-16, real)
+    if ti.static(real == ti.f32):
+        ulp = ti.cast(TAB_ULPS * 1.1920929e-07, real)
+    return ulp
+
+
+@ti.func
+def _free_substep(dt: ti.f64, delta: ti.f64, ns: ti.i32) -> vec2f64:
+    """(h φ1(−δh), e^{−δh}): the free-play matrix of the k(t) sub-step h = dt/ns (``kt_sub_events``)."""
+    hs = dt / ti.cast(ns, ti.f64)
+    pfs = phi12(-delta * hs)
+    return vec2f64([hs * pfs[0], ti.exp(-delta * hs)])
+
+
+@ti.func
+def _first_hist_step(s0: ti.i64, hist_from: ti.i64, hist_stride: ti.i64) -> ti.i64:
+    """The first step end k >= s0 + 1 that is histogrammed (k >= hist_from, (k − hist_from) % stride == 0);
+    −1 where none is (stride 0)."""
+    nxt = ti.i64(-1)
+    if hist_stride > 0:
+        nxt = hist_from
+        if s0 + 1 > hist_from:
+            nxt = hist_from + ((s0 + 1 - hist_from + hist_stride - 1) // hist_stride) * hist_stride
+    return nxt
+
+
+@ti.func
+def _load_lanes(real: ti.template(), L: ti.template(), th: ti.template(), ph: ti.template(), seed: ti.u64,
+                path0: ti.i64, n_total: ti.i64, n_lanes: ti.i32, i0: ti.i32, n: ti.i32):
+    """The L lanes of the paths i0, i0 + 1, ...: (valid, RNG key, histogram lane, Θ, Φ) L-vectors; a lane past the
+    last path n − 1 is not valid and carries that path's state (it is never stored)."""
+    valid = ti.Vector([1 if i0 + l < n else 0 for l in ti.static(range(L))], dt=ti.i32)
+    key = ti.Vector([rng.path_key(seed, path0 + i0 + l) for l in ti.static(range(L))], dt=ti.u64)
+    lane = ti.Vector([ti.cast((path0 + i0 + l) * n_lanes // n_total, ti.i32) for l in ti.static(range(L))],
+                     dt=ti.i32)
+    x = ti.Vector([ti.cast(th[ti.min(i0 + l, n - 1)], real) for l in ti.static(range(L))], dt=real)
+    v = ti.Vector([ti.cast(ph[ti.min(i0 + l, n - 1)], real) for l in ti.static(range(L))], dt=real)
+    return valid, key, lane, x, v
+
+
+@ti.func
+def _bin_lanes(L: ti.template(), x, v, valid, lane, counts: ti.template(), outside: ti.template(), th_min: ti.f64,
+               inv_hth: ti.f64, ph_min: ti.f64, inv_hph: ti.f64):
+    """The valid lanes' states (x, v) into their histograms ``counts[lane]`` (``mc.bin_sample``)."""
+    for l in ti.static(range(L)):
+        if valid[l] == 1:
+            bin_sample(ti.cast(x[l], ti.f64), ti.cast(v[l], ti.f64), lane[l], counts, outside, th_min, inv_hth,
+                       counts.shape[1], ph_min, inv_hph, counts.shape[2])
+
+
+@ti.func
+def _store_lanes(L: ti.template(), th: ti.template(), ph: ti.template(), imp: ti.template(), sep: ti.template(),
+                 i0: ti.i32, valid, x, v, n_imp, n_sep, n_imp_b, n_sep_b):
+    """The valid lanes' states into th, ph and their impacts and separations (drive side n_imp, n_sep; back side
+    n_imp_b, n_sep_b) added to imp, sep."""
+    for l in ti.static(range(L)):
+        if valid[l] == 1:
+            th[i0 + l] = x[l]
+            ph[i0 + l] = v[l]
+            imp[i0 + l, 0] += n_imp[l]
+            sep[i0 + l, 0] += n_sep[l]
+            imp[i0 + l, 1] += n_imp_b[l]
+            sep[i0 + l, 1] += n_sep_b[l]
+
+
 @ti.kernel
 def _advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp: i32_2d, sep: i32_2d,
                  seed: ti.u64, path0: ti.i64, n_total: ti.i64, s0: ti.i64, nsteps: ti.i32, dt: ti.f64,
@@ -572,37 +640,19 @@ def _advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp
     ``L`` paths side by side (independent dependency chains: instruction-level parallelism on CPUs;
     L = 1 on GPUs); the result does not depend on L.
     """
-    n_lanes = counts.shape[0]
-    n_th = counts.shape[1]
-    n_ph = counts.shape[2]
     nk = D.shape[1]
     n = th.shape[0]
     sq = lam * ti.sqrt(dt)
-    ulp = ti.cast(TAB_ULPS * 2.220446049250313e-16, real)
-    if ti.static(real == ti.f32):
-        ulp = ti.cast(TAB_ULPS * 1.1920929e-07, real)
+    ulp = _tab_ulp(real)
     rbeta = ti.cast(beta, real)
     Pf = ti.Vector([P[0, 0], P[0, 1], P[0, 2], P[0, 3]], dt=real)
     q = ti.Vector([Q[0], Q[1], Q[2], Q[3], Q[3] * Q[3]], dt=real)      # q[4] = q3²: the contact test without sqrt
     Kf = consts(beta, delta, eps, kappa)      # derived constants of the fallback solver, once per launch
-    hs = dt / ti.cast(SF.shape[1], ti.f64)     # k(t) sub-step and its free-play matrix (h φ1(−δh), e^{−δh})
-    pfs = phi12(-delta * hs)
-    pf0 = hs * pfs[0]
-    pf1 = ti.exp(-delta * hs)
-    # next step end k = s + 1 that is histogrammed (k >= hist_from, (k − hist_from) % stride == 0)
-    nxt0 = ti.i64(-1)
-    if hist_stride > 0:
-        nxt0 = hist_from
-        if s0 + 1 > hist_from:
-            nxt0 = hist_from + ((s0 + 1 - hist_from + hist_stride - 1) // hist_stride) * hist_stride
+    pf = _free_substep(dt, delta, SF.shape[1])
+    nxt0 = _first_hist_step(s0, hist_from, hist_stride)      # the next step end that is histogrammed
     for grp in range(n // L + (1 if n % L != 0 else 0)):
         i0 = grp * L
-        valid = ti.Vector([1 if i0 + l < n else 0 for l in ti.static(range(L))], dt=ti.i32)
-        key = ti.Vector([rng.path_key(seed, path0 + i0 + l) for l in ti.static(range(L))], dt=ti.u64)
-        lane = ti.Vector([ti.cast((path0 + i0 + l) * n_lanes // n_total, ti.i32) for l in ti.static(range(L))],
-                         dt=ti.i32)
-        x = ti.Vector([ti.cast(th[ti.min(i0 + l, n - 1)], real) for l in ti.static(range(L))], dt=real)
-        v = ti.Vector([ti.cast(ph[ti.min(i0 + l, n - 1)], real) for l in ti.static(range(L))], dt=real)
+        valid, key, lane, x, v = _load_lanes(real, L, th, ph, seed, path0, n_total, counts.shape[0], i0, n)
         k = ti.cast(s0 % nk, ti.i32)
         n_imp = ti.Vector([0 for l in ti.static(range(L))], dt=ti.i32)     # drive side
         n_sep = ti.Vector([0 for l in ti.static(range(L))], dt=ti.i32)
@@ -629,7 +679,7 @@ def _advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp
                             okl = ok[m]
                     if okl == 0:
                         r = _crossing_step(ti.cast(xl, ti.f64), ti.cast(vl, ti.f64), k, t, acc0, dt, beta, delta,
-                                           eps, kappa, kamp, kph, pf0, pf1, SF, SC, Kf, kt)
+                                           eps, kappa, kamp, kph, pf[0], pf[1], SF, SC, Kf, kt)
                         n_fb += 1
                         for m in ti.static(range(L)):
                             if l == m:
@@ -646,18 +696,8 @@ def _advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp
                 k = 0
             if s + 1 == nxt:
                 nxt += hist_stride
-                for l in ti.static(range(L)):
-                    if valid[l] == 1:
-                        bin_sample(ti.cast(x[l], ti.f64), ti.cast(v[l], ti.f64), lane[l], counts, outside, th_min,
-                                   inv_hth, n_th, ph_min, inv_hph, n_ph)
-        for l in ti.static(range(L)):
-            if valid[l] == 1:
-                th[i0 + l] = x[l]
-                ph[i0 + l] = v[l]
-                imp[i0 + l, 0] += n_imp[l]
-                sep[i0 + l, 0] += n_sep[l]
-                imp[i0 + l, 1] += n_imp_b[l]
-                sep[i0 + l, 1] += n_sep_b[l]
+                _bin_lanes(L, x, v, valid, lane, counts, outside, th_min, inv_hth, ph_min, inv_hph)
+        _store_lanes(L, th, ph, imp, sep, i0, valid, x, v, n_imp, n_sep, n_imp_b, n_sep_b)
         ti.atomic_add(fallback[0], n_fb)
 
 
