@@ -64,9 +64,11 @@ def add_arguments(p):
     p.add_argument("--grid", default=DEFAULT_GRID, metavar="NTHxNPHI",
                    help="cells in theta x phi (default auto: cells per sigma of the PDF, bounded by memory)")
     p.add_argument("--max-nodes", type=int_arg, default=None, metavar="N",
-                   help=f"cap on the automatic grid's nodes, a refinement's included (default "
-                        f"{autogrid.MAX_NODES_STATIONARY} for --stationary, {autogrid.MAX_NODES_TRANSIENT} for time "
-                        f"stepping: a few minutes on 2 cores); raise it on a bigger machine or a GPU; not with --grid")
+                   help=f"cap on the automatic grid's nodes (default {autogrid.MAX_NODES_STATIONARY} for "
+                        f"--stationary, where a refinement the error estimate asks for may take "
+                        f"{autogrid.REFINE_HEADROOM:g}x it; {autogrid.MAX_NODES_TRANSIENT} for time stepping, "
+                        f"refinements included: a few minutes on 2 cores); raise it on a bigger machine or a GPU; "
+                        f"not with --grid")
     p.add_argument("--theta-range", default=None, metavar="A,B", help="theta box (default: from the job's physics)")
     p.add_argument("--phi-range", default=None, metavar="A,B", help="phi box (default: from the job's physics)")
     p.add_argument("--dt", type=float, default=None,

@@ -46,7 +46,7 @@ from taichi_gear.params import GearParams
 
 __all__ = ["Choice", "stationary_choice", "stationary_dt", "stationary_sigmas", "transient_choice",
            "exact_theta_support", "refit_box", "stable_orbit_hull",
-           "coarse_of", "refine_of", "refine_within", "transient_node_budget", "transient_refinement", "contact_aligned", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "TAIL_LOG", "COARSE_FACTOR",
+           "coarse_of", "refine_of", "refine_within", "converging", "record_refinement", "transient_node_budget", "transient_refinement", "contact_aligned", "N_SIGMA", "STATIONARY_DT", "MAX_NODES_STATIONARY", "REFINE_HEADROOM", "TAIL_LOG", "COARSE_FACTOR",
            "REFIT_PAD_CELLS"]
 
 TAIL_LOG = 10.0            # box edge where the density is exp(-10) of its peak (z = 4.5 for a Gaussian)
@@ -357,6 +357,9 @@ def refine_of(grid: Grid, factor: float = COARSE_FACTOR) -> Grid:
 
 
 REFINE_MIN_GAIN = 1.1      # a refinement capped by the node limit is made only if it adds this factor of cells per axis
+REFINE_HEADROOM = 4.0      # a stationary refinement may take this many times the first grid's node cap (two
+#                            refinements of 1/COARSE_FACTOR per axis from a capped first grid): only where the
+#                            error estimate asks, so the default first grid stays a solve of a few minutes
 
 
 def refine_within(grid: Grid, max_nodes: int, factor: float = COARSE_FACTOR, beta: float | None = None):
@@ -374,6 +377,33 @@ def refine_within(grid: Grid, max_nodes: int, factor: float = COARSE_FACTOR, bet
     if beta is not None:
         tr, nth = _aligned_within(tr, nth, nph, beta, max_nodes)
     return Grid(theta_min=tr[0], theta_max=tr[1], n_theta=nth, phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=nph)
+
+
+def converging(l1_before: float, l1: float, tol: float) -> bool:
+    """True where the estimates of two successive grids (``l1_before`` on the coarser, ``l1`` after the
+    refinement) fall at least as the cells per axis grow (first order: by ``COARSE_FACTOR``) and fast
+    enough that one more refinement at the same rate, l1² / l1_before, reaches ``tol``."""
+    return l1 <= COARSE_FACTOR * l1_before and l1 * l1 / l1_before <= tol
+
+
+def _times(n: int) -> str:
+    return {1: "once", 2: "twice"}.get(n, f"{n} times")
+
+
+def record_refinement(params, grid, choice, refined) -> None:
+    """Record a refinement in ``choice.why``: the grids it went through and the cells per σ of the final grid, and
+    say so in the reason."""
+    st, sp = stationary_sigmas(params)
+    cth, cph = st / grid.dtheta, sp / grid.dphi
+    was = (f"{choice.why['cells_per_sigma_theta']:.1f} cells per sigma_theta, "
+           f"{choice.why['cells_per_sigma_phi']:.1f} per sigma_phi")
+    choice.why.update(refined=refined, cells_per_sigma_theta=cth, cells_per_sigma_phi=cph)
+    whose = "pilot's " if "rule" in refined[0] else ""
+    choice.why["reason"] = (choice.why.get("reason", "").replace(was, f"{cth:.1f} cells per sigma_theta, "
+                                                                      f"{cph:.1f} per sigma_phi")
+                            + f"; refined {_times(len(refined))}: the {whose}error estimate on "
+                            + ", ".join(f"{r['grid']['n_theta']}x{r['grid']['n_phi']}" for r in refined) + " was L1 "
+                            + ", ".join(f"{r['l1']:.3g}" for r in refined))
 
 
 def refit_box(pdf, grid: Grid, tail_log: float = TAIL_LOG, pad_cells: float = REFIT_PAD_CELLS):

@@ -60,10 +60,13 @@ BOX_GROWTH = 0.5         # a side of the automatic box where the pilot's PDF rea
 #                          free-flight layer at u = 2δ(H − min H)/λ² = 10: P(Θ > β) 0.5920 against the Monte Carlo
 #                          0.5831 ± 0.0031; with Θ from −1e-4, 0.5862; scripts/slow_mode.py shows the layer)
 REFINE_ABOVE = 0.5       # an automatic grid whose error estimate exceeds this x tol (status warning or worse) is
-#                          refined once by 1/COARSE_FACTOR per axis on the same box (Table 1 with the grown box: L1
+#                          refined by 1/COARSE_FACTOR per axis on the same box (Table 1 with the grown box: L1
 #                          0.031 at 16 cells per σ, 0.0086 at 22: the resonant layer needs the finer grid); the
 #                          pilot's estimate (``_pilot_proxy``) refines before the error-estimate solve where it is above
-MAX_REFINES = 1
+MAX_REFINES = 3          # refinements of one solve: the first wherever the estimate asks; each later one only where
+#                          the refinement before it shrank the estimate by a factor that, once more, brings it to tol
+#                          (``autogrid.converging``): a grid-to-grid L1 that does not fall that way (erratic numerical
+#                          diffusion, a box term) is left to the Monte Carlo stand-in instead of costing more solves
 # Off: with both on, δ = 1e-3, ε = 1e-3 (ok before) ended unreliable: its fine solve, deflated by a chained pilot's
 # slow error, did not converge, the pilot proxy then refined and the estimate reused that solve (L1 0.593)
 CHAIN_PILOTS = False     # a later pilot starts from the last pilot's fixed point (fewer periods; see above)
@@ -501,22 +504,6 @@ def _first_choice(params, method, choose: dict):
     return choice
 
 
-def _say_refined(params, grid, choice, refined) -> None:
-    """Record a refinement in ``choice.why``: the grids it went through and the cells per σ of the final grid, and
-    say so in the reason."""
-    st, sp = autogrid.stationary_sigmas(params)
-    cth, cph = st / grid.dtheta, sp / grid.dphi
-    was = (f"{choice.why['cells_per_sigma_theta']:.1f} cells per sigma_theta, "
-           f"{choice.why['cells_per_sigma_phi']:.1f} per sigma_phi")
-    choice.why.update(refined=refined, cells_per_sigma_theta=cth, cells_per_sigma_phi=cph)
-    whose = "pilot's " if "rule" in refined[0] else ""
-    choice.why["reason"] = (choice.why.get("reason", "").replace(was, f"{cth:.1f} cells per sigma_theta, "
-                                                                      f"{cph:.1f} per sigma_phi")
-                            + f"; refined once: the {whose}error estimate on "
-                            f"{refined[0]['grid']['n_theta']}x{refined[0]['grid']['n_phi']} was L1 "
-                            f"{refined[0]['l1']:.3g}")
-
-
 def _earned(params, a, m, est, pilot, tol):
     """(verdict, negative mass, edge mass) of a stationary solve: ``trust.assess`` on its diagnostics and estimate,
     with the stationary checks beside them (the coarse solve's own status, mass in the box's outer cells at the
@@ -566,6 +553,8 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
     method : 'twolevel' (``density.aggregation``) or 'arnoldi'; None: ``stationary.DEFAULT_METHOD`` ('twolevel')
     tol : tolerance on the L1 error estimate (status 'unreliable' above it, 'warning' above tol/2)
     estimate : make the coarse second solve (False: the status says 'no error estimate')
+    n_sigma, max_nodes : cells per σ of the automatic grid (None: ``autogrid.n_sigma_rule``) and its node cap; a
+        refinement that the error estimate asks for may take up to ``autogrid.REFINE_HEADROOM`` x max_nodes
     progress : callable(str), a mode ('bar', 'lines', 'none', 'auto' = True; ``progress.stage_reporter``) or None
         (silent): told what is being solved
     mixing : also the second eigenvalue |μ₂| of the period map and the mixing time −1/ln|μ₂| in periods
@@ -684,7 +673,8 @@ class _CheckedRun:
         """The refined grid within the node budget, or None where this run may not refine (a grid given by the user,
         MAX_REFINES reached, no finer grid fits, or one the direct method cannot factor)."""
         o = self.o
-        nxt = autogrid.refine_within(self.grid, o["max_nodes"], beta=self.params.beta)
+        nxt = autogrid.refine_within(self.grid, int(autogrid.REFINE_HEADROOM * o["max_nodes"]),
+                                       beta=self.params.beta)
         if (len(self.refined) >= MAX_REFINES or not o["auto_grid"] or nxt is None
                 or (o["method"] == "direct" and not direct_fits(nxt.n_theta * nxt.n_phi, steps_per_period(self.dt)))):
             return None
@@ -728,6 +718,10 @@ class _CheckedRun:
         tol, g = self.o["tol"], self.grid
         if est is None or est["l1"] <= REFINE_ABOVE * tol or 4.0 * est["box"] >= est["l1"] or nxt is None:
             return False
+        if self.refined and not autogrid.converging(self.refined[-1]["l1"], est["l1"], tol):
+            self.say(f"error estimate L1 {est['l1']:.3g} after {self.refined[-1]['l1']:.3g} on the grid before: "
+                     f"one more refinement at that rate would not bring it to tol {tol:g}; not refined further")
+            return False
         self.refined.append(dict(grid=g.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
                                  diffusion=est["diffusion"]))
         self.say(f"error estimate L1 {est['l1']:.3g} > {REFINE_ABOVE:g} x tol {tol:g}: refining to "
@@ -752,7 +746,7 @@ class _CheckedRun:
         m["physics"] = _physics(p, grid, a, dt, o["interp"], o["flow"], o["arch"], o["cache"], mixing)
         m["stages"] = self.stages
         if self.refined:
-            _say_refined(p, grid, self.choice, self.refined)
+            autogrid.record_refinement(p, grid, self.choice, self.refined)
         v, neg, edge = _earned(p, a, m, est, self.pilot, o["tol"])
         m.update(solver_status=m["status"], solver_message=m["message"],
                  choice=dict(grid=grid.to_dict(), dt=dt, **self.choice.why), error_estimate=est, tol=o["tol"],
