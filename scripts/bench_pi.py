@@ -15,13 +15,19 @@ numba/Taichi of each round (min..max). Neither side's first (compiling) call is 
 Run time: about 2 minutes on 2 cores with the defaults (256x128 and 512x512 at Δt 0.01, 3 rounds; most of it the
 twin's pre-images and the cache build); ``--quick`` a few seconds (64x32, one short round; the test suite's smoke run).
 
+``--threads N`` runs both sides on N threads (Taichi's ``cpu_max_num_threads`` through ``TI_CPU_MAX_NUM_THREADS``,
+numba's ``set_num_threads``; default: all cores): on a machine shared with other jobs one thread per side gives the
+ratio of the work per core, which the others' load leaves alone (with all cores both sides wait for the threads that
+lose their core, numba's far more).
+
 Needs numba (not a dependency of the package: ``pip install numba``).
 
-    python scripts/bench_pi.py [--quick] [--grid 512x512] [--dt 0.01] [--repeats 3] [--numpy] [--arch cpu]
+    python scripts/bench_pi.py [--quick] [--grid 512x512] [--dt 0.01] [--repeats 3] [--numpy] [--arch cpu] [--threads N]
 """
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numba as nb
@@ -202,6 +208,12 @@ def _agreement(op, ns, p0):
     return float(np.abs(ref - got).max() / np.abs(got).max())
 
 
+def _threads():
+    """The thread counts in force, as the header says them."""
+    import taichi as ti
+    return f"threads: Taichi {ti.lang.impl.current_cfg().cpu_max_num_threads}, numba {nb.get_num_threads()}"
+
+
 def _span(values, scale=1.0, fmt="{:.1f}"):
     v = [x * scale for x in values]
     return f"{fmt.format(min(v))}..{fmt.format(max(v))}"
@@ -215,13 +227,17 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=None, help="interleaved rounds (default 3; --quick 1)")
     ap.add_argument("--numpy", action="store_true", help="also time the numpy twin (slow)")
     ap.add_argument("--arch", default=None)
+    ap.add_argument("--threads", type=int, default=None, help="threads of each side (default: all cores)")
     a = ap.parse_args(argv)
     grids = [parse_grid(s) for s in (a.grid or (["64x32"] if a.quick else ["256x128", "512x512"]))]
     min_s = 0.05 if a.quick else MIN_SECONDS
     repeats = a.repeats or (1 if a.quick else 3)
+    if a.threads:
+        os.environ["TI_CPU_MAX_NUM_THREADS"] = str(a.threads)   # read by ti.init (a Taichi started before keeps its)
+        nb.set_num_threads(a.threads)
     info = backend.init(a.arch or None)
     params = preset("table1")
-    print(f"# PI step benchmark: arch {info['arch']}, f64, Table 1, dt {a.dt}, exact flow; "
+    print(f"# PI step benchmark: arch {info['arch']}, f64, Table 1, dt {a.dt}, exact flow; {_threads()}; "
           f"{repeats} interleaved rounds, min..max")
     print(f"{'grid':>9} {'interp':>7} | {'cache ns/node':>13} | {'numba ns/node':>13} | {'numba/taichi':>12} | "
           f"{'no-cache ns/node':>16} | {'cache build s':>13} | {'max rel diff':>12}" + (" | numpy ns/node" if a.numpy else ""))

@@ -210,8 +210,8 @@ def pi_traffic(op) -> dict:
     """Bytes one ``op.advance(k)`` moves, by ``kernel.array``: each array argument's elements once if the kernel
     reads it and once more if it writes it (per-phase arrays: the slot k only). Mirrors ``PIOperator.advance``:
     [bspline_prefilter], [flow_nodes without the cache], then on a GPU transport_cached, convolve_phi, row_stats,
-    on the CPU (``op.fused_rows``) step_rows, which reads q back from L1 (counted once, as written)."""
-    from taichi_gear.kernels.pi import NSTAT
+    on the CPU (``op.fused_rows``) step_rows, which reads q back from L1 (counted once, as written). The per-row
+    bookkeeping (Nθ·NSTAT values) goes to a numpy array, not counted."""
     nth, nph = op.grid.shape
     N, F = nth * nph, 8
     t = {}
@@ -234,12 +234,10 @@ def pi_traffic(op) -> dict:
         add("step_rows", "p_new", N * F, "w")
         add("step_rows", "ut", N * F, "r")
         add("step_rows", "up", N * F, "r")
-        add("step_rows", "g", len(op.noise.weights) * F, "r")
+        add("step_rows", "aux", (len(op.noise.weights) + nph) * F, "r")     # noise weights and leak
         add("step_rows", "p_old", N * F, "r")
         add("step_rows", "outflag", N, "r")
-        add("step_rows", "leak", nph * F, "r")
-        add("step_rows", "rows", nth * NSTAT * F, "w")
-        return t
+        return t                       # rows: a numpy array that the kernel writes in place (Nθ·NSTAT·8 bytes)
     add("transport_cached", "src", N * F, "r")
     add("transport_cached", "q", N * F, "w")
     add("transport_cached", "ut", N * F, "r")
@@ -252,8 +250,7 @@ def pi_traffic(op) -> dict:
     add("row_stats", "p_old", N * F, "r")
     add("row_stats", "outflag", N, "r")
     add("row_stats", "leak", nph * F, "r")
-    add("row_stats", "rows", nth * NSTAT * F, "w")
-    return t
+    return t                           # rows: a numpy array, as in step_rows
 
 
 def time_pi_step(op, p0, min_s: float, min_steps: int, repeats: int):

@@ -171,7 +171,7 @@ class PIOperator:
         self._q = ti.ndarray(f64, (nth, nph))
         self._old = ti.ndarray(f64, (nth, nph))
         self._coef = ti.ndarray(f64, (nth, nph)) if interp == "bspline" else None
-        self._rows = ti.ndarray(f64, (nth, kpi.NSTAT))
+        self._rows = np.zeros((nth, kpi.NSTAT))     # written in place by the kernels on the CPU (a copy on a GPU)
         g = self.noise.weights
         self._g = ti.ndarray(f64, (len(g),))
         self._g.from_numpy(np.ascontiguousarray(g))
@@ -182,6 +182,9 @@ class PIOperator:
             self._m_th.from_numpy(thomas_pivots(nth))
             self._m_ph = ti.ndarray(f64, (nph,))
             self._m_ph.from_numpy(thomas_pivots(nph))
+        aux = np.concatenate([g, noise_leak(nph, g)])    # step_rows' small arrays in one argument
+        self._aux = ti.ndarray(f64, aux.shape)
+        self._aux.from_numpy(aux)
         nk = self.K if self.use_cache else 1
         self._flag = ti.ndarray(i8, (nk, nth, nph))
         self._ut = ti.ndarray(f64, (nk, nth, nph))
@@ -264,17 +267,18 @@ class PIOperator:
     def advance(self, k: int, stats: bool = True) -> dict:
         """Apply step k to the internal state (phase k·Δt → (k + 1)·Δt); returns the bookkeeping.
 
-        stats=False leaves the bookkeeping out (mass, leaks, negative mass: one kernel and a copy per step, about
-        a tenth of a step at Table 1's default grid) where nothing reads it, e.g. the stationary solver's periods;
-        ``last_stats`` is then empty. With ``clip_negative`` the bookkeeping kernel also clips, so it always runs.
+        stats=False leaves the bookkeeping out (mass, leaks, negative mass: the per-row sums of the step kernel and
+        their totals, about a tenth of a step at Table 1's default grid) where nothing reads it, e.g. the stationary
+        solver's periods; ``last_stats`` is then empty. With ``clip_negative`` the bookkeeping also clips, so it
+        always runs.
         """
         k = self._check_k(k)
         kpi = self._k
         book = bool(stats or self.clip_negative)
         if self.fused_rows:
             src, slot = self._source(self._cur, k)
-            kpi.step_rows(src, self._q, self._nxt, self._ut, self._up, slot, self.growth, self._g, self._cur,
-                          self._flag, self._leak, self._rows, book, int(self.clip_negative), self.S)
+            kpi.step_rows(self._cur, src, self._q, self._nxt, self._ut, self._up, self._flag, self._aux, self._rows,
+                          slot, self.noise.half_width, self.growth, int(self.clip_negative), book, self.S)
         else:
             self._transport(self._cur, k)
             kpi.convolve_phi(self._q, self._nxt, self._g, False)
@@ -285,7 +289,7 @@ class PIOperator:
             self.last_stats = {}
             self._cur, self._nxt = self._nxt, self._cur
             return self.last_stats
-        r = self._rows.to_numpy()
+        r = self._rows
         a = self.grid.cell_area
         neg = float(r[:, 4].sum() * a)
         self.last_stats = dict(mass=float(r[:, 0].sum() * a), out_transport=float(r[:, 1].sum() * a),

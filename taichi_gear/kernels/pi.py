@@ -14,14 +14,19 @@ One step from phase t to t + Δt on the cell-centred grid (node (i, j) at Θ = �
    and phase streamed, against 8 + 16·S for stored bases and weights); zero padding, and 0 for a
    pre-image outside the grid box. Then the Gaussian of eq. 18, p_new[i, j] = Σ_k g[k + K] q[i, j − k],
    zero padded, and per Θ-row sums for the bookkeeping (optional clipping of negative values).
-   On the CPU one kernel, ``step_rows``, does all three in one pass per Θ row (a thread per row, the
-   convolution K nodes behind the transport, so q is read back from L1); on a GPU, where a thread per
+   On the CPU one kernel, ``step_rows``, does all three in one pass per Θ row (a thread per row: the
+   row's transport, then its convolution, reading q back from L1); on a GPU, where a thread per
    row leaves the device idle, three: ``transport_cached`` and ``convolve_phi`` (a thread per node)
    and ``row_stats`` (a thread per row: deterministic sums). Both give the same bits.
 
-All arrays are f64 ``ti.types.ndarray``; parameters are scalar kernel arguments; the stencil size S and the
-loop form (``rows``: a thread per row, serial along Φ, on the CPU, where a flattened (i, j) loop spends a
-division per node on its indices) are compile-time templates.
+Taichi compiles with fast math (LLVM may reassociate sums and vectorise reductions), so the bits of a sum depend
+on the code around it: ``step_rows`` keeps the convolution and bookkeeping loops of the per-node kernels, and
+``tests/density/test_pathint.py`` checks the CPU form against the GPU form and with against without bookkeeping.
+
+All arrays are f64 ``ti.types.ndarray`` (the per-row bookkeeping may be a numpy array, written in place on the
+CPU); parameters are scalar kernel arguments; the stencil size S and the loop form (``rows``: a thread per row,
+serial along Φ, on the CPU, where a flattened (i, j) loop spends a division per node on its indices) are
+compile-time templates.
 
 References
 ----------
@@ -272,51 +277,87 @@ def convolve_phi(q: f64a2, out: f64a2, g: f64a1, rows: ti.template()):
             out[i, j] = _convolve_node(q, g, i, j, K, nph)
 
 
-@ti.kernel
-def step_rows(src: f64a2, q: f64a2, p_new: f64a2, ut: f64a3, up: f64a3, k: ti.i32, growth: ti.f64, g: f64a1,
-              p_old: f64a2, outflag: i8a3, leak: f64a1, rows: f64a2, stats: ti.template(), clip: ti.i32,
-              S: ti.template()):
-    """One step's transport, Φ convolution and bookkeeping in one pass per Θ row (the CPU form).
+BATCH = 4                 # nodes of a row whose transports are computed before any of their stores (see _transport_row)
 
-    Row i: q[i, j] = growth · (interpolant of src at the pre-image of (i, j), slot k) for j = 0..NΦ − 1 and,
-    K nodes behind, p_new[i, j − K] = Σ_m g[m] q[i, j − K + K − m] (eq. 18), so every q is read back while in
-    L1. With ``stats`` (template) also the row's bookkeeping as ``row_stats`` computes it (rows (Nθ, NSTAT);
-    each sum serial in j: the same bits) and, with clip ≠ 0, the negative values of p_new set to 0.
+
+@ti.func
+def _transport_row(src: ti.template(), q: ti.template(), ut: ti.template(), up: ti.template(), k, i, growth,
+                   nth, nph, S: ti.template()):
+    """q[i, j] = ``_transport_node`` for j = 0..NΦ − 1, in batches of ``BATCH`` nodes whose stores come after their
+    loads: LLVM cannot tell that a store into an ndarray leaves the kernel's argument buffer alone, so after every
+    store it reads the arrays' addresses and shapes again and recomputes the indices; once per batch instead of
+    once per node is 0.75× the time of the step at 512×512 (measured on one thread)."""
+    nblk = nph // BATCH
+    for b in range(nblk):
+        v = ti.Vector([0.0] * BATCH, dt=ti.f64)
+        for u in ti.static(range(BATCH)):
+            v[u] = _transport_node(src, ut, up, k, i, b * BATCH + u, growth, nth, nph, S)
+        for u in ti.static(range(BATCH)):
+            q[i, b * BATCH + u] = v[u]
+    for j in range(nblk * BATCH, nph):
+        q[i, j] = _transport_node(src, ut, up, k, i, j, growth, nth, nph, S)
+
+
+@ti.func
+def _convolve_stats(q: ti.template(), g: ti.template(), p_new: ti.template(), p_old: ti.template(),
+                    outflag: ti.template(), aux: ti.template(), i, j, k, K, nph, ol, acc, clip,
+                    stats: ti.template(), edge: ti.template()):
+    """p_new[i, j] = Σ_m g[m] q[i, j + K − m] (eq. 18) and, with ``stats``, node j's terms of the row's bookkeeping
+    acc = (mass, out_transport, out_noise, min, neg) (``row_stats``'s sums, in the same order). ``edge``: j within
+    K of a Φ edge (zero padding; the leak aux[ol + j] is 0 elsewhere, and its terms +0 leave the sum's bits alone)."""
+    s = 0.0
+    if ti.static(edge):
+        s = _convolve_node(q, g, i, j, K, nph)
+    else:
+        for m in range(2 * K + 1):
+            s += g[m] * q[i, j + K - m]
+    if ti.static(stats):
+        if ti.static(edge):
+            acc[2] += q[i, j] * aux[ol + j]
+        if outflag[k, i, j] != 0:
+            acc[1] += p_old[i, j]
+        acc[3] = ti.min(acc[3], s)
+        if s < 0.0:
+            acc[4] -= s
+            if clip != 0:
+                s = 0.0
+        acc[0] += s
+    p_new[i, j] = s
+    return acc
+
+
+@ti.kernel
+def step_rows(p_old: f64a2, src: f64a2, q: f64a2, p_new: f64a2, ut: f64a3, up: f64a3, outflag: i8a3, aux: f64a1,
+              rows: f64a2, k: ti.i32, K: ti.i32, growth: ti.f64, clip: ti.i32, stats: ti.template(),
+              S: ti.template()):
+    """One step's transport, Φ convolution and bookkeeping from p_old to p_new in one pass per Θ row (the CPU form).
+
+    src is what is interpolated: p_old itself (bilinear) or its B-spline coefficients (``bspline_prefilter``, its
+    own launch: in this kernel it changes how LLVM compiles the convolution, and so its bits). aux = [g (2K + 1) |
+    leak (NΦ)]: the noise weights and ``noise_leak`` in one array (each array argument costs the launch some µs of
+    Python). Row i (a thread per row): q[i, :] = growth · (interpolant of src at the pre-images of slot k)
+    (``_transport_row``), then p_new[i, j] = Σ_m g[m] q[i, j + K − m] (eq. 18) reading q back from L1 and, with
+    ``stats`` (template), the row's bookkeeping into rows (Nθ, NSTAT) as ``row_stats`` computes it (each sum serial
+    in j: the same bits) and, with clip ≠ 0, the negative values of p_new set to 0. rows may be a numpy array
+    (written in place on the CPU: no copy back).
     """
-    nth = q.shape[0]
-    nph = q.shape[1]
-    K = (g.shape[0] - 1) // 2
-    for i in range(nth):
-        mass = 0.0
-        out_t = 0.0
-        out_n = 0.0
-        mn = BIG
-        neg = 0.0
-        for j in range(nph + K):
-            if j < nph:
-                v = _transport_node(src, ut, up, k, i, j, growth, nth, nph, S)
-                q[i, j] = v
-                if ti.static(stats):
-                    out_n += v * leak[j]
-                    if outflag[k, i, j] != 0:
-                        out_t += p_old[i, j]
-            jo = j - K
-            if jo >= 0:
-                s = _convolve_node(q, g, i, jo, K, nph)
-                if ti.static(stats):
-                    mn = ti.min(mn, s)
-                    if s < 0.0:
-                        neg -= s
-                        if clip != 0:
-                            s = 0.0
-                    mass += s
-                p_new[i, jo] = s
+    for i in range(p_new.shape[0]):
+        nth = p_new.shape[0]
+        nph = p_new.shape[1]
+        _transport_row(src, q, ut, up, k, i, growth, nth, nph, S)
+        ol = 2 * K + 1
+        lo = ti.min(K, nph)
+        hi = ti.max(nph - K, lo)
+        acc = ti.Vector([0.0, 0.0, 0.0, BIG, 0.0], dt=ti.f64)
+        for j in range(lo):
+            acc = _convolve_stats(q, aux, p_new, p_old, outflag, aux, i, j, k, K, nph, ol, acc, clip, stats, True)
+        for j in range(lo, hi):
+            acc = _convolve_stats(q, aux, p_new, p_old, outflag, aux, i, j, k, K, nph, ol, acc, clip, stats, False)
+        for j in range(hi, nph):
+            acc = _convolve_stats(q, aux, p_new, p_old, outflag, aux, i, j, k, K, nph, ol, acc, clip, stats, True)
         if ti.static(stats):
-            rows[i, 0] = mass
-            rows[i, 1] = out_t
-            rows[i, 2] = out_n
-            rows[i, 3] = mn
-            rows[i, 4] = neg
+            for c in ti.static(range(NSTAT)):
+                rows[i, c] = acc[c]
 
 
 @ti.kernel
