@@ -379,11 +379,11 @@ def refine_within(grid: Grid, max_nodes: int, factor: float = COARSE_FACTOR, bet
     return Grid(theta_min=tr[0], theta_max=tr[1], n_theta=nth, phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=nph)
 
 
-def converging(l1_before: float, l1: float, tol: float) -> bool:
+def converging(l1_before: float, l1: float, target: float) -> bool:
     """True where the estimates of two successive grids (``l1_before`` on the coarser, ``l1`` after the
     refinement) fall at least as the cells per axis grow (first order: by ``COARSE_FACTOR``) and fast
-    enough that one more refinement at the same rate, l1² / l1_before, reaches ``tol``."""
-    return l1 <= COARSE_FACTOR * l1_before and l1 * l1 / l1_before <= tol
+    enough that one more refinement at the same rate, l1² / l1_before, reaches ``target``."""
+    return l1 <= COARSE_FACTOR * l1_before and l1 * l1 / l1_before <= target
 
 
 def _times(n: int) -> str:

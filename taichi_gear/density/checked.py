@@ -64,9 +64,10 @@ REFINE_ABOVE = 0.5       # an automatic grid whose error estimate exceeds this x
 #                          0.031 at 16 cells per σ, 0.0086 at 22: the resonant layer needs the finer grid); the
 #                          pilot's estimate (``_pilot_proxy``) refines before the error-estimate solve where it is above
 MAX_REFINES = 3          # refinements of one solve: the first wherever the estimate asks; each later one only where
-#                          the refinement before it shrank the estimate by a factor that, once more, brings it to tol
-#                          (``autogrid.converging``): a grid-to-grid L1 that does not fall that way (erratic numerical
-#                          diffusion, a box term) is left to the Monte Carlo stand-in instead of costing more solves
+#                          the refinement before it shrank the estimate by a factor that, once more, brings it to
+#                          REFINE_ABOVE x tol (``autogrid.converging``; the margin because the measured estimates fell
+#                          1.5-3x slower than that prediction): a grid-to-grid L1 that does not fall that way (erratic
+#                          numerical diffusion, a box term) is left to the Monte Carlo stand-in, not to more solves
 # Off: with both on, δ = 1e-3, ε = 1e-3 (ok before) ended unreliable: its fine solve, deflated by a chained pilot's
 # slow error, did not converge, the pilot proxy then refined and the estimate reused that solve (L1 0.593)
 CHAIN_PILOTS = False     # a later pilot starts from the last pilot's fixed point (fewer periods; see above)
@@ -718,9 +719,10 @@ class _CheckedRun:
         tol, g = self.o["tol"], self.grid
         if est is None or est["l1"] <= REFINE_ABOVE * tol or 4.0 * est["box"] >= est["l1"] or nxt is None:
             return False
-        if self.refined and not autogrid.converging(self.refined[-1]["l1"], est["l1"], tol):
+        if self.refined and not autogrid.converging(self.refined[-1]["l1"], est["l1"], REFINE_ABOVE * tol):
             self.say(f"error estimate L1 {est['l1']:.3g} after {self.refined[-1]['l1']:.3g} on the grid before: "
-                     f"one more refinement at that rate would not bring it to tol {tol:g}; not refined further")
+                     f"one more refinement at that rate would not bring it to {REFINE_ABOVE:g} x tol {tol:g}; "
+                     f"not refined further")
             return False
         self.refined.append(dict(grid=g.to_dict(), l1=est["l1"], l1_resolution=est["l1_resolution"],
                                  diffusion=est["diffusion"]))

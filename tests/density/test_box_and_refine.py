@@ -86,33 +86,36 @@ def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
 
 def test_a_later_refinement_needs_a_converging_estimate():
     """A refinement after the first is made only where the last one shrank the estimate at least as the cells per
-    axis grew (first order) and fast enough that one more at that rate, l1² / l1_before, reaches tol."""
+    axis grew (first order) and fast enough that one more at that rate, l1² / l1_before, reaches the target
+    (REFINE_ABOVE x tol in the run)."""
     from taichi_gear.density.autogrid import converging
-    assert converging(0.108, 0.0218, 0.02)          # (δ 3e-5, ε 1e-4): predicted 0.0044; the next grid gave 0.0136
-    assert not converging(0.0697, 0.0400, 0.02)     # predicted 0.023 > tol
-    assert not converging(0.02, 0.03, 0.02)         # growing: no order of convergence to go by
-    assert not converging(0.05, 0.05, 0.02)
-    assert not converging(0.0078, 0.0077, 0.02)     # a plateau (the box or Δt term, not the cells): no gain
+    assert converging(0.108, 0.0218, 0.01)          # (δ 3e-5, ε 1e-4): predicted 0.0044; the next grid gave 0.0136
+    assert not converging(0.112, 0.0397, 0.01)      # (δ 3e-5, ε 3.16e-4): predicted 0.0141; the next gave 0.0204
+    assert not converging(0.02, 0.03, 0.01)         # growing: no order of convergence to go by
+    assert not converging(0.05, 0.05, 0.01)
+    assert not converging(0.0078, 0.0077, 0.01)     # a plateau (the box or Δt term, not the cells): no gain
 
 
-def test_refinements_continue_while_the_estimate_converges(ti_cpu, monkeypatch):
-    """With REFINE_ABOVE 0 every estimate asks for a refinement: each one after the first is made because the
-    estimate before it was the converging successor of its own predecessor, and they stop at MAX_REFINES, at the
-    node budget, or where the estimate no longer converges; the status is judged on the last grid."""
+def test_refinements_continue_while_the_estimate_converges(ti_cpu):
+    """At tol 0.01 (refinement above 0.005) the forced case refines twice: 0.0139 -> 0.0078 is the converging
+    successor (predicted 0.0044 <= 0.005), 0.0078 -> 0.0077 is not, and the run stops there with the status of
+    the last grid. Each refinement after the first is one that ``converging`` allowed."""
     from taichi_gear.density import autogrid, checked
-    monkeypatch.setattr(checked, "REFINE_ABOVE", 0.0)
-    r = checked.run_stationary_checked(FORCED, n_sigma=3.0, max_nodes=40000)
+    tol = 0.01
+    r = checked.run_stationary_checked(FORCED, n_sigma=3.0, max_nodes=20000, tol=tol)
     ref = r.meta["choice"]["refined"]
     l1 = [x["l1"] for x in ref] + [r.meta["error_estimate"]["l1"]]     # measured 0.0139, 0.0078, 0.0077
+    target = checked.REFINE_ABOVE * tol
     assert 2 <= len(ref) <= checked.MAX_REFINES, l1
-    assert all(autogrid.converging(a, b, 0.02) for a, b in zip(l1[:-2], l1[1:-1])), l1
-    g = r.meta["grid"]
-    more = autogrid.refine_within(r.grid, 40000, beta=FORCED.beta)
-    assert len(ref) == checked.MAX_REFINES or more is None or not autogrid.converging(l1[-2], l1[-1], 0.02), l1
+    assert all(autogrid.converging(a, b, target) for a, b in zip(l1[:-2], l1[1:-1])), l1
+    more = autogrid.refine_within(r.grid, int(autogrid.REFINE_HEADROOM * 20000), beta=FORCED.beta)
+    assert (len(ref) == checked.MAX_REFINES or more is None or l1[-1] <= target
+            or not autogrid.converging(l1[-2], l1[-1], target)), l1
     assert f"refined {'twice' if len(ref) == 2 else f'{len(ref)} times'}" in r.meta["choice"]["reason"]
-    assert g["n_theta"] * g["n_phi"] <= 40000
+    g = r.meta["grid"]
+    assert g["n_theta"] * g["n_phi"] <= autogrid.REFINE_HEADROOM * 20000
     assert (g["n_theta"], g["n_phi"]) != (ref[-1]["grid"]["n_theta"], ref[-1]["grid"]["n_phi"])
-    assert r.status == ("ok" if l1[-1] <= 0.01 else "warning" if l1[-1] <= 0.02 else "unreliable")
+    assert r.status == ("ok" if l1[-1] <= tol / 2 else "warning" if l1[-1] <= tol else "unreliable")
 
 
 @pytest.mark.parametrize("above", [0.5, 0.9])   # 36x38: the pilot refines at 0.5 (its estimate 0.017), not at 0.9
