@@ -18,8 +18,9 @@ Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`
   * ``atlas``: ``outputs/curated/atlas/atlas.json`` (``scripts/atlas.py --n 5 --workers 2 --curate``), the δ-ε map
     on the sweep's defaults: statuses by method and its wall time;
   * ``layout``: the floors of ``scripts/check_layout.py`` (``FLOORS``), the package layout that check enforces;
-  * ``bench``: ``outputs/curated/bench/bench_mc_mesh_stiffness.txt`` and ``bench_pi.txt``, the saved output of
-    ``scripts/bench_mc.py --preset mesh-stiffness`` and ``scripts/bench_pi.py`` (the command on each file's first line).
+  * ``bench``: ``outputs/curated/bench/bench_mc_mesh_stiffness.txt``, ``bench_pi.txt`` and ``bench_pi_threads1.txt``,
+    the saved output of ``scripts/bench_mc.py --preset mesh-stiffness``, ``scripts/bench_pi.py`` and
+    ``scripts/bench_pi.py --threads 1`` (the command on each file's first line).
 
 Commands:
     python scripts/readme_tables.py                 # rewrite the blocks of README.md
@@ -226,9 +227,8 @@ def _bench() -> str:
     mc = (BENCH / "bench_mc_mesh_stiffness.txt").read_text()
     rates = [float(x) for x in re.findall(r"table ([0-9.e+]+), table-icdf", mc)]
     lo, hi = re.search(r"ratio table/numpy = ([0-9.]+)x \.\. ([0-9.]+)x", mc).groups()
-    pi = (BENCH / "bench_pi.txt").read_text()
-    rows = {m.group(2): m.group(3) for m in re.finditer(r"^\s*(512x512)\s+(\w+) \|[^|]*\|[^|]*\|\s*([0-9.]+\.\.[0-9.]+)", pi,
-                                                       re.M)}
+    rows, one = (_pi_ratios((BENCH / name).read_text()) if (BENCH / name).exists() else {}
+                 for name in ("bench_pi.txt", "bench_pi_threads1.txt"))
     load = re.search(r"load average: ([0-9.]+)", mc.splitlines()[0])
     mc_met = min(rates) >= 1e8 and float(lo) >= 3.0
     pi_met = all(float(v.split("..")[0]) >= 2.0 for v in rows.values()) and len(rows) == 2
@@ -236,8 +236,16 @@ def _bench() -> str:
             + (f" at load {float(load.group(1)):.1f}" if load else "") + "): "
             f"Monte Carlo with κ(t), a = 0.2, {min(rates):.3g}..{max(rates):.3g} path-steps/s, {lo}..{hi}× a numpy RK4 "
             f"ensemble (targets ≥ 1e8 and ≥ 3×: {'met' if mc_met else 'not met'}); the cached PI step on 512×512 at "
-            f"{rows.get('linear')}× (bilinear) and {rows.get('bspline')}× (B-spline) the speed of a plain numba step "
-            f"(target ≥ 2×: {'met' if pi_met else 'not met'}; `docs/performance.md`).")
+            f"{rows.get('linear')}× (bilinear) and {rows.get('bspline')}× (B-spline) the speed of a plain numba step"
+            + (f", on one thread each {one.get('linear')}× and {one.get('bspline')}× (`bench_pi_threads1.txt`)"
+               if one else "")
+            + f" (target ≥ 2×: {'met' if pi_met else 'not met'}; `docs/performance.md`).")
+
+
+def _pi_ratios(text: str) -> dict:
+    """{interp: 'lo..hi'} of the numba/Taichi column of ``bench_pi.py``'s 512x512 rows."""
+    return {m.group(2): m.group(3) for m in re.finditer(r"^\s*(512x512)\s+(\w+) \|[^|]*\|[^|]*\|\s*([0-9.]+\.\.[0-9.]+)",
+                                                        text, re.M)}
 
 
 def _layout() -> str:
