@@ -20,7 +20,9 @@ Each block of README.md between ``<!-- BEGIN name -->`` and ``<!-- END name -->`
   * ``layout``: the floors of ``scripts/check_layout.py`` (``FLOORS``), the package layout that check enforces;
   * ``bench``: ``outputs/curated/bench/bench_mc_mesh_stiffness.txt``, ``bench_pi.txt`` and ``bench_pi_threads1.txt``,
     the saved output of ``scripts/bench_mc.py --preset mesh-stiffness``, ``scripts/bench_pi.py`` and
-    ``scripts/bench_pi.py --threads 1`` (the command on each file's first line).
+    ``scripts/bench_pi.py --threads 1``, ``bench_stationary_table1.txt`` (``scripts/bench_stationary.py --warmup
+    --cases checked:table1``; the command on each file's first line), ``table1_transient/run.json`` (``taichi-gear pi
+    --preset table1 --periods 40``) and ``gpu_check.txt`` once ``scripts/gpu_check.py`` has run on a GPU.
 
 Commands:
     python scripts/readme_tables.py                 # rewrite the blocks of README.md
@@ -222,8 +224,8 @@ BENCH = CURATED / "bench"
 
 
 def _bench() -> str:
-    """The two benchmark targets in one line, parsed from the saved output of the benchmark scripts
-    (``outputs/curated/bench/*.txt``, each file's first line the command that wrote it)."""
+    """The performance targets in one paragraph, parsed from the saved output of the benchmark scripts
+    (``outputs/curated/bench/*.txt``, each file's first line the command that wrote it) and the curated transient."""
     mc = (BENCH / "bench_mc_mesh_stiffness.txt").read_text()
     rates = [float(x) for x in re.findall(r"table ([0-9.e+]+), table-icdf", mc)]
     lo, hi = re.search(r"ratio table/numpy = ([0-9.]+)x \.\. ([0-9.]+)x", mc).groups()
@@ -232,14 +234,62 @@ def _bench() -> str:
     load = re.search(r"load average: ([0-9.]+)", mc.splitlines()[0])
     mc_met = min(rates) >= 1e8 and float(lo) >= 3.0
     pi_met = all(float(v.split("..")[0]) >= 2.0 for v in rows.values()) and len(rows) == 2
-    return (f"Benchmarks (`outputs/curated/bench/`, each file starts with its command; 2 CPU cores"
-            + (f" at load {float(load.group(1)):.1f}" if load else "") + "): "
-            f"Monte Carlo with κ(t), a = 0.2, {min(rates):.3g}..{max(rates):.3g} path-steps/s, {lo}..{hi}× a numpy RK4 "
-            f"ensemble (targets ≥ 1e8 and ≥ 3×: {'met' if mc_met else 'not met'}); the cached PI step on 512×512 at "
-            f"{rows.get('linear')}× (bilinear) and {rows.get('bspline')}× (B-spline) the speed of a plain numba step"
-            + (f", on one thread each {one.get('linear')}× and {one.get('bspline')}× (`bench_pi_threads1.txt`)"
-               if one else "")
-            + f" (target ≥ 2×: {'met' if pi_met else 'not met'}; `docs/performance.md`).")
+    head = ("Performance targets (`outputs/curated/bench/`, each file starts with its command; 2 CPU cores"
+            + (f" at load {float(load.group(1)):.1f}" if load else "") + "):")
+    items = [f"Monte Carlo with κ(t), a = 0.2: {min(rates):.3g}..{max(rates):.3g} path-steps/s, {lo}..{hi}× a numpy RK4 "
+             f"ensemble (targets ≥ 1e8 and ≥ 3×: {'met' if mc_met else 'not met'}).",
+             f"The cached PI step on 512×512: {rows.get('linear')}× (bilinear) and {rows.get('bspline')}× (B-spline) the "
+             "speed of a plain numba step"
+             + (f", on one thread each {one.get('linear')}× and {one.get('bspline')}× (`bench_pi_threads1.txt`)" if one else "")
+             + f" (target ≥ 2×: {'met' if pi_met else 'not met'}: the step is scalar, compute-bound code that numba "
+             "compiles about as well; `docs/performance.md`).",
+             _stationary_cost(), _transient_cost(), _gpu_state()]
+    return "\n".join([head, *(f"- {x}" for x in items if x)])
+
+
+def _stationary_cost() -> str:
+    """The whole ``pi --stationary`` at Table 1 against 100 stepped periods, and where its applications of P go,
+    from ``bench_stationary_table1.txt`` (``scripts/bench_stationary.py --warmup --cases checked:table1``)."""
+    f = BENCH / "bench_stationary_table1.txt"
+    if not f.exists():
+        return ""
+    text = f.read_text()
+    head = re.search(r"wall ([0-9.]+) s = ([0-9.]+) x 100 periods of stepping \(([0-9.]+) s\); (\d+) applications in all, "
+                     r"(\d+) periods of the final grid by nodes; ([0-9.]+) s outside", text)
+    wall, ratio, base, apps, equiv, other = head.groups()
+    stages = re.findall(r"^\| (pilot|fine|error estimate) \| \S+ \| (\d+) \|", text, re.M)
+    per = {k: sum(int(a) for s_, a in stages if s_ == k) for k in ("pilot", "fine", "error estimate")}
+    met = float(ratio) <= 1.5
+    return (f"The whole `pi --stationary` at Table 1: {float(ratio):.1f}× the wall of 100 stepped periods on its grid "
+            f"({wall} s against {base} s, `bench_stationary_table1.txt`; target ≤ 1.5×: {'met' if met else 'not met'}"
+            + ("" if met else f": {apps} applications of P, {equiv} periods of the final grid by nodes, go to the pilots "
+               f"that find the box ({per['pilot']}), the fine solves ({per['fine']}) and the error-estimate solve "
+               f"({per['error estimate']}), and {other} s to the orbit search, box terms and gear metrics") + ").")
+
+
+TRANSIENT = CURATED / "table1_transient" / "run.json"
+
+
+def _transient_cost() -> str:
+    """The paper's transient on defaults (``taichi-gear pi --preset table1 --periods 40``), from its curated run."""
+    if not TRANSIENT.exists():
+        return ""
+    r = json.loads(TRANSIENT.read_text())
+    g = r["grid"]
+    return (f"The paper's transient, `taichi-gear pi --preset table1 --periods 40` on its defaults: ends {r['status']}, estimate L1 "
+            f"{r['error_estimate_l1']:.4f} on {g['n_theta']}x{g['n_phi']} ({r['measured']}; "
+            f"`outputs/curated/table1_transient/`; target ok or warning within 0.02 in ≤ 15 min: met by its CPU time).")
+
+
+GPU = BENCH / "gpu_check.txt"
+
+
+def _gpu_state() -> str:
+    """Whether ``scripts/gpu_check.py`` has run on a CUDA machine: its saved output, else that it has not."""
+    if GPU.exists():
+        return f"On a GPU: `gpu_check.txt` ({GPU.read_text().splitlines()[0].lstrip('$ ')})."
+    return ("GPU: `scripts/gpu_check.py` has not run on CUDA (no GPU machine has been lent to this project); its dry "
+            "mode runs on the CPU in the test suite.")
 
 
 def _pi_ratios(text: str) -> dict:

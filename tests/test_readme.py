@@ -20,3 +20,30 @@ def test_the_first_two_commands_are_install_and_run_and_the_ci_test_command():
     assert block[0].startswith("pip install -e '.[test]' && taichi-gear demo")
     assert block[1].split("#")[0].strip() == "python -m pytest -q"
     assert "python3 -m pytest -q" in (ROOT / ".ci" / "run").read_text()
+
+
+def _checked_row(ratio):
+    stage = lambda name, n, apps: dict(stage=name, grid=[n, n], applications=apps, wall_s=1.0, deflated=False,
+                                       status="ok")
+    return dict(case="checked:table1", status="ok", grid=[688, 235], dt=0.25, wall_s=10.0 * ratio,
+                ratio_to_100_periods=ratio, baseline_100_periods_s=10.0, applications=1111, fine_equivalents=321.4,
+                other_s=2.5, upper=0.57, upper_pm=0.001, l1_estimate=0.002, l1_resolution=0.001, box=0.0002,
+                stages=[stage("pilot", 100, 400), stage("pilot", 120, 300), stage("fine", 200, 250),
+                        stage("error estimate", 150, 161)])
+
+
+def test_the_stationary_cost_line_reads_what_bench_stationary_prints(tmp_path, monkeypatch, capsys):
+    """The README's stationary-cost item parses the text that ``bench_stationary._print_checked`` writes: a change
+    of that format fails here instead of rendering wrong numbers."""
+    bench, mod = load_script("bench_stationary"), load_script("readme_tables")
+    monkeypatch.setattr(mod, "BENCH", tmp_path)
+    for ratio, verdict in ((19.66, "not met"), (1.4, "met")):
+        bench._print_checked(_checked_row(ratio))
+        (tmp_path / "bench_stationary_table1.txt").write_text("$ command\n" + capsys.readouterr().out)
+        line = mod._stationary_cost()
+        assert f"{ratio:.1f}× the wall of 100 stepped periods" in line and f"target ≤ 1.5×: {verdict}" in line
+    bench._print_checked(_checked_row(19.66))
+    (tmp_path / "bench_stationary_table1.txt").write_text(capsys.readouterr().out)
+    line = mod._stationary_cost()
+    assert "1111 applications of P, 321 periods" in line and "the box (700)" in line and "solves (250)" in line
+    assert "error-estimate solve (161)" in line and "2.5 s to the orbit search" in line
