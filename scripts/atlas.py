@@ -121,7 +121,23 @@ def summary(ds, sweep_wall_s=None) -> str:
                  if trusted[i, j] and np.isfinite(nm[i, j]) and nm[i, j] > 1]
         lines.append(f"Points whose stationary PDF has more than one maximum (trusted PI points): {len(multi)}"
                      + (": " + ", ".join(f"(δ {d:.2g}, ε {e:.2g})" for d, e in multi[:12]) if multi else "") + ".")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + ["", *point_table(ds)]) + "\n"
+
+
+def point_table(ds) -> list:
+    """One row per point: δ, ε, the method that gives the value shown, its status, P(Θ > β) ± and the reason."""
+    st, meth = _statuses(ds)
+    up = ds["mass_upper"].values.astype(float).ravel()
+    pm = (ds["mass_upper_error"].values.astype(float).ravel() if "mass_upper_error" in ds
+          else np.full(up.shape, np.nan))
+    why = ds["result_reason"].values.astype(str).ravel() if "result_reason" in ds else np.full(up.shape, "")
+    est = ds["error_estimate"].values.astype(float).ravel()
+    rows = ["| δ | ε | by | status | P(Θ > β) | reason |", "|---|---|---|---|---|---|"]
+    for k, (d, e) in enumerate((d, e) for d in ds.delta.values for e in ds.eps.values):
+        reason = "; ".join(x for x in (f"stand-in for PI (its estimate L1 {est[k]:.3g})" if meth[k] == "MC" else "",
+                                       why[k].replace("|", "/")) if x)
+        rows.append(f"| {float(d):.3g} | {float(e):.3g} | {meth[k]} | {st[k]} | {up[k]:.4f} ± {pm[k]:.4f} | {reason} |")
+    return ["Every point, as the maps show it:", "", *rows]
 
 
 def main(argv=None):

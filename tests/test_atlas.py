@@ -48,3 +48,14 @@ def test_summary_counts_the_statuses_by_method_and_names_the_two_peak_point(tmp_
     paths = atlas.draw(ds, tmp_path)
     assert {p.name for p in paths} == {"atlas_mass_upper.png", "atlas_n_maxima.png", "atlas_regime.png"}
     assert all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_summary_lists_every_point_with_its_method_status_and_value():
+    atlas, ds = _dataset(4)
+    ds = ds.assign(mass_upper_error=(("delta", "eps"), np.full((4, 4), 0.002)))
+    rows = [r for r in atlas.summary(ds).splitlines() if r.startswith("| ") and r.count("|") == 7][1:]
+    assert len(rows) == 16
+    first = rows[0].split(" | ")
+    assert first[2:4] == ["MC", "unreliable"] and first[4] == f"{float(ds.mass_upper[0, 0]):.4f} ± 0.0020"
+    assert "stand-in for PI (its estimate L1 0.004)" in rows[0] and "stand-in" not in rows[1]
+    assert rows[1].split(" | ")[2:4] == ["PI", "warning"]
