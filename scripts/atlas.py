@@ -91,7 +91,18 @@ def record(ds, sweep_wall_s, workers) -> dict:
     by = {m: {s: int(((meth == m) & (st == s)).sum()) for s in ("ok", "warning", "unreliable")} for m in sorted(set(meth))}
     return dict(n_delta=int(ds.sizes["delta"]), n_eps=int(ds.sizes["eps"]), points=int(st.size), by_method=by,
                 shown={s: int((st == s).sum()) for s in ("ok", "warning", "unreliable")},
-                point_wall_s=job_seconds(ds), sweep_wall_s=sweep_wall_s, workers=workers, cpus=os.cpu_count())
+                point_wall_s=job_seconds(ds), time_split=time_split(ds), sweep_wall_s=sweep_wall_s, workers=workers,
+                cpus=os.cpu_count())
+
+
+def time_split(ds) -> dict:
+    """Where the point time goes (s): the points PI resolves, the PI attempts of the stand-in points and their Monte
+    Carlo runs (a job's wall_s holds both; standin_wall_s is the Monte Carlo part)."""
+    wall = ds["wall_s"].values.astype(float).ravel()
+    mc = (ds["standin_wall_s"].values.astype(float).ravel() if "standin_wall_s" in ds else np.zeros(wall.shape))
+    by_mc = _statuses(ds)[1] == "MC"
+    return dict(pi_points=float(np.nansum(wall[~by_mc])), pi_attempts=float(np.nansum(wall[by_mc] - mc[by_mc])),
+                standins=float(np.nansum(mc[by_mc])))
 
 
 def summary(ds, sweep_wall_s=None) -> str:

@@ -168,9 +168,16 @@ def _atlas() -> str:
     w = a.get("sweep_wall_s")
     wall = (f"{w / 60:.1f} min wall with {a['workers']} workers on {a['cpus']} cores (target <= {MAP_TARGET_S / 60:.0f} "
             f"min: {'met' if w <= MAP_TARGET_S else 'not met'})" if w else "wall time not recorded")
+    from taichi_gear.ensemble.stationary import RELAX_E_FOLDS, WINDOW_E_FOLDS
+    t = a.get("time_split")
+    split = (f" ({t['pi_points'] / 60:.0f} min on the {sum(a['by_method'].get('PI', {}).values())} points PI resolves, "
+             f"{t['pi_attempts'] / 60:.0f} min on the PI attempts of the {sum(a['by_method'].get('MC', {}).values())} "
+             f"stand-in points and {t['standins'] / 60:.0f} min on their Monte Carlo runs, each start relaxed for "
+             f"{RELAX_E_FOLDS:g}/δ periods and averaged for {WINDOW_E_FOLDS:g}/δ)" if t else "")
     return (f"The {a['n_delta']}×{a['n_eps']} δ-ε map on the sweep's defaults (`python scripts/atlas.py --n 5 --workers 2 "
             f"--curate`, δ 3e-5..3e-3, ε 1e-5..1e-3, Table 1 otherwise): points by method {by}; shown {c(a['shown'])}; "
-            f"{wall}, {a['point_wall_s'] / 60:.0f} min of point time. Maps and summary: `outputs/curated/atlas/`.")
+            f"{wall}, {a['point_wall_s'] / 60:.0f} min of point time{split}. Maps, summary and every point's status: "
+            "`outputs/curated/atlas/`.")
 
 
 DYNAMIC = CURATED / "dynamic_factor" / "curve.json"

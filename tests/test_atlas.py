@@ -59,3 +59,12 @@ def test_summary_lists_every_point_with_its_method_status_and_value():
     assert first[2:4] == ["MC", "unreliable"] and first[4] == f"{float(ds.mass_upper[0, 0]):.4f} ± 0.0020"
     assert "stand-in for PI (its estimate L1 0.004)" in rows[0] and "stand-in" not in rows[1]
     assert rows[1].split(" | ")[2:4] == ["PI", "warning"]
+
+
+def test_the_time_split_puts_a_stand_in_point_s_pi_attempt_and_monte_carlo_apart():
+    atlas, ds = _dataset()
+    st = ds["standin_wall_s"].values.copy()
+    st[0, 0] = 4.0                                  # the MC point's job: 10 s, of which 4 s the stand-in
+    t = atlas.time_split(ds.assign(standin_wall_s=(("delta", "eps"), st)))
+    assert t == dict(pi_points=150.0, pi_attempts=6.0, standins=4.0)
+    assert sum(t.values()) == atlas.record(ds, None, 2)["point_wall_s"]
