@@ -379,9 +379,8 @@ class _Pilots:
     ``_forced_box`` steps share."""
 
     def __init__(self, params, *, dt, n_sigma, max_nodes, theta_range, phi_range, shape, interp, flow, arnoldi_tol,
-                 arch, cache, method, ck, resume, say, stages, warm=None):
+                 arch, cache, method, ck, resume, say, stages):
         self.params, self.dt, self.interp, self.flow, self.arch, self.cache = params, dt, interp, flow, arch, cache
-        self.warm = warm
         self.method, self.ck, self.resume, self.say, self.stages = method, ck, resume, say, stages
         self.given = dict(theta_range=theta_range, phi_range=phi_range)
         self.sizes = dict(n_sigma=n_sigma, max_nodes=max_nodes, shape=shape)
@@ -400,10 +399,12 @@ class _Pilots:
         """(RunResult, Grid, box term per side) of a pilot on the box of ``choice``."""
         g = autogrid.coarse_of(choice.grid, 0.5)
         self.say(f"pilot solve for the support on {g.n_theta}x{g.n_phi}")
-        # a later pilot starts from the last one's fixed point, prolonged onto its box (zero where the box grew):
-        # the fixed point does not depend on the start, the periods do (Table 1: the two check pilots take 344 and
-        # 224 applications from it, 940 and 432 from the Boltzmann start)
-        src = self.last if (CHAIN_PILOTS and self.last is not None) else self.warm
+        # a pilot starts from the Boltzmann density, never from a sweep neighbour's PDF: a pilot's fixed point is
+        # converged only to PILOT_TOL, and the box is chosen from it, so another start may move an edge by a cell and
+        # change the grid, the estimate and the status (measured on a map, see ``warm`` of run_stationary_checked);
+        # with CHAIN_PILOTS a later pilot starts from the last one's fixed point (Table 1: the two check pilots take
+        # 344 and 224 applications from it, 940 and 432 from the Boltzmann start)
+        src = self.last if CHAIN_PILOTS else None
         start = None if src is None else warm_start(src[0], src[1], g)
         r = _solve(self.params, g, self.dt, self.interp, self.flow, start, self.tol, self.arch, self.cache,
                    method=self.method, checkpoint=self.ck(tag), resume=self.resume)
@@ -563,9 +564,12 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         the maxima of the PDF and their masses are always in meta['physics']
     warm : (pdf, Grid) or None
         Continuation: a neighbouring point's stationary PDF (phase 0) and its grid, prolonged onto the grid of the
-        first solve (the first pilot, or the fine solve where there is no pilot) as its start vector; a later pilot
-        starts from the one before it. The fixed point
-        does not depend on the start (to the solver tolerance); the number of operator periods does.
+        fine solve as its start vector where that solve has no pilot (ε = 0, or a box given); the fixed point does
+        not depend on the start (to the solver tolerance), the number of operator periods does. A forced run on
+        the automatic box starts its fine solve from its own pilot and its pilots from the Boltzmann density, so
+        that its box, grid and status are those of the same run without ``warm``: pilots started from the
+        neighbour (δ 3e-5, ε 3.16e-5 from ε 1e-5) ended on another box, 137216 nodes against 177840, and said
+        warning (estimate 0.0109) where the cold run says ok (0.0093).
     out_dir, resume : with ``out_dir``, each solve (pilot, fine, error-estimate) saves its solver state in
         ``out_dir/CHECKPOINT_DIR`` while it runs; ``resume=True`` continues from there (a finished solve is not
         repeated; the result has the same bits as an uninterrupted run). The states are removed when the result
@@ -604,7 +608,7 @@ class _CheckedRun:
     def __init__(self, params, opts, say, ck_dir, choice, t0):
         self.params, self.o, self.say, self.ck_dir, self.t0 = params, opts, say, ck_dir, t0
         self.refined, self.written, self.stages = [], [], []
-        self.init = None
+        self.init, self.warm_used = None, False
         self._take(choice, None, None, None)
 
     def _take(self, choice, pilot, pr, pg) -> None:
@@ -633,8 +637,9 @@ class _CheckedRun:
                 n_sigma=choose["n_sigma"], max_nodes=o["max_nodes"], theta_range=choose["theta_range"],
                 phi_range=choose["phi_range"], shape=choose["shape"], interp=o["interp"], flow=o["flow"],
                 arnoldi_tol=o["arnoldi_tol"], arch=o["arch"], cache=o["cache"], method=o["method"], ck=run.ck,
-                resume=o["resume"], say=say, stages=run.stages, warm=warm))
+                resume=o["resume"], say=say, stages=run.stages))
         run.init = run._start_vector(init, warm)
+        run.warm_used = init is None and run.pilot is None and warm is not None
         return run
 
     def _start_vector(self, init, warm):
@@ -747,6 +752,7 @@ class _CheckedRun:
             est["gear"] = gear_errors(m["gear"], est.pop("coarse_gear"), grid, p)
         m["physics"] = _physics(p, grid, a, dt, o["interp"], o["flow"], o["arch"], o["cache"], mixing)
         m["stages"] = self.stages
+        m["warm_start"] = self.warm_used       # continuation: the first fine solve started from a neighbour's PDF
         if self.refined:
             autogrid.record_refinement(p, grid, self.choice, self.refined)
         v, neg, edge = _earned(p, a, m, est, self.pilot, o["tol"])

@@ -223,7 +223,7 @@ def stationary_job(params: GearParams, options: dict) -> dict:
     arrays = dict(pdf_mean=a["pdf_mean"], marg_theta=a["marg_theta_mean"], marg_phi=a["marg_phi_mean"], pdf=a["pdf"])
     if options.get("keep_phases"):
         arrays["phases"] = a["phases"]
-    meta = _point_meta(r, caught, warm)
+    meta = _point_meta(r, caught)
     coords = dict(theta=a["theta"], phi=a["phi"])
     if options.get("standin", "mc") == "mc" and str(r.status) == "unreliable" and params.delta > 0 and params.lam > 0:
         arrays, coords = _stand_in(params, metrics, meta, options)
@@ -275,12 +275,12 @@ _KEPT_META = ("grid", "dt", "steps_per_period", "interp", "flow", "method", "tol
               "eig_residual", "choice", "error_estimate")
 
 
-def _point_meta(r, caught, warm) -> dict:
+def _point_meta(r, caught) -> dict:
     """The meta of one PI point: what the map keeps of the solve's meta, the warnings it raised, its eigenvalues
     and whether it started from a neighbour's PDF."""
     m = r.meta
     meta = {k: m[k] for k in _KEPT_META if k in m}
-    meta["warm_start"] = warm is not None      # continuation: started from the neighbour's PDF
+    meta["warm_start"] = bool(m.get("warm_start", False))   # continuation: the neighbour's PDF was the start
     meta["warnings"] = sorted({str(w.message) for w in caught} | set(m.get("warnings", [])))
     meta["eigenvalues"] = [[float(np.real(z)), float(np.imag(z))] for z in np.asarray(r.arrays["eigenvalues"]).ravel()]
     return meta

@@ -51,41 +51,52 @@ def test_grid_of_nodes_inverts_the_cell_centred_nodes():
 
 
 # ---- the warm start ----------------------------------------------------------------------------------------------
+def _apps(r):
+    return sum(s["applications"] for s in r.meta["stages"])
+
+
 def test_a_warm_start_gives_the_cold_fixed_point_in_fewer_periods(ti_cpu):
-    """Started from its own fixed point a solve finds the same fixed point (to the solver tolerance: residual x
-    relaxation time) and needs no more periods of the operator (the two-level solver has a floor of periods that
-    measure its residual: 92-112 per pilot here, against 96-116 cold); started from a neighbour (another ε), the
-    same fixed point as cold."""
-    cold = run_stationary_checked(FORCED, max_nodes=6000)
+    """ε = 0 (no pilot: the box is the exact support's): started from its own fixed point a solve finds the same
+    fixed point (to the solver tolerance: residual x relaxation time) in no more periods of the operator; started
+    from a neighbour (another δ), the same grid, fixed point and status as cold."""
+    cold = run_stationary_checked(WARM, max_nodes=6000)
     g = Grid.from_dict(cold.meta["grid"])
-    same = run_stationary_checked(FORCED, max_nodes=6000, warm=(cold.arrays["pdf"], g))
-    assert same.meta["grid"] == cold.meta["grid"]
+    same = run_stationary_checked(WARM, max_nodes=6000, warm=(cold.arrays["pdf"], g))
+    assert same.meta["grid"] == cold.meta["grid"] and same.meta["warm_start"] and not cold.meta["warm_start"]
     tol = 10 * cold.meta["residual"] * cold.meta["relaxation_periods"]
-    l1 = np.abs(same.arrays["pdf_mean"] - cold.arrays["pdf_mean"]).sum() * g.cell_area
-    assert l1 < max(tol, 1e-6), (l1, tol)
-    apps = lambda r: sum(s["applications"] for s in r.meta["stages"])    # noqa: E731
-    assert apps(same) <= apps(cold), (apps(same), apps(cold))
+    l1 = lambda r: np.abs(r.arrays["pdf_mean"] - cold.arrays["pdf_mean"]).sum() * g.cell_area   # noqa: E731
+    assert l1(same) < max(tol, 1e-6), (l1(same), tol)
+    assert _apps(same) <= _apps(cold), (_apps(same), _apps(cold))
+    nb = run_stationary_checked(WARM.replace(delta=2.5e-3), max_nodes=6000)
+    cont = run_stationary_checked(WARM, max_nodes=6000, warm=(nb.arrays["pdf"], Grid.from_dict(nb.meta["grid"])))
+    assert cont.meta["grid"] == cold.meta["grid"] and cont.status == cold.status
+    assert l1(cont) < max(tol, 1e-6), (l1(cont), tol)
+
+
+def test_a_forced_run_on_its_own_box_does_not_depend_on_the_warm_start(ti_cpu):
+    """A forced run chooses its box from pilots solved from the Boltzmann density, and its fine solve starts from its
+    pilot: the neighbour's PDF changes nothing, so a map point is the point solved alone, bit for bit."""
+    cold = run_stationary_checked(FORCED, max_nodes=6000)
     nb = run_stationary_checked(FORCED.replace(eps=8e-4), max_nodes=6000)
     cont = run_stationary_checked(FORCED, max_nodes=6000, warm=(nb.arrays["pdf"], Grid.from_dict(nb.meta["grid"])))
-    if cont.meta["grid"] == cold.meta["grid"]:
-        l1 = np.abs(cont.arrays["pdf_mean"] - cold.arrays["pdf_mean"]).sum() * g.cell_area
-        assert l1 < max(tol, 1e-6), (l1, tol)
-    assert cont.meta["metrics"]["mass_upper"] == pytest.approx(cold.meta["metrics"]["mass_upper"], abs=1e-4)
+    assert cont.meta["grid"] == cold.meta["grid"] and not cont.meta["warm_start"]
+    assert np.array_equal(cont.arrays["pdf"], cold.arrays["pdf"]) and cont.status == cold.status
+    assert cont.meta["error_estimate"]["l1"] == cold.meta["error_estimate"]["l1"]
 
 
 def test_a_continued_sweep_equals_a_cold_one(ti_cpu, tmp_path):
-    vary = {"eps": [8e-4, 1e-3]}
+    vary = {"delta": [2.5e-3, 3e-3]}
     opts = dict(max_nodes=6000)
-    warm = sweep.run_sweep(FORCED, vary, job="stationary", options=opts, out_dir=tmp_path / "w", workers=0,
+    warm = sweep.run_sweep(WARM, vary, job="stationary", options=opts, out_dir=tmp_path / "w", workers=0,
                            progress=False)
-    cold = sweep.run_sweep(FORCED, vary, job="stationary", options=opts, out_dir=tmp_path / "c", workers=0,
+    cold = sweep.run_sweep(WARM, vary, job="stationary", options=opts, out_dir=tmp_path / "c", workers=0,
                            progress=False, continuation=False)
     import json
     starts = [json.loads(str(warm.job_meta.values[i]))["warm_start"] for i in range(2)]
     assert starts == [False, True]
     assert not json.loads(str(cold.job_meta.values[1]))["warm_start"]
     np.testing.assert_allclose(warm.mass_upper.values, cold.mass_upper.values, atol=1e-4)
-    assert list(warm.status.values) == list(cold.status.values)
+    assert list(warm.result_status.values) == list(cold.result_status.values)
 
 
 # ---- the Monte Carlo stand-in ------------------------------------------------------------------------------------
