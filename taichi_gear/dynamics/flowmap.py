@@ -7,8 +7,8 @@ Two schemes (``SCHEMES``):
 * ``'rk4'`` — the paper's scheme of Sect. 5.2 / Fig. 5: one RK4 step per region segment, the
   switch time by Newton iteration on the RK4 polynomial (global order 4).
 
-Two engines: ``'taichi'`` (``kernels.flow``, compiled, parallel) and ``'numpy'``
-(``reference.flow``, the readable twin the tests compare against). Both take and return numpy
+Two engines: ``'taichi'`` (``kernels.flow``, ``kernels.rk4``; compiled, parallel) and ``'numpy'``
+(``reference.flow``, ``reference.rk4``: the readable twins the tests compare against). Both take and return numpy
 arrays; ``t0`` and ``dt`` are scalars and ``dt`` may be negative (backward map).
 
 References
@@ -25,6 +25,7 @@ import numpy as np
 from taichi_gear import backend
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.reference import flow as _ref
+from taichi_gear.reference import rk4 as _ref_rk4
 
 __all__ = ["SCHEMES", "ENGINES", "flow", "flow_events", "trajectory", "crossing_times"]
 
@@ -103,7 +104,7 @@ def flow(theta, phi, t0, dt, p: GearParams, scheme: str = "exact", engine: str =
     """
     sid, t0, dt, th, ph = _validate(theta, phi, t0, dt, p, scheme, engine)
     if engine == "numpy":
-        f = _ref.flow_exact if sid == SCHEMES["exact"] else _ref.flow_rk4
+        f = _ref.flow_exact if sid == SCHEMES["exact"] else _ref_rk4.flow_rk4
         return f(th, ph, t0, dt, p)
     return _taichi_run(th, ph, t0, dt, p, sid, events=False)
 

@@ -1,7 +1,7 @@
 """Taichi kernels of the deterministic analysis: many trajectories of eq. (10) (λ = 0) in parallel.
 
 * ``ensemble_kernel`` — N states over M forcing periods with the exact flow (``kernels.flow.flow_events``: the
-  substepped RK4 of ``flow_kt_events`` with a time-varying stiffness);
+  substepped RK4 of ``kernels.rk4.flow_kt_events`` with a time-varying stiffness);
   records the stroboscopic states at the start phase and the entries into Θ > β / Θ < −β per period.
 * ``basin_kernel`` — N starts integrated until they are captured by one of the known attractors
   (stroboscopic points within the attractor's capture radius for its hold time of consecutive periods)

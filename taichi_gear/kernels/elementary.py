@@ -31,7 +31,7 @@ def safeguarded_step(f: ti.f64, df: ti.f64, rts: ti.f64, xl: ti.f64, xh: ti.f64,
     """One step of safeguarded Newton (rtsafe; Press et al., Numerical Recipes, Sect. 9.4) inside the bracket
     [xl, xh] after f(rts), f'(rts): bisection where the Newton step leaves the bracket or does not halve the step
     before last, else the Newton step. Returns (the new rts, its step dx, 1.0 for a bisection else 0.0); the root
-    finders of flow.py and mc_tab.py share it (and reference.flow._rtsafe mirrors it)."""
+    finders of flow.py and mc_tab.py share it (and reference.elementary.rtsafe mirrors it)."""
     bis = (((rts - xh) * df - f) * ((rts - xl) * df - f) > 0.0) or (ti.abs(2.0 * f) > ti.abs(dxold * df))
     dx_new = 0.0
     r = rts

@@ -4,14 +4,13 @@ Same algorithms, same tuning constants (both import ``taichi_gear.numerics``), s
 conventions; see that module's docstring for the closed forms of eq. (11) in the three regions of
 eq. (3), the crossing search (and what makes a crossing cheap: Hermite start, residual stop, Taylor Φ,
 carried phase, ``kernels.elementary``), the start-on-boundary rule and the forward-time counting of entries.
-All arguments are plain f64 scalars, so the funcs can be called from any ``@ti.kernel``:
+The RK4 scheme of Sect. 5.2 (``flow_rk4``) and the flow with a time-varying stiffness (``flow_kt_events``, RK4
+in substeps) are ``kernels.rk4``; the derived constants, start-region rule and entry counting both maps share
+are ``kernels.regions``. All arguments are plain f64 scalars, so the funcs can be called from any ``@ti.kernel``:
 
     flow_exact(th, ph, t0, dt, beta, delta, eps, kappa)         -> vec2f64 (Θ, Φ) at t0 + dt
     flow_exact_events(th, ph, t0, dt, beta, delta, eps, kappa)  -> vec4f64 (Θ, Φ, n_plus, n_minus)
     flow_exact_events_k(th, ph, t0, dt, beta, delta, eps, K)    -> the same with K = consts(β, δ, ε, κ) hoisted
-    flow_rk4(th, ph, t0, dt, beta, delta, eps, kappa)           -> vec2f64 (Sect. 5.2 RK4 + Newton switch)
-    flow_kt_events(th, ph, t0, dt, beta, delta, eps, kappa, a, ψ) -> vec4f64, stiffness κ(1 + a cos(2πt + ψ)):
-                                                                   RK4 + switch in substeps (``kt_substeps``)
     flow_events(..., kappa, a, ψ)                               -> vec4f64: exact for a = 0, else flow_kt_events
     flow_events_k(..., kappa, a, ψ, K)                          -> the same with K = consts(β, δ, ε, κ) hoisted
     flow_step(scheme, th, ph, t0, dt, beta, delta, eps, kappa, a, ψ) -> vec2f64, scheme SCHEME_EXACT / SCHEME_RK4
@@ -34,12 +33,14 @@ import taichi as ti
 
 from taichi_gear.kernels.elementary import (exp_small, hermite_guess, phi12, safeguarded_step, sincos, sincos_turns,
                                             sinh, vec2f64)
-from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CONTACT, H_FREE, KT_OMEGA_H, LOWER,
-                                  MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, RK4_MAXITER, RK4_XTOL, ROOT_MAXITER,
-                                  ROOT_XTOL, TAIL_RTOL, UPPER)
+from taichi_gear.kernels.regions import (AC, AF, AMPC, AMPF, BC, BF, DISC, GAM, HC, HF, KA, KP, OFF,  # noqa: F401
+                                         W2, WD, KVec, consts, entries, start_region, vec3f64, vec4f64)
+from taichi_gear.kernels.rk4 import flow_kt_events, flow_rk4
+from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, LOWER, MAX_SEGMENTS, NEWTON_DXMAX,
+                                  PHI_SERIES, ROOT_MAXITER, ROOT_XTOL, TAIL_RTOL, UPPER)
 
-__all__ = ["flow_exact", "flow_exact_events", "flow_exact_events_k", "flow_rk4", "flow_kt_events", "flow_events",
-           "flow_events_k", "kt_substeps", "flow_step", "flow_kernel", "flow_events_kernel", "consts", "start_region",
+__all__ = ["flow_exact", "flow_exact_events", "flow_exact_events_k", "flow_events",
+           "flow_events_k", "flow_step", "flow_kernel", "flow_events_kernel", "consts", "start_region",
            "SCHEME_EXACT", "SCHEME_RK4", "vec2f64", "vec3f64", "vec4f64",
            "W2", "GAM", "DISC", "OFF", "AC", "BC", "AF", "BF", "AMPC", "AMPF", "HC", "HF", "WD", "KA", "KP"]
 
@@ -50,36 +51,7 @@ TWO_PI = 2.0 * math.pi
 FOUR_PI = 4.0 * math.pi
 PI = math.pi
 # root-finding modes of _fdf
-_MODE_GAP, _MODE_PHI, _MODE_RK4 = 0, 1, 2
-
-vec3f64 = ti.types.vector(3, ti.f64)
-vec4f64 = ti.types.vector(4, ti.f64)
-# derived constants (reference.flow.Consts), one vector K = consts(β, δ, ε, κ); its entries by these indices
-_NK = 15
-_K = ti.types.vector(_NK, ti.f64)
-W2, GAM, DISC, OFF, AC, BC, AF, BF, AMPC, AMPF, HC, HF, WD, KA, KP = range(_NK)
-
-
-@ti.func
-def consts(beta: ti.f64, delta: ti.f64, eps: ti.f64, kappa: ti.f64) -> _K:
-    om = TWO_PI
-    w2 = 2.0 * kappa
-    gam = 0.5 * delta
-    disc = gam * gam - w2
-    off = FOUR_PI * delta / w2
-    dw = w2 - om * om
-    dres = dw * dw + (delta * om) ** 2
-    if dres <= 0.0:
-        dres = 1.0
-    ac = eps * dw / dres
-    bc = eps * delta * om / dres
-    df = om * om + delta * delta
-    af = eps * delta / df
-    bf = eps * om / df
-    hf = H_FREE / ti.max(1.0, delta)
-    wd = ti.sqrt(ti.abs(disc))
-    return _K([w2, gam, disc, off, ac, bc, af, bf, ti.sqrt(ac * ac + bc * bc), ti.sqrt(af * af + bf * bf),
-               H_CONTACT / ti.sqrt(w2), hf, wd, 0.0, 0.0])
+_MODE_GAP, _MODE_PHI = 0, 1
 
 
 @ti.func
@@ -90,7 +62,7 @@ def _advance_phase(ct: ti.f64, st: ti.f64, s: ti.f64) -> vec2f64:
 
 
 @ti.func
-def _cs(K: _K, s: ti.f64) -> vec2f64:
+def _cs(K: KVec, s: ti.f64) -> vec2f64:
     C = 1.0
     S = s
     if K[DISC] < 0.0:
@@ -105,7 +77,7 @@ def _cs(K: _K, s: ti.f64) -> vec2f64:
 
 
 @ti.func
-def _closed_form(reg: ti.i32, cf: ti.f64, sf: ti.f64, th0: ti.f64, ph0: ti.f64, beta: ti.f64, K: _K) -> vec2f64:
+def _closed_form(reg: ti.i32, cf: ti.f64, sf: ti.f64, th0: ti.f64, ph0: ti.f64, beta: ti.f64, K: KVec) -> vec2f64:
     """(c1, c2) of a segment starting at phase τ, cf = cos 2πτ, sf = sin 2πτ, as reference.flow.closed_form."""
     c1 = 0.0
     c2 = 0.0
@@ -122,7 +94,7 @@ def _closed_form(reg: ti.i32, cf: ti.f64, sf: ti.f64, th0: ti.f64, ph0: ti.f64, 
 
 @ti.func
 def _seg_eval(reg: ti.i32, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, s: ti.f64,
-              delta: ti.f64, eps: ti.f64, K: _K) -> vec4f64:
+              delta: ti.f64, eps: ti.f64, K: KVec) -> vec4f64:
     """(q, Φ, dΦ/dt, d²Φ/dt²) at signed elapsed time s of a segment starting at phase τ, ct = cos 2πτ,
     st = sin 2πτ (carried from segment to segment, ``_advance_phase``), as reference.flow.segment_eval and ``_jerk``.
 
@@ -165,29 +137,7 @@ def _seg_eval(reg: ti.i32, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, s: ti
 
 
 @ti.func
-def start_region(th: ti.f64, ph: ti.f64, tau: ti.f64, sgn: ti.f64,
-                 beta: ti.f64, delta: ti.f64, eps: ti.f64) -> ti.i32:
-    d = ph * sgn
-    reg = FREE
-    if th > beta:
-        reg = UPPER
-    elif th < -beta:
-        reg = LOWER
-    elif ti.abs(th) == beta:     # on the boundary: where it moves to (the acceleration only here: one cos)
-        acc = FOUR_PI * delta - delta * ph + eps * ti.cos(TWO_PI * tau)
-        if th == beta:
-            up_on = (d > 0.0) if d != 0.0 else (acc > 0.0)
-            if up_on:
-                reg = UPPER
-        else:
-            lo_on = (d < 0.0) if d != 0.0 else (acc < 0.0)
-            if lo_on:
-                reg = LOWER
-    return reg
-
-
-@ti.func
-def _outside(reg: ti.i32, q: ti.f64, th0: ti.f64, beta: ti.f64, K: _K) -> ti.i32:
+def _outside(reg: ti.i32, q: ti.f64, th0: ti.f64, beta: ti.f64, K: KVec) -> ti.i32:
     """0: still inside; +1: out through Θ = β; −1: out through Θ = −β (reference.flow._outside)."""
     res = 0
     g_c = K[OFF] + q
@@ -206,7 +156,7 @@ def _outside(reg: ti.i32, q: ti.f64, th0: ti.f64, beta: ti.f64, K: _K) -> ti.i32
 
 
 @ti.func
-def _gap(reg: ti.i32, q: ti.f64, th0: ti.f64, bsign: ti.i32, beta: ti.f64, K: _K) -> ti.f64:
+def _gap(reg: ti.i32, q: ti.f64, th0: ti.f64, bsign: ti.i32, beta: ti.f64, K: KVec) -> ti.f64:
     g = K[OFF] + q
     if reg == FREE:
         g = ((th0 - beta) + q) if bsign > 0 else ((th0 + beta) + q)
@@ -214,72 +164,28 @@ def _gap(reg: ti.i32, q: ti.f64, th0: ti.f64, bsign: ti.i32, beta: ti.f64, K: _K
 
 
 @ti.func
-def _rhs(reg: ti.i32, t: ti.f64, th: ti.f64, ph: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
-         K: _K) -> ti.f64:
-    """dΦ/dt of region reg's linear right-hand side (reference.flow._rhs); in contact the stiffness is
-    2κ(1 + a cos(2πt + ψ)) with a = K[KA], ψ = K[KP] (a = 0: exactly 2κ)."""
-    k = 0.0
-    f = FOUR_PI * delta
-    if reg == UPPER:
-        k = K[W2] * (1.0 + K[KA] * ti.cos(TWO_PI * t + K[KP]))
-        f += k * beta
-    elif reg == LOWER:
-        k = K[W2] * (1.0 + K[KA] * ti.cos(TWO_PI * t + K[KP]))
-        f += -k * beta
-    return f - delta * ph - k * th + eps * ti.cos(TWO_PI * t)
-
-
-@ti.func
-def _rk4(reg: ti.i32, t: ti.f64, th: ti.f64, ph: ti.f64, h: ti.f64, beta: ti.f64, delta: ti.f64,
-         eps: ti.f64, K: _K) -> vec3f64:
-    """(θ1, φ1, mθ) of one classical RK4 step (reference.flow._rk4)."""
-    a1 = ph
-    b1 = _rhs(reg, t, th, ph, beta, delta, eps, K)
-    a2 = ph + 0.5 * h * b1
-    b2 = _rhs(reg, t + 0.5 * h, th + 0.5 * h * a1, ph + 0.5 * h * b1, beta, delta, eps, K)
-    a3 = ph + 0.5 * h * b2
-    b3 = _rhs(reg, t + 0.5 * h, th + 0.5 * h * a2, ph + 0.5 * h * b2, beta, delta, eps, K)
-    a4 = ph + h * b3
-    b4 = _rhs(reg, t + h, th + h * a3, ph + h * b3, beta, delta, eps, K)
-    mth = (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
-    mph = (b1 + 2.0 * b2 + 2.0 * b3 + b4) / 6.0
-    return vec3f64([th + h * mth, ph + h * mph, mth])
-
-
-@ti.func
 def _fdf(mode: ti.template(), reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, a: ti.f64, b: ti.f64, th0: ti.f64,
          bnd: ti.f64,
-         sgn: ti.f64, x: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> vec4f64:
-    """(f, f', f'', f''') in x of the three root problems (mode is compile-time); x = |elapsed time| in the segment.
+         sgn: ti.f64, x: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: KVec) -> vec4f64:
+    """(f, f', f'', f''') in x of the two root problems of the closed form (mode is compile-time, a, b = c1, c2);
+    x = |elapsed time| in the segment (the RK4 switch time has its own finder, ``kernels.rk4``).
 
-    _MODE_GAP: Θ − bnd (closed form, a, b = c1, c2), derivatives sgn·Φ, dΦ/dt, sgn·d²Φ/dt²;
-    _MODE_PHI: Φ (turning point), derivative sgn·dΦ/dt (f'', f''' = 0: not used);
-    _MODE_RK4: Θ_RK4(x) − bnd (a = Φ0), derivative ≈ sgn·Φ_RK4(x); on the boundary (th0 == bnd)
-               the mean slope sgn·mθ(x) instead, derivative ≈ sgn·(Φ_RK4 − mθ)/x.
+    _MODE_GAP: Θ − bnd, derivatives sgn·Φ, dΦ/dt, sgn·d²Φ/dt²;
+    _MODE_PHI: Φ (turning point), derivative sgn·dΦ/dt (f'', f''' = 0: not used).
     """
     f = 0.0
     df = 0.0
     d2f = 0.0
     d3f = 0.0
-    if ti.static(mode == _MODE_RK4):
-        r = _rk4(reg, tau, th0, a, sgn * x, beta, delta, eps, K)
-        if th0 == bnd:
-            xs = x if x > 0.0 else 1.0
-            f = sgn * r[2]
-            df = (sgn * r[1] - sgn * r[2]) / xs
-        else:
-            f = r[0] - bnd
-            df = sgn * r[1]
+    e = _seg_eval(reg, ct, st, a, b, sgn * x, delta, eps, K)
+    if ti.static(mode == _MODE_GAP):
+        f = _gap(reg, e[0], th0, 1 if bnd > 0.0 else -1, beta, K)
+        df = sgn * e[1]
+        d2f = e[2]
+        d3f = sgn * e[3]
     else:
-        e = _seg_eval(reg, ct, st, a, b, sgn * x, delta, eps, K)
-        if ti.static(mode == _MODE_GAP):
-            f = _gap(reg, e[0], th0, 1 if bnd > 0.0 else -1, beta, K)
-            df = sgn * e[1]
-            d2f = e[2]
-            d3f = sgn * e[3]
-        else:
-            f = e[1]
-            df = sgn * e[2]
+        f = e[1]
+        df = sgn * e[2]
     return vec4f64([f, df, d2f, d3f])
 
 
@@ -287,8 +193,8 @@ def _fdf(mode: ti.template(), reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, 
 def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, a: ti.f64, b: ti.f64, th0: ti.f64,
             bnd: ti.f64,
             sgn: ti.f64, lo: ti.f64, hi: ti.f64, flo: ti.f64, fhi: ti.f64, x0: ti.f64, xtol: ti.f64, rtol_f: ti.f64,
-            dxmax: ti.f64, maxiter: ti.template(), beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> vec3f64:
-    """Safeguarded Newton (rtsafe) on [lo, hi] from x0, f(lo)·f(hi) <= 0; control flow of reference.flow._rtsafe.
+            dxmax: ti.f64, maxiter: ti.template(), beta: ti.f64, delta: ti.f64, eps: ti.f64, K: KVec) -> vec3f64:
+    """Safeguarded Newton (rtsafe) on [lo, hi] from x0, f(lo)·f(hi) <= 0; control flow of reference.elementary.rtsafe.
 
     Stops on f = 0, on a step below xtol, or (``_MODE_GAP`` only) on a Newton step dx <= dxmax whose predicted
     residual r = |f''| dx²/2 + |f'''| |dx|³/6 is <= rtol_f and whose predicted next step r/|f'| is <= xtol
@@ -353,7 +259,7 @@ def _rtsafe(mode: ti.template(), reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f6
 
 @ti.func
 def _certified(reg: ti.i32, th0: ti.f64, ph0: ti.f64, c1: ti.f64, c2: ti.f64, S: ti.f64, sgn: ti.f64,
-               beta: ti.f64, delta: ti.f64, K: _K) -> ti.i32:
+               beta: ti.f64, delta: ti.f64, K: KVec) -> ti.i32:
     """1 where the segment provably stays in its region over [0, S] (reference.flow._certified)."""
     ok = 0
     if reg != FREE:
@@ -377,23 +283,6 @@ def _certified(reg: ti.i32, th0: ti.f64, ph0: ti.f64, c1: ti.f64, c2: ti.f64, S:
 
 
 @ti.func
-def _entries(sgn: ti.f64, r_from: ti.i32, r_to: ti.i32) -> vec2f64:
-    """(entries into Θ > β, entries into Θ < −β) of a crossing r_from -> r_to in the integration direction sgn,
-    counted in forward time (reference.flow._entries): free -> contact forward, contact -> free backward."""
-    npl = 0.0
-    nmi = 0.0
-    if sgn > 0.0:
-        if r_from == FREE:
-            npl = 1.0 if r_to == UPPER else 0.0
-            nmi = 1.0 if r_to == LOWER else 0.0
-    else:
-        if r_to == FREE:
-            npl = 1.0 if r_from == UPPER else 0.0
-            nmi = 1.0 if r_from == LOWER else 0.0
-    return vec2f64([npl, nmi])
-
-
-@ti.func
 def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
                       eps: ti.f64, kappa: ti.f64) -> vec4f64:
     """Exact flow map with crossing counts; returns (Θ, Φ, n_plus, n_minus) at t0 + dt.
@@ -407,7 +296,7 @@ def flow_exact_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta
 
 @ti.func
 def flow_exact_events_k(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
-                        eps: ti.f64, K: _K) -> vec4f64:
+                        eps: ti.f64, K: KVec) -> vec4f64:
     """``flow_exact_events`` with the derived constants K = consts(β, δ, ε, κ) computed once by the caller,
     outside its loops (a few divisions and square roots per call saved). Each segment: its closed form, the scan
     for a bracketed crossing (``_scan``), then the crossing's root (``_crossing``) or the segment's end point."""
@@ -448,7 +337,7 @@ def flow_exact_events_k(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, be
                 r_new = FREE
                 if reg == FREE:
                     r_new = UPPER if bs > 0 else LOWER
-                e = _entries(sgn, reg, r_new)
+                e = entries(sgn, reg, r_new)
                 npl += e[0]
                 nmi += e[1]
                 reg = r_new
@@ -477,7 +366,7 @@ _Scan = ti.types.vector(13, ti.f64)
 
 @ti.func
 def _scan(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, th: ti.f64, ph: ti.f64,
-          rem: ti.f64, sgn: ti.f64, cert: ti.i32, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> _Scan:
+          rem: ti.f64, sgn: ti.f64, cert: ti.i32, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: KVec) -> _Scan:
     """Sample the segment in steps below the region's sampling bound (one step where ``cert`` proves no crossing)
     until the first sample outside the region, or an extremum of Θ (a sign change of Φ, located by rtsafe) that lies
     outside: the bracket of the crossing (reference.flow's sampling, the same numbers)."""
@@ -535,7 +424,7 @@ def _scan(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f
 
 @ti.func
 def _bracket(reg: ti.i32, th: ti.f64, lo: ti.f64, hi: ti.f64, bs: ti.i32, q_lo: ti.f64, q_hi: ti.f64, dlo: ti.f64,
-             dhi: ti.f64, slo: ti.f64, shi: ti.f64, beta: ti.f64, K: _K) -> _Scan:
+             dhi: ti.f64, slo: ti.f64, shi: ti.f64, beta: ti.f64, K: KVec) -> _Scan:
     """``_scan``'s result for a crossing of side bs in [lo, hi]: the gap at both ends from the segment's q there,
     the slopes sgn·Φ and curvatures dΦ/dt given (the Hermite start of ``_crossing``)."""
     return _Scan([1.0, lo, hi, ti.cast(bs, ti.f64), _gap(reg, q_lo, th, bs, beta, K), _gap(reg, q_hi, th, bs, beta, K),
@@ -551,7 +440,7 @@ _Turn = ti.types.vector(5, ti.f64)
 @ti.func
 def _turning_point(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, th: ti.f64, sgn: ti.f64,
                    sp: ti.f64, sk: ti.f64, dp: ti.f64, ap: ti.f64, jp: ti.f64, e: vec4f64, hsamp: ti.f64, beta: ti.f64,
-                   delta: ti.f64, eps: ti.f64, K: _K) -> _Turn:
+                   delta: ti.f64, eps: ti.f64, K: KVec) -> _Turn:
     """The extremum of Θ between the samples sp and sk where Φ changes sign (rtsafe on Φ from the Hermite guess)
     and whether it lies outside the region: a crossing and back within one sample step (reference.flow)."""
     x0 = hermite_guess(sp, sk, dp * sgn, sgn * ap, jp, e[1], sgn * e[2], e[3])
@@ -566,7 +455,7 @@ def _turning_point(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64,
 
 @ti.func
 def _crossing(reg: ti.i32, tau: ti.f64, ct: ti.f64, st: ti.f64, c1: ti.f64, c2: ti.f64, th: ti.f64, sgn: ti.f64,
-              sc: _Scan, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: _K) -> vec2f64:
+              sc: _Scan, beta: ti.f64, delta: ti.f64, eps: ti.f64, K: KVec) -> vec2f64:
     """(σ, Φ) at the crossing of Θ = ±β that ``_scan`` bracketed: rtsafe on the gap from the Hermite guess, the gap
     values at the bracket's ends clipped to their sides of the boundary (round-off), Φ by the Taylor polynomial of
     the last Newton point (exact to rounding) or, without one, from the closed form.
@@ -617,115 +506,15 @@ def flow_exact(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, del
 
 
 @ti.func
-def _rk4_switching(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
-                   eps: ti.f64, K: _K) -> vec4f64:
-    """One RK4 step with Newton switch-time location, Sect. 5.2 / Fig. 5 (reference.flow._rk4_switching);
-    returns (Θ, Φ, n_plus, n_minus) with the entries counted in forward time as ``flow_exact_events``."""
-    th = th_in
-    ph = ph_in
-    npl = 0.0
-    nmi = 0.0
-    finite = (th == th) and (ph == ph) and ti.abs(th) < 1e308 and ti.abs(ph) < 1e308
-    if not finite:
-        th = ti.math.nan
-        ph = ti.math.nan
-    elif dt != 0.0:
-        sgn = 1.0 if dt > 0.0 else -1.0
-        t = t0 - ti.floor(t0)
-        rem = ti.abs(dt)
-        reg = start_region(th, ph, t, sgn, beta, delta, eps)
-        active = 1
-        for _seg in range(MAX_SEGMENTS):
-            r = _rk4(reg, t, th, ph, sgn * rem, beta, delta, eps, K)
-            r1 = FREE
-            if r[0] > beta:
-                r1 = UPPER
-            elif r[0] < -beta:
-                r1 = LOWER
-            if r1 == reg:
-                th = r[0]
-                ph = r[1]
-                active = 0
-                break
-            bnd = 0.0
-            if reg == FREE:
-                bnd = beta if r1 == UPPER else -beta
-            else:
-                bnd = beta if reg == UPPER else -beta
-            glo = (sgn * ph) if th == bnd else (th - bnd)
-            ghi = (sgn * r[2]) if th == bnd else (r[0] - bnd)     # = _fdf(_MODE_RK4, ..., rem)[0]
-            tau = _rtsafe(_MODE_RK4, reg, t, 0.0, 0.0, ph, 0.0, th, bnd, sgn, 0.0, rem, glo, ghi, 0.5 * rem,
-                          RK4_XTOL * rem,
-                          0.0, 0.0, RK4_MAXITER, beta, delta, eps, K)[0]
-            rs = _rk4(reg, t, th, ph, sgn * tau, beta, delta, eps, K)
-            th = bnd
-            ph = rs[1]
-            t = t + sgn * tau
-            rem = rem - tau
-            r_new = FREE
-            if reg == FREE:
-                r_new = UPPER if bnd > 0.0 else LOWER
-            e = _entries(sgn, reg, r_new)
-            npl += e[0]
-            nmi += e[1]
-            reg = r_new
-            if not rem > 0.0:
-                active = 0
-                break
-        if active == 1:
-            th = ti.math.nan
-            ph = ti.math.nan
-    return vec4f64([th, ph, npl, nmi])
-
-
-@ti.func
-def flow_rk4(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
-             eps: ti.f64, kappa: ti.f64) -> vec2f64:
-    """The paper's RK4 step with Newton switch-time location, Sect. 5.2 / Fig. 5 (reference.flow.flow_rk4):
-    one RK4 step per segment, constant stiffness."""
-    r = _rk4_switching(th, ph, t0, dt, beta, delta, eps, consts(beta, delta, eps, kappa))
-    return vec2f64([r[0], r[1]])
-
-
-@ti.func
-def kt_substeps(dt: ti.f64, kappa: ti.f64, kamp: ti.f64) -> ti.i32:
-    """Substeps of a step dt with time-varying stiffness: ω_max·h <= KT_OMEGA_H, ω_max = sqrt(2κ(1 + |a|))."""
-    return ti.max(1, ti.cast(ti.ceil(ti.abs(dt) * ti.sqrt(2.0 * kappa * (1.0 + ti.abs(kamp))) / KT_OMEGA_H), ti.i32))
-
-
-@ti.func
-def flow_kt_events(th_in: ti.f64, ph_in: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64,
-                   eps: ti.f64, kappa: ti.f64, kamp: ti.f64, kph: ti.f64) -> vec4f64:
-    """Flow with time-varying mesh stiffness k(t) = κ(1 + a cos(2πt + ψ)) (reference.flow.flow_kt_events):
-    ``kt_substeps`` RK4 steps with switch location; returns (Θ, Φ, n_plus, n_minus) at t0 + dt."""
-    K = consts(beta, delta, eps, kappa)
-    K[KA] = kamp
-    K[KP] = kph
-    n = kt_substeps(dt, kappa, kamp)
-    h = dt / ti.cast(n, ti.f64)
-    th = th_in
-    ph = ph_in
-    npl = 0.0
-    nmi = 0.0
-    for j in range(n):
-        r = _rk4_switching(th, ph, t0 + ti.cast(j, ti.f64) * h, h, beta, delta, eps, K)
-        th = r[0]
-        ph = r[1]
-        npl += r[2]
-        nmi += r[3]
-    return vec4f64([th, ph, npl, nmi])
-
-
-@ti.func
 def flow_events(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
                 kappa: ti.f64, kamp: ti.f64, kph: ti.f64) -> vec4f64:
-    """The deterministic map with entry counts: exact (a = 0) or ``flow_kt_events`` (a != 0)."""
+    """The deterministic map with entry counts: exact (a = 0) or ``kernels.rk4.flow_kt_events`` (a != 0)."""
     return flow_events_k(th, ph, t0, dt, beta, delta, eps, kappa, kamp, kph, consts(beta, delta, eps, kappa))
 
 
 @ti.func
 def flow_events_k(th: ti.f64, ph: ti.f64, t0: ti.f64, dt: ti.f64, beta: ti.f64, delta: ti.f64, eps: ti.f64,
-                  kappa: ti.f64, kamp: ti.f64, kph: ti.f64, K: _K) -> vec4f64:
+                  kappa: ti.f64, kamp: ti.f64, kph: ti.f64, K: KVec) -> vec4f64:
     """``flow_events`` with the derived constants K = consts(β, δ, ε, κ) of the exact map computed once by the
     caller, outside its loops (``flow_exact_events_k``; unused with a != 0)."""
     r = vec4f64([0.0, 0.0, 0.0, 0.0])

@@ -43,7 +43,7 @@ decision rule of the direct stepper's RK4 with switch location (Sect. 5.2) on th
 so a path agrees with the direct one to the direct's RK4 error (~3e-8 β over 1.5 periods) and is closer to an
 independent DOP853 solution; a crossing step costs ~9 table sub-steps and one or two Taylor segments instead
 of ~9 RK4 substeps with Newton. Without the sub-step tables (``advance_tab(..., sub=None)``) the crossing solver
-is ``flow.flow_kt_events`` (RK4 in every substep).
+is ``rk4.flow_kt_events`` (RK4 in every substep).
 
 Both bounds carry a relative margin TAB_MARGIN plus an absolute TAB_ULPS ulps of the state (round-off of
 the affine image). The test costs a few flops (the contact bound h > mc1 √E0 is tested as h > 0 and
@@ -186,7 +186,7 @@ def build_tables(P: f64_2d, D: f64_3d, U: f64_2d, Q: f64_1d, PK: f64_2d, W: f64_
 
 def sub_steps(dt: float, kappa: float, kamp: float, delta: float) -> int:
     """Sub-steps per step of the k(t) crossing solver (``kt_sub_events``): as many as the direct stepper's RK4
-    (``flow.kt_substeps``: ω_max h <= KT_OMEGA_H, the same partition, so both test the regions at the same times),
+    (``rk4.kt_substeps``: ω_max h <= KT_OMEGA_H, the same partition, so both test the regions at the same times),
     more where needed for the Taylor segments (ω_tot h <= KT_SEG_OMEGA_H, ω_tot = ω_max + δ + 2π)."""
     w = math.sqrt(2.0 * kappa * (1.0 + abs(kamp)))
     n_rk4 = max(1, math.ceil(abs(dt) * w / KT_OMEGA_H))
@@ -291,7 +291,7 @@ def _dpoly(c: vecc, x: ti.f64) -> ti.f64:
 @ti.func
 def _poly_root(A: vecc, hi: ti.f64, flo: ti.f64, fhi: ti.f64) -> ti.f64:
     """Root of the polynomial A on [0, hi] with A(0) = flo, A(hi) = fhi of opposite signs: safeguarded Newton
-    (the control flow of ``flow._rtsafe``, tolerance RK4_XTOL·hi as the direct stepper's switch time) from the
+    (the control flow of ``rk4._switch_time``, tolerance RK4_XTOL·hi as the direct stepper's switch time) from the
     secant point; 0 when the signs agree (a graze that leaves the region at once)."""
     out = hi
     if flo == 0.0 or flo * fhi > 0.0:
@@ -415,7 +415,7 @@ def kt_sub_events(x_in: ti.f64, v_in: ti.f64, k: ti.i32, dt: ti.f64, beta: ti.f6
     eq. (3)) ends in that region is taken as it is; where it ends in another region the sub-step runs in
     segments: the region's Taylor polynomial (``_seg_poly``) from the segment start, the switch time at Θ = ±β by
     Newton on it, Φ there from its derivative, then the next region from the switch. This is the decision rule
-    of the direct stepper's ``flow._rk4_switching`` (the region at each sub-step end) on the exact flow of
+    of the direct stepper's ``rk4._rk4_switching`` (the region at each sub-step end) on the exact flow of
     eq. (11) instead of RK4; entries are counted in forward time as ``flow_kt_events`` counts them.
     """
     x = x_in
@@ -495,7 +495,7 @@ def advance_tab(th, ph, imp, sep, seed, path0, n_total, s0, nsteps, dt, P, D, U,
 
     The arguments of ``_advance_tab`` (see there), and ``sub``: None, or with k(t) (kamp != 0) the sub-step
     tables (SF (K, n, 2) of ``build_sub_tables``, SC (K, n, 6) the contact sub-step maps) of ``kt_sub_events``,
-    the crossing solver then. Without them the k(t) crossing solver is ``flow.flow_kt_events`` (RK4 in every
+    the crossing solver then. Without them the k(t) crossing solver is ``rk4.flow_kt_events`` (RK4 in every
     substep); with constant κ the tables are not used (the exact closed-form solver).
     """
     kt = 0 if sub is None or kamp == 0.0 else 1
@@ -635,7 +635,7 @@ def _advance_tab(th: ti.types.ndarray(ndim=1), ph: ti.types.ndarray(ndim=1), imp
     i64 accumulates the steps that needed the crossing solver. th, ph: (N,) arrays of dtype ``real``.
     The tables come from ``build_tables`` with the same dt and K = D.shape[1] = 1/dt (with a time-varying
     stiffness kamp != 0 their contact entries from ``linear.contact_tables``, and the crossing solver is
-    ``flow.flow_kt_events``: RK4 with switch location in substeps instead of the closed form; with ``kt`` = 1
+    ``rk4.flow_kt_events``: RK4 with switch location in substeps instead of the closed form; with ``kt`` = 1
     ``kt_sub_events`` on the sub-step tables SF, SC instead, unused otherwise). Each thread runs
     ``L`` paths side by side (independent dependency chains: instruction-level parallelism on CPUs;
     L = 1 on GPUs); the result does not depend on L.

@@ -6,7 +6,9 @@
 * ``exp_small``, ``sincos``: e^x and (sin x, cos x) by Taylor polynomials for the small arguments of a
   sampling interval (|x| < EXP_SERIES, SINCOS_SERIES; numpy's libm beyond), exact to rounding;
 * ``sincos_turns``: (sin 2πt, cos 2πt) by quadrant reduction and Taylor polynomials (the forcing phase);
-* ``hermite_guess``: the inverse quintic Hermite interpolant of a bracket at f = 0, the start of the crossing Newton.
+* ``hermite_guess``: the inverse quintic Hermite interpolant of a bracket at f = 0, the start of the crossing Newton;
+* ``rtsafe``: safeguarded Newton on a bracket, vectorised, with the control flow of the kernels' root finders
+  (``kernels.elementary.safeguarded_step``).
 """
 from __future__ import annotations
 
@@ -130,3 +132,67 @@ def hermite_guess(lo, hi, flo, dlo, slo, fhi, dhi, shi):
     x0 = 0.5 * (lo + hi)
     x0 = np.where((L != 0.0) & (xs > a) & (xs < b), xs, x0)
     return np.where((L != 0.0) & ok & (xh > a) & (xh < b), xh, x0)
+
+
+def rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter, x0=None, rtol_f=None, dxmax=None):
+    """Safeguarded Newton (Numerical Recipes ``rtsafe``), vectorised; f(lo)·f(hi) <= 0.
+
+    ``fun(x) -> (f, f')`` or, with ``rtol_f``, ``(f, f', f'', f''')``. Starts at ``x0`` (default: the
+    midpoint); each evaluation narrows the bracket; a Newton step leaving the bracket or not halving it
+    becomes a bisection; stops on f = 0, on a step below ``xtol`` (then the error is ~ step², Newton being
+    quadratic), with ``rtol_f`` also on a Newton step dx <= ``dxmax`` whose predicted residual
+    r = |f''| dx²/2 + |f'''| |dx|³/6 is <= ``rtol_f`` and whose predicted next step r/|f'| is <= ``xtol``, or
+    after ``maxiter`` steps. Returns (x, f'(x), evaluated):
+    f'(x) by the Taylor polynomial f' + f'' Δ + f''' Δ²/2 from the last evaluated point; evaluated False where
+    f(lo) or f(hi) was 0 (nothing evaluated). Same control flow per element as the kernel's scalar version.
+    """
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    out = np.where(flo == 0.0, lo, hi)
+    done = (flo == 0.0) | (fhi == 0.0)
+    evaluated = ~done
+    xl = np.where(flo < 0.0, lo, hi)
+    xh = np.where(flo < 0.0, hi, lo)
+    rts = 0.5 * (lo + hi) if x0 is None else np.asarray(x0, dtype=float).copy()
+    dxold = np.abs(hi - lo)
+    dx = dxold.copy()
+    xe = rts.copy()
+    f1 = np.zeros_like(rts)
+    f2 = np.zeros_like(rts)
+    f3 = np.zeros_like(rts)
+    for it in range(maxiter + 1):
+        act = ~done
+        if not act.any():
+            break
+        r = fun(rts)
+        f, df = r[0], r[1]
+        xe = np.where(act, rts, xe)
+        f1 = np.where(act, df, f1)
+        if rtol_f is not None:
+            f2 = np.where(act, r[2], f2)
+            f3 = np.where(act, r[3], f3)
+        hit = act & (f == 0.0)
+        out = np.where(hit, rts, out)
+        done = done | hit
+        act = act & ~hit
+        xl = np.where(act & (f < 0.0), rts, xl)
+        xh = np.where(act & (f > 0.0), rts, xh)
+        if it == maxiter:
+            break
+        bis = (((rts - xh) * df - f) * ((rts - xl) * df - f) > 0.0) | (np.abs(2.0 * f) > np.abs(dxold * df))
+        dfs = np.where(df == 0.0, 1.0, df)
+        dx_new = np.where(bis, 0.5 * (xh - xl), f / dfs)
+        rts_new = np.where(bis, xl + dx_new, rts - dx_new)
+        dxold = np.where(act, dx, dxold)
+        dx = np.where(act, dx_new, dx)
+        rts = np.where(act, rts_new, rts)
+        adx = np.abs(dx)
+        conv = act & (adx <= xtol)
+        if rtol_f is not None:
+            res = (0.5 * np.abs(f2) + np.abs(f3) * adx / 6.0) * adx * adx
+            conv = conv | (act & ~bis & (adx <= dxmax) & (res <= rtol_f) & (res <= xtol * np.abs(f1)))
+        done = done | conv
+        out = np.where(conv, rts, out)
+    out = np.where(done, out, rts)  # not converged in maxiter: last iterate (inside the bracket)
+    d = out - xe
+    return out, f1 + d * (f2 + 0.5 * d * f3), evaluated

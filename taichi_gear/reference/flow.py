@@ -13,9 +13,12 @@ x' = A_r x + f_r + e ε cos 2πt:
 
 ``flow_exact`` uses the closed form in each region and locates every crossing of Θ = ±β inside the
 step by root finding on that closed form (bracketing by sampling, then safeguarded Newton); it is
-exact up to rounding. ``flow_rk4`` is the scheme of Sect. 5.2 / Fig. 5 of the paper: one classical
-RK4 step in the current region and, when the end point lies in another region, a Newton iteration
-for the switch time on the RK4 polynomial, then RK4 for the rest of the step in the new region.
+exact up to rounding. The scheme of Sect. 5.2 / Fig. 5 of the paper (one classical RK4 step in the
+current region and, when the end point lies in another region, a Newton iteration for the switch time
+on the RK4 polynomial, then RK4 for the rest of the step in the new region) is ``reference.rk4``; so is
+the flow with a time-varying stiffness (``flow_kt_events``), which ``flow_exact_events`` hands over to.
+The derived constants, the start-region rule and the entry counting both maps share are in
+``reference.regions``.
 
 Crossing search of the exact map, per region segment: (i) a cheap certificate (amplitude and speed
 bounds of the closed form) proves that no boundary can be reached in the remaining time, then only
@@ -31,7 +34,7 @@ Cost of a crossing (``scripts/bench_crossing.py`` measures it against the earlie
 * the Newton iteration starts at the root of the quintic Hermite model of the gap g on the bracket [a, b]
   from g, g' = sgn·Φ, g'' = dΦ/dt at both ends (all known from the sampling; error ~ g⁽⁶⁾(b − a)⁶/46080), so
   one Newton step is usually the last: the iteration also stops on a Newton step dx whose predicted residual
-  r = |g''| dx²/2 + |g'''| |dx|³/6 is below GAP_RTOL·β and r/|g'| below ROOT_XTOL·h (``_rtsafe``);
+  r = |g''| dx²/2 + |g'''| |dx|³/6 is below GAP_RTOL·β and r/|g'| below ROOT_XTOL·h (``rtsafe``);
 * Φ at the crossing is the Taylor polynomial Φ + Φ' Δ + Φ'' Δ²/2 from the last Newton point (|Δ| <=
   NEWTON_DXMAX·h: exact to rounding) instead of one more closed-form evaluation;
 * the forcing phase (cos 2πτ, sin 2πτ) is carried from segment to segment by angle addition, a segment point
@@ -71,73 +74,21 @@ import warnings
 
 import numpy as np
 
-from taichi_gear.reference.elementary import exp_small, hermite_guess, phi12, sincos, sincos_turns, sinh
-from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CONTACT, H_FREE, KT_OMEGA_H,  # noqa: F401
-                                  LOWER, MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, PHI_TERMS, RESONANCE_RTOL, RK4_MAXITER,
+from taichi_gear.reference.elementary import exp_small, hermite_guess, phi12, rtsafe, sincos, sincos_turns, sinh
+from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CONTACT, H_FREE, LOWER,  # noqa: F401
+                                  MAX_SEGMENTS, NEWTON_DXMAX, PHI_SERIES, PHI_TERMS, RESONANCE_RTOL, RK4_MAXITER,
                                   RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, TAIL_RTOL, UPPER)
 from taichi_gear.params import GearParams, ParamError
+from taichi_gear.reference.regions import (FOUR_PI, TWO_PI, Consts, check_params, consts, entries,  # noqa: F401
+                                           prepare, start_region)
+from taichi_gear.reference.rk4 import flow_kt_events
 
 __all__ = [
-    "flow_exact", "flow_exact_events", "flow_rk4", "crossings", "check_params", "Consts", "consts",
+    "flow_exact", "flow_exact_events", "crossings", "check_params", "Consts", "consts",
     "start_region", "segment_eval", "closed_form",
     "H_CONTACT", "H_FREE", "MAX_SEGMENTS", "ROOT_MAXITER", "ROOT_XTOL", "RESONANCE_RTOL",
     "PHI_SERIES", "PHI_TERMS", "SINH_SERIES", "CERT_MARGIN", "RK4_MAXITER", "RK4_XTOL",
 ]
-
-TWO_PI = 2.0 * math.pi
-FOUR_PI = 4.0 * math.pi
-
-
-# ---- derived constants ---------------------------------------------------------------------
-class Consts:
-    """Scalars derived from the parameters, computed exactly as the kernels compute them."""
-
-    def __init__(self, beta, delta, eps, kappa, kamp=0.0, kph=0.0):
-        self.beta, self.delta, self.eps, self.kappa = float(beta), float(delta), float(eps), float(kappa)
-        self.kamp, self.kph = float(kamp), float(kph)   # stiffness 2κ(1 + a cos(2πt + ψ)) in contact (RK4 only)
-        om = TWO_PI
-        self.w2 = 2.0 * self.kappa                      # ω²
-        self.gam = 0.5 * self.delta                     # γ = δ/2
-        self.disc = self.gam * self.gam - self.w2       # γ² − ω²  (< 0: underdamped)
-        self.off = FOUR_PI * self.delta / self.w2       # Θ* − (±β): static penetration
-        dw = self.w2 - om * om
-        self.dres = dw * dw + (self.delta * om) ** 2    # |ω² − Ω² + iδΩ|²
-        self.resonant = self.eps > 0 and self.dres <= RESONANCE_RTOL * (self.w2 + om * om) ** 2
-        dres = self.dres if self.dres > 0 else 1.0
-        self.ac = self.eps * dw / dres                  # contact particular: u_p = ac cos 2πt + bc sin 2πt
-        self.bc = self.eps * self.delta * om / dres
-        df = om * om + self.delta * self.delta
-        self.af = self.eps * self.delta / df            # free particular: v_p = af cos 2πt + bf sin 2πt
-        self.bf = self.eps * om / df
-        self.amp_c = math.hypot(self.ac, self.bc)
-        self.amp_f = math.hypot(self.af, self.bf)
-        self.h_contact = H_CONTACT / math.sqrt(self.w2)
-        self.h_free = H_FREE / max(1.0, self.delta)      # min(H_FREE, H_FREE/δ)
-
-
-def consts(p: GearParams, closed_form: bool = True) -> Consts:
-    """The derived constants of ``p``; ParamError where p is no GearParams or (``closed_form``) resonant."""
-    if not isinstance(p, GearParams):
-        raise ParamError(f"p must be a GearParams, got {type(p).__name__}")
-    c = Consts(p.beta, p.delta, p.eps, p.kappa, p.kappa_amp, p.kappa_phase)
-    if closed_form and c.resonant and c.kamp == 0.0:
-        raise ParamError(
-            "parameters kappa, delta: forcing 2π is resonant with the undamped contact oscillator "
-            f"(2κ = {c.w2!r} ≈ 4π², δ = {p.delta!r}); the closed-form flow needs (2κ − 4π²)² + (2πδ)² > 0")
-    return c
-
-
-def check_params(p: GearParams, closed_form: bool = True) -> None:
-    """Raise ParamError where the flow map cannot run: not a GearParams, or (exact map only,
-    ``closed_form=True``) forcing resonant with the undamped contact oscillator."""
-    consts(p, closed_form)
-
-
-def _check_time(t0, dt):
-    for name, v in (("t0", t0), ("dt", dt)):
-        if isinstance(v, bool) or not np.isscalar(v) or not np.isfinite(float(v)):
-            raise ParamError(f"{name} must be a finite scalar number, got {v!r}")
-    return float(t0), float(dt)
 
 
 # ---- elementary functions, written as the kernels write them --------------------------------
@@ -232,89 +183,11 @@ def segment_eval(reg, tau, c1, c2, s, c: Consts, cs0=None):
     return (np.where(contact, q_c, q_f), np.where(contact, ph_c, ph_f), np.where(contact, acc_c, acc_f))
 
 
-def start_region(theta, phi, tau, sgn, c: Consts):
-    """Region of each start point; on Θ = ±β the region it moves into (module docstring)."""
-    theta = np.asarray(theta, dtype=float)
-    phi = np.asarray(phi, dtype=float)
-    acc = FOUR_PI * c.delta - c.delta * phi + c.eps * np.cos(TWO_PI * tau)
-    d = phi * sgn
-    up_on = np.where(d != 0.0, d > 0.0, acc > 0.0)      # on +β: enters Θ > β?
-    lo_on = np.where(d != 0.0, d < 0.0, acc < 0.0)      # on −β: enters Θ < −β?
-    reg = np.where(theta > c.beta, UPPER, np.where(theta < -c.beta, LOWER, FREE))
-    reg = np.where((theta == c.beta) & up_on, UPPER, reg)
-    reg = np.where((theta == -c.beta) & lo_on, LOWER, reg)
-    return reg.astype(np.int64)
-
-
 def _jerk(reg, tau, s, ph, acc, c: Consts, cs0=None):
     """d²Φ/dt² of the region's linear dynamics at t = τ + s from (Φ, dΦ/dt) there (the kernel's ``_seg_eval``[3]):
     contact −δ Φ' − 2κ Φ − 2πε sin 2πt, free −δ Φ' − 2πε sin 2πt."""
     k = np.where(np.asarray(reg) != FREE, c.w2, 0.0)
     return -c.delta * acc - k * ph - TWO_PI * c.eps * _phases(tau, np.asarray(s, dtype=float), cs0)[1]
-
-
-def _rtsafe(fun, lo, hi, flo, fhi, xtol, maxiter, x0=None, rtol_f=None, dxmax=None):
-    """Safeguarded Newton (Numerical Recipes ``rtsafe``), vectorised; f(lo)·f(hi) <= 0.
-
-    ``fun(x) -> (f, f')`` or, with ``rtol_f``, ``(f, f', f'', f''')``. Starts at ``x0`` (default: the
-    midpoint); each evaluation narrows the bracket; a Newton step leaving the bracket or not halving it
-    becomes a bisection; stops on f = 0, on a step below ``xtol`` (then the error is ~ step², Newton being
-    quadratic), with ``rtol_f`` also on a Newton step dx <= ``dxmax`` whose predicted residual
-    r = |f''| dx²/2 + |f'''| |dx|³/6 is <= ``rtol_f`` and whose predicted next step r/|f'| is <= ``xtol``, or
-    after ``maxiter`` steps. Returns (x, f'(x), evaluated):
-    f'(x) by the Taylor polynomial f' + f'' Δ + f''' Δ²/2 from the last evaluated point; evaluated False where
-    f(lo) or f(hi) was 0 (nothing evaluated). Same control flow per element as the kernel's scalar version.
-    """
-    lo = np.asarray(lo, dtype=float)
-    hi = np.asarray(hi, dtype=float)
-    out = np.where(flo == 0.0, lo, hi)
-    done = (flo == 0.0) | (fhi == 0.0)
-    evaluated = ~done
-    xl = np.where(flo < 0.0, lo, hi)
-    xh = np.where(flo < 0.0, hi, lo)
-    rts = 0.5 * (lo + hi) if x0 is None else np.asarray(x0, dtype=float).copy()
-    dxold = np.abs(hi - lo)
-    dx = dxold.copy()
-    xe = rts.copy()
-    f1 = np.zeros_like(rts)
-    f2 = np.zeros_like(rts)
-    f3 = np.zeros_like(rts)
-    for it in range(maxiter + 1):
-        act = ~done
-        if not act.any():
-            break
-        r = fun(rts)
-        f, df = r[0], r[1]
-        xe = np.where(act, rts, xe)
-        f1 = np.where(act, df, f1)
-        if rtol_f is not None:
-            f2 = np.where(act, r[2], f2)
-            f3 = np.where(act, r[3], f3)
-        hit = act & (f == 0.0)
-        out = np.where(hit, rts, out)
-        done = done | hit
-        act = act & ~hit
-        xl = np.where(act & (f < 0.0), rts, xl)
-        xh = np.where(act & (f > 0.0), rts, xh)
-        if it == maxiter:
-            break
-        bis = (((rts - xh) * df - f) * ((rts - xl) * df - f) > 0.0) | (np.abs(2.0 * f) > np.abs(dxold * df))
-        dfs = np.where(df == 0.0, 1.0, df)
-        dx_new = np.where(bis, 0.5 * (xh - xl), f / dfs)
-        rts_new = np.where(bis, xl + dx_new, rts - dx_new)
-        dxold = np.where(act, dx, dxold)
-        dx = np.where(act, dx_new, dx)
-        rts = np.where(act, rts_new, rts)
-        adx = np.abs(dx)
-        conv = act & (adx <= xtol)
-        if rtol_f is not None:
-            res = (0.5 * np.abs(f2) + np.abs(f3) * adx / 6.0) * adx * adx
-            conv = conv | (act & ~bis & (adx <= dxmax) & (res <= rtol_f) & (res <= xtol * np.abs(f1)))
-        done = done | conv
-        out = np.where(conv, rts, out)
-    out = np.where(done, out, rts)  # not converged in maxiter: last iterate (inside the bracket)
-    d = out - xe
-    return out, f1 + d * (f2 + 0.5 * d * f3), evaluated
 
 
 def _start_acc(reg, th0, ph0, tau, c: Consts, cs0=None):
@@ -446,7 +319,7 @@ def _bracket(th, ph, tau, reg, S, sgn, c: Consts, c1, c2, cs, cert):
             jlo = np.where(sp[e] == 0.0, _jerk(re, te, 0.0, ph[act][e], a0, c, cse), jlo)
             _, ahi, jhi = fphi(sk[e], True)
             x0 = hermite_guess(sp[e], sk[e], d_prev[act][e] * sgn, alo, jlo, phk[e], ahi, jhi)
-            se, _, _ = _rtsafe(fphi, sp[e], sk[e], d_prev[act][e] * sgn, phk[e], ROOT_XTOL * h[act][e], ROOT_MAXITER,
+            se, _, _ = rtsafe(fphi, sp[e], sk[e], d_prev[act][e] * sgn, phk[e], ROOT_XTOL * h[act][e], ROOT_MAXITER,
                                x0=x0)
             qe, _, _ = segment_eval(re, te, c1e, c2e, sgn * se, c, cse)
             out_e, bs_e = _outside(re, qe, t0a[e], c)
@@ -497,7 +370,7 @@ def _locate(th, ph, tau, reg, sgn, c: Consts, c1, c2, cs, crossed, bsign, lo, hi
         glo = np.where(glo * interior < 0.0, 0.0, glo)
         ghi = np.where(ghi * interior > 0.0, 0.0, ghi)
         x0 = hermite_guess(lox, hix, glo, dlo, slo, ghi, dhi, shi)
-        sx, dfx, ev = _rtsafe(fgap, lox, hix, glo, ghi, ROOT_XTOL * h[x], ROOT_MAXITER, x0=x0,
+        sx, dfx, ev = rtsafe(fgap, lox, hix, glo, ghi, ROOT_XTOL * h[x], ROOT_MAXITER, x0=x0,
                               rtol_f=GAP_RTOL * c.beta, dxmax=NEWTON_DXMAX * h[x])
         # Φ at the crossing: Taylor from the last Newton point (exact to rounding); evaluated where none was
         phx = np.where(ev, sgn * dfx, segment_eval(rx, tx, c1x, c2x, sgn * sx, c, csx)[1])
@@ -531,23 +404,6 @@ def _lift_off(rows, fgap, interior, h, ends):
         act &= ~inside
 
 
-def _prepare(theta, phi, t0, dt, p, closed_form=True):
-    c = consts(p, closed_form)
-    t0, dt = _check_time(t0, dt)
-    th = np.asarray(theta, dtype=float)
-    ph = np.asarray(phi, dtype=float)
-    th, ph = np.broadcast_arrays(th, ph)
-    return c, t0, dt, th.shape, th.ravel().copy(), ph.ravel().copy()
-
-
-def _entries(sgn, r_from, r_to):
-    """(entries into Θ > β, entries into Θ < −β) of crossings r_from -> r_to (arrays) in the integration direction
-    sgn, counted in forward time (module doc): free -> contact forward, contact -> free backward."""
-    if sgn > 0:
-        return (r_from == FREE) & (r_to == UPPER), (r_from == FREE) & (r_to == LOWER)
-    return (r_from == UPPER) & (r_to == FREE), (r_from == LOWER) & (r_to == FREE)
-
-
 def flow_exact_events(theta, phi, t0, dt, p: GearParams):
     """Exact flow map over one step with crossing counts (closed form per region + root finding).
 
@@ -566,11 +422,11 @@ def flow_exact_events(theta, phi, t0, dt, p: GearParams):
     n_plus, n_minus : ndarray of int64, same shape
         Entries into Θ > β and Θ < −β of the trajectory piece, forward-time convention (module doc).
 
-    With a time-varying stiffness (``p.kappa_amp != 0``) there is no closed form: ``flow_kt_events``.
+    With a time-varying stiffness (``p.kappa_amp != 0``) there is no closed form: ``reference.rk4.flow_kt_events``.
     """
     if isinstance(p, GearParams) and p.kappa_amp != 0.0:
         return flow_kt_events(theta, phi, t0, dt, p)
-    c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p)
+    c, t0, dt, shape, th, ph = prepare(theta, phi, t0, dt, p)
     n = th.size
     npl = np.zeros(n, dtype=np.int64)
     nmi = np.zeros(n, dtype=np.int64)
@@ -594,7 +450,7 @@ def flow_exact_events(theta, phi, t0, dt, p: GearParams):
         rem[idx] = np.where(cr, rem[idx] - el, 0.0)
         r_old = reg[idx]
         r_new = np.where(cr, np.where(r_old == FREE, bs, FREE), r_old)
-        a, b = _entries(sgn, r_old, r_new)
+        a, b = entries(sgn, r_old, r_new)
         npl[idx] += a
         nmi[idx] += b
         reg[idx] = r_new
@@ -623,7 +479,7 @@ def crossings(theta, phi, t0, dt, p: GearParams):
     """
     if isinstance(p, GearParams) and p.kappa_amp != 0.0:
         raise ParamError("crossings needs the closed-form flow: kappa_amp = 0 (a time-varying stiffness has none)")
-    c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p)
+    c, t0, dt, shape, th, ph = prepare(theta, phi, t0, dt, p)
     if th.size != 1:
         raise ParamError(f"crossings takes one start state, got {th.size}")
     times, bnds, regs = [], [], []
@@ -658,143 +514,3 @@ def flow_exact(theta, phi, t0, dt, p: GearParams):
     """
     th, ph, _, _ = flow_exact_events(theta, phi, t0, dt, p)
     return th, ph
-
-
-# ---- RK4 with switch location (Sect. 5.2, Fig. 5) -------------------------------------------
-def _rhs(reg, t, th, ph, c: Consts):
-    """Region-r linear right-hand side (B fixed to the region's branch); in contact the stiffness is
-    2κ(1 + a cos(2πt + ψ)) (a = ``c.kamp``; a = 0: exactly 2κ)."""
-    kt = c.w2 * (1.0 + c.kamp * np.cos(TWO_PI * t + c.kph))
-    k = np.where(reg != FREE, kt, 0.0)
-    f = FOUR_PI * c.delta + np.where(reg == UPPER, kt * c.beta, np.where(reg == LOWER, -kt * c.beta, 0.0))
-    return ph, f - c.delta * ph - k * th + c.eps * np.cos(TWO_PI * t)
-
-
-def _rk4(reg, t, th, ph, h, c: Consts):
-    """One classical RK4 step of length h (signed) in region ``reg``.
-
-    Returns (θ1, φ1, mθ): mθ = (k1 + 2k2 + 2k3 + k4)/6 of Θ, so θ1 = θ + h·mθ.
-    """
-    a1, b1 = _rhs(reg, t, th, ph, c)
-    a2, b2 = _rhs(reg, t + 0.5 * h, th + 0.5 * h * a1, ph + 0.5 * h * b1, c)
-    a3, b3 = _rhs(reg, t + 0.5 * h, th + 0.5 * h * a2, ph + 0.5 * h * b2, c)
-    a4, b4 = _rhs(reg, t + h, th + h * a3, ph + h * b3, c)
-    mth = (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
-    mph = (b1 + 2.0 * b2 + 2.0 * b3 + b4) / 6.0
-    return th + h * mth, ph + h * mph, mth
-
-
-def _region_of(th, beta):
-    return np.where(th > beta, UPPER, np.where(th < -beta, LOWER, FREE))
-
-
-def flow_rk4(theta, phi, t0, dt, p: GearParams):
-    """RK4 flow map with switch-time location, the scheme of Sect. 5.2 / Fig. 5 of the paper.
-
-    One RK4 step in the current region (its own linear right-hand side); if the end point lies in
-    another region, the switch time τ is found by Newton iteration on τ ↦ Θ_RK4(τ) − (±β) with
-    derivative ≈ Φ_RK4(τ) (safeguarded by the bracket [0, Δt]); RK4 to the switch, then the rest of
-    the step in the new region, again checking for switches. One RK4 step per segment (global
-    order 4). A crossing and return within one step (in-out) is invisible to the end-point test.
-    Start region on Θ = ±β as in ``flow_exact``. Shapes broadcast; dt may be negative.
-
-    Returns
-    -------
-    theta, phi : ndarray
-    """
-    if isinstance(p, GearParams) and p.kappa_amp != 0.0:   # as kernels.flow.flow_step: substeps with k(t)
-        th, ph, _, _ = flow_kt_events(theta, phi, t0, dt, p)
-        return th, ph
-    c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p, closed_form=False)
-    th, ph, _, _ = _rk4_switching(th, ph, t0, dt, c)
-    return th.reshape(shape), ph.reshape(shape)
-
-
-def _rk4_switching(th, ph, t0, dt, c: Consts):
-    """One RK4 step with switch location on flat arrays (th, ph changed in place); returns (th, ph, n_plus,
-    n_minus), the entries counted in forward time as in ``flow_exact_events``."""
-    n = th.size
-    npl = np.zeros(n, dtype=np.int64)
-    nmi = np.zeros(n, dtype=np.int64)
-    if dt == 0.0 or n == 0:
-        return th, ph, npl, nmi
-    sgn = 1.0 if dt > 0 else -1.0
-    t = np.full(n, t0 - math.floor(t0))
-    rem = np.full(n, abs(dt))
-    reg = start_region(th, ph, t, sgn, c)
-    bad = ~(np.isfinite(th) & np.isfinite(ph))
-    active = ~bad
-    for _ in range(MAX_SEGMENTS):
-        idx = np.nonzero(active)[0]
-        if idx.size == 0:
-            break
-        r, ta, tha, pha, S = reg[idx], t[idx], th[idx], ph[idx], rem[idx]
-        th1, ph1, _ = _rk4(r, ta, tha, pha, sgn * S, c)
-        r1 = _region_of(th1, c.beta)
-        sw = r1 != r
-        fin = ~sw
-        th[idx[fin]], ph[idx[fin]] = th1[fin], ph1[fin]
-        rem[idx[fin]] = 0.0
-        active[idx[fin]] = False
-        s_i = np.nonzero(sw)[0]
-        if s_i.size == 0:
-            continue
-        j = idx[s_i]
-        rj, tj, thj, phj, Sj = r[s_i], ta[s_i], tha[s_i], pha[s_i], S[s_i]
-        # boundary crossed: from contact its own; from free the side of the end point
-        bnd = np.where(rj == FREE, np.where(r1[s_i] == UPPER, c.beta, -c.beta),
-                       np.where(rj == UPPER, c.beta, -c.beta))
-        on = thj == bnd  # segment starts on the boundary: root of the mean slope mθ(τ), not of Θ
-
-        def fun(x, rj=rj, tj=tj, thj=thj, phj=phj, bnd=bnd, on=on):
-            th_x, ph_x, m = _rk4(rj, tj, thj, phj, sgn * x, c)
-            xs = np.where(x > 0.0, x, 1.0)
-            g = np.where(on, sgn * m, th_x - bnd)
-            dg = np.where(on, (sgn * ph_x - sgn * m) / xs, sgn * ph_x)
-            return g, dg
-
-        glo = np.where(on, sgn * phj, thj - bnd)
-        ghi, _ = fun(Sj)
-        tau, _, _ = _rtsafe(fun, np.zeros_like(Sj), Sj, glo, ghi, RK4_XTOL * Sj, RK4_MAXITER)
-        _, ph_s, _ = _rk4(rj, tj, thj, phj, sgn * tau, c)
-        th[j] = bnd
-        ph[j] = ph_s
-        t[j] = tj + sgn * tau
-        rem[j] = Sj - tau
-        r_new = np.where(rj == FREE, np.where(bnd > 0, UPPER, LOWER), FREE)
-        a, b = _entries(sgn, rj, r_new)
-        npl[j] += a
-        nmi[j] += b
-        reg[j] = r_new
-        active[j] = rem[j] > 0.0
-    if active.any():
-        warnings.warn(f"flow_rk4: {int(active.sum())} state(s) needed more than MAX_SEGMENTS = "
-                      f"{MAX_SEGMENTS} segments in one step; returned NaN", RuntimeWarning, stacklevel=2)
-        th[active] = np.nan
-        ph[active] = np.nan
-    th[bad] = np.nan
-    ph[bad] = np.nan
-    return th, ph, npl, nmi
-
-
-def kt_substeps(dt, kappa, kamp) -> int:
-    """Substeps of a step dt with time-varying stiffness: ω_max·h <= KT_OMEGA_H, ω_max = sqrt(2κ(1 + |a|))
-    (kernels.flow.kt_substeps)."""
-    return max(1, int(math.ceil(abs(dt) * math.sqrt(2.0 * kappa * (1.0 + abs(kamp))) / KT_OMEGA_H)))
-
-
-def flow_kt_events(theta, phi, t0, dt, p: GearParams):
-    """Flow with the time-varying mesh stiffness κ(t) = κ(1 + a cos(2πt + ψ)) (a = ``p.kappa_amp``): no closed
-    form exists in contact, so ``kt_substeps`` RK4 steps with switch location (Sect. 5.2) make the step.
-    Returns (theta, phi, n_plus, n_minus) as ``flow_exact_events``."""
-    c, t0, dt, shape, th, ph = _prepare(theta, phi, t0, dt, p, closed_form=False)
-    n = kt_substeps(dt, c.kappa, c.kamp)
-    h = dt / n
-    npl = np.zeros(th.size, dtype=np.int64)
-    nmi = np.zeros(th.size, dtype=np.int64)
-    for j in range(n):
-        th, ph, a, b = _rk4_switching(th, ph, t0 + j * h, h, c)
-        npl += a
-        nmi += b
-    return th.reshape(shape), ph.reshape(shape), npl.reshape(shape), nmi.reshape(shape)
-

@@ -16,7 +16,7 @@ from taichi_gear.numerics import (AS241_A, AS241_B, AS241_C, AS241_CONST1, AS241
                                   AS241_SPLIT1, AS241_SPLIT2, COUNTER_SALT, DRAW_INIT, DRAW_NOISE, DRAWS_PER_COUNTER,
                                   GOLDEN, MIX_M1, MIX_M2, SEED_SALT, ZIG_F, ZIG_LAYERS, ZIG_R, ZIG_RETRY, ZIG_X)
 from taichi_gear.params import GearParams
-from taichi_gear.reference import flow
+from taichi_gear.reference import flow, rk4
 
 __all__ = ["mix64", "path_key", "bits64", "uniform", "normal", "inv_normal_cdf", "init_paths", "step_em", "advance",
            "histogram", "SCHEMES"]
@@ -162,7 +162,7 @@ def step_em(theta, phi, t, dt, p: GearParams):
 def _det_step(scheme, theta, phi, t, dt, p):
     if scheme == "em":
         return step_em(theta, phi, t, dt, p)
-    f = {"exact": flow.flow_exact, "rk4": flow.flow_rk4}[scheme]
+    f = {"exact": flow.flow_exact, "rk4": rk4.flow_rk4}[scheme]
     return f(theta, phi, t, dt, p)
 
 

@@ -29,6 +29,7 @@ import numpy as np
 from taichi_gear.noise import noise_leak
 from taichi_gear.numerics import INTERPS, INVALID, STENCIL_SIZE  # noqa: F401  (INVALID: a pre-image outside the box)
 from taichi_gear.reference import flow as rflow
+from taichi_gear.reference import rk4 as rrk4
 from taichi_gear.stencils import bspline_coefficients, index_coord, interpolate, stencil  # noqa: F401
 
 __all__ = ["INTERPS", "STENCIL_SIZE", "INVALID", "index_coord", "stencil", "bspline_coefficients",
@@ -38,7 +39,7 @@ __all__ = ["INTERPS", "STENCIL_SIZE", "INVALID", "index_coord", "stencil", "bspl
 
 def _flow_fn(flow):
     try:
-        return {"exact": rflow.flow_exact, "rk4": rflow.flow_rk4}[flow]
+        return {"exact": rflow.flow_exact, "rk4": rrk4.flow_rk4}[flow]
     except KeyError:
         raise ValueError(f"flow {flow!r}; allowed: exact, rk4") from None
 

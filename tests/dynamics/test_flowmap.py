@@ -10,6 +10,7 @@ import problems
 from taichi_gear.dynamics import flowmap
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.reference import flow as rf
+from taichi_gear.reference import rk4 as rr
 
 P = GearParams()
 V = 3e-3            # velocity scale of contact events (impact speeds ~ 1e-3 .. 3e-3)
@@ -277,7 +278,7 @@ def test_rk4_local_order_five_across_switch():
         for dt in dts:
             a, b = rf.flow_exact(thc, phc, tc, -dt / 2, P)
             e = rf.flow_exact(thc, phc, tc, dt / 2, P)
-            r = rf.flow_rk4(a, b, tc - dt / 2, dt, P)
+            r = rr.flow_rk4(a, b, tc - dt / 2, dt, P)
             errs.append(rel_err(*r, *e))
         slope = np.polyfit(np.log(dts), np.log(errs), 1)[0]
         assert 4.5 <= slope <= 5.6, (slope, errs)
@@ -326,7 +327,7 @@ def test_taichi_funcs_usable_in_user_kernel(ti_cpu):
     out = np.zeros(6)
     k(np.array([5e-4, 2e-3, 0.37, 0.3]), out, P.beta, P.delta, P.eps, P.kappa)
     th, ph, n_p, n_m = rf.flow_exact_events(5e-4, 2e-3, 0.37, 0.3, P)
-    q = rf.flow_rk4(5e-4, 2e-3, 0.37, 0.01, P)
+    q = rr.flow_rk4(5e-4, 2e-3, 0.37, 0.01, P)
     assert rel_err(out[0], out[1], th, ph) < 1e-12 and (out[2], out[3]) == (n_p, n_m) and n_p == 1
     assert rel_err(out[4], out[5], *q) < 1e-12
 

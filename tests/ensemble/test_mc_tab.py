@@ -18,6 +18,7 @@ from taichi_gear.params import GearParams, ParamError, preset
 from taichi_gear.reference import flow as rf
 from taichi_gear.reference import mc as R
 from taichi_gear.reference import mc_tab as RT
+from taichi_gear.reference import rk4 as rr
 
 P1 = preset("table1")
 CASES = {"table1": P1, "undamped": P1.replace(delta=0.0), "overdamped": GearParams(delta=40.0, kappa=100.0, eps=0.3),
@@ -422,7 +423,7 @@ def test_kt_table_equals_direct_path_by_path(ti_cpu, dt):
         x, v = r["th0"].copy(), r["ph0"].copy()
         ent = np.zeros((n, 2), np.int64)
         for s in range(steps):
-            x, v, npl, nmi = rf.flow_kt_events(x, v, s * dt, dt, p)
+            x, v, npl, nmi = rr.flow_kt_events(x, v, s * dt, dt, p)
             ent += np.stack([npl, nmi], axis=1)
             v = v + p.lam * math.sqrt(dt) * R.normal(key, s, 0, "ziggurat")
         assert np.array_equal(ent, r["imp"])
