@@ -177,7 +177,26 @@ def _atlas() -> str:
     return (f"The {a['n_delta']}×{a['n_eps']} δ-ε map on the sweep's defaults (`python scripts/atlas.py --n 5 --workers 2 "
             f"--curate`, δ 3e-5..3e-3, ε 1e-5..1e-3, Table 1 otherwise): points by method {by}; shown {c(a['shown'])}; "
             f"{wall}, {a['point_wall_s'] / 60:.0f} min of point time{split}. Maps, summary and every point's status: "
-            "`outputs/curated/atlas/`.")
+            "`outputs/curated/atlas/`." + _alone_check())
+
+
+ALONE = CURATED / "atlas" / "alone_check.json"
+
+
+def _alone_check() -> str:
+    """The map's points against the same points solved alone (``scripts/sweep_vs_alone.py``), from its JSON."""
+    if not ALONE.exists():
+        return ""
+    c = json.loads(ALONE.read_text())
+    off = [r for r in c["rows"] if not r["agrees"]]
+    return (f" Its {c['points']} PI points solved again alone (`python scripts/sweep_vs_alone.py OUT` on the map's "
+            f"`--out`, `alone_check.json`): {c['agree']} agree (same status, "
+            f"P(Θ > β) within the two ±)"
+            + "".join(f"; δ {r['delta']:.3g}, ε {r['eps']:.3g}: map {r['map']['status']} (estimate "
+                      f"{r['map']['estimate']:.4f} on {r['map']['nodes']} nodes), alone {r['alone']['status']} "
+                      f"({r['alone']['estimate']:.4f} on {r['alone']['nodes']}), P {r['map']['p']:.4f} against "
+                      f"{r['alone']['p']:.4f}" for r in off)
+            + (" (`docs/numerics.md`, \"Map points against the same points solved alone\")" if off else "") + ".")
 
 
 DYNAMIC = CURATED / "dynamic_factor" / "curve.json"

@@ -1,5 +1,6 @@
 """The README's generated blocks match the curated data they come from (scripts/readme_tables.py), and its first
 two commands are the ones CI runs."""
+import json
 from pathlib import Path
 
 from tests.problems import load_script
@@ -47,3 +48,22 @@ def test_the_stationary_cost_line_reads_what_bench_stationary_prints(tmp_path, m
     line = mod._stationary_cost()
     assert "1111 applications of P, 321 periods" in line and "the box (700)" in line and "solves (250)" in line
     assert "error-estimate solve (161)" in line and "2.5 s to the orbit search" in line
+
+
+def test_the_atlas_block_names_every_point_that_differs_from_its_solve_alone(tmp_path, monkeypatch):
+    """The sentence on ``scripts/sweep_vs_alone.py``'s JSON counts the agreeing points and names each one that
+    does not, with both statuses, estimates and node counts."""
+    mod = load_script("readme_tables")
+    side = lambda st, est, nodes, p: dict(status=st, estimate=est, nodes=nodes, p=p)   # noqa: E731
+    rows = [dict(delta=3e-4, eps=1e-4, agrees=True, map=side("ok", 0.002, 100, 0.57), alone=side("ok", 0.002, 100, 0.57)),
+            dict(delta=3e-5, eps=3e-5, agrees=False, map=side("warning", 0.0109, 137216, 0.0907),
+                 alone=side("ok", 0.0093, 177840, 0.0906))]
+    f = tmp_path / "alone_check.json"
+    f.write_text(json.dumps(dict(points=2, agree=1, rows=rows)))
+    monkeypatch.setattr(mod, "ALONE", f)
+    text = mod._alone_check()
+    assert "Its 2 PI points solved again alone" in text and ": 1 agree" in text
+    assert "δ 3e-05, ε 3e-05: map warning (estimate 0.0109 on 137216 nodes), alone ok (0.0093 on 177840)" in text
+    assert "δ 0.0003" not in text
+    f.write_text(json.dumps(dict(points=1, agree=1, rows=rows[:1])))
+    assert "docs/numerics.md" not in mod._alone_check()
