@@ -9,6 +9,9 @@ applications of the period operator over all stages (pilots, fine, error estimat
 application is a quarter of the fine one's), the wall time, the status and P(Θ > β) of both; then the totals and
 the ratios warm/cold. The applications are the machine-independent measure; the wall times depend on what else
 the machine runs (the two solves of a point are run one after the other, so both see about the same load).
+A forced point (ε > 0 on the automatic box) takes the neighbour's PDF nowhere: its pilots start from the
+Boltzmann density and its fine solve from its own pilot, so warm and cold are the same solve and the ratios 1
+(``density.checked``: pilots started from the neighbour chose another box and status at one map point).
 
 Command:  python scripts/bench_continuation.py [--delta 3e-4] [--eps 1e-5,5e-5,1e-4,2e-4] [--lam 1e-5]
 Run time: about 2-3 min on 2 quiet cores for the default Table 1 row.
