@@ -328,6 +328,7 @@ def _lambda_verdict(rows):
         if len(rs) < 2:
             continue
         resolved = [lam for lam, r in rs if abs(r["diffusion_r"]) < R_NUMERICS]
+        unreliable = [lam for lam, r in rs if r.get("status") == "unreliable"]
         dominated = [lam for lam, r in rs if abs(r["diffusion_r"]) >= R_NUMERICS]
         mus = [r["mass_upper"] for _, r in rs]
         sp = [r["std_phi"] for _, r in rs]
@@ -340,7 +341,9 @@ def _lambda_verdict(rows):
                    + (f"Numerical diffusion dominates (|r| >= {R_NUMERICS:g}) at λ = "
                       + ", ".join(f"{lam:.0e}" for lam in dominated) + "; " if dominated else "")
                    + (f"resolved (|r| < {R_NUMERICS:g}) at λ = " + ", ".join(f"{lam:.0e}" for lam in resolved) + "."
-                      if resolved else "resolved at no λ."))
+                      if resolved else "resolved at no λ.")
+                   + (" Unreliable by its own status (error estimate or checks; not to be read as the answer) at λ = "
+                      + ", ".join(f"{lam:.0e}" for lam in unreliable) + "." if unreliable else ""))
     return "\n".join(out)
 
 
@@ -359,15 +362,16 @@ def _section_lambda(out, cfg, lines):
             if pt is None:
                 continue
             mo = moments(np.clip(pt["arrays"]["pdf_mean"], 0, None), pt["coords"]["theta"], pt["coords"]["phi"])
-            r = dict(pt["metrics"], **mo)
+            r = dict(pt["metrics"], **mo, status=str((pt.get("meta") or {}).get("status", "")))
             rows[(interp, lam)] = r
             table.append([interp + (" †" if _under_resolved(r) else ""), f"{lam:.0e}", f"{r['mass_upper']:.3f}", f"{r['mass_lower']:.3f}",
                           f"{r['impacts_upper']:.3f}", f"{r['impacts_lower']:.3f}", f"{mo['std_theta']:.2e}",
                           f"{mo['std_phi']:.2e}", _fmt(r["diffusion_r"], ".3g"), r["regime"],
-                          _fmt(r["relaxation_periods"], ".0f"), exact0[lam]])
+                          _fmt(r["relaxation_periods"], ".0f"), exact0[lam], r["status"] or "not recorded"])
     if table:
         lines.append(_table(["interp", "λ", "P(Θ>β)", "P(Θ<−β)", "impacts up", "impacts low", "std Θ", "std Φ",
-                             "r (num./phys. diffusion)", "regime", "relaxation", "ε = 0 exact: P(Θ>β) / std Φ"],
+                             "r (num./phys. diffusion)", "regime", "relaxation", "ε = 0 exact: P(Θ>β) / std Φ",
+                             "status"],
                             table))
         lines.append("\n*Paper:* λ = 1e-4 and 1e-6 instead of 1e-5 \"revealed only a marginal effect\".\n\n*Ours:*\n")
         lines.append(_lambda_verdict(rows) + "\n")
