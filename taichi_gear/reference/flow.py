@@ -42,7 +42,7 @@ Cost of a crossing (``scripts/bench_crossing.py`` measures it against the earlie
   polynomials where the argument is small (``reference.elementary``): no libm call inside a short step;
 * a turning point outside by less than GRAZE_RTOL·β (below the round-off of the gap) is a graze counted as
   inside, a rest of the step below TAIL_RTOL·|Δt| after a crossing is not integrated, and a segment that starts
-  on Θ = ±β moving into its region ends at its exit, not at its start (``_lift_off``): a trajectory cannot
+  on Θ = ±β moving into its region ends at its exit, not at its start (``regions.lift_off``): a trajectory cannot
   chatter between two regions in segments of zero length.
 
 Conventions shared with the kernels (one to one):
@@ -80,7 +80,7 @@ from taichi_gear.numerics import (CERT_MARGIN, FREE, GAP_RTOL, GRAZE_RTOL, H_CON
                                   RK4_XTOL, ROOT_MAXITER, ROOT_XTOL, SINH_SERIES, TAIL_RTOL, UPPER)
 from taichi_gear.params import GearParams, ParamError
 from taichi_gear.reference.regions import (FOUR_PI, TWO_PI, Consts, check_params, consts, entries,  # noqa: F401
-                                           prepare, start_region)
+                                           lift_off, prepare, start_region)
 from taichi_gear.reference.rk4 import flow_kt_events
 
 __all__ = [
@@ -364,8 +364,9 @@ def _locate(th, ph, tau, reg, sgn, c: Consts, c1, c2, cs, crossed, bsign, lo, hi
         lift = (lox == 0.0) & (t0x == bx * c.beta) & ((dlo * interior > 0.0) | ((dlo == 0.0) & (slo * interior > 0.0)))
         if lift.any():      # from the boundary into the region: σ = 0 is the start, the exit lies after it
             r = np.nonzero(lift)[0]
-            _lift_off(r, lambda s: fgap(s, rx[r], tx[r], c1x[r], c2x[r], t0x[r], bx[r], (csx[0][r], csx[1][r])),
-                      interior, h[x], [lox, glo, dlo, slo, hix, ghi, dhi, shi])
+            # σ, gap, slope sgn·Φ and curvature dΦ/dt at both ends (the kernel's ``_crossing`` lifts the same way)
+            lift_off(r, lambda s: fgap(s, rx[r], tx[r], c1x[r], c2x[r], t0x[r], bx[r], (csx[0][r], csx[1][r]))[:3],
+                     interior, h[x], [lox, glo, dlo, slo], [hix, ghi, dhi, shi], ROOT_XTOL, ROOT_MAXITER)
         # the bracket ends carry the interior/exterior signs by construction; enforce them exactly
         glo = np.where(glo * interior < 0.0, 0.0, glo)
         ghi = np.where(ghi * interior > 0.0, 0.0, ghi)
@@ -380,28 +381,6 @@ def _locate(th, ph, tau, reg, sgn, c: Consts, c1, c2, cs, crossed, bsign, lo, hi
         ct, st = ct.copy(), st.copy()
         ct[x], st[x] = _advance_phase(csx[0], csx[1], sgn * sx)
     return ct, st
-
-
-def _lift_off(rows, fgap, interior, h, ends):
-    """The lift-off of the kernel's ``_crossing`` for the crossings ``rows`` (``fgap`` evaluates those rows), whose
-    bracket [0, hi] starts on the boundary it crosses, moving into the region: σ = 0 is the start, not the root (Φ = 0
-    there, or two turning points in one sampling interval: no sign change of Φ seen; the root 0 would be a segment
-    of zero length, the state chattering between the regions). σ is halved from hi until the gap is inside; ``ends``
-    = [lo, glo, dlo, slo, hi, ghi, dhi, shi] (σ, gap, slope sgn·Φ, curvature dΦ/dt at both ends) are updated in place:
-    the lo end there, the hi end at the last point outside. None inside above ROOT_XTOL·h: the lo end stays σ = 0."""
-    a = ends[4][rows].copy()
-    act = np.ones(rows.size, dtype=bool)
-    for _ in range(ROOT_MAXITER):
-        a = np.where(act, 0.5 * a, a)
-        act &= a > ROOT_XTOL * h[rows]
-        if not act.any():
-            break
-        vals = (a,) + tuple(fgap(a)[:3])
-        inside = act & (vals[1] * interior[rows] > 0.0)
-        for j, v in enumerate(vals):
-            ends[j][rows[inside]] = v[inside]
-            ends[4 + j][rows[act & ~inside]] = v[act & ~inside]
-        act &= ~inside
 
 
 def flow_exact_events(theta, phi, t0, dt, p: GearParams):

@@ -21,7 +21,8 @@ import numpy as np
 from taichi_gear.numerics import FREE, H_CONTACT, H_FREE, LOWER, RESONANCE_RTOL, UPPER
 from taichi_gear.params import GearParams, ParamError
 
-__all__ = ["Consts", "consts", "check_params", "prepare", "start_region", "entries", "TWO_PI", "FOUR_PI"]
+__all__ = ["Consts", "consts", "check_params", "prepare", "start_region", "entries", "lift_off", "TWO_PI",
+           "FOUR_PI"]
 
 TWO_PI = 2.0 * math.pi
 FOUR_PI = 4.0 * math.pi
@@ -109,3 +110,26 @@ def entries(sgn, r_from, r_to):
     if sgn > 0:
         return (r_from == FREE) & (r_to == UPPER), (r_from == FREE) & (r_to == LOWER)
     return (r_from == UPPER) & (r_to == FREE), (r_from == LOWER) & (r_to == FREE)
+
+
+def lift_off(rows, values_at, interior, h, lo, hi, xtol, maxiter):
+    """Lift the lower end of a root bracket off the boundary a segment starts on, moving into its region: there
+    x = 0 is the start, not the root (Φ = 0, or the segment leaves again before a sign change is seen), and taking
+    it would make a segment of zero length, the state chattering between the regions. x is halved from the upper
+    end until the gap ``values_at(x)[0]`` has the ``interior`` sign; the bracket rows ``rows`` of ``lo`` and ``hi``
+    (lists [x, gap, ...], the point and the values ``values_at`` returns there) are updated in place: the lower end
+    at the point inside, the upper end at the last point outside. None inside above xtol·h: the lower end stays.
+    The exact map (``reference.flow``) and the RK4 scheme (``reference.rk4``) both lift their brackets so."""
+    a = hi[0][rows].copy()
+    act = np.ones(rows.size, dtype=bool)
+    for _ in range(maxiter):
+        a = np.where(act, 0.5 * a, a)
+        act &= a > xtol * h[rows]
+        if not act.any():
+            break
+        vals = (a,) + tuple(values_at(a))
+        inside = act & (vals[1] * interior[rows] > 0.0)
+        for j, v in enumerate(vals):
+            lo[j][rows[inside]] = v[inside]
+            hi[j][rows[act & ~inside]] = v[act & ~inside]
+        act &= ~inside

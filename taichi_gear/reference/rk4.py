@@ -9,7 +9,7 @@ Start region, entry counts and the NaN beyond MAX_SEGMENTS segments as the exact
 
 A segment that starts on Θ = ±β at rest (Φ = 0, its region from the sign of the acceleration) and whose RK4 end
 point lies outside its region has the switch at its exit, not at its start: the bracket of the switch time is
-lifted off the boundary first (``_lift_off``, the halving of ``reference.flow._lift_off`` on the exact map), so no
+lifted off the boundary first (``regions.lift_off``, the halving the exact map uses too), so no
 switch has zero length and a state cannot chatter between two regions.
 
 References
@@ -27,7 +27,7 @@ import numpy as np
 from taichi_gear.numerics import FREE, KT_OMEGA_H, LOWER, MAX_SEGMENTS, RK4_MAXITER, RK4_XTOL, UPPER
 from taichi_gear.params import GearParams
 from taichi_gear.reference.elementary import rtsafe
-from taichi_gear.reference.regions import FOUR_PI, TWO_PI, Consts, entries, prepare, start_region
+from taichi_gear.reference.regions import FOUR_PI, TWO_PI, Consts, entries, lift_off, prepare, start_region
 
 __all__ = ["flow_rk4", "flow_kt_events", "kt_substeps"]
 
@@ -144,7 +144,7 @@ def _switch_time(rj, r1, tj, thj, phj, Sj, sgn, c: Consts):
     the acceleration) g(0) = 0 would be the root: a switch of zero length, after which the state sits at rest on
     the boundary of the other region, where the RK4 end point can lie outside too (the step enters the first
     region and leaves it again): then it chatters between the two to MAX_SEGMENTS (NaN), else the step ends in the
-    wrong region. So the lower end is lifted off the boundary (``_lift_off``) and τ is the exit after it."""
+    wrong region. So the lower end is lifted off the boundary (``regions.lift_off``) and τ is the exit after it."""
     bnd = np.where(rj == FREE, np.where(r1 == UPPER, c.beta, -c.beta), np.where(rj == UPPER, c.beta, -c.beta))
     on = thj == bnd
 
@@ -161,31 +161,9 @@ def _switch_time(rj, r1, tj, thj, phj, Sj, sgn, c: Consts):
     lift = np.nonzero(on & (glo == 0.0))[0]
     if lift.size:
         interior = np.where((rj == UPPER) | ((rj == FREE) & (bnd < 0.0)), 1.0, -1.0)   # the sign of g inside
-        _lift_off(lift, fun, interior, Sj, [lo, glo, hi, ghi])
+        lift_off(lift, lambda x: fun(x, lift)[:1], interior, Sj, [lo, glo], [hi, ghi], RK4_XTOL, RK4_MAXITER)
     tau, _, _ = rtsafe(fun, lo, hi, glo, ghi, RK4_XTOL * Sj, RK4_MAXITER)
     return tau, bnd
-
-
-def _lift_off(rows, fun, interior, S, ends):
-    """The lift-off of the kernel's ``_lift_off`` for the segments ``rows`` that start on the boundary with
-    g(0) = sgn·Φ = 0: x is halved from S until g(x) = ``fun(x, rows)[0]`` has the interior sign; ``ends`` = [lo, glo,
-    hi, ghi] are updated in place, the lo end there, the hi end at the last point outside (the same halving as
-    ``reference.flow._lift_off`` on the exact map). Without a point inside above RK4_XTOL·S the RK4 step of this
-    region leaves it at once: the lo end stays 0, τ = 0, and the zero-length switch corrects the region (in the
-    other one the same small-x gap is inside, the field being continuous across the boundary)."""
-    a = S[rows].copy()
-    act = np.ones(rows.size, dtype=bool)
-    for _ in range(RK4_MAXITER):
-        a = np.where(act, 0.5 * a, a)
-        act &= a > RK4_XTOL * S[rows]
-        if not act.any():
-            break
-        g = fun(a, rows)[0]
-        inside = act & (g * interior[rows] > 0.0)
-        outside = act & ~inside
-        ends[0][rows[inside]], ends[1][rows[inside]] = a[inside], g[inside]
-        ends[2][rows[outside]], ends[3][rows[outside]] = a[outside], g[outside]
-        act &= ~inside
 
 
 def kt_substeps(dt, kappa, kamp) -> int:

@@ -5,7 +5,7 @@ its twin ``reference.rk4``, as ``flow_rk4`` (constant κ) and ``flow_kt_events``
 A start on the boundary with Φ = 0 gets the region its acceleration points into (the start-region rule). Where the
 trajectory enters that region and leaves it again within the step (the boundary acceleration 4πδ + ε cos 2πt
 changes sign early in the step), the RK4 end point lies outside and the switch time is the root of the mean slope
-(Θ_RK4(τ) − β)/τ, whose value at τ = 0 is sgn·Φ = 0: without the lift-off of ``_switch_time``/``_lift_off`` the
+(Θ_RK4(τ) − β)/τ, whose value at τ = 0 is sgn·Φ = 0: without the lift-off of ``_switch_time``/``regions.lift_off`` the
 root is τ = 0, a switch of zero length, and the state sits on the boundary at rest again, now in the other region,
 whose RK4 end point lies outside too: it chatters between the two to MAX_SEGMENTS and ends NaN. Every such start
 in a band of 8e-4 periods per boundary and direction chattered (δ 1e-5, ε 1e-2, Δt ±0.05), 365 of 1.2 million
