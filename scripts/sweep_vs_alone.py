@@ -1,9 +1,9 @@
 #!/usr/bin/env python
 """Do the points of a stationary sweep agree with the same points solved alone? (issue 29's target)
 
-A map point is solved on the rules of ``taichi-gear pi --stationary``, but started from its neighbour's PDF
-(``sweep.continuation``), so its pilots and fine solves start elsewhere and its box decisions may differ. This
-script solves chosen points of a saved sweep again alone: cold, from the Boltzmann start, by the same sweep job
+A map point is solved on the rules of ``taichi-gear pi --stationary``; along the last varied axis an unforced
+point starts from its neighbour's PDF (``sweep.continuation``), and a map made before forced pilots started cold
+took the neighbour's PDF as its pilots' start, whose box decisions could then differ. This script solves chosen points of a saved sweep again alone: cold, from the Boltzmann start, by the same sweep job
 (``sweep.jobs.stationary_job`` with ``standin`` 'none', which is ``run_stationary_checked`` on the point's
 parameters), and compares the PI side of each: the status (a stand-in point's PI attempt status, kept in its job
 meta), P(Θ > β) with its ± and the error estimate. A point agrees when the status is the same and |ΔP| is within
@@ -65,6 +65,12 @@ def agree(a: dict, b: dict) -> dict:
                 agrees=a["status"] == b["status"] and within)
 
 
+def counts(rows: list) -> dict:
+    """Points, and how many agree, have the same status, have P within the two ±."""
+    return dict(points=len(rows), agree=sum(r["agrees"] for r in rows),
+                same_status=sum(r["same_status"] for r in rows), p_within=sum(r["p_within"] for r in rows))
+
+
 def params_of(ds, i: int, j: int):
     """The point's GearParams: the sweep's base parameters (attr base_params) with its δ and ε."""
     from taichi_gear.params import GearParams
@@ -101,13 +107,12 @@ def main(argv=None) -> int:
               f"{m['pm']:.4f}, alone {al['status']} {al['p']:.4f} +- {al['pm']:.4f} ({al['wall_s']:.0f} s): "
               f"{'agrees' if rows[-1]['agrees'] else 'DIFFERS'}", flush=True)
         out.write_text(json.dumps(dict(command=f"python scripts/sweep_vs_alone.py {a.sweep_dir} --only {a.only}"
-                                       + (f" --points '{a.points}'" if a.points else ""),
-                                       points=len(rows), agree=sum(r["agrees"] for r in rows),
-                                       same_status=sum(r["same_status"] for r in rows),
-                                       p_within=sum(r["p_within"] for r in rows), rows=rows), indent=1))
+                                       + (f" --points '{a.points}'" if a.points else ""), **counts(rows), rows=rows),
+                                  indent=1))
+    n = counts(rows)
     print(table(rows))
-    print(f"{sum(r['agrees'] for r in rows)} of {len(rows)} points agree (same status {sum(r['same_status'] for r in rows)},"
-          f" P within the two ± {sum(r['p_within'] for r in rows)}); wrote {out}")
+    print(f"{n['agree']} of {n['points']} points agree (same status {n['same_status']}, P within the two ± "
+          f"{n['p_within']}); wrote {out}")
     return 0
 
 

@@ -639,7 +639,6 @@ class _CheckedRun:
                 arnoldi_tol=o["arnoldi_tol"], arch=o["arch"], cache=o["cache"], method=o["method"], ck=run.ck,
                 resume=o["resume"], say=say, stages=run.stages))
         run.init = run._start_vector(init, warm)
-        run.warm_used = init is None and run.pilot is None and warm is not None
         return run
 
     def _start_vector(self, init, warm):
@@ -651,6 +650,7 @@ class _CheckedRun:
         if init is None and self.pilot is not None:
             return warm_start(self.pr.arrays["pdf"], self.pg_start, self.grid)   # fewer solver periods
         if init is None and warm is not None:
+            self.warm_used = True
             return warm_start(warm[0], warm[1], self.grid)
         return init
 
