@@ -3,12 +3,16 @@
 Where a stationary PI solve ends unreliable after its refinements (the estimate above the tolerance at the node
 cap, the solver stalled, the box cut), the point is solved again by the long Monte Carlo check
 (``ensemble.stationary.run_mc_stationary``: two starts on opposite sides, each relaxed for max(4.5/δ, 5 mixing
-times) periods and then averaged over the period for 1.5/δ periods). Its period-mean P(Θ > β) is the mean of the
+times) periods and then averaged over the period over a window, below). Its period-mean P(Θ > β) is the mean of the
 two starts, its ± half their spread plus the batch standard error, and its status is the bracket's own: ok when
 the starts agree, unreliable when they do not (not yet stationary). The point then says method 'MC'.
 
-The run's cost grows as 1/δ; the number of paths is set from a budget of path-steps (``STANDIN_BUDGET``),
-between ``MIN_PATHS`` and ``MAX_PATHS``, so that a map point at small δ costs about as much as one at large δ.
+The run's cost is its paths times their relaxation plus window. The relaxation is paid by every path and only
+forgets the start; the statistics come from the window's path-periods (time averages along a stationary path are
+samples like the ensemble's, worth less per period where the paths switch slowly between attractors). A stand-in
+spends ``STANDIN_BUDGET`` path-steps: the window holds ``WINDOW_PATH_FOLDS``/δ path-periods per start, the rest of
+the budget buys paths (between ``MIN_PATHS`` and ``MAX_PATHS``). At small δ the relaxation takes most of the budget,
+so few paths average over a long window; at large δ many paths over WINDOW_E_FOLDS/δ, the shortest window.
 """
 from __future__ import annotations
 
@@ -20,40 +24,39 @@ from taichi_gear.ensemble.stationary import (DEFAULT_DT, DEFAULT_DT_KT, MIXING_F
 from taichi_gear.metrics import landscape_metrics, marginals
 from taichi_gear.params import GearParams
 
-STANDIN_BUDGET = 3e9       # path-steps of one stand-in over both starts: about 2.5 min on 2 free cores. At δ = 1.5e-4,
-                           # ε = 1e-4 it buys MIN_PATHS paths relaxed 66665 periods: P(Θ > β) 0.2274 ± 0.0056 and
-                           # 0.2217 ± 0.0051 (two seeds, 155-168 s) around the PI value 0.2214-0.2225 of 780x202 to
-                           # 1560x404; 4x the budget narrows the ± only to 0.004 (the starts' spread is most of it).
-                           # MIN_PATHS makes a stand-in at δ = 3e-5 cost more than the budget
-MIN_PATHS = 1000           # fewer paths leave too few per batch for the standard error
+STANDIN_BUDGET = 3e9       # path-steps of one stand-in over both starts; measured in docs/numerics.md
+WINDOW_PATH_FOLDS = 1600.0 # path-periods x δ of the window per start (64 paths at δ = 3e-5: 25/δ periods each)
+MIN_PATHS = 64             # 8 batches of 8 paths for the standard error
 MAX_PATHS = 20000          # more gain little: the spread of the starts, not the paths, dominates the ±
 STANDINS = ("mc", "none")
 
 
-def run_lengths(params: GearParams, mixing_periods: float | None) -> tuple:
-    """(relaxation, window) in periods of a stand-in, as ``run_mc_stationary`` sets them."""
+def plan(params: GearParams, mixing_periods: float | None, budget: float = STANDIN_BUDGET) -> tuple:
+    """(paths, relaxation, window) of a stand-in, periods per start: the relaxation as ``run_mc_stationary`` sets it
+    (max(RELAX_E_FOLDS/δ, MIXING_FOLDS mixing times)); the paths that ``budget`` buys beside the window's
+    WINDOW_PATH_FOLDS/δ path-periods, within [MIN_PATHS, MAX_PATHS]; the window those path-periods over the paths,
+    at least WINDOW_E_FOLDS/δ (the paths then cut to the budget)."""
     mix = float(mixing_periods) if mixing_periods is not None and math.isfinite(mixing_periods) else 0.0
     relax = math.ceil(max(RELAX_E_FOLDS / params.delta, MIXING_FOLDS * mix))
-    return relax, math.ceil(WINDOW_E_FOLDS / params.delta)
-
-
-def standin_paths(params: GearParams, mixing_periods: float | None, budget: float = STANDIN_BUDGET) -> int:
-    """Paths per start that spend ``budget`` path-steps over both starts, within [MIN_PATHS, MAX_PATHS]."""
-    relax, window = run_lengths(params, mixing_periods)
     dt = DEFAULT_DT_KT if params.time_varying else DEFAULT_DT
-    steps = (relax + window) * round(1.0 / dt) * len(STARTS)
-    return int(min(MAX_PATHS, max(MIN_PATHS, budget // steps)))
+    per_start = budget / (len(STARTS) * round(1.0 / dt))            # path-periods of one start
+    target = WINDOW_PATH_FOLDS / params.delta
+    first = min(MAX_PATHS, max(MIN_PATHS, math.floor((per_start - target) / relax + 1e-9)))
+    window = max(math.ceil(WINDOW_E_FOLDS / params.delta), math.ceil(target / first))
+    paths = max(MIN_PATHS, min(first, math.floor(per_start / (relax + window))))
+    return paths, relax, window
 
 
 def mc_standin(params: GearParams, mixing_periods: float | None, *, budget: float = STANDIN_BUDGET,
-               arch=None, seed: int = 0) -> dict:
+               arch=None, seed: int = 0, split: tuple | None = None) -> dict:
     """The stand-in of one point: ``metrics`` (``landscape_metrics`` of the mean of the two starts' period-mean
     histograms, with mass_upper the bracket's estimate and mass_upper_error its ±), ``status``/``message`` (the
-    bracket's) and ``meta`` (``stationary_mc`` of the run, paths, wall time)."""
-    paths = standin_paths(params, mixing_periods, budget)
+    bracket's) and ``meta`` (``stationary_mc`` of the run, paths, wall time). ``split``: (paths, relaxation,
+    window) instead of ``plan``'s (scripts/standin_check.py compares splits)."""
+    paths, relax, window = split if split is not None else plan(params, mixing_periods, budget)
     t0 = time.perf_counter()
-    r = run_mc_stationary(params, paths=paths, period_mean=True, mixing_periods=mixing_periods, progress=False,
-                          arch=arch, seed=seed)
+    r = run_mc_stationary(params, paths=paths, relax_periods=relax, window_periods=window, period_mean=True,
+                          mixing_periods=mixing_periods, progress=False, arch=arch, seed=seed)
     est = r.meta["stationary_mc"]
     th, ph = r.arrays["theta"], r.arrays["phi"]
     pdf = r.arrays["pdf_mean"]                      # the starts' histograms pooled

@@ -12,7 +12,7 @@ from taichi_gear.grid import Grid
 from taichi_gear.params import ParamError, preset
 from taichi_gear.sweep.continuation import Chains, chains, grid_of_nodes, take_warm, warm_of, WARM_KEY
 from taichi_gear.sweep.points import sweep_points
-from taichi_gear.sweep.standin import MAX_PATHS, MIN_PATHS, run_lengths, standin_paths
+from taichi_gear.sweep.standin import MAX_PATHS, MIN_PATHS, WINDOW_PATH_FOLDS, plan
 
 # ε = 0, 10x damping and 30x noise of Table 1 (exact PDF known: P(Θ > β) = 0.61), relaxes in ~700 periods
 WARM = preset("table1").replace(eps=0.0, delta=3e-3, lam=3e-4)
@@ -100,21 +100,32 @@ def test_a_continued_sweep_equals_a_cold_one(ti_cpu, tmp_path):
 
 
 # ---- the Monte Carlo stand-in ------------------------------------------------------------------------------------
-def test_standin_paths_spend_the_budget_within_bounds():
-    p = WARM
-    relax, window = run_lengths(p, None)
-    assert relax == math.ceil(4.5 / p.delta) and window == math.ceil(1.5 / p.delta)
-    assert run_lengths(p, 1e4)[0] == 5 * 10**4                          # five mixing times when longer
-    steps = (relax + window) * 20 * 2
-    assert standin_paths(p, None, budget=5000 * steps) == 5000
-    assert standin_paths(p, None, budget=1.0) == MIN_PATHS and standin_paths(p, None, budget=1e15) == MAX_PATHS
+def test_standin_plan_spends_the_budget_on_the_window_then_on_paths():
+    """The window holds WINDOW_PATH_FOLDS/δ path-periods per start (never shorter than 1.5/δ), the rest of the budget
+    buys paths within [MIN_PATHS, MAX_PATHS]; the relaxation is max(4.5/δ, five mixing times)."""
+    p, spp = WARM, 20
+    paths, relax, window = plan(p, None)
+    assert relax == math.ceil(4.5 / p.delta) and run_lengths_relax(p, 1e4) == 5 * 10**4
+    assert paths == MAX_PATHS and window == math.ceil(1.5 / p.delta)       # a large δ: many paths, the short window
+    target = WINDOW_PATH_FOLDS / p.delta
+    for n in (100, 3000):                                                   # the budget of n paths beside the window
+        budget = 2 * spp * (n * relax + target)
+        paths, relax, window = plan(p, None, budget=budget)
+        assert window >= math.ceil(1.5 / p.delta) and paths * window >= 0.98 * target       # to rounding
+        assert 0.9 * budget <= 2 * spp * paths * (relax + window) <= 1.0001 * budget, (n, paths, window)
+    paths, relax, window = plan(p, None, budget=1.0)                        # nothing to spend: the floor of paths,
+    assert paths == MIN_PATHS and window == math.ceil(target / MIN_PATHS)   # the window's path-periods kept
+
+
+def run_lengths_relax(p, mix):
+    return plan(p, mix)[1]
 
 
 def test_an_unreliable_point_is_replaced_by_its_monte_carlo_stand_in(ti_cpu):
     """A grid far too coarse makes the PI point unreliable; the stand-in carries method 'MC', its own status and ±,
     agrees with the exact ε = 0 mass, and keeps the PI attempt in meta['pi']; PDF metrics it does not measure are
     NaN (not the unreliable PI's)."""
-    opts = dict(grid=[16, 12], box="orbits", estimate=False, standin_budget=1e6)
+    opts = dict(grid=[16, 12], box="orbits", estimate=False, standin_budget=1e8)
     res = sweep.checked_result(sweep.stationary_job(QUICK, opts))
     m, meta = res["metrics"], res["meta"]
     assert m["method"] == "MC" and meta["pi"]["status"] == "unreliable"
@@ -123,7 +134,7 @@ def test_an_unreliable_point_is_replaced_by_its_monte_carlo_stand_in(ti_cpu):
     exact = stationary_masses_eps0(QUICK)["upper"]
     assert 0 < m["mass_upper_error"] < 0.05
     assert abs(m["mass_upper"] - exact) <= 3 * m["mass_upper_error"] + 0.005, (m["mass_upper"], m["mass_upper_error"], exact)
-    assert abs(meta["pi"]["metrics"]["mass_upper"] - exact) > 0.01 or True   # the PI value is kept as it was
+    assert m["pi_mass_upper"] == meta["pi"]["metrics"]["mass_upper"]       # the PI attempt's value is kept
     assert math.isnan(m["gear_dynamic_factor"]) and math.isnan(m["n_maxima"])
     assert m["error_estimate"] != m["error_estimate"] and m["standin_wall_s"] > 0   # the PI attempt's (NaN: none made)
     off = sweep.checked_result(sweep.stationary_job(QUICK, dict(opts, standin="none")))
