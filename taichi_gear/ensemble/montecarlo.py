@@ -60,7 +60,7 @@ from taichi_gear.reference import flow as rflow
 from taichi_gear.runs import (PROGRESS_SECONDS, CheckpointOptions,  # noqa: F401  (steps_per_period: public here too)
                               Progress, load_checkpoint, save_checkpoint, steps_per_period,
                               whole_number)
-from taichi_gear.trust import MASS_UNRELIABLE, STATUSES
+from taichi_gear.trust import MASS_UNRELIABLE, STATUSES, never_seen
 
 __all__ = ["run_mc", "MCResult", "em_dt_max", "max_paths", "steps_per_period", "FLOWS", "STEPPERS", "PRECISIONS",
            "DEFAULT_BATCHES", "CHECKPOINT_NAME"]
@@ -420,7 +420,8 @@ class _MCRun:
         g, B, S = self.grid, self.B, max(1, len(self.snap_steps))
         self.gargs = (g.theta_min, 1.0 / g.dtheta, g.phi_min, 1.0 / g.dphi)
         self.real = ti.f32 if self.f32 else ti.f64
-        self.lanes = KT.LANES_CPU if self.binfo.get("arch") in ("x64", "arm64", "cpu") else 1
+        self.lanes = KT.lanes_for(self.C, self.binfo.get("arch") in ("x64", "arm64", "cpu"),
+                                  ti.lang.impl.current_cfg().cpu_max_num_threads)
         self.c_mean, self.o_mean = ti.ndarray(ti.i64, shape=(B,) + g.shape), ti.ndarray(ti.i64, shape=(B,))
         self.c_snap, self.o_snap = ti.ndarray(ti.i64, shape=(S,) + g.shape), ti.ndarray(ti.i64, shape=(S,))
         self.c_final, self.o_final = ti.ndarray(ti.i64, shape=(B,) + g.shape), ti.ndarray(ti.i64, shape=(B,))
@@ -704,7 +705,7 @@ def mc_status(mass_outside: float, mass_outside_mean: float, nan_paths: int, pat
     NaN (a step that needed more than MAX_SEGMENTS crossings: counted apart from the samples off the grid, which they
     would otherwise join) is a warning, more than NAN_UNRELIABLE of them unreliable; an infinite metric (``metrics``,
     e.g. the gear metrics: the states overflowed) is unreliable (NaN there means 'not measured': a resumed run past
-    its window)."""
+    its window), except the mean time between events that never happened (``trust.never_seen``)."""
     worst = max(mass_outside, mass_outside_mean)
     status, msgs = "ok", []
 
@@ -724,7 +725,8 @@ def mc_status(mass_outside: float, mass_outside_mean: float, nan_paths: int, pat
         worse("warning")
         msgs.append(f"{worst:.3g} of the samples fell off the grid (more than {MASS_OUTSIDE_WARN}); widen the grid ranges")
     bad = sorted(k for k, v in (metrics or {}).items()
-                 if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isinf(v))
+                 if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isinf(v)
+                 and not (v > 0 and never_seen(k, metrics)))
     if bad:
         worse("unreliable")
         msgs.append(f"infinite: {', '.join(bad)} (the states overflowed)")

@@ -76,10 +76,20 @@ from taichi_gear.numerics import (FREE, KT_OMEGA_H, KT_SEG_DEGREE, KT_SEG_OMEGA_
                                   RK4_XTOL, UPPER)
 
 __all__ = ["build_tables", "build_sub_tables", "sub_steps", "advance_tab", "init_paths_real", "histogram_real",
-           "TAB_MARGIN", "TAB_ULPS", "N_CONST", "LANES_CPU"]
+           "TAB_MARGIN", "TAB_ULPS", "N_CONST", "LANES_CPU", "lanes_for"]
 
 from taichi_gear.numerics import N_CONST, TAB_MARGIN, TAB_ULPS  # noqa: E402,F401  (shared with the twin)
 LANES_CPU = 4         # paths per thread on CPUs (independent dependency chains); 1 on GPUs
+CPU_BLOCK = 512       # Taichi's CPU range-for gives each thread one block of at least this many iterations
+
+
+def lanes_for(n_paths: int, cpu: bool, threads: int) -> int:
+    """Paths per iteration of ``_advance_tab``'s loop: LANES_CPU on a CPU where the n_paths / LANES_CPU iterations
+    still reach every thread (more than CPU_BLOCK x (threads − 1)), else 1. Measured at δ = 3e-5, ε = 1e-4 on 2
+    threads: 1000 paths 2.1e7 path-steps/s at 4 lanes (one thread), 3.5e7 at 1; 4000 paths 4.4e7 at 4, 3.3e7 at 1."""
+    if not cpu:
+        return 1
+    return LANES_CPU if -(-n_paths // LANES_CPU) > CPU_BLOCK * (max(1, threads) - 1) else 1
 
 TWO_PI = 2.0 * math.pi
 FOUR_PI = 4.0 * math.pi

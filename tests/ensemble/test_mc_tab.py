@@ -166,6 +166,16 @@ def test_tabulated_equals_exact_flow_on_crossing_paths(ti_cpu, dt):
         assert np.array_equal(r1[k], r[k]), k
 
 
+def test_lanes_reach_every_thread():
+    """Four lanes only where the loop's n/4 iterations still give every CPU thread a block; one lane on GPUs."""
+    from taichi_gear.kernels.mc_tab import CPU_BLOCK, LANES_CPU, lanes_for
+    assert lanes_for(10**6, cpu=False, threads=2) == 1
+    assert lanes_for(64, cpu=True, threads=1) == LANES_CPU                  # one thread: the lanes cost nothing
+    assert lanes_for(1000, cpu=True, threads=2) == 1                        # 250 iterations: one thread's block
+    assert lanes_for(LANES_CPU * CPU_BLOCK + 1, cpu=True, threads=2) == LANES_CPU
+    assert lanes_for(LANES_CPU * CPU_BLOCK, cpu=True, threads=2) == 1
+
+
 @pytest.mark.parametrize("gen", ["ziggurat", "icdf"])
 def test_kernel_matches_twin(ti_cpu, gen):
     p, n, dt, steps, seed = P1, 130, 0.05, 40, 5
