@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 from taichi_gear.io import EXIT_CODES, Status
 
-__all__ = ["Verdict", "assess", "exit_code", "format_value", "impossible_metrics", "DEFAULT_TOL",
+__all__ = ["Verdict", "assess", "exit_code", "format_value", "impossible_metrics", "never_seen", "DEFAULT_TOL",
            "MASS_UNRELIABLE", "NEG_UNRELIABLE", "R_UNRELIABLE", "R_WARN", "STATUSES", "EXIT_UNRELIABLE",
            "PROBABILITY_METRICS", "RATE_METRICS"]
 
@@ -43,6 +43,7 @@ EXIT_UNRELIABLE = EXIT_CODES[Status.UNRELIABLE]   # exit code of a command whose
 
 PROBABILITY_METRICS = ("mass_upper", "mass_lower", "mass_free")
 RATE_METRICS = ("impacts_upper", "impacts_lower")
+INFINITE_WHEN_NEVER = {"mean_time_between_separations": "separations_per_period"}   # 1/rate: infinite at rate 0
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,13 @@ class Verdict:
         return dict(status=self.status, message=self.reason, reasons=list(self.reasons))
 
 
+def never_seen(name: str, metrics: dict | None) -> bool:
+    """True where metric ``name`` is the mean time between events whose rate in ``metrics`` is exactly 0 (a gear
+    that never separates): its infinity is the answer, not an overflow."""
+    rate = INFINITE_WHEN_NEVER.get(name)
+    return rate is not None and (metrics or {}).get(rate) == 0
+
+
 def impossible_metrics(metrics: dict | None) -> list:
     """Names and values of metrics that cannot be: probabilities outside [0, 1], negative or non-finite rates."""
     bad = []
@@ -78,7 +86,7 @@ def impossible_metrics(metrics: dict | None) -> list:
             bad.append(f"{k} = {v:.4g} is not a probability")
         elif k in RATE_METRICS and not (v >= -RATE_SLACK and math.isfinite(v)):
             bad.append(f"{k} = {v:.4g} is a negative rate")
-        elif not math.isfinite(v):
+        elif not math.isfinite(v) and not (v == math.inf and never_seen(k, metrics)):
             bad.append(f"{k} = {v} is not finite")
     return bad
 

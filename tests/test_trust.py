@@ -167,3 +167,12 @@ def test_time_stepping_status_line_and_choice_in_meta(ti_cpu, tmp_path, capsys):
     assert rc == trust.exit_code(m["status"])
     assert m["choice"]["auto_box"] and "samples of the initial PDF" in m["choice"]["reason"]
     assert m["bookkeeping"]["mass_lost_total"] < 1e-3   # the box holds the first impacts
+
+
+def test_the_mean_time_between_events_never_seen_is_possible():
+    """1/rate is infinite where the rate is 0 (a gear that never separates); anywhere else it is not a value."""
+    inf = float("inf")
+    assert trust.impossible_metrics(dict(separations_per_period=0.0, mean_time_between_separations=inf)) == []
+    assert trust.impossible_metrics(dict(separations_per_period=0.2, mean_time_between_separations=inf))
+    assert trust.impossible_metrics(dict(mean_time_between_separations=inf))
+    assert trust.impossible_metrics(dict(separations_per_period=0.0, mean_time_between_separations=-inf))

@@ -262,7 +262,7 @@ def test_seed_reproducible_and_bookkeeping(ti_cpu):
 def test_mc_status_counts_nan_paths_apart():
     """NaN paths (a step past MAX_SEGMENTS crossings) are reported on their own: any is a warning, more than 1 %
     unreliable; samples off the grid give a warning, more than 1 % (trust.MASS_UNRELIABLE) unreliable; an
-    infinite metric is unreliable, a NaN one (not measured) is not."""
+    infinite metric is unreliable, a NaN one (not measured) is not, nor the mean time between events never seen."""
     assert mc_status(0.0, 0.0, 0, 1000) == ("ok", "")
     st, msg = mc_status(0.0, 0.0, 3, 1000)
     assert st == "warning" and "3 of 1000 paths" in msg and "NaN" in msg
@@ -274,6 +274,12 @@ def test_mc_status_counts_nan_paths_apart():
     assert st == "unreliable" and "does not hold the PDF" in msg
     st, msg = mc_status(0.0, 0.0, 0, 1000, metrics=dict(dte_rms=float("inf"), force_mean=1.0, force_rms=float("nan")))
     assert st == "unreliable" and "dte_rms" in msg and "force_mean" not in msg and "force_rms" not in msg
+    # a gear that never separates: the mean time between separations is infinite by definition, not an overflow
+    inf = float("inf")
+    assert mc_status(0.0, 0.0, 0, 1000, metrics=dict(separations_per_period=0.0,
+                                                      mean_time_between_separations=inf)) == ("ok", "")
+    st, msg = mc_status(0.0, 0.0, 0, 1000, metrics=dict(separations_per_period=0.5, mean_time_between_separations=inf))
+    assert st == "unreliable" and "mean_time_between_separations" in msg
 
 
 def test_resume_bit_identical(ti_cpu, tmp_path):
