@@ -91,8 +91,23 @@ def record(ds, sweep_wall_s, workers) -> dict:
     by = {m: {s: int(((meth == m) & (st == s)).sum()) for s in ("ok", "warning", "unreliable")} for m in sorted(set(meth))}
     return dict(n_delta=int(ds.sizes["delta"]), n_eps=int(ds.sizes["eps"]), points=int(st.size), by_method=by,
                 shown={s: int((st == s).sum()) for s in ("ok", "warning", "unreliable")},
-                point_wall_s=job_seconds(ds), time_split=time_split(ds), sweep_wall_s=sweep_wall_s, workers=workers,
-                cpus=os.cpu_count())
+                point_wall_s=job_seconds(ds), time_split=time_split(ds), standins=standin_runs(ds),
+                sweep_wall_s=sweep_wall_s, workers=workers, cpus=os.cpu_count())
+
+
+def standin_runs(ds) -> list:
+    """Each stand-in's run, from its job_meta: δ, ε, paths per start, relaxation and window (periods), its wall time."""
+    rows = []
+    if "job_meta" not in ds:
+        return rows
+    meth = _statuses(ds)[1].reshape(ds["result_status"].shape)
+    for i, j in zip(*np.nonzero(meth == "MC")):
+        m = json.loads(str(ds["job_meta"].values[i, j]))["standin"]
+        s = m["stationary_mc"]
+        rows.append(dict(delta=float(ds["delta"].values[i]), eps=float(ds["eps"].values[j]), paths=int(m["paths"]),
+                         relax_periods=int(s["relax_periods"]), window_periods=int(s["window_periods"]),
+                         wall_s=float(m["wall_s"])))
+    return rows
 
 
 def time_split(ds) -> dict:

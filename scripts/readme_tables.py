@@ -168,12 +168,11 @@ def _atlas() -> str:
     w = a.get("sweep_wall_s")
     wall = (f"{w / 60:.1f} min wall with {a['workers']} workers on {a['cpus']} cores (target <= {MAP_TARGET_S / 60:.0f} "
             f"min: {'met' if w <= MAP_TARGET_S else 'not met'})" if w else "wall time not recorded")
-    from taichi_gear.ensemble.stationary import RELAX_E_FOLDS, WINDOW_E_FOLDS
     t = a.get("time_split")
     split = (f" ({t['pi_points'] / 60:.0f} min on the {sum(a['by_method'].get('PI', {}).values())} points PI resolves, "
              f"{t['pi_attempts'] / 60:.0f} min on the PI attempts of the {sum(a['by_method'].get('MC', {}).values())} "
-             f"stand-in points and {t['standins'] / 60:.0f} min on their Monte Carlo runs, each start relaxed for "
-             f"{RELAX_E_FOLDS:g}/δ periods and averaged for {WINDOW_E_FOLDS:g}/δ)" if t else "")
+             f"stand-in points and {t['standins'] / 60:.0f} min on their Monte Carlo runs{_standin_runs(a)})"
+             if t else "")
     return (f"The {a['n_delta']}×{a['n_eps']} δ-ε map on the sweep's defaults (`python scripts/atlas.py --n 5 --workers 2 "
             f"--curate`, δ 3e-5..3e-3, ε 1e-5..1e-3, Table 1 otherwise): points by method {by}; shown {c(a['shown'])}; "
             f"{wall}, {a['point_wall_s'] / 60:.0f} min of point time{split}. Maps, summary and every point's status: "
@@ -181,6 +180,19 @@ def _atlas() -> str:
 
 
 ALONE = CURATED / "atlas" / "alone_check.json"
+
+
+def _standin_runs(a) -> str:
+    """The stand-ins' runs by δ (paths per start x relaxation + window periods, their wall times), from atlas.json."""
+    by = {}
+    for r in a.get("standins", []):
+        by.setdefault(r["delta"], []).append(r)
+    parts = []
+    for d, rs in sorted(by.items()):
+        runs = sorted({f"{r['paths']} paths x {r['relax_periods']} + {r['window_periods']}" for r in rs})
+        parts.append(f"δ {d:.3g}: {', '.join(runs)} periods, "
+                     f"{min(r['wall_s'] for r in rs):.0f}-{max(r['wall_s'] for r in rs):.0f} s")
+    return (" per start: " + "; ".join(parts)) if parts else ""
 
 
 def _alone_check() -> str:

@@ -68,3 +68,19 @@ def test_the_time_split_puts_a_stand_in_point_s_pi_attempt_and_monte_carlo_apart
     t = atlas.time_split(ds.assign(standin_wall_s=(("delta", "eps"), st)))
     assert t == dict(pi_points=150.0, pi_attempts=6.0, standins=4.0)
     assert sum(t.values()) == atlas.record(ds, None, 2)["point_wall_s"]
+
+
+def test_the_record_lists_each_stand_in_run_and_the_readme_sentence_reads_it():
+    """atlas.json keeps every stand-in's paths, relaxation, window and wall time from its job_meta; the README's
+    atlas paragraph groups them by δ."""
+    import json
+    atlas, ds = _dataset(4)
+    meta = np.full((4, 4), json.dumps(dict(status="ok")), dtype=object)
+    meta[0, 0] = json.dumps(dict(standin=dict(paths=64, wall_s=170.5, stationary_mc=dict(relax_periods=333334,
+                                                                                         window_periods=833334))))
+    rec = atlas.record(ds.assign(job_meta=(("delta", "eps"), meta)), 90.0, 2)
+    assert rec["standins"] == [dict(delta=float(ds.delta[0]), eps=float(ds.eps[0]), paths=64, relax_periods=333334,
+                                    window_periods=833334, wall_s=170.5)]
+    assert atlas.record(ds, 90.0, 2)["standins"] == []
+    text = load_script("readme_tables")._standin_runs(rec)
+    assert text == f" per start: δ {float(ds.delta[0]):.3g}: 64 paths x 333334 + 833334 periods, 170-170 s"

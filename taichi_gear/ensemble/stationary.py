@@ -37,7 +37,7 @@ from taichi_gear.params import GearParams, ParamError
 from taichi_gear.trust import STATUSES
 
 __all__ = ["RELAX_E_FOLDS", "MIXING_FOLDS", "WINDOW_E_FOLDS", "DEFAULT_DT", "SPREAD_TOL", "STARTS", "contact_start", "parse_start",
-           "stationary_mc_grid", "run_mc_stationary"]
+           "default_relax", "default_dt", "stationary_mc_grid", "run_mc_stationary"]
 
 RELAX_E_FOLDS = 4.5     # relaxation periods = this / δ before the average starts
 MIXING_FOLDS = 5.0      # ... or this many mixing times −1/ln|μ₂| of the period map, when given and longer
@@ -164,6 +164,18 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
                                out_dir=None if out_dir is None else str(out_dir))
 
 
+def default_relax(params: GearParams, mixing_periods: float | None) -> tuple:
+    """(relaxation periods, mixing periods) of a run without ``relax_periods``: max(RELAX_E_FOLDS/δ, MIXING_FOLDS x
+    the mixing time), the mixing time 0 where not given or not finite."""
+    mix = float(mixing_periods) if mixing_periods is not None and math.isfinite(mixing_periods) else 0.0
+    return math.ceil(max(RELAX_E_FOLDS / params.delta, MIXING_FOLDS * mix)), mix
+
+
+def default_dt(params: GearParams) -> float:
+    """The step of a stationary run: DEFAULT_DT, with a time-varying stiffness DEFAULT_DT_KT."""
+    return DEFAULT_DT_KT if params.time_varying else DEFAULT_DT
+
+
 def _plan(params, dt, relax_periods, window_periods, mixing_periods, batches, starts, grid):
     """(relax, window, mixing periods, start GaussInits, dt, grid) of ``run_mc_stationary``, checked before any run."""
     if not (isinstance(params, GearParams) and params.delta > 0):
@@ -171,16 +183,15 @@ def _plan(params, dt, relax_periods, window_periods, mixing_periods, batches, st
                          f"got {getattr(params, 'delta', params)!r}")
     if batches < 4:
         raise ParamError(f"`batches` = {batches!r}: allowed: >= 4 (the error estimate is the spread of the batches)")
-    mix = float(mixing_periods) if mixing_periods is not None and math.isfinite(mixing_periods) else 0.0
-    relax = (math.ceil(max(RELAX_E_FOLDS / params.delta, MIXING_FOLDS * mix)) if relax_periods is None
-             else int(relax_periods))
+    relax, mix = default_relax(params, mixing_periods)
+    relax = relax if relax_periods is None else int(relax_periods)
     window = math.ceil(WINDOW_E_FOLDS / params.delta) if window_periods is None else int(window_periods)
     if relax < 0 or window < 1:
         raise ParamError(f"`relax_periods` = {relax}, `window_periods` = {window}: allowed: relax >= 0, window >= 1")
     if not starts:
         raise ParamError("`starts` is empty; allowed: one or more of 'fig6', 'fig9', 'contact', 'gauss:...'")
     inits = [parse_start(x, params) for x in starts]
-    dt = (DEFAULT_DT_KT if params.time_varying else DEFAULT_DT) if dt is None else dt
+    dt = default_dt(params) if dt is None else dt
     g = stationary_mc_grid(params, init=inits) if grid is None else grid
     edge = (params.beta - g.theta_min) / g.dtheta
     if abs(edge - round(edge)) > 1e-9:

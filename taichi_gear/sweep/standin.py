@@ -19,8 +19,7 @@ from __future__ import annotations
 import math
 import time
 
-from taichi_gear.ensemble.stationary import (DEFAULT_DT, DEFAULT_DT_KT, MIXING_FOLDS, RELAX_E_FOLDS, STARTS,
-                                             WINDOW_E_FOLDS, run_mc_stationary)
+from taichi_gear.ensemble.stationary import STARTS, WINDOW_E_FOLDS, default_dt, default_relax, run_mc_stationary
 from taichi_gear.metrics import landscape_metrics, marginals
 from taichi_gear.params import GearParams
 
@@ -36,10 +35,8 @@ def plan(params: GearParams, mixing_periods: float | None, budget: float = STAND
     (max(RELAX_E_FOLDS/δ, MIXING_FOLDS mixing times)); the paths that ``budget`` buys beside the window's
     WINDOW_PATH_FOLDS/δ path-periods, within [MIN_PATHS, MAX_PATHS]; the window those path-periods over the paths,
     at least WINDOW_E_FOLDS/δ (the paths then cut to the budget)."""
-    mix = float(mixing_periods) if mixing_periods is not None and math.isfinite(mixing_periods) else 0.0
-    relax = math.ceil(max(RELAX_E_FOLDS / params.delta, MIXING_FOLDS * mix))
-    dt = DEFAULT_DT_KT if params.time_varying else DEFAULT_DT
-    per_start = budget / (len(STARTS) * round(1.0 / dt))            # path-periods of one start
+    relax = default_relax(params, mixing_periods)[0]
+    per_start = budget / (len(STARTS) * round(1.0 / default_dt(params)))     # path-periods of one start
     target = WINDOW_PATH_FOLDS / params.delta
     first = min(MAX_PATHS, max(MIN_PATHS, math.floor((per_start - target) / relax + 1e-9)))
     window = max(math.ceil(WINDOW_E_FOLDS / params.delta), math.ceil(target / first))
