@@ -564,8 +564,9 @@ def run_stationary_checked(params, *, shape=None, theta_range=None, phi_range=No
         the maxima of the PDF and their masses are always in meta['physics']
     warm : (pdf, Grid) or None
         Continuation: a neighbouring point's stationary PDF (phase 0) and its grid, prolonged onto the grid of the
-        fine solve as its start vector where that solve has no pilot (ε = 0, or a box given); the fixed point does
-        not depend on the start (to the solver tolerance), the number of operator periods does. A forced run on
+        fine solve as its start vector where the run is forced and that solve has no pilot (a box given); the fixed
+        point does not depend on the start (to the solver tolerance), the number of operator periods does. An
+        unforced run starts from the Boltzmann density, its exact answer, and ignores ``warm``. A forced run on
         the automatic box starts its fine solve from its own pilot and its pilots from the Boltzmann density, so
         that its box, grid and status are those of the same run without ``warm``: pilots started from the
         neighbour (δ 3e-5, ε 3.16e-5 from ε 1e-5) ended on another box, 137216 nodes against 177840, and said
@@ -642,14 +643,15 @@ class _CheckedRun:
         return run
 
     def _start_vector(self, init, warm):
-        """The given start (a GaussInit on the grid), else the pilot's fixed point, else the warm start, else None
-        (the solver's own, the ε = 0 Boltzmann density)."""
+        """The given start (a GaussInit on the grid), else the pilot's fixed point, else the warm start where the
+        solver's own start is not already the answer, else None (the solver's own, the ε = 0 Boltzmann density:
+        exact without forcing, where a neighbour's PDF only moves the start away from it)."""
         if isinstance(init, GaussInit):
             init.check_on(self.grid)
             return init.pdf(self.grid)
         if init is None and self.pilot is not None:
             return warm_start(self.pr.arrays["pdf"], self.pg_start, self.grid)   # fewer solver periods
-        if init is None and warm is not None:
+        if init is None and warm is not None and self.params.forced:
             self.warm_used = True
             return warm_start(warm[0], warm[1], self.grid)
         return init

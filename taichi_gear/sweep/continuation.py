@@ -9,9 +9,10 @@ chain's first missing point from the saved point before it.
 
 The fixed point does not depend on the start (to the solver tolerance): the saving is in operator periods and
 wall time, measured by ``scripts/bench_continuation.py``. ``run_stationary_checked`` uses the neighbour's PDF only
-where its fine solve has no pilot (ε = 0, or a given box): a forced point's box comes from pilots converged only
-to their looser tolerance, so pilots started elsewhere could choose another box, grid and status than the point
-solved alone; they start from the Boltzmann density, and the forced point equals the point solved alone.
+for a forced point whose fine solve has no pilot (a given box). An unforced point's own start, the Boltzmann
+density, is its exact answer. A forced point's automatic box comes from pilots converged only to their looser
+tolerance, so pilots started elsewhere could choose another box, grid and status than the point solved alone;
+they start from the Boltzmann density, and the forced point equals the point solved alone.
 """
 from __future__ import annotations
 

@@ -55,22 +55,36 @@ def _apps(r):
     return sum(s["applications"] for s in r.meta["stages"])
 
 
-def test_a_warm_start_gives_the_cold_fixed_point_in_fewer_periods(ti_cpu):
-    """ε = 0 (no pilot: the box is the exact support's): started from its own fixed point a solve finds the same
-    fixed point (to the solver tolerance: residual x relaxation time) in no more periods of the operator; started
-    from a neighbour (another δ), the same grid, fixed point and status as cold."""
-    cold = run_stationary_checked(WARM, max_nodes=6000)
+def _fine_apps(r):
+    return sum(s["applications"] for s in r.meta["stages"] if s["stage"] == "fine")
+
+
+def _given_box(g: Grid) -> dict:
+    return dict(shape=(g.n_theta, g.n_phi), theta_range=(g.theta_min, g.theta_max), phi_range=(g.phi_min, g.phi_max))
+
+
+def test_a_warm_start_gives_the_cold_fixed_point_where_it_is_taken(ti_cpu):
+    """Forced on a given box (no pilot): started from its own fixed point a solve finds the same fixed point (to the
+    solver tolerance: residual x relaxation time), its fine solve in no more periods; started from a neighbour (another ε), the
+    same fixed point and status as cold. Unforced, the cold start is the exact stationary PDF: a warm start is not
+    taken, and the run is the cold one bit for bit."""
+    box = _given_box(Grid.from_dict(run_stationary_checked(WARM, max_nodes=6000).meta["grid"]))
+    p = WARM.replace(eps=3e-4)
+    cold = run_stationary_checked(p, **box)
     g = Grid.from_dict(cold.meta["grid"])
-    same = run_stationary_checked(WARM, max_nodes=6000, warm=(cold.arrays["pdf"], g))
-    assert same.meta["grid"] == cold.meta["grid"] and same.meta["warm_start"] and not cold.meta["warm_start"]
+    same = run_stationary_checked(p, warm=(cold.arrays["pdf"], g), **box)
+    assert same.meta["warm_start"] and not cold.meta["warm_start"]
     tol = 10 * cold.meta["residual"] * cold.meta["relaxation_periods"]
     l1 = lambda r: np.abs(r.arrays["pdf_mean"] - cold.arrays["pdf_mean"]).sum() * g.cell_area   # noqa: E731
     assert l1(same) < max(tol, 1e-6), (l1(same), tol)
-    assert _apps(same) <= _apps(cold), (_apps(same), _apps(cold))
-    nb = run_stationary_checked(WARM.replace(delta=2.5e-3), max_nodes=6000)
-    cont = run_stationary_checked(WARM, max_nodes=6000, warm=(nb.arrays["pdf"], Grid.from_dict(nb.meta["grid"])))
-    assert cont.meta["grid"] == cold.meta["grid"] and cont.status == cold.status
+    assert _fine_apps(same) <= _fine_apps(cold), (_fine_apps(same), _fine_apps(cold))
+    nb = run_stationary_checked(p.replace(eps=2e-4), **box)
+    cont = run_stationary_checked(p, warm=(nb.arrays["pdf"], g), **box)
+    assert cont.meta["warm_start"] and cont.status == cold.status
     assert l1(cont) < max(tol, 1e-6), (l1(cont), tol)
+    free = run_stationary_checked(WARM, warm=(nb.arrays["pdf"], g), **box)
+    free_cold = run_stationary_checked(WARM, **box)
+    assert not free.meta["warm_start"] and np.array_equal(free.arrays["pdf"], free_cold.arrays["pdf"])
 
 
 def test_a_forced_run_on_its_own_box_does_not_depend_on_the_warm_start(ti_cpu):
@@ -85,8 +99,9 @@ def test_a_forced_run_on_its_own_box_does_not_depend_on_the_warm_start(ti_cpu):
 
 
 def test_a_continued_sweep_equals_a_cold_one(ti_cpu, tmp_path):
-    vary = {"delta": [2.5e-3, 3e-3]}
-    opts = dict(max_nodes=6000)
+    """Along ε on a given box the second point starts from the first one's PDF and ends where its cold solve ends."""
+    vary = {"eps": [2e-4, 3e-4]}
+    opts = dict(grid=[40, 32], box="orbits", estimate=False, standin="none")
     warm = sweep.run_sweep(WARM, vary, job="stationary", options=opts, out_dir=tmp_path / "w", workers=0,
                            progress=False)
     cold = sweep.run_sweep(WARM, vary, job="stationary", options=opts, out_dir=tmp_path / "c", workers=0,
