@@ -190,8 +190,8 @@ def _standin_runs(a) -> str:
     parts = []
     for d, rs in sorted(by.items()):
         runs = sorted({f"{r['paths']} paths x {r['relax_periods']} + {r['window_periods']}" for r in rs})
-        parts.append(f"δ {d:.3g}: {', '.join(runs)} periods, "
-                     f"{min(r['wall_s'] for r in rs):.0f}-{max(r['wall_s'] for r in rs):.0f} s")
+        lo, hi = (f"{f(r['wall_s'] for r in rs):.0f}" for f in (min, max))
+        parts.append(f"δ {d:.3g}: {', '.join(runs)} periods, {lo if lo == hi else lo + '-' + hi} s")
     return (" per start: " + "; ".join(parts)) if parts else ""
 
 

@@ -83,4 +83,4 @@ def test_the_record_lists_each_stand_in_run_and_the_readme_sentence_reads_it():
                                     window_periods=833334, wall_s=170.5)]
     assert atlas.record(ds, 90.0, 2)["standins"] == []
     text = load_script("readme_tables")._standin_runs(rec)
-    assert text == f" per start: δ {float(ds.delta[0]):.3g}: 64 paths x 333334 + 833334 periods, 170-170 s"
+    assert text == f" per start: δ {float(ds.delta[0]):.3g}: 64 paths x 333334 + 833334 periods, 170 s"
