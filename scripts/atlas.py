@@ -5,7 +5,7 @@ What: an N × N grid (default 20 × 20), δ log-spaced 3e-5..3e-3 and ε log-spa
 Table 1's (β = 6e-4, κ = 110, λ = 1e-5). Every point is a stationary sweep point (``sweep.run_sweep`` job
 'stationary'): solved on the rules of ``taichi-gear pi --stationary`` (its own box, cells, step, refinement, error
 estimate and status), an unreliable PI point replaced by its Monte Carlo stand-in (``sweep.standin``, method 'MC',
-its own status and ±), the points along ε solved in order from their neighbour's PDF (``sweep.continuation``). On
+its own status and ±), each point from a cold start (the sweep's default: continuation saved nothing measured). On
 local processes (``--workers``) or a Dask cluster (``--scheduler``); resumable: a rerun with the same --out
 computes only the missing points.
 

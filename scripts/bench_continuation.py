@@ -17,6 +17,9 @@ an unforced point starts from the Boltzmann density, its exact answer, so there 
 and the ratios 1 (``density.checked``: pilots started from the neighbour chose another box and status at one map
 point).
 
+A sweep continues only when asked (``sweep --continuation``): this script's measurements (docs/numerics.md,
+"Continuation along a map") found no saving overall.
+
 Command:  python scripts/bench_continuation.py [--row eps=1e-5,5e-5,1e-4,2e-4] [--delta 3e-4] [--eps 0] [--lam 1e-5]
           [--given-box]
 Run time: about 2-3 min on 2 quiet cores for the default Table 1 row.

@@ -10,8 +10,7 @@ Examples:
 
 Each point's result carries a status (ok, warning, unreliable) that is shown in the progress lines, the table,
 the dataset (variable result_status) and the map (hatched cells / crosses). A 'stationary' point is solved as
-pi --stationary alone (its own box, cells, refinement, error estimate; a forced point on a given box started from
-its neighbour's PDF along the last --vary axis, which changes only its solver periods); one the PI solve leaves unreliable is replaced by its Monte Carlo stand-in (variable method:
+pi --stationary alone (its own box, cells, refinement, error estimate); one the PI solve leaves unreliable is replaced by its Monte Carlo stand-in (variable method:
 PI or MC; mass_upper_error: the +- of P(theta > beta)).
 Finished points are kept in DIR/points/; a rerun with the same settings computes only the missing ones.
 Exit code 0 when every point is ok or warning, 3 when some result is unreliable (unless --accept-unreliable),
@@ -86,11 +85,13 @@ def add_arguments(p):
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address (e.g. tcp://10.0.0.5:8786) instead of local processes")
     p.add_argument("--out", required=True, metavar="DIR", help="results directory (points/, sweep.nc)")
-    p.add_argument("--no-continuation", action="store_false", dest="continuation", default=None,
-                   help="solve every point from a cold start (default for the stationary job: the points along the "
-                        "last --vary axis are solved in order, a forced point on a given box started from its neighbour's "
-                        "PDF; an unforced point and the pilots of a forced one start from the Boltzmann density "
-                        "either way)")
+    g2 = p.add_mutually_exclusive_group()
+    g2.add_argument("--continuation", action="store_true", dest="continuation", default=None,
+                    help="solve the points along the last --vary axis in order, a forced point on a given box "
+                         "started from its neighbour's PDF (default off: measured to save nothing overall; an "
+                         "unforced point and the pilots of a forced one start from the Boltzmann density either way)")
+    g2.add_argument("--no-continuation", action="store_false", dest="continuation",
+                    help="solve every point from a cold start (the default)")
     p.add_argument("--reuse-older", action="store_true",
                    help="reuse finished points that another taichi_gear version computed (default: computed again)")
     p.add_argument("--map", action="append", default=[], metavar="METRIC",

@@ -7,8 +7,9 @@ point starts from the phase-0 PDF of the point before it, prolonged onto its own
 ``warm``). The chains run in parallel; a point whose predecessor failed starts cold. A resumed sweep starts a
 chain's first missing point from the saved point before it.
 
-The fixed point does not depend on the start (to the solver tolerance): the saving is in operator periods and
-wall time, measured by ``scripts/bench_continuation.py``. ``run_stationary_checked`` uses the neighbour's PDF only
+It is off unless asked for (``run_sweep(continuation=True)``, ``sweep --continuation``): the fixed point does not
+depend on the start (to the solver tolerance), and the saving in operator periods, measured by
+``scripts/bench_continuation.py``, is none overall (docs/numerics.md). ``run_stationary_checked`` uses the neighbour's PDF only
 for a forced point whose fine solve has no pilot (a given box). An unforced point's own start, the Boltzmann
 density, is its exact answer. A forced point's automatic box comes from pilots converged only to their looser
 tolerance, so pilots started elsewhere could choose another box, grid and status than the point solved alone;

@@ -23,7 +23,8 @@ from taichi_gear.sweep.points import canon_options, canon_dumps, resolve_job, sw
 # --------------------------------------------------------------------------------------------------
 # the sweep
 # --------------------------------------------------------------------------------------------------
-CONTINUED_JOBS = ("stationary",)   # jobs whose points start from their neighbour's by default
+CONTINUED_JOBS = ()   # jobs whose points start from their neighbour's by default: none, the saving is not measured
+#                       anywhere (docs/numerics.md, "Continuation along a map")
 def _say(progress, text):
     if progress and progress != "none":
         print(f"sweep: {text}", file=sys.stderr, flush=True)
@@ -60,9 +61,10 @@ def run_sweep(base: GearParams, vary: Mapping, *, job="exact", options=None, out
         each such point is said on stderr).
     continuation : bool or None
         Solve the points of each chain (along the last varied axis) in order, each started from its
-        neighbour's stationary PDF (``sweep.continuation``); None: on for the 'stationary' job (where
-        it is measured to save operator periods, ``scripts/bench_continuation.py``), off otherwise. The chains run
-        in parallel.
+        neighbour's stationary PDF (``sweep.continuation``); None: off (``CONTINUED_JOBS``). The chains run in
+        parallel. A stationary solve takes the neighbour's PDF only where it is forced on a given box, and
+        ``scripts/bench_continuation.py`` measured no saving there overall (1.5% fewer operator periods at one
+        point, 3x more at the next).
 
     Returns
     -------

@@ -99,13 +99,14 @@ def test_a_forced_run_on_its_own_box_does_not_depend_on_the_warm_start(ti_cpu):
 
 
 def test_a_continued_sweep_equals_a_cold_one(ti_cpu, tmp_path):
-    """Along ε on a given box the second point starts from the first one's PDF and ends where its cold solve ends."""
+    """Asked for, continuation along ε on a given box starts the second point from the first one's PDF, which ends
+    where its cold solve ends; by default every point starts cold."""
     vary = {"eps": [2e-4, 3e-4]}
     opts = dict(grid=[40, 32], box="orbits", estimate=False, standin="none")
     warm = sweep.run_sweep(WARM, vary, job="stationary", options=opts, out_dir=tmp_path / "w", workers=0,
-                           progress=False)
+                           progress=False, continuation=True)
     cold = sweep.run_sweep(WARM, vary, job="stationary", options=opts, out_dir=tmp_path / "c", workers=0,
-                           progress=False, continuation=False)
+                           progress=False)
     import json
     starts = [json.loads(str(warm.job_meta.values[i]))["warm_start"] for i in range(2)]
     assert starts == [False, True]
@@ -185,3 +186,9 @@ def test_cli_passes_continuation_and_standin_to_the_sweep(monkeypatch, tmp_path)
                   "--no-continuation", "--standin", "none", "--standin-budget", "1e8"])
     assert seen["continuation"] is False
     assert seen["options"]["standin"] == "none" and seen["options"]["standin_budget"] == 1e8
+    for flag, want in (["--continuation"], True), ([], None):       # None: run_sweep's default, off
+        with pytest.raises(SystemExit):
+            cli.main(["sweep", "--job", "stationary", "--vary", "eps=1e-4", "--out", str(tmp_path / "o"), *flag])
+        assert seen["continuation"] is want
+    from taichi_gear.sweep.runner import CONTINUED_JOBS
+    assert "stationary" not in CONTINUED_JOBS
