@@ -379,6 +379,27 @@ def refine_within(grid: Grid, max_nodes: int, factor: float = COARSE_FACTOR, bet
     return Grid(theta_min=tr[0], theta_max=tr[1], n_theta=nth, phi_min=grid.phi_min, phi_max=grid.phi_max, n_phi=nph)
 
 
+BEST_SHRINK = 6.0          # the largest fall of the error estimate over one refinement measured on the map's points
+#                            (0.0704 -> 0.0124 at δ 3e-4, ε 3.16e-4: 5.7x; docs/numerics.md)
+
+
+def refinements_within(grid: Grid, max_nodes: int, most: int, beta: float | None = None) -> int:
+    """How many successive ``refine_within`` steps from ``grid`` fit ``max_nodes`` (at most ``most``)."""
+    n = 0
+    while n < most:
+        grid = refine_within(grid, max_nodes, beta=beta)
+        if grid is None:
+            break
+        n += 1
+    return n
+
+
+def within_reach(l1: float, target: float, refinements: int) -> bool:
+    """True where ``refinements`` refinements, each shrinking the estimate by BEST_SHRINK at the most, could bring
+    ``l1`` down to ``target``."""
+    return l1 <= target * BEST_SHRINK ** refinements
+
+
 def converging(l1_before: float, l1: float, target: float) -> bool:
     """True where the estimates of two successive grids (``l1_before`` on the coarser, ``l1`` after the
     refinement) fall at least as the cells per axis grow (first order: by ``COARSE_FACTOR``) and fast

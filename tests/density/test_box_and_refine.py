@@ -84,6 +84,20 @@ def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
     assert "refined" not in fixed.meta["choice"]
 
 
+def test_a_first_refinement_needs_an_estimate_within_reach():
+    """The first refinement is made only where the refinements that fit the node budget could, at the fastest fall
+    measured (BEST_SHRINK per refinement), bring the estimate to the target: (δ 3e-5, ε 1e-3) began at 8.86 on
+    115 368 nodes and ended at 7.76 after a refinement; (3e-4, 3.16e-4) began at 0.0704 and was ok after two."""
+    from taichi_gear.density.autogrid import BEST_SHRINK, refinements_within, within_reach
+    from taichi_gear.grid import Grid
+    g = Grid(theta_min=-1e-3, theta_max=2e-3, n_theta=473, n_phi=244, phi_min=-1e-2, phi_max=1e-2)
+    assert refinements_within(g, 4 * 160000, 3) == 3 and refinements_within(g, 4 * 160000, 1) == 1
+    assert refinements_within(g, g.n_theta * g.n_phi, 3) == 0
+    assert not within_reach(8.86, 0.01, 3) and within_reach(0.0704, 0.01, 2) and within_reach(0.759, 0.01, 3)
+    assert within_reach(0.01 * BEST_SHRINK, 0.01, 1) and not within_reach(0.01 * BEST_SHRINK * 1.01, 0.01, 1)
+    assert not within_reach(0.02, 0.01, 0)
+
+
 def test_a_later_refinement_needs_a_converging_estimate():
     """A refinement after the first is made only where the last one shrank the estimate at least as the cells per
     axis grew (first order) and fast enough that one more at that rate, l1² / l1_before, reaches the target
