@@ -400,6 +400,16 @@ def within_reach(l1: float, target: float, refinements: int) -> bool:
     return l1 <= target * BEST_SHRINK ** refinements
 
 
+def out_of_reach(grid: Grid, l1: float, target: float, max_nodes: int, most: int, beta: float) -> str:
+    """Why the refinements of ``grid`` that fit REFINE_HEADROOM x ``max_nodes`` (at most ``most``) cannot bring the
+    estimate ``l1`` to ``target`` (``within_reach``), or '' where they could."""
+    n = refinements_within(grid, int(REFINE_HEADROOM * max_nodes), most, beta=beta)
+    if within_reach(l1, target, n):
+        return ""
+    return (f"error estimate L1 {l1:.3g}: the {n} refinements within the node budget, {BEST_SHRINK:g}x each at the "
+            f"most, cannot bring it to {target:g}")
+
+
 def converging(l1_before: float, l1: float, target: float) -> bool:
     """True where the estimates of two successive grids (``l1_before`` on the coarser, ``l1`` after the
     refinement) fall at least as the cells per axis grow (first order: by ``COARSE_FACTOR``) and fast

@@ -726,14 +726,11 @@ class _CheckedRun:
         tol, g = self.o["tol"], self.grid
         if est is None or est["l1"] <= REFINE_ABOVE * tol or 4.0 * est["box"] >= est["l1"] or nxt is None:
             return False
-        if not self.refined:
-            n = autogrid.refinements_within(g, int(autogrid.REFINE_HEADROOM * self.o["max_nodes"]), MAX_REFINES,
-                                            beta=self.params.beta)
-            if not autogrid.within_reach(est["l1"], REFINE_ABOVE * tol, n):
-                self.say(f"error estimate L1 {est['l1']:.3g}: the {n} refinements within the node budget, "
-                         f"{autogrid.BEST_SHRINK:g}x each at the most, cannot bring it to {REFINE_ABOVE:g} x tol "
-                         f"{tol:g}; not refined")
-                return False
+        far = not self.refined and autogrid.out_of_reach(g, est["l1"], REFINE_ABOVE * tol, self.o["max_nodes"],
+                                                          MAX_REFINES, self.params.beta)
+        if far:
+            self.say(far + "; not refined")
+            return False
         if self.refined and not autogrid.converging(self.refined[-1]["l1"], est["l1"], REFINE_ABOVE * tol):
             self.say(f"error estimate L1 {est['l1']:.3g} after {self.refined[-1]['l1']:.3g} on the grid before: "
                      f"one more refinement at that rate would not bring it to {REFINE_ABOVE:g} x tol {tol:g}; "

@@ -96,6 +96,9 @@ def test_a_first_refinement_needs_an_estimate_within_reach():
     assert not within_reach(8.86, 0.01, 3) and within_reach(0.0704, 0.01, 2) and within_reach(0.759, 0.01, 3)
     assert within_reach(0.01 * BEST_SHRINK, 0.01, 1) and not within_reach(0.01 * BEST_SHRINK * 1.01, 0.01, 1)
     assert not within_reach(0.02, 0.01, 0)
+    from taichi_gear.density.autogrid import out_of_reach
+    assert out_of_reach(g, 0.0704, 0.01, 160000, 3, 6e-4) == ""
+    assert out_of_reach(g, 8.86, 0.01, 160000, 3, 6e-4).startswith("error estimate L1 8.86: the 3 refinements")
 
 
 def test_a_later_refinement_needs_a_converging_estimate():
