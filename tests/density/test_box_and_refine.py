@@ -59,6 +59,7 @@ def test_an_estimate_above_half_tol_refines_once(ti_cpu, monkeypatch):
     from taichi_gear.density import autogrid, checked
     monkeypatch.setattr(checked, "REFINE_ABOVE", 0.0)
     monkeypatch.setattr(checked, "MAX_REFINES", 1)        # one refinement's mechanics (the later ones: below)
+    monkeypatch.setattr(autogrid, "out_of_reach", lambda *a: "")   # a target of 0 is out of every reach
     r = checked.run_stationary_checked(FORCED, n_sigma=3.0, max_nodes=20000)   # 49x51: L1 0.0038 -> 0.0006
     ref = r.meta["choice"]["refined"]
     assert len(ref) == 1
