@@ -5,7 +5,10 @@ cap, the solver stalled, the box cut), the point is solved again by the long Mon
 (``ensemble.stationary.run_mc_stationary``: two starts on opposite sides, each relaxed for max(4.5/δ, 5 mixing
 times) periods and then averaged over the period over a window, below). Its period-mean P(Θ > β) is the mean of the
 two starts, its ± half their spread plus the batch standard error, and its status is the bracket's own: ok when
-the starts agree, unreliable when they do not (not yet stationary). The point then says method 'MC'.
+the starts agree, unreliable when they do not (not yet stationary). Starts that still disagree are what a too
+short relaxation leaves, and the relaxation comes from the mixing time of an unreliable PI attempt, which can be
+too short, so a stand-in whose starts disagree runs once more, relaxed ``RETRY_RELAX`` times as long, with the same
+paths and window and new seeds; that run's verdict is the point's. The point then says method 'MC'.
 
 The run's cost is its paths times their relaxation plus window. The relaxation is paid by every path and only
 forgets the start; the statistics come from the window's path-periods (time averages along a stationary path are
@@ -27,6 +30,7 @@ STANDIN_BUDGET = 3e9       # path-steps of one stand-in over both starts; measur
 WINDOW_PATH_FOLDS = 1600.0 # path-periods x δ of the window per start (64 paths at δ = 3e-5: 25/δ periods each)
 MIN_PATHS = 64             # 8 batches of 8 paths for the standard error
 MAX_PATHS = 20000          # more gain little: the spread of the starts, not the paths, dominates the ±
+RETRY_RELAX = 2.0          # relaxation of the one rerun of a stand-in whose starts disagree, x the first's
 STANDINS = ("mc", "none")
 
 
@@ -45,13 +49,30 @@ def plan(params: GearParams, mixing_periods: float | None, budget: float = STAND
 
 
 def mc_standin(params: GearParams, mixing_periods: float | None, *, budget: float = STANDIN_BUDGET,
-               arch=None, seed: int = 0, split: tuple | None = None) -> dict:
+               arch=None, seed: int = 0, split: tuple | None = None, retry: bool = True) -> dict:
     """The stand-in of one point: ``metrics`` (``landscape_metrics`` of the mean of the two starts' period-mean
     histograms, with mass_upper the bracket's estimate and mass_upper_error its ±), ``status``/``message`` (the
-    bracket's) and ``meta`` (``stationary_mc`` of the run, paths, wall time). ``split``: (paths, relaxation,
-    window) instead of ``plan``'s (scripts/standin_check.py compares splits)."""
+    bracket's) and ``meta`` (``stationary_mc`` of the run, paths, wall time of all runs, ``first_run`` when the
+    starts disagreed and it ran again, relaxed RETRY_RELAX times as long). ``split``: (paths, relaxation, window)
+    instead of ``plan``'s (scripts/standin_check.py compares splits); ``retry`` False: no second run."""
     paths, relax, window = split if split is not None else plan(params, mixing_periods, budget)
     t0 = time.perf_counter()
+    s = _standin_run(params, mixing_periods, paths, relax, window, arch, seed)
+    first = None
+    if retry and not s["meta"]["stationary_mc"]["settled"]:
+        first = {k: s["meta"]["stationary_mc"][k] for k in ("p_upper", "p_upper_bound", "spread", "spread_limit",
+                                                             "relax_periods", "status", "reason")}
+        s = _standin_run(params, mixing_periods, paths, math.ceil(RETRY_RELAX * relax), window, arch,
+                         seed + len(STARTS))
+        s["message"] += (f" (a second run: the first, relaxed {relax} periods, gave {first['p_upper']:.4f} with "
+                         f"starts {first['spread']:.4f} apart > {first['spread_limit']:.4f})")
+    s["meta"].update(paths=paths, budget=float(budget), wall_s=time.perf_counter() - t0,
+                     **({} if first is None else dict(first_run=first)))
+    return s
+
+
+def _standin_run(params, mixing_periods, paths, relax, window, arch, seed) -> dict:
+    """One stationary Monte Carlo run of a stand-in (both starts) and what ``mc_standin`` returns of it."""
     r = run_mc_stationary(params, paths=paths, relax_periods=relax, window_periods=window, period_mean=True,
                           mixing_periods=mixing_periods, progress=False, arch=arch, seed=seed)
     est = r.meta["stationary_mc"]
@@ -62,5 +83,4 @@ def mc_standin(params: GearParams, mixing_periods: float | None, *, budget: floa
     mt, mp = marginals(pdf, th, ph)
     return dict(metrics=metrics, status=str(r.status), message=str(r.message), pdf=pdf, theta=th, phi=ph,
                 marg_theta=mt, marg_phi=mp,
-                meta=dict(stationary_mc={k: v for k, v in est.items() if k != "run_messages"}, paths=paths,
-                          budget=float(budget), wall_s=time.perf_counter() - t0))
+                meta=dict(stationary_mc={k: v for k, v in est.items() if k != "run_messages"}))

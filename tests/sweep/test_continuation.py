@@ -153,12 +153,32 @@ def test_an_unreliable_point_is_replaced_by_its_monte_carlo_stand_in(ti_cpu):
     assert m["pi_mass_upper"] == meta["pi"]["metrics"]["mass_upper"]       # the PI attempt's value is kept
     assert math.isnan(m["gear_dynamic_factor"]) and math.isnan(m["n_maxima"])
     assert m["error_estimate"] != m["error_estimate"] and m["standin_wall_s"] > 0   # the PI attempt's (NaN: none made)
+    assert meta["standin"]["stationary_mc"]["settled"] and "first_run" not in meta["standin"]   # agreed: one run
     off = sweep.checked_result(sweep.stationary_job(QUICK, dict(opts, standin="none")))
     assert off["metrics"]["method"] == "PI" and off["meta"]["status"] == "unreliable"
     with pytest.raises(ParamError, match="standin"):
         sweep.check_stationary(QUICK, dict(standin="long"))
     with pytest.raises(ParamError, match="standin_budget"):
         sweep.check_stationary(QUICK, dict(standin_budget=10))
+
+
+def test_a_standin_whose_starts_disagree_runs_once_more_relaxed_longer(ti_cpu, monkeypatch):
+    """Relaxed 1 period (WARM forgets its start in ~700) the two starts disagree: the stand-in runs again relaxed
+    RETRY_RELAX times as long with new seeds, keeps the first run's verdict in meta['first_run'] and reports the
+    second's, which brackets the exact ε = 0 mass; without the retry the point stays unreliable."""
+    from taichi_gear.sweep import standin
+    monkeypatch.setattr(standin, "RETRY_RELAX", 2000.0)
+    split = (1024, 1, 10)
+    once = standin.mc_standin(WARM, None, split=split, retry=False)
+    assert once["status"] == "unreliable" and "not yet stationary" in once["message"], once["message"]
+    assert not once["meta"]["stationary_mc"]["settled"] and "first_run" not in once["meta"]
+    s = standin.mc_standin(WARM, None, split=split)
+    first, est = s["meta"]["first_run"], s["meta"]["stationary_mc"]
+    assert first["status"] == "unreliable" and first["relax_periods"] == 1 and first["spread"] > first["spread_limit"]
+    assert est["relax_periods"] == 2000 and est["window_periods"] == 10 and est["paths"] == 1024
+    assert est["settled"] and s["status"] != "unreliable" and "a second run" in s["message"]
+    exact = stationary_masses_eps0(WARM)["upper"]
+    assert abs(est["p_upper"] - exact) <= 3 * est["p_upper_bound"] + 0.005, (est["p_upper"], exact)
 
 
 @pytest.mark.parametrize("args, word", [(["--standin-budget", "10"], "standin_budget"),
