@@ -17,7 +17,8 @@ Points (default): 'fast' (δ = 3e-3, λ = 1e-4, ε = 1e-4; T near 2/δ) and 'tab
 Writes OUT/mixing_check.json (every number) and prints one line per point.
 
 Command:  python scripts/mixing_check.py [--points fast,table1-noisy] [--paths 20000] [--out outputs/mixing_check]
-Run time: about 1 min per point on 2 quiet cores (the Monte Carlo over 4 T periods from both starts).
+Run time on 2 cores: about 1 min at 'fast', 12 min at 'table1-noisy' (the Monte Carlo over RUN_FOLDS T from both
+starts).
 """
 from __future__ import annotations
 
