@@ -13,7 +13,8 @@ that stretch (the snapshots share their paths, so the fit's own standard error i
 far the decay still bends).
 A real, dominant μ₂ is assumed (a complex pair shows as an oscillating D; its |μ₂| is still the envelope's decay).
 
-Points (default): 'fast' (δ = 3e-3, λ = 1e-4, ε = 1e-4; T near 2/δ) and 'table1-noisy' (Table 1 with λ = 1e-4).
+Points (default): 'fast' (δ = 3e-3, λ = 1e-4, ε = 1e-4; T near 2/δ) and 'table1-noisy' (Table 1 with λ = 1e-4);
+'mid' (δ = 1e-3, λ = 1e-4, ε = 1e-4) on request.
 Writes OUT/mixing_check.json (every number) and prints one line per point.
 
 Command:  python scripts/mixing_check.py [--points fast,table1-noisy] [--paths 20000] [--out outputs/mixing_check]
@@ -35,7 +36,8 @@ SKIP_FOLDS = 2.5     # ... and after this many PI mixing times: before it the de
                      # (measured at 'fast': local decay times 620, 413, 360, 338 periods over 0.5-1.5, 1.5-2.3,
                      # 2.3-3.2, 3.2-4 T_PI; T_PI = 345)
 RUN_FOLDS = 5.0      # Monte Carlo length in PI mixing times
-POINTS = {"fast": dict(delta=3e-3, lam=1e-4, eps=1e-4), "table1-noisy": dict(lam=1e-4)}
+POINTS = {"fast": dict(delta=3e-3, lam=1e-4, eps=1e-4), "mid": dict(delta=1e-3, lam=1e-4, eps=1e-4),
+          "table1-noisy": dict(lam=1e-4)}
 
 
 def decay_fit(t, d, se):
