@@ -69,11 +69,11 @@ class Verdict:
         return dict(status=self.status, message=self.reason, reasons=list(self.reasons))
 
 
-def never_seen(name: str, metrics: dict | None) -> bool:
-    """True where metric ``name`` is the mean time between events whose rate in ``metrics`` is exactly 0 (a gear
-    that never separates): its infinity is the answer, not an overflow."""
+def never_seen(name: str, value, metrics: dict | None) -> bool:
+    """True where ``value`` is +inf and metric ``name`` is the mean time between events whose rate in ``metrics`` is
+    exactly 0 (a gear that never separates): that infinity is the answer, not an overflow."""
     rate = INFINITE_WHEN_NEVER.get(name)
-    return rate is not None and (metrics or {}).get(rate) == 0
+    return value == math.inf and rate is not None and (metrics or {}).get(rate) == 0
 
 
 def impossible_metrics(metrics: dict | None) -> list:
@@ -86,7 +86,7 @@ def impossible_metrics(metrics: dict | None) -> list:
             bad.append(f"{k} = {v:.4g} is not a probability")
         elif k in RATE_METRICS and not (v >= -RATE_SLACK and math.isfinite(v)):
             bad.append(f"{k} = {v:.4g} is a negative rate")
-        elif not math.isfinite(v) and not (v == math.inf and never_seen(k, metrics)):
+        elif not math.isfinite(v) and not never_seen(k, v, metrics):
             bad.append(f"{k} = {v} is not finite")
     return bad
 

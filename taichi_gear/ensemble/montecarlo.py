@@ -726,7 +726,7 @@ def mc_status(mass_outside: float, mass_outside_mean: float, nan_paths: int, pat
         msgs.append(f"{worst:.3g} of the samples fell off the grid (more than {MASS_OUTSIDE_WARN}); widen the grid ranges")
     bad = sorted(k for k, v in (metrics or {}).items()
                  if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isinf(v)
-                 and not (v > 0 and never_seen(k, metrics)))
+                 and not never_seen(k, v, metrics))
     if bad:
         worse("unreliable")
         msgs.append(f"infinite: {', '.join(bad)} (the states overflowed)")

@@ -131,7 +131,8 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
     ``arrays["pdf_mean_starts"]`` (S, Nθ, NΦ) each start's; the other arrays and meta (time series, snapshots, the gear
     statistics) the last start's run; the status of the bracket and ``meta["stationary_mc"]``: p_upper
     (mean over the starts), p_upper_se (their standard errors combined), p_upper_bound (half the spread + the
-    standard error), spread, spread_limit and settled (the spread within it: the starts agree), per_start (p_upper, p_upper_se, p_lower, p_lower_se, outside of each), p_lower,
+    standard error), spread, spread_limit and settled (the spread within it: the starts agree), per_start
+    (p_upper, p_upper_se, p_lower, p_lower_se, outside of each), p_lower,
     relax_periods, window_periods, relax_residual = e^(−δ·relax), batches, paths, dt, average, run_messages (the
     message of each start's run_mc: timings, resume notes).
     """
@@ -149,10 +150,10 @@ def run_mc_stationary(params: GearParams, *, paths: int = 20000, dt: float | Non
         per.append(_start_estimate(r, g, params, ini))
     est = _bracket(per, relax=relax, window=window, mix=mix, delta=params.delta, batches=batches, paths=paths, dt=dt,
                    average="period mean" if period_mean else "phase 0", runs=runs)
-    status, why = _verdict(per, est["spread"], relax, window, mix)
-    est["status"], est["reason"] = str(status), why
-    est["spread_limit"] = _spread_limit(per)
-    est["settled"] = len(per) < 2 or est["spread"] <= est["spread_limit"]   # False: the starts still disagree
+    limit = _spread_limit(per)
+    status, why = _verdict(per, est["spread"], limit, relax, window, mix)
+    est.update(status=str(status), reason=why, spread_limit=limit,
+               settled=len(per) < 2 or est["spread"] <= limit)            # False: the starts still disagree
     each = ", ".join(format(q["p_upper"], ".4f") for q in per)
     message = (f"stationary MC P(Θ>β) ({est['average']}) = {est['p_upper']:.4f} ± {est['p_upper_bound']:.4f} "
                f"(starts {each}; relaxed {relax} periods, averaged "
@@ -232,11 +233,10 @@ def _spread_limit(per) -> float:
     return max(SPREAD_TOL, 4.0 * math.sqrt(sum(q["p_upper_se"] ** 2 for q in per)))
 
 
-def _verdict(per, spread, relax, window, mix):
-    """(Status, reason) of the bracket: ok when the starts agree within max(SPREAD_TOL, 4 standard errors), a
+def _verdict(per, spread, limit, relax, window, mix):
+    """(Status, reason) of the bracket: ok when the starts agree within ``limit`` (``_spread_limit``), a
     warning with one start or a relaxation shorter than MIXING_FOLDS mixing times, and never better than the
     status of a start's own run (mass off the grid, NaN paths)."""
-    limit = _spread_limit(per)
     if len(per) < 2:
         status, why = Status.WARNING, "one start: no bracket of the stationary value"
     elif spread > limit:

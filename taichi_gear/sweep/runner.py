@@ -23,8 +23,8 @@ from taichi_gear.sweep.points import canon_options, canon_dumps, resolve_job, sw
 # --------------------------------------------------------------------------------------------------
 # the sweep
 # --------------------------------------------------------------------------------------------------
-CONTINUED_JOBS = ()   # jobs whose points start from their neighbour's by default: none, the saving is not measured
-#                       anywhere (docs/numerics.md, "Continuation along a map")
+CONTINUED_JOBS = ()   # jobs whose points start from their neighbour's by default: none, measured to save nothing
+#                       overall (docs/numerics.md, "Continuation along a map")
 def _say(progress, text):
     if progress and progress != "none":
         print(f"sweep: {text}", file=sys.stderr, flush=True)
