@@ -13,7 +13,7 @@ import argparse
 import math
 import time
 
-from taichi_gear.params import GearParams
+from taichi_gear.params import preset
 from taichi_gear.sweep import standin
 
 
@@ -25,7 +25,7 @@ def main(argv=None) -> None:
     ap.add_argument("--paths", type=int, default=None, help="paths per start instead of the plan's")
     ap.add_argument("--window", type=float, default=None, help="window in periods x delta instead of the plan's")
     a = ap.parse_args(argv)
-    p = GearParams(beta=6e-4, kappa=110.0, lam=1e-5, delta=a.delta, eps=a.eps)
+    p = preset("table1").replace(delta=a.delta, eps=a.eps)
     mix = 2.0 / p.delta
     paths, relax, window = standin.plan(p, mix)
     if a.paths is not None or a.window is not None:
@@ -34,7 +34,7 @@ def main(argv=None) -> None:
     print(f"delta {p.delta:g} eps {p.eps:g} seed {a.seed}: {paths} paths, relaxed {relax}, window {window} periods",
           flush=True)
     t0 = time.perf_counter()
-    s = standin.mc_standin(p, mix, seed=a.seed, split=(paths, relax, window))
+    s = standin.mc_standin(p, mix, seed=a.seed, split=(paths, relax, window), retry=False)   # the split it names
     est = s["meta"]["stationary_mc"]
     starts = ", ".join(f"{q['p_upper']:.4f}" for q in est["per_start"])
     print(f"{s['status']}: P(Theta > beta) {est['p_upper']:.4f} +- {est['p_upper_bound']:.4f} (se {est['p_upper_se']:.5f}, "
